@@ -1,0 +1,141 @@
+"""Shared pieces of the ``lim-core`` subcommands: common options and output.
+
+Every subcommand module defines ``add_parser(subparsers, parents)`` which registers its
+parser with ``handler=run``; ``run(args, out)`` returns the JSON document of SPEC section 6
+and renders it for humans through ``out``. Heavy imports go inside ``run`` so that
+``lim-core --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from collections.abc import Callable
+
+import numpy as np
+
+from lim.core.errors import BadInput
+
+DEFAULT_DB = "lim.db"
+
+
+def db_path(args: argparse.Namespace) -> str:
+    """``--db``, else ``$LIM_DB``, else ``./lim.db``."""
+    return getattr(args, "db", None) or os.environ.get("LIM_DB") or DEFAULT_DB
+
+
+def common_parents() -> dict[str, argparse.ArgumentParser]:
+    """Parent parsers: ``json`` (--json), ``db`` (--db), ``plant`` (--plant)."""
+    pj = argparse.ArgumentParser(add_help=False)
+    pj.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    pdb = argparse.ArgumentParser(add_help=False)
+    pdb.add_argument("--db", metavar="PATH",
+                     help=f"SQLite database (default: $LIM_DB or ./{DEFAULT_DB})")
+    pp = argparse.ArgumentParser(add_help=False)
+    pp.add_argument("--plant", metavar="MODULE:FACTORY",
+                    help="plant to simulate (default: the built-in LNG carrier)")
+    return {"json": pj, "db": pdb, "plant": pp}
+
+
+def positive_float(option: str) -> Callable[[str], float]:
+    """argparse type: a finite float > 0, the error naming ``option``."""
+    def parse(text: str) -> float:
+        v = _float(option, text)
+        if v <= 0:
+            raise argparse.ArgumentTypeError(f"{option}: must be > 0, got {text!r}")
+        return v
+    return parse
+
+
+def nonnegative_float(option: str) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        v = _float(option, text)
+        if v < 0:
+            raise argparse.ArgumentTypeError(f"{option}: must be >= 0, got {text!r}")
+        return v
+    return parse
+
+
+def float_list(option: str, minimum: float = 0.0, strict: bool = False
+               ) -> Callable[[str], list[float]]:
+    """argparse type: comma-separated floats, e.g. ``0.6,0.8,1``."""
+    def parse(text: str) -> list[float]:
+        items = [s for s in text.replace(";", ",").split(",") if s.strip()]
+        if not items:
+            raise argparse.ArgumentTypeError(f"{option}: empty list {text!r}")
+        out = []
+        for s in items:
+            v = _float(option, s)
+            if v < minimum or (strict and v == minimum):
+                rel = ">" if strict else ">="
+                raise argparse.ArgumentTypeError(f"{option}: values must be {rel} {minimum:g}, "
+                                                 f"got {s.strip()!r}")
+            out.append(v)
+        return out
+    return parse
+
+
+def _float(option: str, text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{option}: not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{option}: must be finite, got {text!r}")
+    return v
+
+
+def jsonable(obj):
+    """Convert numpy scalars/arrays and non-finite floats for ``json.dumps``."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+class Output:
+    """Where a subcommand's result goes: one JSON document, or rich text for humans."""
+
+    def __init__(self, as_json: bool):
+        self.as_json = as_json
+        self._console = None
+
+    @property
+    def console(self):
+        """A rich console on stdout (created on first use)."""
+        if self._console is None:
+            from rich.console import Console
+
+            self._console = Console()
+        return self._console
+
+    @property
+    def err_console(self):
+        """A rich console on stderr, for progress bars (never pollutes --json stdout)."""
+        from rich.console import Console
+
+        return Console(stderr=True)
+
+    def emit(self, doc: dict, render: Callable[[dict], None] | None = None) -> None:
+        """Print ``doc`` as JSON with ``--json``, else through ``render`` (or as JSON)."""
+        if self.as_json or render is None:
+            sys.stdout.write(json.dumps(jsonable(doc), indent=None if self.as_json else 2))
+            sys.stdout.write("\n")
+        else:
+            render(doc)
+
+
+def require(condition: bool, message: str) -> None:
+    """Raise :class:`BadInput` with ``message`` unless ``condition``."""
+    if not condition:
+        raise BadInput(message)

@@ -1,0 +1,181 @@
+"""What a trial is: its design (:class:`TrialSpec`) and its signals (:class:`TrialResult`).
+
+Units everywhere: input deviations ``dn`` [-] and ``ddelta`` [deg]; output deviations
+``dx`` [m], ``dy`` [m], ``dpsi`` [deg]; time [s].
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from lim.core.errors import BadInput
+
+CHANNELS = ("n", "delta", "both")
+"""Identification channels: one input varied at a time, or ``both`` for validation."""
+
+SIGNAL_KINDS = ("blwn", "rbs", "prbs")
+"""Band-limited white noise (Simulink), random binary and pseudo-random binary (idinput)."""
+
+OUTPUT_NAMES = ("dx", "dy", "dpsi")
+OUTPUT_UNITS = ("m", "m", "deg")
+
+
+@dataclass(frozen=True)
+class InputDesign:
+    """The designed sequence on one input.
+
+    Parameters
+    ----------
+    input : str
+        Plant input name (``"n"`` or ``"delta"`` for the default plant).
+    std : float
+        Standard deviation (``blwn``) or amplitude (``rbs``/``prbs``) of the deviation,
+        in the input's unit (n [-], delta [deg]).
+    period_s : float
+        Change period: the value is held this long [s].
+    kind : str
+        One of :data:`SIGNAL_KINDS`.
+    """
+
+    input: str
+    std: float
+    period_s: float
+    kind: str = "blwn"
+
+    def __post_init__(self) -> None:
+        if self.kind not in SIGNAL_KINDS:
+            raise BadInput(f"--signal: unknown kind {self.kind!r} (expected one of "
+                           f"{', '.join(SIGNAL_KINDS)})")
+        if not np.isfinite(self.std) or self.std < 0:
+            raise BadInput(f"--std: must be a finite number >= 0, got {self.std!r}")
+        if not np.isfinite(self.period_s) or self.period_s <= 0:
+            raise BadInput(f"--period: must be a finite number > 0, got {self.period_s!r}")
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """A trial = (plant, channel, designs, seed, duration, dt); the plant is given apart.
+
+    ``designs`` holds one :class:`InputDesign` per varied input: one for channels ``n``
+    and ``delta``, two for ``both``. Inputs not named are held at the operating point.
+    The input of index ``k`` in the plant draws from ``numpy.random.default_rng([seed, k])``
+    so a trial's inputs never depend on what else is simulated with it.
+    """
+
+    channel: str
+    designs: tuple[InputDesign, ...]
+    seed: int
+    duration_s: float
+    dt_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.channel not in CHANNELS:
+            raise BadInput(f"--channel: unknown channel {self.channel!r} (expected one of "
+                           f"{', '.join(CHANNELS)})")
+        if not self.designs:
+            raise BadInput("a trial needs at least one input design")
+        if not np.isfinite(self.dt_s) or self.dt_s <= 0:
+            raise BadInput(f"--dt: must be a finite number > 0, got {self.dt_s!r}")
+        if not np.isfinite(self.duration_s) or self.duration_s <= 0:
+            raise BadInput(f"--duration: must be a finite number > 0, got {self.duration_s!r}")
+        steps = self.duration_s / self.dt_s
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+            raise BadInput(f"--duration: {self.duration_s!r} s is not a multiple of "
+                           f"--dt {self.dt_s!r} s")
+        for d in self.designs:
+            if d.period_s < self.dt_s * (1 - 1e-9):
+                raise BadInput(f"--period: {d.period_s!r} s is shorter than --dt {self.dt_s!r} s")
+        if int(self.seed) != self.seed or self.seed < 0:
+            raise BadInput(f"--seed: must be a whole number >= 0, got {self.seed!r}")
+
+    @classmethod
+    def single(cls, channel: str, std: float, period_s: float, seed: int,
+               duration_s: float, dt_s: float = 0.1, kind: str = "blwn") -> TrialSpec:
+        """A one-input trial on channel ``n`` or ``delta`` (the input is the channel)."""
+        if channel not in ("n", "delta"):
+            raise BadInput(f"--channel: expected n or delta, got {channel!r}")
+        return cls(channel, (InputDesign(channel, float(std), float(period_s), kind),),
+                   int(seed), float(duration_s), float(dt_s))
+
+    @property
+    def n_steps(self) -> int:
+        """Number of integration steps; the trial has ``n_steps + 1`` samples."""
+        return int(round(self.duration_s / self.dt_s))
+
+    @property
+    def std(self) -> float:
+        """Std of the channel's own input (of ``n`` for channel ``both``)."""
+        return self.designs[0].std
+
+    @property
+    def period_s(self) -> float:
+        """Change period of the channel's own input (of ``n`` for channel ``both``)."""
+        return self.designs[0].period_s
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["designs"] = [asdict(x) for x in self.designs]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrialSpec:
+        designs = tuple(InputDesign(**x) for x in d["designs"])
+        return cls(d["channel"], designs, int(d["seed"]), float(d["duration_s"]),
+                   float(d["dt_s"]))
+
+    def key(self, plant_hash: str) -> str:
+        """Stable identity of this trial on a given plant: resumable sweeps skip known keys."""
+        text = json.dumps({"plant": plant_hash, **self.to_dict()}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+@dataclass
+class TrialResult:
+    """The signals of one trial, simulated or measured.
+
+    Attributes
+    ----------
+    t_s : ndarray, shape (K,)
+        Sample times [s], uniform step, starting at 0.
+    du : ndarray, shape (K, n_inputs)
+        Input deviations from the operating point as commanded after clipping, in the
+        plant's input order (default plant: dn [-], ddelta [deg]).
+    dy : ndarray, shape (K, 3)
+        Output deviations dx [m], dy [m], dpsi [deg] in the reference frame.
+    pose0 : tuple of float
+        Initial pose x0 [m], y0 [m], psi0 [deg]; with ``dy`` and the operating speed it
+        gives back the absolute trajectory (:func:`lim.core.deviations.trajectory`).
+    spec : TrialSpec or None
+        The design, ``None`` for a measured trial.
+    clipped_fraction : float
+        Share of samples where an input hit its actuator limit (0 when none was clipped).
+    status : str
+        ``"ok"``, or ``"failed"`` when the simulation diverged.
+    reason : str or None
+        Why the trial failed (NaN, inf, leaving the plant's envelope), else ``None``.
+    source : str
+        ``"simulated"`` or ``"measured"``.
+    """
+
+    t_s: np.ndarray
+    du: np.ndarray
+    dy: np.ndarray
+    pose0: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    spec: TrialSpec | None = None
+    clipped_fraction: float = 0.0
+    status: str = "ok"
+    reason: str | None = None
+    source: str = "simulated"
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def clipped(self) -> bool:
+        return self.clipped_fraction > 0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"

@@ -1,0 +1,1 @@
+"""lim.data: the SQLite store of trials, signals, screenings, decisions and models."""

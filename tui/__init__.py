@@ -1,0 +1,1 @@
+"""lim.tui: the analyst's terminal UI, ``lim-tui``."""
