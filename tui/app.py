@@ -1,0 +1,227 @@
+"""The lim-tui application: owns the store, the reviewer and the navigation between screens.
+
+The screens follow the paper's algorithm, one mode each: dynamics -> design and sweep ->
+trials and review -> identification (merge, validate, export). The App holds the state the
+screens share (the open store, the reviewer, the trial filter); long work runs in thread
+workers that open their own store connection, since an SQLite connection belongs to the
+thread that opened it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from lim.tui.commands import LimCommands
+from textual.app import App
+from textual.binding import Binding
+
+if TYPE_CHECKING:
+    from lim.data.store import Store
+
+
+def _home():
+    from lim.tui.screens.home_screen import HomeScreen
+
+    return HomeScreen()
+
+
+def _dynamics():
+    from lim.tui.screens.dynamics_screen import DynamicsScreen
+
+    return DynamicsScreen()
+
+
+def _sweep():
+    from lim.tui.screens.sweep_screen import SweepScreen
+
+    return SweepScreen()
+
+
+def _identify():
+    from lim.tui.screens.identify_screen import IdentifyScreen
+
+    return IdentifyScreen()
+
+
+SCREEN_TITLES = {
+    "dynamics": "Dynamics",
+    "sweep": "Design & sweep",
+    "home": "Trials",
+    "identify": "Identification",
+}
+
+
+class LimApp(App):
+    """lim's terminal UI on one database."""
+
+    CSS_PATH = "app.tcss"
+    TITLE = "lim"
+    COMMANDS = App.COMMANDS | {LimCommands}
+    MODES = {"home": _home, "dynamics": _dynamics, "sweep": _sweep, "identify": _identify}
+    BINDINGS = [
+        Binding("question_mark,f1", "help", "Help", id="app.help"),
+        Binding("h", "goto('home')", "Trials", id="app.home"),
+        Binding("d", "goto('dynamics')", "Dynamics", id="app.dynamics"),
+        Binding("s", "goto('sweep')", "Sweep", id="app.sweep"),
+        Binding("i", "goto('identify')", "Identify", id="app.identify"),
+        Binding("ctrl+t", "change_theme", "Theme", id="app.theme", show=False),
+        Binding("q", "quit", "Quit", id="app.quit"),
+    ]
+
+    def __init__(self, db_path: str | Path, reviewer: str, *, offer_create: bool = True) -> None:
+        super().__init__()
+        self.db_path = Path(db_path)
+        self.reviewer = reviewer
+        self.offer_create = offer_create
+        self.store: Store | None = None
+        self._session_decisions: list[int] = []
+        self._default_plant = None
+        self.sub_title = f"{self.db_path}  ·  reviewer {reviewer}"
+
+    # -- start -----------------------------------------------------------------------------
+
+    def on_mount(self) -> None:
+        if not self.db_path.exists():
+            if self.offer_create:
+                self._offer_create()
+            else:
+                self.show_error(f"{self.db_path}: no such database")
+            return
+        if self.open_store():
+            self.switch_mode("home")
+
+    def open_store(self, create: bool = False) -> bool:
+        """Open the store on the main thread; on a bad database show the error screen."""
+        from lim.core.errors import LimError
+        from lim.data.store import Store
+
+        try:
+            self.store = Store.open(self.db_path, create=create)
+        except LimError as exc:
+            self.show_error(str(exc))
+            return False
+        return True
+
+    def worker_store(self) -> Store:
+        """A new connection to the database for a worker thread (close it when done)."""
+        from lim.data.store import Store
+
+        return Store.open(self.db_path, create=False)
+
+    def _offer_create(self) -> None:
+        from lim.tui.screens.modals import ConfirmScreen
+
+        def answered(create: bool | None) -> None:
+            if not create:
+                self.exit(return_code=1, message=f"lim-tui: {self.db_path}: no database, "
+                                                 "nothing created")
+                return
+            if self.open_store(create=True):
+                self.switch_mode("home")
+                from lim.tui.screens.campaign_screen import CampaignScreen
+
+                self.push_screen(CampaignScreen())
+
+        self.push_screen(ConfirmScreen(
+            f"{self.db_path} does not exist.\n\nCreate it and run the default campaign "
+            "(the paper's Table 1 grid on the built-in LNG carrier, screened, for you to "
+            "review)?", yes="Create", no="Quit"), answered)
+
+    def show_error(self, message: str) -> None:
+        from lim.tui.screens.error_screen import ErrorScreen
+
+        self.push_screen(ErrorScreen(message))
+
+    # -- navigation ------------------------------------------------------------------------
+
+    def action_goto(self, mode: str) -> None:
+        if self.store is None:
+            return
+        if self.current_mode != mode:
+            self.switch_mode(mode)
+
+    def action_help(self) -> None:
+        from lim.tui.screens.help_screen import HelpScreen
+
+        if not isinstance(self.screen, HelpScreen):
+            self.push_screen(HelpScreen())
+
+    def show_trials(self, **filters) -> None:
+        """Go to the trials table with ``filters`` (channel, verdict, decision, std, period_s)."""
+        self.action_goto("home")
+        home = self.get_screen_stack("home")[0] if "home" in self._screen_stacks else None
+        if home is not None:
+            while len(self.screen_stack) > 1:
+                self.pop_screen()
+            home.set_filters(**filters)
+
+    def get_screen_stack(self, mode: str):
+        return self._screen_stacks.get(mode, [])
+
+    def open_review(self, trial_id: int, ids: list[int] | None = None) -> None:
+        """Push the review of ``trial_id``; ``ids`` is the list n/p walk through."""
+        from lim.tui.screens.review_screen import ReviewScreen
+
+        self.action_goto("home")
+        self.push_screen(ReviewScreen(trial_id, ids or [trial_id]))
+
+    def action_next_pending(self) -> None:
+        """Review the next trial without a decision (from the start of the database)."""
+        if self.store is None:
+            return
+        next_id = self.store.next_pending()
+        if next_id is None:
+            self.notify("no pending trial: every trial has a decision", timeout=3)
+            return
+        ids = [next_id]
+        if self.current_mode == "home" and hasattr(self.screen, "loaded_ids"):
+            ids = self.screen.loaded_ids()
+        self.open_review(next_id, ids)
+
+    def action_default_campaign(self) -> None:
+        if self.store is None:
+            return
+        from lim.tui.screens.campaign_screen import CampaignScreen
+
+        self.push_screen(CampaignScreen())
+
+    # -- decisions (written at once, remembered for undo) -----------------------------------
+
+    def decide(self, trial_id: int, verdict: str, comment: str | None = None) -> None:
+        """Record ``verdict`` ("approve" or "reject") on ``trial_id`` by the reviewer."""
+        self.store.decide(trial_id, verdict, reviewer=self.reviewer, comment=comment)
+        self._session_decisions.append(trial_id)
+
+    def undo_last(self) -> int | None:
+        """Undo this session's last decision; returns its trial id, or ``None``."""
+        while self._session_decisions:
+            trial_id = self._session_decisions.pop()
+            if self.store.undo(trial_id, reviewer=self.reviewer) is not None:
+                return trial_id
+        return None
+
+    # -- plant facts for plots ---------------------------------------------------------------
+
+    def plant_facts(self, trial) -> tuple[tuple[str, ...], float | None]:
+        """Input names and operating speed [m/s] of a trial's plant (default plant cached)."""
+        if self._default_plant is None:
+            from lim.core.plant import load_plant
+
+            self._default_plant = load_plant(None)
+        plant = self._default_plant
+        if trial.plant_hash in (None, plant.parameter_hash()) or trial.plant_name == plant.name:
+            return plant.input_names, plant.operating_point.speed_mps
+        spec = trial.result.spec
+        names = tuple(d.input for d in spec.designs) if spec else ()
+        return names, None
+
+    def input_names(self, trial) -> tuple[str, ...]:
+        return self.plant_facts(trial)[0]
+
+    def operating_speed(self, trial) -> float | None:
+        return self.plant_facts(trial)[1]
+
+    def on_unmount(self) -> None:
+        if self.store is not None:
+            self.store.close()

@@ -1,0 +1,51 @@
+"""Entry point of ``lim-tui``: parse the options, then start the Textual app.
+
+Only the standard library is imported before the options are parsed, so ``lim-tui --help``
+answers at once; Textual and the store are imported when the app starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import getpass
+import os
+import sys
+
+DEFAULT_DB = "lim.db"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="lim-tui",
+        description="The analyst's terminal UI of lim: per channel, dynamics -> input design "
+                    "and sweep -> review of every trial -> identification, merge, validation "
+                    "and export.")
+    parser.add_argument("--db", metavar="PATH",
+                        help=f"SQLite database (default: $LIM_DB or ./{DEFAULT_DB}); a missing "
+                             "file is offered to be created with the default campaign")
+    parser.add_argument("--reviewer", metavar="NAME",
+                        help="name recorded with every decision (default: your login name)")
+    return parser
+
+
+def login_name() -> str:
+    """The login name, or ``"analyst"`` where the platform has none."""
+    try:
+        return getpass.getuser()
+    except Exception:  # no login name (e.g. a container without a passwd entry)
+        return "analyst"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    db = args.db or os.environ.get("LIM_DB") or DEFAULT_DB
+    reviewer = (args.reviewer or "").strip() or login_name()
+    from lim.tui.app import LimApp
+
+    app = LimApp(db_path=db, reviewer=reviewer)
+    app.run()
+    return app.return_code or 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

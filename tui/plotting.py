@@ -1,0 +1,119 @@
+"""Terminal plots of trials: downsampling and drawing on textual-plotext figures.
+
+A 600-s trial at 0.1 s has 6,001 samples; a terminal plot is at most a few hundred
+characters wide, so each signal is reduced to a min/max envelope of ``max_points``
+points before plotting. That keeps a trial's redraw well under 100 ms and loses no
+peak (the criteria are about peaks).
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+MAX_POINTS = 400
+"""Points per plotted line: twice the width of a wide terminal, more would be wasted."""
+
+OUTPUT_COLUMNS = {"dx": 0, "dy": 1, "dpsi": 2}
+OUTPUT_UNITS = {"dx": "m", "dy": "m", "dpsi": "deg"}
+INPUT_UNITS = {"n": "-", "delta": "deg"}
+
+_INTERVAL = re.compile(r"^\s*([-+0-9.eE]+)\s*\.\.\s*([-+0-9.eE]+)\s*$")
+_UPPER = re.compile(r"^\s*(?:<=|<|≤)\s*([-+0-9.eE]+)\s*$")
+_LOWER = re.compile(r"^\s*(?:>=|>|≥)\s*([-+0-9.eE]+)\s*$")
+
+
+def downsample(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Min/max envelope of ``y`` against ``t`` in at most ``max_points`` points.
+
+    Parameters
+    ----------
+    t, y : ndarray, shape (K,)
+    max_points : int
+        At least 2; buckets are ``max_points // 2`` and each keeps its minimum and
+        maximum in time order, so no peak is lost.
+
+    Returns
+    -------
+    t_out, y_out : ndarray, shape (M,), M <= max(K, max_points)
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.shape != y.shape or t.ndim != 1:
+        raise ValueError(f"t and y must be 1-D of one length, got {t.shape} and {y.shape}")
+    if max_points < 2:
+        raise ValueError(f"max_points must be >= 2, got {max_points}")
+    k = t.size
+    if k <= max_points:
+        return t, y
+    buckets = max_points // 2
+    size = -(-k // buckets)
+    # pad with the last sample so the buckets reshape evenly; padded indices clip to k-1
+    padded = np.concatenate([y, np.full(buckets * size - k, y[-1])]).reshape(buckets, size)
+    base = np.arange(buckets) * size
+    argmin = np.minimum(base + np.argmin(padded, axis=1), k - 1)
+    argmax = np.minimum(base + np.argmax(padded, axis=1), k - 1)
+    order = np.empty(2 * buckets, dtype=int)
+    order[0::2] = np.minimum(argmin, argmax)
+    order[1::2] = np.maximum(argmin, argmax)
+    return t[order], y[order]
+
+
+def limit_levels(limit: str) -> list[float]:
+    """Absolute levels worth drawing for a limit text such as ``"0.5..7"`` or ``"<= 0.1"``.
+
+    Returns the positive bounds (a max-abs criterion is drawn at +-level); an
+    unparseable limit gives no line.
+    """
+    for pattern in (_INTERVAL, _UPPER, _LOWER):
+        m = pattern.match(limit or "")
+        if m:
+            try:
+                return [abs(float(v)) for v in m.groups() if float(v) != 0.0]
+            except ValueError:
+                return []
+    return []
+
+
+def output_limits(criteria, output: str) -> list[float]:
+    """Levels of the ``max_abs_<output>`` criteria of a verdict, for drawing on its plot."""
+    levels: list[float] = []
+    for c in criteria:
+        if c.name == f"max_abs_{output}":
+            levels.extend(limit_levels(c.limit))
+    return sorted(set(levels))
+
+
+def draw_signal(plt, t: np.ndarray, y: np.ndarray, title: str, levels=(),
+                color: str = "cyan") -> None:
+    """Draw one downsampled signal on a plotext figure, with +-levels as dashed limits."""
+    plt.clear_figure()
+    plt.title(title)
+    ts, ys = downsample(t, y)
+    plt.plot(ts.tolist(), ys.tolist(), color=color, marker="braille")
+    for level in levels:
+        plt.hline(level, "red")
+        plt.hline(-level, "red")
+    if len(ts):
+        plt.xlim(float(ts[0]), float(ts[-1]))
+    if levels:
+        span = max(max(levels), float(np.max(np.abs(ys))) if len(ys) else 0.0) * 1.1
+        plt.ylim(-span, span)
+
+
+def draw_xy(plt, x: np.ndarray, y: np.ndarray, x_ref: np.ndarray, y_ref: np.ndarray) -> None:
+    """Trajectory (east y on the horizontal axis, north x up) against its reference."""
+    plt.clear_figure()
+    plt.title("trajectory: x north [m] vs y east [m]")
+    idx = np.unique(np.linspace(0, len(x) - 1, min(len(x), MAX_POINTS)).astype(int))
+    plt.plot(y_ref[idx].tolist(), x_ref[idx].tolist(), color="gray", marker="braille",
+             label="reference")
+    plt.plot(y[idx].tolist(), x[idx].tolist(), color="cyan", marker="braille", label="ship")
+
+
+def draw_message(plt, title: str, message: str) -> None:
+    """An empty figure that says why there is nothing to plot."""
+    plt.clear_figure()
+    plt.title(f"{title}: {message}")

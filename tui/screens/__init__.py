@@ -1,0 +1,1 @@
+"""Screens of lim-tui: home, review, dynamics, sweep, identification, help and modals."""

@@ -1,0 +1,200 @@
+"""Home: counts per channel and the table of trials, filtered, sorted, loaded page by page.
+
+A 10,000-trial database must open at once, so the table holds only the pages fetched so
+far (:data:`PAGE` rows each, sorted and filtered in SQL); the next page is fetched when the
+cursor or the scroll position nears the end of what is loaded.
+"""
+
+from __future__ import annotations
+
+from lim.tui.widgets.channel_counts import ChannelCounts
+from lim.tui.widgets.trial_table import TRIAL_COLUMNS, trial_row
+from textual import on
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal
+from textual.screen import Screen
+from textual.widgets import DataTable, Footer, Header, Label, Select, Static
+
+PAGE = 200
+"""Rows fetched per query; a page of 200 takes a few ms on 10,000 trials."""
+
+CHANNEL_OPTIONS = [("all channels", None), ("n", "n"), ("delta", "delta"), ("both", "both")]
+VERDICT_OPTIONS = [("any verdict", None), ("passed", "passed"), ("failed", "failed")]
+DECISION_OPTIONS = [("any decision", None), ("pending", "pending"), ("approved", "approved"),
+                    ("rejected", "rejected")]
+SORT_KEYS = [key for key, _label, _w in TRIAL_COLUMNS if key not in ("failed_criteria",)]
+
+
+class HomeScreen(Screen):
+    """The trials of the database: Enter reviews the selected one, j the next pending one."""
+
+    BINDINGS = [
+        Binding("enter", "review", "Review", id="home.review", show=False),
+        Binding("j", "app.next_pending", "Next pending", id="home.next_pending"),
+        Binding("o", "cycle_sort", "Sort", id="home.sort"),
+        Binding("O", "reverse_sort", "Reverse", id="home.reverse", show=False),
+        Binding("x", "clear_filters", "Clear filters", id="home.clear"),
+        Binding("f5", "reload", "Reload", id="home.reload", show=False),
+    ]
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.filters: dict = {"channel": None, "verdict": None, "decision": None,
+                              "std": None, "period_s": None}
+        self.order_by = "id"
+        self.descending = False
+        self.loaded = 0
+        self.total = 0
+        self._exhausted = False
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        yield ChannelCounts(id="counts")
+        with Horizontal(id="filters"):
+            yield Select(CHANNEL_OPTIONS, value=None, allow_blank=False, id="f-channel",
+                         compact=True)
+            yield Select(VERDICT_OPTIONS, value=None, allow_blank=False, id="f-verdict",
+                         compact=True)
+            yield Select(DECISION_OPTIONS, value=None, allow_blank=False, id="f-decision",
+                         compact=True)
+            yield Label("", id="f-cell")
+        yield DataTable(id="trials", cursor_type="row", zebra_stripes=True)
+        yield Static("", id="table-status")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        table = self.query_one("#trials", DataTable)
+        for key, label, width in TRIAL_COLUMNS:
+            table.add_column(label, key=key, width=width)
+        self.watch(table, "scroll_y", self._maybe_fetch_on_scroll, init=False)
+        self.reload()
+        table.focus()
+
+    def on_screen_resume(self) -> None:
+        # back from a review: decisions may have changed; keep the cursor where it was
+        self.reload(keep_cursor=True)
+
+    # -- data ------------------------------------------------------------------------------
+
+    def query_args(self) -> dict:
+        f = self.filters
+        passed = {"passed": True, "failed": False}.get(f["verdict"])
+        return {"channel": f["channel"], "passed": passed, "decision": f["decision"],
+                "std": f["std"], "period_s": f["period_s"]}
+
+    def reload(self, keep_cursor: bool = False) -> None:
+        """Counts and the first page(s) again, from the database (main thread, a few ms)."""
+        store = self.app.store
+        if store is None:
+            return
+        table = self.query_one("#trials", DataTable)
+        row = table.cursor_row if keep_cursor else 0
+        self.query_one(ChannelCounts).update_counts(store.count_by_channel())
+        self.total = store.count_trials(**self.query_args())
+        table.clear()
+        self.loaded = 0
+        self._exhausted = False
+        while self.loaded <= row and not self._exhausted:
+            self.fetch_page()
+        if keep_cursor and table.row_count:
+            table.move_cursor(row=min(row, table.row_count - 1), animate=False)
+        self._show_status()
+
+    def fetch_page(self) -> None:
+        rows = self.app.store.list_trials(**self.query_args(), order_by=self.order_by,
+                                          descending=self.descending, limit=PAGE,
+                                          offset=self.loaded)
+        table = self.query_one("#trials", DataTable)
+        for r in rows:
+            table.add_row(*trial_row(r), key=str(r["id"]))
+        self.loaded += len(rows)
+        self._exhausted = len(rows) < PAGE
+        self._show_status()
+
+    def _show_status(self) -> None:
+        arrow = "desc" if self.descending else "asc"
+        self.query_one("#table-status", Static).update(
+            f"{self.loaded} of {self.total} trials loaded · sorted by {self.order_by} {arrow}"
+            f" · o sort · x clear filters · Enter review")
+        cell = []
+        if self.filters["std"] is not None:
+            cell.append(f"std {self.filters['std']:g}")
+        if self.filters["period_s"] is not None:
+            cell.append(f"period {self.filters['period_s']:g} s")
+        self.query_one("#f-cell", Label).update(("cell: " + ", ".join(cell)) if cell else "")
+
+    def _maybe_fetch_on_scroll(self, _old: float, _new: float) -> None:
+        table = self.query_one("#trials", DataTable)
+        if not self._exhausted and table.scroll_y >= table.max_scroll_y - table.size.height:
+            self.fetch_page()
+
+    @on(DataTable.RowHighlighted, "#trials")
+    def _near_end(self, event: DataTable.RowHighlighted) -> None:
+        if not self._exhausted and event.cursor_row >= self.loaded - 20:
+            self.fetch_page()
+
+    # -- filters and sorting ---------------------------------------------------------------
+
+    def set_filters(self, **filters) -> None:
+        """Set some filters (others cleared): channel, verdict, decision, std, period_s."""
+        self.filters = {k: filters.get(k) for k in self.filters}
+        self._sync_selects()
+        self.reload()
+
+    def _sync_selects(self) -> None:
+        with self.prevent(Select.Changed):
+            self.query_one("#f-channel", Select).value = self.filters["channel"]
+            self.query_one("#f-verdict", Select).value = self.filters["verdict"]
+            self.query_one("#f-decision", Select).value = self.filters["decision"]
+
+    @on(Select.Changed)
+    def _filter_changed(self, event: Select.Changed) -> None:
+        name = {"f-channel": "channel", "f-verdict": "verdict",
+                "f-decision": "decision"}[event.select.id]
+        value = None if event.value is Select.BLANK else event.value
+        if self.filters[name] != value:
+            self.filters[name] = value
+            self.reload()
+
+    def action_clear_filters(self) -> None:
+        self.set_filters()
+
+    def action_cycle_sort(self) -> None:
+        i = SORT_KEYS.index(self.order_by) if self.order_by in SORT_KEYS else -1
+        self.order_by = SORT_KEYS[(i + 1) % len(SORT_KEYS)]
+        self.reload()
+
+    def action_reverse_sort(self) -> None:
+        self.descending = not self.descending
+        self.reload()
+
+    @on(DataTable.HeaderSelected, "#trials")
+    def _sort_by_header(self, event: DataTable.HeaderSelected) -> None:
+        key = event.column_key.value
+        if key not in SORT_KEYS:
+            return
+        if key == self.order_by:
+            self.descending = not self.descending
+        else:
+            self.order_by, self.descending = key, False
+        self.reload()
+
+    def action_reload(self) -> None:
+        self.reload(keep_cursor=True)
+
+    # -- review ----------------------------------------------------------------------------
+
+    def loaded_ids(self) -> list[int]:
+        table = self.query_one("#trials", DataTable)
+        return [int(k.value) for k in table.rows]
+
+    @on(DataTable.RowSelected, "#trials")
+    def _selected(self, event: DataTable.RowSelected) -> None:
+        self.app.open_review(int(event.row_key.value), self.loaded_ids())
+
+    def action_review(self) -> None:
+        table = self.query_one("#trials", DataTable)
+        if table.row_count:
+            key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key
+            self.app.open_review(int(key.value), self.loaded_ids())

@@ -1,0 +1,1 @@
+"""Widgets of lim-tui: channel counts, trial table, criteria table, signal plots."""

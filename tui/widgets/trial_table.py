@@ -1,0 +1,65 @@
+"""Rows of the trials table: one trial as the cells the analyst scans."""
+
+from __future__ import annotations
+
+from rich.text import Text
+
+TRIAL_COLUMNS = [
+    ("id", "id", 6),
+    ("channel", "channel", 7),
+    ("std", "std", 5),
+    ("period_s", "period s", 8),
+    ("seed", "seed", 5),
+    ("passed", "auto", 6),
+    ("failed_criteria", "failed criteria", 22),
+    ("decision", "decision", 9),
+    ("reviewer", "reviewer", 10),
+]
+"""(row key, header, width) of each column; the keys are the store's trial columns."""
+
+DECISION_STYLE = {"approved": "bold green", "rejected": "bold red", "pending": "yellow"}
+
+
+def verdict_text(passed) -> Text:
+    """The automatic verdict by symbol and colour (readable without colour too)."""
+    if passed is None:
+        return Text("-", style="dim")
+    return Text("✔ pass", style="green") if passed else Text("✘ fail", style="red")
+
+
+def _num(v, fmt: str = "{:g}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def failed_text(value) -> str:
+    """Failed criteria as stored (a JSON list or a comma-separated text), shortened."""
+    if not value:
+        return ""
+    if isinstance(value, str):
+        text = value.strip()
+        if text.startswith("["):
+            import json
+
+            try:
+                value = json.loads(text)
+            except ValueError:
+                return text
+        else:
+            return text
+    return ", ".join(str(v) for v in value)
+
+
+def trial_row(r: dict) -> tuple:
+    """The cells of one trial row of the store."""
+    decision = r.get("decision") or "pending"
+    return (
+        str(r["id"]),
+        r.get("channel") or "",
+        _num(r.get("std")),
+        _num(r.get("period_s")),
+        _num(r.get("seed"), "{}"),
+        verdict_text(None if r.get("passed") is None else bool(r.get("passed"))),
+        failed_text(r.get("failed_criteria")),
+        Text(decision, style=DECISION_STYLE.get(decision, "")),
+        r.get("reviewer") or "",
+    )
