@@ -1,0 +1,90 @@
+"""Schema migrations as code; the schema version is ``PRAGMA user_version``.
+
+``MIGRATIONS[i]`` takes a database from version ``i`` to ``i + 1``; :data:`SCHEMA_VERSION`
+is their count. :func:`migrate` runs the missing ones inside the caller's write
+transaction (``BEGIN IMMEDIATE``), so a crash mid-migration leaves the old version.
+A new migration is appended, never edited once released.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import sqlite_utils
+
+
+def _v1_initial(db: sqlite_utils.Database) -> None:
+    """Campaigns, trials, signals, criteria, append-only decisions, models, validations."""
+    db["campaigns"].create({
+        "id": int, "name": str, "settings": str, "plant_name": str, "plant_hash": str,
+        "software_version": str, "created_at": str,
+    }, pk="id", not_null={"name", "settings", "created_at"})
+    db["campaigns"].create_index(["name", "plant_hash", "settings"], unique=True)
+
+    db["trials"].create({
+        "id": int, "campaign_id": int, "key": str, "source": str, "channel": str,
+        "std": float, "period_s": float, "seed": int, "duration_s": float, "dt_s": float,
+        "signal_kind": str, "design": str, "plant_name": str, "plant_hash": str,
+        "software_version": str, "status": str, "reason": str, "passed": int,
+        "failed_criteria": str, "screening_failure": str, "clipped_fraction": float,
+        "pose0": str, "meta": str, "created_at": str,
+        # derived from the decisions history, kept in the same transaction
+        "decision": str, "reviewer": str, "decided_at": str,
+    }, pk="id", foreign_keys=[("campaign_id", "campaigns", "id")],
+        not_null={"key", "source", "channel", "status", "passed", "created_at"})
+    db["trials"].create_index(["key"], unique=True)
+    db["trials"].create_index(["channel", "decision", "id"])
+    db["trials"].create_index(["channel", "passed", "id"])
+    db["trials"].create_index(["decision", "id"])
+    db["trials"].create_index(["campaign_id"])
+
+    db["signals"].create({
+        "trial_id": int, "codec": str, "n_samples": int, "n_inputs": int, "dt_s": float,
+        "t0_s": float, "du": bytes, "dy": bytes, "t": bytes,
+    }, pk="trial_id", foreign_keys=[("trial_id", "trials", "id")],
+        not_null={"codec", "n_samples", "n_inputs", "dt_s", "t0_s", "du", "dy"})
+
+    db["criteria"].create({
+        "trial_id": int, "position": int, "name": str, "value": float, "limit_text": str,
+        "passed": int, "unit": str, "description": str,
+    }, pk=("trial_id", "position"), foreign_keys=[("trial_id", "trials", "id")],
+        not_null={"name", "passed"})
+
+    db["decisions"].create({
+        "id": int, "trial_id": int, "event": str, "verdict": str, "cancels": int,
+        "reviewer": str, "at": str, "comment": str,
+    }, pk="id", foreign_keys=[("trial_id", "trials", "id"), ("cancels", "decisions", "id")],
+        not_null={"trial_id", "event", "reviewer", "at"})
+    db["decisions"].create_index(["trial_id", "id"])
+    for op in ("UPDATE", "DELETE"):
+        db.execute(f"CREATE TRIGGER decisions_no_{op.lower()} BEFORE {op} ON decisions "
+                   "BEGIN SELECT RAISE(ABORT, 'decisions are append-only'); END")
+
+    db["models"].create({
+        "id": int, "kind": str, "channel": str, "model_order": int, "ts_s": float,
+        "payload": str, "options": str, "provenance": str, "fit": str,
+        "software_version": str, "created_at": str,
+    }, pk="id", not_null={"kind", "model_order", "ts_s", "payload", "created_at"})
+    db["models"].create_index(["kind", "channel", "id"])
+
+    db["validations"].create({
+        "id": int, "model_id": int, "label": str, "fit": str, "trial_ids": str,
+        "created_at": str,
+    }, pk="id", foreign_keys=[("model_id", "models", "id")],
+        not_null={"model_id", "fit", "trial_ids", "created_at"})
+    db["validations"].create_index(["model_id"])
+
+
+MIGRATIONS: tuple[Callable[[sqlite_utils.Database], None], ...] = (_v1_initial,)
+SCHEMA_VERSION = len(MIGRATIONS)
+
+
+def migrate(db: sqlite_utils.Database, from_version: int) -> int:
+    """Apply the migrations after ``from_version`` (inside the open transaction).
+
+    Returns the new version (:data:`SCHEMA_VERSION`).
+    """
+    for version in range(from_version, SCHEMA_VERSION):
+        MIGRATIONS[version](db)
+        db.execute(f"PRAGMA user_version = {version + 1}")
+    return SCHEMA_VERSION

@@ -1,0 +1,249 @@
+"""Rows of the store as Python values: preparing trials for insert, reading them back.
+
+:func:`prepare_trial` is a pure function (no database) so sweep workers can hash,
+serialise and encode a trial before the parent process inserts it in one transaction.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from datetime import UTC, datetime
+
+import numpy as np
+from lim.core import __version__
+from lim.core.errors import BadInput
+from lim.core.trial import CHANNELS, TrialResult, TrialSpec
+from lim.core.verdict import CriterionResult, Verdict
+from lim.data.codec import DEFAULT_CODEC, EncodedSignals, decode_signals, encode_signals
+
+TRIAL_COLUMNS = (
+    "key", "source", "channel", "std", "period_s", "seed", "duration_s", "dt_s",
+    "signal_kind", "design", "plant_name", "plant_hash", "software_version", "status",
+    "reason", "passed", "failed_criteria", "screening_failure", "clipped_fraction", "pose0",
+    "meta",
+)
+"""Columns of ``trials`` filled from a :class:`PreparedTrial`, in ``values`` order."""
+
+NOT_SCREENED = "not screened"
+"""``Verdict.failure`` of a trial stored without a verdict."""
+
+
+@dataclass(frozen=True)
+class PreparedTrial:
+    """One trial ready to insert (picklable): its key, row values, signals and criteria.
+
+    Attributes
+    ----------
+    key : str
+        Unique identity (see :func:`trial_key`).
+    values : tuple
+        Values of :data:`TRIAL_COLUMNS`, in order.
+    signals : EncodedSignals
+    criteria : tuple of tuple
+        ``(position, name, value, limit, passed, unit, description)`` per criterion.
+    """
+
+    key: str
+    values: tuple
+    signals: EncodedSignals
+    criteria: tuple[tuple, ...]
+
+
+@dataclass(frozen=True)
+class AddResult:
+    """Outcome of :meth:`lim.data.Store.add_trials`, aligned with the input list.
+
+    ``ids[i]`` is the trial id of input ``i`` — the new row, or the row already stored
+    under the same key when ``inserted[i]`` is false (skipped, never duplicated).
+    """
+
+    ids: list[int]
+    inserted: list[bool]
+
+    @property
+    def inserted_ids(self) -> list[int]:
+        return [i for i, new in zip(self.ids, self.inserted, strict=True) if new]
+
+    @property
+    def skipped_ids(self) -> list[int]:
+        return [i for i, new in zip(self.ids, self.inserted, strict=True) if not new]
+
+    @property
+    def n_inserted(self) -> int:
+        return sum(self.inserted)
+
+    @property
+    def n_skipped(self) -> int:
+        return len(self.ids) - self.n_inserted
+
+
+@dataclass(frozen=True)
+class DecisionEvent:
+    """One event of a trial's append-only decision history.
+
+    ``event`` is ``"decide"`` (``verdict`` approve/reject), ``"undo"`` (``cancels`` is the
+    id of the decide event it cancels) or ``"comment"``. ``at`` is UTC ISO 8601 with ms.
+    """
+
+    id: int
+    trial_id: int
+    event: str
+    verdict: str | None
+    cancels: int | None
+    reviewer: str
+    at: str
+    comment: str | None
+
+
+@dataclass(frozen=True)
+class StoredTrial:
+    """A trial read back: its row, signals (decoded), screening and current decision.
+
+    ``decision`` is ``"approve"``, ``"reject"`` or ``None`` (pending); ``reviewer`` and
+    ``decided_at`` belong to the standing decide event.
+    """
+
+    id: int
+    key: str
+    campaign_id: int | None
+    channel: str
+    std: float | None
+    period_s: float | None
+    seed: int | None
+    plant_name: str | None
+    plant_hash: str | None
+    software_version: str | None
+    created_at: str
+    result: TrialResult
+    verdict: Verdict
+    decision: str | None
+    reviewer: str | None
+    decided_at: str | None
+
+    @property
+    def spec(self) -> TrialSpec | None:
+        return self.result.spec
+
+    @property
+    def passed(self) -> bool:
+        return self.verdict.passed
+
+
+def utc_now() -> str:
+    """Current UTC time, ISO 8601 with milliseconds, e.g. ``2025-01-31T12:00:00.123Z``."""
+    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+
+
+def to_json(obj) -> str | None:
+    """Canonical JSON (sorted keys), numpy arrays and scalars as lists and numbers."""
+    if obj is None:
+        return None
+    return json.dumps(obj, sort_keys=True, default=_json_default)
+
+
+def from_json(text: str | None):
+    return None if text is None else json.loads(text)
+
+
+def _json_default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if hasattr(obj, "to_dict"):
+        return obj.to_dict()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def trial_key(result: TrialResult, plant_hash: str | None) -> str:
+    """A trial's unique key: ``TrialSpec.key(plant_hash)`` if simulated, else a content hash.
+
+    A measured trial (``spec is None``) is keyed by ``meta["key"]`` when given, else by
+    the SHA-256 of its channel, pose0 and signal bytes, so importing the same data twice
+    stores it once.
+    """
+    if result.spec is not None:
+        return result.spec.key(plant_hash or "")
+    if result.meta.get("key"):
+        return str(result.meta["key"])
+    h = hashlib.sha256(b"measured\0")
+    h.update(str(result.meta.get("channel")).encode())
+    h.update(np.asarray(result.pose0, dtype=np.float64).tobytes())
+    for a in (result.t_s, result.du, result.dy):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return h.hexdigest()[:32]
+
+
+def prepare_trial(result: TrialResult, verdict: Verdict | None, plant_name: str | None,
+                  plant_hash: str | None, codec: str = DEFAULT_CODEC) -> PreparedTrial:
+    """Everything :meth:`Store.add_prepared` inserts for one trial; a pure function.
+
+    A simulated trial takes channel, std, period, seed, duration and dt from its spec. A
+    measured one (``spec is None``) needs ``meta["channel"]`` in ``n``/``delta``/``both``
+    and may give ``meta["std"]``, ``meta["period_s"]``, ``meta["seed"]`` and
+    ``meta["signal_kind"]``. ``verdict=None`` stores the trial as not screened (failed).
+    """
+    signals = encode_signals(result, codec)
+    spec = result.spec
+    if spec is not None:
+        channel, std, period_s, seed = spec.channel, spec.std, spec.period_s, spec.seed
+        duration_s, dt_s, kind = spec.duration_s, spec.dt_s, spec.designs[0].kind
+        design = to_json(spec.to_dict())
+    else:
+        meta = result.meta
+        channel = meta.get("channel")
+        std, period_s, seed = (_opt(meta.get(k), t) for k, t in
+                               (("std", float), ("period_s", float), ("seed", int)))
+        dt_s = signals.dt_s
+        duration_s = dt_s * (signals.n_samples - 1)
+        kind, design = meta.get("signal_kind"), None
+    if channel not in CHANNELS:
+        raise BadInput(f"trial channel: expected one of {', '.join(CHANNELS)}, got {channel!r}"
+                       + ("" if spec else " (set meta['channel'] of a measured trial)"))
+    if result.source not in ("simulated", "measured"):
+        raise BadInput(f"trial source: expected simulated or measured, got {result.source!r}")
+    if result.status not in ("ok", "failed"):
+        raise BadInput(f"trial status: expected ok or failed, got {result.status!r}")
+    if verdict is None:
+        verdict = Verdict((), failure=NOT_SCREENED)
+    criteria = tuple((i, c.name, _nan_to_none(c.value), c.limit, int(bool(c.passed)),
+                      c.unit, c.description) for i, c in enumerate(verdict.criteria))
+    values = (
+        trial_key(result, plant_hash), result.source, channel, std, period_s, seed,
+        float(duration_s), float(dt_s), kind, design, plant_name, plant_hash, __version__,
+        result.status, result.reason, int(verdict.passed), ",".join(verdict.failed_names),
+        verdict.failure, float(result.clipped_fraction),
+        to_json([float(v) for v in result.pose0]), to_json(result.meta or {}),
+    )
+    return PreparedTrial(values[0], values, signals, criteria)
+
+
+def stored_trial(row: dict, signals: dict, criteria: list[dict]) -> StoredTrial:
+    """Build a :class:`StoredTrial` from its ``trials`` row, ``signals`` row and criteria."""
+    enc = EncodedSignals(signals["codec"], signals["n_samples"], signals["n_inputs"],
+                         signals["dt_s"], signals["t0_s"], signals["du"], signals["dy"],
+                         signals["t"])
+    t, du, dy = decode_signals(enc)
+    spec = TrialSpec.from_dict(json.loads(row["design"])) if row["design"] else None
+    result = TrialResult(t, du, dy, tuple(json.loads(row["pose0"])), spec,
+                         row["clipped_fraction"], row["status"], row["reason"], row["source"],
+                         json.loads(row["meta"] or "{}"))
+    verdict = Verdict(tuple(
+        CriterionResult(c["name"], float("nan") if c["value"] is None else c["value"],
+                        c["limit_text"], bool(c["passed"]), c["unit"] or "",
+                        c["description"] or "") for c in criteria), row["screening_failure"])
+    return StoredTrial(row["id"], row["key"], row["campaign_id"], row["channel"], row["std"],
+                       row["period_s"], row["seed"], row["plant_name"], row["plant_hash"],
+                       row["software_version"], row["created_at"], result, verdict,
+                       row["decision"], row["reviewer"], row["decided_at"])
+
+
+def _opt(value, kind):
+    return None if value is None else kind(value)
+
+
+def _nan_to_none(value) -> float | None:
+    v = float(value)
+    return None if np.isnan(v) else v  # SQLite stores NaN as NULL anyway; inf is kept

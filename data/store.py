@@ -1,0 +1,668 @@
+"""The trial store: one SQLite file, one :class:`Store` object owning its connection.
+
+Schema (version :data:`lim.data.migrations.SCHEMA_VERSION`, in ``PRAGMA user_version``):
+
+``campaigns``
+    id, name, settings (JSON: a sweep's grid and options), plant_name, plant_hash,
+    software_version, created_at. (name, plant_hash, settings) is unique: rerunning a
+    sweep reuses its campaign.
+``trials``
+    id, campaign_id (nullable), key (UNIQUE: ``TrialSpec.key(plant_hash)`` if simulated,
+    a content hash if measured), source (simulated/measured), channel, std, period_s,
+    seed, duration_s, dt_s, signal_kind, design (JSON of the TrialSpec), plant_name,
+    plant_hash, software_version, status (ok/failed), reason, passed (0/1),
+    failed_criteria (comma-separated names), screening_failure, clipped_fraction, pose0
+    (JSON [x0 m, y0 m, psi0 deg]), meta (JSON), created_at, and the *derived* current
+    decision: decision (approve/reject/NULL = pending), reviewer, decided_at.
+``signals``
+    trial_id, codec, n_samples, n_inputs, dt_s, t0_s, du, dy (blobs, see
+    :mod:`lim.data.codec`), t (blob, only when the time axis is not uniform bit for bit).
+``criteria``
+    (trial_id, position), name, value (NULL for NaN), limit_text, passed, unit, description.
+``decisions``
+    id, trial_id, event (decide/undo/comment), verdict (approve/reject for decide),
+    cancels (the decide event an undo cancels), reviewer, at (UTC ISO, ms), comment.
+    Append-only: triggers abort any UPDATE or DELETE. The history is the truth; the
+    ``trials.decision`` cache is rewritten from it in the same transaction.
+``models``
+    id, kind (simo/mimo), channel, model_order, ts_s, payload (JSON matrices), options,
+    provenance, fit (JSON), software_version, created_at.
+``validations``
+    id, model_id, label, fit (JSON), trial_ids (JSON), created_at.
+
+Connection: WAL, ``synchronous=FULL`` (a commit is fsynced: a decision survives a power
+cut, measured ~1 ms median here, see ``bench/store.py``), foreign keys on, a busy timeout
+(default 10 s) after which :class:`~lim.data.errors.DatabaseLocked` is raised. Every
+write is one ``BEGIN IMMEDIATE`` transaction. The connection is opened with
+``check_same_thread=False`` and every method holds a lock, so one Store may be shared by
+the TUI's worker threads; a process started by fork/spawn opens its own Store.
+"""
+
+from __future__ import annotations
+
+import os
+import sqlite3
+import struct
+import threading
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from urllib.parse import quote
+
+import sqlite_utils
+from lim.core import __version__
+from lim.core.errors import BadInput
+from lim.core.trial import CHANNELS, TrialResult
+from lim.core.verdict import Verdict
+from lim.data.codec import DEFAULT_CODEC
+from lim.data.errors import (
+    DatabaseLocked,
+    MissingDatabase,
+    NewerSchema,
+    NotADatabase,
+    UnknownId,
+)
+from lim.data.migrations import SCHEMA_VERSION, migrate
+from lim.data.records import (
+    TRIAL_COLUMNS,
+    AddResult,
+    DecisionEvent,
+    PreparedTrial,
+    StoredTrial,
+    from_json,
+    prepare_trial,
+    stored_trial,
+    to_json,
+    utc_now,
+)
+
+DEFAULT_DB = "lim.db"
+VERDICTS = ("approve", "reject")
+DECISION_FILTERS = ("approve", "reject", "pending")
+MODEL_KINDS = ("simo", "mimo")
+ORDER_COLUMNS = ("id", "channel", "std", "period_s", "seed", "created_at", "decided_at")
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+_LIST_COLUMNS = ("id, key, campaign_id, source, channel, std, period_s, seed, status, "
+                 "signal_kind, passed, failed_criteria, clipped_fraction, decision, reviewer, "
+                 "decided_at, created_at")
+
+
+def default_db_path(path: str | os.PathLike | None = None) -> str:
+    """The database to use: ``path`` (``--db``), else ``$LIM_DB``, else ``./lim.db``."""
+    return os.fspath(path) if path else (os.environ.get("LIM_DB") or DEFAULT_DB)
+
+
+class Store:
+    """The repository of trials, decisions and models in one SQLite file.
+
+    Open with :meth:`open` (or ``with Store.open(path) as store:``); the constructor is
+    internal.
+    """
+
+    def __init__(self, conn: sqlite3.Connection, path: str, busy_timeout_s: float):
+        self._conn = conn
+        self._db = sqlite_utils.Database(conn)
+        self._lock = threading.RLock()
+        self.path = path
+        self.busy_timeout_s = busy_timeout_s
+
+    # ----------------------------------------------------------------- lifecycle
+
+    @classmethod
+    def open(cls, path: str | os.PathLike | None = None, *, create: bool = True,
+             busy_timeout_s: float = 10.0, synchronous: str = "FULL") -> Store:
+        """Open (and if needed create or migrate) the store at ``path``.
+
+        Parameters
+        ----------
+        path : str or path-like, optional
+            Database file; ``None`` resolves through :func:`default_db_path`.
+        create : bool
+            Create the file when missing; else raise :class:`MissingDatabase`.
+        busy_timeout_s : float
+            How long to wait for another process's write lock [s].
+        synchronous : str
+            ``"FULL"`` (every commit fsynced) or ``"NORMAL"`` (survives a process kill,
+            may lose the last commits on power loss).
+
+        Raises
+        ------
+        NewerSchema
+            The file's schema is newer than this code; the file is not modified.
+        NotADatabase
+            Not an SQLite file, corrupt, or an SQLite file that is not lim's.
+        DatabaseLocked
+            Another process held the lock longer than ``busy_timeout_s``.
+        """
+        path = default_db_path(path)
+        if synchronous not in ("FULL", "NORMAL"):
+            raise BadInput(f"synchronous: expected FULL or NORMAL, got {synchronous!r}")
+        p = Path(path)
+        if p.exists():
+            _check_existing(p, busy_timeout_s)
+        elif not create:
+            raise MissingDatabase(f"{path}: no such database")
+        elif not p.parent.exists():
+            raise BadInput(f"{path}: directory {str(p.parent)!r} does not exist")
+        with _translated(path, busy_timeout_s):
+            conn = sqlite3.connect(path, timeout=busy_timeout_s, isolation_level=None,
+                                   check_same_thread=False)
+        store = cls(conn, path, busy_timeout_s)
+        try:
+            with _translated(path, busy_timeout_s):
+                conn.execute(f"PRAGMA busy_timeout = {int(busy_timeout_s * 1000)}")
+                mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+                if mode.lower() != "wal":
+                    raise NotADatabase(f"{path}: cannot switch to WAL (journal_mode {mode})")
+                conn.execute(f"PRAGMA synchronous = {synchronous}")
+                conn.execute("PRAGMA foreign_keys = ON")
+            store._migrate()
+        except BaseException:
+            conn.close()
+            raise
+        return store
+
+    def close(self) -> None:
+        with self._lock:
+            self._conn.close()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def db(self) -> sqlite_utils.Database:
+        """The sqlite-utils view of the connection (for reads; writes go through methods)."""
+        return self._db
+
+    @property
+    def schema_version(self) -> int:
+        with self._read() as c:
+            return c.execute("PRAGMA user_version").fetchone()[0]
+
+    def _migrate(self) -> None:
+        if self.schema_version == SCHEMA_VERSION:
+            return
+        with self._write():
+            version = self._conn.execute("PRAGMA user_version").fetchone()[0]
+            if version > SCHEMA_VERSION:  # migrated by a newer lim since we checked
+                raise NewerSchema(_newer_message(self.path, version))
+            migrate(self._db, version)
+
+    # ----------------------------------------------------------------- transactions
+
+    @contextmanager
+    def _read(self) -> Iterator[sqlite3.Connection]:
+        with self._lock, _translated(self.path, self.busy_timeout_s):
+            yield self._conn
+
+    @contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        """One ``BEGIN IMMEDIATE`` transaction: committed on success, else rolled back."""
+        with self._lock, _translated(self.path, self.busy_timeout_s):
+            self._conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield self._conn
+            except BaseException:
+                if self._conn.in_transaction:
+                    self._conn.execute("ROLLBACK")
+                raise
+            self._conn.execute("COMMIT")
+
+    # ----------------------------------------------------------------- campaigns
+
+    def create_campaign(self, name: str, settings: dict, plant_name: str | None,
+                        plant_hash: str | None) -> int:
+        """A sweep's campaign id; the same (name, settings, plant hash) returns the same id."""
+        if not name:
+            raise BadInput("campaign name: must not be empty")
+        text = to_json(settings)
+        with self._write() as c:
+            row = c.execute("SELECT id FROM campaigns WHERE name = ? AND settings = ? AND "
+                            "plant_hash IS ?", (name, text, plant_hash)).fetchone()
+            if row:
+                return row[0]
+            return c.execute(
+                "INSERT INTO campaigns (name, settings, plant_name, plant_hash, "
+                "software_version, created_at) VALUES (?, ?, ?, ?, ?, ?)",
+                (name, text, plant_name, plant_hash, __version__, utc_now())).lastrowid
+
+    def get_campaign(self, campaign_id: int) -> dict:
+        with self._read() as c:
+            row = _one(c, "SELECT * FROM campaigns WHERE id = ?", (campaign_id,))
+        if row is None:
+            raise UnknownId(f"campaign {campaign_id!r}: no such campaign in {self.path}")
+        row["settings"] = from_json(row["settings"])
+        return row
+
+    def list_campaigns(self) -> list[dict]:
+        with self._read() as c:
+            rows = _all(c, "SELECT * FROM campaigns ORDER BY id")
+        for r in rows:
+            r["settings"] = from_json(r["settings"])
+        return rows
+
+    # ----------------------------------------------------------------- trials: write
+
+    def add_trials(self, results: Sequence[TrialResult], verdicts: Sequence[Verdict | None],
+                   plant_name: str | None, plant_hash: str | None,
+                   campaign_id: int | None = None, codec: str = DEFAULT_CODEC) -> AddResult:
+        """Encode and store a batch in ONE transaction, skipping keys already stored.
+
+        ``verdicts[i]`` screens ``results[i]`` (``None``: not screened). See
+        :meth:`add_prepared` for the insert and the returned :class:`AddResult`.
+        """
+        if len(results) != len(verdicts):
+            raise BadInput(f"add_trials: {len(results)} results but {len(verdicts)} verdicts")
+        prepared = [prepare_trial(r, v, plant_name, plant_hash, codec)
+                    for r, v in zip(results, verdicts, strict=True)]
+        return self.add_prepared(prepared, campaign_id)
+
+    def add_prepared(self, prepared: Sequence[PreparedTrial],
+                     campaign_id: int | None = None) -> AddResult:
+        """Insert trials prepared by :func:`lim.data.prepare_trial` (e.g. in workers).
+
+        One transaction: every new trial gets its row, signals and criteria, or none of
+        them does. A key already stored (or repeated in the batch) is skipped and its
+        existing id returned, so a rerun sweep never duplicates a trial.
+        """
+        cols = ", ".join(("campaign_id", *TRIAL_COLUMNS, "created_at"))
+        marks = ", ".join("?" * (len(TRIAL_COLUMNS) + 2))
+        insert_trial = f"INSERT INTO trials ({cols}) VALUES ({marks})"
+        ids: list[int] = []
+        inserted: list[bool] = []
+        now = utc_now()
+        with self._write() as c:
+            if campaign_id is not None and not c.execute(
+                    "SELECT 1 FROM campaigns WHERE id = ?", (campaign_id,)).fetchone():
+                raise UnknownId(f"campaign {campaign_id!r}: no such campaign in {self.path}")
+            known = self._ids_by_key(c, [p.key for p in prepared])
+            signal_rows, criteria_rows = [], []
+            for p in prepared:
+                if p.key in known:
+                    ids.append(known[p.key])
+                    inserted.append(False)
+                    continue
+                tid = c.execute(insert_trial, (campaign_id, *p.values, now)).lastrowid
+                known[p.key] = tid
+                ids.append(tid)
+                inserted.append(True)
+                s = p.signals
+                signal_rows.append((tid, s.codec, s.n_samples, s.n_inputs, s.dt_s, s.t0_s,
+                                    s.du, s.dy, s.t))
+                criteria_rows.extend((tid, *row) for row in p.criteria)
+            c.executemany("INSERT INTO signals (trial_id, codec, n_samples, n_inputs, dt_s, "
+                          "t0_s, du, dy, t) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", signal_rows)
+            c.executemany("INSERT INTO criteria (trial_id, position, name, value, limit_text, "
+                          "passed, unit, description) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                          criteria_rows)
+        return AddResult(ids, inserted)
+
+    def existing_keys(self, keys: Iterable[str]) -> set[str]:
+        """The subset of ``keys`` already stored."""
+        with self._read() as c:
+            return set(self._ids_by_key(c, list(keys)))
+
+    @staticmethod
+    def _ids_by_key(c: sqlite3.Connection, keys: list[str]) -> dict[str, int]:
+        found: dict[str, int] = {}
+        for i in range(0, len(keys), 500):
+            chunk = keys[i:i + 500]
+            q = f"SELECT key, id FROM trials WHERE key IN ({', '.join('?' * len(chunk))})"
+            found.update(c.execute(q, chunk).fetchall())
+        return found
+
+    # ----------------------------------------------------------------- trials: read
+
+    def list_trials(self, channel: str | None = None, passed: bool | None = None,
+                    decision: str | None = None, campaign_id: int | None = None,
+                    source: str | None = None, limit: int | None = None, offset: int = 0,
+                    order_by: str = "id") -> list[dict]:
+        """Trials as dicts, without signals (fast: indexed columns only).
+
+        Keys: id, key, campaign_id, source, channel, std, period_s, seed, status,
+        signal_kind, passed (bool), failed (list of criterion names), clipped_fraction,
+        decision (approve/reject/None), reviewer, decided_at, created_at.
+
+        ``decision`` filters by ``"approve"``, ``"reject"`` or ``"pending"``; ``order_by``
+        is one of :data:`ORDER_COLUMNS`, prefixed by ``-`` for descending.
+        """
+        where, params = self._filters(channel, passed, decision, campaign_id, source)
+        column = order_by.removeprefix("-")
+        if column not in ORDER_COLUMNS:
+            raise BadInput(f"order_by: expected one of {', '.join(ORDER_COLUMNS)} "
+                           f"(optionally prefixed by -), got {order_by!r}")
+        direction = "DESC" if order_by.startswith("-") else "ASC"
+        sql = f"SELECT {_LIST_COLUMNS} FROM trials{where} ORDER BY {column} {direction}"
+        if column != "id":
+            sql += f", id {direction}"
+        if limit is not None or offset:
+            sql += " LIMIT ? OFFSET ?"
+            params += [-1 if limit is None else int(limit), int(offset)]
+        with self._read() as c:
+            cur = c.execute(sql, params)
+            names = [d[0] for d in cur.description]
+            rows = [dict(zip(names, r, strict=True)) for r in cur.fetchall()]
+        for r in rows:
+            r["passed"] = bool(r["passed"])
+            fc = r.pop("failed_criteria")
+            r["failed"] = fc.split(",") if fc else []
+        return rows
+
+    def count_trials(self, channel: str | None = None, passed: bool | None = None,
+                     decision: str | None = None, campaign_id: int | None = None,
+                     source: str | None = None) -> int:
+        """How many trials :meth:`list_trials` would return without limit."""
+        where, params = self._filters(channel, passed, decision, campaign_id, source)
+        with self._read() as c:
+            return c.execute(f"SELECT count(*) FROM trials{where}", params).fetchone()[0]
+
+    def count_by_channel(self) -> dict[str, dict[str, int]]:
+        """Per channel: ``trials``, ``passed``, ``approved``, ``rejected``, ``pending``."""
+        sql = ("SELECT channel, count(*), sum(passed), sum(decision = 'approve'), "
+               "sum(decision = 'reject'), sum(decision IS NULL) FROM trials GROUP BY channel "
+               "ORDER BY channel")
+        with self._read() as c:
+            rows = c.execute(sql).fetchall()
+        keys = ("trials", "passed", "approved", "rejected", "pending")
+        return {r[0]: dict(zip(keys, (int(v or 0) for v in r[1:]), strict=True)) for r in rows}
+
+    def get_trial(self, trial_id: int) -> StoredTrial:
+        """One trial with its decoded signals, screening and current decision."""
+        with self._read() as c:
+            row = _one(c, "SELECT * FROM trials WHERE id = ?", (trial_id,))
+            if row is None:
+                raise UnknownId(f"trial {trial_id!r}: no such trial in {self.path}")
+            signals = _one(c, "SELECT * FROM signals WHERE trial_id = ?", (trial_id,))
+            criteria = _all(c, "SELECT * FROM criteria WHERE trial_id = ? ORDER BY position",
+                            (trial_id,))
+        if signals is None:  # impossible by construction: rows are inserted together
+            raise NotADatabase(f"{self.path}: trial {trial_id} has no signals (damaged)")
+        return stored_trial(row, signals, criteria)
+
+    def get_results(self, trial_ids: Iterable[int]) -> list[TrialResult]:
+        """The decoded :class:`TrialResult` of each id, in order (e.g. for identification)."""
+        return [self.get_trial(i).result for i in trial_ids]
+
+    def next_pending(self, after_id: int | None = None, channel: str | None = None,
+                     passed: bool | None = None) -> int | None:
+        """The smallest id > ``after_id`` with no standing decision, or ``None``."""
+        where, params = self._filters(channel, passed, "pending", None, None)
+        where += " AND id > ?"
+        params.append(-1 if after_id is None else int(after_id))
+        with self._read() as c:
+            row = c.execute(f"SELECT min(id) FROM trials{where}", params).fetchone()
+        return row[0]
+
+    def approved_trials(self, channel: str) -> list[int]:
+        """Ids of the trials of ``channel`` whose current decision is approve, ascending."""
+        _check_channel(channel)
+        with self._read() as c:
+            rows = c.execute("SELECT id FROM trials WHERE channel = ? AND decision = 'approve' "
+                             "ORDER BY id", (channel,)).fetchall()
+        return [r[0] for r in rows]
+
+    @staticmethod
+    def _filters(channel, passed, decision, campaign_id, source) -> tuple[str, list]:
+        clauses, params = [], []
+        if channel is not None:
+            _check_channel(channel)
+            clauses.append("channel = ?")
+            params.append(channel)
+        if passed is not None:
+            clauses.append("passed = ?")
+            params.append(int(bool(passed)))
+        if decision is not None:
+            if decision not in DECISION_FILTERS:
+                raise BadInput(f"decision: expected one of {', '.join(DECISION_FILTERS)}, "
+                               f"got {decision!r}")
+            clauses.append("decision IS NULL" if decision == "pending" else "decision = ?")
+            if decision != "pending":
+                params.append(decision)
+        if campaign_id is not None:
+            clauses.append("campaign_id = ?")
+            params.append(int(campaign_id))
+        if source is not None:
+            clauses.append("source = ?")
+            params.append(source)
+        return (" WHERE " + " AND ".join(clauses) if clauses else " WHERE 1"), params
+
+    # ----------------------------------------------------------------- decisions
+
+    def decide(self, trial_id: int, verdict: str, reviewer: str,
+               comment: str | None = None) -> DecisionEvent:
+        """Record ``approve`` or ``reject``; durable when this returns."""
+        if verdict not in VERDICTS:
+            raise BadInput(f"decision: expected approve or reject, got {verdict!r}")
+        return self._append(trial_id, "decide", verdict, reviewer, comment)
+
+    def undo(self, trial_id: int, reviewer: str, comment: str | None = None) -> DecisionEvent:
+        """Cancel the latest standing decision (a new event; nothing is deleted)."""
+        return self._append(trial_id, "undo", None, reviewer, comment)
+
+    def comment(self, trial_id: int, reviewer: str, text: str) -> DecisionEvent:
+        """A comment-only event: the current decision is unchanged."""
+        if not text or not text.strip():
+            raise BadInput("comment: must not be empty")
+        return self._append(trial_id, "comment", None, reviewer, text)
+
+    def decision_history(self, trial_id: int) -> list[DecisionEvent]:
+        """Every event of the trial, oldest first."""
+        with self._read() as c:
+            self._require_trial(c, trial_id)
+            return self._history(c, trial_id)
+
+    def current_decision(self, trial_id: int) -> DecisionEvent | None:
+        """The standing decide event, derived from the history (``None``: pending)."""
+        return _standing(self.decision_history(trial_id))
+
+    def _append(self, trial_id, event, verdict, reviewer, comment) -> DecisionEvent:
+        if not isinstance(reviewer, str) or not reviewer.strip():
+            raise BadInput(f"reviewer: must be a non-empty name, got {reviewer!r}")
+        with self._write() as c:
+            self._require_trial(c, trial_id)
+            history = self._history(c, trial_id)
+            standing = _standing(history)
+            cancels = None
+            if event == "undo":
+                if standing is None:
+                    raise BadInput(f"trial {trial_id}: no standing decision to undo")
+                cancels = standing.id
+            at = utc_now()
+            eid = c.execute("INSERT INTO decisions (trial_id, event, verdict, cancels, "
+                            "reviewer, at, comment) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                            (trial_id, event, verdict, cancels, reviewer, at, comment)
+                            ).lastrowid
+            new = DecisionEvent(eid, trial_id, event, verdict, cancels, reviewer, at, comment)
+            if event != "comment":
+                current = _standing([*history, new])
+                c.execute("UPDATE trials SET decision = ?, reviewer = ?, decided_at = ? "
+                          "WHERE id = ?", (current and current.verdict,
+                                           current and current.reviewer,
+                                           current and current.at, trial_id))
+        return new
+
+    @staticmethod
+    def _history(c: sqlite3.Connection, trial_id: int) -> list[DecisionEvent]:
+        rows = c.execute("SELECT id, trial_id, event, verdict, cancels, reviewer, at, comment "
+                         "FROM decisions WHERE trial_id = ? ORDER BY id", (trial_id,))
+        return [DecisionEvent(*r) for r in rows.fetchall()]
+
+    def _require_trial(self, c: sqlite3.Connection, trial_id) -> None:
+        if not c.execute("SELECT 1 FROM trials WHERE id = ?", (trial_id,)).fetchone():
+            raise UnknownId(f"trial {trial_id!r}: no such trial in {self.path}")
+
+    # ----------------------------------------------------------------- models
+
+    def save_model(self, kind: str, channel: str | None, order: int, ts_s: float,
+                   payload: dict, options: dict | None = None,
+                   provenance: dict | None = None, fit: dict | None = None) -> int:
+        """Store an identified model; returns its id.
+
+        ``payload`` holds the matrices (numpy arrays become lists), ``provenance`` the
+        trial ids, plant hash, campaign, etc. (the software version is added).
+        """
+        if kind not in MODEL_KINDS:
+            raise BadInput(f"model kind: expected simo or mimo, got {kind!r}")
+        if channel is not None:
+            _check_channel(channel)
+        if int(order) != order or order < 0:
+            raise BadInput(f"model order: expected a whole number >= 0, got {order!r}")
+        if not ts_s > 0:
+            raise BadInput(f"model ts_s: expected > 0, got {ts_s!r}")
+        prov = {"software_version": __version__, **(provenance or {})}
+        with self._write() as c:
+            return c.execute(
+                "INSERT INTO models (kind, channel, model_order, ts_s, payload, options, "
+                "provenance, fit, software_version, created_at) VALUES "
+                "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (kind, channel, int(order), float(ts_s), to_json(payload), to_json(options),
+                 to_json(prov), to_json(fit), __version__, utc_now())).lastrowid
+
+    def get_model(self, model_id: int) -> dict:
+        """Keys: id, kind, channel, order, ts_s, payload, options, provenance, fit,
+        software_version, created_at (JSON columns decoded)."""
+        with self._read() as c:
+            row = _one(c, "SELECT * FROM models WHERE id = ?", (model_id,))
+        if row is None:
+            raise UnknownId(f"model {model_id!r}: no such model in {self.path}")
+        return _model(row)
+
+    def latest_model(self, kind: str, channel: str | None = None) -> dict | None:
+        """The newest model of ``kind`` (and ``channel`` when given), or ``None``."""
+        sql, params = "SELECT * FROM models WHERE kind = ?", [kind]
+        if channel is not None:
+            sql += " AND channel = ?"
+            params.append(channel)
+        with self._read() as c:
+            row = _one(c, sql + " ORDER BY id DESC LIMIT 1", params)
+        return None if row is None else _model(row)
+
+    def list_models(self, kind: str | None = None) -> list[dict]:
+        sql, params = "SELECT * FROM models", []
+        if kind is not None:
+            sql, params = sql + " WHERE kind = ?", [kind]
+        with self._read() as c:
+            return [_model(r) for r in _all(c, sql + " ORDER BY id", params)]
+
+    def save_validation(self, model_id: int, fit: dict, trial_ids: Sequence[int],
+                        label: str | None = None) -> int:
+        """Store a model's fit (percent per output) on ``trial_ids``; returns its id."""
+        with self._write() as c:
+            if not c.execute("SELECT 1 FROM models WHERE id = ?", (model_id,)).fetchone():
+                raise UnknownId(f"model {model_id!r}: no such model in {self.path}")
+            return c.execute(
+                "INSERT INTO validations (model_id, label, fit, trial_ids, created_at) "
+                "VALUES (?, ?, ?, ?, ?)", (model_id, label, to_json(fit),
+                                           to_json([int(i) for i in trial_ids]),
+                                           utc_now())).lastrowid
+
+    def validations(self, model_id: int) -> list[dict]:
+        """Validations of a model, oldest first (fit and trial_ids decoded)."""
+        with self._read() as c:
+            rows = _all(c, "SELECT * FROM validations WHERE model_id = ? ORDER BY id",
+                        (model_id,))
+        for r in rows:
+            r["fit"], r["trial_ids"] = from_json(r["fit"]), from_json(r["trial_ids"])
+        return rows
+
+
+# --------------------------------------------------------------------- helpers
+
+def _standing(history: Sequence[DecisionEvent]) -> DecisionEvent | None:
+    """The current decision: decide events not cancelled by an undo, the latest wins."""
+    stack: list[DecisionEvent] = []
+    for e in history:
+        if e.event == "decide":
+            stack.append(e)
+        elif e.event == "undo":
+            stack = [s for s in stack if s.id != e.cancels]
+    return stack[-1] if stack else None
+
+
+def _check_channel(channel: str) -> None:
+    if channel not in CHANNELS:
+        raise BadInput(f"--channel: expected one of {', '.join(CHANNELS)}, got {channel!r}")
+
+
+def _one(c: sqlite3.Connection, sql: str, params: Sequence = ()) -> dict | None:
+    cur = c.execute(sql, params)
+    row = cur.fetchone()
+    return None if row is None else dict(zip([d[0] for d in cur.description], row,
+                                             strict=True))
+
+
+def _all(c: sqlite3.Connection, sql: str, params: Sequence = ()) -> list[dict]:
+    cur = c.execute(sql, params)
+    names = [d[0] for d in cur.description]
+    return [dict(zip(names, r, strict=True)) for r in cur.fetchall()]
+
+
+def _model(row: dict) -> dict:
+    out = dict(row)
+    out["order"] = out.pop("model_order")
+    for k in ("payload", "options", "provenance", "fit"):
+        out[k] = from_json(out[k])
+    return out
+
+
+def _newer_message(path: str, version: int) -> str:
+    return (f"{path}: schema version {version} is newer than this lim ({__version__}, "
+            f"schema {SCHEMA_VERSION}); upgrade lim — the file was not modified")
+
+
+@contextmanager
+def _translated(path: str, busy_timeout_s: float) -> Iterator[None]:
+    """Turn sqlite3 errors into one-line lim errors naming the file."""
+    try:
+        yield
+    except sqlite3.OperationalError as e:
+        text = str(e)
+        if "locked" in text or "busy" in text:
+            raise DatabaseLocked(f"{path}: database is locked by another process "
+                                 f"(waited {busy_timeout_s:g} s)") from None
+        if "unable to open" in text or "readonly" in text or "disk I/O" in text:
+            raise BadInput(f"{path}: cannot open or write the database ({text})") from None
+        raise
+    except sqlite3.DatabaseError as e:
+        if isinstance(e, sqlite3.IntegrityError | sqlite3.ProgrammingError):
+            raise
+        raise NotADatabase(f"{path}: not an SQLite database or corrupt ({e})") from None
+
+
+def _check_existing(p: Path, busy_timeout_s: float) -> None:
+    """Validate an existing file without modifying it: header, size, schema version."""
+    path = str(p)
+    if p.is_dir():
+        raise NotADatabase(f"{path}: is a directory, not an SQLite database")
+    size = p.stat().st_size
+    if size == 0:
+        return  # SQLite treats an empty file as a new database
+    with open(p, "rb") as f:
+        header = f.read(100)
+    if len(header) < 100 or not header.startswith(_SQLITE_MAGIC):
+        raise NotADatabase(f"{path}: not an SQLite database (bad header)")
+    page_size = struct.unpack(">H", header[16:18])[0]
+    page_size = 65536 if page_size == 1 else page_size
+    change, pages, valid_for = struct.unpack(">I", header[24:28])[0], \
+        struct.unpack(">I", header[28:32])[0], struct.unpack(">I", header[92:96])[0]
+    if change == valid_for and pages * page_size > size:
+        raise NotADatabase(f"{path}: corrupt SQLite database (truncated: {size} bytes, "
+                           f"header says {pages * page_size})")
+    uri = f"file:{quote(str(p.resolve()))}?mode=ro"
+    with _translated(path, busy_timeout_s):
+        conn = sqlite3.connect(uri, uri=True, timeout=busy_timeout_s, isolation_level=None)
+        try:
+            version = conn.execute("PRAGMA user_version").fetchone()[0]
+            tables = [r[0] for r in conn.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table'").fetchall()]
+        finally:
+            conn.close()
+    if version > SCHEMA_VERSION:
+        raise NewerSchema(_newer_message(path, version))
+    if version == 0 and tables:
+        raise NotADatabase(f"{path}: an SQLite database but not lim's (tables: "
+                           f"{', '.join(sorted(tables)[:5])})")
