@@ -113,6 +113,34 @@ class Plant(ABC):
         """Which states are inside the plant's valid envelope, shape (N,) bool."""
         return np.all(np.isfinite(state), axis=-1)
 
+    def envelope_reason(self, state: np.ndarray) -> str:
+        """Why one state (n_states,) is invalid, in words (override to name the bound)."""
+        s = np.asarray(state, dtype=float)
+        if np.isnan(s).any():
+            return "state became NaN"
+        if np.isinf(s).any():
+            return "state became infinite"
+        return "state left the plant's valid envelope"
+
+    def prepare_commands(self, commands: np.ndarray, dt_s: float) -> np.ndarray:
+        """Commands (N, K, n_inputs) as the actuators receive them, e.g. with a dead time.
+
+        The default passes them through; both simulation paths call this before integrating.
+        """
+        return commands
+
+    def compiled_simulator(self):
+        """An optional compiled fast path, or ``None`` (the generic numpy RK4 is used).
+
+        If given, a callable ``run(commands, dt_s, state0, u0_mps, keep_states)`` returning
+        ``(deviations (N, K+1, 3), code (N,), fail_step (N,), fail_state (N, n_states),
+        states (N, K+1, n_states) or None)`` with code 0 ok, 1 NaN, 2 inf, 3 envelope,
+        ``fail_step`` the sample index of the first invalid state (-1 if none) and
+        ``fail_state`` that state; it must agree with the generic path of
+        :func:`lim.core.simulate.simulate_commands`.
+        """
+        return None
+
     def describe(self) -> dict:
         """Name, inputs, states, operating point and limits, JSON-serialisable."""
         return {

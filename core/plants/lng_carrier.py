@@ -1,0 +1,377 @@
+"""The default plant: a 3-DOF MMG-type model of the 1:24 twin-azipod LNG carrier.
+
+A documented stand-in for the private 'Dorchester Lady' model (SPEC section 3): surge, sway
+and yaw of the hull (Yasukawa & Yoshimura 2015 MMG form), two coupled azipods aft that
+vector their thrust, a lift term for the pod housings, and the actuator dynamics. Every
+value lives in :class:`LngCarrierParameters`, which names its source or marks it an
+estimate; :func:`lng_rhs` is the right-hand side, written once in scalar-friendly numpy so
+that the batch path (numpy arrays) and the compiled kernel (:mod:`lim.core.plants._lng_kernel`)
+evaluate the very same expressions.
+
+Conventions: body axes at midship, x forward, y to starboard; earth frame x north, y east,
+heading psi from north towards east. A positive pod angle ``delta`` turns the ship to
+starboard (positive yaw rate), as a positive rudder angle in MMG: the pods point their
+thrust (and their housings' lift) to port at the stern.
+
+The set point ``n`` is read as the propeller rate in rev/s (the paper's set points 6..8
+give propeller advance ratios J of 0.4-0.5, where the KVLCC2 open-water curve holds).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+from scipy.optimize import brentq
+
+from lim.core.errors import BadInput
+from lim.core.plant import OperatingPoint, Plant, Variable
+
+
+def _p(value: float, unit: str, source: str):
+    """A parameter field with its unit and source (or 'estimate')."""
+    return field(default=value, metadata={"unit": unit, "source": source})
+
+
+@dataclass(frozen=True)
+class LngCarrierParameters:
+    """Every number of the default plant, with its unit and where it comes from.
+
+    Nondimensional hull coefficients (primed) follow Yasukawa & Yoshimura (2015): forces
+    over ``0.5 rho L d U^2``, moments over ``0.5 rho L^2 d U^2``, ``v' = v/U``,
+    ``r' = r L/U``. "calibrated" values were tuned so that the plant meets the calibration
+    targets of SPEC section 3 (tests/test_plant_calibration.py).
+    """
+
+    # --- hull particulars -------------------------------------------------------------------
+    rho: float = _p(1000.0, "kg/m^3", "fresh water (the model sails on Lake Silm, Ilawa)")
+    length_m: float = _p(11.55, "m", "Ilawa model particulars")
+    beam_m: float = _p(1.80, "m", "Ilawa model particulars")
+    draught_m: float = _p(0.48, "m", "estimate")
+    block_coefficient: float = _p(0.75, "-", "estimate")
+    yaw_gyration_ratio: float = _p(0.25, "-", "estimate (k_zz / L)")
+    # --- added masses -------------------------------------------------------------------------
+    surge_added_mass_coeff: float = _p(2.7, "-", "MSS: m_x = 2.7 rho V^(5/3) / L^2 (Fossen)")
+    sway_added_mass_nd: float = _p(0.223, "-", "KVLCC2 m_y' (Yasukawa & Yoshimura 2015)")
+    yaw_added_inertia_nd: float = _p(0.011, "-", "KVLCC2 J_z' (Yasukawa & Yoshimura 2015)")
+    # --- hull forces: surge -------------------------------------------------------------------
+    R0: float = _p(0.022, "-", "KVLCC2 R_0' (Yasukawa & Yoshimura 2015)")
+    X_vv: float = _p(-0.040, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    X_vr: float = _p(0.002, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    X_rr: float = _p(0.011, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    X_vvvv: float = _p(0.771, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    # --- hull forces: sway and yaw; linear terms from Kijima (1990) formulas ------------------
+    # Kijima: Y_v' = -(pi k/2 + 1.4 Cb B/L), Y_r' = m_x' + pi k/4, N_v' = -k,
+    # N_r' = -0.54 k + k^2 with k = 2d/L; None = computed from the particulars.
+    Y_v: float | None = _p(None, "-", "Kijima (1990) formula")
+    Y_r: float | None = _p(None, "-", "Kijima (1990) formula")
+    N_v: float | None = _p(None, "-", "Kijima (1990) formula")
+    N_r: float | None = _p(None, "-", "Kijima (1990) formula")
+    Y_vvv: float = _p(-1.607, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    Y_vvr: float = _p(0.379, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    Y_vrr: float = _p(-0.391, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    Y_rrr: float = _p(0.008, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    N_vvv: float = _p(-0.030, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    N_vvr: float = _p(-0.294, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    N_vrr: float = _p(0.055, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    N_rrr: float = _p(-0.013, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
+    yaw_damping_factor: float = _p(1.0, "-", "calibrated: scales N_r' (yaw-rate settling)")
+    # --- azipods ----------------------------------------------------------------------------
+    pod_diameter_m: float = _p(0.284, "m", "calibrated: n = 7 gives u = 1.10 m/s")
+    kt0: float = _p(0.2931, "-", "KVLCC2 propeller K_T(J) (Yasukawa & Yoshimura 2015)")
+    kt1: float = _p(-0.2753, "-", "KVLCC2 propeller K_T(J) (Yasukawa & Yoshimura 2015)")
+    kt2: float = _p(-0.1359, "-", "KVLCC2 propeller K_T(J) (Yasukawa & Yoshimura 2015)")
+    wake_fraction: float = _p(0.2, "-", "estimate")
+    thrust_deduction: float = _p(0.2, "-", "estimate")
+    pod_x_ratio: float = _p(-0.47, "-", "estimate (pod position x_P / L, aft of midship)")
+    pod_y_m: float = _p(0.35, "m", "estimate (lateral offset of each pod, +-)")
+    # --- pod housing lift (MMG rudder-like, in the slipstream) ------------------------------
+    housing_lift_area_m2: float = _p(0.10, "m^2", "calibrated: lift slope x area of both housings")
+    housing_flow_straightening: float = _p(0.5, "-", "calibrated (MMG gamma_R-like)")
+    slipstream_factor: float = _p(0.5, "-", "estimate (MMG kappa: share of the jet reached)")
+    # --- actuators --------------------------------------------------------------------------
+    n_time_constant_s: float = _p(3.0, "s", "estimate (SPEC 3: about 3 s)")
+    n_dead_time_s: float = _p(0.0, "s", "estimate (optional dead time, off)")
+    delta_time_constant_s: float = _p(0.2, "s", "estimate (servo loop)")
+    delta_rate_deg_s: float = _p(15.0, "deg/s", "estimate (SPEC 3: about 15 deg/s)")
+    delta_limit_deg: float = _p(35.0, "deg", "SPEC 3")
+    n_min: float = _p(0.0, "rev/s", "estimate (ahead only)")
+    n_max: float = _p(10.0, "rev/s", "estimate (n0 + 3 std of the paper's largest std 1)")
+    # --- operating point --------------------------------------------------------------------
+    n0: float = _p(7.0, "rev/s", "paper: half ahead")
+    delta0_deg: float = _p(0.0, "deg", "paper")
+    # --- valid envelope (outside it the trial is marked failed) -----------------------------
+    u_min_mps: float = _p(0.05, "m/s", "MMG hull model valid ahead only")
+    u_max_mps: float = _p(3.0, "m/s", "estimate")
+    v_max_mps: float = _p(1.0, "m/s", "estimate (drift angle within the KVLCC2 data)")
+    r_max_rad_s: float = _p(0.2, "rad/s", "estimate (r' = r L/U within the KVLCC2 data)")
+    # --- optional environment (off by default) ----------------------------------------------
+    current_speed_mps: float = _p(0.0, "m/s", "environment: uniform current, off")
+    current_direction_deg: float = _p(0.0, "deg", "environment: current going towards")
+
+    def to_dict(self) -> dict:
+        """Values, with the Kijima coefficients resolved to numbers."""
+        d = asdict(self)
+        d.update(self.linear_coefficients())
+        return d
+
+    def sources(self) -> dict[str, dict[str, str]]:
+        """Unit and source of each parameter."""
+        return {f.name: dict(f.metadata) for f in fields(self)}
+
+    # derived quantities -------------------------------------------------------------------
+    @property
+    def displacement_m3(self) -> float:
+        return self.length_m * self.beam_m * self.draught_m * self.block_coefficient
+
+    @property
+    def mass_kg(self) -> float:
+        return self.rho * self.displacement_m3
+
+    def linear_coefficients(self) -> dict[str, float]:
+        """Y_v', Y_r', N_v', N_r' (Kijima 1990 unless given), N_r' times the damping factor."""
+        L, B, d, cb = self.length_m, self.beam_m, self.draught_m, self.block_coefficient
+        k = 2 * d / L
+        mx_nd = self.surge_added_mass_kg / (0.5 * self.rho * L**2 * d)
+        out = {
+            "Y_v": -(0.5 * math.pi * k + 1.4 * cb * B / L) if self.Y_v is None else self.Y_v,
+            "Y_r": mx_nd + 0.25 * math.pi * k if self.Y_r is None else self.Y_r,
+            "N_v": -k if self.N_v is None else self.N_v,
+            "N_r": (-0.54 * k + k * k) if self.N_r is None else self.N_r,
+        }
+        out["N_r"] *= self.yaw_damping_factor
+        return out
+
+    @property
+    def surge_added_mass_kg(self) -> float:
+        return (self.surge_added_mass_coeff * self.rho * self.displacement_m3 ** (5 / 3)
+                / self.length_m**2)
+
+    def vector(self) -> np.ndarray:
+        """The flat float vector :func:`lng_rhs` reads (layout: :data:`P_NAMES`)."""
+        L, d, rho = self.length_m, self.draught_m, self.rho
+        m = self.mass_kg
+        lin = self.linear_coefficients()
+        fs = 0.5 * rho * L * d          # force scale (times U^2)
+        ms = 0.5 * rho * L**2 * d       # moment scale (times U^2)
+        values = {
+            "m_u": m + self.surge_added_mass_kg,
+            "m_v": m + self.sway_added_mass_nd * ms,
+            "i_r": m * (self.yaw_gyration_ratio * L) ** 2 + self.yaw_added_inertia_nd * ms * L**2,
+            "L": L,
+            "fR0": fs * self.R0, "fXvv": fs * self.X_vv, "fXvr": fs * self.X_vr * L,
+            "fXrr": fs * self.X_rr * L**2, "fXvvvv": fs * self.X_vvvv,
+            "fYv": fs * lin["Y_v"], "fYr": fs * lin["Y_r"] * L, "fYvvv": fs * self.Y_vvv,
+            "fYvvr": fs * self.Y_vvr * L, "fYvrr": fs * self.Y_vrr * L**2,
+            "fYrrr": fs * self.Y_rrr * L**3,
+            "fNv": ms * lin["N_v"], "fNr": ms * lin["N_r"] * L, "fNvvv": ms * self.N_vvv,
+            "fNvvr": ms * self.N_vvr * L, "fNvrr": ms * self.N_vrr * L**2,
+            "fNrrr": ms * self.N_rrr * L**3,
+            "D": self.pod_diameter_m,
+            "kt0": rho * self.pod_diameter_m**4 * self.kt0,
+            "kt1": rho * self.pod_diameter_m**3 * self.kt1,
+            "kt2": rho * self.pod_diameter_m**2 * self.kt2,
+            "one_w": 1 - self.wake_fraction, "one_t": 1 - self.thrust_deduction,
+            "xP": self.pod_x_ratio * L, "yP": self.pod_y_m,
+            "fH": 0.5 * rho * self.housing_lift_area_m2,
+            "gH": self.housing_flow_straightening,
+            "jet": 8.0 / (math.pi * rho * self.pod_diameter_m**2),
+            "kap": self.slipstream_factor,
+            "Tn": self.n_time_constant_s, "Td": self.delta_time_constant_s,
+            "rate": math.radians(self.delta_rate_deg_s),
+            "cx": self.current_speed_mps * math.cos(math.radians(self.current_direction_deg)),
+            "cy": self.current_speed_mps * math.sin(math.radians(self.current_direction_deg)),
+        }
+        return np.array([values[k] for k in P_NAMES], dtype=float)
+
+
+P_NAMES = ("m_u", "m_v", "i_r", "L", "fR0", "fXvv", "fXvr", "fXrr", "fXvvvv",
+           "fYv", "fYr", "fYvvv", "fYvvr", "fYvrr", "fYrrr",
+           "fNv", "fNr", "fNvvv", "fNvvr", "fNvrr", "fNrrr",
+           "D", "kt0", "kt1", "kt2", "one_w", "one_t", "xP", "yP", "fH", "gH", "jet", "kap",
+           "Tn", "Td", "rate", "cx", "cy")
+"""Layout of :meth:`LngCarrierParameters.vector` (dimensional, SI)."""
+
+
+def lng_rhs(psi, u, v, r, n, dl, n_cmd, dl_cmd, p):
+    """Right-hand side of the default plant, for scalars or same-shape arrays.
+
+    Parameters
+    ----------
+    psi : heading [rad]; u, v : surge and sway speed [m/s]; r : yaw rate [rad/s]
+    n : propeller rate [rev/s]; dl : pod angle [rad]
+    n_cmd : commanded rate [rev/s]; dl_cmd : commanded angle [rad]
+    p : ndarray, shape (len(P_NAMES),)
+        :meth:`LngCarrierParameters.vector`.
+
+    Returns
+    -------
+    tuple of 8
+        Derivatives of x [m/s], y [m/s], psi [rad/s], u, v [m/s^2], r [rad/s^2],
+        n [rev/s^2], delta [rad/s]. sin/cos of the heading and of the pod angle are taken
+        once per call (once per RK4 stage).
+    """
+    (m_u, m_v, i_r, _L, fR0, fXvv, fXvr, fXrr, fXvvvv, fYv, fYr, fYvvv, fYvvr, fYvrr, fYrrr,
+     fNv, fNr, fNvvv, fNvvr, fNvrr, fNrrr, _D, kt0, kt1, kt2, one_w, one_t, xP, yP, fH, gH,
+     jet, kap, Tn, Td, rate, cx, cy) = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8],
+                                         p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16],
+                                         p[17], p[18], p[19], p[20], p[21], p[22], p[23], p[24],
+                                         p[25], p[26], p[27], p[28], p[29], p[30], p[31], p[32],
+                                         p[33], p[34], p[35], p[36], p[37])
+    cpsi = np.cos(psi)
+    spsi = np.sin(psi)
+    cd = np.cos(dl)
+    sd = np.sin(dl)
+    U = np.sqrt(u * u + v * v + 1e-12)
+    iU = 1.0 / U
+    # hull (MMG, dimensional): linear terms ~U, cubic ones ~1/U
+    X = -fR0 * u * np.abs(u) + fXvv * v * v + fXvr * v * r + fXrr * r * r + fXvvvv * v**4 * iU * iU
+    Y = (fYv * v + fYr * r) * U + (fYvvv * v**3 + fYvvr * v * v * r + fYvrr * v * r * r
+                                   + fYrrr * r**3) * iU
+    N = (fNv * v + fNr * r) * U + (fNvvv * v**3 + fNvvr * v * v * r + fNvrr * v * r * r
+                                   + fNrrr * r**3) * iU
+    # pods: inflow along each pod's axis (cos dl, -sin dl), thrust from K_T(J) as a
+    # polynomial in n so that n = 0 is regular
+    vP = v + xP * r
+    ua_c = one_w * (u * cd - vP * sd)
+    da = one_w * yP * r * cd            # the port/starboard pods see u -/+ yP r
+    ua1 = ua_c - da
+    ua2 = ua_c + da
+    T1 = kt0 * n * n + kt1 * n * ua1 + kt2 * ua1 * ua1
+    T2 = kt0 * n * n + kt1 * n * ua2 + kt2 * ua2 * ua2
+    Tsum = one_t * (T1 + T2)
+    Tdif = one_t * (T2 - T1)            # starboard minus port
+    # housing lift: slipstream speed (momentum theory, share kap of the jet) times the cross
+    # flow seen by the housing; force normal to the pods, towards port for a positive angle
+    Tpos = 0.5 * (T1 + T2 + np.abs(T1 + T2)) * 0.5
+    ua_m = 0.5 * (ua1 + ua2)
+    u_jet = np.sqrt(ua_m * ua_m + jet * Tpos)
+    u_s = ua_m + kap * (u_jet - np.abs(ua_m))
+    FN = fH * u_s * (one_w * u * sd + gH * vP * cd)
+    X = X + Tsum * cd - FN * sd
+    Fy = -(Tsum * sd + FN * cd)
+    Y = Y + Fy
+    N = N + xP * Fy - yP * Tdif * cd
+    du = (X + m_v * v * r) / m_u
+    dv = (Y - m_u * u * r) / m_v
+    dr = N / i_r
+    dn = (n_cmd - n) / Tn
+    ddl = np.minimum(np.maximum((dl_cmd - dl) / Td, -rate), rate)
+    dx = u * cpsi - v * spsi + cx
+    dy = u * spsi + v * cpsi + cy
+    return dx, dy, r, du, dv, dr, dn, ddl
+
+
+STATES = (
+    Variable("x", "m", "north position"),
+    Variable("y", "m", "east position"),
+    Variable("psi", "rad", "heading"),
+    Variable("u", "m/s", "surge speed"),
+    Variable("v", "m/s", "sway speed (at midship)"),
+    Variable("r", "rad/s", "yaw rate"),
+    Variable("n_act", "rev/s", "propeller rate (after the lag)"),
+    Variable("delta_act", "rad", "pod angle (after the servo)"),
+)
+
+
+class LngCarrier(Plant):
+    """The default plant: 1:24 twin-azipod LNG carrier (SPEC section 3).
+
+    Parameters
+    ----------
+    params : LngCarrierParameters, optional
+        Defaults to the calibrated values.
+    """
+
+    name = "lng_carrier_1to24"
+    inputs = (Variable("n", "-", "azipod set point (propeller rev/s), both pods"),
+              Variable("delta", "deg", "azipod angle, both pods; + turns to starboard"))
+    states = STATES
+
+    def __init__(self, params: LngCarrierParameters | None = None):
+        self.params = params or LngCarrierParameters()
+        p = self.params
+        self.p_vector = self.params.vector()
+        self.input_lower = np.array([p.n_min, -p.delta_limit_deg])
+        self.input_upper = np.array([p.n_max, p.delta_limit_deg])
+        if not p.n_min <= p.n0 <= p.n_max:
+            raise BadInput(f"LngCarrierParameters: n0 {p.n0!r} outside [{p.n_min}, {p.n_max}]")
+        u0 = self.steady_speed(p.n0)
+        self.operating_point = OperatingPoint({"n": p.n0, "delta": p.delta0_deg}, u0)
+
+    # --- Plant interface ------------------------------------------------------------------
+    def parameters(self) -> dict:
+        return self.params.to_dict()
+
+    def initial_state(self) -> np.ndarray:
+        p = self.params
+        return np.array([0.0, 0.0, 0.0, self.operating_point.speed_mps, 0.0, 0.0, p.n0,
+                         math.radians(p.delta0_deg)])
+
+    def derivatives(self, state: np.ndarray, command: np.ndarray) -> np.ndarray:
+        s = np.asarray(state, dtype=float)
+        c = np.asarray(command, dtype=float)
+        out = lng_rhs(s[..., 2], s[..., 3], s[..., 4], s[..., 5], s[..., 6], s[..., 7],
+                      c[..., 0], np.radians(c[..., 1]), self.p_vector)
+        return np.stack(out, axis=-1)
+
+    def pose(self, state: np.ndarray):
+        s = np.asarray(state)
+        return s[..., 0], s[..., 1], s[..., 2]
+
+    def valid(self, state: np.ndarray) -> np.ndarray:
+        s = np.asarray(state)
+        p = self.params
+        with np.errstate(invalid="ignore"):
+            return (np.all(np.isfinite(s), axis=-1)
+                    & (s[..., 3] >= p.u_min_mps) & (s[..., 3] <= p.u_max_mps)
+                    & (np.abs(s[..., 4]) <= p.v_max_mps)
+                    & (np.abs(s[..., 5]) <= p.r_max_rad_s))
+
+    def envelope_reason(self, state: np.ndarray) -> str:
+        s = np.asarray(state, dtype=float)
+        p = self.params
+        if not p.u_min_mps <= s[3] <= p.u_max_mps:
+            return f"surge speed u = {s[3]:.3g} m/s left [{p.u_min_mps}, {p.u_max_mps}] m/s"
+        if abs(s[4]) > p.v_max_mps:
+            return f"sway speed v = {s[4]:.3g} m/s beyond +-{p.v_max_mps} m/s"
+        if abs(s[5]) > p.r_max_rad_s:
+            return f"yaw rate r = {s[5]:.3g} rad/s beyond +-{p.r_max_rad_s} rad/s"
+        return super().envelope_reason(state)
+
+    def prepare_commands(self, commands: np.ndarray, dt_s: float) -> np.ndarray:
+        """Apply the optional dead time on ``n``: the set point arrives ``n_dead_time_s`` late."""
+        steps = int(round(self.params.n_dead_time_s / dt_s))
+        if steps <= 0:
+            return commands
+        out = np.array(commands, dtype=float, copy=True)
+        out[:, steps:, 0] = commands[:, :-steps, 0]
+        out[:, :steps, 0] = self.params.n0
+        return out
+
+    def compiled_simulator(self):
+        from lim.core.plants._lng_kernel import simulate_lng
+
+        p = self.p_vector
+
+        def run(commands, dt_s, state0, u0_mps, keep_states):
+            return simulate_lng(commands, dt_s, state0, u0_mps, p, self.params, keep_states)
+
+        return run
+
+    # --- steady states ----------------------------------------------------------------------
+    def steady_speed(self, n: float) -> float:
+        """Steady straight-line speed [m/s] at set point ``n`` [rev/s] and zero pod angle."""
+        def surge(u):
+            d = lng_rhs(0.0, u, 0.0, 0.0, n, 0.0, n, 0.0, self.p_vector)
+            return d[3]
+        if surge(1e-3) <= 0:
+            raise BadInput(f"n = {n!r}: no forward steady speed (thrust below resistance)")
+        return float(brentq(surge, 1e-3, 5.0, xtol=1e-12))
+
+    def describe(self) -> dict:
+        d = super().describe()
+        d["parameters"] = self.parameters()
+        d["parameter_sources"] = self.params.sources()
+        return d
