@@ -19,6 +19,10 @@ from lim.core.errors import BadInput, LimError
 COMMANDS = (
     "plant",
     "simulate",
+    "sweep",
+    "trials",
+    "decide",
+    "import",
 )
 
 

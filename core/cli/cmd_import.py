@@ -1,0 +1,42 @@
+"""``lim-core import``: measured trials from CSV, screened and stored like simulated ones."""
+
+from __future__ import annotations
+
+from lim.core.cli.common import db_path
+
+
+def add_parser(sub, parents) -> None:
+    p = sub.add_parser("import", parents=[parents["json"], parents["db"], parents["plant"]],
+                       help="import measured trials from CSV",
+                       description="Read measured trials (columns trial, t [s], n, delta "
+                                   "[deg], x, y [m], psi [deg]; or trial, t, dn, ddelta, dx, "
+                                   "dy, dpsi with --deviations), validate them, compute "
+                                   "deviations, screen and store them. Nothing from a file "
+                                   "with an error is stored.")
+    p.add_argument("file", metavar="FILE")
+    p.add_argument("--deviations", action="store_true",
+                   help="the file holds deviations instead of absolute signals")
+    p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
+    p.set_defaults(handler=run)
+
+
+def run(args, out) -> dict:
+    from lim.core.measured import read_measured_csv
+    from lim.core.plant import load_plant
+    from lim.core.screening import load_criteria, screen
+    from lim.data import Store
+
+    plant = load_plant(args.plant)
+    config = load_criteria(args.criteria)
+    results = read_measured_csv(args.file, plant, deviations=args.deviations)
+    verdicts = [screen(r, config) for r in results]
+    with Store.open(db_path(args)) as store:
+        added = store.add_trials(results, verdicts, plant.name, plant.parameter_hash())
+    doc = {"trial_ids": added.ids, "imported": added.n_inserted,
+           "already_stored": added.n_skipped,
+           "passed": [v.passed for v in verdicts]}
+    out.emit(doc, lambda d: out.console.print(
+        f"{args.file}: {d['imported']} trials imported ({d['already_stored']} already stored), "
+        f"ids {', '.join(map(str, d['trial_ids']))}; "
+        f"{sum(d['passed'])} pass screening"))
+    return doc

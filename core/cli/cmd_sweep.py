@@ -1,0 +1,100 @@
+"""``lim-core sweep``: a grid std x period x seeds on one channel, stored and screened."""
+
+from __future__ import annotations
+
+import argparse
+
+from lim.core.cli.common import db_path, float_list
+
+
+def add_parser(sub, parents) -> None:
+    p = sub.add_parser("sweep", parents=[parents["json"], parents["db"], parents["plant"]],
+                       help="simulate, screen and store a grid of trials (resumable)",
+                       description="Simulate, screen and store every trial of the grid std x "
+                                   "period x seeds on one channel. Trials already stored are "
+                                   "skipped, so rerunning a sweep completes it.")
+    p.add_argument("--channel", required=True, choices=("n", "delta"))
+    p.add_argument("--std", required=True, type=float_list("--std", 0.0, strict=True),
+                   help="standard deviations, comma separated (n [-], delta [deg])")
+    p.add_argument("--period", required=True, type=float_list("--period", 0.0, strict=True),
+                   help="change periods [s], comma separated")
+    p.add_argument("--seeds", required=True, type=_count("--seeds"), help="seeds per cell")
+    p.add_argument("--first-seed", type=_count("--first-seed", 0), default=0)
+    p.add_argument("--duration", type=float, help="trial duration [s] (default 600 n, 200 delta)")
+    p.add_argument("--dt", type=float, default=0.1, help="simulation step [s] (default 0.1)")
+    p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn")
+    p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
+    p.add_argument("--workers", type=_count("--workers"), default=1,
+                   help="local worker processes (default 1: this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler")
+    p.add_argument("--batch-size", type=_count("--batch-size"), default=64)
+    p.set_defaults(handler=run)
+
+
+def _count(option: str, minimum: int = 1):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option}: not a whole number: {text!r}") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"{option}: must be at least {minimum}, got {v}")
+        return v
+    return parse
+
+
+def run(args, out) -> dict:
+    from lim.core.cli.progress import progress_bar
+    from lim.core.plant import load_plant
+    from lim.core.sweep import SweepGrid, acceptance_map, run_sweep
+    from lim.core.table1 import default_duration_s
+    from lim.data import Store
+
+    plant = load_plant(args.plant)
+    grid = SweepGrid(args.channel, tuple(args.std), tuple(args.period), args.seeds,
+                     args.duration or default_duration_s(args.channel), args.dt, args.signal,
+                     args.first_seed)
+    specs = grid.specs()  # validates durations, periods and dt before the store is touched
+    with Store.open(db_path(args)) as store:
+        campaign = store.create_campaign(f"sweep {args.channel}", grid.settings(), plant.name,
+                                         plant.parameter_hash())
+        with progress_bar(f"sweep {args.channel}") as update:
+            report = run_sweep(specs, store, plant_ref=args.plant, criteria_path=args.criteria,
+                               campaign_id=campaign, batch_size=args.batch_size,
+                               workers=args.workers, scheduler=args.scheduler, progress=update)
+        keys = {s.key(plant.parameter_hash()) for s in specs}
+        rows = [r for r in store.list_trials(channel=args.channel) if r["key"] in keys]
+    doc = {"campaign_id": campaign, "cells": [c.to_dict() for c in acceptance_map(rows)],
+           "simulated": report.simulated, "skipped": report.skipped, "failed": report.failed,
+           "elapsed_s": report.elapsed_s}
+    out.emit(doc, lambda d: render_cells(out.console, d))
+    return doc
+
+
+def render_cells(console, doc: dict) -> None:
+    """The acceptance map as a table: one row per std, one column per period."""
+    from rich.table import Table
+
+    cells = doc["cells"]
+    for channel in sorted({c["channel"] for c in cells}):
+        mine = [c for c in cells if c["channel"] == channel]
+        periods = sorted({c["period_s"] for c in mine})
+        table = Table(title=f"acceptance, channel {channel} (accepted/trials)")
+        table.add_column("std")
+        for p in periods:
+            table.add_column(f"{p:g} s", justify="right")
+        for std in sorted({c["std"] for c in mine}):
+            row = {c["period_s"]: c for c in mine if c["std"] == std}
+            table.add_row(f"{std:g}", *(_cell(row.get(p)) for p in periods))
+        console.print(table)
+    if "simulated" in doc:
+        console.print(f"simulated {doc['simulated']}, skipped {doc['skipped']} already stored, "
+                      f"failed {doc['failed']}, {doc['elapsed_s']:.1f} s")
+
+
+def _cell(c: dict | None) -> str:
+    if c is None:
+        return ""
+    pct = 100 * c["acceptance"]
+    colour = "green" if pct >= 50 else "yellow" if pct >= 5 else "red"
+    return f"[{colour}]{pct:5.1f} %[/] ({c['accepted']}/{c['trials']})"

@@ -1,0 +1,31 @@
+"""Table 1 of the paper: the acceptable signal parameters, and the default trial durations.
+
+=======  =========  ============  ======================
+input    reference  std           change period [s]
+=======  =========  ============  ======================
+dn       7          0.6; 0.8; 1   10; 15; 20; 30
+ddelta   0 deg      1.5; 2; 5 deg 1; 2; 5
+=======  =========  ============  ======================
+"""
+
+from __future__ import annotations
+
+TABLE1_STD = {"n": (0.6, 0.8, 1.0), "delta": (1.5, 2.0, 5.0)}
+"""Standard deviations of Table 1, per channel (n [-], delta [deg])."""
+
+TABLE1_PERIOD_S = {"n": (10.0, 15.0, 20.0, 30.0), "delta": (1.0, 2.0, 5.0)}
+"""Change periods of Table 1 [s], per channel."""
+
+LONG_PERIOD_S = {"n": (45.0, 68.0, 100.0), "delta": (10.0, 30.0)}
+"""Longer periods swept beside Table 1 to show they are accepted less often [s]."""
+
+DEFAULT_DURATION_S = {"n": 600.0, "delta": 200.0, "both": 200.0}
+"""Suggested trial durations (SPEC section 3): heading integrates, so delta trials are short."""
+
+DEFAULT_DT_S = 0.1
+"""Simulation step [s] (fixed-step RK4)."""
+
+
+def default_duration_s(channel: str) -> float:
+    """Default trial duration of a channel [s]."""
+    return DEFAULT_DURATION_S[channel]
