@@ -76,7 +76,7 @@ class LngCarrierParameters:
     N_vvr: float = _p(-0.294, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
     N_vrr: float = _p(0.055, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
     N_rrr: float = _p(-0.013, "-", "KVLCC2 (Yasukawa & Yoshimura 2015)")
-    yaw_damping_factor: float = _p(1.0, "-", "calibrated: scales N_r' (yaw-rate settling)")
+    yaw_damping_factor: float = _p(4.0, "-", "calibrated: scales N_r' (yaw-rate settling)")
     # --- azipods ----------------------------------------------------------------------------
     pod_diameter_m: float = _p(0.284, "m", "calibrated: n = 7 gives u = 1.10 m/s")
     kt0: float = _p(0.2931, "-", "KVLCC2 propeller K_T(J) (Yasukawa & Yoshimura 2015)")
@@ -87,7 +87,7 @@ class LngCarrierParameters:
     pod_x_ratio: float = _p(-0.47, "-", "estimate (pod position x_P / L, aft of midship)")
     pod_y_m: float = _p(0.35, "m", "estimate (lateral offset of each pod, +-)")
     # --- pod housing lift (MMG rudder-like, in the slipstream) ------------------------------
-    housing_lift_area_m2: float = _p(0.10, "m^2", "calibrated: lift slope x area of both housings")
+    housing_lift_area_m2: float = _p(0.20, "m^2", "calibrated: lift slope x area of both housings")
     housing_flow_straightening: float = _p(0.5, "-", "calibrated (MMG gamma_R-like)")
     slipstream_factor: float = _p(0.5, "-", "estimate (MMG kappa: share of the jet reached)")
     # --- actuators --------------------------------------------------------------------------
