@@ -1,0 +1,222 @@
+"""SPEC section 8 for the store: kill -9, two processes, newer schema, corrupt and locked files.
+
+Children are real processes (``python -c``) killed with SIGKILL, so nothing is flushed
+or cleaned up on the way out: what survives is what SQLite made durable.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+from lim.core.errors import BadInput
+from lim.data import DatabaseLocked, NewerSchema, NotADatabase, Store
+
+HERE = Path(__file__).resolve().parent
+N_TRIALS, BATCH = 120, 8
+
+PRELUDE = f"""
+import sys, time
+sys.path.insert(0, {str(HERE)!r})
+from test_store import make_trial, PLANT, PLANT_HASH
+from lim.data import Store
+"""
+
+SWEEPER = PRELUDE + f"""
+db = sys.argv[1]
+pause_s = float(sys.argv[2]) if len(sys.argv) > 2 else 0.0
+with Store.open(db) as store:
+    for start in range(0, {N_TRIALS}, {BATCH}):
+        pairs = [make_trial(s, duration_s=60.0) for s in range(start, start + {BATCH})]
+        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        print(start, flush=True)
+        time.sleep(pause_s)
+"""
+
+
+def run_child(code: str, *args: str, **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", code, *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def assert_complete(db: Path) -> int:
+    """Every trial has its signals and both criteria; no key twice. Returns the count."""
+    conn = sqlite3.connect(db)
+    try:
+        assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        n = conn.execute("SELECT count(*) FROM trials").fetchone()[0]
+        keys = conn.execute("SELECT count(DISTINCT key) FROM trials").fetchone()[0]
+        orphans = conn.execute(
+            "SELECT count(*) FROM trials t WHERE NOT EXISTS "
+            "(SELECT 1 FROM signals s WHERE s.trial_id = t.id) OR "
+            "(SELECT count(*) FROM criteria c WHERE c.trial_id = t.id) != 2").fetchone()[0]
+        stray = conn.execute("SELECT count(*) FROM signals WHERE trial_id NOT IN "
+                             "(SELECT id FROM trials)").fetchone()[0]
+    finally:
+        conn.close()
+    assert keys == n and orphans == 0 and stray == 0
+    return n
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_kill_9_during_inserts_then_rerun_completes_without_partial_or_duplicate(tmp_path):
+    db = tmp_path / "lim.db"
+    killed_at = []
+    for lines, delay_s in ((1, 0.0), (3, 0.004), (6, 0.011)):
+        child = run_child(SWEEPER, str(db))
+        for _ in range(lines):
+            assert child.stdout.readline(), child.stderr.read()
+        time.sleep(delay_s)  # land inside the next batch's encode or transaction
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+        assert child.returncode == -signal.SIGKILL
+        killed_at.append(assert_complete(db))
+    assert 0 < killed_at[-1] < N_TRIALS and killed_at[-1] % BATCH == 0
+    child = run_child(SWEEPER, str(db))
+    out, err = child.communicate(timeout=120)
+    assert child.returncode == 0, err
+    assert assert_complete(db) == N_TRIALS
+
+
+def test_a_decision_survives_kill_9_right_after_decide_returns(tmp_path):
+    db = tmp_path / "lim.db"
+    with Store.open(db) as store:
+        from test_store import PLANT, PLANT_HASH, make_trial
+        pairs = [make_trial(s) for s in range(3)]
+        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+    code = PRELUDE + textwrap.dedent("""
+    import os, signal
+    store = Store.open(sys.argv[1])
+    store.decide(1, "approve", "ann", comment="good")
+    store.decide(2, "reject", "ann")
+    store.undo(2, "ann")
+    store.decide(3, "reject", "ann")
+    os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    child = run_child(code, str(db))
+    _, err = child.communicate(timeout=60)
+    assert child.returncode == -signal.SIGKILL, err
+    with Store.open(db) as store:
+        assert store.current_decision(1).verdict == "approve"
+        assert store.current_decision(2) is None
+        assert store.current_decision(3).verdict == "reject"
+        assert [e.event for e in store.decision_history(2)] == ["decide", "undo"]
+        assert [r["decision"] for r in store.list_trials()] == ["approve", None, "reject"]
+
+
+def test_a_sweeping_and_a_deciding_process_work_side_by_side(tmp_path):
+    db = tmp_path / "lim.db"
+    done = tmp_path / "sweep.done"
+    Store.open(db).close()
+    reviewer = PRELUDE + textwrap.dedent("""
+    import os
+    db, done = sys.argv[1], sys.argv[2]
+    n = early = 0
+    with Store.open(db) as store:
+        while True:
+            tid = store.next_pending()
+            if tid is None:
+                if os.path.exists(done) and store.next_pending() is None:
+                    break
+                time.sleep(0.002)
+                continue
+            store.decide(tid, "approve" if tid % 3 else "reject", "rev")
+            store.list_trials(limit=50)
+            n += 1
+            early += not os.path.exists(done)
+    print(n, early)
+    """)
+    sweeper = SWEEPER + f"\nopen({str(done)!r}, 'w').close()\n"
+    procs = [run_child(sweeper, str(db), "0.02"), run_child(reviewer, str(db), str(done))]
+    results = [p.communicate(timeout=180) for p in procs]
+    for p, (_, err) in zip(procs, results, strict=True):
+        assert p.returncode == 0, err
+        assert "locked" not in err
+    decided, while_sweeping = map(int, results[1][0].split())
+    assert decided == N_TRIALS and while_sweeping > 0
+    assert assert_complete(db) == N_TRIALS
+    with Store.open(db) as store:
+        counts = store.count_by_channel()["n"]
+        assert counts["pending"] == 0
+        assert counts["rejected"] == len([i for i in range(1, N_TRIALS + 1) if i % 3 == 0])
+
+
+@pytest.mark.parametrize("journal", ["DELETE", "WAL"])
+def test_a_newer_schema_is_refused_and_the_file_untouched(tmp_path, journal):
+    db = tmp_path / "new.db"
+    Store.open(db).close()
+    conn = sqlite3.connect(db)
+    conn.execute(f"PRAGMA journal_mode = {journal}")
+    conn.execute("PRAGMA user_version = 999")
+    conn.commit()
+    conn.close()
+    before, mtime = digest(db), db.stat().st_mtime_ns
+    with pytest.raises(NewerSchema, match=r"new\.db.*schema version 999") as info:
+        Store.open(db)
+    assert isinstance(info.value, BadInput)  # CLI exit 2
+    assert digest(db) == before and db.stat().st_mtime_ns == mtime
+    conn = sqlite3.connect(db)
+    assert conn.execute("PRAGMA journal_mode").fetchone()[0] == journal.lower()
+    conn.close()
+
+
+def test_files_that_are_not_sqlite_or_are_corrupt_get_a_clear_error(tmp_path):
+    text = tmp_path / "notes.db"
+    text.write_text("trial,t,n\n1,0,0.5\n")
+    garbage = tmp_path / "garbage.db"
+    garbage.write_bytes(os.urandom(8192))
+    for path in (text, garbage):
+        before = digest(path)
+        with pytest.raises(NotADatabase, match=rf"{path.name}: not an SQLite database"):
+            Store.open(path)
+        assert digest(path) == before
+
+    good = tmp_path / "good.db"
+    with Store.open(good) as store:
+        from test_store import PLANT, PLANT_HASH, make_trial
+        pairs = [make_trial(s) for s in range(30)]
+        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+    data = good.read_bytes()
+    truncated = tmp_path / "truncated.db"
+    truncated.write_bytes(data[: len(data) // 2])
+    with pytest.raises(NotADatabase, match=r"truncated\.db: corrupt.*truncated"):
+        Store.open(truncated)
+    header = tmp_path / "header.db"
+    header.write_bytes(b"\x00" * 16 + data[16:])
+    with pytest.raises(NotADatabase, match=r"header\.db: not an SQLite database"):
+        Store.open(header)
+    scrambled = tmp_path / "scrambled.db"
+    page = 4096
+    scrambled.write_bytes(data[:page] + os.urandom(len(data) - page))
+    with pytest.raises(NotADatabase, match=r"scrambled\.db"):
+        with Store.open(scrambled) as store:
+            store.list_trials()
+            store.get_trial(30)
+
+
+def test_a_locked_database_is_a_clear_error_after_the_busy_timeout(tmp_path):
+    db = tmp_path / "lim.db"
+    Store.open(db).close()
+    holder = sqlite3.connect(db, isolation_level=None)
+    holder.execute("BEGIN IMMEDIATE")
+    try:
+        with Store.open(db, busy_timeout_s=0.3) as store:
+            start = time.perf_counter()
+            with pytest.raises(DatabaseLocked, match=r"lim\.db: database is locked"):
+                store.create_campaign("c", {}, None, None)
+            assert time.perf_counter() - start >= 0.25
+            assert store.list_trials() == []  # readers are not blocked in WAL
+    finally:
+        holder.execute("ROLLBACK")
+        holder.close()
