@@ -18,6 +18,7 @@ from lim.core.errors import BadInput, LimError
 # Subcommand modules, in the order of the help text. Each defines add_parser() and run().
 COMMANDS = (
     "plant",
+    "dynamics",
     "simulate",
     "sweep",
     "trials",
