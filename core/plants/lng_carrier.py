@@ -370,8 +370,46 @@ class LngCarrier(Plant):
             raise BadInput(f"n = {n!r}: no forward steady speed (thrust below resistance)")
         return float(brentq(surge, 1e-3, 5.0, xtol=1e-12))
 
+    def nomoto(self) -> dict[str, float]:
+        """Second-order Nomoto model of yaw rate from the pod angle, linearised at n0.
+
+        ``r / delta = K (1 + T3 s) / ((1 + T1 s)(1 + T2 s))`` from the sway-yaw Jacobian
+        (central differences); ``T = T1 + T2 - T3`` is the first-order equivalent.
+
+        Returns
+        -------
+        dict
+            ``K_per_s`` (deg/s of yaw rate per deg of pod angle), ``K_nd`` (K L/U),
+            ``T1_s``, ``T2_s``, ``T3_s``, ``T_s``, ``T_nd`` (T U/L).
+        """
+        s0 = self.initial_state()
+        c0 = self.operating_inputs()
+        idx = [4, 5]
+
+        def rates(ds, k):
+            sp, sm = s0.copy(), s0.copy()
+            sp[k] += ds
+            sm[k] -= ds
+            return (self.derivatives(sp[None], c0[None])[0, idx]
+                    - self.derivatives(sm[None], c0[None])[0, idx]) / (2 * ds)
+
+        A = np.column_stack([rates(1e-6, k) for k in idx])
+        b = rates(1e-6, 7)
+        gain = -np.linalg.solve(A, b)[1]
+        poles = np.linalg.eigvals(A)
+        t1, t2 = sorted((-1.0 / poles).real, reverse=True)
+        # zero of the r-channel: det([[A - sI, b], [c, 0]]) with c = [0, 1]
+        zero = A[0, 0] - b[0] * A[1, 0] / b[1]
+        t3 = -1.0 / zero
+        u0, L = self.operating_point.speed_mps, self.params.length_m
+        T = t1 + t2 - t3
+        return {"K_per_s": float(gain), "K_nd": float(gain * L / u0), "T1_s": float(t1),
+                "T2_s": float(t2), "T3_s": float(t3), "T_s": float(T),
+                "T_nd": float(T * u0 / L)}
+
     def describe(self) -> dict:
         d = super().describe()
+        d["nomoto"] = self.nomoto()
         d["parameters"] = self.parameters()
         d["parameter_sources"] = self.params.sources()
         return d

@@ -1,0 +1,143 @@
+"""``lim-core simulate``: one trial on one channel, and its summary.
+
+``run`` is a pipeline of small steps (spec -> simulate -> summary -> save) so that storing
+and screening the trial can be added as further steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from lim.core.cli.common import nonnegative_float, positive_float
+from lim.core.trial import OUTPUT_NAMES, OUTPUT_UNITS, SIGNAL_KINDS
+
+DEFAULT_DURATION_S = {"n": 600.0, "delta": 200.0}
+"""SPEC 3: heading integrates yaw rate, so delta trials are shorter."""
+
+
+def add_parser(sub, parents) -> None:
+    p = sub.add_parser("simulate", parents=[parents["json"], parents["plant"]],
+                       help="simulate one trial",
+                       description="Simulate one trial on channel n or delta and print its "
+                                   "summary: max |.| and final value of dx, dy, dpsi, and "
+                                   "whether the input was clipped.")
+    p.add_argument("--channel", required=True, help="n or delta")
+    p.add_argument("--std", required=True, type=nonnegative_float("--std"),
+                   help="std of the input deviation (blwn) or its amplitude (rbs/prbs)")
+    p.add_argument("--period", required=True, type=positive_float("--period"),
+                   help="change period [s]")
+    p.add_argument("--seed", required=True, type=_seed, help="seed of the input sequence")
+    p.add_argument("--duration", type=positive_float("--duration"),
+                   help="trial length [s] (default 600 for n, 200 for delta)")
+    p.add_argument("--dt", type=positive_float("--dt"), default=0.1, help="step [s] (0.1)")
+    p.add_argument("--signal", default="blwn", help=f"one of {', '.join(SIGNAL_KINDS)}")
+    p.add_argument("--out", metavar="FILE.npz", help="also write the signals to this file")
+    p.set_defaults(handler=run)
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed: not a whole number: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"--seed: must be >= 0, got {text!r}")
+    return v
+
+
+def build_spec(args, plant):
+    """The TrialSpec of the command line (BadInput names the bad option)."""
+    from lim.core.errors import BadInput
+    from lim.core.trial import TrialSpec
+
+    if args.channel not in DEFAULT_DURATION_S:
+        raise BadInput(f"--channel: expected n or delta, got {args.channel!r}")
+    if args.signal not in SIGNAL_KINDS:
+        raise BadInput(f"--signal: expected one of {', '.join(SIGNAL_KINDS)}, "
+                       f"got {args.signal!r}")
+    plant.input_index(args.channel)
+    duration = args.duration if args.duration is not None else DEFAULT_DURATION_S[args.channel]
+    return TrialSpec.single(args.channel, args.std, args.period, args.seed, duration, args.dt,
+                            kind=args.signal)
+
+
+def summarize(result) -> dict:
+    """Max |.| and final value of each deviation, clipping and status of one trial."""
+    import numpy as np
+
+    dev = result.dy
+    finite = np.isfinite(dev).all(axis=1)
+    last = dev[finite][-1] if finite.any() else np.full(3, np.nan)
+    with np.errstate(invalid="ignore"):
+        peak = np.nanmax(np.abs(dev), axis=0) if finite.any() else np.full(3, np.nan)
+    return {
+        "max_abs": {n: float(v) for n, v in zip(OUTPUT_NAMES, peak, strict=True)},
+        "final": {n: float(v) for n, v in zip(OUTPUT_NAMES, last, strict=True)},
+        "units": dict(zip(OUTPUT_NAMES, OUTPUT_UNITS, strict=True)),
+        "clipped": result.clipped,
+        "clipped_fraction": result.clipped_fraction,
+        "status": result.status,
+        "reason": result.reason,
+    }
+
+
+def save_npz(path: str, plant, result) -> str:
+    """Write t_s, du, dy and the spec (JSON) of a trial to ``path``."""
+    import json
+
+    import numpy as np
+
+    from lim.core.errors import BadInput
+
+    try:
+        np.savez_compressed(path, t_s=result.t_s, du=result.du, dy=result.dy,
+                            input_names=np.array(plant.input_names),
+                            output_names=np.array(OUTPUT_NAMES),
+                            spec=json.dumps(result.spec.to_dict()),
+                            plant=plant.name, plant_hash=plant.parameter_hash(),
+                            status=result.status, reason=result.reason or "")
+    except OSError as exc:
+        raise BadInput(f"--out: cannot write {path!r}: {exc.strerror or exc}") from None
+    return path
+
+
+def run(args, out) -> dict:
+    from lim.core.plant import load_plant
+    from lim.core.simulate import simulate_trials
+
+    plant = load_plant(args.plant)
+    spec = build_spec(args, plant)
+    result = simulate_trials(plant, [spec])[0]
+    doc = {"plant": plant.name, "plant_hash": plant.parameter_hash(),
+           "trial_key": spec.key(plant.parameter_hash()), "channel": spec.channel,
+           "signal": spec.designs[0].kind, "std": spec.std, "period_s": spec.period_s,
+           "seed": spec.seed, "duration_s": spec.duration_s, "dt_s": spec.dt_s,
+           **summarize(result)}
+    if args.out:
+        doc["out"] = save_npz(args.out, plant, result)
+    out.emit(doc, lambda d: _render(out.console, d))
+    return doc
+
+
+def _render(console, doc: dict) -> None:
+    from rich.table import Table
+
+    console.print(f"[bold]{doc['plant']}[/] channel {doc['channel']}: {doc['signal']} std "
+                  f"{doc['std']:g}, period {doc['period_s']:g} s, seed {doc['seed']}, "
+                  f"{doc['duration_s']:g} s at dt {doc['dt_s']:g} s")
+    t = Table()
+    for col in ("deviation", "unit", "max |.|", "final"):
+        t.add_column(col)
+    for name in OUTPUT_NAMES:
+        t.add_row(name, doc["units"][name], f"{doc['max_abs'][name]:.4g}",
+                  f"{doc['final'][name]:.4g}")
+    console.print(t)
+    clip = (f"[yellow]clipped at the actuator limits in {100 * doc['clipped_fraction']:.1f} % "
+            "of samples[/]" if doc["clipped"] else "input not clipped")
+    console.print(clip)
+    if doc["status"] == "ok":
+        console.print("status: [green]ok[/]")
+    else:
+        console.print(f"status: [red]failed[/]: {doc['reason']}")
+    if doc.get("out"):
+        console.print(f"signals written to {doc['out']}")
