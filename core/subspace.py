@@ -37,9 +37,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-from lim.core.errors import BadInput, LimError
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.optimize import least_squares
+
+from lim.core.errors import BadInput, LimError
 
 METHODS = ("moesp", "n4sid", "cva")
 ORDER_RULES = ("floor", "gap")
@@ -93,8 +94,8 @@ class SubspaceResult:
 
 # ---------------------------------------------------------------- checks
 
-def check_trials(us: Sequence[np.ndarray], ys: Sequence[np.ndarray]
-                 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def check_trials(us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
+                 labels: Sequence | None = None) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Validate multi-trial data and return float 2-D copies.
 
     Parameters
@@ -103,6 +104,8 @@ def check_trials(us: Sequence[np.ndarray], ys: Sequence[np.ndarray]
         Input deviations of each trial.
     ys : sequence of ndarray, each shape (K_i, p) or (K_i,)
         Output deviations of each trial (same length as its input).
+    labels : sequence, optional
+        Trial names for the messages (default: the position in the sequence).
 
     Raises
     ------
@@ -115,19 +118,21 @@ def check_trials(us: Sequence[np.ndarray], ys: Sequence[np.ndarray]
     if len(us) != len(ys):
         raise BadInput(f"got {len(us)} input trials but {len(ys)} output trials")
     out_u, out_y = [], []
-    for i, (u, y) in enumerate(zip(us, ys, strict=True)):
+    names = list(range(len(us))) if labels is None else list(labels)
+    for i, u, y in zip(names, us, ys, strict=True):
         u = np.array(u, dtype=float)
         y = np.array(y, dtype=float)
         u = u[:, None] if u.ndim == 1 else u
         y = y[:, None] if y.ndim == 1 else y
         if u.ndim != 2 or y.ndim != 2:
-            raise BadInput(f"trial {i}: inputs and outputs must be 1-D or 2-D (samples x signals)")
+            raise BadInput(f"trial {i}: inputs and outputs must be 1-D or 2-D "
+                           "(samples x signals)")
         if u.shape[0] != y.shape[0]:
             raise BadInput(f"trial {i}: {u.shape[0]} input samples but {y.shape[0]} output "
                            "samples")
         if out_u and (u.shape[1] != out_u[0].shape[1] or y.shape[1] != out_y[0].shape[1]):
-            raise BadInput(f"trial {i}: {u.shape[1]} inputs and {y.shape[1]} outputs, trial 0 "
-                           f"has {out_u[0].shape[1]} and {out_y[0].shape[1]}")
+            raise BadInput(f"trial {i}: {u.shape[1]} inputs and {y.shape[1]} outputs, trial "
+                           f"{names[0]} has {out_u[0].shape[1]} and {out_y[0].shape[1]}")
         for name, a in (("input", u), ("output", y)):
             bad = np.argwhere(~np.isfinite(a))
             if bad.size:
@@ -280,18 +285,20 @@ def observability(r: np.ndarray, horizon: int, m: int, p: int, method: str
     return U, sv, w1_inv
 
 
-def select_order(sv: np.ndarray, nmax: int, rule: str = "floor", snr: float = 20.0,
+def select_order(sv: np.ndarray, nmax: int, rule: str = "gap", snr: float = 20.0,
                  rel_tol: float = 1e-8) -> tuple[int, str]:
     """Automatic order from singular values.
 
     Rules
     -----
-    ``"floor"`` (default): the noise floor is the median of the lower half of the singular
-    values; the order is the number of leading singular values above
-    ``max(snr * floor, rel_tol * sv[0])`` (every mode that stands out of the noise), at most
-    ``nmax`` and at least 1.
-    ``"gap"``: the order ``n <= nmax`` with the largest log gap ``sv[n-1] / sv[n]``, among
-    singular values above ``rel_tol * sv[0]``.
+    ``"gap"`` (default): the order ``n <= nmax`` with the largest drop ``log10(sv[n-1] /
+    sv[n])`` (values below ``rel_tol * sv[0]`` count as ``rel_tol * sv[0]``). Robust to the
+    coloured floor that decimation filters and plant nonlinearity leave; it may stop before a
+    weak mode whose drop is smaller than a stronger one's, so look at the singular values and
+    override when the plot shows a later knee.
+    ``"floor"``: the noise floor is the median of the lower half of the singular values; the
+    order is the number of leading singular values above ``max(snr * floor, rel_tol *
+    sv[0])`` (every mode that stands out of a white noise floor), at most ``nmax``, at least 1.
 
     Returns
     -------
@@ -417,6 +424,9 @@ def solve_b_x0(A: np.ndarray, C: np.ndarray, us: Sequence[np.ndarray], ys: Seque
         data = data - q @ (q.T @ data)
         block = data.reshape(-1, nb + 1)
         stacked = block if r_acc is None else np.vstack([r_acc, block])
+        if not np.all(np.isfinite(block)):
+            raise LimError("the model's simulation overflows on the data (A far outside the "
+                           "unit circle): try a lower order")
         r_acc = sla.qr(stacked, mode="r", check_finite=False)[0][: nb + 1]
         cache[K] = (q, rg, phi, yv, idx)
     theta = sla.lstsq(r_acc[:nb, :nb], r_acc[:nb, nb], check_finite=False)[0]
@@ -538,9 +548,16 @@ def refine(result: SubspaceResult, us: Sequence[np.ndarray], ys: Sequence[np.nda
     def unpack(theta):
         return theta[: n * n].reshape(n, n), theta[n * n:].reshape(p, n)
 
+    size = sum(y.size for y in ys_s)
+
     def residual(theta):
-        res = solve_b_x0(*unpack(theta), us_s, ys_s, feedthrough)[3]
-        return res if np.all(np.isfinite(res)) else np.full(res.shape, 1e150)
+        # a step to a wildly unstable A overflows: a huge finite cost makes LM step back
+        with np.errstate(all="ignore"):
+            try:
+                res = solve_b_x0(*unpack(theta), us_s, ys_s, feedthrough)[3]
+            except (LimError, np.linalg.LinAlgError):
+                return np.full(size, 1e6)
+        return res if np.all(np.isfinite(res)) else np.full(size, 1e6)
 
     theta0 = np.concatenate([a0.ravel(), c0.ravel()])
     sol = least_squares(residual, theta0, method="lm",
@@ -568,7 +585,7 @@ def _rms(arrays: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def identify(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], order: int | None = None,
-             horizon: int = 10, method: str = "moesp", order_rule: str = "floor",
+             horizon: int = 10, method: str = "moesp", order_rule: str = "gap",
              snr: float = 20.0, feedthrough: bool = False, refine: bool = False,
              max_nfev: int | None = None, factorisation: str = "gram") -> SubspaceResult:
     """Identify one state-space model from several trials.
@@ -585,7 +602,7 @@ def identify(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], order: int | No
         Block rows of the past and future Hankel matrices; the maximum order is
         ``(horizon - 1) * p`` and each trial gives ``K_i - 2 horizon + 1`` columns.
     method : {"moesp", "n4sid", "cva"}
-    order_rule : {"floor", "gap"}
+    order_rule : {"gap", "floor"}
         Rule of the automatic order (see :func:`select_order`).
     snr : float
         Factor above the noise floor for the ``"floor"`` rule.
