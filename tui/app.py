@@ -61,10 +61,11 @@ class LimApp(App):
     MODES = {"home": _home, "dynamics": _dynamics, "sweep": _sweep, "identify": _identify}
     BINDINGS = [
         Binding("question_mark,f1", "help", "Help", id="app.help"),
-        Binding("h", "goto('home')", "Trials", id="app.home"),
-        Binding("d", "goto('dynamics')", "Dynamics", id="app.dynamics"),
-        Binding("s", "goto('sweep')", "Sweep", id="app.sweep"),
-        Binding("i", "goto('identify')", "Identify", id="app.identify"),
+        # shown in the footer of the trials screen (the hub); active everywhere
+        Binding("h", "goto('home')", "Trials", id="app.home", show=False),
+        Binding("d", "goto('dynamics')", "Dynamics", id="app.dynamics", show=False),
+        Binding("s", "goto('sweep')", "Sweep", id="app.sweep", show=False),
+        Binding("i", "goto('identify')", "Identify", id="app.identify", show=False),
         Binding("ctrl+t", "change_theme", "Theme", id="app.theme", show=False),
         Binding("q", "quit", "Quit", id="app.quit"),
     ]
@@ -77,6 +78,8 @@ class LimApp(App):
         self.store: Store | None = None
         self._session_decisions: list[int] = []
         self._default_plant = None
+        self.dynamics_cache: dict = {}
+        """channel -> lim.core.dynamics.DynamicsResult, computed once per session."""
         self.sub_title = f"{self.db_path}  ·  reviewer {reviewer}"
 
     # -- start -----------------------------------------------------------------------------
@@ -203,18 +206,27 @@ class LimApp(App):
 
     # -- plant facts for plots ---------------------------------------------------------------
 
-    def plant_facts(self, trial) -> tuple[tuple[str, ...], float | None]:
-        """Input names and operating speed [m/s] of a trial's plant (default plant cached)."""
+    def plant_facts_default(self) -> tuple[tuple[str, ...], float]:
+        """Input names and operating speed [m/s] of the built-in plant (loaded once)."""
         if self._default_plant is None:
             from lim.core.plant import load_plant
 
             self._default_plant = load_plant(None)
         plant = self._default_plant
-        if trial.plant_hash in (None, plant.parameter_hash()) or trial.plant_name == plant.name:
-            return plant.input_names, plant.operating_point.speed_mps
+        return plant.input_names, plant.operating_point.speed_mps
+
+    def plant_facts(self, trial) -> tuple[tuple[str, ...], float | None]:
+        """Input names and operating speed [m/s] of a trial's plant.
+
+        Trials of the built-in plant (and measured trials, taken at its operating point)
+        use its facts; for another plant the speed is unknown and the trajectory not drawn.
+        """
+        names, speed = self.plant_facts_default()
+        plant = self._default_plant
+        if trial.plant_name in (None, plant.name):
+            return names, speed
         spec = trial.result.spec
-        names = tuple(d.input for d in spec.designs) if spec else ()
-        return names, None
+        return (tuple(d.input for d in spec.designs) if spec else ()), None
 
     def input_names(self, trial) -> tuple[str, ...]:
         return self.plant_facts(trial)[0]

@@ -21,9 +21,10 @@ PAGE = 200
 
 CHANNEL_OPTIONS = [("all channels", None), ("n", "n"), ("delta", "delta"), ("both", "both")]
 VERDICT_OPTIONS = [("any verdict", None), ("passed", "passed"), ("failed", "failed")]
-DECISION_OPTIONS = [("any decision", None), ("pending", "pending"), ("approved", "approved"),
-                    ("rejected", "rejected")]
-SORT_KEYS = [key for key, _label, _w in TRIAL_COLUMNS if key not in ("failed_criteria",)]
+DECISION_OPTIONS = [("any decision", None), ("pending", "pending"), ("approved", "approve"),
+                    ("rejected", "reject")]
+SORT_KEYS = ["id", "channel", "std", "period_s", "seed", "decided_at"]
+"""Columns the store sorts by (lim.data.store.ORDER_COLUMNS shown in the table)."""
 
 
 class HomeScreen(Screen):
@@ -36,6 +37,9 @@ class HomeScreen(Screen):
         Binding("O", "reverse_sort", "Reverse", id="home.reverse", show=False),
         Binding("x", "clear_filters", "Clear filters", id="home.clear"),
         Binding("f5", "reload", "Reload", id="home.reload", show=False),
+        Binding("d", "app.goto('dynamics')", "Dynamics", id="home.dynamics"),
+        Binding("s", "app.goto('sweep')", "Sweep", id="home.sweep"),
+        Binding("i", "app.goto('identify')", "Identify", id="home.identify"),
     ]
 
     def __init__(self) -> None:
@@ -47,6 +51,7 @@ class HomeScreen(Screen):
         self.loaded = 0
         self.total = 0
         self._exhausted = False
+        self._cell_cache: list[dict] | None = None
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -78,10 +83,26 @@ class HomeScreen(Screen):
     # -- data ------------------------------------------------------------------------------
 
     def query_args(self) -> dict:
+        """Filters the store applies in SQL: channel, passed, decision."""
         f = self.filters
         passed = {"passed": True, "failed": False}.get(f["verdict"])
-        return {"channel": f["channel"], "passed": passed, "decision": f["decision"],
-                "std": f["std"], "period_s": f["period_s"]}
+        return {"channel": f["channel"], "passed": passed, "decision": f["decision"]}
+
+    @property
+    def cell_filter(self) -> bool:
+        return self.filters["std"] is not None or self.filters["period_s"] is not None
+
+    def _cell_rows(self) -> list[dict]:
+        # The store filters by channel/verdict/decision only; a sweep cell (std, period) is
+        # selected here from the channel's rows (10,000 rows: tens of ms, only on demand).
+        f = self.filters
+        rows = self.app.store.list_trials(**self.query_args(), order_by=self._order())
+        return [r for r in rows
+                if (f["std"] is None or _same(r["std"], f["std"]))
+                and (f["period_s"] is None or _same(r["period_s"], f["period_s"]))]
+
+    def _order(self) -> str:
+        return ("-" if self.descending else "") + self.order_by
 
     def reload(self, keep_cursor: bool = False) -> None:
         """Counts and the first page(s) again, from the database (main thread, a few ms)."""
@@ -91,7 +112,9 @@ class HomeScreen(Screen):
         table = self.query_one("#trials", DataTable)
         row = table.cursor_row if keep_cursor else 0
         self.query_one(ChannelCounts).update_counts(store.count_by_channel())
-        self.total = store.count_trials(**self.query_args())
+        self._cell_cache = self._cell_rows() if self.cell_filter else None
+        self.total = (len(self._cell_cache) if self._cell_cache is not None
+                      else store.count_trials(**self.query_args()))
         table.clear()
         self.loaded = 0
         self._exhausted = False
@@ -102,9 +125,12 @@ class HomeScreen(Screen):
         self._show_status()
 
     def fetch_page(self) -> None:
-        rows = self.app.store.list_trials(**self.query_args(), order_by=self.order_by,
-                                          descending=self.descending, limit=PAGE,
-                                          offset=self.loaded)
+        """Append the next :data:`PAGE` rows to the table."""
+        if self._cell_cache is not None:
+            rows = self._cell_cache[self.loaded:self.loaded + PAGE]
+        else:
+            rows = self.app.store.list_trials(**self.query_args(), order_by=self._order(),
+                                              limit=PAGE, offset=self.loaded)
         table = self.query_one("#trials", DataTable)
         for r in rows:
             table.add_row(*trial_row(r), key=str(r["id"]))
@@ -198,3 +224,7 @@ class HomeScreen(Screen):
         if table.row_count:
             key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key
             self.app.open_review(int(key.value), self.loaded_ids())
+
+
+def _same(a: float | None, b: float) -> bool:
+    return a is not None and abs(a - b) <= 1e-9 * max(1.0, abs(b))

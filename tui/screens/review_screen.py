@@ -22,14 +22,13 @@ from lim.tui.plotting import (
     output_limits,
 )
 from lim.tui.widgets.criteria_table import CriteriaTable
+from lim.tui.widgets.trial_table import DECISION_WORDS
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
 from textual.screen import Screen
 from textual.widgets import Footer, Header, Static
 from textual_plotext import PlotextPlot
-
-DECISION_WORDS = {"approve": "approved", "reject": "rejected", None: "pending"}
 
 
 class ReviewScreen(Screen):
@@ -41,7 +40,7 @@ class ReviewScreen(Screen):
         Binding("u", "undo", "Undo", id="review.undo"),
         Binding("n,right", "step(1)", "Next", id="review.next"),
         Binding("p,left", "step(-1)", "Prev", id="review.previous"),
-        Binding("j", "next_pending", "Next pending", id="review.next_pending"),
+        Binding("j", "next_pending", "Pending", id="review.next_pending"),
         Binding("c", "comment", "Comment", id="review.comment"),
         Binding("escape", "close", "Back", id="review.back"),
     ]
@@ -65,8 +64,8 @@ class ReviewScreen(Screen):
                 yield PlotextPlot(id="p-dy")
                 yield PlotextPlot(id="p-dpsi")
             with Vertical(id="side"):
-                yield PlotextPlot(id="p-xy")
                 yield CriteriaTable(id="criteria")
+                yield PlotextPlot(id="p-xy")
         yield Footer()
 
     def on_mount(self) -> None:

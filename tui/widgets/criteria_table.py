@@ -20,17 +20,18 @@ class CriteriaTable(DataTable):
     def on_mount(self) -> None:
         self.cursor_type = "row"
         self.zebra_stripes = True
+        # the result first: at 80 columns the limit text may be cut, never pass/fail
+        self.add_column("", key="result")
         self.add_column("criterion", key="name")
         self.add_column("value", key="value")
         self.add_column("limit", key="limit")
-        self.add_column("", key="result")
 
     def show_verdict(self, verdict) -> None:
         self.clear()
         if verdict.failure:
-            self.add_row(Text("not screened", style="red"), "-", "-",
-                         Text("✘ " + verdict.failure, style="bold red"))
+            self.add_row(Text("✘", style="bold red"), "not screened", "-",
+                         Text(verdict.failure, style="red"))
         for c in verdict.criteria:
-            mark = Text("✔ pass", style="bold green") if c.passed else Text("✘ FAIL",
-                                                                             style="bold red")
-            self.add_row(c.name, value_text(c.value, c.unit), c.limit, mark)
+            mark = Text("✔", style="bold green") if c.passed else Text("✘", style="bold red")
+            name = Text(c.name, style="" if c.passed else "red")
+            self.add_row(mark, name, value_text(c.value, c.unit), c.limit)

@@ -11,13 +11,15 @@ TRIAL_COLUMNS = [
     ("period_s", "period s", 8),
     ("seed", "seed", 5),
     ("passed", "auto", 6),
-    ("failed_criteria", "failed criteria", 22),
+    ("failed", "failed criteria", 22),
     ("decision", "decision", 9),
     ("reviewer", "reviewer", 10),
 ]
 """(row key, header, width) of each column; the keys are the store's trial columns."""
 
 DECISION_STYLE = {"approved": "bold green", "rejected": "bold red", "pending": "yellow"}
+DECISION_WORDS = {"approve": "approved", "reject": "rejected", None: "pending"}
+"""The store's decision values (approve/reject/None) as the analyst reads them."""
 
 
 def verdict_text(passed) -> Text:
@@ -31,27 +33,14 @@ def _num(v, fmt: str = "{:g}") -> str:
     return "-" if v is None else fmt.format(v)
 
 
-def failed_text(value) -> str:
-    """Failed criteria as stored (a JSON list or a comma-separated text), shortened."""
-    if not value:
-        return ""
-    if isinstance(value, str):
-        text = value.strip()
-        if text.startswith("["):
-            import json
-
-            try:
-                value = json.loads(text)
-            except ValueError:
-                return text
-        else:
-            return text
-    return ", ".join(str(v) for v in value)
+def failed_text(names) -> str:
+    """Failed criteria names, comma-separated."""
+    return ", ".join(names or ())
 
 
 def trial_row(r: dict) -> tuple:
     """The cells of one trial row of the store."""
-    decision = r.get("decision") or "pending"
+    decision = DECISION_WORDS.get(r.get("decision"), str(r.get("decision")))
     return (
         str(r["id"]),
         r.get("channel") or "",
@@ -59,7 +48,7 @@ def trial_row(r: dict) -> tuple:
         _num(r.get("period_s")),
         _num(r.get("seed"), "{}"),
         verdict_text(None if r.get("passed") is None else bool(r.get("passed"))),
-        failed_text(r.get("failed_criteria")),
+        failed_text(r.get("failed")),
         Text(decision, style=DECISION_STYLE.get(decision, "")),
         r.get("reviewer") or "",
     )

@@ -1,0 +1,148 @@
+"""The review flow through Textual's pilot: every decision lands in SQLite at once."""
+
+from __future__ import annotations
+
+import asyncio
+import sqlite3
+
+import pytest
+from tui_testdata import make_db
+
+pytest.importorskip("textual")
+
+from lim.tui.app import LimApp  # noqa: E402
+from lim.tui.screens.modals import CommentScreen, ConfirmScreen  # noqa: E402
+from lim.tui.screens.review_screen import ReviewScreen  # noqa: E402
+
+
+def rows(db, sql, params=()):
+    with sqlite3.connect(db) as c:
+        return c.execute(sql, params).fetchall()
+
+
+def decision(db, trial_id):
+    return rows(db, "SELECT decision, reviewer FROM trials WHERE id = ?", (trial_id,))[0]
+
+
+@pytest.fixture
+def db(tmp_path):
+    path = tmp_path / "review.db"
+    make_db(path)
+    return path
+
+
+def test_approve_reject_undo_are_written_at_once(db):
+    asyncio.run(_test_approve_reject_undo_are_written_at_once(db))
+
+
+async def _test_approve_reject_undo_are_written_at_once(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        await pilot.press("enter")  # review trial 1 (passed screening)
+        await pilot.pause()
+        assert isinstance(app.screen, ReviewScreen) and app.screen.trial_id == 1
+
+        await pilot.press("a")  # agrees with the verdict: no confirmation
+        await pilot.pause()
+        assert decision(db, 1) == ("approve", "anna")
+        assert app.screen.trial_id == 2  # moved on to the next trial
+
+        await pilot.press("a")  # trial 2 failed screening: approving asks first
+        await pilot.pause()
+        assert isinstance(app.screen, ConfirmScreen)
+        await pilot.press("n")  # cancelled: nothing written
+        await pilot.pause()
+        assert decision(db, 2) == (None, None)
+
+        await pilot.press("r")  # rejecting a failed trial: straight to the comment
+        await pilot.pause()
+        assert isinstance(app.screen, CommentScreen)
+        await pilot.press(*"dx drifts", "enter")
+        await pilot.pause()
+        assert decision(db, 2) == ("reject", "anna")
+        assert rows(db, "SELECT event, verdict, comment FROM decisions WHERE trial_id = 2") == [
+            ("decide", "reject", "dx drifts")]
+
+        await pilot.press("u")  # undo the last decision: trial 2 is pending again
+        await pilot.pause()
+        assert app.screen.trial_id == 2
+        assert decision(db, 2) == (None, None)
+        assert [r[0] for r in rows(db, "SELECT event FROM decisions WHERE trial_id = 2 "
+                                       "ORDER BY id")] == ["decide", "undo"]
+        await pilot.press("u")  # and then the approval of trial 1
+        await pilot.pause()
+        assert decision(db, 1) == (None, None)
+
+
+def test_decision_against_verdict_after_confirmation(db):
+    asyncio.run(_test_decision_against_verdict_after_confirmation(db))
+
+
+async def _test_decision_against_verdict_after_confirmation(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        app.open_review(1, [1, 2, 3])
+        await pilot.pause()
+        await pilot.press("r")  # trial 1 passed: rejecting it needs a yes
+        await pilot.pause()
+        assert isinstance(app.screen, ConfirmScreen)
+        await pilot.press("y")
+        await pilot.pause()
+        await pilot.press("enter")  # no comment
+        await pilot.pause()
+        assert decision(db, 1) == ("reject", "anna")
+        assert rows(db, "SELECT comment FROM decisions WHERE trial_id = 1") == [(None,)]
+
+
+def test_navigation_and_next_pending(db):
+    asyncio.run(_test_navigation_and_next_pending(db))
+
+
+async def _test_navigation_and_next_pending(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        await pilot.press("j")  # next pending from the home screen: trial 1
+        await pilot.pause()
+        review = app.screen
+        assert isinstance(review, ReviewScreen) and review.trial_id == 1
+        await pilot.press("n", "n", "p")
+        await pilot.pause()
+        assert review.trial_id == 2
+        app.decide(3, "approve")
+        await pilot.press("j")  # skips trial 3, which has a decision
+        await pilot.pause()
+        assert review.trial_id == 4
+        await pilot.press("c", *"look again", "enter")
+        await pilot.pause()
+        assert rows(db, "SELECT event, comment FROM decisions WHERE trial_id = 4") == [
+            ("comment", "look again")]
+        assert decision(db, 4) == (None, None)
+        await pilot.press("escape")
+        await pilot.pause()
+        assert app.screen.__class__.__name__ == "HomeScreen"
+
+
+def test_home_filters_and_counts(db):
+    asyncio.run(_test_home_filters_and_counts(db))
+
+
+async def _test_home_filters_and_counts(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        home = app.screen
+        assert home.total == 6
+        home.set_filters(verdict="failed")
+        await pilot.pause()
+        assert home.loaded_ids() == [2, 4, 6]
+        home.set_filters(channel="n", std=0.6, period_s=10.0)
+        await pilot.pause()
+        assert home.loaded_ids() == [5, 6]
+        home.set_filters()
+        home.descending = True
+        home.reload()
+        await pilot.pause()
+        assert home.loaded_ids()[0] == 6

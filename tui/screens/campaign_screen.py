@@ -1,0 +1,84 @@
+"""The default campaign for a new database, run in a worker with a progress bar."""
+
+from __future__ import annotations
+
+import threading
+
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Vertical
+from textual.message import Message
+from textual.screen import ModalScreen
+from textual.widgets import Label, ProgressBar, Static
+
+
+class CampaignScreen(ModalScreen[dict | None]):
+    """Runs the paper's Table 1 grid on both channels; Escape stops after the current batch."""
+
+    BINDINGS = [Binding("escape", "cancel", "Stop", id="campaign.cancel")]
+
+    class Progress(Message):
+        def __init__(self, done: int, total: int) -> None:
+            super().__init__()
+            self.done, self.total = done, total
+
+    class Finished(Message):
+        def __init__(self, summary: dict | None, error: str | None = None) -> None:
+            super().__init__()
+            self.summary, self.error = summary, error
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._stop = threading.Event()
+
+    def compose(self) -> ComposeResult:
+        from lim.tui.sweeping import DEFAULT_CAMPAIGN_SEEDS
+
+        with Vertical(classes="dialog"):
+            yield Label("Default campaign", classes="question")
+            yield Static("The paper's Table 1 grid on the built-in LNG carrier: channel n "
+                         "std 0.6/0.8/1 x period 10/15/20/30 s, channel delta std 1.5/2/5 deg x "
+                         f"period 1/2/5 s, {DEFAULT_CAMPAIGN_SEEDS} seeds per cell, each trial "
+                         "screened and stored for your review.")
+            yield ProgressBar(id="campaign-progress", show_eta=False)
+            yield Static("starting…", id="campaign-status", classes="hint")
+
+    def on_mount(self) -> None:
+        self.run_campaign()
+
+    @work(thread=True, exclusive=True, group="campaign")
+    def run_campaign(self) -> None:
+        from lim.tui.sweeping import default_grids, run_grids
+
+        try:
+            summary = run_grids(self.app.worker_store, default_grids(),
+                                lambda d, t: self.post_message(self.Progress(d, t)),
+                                self._stop.is_set)
+        except Exception as exc:  # shown in the dialog, never a traceback
+            self.post_message(self.Finished(None, f"{type(exc).__name__}: {exc}"))
+            return
+        self.post_message(self.Finished(summary))
+
+    def on_campaign_screen_progress(self, msg: Progress) -> None:
+        self.query_one(ProgressBar).update(total=msg.total, progress=msg.done)
+        self.query_one("#campaign-status", Static).update(f"{msg.done} of {msg.total} trials")
+
+    def on_campaign_screen_finished(self, msg: Finished) -> None:
+        if msg.error:
+            self.query_one("#campaign-status", Static).update(
+                f"[red]the campaign failed: {msg.error}[/] (Escape closes)")
+            self._stop.set()
+            return
+        s = msg.summary
+        self.app.notify(f"campaign: {s['simulated']} trials simulated and screened"
+                        + (" (stopped)" if s["cancelled"] else "")
+                        + f" in {s['elapsed_s']:.1f} s", timeout=5)
+        self.dismiss(s)
+
+    def action_cancel(self) -> None:
+        if self._stop.is_set():
+            self.dismiss(None)
+            return
+        self._stop.set()
+        self.query_one("#campaign-status", Static).update("stopping after this batch…")

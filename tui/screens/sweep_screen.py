@@ -1,0 +1,256 @@
+"""Design and sweep: choose std and period lists and seeds, run the grid, read the map.
+
+The acceptance map is one table per channel: std down, change period across, each cell
+the share of its trials that passed screening (coloured, with counts). Enter on a cell
+opens its trials in the trials table. The sweep runs in a thread worker posting progress;
+Escape cancels it after the batch in flight (stored trials are kept; a rerun resumes).
+"""
+
+from __future__ import annotations
+
+import threading
+
+from rich.text import Text
+from textual import on, work
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal
+from textual.message import Message
+from textual.screen import Screen
+from textual.widgets import (
+    Button,
+    DataTable,
+    Footer,
+    Header,
+    Input,
+    Label,
+    ProgressBar,
+    Select,
+    Static,
+)
+
+DEFAULT_SEEDS = 10
+
+
+def parse_list(text: str, what: str, unit: str = "") -> tuple[float, ...]:
+    """``"0.6, 0.8;1"`` -> (0.6, 0.8, 1.0); raises ValueError naming ``what`` and the value."""
+    items = [s.strip() for s in text.replace(";", ",").split(",") if s.strip()]
+    if not items:
+        raise ValueError(f"{what}: give at least one value")
+    out = []
+    for s in items:
+        try:
+            v = float(s)
+        except ValueError:
+            raise ValueError(f"{what}: not a number: {s!r}") from None
+        if not v > 0 or v == float("inf"):
+            raise ValueError(f"{what}: values must be > 0{unit}, got {s!r}")
+        out.append(v)
+    return tuple(dict.fromkeys(out))
+
+
+def acceptance_style(share: float, trials: int) -> str:
+    if trials == 0:
+        return "dim"
+    if share >= 0.5:
+        return "bold green"
+    if share > 0:
+        return "yellow"
+    return "red"
+
+
+class SweepScreen(Screen):
+    """Input design and sweep for one channel at a time."""
+
+    BINDINGS = [
+        Binding("ctrl+r", "run", "Run sweep", id="sweep.run"),
+        Binding("escape", "cancel", "Cancel sweep", id="sweep.cancel"),
+        Binding("ctrl+o", "open_cell", "Open cell trials", id="sweep.open_cell"),
+        Binding("ctrl+l", "table1", "Table 1 grid", id="sweep.table1", show=False),
+    ]
+
+    class Progress(Message):
+        def __init__(self, done: int, total: int) -> None:
+            super().__init__()
+            self.done, self.total = done, total
+
+    class Finished(Message):
+        def __init__(self, summary: dict | None, error: str | None = None) -> None:
+            super().__init__()
+            self.summary, self.error = summary, error
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._stop = threading.Event()
+        self.running = False
+        self._cells: dict[tuple[int, int], tuple[float, float]] = {}
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        with Horizontal(id="sweep-form"):
+            yield Label("channel")
+            yield Select([("n", "n"), ("delta", "delta")], value="n", allow_blank=False,
+                         id="sweep-channel", compact=True)
+            yield Label("std")
+            yield Input(id="sweep-std", compact=True)
+            yield Label("periods s")
+            yield Input(id="sweep-periods", compact=True)
+            yield Label("seeds")
+            yield Input(str(DEFAULT_SEEDS), id="sweep-seeds", type="integer", compact=True)
+            yield Button("Run", id="sweep-run", variant="primary", compact=True)
+        with Horizontal(id="sweep-progress-row"):
+            yield ProgressBar(id="sweep-progress", show_eta=True)
+            yield Static("ctrl+r runs the grid, Esc cancels; Enter on a cell opens its trials",
+                         id="sweep-status")
+        yield DataTable(id="acceptance", cursor_type="cell", zebra_stripes=False)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.action_table1()
+        self.refresh_map()
+
+    @property
+    def channel(self) -> str:
+        return self.query_one("#sweep-channel", Select).value
+
+    def action_table1(self) -> None:
+        """Fill the form with the paper's Table 1 values plus longer periods for contrast."""
+        from lim.core.table1 import LONG_PERIOD_S, TABLE1_PERIOD_S, TABLE1_STD
+
+        ch = self.channel
+        self.query_one("#sweep-std", Input).value = ", ".join(f"{v:g}" for v in TABLE1_STD[ch])
+        periods = TABLE1_PERIOD_S[ch] + LONG_PERIOD_S[ch]
+        self.query_one("#sweep-periods", Input).value = ", ".join(f"{v:g}" for v in periods)
+
+    @on(Select.Changed, "#sweep-channel")
+    def _channel_changed(self) -> None:
+        self.action_table1()
+        self.refresh_map()
+
+    def on_screen_resume(self) -> None:
+        self.refresh_map()
+
+    # -- the grid --------------------------------------------------------------------------
+
+    def grid(self):
+        """The SweepGrid of the form; ValueError (or BadInput) with a message if wrong."""
+        from lim.core.sweep import SweepGrid
+        from lim.core.table1 import default_duration_s
+
+        unit = " deg" if self.channel == "delta" else ""
+        stds = parse_list(self.query_one("#sweep-std", Input).value, "std", unit)
+        periods = parse_list(self.query_one("#sweep-periods", Input).value, "periods", " s")
+        seeds_text = self.query_one("#sweep-seeds", Input).value.strip()
+        try:
+            seeds = int(seeds_text)
+        except ValueError:
+            raise ValueError(f"seeds: not a whole number: {seeds_text!r}") from None
+        if seeds < 1:
+            raise ValueError(f"seeds: at least 1, got {seeds}")
+        return SweepGrid(self.channel, stds, periods, seeds, default_duration_s(self.channel))
+
+    @on(Input.Submitted)
+    @on(Button.Pressed, "#sweep-run")
+    def action_run(self) -> None:
+        if self.running:
+            self.notify("a sweep is already running (Esc cancels it)", timeout=3)
+            return
+        from lim.core.errors import LimError
+
+        try:
+            grid = self.grid()
+        except (ValueError, LimError) as exc:
+            self.notify(str(exc), severity="error", timeout=5)
+            return
+        self._stop.clear()
+        self.running = True
+        self.query_one(ProgressBar).update(total=len(grid.specs()), progress=0)
+        self.query_one("#sweep-status", Static).update(
+            f"sweeping {grid.channel}: {len(grid.stds)} std x {len(grid.periods_s)} periods x "
+            f"{grid.seeds} seeds…")
+        self.run_sweep(grid)
+
+    @work(thread=True, exclusive=True, group="sweep")
+    def run_sweep(self, grid) -> None:
+        from lim.tui.sweeping import run_grids
+
+        try:
+            summary = run_grids(self.app.worker_store, [grid],
+                                lambda d, t: self.post_message(self.Progress(d, t)),
+                                self._stop.is_set)
+        except Exception as exc:  # reported on screen, never a traceback
+            self.post_message(self.Finished(None, f"{type(exc).__name__}: {exc}"))
+            return
+        self.post_message(self.Finished(summary))
+
+    def action_cancel(self) -> None:
+        if not self.running:
+            return
+        self._stop.set()
+        self.query_one("#sweep-status", Static).update("cancelling after the batch in flight…")
+
+    def on_sweep_screen_progress(self, msg: Progress) -> None:
+        self.query_one(ProgressBar).update(total=msg.total, progress=msg.done)
+
+    def on_sweep_screen_finished(self, msg: Finished) -> None:
+        self.running = False
+        status = self.query_one("#sweep-status", Static)
+        if msg.error:
+            status.update(f"[red]sweep failed: {msg.error}[/]")
+        else:
+            s = msg.summary
+            verb = "cancelled" if s["cancelled"] else "done"
+            status.update(f"sweep {verb}: {s['simulated']} simulated, {s['skipped']} already "
+                          f"stored, {s['failed']} failed, {s['elapsed_s']:.1f} s")
+        self.refresh_map()
+
+    # -- the acceptance map ----------------------------------------------------------------
+
+    def refresh_map(self) -> None:
+        """Acceptance per (std, period) cell of the channel, from every stored trial."""
+        from lim.core.sweep import acceptance_map
+
+        store = self.app.store
+        if store is None:
+            return
+        cells = acceptance_map(store.list_trials(channel=self.channel))
+        table = self.query_one("#acceptance", DataTable)
+        table.clear(columns=True)
+        self._cells = {}
+        stds = sorted({c.std for c in cells})
+        periods = sorted({c.period_s for c in cells})
+        unit = "deg" if self.channel == "delta" else "-"
+        table.add_column(f"std [{unit}] \\ period", key="std")
+        for p in periods:
+            table.add_column(f"{p:g} s", key=f"{p:g}")
+        by_key = {(c.std, c.period_s): c for c in cells}
+        for i, s in enumerate(stds):
+            row = [Text(f"{s:g}", style="bold")]
+            for j, p in enumerate(periods):
+                c = by_key.get((s, p))
+                if c is None:
+                    row.append(Text("·", style="dim"))
+                    continue
+                self._cells[(i, j + 1)] = (s, p)
+                row.append(Text(f"{c.acceptance:4.0%} {c.accepted}/{c.trials}",
+                                style=acceptance_style(c.acceptance, c.trials)))
+            table.add_row(*row)
+        if not cells:
+            self.query_one("#sweep-status", Static).update(
+                f"no {self.channel} trials yet: ctrl+r runs the grid above")
+
+    @on(DataTable.CellSelected, "#acceptance")
+    def _cell_selected(self, event: DataTable.CellSelected) -> None:
+        self._open(event.coordinate.row, event.coordinate.column)
+
+    def action_open_cell(self) -> None:
+        table = self.query_one("#acceptance", DataTable)
+        self._open(table.cursor_coordinate.row, table.cursor_coordinate.column)
+
+    def _open(self, row: int, column: int) -> None:
+        cell = self._cells.get((row, column))
+        if cell is None:
+            self.notify("choose a cell with trials", timeout=2)
+            return
+        std, period = cell
+        self.app.show_trials(channel=self.channel, std=std, period_s=period)

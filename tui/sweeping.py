@@ -1,0 +1,77 @@
+"""Running sweeps from the UI: the body of the sweep workers (runs in a worker thread).
+
+The worker opens its own store connection (SQLite connections belong to their thread),
+hands it to :func:`lim.core.sweep.run_sweep` as the trial sink, and reports progress
+through a callback; the UI thread is never blocked and a batch process may write to the
+same database meanwhile (WAL and a busy timeout in the store).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+DEFAULT_CAMPAIGN_SEEDS = 5
+"""Seeds per Table 1 cell in the campaign offered for a new database (105 trials)."""
+
+
+def default_grids(seeds: int = DEFAULT_CAMPAIGN_SEEDS):
+    """The paper's Table 1 grid on both channels, default durations (SPEC sections 2-3)."""
+    from lim.core.sweep import SweepGrid
+    from lim.core.table1 import TABLE1_PERIOD_S, TABLE1_STD, default_duration_s
+
+    return [SweepGrid(ch, TABLE1_STD[ch], TABLE1_PERIOD_S[ch], seeds, default_duration_s(ch))
+            for ch in ("n", "delta")]
+
+
+def run_grids(open_store: Callable[[], object], grids: Sequence,
+              progress: Callable[[int, int], None], cancelled: Callable[[], bool]) -> dict:
+    """Simulate, screen and store every grid; returns a summary dict.
+
+    Parameters
+    ----------
+    open_store : callable
+        Opens a new store connection for this thread.
+    grids : sequence of lim.core.sweep.SweepGrid
+    progress : callable(done, total)
+        Trials done (stored or skipped as already stored) over all grids.
+    cancelled : callable() -> bool
+        Polled between batches.
+
+    Returns
+    -------
+    dict
+        ``simulated``, ``skipped``, ``failed``, ``cancelled``, ``elapsed_s``.
+    """
+    from lim.core.sweep import run_sweep
+
+    specs_per_grid = [g.specs() for g in grids]
+    total = sum(len(s) for s in specs_per_grid)
+    summary = {"simulated": 0, "skipped": 0, "failed": 0, "cancelled": False, "elapsed_s": 0.0}
+    store = open_store()
+    try:
+        offset = 0
+        for grid, specs in zip(grids, specs_per_grid, strict=True):
+            campaign_id = _campaign(store, grid)
+            report = run_sweep(specs, store, campaign_id=campaign_id,
+                               progress=lambda d, _t, o=offset: progress(o + d, total),
+                               cancelled=cancelled)
+            offset += len(specs)
+            summary["simulated"] += report.simulated
+            summary["skipped"] += report.skipped
+            summary["failed"] += report.failed
+            summary["elapsed_s"] += report.elapsed_s
+            if report.cancelled or cancelled():
+                summary["cancelled"] = True
+                break
+    finally:
+        store.close()
+    return summary
+
+
+def _campaign(store, grid) -> int:
+    """The campaign of this grid's settings (the same settings reuse their campaign)."""
+    from lim.core.plant import load_plant
+
+    plant = load_plant(None)
+    return store.create_campaign(f"tui sweep {grid.channel}", grid.settings(), plant.name,
+                                 plant.parameter_hash())
