@@ -315,3 +315,23 @@ def test_one_store_serves_worker_threads(store):
         t.join()
     assert errors == []
     assert store.count_by_channel()["n"]["approved"] == 20
+
+
+def test_a_failing_migration_leaves_the_file_at_its_old_version(tmp_path, monkeypatch):
+    import lim.data.migrations as migrations
+
+    def broken(db):
+        db["half_done"].create({"id": int}, pk="id")
+        raise RuntimeError("migration bug")
+
+    path = tmp_path / "lim.db"
+    monkeypatch.setattr(migrations, "MIGRATIONS", (broken,))
+    with pytest.raises(RuntimeError, match="migration bug"):
+        Store.open(path)
+    conn = sqlite3.connect(path)
+    assert conn.execute("PRAGMA user_version").fetchone()[0] == 0
+    assert conn.execute("SELECT count(*) FROM sqlite_master").fetchone()[0] == 0
+    conn.close()
+    monkeypatch.undo()
+    with Store.open(path) as s:
+        assert "trials" in s.db.table_names() and "half_done" not in s.db.table_names()
