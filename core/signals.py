@@ -170,11 +170,14 @@ def design_inputs(plant, spec: TrialSpec) -> tuple[np.ndarray, float]:
     n_samples = spec.n_steps + 1
     op = plant.operating_inputs()
     commands = np.tile(op, (n_samples, 1))
+    hit = np.zeros(n_samples, dtype=bool)
     for design in spec.designs:
         k = plant.input_index(design.input)
         rng = np.random.default_rng([spec.seed, k])
-        commands[:, k] += GENERATORS[design.kind](n_samples, spec.dt_s, design.std,
-                                                  design.period_s, rng)
-    clipped = np.clip(commands, plant.input_lower, plant.input_upper)
-    fraction = float(np.mean(np.any(clipped != commands, axis=1))) if n_samples else 0.0
-    return clipped, fraction
+        col = op[k] + GENERATORS[design.kind](n_samples, spec.dt_s, design.std,
+                                              design.period_s, rng)
+        lo, hi = plant.input_lower[k], plant.input_upper[k]
+        hit |= (col < lo) | (col > hi)
+        commands[:, k] = np.minimum(np.maximum(col, lo), hi)
+    fraction = float(np.count_nonzero(hit)) / n_samples if n_samples else 0.0
+    return commands, fraction

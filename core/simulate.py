@@ -100,9 +100,12 @@ def _check_commands(plant: Plant, commands: np.ndarray, dt_s: float) -> np.ndarr
         raise BadInput(f"commands: expected shape (N, K, {len(plant.inputs)}), got {cmd.shape}")
     if not (np.isfinite(dt_s) and dt_s > 0):
         raise BadInput(f"--dt: must be a finite number > 0, got {dt_s!r}")
-    if not np.all(np.isfinite(cmd)):
+    if not np.isfinite(cmd).all():
         raise BadInput("commands: contain NaN or inf")
-    return np.clip(cmd, plant.input_lower, plant.input_upper)
+    lo, hi = plant.input_lower, plant.input_upper
+    if (cmd < lo).any() or (cmd > hi).any():
+        cmd = np.minimum(np.maximum(cmd, lo), hi)
+    return cmd
 
 
 def simulate_commands(plant: Plant, commands: np.ndarray, dt_s: float, pose0=None,
@@ -249,15 +252,17 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
         groups.setdefault((spec.n_steps, spec.dt_s), []).append(i)
     op = plant.operating_inputs()
     pose = tuple(float(v) for v in pose0) if pose0 is not None else (0.0, 0.0, 0.0)
-    for (_, dt_s), members in groups.items():
+    for (n_steps, dt_s), members in groups.items():
         for start in range(0, len(members), chunk_trials):
             idx = members[start:start + chunk_trials]
             designed = [design_inputs(plant, specs[i]) for i in idx]
-            cmd = np.stack([c for c, _ in designed])
-            out = simulate_commands(plant, cmd[:, :-1], dt_s, pose0, method=method)
+            cmd = np.empty((len(idx), n_steps, op.size))
+            for j, (c, _) in enumerate(designed):
+                cmd[j] = c[:-1]
+            out = simulate_commands(plant, cmd, dt_s, pose0, method=method)
             for j, i in enumerate(idx):
                 results[i] = TrialResult(
-                    t_s=out.t_s, du=cmd[j] - op, dy=out.deviations[j], pose0=pose,
+                    t_s=out.t_s, du=designed[j][0] - op, dy=out.deviations[j], pose0=pose,
                     spec=specs[i], clipped_fraction=designed[j][1], status=out.status[j],
                     reason=out.reason[j])
     return results  # type: ignore[return-value]
