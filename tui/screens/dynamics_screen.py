@@ -105,7 +105,7 @@ class DynamicsScreen(Screen):
         resp = self.query_one("#dyn-response", PlotextPlot)
         plt = resp.plt
         plt.clear_figure()
-        plt.title(f"{res.observed} [{out_unit}] after steps ±{res.steps[0]:g}; limit ±"
+        plt.title(f"{res.observed} [{out_unit}] after steps ±{res.steps[0]:g}, limit ±"
                   f"{res.limit:g}")
         for k in range(2):
             t, y = downsample(res.t_s, res.deviation[k])
@@ -113,6 +113,11 @@ class DynamicsScreen(Screen):
                      label=f"{res.steps[k]:+g}")
         plt.hline(res.limit, "red")
         plt.hline(-res.limit, "red")
+        # zoom on where the held step crosses the limit: that is what bounds the period
+        reached = [b.max_period_s for b in res.period_bounds if b.max_period_s is not None]
+        if reached:
+            plt.xlim(0.0, min(float(res.t_s[-1]), 2.0 * max(reached)))
+            plt.ylim(-3.0 * res.limit, 3.0 * res.limit)
         resp.refresh()
         der = self.query_one("#dyn-derivative", PlotextPlot)
         plt = der.plt

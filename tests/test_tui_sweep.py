@@ -1,0 +1,68 @@
+"""The sweep screen runs its grid in a worker, shows progress, and cancels cleanly."""
+
+from __future__ import annotations
+
+import asyncio
+import sqlite3
+
+from lim.tui.app import LimApp
+from lim.tui.screens.sweep_screen import SweepScreen, parse_list
+from tui_testdata import make_db
+
+
+def test_parse_list_names_the_bad_value():
+    assert parse_list("0.6, 0.8;1", "std") == (0.6, 0.8, 1.0)
+    for text, fragment in (("", "at least one"), ("1, x", "'x'"), ("1, -2", "'-2'")):
+        try:
+            parse_list(text, "std")
+        except ValueError as exc:
+            assert fragment in str(exc) and "std" in str(exc)
+        else:
+            raise AssertionError(f"{text!r} accepted")
+
+
+def count(db, sql):
+    with sqlite3.connect(db) as c:
+        return c.execute(sql).fetchone()[0]
+
+
+async def _run_and_cancel(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        await pilot.press("s")
+        await pilot.pause()
+        screen = app.screen
+        assert isinstance(screen, SweepScreen)
+        # channel n, 600-s trials: 3 std x 4 periods x 40 seeds = 480 trials, 64 a batch
+        screen.query_one("#sweep-std").value = "0.6, 0.8, 1"
+        screen.query_one("#sweep-periods").value = "10, 15, 20, 30"
+        screen.query_one("#sweep-seeds").value = "40"
+        bar = screen.query_one("#sweep-progress")
+        await pilot.press("ctrl+r")
+        assert screen.running
+        for _ in range(2000):  # as a user would: Esc once the first trials are stored
+            await asyncio.sleep(0.01)
+            if bar.progress > 0:
+                break
+        await pilot.press("escape")
+        for _ in range(600):
+            await asyncio.sleep(0.05)
+            if not screen.running:
+                break
+        await pilot.pause()
+        assert not screen.running, "the sweep did not stop after cancel"
+        status = str(screen.query_one("#sweep-status").render())
+        assert "cancelled" in status, status
+        stored = count(db, "SELECT count(*) FROM trials WHERE channel = 'n'") - 2
+        assert 0 < stored < 480  # stopped after the batch in flight, batches kept
+        assert bar.progress == stored
+        # the acceptance map shows what was stored
+        table = screen.query_one("#acceptance")
+        assert table.row_count >= 1
+
+
+def test_sweep_runs_in_a_worker_and_cancels(tmp_path):
+    db = tmp_path / "sweep.db"
+    make_db(db, n_trials=2)
+    asyncio.run(_run_and_cancel(db))
