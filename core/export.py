@@ -1,0 +1,194 @@
+"""Export a :class:`~lim.core.lim_model.LimModel` for MPC: JSON, MATLAB ``.mat`` and ``.npz``.
+
+Every format holds the discrete form (``A``, ``B``, ``C``, ``D``, ``Ts`` [s]), the continuous
+form (``Ac``, ``Bc``; ``C`` and ``D`` are unchanged) when it exists, the operating point, input
+and output names and units, and the provenance (campaign, trial ids, plant name and hash,
+options, software version). Files are written atomically: a temporary file in the target folder,
+then ``os.replace``, so a failure never leaves a half-written model.
+
+- JSON: :func:`model_to_dict` / :func:`model_from_dict`; floats are written with ``repr``, so a
+  re-import gives the matrices back bit for bit (:func:`load_json`).
+- ``.mat`` (``scipy.io.savemat``): ``A B C D Ts`` as MATLAB's ``ss(A,B,C,D,Ts)`` takes them,
+  ``Ac Bc``, cell arrays ``InputName OutputName InputUnit OutputUnit``, struct
+  ``OperatingPoint`` and the provenance as a JSON string ``Provenance``. In MATLAB:
+  ``m = load('lim-model.mat'); sys = ss(m.A, m.B, m.C, m.D, m.Ts, 'InputName', m.InputName,
+  'OutputName', m.OutputName)``.
+- ``.npz``: the same arrays and a ``meta`` JSON string (:func:`load_npz`).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import scipy.io
+
+from lim.core.errors import BadInput, LimError
+from lim.core.lim_model import LimModel
+
+FORMAT = "lim-model"
+FORMAT_VERSION = 1
+FORMATS = ("json", "mat", "npz")
+
+
+def _continuous(model: LimModel) -> tuple[dict | None, str | None]:
+    try:
+        ac, bc = model.continuous()
+    except LimError as exc:
+        return None, str(exc)
+    return {"A": ac.tolist(), "B": bc.tolist(), "C": model.C.tolist(),
+            "D": model.D.tolist()}, None
+
+
+def model_to_dict(model: LimModel) -> dict:
+    """JSON-serialisable form of a model (discrete and continuous forms, names, provenance)."""
+    for name in ("A", "B", "C", "D"):
+        if not np.all(np.isfinite(getattr(model, name))):
+            raise LimError(f"model matrix {name} has NaN or inf: refusing to export it")
+    cont, why = _continuous(model)
+    return {
+        "format": FORMAT, "format_version": FORMAT_VERSION,
+        "ts_s": float(model.ts_s), "order": model.order,
+        "A": model.A.tolist(), "B": model.B.tolist(), "C": model.C.tolist(),
+        "D": model.D.tolist(),
+        "continuous": cont, "continuous_error": why,
+        "input_names": list(model.input_names), "input_units": list(model.input_units),
+        "output_names": list(model.output_names), "output_units": list(model.output_units),
+        "operating_point": model.operating_point, "provenance": model.provenance,
+    }
+
+
+def model_from_dict(d: dict) -> LimModel:
+    """Inverse of :func:`model_to_dict`.
+
+    Raises
+    ------
+    BadInput
+        Not a lim model, a newer format version, or a missing key.
+    """
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise BadInput("not a lim model (missing \"format\": \"lim-model\")")
+    if d.get("format_version", 0) > FORMAT_VERSION:
+        raise BadInput(f"lim model format version {d['format_version']} is newer than this "
+                       f"lim reads ({FORMAT_VERSION}); upgrade lim")
+    try:
+        n = int(d["order"])
+        return LimModel(
+            A=np.array(d["A"], dtype=float).reshape(n, n),
+            B=np.array(d["B"], dtype=float).reshape(n, len(d["input_names"])),
+            C=np.array(d["C"], dtype=float).reshape(len(d["output_names"]), n),
+            D=np.array(d["D"], dtype=float).reshape(len(d["output_names"]),
+                                                    len(d["input_names"])),
+            ts_s=float(d["ts_s"]), input_names=tuple(d["input_names"]),
+            input_units=tuple(d["input_units"]), output_names=tuple(d["output_names"]),
+            output_units=tuple(d["output_units"]), operating_point=dict(d["operating_point"]),
+            provenance=dict(d["provenance"]))
+    except KeyError as exc:
+        raise BadInput(f"lim model is missing the key {exc.args[0]!r}") from None
+
+
+# ---------------------------------------------------------------- writing
+
+def write_atomic(path: str | os.PathLike, write: Callable[[io.BufferedWriter], None]) -> Path:
+    """Call ``write(file)`` on a temporary file beside ``path``, then ``os.replace`` it.
+
+    Raises
+    ------
+    BadInput
+        The folder does not exist or is not writable.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise BadInput(f"-o: folder {str(folder)!r} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise BadInput(f"-o: cannot write in {str(folder)!r}: {exc.strerror}") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _arrays(model: LimModel) -> dict[str, np.ndarray]:
+    out = {"A": model.A, "B": model.B, "C": model.C, "D": model.D,
+           "Ts": np.array(float(model.ts_s))}
+    try:
+        out["Ac"], out["Bc"] = model.continuous()
+    except LimError:
+        pass
+    return out
+
+
+def export_json(model: LimModel, path: str | os.PathLike) -> Path:
+    """Write the model as JSON (exact float round trip)."""
+    text = json.dumps(model_to_dict(model), indent=1, allow_nan=False)
+    return write_atomic(path, lambda f: f.write(text.encode()))
+
+
+def export_mat(model: LimModel, path: str | os.PathLike) -> Path:
+    """Write a MATLAB ``.mat`` (v5) file with what ``ss(A, B, C, D, Ts)`` needs, and more."""
+    d = model_to_dict(model)
+
+    def cell(values):
+        return np.array(list(values), dtype=object).reshape(-1, 1)
+
+    content = dict(_arrays(model))
+    content.update(InputName=cell(model.input_names), OutputName=cell(model.output_names),
+                   InputUnit=cell(model.input_units), OutputUnit=cell(model.output_units),
+                   OperatingPoint={k: float(v) for k, v in model.operating_point.items()},
+                   Provenance=json.dumps(d["provenance"]),
+                   ContinuousError=d["continuous_error"] or "")
+    return write_atomic(path, lambda f: scipy.io.savemat(f, content, oned_as="column"))
+
+
+def export_npz(model: LimModel, path: str | os.PathLike) -> Path:
+    """Write an ``.npz`` with the arrays and a ``meta`` JSON string (:func:`load_npz`)."""
+    meta = json.dumps(model_to_dict(model), allow_nan=False)
+    arrays = _arrays(model)
+    return write_atomic(path, lambda f: np.savez(f, meta=np.array(meta), **arrays))
+
+
+def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None) -> Path:
+    """Write in ``fmt`` (``json``, ``mat``, ``npz``; default from the file's suffix)."""
+    fmt = fmt or Path(path).suffix.lstrip(".").lower()
+    writers = {"json": export_json, "mat": export_mat, "npz": export_npz}
+    if fmt not in writers:
+        raise BadInput(f"--format: unknown format {fmt!r} (expected one of "
+                       f"{', '.join(FORMATS)})")
+    return writers[fmt](model, path)
+
+
+# ---------------------------------------------------------------- reading
+
+def load_json(path: str | os.PathLike) -> LimModel:
+    """Read a model written by :func:`export_json`."""
+    try:
+        d = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise BadInput(f"model file {str(path)!r} does not exist") from None
+    except json.JSONDecodeError as exc:
+        raise BadInput(f"{path}: line {exc.lineno} column {exc.colno}: not valid JSON "
+                       f"({exc.msg})") from None
+    return model_from_dict(d)
+
+
+def load_npz(path: str | os.PathLike) -> LimModel:
+    """Read a model written by :func:`export_npz`."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return model_from_dict(json.loads(str(z["meta"])))
+    except FileNotFoundError:
+        raise BadInput(f"model file {str(path)!r} does not exist") from None
