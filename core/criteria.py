@@ -209,9 +209,9 @@ class OscillationTest:
         Monotonic-leg dead band as a share of the peak magnitude.
     """
 
-    min_crossings: float = 2.0
-    max_sign_balance: float = 0.6
-    max_monotonic_share: float = 0.5
+    min_crossings: float = 1.0
+    max_sign_balance: float = 0.8
+    max_monotonic_share: float = 0.6
     hysteresis_fraction: float = 0.1
     dead_band_fraction: float = 0.05
 

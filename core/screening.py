@@ -37,7 +37,7 @@ DEFAULT_CRITERIA_FILE = "default_criteria.toml"
 
 _OSC_KEYS = ("min_crossings", "max_sign_balance", "max_monotonic_share",
              "hysteresis_fraction", "dead_band_fraction")
-_OUTPUT_KEYS = ("min_abs", "max_abs", "oscillates", "quiet_abs")
+_OUTPUT_KEYS = ("min_abs", "max_abs", "oscillates", "quiet_abs", "oscillation")
 _CHANNEL_KEYS = ("circulation_deg", "oscillation", *OUTPUT_NAMES)
 
 
@@ -182,6 +182,8 @@ def _check_keys(doc: dict, file: str) -> None:
         _expect_keys(table.get("oscillation", {}), _OSC_KEYS, file, f"{ch}.oscillation.")
         for o in OUTPUT_NAMES:
             _expect_keys(table.get(o, {}), _OUTPUT_KEYS, file, f"{ch}.{o}.")
+            _expect_keys(table.get(o, {}).get("oscillation", {}), _OSC_KEYS, file,
+                         f"{ch}.{o}.oscillation.")
 
 
 def _expect_keys(table, allowed: tuple[str, ...], file: str, prefix: str) -> None:
@@ -220,6 +222,7 @@ def _output(table: dict, output: str, osc: OscillationTest, file: str, key: str
         raise BadInput(f"{file}: key {key}.oscillates: must be true or false, got {flag!r}")
     quiet = table.get("quiet_abs")
     quiet = None if quiet is None else _number(quiet, file, f"{key}.quiet_abs")
+    osc = _oscillation(table.get("oscillation", {}), osc, file, f"{key}.oscillation")
     return OutputCriteria(output, min_abs, max_abs, flag, quiet, osc)
 
 
@@ -266,17 +269,25 @@ def _criterion_specs(ch: ChannelCriteria) -> list[_Spec]:
             specs.append(_Spec(f"max_abs_{o}", i, "peak", oc.min_abs, oc.max_abs, oc.unit,
                                f"largest |{o}| over the trial"))
         if oc.oscillates:
-            t = oc.oscillation
-            q = oc.quiet_abs
-            specs += [
-                _Spec(f"{o}_zero_crossings", i, "crossings", t.min_crossings, math.inf, "",
-                      f"{o} crosses 0 (hysteresis {t.hysteresis_fraction:g} of max|{o}|)", q),
-                _Spec(f"{o}_sign_balance", i, "balance", 0.0, t.max_sign_balance, "",
-                      f"{o} is balanced around 0: |sum {o}| / sum |{o}|", q),
-                _Spec(f"{o}_monotonic_share", i, "monotonic", 0.0, t.max_monotonic_share, "",
-                      f"{o} is not monotonic: longest monotonic leg (dead band "
-                      f"{t.dead_band_fraction:g} of max|{o}|) / trial length", q),
-            ]
+            specs += _shape_specs(i, o, oc.oscillation, oc.quiet_abs)
+    return specs
+
+
+def _shape_specs(i: int, o: str, t: OscillationTest, q: float | None) -> list[_Spec]:
+    """The oscillation criteria of one output; a threshold that cannot fail is left out."""
+    specs = []
+    if t.min_crossings > 0:
+        specs.append(_Spec(f"{o}_zero_crossings", i, "crossings", t.min_crossings, math.inf,
+                           "", f"{o} crosses 0 (hysteresis {t.hysteresis_fraction:g} of "
+                           f"max|{o}|)", q))
+    if t.max_sign_balance < 1:
+        specs.append(_Spec(f"{o}_sign_balance", i, "balance", 0.0, t.max_sign_balance, "",
+                           f"{o} is balanced around 0: |sum {o}| / sum |{o}|", q))
+    if t.max_monotonic_share < 1:
+        specs.append(_Spec(f"{o}_monotonic_share", i, "monotonic", 0.0,
+                           t.max_monotonic_share, "",
+                           f"{o} is not monotonic: longest monotonic leg (dead band "
+                           f"{t.dead_band_fraction:g} of max|{o}|) / trial length", q))
     return specs
 
 
