@@ -49,9 +49,20 @@ class IdentifyScreen(Screen):
 
     BINDINGS = [
         Binding("ctrl+r", "identify", "Identify", id="identify.run"),
-        Binding("ctrl+m", "merge", "Merge", id="identify.merge", show=False),
+        Binding("ctrl+g", "merge", "Merge & validate", id="identify.merge"),
         Binding("ctrl+e", "export", "Export", id="identify.export"),
     ]
+
+    class Merged(Message):
+        def __init__(self, model=None, model_id: int | None = None, fits=None,
+                     error: str | None = None) -> None:
+            super().__init__()
+            self.model, self.model_id, self.fits, self.error = model, model_id, fits, error
+
+    class Exported(Message):
+        def __init__(self, path: str | None = None, error: str | None = None) -> None:
+            super().__init__()
+            self.path, self.error = path, error
 
     class Identified(Message):
         def __init__(self, channel: str, model=None, model_id: int | None = None,
@@ -68,6 +79,7 @@ class IdentifyScreen(Screen):
             yield Label("order")
             yield Input(placeholder="auto", id="ident-order", type="integer", compact=True)
             yield Button("Identify", id="ident-run", variant="primary", compact=True)
+            yield Button("Merge", id="ident-merge", compact=True)
             yield Label(" file")
             yield Input("lim-model.json", id="ident-path", compact=True)
             yield Button("Export", id="ident-export", compact=True)
@@ -85,6 +97,7 @@ class IdentifyScreen(Screen):
             table.add_column(f"fit {name}", key=name)
         table.add_column("on", key="on")
         self.models: dict[str, object] = {}
+        self.mimo = None
         self.model_ids: dict[str, int] = {}
         self._status()
         self._draw_sv(None)
@@ -185,11 +198,107 @@ class IdentifyScreen(Screen):
         for channel, m in self.models.items():
             table.add_row(f"{channel} (SIMO #{self.model_ids[channel]})", str(m.order),
                           *[fit_text(m.fit.get(o)) for o in ("dx", "dy", "dpsi")], m.fit_on)
+        if getattr(self, "mimo", None) is not None:
+            for label, count, fit in self.mimo_fits:
+                table.add_row(f"MIMO #{self.mimo_id}", str(self.mimo.order),
+                              *[fit_text(fit.get(o)) for o in ("dx", "dy", "dpsi")],
+                              f"{count} {label}")
+
+    # -- merge, validate, export ------------------------------------------------------------
+
+    @on(Button.Pressed, "#ident-merge")
+    def action_merge(self) -> None:
+        missing = [ch for ch in ("n", "delta") if ch not in self.models]
+        if missing:
+            self.notify(f"identify channel {' and '.join(missing)} first", severity="warning")
+            return
+        self._status("merging the SIMO models and validating the MIMO LIM…")
+        self.merge_and_validate(dict(self.models))
+
+    @work(thread=True, exclusive=True, group="identify")
+    def merge_and_validate(self, simos: dict) -> None:
+        try:
+            from lim.core.export import model_to_dict
+            from lim.core.lim_model import merge, validate
+
+            names, speed = self.app.plant_facts_default()
+            plant = self.app._default_plant
+            op = {"n": plant.operating_point.inputs.get("n"),
+                  "delta_deg": plant.operating_point.inputs.get("delta"), "u_mps": speed}
+            model = merge([simos["n"], simos["delta"]], operating_point=op,
+                          provenance={"plant_name": plant.name,
+                                      "plant_hash": plant.parameter_hash(),
+                                      "source": "lim-tui"})
+            store = self.app.worker_store()
+            try:
+                model_id = store.save_model("mimo", None, model.order, model.ts_s,
+                                            model_to_dict(model), provenance=model.provenance)
+                fits = []
+                held = [i for ch in ("n", "delta") for i in simos[ch].holdout_ids]
+                both = store.approved_trials("both") or [
+                    r["id"] for r in store.list_trials(channel="both", passed=True)]
+                for label, ids in (("held-out approved trials", held),
+                                   ("trials varying both inputs", both)):
+                    if not ids:
+                        continue
+                    trials, dt_s = _full_trials(store, ids)
+                    v = validate(model, trials, dt_s)
+                    store.save_validation(model_id, v.fit, v.trial_ids, label)
+                    fits.append((label, len(ids), v.fit))
+            finally:
+                store.close()
+        except Exception as exc:  # reported on screen, never a traceback
+            self.post_message(self.Merged(error=str(exc)))
+            return
+        self.post_message(self.Merged(model, model_id, fits))
+
+    def on_identify_screen_merged(self, msg: Merged) -> None:
+        if msg.error:
+            self._status(f"[red]merge/validation failed: {msg.error}[/]")
+            return
+        self.mimo, self.mimo_id, self.mimo_fits = msg.model, msg.model_id, msg.fits
+        self._fill_fits()
+        self._status(f"MIMO LIM #{msg.model_id}: order {msg.model.order}, inputs "
+                     f"{', '.join(msg.model.input_names)} · ctrl+e exports it")
 
     @on(Button.Pressed, "#ident-export")
+    @on(Input.Submitted, "#ident-path")
     def action_export(self) -> None:
-        self.notify("merge/validate/export: waiting for lim.core's MIMO model API",
-                    severity="warning")
+        if getattr(self, "mimo", None) is None:
+            self.notify("merge the channels first (ctrl+g)", severity="warning")
+            return
+        path = self.query_one("#ident-path", Input).value.strip()
+        if not path:
+            self.notify("give a file name (.json, .mat or .npz)", severity="error")
+            return
+        self.export_model(self.mimo, path)
 
-    def action_merge(self) -> None:
-        self.action_export()
+    @work(thread=True, exclusive=True, group="export")
+    def export_model(self, model, path: str) -> None:
+        try:
+            from lim.core.export import export
+
+            written = export(model, path)
+        except Exception as exc:  # reported on screen, never a traceback
+            self.post_message(self.Exported(error=str(exc)))
+            return
+        self.post_message(self.Exported(str(written)))
+
+    def on_identify_screen_exported(self, msg: Exported) -> None:
+        if msg.error:
+            self._status(f"[red]export failed: {msg.error}[/]")
+            return
+        self.notify(f"model written to {msg.path}", timeout=5)
+        self._status(f"MIMO LIM #{self.mimo_id} exported to {msg.path}")
+
+
+def _full_trials(store, ids):
+    """Trials with every input (for a MIMO model), and their step [s]."""
+    from lim.core.identification import ChannelTrial
+
+    out, dt_s = [], 0.1
+    for i in ids:
+        r = store.get_trial(i).result
+        dt_s = float(r.t_s[1] - r.t_s[0])
+        out.append(ChannelTrial(i, r.du, r.dy))
+    return out, dt_s

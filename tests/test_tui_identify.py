@@ -1,0 +1,75 @@
+"""The identification screen: both channels from approved trials, merge, validate, export."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+from lim.core.plant import load_plant
+from lim.core.screening import screen
+from lim.core.simulate import simulate_trials
+from lim.core.trial import TrialSpec
+from lim.data import Store
+from lim.tui.app import LimApp
+from lim.tui.screens.identify_screen import IdentifyScreen
+
+
+def approved_db(path):
+    plant = load_plant(None)
+    specs = [TrialSpec.single("n", 1.0, 15.0, k, 600.0) for k in range(5)]
+    specs += [TrialSpec.single("delta", 2.0, 2.0, k, 200.0) for k in range(5)]
+    results = simulate_trials(plant, specs)
+    with Store.open(path) as store:
+        ids = store.add_trials(results, [screen(r) for r in results], plant.name,
+                               plant.parameter_hash()).ids
+        for i in ids:
+            store.decide(i, "approve", reviewer="anna")
+
+
+async def wait_idle(pilot, screen, group="identify"):
+    for _ in range(400):
+        await asyncio.sleep(0.05)
+        if not [w for w in screen.workers if w.group == group and w.is_running]:
+            break
+    await pilot.pause()
+
+
+async def _flow(db, out):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        await pilot.press("i")
+        await pilot.pause()
+        ident = app.screen
+        assert isinstance(ident, IdentifyScreen)
+        await pilot.press("ctrl+r")
+        await wait_idle(pilot, ident)
+        assert "n" in ident.models, str(ident.query_one("#ident-status").render())
+        ident.query_one("#ident-channel").value = "delta"
+        await pilot.pause()
+        await pilot.press("ctrl+r")
+        await wait_idle(pilot, ident)
+        assert "delta" in ident.models, str(ident.query_one("#ident-status").render())
+        assert ident.models["delta"].fit["dpsi"] is not None
+        await pilot.press("ctrl+g")
+        await wait_idle(pilot, ident)
+        assert ident.mimo is not None, str(ident.query_one("#ident-status").render())
+        assert ident.mimo.B.shape[1] == 2
+        ident.query_one("#ident-path").value = str(out)
+        await pilot.press("ctrl+e")
+        await wait_idle(pilot, ident, "export")
+        table = ident.query_one("#fit-table")
+        assert table.row_count == 3  # two SIMO rows and the MIMO validation
+    with Store.open(db) as store:
+        kinds = [m["kind"] for m in store.list_models()]
+        assert kinds == ["simo", "simo", "mimo"]
+        mimo = store.latest_model("mimo")
+        assert store.validations(mimo["id"])[0]["label"] == "held-out approved trials"
+    doc = json.loads(out.read_text())
+    assert doc  # the exported model file is written and is JSON
+
+
+def test_identify_merge_validate_export(tmp_path):
+    db = tmp_path / "ident.db"
+    approved_db(db)
+    asyncio.run(_flow(db, tmp_path / "lim-model.json"))
