@@ -5,23 +5,25 @@ inserts the bytes, so the codec must be fast per core. Each array is stored colu
 column (one signal contiguous), its bytes *shuffled* (all first bytes of the values, then
 all second bytes, ...) so sign/exponent bytes sit together, then zlib level 1.
 
-Measured on 600-s trials at dt 0.1 s (6001 samples, du (6001, 2), dy (6001, 3);
-``python bench/store.py`` prints the current figures):
+Measured on 600-s trials of the default plant at dt 0.1 s (6001 samples, du (6001, 2),
+dy (6001, 3): 240 kB as float64), one core, machine otherwise idle
+(``python bench/store.py`` prints the current figures):
 
-=====================  ============  =============  ========
-codec                  size / trial  encode / core  lossless
-=====================  ============  =============  ========
-``f8-shuffle-zlib1``   ~104 kB       ~2.2 ms        yes
-``f4-shuffle-zlib1``   ~40 kB        ~0.8 ms        no (float32: 7 significant digits)
-=====================  ============  =============  ========
+=====================  ============  =============  ======  ========
+codec                  size / trial  encode / core  decode  lossless
+=====================  ============  =============  ======  ========
+``f8-shuffle-zlib1``   70.6 kB       1.70 ms        0.57 ms yes
+``f4-shuffle-zlib1``   29.3 kB       0.72 ms        0.39 ms no: float32, rel. error <= 6e-8
+=====================  ============  =============  ======  ========
 
 The default is ``f4-shuffle-zlib1``: float32 keeps 7 significant digits (6 um on 100 m,
-1e-5 deg on 100 deg), far below any sensor or identification tolerance, at 2.6 times less
-disk and encode time than float64 — the float64 codec does not fit the sweep's 500
-trials/s budget on 2 cores. Screening runs on the float64 signals before encoding, so
-stored verdicts are those of the simulation itself. Time is never lossy: ``t_s`` is not
-stored when it equals ``t0 + arange(K) * dt`` bit for bit, otherwise it is stored with
-the float64 codec. Every stored row names its codec, so both decode forever.
+1e-5 deg on 100 deg), far below any sensor or identification tolerance, at 2.4 times less
+disk and encode time than float64 — 1,700 encodes/s on 2 cores would eat most of the
+sweep's budget for 500 trials/s end to end. Screening runs on the float64 signals before
+encoding, so stored verdicts are those of the simulation itself (same seed, same stored
+bytes). Time is never lossy: ``t_s`` is not stored when it equals
+``t0 + arange(K) * dt`` bit for bit, otherwise it is stored with the float64 codec.
+Every stored row names its codec, so both decode forever.
 """
 
 from __future__ import annotations

@@ -31,7 +31,7 @@ Schema (version :data:`lim.data.migrations.SCHEMA_VERSION`, in ``PRAGMA user_ver
     id, model_id, label, fit (JSON), trial_ids (JSON), created_at.
 
 Connection: WAL, ``synchronous=FULL`` (a commit is fsynced: a decision survives a power
-cut, measured ~1 ms median here, see ``bench/store.py``), foreign keys on, a busy timeout
+cut, measured 0.5-3.5 ms median here, see ``bench/store.py``), foreign keys on, a busy timeout
 (default 10 s) after which :class:`~lim.data.errors.DatabaseLocked` is raised. Every
 write is one ``BEGIN IMMEDIATE`` transaction. The connection is opened with
 ``check_same_thread=False`` and every method holds a lock, so one Store may be shared by
@@ -51,7 +51,7 @@ from urllib.parse import quote
 
 import sqlite_utils
 from lim.core import __version__
-from lim.core.errors import BadInput
+from lim.core.errors import BadInput, LimError
 from lim.core.trial import CHANNELS, TrialResult
 from lim.core.verdict import Verdict
 from lim.data.codec import DEFAULT_CODEC
@@ -629,9 +629,11 @@ def _translated(path: str, busy_timeout_s: float) -> Iterator[None]:
         if "locked" in text or "busy" in text:
             raise DatabaseLocked(f"{path}: database is locked by another process "
                                  f"(waited {busy_timeout_s:g} s)") from None
-        if "unable to open" in text or "readonly" in text or "disk I/O" in text:
+        if "unable to open" in text or "readonly" in text:
             raise BadInput(f"{path}: cannot open or write the database ({text})") from None
-        raise
+        if "syntax error" in text or text.startswith("no such"):
+            raise  # a bug in lim's SQL, not the user's file: keep the traceback
+        raise LimError(f"{path}: {text}") from None  # disk full, I/O error, ...
     except sqlite3.DatabaseError as e:
         if isinstance(e, sqlite3.IntegrityError | sqlite3.ProgrammingError):
             raise
