@@ -93,7 +93,7 @@ class LngCarrierParameters:
     # --- actuators --------------------------------------------------------------------------
     n_time_constant_s: float = _p(3.0, "s", "estimate (SPEC 3: about 3 s)")
     n_dead_time_s: float = _p(0.0, "s", "estimate (optional dead time, off)")
-    delta_time_constant_s: float = _p(0.2, "s", "estimate (servo loop)")
+    delta_time_constant_s: float = _p(0.5, "s", "estimate (servo loop)")
     delta_rate_deg_s: float = _p(15.0, "deg/s", "estimate (SPEC 3: about 15 deg/s)")
     delta_limit_deg: float = _p(35.0, "deg", "SPEC 3")
     n_min: float = _p(0.0, "rev/s", "estimate (ahead only)")

@@ -1,0 +1,164 @@
+"""Batch simulation: compiled and generic RK4 agree with each other and with solve_ivp,
+deviations follow lim.core.deviations, trials never depend on their batch, and a
+diverging trial fails alone."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from lim.core.deviations import deviations
+from lim.core.plant import OperatingPoint, Plant, Variable
+from lim.core.plants.lng_carrier import LngCarrier, LngCarrierParameters
+from lim.core.signals import design_inputs
+from lim.core.simulate import simulate_commands, simulate_trials
+from lim.core.trial import InputDesign, TrialSpec
+
+DT = 0.1
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return LngCarrier()
+
+
+def random_commands(plant, n_trials, n_steps, seed=0):
+    g = np.random.default_rng(seed)
+    cmd = np.tile(plant.operating_inputs(), (n_trials, n_steps, 1))
+    cmd[:, :, 0] += np.repeat(g.normal(0, 1.0, (n_trials, n_steps // 50 + 1)), 50, 1)[:, :n_steps]
+    cmd[:, :, 1] += np.repeat(g.normal(0, 5.0, (n_trials, n_steps // 20 + 1)), 20, 1)[:, :n_steps]
+    return cmd
+
+
+def test_compiled_kernel_agrees_with_generic_numpy_rk4(plant):
+    cmd = random_commands(plant, 3, 400)
+    fast = simulate_commands(plant, cmd, DT, pose0=(5.0, -3.0, 40.0), keep_states=True)
+    slow = simulate_commands(plant, cmd, DT, pose0=(5.0, -3.0, 40.0), keep_states=True,
+                             method="generic")
+    assert fast.method == "compiled" and slow.method == "generic"
+    assert np.max(np.abs(fast.deviations - slow.deviations)) < 1e-9
+    assert np.max(np.abs(fast.states - slow.states)) < 1e-9
+    assert np.max(np.abs(fast.deviations[:, :, 2])) > 0.2  # the test does turn the ship
+
+
+def test_rk4_agrees_with_solve_ivp_on_a_short_trial(plant):
+    cmd = random_commands(plant, 1, 300, seed=4)[0]
+    sim = simulate_commands(plant, cmd[None], DT)
+    t = sim.t_s
+
+    # reference: tight-tolerance solve_ivp over each held interval (no step straddles a
+    # change of the command)
+    states = [plant.initial_state()]
+    for k in range(len(cmd)):
+        sol = solve_ivp(lambda _t, s, c=cmd[k]: plant.derivatives(s[None], c[None])[0],
+                        (t[k], t[k + 1]), states[-1], rtol=1e-10, atol=1e-12)
+        states.append(sol.y[:, -1])
+    x, y, psi = plant.pose(np.array(states))
+    ref = deviations(t, x, y, psi, plant.operating_point.speed_mps)
+    scale = np.max(np.abs(ref), axis=0)
+    assert np.all(scale > 0.01)
+    assert np.all(np.max(np.abs(sim.deviations[0] - ref), axis=0) < 1e-3 * scale)
+
+
+def test_inline_deviations_match_the_definition(plant):
+    cmd = random_commands(plant, 2, 300, seed=2)
+    sim = simulate_commands(plant, cmd, DT, pose0=(100.0, 50.0, -170.0), keep_states=True)
+    x, y, psi = plant.pose(sim.states)
+    ref = deviations(sim.t_s, x, y, psi, plant.operating_point.speed_mps)
+    assert np.max(np.abs(sim.deviations - ref)) < 1e-9
+
+
+def test_a_trial_does_not_depend_on_its_batch(plant):
+    specs = [TrialSpec.single("n", 1.0, 10.0, s, 30.0) for s in range(5)]
+    specs += [TrialSpec.single("delta", 5.0, 2.0, 3, 20.0)]
+    batch = simulate_trials(plant, specs, chunk_trials=2)
+    alone = simulate_trials(plant, [specs[3]])[0]
+    assert np.array_equal(batch[3].dy, alone.dy)
+    assert np.array_equal(batch[3].du, alone.du)
+    assert batch[5].dy.shape == (201, 3)
+
+
+def test_trial_results_carry_inputs_deviations_and_clipping(plant):
+    spec = TrialSpec.single("delta", 30.0, 5.0, 1, 40.0)
+    res = simulate_trials(plant, [spec])[0]
+    cmd, clipped = design_inputs(plant, spec)
+    assert res.t_s.shape == (401,) and res.t_s[-1] == pytest.approx(40.0)
+    assert np.array_equal(res.du, cmd - plant.operating_inputs())
+    assert np.all(res.du[:, 0] == 0.0)
+    assert res.dy.shape == (401, 3) and np.all(res.dy[0] == 0.0)
+    assert res.clipped_fraction == clipped > 0 and res.clipped
+    assert res.status == "ok" and res.reason is None and res.spec == spec
+
+
+def test_leaving_the_envelope_fails_only_that_trial(plant):
+    strict = LngCarrier(dataclasses.replace(LngCarrierParameters(), u_min_mps=1.0))
+    cmd = np.tile(strict.operating_inputs(), (2, 600, 1))
+    cmd[0, :, 0] = 6.0  # slows below 1 m/s
+    for method in ("compiled", "generic"):
+        sim = simulate_commands(strict, cmd, DT, method=method)
+        assert sim.status == ["failed", "ok"]
+        assert "surge speed" in sim.reason[0] and "t = " in sim.reason[0]
+        k = int(np.argmax(np.isnan(sim.deviations[0, :, 0])))
+        assert 0 < k and np.all(np.isnan(sim.deviations[0, k:]))
+        assert np.isfinite(sim.deviations[1]).all()
+        alone = simulate_commands(strict, cmd[1:], DT, method=method)
+        assert np.array_equal(alone.deviations[0], sim.deviations[1])
+
+
+class Unicycle(Plant):
+    """A user plant with only ``derivatives``: speed lag and yaw rate from the angle.
+
+    With ``unstable`` its speed grows as u^2 n and overflows to inf, then NaN.
+    """
+
+    name = "unicycle"
+    inputs = (Variable("n", "-"), Variable("delta", "deg"))
+    states = (Variable("x", "m"), Variable("y", "m"), Variable("psi", "rad"),
+              Variable("u", "m/s"))
+
+    def __init__(self, unstable=False):
+        self.unstable = unstable
+        self.operating_point = OperatingPoint({"n": 1.0, "delta": 0.0}, 1.0)
+        self.input_lower = np.array([0.0, -30.0])
+        self.input_upper = np.array([1e6, 30.0])
+
+    def parameters(self):
+        return {"unstable": self.unstable}
+
+    def initial_state(self):
+        return np.array([0.0, 0.0, 0.0, 1.0])
+
+    def derivatives(self, state, command):
+        psi, u = state[:, 2], state[:, 3]
+        n, delta = command[:, 0], np.radians(command[:, 1])
+        du = u * u * n if self.unstable else (n - u) / 5.0
+        return np.stack([u * np.cos(psi), u * np.sin(psi), 0.1 * delta, du], axis=1)
+
+    def pose(self, state):
+        return state[..., 0], state[..., 1], state[..., 2]
+
+
+def test_user_plant_runs_on_the_generic_path():
+    p = Unicycle()
+    cmd = np.tile([2.0, 10.0], (1, 100, 1))
+    sim = simulate_commands(p, cmd, DT)
+    assert sim.method == "generic" and sim.status == ["ok"]
+    assert sim.deviations[0, -1, 2] == pytest.approx(np.degrees(0.1 * np.radians(10)) * 10)
+    assert sim.deviations[0, -1, 0] > 0  # faster than the reference speed
+
+
+def test_diverging_user_plant_fails_with_the_reason_and_spares_the_batch():
+    p = Unicycle(unstable=True)
+    specs = [TrialSpec("n", (InputDesign("n", 0.0, 1.0),), 0, 5.0),
+             TrialSpec("n", (InputDesign("n", 0.0, 1.0),), 1, 5.0)]
+    # trial 0 at the operating point blows up (u' = u^2); trial 1 with n = 0 stays still
+    cmd = np.array([np.tile([1.0, 0.0], (50, 1)), np.tile([0.0, 0.0], (50, 1))])
+    sim = simulate_commands(p, cmd, DT)
+    assert sim.status == ["failed", "ok"]
+    assert ("NaN" in sim.reason[0] or "infinite" in sim.reason[0]
+            or "envelope" in sim.reason[0])
+    assert np.isfinite(sim.deviations[1]).all()
+    results = simulate_trials(p, specs)
+    assert [r.status for r in results] == ["failed", "failed"]
+    assert all(r.reason for r in results)
