@@ -1,0 +1,103 @@
+"""Model export: exact JSON round trip, .mat for MATLAB's ss, .npz, atomic writes."""
+
+import json
+
+import numpy as np
+import pytest
+import scipy.io
+
+from lim.core import __version__, export
+from lim.core.errors import BadInput, LimError
+from lim.core.lim_model import LimModel, discrete_form
+from lim.core.synthetic import ShipLikeSystem
+
+
+def model(**changes):
+    ac, bc, c = ShipLikeSystem().continuous()
+    a, b = discrete_form(ac, bc, 1.0)
+    rng = np.random.default_rng(3)
+    b = np.hstack([b, b * rng.normal()])  # two inputs, awkward floats
+    kw = dict(A=a, B=b, C=c, D=np.zeros((3, 2)), ts_s=1.0,
+              operating_point={"n": 7.0, "delta_deg": 0.0, "u_mps": 1.1},
+              provenance={"campaign": "table1", "plant": {"name": "lng", "hash": "abc123"},
+                          "trial_ids": {"dn": [1, 2, 5], "ddelta": [7, 9]}})
+    kw.update(changes)
+    return LimModel(**kw)
+
+
+def test_json_round_trip_is_bit_for_bit(tmp_path):
+    m = model()
+    path = export.export(m, tmp_path / "lim-model.json")
+    back = export.load_json(path)
+    for k in ("A", "B", "C", "D"):
+        assert np.array_equal(getattr(back, k), getattr(m, k))
+    assert back.ts_s == m.ts_s and back.input_names == m.input_names
+    assert back.output_units == ("m", "m", "deg") and back.operating_point == m.operating_point
+    assert back.provenance == m.provenance
+    d = json.loads(path.read_text())
+    assert d["provenance"]["software"] == f"lim {__version__}"
+    assert d["provenance"]["plant"]["hash"] == "abc123"
+    ac, bc = np.array(d["continuous"]["A"]), np.array(d["continuous"]["B"])
+    a, b = discrete_form(ac, bc, d["ts_s"])
+    np.testing.assert_allclose(a, m.A, atol=1e-12)
+    np.testing.assert_allclose(b, m.B, atol=1e-12)
+
+
+def test_mat_holds_what_matlab_ss_needs(tmp_path):
+    m = model()
+    path = export.export(m, tmp_path / "lim-model.mat")
+    mat = scipy.io.loadmat(path)
+    for k in ("A", "B", "C", "D"):
+        np.testing.assert_array_equal(mat[k], getattr(m, k))
+    assert mat["Ts"].item() == 1.0
+    assert mat["Ac"].shape == m.A.shape and mat["Bc"].shape == m.B.shape
+    assert [x.item() for x in mat["InputName"].ravel()] == ["dn", "ddelta"]
+    assert [x.item() for x in mat["OutputUnit"].ravel()] == ["m", "m", "deg"]
+    assert json.loads(mat["Provenance"].item())["campaign"] == "table1"
+
+
+def test_npz_round_trip(tmp_path):
+    m = model()
+    back = export.load_npz(export.export(m, tmp_path / "m.npz", "npz"))
+    assert np.array_equal(back.A, m.A) and back.provenance == m.provenance
+    with np.load(tmp_path / "m.npz") as z:
+        assert np.array_equal(z["B"], m.B)
+
+
+def test_model_without_continuous_form_still_exports_and_says_why(tmp_path):
+    m = model(A=np.diag([0.9, -0.5, 1.0, 0.8, 0.7]))
+    d = json.loads(export.export(m, tmp_path / "m.json").read_text())
+    assert d["continuous"] is None and "negative real axis" in d["continuous_error"]
+    mat = scipy.io.loadmat(export.export(m, tmp_path / "m.mat"))
+    assert "Ac" not in mat and "negative real axis" in mat["ContinuousError"].item()
+
+
+def test_failed_export_leaves_no_file_and_keeps_the_old_one(tmp_path):
+    target = tmp_path / "lim-model.json"
+    export.export(model(), target)
+    before = target.read_bytes()
+    bad = model()
+    bad.A[0, 0] = np.nan
+    with pytest.raises(LimError, match="NaN"):
+        export.export(bad, target)
+    with pytest.raises(LimError, match="NaN"):
+        export.export(bad, tmp_path / "new.mat")
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lim-model.json"]
+
+
+def test_bad_requests(tmp_path):
+    with pytest.raises(BadInput, match="unknown format 'csv'"):
+        export.export(model(), tmp_path / "m.csv")
+    with pytest.raises(BadInput, match="does not exist"):
+        export.export(model(), tmp_path / "missing" / "m.json")
+    (tmp_path / "x.json").write_text('{"format": "something else"}')
+    with pytest.raises(BadInput, match="not a lim model"):
+        export.load_json(tmp_path / "x.json")
+    newer = export.model_to_dict(model()) | {"format_version": 99}
+    (tmp_path / "y.json").write_text(json.dumps(newer))
+    with pytest.raises(BadInput, match="newer"):
+        export.load_json(tmp_path / "y.json")
+    (tmp_path / "z.json").write_text("{\n  broken")
+    with pytest.raises(BadInput, match="line 2"):
+        export.load_json(tmp_path / "z.json")

@@ -1,0 +1,128 @@
+"""Merge of SIMO models into the LIM, reduction, continuous form and validation."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from lim.core.errors import BadInput, LimError
+from lim.core.identification import ChannelTrial, SimoModel, identify_simo
+from lim.core.lim_model import (
+    LimModel,
+    continuous_form,
+    discrete_form,
+    merge,
+    minimal_realisation,
+    validate,
+)
+from lim.core.synthetic import ShipLikeSystem, held_gaussian_input, simulate_trials
+
+DT = 0.1
+SURGE = ShipLikeSystem(k_yaw=0.0)  # channel n: only dx
+YAW = ShipLikeSystem(k_speed=0.0)  # channel delta: dy and dpsi
+
+
+def simo(system, name, seed, period_s, std):
+    a, b, c = system.discrete(DT)
+    us, ys = simulate_trials(a, b, c, 5, 3001, int(period_s / DT), std, seed, 0.001)
+    return identify_simo([ChannelTrial(i, u, y) for i, (u, y) in enumerate(zip(us, ys,
+                                                                               strict=True))],
+                         name)
+
+
+@pytest.fixture(scope="module")
+def channels():
+    return simo(SURGE, "dn", 1, 15, 1.0), simo(YAW, "ddelta", 2, 2, 2.0)
+
+
+def test_merge_is_block_diagonal_with_stacked_c(channels):
+    mn, md = channels
+    lim = merge([mn, md], operating_point={"n": 7.0, "delta_deg": 0.0, "u_mps": 1.1})
+    n1, n2 = mn.order, md.order
+    assert lim.A.shape == (n1 + n2, n1 + n2) and lim.B.shape == (n1 + n2, 2)
+    assert lim.C.shape == (3, n1 + n2) and lim.D.shape == (3, 2)
+    np.testing.assert_array_equal(lim.A, sla.block_diag(mn.A, md.A))
+    np.testing.assert_array_equal(lim.B, sla.block_diag(mn.B, md.B))
+    np.testing.assert_array_equal(lim.C, np.hstack([mn.C, md.C]))
+    assert lim.input_names == ("dn", "ddelta") and lim.input_units == ("-", "deg")
+    assert lim.output_units == ("m", "m", "deg")
+    assert lim.provenance["channels"]["dn"]["estimation_ids"] == mn.estimation_ids
+    assert lim.provenance["software"].startswith("lim ")
+    assert lim.to_ss().dt == mn.ts_s
+
+
+def test_merge_refuses_mixed_sample_times_and_repeated_inputs(channels):
+    mn, md = channels
+    other = SimoModel(**{**vars(md), "ts_s": 2.0})
+    with pytest.raises(BadInput, match="sample times"):
+        merge([mn, other])
+    with pytest.raises(BadInput, match="one model per input"):
+        merge([mn, mn])
+
+
+def test_validation_on_trials_where_both_inputs_vary(channels):
+    lim = merge(list(channels))
+    an, bn, cn = SURGE.discrete(DT)
+    ad, bd, cd = YAW.discrete(DT)
+    a, b, c = sla.block_diag(an, ad), sla.block_diag(bn, bd), np.hstack([cn, cd])
+    rng = np.random.default_rng(5)
+    u = np.hstack([held_gaussian_input(2001, 150, 0.8, rng),
+                   held_gaussian_input(2001, 20, 2, rng)])
+    x, y = np.zeros(a.shape[0]), []
+    for k in range(2001):
+        y.append(c @ x)
+        x = a @ x + b @ u[k]
+    v = validate(lim, [ChannelTrial("both-1", u, np.array(y))])
+    assert all(f > 98.0 for f in v.fit.values()), v.fit
+    assert list(v.fit_per_trial) == ["both-1"]
+    with pytest.raises(BadInput, match="have 1 inputs and 3 outputs, the model 2 and 3"):
+        validate(lim, [ChannelTrial(1, u[:, :1], np.array(y))])
+
+
+def test_continuous_form_of_a_zoh_system_is_its_continuous_model():
+    ac, bc, _ = ShipLikeSystem().continuous()
+    a, b = discrete_form(ac, bc, 1.0)
+    ac2, bc2 = continuous_form(a, b, 1.0)  # three integrators: eigenvalue 1 of A
+    np.testing.assert_allclose(ac2, ac, atol=1e-10)
+    np.testing.assert_allclose(bc2, bc, atol=1e-10)
+
+
+def test_continuous_form_exp_gives_back_the_identified_model(channels):
+    lim = merge(list(channels))
+    ac, bc = lim.continuous()
+    a, b = discrete_form(ac, bc, lim.ts_s)
+    np.testing.assert_allclose(a, lim.A, atol=1e-10)
+    np.testing.assert_allclose(b, lim.B, atol=1e-10)
+
+
+def test_no_continuous_form_for_a_negative_real_eigenvalue():
+    with pytest.raises(LimError, match=r"eigenvalue -0.3 on the negative real axis"):
+        continuous_form(np.diag([0.9, -0.3]), np.ones((2, 1)), 1.0)
+
+
+def test_duplicated_integrator_is_removed_by_the_reduction():
+    # two channels, each a pure integrator into dx: one integrator suffices
+    a = np.eye(2)
+    b = np.diag([0.2, -0.5])
+    c = np.array([[1.0, 1.0], [0.0, 0.0], [0.0, 0.0]])
+    ar, br, cr = minimal_realisation(a, b, c, 1e-9)
+    assert ar.shape == (1, 1)
+    for k in range(5):
+        np.testing.assert_allclose(cr @ np.linalg.matrix_power(ar, k) @ br,
+                                   c @ np.linalg.matrix_power(a, k) @ b, atol=1e-12)
+
+
+def test_reduction_keeps_a_minimal_merge(channels):
+    full = merge(list(channels))
+    reduced = merge(list(channels), reduce_tol=1e-9)
+    assert reduced.order == full.order
+    assert reduced.provenance["reduce_tol"] == 1e-9
+
+
+def test_lim_model_checks_shapes():
+    with pytest.raises(BadInput, match="input names"):
+        LimModel(A=np.eye(2), B=np.ones((2, 1)), C=np.ones((3, 2)), D=np.zeros((3, 1)),
+                 ts_s=1.0)
+    m = LimModel(A=np.eye(2), B=np.ones((2, 2)), C=np.ones((3, 2)), D=np.zeros((3, 2)),
+                 ts_s=1.0)
+    with pytest.raises(BadInput, match=r"expected shape \(K, 2\)"):
+        m.simulate(np.zeros((5, 3)))
