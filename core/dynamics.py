@@ -11,9 +11,9 @@ Definitions (per step; the reported value is the larger over the two directions)
 final derivative
     ``D = mean`` of the derivative over the last 2 % of the run.
 delay
-    The first time ``|derivative| > b |D|``, with the band ``b = delay_band`` (default 0.15):
+    The first time ``|derivative| > b |D|``, with the band ``b = delay_band`` (default 0.12):
     where the response visibly departs from 0 on a plot scaled to its final value, as the
-    paper reads its Figures 6 and 9. 0.15 is chosen so that the default plant gives the
+    paper reads its Figures 6 and 9. 0.12 is chosen so that the default plant gives the
     paper's figures (about 10 s for n, under a second for delta); smaller bands read the
     very start of the surge lag as the delay.
 settling time
@@ -33,6 +33,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from lim.core.errors import BadInput, LimError
 from lim.core.plant import Plant
 from lim.core.screening import CriteriaConfig, load_criteria
@@ -71,7 +72,7 @@ SETUPS = {
     "delta": ChannelDynamicsSetup("delta", 2.0, "dpsi", "dpsi", 300.0, (1.5, 2.0, 5.0)),
 }
 
-DELAY_BAND = 0.15
+DELAY_BAND = 0.12
 """The delay ends when the derivative exceeds this share of its final value."""
 
 SETTLE_FRACTION = 0.05

@@ -31,9 +31,9 @@ for simulated trials: the reference starts at the trial's first sample and advan
 operating speed ``u0`` along the initial heading; input deviations subtract the operating
 point (default plant: ``n0 = 7``, ``delta0 = 0 deg``). Times are shifted to start at 0.
 
-Channel of a trial: the ``channel`` column when present, else inferred: only ``dn`` varies
--> ``n``, only ``ddelta`` -> ``delta``, both -> ``both`` (a trial where no input varies is an
-error).
+Channel of a trial: the ``channel`` column when present, else inferred from which input
+deviations are ever nonzero (a held step counts): only ``dn`` -> ``n``, only ``ddelta`` ->
+``delta``, both -> ``both`` (a trial that never leaves the operating point is an error).
 
 Validation (every error is a :class:`~lim.core.errors.BadInput` naming
 ``FILE:LINE:COLUMN`` where it applies, and nothing from the file is returned):
@@ -64,6 +64,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from lim.core.deviations import deviations as compute_deviations
 from lim.core.errors import BadInput
 from lim.core.plant import OperatingPoint, Plant, load_plant
@@ -138,7 +139,7 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     cols = _columns(name, header, rows, ["trial", "t", *inputs, *outputs])
     channel_col = _optional_column(header, rows, "channel")
     results = []
-    for label, start, stop in _trial_blocks(name, cols["trial"], lines):
+    for label, start, stop in list(_trial_blocks(name, cols["trial"], lines)):
         sl = slice(start, stop)
         num = {c: _numbers(name, cols[c], lines, sl) for c in ["t", *inputs, *outputs]}
         results.append(_trial(name, label, lines[sl], num, inputs, outputs, deviations,
@@ -341,7 +342,7 @@ def _channel(name, label, du, plant, channel_col, sl, lines, where) -> str:
             raise BadInput(f"{where}:{channel_col.index + 1}: channel: unknown channel "
                            f"{channel!r} (expected one of {', '.join(CHANNELS)})")
         return channel
-    varies = [np.ptp(du[:, i]) > 1e-9 for i in range(du.shape[1])]
+    varies = [np.max(np.abs(du[:, i])) > 1e-9 for i in range(du.shape[1])]
     names = plant.input_names
     if sum(varies) >= 2:
         return "both"
@@ -351,5 +352,5 @@ def _channel(name, label, du, plant, channel_col, sl, lines, where) -> str:
             return varied
         raise BadInput(f"{where}: trial {label!r}: input {varied!r} is not a channel; give "
                        f"a channel column")
-    raise BadInput(f"{where}: trial {label!r}: no input varies, the channel cannot be "
-                   f"inferred; give a channel column")
+    raise BadInput(f"{where}: trial {label!r}: no input leaves the operating point, the "
+                   f"channel cannot be inferred; give a channel column")

@@ -1,0 +1,123 @@
+"""Measured trials from CSV: columns, validation with FILE:LINE:COLUMN, deviations as simulated."""
+
+import numpy as np
+import pytest
+from test_dynamics import FirstOrderShip
+
+from lim.core.errors import BadInput
+from lim.core.measured import read_measured_csv
+from lim.core.simulate import simulate_commands
+
+DT = 0.5
+K = 400  # 200 s
+
+
+def simulate(plant, n_dev, delta_dev):
+    cmd = np.tile(plant.operating_inputs(), (1, K, 1))
+    cmd[0, :, 0] += n_dev
+    cmd[0, :, 1] += delta_dev
+    out = simulate_commands(plant, cmd, DT, keep_states=True)
+    s = out.states[0]
+    u = np.concatenate([cmd[0], cmd[0, -1:]])
+    return out.t_s, u, s[:, 0], s[:, 1], np.degrees(s[:, 2]), out.deviations[0]
+
+
+def write(path, trials, header="trial,t,n,delta,x,y,psi"):
+    lines = [header]
+    for label, (t, u, x, y, psi, _) in trials.items():
+        for k in range(t.size):
+            values = (u[k, 0], u[k, 1], x[k], y[k], psi[k])
+            lines.append(f"{label},{t[k] + 100:.10g}," + ",".join(repr(float(v)) for v in values))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.fixture
+def plant():
+    return FirstOrderShip()
+
+
+@pytest.fixture
+def trials(plant):
+    k = np.arange(K)
+    return {"turns": simulate(plant, 0.0, 10 * np.sign(np.sin(2 * np.pi * k * DT / 60))),
+            "speeds": simulate(plant, np.sign(np.sin(2 * np.pi * k * DT / 40)), 0.0),
+            "both": simulate(plant, 0.5, 10.0)}
+
+
+def test_deviations_are_computed_exactly_as_for_simulated_trials(tmp_path, plant, trials):
+    f = write(tmp_path / "m.csv", trials)
+    got = read_measured_csv(f, plant)
+    assert [r.meta["trial"] for r in got] == ["turns", "speeds", "both"]
+    assert [r.meta["channel"] for r in got] == ["delta", "n", "both"]
+    for r, sim in zip(got, trials.values(), strict=True):
+        assert r.source == "measured" and r.spec is None and r.meta["file"] == str(f)
+        np.testing.assert_allclose(r.t_s, sim[0], atol=1e-9)
+        np.testing.assert_allclose(r.dy, sim[5], atol=1e-9)
+        np.testing.assert_allclose(r.du, sim[1] - plant.operating_inputs(), atol=1e-12)
+
+
+def test_deviation_files_and_a_channel_column(tmp_path, plant, trials):
+    t, u, *_, dev = trials["turns"]
+    du = u - plant.operating_inputs()
+    rows = ["trial,t,dn,ddelta,dx,dy,dpsi,channel"]
+    rows += [f"a,{t[k]:g}," + ",".join(repr(float(v)) for v in (*du[k], *dev[k])) + ",both"
+             for k in range(t.size)]
+    f = tmp_path / "d.csv"
+    f.write_text("\n".join(rows))
+    (r,) = read_measured_csv(f, plant, deviations=True)
+    assert r.meta["channel"] == "both"
+    np.testing.assert_allclose(r.dy, dev)
+
+
+def error_of(path, plant, **kw):
+    with pytest.raises(BadInput) as exc:
+        read_measured_csv(path, plant, **kw)
+    return str(exc.value)
+
+
+def test_missing_column_nan_and_time_going_backwards_name_file_line_column(tmp_path, plant,
+                                                                          trials):
+    f = write(tmp_path / "m.csv", {"a": trials["turns"]}, header="trial,t,n,delta,x,y,heading")
+    assert error_of(f, plant).startswith(f"{f}:1: missing column 'psi'")
+    f = write(tmp_path / "m.csv", {"a": trials["turns"]})
+    text = f.read_text().splitlines()
+    text[10] = text[10].replace(text[10].split(",")[5], "nan")
+    f.write_text("\n".join(text))
+    assert error_of(f, plant).startswith(f"{f}:11:6: y: not a finite number: 'nan'")
+    f = write(tmp_path / "m.csv", {"a": trials["turns"]})
+    text = f.read_text().splitlines()
+    text[20], text[21] = text[21], text[20]
+    f.write_text("\n".join(text))
+    assert error_of(f, plant).startswith(f"{f}:22:2: t: time does not increase")
+    f = write(tmp_path / "m.csv", {"a": trials["turns"]})
+    text = f.read_text().splitlines()
+    del text[30]
+    f.write_text("\n".join(text))
+    assert "differs from the trial's step" in error_of(f, plant)
+
+
+def test_heading_in_radians_or_wrong_units_is_caught(tmp_path, plant, trials):
+    t, u, x, y, psi, dev = trials["turns"]
+    f = write(tmp_path / "rad.csv", {"a": (t, u, x, y, np.radians(psi), dev)})
+    msg = error_of(f, plant)
+    assert msg.startswith(f"{f}:2:7: psi:") and "degrees" in msg
+    rotated = (t, u, x, y, psi + 45.0, dev)  # heading not along the track
+    assert "course over ground" in error_of(write(tmp_path / "r.csv", {"a": rotated}), plant)
+    fast = (t, u, x, y, psi * 100, dev)  # e.g. centidegrees
+    assert "deg/s" in error_of(write(tmp_path / "c.csv", {"a": fast}), plant)
+    wide = (t, u * [1, 10], x, y, psi, dev)  # delta beyond +-35 deg
+    assert "outside the actuator range" in error_of(write(tmp_path / "w.csv", {"a": wide}),
+                                                    plant)
+
+
+def test_other_rejections(tmp_path, plant, trials):
+    f = write(tmp_path / "m.csv", {"a": trials["turns"], "b": trials["speeds"]})
+    lines = f.read_text().splitlines()
+    f.write_text("\n".join(lines[:5] + lines[K + 1:K + 5] + lines[5:]))
+    assert "not contiguous" in error_of(f, plant)
+    assert "at least 1000 needed" in error_of(write(tmp_path / "s.csv", {"a": trials["turns"]}),
+                                               plant, min_samples=1000)
+    t, u, x, y, psi, dev = trials["turns"]
+    still = (t, u * 0 + plant.operating_inputs(), x, y, psi, dev)
+    assert "no input leaves the operating point" in error_of(write(tmp_path / "z.csv", {"a": still}), plant)
