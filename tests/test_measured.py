@@ -120,4 +120,5 @@ def test_other_rejections(tmp_path, plant, trials):
                                                plant, min_samples=1000)
     t, u, x, y, psi, dev = trials["turns"]
     still = (t, u * 0 + plant.operating_inputs(), x, y, psi, dev)
-    assert "no input leaves the operating point" in error_of(write(tmp_path / "z.csv", {"a": still}), plant)
+    msg = error_of(write(tmp_path / "z.csv", {"a": still}), plant)
+    assert "no input leaves the operating point" in msg
