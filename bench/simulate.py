@@ -102,7 +102,10 @@ def main(argv=None) -> int:
     err_generic = max(float(np.max(np.abs(g.dy - f.dy)))
                       for g, f in zip(generic, fast, strict=True))
     scale = max(float(np.max(np.abs(f.dy))) for f in fast)
-    agree = err_ivp <= 1e-3 * max(scale, 1.0) and err_generic <= 1e-9 * max(scale, 1.0)
+    # solve_ivp runs at its default tolerances (rtol 1e-3) straight across the command
+    # changes, so it is the less accurate of the two: agree within 1 % of the deviations'
+    # range (tests/test_simulate.py checks 0.1 % against a tight reference)
+    agree = err_ivp <= 1e-2 * max(scale, 1.0) and err_generic <= 1e-9 * max(scale, 1.0)
 
     doc = {"trials_per_s": fast_rate, "baseline_trials_per_s": base_rate,
            "ratio": fast_rate / base_rate, "trials": len(specs), "duration_s": args.duration,

@@ -20,12 +20,13 @@ from lim.core.plants.lng_carrier import lng_rhs
 # no 'nnan'/'ninf': a diverging trial must still be seen as NaN or inf
 _FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
-_rhs = numba.njit(inline="always", fastmath=_FASTMATH, cache=True)(lng_rhs)
+# error_model="numpy": float division by zero gives inf/NaN (caught below), no Python checks
+_rhs = numba.njit(inline="always", fastmath=_FASTMATH, error_model="numpy", cache=True)(lng_rhs)
 
 CODE_OK, CODE_NAN, CODE_INF, CODE_ENVELOPE = 0, 1, 2, 3
 
 
-@numba.njit(parallel=True, fastmath=_FASTMATH, cache=True)
+@numba.njit(parallel=True, fastmath=_FASTMATH, error_model="numpy", cache=True)
 def _rk4_trials(cmd, dt, s0, u0, p, bounds, dev, code, fail_step, fail_state, states, keep):
     n_trials, n_steps = cmd.shape[0], cmd.shape[1]
     umin, umax, vmax, rmax = bounds[0], bounds[1], bounds[2], bounds[3]

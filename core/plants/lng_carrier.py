@@ -226,11 +226,14 @@ def lng_rhs(psi, u, v, r, n, dl, n_cmd, dl_cmd, p):
     U = np.sqrt(u * u + v * v + 1e-12)
     iU = 1.0 / U
     # hull (MMG, dimensional): linear terms ~U, cubic ones ~1/U
-    X = -fR0 * u * np.abs(u) + fXvv * v * v + fXvr * v * r + fXrr * r * r + fXvvvv * v**4 * iU * iU
-    Y = (fYv * v + fYr * r) * U + (fYvvv * v**3 + fYvvr * v * v * r + fYvrr * v * r * r
-                                   + fYrrr * r**3) * iU
-    N = (fNv * v + fNr * r) * U + (fNvvv * v**3 + fNvvr * v * v * r + fNvrr * v * r * r
-                                   + fNrrr * r**3) * iU
+    vv = v * v
+    vr = v * r
+    rr = r * r
+    X = -fR0 * u * np.abs(u) + fXvv * vv + fXvr * vr + fXrr * rr + fXvvvv * vv * vv * iU * iU
+    Y = (fYv * v + fYr * r) * U + (fYvvv * vv * v + fYvvr * vv * r + fYvrr * vr * r
+                                   + fYrrr * rr * r) * iU
+    N = (fNv * v + fNr * r) * U + (fNvvv * vv * v + fNvvr * vv * r + fNvrr * vr * r
+                                   + fNrrr * rr * r) * iU
     # pods: inflow along each pod's axis (cos dl, -sin dl), thrust from K_T(J) as a
     # polynomial in n so that n = 0 is regular
     vP = v + xP * r
@@ -244,9 +247,10 @@ def lng_rhs(psi, u, v, r, n, dl, n_cmd, dl_cmd, p):
     Tdif = one_t * (T2 - T1)            # starboard minus port
     # housing lift: slipstream speed (momentum theory, share kap of the jet) times the cross
     # flow seen by the housing; force normal to the pods, towards port for a positive angle
-    Tpos = 0.5 * (T1 + T2 + np.abs(T1 + T2)) * 0.5
+    T_mean = 0.5 * (T1 + T2)
+    T_pos = 0.5 * (T_mean + np.abs(T_mean))   # max(T_mean, 0): a braking pod has no jet
     ua_m = 0.5 * (ua1 + ua2)
-    u_jet = np.sqrt(ua_m * ua_m + jet * Tpos)
+    u_jet = np.sqrt(ua_m * ua_m + jet * T_pos)
     u_s = ua_m + kap * (u_jet - np.abs(ua_m))
     FN = fH * u_s * (one_w * u * sd + gH * vP * cd)
     X = X + Tsum * cd - FN * sd
