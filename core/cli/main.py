@@ -24,6 +24,11 @@ COMMANDS = (
     "trials",
     "decide",
     "import",
+    "identify",
+    "merge",
+    "validate",
+    "export",
+    "batch",
 )
 
 

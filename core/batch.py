@@ -1,0 +1,138 @@
+"""The whole pipeline headless (``lim-core batch``): sweep, approve, identify, merge, validate,
+export.
+
+1. Sweep each channel's grid (default: the paper's Table 1) and the combined validation trials
+   (channel ``both``: both inputs vary), screened and stored; resumable like any sweep.
+2. Approve the trials that passed screening, recorded as decisions of reviewer ``auto``, unless
+   ``require_decisions``: then only the analyst's decisions count. A trial an analyst has
+   already decided is never touched.
+3. Identify each channel from the campaign's approved trials (hold-out split inside), merge the
+   SIMO models into the MIMO LIM, validate it on the held-out and combined trials, export JSON.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from lim.core.batch_config import BatchConfig
+from lim.core.errors import BadInput
+from lim.core.sweep import CellSummary, SweepGrid, acceptance_map, run_sweep
+from lim.core.trial import InputDesign, TrialSpec
+from lim.core.workflow import (
+    CHANNEL_INPUTS,
+    ValidationReport,
+    export_model,
+    identify_trials,
+    merge_latest,
+    validate_model,
+)
+
+AUTO_REVIEWER = "auto"
+
+
+@dataclass
+class BatchResult:
+    """What a batch run produced (ids refer to the store)."""
+
+    cells: list[CellSummary]
+    models: dict
+    """``n``/``delta``: {model_id, order, fit, trials_used}; ``mimo``: {model_id, order, fit}."""
+    validation: ValidationReport
+    model_path: str
+    auto_approved: int
+    elapsed_s: float
+
+
+def campaign_specs(config: BatchConfig) -> dict[str, list[TrialSpec]]:
+    """The trials of the campaign per channel (``n``, ``delta``, ``both``)."""
+    specs = {}
+    for channel, grid in config.channels.items():
+        specs[channel] = SweepGrid(channel, grid.stds, grid.periods_s, config.seeds,
+                                   grid.duration_s, config.dt_s, config.signal,
+                                   config.first_seed).specs()
+    v = config.validation
+    designs = (InputDesign("n", v.n_std, v.n_period_s, config.signal),
+               InputDesign("delta", v.delta_std_deg, v.delta_period_s, config.signal))
+    specs["both"] = [TrialSpec("both", designs, config.first_seed + k, v.duration_s,
+                               config.dt_s) for k in range(v.seeds)]
+    return specs
+
+
+def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
+              require_decisions: bool = False, workers: int = 1,
+              progress: Callable[[str, int, int], None] | None = None) -> BatchResult:
+    """Run the pipeline on ``store``; see the module docstring.
+
+    Parameters
+    ----------
+    store : lim.data.store.Store
+    config : BatchConfig
+    plant_ref : str, optional
+        ``module:factory`` of the plant (default plant when ``None``).
+    require_decisions : bool
+        Use only the analyst's decisions (no auto-approval).
+    workers : int
+        Local worker processes for the sweeps.
+    progress : callable(stage, done, total), optional
+
+    Raises
+    ------
+    BadInput
+        Bad settings, or a channel without approved trials.
+    """
+    from lim.core.plant import load_plant
+
+    t0 = time.perf_counter()
+    plant = load_plant(plant_ref)
+    phash = plant.parameter_hash()
+    campaign = store.create_campaign("batch", config.settings(), plant.name, phash)
+    specs = campaign_specs(config)
+    ids: dict[str, list[int]] = {}
+    for channel, chan_specs in specs.items():
+        if not chan_specs:
+            ids[channel] = []
+            continue
+
+        def update(done, total, stage=f"sweep {channel}"):
+            if progress:
+                progress(stage, done, total)
+
+        run_sweep(chan_specs, store, plant_ref=plant_ref, criteria_path=config.criteria_file,
+                  campaign_id=campaign, workers=workers, progress=update)
+        keys = {s.key(phash) for s in chan_specs}
+        ids[channel] = [r["id"] for r in store.list_trials(channel=channel)
+                        if r["key"] in keys]
+    rows = [r for ch in specs for r in store.list_trials(channel=ch) if r["id"] in set(ids[ch])]
+    approved = 0 if require_decisions else _auto_approve(store, rows)
+    models = {}
+    for channel in CHANNEL_INPUTS:
+        mine = set(ids[channel])
+        chosen = [i for i in store.approved_trials(channel) if i in mine]
+        if not chosen:
+            how = "decide some with lim-tui or lim-core decide" if require_decisions else \
+                "none passed screening: widen the grid or the criteria"
+            raise BadInput(f"no approved trials for channel {channel} ({how})")
+        if progress:
+            progress(f"identify {channel}", 0, 1)
+        ident = identify_trials(store, channel, chosen, campaign_id=campaign,
+                                **config.identification.for_channel(channel))
+        models[channel] = {"model_id": ident.model_id, "order": ident.model.order,
+                           "fit": ident.model.fit, "trials_used": len(chosen),
+                           "order_reason": ident.model.order_reason}
+    mimo_id, mimo = merge_latest(store)
+    report = validate_model(store, mimo_id)
+    models["mimo"] = {"model_id": mimo_id, "order": mimo.order, "fit": report.fit,
+                      "holdout": report.holdout, "combined_trials": len(report.combined_ids)}
+    path = export_model(store, mimo_id, config.model_path, "json")
+    return BatchResult(acceptance_map(rows), models, report, path, approved,
+                       time.perf_counter() - t0)
+
+
+def _auto_approve(store, rows: list[dict]) -> int:
+    """Approve passing trials with no decision yet, as reviewer ``auto``; returns how many."""
+    todo = [r["id"] for r in rows if r["passed"] and r["decision"] is None]
+    for tid in todo:
+        store.decide(tid, "approve", AUTO_REVIEWER, "batch: passed screening")
+    return len(todo)

@@ -1,0 +1,66 @@
+"""``lim-core batch``: the whole pipeline on the default plant (or ``--config``)."""
+
+from __future__ import annotations
+
+from lim.core.cli.common import db_path
+
+
+def add_parser(sub, parents) -> None:
+    p = sub.add_parser("batch", parents=[parents["json"], parents["db"], parents["plant"]],
+                       help="the whole pipeline: sweep, approve, identify, merge, validate, "
+                            "export",
+                       description="Run the Table 1 campaign (or --config FILE), auto-approve "
+                                   "the trials that pass screening (reviewer 'auto'), "
+                                   "identify both channels, merge, validate and write the "
+                                   "model (default lim-model.json).")
+    p.add_argument("--config", metavar="FILE", help="TOML settings (see lim.core.batch_config)")
+    p.add_argument("--require-decisions", action="store_true",
+                   help="use only the analyst's decisions: approve nothing automatically")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes for sweeps")
+    p.add_argument("-o", "--output", metavar="FILE", help="model file (overrides the config)")
+    p.set_defaults(handler=run)
+
+
+def run(args, out) -> dict:
+    from dataclasses import replace
+
+    from lim.core.batch import run_batch
+    from lim.core.batch_config import load_batch_config
+    from lim.core.cli.progress import progress_bar
+    from lim.data import Store
+
+    config = load_batch_config(args.config)
+    if args.output:
+        config = replace(config, model_path=args.output)
+    with Store.open(db_path(args)) as store, progress_bar("batch") as update:
+        result = run_batch(store, config, plant_ref=args.plant,
+                           require_decisions=args.require_decisions, workers=args.workers,
+                           progress=lambda stage, done, total: update(done, total))
+    doc = {"cells": [c.to_dict() for c in result.cells], "models": result.models,
+           "model_path": result.model_path, "auto_approved": result.auto_approved,
+           "elapsed_s": result.elapsed_s}
+    out.emit(doc, lambda d: _render(out.console, d))
+    return doc
+
+
+def _render(console, doc: dict) -> None:
+    from lim.core.cli.cmd_sweep import render_cells
+    from rich.table import Table
+
+    render_cells(console, {"cells": [c for c in doc["cells"] if c["channel"] != "both"]})
+    table = Table(title="models (fit % on held-out approved trials; MIMO on combined trials)")
+    for col in ("model", "id", "order", "trials", "dx", "dy", "dpsi"):
+        table.add_column(col, justify="right" if col != "model" else "left")
+    for name in ("n", "delta", "mimo"):
+        m = doc["models"][name]
+        fit = m["fit"]
+        table.add_row(name, str(m["model_id"]), str(m["order"]),
+                      str(m.get("trials_used", m.get("combined_trials", ""))),
+                      *(_fit(fit.get(k)) for k in ("dx", "dy", "dpsi")))
+    console.print(table)
+    console.print(f"model written to {doc['model_path']}; {doc['auto_approved']} trials "
+                  f"auto-approved; {doc['elapsed_s']:.1f} s")
+
+
+def _fit(v) -> str:
+    return "not excited" if v is None else f"{v:.1f}"

@@ -1,0 +1,28 @@
+"""``lim-core export``: write a model for MPC as JSON, MATLAB .mat or .npz."""
+
+from __future__ import annotations
+
+from lim.core.cli.common import db_path
+
+
+def add_parser(sub, parents) -> None:
+    p = sub.add_parser("export", parents=[parents["json"], parents["db"]],
+                       help="write a model as json, mat or npz",
+                       description="Discrete (A, B, C, D, Ts) and continuous forms, operating "
+                                   "point, names, units and provenance.")
+    p.add_argument("model_id", metavar="MODEL_ID", type=int)
+    p.add_argument("--format", choices=("json", "mat", "npz"),
+                   help="default: from the file's suffix")
+    p.add_argument("-o", "--output", metavar="FILE", required=True)
+    p.set_defaults(handler=run)
+
+
+def run(args, out) -> dict:
+    from lim.core.workflow import export_model
+    from lim.data import Store
+
+    with Store.open(db_path(args), create=False) as store:
+        path = export_model(store, args.model_id, args.output, args.format)
+    doc = {"path": path, "model_id": args.model_id}
+    out.emit(doc, lambda d: out.console.print(f"model {d['model_id']} written to {d['path']}"))
+    return doc
