@@ -61,7 +61,8 @@ def _as_2d(x: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
 
 def peak_abs(x: np.ndarray) -> np.ndarray:
     """``max_k |x[k]|`` per signal, shape (...)."""
-    return np.max(np.abs(np.asarray(x, dtype=float)), axis=-1)
+    a, lead = _as_2d(x)
+    return _peak_kernel(a).reshape(lead)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -101,8 +102,7 @@ def zero_crossings(x: np.ndarray, hysteresis_fraction: float = 0.1) -> np.ndarra
     if not 0 <= hysteresis_fraction < 1:
         raise BadInput(f"hysteresis_fraction must be in [0, 1), got {hysteresis_fraction!r}")
     a, lead = _as_2d(x)
-    band = hysteresis_fraction * np.max(np.abs(a), axis=1)
-    return _crossings_kernel(a, band).reshape(lead)
+    return _crossings_kernel(a, hysteresis_fraction * _peak_kernel(a)).reshape(lead)
 
 
 def sign_balance(x: np.ndarray) -> np.ndarray:
@@ -187,8 +187,43 @@ def monotonic_share(x: np.ndarray, dead_band_fraction: float = 0.05) -> np.ndarr
     if not 0 <= dead_band_fraction < 1:
         raise BadInput(f"dead_band_fraction must be in [0, 1), got {dead_band_fraction!r}")
     a, lead = _as_2d(x)
-    dead = dead_band_fraction * np.max(np.abs(a), axis=1)
-    return _longest_leg_kernel(a, dead).reshape(lead)
+    return _longest_leg_kernel(a, dead_band_fraction * _peak_kernel(a)).reshape(lead)
+
+
+@numba.njit(cache=True, nogil=True)
+def _peak_kernel(x: np.ndarray) -> np.ndarray:  # pragma: no cover
+    m, k = x.shape
+    out = np.zeros(m)
+    for i in range(m):
+        p = 0.0
+        for j in range(k):
+            v = abs(x[i, j])
+            if v > p:
+                p = v
+        out[i] = p
+    return out
+
+
+def shape_measures(x: np.ndarray, hysteresis_fraction: float = 0.1,
+                   dead_band_fraction: float = 0.05) -> dict[str, np.ndarray]:
+    """All measures of signals (..., K) at once, each computed as its function above.
+
+    Returns
+    -------
+    dict with ``peak`` (max abs, unit of x), ``crossings``, ``balance`` and ``monotonic``,
+    each of shape (...). One pass for the peaks, then compiled loops: the fast path of
+    batch screening.
+    """
+    if not 0 <= hysteresis_fraction < 1:
+        raise BadInput(f"hysteresis_fraction must be in [0, 1), got {hysteresis_fraction!r}")
+    if not 0 <= dead_band_fraction < 1:
+        raise BadInput(f"dead_band_fraction must be in [0, 1), got {dead_band_fraction!r}")
+    a, lead = _as_2d(x)
+    peak = _peak_kernel(a)
+    return {"peak": peak.reshape(lead),
+            "crossings": _crossings_kernel(a, hysteresis_fraction * peak).reshape(lead),
+            "balance": sign_balance(a).reshape(lead),
+            "monotonic": _longest_leg_kernel(a, dead_band_fraction * peak).reshape(lead)}
 
 
 @dataclass(frozen=True)

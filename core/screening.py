@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lim.core.criteria import OscillationTest, monotonic_share, sign_balance, zero_crossings
+from lim.core.criteria import OscillationTest, peak_abs, shape_measures
 from lim.core.errors import BadInput
 from lim.core.trial import CHANNELS, OUTPUT_NAMES, OUTPUT_UNITS, TrialResult
 from lim.core.verdict import CriterionResult, Verdict
@@ -373,13 +373,15 @@ def screen_batch(dev: np.ndarray, channel: str, config: CriteriaConfig,
     values = np.full((n, len(specs)), np.nan)
     passed = np.zeros((n, len(specs)), dtype=bool)
     if good.any():
-        sig = np.ascontiguousarray(np.moveaxis(dev[good], 1, 2))  # (M, 3, K)
-        peaks = np.max(np.abs(sig), axis=2)
+        ch = config.channel(channel)
+        rows = dev if good.all() else dev[good]
+        sig = np.ascontiguousarray(np.moveaxis(rows, 2, 0))  # (3, M, K): one copy
+        measured = [_measures(sig[i], oc) for i, oc in enumerate(ch.outputs)]
         for j, s in enumerate(specs):
-            v = _measure(sig, peaks, s, config.channel(channel))
+            v = measured[s.output][s.measure]
             ok = (v >= s.low) & (v <= s.high)
             if s.quiet_abs is not None:
-                ok |= peaks[:, s.output] <= s.quiet_abs
+                ok |= measured[s.output]["peak"] <= s.quiet_abs
             values[good, j] = v
             passed[good, j] = ok
     return BatchScreening(channel, tuple(s.name for s in specs), tuple(s.limit for s in specs),
@@ -387,17 +389,12 @@ def screen_batch(dev: np.ndarray, channel: str, config: CriteriaConfig,
                           values, passed, tuple(fails))
 
 
-def _measure(sig: np.ndarray, peaks: np.ndarray, s: _Spec, ch: ChannelCriteria
-             ) -> np.ndarray:
-    if s.measure == "peak":
-        return peaks[:, s.output]
-    t = ch.outputs[s.output].oscillation
-    x = sig[:, s.output, :]
-    if s.measure == "crossings":
-        return zero_crossings(x, t.hysteresis_fraction)
-    if s.measure == "balance":
-        return sign_balance(x)
-    return monotonic_share(x, t.dead_band_fraction)
+def _measures(x: np.ndarray, oc: OutputCriteria) -> dict[str, np.ndarray]:
+    """Peak (and shape measures when needed) of one output of M trials, x (M, K)."""
+    if not oc.oscillates:
+        return {"peak": peak_abs(x)}
+    t = oc.oscillation
+    return shape_measures(x, t.hysteresis_fraction, t.dead_band_fraction)
 
 
 def trial_channel(result: TrialResult) -> str:
