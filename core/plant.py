@@ -129,6 +129,14 @@ class Plant(ABC):
         """
         return commands
 
+    def measurement_noise_std(self) -> np.ndarray:
+        """Std of white measurement noise on dx [m], dy [m], dpsi [deg], shape (3,).
+
+        Zero by default; :func:`lim.core.simulate.simulate_trials` adds it from the trial's
+        own seed (``default_rng([seed, 1000])``).
+        """
+        return np.zeros(3)
+
     def compiled_simulator(self):
         """An optional compiled fast path, or ``None`` (the generic numpy RK4 is used).
 

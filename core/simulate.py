@@ -28,6 +28,9 @@ from lim.core.trial import TrialResult, TrialSpec
 CHUNK_TRIALS = 256
 """Trials simulated together by :func:`simulate_trials` (bounds memory)."""
 
+NOISE_STREAM = 1000
+"""Measurement noise of a trial draws from ``default_rng([seed, NOISE_STREAM])``."""
+
 _CODE_REASON = {1: "state became NaN", 2: "state became infinite"}
 
 
@@ -260,9 +263,14 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
             for j, (c, _) in enumerate(designed):
                 cmd[j] = c[:-1]
             out = simulate_commands(plant, cmd, dt_s, pose0, method=method)
+            noise = np.asarray(plant.measurement_noise_std(), dtype=float)
             for j, i in enumerate(idx):
+                dev = out.deviations[j]
+                if noise.any():  # seeded by the trial alone, like its inputs
+                    rng = np.random.default_rng([specs[i].seed, NOISE_STREAM])
+                    dev = dev + noise * rng.standard_normal(dev.shape)
                 results[i] = TrialResult(
-                    t_s=out.t_s, du=designed[j][0] - op, dy=out.deviations[j], pose0=pose,
+                    t_s=out.t_s, du=designed[j][0] - op, dy=dev, pose0=pose,
                     spec=specs[i], clipped_fraction=designed[j][1], status=out.status[j],
                     reason=out.reason[j])
     return results  # type: ignore[return-value]

@@ -162,3 +162,15 @@ def test_diverging_user_plant_fails_with_the_reason_and_spares_the_batch():
     results = simulate_trials(p, specs)
     assert [r.status for r in results] == ["failed", "failed"]
     assert all(r.reason for r in results)
+
+
+def test_measurement_noise_is_off_by_default_and_seeded_when_on(plant):
+    spec = TrialSpec.single("n", 1.0, 10.0, 9, 20.0)
+    clean = simulate_trials(plant, [spec])[0]
+    noisy_plant = LngCarrier(dataclasses.replace(LngCarrierParameters(), noise_dpsi_deg=0.05))
+    a = simulate_trials(noisy_plant, [spec])[0]
+    b = simulate_trials(noisy_plant, [TrialSpec.single("n", 1.0, 10.0, 3, 20.0), spec])[1]
+    assert np.all(clean.dy[:, 2] == 0.0)
+    assert np.array_equal(a.dy, b.dy)
+    assert np.std(a.dy[:, 2]) == pytest.approx(0.05, rel=0.2)
+    assert np.array_equal(a.dy[:, :2], clean.dy[:, :2])

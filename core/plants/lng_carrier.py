@@ -109,6 +109,9 @@ class LngCarrierParameters:
     # --- optional environment (off by default) ----------------------------------------------
     current_speed_mps: float = _p(0.0, "m/s", "environment: uniform current, off")
     current_direction_deg: float = _p(0.0, "deg", "environment: current going towards")
+    noise_dx_m: float = _p(0.0, "m", "environment: measurement noise std on dx, off")
+    noise_dy_m: float = _p(0.0, "m", "environment: measurement noise std on dy, off")
+    noise_dpsi_deg: float = _p(0.0, "deg", "environment: measurement noise std on dpsi, off")
 
     def to_dict(self) -> dict:
         """Values, with the Kijima coefficients resolved to numbers."""
@@ -343,6 +346,10 @@ class LngCarrier(Plant):
         if abs(s[5]) > p.r_max_rad_s:
             return f"yaw rate r = {s[5]:.3g} rad/s beyond +-{p.r_max_rad_s} rad/s"
         return super().envelope_reason(state)
+
+    def measurement_noise_std(self) -> np.ndarray:
+        p = self.params
+        return np.array([p.noise_dx_m, p.noise_dy_m, p.noise_dpsi_deg])
 
     def prepare_commands(self, commands: np.ndarray, dt_s: float) -> np.ndarray:
         """Apply the optional dead time on ``n``: the set point arrives ``n_dead_time_s`` late."""
