@@ -174,3 +174,14 @@ def test_measurement_noise_is_off_by_default_and_seeded_when_on(plant):
     assert np.array_equal(a.dy, b.dy)
     assert np.std(a.dy[:, 2]) == pytest.approx(0.05, rel=0.2)
     assert np.array_equal(a.dy[:, :2], clean.dy[:, :2])
+
+
+def test_dead_time_on_n_delays_the_response_exactly(plant):
+    late = LngCarrier(dataclasses.replace(LngCarrierParameters(), n_dead_time_s=2.0))
+    cmd = np.tile(plant.operating_inputs(), (1, 300, 1))
+    cmd[0, :, 0] = 8.0
+    now = simulate_commands(plant, cmd, DT).deviations[0]
+    for method in ("compiled", "generic"):
+        shifted = simulate_commands(late, cmd, DT, method=method).deviations[0]
+        assert np.all(shifted[:21, 0] == pytest.approx(0.0, abs=1e-12))
+        assert np.allclose(shifted[20:, 0], now[:-20, 0], atol=1e-9)
