@@ -86,28 +86,42 @@ def output_limits(criteria, output: str) -> list[float]:
     return sorted(set(levels))
 
 
+def points_for_width(width: int) -> int:
+    """Points worth plotting in a braille plot ``width`` characters wide.
+
+    A braille character holds 2 dot columns, and the min/max envelope needs 2 points per
+    column: 4 per character. More points only cost drawing time.
+    """
+    return int(min(MAX_POINTS, max(40, 4 * width)))
+
+
 def draw_signal(plt, t: np.ndarray, y: np.ndarray, title: str, levels=(),
-                color: str = "cyan") -> None:
-    """Draw one downsampled signal on a plotext figure, with +-levels as dashed limits."""
+                color: str = "cyan", width: int = 100) -> None:
+    """Draw one downsampled signal on a plotext figure, with +-levels as limit lines.
+
+    ``width`` is the plot's width in characters (it sets how far the signal is reduced).
+    """
     plt.clear_figure()
     plt.title(title)
-    ts, ys = downsample(t, y)
+    ts, ys = downsample(t, y, points_for_width(width))
     plt.plot(ts.tolist(), ys.tolist(), color=color, marker="braille")
     for level in levels:
         plt.hline(level, "red")
         plt.hline(-level, "red")
-    if len(ts):
-        plt.xlim(float(ts[0]), float(ts[-1]))
+    if len(t):
+        plt.xlim(float(t[0]), float(t[-1]))
     if levels:
         span = max(max(levels), float(np.max(np.abs(ys))) if len(ys) else 0.0) * 1.1
         plt.ylim(-span, span)
 
 
-def draw_xy(plt, x: np.ndarray, y: np.ndarray, x_ref: np.ndarray, y_ref: np.ndarray) -> None:
+def draw_xy(plt, x: np.ndarray, y: np.ndarray, x_ref: np.ndarray, y_ref: np.ndarray,
+            width: int = 100) -> None:
     """Trajectory (east y on the horizontal axis, north x up) against its reference."""
     plt.clear_figure()
     plt.title("trajectory: x north [m] vs y east [m]")
-    idx = np.unique(np.linspace(0, len(x) - 1, min(len(x), MAX_POINTS)).astype(int))
+    n = min(len(x), points_for_width(width))
+    idx = np.unique(np.linspace(0, len(x) - 1, n).astype(int))
     plt.plot(y_ref[idx].tolist(), x_ref[idx].tolist(), color="gray", marker="braille",
              label="reference")
     plt.plot(y[idx].tolist(), x[idx].tolist(), color="cyan", marker="braille", label="ship")

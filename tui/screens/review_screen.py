@@ -91,13 +91,13 @@ class ReviewScreen(Screen):
         k = inputs.index(channel) if channel in inputs else 0
         name = inputs[k] if k < len(inputs) else f"u{k}"
         draw_signal(p_input.plt, t, res.du[:, k], f"d{name} [{INPUT_UNITS.get(name, '-')}]",
-                    color="yellow")
+                    color="yellow", width=p_input.size.width)
         p_input.refresh()
         for name, col in OUTPUT_COLUMNS.items():
             widget = self.query_one(f"#p-{name}", PlotextPlot)
             levels = output_limits(tr.verdict.criteria, name)
             draw_signal(widget.plt, t, res.dy[:, col], f"{name} [{OUTPUT_UNITS[name]}]",
-                        levels=levels)
+                        levels=levels, width=widget.size.width)
             widget.refresh()
         xy = self.query_one("#p-xy", PlotextPlot)
         speed = self.app.operating_speed(tr)
@@ -107,7 +107,8 @@ class ReviewScreen(Screen):
             from lim.core.deviations import trajectory
 
             x, y, x_ref, y_ref = trajectory(t, res.dy, speed, res.pose0)
-            draw_xy(xy.plt, np.asarray(x), np.asarray(y), np.asarray(x_ref), np.asarray(y_ref))
+            draw_xy(xy.plt, np.asarray(x), np.asarray(y), np.asarray(x_ref), np.asarray(y_ref),
+                    width=xy.size.width)
         xy.refresh()
 
     def _show_info(self) -> None:
