@@ -374,7 +374,8 @@ def identify_simo(trials: Sequence[ChannelTrial], input_name: str, dt_s: float =
     fit_sub = None
     if refine:
         fit_sub = _fits(result, cols, p, val_u, val_y, excited)[0]
-        result = subspace.refine(result, dus[:ne], [y[:, cols] for y in dys[:ne]], max_nfev)
+        result = subspace.refine_model(result, dus[:ne], [y[:, cols] for y in dys[:ne]],
+                                       max_nfev)
     fit, per, C, D = _fits(result, cols, p, val_u, val_y, excited)
     return SimoModel(
         A=result.A, B=result.B, C=C, D=D, ts_s=float(ts_s), input_name=input_name,

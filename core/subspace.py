@@ -516,7 +516,7 @@ def fit_percent(y: np.ndarray, yhat: np.ndarray) -> np.ndarray:
 
 # ---------------------------------------------------------------- refinement
 
-def refine(result: SubspaceResult, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
+def refine_model(result: SubspaceResult, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
            max_nfev: int | None = None) -> SubspaceResult:
     """Prediction-error refinement of a model on the multi-trial simulation error.
 
@@ -648,4 +648,4 @@ def identify(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], order: int | No
                             order_reason=reason, singular_values=sv, max_order=nmax,
                             horizon=int(horizon), method=method, refined=False,
                             cost=float(res @ res))
-    return refine(result, us, ys, max_nfev) if refine else result
+    return refine_model(result, us, ys, max_nfev) if refine else result

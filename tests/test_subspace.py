@@ -102,7 +102,7 @@ def test_same_data_same_model_bit_for_bit():
 def test_refinement_never_raises_the_simulation_error():
     us, ys = trials(noise=0.02, n_trials=3, n_samples=200)
     r = subspace.identify(us, ys, horizon=5)
-    rr = subspace.refine(r, us, ys, max_nfev=40)
+    rr = subspace.refine_model(r, us, ys, max_nfev=40)
     assert rr.refined and rr.cost <= r.cost
 
 
@@ -155,3 +155,10 @@ def test_shapes_that_do_not_match(case):
         kwargs = {"horizon": 1}
     with pytest.raises(BadInput):
         subspace.identify(us, ys, **kwargs)
+
+
+def test_identify_with_refinement_runs_the_prediction_error_step():
+    us, ys = trials(noise=0.02, n_trials=2, n_samples=150)
+    plain = subspace.identify(us, ys, horizon=4, order=4)
+    refined = subspace.identify(us, ys, horizon=4, order=4, refine=True, max_nfev=30)
+    assert refined.refined and not plain.refined and refined.cost <= plain.cost
