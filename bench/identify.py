@@ -26,7 +26,7 @@ BLAS threads: ``--blas-threads N`` re-runs the script with ``OPENBLAS_NUM_THREAD
 ``OMP_NUM_THREADS``) for both tools; on a loaded 2-core machine OpenBLAS threads contend and
 ``--blas-threads 1`` is faster for lim's small matrices. The setting is reported.
 
-Usage: ``python bench/identify.py [--json] [--repeat 3] [--horizon 10] [--blas-threads N]``
+Usage: ``python bench/identify.py [--json] [--repeat 3] [--horizon 20] [--blas-threads N]``
 Targets: lim fit >= nfoursid fit, speedup >= 20, 100 trials x 600 samples in under 0.5 s.
 """
 
@@ -159,7 +159,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON document")
     ap.add_argument("--repeat", type=int, default=3, help="lim runs per case (best is kept)")
-    ap.add_argument("--horizon", type=int, default=10, help="block rows for both tools")
+    ap.add_argument("--horizon", type=int, default=20, help="block rows for both tools")
     ap.add_argument("--blas-threads", type=int, default=None,
                     help="re-run with OPENBLAS_NUM_THREADS set to this")
     args = ap.parse_args(argv)

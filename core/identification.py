@@ -314,7 +314,7 @@ def _named(values: np.ndarray, excited: Sequence[bool], names: Sequence[str]) ->
 # ---------------------------------------------------------------- the channel
 
 def identify_simo(trials: Sequence[ChannelTrial], input_name: str, dt_s: float = 0.1,
-                  ts_s: float = 1.0, order: int | None = None, horizon: int = 10,
+                  ts_s: float = 1.0, order: int | None = None, horizon: int = 20,
                   method: str = "moesp", order_rule: str = "gap", snr: float = 20.0,
                   refine: bool = False, holdout_every: int = 5,
                   noise_floor: Sequence[float] = DEFAULT_NOISE_FLOOR,

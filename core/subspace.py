@@ -585,7 +585,7 @@ def _rms(arrays: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def identify(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], order: int | None = None,
-             horizon: int = 10, method: str = "moesp", order_rule: str = "gap",
+             horizon: int = 20, method: str = "moesp", order_rule: str = "gap",
              snr: float = 20.0, feedthrough: bool = False, refine: bool = False,
              max_nfev: int | None = None, factorisation: str = "gram") -> SubspaceResult:
     """Identify one state-space model from several trials.
