@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from lim.core.plant import load_plant
 from lim.core.screening import load_criteria, screen
 from lim.core.simulate import simulate_trials

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
 from lim.core import __version__
 from lim.core.errors import BadInput
 from lim.core.export import export, model_from_dict, model_to_dict

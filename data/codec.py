@@ -32,6 +32,7 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
+
 from lim.core.errors import BadInput
 from lim.core.trial import TrialResult
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 
 import numpy as np
+
 from lim.core import __version__
 from lim.core.errors import BadInput
 from lim.core.trial import CHANNELS, TrialResult, TrialSpec

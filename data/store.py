@@ -50,6 +50,7 @@ from pathlib import Path
 from urllib.parse import quote
 
 import sqlite_utils
+
 from lim.core import __version__
 from lim.core.errors import BadInput, LimError
 from lim.core.trial import CHANNELS, TrialResult

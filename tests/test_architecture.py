@@ -19,7 +19,8 @@ def test_core_and_data_never_import_textual():
     names = [m for f, p in (("core", "lim.core"), ("data", "lim.data")) for m, _ in _modules(f, p)]
     code = ("import importlib, sys\n"
             f"for m in {names!r}: importlib.import_module(m)\n"
-            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('textual', 'textual_plotext'))\n"
+            "bad = sorted(m for m in sys.modules\n"
+            "             if m.split('.')[0] in ('textual', 'textual_plotext'))\n"
             "print(','.join(bad))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

@@ -7,6 +7,7 @@ import threading
 
 import numpy as np
 import pytest
+
 from lim.core.errors import BadInput
 from lim.core.trial import TrialResult, TrialSpec
 from lim.core.verdict import CriterionResult, Verdict

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+
 from lim.core.errors import BadInput
 from lim.data import DatabaseLocked, NewerSchema, NotADatabase, Store
 

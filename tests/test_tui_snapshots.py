@@ -7,8 +7,9 @@ Regenerate after an intended change with ``pytest tests/test_tui_snapshots.py
 from __future__ import annotations
 
 import pytest
-from lim.tui.app import LimApp
 from tui_testdata import make_db
+
+from lim.tui.app import LimApp
 
 SIZE = (100, 30)
 

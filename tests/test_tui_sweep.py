@@ -5,9 +5,10 @@ from __future__ import annotations
 import asyncio
 import sqlite3
 
+from tui_testdata import make_db
+
 from lim.tui.app import LimApp
 from lim.tui.screens.sweep_screen import SweepScreen, parse_list
-from tui_testdata import make_db
 
 
 def test_parse_list_names_the_bad_value():

@@ -8,6 +8,7 @@ simulator and the screening are tuned).
 from __future__ import annotations
 
 import numpy as np
+
 from lim.core.trial import TrialResult, TrialSpec
 from lim.core.verdict import CriterionResult, Verdict
 from lim.data import Store

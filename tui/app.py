@@ -12,9 +12,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from lim.tui.commands import LimCommands
 from textual.app import App
 from textual.binding import Binding
+
+from lim.tui.commands import LimCommands
 
 if TYPE_CHECKING:
     from lim.data.store import Store

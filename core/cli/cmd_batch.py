@@ -44,8 +44,9 @@ def run(args, out) -> dict:
 
 
 def _render(console, doc: dict) -> None:
-    from lim.core.cli.cmd_sweep import render_cells
     from rich.table import Table
+
+    from lim.core.cli.cmd_sweep import render_cells
 
     render_cells(console, {"cells": [c for c in doc["cells"] if c["channel"] != "both"]})
     table = Table(title="models (fit % on held-out approved trials; MIMO on combined trials)")

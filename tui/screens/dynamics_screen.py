@@ -7,7 +7,6 @@ worker; results are kept by the App for the session.
 
 from __future__ import annotations
 
-from lim.tui.plotting import downsample
 from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -16,6 +15,8 @@ from textual.message import Message
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Label, Select, Static
 from textual_plotext import PlotextPlot
+
+from lim.tui.plotting import downsample
 
 
 class DynamicsScreen(Screen):

@@ -7,14 +7,15 @@ cursor or the scroll position nears the end of what is loaded.
 
 from __future__ import annotations
 
-from lim.tui.widgets.channel_counts import ChannelCounts
-from lim.tui.widgets.trial_table import TRIAL_COLUMNS, trial_row
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Label, Select, Static
+
+from lim.tui.widgets.channel_counts import ChannelCounts
+from lim.tui.widgets.trial_table import TRIAL_COLUMNS, trial_row
 
 PAGE = 200
 """Rows fetched per query; a page of 200 takes a few ms on 10,000 trials."""

@@ -12,6 +12,13 @@ and each signal is reduced to a min/max envelope of a few hundred points before 
 from __future__ import annotations
 
 import numpy as np
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Grid, Horizontal, Vertical
+from textual.screen import Screen
+from textual.widgets import Footer, Header, Static
+from textual_plotext import PlotextPlot
+
 from lim.tui.plotting import (
     INPUT_UNITS,
     OUTPUT_COLUMNS,
@@ -23,12 +30,6 @@ from lim.tui.plotting import (
 )
 from lim.tui.widgets.criteria_table import CriteriaTable
 from lim.tui.widgets.trial_table import DECISION_WORDS
-from textual.app import ComposeResult
-from textual.binding import Binding
-from textual.containers import Grid, Horizontal, Vertical
-from textual.screen import Screen
-from textual.widgets import Footer, Header, Static
-from textual_plotext import PlotextPlot
 
 
 class ReviewScreen(Screen):
