@@ -13,7 +13,7 @@ one is reported with the file and the key::
     [channel.n]           # and [channel.delta]
     stds = [0.6, 0.8, 1.0]
     periods_s = [10, 15, 20, 30]
-    duration_s = 600
+    duration_s = 400
 
     [validation]          # combined trials: both inputs vary at once (channel "both")
     seeds = 10
@@ -26,11 +26,20 @@ one is reported with the file and the key::
 
     [identification]
     ts_s = 1.0
-    horizon = 10
+    horizon = 20
     method = "moesp"            # moesp, n4sid or cva
-    refine = false
     holdout_every = 5
-    order = { n = 3 }           # optional manual orders per channel
+    order = { n = 3, delta = 6 }        # per channel; omit a channel for the automatic order
+    refine = { n = true, delta = false }  # prediction-error refinement per channel
+    not_excited = { delta = ["dx"] }      # outputs not fitted in a channel (see below)
+
+The defaults were chosen on the default plant with the singular-value plot and the hold-out
+fit (README, "Identification"): channel n is actuator lag + surge + position integrator (order
+3; the automatic gap rule picks 2, missing the 3-s lag) and needs the refinement to reach 95 %;
+channel delta fits dy and dpsi best at order 6. ``dx`` in channel delta is the speed lost in
+turns, even in ``ddelta`` on a port/starboard-symmetric ship: its linear sensitivity at the
+operating point is zero, so the LIM reports it as not excited instead of fitting a linear model
+to a quadratic effect.
 
     [output]
     model = "lim-model.json"
@@ -72,17 +81,19 @@ class IdentificationOptions:
     """Options of :func:`lim.core.identification.identify_simo` used by the batch."""
 
     ts_s: float = 1.0
-    horizon: int = 10
+    horizon: int = 20
     method: str = "moesp"
-    refine: bool = False
     holdout_every: int = 5
-    order: dict = field(default_factory=dict)
+    order: dict = field(default_factory=lambda: {"n": 3, "delta": 6})
+    refine: dict = field(default_factory=lambda: {"n": True, "delta": False})
+    not_excited: dict = field(default_factory=lambda: {"delta": ("dx",)})
 
     def for_channel(self, channel: str) -> dict:
-        """Keyword arguments of ``identify_simo`` for ``channel``."""
+        """Keyword arguments of :func:`lim.core.workflow.identify_trials` for ``channel``."""
         return {"ts_s": self.ts_s, "horizon": self.horizon, "method": self.method,
-                "refine": self.refine, "holdout_every": self.holdout_every,
-                "order": self.order.get(channel)}
+                "refine": bool(self.refine.get(channel, False)),
+                "holdout_every": self.holdout_every, "order": self.order.get(channel),
+                "not_excited": tuple(self.not_excited.get(channel, ()))}
 
 
 @dataclass(frozen=True)
@@ -116,7 +127,7 @@ _SECTIONS = {"campaign": {"seeds", "first_seed", "signal", "dt_s"},
              "validation": {"seeds", "duration_s", "n", "delta"},
              "criteria": {"file"},
              "identification": {"ts_s", "horizon", "method", "refine", "holdout_every",
-                                "order"},
+                                "order", "not_excited"},
              "output": {"model"}}
 
 
@@ -174,17 +185,19 @@ def load_batch_config(path: str | Path | None) -> BatchConfig:
         delta_period_s=_pos(d_tab, "period_s", v.delta_period_s, name, "validation.delta"))
     ident = doc.get("identification", {})
     i = config.identification
-    orders = ident.get("order", {})
-    if not isinstance(orders, dict) or set(orders) - {"n", "delta"}:
-        raise BadInput(f"{name}: identification.order must be a table with keys n, delta")
+    orders = _per_channel(ident, "order", i.order, name)
+    refine = _per_channel(ident, "refine", i.refine, name)
+    not_excited = _per_channel(ident, "not_excited", i.not_excited, name)
     identification = IdentificationOptions(
         ts_s=_pos(ident, "ts_s", i.ts_s, name, "identification"),
         horizon=_int(ident, "horizon", i.horizon, name, "identification", 2),
         method=_choice(ident, "method", i.method, ("moesp", "n4sid", "cva"), name,
                        "identification"),
-        refine=_bool(ident, "refine", i.refine, name, "identification"),
         holdout_every=_int(ident, "holdout_every", i.holdout_every, name, "identification", 0),
-        order={k: _int(orders, k, None, name, "identification.order", 1) for k in orders})
+        order={k: _int(orders, k, None, name, "identification.order", 1) for k in orders},
+        refine={k: _bool(refine, k, None, name, "identification.refine") for k in refine},
+        not_excited={k: _outputs(not_excited[k], name, f"identification.not_excited.{k}")
+                     for k in not_excited})
     crit = doc.get("criteria", {}).get("file")
     if crit is not None:
         crit_path = Path(crit)
@@ -196,6 +209,24 @@ def load_batch_config(path: str | Path | None) -> BatchConfig:
         raise BadInput(f"{name}: output.model must be a file name")
     return replace(config, channels=channels, validation=validation, criteria_file=crit,
                    identification=identification, model_path=model)
+
+
+def _per_channel(table: dict, key: str, default: dict, file: str) -> dict:
+    """A per-channel table ``{n = ..., delta = ...}``; keys given replace the defaults."""
+    value = table.get(key, {})
+    if not isinstance(value, dict) or set(value) - {"n", "delta"}:
+        raise BadInput(f"{file}: identification.{key} must be a table with keys n, delta, "
+                       f"got {value!r}")
+    return {**default, **value}
+
+
+def _outputs(value, file: str, key: str) -> tuple[str, ...]:
+    from lim.core.trial import OUTPUT_NAMES
+
+    if isinstance(value, str) or not all(v in OUTPUT_NAMES for v in value):
+        raise BadInput(f"{file}: {key} must be a list of outputs among "
+                       f"{', '.join(OUTPUT_NAMES)}, got {value!r}")
+    return tuple(value)
 
 
 def _known(table: dict, allowed: set, file: str, prefix: str) -> None:

@@ -15,8 +15,15 @@ import numpy as np
 from lim.core import __version__
 from lim.core.errors import BadInput
 from lim.core.export import export, model_from_dict, model_to_dict
-from lim.core.identification import ChannelTrial, SimoModel, identify_simo
+from lim.core.identification import (
+    DEFAULT_NOISE_FLOOR,
+    ChannelTrial,
+    SimoModel,
+    excited_outputs,
+    identify_simo,
+)
 from lim.core.lim_model import LimModel, merge, validate
+from lim.core.trial import OUTPUT_NAMES
 
 CHANNEL_INPUTS = {"n": "dn", "delta": "ddelta"}
 """Input deviation identified in each channel."""
@@ -55,9 +62,9 @@ def channel_trials(store, channel: str, trial_ids: Sequence[int] | None = None
 
 
 def identify_channel(store, channel: str, *, order: int | None = None, ts_s: float = 1.0,
-                     horizon: int = 10, method: str = "moesp", refine: bool = False,
-                     holdout_every: int = 5, campaign_id: int | None = None
-                     ) -> IdentifiedChannel:
+                     horizon: int = 20, method: str = "moesp", refine: bool = False,
+                     holdout_every: int = 5, not_excited: Sequence[str] = (),
+                     campaign_id: int | None = None) -> IdentifiedChannel:
     """Identify and store the SIMO model of ``channel`` from its approved trials.
 
     Parameters
@@ -71,6 +78,9 @@ def identify_channel(store, channel: str, *, order: int | None = None, ts_s: flo
         Identification sample time [s] (trials are decimated to it, anti-aliased).
     horizon, method, refine, holdout_every
         As :func:`lim.core.identification.identify_simo`.
+    not_excited : sequence of str
+        Outputs not to fit in this channel (reported as not excited), e.g. ``["dx"]`` in
+        channel delta of a symmetric ship; the others follow the data-driven rule.
     campaign_id : int, optional
         Recorded in the model's provenance.
 
@@ -81,7 +91,7 @@ def identify_channel(store, channel: str, *, order: int | None = None, ts_s: flo
     """
     trials = channel_trials(store, channel)
     options = {"order": order, "ts_s": ts_s, "horizon": horizon, "method": method,
-               "refine": refine, "holdout_every": holdout_every}
+               "refine": refine, "holdout_every": holdout_every, "not_excited": not_excited}
     return _identify_and_store(store, channel, trials, campaign_id, options)
 
 
@@ -109,6 +119,16 @@ def identify_trials(store, channel: str, trial_ids: Sequence[int], *, campaign_i
 def _identify_and_store(store, channel, trials, campaign_id, options) -> IdentifiedChannel:
     first = store.get_trial(trials[0].trial_id)
     dt_s = float(first.result.t_s[1] - first.result.t_s[0])
+    options = dict(options)
+    skip = tuple(options.pop("not_excited", ()) or ())
+    unknown = sorted(set(skip) - set(OUTPUT_NAMES))
+    if unknown:
+        raise BadInput(f"--not-excited: unknown output {unknown[0]!r} "
+                       f"(outputs: {', '.join(OUTPUT_NAMES)})")
+    if skip:  # the analyst's call overrides the data-driven rule for these outputs only
+        by_data = excited_outputs([t.dy for t in trials], DEFAULT_NOISE_FLOOR)
+        options["excited"] = tuple(bool(e) and name not in skip
+                                   for name, e in zip(OUTPUT_NAMES, by_data, strict=True))
     model = identify_simo(trials, CHANNEL_INPUTS[channel], dt_s=dt_s, **options)
     ids = [int(t.trial_id) for t in trials]
     provenance = {"campaign_id": campaign_id, "trial_ids": ids,

@@ -100,11 +100,11 @@ def test_simulate_prints_the_trial_summary_and_writes_npz(capsys, tmp_path):
         assert json.loads(str(z["spec"]))["seed"] == 4
 
 
-def test_simulate_defaults_to_600_s_on_channel_n_and_reports_clipping(capsys):
+def test_simulate_defaults_to_400_s_on_channel_n_and_reports_clipping(capsys):
     code, out, _ = run(["simulate", "--channel", "n", "--std", "3", "--period", "10",
                         "--seed", "0", "--json"], capsys)
     doc = json.loads(out)
-    assert code == 0 and doc["duration_s"] == 600.0
+    assert code == 0 and doc["duration_s"] == 400.0
     assert doc["clipped"] is True and 0 < doc["clipped_fraction"] < 1
     assert doc["max_abs"]["dy"] == 0.0 and doc["max_abs"]["dpsi"] == 0.0
 
@@ -161,3 +161,20 @@ def test_diverging_user_plant_marks_the_trial_failed(capsys, user_module):
     doc = json.loads(out)
     assert code == 0 and doc["status"] == "failed"
     assert "at t = " in doc["reason"]
+
+
+def test_simulate_screens_and_stores_the_trial_once(capsys, tmp_path):
+    db = str(tmp_path / "sim.db")
+    argv = ["simulate", "--channel", "delta", "--std", "2", "--period", "2", "--seed", "3",
+            "--db", db, "--json"]
+    code, out, _ = run(argv, capsys)
+    doc = json.loads(out)
+    assert code == 0 and doc["stored"] is True and isinstance(doc["trial_id"], int)
+    names = [c["name"] for c in doc["criteria"]]
+    assert {"circulation", "max_abs_dx", "max_abs_dy", "max_abs_dpsi"} <= set(names)
+    assert doc["passed"] == all(c["passed"] for c in doc["criteria"])
+    again = json.loads(run(argv, capsys)[1])
+    assert again["trial_id"] == doc["trial_id"] and again["stored"] is False
+    code, out, _ = run(["trials", "--db", db, "--json"], capsys)
+    rows = json.loads(out)["trials"]
+    assert [r["id"] for r in rows] == [doc["trial_id"]] and rows[0]["passed"] == doc["passed"]

@@ -134,32 +134,36 @@ def test_import_bad_csv_names_line_and_column_and_stores_nothing(tmp_path, capsy
     assert after == before
 
 
+TOTAL = 300
+
+
 def test_sweep_killed_then_rerun_completes_without_duplicates(tmp_path):
     db = str(tmp_path / "k.db")
     argv = [sys.executable, "-m", "lim.core.cli.main", "sweep", "--channel", "n", "--std", "1",
-            "--period", "10,20", "--seeds", "30", "--duration", "100", "--batch-size", "4",
+            "--period", "10,20", "--seeds", "150", "--duration", "200", "--batch-size", "4",
             "--db", db, "--json"]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env={**os.environ})
     deadline = time.time() + 60
     while time.time() < deadline:
-        time.sleep(0.2)
+        time.sleep(0.02)
         try:
             n = sqlite3.connect(db, timeout=5).execute("SELECT count(*) FROM trials").fetchone()
         except sqlite3.OperationalError:
             continue
-        if n and 0 < n[0] < 60:
+        if n and 0 < n[0] < TOTAL:
             break
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     con = sqlite3.connect(db)
     partial = con.execute("SELECT count(*) FROM trials").fetchone()[0]
-    assert partial < 60
+    assert partial < TOTAL, "the sweep finished before it could be killed"
     orphans = con.execute("SELECT count(*) FROM trials t LEFT JOIN signals s ON s.trial_id = t.id "
                           "WHERE s.trial_id IS NULL").fetchone()[0]
     assert orphans == 0
     done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     doc = json.loads(done.stdout)
-    assert doc["skipped"] == partial and doc["simulated"] == 60 - partial
-    assert con.execute("SELECT count(*), count(DISTINCT key) FROM trials").fetchone() == (60, 60)
+    assert doc["skipped"] == partial and doc["simulated"] == TOTAL - partial
+    assert con.execute("SELECT count(*), count(DISTINCT key) FROM trials").fetchone() == (TOTAL,
+                                                                                          TOTAL)

@@ -41,6 +41,10 @@ async def _run_and_cancel(db):
         screen.query_one("#sweep-seeds").value = "40"
         bar = screen.query_one("#sweep-progress")
         await pilot.press("ctrl+r")
+        for _ in range(300):  # the key reaches the screen's action on a loaded machine too
+            if screen.running:
+                break
+            await asyncio.sleep(0.01)
         assert screen.running
         for _ in range(2000):  # as a user would: Esc once the first trials are stored
             await asyncio.sleep(0.01)

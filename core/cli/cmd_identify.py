@@ -14,7 +14,9 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--order", type=int, help="model order (default: from the singular values)")
     p.add_argument("--ts", type=positive_float("--ts"), default=1.0,
                    help="identification sample time [s] (default 1)")
-    p.add_argument("--horizon", type=int, default=10, help="block rows of the Hankel matrices")
+    p.add_argument("--horizon", type=int, default=20, help="block rows of the Hankel matrices")
+    p.add_argument("--not-excited", metavar="LIST", default="",
+                   help="outputs not to fit, comma separated (e.g. dx for channel delta)")
     p.add_argument("--method", choices=("moesp", "n4sid", "cva"), default="moesp")
     p.add_argument("--refine", action="store_true", help="prediction-error refinement")
     p.add_argument("--holdout-every", type=int, default=5,
@@ -29,7 +31,8 @@ def run(args, out) -> dict:
     with Store.open(db_path(args), create=False) as store:
         ident = identify_channel(store, args.channel, order=args.order, ts_s=args.ts,
                                  horizon=args.horizon, method=args.method, refine=args.refine,
-                                 holdout_every=args.holdout_every)
+                                 holdout_every=args.holdout_every,
+                                 not_excited=[s for s in args.not_excited.split(",") if s])
     m = ident.model
     doc = {"model_id": ident.model_id, "channel": args.channel, "order": m.order,
            "order_reason": m.order_reason, "fit": m.fit, "fit_on": m.fit_on,

@@ -1,7 +1,6 @@
-"""``lim-core simulate``: one trial on one channel, and its summary.
+"""``lim-core simulate``: one trial on one channel, screened, stored, and its summary.
 
-``run`` is a pipeline of small steps (spec -> simulate -> summary -> save) so that storing
-and screening the trial can be added as further steps.
+``run`` is a pipeline of small steps: spec -> simulate -> screen -> store -> summary -> save.
 """
 
 from __future__ import annotations
@@ -9,18 +8,18 @@ from __future__ import annotations
 import argparse
 
 from lim.core.cli.common import nonnegative_float, positive_float
+from lim.core.table1 import DEFAULT_DURATION_S
 from lim.core.trial import OUTPUT_NAMES, OUTPUT_UNITS, SIGNAL_KINDS
-
-DEFAULT_DURATION_S = {"n": 600.0, "delta": 200.0}
-"""SPEC 3: heading integrates yaw rate, so delta trials are shorter."""
 
 
 def add_parser(sub, parents) -> None:
-    p = sub.add_parser("simulate", parents=[parents["json"], parents["plant"]],
-                       help="simulate one trial",
-                       description="Simulate one trial on channel n or delta and print its "
-                                   "summary: max |.| and final value of dx, dy, dpsi, and "
-                                   "whether the input was clipped.")
+    p = sub.add_parser("simulate", parents=[parents["json"], parents["db"], parents["plant"]],
+                       help="simulate, screen and store one trial",
+                       description="Simulate one trial on channel n or delta, screen it "
+                                   "against the criteria, store it, and print its summary: "
+                                   "verdict per criterion, max |.| and final value of dx, dy, "
+                                   "dpsi, and whether the input was clipped. The same trial "
+                                   "(plant, design, seed) is stored once.")
     p.add_argument("--channel", required=True, help="n or delta")
     p.add_argument("--std", required=True, type=nonnegative_float("--std"),
                    help="std of the input deviation (blwn) or its amplitude (rbs/prbs)")
@@ -28,9 +27,11 @@ def add_parser(sub, parents) -> None:
                    help="change period [s]")
     p.add_argument("--seed", required=True, type=_seed, help="seed of the input sequence")
     p.add_argument("--duration", type=positive_float("--duration"),
-                   help="trial length [s] (default 600 for n, 200 for delta)")
+                   help="trial length [s] (default 400 for n, 200 for delta)")
     p.add_argument("--dt", type=positive_float("--dt"), default=0.1, help="step [s] (0.1)")
     p.add_argument("--signal", default="blwn", help=f"one of {', '.join(SIGNAL_KINDS)}")
+    p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
+    p.add_argument("--no-store", action="store_true", help="screen but do not store the trial")
     p.add_argument("--out", metavar="FILE.npz", help="also write the signals to this file")
     p.set_defaults(handler=run)
 
@@ -50,7 +51,7 @@ def build_spec(args, plant):
     from lim.core.errors import BadInput
     from lim.core.trial import TrialSpec
 
-    if args.channel not in DEFAULT_DURATION_S:
+    if args.channel not in ("n", "delta"):
         raise BadInput(f"--channel: expected n or delta, got {args.channel!r}")
     if args.signal not in SIGNAL_KINDS:
         raise BadInput(f"--signal: expected one of {', '.join(SIGNAL_KINDS)}, "
@@ -101,14 +102,32 @@ def save_npz(path: str, plant, result) -> str:
     return path
 
 
+def store_trial(args, plant, result, verdict) -> tuple[int, bool]:
+    """Store the trial (once per key); returns its id and whether it was new."""
+    from lim.core.cli.common import db_path
+    from lim.data import Store
+
+    with Store.open(db_path(args)) as store:
+        added = store.add_trials([result], [verdict], plant.name, plant.parameter_hash())
+    return added.ids[0], added.inserted[0]
+
+
 def run(args, out) -> dict:
     from lim.core.plant import load_plant
+    from lim.core.screening import load_criteria, screen
     from lim.core.simulate import simulate_trials
 
     plant = load_plant(args.plant)
     spec = build_spec(args, plant)
+    config = load_criteria(args.criteria)
     result = simulate_trials(plant, [spec])[0]
-    doc = {"plant": plant.name, "plant_hash": plant.parameter_hash(),
+    verdict = screen(result, config)
+    trial_id, new = (None, False) if args.no_store else store_trial(args, plant, result, verdict)
+    doc = {"trial_id": trial_id, "stored": new, "passed": verdict.passed,
+           "criteria": [{"name": c.name, "value": c.value, "limit": c.limit,
+                         "passed": c.passed, "unit": c.unit} for c in verdict.criteria],
+           "screening_failure": verdict.failure,
+           "plant": plant.name, "plant_hash": plant.parameter_hash(),
            "trial_key": spec.key(plant.parameter_hash()), "channel": spec.channel,
            "signal": spec.designs[0].kind, "std": spec.std, "period_s": spec.period_s,
            "seed": spec.seed, "duration_s": spec.duration_s, "dt_s": spec.dt_s,
@@ -139,5 +158,17 @@ def _render(console, doc: dict) -> None:
         console.print("status: [green]ok[/]")
     else:
         console.print(f"status: [red]failed[/]: {doc['reason']}")
+    crit = Table(title="screening")
+    for col in ("", "criterion", "value", "limit"):
+        crit.add_column(col)
+    for c in doc["criteria"]:
+        mark = "[green]✔[/]" if c["passed"] else "[red]✘[/]"
+        value = "" if c["value"] is None else f"{c['value']:.4g} {c['unit']}"
+        crit.add_row(mark, c["name"], value, c["limit"])
+    console.print(crit)
+    verdict = "[green]passed[/]" if doc["passed"] else "[red]failed[/]"
+    where = (f"stored as trial {doc['trial_id']}" if doc["stored"] else
+             f"already stored as trial {doc['trial_id']}" if doc["trial_id"] else "not stored")
+    console.print(f"verdict: {verdict}; {where}")
     if doc.get("out"):
         console.print(f"signals written to {doc['out']}")

@@ -20,7 +20,7 @@ def add_parser(sub, parents) -> None:
                    help="change periods [s], comma separated")
     p.add_argument("--seeds", required=True, type=_count("--seeds"), help="seeds per cell")
     p.add_argument("--first-seed", type=_count("--first-seed", 0), default=0)
-    p.add_argument("--duration", type=float, help="trial duration [s] (default 600 n, 200 delta)")
+    p.add_argument("--duration", type=float, help="trial duration [s] (default 400 n, 200 delta)")
     p.add_argument("--dt", type=float, default=0.1, help="simulation step [s] (default 0.1)")
     p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
