@@ -140,23 +140,34 @@ def _criteria(path: str | None):
     return load_criteria(path)
 
 
+def simulate_batch(job: _Job) -> tuple[list, list, str, str]:
+    """Simulate and screen one batch: results, verdicts, plant name and plant hash."""
+    from lim.core.screening import screen
+    from lim.core.simulate import simulate_trials
+
+    plant = _plant(job.plant_ref)
+    results = simulate_trials(plant, list(job.specs))
+    config = _criteria(job.criteria_path)
+    return results, [screen(r, config) for r in results], plant.name, plant.parameter_hash()
+
+
+def prepare_batch(results: list, verdicts: list, plant_name: str, plant_hash: str) -> list:
+    """Encode a screened batch into picklable rows for :meth:`Store.add_prepared`."""
+    from lim.data.records import prepare_trial
+
+    return [prepare_trial(r, v, plant_name, plant_hash)
+            for r, v in zip(results, verdicts, strict=True)]
+
+
 def run_batch(job: _Job) -> list:
-    """Simulate, screen and encode one batch; runs in a worker.
+    """Simulate, screen and encode one batch; runs in a worker process.
 
     Returns
     -------
     list of lim.data.records.PreparedTrial
         Picklable rows ready for :meth:`lim.data.store.Store.add_prepared`.
     """
-    from lim.core.screening import screen
-    from lim.core.simulate import simulate_trials
-    from lim.data.records import prepare_trial
-
-    plant = _plant(job.plant_ref)
-    results = simulate_trials(plant, list(job.specs))
-    config = _criteria(job.criteria_path)
-    name, phash = plant.name, plant.parameter_hash()
-    return [prepare_trial(r, screen(r, config), name, phash) for r in results]
+    return prepare_batch(*simulate_batch(job))
 
 
 def _status(prepared) -> str:
@@ -228,35 +239,74 @@ def run_sweep(specs: Sequence[TrialSpec], sink: TrialSink, *, plant_ref: str | N
     if progress:
         progress(done, total)
     jobs = [_Job(plant_ref, criteria_path, b) for b in _batches(todo, batch_size)]
-    for prepared in _execute(jobs, workers, scheduler, cancelled):
-        added = sink.add_prepared(prepared, campaign_id)
-        report.trial_ids.extend(added.ids)
-        report.simulated += len(prepared)
-        report.failed += sum(_status(p) != "ok" for p in prepared)
-        done += len(prepared)
+    for stored in _execute(jobs, sink, campaign_id, workers, scheduler, cancelled):
+        report.trial_ids.extend(stored.ids)
+        report.simulated += stored.trials
+        report.failed += stored.failed
+        done += stored.trials
         if progress:
             progress(done, total)
-        if cancelled and cancelled():
-            report.cancelled = True
-            break
+    # The sources stop on their own once cancelled; what they stored is reported above.
+    report.cancelled = report.simulated < len(todo)
     report.elapsed_s = time.perf_counter() - t0
     return report
 
 
-def _execute(jobs: list[_Job], workers: int, scheduler: str | None,
-             cancelled: Callable[[], bool] | None) -> Iterator[Any]:
-    """Yield encoded batches as they complete, in this process, a pool, or on Dask."""
+@dataclass(frozen=True)
+class _Stored:
+    """One batch written to the store."""
+
+    trials: int
+    failed: int
+    ids: list[int]
+
+
+def _store(sink: TrialSink, prepared: list, campaign_id: int | None) -> _Stored:
+    added = sink.add_prepared(prepared, campaign_id)
+    failed = sum(_status(p) != "ok" for p in prepared)
+    return _Stored(len(prepared), failed, list(added.ids))
+
+
+def _execute(jobs: list[_Job], sink: TrialSink, campaign_id: int | None, workers: int,
+             scheduler: str | None, cancelled: Callable[[], bool] | None) -> Iterator[_Stored]:
+    """Run the jobs in this process, a pool or on Dask; yield each batch once it is stored."""
     if not jobs:
         return
     if scheduler:
-        yield from _execute_dask(jobs, scheduler, cancelled)
-    elif workers == 1:
+        source = _execute_dask(jobs, scheduler, cancelled)
+    elif workers > 1:
+        source = _execute_pool(jobs, workers, cancelled)
+    else:
+        yield from _execute_local(jobs, sink, campaign_id, cancelled)
+        return
+    for prepared in source:
+        yield _store(sink, prepared, campaign_id)
+
+
+def _execute_local(jobs: list[_Job], sink: TrialSink, campaign_id: int | None,
+                   cancelled: Callable[[], bool] | None) -> Iterator[_Stored]:
+    """Simulate batch k+1 while a writer thread encodes and stores batch k.
+
+    The compiled kernels release the GIL, so encoding (zlib) and SQLite writes overlap with
+    the simulation; batches are still stored in order, one transaction each.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    def write(sim) -> _Stored:
+        return _store(sink, prepare_batch(*sim), campaign_id)
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="lim-sweep-writer") as writer:
+        pending = None
         for job in jobs:
             if cancelled and cancelled():
-                return
-            yield run_batch(job)
-    else:
-        yield from _execute_pool(jobs, workers, cancelled)
+                break
+            sim = simulate_batch(job)
+            future = writer.submit(write, sim)
+            if pending is not None:
+                yield pending.result()
+            pending = future
+        if pending is not None:
+            yield pending.result()
 
 
 def _execute_pool(jobs: list[_Job], workers: int, cancelled: Callable[[], bool] | None
@@ -288,7 +338,7 @@ def _execute_dask(jobs: list[_Job], scheduler: str, cancelled: Callable[[], bool
     except ImportError as exc:  # declared as a dependency; guard a broken install
         raise LimError(f"--scheduler needs dask.distributed: {exc}") from None
     try:
-        client = Client(scheduler, timeout=10)
+        client = Client(scheduler, timeout=5)
     except Exception as exc:
         raise BadInput(f"--scheduler: cannot connect to {scheduler!r}: {exc}") from None
     try:

@@ -167,3 +167,22 @@ def test_sweep_killed_then_rerun_completes_without_duplicates(tmp_path):
     assert doc["skipped"] == partial and doc["simulated"] == TOTAL - partial
     assert con.execute("SELECT count(*), count(DISTINCT key) FROM trials").fetchone() == (TOTAL,
                                                                                           TOTAL)
+
+
+def test_sweep_on_a_dask_cluster_stores_the_same_trials(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    local = run_json(capsys, "sweep", *SMALL, "--db", str(tmp_path / "local.db"))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        remote = run_json(capsys, "sweep", *SMALL, "--db", str(tmp_path / "dask.db"),
+                          "--scheduler", cluster.scheduler_address, "--batch-size", "2")
+    assert remote["cells"] == local["cells"] and remote["simulated"] == 6
+    sig = "SELECT key, dy FROM signals JOIN trials ON trials.id = trial_id ORDER BY key"
+    assert (sqlite3.connect(tmp_path / "local.db").execute(sig).fetchall()
+            == sqlite3.connect(tmp_path / "dask.db").execute(sig).fetchall())
+
+
+def test_sweep_to_an_unreachable_scheduler_is_bad_input(tmp_path, capsys):
+    code, _, err = run(capsys, "sweep", *SMALL, "--db", str(tmp_path / "x.db"),
+                       "--scheduler", "tcp://127.0.0.1:9")
+    assert code == 2 and "--scheduler" in err and len(err.strip().splitlines()) == 1

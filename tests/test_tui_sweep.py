@@ -35,10 +35,10 @@ async def _run_and_cancel(db):
         await pilot.pause()
         screen = app.screen
         assert isinstance(screen, SweepScreen)
-        # channel n, 600-s trials: 3 std x 4 periods x 40 seeds = 480 trials, 64 a batch
+        # channel n, 400-s trials: 3 std x 4 periods x 400 seeds = 4,800 trials, 64 a batch
         screen.query_one("#sweep-std").value = "0.6, 0.8, 1"
         screen.query_one("#sweep-periods").value = "10, 15, 20, 30"
-        screen.query_one("#sweep-seeds").value = "40"
+        screen.query_one("#sweep-seeds").value = "400"
         bar = screen.query_one("#sweep-progress")
         await pilot.press("ctrl+r")
         for _ in range(300):  # the key reaches the screen's action on a loaded machine too
@@ -60,7 +60,7 @@ async def _run_and_cancel(db):
         status = str(screen.query_one("#sweep-status").render())
         assert "cancelled" in status, status
         stored = count(db, "SELECT count(*) FROM trials WHERE channel = 'n'") - 2
-        assert 0 < stored < 480  # stopped after the batch in flight, batches kept
+        assert 0 < stored < 4800  # stopped after the batch in flight, batches kept
         assert bar.progress == stored
         # the acceptance map shows what was stored
         table = screen.query_one("#acceptance")

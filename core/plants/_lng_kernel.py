@@ -26,7 +26,7 @@ _rhs = numba.njit(inline="always", fastmath=_FASTMATH, error_model="numpy", cach
 CODE_OK, CODE_NAN, CODE_INF, CODE_ENVELOPE = 0, 1, 2, 3
 
 
-@numba.njit(parallel=True, fastmath=_FASTMATH, error_model="numpy", cache=True)
+@numba.njit(parallel=True, nogil=True, fastmath=_FASTMATH, error_model="numpy", cache=True)
 def _rk4_trials(cmd, dt, s0, u0, p, bounds, dev, code, fail_step, fail_state, states, keep):
     n_trials, n_steps = cmd.shape[0], cmd.shape[1]
     umin, umax, vmax, rmax = bounds[0], bounds[1], bounds[2], bounds[3]
