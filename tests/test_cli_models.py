@@ -1,0 +1,136 @@
+"""identify, merge, validate, export and batch through the CLI: the LIM a user gets."""
+
+import json
+import sqlite3
+
+import pytest
+import scipy.io
+
+from lim.core.cli.main import main
+from lim.core.export import load_json
+
+SMALL_BATCH = """
+[campaign]
+seeds = 6
+[validation]
+seeds = 3
+"""
+
+
+def run(capsys, *argv):
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def run_json(capsys, *argv):
+    code, out, err = run(capsys, *argv, "--json")
+    assert code == 0, err
+    return json.loads(out)
+
+
+@pytest.fixture(scope="module")
+def batch_db(tmp_path_factory):
+    """A small batch campaign run once for the module: db, config, its JSON document."""
+    tmp = tmp_path_factory.mktemp("batch")
+    cfg = tmp / "small.toml"
+    cfg.write_text(SMALL_BATCH)
+    db, model = tmp / "b.db", tmp / "model.json"
+    code = main(["batch", "--config", str(cfg), "--db", str(db), "-o", str(model), "--json"])
+    assert code == 0
+    return db, cfg, model
+
+
+def test_batch_writes_the_model_and_reports_every_key(batch_db, tmp_path, capsys):
+    db, cfg, model = batch_db
+    doc = run_json(capsys, "batch", "--config", str(cfg), "--db", str(db), "-o",
+                   str(tmp_path / "again.json"))
+    assert {"cells", "models", "model_path", "elapsed_s"} <= set(doc)
+    assert {"n", "delta", "mimo"} <= set(doc["models"])
+    mimo = doc["models"]["mimo"]
+    assert mimo["order"] == doc["models"]["n"]["order"] + doc["models"]["delta"]["order"]
+    assert set(mimo["fit"]) == {"dx", "dy", "dpsi"}
+    assert doc["models"]["n"]["fit"]["dy"] is None  # not excited in channel n: null, not noise
+    lim = load_json(model)
+    assert lim.B.shape == (mimo["order"], 2) and lim.C.shape == (3, mimo["order"])
+    assert lim.input_names == ("dn", "ddelta") and lim.output_names == ("dx", "dy", "dpsi")
+    # the rerun reused every stored trial and auto-approved nothing twice
+    con = sqlite3.connect(db)
+    assert con.execute("SELECT count(*) FROM trials").fetchone()[0] == 21 * 6 + 3
+    assert con.execute("SELECT count(*) FROM decisions WHERE reviewer = 'auto'").fetchone()[0] \
+        == con.execute("SELECT count(*) FROM trials WHERE decision = 'approve'").fetchone()[0]
+
+
+def test_batch_never_overrides_an_analysts_decision(batch_db, tmp_path, capsys):
+    db, cfg, _ = batch_db
+    target = run_json(capsys, "trials", "--channel", "delta", "--decision", "approve",
+                      "--db", str(db))["trials"][0]["id"]
+    run_json(capsys, "decide", str(target), "reject", "--reviewer", "anna", "--db", str(db))
+    run_json(capsys, "batch", "--config", str(cfg), "--db", str(db), "-o",
+             str(tmp_path / "m.json"))
+    row = sqlite3.connect(db).execute("SELECT decision, reviewer FROM trials WHERE id = ?",
+                                      (target,)).fetchone()
+    assert row == ("reject", "anna")
+
+
+def test_identify_validate_and_export_each_format(batch_db, tmp_path, capsys):
+    db, _, _ = batch_db
+    ident = run_json(capsys, "identify", "--channel", "delta", "--order", "4",
+                     "--not-excited", "dx", "--db", str(db))
+    assert ident["order"] == 4 and ident["fit"]["dx"] is None and ident["fit"]["dy"] > 50
+    merged = run_json(capsys, "merge", "--db", str(db))
+    val = run_json(capsys, "validate", str(merged["model_id"]), "--db", str(db))
+    assert set(val["fit"]) == {"dx", "dy", "dpsi"} and set(val["holdout"]) == {"n", "delta"}
+    for fmt in ("json", "mat", "npz"):
+        path = tmp_path / f"lim.{fmt}"
+        doc = run_json(capsys, "export", str(merged["model_id"]), "-o", str(path),
+                       "--db", str(db))
+        assert doc["path"] == str(path) and path.stat().st_size > 0
+    mat = scipy.io.loadmat(tmp_path / "lim.mat")
+    assert mat["A"].shape == (merged["order"], merged["order"]) and mat["Ts"].item() == 1.0
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["identify", "--channel", "n"], "no approved trials for channel n"),
+    (["merge"], "no SIMO model for channel n"),
+    (["export", "7", "-o", "x.json"], "model 7"),
+    (["validate", "3"], "model 3"),
+])
+def test_model_commands_on_an_empty_store_are_bad_input(tmp_path, capsys, argv, needle):
+    db = tmp_path / "empty.db"
+    run_json(capsys, "sweep", "--channel", "n", "--std", "1", "--period", "10", "--seeds", "1",
+             "--duration", "20", "--db", str(db))
+    code, _, err = run(capsys, *argv, "--db", str(db))
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_identify_order_above_the_maximum_names_the_limit(batch_db, capsys):
+    db, _, _ = batch_db
+    code, _, err = run(capsys, "identify", "--channel", "n", "--order", "500", "--db", str(db))
+    assert code == 2 and "order" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_batch_require_decisions_without_decisions_is_bad_input(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[campaign]\nseeds = 1\n[validation]\nseeds = 0\n")
+    code, _, err = run(capsys, "batch", "--config", str(cfg), "--require-decisions",
+                       "--db", str(tmp_path / "r.db"), "-o", str(tmp_path / "m.json"))
+    assert code == 2 and "no approved trials for channel n" in err
+    assert not (tmp_path / "m.json").exists()
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("[campaign]\nseedz = 3\n", "campaign.seedz"),
+    ("[identification]\norder = { n = 0 }\n", "identification.order.n"),
+    ("[channel.n]\nstds = [1, -1]\n", "channel.n.stds"),
+    ("[campaign\n", "not valid TOML"),
+])
+def test_batch_config_errors_name_file_and_key(tmp_path, capsys, text, needle):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    code, _, err = run(capsys, "batch", "--config", str(cfg), "--db", str(tmp_path / "x.db"))
+    assert code == 2 and needle in err and "bad.toml" in err, err
+    assert not (tmp_path / "x.db").exists()  # nothing was touched before the settings held
