@@ -59,12 +59,13 @@ async def _flow(db, out):
         await pilot.press("ctrl+e")
         await wait_idle(pilot, ident, "export")
         table = ident.query_one("#fit-table")
-        assert table.row_count == 3  # two SIMO rows and the MIMO validation
+        assert table.row_count == 4  # two SIMO rows, the MIMO on each channel's held-out trials
     with Store.open(db) as store:
         kinds = [m["kind"] for m in store.list_models()]
         assert kinds == ["simo", "simo", "mimo"]
         mimo = store.latest_model("mimo")
-        assert store.validations(mimo["id"])[0]["label"] == "held-out approved trials"
+        labels = [v["label"] for v in store.validations(mimo["id"])]
+        assert sorted(labels) == ["holdout delta", "holdout n"]
     doc = json.loads(out.read_text())
     assert doc  # the exported model file is written and is JSON
 

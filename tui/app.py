@@ -199,10 +199,15 @@ class LimApp(App):
 
     def undo_last(self) -> int | None:
         """Undo this session's last decision; returns its trial id, or ``None``."""
+        from lim.core.errors import BadInput
+
         while self._session_decisions:
             trial_id = self._session_decisions.pop()
-            if self.store.undo(trial_id, reviewer=self.reviewer) is not None:
-                return trial_id
+            try:
+                self.store.undo(trial_id, reviewer=self.reviewer)
+            except BadInput:  # already undone elsewhere (another reviewer, lim-core decide)
+                continue
+            return trial_id
         return None
 
     # -- plant facts for plots ---------------------------------------------------------------

@@ -19,8 +19,6 @@ from textual.screen import Screen
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Select, Static
 from textual_plotext import PlotextPlot
 
-INPUT_DEVIATION = {"n": "dn", "delta": "ddelta"}
-
 
 def fit_text(value) -> Text:
     """A fit [%] coloured by quality; ``None`` (not excited) as such."""
@@ -28,20 +26,6 @@ def fit_text(value) -> Text:
         return Text("not excited", style="dim")
     style = "green" if value >= 80 else ("yellow" if value >= 50 else "red")
     return Text(f"{value:.1f} %", style=style)
-
-
-def channel_trials(store, channel: str, plant_input_names: tuple[str, ...]):
-    """The approved trials of ``channel`` as :class:`lim.core.identification.ChannelTrial`."""
-    from lim.core.identification import ChannelTrial
-
-    ids = store.approved_trials(channel)
-    k = plant_input_names.index(channel)
-    out, dt_s = [], 0.1
-    for i in ids:
-        r = store.get_trial(i).result
-        dt_s = float(r.t_s[1] - r.t_s[0])
-        out.append(ChannelTrial(i, r.du[:, k:k + 1], r.dy))
-    return out, dt_s
 
 
 class IdentifyScreen(Screen):
@@ -77,7 +61,7 @@ class IdentifyScreen(Screen):
             yield Select([("n", "n"), ("delta", "delta")], value="n", allow_blank=False,
                          id="ident-channel", compact=True)
             yield Label("order")
-            yield Input(placeholder="auto", id="ident-order", type="integer", compact=True)
+            yield Input(placeholder="default", id="ident-order", compact=True)
             yield Button("Identify", id="ident-run", variant="primary", compact=True)
             yield Button("Merge", id="ident-merge", compact=True)
             yield Label(" file")
@@ -117,14 +101,21 @@ class IdentifyScreen(Screen):
         parts = [f"{ch}: {counts.get(ch, {}).get('approved', 0)} approved"
                  for ch in ("n", "delta")]
         self.query_one("#ident-status", Static).update(
-            " · ".join(parts) + " · ctrl+r identifies the channel (order blank = automatic)"
+            " · ".join(parts) + " · ctrl+r identifies the channel (order: blank = the batch "
+            "default, auto = from the singular values)"
             + (f"\n{extra}" if extra else ""))
 
-    def _order(self) -> int | None:
-        text = self.query_one("#ident-order", Input).value.strip()
+    def _order(self) -> int | str | None:
+        """``None``: the batch default; ``"auto"``: from the singular values; else the order."""
+        text = self.query_one("#ident-order", Input).value.strip().lower()
         if not text:
             return None
-        order = int(text)
+        if text == "auto":
+            return "auto"
+        try:
+            order = int(text)
+        except ValueError:
+            raise ValueError(f"order: a whole number or auto, got {text!r}") from None
         if order < 1:
             raise ValueError(f"order: at least 1, got {order}")
         return order
@@ -141,26 +132,23 @@ class IdentifyScreen(Screen):
         self.identify(channel, order)
 
     @work(thread=True, exclusive=True, group="identify")
-    def identify(self, channel: str, order: int | None) -> None:
+    def identify(self, channel: str, order: int | str | None) -> None:
         try:
-            from lim.core.identification import identify_simo
+            from lim.core.batch_config import IdentificationOptions
+            from lim.core.workflow import identify_channel
 
+            options = IdentificationOptions().for_channel(channel)  # the batch's defaults
+            if order is not None:
+                options["order"] = None if order == "auto" else order
             store = self.app.worker_store()
             try:
-                names = self.app.plant_facts_default()[0]
-                trials, dt_s = channel_trials(store, channel, names)
-                model = identify_simo(trials, INPUT_DEVIATION[channel], dt_s=dt_s, order=order)
-                model_id = store.save_model(
-                    "simo", channel, model.order, model.ts_s, model.to_dict(),
-                    options=model.options, fit=model.fit,
-                    provenance={"trial_ids": [t.trial_id for t in trials],
-                                "source": "lim-tui"})
+                ident = identify_channel(store, channel, **options)
             finally:
                 store.close()
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Identified(channel, error=f"{exc}"))
             return
-        self.post_message(self.Identified(channel, model, model_id))
+        self.post_message(self.Identified(channel, ident.model, ident.model_id))
 
     def on_identify_screen_identified(self, msg: Identified) -> None:
         if msg.error:
@@ -218,38 +206,22 @@ class IdentifyScreen(Screen):
     @work(thread=True, exclusive=True, group="identify")
     def merge_and_validate(self, simos: dict) -> None:
         try:
-            from lim.core.export import model_to_dict
-            from lim.core.lim_model import merge, validate
+            from lim.core.workflow import merge_latest, validate_model
 
-            names, speed = self.app.plant_facts_default()
-            plant = self.app._default_plant
-            op = {"n": plant.operating_point.inputs.get("n"),
-                  "delta_deg": plant.operating_point.inputs.get("delta"), "u_mps": speed}
-            model = merge([simos["n"], simos["delta"]], operating_point=op,
-                          provenance={"plant_name": plant.name,
-                                      "plant_hash": plant.parameter_hash(),
-                                      "source": "lim-tui"})
             store = self.app.worker_store()
             try:
-                model_id = store.save_model("mimo", None, model.order, model.ts_s,
-                                            model_to_dict(model), provenance=model.provenance)
-                fits = []
-                held = [i for ch in ("n", "delta") for i in simos[ch].holdout_ids]
-                both = store.approved_trials("both") or [
-                    r["id"] for r in store.list_trials(channel="both", passed=True)]
-                for label, ids in (("held-out approved trials", held),
-                                   ("trials varying both inputs", both)):
-                    if not ids:
-                        continue
-                    trials, dt_s = _full_trials(store, ids)
-                    v = validate(model, trials, dt_s)
-                    store.save_validation(model_id, v.fit, v.trial_ids, label)
-                    fits.append((label, len(ids), v.fit))
+                model_id, model = merge_latest(store)
+                report = validate_model(store, model_id)
             finally:
                 store.close()
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Merged(error=str(exc)))
             return
+        fits = [(f"held-out {ch} trials", len(simos[ch].holdout_ids), fit)
+                for ch, fit in report.holdout.items()]
+        if report.combined is not None:
+            fits.append((f"trials varying both inputs ({report.combined_selection})",
+                         len(report.combined_ids), report.combined))
         self.post_message(self.Merged(model, model_id, fits))
 
     def on_identify_screen_merged(self, msg: Merged) -> None:
@@ -290,15 +262,3 @@ class IdentifyScreen(Screen):
             return
         self.notify(f"model written to {msg.path}", timeout=5)
         self._status(f"MIMO LIM #{self.mimo_id} exported to {msg.path}")
-
-
-def _full_trials(store, ids):
-    """Trials with every input (for a MIMO model), and their step [s]."""
-    from lim.core.identification import ChannelTrial
-
-    out, dt_s = [], 0.1
-    for i in ids:
-        r = store.get_trial(i).result
-        dt_s = float(r.t_s[1] - r.t_s[0])
-        out.append(ChannelTrial(i, r.du, r.dy))
-    return out, dt_s
