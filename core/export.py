@@ -114,6 +114,8 @@ def write_atomic(path: str | os.PathLike, write: Callable[[io.BufferedWriter], N
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
+            # mkstemp makes the file private (0600); a model file is meant to be shared
+            os.fchmod(f.fileno(), path.stat().st_mode & 0o777 if path.exists() else 0o644)
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:

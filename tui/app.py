@@ -174,13 +174,16 @@ class LimApp(App):
         """Review the next trial without a decision (from the start of the database)."""
         if self.store is None:
             return
-        next_id = self.store.next_pending()
+        home = self.screen if hasattr(self.screen, "loaded_ids") else None
+        channel = home.filters.get("channel") if home is not None else None
+        next_id = self.store.next_pending(channel=channel)
         if next_id is None:
-            self.notify("no pending trial: every trial has a decision", timeout=3)
+            where = f" in channel {channel}" if channel else ""
+            self.notify(f"no pending trial{where}: every trial has a decision", timeout=3)
             return
-        ids = [next_id]
-        if self.current_mode == "home" and hasattr(self.screen, "loaded_ids"):
-            ids = self.screen.loaded_ids()
+        ids = home.loaded_ids() if home is not None else [next_id]
+        if next_id not in ids:
+            ids = [*ids, next_id]
         self.open_review(next_id, ids)
 
     def action_default_campaign(self) -> None:

@@ -25,7 +25,7 @@ def fit_text(value) -> Text:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return Text("not excited", style="dim")
     style = "green" if value >= 80 else ("yellow" if value >= 50 else "red")
-    return Text(f"{value:.1f} %", style=style)
+    return Text(f"{value:.1f}", style=style)
 
 
 class IdentifyScreen(Screen):
@@ -78,7 +78,7 @@ class IdentifyScreen(Screen):
         table.add_column("model", key="model")
         table.add_column("order", key="order")
         for name in ("dx", "dy", "dpsi"):
-            table.add_column(f"fit {name}", key=name)
+            table.add_column(f"{name} [%]", key=name)
         table.add_column("on", key="on")
         self.models: dict[str, object] = {}
         self.mimo = None

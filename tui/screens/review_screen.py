@@ -143,10 +143,18 @@ class ReviewScreen(Screen):
             self.notify("first trial of the list" if i < 0 else "last trial of the list",
                         timeout=2)
 
+    def _next_pending_id(self) -> int | None:
+        """The next pending trial: after this one in its channel, then anywhere."""
+        store, channel = self.app.store, self.trial.channel
+        for kwargs in ({"after_id": self.trial_id, "channel": channel}, {"channel": channel},
+                       {"after_id": self.trial_id}, {}):
+            next_id = store.next_pending(**kwargs)
+            if next_id is not None:
+                return next_id
+        return None
+
     def action_next_pending(self) -> None:
-        next_id = self.app.store.next_pending(after_id=self.trial_id)
-        if next_id is None:
-            next_id = self.app.store.next_pending()
+        next_id = self._next_pending_id()
         if next_id is None:
             self.notify("no pending trial left: every trial has a decision", timeout=3)
             return
@@ -198,8 +206,19 @@ class ReviewScreen(Screen):
             ask_comment()
 
     def _advance(self, decided_id: int) -> None:
+        """Show the next trial of the list; past its end, the next pending one."""
         i = self.ids.index(decided_id)
-        self.show(self.ids[i + 1] if i + 1 < len(self.ids) else decided_id)
+        if i + 1 < len(self.ids):
+            self.show(self.ids[i + 1])
+            return
+        next_id = self._next_pending_id()
+        if next_id is None:
+            self.notice += " · last trial of the list, no pending trial left"
+            self.show(decided_id)
+            return
+        self.ids.append(next_id)
+        self.notice += " · end of the list: next pending trial"
+        self.show(next_id)
 
     def action_undo(self) -> None:
         undone = self.app.undo_last()
