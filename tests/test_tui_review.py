@@ -146,3 +146,28 @@ async def _test_home_filters_and_counts(db):
         home.reload()
         await pilot.pause()
         assert home.loaded_ids()[0] == 6
+
+
+def test_deciding_the_last_trial_of_a_list_moves_to_the_next_pending(db):
+    asyncio.run(_test_deciding_the_last_trial_of_a_list_moves_to_the_next_pending(db))
+
+
+async def _test_deciding_the_last_trial_of_a_list_moves_to_the_next_pending(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        app.open_review(5, [5])  # a one-trial list (e.g. one cell of a sweep)
+        await pilot.pause()
+        review = app.screen
+        await pilot.press("a")  # trial 5 passed: approved, then on to a pending trial
+        await pilot.pause()
+        assert decision(db, 5) == ("approve", "anna")
+        assert review.trial_id == 6  # the next pending trial of the channel
+        for tid in (1, 2, 3, 4):
+            app.decide(tid, "reject", "done elsewhere")
+        review.ids = [6]
+        await pilot.press("r", *"noisy", "enter")  # nothing pending left: stays, says so
+        await pilot.pause()
+        assert review.trial_id == 6
+        assert decision(db, 6) == ("reject", "anna")
+        assert len(rows(db, "SELECT 1 FROM decisions WHERE trial_id = 6")) == 1
