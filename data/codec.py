@@ -80,9 +80,14 @@ class EncodedSignals:
 
 
 def encode_array(a: np.ndarray, codec: str = DEFAULT_CODEC) -> bytes:
-    """Encode a 1-D or 2-D float array (shape (K,) or (K, m)) with ``codec``."""
+    """Encode a 1-D or 2-D float array (shape (K,) or (K, m)) with ``codec``.
+
+    With a float32 codec, values beyond its range (a diverging trial's last samples) are
+    stored as +-inf.
+    """
     dtype = _dtype(codec)
-    cols = np.ascontiguousarray(np.atleast_2d(np.asarray(a).T), dtype=dtype)
+    with np.errstate(over="ignore"):
+        cols = np.ascontiguousarray(np.atleast_2d(np.asarray(a).T), dtype=dtype)
     planes = cols.view(np.uint8).reshape(-1, dtype().itemsize).T
     return zlib.compress(planes.tobytes(), 1)
 

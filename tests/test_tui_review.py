@@ -171,3 +171,27 @@ async def _test_deciding_the_last_trial_of_a_list_moves_to_the_next_pending(db):
         assert review.trial_id == 6
         assert decision(db, 6) == ("reject", "anna")
         assert len(rows(db, "SELECT 1 FROM decisions WHERE trial_id = 6")) == 1
+
+
+def test_the_mouse_opens_screens_and_trials(db):
+    asyncio.run(_test_the_mouse_opens_screens_and_trials(db))
+
+
+async def _test_the_mouse_opens_screens_and_trials(db):
+    from textual.widgets import DataTable
+    from textual.widgets._footer import FooterKey
+
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        table = app.screen.query_one(DataTable)
+        await pilot.click(table, offset=(2, 3))  # a row of the trials table
+        await pilot.click(table, offset=(2, 3))  # clicking the highlighted row opens it
+        await pilot.pause()
+        assert isinstance(app.screen, ReviewScreen)
+        await pilot.press("escape")
+        await pilot.pause()
+        sweep_key = next(k for k in app.screen.query(FooterKey) if k.key == "s")
+        await pilot.click(sweep_key)
+        await pilot.pause()
+        assert app.screen.__class__.__name__ == "SweepScreen"
