@@ -29,14 +29,16 @@ one is reported with the file and the key::
     horizon = 20
     method = "moesp"            # moesp, n4sid or cva
     holdout_every = 5
-    order = { n = 3, delta = 6 }        # per channel; omit a channel for the automatic order
+    order = { n = 4, delta = 6 }        # per channel; omit a channel for the automatic order
     refine = { n = true, delta = false }  # prediction-error refinement per channel
     not_excited = { delta = ["dx"] }      # outputs not fitted in a channel (see below)
 
 The defaults were chosen on the default plant with the singular-value plot and the hold-out
 fit (README, "Identification"): channel n is actuator lag + surge + position integrator (order
-3; the automatic gap rule picks 2, missing the 3-s lag) and needs the refinement to reach 95 %;
-channel delta fits dy and dpsi best at order 6. ``dx`` in channel delta is the speed lost in
+3; the automatic gap rule picks 2, missing the 3-s lag, and fits 72 %); with the refinement
+order 3 fits 95.1 % and order 4 96.2 % (the 4th mode absorbs part of the speed-dependent surge
+dynamics), so the batch takes 4 for a margin over the 95 % target; channel delta fits dy and
+dpsi best at order 6. ``dx`` in channel delta is the speed lost in
 turns, even in ``ddelta`` on a port/starboard-symmetric ship: its linear sensitivity at the
 operating point is zero, so the LIM reports it as not excited instead of fitting a linear model
 to a quadratic effect.
@@ -84,7 +86,7 @@ class IdentificationOptions:
     horizon: int = 20
     method: str = "moesp"
     holdout_every: int = 5
-    order: dict = field(default_factory=lambda: {"n": 3, "delta": 6})
+    order: dict = field(default_factory=lambda: {"n": 4, "delta": 6})
     refine: dict = field(default_factory=lambda: {"n": True, "delta": False})
     not_excited: dict = field(default_factory=lambda: {"delta": ("dx",)})
 
