@@ -81,7 +81,8 @@ DEFAULT_DB = "lim.db"
 VERDICTS = ("approve", "reject")
 DECISION_FILTERS = ("approve", "reject", "pending")
 MODEL_KINDS = ("simo", "mimo")
-ORDER_COLUMNS = ("id", "channel", "std", "period_s", "seed", "created_at", "decided_at")
+ORDER_COLUMNS = ("id", "channel", "std", "period_s", "seed", "passed", "failed_criteria",
+                 "decision", "reviewer", "created_at", "decided_at")
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 
 _LIST_COLUMNS = ("id, key, campaign_id, source, channel, std, period_s, seed, status, "

@@ -336,3 +336,19 @@ def test_a_failing_migration_leaves_the_file_at_its_old_version(tmp_path, monkey
     monkeypatch.undo()
     with Store.open(path) as s:
         assert "trials" in s.db.table_names() and "half_done" not in s.db.table_names()
+
+
+def test_listing_sorts_by_verdict_and_decision(tmp_path):
+    t = np.arange(11) * 0.1
+    results = [TrialResult(t, np.zeros((11, 2)), np.full((11, 3), float(k)),
+                           meta={"channel": "n", "key": f"k{k}"}, source="measured",
+                           spec=None) for k in range(4)]
+    verdicts = [Verdict((CriterionResult("c", 1.0, "<= 2", k % 2 == 0),)) for k in range(4)]
+    with Store.open(tmp_path / "s.db") as store:
+        ids = store.add_trials(results, verdicts, "p", "h").ids
+        store.decide(ids[3], "reject", "anna")
+        store.decide(ids[1], "approve", "anna")
+        assert [r["passed"] for r in store.list_trials(order_by="-passed")] == [True, True,
+                                                                                False, False]
+        by_decision = [r["decision"] for r in store.list_trials(order_by="-decision")]
+        assert by_decision == ["reject", "approve", None, None]

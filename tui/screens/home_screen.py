@@ -24,8 +24,12 @@ CHANNEL_OPTIONS = [("all channels", None), ("n", "n"), ("delta", "delta"), ("bot
 VERDICT_OPTIONS = [("any verdict", None), ("passed", "passed"), ("failed", "failed")]
 DECISION_OPTIONS = [("any decision", None), ("pending", "pending"), ("approved", "approve"),
                     ("rejected", "reject")]
-SORT_KEYS = ["id", "channel", "std", "period_s", "seed", "decided_at"]
+SORT_KEYS = ["id", "channel", "std", "period_s", "seed", "passed", "failed_criteria",
+             "decision", "reviewer", "decided_at"]
 """Columns the store sorts by (lim.data.store.ORDER_COLUMNS shown in the table)."""
+
+HEADER_SORT = {"failed": "failed_criteria"}
+"""Table column keys whose store column has another name."""
 
 
 class HomeScreen(Screen):
@@ -198,7 +202,7 @@ class HomeScreen(Screen):
 
     @on(DataTable.HeaderSelected, "#trials")
     def _sort_by_header(self, event: DataTable.HeaderSelected) -> None:
-        key = event.column_key.value
+        key = HEADER_SORT.get(event.column_key.value, event.column_key.value)
         if key not in SORT_KEYS:
             return
         if key == self.order_by:
