@@ -104,12 +104,12 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
         keys = {s.key(phash) for s in chan_specs}
         ids[channel] = [r["id"] for r in store.list_trials(channel=channel)
                         if r["key"] in keys]
-    rows = [r for ch in specs for r in store.list_trials(channel=ch) if r["id"] in set(ids[ch])]
+    mine = {ch: set(chan_ids) for ch, chan_ids in ids.items()}
+    rows = [r for ch in specs for r in store.list_trials(channel=ch) if r["id"] in mine[ch]]
     approved = 0 if require_decisions else _auto_approve(store, rows)
     models = {}
     for channel in CHANNEL_INPUTS:
-        mine = set(ids[channel])
-        chosen = [i for i in store.approved_trials(channel) if i in mine]
+        chosen = [i for i in store.approved_trials(channel) if i in mine[channel]]
         if not chosen:
             how = "decide some with lim-tui or lim-core decide" if require_decisions else \
                 "none passed screening: widen the grid or the criteria"

@@ -35,7 +35,7 @@ def run(args, out) -> dict:
     with Store.open(db_path(args)) as store, progress_bar("batch") as update:
         result = run_batch(store, config, plant_ref=args.plant,
                            require_decisions=args.require_decisions, workers=args.workers,
-                           progress=lambda stage, done, total: update(done, total))
+                           progress=lambda stage, done, total: update(done, total, stage))
     doc = {"cells": [c.to_dict() for c in result.cells], "models": result.models,
            "model_path": result.model_path, "auto_approved": result.auto_approved,
            "elapsed_s": result.elapsed_s}

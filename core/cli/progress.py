@@ -8,10 +8,13 @@ from contextlib import contextmanager
 
 
 @contextmanager
-def progress_bar(description: str) -> Iterator[Callable[[int, int], None]]:
-    """Yield ``update(done, total)``; draws a bar on a terminal, does nothing otherwise."""
+def progress_bar(description: str) -> Iterator[Callable[..., None]]:
+    """Yield ``update(done, total, stage=None)``; draws a bar on a terminal, else nothing.
+
+    ``stage`` (e.g. "sweep n") replaces the bar's description when given.
+    """
     if not sys.stderr.isatty():
-        yield lambda done, total: None
+        yield lambda done, total, stage=None: None
         return
     from rich.console import Console
     from rich.progress import (
@@ -28,7 +31,8 @@ def progress_bar(description: str) -> Iterator[Callable[[int, int], None]]:
     with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(description, total=None)
 
-        def update(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
+        def update(done: int, total: int, stage: str | None = None) -> None:
+            bar.update(task, completed=done, total=total,
+                       description=stage if stage else description)
 
         yield update
