@@ -131,8 +131,10 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
 
 
 def _auto_approve(store, rows: list[dict]) -> int:
-    """Approve passing trials with no decision yet, as reviewer ``auto``; returns how many."""
-    todo = [r["id"] for r in rows if r["passed"] and r["decision"] is None]
-    for tid in todo:
-        store.decide(tid, "approve", AUTO_REVIEWER, "batch: passed screening")
-    return len(todo)
+    """Approve passing trials with no decision yet, as reviewer ``auto``; returns how many.
+
+    The store checks "no decision yet" in the same transaction as it approves, so a decision
+    an analyst records meanwhile (lim-tui beside the batch) is never overridden.
+    """
+    passing = [r["id"] for r in rows if r["passed"]]
+    return len(store.approve_pending(passing, AUTO_REVIEWER, "batch: passed screening"))

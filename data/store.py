@@ -210,11 +210,11 @@ class Store:
             self._conn.execute("BEGIN IMMEDIATE")
             try:
                 yield self._conn
-            except BaseException:
+                self._conn.execute("COMMIT")
+            except BaseException:  # a failed COMMIT too: never leave the transaction open
                 if self._conn.in_transaction:
                     self._conn.execute("ROLLBACK")
                 raise
-            self._conn.execute("COMMIT")
 
     # ----------------------------------------------------------------- campaigns
 
@@ -446,9 +446,42 @@ class Store:
             raise BadInput(f"decision: expected approve or reject, got {verdict!r}")
         return self._append(trial_id, "decide", verdict, reviewer, comment)
 
-    def undo(self, trial_id: int, reviewer: str, comment: str | None = None) -> DecisionEvent:
-        """Cancel the latest standing decision (a new event; nothing is deleted)."""
-        return self._append(trial_id, "undo", None, reviewer, comment)
+    def undo(self, trial_id: int, reviewer: str, comment: str | None = None,
+             event_id: int | None = None) -> DecisionEvent:
+        """Cancel the latest standing decision (a new event; nothing is deleted).
+
+        With ``event_id`` (the decide event a reviewer wants to take back), refuse with
+        :class:`BadInput` unless that event is still the standing one, so an undo never
+        cancels a later decision made by someone else.
+        """
+        return self._append(trial_id, "undo", None, reviewer, comment, expect=event_id)
+
+    def approve_pending(self, trial_ids: Iterable[int], reviewer: str,
+                        comment: str | None = None) -> list[int]:
+        """Approve, in ONE transaction, those of ``trial_ids`` that have no standing decision.
+
+        Returns the ids approved. A trial an analyst decides meanwhile is left alone: the
+        check and the approvals happen under the same write lock.
+        """
+        if not isinstance(reviewer, str) or not reviewer.strip():
+            raise BadInput(f"reviewer: must be a non-empty name, got {reviewer!r}")
+        ids = [int(i) for i in trial_ids]
+        done: list[int] = []
+        with self._write() as c:
+            at = utc_now()
+            for start in range(0, len(ids), 500):
+                chunk = ids[start:start + 500]
+                marks = ", ".join("?" * len(chunk))
+                pending = [r[0] for r in c.execute(
+                    f"SELECT id FROM trials WHERE id IN ({marks}) AND decision IS NULL "
+                    "ORDER BY id", chunk)]
+                c.executemany("INSERT INTO decisions (trial_id, event, verdict, cancels, "
+                              "reviewer, at, comment) VALUES (?, 'decide', 'approve', NULL, "
+                              "?, ?, ?)", [(t, reviewer, at, comment) for t in pending])
+                c.executemany("UPDATE trials SET decision = 'approve', reviewer = ?, "
+                              "decided_at = ? WHERE id = ?", [(reviewer, at, t) for t in pending])
+                done.extend(pending)
+        return done
 
     def comment(self, trial_id: int, reviewer: str, text: str) -> DecisionEvent:
         """A comment-only event: the current decision is unchanged."""
@@ -466,7 +499,8 @@ class Store:
         """The standing decide event, derived from the history (``None``: pending)."""
         return _standing(self.decision_history(trial_id))
 
-    def _append(self, trial_id, event, verdict, reviewer, comment) -> DecisionEvent:
+    def _append(self, trial_id, event, verdict, reviewer, comment, expect=None
+                ) -> DecisionEvent:
         if not isinstance(reviewer, str) or not reviewer.strip():
             raise BadInput(f"reviewer: must be a non-empty name, got {reviewer!r}")
         with self._write() as c:
@@ -477,6 +511,10 @@ class Store:
             if event == "undo":
                 if standing is None:
                     raise BadInput(f"trial {trial_id}: no standing decision to undo")
+                if expect is not None and standing.id != expect:
+                    raise BadInput(f"trial {trial_id}: the decision to undo is no longer the "
+                                   f"standing one ({standing.verdict} by {standing.reviewer} "
+                                   f"at {standing.at} came after it)")
                 cancels = standing.id
             at = utc_now()
             eid = c.execute("INSERT INTO decisions (trial_id, event, verdict, cancels, "

@@ -352,3 +352,31 @@ def test_listing_sorts_by_verdict_and_decision(tmp_path):
                                                                                 False, False]
         by_decision = [r["decision"] for r in store.list_trials(order_by="-decision")]
         assert by_decision == ["reject", "approve", None, None]
+
+
+def test_approve_pending_leaves_decided_trials_alone(tmp_path):
+    t = np.arange(11) * 0.1
+    results = [TrialResult(t, np.zeros((11, 2)), np.full((11, 3), float(k)),
+                           meta={"channel": "n", "key": f"p{k}"}, source="measured",
+                           spec=None) for k in range(3)]
+    with Store.open(tmp_path / "s.db") as store:
+        ids = store.add_trials(results, [None] * 3, "p", "h").ids
+        store.decide(ids[1], "reject", "anna")
+        assert store.approve_pending(ids, "auto", "batch") == [ids[0], ids[2]]
+        assert store.current_decision(ids[1]).reviewer == "anna"
+        assert [store.current_decision(i).verdict for i in ids] == ["approve", "reject",
+                                                                    "approve"]
+        assert store.approve_pending(ids, "auto") == []  # nothing pending any more
+
+
+def test_undo_of_a_superseded_decision_is_refused(tmp_path):
+    t = np.arange(11) * 0.1
+    result = TrialResult(t, np.zeros((11, 2)), np.zeros((11, 3)),
+                         meta={"channel": "n", "key": "u"}, source="measured", spec=None)
+    with Store.open(tmp_path / "s.db") as store:
+        tid = store.add_trials([result], [None], "p", "h").ids[0]
+        mine = store.decide(tid, "approve", "anna")
+        store.decide(tid, "reject", "bob")
+        with pytest.raises(BadInput, match="no longer the standing one"):
+            store.undo(tid, "anna", event_id=mine.id)
+        assert store.current_decision(tid).reviewer == "bob"

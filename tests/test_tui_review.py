@@ -195,3 +195,51 @@ async def _test_the_mouse_opens_screens_and_trials(db):
         await pilot.click(sweep_key)
         await pilot.pause()
         assert app.screen.__class__.__name__ == "SweepScreen"
+
+
+def test_undo_never_cancels_a_later_decision_by_someone_else(db):
+    asyncio.run(_test_undo_never_cancels_a_later_decision_by_someone_else(db))
+
+
+async def _test_undo_never_cancels_a_later_decision_by_someone_else(db):
+    from lim.data import Store
+
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        app.open_review(1, [1, 2])
+        await pilot.pause()
+        await pilot.press("a")  # anna approves trial 1
+        await pilot.pause()
+        with Store.open(db) as other:  # bob, in another process, rejects it afterwards
+            other.decide(1, "reject", "bob")
+        await pilot.press("u")  # anna's undo must not cancel bob's decision
+        await pilot.pause()
+        assert decision(db, 1) == ("reject", "bob")
+
+
+def test_a_locked_database_reports_the_decision_as_not_recorded(db):
+    asyncio.run(_test_a_locked_database_reports_the_decision_as_not_recorded(db))
+
+
+async def _test_a_locked_database_reports_the_decision_as_not_recorded(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        app.open_review(1, [1, 2])
+        await pilot.pause()
+        app.store.busy_timeout_s = 0.2
+        app.store._conn.execute("PRAGMA busy_timeout = 200")
+        blocker = sqlite3.connect(db, isolation_level=None)
+        blocker.execute("BEGIN IMMEDIATE")  # another process holds the write lock
+        try:
+            await pilot.press("a")
+            await pilot.pause()
+            assert app.screen.trial_id == 1  # still here: nothing was written
+        finally:
+            blocker.execute("ROLLBACK")
+            blocker.close()
+        assert decision(db, 1) == (None, None)
+        await pilot.press("a")  # the lock is gone: now it is written
+        await pilot.pause()
+        assert decision(db, 1) == ("approve", "anna")

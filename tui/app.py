@@ -17,6 +17,10 @@ from textual.binding import Binding
 
 from lim.tui.commands import LimCommands
 
+UI_BUSY_TIMEOUT_S = 2.0
+"""How long a decision waits for another process's write lock before it is reported as not
+recorded (reads never wait: WAL). A batch holds the lock for one batch's insert, far less."""
+
 if TYPE_CHECKING:
     from lim.data.store import Store
 
@@ -77,7 +81,8 @@ class LimApp(App):
         self.reviewer = reviewer
         self.offer_create = offer_create
         self.store: Store | None = None
-        self._session_decisions: list[int] = []
+        self._session_decisions: list[tuple[int, int]] = []
+        """(trial id, decide event id) of this session's decisions, for undo."""
         self._default_plant = None
         self.dynamics_cache: dict = {}
         """channel -> lim.core.dynamics.DynamicsResult, computed once per session."""
@@ -101,7 +106,7 @@ class LimApp(App):
         from lim.data.store import Store
 
         try:
-            self.store = Store.open(self.db_path, create=create)
+            self.store = Store.open(self.db_path, create=create, busy_timeout_s=UI_BUSY_TIMEOUT_S)
         except LimError as exc:
             self.show_error(str(exc))
             return False
@@ -195,23 +200,55 @@ class LimApp(App):
 
     # -- decisions (written at once, remembered for undo) -----------------------------------
 
-    def decide(self, trial_id: int, verdict: str, comment: str | None = None) -> None:
-        """Record ``verdict`` ("approve" or "reject") on ``trial_id`` by the reviewer."""
-        self.store.decide(trial_id, verdict, reviewer=self.reviewer, comment=comment)
-        self._session_decisions.append(trial_id)
+    def decide(self, trial_id: int, verdict: str, comment: str | None = None) -> bool:
+        """Record ``verdict`` ("approve" or "reject") on ``trial_id`` by the reviewer.
+
+        Returns whether it was written; a store error (e.g. the database locked by another
+        process past the busy timeout) is shown, never raised into the event loop.
+        """
+        from lim.core.errors import LimError
+
+        try:
+            event = self.store.decide(trial_id, verdict, reviewer=self.reviewer,
+                                      comment=comment)
+        except LimError as exc:
+            self.notify(f"decision not recorded: {exc}", severity="error", timeout=8)
+            return False
+        self._session_decisions.append((trial_id, event.id))
+        return True
 
     def undo_last(self) -> int | None:
-        """Undo this session's last decision; returns its trial id, or ``None``."""
-        from lim.core.errors import BadInput
+        """Undo this session's last decision that still stands; returns its trial id.
+
+        A decision someone else made on the trial since (another reviewer, lim-core decide)
+        is never cancelled: that session decision is skipped, with a notice.
+        """
+        from lim.core.errors import BadInput, LimError
 
         while self._session_decisions:
-            trial_id = self._session_decisions.pop()
+            trial_id, event_id = self._session_decisions.pop()
             try:
-                self.store.undo(trial_id, reviewer=self.reviewer)
-            except BadInput:  # already undone elsewhere (another reviewer, lim-core decide)
+                self.store.undo(trial_id, reviewer=self.reviewer, event_id=event_id)
+            except BadInput as exc:  # superseded or already undone elsewhere
+                self.notify(f"not undone: {exc}", severity="warning", timeout=6)
                 continue
+            except LimError as exc:
+                self._session_decisions.append((trial_id, event_id))
+                self.notify(f"undo not recorded: {exc}", severity="error", timeout=8)
+                return None
             return trial_id
         return None
+
+    def comment(self, trial_id: int, text: str) -> bool:
+        """A comment-only event on ``trial_id``; returns whether it was written."""
+        from lim.core.errors import LimError
+
+        try:
+            self.store.comment(trial_id, self.reviewer, text)
+        except LimError as exc:
+            self.notify(f"comment not recorded: {exc}", severity="error", timeout=8)
+            return False
+        return True
 
     # -- plant facts for plots ---------------------------------------------------------------
 

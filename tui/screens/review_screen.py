@@ -183,7 +183,8 @@ class ReviewScreen(Screen):
         def write(comment: str | None) -> None:
             if comment is None:
                 return
-            self.app.decide(trial.id, verdict, comment or None)
+            if not self.app.decide(trial.id, verdict, comment or None):
+                return
             self.notice = (f"trial {trial.id} {DECISION_WORDS[verdict]}"
                            + (f" ({comment})" if comment else "") + " · u undoes")
             self._advance(trial.id)
@@ -236,8 +237,7 @@ class ReviewScreen(Screen):
         trial_id = self.trial_id
 
         def save(text: str | None) -> None:
-            if text:
-                self.app.store.comment(trial_id, self.app.reviewer, text)
+            if text and self.app.comment(trial_id, text):
                 self.notify(f"comment saved on trial {trial_id}", timeout=2)
 
         self.app.push_screen(CommentScreen(f"Comment on trial {trial_id}",
