@@ -25,11 +25,16 @@ from lim.core.workflow import (
     ValidationReport,
     export_model,
     identify_trials,
-    merge_latest,
+    merge_models,
+    operating_point_of,
     validate_model,
 )
 
 AUTO_REVIEWER = "auto"
+
+VALIDATION_SEED_OFFSET = 1_000_000
+"""Combined trials draw seeds from here on, so their input sequences never repeat those of
+the channel trials the models are estimated from (same seed, same stream, per input)."""
 
 
 @dataclass
@@ -55,8 +60,8 @@ def campaign_specs(config: BatchConfig) -> dict[str, list[TrialSpec]]:
     v = config.validation
     designs = (InputDesign("n", v.n_std, v.n_period_s, config.signal),
                InputDesign("delta", v.delta_std_deg, v.delta_period_s, config.signal))
-    specs["both"] = [TrialSpec("both", designs, config.first_seed + k, v.duration_s,
-                               config.dt_s) for k in range(v.seeds)]
+    specs["both"] = [TrialSpec("both", designs, config.first_seed + VALIDATION_SEED_OFFSET + k,
+                               v.duration_s, config.dt_s) for k in range(v.seeds)]
     return specs
 
 
@@ -121,7 +126,8 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
         models[channel] = {"model_id": ident.model_id, "order": ident.model.order,
                            "fit": ident.model.fit, "trials_used": len(chosen),
                            "order_reason": ident.model.order_reason}
-    mimo_id, mimo = merge_latest(store)
+    mimo_id, mimo = merge_models(store, {ch: models[ch]["model_id"] for ch in CHANNEL_INPUTS},
+                                 operating_point=operating_point_of(plant))
     report = validate_model(store, mimo_id)
     models["mimo"] = {"model_id": mimo_id, "order": mimo.order, "fit": report.fit,
                       "holdout": report.holdout, "combined_trials": len(report.combined_ids)}

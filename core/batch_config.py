@@ -16,7 +16,7 @@ one is reported with the file and the key::
     duration_s = 400
 
     [validation]          # combined trials: both inputs vary at once (channel "both")
-    seeds = 10
+    seeds = 20            # seeds from 1,000,000 on: inputs never repeat the channel trials
     duration_s = 200
     n = { std = 0.8, period_s = 20 }
     delta = { std = 2.0, period_s = 2 }
@@ -29,7 +29,7 @@ one is reported with the file and the key::
     horizon = 20
     method = "moesp"            # moesp, n4sid or cva
     holdout_every = 5
-    order = { n = 4, delta = 6 }        # per channel; omit a channel for the automatic order
+    order = { n = 4, delta = 6 }        # per channel; "auto" for the automatic order
     refine = { n = true, delta = false }  # prediction-error refinement per channel
     not_excited = { delta = ["dx"] }      # outputs not fitted in a channel (see below)
 
@@ -70,7 +70,7 @@ class ChannelGrid:
 class ValidationDesign:
     """Combined trials where both inputs vary: n and delta designs, seeds, duration [s]."""
 
-    seeds: int = 10
+    seeds: int = 20
     duration_s: float = DEFAULT_DURATION_S["both"]
     n_std: float = 0.8
     n_period_s: float = 20.0
@@ -196,7 +196,8 @@ def load_batch_config(path: str | Path | None) -> BatchConfig:
         method=_choice(ident, "method", i.method, ("moesp", "n4sid", "cva"), name,
                        "identification"),
         holdout_every=_int(ident, "holdout_every", i.holdout_every, name, "identification", 0),
-        order={k: _int(orders, k, None, name, "identification.order", 1) for k in orders},
+        order={k: None if orders[k] in (None, "auto") else
+               _int(orders, k, None, name, "identification.order", 1) for k in orders},
         refine={k: _bool(refine, k, None, name, "identification.refine") for k in refine},
         not_excited={k: _outputs(not_excited[k], name, f"identification.not_excited.{k}")
                      for k in not_excited})
@@ -225,13 +226,16 @@ def _per_channel(table: dict, key: str, default: dict, file: str) -> dict:
 def _outputs(value, file: str, key: str) -> tuple[str, ...]:
     from lim.core.trial import OUTPUT_NAMES
 
-    if isinstance(value, str) or not all(v in OUTPUT_NAMES for v in value):
+    if not isinstance(value, list | tuple) or not all(v in OUTPUT_NAMES for v in value):
         raise BadInput(f"{file}: {key} must be a list of outputs among "
                        f"{', '.join(OUTPUT_NAMES)}, got {value!r}")
     return tuple(value)
 
 
-def _known(table: dict, allowed: set, file: str, prefix: str) -> None:
+def _known(table, allowed: set, file: str, prefix: str) -> None:
+    if not isinstance(table, dict):
+        where = prefix.rstrip(".") or "the file"
+        raise BadInput(f"{file}: {where} must be a table, got {table!r}")
     unknown = sorted(set(table) - allowed)
     if unknown:
         raise BadInput(f"{file}: unknown key {prefix}{unknown[0]} (expected one of "

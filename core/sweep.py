@@ -300,11 +300,10 @@ def _execute_local(jobs: list[_Job], sink: TrialSink, campaign_id: int | None,
         for job in jobs:
             if cancelled and cancelled():
                 break
-            sim = simulate_batch(job)
-            future = writer.submit(write, sim)
-            if pending is not None:
+            sim = simulate_batch(job)  # overlaps the write of the batch before
+            if pending is not None:  # that batch is stored (or its error raised) first
                 yield pending.result()
-            pending = future
+            pending = writer.submit(write, sim)
         if pending is not None:
             yield pending.result()
 

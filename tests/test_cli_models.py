@@ -134,3 +134,23 @@ def test_batch_config_errors_name_file_and_key(tmp_path, capsys, text, needle):
     code, _, err = run(capsys, "batch", "--config", str(cfg), "--db", str(tmp_path / "x.db"))
     assert code == 2 and needle in err and "bad.toml" in err, err
     assert not (tmp_path / "x.db").exists()  # nothing was touched before the settings held
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("channel = { n = 5 }\n", "channel.n"),
+    ("[validation]\nn = 5\n", "validation.n"),
+    ("[identification]\nnot_excited = { delta = 5 }\n", "identification.not_excited.delta"),
+])
+def test_batch_config_wrong_types_are_bad_input(tmp_path, capsys, text, needle):
+    cfg = tmp_path / "types.toml"
+    cfg.write_text(text)
+    code, _, err = run(capsys, "batch", "--config", str(cfg), "--db", str(tmp_path / "x.db"))
+    assert code == 2 and needle in err, err
+
+
+def test_batch_config_auto_order(tmp_path):
+    from lim.core.batch_config import load_batch_config
+
+    cfg = tmp_path / "auto.toml"
+    cfg.write_text('[identification]\norder = { n = "auto" }\n')
+    assert load_batch_config(cfg).identification.order == {"n": None, "delta": 6}

@@ -201,16 +201,16 @@ class IdentifyScreen(Screen):
             self.notify(f"identify channel {' and '.join(missing)} first", severity="warning")
             return
         self._status("merging the SIMO models and validating the MIMO LIM…")
-        self.merge_and_validate(dict(self.models))
+        self.merge_and_validate(dict(self.models), dict(self.model_ids))
 
     @work(thread=True, exclusive=True, group="identify")
-    def merge_and_validate(self, simos: dict) -> None:
+    def merge_and_validate(self, simos: dict, model_ids: dict) -> None:
         try:
-            from lim.core.workflow import merge_latest, validate_model
+            from lim.core.workflow import merge_models, validate_model
 
             store = self.app.worker_store()
-            try:
-                model_id, model = merge_latest(store)
+            try:  # the models shown on this screen, not whatever another process stored last
+                model_id, model = merge_models(store, model_ids)
                 report = validate_model(store, model_id)
             finally:
                 store.close()
