@@ -81,9 +81,14 @@ def test_identify_validate_and_export_each_format(batch_db, tmp_path, capsys):
     ident = run_json(capsys, "identify", "--channel", "delta", "--order", "4",
                      "--not-excited", "dx", "--db", str(db))
     assert ident["order"] == 4 and ident["fit"]["dx"] is None and ident["fit"]["dy"] > 50
+    simo = run_json(capsys, "validate", str(ident["model_id"]), "--db", str(db))
+    assert set(simo["holdout"]) == {"delta"} and simo["holdout"]["delta"]["dx"] is None
+    assert simo["fit"]["dy"] is not None  # a SIMO model validates on its held-out trials
     merged = run_json(capsys, "merge", "--db", str(db))
     val = run_json(capsys, "validate", str(merged["model_id"]), "--db", str(db))
     assert set(val["fit"]) == {"dx", "dy", "dpsi"} and set(val["holdout"]) == {"n", "delta"}
+    assert val["holdout"]["delta"]["dx"] is None  # not fitted in channel delta: null
+    assert val["holdout"]["n"]["dy"] is None and val["holdout"]["n"]["dx"] is not None
     for fmt in ("json", "mat", "npz"):
         path = tmp_path / f"lim.{fmt}"
         doc = run_json(capsys, "export", str(merged["model_id"]), "-o", str(path),

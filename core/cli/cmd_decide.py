@@ -22,7 +22,7 @@ def add_parser(sub, parents) -> None:
 def run(args, out) -> dict:
     from lim.data import Store
 
-    reviewer = args.reviewer or getpass.getuser()
+    reviewer = args.reviewer or _login_name()
     with Store.open(db_path(args), create=False) as store:
         if args.verdict == "undo":
             store.undo(args.trial_id, reviewer, args.comment)
@@ -34,3 +34,13 @@ def run(args, out) -> dict:
     out.emit(doc, lambda d: out.console.print(
         f"trial {d['trial_id']}: {d['decision'] or 'pending'} ({d['reviewer']})"))
     return doc
+
+
+def _login_name() -> str:
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):  # no login name (some containers): ask for --reviewer
+        from lim.core.errors import BadInput
+
+        raise BadInput("--reviewer: no login name on this machine; give --reviewer NAME"
+                       ) from None

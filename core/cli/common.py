@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 from collections.abc import Callable
 
@@ -23,8 +22,10 @@ DEFAULT_DB = "lim.db"
 
 
 def db_path(args: argparse.Namespace) -> str:
-    """``--db``, else ``$LIM_DB``, else ``./lim.db``."""
-    return getattr(args, "db", None) or os.environ.get("LIM_DB") or DEFAULT_DB
+    """``--db``, else ``$LIM_DB``, else ``./lim.db`` (:func:`lim.data.default_db_path`)."""
+    from lim.data.store import default_db_path
+
+    return default_db_path(getattr(args, "db", None))
 
 
 def common_parents() -> dict[str, argparse.ArgumentParser]:
