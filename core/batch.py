@@ -65,6 +65,34 @@ def campaign_specs(config: BatchConfig) -> dict[str, list[TrialSpec]]:
     return specs
 
 
+def check_batch(config: BatchConfig) -> dict[str, list[TrialSpec]]:
+    """Every setting that can be checked before anything runs; returns the campaign's specs.
+
+    Raises
+    ------
+    BadInput
+        A grid or validation design the trials reject (period shorter than dt, duration not a
+        multiple of dt, ...), an identification sample time that is not a multiple of dt, or
+        an output file in a folder that does not exist.
+    """
+    from pathlib import Path
+
+    from lim.core.identification import decimation_factor
+
+    try:
+        specs = campaign_specs(config)
+    except BadInput as exc:
+        raise BadInput(f"batch settings: {exc}") from None
+    try:
+        decimation_factor(config.dt_s, config.identification.ts_s)
+    except BadInput as exc:
+        raise BadInput(f"identification.ts_s: {exc}") from None
+    out = Path(config.model_path)
+    if out.is_dir() or not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise BadInput(f"output.model: {config.model_path!r} is not a file in an existing folder")
+    return specs
+
+
 def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
               require_decisions: bool = False, workers: int = 1,
               progress: Callable[[str, int, int], None] | None = None) -> BatchResult:
@@ -90,10 +118,10 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
     from lim.core.plant import load_plant
 
     t0 = time.perf_counter()
+    specs = check_batch(config)
     plant = load_plant(plant_ref)
     phash = plant.parameter_hash()
     campaign = store.create_campaign("batch", config.settings(), plant.name, phash)
-    specs = campaign_specs(config)
     ids: dict[str, list[int]] = {}
     for channel, chan_specs in specs.items():
         if not chan_specs:

@@ -150,6 +150,10 @@ def load_batch_config(path: str | Path | None) -> BatchConfig:
         doc = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
         raise BadInput(f"--config: {name}: no such file") from None
+    except UnicodeDecodeError as exc:
+        raise BadInput(f"--config: {name}: not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise BadInput(f"--config: {name}: cannot read it: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise BadInput(f"--config: {name}: not valid TOML: {exc}") from None
     _known(doc, set(_SECTIONS), name, "")
@@ -202,6 +206,8 @@ def load_batch_config(path: str | Path | None) -> BatchConfig:
         not_excited={k: _outputs(not_excited[k], name, f"identification.not_excited.{k}")
                      for k in not_excited})
     crit = doc.get("criteria", {}).get("file")
+    if crit is not None and (not isinstance(crit, str) or not crit):
+        raise BadInput(f"{name}: criteria.file must be a file name, got {crit!r}")
     if crit is not None:
         crit_path = Path(crit)
         if not crit_path.is_absolute():  # relative to the config file, as a user expects

@@ -165,6 +165,8 @@ def export_npz(model: LimModel, path: str | os.PathLike) -> Path:
 
 def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None) -> Path:
     """Write in ``fmt`` (``json``, ``mat``, ``npz``; default from the file's suffix)."""
+    if Path(path).is_dir() or not Path(path).name:
+        raise BadInput(f"-o: {str(path)!r} is a directory, give a file name")
     fmt = fmt or Path(path).suffix.lstrip(".").lower()
     writers = {"json": export_json, "mat": export_mat, "npz": export_npz}
     if fmt not in writers:

@@ -233,6 +233,9 @@ def decimate(du: np.ndarray, dy: np.ndarray, dt_s: float, ts_s: float
         With ``M = (K - 1) // q + 1`` and ``q = ts_s / dt_s``.
     """
     q = decimation_factor(dt_s, ts_s)
+    if 8 * q + 1 > len(dy):  # the anti-alias filter needs more samples than the trial has
+        raise BadInput(f"--ts: {ts_s:g} s is too long for a {dt_s * (len(dy) - 1):g}-s trial "
+                       f"(at most {dt_s * ((len(dy) - 1) // 8):g} s)")
     return decimate_inputs(du, q), decimate_outputs(dy, q)
 
 

@@ -20,6 +20,9 @@ CHANNELS = ("n", "delta", "both")
 SIGNAL_KINDS = ("blwn", "rbs", "prbs")
 """Band-limited white noise (Simulink), random binary and pseudo-random binary (idinput)."""
 
+MAX_SEED = 2**63
+"""Seeds and ids are stored as SQLite integers: 0 <= seed < 2**63."""
+
 OUTPUT_NAMES = ("dx", "dy", "dpsi")
 OUTPUT_UNITS = ("m", "m", "deg")
 
@@ -89,8 +92,9 @@ class TrialSpec:
         for d in self.designs:
             if d.period_s < self.dt_s * (1 - 1e-9):
                 raise BadInput(f"--period: {d.period_s!r} s is shorter than --dt {self.dt_s!r} s")
-        if int(self.seed) != self.seed or self.seed < 0:
-            raise BadInput(f"--seed: must be a whole number >= 0, got {self.seed!r}")
+        if int(self.seed) != self.seed or not 0 <= self.seed < MAX_SEED:
+            raise BadInput(f"--seed: must be a whole number from 0 to 2**63 - 1 (SQLite's "
+                           f"integer range), got {self.seed!r}")
 
     @classmethod
     def single(cls, channel: str, std: float, period_s: float, seed: int,

@@ -137,6 +137,8 @@ def identify_trials(store, channel: str, trial_ids: Sequence[int] | None, *,
     if unknown:
         raise BadInput(f"--not-excited: unknown output {unknown[0]!r} "
                        f"(outputs: {', '.join(OUTPUT_NAMES)})")
+    if set(skip) >= set(OUTPUT_NAMES):
+        raise BadInput(f"--not-excited: {', '.join(skip)} leaves no output to identify")
     if skip:  # the analyst's call overrides the data-driven rule for these outputs only
         by_data = excited_outputs([t.dy for t in data.trials], DEFAULT_NOISE_FLOOR)
         options["excited"] = tuple(bool(e) and name not in skip

@@ -159,3 +159,31 @@ def test_batch_config_auto_order(tmp_path):
     cfg = tmp_path / "auto.toml"
     cfg.write_text('[identification]\norder = { n = "auto" }\n')
     assert load_batch_config(cfg).identification.order == {"n": None, "delta": 6}
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["identify", "--channel", "n", "--ts", "1000"], "--ts"),
+    (["identify", "--channel", "n", "--not-excited", "dx,dy,dpsi"], "no output"),
+    (["decide", "99999999999999999999999", "approve"], "no such id"),
+    (["validate", "0"], "no such id"),
+])
+def test_model_commands_reject_impossible_values(batch_db, capsys, argv, needle):
+    db, _, _ = batch_db
+    code, _, err = run(capsys, *argv, "--db", str(db))
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("setup, argv, needle", [
+    ("", ["-o", "/nonexistent-folder/m.json"], "output.model"),
+    ("[identification]\nts_s = 0.35\n", [], "identification.ts_s"),
+    ("[channel.n]\nperiods_s = [0.05]\n", [], "--period"),
+    (b"\xff\xfe", [], "not UTF-8"),
+])
+def test_batch_settings_fail_before_the_database_is_touched(tmp_path, capsys, setup, argv,
+                                                            needle):
+    cfg = tmp_path / "c.toml"
+    cfg.write_bytes(setup if isinstance(setup, bytes) else setup.encode())
+    db = tmp_path / "never.db"
+    code, _, err = run(capsys, "batch", "--config", str(cfg), "--db", str(db), *argv)
+    assert code == 2 and needle in err, err
+    assert not db.exists()

@@ -178,3 +178,20 @@ def test_simulate_screens_and_stores_the_trial_once(capsys, tmp_path):
     code, out, _ = run(["trials", "--db", db, "--json"], capsys)
     rows = json.loads(out)["trials"]
     assert [r["id"] for r in rows] == [doc["trial_id"]] and rows[0]["passed"] == doc["passed"]
+
+
+def test_simulate_checks_out_before_storing(capsys, tmp_path):
+    db = tmp_path / "never.db"
+    code, _, err = run(["simulate", "--channel", "n", "--std", "1", "--period", "10", "--seed",
+                        "1", "--duration", "20", "--db", str(db), "--out",
+                        str(tmp_path / "missing" / "a.npz")], capsys)
+    assert code == 2 and "--out" in err and not db.exists()
+    code, _, _ = run(["simulate", "--channel", "n", "--std", "1", "--period", "10", "--seed",
+                      "1", "--duration", "20", "--db", str(db), "--out",
+                      str(tmp_path / "trial.data")], capsys)
+    assert code == 0 and (tmp_path / "trial.data").exists()  # the exact name given
+
+
+def test_simulate_seed_beyond_sqlite_integers_is_bad_input(capsys):
+    code, _, err = run(BASE + ["--seed", str(2**63), "--no-store"], capsys)
+    assert code == 2 and "--seed" in err

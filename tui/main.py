@@ -14,8 +14,15 @@ import sys
 DEFAULT_DB = "lim.db"
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line and exit code 2, as ``lim-core`` reports them."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="lim-tui",
         description="The analyst's terminal UI of lim: per channel, dynamics -> input design "
                     "and sweep -> review of every trial -> identification, merge, validation "

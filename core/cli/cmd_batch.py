@@ -24,14 +24,17 @@ def add_parser(sub, parents) -> None:
 def run(args, out) -> dict:
     from dataclasses import replace
 
-    from lim.core.batch import run_batch
+    from lim.core.batch import check_batch, run_batch
     from lim.core.batch_config import load_batch_config
     from lim.core.cli.progress import progress_bar
+    from lim.core.plant import load_plant
     from lim.data import Store
 
     config = load_batch_config(args.config)
     if args.output:
         config = replace(config, model_path=args.output)
+    check_batch(config)  # bad settings fail before the database is created or touched
+    load_plant(args.plant)
     with Store.open(db_path(args)) as store, progress_bar("batch") as update:
         result = run_batch(store, config, plant_ref=args.plant,
                            require_decisions=args.require_decisions, workers=args.workers,

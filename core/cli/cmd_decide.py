@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import getpass
 
-from lim.core.cli.common import db_path
+from lim.core.cli.common import db_path, record_id
 
 
 def add_parser(sub, parents) -> None:
@@ -12,7 +12,7 @@ def add_parser(sub, parents) -> None:
                        help="approve, reject or undo the decision on a trial",
                        description="Append a decision to a trial's history. undo cancels the "
                                    "standing decision (as a new event; nothing is erased).")
-    p.add_argument("trial_id", metavar="ID", type=int)
+    p.add_argument("trial_id", metavar="ID", type=record_id("ID"))
     p.add_argument("verdict", choices=("approve", "reject", "undo"))
     p.add_argument("--comment", metavar="TEXT")
     p.add_argument("--reviewer", metavar="NAME", help="default: your login name")
@@ -22,6 +22,10 @@ def add_parser(sub, parents) -> None:
 def run(args, out) -> dict:
     from lim.data import Store
 
+    if args.reviewer is not None and not args.reviewer.strip():
+        from lim.core.errors import BadInput
+
+        raise BadInput("--reviewer: must be a name, got an empty string")
     reviewer = args.reviewer or _login_name()
     with Store.open(db_path(args), create=False) as store:
         if args.verdict == "undo":

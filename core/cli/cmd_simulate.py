@@ -82,6 +82,19 @@ def summarize(result) -> dict:
     }
 
 
+def check_out(path: str) -> None:
+    """``--out`` must name a file in an existing folder."""
+    from pathlib import Path
+
+    from lim.core.errors import BadInput
+
+    p = Path(path)
+    if p.is_dir():
+        raise BadInput(f"--out: {path!r} is a directory, give a file name (.npz)")
+    if not (p.parent if str(p.parent) else Path(".")).is_dir():
+        raise BadInput(f"--out: folder {str(p.parent)!r} does not exist")
+
+
 def save_npz(path: str, plant, result) -> str:
     """Write t_s, du, dy and the spec (JSON) of a trial to ``path``."""
     import json
@@ -91,12 +104,13 @@ def save_npz(path: str, plant, result) -> str:
     from lim.core.errors import BadInput
 
     try:
-        np.savez_compressed(path, t_s=result.t_s, du=result.du, dy=result.dy,
-                            input_names=np.array(plant.input_names),
-                            output_names=np.array(OUTPUT_NAMES),
-                            spec=json.dumps(result.spec.to_dict()),
-                            plant=plant.name, plant_hash=plant.parameter_hash(),
-                            status=result.status, reason=result.reason or "")
+        with open(path, "wb") as f:  # a file object: numpy keeps the exact name given
+            np.savez_compressed(f, t_s=result.t_s, du=result.du, dy=result.dy,
+                                input_names=np.array(plant.input_names),
+                                output_names=np.array(OUTPUT_NAMES),
+                                spec=json.dumps(result.spec.to_dict()),
+                                plant=plant.name, plant_hash=plant.parameter_hash(),
+                                status=result.status, reason=result.reason or "")
     except OSError as exc:
         raise BadInput(f"--out: cannot write {path!r}: {exc.strerror or exc}") from None
     return path
@@ -120,6 +134,8 @@ def run(args, out) -> dict:
     plant = load_plant(args.plant)
     spec = build_spec(args, plant)
     config = load_criteria(args.criteria)
+    if args.out:
+        check_out(args.out)  # before anything is simulated or stored
     result = simulate_trials(plant, [spec])[0]
     verdict = screen(result, config)
     trial_id, new = (None, False) if args.no_store else store_trial(args, plant, result, verdict)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path
+from lim.core.cli.common import db_path, record_id
 
 
 def add_parser(sub, parents) -> None:
@@ -11,7 +11,7 @@ def add_parser(sub, parents) -> None:
                        description="Fit per output (MATLAB compare) on each channel's held-out "
                                    "approved trials and on combined trials (both inputs vary). "
                                    "Default model: the newest MIMO model.")
-    p.add_argument("model_id", metavar="MODEL_ID", type=int, nargs="?")
+    p.add_argument("model_id", metavar="MODEL_ID", type=record_id("MODEL_ID"), nargs="?")
     p.set_defaults(handler=run)
 
 

@@ -41,6 +41,20 @@ def common_parents() -> dict[str, argparse.ArgumentParser]:
     return {"json": pj, "db": pdb, "plant": pp}
 
 
+def record_id(option: str) -> Callable[[str], int]:
+    """argparse type: a stored trial or model id (a whole number from 1 to 2**63 - 1)."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+        if not 1 <= v < 2**63:
+            raise argparse.ArgumentTypeError(f"no such id: {text!r} (ids are 1 .. 2**63 - 1)")
+        return v
+    parse.__name__ = option  # argparse names the argument in its message
+    return parse
+
+
 def positive_float(option: str) -> Callable[[str], float]:
     """argparse type: a finite float > 0, the error naming ``option``."""
     def parse(text: str) -> float:

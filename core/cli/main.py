@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 
 from lim.core import __version__
@@ -36,6 +37,8 @@ class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage error as one line and exit code 2."""
 
     def error(self, message: str):  # noqa: D401 - argparse API
+        # our argument types name their option; argparse prefixes it again
+        message = re.sub(r"^argument (\S+): \1: ", r"\1: ", message)
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
