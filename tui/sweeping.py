@@ -10,6 +10,35 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
+from textual.message import Message
+
+
+class SweepProgress(Message):
+    """Trials done of a sweep running in a worker (posted from the worker thread)."""
+
+    def __init__(self, done: int, total: int) -> None:
+        super().__init__()
+        self.done, self.total = done, total
+
+
+class SweepFinished(Message):
+    """A sweep worker ended: its summary (see :func:`run_grids`), or the error text."""
+
+    def __init__(self, summary: dict | None, error: str | None = None) -> None:
+        super().__init__()
+        self.summary, self.error = summary, error
+
+
+def sweep_worker_body(screen, grids: Sequence, stop: Callable[[], bool]) -> None:
+    """Run ``grids`` and post ``screen.Progress`` / ``screen.Finished``; call in a worker."""
+    try:
+        summary = run_grids(screen.app.worker_store, grids,
+                            lambda d, t: screen.post_message(screen.Progress(d, t)), stop)
+    except Exception as exc:  # shown on the screen, never a traceback
+        screen.post_message(screen.Finished(None, f"{type(exc).__name__}: {exc}"))
+        return
+    screen.post_message(screen.Finished(summary))
+
 DEFAULT_CAMPAIGN_SEEDS = 5
 """Seeds per Table 1 cell in the campaign offered for a new database (105 trials)."""
 

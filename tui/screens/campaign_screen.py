@@ -8,9 +8,10 @@ from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Vertical
-from textual.message import Message
 from textual.screen import ModalScreen
 from textual.widgets import Label, ProgressBar, Static
+
+from lim.tui.sweeping import SweepFinished, SweepProgress
 
 
 class CampaignScreen(ModalScreen[dict | None]):
@@ -18,15 +19,11 @@ class CampaignScreen(ModalScreen[dict | None]):
 
     BINDINGS = [Binding("escape", "cancel", "Stop", id="campaign.cancel")]
 
-    class Progress(Message):
-        def __init__(self, done: int, total: int) -> None:
-            super().__init__()
-            self.done, self.total = done, total
+    class Progress(SweepProgress):
+        pass
 
-    class Finished(Message):
-        def __init__(self, summary: dict | None, error: str | None = None) -> None:
-            super().__init__()
-            self.summary, self.error = summary, error
+    class Finished(SweepFinished):
+        pass
 
     def __init__(self) -> None:
         super().__init__()
@@ -49,16 +46,9 @@ class CampaignScreen(ModalScreen[dict | None]):
 
     @work(thread=True, exclusive=True, group="campaign")
     def run_campaign(self) -> None:
-        from lim.tui.sweeping import default_grids, run_grids
+        from lim.tui.sweeping import default_grids, sweep_worker_body
 
-        try:
-            summary = run_grids(self.app.worker_store, default_grids(),
-                                lambda d, t: self.post_message(self.Progress(d, t)),
-                                self._stop.is_set)
-        except Exception as exc:  # shown in the dialog, never a traceback
-            self.post_message(self.Finished(None, f"{type(exc).__name__}: {exc}"))
-            return
-        self.post_message(self.Finished(summary))
+        sweep_worker_body(self, default_grids(), self._stop.is_set)
 
     def on_campaign_screen_progress(self, msg: Progress) -> None:
         self.query_one(ProgressBar).update(total=msg.total, progress=msg.done)

@@ -15,7 +15,6 @@ from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal
-from textual.message import Message
 from textual.screen import Screen
 from textual.widgets import (
     Button,
@@ -28,6 +27,8 @@ from textual.widgets import (
     Select,
     Static,
 )
+
+from lim.tui.sweeping import SweepFinished, SweepProgress
 
 DEFAULT_SEEDS = 10
 
@@ -69,15 +70,11 @@ class SweepScreen(Screen):
         Binding("ctrl+l", "table1", "Table 1 grid", id="sweep.table1", show=False),
     ]
 
-    class Progress(Message):
-        def __init__(self, done: int, total: int) -> None:
-            super().__init__()
-            self.done, self.total = done, total
+    class Progress(SweepProgress):
+        pass
 
-    class Finished(Message):
-        def __init__(self, summary: dict | None, error: str | None = None) -> None:
-            super().__init__()
-            self.summary, self.error = summary, error
+    class Finished(SweepFinished):
+        pass
 
     def __init__(self) -> None:
         super().__init__()
@@ -172,16 +169,9 @@ class SweepScreen(Screen):
 
     @work(thread=True, exclusive=True, group="sweep")
     def run_sweep(self, grid) -> None:
-        from lim.tui.sweeping import run_grids
+        from lim.tui.sweeping import sweep_worker_body
 
-        try:
-            summary = run_grids(self.app.worker_store, [grid],
-                                lambda d, t: self.post_message(self.Progress(d, t)),
-                                self._stop.is_set)
-        except Exception as exc:  # reported on screen, never a traceback
-            self.post_message(self.Finished(None, f"{type(exc).__name__}: {exc}"))
-            return
-        self.post_message(self.Finished(summary))
+        sweep_worker_body(self, [grid], self._stop.is_set)
 
     def action_cancel(self) -> None:
         if not self.running:
