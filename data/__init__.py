@@ -12,7 +12,15 @@ from lim.data.codec import (
     decode_signals,
     encode_signals,
 )
-from lim.data.errors import DatabaseLocked, MissingDatabase, NewerSchema, NotADatabase, UnknownId
+from lim.data.errors import (
+    CorruptDatabase,
+    DamagedRecord,
+    DatabaseLocked,
+    MissingDatabase,
+    NewerSchema,
+    NotADatabase,
+    UnknownId,
+)
 from lim.data.migrations import SCHEMA_VERSION
 from lim.data.records import (
     AddResult,
@@ -25,7 +33,8 @@ from lim.data.records import (
 from lim.data.store import DEFAULT_DB, Store, default_db_path
 
 __all__ = [
-    "CODECS", "DEFAULT_CODEC", "DEFAULT_DB", "SCHEMA_VERSION", "AddResult", "DatabaseLocked",
+    "CODECS", "DEFAULT_CODEC", "DEFAULT_DB", "SCHEMA_VERSION", "AddResult", "CorruptDatabase",
+    "DamagedRecord", "DatabaseLocked",
     "DecisionEvent", "EncodedSignals", "MissingDatabase", "NewerSchema", "NotADatabase",
     "PreparedTrial", "Store", "StoredTrial", "UnknownId", "decode_signals", "default_db_path",
     "encode_signals", "prepare_trial", "trial_key",

@@ -18,6 +18,17 @@ class NotADatabase(BadInput):
     """The file is not an SQLite database, or it is corrupt."""
 
 
+class CorruptDatabase(NotADatabase):
+    """SQLite reports the file damaged (a malformed page, schema or index)."""
+
+
+class DamagedRecord(LimError):
+    """One stored row cannot be decoded (a flipped byte in a signal blob or a model's JSON).
+
+    The database itself opens; the message names the file and the trial or model.
+    """
+
+
 class MissingDatabase(BadInput):
     """``Store.open(path, create=False)`` and there is no file at ``path``."""
 

@@ -41,13 +41,13 @@ the TUI's worker threads; a process started by fork/spawn opens its own Store.
 from __future__ import annotations
 
 import os
+import random
 import sqlite3
-import struct
 import threading
+import time
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from urllib.parse import quote
 
 import sqlite_utils
 
@@ -57,6 +57,7 @@ from lim.core.trial import CHANNELS, TrialResult
 from lim.core.verdict import Verdict
 from lim.data.codec import DEFAULT_CODEC
 from lim.data.errors import (
+    CorruptDatabase,
     DatabaseLocked,
     MissingDatabase,
     NewerSchema,
@@ -83,7 +84,6 @@ DECISION_FILTERS = ("approve", "reject", "pending")
 MODEL_KINDS = ("simo", "mimo")
 ORDER_COLUMNS = ("id", "channel", "std", "period_s", "seed", "passed", "failed_criteria",
                  "decision", "reviewer", "created_at", "decided_at")
-_SQLITE_MAGIC = b"SQLite format 3\x00"
 
 _LIST_COLUMNS = ("id, key, campaign_id, source, channel, std, period_s, seed, status, "
                  "signal_kind, passed, failed_criteria, clipped_fraction, decision, reviewer, "
@@ -106,6 +106,7 @@ class Store:
         self._conn = conn
         self._db = sqlite_utils.Database(conn)
         self._lock = threading.RLock()
+        self._jitter = random.Random()
         self.path = path
         self.busy_timeout_s = busy_timeout_s
 
@@ -141,12 +142,16 @@ class Store:
         if synchronous not in ("FULL", "NORMAL"):
             raise BadInput(f"synchronous: expected FULL or NORMAL, got {synchronous!r}")
         p = Path(path)
-        if p.exists():
-            _check_existing(p, busy_timeout_s)
-        elif not create:
-            raise MissingDatabase(f"{path}: no such database")
-        elif not p.parent.exists():
-            raise BadInput(f"{path}: directory {str(p.parent)!r} does not exist")
+        if p.is_dir():
+            raise NotADatabase(f"{path}: is a directory, not an SQLite database")
+        if not p.exists():
+            if not create:
+                raise MissingDatabase(f"{path}: no such database")
+            if not p.parent.exists():
+                raise BadInput(f"{path}: directory {str(p.parent)!r} does not exist")
+        # Every check goes through this one connection: never open() the file itself, since
+        # closing any descriptor of it drops this process's SQLite locks (POSIX), and never
+        # judge the file's size before SQLite has replayed its WAL.
         with _translated(path, busy_timeout_s):
             conn = sqlite3.connect(path, timeout=busy_timeout_s, isolation_level=None,
                                    check_same_thread=False)
@@ -154,6 +159,7 @@ class Store:
         try:
             with _translated(path, busy_timeout_s):
                 conn.execute(f"PRAGMA busy_timeout = {int(busy_timeout_s * 1000)}")
+                _check_schema(conn, path)  # before anything is written to the file
                 mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
                 if mode.lower() != "wal":
                     raise NotADatabase(f"{path}: cannot switch to WAL (journal_mode {mode})")
@@ -207,7 +213,7 @@ class Store:
     def _write(self) -> Iterator[sqlite3.Connection]:
         """One ``BEGIN IMMEDIATE`` transaction: committed on success, else rolled back."""
         with self._lock, _translated(self.path, self.busy_timeout_s):
-            self._conn.execute("BEGIN IMMEDIATE")
+            self._begin_immediate()
             try:
                 yield self._conn
                 self._conn.execute("COMMIT")
@@ -215,6 +221,33 @@ class Store:
                 if self._conn.in_transaction:
                     self._conn.execute("ROLLBACK")
                 raise
+
+    def _begin_immediate(self) -> None:
+        """Take the write lock, polling with jittered waits of about a millisecond.
+
+        SQLite's own busy handler backs off to 100-ms sleeps, so a process that waits is
+        overtaken again and again by one that writes in a loop (an analyst stalled seconds
+        behind a script). Polling every ~1 ms, at random phases, serves every writer within a
+        few of the others' transactions; the deadline is still ``busy_timeout_s``.
+        """
+        conn = self._conn
+        deadline = time.monotonic() + self.busy_timeout_s
+        wait_s = 0.0005
+        conn.execute("PRAGMA busy_timeout = 0")
+        try:
+            while True:
+                try:
+                    conn.execute("BEGIN IMMEDIATE")
+                    return
+                except sqlite3.OperationalError as exc:
+                    text = str(exc)
+                    if ("locked" not in text and "busy" not in text) or \
+                            time.monotonic() >= deadline:
+                        raise
+                time.sleep(self._jitter.uniform(0.5, 1.5) * wait_s)
+                wait_s = min(2 * wait_s, 0.004)
+        finally:
+            conn.execute(f"PRAGMA busy_timeout = {int(self.busy_timeout_s * 1000)}")
 
     # ----------------------------------------------------------------- campaigns
 
@@ -447,14 +480,26 @@ class Store:
         return self._append(trial_id, "decide", verdict, reviewer, comment)
 
     def undo(self, trial_id: int, reviewer: str, comment: str | None = None,
-             event_id: int | None = None) -> DecisionEvent:
-        """Cancel the latest standing decision (a new event; nothing is deleted).
+             event_id: int | None = None, own: bool = False) -> DecisionEvent:
+        """Cancel the standing decision (a new event; nothing is deleted).
 
         With ``event_id`` (the decide event a reviewer wants to take back), refuse with
         :class:`BadInput` unless that event is still the standing one, so an undo never
-        cancels a later decision made by someone else.
+        cancels a later decision made by someone else. With ``own``, refuse unless the
+        standing decision is ``reviewer``'s. The returned event's ``cancels`` is the id of
+        the decision taken back (:meth:`decision_event` reads it).
         """
-        return self._append(trial_id, "undo", None, reviewer, comment, expect=event_id)
+        return self._append(trial_id, "undo", None, reviewer, comment, expect=event_id,
+                            own=own)
+
+    def decision_event(self, event_id: int) -> DecisionEvent:
+        """One event of the decision history by id."""
+        with self._read() as c:
+            row = c.execute("SELECT id, trial_id, event, verdict, cancels, reviewer, at, "
+                            "comment FROM decisions WHERE id = ?", (event_id,)).fetchone()
+        if row is None:
+            raise UnknownId(f"decision event {event_id!r}: no such event in {self.path}")
+        return DecisionEvent(*row)
 
     def approve_pending(self, trial_ids: Iterable[int], reviewer: str,
                         comment: str | None = None) -> list[int]:
@@ -499,7 +544,7 @@ class Store:
         """The standing decide event, derived from the history (``None``: pending)."""
         return _standing(self.decision_history(trial_id))
 
-    def _append(self, trial_id, event, verdict, reviewer, comment, expect=None
+    def _append(self, trial_id, event, verdict, reviewer, comment, expect=None, own=False
                 ) -> DecisionEvent:
         if not isinstance(reviewer, str) or not reviewer.strip():
             raise BadInput(f"reviewer: must be a non-empty name, got {reviewer!r}")
@@ -515,6 +560,11 @@ class Store:
                     raise BadInput(f"trial {trial_id}: the decision to undo is no longer the "
                                    f"standing one ({standing.verdict} by {standing.reviewer} "
                                    f"at {standing.at} came after it)")
+                if expect is None and own and standing.reviewer != reviewer:
+                    raise BadInput(f"trial {trial_id}: the standing decision is "
+                                   f"{standing.verdict} by {standing.reviewer} at "
+                                   f"{standing.at} (event {standing.id}), not yours; to take "
+                                   f"it back name it: --event {standing.id}")
                 cancels = standing.id
             at = utc_now()
             eid = c.execute("INSERT INTO decisions (trial_id, event, verdict, cancels, "
@@ -677,39 +727,25 @@ def _translated(path: str, busy_timeout_s: float) -> Iterator[None]:
     except sqlite3.DatabaseError as e:
         if isinstance(e, sqlite3.IntegrityError | sqlite3.ProgrammingError):
             raise
-        raise NotADatabase(f"{path}: not an SQLite database or corrupt ({e})") from None
+        if "not a database" in str(e):
+            raise NotADatabase(f"{path}: not an SQLite database ({e})") from None
+        raise CorruptDatabase(f"{path}: the database is damaged ({e}); see what is "
+                              f"affected with: lim-core check --full --db {path}") from None
 
 
-def _check_existing(p: Path, busy_timeout_s: float) -> None:
-    """Validate an existing file without modifying it: header, size, schema version."""
-    path = str(p)
-    if p.is_dir():
-        raise NotADatabase(f"{path}: is a directory, not an SQLite database")
-    size = p.stat().st_size
-    if size == 0:
-        return  # SQLite treats an empty file as a new database
-    with open(p, "rb") as f:
-        header = f.read(100)
-    if len(header) < 100 or not header.startswith(_SQLITE_MAGIC):
-        raise NotADatabase(f"{path}: not an SQLite database (bad header)")
-    page_size = struct.unpack(">H", header[16:18])[0]
-    page_size = 65536 if page_size == 1 else page_size
-    change, pages, valid_for = struct.unpack(">I", header[24:28])[0], \
-        struct.unpack(">I", header[28:32])[0], struct.unpack(">I", header[92:96])[0]
-    if change == valid_for and pages * page_size > size:
-        raise NotADatabase(f"{path}: corrupt SQLite database (truncated: {size} bytes, "
-                           f"header says {pages * page_size})")
-    uri = f"file:{quote(str(p.resolve()))}?mode=ro"
-    with _translated(path, busy_timeout_s):
-        conn = sqlite3.connect(uri, uri=True, timeout=busy_timeout_s, isolation_level=None)
-        try:
-            version = conn.execute("PRAGMA user_version").fetchone()[0]
-            tables = [r[0] for r in conn.execute(
-                "SELECT name FROM sqlite_master WHERE type = 'table'").fetchall()]
-        finally:
-            conn.close()
+def _check_schema(conn: sqlite3.Connection, path: str) -> None:
+    """Refuse, without writing anything, a file that is not lim's or is of a newer schema.
+
+    SQLite itself reads the header (``file is not a database``) and the schema (``malformed``);
+    its errors are translated by :func:`_translated`.
+    """
+    version = conn.execute("PRAGMA user_version").fetchone()[0]
+    tables = [r[0] for r in conn.execute(
+        "SELECT name FROM sqlite_master WHERE type = 'table'").fetchall()]
     if version > SCHEMA_VERSION:
         raise NewerSchema(_newer_message(path, version))
+    if version < 0:
+        raise NotADatabase(f"{path}: schema version {version} is not one lim ever wrote")
     if version == 0 and tables:
         raise NotADatabase(f"{path}: an SQLite database but not lim's (tables: "
                            f"{', '.join(sorted(tables)[:5])})")

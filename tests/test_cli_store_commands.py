@@ -61,16 +61,30 @@ def test_trials_decide_and_undo(tmp_path, capsys):
     tid = trials[0]["id"]
     doc = run_json(capsys, "decide", str(tid), "approve", "--reviewer", "anna",
                    "--comment", "clean", "--db", db)
-    assert doc == {"trial_id": tid, "decision": "approve", "reviewer": "anna"}
+    assert doc == {"trial_id": tid, "decision": "approve", "reviewer": "anna",
+                   "decided_by": "anna"}
     run_json(capsys, "decide", str(tid), "reject", "--reviewer", "anna", "--db", db)
-    assert run_json(capsys, "decide", str(tid), "undo", "--reviewer", "anna",
-                    "--db", db)["decision"] == "approve"
+    undo = run_json(capsys, "decide", str(tid), "undo", "--reviewer", "anna", "--db", db)
+    assert undo["decision"] == "approve"
+    assert undo["undone"]["verdict"] == "reject" and undo["undone"]["reviewer"] == "anna"
     approved = run_json(capsys, "trials", "--decision", "approve", "--db", db)["trials"]
     assert [t["id"] for t in approved] == [tid]
+    # another reviewer's standing decision is never taken back by a plain undo
+    run_json(capsys, "decide", str(tid), "reject", "--reviewer", "bob", "--db", db)
+    assert main(["decide", str(tid), "undo", "--reviewer", "anna", "--db", db]) == 2
+    err = capsys.readouterr().err
+    assert "reject by bob" in err and "--event" in err and len(err.splitlines()) == 1
+    event = sqlite3.connect(db).execute("SELECT max(id) FROM decisions").fetchone()[0]
+    named = run_json(capsys, "decide", str(tid), "undo", "--reviewer", "anna", "--event",
+                     str(event), "--db", db)
+    assert named["undone"] == {"event_id": event, "verdict": "reject", "reviewer": "bob",
+                               "at": named["undone"]["at"]}
+    assert named["decision"] == "approve" and named["decided_by"] == "anna"
     history = sqlite3.connect(db).execute(
         "SELECT event, verdict, reviewer FROM decisions WHERE trial_id = ? ORDER BY id",
         (tid,)).fetchall()
     assert history == [("decide", "approve", "anna"), ("decide", "reject", "anna"),
+                       ("undo", None, "anna"), ("decide", "reject", "bob"),
                        ("undo", None, "anna")]
 
 

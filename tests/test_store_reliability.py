@@ -17,9 +17,10 @@ import time
 from pathlib import Path
 
 import pytest
+from test_store import PLANT, PLANT_HASH, make_trial
 
 from lim.core.errors import BadInput
-from lim.data import DatabaseLocked, NewerSchema, NotADatabase, Store
+from lim.data import CorruptDatabase, DatabaseLocked, NewerSchema, NotADatabase, Store
 
 HERE = Path(__file__).resolve().parent
 N_TRIALS, BATCH = 120, 8
@@ -93,7 +94,6 @@ def test_kill_9_during_inserts_then_rerun_completes_without_partial_or_duplicate
 def test_a_decision_survives_kill_9_right_after_decide_returns(tmp_path):
     db = tmp_path / "lim.db"
     with Store.open(db) as store:
-        from test_store import PLANT, PLANT_HASH, make_trial
         pairs = [make_trial(s) for s in range(3)]
         store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
     code = PRELUDE + textwrap.dedent("""
@@ -185,14 +185,16 @@ def test_files_that_are_not_sqlite_or_are_corrupt_get_a_clear_error(tmp_path):
 
     good = tmp_path / "good.db"
     with Store.open(good) as store:
-        from test_store import PLANT, PLANT_HASH, make_trial
         pairs = [make_trial(s) for s in range(30)]
         store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
     data = good.read_bytes()
     truncated = tmp_path / "truncated.db"
     truncated.write_bytes(data[: len(data) // 2])
-    with pytest.raises(NotADatabase, match=r"truncated\.db: corrupt.*truncated"):
-        Store.open(truncated)
+    # SQLite reports the damage itself, on open or on the first read of a missing page
+    with pytest.raises(CorruptDatabase, match=r"truncated\.db: the database is damaged"):
+        with Store.open(truncated) as store:
+            store.list_trials()
+            [store.get_trial(r["id"]) for r in store.list_trials()]
     header = tmp_path / "header.db"
     header.write_bytes(b"\x00" * 16 + data[16:])
     with pytest.raises(NotADatabase, match=r"header\.db: not an SQLite database"):
@@ -221,3 +223,102 @@ def test_a_locked_database_is_a_clear_error_after_the_busy_timeout(tmp_path):
     finally:
         holder.execute("ROLLBACK")
         holder.close()
+
+
+# ------------------------------------------------------------------ checkpoints and WAL
+
+WAL_WRITER = PRELUDE + """
+import os, signal
+db, n = sys.argv[1], int(sys.argv[2])
+store = Store.open(db)
+store.db.execute("PRAGMA wal_autocheckpoint = 0")   # keep every page in the WAL
+for start in range(0, n, 50):
+    pairs = [make_trial(s, duration_s=600.0) for s in range(start, min(n, start + 50))]
+    store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+for tid in range(1, n + 1, 3):
+    store.decide(tid, "approve", "ann")
+print("written", flush=True)
+os.kill(os.getpid(), signal.SIGKILL)                  # the WAL stays, never checkpointed
+"""
+
+
+def _db_with_live_wal(folder: Path, n: int) -> Path:
+    db = folder / "lim.db"
+    child = run_child(WAL_WRITER, str(db), str(n))
+    out, err = child.communicate(timeout=120)
+    assert child.returncode == -signal.SIGKILL and "written" in out, err
+    assert Path(f"{db}-wal").stat().st_size > db.stat().st_size
+    return db
+
+
+def _assert_all_there(db: Path, n: int) -> None:
+    with Store.open(db) as store:
+        assert store.count_trials() == n
+        assert store.count_by_channel()["n"]["approved"] == len(range(1, n + 1, 3))
+        store.get_trial(n)  # the last page written is readable
+    assert assert_complete(db) == n
+
+
+def test_a_checkpoint_cut_after_page_1_opens_and_loses_nothing(tmp_path):
+    """Page 1 of the WAL copied into the main file, which has not grown yet: the header
+    says more pages than the file holds. SQLite recovers this from the WAL."""
+    db = _db_with_live_wal(tmp_path, 120)
+    wal = Path(f"{db}-wal").read_bytes()
+    page_size = int.from_bytes(wal[8:12], "big")
+    frame, last_page1 = 32, None
+    while frame + 24 + page_size <= len(wal):
+        if int.from_bytes(wal[frame:frame + 4], "big") == 1:
+            last_page1 = wal[frame + 24:frame + 24 + page_size]
+        frame += 24 + page_size
+    assert last_page1 is not None
+    main = bytearray(db.read_bytes())
+    header_pages = int.from_bytes(last_page1[28:32], "big")
+    assert header_pages * page_size > len(main)  # the state the old size check refused
+    main[:page_size] = last_page1
+    db.write_bytes(bytes(main))
+    _assert_all_there(db, 120)
+
+
+CHECKPOINTER = """
+import sqlite3, sys
+conn = sqlite3.connect(sys.argv[1], isolation_level=None)
+print("open", flush=True)
+conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+print("done", flush=True)
+"""
+
+
+def test_kill_9_inside_checkpoints_never_leaves_a_database_lim_refuses(tmp_path):
+    source = _db_with_live_wal(tmp_path, 150)
+    main, wal = source.read_bytes(), Path(f"{source}-wal").read_bytes()
+
+    def fresh(name: str) -> tuple[Path, subprocess.Popen]:
+        folder = tmp_path / name
+        folder.mkdir()
+        db = folder / "lim.db"
+        db.write_bytes(main)
+        Path(f"{db}-wal").write_bytes(wal)
+        child = run_child(CHECKPOINTER, str(db))
+        assert child.stdout.readline().strip() == "open"
+        return db, child
+
+    _, child = fresh("timing")  # how long one whole checkpoint takes here
+    start = time.perf_counter()
+    assert child.stdout.readline().strip() == "done"
+    span_s = time.perf_counter() - start
+    child.wait()
+    rng = __import__("random").Random(8)
+    outcomes = []
+    for attempt in range(20):
+        db, child = fresh(f"try{attempt}")
+        time.sleep(rng.uniform(0.0, 0.9 * span_s))
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+        outcomes.append(Path(f"{db}-wal").exists() and Path(f"{db}-wal").stat().st_size > 0)
+        _assert_all_there(db, 150)
+        with Store.open(db) as store:  # and it keeps working: a rerun completes its grid
+            pairs = [make_trial(s, duration_s=60.0) for s in range(150, 160)]
+            store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        assert assert_complete(db) == 160
+    print("killed before the end of the checkpoint:", sum(outcomes), "of", len(outcomes))
+    assert any(outcomes), "no kill landed before the checkpoint finished"

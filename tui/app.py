@@ -3,8 +3,8 @@
 The screens follow the paper's algorithm, one mode each: dynamics -> design and sweep ->
 trials and review -> identification (merge, validate, export). The App holds the state the
 screens share (the open store, the reviewer, the trial filter); long work runs in thread
-workers that open their own store connection, since an SQLite connection belongs to the
-thread that opened it.
+workers that use the App's one store: one connection per process, as SQLite recommends,
+shared under the store's lock (a second connection in the same process is never needed).
 """
 
 from __future__ import annotations
@@ -12,9 +12,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from rich.markup import escape
 from textual.app import App
 from textual.binding import Binding
 
+from lim.core.usertext import clean
 from lim.tui.commands import LimCommands
 
 UI_BUSY_TIMEOUT_S = 2.0
@@ -86,7 +88,7 @@ class LimApp(App):
         self._default_plant = None
         self.dynamics_cache: dict = {}
         """channel -> lim.core.dynamics.DynamicsResult, computed once per session."""
-        self.sub_title = f"{self.db_path}  ·  reviewer {reviewer}"
+        self.sub_title = f"{clean(self.db_path)}  ·  reviewer {clean(reviewer)}"
 
     # -- start -----------------------------------------------------------------------------
 
@@ -111,12 +113,6 @@ class LimApp(App):
             self.show_error(str(exc))
             return False
         return True
-
-    def worker_store(self) -> Store:
-        """A new connection to the database for a worker thread (close it when done)."""
-        from lim.data.store import Store
-
-        return Store.open(self.db_path, create=False)
 
     def _offer_create(self) -> None:
         from lim.tui.screens.modals import ConfirmScreen
@@ -212,7 +208,7 @@ class LimApp(App):
             event = self.store.decide(trial_id, verdict, reviewer=self.reviewer,
                                       comment=comment)
         except LimError as exc:
-            self.notify(f"decision not recorded: {exc}", severity="error", timeout=8)
+            self.notify(f"decision not recorded: {escape(clean(exc))}", severity="error", timeout=8)
             return False
         self._session_decisions.append((trial_id, event.id))
         return True
@@ -230,11 +226,11 @@ class LimApp(App):
             try:
                 self.store.undo(trial_id, reviewer=self.reviewer, event_id=event_id)
             except BadInput as exc:  # superseded or already undone elsewhere
-                self.notify(f"not undone: {exc}", severity="warning", timeout=6)
+                self.notify(f"not undone: {escape(clean(exc))}", severity="warning", timeout=6)
                 continue
             except LimError as exc:
                 self._session_decisions.append((trial_id, event_id))
-                self.notify(f"undo not recorded: {exc}", severity="error", timeout=8)
+                self.notify(f"undo not recorded: {escape(clean(exc))}", severity="error", timeout=8)
                 return None
             return trial_id
         return None
@@ -246,7 +242,7 @@ class LimApp(App):
         try:
             self.store.comment(trial_id, self.reviewer, text)
         except LimError as exc:
-            self.notify(f"comment not recorded: {exc}", severity="error", timeout=8)
+            self.notify(f"comment not recorded: {escape(clean(exc))}", severity="error", timeout=8)
             return False
         return True
 

@@ -1,9 +1,10 @@
 """Running sweeps from the UI: the body of the sweep workers (runs in a worker thread).
 
-The worker opens its own store connection (SQLite connections belong to their thread),
-hands it to :func:`lim.core.sweep.run_sweep` as the trial sink, and reports progress
-through a callback; the UI thread is never blocked and a batch process may write to the
-same database meanwhile (WAL and a busy timeout in the store).
+The worker hands the app's one store (one connection per process, shared by its threads
+under the store's lock) to :func:`lim.core.sweep.run_sweep` as the trial sink, and reports
+progress through a callback; the UI thread is never blocked for longer than one batch's
+insert and a batch process may write to the same database meanwhile (WAL, fair write
+retries in the store).
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 from textual.message import Message
+
+from lim.core.usertext import clean
 
 
 class SweepProgress(Message):
@@ -32,10 +35,10 @@ class SweepFinished(Message):
 def sweep_worker_body(screen, grids: Sequence, stop: Callable[[], bool]) -> None:
     """Run ``grids`` and post ``screen.Progress`` / ``screen.Finished``; call in a worker."""
     try:
-        summary = run_grids(screen.app.worker_store, grids,
+        summary = run_grids(screen.app.store, grids,
                             lambda d, t: screen.post_message(screen.Progress(d, t)), stop)
     except Exception as exc:  # shown on the screen, never a traceback
-        screen.post_message(screen.Finished(None, f"{type(exc).__name__}: {exc}"))
+        screen.post_message(screen.Finished(None, f"{type(exc).__name__}: {clean(exc)}"))
         return
     screen.post_message(screen.Finished(summary))
 
@@ -52,14 +55,14 @@ def default_grids(seeds: int = DEFAULT_CAMPAIGN_SEEDS):
             for ch in ("n", "delta")]
 
 
-def run_grids(open_store: Callable[[], object], grids: Sequence,
+def run_grids(store, grids: Sequence,
               progress: Callable[[int, int], None], cancelled: Callable[[], bool]) -> dict:
     """Simulate, screen and store every grid; returns a summary dict.
 
     Parameters
     ----------
-    open_store : callable
-        Opens a new store connection for this thread.
+    store : lim.data.store.Store
+        The app's store (thread-safe; not closed here).
     grids : sequence of lim.core.sweep.SweepGrid
     progress : callable(done, total)
         Trials done (stored or skipped as already stored) over all grids.
@@ -76,24 +79,20 @@ def run_grids(open_store: Callable[[], object], grids: Sequence,
     specs_per_grid = [g.specs() for g in grids]
     total = sum(len(s) for s in specs_per_grid)
     summary = {"simulated": 0, "skipped": 0, "failed": 0, "cancelled": False, "elapsed_s": 0.0}
-    store = open_store()
-    try:
-        offset = 0
-        for grid, specs in zip(grids, specs_per_grid, strict=True):
-            campaign_id = _campaign(store, grid)
-            report = run_sweep(specs, store, campaign_id=campaign_id,
-                               progress=lambda d, _t, o=offset: progress(o + d, total),
-                               cancelled=cancelled)
-            offset += len(specs)
-            summary["simulated"] += report.simulated
-            summary["skipped"] += report.skipped
-            summary["failed"] += report.failed
-            summary["elapsed_s"] += report.elapsed_s
-            if report.cancelled or cancelled():
-                summary["cancelled"] = True
-                break
-    finally:
-        store.close()
+    offset = 0
+    for grid, specs in zip(grids, specs_per_grid, strict=True):
+        campaign_id = _campaign(store, grid)
+        report = run_sweep(specs, store, campaign_id=campaign_id,
+                           progress=lambda d, _t, o=offset: progress(o + d, total),
+                           cancelled=cancelled)
+        offset += len(specs)
+        summary["simulated"] += report.simulated
+        summary["skipped"] += report.skipped
+        summary["failed"] += report.failed
+        summary["elapsed_s"] += report.elapsed_s
+        if report.cancelled or cancelled():
+            summary["cancelled"] = True
+            break
     return summary
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path
+from lim.core.cli.common import db_path, shown, whole_number
 
 
 def add_parser(sub, parents) -> None:
@@ -12,7 +12,7 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--channel", choices=("n", "delta", "both"))
     p.add_argument("--passed", choices=("yes", "no"), help="filter by the automatic verdict")
     p.add_argument("--decision", choices=("approve", "reject", "pending"))
-    p.add_argument("--limit", type=int, help="at most this many rows")
+    p.add_argument("--limit", type=whole_number("--limit", 0), help="at most this many rows")
     p.set_defaults(handler=run)
 
 
@@ -39,9 +39,9 @@ def _render(console, doc: dict) -> None:
         table.add_column(col)
     for t in doc["trials"]:
         verdict = "[green]pass[/]" if t["passed"] else "[red]fail[/]"
-        table.add_row(str(t["id"]), t["channel"], _num(t["std"]), _num(t["period_s"]),
-                      _num(t["seed"]), verdict, ", ".join(t["failed"]),
-                      t["decision"] or "pending", t["reviewer"] or "")
+        table.add_row(str(t["id"]), shown(t["channel"]), _num(t["std"]), _num(t["period_s"]),
+                      _num(t["seed"]), verdict, shown(", ".join(t["failed"])),
+                      t["decision"] or "pending", shown(t["reviewer"] or ""))
     console.print(table)
 
 

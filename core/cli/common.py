@@ -25,7 +25,10 @@ def db_path(args: argparse.Namespace) -> str:
     """``--db``, else ``$LIM_DB``, else ``./lim.db`` (:func:`lim.data.default_db_path`)."""
     from lim.data.store import default_db_path
 
-    return default_db_path(getattr(args, "db", None))
+    given = getattr(args, "db", None)
+    if given is not None and not given.strip():
+        raise BadInput("--db: empty path, give a database file")
+    return default_db_path(given)
 
 
 def common_parents() -> dict[str, argparse.ArgumentParser]:
@@ -148,6 +151,31 @@ class Output:
             sys.stdout.write("\n")
         else:
             render(doc)
+
+
+def shown(text) -> str:
+    """User or stored text for a rich console: control characters removed, markup escaped."""
+    from rich.markup import escape
+
+    from lim.core.usertext import clean
+
+    return escape(clean(text))
+
+
+def whole_number(option: str, minimum: int = 1, maximum: int = 2**63 - 1
+                 ) -> Callable[[str], int]:
+    """argparse type: a whole number within ``minimum .. maximum`` (SQLite integers)."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option}: not a whole number: {text!r}") from None
+        if not minimum <= v <= maximum:
+            raise argparse.ArgumentTypeError(f"{option}: must be from {minimum} to {maximum}, "
+                                             f"got {text!r}")
+        return v
+    parse.__name__ = option
+    return parse
 
 
 def require(condition: bool, message: str) -> None:

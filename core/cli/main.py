@@ -15,6 +15,7 @@ import sys
 from lim.core import __version__
 from lim.core.cli.common import Output, common_parents
 from lim.core.errors import BadInput, LimError
+from lim.core.usertext import clean
 
 # Subcommand modules, in the order of the help text. Each defines add_parser() and run().
 COMMANDS = (
@@ -63,10 +64,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args.handler(args, out)
     except BadInput as exc:
-        print(f"lim-core {args.command}: error: {exc}", file=sys.stderr)
+        print(f"lim-core {args.command}: error: {clean(exc)}", file=sys.stderr)
         return 2
     except LimError as exc:
-        print(f"lim-core {args.command}: error: {exc}", file=sys.stderr)
+        print(f"lim-core {args.command}: error: {clean(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"lim-core {args.command}: interrupted", file=sys.stderr)
@@ -74,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # a bug: still one line, the traceback on request
         if os.environ.get("LIM_DEBUG"):
             raise
-        print(f"lim-core {args.command}: internal error: {type(exc).__name__}: {exc}",
+        print(f"lim-core {args.command}: internal error: {type(exc).__name__}: {clean(exc)}",
               file=sys.stderr)
         return 1
     return 0

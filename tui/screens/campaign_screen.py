@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 
+from rich.markup import escape
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -57,7 +58,7 @@ class CampaignScreen(ModalScreen[dict | None]):
     def on_campaign_screen_finished(self, msg: Finished) -> None:
         if msg.error:
             self.query_one("#campaign-status", Static).update(
-                f"[red]the campaign failed: {msg.error}[/] (Escape closes)")
+                f"[red]the campaign failed: {escape(msg.error)}[/] (Escape closes)")
             self._stop.set()
             return
         s = msg.summary

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from rich.markup import escape
 from rich.text import Text
 from textual import on, work
 from textual.app import ComposeResult
@@ -18,6 +19,8 @@ from textual.message import Message
 from textual.screen import Screen
 from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Select, Static
 from textual_plotext import PlotextPlot
+
+from lim.core.usertext import clean
 
 
 def fit_text(value) -> Text:
@@ -125,7 +128,7 @@ class IdentifyScreen(Screen):
         try:
             order = self._order()
         except ValueError as exc:
-            self.notify(str(exc), severity="error")
+            self.notify(escape(str(exc)), severity="error")
             return
         channel = self.channel
         self._status(f"identifying channel {channel}…")
@@ -140,19 +143,15 @@ class IdentifyScreen(Screen):
             options = IdentificationOptions().for_channel(channel)  # the batch's defaults
             if order is not None:
                 options["order"] = None if order == "auto" else order
-            store = self.app.worker_store()
-            try:
-                ident = identify_channel(store, channel, **options)
-            finally:
-                store.close()
+            ident = identify_channel(self.app.store, channel, **options)
         except Exception as exc:  # reported on screen, never a traceback
-            self.post_message(self.Identified(channel, error=f"{exc}"))
+            self.post_message(self.Identified(channel, error=clean(exc)))
             return
         self.post_message(self.Identified(channel, ident.model, ident.model_id))
 
     def on_identify_screen_identified(self, msg: Identified) -> None:
         if msg.error:
-            self._status(f"[red]channel {msg.channel}: {msg.error}[/]")
+            self._status(f"[red]channel {msg.channel}: {escape(msg.error)}[/]")
             return
         self.models[msg.channel] = msg.model
         self.model_ids[msg.channel] = msg.model_id
@@ -208,14 +207,12 @@ class IdentifyScreen(Screen):
         try:
             from lim.core.workflow import merge_models, validate_model
 
-            store = self.app.worker_store()
-            try:  # the models shown on this screen, not whatever another process stored last
-                model_id, model = merge_models(store, model_ids)
-                report = validate_model(store, model_id)
-            finally:
-                store.close()
+            store = self.app.store
+            # the models shown on this screen, not whatever another process stored last
+            model_id, model = merge_models(store, model_ids)
+            report = validate_model(store, model_id)
         except Exception as exc:  # reported on screen, never a traceback
-            self.post_message(self.Merged(error=str(exc)))
+            self.post_message(self.Merged(error=clean(exc)))
             return
         fits = [(f"held-out {ch} trials", len(simos[ch].holdout_ids), fit)
                 for ch, fit in report.holdout.items()]
@@ -226,7 +223,7 @@ class IdentifyScreen(Screen):
 
     def on_identify_screen_merged(self, msg: Merged) -> None:
         if msg.error:
-            self._status(f"[red]merge/validation failed: {msg.error}[/]")
+            self._status(f"[red]merge/validation failed: {escape(msg.error)}[/]")
             return
         self.mimo, self.mimo_id, self.mimo_fits = msg.model, msg.model_id, msg.fits
         self._fill_fits()
@@ -252,13 +249,13 @@ class IdentifyScreen(Screen):
 
             written = export(model, path)
         except Exception as exc:  # reported on screen, never a traceback
-            self.post_message(self.Exported(error=str(exc)))
+            self.post_message(self.Exported(error=clean(exc)))
             return
         self.post_message(self.Exported(str(written)))
 
     def on_identify_screen_exported(self, msg: Exported) -> None:
         if msg.error:
-            self._status(f"[red]export failed: {msg.error}[/]")
+            self._status(f"[red]export failed: {escape(msg.error)}[/]")
             return
-        self.notify(f"model written to {msg.path}", timeout=5)
-        self._status(f"MIMO LIM #{self.mimo_id} exported to {msg.path}")
+        self.notify(f"model written to {escape(clean(msg.path))}", timeout=5)
+        self._status(f"MIMO LIM #{self.mimo_id} exported to {escape(clean(msg.path))}")

@@ -12,6 +12,7 @@ and each signal is reduced to a min/max envelope of a few hundred points before 
 from __future__ import annotations
 
 import numpy as np
+from rich.markup import escape
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
@@ -19,6 +20,7 @@ from textual.screen import Screen
 from textual.widgets import Footer, Header, Static
 from textual_plotext import PlotextPlot
 
+from lim.core.usertext import clean
 from lim.tui.plotting import (
     INPUT_UNITS,
     OUTPUT_COLUMNS,
@@ -114,11 +116,12 @@ class ReviewScreen(Screen):
 
     def _show_info(self) -> None:
         tr = self.trial
+        failed = ", ".join(tr.verdict.failed_names) or tr.verdict.failure
         verdict = ("[green]✔ passed[/]" if tr.verdict.passed else
-                   f"[red]✘ failed[/] ({', '.join(tr.verdict.failed_names) or tr.verdict.failure})")
+                   f"[red]✘ failed[/] ({escape(clean(failed))})")
         decision = DECISION_WORDS.get(tr.decision, tr.decision)
         style = {"approved": "bold green", "rejected": "bold red"}.get(decision, "yellow")
-        who = f" by {tr.reviewer}" if tr.reviewer else ""
+        who = f" by {escape(clean(tr.reviewer))}" if tr.reviewer else ""
         pos = self.ids.index(self.trial_id) + 1
         std = "-" if tr.std is None else f"{tr.std:g}"
         period = "-" if tr.period_s is None else f"{tr.period_s:g} s"
@@ -186,7 +189,7 @@ class ReviewScreen(Screen):
             if not self.app.decide(trial.id, verdict, comment or None):
                 return
             self.notice = (f"trial {trial.id} {DECISION_WORDS[verdict]}"
-                           + (f" ({comment})" if comment else "") + " · u undoes")
+                           + (f" ({escape(clean(comment))})" if comment else "") + " · u undoes")
             self._advance(trial.id)
 
         def ask_comment() -> None:

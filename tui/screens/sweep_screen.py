@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 
+from rich.markup import escape
 from rich.text import Text
 from textual import on, work
 from textual.app import ComposeResult
@@ -28,6 +29,7 @@ from textual.widgets import (
     Static,
 )
 
+from lim.core.usertext import clean
 from lim.tui.sweeping import SweepFinished, SweepProgress
 
 DEFAULT_SEEDS = 10
@@ -157,7 +159,7 @@ class SweepScreen(Screen):
         try:
             grid = self.grid()
         except (ValueError, LimError) as exc:
-            self.notify(str(exc), severity="error", timeout=5)
+            self.notify(escape(clean(exc)), severity="error", timeout=5)
             return
         self._stop.clear()
         self.running = True
@@ -186,7 +188,7 @@ class SweepScreen(Screen):
         self.running = False
         status = self.query_one("#sweep-status", Static)
         if msg.error:
-            status.update(f"[red]sweep failed: {msg.error}[/]")
+            status.update(f"[red]sweep failed: {escape(msg.error)}[/]")
         else:
             s = msg.summary
             verb = "cancelled" if s["cancelled"] else "done"

@@ -7,6 +7,8 @@ import math
 from rich.text import Text
 from textual.widgets import DataTable
 
+from lim.core.usertext import clean
+
 
 def value_text(value: float, unit: str) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
@@ -30,8 +32,9 @@ class CriteriaTable(DataTable):
         self.clear()
         if verdict.failure:
             self.add_row(Text("✘", style="bold red"), "not screened", "-",
-                         Text(verdict.failure, style="red"))
+                         Text(clean(verdict.failure), style="red"))
         for c in verdict.criteria:
             mark = Text("✔", style="bold green") if c.passed else Text("✘", style="bold red")
-            name = Text(c.name, style="" if c.passed else "red")
-            self.add_row(mark, name, value_text(c.value, c.unit), c.limit)
+            name = Text(clean(c.name), style="" if c.passed else "red")
+            self.add_row(mark, name, Text(value_text(c.value, clean(c.unit))),
+                         Text(clean(c.limit)))

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from rich.text import Text
 
+from lim.core.usertext import clean
+
 TRIAL_COLUMNS = [
     ("id", "id", 6),
     ("channel", "channel", 7),
@@ -43,12 +45,12 @@ def trial_row(r: dict) -> tuple:
     decision = DECISION_WORDS.get(r.get("decision"), str(r.get("decision")))
     return (
         str(r["id"]),
-        r.get("channel") or "",
+        Text(clean(r.get("channel") or "")),
         _num(r.get("std")),
         _num(r.get("period_s")),
         _num(r.get("seed"), "{}"),
         verdict_text(None if r.get("passed") is None else bool(r.get("passed"))),
-        failed_text(r.get("failed")),
+        Text(clean(failed_text(r.get("failed")))),
         Text(decision, style=DECISION_STYLE.get(decision, "")),
-        r.get("reviewer") or "",
+        Text(clean(r.get("reviewer") or "")),
     )
