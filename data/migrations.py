@@ -75,7 +75,15 @@ def _v1_initial(db: sqlite_utils.Database) -> None:
     db["validations"].create_index(["model_id"])
 
 
-MIGRATIONS: tuple[Callable[[sqlite_utils.Database], None], ...] = (_v1_initial,)
+def _v2_no_replace(db: sqlite_utils.Database) -> None:
+    """``INSERT OR REPLACE`` deletes the old row without firing DELETE triggers: refuse an
+    insert that reuses an existing decision id, so the history stays append-only."""
+    db.execute("CREATE TRIGGER decisions_no_replace BEFORE INSERT ON decisions "
+               "WHEN NEW.id IS NOT NULL AND EXISTS (SELECT 1 FROM decisions WHERE id = NEW.id) "
+               "BEGIN SELECT RAISE(ABORT, 'decisions are append-only'); END")
+
+
+MIGRATIONS: tuple[Callable[[sqlite_utils.Database], None], ...] = (_v1_initial, _v2_no_replace)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
@@ -84,6 +92,8 @@ def migrate(db: sqlite_utils.Database, from_version: int) -> int:
 
     Returns the new version (:data:`SCHEMA_VERSION`).
     """
+    if not 0 <= from_version <= SCHEMA_VERSION:
+        raise ValueError(f"no migration from schema version {from_version}")
     for version in range(from_version, SCHEMA_VERSION):
         MIGRATIONS[version](db)
         db.execute(f"PRAGMA user_version = {version + 1}")

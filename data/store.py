@@ -45,6 +45,7 @@ import random
 import sqlite3
 import threading
 import time
+import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -58,6 +59,7 @@ from lim.core.verdict import Verdict
 from lim.data.codec import DEFAULT_CODEC
 from lim.data.errors import (
     CorruptDatabase,
+    DamagedRecord,
     DatabaseLocked,
     MissingDatabase,
     NewerSchema,
@@ -176,6 +178,45 @@ class Store:
     def close(self) -> None:
         with self._lock:
             self._conn.close()
+
+    def backup(self, path: str | os.PathLike, overwrite: bool = False) -> Path:
+        """A consistent copy of the whole database at ``path`` (SQLite's online backup).
+
+        Other processes keep writing meanwhile: the copy is the database as of one instant.
+        It is written beside ``path`` and renamed into place, so a failure never leaves a
+        half copy; an existing file is replaced only with ``overwrite``.
+
+        Raises
+        ------
+        BadInput
+            ``path`` exists (without ``overwrite``), is this database, or its folder is
+            missing.
+        """
+        target = Path(path)
+        if target.is_dir():
+            raise BadInput(f"-o: {str(target)!r} is a directory, give a file name")
+        if target.exists() and target.resolve() == Path(self.path).resolve():
+            raise BadInput(f"-o: {str(target)!r} is the database itself")
+        if target.exists() and not overwrite:
+            raise BadInput(f"-o: {str(target)!r} exists; use --force to replace it")
+        folder = target.parent if str(target.parent) else Path(".")
+        if not folder.is_dir():
+            raise BadInput(f"-o: folder {str(folder)!r} does not exist")
+        tmp = folder / f".{target.name}.{os.getpid()}.tmp"
+        dest = sqlite3.connect(tmp)
+        try:
+            # one step, one read transaction: a consistent snapshot that never restarts
+            # because another process wrote meanwhile
+            with self._lock, _translated(self.path, self.busy_timeout_s):
+                self._conn.backup(dest)
+            dest.execute("PRAGMA journal_mode = DELETE")  # one self-contained file
+            dest.close()
+            os.replace(tmp, target)
+        except BaseException:
+            dest.close()
+            tmp.unlink(missing_ok=True)
+            raise
+        return target
 
     def __enter__(self) -> Store:
         return self
@@ -420,8 +461,14 @@ class Store:
             criteria = _all(c, "SELECT * FROM criteria WHERE trial_id = ? ORDER BY position",
                             (trial_id,))
         if signals is None:  # impossible by construction: rows are inserted together
-            raise NotADatabase(f"{self.path}: trial {trial_id} has no signals (damaged)")
-        return stored_trial(row, signals, criteria)
+            raise DamagedRecord(f"{self.path}: trial {trial_id} has no signals; lim-core "
+                                f"check lists every damaged record")
+        try:
+            return stored_trial(row, signals, criteria)
+        except (zlib.error, ValueError, KeyError, TypeError) as exc:  # a flipped byte
+            raise DamagedRecord(f"{self.path}: trial {trial_id}: its stored record cannot be "
+                                f"decoded ({exc}); the rest of the database is intact, lim-core "
+                                f"check --full lists every damaged record") from None
 
     def get_results(self, trial_ids: Iterable[int]) -> list[TrialResult]:
         """The decoded :class:`TrialResult` of each id, in order (e.g. for identification)."""
@@ -542,7 +589,7 @@ class Store:
 
     def current_decision(self, trial_id: int) -> DecisionEvent | None:
         """The standing decide event, derived from the history (``None``: pending)."""
-        return _standing(self.decision_history(trial_id))
+        return standing_decision(self.decision_history(trial_id))
 
     def _append(self, trial_id, event, verdict, reviewer, comment, expect=None, own=False
                 ) -> DecisionEvent:
@@ -551,7 +598,7 @@ class Store:
         with self._write() as c:
             self._require_trial(c, trial_id)
             history = self._history(c, trial_id)
-            standing = _standing(history)
+            standing = standing_decision(history)
             cancels = None
             if event == "undo":
                 if standing is None:
@@ -573,7 +620,7 @@ class Store:
                             ).lastrowid
             new = DecisionEvent(eid, trial_id, event, verdict, cancels, reviewer, at, comment)
             if event != "comment":
-                current = _standing([*history, new])
+                current = standing_decision([*history, new])
                 c.execute("UPDATE trials SET decision = ?, reviewer = ?, decided_at = ? "
                           "WHERE id = ?", (current and current.verdict,
                                            current and current.reviewer,
@@ -624,7 +671,7 @@ class Store:
             row = _one(c, "SELECT * FROM models WHERE id = ?", (model_id,))
         if row is None:
             raise UnknownId(f"model {model_id!r}: no such model in {self.path}")
-        return _model(row)
+        return _model(row, self.path)
 
     def latest_model(self, kind: str, channel: str | None = None) -> dict | None:
         """The newest model of ``kind`` (and ``channel`` when given), or ``None``."""
@@ -634,14 +681,14 @@ class Store:
             params.append(channel)
         with self._read() as c:
             row = _one(c, sql + " ORDER BY id DESC LIMIT 1", params)
-        return None if row is None else _model(row)
+        return None if row is None else _model(row, self.path)
 
     def list_models(self, kind: str | None = None) -> list[dict]:
         sql, params = "SELECT * FROM models", []
         if kind is not None:
             sql, params = sql + " WHERE kind = ?", [kind]
         with self._read() as c:
-            return [_model(r) for r in _all(c, sql + " ORDER BY id", params)]
+            return [_model(r, self.path) for r in _all(c, sql + " ORDER BY id", params)]
 
     def save_validation(self, model_id: int, fit: dict, trial_ids: Sequence[int],
                         label: str | None = None) -> int:
@@ -667,7 +714,7 @@ class Store:
 
 # --------------------------------------------------------------------- helpers
 
-def _standing(history: Sequence[DecisionEvent]) -> DecisionEvent | None:
+def standing_decision(history: Sequence[DecisionEvent]) -> DecisionEvent | None:
     """The current decision: decide events not cancelled by an undo, the latest wins."""
     stack: list[DecisionEvent] = []
     for e in history:
@@ -696,11 +743,16 @@ def _all(c: sqlite3.Connection, sql: str, params: Sequence = ()) -> list[dict]:
     return [dict(zip(names, r, strict=True)) for r in cur.fetchall()]
 
 
-def _model(row: dict) -> dict:
+def _model(row: dict, path: str = "") -> dict:
     out = dict(row)
     out["order"] = out.pop("model_order")
     for k in ("payload", "options", "provenance", "fit"):
-        out[k] = from_json(out[k])
+        try:
+            out[k] = from_json(out[k])
+        except (ValueError, TypeError) as exc:
+            raise DamagedRecord(f"{path}: model {out['id']}: its stored {k} cannot be decoded "
+                                f"({exc}); lim-core check --full lists every damaged "
+                                "record") from None
     return out
 
 

@@ -105,12 +105,14 @@ class LimApp(App):
     def open_store(self, create: bool = False) -> bool:
         """Open the store on the main thread; on a bad database show the error screen."""
         from lim.core.errors import LimError
+        from lim.data.errors import CorruptDatabase
         from lim.data.store import Store
 
         try:
             self.store = Store.open(self.db_path, create=create, busy_timeout_s=UI_BUSY_TIMEOUT_S)
         except LimError as exc:
-            self.show_error(str(exc))
+            damaged = isinstance(exc, CorruptDatabase)
+            self.show_error(str(exc), check_path=str(self.db_path) if damaged else None)
             return False
         return True
 
@@ -133,10 +135,10 @@ class LimApp(App):
             "(the paper's Table 1 grid on the built-in LNG carrier, screened, for you to "
             "review)?", yes="Create", no="Quit"), answered)
 
-    def show_error(self, message: str) -> None:
+    def show_error(self, message: str, check_path: str | None = None) -> None:
         from lim.tui.screens.error_screen import ErrorScreen
 
-        self.push_screen(ErrorScreen(message))
+        self.push_screen(ErrorScreen(message, check_path))
 
     # -- navigation ------------------------------------------------------------------------
 

@@ -31,6 +31,8 @@ COMMANDS = (
     "validate",
     "export",
     "batch",
+    "check",
+    "backup",
 )
 
 
