@@ -65,7 +65,8 @@ def campaign_specs(config: BatchConfig) -> dict[str, list[TrialSpec]]:
     return specs
 
 
-def check_batch(config: BatchConfig) -> dict[str, list[TrialSpec]]:
+def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool = False
+                ) -> dict[str, list[TrialSpec]]:
     """Every setting that can be checked before anything runs; returns the campaign's specs.
 
     Raises
@@ -77,7 +78,9 @@ def check_batch(config: BatchConfig) -> dict[str, list[TrialSpec]]:
     """
     from pathlib import Path
 
-    from lim.core.identification import decimation_factor
+    from lim.core.budget import check_sweep
+    from lim.core.identification import check_options, decimation_factor
+    from lim.core.screening import load_criteria
 
     try:
         specs = campaign_specs(config)
@@ -87,14 +90,40 @@ def check_batch(config: BatchConfig) -> dict[str, list[TrialSpec]]:
         decimation_factor(config.dt_s, config.identification.ts_s)
     except BadInput as exc:
         raise BadInput(f"identification.ts_s: {exc}") from None
+    ident = config.identification
+    for channel, grid in config.channels.items():
+        opts = ident.for_channel(channel)
+        try:
+            check_options(grid.duration_s, config.dt_s, opts["ts_s"], opts["horizon"],
+                          opts["order"], opts["holdout_every"], opts["method"])
+        except BadInput as exc:  # name the config key the option came from
+            key = str(exc).split(":", 1)[0]
+            key = f"{key}.{channel}" if key == "order" else key
+            raise BadInput(f"identification.{key} (channel {channel}): "
+                           f"{str(exc).split(': ', 1)[1]}") from None
+    try:
+        load_criteria(config.criteria_file)
+    except BadInput as exc:
+        raise BadInput(f"criteria.file: {exc}") from None
     out = Path(config.model_path)
     if out.is_dir() or not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise BadInput(f"output.model: {config.model_path!r} is not a file in an existing folder")
+    if out.exists() and not overwrite:
+        raise BadInput(f"output.model: {config.model_path!r} exists; use --force to replace it")
+    if config.config_dir is not None and not overwrite:
+        inside = Path(config.config_dir).resolve()
+        if inside not in out.resolve().parents:
+            raise BadInput(f"output.model: {config.model_path!r} leaves the folder of the "
+                           f"config file ({inside}); use --force to write there")
+    n_samples = max((int(round(chan[0].duration_s / chan[0].dt_s)) + 1
+                     for chan in specs.values() if chan), default=1)
+    check_sweep(sum(len(chan) for chan in specs.values()), n_samples, 2, db_path=db_path,
+                what="the batch campaign")
     return specs
 
 
 def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
-              require_decisions: bool = False, workers: int = 1,
+              require_decisions: bool = False, workers: int = 1, overwrite: bool = False,
               progress: Callable[[str, int, int], None] | None = None) -> BatchResult:
     """Run the pipeline on ``store``; see the module docstring.
 
@@ -108,6 +137,8 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
         Use only the analyst's decisions (no auto-approval).
     workers : int
         Local worker processes for the sweeps.
+    overwrite : bool
+        Replace an existing model file (and allow one outside the config file's folder).
     progress : callable(stage, done, total), optional
 
     Raises
@@ -118,7 +149,7 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
     from lim.core.plant import load_plant
 
     t0 = time.perf_counter()
-    specs = check_batch(config)
+    specs = check_batch(config, store.path, overwrite)
     plant = load_plant(plant_ref)
     phash = plant.parameter_hash()
     campaign = store.create_campaign("batch", config.settings(), plant.name, phash)
@@ -159,7 +190,7 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
     report = validate_model(store, mimo_id)
     models["mimo"] = {"model_id": mimo_id, "order": mimo.order, "fit": report.fit,
                       "holdout": report.holdout, "combined_trials": len(report.combined_ids)}
-    path = export_model(store, mimo_id, config.model_path, "json")
+    path = export_model(store, mimo_id, config.model_path, "json", overwrite=True)
     return BatchResult(acceptance_map(rows), models, report, path, approved,
                        time.perf_counter() - t0)
 

@@ -113,6 +113,8 @@ class BatchConfig:
     criteria_file: str | None = None
     identification: IdentificationOptions = IdentificationOptions()
     model_path: str = "lim-model.json"
+    config_dir: str | None = None
+    """Folder of the config file the settings came from (``None``: the defaults)."""
 
     def settings(self) -> dict:
         """JSON-serialisable form, stored with the campaign for provenance."""
@@ -216,8 +218,11 @@ def load_batch_config(path: str | Path | None) -> BatchConfig:
     model = doc.get("output", {}).get("model", config.model_path)
     if not isinstance(model, str) or not model:
         raise BadInput(f"{name}: output.model must be a file name")
+    if not Path(model).is_absolute():  # relative to the config file, as criteria.file is
+        model = str(Path(path).parent / model)
     return replace(config, channels=channels, validation=validation, criteria_file=crit,
-                   identification=identification, model_path=model)
+                   identification=identification, model_path=model,
+                   config_dir=str(Path(path).parent))
 
 
 def _per_channel(table: dict, key: str, default: dict, file: str) -> dict:

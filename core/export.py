@@ -114,14 +114,30 @@ def write_atomic(path: str | os.PathLike, write: Callable[[io.BufferedWriter], N
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
-            # mkstemp makes the file private (0600); a model file is meant to be shared
-            os.fchmod(f.fileno(), path.stat().st_mode & 0o777 if path.exists() else 0o644)
+            # mkstemp makes the file private (0600); a new file gets what open() would give
+            # it under the umask, a replaced one keeps its mode
+            os.fchmod(f.fileno(), path.stat().st_mode & 0o777 if path.exists()
+                      else 0o666 & ~_umask())
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where the system allows."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    mask = os.umask(0o022)  # elsewhere: set and restore at once
+    os.umask(mask)
+    return mask
 
 
 def _arrays(model: LimModel) -> dict[str, np.ndarray]:
@@ -163,15 +179,30 @@ def export_npz(model: LimModel, path: str | os.PathLike) -> Path:
     return write_atomic(path, lambda f: np.savez(f, meta=np.array(meta), **arrays))
 
 
-def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None) -> Path:
-    """Write in ``fmt`` (``json``, ``mat``, ``npz``; default from the file's suffix)."""
-    if Path(path).is_dir() or not Path(path).name:
+def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None,
+           overwrite: bool = False) -> Path:
+    """Write in ``fmt`` (``json``, ``mat``, ``npz``; default from the file's suffix).
+
+    Raises
+    ------
+    BadInput
+        ``path`` is a directory, exists (without ``overwrite``), or its suffix names another
+        format than ``fmt``; the format is unknown.
+    """
+    target = Path(path)
+    if target.is_dir() or not target.name:
         raise BadInput(f"-o: {str(path)!r} is a directory, give a file name")
-    fmt = fmt or Path(path).suffix.lstrip(".").lower()
+    suffix = target.suffix.lstrip(".").lower()
+    fmt = fmt or suffix
     writers = {"json": export_json, "mat": export_mat, "npz": export_npz}
     if fmt not in writers:
         raise BadInput(f"--format: unknown format {fmt!r} (expected one of "
                        f"{', '.join(FORMATS)})")
+    if suffix in writers and suffix != fmt:
+        raise BadInput(f"-o: {target.name!r} names a .{suffix} file but the format is {fmt}; "
+                       f"name it .{fmt}")
+    if target.exists() and not overwrite:
+        raise BadInput(f"-o: {str(path)!r} exists; use --force to replace it")
     return writers[fmt](model, path)
 
 

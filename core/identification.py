@@ -239,6 +239,44 @@ def decimate(du: np.ndarray, dy: np.ndarray, dt_s: float, ts_s: float
     return decimate_inputs(du, q), decimate_outputs(dy, q)
 
 
+def check_options(duration_s: float, dt_s: float, ts_s: float = 1.0, horizon: int = 20,
+                  order: int | None = None, holdout_every: int = 5, method: str = "moesp",
+                  n_outputs: int = 3) -> None:
+    """Refuse identification options no data set of such trials could satisfy.
+
+    What can be known before any trial exists: ``ts_s`` a whole multiple of ``dt_s`` and
+    short enough for the trials, at least one Hankel column per trial for ``horizon``, an
+    order the horizon allows, a valid hold-out rule and method. Used by ``lim-core batch``
+    before it sweeps, so a bad setting never costs a campaign.
+
+    Raises
+    ------
+    BadInput
+        Naming the option (``ts_s``, ``horizon``, ``order``, ``holdout_every``, ``method``).
+    """
+    q = decimation_factor(dt_s, ts_s)
+    n_samples = int(round(duration_s / dt_s)) + 1
+    if 8 * q + 1 > n_samples:
+        raise BadInput(f"ts_s: {ts_s:g} s is too long for {duration_s:g}-s trials (at most "
+                       f"{dt_s * ((n_samples - 1) // 8):g} s)")
+    m_samples = (n_samples - 1) // q + 1
+    if int(horizon) != horizon or horizon < 2:
+        raise BadInput(f"horizon: must be a whole number >= 2, got {horizon!r}")
+    if m_samples < 2 * horizon:
+        raise BadInput(f"horizon: {horizon} needs trials of at least {2 * horizon} samples at "
+                       f"ts {ts_s:g} s; {duration_s:g}-s trials give {m_samples}")
+    nmax = subspace.max_order(horizon, n_outputs)
+    if order is not None and (int(order) != order or not 1 <= order <= nmax):
+        raise BadInput(f"order: must be a whole number from 1 to {nmax} (max order = "
+                       f"(horizon - 1) x outputs for horizon {horizon}), got {order!r}")
+    if int(holdout_every) != holdout_every or holdout_every < 0 or holdout_every == 1:
+        raise BadInput(f"holdout_every: must be 0 (none) or a whole number >= 2, got "
+                       f"{holdout_every!r}")
+    if method not in subspace.METHODS:
+        raise BadInput(f"method: unknown {method!r} (expected one of "
+                       f"{', '.join(subspace.METHODS)})")
+
+
 # ---------------------------------------------------------------- split, excitation, fit
 
 def holdout_split(trial_ids: Sequence, holdout_every: int = 5) -> tuple[list, list]:

@@ -166,30 +166,116 @@ class Plant(ABC):
 def load_plant(ref: str | None) -> Plant:
     """Instantiate a plant from ``"module:factory"``, or the default plant for ``None``.
 
+    The plant is checked (:func:`check_plant`) before it is returned. Whatever user code
+    does while it is imported, built or checked (raise, ``sys.exit``, ``KeyboardInterrupt``)
+    is bad input naming the plant.
+
     Raises
     ------
     BadInput
         The reference is malformed, the module cannot be imported, the factory is missing,
-        raises, or does not return a :class:`Plant`.
+        fails, does not return a :class:`Plant`, or the plant is inconsistent.
     """
     if ref is None or ref == "default":
         from lim.core.plants.lng_carrier import LngCarrier
 
         return LngCarrier()
-    if ":" not in ref:
+    if not isinstance(ref, str) or ":" not in ref:
         raise BadInput(f"--plant: expected module:factory, got {ref!r}")
     mod_name, _, attr = ref.partition(":")
     try:
         module = importlib.import_module(mod_name)
-    except Exception as exc:  # any import failure of user code is bad input
-        raise BadInput(f"--plant: cannot import module {mod_name!r}: {exc}") from None
+    except BaseException as exc:  # noqa: BLE001 - any failure of user code is bad input
+        raise BadInput(f"--plant {ref}: cannot import module {mod_name!r}: "
+                       f"{type(exc).__name__}: {exc}") from None
     factory = getattr(module, attr, None)
-    if factory is None:
-        raise BadInput(f"--plant: module {mod_name!r} has no {attr!r}")
+    if factory is None or not callable(factory):
+        raise BadInput(f"--plant {ref}: module {mod_name!r} has no factory {attr!r}")
     try:
         plant = factory()
-    except Exception as exc:
-        raise BadInput(f"--plant: {ref} raised {type(exc).__name__}: {exc}") from None
+    except BaseException as exc:  # noqa: BLE001
+        raise BadInput(f"--plant {ref}: the factory raised {type(exc).__name__}: {exc}"
+                       ) from None
     if not isinstance(plant, Plant):
-        raise BadInput(f"--plant: {ref} returned {type(plant).__name__}, not a lim Plant")
+        raise BadInput(f"--plant {ref}: returned {type(plant).__name__}, not a lim Plant")
+    return check_plant(plant, ref)
+
+
+def check_plant(plant: Plant, label: str | None = None) -> Plant:
+    """Refuse a plant that declares itself inconsistently or whose dynamics misbehave.
+
+    Checked: input and state names (unique), actuator limits (shape, lower <= upper), the
+    operating point (every input, within the limits, a finite speed), parameters (JSON), the
+    initial state, and one evaluation of ``derivatives`` and ``pose`` at the operating point
+    (shapes, finite values).
+
+    Returns
+    -------
+    Plant
+        ``plant`` itself.
+
+    Raises
+    ------
+    BadInput
+        Naming the plant and what is wrong.
+    """
+    where = f"--plant {label}" if label else f"plant {getattr(plant, 'name', '?')!r}"
+    try:
+        _check_declaration(plant)
+    except _PlantProblem as exc:
+        raise BadInput(f"{where}: {exc}") from None
+    except BaseException as exc:  # noqa: BLE001 - user code misbehaving while checked
+        raise BadInput(f"{where}: {type(exc).__name__} while checking the plant: {exc}"
+                       ) from None
     return plant
+
+
+class _PlantProblem(Exception):
+    pass
+
+
+def _check_declaration(plant: Plant) -> None:
+    names = [v.name for v in plant.inputs]
+    states = [v.name for v in plant.states]
+    if not names or len(set(names)) != len(names):
+        raise _PlantProblem(f"inputs must be named and unique, got {names}")
+    if not states or len(set(states)) != len(states):
+        raise _PlantProblem(f"states must be named and unique, got {states}")
+    m = len(names)
+    lower = np.asarray(plant.input_lower, dtype=float)
+    upper = np.asarray(plant.input_upper, dtype=float)
+    if lower.shape != (m,) or upper.shape != (m,):
+        raise _PlantProblem(f"input_lower and input_upper need shape ({m},), got "
+                            f"{lower.shape} and {upper.shape}")
+    for i, name in enumerate(names):
+        if np.isnan(lower[i]) or np.isnan(upper[i]) or lower[i] > upper[i]:
+            raise _PlantProblem(f"input {name!r}: lower limit {lower[i]:g} is above the "
+                                f"upper limit {upper[i]:g}")
+    op = plant.operating_point
+    if not isinstance(op, OperatingPoint) or set(op.inputs) != set(names):
+        raise _PlantProblem(f"operating_point must be an OperatingPoint with the inputs "
+                            f"{names}, got {op!r}")
+    for i, name in enumerate(names):
+        v = float(op.inputs[name])
+        if not (np.isfinite(v) and lower[i] <= v <= upper[i]):
+            raise _PlantProblem(f"operating point {name} = {v!r} is outside the actuator "
+                                f"limits {lower[i]:g}..{upper[i]:g}")
+    if not np.isfinite(float(op.speed_mps)):
+        raise _PlantProblem(f"operating speed must be finite, got {op.speed_mps!r}")
+    try:
+        json.dumps(plant.parameters(), allow_nan=True)
+    except (TypeError, ValueError) as exc:
+        raise _PlantProblem(f"parameters() must be JSON-serialisable: {exc}") from None
+    s0 = np.asarray(plant.initial_state(), dtype=float)
+    if s0.shape != (len(states),) or not np.all(np.isfinite(s0)):
+        raise _PlantProblem(f"initial_state() must be {len(states)} finite numbers, got "
+                            f"shape {s0.shape}")
+    d = np.asarray(plant.derivatives(s0[None], plant.operating_inputs()[None]), dtype=float)
+    if d.shape != (1, len(states)):
+        raise _PlantProblem(f"derivatives() of 1 state must have shape (1, {len(states)}), "
+                            f"got {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise _PlantProblem("derivatives() is not finite at the operating point")
+    pose = plant.pose(s0[None])
+    if len(pose) != 3 or any(np.shape(a) != (1,) for a in pose):
+        raise _PlantProblem("pose() of 1 state must return x, y, psi of shape (1,)")

@@ -28,6 +28,11 @@ from lim.core.trial import TrialResult, TrialSpec
 CHUNK_TRIALS = 256
 """Trials simulated together by :func:`simulate_trials` (bounds memory)."""
 
+STEPS_PER_CALL = 2_000_000
+"""At most this many trial-steps per call of a compiled kernel (about 0.3 s here): Ctrl-C is
+seen between calls, since a compiled loop cannot be interrupted, so long trials go fewer at
+a time."""
+
 NOISE_STREAM = 1000
 """Measurement noise of a trial draws from ``default_rng([seed, NOISE_STREAM])``."""
 
@@ -206,8 +211,20 @@ def rk4_generic(plant: Plant, commands: np.ndarray, dt_s: float, state0: np.ndar
     alive = np.ones(n_trials, dtype=bool)
     fail_step = np.full(n_trials, -1)
     why: list[str | None] = [None] * n_trials
-    h = dt_s
+    try:
+        _rk4_loop(plant, commands, dt_s, s, states, alive, fail_step, why)
+    except BadInput:
+        raise
+    except Exception as exc:  # a user plant's bug, named as such
+        raise BadInput(f"plant {plant.name!r} raised {type(exc).__name__} while simulated: "
+                       f"{exc}") from None
+    return states, fail_step, why
+
+
+def _rk4_loop(plant, commands, h, s, states, alive, fail_step, why) -> None:
+    """The RK4 steps of :func:`rk4_generic`, filling ``states`` and the failures in place."""
     f = plant.derivatives
+    n_steps = commands.shape[1]
     with np.errstate(all="ignore"):
         for k in range(n_steps):
             c = commands[:, k]
@@ -224,7 +241,6 @@ def rk4_generic(plant: Plant, commands: np.ndarray, dt_s: float, state0: np.ndar
                 alive &= ~bad
             s = np.where(alive[:, None], new, s)
             states[:, k + 1] = s
-    return states, fail_step, why
 
 
 def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
@@ -256,8 +272,9 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
     op = plant.operating_inputs()
     pose = tuple(float(v) for v in pose0) if pose0 is not None else (0.0, 0.0, 0.0)
     for (n_steps, dt_s), members in groups.items():
-        for start in range(0, len(members), chunk_trials):
-            idx = members[start:start + chunk_trials]
+        chunk = max(1, min(chunk_trials, STEPS_PER_CALL // max(n_steps, 1)))
+        for start in range(0, len(members), chunk):
+            idx = members[start:start + chunk]
             designed = [design_inputs(plant, specs[i]) for i in idx]
             cmd = np.empty((len(idx), n_steps, op.size))
             for j, (c, _) in enumerate(designed):

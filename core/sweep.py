@@ -308,14 +308,34 @@ def _execute_local(jobs: list[_Job], sink: TrialSink, campaign_id: int | None,
             yield pending.result()
 
 
+def watch_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """Worker initializer: exit at once when the process that started us is gone.
+
+    A parent killed with SIGKILL cannot tell its pool to stop; orphaned workers would wait
+    for work forever, each holding its memory. A daemon thread polls the parent pid.
+    """
+    import os
+    import threading
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="lim-parent-watch", daemon=True).start()
+
+
 def _execute_pool(jobs: list[_Job], workers: int, cancelled: Callable[[], bool] | None
                   ) -> Iterator[Any]:
     import multiprocessing as mp
+    import os
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     # spawn, not fork: the parent may hold threads (numba, the TUI) and an open database.
     ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=watch_parent,
+                             initargs=(os.getpid(),)) as pool:
         queue = iter(jobs)
         running = {pool.submit(run_batch, j) for j in itertools.islice(queue, 2 * workers)}
         while running:
@@ -349,6 +369,34 @@ def _execute_dask(jobs: list[_Job], scheduler: str, cancelled: Callable[[], bool
                 return
     finally:
         client.close()
+
+
+def check_scheduler(address: str, timeout_s: float = 3.0) -> None:
+    """Refuse a Dask scheduler address nothing answers on, before any work is created.
+
+    Raises
+    ------
+    BadInput
+        The address is malformed or no connection can be made within ``timeout_s``.
+    """
+    import socket
+    from urllib.parse import urlsplit
+
+    text = address if "://" in address else f"tcp://{address}"
+    try:
+        parts = urlsplit(text)
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        parts, host, port = None, None, None
+    if parts is not None and parts.scheme == "inproc":
+        return  # a cluster inside this process (tests, notebooks): nothing to dial
+    if parts is None or parts.scheme not in ("tcp", "tls", "ws", "wss") or not host or not port:
+        raise BadInput(f"--scheduler: expected HOST:PORT or tcp://HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise BadInput(f"--scheduler: cannot connect to {address!r}: "
+                       f"{exc.strerror or exc}") from None
 
 
 def acceptance_map(rows: Iterable[dict]) -> list[CellSummary]:

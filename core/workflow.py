@@ -322,7 +322,11 @@ def validate_model(store, model_id: int | None = None) -> ValidationReport:
     return ValidationReport(model_id, holdout, holdout_on, combined, ids, how)
 
 
-def export_model(store, model_id: int | None, path: str, fmt: str | None = None) -> str:
-    """Write a stored model (default: the newest MIMO) as json, mat or npz; returns the path."""
+def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
+                 overwrite: bool = False) -> str:
+    """Write a stored model (default: the newest MIMO) as json, mat or npz; returns the path.
+
+    An existing file is replaced only with ``overwrite``.
+    """
     _, model = model_from_store(store, model_id)
-    return str(export(model, path, fmt))
+    return str(export(model, path, fmt, overwrite=overwrite))

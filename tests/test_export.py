@@ -79,14 +79,44 @@ def test_failed_export_leaves_no_file_and_keeps_the_old_one(tmp_path):
     bad = model()
     bad.A[0, 0] = np.nan
     with pytest.raises(LimError, match="NaN"):
-        export.export(bad, target)
+        export.export(bad, target, overwrite=True)
     with pytest.raises(LimError, match="NaN"):
         export.export(bad, tmp_path / "new.mat")
     assert target.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lim-model.json"]
 
 
+def test_an_existing_file_is_replaced_only_when_asked(tmp_path):
+    target = tmp_path / "analyst.json"
+    target.write_text("the analyst's own export")
+    with pytest.raises(BadInput, match="exists; use --force"):
+        export.export(model(), target)
+    assert target.read_text() == "the analyst's own export"
+    export.export(model(), target, overwrite=True)
+    assert export.load_json(target).order == model().order
+
+
+def test_new_files_follow_the_umask(tmp_path):
+    import os
+
+    old = os.umask(0o077)
+    try:
+        path = export.export(model(), tmp_path / "private.json")
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o600
+    old = os.umask(0o022)
+    try:
+        path = export.export(model(), tmp_path / "shared.npz")
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o644
+
+
 def test_bad_requests(tmp_path):
+    with pytest.raises(BadInput, match="names a .json file but the format is mat"):
+        export.export(model(), tmp_path / "x.json", "mat")
+    assert not (tmp_path / "x.json").exists()
     with pytest.raises(BadInput, match="unknown format 'csv'"):
         export.export(model(), tmp_path / "m.csv")
     with pytest.raises(BadInput, match="does not exist"):

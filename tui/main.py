@@ -44,7 +44,10 @@ def login_name() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.db is not None and not args.db.strip():
+        parser.error("--db: empty path, give a database file")
     db = args.db or os.environ.get("LIM_DB") or DEFAULT_DB
     reviewer = (args.reviewer or "").strip() or login_name()
     from lim.tui.app import LimApp

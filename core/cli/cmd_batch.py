@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path
+from lim.core.cli.common import db_path, shown, whole_number
 
 
 def add_parser(sub, parents) -> None:
@@ -16,8 +16,12 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--config", metavar="FILE", help="TOML settings (see lim.core.batch_config)")
     p.add_argument("--require-decisions", action="store_true",
                    help="use only the analyst's decisions: approve nothing automatically")
-    p.add_argument("--workers", type=int, default=1, help="local worker processes for sweeps")
+    p.add_argument("--workers", type=whole_number("--workers", 1, 256), default=1,
+                   help="local worker processes for sweeps")
     p.add_argument("-o", "--output", metavar="FILE", help="model file (overrides the config)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing model file (and allow one outside the config's "
+                        "folder)")
     p.set_defaults(handler=run)
 
 
@@ -31,13 +35,16 @@ def run(args, out) -> dict:
     from lim.data import Store
 
     config = load_batch_config(args.config)
-    if args.output:
-        config = replace(config, model_path=args.output)
-    check_batch(config)  # bad settings fail before the database is created or touched
+    if args.output:  # a path typed on the command line: relative to here, anywhere
+        config = replace(config, model_path=args.output, config_dir=None)
+    db = db_path(args)
+    # every setting, the plant and the resources fail before the database is touched
+    check_batch(config, db, overwrite=args.force)
     load_plant(args.plant)
-    with Store.open(db_path(args)) as store, progress_bar("batch") as update:
+    with Store.open(db) as store, progress_bar("batch") as update:
         result = run_batch(store, config, plant_ref=args.plant,
                            require_decisions=args.require_decisions, workers=args.workers,
+                           overwrite=args.force,
                            progress=lambda stage, done, total: update(done, total, stage))
     doc = {"cells": [c.to_dict() for c in result.cells], "models": result.models,
            "model_path": result.model_path, "auto_approved": result.auto_approved,
@@ -62,7 +69,7 @@ def _render(console, doc: dict) -> None:
                       str(m.get("trials_used", m.get("combined_trials", ""))),
                       *(_fit(fit.get(k)) for k in ("dx", "dy", "dpsi")))
     console.print(table)
-    console.print(f"model written to {doc['model_path']}; {doc['auto_approved']} trials "
+    console.print(f"model written to {shown(doc['model_path'])}; {doc['auto_approved']} trials "
                   f"auto-approved; {doc['elapsed_s']:.1f} s")
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path, record_id
+from lim.core.cli.common import db_path, record_id, shown
 
 
 def add_parser(sub, parents) -> None:
@@ -14,6 +14,7 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--format", choices=("json", "mat", "npz"),
                    help="default: from the file's suffix")
     p.add_argument("-o", "--output", metavar="FILE", required=True)
+    p.add_argument("--force", action="store_true", help="replace FILE if it exists")
     p.set_defaults(handler=run)
 
 
@@ -22,7 +23,9 @@ def run(args, out) -> dict:
     from lim.data import Store
 
     with Store.open(db_path(args), create=False) as store:
-        path = export_model(store, args.model_id, args.output, args.format)
+        path = export_model(store, args.model_id, args.output, args.format,
+                            overwrite=args.force)
     doc = {"path": path, "model_id": args.model_id}
-    out.emit(doc, lambda d: out.console.print(f"model {d['model_id']} written to {d['path']}"))
+    out.emit(doc, lambda d: out.console.print(f"model {d['model_id']} written to "
+                                              f"{shown(d['path'])}"))
     return doc

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 
-from lim.core.cli.common import nonnegative_float, positive_float
+from lim.core.cli.common import nonnegative_float, positive_float, shown
 from lim.core.table1 import DEFAULT_DURATION_S
 from lim.core.trial import OUTPUT_NAMES, OUTPUT_UNITS, SIGNAL_KINDS
 
@@ -127,6 +127,8 @@ def store_trial(args, plant, result, verdict) -> tuple[int, bool]:
 
 
 def run(args, out) -> dict:
+    from lim.core.budget import check_sweep
+    from lim.core.cli.common import db_path
     from lim.core.plant import load_plant
     from lim.core.screening import load_criteria, screen
     from lim.core.simulate import simulate_trials
@@ -136,6 +138,9 @@ def run(args, out) -> dict:
     config = load_criteria(args.criteria)
     if args.out:
         check_out(args.out)  # before anything is simulated or stored
+    check_sweep(1, spec.n_steps + 1, len(plant.inputs),
+                db_path=None if args.no_store else db_path(args),
+                what=f"--duration {spec.duration_s:g}")
     result = simulate_trials(plant, [spec])[0]
     verdict = screen(result, config)
     trial_id, new = (None, False) if args.no_store else store_trial(args, plant, result, verdict)
@@ -157,7 +162,7 @@ def run(args, out) -> dict:
 def _render(console, doc: dict) -> None:
     from rich.table import Table
 
-    console.print(f"[bold]{doc['plant']}[/] channel {doc['channel']}: {doc['signal']} std "
+    console.print(f"[bold]{shown(doc['plant'])}[/] channel {doc['channel']}: {doc['signal']} std "
                   f"{doc['std']:g}, period {doc['period_s']:g} s, seed {doc['seed']}, "
                   f"{doc['duration_s']:g} s at dt {doc['dt_s']:g} s")
     t = Table()
@@ -173,7 +178,7 @@ def _render(console, doc: dict) -> None:
     if doc["status"] == "ok":
         console.print("status: [green]ok[/]")
     else:
-        console.print(f"status: [red]failed[/]: {doc['reason']}")
+        console.print(f"status: [red]failed[/]: {shown(doc['reason'])}")
     crit = Table(title="screening")
     for col in ("", "criterion", "value", "limit"):
         crit.add_column(col)
@@ -187,4 +192,4 @@ def _render(console, doc: dict) -> None:
              f"already stored as trial {doc['trial_id']}" if doc["trial_id"] else "not stored")
     console.print(f"verdict: {verdict}; {where}")
     if doc.get("out"):
-        console.print(f"signals written to {doc['out']}")
+        console.print(f"signals written to {shown(doc['out'])}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from lim.core.cli.common import db_path, float_list
+from lim.core.cli.common import db_path, float_list, positive_float
 
 
 def add_parser(sub, parents) -> None:
@@ -20,42 +20,55 @@ def add_parser(sub, parents) -> None:
                    help="change periods [s], comma separated")
     p.add_argument("--seeds", required=True, type=_count("--seeds"), help="seeds per cell")
     p.add_argument("--first-seed", type=_count("--first-seed", 0), default=0)
-    p.add_argument("--duration", type=float, help="trial duration [s] (default 400 n, 200 delta)")
-    p.add_argument("--dt", type=float, default=0.1, help="simulation step [s] (default 0.1)")
+    p.add_argument("--duration", type=positive_float("--duration"),
+                   help="trial duration [s] (default 400 n, 200 delta)")
+    p.add_argument("--dt", type=positive_float("--dt"), default=0.1,
+                   help="simulation step [s] (default 0.1)")
     p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
-    p.add_argument("--workers", type=_count("--workers"), default=1,
+    p.add_argument("--workers", type=_count("--workers", 1, 256), default=1,
                    help="local worker processes (default 1: this process)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler")
     p.add_argument("--batch-size", type=_count("--batch-size"), default=64)
     p.set_defaults(handler=run)
 
 
-def _count(option: str, minimum: int = 1):
+def _count(option: str, minimum: int = 1, maximum: int = 2**63 - 1):
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{option}: not a whole number: {text!r}") from None
-        if v < minimum:
-            raise argparse.ArgumentTypeError(f"{option}: must be at least {minimum}, got {v}")
+        if not minimum <= v <= maximum:
+            raise argparse.ArgumentTypeError(f"{option}: must be from {minimum} to {maximum}, "
+                                             f"got {v}")
         return v
     return parse
 
 
 def run(args, out) -> dict:
+    from lim.core.budget import check_sweep
     from lim.core.cli.progress import progress_bar
     from lim.core.plant import load_plant
-    from lim.core.sweep import SweepGrid, acceptance_map, run_sweep
+    from lim.core.screening import load_criteria
+    from lim.core.sweep import SweepGrid, acceptance_map, check_scheduler, run_sweep
     from lim.core.table1 import default_duration_s
     from lim.data import Store
 
+    # every setting is checked before the database or a campaign exists
     plant = load_plant(args.plant)
+    duration = default_duration_s(args.channel) if args.duration is None else args.duration
     grid = SweepGrid(args.channel, tuple(args.std), tuple(args.period), args.seeds,
-                     args.duration or default_duration_s(args.channel), args.dt, args.signal,
-                     args.first_seed)
+                     duration, args.dt, args.signal, args.first_seed)
+    load_criteria(args.criteria)
+    if args.scheduler:
+        check_scheduler(args.scheduler)
+    db = db_path(args)
+    n_trials = len(grid.stds) * len(grid.periods_s) * grid.seeds
+    check_sweep(n_trials, int(round(duration / args.dt)) + 1, len(plant.inputs), db_path=db,
+                what=f"{n_trials:,}-trial sweep")
     specs = grid.specs()  # validates durations, periods and dt before the store is touched
-    with Store.open(db_path(args)) as store:
+    with Store.open(db) as store:
         campaign = store.create_campaign(f"sweep {args.channel}", grid.settings(), plant.name,
                                          plant.parameter_hash())
         with progress_bar(f"sweep {args.channel}") as update:

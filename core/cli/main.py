@@ -59,10 +59,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C is: the work in flight is stopped and cleaned up."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     out = Output(getattr(args, "json", False))
+    previous = _install_sigterm()
     try:
         args.handler(args, out)
     except BadInput as exc:
@@ -71,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     except LimError as exc:
         print(f"lim-core {args.command}: error: {clean(exc)}", file=sys.stderr)
         return 1
+    except Terminated:
+        print(f"lim-core {args.command}: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"lim-core {args.command}: interrupted", file=sys.stderr)
         return 130
@@ -80,7 +92,26 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lim-core {args.command}: internal error: {type(exc).__name__}: {clean(exc)}",
               file=sys.stderr)
         return 1
+    finally:
+        _restore_sigterm(previous)
     return 0
+
+
+def _install_sigterm():
+    """SIGTERM raises :class:`Terminated` in the main thread (elsewhere: left alone)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _on_sigterm)
+
+
+def _restore_sigterm(previous) -> None:
+    import signal
+
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
