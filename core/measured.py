@@ -5,7 +5,9 @@ File format
 A header row of column names, then one row per sample; several trials may share a file,
 told apart by the ``trial`` column (a trial's rows must be contiguous). Column names are
 matched case-insensitively, extra columns are ignored, blank lines and lines starting with
-``#`` are skipped. Decimal point ``.``, comma separated.
+``#`` are skipped. Decimal point ``.``, comma separated, UTF-8 with or without a byte-order
+mark (Excel's "CSV UTF-8"). The file is read as it streams: memory is about 8 bytes per
+number, whatever the file's size.
 
 Absolute signals (the default):
 
@@ -40,27 +42,43 @@ Validation (every error is a :class:`~lim.core.errors.BadInput` naming
 
 * every required column present; every value a finite number;
 * at least ``min_samples`` samples per trial; time strictly increasing, every step within
-  ``dt_tolerance`` (relative) of the trial's median step;
+  ``dt_tolerance`` (relative) of the trial's median step, and at most
+  :data:`MAX_STEP_S` (a step of hours is a wrong time unit or column);
 * inputs within the plant's actuator limits (a ``delta`` column in degrees of the default
   plant lies within +-35: values beyond it are a wrong unit, or a wrong plant);
+* positions plausible: within :data:`MAX_POSITION_M` of the origin, and a speed over
+  ground (over the course window) of at most :data:`MAX_SPEED_FACTOR` times u0, and at
+  most :data:`MAX_SPEED_MPS`;
 * heading plausibility, against the track: yaw rate ``|dpsi/dt|`` at most
   ``max_yaw_rate_deg_s`` (default 20 deg/s; a heading in a unit larger than degrees, or
   radians multiplied wrongly, moves implausibly fast), and the heading must agree with the
-  course over ground ``chi`` of the track (direction of the displacement over 5 s, where
-  the ship makes way at >= 0.3 u0): the median of ``|psi - chi|`` (wrapped, psi averaged
-  over the same 5 s) at most 45 deg, and when the course turns by more than 5 deg in a
-  trial (5th to 95th percentile range) the heading must turn by between 1/5 and 5 times
-  as much. A heading in radians read as degrees fails both (it is about 57
-  times too small) unless the ship keeps a course near 0 and never turns, where the
-  mistake cannot be seen and also hardly matters. In deviation files the track is rebuilt
-  from ``dx, dy`` and the reference, and ``dpsi`` is checked the same way.
+  course over ground ``chi`` of the track (direction of the displacement over
+  :data:`COURSE_WINDOW_S`, or longer when the fixes are noisy: ``14 sigma / u0`` with the
+  position noise ``sigma`` estimated from the track's second differences, so 1-Hz GPS with
+  a 1-m error is judged over 13 s; only where the ship makes way at >= 0.3 u0). Three
+  readings of the
+  column are compared explicitly: as given (degrees), as radians, and with the opposite
+  sign (heading measured from y towards x). The median ``|psi - chi|`` (wrapped, psi
+  averaged over the same window) of the reading as given must be at most
+  ``heading_tolerance_deg`` (default 30 deg; raise it for noisy positions, e.g. 1-Hz GPS
+  with a 1-m error, or a strong current), and neither other reading may agree with the
+  track markedly better: by more than the course's own scatter (its median absolute
+  deviation from a running median) plus 3 deg, and to less than half the mismatch of the
+  reading as given. When the course turns by more than 5 deg (5th to 95th percentile
+  range) the heading must also turn by between 1/5 and 5 times as much. A heading near 0
+  on a straight course cannot tell the three readings apart (the mistake hardly matters
+  there), and is accepted. In deviation files the track is rebuilt from ``dx, dy`` and the
+  reference, and ``dpsi`` is checked the same way;
+* a ``channel`` column must agree with the inputs: a channel-``n`` trial whose other
+  inputs leave the operating point (or the reverse) is refused.
 """
 
 from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from array import array
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -73,8 +91,8 @@ from lim.core.trial import CHANNELS, TrialResult
 MAX_YAW_RATE_DEG_S = 20.0
 """Fastest plausible heading change of a ship [deg/s]."""
 
-COURSE_MISMATCH_DEG = 45.0
-"""Largest plausible median difference between heading and course over ground [deg]."""
+HEADING_TOLERANCE_DEG = 30.0
+"""Default largest median difference between heading and course over ground [deg]."""
 
 TURN_RATIO = 5.0
 """Heading and course turns may differ by at most this factor either way."""
@@ -88,18 +106,38 @@ COURSE_WINDOW_S = 5.0
 MIN_MAKING_WAY = 0.3
 """Course over ground is used only where the speed over ground is at least this times u0."""
 
+MAX_STEP_S = 10.0
+"""Largest plausible sample step of a measured trial [s]."""
+
+MAX_POSITION_M = 1e7
+"""Positions farther than this from the origin [m] are not a trial's."""
+
+MAX_SPEED_FACTOR = 10.0
+MAX_SPEED_MPS = 30.0
+"""Speed over ground at most ``MAX_SPEED_FACTOR * u0`` and at most ``MAX_SPEED_MPS``."""
+
+CHANNEL_INPUT_TOLERANCE = 1e-9
+"""An input whose deviation never exceeds this is held at the operating point."""
+
 
 @dataclass
-class _Column:
-    name: str
-    index: int  # 0-based position in the header
-    values: list[str]
+class _Block:
+    """One trial's rows while the file streams: numbers per column, lines, channels seen."""
+
+    label: str
+    first_line: int
+    columns: dict[str, array]
+    lines: array = field(default_factory=lambda: array("q"))
+    channels: dict[str, int] = field(default_factory=dict)
+    """Channel value -> first line it appears on."""
 
 
 def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: bool = False,
                       operating_point: OperatingPoint | None = None, min_samples: int = 50,
                       dt_tolerance: float = 0.01,
-                      max_yaw_rate_deg_s: float = MAX_YAW_RATE_DEG_S) -> list[TrialResult]:
+                      max_yaw_rate_deg_s: float = MAX_YAW_RATE_DEG_S,
+                      heading_tolerance_deg: float = HEADING_TOLERANCE_DEG
+                      ) -> list[TrialResult]:
     """Read, validate and convert measured trials.
 
     Parameters
@@ -118,6 +156,9 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
         Largest relative difference of a time step from the trial's median step.
     max_yaw_rate_deg_s : float
         Fastest plausible heading change [deg/s].
+    heading_tolerance_deg : float
+        Largest median difference between heading and course over ground [deg]; raise it
+        for noisy positions or a strong current.
 
     Returns
     -------
@@ -130,116 +171,104 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     BadInput
         Anything wrong in the file, as ``FILE:LINE:COLUMN: message``.
     """
+    if not (math.isfinite(heading_tolerance_deg) and 0 < heading_tolerance_deg <= 180):
+        raise BadInput(f"--heading-tolerance: must be within (0, 180] deg, got "
+                       f"{heading_tolerance_deg!r}")
     plant = plant or load_plant(None)
     op = operating_point or plant.operating_point
     name = str(path)
-    header, rows, lines = _read_rows(path)
     inputs = [("d" + n) if deviations else n for n in plant.input_names]
     outputs = ["dx", "dy", "dpsi"] if deviations else ["x", "y", "psi"]
-    cols = _columns(name, header, rows, ["trial", "t", *inputs, *outputs])
-    channel_col = _optional_column(header, rows, "channel")
-    results = []
-    for label, start, stop in list(_trial_blocks(name, cols["trial"], lines)):
-        sl = slice(start, stop)
-        num = {c: _numbers(name, cols[c], lines, sl) for c in ["t", *inputs, *outputs]}
-        results.append(_trial(name, label, lines[sl], num, inputs, outputs, deviations,
-                              plant, op, channel_col, sl, min_samples, dt_tolerance,
-                              max_yaw_rate_deg_s, header))
+    header, blocks = _stream(name, path, ["t", *inputs, *outputs])
+    col = {c: header.index(c) + 1 for c in ["trial", "t", *inputs, *outputs]}
+    channel_col = header.index("channel") + 1 if "channel" in header else None
+    limits = _Limits(min_samples, dt_tolerance, max_yaw_rate_deg_s, heading_tolerance_deg)
+    results = [_trial(name, b, inputs, outputs, deviations, plant, op, col, channel_col, limits)
+               for b in blocks]
     if not results:
         raise BadInput(f"{name}: no data rows")
     return results
 
 
-def _read_rows(path) -> tuple[list[str], list[list[str]], list[int]]:
-    name = str(path)
+@dataclass(frozen=True)
+class _Limits:
+    min_samples: int
+    dt_tolerance: float
+    max_yaw_rate: float
+    heading_tolerance: float
+
+
+def _stream(name: str, path, numeric: list[str]) -> tuple[list[str], list[_Block]]:
+    """Read the file row by row into per-trial number arrays (8 bytes a value)."""
+    blocks: list[_Block] = []
+    seen: set[str] = set()
+    header: list[str] | None = None
     try:
-        with open(path, newline="", encoding="utf-8") as fh:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
             reader = csv.reader(fh)
-            header = None
-            rows, lines = [], []
             for row in reader:
                 if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
                     continue
                 if header is None:
                     header = [h.strip().lower() for h in row]
+                    index = _required(name, header, ["trial", *numeric])
+                    chan_i = header.index("channel") if "channel" in header else None
                     continue
+                line = reader.line_num
                 if len(row) != len(header):
-                    raise BadInput(f"{name}:{reader.line_num}: {len(row)} fields, the header "
-                                   f"has {len(header)}")
-                rows.append(row)
-                lines.append(reader.line_num)
+                    raise BadInput(f"{name}:{line}: {len(row)} fields, the header has "
+                                   f"{len(header)}")
+                label = row[index["trial"]].strip()
+                if not blocks or label != blocks[-1].label:
+                    if label == "":
+                        raise BadInput(f"{name}:{line}:{index['trial'] + 1}: empty trial label")
+                    if label in seen:
+                        raise BadInput(f"{name}:{line}:{index['trial'] + 1}: rows of trial "
+                                       f"{label!r} are not contiguous")
+                    seen.add(label)
+                    blocks.append(_Block(label, line, {c: array("d") for c in numeric}))
+                block = blocks[-1]
+                for c in numeric:
+                    block.columns[c].append(_number(name, line, index[c], c, row[index[c]]))
+                block.lines.append(line)
+                if chan_i is not None:
+                    block.channels.setdefault(row[chan_i].strip(), line)
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise BadInput(f"{name}: cannot read CSV: {exc}") from None
     if header is None:
         raise BadInput(f"{name}: empty file, expected a header row")
-    return header, rows, lines
+    return header, blocks
 
 
-def _columns(name: str, header: list[str], rows: list[list[str]], required: list[str]
-             ) -> dict[str, _Column]:
-    out = {}
-    for col in required:
-        if col not in header:
-            raise BadInput(f"{name}:1: missing column {col!r} (header: {', '.join(header)})")
-        i = header.index(col)
-        out[col] = _Column(col, i, [r[i].strip() for r in rows])
-    return out
+def _required(name: str, header: list[str], required: list[str]) -> dict[str, int]:
+    for c in required:
+        if c not in header:
+            raise BadInput(f"{name}:1: missing column {c!r} (header: {', '.join(header)})")
+    return {c: header.index(c) for c in required}
 
 
-def _optional_column(header: list[str], rows: list[list[str]], col: str) -> _Column | None:
-    if col not in header:
-        return None
-    i = header.index(col)
-    return _Column(col, i, [r[i].strip() for r in rows])
-
-
-def _trial_blocks(name: str, trial: _Column, lines: list[int]):
-    """(label, start, stop) of each trial's contiguous rows."""
-    seen: set[str] = set()
-    start = 0
-    labels = trial.values
-    for i in range(1, len(labels) + 1):
-        if i == len(labels) or labels[i] != labels[start]:
-            label = labels[start]
-            if label == "":
-                raise BadInput(f"{name}:{lines[start]}:{trial.index + 1}: empty trial label")
-            if label in seen:
-                raise BadInput(f"{name}:{lines[start]}:{trial.index + 1}: rows of trial "
-                               f"{label!r} are not contiguous")
-            seen.add(label)
-            yield label, start, i
-            start = i
-
-
-def _numbers(name: str, col: _Column, lines: list[int], sl: slice) -> np.ndarray:
-    texts = col.values[sl]
+def _number(name: str, line: int, index: int, column: str, text: str) -> float:
     try:
-        values = np.array(texts, dtype=float)
+        v = float(text)
     except ValueError:
-        values = None
-    if values is not None and np.all(np.isfinite(values)):
-        return values
-    for k, text in enumerate(texts):
-        try:
-            ok = math.isfinite(float(text))
-        except ValueError:
-            ok = False
-        if not ok:
-            line = lines[sl][k]
-            raise BadInput(f"{name}:{line}:{col.index + 1}: {col.name}: not a finite number: "
-                           f"{text!r}")
-    raise AssertionError("unreachable")  # pragma: no cover
+        v = math.nan
+    if not math.isfinite(v):
+        raise BadInput(f"{name}:{line}:{index + 1}: {column}: not a finite number: "
+                       f"{text.strip()!r}")
+    return v
 
 
-def _trial(name, label, lines, num, inputs, outputs, deviations, plant, op, channel_col, sl,
-           min_samples, dt_tolerance, max_yaw_rate, header) -> TrialResult:
-    col = {c: header.index(c) + 1 for c in num}
+def _trial(name, block: _Block, inputs, outputs, deviations, plant, op, col, channel_col,
+           limits: _Limits) -> TrialResult:
+    num = {c: np.frombuffer(a, dtype=np.float64) for c, a in block.columns.items()}
+    lines = np.frombuffer(block.lines, dtype=np.int64)
+    label = block.label
     t = num["t"]
-    where = f"{name}:{lines[0]}"
-    if len(t) < min_samples:
+    where = f"{name}:{block.first_line}"
+    if len(t) < limits.min_samples:
         raise BadInput(f"{where}:{col['t']}: trial {label!r} has {len(t)} samples, at least "
-                       f"{min_samples} needed")
-    dt_s = _check_time(name, label, t, lines, col["t"], dt_tolerance)
+                       f"{limits.min_samples} needed")
+    dt_s = _check_time(name, label, t, lines, col["t"], limits.dt_tolerance)
     u_op = np.array([op.inputs[n] for n in plant.input_names], float)
     values = np.column_stack([num[c] for c in inputs])
     absolute_inputs = values + u_op if deviations else values
@@ -252,14 +281,16 @@ def _trial(name, label, lines, num, inputs, outputs, deviations, plant, op, chan
         x, y, psi_deg = _track_from_deviations(ts, dev, op.speed_mps)
     else:
         x, y, psi_deg = num["x"], num["y"], _unwrap_deg(num["psi"])
+    _check_positions(name, label, lines, col, outputs, x, y, ts, dt_s, op.speed_mps)
+    if not deviations:
         dev = compute_deviations(ts, x, y, np.radians(psi_deg), op.speed_mps)
         pose0 = (float(x[0]), float(y[0]), float(num["psi"][0]))
     _check_heading(where, col[outputs[2]], outputs[2], label, ts, x, y, psi_deg, dt_s,
-                   op.speed_mps, max_yaw_rate)
-    channel = _channel(name, label, du, plant, channel_col, sl, lines, where)
+                   op.speed_mps, limits)
+    channel = _channel(name, label, du, plant, block, channel_col, where)
     return TrialResult(t_s=ts, du=du, dy=dev, pose0=pose0, spec=None, source="measured",
                        meta={"file": name, "trial": label, "channel": channel,
-                             "line": lines[0], "dt_s": dt_s,
+                             "line": block.first_line, "dt_s": dt_s,
                              "operating_point": dict(op.inputs, u=op.speed_mps)})
 
 
@@ -276,6 +307,10 @@ def _check_time(name, label, t, lines, column, tol) -> float:
         k = off[0] + 1
         raise BadInput(f"{name}:{lines[k]}:{column}: t: step {steps[k - 1]:g} s differs from "
                        f"the trial's step {dt:g} s by more than {tol:.0%} (trial {label!r})")
+    if dt > MAX_STEP_S:
+        raise BadInput(f"{name}:{lines[1]}:{column}: t: a step of {dt:g} s is implausible for "
+                       f"a manoeuvring trial (at most {MAX_STEP_S:g} s): is t in seconds? "
+                       f"(trial {label!r})")
     return dt
 
 
@@ -292,6 +327,27 @@ def _check_limits(name, label, absolute, plant, inputs, lines, col) -> None:
                            f"{plant.name!r} (wrong unit?) in trial {label!r}")
 
 
+def _check_positions(name, label, lines, col, outputs, x, y, ts, dt_s, u0) -> None:
+    for c, v in ((outputs[0], x), (outputs[1], y)):
+        far = np.flatnonzero(np.abs(v) > MAX_POSITION_M)
+        if far.size:
+            k = far[0]
+            raise BadInput(f"{name}:{lines[k]}:{col[c]}: {c}: {v[k]:g} m is not a position "
+                           f"of a trial (more than {MAX_POSITION_M:g} m from the origin; "
+                           f"trial {label!r})")
+    w = max(1, int(round(COURSE_WINDOW_S / dt_s)))
+    if len(ts) <= w:
+        return
+    speed = np.hypot(x[w:] - x[:-w], y[w:] - y[:-w]) / (ts[w:] - ts[:-w])
+    limit = min(MAX_SPEED_MPS, MAX_SPEED_FACTOR * max(abs(u0), 0.1))
+    fast = np.flatnonzero(speed > limit)
+    if fast.size:
+        k = fast[0] + w
+        raise BadInput(f"{name}:{lines[k]}:{col[outputs[0]]}: {outputs[0]}, {outputs[1]}: the "
+                       f"track moves at {speed[fast[0]]:.3g} m/s (plausible at most "
+                       f"{limit:.3g} m/s): are the positions in metres? (trial {label!r})")
+
+
 def _unwrap_deg(psi_deg: np.ndarray) -> np.ndarray:
     return np.degrees(np.unwrap(np.radians(psi_deg)))
 
@@ -301,15 +357,23 @@ def _track_from_deviations(ts, dev, u0):
     return u0 * ts + dev[:, 0], dev[:, 1], dev[:, 2]
 
 
-def _check_heading(where, column, cname, label, ts, x, y, psi_deg, dt_s, u0, max_rate) -> None:
+def _wrapped_gap(a_deg: np.ndarray, b_deg: np.ndarray) -> np.ndarray:
+    return np.abs((a_deg - b_deg + 180.0) % 360.0 - 180.0)
+
+
+def _check_heading(where, column, cname, label, ts, x, y, psi_deg, dt_s, u0,
+                   limits: _Limits) -> None:
     rate = np.abs(np.diff(psi_deg)) / dt_s
-    if rate.size and rate.max() > max_rate:
+    if rate.size and rate.max() > limits.max_yaw_rate:
         raise BadInput(f"{where}:{column}: {cname}: heading changes at {rate.max():.3g} deg/s "
-                       f"(plausible at most {max_rate:g} deg/s): is it in degrees? "
+                       f"(plausible at most {limits.max_yaw_rate:g} deg/s): is it in degrees? "
                        f"(trial {label!r})")
-    # course over ground from displacements over COURSE_WINDOW_S: position noise averages out
-    w = max(1, int(round(COURSE_WINDOW_S / dt_s)))
-    if len(ts) <= w:
+    # course over ground from displacements over a window long enough for the position
+    # noise to average out: at least COURSE_WINDOW_S, longer for noisy fixes (GPS)
+    noise_m = _position_noise_m(x, y)
+    window_s = max(COURSE_WINDOW_S, 14.0 * noise_m / max(u0, 1e-3))
+    w = max(1, int(round(window_s / dt_s)))
+    if len(ts) <= 4 * w:
         return
     ex, ey = x[w:] - x[:-w], y[w:] - y[:-w]
     way = np.hypot(ex, ey) >= MIN_MAKING_WAY * u0 * (ts[w:] - ts[:-w])
@@ -317,33 +381,76 @@ def _check_heading(where, column, cname, label, ts, x, y, psi_deg, dt_s, u0, max
         return
     chi = np.degrees(np.unwrap(np.arctan2(ey[way], ex[way])))
     psi = 0.5 * (psi_deg[w:] + psi_deg[:-w])[way]
-    gap = np.abs((psi - chi + 180.0) % 360.0 - 180.0)
-    if np.median(gap) > COURSE_MISMATCH_DEG:
+    readings = {"as given": psi, "in radians": np.degrees(psi), "with the opposite sign": -psi}
+    gaps = {k: float(np.median(_wrapped_gap(v, chi))) for k, v in readings.items()}
+    # how much the course scatters from noise alone [deg]: from the fixes' noise, or the
+    # course's own deviation from its running median, whichever is larger
+    scatter = max(math.degrees(math.sqrt(2.0) * noise_m / max(u0 * w * dt_s, 1e-9)),
+                  _course_scatter(chi))
+    given = gaps["as given"]
+    for reading in ("in radians", "with the opposite sign"):
+        better = given - gaps[reading]
+        if better > scatter + 3.0 and gaps[reading] < 0.5 * given:
+            raise BadInput(f"{where}:{column}: {cname}: the heading agrees with the course over "
+                           f"ground {reading} (median difference {gaps[reading]:.3g} deg) far "
+                           f"better than as given ({given:.3g} deg): is it in degrees, from x "
+                           f"towards y? (trial {label!r})")
+    if given > limits.heading_tolerance:
         raise BadInput(f"{where}:{column}: {cname}: heading differs from the course over "
-                       f"ground by {np.median(gap):.3g} deg (median; plausible at most "
-                       f"{COURSE_MISMATCH_DEG:g}): is it in degrees? (trial {label!r})")
+                       f"ground by {given:.3g} deg (median; plausible at most "
+                       f"{limits.heading_tolerance:g}, --heading-tolerance raises it): is it "
+                       f"in degrees? (trial {label!r})")
     course_turn = float(np.subtract(*np.percentile(chi, [95, 5])))
     heading_turn = float(np.subtract(*np.percentile(psi, [95, 5])))
-    if course_turn > MIN_TURN_DEG and not (
+    if course_turn > MIN_TURN_DEG + 4.0 * scatter and not (
             course_turn / TURN_RATIO <= heading_turn <= course_turn * TURN_RATIO):
         raise BadInput(f"{where}:{column}: {cname}: heading turns by {heading_turn:.3g} deg "
                        f"while the track turns by {course_turn:.3g} deg: is it in degrees? "
                        f"(trial {label!r})")
 
 
-def _channel(name, label, du, plant, channel_col, sl, lines, where) -> str:
-    if channel_col is not None:
-        values = set(channel_col.values[sl])
-        if len(values) != 1:
-            raise BadInput(f"{where}:{channel_col.index + 1}: channel: trial {label!r} has "
-                           f"several channels {sorted(values)}")
-        channel = values.pop()
-        if channel not in CHANNELS:
-            raise BadInput(f"{where}:{channel_col.index + 1}: channel: unknown channel "
-                           f"{channel!r} (expected one of {', '.join(CHANNELS)})")
-        return channel
-    varies = [np.max(np.abs(du[:, i])) > 1e-9 for i in range(du.shape[1])]
+def _position_noise_m(x: np.ndarray, y: np.ndarray) -> float:
+    """Standard deviation of white noise on the position fixes [m], from second differences.
+
+    A ship's track is smooth at the sampling rate: its second differences are noise, of
+    standard deviation ``sqrt(6) sigma`` (robust estimate: 1.4826 x the median absolute
+    value).
+    """
+    if x.size < 5:
+        return 0.0
+    d2 = np.concatenate([np.diff(x, 2), np.diff(y, 2)])
+    return float(1.4826 * np.median(np.abs(d2)) / math.sqrt(6.0))
+
+
+def _course_scatter(chi_deg: np.ndarray, window: int = 9) -> float:
+    """Median absolute deviation of the course from its running median [deg]: its noise."""
+    if chi_deg.size < window:
+        return 0.0
+    from scipy.ndimage import median_filter
+
+    smooth = median_filter(chi_deg, size=window, mode="nearest")
+    return float(np.median(np.abs(chi_deg - smooth)))
+
+
+def _channel(name, label, du, plant, block: _Block, channel_col, where) -> str:
+    varies = [bool(np.max(np.abs(du[:, i])) > CHANNEL_INPUT_TOLERANCE)
+              for i in range(du.shape[1])]
     names = plant.input_names
+    if channel_col is not None:
+        if len(block.channels) != 1:
+            raise BadInput(f"{where}:{channel_col}: channel: trial {label!r} has several "
+                           f"channels {sorted(block.channels)}")
+        channel, line = next(iter(block.channels.items()))
+        if channel not in CHANNELS:
+            raise BadInput(f"{name}:{line}:{channel_col}: channel: unknown channel "
+                           f"{channel!r} (expected one of {', '.join(CHANNELS)})")
+        if channel in names:
+            others = [n for n, v in zip(names, varies, strict=True) if v and n != channel]
+            if others:
+                raise BadInput(f"{name}:{line}:{channel_col}: channel: trial {label!r} says "
+                               f"{channel!r} but input {others[0]!r} leaves the operating "
+                               f"point too (a channel varies one input)")
+        return channel
     if sum(varies) >= 2:
         return "both"
     if sum(varies) == 1:

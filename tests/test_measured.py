@@ -122,3 +122,87 @@ def test_other_rejections(tmp_path, plant, trials):
     still = (t, u * 0 + plant.operating_inputs(), x, y, psi, dev)
     msg = error_of(write(tmp_path / "z.csv", {"a": still}), plant)
     assert "no input leaves the operating point" in msg
+
+
+def straight(plant, course_deg, dt_s=DT, k=K):
+    """A channel-n trial on a straight course: the heading is the course."""
+    cmd = np.tile(plant.operating_inputs(), (1, k, 1))
+    cmd[0, :, 0] += np.sign(np.sin(2 * np.pi * np.arange(k) * dt_s / 40))
+    out = simulate_commands(plant, cmd, dt_s, pose0=(0.0, 0.0, course_deg), keep_states=True)
+    s = out.states[0]
+    u = np.concatenate([cmd[0], cmd[0, -1:]])
+    return out.t_s, u, s[:, 0], s[:, 1], np.degrees(s[:, 2]), out.deviations[0]
+
+
+@pytest.mark.parametrize("course", [-30.0, -12.0, 8.0, 25.0, 46.0, 170.0])
+def test_a_heading_in_radians_is_caught_on_any_straight_course(tmp_path, plant, course):
+    t, u, x, y, psi, dev = straight(plant, course)
+    assert np.ptp(psi) < 1e-9  # the ship never turns: only the hypothesis test can tell
+    read_measured_csv(write(tmp_path / "ok.csv", {"a": (t, u, x, y, psi, dev)}), plant)
+    msg = error_of(write(tmp_path / "rad.csv", {"a": (t, u, x, y, np.radians(psi), dev)}),
+                   plant)
+    assert "in radians" in msg and ":7:" in msg.split(" ")[0]
+
+
+@pytest.mark.parametrize("course", [12.0, -20.0, 35.0])
+def test_a_sign_flipped_heading_near_north_is_caught(tmp_path, plant, course):
+    t, u, x, y, psi, dev = straight(plant, course)
+    msg = error_of(write(tmp_path / "flip.csv", {"a": (t, u, x, y, -psi, dev)}), plant)
+    assert "opposite sign" in msg
+
+
+@pytest.mark.parametrize("gps_m", [0.1, 0.5, 1.0])
+def test_gps_noise_at_1_hz_imports_and_radians_are_still_caught(tmp_path, plant, gps_m):
+    rng = np.random.default_rng(int(gps_m * 10))
+    t, u, x, y, psi, dev = straight(plant, 30.0, dt_s=1.0, k=300)
+    noisy = (t, u, x + gps_m * rng.standard_normal(t.size),
+             y + gps_m * rng.standard_normal(t.size), psi + 0.5 * rng.standard_normal(t.size),
+             dev)
+    (r,) = read_measured_csv(write(tmp_path / "gps.csv", {"a": noisy}), plant)
+    assert r.meta["channel"] == "n"
+    rad = (*noisy[:4], np.radians(noisy[4]), dev)
+    assert "in radians" in error_of(write(tmp_path / "gps-rad.csv", {"a": rad}), plant)
+
+
+def test_implausible_positions_steps_and_channels_are_refused(tmp_path, plant, trials):
+    t, u, x, y, psi, dev = trials["turns"]
+    far = write(tmp_path / "far.csv", {"a": (t, u, x + 1e30, y, psi, dev)})
+    assert "not a position of a trial" in error_of(far, plant)
+    km = write(tmp_path / "km.csv", {"a": (t, u, x * 1000, y * 1000, psi, dev)})
+    assert "m/s" in error_of(km, plant) and "metres" in error_of(km, plant)
+    slow = write(tmp_path / "slow.csv", {"a": (t * 1e6, u, x, y, psi, dev)})
+    assert "is t in seconds" in error_of(slow, plant)
+    f = write(tmp_path / "ch.csv", {"a": trials["turns"]}, header="trial,t,n,delta,x,y,psi")
+    lines = f.read_text().splitlines()
+    f.write_text("\n".join([lines[0] + ",channel"] + [ln + ",n" for ln in lines[1:]]) + "\n")
+    msg = error_of(f, plant)
+    assert msg.startswith(f"{f}:2:8: channel:") and "'delta' leaves the operating point" in msg
+
+
+def test_a_utf8_byte_order_mark_is_read(tmp_path, plant, trials):
+    f = write(tmp_path / "excel.csv", {"a": trials["turns"]})
+    f.write_bytes(b"\xef\xbb\xbf" + f.read_bytes())
+    (r,) = read_measured_csv(f, plant)
+    assert r.meta["trial"] == "a"
+
+
+def test_import_memory_is_bounded_by_the_numbers(tmp_path, plant, trials):
+    import tracemalloc
+
+    t, u, x, y, psi, dev = trials["speeds"]
+    reps = 250  # 100,000 rows
+    lines = ["trial,t,n,delta,x,y,psi"]
+    for r in range(reps):
+        for k in range(t.size):
+            lines.append(f"T{r},{t[k]:.10g},{u[k, 0]:.17g},{u[k, 1]:.17g},{x[k]:.17g},{y[k]:.17g},"
+                         f"{psi[k]:.17g}")
+    f = tmp_path / "big.csv"
+    f.write_text("\n".join(lines) + "\n")
+    rows = len(lines) - 1
+    tracemalloc.start()
+    got = read_measured_csv(f, plant)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert len(got) == reps
+    # the results themselves hold ~13 float64 per row; the reading adds 7 + a line number
+    assert peak / rows < 400, f"{peak / rows:.0f} bytes per row"
