@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path
+from lim.core.cli.common import db_path, positive_float, shown
 
 
 def add_parser(sub, parents) -> None:
@@ -17,6 +17,10 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--deviations", action="store_true",
                    help="the file holds deviations instead of absolute signals")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
+    p.add_argument("--heading-tolerance", metavar="DEG", default=30.0,
+                   type=positive_float("--heading-tolerance"),
+                   help="largest median difference between heading and course over ground "
+                        "(default 30 deg; raise it for noisy positions or a strong current)")
     p.set_defaults(handler=run)
 
 
@@ -28,7 +32,8 @@ def run(args, out) -> dict:
 
     plant = load_plant(args.plant)
     config = load_criteria(args.criteria)
-    results = read_measured_csv(args.file, plant, deviations=args.deviations)
+    results = read_measured_csv(args.file, plant, deviations=args.deviations,
+                                heading_tolerance_deg=args.heading_tolerance)
     verdicts = [screen(r, config) for r in results]
     with Store.open(db_path(args)) as store:
         added = store.add_trials(results, verdicts, plant.name, plant.parameter_hash())
@@ -36,7 +41,8 @@ def run(args, out) -> dict:
            "already_stored": added.n_skipped,
            "passed": [v.passed for v in verdicts]}
     out.emit(doc, lambda d: out.console.print(
-        f"{args.file}: {d['imported']} trials imported ({d['already_stored']} already stored), "
+        f"{shown(args.file)}: {d['imported']} trials imported "
+        f"({d['already_stored']} already stored), "
         f"ids {', '.join(map(str, d['trial_ids']))}; "
         f"{sum(d['passed'])} pass screening"))
     return doc
