@@ -179,6 +179,7 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
     BadInput
         Unknown channel, bad numbers. LimError: a step run diverged.
     """
+    from lim.core.budget import check_sweep
     from lim.core.simulate import simulate_commands
 
     setup = _setup(channel)
@@ -195,6 +196,7 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
                        f"longest change period needs it")
     sizes = [step, -step] + [s * sign for s in stds for sign in (1.0, -1.0)]
     k_steps = int(round(duration_s / dt_s))
+    check_sweep(len(sizes), k_steps + 1, len(plant.inputs), what=f"--duration {duration_s:g}")
     inp = plant.input_index(channel)
     cmd = np.tile(plant.operating_inputs(), (len(sizes), k_steps, 1))
     cmd[:, :, inp] += np.asarray(sizes)[:, None]

@@ -388,13 +388,12 @@ def _check_heading(where, column, cname, label, ts, x, y, psi_deg, dt_s, u0,
     scatter = max(math.degrees(math.sqrt(2.0) * noise_m / max(u0 * w * dt_s, 1e-9)),
                   _course_scatter(chi))
     given = gaps["as given"]
-    for reading in ("in radians", "with the opposite sign"):
-        better = given - gaps[reading]
-        if better > scatter + 3.0 and gaps[reading] < 0.5 * given:
-            raise BadInput(f"{where}:{column}: {cname}: the heading agrees with the course over "
-                           f"ground {reading} (median difference {gaps[reading]:.3g} deg) far "
-                           f"better than as given ({given:.3g} deg): is it in degrees, from x "
-                           f"towards y? (trial {label!r})")
+    reading = min(("in radians", "with the opposite sign"), key=gaps.get)
+    if given - gaps[reading] > scatter + 3.0 and gaps[reading] < 0.5 * given:
+        raise BadInput(f"{where}:{column}: {cname}: the heading agrees with the course over "
+                       f"ground {reading} (median difference {gaps[reading]:.3g} deg) far "
+                       f"better than as given ({given:.3g} deg): is it in degrees, from x "
+                       f"towards y? (trial {label!r})")
     if given > limits.heading_tolerance:
         raise BadInput(f"{where}:{column}: {cname}: heading differs from the course over "
                        f"ground by {given:.3g} deg (median; plausible at most "

@@ -168,7 +168,8 @@ def _check_design(lengths: Sequence[int], m: int, p: int, horizon: int,
     if cols < rows:
         longest = max(lengths)
         raise BadInput(
-            f"too little data for horizon {horizon}: the trials give {cols} Hankel columns "
+            f"horizon: too little data for horizon {horizon}: the trials give {cols} Hankel "
+            f"columns "
             f"(each trial of K samples gives K - {2 * horizon - 1}; longest trial {longest} "
             f"samples), at least {rows} = 2*horizon*(inputs+outputs) are needed; use more or "
             "longer trials or a smaller horizon")

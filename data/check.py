@@ -15,7 +15,7 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lim.data.errors import MissingDatabase
+from lim.data.errors import MissingDatabase, NotADatabase
 
 COUNTED = ("campaigns", "trials", "signals", "criteria", "decisions", "models", "validations")
 
@@ -99,6 +99,8 @@ def check_database(path: str, full: bool = False, busy_timeout_s: float = 10.0
             pragma = "integrity_check" if full else "quick_check"
             report.sqlite = [r[0] for r in conn.execute(f"PRAGMA {pragma}(100)")]
         except sqlite3.DatabaseError as exc:
+            if "not a database" in str(exc):  # not damaged: the wrong file
+                raise NotADatabase(f"{path}: not an SQLite database ({exc})") from None
             report.error = f"SQLite cannot read the file: {exc}"
             return report
         try:

@@ -86,7 +86,7 @@ def test_check_of_a_file_sqlite_cannot_read_reports_it(tmp_path, capsys):
     bad = tmp_path / "bad.db"
     bad.write_bytes(b"not a database at all" * 100)
     code, out, err = run(capsys, "check", "--db", str(bad), "--json")
-    assert code == 1 and "SQLite cannot read the file" in err
+    assert code == 2 and "not an SQLite database" in err
     assert not Path(f"{bad}-wal").exists()
     code, _, err = run(capsys, "check", "--db", str(tmp_path / "none.db"))
     assert code == 2 and "no such database" in err and not (tmp_path / "none.db").exists()

@@ -322,3 +322,79 @@ def test_kill_9_inside_checkpoints_never_leaves_a_database_lim_refuses(tmp_path)
         assert assert_complete(db) == 160
     print("killed before the end of the checkpoint:", sum(outcomes), "of", len(outcomes))
     assert any(outcomes), "no kill landed before the checkpoint finished"
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 4-MB tmpfs; skipped where this process may not mount one."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+def _fill(folder: Path) -> Path:
+    filler = folder / "filler.bin"
+    with open(filler, "wb") as f:  # not a database: a plain file to eat the free space
+        try:
+            while True:
+                f.write(b"\0" * 65536)
+                f.flush()
+        except OSError:
+            pass
+    return filler
+
+
+def test_a_full_disk_loses_no_decision_and_the_database_opens_again(small_disk):
+    db = small_disk / "lim.db"
+    with Store.open(db) as store:
+        pairs = [make_trial(s) for s in range(10)]
+        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        for tid in range(1, 11):
+            store.decide(tid, "approve" if tid % 2 else "reject", "ann")
+    lim = [sys.executable, "-m", "lim.core.cli.main"]
+    sweep = [*lim, "sweep", "--db", str(db), "--channel", "delta", "--std", "2,5",
+             "--period", "1,2", "--seeds", "25", "--duration", "100", "--batch-size", "8"]
+    child = subprocess.Popen(sweep, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and child.poll() is None:
+        with Store.open(db) as store:
+            if store.count_trials() > 20:
+                break
+        time.sleep(0.05)
+    filler = _fill(small_disk)
+    _, err = child.communicate(timeout=120)
+    assert child.returncode == 1, err
+    assert len(err.strip().splitlines()) == 1 and "full" in err and "Traceback" not in err
+    decide = subprocess.run([*lim, "decide", "3", "reject", "--reviewer", "bob", "--db",
+                             str(db)], capture_output=True, text=True)
+    assert decide.returncode in (0, 1) and "Traceback" not in decide.stderr
+    bob = decide.returncode == 0
+    filler.unlink()
+    assert assert_complete_loose(db) > 10
+    with Store.open(db) as store:
+        assert [e.verdict for e in store.decision_history(3)] == ["approve"] + (
+            ["reject"] if bob else [])
+        assert store.count_by_channel()["n"]["approved"] == 5 - (1 if bob else 0)
+    rerun = subprocess.run(sweep + ["--json"], capture_output=True, text=True, timeout=120)
+    assert rerun.returncode == 0, rerun.stderr
+    with Store.open(db) as store:
+        assert store.count_trials(channel="delta") == 100
+
+
+def assert_complete_loose(db: Path) -> int:
+    """Integrity, and every trial whole (signals and criteria); criteria counts vary."""
+    conn = sqlite3.connect(db)
+    try:
+        assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        orphans = conn.execute("SELECT count(*) FROM trials t WHERE NOT EXISTS (SELECT 1 FROM "
+                               "signals s WHERE s.trial_id = t.id)").fetchone()[0]
+        assert orphans == 0
+        return conn.execute("SELECT count(*) FROM trials").fetchone()[0]
+    finally:
+        conn.close()

@@ -66,7 +66,7 @@ def run(args, out) -> dict:
     db = db_path(args)
     n_trials = len(grid.stds) * len(grid.periods_s) * grid.seeds
     check_sweep(n_trials, int(round(duration / args.dt)) + 1, len(plant.inputs), db_path=db,
-                what=f"{n_trials:,}-trial sweep")
+                what=f"--std x --period x --seeds {grid.seeds} at --duration {duration:g} s")
     specs = grid.specs()  # validates durations, periods and dt before the store is touched
     with Store.open(db) as store:
         campaign = store.create_campaign(f"sweep {args.channel}", grid.settings(), plant.name,
