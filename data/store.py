@@ -268,12 +268,12 @@ class Store:
 
         SQLite's own busy handler backs off to 100-ms sleeps, so a process that waits is
         overtaken again and again by one that writes in a loop (an analyst stalled seconds
-        behind a script). Polling every ~1 ms, at random phases, serves every writer within a
-        few of the others' transactions; the deadline is still ``busy_timeout_s``.
+        behind a script). Polling every 0.2-1 ms, at random phases, serves every writer within
+        a few of the others' transactions; the deadline is still ``busy_timeout_s``.
         """
         conn = self._conn
         deadline = time.monotonic() + self.busy_timeout_s
-        wait_s = 0.0005
+        wait_s = 0.0002
         conn.execute("PRAGMA busy_timeout = 0")
         try:
             while True:
@@ -286,7 +286,7 @@ class Store:
                             time.monotonic() >= deadline:
                         raise
                 time.sleep(self._jitter.uniform(0.5, 1.5) * wait_s)
-                wait_s = min(2 * wait_s, 0.004)
+                wait_s = min(1.5 * wait_s, 0.001)
         finally:
             conn.execute(f"PRAGMA busy_timeout = {int(self.busy_timeout_s * 1000)}")
 
