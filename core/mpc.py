@@ -1,0 +1,979 @@
+"""Linear MPC on a Linear Incremental Model (LIM), solved by OSQP.
+
+The model is the exported LIM (:mod:`lim.core.export`): ``x[k+1] = A x[k] + B v[k]``,
+``dy[k] = C x[k]`` at the sample time ``ts_s``, where ``v`` are the model's inputs. ``v`` may be
+*mapped* commands: the plant receives absolute commands ``u`` (default plant: ``n`` [-] and
+``delta`` [deg]) and an :class:`InputMap` per input turns one into the other, e.g. the thrust
+map ``v = (n|n| - n0^2) / (2 n0)`` that makes the LIM linear in thrust. An exported model may
+carry its maps under the key ``"input_map"`` (:func:`input_maps_from_dict`)::
+
+    "input_map": {"dn": {"kind": "thrust", "n0": 7.0, "plant_input": "n"},
+                  "ddelta": {"kind": "identity", "u0": 0.0, "plant_input": "delta"}}
+
+Every key but ``kind`` is optional: ``plant_input`` defaults to the model input's name without
+its leading ``d``, ``n0`` / ``u0`` to the model's operating point; a model input without an entry
+(or a model without the key, as the batch exports today) uses the identity map, i.e. the paper's
+plain ``dn`` model.
+
+The controller (:class:`Mpc`), at every sample ``k``:
+
+1. **Observer.** A steady-state Kalman filter on the LIM augmented with one disturbance state per
+   output, ``[x; d][k+1] = [[A, Bd], [0, I]] [x; d][k] + [B; 0] v[k]``, ``dy = C x``. The
+   default disturbance model (``"integrator"``) is ``Bd = ts C^+`` (``C^+`` the pseudo-inverse):
+   ``d`` is a constant drift rate of each output, which is what a current (``dx'``, ``dy'``),
+   a change of the supply ship's speed (``dx'``) or a steady yaw moment (``dpsi'``) is to the
+   kinematic integrators of a ship's LIM. A pure output offset (``"output"``, ``y = C x + d``)
+   is offered too, but it is not detectable on a LIM with exact integrators (the offset and
+   the integrator's value cannot be told apart) and is refused there. With as many disturbances
+   as outputs and a detectable augmented model, the loop has no steady offset (Muske & Badgwell
+   2002; Pannocchia & Rawlings 2003). Tuning (:class:`MpcSettings`): measurement noise std per
+   output (``R``), random-walk std of each disturbance per sample (``Q_d``), process noise
+   entering as input noise ``B diag(std^2) B^T`` plus a small ``eps I`` (``Q_x``).
+2. **QP.** Condensed over the prediction horizon (default 60 s) with move blocking (the inputs
+   are held over blocks of samples; default blocks 1, 1, 1, 1, 2, 2, 3, 4, 5, 5, ... samples).
+   Cost (halved, as OSQP states it): ``sum_j ||(y_j - r_j) / s_y||^2`` over the horizon plus
+   ``sum_b ||(v_b - v_{b-1}) / s_dv||^2`` over the block moves (``v_{-1}`` the input applied
+   last), plus ``rho2 ||s||^2 + rho1 sum s`` for the slacks ``s >= 0`` of the soft output
+   bounds ``y_min - s s_y <= y_j <= y_max + s s_y`` (one slack per output over the horizon).
+   Only moves are penalised, never the absolute input, so the disturbance model makes the
+   tracking offset-free. Hard input constraints: the command band (default ``n`` in 6..8, the
+   paper's "azipod set-points should oscillate between 6 and 8", within the actuator limits;
+   ``delta`` within +-35 deg) and the command rate limits (default ``n`` 0.2 1/s, ``delta``
+   15 deg/s), the rate limit applied to every block change (a block changes in one sample).
+   Through a nonlinear map, the band is mapped exactly (maps are monotonic) and the rate limit
+   conservatively, with the map's smallest slope over the band. The QP is set up once in OSQP
+   (sparse), then ``update`` (``q``, ``l``, ``u``) and a warm-started ``solve`` at every sample.
+3. The first block's input is mapped back to a command and projected on the exact command
+   constraints (band, rate); how far the QP's answer lay outside them is reported
+   (``constraint_excess``). A QP whose status is not "solved" raises :class:`QpFailed` naming
+   the sample and OSQP's status, or is returned flagged (``raise_on_failure=False``), never
+   used silently.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from lim.core.errors import BadInput, LimError
+
+DEFAULT_HORIZON_S = 60.0
+"""Prediction horizon [s] (issue 11: 60 s)."""
+
+
+# ====================================================================== input maps
+
+class InputMap(ABC):
+    """A monotonic map between an absolute command ``u`` and the model input ``v``.
+
+    Subclasses implement :meth:`forward`, :meth:`inverse`, :meth:`derivative`,
+    :meth:`min_slope` and :meth:`to_dict`. ``forward(u0) = 0`` at the operating point.
+    """
+
+    kind: str = ""
+
+    @abstractmethod
+    def forward(self, command):
+        """Model input ``v`` of absolute commands (scalar or ndarray, command units)."""
+
+    @abstractmethod
+    def inverse(self, v):
+        """Absolute command of model inputs ``v``."""
+
+    @abstractmethod
+    def derivative(self, command):
+        """``dv/du`` at a command (> 0: the map is increasing)."""
+
+    @abstractmethod
+    def min_slope(self, lo: float, hi: float) -> float:
+        """Smallest ``dv/du`` over the command interval ``[lo, hi]``."""
+
+    @abstractmethod
+    def to_dict(self) -> dict:
+        """JSON form (the value of one ``"input_map"`` entry)."""
+
+
+@dataclass(frozen=True)
+class IdentityMap(InputMap):
+    """``v = u - u0`` (the paper's plain deviation, e.g. ``ddelta`` [deg] or ``dn``).
+
+    Attributes
+    ----------
+    u0 : float
+        Command at the operating point, command units.
+    """
+
+    u0: float = 0.0
+    kind = "identity"
+
+    def forward(self, command):
+        return np.asarray(command, dtype=float) - self.u0
+
+    def inverse(self, v):
+        return np.asarray(v, dtype=float) + self.u0
+
+    def derivative(self, command):
+        return np.ones_like(np.asarray(command, dtype=float))
+
+    def min_slope(self, lo: float, hi: float) -> float:
+        return 1.0
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "u0": float(self.u0)}
+
+
+@dataclass(frozen=True)
+class ThrustMap(InputMap):
+    """``v = (n|n| - n0^2) / (2 n0)``: a thrust-like input, linear in ``n^2`` [-].
+
+    ``dv/dn = |n| / n0`` (1 at ``n0``), so near the operating point ``v`` is ``dn``.
+
+    Attributes
+    ----------
+    n0 : float
+        Set point at the operating point [-] (> 0).
+    """
+
+    n0: float = 7.0
+    kind = "thrust"
+
+    def __post_init__(self):
+        if not (math.isfinite(self.n0) and self.n0 > 0):
+            raise BadInput(f"thrust input map: n0 must be a finite number > 0, got {self.n0!r}")
+
+    def forward(self, command):
+        n = np.asarray(command, dtype=float)
+        return (n * np.abs(n) - self.n0**2) / (2.0 * self.n0)
+
+    def inverse(self, v):
+        m = 2.0 * self.n0 * np.asarray(v, dtype=float) + self.n0**2
+        return np.sign(m) * np.sqrt(np.abs(m))
+
+    def derivative(self, command):
+        return np.abs(np.asarray(command, dtype=float)) / self.n0
+
+    def min_slope(self, lo: float, hi: float) -> float:
+        if lo <= 0.0 <= hi:
+            return 0.0
+        return min(abs(lo), abs(hi)) / self.n0
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "n0": float(self.n0)}
+
+
+INPUT_MAP_KEY = "input_map"
+"""Key of the input maps in an exported model's JSON (see the module docstring)."""
+
+_MAP_KINDS = ("identity", "thrust")
+
+
+def _number(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise BadInput(f"{where}: must be a number, got {type(value).__name__} {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise BadInput(f"{where}: must be finite, got {value!r}")
+    return value
+
+
+def _op_value(operating_point: Mapping, plant_input: str) -> float | None:
+    for key in (plant_input, f"{plant_input}_deg"):
+        if key in operating_point:
+            return _number(operating_point[key], f"operating_point.{key}")
+    return None
+
+
+def input_maps_from_dict(spec: Mapping | None, input_names: Sequence[str],
+                         operating_point: Mapping) -> tuple[tuple[str, ...], tuple[InputMap, ...]]:
+    """Plant input names and maps of a model's inputs, from its ``"input_map"`` entry.
+
+    Parameters
+    ----------
+    spec : mapping or None
+        Model input name -> ``{"kind": "identity" | "thrust", "plant_input": str,
+        "n0": float (thrust), "u0": float (identity)}``; ``None`` = identity maps.
+    input_names : sequence of str
+        The model's inputs (e.g. ``("dn", "ddelta")``).
+    operating_point : mapping
+        The model's operating point (e.g. ``{"n": 7.0, "delta_deg": 0.0}``), for the
+        defaults of ``n0`` / ``u0``.
+
+    Returns
+    -------
+    plant_inputs : tuple of str
+    maps : tuple of InputMap
+
+    Raises
+    ------
+    BadInput
+        An entry for an unknown input, an unknown kind or key, a wrong-typed value, or an
+        operating value that is neither given nor in the operating point.
+    """
+    spec = {} if spec is None else spec
+    if not isinstance(spec, Mapping):
+        raise BadInput(f"{INPUT_MAP_KEY}: must be an object, got {type(spec).__name__}")
+    unknown = sorted(set(spec) - set(input_names))
+    if unknown:
+        raise BadInput(f"{INPUT_MAP_KEY}: no model input {unknown[0]!r} "
+                       f"(inputs: {', '.join(input_names)})")
+    plant_inputs, maps = [], []
+    for name in input_names:
+        entry = spec.get(name, {"kind": "identity"})
+        where = f"{INPUT_MAP_KEY}.{name}"
+        if not isinstance(entry, Mapping):
+            raise BadInput(f"{where}: must be an object, got {type(entry).__name__}")
+        kind = entry.get("kind")
+        if kind not in _MAP_KINDS:
+            raise BadInput(f"{where}.kind: expected one of {', '.join(_MAP_KINDS)}, "
+                           f"got {kind!r}")
+        allowed = {"kind", "plant_input", "n0" if kind == "thrust" else "u0"}
+        extra = sorted(set(entry) - allowed)
+        if extra:
+            raise BadInput(f"{where}: unknown key {extra[0]!r} for kind {kind!r}")
+        default_input = name[1:] if name.startswith("d") and len(name) > 1 else name
+        plant_input = entry.get("plant_input", default_input)
+        if not isinstance(plant_input, str) or not plant_input:
+            raise BadInput(f"{where}.plant_input: must be a non-empty string, "
+                           f"got {plant_input!r}")
+        key = "n0" if kind == "thrust" else "u0"
+        if key in entry:
+            value = _number(entry[key], f"{where}.{key}")
+        else:
+            value = _op_value(operating_point, plant_input)
+            if value is None:
+                if kind == "thrust":
+                    raise BadInput(f"{where}: no n0 given and the operating point has no "
+                                   f"{plant_input!r}")
+                value = 0.0
+        maps.append(ThrustMap(value) if kind == "thrust" else IdentityMap(value))
+        plant_inputs.append(plant_input)
+    return tuple(plant_inputs), tuple(maps)
+
+
+# ====================================================================== the model
+
+@dataclass
+class MpcModel:
+    """The LIM as the MPC uses it: discrete matrices, names and input maps.
+
+    Attributes
+    ----------
+    A, B, C : ndarray, shapes (n, n), (n, m), (p, n)
+    ts_s : float
+        Sample time [s].
+    input_names : tuple of str
+        Model inputs (e.g. ``("dn", "ddelta")``).
+    output_names : tuple of str
+        Model outputs (e.g. ``("dx", "dy", "dpsi")``).
+    plant_inputs : tuple of str
+        The plant's command of each model input (e.g. ``("n", "delta")``).
+    maps : tuple of InputMap
+    operating_point : dict
+    provenance : dict
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    ts_s: float
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    plant_inputs: tuple[str, ...]
+    maps: tuple[InputMap, ...]
+    operating_point: dict = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.A = np.atleast_2d(np.asarray(self.A, dtype=float))
+        n = self.A.shape[0]
+        if self.A.shape != (n, n):
+            raise BadInput(f"model: A must be square, got shape {self.A.shape}")
+        self.B = np.asarray(self.B, dtype=float).reshape(n, -1)
+        self.C = np.asarray(self.C, dtype=float).reshape(-1, n)
+        for name in ("A", "B", "C"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise BadInput(f"model: matrix {name} has NaN or inf")
+        if not (math.isfinite(self.ts_s) and self.ts_s > 0):
+            raise BadInput(f"model: ts_s must be a finite number > 0, got {self.ts_s!r}")
+        m, p = self.B.shape[1], self.C.shape[0]
+        for label, names, size in (("input_names", self.input_names, m),
+                                   ("output_names", self.output_names, p),
+                                   ("plant_inputs", self.plant_inputs, m),
+                                   ("maps", self.maps, m)):
+            if len(names) != size:
+                raise BadInput(f"model: {len(names)} {label} for {size} "
+                               f"{'inputs' if label != 'output_names' else 'outputs'}")
+        self.input_names = tuple(self.input_names)
+        self.output_names = tuple(self.output_names)
+        self.plant_inputs = tuple(self.plant_inputs)
+        self.maps = tuple(self.maps)
+
+    @property
+    def order(self) -> int:
+        return int(self.A.shape[0])
+
+    @property
+    def operating_commands(self) -> np.ndarray:
+        """Commands at the operating point (``v = 0``), shape (m,)."""
+        return np.array([float(mp.inverse(0.0)) for mp in self.maps])
+
+    def to_v(self, command) -> np.ndarray:
+        """Model inputs of absolute commands (m,) or (K, m)."""
+        c = np.asarray(command, dtype=float)
+        return np.stack([mp.forward(c[..., i]) for i, mp in enumerate(self.maps)], axis=-1)
+
+    def to_command(self, v) -> np.ndarray:
+        """Absolute commands of model inputs (m,) or (K, m)."""
+        v = np.asarray(v, dtype=float)
+        return np.stack([mp.inverse(v[..., i]) for i, mp in enumerate(self.maps)], axis=-1)
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> MpcModel:
+        """From the exported JSON form (:func:`lim.core.export.model_to_dict`) plus the
+        optional ``"input_map"`` entry.
+
+        Raises
+        ------
+        BadInput
+            Not a lim model, a missing key, a nonzero ``D`` (the MPC assumes ``D = 0``, as
+            the LIM is identified), or a bad input map.
+        """
+        from lim.core.export import model_from_dict
+
+        lim = model_from_dict(dict(d))
+        if np.any(lim.D != 0.0):
+            raise BadInput("model: D is not zero; the MPC needs a strictly proper LIM "
+                           "(dy[k] = C x[k])")
+        plant_inputs, maps = input_maps_from_dict(d.get(INPUT_MAP_KEY), lim.input_names,
+                                                  lim.operating_point)
+        return cls(A=lim.A, B=lim.B, C=lim.C, ts_s=lim.ts_s, input_names=lim.input_names,
+                   output_names=lim.output_names, plant_inputs=plant_inputs, maps=maps,
+                   operating_point=dict(lim.operating_point), provenance=dict(lim.provenance))
+
+    @classmethod
+    def load(cls, path: str | Path) -> MpcModel:
+        """Read an exported JSON model (see :meth:`from_dict`)."""
+        try:
+            d = json.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise BadInput(f"model file {str(path)!r} does not exist") from None
+        except json.JSONDecodeError as exc:
+            raise BadInput(f"{path}: line {exc.lineno} column {exc.colno}: not valid JSON "
+                           f"({exc.msg})") from None
+        return cls.from_dict(d)
+
+    def with_maps(self, maps: Mapping[str, InputMap]) -> MpcModel:
+        """A copy with some inputs' maps replaced (model input name -> map)."""
+        new = list(self.maps)
+        for name, mp in maps.items():
+            if name not in self.input_names:
+                raise BadInput(f"with_maps: no model input {name!r}")
+            new[self.input_names.index(name)] = mp
+        return replace(self, maps=tuple(new))
+
+
+# ====================================================================== settings
+
+def _pairs(value, where: str) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise BadInput(f"{where}: must be a pair [low, high], got {value!r}")
+    lo, hi = _number(value[0], f"{where}[0]"), _number(value[1], f"{where}[1]")
+    if lo > hi:
+        raise BadInput(f"{where}: low {lo} above high {hi}")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Horizon, weights, constraints, observer tuning and solver options.
+
+    Dictionaries are keyed by the plant's command names (inputs: ``n``, ``delta``) or the
+    model's output names (``dx``, ``dy``, ``dpsi``); the defaults are for the default plant.
+
+    Attributes
+    ----------
+    horizon_s : float
+        Prediction horizon [s], rounded to whole samples (default 60).
+    move_blocks : tuple of int or None
+        Lengths [samples] of the blocks over which the inputs are held, summing to the
+        horizon; ``None``: 1, 1, 1, 1, 2, 2, 3, 4, 5, 5, 5, ... (the last one cut to fit).
+    output_scale : dict
+        Tracking error that costs 1 per sample (weight ``1 / scale^2``): ``dx`` 0.5 m, ``dy``
+        0.25 m, ``dpsi`` 1 deg.
+    move_scale : dict
+        Block move (in model-input units, ``v``) that costs 1: ``n`` 0.1, ``delta`` 2 deg.
+    command_bounds : dict
+        Hard command band, intersected with the plant's actuator limits: ``n`` (6, 8) [-],
+        ``delta`` (-35, 35) [deg].
+    rate_limits_per_s : dict
+        Hard command rate limits: ``n`` 0.2 [1/s] (set point; the full band in 10 s, the
+        paper's shortest change period), ``delta`` 15 [deg/s] (the pod servo's rate).
+    output_bounds : dict
+        Soft output bounds: ``dx`` (-10, 10) m, ``dy`` (-5, 5) m, ``dpsi`` (-5, 5) deg.
+    slack_quadratic, slack_linear : float
+        Slack penalties ``rho2`` (1e4) and ``rho1`` (1e3), slacks in output scales.
+    disturbance_model : {"integrator", "output"}
+        See the module docstring (default ``integrator``).
+    measurement_std : dict
+        Observer ``R``: ``dx`` 0.05 m, ``dy`` 0.05 m, ``dpsi`` 0.1 deg.
+    disturbance_std : dict
+        Observer ``Q_d``: random-walk std per sample of each output's disturbance (drift
+        rate): ``dx`` 0.002 m/s, ``dy`` 0.002 m/s, ``dpsi`` 0.01 deg/s.
+    process_std : dict
+        Observer ``Q_x = B diag(std^2) B^T + eps I``, std in model-input units: ``n`` 0.05,
+        ``delta`` 0.5 deg.
+    process_eps : float
+        ``eps`` of ``Q_x`` (1e-8).
+    preview : bool
+        The controller sees the future reference over the horizon (False: only the
+        current value, held).
+    eps_abs, eps_rel : float
+        OSQP tolerances (1e-5, 1e-5).
+    max_iter : int
+        OSQP iteration limit (4000).
+    polish : bool
+        OSQP solution polishing (False).
+    """
+
+    horizon_s: float = DEFAULT_HORIZON_S
+    move_blocks: tuple[int, ...] | None = None
+    output_scale: dict = field(default_factory=lambda: {"dx": 0.5, "dy": 0.25, "dpsi": 1.0})
+    move_scale: dict = field(default_factory=lambda: {"n": 0.1, "delta": 2.0})
+    command_bounds: dict = field(default_factory=lambda: {"n": (6.0, 8.0),
+                                                          "delta": (-35.0, 35.0)})
+    rate_limits_per_s: dict = field(default_factory=lambda: {"n": 0.2, "delta": 15.0})
+    output_bounds: dict = field(default_factory=lambda: {"dx": (-10.0, 10.0),
+                                                         "dy": (-5.0, 5.0),
+                                                         "dpsi": (-5.0, 5.0)})
+    slack_quadratic: float = 1e4
+    slack_linear: float = 0.0
+    soft_every: int = 1
+    slack_per_step: bool = True
+    disturbance_model: str = "integrator"
+    measurement_std: dict = field(default_factory=lambda: {"dx": 0.05, "dy": 0.05,
+                                                           "dpsi": 0.1})
+    disturbance_std: dict = field(default_factory=lambda: {"dx": 0.002, "dy": 0.002,
+                                                           "dpsi": 0.01})
+    process_std: dict = field(default_factory=lambda: {"n": 0.05, "delta": 0.5})
+    process_eps: float = 1e-8
+    preview: bool = False
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-5
+    max_iter: int = 4000
+    polish: bool = False
+
+    def to_dict(self) -> dict:
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, dict):
+                v = {k: (list(x) if isinstance(x, tuple) else x) for k, x in v.items()}
+            elif isinstance(v, tuple):
+                v = list(v)
+            out[f.name] = v
+        return out
+
+    @classmethod
+    def from_dict(cls, d: Mapping, where: str = "mpc") -> MpcSettings:
+        """Defaults overridden by ``d`` (e.g. a scenario's ``[mpc]`` table).
+
+        Dictionary-valued settings are merged key by key with the defaults.
+
+        Raises
+        ------
+        BadInput
+            An unknown key or a wrong-typed value, named ``where.key``.
+        """
+        base = cls()
+        kinds = {f.name: f for f in fields(cls)}
+        changes = {}
+        for key, value in d.items():
+            if key not in kinds:
+                raise BadInput(f"{where}: unknown key {key!r} (known: "
+                               f"{', '.join(sorted(kinds))})")
+            current = getattr(base, key)
+            w = f"{where}.{key}"
+            if isinstance(current, dict):
+                if not isinstance(value, Mapping):
+                    raise BadInput(f"{w}: must be a table, got {type(value).__name__}")
+                merged = dict(current)
+                for k, x in value.items():
+                    if isinstance(current.get(k, x), tuple) or isinstance(x, (list, tuple)):
+                        merged[k] = _pairs(x, f"{w}.{k}")
+                    else:
+                        merged[k] = _number(x, f"{w}.{k}")
+                changes[key] = merged
+            elif key == "move_blocks":
+                if value is None:
+                    changes[key] = None
+                    continue
+                if (not isinstance(value, (list, tuple)) or not value
+                        or any(isinstance(b, bool) or not isinstance(b, int) or b < 1
+                               for b in value)):
+                    raise BadInput(f"{w}: must be a list of integers >= 1, got {value!r}")
+                changes[key] = tuple(value)
+            elif isinstance(current, bool):
+                if not isinstance(value, bool):
+                    raise BadInput(f"{w}: must be true or false, got {value!r}")
+                changes[key] = value
+            elif isinstance(current, str):
+                if not isinstance(value, str):
+                    raise BadInput(f"{w}: must be a string, got {value!r}")
+                changes[key] = value
+            elif isinstance(current, int):
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise BadInput(f"{w}: must be an integer, got {value!r}")
+                changes[key] = value
+            else:
+                changes[key] = _number(value, w)
+        return replace(base, **changes)
+
+
+def default_blocks(n_steps: int) -> tuple[int, ...]:
+    """Move-blocking lengths 1, 1, 1, 1, 2, 2, 3, 4, 5, 5, ... summing to ``n_steps``."""
+    pattern = [1, 1, 1, 1, 2, 2, 3, 4]
+    blocks, total = [], 0
+    i = 0
+    while total < n_steps:
+        b = pattern[i] if i < len(pattern) else 5
+        b = min(b, n_steps - total)
+        blocks.append(b)
+        total += b
+        i += 1
+    return tuple(blocks)
+
+
+# ====================================================================== observer
+
+class KalmanObserver:
+    """Steady-state Kalman filter on the LIM augmented with output disturbances.
+
+    Parameters
+    ----------
+    model : MpcModel
+    settings : MpcSettings
+
+    Attributes
+    ----------
+    A, B, C : ndarray
+        Augmented matrices (``n + p`` states: the model's, then one disturbance per output).
+    gain : ndarray, shape (n + p, p)
+        Filter gain ``L`` of ``xi[k|k] = xi[k|k-1] + L (y[k] - C xi[k|k-1])``.
+    """
+
+    def __init__(self, model: MpcModel, settings: MpcSettings):
+        n, m = model.B.shape
+        p = model.C.shape[0]
+        kind = settings.disturbance_model
+        A = np.zeros((n + p, n + p))
+        A[:n, :n] = model.A
+        A[n:, n:] = np.eye(p)
+        C = np.zeros((p, n + p))
+        C[:, :n] = model.C
+        if kind == "integrator":
+            A[:n, n:] = model.ts_s * np.linalg.pinv(model.C)
+        elif kind == "output":
+            C[:, n:] = np.eye(p)
+        else:
+            raise BadInput(f"mpc.disturbance_model: expected integrator or output, "
+                           f"got {kind!r}")
+        B = np.zeros((n + p, m))
+        B[:n] = model.B
+        self.A, self.B, self.C = A, B, C
+        self.n_model = n
+        _check_detectable(A, C, kind)
+        r_std = _vector(settings.measurement_std, model.output_names, "mpc.measurement_std")
+        d_std = _vector(settings.disturbance_std, model.output_names, "mpc.disturbance_std")
+        w_std = _vector(settings.process_std, model.plant_inputs, "mpc.process_std")
+        if np.any(r_std <= 0):
+            raise BadInput("mpc.measurement_std: every value must be > 0")
+        if np.any(d_std < 0) or np.any(w_std < 0) or settings.process_eps < 0:
+            raise BadInput("mpc: observer noise std values must be >= 0")
+        Q = np.zeros((n + p, n + p))
+        Q[:n, :n] = model.B @ np.diag(w_std**2) @ model.B.T + settings.process_eps * np.eye(n)
+        Q[n:, n:] = np.diag(np.maximum(d_std, 1e-12) ** 2)
+        R = np.diag(r_std**2)
+        try:
+            P = sla.solve_discrete_are(A.T, C.T, Q, R)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise LimError(f"observer: no steady-state Kalman filter for this model and "
+                           f"disturbance model {kind!r} ({exc})") from None
+        self.gain = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+        err = (np.eye(n + p) - self.gain @ C) @ A
+        rho = float(np.max(np.abs(np.linalg.eigvals(err))))
+        if not rho < 1.0:
+            raise LimError(f"observer: estimation error not stable (spectral radius "
+                           f"{rho:.6g}); the augmented model is not detectable")
+        self.error_spectral_radius = rho
+        self.prior = np.zeros(n + p)
+        self.estimate = np.zeros(n + p)
+
+    def reset(self, xi0: np.ndarray | None = None) -> None:
+        """Start from ``xi0`` (default: at rest at the operating point, no disturbance)."""
+        self.prior = np.zeros(self.A.shape[0]) if xi0 is None else np.array(xi0, float)
+        self.estimate = self.prior.copy()
+
+    def correct(self, y: np.ndarray) -> np.ndarray:
+        """Filtered estimate from the measurement ``y`` (p,) of this sample."""
+        self.estimate = self.prior + self.gain @ (np.asarray(y, float) - self.C @ self.prior)
+        return self.estimate
+
+    def predict(self, v: np.ndarray) -> None:
+        """Prior of the next sample, given the model input ``v`` (m,) applied now."""
+        self.prior = self.A @ self.estimate + self.B @ np.asarray(v, float)
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """Current disturbance estimate (p,), output units per s (integrator) or units."""
+        return self.estimate[self.n_model:]
+
+
+def _check_detectable(A: np.ndarray, C: np.ndarray, kind: str) -> None:
+    """PBH test of every mode of ``A`` on or outside the unit circle."""
+    n = A.shape[0]
+    scale = max(1.0, float(np.abs(A).max()), float(np.abs(C).max()))
+    for lam in np.linalg.eigvals(A):
+        if abs(lam) < 1.0 - 1e-9:
+            continue
+        pbh = np.vstack([A - lam * np.eye(n), C])
+        s = np.linalg.svd(pbh, compute_uv=False)
+        if s[-1] <= 1e-9 * scale:
+            raise BadInput(f"mpc.disturbance_model {kind!r}: the augmented model is not "
+                           f"detectable (mode {complex(lam):.6g}); use 'integrator' on a "
+                           f"LIM with integrators")
+
+
+def _vector(d: Mapping, names: Sequence[str], where: str) -> np.ndarray:
+    out = []
+    for name in names:
+        if name not in d:
+            raise BadInput(f"{where}: no value for {name!r}")
+        out.append(_number(d[name], f"{where}.{name}"))
+    return np.array(out)
+
+
+# ====================================================================== the controller
+
+class QpFailed(LimError):
+    """The QP of a sample was not solved.
+
+    Attributes
+    ----------
+    step : int
+        Sample index (0 = the first call of :meth:`Mpc.step` after a reset).
+    status : str
+        OSQP's status text (e.g. ``"maximum iterations reached"``).
+    """
+
+    def __init__(self, step: int, status: str):
+        super().__init__(f"MPC QP not solved at step {step}: OSQP status {status!r}")
+        self.step = step
+        self.status = status
+
+
+@dataclass
+class MpcStep:
+    """One sample of the controller.
+
+    Attributes
+    ----------
+    step : int
+    command : ndarray, shape (m,)
+        Absolute command to apply (within the hard constraints).
+    v : ndarray, shape (m,)
+        Model input of ``command``.
+    solved : bool
+    status : str
+        OSQP status.
+    iterations : int
+    solve_time_s : float
+        Wall time of the QP update and solve [s].
+    constraint_excess : ndarray, shape (m,)
+        How far the QP's first move lay outside the exact command constraints, command
+        units (0 within OSQP's tolerance); the command was projected back.
+    slack : ndarray, shape (p,)
+        Soft-constraint slacks (output scales).
+    predicted : ndarray, shape (N, p)
+        Predicted outputs over the horizon.
+    """
+
+    step: int
+    command: np.ndarray
+    v: np.ndarray
+    solved: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    constraint_excess: np.ndarray
+    slack: np.ndarray
+    predicted: np.ndarray
+
+
+class Mpc:
+    """Linear offset-free MPC on a LIM (see the module docstring).
+
+    Parameters
+    ----------
+    model : MpcModel
+    settings : MpcSettings, optional
+    actuator_limits : (lower, upper) sequences of float, optional
+        The plant's actuator limits per model input's command (``plant.input_lower`` /
+        ``input_upper`` reordered); the command band is intersected with them.
+
+    Raises
+    ------
+    BadInput
+        Missing settings for an input or output, a band outside the actuator limits, a rate
+        limit <= 0, a horizon shorter than one sample, blocks not summing to the horizon, a
+        map whose slope vanishes in the band, or soft bounds that exclude the operating point.
+    """
+
+    def __init__(self, model: MpcModel, settings: MpcSettings | None = None,
+                 actuator_limits: tuple[Sequence[float], Sequence[float]] | None = None):
+        import osqp
+
+        s = settings or MpcSettings()
+        self.model, self.settings = model, s
+        n, m = model.B.shape
+        p = model.C.shape[0]
+        ts = model.ts_s
+        N = int(round(s.horizon_s / ts))
+        if N < 1:
+            raise BadInput(f"mpc.horizon_s: {s.horizon_s!r} s is shorter than one sample "
+                           f"({ts} s)")
+        blocks = s.move_blocks or default_blocks(N)
+        if sum(blocks) != N:
+            raise BadInput(f"mpc.move_blocks: lengths sum to {sum(blocks)} samples, the "
+                           f"horizon is {N} samples ({s.horizon_s} s at {ts} s)")
+        self.N, self.blocks = N, tuple(blocks)
+        nb = len(blocks)
+        # --- command constraints ------------------------------------------------------------
+        lo_c, hi_c = np.empty(m), np.empty(m)
+        for i, name in enumerate(model.plant_inputs):
+            if name not in s.command_bounds:
+                raise BadInput(f"mpc.command_bounds: no band for input {name!r}")
+            lo_c[i], hi_c[i] = _pairs(s.command_bounds[name], f"mpc.command_bounds.{name}")
+        if actuator_limits is not None:
+            alo = np.asarray(actuator_limits[0], float)
+            ahi = np.asarray(actuator_limits[1], float)
+            for i, name in enumerate(model.plant_inputs):
+                if lo_c[i] > ahi[i] or hi_c[i] < alo[i]:
+                    raise BadInput(f"mpc.command_bounds.{name}: band [{lo_c[i]}, {hi_c[i]}] "
+                                   f"outside the actuator limits [{alo[i]}, {ahi[i]}]")
+            lo_c, hi_c = np.maximum(lo_c, alo), np.minimum(hi_c, ahi)
+        c0 = model.operating_commands
+        for i, name in enumerate(model.plant_inputs):
+            if not lo_c[i] <= c0[i] <= hi_c[i]:
+                raise BadInput(f"mpc.command_bounds.{name}: band [{lo_c[i]}, {hi_c[i]}] "
+                               f"excludes the operating point {c0[i]}")
+        rate = _vector(s.rate_limits_per_s, model.plant_inputs, "mpc.rate_limits_per_s")
+        if np.any(rate <= 0):
+            bad = model.plant_inputs[int(np.argmin(rate))]
+            raise BadInput(f"mpc.rate_limits_per_s.{bad}: must be > 0")
+        self.command_lower, self.command_upper = lo_c, hi_c
+        self.rate_per_step = rate * ts                     # command units per sample
+        v_lo = np.array([float(mp.forward(lo_c[i])) for i, mp in enumerate(model.maps)])
+        v_hi = np.array([float(mp.forward(hi_c[i])) for i, mp in enumerate(model.maps)])
+        slope = np.array([mp.min_slope(lo_c[i], hi_c[i]) for i, mp in enumerate(model.maps)])
+        if np.any(slope <= 0):
+            bad = model.plant_inputs[int(np.argmin(slope))]
+            raise BadInput(f"mpc.command_bounds.{bad}: the input map's slope vanishes in the "
+                           f"band; keep the band on one side of 0")
+        self.v_lower, self.v_upper = v_lo, v_hi
+        self.v_rate = self.rate_per_step * slope           # conservative, model units
+        # --- weights ------------------------------------------------------------------------
+        y_scale = _vector(s.output_scale, model.output_names, "mpc.output_scale")
+        dv_scale = _vector(s.move_scale, model.plant_inputs, "mpc.move_scale")
+        if np.any(y_scale <= 0) or np.any(dv_scale <= 0):
+            raise BadInput("mpc.output_scale and mpc.move_scale: every value must be > 0")
+        y_lo, y_hi = np.empty(p), np.empty(p)
+        for i, name in enumerate(model.output_names):
+            if name not in s.output_bounds:
+                raise BadInput(f"mpc.output_bounds: no bounds for output {name!r}")
+            y_lo[i], y_hi[i] = _pairs(s.output_bounds[name], f"mpc.output_bounds.{name}")
+            if not y_lo[i] <= 0.0 <= y_hi[i]:
+                raise BadInput(f"mpc.output_bounds.{name}: [{y_lo[i]}, {y_hi[i]}] excludes 0")
+        if s.slack_quadratic <= 0 or s.slack_linear < 0:
+            raise BadInput("mpc.slack_quadratic must be > 0 and mpc.slack_linear >= 0")
+        self.y_lower, self.y_upper, self.y_scale = y_lo, y_hi, y_scale
+        # --- observer -----------------------------------------------------------------------
+        self.observer = KalmanObserver(model, s)
+        Aa, Ba, Ca = self.observer.A, self.observer.B, self.observer.C
+        na = Aa.shape[0]
+        # --- condensed prediction: Y = Phi xi + G z ---------------------------------------
+        Phi = np.empty((N * p, na))
+        Gam = np.zeros((N * p, N * m))
+        Apow = np.eye(na)
+        CAB = []                                          # C A^j B, j = 0..N-1
+        for j in range(N):
+            CAB.append(Ca @ Apow @ Ba)
+            Apow = Aa @ Apow
+            Phi[j * p:(j + 1) * p] = Ca @ Apow
+        for j in range(N):
+            for i in range(j + 1):
+                Gam[j * p:(j + 1) * p, i * m:(i + 1) * m] = CAB[j - i]
+        M = np.zeros((N * m, nb * m))
+        start = 0
+        for b, length in enumerate(blocks):
+            for k in range(start, start + length):
+                M[k * m:(k + 1) * m, b * m:(b + 1) * m] = np.eye(m)
+            start += length
+        G = Gam @ M
+        Dz = np.eye(nb * m) - np.eye(nb * m, k=-m)        # block differences
+        wy = np.tile(1.0 / y_scale**2, N)
+        wu = np.tile(1.0 / dv_scale**2, nb)
+        H = G.T @ (wy[:, None] * G) + Dz.T @ (wu[:, None] * Dz)
+        nz = nb * m
+        self._Phi, self._G, self._wy = Phi, G, wy
+        self._q_xi = G.T @ (wy[:, None] * Phi)            # q = q_xi xi - q_r r - q_v v_prev
+        self._q_r = G.T * wy[None, :]
+        self._q_v = (Dz.T @ (wu[:, None] * np.vstack([np.eye(m), np.zeros((nz - m, m))])))
+        # --- QP matrices --------------------------------------------------------------------
+        # soft output bounds at every soft_every-th predicted sample, one slack per output
+        # over the horizon or one per constrained sample and output
+        sel = np.arange(s.soft_every - 1, N, s.soft_every)
+        rows = (sel[:, None] * p + np.arange(p)[None, :]).reshape(-1)
+        n_soft = rows.size
+        if s.slack_per_step:
+            S = np.eye(n_soft)
+        else:
+            S = np.tile(np.eye(p), (sel.size, 1))
+        n_slack = S.shape[1]
+        sig = np.tile(y_scale, sel.size)
+        P = np.zeros((nz + n_slack, nz + n_slack))
+        P[:nz, :nz] = 0.5 * (H + H.T)
+        P[nz:, nz:] = s.slack_quadratic * np.eye(n_slack)
+        Gs = G[rows]
+        soft_lo = np.hstack([Gs, sig[:, None] * S])        # >= y_lo - free
+        soft_hi = np.hstack([Gs, -sig[:, None] * S])       # <= y_hi - free
+        box = np.hstack([np.eye(nz), np.zeros((nz, n_slack))])
+        rate_rows = np.hstack([Dz, np.zeros((nz, n_slack))])
+        slack_rows = np.hstack([np.zeros((n_slack, nz)), np.eye(n_slack)])
+        Acon = np.vstack([box, rate_rows, soft_lo, soft_hi, slack_rows])
+        self._n_box, self._n_soft, self._soft_rows = nz, n_soft, rows
+        self._l = np.concatenate([np.tile(v_lo, nb), np.zeros(nz), np.zeros(n_soft),
+                                  np.full(n_soft, -np.inf), np.zeros(n_slack)])
+        self._u = np.concatenate([np.tile(v_hi, nb), np.zeros(nz), np.full(n_soft, np.inf),
+                                  np.zeros(n_soft), np.full(n_slack, np.inf)])
+        self._q = np.concatenate([np.zeros(nz), np.full(n_slack, s.slack_linear)])
+        self._y_lo_soft = np.tile(y_lo, sel.size)
+        self._y_hi_soft = np.tile(y_hi, sel.size)
+        self._slack_output = np.tile(np.arange(p), sel.size) if s.slack_per_step \
+            else np.arange(p)
+        self._rate_tiled = np.tile(self.v_rate, nb)
+        self._solver = osqp.OSQP()
+        self._solver.setup(sp.csc_matrix(np.triu(P)), self._q, sp.csc_matrix(Acon),
+                           self._l, self._u, verbose=False, warm_starting=True,
+                           polishing=s.polish, eps_abs=s.eps_abs, eps_rel=s.eps_rel,
+                           max_iter=s.max_iter, check_termination=10, adaptive_rho=True)
+        self._solved_code = osqp.SolverStatus.OSQP_SOLVED
+        self.n_variables, self.n_constraints = nz + n_slack, Acon.shape[0]
+        self.reset()
+
+    # ------------------------------------------------------------------------------------
+    def reset(self, command: Sequence[float] | None = None, xi0: np.ndarray | None = None
+              ) -> None:
+        """Start a run: the last applied command (default the operating point) and the
+        observer's state (default at rest, no disturbance)."""
+        c = self.model.operating_commands if command is None else np.asarray(command, float)
+        if c.shape != (self.model.B.shape[1],):
+            raise BadInput(f"reset: command must have shape ({self.model.B.shape[1]},)")
+        self.last_command = c.copy()
+        self.last_v = self.model.to_v(c)
+        self.observer.reset(xi0)
+        self.k = 0
+
+    def reference_horizon(self, reference: np.ndarray) -> np.ndarray:
+        """The reference over the horizon (N, p) from (p,) or (>= N, p) values."""
+        r = np.asarray(reference, dtype=float)
+        p = self.model.C.shape[0]
+        if r.ndim == 1:
+            if r.shape != (p,):
+                raise BadInput(f"reference: expected {p} values, got {r.shape}")
+            return np.broadcast_to(r, (self.N, p))
+        if r.ndim != 2 or r.shape[1] != p or r.shape[0] < self.N:
+            raise BadInput(f"reference: expected shape (>= {self.N}, {p}), got {r.shape}")
+        return r[:self.N]
+
+    def step(self, y: Sequence[float], reference: np.ndarray,
+             raise_on_failure: bool = True) -> MpcStep:
+        """One sample: correct the observer with ``y``, solve the QP, return the command.
+
+        Parameters
+        ----------
+        y : sequence of float, shape (p,)
+            Measured outputs of this sample (e.g. dx [m], dy [m], dpsi [deg]).
+        reference : ndarray, shape (p,) or (>= N, p)
+            Reference now, or over the next ``N`` samples (``reference[j]`` for sample
+            ``k + 1 + j``); with ``settings.preview`` False only its first row is used.
+        raise_on_failure : bool
+            Raise :class:`QpFailed` when the QP is not solved (default); else return the
+            step flagged ``solved=False`` with the previous command held.
+
+        Returns
+        -------
+        MpcStep
+        """
+        y = np.asarray(y, dtype=float)
+        if y.shape != (self.model.C.shape[0],) or not np.all(np.isfinite(y)):
+            raise BadInput(f"mpc step {self.k}: measurement must be {self.model.C.shape[0]} "
+                           f"finite values, got {y!r}")
+        r = self.reference_horizon(reference)
+        if not self.settings.preview:
+            r = np.broadcast_to(r[0], r.shape)
+        xi = self.observer.correct(y)
+        free = self._Phi @ xi
+        r_flat = r.reshape(-1)
+        nz = self._n_box
+        q = self._q.copy()
+        q[:nz] = self._q_xi @ xi - self._q_r @ r_flat - self._q_v @ self.last_v
+        lo, hi = self._l.copy(), self._u.copy()
+        rate_c = np.zeros(nz)
+        rate_c[:self.last_v.size] = self.last_v
+        lo[nz:2 * nz] = -self._rate_tiled + rate_c
+        hi[nz:2 * nz] = self._rate_tiled + rate_c
+        ns = self._n_soft
+        free_soft = free[self._soft_rows]
+        lo[2 * nz:2 * nz + ns] = self._y_lo_soft - free_soft
+        hi[2 * nz + ns:2 * nz + 2 * ns] = self._y_hi_soft - free_soft
+        t0 = time.perf_counter()
+        self._solver.update(q=q, l=lo, u=hi)
+        res = self._solver.solve(raise_error=False)
+        elapsed = time.perf_counter() - t0
+        status = str(res.info.status)
+        solved = res.info.status_val == self._solved_code
+        k = self.k
+        self.k += 1
+        m, p = self.model.B.shape[1], self.model.C.shape[0]
+        if not solved:
+            if raise_on_failure:
+                raise QpFailed(k, status)
+            command = self.last_command.copy()
+            v = self.last_v.copy()
+            self.observer.predict(v)
+            return MpcStep(k, command, v, False, status, int(res.info.iter), elapsed,
+                           np.zeros(m), np.full(p, np.nan), np.full((self.N, p), np.nan))
+        z = np.asarray(res.x, dtype=float)
+        v_qp = z[:m]
+        raw = self.model.to_command(v_qp)
+        lo_c = np.maximum(self.command_lower, self.last_command - self.rate_per_step)
+        hi_c = np.minimum(self.command_upper, self.last_command + self.rate_per_step)
+        command = np.minimum(np.maximum(raw, lo_c), hi_c)
+        excess = np.abs(raw - command)
+        v = self.model.to_v(command)
+        predicted = (free + self._G @ z[:nz]).reshape(self.N, p)
+        self.last_command, self.last_v = command, v
+        self.observer.predict(v)
+        slack = np.zeros(p)
+        np.maximum.at(slack, self._slack_output, z[nz:])
+        return MpcStep(k, command, v, True, status, int(res.info.iter), elapsed, excess,
+                       slack, predicted)
