@@ -371,6 +371,15 @@ class MpcModel:
                            f"({exc.msg})") from None
         return cls.from_dict(d)
 
+    def balanced(self) -> MpcModel:
+        """The same model in diagonally rescaled state coordinates (:func:`balance_states`).
+
+        Identified models may come badly scaled (entries of ``C`` of 1e7 and of ``B`` of
+        1e-7 for the same state); the observer and the QP are computed on this copy.
+        """
+        A, B, C, _ = balance_states(self.A, self.B, self.C)
+        return replace(self, A=A, B=B, C=C)
+
     def with_maps(self, maps: Mapping[str, InputMap]) -> MpcModel:
         """A copy with some inputs' maps replaced (model input name -> map)."""
         new = list(self.maps)
@@ -379,6 +388,44 @@ class MpcModel:
                 raise BadInput(f"with_maps: no model input {name!r}")
             new[self.input_names.index(name)] = mp
         return replace(self, maps=tuple(new))
+
+
+def balance_states(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_sweeps: int = 100
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Diagonal state scaling ``x = diag(t) x'`` balancing ``[[A, B], [C, 0]]`` (as MATLAB's
+    ``ssbal``): for every state the norm of its row (of ``A`` and ``B``) and of its column (of
+    ``A`` and ``C``), diagonal excluded, are made about equal, in powers of 2 (exact in
+    floating point). The input-output map is unchanged.
+
+    Returns
+    -------
+    A', B', C' : the scaled matrices (``diag(t)^-1 A diag(t)``, ``diag(t)^-1 B``, ``C diag(t)``)
+    t : ndarray, shape (n,)
+    """
+    A = np.array(A, dtype=float)
+    B = np.array(B, dtype=float)
+    C = np.array(C, dtype=float)
+    n = A.shape[0]
+    t = np.ones(n)
+    for _ in range(max_sweeps):
+        done = True
+        for i in range(n):
+            off_col = np.hypot(np.linalg.norm(np.delete(A[:, i], i)), np.linalg.norm(C[:, i]))
+            off_row = np.hypot(np.linalg.norm(np.delete(A[i, :], i)), np.linalg.norm(B[i, :]))
+            if off_col == 0.0 or off_row == 0.0:
+                continue
+            f = 2.0 ** np.round(0.5 * np.log2(off_row / off_col))
+            if f == 1.0:
+                continue
+            done = False
+            A[:, i] *= f
+            A[i, :] /= f
+            C[:, i] *= f
+            B[i, :] /= f
+            t[i] *= f
+        if done:
+            break
+    return A, B, C, t
 
 
 # ====================================================================== settings
@@ -454,11 +501,11 @@ class MpcSettings:
     output_bounds: dict = field(default_factory=lambda: {"dx": (-10.0, 10.0),
                                                          "dy": (-5.0, 5.0),
                                                          "dpsi": (-5.0, 5.0)})
-    slack_quadratic: float = 1e4
+    slack_quadratic: float = 1e3
     slack_linear: float = 0.0
     soft_every: int = 1
     slack_per_step: bool = True
-    disturbance_model: str = "integrator"
+    disturbance_model: str = "auto"
     measurement_std: dict = field(default_factory=lambda: {"dx": 0.05, "dy": 0.05,
                                                            "dpsi": 0.1})
     disturbance_std: dict = field(default_factory=lambda: {"dx": 0.002, "dy": 0.002,
@@ -554,8 +601,33 @@ def default_blocks(n_steps: int) -> tuple[int, ...]:
 
 # ====================================================================== observer
 
+DISTURBANCE_MODELS = ("auto", "integrator", "output_ramp", "output")
+
+
+def resolve_disturbance_model(model: MpcModel, kind: str) -> str:
+    """``auto`` -> ``integrator`` when ``A`` has an exact integrator (an eigenvalue within
+    1e-6 of 1, as the kinematics of a LIM are meant to be), else ``output_ramp``."""
+    if kind not in DISTURBANCE_MODELS:
+        raise BadInput(f"mpc.disturbance_model: expected one of "
+                       f"{', '.join(DISTURBANCE_MODELS)}, got {kind!r}")
+    if kind != "auto":
+        return kind
+    eig = np.linalg.eigvals(model.A)
+    return "integrator" if np.any(np.abs(eig - 1.0) < 1e-6) else "output_ramp"
+
+
 class KalmanObserver:
     """Steady-state Kalman filter on the LIM augmented with output disturbances.
+
+    Disturbance models (``settings.disturbance_model``):
+
+    - ``integrator``: ``x[k+1] = A x + B v + ts C^+ d``, ``d`` a random walk (p states): a
+      drift rate of each output entering the model's integrators;
+    - ``output_ramp``: ``y = C x + w``, ``w[k+1] = w + ts d`` (2p states): a ramp on the
+      outputs outside the model's dynamics, for black-box LIMs without exact integrators
+      (on a LIM with integrators ``w`` is not detectable and the model is refused);
+    - ``output``: ``y = C x + d`` (p states), a constant output offset;
+    - ``auto``: :func:`resolve_disturbance_model`.
 
     Parameters
     ----------
@@ -564,29 +636,33 @@ class KalmanObserver:
 
     Attributes
     ----------
+    kind : str
+        The disturbance model used.
     A, B, C : ndarray
-        Augmented matrices (``n + p`` states: the model's, then one disturbance per output).
-    gain : ndarray, shape (n + p, p)
+        Augmented matrices (the model's states, then the disturbance states).
+    gain : ndarray
         Filter gain ``L`` of ``xi[k|k] = xi[k|k-1] + L (y[k] - C xi[k|k-1])``.
     """
 
     def __init__(self, model: MpcModel, settings: MpcSettings):
         n, m = model.B.shape
         p = model.C.shape[0]
-        kind = settings.disturbance_model
-        A = np.zeros((n + p, n + p))
+        kind = resolve_disturbance_model(model, settings.disturbance_model)
+        self.kind = kind
+        nd = 2 * p if kind == "output_ramp" else p
+        A = np.zeros((n + nd, n + nd))
         A[:n, :n] = model.A
-        A[n:, n:] = np.eye(p)
-        C = np.zeros((p, n + p))
+        A[n:, n:] = np.eye(nd)
+        C = np.zeros((p, n + nd))
         C[:, :n] = model.C
         if kind == "integrator":
             A[:n, n:] = model.ts_s * np.linalg.pinv(model.C)
         elif kind == "output":
             C[:, n:] = np.eye(p)
-        else:
-            raise BadInput(f"mpc.disturbance_model: expected integrator or output, "
-                           f"got {kind!r}")
-        B = np.zeros((n + p, m))
+        else:                                        # output_ramp: [w; d]
+            A[n:n + p, n + p:] = model.ts_s * np.eye(p)
+            C[:, n:n + p] = np.eye(p)
+        B = np.zeros((n + nd, m))
         B[:n] = model.B
         self.A, self.B, self.C = A, B, C
         self.n_model = n
@@ -598,9 +674,12 @@ class KalmanObserver:
             raise BadInput("mpc.measurement_std: every value must be > 0")
         if np.any(d_std < 0) or np.any(w_std < 0) or settings.process_eps < 0:
             raise BadInput("mpc: observer noise std values must be >= 0")
-        Q = np.zeros((n + p, n + p))
+        Q = np.zeros((n + nd, n + nd))
         Q[:n, :n] = model.B @ np.diag(w_std**2) @ model.B.T + settings.process_eps * np.eye(n)
-        Q[n:, n:] = np.diag(np.maximum(d_std, 1e-12) ** 2)
+        q_d = np.maximum(d_std, 1e-12) ** 2
+        Q[n + nd - p:, n + nd - p:] = np.diag(q_d)
+        if kind == "output_ramp":                    # the offset w wanders a little too
+            Q[n:n + p, n:n + p] = np.diag(q_d * model.ts_s**2)
         R = np.diag(r_std**2)
         try:
             P = sla.solve_discrete_are(A.T, C.T, Q, R)
@@ -608,7 +687,7 @@ class KalmanObserver:
             raise LimError(f"observer: no steady-state Kalman filter for this model and "
                            f"disturbance model {kind!r} ({exc})") from None
         self.gain = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
-        err = (np.eye(n + p) - self.gain @ C) @ A
+        err = (np.eye(n + nd) - self.gain @ C) @ A
         rho = float(np.max(np.abs(np.linalg.eigvals(err))))
         if not rho < 1.0:
             raise LimError(f"observer: estimation error not stable (spectral radius "
@@ -633,23 +712,23 @@ class KalmanObserver:
 
     @property
     def disturbance(self) -> np.ndarray:
-        """Current disturbance estimate (p,), output units per s (integrator) or units."""
-        return self.estimate[self.n_model:]
+        """Current disturbance estimate (p,): the drift rate [output units per s] for
+        ``integrator`` and ``output_ramp``, the offset [output units] for ``output``."""
+        return self.estimate[-self.C.shape[0]:]
 
 
 def _check_detectable(A: np.ndarray, C: np.ndarray, kind: str) -> None:
     """PBH test of every mode of ``A`` on or outside the unit circle."""
     n = A.shape[0]
-    scale = max(1.0, float(np.abs(A).max()), float(np.abs(C).max()))
     for lam in np.linalg.eigvals(A):
         if abs(lam) < 1.0 - 1e-9:
             continue
         pbh = np.vstack([A - lam * np.eye(n), C])
         s = np.linalg.svd(pbh, compute_uv=False)
-        if s[-1] <= 1e-9 * scale:
+        if s[-1] <= 1e-9 * max(1.0, s[0]):
             raise BadInput(f"mpc.disturbance_model {kind!r}: the augmented model is not "
                            f"detectable (mode {complex(lam):.6g}); use 'integrator' on a "
-                           f"LIM with integrators")
+                           f"LIM with exact integrators")
 
 
 def _vector(d: Mapping, names: Sequence[str], where: str) -> np.ndarray:
@@ -743,6 +822,8 @@ class Mpc:
 
         s = settings or MpcSettings()
         self.model, self.settings = model, s
+        model = model.balanced()
+        self.internal_model = model
         n, m = model.B.shape
         p = model.C.shape[0]
         ts = model.ts_s
@@ -809,11 +890,33 @@ class Mpc:
         self.observer = KalmanObserver(model, s)
         Aa, Ba, Ca = self.observer.A, self.observer.B, self.observer.C
         na = Aa.shape[0]
-        # --- condensed prediction: Y = Phi xi + G z ---------------------------------------
+        # --- move blocking, weights, soft-constraint rows -----------------------------------
+        nz = nb * m
+        block_of = np.repeat(np.arange(nb), blocks)        # block of each predicted sample
+        M = np.zeros((N * m, nz))
+        for k, b in enumerate(block_of):
+            M[k * m:(k + 1) * m, b * m:(b + 1) * m] = np.eye(m)
+        Dz = np.eye(nz) - np.eye(nz, k=-m)                 # block differences
+        wy = 1.0 / y_scale**2
+        wu = np.tile(1.0 / dv_scale**2, nb)
+        H_move = Dz.T @ (wu[:, None] * Dz)
+        self._q_v = Dz.T @ (wu[:, None] * np.vstack([np.eye(m), np.zeros((nz - m, m))]))
+        sel = np.arange(s.soft_every - 1, N, s.soft_every)  # soft-constrained samples
+        n_soft = sel.size * p
+        S = np.eye(n_soft) if s.slack_per_step else np.tile(np.eye(p), (sel.size, 1))
+        n_slack = S.shape[1]
+        sig = np.tile(y_scale, sel.size)
+        n_var = nz + n_slack
+        P = sp.lil_matrix((n_var, n_var))
+        P[nz:nz + n_slack, nz:nz + n_slack] = s.slack_quadratic * np.eye(n_slack)
+        rows_box = sp.hstack([sp.eye(nz), sp.csc_matrix((nz, n_var - nz))])
+        rows_rate = sp.hstack([sp.csc_matrix(Dz), sp.csc_matrix((nz, n_var - nz))])
+        rows_slack = sp.hstack([sp.csc_matrix((n_slack, nz)), sp.eye(n_slack)])
+        # Y = Phi xi + G z: the outputs over the horizon, condensed
         Phi = np.empty((N * p, na))
         Gam = np.zeros((N * p, N * m))
         Apow = np.eye(na)
-        CAB = []                                          # C A^j B, j = 0..N-1
+        CAB = []
         for j in range(N):
             CAB.append(Ca @ Apow @ Ba)
             Apow = Aa @ Apow
@@ -821,45 +924,20 @@ class Mpc:
         for j in range(N):
             for i in range(j + 1):
                 Gam[j * p:(j + 1) * p, i * m:(i + 1) * m] = CAB[j - i]
-        M = np.zeros((N * m, nb * m))
-        start = 0
-        for b, length in enumerate(blocks):
-            for k in range(start, start + length):
-                M[k * m:(k + 1) * m, b * m:(b + 1) * m] = np.eye(m)
-            start += length
         G = Gam @ M
-        Dz = np.eye(nb * m) - np.eye(nb * m, k=-m)        # block differences
-        wy = np.tile(1.0 / y_scale**2, N)
-        wu = np.tile(1.0 / dv_scale**2, nb)
-        H = G.T @ (wy[:, None] * G) + Dz.T @ (wu[:, None] * Dz)
-        nz = nb * m
-        self._Phi, self._G, self._wy = Phi, G, wy
-        self._q_xi = G.T @ (wy[:, None] * Phi)            # q = q_xi xi - q_r r - q_v v_prev
-        self._q_r = G.T * wy[None, :]
-        self._q_v = (Dz.T @ (wu[:, None] * np.vstack([np.eye(m), np.zeros((nz - m, m))])))
-        # --- QP matrices --------------------------------------------------------------------
-        # soft output bounds at every soft_every-th predicted sample, one slack per output
-        # over the horizon or one per constrained sample and output
-        sel = np.arange(s.soft_every - 1, N, s.soft_every)
-        rows = (sel[:, None] * p + np.arange(p)[None, :]).reshape(-1)
-        n_soft = rows.size
-        if s.slack_per_step:
-            S = np.eye(n_soft)
-        else:
-            S = np.tile(np.eye(p), (sel.size, 1))
-        n_slack = S.shape[1]
-        sig = np.tile(y_scale, sel.size)
-        P = np.zeros((nz + n_slack, nz + n_slack))
+        wyN = np.tile(wy, N)
+        H = G.T @ (wyN[:, None] * G) + H_move
         P[:nz, :nz] = 0.5 * (H + H.T)
-        P[nz:, nz:] = s.slack_quadratic * np.eye(n_slack)
-        Gs = G[rows]
-        soft_lo = np.hstack([Gs, sig[:, None] * S])        # >= y_lo - free
-        soft_hi = np.hstack([Gs, -sig[:, None] * S])       # <= y_hi - free
-        box = np.hstack([np.eye(nz), np.zeros((nz, n_slack))])
-        rate_rows = np.hstack([Dz, np.zeros((nz, n_slack))])
-        slack_rows = np.hstack([np.zeros((n_slack, nz)), np.eye(n_slack)])
-        Acon = np.vstack([box, rate_rows, soft_lo, soft_hi, slack_rows])
-        self._n_box, self._n_soft, self._soft_rows = nz, n_soft, rows
+        self._Phi, self._G = Phi, G
+        self._q_xi = G.T @ (wyN[:, None] * Phi)
+        self._q_r = G.T * wyN[None, :]
+        soft_rows = (sel[:, None] * p + np.arange(p)[None, :]).reshape(-1)
+        Gs = sp.csc_matrix(G[soft_rows])
+        rows_lo = sp.hstack([Gs, sp.csc_matrix(sig[:, None] * S)])
+        rows_hi = sp.hstack([Gs, sp.csc_matrix(-sig[:, None] * S)])
+        self._soft_rows = soft_rows
+        Acon = sp.vstack([rows_box, rows_rate, rows_lo, rows_hi, rows_slack]).tocsc()
+        self._nz, self._n_slack, self._n_soft = nz, n_slack, n_soft
         self._l = np.concatenate([np.tile(v_lo, nb), np.zeros(nz), np.zeros(n_soft),
                                   np.full(n_soft, -np.inf), np.zeros(n_slack)])
         self._u = np.concatenate([np.tile(v_hi, nb), np.zeros(nz), np.full(n_soft, np.inf),
@@ -867,16 +945,16 @@ class Mpc:
         self._q = np.concatenate([np.zeros(nz), np.full(n_slack, s.slack_linear)])
         self._y_lo_soft = np.tile(y_lo, sel.size)
         self._y_hi_soft = np.tile(y_hi, sel.size)
-        self._slack_output = np.tile(np.arange(p), sel.size) if s.slack_per_step \
-            else np.arange(p)
+        self._slack_output = (np.tile(np.arange(p), sel.size) if s.slack_per_step
+                              else np.arange(p))
         self._rate_tiled = np.tile(self.v_rate, nb)
         self._solver = osqp.OSQP()
-        self._solver.setup(sp.csc_matrix(np.triu(P)), self._q, sp.csc_matrix(Acon),
-                           self._l, self._u, verbose=False, warm_starting=True,
-                           polishing=s.polish, eps_abs=s.eps_abs, eps_rel=s.eps_rel,
-                           max_iter=s.max_iter, check_termination=10, adaptive_rho=True)
+        self._solver.setup(sp.triu(P.tocsc()).tocsc(), self._q, Acon, self._l, self._u,
+                           verbose=False, warm_starting=True, polishing=s.polish,
+                           eps_abs=s.eps_abs, eps_rel=s.eps_rel, max_iter=s.max_iter,
+                           check_termination=10, adaptive_rho=True)
         self._solved_code = osqp.SolverStatus.OSQP_SOLVED
-        self.n_variables, self.n_constraints = nz + n_slack, Acon.shape[0]
+        self.n_variables, self.n_constraints = n_var, Acon.shape[0]
         self.reset()
 
     # ------------------------------------------------------------------------------------
@@ -931,18 +1009,18 @@ class Mpc:
         if not self.settings.preview:
             r = np.broadcast_to(r[0], r.shape)
         xi = self.observer.correct(y)
-        free = self._Phi @ xi
-        r_flat = r.reshape(-1)
-        nz = self._n_box
+        nz, ns, nsl = self._nz, self._n_soft, self._n_slack
+        N, p = self.N, self.model.C.shape[0]
         q = self._q.copy()
-        q[:nz] = self._q_xi @ xi - self._q_r @ r_flat - self._q_v @ self.last_v
         lo, hi = self._l.copy(), self._u.copy()
+        q[:nz] = -self._q_v @ self.last_v
+        free = self._Phi @ xi
+        q[:nz] += self._q_xi @ xi - self._q_r @ r.reshape(-1)
+        free_soft = free[self._soft_rows]
         rate_c = np.zeros(nz)
         rate_c[:self.last_v.size] = self.last_v
         lo[nz:2 * nz] = -self._rate_tiled + rate_c
         hi[nz:2 * nz] = self._rate_tiled + rate_c
-        ns = self._n_soft
-        free_soft = free[self._soft_rows]
         lo[2 * nz:2 * nz + ns] = self._y_lo_soft - free_soft
         hi[2 * nz + ns:2 * nz + 2 * ns] = self._y_hi_soft - free_soft
         t0 = time.perf_counter()
@@ -953,7 +1031,7 @@ class Mpc:
         solved = res.info.status_val == self._solved_code
         k = self.k
         self.k += 1
-        m, p = self.model.B.shape[1], self.model.C.shape[0]
+        m = self.model.B.shape[1]
         if not solved:
             if raise_on_failure:
                 raise QpFailed(k, status)
@@ -970,10 +1048,10 @@ class Mpc:
         command = np.minimum(np.maximum(raw, lo_c), hi_c)
         excess = np.abs(raw - command)
         v = self.model.to_v(command)
-        predicted = (free + self._G @ z[:nz]).reshape(self.N, p)
+        predicted = (free + self._G @ z[:nz]).reshape(N, p)
         self.last_command, self.last_v = command, v
         self.observer.predict(v)
         slack = np.zeros(p)
-        np.maximum.at(slack, self._slack_output, z[nz:])
+        np.maximum.at(slack, self._slack_output, z[nz:nz + nsl])
         return MpcStep(k, command, v, True, status, int(res.info.iter), elapsed, excess,
                        slack, predicted)
