@@ -45,9 +45,10 @@ Scenarios are TOML files (:func:`load_scenario`; the built-in ones in ``core/sce
     [mpc]                             # any lim.core.mpc.MpcSettings field (tables merge)
 
 Metrics (:class:`ScenarioResult`): RMS and maximum tracking error per output over the
-evaluation window (the run minus ``transient_s`` after the start, after every reference change
-and after the supply ship's speed change), settling time per event (time from the event until
-the error stays within the tolerance up to the next event; ``None``: not settled), input use,
+evaluation window (the run minus ``transient_s`` after each event: the start, every reference
+change, the supply ship's speed change), the peak error over the whole run, settling time of
+every output after each event (from the event until the error stays within the tolerance up
+to the next event, 0.5 m or 0.5 deg by default; ``None``: not settled), input use,
 hard-constraint violations of the applied commands (band, actuator limits, rate), the QP's
 excess over the exact command constraints before projection, QP solve times, stability (the
 plant stayed in its envelope and the deviations within the divergence limits for the whole run)
@@ -169,16 +170,17 @@ class Scenario:
             extra = np.where(tau < tr, tau * tau / (2 * tr), tau - 0.5 * tr)
         return base + dv * extra
 
-    def events(self, output: str) -> list[float]:
-        """Times [s] of the start, of the output's reference changes and of the supply
-        ship's speed change (settling is measured from each)."""
+    def events(self) -> list[float]:
+        """Times [s] of the start, of every reference change and of the supply ship's speed
+        change: settling is measured from each, and ``transient_s`` after each is left out
+        of the RMS and maximum errors."""
         ev = {0.0}
-        steps = self.reference.get(output, ((0.0, 0.0),))
-        prev = 0.0
-        for t, v in steps:
-            if v != prev and t > 0:
-                ev.add(float(t))
-            prev = v
+        for output in OUTPUTS:
+            prev = 0.0
+            for t, v in self.reference.get(output, ((0.0, 0.0),)):
+                if v != prev and t > 0:
+                    ev.add(float(t))
+                prev = v
         if self.supply_speed_change_mps != 0.0:
             ev.add(float(self.supply_speed_change_at_s))
         return sorted(e for e in ev if e < self.duration_s)
@@ -465,6 +467,8 @@ class OutputMetrics:
     name, unit : str
     rms, max_abs : float or None
         RMS and maximum |error| over the evaluation window (None: empty window).
+    peak_abs : float or None
+        Maximum |error| over the whole run, transients included.
     settling_s : float or None
         Longest settling time over the events (None: not settled after some event).
     settling_per_event : list of dict
@@ -475,6 +479,7 @@ class OutputMetrics:
     unit: str
     rms: float | None
     max_abs: float | None
+    peak_abs: float | None
     settling_s: float | None
     settling_per_event: list
 
@@ -791,9 +796,9 @@ def _q(x: np.ndarray, pct: float) -> float | None:
 def _output_metrics(sc: Scenario, t: np.ndarray, dev: np.ndarray, ref: np.ndarray,
                     dt_s: float) -> list[OutputMetrics]:
     err = dev - ref
-    all_events = sorted({e for name in OUTPUTS for e in sc.events(name)})
+    events = sc.events()
     mask = np.ones(t.size, dtype=bool)
-    for e in all_events:
+    for e in events:
         mask &= ~((t >= e) & (t < e + sc.transient_s))
     out = []
     for i, (name, unit) in enumerate(zip(OUTPUTS, OUTPUT_UNITS, strict=True)):
@@ -801,8 +806,9 @@ def _output_metrics(sc: Scenario, t: np.ndarray, dev: np.ndarray, ref: np.ndarra
         sel = e_i[mask & np.isfinite(e_i)]
         rms = float(np.sqrt(np.mean(sel**2))) if sel.size else None
         mx = float(np.max(np.abs(sel))) if sel.size else None
+        fin = np.abs(e_i[np.isfinite(e_i)])
+        peak = float(fin.max()) if fin.size else None
         tol = sc.settle_tolerance_deg if unit == "deg" else sc.settle_tolerance_m
-        events = sc.events(name)
         per = []
         worst: float | None = 0.0
         for j, e in enumerate(events):
@@ -826,7 +832,7 @@ def _output_metrics(sc: Scenario, t: np.ndarray, dev: np.ndarray, ref: np.ndarra
                 worst = None
             elif worst is not None:
                 worst = max(worst, settle)
-        out.append(OutputMetrics(name, unit, rms, mx, worst, per))
+        out.append(OutputMetrics(name, unit, rms, mx, peak, worst, per))
     return out
 
 

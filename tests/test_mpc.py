@@ -1,0 +1,256 @@
+"""The MPC on a LIM: a known linear plant first, then a short closed loop on the nonlinear ship."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from lim.core.closed_loop import (
+    builtin_scenarios,
+    load_scenario,
+    make_stepper,
+    run_scenario,
+    scenario_from_dict,
+)
+from lim.core.environment import WindModel
+from lim.core.errors import BadInput
+from lim.core.export import model_to_dict
+from lim.core.lim_model import LimModel
+from lim.core.mpc import (
+    IdentityMap,
+    Mpc,
+    MpcModel,
+    MpcSettings,
+    QpFailed,
+    ThrustMap,
+    balance_states,
+    input_maps_from_dict,
+)
+from lim.core.plants.lng_carrier import LngCarrier
+from lim.core.reference_lim import reference_lim
+from lim.core.simulate import simulate_commands
+
+# ----------------------------------------------------------------- a known linear plant
+# a "ship surge" in miniature: speed lag (0.9 per 1-s step) then an exact integrator
+A_LIN = np.array([[0.9, 0.0], [1.0, 1.0]])
+B_LIN = np.array([[0.1], [0.0]])
+C_LIN = np.array([[0.0, 1.0]])
+
+
+def linear_model(**extra) -> MpcModel:
+    return MpcModel(A=A_LIN, B=B_LIN, C=C_LIN, ts_s=1.0, input_names=("du",),
+                    output_names=("y",), plant_inputs=("u",), maps=(IdentityMap(0.0),),
+                    **extra)
+
+
+def linear_settings(**over) -> MpcSettings:
+    base = dict(horizon_s=30.0, output_scale={"y": 0.1}, move_scale={"u": 0.5},
+                command_bounds={"u": (-1.0, 1.0)}, rate_limits_per_s={"u": 0.5},
+                output_bounds={"y": (-100.0, 100.0)}, measurement_std={"y": 0.01},
+                disturbance_std={"y": 0.01}, process_std={"u": 0.01})
+    base.update(over)
+    return MpcSettings(**base)
+
+
+def run_linear(mpc: Mpc, ref: float, steps: int, u_dist: float = 0.0):
+    """The plant is the model itself, plus an optional constant input disturbance."""
+    x = np.zeros(2)
+    ys, us = [], []
+    for _ in range(steps):
+        y = C_LIN @ x
+        st = mpc.step(y, [ref])
+        x = A_LIN @ x + B_LIN @ (st.command + u_dist)
+        ys.append(float(y[0]))
+        us.append(float(st.command[0]))
+    return np.array(ys), np.array(us)
+
+
+def test_tracks_a_step_reference_on_the_known_plant():
+    mpc = Mpc(linear_model(), linear_settings())
+    ys, us = run_linear(mpc, ref=2.0, steps=120)
+    assert abs(ys[-1] - 2.0) < 1e-3
+    assert np.max(ys) < 2.0 * 1.2            # no wild overshoot
+    assert abs(us[-1]) < 1e-3                # at rest on an integrator
+
+
+def test_input_band_is_active_and_respected():
+    mpc = Mpc(linear_model(), linear_settings(command_bounds={"u": (-0.3, 0.3)}))
+    _, us = run_linear(mpc, ref=20.0, steps=60)
+    assert np.max(us) <= 0.3 + 1e-12
+    assert np.isclose(np.max(us), 0.3)       # the constraint was active
+
+
+def test_rate_limit_is_respected():
+    mpc = Mpc(linear_model(), linear_settings(rate_limits_per_s={"u": 0.05}))
+    _, us = run_linear(mpc, ref=5.0, steps=60)
+    steps = np.abs(np.diff(np.concatenate([[0.0], us])))
+    assert np.max(steps) <= 0.05 + 1e-12
+    assert np.isclose(np.max(steps), 0.05)   # active
+
+
+def test_offset_free_under_a_constant_input_disturbance():
+    mpc = Mpc(linear_model(), linear_settings())
+    ys, us = run_linear(mpc, ref=1.0, steps=200, u_dist=0.2)
+    assert abs(ys[-1] - 1.0) < 1e-3          # no steady offset
+    assert abs(us[-1] + 0.2) < 1e-3          # the controller cancels the disturbance
+    assert mpc.observer.kind == "integrator"
+
+
+def test_a_failing_qp_is_reported_with_its_step_and_status():
+    mpc = Mpc(linear_model(), linear_settings(max_iter=1))
+    mpc.step([0.0], [0.0], raise_on_failure=False)   # trivial: may or may not solve
+    with pytest.raises(QpFailed) as err:
+        for _ in range(5):
+            mpc.step([0.5], [3.0])
+    assert err.value.status == "maximum iterations reached"
+    assert "step" in str(err.value) and err.value.step >= 1
+    st = mpc.step([0.5], [3.0], raise_on_failure=False)
+    assert not st.solved and st.status == "maximum iterations reached"
+    assert np.array_equal(st.command, mpc.last_command)   # held, not invented
+
+
+def test_bad_settings_are_one_line_errors():
+    with pytest.raises(BadInput, match="command_bounds.u"):
+        Mpc(linear_model(), linear_settings(command_bounds={"u": (0.5, 1.0)}))  # excludes 0
+    with pytest.raises(BadInput, match="move_blocks"):
+        Mpc(linear_model(), linear_settings(move_blocks=(1, 2)))
+    with pytest.raises(BadInput, match="rate_limits_per_s.u"):
+        Mpc(linear_model(), linear_settings(rate_limits_per_s={"u": 0.0}))
+    with pytest.raises(BadInput, match="not detectable"):
+        Mpc(linear_model(), linear_settings(disturbance_model="output_ramp"))
+    with pytest.raises(BadInput, match="mpc.horizon_s"):
+        MpcSettings.from_dict({"horizon_s": "long"})
+
+
+# ----------------------------------------------------------------- maps and model form
+
+def test_thrust_map_round_trip_and_slope():
+    mp = ThrustMap(7.0)
+    n = np.array([6.0, 7.0, 8.0])
+    assert np.allclose(mp.inverse(mp.forward(n)), n)
+    assert mp.forward(7.0) == 0.0
+    assert np.allclose(mp.derivative(n), n / 7.0)
+    assert mp.min_slope(6.0, 8.0) == pytest.approx(6.0 / 7.0)
+
+
+def test_input_map_entry_is_validated():
+    op = {"n": 7.0, "delta_deg": 0.0}
+    names, maps = input_maps_from_dict({"dn": {"kind": "thrust"}}, ("dn", "ddelta"), op)
+    assert names == ("n", "delta") and maps == (ThrustMap(7.0), IdentityMap(0.0))
+    for bad, msg in [({"dq": {"kind": "thrust"}}, "no model input 'dq'"),
+                     ({"dn": {"kind": "square"}}, "input_map.dn.kind"),
+                     ({"dn": {"kind": "thrust", "n0": "7"}}, "input_map.dn.n0"),
+                     ({"dn": {"kind": "thrust", "gain": 1}}, "unknown key 'gain'")]:
+        with pytest.raises(BadInput, match=msg):
+            input_maps_from_dict(bad, ("dn", "ddelta"), op)
+
+
+def test_mpc_reads_the_exported_json_form_with_its_input_map():
+    lim = LimModel(A=A_LIN, B=np.hstack([B_LIN, B_LIN]), C=np.vstack([C_LIN] * 3),
+                   D=np.zeros((3, 2)), ts_s=1.0, operating_point={"n": 7.0, "delta_deg": 0.0})
+    d = json.loads(json.dumps(model_to_dict(lim)))
+    assert MpcModel.from_dict(d).maps == (IdentityMap(7.0), IdentityMap(0.0))
+    d["input_map"] = {"dn": {"kind": "thrust", "n0": 7.0}}
+    m = MpcModel.from_dict(d)
+    assert m.maps[0] == ThrustMap(7.0) and m.plant_inputs == ("n", "delta")
+    assert np.allclose(m.operating_commands, [7.0, 0.0])
+
+
+def test_state_balancing_keeps_the_input_output_map():
+    T = np.diag([1e7, 1.0])
+    A, B, C = np.linalg.solve(T, A_LIN @ T), np.linalg.solve(T, B_LIN), C_LIN @ T
+    Ab, Bb, Cb, _ = balance_states(A, B, C)
+    markov = [C_LIN @ np.linalg.matrix_power(A_LIN, k) @ B_LIN for k in range(5)]
+    got = [Cb @ np.linalg.matrix_power(Ab, k) @ Bb for k in range(5)]
+    assert np.allclose(markov, got)
+    assert np.abs(Bb).max() / np.abs(Bb[Bb != 0]).min() < 1e3
+
+
+# ----------------------------------------------------------------- scenarios
+
+def test_builtin_scenarios_load():
+    names = builtin_scenarios()
+    assert names[:4] == ["station_keeping", "repositioning", "approach", "speed_change"]
+    for name in names:
+        sc = load_scenario(name)
+        assert sc.duration_s == 1200.0
+
+
+def test_scenario_errors_name_the_file_and_key(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text('[scenario]\nname = "x"\nduration_s = 100.0\n')
+    with pytest.raises(BadInput, match=r"bad.toml: key 'scenario.transient_s' is missing"):
+        load_scenario(path)
+    path.write_text('[scenario]\nname = "x"\nduration_s = "long"\ntransient_s = 1.0\n')
+    with pytest.raises(BadInput, match=r"key 'scenario.duration_s' must be a number"):
+        load_scenario(path)
+    path.write_text('[scenario]\nname = "x"\nduration_s = 10.0\ntransient_s = 1.0\n'
+                    '[wind]\nmean_speed = 1.0\n')
+    with pytest.raises(BadInput, match=r"unknown key 'wind.mean_speed'"):
+        load_scenario(path)
+    with pytest.raises(BadInput, match="reference.dx"):
+        scenario_from_dict({"scenario": {"name": "x", "duration_s": 10.0, "transient_s": 1.0},
+                            "reference": {"dx": [[5.0, 1.0], [2.0, 0.0]]}})
+
+
+# ----------------------------------------------------------------- the nonlinear plant
+
+def test_wind_is_seeded():
+    w = WindModel(mean_speed_mps=1.5, direction_deg=60.0, gust_std_mps=0.5, seed=3,
+                  ship_speed_mps=1.1)
+    f1, f2 = w.forces(2000, 0.1), w.forces(2000, 0.1)
+    assert np.array_equal(f1, f2)
+    assert not np.array_equal(f1, w.with_(seed=4).forces(2000, 0.1))
+    # starboard-bow wind pushes the ship to port (-y) and astern (-x)
+    assert f1[:, 1].mean() < 0 and f1[:, 0].mean() < 0
+
+
+def test_stepper_agrees_with_the_batch_kernel_and_the_generic_path():
+    plant = LngCarrier()
+    rng = np.random.default_rng(0)
+    cmd = np.column_stack([7 + 0.5 * rng.standard_normal(300), 3 * rng.standard_normal(300)])
+    batch = simulate_commands(plant, cmd[None], 0.1, keep_states=True).states[0, 1:]
+    s0 = plant.initial_state()
+    compiled = make_stepper(plant)
+    out = np.empty((300, 8))
+    _, code, _ = compiled.step(s0, cmd, np.zeros((300, 3)), 0.1, out)
+    assert code == 0 and compiled.method == "compiled"
+    assert np.allclose(out, batch, rtol=1e-12, atol=1e-12)
+    forces = WindModel(mean_speed_mps=2.0, direction_deg=90.0, gust_std_mps=0.5,
+                       seed=1).forces(300, 0.1)
+    out_c, out_g = np.empty((300, 8)), np.empty((300, 8))
+    compiled.step(s0, cmd, forces, 0.1, out_c)
+    make_stepper(plant, "generic").step(s0, cmd, forces, 0.1, out_g)
+    assert np.allclose(out_c, out_g, rtol=1e-9, atol=1e-12)
+    assert not np.allclose(out_c, out)        # the wind did something
+
+
+def test_short_closed_loop_on_the_nonlinear_plant_is_stable_and_deterministic():
+    plant = LngCarrier()
+    model = reference_lim(plant)
+    sc = load_scenario("station_keeping", {"scenario": {"duration_s": 300.0,
+                                                         "transient_s": 200.0}})
+    a = run_scenario(plant, model, sc, keep_series=True)
+    b = run_scenario(plant, model, sc, keep_series=True)
+    assert a.stable and not a.failed and a.tracked and a.hard_violations == 0
+    assert np.array_equal(a.series["deviations"], b.series["deviations"])
+    assert a.output("dx").rms < 1.0 and a.output("dy").rms < 0.5
+    assert a.output("dpsi").rms < 1.0
+    d = json.loads(json.dumps(a.to_dict()))
+    assert d["scenario"] == "station_keeping" and d["qp"]["steps"] == 300
+    n = a.inputs[0]
+    assert 6.0 <= n.min and n.max <= 8.0 and n.max_abs_rate <= 0.2 + 1e-9
+
+
+def test_closed_loop_refuses_a_mismatched_model_or_a_long_horizon():
+    plant = LngCarrier()
+    model = reference_lim(plant)
+    short = load_scenario("repositioning", {"scenario": {"duration_s": 30.0,
+                                                          "transient_s": 5.0}})
+    with pytest.raises(BadInput, match="longer than the run"):
+        run_scenario(plant, model, short)
+    bad = dict(model, output_names=["dx", "dy", "psi"])
+    with pytest.raises(BadInput, match="do not match"):
+        run_scenario(plant, bad, load_scenario("repositioning"))
+    assert math.isclose(MpcModel.from_dict(model).ts_s, 1.0)
