@@ -25,6 +25,7 @@ Scenarios are TOML files (:func:`load_scenario`; the built-in ones in ``core/sce
     transient_s = 200.0               # required: excluded after the start and every event
     settle_tolerance_m = 0.5
     settle_tolerance_deg = 0.5
+    settle_hold_s = 60.0              # within the band at least this long to count as settled
     seed = 1                          # gusts and measurement noise
     [supply]                          # the supply ship's speed: u0 + offset, then a change
     speed_offset_mps = 0.0
@@ -88,6 +89,7 @@ _SCHEMA: dict[str, dict[str, tuple[str, object]]] = {
     "scenario": {"name": ("string", _REQUIRED), "description": ("string", ""),
                  "duration_s": (_NUMBER, _REQUIRED), "transient_s": (_NUMBER, _REQUIRED),
                  "settle_tolerance_m": (_NUMBER, 0.5), "settle_tolerance_deg": (_NUMBER, 0.5),
+                 "settle_hold_s": (_NUMBER, 60.0),
                  "seed": ("integer", 0)},
     "supply": {"speed_offset_mps": (_NUMBER, 0.0), "speed_change_mps": (_NUMBER, 0.0),
                "speed_change_at_s": (_NUMBER, 0.0), "speed_change_ramp_s": (_NUMBER, 20.0)},
@@ -108,6 +110,10 @@ class Scenario:
     duration_s, transient_s : float
         Run length and the time excluded from the metrics after each event [s].
     settle_tolerance_m, settle_tolerance_deg : float
+        Settling bands [m] (dx, dy) and [deg] (dpsi).
+    settle_hold_s : float
+        An output has settled when it stays within its band from then on, for at least
+        this long [s] before the next event (or the end); else it has not settled.
     seed : int
     supply_speed_offset_mps, supply_speed_change_mps : float
     supply_speed_change_at_s, supply_speed_change_ramp_s : float
@@ -130,6 +136,7 @@ class Scenario:
     description: str = ""
     settle_tolerance_m: float = 0.5
     settle_tolerance_deg: float = 0.5
+    settle_hold_s: float = 60.0
     seed: int = 0
     supply_speed_offset_mps: float = 0.0
     supply_speed_change_mps: float = 0.0
@@ -285,7 +292,7 @@ def scenario_from_dict(d: Mapping, source: str = "<dict>") -> Scenario:
     noise = tuple(values[f"noise.{k}"] for k in ("dx_m", "dy_m", "dpsi_deg"))
     if any(x < 0 for x in noise):
         raise BadInput(f"{source}: [noise] std values must be >= 0, got {list(noise)}")
-    for key in ("settle_tolerance_m", "settle_tolerance_deg"):
+    for key in ("settle_tolerance_m", "settle_tolerance_deg", "settle_hold_s"):
         if values[f"scenario.{key}"] <= 0:
             raise BadInput(f"{source}: key 'scenario.{key}' must be > 0")
     if values["scenario.seed"] < 0:
@@ -299,6 +306,7 @@ def scenario_from_dict(d: Mapping, source: str = "<dict>") -> Scenario:
         duration_s=duration, transient_s=transient,
         settle_tolerance_m=values["scenario.settle_tolerance_m"],
         settle_tolerance_deg=values["scenario.settle_tolerance_deg"],
+        settle_hold_s=values["scenario.settle_hold_s"],
         seed=values["scenario.seed"],
         supply_speed_offset_mps=values["supply.speed_offset_mps"],
         supply_speed_change_mps=values["supply.speed_change_mps"],
@@ -823,10 +831,11 @@ def _output_metrics(sc: Scenario, t: np.ndarray, dev: np.ndarray, ref: np.ndarra
             outside = np.flatnonzero(np.abs(e_i[idx]) > tol)
             if outside.size == 0:
                 settle = 0.0
-            elif outside[-1] == idx.size - 1:
-                settle = None
             else:
-                settle = float(t[idx[outside[-1] + 1]] - e)
+                settle = float(t[idx[outside[-1]]] + dt_s - e)
+                if end - (e + settle) < min(sc.settle_hold_s, end - e) - 1e-9 or \
+                        outside[-1] == idx.size - 1:
+                    settle = None                  # not within tolerance long enough
             per.append({"t_s": e, "settling_s": settle})
             if settle is None:
                 worst = None

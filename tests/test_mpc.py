@@ -254,3 +254,21 @@ def test_closed_loop_refuses_a_mismatched_model_or_a_long_horizon():
     with pytest.raises(BadInput, match="do not match"):
         run_scenario(plant, bad, load_scenario("repositioning"))
     assert math.isclose(MpcModel.from_dict(model).ts_s, 1.0)
+
+
+def test_settling_and_rms_definitions_on_synthetic_errors():
+    from lim.core.closed_loop import _output_metrics
+
+    sc = scenario_from_dict({"scenario": {"name": "s", "duration_s": 400.0, "transient_s": 50.0},
+                             "reference": {"dx": [[0.0, 0.0], [100.0, 5.0]]}})
+    t = np.arange(4001) * 0.1
+    ref = sc.reference_at(t)
+    dev = ref.copy()
+    dev[:, 0] += np.where((t >= 100) & (t < 130), 3.0 * (130 - t) / 30, 0.0)  # 3 m, 30 s
+    dev[:, 1] = np.where(t > 395, 1.0, 0.0)          # leaves its band at the very end
+    out = {o.name: o for o in _output_metrics(sc, t, dev, ref, 0.1)}
+    assert sc.events() == [0.0, 100.0]
+    assert out["dx"].settling_s == pytest.approx(25.0)      # error 3 (130 - t) / 30 <= 0.5
+    assert out["dx"].rms == pytest.approx(0.0) and out["dx"].peak_abs == pytest.approx(3.0)
+    assert out["dy"].settling_s is None              # not within its band at the end
+    assert out["dpsi"].settling_s == 0.0
