@@ -17,37 +17,44 @@ plain ``dn`` model.
 
 The controller (:class:`Mpc`), at every sample ``k``:
 
-1. **Observer.** A steady-state Kalman filter on the LIM augmented with one disturbance state per
-   output, ``[x; d][k+1] = [[A, Bd], [0, I]] [x; d][k] + [B; 0] v[k]``, ``dy = C x``. The
-   default disturbance model (``"integrator"``) is ``Bd = ts C^+`` (``C^+`` the pseudo-inverse):
-   ``d`` is a constant drift rate of each output, which is what a current (``dx'``, ``dy'``),
-   a change of the supply ship's speed (``dx'``) or a steady yaw moment (``dpsi'``) is to the
-   kinematic integrators of a ship's LIM. A pure output offset (``"output"``, ``y = C x + d``)
-   is offered too, but it is not detectable on a LIM with exact integrators (the offset and
-   the integrator's value cannot be told apart) and is refused there. With as many disturbances
-   as outputs and a detectable augmented model, the loop has no steady offset (Muske & Badgwell
-   2002; Pannocchia & Rawlings 2003). Tuning (:class:`MpcSettings`): measurement noise std per
-   output (``R``), random-walk std of each disturbance per sample (``Q_d``), process noise
-   entering as input noise ``B diag(std^2) B^T`` plus a small ``eps I`` (``Q_x``).
+1. **Observer.** A steady-state Kalman filter on the LIM augmented with disturbance states
+   (:class:`KalmanObserver`), one drift rate ``d`` per output (as many disturbances as
+   outputs: with a detectable augmented model the loop has no steady offset; Muske & Badgwell
+   2002, Pannocchia & Rawlings 2003). ``integrator``: ``x[k+1] = A x + B v + ts C^+ d``, the
+   drift enters the model's kinematic integrators, which is what a current (``dx'``, ``dy'``),
+   a change of the supply ship's speed (``dx'``) or a steady yaw moment (``dpsi'``) is to a
+   ship's LIM with exact integrators; ``output_ramp``: ``y = C x + w``, ``w[k+1] = w + ts d``,
+   the same drift outside the model's dynamics, for black-box LIMs whose integrators are not
+   exact (there ``C^+`` does not point along an integrator and a constant ``d`` gives no ramp);
+   ``auto`` (default) takes ``integrator`` when ``A`` has an eigenvalue within 1e-6 of 1, else
+   ``output_ramp``; ``output`` (``y = C x + d``) is refused on LIMs with integrators (not
+   detectable). Tuning (:class:`MpcSettings`): measurement noise std per output (``R``),
+   random-walk std of each drift per sample (``Q_d``), process noise entering as input noise
+   ``B diag(std^2) B^T`` plus ``eps I`` (``Q_x``). The filter runs on a diagonally rebalanced
+   copy of the model (:func:`balance_states`): identified models can come badly scaled.
 2. **QP.** Condensed over the prediction horizon (default 60 s) with move blocking (the inputs
-   are held over blocks of samples; default blocks 1, 1, 1, 1, 2, 2, 3, 4, 5, 5, ... samples).
-   Cost (halved, as OSQP states it): ``sum_j ||(y_j - r_j) / s_y||^2`` over the horizon plus
-   ``sum_b ||(v_b - v_{b-1}) / s_dv||^2`` over the block moves (``v_{-1}`` the input applied
-   last), plus ``rho2 ||s||^2 + rho1 sum s`` for the slacks ``s >= 0`` of the soft output
-   bounds ``y_min - s s_y <= y_j <= y_max + s s_y`` (one slack per output over the horizon).
-   Only moves are penalised, never the absolute input, so the disturbance model makes the
-   tracking offset-free. Hard input constraints: the command band (default ``n`` in 6..8, the
-   paper's "azipod set-points should oscillate between 6 and 8", within the actuator limits;
-   ``delta`` within +-35 deg) and the command rate limits (default ``n`` 0.2 1/s, ``delta``
-   15 deg/s), the rate limit applied to every block change (a block changes in one sample).
-   Through a nonlinear map, the band is mapped exactly (maps are monotonic) and the rate limit
+   are held over blocks of samples; default blocks 1, 1, 1, 1, 2, 2, 3, 4, 5, 5, ... samples,
+   17 blocks for 60 samples). Cost (halved, as OSQP states it):
+   ``sum_j ||(y_j - r_j) / s_y||^2`` over the horizon plus ``sum_b ||(v_b - v_{b-1}) / s_dv||^2``
+   over the block moves (``v_{-1}`` the input applied last), plus ``rho2 sum s^2`` (and an
+   optional ``rho1 sum s``) for the slacks ``s >= 0`` of the soft output bounds
+   ``y_min - s s_y <= y_j <= y_max + s s_y``, one slack per output and constrained sample. Only
+   moves are penalised, never the absolute input, so the disturbance model makes the tracking
+   offset-free. Hard input constraints: the command band (default ``n`` in 6..8, the paper's
+   "azipod set-points should oscillate between 6 and 8", within the actuator limits; ``delta``
+   within +-35 deg) and the command rate limits (default ``n`` 0.2 1/s, ``delta`` 15 deg/s),
+   the rate limit applied to every block change (a block changes in one sample). Through a
+   nonlinear map, the band is mapped exactly (maps are monotonic) and the rate limit
    conservatively, with the map's smallest slope over the band. The QP is set up once in OSQP
-   (sparse), then ``update`` (``q``, ``l``, ``u``) and a warm-started ``solve`` at every sample.
+   (sparse matrices), then ``update`` (``q``, ``l``, ``u``) and a warm-started ``solve`` at every
+   sample. The quadratic-only slack penalty is deliberate: a large linear (exact) penalty makes
+   OSQP's ADMM build large duals slowly, and QPs then stop at the iteration limit.
 3. The first block's input is mapped back to a command and projected on the exact command
    constraints (band, rate); how far the QP's answer lay outside them is reported
-   (``constraint_excess``). A QP whose status is not "solved" raises :class:`QpFailed` naming
-   the sample and OSQP's status, or is returned flagged (``raise_on_failure=False``), never
-   used silently.
+   (``constraint_excess``). A QP whose status is not "solved" (``solved inaccurate`` and
+   ``maximum iterations reached`` included) raises :class:`QpFailed` naming the sample and
+   OSQP's status, or is returned flagged (``raise_on_failure=False``, the previous command
+   held), never used silently.
 """
 
 from __future__ import annotations
@@ -467,9 +474,15 @@ class MpcSettings:
     output_bounds : dict
         Soft output bounds: ``dx`` (-10, 10) m, ``dy`` (-5, 5) m, ``dpsi`` (-5, 5) deg.
     slack_quadratic, slack_linear : float
-        Slack penalties ``rho2`` (1e4) and ``rho1`` (1e3), slacks in output scales.
-    disturbance_model : {"integrator", "output"}
-        See the module docstring (default ``integrator``).
+        Slack penalties ``rho2`` (1e3) and ``rho1`` (0), slacks in output scales: a
+        violation of one output scale at one sample costs 1,000 times a tracking error of
+        one scale.
+    soft_every : int
+        The soft output bounds apply at every ``soft_every``-th predicted sample (1).
+    slack_per_step : bool
+        One slack per output and constrained sample (True), else one per output.
+    disturbance_model : {"auto", "integrator", "output_ramp", "output"}
+        See :class:`KalmanObserver` (default ``auto``).
     measurement_std : dict
         Observer ``R``: ``dx`` 0.05 m, ``dy`` 0.05 m, ``dpsi`` 0.1 deg.
     disturbance_std : dict
