@@ -272,3 +272,20 @@ def test_settling_and_rms_definitions_on_synthetic_errors():
     assert out["dx"].rms == pytest.approx(0.0) and out["dx"].peak_abs == pytest.approx(3.0)
     assert out["dy"].settling_s is None              # not within its band at the end
     assert out["dpsi"].settling_s == 0.0
+
+
+def test_cli_mpc_command_runs_and_reports(monkeypatch, capsys, tmp_path):
+    from lim.core.cli import main as cli
+
+    if "mpc" not in cli.COMMANDS:                    # until main.py lists it
+        monkeypatch.setattr(cli, "COMMANDS", cli.COMMANDS + ("mpc",))
+    model = tmp_path / "ideal.json"
+    model.write_text(json.dumps(reference_lim(LngCarrier())))
+    rc = cli.main(["mpc", "--models", f"ideal-dn,{model}", "--scenario", "approach",
+                   "--duration", "200", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0 and len(doc["runs"]) == 2 and doc["diverged"] == [] == doc["failed"]
+    assert all(r["stable"] and r["hard_violations"] == 0 for r in doc["runs"])
+    assert cli.main(["mpc", "--models", "nope"]) == 2
+    assert "not a model id" in capsys.readouterr().err
+    assert cli.main(["mpc", "--models", "ideal", "--scenario", str(tmp_path / "x.toml")]) == 2
