@@ -1,0 +1,1070 @@
+"""Linear MPC on a Linear Incremental Model (LIM), solved by OSQP.
+
+The model is the exported LIM (:mod:`lim.core.export`): ``x[k+1] = A x[k] + B v[k]``,
+``dy[k] = C x[k]`` at the sample time ``ts_s``, where ``v`` are the model's inputs. ``v`` may be
+*mapped* commands: the plant receives absolute commands ``u`` (default plant: ``n`` [-] and
+``delta`` [deg]) and an :class:`InputMap` per input turns one into the other, e.g. the thrust
+map ``v = (n|n| - n0^2) / (2 n0)`` that makes the LIM linear in thrust. An exported model may
+carry its maps under the key ``"input_map"`` (:func:`input_maps_from_dict`)::
+
+    "input_map": {"dn": {"kind": "thrust", "n0": 7.0, "plant_input": "n"},
+                  "ddelta": {"kind": "identity", "u0": 0.0, "plant_input": "delta"}}
+
+Every key but ``kind`` is optional: ``plant_input`` defaults to the model input's name without
+its leading ``d``, ``n0`` / ``u0`` to the model's operating point; a model input without an entry
+(or a model without the key, as the batch exports today) uses the identity map, i.e. the paper's
+plain ``dn`` model.
+
+The controller (:class:`Mpc`), at every sample ``k``:
+
+1. **Observer.** A steady-state Kalman filter on the LIM augmented with disturbance states
+   (:class:`KalmanObserver`), one drift rate ``d`` per output (as many disturbances as
+   outputs: with a detectable augmented model the loop has no steady offset; Muske & Badgwell
+   2002, Pannocchia & Rawlings 2003). ``integrator``: ``x[k+1] = A x + B v + ts C^+ d``, the
+   drift enters the model's kinematic integrators, which is what a current (``dx'``, ``dy'``),
+   a change of the supply ship's speed (``dx'``) or a steady yaw moment (``dpsi'``) is to a
+   ship's LIM with exact integrators; ``output_ramp``: ``y = C x + w``, ``w[k+1] = w + ts d``,
+   the same drift outside the model's dynamics, for black-box LIMs whose integrators are not
+   exact (there ``C^+`` does not point along an integrator and a constant ``d`` gives no ramp);
+   ``auto`` (default) takes ``integrator`` when ``A`` has an eigenvalue within 1e-6 of 1, else
+   ``output_ramp``; ``output`` (``y = C x + d``) is refused on LIMs with integrators (not
+   detectable). Tuning (:class:`MpcSettings`): measurement noise std per output (``R``),
+   random-walk std of each drift per sample (``Q_d``), process noise entering as input noise
+   ``B diag(std^2) B^T`` plus ``eps I`` (``Q_x``). The filter runs on a diagonally rebalanced
+   copy of the model (:func:`balance_states`): identified models can come badly scaled.
+2. **QP.** Condensed over the prediction horizon (default 60 s) with move blocking (the inputs
+   are held over blocks of samples; default blocks 1, 1, 1, 1, 2, 2, 3, 4, 5, 5, ... samples,
+   17 blocks for 60 samples). Cost (halved, as OSQP states it):
+   ``sum_j ||(y_j - r_j) / s_y||^2`` over the horizon plus ``sum_b ||(v_b - v_{b-1}) / s_dv||^2``
+   over the block moves (``v_{-1}`` the input applied last), plus ``rho2 sum s^2`` (and an
+   optional ``rho1 sum s``) for the slacks ``s >= 0`` of the soft output bounds
+   ``y_min - s s_y <= y_j <= y_max + s s_y``, one slack per output and constrained sample. Only
+   moves are penalised, never the absolute input, so the disturbance model makes the tracking
+   offset-free. Hard input constraints: the command band (default ``n`` in 6..8, the paper's
+   "azipod set-points should oscillate between 6 and 8", within the actuator limits; ``delta``
+   within +-35 deg) and the command rate limits (default ``n`` 0.2 1/s, ``delta`` 15 deg/s),
+   the rate limit applied to every block change (a block changes in one sample). Through a
+   nonlinear map, the band is mapped exactly (maps are monotonic) and the rate limit
+   conservatively, with the map's smallest slope over the band. The QP is set up once in OSQP
+   (sparse matrices), then ``update`` (``q``, ``l``, ``u``) and a warm-started ``solve`` at every
+   sample. The quadratic-only slack penalty is deliberate: a large linear (exact) penalty makes
+   OSQP's ADMM build large duals slowly, and QPs then stop at the iteration limit.
+3. The first block's input is mapped back to a command and projected on the exact command
+   constraints (band, rate); how far the QP's answer lay outside them is reported
+   (``constraint_excess``). A QP whose status is not "solved" (``solved inaccurate`` and
+   ``maximum iterations reached`` included) raises :class:`QpFailed` naming the sample and
+   OSQP's status, or is returned flagged (``raise_on_failure=False``, the previous command
+   held), never used silently.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from lim.core.errors import BadInput, LimError
+
+DEFAULT_HORIZON_S = 60.0
+"""Prediction horizon [s] (issue 11: 60 s)."""
+
+
+# ====================================================================== input maps
+
+class InputMap(ABC):
+    """A monotonic map between an absolute command ``u`` and the model input ``v``.
+
+    Subclasses implement :meth:`forward`, :meth:`inverse`, :meth:`derivative`,
+    :meth:`min_slope` and :meth:`to_dict`. ``forward(u0) = 0`` at the operating point.
+    """
+
+    kind: str = ""
+
+    @abstractmethod
+    def forward(self, command):
+        """Model input ``v`` of absolute commands (scalar or ndarray, command units)."""
+
+    @abstractmethod
+    def inverse(self, v):
+        """Absolute command of model inputs ``v``."""
+
+    @abstractmethod
+    def derivative(self, command):
+        """``dv/du`` at a command (> 0: the map is increasing)."""
+
+    @abstractmethod
+    def min_slope(self, lo: float, hi: float) -> float:
+        """Smallest ``dv/du`` over the command interval ``[lo, hi]``."""
+
+    @abstractmethod
+    def to_dict(self) -> dict:
+        """JSON form (the value of one ``"input_map"`` entry)."""
+
+
+@dataclass(frozen=True)
+class IdentityMap(InputMap):
+    """``v = u - u0`` (the paper's plain deviation, e.g. ``ddelta`` [deg] or ``dn``).
+
+    Attributes
+    ----------
+    u0 : float
+        Command at the operating point, command units.
+    """
+
+    u0: float = 0.0
+    kind = "identity"
+
+    def forward(self, command):
+        return np.asarray(command, dtype=float) - self.u0
+
+    def inverse(self, v):
+        return np.asarray(v, dtype=float) + self.u0
+
+    def derivative(self, command):
+        return np.ones_like(np.asarray(command, dtype=float))
+
+    def min_slope(self, lo: float, hi: float) -> float:
+        return 1.0
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "u0": float(self.u0)}
+
+
+@dataclass(frozen=True)
+class ThrustMap(InputMap):
+    """``v = (n|n| - n0^2) / (2 n0)``: a thrust-like input, linear in ``n^2`` [-].
+
+    ``dv/dn = |n| / n0`` (1 at ``n0``), so near the operating point ``v`` is ``dn``.
+
+    Attributes
+    ----------
+    n0 : float
+        Set point at the operating point [-] (> 0).
+    """
+
+    n0: float = 7.0
+    kind = "thrust"
+
+    def __post_init__(self):
+        if not (math.isfinite(self.n0) and self.n0 > 0):
+            raise BadInput(f"thrust input map: n0 must be a finite number > 0, got {self.n0!r}")
+
+    def forward(self, command):
+        n = np.asarray(command, dtype=float)
+        return (n * np.abs(n) - self.n0**2) / (2.0 * self.n0)
+
+    def inverse(self, v):
+        m = 2.0 * self.n0 * np.asarray(v, dtype=float) + self.n0**2
+        return np.sign(m) * np.sqrt(np.abs(m))
+
+    def derivative(self, command):
+        return np.abs(np.asarray(command, dtype=float)) / self.n0
+
+    def min_slope(self, lo: float, hi: float) -> float:
+        if lo <= 0.0 <= hi:
+            return 0.0
+        return min(abs(lo), abs(hi)) / self.n0
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "n0": float(self.n0)}
+
+
+INPUT_MAP_KEY = "input_map"
+"""Key of the input maps in an exported model's JSON (see the module docstring)."""
+
+_MAP_KINDS = ("identity", "thrust")
+
+
+def _number(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise BadInput(f"{where}: must be a number, got {type(value).__name__} {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise BadInput(f"{where}: must be finite, got {value!r}")
+    return value
+
+
+def _op_value(operating_point: Mapping, plant_input: str) -> float | None:
+    for key in (plant_input, f"{plant_input}_deg"):
+        if key in operating_point:
+            return _number(operating_point[key], f"operating_point.{key}")
+    return None
+
+
+def input_maps_from_dict(spec: Mapping | None, input_names: Sequence[str],
+                         operating_point: Mapping) -> tuple[tuple[str, ...], tuple[InputMap, ...]]:
+    """Plant input names and maps of a model's inputs, from its ``"input_map"`` entry.
+
+    Parameters
+    ----------
+    spec : mapping or None
+        Model input name -> ``{"kind": "identity" | "thrust", "plant_input": str,
+        "n0": float (thrust), "u0": float (identity)}``; ``None`` = identity maps.
+    input_names : sequence of str
+        The model's inputs (e.g. ``("dn", "ddelta")``).
+    operating_point : mapping
+        The model's operating point (e.g. ``{"n": 7.0, "delta_deg": 0.0}``), for the
+        defaults of ``n0`` / ``u0``.
+
+    Returns
+    -------
+    plant_inputs : tuple of str
+    maps : tuple of InputMap
+
+    Raises
+    ------
+    BadInput
+        An entry for an unknown input, an unknown kind or key, a wrong-typed value, or an
+        operating value that is neither given nor in the operating point.
+    """
+    spec = {} if spec is None else spec
+    if not isinstance(spec, Mapping):
+        raise BadInput(f"{INPUT_MAP_KEY}: must be an object, got {type(spec).__name__}")
+    unknown = sorted(set(spec) - set(input_names))
+    if unknown:
+        raise BadInput(f"{INPUT_MAP_KEY}: no model input {unknown[0]!r} "
+                       f"(inputs: {', '.join(input_names)})")
+    plant_inputs, maps = [], []
+    for name in input_names:
+        entry = spec.get(name, {"kind": "identity"})
+        where = f"{INPUT_MAP_KEY}.{name}"
+        if not isinstance(entry, Mapping):
+            raise BadInput(f"{where}: must be an object, got {type(entry).__name__}")
+        kind = entry.get("kind")
+        if kind not in _MAP_KINDS:
+            raise BadInput(f"{where}.kind: expected one of {', '.join(_MAP_KINDS)}, "
+                           f"got {kind!r}")
+        allowed = {"kind", "plant_input", "n0" if kind == "thrust" else "u0"}
+        extra = sorted(set(entry) - allowed)
+        if extra:
+            raise BadInput(f"{where}: unknown key {extra[0]!r} for kind {kind!r}")
+        default_input = name[1:] if name.startswith("d") and len(name) > 1 else name
+        plant_input = entry.get("plant_input", default_input)
+        if not isinstance(plant_input, str) or not plant_input:
+            raise BadInput(f"{where}.plant_input: must be a non-empty string, "
+                           f"got {plant_input!r}")
+        key = "n0" if kind == "thrust" else "u0"
+        if key in entry:
+            value = _number(entry[key], f"{where}.{key}")
+        else:
+            value = _op_value(operating_point, plant_input)
+            if value is None:
+                if kind == "thrust":
+                    raise BadInput(f"{where}: no n0 given and the operating point has no "
+                                   f"{plant_input!r}")
+                value = 0.0
+        maps.append(ThrustMap(value) if kind == "thrust" else IdentityMap(value))
+        plant_inputs.append(plant_input)
+    return tuple(plant_inputs), tuple(maps)
+
+
+# ====================================================================== the model
+
+@dataclass
+class MpcModel:
+    """The LIM as the MPC uses it: discrete matrices, names and input maps.
+
+    Attributes
+    ----------
+    A, B, C : ndarray, shapes (n, n), (n, m), (p, n)
+    ts_s : float
+        Sample time [s].
+    input_names : tuple of str
+        Model inputs (e.g. ``("dn", "ddelta")``).
+    output_names : tuple of str
+        Model outputs (e.g. ``("dx", "dy", "dpsi")``).
+    plant_inputs : tuple of str
+        The plant's command of each model input (e.g. ``("n", "delta")``).
+    maps : tuple of InputMap
+    operating_point : dict
+    provenance : dict
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    ts_s: float
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    plant_inputs: tuple[str, ...]
+    maps: tuple[InputMap, ...]
+    operating_point: dict = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.A = np.atleast_2d(np.asarray(self.A, dtype=float))
+        n = self.A.shape[0]
+        if self.A.shape != (n, n):
+            raise BadInput(f"model: A must be square, got shape {self.A.shape}")
+        self.B = np.asarray(self.B, dtype=float).reshape(n, -1)
+        self.C = np.asarray(self.C, dtype=float).reshape(-1, n)
+        for name in ("A", "B", "C"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise BadInput(f"model: matrix {name} has NaN or inf")
+        if not (math.isfinite(self.ts_s) and self.ts_s > 0):
+            raise BadInput(f"model: ts_s must be a finite number > 0, got {self.ts_s!r}")
+        m, p = self.B.shape[1], self.C.shape[0]
+        for label, names, size in (("input_names", self.input_names, m),
+                                   ("output_names", self.output_names, p),
+                                   ("plant_inputs", self.plant_inputs, m),
+                                   ("maps", self.maps, m)):
+            if len(names) != size:
+                raise BadInput(f"model: {len(names)} {label} for {size} "
+                               f"{'inputs' if label != 'output_names' else 'outputs'}")
+        self.input_names = tuple(self.input_names)
+        self.output_names = tuple(self.output_names)
+        self.plant_inputs = tuple(self.plant_inputs)
+        self.maps = tuple(self.maps)
+
+    @property
+    def order(self) -> int:
+        return int(self.A.shape[0])
+
+    @property
+    def operating_commands(self) -> np.ndarray:
+        """Commands at the operating point (``v = 0``), shape (m,)."""
+        return np.array([float(mp.inverse(0.0)) for mp in self.maps])
+
+    def to_v(self, command) -> np.ndarray:
+        """Model inputs of absolute commands (m,) or (K, m)."""
+        c = np.asarray(command, dtype=float)
+        return np.stack([mp.forward(c[..., i]) for i, mp in enumerate(self.maps)], axis=-1)
+
+    def to_command(self, v) -> np.ndarray:
+        """Absolute commands of model inputs (m,) or (K, m)."""
+        v = np.asarray(v, dtype=float)
+        return np.stack([mp.inverse(v[..., i]) for i, mp in enumerate(self.maps)], axis=-1)
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> MpcModel:
+        """From the exported JSON form (:func:`lim.core.export.model_to_dict`) plus the
+        optional ``"input_map"`` entry.
+
+        Raises
+        ------
+        BadInput
+            Not a lim model, a missing key, a nonzero ``D`` (the MPC assumes ``D = 0``, as
+            the LIM is identified), or a bad input map.
+        """
+        from lim.core.export import model_from_dict
+
+        lim = model_from_dict(dict(d))
+        if np.any(lim.D != 0.0):
+            raise BadInput("model: D is not zero; the MPC needs a strictly proper LIM "
+                           "(dy[k] = C x[k])")
+        plant_inputs, maps = input_maps_from_dict(d.get(INPUT_MAP_KEY), lim.input_names,
+                                                  lim.operating_point)
+        return cls(A=lim.A, B=lim.B, C=lim.C, ts_s=lim.ts_s, input_names=lim.input_names,
+                   output_names=lim.output_names, plant_inputs=plant_inputs, maps=maps,
+                   operating_point=dict(lim.operating_point), provenance=dict(lim.provenance))
+
+    @classmethod
+    def load(cls, path: str | Path) -> MpcModel:
+        """Read an exported JSON model (see :meth:`from_dict`)."""
+        try:
+            d = json.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise BadInput(f"model file {str(path)!r} does not exist") from None
+        except json.JSONDecodeError as exc:
+            raise BadInput(f"{path}: line {exc.lineno} column {exc.colno}: not valid JSON "
+                           f"({exc.msg})") from None
+        return cls.from_dict(d)
+
+    def balanced(self) -> MpcModel:
+        """The same model in diagonally rescaled state coordinates (:func:`balance_states`).
+
+        Identified models may come badly scaled (entries of ``C`` of 1e7 and of ``B`` of
+        1e-7 for the same state); the observer and the QP are computed on this copy.
+        """
+        A, B, C, _ = balance_states(self.A, self.B, self.C)
+        return replace(self, A=A, B=B, C=C)
+
+    def with_maps(self, maps: Mapping[str, InputMap]) -> MpcModel:
+        """A copy with some inputs' maps replaced (model input name -> map)."""
+        new = list(self.maps)
+        for name, mp in maps.items():
+            if name not in self.input_names:
+                raise BadInput(f"with_maps: no model input {name!r}")
+            new[self.input_names.index(name)] = mp
+        return replace(self, maps=tuple(new))
+
+
+def balance_states(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_sweeps: int = 100
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Diagonal state scaling ``x = diag(t) x'`` balancing ``[[A, B], [C, 0]]`` (as MATLAB's
+    ``ssbal``): for every state the norm of its row (of ``A`` and ``B``) and of its column (of
+    ``A`` and ``C``), diagonal excluded, are made about equal, in powers of 2 (exact in
+    floating point). The input-output map is unchanged.
+
+    Returns
+    -------
+    A', B', C' : the scaled matrices (``diag(t)^-1 A diag(t)``, ``diag(t)^-1 B``, ``C diag(t)``)
+    t : ndarray, shape (n,)
+    """
+    A = np.array(A, dtype=float)
+    B = np.array(B, dtype=float)
+    C = np.array(C, dtype=float)
+    n = A.shape[0]
+    t = np.ones(n)
+    for _ in range(max_sweeps):
+        done = True
+        for i in range(n):
+            off_col = np.hypot(np.linalg.norm(np.delete(A[:, i], i)), np.linalg.norm(C[:, i]))
+            off_row = np.hypot(np.linalg.norm(np.delete(A[i, :], i)), np.linalg.norm(B[i, :]))
+            if off_col == 0.0 or off_row == 0.0:
+                continue
+            f = 2.0 ** np.round(0.5 * np.log2(off_row / off_col))
+            if f == 1.0:
+                continue
+            done = False
+            A[:, i] *= f
+            A[i, :] /= f
+            C[:, i] *= f
+            B[i, :] /= f
+            t[i] *= f
+        if done:
+            break
+    return A, B, C, t
+
+
+# ====================================================================== settings
+
+def _pairs(value, where: str) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise BadInput(f"{where}: must be a pair [low, high], got {value!r}")
+    lo, hi = _number(value[0], f"{where}[0]"), _number(value[1], f"{where}[1]")
+    if lo > hi:
+        raise BadInput(f"{where}: low {lo} above high {hi}")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Horizon, weights, constraints, observer tuning and solver options.
+
+    Dictionaries are keyed by the plant's command names (inputs: ``n``, ``delta``) or the
+    model's output names (``dx``, ``dy``, ``dpsi``); the defaults are for the default plant.
+
+    Attributes
+    ----------
+    horizon_s : float
+        Prediction horizon [s], rounded to whole samples (default 60).
+    move_blocks : tuple of int or None
+        Lengths [samples] of the blocks over which the inputs are held, summing to the
+        horizon; ``None``: 1, 1, 1, 1, 2, 2, 3, 4, 5, 5, 5, ... (the last one cut to fit).
+    output_scale : dict
+        Tracking error that costs 1 per sample (weight ``1 / scale^2``): ``dx`` 0.5 m, ``dy``
+        0.25 m, ``dpsi`` 1 deg.
+    move_scale : dict
+        Block move (in model-input units, ``v``) that costs 1: ``n`` 0.1, ``delta`` 2 deg.
+    command_bounds : dict
+        Hard command band, intersected with the plant's actuator limits: ``n`` (6, 8) [-],
+        ``delta`` (-35, 35) [deg].
+    rate_limits_per_s : dict
+        Hard command rate limits: ``n`` 0.2 [1/s] (set point; the full band in 10 s, the
+        paper's shortest change period), ``delta`` 15 [deg/s] (the pod servo's rate).
+    output_bounds : dict
+        Soft output bounds: ``dx`` (-10, 10) m, ``dy`` (-5, 5) m, ``dpsi`` (-5, 5) deg.
+    slack_quadratic, slack_linear : float
+        Slack penalties ``rho2`` (1e3) and ``rho1`` (0), slacks in output scales: a
+        violation of one output scale at one sample costs 1,000 times a tracking error of
+        one scale.
+    soft_every : int
+        The soft output bounds apply at every ``soft_every``-th predicted sample (1).
+    slack_per_step : bool
+        One slack per output and constrained sample (True), else one per output.
+    disturbance_model : {"auto", "integrator", "output_ramp", "output"}
+        See :class:`KalmanObserver` (default ``auto``).
+    measurement_std : dict
+        Observer ``R``: ``dx`` 0.05 m, ``dy`` 0.05 m, ``dpsi`` 0.1 deg.
+    disturbance_std : dict
+        Observer ``Q_d``: random-walk std per sample of each output's disturbance (drift
+        rate): ``dx`` 0.002 m/s, ``dy`` 0.002 m/s, ``dpsi`` 0.01 deg/s.
+    process_std : dict
+        Observer ``Q_x = B diag(std^2) B^T + eps I``, std in model-input units: ``n`` 0.05,
+        ``delta`` 0.5 deg.
+    process_eps : float
+        ``eps`` of ``Q_x`` (1e-8).
+    preview : bool
+        The controller sees the future reference over the horizon (False: only the
+        current value, held).
+    eps_abs, eps_rel : float
+        OSQP tolerances (1e-5, 1e-5).
+    max_iter : int
+        OSQP iteration limit (4000).
+    polish : bool
+        OSQP solution polishing (False).
+    """
+
+    horizon_s: float = DEFAULT_HORIZON_S
+    move_blocks: tuple[int, ...] | None = None
+    output_scale: dict = field(default_factory=lambda: {"dx": 0.5, "dy": 0.25, "dpsi": 1.0})
+    move_scale: dict = field(default_factory=lambda: {"n": 0.1, "delta": 2.0})
+    command_bounds: dict = field(default_factory=lambda: {"n": (6.0, 8.0),
+                                                          "delta": (-35.0, 35.0)})
+    rate_limits_per_s: dict = field(default_factory=lambda: {"n": 0.2, "delta": 15.0})
+    output_bounds: dict = field(default_factory=lambda: {"dx": (-10.0, 10.0),
+                                                         "dy": (-5.0, 5.0),
+                                                         "dpsi": (-5.0, 5.0)})
+    slack_quadratic: float = 1e3
+    slack_linear: float = 0.0
+    soft_every: int = 1
+    slack_per_step: bool = True
+    disturbance_model: str = "auto"
+    measurement_std: dict = field(default_factory=lambda: {"dx": 0.05, "dy": 0.05,
+                                                           "dpsi": 0.1})
+    disturbance_std: dict = field(default_factory=lambda: {"dx": 0.002, "dy": 0.002,
+                                                           "dpsi": 0.01})
+    process_std: dict = field(default_factory=lambda: {"n": 0.05, "delta": 0.5})
+    process_eps: float = 1e-8
+    preview: bool = False
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-5
+    max_iter: int = 4000
+    polish: bool = False
+
+    def to_dict(self) -> dict:
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, dict):
+                v = {k: (list(x) if isinstance(x, tuple) else x) for k, x in v.items()}
+            elif isinstance(v, tuple):
+                v = list(v)
+            out[f.name] = v
+        return out
+
+    @classmethod
+    def from_dict(cls, d: Mapping, where: str = "mpc") -> MpcSettings:
+        """Defaults overridden by ``d`` (e.g. a scenario's ``[mpc]`` table).
+
+        Dictionary-valued settings are merged key by key with the defaults.
+
+        Raises
+        ------
+        BadInput
+            An unknown key or a wrong-typed value, named ``where.key``.
+        """
+        base = cls()
+        kinds = {f.name: f for f in fields(cls)}
+        changes = {}
+        for key, value in d.items():
+            if key not in kinds:
+                raise BadInput(f"{where}: unknown key {key!r} (known: "
+                               f"{', '.join(sorted(kinds))})")
+            current = getattr(base, key)
+            w = f"{where}.{key}"
+            if isinstance(current, dict):
+                if not isinstance(value, Mapping):
+                    raise BadInput(f"{w}: must be a table, got {type(value).__name__}")
+                merged = dict(current)
+                for k, x in value.items():
+                    if isinstance(current.get(k, x), tuple) or isinstance(x, (list, tuple)):
+                        merged[k] = _pairs(x, f"{w}.{k}")
+                    else:
+                        merged[k] = _number(x, f"{w}.{k}")
+                changes[key] = merged
+            elif key == "move_blocks":
+                if value is None:
+                    changes[key] = None
+                    continue
+                if (not isinstance(value, (list, tuple)) or not value
+                        or any(isinstance(b, bool) or not isinstance(b, int) or b < 1
+                               for b in value)):
+                    raise BadInput(f"{w}: must be a list of integers >= 1, got {value!r}")
+                changes[key] = tuple(value)
+            elif isinstance(current, bool):
+                if not isinstance(value, bool):
+                    raise BadInput(f"{w}: must be true or false, got {value!r}")
+                changes[key] = value
+            elif isinstance(current, str):
+                if not isinstance(value, str):
+                    raise BadInput(f"{w}: must be a string, got {value!r}")
+                changes[key] = value
+            elif isinstance(current, int):
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise BadInput(f"{w}: must be an integer, got {value!r}")
+                changes[key] = value
+            else:
+                changes[key] = _number(value, w)
+        return replace(base, **changes)
+
+
+def default_blocks(n_steps: int) -> tuple[int, ...]:
+    """Move-blocking lengths 1, 1, 1, 1, 2, 2, 3, 4, 5, 5, ... summing to ``n_steps``."""
+    pattern = [1, 1, 1, 1, 2, 2, 3, 4]
+    blocks, total = [], 0
+    i = 0
+    while total < n_steps:
+        b = pattern[i] if i < len(pattern) else 5
+        b = min(b, n_steps - total)
+        blocks.append(b)
+        total += b
+        i += 1
+    return tuple(blocks)
+
+
+# ====================================================================== observer
+
+DISTURBANCE_MODELS = ("auto", "integrator", "output_ramp", "output")
+
+
+def resolve_disturbance_model(model: MpcModel, kind: str) -> str:
+    """``auto`` -> ``integrator`` when ``A`` has an exact integrator (an eigenvalue within
+    1e-6 of 1, as the kinematics of a LIM are meant to be), else ``output_ramp``."""
+    if kind not in DISTURBANCE_MODELS:
+        raise BadInput(f"mpc.disturbance_model: expected one of "
+                       f"{', '.join(DISTURBANCE_MODELS)}, got {kind!r}")
+    if kind != "auto":
+        return kind
+    eig = np.linalg.eigvals(model.A)
+    return "integrator" if np.any(np.abs(eig - 1.0) < 1e-6) else "output_ramp"
+
+
+class KalmanObserver:
+    """Steady-state Kalman filter on the LIM augmented with output disturbances.
+
+    Disturbance models (``settings.disturbance_model``):
+
+    - ``integrator``: ``x[k+1] = A x + B v + ts C^+ d``, ``d`` a random walk (p states): a
+      drift rate of each output entering the model's integrators;
+    - ``output_ramp``: ``y = C x + w``, ``w[k+1] = w + ts d`` (2p states): a ramp on the
+      outputs outside the model's dynamics, for black-box LIMs without exact integrators
+      (on a LIM with integrators ``w`` is not detectable and the model is refused);
+    - ``output``: ``y = C x + d`` (p states), a constant output offset;
+    - ``auto``: :func:`resolve_disturbance_model`.
+
+    Parameters
+    ----------
+    model : MpcModel
+    settings : MpcSettings
+
+    Attributes
+    ----------
+    kind : str
+        The disturbance model used.
+    A, B, C : ndarray
+        Augmented matrices (the model's states, then the disturbance states).
+    gain : ndarray
+        Filter gain ``L`` of ``xi[k|k] = xi[k|k-1] + L (y[k] - C xi[k|k-1])``.
+    """
+
+    def __init__(self, model: MpcModel, settings: MpcSettings):
+        n, m = model.B.shape
+        p = model.C.shape[0]
+        kind = resolve_disturbance_model(model, settings.disturbance_model)
+        self.kind = kind
+        nd = 2 * p if kind == "output_ramp" else p
+        A = np.zeros((n + nd, n + nd))
+        A[:n, :n] = model.A
+        A[n:, n:] = np.eye(nd)
+        C = np.zeros((p, n + nd))
+        C[:, :n] = model.C
+        if kind == "integrator":
+            A[:n, n:] = model.ts_s * np.linalg.pinv(model.C)
+        elif kind == "output":
+            C[:, n:] = np.eye(p)
+        else:                                        # output_ramp: [w; d]
+            A[n:n + p, n + p:] = model.ts_s * np.eye(p)
+            C[:, n:n + p] = np.eye(p)
+        B = np.zeros((n + nd, m))
+        B[:n] = model.B
+        self.A, self.B, self.C = A, B, C
+        self.n_model = n
+        _check_detectable(A, C, kind)
+        r_std = _vector(settings.measurement_std, model.output_names, "mpc.measurement_std")
+        d_std = _vector(settings.disturbance_std, model.output_names, "mpc.disturbance_std")
+        w_std = _vector(settings.process_std, model.plant_inputs, "mpc.process_std")
+        if np.any(r_std <= 0):
+            raise BadInput("mpc.measurement_std: every value must be > 0")
+        if np.any(d_std < 0) or np.any(w_std < 0) or settings.process_eps < 0:
+            raise BadInput("mpc: observer noise std values must be >= 0")
+        Q = np.zeros((n + nd, n + nd))
+        Q[:n, :n] = model.B @ np.diag(w_std**2) @ model.B.T + settings.process_eps * np.eye(n)
+        q_d = np.maximum(d_std, 1e-12) ** 2
+        Q[n + nd - p:, n + nd - p:] = np.diag(q_d)
+        if kind == "output_ramp":                    # the offset w wanders a little too
+            Q[n:n + p, n:n + p] = np.diag(q_d * model.ts_s**2)
+        R = np.diag(r_std**2)
+        try:
+            P = sla.solve_discrete_are(A.T, C.T, Q, R)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise LimError(f"observer: no steady-state Kalman filter for this model and "
+                           f"disturbance model {kind!r} ({exc})") from None
+        self.gain = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+        err = (np.eye(n + nd) - self.gain @ C) @ A
+        rho = float(np.max(np.abs(np.linalg.eigvals(err))))
+        if not rho < 1.0:
+            raise LimError(f"observer: estimation error not stable (spectral radius "
+                           f"{rho:.6g}); the augmented model is not detectable")
+        self.error_spectral_radius = rho
+        self.prior = np.zeros(n + p)
+        self.estimate = np.zeros(n + p)
+
+    def reset(self, xi0: np.ndarray | None = None) -> None:
+        """Start from ``xi0`` (default: at rest at the operating point, no disturbance)."""
+        self.prior = np.zeros(self.A.shape[0]) if xi0 is None else np.array(xi0, float)
+        self.estimate = self.prior.copy()
+
+    def correct(self, y: np.ndarray) -> np.ndarray:
+        """Filtered estimate from the measurement ``y`` (p,) of this sample."""
+        self.estimate = self.prior + self.gain @ (np.asarray(y, float) - self.C @ self.prior)
+        return self.estimate
+
+    def predict(self, v: np.ndarray) -> None:
+        """Prior of the next sample, given the model input ``v`` (m,) applied now."""
+        self.prior = self.A @ self.estimate + self.B @ np.asarray(v, float)
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """Current disturbance estimate (p,): the drift rate [output units per s] for
+        ``integrator`` and ``output_ramp``, the offset [output units] for ``output``."""
+        return self.estimate[-self.C.shape[0]:]
+
+
+def _check_detectable(A: np.ndarray, C: np.ndarray, kind: str) -> None:
+    """PBH test of every mode of ``A`` on or outside the unit circle."""
+    n = A.shape[0]
+    for lam in np.linalg.eigvals(A):
+        if abs(lam) < 1.0 - 1e-9:
+            continue
+        pbh = np.vstack([A - lam * np.eye(n), C])
+        s = np.linalg.svd(pbh, compute_uv=False)
+        if s[-1] <= 1e-9 * max(1.0, s[0]):
+            raise BadInput(f"mpc.disturbance_model {kind!r}: the augmented model is not "
+                           f"detectable (mode {complex(lam):.6g}); use 'integrator' on a "
+                           f"LIM with exact integrators")
+
+
+def _vector(d: Mapping, names: Sequence[str], where: str) -> np.ndarray:
+    out = []
+    for name in names:
+        if name not in d:
+            raise BadInput(f"{where}: no value for {name!r}")
+        out.append(_number(d[name], f"{where}.{name}"))
+    return np.array(out)
+
+
+# ====================================================================== the controller
+
+class QpFailed(LimError):
+    """The QP of a sample was not solved.
+
+    Attributes
+    ----------
+    step : int
+        Sample index (0 = the first call of :meth:`Mpc.step` after a reset).
+    status : str
+        OSQP's status text (e.g. ``"maximum iterations reached"``).
+    """
+
+    def __init__(self, step: int, status: str):
+        super().__init__(f"MPC QP not solved at step {step}: OSQP status {status!r}")
+        self.step = step
+        self.status = status
+
+
+@dataclass
+class MpcStep:
+    """One sample of the controller.
+
+    Attributes
+    ----------
+    step : int
+    command : ndarray, shape (m,)
+        Absolute command to apply (within the hard constraints).
+    v : ndarray, shape (m,)
+        Model input of ``command``.
+    solved : bool
+    status : str
+        OSQP status.
+    iterations : int
+    solve_time_s : float
+        Wall time of the QP update and solve [s].
+    constraint_excess : ndarray, shape (m,)
+        How far the QP's first move lay outside the exact command constraints, command
+        units (0 within OSQP's tolerance); the command was projected back.
+    slack : ndarray, shape (p,)
+        Soft-constraint slacks (output scales).
+    predicted : ndarray, shape (N, p)
+        Predicted outputs over the horizon.
+    """
+
+    step: int
+    command: np.ndarray
+    v: np.ndarray
+    solved: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    constraint_excess: np.ndarray
+    slack: np.ndarray
+    predicted: np.ndarray
+
+
+class Mpc:
+    """Linear offset-free MPC on a LIM (see the module docstring).
+
+    Parameters
+    ----------
+    model : MpcModel
+    settings : MpcSettings, optional
+    actuator_limits : (lower, upper) sequences of float, optional
+        The plant's actuator limits per model input's command (``plant.input_lower`` /
+        ``input_upper`` reordered); the command band is intersected with them.
+
+    Raises
+    ------
+    BadInput
+        Missing settings for an input or output, a band outside the actuator limits, a rate
+        limit <= 0, a horizon shorter than one sample, blocks not summing to the horizon, a
+        map whose slope vanishes in the band, or soft bounds that exclude the operating point.
+    """
+
+    def __init__(self, model: MpcModel, settings: MpcSettings | None = None,
+                 actuator_limits: tuple[Sequence[float], Sequence[float]] | None = None):
+        import osqp
+
+        s = settings or MpcSettings()
+        self.model, self.settings = model, s
+        model = model.balanced()
+        self.internal_model = model
+        n, m = model.B.shape
+        p = model.C.shape[0]
+        ts = model.ts_s
+        N = int(round(s.horizon_s / ts))
+        if N < 1:
+            raise BadInput(f"mpc.horizon_s: {s.horizon_s!r} s is shorter than one sample "
+                           f"({ts} s)")
+        blocks = s.move_blocks or default_blocks(N)
+        if sum(blocks) != N:
+            raise BadInput(f"mpc.move_blocks: lengths sum to {sum(blocks)} samples, the "
+                           f"horizon is {N} samples ({s.horizon_s} s at {ts} s)")
+        self.N, self.blocks = N, tuple(blocks)
+        nb = len(blocks)
+        # --- command constraints ------------------------------------------------------------
+        lo_c, hi_c = np.empty(m), np.empty(m)
+        for i, name in enumerate(model.plant_inputs):
+            if name not in s.command_bounds:
+                raise BadInput(f"mpc.command_bounds: no band for input {name!r}")
+            lo_c[i], hi_c[i] = _pairs(s.command_bounds[name], f"mpc.command_bounds.{name}")
+        if actuator_limits is not None:
+            alo = np.asarray(actuator_limits[0], float)
+            ahi = np.asarray(actuator_limits[1], float)
+            for i, name in enumerate(model.plant_inputs):
+                if lo_c[i] > ahi[i] or hi_c[i] < alo[i]:
+                    raise BadInput(f"mpc.command_bounds.{name}: band [{lo_c[i]}, {hi_c[i]}] "
+                                   f"outside the actuator limits [{alo[i]}, {ahi[i]}]")
+            lo_c, hi_c = np.maximum(lo_c, alo), np.minimum(hi_c, ahi)
+        c0 = model.operating_commands
+        for i, name in enumerate(model.plant_inputs):
+            if not lo_c[i] <= c0[i] <= hi_c[i]:
+                raise BadInput(f"mpc.command_bounds.{name}: band [{lo_c[i]}, {hi_c[i]}] "
+                               f"excludes the operating point {c0[i]}")
+        rate = _vector(s.rate_limits_per_s, model.plant_inputs, "mpc.rate_limits_per_s")
+        if np.any(rate <= 0):
+            bad = model.plant_inputs[int(np.argmin(rate))]
+            raise BadInput(f"mpc.rate_limits_per_s.{bad}: must be > 0")
+        self.command_lower, self.command_upper = lo_c, hi_c
+        self.rate_per_step = rate * ts                     # command units per sample
+        v_lo = np.array([float(mp.forward(lo_c[i])) for i, mp in enumerate(model.maps)])
+        v_hi = np.array([float(mp.forward(hi_c[i])) for i, mp in enumerate(model.maps)])
+        slope = np.array([mp.min_slope(lo_c[i], hi_c[i]) for i, mp in enumerate(model.maps)])
+        if np.any(slope <= 0):
+            bad = model.plant_inputs[int(np.argmin(slope))]
+            raise BadInput(f"mpc.command_bounds.{bad}: the input map's slope vanishes in the "
+                           f"band; keep the band on one side of 0")
+        self.v_lower, self.v_upper = v_lo, v_hi
+        self.v_rate = self.rate_per_step * slope           # conservative, model units
+        # --- weights ------------------------------------------------------------------------
+        y_scale = _vector(s.output_scale, model.output_names, "mpc.output_scale")
+        dv_scale = _vector(s.move_scale, model.plant_inputs, "mpc.move_scale")
+        if np.any(y_scale <= 0) or np.any(dv_scale <= 0):
+            raise BadInput("mpc.output_scale and mpc.move_scale: every value must be > 0")
+        y_lo, y_hi = np.empty(p), np.empty(p)
+        for i, name in enumerate(model.output_names):
+            if name not in s.output_bounds:
+                raise BadInput(f"mpc.output_bounds: no bounds for output {name!r}")
+            y_lo[i], y_hi[i] = _pairs(s.output_bounds[name], f"mpc.output_bounds.{name}")
+            if not y_lo[i] <= 0.0 <= y_hi[i]:
+                raise BadInput(f"mpc.output_bounds.{name}: [{y_lo[i]}, {y_hi[i]}] excludes 0")
+        if s.slack_quadratic <= 0 or s.slack_linear < 0:
+            raise BadInput("mpc.slack_quadratic must be > 0 and mpc.slack_linear >= 0")
+        self.y_lower, self.y_upper, self.y_scale = y_lo, y_hi, y_scale
+        # --- observer -----------------------------------------------------------------------
+        self.observer = KalmanObserver(model, s)
+        Aa, Ba, Ca = self.observer.A, self.observer.B, self.observer.C
+        na = Aa.shape[0]
+        # --- move blocking, weights, soft-constraint rows -----------------------------------
+        nz = nb * m
+        block_of = np.repeat(np.arange(nb), blocks)        # block of each predicted sample
+        M = np.zeros((N * m, nz))
+        for k, b in enumerate(block_of):
+            M[k * m:(k + 1) * m, b * m:(b + 1) * m] = np.eye(m)
+        Dz = np.eye(nz) - np.eye(nz, k=-m)                 # block differences
+        wy = 1.0 / y_scale**2
+        wu = np.tile(1.0 / dv_scale**2, nb)
+        H_move = Dz.T @ (wu[:, None] * Dz)
+        self._q_v = Dz.T @ (wu[:, None] * np.vstack([np.eye(m), np.zeros((nz - m, m))]))
+        sel = np.arange(s.soft_every - 1, N, s.soft_every)  # soft-constrained samples
+        n_soft = sel.size * p
+        S = np.eye(n_soft) if s.slack_per_step else np.tile(np.eye(p), (sel.size, 1))
+        n_slack = S.shape[1]
+        sig = np.tile(y_scale, sel.size)
+        n_var = nz + n_slack
+        P = sp.lil_matrix((n_var, n_var))
+        P[nz:nz + n_slack, nz:nz + n_slack] = s.slack_quadratic * np.eye(n_slack)
+        rows_box = sp.hstack([sp.eye(nz), sp.csc_matrix((nz, n_var - nz))])
+        rows_rate = sp.hstack([sp.csc_matrix(Dz), sp.csc_matrix((nz, n_var - nz))])
+        rows_slack = sp.hstack([sp.csc_matrix((n_slack, nz)), sp.eye(n_slack)])
+        # Y = Phi xi + G z: the outputs over the horizon, condensed
+        Phi = np.empty((N * p, na))
+        Gam = np.zeros((N * p, N * m))
+        Apow = np.eye(na)
+        CAB = []
+        for j in range(N):
+            CAB.append(Ca @ Apow @ Ba)
+            Apow = Aa @ Apow
+            Phi[j * p:(j + 1) * p] = Ca @ Apow
+        for j in range(N):
+            for i in range(j + 1):
+                Gam[j * p:(j + 1) * p, i * m:(i + 1) * m] = CAB[j - i]
+        G = Gam @ M
+        wyN = np.tile(wy, N)
+        H = G.T @ (wyN[:, None] * G) + H_move
+        P[:nz, :nz] = 0.5 * (H + H.T)
+        self._Phi, self._G = Phi, G
+        self._q_xi = G.T @ (wyN[:, None] * Phi)
+        self._q_r = G.T * wyN[None, :]
+        soft_rows = (sel[:, None] * p + np.arange(p)[None, :]).reshape(-1)
+        Gs = sp.csc_matrix(G[soft_rows])
+        rows_lo = sp.hstack([Gs, sp.csc_matrix(sig[:, None] * S)])
+        rows_hi = sp.hstack([Gs, sp.csc_matrix(-sig[:, None] * S)])
+        self._soft_rows = soft_rows
+        Acon = sp.vstack([rows_box, rows_rate, rows_lo, rows_hi, rows_slack]).tocsc()
+        self._nz, self._n_slack, self._n_soft = nz, n_slack, n_soft
+        self._l = np.concatenate([np.tile(v_lo, nb), np.zeros(nz), np.zeros(n_soft),
+                                  np.full(n_soft, -np.inf), np.zeros(n_slack)])
+        self._u = np.concatenate([np.tile(v_hi, nb), np.zeros(nz), np.full(n_soft, np.inf),
+                                  np.zeros(n_soft), np.full(n_slack, np.inf)])
+        self._q = np.concatenate([np.zeros(nz), np.full(n_slack, s.slack_linear)])
+        self._y_lo_soft = np.tile(y_lo, sel.size)
+        self._y_hi_soft = np.tile(y_hi, sel.size)
+        self._slack_output = (np.tile(np.arange(p), sel.size) if s.slack_per_step
+                              else np.arange(p))
+        self._rate_tiled = np.tile(self.v_rate, nb)
+        self._solver = osqp.OSQP()
+        self._solver.setup(sp.triu(P.tocsc()).tocsc(), self._q, Acon, self._l, self._u,
+                           verbose=False, warm_starting=True, polishing=s.polish,
+                           eps_abs=s.eps_abs, eps_rel=s.eps_rel, max_iter=s.max_iter,
+                           check_termination=10, adaptive_rho=True)
+        self._solved_code = osqp.SolverStatus.OSQP_SOLVED
+        self.n_variables, self.n_constraints = n_var, Acon.shape[0]
+        self.reset()
+
+    # ------------------------------------------------------------------------------------
+    def reset(self, command: Sequence[float] | None = None, xi0: np.ndarray | None = None
+              ) -> None:
+        """Start a run: the last applied command (default the operating point) and the
+        observer's state (default at rest, no disturbance)."""
+        c = self.model.operating_commands if command is None else np.asarray(command, float)
+        if c.shape != (self.model.B.shape[1],):
+            raise BadInput(f"reset: command must have shape ({self.model.B.shape[1]},)")
+        self.last_command = c.copy()
+        self.last_v = self.model.to_v(c)
+        self.observer.reset(xi0)
+        self.k = 0
+
+    def reference_horizon(self, reference: np.ndarray) -> np.ndarray:
+        """The reference over the horizon (N, p) from (p,) or (>= N, p) values."""
+        r = np.asarray(reference, dtype=float)
+        p = self.model.C.shape[0]
+        if r.ndim == 1:
+            if r.shape != (p,):
+                raise BadInput(f"reference: expected {p} values, got {r.shape}")
+            return np.broadcast_to(r, (self.N, p))
+        if r.ndim != 2 or r.shape[1] != p or r.shape[0] < self.N:
+            raise BadInput(f"reference: expected shape (>= {self.N}, {p}), got {r.shape}")
+        return r[:self.N]
+
+    def step(self, y: Sequence[float], reference: np.ndarray,
+             raise_on_failure: bool = True) -> MpcStep:
+        """One sample: correct the observer with ``y``, solve the QP, return the command.
+
+        Parameters
+        ----------
+        y : sequence of float, shape (p,)
+            Measured outputs of this sample (e.g. dx [m], dy [m], dpsi [deg]).
+        reference : ndarray, shape (p,) or (>= N, p)
+            Reference now, or over the next ``N`` samples (``reference[j]`` for sample
+            ``k + 1 + j``); with ``settings.preview`` False only its first row is used.
+        raise_on_failure : bool
+            Raise :class:`QpFailed` when the QP is not solved (default); else return the
+            step flagged ``solved=False`` with the previous command held.
+
+        Returns
+        -------
+        MpcStep
+        """
+        y = np.asarray(y, dtype=float)
+        if y.shape != (self.model.C.shape[0],) or not np.all(np.isfinite(y)):
+            raise BadInput(f"mpc step {self.k}: measurement must be {self.model.C.shape[0]} "
+                           f"finite values, got {y!r}")
+        r = self.reference_horizon(reference)
+        if not self.settings.preview:
+            r = np.broadcast_to(r[0], r.shape)
+        xi = self.observer.correct(y)
+        nz, ns, nsl = self._nz, self._n_soft, self._n_slack
+        N, p = self.N, self.model.C.shape[0]
+        q = self._q.copy()
+        lo, hi = self._l.copy(), self._u.copy()
+        q[:nz] = -self._q_v @ self.last_v
+        free = self._Phi @ xi
+        q[:nz] += self._q_xi @ xi - self._q_r @ r.reshape(-1)
+        free_soft = free[self._soft_rows]
+        rate_c = np.zeros(nz)
+        rate_c[:self.last_v.size] = self.last_v
+        lo[nz:2 * nz] = -self._rate_tiled + rate_c
+        hi[nz:2 * nz] = self._rate_tiled + rate_c
+        lo[2 * nz:2 * nz + ns] = self._y_lo_soft - free_soft
+        hi[2 * nz + ns:2 * nz + 2 * ns] = self._y_hi_soft - free_soft
+        t0 = time.perf_counter()
+        self._solver.update(q=q, l=lo, u=hi)
+        res = self._solver.solve(raise_error=False)
+        elapsed = time.perf_counter() - t0
+        status = str(res.info.status)
+        solved = res.info.status_val == self._solved_code
+        k = self.k
+        self.k += 1
+        m = self.model.B.shape[1]
+        if not solved:
+            if raise_on_failure:
+                raise QpFailed(k, status)
+            command = self.last_command.copy()
+            v = self.last_v.copy()
+            self.observer.predict(v)
+            return MpcStep(k, command, v, False, status, int(res.info.iter), elapsed,
+                           np.zeros(m), np.full(p, np.nan), np.full((self.N, p), np.nan))
+        z = np.asarray(res.x, dtype=float)
+        v_qp = z[:m]
+        raw = self.model.to_command(v_qp)
+        lo_c = np.maximum(self.command_lower, self.last_command - self.rate_per_step)
+        hi_c = np.minimum(self.command_upper, self.last_command + self.rate_per_step)
+        command = np.minimum(np.maximum(raw, lo_c), hi_c)
+        excess = np.abs(raw - command)
+        v = self.model.to_v(command)
+        predicted = (free + self._G @ z[:nz]).reshape(N, p)
+        self.last_command, self.last_v = command, v
+        self.observer.predict(v)
+        slack = np.zeros(p)
+        np.maximum.at(slack, self._slack_output, z[nz:nz + nsl])
+        return MpcStep(k, command, v, True, status, int(res.info.iter), elapsed, excess,
+                       slack, predicted)
