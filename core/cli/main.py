@@ -31,6 +31,7 @@ COMMANDS = (
     "validate",
     "export",
     "batch",
+    "mpc",
     "check",
     "backup",
 )
