@@ -184,3 +184,109 @@ def test_many_processes_deciding_reading_and_sweeping_keep_every_decision(tmp_pa
                             ).fetchone()[0] == 4
     finally:
         conn.close()
+
+
+APPROVER = PRELUDE + textwrap.dedent("""
+import os
+db, stop = sys.argv[1], sys.argv[2]
+made = []
+while not os.path.exists(db):
+    time.sleep(0.05)
+time.sleep(0.5)
+with Store.open(db) as store:
+    while not os.path.exists(stop):
+        for r in store.list_trials(decision="pending", limit=50):
+            e = store.decide(r["id"], "approve" if r["passed"] else "reject", "script")
+            made.append(e.id)
+        time.sleep(0.02)
+print(json.dumps(made))
+""")
+
+
+def test_lim_tui_creates_sweeps_and_identifies_while_lim_core_works_on_the_file(tmp_path):
+    """The TUI's whole path (new database, default campaign, a sweep, identification) with
+    a deciding process and lim-core commands on the same file at the same time."""
+    import asyncio
+
+    db = tmp_path / "lim.db"
+    stop = tmp_path / "stop"
+    approver = subprocess.Popen([sys.executable, "-c", APPROVER, str(db), str(stop)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        asyncio.run(_tui_session(db, stop))
+    finally:
+        stop.touch()
+    out, err = approver.communicate(timeout=60)
+    assert approver.returncode == 0, err
+    made = json.loads(out)
+    assert integrity(db) == "ok"
+    conn = sqlite3.connect(db)
+    try:
+        stored = {i for (i,) in conn.execute("SELECT id FROM decisions WHERE reviewer = "
+                                             "'script'")}
+        keys = conn.execute("SELECT count(*) - count(DISTINCT key) FROM trials").fetchone()[0]
+        models = conn.execute("SELECT count(*) FROM models WHERE kind = 'simo'").fetchone()[0]
+    finally:
+        conn.close()
+    assert stored == set(made) and len(made) > 50
+    assert keys == 0 and models >= 1
+
+
+async def _tui_session(db, stop):
+    from lim.tui.app import LimApp
+    from lim.tui.screens.identify_screen import IdentifyScreen
+    from lim.tui.screens.sweep_screen import SweepScreen
+
+    app = LimApp(db, reviewer="ann")
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        await pilot.press("y")  # create the database and run the default campaign
+        for _ in range(600):
+            await pilot.pause(0.05)
+            if app.store is not None and app.store.count_trials() >= 105 and \
+                    len(app.screen_stack) == 1:
+                break
+        assert app.store.count_trials() >= 105
+        listed = cli("trials", "--db", str(db), "--json", "--limit", "5")
+        assert listed.returncode == 0, listed.stderr
+        await pilot.press("s")
+        await pilot.pause()
+        sweep = app.screen
+        assert isinstance(sweep, SweepScreen)
+        sweep.query_one("#sweep-channel").value = "delta"
+        await pilot.pause()
+        sweep.query_one("#sweep-std").value = "2"
+        sweep.query_one("#sweep-periods").value = "1, 2"
+        sweep.query_one("#sweep-seeds").value = "20"
+        await pilot.press("ctrl+r")
+        side = subprocess.Popen([*LIM_CORE, "sweep", "--db", str(db), "--channel", "n",
+                                 "--std", "1", "--period", "10", "--seeds", "10",
+                                 "--duration", "100"], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        for _ in range(1200):
+            await pilot.pause(0.05)
+            if not sweep.running:
+                break
+        assert not sweep.running
+        assert "done" in str(sweep.query_one("#sweep-status").render())
+        _, err = side.communicate(timeout=120)
+        assert side.returncode == 0, err
+        for _ in range(200):  # the script approves as trials appear
+            await pilot.pause(0.05)
+            if len(app.store.approved_trials("delta")) >= 10:
+                break
+        await pilot.press("i")
+        await pilot.pause()
+        ident = app.screen
+        assert isinstance(ident, IdentifyScreen)
+        ident.query_one("#ident-channel").value = "delta"
+        await pilot.pause()
+        await pilot.press("ctrl+r")
+        for _ in range(600):
+            await pilot.pause(0.05)
+            if "delta" in ident.models:
+                break
+        assert "delta" in ident.models, str(ident.query_one("#ident-status").render())
+        checked = cli("check", "--db", str(db), "--json")
+        assert checked.returncode == 0, checked.stdout + checked.stderr
+    stop.touch()
