@@ -7,7 +7,7 @@ each, with each model:
 - ``batch``: the model ``lim-core batch`` exports today (run in a temporary folder unless
   ``--model FILE`` is given; the paper's plain ``dn`` input, no input map);
 - ``ideal_thrust``: the plant linearised at the operating point, ZOH at 1 s, thrust map on n
-  (:mod:`lim.core.reference_lim`);
+  (:mod:`lim.core.plants.lng_reference_lim`);
 - ``ideal_dn``: the same with the plain ``dn`` input (identity map).
 
 Figures: per scenario and model the metrics of :class:`lim.core.closed_loop.ScenarioResult`
@@ -41,7 +41,7 @@ import numpy as np
 
 from lim.core.closed_loop import builtin_scenarios, load_scenario, run_scenario
 from lim.core.plants.lng_carrier import LngCarrier
-from lim.core.reference_lim import reference_lim
+from lim.core.plants.lng_reference_lim import reference_lim
 
 MODELS = ("batch", "ideal_thrust", "ideal_dn")
 

@@ -1,8 +1,9 @@
 """The whole pipeline headless (``lim-core batch``): sweep, approve, identify, merge, validate,
 export.
 
-1. Sweep each channel's grid (default: the paper's Table 1) and the combined validation trials
-   (channel ``both``: both inputs vary), screened and stored; resumable like any sweep.
+1. Sweep each channel's grid (default: the plant's declared grid, the paper's Table 1 for the
+   built-in ship) and the combined validation trials (every input varies), screened and
+   stored; resumable like any sweep.
 2. Approve the trials that passed screening, recorded as decisions of reviewer ``auto``, unless
    ``require_decisions``: then only the analyst's decisions count. A trial an analyst has
    already decided is never touched.
@@ -18,10 +19,10 @@ from dataclasses import dataclass
 
 from lim.core.batch_config import BatchConfig
 from lim.core.errors import BadInput
+from lim.core.plant_info import COMBINED
 from lim.core.sweep import CellSummary, SweepGrid, acceptance_map, run_sweep
 from lim.core.trial import InputDesign, TrialSpec
 from lim.core.workflow import (
-    CHANNEL_INPUTS,
     ValidationReport,
     export_model,
     identify_trials,
@@ -43,7 +44,7 @@ class BatchResult:
 
     cells: list[CellSummary]
     models: dict
-    """``n``/``delta``: {model_id, order, fit, trials_used}; ``mimo``: {model_id, order, fit}."""
+    """Per channel: {model_id, order, fit, trials_used}; ``mimo``: {model_id, order, fit}."""
     validation: ValidationReport
     model_path: str
     auto_approved: int
@@ -51,23 +52,27 @@ class BatchResult:
 
 
 def campaign_specs(config: BatchConfig) -> dict[str, list[TrialSpec]]:
-    """The trials of the campaign per channel (``n``, ``delta``, ``both``)."""
+    """The trials of the campaign per channel, and the combined ones."""
     specs = {}
     for channel, grid in config.channels.items():
         specs[channel] = SweepGrid(channel, grid.stds, grid.periods_s, config.seeds,
                                    grid.duration_s, config.dt_s, config.signal,
                                    config.first_seed).specs()
     v = config.validation
-    designs = (InputDesign("n", v.n_std, v.n_period_s, config.signal),
-               InputDesign("delta", v.delta_std_deg, v.delta_period_s, config.signal))
-    specs["both"] = [TrialSpec("both", designs, config.first_seed + VALIDATION_SEED_OFFSET + k,
-                               v.duration_s, config.dt_s) for k in range(v.seeds)]
+    designs = tuple(InputDesign(inp, v.stds[inp], v.periods_s[inp], config.signal)
+                    for inp in v.stds)
+    specs[COMBINED] = [] if not designs else [
+        TrialSpec(COMBINED, designs, config.first_seed + VALIDATION_SEED_OFFSET + k,
+                  v.duration_s, config.dt_s) for k in range(v.seeds)]
     return specs
 
 
-def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool = False
-                ) -> dict[str, list[TrialSpec]]:
+def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool = False,
+                plant=None) -> dict[str, list[TrialSpec]]:
     """Every setting that can be checked before anything runs; returns the campaign's specs.
+
+    ``plant`` is the :class:`~lim.core.plant_info.PlantInfo` the campaign runs on (default:
+    the built-in plant's).
 
     Raises
     ------
@@ -102,7 +107,7 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
             raise BadInput(f"identification.{key} (channel {channel}): "
                            f"{str(exc).split(': ', 1)[1]}") from None
     try:
-        load_criteria(config.criteria_file)
+        load_criteria(config.criteria_file, plant)
     except BadInput as exc:
         raise BadInput(f"criteria.file: {exc}") from None
     out = Path(config.model_path)
@@ -117,8 +122,9 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
                            f"config file ({inside}); use --force to write there")
     n_samples = max((int(round(chan[0].duration_s / chan[0].dt_s)) + 1
                      for chan in specs.values() if chan), default=1)
-    check_sweep(sum(len(chan) for chan in specs.values()), n_samples, 2, db_path=db_path,
-                what="the batch campaign")
+    n_inputs = len(plant.inputs) if plant is not None else 2
+    check_sweep(sum(len(chan) for chan in specs.values()), n_samples, n_inputs,
+                db_path=db_path, what="the batch campaign")
     return specs
 
 
@@ -149,8 +155,8 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
     from lim.core.plant import load_plant
 
     t0 = time.perf_counter()
-    specs = check_batch(config, store.path, overwrite)
     plant = load_plant(plant_ref)
+    specs = check_batch(config, store.path, overwrite, plant.info())
     phash = plant.parameter_hash()
     campaign = store.create_campaign("batch", config.settings(), plant.name, phash)
     ids: dict[str, list[int]] = {}
@@ -172,7 +178,7 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
     rows = [r for ch in specs for r in store.list_trials(channel=ch) if r["id"] in mine[ch]]
     approved = 0 if require_decisions else _auto_approve(store, rows)
     models = {}
-    for channel in CHANNEL_INPUTS:
+    for channel in config.channels:
         chosen = [i for i in store.approved_trials(channel) if i in mine[channel]]
         if not chosen:
             how = "decide some with lim-tui or lim-core decide" if require_decisions else \
@@ -185,7 +191,7 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
         models[channel] = {"model_id": ident.model_id, "order": ident.model.order,
                            "fit": ident.model.fit, "trials_used": len(chosen),
                            "order_reason": ident.model.order_reason}
-    mimo_id, mimo = merge_models(store, {ch: models[ch]["model_id"] for ch in CHANNEL_INPUTS},
+    mimo_id, mimo = merge_models(store, {ch: models[ch]["model_id"] for ch in config.channels},
                                  operating_point=operating_point_of(plant))
     report = validate_model(store, mimo_id)
     models["mimo"] = {"model_id": mimo_id, "order": mimo.order, "fit": report.fit,

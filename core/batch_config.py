@@ -1,8 +1,11 @@
 """Settings of ``lim-core batch``: the campaign grid, validation trials, criteria, identification.
 
-Defaults are the paper's Table 1 campaign on the default plant. A TOML file
-(``lim-core batch --config FILE``) overrides any of them; every key is checked, and a wrong
-one is reported with the file and the key::
+Defaults are the plant's declaration (:class:`lim.core.plant_info.PlantInfo`): its channels'
+design grids and trial lengths (the paper's Table 1 campaign for the built-in ship), its
+combined validation design and each channel's identification defaults. A TOML file
+(``lim-core batch --config FILE``) overrides any of them; every key is checked against the
+plant (a channel or output it does not have is an unknown key), and a wrong one is reported
+with the file and the key. For the built-in ship::
 
     [campaign]
     seeds = 20            # seeds per (std, period) cell
@@ -10,41 +13,31 @@ one is reported with the file and the key::
     signal = "blwn"       # blwn, rbs or prbs
     dt_s = 0.1
 
-    [channel.n]           # and [channel.delta]
+    [channel.n]           # one table per channel of the plant ([channel.delta], ...)
     stds = [0.6, 0.8, 1.0]
     periods_s = [10, 15, 20, 30]
     duration_s = 400
 
-    [validation]          # combined trials: both inputs vary at once (channel "both")
+    [validation]          # combined trials: every input varies at once
     seeds = 20            # seeds from 1,000,000 on: inputs never repeat the channel trials
     duration_s = 200
-    n = { std = 0.8, period_s = 20 }
+    n = { std = 0.8, period_s = 20 }      # one table per input
     delta = { std = 2.0, period_s = 2 }
 
     [criteria]
-    file = "my-criteria.toml"   # optional; default: the paper's criteria
+    file = "my-criteria.toml"   # optional; default: the plant's criteria
 
     [identification]
     ts_s = 1.0
     horizon = 20
     method = "moesp"            # moesp, n4sid or cva
     holdout_every = 5
-    order = { n = 4, delta = 6 }        # per channel; "auto" for the automatic order
+    order = { n = 4, delta = 6 }          # per channel; "auto" for the automatic order
     refine = { n = true, delta = false }  # prediction-error refinement per channel
-    not_excited = { delta = ["dx"] }      # outputs not fitted in a channel (see below)
-
-The defaults were chosen on the default plant with the singular-value plot and the hold-out
-fit (README, "Identification"): channel n is actuator lag + surge + position integrator (order
-3; the automatic gap rule picks 2, missing the 3-s lag, and fits 72 %); with the refinement
-order 3 fits 95.1 % and order 4 96.2 % (the 4th mode absorbs part of the speed-dependent surge
-dynamics), so the batch takes 4 for a margin over the 95 % target; channel delta fits dy and
-dpsi best at order 6. ``dx`` in channel delta is the speed lost in
-turns, even in ``ddelta`` on a port/starboard-symmetric ship: its linear sensitivity at the
-operating point is zero, so the LIM reports it as not excited instead of fitting a linear model
-to a quadratic effect.
+    not_excited = { delta = ["dx"] }      # outputs not fitted in a channel
 
     [output]
-    model = "lim-model.json"
+    model = "lim-model.json"    # relative to the config file, and inside its folder
 """
 
 from __future__ import annotations
@@ -54,7 +47,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from lim.core.errors import BadInput
-from lim.core.table1 import DEFAULT_DT_S, DEFAULT_DURATION_S, TABLE1_PERIOD_S, TABLE1_STD
+from lim.core.plant_info import PlantInfo
 
 
 @dataclass(frozen=True)
@@ -68,14 +61,12 @@ class ChannelGrid:
 
 @dataclass(frozen=True)
 class ValidationDesign:
-    """Combined trials where both inputs vary: n and delta designs, seeds, duration [s]."""
+    """Combined trials where every input varies: per input std and period, seeds, length."""
 
-    seeds: int = 20
-    duration_s: float = DEFAULT_DURATION_S["both"]
-    n_std: float = 0.8
-    n_period_s: float = 20.0
-    delta_std_deg: float = 2.0
-    delta_period_s: float = 2.0
+    seeds: int
+    duration_s: float
+    stds: dict
+    periods_s: dict
 
 
 @dataclass(frozen=True)
@@ -86,9 +77,9 @@ class IdentificationOptions:
     horizon: int = 20
     method: str = "moesp"
     holdout_every: int = 5
-    order: dict = field(default_factory=lambda: {"n": 4, "delta": 6})
-    refine: dict = field(default_factory=lambda: {"n": True, "delta": False})
-    not_excited: dict = field(default_factory=lambda: {"delta": ("dx",)})
+    order: dict = field(default_factory=dict)
+    refine: dict = field(default_factory=dict)
+    not_excited: dict = field(default_factory=dict)
 
     def for_channel(self, channel: str) -> dict:
         """Keyword arguments of :func:`lim.core.workflow.identify_trials` for ``channel``."""
@@ -102,16 +93,14 @@ class IdentificationOptions:
 class BatchConfig:
     """Everything ``lim-core batch`` runs; see the module docstring for the TOML form."""
 
-    channels: dict = field(default_factory=lambda: {
-        c: ChannelGrid(TABLE1_STD[c], TABLE1_PERIOD_S[c], DEFAULT_DURATION_S[c])
-        for c in ("n", "delta")})
+    channels: dict
+    validation: ValidationDesign
+    identification: IdentificationOptions
     seeds: int = 20
     first_seed: int = 0
     signal: str = "blwn"
-    dt_s: float = DEFAULT_DT_S
-    validation: ValidationDesign = ValidationDesign()
+    dt_s: float = 0.1
     criteria_file: str | None = None
-    identification: IdentificationOptions = IdentificationOptions()
     model_path: str = "lim-model.json"
     config_dir: str | None = None
     """Folder of the config file the settings came from (``None``: the defaults)."""
@@ -126,40 +115,66 @@ class BatchConfig:
                 "identification": vars(self.identification)}
 
 
-_SECTIONS = {"campaign": {"seeds", "first_seed", "signal", "dt_s"},
-             "channel": {"n", "delta"},
-             "validation": {"seeds", "duration_s", "n", "delta"},
-             "criteria": {"file"},
-             "identification": {"ts_s", "horizon", "method", "refine", "holdout_every",
-                                "order", "not_excited"},
-             "output": {"model"}}
+def default_config(plant: PlantInfo) -> BatchConfig:
+    """The plant's own campaign: its channels' grids, its validation design, its
+    identification defaults."""
+    channels = {c: ChannelGrid(plant.channels[c].stds, plant.channels[c].periods_s,
+                               plant.channels[c].duration_s) for c in plant.channel_names}
+    if not channels:
+        raise BadInput(f"plant {plant.name!r} declares no channel defaults: give the grid "
+                       f"in a config file, or derive one with lim-core design")
+    comb = plant.combined
+    validation = ValidationDesign(
+        comb.seeds if comb else 0, comb.duration_s if comb else 200.0,
+        dict(comb.stds) if comb else {}, dict(comb.periods_s) if comb else {})
+    ident = IdentificationOptions(
+        order={c: plant.channels[c].order for c in channels},
+        refine={c: plant.channels[c].refine for c in channels},
+        not_excited={c: plant.channels[c].not_excited for c in channels
+                     if plant.channels[c].not_excited})
+    return BatchConfig(channels, validation, ident, dt_s=plant.dt_s)
 
 
-def load_batch_config(path: str | Path | None) -> BatchConfig:
-    """The batch settings: defaults, overridden by the TOML file at ``path`` if given.
+def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -> BatchConfig:
+    """The batch settings: the plant's defaults, overridden by the TOML file at ``path``.
 
     Raises
     ------
     BadInput
-        The file is missing or not TOML, or a key is unknown or has a bad value (the
-        message names the file and the key).
+        The file is missing or not TOML, or a key is unknown (for this plant) or has a bad
+        value (the message names the file and the key).
     """
-    config = BatchConfig()
+    if plant is None:
+        from lim.core.plant import load_plant
+
+        plant = load_plant(None).info()
+    config = default_config(plant)
     if path is None:
         return config
     name = str(path)
     try:
         doc = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise BadInput(f"--config: {name}: no such file") from None
+        raise BadInput(f"config: {name}: no such file") from None
+    except IsADirectoryError:
+        raise BadInput(f"config: {name}: is a directory, give a TOML file") from None
     except UnicodeDecodeError as exc:
-        raise BadInput(f"--config: {name}: not UTF-8 text (byte {exc.start})") from None
+        raise BadInput(f"config: {name}: not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
-        raise BadInput(f"--config: {name}: cannot read it: {exc.strerror or exc}") from None
+        raise BadInput(f"config: {name}: cannot read it: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"--config: {name}: not valid TOML: {exc}") from None
-    _known(doc, set(_SECTIONS), name, "")
-    for section, keys in _SECTIONS.items():
+        raise BadInput(f"config: {name}: not valid TOML: {exc}") from None
+    channels_known = set(plant.channel_names)
+    inputs = set(plant.input_names)
+    sections = {"campaign": {"seeds", "first_seed", "signal", "dt_s"},
+                "channel": channels_known,
+                "validation": {"seeds", "duration_s", *inputs},
+                "criteria": {"file"},
+                "identification": {"ts_s", "horizon", "method", "refine", "holdout_every",
+                                   "order", "not_excited"},
+                "output": {"model"}}
+    _known(doc, set(sections), name, "")
+    for section, keys in sections.items():
         if section in doc:
             if not isinstance(doc[section], dict):
                 raise BadInput(f"{name}: [{section}] must be a table")
@@ -179,34 +194,9 @@ def load_batch_config(path: str | Path | None) -> BatchConfig:
             _list(table, "stds", base.stds, name, f"channel.{ch}"),
             _list(table, "periods_s", base.periods_s, name, f"channel.{ch}"),
             _pos(table, "duration_s", base.duration_s, name, f"channel.{ch}"))
-    val = doc.get("validation", {})
-    v = config.validation
-    n_tab, d_tab = val.get("n", {}), val.get("delta", {})
-    for key, tab in (("n", n_tab), ("delta", d_tab)):
-        _known(tab, {"std", "period_s"}, name, f"validation.{key}.")
-    validation = ValidationDesign(
-        seeds=_int(val, "seeds", v.seeds, name, "validation", 0),
-        duration_s=_pos(val, "duration_s", v.duration_s, name, "validation"),
-        n_std=_pos(n_tab, "std", v.n_std, name, "validation.n"),
-        n_period_s=_pos(n_tab, "period_s", v.n_period_s, name, "validation.n"),
-        delta_std_deg=_pos(d_tab, "std", v.delta_std_deg, name, "validation.delta"),
-        delta_period_s=_pos(d_tab, "period_s", v.delta_period_s, name, "validation.delta"))
-    ident = doc.get("identification", {})
-    i = config.identification
-    orders = _per_channel(ident, "order", i.order, name)
-    refine = _per_channel(ident, "refine", i.refine, name)
-    not_excited = _per_channel(ident, "not_excited", i.not_excited, name)
-    identification = IdentificationOptions(
-        ts_s=_pos(ident, "ts_s", i.ts_s, name, "identification"),
-        horizon=_int(ident, "horizon", i.horizon, name, "identification", 2),
-        method=_choice(ident, "method", i.method, ("moesp", "n4sid", "cva"), name,
-                       "identification"),
-        holdout_every=_int(ident, "holdout_every", i.holdout_every, name, "identification", 0),
-        order={k: None if orders[k] in (None, "auto") else
-               _int(orders, k, None, name, "identification.order", 1) for k in orders},
-        refine={k: _bool(refine, k, None, name, "identification.refine") for k in refine},
-        not_excited={k: _outputs(not_excited[k], name, f"identification.not_excited.{k}")
-                     for k in not_excited})
+    validation = _validation(doc.get("validation", {}), config.validation, plant, name)
+    identification = _identification(doc.get("identification", {}), config.identification,
+                                     plant, name)
     crit = doc.get("criteria", {}).get("file")
     if crit is not None and (not isinstance(crit, str) or not crit):
         raise BadInput(f"{name}: criteria.file must be a file name, got {crit!r}")
@@ -225,21 +215,54 @@ def load_batch_config(path: str | Path | None) -> BatchConfig:
                    config_dir=str(Path(path).parent))
 
 
-def _per_channel(table: dict, key: str, default: dict, file: str) -> dict:
-    """A per-channel table ``{n = ..., delta = ...}``; keys given replace the defaults."""
+def _validation(val: dict, v: ValidationDesign, plant: PlantInfo, file: str
+                ) -> ValidationDesign:
+    stds, periods = dict(v.stds), dict(v.periods_s)
+    for inp in plant.input_names:
+        tab = val.get(inp, {})
+        _known(tab, {"std", "period_s"}, file, f"validation.{inp}.")
+        if inp in stds or tab:
+            stds[inp] = _pos(tab, "std", stds.get(inp, 1.0), file, f"validation.{inp}")
+            periods[inp] = _pos(tab, "period_s", periods.get(inp, 1.0), file,
+                                f"validation.{inp}")
+    return ValidationDesign(_int(val, "seeds", v.seeds, file, "validation", 0),
+                            _pos(val, "duration_s", v.duration_s, file, "validation"),
+                            stds, periods)
+
+
+def _identification(ident: dict, i: IdentificationOptions, plant: PlantInfo, file: str
+                    ) -> IdentificationOptions:
+    channels = set(plant.channel_names)
+    orders = _per_channel(ident, "order", i.order, channels, file)
+    refine = _per_channel(ident, "refine", i.refine, channels, file)
+    not_excited = _per_channel(ident, "not_excited", i.not_excited, channels, file)
+    return IdentificationOptions(
+        ts_s=_pos(ident, "ts_s", i.ts_s, file, "identification"),
+        horizon=_int(ident, "horizon", i.horizon, file, "identification", 2),
+        method=_choice(ident, "method", i.method, ("moesp", "n4sid", "cva"), file,
+                       "identification"),
+        holdout_every=_int(ident, "holdout_every", i.holdout_every, file, "identification", 0),
+        order={k: None if orders[k] in (None, "auto") else
+               _int(orders, k, None, file, "identification.order", 1) for k in orders},
+        refine={k: _bool(refine, k, None, file, "identification.refine") for k in refine},
+        not_excited={k: _outputs(not_excited[k], plant, file, f"identification.not_excited.{k}")
+                     for k in not_excited})
+
+
+def _per_channel(table: dict, key: str, default: dict, channels: set, file: str) -> dict:
+    """A per-channel table ``{channel = ...}``; keys given replace the defaults."""
     value = table.get(key, {})
-    if not isinstance(value, dict) or set(value) - {"n", "delta"}:
-        raise BadInput(f"{file}: identification.{key} must be a table with keys n, delta, "
-                       f"got {value!r}")
+    if not isinstance(value, dict) or set(value) - channels:
+        raise BadInput(f"{file}: identification.{key} must be a table with keys among "
+                       f"{', '.join(sorted(channels))}, got {value!r}")
     return {**default, **value}
 
 
-def _outputs(value, file: str, key: str) -> tuple[str, ...]:
-    from lim.core.trial import OUTPUT_NAMES
-
-    if not isinstance(value, list | tuple) or not all(v in OUTPUT_NAMES for v in value):
+def _outputs(value, plant: PlantInfo, file: str, key: str) -> tuple[str, ...]:
+    names = plant.output_names
+    if not isinstance(value, list | tuple) or not all(v in names for v in value):
         raise BadInput(f"{file}: {key} must be a list of outputs among "
-                       f"{', '.join(OUTPUT_NAMES)}, got {value!r}")
+                       f"{', '.join(names)}, got {value!r}")
     return tuple(value)
 
 

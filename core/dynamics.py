@@ -1,10 +1,12 @@
 """Dynamics analysis of a channel: step responses, delay, settling, admissible change periods.
 
-Following the paper (SPEC section 2, step 2), for channel ``n`` the azipod set point and for
-channel ``delta`` the azipod angle is stepped from the operating point by its typical
-deviation, up and down (defaults ``n``: +-1; ``delta``: +-2 deg), and the derivative of the
-most sensitive deviation is observed: ``d(dx)/dt`` [m/s] for ``n`` (speed changes move dx
-first), ``d(dpsi)/dt`` [deg/s] (the yaw rate) for ``delta``.
+Following the paper (SPEC section 2, step 2), the channel's input is stepped from the
+operating point by its typical deviation, up and down, and the derivative of the most
+sensitive deviation is observed. What is stepped, observed and constrained is the plant's
+declaration of the channel (:class:`lim.core.plant_info.ChannelInfo`: ``step``,
+``observed``, ``constrained``, ``dynamics_duration_s``); the built-in ship steps its set point
+by 1 and observes d(dx)/dt [m/s], or its pod angle by 2 deg and observes the yaw rate
+d(dpsi)/dt [deg/s].
 
 Definitions (per step; the reported value is the larger over the two directions):
 
@@ -23,8 +25,8 @@ settling time
 Admissible change period for a std ``s``: shortest = the delay (an input held shorter than
 the plant's delay does not excite it); longest = the first time ``|constrained deviation|``
 exceeds its limit after a step of ``+s`` and after a step of ``-s`` held from the operating
-point, whichever is earlier (the paper's 68 s for ``n`` at std 1). ``None`` when the limit is
-not reached within the run.
+point, whichever is earlier (the paper's 68 s for the ship's ``n`` at std 1). ``None`` when
+the limit is not reached within the run.
 """
 
 from __future__ import annotations
@@ -37,40 +39,6 @@ import numpy as np
 from lim.core.errors import BadInput, LimError
 from lim.core.plant import Plant
 from lim.core.screening import CriteriaConfig, load_criteria
-from lim.core.trial import OUTPUT_NAMES, OUTPUT_UNITS
-
-
-@dataclass(frozen=True)
-class ChannelDynamicsSetup:
-    """What a channel's step analysis steps, observes and constrains.
-
-    Attributes
-    ----------
-    channel : str
-    step : float
-        Typical input deviation (input unit: n [-], delta [deg]); stepped by +step and -step.
-    observed : str
-        Output whose derivative is observed (``dx`` or ``dpsi``).
-    constrained : str
-        Output whose limit bounds the hold (``dx`` or ``dpsi``).
-    duration_s : float
-        Length of each step run [s].
-    default_stds : tuple of float
-        Stds analysed when none are given (Table 1's).
-    """
-
-    channel: str
-    step: float
-    observed: str
-    constrained: str
-    duration_s: float
-    default_stds: tuple[float, ...]
-
-
-SETUPS = {
-    "n": ChannelDynamicsSetup("n", 1.0, "dx", "dx", 600.0, (0.6, 0.8, 1.0)),
-    "delta": ChannelDynamicsSetup("delta", 2.0, "dpsi", "dpsi", 300.0, (1.5, 2.0, 5.0)),
-}
 
 DELAY_BAND = 0.12
 """The delay ends when the derivative exceeds this share of its final value."""
@@ -153,18 +121,18 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
     Parameters
     ----------
     plant : Plant
-        Must have an input named like the channel (``n`` or ``delta``).
+        Declares the channel (:meth:`Plant.info`).
     channel : str
-        ``"n"`` or ``"delta"``.
+        A channel of the plant (the input stepped).
     stds : list of float, optional
-        Input stds to bound (input unit); default Table 1's.
+        Input stds to bound (input unit); default the channel's declared grid.
     criteria : CriteriaConfig, optional
-        Gives the constrained deviation's limit (``max_abs`` of dx in channel n, of dpsi in
-        channel delta); default :func:`lim.core.screening.load_criteria` ().
+        Gives the constrained deviation's limit (its ``max_abs`` in the channel); default
+        the plant's criteria.
     step : float, optional
-        Typical deviation to step by (default n: 1, delta: 2 deg).
+        Typical deviation to step by (default: the channel's declaration).
     duration_s : float, optional
-        Length of each run [s] (default n: 600, delta: 300).
+        Length of each run [s] (default: the channel's declaration).
     dt_s : float
         Simulation step [s].
     delay_band : float
@@ -182,21 +150,23 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
     from lim.core.budget import check_sweep
     from lim.core.simulate import simulate_commands
 
-    setup = _setup(channel)
-    stds = list(setup.default_stds if stds is None else stds)
+    info = plant.info()
+    setup = info.channel(channel)
+    stds = list(setup.stds if stds is None else stds)
     step = setup.step if step is None else float(step)
-    duration_s = setup.duration_s if duration_s is None else float(duration_s)
+    duration_s = setup.dynamics_duration_s if duration_s is None else float(duration_s)
     _check(step, duration_s, dt_s, delay_band, stds)
-    criteria = criteria or load_criteria()
-    out_idx = OUTPUT_NAMES.index(setup.observed)
-    con_idx = OUTPUT_NAMES.index(setup.constrained)
+    criteria = criteria or load_criteria(None, info)
+    out_idx = info.output_index(setup.observed)
+    con_idx = info.output_index(setup.constrained)
     limit = criteria.channel(channel).outputs[con_idx].max_abs
     if not math.isfinite(limit):
         raise BadInput(f"criteria: {channel}.{setup.constrained}.max_abs is not set; the "
                        f"longest change period needs it")
     sizes = [step, -step] + [s * sign for s in stds for sign in (1.0, -1.0)]
     k_steps = int(round(duration_s / dt_s))
-    check_sweep(len(sizes), k_steps + 1, len(plant.inputs), what=f"--duration {duration_s:g}")
+    check_sweep(len(sizes), k_steps + 1, len(plant.inputs),
+                what=f"duration_s: {duration_s:g} s")
     inp = plant.input_index(channel)
     cmd = np.tile(plant.operating_inputs(), (len(sizes), k_steps, 1))
     cmd[:, :, inp] += np.asarray(sizes)[:, None]
@@ -218,30 +188,24 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
         reached = [h for h in holds if h is not None]
         longest = min(reached) if reached else None
         bounds.append(PeriodBound(float(s), delay, longest))
-    unit = OUTPUT_UNITS[out_idx] + "/s"
+    unit = info.outputs[out_idx].unit + "/s"
     return DynamicsResult(channel, delay, settling, (step, -step), t, du[:2], deriv,
                           dev[:2, :, out_idx], setup.observed, unit, setup.constrained,
                           float(limit), float(delay_band), tuple(float(f) for f in finals),
                           bounds)
 
 
-def _setup(channel: str) -> ChannelDynamicsSetup:
-    if channel not in SETUPS:
-        raise BadInput(f"--channel: dynamics analyses n or delta, got {channel!r}")
-    return SETUPS[channel]
-
-
 def _check(step, duration_s, dt_s, delay_band, stds) -> None:
-    for name, v in (("--step", step), ("--duration", duration_s), ("--dt", dt_s)):
+    for name, v in (("step", step), ("duration_s", duration_s), ("dt_s", dt_s)):
         if not (math.isfinite(v) and v > 0):
             raise BadInput(f"{name}: must be a finite number > 0, got {v!r}")
     if not 0 < delay_band < 1:
         raise BadInput(f"delay_band: must be in (0, 1), got {delay_band!r}")
     if duration_s < 20 * dt_s:
-        raise BadInput(f"--duration: {duration_s:g} s is too short for dt {dt_s:g} s")
+        raise BadInput(f"duration_s: {duration_s:g} s is too short for the step {dt_s:g} s")
     for s in stds:
         if not (math.isfinite(s) and s > 0):
-            raise BadInput(f"--std: values must be finite and > 0, got {s!r}")
+            raise BadInput(f"std: values must be finite and > 0, got {s!r}")
 
 
 def _final(deriv: np.ndarray) -> np.ndarray:

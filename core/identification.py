@@ -44,7 +44,6 @@ from scipy.signal import firwin
 
 from lim.core import subspace
 from lim.core.errors import BadInput, LimError
-from lim.core.trial import OUTPUT_NAMES, OUTPUT_UNITS
 
 DEFAULT_NOISE_FLOOR = (1e-3, 1e-3, 1e-3)
 """Noise floor of dx [m], dy [m], dpsi [deg] for the not-excited rule."""
@@ -121,8 +120,9 @@ class SimoModel:
     refined: bool = False
     fit_subspace: dict | None = None
     options: dict = field(default_factory=dict)
-    output_names: tuple[str, ...] = OUTPUT_NAMES
-    output_units: tuple[str, ...] = OUTPUT_UNITS
+    output_names: tuple[str, ...] = ("y0", "y1", "y2")
+    output_units: tuple[str, ...] = ("", "", "")
+    input_unit: str = ""
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (matrices as nested lists, exact float round trip)."""
@@ -158,10 +158,10 @@ def decimation_factor(dt_s: float, ts_s: float) -> int:
     if not np.isfinite(dt_s) or dt_s <= 0:
         raise BadInput(f"dt: must be a finite number > 0, got {dt_s!r}")
     if not np.isfinite(ts_s) or ts_s <= 0:
-        raise BadInput(f"--ts: must be a finite number > 0, got {ts_s!r}")
+        raise BadInput(f"ts_s: must be a finite number > 0, got {ts_s!r}")
     q = ts_s / dt_s
     if abs(q - round(q)) > 1e-9 * max(1.0, q) or round(q) < 1:
-        raise BadInput(f"--ts: {ts_s!r} s is not a whole multiple of the trial step "
+        raise BadInput(f"ts_s: {ts_s!r} s is not a whole multiple of the trial step "
                        f"{dt_s!r} s")
     return int(round(q))
 
@@ -234,7 +234,7 @@ def decimate(du: np.ndarray, dy: np.ndarray, dt_s: float, ts_s: float
     """
     q = decimation_factor(dt_s, ts_s)
     if 8 * q + 1 > len(dy):  # the anti-alias filter needs more samples than the trial has
-        raise BadInput(f"--ts: {ts_s:g} s is too long for a {dt_s * (len(dy) - 1):g}-s trial "
+        raise BadInput(f"ts_s: {ts_s:g} s is too long for a {dt_s * (len(dy) - 1):g}-s trial "
                        f"(at most {dt_s * ((len(dy) - 1) // 8):g} s)")
     return decimate_inputs(du, q), decimate_outputs(dy, q)
 
@@ -290,7 +290,7 @@ def holdout_split(trial_ids: Sequence, holdout_every: int = 5) -> tuple[list, li
     if len(set(ids)) != len(ids):
         raise BadInput("trial ids must be unique for the hold-out split")
     if int(holdout_every) != holdout_every or holdout_every < 0 or holdout_every == 1:
-        raise BadInput(f"--holdout-every: must be 0 (none) or a whole number >= 2, got "
+        raise BadInput(f"holdout_every: must be 0 (none) or a whole number >= 2, got "
                        f"{holdout_every!r}")
     if holdout_every == 0:
         return ids, []
@@ -355,6 +355,8 @@ def _named(values: np.ndarray, excited: Sequence[bool], names: Sequence[str]) ->
 # ---------------------------------------------------------------- the channel
 
 def identify_simo(trials: Sequence[ChannelTrial], input_name: str, dt_s: float = 0.1,
+                  output_names: Sequence[str] = ("y0", "y1", "y2"),
+                  output_units: Sequence[str] = ("", "", ""), input_unit: str = "",
                   ts_s: float = 1.0, order: int | None = None, horizon: int = 20,
                   method: str = "moesp", order_rule: str = "gap", snr: float = 20.0,
                   refine: bool = False, holdout_every: int = 5,
@@ -414,19 +416,23 @@ def identify_simo(trials: Sequence[ChannelTrial], input_name: str, dt_s: float =
     val_ids = held_ids if held_ids else est_ids
     fit_sub = None
     if refine:
-        fit_sub = _fits(result, cols, p, val_u, val_y, excited)[0]
+        fit_sub = _named(_fits(result, cols, p, val_u, val_y, excited)[0], excited,
+                         output_names)
         result = subspace.refine_model(result, dus[:ne], [y[:, cols] for y in dys[:ne]],
                                        max_nfev)
-    fit, per, C, D = _fits(result, cols, p, val_u, val_y, excited)
+    pooled, per, C, D = _fits(result, cols, p, val_u, val_y, excited)
+    fit = _named(pooled, excited, output_names)
     return SimoModel(
         A=result.A, B=result.B, C=C, D=D, ts_s=float(ts_s), input_name=input_name,
         order=result.order, horizon=result.horizon, method=method,
         singular_values=result.singular_values, order_reason=result.order_reason,
         excited=excited, fit=fit,
-        fit_per_trial={i: list(_named(f, excited, OUTPUT_NAMES).values())
+        fit_per_trial={i: list(_named(f, excited, output_names).values())
                        for i, f in zip(val_ids, per, strict=True)},
         fit_on="holdout" if held_ids else "estimation", estimation_ids=est_ids,
         holdout_ids=held_ids, refined=result.refined, fit_subspace=fit_sub,
+        output_names=tuple(output_names), output_units=tuple(output_units),
+        input_unit=input_unit,
         options={"dt_s": dt_s, "ts_s": ts_s, "order": order, "horizon": horizon,
                  "method": method, "order_rule": order_rule, "snr": snr, "refine": refine,
                  "holdout_every": holdout_every, "noise_floor": list(noise_floor),
@@ -448,4 +454,4 @@ def _fits(result: subspace.SubspaceResult, cols: np.ndarray, p: int,
         row = np.full(p, np.nan)
         row[cols] = f
         per_full.append(row)
-    return _named(full, excited, OUTPUT_NAMES), per_full, C, D
+    return full, per_full, C, D

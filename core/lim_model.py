@@ -1,9 +1,9 @@
 """The Linear Incremental Model (LIM): merge of SIMO channels, simulation, validation, continuous
 form.
 
-The LIM is ``x[k+1] = A x[k] + B du[k]``, ``dy[k] = C x[k] + D du[k]`` at sample time ``ts_s``,
-inputs ``du = [dn (-), ddelta (deg)]``, outputs ``dy = [dx (m), dy (m), dpsi (deg)]``: deviations
-from the operating point and from the reference trajectory (SPEC section 2).
+The LIM is ``x[k+1] = A x[k] + B du[k]``, ``dy[k] = C x[k] + D du[k]`` at sample time ``ts_s``:
+input deviations from the operating point and output deviations from the reference
+trajectory (SPEC section 2), named and in the units of the plant they were identified on.
 
 :func:`merge` builds it from one SIMO model per input with python-control: ``control.append``
 (block-diagonal ``A``, ``B`` and ``C``) followed in series by the static gain ``[I I ...]`` that
@@ -30,11 +30,6 @@ import scipy.linalg as sla
 from lim.core import __version__, subspace
 from lim.core.errors import BadInput, LimError
 from lim.core.identification import ChannelTrial, SimoModel, decimate, fit_trials
-from lim.core.trial import OUTPUT_NAMES, OUTPUT_UNITS
-
-INPUT_NAMES = ("dn", "ddelta")
-INPUT_UNITS = ("-", "deg")
-_UNIT_OF_INPUT = dict(zip(INPUT_NAMES, INPUT_UNITS, strict=True))
 
 
 @dataclass
@@ -48,7 +43,7 @@ class LimModel:
         Sample time [s].
     input_names, input_units, output_names, output_units : tuple of str
     operating_point : dict
-        E.g. ``{"n": 7.0, "delta_deg": 0.0, "u_mps": 1.1}``.
+        The plant's inputs at the operating point and ``u_mps``, its speed there.
     provenance : dict
         Campaign, trial ids per channel, plant name and hash, options, ``software``.
     """
@@ -58,10 +53,10 @@ class LimModel:
     C: np.ndarray
     D: np.ndarray
     ts_s: float
-    input_names: tuple[str, ...] = INPUT_NAMES
-    input_units: tuple[str, ...] = INPUT_UNITS
-    output_names: tuple[str, ...] = OUTPUT_NAMES
-    output_units: tuple[str, ...] = OUTPUT_UNITS
+    input_names: tuple[str, ...] = ()
+    input_units: tuple[str, ...] = ()
+    output_names: tuple[str, ...] = ()
+    output_units: tuple[str, ...] = ()
     operating_point: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
 
@@ -73,6 +68,12 @@ class LimModel:
         self.D = np.asarray(self.D, dtype=float).reshape(self.C.shape[0], self.B.shape[1])
         if self.A.shape != (n, n):
             raise BadInput(f"A must be square, got shape {self.A.shape}")
+        m, p = self.B.shape[1], self.C.shape[0]
+        # unnamed signals get placeholder names (u0.., y0..) and no unit
+        self.input_names = tuple(self.input_names) or tuple(f"u{k}" for k in range(m))
+        self.output_names = tuple(self.output_names) or tuple(f"y{k}" for k in range(p))
+        self.input_units = tuple(self.input_units) or ("",) * len(self.input_names)
+        self.output_units = tuple(self.output_units) or ("",) * len(self.output_names)
         if len(self.input_names) != self.B.shape[1] or len(self.output_names) != self.C.shape[0]:
             raise BadInput(f"{len(self.input_names)} input names and {len(self.output_names)} "
                            f"output names for a model with {self.B.shape[1]} inputs and "
@@ -102,7 +103,7 @@ class LimModel:
     def estimate_x0(self, du: np.ndarray, dy: np.ndarray) -> np.ndarray:
         """Least-squares initial state (n,) for one record ``du`` (K, m), ``dy`` (K, p)."""
         du = _as_columns(du, self.B.shape[1], "du")
-        dy = _as_columns(dy, self.C.shape[0], "dy")
+        dy = _as_columns(dy, self.C.shape[0], "outputs")
         return subspace.estimate_x0(self.A, self.B, self.C, self.D, du, dy)
 
 
@@ -207,7 +208,7 @@ def merge(simos: Sequence[SimoModel], operating_point: dict | None = None,
                         for s in simos}
     prov["reduce_tol"] = reduce_tol
     return LimModel(A=A, B=B, C=C, D=D, ts_s=ts, input_names=tuple(names),
-                    input_units=tuple(_UNIT_OF_INPUT.get(n, "") for n in names),
+                    input_units=tuple(s.input_unit for s in simos),
                     output_names=tuple(simos[0].output_names),
                     output_units=tuple(simos[0].output_units),
                     operating_point=dict(operating_point or {}), provenance=prov)
@@ -243,7 +244,7 @@ def minimal_realisation(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float 
         modes that are exactly uncontrollable or unobservable).
     """
     if not np.isfinite(tol) or tol <= 0:
-        raise BadInput(f"--reduce-tol: must be a finite number > 0, got {tol!r}")
+        raise BadInput(f"reduce_tol: must be a finite number > 0, got {tol!r}")
     v = _reachable_basis(A, B, tol)
     A, B, C = v.T @ A @ v, v.T @ B, C @ v
     w = _reachable_basis(A.T, C.T, tol)

@@ -16,17 +16,18 @@ column    unit    meaning
 ========  ======  =====================================================
 trial     text    trial label
 t         s       time; strictly increasing with a uniform step per trial
-n         \\-      azipod set point (both azipods, coupled)
-delta     deg     azipod angle
+INPUT     unit    one column per plant input, named and in the unit the plant declares
+                  (the built-in ship: ``n`` [-], its azipod set point; ``delta`` [deg],
+                  its azipod angle)
 x, y      m       earth-frame position (x north, y east)
 psi       deg     heading from x towards y (wrapped or not)
-channel   text    optional: ``n``, ``delta`` or ``both``
+channel   text    optional: an input's name (that input varied alone) or ``both``
 ========  ======  =====================================================
 
 Deviations (``deviations=True``, ``lim-core import --deviations``): ``trial``, ``t`` [s],
-``dn`` [-], ``ddelta`` [deg], ``dx``, ``dy`` [m], ``dpsi`` [deg], optional ``channel``.
-For a plant with other inputs the input columns are the plant's input names (or ``d`` + name),
-in the plant's units.
+``d`` + each input's name (the built-in ship: ``dn`` [-], ``ddelta`` [deg]), the plant's output
+names (``dx``, ``dy`` [m], ``dpsi`` [deg]), optional ``channel``. For another plant the input
+columns are its input names (or ``d`` + name) and its outputs, in its units.
 
 Deviations from absolute signals are computed by :func:`lim.core.deviations.deviations`, as
 for simulated trials: the reference starts at the trial's first sample and advances at the
@@ -86,7 +87,8 @@ import numpy as np
 from lim.core.deviations import deviations as compute_deviations
 from lim.core.errors import BadInput
 from lim.core.plant import OperatingPoint, Plant, load_plant
-from lim.core.trial import CHANNELS, TrialResult
+from lim.core.plant_info import COMBINED
+from lim.core.trial import TrialResult
 
 MAX_YAW_RATE_DEG_S = 20.0
 """Fastest plausible heading change of a ship [deg/s]."""
@@ -147,7 +149,8 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     plant : Plant, optional
         Gives the input names, actuator limits and operating point (default plant if omitted).
     deviations : bool
-        The file holds deviations (``dn, ddelta, dx, dy, dpsi``) instead of absolute signals.
+        The file holds deviations (``d`` + each input name, and the plant's output names)
+        instead of absolute signals.
     operating_point : OperatingPoint, optional
         Overrides the plant's operating point (inputs and speed ``u0`` [m/s]).
     min_samples : int
@@ -178,7 +181,7 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     op = operating_point or plant.operating_point
     name = str(path)
     inputs = [("d" + n) if deviations else n for n in plant.input_names]
-    outputs = ["dx", "dy", "dpsi"] if deviations else ["x", "y", "psi"]
+    outputs = list(plant.info().output_names) if deviations else ["x", "y", "psi"]
     header, blocks = _stream(name, path, ["t", *inputs, *outputs])
     col = {c: header.index(c) + 1 for c in ["trial", "t", *inputs, *outputs]}
     channel_col = header.index("channel") + 1 if "channel" in header else None
@@ -440,9 +443,10 @@ def _channel(name, label, du, plant, block: _Block, channel_col, where) -> str:
             raise BadInput(f"{where}:{channel_col}: channel: trial {label!r} has several "
                            f"channels {sorted(block.channels)}")
         channel, line = next(iter(block.channels.items()))
-        if channel not in CHANNELS:
+        known = plant.info().all_channels
+        if channel not in known:
             raise BadInput(f"{name}:{line}:{channel_col}: channel: unknown channel "
-                           f"{channel!r} (expected one of {', '.join(CHANNELS)})")
+                           f"{channel!r} (expected one of {', '.join(known)})")
         if channel in names:
             others = [n for n, v in zip(names, varies, strict=True) if v and n != channel]
             if others:
@@ -451,10 +455,10 @@ def _channel(name, label, du, plant, block: _Block, channel_col, where) -> str:
                                f"point too (a channel varies one input)")
         return channel
     if sum(varies) >= 2:
-        return "both"
+        return COMBINED
     if sum(varies) == 1:
         varied = names[varies.index(True)]
-        if varied in CHANNELS:
+        if varied in plant.info().channel_names:
             return varied
         raise BadInput(f"{where}: trial {label!r}: input {varied!r} is not a channel; give "
                        f"a channel column")

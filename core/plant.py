@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lim.core.errors import BadInput
+from lim.core.plant_info import InputInfo, OutputInfo, PlantInfo
 
 
 @dataclass(frozen=True)
@@ -45,21 +46,69 @@ class OperatingPoint:
 
 
 class Plant(ABC):
-    """A nonlinear plant simulated in batches.
+    """A nonlinear plant simulated in batches, and its declaration.
 
     Subclasses set the class attributes and implement :meth:`derivatives`,
-    :meth:`initial_state` and :meth:`pose`; they may override :meth:`simulate` with a
-    compiled fast path that must agree with the generic RK4 of :mod:`lim.core.simulate`.
+    :meth:`initial_state` and :meth:`pose`; they may override :meth:`compiled_simulator`
+    with a compiled fast path that must agree with the generic RK4 of
+    :mod:`lim.core.simulate`.
+
+    What a plant declares (names, units, limits, bands, rates, its outputs, the defaults of
+    each channel, its screening criteria and known kinematics) is gathered by :meth:`info`
+    into a :class:`~lim.core.plant_info.PlantInfo`, which everything after the simulator
+    works from.
     """
 
     name: str = "plant"
     inputs: tuple[Variable, ...] = ()
     states: tuple[Variable, ...] = ()
+    outputs: tuple[Variable, ...] = ()
+    """The three output deviations: along-track, cross-track, heading (names and units)."""
     operating_point: OperatingPoint
     input_lower: np.ndarray
     """Actuator lower limits, shape (n_inputs,), input units."""
     input_upper: np.ndarray
     """Actuator upper limits, shape (n_inputs,), input units."""
+    input_bands: dict[str, tuple[float, float]] = {}
+    """Input name -> band designed commands stay in (default: the actuator limits)."""
+    input_rates: dict[str, float] = {}
+    """Input name -> largest command rate [unit/s] (for the MPC)."""
+    description: str = ""
+
+    def channel_defaults(self) -> dict:
+        """Input name -> :class:`~lim.core.plant_info.ChannelInfo`: the defaults of each
+        channel (design grid, trial length, dynamics set-up). Empty: no defaults
+        (``lim-core design`` derives a grid from the dynamics)."""
+        return {}
+
+    def combined_defaults(self):
+        """The :class:`~lim.core.plant_info.CombinedInfo` of validation trials, or ``None``."""
+        return None
+
+    def default_criteria(self) -> dict:
+        """The default screening criteria (a TOML document as a dict; ``{}``: none)."""
+        return {}
+
+    def coupling(self) -> tuple[tuple[str, str, float], ...]:
+        """Known linearised kinematics between outputs, see :class:`PlantInfo`."""
+        return ()
+
+    def info(self) -> PlantInfo:
+        """The plant's declaration (built each call: cheap, no simulation)."""
+        lower = np.asarray(self.input_lower, dtype=float)
+        upper = np.asarray(self.input_upper, dtype=float)
+        inputs = tuple(
+            InputInfo(v.name, v.unit, v.description, float(lower[k]), float(upper[k]),
+                      float(self.operating_point.inputs[v.name]),
+                      tuple(float(b) for b in self.input_bands[v.name])
+                      if v.name in self.input_bands else None,
+                      self.input_rates.get(v.name))
+            for k, v in enumerate(self.inputs))
+        outputs = tuple(OutputInfo(v.name, v.unit, v.description) for v in self.outputs)
+        return PlantInfo(self.name, self.parameter_hash(), inputs, outputs,
+                         float(self.operating_point.speed_mps), self.channel_defaults(),
+                         self.combined_defaults(), self.default_criteria(), self.coupling(),
+                         description=self.description)
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -130,19 +179,28 @@ class Plant(ABC):
         return commands
 
     def measurement_noise_std(self) -> np.ndarray:
-        """Std of white measurement noise on dx [m], dy [m], dpsi [deg], shape (3,).
+        """Std of white measurement noise on the three output deviations, shape (3,).
 
         Zero by default; :func:`lim.core.simulate.simulate_trials` adds it from the trial's
         own seed (``default_rng([seed, 1000])``).
         """
         return np.zeros(3)
 
+    def actuated(self, states: np.ndarray) -> np.ndarray | None:
+        """The inputs as the actuators achieved them, from states (..., n_states).
+
+        Returns an array (..., n_inputs) in input units, or ``None`` when the plant has no
+        actuator states (then identification uses the commands).
+        """
+        return None
+
     def compiled_simulator(self):
         """An optional compiled fast path, or ``None`` (the generic numpy RK4 is used).
 
         If given, a callable ``run(commands, dt_s, state0, u0_mps, keep_states)`` returning
         ``(deviations (N, K+1, 3), code (N,), fail_step (N,), fail_state (N, n_states),
-        states (N, K+1, n_states) or None)`` with code 0 ok, 1 NaN, 2 inf, 3 envelope,
+        states (N, K+1, n_states) or None, actuated (N, K+1, n_inputs) or None)`` with code
+        0 ok, 1 NaN, 2 inf, 3 envelope,
         ``fail_step`` the sample index of the first invalid state (-1 if none) and
         ``fail_state`` that state; it must agree with the generic path of
         :func:`lim.core.simulate.simulate_commands`.
@@ -150,16 +208,18 @@ class Plant(ABC):
         return None
 
     def describe(self) -> dict:
-        """Name, inputs, states, operating point and limits, JSON-serialisable."""
+        """Name, inputs, states, outputs, operating point and limits, JSON-serialisable."""
         return {
             "name": self.name,
             "inputs": [vars(v) for v in self.inputs],
             "states": [vars(v) for v in self.states],
+            "outputs": [vars(v) for v in self.outputs],
             "operating_point": dict(self.operating_point.inputs,
                                     u=self.operating_point.speed_mps),
             "input_lower": self.input_lower.tolist(),
             "input_upper": self.input_upper.tolist(),
             "parameter_hash": self.parameter_hash(),
+            "info": self.info().to_dict(),
         }
 
 
@@ -279,3 +339,7 @@ def _check_declaration(plant: Plant) -> None:
     pose = plant.pose(s0[None])
     if len(pose) != 3 or any(np.shape(a) != (1,) for a in pose):
         raise _PlantProblem("pose() of 1 state must return x, y, psi of shape (1,)")
+    try:
+        plant.info()  # names, outputs, bands, channel defaults and criteria consistent
+    except BadInput as exc:
+        raise _PlantProblem(str(exc).removeprefix(f"plant {plant.name!r}: ")) from None

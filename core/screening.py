@@ -1,21 +1,24 @@
 """Screening trials against the paper's criteria (its "first condition"), as data.
 
-The criteria of each channel live in a TOML file; the defaults, shipped as
-``lim/core/default_criteria.toml``, are A. Miller's (SPEC section 2). A user file given to
-:func:`load_criteria` is merged onto them key by key. The shape measures (zero crossings,
-sign balance, monotonic share, circulation) are defined in :mod:`lim.core.criteria`.
+The criteria of each channel live in a TOML document declared by the plant
+(:attr:`lim.core.plant_info.PlantInfo.criteria`; the built-in ship's are A. Miller's,
+SPEC section 2, in ``lim/core/plants/lng_carrier_criteria.toml``). A user file given to
+:func:`load_criteria` is merged onto them key by key; its channel tables must be the plant's
+channels and its output tables the plant's outputs. The shape measures (zero crossings, sign
+balance, monotonic share, circulation) are defined in :mod:`lim.core.criteria`.
 
 Criteria of a channel, in this order (names are stable identifiers):
 
-* ``circulation``: ``max |dpsi|`` [deg] at most ``circulation_deg``.
-* per output ``o`` in dx, dy, dpsi:
+* ``circulation``: ``max |heading deviation|`` [deg] at most ``circulation_deg``.
+* per output ``o`` of the plant:
 
-  - ``max_abs_o``: ``max |o|`` within ``min_abs..max_abs`` (unit m or deg);
+  - ``max_abs_o``: ``max |o|`` within ``min_abs..max_abs`` (the output's unit);
   - when ``oscillates``: ``o_zero_crossings`` (>= ``min_crossings``), ``o_sign_balance``
     (<= ``max_sign_balance``) and ``o_monotonic_share`` (<= ``max_monotonic_share``); with
     ``quiet_abs`` set, a signal with ``max |o| <= quiet_abs`` passes these three.
 
-Deviations have shape (N, K, 3): trials, samples, outputs (dx [m], dy [m], dpsi [deg]).
+Every result carries its limits as numbers (``low``, ``high``, ``quiet``) and as text.
+Deviations have shape (N, K, 3): trials, samples, the plant's three output deviations.
 """
 
 from __future__ import annotations
@@ -23,22 +26,19 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from lim.core.criteria import OscillationTest, peak_abs, shape_measures
 from lim.core.errors import BadInput
-from lim.core.trial import CHANNELS, OUTPUT_NAMES, OUTPUT_UNITS, TrialResult
+from lim.core.plant_info import PlantInfo
+from lim.core.trial import TrialResult
 from lim.core.verdict import CriterionResult, Verdict
-
-DEFAULT_CRITERIA_FILE = "default_criteria.toml"
 
 _OSC_KEYS = ("min_crossings", "max_sign_balance", "max_monotonic_share",
              "hysteresis_fraction", "dead_band_fraction")
 _OUTPUT_KEYS = ("min_abs", "max_abs", "oscillates", "quiet_abs", "oscillation")
-_CHANNEL_KEYS = ("circulation_deg", "oscillation", *OUTPUT_NAMES)
 
 
 @dataclass(frozen=True)
@@ -48,9 +48,10 @@ class OutputCriteria:
     Attributes
     ----------
     output : str
-        ``"dx"``, ``"dy"`` or ``"dpsi"``.
+        The output's name.
+    unit : str
     min_abs, max_abs : float
-        Bounds of ``max |o|`` (m or deg); 0 and ``inf`` mean no bound.
+        Bounds of ``max |o|`` (output unit); 0 and ``inf`` mean no bound.
     oscillates : bool
         Whether the output must oscillate around 0.
     quiet_abs : float or None
@@ -60,15 +61,12 @@ class OutputCriteria:
     """
 
     output: str
+    unit: str = ""
     min_abs: float = 0.0
     max_abs: float = math.inf
     oscillates: bool = False
     quiet_abs: float | None = None
     oscillation: OscillationTest = field(default_factory=OscillationTest)
-
-    @property
-    def unit(self) -> str:
-        return OUTPUT_UNITS[OUTPUT_NAMES.index(self.output)]
 
     @property
     def has_magnitude(self) -> bool:
@@ -82,32 +80,43 @@ class ChannelCriteria:
     channel: str
     circulation_deg: float
     outputs: tuple[OutputCriteria, ...]
+    heading: int = 2
+    """Index of the heading deviation among the outputs (circulation is judged on it)."""
 
     def names(self) -> tuple[str, ...]:
         """Criterion names in the order :func:`screen` reports them."""
         return tuple(spec.name for spec in _criterion_specs(self))
 
+    def output(self, name: str) -> OutputCriteria:
+        for oc in self.outputs:
+            if oc.output == name:
+                return oc
+        raise BadInput(f"criteria: channel {self.channel!r} has no output {name!r}")
+
 
 @dataclass(frozen=True)
 class CriteriaConfig:
-    """Criteria of every channel, and where they came from.
+    """Criteria of every channel of a plant, and where they came from.
 
     Attributes
     ----------
     channels : dict of str to ChannelCriteria
-        One entry per channel of :data:`lim.core.trial.CHANNELS`.
+        One entry per channel of the plant (its inputs and the combined channel).
     source : str
-        The default file, or ``"defaults + PATH"`` when a user file was merged.
+        ``"plant PLANT"``, or ``"plant PLANT + PATH"`` when a user file was merged.
+    document : dict
+        The merged TOML document (stored with campaigns, re-screening compares them).
     """
 
     channels: dict[str, ChannelCriteria]
     source: str = "defaults"
+    document: dict = field(default_factory=dict)
 
     def channel(self, name: str) -> ChannelCriteria:
         try:
             return self.channels[name]
         except KeyError:
-            raise BadInput(f"no screening criteria for channel {name!r} (known: "
+            raise BadInput(f"channel: no screening criteria for channel {name!r} (known: "
                            f"{', '.join(self.channels)})") from None
 
     def to_dict(self) -> dict:
@@ -118,23 +127,35 @@ class CriteriaConfig:
 
 # --- loading -----------------------------------------------------------------------------
 
-def default_criteria_text() -> str:
-    """The shipped default criteria file, as TOML text."""
-    return resources.files("lim.core").joinpath(DEFAULT_CRITERIA_FILE).read_text("utf-8")
+def _default_plant_info() -> PlantInfo:
+    from lim.core.plant import load_plant
+
+    return load_plant(None).info()
 
 
-def load_criteria(path: str | Path | None = None) -> CriteriaConfig:
-    """The default criteria, with the TOML file ``path`` (if given) merged onto them.
+def load_criteria(path: str | Path | None = None, plant: PlantInfo | None = None
+                  ) -> CriteriaConfig:
+    """The plant's default criteria, with the TOML file ``path`` (if given) merged onto them.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A criteria file (same form as the plant's defaults; only the keys it gives change).
+    plant : PlantInfo, optional
+        Whose channels and outputs the criteria are for (default: the built-in plant).
 
     Raises
     ------
     BadInput
-        The file cannot be read or is not TOML, or a key is unknown or its value bad; the
-        message names the file and the dotted key.
+        The file cannot be read or is not TOML, or a key is unknown for this plant (another
+        plant's channel or output) or its value bad; the message names the file and the
+        dotted key.
     """
-    defaults = tomllib.loads(default_criteria_text())
+    plant = plant or _default_plant_info()
+    defaults = plant.criteria or {}
+    label = f"plant {plant.name}"
     if path is None:
-        return criteria_from_dict(defaults, DEFAULT_CRITERIA_FILE)
+        return criteria_from_dict(defaults, plant, label)
     name = str(path)
     try:
         text = Path(path).read_text("utf-8")
@@ -144,25 +165,28 @@ def load_criteria(path: str | Path | None = None) -> CriteriaConfig:
         user = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise BadInput(f"{name}: not valid TOML: {exc}") from None
-    _check_keys(user, name)
-    return criteria_from_dict(_merge(defaults, user), name, source=f"defaults + {name}")
+    _check_keys(user, name, plant)
+    return criteria_from_dict(_merge(defaults, user), plant, name,
+                              source=f"{label} + {name}")
 
 
-def criteria_from_dict(doc: dict, file: str = "<criteria>", source: str | None = None
-                       ) -> CriteriaConfig:
-    """Build a :class:`CriteriaConfig` from a complete TOML document (dict)."""
-    _check_keys(doc, file)
+def criteria_from_dict(doc: dict, plant: PlantInfo | None = None, file: str = "<criteria>",
+                       source: str | None = None) -> CriteriaConfig:
+    """Build a :class:`CriteriaConfig` for ``plant`` from a complete TOML document (dict)."""
+    plant = plant or _default_plant_info()
+    _check_keys(doc, file, plant)
     base = _oscillation(doc.get("oscillation", {}), OscillationTest(), file, "oscillation")
+    heading = plant.output_index(plant.heading_output)
     channels = {}
-    for ch in CHANNELS:
+    for ch in plant.all_channels:
         table = doc.get(ch, {})
         osc = _oscillation(table.get("oscillation", {}), base, file, f"{ch}.oscillation")
         circ = _number(table.get("circulation_deg", math.inf), file, f"{ch}.circulation_deg",
                        allow_inf=True)
-        outputs = tuple(_output(table.get(o, {}), o, osc, file, f"{ch}.{o}")
-                        for o in OUTPUT_NAMES)
-        channels[ch] = ChannelCriteria(ch, circ, outputs)
-    return CriteriaConfig(channels, source or file)
+        outputs = tuple(_output(table.get(o.name, {}), o.name, o.unit, osc, file,
+                                f"{ch}.{o.name}") for o in plant.outputs)
+        channels[ch] = ChannelCriteria(ch, circ, outputs, heading)
+    return CriteriaConfig(channels, source or file, doc)
 
 
 def _merge(base: dict, over: dict) -> dict:
@@ -173,14 +197,16 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
-def _check_keys(doc: dict, file: str) -> None:
-    _expect_keys(doc, ("oscillation", *CHANNELS), file, "")
+def _check_keys(doc: dict, file: str, plant: PlantInfo) -> None:
+    channels = plant.all_channels
+    outputs = plant.output_names
+    _expect_keys(doc, ("oscillation", *channels), file, "")
     _expect_keys(doc.get("oscillation", {}), _OSC_KEYS, file, "oscillation.")
-    for ch in CHANNELS:
+    for ch in channels:
         table = doc.get(ch, {})
-        _expect_keys(table, _CHANNEL_KEYS, file, f"{ch}.")
+        _expect_keys(table, ("circulation_deg", "oscillation", *outputs), file, f"{ch}.")
         _expect_keys(table.get("oscillation", {}), _OSC_KEYS, file, f"{ch}.oscillation.")
-        for o in OUTPUT_NAMES:
+        for o in outputs:
             _expect_keys(table.get(o, {}), _OUTPUT_KEYS, file, f"{ch}.{o}.")
             _expect_keys(table.get(o, {}).get("oscillation", {}), _OSC_KEYS, file,
                          f"{ch}.{o}.oscillation.")
@@ -211,7 +237,7 @@ def _oscillation(table: dict, base: OscillationTest, file: str, key: str) -> Osc
         raise BadInput(f"{file}: key {key}: {exc}") from None
 
 
-def _output(table: dict, output: str, osc: OscillationTest, file: str, key: str
+def _output(table: dict, output: str, unit: str, osc: OscillationTest, file: str, key: str
             ) -> OutputCriteria:
     min_abs = _number(table.get("min_abs", 0.0), file, f"{key}.min_abs")
     max_abs = _number(table.get("max_abs", math.inf), file, f"{key}.max_abs", allow_inf=True)
@@ -223,7 +249,7 @@ def _output(table: dict, output: str, osc: OscillationTest, file: str, key: str
     quiet = table.get("quiet_abs")
     quiet = None if quiet is None else _number(quiet, file, f"{key}.quiet_abs")
     osc = _oscillation(table.get("oscillation", {}), osc, file, f"{key}.oscillation")
-    return OutputCriteria(output, min_abs, max_abs, flag, quiet, osc)
+    return OutputCriteria(output, unit, min_abs, max_abs, flag, quiet, osc)
 
 
 # --- screening ---------------------------------------------------------------------------
@@ -234,6 +260,7 @@ class _Spec:
 
     name: str
     output: int
+    output_name: str
     measure: str
     low: float
     high: float
@@ -245,7 +272,7 @@ class _Spec:
     def limit(self) -> str:
         text = _interval(self.low, self.high)
         if self.quiet_abs is not None:
-            text += f" or max|{OUTPUT_NAMES[self.output]}| <= {self.quiet_abs:g}"
+            text += f" or max|{self.output_name}| <= {self.quiet_abs:g}"
         return text
 
 
@@ -260,13 +287,14 @@ def _interval(low: float, high: float) -> str:
 def _criterion_specs(ch: ChannelCriteria) -> list[_Spec]:
     specs = []
     if math.isfinite(ch.circulation_deg):
-        specs.append(_Spec("circulation", 2, "peak", 0.0, ch.circulation_deg, "deg",
-                           "the ship does not circulate: max |dpsi| stays at or below the "
-                           "limit"))
+        heading = ch.outputs[ch.heading].output
+        specs.append(_Spec("circulation", ch.heading, heading, "peak", 0.0, ch.circulation_deg,
+                           ch.outputs[ch.heading].unit,
+                           f"no circulation: max |{heading}| stays at or below the limit"))
     for i, oc in enumerate(ch.outputs):
         o = oc.output
         if oc.has_magnitude:
-            specs.append(_Spec(f"max_abs_{o}", i, "peak", oc.min_abs, oc.max_abs, oc.unit,
+            specs.append(_Spec(f"max_abs_{o}", i, o, "peak", oc.min_abs, oc.max_abs, oc.unit,
                                f"largest |{o}| over the trial"))
         if oc.oscillates:
             specs += _shape_specs(i, o, oc.oscillation, oc.quiet_abs)
@@ -277,14 +305,14 @@ def _shape_specs(i: int, o: str, t: OscillationTest, q: float | None) -> list[_S
     """The oscillation criteria of one output; a threshold that cannot fail is left out."""
     specs = []
     if t.min_crossings > 0:
-        specs.append(_Spec(f"{o}_zero_crossings", i, "crossings", t.min_crossings, math.inf,
-                           "", f"{o} crosses 0 (hysteresis {t.hysteresis_fraction:g} of "
-                           f"max|{o}|)", q))
+        specs.append(_Spec(f"{o}_zero_crossings", i, o, "crossings", t.min_crossings,
+                           math.inf, "", f"{o} crosses 0 (hysteresis "
+                           f"{t.hysteresis_fraction:g} of max|{o}|)", q))
     if t.max_sign_balance < 1:
-        specs.append(_Spec(f"{o}_sign_balance", i, "balance", 0.0, t.max_sign_balance, "",
+        specs.append(_Spec(f"{o}_sign_balance", i, o, "balance", 0.0, t.max_sign_balance, "",
                            f"{o} is balanced around 0: |sum {o}| / sum |{o}|", q))
     if t.max_monotonic_share < 1:
-        specs.append(_Spec(f"{o}_monotonic_share", i, "monotonic", 0.0,
+        specs.append(_Spec(f"{o}_monotonic_share", i, o, "monotonic", 0.0,
                            t.max_monotonic_share, "",
                            f"{o} is not monotonic: longest monotonic leg (dead band "
                            f"{t.dead_band_fraction:g} of max|{o}|) / trial length", q))
@@ -315,6 +343,8 @@ class BatchScreening:
     values: np.ndarray
     passed_criteria: np.ndarray
     failures: tuple[str | None, ...]
+    bounds: tuple[tuple[float, float, float | None, str], ...] = ()
+    """Per criterion ``(low, high, quiet, output)``: the limits as numbers."""
 
     @property
     def passed(self) -> np.ndarray:
@@ -330,10 +360,10 @@ class BatchScreening:
         if self.failures[i] is not None:
             return Verdict((), failure=self.failures[i])
         return Verdict(tuple(
-            CriterionResult(n, float(v), lim, bool(p), u, d)
-            for n, v, lim, p, u, d in zip(self.names, self.values[i], self.limits,
-                                          self.passed_criteria[i], self.units,
-                                          self.descriptions, strict=True)))
+            CriterionResult(n, float(v), lim, bool(p), u, d, low, high, quiet, output)
+            for n, v, lim, p, u, d, (low, high, quiet, output) in zip(
+                self.names, self.values[i], self.limits, self.passed_criteria[i], self.units,
+                self.descriptions, self.bounds, strict=True)))
 
     def verdicts(self) -> list[Verdict]:
         return [self.verdict(i) for i in range(len(self))]
@@ -346,9 +376,9 @@ def screen_batch(dev: np.ndarray, channel: str, config: CriteriaConfig,
     Parameters
     ----------
     dev : ndarray, shape (N, K, 3)
-        Output deviations dx [m], dy [m], dpsi [deg].
+        Output deviations, in the plant's output order and units.
     channel : str
-        ``"n"``, ``"delta"`` or ``"both"``.
+        A channel of the plant the criteria are for.
     config : CriteriaConfig
     failures : list of (str or None), length N, optional
         Trials already known to have failed (e.g. diverged), with the reason.
@@ -386,7 +416,8 @@ def screen_batch(dev: np.ndarray, channel: str, config: CriteriaConfig,
             passed[good, j] = ok
     return BatchScreening(channel, tuple(s.name for s in specs), tuple(s.limit for s in specs),
                           tuple(s.unit for s in specs), tuple(s.description for s in specs),
-                          values, passed, tuple(fails))
+                          values, passed, tuple(fails),
+                          tuple((s.low, s.high, s.quiet_abs, s.output_name) for s in specs))
 
 
 def _measures(x: np.ndarray, oc: OutputCriteria) -> dict[str, np.ndarray]:
@@ -402,8 +433,8 @@ def trial_channel(result: TrialResult) -> str:
     if result.spec is not None:
         return result.spec.channel
     channel = result.meta.get("channel")
-    if channel not in CHANNELS:
-        raise BadInput(f"trial {result.meta.get('trial', '?')!r}: unknown channel {channel!r}")
+    if not isinstance(channel, str) or not channel:
+        raise BadInput(f"trial {result.meta.get('trial', '?')!r}: no channel given")
     return channel
 
 
@@ -412,7 +443,8 @@ def screen(result: TrialResult, config: CriteriaConfig | None = None,
     """Screen one trial: a :class:`Verdict` with one result per criterion of its channel.
 
     A failed trial (``result.status != "ok"``) gets a verdict with ``failure`` set to the
-    reason and no criteria. ``config`` defaults to :func:`load_criteria` ().
+    reason and no criteria. ``config`` defaults to :func:`load_criteria` () (the built-in
+    plant's criteria).
     """
     config = config or load_criteria()
     if not result.ok:

@@ -42,12 +42,12 @@ def _check(n_samples: int, dt_s: float, level: float, period_s: float, what: str
     if int(n_samples) != n_samples or n_samples < 0:
         raise BadInput(f"n_samples: must be a whole number >= 0, got {n_samples!r}")
     if not (math.isfinite(dt_s) and dt_s > 0):
-        raise BadInput(f"--dt: must be a finite number > 0, got {dt_s!r}")
+        raise BadInput(f"dt_s: must be a finite number > 0, got {dt_s!r}")
     if not (math.isfinite(level) and level >= 0):
-        raise BadInput(f"--std: {what} must be a finite number >= 0, got {level!r}")
+        raise BadInput(f"std: {what} must be a finite number >= 0, got {level!r}")
     if not (math.isfinite(period_s) and period_s >= dt_s * (1 - 1e-9)):
-        raise BadInput(f"--period: {period_s!r} s must be finite and not shorter than "
-                       f"--dt {dt_s!r} s")
+        raise BadInput(f"period_s: {period_s!r} s must be finite and not shorter than "
+                       f"the step {dt_s!r} s")
 
 
 def band_limited_white_noise(n_samples: int, dt_s: float, std: float, period_s: float,

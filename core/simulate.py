@@ -67,6 +67,9 @@ class SimOutput:
     reason: list[str | None]
     states: np.ndarray | None = None
     method: str = "generic"
+    actuated: np.ndarray | None = None
+    """(N, K+1, n_inputs): the inputs as the actuators achieved them, when the plant has
+    actuator states (:meth:`Plant.actuated`)."""
 
     @property
     def ok(self) -> np.ndarray:
@@ -107,7 +110,7 @@ def _check_commands(plant: Plant, commands: np.ndarray, dt_s: float) -> np.ndarr
     if cmd.ndim != 3 or cmd.shape[2] != len(plant.inputs):
         raise BadInput(f"commands: expected shape (N, K, {len(plant.inputs)}), got {cmd.shape}")
     if not (np.isfinite(dt_s) and dt_s > 0):
-        raise BadInput(f"--dt: must be a finite number > 0, got {dt_s!r}")
+        raise BadInput(f"dt_s: must be a finite number > 0, got {dt_s!r}")
     if not np.isfinite(cmd).all():
         raise BadInput("commands: contain NaN or inf")
     lo, hi = plant.input_lower, plant.input_upper
@@ -150,12 +153,13 @@ def simulate_commands(plant: Plant, commands: np.ndarray, dt_s: float, pose0=Non
     if method not in ("auto", "compiled", "generic"):
         raise BadInput(f"method: expected auto, compiled or generic, got {method!r}")
     if runner is not None:
-        dev, code, fail_step, fail_state, states = runner(cmd, dt_s, s0, u0, keep_states)
+        dev, code, fail_step, fail_state, states, act = runner(cmd, dt_s, s0, u0, keep_states)
         status, reason = _statuses(plant, code, fail_step, fail_state, dt_s)
-        return SimOutput(t_s, dev, status, reason, states, "compiled")
+        return SimOutput(t_s, dev, status, reason, states, "compiled", act)
     states, fail_step, why = rk4_generic(plant, cmd, dt_s, s0)
     x, y, psi = plant.pose(states)
     dev = deviations(t_s, x, y, psi, u0)
+    act = plant.actuated(states)
     status, reason = [], []
     for i, k in enumerate(fail_step):
         if k < 0:
@@ -163,9 +167,12 @@ def simulate_commands(plant: Plant, commands: np.ndarray, dt_s: float, pose0=Non
             reason.append(None)
         else:
             dev[i, k:] = np.nan
+            if act is not None:
+                act[i, k:] = np.nan
             status.append("failed")
             reason.append(f"{why[i]} at t = {k * dt_s:.6g} s")
-    return SimOutput(t_s, dev, status, reason, states if keep_states else None, "generic")
+    return SimOutput(t_s, dev, status, reason, states if keep_states else None, "generic",
+                     act)
 
 
 def _statuses(plant, code, fail_step, fail_state, dt_s):
@@ -286,8 +293,9 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
                 if noise.any():  # seeded by the trial alone, like its inputs
                     rng = np.random.default_rng([specs[i].seed, NOISE_STREAM])
                     dev = dev + noise * rng.standard_normal(dev.shape)
+                ua = None if out.actuated is None else out.actuated[j] - op
                 results[i] = TrialResult(
                     t_s=out.t_s, du=designed[j][0] - op, dy=dev, pose0=pose,
                     spec=specs[i], clipped_fraction=designed[j][1], status=out.status[j],
-                    reason=out.reason[j])
+                    reason=out.reason[j], ua=ua)
     return results  # type: ignore[return-value]

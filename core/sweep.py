@@ -7,7 +7,8 @@ without duplicates.
 
 Batches run in this process (the default plant's kernel is already parallel over trials), in
 ``workers`` local processes, or on a Dask distributed cluster (``scheduler`` address). Workers
-simulate, screen and encode; only the main process writes to the store.
+simulate, screen and encode (with the store's own ``prepare_batch``, handed over by
+reference: this module never imports the store); only the main process writes to the store.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from functools import lru_cache
 from typing import Any, Protocol
 
 from lim.core.errors import BadInput, LimError
+from lim.core.plant_info import COMBINED, check_name
 from lim.core.trial import InputDesign, TrialSpec
 
 
@@ -30,9 +32,9 @@ class SweepGrid:
     Parameters
     ----------
     channel : str
-        ``"n"`` or ``"delta"``.
+        The input varied (a channel of the plant).
     stds : tuple of float
-        Standard deviations of the input deviation, input unit (n [-], delta [deg]).
+        Standard deviations of the input deviation, in the input's unit.
     periods_s : tuple of float
         Change periods [s].
     seeds : int
@@ -54,12 +56,15 @@ class SweepGrid:
     first_seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.channel not in ("n", "delta"):
-            raise BadInput(f"--channel: a sweep varies n or delta, got {self.channel!r}")
+        check_name("channel", self.channel)
+        if self.channel == COMBINED:
+            raise BadInput(f"channel: a sweep varies one input, not {COMBINED!r}")
         if self.seeds < 1:
-            raise BadInput(f"--seeds: must be at least 1, got {self.seeds!r}")
-        if not self.stds or not self.periods_s:
-            raise BadInput("--std and --period need at least one value each")
+            raise BadInput(f"seeds: must be at least 1, got {self.seeds!r}")
+        if not self.stds:
+            raise BadInput("stds: give at least one value")
+        if not self.periods_s:
+            raise BadInput("periods_s: give at least one value")
 
     def specs(self) -> list[TrialSpec]:
         """Every trial of the grid, cell by cell (std, then period, then seed)."""
@@ -77,12 +82,21 @@ class SweepGrid:
 
 
 class TrialSink(Protocol):
-    """Where a sweep stores its trials (``lim.data.store.Store`` implements it)."""
+    """Where a sweep stores its trials (``lim.data.store.Store`` implements it).
+
+    ``prepare_batch(results, verdicts, plant_name, plant_hash)`` turns a screened batch into
+    rows :meth:`add_prepared` inserts; it must be a module-level function (sweep workers in
+    other processes receive it by reference).
+    """
+
+    prepare_batch: Callable[[list, list, str, str], list]
 
     def existing_keys(self, keys: Iterable[str]) -> set[str]: ...
 
     def add_prepared(self, prepared: Sequence[Any], campaign_id: int | None = None
                      ) -> Any: ...
+
+    def register_plant(self, info: Any, ref: str | None = None) -> None: ...
 
 
 @dataclass
@@ -123,6 +137,7 @@ class _Job:
     plant_ref: str | None
     criteria_path: str | None
     specs: tuple[TrialSpec, ...]
+    prepare: Callable[[list, list, str, str], list] | None = None
 
 
 @lru_cache(maxsize=4)
@@ -134,10 +149,10 @@ def _plant(ref: str | None):
 
 
 @lru_cache(maxsize=4)
-def _criteria(path: str | None):
+def _criteria(path: str | None, plant_ref: str | None):
     from lim.core.screening import load_criteria
 
-    return load_criteria(path)
+    return load_criteria(path, _plant(plant_ref).info())
 
 
 def simulate_batch(job: _Job) -> tuple[list, list, str, str]:
@@ -147,33 +162,23 @@ def simulate_batch(job: _Job) -> tuple[list, list, str, str]:
 
     plant = _plant(job.plant_ref)
     results = simulate_trials(plant, list(job.specs))
-    config = _criteria(job.criteria_path)
+    config = _criteria(job.criteria_path, job.plant_ref)
     return results, [screen(r, config) for r in results], plant.name, plant.parameter_hash()
 
 
-def prepare_batch(results: list, verdicts: list, plant_name: str, plant_hash: str) -> list:
-    """Encode a screened batch into picklable rows for :meth:`Store.add_prepared`."""
-    from lim.data.records import prepare_trial
-
-    return [prepare_trial(r, v, plant_name, plant_hash)
-            for r, v in zip(results, verdicts, strict=True)]
-
-
-def run_batch(job: _Job) -> list:
+def run_batch(job: _Job) -> tuple[list, int]:
     """Simulate, screen and encode one batch; runs in a worker process.
 
     Returns
     -------
-    list of lim.data.records.PreparedTrial
-        Picklable rows ready for :meth:`lim.data.store.Store.add_prepared`.
+    rows : list
+        What the sink's ``prepare_batch`` made of the batch (picklable rows for its
+        ``add_prepared``).
+    failed : int
+        Trials of the batch whose simulation failed.
     """
-    return prepare_batch(*simulate_batch(job))
-
-
-def _status(prepared) -> str:
-    from lim.data.records import TRIAL_COLUMNS
-
-    return prepared.values[TRIAL_COLUMNS.index("status")]
+    results, verdicts, name, phash = simulate_batch(job)
+    return job.prepare(results, verdicts, name, phash), sum(not r.ok for r in results)
 
 
 def pending_specs(specs: Sequence[TrialSpec], sink: TrialSink, plant_hash: str
@@ -226,19 +231,24 @@ def run_sweep(specs: Sequence[TrialSpec], sink: TrialSink, *, plant_ref: str | N
     SweepReport
     """
     if batch_size < 1:
-        raise BadInput(f"--batch-size: must be at least 1, got {batch_size!r}")
+        raise BadInput(f"batch_size: must be at least 1, got {batch_size!r}")
     if workers < 1:
-        raise BadInput(f"--workers: must be at least 1, got {workers!r}")
+        raise BadInput(f"workers: must be at least 1, got {workers!r}")
     t0 = time.perf_counter()
     plant = _plant(plant_ref)
-    _criteria(criteria_path)  # fail early on a bad criteria file, before any work
+    info = plant.info()
+    for channel in {s.channel for s in specs}:
+        info.check_channel(channel)
+    _criteria(criteria_path, plant_ref)  # fail early on a bad criteria file, before any work
+    sink.register_plant(info, plant_ref or "default")
     todo, skipped = pending_specs(specs, sink, plant.parameter_hash())
     report = SweepReport(skipped=skipped)
     total = len(specs)
     done = skipped
     if progress:
         progress(done, total)
-    jobs = [_Job(plant_ref, criteria_path, b) for b in _batches(todo, batch_size)]
+    jobs = [_Job(plant_ref, criteria_path, b, sink.prepare_batch)
+            for b in _batches(todo, batch_size)]
     for stored in _execute(jobs, sink, campaign_id, workers, scheduler, cancelled):
         report.trial_ids.extend(stored.ids)
         report.simulated += stored.trials
@@ -261,9 +271,9 @@ class _Stored:
     ids: list[int]
 
 
-def _store(sink: TrialSink, prepared: list, campaign_id: int | None) -> _Stored:
+def _store(sink: TrialSink, batch: tuple[list, int], campaign_id: int | None) -> _Stored:
+    prepared, failed = batch
     added = sink.add_prepared(prepared, campaign_id)
-    failed = sum(_status(p) != "ok" for p in prepared)
     return _Stored(len(prepared), failed, list(added.ids))
 
 
@@ -293,7 +303,9 @@ def _execute_local(jobs: list[_Job], sink: TrialSink, campaign_id: int | None,
     from concurrent.futures import ThreadPoolExecutor
 
     def write(sim) -> _Stored:
-        return _store(sink, prepare_batch(*sim), campaign_id)
+        results = sim[0]
+        return _store(sink, (sink.prepare_batch(*sim), sum(not r.ok for r in results)),
+                      campaign_id)
 
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="lim-sweep-writer") as writer:
         pending = None
@@ -355,11 +367,12 @@ def _execute_dask(jobs: list[_Job], scheduler: str, cancelled: Callable[[], bool
     try:
         from distributed import Client, as_completed
     except ImportError as exc:  # declared as a dependency; guard a broken install
-        raise LimError(f"--scheduler needs dask.distributed: {exc}") from None
+        raise LimError(f"scheduler: a Dask cluster needs lim's [cluster] extra "
+                       f"(pip install 'lim[cluster]'): {exc}") from None
     try:
         client = Client(scheduler, timeout=5)
     except Exception as exc:
-        raise BadInput(f"--scheduler: cannot connect to {scheduler!r}: {exc}") from None
+        raise BadInput(f"scheduler: cannot connect to {scheduler!r}: {exc}") from None
     try:
         futures = client.map(run_batch, jobs, pure=False)
         for fut in as_completed(futures):
@@ -391,11 +404,11 @@ def check_scheduler(address: str, timeout_s: float = 3.0) -> None:
     if parts is not None and parts.scheme == "inproc":
         return  # a cluster inside this process (tests, notebooks): nothing to dial
     if parts is None or parts.scheme not in ("tcp", "tls", "ws", "wss") or not host or not port:
-        raise BadInput(f"--scheduler: expected HOST:PORT or tcp://HOST:PORT, got {address!r}")
+        raise BadInput(f"scheduler: expected HOST:PORT or tcp://HOST:PORT, got {address!r}")
     try:
         socket.create_connection((host, port), timeout=timeout_s).close()
     except OSError as exc:
-        raise BadInput(f"--scheduler: cannot connect to {address!r}: "
+        raise BadInput(f"scheduler: cannot connect to {address!r}: "
                        f"{exc.strerror or exc}") from None
 
 

@@ -1,7 +1,8 @@
 """What a trial is: its design (:class:`TrialSpec`) and its signals (:class:`TrialResult`).
 
-Units everywhere: input deviations ``dn`` [-] and ``ddelta`` [deg]; output deviations
-``dx`` [m], ``dy`` [m], ``dpsi`` [deg]; time [s].
+Units: input and output deviations in the plant's units (its declaration,
+:class:`lim.core.plant_info.PlantInfo`); time [s]. A trial's channel is the name of the
+input it varies, or :data:`~lim.core.plant_info.COMBINED` when every input varies.
 """
 
 from __future__ import annotations
@@ -13,9 +14,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from lim.core.errors import BadInput
-
-CHANNELS = ("n", "delta", "both")
-"""Identification channels: one input varied at a time, or ``both`` for validation."""
+from lim.core.plant_info import COMBINED, check_name
 
 SIGNAL_KINDS = ("blwn", "rbs", "prbs")
 """Band-limited white noise (Simulink), random binary and pseudo-random binary (idinput)."""
@@ -23,8 +22,6 @@ SIGNAL_KINDS = ("blwn", "rbs", "prbs")
 MAX_SEED = 2**63
 """Seeds and ids are stored as SQLite integers: 0 <= seed < 2**63."""
 
-OUTPUT_NAMES = ("dx", "dy", "dpsi")
-OUTPUT_UNITS = ("m", "m", "deg")
 
 
 @dataclass(frozen=True)
@@ -34,10 +31,10 @@ class InputDesign:
     Parameters
     ----------
     input : str
-        Plant input name (``"n"`` or ``"delta"`` for the default plant).
+        Plant input name.
     std : float
         Standard deviation (``blwn``) or amplitude (``rbs``/``prbs``) of the deviation,
-        in the input's unit (n [-], delta [deg]).
+        in the input's unit.
     period_s : float
         Change period: the value is held this long [s].
     kind : str
@@ -50,21 +47,23 @@ class InputDesign:
     kind: str = "blwn"
 
     def __post_init__(self) -> None:
+        check_name("input", self.input)
         if self.kind not in SIGNAL_KINDS:
-            raise BadInput(f"--signal: unknown kind {self.kind!r} (expected one of "
+            raise BadInput(f"signal: unknown kind {self.kind!r} (expected one of "
                            f"{', '.join(SIGNAL_KINDS)})")
         if not np.isfinite(self.std) or self.std < 0:
-            raise BadInput(f"--std: must be a finite number >= 0, got {self.std!r}")
+            raise BadInput(f"std: must be a finite number >= 0, got {self.std!r}")
         if not np.isfinite(self.period_s) or self.period_s <= 0:
-            raise BadInput(f"--period: must be a finite number > 0, got {self.period_s!r}")
+            raise BadInput(f"period_s: must be a finite number > 0, got {self.period_s!r}")
 
 
 @dataclass(frozen=True)
 class TrialSpec:
     """A trial = (plant, channel, designs, seed, duration, dt); the plant is given apart.
 
-    ``designs`` holds one :class:`InputDesign` per varied input: one for channels ``n``
-    and ``delta``, two for ``both``. Inputs not named are held at the operating point.
+    ``designs`` holds one :class:`InputDesign` per varied input: one for a channel named
+    after its input, several for the combined channel. Inputs not named are held at the
+    operating point.
     The input of index ``k`` in the plant draws from ``numpy.random.default_rng([seed, k])``
     so a trial's inputs never depend on what else is simulated with it.
     """
@@ -76,32 +75,37 @@ class TrialSpec:
     dt_s: float = 0.1
 
     def __post_init__(self) -> None:
-        if self.channel not in CHANNELS:
-            raise BadInput(f"--channel: unknown channel {self.channel!r} (expected one of "
-                           f"{', '.join(CHANNELS)})")
+        check_name("channel", self.channel)
         if not self.designs:
-            raise BadInput("a trial needs at least one input design")
+            raise BadInput("designs: a trial needs at least one input design")
+        inputs = [d.input for d in self.designs]
+        if len(set(inputs)) != len(inputs):
+            raise BadInput(f"designs: one design per input, got {inputs}")
+        if self.channel != COMBINED and inputs != [self.channel]:
+            raise BadInput(f"channel: trial of channel {self.channel!r} varies {inputs} (a "
+                           f"channel varies its own input alone; {COMBINED!r} varies several)")
         if not np.isfinite(self.dt_s) or self.dt_s <= 0:
-            raise BadInput(f"--dt: must be a finite number > 0, got {self.dt_s!r}")
+            raise BadInput(f"dt_s: must be a finite number > 0, got {self.dt_s!r}")
         if not np.isfinite(self.duration_s) or self.duration_s <= 0:
-            raise BadInput(f"--duration: must be a finite number > 0, got {self.duration_s!r}")
+            raise BadInput(f"duration_s: must be a finite number > 0, got {self.duration_s!r}")
         steps = self.duration_s / self.dt_s
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
-            raise BadInput(f"--duration: {self.duration_s!r} s is not a multiple of "
-                           f"--dt {self.dt_s!r} s")
+            raise BadInput(f"duration_s: {self.duration_s!r} s is not a multiple of the "
+                           f"step {self.dt_s!r} s")
         for d in self.designs:
             if d.period_s < self.dt_s * (1 - 1e-9):
-                raise BadInput(f"--period: {d.period_s!r} s is shorter than --dt {self.dt_s!r} s")
+                raise BadInput(f"period_s: {d.period_s!r} s is shorter than the step "
+                               f"{self.dt_s!r} s")
         if int(self.seed) != self.seed or not 0 <= self.seed < MAX_SEED:
-            raise BadInput(f"--seed: must be a whole number from 0 to 2**63 - 1 (SQLite's "
+            raise BadInput(f"seed: must be a whole number from 0 to 2**63 - 1 (SQLite's "
                            f"integer range), got {self.seed!r}")
 
     @classmethod
     def single(cls, channel: str, std: float, period_s: float, seed: int,
                duration_s: float, dt_s: float = 0.1, kind: str = "blwn") -> TrialSpec:
-        """A one-input trial on channel ``n`` or ``delta`` (the input is the channel)."""
-        if channel not in ("n", "delta"):
-            raise BadInput(f"--channel: expected n or delta, got {channel!r}")
+        """A one-input trial: the channel is the name of the input it varies."""
+        if channel == COMBINED:
+            raise BadInput(f"channel: {COMBINED!r} varies several inputs; give their designs")
         return cls(channel, (InputDesign(channel, float(std), float(period_s), kind),),
                    int(seed), float(duration_s), float(dt_s))
 
@@ -112,12 +116,12 @@ class TrialSpec:
 
     @property
     def std(self) -> float:
-        """Std of the channel's own input (of ``n`` for channel ``both``)."""
+        """Std of the channel's own input (of the first design for the combined channel)."""
         return self.designs[0].std
 
     @property
     def period_s(self) -> float:
-        """Change period of the channel's own input (of ``n`` for channel ``both``)."""
+        """Change period of the channel's own input (of the first design when combined)."""
         return self.designs[0].period_s
 
     def to_dict(self) -> dict:
@@ -147,9 +151,10 @@ class TrialResult:
         Sample times [s], uniform step, starting at 0.
     du : ndarray, shape (K, n_inputs)
         Input deviations from the operating point as commanded after clipping, in the
-        plant's input order (default plant: dn [-], ddelta [deg]).
+        plant's input order and units.
     dy : ndarray, shape (K, 3)
-        Output deviations dx [m], dy [m], dpsi [deg] in the reference frame.
+        Output deviations (along-track, cross-track [m], heading [deg] for a ship) in the
+        reference frame, in the plant's output order and units.
     pose0 : tuple of float
         Initial pose x0 [m], y0 [m], psi0 [deg]; with ``dy`` and the operating speed it
         gives back the absolute trajectory (:func:`lim.core.deviations.trajectory`).
@@ -163,6 +168,12 @@ class TrialResult:
         Why the trial failed (NaN, inf, leaving the plant's envelope), else ``None``.
     source : str
         ``"simulated"`` or ``"measured"``.
+    meta : dict
+        Anything else (a measured trial's file, label and channel).
+    ua : ndarray, shape (K, n_inputs), or None
+        The inputs as the actuators achieved them, as deviations from the operating point
+        (a lagged, rate-limited pod angle, a propeller rate after its lag); ``None`` when
+        not recorded. Identification may use them instead of the commands ``du``.
     """
 
     t_s: np.ndarray
@@ -175,6 +186,7 @@ class TrialResult:
     reason: str | None = None
     source: str = "simulated"
     meta: dict = field(default_factory=dict)
+    ua: np.ndarray | None = None
 
     @property
     def clipped(self) -> bool:

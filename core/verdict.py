@@ -12,15 +12,22 @@ class CriterionResult:
     Attributes
     ----------
     name : str
-        Stable identifier, e.g. ``"max_abs_dx"`` or ``"dx_oscillates"``.
+        Stable identifier, e.g. ``"max_abs_<output>"`` or ``"<output>_zero_crossings"``.
     value : float
-        What was measured, in the unit given in ``unit`` (m, deg, or a dimensionless
+        What was measured, in the unit given in ``unit`` (the output's, or a dimensionless
         shape score).
     limit : str
         The limit as a human-readable interval, e.g. ``"0.5..7"`` or ``"<= 0.1"``.
     passed : bool
     unit : str
     description : str
+    low, high : float
+        The limit as numbers: passes when ``low <= value <= high`` (``0`` and ``inf``: no
+        bound).
+    quiet : float or None
+        Passes anyway when the output's peak stays within this.
+    output : str
+        The output the criterion measures ("" when unknown).
     """
 
     name: str
@@ -29,6 +36,17 @@ class CriterionResult:
     passed: bool
     unit: str = ""
     description: str = ""
+    low: float = 0.0
+    high: float = float("inf")
+    quiet: float | None = None
+    output: str = ""
+
+    @property
+    def failed_bound(self) -> str | None:
+        """``"below"`` or ``"above"`` the limit when failed (``None`` when passed)."""
+        if self.passed or self.value != self.value:  # NaN: not measured
+            return None
+        return "below" if self.value < self.low else "above"
 
 
 @dataclass(frozen=True)

@@ -23,16 +23,7 @@ from lim.core.identification import (
     identify_simo,
 )
 from lim.core.lim_model import LimModel, merge, validate
-from lim.core.trial import OUTPUT_NAMES
-
-CHANNEL_INPUTS = {"n": "dn", "delta": "ddelta"}
-"""Input deviation identified in each channel."""
-
-CHANNEL_COLUMNS = {"n": 0, "delta": 1}
-"""Column of each channel's input in a trial's ``du``: the input order of the default plant,
-which a plant identified channel by channel keeps (inputs ``n`` then ``delta``)."""
-
-_CHANNEL_OF_INPUT = {v: k for k, v in CHANNEL_INPUTS.items()}
+from lim.core.plant_info import COMBINED, PlantInfo
 
 
 @dataclass(frozen=True)
@@ -52,10 +43,30 @@ class TrialSet:
     dt_s: float
     plant_name: str | None
     plant_hash: str | None
+    plant: PlantInfo
 
 
-def load_trials(store, trial_ids: Sequence[int], columns: Sequence[int]) -> TrialSet:
-    """Read trials, keeping the input ``columns`` of each ``du``.
+def plant_info_of(store, plant_hash: str | None, plant_name: str | None = None,
+                  n_inputs: int = 2) -> PlantInfo:
+    """The declaration the store keeps for ``plant_hash``.
+
+    Trials stored by an older lim (or a script) may have none: trials of the built-in plant
+    (by name) get its declaration, any other a generic one (inputs ``u0..``).
+    """
+    info = store.plant_info(plant_hash)
+    if info is not None:
+        return info
+    from lim.core.plant import load_plant
+
+    default = load_plant(None)
+    if plant_name in (None, default.name):
+        return default.info()
+    return PlantInfo.generic(plant_name or "unknown", n_inputs, parameter_hash=plant_hash or "")
+
+
+def load_trials(store, trial_ids: Sequence[int], columns: Sequence[int] | None = None
+                ) -> TrialSet:
+    """Read trials, keeping the input ``columns`` of each ``du`` (default: all).
 
     Raises
     ------
@@ -64,33 +75,39 @@ def load_trials(store, trial_ids: Sequence[int], columns: Sequence[int]) -> Tria
         form one identification data set: decimation and the model would be wrong).
     """
     if not trial_ids:
-        raise BadInput("no trials given")
+        raise BadInput("trials: none given")
     trials, steps, plants = [], {}, {}
     for tid in trial_ids:
         stored = store.get_trial(tid)
         r = stored.result
         steps.setdefault(round(float(r.t_s[1] - r.t_s[0]), 12), tid)
-        plants.setdefault(stored.plant_hash, (tid, stored.plant_name))
-        trials.append(ChannelTrial(tid, r.du[:, list(columns)], r.dy))
+        plants.setdefault(stored.plant_hash, (tid, stored.plant_name, r.du.shape[1]))
+        du = r.du if columns is None else r.du[:, list(columns)]
+        trials.append(ChannelTrial(tid, du, r.dy))
     if len(steps) > 1:
         detail = ", ".join(f"{dt:g} s (trial {tid})" for dt, tid in steps.items())
-        raise BadInput(f"trials with different time steps cannot be identified together: "
-                       f"{detail}")
+        raise BadInput(f"trials: those with different time steps cannot be identified "
+                       f"together: {detail}")
     if len(plants) > 1:
-        detail = ", ".join(f"{name} {h} (trial {tid})" for h, (tid, name) in plants.items())
-        raise BadInput(f"trials of different plants cannot be identified together: {detail}")
-    (plant_hash, (_, plant_name)), = plants.items()
-    return TrialSet(trials, next(iter(steps)), plant_name, plant_hash)
+        detail = ", ".join(f"{name} {h} (trial {tid})" for h, (tid, name, _) in plants.items())
+        raise BadInput(f"trials: those of different plants cannot be identified together: "
+                       f"{detail}")
+    (plant_hash, (_, plant_name, m)), = plants.items()
+    info = plant_info_of(store, plant_hash, plant_name, m)
+    return TrialSet(trials, next(iter(steps)), plant_name, plant_hash, info)
 
 
 def channel_trials(store, channel: str, trial_ids: Sequence[int] | None = None) -> TrialSet:
-    """The channel's approved trials (or ``trial_ids``) as identification takes them."""
-    if channel not in CHANNEL_INPUTS:
-        raise BadInput(f"--channel: expected n or delta, got {channel!r}")
+    """The channel's approved trials (or ``trial_ids``) as identification takes them: the
+    channel's own input column and every output."""
     ids = list(store.approved_trials(channel) if trial_ids is None else trial_ids)
     if not ids:
-        raise BadInput(f"no approved trials for channel {channel}")
-    return load_trials(store, ids, [CHANNEL_COLUMNS[channel]])
+        raise BadInput(f"channel: no approved trials for channel {channel}")
+    data = load_trials(store, ids)
+    data.plant.check_channel(channel, combined=False)
+    k = data.plant.input_index(channel)
+    trials = [ChannelTrial(t.trial_id, t.du[:, [k]], t.dy) for t in data.trials]
+    return TrialSet(trials, data.dt_s, data.plant_name, data.plant_hash, data.plant)
 
 
 def identify_channel(store, channel: str, *, order: int | None = None, ts_s: float = 1.0,
@@ -101,9 +118,9 @@ def identify_channel(store, channel: str, *, order: int | None = None, ts_s: flo
 
     Parameters
     ----------
-    store : lim.data.store.Store
+    store : a store (see :class:`lim.core.sweep.TrialSink`; ``lim.data.Store``)
     channel : str
-        ``"n"`` or ``"delta"``.
+        A channel of the trials' plant (the input varied).
     order : int, optional
         Manual model order; automatic from the singular values when omitted.
     ts_s : float
@@ -111,8 +128,8 @@ def identify_channel(store, channel: str, *, order: int | None = None, ts_s: flo
     horizon, method, refine, holdout_every
         As :func:`lim.core.identification.identify_simo`.
     not_excited : sequence of str
-        Outputs not to fit in this channel (reported as not excited), e.g. ``["dx"]`` in
-        channel delta of a symmetric ship; the others follow the data-driven rule.
+        Outputs not to fit in this channel (reported as not excited), e.g. the speed lost
+        in turns of a symmetric ship; the others follow the data-driven rule.
     campaign_id : int, optional
         Recorded in the model's provenance.
 
@@ -132,18 +149,23 @@ def identify_trials(store, channel: str, trial_ids: Sequence[int] | None, *,
                     **options) -> IdentifiedChannel:
     """Like :func:`identify_channel`, on ``trial_ids`` (default: every approved trial)."""
     data = channel_trials(store, channel, trial_ids)
+    plant = data.plant
+    names = plant.output_names
     skip = tuple(not_excited or ())
-    unknown = sorted(set(skip) - set(OUTPUT_NAMES))
+    unknown = sorted(set(skip) - set(names))
     if unknown:
-        raise BadInput(f"--not-excited: unknown output {unknown[0]!r} "
-                       f"(outputs: {', '.join(OUTPUT_NAMES)})")
-    if set(skip) >= set(OUTPUT_NAMES):
-        raise BadInput(f"--not-excited: {', '.join(skip)} leaves no output to identify")
+        raise BadInput(f"not_excited: unknown output {unknown[0]!r} "
+                       f"(outputs: {', '.join(names)})")
+    if set(skip) >= set(names):
+        raise BadInput(f"not_excited: {', '.join(skip)} leaves no output to identify")
     if skip:  # the analyst's call overrides the data-driven rule for these outputs only
         by_data = excited_outputs([t.dy for t in data.trials], DEFAULT_NOISE_FLOOR)
         options["excited"] = tuple(bool(e) and name not in skip
-                                   for name, e in zip(OUTPUT_NAMES, by_data, strict=True))
-    model = identify_simo(data.trials, CHANNEL_INPUTS[channel], dt_s=data.dt_s, **options)
+                                   for name, e in zip(names, by_data, strict=True))
+    inp = plant.input(channel)
+    model = identify_simo(data.trials, inp.deviation_name, dt_s=data.dt_s,
+                          output_names=names, output_units=plant.output_units,
+                          input_unit=inp.unit, **options)
     ids = [int(t.trial_id) for t in data.trials]
     provenance = {"campaign_id": campaign_id, "trial_ids": ids,
                   "estimation_ids": [int(i) for i in model.estimation_ids],
@@ -172,27 +194,22 @@ def mean_fit(fit: dict) -> float | None:
 # ----------------------------------------------------------------- merge, validate, export
 
 def operating_point_of(plant) -> dict:
-    """The operating point a LIM is exported with: ``n``, ``delta_deg``, ``u_mps``."""
-    op = plant.operating_point
-    return {"n": op.inputs.get("n"), "delta_deg": op.inputs.get("delta"),
-            "u_mps": op.speed_mps}
+    """The operating point a LIM is exported with: every input's value, and ``u_mps``.
 
-
-def _default_operating_point() -> dict:
-    from lim.core.plant import load_plant
-
-    return operating_point_of(load_plant(None))
+    ``plant`` is a :class:`~lim.core.plant.Plant` or a :class:`PlantInfo`.
+    """
+    info = plant if isinstance(plant, PlantInfo) else plant.info()
+    return {**{i.name: i.operating for i in info.inputs}, "u_mps": info.speed_mps}
 
 
 def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
                  operating_point: dict | None = None) -> tuple[int, LimModel]:
-    """Merge the SIMO models ``{"n": id, "delta": id}`` into the MIMO LIM and store it.
+    """Merge the SIMO models ``{channel: id}`` into the MIMO LIM and store it.
 
     Parameters
     ----------
     operating_point : dict, optional
-        ``n``, ``delta_deg``, ``u_mps`` of the plant the trials came from; the default
-        plant's when omitted.
+        Of the plant the trials came from; by default from its stored declaration.
 
     Raises
     ------
@@ -206,11 +223,13 @@ def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
     hashes = {row["provenance"].get("plant_hash") for row in rows.values()}
     if len(hashes) > 1:
         raise BadInput(f"SIMO models {sorted(model_ids.values())} come from different plants "
-                       f"({', '.join(sorted(map(str, hashes)))}): identify both channels on "
+                       f"({', '.join(sorted(map(str, hashes)))}): identify every channel on "
                        "one plant")
     first = next(iter(rows.values()))["provenance"]
-    simos = [SimoModel.from_dict(rows[ch]["payload"]) for ch in CHANNEL_INPUTS if ch in rows]
-    model = merge(simos, operating_point=operating_point or _default_operating_point(),
+    plant = plant_info_of(store, first.get("plant_hash"), first.get("plant_name"))
+    order = [ch for ch in plant.input_names if ch in rows]
+    simos = [SimoModel.from_dict(rows[ch]["payload"]) for ch in order]
+    model = merge(simos, operating_point=operating_point or operating_point_of(plant),
                   provenance={"simo_model_ids": dict(model_ids),
                               "plant_name": first.get("plant_name"),
                               "plant_hash": first.get("plant_hash"),
@@ -224,13 +243,21 @@ def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
 
 def merge_latest(store, reduce_tol: float | None = None, operating_point: dict | None = None
                  ) -> tuple[int, LimModel]:
-    """Merge the newest SIMO model of each channel (see :func:`merge_models`)."""
+    """Merge the newest SIMO model of each channel of the newest SIMO model's plant."""
+    newest = store.latest_model("simo")
+    if newest is not None:
+        prov = newest["provenance"]
+    else:  # no model yet: name the first channel of the plant the trials are of
+        plants = [p for p in store.list_plants() if p["trials"]]
+        prov = {"plant_hash": plants[0]["hash"] if len(plants) == 1 else None,
+                "plant_name": plants[0]["name"] if len(plants) == 1 else None}
+    plant = plant_info_of(store, prov.get("plant_hash"), prov.get("plant_name"))
     ids = {}
-    for channel in CHANNEL_INPUTS:
+    for channel in plant.channel_names:
         row = store.latest_model("simo", channel)
-        if row is None:
-            raise BadInput(f"no SIMO model for channel {channel}: run lim-core identify "
-                           f"--channel {channel} first")
+        if row is None or row["provenance"].get("plant_hash") != prov.get("plant_hash"):
+            raise BadInput(f"no SIMO model for channel {channel} of plant {plant.name}: run "
+                           f"lim-core identify --channel {channel} first")
         ids[channel] = row["id"]
     return merge_models(store, ids, reduce_tol, operating_point)
 
@@ -250,8 +277,10 @@ def model_from_store(store, model_id: int | None = None) -> tuple[int, LimModel]
     if row["kind"] == "mimo":
         return row["id"], model_from_dict(row["payload"])
     simo = SimoModel.from_dict(row["payload"])
-    return row["id"], merge([simo], operating_point=_default_operating_point(),
-                            provenance=row["provenance"])
+    prov = row["provenance"]
+    plant = plant_info_of(store, prov.get("plant_hash"), prov.get("plant_name"))
+    return row["id"], merge([simo], operating_point=operating_point_of(plant),
+                            provenance=prov)
 
 
 @dataclass(frozen=True)
@@ -268,10 +297,11 @@ class ValidationReport:
     holdout_on: dict
     """Channel -> ``"holdout"``, or ``"estimation"`` when nothing was held out."""
     combined: dict | None
-    """{output: fit} on trials where both inputs vary; ``None`` when there are none."""
+    """{output: fit} on trials where every input varies; ``None`` when there are none."""
     combined_ids: list
     combined_selection: str
     """``"approved"`` or ``"passed screening"``: which combined trials were used."""
+    output_names: tuple[str, ...] = ()
 
     @property
     def fit(self) -> dict:
@@ -279,7 +309,8 @@ class ValidationReport:
         over the channels that fit each output."""
         if self.combined is not None:
             return self.combined
-        return {k: _mean([h.get(k) for h in self.holdout.values()]) for k in OUTPUT_NAMES}
+        return {k: _mean([h.get(k) for h in self.holdout.values()])
+                for k in self.output_names}
 
 
 def _mean(values):
@@ -287,39 +318,47 @@ def _mean(values):
     return float(np.mean(values)) if values else None
 
 
-def combined_trial_ids(store) -> tuple[list[int], str]:
-    """Trials where both inputs vary: the approved ones, else those that passed screening."""
-    ids = store.approved_trials("both")
-    if ids:
-        return ids, "approved"
-    return [r["id"] for r in store.list_trials(channel="both", passed=True)], "passed screening"
+def combined_trial_ids(store, plant_hash: str | None = None) -> tuple[list[int], str]:
+    """Trials where every input varies (of ``plant_hash`` when given): the approved ones,
+    else those that passed screening."""
+    def mine(rows):
+        return [r["id"] for r in rows if plant_hash is None or r.get("plant_hash") == plant_hash]
+
+    approved = mine(store.list_trials(channel=COMBINED, decision="approve"))
+    if approved:
+        return approved, "approved"
+    return mine(store.list_trials(channel=COMBINED, passed=True)), "passed screening"
 
 
 def validate_model(store, model_id: int | None = None) -> ValidationReport:
     """Validate a stored model and store the fits (one validation row per trial set)."""
     model_id, model = model_from_store(store, model_id)
-    columns = [CHANNEL_COLUMNS[_CHANNEL_OF_INPUT[n]] for n in model.input_names]
+    plant = plant_info_of(store, model.provenance.get("plant_hash"),
+                          model.provenance.get("plant_name"))
+    by_deviation = {i.deviation_name: i.name for i in plant.inputs}
+    columns = [plant.input_index(by_deviation[n]) for n in model.input_names]
     holdout, holdout_on = {}, {}
     for input_name, info in (model.provenance.get("channels") or {}).items():
-        channel = _CHANNEL_OF_INPUT[input_name]
+        channel = by_deviation[input_name]
         on = "holdout" if info.get("holdout_ids") else "estimation"
         ids = info.get("holdout_ids") or info.get("estimation_ids") or []
         if not ids:
             continue
         data = load_trials(store, ids, columns)
         fit = validate(model, data.trials, data.dt_s).fit
-        excited = info.get("excited") or [True] * len(OUTPUT_NAMES)
+        excited = info.get("excited") or [True] * len(model.output_names)
         fit = {k: (v if e else None) for (k, v), e in zip(fit.items(), excited, strict=True)}
         holdout[channel], holdout_on[channel] = fit, on
         store.save_validation(model_id, fit, ids, label=f"{on} {channel}")
     combined, ids, how = None, [], ""
-    if model.B.shape[1] == len(CHANNEL_INPUTS):
-        ids, how = combined_trial_ids(store)
+    if model.B.shape[1] == len(plant.inputs) > 1:
+        ids, how = combined_trial_ids(store, model.provenance.get("plant_hash"))
         if ids:
             data = load_trials(store, ids, columns)
             combined = validate(model, data.trials, data.dt_s).fit
             store.save_validation(model_id, combined, ids, label=f"combined ({how})")
-    return ValidationReport(model_id, holdout, holdout_on, combined, ids, how)
+    return ValidationReport(model_id, holdout, holdout_on, combined, ids, how,
+                            model.output_names)
 
 
 def export_model(store, model_id: int | None, path: str, fmt: str | None = None,

@@ -155,7 +155,7 @@ def _damaged_records(conn: sqlite3.Connection) -> list[dict]:
 
     damaged = []
     for row in conn.execute("SELECT trial_id, codec, n_samples, n_inputs, dt_s, t0_s, du, "
-                            "dy, t FROM signals ORDER BY trial_id"):
+                            "dy, t, n_outputs, ua FROM signals ORDER BY trial_id"):
         try:
             decode_signals(EncodedSignals(*row[1:]))
         except (zlib.error, ValueError, KeyError, TypeError) as exc:

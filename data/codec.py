@@ -60,9 +60,13 @@ class EncodedSignals:
     t0_s : float
         First sample time [s].
     du, dy : bytes
-        Encoded arrays of shapes (K, n_inputs) and (K, 3).
+        Encoded arrays of shapes (K, n_inputs) and (K, n_outputs).
     t : bytes or None
         Encoded ``t_s`` (float64 codec) when it is not ``t0_s + arange(K) * dt_s`` exactly.
+    n_outputs : int
+        Columns of ``dy``.
+    ua : bytes or None
+        Encoded inputs as the actuators achieved them, (K, n_inputs), when recorded.
     """
 
     codec: str
@@ -73,10 +77,12 @@ class EncodedSignals:
     du: bytes
     dy: bytes
     t: bytes | None = None
+    n_outputs: int = 3
+    ua: bytes | None = None
 
     @property
     def nbytes(self) -> int:
-        return len(self.du) + len(self.dy) + len(self.t or b"")
+        return len(self.du) + len(self.dy) + len(self.t or b"") + len(self.ua or b"")
 
 
 def encode_array(a: np.ndarray, codec: str = DEFAULT_CODEC) -> bytes:
@@ -106,37 +112,44 @@ def decode_array(blob: bytes, codec: str, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def encode_signals(result: TrialResult, codec: str = DEFAULT_CODEC) -> EncodedSignals:
-    """Encode ``result.du``, ``result.dy`` and ``result.t_s``; a pure function.
+    """Encode ``result.du``, ``result.dy``, ``result.ua`` and ``result.t_s``; a pure function.
 
     Raises :class:`BadInput` when the shapes disagree (``t_s`` (K,), ``du`` (K, m),
-    ``dy`` (K, 3)) or ``t_s`` is not increasing with a uniform step.
+    ``dy`` (K, p), ``ua`` (K, m)) or ``t_s`` is not increasing with a uniform step.
     """
     _dtype(codec)
     t = np.asarray(result.t_s, dtype=np.float64)
     du = np.asarray(result.du, dtype=np.float64)
     dy = np.asarray(result.dy, dtype=np.float64)
+    ua = None if result.ua is None else np.asarray(result.ua, dtype=np.float64)
     k = t.shape[0] if t.ndim == 1 else -1
-    if k < 1 or du.ndim != 2 or dy.ndim != 2 or du.shape[0] != k or dy.shape != (k, 3):
-        raise BadInput(f"trial signals: expected t_s (K,), du (K, m), dy (K, 3); got t_s "
-                       f"{t.shape}, du {du.shape}, dy {dy.shape}")
+    if (k < 1 or du.ndim != 2 or dy.ndim != 2 or du.shape[0] != k or dy.shape[0] != k
+            or (ua is not None and ua.shape != du.shape)):
+        raise BadInput(f"trial signals: expected t_s (K,), du (K, m), dy (K, p), ua (K, m); "
+                       f"got t_s {t.shape}, du {du.shape}, dy {dy.shape}, ua "
+                       f"{None if ua is None else ua.shape}")
     dt = _step(result, t)
     t0 = float(t[0])
     exact = np.array_equal(t0 + np.arange(k) * dt, t)
     return EncodedSignals(codec, k, du.shape[1], dt, t0, encode_array(du, codec),
                           encode_array(dy, codec), None if exact else
-                          encode_array(t, LOSSLESS_CODEC))
+                          encode_array(t, LOSSLESS_CODEC), dy.shape[1],
+                          None if ua is None else encode_array(ua, codec))
 
 
-def decode_signals(enc: EncodedSignals) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Inverse of :func:`encode_signals`: ``(t_s (K,), du (K, m), dy (K, 3))``, float64."""
+def decode_signals(enc: EncodedSignals
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Inverse of :func:`encode_signals`: ``(t_s (K,), du (K, m), dy (K, p), ua (K, m) or
+    None)``, float64."""
     k = enc.n_samples
     if enc.t is None:
         t = enc.t0_s + np.arange(k) * enc.dt_s
     else:
         t = decode_array(enc.t, LOSSLESS_CODEC, (k,))
     du = decode_array(enc.du, enc.codec, (k, enc.n_inputs))
-    dy = decode_array(enc.dy, enc.codec, (k, 3))
-    return t, du, dy
+    dy = decode_array(enc.dy, enc.codec, (k, enc.n_outputs))
+    ua = None if enc.ua is None else decode_array(enc.ua, enc.codec, (k, enc.n_inputs))
+    return t, du, dy, ua
 
 
 def _step(result: TrialResult, t: np.ndarray) -> float:

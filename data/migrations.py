@@ -8,6 +8,8 @@ A new migration is appended, never edited once released.
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Callable
 
 import sqlite_utils
@@ -83,7 +85,55 @@ def _v2_no_replace(db: sqlite_utils.Database) -> None:
                "BEGIN SELECT RAISE(ABORT, 'decisions are append-only'); END")
 
 
-MIGRATIONS: tuple[Callable[[sqlite_utils.Database], None], ...] = (_v1_initial, _v2_no_replace)
+_LIMIT = re.compile(r"^\s*([-+0-9.eE]+|inf)?\s*(\.\.|<=|>=)?\s*([-+0-9.eE]+|inf)?"
+                    r"(?:\s+or\s+max\|(\w+)\|\s*<=\s*([-+0-9.eE]+))?\s*$")
+
+
+def _limit_numbers(text: str | None) -> tuple[float, float, float | None]:
+    """(low, high, quiet) of a limit text written by lim before schema 3."""
+    m = _LIMIT.match(text or "")
+    if not m:
+        return 0.0, math.inf, None
+    a, op, b, _, quiet = m.groups()
+    q = float(quiet) if quiet else None
+    if op == "..":
+        return float(a), float(b), q
+    if op == "<=":
+        return 0.0, float(b), q
+    if op == ">=":
+        return float(b), math.inf, q
+    return 0.0, math.inf, q
+
+
+def _v3_plants_and_numbers(db: sqlite_utils.Database) -> None:
+    """Plants declare themselves: their declarations are kept beside their trials.
+
+    - ``plants``: hash, name, the plant reference (``default`` or ``module:factory``) and
+      its declaration (JSON of :class:`lim.core.plant_info.PlantInfo`).
+    - ``signals.n_outputs`` (3 for every existing trial) and ``signals.ua``: the inputs as
+      the actuators achieved them (NULL where not recorded).
+    - ``criteria.low``, ``high``, ``quiet``, ``output``: the limits as numbers, filled for
+      existing rows from the limit text lim wrote.
+    """
+    db["plants"].create({"hash": str, "name": str, "ref": str, "info": str,
+                         "created_at": str}, pk="hash", not_null={"name", "info", "created_at"})
+    db.execute("ALTER TABLE signals ADD COLUMN n_outputs INTEGER NOT NULL DEFAULT 3")
+    db.execute("ALTER TABLE signals ADD COLUMN ua BLOB")
+    for col, kind in (("low", "FLOAT"), ("high", "FLOAT"), ("quiet", "FLOAT"),
+                      ("output", "TEXT")):
+        db.execute(f"ALTER TABLE criteria ADD COLUMN {col} {kind}")
+    rows = db.execute("SELECT DISTINCT limit_text FROM criteria").fetchall()
+    for (text,) in rows:
+        low, high, quiet = _limit_numbers(text)
+        db.execute("UPDATE criteria SET low = ?, high = ?, quiet = ? WHERE limit_text IS ?",
+                   (low, None if math.isinf(high) else high, quiet, text))
+    for (name,) in db.execute("SELECT DISTINCT name FROM criteria").fetchall():
+        output = name.removeprefix("max_abs_").split("_")[0] if name != "circulation" else ""
+        db.execute("UPDATE criteria SET output = ? WHERE name = ?", (output, name))
+
+
+MIGRATIONS: tuple[Callable[[sqlite_utils.Database], None], ...] = (
+    _v1_initial, _v2_no_replace, _v3_plants_and_numbers)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

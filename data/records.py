@@ -15,7 +15,8 @@ import numpy as np
 
 from lim.core import __version__
 from lim.core.errors import BadInput
-from lim.core.trial import CHANNELS, TrialResult, TrialSpec
+from lim.core.plant_info import check_name
+from lim.core.trial import TrialResult, TrialSpec
 from lim.core.verdict import CriterionResult, Verdict
 from lim.data.codec import DEFAULT_CODEC, EncodedSignals, decode_signals, encode_signals
 
@@ -43,7 +44,8 @@ class PreparedTrial:
         Values of :data:`TRIAL_COLUMNS`, in order.
     signals : EncodedSignals
     criteria : tuple of tuple
-        ``(position, name, value, limit, passed, unit, description)`` per criterion.
+        ``(position, name, value, limit, passed, unit, description, low, high, quiet,
+        output)`` per criterion.
     """
 
     key: str
@@ -182,7 +184,7 @@ def prepare_trial(result: TrialResult, verdict: Verdict | None, plant_name: str 
     """Everything :meth:`Store.add_prepared` inserts for one trial; a pure function.
 
     A simulated trial takes channel, std, period, seed, duration and dt from its spec. A
-    measured one (``spec is None``) needs ``meta["channel"]`` in ``n``/``delta``/``both``
+    measured one (``spec is None``) needs ``meta["channel"]`` (a channel name of its plant)
     and may give ``meta["std"]``, ``meta["period_s"]``, ``meta["seed"]`` and
     ``meta["signal_kind"]``. ``verdict=None`` stores the trial as not screened (failed).
     """
@@ -200,9 +202,9 @@ def prepare_trial(result: TrialResult, verdict: Verdict | None, plant_name: str 
         dt_s = signals.dt_s
         duration_s = dt_s * (signals.n_samples - 1)
         kind, design = meta.get("signal_kind"), None
-    if channel not in CHANNELS:
-        raise BadInput(f"trial channel: expected one of {', '.join(CHANNELS)}, got {channel!r}"
-                       + ("" if spec else " (set meta['channel'] of a measured trial)"))
+    if spec is None and not channel:
+        raise BadInput("channel: set meta['channel'] of a measured trial")
+    check_name("channel", channel)
     if result.source not in ("simulated", "measured"):
         raise BadInput(f"trial source: expected simulated or measured, got {result.source!r}")
     if result.status not in ("ok", "failed"):
@@ -210,7 +212,9 @@ def prepare_trial(result: TrialResult, verdict: Verdict | None, plant_name: str 
     if verdict is None:
         verdict = Verdict((), failure=NOT_SCREENED)
     criteria = tuple((i, c.name, _nan_to_none(c.value), c.limit, int(bool(c.passed)),
-                      c.unit, c.description) for i, c in enumerate(verdict.criteria))
+                      c.unit, c.description, float(c.low),
+                      None if np.isinf(c.high) else float(c.high), c.quiet, c.output)
+                     for i, c in enumerate(verdict.criteria))
     values = (
         trial_key(result, plant_hash), result.source, channel, std, period_s, seed,
         float(duration_s), float(dt_s), kind, design, plant_name, plant_hash, __version__,
@@ -221,24 +225,42 @@ def prepare_trial(result: TrialResult, verdict: Verdict | None, plant_name: str 
     return PreparedTrial(values[0], values, signals, criteria)
 
 
+def prepare_batch(results: list, verdicts: list, plant_name: str | None,
+                  plant_hash: str | None) -> list[PreparedTrial]:
+    """:func:`prepare_trial` of a screened batch: what a sweep's workers hand the store.
+
+    A plain module-level function, so a sweep running in other processes (or on Dask)
+    receives it by reference from the store (``Store.prepare_batch``) without lim.core
+    ever importing lim.data.
+    """
+    return [prepare_trial(r, v, plant_name, plant_hash)
+            for r, v in zip(results, verdicts, strict=True)]
+
+
 def stored_trial(row: dict, signals: dict, criteria: list[dict]) -> StoredTrial:
     """Build a :class:`StoredTrial` from its ``trials`` row, ``signals`` row and criteria."""
     enc = EncodedSignals(signals["codec"], signals["n_samples"], signals["n_inputs"],
                          signals["dt_s"], signals["t0_s"], signals["du"], signals["dy"],
-                         signals["t"])
-    t, du, dy = decode_signals(enc)
+                         signals["t"], signals.get("n_outputs") or 3, signals.get("ua"))
+    t, du, dy, ua = decode_signals(enc)
     spec = TrialSpec.from_dict(json.loads(row["design"])) if row["design"] else None
     result = TrialResult(t, du, dy, tuple(json.loads(row["pose0"])), spec,
                          row["clipped_fraction"], row["status"], row["reason"], row["source"],
-                         json.loads(row["meta"] or "{}"))
+                         json.loads(row["meta"] or "{}"), ua)
     verdict = Verdict(tuple(
         CriterionResult(c["name"], float("nan") if c["value"] is None else c["value"],
                         c["limit_text"], bool(c["passed"]), c["unit"] or "",
-                        c["description"] or "") for c in criteria), row["screening_failure"])
+                        c["description"] or "", _or(c.get("low"), 0.0),
+                        _or(c.get("high"), float("inf")), c.get("quiet"), c.get("output") or "")
+        for c in criteria), row["screening_failure"])
     return StoredTrial(row["id"], row["key"], row["campaign_id"], row["channel"], row["std"],
                        row["period_s"], row["seed"], row["plant_name"], row["plant_hash"],
                        row["software_version"], row["created_at"], result, verdict,
                        row["decision"], row["reviewer"], row["decided_at"])
+
+
+def _or(value, default: float) -> float:
+    return default if value is None else float(value)
 
 
 def _opt(value, kind):

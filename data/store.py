@@ -54,7 +54,8 @@ import sqlite_utils
 
 from lim.core import __version__
 from lim.core.errors import BadInput, LimError
-from lim.core.trial import CHANNELS, TrialResult
+from lim.core.plant_info import PlantInfo, check_name
+from lim.core.trial import TrialResult
 from lim.core.verdict import Verdict
 from lim.data.codec import DEFAULT_CODEC
 from lim.data.errors import (
@@ -74,6 +75,7 @@ from lim.data.records import (
     PreparedTrial,
     StoredTrial,
     from_json,
+    prepare_batch,
     prepare_trial,
     stored_trial,
     to_json,
@@ -88,8 +90,8 @@ ORDER_COLUMNS = ("id", "channel", "std", "period_s", "seed", "passed", "failed_c
                  "decision", "reviewer", "created_at", "decided_at")
 
 _LIST_COLUMNS = ("id, key, campaign_id, source, channel, std, period_s, seed, status, "
-                 "signal_kind, passed, failed_criteria, clipped_fraction, decision, reviewer, "
-                 "decided_at, created_at")
+                 "plant_hash, signal_kind, passed, failed_criteria, clipped_fraction, decision, "
+                 "reviewer, decided_at, created_at")
 
 
 def default_db_path(path: str | os.PathLike | None = None) -> str:
@@ -370,14 +372,52 @@ class Store:
                 inserted.append(True)
                 s = p.signals
                 signal_rows.append((tid, s.codec, s.n_samples, s.n_inputs, s.dt_s, s.t0_s,
-                                    s.du, s.dy, s.t))
+                                    s.du, s.dy, s.t, s.n_outputs, s.ua))
                 criteria_rows.extend((tid, *row) for row in p.criteria)
             c.executemany("INSERT INTO signals (trial_id, codec, n_samples, n_inputs, dt_s, "
-                          "t0_s, du, dy, t) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", signal_rows)
+                          "t0_s, du, dy, t, n_outputs, ua) VALUES "
+                          "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", signal_rows)
             c.executemany("INSERT INTO criteria (trial_id, position, name, value, limit_text, "
-                          "passed, unit, description) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                          criteria_rows)
+                          "passed, unit, description, low, high, quiet, output) VALUES "
+                          "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", criteria_rows)
         return AddResult(ids, inserted)
+
+    prepare_batch = staticmethod(prepare_batch)
+    """Encode a screened batch into rows for :meth:`add_prepared` (sweeps call it, in
+    worker processes too: a module-level function, picklable by reference)."""
+
+    def register_plant(self, info: PlantInfo, ref: str | None = None) -> None:
+        """Keep a plant's declaration beside its trials (once per parameter hash).
+
+        ``ref`` is how to load the plant again (``"default"`` or ``"module:factory"``),
+        when known; a later registration with a reference fills in a missing one.
+        """
+        text = to_json(info.to_dict())
+        with self._write() as c:
+            c.execute("INSERT INTO plants (hash, name, ref, info, created_at) VALUES "
+                      "(?, ?, ?, ?, ?) ON CONFLICT(hash) DO UPDATE SET "
+                      "ref = coalesce(plants.ref, excluded.ref)",
+                      (info.parameter_hash, info.name, ref, text, utc_now()))
+
+    def plant_info(self, plant_hash: str | None) -> PlantInfo | None:
+        """The declaration stored for ``plant_hash``, or ``None``."""
+        with self._read() as c:
+            row = c.execute("SELECT info FROM plants WHERE hash = ?", (plant_hash,)).fetchone()
+        if row is None:
+            return None
+        try:
+            return PlantInfo.from_dict(from_json(row[0]))
+        except (ValueError, TypeError, KeyError, BadInput) as exc:
+            raise DamagedRecord(f"{self.path}: plant {plant_hash}: its stored declaration "
+                                f"cannot be read ({exc})") from None
+
+    def list_plants(self) -> list[dict]:
+        """Every stored plant: ``hash``, ``name``, ``ref``, ``trials`` (count)."""
+        with self._read() as c:
+            rows = c.execute("SELECT p.hash, p.name, p.ref, (SELECT count(*) FROM trials t "
+                             "WHERE t.plant_hash = p.hash) FROM plants p ORDER BY p.created_at"
+                             ).fetchall()
+        return [{"hash": h, "name": n, "ref": r, "trials": k} for h, n, r, k in rows]
 
     def existing_keys(self, keys: Iterable[str]) -> set[str]:
         """The subset of ``keys`` already stored."""
@@ -402,8 +442,8 @@ class Store:
         """Trials as dicts, without signals (fast: indexed columns only).
 
         Keys: id, key, campaign_id, source, channel, std, period_s, seed, status,
-        signal_kind, passed (bool), failed (list of criterion names), clipped_fraction,
-        decision (approve/reject/None), reviewer, decided_at, created_at.
+        plant_hash, signal_kind, passed (bool), failed (list of criterion names),
+        clipped_fraction, decision (approve/reject/None), reviewer, decided_at, created_at.
 
         ``decision`` filters by ``"approve"``, ``"reject"`` or ``"pending"``; ``order_by``
         is one of :data:`ORDER_COLUMNS`, prefixed by ``-`` for descending.
@@ -483,6 +523,12 @@ class Store:
         with self._read() as c:
             row = c.execute(f"SELECT min(id) FROM trials{where}", params).fetchone()
         return row[0]
+
+    def channels(self) -> list[str]:
+        """The channels stored trials belong to, sorted."""
+        with self._read() as c:
+            return [r[0] for r in c.execute("SELECT DISTINCT channel FROM trials ORDER BY "
+                                            "channel")]
 
     def approved_trials(self, channel: str) -> list[int]:
         """Ids of the trials of ``channel`` whose current decision is approve, ascending."""
@@ -726,8 +772,7 @@ def standing_decision(history: Sequence[DecisionEvent]) -> DecisionEvent | None:
 
 
 def _check_channel(channel: str) -> None:
-    if channel not in CHANNELS:
-        raise BadInput(f"--channel: expected one of {', '.join(CHANNELS)}, got {channel!r}")
+    check_name("channel", channel)
 
 
 def _one(c: sqlite3.Connection, sql: str, params: Sequence = ()) -> dict | None:

@@ -2,13 +2,15 @@
 SIMO fit >= 95 % on every excited output of the held-out approved trials, MIMO fit >= 85 % on
 each output of the combined trials where both inputs vary."""
 
+from dataclasses import replace
+
 from lim.core.batch import run_batch
-from lim.core.batch_config import BatchConfig
+from lim.core.batch_config import load_batch_config
 from lim.data import Store
 
 
 def test_default_batch_meets_the_accuracy_targets(tmp_path):
-    config = BatchConfig(model_path=str(tmp_path / "lim-model.json"))
+    config = replace(load_batch_config(None), model_path=str(tmp_path / "lim-model.json"))
     with Store.open(tmp_path / "lim.db") as store:
         result = run_batch(store, config)
     for channel in ("n", "delta"):

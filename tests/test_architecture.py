@@ -36,3 +36,64 @@ def test_core_library_does_not_print():
             if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "print":
                 offenders.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert not offenders, f"print() in library code: {offenders}"
+
+
+LAYERS = {
+    # importer prefix -> modules it must never import (the CLI composes core and data, the
+    # TUI composes everything; the libraries never reach up)
+    "lim.core": ("lim.data", "lim.tui", "lim.core.cli"),
+    "lim.data": ("lim.tui", "lim.core.cli"),
+    "lim.tui": ("lim.core.cli",),
+}
+
+
+def _imports(path: Path) -> list[tuple[int, str]]:
+    """Every module a file imports, at any depth (lazy imports inside functions too)."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.append((node.lineno, node.module))
+    return found
+
+
+def test_the_layers_import_downwards_only():
+    offenders = []
+    for folder, package in (("core", "lim.core"), ("data", "lim.data"), ("tui", "lim.tui")):
+        for name, path in _modules(folder, package):
+            if name.startswith("lim.core.cli"):
+                continue  # the lim-core application: core and data composed
+            for line, module in _imports(path):
+                for forbidden in LAYERS[package]:
+                    if module == forbidden or module.startswith(forbidden + "."):
+                        offenders.append(f"{path.relative_to(ROOT)}:{line} imports {module}")
+    assert not offenders, offenders
+
+
+SHIP_NAMES = {"n", "delta", "dx", "dy", "dpsi", "dn", "ddelta"}
+"""The built-in ship's input, output and input-deviation names."""
+
+ALLOWED = {
+    # the signals table's column of output deviations (beside du), not the ship's dy output
+    ("data/migrations.py", "dy"), ("data/records.py", "dy"),
+}
+NOT_YET_GENERIC = {"core/mpc.py", "core/closed_loop.py", "core/cli/cmd_mpc.py"}
+"""The MPC prototype keys its default tuning by the ship's names; its tuning moves into the
+plant's declaration with the closed-loop work."""
+
+
+def test_no_layer_names_the_ship_outside_its_own_modules():
+    """A plant declares its names: nothing outside lim.core.plants uses the built-in ship's
+    input or output names as values (keys, defaults, choices)."""
+    offenders = []
+    for folder in ("core", "data", "tui"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            rel = str(path.relative_to(ROOT))
+            if rel.startswith("core/plants/") or rel in NOT_YET_GENERIC:
+                continue
+            for node in ast.walk(ast.parse(path.read_text())):
+                if (isinstance(node, ast.Constant) and node.value in SHIP_NAMES
+                        and (rel, node.value) not in ALLOWED):
+                    offenders.append(f"{rel}:{node.lineno}: {node.value!r}")
+    assert not offenders, offenders

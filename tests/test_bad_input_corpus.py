@@ -73,6 +73,11 @@ PLANT_BASE = textwrap.dedent('''
                              0.1 * np.radians(c[:, 1]), (c[:, 0] - u) / 5.0], axis=1)
         def pose(self, s):
             return s[..., 0], s[..., 1], s[..., 2]
+        outputs = (Variable("dx", "m"), Variable("dy", "m"), Variable("dpsi", "deg"))
+        def channel_defaults(self):
+            from lim.core.plant_info import ChannelInfo
+            return {c: ChannelInfo(c, (1.0,), (2.0,), 20.0, 1.0, "dx", "dx")
+                    for c in ("n", "delta")}
 ''')
 
 PLANTS = {
@@ -106,8 +111,16 @@ PLANTS = {
                                  "def make():\n    return Q()\n",
     "syntax_error": "def make(:\n",
 }
-PLANT_REFS = [(f"corpus_{name}:make", "plant 'corpus'" if name == "raises_later" else
-               f"corpus_{name}") for name in PLANTS] + [
+FAULTS = {  # what each plant's one-line error must say, beside the plant's reference
+    "exits_at_import": "SystemExit", "kbint_factory": "KeyboardInterrupt",
+    "raises_factory": "no licence", "exit_factory": "SystemExit", "not_plant": "not a lim Plant",
+    "bad_json": "JSON", "wrong_shape": "shape (1, 4)", "nan_deriv": "not finite",
+    "limits_swapped": "above the upper limit", "op_outside": "outside the actuator limits",
+    "dup_inputs": "unique", "op_missing": "operating_point", "bad_pose": "pose()",
+    "deriv_raises": "solver", "raises_later": "ZeroDivisionError", "syntax_error": "SyntaxError",
+}
+PLANT_REFS = [(f"corpus_{name}:make", ("plant 'corpus'" if name == "raises_later" else
+                                       f"corpus_{name}", FAULTS[name])) for name in PLANTS] + [
     ("corpus_raises_factory:missing", "missing"), ("no_colon_here", "module:factory"),
     ("no_such_module_xyz:make", "no_such_module_xyz")]
 
@@ -203,7 +216,7 @@ case(with_option(SWEEP, "--db", ""), "--db")
 
 for v in ["-1", "abc", str(2**64), "1.5"]:
     case(["trials", "--limit", v, "--db", DB], "--limit")
-case(["trials", "--channel", "x", "--db", DB], "--channel")
+case(["trials", "--channel", "x;y", "--db", DB], "--channel")
 case(["trials", "--passed", "maybe", "--db", DB], "--passed")
 case(["trials", "--decision", "x", "--db", DB], "--decision")
 for db, needle in [("{dir}/missing.db", "missing.db"), ("{dir}", "directory"),
@@ -500,6 +513,11 @@ def _argv(c: Case, world) -> list[str]:
             for a in c.argv]
 
 
+def _needles(c: Case, world) -> tuple[str, ...]:
+    needles = c.needle if isinstance(c.needle, tuple) else (c.needle,)
+    return tuple(world["csv"].get(n, n) for n in needles)
+
+
 def test_the_corpus_is_large():
     assert len(CASES) >= 300, len(CASES)
 
@@ -514,12 +532,13 @@ def test_bad_input_is_one_line_exit_2_and_stores_nothing(c, world, capsys):
     except SystemExit as exc:  # argparse usage errors
         code = exc.code
     out, err = capsys.readouterr()
-    needle = world["csv"].get(c.needle, c.needle)
+    needles = _needles(c, world)
     lines = err.strip().splitlines()
     assert code == 2, f"exit {code}: {err}"
     assert len(lines) == 1, err
     assert "Traceback" not in err and "internal error" not in err
-    assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
+    for needle in needles:
+        assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
     assert out == ""
     assert _state(world) == before  # nothing stored, no file left behind
     assert not (world["dir"] / "new.db").exists()
@@ -535,9 +554,9 @@ def test_in_a_real_process_too(c, world):
         [str(world["dir"] / "plants"), *sys.path]))
     proc = subprocess.run([sys.executable, "-m", "lim.core.cli.main", *argv],
                           capture_output=True, text=True, env=env, timeout=120)
-    needle = world["csv"].get(c.needle, c.needle)
     assert proc.returncode == 2, proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1 and needle in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert all(n in proc.stderr for n in _needles(c, world)), proc.stderr
     assert proc.stdout == "" and not (world["dir"] / "new.db").exists()
 
 

@@ -18,6 +18,12 @@ USER_PLANT = textwrap.dedent('''
         inputs = (Variable("n", "-"), Variable("delta", "deg"))
         states = (Variable("x", "m"), Variable("y", "m"), Variable("psi", "rad"),
                   Variable("u", "m/s"))
+        outputs = (Variable("dx", "m"), Variable("dy", "m"), Variable("dpsi", "deg"))
+
+        def channel_defaults(self):
+            from lim.core.plant_info import ChannelInfo
+            return {c: ChannelInfo(c, (1.0,), (2.0,), 20.0, 1.0, "dx", "dx")
+                    for c in ("n", "delta")}
 
         def __init__(self, unstable=False):
             self.unstable = unstable
@@ -74,7 +80,10 @@ def test_plant_json_describes_the_default_plant(capsys):
     assert doc["operating_point"]["u"] == pytest.approx(1.10, abs=0.02)
     assert set(doc["steady_speed"]) == {"6", "7", "8"}
     assert doc["steady_speed"]["6"] < doc["steady_speed"]["7"] < doc["steady_speed"]["8"]
-    assert doc["limits"]["delta"] == {"lower": -35.0, "upper": 35.0, "unit": "deg"}
+    assert doc["limits"]["delta"] == {"lower": -35.0, "upper": 35.0, "unit": "deg",
+                                      "band": None, "rate_per_s": 15.0}
+    assert [o["name"] for o in doc["outputs"]] == ["dx", "dy", "dpsi"]
+    assert doc["channels"]["n"]["stds"] == [0.6, 0.8, 1.0]
     assert doc["parameters"]["pod_diameter_m"] == pytest.approx(0.284, abs=0.01)
     assert doc["parameter_sources"]["draught_m"]["source"] == "estimate"
 
@@ -146,7 +155,7 @@ def test_broken_plant_module_exits_2(capsys, tmp_path, monkeypatch):
 def test_user_plant_from_a_module(capsys, user_module):
     code, out, _ = run(["plant", "--json", "--plant", f"{user_module}:stable"], capsys)
     doc = json.loads(out)
-    assert code == 0 and doc["name"] == "cart" and doc["steady_speed"]["7"] is None
+    assert code == 0 and doc["name"] == "cart" and doc["steady_speed"] == {}
     code, out, _ = run(["simulate", "--channel", "delta", "--std", "5", "--period", "1",
                         "--seed", "2", "--duration", "20", "--json",
                         "--plant", f"{user_module}:stable"], capsys)

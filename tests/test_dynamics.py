@@ -8,6 +8,7 @@ import pytest
 from lim.core.dynamics import analyse_dynamics
 from lim.core.errors import BadInput
 from lim.core.plant import OperatingPoint, Plant, Variable, load_plant
+from lim.core.plant_info import ChannelInfo
 
 
 class FirstOrderShip(Plant):
@@ -16,6 +17,16 @@ class FirstOrderShip(Plant):
     name = "first-order-ship"
     inputs = (Variable("n", "-"), Variable("delta", "deg"))
     states = tuple(Variable(s, "") for s in ("x", "y", "psi", "u", "r"))
+    outputs = (Variable("dx", "m"), Variable("dy", "m"), Variable("dpsi", "deg"))
+
+    def channel_defaults(self):
+        return {"n": ChannelInfo("n", (0.6, 0.8, 1.0), (10.0, 20.0), 400.0, 1.0, "dx", "dx",
+                                 600.0),
+                "delta": ChannelInfo("delta", (1.5, 2.0), (1.0, 2.0), 200.0, 2.0, "dpsi",
+                                     "dpsi", 300.0)}
+
+    def default_criteria(self):
+        return {"n": {"dx": {"max_abs": 7.0}}, "delta": {"dpsi": {"max_abs": 7.0}}}
     operating_point = OperatingPoint({"n": 7.0, "delta": 0.0}, 1.1)
     input_lower = np.array([0.0, -35.0])
     input_upper = np.array([10.0, 35.0])
@@ -61,9 +72,9 @@ def test_first_order_surge_gives_the_analytic_delay_settling_and_hold():
 def test_hold_not_reached_is_none_and_bad_input_is_named():
     r = analyse_dynamics(FirstOrderShip(), "n", stds=[0.01], duration_s=200.0, dt_s=0.5)
     assert r.period_bounds[0].max_period_s is None
-    with pytest.raises(BadInput, match="--channel"):
+    with pytest.raises(BadInput, match="channel: plant .* has no channel .both."):
         analyse_dynamics(FirstOrderShip(), "both")
-    with pytest.raises(BadInput, match="--std"):
+    with pytest.raises(BadInput, match="std: values must be finite"):
         analyse_dynamics(FirstOrderShip(), "n", stds=[-1.0])
 
 

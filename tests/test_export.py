@@ -17,7 +17,9 @@ def model(**changes):
     a, b = discrete_form(ac, bc, 1.0)
     rng = np.random.default_rng(3)
     b = np.hstack([b, b * rng.normal()])  # two inputs, awkward floats
-    kw = dict(A=a, B=b, C=c, D=np.zeros((3, 2)), ts_s=1.0,
+    kw = dict(A=a, B=b, C=c, D=np.zeros((3, 2)), ts_s=1.0, input_names=("dn", "ddelta"),
+              input_units=("-", "deg"), output_names=("dx", "dy", "dpsi"),
+              output_units=("m", "m", "deg"),
               operating_point={"n": 7.0, "delta_deg": 0.0, "u_mps": 1.1},
               provenance={"campaign": "table1", "plant": {"name": "lng", "hash": "abc123"},
                           "trial_ids": {"dn": [1, 2, 5], "ddelta": [7, 9]}})

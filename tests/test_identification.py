@@ -19,6 +19,8 @@ from lim.core.synthetic import ShipLikeSystem, simulate_trials
 
 DT = 0.1
 
+SHIP_OUTPUTS = {"output_names": ("dx", "dy", "dpsi"), "output_units": ("m", "m", "deg")}
+
 
 def channel_trials(system, n_trials=6, duration_s=300, period_s=10, noise=0.0, seed=2,
                    first_id=1):
@@ -74,7 +76,7 @@ def test_holdout_split_is_deterministic_by_trial_id():
 
 def test_channel_with_unexcited_outputs():
     trials = channel_trials(ShipLikeSystem(k_yaw=0.0), noise=np.array([0.002, 1e-4, 1e-4]))
-    m = identify_simo(trials, "dn")
+    m = identify_simo(trials, "dn", **SHIP_OUTPUTS)
     assert m.excited == (True, False, False)
     assert m.fit["dy"] is None and m.fit["dpsi"] is None
     assert m.fit["dx"] > 99.0
@@ -86,7 +88,7 @@ def test_channel_with_unexcited_outputs():
 
 def test_fully_excited_channel_fits_every_output():
     trials = channel_trials(ShipLikeSystem(), n_trials=5, noise=0.002)
-    m = identify_simo(trials, "dn", ts_s=1.0)
+    m = identify_simo(trials, "dn", **SHIP_OUTPUTS, ts_s=1.0)
     assert m.excited == (True, True, True)
     assert all(v > 99.0 for v in m.fit.values()), m.fit
     eig = np.sort(np.linalg.eigvals(m.A).real)
@@ -95,21 +97,21 @@ def test_fully_excited_channel_fits_every_output():
 
 def test_excited_override_and_no_output_excited():
     trials = channel_trials(ShipLikeSystem(k_yaw=0.0), n_trials=3)
-    m = identify_simo(trials, "dn", excited=(True, False, False), holdout_every=0)
+    m = identify_simo(trials, "dn", **SHIP_OUTPUTS, excited=(True, False, False), holdout_every=0)
     assert m.fit_on == "estimation" and m.holdout_ids == []
     silent = [ChannelTrial(t.trial_id, t.du, np.zeros_like(t.dy)) for t in trials]
     with pytest.raises(LimError, match="excites no output"):
-        identify_simo(silent, "dn")
+        identify_simo(silent, "dn", **SHIP_OUTPUTS)
 
 
 def test_no_trials_is_bad_input():
     with pytest.raises(BadInput, match="no approved trials for channel n"):
-        identify_simo([], "n")
+        identify_simo([], "n", **SHIP_OUTPUTS)
 
 
 def test_simo_model_survives_json():
     trials = channel_trials(ShipLikeSystem(k_yaw=0.0), n_trials=3)
-    m = identify_simo(trials, "dn")
+    m = identify_simo(trials, "dn", **SHIP_OUTPUTS)
     back = SimoModel.from_dict(json.loads(json.dumps(m.to_dict())))
     for k in ("A", "B", "C", "D", "singular_values"):
         assert np.array_equal(getattr(back, k), getattr(m, k))

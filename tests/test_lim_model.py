@@ -21,12 +21,15 @@ SURGE = ShipLikeSystem(k_yaw=0.0)  # channel n: only dx
 YAW = ShipLikeSystem(k_speed=0.0)  # channel delta: dy and dpsi
 
 
+SHIP_OUTPUTS = {"output_names": ("dx", "dy", "dpsi"), "output_units": ("m", "m", "deg")}
+
+
 def simo(system, name, seed, period_s, std):
     a, b, c = system.discrete(DT)
     us, ys = simulate_trials(a, b, c, 5, 3001, int(period_s / DT), std, seed, 0.001)
     return identify_simo([ChannelTrial(i, u, y) for i, (u, y) in enumerate(zip(us, ys,
                                                                                strict=True))],
-                         name)
+                         name, input_unit={"dn": "-", "ddelta": "deg"}[name], **SHIP_OUTPUTS)
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +124,10 @@ def test_reduction_keeps_a_minimal_merge(channels):
 def test_lim_model_checks_shapes():
     with pytest.raises(BadInput, match="input names"):
         LimModel(A=np.eye(2), B=np.ones((2, 1)), C=np.ones((3, 2)), D=np.zeros((3, 1)),
-                 ts_s=1.0)
+                 ts_s=1.0, input_names=("dn", "ddelta"))
+    unnamed = LimModel(A=np.eye(2), B=np.ones((2, 1)), C=np.ones((3, 2)),
+                       D=np.zeros((3, 1)), ts_s=1.0)
+    assert unnamed.input_names == ("u0",) and unnamed.output_names == ("y0", "y1", "y2")
     m = LimModel(A=np.eye(2), B=np.ones((2, 2)), C=np.ones((3, 2)), D=np.zeros((3, 2)),
                  ts_s=1.0)
     with pytest.raises(BadInput, match=r"expected shape \(K, 2\)"):

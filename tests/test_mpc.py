@@ -28,7 +28,7 @@ from lim.core.mpc import (
     input_maps_from_dict,
 )
 from lim.core.plants.lng_carrier import LngCarrier
-from lim.core.reference_lim import reference_lim
+from lim.core.plants.lng_reference_lim import reference_lim
 from lim.core.simulate import simulate_commands
 
 # ----------------------------------------------------------------- a known linear plant
@@ -148,7 +148,8 @@ def test_input_map_entry_is_validated():
 
 def test_mpc_reads_the_exported_json_form_with_its_input_map():
     lim = LimModel(A=A_LIN, B=np.hstack([B_LIN, B_LIN]), C=np.vstack([C_LIN] * 3),
-                   D=np.zeros((3, 2)), ts_s=1.0, operating_point={"n": 7.0, "delta_deg": 0.0})
+                   D=np.zeros((3, 2)), ts_s=1.0, operating_point={"n": 7.0, "delta_deg": 0.0},
+                   input_names=("dn", "ddelta"), output_names=("dx", "dy", "dpsi"))
     d = json.loads(json.dumps(model_to_dict(lim)))
     assert MpcModel.from_dict(d).maps == (IdentityMap(7.0), IdentityMap(0.0))
     d["input_map"] = {"dn": {"kind": "thrust", "n0": 7.0}}

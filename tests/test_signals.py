@@ -66,7 +66,7 @@ def test_prbs_default_register_covers_the_trial_without_repeating():
 
 
 @pytest.mark.parametrize("kwargs, option", [
-    ({"std": -1.0}, "--std"), ({"period_s": 0.05}, "--period"), ({"dt_s": 0.0}, "--dt"),
+    ({"std": -1.0}, "std"), ({"period_s": 0.05}, "period_s"), ({"dt_s": 0.0}, "dt_s"),
 ])
 def test_bad_signal_parameters_name_the_option(kwargs, option):
     args = {"n_samples": 100, "dt_s": 0.1, "std": 1.0, "period_s": 1.0} | kwargs

@@ -93,11 +93,11 @@ def test_codec_rejects_bad_shapes_and_unknown_codecs():
     result, _ = make_trial(1)
     with pytest.raises(BadInput, match="unknown"):
         encode_signals(result, "gzip")
-    result.dy = result.dy[:, :2]
+    result.dy = result.dy[:-1]
     with pytest.raises(BadInput, match="dy"):
         encode_signals(result)
     r2, _ = make_trial(2)
-    t, du, dy = decode_signals(encode_signals(r2))
+    t, du, dy, _ = decode_signals(encode_signals(r2))
     assert du.shape == r2.du.shape and dy.shape == r2.dy.shape and t.dtype == np.float64
 
 
@@ -166,7 +166,8 @@ def test_listing_filters_orders_pages_and_counts(store):
     assert store.next_pending(after_id=6) is None
     assert store.next_pending(channel="n", passed=False) == 4
     assert store.approved_trials("n") == [1] and store.approved_trials("delta") == []
-    for bad in ({"order_by": "key; drop"}, {"decision": "maybe"}, {"channel": "x"}):
+    assert store.list_trials(channel="rudder") == []  # another plant's channel: none here
+    for bad in ({"order_by": "key; drop"}, {"decision": "maybe"}, {"channel": "x; y"}):
         with pytest.raises(BadInput):
             store.list_trials(**bad)
 

@@ -5,10 +5,15 @@ documented sweep uses 100)."""
 import pytest
 
 from lim.core.plant import load_plant
+from lim.core.plants.lng_table1 import (
+    DEFAULT_DURATION_S,
+    LONG_PERIOD_S,
+    TABLE1_PERIOD_S,
+    TABLE1_STD,
+)
 from lim.core.screening import load_criteria, screen_batch
 from lim.core.simulate import simulate_trials
 from lim.core.sweep import SweepGrid
-from lim.core.table1 import DEFAULT_DURATION_S, LONG_PERIOD_S, TABLE1_PERIOD_S, TABLE1_STD
 
 SEEDS = 40
 

@@ -34,10 +34,12 @@ def synthetic_trial(channel: str, std: float, period_s: float, seed: int,
 def verdict(passed: bool, dx_peak: float = 3.0) -> Verdict:
     """A hand-written n-channel verdict: passes, or fails on max_abs_dx."""
     return Verdict((
-        CriterionResult("max_abs_dx", dx_peak if passed else 9.5, "0.5..7", passed, "m"),
-        CriterionResult("dx_zero_crossings", 6.0, ">= 2", True),
-        CriterionResult("max_abs_dy", 0.05, "<= 0.1", True, "m"),
-        CriterionResult("max_abs_dpsi", 0.05, "<= 0.1", True, "deg"),
+        CriterionResult("max_abs_dx", dx_peak if passed else 9.5, "0.5..7", passed, "m",
+                        low=0.5, high=7.0, output="dx"),
+        CriterionResult("dx_zero_crossings", 6.0, ">= 2", True, low=2.0, output="dx"),
+        CriterionResult("max_abs_dy", 0.05, "<= 0.1", True, "m", high=0.1, output="dy"),
+        CriterionResult("max_abs_dpsi", 0.05, "<= 0.1", True, "deg", high=0.1,
+                        output="dpsi"),
     ))
 
 

@@ -85,7 +85,11 @@ class LimApp(App):
         self.store: Store | None = None
         self._session_decisions: list[tuple[int, int]] = []
         """(trial id, decide event id) of this session's decisions, for undo."""
-        self._default_plant = None
+        self._plant = None
+        self.plant_ref: str | None = None
+        """How worker processes load :attr:`plant` (``None``: the built-in plant)."""
+        self._plant_info = None
+        self._trial_plants: dict = {}
         self.dynamics_cache: dict = {}
         """channel -> lim.core.dynamics.DynamicsResult, computed once per session."""
         self.sub_title = f"{clean(self.db_path)}  ·  reviewer {clean(reviewer)}"
@@ -248,35 +252,40 @@ class LimApp(App):
             return False
         return True
 
-    # -- plant facts for plots ---------------------------------------------------------------
+    # -- plants ------------------------------------------------------------------------------
 
-    def plant_facts_default(self) -> tuple[tuple[str, ...], float]:
-        """Input names and operating speed [m/s] of the built-in plant (loaded once)."""
-        if self._default_plant is None:
+    @property
+    def plant(self):
+        """The plant this database works on: the one whose trials it holds (loaded by the
+        reference stored with it), else the built-in plant. Loaded once."""
+        if self._plant is None:
             from lim.core.plant import load_plant
 
-            self._default_plant = load_plant(None)
-        plant = self._default_plant
-        return plant.input_names, plant.operating_point.speed_mps
+            ref = None
+            if self.store is not None:
+                plants = [p for p in self.store.list_plants() if p["trials"] and p["ref"]]
+                ref = plants[0]["ref"] if len(plants) == 1 else None
+            self._plant = load_plant(ref)
+            self.plant_ref = None if ref in (None, "default") else ref
+        return self._plant
 
-    def plant_facts(self, trial) -> tuple[tuple[str, ...], float | None]:
-        """Input names and operating speed [m/s] of a trial's plant.
+    @property
+    def plant_info(self):
+        """:meth:`plant`'s declaration (cached with it)."""
+        if self._plant_info is None:
+            self._plant_info = self.plant.info()
+        return self._plant_info
 
-        Trials of the built-in plant (and measured trials, taken at its operating point)
-        use its facts; for another plant the speed is unknown and the trajectory not drawn.
-        """
-        names, speed = self.plant_facts_default()
-        plant = self._default_plant
-        if trial.plant_name in (None, plant.name):
-            return names, speed
-        spec = trial.result.spec
-        return (tuple(d.input for d in spec.designs) if spec else ()), None
+    def trial_plant(self, trial):
+        """The declaration of a stored trial's plant (names, units, speed, limits)."""
+        key = (trial.plant_hash, trial.plant_name)
+        if key not in self._trial_plants:
+            from lim.core.workflow import plant_info_of
 
-    def input_names(self, trial) -> tuple[str, ...]:
-        return self.plant_facts(trial)[0]
-
-    def operating_speed(self, trial) -> float | None:
-        return self.plant_facts(trial)[1]
+            self._trial_plants[key] = plant_info_of(self.store, trial.plant_hash,
+                                                    trial.plant_name,
+                                                    trial.result.du.shape[1])
+        return self._trial_plants[key]
 
     def on_unmount(self) -> None:
         if self.store is not None:

@@ -29,7 +29,8 @@ class LimCommands(Provider):
             ("Run default campaign", "Table 1 grid on the built-in plant, screened",
              partial(app.run_action, "default_campaign")),
         ]
-        for channel in ("n", "delta"):
+        channels = app.plant_info.channel_names if app.store is not None else ()
+        for channel in channels:
             cmds.append((f"Trials of channel {channel}", f"filter the table to channel {channel}",
                          partial(app.show_trials, channel=channel)))
         for decision in ("pending", "approved", "rejected"):

@@ -8,20 +8,10 @@ peak (the criteria are about peaks).
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 
 MAX_POINTS = 400
 """Points per plotted line: twice the width of a wide terminal, more would be wasted."""
-
-OUTPUT_COLUMNS = {"dx": 0, "dy": 1, "dpsi": 2}
-OUTPUT_UNITS = {"dx": "m", "dy": "m", "dpsi": "deg"}
-INPUT_UNITS = {"n": "-", "delta": "deg"}
-
-_INTERVAL = re.compile(r"^\s*([-+0-9.eE]+)\s*\.\.\s*([-+0-9.eE]+)\s*$")
-_UPPER = re.compile(r"^\s*(?:<=|<|≤)\s*([-+0-9.eE]+)\s*$")
-_LOWER = re.compile(r"^\s*(?:>=|>|≥)\s*([-+0-9.eE]+)\s*$")
 
 
 def downsample(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
@@ -61,28 +51,15 @@ def downsample(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
     return t[order], y[order]
 
 
-def limit_levels(limit: str) -> list[float]:
-    """Absolute levels worth drawing for a limit text such as ``"0.5..7"`` or ``"<= 0.1"``.
-
-    Returns the positive bounds (a max-abs criterion is drawn at +-level); an
-    unparseable limit gives no line.
-    """
-    for pattern in (_INTERVAL, _UPPER, _LOWER):
-        m = pattern.match(limit or "")
-        if m:
-            try:
-                return [abs(float(v)) for v in m.groups() if float(v) != 0.0]
-            except ValueError:
-                return []
-    return []
-
-
 def output_limits(criteria, output: str) -> list[float]:
-    """Levels of the ``max_abs_<output>`` criteria of a verdict, for drawing on its plot."""
+    """Levels of the ``max |output|`` criteria of a verdict, for drawing at +-level.
+
+    Read from the criteria's numbers (``low``, ``high``), never from their text.
+    """
     levels: list[float] = []
     for c in criteria:
         if c.name == f"max_abs_{output}":
-            levels.extend(limit_levels(c.limit))
+            levels += [v for v in (c.low, c.high) if v > 0 and np.isfinite(v)]
     return sorted(set(levels))
 
 

@@ -35,28 +35,32 @@ class SweepFinished(Message):
 def sweep_worker_body(screen, grids: Sequence, stop: Callable[[], bool]) -> None:
     """Run ``grids`` and post ``screen.Progress`` / ``screen.Finished``; call in a worker."""
     try:
-        summary = run_grids(screen.app.store, grids,
-                            lambda d, t: screen.post_message(screen.Progress(d, t)), stop)
+        app = screen.app
+        summary = run_grids(app.store, grids,
+                            lambda d, t: screen.post_message(screen.Progress(d, t)), stop,
+                            plant=app.plant, plant_ref=app.plant_ref)
     except Exception as exc:  # shown on the screen, never a traceback
         screen.post_message(screen.Finished(None, f"{type(exc).__name__}: {clean(exc)}"))
         return
     screen.post_message(screen.Finished(summary))
 
 DEFAULT_CAMPAIGN_SEEDS = 5
-"""Seeds per Table 1 cell in the campaign offered for a new database (105 trials)."""
+"""Seeds per cell of the plant's declared grids in the campaign offered for a new database
+(105 trials for the built-in ship's Table 1)."""
 
 
-def default_grids(seeds: int = DEFAULT_CAMPAIGN_SEEDS):
-    """The paper's Table 1 grid on both channels, default durations (SPEC sections 2-3)."""
+def default_grids(plant, seeds: int = DEFAULT_CAMPAIGN_SEEDS):
+    """The declared grid of every channel of ``plant`` (a PlantInfo), default durations
+    (the paper's Table 1 for the built-in ship, SPEC sections 2-3)."""
     from lim.core.sweep import SweepGrid
-    from lim.core.table1 import TABLE1_PERIOD_S, TABLE1_STD, default_duration_s
 
-    return [SweepGrid(ch, TABLE1_STD[ch], TABLE1_PERIOD_S[ch], seeds, default_duration_s(ch))
-            for ch in ("n", "delta")]
+    return [SweepGrid(ch, plant.channels[ch].stds, plant.channels[ch].periods_s, seeds,
+                      plant.channels[ch].duration_s, plant.dt_s)
+            for ch in plant.channel_names]
 
 
-def run_grids(store, grids: Sequence,
-              progress: Callable[[int, int], None], cancelled: Callable[[], bool]) -> dict:
+def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
+              cancelled: Callable[[], bool], plant=None, plant_ref: str | None = None) -> dict:
     """Simulate, screen and store every grid; returns a summary dict.
 
     Parameters
@@ -68,21 +72,26 @@ def run_grids(store, grids: Sequence,
         Trials done (stored or skipped as already stored) over all grids.
     cancelled : callable() -> bool
         Polled between batches.
+    plant : lim.core.plant.Plant, optional
+        The plant (default: the built-in one); ``plant_ref`` loads it in workers.
 
     Returns
     -------
     dict
         ``simulated``, ``skipped``, ``failed``, ``cancelled``, ``elapsed_s``.
     """
+    from lim.core.plant import load_plant
     from lim.core.sweep import run_sweep
 
+    plant = plant or load_plant(plant_ref)
     specs_per_grid = [g.specs() for g in grids]
     total = sum(len(s) for s in specs_per_grid)
     summary = {"simulated": 0, "skipped": 0, "failed": 0, "cancelled": False, "elapsed_s": 0.0}
     offset = 0
     for grid, specs in zip(grids, specs_per_grid, strict=True):
-        campaign_id = _campaign(store, grid)
-        report = run_sweep(specs, store, campaign_id=campaign_id,
+        campaign_id = store.create_campaign(f"tui sweep {grid.channel}", grid.settings(),
+                                            plant.name, plant.parameter_hash())
+        report = run_sweep(specs, store, plant_ref=plant_ref, campaign_id=campaign_id,
                            progress=lambda d, _t, o=offset: progress(o + d, total),
                            cancelled=cancelled)
         offset += len(specs)
@@ -94,12 +103,3 @@ def run_grids(store, grids: Sequence,
             summary["cancelled"] = True
             break
     return summary
-
-
-def _campaign(store, grid) -> int:
-    """The campaign of this grid's settings (the same settings reuse their campaign)."""
-    from lim.core.plant import load_plant
-
-    plant = load_plant(None)
-    return store.create_campaign(f"tui sweep {grid.channel}", grid.settings(), plant.name,
-                                 plant.parameter_hash())

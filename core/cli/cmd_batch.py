@@ -34,13 +34,13 @@ def run(args, out) -> dict:
     from lim.core.plant import load_plant
     from lim.data import Store
 
-    config = load_batch_config(args.config)
+    plant = load_plant(args.plant)
+    config = load_batch_config(args.config, plant.info())
     if args.output:  # a path typed on the command line: relative to here, anywhere
         config = replace(config, model_path=args.output, config_dir=None)
     db = db_path(args)
     # every setting, the plant and the resources fail before the database is touched
-    check_batch(config, db, overwrite=args.force)
-    load_plant(args.plant)
+    check_batch(config, db, overwrite=args.force, plant=plant.info())
     with Store.open(db) as store, progress_bar("batch") as update:
         result = run_batch(store, config, plant_ref=args.plant,
                            require_decisions=args.require_decisions, workers=args.workers,
@@ -60,14 +60,14 @@ def _render(console, doc: dict) -> None:
 
     render_cells(console, {"cells": [c for c in doc["cells"] if c["channel"] != "both"]})
     table = Table(title="models (fit % on held-out approved trials; MIMO on combined trials)")
-    for col in ("model", "id", "order", "trials", "dx", "dy", "dpsi"):
+    outputs = list(doc["models"]["mimo"]["fit"])
+    for col in ("model", "id", "order", "trials", *outputs):
         table.add_column(col, justify="right" if col != "model" else "left")
-    for name in ("n", "delta", "mimo"):
-        m = doc["models"][name]
+    for name, m in doc["models"].items():
         fit = m["fit"]
         table.add_row(name, str(m["model_id"]), str(m["order"]),
                       str(m.get("trials_used", m.get("combined_trials", ""))),
-                      *(_fit(fit.get(k)) for k in ("dx", "dy", "dpsi")))
+                      *(_fit(fit.get(k)) for k in outputs))
     console.print(table)
     console.print(f"model written to {shown(doc['model_path'])}; {doc['auto_approved']} trials "
                   f"auto-approved; {doc['elapsed_s']:.1f} s")

@@ -6,22 +6,22 @@ from lim.core.cli.common import float_list, positive_float
 
 
 def add_parser(sub, parents) -> None:
-    p = sub.add_parser("dynamics", parents=[parents["json"], parents["plant"]],
+    p = sub.add_parser("dynamics", parents=[parents["json"], parents["db"], parents["plant"]],
                        help="step analysis of a channel: delay, settling, change periods",
                        description="Step the channel's input from the operating point by its "
-                                   "typical deviation (n: +-1, delta: +-2 deg), observe the "
-                                   "derivative of d(dx)/dt (n) or the yaw rate (delta), and "
-                                   "give the admissible change period per std: not shorter "
-                                   "than the delay, not longer than a held step keeps the "
-                                   "constrained deviation (dx, dpsi) within its limit.")
-    p.add_argument("--channel", required=True, choices=("n", "delta"))
+                                   "typical deviation (the plant's declaration; the ship: n "
+                                   "+-1, delta +-2 deg), observe the derivative of the most "
+                                   "sensitive deviation, and give the admissible change "
+                                   "period per std: not shorter than the delay, not longer "
+                                   "than a held step keeps the constrained deviation within "
+                                   "its limit. With --db and no --plant: the database's plant.")
+    p.add_argument("--channel", required=True, help="the channel (an input of the plant)")
     p.add_argument("--std", type=float_list("--std", strict=True), metavar="LIST",
-                   help="stds to bound, comma-separated (default n: 0.6,0.8,1; "
-                        "delta: 1.5,2,5)")
+                   help="stds to bound, comma-separated (default: the channel's grid)")
     p.add_argument("--step", type=positive_float("--step"),
-                   help="typical deviation to step by (default n: 1, delta: 2 deg)")
+                   help="typical deviation to step by (default: the channel's)")
     p.add_argument("--duration", type=positive_float("--duration"), metavar="SECONDS",
-                   help="length of each step run (default n: 600 s, delta: 300 s)")
+                   help="length of each step run (default: the channel's)")
     p.add_argument("--dt", type=positive_float("--dt"), default=0.1, metavar="SECONDS",
                    help="simulation step (default 0.1 s)")
     p.add_argument("--criteria", metavar="FILE",
@@ -31,12 +31,14 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
+    from lim.core.cli.common import plant_for
     from lim.core.dynamics import analyse_dynamics
-    from lim.core.plant import load_plant
     from lim.core.screening import load_criteria
 
-    result = analyse_dynamics(load_plant(args.plant), args.channel, args.std,
-                              load_criteria(args.criteria), args.step, args.duration, args.dt)
+    plant = plant_for(args)
+    result = analyse_dynamics(plant, args.channel, args.std,
+                              load_criteria(args.criteria, plant.info()), args.step,
+                              args.duration, args.dt)
     doc = result.to_dict()
     out.emit(doc, lambda d: _render(out.console, d))
     return doc

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path, positive_float
+from lim.core.cli.common import db_path, positive_float, shown
 
 
 def add_parser(sub, parents) -> None:
@@ -10,7 +10,7 @@ def add_parser(sub, parents) -> None:
                        help="identify a channel's SIMO model from its approved trials",
                        description="Multi-trial subspace identification of one channel from "
                                    "the approved trials (every 5th held out for the fit).")
-    p.add_argument("--channel", required=True, choices=("n", "delta"))
+    p.add_argument("--channel", required=True, help="the channel (an input of the plant)")
     p.add_argument("--order", type=int, help="model order (default: from the singular values)")
     p.add_argument("--ts", type=positive_float("--ts"), default=1.0,
                    help="identification sample time [s] (default 1)")
@@ -39,7 +39,7 @@ def run(args, out) -> dict:
            "trials_used": len(ident.trial_ids), "estimation_ids": m.estimation_ids,
            "holdout_ids": m.holdout_ids, "singular_values": m.singular_values}
     out.emit(doc, lambda d: out.console.print(
-        f"model {d['model_id']}: channel {d['channel']}, order {d['order']} "
+        f"model {d['model_id']}: channel {shown(d['channel'])}, order {d['order']} "
         f"({d['order_reason']}), {d['trials_used']} trials; fit on {d['fit_on']} trials: "
         + ", ".join(f"{k} {'not excited' if v is None else f'{v:.1f} %'}"
                     for k, v in d["fit"].items())))

@@ -8,11 +8,12 @@ from lim.core.cli.common import db_path, positive_float, shown
 def add_parser(sub, parents) -> None:
     p = sub.add_parser("import", parents=[parents["json"], parents["db"], parents["plant"]],
                        help="import measured trials from CSV",
-                       description="Read measured trials (columns trial, t [s], n, delta "
-                                   "[deg], x, y [m], psi [deg]; or trial, t, dn, ddelta, dx, "
-                                   "dy, dpsi with --deviations), validate them, compute "
-                                   "deviations, screen and store them. Nothing from a file "
-                                   "with an error is stored.")
+                       description="Read measured trials (columns trial, t [s], one per plant "
+                                   "input (the ship: n, delta [deg]), x, y [m], psi [deg]; or "
+                                   "trial, t, d+input, and the plant's outputs with "
+                                   "--deviations), validate them, compute deviations, screen "
+                                   "and store them. Nothing from a file with an error is "
+                                   "stored.")
     p.add_argument("file", metavar="FILE")
     p.add_argument("--deviations", action="store_true",
                    help="the file holds deviations instead of absolute signals")
@@ -31,11 +32,12 @@ def run(args, out) -> dict:
     from lim.data import Store
 
     plant = load_plant(args.plant)
-    config = load_criteria(args.criteria)
+    config = load_criteria(args.criteria, plant.info())
     results = read_measured_csv(args.file, plant, deviations=args.deviations,
                                 heading_tolerance_deg=args.heading_tolerance)
     verdicts = [screen(r, config) for r in results]
     with Store.open(db_path(args)) as store:
+        store.register_plant(plant.info(), args.plant or "default")
         added = store.add_trials(results, verdicts, plant.name, plant.parameter_hash())
     doc = {"trial_ids": added.ids, "imported": added.n_inserted,
            "already_stored": added.n_skipped,

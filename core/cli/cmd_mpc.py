@@ -34,7 +34,7 @@ def _load_models(args) -> list[tuple[str, dict]]:
     from lim.core.errors import BadInput
     from lim.core.export import model_to_dict
     from lim.core.plant import load_plant
-    from lim.core.reference_lim import reference_lim
+    from lim.core.plants.lng_reference_lim import reference_lim
 
     refs = [r.strip() for r in args.models.split(",") if r.strip()] if args.models else \
         [args.model_id]

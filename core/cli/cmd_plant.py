@@ -1,39 +1,51 @@
-"""``lim-core plant``: describe the plant (inputs, operating point, limits, parameters)."""
+"""``lim-core plant``: describe the plant (inputs, outputs, operating point, limits, defaults)."""
 
 from __future__ import annotations
 
-STEADY_SET_POINTS = (6.0, 7.0, 8.0)
-"""Set points of ``n`` whose steady speed is reported (the paper's slow..full ahead)."""
+from lim.core.cli.common import shown
 
 
 def add_parser(sub, parents) -> None:
-    p = sub.add_parser("plant", parents=[parents["json"], parents["plant"]],
+    p = sub.add_parser("plant", parents=[parents["json"], parents["db"], parents["plant"]],
                        help="describe the plant",
-                       description="Describe the plant: inputs, states, operating point, "
-                                   "actuator limits, steady speeds and parameters.")
+                       description="Describe the plant: inputs, outputs, states, operating "
+                                   "point, actuator limits and bands, steady speeds, the "
+                                   "defaults of each channel, parameters. With --db, also the "
+                                   "plants whose trials the database holds.")
     p.set_defaults(handler=run)
+
+
+def operating_point_doc(info) -> dict:
+    """``{input: value}`` (an input in degrees as ``NAME_deg``), ``u`` and ``inputs``."""
+    op = {(i.name + "_deg" if i.unit == "deg" else i.name): i.operating for i in info.inputs}
+    return {**op, "u": info.speed_mps, "inputs": {i.name: i.operating for i in info.inputs}}
 
 
 def describe(plant) -> dict:
     """The JSON document of ``lim-core plant`` for any plant."""
-    op = plant.operating_point
+    info = plant.info()
     doc = plant.describe()
-    doc["operating_point"] = {"n": op.inputs.get("n"), "delta_deg": op.inputs.get("delta"),
-                              "u": op.speed_mps, "inputs": dict(op.inputs)}
-    doc["limits"] = {v.name: {"lower": float(lo), "upper": float(hi), "unit": v.unit}
-                     for v, lo, hi in zip(plant.inputs, plant.input_lower, plant.input_upper,
-                                          strict=True)}
-    steady = getattr(plant, "steady_speed", None)
-    doc["steady_speed"] = {f"{n:g}": (steady(n) if steady else None)
-                           for n in STEADY_SET_POINTS}
+    doc["operating_point"] = operating_point_doc(info)
+    doc["limits"] = {i.name: {"lower": i.lower, "upper": i.upper, "unit": i.unit,
+                              "band": list(i.band) if i.band else None,
+                              "rate_per_s": i.rate_per_s} for i in info.inputs}
+    steady = getattr(plant, "steady_speeds", None)
+    doc["steady_speed"] = steady() if steady else {}
+    doc["channels"] = {c: vars(ch) for c, ch in info.channels.items()}
     doc.setdefault("parameters", plant.parameters())
     return doc
 
 
 def run(args, out) -> dict:
-    from lim.core.plant import load_plant
+    from lim.core.cli.common import db_path, plant_for
 
-    doc = describe(load_plant(args.plant))
+    plant = plant_for(args)
+    doc = describe(plant)
+    if args.db is not None:
+        from lim.data import Store
+
+        with Store.open(db_path(args), create=False) as store:
+            doc["stored_plants"] = store.list_plants()
     out.emit(doc, lambda d: _render(out.console, d))
     return doc
 
@@ -42,31 +54,52 @@ def _render(console, doc: dict) -> None:
     from rich.table import Table
 
     op = doc["operating_point"]
-    console.print(f"[bold]{doc['name']}[/]  parameter hash {doc['parameter_hash']}")
-    console.print("operating point: " + ", ".join(f"{k} = {v:g}" for k, v in op["inputs"].items())
+    console.print(f"[bold]{shown(doc['name'])}[/]  parameter hash {doc['parameter_hash']}")
+    console.print("operating point: " + ", ".join(f"{shown(k)} = {v:g}"
+                                                  for k, v in op["inputs"].items())
                   + f", u0 = {op['u']:.4g} m/s")
     t = Table(title="inputs")
-    for col in ("input", "unit", "lower", "upper", "description"):
+    for col in ("input", "unit", "lower", "upper", "band", "rate /s", "description"):
         t.add_column(col)
     for v in doc["inputs"]:
         lim = doc["limits"][v["name"]]
-        t.add_row(v["name"], v["unit"], f"{lim['lower']:g}", f"{lim['upper']:g}",
-                  v["description"])
+        band = "" if lim["band"] is None else f"{lim['band'][0]:g}..{lim['band'][1]:g}"
+        rate = "" if lim["rate_per_s"] is None else f"{lim['rate_per_s']:g}"
+        t.add_row(shown(v["name"]), shown(v["unit"]), f"{lim['lower']:g}", f"{lim['upper']:g}",
+                  band, rate, shown(v["description"]))
     console.print(t)
-    speeds = ", ".join(f"n = {k}: {v:.3f} m/s" if v is not None else f"n = {k}: n/a"
-                       for k, v in doc["steady_speed"].items())
-    console.print(f"steady speed: {speeds}")
+    o = Table(title="outputs (deviations from the reference)")
+    for col in ("output", "unit", "description"):
+        o.add_column(col)
+    for v in doc["outputs"]:
+        o.add_row(shown(v["name"]), shown(v["unit"]), shown(v["description"]))
+    console.print(o)
+    if doc["steady_speed"]:
+        speeds = ", ".join(f"{shown(k)}: {v:.3f} m/s" if v is not None else f"{k}: n/a"
+                           for k, v in doc["steady_speed"].items())
+        console.print(f"steady speed: {speeds}")
     if "nomoto" in doc:
         n = doc["nomoto"]
         console.print(f"yaw (Nomoto, linearised): K = {n['K_per_s']:.4f} 1/s (K' = "
                       f"{n['K_nd']:.3f}), T1 = {n['T1_s']:.1f} s, T2 = {n['T2_s']:.2f} s, "
                       f"T3 = {n['T3_s']:.1f} s, T = {n['T_s']:.1f} s")
+    c = Table(title="channels (defaults)")
+    for col in ("channel", "stds", "periods [s]", "duration [s]", "observed", "input map"):
+        c.add_column(col)
+    for name, ch in doc["channels"].items():
+        c.add_row(shown(name), ", ".join(f"{v:g}" for v in ch["stds"]),
+                  ", ".join(f"{v:g}" for v in ch["periods_s"]), f"{ch['duration_s']:g}",
+                  shown(ch["observed"]), shown(ch["input_map"]))
+    console.print(c)
     p = Table(title="parameters")
     for col in ("name", "value", "unit", "source"):
         p.add_column(col)
     sources = doc.get("parameter_sources", {})
     for k, v in doc["parameters"].items():
         meta = sources.get(k, {})
-        p.add_row(k, f"{v:.6g}" if isinstance(v, int | float) else str(v),
-                  meta.get("unit", ""), meta.get("source", ""))
+        p.add_row(shown(k), f"{v:.6g}" if isinstance(v, int | float) else shown(v),
+                  shown(meta.get("unit", "")), shown(meta.get("source", "")))
     console.print(p)
+    for row in doc.get("stored_plants", []):
+        console.print(f"stored: {shown(row['name'])} {row['hash']} ({row['trials']} trials, "
+                      f"ref {shown(row['ref'] or '?')})")

@@ -8,8 +8,7 @@ from __future__ import annotations
 import argparse
 
 from lim.core.cli.common import nonnegative_float, positive_float, shown
-from lim.core.table1 import DEFAULT_DURATION_S
-from lim.core.trial import OUTPUT_NAMES, OUTPUT_UNITS, SIGNAL_KINDS
+from lim.core.trial import SIGNAL_KINDS
 
 
 def add_parser(sub, parents) -> None:
@@ -20,14 +19,15 @@ def add_parser(sub, parents) -> None:
                                    "verdict per criterion, max |.| and final value of dx, dy, "
                                    "dpsi, and whether the input was clipped. The same trial "
                                    "(plant, design, seed) is stored once.")
-    p.add_argument("--channel", required=True, help="n or delta")
+    p.add_argument("--channel", required=True,
+                   help="the input varied (a channel of the plant, e.g. n or delta)")
     p.add_argument("--std", required=True, type=nonnegative_float("--std"),
                    help="std of the input deviation (blwn) or its amplitude (rbs/prbs)")
     p.add_argument("--period", required=True, type=positive_float("--period"),
                    help="change period [s]")
     p.add_argument("--seed", required=True, type=_seed, help="seed of the input sequence")
     p.add_argument("--duration", type=positive_float("--duration"),
-                   help="trial length [s] (default 400 for n, 200 for delta)")
+                   help="trial length [s] (default: the channel's, see lim-core plant)")
     p.add_argument("--dt", type=positive_float("--dt"), default=0.1, help="step [s] (0.1)")
     p.add_argument("--signal", default="blwn", help=f"one of {', '.join(SIGNAL_KINDS)}")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
@@ -51,30 +51,31 @@ def build_spec(args, plant):
     from lim.core.errors import BadInput
     from lim.core.trial import TrialSpec
 
-    if args.channel not in ("n", "delta"):
-        raise BadInput(f"--channel: expected n or delta, got {args.channel!r}")
+    info = plant.info()
+    info.check_channel(args.channel, combined=False)
     if args.signal not in SIGNAL_KINDS:
         raise BadInput(f"--signal: expected one of {', '.join(SIGNAL_KINDS)}, "
                        f"got {args.signal!r}")
-    plant.input_index(args.channel)
-    duration = args.duration if args.duration is not None else DEFAULT_DURATION_S[args.channel]
+    duration = (args.duration if args.duration is not None
+                else info.channel(args.channel).duration_s)
     return TrialSpec.single(args.channel, args.std, args.period, args.seed, duration, args.dt,
                             kind=args.signal)
 
 
-def summarize(result) -> dict:
+def summarize(result, info) -> dict:
     """Max |.| and final value of each deviation, clipping and status of one trial."""
     import numpy as np
 
+    names, units = info.output_names, info.output_units
     dev = result.dy
     finite = np.isfinite(dev).all(axis=1)
     last = dev[finite][-1] if finite.any() else np.full(3, np.nan)
     with np.errstate(invalid="ignore"):
         peak = np.nanmax(np.abs(dev), axis=0) if finite.any() else np.full(3, np.nan)
     return {
-        "max_abs": {n: float(v) for n, v in zip(OUTPUT_NAMES, peak, strict=True)},
-        "final": {n: float(v) for n, v in zip(OUTPUT_NAMES, last, strict=True)},
-        "units": dict(zip(OUTPUT_NAMES, OUTPUT_UNITS, strict=True)),
+        "max_abs": {n: float(v) for n, v in zip(names, peak, strict=True)},
+        "final": {n: float(v) for n, v in zip(names, last, strict=True)},
+        "units": dict(zip(names, units, strict=True)),
         "clipped": result.clipped,
         "clipped_fraction": result.clipped_fraction,
         "status": result.status,
@@ -107,7 +108,7 @@ def save_npz(path: str, plant, result) -> str:
         with open(path, "wb") as f:  # a file object: numpy keeps the exact name given
             np.savez_compressed(f, t_s=result.t_s, du=result.du, dy=result.dy,
                                 input_names=np.array(plant.input_names),
-                                output_names=np.array(OUTPUT_NAMES),
+                                output_names=np.array(plant.info().output_names),
                                 spec=json.dumps(result.spec.to_dict()),
                                 plant=plant.name, plant_hash=plant.parameter_hash(),
                                 status=result.status, reason=result.reason or "")
@@ -122,6 +123,7 @@ def store_trial(args, plant, result, verdict) -> tuple[int, bool]:
     from lim.data import Store
 
     with Store.open(db_path(args)) as store:
+        store.register_plant(plant.info(), args.plant or "default")
         added = store.add_trials([result], [verdict], plant.name, plant.parameter_hash())
     return added.ids[0], added.inserted[0]
 
@@ -135,7 +137,7 @@ def run(args, out) -> dict:
 
     plant = load_plant(args.plant)
     spec = build_spec(args, plant)
-    config = load_criteria(args.criteria)
+    config = load_criteria(args.criteria, plant.info())
     if args.out:
         check_out(args.out)  # before anything is simulated or stored
     check_sweep(1, spec.n_steps + 1, len(plant.inputs),
@@ -152,7 +154,7 @@ def run(args, out) -> dict:
            "trial_key": spec.key(plant.parameter_hash()), "channel": spec.channel,
            "signal": spec.designs[0].kind, "std": spec.std, "period_s": spec.period_s,
            "seed": spec.seed, "duration_s": spec.duration_s, "dt_s": spec.dt_s,
-           **summarize(result)}
+           **summarize(result, plant.info())}
     if args.out:
         doc["out"] = save_npz(args.out, plant, result)
     out.emit(doc, lambda d: _render(out.console, d))
@@ -168,7 +170,7 @@ def _render(console, doc: dict) -> None:
     t = Table()
     for col in ("deviation", "unit", "max |.|", "final"):
         t.add_column(col)
-    for name in OUTPUT_NAMES:
+    for name in doc["units"]:
         t.add_row(name, doc["units"][name], f"{doc['max_abs'][name]:.4g}",
                   f"{doc['final'][name]:.4g}")
     console.print(t)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from lim.core.cli.common import db_path, float_list, positive_float
+from lim.core.cli.common import db_path, float_list, positive_float, shown
 
 
 def add_parser(sub, parents) -> None:
@@ -13,22 +13,24 @@ def add_parser(sub, parents) -> None:
                        description="Simulate, screen and store every trial of the grid std x "
                                    "period x seeds on one channel. Trials already stored are "
                                    "skipped, so rerunning a sweep completes it.")
-    p.add_argument("--channel", required=True, choices=("n", "delta"))
+    p.add_argument("--channel", required=True,
+                   help="the input varied (a channel of the plant, e.g. n or delta)")
     p.add_argument("--std", required=True, type=float_list("--std", 0.0, strict=True),
-                   help="standard deviations, comma separated (n [-], delta [deg])")
+                   help="standard deviations, comma separated, in the input's unit")
     p.add_argument("--period", required=True, type=float_list("--period", 0.0, strict=True),
                    help="change periods [s], comma separated")
     p.add_argument("--seeds", required=True, type=_count("--seeds"), help="seeds per cell")
     p.add_argument("--first-seed", type=_count("--first-seed", 0), default=0)
     p.add_argument("--duration", type=positive_float("--duration"),
-                   help="trial duration [s] (default 400 n, 200 delta)")
+                   help="trial duration [s] (default: the channel's, see lim-core plant)")
     p.add_argument("--dt", type=positive_float("--dt"), default=0.1,
                    help="simulation step [s] (default 0.1)")
     p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
     p.add_argument("--workers", type=_count("--workers", 1, 256), default=1,
                    help="local worker processes (default 1: this process)")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask distributed scheduler (needs pip install 'lim[cluster]')")
     p.add_argument("--batch-size", type=_count("--batch-size"), default=64)
     p.set_defaults(handler=run)
 
@@ -52,15 +54,17 @@ def run(args, out) -> dict:
     from lim.core.plant import load_plant
     from lim.core.screening import load_criteria
     from lim.core.sweep import SweepGrid, acceptance_map, check_scheduler, run_sweep
-    from lim.core.table1 import default_duration_s
     from lim.data import Store
 
     # every setting is checked before the database or a campaign exists
     plant = load_plant(args.plant)
-    duration = default_duration_s(args.channel) if args.duration is None else args.duration
+    info = plant.info()
+    info.check_channel(args.channel, combined=False)
+    duration = (info.channel(args.channel).duration_s if args.duration is None
+                else args.duration)
     grid = SweepGrid(args.channel, tuple(args.std), tuple(args.period), args.seeds,
                      duration, args.dt, args.signal, args.first_seed)
-    load_criteria(args.criteria)
+    load_criteria(args.criteria, info)
     if args.scheduler:
         check_scheduler(args.scheduler)
     db = db_path(args)
@@ -92,7 +96,7 @@ def render_cells(console, doc: dict) -> None:
     for channel in sorted({c["channel"] for c in cells}):
         mine = [c for c in cells if c["channel"] == channel]
         periods = sorted({c["period_s"] for c in mine})
-        table = Table(title=f"acceptance, channel {channel} (accepted/trials)")
+        table = Table(title=f"acceptance, channel {shown(channel)} (accepted/trials)")
         table.add_column("std")
         for p in periods:
             table.add_column(f"{p:g} s", justify="right")

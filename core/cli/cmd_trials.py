@@ -9,7 +9,7 @@ def add_parser(sub, parents) -> None:
     p = sub.add_parser("trials", parents=[parents["json"], parents["db"]],
                        help="list trials with their status",
                        description="List stored trials: design, automatic verdict, decision.")
-    p.add_argument("--channel", choices=("n", "delta", "both"))
+    p.add_argument("--channel", help="only this channel (an input's name, or both)")
     p.add_argument("--passed", choices=("yes", "no"), help="filter by the automatic verdict")
     p.add_argument("--decision", choices=("approve", "reject", "pending"))
     p.add_argument("--limit", type=whole_number("--limit", 0), help="at most this many rows")

@@ -32,7 +32,8 @@ def _render(console, doc: dict) -> None:
     from rich.table import Table
 
     table = Table(title=f"model {doc['model_id']}: fit [%]")
-    for col in ("trials", "dx", "dy", "dpsi"):
+    outputs = list(doc["fit"])
+    for col in ("trials", *outputs):
         table.add_column(col, justify="right" if col != "trials" else "left")
     rows = [(f"held out, channel {c}", f) for c, f in doc["holdout"].items()]
     if doc["combined"] is not None:
@@ -40,5 +41,5 @@ def _render(console, doc: dict) -> None:
                      doc["combined"]))
     for label, fit in rows:
         table.add_row(label, *("not excited" if fit.get(k) is None else f"{fit[k]:.1f}"
-                               for k in ("dx", "dy", "dpsi")))
+                               for k in outputs))
     console.print(table)

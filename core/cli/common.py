@@ -153,6 +153,32 @@ class Output:
             render(doc)
 
 
+def plant_for(args: argparse.Namespace):
+    """The plant a command works on: ``--plant``; else, when ``--db`` names a database
+    holding trials of exactly one plant with a known reference, that plant; else the
+    built-in plant."""
+    from lim.core.plant import load_plant
+
+    if getattr(args, "plant", None):
+        return load_plant(args.plant)
+    if getattr(args, "db", None) is not None:
+        from pathlib import Path
+
+        from lim.data import Store
+
+        path = db_path(args)
+        if Path(path).exists():
+            with Store.open(path, create=False) as store:
+                plants = [p for p in store.list_plants() if p["trials"]]
+            if len(plants) > 1:
+                names = ", ".join(f"{p['name']} ({p['hash']})" for p in plants)
+                raise BadInput(f"--plant: the database holds trials of several plants "
+                               f"({names}); name the one with --plant")
+            if plants and plants[0]["ref"]:
+                return load_plant(plants[0]["ref"])
+    return load_plant(None)
+
+
 def shown(text) -> str:
     """User or stored text for a rich console: control characters removed, markup escaped."""
     from rich.markup import escape

@@ -60,6 +60,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+PARAM_FLAGS = {
+    "channel": "--channel", "std": "--std", "stds": "--std", "period_s": "--period",
+    "periods_s": "--period", "seed": "--seed", "seeds": "--seeds", "first_seed": "--first-seed",
+    "duration_s": "--duration", "dt_s": "--dt", "signal": "--signal", "order": "--order",
+    "horizon": "--horizon", "method": "--method", "order_rule": "--order-rule", "ts_s": "--ts",
+    "holdout_every": "--holdout-every", "not_excited": "--not-excited", "workers": "--workers",
+    "batch_size": "--batch-size", "scheduler": "--scheduler", "reduce_tol": "--reduce",
+    "format": "--format", "heading_tolerance_deg": "--heading-tolerance", "step": "--step",
+    "plant": "--plant", "config": "--config", "output": "-o",
+}
+"""Library errors name the parameter (``period_s: ...``); the CLI shows its flag."""
+
+
+_PARAM = re.compile(r"(^|: )(\w+)(?=[: ])")
+
+
+def flag_message(text: str) -> str:
+    """A library error as the CLI user reads it: a parameter name that starts the message
+    or one of its ``context: ...`` parts shows as its flag (``period_s: ...`` ->
+    ``--period: ...``)."""
+    return _PARAM.sub(lambda m: m.group(1) + PARAM_FLAGS.get(m.group(2), m.group(2))
+                      if m.group(2) in PARAM_FLAGS else m.group(0), text)
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM, handled as Ctrl-C is: the work in flight is stopped and cleaned up."""
 
@@ -76,10 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args.handler(args, out)
     except BadInput as exc:
-        print(f"lim-core {args.command}: error: {clean(exc)}", file=sys.stderr)
+        print(f"lim-core {args.command}: error: {flag_message(clean(exc))}", file=sys.stderr)
         return 2
     except LimError as exc:
-        print(f"lim-core {args.command}: error: {clean(exc)}", file=sys.stderr)
+        print(f"lim-core {args.command}: error: {flag_message(clean(exc))}", file=sys.stderr)
         return 1
     except Terminated:
         print(f"lim-core {args.command}: terminated", file=sys.stderr)

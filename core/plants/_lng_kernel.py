@@ -27,7 +27,8 @@ CODE_OK, CODE_NAN, CODE_INF, CODE_ENVELOPE = 0, 1, 2, 3
 
 
 @numba.njit(parallel=True, nogil=True, fastmath=_FASTMATH, error_model="numpy", cache=True)
-def _rk4_trials(cmd, dt, s0, u0, p, bounds, dev, code, fail_step, fail_state, states, keep):
+def _rk4_trials(cmd, dt, s0, u0, p, bounds, dev, act, code, fail_step, fail_state, states,
+                keep):
     n_trials, n_steps = cmd.shape[0], cmd.shape[1]
     umin, umax, vmax, rmax = bounds[0], bounds[1], bounds[2], bounds[3]
     c0 = math.cos(s0[2])
@@ -40,6 +41,8 @@ def _rk4_trials(cmd, dt, s0, u0, p, bounds, dev, code, fail_step, fail_state, st
         dev[i, 0, 0] = 0.0
         dev[i, 0, 1] = 0.0
         dev[i, 0, 2] = 0.0
+        act[i, 0, 0] = n
+        act[i, 0, 1] = dl * deg
         if keep:
             for j in range(8):
                 states[i, 0, j] = s0[j]
@@ -72,6 +75,8 @@ def _rk4_trials(cmd, dt, s0, u0, p, bounds, dev, code, fail_step, fail_state, st
             dev[i, k + 1, 0] = c0 * ex + sn0 * ey
             dev[i, k + 1, 1] = -sn0 * ex + c0 * ey
             dev[i, k + 1, 2] = (psi - s0[2]) * deg
+            act[i, k + 1, 0] = n
+            act[i, k + 1, 1] = dl * deg
             if keep:
                 states[i, k + 1, 0] = x
                 states[i, k + 1, 1] = y
@@ -105,6 +110,8 @@ def _rk4_trials(cmd, dt, s0, u0, p, bounds, dev, code, fail_step, fail_state, st
                     dev[i, kk, 0] = np.nan
                     dev[i, kk, 1] = np.nan
                     dev[i, kk, 2] = np.nan
+                    act[i, kk, 0] = np.nan
+                    act[i, kk, 1] = np.nan
                 break
 
 
@@ -132,10 +139,13 @@ def simulate_lng(commands, dt_s, state0, u0_mps, p, params, keep_states):
     fail_step : ndarray of int64, shape (N,), -1 when the trial did not fail
     fail_state : ndarray, shape (N, 8), the first invalid state (NaN rows if none)
     states : ndarray, shape (N, K+1, 8), or None
+    actuated : ndarray, shape (N, K+1, 2)
+        Propeller rate n [rev/s] and pod angle [deg] as the actuators reached them.
     """
     cmd = np.ascontiguousarray(commands, dtype=np.float64)
     n_trials, n_steps = cmd.shape[0], cmd.shape[1]
     dev = np.empty((n_trials, n_steps + 1, 3))
+    act = np.empty((n_trials, n_steps + 1, 2))
     code = np.zeros(n_trials, dtype=np.int8)
     fail_step = np.full(n_trials, -1, dtype=np.int64)
     fail_state = np.full((n_trials, 8), np.nan)
@@ -143,6 +153,6 @@ def simulate_lng(commands, dt_s, state0, u0_mps, p, params, keep_states):
     bounds = np.array([params.u_min_mps, params.u_max_mps, params.v_max_mps,
                        params.r_max_rad_s])
     _rk4_trials(cmd, float(dt_s), np.asarray(state0, dtype=np.float64), float(u0_mps),
-                np.asarray(p, dtype=np.float64), bounds, dev, code, fail_step, fail_state,
+                np.asarray(p, dtype=np.float64), bounds, dev, act, code, fail_step, fail_state,
                 states, bool(keep_states))
-    return dev, code, fail_step, fail_state, (states if keep_states else None)
+    return dev, code, fail_step, fail_state, (states if keep_states else None), act

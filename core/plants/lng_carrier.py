@@ -20,13 +20,22 @@ give propeller advance ratios J of 0.4-0.5, where the KVLCC2 open-water curve ho
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import asdict, dataclass, field, fields
+from importlib import resources
 
 import numpy as np
 from scipy.optimize import brentq
 
 from lim.core.errors import BadInput
 from lim.core.plant import OperatingPoint, Plant, Variable
+from lim.core.plant_info import ChannelInfo, CombinedInfo
+from lim.core.plants.lng_table1 import (
+    DEFAULT_DURATION_S,
+    LONG_PERIOD_S,
+    TABLE1_PERIOD_S,
+    TABLE1_STD,
+)
 
 
 def _p(value: float, unit: str, source: str):
@@ -282,6 +291,10 @@ STATES = (
 )
 
 
+CRITERIA_FILE = "lng_carrier_criteria.toml"
+"""A. Miller's screening criteria (SPEC section 2), shipped beside this module."""
+
+
 class LngCarrier(Plant):
     """The default plant: 1:24 twin-azipod LNG carrier (SPEC section 3).
 
@@ -295,6 +308,14 @@ class LngCarrier(Plant):
     inputs = (Variable("n", "-", "azipod set point (propeller rev/s), both pods"),
               Variable("delta", "deg", "azipod angle, both pods; + turns to starboard"))
     states = STATES
+    outputs = (Variable("dx", "m", "along-track deviation from the reference"),
+               Variable("dy", "m", "cross-track deviation (to starboard)"),
+               Variable("dpsi", "deg", "heading deviation"))
+    input_rates = {"n": 0.2, "delta": 15.0}
+    """n: the set point crosses the paper's 6..8 band in 10 s (its shortest change period);
+    delta: the pod's slew rate (SPEC 3)."""
+    description = ("3-DOF MMG-type model of the 1:24 twin-azipod LNG carrier, a stand-in for "
+                   "the private 'Dorchester Lady' model (SPEC section 3)")
 
     def __init__(self, params: LngCarrierParameters | None = None):
         self.params = params or LngCarrierParameters()
@@ -310,6 +331,43 @@ class LngCarrier(Plant):
     # --- Plant interface ------------------------------------------------------------------
     def parameters(self) -> dict:
         return self.params.to_dict()
+
+    def channel_defaults(self) -> dict[str, ChannelInfo]:
+        """The paper's Table 1 per channel, the default trial lengths and the step analysis.
+
+        Channel n: the set point drives the surge speed, so d(dx)/dt is observed and dx
+        bounds the hold (the paper's 68 s at std 1); thrust goes with n^2, so the LIM input
+        is the thrust map. Channel delta: the yaw rate d(dpsi)/dt is observed and dpsi
+        bounds the hold; dx (the speed lost in turns) is even in delta on this symmetric
+        ship: not excited to first order.
+        """
+        return {
+            "n": ChannelInfo("n", TABLE1_STD["n"], TABLE1_PERIOD_S["n"],
+                             DEFAULT_DURATION_S["n"], step=1.0, observed="dx",
+                             constrained="dx", dynamics_duration_s=600.0,
+                             long_periods_s=LONG_PERIOD_S["n"], input_map="thrust", order=4,
+                             refine=True),
+            "delta": ChannelInfo("delta", TABLE1_STD["delta"], TABLE1_PERIOD_S["delta"],
+                                 DEFAULT_DURATION_S["delta"], step=2.0, observed="dpsi",
+                                 constrained="dpsi", dynamics_duration_s=300.0,
+                                 long_periods_s=LONG_PERIOD_S["delta"], not_excited=("dx",),
+                                 order=6),
+        }
+
+    def combined_defaults(self) -> CombinedInfo:
+        """Validation trials: both inputs vary, at Table 1 designs (n 0.8 x 20 s, delta 2 deg
+        x 2 s), 200 s."""
+        return CombinedInfo({"n": 0.8, "delta": 2.0}, {"n": 20.0, "delta": 2.0},
+                            DEFAULT_DURATION_S["both"], 20)
+
+    def default_criteria(self) -> dict:
+        return tomllib.loads(resources.files("lim.core.plants").joinpath(CRITERIA_FILE)
+                             .read_text("utf-8"))
+
+    def coupling(self) -> tuple[tuple[str, str, float], ...]:
+        """dy' = v + u0 sin(dpsi): the cross-track deviation integrates the heading
+        deviation, u0 pi / 180 m/s per deg (linearised at the operating point)."""
+        return (("dpsi", "dy", self.operating_point.speed_mps * math.pi / 180.0),)
 
     def initial_state(self) -> np.ndarray:
         p = self.params
@@ -347,6 +405,11 @@ class LngCarrier(Plant):
             return f"yaw rate r = {s[5]:.3g} rad/s beyond +-{p.r_max_rad_s} rad/s"
         return super().envelope_reason(state)
 
+    def actuated(self, states: np.ndarray) -> np.ndarray:
+        """Propeller rate [rev/s] and pod angle [deg] as the actuators reached them."""
+        s = np.asarray(states)
+        return np.stack([s[..., 6], np.degrees(s[..., 7])], axis=-1)
+
     def measurement_noise_std(self) -> np.ndarray:
         p = self.params
         return np.array([p.noise_dx_m, p.noise_dy_m, p.noise_dpsi_deg])
@@ -380,6 +443,10 @@ class LngCarrier(Plant):
         if surge(1e-3) <= 0:
             raise BadInput(f"n = {n!r}: no forward steady speed (thrust below resistance)")
         return float(brentq(surge, 1e-3, 5.0, xtol=1e-12))
+
+    def steady_speeds(self) -> dict[str, float]:
+        """Steady speed [m/s] at the paper's set points 6, 7 and 8 (slow, half, full ahead)."""
+        return {f"{n:g}": self.steady_speed(n) for n in (6.0, 7.0, 8.0)}
 
     def nomoto(self) -> dict[str, float]:
         """Second-order Nomoto model of yaw rate from the pod angle, linearised at n0.

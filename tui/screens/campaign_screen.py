@@ -35,12 +35,20 @@ class CampaignScreen(ModalScreen[dict | None]):
 
         with Vertical(classes="dialog"):
             yield Label("Default campaign", classes="question")
-            yield Static("The paper's Table 1 grid on the built-in LNG carrier: channel n "
-                         "std 0.6/0.8/1 x period 10/15/20/30 s, channel delta std 1.5/2/5 deg x "
-                         f"period 1/2/5 s, {DEFAULT_CAMPAIGN_SEEDS} seeds per cell, each trial "
-                         "screened and stored for your review.")
+            yield Static(self._describe(DEFAULT_CAMPAIGN_SEEDS))
             yield ProgressBar(id="campaign-progress", show_eta=False)
             yield Static("starting…", id="campaign-status", classes="hint")
+
+    def _describe(self, seeds: int) -> str:
+        info = self.app.plant_info
+        cells = "; ".join(
+            f"channel {ch}: std {'/'.join(f'{v:g}' for v in info.channels[ch].stds)} "
+            f"{info.input(ch).unit} x period "
+            f"{'/'.join(f'{v:g}' for v in info.channels[ch].periods_s)} s"
+            for ch in info.channel_names)
+        return (f"The declared grid of {info.name} (for the built-in ship, the paper's Table "
+                f"1): {cells}; {seeds} seeds per cell, each trial screened and stored for "
+                "your review.")
 
     def on_mount(self) -> None:
         self.run_campaign()
@@ -49,7 +57,7 @@ class CampaignScreen(ModalScreen[dict | None]):
     def run_campaign(self) -> None:
         from lim.tui.sweeping import default_grids, sweep_worker_body
 
-        sweep_worker_body(self, default_grids(), self._stop.is_set)
+        sweep_worker_body(self, default_grids(self.app.plant_info), self._stop.is_set)
 
     def on_campaign_screen_progress(self, msg: Progress) -> None:
         self.query_one(ProgressBar).update(total=msg.total, progress=msg.done)

@@ -36,7 +36,8 @@ class DynamicsScreen(Screen):
         yield Header()
         with Horizontal(id="dyn-summary"):
             yield Label("channel ")
-            yield Select([("n", "n"), ("delta", "delta")], value="n", allow_blank=False,
+            channels = self.app.plant_info.channel_names
+            yield Select([(c, c) for c in channels], value=channels[0], allow_blank=False,
                          id="dyn-channel", compact=True)
             yield Static("", id="dyn-estimates")
         with Vertical(id="dyn-body"):
@@ -62,7 +63,8 @@ class DynamicsScreen(Screen):
 
     def action_toggle_channel(self) -> None:
         select = self.query_one("#dyn-channel", Select)
-        select.value = "delta" if select.value == "n" else "n"
+        channels = self.app.plant_info.channel_names
+        select.value = channels[(channels.index(select.value) + 1) % len(channels)]
 
     def action_analyse(self, rerun: bool = False) -> None:
         cache = self.app.dynamics_cache
@@ -77,9 +79,8 @@ class DynamicsScreen(Screen):
     def analyse(self, channel: str) -> None:
         try:
             from lim.core.dynamics import analyse_dynamics
-            from lim.core.plant import load_plant
 
-            result = analyse_dynamics(load_plant(None), channel)
+            result = analyse_dynamics(self.app.plant, channel)
         except Exception as exc:  # shown on screen, never a traceback
             self.post_message(self.Done(channel, None, f"{type(exc).__name__}: {exc}"))
             return
@@ -95,8 +96,9 @@ class DynamicsScreen(Screen):
 
     def show(self, res) -> None:
         """Draw a :class:`lim.core.dynamics.DynamicsResult`."""
-        in_unit = "deg" if res.channel == "delta" else "-"
-        out_unit = "deg" if res.observed == "dpsi" else "m"
+        info = self.app.plant_info
+        in_unit = info.unit_of(res.channel) or "-"
+        out_unit = info.unit_of(res.observed)
         self.query_one("#dyn-estimates", Static).update(
             f"  step ±{res.steps[0]:g} {in_unit} · delay [b]{res.delay_s:.1f} s[/] · settling "
             f"[b]{res.settling_s:.1f} s[/] · final d({res.observed})/dt "

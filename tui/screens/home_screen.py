@@ -20,7 +20,6 @@ from lim.tui.widgets.trial_table import TRIAL_COLUMNS, trial_row
 PAGE = 200
 """Rows fetched per query; a page of 200 takes a few ms on 10,000 trials."""
 
-CHANNEL_OPTIONS = [("all channels", None), ("n", "n"), ("delta", "delta"), ("both", "both")]
 VERDICT_OPTIONS = [("any verdict", None), ("passed", "passed"), ("failed", "failed")]
 DECISION_OPTIONS = [("any decision", None), ("pending", "pending"), ("approved", "approve"),
                     ("rejected", "reject")]
@@ -62,8 +61,9 @@ class HomeScreen(Screen):
         yield Header()
         yield ChannelCounts(id="counts")
         with Horizontal(id="filters"):
-            yield Select(CHANNEL_OPTIONS, value=None, allow_blank=False, id="f-channel",
-                         compact=True)
+            channels = self.app.store.channels() if self.app.store else []
+            yield Select([("all channels", None), *((c, c) for c in channels)], value=None,
+                         allow_blank=False, id="f-channel", compact=True)
             yield Select(VERDICT_OPTIONS, value=None, allow_blank=False, id="f-verdict",
                          compact=True)
             yield Select(DECISION_OPTIONS, value=None, allow_blank=False, id="f-decision",

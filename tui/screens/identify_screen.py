@@ -61,7 +61,8 @@ class IdentifyScreen(Screen):
         yield Header()
         with Horizontal(id="ident-controls"):
             yield Label("channel")
-            yield Select([("n", "n"), ("delta", "delta")], value="n", allow_blank=False,
+            channels = self.app.plant_info.channel_names
+            yield Select([(c, c) for c in channels], value=channels[0], allow_blank=False,
                          id="ident-channel", compact=True)
             yield Label("order")
             yield Input(placeholder="default", id="ident-order", compact=True)
@@ -80,7 +81,7 @@ class IdentifyScreen(Screen):
         table = self.query_one("#fit-table", DataTable)
         table.add_column("model", key="model")
         table.add_column("order", key="order")
-        for name in ("dx", "dy", "dpsi"):
+        for name in self.app.plant_info.output_names:
             table.add_column(f"{name} [%]", key=name)
         table.add_column("on", key="on")
         self.models: dict[str, object] = {}
@@ -102,7 +103,7 @@ class IdentifyScreen(Screen):
             return
         counts = store.count_by_channel()
         parts = [f"{ch}: {counts.get(ch, {}).get('approved', 0)} approved"
-                 for ch in ("n", "delta")]
+                 for ch in self.app.plant_info.channel_names]
         self.query_one("#ident-status", Static).update(
             " · ".join(parts) + " · ctrl+r identifies the channel (order: blank = the batch "
             "default, auto = from the singular values)"
@@ -137,10 +138,11 @@ class IdentifyScreen(Screen):
     @work(thread=True, exclusive=True, group="identify")
     def identify(self, channel: str, order: int | str | None) -> None:
         try:
-            from lim.core.batch_config import IdentificationOptions
+            from lim.core.batch_config import default_config
             from lim.core.workflow import identify_channel
 
-            options = IdentificationOptions().for_channel(channel)  # the batch's defaults
+            # the batch's defaults for this plant
+            options = default_config(self.app.plant_info).identification.for_channel(channel)
             if order is not None:
                 options["order"] = None if order == "auto" else order
             ident = identify_channel(self.app.store, channel, **options)
@@ -182,20 +184,21 @@ class IdentifyScreen(Screen):
     def _fill_fits(self) -> None:
         table = self.query_one("#fit-table", DataTable)
         table.clear()
+        outputs = self.app.plant_info.output_names
         for channel, m in self.models.items():
             table.add_row(f"{channel} (SIMO #{self.model_ids[channel]})", str(m.order),
-                          *[fit_text(m.fit.get(o)) for o in ("dx", "dy", "dpsi")], m.fit_on)
+                          *[fit_text(m.fit.get(o)) for o in outputs], m.fit_on)
         if getattr(self, "mimo", None) is not None:
             for label, count, fit in self.mimo_fits:
                 table.add_row(f"MIMO #{self.mimo_id}", str(self.mimo.order),
-                              *[fit_text(fit.get(o)) for o in ("dx", "dy", "dpsi")],
+                              *[fit_text(fit.get(o)) for o in outputs],
                               f"{count} {label}")
 
     # -- merge, validate, export ------------------------------------------------------------
 
     @on(Button.Pressed, "#ident-merge")
     def action_merge(self) -> None:
-        missing = [ch for ch in ("n", "delta") if ch not in self.models]
+        missing = [ch for ch in self.app.plant_info.channel_names if ch not in self.models]
         if missing:
             self.notify(f"identify channel {' and '.join(missing)} first", severity="warning")
             return

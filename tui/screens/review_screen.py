@@ -21,15 +21,7 @@ from textual.widgets import Footer, Header, Static
 from textual_plotext import PlotextPlot
 
 from lim.core.usertext import clean
-from lim.tui.plotting import (
-    INPUT_UNITS,
-    OUTPUT_COLUMNS,
-    OUTPUT_UNITS,
-    draw_message,
-    draw_signal,
-    draw_xy,
-    output_limits,
-)
+from lim.tui.plotting import draw_message, draw_signal, draw_xy, output_limits
 from lim.tui.widgets.criteria_table import CriteriaTable
 from lim.tui.widgets.trial_table import DECISION_WORDS
 
@@ -63,9 +55,8 @@ class ReviewScreen(Screen):
         with Horizontal(id="review-body"):
             with Grid(id="plots"):
                 yield PlotextPlot(id="p-input")
-                yield PlotextPlot(id="p-dx")
-                yield PlotextPlot(id="p-dy")
-                yield PlotextPlot(id="p-dpsi")
+                for k in range(3):  # the plant's three output deviations
+                    yield PlotextPlot(id=f"p-out{k}")
             with Vertical(id="side"):
                 yield CriteriaTable(id="criteria")
                 yield PlotextPlot(id="p-xy")
@@ -88,22 +79,24 @@ class ReviewScreen(Screen):
         tr = self.trial
         res = tr.result
         t = res.t_s
-        channel = tr.channel
-        inputs = self.app.input_names(tr)
+        plant = self.app.trial_plant(tr)
+        inputs = plant.inputs
         p_input = self.query_one("#p-input", PlotextPlot)
-        k = inputs.index(channel) if channel in inputs else 0
-        name = inputs[k] if k < len(inputs) else f"u{k}"
-        draw_signal(p_input.plt, t, res.du[:, k], f"d{name} [{INPUT_UNITS.get(name, '-')}]",
-                    color="yellow", width=p_input.size.width)
+        names = [i.name for i in inputs]
+        k = names.index(tr.channel) if tr.channel in names else 0
+        inp = inputs[k] if k < len(inputs) else None
+        label = f"{inp.deviation_name} [{inp.unit or '-'}]" if inp else f"du{k}"
+        draw_signal(p_input.plt, t, res.du[:, k], clean(label), color="yellow",
+                    width=p_input.size.width)
         p_input.refresh()
-        for name, col in OUTPUT_COLUMNS.items():
-            widget = self.query_one(f"#p-{name}", PlotextPlot)
-            levels = output_limits(tr.verdict.criteria, name)
-            draw_signal(widget.plt, t, res.dy[:, col], f"{name} [{OUTPUT_UNITS[name]}]",
+        for col, out in enumerate(plant.outputs):
+            widget = self.query_one(f"#p-out{col}", PlotextPlot)
+            levels = output_limits(tr.verdict.criteria, out.name)
+            draw_signal(widget.plt, t, res.dy[:, col], clean(f"{out.name} [{out.unit}]"),
                         levels=levels, width=widget.size.width)
             widget.refresh()
         xy = self.query_one("#p-xy", PlotextPlot)
-        speed = self.app.operating_speed(tr)
+        speed = plant.speed_mps if np.isfinite(plant.speed_mps) else None
         if speed is None:
             draw_message(xy.plt, "trajectory", "operating speed of this plant unknown")
         else:

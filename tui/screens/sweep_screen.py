@@ -88,7 +88,8 @@ class SweepScreen(Screen):
         yield Header()
         with Horizontal(id="sweep-form"):
             yield Label("channel")
-            yield Select([("n", "n"), ("delta", "delta")], value="n", allow_blank=False,
+            channels = self.app.plant_info.channel_names
+            yield Select([(c, c) for c in channels], value=channels[0], allow_blank=False,
                          id="sweep-channel", compact=True)
             yield Label("std")
             yield Input(id="sweep-std", compact=True)
@@ -113,12 +114,11 @@ class SweepScreen(Screen):
         return self.query_one("#sweep-channel", Select).value
 
     def action_table1(self) -> None:
-        """Fill the form with the paper's Table 1 values plus longer periods for contrast."""
-        from lim.core.table1 import LONG_PERIOD_S, TABLE1_PERIOD_S, TABLE1_STD
-
-        ch = self.channel
-        self.query_one("#sweep-std", Input).value = ", ".join(f"{v:g}" for v in TABLE1_STD[ch])
-        periods = TABLE1_PERIOD_S[ch] + LONG_PERIOD_S[ch]
+        """Fill the form with the channel's declared grid (the paper's Table 1 for the
+        built-in ship) plus its longer periods for contrast."""
+        info = self.app.plant_info.channel(self.channel)
+        self.query_one("#sweep-std", Input).value = ", ".join(f"{v:g}" for v in info.stds)
+        periods = info.periods_s + info.long_periods_s
         self.query_one("#sweep-periods", Input).value = ", ".join(f"{v:g}" for v in periods)
 
     @on(Select.Changed, "#sweep-channel")
@@ -134,9 +134,9 @@ class SweepScreen(Screen):
     def grid(self):
         """The SweepGrid of the form; ValueError (or BadInput) with a message if wrong."""
         from lim.core.sweep import SweepGrid
-        from lim.core.table1 import default_duration_s
 
-        unit = " deg" if self.channel == "delta" else ""
+        unit = self.app.plant_info.input(self.channel).unit
+        unit = f" {unit}" if unit and unit != "-" else ""
         stds = parse_list(self.query_one("#sweep-std", Input).value, "std", unit)
         periods = parse_list(self.query_one("#sweep-periods", Input).value, "periods", " s")
         seeds_text = self.query_one("#sweep-seeds", Input).value.strip()
@@ -146,7 +146,9 @@ class SweepScreen(Screen):
             raise ValueError(f"seeds: not a whole number: {seeds_text!r}") from None
         if seeds < 1:
             raise ValueError(f"seeds: at least 1, got {seeds}")
-        return SweepGrid(self.channel, stds, periods, seeds, default_duration_s(self.channel))
+        info = self.app.plant_info
+        return SweepGrid(self.channel, stds, periods, seeds,
+                         info.channel(self.channel).duration_s, info.dt_s)
 
     @on(Input.Submitted)
     @on(Button.Pressed, "#sweep-run")
@@ -211,7 +213,7 @@ class SweepScreen(Screen):
         self._cells = {}
         stds = sorted({c.std for c in cells})
         periods = sorted({c.period_s for c in cells})
-        unit = "deg" if self.channel == "delta" else "-"
+        unit = self.app.plant_info.input(self.channel).unit or "-"
         table.add_column(f"std [{unit}] \\ period", key="std")
         for p in periods:
             table.add_column(f"{p:g} s", key=f"{p:g}")

@@ -117,7 +117,11 @@ def reference_lim(plant: Plant, ts_s: float = 1.0, input_map: str = "thrust") ->
     n0 = float(plant.operating_point.inputs["n"])
     op = {"n": n0, "delta_deg": float(plant.operating_point.inputs["delta"]),
           "u_mps": float(plant.operating_point.speed_mps)}
+    info = plant.info()
     model = LimModel(A=A, B=B, C=C, D=np.zeros((3, 2)), ts_s=float(ts_s), operating_point=op,
+                     input_names=tuple(i.deviation_name for i in info.inputs),
+                     input_units=tuple(i.unit for i in info.inputs),
+                     output_names=info.output_names, output_units=info.output_units,
                      provenance={"source": "linearised plant (finite differences, ZOH)",
                                  "plant_name": plant.name,
                                  "plant_hash": plant.parameter_hash(),
