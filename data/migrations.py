@@ -85,8 +85,9 @@ def _v2_no_replace(db: sqlite_utils.Database) -> None:
                "BEGIN SELECT RAISE(ABORT, 'decisions are append-only'); END")
 
 
-_LIMIT = re.compile(r"^\s*([-+0-9.eE]+|inf)?\s*(\.\.|<=|>=)?\s*([-+0-9.eE]+|inf)?"
-                    r"(?:\s+or\s+max\|(\w+)\|\s*<=\s*([-+0-9.eE]+))?\s*$")
+_NUM = r"[-+]?(?:inf|\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)"
+_LIMIT = re.compile(rf"^\s*({_NUM})?\s*(\.\.|<=|>=)?\s*({_NUM})?"
+                    rf"(?:\s+or\s+max\|(\w+)\|\s*<=\s*({_NUM}))?\s*$")
 
 
 def _limit_numbers(text: str | None) -> tuple[float, float, float | None]:

@@ -1,0 +1,65 @@
+"""A database written by the previous lim (schema 2) opens, migrates and keeps everything."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import numpy as np
+import sqlite_utils
+
+from lim.data import Store
+from lim.data.codec import encode_array
+from lim.data.migrations import MIGRATIONS, SCHEMA_VERSION
+
+
+def _schema_2(path):
+    """Tables as schema 2 made them, and one trial as lim 0.1 stored it."""
+    conn = sqlite3.connect(path, isolation_level=None)
+    db = sqlite_utils.Database(conn)
+    for k in range(2):
+        MIGRATIONS[k](db)
+    conn.execute("PRAGMA user_version = 2")
+    t = np.arange(101) * 0.1
+    du = np.column_stack([np.sin(t), np.zeros_like(t)])
+    dy = np.column_stack([np.cumsum(du[:, 0]) * 0.1, 0 * t, 0 * t])
+    conn.execute("INSERT INTO trials (id, key, source, channel, std, period_s, seed, "
+                 "duration_s, dt_s, plant_name, plant_hash, status, passed, failed_criteria, "
+                 "pose0, meta, created_at) VALUES (1, 'k1', 'simulated', 'n', 1.0, 10.0, 3, "
+                 "10.0, 0.1, 'lng_carrier_1to24', 'oldhash', 'ok', 0, 'max_abs_dx', "
+                 "'[0.0, 0.0, 0.0]', '{}', '2026-01-01T00:00:00.000Z')")
+    conn.execute("INSERT INTO signals (trial_id, codec, n_samples, n_inputs, dt_s, t0_s, du, dy) "
+                 "VALUES (1, 'f8-shuffle-zlib1', 101, 2, 0.1, 0.0, ?, ?)",
+                 (encode_array(du, "f8-shuffle-zlib1"), encode_array(dy, "f8-shuffle-zlib1")))
+    rows = [(0, "max_abs_dx", 0.3, "0.5..7", 0, "m", "largest |dx|"),
+            (1, "max_abs_dy", 0.0, "<= 0.1 or max|dy| <= 0.1", 1, "m", ""),
+            (2, "dx_zero_crossings", 3.0, ">= 1", 1, "", "")]
+    conn.executemany("INSERT INTO criteria (trial_id, position, name, value, limit_text, "
+                     "passed, unit, description) VALUES (1, ?, ?, ?, ?, ?, ?, ?)", rows)
+    conn.execute("INSERT INTO decisions (trial_id, event, verdict, reviewer, at) VALUES "
+                 "(1, 'decide', 'reject', 'ann', '2026-01-02T00:00:00.000Z')")
+    conn.execute("UPDATE trials SET decision = 'reject', reviewer = 'ann' WHERE id = 1")
+    conn.close()
+    return dy
+
+
+def test_a_schema_2_database_migrates_with_its_trials_limits_and_decisions(tmp_path):
+    path = tmp_path / "old.db"
+    dy = _schema_2(path)
+    with Store.open(path) as store:
+        assert store.schema_version == SCHEMA_VERSION == 3
+        trial = store.get_trial(1)
+        np.testing.assert_array_equal(trial.result.dy, dy)
+        assert trial.result.ua is None
+        c = {x.name: x for x in trial.verdict.criteria}
+        assert (c["max_abs_dx"].low, c["max_abs_dx"].high) == (0.5, 7.0)
+        assert c["max_abs_dx"].failed_bound == "below" and c["max_abs_dx"].output == "dx"
+        assert (c["max_abs_dy"].high, c["max_abs_dy"].quiet) == (0.1, 0.1)
+        assert (c["dx_zero_crossings"].low, c["dx_zero_crossings"].high) == (1.0, float("inf"))
+        assert store.current_decision(1).reviewer == "ann"
+        assert store.plant_info("oldhash") is None  # no declaration was stored then
+        from lim.core.workflow import plant_info_of
+
+        info = plant_info_of(store, "oldhash", "lng_carrier_1to24")
+        assert info.output_names == ("dx", "dy", "dpsi")  # the built-in ship's, by name
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
