@@ -100,7 +100,9 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
         opts = ident.for_channel(channel)
         try:
             check_options(grid.duration_s, config.dt_s, opts["ts_s"], opts["horizon"],
-                          opts["order"], opts["holdout_every"], opts["method"])
+                          opts["order"], opts["holdout_every"], opts["method"],
+                          subspace_method=opts["subspace_method"],
+                          horizons_s=opts["horizons_s"])
         except BadInput as exc:  # name the config key the option came from
             key = str(exc).split(":", 1)[0]
             key = f"{key}.{channel}" if key == "order" else key
@@ -188,14 +190,17 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
             progress(f"identify {channel}", 0, 1)
         ident = identify_trials(store, channel, chosen, campaign_id=campaign,
                                 **config.identification.for_channel(channel))
-        models[channel] = {"model_id": ident.model_id, "order": ident.model.order,
-                           "fit": ident.model.fit, "trials_used": len(chosen),
-                           "order_reason": ident.model.order_reason}
+        m = ident.model
+        models[channel] = {"model_id": ident.model_id, "order": m.order,
+                           "fit": m.checks["from_rest"]["pooled"], "trials_used": len(chosen),
+                           "order_reason": m.identification.get("order_reason"),
+                           "checks": m.checks}
     mimo_id, mimo = merge_models(store, {ch: models[ch]["model_id"] for ch in config.channels},
                                  operating_point=operating_point_of(plant))
-    report = validate_model(store, mimo_id)
+    report = validate_model(store, mimo_id, config.identification.horizons_s)
     models["mimo"] = {"model_id": mimo_id, "order": mimo.order, "fit": report.fit,
-                      "holdout": report.holdout, "combined_trials": len(report.combined_ids)}
+                      "combined_trials": len(report.combined_ids),
+                      "checks": report.combined, "holdout": report.holdout}
     path = export_model(store, mimo_id, config.model_path, "json", overwrite=True)
     return BatchResult(acceptance_map(rows), models, report, path, approved,
                        time.perf_counter() - t0)

@@ -28,13 +28,18 @@ with the file and the key. For the built-in ship::
     file = "my-criteria.toml"   # optional; default: the plant's criteria
 
     [identification]
+    method = "structured"       # structured (exact integrators, stable) or subspace
     ts_s = 1.0
-    horizon = 20
-    method = "moesp"            # moesp, n4sid or cva
     holdout_every = 5
-    order = { n = 4, delta = 6 }          # per channel; "auto" for the automatic order
-    refine = { n = true, delta = false }  # prediction-error refinement per channel
+    horizons_s = [10, 30, 60]   # k-step horizons of the model checks
+    x0 = "auto"                 # auto (from the rest test), zero or estimate
+    order = { n = "auto" }                # per channel; "auto": chosen by the 60-s fit
+    input_map = { n = "pair", delta = "actuated" }  # identity, thrust, pair, actuated
     not_excited = { delta = ["dx"] }      # outputs not fitted in a channel
+    # subspace method only:
+    horizon = 20
+    subspace_method = "moesp"   # moesp, n4sid or cva
+    refine = { n = true }       # prediction-error refinement per channel
 
     [output]
     model = "lim-model.json"    # relative to the config file, and inside its folder
@@ -71,22 +76,28 @@ class ValidationDesign:
 
 @dataclass(frozen=True)
 class IdentificationOptions:
-    """Options of :func:`lim.core.identification.identify_simo` used by the batch."""
+    """Options of :func:`lim.core.workflow.identify_trials` used by the batch."""
 
+    method: str = "structured"
     ts_s: float = 1.0
-    horizon: int = 20
-    method: str = "moesp"
     holdout_every: int = 5
+    horizons_s: tuple[float, ...] = (10.0, 30.0, 60.0)
+    x0: str = "auto"
     order: dict = field(default_factory=dict)
-    refine: dict = field(default_factory=dict)
+    input_map: dict = field(default_factory=dict)
     not_excited: dict = field(default_factory=dict)
+    horizon: int = 20
+    subspace_method: str = "moesp"
+    refine: dict = field(default_factory=dict)
 
     def for_channel(self, channel: str) -> dict:
         """Keyword arguments of :func:`lim.core.workflow.identify_trials` for ``channel``."""
-        return {"ts_s": self.ts_s, "horizon": self.horizon, "method": self.method,
-                "refine": bool(self.refine.get(channel, False)),
-                "holdout_every": self.holdout_every, "order": self.order.get(channel),
-                "not_excited": tuple(self.not_excited.get(channel, ()))}
+        return {"method": self.method, "ts_s": self.ts_s, "holdout_every": self.holdout_every,
+                "horizons_s": tuple(self.horizons_s), "x0": self.x0,
+                "order": self.order.get(channel), "input_map": self.input_map.get(channel),
+                "not_excited": tuple(self.not_excited[channel]) if channel in self.not_excited
+                else None, "horizon": self.horizon, "subspace_method": self.subspace_method,
+                "refine": bool(self.refine.get(channel, False))}
 
 
 @dataclass(frozen=True)
@@ -129,9 +140,9 @@ def default_config(plant: PlantInfo) -> BatchConfig:
         dict(comb.stds) if comb else {}, dict(comb.periods_s) if comb else {})
     ident = IdentificationOptions(
         order={c: plant.channels[c].order for c in channels},
+        input_map={c: plant.channels[c].input_map for c in channels},
         refine={c: plant.channels[c].refine for c in channels},
-        not_excited={c: plant.channels[c].not_excited for c in channels
-                     if plant.channels[c].not_excited})
+        not_excited={c: plant.channels[c].not_excited for c in channels})
     return BatchConfig(channels, validation, ident, dt_s=plant.dt_s)
 
 
@@ -170,8 +181,9 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
                 "channel": channels_known,
                 "validation": {"seeds", "duration_s", *inputs},
                 "criteria": {"file"},
-                "identification": {"ts_s", "horizon", "method", "refine", "holdout_every",
-                                   "order", "not_excited"},
+                "identification": {"method", "ts_s", "holdout_every", "horizons_s", "x0",
+                                   "order", "input_map", "not_excited", "horizon",
+                                   "subspace_method", "refine"},
                 "output": {"model"}}
     _known(doc, set(sections), name, "")
     for section, keys in sections.items():
@@ -232,21 +244,34 @@ def _validation(val: dict, v: ValidationDesign, plant: PlantInfo, file: str
 
 def _identification(ident: dict, i: IdentificationOptions, plant: PlantInfo, file: str
                     ) -> IdentificationOptions:
+    from lim.core.input_map import PRESETS
+
     channels = set(plant.channel_names)
     orders = _per_channel(ident, "order", i.order, channels, file)
+    maps = _per_channel(ident, "input_map", i.input_map, channels, file)
     refine = _per_channel(ident, "refine", i.refine, channels, file)
     not_excited = _per_channel(ident, "not_excited", i.not_excited, channels, file)
+    horizons = ident.get("horizons_s", list(i.horizons_s))
+    if not isinstance(horizons, list) or not horizons:
+        raise BadInput(f"{file}: identification.horizons_s must be a non-empty list of "
+                       f"numbers, got {horizons!r}")
     return IdentificationOptions(
-        ts_s=_pos(ident, "ts_s", i.ts_s, file, "identification"),
-        horizon=_int(ident, "horizon", i.horizon, file, "identification", 2),
-        method=_choice(ident, "method", i.method, ("moesp", "n4sid", "cva"), file,
+        method=_choice(ident, "method", i.method, ("structured", "subspace"), file,
                        "identification"),
+        ts_s=_pos(ident, "ts_s", i.ts_s, file, "identification"),
         holdout_every=_int(ident, "holdout_every", i.holdout_every, file, "identification", 0),
+        horizons_s=_list(ident, "horizons_s", i.horizons_s, file, "identification"),
+        x0=_choice(ident, "x0", i.x0, ("auto", "zero", "estimate"), file, "identification"),
         order={k: None if orders[k] in (None, "auto") else
                _int(orders, k, None, file, "identification.order", 1) for k in orders},
-        refine={k: _bool(refine, k, None, file, "identification.refine") for k in refine},
+        input_map={k: _choice(maps, k, None, PRESETS, file, "identification.input_map")
+                   for k in maps},
         not_excited={k: _outputs(not_excited[k], plant, file, f"identification.not_excited.{k}")
-                     for k in not_excited})
+                     for k in not_excited},
+        horizon=_int(ident, "horizon", i.horizon, file, "identification", 2),
+        subspace_method=_choice(ident, "subspace_method", i.subspace_method,
+                                ("moesp", "n4sid", "cva"), file, "identification"),
+        refine={k: _bool(refine, k, None, file, "identification.refine") for k in refine})
 
 
 def _per_channel(table: dict, key: str, default: dict, channels: set, file: str) -> dict:

@@ -689,7 +689,7 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     N = mpc.N
     ref_all = scenario.reference_at(np.arange(K + N + 1) * ts)
     s_supply = scenario.supply_position(np.arange(K + 1) * ts, u0)
-    m = mdl.B.shape[1]
+    m = len(mdl.plant_inputs)
     commands = np.full((K, m), np.nan)
     solve_s = np.full(K, np.nan)
     iters = np.zeros(K, dtype=int)

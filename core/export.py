@@ -2,8 +2,11 @@
 
 Every format holds the discrete form (``A``, ``B``, ``C``, ``D``, ``Ts`` [s]), the continuous
 form (``Ac``, ``Bc``; ``C`` and ``D`` are unchanged) when it exists, the operating point, input
-and output names and units, and the provenance (campaign, trial ids, plant name and hash,
-options, software version). Files are written atomically: a temporary file in the target folder,
+and output names and units, the input map (how the model's inputs follow from the plant's:
+what an MPC must evaluate or invert, :mod:`lim.core.input_map`), the exact integrator states,
+which outputs the model fits, how it was identified, its model checks, and the provenance
+(campaign, trial ids, plant name and hash, options, software version). Files are written
+atomically: a temporary file in the target folder,
 then ``os.replace``, so a failure never leaves a half-written model.
 
 - JSON: :func:`model_to_dict` / :func:`model_from_dict`; floats are written with ``repr``, so a
@@ -29,10 +32,12 @@ import numpy as np
 import scipy.io
 
 from lim.core.errors import BadInput, LimError
+from lim.core.input_map import InputMap
 from lim.core.lim_model import LimModel
 
 FORMAT = "lim-model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: input map, integrator states, excited outputs, channel, identification and checks."""
 FORMATS = ("json", "mat", "npz")
 
 
@@ -60,6 +65,10 @@ def model_to_dict(model: LimModel) -> dict:
         "input_names": list(model.input_names), "input_units": list(model.input_units),
         "output_names": list(model.output_names), "output_units": list(model.output_units),
         "operating_point": model.operating_point, "provenance": model.provenance,
+        "input_map": None if model.input_map is None else model.input_map.to_dict(),
+        "integrator_states": list(model.integrator_states), "excited": list(model.excited),
+        "channel": model.channel, "identification": model.identification,
+        "checks": model.checks,
     }
 
 
@@ -87,7 +96,12 @@ def model_from_dict(d: dict) -> LimModel:
             ts_s=float(d["ts_s"]), input_names=tuple(d["input_names"]),
             input_units=tuple(d["input_units"]), output_names=tuple(d["output_names"]),
             output_units=tuple(d["output_units"]), operating_point=dict(d["operating_point"]),
-            provenance=dict(d["provenance"]))
+            provenance=dict(d["provenance"]),
+            input_map=None if not d.get("input_map") else InputMap.from_dict(d["input_map"]),
+            integrator_states=tuple(d.get("integrator_states") or ()),
+            excited=tuple(d.get("excited") or ()), channel=d.get("channel"),
+            identification=dict(d.get("identification") or {}),
+            checks=dict(d.get("checks") or {}))
     except KeyError as exc:
         raise BadInput(f"lim model is missing the key {exc.args[0]!r}") from None
 
@@ -168,6 +182,9 @@ def export_mat(model: LimModel, path: str | os.PathLike) -> Path:
                    InputUnit=cell(model.input_units), OutputUnit=cell(model.output_units),
                    OperatingPoint={k: float(v) for k, v in model.operating_point.items()},
                    Provenance=json.dumps(d["provenance"]),
+                   InputMap=json.dumps(d["input_map"]),
+                   IntegratorStates=np.array(model.integrator_states, dtype=float),
+                   Checks=json.dumps(d["checks"]),
                    ContinuousError=d["continuous_error"] or "")
     return write_atomic(path, lambda f: scipy.io.savemat(f, content, oned_as="column"))
 

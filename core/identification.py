@@ -1,9 +1,13 @@
-"""SIMO identification of one channel from its approved trials (SPEC sections 2 and 4).
+"""Identification of one channel from its approved trials (SPEC sections 2 and 4).
 
-Pipeline of :func:`identify_simo`:
+Pipeline of :func:`identify_channel_model`:
 
-1. **Decimation** (:func:`decimate`) of every trial from the simulation step ``dt_s`` to the
-   identification sample time ``ts_s`` (an integer ratio ``q``):
+1. **Input map** (:mod:`lim.core.input_map`) of every trial at its simulation step: the
+   model's inputs from the plant's command deviations and, where recorded, the inputs the
+   actuators achieved (the channel's preset, e.g. the ship's set-point pair
+   ``[dn, dn^2 / (2 n0)]`` or its achieved pod angle).
+2. **Decimation** (:func:`decimate`) from the simulation step ``dt_s`` to the identification
+   sample time ``ts_s`` (an integer ratio ``q``):
 
    - inputs are piecewise-constant holds, so each identification sample is the mean of the
      input over its hold interval ``[k ts, (k+1) ts)`` (the zero-order-hold equivalent; exact when
@@ -12,31 +16,36 @@ Pipeline of :func:`identify_simo`:
      ``8 q + 1`` taps, cutoff 0.8 of the new Nyquist frequency, unit gain at 0 Hz), with the
      signal extended at both ends by odd reflection, then every ``q``-th sample is kept. A
      symmetric kernel of unit DC gain with odd-reflected ends passes a ramp unchanged, so an
-     integrating output keeps its trend up to the last sample (no detrending, no edge droop;
-     ``scipy.signal.decimate`` would either pad with zeros or, with its Chebyshev filter, scale
-     the signal by the ripple at 0 Hz).
+     integrating output keeps its trend up to the last sample (no detrending, no edge droop).
 
-2. **Not-excited outputs** (:func:`excited_outputs`): output ``j`` is excited by the channel when
-   its RMS over all the channel's trials exceeds ``excitation_factor * noise_floor[j]`` (defaults
-   3 x (1e-3 m, 1e-3 m, 1e-3 deg)); below it the output is noise or numerically zero (``dy``,
-   ``dpsi`` in channel ``n`` of a symmetric ship). A not-excited output is left out of the
-   estimation, its ``C`` row is zero and its fit is ``None``.
+3. **Outputs fitted**: those the plant declares the channel drives (not in
+   :attr:`~lim.core.plant_info.ChannelInfo.not_excited`), of which those whose RMS over the
+   channel's trials stays within ``excitation_factor`` times their noise floor are not excited
+   either (:func:`excited_outputs`); a not-excited output's ``C`` row is zero and its checks
+   ``None``.
+4. **Hold-out split** (:func:`holdout_split`): every ``holdout_every``-th trial by id is held
+   out for the model checks, never used to estimate.
+5. **Estimation** on the rest, by one of two methods:
 
-3. **Hold-out split** (:func:`holdout_split`): trials sorted by id; every ``holdout_every``-th
-   (positions ``k-1, 2k-1, ...``, default ``k = 5``: 20 %) is held out; with fewer than ``k``
-   trials but at least 2, the last one is held out. ``holdout_every=0`` holds none out (the fit
-   is then on the estimation trials, and says so).
+   - ``"structured"`` (the default for a plant whose outputs integrate): exact integrators
+     with the plant's known kinematic coupling, stable rate dynamics by parametrisation,
+     estimated on the multi-trial simulation error from rest
+     (:mod:`lim.core.structured`), the order chosen by the hold-out k-step fit;
+   - ``"subspace"``: black-box multi-trial MOESP/N4SID/CVA (:mod:`lim.core.subspace`), the
+     order from the singular values, initial states estimated, optional prediction-error
+     refinement; nothing makes its poles stable or its integrators exact (its pole report
+     says so).
 
-4. **Estimation** on the rest by :func:`lim.core.subspace.identify`, **fit** on the held-out
-   trials as MATLAB ``compare``: ``100 (1 - ||y - yhat|| / ||y - mean(y)||)`` per output, the
-   initial state of each trial estimated by least squares; the pooled fit stacks the held-out
-   trials (each centred on its own mean).
+   Trials that start at rest (every simulated trial; a measured one whose first samples show
+     no motion, :func:`at_rest`) are estimated from ``x0 = 0``; others get their initial state
+     estimated (``x0="auto"``, the choice reported).
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -44,111 +53,67 @@ from scipy.signal import firwin
 
 from lim.core import subspace
 from lim.core.errors import BadInput, LimError
+from lim.core.input_map import InputMap, channel_map
+from lim.core.lim_model import LimModel
+from lim.core.plant_info import PlantInfo
 
 DEFAULT_NOISE_FLOOR = (1e-3, 1e-3, 1e-3)
-"""Noise floor of dx [m], dy [m], dpsi [deg] for the not-excited rule."""
+"""Noise floor of the three output deviations (output units) for the not-excited rule."""
+
+METHODS = ("structured", "subspace")
+X0_POLICIES = ("auto", "zero", "estimate")
+
+REST_RATE_TOLERANCE = (0.02, 0.02, 0.05)
+"""A trial starts at rest when the initial rate of each output deviation (least-squares slope
+over its first :data:`REST_WINDOW_S`) stays within this [output unit / s]: a ship 0.1 m/s off
+its reference speed moves 0.1 m/s; an input applied at the start moves it far less in that
+time (the actuators and the hull lag)."""
+
+REST_WINDOW_S = 2.0
 
 
 @dataclass(frozen=True)
 class ChannelTrial:
-    """One trial of a channel, as identification takes it.
+    """One trial as identification takes it.
 
     Attributes
     ----------
     trial_id : int or str
         Store id; sorts the hold-out split.
-    du : ndarray, shape (K, 1)
-        Deviation of the channel's input from the operating point (dn [-] or ddelta [deg]).
-    dy : ndarray, shape (K, 3)
-        Output deviations dx [m], dy [m], dpsi [deg].
+    du : ndarray, shape (K, n_plant_inputs)
+        Command deviations of every plant input (the channel's input varies, the others
+        are held at the operating point).
+    dy : ndarray, shape (K, p)
+        Output deviations.
+    ua : ndarray, shape (K, n_plant_inputs), or None
+        Achieved input deviations (actuator positions), when recorded.
+    at_rest : bool
+        Whether the trial starts at rest (``x0 = 0``).
     """
 
     trial_id: int | str
     du: np.ndarray
     dy: np.ndarray
+    ua: np.ndarray | None = None
+    at_rest: bool = True
 
 
-@dataclass
-class SimoModel:
-    """A channel's model ``x[k+1] = A x[k] + B du[k]``, ``dy[k] = C x[k] + D du[k]``.
+def at_rest(du: np.ndarray, dy: np.ndarray, dt_s: float,
+            tolerance: Sequence[float] = REST_RATE_TOLERANCE,
+            window_s: float = REST_WINDOW_S) -> bool:
+    """Whether a trial starts at rest: the initial rate of every output deviation (slope of
+    a straight line fitted to its first ``window_s``) within ``tolerance`` [unit/s].
 
-    Attributes
-    ----------
-    A, B, C, D : ndarray, shapes (n, n), (n, 1), (3, n), (3, 1)
-        ``C`` rows of not-excited outputs are zero.
-    ts_s : float
-        Sample time [s].
-    input_name : str
-        ``"dn"`` or ``"ddelta"`` (the channel's input deviation).
-    order, horizon : int
-    method : str
-    singular_values : ndarray, shape (horizon * p_excited,)
-    order_reason : str
-    excited : tuple of bool, length 3
-    fit : dict
-        Output name -> fit [%] on the held-out trials (pooled); ``None`` when not excited.
-    fit_per_trial : dict
-        Trial id -> list of 3 fits [%] (``None`` when not excited).
-    fit_on : str
-        ``"holdout"`` or ``"estimation"`` (when nothing was held out).
-    fit_subspace : dict or None
-        With refinement: the fit of the subspace model before it, for comparison.
-    estimation_ids, holdout_ids : list
-        Trial ids used to estimate and to validate.
-    refined : bool
-    options : dict
-        The options identification ran with (for provenance).
+    Noisy positions (GPS) can read as motion; the initial state is then estimated, which
+    costs little. ``du`` is accepted for symmetry with the trial and not used.
     """
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    ts_s: float
-    input_name: str
-    order: int
-    horizon: int
-    method: str
-    singular_values: np.ndarray
-    order_reason: str
-    excited: tuple[bool, ...]
-    fit: dict
-    fit_per_trial: dict
-    fit_on: str
-    estimation_ids: list
-    holdout_ids: list
-    refined: bool = False
-    fit_subspace: dict | None = None
-    options: dict = field(default_factory=dict)
-    output_names: tuple[str, ...] = ("y0", "y1", "y2")
-    output_units: tuple[str, ...] = ("", "", "")
-    input_unit: str = ""
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable form (matrices as nested lists, exact float round trip)."""
-        d = asdict(self)
-        for k in ("A", "B", "C", "D", "singular_values"):
-            d[k] = np.asarray(getattr(self, k)).tolist()
-        d["excited"] = list(self.excited)
-        d["output_names"] = list(self.output_names)
-        d["output_units"] = list(self.output_units)
-        d["fit_per_trial"] = [[k, v] for k, v in self.fit_per_trial.items()]
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> SimoModel:
-        d = dict(d)
-        for k in ("A", "B", "C", "D", "singular_values"):
-            d[k] = np.array(d[k], dtype=float)
-        n = d["A"].shape[0] if d["A"].ndim == 2 else 0
-        d["A"] = d["A"].reshape(n, n)
-        d["B"] = d["B"].reshape(n, -1)
-        d["C"] = d["C"].reshape(-1, n)
-        d["excited"] = tuple(d["excited"])
-        d["output_names"] = tuple(d["output_names"])
-        d["output_units"] = tuple(d["output_units"])
-        d["fit_per_trial"] = {k: v for k, v in d["fit_per_trial"]}
-        return cls(**d)
+    k = max(3, int(round(window_s / dt_s)) + 1)
+    head = np.asarray(dy, dtype=float)[:k]
+    t = np.arange(head.shape[0]) * dt_s
+    slope = np.polyfit(t, head, 1)[0] if head.shape[0] >= 2 else np.zeros(head.shape[1])
+    tol = np.asarray(tolerance, dtype=float)
+    tol = np.resize(tol, np.shape(slope))
+    return bool(np.all(np.abs(slope) <= tol))
 
 
 # ---------------------------------------------------------------- decimation
@@ -240,41 +205,58 @@ def decimate(du: np.ndarray, dy: np.ndarray, dt_s: float, ts_s: float
 
 
 def check_options(duration_s: float, dt_s: float, ts_s: float = 1.0, horizon: int = 20,
-                  order: int | None = None, holdout_every: int = 5, method: str = "moesp",
-                  n_outputs: int = 3) -> None:
+                  order: int | None = None, holdout_every: int = 5, method: str = "structured",
+                  n_outputs: int = 3, subspace_method: str = "moesp",
+                  horizons_s: Sequence[float] | None = (10.0, 30.0, 60.0),
+                  window_s: float = 60.0) -> None:
     """Refuse identification options no data set of such trials could satisfy.
 
     What can be known before any trial exists: ``ts_s`` a whole multiple of ``dt_s`` and
-    short enough for the trials, at least one Hankel column per trial for ``horizon``, an
-    order the horizon allows, a valid hold-out rule and method. Used by ``lim-core batch``
-    before it sweeps, so a bad setting never costs a campaign.
+    short enough for the trials, check horizons that fit in a trial, a valid hold-out rule
+    and method, subspace settings (``horizon``: at least one Hankel column per trial;
+    ``subspace_method``) whatever the method, and an order the method allows. Used by
+    ``lim-core batch`` before it sweeps, so a bad setting never costs a campaign.
 
     Raises
     ------
     BadInput
-        Naming the option (``ts_s``, ``horizon``, ``order``, ``holdout_every``, ``method``).
+        Naming the option (``ts_s``, ``horizons``, ``horizon``, ``order``,
+        ``holdout_every``, ``method``).
     """
+    from lim.core.model_checks import check_horizons
+
+    if method not in METHODS:
+        raise BadInput(f"method: unknown {method!r} (expected one of {', '.join(METHODS)})")
     q = decimation_factor(dt_s, ts_s)
     n_samples = int(round(duration_s / dt_s)) + 1
     if 8 * q + 1 > n_samples:
         raise BadInput(f"ts_s: {ts_s:g} s is too long for {duration_s:g}-s trials (at most "
                        f"{dt_s * ((n_samples - 1) // 8):g} s)")
+    if int(holdout_every) != holdout_every or holdout_every < 0 or holdout_every == 1:
+        raise BadInput(f"holdout_every: must be 0 (none) or a whole number >= 2, got "
+                       f"{holdout_every!r}")
+    # the subspace settings are checked whatever the method: a config may carry them
     m_samples = (n_samples - 1) // q + 1
     if int(horizon) != horizon or horizon < 2:
         raise BadInput(f"horizon: must be a whole number >= 2, got {horizon!r}")
     if m_samples < 2 * horizon:
         raise BadInput(f"horizon: {horizon} needs trials of at least {2 * horizon} samples at "
                        f"ts {ts_s:g} s; {duration_s:g}-s trials give {m_samples}")
+    if subspace_method not in subspace.METHODS:
+        raise BadInput(f"subspace_method: unknown {subspace_method!r} (expected one of "
+                       f"{', '.join(subspace.METHODS)})")
+    if horizons_s is not None:
+        check_horizons(horizons_s, ts_s, duration_s, window_s)
+    if method == "structured":
+        from lim.core.structured import MAX_RATE_ORDER
+        if order is not None and (int(order) != order or not 1 <= order <= MAX_RATE_ORDER):
+            raise BadInput(f"order: the rate order must be a whole number from 1 to "
+                           f"{MAX_RATE_ORDER}, got {order!r}")
+        return
     nmax = subspace.max_order(horizon, n_outputs)
     if order is not None and (int(order) != order or not 1 <= order <= nmax):
         raise BadInput(f"order: must be a whole number from 1 to {nmax} (max order = "
                        f"(horizon - 1) x outputs for horizon {horizon}), got {order!r}")
-    if int(holdout_every) != holdout_every or holdout_every < 0 or holdout_every == 1:
-        raise BadInput(f"holdout_every: must be 0 (none) or a whole number >= 2, got "
-                       f"{holdout_every!r}")
-    if method not in subspace.METHODS:
-        raise BadInput(f"method: unknown {method!r} (expected one of "
-                       f"{', '.join(subspace.METHODS)})")
 
 
 # ---------------------------------------------------------------- split, excitation, fit
@@ -322,136 +304,174 @@ def excited_outputs(dys: Sequence[np.ndarray], noise_floor: Sequence[float],
     return tuple(bool(r > excitation_factor * f) for r, f in zip(rms, floor, strict=True))
 
 
-def fit_trials(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
-               dus: Sequence[np.ndarray], dys: Sequence[np.ndarray]
-               ) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Fit [%] per output, pooled over trials and per trial, initial states estimated.
-
-    Returns
-    -------
-    pooled : ndarray, shape (p,)
-        ``100 (1 - ||stacked errors|| / ||stacked (y_i - mean(y_i))||)``; NaN when constant.
-    per_trial : list of ndarray, each shape (p,)
-    """
-    num = 0.0
-    den = 0.0
-    per = []
-    for u, y in zip(dus, dys, strict=True):
-        x0 = subspace.estimate_x0(A, B, C, D, u, y)
-        yhat = subspace.simulate(A, B, C, D, u, x0)
-        per.append(subspace.fit_percent(y, yhat))
-        num = num + np.sum((y - yhat) ** 2, axis=0)
-        den = den + np.sum((y - y.mean(axis=0)) ** 2, axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        pooled = np.where(den > 0, 100.0 * (1.0 - np.sqrt(num) / np.sqrt(den)), np.nan)
-    return pooled, per
-
-
-def _named(values: np.ndarray, excited: Sequence[bool], names: Sequence[str]) -> dict:
-    return {n: (float(v) if e and np.isfinite(v) else None)
-            for n, v, e in zip(names, values, excited, strict=True)}
-
-
 # ---------------------------------------------------------------- the channel
 
-def identify_simo(trials: Sequence[ChannelTrial], input_name: str, dt_s: float = 0.1,
-                  output_names: Sequence[str] = ("y0", "y1", "y2"),
-                  output_units: Sequence[str] = ("", "", ""), input_unit: str = "",
-                  ts_s: float = 1.0, order: int | None = None, horizon: int = 20,
-                  method: str = "moesp", order_rule: str = "gap", snr: float = 20.0,
-                  refine: bool = False, holdout_every: int = 5,
-                  noise_floor: Sequence[float] = DEFAULT_NOISE_FLOOR,
-                  excitation_factor: float = 3.0, excited: Sequence[bool] | None = None,
-                  max_nfev: int | None = None) -> SimoModel:
-    """Identify a channel's SIMO model from its approved trials.
+def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, channel: str,
+                           *, dt_s: float = 0.1, ts_s: float = 1.0, method: str | None = None,
+                           input_map: str | InputMap | None = None, order: int | None = None,
+                           horizon: int = 20, subspace_method: str = "moesp",
+                           order_rule: str = "gap", refine: bool = False,
+                           holdout_every: int = 5, not_excited: Sequence[str] | None = None,
+                           noise_floor: Sequence[float] = DEFAULT_NOISE_FLOOR,
+                           excitation_factor: float = 3.0, x0: str = "auto",
+                           score_horizon_s: float = 60.0, max_nfev: int | None = None
+                           ) -> LimModel:
+    """Identify a channel's model from its approved trials.
 
     Parameters
     ----------
     trials : sequence of ChannelTrial
-        The channel's approved trials at step ``dt_s``; du (K, 1), dy (K, 3).
-    input_name : str
-        Name of the channel's input deviation (``"dn"`` or ``"ddelta"``).
+        The channel's approved trials at step ``dt_s``.
+    plant : PlantInfo
+        Names, units, the channel's defaults, the kinematic coupling.
+    channel : str
+        The channel (an input of ``plant``).
     dt_s, ts_s : float
         Trial step and identification sample time [s]; ``ts_s`` a whole multiple of ``dt_s``.
-    order, horizon, method, order_rule, snr, refine, max_nfev
-        As :func:`lim.core.subspace.identify`.
+    method : {"structured", "subspace"}, optional
+        Default: ``structured``.
+    input_map : str or InputMap, optional
+        A preset (``identity``, ``thrust``, ``pair``, ``actuated``) or a map; default the
+        channel's declaration.
+    order : int, optional
+        Manual order (structured: of the rate dynamics; subspace: of the whole model);
+        default automatic.
+    horizon, subspace_method, order_rule, refine
+        Of the subspace method (:func:`lim.core.subspace.identify`).
     holdout_every : int
         See :func:`holdout_split`.
-    noise_floor, excitation_factor
-        The not-excited rule (:func:`excited_outputs`), floor in output units.
-    excited : sequence of bool, optional
-        Overrides the rule: which outputs to identify.
+    not_excited : sequence of str, optional
+        Outputs not to fit (default: the channel's declaration); the data-driven rule
+        (``noise_floor``, ``excitation_factor``) drops the others that stay at noise level.
+    x0 : {"auto", "zero", "estimate"}
+        Initial states in estimation: from the trials' rest test (auto), zero for every trial,
+        or estimated for every trial.
+    score_horizon_s : float
+        Prediction horizon of the automatic order's score (structured) [s].
+
+    Returns
+    -------
+    LimModel
+        All plant outputs (not-excited rows zero), ``identification`` filled.
 
     Raises
     ------
     BadInput
-        No trials, bad shapes, NaN, bad options, too little data for the horizon or order.
+        No trials, bad options, a forced ``x0="zero"`` on a trial that is not at rest.
     LimError
         No output excited above its noise floor.
     """
+    t_start = time.perf_counter()
+    info = plant.channel(channel)
+    method = method or "structured"
+    if method not in METHODS:
+        raise BadInput(f"method: unknown {method!r} (expected one of {', '.join(METHODS)})")
+    if x0 not in X0_POLICIES:
+        raise BadInput(f"x0: expected one of {', '.join(X0_POLICIES)}, got {x0!r}")
     if not trials:
-        raise BadInput(f"no approved trials for channel {input_name}")
+        raise BadInput(f"channel: no approved trials for channel {channel}")
+    shortest_s = dt_s * (min(len(t.dy) for t in trials) - 1)
+    check_options(shortest_s, dt_s, ts_s, horizon, order, holdout_every, method,
+                  len(plant.outputs), subspace_method, horizons_s=None)
+    inp = plant.input(channel)
+    imap = input_map if isinstance(input_map, InputMap) else channel_map(
+        input_map or info.input_map, channel, inp.operating, plant.input_names, inp.unit)
     est_ids, held_ids = holdout_split([t.trial_id for t in trials], holdout_every)
     by_id = {t.trial_id: t for t in trials}
-    order_ids = est_ids + held_ids
-    us_raw, ys_raw = subspace.check_trials([by_id[i].du for i in order_ids],
-                                           [by_id[i].dy for i in order_ids], labels=order_ids)
-    data = [decimate(u, y, dt_s, ts_s) for u, y in zip(us_raw, ys_raw, strict=True)]
-    dus = [d[0] for d in data]
-    dys = [d[1] for d in data]
-    p = dys[0].shape[1]
-    if excited is None:
-        excited = excited_outputs(dys, noise_floor, excitation_factor)
-    excited = tuple(bool(e) for e in excited)
-    if len(excited) != p:
-        raise BadInput(f"excited: needs {p} values, got {len(excited)}")
+    if x0 == "zero":
+        moving = [t.trial_id for t in trials if not t.at_rest]
+        if moving:
+            raise BadInput(f"x0: zero was forced, but trial {moving[0]} does not start at rest")
+    rest_flags = {t.trial_id: (False if x0 == "estimate" else t.at_rest) for t in trials}
+    vs, ys = model_data([by_id[i] for i in est_ids], imap, dt_s, ts_s)
+    p = len(plant.outputs)
+    skip = set(info.not_excited if not_excited is None else not_excited)
+    unknown = sorted(skip - set(plant.output_names))
+    if unknown:
+        raise BadInput(f"not_excited: unknown output {unknown[0]!r} "
+                       f"(outputs: {', '.join(plant.output_names)})")
+    if skip >= set(plant.output_names):
+        raise BadInput(f"not_excited: leaves no output of {', '.join(plant.output_names)} "
+                       "to fit")
+    by_data = excited_outputs(ys, noise_floor, excitation_factor)
+    excited = tuple(bool(e) and o not in skip
+                    for o, e in zip(plant.output_names, by_data, strict=True))
     if not any(excited):
-        raise LimError(f"channel {input_name} excites no output above its noise floor "
-                       f"({excitation_factor:g} x {list(noise_floor)}): nothing to identify")
-    cols = np.flatnonzero(excited)
-    ne = len(est_ids)
-    result = subspace.identify(dus[:ne], [y[:, cols] for y in dys[:ne]], order=order,
-                               horizon=horizon, method=method, order_rule=order_rule, snr=snr)
-    val_u, val_y = (dus[ne:], dys[ne:]) if held_ids else (dus[:ne], dys[:ne])
-    val_ids = held_ids if held_ids else est_ids
-    fit_sub = None
+        raise LimError(f"channel {channel} excites no output above its noise floor "
+                       f"({excitation_factor:g} x {list(noise_floor)}) that it is declared "
+                       "to drive: nothing to identify")
+    cols = [j for j in range(p) if excited[j]]
+    rest = [rest_flags[i] for i in est_ids]
+    record = {"method": method, "channel": channel, "estimation_ids": list(est_ids),
+              "holdout_ids": list(held_ids), "input_map": imap.to_dict(),
+              "x0": x0, "x0_estimated_ids": [i for i, r in zip(est_ids, rest, strict=True)
+                                             if not r],
+              "options": {"dt_s": dt_s, "ts_s": ts_s, "order": order, "holdout_every":
+                          holdout_every, "not_excited": sorted(skip)}}
+    if method == "structured":
+        model = _structured(vs, [y[:, cols] for y in ys], plant, cols, excited, ts_s, order,
+                            rest, score_horizon_s, record, max_nfev)
+    else:
+        model = _subspace(vs, [y[:, cols] for y in ys], p, cols, excited, ts_s, order,
+                          horizon, subspace_method, order_rule, refine, rest, record, max_nfev)
+    record["timings"]["total"] = time.perf_counter() - t_start
+    return LimModel(model[0], model[1], model[2], model[3], ts_s,
+                    output_names=plant.output_names, output_units=plant.output_units,
+                    input_map=imap, integrator_states=model[4], excited=excited,
+                    channel=channel, identification=record)
+
+
+def model_data(trials: Sequence[ChannelTrial], imap: InputMap, dt_s: float, ts_s: float
+               ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Model inputs and outputs of trials at the identification sample time: the input map
+    applied at ``dt_s``, then :func:`decimate`."""
+    vs, ys = [], []
+    for t in trials:
+        v = imap.model_inputs(t.du, t.ua)
+        bad = np.argwhere(~np.isfinite(v))
+        if bad.size or not np.all(np.isfinite(t.dy)):
+            raise BadInput(f"trial {t.trial_id}: NaN/inf in its inputs or outputs")
+        vd, yd = decimate(v, t.dy, dt_s, ts_s)
+        vs.append(vd)
+        ys.append(yd)
+    return vs, ys
+
+
+def _structured(vs, ys, plant, cols, excited, ts_s, order, rest, score_horizon_s, record,
+                max_nfev):
+    from lim.core.structured import Kinematics
+    from lim.core.structured import identify_channel as fit_channel
+
+    names = [plant.output_names[j] for j in cols]
+    kin = Kinematics.of(names, plant.coupling, ts_s)
+    sm = fit_channel(vs, ys, kin, ts_s, order=order, horizon_s=score_horizon_s,
+                     max_nfev=max_nfev or 200, at_rest=rest)
+    p, n = len(plant.outputs), sm.A.shape[0]
+    C = np.zeros((p, n))
+    C[cols] = sm.C
+    record.update(order=int(sm.rate.order), order_reason=sm.order_reason,
+                  rate_poles=[[float(z.real), float(z.imag)] for z in
+                              np.asarray(sm.info.get("rate_poles", []), dtype=complex)],
+                  order_scan=sm.info.get("order_scan"), timings=dict(sm.timings),
+                  cost=sm.cost)
+    return sm.A, sm.B, C, np.zeros((p, sm.B.shape[1])), tuple(range(kin.p))
+
+
+def _subspace(vs, ys, p, cols, excited, ts_s, order, horizon, method, order_rule, refine,
+              rest, record, max_nfev):
+    t0 = time.perf_counter()
+    res = subspace.identify(vs, ys, order=order, horizon=horizon, method=method,
+                            order_rule=order_rule)
+    t_sub = time.perf_counter() - t0
     if refine:
-        fit_sub = _named(_fits(result, cols, p, val_u, val_y, excited)[0], excited,
-                         output_names)
-        result = subspace.refine_model(result, dus[:ne], [y[:, cols] for y in dys[:ne]],
-                                       max_nfev)
-    pooled, per, C, D = _fits(result, cols, p, val_u, val_y, excited)
-    fit = _named(pooled, excited, output_names)
-    return SimoModel(
-        A=result.A, B=result.B, C=C, D=D, ts_s=float(ts_s), input_name=input_name,
-        order=result.order, horizon=result.horizon, method=method,
-        singular_values=result.singular_values, order_reason=result.order_reason,
-        excited=excited, fit=fit,
-        fit_per_trial={i: list(_named(f, excited, output_names).values())
-                       for i, f in zip(val_ids, per, strict=True)},
-        fit_on="holdout" if held_ids else "estimation", estimation_ids=est_ids,
-        holdout_ids=held_ids, refined=result.refined, fit_subspace=fit_sub,
-        output_names=tuple(output_names), output_units=tuple(output_units),
-        input_unit=input_unit,
-        options={"dt_s": dt_s, "ts_s": ts_s, "order": order, "horizon": horizon,
-                 "method": method, "order_rule": order_rule, "snr": snr, "refine": refine,
-                 "holdout_every": holdout_every, "noise_floor": list(noise_floor),
-                 "excitation_factor": excitation_factor})
-
-
-def _fits(result: subspace.SubspaceResult, cols: np.ndarray, p: int,
-          val_u: list[np.ndarray], val_y: list[np.ndarray], excited: tuple[bool, ...]):
-    C = np.zeros((p, result.order))
-    C[cols] = result.C
-    D = np.zeros((p, result.B.shape[1]))
-    D[cols] = result.D
-    pooled, per = fit_trials(result.A, result.B, result.C, result.D, val_u,
-                             [y[:, cols] for y in val_y])
-    full = np.full(p, np.nan)
-    full[cols] = pooled
-    per_full = []
-    for f in per:
-        row = np.full(p, np.nan)
-        row[cols] = f
-        per_full.append(row)
-    return full, per_full, C, D
+        res = subspace.refine_model(res, vs, ys, max_nfev)
+    C = np.zeros((p, res.order))
+    C[cols] = res.C
+    D = np.zeros((p, res.B.shape[1]))
+    D[cols] = res.D
+    record.update(order=int(res.order), order_reason=res.order_reason,
+                  singular_values=[float(v) for v in res.singular_values],
+                  refined=res.refined, horizon=int(res.horizon), subspace_method=method,
+                  timings={"subspace": t_sub, "refinement": time.perf_counter() - t0 - t_sub},
+                  cost=res.cost, note="initial states estimated on every trial")
+    return res.A, res.B, C, D, ()

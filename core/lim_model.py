@@ -1,17 +1,20 @@
-"""The Linear Incremental Model (LIM): merge of SIMO channels, simulation, validation, continuous
-form.
+"""The Linear Incremental Model (LIM): the one model type of lim, its merge and continuous form.
 
-The LIM is ``x[k+1] = A x[k] + B du[k]``, ``dy[k] = C x[k] + D du[k]`` at sample time ``ts_s``:
-input deviations from the operating point and output deviations from the reference
-trajectory (SPEC section 2), named and in the units of the plant they were identified on.
+The LIM is ``x[k+1] = A x[k] + B v[k]``, ``dy[k] = C x[k] + D v[k]`` at sample time ``ts_s``:
+its inputs ``v`` are functions of the plant's input deviations (its :class:`InputMap`: the
+plain deviations, a thrust map, the angle an actuator achieved), its outputs the deviations
+from the reference trajectory (SPEC section 2), named and in the units of the plant it was
+identified on. A channel's model (one varied input) and the merged MIMO model are both a
+:class:`LimModel`; conversions happen at the edges (:mod:`lim.core.export` for files,
+python-control through :meth:`LimModel.to_ss`, the MPC's own form in :mod:`lim.core.mpc`).
 
-:func:`merge` builds it from one SIMO model per input with python-control: ``control.append``
-(block-diagonal ``A``, ``B`` and ``C``) followed in series by the static gain ``[I I ...]`` that
-adds the channels' outputs, so ``C = [C_n C_delta]``. The optional reduction
-(:func:`minimal_realisation`) removes modes that are uncontrollable or unobservable within a
-tolerance, which is how a mode duplicated across channels (e.g. the same integrator fed by both
-inputs into the same output) shows up in the block-diagonal merge; it is a Kalman decomposition
-by orthogonal staircase steps (``control.minreal`` needs slycot, which lim does not depend on).
+:func:`merge` builds the MIMO LIM from one model per channel with python-control:
+``control.append`` (block-diagonal ``A``, ``B`` and ``C``) followed in series by the static
+gain ``[I I ...]`` that adds the channels' outputs, so ``C = [C_1 C_2 ...]`` (a channel's
+rows of outputs it does not excite are zero). The input maps are concatenated and the
+integrator states keep their place. The optional reduction (:func:`minimal_realisation`)
+removes modes that are uncontrollable or unobservable within a tolerance (``control.minreal``
+needs slycot, which lim does not depend on).
 
 :func:`continuous_form` is the paper's equations (1)-(2): ``[[Ac, Bc], [0, 0]] =
 logm([[A, B], [0, I]]) / ts`` (the exact inverse of the zero-order-hold discretisation; the
@@ -29,12 +32,12 @@ import scipy.linalg as sla
 
 from lim.core import __version__, subspace
 from lim.core.errors import BadInput, LimError
-from lim.core.identification import ChannelTrial, SimoModel, decimate, fit_trials
+from lim.core.input_map import InputMap, concat
 
 
 @dataclass
 class LimModel:
-    """A discrete MIMO LIM with names, units, operating point and provenance.
+    """A discrete LIM with names, units, input map, operating point and provenance.
 
     Attributes
     ----------
@@ -42,10 +45,27 @@ class LimModel:
     ts_s : float
         Sample time [s].
     input_names, input_units, output_names, output_units : tuple of str
+        ``input_names`` name the model inputs (the input map's terms).
     operating_point : dict
         The plant's inputs at the operating point and ``u_mps``, its speed there.
     provenance : dict
         Campaign, trial ids per channel, plant name and hash, options, ``software``.
+    input_map : InputMap or None
+        How the model inputs follow from the plant's input deviations; ``None``: each model
+        input is the deviation of the plant input of the same name without its leading
+        ``d`` (the paper's plain LIM).
+    integrator_states : tuple of int
+        States that are exact integrators (poles exactly 1 by construction).
+    excited : tuple of bool
+        Per output: does the model fit it (a channel reports the outputs it does not excite
+        as not excited; their ``C`` rows are zero).
+    channel : str or None
+        The channel of a channel model (``None``: merged).
+    identification : dict
+        How the model was identified: method, order and why, estimation and hold-out trial
+        ids, timings, the initial-state policy, the order scan or singular values.
+    checks : dict
+        The model checks (:func:`lim.core.model_checks.check_model`) it was stored with.
     """
 
     A: np.ndarray
@@ -59,6 +79,12 @@ class LimModel:
     output_units: tuple[str, ...] = ()
     operating_point: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
+    input_map: InputMap | None = None
+    integrator_states: tuple[int, ...] = ()
+    excited: tuple[bool, ...] = ()
+    channel: str | None = None
+    identification: dict = field(default_factory=dict)
+    checks: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.A = np.atleast_2d(np.asarray(self.A, dtype=float))
@@ -69,15 +95,24 @@ class LimModel:
         if self.A.shape != (n, n):
             raise BadInput(f"A must be square, got shape {self.A.shape}")
         m, p = self.B.shape[1], self.C.shape[0]
+        if self.input_map is not None and not self.input_names:
+            self.input_names, self.input_units = self.input_map.names, self.input_map.units
         # unnamed signals get placeholder names (u0.., y0..) and no unit
         self.input_names = tuple(self.input_names) or tuple(f"u{k}" for k in range(m))
         self.output_names = tuple(self.output_names) or tuple(f"y{k}" for k in range(p))
         self.input_units = tuple(self.input_units) or ("",) * len(self.input_names)
         self.output_units = tuple(self.output_units) or ("",) * len(self.output_names)
-        if len(self.input_names) != self.B.shape[1] or len(self.output_names) != self.C.shape[0]:
+        self.excited = tuple(bool(e) for e in self.excited) or (True,) * p
+        self.integrator_states = tuple(int(i) for i in self.integrator_states)
+        if len(self.input_names) != m or len(self.output_names) != p:
             raise BadInput(f"{len(self.input_names)} input names and {len(self.output_names)} "
-                           f"output names for a model with {self.B.shape[1]} inputs and "
-                           f"{self.C.shape[0]} outputs")
+                           f"output names for a model with {m} inputs and {p} outputs")
+        if len(self.excited) != p:
+            raise BadInput(f"excited: {len(self.excited)} flags for {p} outputs")
+        if self.input_map is not None and self.input_map.width != m:
+            raise BadInput(f"input_map: gives {self.input_map.width} inputs, the model has {m}")
+        if any(not 0 <= i < n for i in self.integrator_states):
+            raise BadInput(f"integrator_states: indices must be within 0..{n - 1}")
         if not np.isfinite(self.ts_s) or self.ts_s <= 0:
             raise BadInput(f"sample time must be a finite number > 0, got {self.ts_s!r}")
         self.provenance = {"software": f"lim {__version__}", **self.provenance}
@@ -86,25 +121,37 @@ class LimModel:
     def order(self) -> int:
         return int(self.A.shape[0])
 
+    @property
+    def fitted_outputs(self) -> tuple[str, ...]:
+        """The outputs the model fits (excited)."""
+        return tuple(o for o, e in zip(self.output_names, self.excited, strict=True) if e)
+
     def to_ss(self) -> control.StateSpace:
         """The python-control discrete state-space system (``dt = ts_s``)."""
         return control.ss(self.A, self.B, self.C, self.D, self.ts_s,
                           inputs=list(self.input_names), outputs=list(self.output_names))
 
     def continuous(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(Ac, Bc)`` of ``x' = Ac x + Bc du`` (see :func:`continuous_form`); C, D unchanged."""
+        """``(Ac, Bc)`` of ``x' = Ac x + Bc v`` (see :func:`continuous_form`); C, D unchanged."""
         return continuous_form(self.A, self.B, self.ts_s)
 
-    def simulate(self, du: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
-        """Outputs for input deviations ``du`` (K, m) at ``ts_s``, initial state ``x0`` (n,)."""
-        du = _as_columns(du, self.B.shape[1], "du")
-        return subspace.simulate(self.A, self.B, self.C, self.D, du, x0)
+    def model_inputs(self, du: np.ndarray, ua: np.ndarray | None = None) -> np.ndarray:
+        """The model inputs (K, m) of plant input deviations ``du`` (K, n_plant_inputs) and
+        achieved ones ``ua`` (the plain deviations when the model has no input map)."""
+        if self.input_map is None:
+            return _as_columns(du, self.B.shape[1], "du")
+        return self.input_map.model_inputs(du, ua)
 
-    def estimate_x0(self, du: np.ndarray, dy: np.ndarray) -> np.ndarray:
-        """Least-squares initial state (n,) for one record ``du`` (K, m), ``dy`` (K, p)."""
-        du = _as_columns(du, self.B.shape[1], "du")
+    def simulate(self, v: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
+        """Outputs for model inputs ``v`` (K, m) at ``ts_s``, initial state ``x0`` (n,)."""
+        v = _as_columns(v, self.B.shape[1], "du")
+        return subspace.simulate(self.A, self.B, self.C, self.D, v, x0)
+
+    def estimate_x0(self, v: np.ndarray, dy: np.ndarray) -> np.ndarray:
+        """Least-squares initial state (n,) for one record ``v`` (K, m), ``dy`` (K, p)."""
+        v = _as_columns(v, self.B.shape[1], "du")
         dy = _as_columns(dy, self.C.shape[0], "outputs")
-        return subspace.estimate_x0(self.A, self.B, self.C, self.D, du, dy)
+        return subspace.estimate_x0(self.A, self.B, self.C, self.D, v, dy)
 
 
 def _as_columns(a: np.ndarray, width: int, name: str) -> np.ndarray:
@@ -165,53 +212,65 @@ def discrete_form(Ac: np.ndarray, Bc: np.ndarray, ts_s: float) -> tuple[np.ndarr
 
 # ---------------------------------------------------------------- merge and reduction
 
-def merge(simos: Sequence[SimoModel], operating_point: dict | None = None,
+def merge(models: Sequence[LimModel], operating_point: dict | None = None,
           provenance: dict | None = None, reduce_tol: float | None = None) -> LimModel:
-    """Merge one SIMO model per input into the MIMO LIM (inputs in the given order).
+    """Merge one channel model per input into the MIMO LIM (inputs in the given order).
 
     Parameters
     ----------
-    simos : sequence of SimoModel
-        Same sample time and outputs; their ``input_name`` become the LIM's inputs.
+    models : sequence of LimModel
+        Channel models of one plant: same sample time and outputs.
     operating_point : dict, optional
     provenance : dict, optional
-        Merged with each channel's trial ids and options (``channels``).
+        Merged with each channel's identification summary (``channels``).
     reduce_tol : float, optional
         When given, remove modes uncontrollable or unobservable within this relative
-        tolerance (:func:`minimal_realisation`); ``None`` keeps the block-diagonal merge.
+        tolerance (:func:`minimal_realisation`; the integrator states are then no longer
+        tracked); ``None`` keeps the block-diagonal merge.
     """
-    if not simos:
-        raise BadInput("merge needs at least one SIMO model")
-    ts = simos[0].ts_s
-    for s in simos:
+    if not models:
+        raise BadInput("merge needs at least one channel model")
+    ts = models[0].ts_s
+    for s in models:
         if not np.isclose(s.ts_s, ts, rtol=1e-12):
             raise BadInput(f"cannot merge models of sample times {ts} s and {s.ts_s} s")
-        if tuple(s.output_names) != tuple(simos[0].output_names):
-            raise BadInput(f"cannot merge models with outputs {simos[0].output_names} and "
+        if tuple(s.output_names) != tuple(models[0].output_names):
+            raise BadInput(f"cannot merge models with outputs {models[0].output_names} and "
                            f"{s.output_names}")
-    names = [s.input_name for s in simos]
+    channels = [s.channel or s.input_names[0] for s in models]
+    if len(set(channels)) != len(channels):
+        raise BadInput(f"merge needs one model per channel, got channels {channels}")
+    names = [n for s in models for n in s.input_names]
     if len(set(names)) != len(names):
-        raise BadInput(f"merge needs one model per input, got inputs {names}")
-    p = simos[0].C.shape[0]
-    systems = [control.ss(s.A, s.B, s.C, s.D, ts) for s in simos]
+        raise BadInput(f"merge: the models' inputs repeat: {names}")
+    p = models[0].C.shape[0]
+    systems = [control.ss(s.A, s.B, s.C, s.D, ts) for s in models]
     stacked = control.append(*systems)
-    summing = control.ss([], [], [], np.hstack([np.eye(p)] * len(simos)), ts)
+    summing = control.ss([], [], [], np.hstack([np.eye(p)] * len(models)), ts)
     merged = control.series(stacked, summing)
     A, B, C, D = (np.asarray(merged.A), np.asarray(merged.B), np.asarray(merged.C),
                   np.asarray(merged.D))
+    offsets = np.cumsum([0] + [s.order for s in models])
+    integrators = tuple(int(o + i) for s, o in zip(models, offsets, strict=False)
+                        for i in s.integrator_states)
     if reduce_tol is not None:
         A, B, C = minimal_realisation(A, B, C, reduce_tol)
+        integrators = ()
+    maps = [s.input_map for s in models]
+    input_map = concat(maps) if all(m is not None for m in maps) else None
     prov = dict(provenance or {})
-    prov["channels"] = {s.input_name: {"order": s.order, "estimation_ids": s.estimation_ids,
-                                       "holdout_ids": s.holdout_ids, "fit": s.fit,
-                                       "excited": list(s.excited), "options": s.options}
-                        for s in simos}
+    prov["channels"] = {ch: {"order": s.order, "identification": s.identification,
+                             "excited": list(s.excited), "checks": s.checks,
+                             "model_inputs": list(s.input_names)}
+                        for ch, s in zip(channels, models, strict=True)}
     prov["reduce_tol"] = reduce_tol
+    excited = tuple(any(s.excited[j] for s in models) for j in range(p))
     return LimModel(A=A, B=B, C=C, D=D, ts_s=ts, input_names=tuple(names),
-                    input_units=tuple(s.input_unit for s in simos),
-                    output_names=tuple(simos[0].output_names),
-                    output_units=tuple(simos[0].output_units),
-                    operating_point=dict(operating_point or {}), provenance=prov)
+                    input_units=tuple(u for s in models for u in s.input_units),
+                    output_names=tuple(models[0].output_names),
+                    output_units=tuple(models[0].output_units),
+                    operating_point=dict(operating_point or {}), provenance=prov,
+                    input_map=input_map, integrator_states=integrators, excited=excited)
 
 
 def _reachable_basis(A: np.ndarray, B: np.ndarray, tol: float) -> np.ndarray:
@@ -249,55 +308,3 @@ def minimal_realisation(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float 
     A, B, C = v.T @ A @ v, v.T @ B, C @ v
     w = _reachable_basis(A.T, C.T, tol)
     return w.T @ A @ w, w.T @ B, C @ w
-
-
-# ---------------------------------------------------------------- validation
-
-@dataclass
-class Validation:
-    """Fit of a model on validation trials.
-
-    Attributes
-    ----------
-    fit : dict
-        Output name -> pooled fit [%]; ``None`` when the output is constant in the data.
-    fit_per_trial : dict
-        Trial id -> list of fits [%] per output.
-    trial_ids : list
-    """
-
-    fit: dict
-    fit_per_trial: dict
-    trial_ids: list
-
-
-def validate(model: LimModel, trials: Sequence[ChannelTrial], dt_s: float = 0.1) -> Validation:
-    """Fit per output (MATLAB ``compare``, initial state estimated) on trials.
-
-    Parameters
-    ----------
-    trials : sequence of ChannelTrial
-        ``du`` (K, m) in the model's input order (a SIMO model's input alone, or every input),
-        ``dy`` (K, p), at step ``dt_s``; decimated to the model's ``ts_s`` as in
-        identification.
-    """
-    if not trials:
-        raise BadInput("validation needs at least one trial")
-    us, ys = subspace.check_trials([t.du for t in trials], [t.dy for t in trials],
-                                   labels=[t.trial_id for t in trials])
-    m, p = model.B.shape[1], model.C.shape[0]
-    if us[0].shape[1] != m or ys[0].shape[1] != p:
-        raise BadInput(f"validation trials have {us[0].shape[1]} inputs and {ys[0].shape[1]} "
-                       f"outputs, the model {m} and {p}")
-    data = [decimate(u, y, dt_s, model.ts_s) for u, y in zip(us, ys, strict=True)]
-    pooled, per = fit_trials(model.A, model.B, model.C, model.D, [d[0] for d in data],
-                             [d[1] for d in data])
-
-    def named(values):
-        return {n: (float(v) if np.isfinite(v) else None)
-                for n, v in zip(model.output_names, values, strict=True)}
-
-    return Validation(fit=named(pooled),
-                      fit_per_trial={t.trial_id: list(named(f).values())
-                                     for t, f in zip(trials, per, strict=True)},
-                      trial_ids=[t.trial_id for t in trials])

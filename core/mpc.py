@@ -1,19 +1,14 @@
 """Linear MPC on a Linear Incremental Model (LIM), solved by OSQP.
 
 The model is the exported LIM (:mod:`lim.core.export`): ``x[k+1] = A x[k] + B v[k]``,
-``dy[k] = C x[k]`` at the sample time ``ts_s``, where ``v`` are the model's inputs. ``v`` may be
-*mapped* commands: the plant receives absolute commands ``u`` (default plant: ``n`` [-] and
-``delta`` [deg]) and an :class:`InputMap` per input turns one into the other, e.g. the thrust
-map ``v = (n|n| - n0^2) / (2 n0)`` that makes the LIM linear in thrust. An exported model may
-carry its maps under the key ``"input_map"`` (:func:`input_maps_from_dict`)::
-
-    "input_map": {"dn": {"kind": "thrust", "n0": 7.0, "plant_input": "n"},
-                  "ddelta": {"kind": "identity", "u0": 0.0, "plant_input": "delta"}}
-
-Every key but ``kind`` is optional: ``plant_input`` defaults to the model input's name without
-its leading ``d``, ``n0`` / ``u0`` to the model's operating point; a model input without an entry
-(or a model without the key, as the batch exports today) uses the identity map, i.e. the paper's
-plain ``dn`` model.
+``dy[k] = C x[k]`` at the sample time ``ts_s``, where ``v`` are the model's inputs as its
+:class:`~lim.core.input_map.InputMap` defines them from the plant's commands ``u`` (default
+plant: ``n`` [-] and ``delta`` [deg]): the plain deviation ``u - u0`` (the paper's LIM), the
+thrust map ``(n|n| - n0^2) / (2 n0)``, the ``pair`` (deviation and square) or the achieved
+actuator position (read as the command). The QP decides, per command, its primary model input
+(:class:`MpcModel`), inverted exactly to the command; the other terms of the map are evaluated
+along the previous plan and enter the prediction as known inputs. A model without a map (lim
+0.1) uses identity maps of its input names.
 
 The controller (:class:`Mpc`), at every sample ``k``:
 
@@ -62,7 +57,6 @@ from __future__ import annotations
 import json
 import math
 import time
-from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -72,6 +66,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from lim.core.errors import BadInput, LimError
+from lim.core.input_map import InputMap
+from lim.core.lim_model import LimModel
 
 DEFAULT_HORIZON_S = 60.0
 """Prediction horizon [s] (issue 11: 60 s)."""
@@ -79,108 +75,8 @@ DEFAULT_HORIZON_S = 60.0
 
 # ====================================================================== input maps
 
-class InputMap(ABC):
-    """A monotonic map between an absolute command ``u`` and the model input ``v``.
-
-    Subclasses implement :meth:`forward`, :meth:`inverse`, :meth:`derivative`,
-    :meth:`min_slope` and :meth:`to_dict`. ``forward(u0) = 0`` at the operating point.
-    """
-
-    kind: str = ""
-
-    @abstractmethod
-    def forward(self, command):
-        """Model input ``v`` of absolute commands (scalar or ndarray, command units)."""
-
-    @abstractmethod
-    def inverse(self, v):
-        """Absolute command of model inputs ``v``."""
-
-    @abstractmethod
-    def derivative(self, command):
-        """``dv/du`` at a command (> 0: the map is increasing)."""
-
-    @abstractmethod
-    def min_slope(self, lo: float, hi: float) -> float:
-        """Smallest ``dv/du`` over the command interval ``[lo, hi]``."""
-
-    @abstractmethod
-    def to_dict(self) -> dict:
-        """JSON form (the value of one ``"input_map"`` entry)."""
-
-
-@dataclass(frozen=True)
-class IdentityMap(InputMap):
-    """``v = u - u0`` (the paper's plain deviation, e.g. ``ddelta`` [deg] or ``dn``).
-
-    Attributes
-    ----------
-    u0 : float
-        Command at the operating point, command units.
-    """
-
-    u0: float = 0.0
-    kind = "identity"
-
-    def forward(self, command):
-        return np.asarray(command, dtype=float) - self.u0
-
-    def inverse(self, v):
-        return np.asarray(v, dtype=float) + self.u0
-
-    def derivative(self, command):
-        return np.ones_like(np.asarray(command, dtype=float))
-
-    def min_slope(self, lo: float, hi: float) -> float:
-        return 1.0
-
-    def to_dict(self) -> dict:
-        return {"kind": self.kind, "u0": float(self.u0)}
-
-
-@dataclass(frozen=True)
-class ThrustMap(InputMap):
-    """``v = (n|n| - n0^2) / (2 n0)``: a thrust-like input, linear in ``n^2`` [-].
-
-    ``dv/dn = |n| / n0`` (1 at ``n0``), so near the operating point ``v`` is ``dn``.
-
-    Attributes
-    ----------
-    n0 : float
-        Set point at the operating point [-] (> 0).
-    """
-
-    n0: float = 7.0
-    kind = "thrust"
-
-    def __post_init__(self):
-        if not (math.isfinite(self.n0) and self.n0 > 0):
-            raise BadInput(f"thrust input map: n0 must be a finite number > 0, got {self.n0!r}")
-
-    def forward(self, command):
-        n = np.asarray(command, dtype=float)
-        return (n * np.abs(n) - self.n0**2) / (2.0 * self.n0)
-
-    def inverse(self, v):
-        m = 2.0 * self.n0 * np.asarray(v, dtype=float) + self.n0**2
-        return np.sign(m) * np.sqrt(np.abs(m))
-
-    def derivative(self, command):
-        return np.abs(np.asarray(command, dtype=float)) / self.n0
-
-    def min_slope(self, lo: float, hi: float) -> float:
-        if lo <= 0.0 <= hi:
-            return 0.0
-        return min(abs(lo), abs(hi)) / self.n0
-
-    def to_dict(self) -> dict:
-        return {"kind": self.kind, "n0": float(self.n0)}
-
-
-INPUT_MAP_KEY = "input_map"
-"""Key of the input maps in an exported model's JSON (see the module docstring)."""
-
-_MAP_KINDS = ("identity", "thrust")
+PRIMARY_KINDS = ("deviation", "thrust")
+"""Map terms the QP can decide and invert: one per command (monotonic in it)."""
 
 
 def _number(value, where: str) -> float:
@@ -192,98 +88,70 @@ def _number(value, where: str) -> float:
     return value
 
 
-def _op_value(operating_point: Mapping, plant_input: str) -> float | None:
-    for key in (plant_input, f"{plant_input}_deg"):
-        if key in operating_point:
-            return _number(operating_point[key], f"operating_point.{key}")
-    return None
+@dataclass(frozen=True)
+class CommandMap:
+    """The monotonic map between one absolute command ``u`` and its primary model input
+    ``v`` (a :class:`~lim.core.input_map.MapTerm` of kind ``deviation`` or ``thrust``).
 
+    ``deviation``: ``v = u - u0``; ``thrust``: ``v = (u|u| - u0^2) / (2 u0)``, so
+    ``dv/du = |u| / u0`` (1 at the operating point).
 
-def input_maps_from_dict(spec: Mapping | None, input_names: Sequence[str],
-                         operating_point: Mapping) -> tuple[tuple[str, ...], tuple[InputMap, ...]]:
-    """Plant input names and maps of a model's inputs, from its ``"input_map"`` entry.
-
-    Parameters
+    Attributes
     ----------
-    spec : mapping or None
-        Model input name -> ``{"kind": "identity" | "thrust", "plant_input": str,
-        "n0": float (thrust), "u0": float (identity)}``; ``None`` = identity maps.
-    input_names : sequence of str
-        The model's inputs (e.g. ``("dn", "ddelta")``).
-    operating_point : mapping
-        The model's operating point (e.g. ``{"n": 7.0, "delta_deg": 0.0}``), for the
-        defaults of ``n0`` / ``u0``.
-
-    Returns
-    -------
-    plant_inputs : tuple of str
-    maps : tuple of InputMap
-
-    Raises
-    ------
-    BadInput
-        An entry for an unknown input, an unknown kind or key, a wrong-typed value, or an
-        operating value that is neither given nor in the operating point.
+    kind : {"deviation", "thrust"}
+    u0 : float
+        The command at the operating point (``v = 0``), command units.
     """
-    spec = {} if spec is None else spec
-    if not isinstance(spec, Mapping):
-        raise BadInput(f"{INPUT_MAP_KEY}: must be an object, got {type(spec).__name__}")
-    unknown = sorted(set(spec) - set(input_names))
-    if unknown:
-        raise BadInput(f"{INPUT_MAP_KEY}: no model input {unknown[0]!r} "
-                       f"(inputs: {', '.join(input_names)})")
-    plant_inputs, maps = [], []
-    for name in input_names:
-        entry = spec.get(name, {"kind": "identity"})
-        where = f"{INPUT_MAP_KEY}.{name}"
-        if not isinstance(entry, Mapping):
-            raise BadInput(f"{where}: must be an object, got {type(entry).__name__}")
-        kind = entry.get("kind")
-        if kind not in _MAP_KINDS:
-            raise BadInput(f"{where}.kind: expected one of {', '.join(_MAP_KINDS)}, "
-                           f"got {kind!r}")
-        allowed = {"kind", "plant_input", "n0" if kind == "thrust" else "u0"}
-        extra = sorted(set(entry) - allowed)
-        if extra:
-            raise BadInput(f"{where}: unknown key {extra[0]!r} for kind {kind!r}")
-        default_input = name[1:] if name.startswith("d") and len(name) > 1 else name
-        plant_input = entry.get("plant_input", default_input)
-        if not isinstance(plant_input, str) or not plant_input:
-            raise BadInput(f"{where}.plant_input: must be a non-empty string, "
-                           f"got {plant_input!r}")
-        key = "n0" if kind == "thrust" else "u0"
-        if key in entry:
-            value = _number(entry[key], f"{where}.{key}")
-        else:
-            value = _op_value(operating_point, plant_input)
-            if value is None:
-                if kind == "thrust":
-                    raise BadInput(f"{where}: no n0 given and the operating point has no "
-                                   f"{plant_input!r}")
-                value = 0.0
-        maps.append(ThrustMap(value) if kind == "thrust" else IdentityMap(value))
-        plant_inputs.append(plant_input)
-    return tuple(plant_inputs), tuple(maps)
+
+    kind: str
+    u0: float
+
+    def forward(self, command):
+        """Model input of absolute commands (scalar or ndarray)."""
+        u = np.asarray(command, dtype=float)
+        if self.kind == "thrust":
+            return (u * np.abs(u) - self.u0**2) / (2.0 * self.u0)
+        return u - self.u0
+
+    def inverse(self, v):
+        """Absolute command of model inputs."""
+        v = np.asarray(v, dtype=float)
+        if self.kind == "thrust":
+            m = 2.0 * self.u0 * v + self.u0**2
+            return np.sign(m) * np.sqrt(np.abs(m))
+        return v + self.u0
+
+    def min_slope(self, lo: float, hi: float) -> float:
+        """Smallest ``dv/du`` over the command interval ``[lo, hi]``."""
+        if self.kind != "thrust":
+            return 1.0
+        if lo <= 0.0 <= hi:
+            return 0.0
+        return min(abs(lo), abs(hi)) / abs(self.u0)
 
 
 # ====================================================================== the model
 
 @dataclass
 class MpcModel:
-    """The LIM as the MPC uses it: discrete matrices, names and input maps.
+    """The LIM as the MPC uses it: discrete matrices, names and the input map.
+
+    The QP decides one *primary* model input per command (the first ``deviation`` or
+    ``thrust`` term of that plant input: invertible, so the command follows exactly); every
+    other term of the map (the ``square`` of a ``pair``, a ``scaled`` term) is a *secondary*
+    input, evaluated along the controller's previous plan and entering the prediction as a
+    known input. An ``actuated`` term is read as the command: the MPC keeps the command
+    within the actuator's rate, where the actuator follows it.
 
     Attributes
     ----------
-    A, B, C : ndarray, shapes (n, n), (n, m), (p, n)
+    A, B, C : ndarray, shapes (n, n), (n, w), (p, n)
+        ``w`` = the map's width (every model input).
     ts_s : float
         Sample time [s].
-    input_names : tuple of str
-        Model inputs (e.g. ``("dn", "ddelta")``).
+    input_map : InputMap
+        The model inputs as functions of the plant's inputs.
     output_names : tuple of str
-        Model outputs (e.g. ``("dx", "dy", "dpsi")``).
-    plant_inputs : tuple of str
-        The plant's command of each model input (e.g. ``("n", "delta")``).
-    maps : tuple of InputMap
     operating_point : dict
     provenance : dict
     """
@@ -292,10 +160,8 @@ class MpcModel:
     B: np.ndarray
     C: np.ndarray
     ts_s: float
-    input_names: tuple[str, ...]
+    input_map: InputMap
     output_names: tuple[str, ...]
-    plant_inputs: tuple[str, ...]
-    maps: tuple[InputMap, ...]
     operating_point: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
 
@@ -311,42 +177,93 @@ class MpcModel:
                 raise BadInput(f"model: matrix {name} has NaN or inf")
         if not (math.isfinite(self.ts_s) and self.ts_s > 0):
             raise BadInput(f"model: ts_s must be a finite number > 0, got {self.ts_s!r}")
-        m, p = self.B.shape[1], self.C.shape[0]
-        for label, names, size in (("input_names", self.input_names, m),
-                                   ("output_names", self.output_names, p),
-                                   ("plant_inputs", self.plant_inputs, m),
-                                   ("maps", self.maps, m)):
-            if len(names) != size:
-                raise BadInput(f"model: {len(names)} {label} for {size} "
-                               f"{'inputs' if label != 'output_names' else 'outputs'}")
-        self.input_names = tuple(self.input_names)
         self.output_names = tuple(self.output_names)
-        self.plant_inputs = tuple(self.plant_inputs)
-        self.maps = tuple(self.maps)
+        if len(self.output_names) != self.C.shape[0]:
+            raise BadInput(f"model: {len(self.output_names)} output_names for "
+                           f"{self.C.shape[0]} outputs")
+        if self.input_map.width != self.B.shape[1]:
+            raise BadInput(f"model: the input map gives {self.input_map.width} inputs, B has "
+                           f"{self.B.shape[1]} columns")
+        primary: dict[str, int] = {}
+        for j, t in enumerate(self.input_map.terms):
+            if t.kind in PRIMARY_KINDS and t.input not in primary:
+                primary[t.input] = j
+        driven = {t.input for t in self.input_map.terms}
+        lacking = sorted(driven - set(primary))
+        if lacking:
+            raise BadInput(f"model: input map has no deviation or thrust term of "
+                           f"{lacking[0]!r}; the MPC decides a command through such a term")
+        order = [u for u in self.input_map.plant_inputs if u in primary]
+        self.plant_inputs = tuple(order)
+        self.primary = tuple(primary[u] for u in order)
+        self.secondary = tuple(j for j in range(self.input_map.width)
+                               if j not in self.primary)
+        terms = self.input_map.terms
+        self.maps = tuple(CommandMap(terms[j].kind, float(terms[j].u0)) for j in self.primary)
+        self._column = tuple(self.input_map.plant_inputs.index(u) for u in order)
 
     @property
     def order(self) -> int:
         return int(self.A.shape[0])
 
     @property
+    def input_names(self) -> tuple[str, ...]:
+        """Every model input (the map's terms)."""
+        return self.input_map.names
+
+    @property
+    def B_primary(self) -> np.ndarray:
+        return self.B[:, list(self.primary)]
+
+    @property
+    def B_secondary(self) -> np.ndarray:
+        return self.B[:, list(self.secondary)]
+
+    @property
     def operating_commands(self) -> np.ndarray:
         """Commands at the operating point (``v = 0``), shape (m,)."""
-        return np.array([float(mp.inverse(0.0)) for mp in self.maps])
+        return np.array([mp.u0 for mp in self.maps])
 
     def to_v(self, command) -> np.ndarray:
-        """Model inputs of absolute commands (m,) or (K, m)."""
+        """Primary model inputs of absolute commands (m,) or (K, m)."""
         c = np.asarray(command, dtype=float)
         return np.stack([mp.forward(c[..., i]) for i, mp in enumerate(self.maps)], axis=-1)
 
     def to_command(self, v) -> np.ndarray:
-        """Absolute commands of model inputs (m,) or (K, m)."""
+        """Absolute commands of primary model inputs (m,) or (K, m)."""
         v = np.asarray(v, dtype=float)
         return np.stack([mp.inverse(v[..., i]) for i, mp in enumerate(self.maps)], axis=-1)
 
+    def model_inputs(self, command) -> np.ndarray:
+        """Every model input (K, w) of absolute commands (K, m) or (m,) -> (w,)."""
+        c = np.asarray(command, dtype=float)
+        single = c.ndim == 1
+        c = np.atleast_2d(c)
+        du = np.zeros((c.shape[0], len(self.input_map.plant_inputs)))
+        du[:, list(self._column)] = c - self.operating_commands
+        v = self.input_map.model_inputs(du)
+        return v[0] if single else v
+
+    @classmethod
+    def from_lim(cls, lim: LimModel) -> MpcModel:
+        """From a :class:`~lim.core.lim_model.LimModel` (a map-less model: identity maps of
+        its inputs' names without the leading ``d``)."""
+        if np.any(lim.D != 0.0):
+            raise BadInput("model: D is not zero; the MPC needs a strictly proper LIM "
+                           "(dy[k] = C x[k])")
+        imap = lim.input_map
+        if imap is None:
+            names = [n[1:] if n.startswith("d") and len(n) > 1 else n for n in lim.input_names]
+            op = lim.operating_point
+            u0 = [float(op.get(n, op.get(f"{n}_deg", 0.0))) for n in names]
+            imap = InputMap.identity(names, u0, list(lim.input_units))
+        return cls(A=lim.A, B=lim.B, C=lim.C, ts_s=lim.ts_s, input_map=imap,
+                   output_names=lim.output_names, operating_point=dict(lim.operating_point),
+                   provenance=dict(lim.provenance))
+
     @classmethod
     def from_dict(cls, d: Mapping) -> MpcModel:
-        """From the exported JSON form (:func:`lim.core.export.model_to_dict`) plus the
-        optional ``"input_map"`` entry.
+        """From the exported JSON form (:func:`lim.core.export.model_to_dict`).
 
         Raises
         ------
@@ -356,15 +273,7 @@ class MpcModel:
         """
         from lim.core.export import model_from_dict
 
-        lim = model_from_dict(dict(d))
-        if np.any(lim.D != 0.0):
-            raise BadInput("model: D is not zero; the MPC needs a strictly proper LIM "
-                           "(dy[k] = C x[k])")
-        plant_inputs, maps = input_maps_from_dict(d.get(INPUT_MAP_KEY), lim.input_names,
-                                                  lim.operating_point)
-        return cls(A=lim.A, B=lim.B, C=lim.C, ts_s=lim.ts_s, input_names=lim.input_names,
-                   output_names=lim.output_names, plant_inputs=plant_inputs, maps=maps,
-                   operating_point=dict(lim.operating_point), provenance=dict(lim.provenance))
+        return cls.from_lim(model_from_dict(dict(d)))
 
     @classmethod
     def load(cls, path: str | Path) -> MpcModel:
@@ -387,14 +296,9 @@ class MpcModel:
         A, B, C, _ = balance_states(self.A, self.B, self.C)
         return replace(self, A=A, B=B, C=C)
 
-    def with_maps(self, maps: Mapping[str, InputMap]) -> MpcModel:
-        """A copy with some inputs' maps replaced (model input name -> map)."""
-        new = list(self.maps)
-        for name, mp in maps.items():
-            if name not in self.input_names:
-                raise BadInput(f"with_maps: no model input {name!r}")
-            new[self.input_names.index(name)] = mp
-        return replace(self, maps=tuple(new))
+    def with_input_map(self, input_map: InputMap) -> MpcModel:
+        """A copy with another map of the same width (e.g. thrust instead of deviation)."""
+        return replace(self, input_map=input_map)
 
 
 def balance_states(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_sweeps: int = 100
@@ -688,7 +592,8 @@ class KalmanObserver:
         if np.any(d_std < 0) or np.any(w_std < 0) or settings.process_eps < 0:
             raise BadInput("mpc: observer noise std values must be >= 0")
         Q = np.zeros((n + nd, n + nd))
-        Q[:n, :n] = model.B @ np.diag(w_std**2) @ model.B.T + settings.process_eps * np.eye(n)
+        Bp = model.B_primary
+        Q[:n, :n] = Bp @ np.diag(w_std**2) @ Bp.T + settings.process_eps * np.eye(n)
         q_d = np.maximum(d_std, 1e-12) ** 2
         Q[n + nd - p:, n + nd - p:] = np.diag(q_d)
         if kind == "output_ramp":                    # the offset w wanders a little too
@@ -720,7 +625,7 @@ class KalmanObserver:
         return self.estimate
 
     def predict(self, v: np.ndarray) -> None:
-        """Prior of the next sample, given the model input ``v`` (m,) applied now."""
+        """Prior of the next sample, given every model input ``v`` (w,) applied now."""
         self.prior = self.A @ self.estimate + self.B @ np.asarray(v, float)
 
     @property
@@ -837,7 +742,7 @@ class Mpc:
         self.model, self.settings = model, s
         model = model.balanced()
         self.internal_model = model
-        n, m = model.B.shape
+        m = len(model.primary)
         p = model.C.shape[0]
         ts = model.ts_s
         N = int(round(s.horizon_s / ts))
@@ -901,7 +806,10 @@ class Mpc:
         self.y_lower, self.y_upper, self.y_scale = y_lo, y_hi, y_scale
         # --- observer -----------------------------------------------------------------------
         self.observer = KalmanObserver(model, s)
-        Aa, Ba, Ca = self.observer.A, self.observer.B, self.observer.C
+        Aa, Ca = self.observer.A, self.observer.C
+        Ba = self.observer.B[:, list(model.primary)]
+        Bs = self.observer.B[:, list(model.secondary)]
+        ms = Bs.shape[1]
         na = Aa.shape[0]
         # --- move blocking, weights, soft-constraint rows -----------------------------------
         nz = nb * m
@@ -928,15 +836,20 @@ class Mpc:
         # Y = Phi xi + G z: the outputs over the horizon, condensed
         Phi = np.empty((N * p, na))
         Gam = np.zeros((N * p, N * m))
+        Gam_s = np.zeros((N * p, N * ms))
         Apow = np.eye(na)
-        CAB = []
+        CAB, CAS = [], []
         for j in range(N):
             CAB.append(Ca @ Apow @ Ba)
+            CAS.append(Ca @ Apow @ Bs)
             Apow = Aa @ Apow
             Phi[j * p:(j + 1) * p] = Ca @ Apow
         for j in range(N):
             for i in range(j + 1):
                 Gam[j * p:(j + 1) * p, i * m:(i + 1) * m] = CAB[j - i]
+                Gam_s[j * p:(j + 1) * p, i * ms:(i + 1) * ms] = CAS[j - i]
+        self._Gam_s = Gam_s
+        self._M = M
         G = Gam @ M
         wyN = np.tile(wy, N)
         H = G.T @ (wyN[:, None] * G) + H_move
@@ -975,13 +888,25 @@ class Mpc:
               ) -> None:
         """Start a run: the last applied command (default the operating point) and the
         observer's state (default at rest, no disturbance)."""
+        m = len(self.model.plant_inputs)
         c = self.model.operating_commands if command is None else np.asarray(command, float)
-        if c.shape != (self.model.B.shape[1],):
-            raise BadInput(f"reset: command must have shape ({self.model.B.shape[1]},)")
+        if c.shape != (m,):
+            raise BadInput(f"reset: command must have shape ({m},)")
         self.last_command = c.copy()
         self.last_v = self.model.to_v(c)
+        # the commands planned over the horizon (N, m): at first the last one, held
+        self.plan = np.broadcast_to(c, (self.N, m)).copy()
         self.observer.reset(xi0)
         self.k = 0
+
+    def _secondary_free(self) -> np.ndarray:
+        """Predicted outputs (N p,) of the secondary inputs along the plan shifted by one
+        sample (its last command held)."""
+        if not self.model.secondary:
+            return 0.0
+        plan = np.vstack([self.plan[1:], self.plan[-1:]])
+        vs = self.model.model_inputs(plan)[:, list(self.model.secondary)]
+        return self._Gam_s @ vs.reshape(-1)
 
     def reference_horizon(self, reference: np.ndarray) -> np.ndarray:
         """The reference over the horizon (N, p) from (p,) or (>= N, p) values."""
@@ -1027,8 +952,9 @@ class Mpc:
         q = self._q.copy()
         lo, hi = self._l.copy(), self._u.copy()
         q[:nz] = -self._q_v @ self.last_v
-        free = self._Phi @ xi
-        q[:nz] += self._q_xi @ xi - self._q_r @ r.reshape(-1)
+        sec = self._secondary_free()
+        free = self._Phi @ xi + sec
+        q[:nz] += self._q_xi @ xi + self._q_r @ (sec - r.reshape(-1))
         free_soft = free[self._soft_rows]
         rate_c = np.zeros(nz)
         rate_c[:self.last_v.size] = self.last_v
@@ -1044,13 +970,14 @@ class Mpc:
         solved = res.info.status_val == self._solved_code
         k = self.k
         self.k += 1
-        m = self.model.B.shape[1]
+        m = len(self.model.plant_inputs)
         if not solved:
             if raise_on_failure:
                 raise QpFailed(k, status)
             command = self.last_command.copy()
             v = self.last_v.copy()
-            self.observer.predict(v)
+            self.plan = np.vstack([self.plan[1:], self.plan[-1:]])
+            self.observer.predict(self.model.model_inputs(command))
             return MpcStep(k, command, v, False, status, int(res.info.iter), elapsed,
                            np.zeros(m), np.full(p, np.nan), np.full((self.N, p), np.nan))
         z = np.asarray(res.x, dtype=float)
@@ -1063,7 +990,9 @@ class Mpc:
         v = self.model.to_v(command)
         predicted = (free + self._G @ z[:nz]).reshape(N, p)
         self.last_command, self.last_v = command, v
-        self.observer.predict(v)
+        self.plan = self.model.to_command((self._M @ z[:nz]).reshape(N, m))
+        self.plan[0] = command
+        self.observer.predict(self.model.model_inputs(command))
         slack = np.zeros(p)
         np.maximum.at(slack, self._slack_output, z[nz:nz + nsl])
         return MpcStep(k, command, v, True, status, int(res.info.iter), elapsed, excess,

@@ -130,9 +130,12 @@ class Plant(ABC):
         """All parameter values as a JSON-serialisable dict (hashed for provenance)."""
 
     def parameter_hash(self) -> str:
-        """Hash of the plant's name and parameters: trials on different plants never mix."""
-        text = json.dumps({"name": self.name, "parameters": self.parameters()},
-                          sort_keys=True, default=float)
+        """Hash of the plant's name, parameters and design bands: trials whose commands or
+        dynamics differ never share a key."""
+        doc = {"name": self.name, "parameters": self.parameters()}
+        if self.input_bands:
+            doc["bands"] = {k: list(v) for k, v in self.input_bands.items()}
+        text = json.dumps(doc, sort_keys=True, default=float)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @abstractmethod

@@ -109,7 +109,8 @@ class ChannelInfo:
     not_excited : tuple of str
         Outputs this channel does not drive to first order (reported as not excited).
     input_map : str
-        ``"identity"`` or ``"thrust"`` (the LIM input is ``(u|u| - u0^2) / (2 u0)``).
+        The preset of the LIM's inputs (:mod:`lim.core.input_map`): ``"identity"``,
+        ``"thrust"``, ``"pair"`` or ``"actuated"``.
     order : int or None
         Default model order (``None``: chosen from the data).
     refine : bool
@@ -215,7 +216,7 @@ class PlantInfo:
                 if o not in outs:
                     raise BadInput(f"plant {self.name!r}: channel {ch!r} names output {o!r}, "
                                    f"not one of {outs}")
-            if info.input_map not in ("identity", "thrust"):
+            if info.input_map not in ("identity", "thrust", "pair", "actuated"):
                 raise BadInput(f"plant {self.name!r}: channel {ch!r}: unknown input map "
                                f"{info.input_map!r}")
         for src, dst, _ in self.coupling:

@@ -147,11 +147,14 @@ GENERATORS = {"blwn": band_limited_white_noise, "rbs": rbs, "prbs": prbs}
 
 
 def design_inputs(plant, spec: TrialSpec) -> tuple[np.ndarray, float]:
-    """Absolute commands of one trial, clipped to the plant's actuator limits.
+    """Absolute commands of one trial, kept within the plant's design bands and limits.
 
     Input ``k`` of the plant draws from ``numpy.random.default_rng([spec.seed, k])``, so
     a trial's inputs depend only on its own spec. Inputs without a design stay at the
-    operating point.
+    operating point. Each designed value is clipped (saturated) to the input's design band,
+    when the plant declares one (the paper: "azipod set-points should oscillate between 6
+    and 8"), else to its actuator limits: a value within the band is exactly the value the
+    same seed gives without one, so trials stay comparable.
 
     Parameters
     ----------
@@ -165,18 +168,19 @@ def design_inputs(plant, spec: TrialSpec) -> tuple[np.ndarray, float]:
         is held over step ``k``; the last sample is the value the sequence holds at the
         end of the trial.
     clipped_fraction : float
-        Share of samples where at least one input was clipped to its limit.
+        Share of samples where at least one input was clipped (to its band or limits).
     """
     n_samples = spec.n_steps + 1
     op = plant.operating_inputs()
     commands = np.tile(op, (n_samples, 1))
     hit = np.zeros(n_samples, dtype=bool)
+    bands = getattr(plant, "input_bands", {}) or {}
     for design in spec.designs:
         k = plant.input_index(design.input)
         rng = np.random.default_rng([spec.seed, k])
         col = op[k] + GENERATORS[design.kind](n_samples, spec.dt_s, design.std,
                                               design.period_s, rng)
-        lo, hi = plant.input_lower[k], plant.input_upper[k]
+        lo, hi = bands.get(design.input, (plant.input_lower[k], plant.input_upper[k]))
         hit |= (col < lo) | (col > hi)
         commands[:, k] = np.minimum(np.maximum(col, lo), hi)
     fraction = float(np.count_nonzero(hit)) / n_samples if n_samples else 0.0

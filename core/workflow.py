@@ -1,37 +1,33 @@
 """The store-backed steps of the method, shared by ``lim-core``, ``lim-core batch`` and ``lim-tui``.
 
-Each function takes an open store (:class:`lim.data.store.Store`) and does one step of the
-paper's algorithm on what is stored: identify a channel from its approved trials, merge SIMO
-models into the MIMO LIM, validate a model, export it. Nothing here prints.
+Each function takes an open store (anything with the methods of ``lim.data.Store``; this
+module never imports it) and does one step of the paper's algorithm on what is stored:
+identify a channel from its approved trials, merge channel models into the MIMO LIM, validate
+a model, export it. Every model is judged the way an MPC uses it
+(:func:`lim.core.model_checks.check_model`: from rest, k steps ahead, poles, held steps against
+the plant when its code can be loaded), and stored with those checks. Nothing here prints.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-
-import numpy as np
+from dataclasses import dataclass, field
 
 from lim.core import __version__
-from lim.core.errors import BadInput
+from lim.core.errors import BadInput, LimError
 from lim.core.export import export, model_from_dict, model_to_dict
-from lim.core.identification import (
-    DEFAULT_NOISE_FLOOR,
-    ChannelTrial,
-    SimoModel,
-    excited_outputs,
-    identify_simo,
-)
-from lim.core.lim_model import LimModel, merge, validate
+from lim.core.identification import ChannelTrial, at_rest, check_options, identify_channel_model
+from lim.core.lim_model import LimModel, merge
+from lim.core.model_checks import HORIZONS_S, check_horizons, check_model, headline
 from lim.core.plant_info import COMBINED, PlantInfo
 
 
 @dataclass(frozen=True)
 class IdentifiedChannel:
-    """A SIMO model identified from the store, and the id it was stored under."""
+    """A channel model identified from the store, and the id it was stored under."""
 
     model_id: int
-    model: SimoModel
+    model: LimModel
     trial_ids: list[int]
 
 
@@ -64,9 +60,25 @@ def plant_info_of(store, plant_hash: str | None, plant_name: str | None = None,
     return PlantInfo.generic(plant_name or "unknown", n_inputs, parameter_hash=plant_hash or "")
 
 
-def load_trials(store, trial_ids: Sequence[int], columns: Sequence[int] | None = None
-                ) -> TrialSet:
-    """Read trials, keeping the input ``columns`` of each ``du`` (default: all).
+def plant_of(store, plant_hash: str | None):
+    """The plant (its code) whose trials these are, for held steps; ``None`` when it cannot
+    be loaded: no stored reference and not the built-in plant, or a plant whose parameters
+    no longer hash the same (changed since the trials were simulated)."""
+    from lim.core.plant import load_plant
+
+    ref = {p["hash"]: p["ref"] for p in store.list_plants()}.get(plant_hash)
+    for candidate in dict.fromkeys([ref or "default", "default"]):
+        try:
+            plant = load_plant(None if candidate == "default" else candidate)
+        except BadInput:
+            continue
+        if plant_hash is None or plant.parameter_hash() == plant_hash:
+            return plant
+    return None
+
+
+def load_trials(store, trial_ids: Sequence[int]) -> TrialSet:
+    """Read trials with every input column, the achieved inputs and the rest test.
 
     Raises
     ------
@@ -80,10 +92,11 @@ def load_trials(store, trial_ids: Sequence[int], columns: Sequence[int] | None =
     for tid in trial_ids:
         stored = store.get_trial(tid)
         r = stored.result
-        steps.setdefault(round(float(r.t_s[1] - r.t_s[0]), 12), tid)
+        dt = round(float(r.t_s[1] - r.t_s[0]), 12)
+        steps.setdefault(dt, tid)
         plants.setdefault(stored.plant_hash, (tid, stored.plant_name, r.du.shape[1]))
-        du = r.du if columns is None else r.du[:, list(columns)]
-        trials.append(ChannelTrial(tid, du, r.dy))
+        rest = True if r.source == "simulated" else at_rest(r.du, r.dy, dt)
+        trials.append(ChannelTrial(tid, r.du, r.dy, r.ua, rest))
     if len(steps) > 1:
         detail = ", ".join(f"{dt:g} s (trial {tid})" for dt, tid in steps.items())
         raise BadInput(f"trials: those with different time steps cannot be identified "
@@ -98,100 +111,14 @@ def load_trials(store, trial_ids: Sequence[int], columns: Sequence[int] | None =
 
 
 def channel_trials(store, channel: str, trial_ids: Sequence[int] | None = None) -> TrialSet:
-    """The channel's approved trials (or ``trial_ids``) as identification takes them: the
-    channel's own input column and every output."""
+    """The channel's approved trials (or ``trial_ids``) as identification takes them."""
     ids = list(store.approved_trials(channel) if trial_ids is None else trial_ids)
     if not ids:
         raise BadInput(f"channel: no approved trials for channel {channel}")
     data = load_trials(store, ids)
     data.plant.check_channel(channel, combined=False)
-    k = data.plant.input_index(channel)
-    trials = [ChannelTrial(t.trial_id, t.du[:, [k]], t.dy) for t in data.trials]
-    return TrialSet(trials, data.dt_s, data.plant_name, data.plant_hash, data.plant)
+    return data
 
-
-def identify_channel(store, channel: str, *, order: int | None = None, ts_s: float = 1.0,
-                     horizon: int = 20, method: str = "moesp", refine: bool = False,
-                     holdout_every: int = 5, not_excited: Sequence[str] = (),
-                     campaign_id: int | None = None) -> IdentifiedChannel:
-    """Identify and store the SIMO model of ``channel`` from its approved trials.
-
-    Parameters
-    ----------
-    store : a store (see :class:`lim.core.sweep.TrialSink`; ``lim.data.Store``)
-    channel : str
-        A channel of the trials' plant (the input varied).
-    order : int, optional
-        Manual model order; automatic from the singular values when omitted.
-    ts_s : float
-        Identification sample time [s] (trials are decimated to it, anti-aliased).
-    horizon, method, refine, holdout_every
-        As :func:`lim.core.identification.identify_simo`.
-    not_excited : sequence of str
-        Outputs not to fit in this channel (reported as not excited), e.g. the speed lost
-        in turns of a symmetric ship; the others follow the data-driven rule.
-    campaign_id : int, optional
-        Recorded in the model's provenance.
-
-    Raises
-    ------
-    BadInput
-        No approved trials for the channel, mixed steps or plants, bad options, too little
-        data for the order.
-    """
-    return identify_trials(store, channel, None, campaign_id=campaign_id, order=order,
-                           ts_s=ts_s, horizon=horizon, method=method, refine=refine,
-                           holdout_every=holdout_every, not_excited=not_excited)
-
-
-def identify_trials(store, channel: str, trial_ids: Sequence[int] | None, *,
-                    campaign_id: int | None = None, not_excited: Sequence[str] = (),
-                    **options) -> IdentifiedChannel:
-    """Like :func:`identify_channel`, on ``trial_ids`` (default: every approved trial)."""
-    data = channel_trials(store, channel, trial_ids)
-    plant = data.plant
-    names = plant.output_names
-    skip = tuple(not_excited or ())
-    unknown = sorted(set(skip) - set(names))
-    if unknown:
-        raise BadInput(f"not_excited: unknown output {unknown[0]!r} "
-                       f"(outputs: {', '.join(names)})")
-    if set(skip) >= set(names):
-        raise BadInput(f"not_excited: {', '.join(skip)} leaves no output to identify")
-    if skip:  # the analyst's call overrides the data-driven rule for these outputs only
-        by_data = excited_outputs([t.dy for t in data.trials], DEFAULT_NOISE_FLOOR)
-        options["excited"] = tuple(bool(e) and name not in skip
-                                   for name, e in zip(names, by_data, strict=True))
-    inp = plant.input(channel)
-    model = identify_simo(data.trials, inp.deviation_name, dt_s=data.dt_s,
-                          output_names=names, output_units=plant.output_units,
-                          input_unit=inp.unit, **options)
-    ids = [int(t.trial_id) for t in data.trials]
-    provenance = {"campaign_id": campaign_id, "trial_ids": ids,
-                  "estimation_ids": [int(i) for i in model.estimation_ids],
-                  "holdout_ids": [int(i) for i in model.holdout_ids],
-                  "dt_s": data.dt_s, "plant_name": data.plant_name,
-                  "plant_hash": data.plant_hash, "software_version": __version__}
-    model_id = store.save_model("simo", channel, model.order, model.ts_s, model.to_dict(),
-                                options=model.options, provenance=provenance, fit=model.fit)
-    return IdentifiedChannel(model_id, model, ids)
-
-
-def simo_from_store(store, model_id: int) -> SimoModel:
-    """The :class:`SimoModel` stored under ``model_id``."""
-    row = store.get_model(model_id)
-    if row["kind"] != "simo":
-        raise BadInput(f"model {model_id}: a {row['kind']} model, not a SIMO model")
-    return SimoModel.from_dict(row["payload"])
-
-
-def mean_fit(fit: dict) -> float | None:
-    """Mean of the non-null fits [%], ``None`` when nothing was fitted."""
-    values = [v for v in fit.values() if v is not None]
-    return float(np.mean(values)) if values else None
-
-
-# ----------------------------------------------------------------- merge, validate, export
 
 def operating_point_of(plant) -> dict:
     """The operating point a LIM is exported with: every input's value, and ``u_mps``.
@@ -202,34 +129,141 @@ def operating_point_of(plant) -> dict:
     return {**{i.name: i.operating for i in info.inputs}, "u_mps": info.speed_mps}
 
 
-def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
-                 operating_point: dict | None = None) -> tuple[int, LimModel]:
-    """Merge the SIMO models ``{channel: id}`` into the MIMO LIM and store it.
+# ----------------------------------------------------------------- identify
+
+def identify_channel(store, channel: str, **options) -> IdentifiedChannel:
+    """Identify and store the model of ``channel`` from its approved trials.
+
+    Options are those of :func:`identify_trials`.
+    """
+    return identify_trials(store, channel, None, **options)
+
+
+def identify_trials(store, channel: str, trial_ids: Sequence[int] | None, *,
+                    campaign_id: int | None = None, horizons_s: Sequence[float] | None = None,
+                    **options) -> IdentifiedChannel:
+    """Identify a channel from ``trial_ids`` (default: its approved trials), check the model
+    on the held-out trials (every one when none is held out, labelled so) and store both.
 
     Parameters
     ----------
-    operating_point : dict, optional
-        Of the plant the trials came from; by default from its stored declaration.
+    store : a store (``lim.data.Store``)
+    channel : str
+        A channel of the trials' plant (the input varied).
+    campaign_id : int, optional
+        Recorded in the model's provenance.
+    horizons_s : sequence of float, optional
+        The k-step horizons of the checks [s], refused unless they fit the trials; default
+        :data:`~lim.core.model_checks.HORIZONS_S`, those that do not fit skipped with a
+        warning in the checks.
+    **options
+        Of :func:`lim.core.identification.identify_channel_model`: ``method``,
+        ``input_map``, ``order``, ``ts_s``, ``horizon``, ``subspace_method``, ``refine``,
+        ``holdout_every``, ``not_excited``, ``x0``.
 
     Raises
     ------
     BadInput
-        A model is not a SIMO model, or the models come from different plants.
+        No approved trials for the channel, mixed steps or plants, bad options.
+    """
+    data = channel_trials(store, channel, trial_ids)
+    shortest_s = data.dt_s * (min(len(t.dy) for t in data.trials) - 1) if data.trials else 0.0
+    if data.trials:  # every option, the checks' horizons included, before the work
+        keys = ("ts_s", "horizon", "order", "holdout_every", "method", "subspace_method")
+        check_options(shortest_s, data.dt_s, n_outputs=len(data.plant.outputs),
+                      horizons_s=horizons_s,  # None: the defaults, checked as they apply
+                      **{k: options[k] for k in keys if options.get(k) is not None})
+    model = identify_channel_model(data.trials, data.plant, channel, dt_s=data.dt_s,
+                                   **options)
+    model.operating_point = operating_point_of(data.plant)
+    ids = [int(t.trial_id) for t in data.trials]
+    held = set(model.identification["holdout_ids"])
+    on = "holdout" if held else "estimation"
+    check_on = [t for t in data.trials if t.trial_id in held] or data.trials
+    model.checks = check_model(model, check_on, data.dt_s, plant=plant_of(store,
+                                                                          data.plant_hash),
+                               horizons_s=horizons_s or HORIZONS_S)
+    model.checks["on"] = on
+    model.provenance.update({"campaign_id": campaign_id, "trial_ids": ids,
+                             "dt_s": data.dt_s, "plant_name": data.plant_name,
+                             "plant_hash": data.plant_hash, "software_version": __version__})
+    model_id = store.save_model("simo", channel, model.order, model.ts_s, model_to_dict(model),
+                                options=model.identification.get("options"),
+                                provenance=model.provenance, fit=headline(model.checks))
+    return IdentifiedChannel(model_id, model, ids)
+
+
+# ----------------------------------------------------------------- stored models
+
+def model_from_row(row: dict) -> LimModel:
+    """A stored model (either kind) as a :class:`LimModel`; models stored by lim 0.1 (before
+    the input map and the checks) are read as plain-deviation models."""
+    payload = row["payload"]
+    if isinstance(payload, dict) and payload.get("format"):
+        return model_from_dict(payload)
+    return _legacy_channel_model(payload, row)
+
+
+def _legacy_channel_model(d: dict, row: dict) -> LimModel:
+    try:
+        return LimModel(d["A"], d["B"], d["C"], d["D"], float(d["ts_s"]),
+                        input_names=(d["input_name"],), input_units=(d.get("input_unit", ""),),
+                        output_names=tuple(d["output_names"]),
+                        output_units=tuple(d["output_units"]), excited=tuple(d["excited"]),
+                        channel=row.get("channel"), provenance=row.get("provenance") or {},
+                        identification={"method": "subspace (lim 0.1)",
+                                        "order": d.get("order"),
+                                        "order_reason": d.get("order_reason", ""),
+                                        "estimation_ids": d.get("estimation_ids", []),
+                                        "holdout_ids": d.get("holdout_ids", []),
+                                        "singular_values": d.get("singular_values", [])})
+    except (KeyError, TypeError, ValueError) as exc:
+        raise LimError(f"model {row.get('id')}: a stored model lim cannot read ({exc})"
+                       ) from None
+
+
+def model_from_store(store, model_id: int | None = None) -> tuple[int, LimModel]:
+    """The stored model ``model_id`` (default: the newest MIMO model)."""
+    if model_id is None:
+        row = store.latest_model("mimo")
+        if row is None:
+            raise BadInput("no MIMO model stored: run lim-core merge first")
+    else:
+        row = store.get_model(model_id)
+    return row["id"], model_from_row(row)
+
+
+def mean_fit(fit: dict) -> float | None:
+    """Mean of the non-null fits [%], ``None`` when nothing was fitted."""
+    values = [v for v in fit.values() if v is not None]
+    return sum(values) / len(values) if values else None
+
+
+# ----------------------------------------------------------------- merge
+
+def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
+                 operating_point: dict | None = None) -> tuple[int, LimModel]:
+    """Merge the channel models ``{channel: id}`` into the MIMO LIM and store it.
+
+    Raises
+    ------
+    BadInput
+        A model is not a channel model, or the models come from different plants.
     """
     rows = {ch: store.get_model(i) for ch, i in model_ids.items()}
     for ch, row in rows.items():
         if row["kind"] != "simo" or row["channel"] != ch:
-            raise BadInput(f"model {row['id']}: not a SIMO model of channel {ch}")
+            raise BadInput(f"model {row['id']}: not a channel model of channel {ch}")
     hashes = {row["provenance"].get("plant_hash") for row in rows.values()}
     if len(hashes) > 1:
-        raise BadInput(f"SIMO models {sorted(model_ids.values())} come from different plants "
+        raise BadInput(f"models {sorted(model_ids.values())} come from different plants "
                        f"({', '.join(sorted(map(str, hashes)))}): identify every channel on "
                        "one plant")
     first = next(iter(rows.values()))["provenance"]
     plant = plant_info_of(store, first.get("plant_hash"), first.get("plant_name"))
     order = [ch for ch in plant.input_names if ch in rows]
-    simos = [SimoModel.from_dict(rows[ch]["payload"]) for ch in order]
-    model = merge(simos, operating_point=operating_point or operating_point_of(plant),
+    models = [model_from_row(rows[ch]) for ch in order]
+    model = merge(models, operating_point=operating_point or operating_point_of(plant),
                   provenance={"simo_model_ids": dict(model_ids),
                               "plant_name": first.get("plant_name"),
                               "plant_hash": first.get("plant_hash"),
@@ -243,7 +277,7 @@ def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
 
 def merge_latest(store, reduce_tol: float | None = None, operating_point: dict | None = None
                  ) -> tuple[int, LimModel]:
-    """Merge the newest SIMO model of each channel of the newest SIMO model's plant."""
+    """Merge the newest channel model of each channel of the newest model's plant."""
     newest = store.latest_model("simo")
     if newest is not None:
         prov = newest["provenance"]
@@ -262,60 +296,44 @@ def merge_latest(store, reduce_tol: float | None = None, operating_point: dict |
     return merge_models(store, ids, reduce_tol, operating_point)
 
 
-def model_from_store(store, model_id: int | None = None) -> tuple[int, LimModel]:
-    """The stored model ``model_id`` (default: the newest MIMO model) as a :class:`LimModel`.
-
-    A SIMO model becomes a one-input LIM whose provenance names its channel, as a merged
-    model's does.
-    """
-    if model_id is None:
-        row = store.latest_model("mimo")
-        if row is None:
-            raise BadInput("no MIMO model stored: run lim-core merge first")
-    else:
-        row = store.get_model(model_id)
-    if row["kind"] == "mimo":
-        return row["id"], model_from_dict(row["payload"])
-    simo = SimoModel.from_dict(row["payload"])
-    prov = row["provenance"]
-    plant = plant_info_of(store, prov.get("plant_hash"), prov.get("plant_name"))
-    return row["id"], merge([simo], operating_point=operating_point_of(plant),
-                            provenance=prov)
-
+# ----------------------------------------------------------------- validate
 
 @dataclass(frozen=True)
 class ValidationReport:
-    """Fits [%] of a model: on each channel's held-out trials and on combined trials.
-
-    An output a channel's SIMO model does not fit (not excited) is ``None`` in that channel's
-    fits, never a number.
-    """
+    """Model checks of a model: on each channel's held-out trials and on combined trials."""
 
     model_id: int
     holdout: dict
-    """Channel -> {output: fit}, on the approved trials held out from estimation."""
+    """Channel -> the checks on its approved trials held out from estimation."""
     holdout_on: dict
     """Channel -> ``"holdout"``, or ``"estimation"`` when nothing was held out."""
     combined: dict | None
-    """{output: fit} on trials where every input varies; ``None`` when there are none."""
+    """The checks on trials where every input varies; ``None`` when there are none."""
     combined_ids: list
     combined_selection: str
     """``"approved"`` or ``"passed screening"``: which combined trials were used."""
     output_names: tuple[str, ...] = ()
+    warnings: list = field(default_factory=list)
 
     @property
     def fit(self) -> dict:
-        """The headline fit: on combined trials when there are some, else the mean hold-out
-        over the channels that fit each output."""
+        """The headline fit from rest: on combined trials when there are some, else, per
+        output, the mean over the channels that fit it."""
         if self.combined is not None:
-            return self.combined
-        return {k: _mean([h.get(k) for h in self.holdout.values()])
-                for k in self.output_names}
+            return self.combined["from_rest"]["pooled"]
+        per = [c["from_rest"]["pooled"] for c in self.holdout.values()]
+        return {k: _mean([h.get(k) for h in per]) for k in self.output_names}
+
+    @property
+    def stable(self) -> bool:
+        """No unstable pole in any of the checks."""
+        checks = [*self.holdout.values(), *([self.combined] if self.combined else [])]
+        return all(not (c.get("poles") or {}).get("unstable") for c in checks)
 
 
 def _mean(values):
     values = [v for v in values if v is not None]
-    return float(np.mean(values)) if values else None
+    return sum(values) / len(values) if values else None
 
 
 def combined_trial_ids(store, plant_hash: str | None = None) -> tuple[list[int], str]:
@@ -330,36 +348,73 @@ def combined_trial_ids(store, plant_hash: str | None = None) -> tuple[list[int],
     return mine(store.list_trials(channel=COMBINED, passed=True)), "passed screening"
 
 
-def validate_model(store, model_id: int | None = None) -> ValidationReport:
-    """Validate a stored model and store the fits (one validation row per trial set)."""
+def validate_model(store, model_id: int | None = None,
+                   horizons_s: Sequence[float] | None = None) -> ValidationReport:
+    """Check a stored model on each channel's held-out trials and on the combined trials,
+    and store the checks (one validation row per trial set). Horizons (default
+    :data:`~lim.core.model_checks.HORIZONS_S`) longer than a set's trials are skipped there
+    with a warning; given ones must be multiples of the model's sample time."""
     model_id, model = model_from_store(store, model_id)
-    plant = plant_info_of(store, model.provenance.get("plant_hash"),
-                          model.provenance.get("plant_name"))
-    by_deviation = {i.deviation_name: i.name for i in plant.inputs}
-    columns = [plant.input_index(by_deviation[n]) for n in model.input_names]
-    holdout, holdout_on = {}, {}
-    for input_name, info in (model.provenance.get("channels") or {}).items():
-        channel = by_deviation[input_name]
-        on = "holdout" if info.get("holdout_ids") else "estimation"
-        ids = info.get("holdout_ids") or info.get("estimation_ids") or []
+    if horizons_s is not None:
+        check_horizons(horizons_s, model.ts_s, float("inf"))
+    horizons_s = horizons_s or HORIZONS_S
+    prov = model.provenance
+    plant = plant_of(store, prov.get("plant_hash"))
+    holdout, holdout_on, warnings = {}, {}, []
+    channels = prov.get("channels") or {}
+    if model.channel is not None:  # a channel model: its own record
+        channels = {model.channel: {"identification": model.identification,
+                                    "excited": list(model.excited)}}
+    for channel, info in channels.items():
+        ident = info.get("identification") or {}
+        held = ident.get("holdout_ids") or []
+        ids = held or ident.get("estimation_ids") or []
         if not ids:
             continue
-        data = load_trials(store, ids, columns)
-        fit = validate(model, data.trials, data.dt_s).fit
-        excited = info.get("excited") or [True] * len(model.output_names)
-        fit = {k: (v if e else None) for (k, v), e in zip(fit.items(), excited, strict=True)}
-        holdout[channel], holdout_on[channel] = fit, on
-        store.save_validation(model_id, fit, ids, label=f"{on} {channel}")
+        data = load_trials(store, ids)
+        checks = check_model(model, data.trials, data.dt_s, plant=plant,
+                             channels=_channel_infos(data.plant, [channel]),
+                             horizons_s=horizons_s)
+        checks = _restrict(checks, info.get("excited"), model.output_names)
+        holdout[channel] = checks
+        holdout_on[channel] = "holdout" if held else "estimation"
+        warnings += checks["warnings"]
+        store.save_validation(model_id, checks, ids, label=f"{holdout_on[channel]} {channel}")
     combined, ids, how = None, [], ""
-    if model.B.shape[1] == len(plant.inputs) > 1:
-        ids, how = combined_trial_ids(store, model.provenance.get("plant_hash"))
+    info_plant = plant_info_of(store, prov.get("plant_hash"), prov.get("plant_name"))
+    if model.channel is None and len(info_plant.inputs) > 1:
+        ids, how = combined_trial_ids(store, prov.get("plant_hash"))
         if ids:
-            data = load_trials(store, ids, columns)
-            combined = validate(model, data.trials, data.dt_s).fit
+            data = load_trials(store, ids)
+            combined = check_model(model, data.trials, data.dt_s, plant=plant,
+                                   horizons_s=horizons_s)
+            warnings += combined["warnings"]
             store.save_validation(model_id, combined, ids, label=f"combined ({how})")
     return ValidationReport(model_id, holdout, holdout_on, combined, ids, how,
-                            model.output_names)
+                            model.output_names, sorted(set(warnings)))
 
+
+def _channel_infos(plant: PlantInfo, channels) -> dict:
+    return {c: plant.channels[c] for c in channels if c in plant.channels}
+
+
+def _restrict(checks: dict, excited, names) -> dict:
+    """A channel's checks of a merged model: the outputs that channel does not drive shown
+    as not excited (their fit says nothing about the channel)."""
+    if excited is None:
+        return checks
+    keep = dict(zip(names, excited, strict=True))
+    out = dict(checks)
+    for key in ("from_rest", "compare_x0_estimated"):
+        out[key] = {k: ({o: (v if keep.get(o) else None) for o, v in part.items()}
+                        if isinstance(part, dict) else part)
+                    for k, part in checks[key].items()}
+    out["kstep"] = {h: {k: {o: (v if keep.get(o) else None) for o, v in part.items()}
+                        for k, part in r.items()} for h, r in checks["kstep"].items()}
+    return out
+
+
+# ----------------------------------------------------------------- export
 
 def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
                  overwrite: bool = False) -> str:
@@ -367,5 +422,8 @@ def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
 
     An existing file is replaced only with ``overwrite``.
     """
-    _, model = model_from_store(store, model_id)
+    model_id, model = model_from_store(store, model_id)
+    validations = {v["label"]: v["fit"] for v in store.validations(model_id)}
+    if validations:  # the checks of its latest validation on each trial set go with it
+        model.checks = {**model.checks, "validations": validations}
     return str(export(model, path, fmt, overwrite=overwrite))

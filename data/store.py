@@ -738,7 +738,8 @@ class Store:
 
     def save_validation(self, model_id: int, fit: dict, trial_ids: Sequence[int],
                         label: str | None = None) -> int:
-        """Store a model's fit (percent per output) on ``trial_ids``; returns its id."""
+        """Store a model's checks (a JSON document: fits per output, poles, steps) on
+        ``trial_ids``; returns its id."""
         with self._write() as c:
             if not c.execute("SELECT 1 FROM models WHERE id = ?", (model_id,)).fetchone():
                 raise UnknownId(f"model {model_id!r}: no such model in {self.path}")

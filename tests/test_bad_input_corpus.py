@@ -250,7 +250,6 @@ for opt, values in {
     "--channel": ["x", "both", ""],
     "--order": ["0", "-1", "abc", "10000"],
     "--ts": ["0", "-1", "nan", "1000", "0.15", "abc"],
-    "--horizon": ["0", "1", "-1", "abc", "100000"],
     "--not-excited": ["zz", "dx,dy,dpsi"],
     "--method": ["x"],
     "--holdout-every": ["1", "-1", "abc"],
@@ -258,6 +257,16 @@ for opt, values in {
     for v in values:
         needle = {"--holdout-every": "holdout", "--horizon": "horizon"}.get(opt, opt)
         case(with_option(IDENT, opt, v), needle)
+SUBSPACE = IDENT + ["--method", "subspace"]
+for v in ["0", "1", "-1", "abc", "100000"]:
+    case(with_option(SUBSPACE, "--horizon", v), "horizon")
+case(with_option(SUBSPACE, "--order", "200"), "order")
+for opt in (["--horizon", "5"], ["--subspace-method", "cva"], ["--refine"]):
+    case(IDENT + opt, (opt[0], "subspace"))
+for opt, v in (("--input-map", "nope"), ("--horizons", "0"), ("--horizons", "7.5,10"),
+               ("--horizons", "abc"), ("--horizons", "10000"), ("--x0", "maybe")):
+    case(with_option(IDENT, opt, v), opt if opt != "--horizons" or v == "abc"
+         else "horizons")
 for v in ["0", "-1", "nan", "abc"]:
     case(["merge", "--reduce", v, "--db", DB], "--reduce")
 for v in ["0", "abc", "99999", str(2**64)]:

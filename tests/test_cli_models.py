@@ -55,8 +55,13 @@ def test_batch_writes_the_model_and_reports_every_key(batch_db, tmp_path, capsys
     assert set(mimo["fit"]) == {"dx", "dy", "dpsi"}
     assert doc["models"]["n"]["fit"]["dy"] is None  # not excited in channel n: null, not noise
     lim = load_json(model)
-    assert lim.B.shape == (mimo["order"], 2) and lim.C.shape == (3, mimo["order"])
-    assert lim.input_names == ("dn", "ddelta") and lim.output_names == ("dx", "dy", "dpsi")
+    # the channels' maps, concatenated: n as a pair (dn and its square), delta as actuated
+    assert lim.input_map.plant_inputs == ("n", "delta")
+    assert lim.input_names == ("dn", "dn2", "ddelta")
+    assert [t.source for t in lim.input_map.terms] == ["command", "command", "actuated"]
+    assert lim.B.shape == (mimo["order"], 3) and lim.C.shape == (3, mimo["order"])
+    assert lim.output_names == ("dx", "dy", "dpsi")
+    assert len(lim.integrator_states) == 3 and mimo["checks"]["poles"]["stable"]
     # the rerun reused every stored trial and auto-approved nothing twice
     con = sqlite3.connect(db)
     assert con.execute("SELECT count(*) FROM trials").fetchone()[0] == 21 * 6 + 3
@@ -78,17 +83,23 @@ def test_batch_never_overrides_an_analysts_decision(batch_db, tmp_path, capsys):
 
 def test_identify_validate_and_export_each_format(batch_db, tmp_path, capsys):
     db, _, _ = batch_db
-    ident = run_json(capsys, "identify", "--channel", "delta", "--order", "4",
+    ident = run_json(capsys, "identify", "--channel", "delta", "--order", "3",
                      "--not-excited", "dx", "--db", str(db))
-    assert ident["order"] == 4 and ident["fit"]["dx"] is None and ident["fit"]["dy"] > 50
+    # rate order 3 plus the exact integrators of the two fitted outputs
+    assert ident["rate_order"] == 3 and ident["order"] == 3 + 2
+    assert ident["fit"]["dx"] is None and ident["fit"]["dy"] > 90
     simo = run_json(capsys, "validate", str(ident["model_id"]), "--db", str(db))
-    assert set(simo["holdout"]) == {"delta"} and simo["holdout"]["delta"]["dx"] is None
-    assert simo["fit"]["dy"] is not None  # a SIMO model validates on its held-out trials
+    held = simo["checks"]["holdout"]
+    assert set(held) == {"delta"} and held["delta"]["from_rest"]["pooled"]["dx"] is None
+    assert simo["fit"]["dy"] is not None  # a channel model validates on its held-out trials
+    assert held["delta"]["trials"] >= 1 and set(held["delta"]["kstep"]) == {"10", "30", "60"}
     merged = run_json(capsys, "merge", "--db", str(db))
     val = run_json(capsys, "validate", str(merged["model_id"]), "--db", str(db))
-    assert set(val["fit"]) == {"dx", "dy", "dpsi"} and set(val["holdout"]) == {"n", "delta"}
-    assert val["holdout"]["delta"]["dx"] is None  # not fitted in channel delta: null
-    assert val["holdout"]["n"]["dy"] is None and val["holdout"]["n"]["dx"] is not None
+    assert set(val["fit"]) == {"dx", "dy", "dpsi"} and val["stable"]
+    assert set(val["checks"]["holdout"]) == {"n", "delta"} and val["combined_trials"] > 0
+    rest = {ch: c["from_rest"]["pooled"] for ch, c in val["checks"]["holdout"].items()}
+    assert rest["delta"]["dx"] is None  # not fitted in channel delta: null
+    assert rest["n"]["dy"] is None and rest["n"]["dx"] is not None
     for fmt in ("json", "mat", "npz"):
         path = tmp_path / f"lim.{fmt}"
         doc = run_json(capsys, "export", str(merged["model_id"]), "-o", str(path),
@@ -157,8 +168,8 @@ def test_batch_config_auto_order(tmp_path):
     from lim.core.batch_config import load_batch_config
 
     cfg = tmp_path / "auto.toml"
-    cfg.write_text('[identification]\norder = { n = "auto" }\n')
-    assert load_batch_config(cfg).identification.order == {"n": None, "delta": 6}
+    cfg.write_text('[identification]\norder = { n = "auto", delta = 3 }\n')
+    assert load_batch_config(cfg).identification.order == {"n": None, "delta": 3}
 
 
 @pytest.mark.parametrize("argv, needle", [

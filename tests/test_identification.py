@@ -1,34 +1,54 @@
-"""SIMO channel identification: decimation, hold-out split, not-excited outputs, fits."""
+"""Channel identification: decimation, hold-out split, structured and subspace methods,
+not-excited outputs, the initial-state policy, on known ship-like systems."""
 
 import json
+import math
 
 import numpy as np
 import pytest
 
 from lim.core.errors import BadInput, LimError
+from lim.core.export import model_from_dict, model_to_dict
 from lim.core.identification import (
     ChannelTrial,
-    SimoModel,
+    at_rest,
     decimate,
     decimate_inputs,
     decimate_outputs,
     holdout_split,
-    identify_simo,
+    identify_channel_model,
 )
+from lim.core.plant_info import ChannelInfo, InputInfo, OutputInfo, PlantInfo
 from lim.core.synthetic import ShipLikeSystem, simulate_trials
 
 DT = 0.1
+U0 = 1.1
 
-SHIP_OUTPUTS = {"output_names": ("dx", "dy", "dpsi"), "output_units": ("m", "m", "deg")}
+PLANT = PlantInfo(
+    "ship-like", "h", (InputInfo("n", "-", "", 0.0, 10.0, 7.0),
+                       InputInfo("delta", "deg", "", -35.0, 35.0, 0.0)),
+    (OutputInfo("dx", "m"), OutputInfo("dy", "m"), OutputInfo("dpsi", "deg")), U0,
+    {"n": ChannelInfo("n", (1.0,), (10.0,), 300.0, 1.0, "dx", "dx"),
+     "delta": ChannelInfo("delta", (2.0,), (2.0,), 300.0, 2.0, "dpsi", "dpsi")},
+    coupling=(("dpsi", "dy", U0 * math.pi / 180.0),))
+"""A plant declaration matching :class:`ShipLikeSystem`: dy integrates U0 * dpsi."""
 
 
-def channel_trials(system, n_trials=6, duration_s=300, period_s=10, noise=0.0, seed=2,
-                   first_id=1):
+def channel_trials(system, column=0, n_trials=10, duration_s=300, period_s=10, noise=0.0,
+                   seed=2, first_id=1):
     a, b, c = system.discrete(DT)
     us, ys = simulate_trials(a, b, c, n_trials, int(duration_s / DT) + 1,
                              int(period_s / DT), 1.0, seed, noise)
-    return [ChannelTrial(first_id + i, u, y) for i, (u, y) in enumerate(zip(us, ys,
-                                                                          strict=True))]
+    out = []
+    for i, (u, y) in enumerate(zip(us, ys, strict=True)):
+        du = np.zeros((len(u), 2))
+        du[:, column] = u[:, 0]
+        out.append(ChannelTrial(first_id + i, du, y))
+    return out
+
+
+SURGE = ShipLikeSystem(k_yaw=0.0)  # channel n: only dx
+YAW = ShipLikeSystem(k_speed=0.0)  # channel delta: dy and dpsi
 
 
 def test_decimation_keeps_an_integrating_ramp_exactly_to_the_last_sample():
@@ -58,7 +78,7 @@ def test_inputs_become_means_of_their_hold_intervals():
 
 
 def test_sample_time_must_be_a_multiple_of_the_step():
-    with pytest.raises(BadInput, match="not a whole multiple"):
+    with pytest.raises(BadInput, match="ts_s"):
         decimate(np.zeros((50, 1)), np.zeros((50, 3)), 0.1, 0.25)
 
 
@@ -74,46 +94,87 @@ def test_holdout_split_is_deterministic_by_trial_id():
         holdout_split([1, 1, 2], 5)
 
 
-def test_channel_with_unexcited_outputs():
-    trials = channel_trials(ShipLikeSystem(k_yaw=0.0), noise=np.array([0.002, 1e-4, 1e-4]))
-    m = identify_simo(trials, "dn", **SHIP_OUTPUTS)
-    assert m.excited == (True, False, False)
-    assert m.fit["dy"] is None and m.fit["dpsi"] is None
-    assert m.fit["dx"] > 99.0
-    assert np.all(m.C[1:] == 0) and np.any(m.C[0] != 0)
-    assert m.order == 2, m.order_reason  # speed lag and the dx integrator
-    assert m.holdout_ids == [5] and m.estimation_ids == [1, 2, 3, 4, 6]
-    assert m.fit_on == "holdout" and list(m.fit_per_trial) == [5]
+def test_structured_surge_channel_has_an_exact_integrator_and_the_true_lag():
+    trials = channel_trials(SURGE, noise=np.array([0.002, 1e-4, 1e-4]))
+    m = identify_channel_model(trials, PLANT, "n", dt_s=DT, input_map="identity")
+    assert m.excited == (True, False, False)  # dy, dpsi: noise only
+    assert np.all(m.C[1:] == 0) and m.channel == "n"
+    assert m.integrator_states == (0,) and m.A[0, 0] == 1.0  # exactly, by construction
+    rate = np.linalg.eigvals(m.A[1:, 1:])
+    np.testing.assert_allclose(np.sort(rate.real), [np.exp(-1 / 40)], atol=2e-3)
+    rec = m.identification
+    assert rec["method"] == "structured" and rec["order"] == 1
+    assert "forward selection" in rec["order_reason"]
+    assert rec["holdout_ids"] == [5, 10] and len(rec["estimation_ids"]) == 8
+    assert m.input_names == ("dn",)
 
 
-def test_fully_excited_channel_fits_every_output():
-    trials = channel_trials(ShipLikeSystem(), n_trials=5, noise=0.002)
-    m = identify_simo(trials, "dn", **SHIP_OUTPUTS, ts_s=1.0)
-    assert m.excited == (True, True, True)
-    assert all(v > 99.0 for v in m.fit.values()), m.fit
-    eig = np.sort(np.linalg.eigvals(m.A).real)
-    np.testing.assert_allclose(eig, [np.exp(-1 / 12), np.exp(-1 / 40), 1, 1], atol=5e-3)
+def test_structured_yaw_channel_keeps_the_integrator_pair_and_its_coupling():
+    trials = channel_trials(YAW, column=1, period_s=5)
+    m = identify_channel_model(trials, PLANT, "delta", dt_s=DT, input_map="identity",
+                               not_excited=("dx",))
+    assert m.excited == (False, True, True)
+    assert m.integrator_states == (0, 1)
+    np.testing.assert_allclose(m.A[:2, :2], [[1.0, U0 * math.pi / 180.0], [0.0, 1.0]],
+                               atol=1e-15)
+    rate = np.linalg.eigvals(m.A[2:, 2:])
+    assert np.max(np.abs(rate)) <= 0.995
+    np.testing.assert_allclose(np.sort(np.abs(rate))[-1], np.exp(-1 / 12), atol=3e-3)
 
 
-def test_excited_override_and_no_output_excited():
-    trials = channel_trials(ShipLikeSystem(k_yaw=0.0), n_trials=3)
-    m = identify_simo(trials, "dn", **SHIP_OUTPUTS, excited=(True, False, False), holdout_every=0)
-    assert m.fit_on == "estimation" and m.holdout_ids == []
+def test_subspace_method_stays_available_and_says_what_it_estimates():
+    trials = channel_trials(SURGE, n_trials=6, noise=0.002)
+    m = identify_channel_model(trials, PLANT, "n", dt_s=DT, method="subspace", order=2,
+                               input_map="identity")
+    assert m.identification["method"] == "subspace" and m.integrator_states == ()
+    assert "initial states estimated" in m.identification["note"]
+    assert len(m.identification["singular_values"]) > 2
+
+
+def test_a_trial_that_does_not_start_at_rest_gets_its_initial_state_estimated():
+    a, b, c = SURGE.discrete(DT)
+    trials = channel_trials(SURGE, n_trials=10)
+    # trial 3 starts already moving: a speed deviation of 0.1 m/s decaying over 40 s
+    k = trials[2].dy.shape[0]
+    x0 = np.array([0.1, 0.0, 0.0, 0.0, 0.0])
+    free = np.empty((k, 3))
+    x = x0.copy()
+    for i in range(k):
+        free[i] = c @ x
+        x = a @ x
+    moved = ChannelTrial(3, trials[2].du, trials[2].dy + free,
+                         at_rest=at_rest(trials[2].du, trials[2].dy + free, DT))
+    assert not moved.at_rest and at_rest(trials[0].du, trials[0].dy, DT)
+    data = trials[:2] + [moved] + trials[3:]
+    m = identify_channel_model(data, PLANT, "n", dt_s=DT, input_map="identity")
+    assert m.identification["x0_estimated_ids"] == [3]
+    rate = np.linalg.eigvals(m.A[1:, 1:]).real
+    np.testing.assert_allclose(rate, [np.exp(-1 / 40)], atol=2e-3)
+    with pytest.raises(BadInput, match="x0: zero was forced, but trial 3"):
+        identify_channel_model(data, PLANT, "n", dt_s=DT, x0="zero")
+
+
+def test_bad_requests_are_named():
+    trials = channel_trials(SURGE, n_trials=4)
+    with pytest.raises(BadInput, match="input_map: unknown map 'square-root'"):
+        identify_channel_model(trials, PLANT, "n", dt_s=DT, input_map="square-root")
+    with pytest.raises(BadInput, match="channel: plant 'ship-like' has no channel 'rudder'"):
+        identify_channel_model(trials, PLANT, "rudder", dt_s=DT)
+    with pytest.raises(BadInput, match="no approved trials for channel n"):
+        identify_channel_model([], PLANT, "n", dt_s=DT)
+    with pytest.raises(BadInput, match="not_excited: unknown output 'dz'"):
+        identify_channel_model(trials, PLANT, "n", dt_s=DT, not_excited=("dz",))
     silent = [ChannelTrial(t.trial_id, t.du, np.zeros_like(t.dy)) for t in trials]
     with pytest.raises(LimError, match="excites no output"):
-        identify_simo(silent, "dn", **SHIP_OUTPUTS)
+        identify_channel_model(silent, PLANT, "n", dt_s=DT)
 
 
-def test_no_trials_is_bad_input():
-    with pytest.raises(BadInput, match="no approved trials for channel n"):
-        identify_simo([], "n", **SHIP_OUTPUTS)
-
-
-def test_simo_model_survives_json():
-    trials = channel_trials(ShipLikeSystem(k_yaw=0.0), n_trials=3)
-    m = identify_simo(trials, "dn", **SHIP_OUTPUTS)
-    back = SimoModel.from_dict(json.loads(json.dumps(m.to_dict())))
-    for k in ("A", "B", "C", "D", "singular_values"):
+def test_the_model_survives_json_with_its_map_structure_and_record():
+    trials = channel_trials(SURGE, n_trials=10)
+    m = identify_channel_model(trials, PLANT, "n", dt_s=DT, input_map="pair")
+    back = model_from_dict(json.loads(json.dumps(model_to_dict(m))))
+    for k in ("A", "B", "C", "D"):
         assert np.array_equal(getattr(back, k), getattr(m, k))
-    assert back.fit == m.fit and back.excited == m.excited
-    assert back.fit_per_trial == m.fit_per_trial and back.holdout_ids == m.holdout_ids
+    assert back.input_map == m.input_map and back.input_names == ("dn", "dn2")
+    assert back.integrator_states == m.integrator_states and back.excited == m.excited
+    assert back.identification["order_reason"] == m.identification["order_reason"]

@@ -1,68 +1,60 @@
-"""Merge of SIMO models into the LIM, reduction, continuous form and validation."""
+"""The merge of channel models into the LIM, reduction and continuous form."""
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from test_identification import DT, PLANT, SURGE, YAW, channel_trials
 
 from lim.core.errors import BadInput, LimError
-from lim.core.identification import ChannelTrial, SimoModel, identify_simo
+from lim.core.identification import ChannelTrial, identify_channel_model
 from lim.core.lim_model import (
     LimModel,
     continuous_form,
     discrete_form,
     merge,
     minimal_realisation,
-    validate,
 )
-from lim.core.synthetic import ShipLikeSystem, held_gaussian_input, simulate_trials
-
-DT = 0.1
-SURGE = ShipLikeSystem(k_yaw=0.0)  # channel n: only dx
-YAW = ShipLikeSystem(k_speed=0.0)  # channel delta: dy and dpsi
-
-
-SHIP_OUTPUTS = {"output_names": ("dx", "dy", "dpsi"), "output_units": ("m", "m", "deg")}
-
-
-def simo(system, name, seed, period_s, std):
-    a, b, c = system.discrete(DT)
-    us, ys = simulate_trials(a, b, c, 5, 3001, int(period_s / DT), std, seed, 0.001)
-    return identify_simo([ChannelTrial(i, u, y) for i, (u, y) in enumerate(zip(us, ys,
-                                                                               strict=True))],
-                         name, input_unit={"dn": "-", "ddelta": "deg"}[name], **SHIP_OUTPUTS)
+from lim.core.model_checks import check_model
+from lim.core.synthetic import ShipLikeSystem, held_gaussian_input
 
 
 @pytest.fixture(scope="module")
 def channels():
-    return simo(SURGE, "dn", 1, 15, 1.0), simo(YAW, "ddelta", 2, 2, 2.0)
+    mn = identify_channel_model(channel_trials(SURGE, period_s=15), PLANT, "n", dt_s=DT,
+                                input_map="pair")
+    md = identify_channel_model(channel_trials(YAW, column=1, period_s=5), PLANT, "delta",
+                                dt_s=DT, input_map="identity", not_excited=("dx",))
+    return mn, md
 
 
-def test_merge_is_block_diagonal_with_stacked_c(channels):
+def test_merge_is_block_diagonal_with_stacked_c_and_keeps_maps_and_integrators(channels):
     mn, md = channels
-    lim = merge([mn, md], operating_point={"n": 7.0, "delta_deg": 0.0, "u_mps": 1.1})
+    lim = merge([mn, md], operating_point={"n": 7.0, "delta": 0.0, "u_mps": 1.1})
     n1, n2 = mn.order, md.order
-    assert lim.A.shape == (n1 + n2, n1 + n2) and lim.B.shape == (n1 + n2, 2)
-    assert lim.C.shape == (3, n1 + n2) and lim.D.shape == (3, 2)
+    assert lim.A.shape == (n1 + n2, n1 + n2) and lim.B.shape == (n1 + n2, 3)
     np.testing.assert_array_equal(lim.A, sla.block_diag(mn.A, md.A))
     np.testing.assert_array_equal(lim.B, sla.block_diag(mn.B, md.B))
     np.testing.assert_array_equal(lim.C, np.hstack([mn.C, md.C]))
-    assert lim.input_names == ("dn", "ddelta") and lim.input_units == ("-", "deg")
-    assert lim.output_units == ("m", "m", "deg")
-    assert lim.provenance["channels"]["dn"]["estimation_ids"] == mn.estimation_ids
+    assert lim.input_names == ("dn", "dn2", "ddelta") and lim.channel is None
+    assert lim.integrator_states == (0, n1, n1 + 1)
+    assert np.all(lim.A[np.ix_(lim.integrator_states, lim.integrator_states)].diagonal() == 1)
+    assert lim.excited == (True, True, True)
+    assert lim.input_map.names == ("dn", "dn2", "ddelta")
+    assert set(lim.provenance["channels"]) == {"n", "delta"}
     assert lim.provenance["software"].startswith("lim ")
     assert lim.to_ss().dt == mn.ts_s
 
 
-def test_merge_refuses_mixed_sample_times_and_repeated_inputs(channels):
+def test_merge_refuses_mixed_sample_times_and_repeated_channels(channels):
     mn, md = channels
-    other = SimoModel(**{**vars(md), "ts_s": 2.0})
+    other = LimModel(**{**vars(md), "ts_s": 2.0})
     with pytest.raises(BadInput, match="sample times"):
         merge([mn, other])
-    with pytest.raises(BadInput, match="one model per input"):
+    with pytest.raises(BadInput, match="one model per channel"):
         merge([mn, mn])
 
 
-def test_validation_on_trials_where_both_inputs_vary(channels):
+def test_the_merged_model_predicts_trials_where_both_inputs_vary(channels):
     lim = merge(list(channels))
     an, bn, cn = SURGE.discrete(DT)
     ad, bd, cd = YAW.discrete(DT)
@@ -74,11 +66,9 @@ def test_validation_on_trials_where_both_inputs_vary(channels):
     for k in range(2001):
         y.append(c @ x)
         x = a @ x + b @ u[k]
-    v = validate(lim, [ChannelTrial("both-1", u, np.array(y))])
-    assert all(f > 98.0 for f in v.fit.values()), v.fit
-    assert list(v.fit_per_trial) == ["both-1"]
-    with pytest.raises(BadInput, match="have 1 inputs and 3 outputs, the model 2 and 3"):
-        validate(lim, [ChannelTrial(1, u[:, :1], np.array(y))])
+    checks = check_model(lim, [ChannelTrial("both-1", u, np.array(y))], DT)
+    assert all(v > 98.0 for v in checks["from_rest"]["pooled"].values()), checks["from_rest"]
+    assert checks["poles"]["unstable"] == 0 and checks["poles"]["integrators"] == 3
 
 
 def test_continuous_form_of_a_zoh_system_is_its_continuous_model():
@@ -114,11 +104,17 @@ def test_duplicated_integrator_is_removed_by_the_reduction():
                                    c @ np.linalg.matrix_power(a, k) @ b, atol=1e-12)
 
 
-def test_reduction_keeps_a_minimal_merge(channels):
+def test_reduction_removes_redundant_states_and_keeps_the_input_output_map(channels):
     full = merge(list(channels))
     reduced = merge(list(channels), reduce_tol=1e-9)
-    assert reduced.order == full.order
-    assert reduced.provenance["reduce_tol"] == 1e-9
+    # the pair map's two input copies share one pole and feed one output: one state of the
+    # pair is unobservable, the reduction removes it
+    assert reduced.order == full.order - 1
+    assert reduced.provenance["reduce_tol"] == 1e-9 and reduced.integrator_states == ()
+    for k in range(30):
+        np.testing.assert_allclose(
+            reduced.C @ np.linalg.matrix_power(reduced.A, k) @ reduced.B,
+            full.C @ np.linalg.matrix_power(full.A, k) @ full.B, atol=1e-9)
 
 
 def test_lim_model_checks_shapes():

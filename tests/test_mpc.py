@@ -16,16 +16,15 @@ from lim.core.closed_loop import (
 from lim.core.environment import WindModel
 from lim.core.errors import BadInput
 from lim.core.export import model_to_dict
+from lim.core.input_map import InputMap, MapTerm
 from lim.core.lim_model import LimModel
 from lim.core.mpc import (
-    IdentityMap,
+    CommandMap,
     Mpc,
     MpcModel,
     MpcSettings,
     QpFailed,
-    ThrustMap,
     balance_states,
-    input_maps_from_dict,
 )
 from lim.core.plants.lng_carrier import LngCarrier
 from lim.core.plants.lng_reference_lim import reference_lim
@@ -39,9 +38,8 @@ C_LIN = np.array([[0.0, 1.0]])
 
 
 def linear_model(**extra) -> MpcModel:
-    return MpcModel(A=A_LIN, B=B_LIN, C=C_LIN, ts_s=1.0, input_names=("du",),
-                    output_names=("y",), plant_inputs=("u",), maps=(IdentityMap(0.0),),
-                    **extra)
+    return MpcModel(A=A_LIN, B=B_LIN, C=C_LIN, ts_s=1.0,
+                    input_map=InputMap.identity(("u",), [0.0]), output_names=("y",), **extra)
 
 
 def linear_settings(**over) -> MpcSettings:
@@ -126,24 +124,54 @@ def test_bad_settings_are_one_line_errors():
 # ----------------------------------------------------------------- maps and model form
 
 def test_thrust_map_round_trip_and_slope():
-    mp = ThrustMap(7.0)
+    mp = CommandMap("thrust", 7.0)
     n = np.array([6.0, 7.0, 8.0])
     assert np.allclose(mp.inverse(mp.forward(n)), n)
     assert mp.forward(7.0) == 0.0
-    assert np.allclose(mp.derivative(n), n / 7.0)
     assert mp.min_slope(6.0, 8.0) == pytest.approx(6.0 / 7.0)
+    assert mp.min_slope(-1.0, 8.0) == 0.0      # the slope vanishes at n = 0
 
 
-def test_input_map_entry_is_validated():
-    op = {"n": 7.0, "delta_deg": 0.0}
-    names, maps = input_maps_from_dict({"dn": {"kind": "thrust"}}, ("dn", "ddelta"), op)
-    assert names == ("n", "delta") and maps == (ThrustMap(7.0), IdentityMap(0.0))
-    for bad, msg in [({"dq": {"kind": "thrust"}}, "no model input 'dq'"),
-                     ({"dn": {"kind": "square"}}, "input_map.dn.kind"),
-                     ({"dn": {"kind": "thrust", "n0": "7"}}, "input_map.dn.n0"),
-                     ({"dn": {"kind": "thrust", "gain": 1}}, "unknown key 'gain'")]:
-        with pytest.raises(BadInput, match=msg):
-            input_maps_from_dict(bad, ("dn", "ddelta"), op)
+def test_a_map_without_a_decidable_term_is_refused():
+    only_square = InputMap((MapTerm("du2", "square", "u", 1.0),), ("u",))
+    with pytest.raises(BadInput, match="no deviation or thrust term of 'u'"):
+        MpcModel(A=A_LIN, B=B_LIN, C=C_LIN, ts_s=1.0, input_map=only_square,
+                 output_names=("y",))
+
+
+# a first-order plant whose input acts as du + du^2 / (2 u0): the pair map, exactly
+A_SQ, B_SQ, C_SQ = np.array([[0.9]]), np.array([[0.1, 0.1]]), np.array([[1.0]])
+PAIR = InputMap((MapTerm("du", "deviation", "u", 1.0), MapTerm("du2", "square", "u", 1.0)),
+                ("u",))
+
+
+def _run_pair(model: MpcModel, ref: float, steps: int = 150):
+    s = linear_settings(command_bounds={"u": (-1.0, 3.0)}, rate_limits_per_s={"u": 1.0})
+    mpc = Mpc(model, s)
+    x = np.zeros(1)
+    for _ in range(steps):
+        st = mpc.step(C_SQ @ x, [ref])
+        du = st.command[0] - 1.0
+        x = A_SQ @ x + B_SQ @ np.array([du, du * du / 2.0])
+    return mpc, float((C_SQ @ x)[0]), float(st.command[0])
+
+
+def test_the_square_of_a_pair_map_enters_the_prediction():
+    exact = MpcModel(A=A_SQ, B=B_SQ, C=C_SQ, ts_s=1.0, input_map=PAIR, output_names=("y",))
+    assert exact.plant_inputs == ("u",) and exact.primary == (0,) and exact.secondary == (1,)
+    mpc, y, c = _run_pair(exact, ref=0.5)
+    # steady state: du + du^2 / 2 = 0.5, du = sqrt(2) - 1, with no disturbance left to
+    # explain: the model's square term carried it
+    assert y == pytest.approx(0.5, abs=1e-3) and c - 1.0 == pytest.approx(math.sqrt(2) - 1,
+                                                                          abs=1e-3)
+    disturbance = mpc.observer.estimate[mpc.observer.n_model:]   # offset and drift rate
+    assert np.max(np.abs(disturbance)) < 1e-4
+    plain = MpcModel(A=A_SQ, B=B_SQ[:, :1], C=C_SQ, ts_s=1.0,
+                     input_map=InputMap.identity(("u",), [1.0]), output_names=("y",))
+    mpc_plain, y_plain, _ = _run_pair(plain, ref=0.5)
+    assert y_plain == pytest.approx(0.5, abs=1e-3)           # offset-free all the same
+    plain_dist = mpc_plain.observer.estimate[mpc_plain.observer.n_model:]
+    assert np.max(np.abs(plain_dist)) > 1e-2  # ... by a disturbance the square explained
 
 
 def test_mpc_reads_the_exported_json_form_with_its_input_map():
@@ -151,10 +179,14 @@ def test_mpc_reads_the_exported_json_form_with_its_input_map():
                    D=np.zeros((3, 2)), ts_s=1.0, operating_point={"n": 7.0, "delta_deg": 0.0},
                    input_names=("dn", "ddelta"), output_names=("dx", "dy", "dpsi"))
     d = json.loads(json.dumps(model_to_dict(lim)))
-    assert MpcModel.from_dict(d).maps == (IdentityMap(7.0), IdentityMap(0.0))
-    d["input_map"] = {"dn": {"kind": "thrust", "n0": 7.0}}
-    m = MpcModel.from_dict(d)
-    assert m.maps[0] == ThrustMap(7.0) and m.plant_inputs == ("n", "delta")
+    m = MpcModel.from_dict(d)   # no map: identity maps of the input names
+    assert m.maps == (CommandMap("deviation", 7.0), CommandMap("deviation", 0.0))
+    thrust = InputMap((MapTerm("vn", "thrust", "n", 7.0), MapTerm("ddelta", "deviation",
+                                                                   "delta", 0.0)),
+                      ("n", "delta"))
+    lim.input_map, lim.input_names = thrust, thrust.names
+    m = MpcModel.from_dict(json.loads(json.dumps(model_to_dict(lim))))
+    assert m.maps[0] == CommandMap("thrust", 7.0) and m.plant_inputs == ("n", "delta")
     assert np.allclose(m.operating_commands, [7.0, 0.0])
 
 

@@ -50,11 +50,12 @@ async def _flow(db, out):
         await pilot.press("ctrl+r")
         await wait_idle(pilot, ident)
         assert "delta" in ident.models, str(ident.query_one("#ident-status").render())
-        assert ident.models["delta"].fit["dpsi"] is not None
+        assert ident.models["delta"].checks["from_rest"]["pooled"]["dpsi"] is not None
         await pilot.press("ctrl+g")
         await wait_idle(pilot, ident)
         assert ident.mimo is not None, str(ident.query_one("#ident-status").render())
-        assert ident.mimo.B.shape[1] == 2
+        assert ident.mimo.input_map.plant_inputs == ("n", "delta")
+        assert ident.mimo.B.shape[1] == ident.mimo.input_map.width
         ident.query_one("#ident-path").value = str(out)
         await pilot.press("ctrl+e")
         await wait_idle(pilot, ident, "export")

@@ -59,19 +59,30 @@ def _render(console, doc: dict) -> None:
     from lim.core.cli.cmd_sweep import render_cells
 
     render_cells(console, {"cells": [c for c in doc["cells"] if c["channel"] != "both"]})
-    table = Table(title="models (fit % on held-out approved trials; MIMO on combined trials)")
     outputs = list(doc["models"]["mimo"]["fit"])
-    for col in ("model", "id", "order", "trials", *outputs):
+    table = Table(title="models: checks on held-out approved trials (MIMO: combined trials)")
+    for col in ("model", "id", "order", "trials", *(f"{o} rest / 60 s" for o in outputs),
+                "max pole", "step err"):
         table.add_column(col, justify="right" if col != "model" else "left")
     for name, m in doc["models"].items():
-        fit = m["fit"]
+        c = m.get("checks") or {}
+        rest = (c.get("from_rest") or {}).get("pooled", {})
+        ahead = ((c.get("kstep") or {}).get("60") or {}).get("pooled", {})
+        poles = c.get("poles") or {}
+        steps = [v for st in (c.get("steps") or {}).values()
+                 for per in st["max_abs_error_pct"].values() for v in per.values()
+                 if v is not None]
         table.add_row(name, str(m["model_id"]), str(m["order"]),
                       str(m.get("trials_used", m.get("combined_trials", ""))),
-                      *(_fit(fit.get(k)) for k in outputs))
+                      *(f"{_fit(rest.get(o))} / {_fit(ahead.get(o))}" for o in outputs),
+                      "-" if not poles else
+                      (f"{poles['max_non_integrator']:.4f}" + (" UNSTABLE" if poles["unstable"]
+                                                              else "")),
+                      f"{max(steps):.1f} %" if steps else "-")
     console.print(table)
     console.print(f"model written to {shown(doc['model_path'])}; {doc['auto_approved']} trials "
                   f"auto-approved; {doc['elapsed_s']:.1f} s")
 
 
 def _fit(v) -> str:
-    return "not excited" if v is None else f"{v:.1f}"
+    return "-" if v is None else f"{v:.1f}"

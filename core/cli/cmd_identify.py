@@ -1,46 +1,93 @@
-"""``lim-core identify``: a channel's SIMO model from its approved trials."""
+"""``lim-core identify``: a channel's model from its approved trials, with its checks."""
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path, positive_float, shown
+from lim.core.cli.common import db_path, float_list, positive_float, shown, whole_number
 
 
 def add_parser(sub, parents) -> None:
     p = sub.add_parser("identify", parents=[parents["json"], parents["db"]],
-                       help="identify a channel's SIMO model from its approved trials",
-                       description="Multi-trial subspace identification of one channel from "
-                                   "the approved trials (every 5th held out for the fit).")
+                       help="identify a channel's model from its approved trials",
+                       description="Identify one channel from its approved trials (every "
+                                   "5th held out) and check the model as an MPC uses it: "
+                                   "from rest, k steps ahead, poles, held steps against the "
+                                   "plant. Default method: exact integrators and stable rate "
+                                   "dynamics (structured), order by the held-out 60-s fit.")
     p.add_argument("--channel", required=True, help="the channel (an input of the plant)")
-    p.add_argument("--order", type=int, help="model order (default: from the singular values)")
+    p.add_argument("--method", choices=("structured", "subspace"), default="structured",
+                   help="structured (default) or black-box subspace")
+    p.add_argument("--order", type=whole_number("--order", 1, 10_000),
+                   help="model order (structured: of the rate dynamics); default automatic")
+    p.add_argument("--input-map", metavar="MAP",
+                   help="identity (the paper's plain model), thrust, pair or actuated "
+                        "(default: the channel's)")
     p.add_argument("--ts", type=positive_float("--ts"), default=1.0,
                    help="identification sample time [s] (default 1)")
-    p.add_argument("--horizon", type=int, default=20, help="block rows of the Hankel matrices")
-    p.add_argument("--not-excited", metavar="LIST", default="",
-                   help="outputs not to fit, comma separated (e.g. dx for channel delta)")
-    p.add_argument("--method", choices=("moesp", "n4sid", "cva"), default="moesp")
-    p.add_argument("--refine", action="store_true", help="prediction-error refinement")
-    p.add_argument("--holdout-every", type=int, default=5,
-                   help="hold out every k-th approved trial for the fit (0: none)")
+    p.add_argument("--horizons", type=float_list("--horizons", 0.0, strict=True),
+                   metavar="LIST",
+                   help="k-step horizons of the checks [s] (default 10,30,60)")
+    p.add_argument("--x0", choices=("auto", "zero", "estimate"), default="auto",
+                   help="initial states: from the rest test (auto), zero, or estimated")
+    p.add_argument("--not-excited", metavar="LIST",
+                   help="outputs not to fit, comma separated (default: the channel's)")
+    p.add_argument("--holdout-every", type=whole_number("--holdout-every", 0, 10_000),
+                   default=5, help="hold out every k-th approved trial for the checks (0: none)")
+    p.add_argument("--horizon", type=whole_number("--horizon", 1, 10_000),
+                   help="subspace: block rows of the Hankel matrices (default 20)")
+    p.add_argument("--subspace-method", choices=("moesp", "n4sid", "cva"),
+                   help="subspace: the algorithm (default moesp)")
+    p.add_argument("--refine", action="store_true", default=None,
+                   help="subspace: prediction-error refinement")
     p.set_defaults(handler=run)
 
 
+SUBSPACE_ONLY = {"horizon": "--horizon", "subspace_method": "--subspace-method",
+                 "refine": "--refine"}
+
+
 def run(args, out) -> dict:
+    from lim.core.errors import BadInput
     from lim.core.workflow import identify_channel
     from lim.data import Store
 
+    if args.method != "subspace":
+        for attr, flag in SUBSPACE_ONLY.items():
+            if getattr(args, attr) is not None:
+                raise BadInput(f"{flag}: applies to --method subspace only")
+
+    not_excited = (None if args.not_excited is None
+                   else [s for s in args.not_excited.split(",") if s])
     with Store.open(db_path(args), create=False) as store:
-        ident = identify_channel(store, args.channel, order=args.order, ts_s=args.ts,
-                                 horizon=args.horizon, method=args.method, refine=args.refine,
-                                 holdout_every=args.holdout_every,
-                                 not_excited=[s for s in args.not_excited.split(",") if s])
+        ident = identify_channel(store, args.channel, method=args.method, order=args.order,
+                                 input_map=args.input_map, ts_s=args.ts,
+                                 horizons_s=args.horizons, x0=args.x0,
+                                 not_excited=not_excited, holdout_every=args.holdout_every,
+                                 horizon=args.horizon or 20,
+                                 subspace_method=args.subspace_method or "moesp",
+                                 refine=bool(args.refine))
     m = ident.model
+    rec = m.identification
     doc = {"model_id": ident.model_id, "channel": args.channel, "order": m.order,
-           "order_reason": m.order_reason, "fit": m.fit, "fit_on": m.fit_on,
-           "trials_used": len(ident.trial_ids), "estimation_ids": m.estimation_ids,
-           "holdout_ids": m.holdout_ids, "singular_values": m.singular_values}
-    out.emit(doc, lambda d: out.console.print(
-        f"model {d['model_id']}: channel {shown(d['channel'])}, order {d['order']} "
-        f"({d['order_reason']}), {d['trials_used']} trials; fit on {d['fit_on']} trials: "
-        + ", ".join(f"{k} {'not excited' if v is None else f'{v:.1f} %'}"
-                    for k, v in d["fit"].items())))
+           "rate_order": rec["order"] if rec["method"] == "structured" else None,
+           "integrator_states": list(m.integrator_states),
+           "method": rec["method"], "order_reason": rec.get("order_reason"),
+           "fit": m.checks["from_rest"]["pooled"], "checks": m.checks,
+           "trials_used": len(ident.trial_ids), "estimation_ids": rec["estimation_ids"],
+           "holdout_ids": rec["holdout_ids"], "input_map": rec["input_map"],
+           "x0_estimated_ids": rec.get("x0_estimated_ids", []),
+           "timings_s": rec.get("timings", {}), "warnings": m.checks["warnings"]}
+    if "singular_values" in rec:
+        doc["singular_values"] = rec["singular_values"]
+    out.emit(doc, lambda d: _render(out.console, d))
     return doc
+
+
+def _render(console, d: dict) -> None:
+    from lim.core.cli.checks_table import render_checks
+
+    inputs = ", ".join(t["name"] for t in d["input_map"]["terms"])
+    console.print(f"model {d['model_id']}: channel {shown(d['channel'])}, {d['method']}, "
+                  f"order {d['order']}, inputs {shown(inputs)}, {d['trials_used']} trials "
+                  f"({len(d['holdout_ids'])} held out)")
+    console.print(f"order: {shown(d['order_reason'])}")
+    render_checks(console, d["checks"], f"checks on the {d['checks']['on']} trials")

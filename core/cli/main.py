@@ -68,7 +68,9 @@ PARAM_FLAGS = {
     "holdout_every": "--holdout-every", "not_excited": "--not-excited", "workers": "--workers",
     "batch_size": "--batch-size", "scheduler": "--scheduler", "reduce_tol": "--reduce",
     "format": "--format", "heading_tolerance_deg": "--heading-tolerance", "step": "--step",
-    "plant": "--plant", "config": "--config", "output": "-o",
+    "plant": "--plant", "config": "--config", "output": "-o", "input_map": "--input-map",
+    "horizons": "--horizons", "horizons_s": "--horizons", "x0": "--x0",
+    "subspace_method": "--subspace-method",
 }
 """Library errors name the parameter (``period_s: ...``); the CLI shows its flag."""
 

@@ -311,6 +311,8 @@ class LngCarrier(Plant):
     outputs = (Variable("dx", "m", "along-track deviation from the reference"),
                Variable("dy", "m", "cross-track deviation (to starboard)"),
                Variable("dpsi", "deg", "heading deviation"))
+    input_bands = {"n": (6.0, 8.0)}
+    """The paper: "azipod set-points should oscillate between 6 and 8" (slow to full ahead)."""
     input_rates = {"n": 0.2, "delta": 15.0}
     """n: the set point crosses the paper's 6..8 band in 10 s (its shortest change period);
     delta: the pod's slew rate (SPEC 3)."""
@@ -336,22 +338,25 @@ class LngCarrier(Plant):
         """The paper's Table 1 per channel, the default trial lengths and the step analysis.
 
         Channel n: the set point drives the surge speed, so d(dx)/dt is observed and dx
-        bounds the hold (the paper's 68 s at std 1); thrust goes with n^2, so the LIM input
-        is the thrust map. Channel delta: the yaw rate d(dpsi)/dt is observed and dpsi
-        bounds the hold; dx (the speed lost in turns) is even in delta on this symmetric
-        ship: not excited to first order.
+        bounds the hold (the paper's 68 s at std 1); thrust goes with n^2, so the LIM's inputs
+        are the pair [dn, dn^2 / (2 n0)] (the linear and the quadratic part of the thrust,
+        each with its own gains); on this port/starboard-symmetric ship n drives neither dy
+        nor dpsi. Channel delta: the yaw rate d(dpsi)/dt is observed and dpsi bounds the hold;
+        the LIM's input is the pod angle the servo reached (the std-5-deg cells drive it
+        against its 15 deg/s rate limit); dx (the speed lost in turns) is even in delta:
+        not excited to first order.
         """
         return {
             "n": ChannelInfo("n", TABLE1_STD["n"], TABLE1_PERIOD_S["n"],
                              DEFAULT_DURATION_S["n"], step=1.0, observed="dx",
                              constrained="dx", dynamics_duration_s=600.0,
-                             long_periods_s=LONG_PERIOD_S["n"], input_map="thrust", order=4,
-                             refine=True),
+                             long_periods_s=LONG_PERIOD_S["n"], not_excited=("dy", "dpsi"),
+                             input_map="pair"),
             "delta": ChannelInfo("delta", TABLE1_STD["delta"], TABLE1_PERIOD_S["delta"],
                                  DEFAULT_DURATION_S["delta"], step=2.0, observed="dpsi",
                                  constrained="dpsi", dynamics_duration_s=300.0,
                                  long_periods_s=LONG_PERIOD_S["delta"], not_excited=("dx",),
-                                 order=6),
+                                 input_map="actuated"),
         }
 
     def combined_defaults(self) -> CombinedInfo:

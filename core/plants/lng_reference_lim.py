@@ -5,8 +5,8 @@ A reference for the MPC, independent of identification: the finite-difference Ja
 commands ``[n, delta]`` (central differences), completed by the known kinematics of the
 deviations from the reference track, ``dx' = u - u0``, ``dy' = v + u0 dpsi``,
 ``dpsi' = r``, and discretised by zero-order hold at ``ts_s``. It is returned in the exported
-JSON form (:func:`lim.core.export.model_to_dict`) with an ``"input_map"`` entry, so the MPC
-consumes it exactly as it consumes an identified model.
+JSON form (:func:`lim.core.export.model_to_dict`) with its input map, so the MPC consumes it
+exactly as it consumes an identified model.
 
 With the thrust map (default) the model's first input is ``v = (n|n| - n0^2) / (2 n0)`` and
 its actuator state is read as the mapped rate; at the operating point ``dv/dn = 1``, so the
@@ -20,8 +20,8 @@ import math
 import numpy as np
 
 from lim.core.errors import BadInput
+from lim.core.input_map import InputMap, MapTerm
 from lim.core.lim_model import LimModel, discrete_form
-from lim.core.mpc import INPUT_MAP_KEY
 from lim.core.plant import Plant
 
 BODY_STATES = ("u", "v", "r", "n_act", "delta_act")
@@ -100,7 +100,7 @@ def reference_lim(plant: Plant, ts_s: float = 1.0, input_map: str = "thrust") ->
     Returns
     -------
     dict
-        :func:`lim.core.export.model_to_dict` of the model, plus ``"input_map"``.
+        :func:`lim.core.export.model_to_dict` of the model (its ``input_map`` included).
     """
     from lim.core.export import model_to_dict
 
@@ -118,17 +118,18 @@ def reference_lim(plant: Plant, ts_s: float = 1.0, input_map: str = "thrust") ->
     op = {"n": n0, "delta_deg": float(plant.operating_point.inputs["delta"]),
           "u_mps": float(plant.operating_point.speed_mps)}
     info = plant.info()
+    units = {i.name: i.unit for i in info.inputs}
+    imap = InputMap((MapTerm("vn" if input_map == "thrust" else "dn", input_map
+                             if input_map == "thrust" else "deviation", "n", n0,
+                             unit=units["n"]),
+                     MapTerm("ddelta", "deviation", "delta", op["delta_deg"],
+                             unit=units["delta"])), ("n", "delta"))
     model = LimModel(A=A, B=B, C=C, D=np.zeros((3, 2)), ts_s=float(ts_s), operating_point=op,
-                     input_names=tuple(i.deviation_name for i in info.inputs),
-                     input_units=tuple(i.unit for i in info.inputs),
-                     output_names=info.output_names, output_units=info.output_units,
+                     input_map=imap, output_names=info.output_names,
+                     output_units=info.output_units,
                      provenance={"source": "linearised plant (finite differences, ZOH)",
                                  "plant_name": plant.name,
                                  "plant_hash": plant.parameter_hash(),
                                  "states": list(LIM_STATES)})
     d = model_to_dict(model)
-    d[INPUT_MAP_KEY] = {"dn": {"kind": input_map, "plant_input": "n",
-                               **({"n0": n0} if input_map == "thrust" else {"u0": n0})},
-                        "ddelta": {"kind": "identity", "plant_input": "delta",
-                                   "u0": op["delta_deg"]}}
     return d

@@ -23,6 +23,11 @@ from textual_plotext import PlotextPlot
 from lim.core.usertext import clean
 
 
+def pole_flag(checks: dict) -> str:
+    """" UNSTABLE" when the checks found an unstable pole."""
+    return " UNSTABLE" if (checks.get("poles") or {}).get("unstable") else ""
+
+
 def fit_text(value) -> Text:
     """A fit [%] coloured by quality; ``None`` (not excited) as such."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
@@ -158,9 +163,12 @@ class IdentifyScreen(Screen):
         self.models[msg.channel] = msg.model
         self.model_ids[msg.channel] = msg.model_id
         m = msg.model
-        self._status(f"channel {msg.channel}: model {msg.model_id}, order {m.order} "
-                     f"({m.order_reason}), {len(m.estimation_ids)} trials estimated, "
-                     f"{len(m.holdout_ids)} held out")
+        rec = m.identification
+        warn = "".join(f"\n[yellow]warning:[/] {escape(clean(w))}" for w in m.checks["warnings"])
+        self._status(f"channel {msg.channel}: model {msg.model_id}, {rec['method']}, order "
+                     f"{m.order} ({escape(clean(rec.get('order_reason', '')))}), "
+                     f"{len(rec['estimation_ids'])} trials estimated, "
+                     f"{len(rec['holdout_ids'])} held out{warn}")
         self._draw_sv(m)
         self._fill_fits()
 
@@ -172,13 +180,25 @@ class IdentifyScreen(Screen):
             plt.title("singular values (log10): identify a channel to see them")
             plot.refresh()
             return
-        sv = [float(v) for v in model.singular_values if v > 0]
-        logs = [math.log10(v) for v in sv]
-        idx = list(range(1, len(logs) + 1))
-        plt.title(f"singular values (log10), channel {self.channel}: order {model.order}")
-        plt.plot(idx, logs, marker="braille", color="cyan")
-        plt.scatter(idx, logs, marker="dot", color="cyan")
-        plt.vline(model.order + 0.5, "yellow")
+        rec = model.identification
+        scan = rec.get("order_scan")
+        if scan:  # structured: the held-out 60-s fit of each rate order tried
+            orders = [s["order"] for s in scan]
+            scores = [max(s["score"], -100.0) for s in scan]
+            plt.title(f"order scan, channel {self.channel}: held-out 60-s fit [%] by rate order "
+                      f"(chosen {rec['order']})")
+            plt.plot(orders, scores, marker="braille", color="cyan")
+            plt.scatter(orders, scores, marker="dot", color="cyan")
+            plt.vline(rec["order"], "yellow")
+        else:
+            sv = [float(v) for v in rec.get("singular_values", []) if v > 0]
+            logs = [math.log10(v) for v in sv]
+            idx = list(range(1, len(logs) + 1))
+            plt.title(f"singular values (log10), channel {self.channel}: order {model.order}")
+            if logs:
+                plt.plot(idx, logs, marker="braille", color="cyan")
+                plt.scatter(idx, logs, marker="dot", color="cyan")
+                plt.vline(model.order + 0.5, "yellow")
         plot.refresh()
 
     def _fill_fits(self) -> None:
@@ -186,8 +206,10 @@ class IdentifyScreen(Screen):
         table.clear()
         outputs = self.app.plant_info.output_names
         for channel, m in self.models.items():
-            table.add_row(f"{channel} (SIMO #{self.model_ids[channel]})", str(m.order),
-                          *[fit_text(m.fit.get(o)) for o in outputs], m.fit_on)
+            fit = m.checks["from_rest"]["pooled"]
+            table.add_row(f"{channel} (#{self.model_ids[channel]})", str(m.order),
+                          *[fit_text(fit.get(o)) for o in outputs],
+                          f"from rest, {m.checks['on']}" + pole_flag(m.checks))
         if getattr(self, "mimo", None) is not None:
             for label, count, fit in self.mimo_fits:
                 table.add_row(f"MIMO #{self.mimo_id}", str(self.mimo.order),
@@ -217,11 +239,11 @@ class IdentifyScreen(Screen):
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Merged(error=clean(exc)))
             return
-        fits = [(f"held-out {ch} trials", len(simos[ch].holdout_ids), fit)
-                for ch, fit in report.holdout.items()]
+        fits = [(f"held-out {ch} trials", checks["trials"], checks["from_rest"]["pooled"])
+                for ch, checks in report.holdout.items()]
         if report.combined is not None:
-            fits.append((f"trials varying both inputs ({report.combined_selection})",
-                         len(report.combined_ids), report.combined))
+            fits.append((f"trials varying every input ({report.combined_selection})",
+                         len(report.combined_ids), report.combined["from_rest"]["pooled"]))
         self.post_message(self.Merged(model, model_id, fits))
 
     def on_identify_screen_merged(self, msg: Merged) -> None:

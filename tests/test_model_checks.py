@@ -1,0 +1,77 @@
+"""Model checks as the MPC uses a model: from rest, k steps ahead, poles, held steps."""
+
+import numpy as np
+import pytest
+from test_identification import DT, PLANT, SURGE, channel_trials
+
+from lim.core.errors import BadInput
+from lim.core.identification import identify_channel_model
+from lim.core.lim_model import LimModel
+from lim.core.model_checks import check_horizons, check_model, headline, pole_report
+
+
+@pytest.fixture(scope="module")
+def surge():
+    trials = channel_trials(SURGE, n_trials=12, period_s=15)
+    return identify_channel_model(trials, PLANT, "n", dt_s=DT, input_map="identity"), trials
+
+
+def test_a_good_model_scores_on_every_check_and_the_compare_fit_is_labelled(surge):
+    model, trials = surge
+    held = [t for t in trials if t.trial_id in model.identification["holdout_ids"]]
+    c = check_model(model, held, DT)
+    assert c["from_rest"]["pooled"]["dx"] > 99.5 and c["from_rest"]["pooled"]["dy"] is None
+    assert set(c["kstep"]) == {"10", "30", "60"} and c["kstep"]["60"]["worst"]["dx"] > 99
+    assert "initial state estimated" in c["compare_x0_estimated"]["label"]
+    assert c["poles"]["integrators"] == 1 and c["poles"]["unstable"] == 0
+    assert c["poles"]["structural"] and c["warnings"] == [
+        "held steps not run: the plant cannot be loaded (measured trials, or a plant whose "
+        "reference is unknown)"]
+    assert headline(c)["kstep_horizon_s"] == 60.0
+
+
+def test_a_growing_mode_is_flagged_and_a_free_initial_state_hides_it(surge):
+    model, trials = surge
+    bad = LimModel(**{**vars(model), "A": model.A.copy(), "integrator_states": ()})
+    bad.A[1, 1] = 1.004  # a slow growing mode, as the old batch models had
+    c = check_model(bad, trials[:3], DT)
+    assert c["poles"]["unstable"] == 1
+    assert any("unstable pole" in w for w in c["warnings"])
+    assert c["from_rest"]["pooled"]["dx"] < c["compare_x0_estimated"]["pooled"]["dx"]
+
+
+def test_pole_report_classes_and_the_jordan_pair():
+    a = np.array([[1.0, 0.02, 0.0], [0.0, 1.0, 0.3], [0.0, 0.0, 0.9]])
+    r = pole_report(a, [0, 1])
+    assert r["structural"] and r["integrators"] == 2 and r["classes"][2] == "stable"
+    assert r["max_non_integrator"] == pytest.approx(0.9)
+    r = pole_report(np.diag([1.01, 0.5]))
+    assert r["classes"] == ["unstable", "stable"] and r["spectral_radius"] == pytest.approx(1.01)
+
+
+def test_horizons_must_fit_the_trials():
+    assert check_horizons([10, 30], 1.0, 300.0) == (10.0, 30.0)
+    for bad, msg in (([0], "positive multiple"), ([2.5], "positive multiple"),
+                     ([250], "exceeds the shortest trial"), ([], "at least one")):
+        with pytest.raises(BadInput, match=f"horizons: .*{msg}|horizons: {msg}"):
+            check_horizons(bad, 1.0, 300.0)
+
+
+def test_held_steps_against_the_plant_are_reported_per_channel_and_output():
+    from lim.core.plant import load_plant
+    from lim.core.simulate import simulate_trials
+    from lim.core.trial import TrialSpec
+
+    plant = load_plant(None)
+    specs = [TrialSpec.single("n", 0.8, 15.0, k, 400.0) for k in range(10)]
+    results = simulate_trials(plant, specs)
+    from lim.core.identification import ChannelTrial
+
+    trials = [ChannelTrial(k, r.du, r.dy, r.ua) for k, r in enumerate(results)]
+    model = identify_channel_model(trials, plant.info(), "n", dt_s=0.1)
+    c = check_model(model, trials[:2], 0.1, plant=plant)
+    steps = c["steps"]["n"]
+    assert steps["amplitude"] == 1.0 and set(steps["max_abs_error_pct"]) == {"dx"}
+    assert set(steps["max_abs_error_pct"]["dx"]) == {"100", "200", "400"}
+    assert all(r["plant"] != 0 for r in steps["rows"]) and len(steps["rows"]) == 6
+    assert steps["max_abs_error_pct"]["dx"]["400"] < 10.0
