@@ -375,9 +375,9 @@ class CompiledStepper:
 class GenericStepper:
     """Numpy RK4 of ``plant.derivatives`` from any state, for any plant.
 
-    External forces need ``force_rates(state (n_states,), force (3,)) -> (n_states,)``: for
-    the default plant the same formula as the compiled kernel; another plant may provide a
-    method ``external_force_rates`` with that signature.
+    External forces act through ``force_rates(state (n_states,), force (3,)) ->
+    (n_states,)``, by default the plant's :meth:`~lim.core.plant.Plant.force_derivatives`
+    (for the default plant the formula the compiled kernel uses).
     """
 
     method = "generic"
@@ -409,8 +409,7 @@ class GenericStepper:
         h = dt_s
         has_force = forces is not None and np.any(forces)
         if has_force and fr is None:
-            raise BadInput(f"wind: plant {self.plant.name!r} cannot take external forces "
-                           f"(no external_force_rates)")
+            raise BadInput(f"wind: plant {self.plant.name!r} cannot take external forces")
         with np.errstate(all="ignore"):
             for k in range(commands.shape[0]):
                 c = commands[k][None]
@@ -430,15 +429,11 @@ class GenericStepper:
         return out, 0, -1
 
 
-def _lng_force_rates(plant):
-    from lim.core.plants._lng_step import force_rates
-
-    p = plant.p_vector
-
+def _force_rates(plant: Plant):
+    """``rates(state (n_states,), force) -> (n_states,)`` from the plant's
+    :meth:`~lim.core.plant.Plant.force_derivatives`."""
     def rates(state, force):
-        out = np.zeros_like(state)
-        out[3], out[4], out[5] = force_rates(state[2], force[0], force[1], force[2], p)
-        return out
+        return plant.force_derivatives(np.asarray(state)[None], np.asarray(force)[None])[0]
 
     return rates
 
@@ -459,9 +454,7 @@ def make_stepper(plant: Plant, method: str = "auto"):
         return CompiledStepper(plant)
     if method == "compiled":
         raise BadInput(f"method: plant {plant.name!r} has no compiled stepper")
-    if is_lng:
-        return GenericStepper(plant, _lng_force_rates(plant))
-    return GenericStepper(plant, getattr(plant, "external_force_rates", None))
+    return GenericStepper(plant, _force_rates(plant))
 
 
 # ====================================================================== results

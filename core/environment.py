@@ -1,4 +1,4 @@
-"""Environmental disturbances for closed-loop runs: wind with gusts, measurement noise.
+"""Environmental disturbances: wind with gusts, measurement noise (closed loop and trials).
 
 The uniform current is a parameter of the default plant already (``current_speed_mps``,
 ``current_direction_deg``: a drift of the position, :func:`with_current`). Wind is new: a
@@ -13,6 +13,7 @@ Wind model (:class:`WindModel`):
   of std ``gust_std_mps`` and time constant ``gust_time_constant_s``, discretised exactly,
   ``g[k+1] = a g[k] + sqrt(1 - a^2) std e[k]``, ``a = exp(-dt / T)``, started from its
   stationary law; ``e`` from ``numpy.random.default_rng([seed, WIND_STREAM])``;
+  discrete gusts (:meth:`WindModel.events`: Poisson arrivals, ``1 - cos`` bumps) are added;
   ``V`` is kept >= 0; the direction (where it comes from, earth frame, 0 = from north) is fixed;
 - apparent wind: the true wind minus the ship's nominal velocity (``ship_speed_mps`` along
   ``heading_deg``), seen from the bow at the angle ``gamma`` it comes from (0 = head wind,
@@ -32,6 +33,7 @@ import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
+from scipy.signal import lfilter
 
 from lim.core.errors import BadInput
 
@@ -69,6 +71,12 @@ class WindModel:
         Nominal ship speed for the apparent wind [m/s].
     heading_deg : float
         Nominal heading [deg] (the supply ship's track).
+    event_rate_per_h : float
+        Discrete gusts per hour (Poisson; 0: none), each a ``1 - cos`` bump (:meth:`events`).
+    event_peak_mps : float
+        Largest peak of a discrete gust [m/s].
+    event_length_s : float
+        Typical length of a discrete gust [s].
     """
 
     mean_speed_mps: float = 0.0
@@ -85,6 +93,9 @@ class WindModel:
     cn: float = 0.1
     ship_speed_mps: float = 0.0
     heading_deg: float = 0.0
+    event_rate_per_h: float = 0.0
+    event_peak_mps: float = 0.6
+    event_length_s: float = 40.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -97,16 +108,18 @@ class WindModel:
                     or not math.isfinite(value):
                 raise BadInput(f"wind.{f.name}: must be a finite number, got {value!r}")
         for name in ("mean_speed_mps", "gust_std_mps", "air_density", "frontal_area_m2",
-                     "lateral_area_m2", "length_m"):
+                     "lateral_area_m2", "length_m", "event_rate_per_h", "event_peak_mps"):
             if getattr(self, name) < 0:
                 raise BadInput(f"wind.{name}: must be >= 0, got {getattr(self, name)!r}")
+        if self.event_length_s <= 0:
+            raise BadInput(f"wind.event_length_s: must be > 0, got {self.event_length_s!r}")
         if self.gust_time_constant_s <= 0:
             raise BadInput(f"wind.gust_time_constant_s: must be > 0, got "
                            f"{self.gust_time_constant_s!r}")
 
     @property
     def active(self) -> bool:
-        return self.mean_speed_mps > 0 or self.gust_std_mps > 0
+        return self.mean_speed_mps > 0 or self.gust_std_mps > 0 or self.event_rate_per_h > 0
 
     def speed(self, n_steps: int, dt_s: float) -> np.ndarray:
         """True wind speed [m/s] over ``n_steps`` steps of ``dt_s``, shape (n_steps,)."""
@@ -117,11 +130,33 @@ class WindModel:
             rng = np.random.default_rng([self.seed, WIND_STREAM])
             e = rng.standard_normal(n_steps)
             a = math.exp(-dt_s / self.gust_time_constant_s)
-            b = math.sqrt(1.0 - a * a) * self.gust_std_mps
-            g[0] = self.gust_std_mps * e[0]
-            for k in range(1, n_steps):
-                g[k] = a * g[k - 1] + b * e[k]
+            x = math.sqrt(1.0 - a * a) * self.gust_std_mps * e
+            x[0] = self.gust_std_mps * e[0]  # started from the stationary law
+            g = lfilter([1.0], [1.0, -a], x)  # g[k] = a g[k-1] + x[k]
+        t = np.arange(n_steps) * dt_s
+        for start, length, peak in self.events(n_steps * dt_s):
+            inside = (t >= start) & (t < start + length)
+            g[inside] += 0.5 * peak * (1.0 - np.cos(2.0 * math.pi * (t[inside] - start)
+                                                    / length))
         return np.maximum(self.mean_speed_mps + g, 0.0)
+
+    def events(self, duration_s: float) -> list[tuple[float, float, float]]:
+        """The discrete gusts over ``duration_s``: ``(start_s, length_s, peak_mps)`` each.
+
+        Poisson arrivals at ``event_rate_per_h``, starts uniform over the run, lengths
+        uniform in 0.5-1.5 ``event_length_s``, peaks uniform in 0.5-1 ``event_peak_mps``;
+        drawn from ``default_rng([seed, WIND_STREAM, 1])`` (the Gauss-Markov part does not
+        change when events are switched on).
+        """
+        if self.event_rate_per_h <= 0 or duration_s <= 0:
+            return []
+        rng = np.random.default_rng([self.seed, WIND_STREAM, 1])
+        count = int(rng.poisson(self.event_rate_per_h * duration_s / 3600.0))
+        starts = rng.uniform(0.0, duration_s, count)
+        lengths = self.event_length_s * rng.uniform(0.5, 1.5, count)
+        peaks = self.event_peak_mps * rng.uniform(0.5, 1.0, count)
+        return [(float(a), float(b), float(c)) for a, b, c in
+                sorted(zip(starts, lengths, peaks, strict=True))]
 
     def forces(self, n_steps: int, dt_s: float) -> np.ndarray:
         """Earth-frame forces ``[X N, Y N, N N m]``, shape (n_steps, 3) (zeros if calm)."""

@@ -197,10 +197,24 @@ class Plant(ABC):
         """
         return None
 
+    def external_forces(self, seed: int, n_steps: int, dt_s: float) -> np.ndarray | None:
+        """The environment's external forces over a trial of ``seed`` (e.g. wind), held over
+        each step, shape (n_steps, n_force), or ``None`` when the plant has none (default).
+        Seeded by the trial alone, like its inputs and its measurement noise."""
+        return None
+
+    def force_derivatives(self, state: np.ndarray, forces: np.ndarray) -> np.ndarray:
+        """State derivatives (N, n_states) the external ``forces`` (N, n_force) add at
+        ``state`` (N, n_states); needed only by plants whose :meth:`external_forces` gives
+        some."""
+        raise BadInput(f"forces: plant {self.name!r} does not model external forces "
+                       "(no force_derivatives)")
+
     def compiled_simulator(self):
         """An optional compiled fast path, or ``None`` (the generic numpy RK4 is used).
 
-        If given, a callable ``run(commands, dt_s, state0, u0_mps, keep_states)`` returning
+        If given, a callable ``run(commands, dt_s, state0, u0_mps, keep_states, forces)``
+        (``forces`` (N, K, n_force) or ``None``, see :meth:`external_forces`) returning
         ``(deviations (N, K+1, 3), code (N,), fail_step (N,), fail_state (N, n_states),
         states (N, K+1, n_states) or None, actuated (N, K+1, n_inputs) or None)`` with code
         0 ok, 1 NaN, 2 inf, 3 envelope,

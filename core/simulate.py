@@ -120,7 +120,8 @@ def _check_commands(plant: Plant, commands: np.ndarray, dt_s: float) -> np.ndarr
 
 
 def simulate_commands(plant: Plant, commands: np.ndarray, dt_s: float, pose0=None,
-                      keep_states: bool = False, method: str = "auto") -> SimOutput:
+                      keep_states: bool = False, method: str = "auto",
+                      forces: np.ndarray | None = None) -> SimOutput:
     """Simulate a batch of trials from their absolute commands.
 
     Parameters
@@ -137,12 +138,19 @@ def simulate_commands(plant: Plant, commands: np.ndarray, dt_s: float, pose0=Non
         Also return the full state history (memory N (K+1) n_states floats).
     method : {"auto", "compiled", "generic"}
         ``auto`` uses the plant's compiled path when it has one.
+    forces : ndarray, shape (N, K, n_force), optional
+        External forces held over each step (:meth:`~lim.core.plant.Plant.external_forces`).
 
     Returns
     -------
     SimOutput
     """
     cmd = plant.prepare_commands(_check_commands(plant, commands, dt_s), dt_s)
+    if forces is not None:
+        forces = np.asarray(forces, dtype=float)
+        if forces.ndim != 3 or forces.shape[:2] != cmd.shape[:2]:
+            raise BadInput(f"forces: expected shape ({cmd.shape[0]}, {cmd.shape[1]}, ...), "
+                           f"got {forces.shape}")
     s0 = _initial_state(plant, pose0)
     u0 = plant.operating_point.speed_mps
     n_steps = cmd.shape[1]
@@ -153,10 +161,11 @@ def simulate_commands(plant: Plant, commands: np.ndarray, dt_s: float, pose0=Non
     if method not in ("auto", "compiled", "generic"):
         raise BadInput(f"method: expected auto, compiled or generic, got {method!r}")
     if runner is not None:
-        dev, code, fail_step, fail_state, states, act = runner(cmd, dt_s, s0, u0, keep_states)
+        dev, code, fail_step, fail_state, states, act = runner(cmd, dt_s, s0, u0, keep_states,
+                                                               forces)
         status, reason = _statuses(plant, code, fail_step, fail_state, dt_s)
         return SimOutput(t_s, dev, status, reason, states, "compiled", act)
-    states, fail_step, why = rk4_generic(plant, cmd, dt_s, s0)
+    states, fail_step, why = rk4_generic(plant, cmd, dt_s, s0, forces)
     x, y, psi = plant.pose(states)
     dev = deviations(t_s, x, y, psi, u0)
     act = plant.actuated(states)
@@ -188,7 +197,8 @@ def _statuses(plant, code, fail_step, fail_state, dt_s):
     return status, reason
 
 
-def rk4_generic(plant: Plant, commands: np.ndarray, dt_s: float, state0: np.ndarray
+def rk4_generic(plant: Plant, commands: np.ndarray, dt_s: float, state0: np.ndarray,
+                forces: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, list[str | None]]:
     """Fixed-step RK4 of ``plant.derivatives``, vectorised over trials.
 
@@ -202,6 +212,8 @@ def rk4_generic(plant: Plant, commands: np.ndarray, dt_s: float, state0: np.ndar
         Absolute commands, within the limits.
     dt_s : float
     state0 : ndarray, shape (n_states,)
+    forces : ndarray, shape (N, K, n_force), optional
+        External forces, their effect from ``plant.force_derivatives``.
 
     Returns
     -------
@@ -219,7 +231,7 @@ def rk4_generic(plant: Plant, commands: np.ndarray, dt_s: float, state0: np.ndar
     fail_step = np.full(n_trials, -1)
     why: list[str | None] = [None] * n_trials
     try:
-        _rk4_loop(plant, commands, dt_s, s, states, alive, fail_step, why)
+        _rk4_loop(plant, commands, dt_s, s, states, alive, fail_step, why, forces)
     except BadInput:
         raise
     except Exception as exc:  # a user plant's bug, named as such
@@ -228,13 +240,19 @@ def rk4_generic(plant: Plant, commands: np.ndarray, dt_s: float, state0: np.ndar
     return states, fail_step, why
 
 
-def _rk4_loop(plant, commands, h, s, states, alive, fail_step, why) -> None:
+def _rk4_loop(plant, commands, h, s, states, alive, fail_step, why, forces=None) -> None:
     """The RK4 steps of :func:`rk4_generic`, filling ``states`` and the failures in place."""
-    f = plant.derivatives
     n_steps = commands.shape[1]
     with np.errstate(all="ignore"):
         for k in range(n_steps):
             c = commands[:, k]
+            if forces is None:
+                f = plant.derivatives
+            else:
+                fk = forces[:, k]
+
+                def f(x, c, fk=fk):
+                    return plant.derivatives(x, c) + plant.force_derivatives(x, fk)
             k1 = f(s, c)
             k2 = f(s + 0.5 * h * k1, c)
             k3 = f(s + 0.5 * h * k2, c)
@@ -286,7 +304,8 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
             cmd = np.empty((len(idx), n_steps, op.size))
             for j, (c, _) in enumerate(designed):
                 cmd[j] = c[:-1]
-            out = simulate_commands(plant, cmd, dt_s, pose0, method=method)
+            forces = _trial_forces(plant, [specs[i] for i in idx], n_steps, dt_s)
+            out = simulate_commands(plant, cmd, dt_s, pose0, method=method, forces=forces)
             noise = np.asarray(plant.measurement_noise_std(), dtype=float)
             for j, i in enumerate(idx):
                 dev = out.deviations[j]
@@ -299,3 +318,13 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
                     spec=specs[i], clipped_fraction=designed[j][1], status=out.status[j],
                     reason=out.reason[j], ua=ua)
     return results  # type: ignore[return-value]
+
+
+def _trial_forces(plant: Plant, specs: Sequence[TrialSpec], n_steps: int, dt_s: float
+                  ) -> np.ndarray | None:
+    """Each trial's external forces (its own seed), stacked; ``None`` for a calm plant."""
+    series = [plant.external_forces(spec.seed, n_steps, dt_s) for spec in specs]
+    if all(f is None for f in series):
+        return None
+    width = next(f for f in series if f is not None).shape[1]
+    return np.stack([np.zeros((n_steps, width)) if f is None else f for f in series])

@@ -185,3 +185,54 @@ def test_dead_time_on_n_delays_the_response_exactly(plant):
         shifted = simulate_commands(late, cmd, DT, method=method).deviations[0]
         assert np.all(shifted[:21, 0] == pytest.approx(0.0, abs=1e-12))
         assert np.allclose(shifted[20:, 0], now[:-20, 0], atol=1e-9)
+
+
+# ----------------------------------------------------------------- wind in the trials
+
+def _windy(**over):
+    from dataclasses import replace
+
+    from lim.core.plants.lng_carrier import LngCarrier
+
+    base = dict(wind_speed_mps=0.3, wind_direction_deg=60.0, gust_std_mps=0.1,
+                gust_events_per_h=9.0)
+    return LngCarrier(replace(LngCarrier().params, **{**base, **over}))
+
+
+def test_wind_moves_the_ship_seeded_by_the_trial_compiled_as_generic():
+    from lim.core.plants.lng_carrier import LngCarrier
+
+    specs = [TrialSpec.single("delta", 2.0, 2.0, seed, 120.0) for seed in (1, 2)]
+    calm = simulate_trials(LngCarrier(), specs)
+    windy = simulate_trials(_windy(), specs)
+    again = simulate_trials(_windy(), specs[::-1])[::-1]   # another batch order
+    generic = simulate_trials(_windy(), specs, method="generic")
+    for c, w, a, g in zip(calm, windy, again, generic, strict=True):
+        assert np.array_equal(w.dy, a.dy)                   # the trial's own seed
+        assert np.max(np.abs(w.dy - g.dy)) < 1e-9           # one model, two integrators
+        assert np.max(np.abs(w.dy[:, 1] - c.dy[:, 1])) > 0.05  # a side wind pushes dy
+    assert not np.array_equal(windy[0].dy - calm[0].dy, windy[1].dy - calm[1].dy)
+
+
+def test_a_calm_ship_keeps_its_parameter_hash_and_a_windy_one_gets_its_own():
+    from lim.core.plants.lng_carrier import WIND_PARAMETERS, LngCarrier
+
+    calm = LngCarrier()
+    assert not set(WIND_PARAMETERS) & set(calm.parameters())  # as before the wind existed
+    assert _windy().parameter_hash() != calm.parameter_hash()
+    assert _windy().parameter_hash() != _windy(wind_direction_deg=90.0).parameter_hash()
+
+
+def test_gust_events_are_seeded_one_cos_bumps_on_top_of_the_gauss_markov_gust():
+    from lim.core.environment import WindModel
+
+    base = WindModel(mean_speed_mps=0.3, gust_std_mps=0.1, seed=5)
+    with_events = base.with_(event_rate_per_h=20.0, event_peak_mps=0.8, event_length_s=30.0)
+    events = with_events.events(3600.0)
+    assert events == with_events.events(3600.0) and 5 <= len(events) <= 40
+    v0, v1 = base.speed(36000, 0.1), with_events.speed(36000, 0.1)
+    start, length, peak = events[0]
+    k = int(round((start + 0.5 * length) / 0.1))          # the middle of the first bump
+    assert 0.4 <= peak <= 0.8 and v1[k] - v0[k] >= 0.5 * peak
+    quiet = [i for i in range(36000) if all(not a <= i * 0.1 < a + b for a, b, _ in events)]
+    assert np.array_equal(v0[quiet], v1[quiet])          # the events add, nothing else moves

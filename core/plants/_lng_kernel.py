@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-from lim.core.plants.lng_carrier import lng_rhs
+from lim.core.plants.lng_carrier import force_rates, lng_rhs
 
 # no 'nnan'/'ninf': a diverging trial must still be seen as NaN or inf
 _FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -26,9 +26,13 @@ _rhs = numba.njit(inline="always", fastmath=_FASTMATH, error_model="numpy", cach
 CODE_OK, CODE_NAN, CODE_INF, CODE_ENVELOPE = 0, 1, 2, 3
 
 
+_frc = numba.njit(inline="always", fastmath=_FASTMATH, error_model="numpy",
+                  cache=True)(force_rates)
+
+
 @numba.njit(parallel=True, nogil=True, fastmath=_FASTMATH, error_model="numpy", cache=True)
 def _rk4_trials(cmd, dt, s0, u0, p, bounds, dev, act, code, fail_step, fail_state, states,
-                keep):
+                keep, frc, has_frc):
     n_trials, n_steps = cmd.shape[0], cmd.shape[1]
     umin, umax, vmax, rmax = bounds[0], bounds[1], bounds[2], bounds[3]
     c0 = math.cos(s0[2])
@@ -52,15 +56,36 @@ def _rk4_trials(cmd, dt, s0, u0, p, bounds, dev, act, code, fail_step, fail_stat
             nc = cmd[i, k, 0]
             dc = cmd[i, k, 1] / deg
             a0, a1, a2, a3, a4, a5, a6, a7 = _rhs(psi, u, v, r, n, dl, nc, dc, p)
+            if has_frc:  # external forces (wind), rotated by each stage's heading
+                fx, fy, fn = frc[i, k, 0], frc[i, k, 1], frc[i, k, 2]
+                e3, e4, e5 = _frc(psi, fx, fy, fn, p)
+                a3 += e3
+                a4 += e4
+                a5 += e5
             b0, b1, b2, b3, b4, b5, b6, b7 = _rhs(psi + h2 * a2, u + h2 * a3, v + h2 * a4,
                                                   r + h2 * a5, n + h2 * a6, dl + h2 * a7,
                                                   nc, dc, p)
+            if has_frc:
+                e3, e4, e5 = _frc(psi + h2 * a2, fx, fy, fn, p)
+                b3 += e3
+                b4 += e4
+                b5 += e5
             c0_, c1, c2, c3, c4, c5, c6, c7 = _rhs(psi + h2 * b2, u + h2 * b3, v + h2 * b4,
                                                    r + h2 * b5, n + h2 * b6, dl + h2 * b7,
                                                    nc, dc, p)
+            if has_frc:
+                e3, e4, e5 = _frc(psi + h2 * b2, fx, fy, fn, p)
+                c3 += e3
+                c4 += e4
+                c5 += e5
             d0, d1, d2, d3, d4, d5, d6, d7 = _rhs(psi + dt * c2, u + dt * c3, v + dt * c4,
                                                   r + dt * c5, n + dt * c6, dl + dt * c7,
                                                   nc, dc, p)
+            if has_frc:
+                e3, e4, e5 = _frc(psi + dt * c2, fx, fy, fn, p)
+                d3 += e3
+                d4 += e4
+                d5 += e5
             x += h6 * (a0 + 2.0 * (b0 + c0_) + d0)
             y += h6 * (a1 + 2.0 * (b1 + c1) + d1)
             psi += h6 * (a2 + 2.0 * (b2 + c2) + d2)
@@ -115,7 +140,7 @@ def _rk4_trials(cmd, dt, s0, u0, p, bounds, dev, act, code, fail_step, fail_stat
                 break
 
 
-def simulate_lng(commands, dt_s, state0, u0_mps, p, params, keep_states):
+def simulate_lng(commands, dt_s, state0, u0_mps, p, params, keep_states, forces=None):
     """Run the compiled RK4 (see :meth:`lim.core.plant.Plant.compiled_simulator`).
 
     Parameters
@@ -131,6 +156,8 @@ def simulate_lng(commands, dt_s, state0, u0_mps, p, params, keep_states):
     params : LngCarrierParameters
         For the valid envelope.
     keep_states : bool
+    forces : ndarray, shape (N, K, 3), optional
+        Earth-frame external forces ``[X N, Y N, N N m]`` held over each step.
 
     Returns
     -------
@@ -152,7 +179,10 @@ def simulate_lng(commands, dt_s, state0, u0_mps, p, params, keep_states):
     states = np.empty((n_trials, n_steps + 1, 8) if keep_states else (1, 1, 8))
     bounds = np.array([params.u_min_mps, params.u_max_mps, params.v_max_mps,
                        params.r_max_rad_s])
+    has_frc = forces is not None
+    frc = (np.ascontiguousarray(forces, dtype=np.float64) if has_frc
+           else np.zeros((1, 1, 3)))
     _rk4_trials(cmd, float(dt_s), np.asarray(state0, dtype=np.float64), float(u0_mps),
                 np.asarray(p, dtype=np.float64), bounds, dev, act, code, fail_step, fail_state,
-                states, bool(keep_states))
+                states, bool(keep_states), frc, has_frc)
     return dev, code, fail_step, fail_state, (states if keep_states else None), act

@@ -23,24 +23,7 @@ import numba
 import numpy as np
 
 from lim.core.plants._lng_kernel import _FASTMATH, CODE_ENVELOPE, CODE_INF, CODE_NAN
-from lim.core.plants.lng_carrier import lng_rhs
-
-
-def force_rates(psi, fx, fy, nz, p):
-    """Surge [m/s^2], sway [m/s^2] and yaw [rad/s^2] accelerations of external forces.
-
-    Parameters
-    ----------
-    psi : heading [rad] (scalar or array)
-    fx, fy : earth-frame force towards x (north) and y (east) [N]
-    nz : yaw moment [N m]
-    p : ndarray
-        :meth:`~lim.core.plants.lng_carrier.LngCarrierParameters.vector`.
-    """
-    c = np.cos(psi)
-    s = np.sin(psi)
-    return (fx * c + fy * s) / p[0], (fy * c - fx * s) / p[1], nz / p[2]
-
+from lim.core.plants.lng_carrier import force_rates, lng_rhs
 
 _rhs = numba.njit(inline="always", fastmath=_FASTMATH, error_model="numpy", cache=True)(lng_rhs)
 _frc = numba.njit(inline="always", fastmath=_FASTMATH, error_model="numpy",

@@ -121,6 +121,19 @@ class LngCarrierParameters:
     noise_dx_m: float = _p(0.0, "m", "environment: measurement noise std on dx, off")
     noise_dy_m: float = _p(0.0, "m", "environment: measurement noise std on dy, off")
     noise_dpsi_deg: float = _p(0.0, "deg", "environment: measurement noise std on dpsi, off")
+    wind_speed_mps: float = _p(0.0, "m/s", "environment: mean true wind speed, off")
+    wind_direction_deg: float = _p(0.0, "deg", "environment: where the wind comes from "
+                                   "(0: from ahead on the reference track)")
+    gust_std_mps: float = _p(0.0, "m/s", "environment: Gauss-Markov gust std, off")
+    gust_time_constant_s: float = _p(12.0, "s", "environment: gust correlation time")
+    gust_events_per_h: float = _p(0.0, "1/h", "environment: discrete 1-cos gusts per hour, "
+                                  "off")
+    gust_event_peak_mps: float = _p(0.6, "m/s", "environment: largest discrete gust peak")
+    gust_event_length_s: float = _p(40.0, "s", "environment: typical discrete gust length")
+
+    @property
+    def wind_active(self) -> bool:
+        return self.wind_speed_mps > 0 or self.gust_std_mps > 0 or self.gust_events_per_h > 0
 
     def to_dict(self) -> dict:
         """Values, with the Kijima coefficients resolved to numbers."""
@@ -204,6 +217,28 @@ P_NAMES = ("m_u", "m_v", "i_r", "L", "fR0", "fXvv", "fXvr", "fXrr", "fXvvvv",
            "D", "kt0", "kt1", "kt2", "one_w", "one_t", "xP", "yP", "fH", "gH", "jet", "kap",
            "Tn", "Td", "rate", "cx", "cy")
 """Layout of :meth:`LngCarrierParameters.vector` (dimensional, SI)."""
+
+
+WIND_PARAMETERS = ("wind_speed_mps", "wind_direction_deg", "gust_std_mps",
+                   "gust_time_constant_s", "gust_events_per_h", "gust_event_peak_mps",
+                   "gust_event_length_s")
+"""Parameters of the optional wind (left out of the parameter hash while it is calm)."""
+
+
+def force_rates(psi, fx, fy, nz, p):
+    """Surge [m/s^2], sway [m/s^2] and yaw [rad/s^2] accelerations of external forces.
+
+    Parameters
+    ----------
+    psi : heading [rad] (scalar or array)
+    fx, fy : earth-frame force towards x (north) and y (east) [N]
+    nz : yaw moment [N m]
+    p : ndarray
+        :meth:`LngCarrierParameters.vector` (its added masses ``m_u``, ``m_v``, ``i_r``).
+    """
+    c = np.cos(psi)
+    s = np.sin(psi)
+    return (fx * c + fy * s) / p[0], (fy * c - fx * s) / p[1], nz / p[2]
 
 
 def lng_rhs(psi, u, v, r, n, dl, n_cmd, dl_cmd, p):
@@ -332,7 +367,39 @@ class LngCarrier(Plant):
 
     # --- Plant interface ------------------------------------------------------------------
     def parameters(self) -> dict:
-        return self.params.to_dict()
+        d = self.params.to_dict()
+        if not self.params.wind_active:  # calm: the hash of a calm ship stays what it was
+            for k in WIND_PARAMETERS:
+                d.pop(k)
+        return d
+
+    def wind_model(self, seed: int):
+        """The wind of a trial of ``seed`` (:class:`lim.core.environment.WindModel`) on the
+        reference track (heading 0 at the operating speed)."""
+        from lim.core.environment import WindModel
+
+        p = self.params
+        return WindModel(mean_speed_mps=p.wind_speed_mps, direction_deg=p.wind_direction_deg,
+                         gust_std_mps=p.gust_std_mps,
+                         gust_time_constant_s=p.gust_time_constant_s, seed=int(seed),
+                         length_m=p.length_m, ship_speed_mps=self.operating_point.speed_mps,
+                         event_rate_per_h=p.gust_events_per_h,
+                         event_peak_mps=p.gust_event_peak_mps,
+                         event_length_s=p.gust_event_length_s)
+
+    def external_forces(self, seed: int, n_steps: int, dt_s: float) -> np.ndarray | None:
+        """Earth-frame wind forces ``[X N, Y N, N N m]`` (n_steps, 3), or ``None`` in calm."""
+        if not self.params.wind_active:
+            return None
+        return self.wind_model(seed).forces(n_steps, dt_s)
+
+    def force_derivatives(self, state: np.ndarray, forces: np.ndarray) -> np.ndarray:
+        s = np.asarray(state, dtype=float)
+        f = np.asarray(forces, dtype=float)
+        out = np.zeros_like(s)
+        out[..., 3], out[..., 4], out[..., 5] = force_rates(s[..., 2], f[..., 0], f[..., 1],
+                                                            f[..., 2], self.p_vector)
+        return out
 
     def channel_defaults(self) -> dict[str, ChannelInfo]:
         """The paper's Table 1 per channel, the default trial lengths and the step analysis.
@@ -434,8 +501,9 @@ class LngCarrier(Plant):
 
         p = self.p_vector
 
-        def run(commands, dt_s, state0, u0_mps, keep_states):
-            return simulate_lng(commands, dt_s, state0, u0_mps, p, self.params, keep_states)
+        def run(commands, dt_s, state0, u0_mps, keep_states, forces=None):
+            return simulate_lng(commands, dt_s, state0, u0_mps, p, self.params, keep_states,
+                                forces)
 
         return run
 
