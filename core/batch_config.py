@@ -36,6 +36,7 @@ with the file and the key. For the built-in ship::
     order = { n = "auto" }                # per channel; "auto": chosen by the 60-s fit
     input_map = { n = "pair", delta = "actuated" }  # identity, thrust, pair, actuated
     not_excited = { delta = ["dx"] }      # outputs not fitted in a channel
+    drift = false               # a constant drift per trial (current, mean wind) as nuisance
     # subspace method only:
     horizon = 20
     subspace_method = "moesp"   # moesp, n4sid or cva
@@ -89,6 +90,7 @@ class IdentificationOptions:
     horizon: int = 20
     subspace_method: str = "moesp"
     refine: dict = field(default_factory=dict)
+    drift: bool = False
 
     def for_channel(self, channel: str) -> dict:
         """Keyword arguments of :func:`lim.core.workflow.identify_trials` for ``channel``."""
@@ -97,7 +99,7 @@ class IdentificationOptions:
                 "order": self.order.get(channel), "input_map": self.input_map.get(channel),
                 "not_excited": tuple(self.not_excited[channel]) if channel in self.not_excited
                 else None, "horizon": self.horizon, "subspace_method": self.subspace_method,
-                "refine": bool(self.refine.get(channel, False))}
+                "refine": bool(self.refine.get(channel, False)), "drift": self.drift}
 
 
 @dataclass(frozen=True)
@@ -183,7 +185,7 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
                 "criteria": {"file"},
                 "identification": {"method", "ts_s", "holdout_every", "horizons_s", "x0",
                                    "order", "input_map", "not_excited", "horizon",
-                                   "subspace_method", "refine"},
+                                   "subspace_method", "refine", "drift"},
                 "output": {"model"}}
     _known(doc, set(sections), name, "")
     for section, keys in sections.items():
@@ -271,7 +273,8 @@ def _identification(ident: dict, i: IdentificationOptions, plant: PlantInfo, fil
         horizon=_int(ident, "horizon", i.horizon, file, "identification", 2),
         subspace_method=_choice(ident, "subspace_method", i.subspace_method,
                                 ("moesp", "n4sid", "cva"), file, "identification"),
-        refine={k: _bool(refine, k, None, file, "identification.refine") for k in refine})
+        refine={k: _bool(refine, k, None, file, "identification.refine") for k in refine},
+        drift=_bool(ident, "drift", i.drift, file, "identification"))
 
 
 def _per_channel(table: dict, key: str, default: dict, channels: set, file: str) -> dict:

@@ -197,6 +197,25 @@ class Plant(ABC):
         """
         return None
 
+    def with_parameters(self, **changes) -> Plant:
+        """A copy with some parameters changed (names as in :meth:`parameters`).
+
+        Raises
+        ------
+        BadInput
+            The plant has no settable parameters (default), or an unknown name or bad value.
+        """
+        if not changes:
+            return self
+        raise BadInput(f"parameters: plant {self.name!r} has no settable parameters")
+
+    def environments(self) -> dict[str, dict]:
+        """Named disturbance presets for studies (``lim-core selection``): each
+        ``{"parameters": {...}, "criteria": {...}, "description": str}`` (``criteria`` a
+        criteria document merged onto the plant's: a prefilter, limits the disturbance breaks
+        by itself); default none."""
+        return {}
+
     def external_forces(self, seed: int, n_steps: int, dt_s: float) -> np.ndarray | None:
         """The environment's external forces over a trial of ``seed`` (e.g. wind), held over
         each step, shape (n_steps, n_force), or ``None`` when the plant has none (default).

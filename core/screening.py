@@ -111,6 +111,10 @@ class CriteriaConfig:
     channels: dict[str, ChannelCriteria]
     source: str = "defaults"
     document: dict = field(default_factory=dict)
+    prefilter_s: float = 0.0
+    """Window [s] of the centred moving average every criterion sees (0: the raw signals).
+    For noisy (measured) trials: white position noise of 0.02 m breaks "max |dy| <= 0.1 m"
+    and the shape tests' legs; the dynamics the criteria judge are much slower."""
 
     def channel(self, name: str) -> ChannelCriteria:
         try:
@@ -186,7 +190,17 @@ def criteria_from_dict(doc: dict, plant: PlantInfo | None = None, file: str = "<
         outputs = tuple(_output(table.get(o.name, {}), o.name, o.unit, osc, file,
                                 f"{ch}.{o.name}") for o in plant.outputs)
         channels[ch] = ChannelCriteria(ch, circ, outputs, heading)
-    return CriteriaConfig(channels, source or file, doc)
+    prefilter = _number(doc.get("prefilter_s", 0.0), file, "prefilter_s")
+    return CriteriaConfig(channels, source or file, doc, prefilter)
+
+
+def with_overrides(config: CriteriaConfig, overrides: dict, plant: PlantInfo | None = None,
+                   label: str = "overrides") -> CriteriaConfig:
+    """``config`` with a criteria document (same form as a criteria file) merged onto it."""
+    plant = plant or _default_plant_info()
+    _check_keys(overrides, label, plant)
+    return criteria_from_dict(_merge(config.document, overrides), plant, label,
+                              source=f"{config.source} + {label}")
 
 
 def _merge(base: dict, over: dict) -> dict:
@@ -200,7 +214,7 @@ def _merge(base: dict, over: dict) -> dict:
 def _check_keys(doc: dict, file: str, plant: PlantInfo) -> None:
     channels = plant.all_channels
     outputs = plant.output_names
-    _expect_keys(doc, ("oscillation", *channels), file, "")
+    _expect_keys(doc, ("oscillation", "prefilter_s", *channels), file, "")
     _expect_keys(doc.get("oscillation", {}), _OSC_KEYS, file, "oscillation.")
     for ch in channels:
         table = doc.get(ch, {})
@@ -369,8 +383,30 @@ class BatchScreening:
         return [self.verdict(i) for i in range(len(self))]
 
 
+def prefiltered(dev: np.ndarray, window_s: float, dt_s: float | None) -> np.ndarray:
+    """``dev`` (N, K, p) smoothed along time by a centred moving average of ``window_s``
+    (edges: nearest value); unchanged for a window of 0 or below two samples.
+
+    Raises
+    ------
+    BadInput
+        A window without the trials' step ``dt_s``.
+    """
+    if window_s <= 0:
+        return dev
+    if dt_s is None or not dt_s > 0:
+        raise BadInput("prefilter_s: screening with a prefilter needs the trials' time step")
+    size = int(round(window_s / dt_s))
+    if size < 2:
+        return dev
+    from scipy.ndimage import uniform_filter1d
+
+    return uniform_filter1d(dev, size, axis=1, mode="nearest")
+
+
 def screen_batch(dev: np.ndarray, channel: str, config: CriteriaConfig,
-                 failures: list[str | None] | None = None) -> BatchScreening:
+                 failures: list[str | None] | None = None, dt_s: float | None = None
+                 ) -> BatchScreening:
     """Screen N trials of one channel at once.
 
     Parameters
@@ -382,6 +418,8 @@ def screen_batch(dev: np.ndarray, channel: str, config: CriteriaConfig,
     config : CriteriaConfig
     failures : list of (str or None), length N, optional
         Trials already known to have failed (e.g. diverged), with the reason.
+    dt_s : float, optional
+        The trials' step [s]; needed when ``config.prefilter_s`` is set.
 
     Returns
     -------
@@ -404,7 +442,7 @@ def screen_batch(dev: np.ndarray, channel: str, config: CriteriaConfig,
     passed = np.zeros((n, len(specs)), dtype=bool)
     if good.any():
         ch = config.channel(channel)
-        rows = dev if good.all() else dev[good]
+        rows = prefiltered(dev if good.all() else dev[good], config.prefilter_s, dt_s)
         sig = np.ascontiguousarray(np.moveaxis(rows, 2, 0))  # (3, M, K): one copy
         measured = [_measures(sig[i], oc) for i, oc in enumerate(ch.outputs)]
         for j, s in enumerate(specs):
@@ -449,8 +487,14 @@ def screen(result: TrialResult, config: CriteriaConfig | None = None,
     config = config or load_criteria()
     if not result.ok:
         return Verdict((), failure=result.reason or "trial failed")
-    batch = screen_batch(np.asarray(result.dy)[None], channel or trial_channel(result), config)
+    batch = screen_batch(np.asarray(result.dy)[None], channel or trial_channel(result), config,
+                         dt_s=_step(result))
     return batch.verdict(0)
+
+
+def _step(result: TrialResult) -> float | None:
+    t = np.asarray(result.t_s, dtype=float)
+    return float(t[1] - t[0]) if t.size > 1 else None
 
 
 def screen_results(results: list[TrialResult], config: CriteriaConfig | None = None
@@ -466,7 +510,7 @@ def screen_results(results: list[TrialResult], config: CriteriaConfig | None = N
             groups.setdefault((trial_channel(r), len(r.t_s)), []).append(i)
     for (channel, _), idx in groups.items():
         dev = np.stack([np.asarray(results[i].dy, dtype=float) for i in idx])
-        batch = screen_batch(dev, channel, config)
+        batch = screen_batch(dev, channel, config, dt_s=_step(results[idx[0]]))
         for j, i in enumerate(idx):
             verdicts[i] = batch.verdict(j)
     return verdicts

@@ -114,3 +114,21 @@ def test_screen_results_matches_screen_per_trial():
     rs = [TrialResult(T, np.zeros((T.size, 2)), dev_of(dx=3 * np.sin(T / 10)), spec=specs[0]),
           TrialResult(T, np.zeros((T.size, 2)), dev_of(dpsi=np.sin(T / 9)), spec=specs[1])]
     assert screen_results(rs) == [screen(r) for r in rs]
+
+
+def test_a_prefilter_lets_the_criteria_see_through_measurement_noise(tmp_path):
+    rng = np.random.default_rng(3)
+    clean = dev_of(dx=3 * np.sin(2 * np.pi * T / 100))
+    noisy = clean + rng.normal(0.0, [0.03, 0.03, 0.05], clean.shape)
+    result = TrialResult(t_s=T, du=np.zeros((T.size, 2)), dy=noisy, pose0=(0, 0, 0),
+                         spec=TrialSpec.single("n", 1.0, 10.0, 0, 600.0))
+    raw = screen(result)
+    assert not raw.passed and {"max_abs_dy", "max_abs_dpsi"} <= set(raw.failed_names)
+    cfg = tmp_path / "noisy.toml"
+    cfg.write_text("prefilter_s = 2.0\n")
+    smoothed = screen(result, load_criteria(cfg))
+    assert smoothed.passed, smoothed.failed_names
+    assert load_criteria(cfg).prefilter_s == 2.0 and load_criteria().prefilter_s == 0.0
+    cfg.write_text("prefilter_s = -1\n")
+    with pytest.raises(BadInput, match="prefilter_s"):
+        load_criteria(cfg)

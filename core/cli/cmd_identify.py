@@ -30,6 +30,9 @@ def add_parser(sub, parents) -> None:
                    help="initial states: from the rest test (auto), zero, or estimated")
     p.add_argument("--not-excited", metavar="LIST",
                    help="outputs not to fit, comma separated (default: the channel's)")
+    p.add_argument("--drift", action="store_true",
+                   help="estimate a constant drift per trial (a current, a mean wind) as a "
+                        "nuisance, not as dynamics")
     p.add_argument("--holdout-every", type=whole_number("--holdout-every", 0, 10_000),
                    default=5, help="hold out every k-th approved trial for the checks (0: none)")
     p.add_argument("--horizon", type=whole_number("--horizon", 1, 10_000),
@@ -64,7 +67,7 @@ def run(args, out) -> dict:
                                  not_excited=not_excited, holdout_every=args.holdout_every,
                                  horizon=args.horizon or 20,
                                  subspace_method=args.subspace_method or "moesp",
-                                 refine=bool(args.refine))
+                                 refine=bool(args.refine), drift=args.drift)
     m = ident.model
     rec = m.identification
     doc = {"model_id": ident.model_id, "channel": args.channel, "order": m.order,

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from importlib import resources
 
 import numpy as np
@@ -372,6 +372,43 @@ class LngCarrier(Plant):
             for k in WIND_PARAMETERS:
                 d.pop(k)
         return d
+
+    def with_parameters(self, **changes) -> LngCarrier:
+        known = {f.name: f for f in fields(LngCarrierParameters)}
+        for name, value in changes.items():
+            if name not in known:
+                raise BadInput(f"parameters: the ship has no parameter {name!r}")
+            if isinstance(value, bool) or not isinstance(value, int | float) \
+                    or not math.isfinite(value):
+                raise BadInput(f"parameters: {name} must be a finite number, got {value!r}")
+        return type(self)(replace(self.params, **{k: float(v) for k, v in changes.items()}))
+
+    def environments(self) -> dict[str, dict]:
+        """Disturbances at model scale (1:24): white position noise of 0.02 m and compass
+        noise of 0.05 deg (screened through a 2-s moving average); a current of 0.01 m/s
+        towards 30 deg; wind of 0.3 m/s from 60 deg with Gauss-Markov gusts (std 0.1 m/s,
+        12 s) and 9 discrete 1-cos gusts an hour (peaks 0.5-1 m/s over 20-60 s); and all
+        three. Under a current or wind the ship drifts sideways and turns whatever n does,
+        so channel n's limits on dy and dpsi (0.1 m, 0.1 deg: n must not drive them) reject
+        every trial; there they are not checked."""
+        lateral_free = {"n": {"dy": {"max_abs": math.inf, "oscillates": False},
+                              "dpsi": {"max_abs": math.inf, "oscillates": False}}}
+        noise = {"noise_dx_m": 0.02, "noise_dy_m": 0.02, "noise_dpsi_deg": 0.05}
+        current = {"current_speed_mps": 0.01, "current_direction_deg": 30.0}
+        gusts = {"wind_speed_mps": 0.3, "wind_direction_deg": 60.0, "gust_std_mps": 0.1,
+                 "gust_time_constant_s": 12.0, "gust_events_per_h": 9.0,
+                 "gust_event_peak_mps": 1.0, "gust_event_length_s": 40.0}
+        return {
+            "noise": {"parameters": noise, "criteria": {"prefilter_s": 2.0},
+                      "description": "measurement noise (GPS 0.02 m, compass 0.05 deg)"},
+            "current": {"parameters": current, "criteria": lateral_free,
+                        "description": "a current of 0.01 m/s towards 30 deg"},
+            "gusts": {"parameters": gusts, "criteria": lateral_free,
+                      "description": "wind 0.3 m/s from 60 deg with gusts"},
+            "all": {"parameters": {**noise, **current, **gusts},
+                    "criteria": {"prefilter_s": 2.0, **lateral_free},
+                    "description": "noise, current and gusts together"},
+        }
 
     def wind_model(self, seed: int):
         """The wind of a trial of ``seed`` (:class:`lim.core.environment.WindModel`) on the

@@ -1,0 +1,98 @@
+"""``lim-core selection``: does selection help? Models from approved, random, rejected trials."""
+
+from __future__ import annotations
+
+import argparse
+
+from lim.core.cli.common import whole_number
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--blocks: not whole numbers: {text!r}") from None
+    if not values or any(v < 0 for v in values):
+        raise argparse.ArgumentTypeError(f"--blocks: give first seeds >= 0, got {text!r}")
+    return values
+
+
+def add_parser(sub, parents) -> None:
+    p = sub.add_parser("selection", parents=[parents["json"], parents["plant"]],
+                       help="compare models from approved, random and rejected trials",
+                       description="Per seed block and environment: run the campaign's sweep, "
+                                   "screen it, hold out every 5th approved trial, identify "
+                                   "each channel from the approved trials, from as many "
+                                   "random ones and from as many rejected ones, and print "
+                                   "the model checks of each (held-out approved trials, an "
+                                   "independent unscreened sweep, the merged model on the "
+                                   "combined trials). Nothing is stored.")
+    p.add_argument("--config", metavar="FILE", help="batch TOML settings (grid, seeds, ...)")
+    p.add_argument("--blocks", type=_int_list, default=[7000, 14000, 21000], metavar="LIST",
+                   help="first seeds of the seed blocks (default 7000,14000,21000)")
+    p.add_argument("--env", default="calm", metavar="LIST",
+                   help="environments, comma separated: calm and the plant's presets "
+                        "(the ship: noise, current, gusts, all); default calm")
+    p.add_argument("--holdout-every", type=whole_number("--holdout-every", 2, 1000), default=5)
+    p.add_argument("--independent-seeds", type=whole_number("--independent-seeds", 0, 1000),
+                   default=5, help="seeds per cell of the independent check sweep (default 5)")
+    p.add_argument("--drift", action="store_true",
+                   help="identify with a constant drift per trial as a nuisance (as "
+                        "lim-core identify --drift)")
+    p.set_defaults(handler=run)
+
+
+def run(args, out) -> dict:
+    from dataclasses import replace
+
+    from lim.core.batch import check_batch
+    from lim.core.batch_config import load_batch_config
+    from lim.core.cli.progress import progress_bar
+    from lim.core.plant import load_plant
+    from lim.core.selection import selection_study
+
+    plant = load_plant(args.plant)
+    config = load_batch_config(args.config, plant.info())
+    if args.drift:
+        config = replace(config, identification=replace(config.identification, drift=True))
+    check_batch(config, None, overwrite=True, plant=plant.info())
+    envs = [e.strip() for e in args.env.split(",") if e.strip()]
+    with progress_bar("selection") as update:
+        doc = selection_study(plant, config, args.blocks, envs, args.holdout_every,
+                              args.independent_seeds,
+                              progress=lambda done, total, label: update(done, total, label))
+    doc["blocks"], doc["environments"] = args.blocks, envs
+    out.emit(doc, lambda d: _render(out.console, d))
+    return doc
+
+
+def _render(console, doc: dict) -> None:
+    from rich.table import Table
+
+    several = len(doc["blocks"]) > 1
+    for env, per_check in doc["summary"].items():
+        outputs = sorted({k.split()[1] for sets in per_check.values()
+                          for cell in sets.values() for k in cell if " " in k})
+        table = Table(title=f"selection, {env}: fit from rest / 60 s ahead [%], held-step "
+                            f"error [%]" + (f"; mean ± half range over {len(doc['blocks'])}"
+                                            " blocks" if several else ""))
+        table.add_column("checked on")
+        table.add_column("set")
+        for o in outputs:
+            table.add_column(o, justify="right")
+        table.add_column("step", justify="right")
+        for label, sets in per_check.items():
+            for s, cell in sets.items():
+                row = [" / ".join(_spread(cell.get(f"{k} {o}"), several)
+                                  for k in ("from_rest", "kstep")) for o in outputs]
+                table.add_row(label, s, *[r if r != "- / -" else "-" for r in row],
+                              _spread(cell.get("step_error_pct"), several))
+        console.print(table)
+
+
+def _spread(v, several: bool) -> str:
+    if v is None:
+        return "-"
+    if not several:
+        return f"{v['mean']:.1f}"
+    return f"{v['mean']:.1f}±{0.5 * (v['max'] - v['min']):.1f}"

@@ -1,0 +1,75 @@
+"""lim-core selection: models from approved, random and rejected trials of one sweep."""
+
+import json
+from dataclasses import replace
+
+import pytest
+
+from lim.core.batch_config import default_config
+from lim.core.cli.main import main
+from lim.core.errors import BadInput
+from lim.core.plant import load_plant
+from lim.core.selection import selection_study
+
+PLANT = load_plant(None)
+# the Table 1 grid with 8 seeds a cell (the batch uses 20): enough approved trials per channel
+CONFIG = replace(default_config(PLANT.info()), seeds=8)
+
+
+@pytest.fixture(scope="module")
+def study():
+    return selection_study(PLANT, CONFIG, [7000], ["calm", "current"], holdout_every=3,
+                           independent_seeds=1)
+
+
+def test_each_set_has_as_many_trials_as_the_approved_set_and_is_what_it_says(study):
+    calm = study["runs"][0]
+    assert calm["environment"] == "calm" and calm["block"] == 7000
+    for channel, doc in calm["channels"].items():
+        sets = doc["sets"]
+        n = sets["approved"]["trials"]
+        assert n == doc["approved"] - doc["holdout_trials"] and n >= 4, channel
+        assert {s: e["trials"] for s, e in sets.items()} == {"approved": n, "random": n,
+                                                             "rejected": n}
+        assert sets["approved"]["approved_share"] == 1.0
+        assert sets["rejected"]["approved_share"] == 0.0
+        for e in sets.values():  # every model checked on both check sets, as an MPC uses it
+            for where in ("holdout", "independent"):
+                assert {"from_rest", "kstep", "worst_step_error_pct"} <= set(e[where])
+    assert set(calm["mimo"]) == {"approved", "random", "rejected"}
+    summary = study["summary"]["calm"]
+    assert {"n holdout", "delta independent", "mimo combined"} <= set(summary)
+
+
+def test_same_blocks_same_study_bit_for_bit(study):
+    again = selection_study(PLANT, CONFIG, [7000], ["calm"], holdout_every=3,
+                            independent_seeds=1)
+    strip = lambda r: {k: v for k, v in r.items() if k != "elapsed_s"}  # noqa: E731
+    assert json.dumps(strip(again["runs"][0])) == json.dumps(strip(study["runs"][0]))
+
+
+def test_under_a_current_the_drift_nuisance_removes_the_selection_bias(study):
+    # the current biases every set's delta model (the approved one most: its trials are those
+    # whose inputs cancelled the drift); a constant drift per trial estimated as a nuisance
+    # brings the held steps back to the calm plant's
+    plain = study["runs"][1]["channels"]["delta"]["sets"]
+    drift_config = replace(CONFIG, identification=replace(CONFIG.identification, drift=True))
+    fixed = selection_study(PLANT, drift_config, [7000], ["current"], holdout_every=3,
+                            independent_seeds=1)["runs"][0]["channels"]["delta"]["sets"]
+    for s in ("approved", "random", "rejected"):
+        before = plain[s]["holdout"]["worst_step_error_pct"]
+        after = fixed[s]["holdout"]["worst_step_error_pct"]
+        assert after < 3.0 < before, (s, before, after)
+
+
+def test_an_unknown_environment_or_block_list_is_refused(capsys):
+    with pytest.raises(BadInput, match=r"no environment 'storm' \(known: calm, noise"):
+        selection_study(PLANT, CONFIG, [0], ["storm"])
+    for argv, needle in ((["--env", "storm"], "storm"), (["--blocks", "a,b"], "--blocks"),
+                         (["--holdout-every", "1"], "--holdout-every")):
+        try:
+            code = main(["selection", *argv])
+        except SystemExit as exc:
+            code = exc.code
+        err = capsys.readouterr().err
+        assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
