@@ -9,6 +9,9 @@ export.
    already decided is never touched.
 3. Identify each channel from the campaign's approved trials (hold-out split inside), merge the
    SIMO models into the MIMO LIM, validate it on the held-out and combined trials, export JSON.
+4. When the plant declares scheduled inputs and ``validation.refine_seeds`` > 0: refine the
+   merged LIM on more combined trials (:mod:`lim.core.coupled`), validate it on the same
+   combined trials as the plain merge, export it beside (``-coupled`` added to the name).
 """
 
 from __future__ import annotations
@@ -37,6 +40,13 @@ VALIDATION_SEED_OFFSET = 1_000_000
 """Combined trials draw seeds from here on, so their input sequences never repeat those of
 the channel trials the models are estimated from (same seed, same stream, per input)."""
 
+REFINE_SEED_OFFSET = 2_000_000
+"""The combined trials that refine the merged LIM (:mod:`lim.core.coupled`) draw seeds from
+here on: disjoint from the channel trials and from the combined trials that validate."""
+
+REFINE = "refine"
+"""Key of the refining combined trials in :func:`campaign_specs`."""
+
 
 @dataclass
 class BatchResult:
@@ -49,6 +59,8 @@ class BatchResult:
     model_path: str
     auto_approved: int
     elapsed_s: float
+    coupled_path: str | None = None
+    """The refined model's file, when the batch refined the merge."""
 
 
 def campaign_specs(config: BatchConfig) -> dict[str, list[TrialSpec]]:
@@ -64,6 +76,9 @@ def campaign_specs(config: BatchConfig) -> dict[str, list[TrialSpec]]:
     specs[COMBINED] = [] if not designs else [
         TrialSpec(COMBINED, designs, config.first_seed + VALIDATION_SEED_OFFSET + k,
                   v.duration_s, config.dt_s) for k in range(v.seeds)]
+    specs[REFINE] = [] if not designs else [
+        TrialSpec(COMBINED, designs, config.first_seed + REFINE_SEED_OFFSET + k,
+                  v.duration_s, config.dt_s) for k in range(v.refine_seeds)]
     return specs
 
 
@@ -117,6 +132,10 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
         raise BadInput(f"output.model: {config.model_path!r} is not a file in an existing folder")
     if out.exists() and not overwrite:
         raise BadInput(f"output.model: {config.model_path!r} exists; use --force to replace it")
+    coupled = Path(coupled_path(config.model_path))
+    if config.validation.refine_seeds and coupled.exists() and not overwrite:
+        raise BadInput(f"output.model: {str(coupled)!r} (the refined model) exists; use "
+                       "--force to replace it")
     if config.config_dir is not None and not overwrite:
         inside = Path(config.config_dir).resolve()
         if inside not in out.resolve().parents:
@@ -174,10 +193,11 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
         run_sweep(chan_specs, store, plant_ref=plant_ref, criteria_path=config.criteria_file,
                   campaign_id=campaign, workers=workers, progress=update)
         keys = {s.key(phash) for s in chan_specs}
-        ids[channel] = [r["id"] for r in store.list_trials(channel=channel)
+        ids[channel] = [r["id"] for r in store.list_trials(channel=chan_specs[0].channel)
                         if r["key"] in keys]
     mine = {ch: set(chan_ids) for ch, chan_ids in ids.items()}
-    rows = [r for ch in specs for r in store.list_trials(channel=ch) if r["id"] in mine[ch]]
+    rows = [r for ch in specs if specs[ch]
+            for r in store.list_trials(channel=specs[ch][0].channel) if r["id"] in mine[ch]]
     approved = 0 if require_decisions else _auto_approve(store, rows)
     models = {}
     for channel in config.channels:
@@ -197,13 +217,39 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
                            "checks": m.checks}
     mimo_id, mimo = merge_models(store, {ch: models[ch]["model_id"] for ch in config.channels},
                                  operating_point=operating_point_of(plant))
-    report = validate_model(store, mimo_id, config.identification.horizons_s)
+    refine_ids = [i for i in store.approved_trials(COMBINED) if i in mine.get(REFINE, ())]
+    # the plain merge and the refined one are checked on the same combined trials
+    report = validate_model(store, mimo_id, config.identification.horizons_s,
+                            exclude_ids=refine_ids)
     models["mimo"] = {"model_id": mimo_id, "order": mimo.order, "fit": report.fit,
                       "combined_trials": len(report.combined_ids),
                       "checks": report.combined, "holdout": report.holdout}
+    if refine_ids:
+        if progress:
+            progress("refine the merged LIM", 0, 1)
+        cid, coupled = merge_models(store, {ch: models[ch]["model_id"] for ch in
+                                            config.channels},
+                                    operating_point=operating_point_of(plant),
+                                    coupled_trial_ids=sorted(refine_ids))
+        rep = validate_model(store, cid, config.identification.horizons_s)
+        models["mimo_coupled"] = {"model_id": cid, "order": coupled.order, "fit": rep.fit,
+                                  "combined_trials": len(rep.combined_ids),
+                                  "refined_on": len(refine_ids), "checks": rep.combined}
+        cpath = export_model(store, cid, coupled_path(config.model_path), "json",
+                             overwrite=True)
+    else:
+        cpath = None
     path = export_model(store, mimo_id, config.model_path, "json", overwrite=True)
     return BatchResult(acceptance_map(rows), models, report, path, approved,
-                       time.perf_counter() - t0)
+                       time.perf_counter() - t0, cpath)
+
+
+def coupled_path(model_path: str) -> str:
+    """Where the batch writes the refined model: beside the plain one, ``-coupled`` added."""
+    from pathlib import Path
+
+    p = Path(model_path)
+    return str(p.with_name(f"{p.stem}-coupled{p.suffix}"))
 
 
 def _auto_approve(store, rows: list[dict]) -> int:

@@ -23,6 +23,8 @@ with the file and the key. For the built-in ship::
     duration_s = 200
     n = { std = 0.8, period_s = 20 }      # one table per input
     delta = { std = 2.0, period_s = 2 }
+    refine_seeds = 40     # more combined trials (seeds from 2,000,000 on) to refine the
+                          # merged LIM with the plant's scheduled inputs (0: plain merge only)
 
     [criteria]
     file = "my-criteria.toml"   # optional; default: the plant's criteria
@@ -73,6 +75,9 @@ class ValidationDesign:
     duration_s: float
     stds: dict
     periods_s: dict
+    refine_seeds: int = 0
+    """More combined trials (seeds after the validation ones) to refine the merged LIM on
+    (:mod:`lim.core.coupled`); 0: the plain block-diagonal merge only."""
 
 
 @dataclass(frozen=True)
@@ -139,7 +144,8 @@ def default_config(plant: PlantInfo) -> BatchConfig:
     comb = plant.combined
     validation = ValidationDesign(
         comb.seeds if comb else 0, comb.duration_s if comb else 200.0,
-        dict(comb.stds) if comb else {}, dict(comb.periods_s) if comb else {})
+        dict(comb.stds) if comb else {}, dict(comb.periods_s) if comb else {},
+        comb.refine_seeds if comb and comb.scheduled else 0)
     ident = IdentificationOptions(
         order={c: plant.channels[c].order for c in channels},
         input_map={c: plant.channels[c].input_map for c in channels},
@@ -181,7 +187,7 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
     inputs = set(plant.input_names)
     sections = {"campaign": {"seeds", "first_seed", "signal", "dt_s"},
                 "channel": channels_known,
-                "validation": {"seeds", "duration_s", *inputs},
+                "validation": {"seeds", "duration_s", "refine_seeds", *inputs},
                 "criteria": {"file"},
                 "identification": {"method", "ts_s", "holdout_every", "horizons_s", "x0",
                                    "order", "input_map", "not_excited", "horizon",
@@ -241,7 +247,8 @@ def _validation(val: dict, v: ValidationDesign, plant: PlantInfo, file: str
                                 f"validation.{inp}")
     return ValidationDesign(_int(val, "seeds", v.seeds, file, "validation", 0),
                             _pos(val, "duration_s", v.duration_s, file, "validation"),
-                            stds, periods)
+                            stds, periods,
+                            _int(val, "refine_seeds", v.refine_seeds, file, "validation", 0))
 
 
 def _identification(ident: dict, i: IdentificationOptions, plant: PlantInfo, file: str

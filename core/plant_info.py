@@ -134,12 +134,22 @@ class ChannelInfo:
 
 @dataclass(frozen=True)
 class CombinedInfo:
-    """The design of the combined validation trials: per input std and period, length."""
+    """The design of the combined trials (every input varies): per input std and period,
+    length, how many validate the merged model and how many refine it.
+
+    ``scheduled`` lists ``(channel, by)`` pairs: the channel's gain grows with input ``by``'s
+    thrust ratio ``(b|b| - b0^2) / b0^2`` (the ship: the pods steer by their thrust), which
+    no channel trial can show (the other inputs are held); the coupled refinement
+    (:mod:`lim.core.coupled`) adds that product as a model input. ``refine_seeds``: combined
+    trials the batch simulates for it (0: no refinement).
+    """
 
     stds: dict[str, float]
     periods_s: dict[str, float]
     duration_s: float = 200.0
     seeds: int = 20
+    scheduled: tuple[tuple[str, str], ...] = ()
+    refine_seeds: int = 0
 
 
 @dataclass(frozen=True)
@@ -308,7 +318,9 @@ class PlantInfo:
                                                     "not_excited") if f in c}})
                          for k, c in d.get("channels", {}).items()}
         if d.get("combined") is not None:
-            d["combined"] = CombinedInfo(**d["combined"])
+            comb = dict(d["combined"])
+            comb["scheduled"] = tuple(tuple(x) for x in comb.get("scheduled", ()))
+            d["combined"] = CombinedInfo(**comb)
         d["coupling"] = tuple(tuple(c) for c in d.get("coupling", ()))
         return cls(**d)
 

@@ -16,7 +16,13 @@ from dataclasses import dataclass, field
 from lim.core import __version__
 from lim.core.errors import BadInput, LimError
 from lim.core.export import export, model_from_dict, model_to_dict
-from lim.core.identification import ChannelTrial, at_rest, check_options, identify_channel_model
+from lim.core.identification import (
+    ChannelTrial,
+    at_rest,
+    check_options,
+    holdout_split,
+    identify_channel_model,
+)
 from lim.core.lim_model import LimModel, merge
 from lim.core.model_checks import HORIZONS_S, check_horizons, check_model, headline
 from lim.core.plant_info import COMBINED, PlantInfo
@@ -242,13 +248,20 @@ def mean_fit(fit: dict) -> float | None:
 # ----------------------------------------------------------------- merge
 
 def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
-                 operating_point: dict | None = None) -> tuple[int, LimModel]:
+                 operating_point: dict | None = None,
+                 coupled_trial_ids: Sequence[int] | None = None) -> tuple[int, LimModel]:
     """Merge the channel models ``{channel: id}`` into the MIMO LIM and store it.
+
+    With ``coupled_trial_ids`` (combined trials), the merge is refined with the plant's
+    scheduled inputs (:func:`lim.core.coupled.coupled_merge`) on those trials; they are
+    recorded in the model's provenance and left out of its combined checks.
 
     Raises
     ------
     BadInput
-        A model is not a channel model, or the models come from different plants.
+        A model is not a channel model, or the models come from different plants; for the
+        refinement: trials that are not combined ones of the same plant, or a plant without
+        scheduled inputs.
     """
     rows = {ch: store.get_model(i) for ch, i in model_ids.items()}
     for ch, row in rows.items():
@@ -263,21 +276,40 @@ def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
     plant = plant_info_of(store, first.get("plant_hash"), first.get("plant_name"))
     order = [ch for ch in plant.input_names if ch in rows]
     models = [model_from_row(rows[ch]) for ch in order]
-    model = merge(models, operating_point=operating_point or operating_point_of(plant),
-                  provenance={"simo_model_ids": dict(model_ids),
-                              "plant_name": first.get("plant_name"),
-                              "plant_hash": first.get("plant_hash"),
-                              "campaign_id": first.get("campaign_id")},
-                  reduce_tol=reduce_tol)
+    prov = {"simo_model_ids": dict(model_ids), "plant_name": first.get("plant_name"),
+            "plant_hash": first.get("plant_hash"), "campaign_id": first.get("campaign_id")}
+    op = operating_point or operating_point_of(plant)
+    if coupled_trial_ids is not None:
+        from lim.core.coupled import coupled_merge
+
+        if reduce_tol is not None:
+            raise BadInput("reduce_tol: the coupled refinement keeps the structure; reduce "
+                           "the plain merge instead")
+        data = load_trials(store, list(coupled_trial_ids))
+        if data.plant_hash != first.get("plant_hash"):
+            raise BadInput("coupled_trials: not trials of the models' plant")
+        for t in coupled_trial_ids:
+            if store.get_trial(t).channel != COMBINED:
+                raise BadInput(f"coupled_trials: trial {t} is not a combined trial (every "
+                               "input varies)")
+        model = coupled_merge(models, data.trials, data.dt_s, plant, op, prov)
+    else:
+        model = merge(models, operating_point=op, provenance=prov, reduce_tol=reduce_tol)
     model_id = store.save_model("mimo", None, model.order, model.ts_s, model_to_dict(model),
-                                options={"reduce_tol": reduce_tol},
+                                options={"reduce_tol": reduce_tol,
+                                         "coupled": coupled_trial_ids is not None},
                                 provenance=model.provenance)
     return model_id, model
 
 
-def merge_latest(store, reduce_tol: float | None = None, operating_point: dict | None = None
+def merge_latest(store, reduce_tol: float | None = None, operating_point: dict | None = None,
+                 coupled: bool = False, coupled_trial_ids: Sequence[int] | None = None
                  ) -> tuple[int, LimModel]:
-    """Merge the newest channel model of each channel of the newest model's plant."""
+    """Merge the newest channel model of each channel of the newest model's plant.
+
+    ``coupled``: refine it (:func:`merge_models`) on ``coupled_trial_ids``, by default on
+    every other approved combined trial of the plant (by id; the rest stay for the checks).
+    """
     newest = store.latest_model("simo")
     if newest is not None:
         prov = newest["provenance"]
@@ -293,7 +325,15 @@ def merge_latest(store, reduce_tol: float | None = None, operating_point: dict |
             raise BadInput(f"no SIMO model for channel {channel} of plant {plant.name}: run "
                            f"lim-core identify --channel {channel} first")
         ids[channel] = row["id"]
-    return merge_models(store, ids, reduce_tol, operating_point)
+    if coupled and coupled_trial_ids is None:
+        approved = [r["id"] for r in store.list_trials(channel=COMBINED, decision="approve")
+                    if r.get("plant_hash") == prov.get("plant_hash")]
+        if len(approved) < 2:
+            raise BadInput(f"coupled: {len(approved)} approved combined trials; the refinement "
+                           "needs some to fit and some to check")
+        coupled_trial_ids = holdout_split(approved, 2)[0]
+    return merge_models(store, ids, reduce_tol, operating_point,
+                        coupled_trial_ids if coupled else None)
 
 
 # ----------------------------------------------------------------- validate
@@ -349,11 +389,14 @@ def combined_trial_ids(store, plant_hash: str | None = None) -> tuple[list[int],
 
 
 def validate_model(store, model_id: int | None = None,
-                   horizons_s: Sequence[float] | None = None) -> ValidationReport:
+                   horizons_s: Sequence[float] | None = None,
+                   exclude_ids: Sequence[int] = ()) -> ValidationReport:
     """Check a stored model on each channel's held-out trials and on the combined trials,
     and store the checks (one validation row per trial set). Horizons (default
     :data:`~lim.core.model_checks.HORIZONS_S`) longer than a set's trials are skipped there
-    with a warning; given ones must be multiples of the model's sample time."""
+    with a warning; given ones must be multiples of the model's sample time. Combined trials
+    a refined model was fitted on (provenance ``coupled_trial_ids``) and ``exclude_ids`` are
+    left out of the combined checks."""
     model_id, model = model_from_store(store, model_id)
     if horizons_s is not None:
         check_horizons(horizons_s, model.ts_s, float("inf"))
@@ -384,6 +427,8 @@ def validate_model(store, model_id: int | None = None,
     info_plant = plant_info_of(store, prov.get("plant_hash"), prov.get("plant_name"))
     if model.channel is None and len(info_plant.inputs) > 1:
         ids, how = combined_trial_ids(store, prov.get("plant_hash"))
+        skip = set(exclude_ids) | set(prov.get("coupled_trial_ids") or ())
+        ids = [i for i in ids if i not in skip]
         if ids:
             data = load_trials(store, ids)
             combined = check_model(model, data.trials, data.dt_s, plant=plant,

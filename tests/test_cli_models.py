@@ -64,7 +64,8 @@ def test_batch_writes_the_model_and_reports_every_key(batch_db, tmp_path, capsys
     assert len(lim.integrator_states) == 3 and mimo["checks"]["poles"]["stable"]
     # the rerun reused every stored trial and auto-approved nothing twice
     con = sqlite3.connect(db)
-    assert con.execute("SELECT count(*) FROM trials").fetchone()[0] == 21 * 6 + 3
+    # 21 cells x 6 seeds, 3 combined trials that validate, 40 that refine the merge
+    assert con.execute("SELECT count(*) FROM trials").fetchone()[0] == 21 * 6 + 3 + 40
     assert con.execute("SELECT count(*) FROM decisions WHERE reviewer = 'auto'").fetchone()[0] \
         == con.execute("SELECT count(*) FROM trials WHERE decision = 'approve'").fetchone()[0]
 

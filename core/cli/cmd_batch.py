@@ -47,7 +47,8 @@ def run(args, out) -> dict:
                            overwrite=args.force,
                            progress=lambda stage, done, total: update(done, total, stage))
     doc = {"cells": [c.to_dict() for c in result.cells], "models": result.models,
-           "model_path": result.model_path, "auto_approved": result.auto_approved,
+           "model_path": result.model_path, "coupled_path": result.coupled_path,
+           "auto_approved": result.auto_approved,
            "elapsed_s": result.elapsed_s}
     out.emit(doc, lambda d: _render(out.console, d))
     return doc
@@ -72,7 +73,8 @@ def _render(console, doc: dict) -> None:
         steps = [v for st in (c.get("steps") or {}).values()
                  for per in st["max_abs_error_pct"].values() for v in per.values()
                  if v is not None]
-        table.add_row(name, str(m["model_id"]), str(m["order"]),
+        table.add_row({"mimo_coupled": "coupled"}.get(name, name), str(m["model_id"]),
+                      str(m["order"]),
                       str(m.get("trials_used", m.get("combined_trials", ""))),
                       *(f"{_fit(rest.get(o))} / {_fit(ahead.get(o))}" for o in outputs),
                       "-" if not poles else
@@ -80,8 +82,11 @@ def _render(console, doc: dict) -> None:
                                                               else "")),
                       f"{max(steps):.1f} %" if steps else "-")
     console.print(table)
-    console.print(f"model written to {shown(doc['model_path'])}; {doc['auto_approved']} trials "
-                  f"auto-approved; {doc['elapsed_s']:.1f} s")
+    coupled = doc["models"].get("mimo_coupled")
+    extra = (f" (refined on {coupled['refined_on']} combined trials: "
+             f"{shown(doc['coupled_path'])})" if coupled else "")
+    console.print(f"model written to {shown(doc['model_path'])}{extra}; "
+                  f"{doc['auto_approved']} trials auto-approved; {doc['elapsed_s']:.1f} s")
 
 
 def _fit(v) -> str:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path, positive_float
+from lim.core.cli.common import db_path, id_list, positive_float
 
 
 def add_parser(sub, parents) -> None:
@@ -12,18 +12,30 @@ def add_parser(sub, parents) -> None:
                                    "model of each channel.")
     p.add_argument("--reduce", type=positive_float("--reduce"), metavar="TOL",
                    help="remove uncontrollable/unobservable modes within this tolerance")
+    p.add_argument("--coupled", action="store_true",
+                   help="refine the merge with the plant's scheduled inputs on combined "
+                        "trials (default: every other approved one; the rest check it)")
+    p.add_argument("--coupled-trials", type=id_list("--coupled-trials"), metavar="IDS",
+                   help="the combined trials to refine on (ids and ranges, e.g. 3,7-12)")
     p.set_defaults(handler=run)
 
 
 def run(args, out) -> dict:
+    from lim.core.errors import BadInput
     from lim.core.workflow import merge_latest
     from lim.data import Store
 
+    if args.coupled_trials is not None and not args.coupled:
+        raise BadInput("--coupled-trials: applies with --coupled")
     with Store.open(db_path(args), create=False) as store:
-        model_id, model = merge_latest(store, reduce_tol=args.reduce)
-    doc = {"model_id": model_id, "order": model.order,
-           "simo_model_ids": model.provenance.get("simo_model_ids")}
+        model_id, model = merge_latest(store, reduce_tol=args.reduce, coupled=args.coupled,
+                                       coupled_trial_ids=args.coupled_trials)
+    doc = {"model_id": model_id, "order": model.order, "inputs": list(model.input_names),
+           "simo_model_ids": model.provenance.get("simo_model_ids"),
+           "coupled_trial_ids": model.provenance.get("coupled_trial_ids")}
     out.emit(doc, lambda d: out.console.print(
-        f"MIMO model {d['model_id']}: order {d['order']} from SIMO models "
-        f"{d['simo_model_ids']}"))
+        f"MIMO model {d['model_id']}: order {d['order']}, inputs {', '.join(d['inputs'])}, "
+        f"from SIMO models {d['simo_model_ids']}"
+        + (f"; refined on {len(d['coupled_trial_ids'])} combined trials"
+           if d["coupled_trial_ids"] else "")))
     return doc

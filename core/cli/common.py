@@ -208,3 +208,29 @@ def require(condition: bool, message: str) -> None:
     """Raise :class:`BadInput` with ``message`` unless ``condition``."""
     if not condition:
         raise BadInput(message)
+
+
+def id_list(option: str) -> Callable[[str], list[int]]:
+    """argparse type: record ids and ranges, e.g. ``3,7-12`` (ranges inclusive)."""
+    def parse(text: str) -> list[int]:
+        out: list[int] = []
+        for item in (s.strip() for s in text.split(",")):
+            if not item:
+                continue
+            lo, sep, hi = item.partition("-")
+            try:
+                a, b = int(lo), int(hi) if sep else int(lo)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"{option}: not an id or a range: "
+                                                 f"{item!r}") from None
+            if a < 1 or b < a or b > 2**63 - 1:
+                raise argparse.ArgumentTypeError(f"{option}: bad id or range {item!r} (ids "
+                                                 "start at 1, ranges go up)")
+            if b - a > 10_000_000:
+                raise argparse.ArgumentTypeError(f"{option}: range {item!r} is too long")
+            out.extend(range(a, b + 1))
+        if not out:
+            raise argparse.ArgumentTypeError(f"{option}: empty list {text!r}")
+        return sorted(set(out))
+    parse.__name__ = option
+    return parse

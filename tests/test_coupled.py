@@ -1,0 +1,101 @@
+"""The coupled refinement of the merged LIM: the thrust-scheduled pod angle, on combined trials."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lim.core.batch import run_batch
+from lim.core.batch_config import load_batch_config
+from lim.core.cli.main import main
+from lim.core.coupled import coupled_merge
+from lim.core.errors import BadInput
+from lim.core.model_checks import pole_report
+from lim.core.plant import load_plant
+from lim.core.workflow import load_trials, model_from_store
+from lim.data import Store
+
+SMALL = """
+[campaign]
+seeds = 6
+[validation]
+seeds = 8
+refine_seeds = 16
+"""
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("coupled")
+    cfg = folder / "small.toml"
+    cfg.write_text(SMALL)
+    with Store.open(folder / "lim.db") as store:
+        result = run_batch(store, load_batch_config(cfg))
+    return folder, result
+
+
+def test_the_batch_refines_the_merge_and_checks_both_on_the_same_combined_trials(batch):
+    folder, result = batch
+    plain, coupled = result.models["mimo"], result.models["mimo_coupled"]
+    assert plain["combined_trials"] == coupled["combined_trials"] > 0
+    assert coupled["refined_on"] > 0 and (folder / "lim-model-coupled.json").exists()
+    for o in ("dy", "dpsi"):  # what the scheduled input is for
+        assert coupled["fit"][o] > plain["fit"][o] + 5, (o, plain["fit"], coupled["fit"])
+    assert abs(coupled["fit"]["dx"] - plain["fit"]["dx"]) < 1e-6  # channel n untouched
+
+
+def test_the_refined_model_keeps_its_integrators_and_stability(batch):
+    folder, result = batch
+    with Store.open(folder / "lim.db") as store:
+        _, plain = model_from_store(store, result.models["mimo"]["model_id"])
+        _, coupled = model_from_store(store, result.models["mimo_coupled"]["model_id"])
+        refit = set(coupled.provenance["coupled_trial_ids"])
+        checked = {v["label"]: v for v in store.validations(result.models["mimo_coupled"]
+                                                             ["model_id"])}
+    term = coupled.input_map.terms[-1]
+    assert (term.kind, term.input, term.by, term.source) == ("scaled", "delta", "n",
+                                                            "actuated")
+    assert coupled.order == plain.order + 2 and coupled.input_map.width == plain.input_map.width + 1
+    assert coupled.integrator_states == plain.integrator_states
+    poles = pole_report(coupled.A, coupled.integrator_states)
+    assert poles["unstable"] == 0 and poles["integrators"] == 3
+    assert poles["max_non_integrator"] == pytest.approx(
+        pole_report(plain.A, plain.integrator_states)["max_non_integrator"])
+    combined = next(v for label, v in checked.items() if label.startswith("combined"))
+    assert not refit & set(combined["trial_ids"])  # never checked on what it was fitted on
+    doc = json.loads((folder / "lim-model-coupled.json").read_text())
+    assert doc["input_map"]["terms"][-1]["kind"] == "scaled"
+
+
+def test_merge_coupled_from_the_cli_and_its_bad_input(batch, capsys):
+    folder, _ = batch
+    db = str(folder / "lim.db")
+    assert main(["merge", "--coupled", "--db", db, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["inputs"][-1] == "sn_ddelta" and doc["coupled_trial_ids"]
+    for argv, needle in ((["--coupled-trials", "1"], "--coupled-trials: applies with"),
+                         (["--coupled", "--coupled-trials", "1"], "not a combined trial"),
+                         (["--coupled", "--coupled-trials", "0-3"], "--coupled-trials")):
+        try:
+            code = main(["merge", *argv, "--db", db])
+        except SystemExit as exc:
+            code = exc.code
+        err = capsys.readouterr().err
+        assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_plant_without_scheduled_inputs_is_refused(batch):
+    from dataclasses import replace
+
+    folder, result = batch
+    info = load_plant(None).info()
+    with Store.open(folder / "lim.db") as store:
+        models = [model_from_store(store, result.models[c]["model_id"])[1]
+                  for c in ("n", "delta")]
+        trials = load_trials(store, result.models["mimo_coupled"]["checks"]["trial_ids"])
+    with pytest.raises(BadInput, match="declares no scheduled inputs"):
+        coupled_merge(models, trials.trials, trials.dt_s,
+                      replace(info, combined=replace(info.combined, scheduled=())))
+    with pytest.raises(BadInput, match="no combined estimation trials"):
+        coupled_merge(models, [], 0.1, info)
+    assert np.all(np.isfinite(models[0].A))
