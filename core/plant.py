@@ -7,6 +7,7 @@ command line with ``--plant module:factory`` (:func:`load_plant`).
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import importlib
 import json
@@ -209,6 +210,56 @@ class Plant(ABC):
             return self
         raise BadInput(f"parameters: plant {self.name!r} has no settable parameters")
 
+    def with_bands(self, bands: dict) -> Plant:
+        """A copy whose designed commands stay in other bands: input name -> ``(low, high)``
+        in input units, or ``None`` for no band (the actuator limits).
+
+        Raises
+        ------
+        BadInput
+            An unknown input, ``low >= high``, a band outside the actuator limits or one
+            that excludes the operating point (the message names ``band``).
+        """
+        merged = dict(self.input_bands)
+        for name, band in bands.items():
+            if name not in self.input_names:
+                raise BadInput(f"band: plant {self.name!r} has no input {name!r} (inputs: "
+                               f"{', '.join(self.input_names)})")
+            k = self.input_index(name)
+            if band is None:
+                merged.pop(name, None)
+                continue
+            lo, hi = (float(b) for b in band)
+            lower, upper = float(self.input_lower[k]), float(self.input_upper[k])
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+                raise BadInput(f"band: {name} [{lo:g}, {hi:g}] must have low < high")
+            if lo < lower or hi > upper:
+                raise BadInput(f"band: {name} [{lo:g}, {hi:g}] leaves the actuator limits "
+                               f"[{lower:g}, {upper:g}]")
+            merged[name] = (lo, hi)
+        op = self.operating_point.inputs
+        for name, (lo, hi) in merged.items():
+            if not lo <= op[name] <= hi:
+                raise BadInput(f"band: {name} [{lo:g}, {hi:g}] excludes the operating point "
+                               f"{op[name]:g}")
+        new = copy.copy(self)
+        new.input_bands = merged
+        return new
+
+    def with_operating_point(self, **inputs: float) -> Plant:
+        """A copy at another operating point (input name -> value); the reference speed
+        follows from the plant at that point.
+
+        Raises
+        ------
+        BadInput
+            The plant cannot move its operating point (default), an unknown input, or a value
+            outside the actuator limits (the message names ``operating_point``).
+        """
+        if not inputs:
+            return self
+        raise BadInput(f"operating_point: plant {self.name!r} cannot move its operating point")
+
     def environments(self) -> dict[str, dict]:
         """Named disturbance presets for studies (``lim-core selection``): each
         ``{"parameters": {...}, "criteria": {...}, "description": str}`` (``criteria`` a
@@ -272,6 +323,8 @@ def load_plant(ref: str | None) -> Plant:
         The reference is malformed, the module cannot be imported, the factory is missing,
         fails, does not return a :class:`Plant`, or the plant is inconsistent.
     """
+    if isinstance(ref, str) and ref.startswith("{"):
+        return _load_with_settings(ref)
     if ref is None or ref == "default":
         from lim.core.plants.lng_carrier import LngCarrier
 
@@ -295,6 +348,35 @@ def load_plant(ref: str | None) -> Plant:
     if not isinstance(plant, Plant):
         raise BadInput(f"--plant {ref}: returned {type(plant).__name__}, not a lim Plant")
     return check_plant(plant, ref)
+
+
+def plant_ref(base: str | None, parameters: dict | None = None, bands: dict | None = None,
+              operating_point: dict | None = None) -> str | None:
+    """A plant reference with settings: ``base`` (``module:factory`` or ``None``) when there
+    are none, else a JSON document :func:`load_plant` rebuilds the plant from (in worker
+    processes too, and from the store, for the held steps of the model checks)."""
+    settings = {k: v for k, v in (("parameters", parameters), ("bands", bands),
+                                  ("operating_point", operating_point)) if v}
+    if not settings:
+        return base
+    return json.dumps({"plant": base, **settings}, sort_keys=True)
+
+
+def _load_with_settings(ref: str) -> Plant:
+    try:
+        doc = json.loads(ref)
+    except json.JSONDecodeError as exc:
+        raise BadInput(f"--plant: a reference with settings must be JSON ({exc.msg})") from None
+    unknown = sorted(set(doc) - {"plant", "parameters", "bands", "operating_point"})
+    if not isinstance(doc, dict) or unknown:
+        raise BadInput(f"--plant: unknown settings {unknown}")
+    plant = load_plant(doc.get("plant"))
+    plant = plant.with_parameters(**(doc.get("parameters") or {}))
+    bands = {k: (None if v is None else tuple(v)) for k, v in (doc.get("bands") or {}).items()}
+    plant = plant.with_bands(dict.fromkeys(bands))  # the given bands replace these ...
+    plant = plant.with_operating_point(**(doc.get("operating_point") or {}))
+    plant = plant.with_bands(bands)  # ... checked against the new operating point
+    return check_plant(plant, doc.get("plant") or "default")
 
 
 def check_plant(plant: Plant, label: str | None = None) -> Plant:

@@ -360,6 +360,20 @@ for ref, needle in PLANT_REFS[:3]:
 for ref, needle in PLANT_REFS:  # (raises_later is a sound plant until it is turned)
     if "raises_later" not in ref:
         case(["plant", "--plant", ref], needle)
+# plant settings: operating point, bands, parameters (plant, sweep and batch share them)
+for cmd in (["plant"], ["sweep", "--channel", "n", "--std", "1", "--period", "10", "--seeds",
+                        "1", "--duration", "20", "--db", NEW_DB], ["batch", "--db", NEW_DB]):
+    for opt, value, needle in (
+            ("--band", "n=5:11", ("--band", "leaves the actuator limits")),
+            ("--band", "n=7", ("--band", "LOW:HIGH")), ("--band", "n=8:6", ("--band", "low <")),
+            ("--band", "q=6:8", ("--band", "'q'")), ("--band", "n=7.5:8", "excludes"),
+            ("--operating-point", "n=11", ("--operating-point", "actuator limits")),
+            ("--operating-point", "q=1", ("--operating-point", "'q'")),
+            ("--operating-point", "n=abc", "--operating-point"),
+            ("--operating-point", "n=9", ("--band", "excludes the operating point 9")),
+            ("--set", "foo=1", ("--set", "'foo'")), ("--set", "n0=abc", "--set"),
+            ("--set", "noequals", ("--set", "NAME=VALUE"))):
+        case([*cmd, opt, value], needle)
 case(["check", "--db", "{dir}/missing.db"], "missing.db")
 case(["check", "--db", ""], "--db")
 case(["backup", "-o", "{dir}", "--db", DB], "directory")

@@ -41,7 +41,54 @@ def common_parents() -> dict[str, argparse.ArgumentParser]:
     pp = argparse.ArgumentParser(add_help=False)
     pp.add_argument("--plant", metavar="MODULE:FACTORY",
                     help="plant to simulate (default: the built-in LNG carrier)")
+    pp.add_argument("--operating-point", action="append", type=_setting("--operating-point"),
+                    metavar="INPUT=VALUE", default=[],
+                    help="move the plant's operating point (e.g. n=6.5); repeatable")
+    pp.add_argument("--band", action="append", type=_band, metavar="INPUT=LOW:HIGH",
+                    default=[], help="band the designed commands of INPUT stay in (off: the "
+                                     "actuator limits); repeatable")
+    pp.add_argument("--set", action="append", type=_setting("--set"), metavar="NAME=VALUE",
+                    default=[], dest="plant_set",
+                    help="a plant parameter (names: lim-core plant --json), e.g. "
+                         "wind_speed_mps=0.3; repeatable")
     return {"json": pj, "db": pdb, "plant": pp}
+
+
+def _setting(option: str) -> Callable[[str], tuple[str, float]]:
+    def parse(text: str) -> tuple[str, float]:
+        name, sep, value = text.partition("=")
+        if not sep or not name.strip():
+            raise argparse.ArgumentTypeError(f"{option}: expected NAME=VALUE, got {text!r}")
+        return name.strip(), _float(option, value)
+    parse.__name__ = option
+    return parse
+
+
+def _band(text: str) -> tuple[str, tuple[float, float] | None]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"--band: expected INPUT=LOW:HIGH or INPUT=off, got "
+                                         f"{text!r}")
+    if value.strip().lower() == "off":
+        return name.strip(), None
+    lo, sep, hi = value.partition(":")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"--band: expected LOW:HIGH after {name}=, got "
+                                         f"{value!r}")
+    return name.strip(), (_float("--band", lo), _float("--band", hi))
+
+
+def apply_plant_settings(args: argparse.Namespace) -> None:
+    """Fold ``--operating-point``, ``--band`` and ``--set`` into ``args.plant`` (a reference
+    with settings, :func:`lim.core.plant.plant_ref`), so that every layer (worker processes,
+    the store) rebuilds the same plant from the one string."""
+    if not hasattr(args, "plant"):
+        return
+    from lim.core.plant import plant_ref
+
+    args.plant = plant_ref(args.plant, dict(getattr(args, "plant_set", []) or []),
+                           dict(getattr(args, "band", []) or []),
+                           dict(getattr(args, "operating_point", []) or []))
 
 
 def record_id(option: str) -> Callable[[str], int]:

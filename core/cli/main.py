@@ -13,7 +13,7 @@ import re
 import sys
 
 from lim.core import __version__
-from lim.core.cli.common import Output, common_parents
+from lim.core.cli.common import Output, apply_plant_settings, common_parents
 from lim.core.errors import BadInput, LimError
 from lim.core.usertext import clean
 
@@ -71,12 +71,13 @@ PARAM_FLAGS = {
     "format": "--format", "heading_tolerance_deg": "--heading-tolerance", "step": "--step",
     "plant": "--plant", "config": "--config", "output": "-o", "input_map": "--input-map",
     "horizons": "--horizons", "horizons_s": "--horizons", "x0": "--x0",
+    "band": "--band", "operating_point": "--operating-point", "parameters": "--set",
     "subspace_method": "--subspace-method", "drift": "--drift",
 }
 """Library errors name the parameter (``period_s: ...``); the CLI shows its flag."""
 
 
-_PARAM = re.compile(r"(^|: )(\w+)(?=[: ])")
+_PARAM = re.compile(r"(^|: )(\w+)(?=:)")
 
 
 def flag_message(text: str) -> str:
@@ -98,6 +99,7 @@ def _on_sigterm(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    apply_plant_settings(args)
     out = Output(getattr(args, "json", False))
     previous = _install_sigterm()
     try:

@@ -381,7 +381,26 @@ class LngCarrier(Plant):
             if isinstance(value, bool) or not isinstance(value, int | float) \
                     or not math.isfinite(value):
                 raise BadInput(f"parameters: {name} must be a finite number, got {value!r}")
-        return type(self)(replace(self.params, **{k: float(v) for k, v in changes.items()}))
+        new = type(self)(replace(self.params, **{k: float(v) for k, v in changes.items()}))
+        new.input_bands = dict(self.input_bands)
+        return new
+
+    def with_operating_point(self, **inputs: float) -> LngCarrier:
+        """Another operating point: ``n`` [rev/s] and ``delta`` [deg]; ``u0`` is the steady
+        speed there. The design band must still contain it (:meth:`with_bands`)."""
+        names = {"n": "n0", "delta": "delta0_deg"}
+        for name, value in inputs.items():
+            if name not in names:
+                raise BadInput(f"operating_point: the ship has no input {name!r} (inputs: n, "
+                               "delta)")
+            k = self.input_index(name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not (
+                    self.input_lower[k] <= value <= self.input_upper[k]):
+                raise BadInput(f"operating_point: {name} = {value!r} is outside the actuator "
+                               f"limits [{self.input_lower[k]:g}, {self.input_upper[k]:g}]")
+        new = self.with_parameters(**{names[k]: v for k, v in inputs.items()})
+        new.input_bands = dict(self.input_bands)
+        return new.with_bands({})
 
     def environments(self) -> dict[str, dict]:
         """Disturbances at model scale (1:24): white position noise of 0.02 m and compass
