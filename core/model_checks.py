@@ -20,8 +20,9 @@ Checks, in the order they are shown:
 3. :func:`pole_report` -- spectral radius, each pole an integrator (exactly 1, within 1e-12),
    stable or unstable;
 4. :func:`held_steps` -- held steps of each channel's input (its declared typical deviation,
-   +- ; the ship: n +-1, delta +-2 deg) of model and plant at 100, 200, 400 s, gain error in
-   percent of the plant's deviation, on the outputs the channel drives;
+   +- ; the ship: n +-1, delta +-2 deg) of model and plant at the channel's declared times
+   (default 100, 200, 400 s), gain error in percent of the plant's deviation, on the outputs
+   the channel drives;
 5. :func:`compare_fit` -- MATLAB ``compare`` with ``x0`` estimated per trial, labelled as such.
 """
 
@@ -35,6 +36,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from lim.core import subspace
 from lim.core.errors import BadInput
+from lim.core.plant_info import DEFAULT_STEP_TIMES_S
 
 INTEGRATOR_TOL = 1e-12
 """A pole within this of 1 is an integrator."""
@@ -295,7 +297,7 @@ def plant_step(plant, channel: str, amplitude: float, duration_s: float = 400.0,
 
 
 def held_steps(model, plant, channel: str, amplitudes: Sequence[float],
-               outputs: Sequence[int], times_s: Sequence[float] = (100.0, 200.0, 400.0),
+               outputs: Sequence[int], times_s: Sequence[float] = DEFAULT_STEP_TIMES_S,
                dt_s: float = 0.1) -> dict:
     """Held steps of one input: model (through its input map, decimated as the data are)
     against the plant, gain error in percent of the plant's deviation.
@@ -374,7 +376,8 @@ HORIZONS_S = (10.0, 30.0, 60.0)
 """Default k-step horizons [s]: the MPC's."""
 WINDOW_S = 60.0
 """Default observer window [s]."""
-STEP_TIMES_S = (100.0, 200.0, 400.0)
+STEP_TIMES_S = DEFAULT_STEP_TIMES_S
+"""Default times of the held-step comparison [s] (a channel may declare its own)."""
 
 
 def check_horizons(horizons_s: Sequence[float], ts_s: float, shortest_trial_s: float,
@@ -407,7 +410,7 @@ def _named(values, model, keep=None) -> dict:
 
 def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
                 horizons_s: Sequence[float] = HORIZONS_S, window_s: float = WINDOW_S,
-                step_times_s: Sequence[float] = STEP_TIMES_S) -> dict:
+                step_times_s: Sequence[float] | None = None) -> dict:
     """Every check of a model, as the MPC will use it (module docstring), on ``trials``.
 
     Parameters
@@ -421,7 +424,8 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
         Channel -> its :class:`~lim.core.plant_info.ChannelInfo` (step size) for the held
         steps; default the model's own channel, or every channel of ``plant``.
     horizons_s, window_s, step_times_s
-        k-step horizons and observer window [s]; times of the held-step comparison [s].
+        k-step horizons and observer window [s]; times of the held-step comparison [s]
+        (default: each channel's declared ``step_times_s``).
 
     Returns
     -------
@@ -509,8 +513,8 @@ def _steps(model, plant, channels, times_s, dt_s, warnings) -> dict:
         if not outputs:
             continue
         try:
-            res = held_steps(model, plant, ch, (cinfo.step, -cinfo.step), outputs, times_s,
-                             dt_s)
+            res = held_steps(model, plant, ch, (cinfo.step, -cinfo.step), outputs,
+                             cinfo.step_times_s if times_s is None else times_s, dt_s)
         except BadInput as exc:
             warnings.append(f"held steps of {ch} not run: {exc}")
             continue

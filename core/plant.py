@@ -2,7 +2,8 @@
 
 A plant declares its inputs, states, operating point and actuator limits, and evaluates its
 dynamics for a whole batch of trials at once. Subclass :class:`Plant`; load one from the
-command line with ``--plant module:factory`` (:func:`load_plant`).
+command line with ``--plant module:factory``, or a built-in one by name (``--plant robot``;
+:func:`load_plant`).
 """
 
 from __future__ import annotations
@@ -226,9 +227,18 @@ class Plant(ABC):
         }
 
 
-def load_plant(ref: str | None) -> Plant:
-    """Instantiate a plant from ``"module:factory"``, or the default plant for ``None``.
+def built_in_plants() -> dict[str, str]:
+    """Name -> ``module:factory`` of the built-in plants (:mod:`lim.core.plants`)."""
+    from lim.core.plants import BUILT_IN
 
+    return dict(BUILT_IN)
+
+
+def load_plant(ref: str | None) -> Plant:
+    """Instantiate a plant from a built-in name, ``"module:factory"``, or the default plant
+    for ``None`` (or ``"default"``).
+
+    Built-in names are those of :func:`built_in_plants`; they are checked like any plant.
     The plant is checked (:func:`check_plant`) before it is returned. Whatever user code
     does while it is imported, built or checked (raise, ``sys.exit``, ``KeyboardInterrupt``)
     is bad input naming the plant.
@@ -236,32 +246,41 @@ def load_plant(ref: str | None) -> Plant:
     Raises
     ------
     BadInput
-        The reference is malformed, the module cannot be imported, the factory is missing,
-        fails, does not return a :class:`Plant`, or the plant is inconsistent.
+        An unknown name, a malformed reference, the module cannot be imported, the factory
+        is missing, fails, does not return a :class:`Plant`, or the plant is inconsistent.
     """
-    if ref is None or ref == "default":
-        from lim.core.plants.lng_carrier import LngCarrier
+    from lim.core.plants import DEFAULT
 
-        return LngCarrier()
+    built_in = built_in_plants()
+    if ref is None or ref == "default":
+        ref = DEFAULT
+    if isinstance(ref, str) and ref in built_in:
+        return _load_reference(built_in[ref], ref)
     if not isinstance(ref, str) or ":" not in ref:
-        raise BadInput(f"--plant: expected module:factory, got {ref!r}")
+        raise BadInput(f"--plant: expected a built-in plant ({', '.join(built_in)}) or "
+                       f"module:factory, got {ref!r}")
+    return _load_reference(ref, ref)
+
+
+def _load_reference(ref: str, label: str) -> Plant:
+    """The plant of ``module:factory``, checked; errors name ``label`` (what the user gave)."""
     mod_name, _, attr = ref.partition(":")
     try:
         module = importlib.import_module(mod_name)
     except BaseException as exc:  # noqa: BLE001 - any failure of user code is bad input
-        raise BadInput(f"--plant {ref}: cannot import module {mod_name!r}: "
+        raise BadInput(f"--plant {label}: cannot import module {mod_name!r}: "
                        f"{type(exc).__name__}: {exc}") from None
     factory = getattr(module, attr, None)
     if factory is None or not callable(factory):
-        raise BadInput(f"--plant {ref}: module {mod_name!r} has no factory {attr!r}")
+        raise BadInput(f"--plant {label}: module {mod_name!r} has no factory {attr!r}")
     try:
         plant = factory()
     except BaseException as exc:  # noqa: BLE001
-        raise BadInput(f"--plant {ref}: the factory raised {type(exc).__name__}: {exc}"
+        raise BadInput(f"--plant {label}: the factory raised {type(exc).__name__}: {exc}"
                        ) from None
     if not isinstance(plant, Plant):
-        raise BadInput(f"--plant {ref}: returned {type(plant).__name__}, not a lim Plant")
-    return check_plant(plant, ref)
+        raise BadInput(f"--plant {label}: returned {type(plant).__name__}, not a lim Plant")
+    return check_plant(plant, label)
 
 
 def check_plant(plant: Plant, label: str | None = None) -> Plant:

@@ -25,6 +25,9 @@ from lim.core.errors import BadInput
 COMBINED = "both"
 """The channel whose trials vary every input at once (validation of the merged model)."""
 
+DEFAULT_STEP_TIMES_S = (100.0, 200.0, 400.0)
+"""Times [s] of the held-step model check, unless a channel declares its own."""
+
 NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
 """Input, output and channel names: identifiers (they become CLI values and TOML keys)."""
 
@@ -115,6 +118,10 @@ class ChannelInfo:
         Default model order (``None``: chosen from the data).
     refine : bool
         Whether identification refines the subspace model by default.
+    step_times_s : tuple of float
+        Times [s] at which the held-step check compares model and plant
+        (:func:`lim.core.model_checks.held_steps`): while a held step of ``step`` keeps the
+        plant near its reference (default 100, 200, 400 s).
     """
 
     input: str
@@ -130,6 +137,7 @@ class ChannelInfo:
     input_map: str = "identity"
     order: int | None = None
     refine: bool = False
+    step_times_s: tuple[float, ...] = DEFAULT_STEP_TIMES_S
 
 
 @dataclass(frozen=True)
@@ -216,6 +224,10 @@ class PlantInfo:
                 if o not in outs:
                     raise BadInput(f"plant {self.name!r}: channel {ch!r} names output {o!r}, "
                                    f"not one of {outs}")
+            if not info.step_times_s or not all(math.isfinite(t) and t > 0
+                                                for t in info.step_times_s):
+                raise BadInput(f"plant {self.name!r}: channel {ch!r}: step_times_s must be "
+                               f"finite times > 0, got {list(info.step_times_s)}")
             if info.input_map not in ("identity", "thrust", "pair", "actuated"):
                 raise BadInput(f"plant {self.name!r}: channel {ch!r}: unknown input map "
                                f"{info.input_map!r}")
@@ -305,7 +317,8 @@ class PlantInfo:
         d["outputs"] = tuple(OutputInfo(**o) for o in d["outputs"])
         d["channels"] = {k: ChannelInfo(**{**c, **{f: tuple(c[f]) for f in
                                                    ("stds", "periods_s", "long_periods_s",
-                                                    "not_excited") if f in c}})
+                                                    "not_excited", "step_times_s")
+                                                   if f in c}})
                          for k, c in d.get("channels", {}).items()}
         if d.get("combined") is not None:
             d["combined"] = CombinedInfo(**d["combined"])
