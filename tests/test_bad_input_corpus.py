@@ -360,6 +360,21 @@ for ref, needle in PLANT_REFS[:3]:
 for ref, needle in PLANT_REFS:  # (raises_later is a sound plant until it is turned)
     if "raises_later" not in ref:
         case(["plant", "--plant", ref], needle)
+# another built-in plant: names, criteria and configs of the ship are refused for it
+for argv, needle in (
+        (["plant", "--plant", "robots"], "lng_carrier, robot"),
+        (["plant", "--plant", "Robot"], "Robot"),
+        (["sweep", "--plant", "robot", "--channel", "n", "--std", "1", "--period", "2",
+          "--seeds", "2", "--db", NEW_DB], "--channel"),
+        (["dynamics", "--plant", "robot", "--channel", "delta"], "delta"),
+        (["simulate", "--plant", "robot", "--channel", "both", "--std", "1", "--period", "2",
+          "--seed", "1", "--db", NEW_DB], "--channel")):
+    case(argv, needle)
+case(["sweep", "--plant", "robot", "--channel", "w_cmd", "--std", "0.1", "--period", "2",
+      "--seeds", "2", "--db", NEW_DB, "--criteria", "{dir}/shipcrit.toml"], "'n'",
+     [("shipcrit.toml", "[n.dx]\nmax_abs = 3\n")])
+case(["batch", "--plant", "robot", "--db", NEW_DB, "--config", "{dir}/cfgrobot/c.toml"],
+     "channel.n", [("cfgrobot/c.toml", "[channel.n]\nstds = [1]\n")])
 case(["check", "--db", "{dir}/missing.db"], "missing.db")
 case(["check", "--db", ""], "--db")
 case(["backup", "-o", "{dir}", "--db", DB], "directory")

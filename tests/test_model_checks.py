@@ -75,3 +75,38 @@ def test_held_steps_against_the_plant_are_reported_per_channel_and_output():
     assert set(steps["max_abs_error_pct"]["dx"]) == {"100", "200", "400"}
     assert all(r["plant"] != 0 for r in steps["rows"]) and len(steps["rows"]) == 6
     assert steps["max_abs_error_pct"]["dx"]["400"] < 10.0
+    # a channel declares its own comparison times (the robot's are within the step's bound);
+    # an explicit step_times_s overrides every channel's
+    from dataclasses import replace
+
+    from lim.core.plants.lng_carrier import LngCarrier
+
+    class ShortSteps(LngCarrier):
+        def channel_defaults(self):
+            return {c: replace(i, step_times_s=(30.0, 60.0))
+                    for c, i in super().channel_defaults().items()}
+
+    short = check_model(model, trials[:2], 0.1, plant=ShortSteps())["steps"]["n"]
+    assert set(short["max_abs_error_pct"]["dx"]) == {"30", "60"}
+    given = check_model(model, trials[:2], 0.1, plant=ShortSteps(), step_times_s=(50.0,))
+    assert set(given["steps"]["n"]["max_abs_error_pct"]["dx"]) == {"50"}
+
+
+def test_a_channel_declaration_keeps_its_held_step_times_through_json():
+    import json
+
+    from lim.core.plant import load_plant
+    from lim.core.plant_info import DEFAULT_STEP_TIMES_S, PlantInfo
+
+    for name in ("lng_carrier", "robot"):
+        info = load_plant(name).info()
+        back = PlantInfo.from_dict(json.loads(json.dumps(info.to_dict())))
+        assert back == info
+    ship = load_plant(None).info()
+    assert all(c.step_times_s == DEFAULT_STEP_TIMES_S for c in ship.channels.values())
+    doc = ship.to_dict()
+    doc["channels"]["n"].pop("step_times_s")  # stored by an older lim: the default
+    assert PlantInfo.from_dict(doc).channels["n"].step_times_s == DEFAULT_STEP_TIMES_S
+    doc["channels"]["n"]["step_times_s"] = [0.0]
+    with pytest.raises(BadInput, match="step_times_s"):
+        PlantInfo.from_dict(doc)

@@ -1,4 +1,4 @@
-"""``lim-core batch``: the whole pipeline on the default plant (or ``--config``)."""
+"""``lim-core batch``: the whole pipeline on a plant's campaign (or ``--config``)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,11 @@ def add_parser(sub, parents) -> None:
     p = sub.add_parser("batch", parents=[parents["json"], parents["db"], parents["plant"]],
                        help="the whole pipeline: sweep, approve, identify, merge, validate, "
                             "export",
-                       description="Run the Table 1 campaign (or --config FILE), auto-approve "
-                                   "the trials that pass screening (reviewer 'auto'), "
-                                   "identify both channels, merge, validate and write the "
-                                   "model (default lim-model.json).")
+                       description="Run the plant's campaign (its declared grids: the "
+                                   "ship's is the paper's Table 1; or --config FILE), "
+                                   "auto-approve the trials that pass screening (reviewer "
+                                   "'auto'), identify every channel, merge, validate and "
+                                   "write the model (default lim-model.json).")
     p.add_argument("--config", metavar="FILE", help="TOML settings (see lim.core.batch_config)")
     p.add_argument("--require-decisions", action="store_true",
                    help="use only the analyst's decisions: approve nothing automatically")

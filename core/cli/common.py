@@ -38,9 +38,12 @@ def common_parents() -> dict[str, argparse.ArgumentParser]:
     pdb = argparse.ArgumentParser(add_help=False)
     pdb.add_argument("--db", metavar="PATH",
                      help=f"SQLite database (default: $LIM_DB or ./{DEFAULT_DB})")
+    from lim.core.plants import BUILT_IN, DEFAULT
+
     pp = argparse.ArgumentParser(add_help=False)
-    pp.add_argument("--plant", metavar="MODULE:FACTORY",
-                    help="plant to simulate (default: the built-in LNG carrier)")
+    pp.add_argument("--plant", metavar="NAME|MODULE:FACTORY",
+                    help=f"plant to simulate: a built-in one ({', '.join(BUILT_IN)}) or "
+                         f"module:factory (default: {DEFAULT})")
     return {"json": pj, "db": pdb, "plant": pp}
 
 

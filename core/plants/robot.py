@@ -211,8 +211,8 @@ class DiffDriveRobot(Plant):
         p = self.params
         half = 0.5 * p.track_m * w_c_rad
         lim = p.wheel_max_speed_mps
-        right = np.clip(v_c + half, -lim, lim)
-        left = np.clip(v_c - half, -lim, lim)
+        right = np.minimum(np.maximum(v_c + half, -lim), lim)
+        left = np.minimum(np.maximum(v_c - half, -lim), lim)
         return 0.5 * (right + left), (right - left) / p.track_m
 
     def derivatives(self, state: np.ndarray, command: np.ndarray) -> np.ndarray:
@@ -220,12 +220,15 @@ class DiffDriveRobot(Plant):
         s = np.asarray(state, dtype=float)
         c = np.asarray(command, dtype=float)
         psi, v, w = s[..., 2], s[..., 3], s[..., 4]
-        v_c, w_c = self.wheel_limited(c[..., 0], np.radians(c[..., 1]))
-        a_w = math.radians(p.rot_accel_deg_s2)
-        dv = np.clip((v_c - v) / p.speed_time_constant_s, -p.trans_accel_mps2,
-                     p.trans_accel_mps2)
-        dw = np.clip((w_c - w) / p.turn_time_constant_s, -a_w, a_w)
-        return np.stack([v * np.cos(psi), v * np.sin(psi), w, dv, dw], axis=-1)
+        v_c, w_c = self.wheel_limited(c[..., 0], c[..., 1] * (math.pi / 180.0))
+        a_v, a_w = p.trans_accel_mps2, math.radians(p.rot_accel_deg_s2)
+        out = np.empty(s.shape)
+        out[..., 0] = v * np.cos(psi)
+        out[..., 1] = v * np.sin(psi)
+        out[..., 2] = w
+        out[..., 3] = np.minimum(np.maximum((v_c - v) / p.speed_time_constant_s, -a_v), a_v)
+        out[..., 4] = np.minimum(np.maximum((w_c - w) / p.turn_time_constant_s, -a_w), a_w)
+        return out
 
     def pose(self, state: np.ndarray):
         s = np.asarray(state)
