@@ -13,8 +13,10 @@ blocks here are first_seed 7000, 14000 and 21000.
 """
 
 import json
+import math
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from lim.core.batch import run_batch
@@ -85,4 +87,9 @@ def test_lim_core_batch_runs_the_robot_in_an_empty_folder(tmp_path, monkeypatch,
     assert model["input_names"] == ["dv_cmd", "dw_cmd"]
     assert model["output_names"] == ["ds", "de", "dth"]
     assert set(doc["models"]) == {"v_cmd", "w_cmd", "mimo"}
+    # exact integrators of ds, de, dth; de integrates the heading at u0 pi/180 m/s per deg
+    A, ints = np.array(model["A"]), model["integrator_states"]
+    de, dth = ints[1], ints[2]
+    assert all(A[i, i] == 1.0 for i in ints)
+    assert A[de, dth] == pytest.approx(model["ts_s"] * 0.5 * math.pi / 180, rel=1e-12)
     assert {c["channel"] for c in doc["cells"]} == {"v_cmd", "w_cmd", "both"}

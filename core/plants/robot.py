@@ -31,8 +31,9 @@ is the nonlinear part: the acceleration limits (active for speed steps over
 (``v (1 - cos dth)``, even in the turn rate) and the product ``dv * dth`` when both inputs
 vary.
 
-Sources (figures quoted from the documents named; this module was written without access to
-them, so each is what we are sure of, and anything else is marked "estimate"):
+Sources (this module was written without access to the documents named: their figures are
+as recalled from them, to be checked against them; anything not from them is marked
+"estimate"):
 
 * Adept MobileRobots, *Pioneer 3-DX* data sheet: maximum forward and backward speed
   1.2 m/s, rotation speed up to 300 deg/s, a 9-kg robot on 195-mm wheels (the model works
