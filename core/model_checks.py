@@ -294,6 +294,47 @@ def plant_step(plant, channel: str, amplitude: float, duration_s: float = 400.0,
     return out.deviations[0], act
 
 
+def held_step_response(model, plant, channel: str, amplitude: float, horizon_s: float,
+                       dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """One held step of an input from rest: the plant's deviations and the model's outputs.
+
+    The model is driven through its input map by the plant's achieved inputs (when the plant
+    records them), decimated as identification data are.
+
+    Parameters
+    ----------
+    model : LimModel
+    plant : lim.core.plant.Plant
+    channel : str
+        The input stepped.
+    amplitude : float
+        Step from the operating point (input unit).
+    horizon_s : float
+        Length of the comparison [s] (a multiple of the model's ``ts_s``).
+    dt_s : float
+        Plant step [s].
+
+    Returns
+    -------
+    plant_dev : ndarray, shape (K, p)
+        The plant's output deviations at ``dt_s`` from 0 to ``horizon_s + ts_s``.
+    model_y : ndarray, shape (horizon_s / ts_s + 1, p)
+        The model's outputs at its ``ts_s`` from 0 to ``horizon_s``.
+    """
+    from lim.core.identification import decimate_inputs, decimation_factor
+
+    q = decimation_factor(dt_s, model.ts_s)
+    k_model = int(round(horizon_s / model.ts_s)) + 1
+    k_in = plant.input_index(channel)
+    dev, act = plant_step(plant, channel, amplitude, horizon_s + model.ts_s, dt_s)
+    n_fine = (k_model - 1) * q + 1
+    du = np.zeros((n_fine, len(plant.inputs)))
+    du[:, k_in] = amplitude
+    ua = None if act is None else act[:n_fine]
+    v = decimate_inputs(model.model_inputs(du, ua), q)[:k_model]
+    return dev, model.simulate(v)
+
+
 def held_steps(model, plant, channel: str, amplitudes: Sequence[float],
                outputs: Sequence[int], times_s: Sequence[float] = (100.0, 200.0, 400.0),
                dt_s: float = 0.1) -> dict:
@@ -320,21 +361,10 @@ def held_steps(model, plant, channel: str, amplitudes: Sequence[float],
         ``error_pct = 100 (model - plant) / |plant|``; ``max_abs_error_pct``:
         output name -> {time: worst over the amplitudes}.
     """
-    from lim.core.identification import decimate_inputs, decimation_factor
-
-    q = decimation_factor(dt_s, model.ts_s)
     horizon = max(times_s)
-    k_model = int(round(horizon / model.ts_s)) + 1
     rows = []
-    k_in = plant.input_index(channel)
     for amp in amplitudes:
-        dev, act = plant_step(plant, channel, amp, horizon + model.ts_s, dt_s)
-        n_fine = (k_model - 1) * q + 1
-        du = np.zeros((n_fine, len(plant.inputs)))
-        du[:, k_in] = amp
-        ua = None if act is None else act[:n_fine]
-        v = decimate_inputs(model.model_inputs(du, ua), q)[:k_model]
-        y = model.simulate(v)
+        dev, y = held_step_response(model, plant, channel, amp, horizon, dt_s)
         for o in outputs:
             for t in times_s:
                 pv = float(dev[int(round(t / dt_s)), o])

@@ -32,6 +32,7 @@ COMMANDS = (
     "export",
     "batch",
     "mpc",
+    "report",
     "check",
     "backup",
 )
@@ -70,7 +71,8 @@ PARAM_FLAGS = {
     "format": "--format", "heading_tolerance_deg": "--heading-tolerance", "step": "--step",
     "plant": "--plant", "config": "--config", "output": "-o", "input_map": "--input-map",
     "horizons": "--horizons", "horizons_s": "--horizons", "x0": "--x0",
-    "subspace_method": "--subspace-method",
+    "subspace_method": "--subspace-method", "mpc_duration_s": "--mpc-duration",
+    "examples_per_channel": "--examples",
 }
 """Library errors name the parameter (``period_s: ...``); the CLI shows its flag."""
 

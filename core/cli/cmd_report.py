@@ -1,0 +1,58 @@
+"""``lim-core report``: a campaign as one self-contained HTML file."""
+
+from __future__ import annotations
+
+from lim.core.cli.common import db_path, positive_float, shown, whole_number
+
+
+def add_parser(sub, parents) -> None:
+    p = sub.add_parser("report", parents=[parents["json"], parents["db"]],
+                       help="write a self-contained HTML report of the campaign",
+                       description="One HTML file that opens offline (figures embedded): the "
+                                   "design grid and acceptance per cell with Wilson 95 % "
+                                   "intervals, example accepted and rejected trials with their "
+                                   "limits, reviewers against the screening (confusion matrix, "
+                                   "Cohen's kappa), each model's checks (fits, poles, held "
+                                   "steps against the plant, frequency response) and the MPC "
+                                   "scenarios on the newest MIMO model.")
+    p.add_argument("-o", "--output", metavar="FILE", default="report.html",
+                   help="the HTML file (default report.html)")
+    p.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    p.add_argument("--mpc", action="store_true", default=True,
+                   help="run the MPC scenarios on the newest MIMO model (the default)")
+    p.add_argument("--no-mpc", dest="mpc", action="store_false", help="leave the MPC runs out")
+    p.add_argument("--mpc-duration", metavar="S", type=positive_float("--mpc-duration"),
+                   help="length of each MPC run [s] (default: the scenario's, 1,200 s)")
+    p.add_argument("--all-models", action="store_true",
+                   help="figures for every stored model (default: the newest of each channel "
+                        "and the newest MIMO model)")
+    p.add_argument("--examples", type=whole_number("--examples", 0, 10), default=2,
+                   help="accepted and rejected example trials per channel, each (default 2)")
+    p.set_defaults(handler=run)
+
+
+def run(args, out) -> dict:
+    from pathlib import Path
+
+    from lim.core.cli.progress import progress_bar
+    from lim.core.errors import BadInput
+    from lim.core.report import build_report, check_output, gather_report
+    from lim.data import Store
+
+    target = check_output(args.output, args.force)  # before any work
+    db = db_path(args)
+    if target.exists() and Path(db).exists() and target.resolve() == Path(db).resolve():
+        raise BadInput(f"-o: {args.output!r} is the database itself")
+    with Store.open(db, create=False) as store, progress_bar("report") as update:
+        data = gather_report(store, mpc=args.mpc, mpc_duration_s=args.mpc_duration,
+                             all_models=args.all_models, examples_per_channel=args.examples,
+                             progress=lambda stage, done, total: update(done, total, stage))
+    with progress_bar("figures") as update:
+        doc = build_report(data, target, overwrite=args.force,
+                           progress=lambda stage, done, total: update(done, total, stage))
+    doc["trials"] = data["meta"]["trials"]
+    doc["mpc"] = bool(data["mpc"].get("ran"))
+    out.emit(doc, lambda d: out.console.print(
+        f"report written to {shown(d['path'])}: {d['bytes'] / 1e6:.2f} MB, {d['figures']} "
+        f"figures, {d['trials']} trials, {d['elapsed_s']:.1f} s to draw"))
+    return doc

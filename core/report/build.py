@@ -1,0 +1,332 @@
+"""Render the document of :func:`lim.core.report.gather_report` as one HTML file.
+
+Sections: summary, design grid and acceptance, example trials, reviewers against the
+screening, models and their checks, MPC runs, notes. The file is written beside its target
+and renamed into place, so a failure never leaves half a report, and an existing file is
+replaced only when asked.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from lim.core.errors import BadInput
+from lim.core.report import figures as F
+from lim.core.report.html import esc, img, num, page, pct, table
+
+TITLE = "lim campaign report"
+
+
+def check_output(path, overwrite: bool = False) -> Path:
+    """The report's path, refused (``output: ...``) when it is a folder, when its folder
+    does not exist, or when it exists and ``overwrite`` is false."""
+    target = Path(path)
+    if not str(path).strip():
+        raise BadInput("output: empty path, give a file name")
+    if target.is_dir():
+        raise BadInput(f"output: {str(target)!r} is a directory, give a file name")
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise BadInput(f"output: folder {str(folder)!r} does not exist")
+    if target.exists() and not overwrite:
+        raise BadInput(f"output: {str(target)!r} exists; use --force to replace it")
+    return target
+
+
+def build_report(data: dict, path, *, overwrite: bool = False,
+                 progress: Callable[[str, int, int], None] | None = None) -> dict:
+    """Write the report of ``data`` (:func:`lim.core.report.gather_report`) to ``path``.
+
+    Parameters
+    ----------
+    data : dict
+        The gathered document.
+    path : str or path-like
+        The HTML file.
+    overwrite : bool
+        Replace an existing file.
+    progress : callable(stage, done, total), optional
+        Called once per figure drawn.
+
+    Returns
+    -------
+    dict
+        ``path``, ``bytes``, ``figures`` (count), ``elapsed_s``.
+
+    Raises
+    ------
+    BadInput
+        ``path`` is refused by :func:`check_output`.
+    """
+    t0 = time.perf_counter()
+    target = check_output(path, overwrite)
+    drawer = _Drawer(_count_figures(data), progress)
+    sections = [("summary", "Summary", _summary(data)),
+                ("design", "Design grid and acceptance", _design(data, drawer)),
+                ("examples", "Example trials", _examples(data, drawer)),
+                ("reviews", "Reviewers and screening", _reviews(data)),
+                ("models", "Models and their checks", _models(data, drawer)),
+                ("mpc", "MPC in closed loop", _mpc(data, drawer))]
+    if data.get("notes"):
+        sections.append(("notes", "Notes", "<ul>" + "".join(
+            f'<li class="warn">{esc(n)}</li>' for n in data["notes"]) + "</ul>"))
+    meta = data["meta"]
+    header = (f'<p class="muted">Database <code>{esc(meta["database"])}</code>, '
+              f'{num(meta["trials"])} trials, generated {esc(meta["generated_at"])} by lim '
+              f'{esc(meta["software_version"])}.</p>')
+    text = page(TITLE, sections, header)
+    folder = target.parent if str(target.parent) else Path(".")
+    tmp = folder / f".{target.name}.{os.getpid()}.tmp"
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return {"path": str(target), "bytes": target.stat().st_size, "figures": drawer.done,
+            "elapsed_s": time.perf_counter() - t0}
+
+
+class _Drawer:
+    """Draws figures, counting them for the progress callback."""
+
+    def __init__(self, total: int, progress):
+        self.total, self.done, self.progress = total, 0, progress
+
+    def __call__(self, stage: str, fn, *args) -> bytes | None:
+        png = fn(*args)
+        self.done += png is not None
+        if self.progress:
+            self.progress(stage, self.done, self.total)
+        return png
+
+
+def _count_figures(data: dict) -> int:
+    n = sum(1 + len(c["examples"]) for c in data["channels"])
+    n += sum(3 for m in data["models"] if m["detailed"])
+    return n + len((data.get("mpc") or {}).get("runs") or [])
+
+
+# ----------------------------------------------------------------- sections
+
+def _summary(data: dict) -> str:
+    rows = [[esc(c["name"]), num(c["trials"]), num(c["passed"]), pct(c["passed"] / c["trials"]),
+             num(c["approved"]), num(c["rejected"]), num(c["pending"]),
+             num(c["failed_simulations"])] for c in data["channels"]]
+    out = table(["channel", "trials", "passed screening", "share", "approved", "rejected",
+                 "pending", "failed simulations"], rows)
+    meta = data["meta"]
+    if meta["plants"]:
+        out += "<h3>Plants</h3>" + table(["plant", "parameter hash", "trials"], [
+            [esc(p["name"]), esc(p["hash"]), num(p["trials"])] for p in meta["plants"]], 2)
+    if meta["campaigns"]:
+        out += "<h3>Campaigns</h3>" + table(["id", "name", "plant", "created"], [
+            [num(c["id"]), esc(c["name"]), esc(c["plant_name"] or ""), esc(c["created_at"])]
+            for c in meta["campaigns"]], 4)
+    return out
+
+
+def _design(data: dict, draw: _Drawer) -> str:
+    out = ['<p>Share of trials that passed screening in each cell of the design grid '
+           '(input standard deviation by change period), with its Wilson 95 % interval; '
+           'decisions recorded in the cell beside it.</p>']
+    for c in data["channels"]:
+        out.append(f"<h3>Channel {esc(c['name'])}</h3>")
+        if not c["cells"]:
+            out.append('<p class="muted">No designed trials (measured data only).</p>')
+            continue
+        out.append(img(draw("acceptance", F.acceptance_map, c),
+                       f"acceptance map of channel {c['name']}"))
+        unit = f" [{esc(c['std_unit'])}]" if c["std_unit"] else ""
+        out.append(table([f"std{unit}", "period [s]", "trials", "passed", "share",
+                          "95 % interval", "approved", "rejected"], [
+            [num(x["std"], 3), num(x["period_s"], 3), num(x["trials"]), num(x["accepted"]),
+             pct(x["share"]), f"{pct(x['ci_low'])} .. {pct(x['ci_high'])}",
+             num(x["approved"]), num(x["rejected"])] for x in c["cells"]], 0))
+        if c["failed_criteria"]:
+            out.append("<p>Criteria failed (trials): " + ", ".join(
+                f"<code>{esc(k)}</code> {num(v)}" for k, v in c["failed_criteria"].items())
+                + "</p>")
+    return "".join(out)
+
+
+def _examples(data: dict, draw: _Drawer) -> str:
+    out = ['<p>Accepted trials (passed screening; approved ones first) and rejected ones '
+           '(failed screening; those a reviewer rejected first) per channel: inputs, output '
+           'deviations with their limits (dashed: the peak limit, dotted: the least peak or '
+           'the quiet level, dash-dot: circulation) and the trajectory against its '
+           'reference.</p>']
+    trial_figure = F.TrialFigures()  # one figure per layout, redrawn for every trial
+    for c in data["channels"]:
+        if not c["examples"]:
+            continue
+        out.append(f"<h3>Channel {esc(c['name'])}</h3>")
+        for ex in c["examples"]:
+            design = "" if ex["std"] is None else (
+                f", std {num(ex['std'], 3)}, period {num(ex['period_s'], 3)} s, seed "
+                f"{num(ex['seed'])}")
+            decision = esc(ex["decision"] or "pending") + (
+                f" by {esc(ex['reviewer'])}" if ex["reviewer"] else "")
+            out.append(f"<h4>{esc(ex['kind'])}: trial {num(ex['trial_id'])}{design} "
+                       f"(decision: {decision})</h4>")
+            out.append(img(draw("examples", trial_figure, ex),
+                           f"trial {ex['trial_id']} signals"))
+            rows = [[f"<code>{esc(k['name'])}</code>", num(k["value"], 3) + (
+                f" {esc(k['unit'])}" if k["unit"] else ""), esc(k["limit"]),
+                '<span class="pass">pass</span>' if k["passed"]
+                else '<span class="fail">FAIL</span>'] for k in ex["criteria"]]
+            if ex["screening_failure"]:
+                out.append(f'<p class="warn">Not screened: {esc(ex["screening_failure"])}</p>')
+            if rows:
+                out.append("<details><summary>criteria</summary>"
+                           + table(["criterion", "value", "limit", "result"], rows, 1)
+                           + "</details>")
+    if len(out) == 1:
+        out.append('<p class="muted">No trials to show.</p>')
+    return "".join(out)
+
+
+def _confusion(m: list[list[int]]) -> str:
+    return table(["", "approved", "rejected"], [
+        ["passed", num(m[0][0]), num(m[0][1])], ["failed", num(m[1][0]), num(m[1][1])]],
+        1, "cm")
+
+
+def _reviews(data: dict) -> str:
+    revs = data["reviewers"]
+    if not revs:
+        return '<p class="muted">No decisions recorded yet.</p>'
+    out = ['<p>Each reviewer\'s own standing decisions (their latest decision on a trial '
+           'that no undo cancelled) against the automatic screening: the confusion matrix, '
+           'the share of agreement (passed and approved, failed and rejected) and Cohen\'s '
+           'kappa (agreement beyond chance; undefined when both sides used one class only, '
+           'e.g. a reviewer who approved only trials that passed).</p>']
+    rows = []
+    for r in revs:
+        name = esc(r["name"]) + (' <span class="muted">(automatic)</span>'
+                                 if r["automatic"] else "")
+        kappa = "undefined" if r["kappa"] is None else num(r["kappa"], 3)
+        rows.append([name, num(r["decided"]), _confusion(r["confusion"]),
+                     pct(r["agreement"]), kappa])
+    out.append(table(["reviewer", "trials decided", "confusion (screening x decision)",
+                      "agreement", "Cohen's kappa"], rows, 1))
+    comments = data["comments"]
+    if comments:
+        shown = comments[:200]
+        out.append(f"<h3>Comments ({num(len(comments))}, newest first"
+                   f"{', first 200' if len(comments) > 200 else ''})</h3>")
+        out.append(table(["trial", "reviewer", "at", "event", "comment"], [
+            [num(c["trial_id"]), esc(c["reviewer"]), esc(c["at"]),
+             esc(c["event"] + (f" {c['verdict']}" if c["verdict"] else "")),
+             esc(c["text"])] for c in shown], 0))
+    return "".join(out)
+
+
+def _fit_table(model: dict, checks: dict) -> str:
+    names = model["output_names"]
+    ks = checks.get("kstep") or {}
+    horizons = sorted(ks, key=float)
+    header = ["output", "from rest pooled", "from rest worst"] + \
+        [f"{h} s ahead pooled" for h in horizons] + ["x0 estimated (compare)"]
+    rows = []
+    for o in names:
+        fr = checks.get("from_rest") or {}
+        row = [esc(o), num((fr.get("pooled") or {}).get(o), 1, " %"),
+               num((fr.get("worst") or {}).get(o), 1, " %")]
+        row += [num((ks[h].get("pooled") or {}).get(o), 1, " %") for h in horizons]
+        row.append(num(((checks.get("compare_x0_estimated") or {}).get("pooled") or {}).get(o),
+                       1, " %"))
+        rows.append(row)
+    out = table(header, rows)
+    steps = checks.get("step_errors") or {}
+    if steps:
+        srows = []
+        for ch, per in steps.items():
+            for o, times in (per or {}).items():
+                srows.append([esc(ch), esc(o)] + [num(v, 1, " %") for v in times.values()])
+        times = next(iter(next(iter(steps.values())).values()), {}) if steps else {}
+        out += table(["step of", "output"] + [f"|error| at {esc(t)} s" for t in times], srows, 2)
+    return out
+
+
+def _models(data: dict, draw: _Drawer) -> str:
+    models = data["models"]
+    if not models:
+        return '<p class="muted">No model stored yet (lim-core identify or batch).</p>'
+    out = [table(["id", "kind", "channel", "order", "Ts [s]", "method", "trials", "largest "
+                  "non-integrator pole", "unstable poles", "created"], [
+        [num(m["id"]), esc(m["kind"]), esc(m["channel"] or "all"), num(m["order"]),
+         num(m["ts_s"], 3), esc(m["method"] or ""), num(m["trials_used"]),
+         num(m["poles"]["max_non_integrator"], 4), num(m["poles"]["unstable"]),
+         esc(m["created_at"])] for m in models], 0)]
+    out.append("<p>Fits are MATLAB <code>compare</code>'s "
+               "<code>100 (1 - ||y - yhat|| / ||y - mean y||)</code> per output: from rest "
+               "(x0 = 0), k steps ahead with a moving-horizon observer, and, never quoted "
+               "alone, with the initial state estimated. '-' marks an output the model does "
+               "not excite.</p>")
+    for m in models:
+        what = f"channel {esc(m['channel'])}" if m["channel"] else "MIMO"
+        out.append(f"<h3>Model {num(m['id'])}: {esc(m['kind'])}, {what}, order "
+                   f"{num(m['order'])}</h3>")
+        if m.get("order_reason"):
+            out.append(f'<p class="muted">Order: {esc(m["order_reason"])}</p>')
+        if m.get("simo_model_ids"):
+            out.append("<p>Merged from channel models " + ", ".join(
+                f"{esc(ch)}: {esc(i)}" for ch, i in m["simo_model_ids"].items()) + ".</p>")
+        for s in m["check_sets"]:
+            c = s["checks"]
+            trials = f", {num(c.get('trials'))} trials" if c.get("trials") else ""
+            out.append(f"<h4>{esc(s['label'])}{trials}</h4>" + _fit_table(m, c))
+            for w in c.get("warnings") or []:
+                out.append(f'<p class="warn">{esc(w)}</p>')
+        if not m["check_sets"]:
+            out.append('<p class="muted">No checks stored (lim-core validate adds them).</p>')
+        if not m["detailed"]:
+            out.append('<p class="muted">Figures only for the newest models (lim-core report '
+                       '--all-models draws every one).</p>')
+            continue
+        out.append("<h4>Poles</h4>" + img(draw("models", F.pole_map, m["poles"]),
+                                          f"poles of model {m['id']}"))
+        out.append("<h4>Held steps, model against the plant</h4>")
+        png = draw("models", F.held_steps, m.get("steps") or [])
+        out.append(img(png, f"held steps of model {m['id']}") if png else "")
+        if m.get("steps_note"):
+            out.append(f'<p class="warn">{esc(m["steps_note"])}</p>')
+        out.append("<h4>Frequency response (magnitude)</h4>" + img(
+            draw("models", F.bode_magnitude, m["bode"], m["input_names"], m["output_names"],
+                 m["excited"]), f"frequency response of model {m['id']}"))
+    return "".join(out)
+
+
+def _mpc(data: dict, draw: _Drawer) -> str:
+    doc = data.get("mpc") or {}
+    if not doc.get("ran"):
+        return f'<p class="muted">Not run: {esc(doc.get("reason", "not asked for"))}.</p>'
+    runs = doc["runs"]
+    out = [f"<p>The built-in scenarios with the MPC on model {num(doc['model_id'])} driving "
+           "the nonlinear plant. Errors after each event's transient; settling to within the "
+           "scenario's band.</p>"]
+    names = [o["name"] for o in runs[0]["outputs"]]
+    header = ["scenario", "stable", "tracked"] + [f"RMS {esc(n)}" for n in names] + \
+        [f"settle {esc(n)} [s]" for n in names] + ["hard violations", "QP p50 / p99 [ms]",
+                                                     "wall [s]"]
+    rows = []
+    for r in runs:
+        o = {x["name"]: x for x in r["outputs"]}
+        ok = '<span class="pass">yes</span>'
+        bad = '<span class="fail">NO</span>'
+        rows.append([esc(r["scenario"]), ok if r["stable"] else bad,
+                     ok if r["tracked"] else bad]
+                    + [num(o[n]["rms"], 3, f" {esc(o[n]['unit'])}") for n in names]
+                    + [num(o[n]["settling_s"], 1) for n in names]
+                    + [num(r["hard_violations"]), f"{num(r['qp']['median_ms'], 2)} / "
+                       f"{num(r['qp']['p99_ms'], 2)}", num(r["wall_s"], 2)])
+    out.append(table(header, rows))
+    for r in runs:
+        out.append(f"<h3>{esc(r['scenario'])}</h3><p>{esc(r['description'])}"
+                   f"{'' if not r['reason'] else ' — ' + esc(r['reason'])}</p>")
+        out.append(img(draw("mpc", F.mpc_run, r), f"MPC run {r['scenario']}"))
+    return "".join(out)

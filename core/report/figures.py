@@ -1,0 +1,371 @@
+"""The report's figures, drawn with matplotlib and returned as PNG bytes.
+
+Figures are :class:`matplotlib.figure.Figure` objects rendered by the Agg canvas directly
+(``FigureCanvasAgg``): headless, no display and no pyplot, so no global figure state and
+no backend to select; a TUI worker thread can build a report while the app runs. Each
+function takes the plain data of :mod:`lim.core.report.gather` and returns ``bytes``.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+from matplotlib.ticker import MaxNLocator, NullLocator
+
+DPI = 72
+ACCEPTED = "#2a9d3f"
+REJECTED = "#c62828"
+PLANT = "#1f4e9c"
+MODEL = "#e07b00"
+LIMIT = "#c62828"
+MINIMUM = "#8e5cc2"
+QUIET = "#7a7a7a"
+LIMIT_SCALE = 4.0
+"""A limit further than this many times the signal's peak is listed, not drawn (it would
+flatten the signal)."""
+
+
+def _text(s) -> str:
+    """Text for matplotlib: a ``$`` would start mathematics."""
+    return str(s).replace("$", r"\$")
+
+
+def _label(name: str, unit: str) -> str:
+    return _text(f"{name} [{unit}]" if unit else name)
+
+
+def _png(fig: Figure) -> bytes:
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI)
+    return buf.getvalue()
+
+
+def _figure(width_in: float, height_in: float) -> Figure:
+    return Figure(figsize=(width_in, height_in), dpi=DPI)
+
+
+def _sparse_ticks(ax, size: int = 7) -> None:
+    """Few ticks: drawing tick objects is most of a figure's time, and small panels need
+    no more than four or five."""
+    ax.yaxis.set_major_locator(MaxNLocator(4))
+    ax.xaxis.set_major_locator(MaxNLocator(6))
+    ax.tick_params(labelsize=size)
+
+
+# ----------------------------------------------------------------- acceptance map
+
+def acceptance_map(channel: dict) -> bytes | None:
+    """Heat map of the share of trials that passed screening per (std, period) cell, each
+    annotated with the share, its Wilson 95 % interval and the counts; ``None`` when the
+    channel has no designed cells."""
+    cells = channel["cells"]
+    if not cells:
+        return None
+    stds = sorted({c["std"] for c in cells})
+    periods = sorted({c["period_s"] for c in cells})
+    share = np.full((len(stds), len(periods)), np.nan)
+    fig = _figure(1.6 + 1.25 * len(periods), 1.2 + 0.62 * len(stds))
+    ax = fig.add_subplot()
+    for c in cells:
+        share[stds.index(c["std"]), periods.index(c["period_s"])] = c["share"]
+    ax.imshow(share, cmap="RdYlGn", norm=Normalize(0.0, 1.0), aspect="auto",
+              origin="lower")
+    for c in cells:
+        i, j = stds.index(c["std"]), periods.index(c["period_s"])
+        ax.text(j, i, f"{100 * c['share']:.0f} % ({c['accepted']}/{c['trials']})\n"
+                      f"[{100 * c['ci_low']:.0f}, {100 * c['ci_high']:.0f}] %",
+                ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(len(periods)), [f"{p:g}" for p in periods])
+    ax.set_yticks(range(len(stds)), [f"{s:g}" for s in stds])
+    ax.set_xlabel("change period [s]")
+    ax.set_ylabel(_label("std", channel["std_unit"]))
+    ax.set_title(_text(f"channel {channel['name']}: passed screening, Wilson 95 % interval"),
+                 fontsize=9)
+    fig.subplots_adjust(left=0.12, right=0.98, bottom=0.16, top=0.88)
+    return _png(fig)
+
+
+# ----------------------------------------------------------------- example trials
+
+def _draw_limits(ax, values: np.ndarray, limits: list[dict]) -> tuple[list, list[str]]:
+    """Draw +- each limit on ``ax``; returns the lines drawn and the limits left off the
+    scale."""
+    finite = values[np.isfinite(values)]
+    peak = float(np.max(np.abs(finite))) if finite.size else 0.0
+    drawn, off = [], []
+    style = {"max": (LIMIT, "--"), "circulation": (LIMIT, "-."), "min": (MINIMUM, ":"),
+             "quiet": (QUIET, ":")}
+    for lim in limits:
+        v = lim["value"]
+        if peak > 0 and v > LIMIT_SCALE * peak:
+            off.append(f"{lim['kind']} {v:g}")
+            continue
+        colour, ls = style.get(lim["kind"], (LIMIT, "--"))
+        drawn += [ax.axhline(sign * v, color=colour, ls=ls, lw=1.0) for sign in (1, -1)]
+    return drawn, off
+
+
+class TrialFigures:
+    """The example-trial figure: inputs and output deviations over time with the criterion
+    limits (+- lines), and the trajectory against its reference (the paper's Figures 12-20
+    in one).
+
+    One figure per layout (number of inputs and outputs) is built and redrawn for every
+    trial with new data: its axes and ticks are reused, which halves the drawing time of a
+    report's examples. Call the object with an example of :mod:`lim.core.report.gather`.
+    """
+
+    def __init__(self):
+        self._layouts: dict[tuple[int, int], dict] = {}
+
+    def __call__(self, ex: dict) -> bytes:
+        key = (len(ex["inputs"]), len(ex["outputs"]))
+        if key not in self._layouts:
+            self._layouts[key] = self._layout(*key)
+        lay = self._layouts[key]
+        for artist in lay["extras"]:
+            artist.remove()
+        lay["extras"] = []
+        colour = ACCEPTED if ex["passed"] else REJECTED
+        t = ex["t_s"]
+        for ax, (cmd, ach), inp in zip(lay["input_axes"], lay["input_lines"], ex["inputs"],
+                                       strict=True):
+            cmd.set_data(t, inp["values"])
+            has = inp.get("achieved") is not None
+            ach.set_visible(has)
+            ach.set_data(t, inp["achieved"] if has else np.zeros_like(t))
+            ax.set_ylabel(_label(inp["name"], inp["unit"]), fontsize=8)
+        for ax, line, out in zip(lay["output_axes"], lay["output_lines"], ex["outputs"],
+                                 strict=True):
+            values = np.asarray(out["values"], dtype=float)
+            line.set_data(t, values)
+            line.set_color(colour)
+            drawn, off = _draw_limits(ax, values, out["limits"])
+            lay["extras"] += drawn
+            if off:
+                lay["extras"].append(ax.text(
+                    0.99, 0.95, "off scale: ±" + ", ±".join(off),
+                    transform=ax.transAxes, ha="right", va="top", fontsize=7, color=QUIET))
+            ax.set_ylabel(_label(out["name"], out["unit"]), fontsize=8)
+        verdict = "passed" if ex["passed"] else "failed: " + ", ".join(ex["failed"][:4]) + (
+            " ..." if len(ex["failed"]) > 4 else "")
+        lay["axes"][0].set_title(_text(f"trial {ex['trial_id']} ({verdict})"), fontsize=9,
+                                 loc="left")
+        tr = ex["trajectory"]
+        ref, ship = lay["track_lines"]
+        ref.set_data(tr["y_ref_m"], tr["x_ref_m"])
+        ship.set_data(tr["y_m"], tr["x_m"])
+        ship.set_color(colour)
+        lay["track_legend"].legend_handles[1].set_color(colour)
+        for ax in (*lay["axes"], lay["track_axes"]):
+            ax.relim()
+            ax.autoscale_view()
+        return _png(lay["fig"])
+
+    @staticmethod
+    def _layout(n_inputs: int, n_outputs: int) -> dict:
+        rows = n_inputs + n_outputs
+        fig = _figure(10.0, 1.25 * rows + 0.8)
+        gs = fig.add_gridspec(rows, 2, width_ratios=(2.3, 1.0), hspace=0.15, wspace=0.22)
+        axes = []
+        for i in range(rows):
+            axes.append(fig.add_subplot(gs[i, 0], sharex=axes[0] if axes else None))
+        lines_in = [(ax.plot([], [], color="#444444", lw=0.9)[0],
+                     ax.plot([], [], color=PLANT, lw=0.8, alpha=0.7)[0])
+                    for ax in axes[:n_inputs]]
+        lines_out = []
+        for ax in axes[n_inputs:]:
+            lines_out.append(ax.plot([], [], lw=1.0)[0])
+            ax.axhline(0.0, color="#bbbbbb", lw=0.6)
+        for ax in axes[:-1]:
+            ax.tick_params(labelbottom=False)
+        for ax in axes:
+            _sparse_ticks(ax)
+        axes[-1].set_xlabel("time [s]", fontsize=8)
+        track = fig.add_subplot(gs[:, 1])
+        ref = track.plot([], [], color="#999999", lw=1.0, ls="--", label="reference")[0]
+        ship = track.plot([], [], lw=1.2, label="ship")[0]
+        track.set_xlabel("y (east) [m]", fontsize=8)
+        track.set_ylabel("x (north) [m]", fontsize=8)
+        _sparse_ticks(track, 7)
+        track.set_title("trajectory", fontsize=9)
+        legend = track.legend(fontsize=7, loc="lower left")
+        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=0.95)
+        return {"fig": fig, "axes": axes, "input_axes": axes[:n_inputs],
+                "output_axes": axes[n_inputs:], "input_lines": lines_in,
+                "output_lines": lines_out, "track_axes": track, "track_lines": (ref, ship),
+                "track_legend": legend, "extras": []}
+
+
+# ----------------------------------------------------------------- models
+
+_POLE_STYLE = {"integrator": ("x", PLANT), "stable": ("o", ACCEPTED),
+               "unstable": ("s", REJECTED)}
+
+
+def pole_map(poles: dict) -> bytes:
+    """The poles in the z-plane with the unit circle, and a close-up around z = 1."""
+    fig = _figure(8.0, 3.8)
+    re, im = np.asarray(poles["real"]), np.asarray(poles["imag"])
+    classes = poles["classes"]
+    for k, ax in enumerate((fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2))):
+        ax.add_patch(Circle((0, 0), 1.0, fill=False, color="#888888", lw=0.8))
+        ax.axhline(0, color="#cccccc", lw=0.5)
+        ax.axvline(0, color="#cccccc", lw=0.5)
+        for cls, (marker, colour) in _POLE_STYLE.items():
+            sel = [i for i, c in enumerate(classes) if c == cls]
+            if sel:
+                ax.scatter(re[sel], im[sel], marker=marker, color=colour, s=36,
+                           label=f"{cls} ({len(sel)})", zorder=3,
+                           facecolors="none" if marker == "o" else colour)
+        if k == 0:
+            ax.set_xlim(-1.15, 1.15)
+            ax.set_ylim(-1.15, 1.15)
+            ax.set_aspect("equal")
+            ax.set_title("poles and the unit circle", fontsize=9)
+            ax.legend(fontsize=7, loc="lower left")
+        else:
+            lo = min(float(re.min()) if re.size else 0.9, 0.9)
+            half = max(1.02 - lo, float(np.max(np.abs(im))) if im.size else 0.0, 0.02) * 1.1
+            ax.set_xlim(1.0 - half, 1.0 + 0.25 * half)
+            ax.set_ylim(-0.6 * half, 0.6 * half)
+            ax.set_title(f"near z = 1 (spectral radius {poles['spectral_radius']:.4f})",
+                         fontsize=9)
+        ax.set_xlabel("Re z", fontsize=8)
+        ax.set_ylabel("Im z", fontsize=8)
+        ax.tick_params(labelsize=7)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.13, top=0.9, wspace=0.3)
+    return _png(fig)
+
+
+def held_steps(steps: list[dict]) -> bytes | None:
+    """Held steps (+- the typical deviation) of each channel: plant solid, model dashed,
+    per output the channel drives."""
+    if not steps:
+        return None
+    cols = max(len(s["outputs"]) for s in steps)
+    fig = _figure(3.3 * cols + 0.5, 2.3 * len(steps) + 0.4)
+    for i, s in enumerate(steps):
+        for j, (o, unit) in enumerate(zip(s["outputs"], s["output_units"], strict=True)):
+            ax = fig.add_subplot(len(steps), cols, i * cols + j + 1)
+            for r in s["responses"]:
+                sign = "+" if r["amplitude"] > 0 else "-"
+                ax.plot(r["t_plant_s"], r["plant"][:, j], color=PLANT, lw=1.1,
+                        ls="-" if sign == "+" else "-.", label=f"plant {sign}")
+                ax.plot(r["t_model_s"], r["model"][:, j], color=MODEL, lw=1.1, ls="--",
+                        label=f"model {sign}")
+            ax.set_title(_text(f"step of {s['channel']} ±{abs(s['responses'][0]['amplitude']):g}"
+                               f" {s['unit']}: {o}"), fontsize=8)
+            ax.set_ylabel(_label(o, unit), fontsize=8)
+            ax.set_xlabel("time [s]", fontsize=8)
+            _sparse_ticks(ax, 7)
+            if i == 0 and j == 0:
+                ax.legend(fontsize=7, loc="best")
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.12, top=0.9, wspace=0.35, hspace=0.6)
+    return _png(fig)
+
+
+def bode_magnitude(bode: dict, input_names, output_names, excited) -> bytes:
+    """Magnitude of the frequency response per input-output pair [dB] against frequency
+    [rad/s] up to the Nyquist frequency."""
+    p, m = len(output_names), len(input_names)
+    fig = _figure(2.6 * m + 0.6, 1.8 * p + 0.6)
+    w = bode["omega_rad_s"]
+    db = np.asarray(bode["magnitude_db"])
+    for i in range(p):
+        for j in range(m):
+            ax = fig.add_subplot(p, m, i * m + j + 1)
+            y = db[i, j]
+            if excited[i] and np.any(np.isfinite(y)):
+                ax.semilogx(w, np.where(np.isfinite(y), y, np.nan), color=PLANT, lw=1.0)
+            else:
+                ax.set_xticks([])
+                ax.set_yticks([])
+                ax.text(0.5, 0.5, "not excited" if not excited[i] else "zero",
+                        transform=ax.transAxes, ha="center", va="center", fontsize=8,
+                        color=QUIET)
+            ax.xaxis.set_minor_locator(NullLocator())
+            ax.yaxis.set_major_locator(MaxNLocator(4))
+            ax.grid(True, lw=0.3, color="#dddddd")
+            ax.tick_params(labelsize=6)
+            if i == 0:
+                ax.set_title(_text(f"from {input_names[j]}"), fontsize=8)
+            if j == 0:
+                ax.set_ylabel(_text(f"{output_names[i]} [dB]"), fontsize=8)
+            if i == p - 1:
+                ax.set_xlabel("frequency [rad/s]", fontsize=7)
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.12, top=0.9, wspace=0.35, hspace=0.45)
+    return _png(fig)
+
+
+# ----------------------------------------------------------------- MPC
+
+def mpc_run(run: dict) -> bytes:
+    """One closed-loop run: the ship's and the supply ship's tracks, the ship seen from the
+    station point, tracking errors with the settling band, the commands with their limits,
+    and the QP solve times."""
+    s = run["series"]
+    outs = run["outputs"]
+    lims = run["limits"]
+    rows = max(len(outs), len(lims) + 1) + 1
+    fig = _figure(10.0, 1.45 * rows + 0.6)
+    gs = fig.add_gridspec(rows, 2, hspace=0.55, wspace=0.25)
+    t = s["t_s"]
+    dev, ref = np.asarray(s["deviations"]), np.asarray(s["reference"])
+    ax = fig.add_subplot(gs[0, 0])
+    ax.plot(s["supply_x_m"], np.zeros_like(s["supply_x_m"]), color="#999999", lw=1.0,
+            ls="--", label="supply ship's station point")
+    ax.plot(s["ship_x_m"], s["ship_y_m"], color=PLANT, lw=1.0, label="ship")
+    ax.set_xlabel("along the supply ship's track [m]", fontsize=7)
+    ax.set_ylabel("across [m]", fontsize=7)
+    ax.set_title("tracks (not to scale)", fontsize=8)
+    ax.legend(fontsize=6, loc="best")
+    ax = fig.add_subplot(gs[0, 1])
+    ax.plot(dev[:, 1], dev[:, 0], color=PLANT, lw=0.9, label="ship")
+    ax.scatter(ref[:, 1], ref[:, 0], color=MODEL, marker="+", s=40, label="reference",
+               zorder=3)
+    ax.set_xlabel(_label(outs[1]["name"], outs[1]["unit"]) if len(outs) > 1 else "",
+                  fontsize=7)
+    ax.set_ylabel(_label(outs[0]["name"], outs[0]["unit"]), fontsize=7)
+    ax.set_title("seen from the station point", fontsize=8)
+    ax.legend(fontsize=6, loc="best")
+    shade = [(e, min(e + run["transient_s"], run["duration_s"])) for e in run["events_s"]]
+    for i, o in enumerate(outs):
+        ax = fig.add_subplot(gs[1 + i, 0])
+        err = dev[:, i] - ref[:, i]
+        for a, b in shade:
+            ax.axvspan(a, b, color="#eeeeee", lw=0)
+        tol = run["tolerance"]["deg" if o["unit"] == "deg" else "m"]
+        ax.axhline(tol, color=LIMIT, ls=":", lw=0.8)
+        ax.axhline(-tol, color=LIMIT, ls=":", lw=0.8)
+        ax.plot(t, err, color=PLANT, lw=0.9)
+        ax.set_ylabel(_text(f"{o['name']} error [{o['unit']}]"), fontsize=7)
+        _sparse_ticks(ax, 6)
+        if i == len(outs) - 1:
+            ax.set_xlabel("time [s] (grey: transients left out of RMS)", fontsize=7)
+    tm = s["t_mpc_s"]
+    cmd = np.asarray(s["commands"])
+    for k, lim in enumerate(lims):
+        ax = fig.add_subplot(gs[1 + k, 1])
+        ax.step(tm, cmd[:, k], where="post", color=PLANT, lw=0.9)
+        for v, colour, ls in ((lim["lower"], LIMIT, "--"), (lim["upper"], LIMIT, "--")):
+            ax.axhline(v, color=colour, ls=ls, lw=0.8)
+        for v in (lim["actuator_lower"], lim["actuator_upper"]):
+            if v not in (lim["lower"], lim["upper"]) and math.isfinite(v):
+                ax.axhline(v, color=QUIET, ls=":", lw=0.8)
+        ax.set_ylabel(_label(lim["name"], lim["unit"]), fontsize=7)
+        _sparse_ticks(ax, 6)
+    ax = fig.add_subplot(gs[1 + len(lims), 1])
+    ax.plot(tm, s["solve_ms"], color="#555555", lw=0.6)
+    ax.set_ylabel("QP [ms]", fontsize=7)
+    ax.set_xlabel("time [s]", fontsize=7)
+    _sparse_ticks(ax, 6)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=0.95)
+    return _png(fig)
