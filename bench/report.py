@@ -8,9 +8,10 @@ disagreeing with the screening, with comments, so every section of the report ha
 
 Measured: the whole command as a user runs it (``lim-core report``, a fresh process: imports,
 reading the store, the MPC scenarios, the figures, the file), with and without the MPC runs,
-and in-process the gathering and the drawing apart; the file's size and figure count.
+and in-process the gathering and the drawing apart; the file's size and figure count. Each
+command runs ``--repeat`` times (median reported, worst beside it) after one warm-up run.
 
-Usage: ``python bench/report.py [--seeds 95] [--db FILE] [--json]``
+Usage: ``python bench/report.py [--seeds 95] [--db FILE] [--repeat 3] [--json]``
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -63,15 +65,20 @@ def build_campaign(folder: Path, seeds: int) -> tuple[Path, float]:
     return db, time.perf_counter() - t0
 
 
-def timed_command(db: Path, folder: Path, *extra: str) -> dict:
+def timed_command(db: Path, folder: Path, repeat: int, *extra: str) -> dict:
+    """The command's wall time, median and worst of ``repeat`` runs (the machine is shared:
+    the median is the figure, the worst shows the noise)."""
     out = folder / "report.html"
-    t0 = time.perf_counter()
-    proc = lim_core("report", "--db", str(db), "-o", str(out), "--force", "--json", *extra,
-                    cwd=folder)
-    wall = time.perf_counter() - t0
+    walls = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        proc = lim_core("report", "--db", str(db), "-o", str(out), "--force", "--json",
+                        *extra, cwd=folder)
+        walls.append(time.perf_counter() - t0)
     doc = json.loads(proc.stdout)
-    return {"wall_s": wall, "bytes": doc["bytes"], "figures": doc["figures"],
-            "trials": doc["trials"], "mpc": doc["mpc"]}
+    return {"wall_s": statistics.median(walls), "wall_max_s": max(walls), "runs": repeat,
+            "bytes": doc["bytes"], "figures": doc["figures"], "trials": doc["trials"],
+            "mpc": doc["mpc"]}
 
 
 def in_process(db: Path, folder: Path) -> dict:
@@ -91,6 +98,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=95, help="seeds per grid cell (default 95)")
     ap.add_argument("--db", help="an existing campaign database (skips building one)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each command (median)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -99,8 +107,10 @@ def main() -> int:
             db, build_s = Path(args.db).resolve(), None
         else:
             db, build_s = build_campaign(folder, args.seeds)
-        full = timed_command(db, folder)
-        no_mpc = timed_command(db, folder, "--no-mpc")
+        lim_core("report", "--db", str(db), "-o", str(folder / "warm.html"), "--no-mpc",
+                 cwd=folder)  # a fresh install compiles the plant kernel once (numba cache)
+        full = timed_command(db, folder, args.repeat)
+        no_mpc = timed_command(db, folder, args.repeat, "--no-mpc")
         parts = in_process(db, folder)
     doc = {"trials": full["trials"], "campaign_build_s": build_s, "report": full,
            "report_no_mpc": no_mpc, **parts, "cpu_count": os.cpu_count(),
@@ -112,7 +122,8 @@ def main() -> int:
         print(f"campaign: {doc['trials']} trials"
               + ("" if build_s is None else f" (built in {build_s:.0f} s)"))
         for label, r in (("with MPC runs", full), ("without MPC (--no-mpc)", no_mpc)):
-            print(f"lim-core report {label}: {r['wall_s']:.1f} s, {r['bytes'] / 1e6:.2f} MB, "
+            print(f"lim-core report {label}: {r['wall_s']:.1f} s median of {r['runs']} "
+                  f"(worst {r['wall_max_s']:.1f} s), {r['bytes'] / 1e6:.2f} MB, "
                   f"{r['figures']} figures")
         print(f"in process: gather (no MPC) {parts['gather_no_mpc_s']:.2f} s, draw and write "
               f"{parts['draw_and_write_s']:.2f} s")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from lim.core.errors import BadInput
 from lim.core.report import figures as F
-from lim.core.report.html import esc, img, num, page, pct, table
+from lim.core.report.html import esc, img, num, page, pct, short, table
 
 TITLE = "lim campaign report"
 
@@ -143,7 +143,7 @@ def _design(data: dict, draw: _Drawer) -> str:
         unit = f" [{esc(c['std_unit'])}]" if c["std_unit"] else ""
         out.append(table([f"std{unit}", "period [s]", "trials", "passed", "share",
                           "95 % interval", "approved", "rejected"], [
-            [num(x["std"], 3), num(x["period_s"], 3), num(x["trials"]), num(x["accepted"]),
+            [short(x["std"]), short(x["period_s"]), num(x["trials"]), num(x["accepted"]),
              pct(x["share"]), f"{pct(x['ci_low'])} .. {pct(x['ci_high'])}",
              num(x["approved"]), num(x["rejected"])] for x in c["cells"]], 0))
         if c["failed_criteria"]:
@@ -166,8 +166,8 @@ def _examples(data: dict, draw: _Drawer) -> str:
         out.append(f"<h3>Channel {esc(c['name'])}</h3>")
         for ex in c["examples"]:
             design = "" if ex["std"] is None else (
-                f", std {num(ex['std'], 3)}, period {num(ex['period_s'], 3)} s, seed "
-                f"{num(ex['seed'])}")
+                f", std {short(ex['std'])}, period {short(ex['period_s'])} s, seed "
+                f"{short(ex['seed'])}")
             decision = esc(ex["decision"] or "pending") + (
                 f" by {esc(ex['reviewer'])}" if ex["reviewer"] else "")
             out.append(f"<h4>{esc(ex['kind'])}: trial {num(ex['trial_id'])}{design} "
@@ -310,7 +310,9 @@ def _mpc(data: dict, draw: _Drawer) -> str:
            "the nonlinear plant. Errors after each event's transient; settling to within the "
            "scenario's band.</p>"]
     names = [o["name"] for o in runs[0]["outputs"]]
-    header = ["scenario", "stable", "tracked"] + [f"RMS {esc(n)}" for n in names] + \
+    units = [esc(o["unit"]) for o in runs[0]["outputs"]]
+    header = ["scenario", "stable", "tracked"] + \
+        [f"RMS {esc(n)} [{u}]" for n, u in zip(names, units, strict=True)] + \
         [f"settle {esc(n)} [s]" for n in names] + ["hard violations", "QP p50 / p99 [ms]",
                                                      "wall [s]"]
     rows = []
@@ -320,7 +322,7 @@ def _mpc(data: dict, draw: _Drawer) -> str:
         bad = '<span class="fail">NO</span>'
         rows.append([esc(r["scenario"]), ok if r["stable"] else bad,
                      ok if r["tracked"] else bad]
-                    + [num(o[n]["rms"], 3, f" {esc(o[n]['unit'])}") for n in names]
+                    + [num(o[n]["rms"], 3) for n in names]
                     + [num(o[n]["settling_s"], 1) for n in names]
                     + [num(r["hard_violations"]), f"{num(r['qp']['median_ms'], 2)} / "
                        f"{num(r['qp']['p99_ms'], 2)}", num(r["wall_s"], 2)])

@@ -261,8 +261,9 @@ def held_steps(steps: list[dict]) -> bytes | None:
                         ls="-" if sign == "+" else "-.", label=f"plant {sign}")
                 ax.plot(r["t_model_s"], r["model"][:, j], color=MODEL, lw=1.1, ls="--",
                         label=f"model {sign}")
-            ax.set_title(_text(f"step of {s['channel']} ±{abs(s['responses'][0]['amplitude']):g}"
-                               f" {s['unit']}: {o}"), fontsize=8)
+            amp = abs(s["responses"][0]["amplitude"])
+            unit = "" if s["unit"] in ("", "-") else f" {s['unit']}"
+            ax.set_title(_text(f"step of {s['channel']} ±{amp:g}{unit}: {o}"), fontsize=8)
             ax.set_ylabel(_label(o, unit), fontsize=8)
             ax.set_xlabel("time [s]", fontsize=8)
             _sparse_ticks(ax, 7)
@@ -285,16 +286,16 @@ def bode_magnitude(bode: dict, input_names, output_names, excited) -> bytes:
             y = db[i, j]
             if excited[i] and np.any(np.isfinite(y)):
                 ax.semilogx(w, np.where(np.isfinite(y), y, np.nan), color=PLANT, lw=1.0)
-            else:
+                ax.xaxis.set_minor_locator(NullLocator())
+                ax.yaxis.set_major_locator(MaxNLocator(4))
+                ax.grid(True, lw=0.3, color="#dddddd")
+                ax.tick_params(labelsize=6)
+            else:  # no path from this input to this output
                 ax.set_xticks([])
                 ax.set_yticks([])
-                ax.text(0.5, 0.5, "not excited" if not excited[i] else "zero",
+                ax.text(0.5, 0.5, "not excited" if not excited[i] else "no response",
                         transform=ax.transAxes, ha="center", va="center", fontsize=8,
                         color=QUIET)
-            ax.xaxis.set_minor_locator(NullLocator())
-            ax.yaxis.set_major_locator(MaxNLocator(4))
-            ax.grid(True, lw=0.3, color="#dddddd")
-            ax.tick_params(labelsize=6)
             if i == 0:
                 ax.set_title(_text(f"from {input_names[j]}"), fontsize=8)
             if j == 0:
@@ -306,6 +307,14 @@ def bode_magnitude(bode: dict, input_names, output_names, excited) -> bytes:
 
 
 # ----------------------------------------------------------------- MPC
+
+def _at_least(ax, which: str, half: float) -> None:
+    """Show at least +- ``half`` on an axis: a quiet signal is not blown up to its rounding
+    noise."""
+    lo, hi = ax.get_ylim() if which == "y" else ax.get_xlim()
+    lim = (min(lo, -half), max(hi, half))
+    ax.set_ylim(*lim) if which == "y" else ax.set_xlim(*lim)
+
 
 def mpc_run(run: dict) -> bytes:
     """One closed-loop run: the ship's and the supply ship's tracks, the ship seen from the
@@ -326,6 +335,7 @@ def mpc_run(run: dict) -> bytes:
     ax.set_xlabel("along the supply ship's track [m]", fontsize=7)
     ax.set_ylabel("across [m]", fontsize=7)
     ax.set_title("tracks (not to scale)", fontsize=8)
+    _at_least(ax, "y", 0.5)
     ax.legend(fontsize=6, loc="best")
     ax = fig.add_subplot(gs[0, 1])
     ax.plot(dev[:, 1], dev[:, 0], color=PLANT, lw=0.9, label="ship")
@@ -335,6 +345,8 @@ def mpc_run(run: dict) -> bytes:
                   fontsize=7)
     ax.set_ylabel(_label(outs[0]["name"], outs[0]["unit"]), fontsize=7)
     ax.set_title("seen from the station point", fontsize=8)
+    _at_least(ax, "x", 0.5)
+    _at_least(ax, "y", 0.5)
     ax.legend(fontsize=6, loc="best")
     shade = [(e, min(e + run["transient_s"], run["duration_s"])) for e in run["events_s"]]
     for i, o in enumerate(outs):

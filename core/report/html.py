@@ -45,6 +45,11 @@ def num(v, nd: int = 1, unit: str = "") -> str:
     return f"{v:,.{nd}f}{unit}"
 
 
+def short(v) -> str:
+    """A design value as given (``0.8``, ``20``, ``1000000``); ``-`` when missing."""
+    return "-" if v is None else f"{v:g}" if isinstance(v, float) else str(v)
+
+
 def pct(v, nd: int = 1) -> str:
     return num(None if v is None else 100.0 * v, nd, " %")
 
