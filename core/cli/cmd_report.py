@@ -36,23 +36,19 @@ def run(args, out) -> dict:
 
     from lim.core.cli.progress import progress_bar
     from lim.core.errors import BadInput
-    from lim.core.report import build_report, check_output, gather_report
+    from lim.core.report import check_output, write_report
     from lim.data import Store
 
-    target = check_output(args.output, args.force)  # before any work
+    target = check_output(args.output, args.force)  # before the database is opened
     db = db_path(args)
     if target.exists() and Path(db).exists() and target.resolve() == Path(db).resolve():
         raise BadInput(f"-o: {args.output!r} is the database itself")
     with Store.open(db, create=False) as store, progress_bar("report") as update:
-        data = gather_report(store, mpc=args.mpc, mpc_duration_s=args.mpc_duration,
-                             all_models=args.all_models, examples_per_channel=args.examples,
-                             progress=lambda stage, done, total: update(done, total, stage))
-    with progress_bar("figures") as update:
-        doc = build_report(data, target, overwrite=args.force,
+        doc = write_report(store, target, overwrite=args.force, mpc=args.mpc,
+                           mpc_duration_s=args.mpc_duration, all_models=args.all_models,
+                           examples_per_channel=args.examples,
                            progress=lambda stage, done, total: update(done, total, stage))
-    doc["trials"] = data["meta"]["trials"]
-    doc["mpc"] = bool(data["mpc"].get("ran"))
     out.emit(doc, lambda d: out.console.print(
         f"report written to {shown(d['path'])}: {d['bytes'] / 1e6:.2f} MB, {d['figures']} "
-        f"figures, {d['trials']} trials, {d['elapsed_s']:.1f} s to draw"))
+        f"figures, {d['trials']} trials{'' if d['mpc'] else ', no MPC runs'}"))
     return doc

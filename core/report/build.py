@@ -36,6 +36,28 @@ def check_output(path, overwrite: bool = False) -> Path:
     return target
 
 
+def write_report(store, path, *, overwrite: bool = False,
+                 progress: Callable[[str, int, int], None] | None = None, **options) -> dict:
+    """Gather the report of ``store`` and write it to ``path``: what ``lim-core report`` and
+    the TUI's report key do.
+
+    The path is checked first (:func:`check_output`), so a bad one costs no work; then
+    :func:`lim.core.report.gather_report` (``**options``: ``mpc``, ``mpc_duration_s``,
+    ``all_models``, ``examples_per_channel``, ``max_points``) and :func:`build_report`.
+    ``progress(stage, done, total)`` follows both. Returns :func:`build_report`'s summary
+    with ``elapsed_s`` the whole time, ``draw_s`` the drawing and writing, ``trials`` and
+    ``mpc`` (whether the MPC scenarios ran).
+    """
+    from lim.core.report.gather import gather_report
+
+    t0 = time.perf_counter()
+    check_output(path, overwrite)
+    data = gather_report(store, progress=progress, **options)
+    doc = build_report(data, path, overwrite=overwrite, progress=progress)
+    return {**doc, "draw_s": doc["elapsed_s"], "elapsed_s": time.perf_counter() - t0,
+            "trials": data["meta"]["trials"], "mpc": bool(data["mpc"].get("ran"))}
+
+
 def build_report(data: dict, path, *, overwrite: bool = False,
                  progress: Callable[[str, int, int], None] | None = None) -> dict:
     """Write the report of ``data`` (:func:`lim.core.report.gather_report`) to ``path``.
@@ -241,14 +263,13 @@ def _fit_table(model: dict, checks: dict) -> str:
                        1, " %"))
         rows.append(row)
     out = table(header, rows)
-    steps = checks.get("step_errors") or {}
-    if steps:
-        srows = []
-        for ch, per in steps.items():
-            for o, times in (per or {}).items():
-                srows.append([esc(ch), esc(o)] + [num(v, 1, " %") for v in times.values()])
-        times = next(iter(next(iter(steps.values())).values()), {}) if steps else {}
-        out += table(["step of", "output"] + [f"|error| at {esc(t)} s" for t in times], srows, 2)
+    per_output = [(ch, o, times or {}) for ch, per in (checks.get("step_errors") or {}).items()
+                  for o, times in (per or {}).items()]
+    if per_output:
+        times = sorted({t for _, _, ts in per_output for t in ts}, key=float)
+        out += table(["step of", "output"] + [f"|error| at {esc(t)} s" for t in times],
+                     [[esc(ch), esc(o)] + [num(ts.get(t), 1, " %") for t in times]
+                      for ch, o, ts in per_output], 2)
     return out
 
 

@@ -208,12 +208,17 @@ def _examples(store, rows, info, k: int, max_points: int) -> list[dict]:
         return []
     ok = [r for r in rows if r["status"] == "ok"]
     accepted = [r for r in ok if r["passed"] and r["decision"] != "reject"]
-    accepted = [r for r in accepted if r["decision"] == "approve"] or accepted
     failed = [r for r in ok if not r["passed"]]
-    rejected = [r for r in failed if r["decision"] == "reject"] or failed
-    chosen = [("accepted", r) for r in _spread(accepted, k)] + \
-        [("rejected", r) for r in _spread(rejected, k)]
+    chosen = [("accepted", r) for r in _preferring(accepted, "approve", k)] + \
+        [("rejected", r) for r in _preferring(failed, "reject", k)]
     return [_example(store.get_trial(r["id"]), kind, info, max_points) for kind, r in chosen]
+
+
+def _preferring(rows: list[dict], decision: str, k: int) -> list[dict]:
+    """``k`` rows spread over those with ``decision``, filled up from the others."""
+    first = _spread([r for r in rows if r["decision"] == decision], k)
+    rest = _spread([r for r in rows if r["decision"] != decision], k - len(first))
+    return sorted(first + rest, key=lambda r: r["id"])
 
 
 def _example(st, kind: str, info, max_points: int) -> dict:
