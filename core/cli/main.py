@@ -33,6 +33,7 @@ COMMANDS = (
     "batch",
     "mpc",
     "selection",
+    "report",
     "check",
     "backup",
 )
@@ -73,6 +74,7 @@ PARAM_FLAGS = {
     "horizons": "--horizons", "horizons_s": "--horizons", "x0": "--x0",
     "band": "--band", "operating_point": "--operating-point", "parameters": "--set",
     "subspace_method": "--subspace-method", "drift": "--drift",
+    "mpc_duration_s": "--mpc-duration", "examples_per_channel": "--examples",
 }
 """Library errors name the parameter (``period_s: ...``); the CLI shows its flag."""
 
