@@ -273,8 +273,8 @@ def _identification(ident: dict, i: IdentificationOptions, plant: PlantInfo, fil
         x0=_choice(ident, "x0", i.x0, ("auto", "zero", "estimate"), file, "identification"),
         order={k: None if orders[k] in (None, "auto") else
                _int(orders, k, None, file, "identification.order", 1) for k in orders},
-        input_map={k: _choice(maps, k, None, PRESETS, file, "identification.input_map")
-                   for k in maps},
+        input_map={k: _choice(maps, k, None, (*PRESETS, "none"), file,
+                              "identification.input_map") for k in maps},
         not_excited={k: _outputs(not_excited[k], plant, file, f"identification.not_excited.{k}")
                      for k in not_excited},
         horizon=_int(ident, "horizon", i.horizon, file, "identification", 2),

@@ -245,6 +245,7 @@ def channel_map(preset: str, input_name: str, u0: float, plant_inputs, unit: str
     BadInput
         An unknown preset (the message names ``input_map``).
     """
+    preset = "identity" if preset == "none" else preset  # the paper's plain LIM
     if preset not in PRESETS:
         raise BadInput(f"input_map: unknown map {preset!r} (expected one of "
                        f"{', '.join(PRESETS)}; 'none' is 'identity')")

@@ -462,12 +462,32 @@ def _restrict(checks: dict, excited, names) -> dict:
 # ----------------------------------------------------------------- export
 
 def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
-                 overwrite: bool = False) -> str:
+                 overwrite: bool = False, allow_unstable: bool = False) -> str:
     """Write a stored model (default: the newest MIMO) as json, mat or npz; returns the path.
 
-    An existing file is replaced only with ``overwrite``.
+    An existing file is replaced only with ``overwrite``. A model with a pole outside the
+    unit circle is written only with ``allow_unstable``, and then marked in the file
+    (``checks.poles.stable`` false, ``checks.export_warning``).
+
+    Raises
+    ------
+    LimError
+        An unstable model without ``allow_unstable`` (nothing is written).
     """
+    from lim.core.model_checks import pole_report
+
     model_id, model = model_from_store(store, model_id)
+    poles = pole_report(model.A, model.integrator_states or None)
+    if poles["unstable"]:
+        warning = (f"{poles['unstable']} unstable pole(s), spectral radius "
+                   f"{poles['spectral_radius']:.6g}: not fit for an MPC")
+        if not allow_unstable:
+            raise LimError(f"model {model_id}: {warning}; not exported (allow_unstable writes "
+                           "it, marked)")
+        model.checks = {**model.checks, "export_warning": warning,
+                        "poles": {**(model.checks.get("poles") or {}), "stable": False,
+                                  "unstable": poles["unstable"],
+                                  "spectral_radius": poles["spectral_radius"]}}
     validations = {v["label"]: v["fit"] for v in store.validations(model_id)}
     if validations:  # the checks of its latest validation on each trial set go with it
         model.checks = {**model.checks, "validations": validations}

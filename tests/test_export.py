@@ -133,3 +133,27 @@ def test_bad_requests(tmp_path):
     (tmp_path / "z.json").write_text("{\n  broken")
     with pytest.raises(BadInput, match="line 2"):
         export.load_json(tmp_path / "z.json")
+
+
+def test_an_unstable_model_is_stored_but_only_exported_when_asked_and_then_marked(tmp_path,
+                                                                                 capsys):
+    import json
+
+    from lim.core.cli.main import main
+    from lim.core.export import model_to_dict
+    from lim.data import Store
+
+    grows = LimModel(A=np.array([[1.004, 0.1], [0.0, 0.9]]), B=np.array([[0.0], [1.0]]),
+                     C=np.array([[1.0, 0.0]]), D=np.zeros((1, 1)), ts_s=1.0,
+                     input_names=("du",), output_names=("y",))
+    db = tmp_path / "m.db"
+    with Store.open(db) as store:
+        mid = store.save_model("mimo", None, 2, 1.0, model_to_dict(grows))
+    out = tmp_path / "grows.json"
+    code = main(["export", str(mid), "-o", str(out), "--db", str(db)])
+    err = capsys.readouterr().err
+    assert code == 1 and "unstable pole" in err and "1.004" in err and not out.exists()
+    assert main(["export", str(mid), "-o", str(out), "--allow-unstable", "--db", str(db)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["checks"]["poles"]["stable"] is False and "unstable" in doc["checks"][
+        "export_warning"]

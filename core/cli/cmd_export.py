@@ -15,6 +15,9 @@ def add_parser(sub, parents) -> None:
                    help="default: from the file's suffix")
     p.add_argument("-o", "--output", metavar="FILE", required=True)
     p.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    p.add_argument("--allow-unstable", action="store_true",
+                   help="write a model with a growing mode anyway (marked in the file); "
+                        "otherwise it is refused, exit 1")
     p.set_defaults(handler=run)
 
 
@@ -24,7 +27,7 @@ def run(args, out) -> dict:
 
     with Store.open(db_path(args), create=False) as store:
         path = export_model(store, args.model_id, args.output, args.format,
-                            overwrite=args.force)
+                            overwrite=args.force, allow_unstable=args.allow_unstable)
     doc = {"path": path, "model_id": args.model_id}
     out.emit(doc, lambda d: out.console.print(f"model {d['model_id']} written to "
                                               f"{shown(d['path'])}"))
