@@ -1,20 +1,27 @@
-"""The MPC on a LIM in closed loop with the nonlinear plant, in underway-replenishment scenarios.
+"""The MPC on a LIM in closed loop with the nonlinear plant, in scenarios the plant declares.
 
-Underway replenishment (UNREP): a supply ship runs straight along our initial heading, at
-``u0`` (or at a changed speed), and our ship keeps station beside it. The deviations are those
-of :mod:`lim.core.deviations` with the supply ship's track as the reference: ``dx`` [m] along
-the track from the station point (which moves with the supply ship), ``dy`` [m] across it,
-``dpsi`` [deg] the heading minus the track's. With the supply ship at ``u0`` they are exactly
-the identification deviations.
+A scenario puts a moving reference point beside the plant: for the built-in ship, underway
+replenishment (UNREP), a supply ship running straight along our initial heading at ``u0`` (or
+at a changed speed), beside which our ship keeps station. The deviations are those of
+:mod:`lim.core.deviations` with the reference point's track as the reference: along the
+track from the station point (which moves with the reference), across it, and the heading
+minus the track's, named and ordered as the plant declares its three outputs (for the ship
+``dx`` [m], ``dy`` [m], ``dpsi`` [deg]; positions from :meth:`~lim.core.plant.Plant.pose`,
+the heading in degrees as every lim deviation). With the reference at ``u0`` they are
+exactly the identification deviations.
 
-The plant is integrated at its own step (default 0.1 s, fixed-step RK4: the compiled kernel
-:mod:`lim.core.plants._lng_step` for the default plant, a numpy RK4 of ``plant.derivatives``
-for any other plant), the MPC samples at the model's ``ts_s``: at ``t_k = k ts`` it measures
-the deviations (plus seeded noise), and its command is held over ``[t_k, t_k + ts)`` (no
-computation delay). Disturbances: the plant's uniform current and a seeded wind
-(:mod:`lim.core.environment`) as an external force series.
+The plant is integrated at its own step (default its ``dt_s``, fixed-step RK4: the plant's
+compiled stepper when it has one, :meth:`~lim.core.plant.Plant.compiled_stepper`, else a
+numpy RK4 of ``plant.derivatives``), the MPC samples at the model's ``ts_s``: at
+``t_k = k ts`` it measures the deviations (plus seeded noise), and its command is held over
+``[t_k, t_k + ts)`` (no computation delay). Disturbances: a uniform current
+(:meth:`~lim.core.plant.Plant.with_current`) and a seeded wind
+(:class:`lim.core.environment.WindModel`) as an external force series, for plants that model
+them.
 
-Scenarios are TOML files (:func:`load_scenario`; the built-in ones in ``core/scenarios``):
+Scenarios are TOML files (:func:`load_scenario`; a plant declares its own,
+:meth:`~lim.core.plant.Plant.scenarios`: the ship's are ``core/plants/lng_scenarios``),
+validated against the plant's outputs. For the ship:
 
 .. code-block:: toml
 
@@ -23,11 +30,11 @@ Scenarios are TOML files (:func:`load_scenario`; the built-in ones in ``core/sce
     description = "..."
     duration_s = 1200.0               # required
     transient_s = 200.0               # required: excluded after the start and every event
-    settle_tolerance_m = 0.5
+    settle_tolerance_m = 0.5          # settle_tolerance_UNIT, per output unit (default 0.5)
     settle_tolerance_deg = 0.5
     settle_hold_s = 60.0              # within the band at least this long to count as settled
     seed = 1                          # gusts and measurement noise
-    [supply]                          # the supply ship's speed: u0 + offset, then a change
+    [supply]                          # the reference point's speed: u0 + offset, then a change
     speed_offset_mps = 0.0
     speed_change_mps = 0.0
     speed_change_at_s = 0.0
@@ -37,23 +44,27 @@ Scenarios are TOML files (:func:`load_scenario`; the built-in ones in ``core/sce
     direction_deg = 0.0
     [wind]                            # any field of lim.core.environment.WindModel
     mean_speed_mps = 0.0
-    [noise]                           # measurement noise std
-    dx_m = 0.0
-    dy_m = 0.0
-    dpsi_deg = 0.0
-    [reference]                       # steps [[t_s, value], ...], held from t_s on
+    [noise]                           # measurement noise std per output (its unit)
+    dx = 0.0
+    dy = 0.0
+    dpsi = 0.0
+    [reference]                       # per output: steps [[t_s, value], ...], held from t_s
     dx = [[0.0, 0.0], [100.0, 5.0]]
     [mpc]                             # any lim.core.mpc.MpcSettings field (tables merge)
 
 Metrics (:class:`ScenarioResult`): RMS and maximum tracking error per output over the
 evaluation window (the run minus ``transient_s`` after each event: the start, every reference
-change, the supply ship's speed change), the peak error over the whole run, settling time of
+change, the reference point's speed change; in calm water without noise the loop sits on the
+reference there and these are ~0), the peak error over the whole run, settling time of
 every output after each event (from the event until the error stays within the tolerance up
-to the next event, 0.5 m or 0.5 deg by default; ``None``: not settled), input use,
-hard-constraint violations of the applied commands (band, actuator limits, rate), the QP's
-excess over the exact command constraints before projection, QP solve times, stability (the
-plant stayed in its envelope and the deviations within the divergence limits for the whole run)
-and failed QPs with their step and OSQP status.
+to the next event; ``None``: not settled), input use, hard-constraint violations of the
+applied commands (band, actuator limits, rate), the QP's excess over the exact command
+constraints before projection, QP solve times, stability (the plant stayed in its envelope
+and the deviations within the divergence limits for the whole run) and failed QPs with their
+step and OSQP status.
+
+:func:`run_scenario` is what a user interface calls (from a worker thread: it holds no global
+state): one scenario, an optional ``progress`` callback, the time series kept on request.
 """
 
 from __future__ import annotations
@@ -61,42 +72,46 @@ from __future__ import annotations
 import math
 import time
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
-from lim.core.environment import WindModel, measurement_noise, with_current
+from lim.core.environment import WindModel, measurement_noise
 from lim.core.errors import BadInput
 from lim.core.mpc import Mpc, MpcModel, MpcSettings
 from lim.core.plant import Plant
+from lim.core.plant_info import PlantInfo
 
-SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
-"""Folder of the built-in scenario files."""
-
-OUTPUTS = ("dx", "dy", "dpsi")
-OUTPUT_UNITS = ("m", "m", "deg")
-DIVERGENCE_LIMITS = (50.0, 50.0, 45.0)
-"""|dx| [m], |dy| [m], |dpsi| [deg] beyond which a run is stopped as diverged."""
+DEFAULT_SETTLE_TOLERANCE = 0.5
+"""Settling band of an output, in its unit, unless the scenario gives
+``settle_tolerance_UNIT`` (0.5 m, 0.5 deg)."""
 
 
 # ====================================================================== scenarios
 
 _REQUIRED = object()
 _NUMBER = "number"
-_SCHEMA: dict[str, dict[str, tuple[str, object]]] = {
-    "scenario": {"name": ("string", _REQUIRED), "description": ("string", ""),
-                 "duration_s": (_NUMBER, _REQUIRED), "transient_s": (_NUMBER, _REQUIRED),
-                 "settle_tolerance_m": (_NUMBER, 0.5), "settle_tolerance_deg": (_NUMBER, 0.5),
-                 "settle_hold_s": (_NUMBER, 60.0),
-                 "seed": ("integer", 0)},
-    "supply": {"speed_offset_mps": (_NUMBER, 0.0), "speed_change_mps": (_NUMBER, 0.0),
-               "speed_change_at_s": (_NUMBER, 0.0), "speed_change_ramp_s": (_NUMBER, 20.0)},
-    "current": {"speed_mps": (_NUMBER, 0.0), "direction_deg": (_NUMBER, 0.0)},
-    "noise": {"dx_m": (_NUMBER, 0.0), "dy_m": (_NUMBER, 0.0), "dpsi_deg": (_NUMBER, 0.0)},
-    "reference": {name: ("steps", [[0.0, 0.0]]) for name in OUTPUTS},
-}
+
+
+def _schema(info: PlantInfo) -> dict[str, dict[str, tuple[str, object]]]:
+    """Section -> key -> (type, default) of a scenario of the plant ``info``."""
+    units = dict.fromkeys(info.output_units)
+    return {
+        "scenario": {"name": ("string", _REQUIRED), "description": ("string", ""),
+                     "duration_s": (_NUMBER, _REQUIRED), "transient_s": (_NUMBER, _REQUIRED),
+                     **{f"settle_tolerance_{u}": (_NUMBER, DEFAULT_SETTLE_TOLERANCE)
+                        for u in units},
+                     "settle_hold_s": (_NUMBER, 60.0), "seed": ("integer", 0)},
+        "supply": {"speed_offset_mps": (_NUMBER, 0.0), "speed_change_mps": (_NUMBER, 0.0),
+                   "speed_change_at_s": (_NUMBER, 0.0), "speed_change_ramp_s": (_NUMBER, 20.0)},
+        "current": {"speed_mps": (_NUMBER, 0.0), "direction_deg": (_NUMBER, 0.0)},
+        "noise": {name: (_NUMBER, 0.0) for name in info.output_names},
+        "reference": {name: ("steps", ((0.0, 0.0),)) for name in info.output_names},
+    }
+
+
 _WIND_KEYS = {f.name for f in fields(WindModel)} - {"seed", "ship_speed_mps", "heading_deg"}
 
 
@@ -109,8 +124,11 @@ class Scenario:
     name, description : str
     duration_s, transient_s : float
         Run length and the time excluded from the metrics after each event [s].
-    settle_tolerance_m, settle_tolerance_deg : float
-        Settling bands [m] (dx, dy) and [deg] (dpsi).
+    outputs, units : tuple of str
+        The plant's output names and units, in its order (what the scenario was validated
+        against).
+    settle_tolerance : dict
+        Output unit -> settling band in that unit.
     settle_hold_s : float
         An output has settled when it stays within its band from then on, for at least
         this long [s] before the next event (or the end); else it has not settled.
@@ -120,8 +138,8 @@ class Scenario:
     current_speed_mps, current_direction_deg : float
     wind : dict
         WindModel fields (the seed and the nominal speed and heading are set by the run).
-    noise_std : tuple of 3 float
-        dx [m], dy [m], dpsi [deg].
+    noise_std : tuple of float
+        Measurement noise std per output (its unit).
     reference : dict
         Output name -> tuple of (t_s, value) steps, increasing in time.
     mpc : dict
@@ -133,9 +151,10 @@ class Scenario:
     name: str
     duration_s: float
     transient_s: float
+    outputs: tuple[str, ...]
+    units: tuple[str, ...]
     description: str = ""
-    settle_tolerance_m: float = 0.5
-    settle_tolerance_deg: float = 0.5
+    settle_tolerance: dict = field(default_factory=dict)
     settle_hold_s: float = 60.0
     seed: int = 0
     supply_speed_offset_mps: float = 0.0
@@ -145,16 +164,20 @@ class Scenario:
     current_speed_mps: float = 0.0
     current_direction_deg: float = 0.0
     wind: dict = field(default_factory=dict)
-    noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    noise_std: tuple[float, ...] = ()
     reference: dict = field(default_factory=dict)
     mpc: dict = field(default_factory=dict)
     source: str = "<dict>"
 
+    def tolerance(self, unit: str) -> float:
+        """Settling band of an output of ``unit``."""
+        return float(self.settle_tolerance.get(unit, DEFAULT_SETTLE_TOLERANCE))
+
     def reference_at(self, t_s: np.ndarray) -> np.ndarray:
-        """Reference [dx m, dy m, dpsi deg] at the times ``t_s`` (K,), shape (K, 3)."""
+        """Reference of every output at the times ``t_s`` (K,), shape (K, p)."""
         t = np.asarray(t_s, dtype=float)
-        out = np.zeros(t.shape + (3,))
-        for i, name in enumerate(OUTPUTS):
+        out = np.zeros(t.shape + (len(self.outputs),))
+        for i, name in enumerate(self.outputs):
             steps = self.reference.get(name, ((0.0, 0.0),))
             times = np.array([s[0] for s in steps])
             values = np.array([s[1] for s in steps])
@@ -163,7 +186,7 @@ class Scenario:
         return out
 
     def supply_position(self, t_s: np.ndarray, u0_mps: float) -> np.ndarray:
-        """Distance [m] the supply ship (and the station point) ran along its track."""
+        """Distance [m] the reference point (the supply ship) ran along its track."""
         t = np.asarray(t_s, dtype=float)
         base = (u0_mps + self.supply_speed_offset_mps) * t
         dv, tc, tr = (self.supply_speed_change_mps, self.supply_speed_change_at_s,
@@ -178,11 +201,11 @@ class Scenario:
         return base + dv * extra
 
     def events(self) -> list[float]:
-        """Times [s] of the start, of every reference change and of the supply ship's speed
-        change: settling is measured from each, and ``transient_s`` after each is left out
-        of the RMS and maximum errors."""
+        """Times [s] of the start, of every reference change and of the reference point's
+        speed change: settling is measured from each, and ``transient_s`` after each is left
+        out of the RMS and maximum errors."""
         ev = {0.0}
-        for output in OUTPUTS:
+        for output in self.outputs:
             prev = 0.0
             for t, v in self.reference.get(output, ((0.0, 0.0),)):
                 if v != prev and t > 0:
@@ -196,6 +219,7 @@ class Scenario:
         d = asdict(self)
         d["reference"] = {k: [list(s) for s in v] for k, v in self.reference.items()}
         d["noise_std"] = list(self.noise_std)
+        d["outputs"], d["units"] = list(self.outputs), list(self.units)
         return d
 
 
@@ -226,19 +250,46 @@ def _steps(value, where: str) -> tuple[tuple[float, float], ...]:
     return tuple(out)
 
 
-def scenario_from_dict(d: Mapping, source: str = "<dict>") -> Scenario:
-    """Validate a scenario's tables (as read from TOML).
+def _info(plant: Plant | PlantInfo) -> PlantInfo:
+    return plant if isinstance(plant, PlantInfo) else plant.info()
+
+
+def _unknown_key(source: str, section: str, key: str, info: PlantInfo) -> BadInput:
+    if section in ("noise", "reference"):
+        return BadInput(f"{source}: unknown key '{section}.{key}': plant {info.name!r} has no "
+                        f"output {key!r} (outputs: {', '.join(info.output_names)})")
+    if section == "scenario" and key.startswith("settle_tolerance_"):
+        return BadInput(f"{source}: unknown key 'scenario.{key}': no output of plant "
+                        f"{info.name!r} is in {key.removeprefix('settle_tolerance_')!r} "
+                        f"(units: {', '.join(dict.fromkeys(info.output_units))})")
+    return BadInput(f"{source}: unknown key '{section}.{key}'")
+
+
+def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
+                       source: str = "<dict>") -> Scenario:
+    """Validate a scenario's tables (as read from TOML) against the plant's declaration.
+
+    Parameters
+    ----------
+    d : mapping
+    plant : Plant or PlantInfo
+        Its output names key ``[noise]`` and ``[reference]``, its output units the
+        settling tolerances, its names the ``[mpc]`` tables.
+    source : str
+        Named in the errors.
 
     Raises
     ------
     BadInput
         ``"SOURCE: key 'section.key' ..."``: a missing required key, a wrong-typed value, an
-        unknown section or key, or an impossible value (duration <= 0, transient >= duration,
-        negative std).
+        unknown section or key (an output the plant lacks among them), or an impossible
+        value (duration <= 0, transient >= duration, negative std).
     """
+    info = _info(plant)
     if not isinstance(d, Mapping):
         raise BadInput(f"{source}: a scenario must be a table")
-    known = set(_SCHEMA) | {"wind", "mpc"}
+    schema = _schema(info)
+    known = set(schema) | {"wind", "mpc"}
     for section in d:
         if section not in known:
             raise BadInput(f"{source}: unknown section [{section}] (known: "
@@ -246,11 +297,11 @@ def scenario_from_dict(d: Mapping, source: str = "<dict>") -> Scenario:
         if not isinstance(d[section], Mapping):
             raise BadInput(f"{source}: [{section}] must be a table")
     values: dict[str, object] = {}
-    for section, keys in _SCHEMA.items():
+    for section, keys in schema.items():
         table = d.get(section, {})
         for key in table:
             if key not in keys:
-                raise BadInput(f"{source}: unknown key '{section}.{key}'")
+                raise _unknown_key(source, section, key, info)
         for key, (kind, default) in keys.items():
             where = f"{source}: key '{section}.{key}'"
             if key not in table:
@@ -279,20 +330,19 @@ def scenario_from_dict(d: Mapping, source: str = "<dict>") -> Scenario:
     except BadInput as exc:
         raise BadInput(f"{source}: {exc}") from None
     mpc = dict(d.get("mpc", {}))
-    try:
-        MpcSettings.from_dict(mpc)
-    except BadInput as exc:
-        raise BadInput(f"{source}: {exc}") from None
+    MpcSettings.for_plant(info, mpc, where=f"{source}: mpc")
     duration, transient = values["scenario.duration_s"], values["scenario.transient_s"]
     if duration <= 0:
         raise BadInput(f"{source}: key 'scenario.duration_s' must be > 0, got {duration}")
     if not 0 <= transient < duration:
         raise BadInput(f"{source}: key 'scenario.transient_s' must be in [0, duration_s), "
                        f"got {transient}")
-    noise = tuple(values[f"noise.{k}"] for k in ("dx_m", "dy_m", "dpsi_deg"))
+    noise = tuple(values[f"noise.{k}"] for k in info.output_names)
     if any(x < 0 for x in noise):
         raise BadInput(f"{source}: [noise] std values must be >= 0, got {list(noise)}")
-    for key in ("settle_tolerance_m", "settle_tolerance_deg", "settle_hold_s"):
+    tolerances = {u: values[f"scenario.settle_tolerance_{u}"]
+                  for u in dict.fromkeys(info.output_units)}
+    for key in (*(f"settle_tolerance_{u}" for u in tolerances), "settle_hold_s"):
         if values[f"scenario.{key}"] <= 0:
             raise BadInput(f"{source}: key 'scenario.{key}' must be > 0")
     if values["scenario.seed"] < 0:
@@ -303,9 +353,8 @@ def scenario_from_dict(d: Mapping, source: str = "<dict>") -> Scenario:
         raise BadInput(f"{source}: key 'supply.speed_change_ramp_s' must be >= 0")
     return Scenario(
         name=values["scenario.name"], description=values["scenario.description"],
-        duration_s=duration, transient_s=transient,
-        settle_tolerance_m=values["scenario.settle_tolerance_m"],
-        settle_tolerance_deg=values["scenario.settle_tolerance_deg"],
+        duration_s=duration, transient_s=transient, outputs=info.output_names,
+        units=info.output_units, settle_tolerance=tolerances,
         settle_hold_s=values["scenario.settle_hold_s"],
         seed=values["scenario.seed"],
         supply_speed_offset_mps=values["supply.speed_offset_mps"],
@@ -315,7 +364,8 @@ def scenario_from_dict(d: Mapping, source: str = "<dict>") -> Scenario:
         current_speed_mps=values["current.speed_mps"],
         current_direction_deg=values["current.direction_deg"],
         wind={k: float(v) for k, v in wind.items()}, noise_std=noise,
-        reference={k: values[f"reference.{k}"] for k in OUTPUTS}, mpc=mpc, source=source)
+        reference={k: values[f"reference.{k}"] for k in info.output_names}, mpc=mpc,
+        source=source)
 
 
 def _merge(base: Mapping, over: Mapping) -> dict:
@@ -326,51 +376,52 @@ def _merge(base: Mapping, over: Mapping) -> dict:
     return out
 
 
-def load_scenario(path: str | Path, overrides: Mapping | None = None) -> Scenario:
-    """Read and validate a scenario file; ``overrides`` (same tables) are merged over it.
+def load_scenario(path, plant: Plant | PlantInfo, overrides: Mapping | None = None
+                  ) -> Scenario:
+    """Read and validate a scenario file of ``plant``; ``overrides`` (same tables) are merged
+    over it.
 
-    ``path`` may also be the name of a built-in scenario (:func:`builtin_scenarios`).
+    Parameters
+    ----------
+    path : str, Path or traversable
+        A TOML file, or the name of one of the plant's scenarios (:func:`builtin_scenarios`).
+    plant : Plant or PlantInfo
+        The plant the scenario is for (with a declaration only, files only).
+    overrides : mapping, optional
+
+    Raises
+    ------
+    BadInput
+        No such file or scenario, not valid TOML, or a bad scenario
+        (:func:`scenario_from_dict`).
     """
-    p = Path(path)
-    if not p.suffix and not p.exists():
-        p = SCENARIO_DIR / f"{path}.toml"
+    declared = plant.scenarios() if isinstance(plant, Plant) else {}
+    label = str(path)
+    if isinstance(path, str) and path in declared:
+        path = declared[label]
+    elif isinstance(path, str):
+        path = Path(path)
     try:
-        d = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise BadInput(f"scenario file {str(path)!r} does not exist (built-in: "
-                       f"{', '.join(builtin_scenarios())})") from None
+        d = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (FileNotFoundError, IsADirectoryError):
+        known = ", ".join(declared) or "none"
+        raise BadInput(f"scenario file {label!r} does not exist (plant {plant.name!r} "
+                       f"declares the scenarios: {known})") from None
     except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"{p}: not valid TOML ({exc})") from None
-    return scenario_from_dict(_merge(d, overrides or {}), source=str(p.name if
-                              p.parent == SCENARIO_DIR else p))
+        raise BadInput(f"{label}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise BadInput(f"{label}: not UTF-8 text ({exc.reason})") from None
+    source = path.name if label in declared else str(path)
+    return scenario_from_dict(_merge(d, overrides or {}), plant, source=source)
 
 
-def builtin_scenarios() -> list[str]:
-    """Names of the scenarios shipped with lim, in run order."""
-    order = ["station_keeping", "repositioning", "approach", "speed_change"]
-    names = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
-    return [n for n in order if n in names] + [n for n in names if n not in order]
+def builtin_scenarios(plant: Plant) -> list[str]:
+    """Names of the scenarios ``plant`` declares (:meth:`~lim.core.plant.Plant.scenarios`),
+    in run order."""
+    return list(plant.scenarios())
 
 
 # ====================================================================== plant stepping
-
-class CompiledStepper:
-    """RK4 steps of the default plant from any state (:mod:`lim.core.plants._lng_step`)."""
-
-    method = "compiled"
-
-    def __init__(self, plant):
-        from lim.core.plants._lng_step import envelope_bounds, step_lng
-
-        self._step = step_lng
-        self.plant = plant
-        self._p = np.ascontiguousarray(plant.p_vector, dtype=np.float64)
-        self._bounds = envelope_bounds(plant.params)
-
-    def step(self, state, commands, forces, dt_s, out):
-        """See :meth:`GenericStepper.step`."""
-        return self._step(state, commands, forces, dt_s, self._p, self._bounds, out)
-
 
 class GenericStepper:
     """Numpy RK4 of ``plant.derivatives`` from any state, for any plant.
@@ -439,19 +490,19 @@ def _force_rates(plant: Plant):
 
 
 def make_stepper(plant: Plant, method: str = "auto"):
-    """The compiled stepper for the default plant, else the generic one.
+    """The plant's compiled stepper (:meth:`~lim.core.plant.Plant.compiled_stepper`) when it
+    has one, else the generic one.
 
     Parameters
     ----------
     method : {"auto", "compiled", "generic"}
+        ``compiled`` refuses a plant without one.
     """
-    from lim.core.plants.lng_carrier import LngCarrier
-
     if method not in ("auto", "compiled", "generic"):
         raise BadInput(f"method: expected auto, compiled or generic, got {method!r}")
-    is_lng = isinstance(plant, LngCarrier) and type(plant).derivatives is LngCarrier.derivatives
-    if method in ("auto", "compiled") and is_lng:
-        return CompiledStepper(plant)
+    compiled = plant.compiled_stepper() if method != "generic" else None
+    if compiled is not None:
+        return compiled
     if method == "compiled":
         raise BadInput(f"method: plant {plant.name!r} has no compiled stepper")
     return GenericStepper(plant, _force_rates(plant))
@@ -474,6 +525,8 @@ class OutputMetrics:
         Longest settling time over the events (None: not settled after some event).
     settling_per_event : list of dict
         ``{"t_s", "settling_s"}`` per event.
+    tolerance : float
+        The settling band used (output unit).
     """
 
     name: str
@@ -483,6 +536,7 @@ class OutputMetrics:
     peak_abs: float | None
     settling_s: float | None
     settling_per_event: list
+    tolerance: float = DEFAULT_SETTLE_TOLERANCE
 
 
 @dataclass
@@ -504,6 +558,12 @@ class InputMetrics:
         Samples breaking a hard constraint (must be 0).
     max_qp_excess : float
         Largest excess of the QP's move over the exact constraints, before projection.
+    lower, upper : float
+        The hard command band applied (the settings' band within the actuator limits).
+    actuator_lower, actuator_upper : float
+        The plant's actuator limits.
+    rate_limit_per_s : float
+        The hard rate limit applied [command unit/s].
     """
 
     name: str
@@ -518,6 +578,11 @@ class InputMetrics:
     actuator_violations: int
     rate_violations: int
     max_qp_excess: float
+    lower: float = -math.inf
+    upper: float = math.inf
+    actuator_lower: float = -math.inf
+    actuator_upper: float = math.inf
+    rate_limit_per_s: float = math.inf
 
 
 @dataclass
@@ -530,8 +595,8 @@ class ScenarioResult:
     model : str
         A label of the model (its provenance source or the file).
     stable : bool
-        The plant stayed valid and the deviations within :data:`DIVERGENCE_LIMITS` for the
-        whole run.
+        The plant stayed valid and the deviations within the divergence limits
+        (``MpcSettings.divergence_limits``) for the whole run.
     failed : bool
         Some QP was not solved (see ``qp_failures``); a failed run is never "tracked".
     tracked : bool
@@ -557,8 +622,9 @@ class ScenarioResult:
     wall_s : float
         Wall time of the run (plant simulation included) [s].
     series : dict or None
-        ``t_s`` (plant rate), ``deviations`` (K, 3), ``reference`` (K, 3), ``t_mpc_s``,
-        ``commands`` (Km, m), ``solve_ms`` (Km,), when kept.
+        ``t_s`` (plant rate), ``deviations`` (K, p), ``reference`` (K, p), ``t_mpc_s``,
+        ``commands`` (Km, m), ``solve_ms`` (Km,), when kept (columns in the order of
+        ``outputs`` and ``inputs``).
     """
 
     scenario: str
@@ -597,35 +663,60 @@ class ScenarioResult:
 
 # ====================================================================== the run
 
-def _check_match(model: MpcModel, plant: Plant) -> list[int]:
-    if tuple(model.output_names) != OUTPUTS:
-        raise BadInput(f"model outputs {list(model.output_names)} do not match the closed "
-                       f"loop's {list(OUTPUTS)}")
-    names = plant.input_names
+def _check_match(model: MpcModel, info: PlantInfo) -> list[int]:
+    """Plant input order -> the model's command index; refuses a model of other signals."""
+    if tuple(model.output_names) != info.output_names:
+        raise BadInput(f"model: its outputs {list(model.output_names)} do not match plant "
+                       f"{info.name!r}'s outputs {list(info.output_names)}")
+    names = info.input_names
     if sorted(model.plant_inputs) != sorted(names):
-        raise BadInput(f"model inputs drive {list(model.plant_inputs)}, plant "
-                       f"{plant.name!r} has inputs {list(names)}")
+        raise BadInput(f"model: its inputs drive {list(model.plant_inputs)}, plant "
+                       f"{info.name!r} has inputs {list(names)}")
     return [model.plant_inputs.index(n) for n in names]
 
 
+def _pose_deviations(plant: Plant, states: np.ndarray, supply_m: np.ndarray,
+                     pose0: tuple[float, float, float]) -> np.ndarray:
+    """Deviations (K, 3) of states (K, n_states) from the reference point's track (along
+    ``pose0``'s heading, ``supply_m`` ahead of ``pose0``): along, across [position unit] and
+    the heading [deg]."""
+    x, y, psi = (np.asarray(a, dtype=float) for a in plant.pose(states))
+    x0, y0, psi0 = pose0
+    c, s = math.cos(psi0), math.sin(psi0)
+    ex, ey = x - x0, y - y0
+    return np.column_stack([c * ex + s * ey - supply_m, -s * ex + c * ey,
+                            np.degrees(psi - psi0)])
+
+
+def _check_environment(plant: Plant, wind: WindModel, state0: np.ndarray) -> None:
+    """Refuse a wind on a plant that does not model external forces, before the run."""
+    if wind.active:
+        plant.force_derivatives(state0[None], np.zeros((1, 3)))
+
+
 def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
-                 settings: MpcSettings | None = None, dt_s: float = 0.1,
+                 settings: MpcSettings | None = None, dt_s: float | None = None,
                  method: str = "auto", keep_series: bool = False,
-                 stop_on_qp_failure: bool = False, model_label: str | None = None
-                 ) -> ScenarioResult:
+                 stop_on_qp_failure: bool = False, model_label: str | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> ScenarioResult:
     """Run one scenario: the MPC on ``model`` driving the nonlinear ``plant``.
 
     Parameters
     ----------
     plant : Plant
-        The nonlinear plant (its current is replaced by the scenario's).
+        The nonlinear plant (its current is replaced by the scenario's,
+        :meth:`~lim.core.plant.Plant.with_current`).
     model : MpcModel or mapping
-        The LIM, or its exported JSON form (with the optional ``"input_map"``).
+        The LIM, or its exported JSON form (with the optional ``"input_map"``), of the
+        plant's inputs and outputs.
     scenario : Scenario
+        Validated against this plant (:func:`load_scenario`).
     settings : MpcSettings, optional
-        Base settings; the scenario's ``[mpc]`` table is merged over them.
-    dt_s : float
-        Plant step [s]; the model's ``ts_s`` must be a whole multiple of it.
+        Base settings (default :meth:`MpcSettings.for_plant` of ``plant``); the scenario's
+        ``[mpc]`` table is merged over them.
+    dt_s : float, optional
+        Plant step [s] (default the plant's ``dt_s``); the model's ``ts_s`` must be a whole
+        multiple of it.
     method : {"auto", "compiled", "generic"}
         Plant integration (see :func:`make_stepper`).
     keep_series : bool
@@ -634,6 +725,9 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
         Stop at the first failed QP (else the previous command is held and the run goes on,
         flagged failed).
     model_label : str, optional
+    progress : callable, optional
+        ``progress(samples_done, samples_total)`` about every 1 % of the run and at the end
+        (from the calling thread; it may raise to stop the run, e.g. when a user cancels).
 
     Returns
     -------
@@ -642,17 +736,24 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     Raises
     ------
     BadInput
-        Model and plant do not match, the horizon is longer than the run, ``ts_s`` is not a
-        multiple of ``dt_s``, or bad settings.
+        Model and plant do not match, a scenario of other outputs, the horizon is longer
+        than the run, ``ts_s`` is not a multiple of ``dt_s``, a wind or current the plant
+        does not model, or bad settings.
     """
     t_wall = time.perf_counter()
+    info = plant.info()
     mdl = model if isinstance(model, MpcModel) else MpcModel.from_dict(model)
-    order = _check_match(mdl, plant)
-    base = settings or MpcSettings()
+    order = _check_match(mdl, info)
+    if tuple(scenario.outputs) != info.output_names:
+        raise BadInput(f"scenario {scenario.name!r}: written for the outputs "
+                       f"{list(scenario.outputs)}, plant {info.name!r} has "
+                       f"{list(info.output_names)}")
+    base = settings if settings is not None else MpcSettings.for_plant(info)
     merged = base
     if scenario.mpc:
-        merged = MpcSettings.from_dict(_merge(base.to_dict(), scenario.mpc),
-                                       where=f"{scenario.source}: mpc")
+        merged = MpcSettings.from_dict(scenario.mpc, where=f"{scenario.source}: mpc",
+                                       base=base, info=info)
+    dt_s = info.dt_s if dt_s is None else dt_s
     if not (math.isfinite(dt_s) and dt_s > 0):
         raise BadInput(f"dt_s: must be a finite number > 0, got {dt_s!r}")
     ts = mdl.ts_s
@@ -664,20 +765,24 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     if merged.horizon_s > scenario.duration_s:
         raise BadInput(f"mpc.horizon_s {merged.horizon_s} s is longer than the run "
                        f"({scenario.duration_s} s)")
-    plant = with_current(plant, scenario.current_speed_mps, scenario.current_direction_deg)
+    lim_dev = np.array([_divergence(merged, o) for o in info.output_names])
+    plant = plant.with_current(scenario.current_speed_mps, scenario.current_direction_deg)
     lo_a = np.array([plant.input_lower[plant.input_index(n)] for n in mdl.plant_inputs])
     hi_a = np.array([plant.input_upper[plant.input_index(n)] for n in mdl.plant_inputs])
     mpc = Mpc(mdl, merged, actuator_limits=(lo_a, hi_a))
     stepper = make_stepper(plant, method)
     u0 = plant.operating_point.speed_mps
+    n_states = len(plant.states)
+    state0 = np.asarray(plant.initial_state(), dtype=float)
+    pose0 = tuple(float(np.asarray(a).reshape(-1)[0]) for a in plant.pose(state0[None]))
     wind = WindModel(**{**scenario.wind, "seed": scenario.seed, "ship_speed_mps": u0,
-                        "heading_deg": 0.0})
+                        "heading_deg": math.degrees(pose0[2])})
+    _check_environment(plant, wind, state0)
     n_steps = K * n_sub
     forces = wind.forces(n_steps, dt_s)
     noise = measurement_noise(np.array(scenario.noise_std), K + 1, scenario.seed)
-    n_states = len(plant.states)
     states = np.full((n_steps + 1, n_states), np.nan)
-    states[0] = plant.initial_state()
+    states[0] = state0
     t_mpc = np.arange(K) * ts
     N = mpc.N
     ref_all = scenario.reference_at(np.arange(K + N + 1) * ts)
@@ -693,18 +798,20 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     reason = None
     stable = True
     plant_cmd = np.empty((n_sub, m))
-    needs_prepare = _needs_prepare(plant)
+    needs_prepare = plant.prepares_commands
     history = np.empty((n_steps, m)) if needs_prepare else None
     mpc.reset()
     done = 0
-    lim_dev = np.array(DIVERGENCE_LIMITS)
+    every = max(1, K // 100)
     for k in range(K):
+        if progress is not None and k % every == 0:
+            progress(k, K)
         s = states[k * n_sub]
-        y = np.array([s[0] - s_supply[k], s[1], math.degrees(s[2])])
+        y = _pose_deviations(plant, s[None], s_supply[k:k + 1], pose0)[0]
         if np.any(np.abs(y) > lim_dev):
             stable = False
             reason = (f"diverged at t = {k * ts:.6g} s: deviations "
-                      f"{np.round(y, 3).tolist()} beyond {list(DIVERGENCE_LIMITS)}")
+                      f"{np.round(y, 3).tolist()} beyond {lim_dev.tolist()}")
             break
         ref = ref_all[k + 1:k + 1 + N]
         st = mpc.step(y + noise[k], ref, raise_on_failure=False)
@@ -741,17 +848,18 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
         done = (k + 1) * n_sub
     else:
         done = n_steps
+    if progress is not None:
+        progress(K, K)
     ran = int(np.count_nonzero(np.isfinite(solve_s)))
     t_all = np.arange(done + 1) * dt_s
-    st_ok = states[:done + 1]
-    s_all = scenario.supply_position(t_all, u0)
-    dev = np.column_stack([st_ok[:, 0] - s_all, st_ok[:, 1], np.degrees(st_ok[:, 2])])
+    dev = _pose_deviations(plant, states[:done + 1], scenario.supply_position(t_all, u0),
+                           pose0)
     ref_plant = scenario.reference_at(np.floor(t_all / ts + 1e-9) * ts)
     if stable and np.any(np.abs(dev) > lim_dev):
         stable = False
         first = int(np.argmax(np.any(np.abs(dev) > lim_dev, axis=1)))
         reason = f"diverged at t = {t_all[first]:.6g} s"
-    outputs = _output_metrics(scenario, t_all, dev, ref_plant, dt_s)
+    outputs = _output_metrics(scenario, t_all, dev, ref_plant, dt_s, lead_s=ts)
     inputs = _input_metrics(mdl, mpc, commands[:ran], excess[:ran], ts, lo_a, hi_a)
     hard = sum(i.band_violations + i.actuator_violations + i.rate_violations for i in inputs)
     sol = solve_s[:ran] * 1e3
@@ -779,15 +887,13 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
         wall_s=time.perf_counter() - t_wall, series=series)
 
 
-def _needs_prepare(plant: Plant) -> bool:
-    from lim.core.plants.lng_carrier import LngCarrier
-
-    if type(plant).prepare_commands is Plant.prepare_commands:
-        return False
-    if isinstance(plant, LngCarrier) and type(plant).prepare_commands is \
-            LngCarrier.prepare_commands:
-        return plant.params.n_dead_time_s > 0
-    return True
+def _divergence(settings: MpcSettings, output: str) -> float:
+    limit = settings.divergence_limits.get(output)
+    if limit is None:
+        raise BadInput(f"mpc.divergence_limits: no value for {output!r}")
+    if not limit > 0:
+        raise BadInput(f"mpc.divergence_limits.{output}: must be > 0, got {limit!r}")
+    return float(limit)
 
 
 def _q(x: np.ndarray, pct: float) -> float | None:
@@ -795,25 +901,32 @@ def _q(x: np.ndarray, pct: float) -> float | None:
 
 
 def _output_metrics(sc: Scenario, t: np.ndarray, dev: np.ndarray, ref: np.ndarray,
-                    dt_s: float) -> list[OutputMetrics]:
+                    dt_s: float, lead_s: float = 0.0) -> list[OutputMetrics]:
+    """Per output: RMS and max |error| over the evaluation window (every ``transient_s``
+    after an event left out), the whole run's peak, settling after each event.
+
+    ``lead_s``: how long before an event the controller reacts to it (one sample ``ts``:
+    the command applied over ``[t_k, t_k + ts)`` aims at the reference of ``t_k + ts``).
+    That lead belongs to the event's transient, not to the previous event's settled window.
+    """
     err = dev - ref
     events = sc.events()
     mask = np.ones(t.size, dtype=bool)
     for e in events:
-        mask &= ~((t >= e) & (t < e + sc.transient_s))
+        mask &= ~((t >= e - lead_s) & (t < e + sc.transient_s))
     out = []
-    for i, (name, unit) in enumerate(zip(OUTPUTS, OUTPUT_UNITS, strict=True)):
+    for i, (name, unit) in enumerate(zip(sc.outputs, sc.units, strict=True)):
         e_i = err[:, i]
         sel = e_i[mask & np.isfinite(e_i)]
         rms = float(np.sqrt(np.mean(sel**2))) if sel.size else None
         mx = float(np.max(np.abs(sel))) if sel.size else None
         fin = np.abs(e_i[np.isfinite(e_i)])
         peak = float(fin.max()) if fin.size else None
-        tol = sc.settle_tolerance_deg if unit == "deg" else sc.settle_tolerance_m
+        tol = sc.tolerance(unit)
         per = []
         worst: float | None = 0.0
         for j, e in enumerate(events):
-            end = events[j + 1] if j + 1 < len(events) else sc.duration_s
+            end = events[j + 1] - lead_s if j + 1 < len(events) else sc.duration_s
             win = (t >= e) & (t < end) if j + 1 < len(events) else (t >= e)
             idx = np.flatnonzero(win)
             if idx.size == 0 or not np.isfinite(e_i[idx]).all() or t[idx[-1]] + dt_s < end \
@@ -834,7 +947,7 @@ def _output_metrics(sc: Scenario, t: np.ndarray, dev: np.ndarray, ref: np.ndarra
                 worst = None
             elif worst is not None:
                 worst = max(worst, settle)
-        out.append(OutputMetrics(name, unit, rms, mx, peak, worst, per))
+        out.append(OutputMetrics(name, unit, rms, mx, peak, worst, per, tol))
     return out
 
 
@@ -845,12 +958,15 @@ def _input_metrics(mdl: MpcModel, mpc: Mpc, cmd: np.ndarray, excess: np.ndarray,
     tol = 1e-9
     for i, name in enumerate(mdl.plant_inputs):
         c = cmd[:, i]
+        lo, hi = mpc.command_lower[i], mpc.command_upper[i]
+        limits = {"lower": float(lo), "upper": float(hi), "actuator_lower": float(lo_a[i]),
+                  "actuator_upper": float(hi_a[i]),
+                  "rate_limit_per_s": float(mpc.rate_per_step[i] / ts)}
         if c.size == 0:
-            out.append(InputMetrics(name, *([float("nan")] * 7), 0, 0, 0, 0.0))
+            out.append(InputMetrics(name, *([float("nan")] * 7), 0, 0, 0, 0.0, **limits))
             continue
         prev = np.concatenate([[c0[i]], c[:-1]])
         rate = np.abs(c - prev) / ts
-        lo, hi = mpc.command_lower[i], mpc.command_upper[i]
         scale = tol * max(1.0, abs(lo), abs(hi))
         band = int(np.count_nonzero((c < lo - scale) | (c > hi + scale)))
         act = int(np.count_nonzero((c < lo_a[i] - scale) | (c > hi_a[i] + scale)))
@@ -861,16 +977,16 @@ def _input_metrics(mdl: MpcModel, mpc: Mpc, cmd: np.ndarray, excess: np.ndarray,
             rms_deviation=float(np.sqrt(np.mean((c - c0[i]) ** 2))),
             mean_abs_rate=float(rate.mean()), max_abs_rate=float(rate.max()),
             share_at_bound=at_bound, band_violations=band, actuator_violations=act,
-            rate_violations=rate_v, max_qp_excess=float(excess[:, i].max())))
+            rate_violations=rate_v, max_qp_excess=float(excess[:, i].max()), **limits))
     return out
 
 
 def run_scenarios(plant: Plant, model: MpcModel | Mapping, scenarios=None,
                   settings: MpcSettings | None = None, **kwargs) -> list[ScenarioResult]:
-    """Run several scenarios (default: every built-in one) with the same model."""
-    names = builtin_scenarios() if scenarios is None else scenarios
+    """Run several scenarios (default: every one the plant declares) with the same model."""
+    names = builtin_scenarios(plant) if scenarios is None else scenarios
     out = []
     for sc in names:
-        scenario = sc if isinstance(sc, Scenario) else load_scenario(sc)
+        scenario = sc if isinstance(sc, Scenario) else load_scenario(sc, plant)
         out.append(run_scenario(plant, model, scenario, settings, **kwargs))
     return out

@@ -1,7 +1,8 @@
 """Environmental disturbances: wind with gusts, measurement noise (closed loop and trials).
 
 The uniform current is a parameter of the default plant already (``current_speed_mps``,
-``current_direction_deg``: a drift of the position, :func:`with_current`). Wind is new: a
+``current_direction_deg``: a drift of the position; a plant takes one through
+:meth:`lim.core.plant.Plant.with_current`). Wind is new: a
 seeded time series of external forces ``[X N, Y N, N N m]`` (earth-frame ``X`` north, ``Y``
 east, yaw moment ``N``; :mod:`lim.core.plants._lng_step` rotates ``X, Y`` into the body by the
 heading at every RK4 stage), computed before the run so that the same disturbance can be fed
@@ -184,31 +185,6 @@ class WindModel:
 
     def with_(self, **changes) -> WindModel:
         return replace(self, **changes)
-
-
-def with_current(plant, speed_mps: float, direction_deg: float):
-    """The default plant with a uniform current (going towards ``direction_deg``, earth frame).
-
-    Any current the plant had is replaced (speed 0 removes it); a plant without current
-    parameters is returned as it is for speed 0.
-
-    Raises
-    ------
-    BadInput
-        A current on a plant that has no current parameters.
-    """
-    from lim.core.plants.lng_carrier import LngCarrier
-
-    if not isinstance(plant, LngCarrier):
-        if speed_mps == 0.0:
-            return plant
-        raise BadInput(f"current: plant {plant.name!r} has no current parameters")
-    if not (math.isfinite(speed_mps) and speed_mps >= 0 and math.isfinite(direction_deg)):
-        raise BadInput(f"current: speed must be >= 0 and finite, got {speed_mps!r}, "
-                       f"{direction_deg!r}")
-    params = replace(plant.params, current_speed_mps=float(speed_mps),
-                     current_direction_deg=float(direction_deg))
-    return type(plant)(params)
 
 
 def measurement_noise(std: np.ndarray, n_samples: int, seed: int) -> np.ndarray:

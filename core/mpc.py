@@ -35,10 +35,11 @@ The controller (:class:`Mpc`), at every sample ``k``:
    optional ``rho1 sum s``) for the slacks ``s >= 0`` of the soft output bounds
    ``y_min - s s_y <= y_j <= y_max + s s_y``, one slack per output and constrained sample. Only
    moves are penalised, never the absolute input, so the disturbance model makes the tracking
-   offset-free. Hard input constraints: the command band (default ``n`` in 6..8, the paper's
-   "azipod set-points should oscillate between 6 and 8", within the actuator limits; ``delta``
-   within +-35 deg) and the command rate limits (default ``n`` 0.2 1/s, ``delta`` 15 deg/s),
-   the rate limit applied to every block change (a block changes in one sample). Through a
+   offset-free. Hard input constraints: the command band (by default the plant's design
+   band, else its actuator limits: for the built-in ship ``n`` in 6..8, the paper's "azipod
+   set-points should oscillate between 6 and 8", and ``delta`` within +-35 deg) and the
+   command rate limits (the plant's declared rates: ``n`` 0.2 1/s, ``delta`` 15 deg/s), the
+   rate limit applied to every block change (a block changes in one sample). Through a
    nonlinear map, the band is mapped exactly (maps are monotonic) and the rate limit
    conservatively, with the map's smallest slope over the band. The QP is set up once in OSQP
    (sparse matrices), then ``update`` (``q``, ``l``, ``u``) and a warm-started ``solve`` at every
@@ -68,6 +69,7 @@ import scipy.sparse as sp
 from lim.core.errors import BadInput, LimError
 from lim.core.input_map import InputMap
 from lim.core.lim_model import LimModel
+from lim.core.plant_info import PlantInfo
 
 DEFAULT_HORIZON_S = 60.0
 """Prediction horizon [s] (issue 11: 60 s)."""
@@ -350,12 +352,45 @@ def _pairs(value, where: str) -> tuple[float, float]:
     return lo, hi
 
 
+INPUT_KEYED = ("move_scale", "command_bounds", "rate_limits_per_s", "process_std")
+"""Settings keyed by the plant's input (command) names."""
+
+OUTPUT_KEYED = ("output_scale", "output_bounds", "measurement_std", "disturbance_std",
+                "divergence_limits")
+"""Settings keyed by the plant's (the model's) output names."""
+
+PAIRED = ("command_bounds", "output_bounds")
+"""Settings whose values are ``[low, high]`` pairs (the others are numbers)."""
+
+GENERIC_RATE_FRACTION_PER_S = 0.1
+"""Fallback command rate limit: this share of the command range per second (the band
+crossed in 10 s)."""
+
+GENERIC_INPUT_FRACTIONS = {"move_scale": 0.05, "process_std": 0.025}
+"""Fallback move scale and process noise std: these shares of the command range (in the
+model input's units, which near the operating point are the command's)."""
+
+GENERIC_OUTPUT_SIZES = {"output_scale": 0.5, "output_bounds": 10.0, "measurement_std": 0.05,
+                        "disturbance_std": 0.002, "divergence_limits": 50.0}
+"""Fallback output settings in multiples of the output's unit size (:data:`UNIT_SIZE`):
+tracking scale 0.5, soft bounds +-10, measurement std 0.05, drift-rate random walk 0.002 per
+second and sample, divergence at 50."""
+
+UNIT_SIZE = {"m": 1.0, "deg": 1.0, "rad": math.pi / 180.0}
+"""Size of one unit of an output for the generic fallbacks (others: 1): a radian output is
+treated as degrees."""
+
+
 @dataclass(frozen=True)
 class MpcSettings:
     """Horizon, weights, constraints, observer tuning and solver options.
 
-    Dictionaries are keyed by the plant's command names (inputs: ``n``, ``delta``) or the
-    model's output names (``dx``, ``dy``, ``dpsi``); the defaults are for the default plant.
+    Dictionaries are keyed by the plant's command names (:data:`INPUT_KEYED`) or the
+    model's output names (:data:`OUTPUT_KEYED`), values in those signals' units. A plant
+    declares its tuning (:meth:`lim.core.plant.Plant.mpc_defaults`);
+    :meth:`for_plant` completes it with generic fallbacks. ``MpcSettings()`` has empty
+    dictionaries: give every entry (as the tests of a known linear plant do) or use
+    :meth:`for_plant`.
 
     Attributes
     ----------
@@ -365,18 +400,18 @@ class MpcSettings:
         Lengths [samples] of the blocks over which the inputs are held, summing to the
         horizon; ``None``: 1, 1, 1, 1, 2, 2, 3, 4, 5, 5, 5, ... (the last one cut to fit).
     output_scale : dict
-        Tracking error that costs 1 per sample (weight ``1 / scale^2``): ``dx`` 0.5 m, ``dy``
-        0.25 m, ``dpsi`` 1 deg.
+        Tracking error that costs 1 per sample (weight ``1 / scale^2``), output units.
     move_scale : dict
-        Block move (in model-input units, ``v``) that costs 1: ``n`` 0.1, ``delta`` 2 deg.
+        Block move (in model-input units, ``v``) that costs 1.
     command_bounds : dict
-        Hard command band, intersected with the plant's actuator limits: ``n`` (6, 8) [-],
-        ``delta`` (-35, 35) [deg].
+        Hard command band ``(low, high)``, intersected with the plant's actuator limits.
     rate_limits_per_s : dict
-        Hard command rate limits: ``n`` 0.2 [1/s] (set point; the full band in 10 s, the
-        paper's shortest change period), ``delta`` 15 [deg/s] (the pod servo's rate).
+        Hard command rate limits [command unit/s].
     output_bounds : dict
-        Soft output bounds: ``dx`` (-10, 10) m, ``dy`` (-5, 5) m, ``dpsi`` (-5, 5) deg.
+        Soft output bounds ``(low, high)``, output units.
+    divergence_limits : dict
+        ``|deviation|`` beyond which a closed-loop run is stopped as diverged, output
+        units (:mod:`lim.core.closed_loop`).
     slack_quadratic, slack_linear : float
         Slack penalties ``rho2`` (1e3) and ``rho1`` (0), slacks in output scales: a
         violation of one output scale at one sample costs 1,000 times a tracking error of
@@ -388,13 +423,12 @@ class MpcSettings:
     disturbance_model : {"auto", "integrator", "output_ramp", "output"}
         See :class:`KalmanObserver` (default ``auto``).
     measurement_std : dict
-        Observer ``R``: ``dx`` 0.05 m, ``dy`` 0.05 m, ``dpsi`` 0.1 deg.
+        Observer ``R``: measurement noise std per output, output units.
     disturbance_std : dict
         Observer ``Q_d``: random-walk std per sample of each output's disturbance (drift
-        rate): ``dx`` 0.002 m/s, ``dy`` 0.002 m/s, ``dpsi`` 0.01 deg/s.
+        rate), output units per s.
     process_std : dict
-        Observer ``Q_x = B diag(std^2) B^T + eps I``, std in model-input units: ``n`` 0.05,
-        ``delta`` 0.5 deg.
+        Observer ``Q_x = B diag(std^2) B^T + eps I``, std in model-input units.
     process_eps : float
         ``eps`` of ``Q_x`` (1e-8).
     preview : bool
@@ -410,24 +444,20 @@ class MpcSettings:
 
     horizon_s: float = DEFAULT_HORIZON_S
     move_blocks: tuple[int, ...] | None = None
-    output_scale: dict = field(default_factory=lambda: {"dx": 0.5, "dy": 0.25, "dpsi": 1.0})
-    move_scale: dict = field(default_factory=lambda: {"n": 0.1, "delta": 2.0})
-    command_bounds: dict = field(default_factory=lambda: {"n": (6.0, 8.0),
-                                                          "delta": (-35.0, 35.0)})
-    rate_limits_per_s: dict = field(default_factory=lambda: {"n": 0.2, "delta": 15.0})
-    output_bounds: dict = field(default_factory=lambda: {"dx": (-10.0, 10.0),
-                                                         "dy": (-5.0, 5.0),
-                                                         "dpsi": (-5.0, 5.0)})
+    output_scale: dict = field(default_factory=dict)
+    move_scale: dict = field(default_factory=dict)
+    command_bounds: dict = field(default_factory=dict)
+    rate_limits_per_s: dict = field(default_factory=dict)
+    output_bounds: dict = field(default_factory=dict)
+    divergence_limits: dict = field(default_factory=dict)
     slack_quadratic: float = 1e3
     slack_linear: float = 0.0
     soft_every: int = 1
     slack_per_step: bool = True
     disturbance_model: str = "auto"
-    measurement_std: dict = field(default_factory=lambda: {"dx": 0.05, "dy": 0.05,
-                                                           "dpsi": 0.1})
-    disturbance_std: dict = field(default_factory=lambda: {"dx": 0.002, "dy": 0.002,
-                                                           "dpsi": 0.01})
-    process_std: dict = field(default_factory=lambda: {"n": 0.05, "delta": 0.5})
+    measurement_std: dict = field(default_factory=dict)
+    disturbance_std: dict = field(default_factory=dict)
+    process_std: dict = field(default_factory=dict)
     process_eps: float = 1e-8
     preview: bool = False
     eps_abs: float = 1e-5
@@ -447,17 +477,90 @@ class MpcSettings:
         return out
 
     @classmethod
-    def from_dict(cls, d: Mapping, where: str = "mpc") -> MpcSettings:
-        """Defaults overridden by ``d`` (e.g. a scenario's ``[mpc]`` table).
+    def for_plant(cls, plant, overrides: Mapping | None = None,
+                  where: str = "mpc") -> MpcSettings:
+        """The settings of a plant: its declared tuning, generic fallbacks for the rest,
+        then ``overrides`` (e.g. a scenario's ``[mpc]`` table), names checked.
 
-        Dictionary-valued settings are merged key by key with the defaults.
+        Fallbacks, per input: the command band is the input's design band, else its
+        actuator limits; the rate limit its declared rate (``input_rates``), else
+        :data:`GENERIC_RATE_FRACTION_PER_S` of the band per second; the move scale and the
+        process noise std :data:`GENERIC_INPUT_FRACTIONS` of the band. Per output:
+        :data:`GENERIC_OUTPUT_SIZES` in units of :data:`UNIT_SIZE`.
+
+        Parameters
+        ----------
+        plant : Plant or PlantInfo
+        overrides : mapping, optional
+            Changes in the form of :meth:`from_dict` (tables merge key by key).
+        where : str
+            Prefix of the error messages of ``overrides``.
 
         Raises
         ------
         BadInput
-            An unknown key or a wrong-typed value, named ``where.key``.
+            A key naming no input or output of the plant, a wrong-typed value, or an input
+            without a finite band or actuator limits and no declared command bounds.
         """
-        base = cls()
+        info = plant if isinstance(plant, PlantInfo) else plant.info()
+        declared = cls.from_dict(info.mpc or {}, where=f"plant {info.name!r}: mpc_defaults",
+                                 info=info)
+        filled = {name: dict(getattr(declared, name)) for name in INPUT_KEYED}
+        bounds = filled["command_bounds"]
+        for i in info.inputs:
+            if i.name not in bounds:
+                band = i.band or (i.lower, i.upper)
+                if not all(math.isfinite(b) for b in band):
+                    raise BadInput(f"mpc.command_bounds.{i.name}: plant {info.name!r} "
+                                   "declares no finite band or actuator limits; give the "
+                                   "command bounds")
+                bounds[i.name] = (float(band[0]), float(band[1]))
+        for i in info.inputs:
+            span = bounds[i.name][1] - bounds[i.name][0]
+            if i.name not in filled["rate_limits_per_s"]:
+                filled["rate_limits_per_s"][i.name] = (
+                    float(i.rate_per_s) if i.rate_per_s is not None
+                    else GENERIC_RATE_FRACTION_PER_S * span)
+            for name, share in GENERIC_INPUT_FRACTIONS.items():
+                filled[name].setdefault(i.name, share * span)
+        for name, size in GENERIC_OUTPUT_SIZES.items():
+            d = dict(getattr(declared, name))
+            for o in info.outputs:
+                unit = UNIT_SIZE.get(o.unit, 1.0) * size
+                d.setdefault(o.name, (-unit, unit) if name in PAIRED else unit)
+            filled[name] = d
+        base = replace(declared, **filled)
+        if overrides:
+            base = cls.from_dict(overrides, where=where, base=base, info=info)
+        return base
+
+    @classmethod
+    def from_dict(cls, d: Mapping, where: str = "mpc", base: MpcSettings | None = None,
+                  info=None) -> MpcSettings:
+        """``base`` (default ``MpcSettings()``) overridden by ``d`` (e.g. a scenario's
+        ``[mpc]`` table).
+
+        Dictionary-valued settings are merged key by key with the base's.
+
+        Parameters
+        ----------
+        d : mapping
+        where : str
+            Prefix of the error messages (``where.key``).
+        base : MpcSettings, optional
+        info : PlantInfo, optional
+            When given, the keys of the per-signal tables must be its input or output
+            names.
+
+        Raises
+        ------
+        BadInput
+            An unknown key, a name the plant lacks, or a wrong-typed value, named
+            ``where.key``.
+        """
+        if not isinstance(d, Mapping):
+            raise BadInput(f"{where}: must be a table, got {type(d).__name__}")
+        base = cls() if base is None else base
         kinds = {f.name: f for f in fields(cls)}
         changes = {}
         for key, value in d.items():
@@ -469,12 +572,17 @@ class MpcSettings:
             if isinstance(current, dict):
                 if not isinstance(value, Mapping):
                     raise BadInput(f"{w}: must be a table, got {type(value).__name__}")
+                if info is not None:
+                    names = info.input_names if key in INPUT_KEYED else info.output_names
+                    kind = "input" if key in INPUT_KEYED else "output"
+                    for k in value:
+                        if k not in names:
+                            raise BadInput(f"{w}: plant {info.name!r} has no {kind} {k!r} "
+                                           f"({kind}s: {', '.join(names)})")
                 merged = dict(current)
                 for k, x in value.items():
-                    if isinstance(current.get(k, x), tuple) or isinstance(x, (list, tuple)):
-                        merged[k] = _pairs(x, f"{w}.{k}")
-                    else:
-                        merged[k] = _number(x, f"{w}.{k}")
+                    merged[k] = _pairs(x, f"{w}.{k}") if key in PAIRED else _number(
+                        x, f"{w}.{k}")
                 changes[key] = merged
             elif key == "move_blocks":
                 if value is None:
@@ -721,7 +829,8 @@ class Mpc:
     Parameters
     ----------
     model : MpcModel
-    settings : MpcSettings, optional
+    settings : MpcSettings
+        E.g. :meth:`MpcSettings.for_plant` of the plant the model is of.
     actuator_limits : (lower, upper) sequences of float, optional
         The plant's actuator limits per model input's command (``plant.input_lower`` /
         ``input_upper`` reordered); the command band is intersected with them.
@@ -734,11 +843,11 @@ class Mpc:
         map whose slope vanishes in the band, or soft bounds that exclude the operating point.
     """
 
-    def __init__(self, model: MpcModel, settings: MpcSettings | None = None,
+    def __init__(self, model: MpcModel, settings: MpcSettings,
                  actuator_limits: tuple[Sequence[float], Sequence[float]] | None = None):
         import osqp
 
-        s = settings or MpcSettings()
+        s = settings
         self.model, self.settings = model, s
         model = model.balanced()
         self.internal_model = model

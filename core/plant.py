@@ -95,6 +95,33 @@ class Plant(ABC):
         """Known linearised kinematics between outputs, see :class:`PlantInfo`."""
         return ()
 
+    def mpc_defaults(self) -> dict:
+        """The plant's MPC tuning: :class:`~lim.core.mpc.MpcSettings` fields as a dict, the
+        per-signal ones keyed by the plant's input or output names (``{}``: none; what is
+        missing takes the generic fallbacks of :meth:`~lim.core.mpc.MpcSettings.for_plant`).
+        Declared in :class:`~lim.core.plant_info.PlantInfo` (``mpc``)."""
+        return {}
+
+    def scenarios(self) -> dict:
+        """The plant's closed-loop scenarios (``lim-core mpc``): name -> TOML file (a path or
+        an :mod:`importlib.resources` traversable, format of :mod:`lim.core.closed_loop`),
+        in run order; default none."""
+        return {}
+
+    def reference_model(self, ts_s: float = 1.0, plain: bool = False) -> dict:
+        """The plant linearised at its operating point as an exported LIM (the JSON form of
+        :func:`lim.core.export.model_to_dict`): a reference for the MPC independent of
+        identification (``lim-core mpc --models ideal``; ``plain``: plain input deviations,
+        ``ideal-dn``).
+
+        Raises
+        ------
+        BadInput
+            The plant offers none (default).
+        """
+        raise BadInput(f"models: plant {self.name!r} has no linearised reference model "
+                       "('ideal')")
+
     def info(self) -> PlantInfo:
         """The plant's declaration (built each call: cheap, no simulation)."""
         lower = np.asarray(self.input_lower, dtype=float)
@@ -110,7 +137,7 @@ class Plant(ABC):
         return PlantInfo(self.name, self.parameter_hash(), inputs, outputs,
                          float(self.operating_point.speed_mps), self.channel_defaults(),
                          self.combined_defaults(), self.default_criteria(), self.coupling(),
-                         description=self.description)
+                         description=self.description, mpc=self.mpc_defaults())
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -182,6 +209,13 @@ class Plant(ABC):
         The default passes them through; both simulation paths call this before integrating.
         """
         return commands
+
+    @property
+    def prepares_commands(self) -> bool:
+        """Whether :meth:`prepare_commands` changes the commands (e.g. a dead time): the
+        closed loop then passes it the whole command history every sample. Default: whether
+        a subclass overrides it; a plant whose delay can be off says so exactly."""
+        return type(self).prepare_commands is not Plant.prepare_commands
 
     def measurement_noise_std(self) -> np.ndarray:
         """Std of white measurement noise on the three output deviations, shape (3,).
@@ -280,6 +314,31 @@ class Plant(ABC):
         some."""
         raise BadInput(f"forces: plant {self.name!r} does not model external forces "
                        "(no force_derivatives)")
+
+    def with_current(self, speed_mps: float, direction_deg: float) -> Plant:
+        """A copy in a uniform current of ``speed_mps`` [m/s] going towards
+        ``direction_deg`` (earth frame), replacing any current it had (speed 0: none).
+
+        Raises
+        ------
+        BadInput
+            A nonzero current on a plant that does not model one (default), or a negative
+            or non-finite value (the message names ``current``).
+        """
+        if speed_mps == 0.0:
+            return self
+        raise BadInput(f"current: plant {self.name!r} does not model a current")
+
+    def compiled_stepper(self):
+        """An optional compiled stepper for the closed loop, or ``None`` (default: the
+        generic numpy RK4 of :mod:`lim.core.closed_loop`).
+
+        If given, an object with ``method = "compiled"`` and ``step(state (n_states,),
+        commands (K, n_inputs), forces (K, n_force), dt_s, out (K, n_states))`` returning
+        ``(out, code, index)`` (code 0 ok, 1 NaN, 2 inf, 3 envelope; ``index`` the row of
+        the first invalid state, -1 if none), agreeing with the generic stepper.
+        """
+        return None
 
     def compiled_simulator(self):
         """An optional compiled fast path, or ``None`` (the generic numpy RK4 is used).

@@ -186,6 +186,9 @@ class PlantInfo:
     dt_s : float
         Default simulation step [s].
     description : str
+    mpc : dict
+        The plant's MPC tuning (:meth:`lim.core.plant.Plant.mpc_defaults`; completed by
+        :meth:`lim.core.mpc.MpcSettings.for_plant`).
     """
 
     name: str
@@ -199,6 +202,7 @@ class PlantInfo:
     coupling: tuple[tuple[str, str, float], ...] = ()
     dt_s: float = 0.1
     description: str = ""
+    mpc: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         names = [i.name for i in self.inputs]

@@ -115,8 +115,8 @@ def selection_study(plant: Plant, config: BatchConfig, blocks: Sequence[int],
     for env, (env_plant, screening) in zip(environments, plants, strict=True):
         for block in blocks:
             t0 = time.perf_counter()
-            run = _one_run(env_plant, plant, replace(config, first_seed=int(block)), env,
-                           screening, holdout_every, independent_seeds)
+            run, _ = _one_run(env_plant, plant, replace(config, first_seed=int(block)), env,
+                              screening, holdout_every, independent_seeds)
             run["elapsed_s"] = time.perf_counter() - t0
             runs.append(run)
             if progress is not None:
@@ -127,10 +127,36 @@ def selection_study(plant: Plant, config: BatchConfig, blocks: Sequence[int],
 
 # ----------------------------------------------------------------- one block, one environment
 
+def selection_models(plant: Plant, config: BatchConfig, block: int = 0,
+                     environment: str = "calm", holdout_every: int = 5) -> dict:
+    """The merged MIMO LIMs of one block's sets, e.g. to compare them in the MPC's loop.
+
+    The sets of :func:`selection_study` (same sweep, hold-out and random draws); each set's
+    channel models are merged as ``lim-core merge`` does.
+
+    Returns
+    -------
+    dict
+        Set name (``approved``, ``random``, ``rejected``) -> :class:`~lim.core.lim_model.LimModel`,
+        for the sets whose every channel could be identified; ``"run"``: the block's study
+        entry (trials and checks per set), as in :func:`selection_study`.
+    """
+    if int(holdout_every) != holdout_every or holdout_every < 2:
+        raise BadInput(f"holdout_every: must be a whole number >= 2, got {holdout_every!r}")
+    env_plant, screening = environment_plant(plant, environment)
+    run, models = _one_run(env_plant, plant, replace(config, first_seed=int(block)),
+                           environment, screening, holdout_every, 0)
+    out: dict = {s: merge([models[s][c] for c in config.channels]) for s in SETS
+                 if len(models[s]) == len(config.channels)}
+    out["run"] = run
+    return out
+
+
 def _one_run(plant: Plant, calm: Plant, config: BatchConfig, env: str, screening: dict,
-             holdout_every: int, independent_seeds: int) -> dict:
+             holdout_every: int, independent_seeds: int) -> tuple[dict, dict]:
     """One block in one environment; held steps are against the ``calm`` plant (the
-    dynamics the LIM is meant to have, without the disturbance)."""
+    dynamics the LIM is meant to have, without the disturbance). Returns the run's entry
+    and the channel models per set."""
     info = plant.info()
     criteria = load_criteria(config.criteria_file, info)
     if screening:
@@ -155,7 +181,7 @@ def _one_run(plant: Plant, calm: Plant, config: BatchConfig, env: str, screening
         checks = check_model(mimo, combined, config.dt_s, plant=calm,
                              horizons_s=config.identification.horizons_s)
         run["mimo"][s] = {"trials": len(combined), "checks": headline(checks)}
-    return run
+    return run, models
 
 
 def _independent(specs, seeds: int):

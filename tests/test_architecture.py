@@ -78,9 +78,9 @@ ALLOWED = {
     # the signals table's column of output deviations (beside du), not the ship's dy output
     ("data/migrations.py", "dy"), ("data/records.py", "dy"),
 }
-NOT_YET_GENERIC = {"core/mpc.py", "core/closed_loop.py", "core/cli/cmd_mpc.py"}
-"""The MPC prototype keys its default tuning by the ship's names; its tuning moves into the
-plant's declaration with the closed-loop work."""
+NOT_YET_GENERIC: set[str] = set()
+"""Files still allowed to name the ship (none: the MPC's tuning and scenarios are the
+plant's declaration)."""
 
 
 def test_no_layer_names_the_ship_outside_its_own_modules():

@@ -30,6 +30,8 @@ from lim.core.plants.lng_carrier import LngCarrier
 from lim.core.plants.lng_reference_lim import reference_lim
 from lim.core.simulate import simulate_commands
 
+SHIP = LngCarrier().info()
+
 # ----------------------------------------------------------------- a known linear plant
 # a "ship surge" in miniature: speed lag (0.9 per 1-s step) then an exact integrator
 A_LIN = np.array([[0.9, 0.0], [1.0, 1.0]])
@@ -203,28 +205,29 @@ def test_state_balancing_keeps_the_input_output_map():
 # ----------------------------------------------------------------- scenarios
 
 def test_builtin_scenarios_load():
-    names = builtin_scenarios()
+    plant = LngCarrier()
+    names = builtin_scenarios(plant)
     assert names[:4] == ["station_keeping", "repositioning", "approach", "speed_change"]
     for name in names:
-        sc = load_scenario(name)
-        assert sc.duration_s == 1200.0
+        sc = load_scenario(name, plant)
+        assert sc.duration_s == 1200.0 and sc.outputs == plant.info().output_names
 
 
 def test_scenario_errors_name_the_file_and_key(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text('[scenario]\nname = "x"\nduration_s = 100.0\n')
     with pytest.raises(BadInput, match=r"bad.toml: key 'scenario.transient_s' is missing"):
-        load_scenario(path)
+        load_scenario(path, SHIP)
     path.write_text('[scenario]\nname = "x"\nduration_s = "long"\ntransient_s = 1.0\n')
     with pytest.raises(BadInput, match=r"key 'scenario.duration_s' must be a number"):
-        load_scenario(path)
+        load_scenario(path, SHIP)
     path.write_text('[scenario]\nname = "x"\nduration_s = 10.0\ntransient_s = 1.0\n'
                     '[wind]\nmean_speed = 1.0\n')
     with pytest.raises(BadInput, match=r"unknown key 'wind.mean_speed'"):
-        load_scenario(path)
+        load_scenario(path, SHIP)
     with pytest.raises(BadInput, match="reference.dx"):
         scenario_from_dict({"scenario": {"name": "x", "duration_s": 10.0, "transient_s": 1.0},
-                            "reference": {"dx": [[5.0, 1.0], [2.0, 0.0]]}})
+                            "reference": {"dx": [[5.0, 1.0], [2.0, 0.0]]}}, SHIP)
 
 
 # ----------------------------------------------------------------- the nonlinear plant
@@ -262,8 +265,8 @@ def test_stepper_agrees_with_the_batch_kernel_and_the_generic_path():
 def test_short_closed_loop_on_the_nonlinear_plant_is_stable_and_deterministic():
     plant = LngCarrier()
     model = reference_lim(plant)
-    sc = load_scenario("station_keeping", {"scenario": {"duration_s": 300.0,
-                                                         "transient_s": 200.0}})
+    sc = load_scenario("station_keeping", plant, {"scenario": {"duration_s": 300.0,
+                                                                "transient_s": 200.0}})
     a = run_scenario(plant, model, sc, keep_series=True)
     b = run_scenario(plant, model, sc, keep_series=True)
     assert a.stable and not a.failed and a.tracked and a.hard_violations == 0
@@ -279,13 +282,13 @@ def test_short_closed_loop_on_the_nonlinear_plant_is_stable_and_deterministic():
 def test_closed_loop_refuses_a_mismatched_model_or_a_long_horizon():
     plant = LngCarrier()
     model = reference_lim(plant)
-    short = load_scenario("repositioning", {"scenario": {"duration_s": 30.0,
-                                                          "transient_s": 5.0}})
+    short = load_scenario("repositioning", plant, {"scenario": {"duration_s": 30.0,
+                                                                 "transient_s": 5.0}})
     with pytest.raises(BadInput, match="longer than the run"):
         run_scenario(plant, model, short)
     bad = dict(model, output_names=["dx", "dy", "psi"])
     with pytest.raises(BadInput, match="do not match"):
-        run_scenario(plant, bad, load_scenario("repositioning"))
+        run_scenario(plant, bad, load_scenario("repositioning", plant))
     assert math.isclose(MpcModel.from_dict(model).ts_s, 1.0)
 
 
@@ -293,7 +296,7 @@ def test_settling_and_rms_definitions_on_synthetic_errors():
     from lim.core.closed_loop import _output_metrics
 
     sc = scenario_from_dict({"scenario": {"name": "s", "duration_s": 400.0, "transient_s": 50.0},
-                             "reference": {"dx": [[0.0, 0.0], [100.0, 5.0]]}})
+                             "reference": {"dx": [[0.0, 0.0], [100.0, 5.0]]}}, SHIP)
     t = np.arange(4001) * 0.1
     ref = sc.reference_at(t)
     dev = ref.copy()

@@ -149,3 +149,19 @@ def envelope_bounds(params) -> np.ndarray:
     the kernel reads it, shape (4,)."""
     return np.array([params.u_min_mps, params.u_max_mps, params.v_max_mps,
                      params.r_max_rad_s], dtype=np.float64)
+
+
+class LngStepper:
+    """The closed loop's stepper of the ship (:meth:`lim.core.plant.Plant.compiled_stepper`):
+    :func:`step_lng` from any state with the ship's parameters and envelope."""
+
+    method = "compiled"
+
+    def __init__(self, plant):
+        self.plant = plant
+        self._p = np.ascontiguousarray(plant.p_vector, dtype=np.float64)
+        self._bounds = envelope_bounds(plant.params)
+
+    def step(self, state, commands, forces, dt_s, out):
+        """See :meth:`lim.core.closed_loop.GenericStepper.step`."""
+        return step_lng(state, commands, forces, dt_s, self._p, self._bounds, out)

@@ -329,6 +329,9 @@ STATES = (
 CRITERIA_FILE = "lng_carrier_criteria.toml"
 """A. Miller's screening criteria (SPEC section 2), shipped beside this module."""
 
+SCENARIOS = ("station_keeping", "repositioning", "approach", "speed_change")
+"""The ship's underway-replenishment scenarios (``lng_scenarios/NAME.toml``), in run order."""
+
 
 class LngCarrier(Plant):
     """The default plant: 1:24 twin-azipod LNG carrier (SPEC section 3).
@@ -501,6 +504,73 @@ class LngCarrier(Plant):
         """dy' = v + u0 sin(dpsi): the cross-track deviation integrates the heading
         deviation, u0 pi / 180 m/s per deg (linearised at the operating point)."""
         return (("dpsi", "dy", self.operating_point.speed_mps * math.pi / 180.0),)
+
+    def mpc_defaults(self) -> dict:
+        """The MPC tuning of the ship (the command bands and rates are the declared ones:
+        ``n`` in its design band 6..8 at 0.2 1/s, ``delta`` within +-35 deg at 15 deg/s).
+
+        - tracking scales: ``dx`` 0.5 m, ``dy`` 0.5 m, ``dpsi`` 1 deg; block-move scales
+          ``n`` 0.1, ``delta`` 1 deg (an error of one scale costs as much as a move of one).
+          Softer than the first tuning (``dy`` 0.25 m, ``delta`` moves of 2 deg): that loop
+          was fast enough that a model predicting a pod gain 40 % above the plant's, or
+          a few degrees of phase lead at 0.1-0.2 rad/s (LIMs identified under noise, a
+          current and gusts), drove the pods into a +-35 deg limit cycle; this one keeps
+          every identified model of ``bench/mpc.py`` stable, at the price of a slower
+          lateral approach (about 65 s instead of 45 s to within 0.5 m);
+        - soft output bounds: ``dx`` +-10 m, ``dy`` +-5 m, ``dpsi`` +-5 deg;
+        - observer: measurement std ``dx``, ``dy`` 0.05 m, ``dpsi`` 0.1 deg (a GPS and a
+          compass at model scale, above the scenarios' 0.02 m and 0.05 deg); drift-rate
+          random walk 0.002 m/s and 0.01 deg/s per sample; process std ``n`` 0.05,
+          ``delta`` 0.5 deg;
+        - divergence: ``|dx|``, ``|dy|`` > 50 m or ``|dpsi|`` > 45 deg stops a run.
+        """
+        return {
+            "output_scale": {"dx": 0.5, "dy": 0.5, "dpsi": 1.0},
+            "move_scale": {"n": 0.1, "delta": 1.0},
+            "output_bounds": {"dx": (-10.0, 10.0), "dy": (-5.0, 5.0), "dpsi": (-5.0, 5.0)},
+            "measurement_std": {"dx": 0.05, "dy": 0.05, "dpsi": 0.1},
+            "disturbance_std": {"dx": 0.002, "dy": 0.002, "dpsi": 0.01},
+            "process_std": {"n": 0.05, "delta": 0.5},
+            "divergence_limits": {"dx": 50.0, "dy": 50.0, "dpsi": 45.0},
+        }
+
+    def scenarios(self) -> dict:
+        """Underway replenishment beside a supply ship (``lng_scenarios/*.toml``): station
+        keeping in a current and gusts, a longitudinal re-positioning, a lateral approach
+        and a speed change of the supply ship."""
+        folder = resources.files("lim.core.plants").joinpath("lng_scenarios")
+        return {name: folder.joinpath(f"{name}.toml") for name in SCENARIOS}
+
+    def reference_model(self, ts_s: float = 1.0, plain: bool = False) -> dict:
+        """The ship linearised at its operating point (:mod:`lim.core.plants.lng_reference_lim`):
+        the thrust map on ``n``, or plain ``dn`` (``plain``)."""
+        from lim.core.plants.lng_reference_lim import reference_lim
+
+        return reference_lim(self, ts_s=ts_s, input_map="identity" if plain else "thrust")
+
+    def with_current(self, speed_mps: float, direction_deg: float) -> LngCarrier:
+        """The ship in a uniform current (``current_speed_mps``, ``current_direction_deg``)."""
+        if not (math.isfinite(speed_mps) and speed_mps >= 0 and math.isfinite(direction_deg)):
+            raise BadInput(f"current: speed must be >= 0 and finite, got {speed_mps!r}, "
+                           f"{direction_deg!r}")
+        return self.with_parameters(current_speed_mps=float(speed_mps),
+                                    current_direction_deg=float(direction_deg))
+
+    @property
+    def prepares_commands(self) -> bool:
+        """Only with a dead time on ``n`` (off by default)."""
+        if type(self).prepare_commands is not LngCarrier.prepare_commands:
+            return True
+        return self.params.n_dead_time_s > 0
+
+    def compiled_stepper(self):
+        """The compiled RK4 stepper of :mod:`lim.core.plants._lng_step` (``None`` for a
+        subclass with other dynamics)."""
+        if type(self).derivatives is not LngCarrier.derivatives:
+            return None
+        from lim.core.plants._lng_step import LngStepper
+
+        return LngStepper(self)
 
     def initial_state(self) -> np.ndarray:
         p = self.params

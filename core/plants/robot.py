@@ -201,6 +201,34 @@ class DiffDriveRobot(Plant):
         u0 pi / 180 m/s per deg (linearised at the operating point)."""
         return (("dth", "de", self.operating_point.speed_mps * math.pi / 180.0),)
 
+    def mpc_defaults(self) -> dict:
+        """MPC tuning for following a leader on the path (estimates, tuned on the
+        ``station_keeping`` scenario with the batch's LIM): a 20-s horizon (the robot's
+        motions take seconds, not minutes); tracking scales ``ds`` 0.1 m, ``de`` 0.05 m,
+        ``dth`` 2 deg; block moves ``v_cmd`` 0.05 m/s, ``w_cmd`` 2 deg/s; the turn rate
+        kept within +-60 deg/s (a fifth of the robot's); soft bounds ``ds``, ``de`` +-1 m,
+        ``dth`` +-20 deg; observer: measurement std 0.02 m, 0.02 m, 0.5 deg (indoor
+        localisation), drift-rate random walk 0.001 m/s, 0.001 m/s, 0.02 deg/s, process std
+        0.01 m/s and 1 deg/s; divergence beyond 5 m or 90 deg. The rates are the declared
+        acceleration limits."""
+        return {
+            "horizon_s": 20.0,
+            "output_scale": {"ds": 0.1, "de": 0.05, "dth": 2.0},
+            "move_scale": {"v_cmd": 0.05, "w_cmd": 2.0},
+            "command_bounds": {"w_cmd": (-60.0, 60.0)},
+            "output_bounds": {"ds": (-1.0, 1.0), "de": (-1.0, 1.0), "dth": (-20.0, 20.0)},
+            "measurement_std": {"ds": 0.02, "de": 0.02, "dth": 0.5},
+            "disturbance_std": {"ds": 0.001, "de": 0.001, "dth": 0.02},
+            "process_std": {"v_cmd": 0.01, "w_cmd": 1.0},
+            "divergence_limits": {"ds": 5.0, "de": 5.0, "dth": 90.0},
+        }
+
+    def scenarios(self) -> dict:
+        """Following a leader on the straight path with a lane change
+        (``robot_scenarios/station_keeping.toml``)."""
+        folder = resources.files("lim.core.plants").joinpath("robot_scenarios")
+        return {"station_keeping": folder.joinpath("station_keeping.toml")}
+
     def initial_state(self) -> np.ndarray:
         p = self.params
         return np.array([0.0, 0.0, 0.0, self.operating_point.speed_mps,

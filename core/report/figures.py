@@ -354,7 +354,7 @@ def mpc_run(run: dict) -> bytes:
         err = dev[:, i] - ref[:, i]
         for a, b in shade:
             ax.axvspan(a, b, color="#eeeeee", lw=0)
-        tol = run["tolerance"]["deg" if o["unit"] == "deg" else "m"]
+        tol = run["tolerance"][o["unit"]]
         ax.axhline(tol, color=LIMIT, ls=":", lw=0.8)
         ax.axhline(-tol, color=LIMIT, ls=":", lw=0.8)
         ax.plot(t, err, color=PLANT, lw=0.9)

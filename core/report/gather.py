@@ -101,9 +101,9 @@ def gather_report(store, *, mpc: bool = True, mpc_duration_s: float | None = Non
 
 
 def _check_mpc_duration(duration_s: float) -> None:
-    from lim.core.mpc import MpcSettings
+    from lim.core.mpc import DEFAULT_HORIZON_S
 
-    horizon = MpcSettings().horizon_s
+    horizon = DEFAULT_HORIZON_S  # a plant declaring a longer one is refused per run
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise BadInput(f"mpc_duration_s: must be a finite number > 0, got {duration_s!r}")
     if duration_s <= horizon:
@@ -476,12 +476,15 @@ def _mpc(store, duration_s, max_points: int, notes: list, step) -> dict:
     over = {} if duration_s is None else {
         "scenario": {"duration_s": float(duration_s),
                      "transient_s": min(200.0, 0.5 * float(duration_s))}}
-    names = builtin_scenarios()
+    names = builtin_scenarios(plant)
+    if not names:
+        return {"ran": False, "model_id": row["id"],
+                "reason": f"plant {plant.name!r} declares no closed-loop scenarios"}
     runs = []
     payload = model_to_dict(model)
     for done, name in enumerate(names):
         step("mpc", done, len(names))
-        scenario = load_scenario(name, over)
+        scenario = load_scenario(name, plant, over)
         try:
             res = run_scenario(plant, payload, scenario, keep_series=True,
                                model_label=f"model {row['id']}")
@@ -494,28 +497,15 @@ def _mpc(store, duration_s, max_points: int, notes: list, step) -> dict:
 
 
 def _mpc_run(res, scenario, plant, max_points: int) -> dict:
-    from lim.core.mpc import MpcSettings
-
     s = res.series
     t = np.asarray(s["t_s"])
     sl = thin(t.size, max_points)
     dev = np.asarray(s["deviations"])
     supply = scenario.supply_position(t, plant.operating_point.speed_mps)
-    base = MpcSettings().to_dict()
-    for k, v in scenario.mpc.items():  # the scenario's tables merge over the defaults
-        base[k] = {**base[k], **v} if isinstance(base.get(k), dict) else v
-    settings = MpcSettings.from_dict(base)
-    names = [i.name for i in res.inputs]
-    limits = []
-    for n in names:
-        k = plant.input_index(n)
-        lo, hi = settings.command_bounds[n]
-        limits.append({"name": n, "unit": plant.inputs[k].unit,
-                       "lower": max(float(lo), float(plant.input_lower[k])),
-                       "upper": min(float(hi), float(plant.input_upper[k])),
-                       "actuator_lower": float(plant.input_lower[k]),
-                       "actuator_upper": float(plant.input_upper[k]),
-                       "rate_per_s": float(settings.rate_limits_per_s[n])})
+    limits = [{"name": i.name, "unit": plant.inputs[plant.input_index(i.name)].unit,
+               "lower": i.lower, "upper": i.upper, "actuator_lower": i.actuator_lower,
+               "actuator_upper": i.actuator_upper, "rate_per_s": i.rate_limit_per_s}
+              for i in res.inputs]
     t_mpc = np.asarray(s["t_mpc_s"])
     sl_m = thin(t_mpc.size, max_points)
     return {
@@ -523,7 +513,7 @@ def _mpc_run(res, scenario, plant, max_points: int) -> dict:
         "stable": res.stable, "tracked": res.tracked, "failed": res.failed,
         "reason": res.reason, "duration_s": res.duration_s, "simulated_s": res.simulated_s,
         "transient_s": scenario.transient_s, "events_s": scenario.events(),
-        "tolerance": {"m": scenario.settle_tolerance_m, "deg": scenario.settle_tolerance_deg},
+        "tolerance": dict(scenario.settle_tolerance),
         "outputs": [{"name": o.name, "unit": o.unit, "rms": o.rms, "max_abs": o.max_abs,
                      "peak_abs": o.peak_abs, "settling_s": o.settling_s} for o in res.outputs],
         "inputs": [{"name": i.name, "min": i.min, "max": i.max,
