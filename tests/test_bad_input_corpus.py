@@ -491,6 +491,61 @@ for ref, needle in PLANT_REFS[:3]:
     case(["import", "{dir}/x.csv", "--db", NEW_DB, "--plant", ref], needle)
 
 
+# ------------------------------------------------------------------ mpc (issue 11)
+
+def _mpc_cases():
+    import json
+
+    from lim.core.plants.lng_carrier import LngCarrier
+
+    ideal = LngCarrier().reference_model()
+    psi = json.dumps({**ideal, "output_names": ["dx", "dy", "psi"]})
+    base = '[scenario]\nname = "x"\nduration_s = 100.0\ntransient_s = 10.0\n'
+    run = ["mpc", "--models", "ideal", "--db", NEW_DB]
+    case(["mpc", "999", "--db", DB], "999")                          # unknown model id
+    case(["mpc", "1", "--db", DB], "has inputs")                     # a channel model
+    case(["mpc", "--models", "{dir}/psi.json", "--db", DB], "do not match",
+         files=(("psi.json", psi),))                                  # other outputs
+    case(["mpc", "--models", "{dir}/psi.json", "--plant", "robot", "--db", DB],
+         "do not match", files=(("psi.json", psi),))                  # another plant
+    case(["mpc", "--plant", "robot", "--models", "ideal", "--db", NEW_DB],
+         "no linearised reference")
+    case(["mpc", "--models", "{dir}/absent.json", "--db", NEW_DB], "does not exist")
+    case(["mpc", "--models", "{dir}/broken.json", "--db", NEW_DB], "not valid JSON",
+         files=(("broken.json", "{"),))
+    case(["mpc", "--models", "nope", "--db", NEW_DB], "not a model id")
+    case([*run, "--scenario", "nope"], "nope")
+    case([*run, "--duration", "-1"], "--duration")
+    case([*run, "--duration", "30", "--scenario", "approach"], "longer than the run")
+    for k, (text, needle) in enumerate([
+            ('[scenario]\nname = "x"\nduration_s = 100.0\n', "scenario.transient_s"),
+            ('[scenario]\nname = "x"\nduration_s = "long"\ntransient_s = 1.0\n',
+             "scenario.duration_s"),
+            ("[scenario\n", "not valid TOML"),
+            (base + "[reference]\ndz = [[0.0, 1.0]]\n", "reference.dz"),
+            (base + "[reference]\ndx = 5\n", "reference.dx"),
+            (base + "[noise]\ndz = 0.1\n", "noise.dz"),
+            (base + "[noise]\ndx = -0.1\n", "[noise]"),
+            (base + "[current]\nspeed_mps = -1\n", "current.speed_mps"),
+            (base + "settle_tolerance_rad = 1.0\n", "settle_tolerance_rad"),
+            (base + "[mpc]\nhorizon_s = 'x'\n", "mpc.horizon_s"),
+            (base + "[mpc]\nhorizon_s = 0.5\n", "shorter than one sample"),
+            (base + "[mpc]\nhorizon = 60\n", "'horizon'"),
+            (base + "[mpc]\ndisturbance_model = 'x'\n", "disturbance_model"),
+            (base + "[mpc.command_bounds]\nn = [7.5, 8.0]\n", "command_bounds.n"),
+            (base + "[mpc.command_bounds]\nn = [11.0, 12.0]\n", "actuator limits"),
+            (base + "[mpc.output_bounds]\ndx = [1.0, 2.0]\n", "output_bounds.dx"),
+            (base + "[mpc.output_scale]\ndz = 1.0\n", "no output 'dz'"),
+            (base + "[mpc.rate_limits_per_s]\nn = 0\n", "rate_limits_per_s.n"),
+            (base + "[mpc.move_scale]\nrudder = 1.0\n", "no input 'rudder'"),
+            (base + "[wind]\nmean_speed_mps = -1\n", "mean_speed_mps")]):
+        case([*run, "--scenario", f"{{dir}}/sc{k}.toml"], needle,
+             files=((f"sc{k}.toml", text),))
+
+
+_mpc_cases()
+
+
 # ------------------------------------------------------------------ the run
 
 

@@ -17,7 +17,7 @@ from lim.core.environment import WindModel
 from lim.core.errors import BadInput
 from lim.core.export import model_to_dict
 from lim.core.input_map import InputMap, MapTerm
-from lim.core.lim_model import LimModel
+from lim.core.lim_model import LimModel, discrete_form
 from lim.core.mpc import (
     CommandMap,
     Mpc,
@@ -26,8 +26,10 @@ from lim.core.mpc import (
     QpFailed,
     balance_states,
 )
+from lim.core.plant_info import InputInfo, OutputInfo, PlantInfo
 from lim.core.plants.lng_carrier import LngCarrier
 from lim.core.plants.lng_reference_lim import reference_lim
+from lim.core.plants.robot import DiffDriveRobot
 from lim.core.simulate import simulate_commands
 
 SHIP = LngCarrier().info()
@@ -310,6 +312,152 @@ def test_settling_and_rms_definitions_on_synthetic_errors():
     assert out["dpsi"].settling_s == 0.0
 
 
+def test_the_controllers_lead_on_the_next_event_belongs_to_that_event():
+    """The command over [t_k, t_k + ts) aims at the reference of t_k + ts: a move in the
+    last sample before an event neither unsettles the previous event nor counts as a
+    tracking error, and the RMS window is everything but the transients."""
+    from lim.core.closed_loop import _output_metrics
+
+    sc = scenario_from_dict({"scenario": {"name": "s", "duration_s": 400.0,
+                                          "transient_s": 50.0},
+                             "reference": {"dx": [[0.0, 0.0], [200.0, 5.0]]}}, SHIP)
+    t = np.arange(4001) * 0.1
+    ref = sc.reference_at(t)
+    dev = ref.copy()
+    dev[:, 0] += np.where((t >= 199.0) & (t < 200.0), 1.0, 0.0)   # reacts one sample early
+    dev[:, 0] += np.where(t >= 250.0, 0.2, 0.0)                     # a steady offset after
+    out = {o.name: o for o in _output_metrics(sc, t, dev, ref, 0.1, lead_s=1.0)}
+    assert [e["settling_s"] for e in out["dx"].settling_per_event] == [0.0, 0.0]
+    # evaluation window [50, 199) and [250, 400]: zero error, then 0.2 m
+    n_zero, n_off = np.sum((t >= 50) & (t < 199)), np.sum(t >= 250)
+    assert out["dx"].rms == pytest.approx(0.2 * math.sqrt(n_off / (n_zero + n_off)))
+    late = {o.name: o for o in _output_metrics(sc, t, dev, ref, 0.1)}
+    assert late["dx"].settling_per_event[0]["settling_s"] is None   # without the lead
+
+
+# ----------------------------------------------------------------- generic plants
+
+TOY = PlantInfo("toy", "h", (InputInfo("thrust", "N", "", 0.0, 10.0, 5.0, (2.0, 8.0), 1.0),
+                             InputInfo("steer", "deg", "", -30.0, 30.0, 0.0)),
+                (OutputInfo("e_along", "m"), OutputInfo("e_cross", "m"),
+                 OutputInfo("e_head", "rad")), 1.0,
+                mpc={"output_scale": {"e_cross": 0.2}, "move_scale": {"steer": 3.0}})
+
+
+def test_a_generic_plants_settings_come_from_its_declaration():
+    s = MpcSettings.for_plant(TOY)
+    assert s.command_bounds == {"thrust": (2.0, 8.0), "steer": (-30.0, 30.0)}  # band, limits
+    assert s.rate_limits_per_s == {"thrust": 1.0, "steer": pytest.approx(6.0)}  # 10 % / s
+    assert s.move_scale == {"thrust": pytest.approx(0.3), "steer": 3.0}         # declared
+    assert s.output_scale == {"e_along": 0.5, "e_cross": 0.2,
+                              "e_head": pytest.approx(0.5 * math.pi / 180)}    # rad as deg
+    assert s.output_bounds["e_head"] == pytest.approx((-10 * math.pi / 180,
+                                                       10 * math.pi / 180))
+    assert set(s.divergence_limits) == {"e_along", "e_cross", "e_head"}
+    over = MpcSettings.for_plant(TOY, {"rate_limits_per_s": {"steer": 2.0}})
+    assert over.rate_limits_per_s["steer"] == 2.0 and over.move_scale["steer"] == 3.0
+    with pytest.raises(BadInput, match=r"^mpc.move_scale: plant 'toy' has no input 'n'"):
+        MpcSettings.for_plant(TOY, {"move_scale": {"n": 1.0}})
+    bad = PlantInfo("toy", "h", TOY.inputs, TOY.outputs, 1.0, mpc={"output_scale": {"dx": 1}})
+    with pytest.raises(BadInput, match=r"mpc_defaults.output_scale: plant 'toy' has no "
+                                       r"output 'dx'"):
+        MpcSettings.for_plant(bad)
+    free = PlantInfo("toy", "h", (InputInfo("u", "-", "", -math.inf, math.inf, 0.0),),
+                     TOY.outputs, 1.0)
+    with pytest.raises(BadInput, match=r"mpc.command_bounds.u: .*no finite band"):
+        MpcSettings.for_plant(free)
+
+
+def test_the_ships_settings_follow_its_declared_band_and_rates():
+    ship = LngCarrier()
+    s = MpcSettings.for_plant(ship)
+    assert s.command_bounds == {"n": (6.0, 8.0), "delta": (-35.0, 35.0)}
+    assert s.rate_limits_per_s == {"n": 0.2, "delta": 15.0}
+    assert s.output_scale == {"dx": 0.5, "dy": 0.5, "dpsi": 1.0}
+    narrow = MpcSettings.for_plant(ship.with_bands({"n": (6.5, 7.5)}))
+    assert narrow.command_bounds["n"] == (6.5, 7.5)
+    assert MpcSettings.for_plant(ship.info()) == s   # from the declaration alone
+
+
+ROBOT_SCENARIO = {"scenario": {"name": "follow", "duration_s": 120.0, "transient_s": 40.0,
+                               "settle_tolerance_m": 0.05, "seed": 2},
+                  "noise": {"de": 0.01},
+                  "reference": {"de": [[0.0, 0.0], [30.0, 0.3]]}}
+
+
+def test_a_scenario_is_validated_against_the_plants_outputs():
+    robot = DiffDriveRobot()
+    sc = scenario_from_dict(ROBOT_SCENARIO, robot, "follow.toml")
+    assert sc.outputs == ("ds", "de", "dth") and sc.noise_std == (0.0, 0.01, 0.0)
+    assert sc.settle_tolerance == {"m": 0.05, "deg": 0.5}
+    assert sc.reference_at(np.array([0.0, 31.0])).tolist() == [[0, 0, 0], [0, 0.3, 0]]
+    for section, key in (("reference", "dx"), ("noise", "dy")):
+        bad = {**ROBOT_SCENARIO, section: {key: [[0.0, 1.0]] if section == "reference"
+                                           else 0.1}}
+        with pytest.raises(BadInput) as err:
+            scenario_from_dict(bad, robot, "follow.toml")
+        assert str(err.value) == (f"follow.toml: unknown key '{section}.{key}': plant "
+                                  f"'diff_drive_robot' has no output {key!r} (outputs: ds, "
+                                  "de, dth)")
+    with pytest.raises(BadInput, match=r"follow.toml: mpc.output_bounds: plant "
+                                       r"'diff_drive_robot' has no output 'dpsi'"):
+        scenario_from_dict({**ROBOT_SCENARIO, "mpc": {"output_bounds": {"dpsi": [-1, 1]}}},
+                           robot, "follow.toml")
+    with pytest.raises(BadInput, match="settle_tolerance_rad"):
+        scenario_from_dict({**ROBOT_SCENARIO, "scenario": {
+            **ROBOT_SCENARIO["scenario"], "settle_tolerance_rad": 0.1}}, robot)
+    ship_scenario = load_scenario("approach", LngCarrier())
+    with pytest.raises(BadInput, match="written for the outputs"):
+        run_scenario(robot, robot_lim(robot), ship_scenario)
+
+
+def robot_lim(robot: DiffDriveRobot) -> dict:
+    """The robot's LIM written down: first-order velocity loops, the path kinematics."""
+    p = robot.params
+    u0 = robot.operating_point.speed_mps
+    # states: dv [m/s], w [deg/s], ds [m], de [m], dth [deg]; inputs dv_cmd, w_cmd
+    Ac = np.zeros((5, 5))
+    Ac[0, 0], Ac[1, 1] = -1 / p.speed_time_constant_s, -1 / p.turn_time_constant_s
+    Ac[2, 0], Ac[3, 4], Ac[4, 1] = 1.0, u0 * math.pi / 180, 1.0
+    Bc = np.zeros((5, 2))
+    Bc[0, 0], Bc[1, 1] = 1 / p.speed_time_constant_s, 1 / p.turn_time_constant_s
+    A, B = discrete_form(Ac, Bc, 1.0)
+    info = robot.info()
+    imap = InputMap.identity(info.input_names, [i.operating for i in info.inputs],
+                             [i.unit for i in info.inputs])
+    C = np.zeros((3, 5))
+    C[0, 2] = C[1, 3] = C[2, 4] = 1.0
+    return model_to_dict(LimModel(A=A, B=B, C=C, D=np.zeros((3, 2)), ts_s=1.0,
+                                  operating_point=dict(robot.operating_point.inputs),
+                                  input_map=imap, output_names=info.output_names,
+                                  output_units=info.output_units))
+
+
+def test_the_robot_follows_a_leader_with_its_own_tuning():
+    robot = DiffDriveRobot()
+    assert builtin_scenarios(robot) == ["station_keeping"]
+    assert load_scenario("station_keeping", robot).outputs == ("ds", "de", "dth")
+    sc = scenario_from_dict(ROBOT_SCENARIO, robot)
+    seen = []
+    res = run_scenario(robot, robot_lim(robot), sc, keep_series=True,
+                       progress=lambda done, total: seen.append((done, total)))
+    assert res.tracked and res.qp["steps"] == 120
+    assert seen[0] == (0, 120) and seen[-1] == (120, 120) and len(seen) > 10
+    assert res.series["deviations"].shape == (1201, 3)
+    de = res.output("de")
+    assert de.settling_s is not None and de.settling_s < 30.0 and de.tolerance == 0.05
+    w = res.inputs[1]
+    assert (w.lower, w.upper) == (-60.0, 60.0) and w.max_abs_rate <= 100.0 + 1e-9
+    with pytest.raises(BadInput, match="current: plant 'diff_drive_robot' does not model"):
+        run_scenario(robot, robot_lim(robot), scenario_from_dict(
+            {**ROBOT_SCENARIO, "current": {"speed_mps": 0.1}}, robot))
+    with pytest.raises(BadInput, match="forces: plant 'diff_drive_robot'"):
+        run_scenario(robot, robot_lim(robot), scenario_from_dict(
+            {**ROBOT_SCENARIO, "wind": {"mean_speed_mps": 1.0}}, robot))
+    with pytest.raises(BadInput, match="no compiled stepper"):
+        make_stepper(robot, "compiled")
+
+
 def test_cli_mpc_command_runs_and_reports(monkeypatch, capsys, tmp_path):
     from lim.core.cli import main as cli
 
@@ -325,3 +473,20 @@ def test_cli_mpc_command_runs_and_reports(monkeypatch, capsys, tmp_path):
     assert cli.main(["mpc", "--models", "nope"]) == 2
     assert "not a model id" in capsys.readouterr().err
     assert cli.main(["mpc", "--models", "ideal", "--scenario", str(tmp_path / "x.toml")]) == 2
+
+
+def test_a_failed_qp_in_the_loop_marks_the_run_failed_with_its_step(capsys, tmp_path):
+    from lim.core.cli import main as cli
+
+    sc = tmp_path / "starved.toml"
+    sc.write_text('[scenario]\nname = "starved"\nduration_s = 100.0\ntransient_s = 10.0\n'
+                  '[reference]\ndx = [[0.0, 0.0], [5.0, 2.0]]\n[mpc]\nmax_iter = 1\n')
+    res = run_scenario(LngCarrier(), reference_lim(LngCarrier()),
+                       load_scenario(sc, LngCarrier()))
+    assert res.failed and not res.tracked and res.qp_failure_count > 0
+    first = res.qp_failures[0]
+    assert first["status"] == "maximum iterations reached" and first["t_s"] == first["step"]
+    assert cli.main(["mpc", "--models", "ideal", "--scenario", str(sc)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert f"QP not solved at step {first['step']}" in err and "maximum iterations" in err
