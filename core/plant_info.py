@@ -16,6 +16,7 @@ model).
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import asdict, dataclass, field
@@ -207,6 +208,11 @@ class PlantInfo:
     def __post_init__(self) -> None:
         names = [i.name for i in self.inputs]
         outs = [o.name for o in self.outputs]
+        try:  # the MPC tuning in its JSON form (pairs as lists), as the store keeps it
+            object.__setattr__(self, "mpc", json.loads(json.dumps(dict(self.mpc or {}))))
+        except (TypeError, ValueError) as exc:
+            raise BadInput(f"plant {self.name!r}: mpc_defaults must be JSON data ({exc})"
+                           ) from None
         for kind, values in (("input", names), ("output", outs)):
             for v in values:
                 check_name(f"plant {self.name!r}: {kind} name", v)
