@@ -246,6 +246,57 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
                        time.perf_counter() - t0, cpath)
 
 
+def family_path(model_path: str, point: dict) -> str:
+    """The model file of one operating point of a family: ``lim-model-n6.5.json``."""
+    from pathlib import Path
+
+    p = Path(model_path)
+    tag = "-".join(f"{k}{v:g}" for k, v in sorted(point.items()))
+    return str(p.with_name(f"{p.stem}-{tag}{p.suffix}"))
+
+
+def run_family(store, config: BatchConfig, *, plant_ref: str | None = None,
+               overwrite: bool = False, **options) -> list[tuple[dict, BatchResult]]:
+    """The campaign at each of ``config.operating_points`` (a family of LIMs for gain
+    scheduling): every point its own plant (reference speed from the plant there), trials,
+    models and files (:func:`family_path`); each model carries its point. Every point is
+    checked before the first one runs.
+
+    Raises
+    ------
+    BadInput
+        No operating points, a point the plant refuses (outside its limits or bands), or a
+        model file that exists without ``overwrite``.
+    """
+    runs = check_family(config, store.path, plant_ref, overwrite)
+    return [(point, run_batch(store, cfg, plant_ref=ref, overwrite=overwrite, **options))
+            for point, ref, cfg in runs]
+
+
+def check_family(config: BatchConfig, db_path: str | None, plant_ref: str | None = None,
+                 overwrite: bool = False) -> list[tuple[dict, str | None, BatchConfig]]:
+    """Every point of a family checked (:func:`check_batch` each) before anything runs:
+    ``(point, plant reference, config)`` per point."""
+    from dataclasses import replace
+
+    from lim.core.plant import load_plant, ref_with
+
+    if not config.operating_points:
+        raise BadInput("operating_points: the config lists none")
+    runs = []
+    for point in config.operating_points:
+        ref = ref_with(plant_ref, point)
+        try:
+            plant = load_plant(ref)
+        except BadInput as exc:
+            raise BadInput(f"campaign.operating_points {point}: {exc}") from None
+        cfg = replace(config, model_path=family_path(config.model_path, point),
+                      operating_points=())
+        check_batch(cfg, db_path, overwrite, plant.info())
+        runs.append((point, ref, cfg))
+    return runs
+
+
 def coupled_path(model_path: str) -> str:
     """Where the batch writes the refined model: beside the plain one, ``-coupled`` added."""
     from pathlib import Path

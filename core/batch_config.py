@@ -12,6 +12,8 @@ with the file and the key. For the built-in ship::
     first_seed = 0
     signal = "blwn"       # blwn, rbs or prbs
     dt_s = 0.1
+    operating_points = [{ n = 6.5 }, { n = 7.5 }]  # optional: a family of LIMs, one
+                          # campaign and model per point (gain scheduling)
 
     [channel.n]           # one table per channel of the plant ([channel.delta], ...)
     stds = [0.6, 0.8, 1.0]
@@ -50,6 +52,7 @@ with the file and the key. For the built-in ship::
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -122,6 +125,9 @@ class BatchConfig:
     model_path: str = "lim-model.json"
     config_dir: str | None = None
     """Folder of the config file the settings came from (``None``: the defaults)."""
+    operating_points: tuple[dict, ...] = ()
+    """A family of LIMs for gain scheduling: the campaign runs once per operating point
+    (input name -> value), each model with its point; empty: the plant's own point."""
 
     def settings(self) -> dict:
         """JSON-serialisable form, stored with the campaign for provenance."""
@@ -185,7 +191,7 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
         raise BadInput(f"config: {name}: not valid TOML: {exc}") from None
     channels_known = set(plant.channel_names)
     inputs = set(plant.input_names)
-    sections = {"campaign": {"seeds", "first_seed", "signal", "dt_s"},
+    sections = {"campaign": {"seeds", "first_seed", "signal", "dt_s", "operating_points"},
                 "channel": channels_known,
                 "validation": {"seeds", "duration_s", "refine_seeds", *inputs},
                 "criteria": {"file"},
@@ -205,7 +211,8 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
                      first_seed=_int(camp, "first_seed", config.first_seed, name, "campaign", 0),
                      signal=_choice(camp, "signal", config.signal, ("blwn", "rbs", "prbs"),
                                     name, "campaign"),
-                     dt_s=_pos(camp, "dt_s", config.dt_s, name, "campaign"))
+                     dt_s=_pos(camp, "dt_s", config.dt_s, name, "campaign"),
+                     operating_points=_points(camp, plant, name))
     channels = dict(config.channels)
     for ch, table in doc.get("channel", {}).items():
         _known(table, {"stds", "periods_s", "duration_s"}, name, f"channel.{ch}.")
@@ -330,6 +337,26 @@ def _int(table, key, default, file, section, minimum) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
         raise BadInput(f"{file}: {section}.{key} must be a whole number >= {minimum}, got {v!r}")
     return v
+
+
+def _points(camp: dict, plant: PlantInfo, file: str) -> tuple[dict, ...]:
+    """``campaign.operating_points``: a list of tables ``{input = value}``."""
+    value = camp.get("operating_points", [])
+    where = f"{file}: campaign.operating_points"
+    if not isinstance(value, list) or not all(isinstance(p, dict) and p for p in value):
+        raise BadInput(f"{where} must be a list of tables like {{ n = 6.5 }}, got {value!r}")
+    out = []
+    for k, point in enumerate(value):
+        for inp, v in point.items():
+            if inp not in plant.input_names:
+                raise BadInput(f"{where}[{k}]: the plant has no input {inp!r} (inputs: "
+                               f"{', '.join(plant.input_names)})")
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise BadInput(f"{where}[{k}].{inp} must be a number, got {v!r}")
+        out.append({inp: float(v) for inp, v in point.items()})
+    if len({tuple(sorted(p.items())) for p in out}) != len(out):
+        raise BadInput(f"{where}: a point is repeated")
+    return tuple(out)
 
 
 def _bool(table, key, default, file, section) -> bool:

@@ -381,6 +381,21 @@ def plant_ref(base: str | None, parameters: dict | None = None, bands: dict | No
     return json.dumps({"plant": base, **settings}, sort_keys=True)
 
 
+def ref_with(ref: str | None, operating_point: dict | None = None) -> str | None:
+    """``ref`` (plain or with settings) with its operating point updated by
+    ``operating_point``."""
+    if isinstance(ref, str) and ref.startswith("{"):
+        try:
+            doc = json.loads(ref)
+        except json.JSONDecodeError as exc:
+            raise BadInput(f"--plant: a reference with settings must be JSON ({exc.msg})"
+                           ) from None
+    else:
+        doc = {"plant": ref}
+    point = {**(doc.get("operating_point") or {}), **(operating_point or {})}
+    return plant_ref(doc.get("plant"), doc.get("parameters"), doc.get("bands"), point)
+
+
 def _load_with_settings(ref: str) -> Plant:
     try:
         doc = json.loads(ref)

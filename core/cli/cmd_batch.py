@@ -40,6 +40,8 @@ def run(args, out) -> dict:
     if args.output:  # a path typed on the command line: relative to here, anywhere
         config = replace(config, model_path=args.output, config_dir=None)
     db = db_path(args)
+    if config.operating_points:
+        return _family(args, out, config, db)
     # every setting, the plant and the resources fail before the database is touched
     check_batch(config, db, overwrite=args.force, plant=plant.info())
     with Store.open(db) as store, progress_bar("batch") as update:
@@ -47,11 +49,35 @@ def run(args, out) -> dict:
                            require_decisions=args.require_decisions, workers=args.workers,
                            overwrite=args.force,
                            progress=lambda stage, done, total: update(done, total, stage))
-    doc = {"cells": [c.to_dict() for c in result.cells], "models": result.models,
-           "model_path": result.model_path, "coupled_path": result.coupled_path,
-           "auto_approved": result.auto_approved,
-           "elapsed_s": result.elapsed_s}
+    doc = _doc(result)
     out.emit(doc, lambda d: _render(out.console, d))
+    return doc
+
+
+def _doc(result) -> dict:
+    return {"cells": [c.to_dict() for c in result.cells], "models": result.models,
+            "model_path": result.model_path, "coupled_path": result.coupled_path,
+            "auto_approved": result.auto_approved, "elapsed_s": result.elapsed_s}
+
+
+def _family(args, out, config, db) -> dict:
+    from lim.core.batch import check_family, run_family
+    from lim.core.cli.progress import progress_bar
+    from lim.data import Store
+
+    check_family(config, db, args.plant, args.force)  # before the database is touched
+    with Store.open(db) as store, progress_bar("batch") as update:
+        runs = run_family(store, config, plant_ref=args.plant, overwrite=args.force,
+                          require_decisions=args.require_decisions, workers=args.workers,
+                          progress=lambda stage, done, total: update(done, total, stage))
+    doc = {"family": [{"operating_point": point, **_doc(result)} for point, result in runs]}
+
+    def render(d):
+        for run in d["family"]:
+            out.console.print(f"operating point {run['operating_point']}")
+            _render(out.console, run)
+
+    out.emit(doc, render)
     return doc
 
 
