@@ -51,11 +51,18 @@ def _identify():
     return IdentifyScreen()
 
 
+def _models():
+    from lim.tui.screens.model_board_screen import ModelBoardScreen
+
+    return ModelBoardScreen()
+
+
 SCREEN_TITLES = {
     "dynamics": "Dynamics",
     "sweep": "Design & sweep",
     "home": "Trials",
     "identify": "Identification",
+    "models": "Models",
 }
 
 
@@ -65,7 +72,8 @@ class LimApp(App):
     CSS_PATH = "app.tcss"
     TITLE = "lim"
     COMMANDS = App.COMMANDS | {LimCommands}
-    MODES = {"home": _home, "dynamics": _dynamics, "sweep": _sweep, "identify": _identify}
+    MODES = {"home": _home, "dynamics": _dynamics, "sweep": _sweep, "identify": _identify,
+             "models": _models}
     BINDINGS = [
         Binding("question_mark,f1", "help", "Help", id="app.help"),
         # shown in the footer of the trials screen (the hub); active everywhere
@@ -73,6 +81,7 @@ class LimApp(App):
         Binding("d", "goto('dynamics')", "Dynamics", id="app.dynamics", show=False),
         Binding("s", "goto('sweep')", "Sweep", id="app.sweep", show=False),
         Binding("i", "goto('identify')", "Identify", id="app.identify", show=False),
+        Binding("m", "goto('models')", "Models", id="app.models", show=False),
         Binding("ctrl+t", "change_theme", "Theme", id="app.theme", show=False),
         Binding("q", "quit", "Quit", id="app.quit"),
     ]

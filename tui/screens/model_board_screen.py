@@ -1,0 +1,423 @@
+"""The model board: every model of the database side by side, as an MPC user judges them.
+
+One row per stored model (channel models, merges, coupled merges, from every run), with the
+checks stored with it or its latest validations (``lim.data.Store.model_summaries``: only
+the headline figures are read, never the matrices, so 200 models open at once). Fits are the
+weakest output's pooled fit [%]: from rest, and k steps ahead at each stored horizon.
+Space marks a model; ``c`` compares the two marked; ``g`` merges the marked channel models
+(the identification screen's path: :func:`lim.core.workflow.merge_models`, then
+:func:`~lim.core.workflow.validate_model`); Enter shows the model against a trial; ``p`` its
+step response, Bode magnitude and poles.
+"""
+
+from __future__ import annotations
+
+from rich.markup import escape
+from rich.text import Text
+from textual import on, work
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.message import Message
+from textual.screen import Screen
+from textual.widgets import DataTable, Footer, Header, Static
+
+from lim.core.usertext import clean
+from lim.tui.widgets.model_figures import (
+    fit_cell,
+    horizons_of,
+    model_name,
+    number_cell,
+    pooled,
+    stability_cell,
+    weakest,
+)
+
+MARK = "●"
+
+
+class ModelBoardScreen(Screen):
+    """Every stored model with its checks: sort, mark two, compare, merge, inspect."""
+
+    DEFAULT_CSS = """
+    ModelBoardScreen #board-info { height: 1; padding: 0 1; background: $boost; }
+    ModelBoardScreen #board-table { height: 1fr; }
+    ModelBoardScreen #board-detail { height: 3; padding: 0 1; color: $text-muted; }
+    """
+
+    BINDINGS = [
+        Binding("space", "mark", "Mark", id="board.mark"),
+        Binding("c", "compare", "Compare", id="board.compare"),
+        Binding("g", "merge", "Merge marked", id="board.merge"),
+        Binding("enter", "data", "Against data", id="board.data", show=False),
+        Binding("v", "data", "Against data", id="board.data_key"),
+        Binding("p", "plots", "Step/Bode/poles", id="board.plots"),
+        Binding("o", "cycle_sort", "Sort", id="board.sort"),
+        Binding("O", "reverse_sort", "Reverse", id="board.reverse", show=False),
+        Binding("f5", "reload", "Reload", id="board.reload", show=False),
+    ]
+
+    class Loaded(Message):
+        def __init__(self, poles: dict) -> None:
+            super().__init__()
+            self.poles = poles
+
+    class Merged(Message):
+        def __init__(self, model_id: int | None = None, text: str = "",
+                     error: str | None = None) -> None:
+            super().__init__()
+            self.model_id, self.text, self.error = model_id, text, error
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.summaries: list[dict] = []
+        self.by_id: dict[int, dict] = {}
+        self.marked: list[int] = []
+        self.sort_key = "id"
+        self.descending = False
+        self.horizons: list[str] = []
+
+    # -- layout ------------------------------------------------------------------------------
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        yield Static("", id="board-info")
+        yield DataTable(id="board-table", cursor_type="row", zebra_stripes=True)
+        yield Static("", id="board-detail")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.reload()
+
+    def on_screen_resume(self) -> None:
+        self.reload(keep_cursor=True)
+
+    def columns(self) -> list[tuple[str, str]]:
+        """(key, label) of the table's columns."""
+        return [("mark", " "), ("id", "id"), ("model", "model"), ("order", "order"),
+                ("trials", "trials"), ("rest", "rest"),
+                *((f"k{h}", f"{h} s") for h in self.horizons),
+                ("rho", "ρ"), ("stability", "poles"), ("step", "step %")]
+
+    def sort_value(self, s: dict, key: str):
+        head = s.get("headline")
+        if key == "id":
+            return s["id"]
+        if key == "model":
+            return (s["kind"] != "simo", model_name(s))
+        if key == "order":
+            return s["order"]
+        if key == "trials":
+            return s["trials"]
+        if key == "rest":
+            return weakest(pooled(head, "from_rest"))
+        if key.startswith("k") and key[1:] in self.horizons:
+            return weakest(pooled(head, "kstep", key[1:]))
+        if key == "rho":
+            return s.get("spectral_radius")
+        if key == "stability":
+            return {True: 0, None: 1, False: 2}[s.get("stable")]
+        if key == "step":
+            return (head or {}).get("worst_step_error_pct")
+        return s["id"]
+
+    SORTABLE = ("id", "model", "order", "trials", "rest", "k*", "rho", "stability", "step")
+
+    def sort_keys(self) -> list[str]:
+        keys = []
+        for k in self.SORTABLE:
+            keys += [f"k{h}" for h in self.horizons] if k == "k*" else [k]
+        return keys
+
+    def column_label(self, key: str) -> str:
+        return {"id": "id", "model": "model", "order": "order", "trials": "trials",
+                "rest": "from-rest fit", "rho": "spectral radius", "stability": "stability",
+                "step": "held-step error"}.get(key, f"{key[1:]}-s-ahead fit")
+
+    # -- data --------------------------------------------------------------------------------
+
+    def reload(self, keep_cursor: bool = False) -> None:
+        store = self.app.store
+        if store is None:
+            return
+        table = self.query_one("#board-table", DataTable)
+        current = self.current_id() if keep_cursor else None
+        self.summaries = store.model_summaries()
+        self.by_id = {s["id"]: s for s in self.summaries}
+        self.marked = [i for i in self.marked if i in self.by_id]
+        horizons = horizons_of(self.summaries)
+        if horizons != self.horizons or not table.columns:
+            self.horizons = horizons
+            table.clear(columns=True)
+            for key, label in self.columns():
+                table.add_column(label, key=key)
+        self.fill(current)
+        unchecked = [s["id"] for s in self.summaries if s["stable"] is None]
+        if unchecked:
+            self.check_poles(unchecked)
+
+    def fill(self, cursor_id: int | None = None) -> None:
+        table = self.query_one("#board-table", DataTable)
+        table.clear()
+        for s in self.ordered():
+            table.add_row(*self.row(s), key=str(s["id"]))
+        if cursor_id is not None and str(cursor_id) in table.rows:
+            table.move_cursor(row=table.get_row_index(str(cursor_id)))
+        self.show_info()
+        self.show_detail()
+
+    def ordered(self) -> list[dict]:
+        """The summaries in the board's order; models without the figure always last."""
+        key = self.sort_key
+        present = [s for s in self.summaries if self.sort_value(s, key) is not None]
+        missing = [s for s in self.summaries if self.sort_value(s, key) is None]
+        present.sort(key=lambda s: (self.sort_value(s, key), s["id"]), reverse=self.descending)
+        return present + missing
+
+    def row(self, s: dict) -> list:
+        head = s.get("headline")
+        unstable = s.get("stable") is False
+        ident = Text(f"{s['id']}{' !' if unstable else ''}", justify="right",
+                     style="bold red" if unstable else "")
+        return [Text(MARK if s["id"] in self.marked else "", style="bold cyan"), ident,
+                Text(model_name(s)), Text(str(s["order"]), justify="right"),
+                number_cell(s["trials"], "{:d}"),
+                fit_cell(weakest(pooled(head, "from_rest"))),
+                *(fit_cell(weakest(pooled(head, "kstep", h))) for h in self.horizons),
+                number_cell(s.get("spectral_radius")), stability_cell(s),
+                number_cell((head or {}).get("worst_step_error_pct"), "{:.1f}")]
+
+    def current_id(self) -> int | None:
+        table = self.query_one("#board-table", DataTable)
+        if not table.row_count:
+            return None
+        key = table.coordinate_to_cell_key((table.cursor_row, 0)).row_key
+        return int(key.value)
+
+    def show_info(self, extra: str = "") -> None:
+        n = len(self.summaries)
+        unstable = sum(1 for s in self.summaries if s["stable"] is False)
+        order = "descending" if self.descending else "ascending"
+        marked = ", ".join(f"#{i}" for i in self.marked) or "none (space marks)"
+        text = (f"{n} model{'s' if n != 1 else ''}"
+                + (f" · [bold red]{unstable} unstable[/]" if unstable else "")
+                + f" · sorted by {self.column_label(self.sort_key)} ({order}) · marked: "
+                + marked + " · fits [%]: weakest output, pooled")
+        if not n:
+            text = "no models yet: identify a channel (i, or lim-core identify)"
+        self.query_one("#board-info", Static).update(text + (f" · {extra}" if extra else ""))
+
+    @on(DataTable.RowHighlighted, "#board-table")
+    def show_detail(self) -> None:
+        model_id = self.current_id()
+        detail = self.query_one("#board-detail", Static)
+        if model_id is None or model_id not in self.by_id:
+            detail.update("")
+            return
+        s = self.by_id[model_id]
+        head = s.get("headline")
+        lines = [f"#{s['id']} {escape(model_name(s))}, order {s['order']}, Ts {s['ts_s']:g} s, "
+                 f"{escape(clean(s.get('method') or 'merge'))}, "
+                 f"{escape(clean(s.get('created_at') or ''))[:19]}"]
+        if head is None:
+            lines.append("no checks stored: lim-core validate checks it")
+        else:
+            rest = pooled(head, "from_rest")
+            fits = ", ".join(f"{escape(clean(o))} {v:.1f}" for o, v in rest.items()
+                             if v is not None)
+            lines.append(f"checked on {escape(clean(head['label']))} ({head['trials']} "
+                         f"trials): from rest {fits or '-'}")
+        if s.get("max_non_integrator") is not None:
+            lines[-1] += (f" · largest non-integrator pole {s['max_non_integrator']:.4f}, "
+                          f"{s['integrators']} integrator(s)")
+        detail.update("\n".join(lines))
+
+    @work(thread=True, exclusive=True, group="board-poles")
+    def check_poles(self, ids: list[int]) -> None:
+        """Poles of models stored without checks, from their matrices (after the board is
+        shown: only these few are decoded)."""
+        from lim.core.model_checks import pole_report
+        from lim.core.workflow import model_from_row
+
+        found = {}
+        for model_id in ids:
+            try:
+                model = model_from_row(self.app.store.get_model(model_id))
+                found[model_id] = pole_report(model.A, model.integrator_states or None)
+            except Exception:  # a damaged record stays "not checked"
+                continue
+        self.post_message(self.Loaded(found))
+
+    def on_model_board_screen_loaded(self, msg: Loaded) -> None:
+        for model_id, poles in msg.poles.items():
+            s = self.by_id.get(model_id)
+            if s is None:
+                continue
+            s.update(spectral_radius=poles["spectral_radius"], unstable=poles["unstable"],
+                     max_non_integrator=poles["max_non_integrator"],
+                     integrators=poles["integrators"], stable=not poles["unstable"],
+                     poles_from="matrices")
+        self.fill(self.current_id())
+
+    # -- actions -----------------------------------------------------------------------------
+
+    def action_mark(self) -> None:
+        model_id = self.current_id()
+        if model_id is None:
+            return
+        if model_id in self.marked:
+            self.marked.remove(model_id)
+        else:
+            self.marked.append(model_id)
+        table = self.query_one("#board-table", DataTable)
+        table.update_cell(str(model_id), "mark",
+                          Text(MARK if model_id in self.marked else "", style="bold cyan"))
+        self.show_info()
+
+    def marked_pair(self) -> tuple[int, int] | None:
+        if len(self.marked) != 2:
+            self.notify(f"mark two models with space to compare them ({len(self.marked)} "
+                        "marked)", severity="warning")
+            return None
+        return self.marked[0], self.marked[1]
+
+    def action_compare(self) -> None:
+        pair = self.marked_pair()
+        if pair is None:
+            return
+        from lim.tui.screens.model_compare_screen import ModelCompareScreen
+
+        self.app.push_screen(ModelCompareScreen(self.by_id[pair[0]], self.by_id[pair[1]]),
+                             self.compared)
+
+    def compared(self, merged_id: int | None) -> None:
+        """Back from the comparison: a model merged there gets the cursor."""
+        if merged_id is None:
+            return
+        self.marked = []
+        self.reload()
+        self.move_to(merged_id)
+
+    def move_to(self, model_id: int) -> None:
+        table = self.query_one("#board-table", DataTable)
+        if str(model_id) in table.rows:
+            table.move_cursor(row=table.get_row_index(str(model_id)))
+
+    def action_cycle_sort(self) -> None:
+        keys = self.sort_keys()
+        nxt = keys[(keys.index(self.sort_key) + 1) % len(keys)] if self.sort_key in keys \
+            else keys[0]
+        self.set_sort(nxt)
+
+    def set_sort(self, key: str, descending: bool | None = None) -> None:
+        self.sort_key = key
+        best_desc = key in ("trials", "rest") or key.startswith("k")
+        self.descending = best_desc if descending is None else descending
+        self.fill(self.current_id())
+
+    def action_reverse_sort(self) -> None:
+        self.set_sort(self.sort_key, not self.descending)
+
+    @on(DataTable.HeaderSelected, "#board-table")
+    def header_sort(self, event: DataTable.HeaderSelected) -> None:
+        key = event.column_key.value
+        if key in self.sort_keys():
+            if key == self.sort_key:
+                self.action_reverse_sort()
+            else:
+                self.set_sort(key)
+
+    def action_reload(self) -> None:
+        self.reload(keep_cursor=True)
+
+    @on(DataTable.RowSelected, "#board-table")
+    def action_data(self) -> None:
+        model_id = self.current_id()
+        if model_id is None:
+            return
+        from lim.tui.screens.model_data_screen import ModelDataScreen
+
+        self.app.push_screen(ModelDataScreen(model_id))
+
+    def action_plots(self) -> None:
+        model_id = self.current_id()
+        if model_id is None:
+            return
+        open_plots(self.app, model_id)
+
+    # -- merge -------------------------------------------------------------------------------
+
+    def action_merge(self) -> None:
+        start_merge(self, [self.by_id[i] for i in self.marked])
+
+    @work(thread=True, exclusive=True, group="board-merge")
+    def merge(self, ids: dict) -> None:
+        self.post_message(self.Merged(**merge_and_validate(self.app.store, ids)))
+
+    def on_model_board_screen_merged(self, msg: Merged) -> None:
+        if msg.error:
+            self.notify(f"merge failed: {escape(msg.error)}", severity="error", timeout=8)
+            self.show_info("[red]merge failed[/]")
+            return
+        self.marked = []
+        self.reload()
+        self.move_to(msg.model_id)
+        self.notify(escape(msg.text), timeout=6)
+        self.show_info(escape(msg.text))
+
+
+def merge_ids(summaries: list[dict]) -> tuple[dict | None, str | None]:
+    """``{channel: model id}`` of marked channel models, or why they cannot be merged."""
+    if len(summaries) < 2:
+        return None, (f"mark a channel model of each channel with space to merge them "
+                      f"({len(summaries)} marked)")
+    merged = [s for s in summaries if s["kind"] != "simo"]
+    if merged:
+        return None, (f"model {merged[0]['id']} is already a merge: mark channel models "
+                      "only")
+    ids: dict = {}
+    for s in summaries:
+        if s["channel"] in ids:
+            return None, (f"models {ids[s['channel']]} and {s['id']} are both of channel "
+                          f"{clean(s['channel'])}: mark one model per channel")
+        ids[s["channel"]] = s["id"]
+    return ids, None
+
+
+def start_merge(screen, summaries: list[dict]) -> None:
+    """Merge the channel models ``summaries`` in ``screen``'s ``merge`` worker."""
+    ids, why = merge_ids(summaries)
+    if ids is None:
+        screen.notify(escape(why), severity="warning", timeout=6)
+        return
+    text = " + ".join(f"#{i} ({clean(ch)})" for ch, i in ids.items())
+    screen.notify(f"merging {escape(text)} and validating the MIMO LIM…", timeout=4)
+    screen.merge(ids)
+
+
+def merge_and_validate(store, ids: dict) -> dict:
+    """The identification screen's merge: the MIMO LIM stored, then validated on the
+    channels' held-out and the combined trials. Returns the ``Merged`` message's fields."""
+    try:
+        from lim.core.workflow import merge_models, validate_model
+
+        model_id, model = merge_models(store, ids)
+        report = validate_model(store, model_id)
+    except Exception as exc:  # reported on screen, never a traceback
+        return {"error": clean(exc)}
+    parts = " + ".join(f"#{i} ({ch})" for ch, i in ids.items())
+    stable = "" if report.stable else " — UNSTABLE: a growing mode"
+    return {"model_id": model_id,
+            "text": f"model #{model_id} merged from {parts}: order {model.order}, validated "
+                    f"on {sum(c['trials'] for c in report.holdout.values())} held-out and "
+                    f"{len(report.combined_ids)} combined trials{stable}"}
+
+
+def open_plots(app, model_id: int) -> None:
+    """Push the step/Bode/pole screen of ``model_id`` when this build has it."""
+    try:
+        from lim.tui.screens.model_plots_screen import ModelPlotsScreen
+    except ImportError:
+        app.notify("step, Bode and pole plots: not available in this build",
+                   severity="warning", timeout=5)
+        return
+    app.push_screen(ModelPlotsScreen(model_id))
