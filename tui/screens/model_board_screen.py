@@ -38,12 +38,6 @@ MARK = "●"
 class ModelBoardScreen(Screen):
     """Every stored model with its checks: sort, mark two, compare, merge, inspect."""
 
-    DEFAULT_CSS = """
-    ModelBoardScreen #board-info { height: 1; padding: 0 1; background: $boost; }
-    ModelBoardScreen #board-table { height: 1fr; }
-    ModelBoardScreen #board-detail { height: 3; padding: 0 1; color: $text-muted; }
-    """
-
     BINDINGS = [
         Binding("space", "mark", "Mark", id="board.mark"),
         Binding("c", "compare", "Compare", id="board.compare"),
@@ -75,6 +69,8 @@ class ModelBoardScreen(Screen):
         self.sort_key = "id"
         self.descending = False
         self.horizons: list[str] = []
+        self._reload_pending = False
+        self._signature: list | None = None
 
     # -- layout ------------------------------------------------------------------------------
 
@@ -85,10 +81,15 @@ class ModelBoardScreen(Screen):
         yield Static("", id="board-detail")
         yield Footer()
 
-    def on_mount(self) -> None:
-        self.reload()
-
     def on_screen_resume(self) -> None:
+        # Textual may post several resumes for one switch (and one on the first show):
+        # the board is read once for them
+        if not self._reload_pending:
+            self._reload_pending = True
+            self.call_later(self._resumed)
+
+    def _resumed(self) -> None:
+        self._reload_pending = False
         self.reload(keep_cursor=True)
 
     def columns(self) -> list[tuple[str, str]]:
@@ -135,13 +136,20 @@ class ModelBoardScreen(Screen):
 
     # -- data --------------------------------------------------------------------------------
 
-    def reload(self, keep_cursor: bool = False) -> None:
+    def reload(self, keep_cursor: bool = False, force: bool = False) -> None:
+        """Read the summaries; the table is rebuilt only when a model or a check changed."""
         store = self.app.store
         if store is None:
             return
         table = self.query_one("#board-table", DataTable)
         current = self.current_id() if keep_cursor else None
-        self.summaries = store.model_summaries()
+        summaries = store.model_summaries()
+        signature = [(s["id"], s["created_at"], [(c["label"], c["created_at"])
+                                                 for c in s["checks"]]) for s in summaries]
+        if signature == self._signature and table.columns and not force:
+            return
+        self._signature = signature
+        self.summaries = summaries
         self.by_id = {s["id"]: s for s in self.summaries}
         self.marked = [i for i in self.marked if i in self.by_id]
         horizons = horizons_of(self.summaries)
@@ -327,7 +335,7 @@ class ModelBoardScreen(Screen):
                 self.set_sort(key)
 
     def action_reload(self) -> None:
-        self.reload(keep_cursor=True)
+        self.reload(keep_cursor=True, force=True)
 
     @on(DataTable.RowSelected, "#board-table")
     def action_data(self) -> None:

@@ -42,11 +42,6 @@ def _fits_rows(label: str, a: dict, b: dict, outputs) -> list:
 class ModelCompareScreen(Screen):
     """Two stored models' checks side by side (summaries of ``Store.model_summaries``)."""
 
-    DEFAULT_CSS = """
-    ModelCompareScreen #cmp-info { height: 2; padding: 0 1; background: $boost; }
-    ModelCompareScreen #cmp-table { height: 1fr; }
-    """
-
     BINDINGS = [
         Binding("escape", "back", "Back", id="compare.back"),
         Binding("g", "merge", "Merge these", id="compare.merge"),

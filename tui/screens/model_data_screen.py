@@ -8,7 +8,8 @@ trial that does not start at rest) and predicted k steps ahead (moving-horizon o
 the model checks); the residual (measured - simulated, and measured - predicted); the
 residual's autocorrelation and its cross-correlation with each model input, with the 99 %
 band of white residuals independent of the input (:mod:`lim.core.model_analysis`). Computed
-in a thread worker; ``n`` / ``p`` walk the trials, ``k`` the horizon, ``o`` one output.
+in a thread worker; ``n`` / ``p`` walk the trials, ``k`` the horizon, ``o`` one output (on
+a terminal under 32 rows, one output at a time from the start).
 """
 
 from __future__ import annotations
@@ -31,6 +32,9 @@ MAX_LAG = 25
 """Lags of the residual analysis [samples at the model's sample time] (MATLAB's default)."""
 
 CONFIDENCE = 0.99
+
+SMALL_HEIGHT = 32
+"""Below this many terminal rows the plots show one output at a time (``o`` the next)."""
 
 
 def trial_choices(model, validations: list[dict]) -> list[tuple[int, str]]:
@@ -56,18 +60,6 @@ def trial_choices(model, validations: list[dict]) -> list[tuple[int, str]]:
 
 class ModelDataScreen(Screen):
     """The stored model ``model_id`` against a trial."""
-
-    DEFAULT_CSS = """
-    ModelDataScreen #md-controls { height: 1; margin: 1 0 0 0; }
-    ModelDataScreen #md-controls Label { padding: 0 1; }
-    ModelDataScreen #md-trial { width: 1fr; max-width: 60; }
-    ModelDataScreen #md-horizon { width: 14; }
-    ModelDataScreen #md-info { height: 2; padding: 0 1; background: $boost; }
-    ModelDataScreen TabbedContent { height: 1fr; }
-    ModelDataScreen TabPane { padding: 0; height: 1fr; }
-    ModelDataScreen .md-col { width: 1fr; height: 1fr; }
-    ModelDataScreen PlotextPlot { height: 1fr; min-height: 4; }
-    """
 
     BINDINGS = [
         Binding("escape", "app.pop_screen", "Back", id="data.back"),
@@ -162,6 +154,9 @@ class ModelDataScreen(Screen):
         self.horizons = msg.summary["horizons"]
         self.horizon_s = 60.0 if 60.0 in self.horizons else self.horizons[-1]
         self._make_plots()
+        if self.app.size.height < SMALL_HEIGHT:  # one output at a time (o: the next)
+            self.focus_index = next((k for k, e in enumerate(self.model.excited) if e), 0)
+            self._apply_focus()
         horizon = self.query_one("#md-horizon", Select)
         horizon.set_options([(f"{h:g} s", h) for h in self.horizons])
         horizon.value = self.horizon_s
@@ -233,13 +228,16 @@ class ModelDataScreen(Screen):
         p = len(self.model.output_names)
         self.focus_index = 0 if self.focus_index is None else (
             None if self.focus_index + 1 >= p else self.focus_index + 1)
-        for prefix in ("fit", "res", "auto", "cross"):
-            for k in range(p):
-                self.query_one(f"#{prefix}-{k}", PlotextPlot).display = (
-                    self.focus_index is None or self.focus_index == k)
+        self._apply_focus()
         which = ("every output" if self.focus_index is None
                  else self.model.output_names[self.focus_index])
         self.notify(f"showing {escape(clean(which))} (o: next)", timeout=2)
+
+    def _apply_focus(self) -> None:
+        for prefix in ("fit", "res", "auto", "cross"):
+            for k in range(len(self.model.output_names)):
+                self.query_one(f"#{prefix}-{k}", PlotextPlot).display = (
+                    self.focus_index is None or self.focus_index == k)
 
     def action_next_tab(self) -> None:
         tabs = self.query_one("#md-tabs", TabbedContent)
@@ -306,6 +304,7 @@ class ModelDataScreen(Screen):
             plt.plot(t, sim, label=start, color="cyan", marker="braille")
             if ok.any():
                 plt.plot(t[ok], prd[ok], label=ahead, color="orange", marker="braille")
+            _yticks(plt, y, sim, prd[ok])
             plot.refresh()
 
             plot = self.query_one(f"#res-{k}", PlotextPlot)
@@ -316,6 +315,7 @@ class ModelDataScreen(Screen):
             if ok.any():
                 plt.plot(t[ok], (y - prd)[ok], label=ahead, color="orange", marker="braille")
             plt.hline(0.0, "gray")
+            _yticks(plt, y - sim, (y - prd)[ok], np.zeros(1))
             plot.refresh()
 
             band = cr["band"]
@@ -362,6 +362,24 @@ class ModelDataScreen(Screen):
 def _ticks(low: int, high: int) -> list[int]:
     """About five whole-number lag ticks from ``low`` to ``high``."""
     return sorted({int(round(v)) for v in np.linspace(low, high, 5)})
+
+
+def _yticks(plt, *arrays) -> None:
+    """Five y ticks over the data, labelled without a "-0" (plotext prints -0.00)."""
+    values = np.concatenate([np.ravel(a) for a in arrays if np.size(a)])
+    values = values[np.isfinite(values)]
+    if not values.size:
+        return
+    low, high = float(values.min()), float(values.max())
+    if high - low < 1e-12:
+        low, high = low - 1.0, high + 1.0
+    ticks = np.linspace(low, high, 5)
+    decimals = max(0, 2 - int(np.floor(np.log10(high - low))))
+    labels = []
+    for v in ticks:
+        text = f"{v:.{decimals}f}"
+        labels.append("0" if float(text) == 0 else text)
+    plt.yticks(list(ticks), labels)
 
 
 def _pct(value) -> str:

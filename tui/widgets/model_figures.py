@@ -32,7 +32,8 @@ def fit_cell(value: float | None) -> Text:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return Text("-", style="dim", justify="right")
     style = "green" if value >= 80 else ("yellow" if value >= 50 else "red")
-    return Text(f"{value:.1f}", style=style, justify="right")
+    text = f"{value:.1f}" if value > -1000 else f"{value:.0f}"  # keeps columns narrow
+    return Text(text, style=style, justify="right")
 
 
 def number_cell(value: float | None, fmt: str = "{:.4f}", style: str = "") -> Text:

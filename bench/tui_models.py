@@ -1,0 +1,179 @@
+"""Benchmark of lim-tui's model board: 200 stored models open in <= 300 ms (issue 10).
+
+The database: ``lim-core batch`` in a temporary folder (real models: both channel models, the
+merge and the coupled merge, with their validations), whose four models and their
+validations are copied until there are ``--models`` (200) of them. Reused from ``--db``.
+
+Figures, each the median of ``--repeat`` runs (and the worst):
+
+- ``summaries_ms``: ``Store.model_summaries()``, what the board reads (JSON parts through
+  SQLite's ``json_extract``, no matrix decoded);
+- ``old_list_ms`` (peer): what a board built on the existing calls would read:
+  ``Store.list_models()`` (every payload decoded), each model rebuilt
+  (``workflow.model_from_row``) with its poles (``pole_report``) and ``Store.validations``;
+- ``board_open_ms``: in Textual's pilot (120x40, headless), from pressing ``m`` on the
+  trials screen to the board painted with every row (a fresh app each run: the board's
+  first open, module import included);
+- ``board_reopen_ms``: back to the trials (``h``) and ``m`` again (the board reloads);
+- peers in the same runs: ``trials_switch_ms`` (``h``, the trials screen already built) and
+  ``identify_open_ms`` (``i``, the identification screen's first open). The machine's load
+  average is printed with them: the figures scale with it.
+
+    python bench/tui_models.py [--json] [--db PATH] [--models 200] [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import sqlite3
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def build_db(path: Path, models: int) -> None:
+    """``lim-core batch`` into ``path``, then its models copied up to ``models``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run([sys.executable, "-m", "lim.core.cli.main", "batch", "--db", str(path)],
+                       cwd=tmp, check=True, capture_output=True)
+    conn = sqlite3.connect(path)
+    with conn:
+        base = conn.execute("SELECT * FROM models ORDER BY id").fetchall()
+        names = [d[0] for d in conn.execute("SELECT * FROM models").description]
+        vals = conn.execute("SELECT model_id, label, fit, trial_ids, created_at "
+                            "FROM validations ORDER BY id").fetchall()
+        count = len(base)
+        while count < models:
+            for row in base:
+                if count >= models:
+                    break
+                rec = dict(zip(names, row, strict=True))
+                rec.pop("id")
+                cur = conn.execute(f"INSERT INTO models ({', '.join(rec)}) VALUES "
+                                   f"({', '.join('?' * len(rec))})", list(rec.values()))
+                for v in vals:
+                    if v[0] == row[0]:
+                        conn.execute("INSERT INTO validations (model_id, label, fit, trial_ids, "
+                                     "created_at) VALUES (?, ?, ?, ?, ?)",
+                                     (cur.lastrowid, *v[1:]))
+                count += 1
+    conn.close()
+
+
+def old_list(store) -> int:
+    from lim.core.model_checks import pole_report
+    from lim.core.workflow import model_from_row
+
+    n = 0
+    for row in store.list_models():
+        model = model_from_row(row)
+        pole_report(model.A, model.integrator_states or None)
+        store.validations(row["id"])
+        n += 1
+    return n
+
+
+def timed(fn, repeat: int) -> list[float]:
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(1000 * (time.perf_counter() - t0))
+    return out
+
+
+async def _board(db: Path, models: int) -> tuple[float, float, float, float]:
+    from lim.tui.app import LimApp
+
+    app = LimApp(db, reviewer="bench", offer_create=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        while app.screen.__class__.__name__ != "HomeScreen":
+            await pilot.pause()
+        await pilot.pause()
+
+        async def press_m() -> float:
+            t0 = time.perf_counter()
+            await pilot.press("m")
+            while True:
+                screen = app.screen
+                if screen.__class__.__name__ == "ModelBoardScreen":
+                    table = screen.query_one("#board-table")
+                    if table.row_count >= models:
+                        break
+                await pilot.pause()
+            await pilot.pause()  # the repaint
+            return 1000 * (time.perf_counter() - t0)
+
+        first = await press_m()
+        t0 = time.perf_counter()
+        await pilot.press("h")  # peer: back to the trials screen (already built)
+        await pilot.pause()
+        home = 1000 * (time.perf_counter() - t0)
+        again = await press_m()
+        t0 = time.perf_counter()
+        await pilot.press("i")  # peer: the identification screen's first open
+        while app.screen.__class__.__name__ != "IdentifyScreen":
+            await pilot.pause()
+        await pilot.pause()
+        ident = 1000 * (time.perf_counter() - t0)
+    return first, again, home, ident
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON document")
+    ap.add_argument("--db", type=Path, help="database to build once and reuse")
+    ap.add_argument("--models", type=int, default=200)
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
+    from lim.data import Store
+
+    tmp = None
+    db = args.db
+    if db is None:
+        tmp = tempfile.TemporaryDirectory()
+        db = Path(tmp.name) / "models.db"
+    if not db.exists():
+        build_db(db, args.models)
+    with Store.open(db, create=False) as store:
+        n = len(store.model_summaries())
+        summaries = timed(store.model_summaries, args.repeat)
+        old = timed(lambda: old_list(store), args.repeat)
+    opens = [asyncio.run(_board(db, n)) for _ in range(args.repeat)]
+    first, again = [o[0] for o in opens], [o[1] for o in opens]
+    home, ident = [o[2] for o in opens], [o[3] for o in opens]
+    doc = {"models": n, "repeat": args.repeat,
+           "summaries_ms": {"median": statistics.median(summaries), "max": max(summaries)},
+           "old_list_ms": {"median": statistics.median(old), "max": max(old)},
+           "board_open_ms": {"median": statistics.median(first), "max": max(first)},
+           "board_reopen_ms": {"median": statistics.median(again), "max": max(again)},
+           "trials_switch_ms": {"median": statistics.median(home), "max": max(home)},
+           "identify_open_ms": {"median": statistics.median(ident), "max": max(ident)},
+           "load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count(),
+           "target_open_ms": 300}
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        print(f"{n} models, median (max) of {args.repeat} runs")
+        for key, label in (("summaries_ms", "Store.model_summaries"),
+                           ("old_list_ms", "list_models + decode + poles + validations (peer)"),
+                           ("board_open_ms", "board open: m to painted (first)"),
+                           ("board_reopen_ms", "board reopen: h, m to painted"),
+                           ("trials_switch_ms", "peer: h, back to the trials screen"),
+                           ("identify_open_ms", "peer: i, identification first open")):
+            print(f"  {label:52s} {doc[key]['median']:8.1f} ms ({doc[key]['max']:.1f})")
+        print(f"  target: board open <= {doc['target_open_ms']} ms; load average "
+              f"{doc['load_average_1min']:.1f} on {doc['cpus']} CPUs")
+    if tmp is not None:
+        tmp.cleanup()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
