@@ -12,12 +12,14 @@ Figures, each the median of ``--repeat`` runs (and the worst):
   ``Store.list_models()`` (every payload decoded), each model rebuilt
   (``workflow.model_from_row``) with its poles (``pole_report``) and ``Store.validations``;
 - ``board_open_ms``: in Textual's pilot (120x40, headless), from pressing ``m`` on the
-  trials screen to the board painted with every row (a fresh app each run: the board's
-  first open, module import included);
+  trials screen to the board painted (a fresh app each run: the board's first open, module
+  import included); the first screenful of rows is in that frame, and
+  ``board_all_rows_ms`` is when all of them are in the table (the rest follow the frame);
 - ``board_reopen_ms``: back to the trials (``h``) and ``m`` again (the board reloads);
 - peers in the same runs: ``trials_switch_ms`` (``h``, the trials screen already built) and
   ``identify_open_ms`` (``i``, the identification screen's first open). The machine's load
-  average is printed with them: the figures scale with it.
+  average is printed with them: wall times scale with it, so each pilot figure is also
+  given in process CPU time (``*_cpu_ms``: the wall time of an idle machine, about).
 
     python bench/tui_models.py [--json] [--db PATH] [--models 200] [--repeat 5]
 """
@@ -88,7 +90,19 @@ def timed(fn, repeat: int) -> list[float]:
     return out
 
 
-async def _board(db: Path, models: int) -> tuple[float, float, float, float]:
+class Clock:
+    """Wall and process CPU time [ms] from construction (CPU time is what the wall time
+    would be on an idle machine: the work is the app's, on one thread)."""
+
+    def __init__(self) -> None:
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+
+    def stop(self) -> tuple[float, float]:
+        return (1000 * (time.perf_counter() - self.wall),
+                1000 * (time.process_time() - self.cpu))
+
+
+async def _board(db: Path, models: int) -> tuple:
     from lim.tui.app import LimApp
 
     app = LimApp(db, reviewer="bench", offer_create=False)
@@ -97,32 +111,31 @@ async def _board(db: Path, models: int) -> tuple[float, float, float, float]:
             await pilot.pause()
         await pilot.pause()
 
-        async def press_m() -> float:
-            t0 = time.perf_counter()
-            await pilot.press("m")
-            while True:
-                screen = app.screen
-                if screen.__class__.__name__ == "ModelBoardScreen":
-                    table = screen.query_one("#board-table")
-                    if table.row_count >= models:
-                        break
+        async def press_m() -> tuple[tuple[float, float], tuple[float, float]]:
+            clock = Clock()
+            await pilot.press("m")  # returns once the app is idle and has painted
+            board = app.screen
+            assert board.__class__.__name__ == "ModelBoardScreen"
+            table = board.query_one("#board-table")
+            shown = clock.stop()
+            while table.row_count < models:
                 await pilot.pause()
             await pilot.pause()  # the repaint
-            return 1000 * (time.perf_counter() - t0)
+            return shown, clock.stop()
 
-        first = await press_m()
-        t0 = time.perf_counter()
+        first, first_all = await press_m()
+        clock = Clock()
         await pilot.press("h")  # peer: back to the trials screen (already built)
         await pilot.pause()
-        home = 1000 * (time.perf_counter() - t0)
-        again = await press_m()
-        t0 = time.perf_counter()
+        home = clock.stop()
+        again, _ = await press_m()
+        clock = Clock()
         await pilot.press("i")  # peer: the identification screen's first open
         while app.screen.__class__.__name__ != "IdentifyScreen":
             await pilot.pause()
         await pilot.pause()
-        ident = 1000 * (time.perf_counter() - t0)
-    return first, again, home, ident
+        ident = clock.stop()
+    return first, again, home, ident, first_all
 
 
 def main() -> int:
@@ -146,17 +159,17 @@ def main() -> int:
         summaries = timed(store.model_summaries, args.repeat)
         old = timed(lambda: old_list(store), args.repeat)
     opens = [asyncio.run(_board(db, n)) for _ in range(args.repeat)]
-    first, again = [o[0] for o in opens], [o[1] for o in opens]
-    home, ident = [o[2] for o in opens], [o[3] for o in opens]
-    doc = {"models": n, "repeat": args.repeat,
-           "summaries_ms": {"median": statistics.median(summaries), "max": max(summaries)},
-           "old_list_ms": {"median": statistics.median(old), "max": max(old)},
-           "board_open_ms": {"median": statistics.median(first), "max": max(first)},
-           "board_reopen_ms": {"median": statistics.median(again), "max": max(again)},
-           "trials_switch_ms": {"median": statistics.median(home), "max": max(home)},
-           "identify_open_ms": {"median": statistics.median(ident), "max": max(ident)},
-           "load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count(),
-           "target_open_ms": 300}
+
+    def fig(values) -> dict:
+        return {"median": statistics.median(values), "max": max(values)}
+
+    doc = {"models": n, "repeat": args.repeat, "summaries_ms": fig(summaries),
+           "old_list_ms": fig(old)}
+    for k, key in enumerate(("board_open", "board_reopen", "trials_switch", "identify_open",
+                             "board_all_rows")):
+        doc[f"{key}_ms"] = fig([o[k][0] for o in opens])
+        doc[f"{key}_cpu_ms"] = fig([o[k][1] for o in opens])
+    doc.update(load_average_1min=os.getloadavg()[0], cpus=os.cpu_count(), target_open_ms=300)
     if args.json:
         print(json.dumps(doc))
     else:
@@ -164,10 +177,13 @@ def main() -> int:
         for key, label in (("summaries_ms", "Store.model_summaries"),
                            ("old_list_ms", "list_models + decode + poles + validations (peer)"),
                            ("board_open_ms", "board open: m to painted (first)"),
+                           ("board_all_rows_ms", "  ... and every row in the table"),
                            ("board_reopen_ms", "board reopen: h, m to painted"),
                            ("trials_switch_ms", "peer: h, back to the trials screen"),
                            ("identify_open_ms", "peer: i, identification first open")):
-            print(f"  {label:52s} {doc[key]['median']:8.1f} ms ({doc[key]['max']:.1f})")
+            cpu = doc.get(key.replace("_ms", "_cpu_ms"))
+            print(f"  {label:52s} {doc[key]['median']:8.1f} ms ({doc[key]['max']:.1f})"
+                  + (f"  cpu {cpu['median']:7.1f} ms ({cpu['max']:.1f})" if cpu else ""))
         print(f"  target: board open <= {doc['target_open_ms']} ms; load average "
               f"{doc['load_average_1min']:.1f} on {doc['cpus']} CPUs")
     if tmp is not None:

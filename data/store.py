@@ -781,27 +781,27 @@ class Store:
 
         part_paths = ("from_rest", "kstep", "compare_x0_estimated", "poles.spectral_radius",
                       "poles.max_non_integrator", "poles.unstable", "poles.integrators",
-                      "trials", "steps", "warnings")
+                      "trials", "warnings")
 
         def extract(column: str, prefix: str) -> str:
-            return f"json_extract({column}, " + ", ".join(
-                f"'$.{prefix}{p}'" for p in part_paths)
+            """The parts as one JSON array, then the worst held-step error (both in C)."""
+            return (f"json_extract({column}, " + ", ".join(f"'$.{prefix}{p}'"
+                                                           for p in part_paths)
+                    + f"), (SELECT max(value) FROM json_tree({column}, '$.{prefix}steps') "
+                    "WHERE type IN ('real', 'integer') AND path LIKE "
+                    "'%max_abs_error_pct%')")
 
-        def part(values: list, label: str, source: str, trial_ids=None,
+        def part(values: list, worst_step, label: str, source: str, trial_ids=None,
                  created_at=None) -> dict:
             (from_rest, kstep, compare, radius, max_other, unstable, integrators, trials,
-             steps, warnings) = values
-            errors = [v for ch in (steps or {}).values() if isinstance(ch, dict)
-                      for per in (ch.get("max_abs_error_pct") or {}).values()
-                      for v in (per or {}).values() if isinstance(v, int | float)]
+             warnings) = values
             return {"label": label, "source": source, "created_at": created_at,
                     "trials": trials, "trial_ids": trial_ids,
                     "from_rest": from_rest or {}, "kstep": kstep or {},
                     "compare_x0_estimated": compare or {},
                     "spectral_radius": radius, "max_non_integrator": max_other,
                     "unstable": unstable, "integrators": integrators,
-                    "worst_step_error_pct": max(errors) if errors else None,
-                    "warnings": warnings or []}
+                    "worst_step_error_pct": worst_step, "warnings": warnings or []}
 
         def averaged(sets: list[dict]) -> dict:
             """Held-out sets of a merge: per output the mean of the sets that fit it."""
@@ -837,25 +837,25 @@ class Store:
                 "json_extract(payload, '$.provenance.plant_name', '$.provenance.plant_hash', "
                 "'$.identification.method', '$.provenance.simo_model_ids', "
                 "'$.provenance.trial_ids', '$.provenance.coupled_trial_ids', '$.checks.on'), "
-                + extract("payload", "checks.") + ") FROM models ORDER BY id").fetchall()
+                + extract("payload", "checks.") + " FROM models ORDER BY id").fetchall()
             vrows = c.execute(
                 "SELECT model_id, label, created_at, trial_ids, " + extract("fit", "")
-                + ") FROM validations WHERE id IN (SELECT MAX(id) FROM validations "
+                + " FROM validations WHERE id IN (SELECT MAX(id) FROM validations "
                 "GROUP BY model_id, label) ORDER BY model_id, id").fetchall()
         validated: dict[int, list[dict]] = {}
-        for model_id, label, created_at, trial_ids, parts in vrows:
+        for model_id, label, created_at, trial_ids, parts, worst in vrows:
             validated.setdefault(model_id, []).append(
-                part(json.loads(parts), label or "validation", "validation",
+                part(json.loads(parts), worst, label or "validation", "validation",
                      json.loads(trial_ids), created_at))
         out, by_id = [], {}
-        for mid, kind, channel, order, ts_s, created_at, coupled, meta, parts in rows:
+        for mid, kind, channel, order, ts_s, created_at, coupled, meta, parts, worst in rows:
             plant_name, plant_hash, method, simo_ids, trial_ids, coupled_ids, on = (
                 json.loads(meta) if meta else [None] * 7)
             sets = []
             values = json.loads(parts) if parts else None
             if values and values[0]:  # checks stored with the model
-                sets.append(part(values, f"identification ({on or 'held-out'} trials)",
-                                 "model"))
+                sets.append(part(values, worst, f"identification ({on or 'held-out'} "
+                                 "trials)", "model"))
             sets += validated.get(mid, [])
             headline = None
             if kind == "simo" or not validated.get(mid):

@@ -34,6 +34,10 @@ from lim.tui.widgets.model_figures import (
 
 MARK = "●"
 
+FIRST_ROWS = 50
+"""Rows put in the table before the first frame (at least a screenful); the others follow
+right after it (measuring 200 rows' cells for the column widths doubles the first frame)."""
+
 
 class ModelBoardScreen(Screen):
     """Every stored model with its checks: sort, mark two, compare, merge, inspect."""
@@ -71,6 +75,7 @@ class ModelBoardScreen(Screen):
         self.horizons: list[str] = []
         self._reload_pending = False
         self._signature: list | None = None
+        self._generation = 0
 
     # -- layout ------------------------------------------------------------------------------
 
@@ -86,7 +91,9 @@ class ModelBoardScreen(Screen):
         # the board is read once for them
         if not self._reload_pending:
             self._reload_pending = True
-            self.call_later(self._resumed)
+            # after the first frame: Textual restyles and resizes a new screen once more,
+            # which would make the table render twice
+            self.call_after_refresh(self._resumed)
 
     def _resumed(self) -> None:
         self._reload_pending = False
@@ -136,13 +143,16 @@ class ModelBoardScreen(Screen):
 
     # -- data --------------------------------------------------------------------------------
 
-    def reload(self, keep_cursor: bool = False, force: bool = False) -> None:
-        """Read the summaries; the table is rebuilt only when a model or a check changed."""
+    def reload(self, keep_cursor: bool = False, force: bool = False,
+               cursor_id: int | None = None) -> None:
+        """Read the summaries; the table is rebuilt only when a model or a check changed.
+        The cursor stays on its model (``keep_cursor``) or goes to ``cursor_id``."""
         store = self.app.store
         if store is None:
             return
         table = self.query_one("#board-table", DataTable)
-        current = self.current_id() if keep_cursor else None
+        current = cursor_id if cursor_id is not None else (
+            self.current_id() if keep_cursor else None)
         summaries = store.model_summaries()
         signature = [(s["id"], s["created_at"], [(c["label"], c["created_at"])
                                                  for c in s["checks"]]) for s in summaries]
@@ -164,14 +174,33 @@ class ModelBoardScreen(Screen):
             self.check_poles(unchecked)
 
     def fill(self, cursor_id: int | None = None) -> None:
+        """Rebuild the table: the first screenful at once, the rest after that frame."""
         table = self.query_one("#board-table", DataTable)
         table.clear()
-        for s in self.ordered():
+        self._generation += 1
+        rows = self.ordered()
+        first = max(FIRST_ROWS, self.app.size.height)
+        for s in rows[:first]:
             table.add_row(*self.row(s), key=str(s["id"]))
-        if cursor_id is not None and str(cursor_id) in table.rows:
-            table.move_cursor(row=table.get_row_index(str(cursor_id)))
+        if len(rows) > first:
+            self.call_after_refresh(self._fill_rest, self._generation, rows[first:],
+                                    cursor_id)
+        self._place_cursor(cursor_id)
         self.show_info()
         self.show_detail()
+
+    def _fill_rest(self, generation: int, rows: list[dict], cursor_id: int | None) -> None:
+        if generation != self._generation:
+            return  # the table was rebuilt since
+        table = self.query_one("#board-table", DataTable)
+        for s in rows:
+            table.add_row(*self.row(s), key=str(s["id"]))
+        self._place_cursor(cursor_id)
+
+    def _place_cursor(self, cursor_id: int | None) -> None:
+        table = self.query_one("#board-table", DataTable)
+        if cursor_id is not None and str(cursor_id) in table.rows:
+            table.move_cursor(row=table.get_row_index(str(cursor_id)))
 
     def ordered(self) -> list[dict]:
         """The summaries in the board's order; models without the figure always last."""
@@ -302,13 +331,10 @@ class ModelBoardScreen(Screen):
         if merged_id is None:
             return
         self.marked = []
-        self.reload()
-        self.move_to(merged_id)
+        self.reload(cursor_id=merged_id)
 
     def move_to(self, model_id: int) -> None:
-        table = self.query_one("#board-table", DataTable)
-        if str(model_id) in table.rows:
-            table.move_cursor(row=table.get_row_index(str(model_id)))
+        self._place_cursor(model_id)
 
     def action_cycle_sort(self) -> None:
         keys = self.sort_keys()
@@ -367,8 +393,7 @@ class ModelBoardScreen(Screen):
             self.show_info("[red]merge failed[/]")
             return
         self.marked = []
-        self.reload()
-        self.move_to(msg.model_id)
+        self.reload(cursor_id=msg.model_id)
         self.notify(escape(msg.text), timeout=6)
         self.show_info(escape(msg.text))
 
