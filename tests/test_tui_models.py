@@ -396,3 +396,29 @@ def test_snapshot_board(snap_compare, snap_app, size):
 def test_snapshot_model_against_data(snap_compare, snap_app, size):
     app, _ = snap_app
     assert snap_compare(app, run_before=_to_data, terminal_size=size)
+
+
+def test_rows_beyond_the_first_screenful_follow(db, monkeypatch):
+    from lim.tui.screens import model_board_screen
+
+    monkeypatch.setattr(model_board_screen, "FIRST_ROWS", 2)
+    path, info = db
+    m = info["models"]
+
+    async def flow():
+        app = LimApp(path, reviewer="anna")
+        async with app.run_test(size=(120, 40)) as pilot:
+            board = await open_board(pilot, app)
+            assert table_ids(board) == sorted(m.values())
+            board.set_sort("rest")
+            await pilot.pause()
+            assert table_ids(board)[-1] == m["n_unstable"]
+            board.marked = [m["n"], m["delta"]]
+            await pilot.press("g")
+            await settle(pilot, board)
+            await pilot.pause()
+            new = board.summaries[-1]["id"]
+            assert len(table_ids(board)) == len(m) + 1
+            assert board.current_id() == new  # placed once its row is in
+
+    run(flow())

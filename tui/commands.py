@@ -22,6 +22,8 @@ class LimCommands(Provider):
              partial(app.run_action, "goto('sweep')")),
             ("Go to identification", "identify, merge, validate and export the LIM",
              partial(app.run_action, "goto('identify')")),
+            ("Go to the model board", "every stored model with its checks: sort, compare, "
+             "merge, against data", partial(app.run_action, "goto('models')")),
             ("Review next pending trial", "the next trial without a decision",
              partial(app.run_action, "next_pending")),
             ("Show keys", "every key binding of every screen",

@@ -21,12 +21,16 @@ def _sections():
     from lim.tui.screens.dynamics_screen import DynamicsScreen
     from lim.tui.screens.home_screen import HomeScreen
     from lim.tui.screens.identify_screen import IdentifyScreen
+    from lim.tui.screens.model_board_screen import ModelBoardScreen
+    from lim.tui.screens.model_compare_screen import ModelCompareScreen
+    from lim.tui.screens.model_data_screen import ModelDataScreen
     from lim.tui.screens.review_screen import ReviewScreen
     from lim.tui.screens.sweep_screen import SweepScreen
 
     return [("everywhere", LimApp), ("trials", HomeScreen), ("review", ReviewScreen),
             ("dynamics", DynamicsScreen), ("sweep", SweepScreen),
-            ("identification", IdentifyScreen)]
+            ("identification", IdentifyScreen), ("models", ModelBoardScreen),
+            ("comparison", ModelCompareScreen), ("model vs data", ModelDataScreen)]
 
 
 def _key_text(key: str) -> str:

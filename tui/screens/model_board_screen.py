@@ -34,9 +34,9 @@ from lim.tui.widgets.model_figures import (
 
 MARK = "●"
 
-FIRST_ROWS = 50
-"""Rows put in the table before the first frame (at least a screenful); the others follow
-right after it (measuring 200 rows' cells for the column widths doubles the first frame)."""
+FIRST_ROWS = 80
+"""Rows put in the table before the first frame (more than a terminal shows); the others
+follow right after it (measuring 200 rows' cells for the column widths doubles the frame)."""
 
 
 class ModelBoardScreen(Screen):
@@ -179,7 +179,7 @@ class ModelBoardScreen(Screen):
         table.clear()
         self._generation += 1
         rows = self.ordered()
-        first = max(FIRST_ROWS, self.app.size.height)
+        first = FIRST_ROWS
         for s in rows[:first]:
             table.add_row(*self.row(s), key=str(s["id"]))
         if len(rows) > first:
