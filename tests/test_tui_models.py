@@ -183,7 +183,7 @@ def test_compare_flags_an_unstable_model(db):
             await pilot.pause()
             cmp_ = app.screen
             info_text = str(cmp_.query_one("#cmp-info").render())
-            assert "UNSTABLE: 1 growing pole(s), spectral radius 1.0200" in info_text
+            assert "UNSTABLE: 1 growing pole(s), spectral radius 1.020000" in info_text
             table = cmp_.query_one("#cmp-table")
             poles = [table.get_row_at(r) for r in range(table.row_count)
                      if str(table.get_row_at(r)[0]) == "poles"][0]

@@ -28,6 +28,7 @@ from lim.tui.widgets.model_figures import (
     model_name,
     number_cell,
     pooled,
+    radius_cell,
     stability_cell,
     weakest,
 )
@@ -220,7 +221,7 @@ class ModelBoardScreen(Screen):
                 number_cell(s["trials"], "{:d}"),
                 fit_cell(weakest(pooled(head, "from_rest"))),
                 *(fit_cell(weakest(pooled(head, "kstep", h))) for h in self.horizons),
-                number_cell(s.get("spectral_radius")), stability_cell(s),
+                radius_cell(s), stability_cell(s),
                 number_cell((head or {}).get("worst_step_error_pct"), "{:.1f}")]
 
     def current_id(self) -> int | None:

@@ -23,6 +23,7 @@ from lim.tui.widgets.model_figures import (
     fit_cell,
     model_name,
     number_cell,
+    radius_cell,
     stability_cell,
     unstable_banner,
 )
@@ -108,8 +109,7 @@ class ModelCompareScreen(Screen):
                 ("checked on [trials]", *both(lambda s: str((s.get("headline") or {}).get(
                     "trials") or "-"))),
                 ("poles", stability_cell(a), stability_cell(b)),
-                ("spectral radius", number_cell(a.get("spectral_radius")),
-                 number_cell(b.get("spectral_radius"))),
+                ("spectral radius", radius_cell(a), radius_cell(b)),
                 ("largest non-integrator pole", number_cell(a.get("max_non_integrator")),
                  number_cell(b.get("max_non_integrator"))),
                 ("integrators", *both(lambda s: str(s.get("integrators")

@@ -42,6 +42,21 @@ def number_cell(value: float | None, fmt: str = "{:.4f}", style: str = "") -> Te
     return Text(fmt.format(value), style=style, justify="right")
 
 
+def radius_text(summary: dict) -> str:
+    """The spectral radius, with the digits that show a growing mode just above 1."""
+    value = summary.get("spectral_radius")
+    if value is None:
+        return "-"
+    return f"{value:.6f}" if summary.get("stable") is False else f"{value:.4f}"
+
+
+def radius_cell(summary: dict) -> Text:
+    if summary.get("spectral_radius") is None:
+        return Text("-", style="dim", justify="right")
+    return Text(radius_text(summary), justify="right",
+                style="bold red" if summary.get("stable") is False else "")
+
+
 def stability_cell(summary: dict) -> Text:
     """``stable``, ``UNSTABLE (k)`` in bold red, or ``not checked``."""
     stable = summary.get("stable")
@@ -56,7 +71,7 @@ def unstable_banner(summary: dict) -> str:
     """Markup for a screen's model line: empty for a stable model."""
     if summary.get("stable") is False:
         return (f" [bold white on red] UNSTABLE: {summary.get('unstable')} growing pole(s), "
-                f"spectral radius {summary.get('spectral_radius'):.4f} [/]")
+                f"spectral radius {radius_text(summary)} [/]")
     if summary.get("stable") is None:
         return " [dim](poles not checked)[/]"
     return ""
