@@ -326,11 +326,12 @@ class ModelDataScreen(Screen):
             lags1 = np.arange(1, auto.size + 1)
             if np.isfinite(auto).any():
                 plt.title(f"{clean(name)} autocorr.: {100 * cr['auto_outside'][k]:.0f} % "
-                          "outside 99 %")
+                          f"outside ±{band:.2f} (99 %)")
                 plt.plot(lags1, auto, color="cyan", marker="braille")
                 plt.scatter(lags1, auto, color="cyan", marker="dot")
                 top = 1.1 * max(band, float(np.nanmax(np.abs(auto))))
                 plt.ylim(-top, top)
+                _yticks(plt, np.array([-top, top]))
             else:
                 plt.title(f"{clean(name)} autocorr.: no residual")
             plt.hline(band, "red")
@@ -341,9 +342,11 @@ class ModelDataScreen(Screen):
             plot = self.query_one(f"#cross-{k}", PlotextPlot)
             plt = plot.plt
             plt.clear_figure()
-            outside = ", ".join(f"{clean(n)} {100 * cr['cross_outside'][i, k]:.0f} %"
-                                for i, n in enumerate(pr["input_names"]))
-            plt.title(f"{clean(name)} x input: {outside} outside")
+            outside = ", ".join(
+                f"{clean(n)} {100 * cr['cross_outside'][i, k]:.0f} %"
+                if np.isfinite(cr["cross"][i, k]).any() else f"{clean(n)} not varied"
+                for i, n in enumerate(pr["input_names"]))
+            plt.title(f"{clean(name)} x input, outside ±{band:.2f}: {outside}")
             colours = ["green", "magenta", "yellow", "blue"]
             for i, n in enumerate(pr["input_names"]):
                 c = cr["cross"][i, k]
@@ -355,6 +358,7 @@ class ModelDataScreen(Screen):
             top = 1.1 * max(band, float(np.nanmax(np.abs(cr["cross"][:, k])))
                             if np.isfinite(cr["cross"][:, k]).any() else band)
             plt.ylim(-top, top)
+            _yticks(plt, np.array([-top, top]))
             plt.xticks(_ticks(int(cr["lags"][0]), int(cr["lags"][-1])))
             plot.refresh()
 
