@@ -422,3 +422,49 @@ def test_rows_beyond_the_first_screenful_follow(db, monkeypatch):
             assert board.current_id() == new  # placed once its row is in
 
     run(flow())
+
+
+def test_header_click_sorts(db):
+    path, info = db
+    m = info["models"]
+
+    async def flow():
+        app = LimApp(path, reviewer="anna")
+        async with app.run_test(size=(120, 40)) as pilot:
+            board = await open_board(pilot, app)
+            table = board.query_one("#board-table")
+            x = 0
+            for key, column in table.columns.items():
+                if key.value == "rest":
+                    break
+                x += column.get_render_width(table)
+            await pilot.click("#board-table", offset=(x + 1, 0))
+            await pilot.pause()
+            assert board.sort_key == "rest" and board.descending
+            assert table_ids(board)[0] == m["n"]
+            await pilot.click("#board-table", offset=(x + 1, 0))  # again: reversed
+            await pilot.pause()
+            assert table_ids(board)[0] == m["n_unstable"]
+
+    run(flow())
+
+
+def test_a_merge_without_checks_gets_its_poles_from_its_matrices(db):
+    from lim.core.workflow import merge_models
+
+    path, info = db
+    m = info["models"]
+    with Store.open(path, create=False) as store:  # merged, never validated
+        bare, _ = merge_models(store, {"n": m["n_unstable"], "delta": m["delta"]})
+
+    async def flow():
+        app = LimApp(path, reviewer="anna")
+        async with app.run_test(size=(120, 40)) as pilot:
+            board = await open_board(pilot, app)
+            await settle(pilot, board)
+            assert board.by_id[bare]["headline"] is None
+            assert cell(board, bare, "stability") == "UNSTABLE (1)"
+            assert cell(board, bare, "rho") == "1.020000"
+            assert cell(board, bare, "rest") == "-"
+
+    run(flow())
