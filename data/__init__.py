@@ -25,17 +25,21 @@ from lim.data.migrations import SCHEMA_VERSION
 from lim.data.records import (
     AddResult,
     DecisionEvent,
+    DecisionGroup,
+    GroupPreview,
+    GroupUndo,
     PreparedTrial,
     StoredTrial,
     prepare_trial,
     trial_key,
 )
 from lim.data.store import DEFAULT_DB, Store, default_db_path
+from lim.data.trial_filter import TrialFilter
 
 __all__ = [
     "CODECS", "DEFAULT_CODEC", "DEFAULT_DB", "SCHEMA_VERSION", "AddResult", "CorruptDatabase",
-    "DamagedRecord", "DatabaseLocked",
-    "DecisionEvent", "EncodedSignals", "MissingDatabase", "NewerSchema", "NotADatabase",
-    "PreparedTrial", "Store", "StoredTrial", "UnknownId", "decode_signals", "default_db_path",
-    "encode_signals", "prepare_trial", "trial_key",
+    "DamagedRecord", "DatabaseLocked", "DecisionEvent", "DecisionGroup", "EncodedSignals",
+    "GroupPreview", "GroupUndo", "MissingDatabase", "NewerSchema", "NotADatabase",
+    "PreparedTrial", "Store", "StoredTrial", "TrialFilter", "UnknownId", "decode_signals",
+    "default_db_path", "encode_signals", "prepare_trial", "trial_key",
 ]

@@ -124,9 +124,15 @@ def _lim_checks(conn: sqlite3.Connection, report: CheckReport) -> None:
         "SELECT id FROM trials t WHERE NOT EXISTS (SELECT 1 FROM signals s "
         "WHERE s.trial_id = t.id) ORDER BY id")]
     # a trial stored "not screened" (screening_failure set) has no criteria by design
+    for extra in ("decision_groups", "screenings", "screening_verdicts"):  # schema 4
+        if extra in tables:
+            report.counts[extra] = conn.execute(f"SELECT count(*) FROM {extra}").fetchone()[0]
+    # a re-screened trial's criteria are its screening's (screening_verdicts)
+    rescreened = ("AND NOT EXISTS (SELECT 1 FROM screening_verdicts v WHERE v.trial_id = t.id) "
+                  if "screening_verdicts" in tables else "")
     report.missing_screening = [r[0] for r in conn.execute(
         "SELECT id FROM trials t WHERE screening_failure IS NULL AND NOT EXISTS "
-        "(SELECT 1 FROM criteria c WHERE c.trial_id = t.id) ORDER BY id")]
+        f"(SELECT 1 FROM criteria c WHERE c.trial_id = t.id) {rescreened}ORDER BY id")]
     report.decision_mismatch = _decision_mismatch(conn)
     if report.full:
         report.damaged = _damaged_records(conn)

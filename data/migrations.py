@@ -133,8 +133,80 @@ def _v3_plants_and_numbers(db: sqlite_utils.Database) -> None:
         db.execute("UPDATE criteria SET output = ? WHERE name = ?", (output, name))
 
 
+def _append_only(db: sqlite_utils.Database, table: str) -> None:
+    """Triggers refusing UPDATE, DELETE and an INSERT reusing an id of ``table``."""
+    for op in ("UPDATE", "DELETE"):
+        db.execute(f"CREATE TRIGGER {table}_no_{op.lower()} BEFORE {op} ON {table} "
+                   f"BEGIN SELECT RAISE(ABORT, '{table} are append-only'); END")
+    db.execute(f"CREATE TRIGGER {table}_no_replace BEFORE INSERT ON {table} "
+               f"WHEN NEW.id IS NOT NULL AND EXISTS (SELECT 1 FROM {table} WHERE id = NEW.id) "
+               f"BEGIN SELECT RAISE(ABORT, '{table} are append-only'); END")
+
+
+def _v4_groups_and_screenings(db: sqlite_utils.Database) -> None:
+    """Decisions at scale and re-screening.
+
+    - ``decision_groups`` (append-only): id, at, reviewer, verdict (approve/reject, or undo
+      for a group that took back another), comment, description (the filter or ids it was
+      made from), count (events recorded), against_screening (approvals of failed and
+      rejections of passed trials, at the time), undoes (the group an undo group took back).
+    - ``decisions.group_id``: the group a decide or undo event belongs to (NULL: single).
+    - ``screenings``: id, at, criteria (the merged criteria document, JSON), description,
+      source, plant_hash, trials, changed, completed_at. Rows are never deleted; a
+      screening is written in batches and becomes current only when ``completed_at`` is
+      set (the one update allowed, once).
+    - ``screening_verdicts`` (append-only): (screening_id, trial_id), passed,
+      failed_criteria, screening_failure, criteria (JSON list of the criterion results),
+      prev_passed, prev_failed_criteria, prev_screening_failure (the verdict it replaced,
+      so the verdict stored with the trial is never lost).
+    - ``trials.screening_id`` (the screening of the current verdict, NULL: the verdict
+      stored with the trial) and ``trials.changed`` (1 when that screening changed its
+      pass/fail verdict), derived caches like ``trials.decision``.
+    """
+    db["decision_groups"].create({
+        "id": int, "at": str, "reviewer": str, "verdict": str, "comment": str,
+        "description": str, "count": int, "against_screening": int, "undoes": int,
+    }, pk="id", foreign_keys=[("undoes", "decision_groups", "id")],
+        not_null={"at", "reviewer", "verdict", "count", "against_screening"})
+    db["decision_groups"].create_index(["reviewer", "id"])
+    db["decision_groups"].create_index(["undoes"])
+    _append_only(db, "decision_groups")
+    # ADD COLUMN keeps the decisions table and its append-only triggers as they are
+    db.execute("ALTER TABLE decisions ADD COLUMN group_id INTEGER "
+               "REFERENCES decision_groups(id)")
+    db.execute("CREATE INDEX idx_decisions_group_id ON decisions (group_id)")
+
+    db["screenings"].create({
+        "id": int, "at": str, "criteria": str, "description": str, "source": str,
+        "plant_hash": str, "trials": int, "changed": int, "completed_at": str,
+    }, pk="id", not_null={"at", "criteria"})
+    db.execute("CREATE TRIGGER screenings_no_delete BEFORE DELETE ON screenings "
+               "BEGIN SELECT RAISE(ABORT, 'screenings are append-only'); END")
+    db.execute("CREATE TRIGGER screenings_complete_once BEFORE UPDATE ON screenings "
+               "WHEN OLD.completed_at IS NOT NULL OR NEW.id IS NOT OLD.id "
+               "OR NEW.at IS NOT OLD.at OR NEW.criteria IS NOT OLD.criteria "
+               "OR NEW.description IS NOT OLD.description OR NEW.source IS NOT OLD.source "
+               "OR NEW.plant_hash IS NOT OLD.plant_hash "
+               "BEGIN SELECT RAISE(ABORT, 'screenings are append-only'); END")
+    db["screening_verdicts"].create({
+        "screening_id": int, "trial_id": int, "passed": int, "failed_criteria": str,
+        "screening_failure": str, "criteria": str, "prev_passed": int,
+        "prev_failed_criteria": str, "prev_screening_failure": str,
+    }, pk=("screening_id", "trial_id"),
+        foreign_keys=[("screening_id", "screenings", "id"), ("trial_id", "trials", "id")],
+        not_null={"passed", "criteria"})
+    db["screening_verdicts"].create_index(["trial_id", "screening_id"])
+    for op in ("UPDATE", "DELETE"):
+        db.execute(f"CREATE TRIGGER screening_verdicts_no_{op.lower()} BEFORE {op} ON "
+                   "screening_verdicts BEGIN SELECT RAISE(ABORT, 'screening verdicts are "
+                   "append-only'); END")
+    db.execute("ALTER TABLE trials ADD COLUMN screening_id INTEGER REFERENCES screenings(id)")
+    db.execute("ALTER TABLE trials ADD COLUMN changed INTEGER NOT NULL DEFAULT 0")
+    db.execute("CREATE INDEX idx_trials_screening_changed ON trials (screening_id, changed)")
+
+
 MIGRATIONS: tuple[Callable[[sqlite_utils.Database], None], ...] = (
-    _v1_initial, _v2_no_replace, _v3_plants_and_numbers)
+    _v1_initial, _v2_no_replace, _v3_plants_and_numbers, _v4_groups_and_screenings)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

@@ -98,6 +98,74 @@ class DecisionEvent:
     reviewer: str
     at: str
     comment: str | None
+    group_id: int | None = None
+    """The :class:`DecisionGroup` the event was recorded in (``None``: a single decision)."""
+
+
+@dataclass(frozen=True)
+class DecisionGroup:
+    """Decisions recorded together (one transaction), undoable together.
+
+    Attributes
+    ----------
+    id : int
+    at : str
+        UTC ISO 8601 with ms.
+    reviewer : str
+    verdict : str
+        ``"approve"``, ``"reject"``, or ``"undo"`` for a group that took back another.
+    comment, description : str or None
+        The reviewer's comment (on every event) and what the selection was (a filter in
+        the CLI form, or the ids).
+    count : int
+        Events recorded in the group.
+    against_screening : int
+        Approvals of trials that failed the screening and rejections of trials that passed
+        it, as the verdicts stood when the group was recorded.
+    undoes : int or None
+        For an undo group, the group it took back.
+    undone_by : int or None
+        The undo group that took this group back, if any.
+    """
+
+    id: int
+    at: str
+    reviewer: str
+    verdict: str
+    comment: str | None
+    description: str | None
+    count: int
+    against_screening: int
+    undoes: int | None = None
+    undone_by: int | None = None
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class GroupPreview:
+    """What a bulk decision would record: ``count`` trials, ``against_screening`` of them
+    against their automatic verdict (nothing stored)."""
+
+    count: int
+    against_screening: int
+    trial_ids: list[int]
+
+
+@dataclass(frozen=True)
+class GroupUndo:
+    """Outcome of :meth:`lim.data.Store.undo_group`.
+
+    ``group`` is the new undo group; ``undone`` events were taken back, ``skipped`` were no
+    longer the standing decision of their trial (a later decision superseded them) and were
+    left alone (``skipped_trials``).
+    """
+
+    group: DecisionGroup
+    undone: int
+    skipped: int
+    skipped_trials: list[int]
 
 
 @dataclass(frozen=True)
@@ -124,6 +192,9 @@ class StoredTrial:
     decision: str | None
     reviewer: str | None
     decided_at: str | None
+    screening_id: int | None = None
+    """The screening whose verdict :attr:`verdict` is (``None``: the one stored with the
+    trial)."""
 
     @property
     def spec(self) -> TrialSpec | None:
@@ -238,7 +309,8 @@ def prepare_batch(results: list, verdicts: list, plant_name: str | None,
 
 
 def stored_trial(row: dict, signals: dict, criteria: list[dict]) -> StoredTrial:
-    """Build a :class:`StoredTrial` from its ``trials`` row, ``signals`` row and criteria."""
+    """Build a :class:`StoredTrial` from its ``trials`` row, ``signals`` row and criteria
+    (rows of ``criteria``, or of the current screening's stored criteria: same keys)."""
     enc = EncodedSignals(signals["codec"], signals["n_samples"], signals["n_inputs"],
                          signals["dt_s"], signals["t0_s"], signals["du"], signals["dy"],
                          signals["t"], signals.get("n_outputs") or 3, signals.get("ua"))
@@ -256,7 +328,17 @@ def stored_trial(row: dict, signals: dict, criteria: list[dict]) -> StoredTrial:
     return StoredTrial(row["id"], row["key"], row["campaign_id"], row["channel"], row["std"],
                        row["period_s"], row["seed"], row["plant_name"], row["plant_hash"],
                        row["software_version"], row["created_at"], result, verdict,
-                       row["decision"], row["reviewer"], row["decided_at"])
+                       row["decision"], row["reviewer"], row["decided_at"],
+                       row.get("screening_id"))
+
+
+def criterion_rows(verdict: Verdict) -> list[dict]:
+    """A verdict's criteria as the rows :func:`stored_trial` reads (JSON-ready; NaN and
+    ``inf`` as ``None``)."""
+    return [{"name": c.name, "value": _nan_to_none(c.value), "limit_text": c.limit,
+             "passed": int(bool(c.passed)), "unit": c.unit, "description": c.description,
+             "low": float(c.low), "high": None if np.isinf(c.high) else float(c.high),
+             "quiet": c.quiet, "output": c.output} for c in verdict.criteria]
 
 
 def _or(value, default: float) -> float:

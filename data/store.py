@@ -13,7 +13,10 @@ Schema (version :data:`lim.data.migrations.SCHEMA_VERSION`, in ``PRAGMA user_ver
     plant_hash, software_version, status (ok/failed), reason, passed (0/1),
     failed_criteria (comma-separated names), screening_failure, clipped_fraction, pose0
     (JSON [x0 m, y0 m, psi0 deg]), meta (JSON), created_at, and the *derived* current
-    decision: decision (approve/reject/NULL = pending), reviewer, decided_at.
+    decision: decision (approve/reject/NULL = pending), reviewer, decided_at; and the
+    *derived* current screening: screening_id (NULL: the verdict stored with the trial),
+    changed (1 when that screening flipped pass/fail); passed, failed_criteria and
+    screening_failure are the current screening's.
 ``signals``
     trial_id, codec, n_samples, n_inputs, dt_s, t0_s, du, dy (blobs, see
     :mod:`lim.data.codec`), t (blob, only when the time axis is not uniform bit for bit).
@@ -21,9 +24,16 @@ Schema (version :data:`lim.data.migrations.SCHEMA_VERSION`, in ``PRAGMA user_ver
     (trial_id, position), name, value (NULL for NaN), limit_text, passed, unit, description.
 ``decisions``
     id, trial_id, event (decide/undo/comment), verdict (approve/reject for decide),
-    cancels (the decide event an undo cancels), reviewer, at (UTC ISO, ms), comment.
+    cancels (the decide event an undo cancels), reviewer, at (UTC ISO, ms), comment,
+    group_id (the decision group, NULL for a single decision).
     Append-only: triggers abort any UPDATE or DELETE. The history is the truth; the
     ``trials.decision`` cache is rewritten from it in the same transaction.
+``decision_groups``
+    id, at, reviewer, verdict (approve/reject/undo), comment, description (the selection),
+    count, against_screening, undoes (for an undo group). Append-only.
+``screenings``, ``screening_verdicts``
+    Re-screenings: a screening's criteria document and, per trial, its verdict and the one
+    it replaced. Append-only; a screening is current once ``completed_at`` is set.
 ``models``
     id, kind (simo/mimo), channel, model_order, ts_s, payload (JSON matrices), options,
     provenance, fit (JSON), software_version, created_at.
@@ -72,6 +82,9 @@ from lim.data.records import (
     TRIAL_COLUMNS,
     AddResult,
     DecisionEvent,
+    DecisionGroup,
+    GroupPreview,
+    GroupUndo,
     PreparedTrial,
     StoredTrial,
     from_json,
@@ -81,6 +94,7 @@ from lim.data.records import (
     to_json,
     utc_now,
 )
+from lim.data.trial_filter import TrialFilter, merge_ranges
 
 DEFAULT_DB = "lim.db"
 VERDICTS = ("approve", "reject")
@@ -91,7 +105,12 @@ ORDER_COLUMNS = ("id", "channel", "std", "period_s", "seed", "passed", "failed_c
 
 _LIST_COLUMNS = ("id, key, campaign_id, source, channel, std, period_s, seed, status, "
                  "plant_hash, signal_kind, passed, failed_criteria, clipped_fraction, decision, "
-                 "reviewer, decided_at, created_at")
+                 "reviewer, decided_at, created_at, screening_id, changed")
+_EVENT_COLUMNS = "id, trial_id, event, verdict, cancels, reviewer, at, comment, group_id"
+_GROUP_COLUMNS = ("g.id, g.at, g.reviewer, g.verdict, g.comment, g.description, g.count, "
+                  "g.against_screening, g.undoes, (SELECT min(u.id) FROM decision_groups u "
+                  "WHERE u.undoes = g.id) AS undone_by")
+_CHUNK = 500
 
 
 def default_db_path(path: str | os.PathLike | None = None) -> str:
@@ -438,17 +457,21 @@ class Store:
     def list_trials(self, channel: str | None = None, passed: bool | None = None,
                     decision: str | None = None, campaign_id: int | None = None,
                     source: str | None = None, limit: int | None = None, offset: int = 0,
-                    order_by: str = "id") -> list[dict]:
+                    order_by: str = "id", *, where: TrialFilter | None = None) -> list[dict]:
         """Trials as dicts, without signals (fast: indexed columns only).
 
         Keys: id, key, campaign_id, source, channel, std, period_s, seed, status,
         plant_hash, signal_kind, passed (bool), failed (list of criterion names),
-        clipped_fraction, decision (approve/reject/None), reviewer, decided_at, created_at.
+        clipped_fraction, decision (approve/reject/None), reviewer, decided_at, created_at,
+        screening_id (the screening of the current verdict, ``None``: the verdict stored
+        with the trial), changed (bool: that screening changed the pass/fail verdict).
 
-        ``decision`` filters by ``"approve"``, ``"reject"`` or ``"pending"``; ``order_by``
-        is one of :data:`ORDER_COLUMNS`, prefixed by ``-`` for descending.
+        ``decision`` filters by ``"approve"``, ``"reject"`` or ``"pending"``; ``where`` is
+        a :class:`~lim.data.trial_filter.TrialFilter` (the keyword filters given override
+        its fields); ``order_by`` is one of :data:`ORDER_COLUMNS`, prefixed by ``-`` for
+        descending.
         """
-        where, params = self._filters(channel, passed, decision, campaign_id, source)
+        where, params = self._where(where, channel, passed, decision, campaign_id, source)
         column = order_by.removeprefix("-")
         if column not in ORDER_COLUMNS:
             raise BadInput(f"order_by: expected one of {', '.join(ORDER_COLUMNS)} "
@@ -470,16 +493,23 @@ class Store:
             r["passed"] = r["passed"] == 1
             fc = r.pop("failed_criteria")
             r["failed"] = fc.split(",") if fc else []
+            r["changed"] = r["changed"] == 1
             rows.append(r)
         return rows
 
     def count_trials(self, channel: str | None = None, passed: bool | None = None,
                      decision: str | None = None, campaign_id: int | None = None,
-                     source: str | None = None) -> int:
+                     source: str | None = None, *, where: TrialFilter | None = None) -> int:
         """How many trials :meth:`list_trials` would return without limit."""
-        where, params = self._filters(channel, passed, decision, campaign_id, source)
+        where, params = self._where(where, channel, passed, decision, campaign_id, source)
         with self._read() as c:
             return c.execute(f"SELECT count(*) FROM trials{where}", params).fetchone()[0]
+
+    def trial_ids(self, where: TrialFilter | None = None) -> list[int]:
+        """Ids of the trials ``where`` selects (all without it), ascending."""
+        sql, params = self._where(where)
+        with self._read() as c:
+            return [r[0] for r in c.execute(f"SELECT id FROM trials{sql} ORDER BY id", params)]
 
     def count_by_channel(self) -> dict[str, dict[str, int]]:
         """Per channel: ``trials``, ``passed``, ``approved``, ``rejected``, ``pending``."""
@@ -498,8 +528,14 @@ class Store:
             if row is None:
                 raise UnknownId(f"trial {trial_id!r}: no such trial in {self.path}")
             signals = _one(c, "SELECT * FROM signals WHERE trial_id = ?", (trial_id,))
-            criteria = _all(c, "SELECT * FROM criteria WHERE trial_id = ? ORDER BY position",
-                            (trial_id,))
+            if row.get("screening_id") is None:
+                criteria = _all(c, "SELECT * FROM criteria WHERE trial_id = ? ORDER BY "
+                                   "position", (trial_id,))
+            else:  # re-screened: the current screening's criteria
+                text = c.execute("SELECT criteria FROM screening_verdicts WHERE "
+                                 "screening_id = ? AND trial_id = ?",
+                                 (row["screening_id"], trial_id)).fetchone()
+                criteria = from_json(text[0]) if text else []
         if signals is None:  # impossible by construction: rows are inserted together
             raise DamagedRecord(f"{self.path}: trial {trial_id} has no signals; lim-core "
                                 f"check lists every damaged record")
@@ -515,9 +551,10 @@ class Store:
         return [self.get_trial(i).result for i in trial_ids]
 
     def next_pending(self, after_id: int | None = None, channel: str | None = None,
-                     passed: bool | None = None) -> int | None:
+                     passed: bool | None = None, *, where: TrialFilter | None = None
+                     ) -> int | None:
         """The smallest id > ``after_id`` with no standing decision, or ``None``."""
-        where, params = self._filters(channel, passed, "pending", None, None)
+        where, params = self._where(where, channel, passed, "pending")
         where += " AND id > ?"
         params.append(-1 if after_id is None else int(after_id))
         with self._read() as c:
@@ -539,29 +576,19 @@ class Store:
         return [r[0] for r in rows]
 
     @staticmethod
-    def _filters(channel, passed, decision, campaign_id, source) -> tuple[str, list]:
-        clauses, params = [], []
-        if channel is not None:
-            _check_channel(channel)
-            clauses.append("channel = ?")
-            params.append(channel)
-        if passed is not None:
-            clauses.append("passed = ?")
-            params.append(int(bool(passed)))
-        if decision is not None:
-            if decision not in DECISION_FILTERS:
-                raise BadInput(f"decision: expected one of {', '.join(DECISION_FILTERS)}, "
-                               f"got {decision!r}")
-            clauses.append("decision IS NULL" if decision == "pending" else "decision = ?")
-            if decision != "pending":
-                params.append(decision)
-        if campaign_id is not None:
-            clauses.append("campaign_id = ?")
-            params.append(int(campaign_id))
-        if source is not None:
-            clauses.append("source = ?")
-            params.append(source)
-        return (" WHERE " + " AND ".join(clauses) if clauses else " WHERE 1"), params
+    def _where(where: TrialFilter | None = None, channel=None, passed=None, decision=None,
+               campaign_id=None, source=None) -> tuple[str, list]:
+        """The SQL of ``where`` with the keyword filters of the older API set over it."""
+        if decision is not None and decision not in DECISION_FILTERS:
+            raise BadInput(f"decision: expected one of {', '.join(DECISION_FILTERS)}, "
+                           f"got {decision!r}")
+        if where is not None and not isinstance(where, TrialFilter):
+            raise BadInput(f"where: expected a TrialFilter, got {type(where).__name__}")
+        chosen = (where or TrialFilter()).merged(
+            channel=channel, passed=None if passed is None else bool(passed),
+            decision=decision, campaign_id=None if campaign_id is None else int(campaign_id),
+            source=source)
+        return chosen.to_sql()
 
     # ----------------------------------------------------------------- decisions
 
@@ -588,8 +615,8 @@ class Store:
     def decision_event(self, event_id: int) -> DecisionEvent:
         """One event of the decision history by id."""
         with self._read() as c:
-            row = c.execute("SELECT id, trial_id, event, verdict, cancels, reviewer, at, "
-                            "comment FROM decisions WHERE id = ?", (event_id,)).fetchone()
+            row = c.execute(f"SELECT {_EVENT_COLUMNS} FROM decisions WHERE id = ?",
+                            (event_id,)).fetchone()
         if row is None:
             raise UnknownId(f"decision event {event_id!r}: no such event in {self.path}")
         return DecisionEvent(*row)
@@ -620,6 +647,229 @@ class Store:
                               "decided_at = ? WHERE id = ?", [(reviewer, at, t) for t in pending])
                 done.extend(pending)
         return done
+
+    # ----------------------------------------------------------------- decisions at scale
+
+    def group_preview(self, selection: Iterable[int] | TrialFilter, verdict: str
+                      ) -> GroupPreview:
+        """What :meth:`decide_group` would record, without storing anything.
+
+        Raises
+        ------
+        BadInput
+            ``verdict`` is not approve/reject, or the selection is empty.
+        UnknownId
+            An id of ``selection`` is not stored.
+        """
+        _check_verdict(verdict)
+        with self._read() as c:
+            ids = self._selection(c, selection)
+            return GroupPreview(len(ids), self._against(c, ids, verdict), ids)
+
+    def decide_group(self, selection: Iterable[int] | TrialFilter, verdict: str,
+                     reviewer: str, comment: str | None = None,
+                     description: str | None = None) -> DecisionGroup:
+        """Record ``verdict`` on every selected trial in ONE transaction, as one group.
+
+        Each trial gets its own decide event (its history reads as if decided one by one);
+        the events share the new group's id, so :meth:`undo_group` takes them back
+        together. A :class:`~lim.data.trial_filter.TrialFilter` is resolved inside the
+        transaction: the count recorded is the count decided.
+
+        Parameters
+        ----------
+        selection : iterable of int, or TrialFilter
+        verdict : {"approve", "reject"}
+        reviewer : str
+        comment : str, optional
+            Stored on every event of the group.
+        description : str, optional
+            What the selection was; default the filter's CLI form or the id ranges.
+
+        Returns
+        -------
+        DecisionGroup
+            With ``count`` and ``against_screening`` (approvals of failed trials and
+            rejections of passed ones, as they stood).
+
+        Raises
+        ------
+        BadInput
+            Bad verdict or reviewer, or an empty selection (nothing stored).
+        UnknownId
+            An id that is not stored (nothing stored).
+        """
+        _check_verdict(verdict)
+        _check_reviewer(reviewer)
+        if description is None:
+            description = (selection.describe() if isinstance(selection, TrialFilter)
+                           else None)
+        with self._write() as c:
+            ids = self._selection(c, selection)
+            if description is None:
+                description = "ids " + _ranges_text(ids)
+            against = self._against(c, ids, verdict)
+            at = utc_now()
+            gid = c.execute("INSERT INTO decision_groups (at, reviewer, verdict, comment, "
+                            "description, count, against_screening, undoes) VALUES "
+                            "(?, ?, ?, ?, ?, ?, ?, NULL)",
+                            (at, reviewer, verdict, comment, description, len(ids), against)
+                            ).lastrowid
+            c.executemany("INSERT INTO decisions (trial_id, event, verdict, cancels, reviewer, "
+                          "at, comment, group_id) VALUES (?, 'decide', ?, NULL, ?, ?, ?, ?)",
+                          [(t, verdict, reviewer, at, comment, gid) for t in ids])
+            c.executemany("UPDATE trials SET decision = ?, reviewer = ?, decided_at = ? "
+                          "WHERE id = ?", [(verdict, reviewer, at, t) for t in ids])
+            return DecisionGroup(gid, at, reviewer, verdict, comment, description, len(ids),
+                                 against)
+
+    def undo_group(self, group_id: int, reviewer: str, comment: str | None = None
+                   ) -> GroupUndo:
+        """Take back, in ONE transaction, the events of a group still standing.
+
+        Each event of group ``group_id`` that is still its trial's standing decision gets
+        an undo event (as :meth:`undo` with ``event_id`` would); an event a later decision
+        superseded is left alone and counted in ``skipped``. The undo events form a new
+        group (verdict ``"undo"``, ``undoes`` = ``group_id``).
+
+        Raises
+        ------
+        UnknownId
+            No such group.
+        BadInput
+            The group is another reviewer's, is itself an undo, was already undone, or has
+            no event left to take back (nothing stored).
+        """
+        _check_reviewer(reviewer)
+        with self._write() as c:
+            g = self._group(c, group_id)
+            if g.verdict == "undo":
+                raise BadInput(f"group {g.id}: is itself the undo of group {g.undoes}; "
+                               "decide again instead")
+            if g.undone_by is not None:
+                raise BadInput(f"group {g.id}: already undone by group {g.undone_by}")
+            if g.reviewer != reviewer:
+                raise BadInput(f"group {g.id}: is {g.reviewer}'s ({g.verdict} of {g.count} "
+                               f"trials at {g.at}), not {reviewer}'s; only its reviewer can "
+                               "undo it")
+            events = c.execute("SELECT id, trial_id FROM decisions WHERE group_id = ? AND "
+                               "event = 'decide' ORDER BY id", (g.id,)).fetchall()
+            histories = self._histories(c, [t for _, t in events])
+            undo, skipped = [], []
+            for eid, tid in events:
+                standing = standing_decision(histories[tid])
+                (undo if standing is not None and standing.id == eid else skipped).append(
+                    (eid, tid))
+            if not undo:
+                raise BadInput(f"group {g.id}: nothing to take back, all {len(events)} of its "
+                               "decisions were superseded by later ones")
+            at = utc_now()
+            description = f"undo of group {g.id}"
+            gid = c.execute("INSERT INTO decision_groups (at, reviewer, verdict, comment, "
+                            "description, count, against_screening, undoes) VALUES "
+                            "(?, ?, 'undo', ?, ?, ?, 0, ?)",
+                            (at, reviewer, comment, description, len(undo), g.id)).lastrowid
+            updates = []
+            for eid, tid in undo:
+                new_id = c.execute("INSERT INTO decisions (trial_id, event, verdict, cancels, "
+                                   "reviewer, at, comment, group_id) VALUES "
+                                   "(?, 'undo', NULL, ?, ?, ?, ?, ?)",
+                                   (tid, eid, reviewer, at, comment, gid)).lastrowid
+                new = DecisionEvent(new_id, tid, "undo", None, eid, reviewer, at, comment, gid)
+                current = standing_decision([*histories[tid], new])
+                updates.append((current and current.verdict, current and current.reviewer,
+                                current and current.at, tid))
+            c.executemany("UPDATE trials SET decision = ?, reviewer = ?, decided_at = ? "
+                          "WHERE id = ?", updates)
+            group = DecisionGroup(gid, at, reviewer, "undo", comment, description, len(undo),
+                                  0, g.id)
+        return GroupUndo(group, len(undo), len(skipped), sorted(t for _, t in skipped))
+
+    def decision_groups(self, reviewer: str | None = None) -> list[DecisionGroup]:
+        """Every decision group (of ``reviewer`` when given), oldest first."""
+        sql, params = f"SELECT {_GROUP_COLUMNS} FROM decision_groups g", []
+        if reviewer is not None:
+            sql, params = sql + " WHERE g.reviewer = ?", [reviewer]
+        with self._read() as c:
+            return [DecisionGroup(*r) for r in c.execute(sql + " ORDER BY g.id", params)]
+
+    def decision_group(self, group_id: int) -> DecisionGroup:
+        """One group by id (:class:`UnknownId` when there is none)."""
+        with self._read() as c:
+            return self._group(c, group_id)
+
+    def last_group(self, reviewer: str) -> DecisionGroup | None:
+        """``reviewer``'s newest approve/reject group not undone yet (what the TUI's U takes
+        back), or ``None``."""
+        with self._read() as c:
+            row = c.execute(f"SELECT {_GROUP_COLUMNS} FROM decision_groups g WHERE "
+                            "g.reviewer = ? AND g.verdict != 'undo' AND NOT EXISTS (SELECT 1 "
+                            "FROM decision_groups u WHERE u.undoes = g.id) ORDER BY g.id DESC "
+                            "LIMIT 1", (reviewer,)).fetchone()
+        return None if row is None else DecisionGroup(*row)
+
+    def standing_comments(self, trial_ids: Iterable[int]) -> dict[int, str | None]:
+        """Per trial, the comment that stands: the latest of its standing decision's comment
+        and its comment-only events (``None``: no comment)."""
+        with self._read() as c:
+            histories = self._histories(c, [int(t) for t in trial_ids])
+        out: dict[int, str | None] = {}
+        for tid, history in histories.items():
+            standing = standing_decision(history)
+            text = None
+            for e in history:
+                if e.comment and (e.event == "comment" or (standing and e.id == standing.id)):
+                    text = e.comment
+            out[tid] = text
+        return out
+
+    def _group(self, c: sqlite3.Connection, group_id) -> DecisionGroup:
+        row = c.execute(f"SELECT {_GROUP_COLUMNS} FROM decision_groups g WHERE g.id = ?",
+                        (group_id,)).fetchone()
+        if row is None:
+            raise UnknownId(f"group {group_id!r}: no such decision group in {self.path}")
+        return DecisionGroup(*row)
+
+    def _selection(self, c: sqlite3.Connection, selection) -> list[int]:
+        """The stored trial ids of ``selection`` (ids or a filter), ascending, non-empty."""
+        if isinstance(selection, TrialFilter):
+            where, params = selection.to_sql()
+            ids = [r[0] for r in c.execute(f"SELECT id FROM trials{where} ORDER BY id",
+                                           params)]
+            if not ids:
+                raise BadInput(f"selection: no trial matches {selection.describe()!r}")
+            return ids
+        if isinstance(selection, str | bytes):
+            raise BadInput("selection: expected trial ids or a TrialFilter")
+        try:
+            ids = sorted({int(i) for i in selection})
+        except (TypeError, ValueError):
+            raise BadInput("selection: expected trial ids or a TrialFilter") from None
+        if not ids:
+            raise BadInput("selection: no trials given")
+        found: set[int] = set()
+        for start in range(0, len(ids), _CHUNK):
+            chunk = ids[start:start + _CHUNK]
+            found.update(r[0] for r in c.execute(
+                f"SELECT id FROM trials WHERE id IN ({', '.join('?' * len(chunk))})", chunk))
+        missing = [i for i in ids if i not in found]
+        if missing:
+            what = "trial" if len(missing) == 1 else "trials"
+            raise UnknownId(f"{what} {_ranges_text(missing)}: no such trial in {self.path} "
+                            "(nothing decided)")
+        return ids
+
+    @staticmethod
+    def _against(c: sqlite3.Connection, ids: list[int], verdict: str) -> int:
+        """How many of ``ids`` ``verdict`` contradicts (approve failed / reject passed)."""
+        contradicted = 0 if verdict == "approve" else 1
+        n = 0
+        for start in range(0, len(ids), _CHUNK):
+            chunk = ids[start:start + _CHUNK]
+            n += c.execute(f"SELECT count(*) FROM trials WHERE id IN "
+                           f"({', '.join('?' * len(chunk))}) AND passed = ?",
+                           [*chunk, contradicted]).fetchone()[0]
+        return n
 
     def comment(self, trial_id: int, reviewer: str, text: str) -> DecisionEvent:
         """A comment-only event: the current decision is unchanged."""
@@ -675,13 +925,153 @@ class Store:
 
     @staticmethod
     def _history(c: sqlite3.Connection, trial_id: int) -> list[DecisionEvent]:
-        rows = c.execute("SELECT id, trial_id, event, verdict, cancels, reviewer, at, comment "
-                         "FROM decisions WHERE trial_id = ? ORDER BY id", (trial_id,))
+        rows = c.execute(f"SELECT {_EVENT_COLUMNS} FROM decisions WHERE trial_id = ? "
+                         "ORDER BY id", (trial_id,))
         return [DecisionEvent(*r) for r in rows.fetchall()]
+
+    @staticmethod
+    def _histories(c: sqlite3.Connection, trial_ids: Sequence[int]
+                   ) -> dict[int, list[DecisionEvent]]:
+        """The history of each of ``trial_ids`` (a trial without events: an empty list)."""
+        out: dict[int, list[DecisionEvent]] = {int(t): [] for t in trial_ids}
+        ids = list(out)
+        for start in range(0, len(ids), _CHUNK):
+            chunk = ids[start:start + _CHUNK]
+            marks = ", ".join("?" * len(chunk))
+            for r in c.execute(f"SELECT {_EVENT_COLUMNS} FROM decisions WHERE trial_id IN "
+                               f"({marks}) ORDER BY id", chunk):
+                out[r[1]].append(DecisionEvent(*r))
+        return out
 
     def _require_trial(self, c: sqlite3.Connection, trial_id) -> None:
         if not c.execute("SELECT 1 FROM trials WHERE id = ?", (trial_id,)).fetchone():
             raise UnknownId(f"trial {trial_id!r}: no such trial in {self.path}")
+
+    # ----------------------------------------------------------------- re-screening
+
+    def begin_screening(self, criteria: dict, description: str | None = None,
+                        source: str | None = None, plant_hash: str | None = None) -> int:
+        """Start a screening (not current until :meth:`complete_screening`); its id.
+
+        ``criteria`` is the merged criteria document (JSON-serialisable) the verdicts are
+        judged by; it is stored with the screening.
+        """
+        with self._write() as c:
+            return c.execute("INSERT INTO screenings (at, criteria, description, source, "
+                             "plant_hash, trials, changed, completed_at) VALUES "
+                             "(?, ?, ?, ?, ?, 0, 0, NULL)",
+                             (utc_now(), to_json(criteria), description, source, plant_hash)
+                             ).lastrowid
+
+    def add_screening_verdicts(self, screening_id: int,
+                               rows: Sequence[tuple[int, Verdict]]) -> int:
+        """Store one batch of ``(trial_id, verdict)`` of an unfinished screening (one
+        transaction); returns how many. Each row keeps the verdict it will replace.
+
+        Raises
+        ------
+        UnknownId
+            No such screening or trial.
+        BadInput
+            The screening is complete already, or a trial is given twice.
+        """
+        from lim.data.records import criterion_rows
+
+        with self._write() as c:
+            self._open_screening(c, screening_id)
+            ids = [int(t) for t, _ in rows]
+            prev = {}
+            for start in range(0, len(ids), _CHUNK):
+                chunk = ids[start:start + _CHUNK]
+                prev.update((r[0], r[1:]) for r in c.execute(
+                    "SELECT id, passed, failed_criteria, screening_failure FROM trials WHERE "
+                    f"id IN ({', '.join('?' * len(chunk))})", chunk))
+            missing = [t for t in ids if t not in prev]
+            if missing:
+                raise UnknownId(f"trials {_ranges_text(missing)}: no such trial in "
+                                f"{self.path}")
+            values = [(screening_id, tid, int(v.passed), ",".join(v.failed_names), v.failure,
+                       to_json(criterion_rows(v)), *prev[tid]) for tid, v in
+                      zip(ids, (v for _, v in rows), strict=True)]
+            try:
+                c.executemany("INSERT INTO screening_verdicts (screening_id, trial_id, passed, "
+                              "failed_criteria, screening_failure, criteria, prev_passed, "
+                              "prev_failed_criteria, prev_screening_failure) VALUES "
+                              "(?, ?, ?, ?, ?, ?, ?, ?, ?)", values)
+            except sqlite3.IntegrityError as exc:
+                if "UNIQUE" not in str(exc):
+                    raise
+                raise BadInput(f"screening {screening_id}: a trial was given twice") from None
+        return len(values)
+
+    def complete_screening(self, screening_id: int) -> dict:
+        """Make a screening current (one transaction): every trial it screened takes its
+        verdict; returns ``{"id", "trials", "changed"}`` (``changed``: pass/fail flipped).
+        Analyst decisions are not touched."""
+        with self._write() as c:
+            self._open_screening(c, screening_id)
+            n = c.execute("SELECT count(*) FROM screening_verdicts WHERE screening_id = ?",
+                          (screening_id,)).fetchone()[0]
+            c.execute("UPDATE trials SET changed = (trials.passed != v.passed), "
+                      "passed = v.passed, failed_criteria = v.failed_criteria, "
+                      "screening_failure = v.screening_failure, screening_id = v.screening_id "
+                      "FROM screening_verdicts v WHERE v.screening_id = ? AND "
+                      "v.trial_id = trials.id", (screening_id,))
+            changed = c.execute("SELECT count(*) FROM trials WHERE screening_id = ? AND "
+                                "changed = 1", (screening_id,)).fetchone()[0]
+            c.execute("UPDATE screenings SET trials = ?, changed = ?, completed_at = ? "
+                      "WHERE id = ?", (n, changed, utc_now(), screening_id))
+        return {"id": screening_id, "trials": n, "changed": changed}
+
+    def current_screening(self) -> dict | None:
+        """The latest complete screening (``None``: every verdict is the one stored with its
+        trial). Keys: id, at, criteria (decoded), description, source, plant_hash, trials,
+        changed, completed_at."""
+        with self._read() as c:
+            row = _one(c, "SELECT * FROM screenings WHERE completed_at IS NOT NULL "
+                          "ORDER BY id DESC LIMIT 1")
+        if row is not None:
+            row["criteria"] = from_json(row["criteria"])
+        return row
+
+    def screenings(self) -> list[dict]:
+        """Every complete screening, oldest first (criteria decoded)."""
+        with self._read() as c:
+            rows = _all(c, "SELECT * FROM screenings WHERE completed_at IS NOT NULL "
+                           "ORDER BY id")
+        for r in rows:
+            r["criteria"] = from_json(r["criteria"])
+        return rows
+
+    def screening_history(self, trial_id: int) -> list[dict]:
+        """The trial's verdicts, oldest first: the one stored with it (``screening_id``
+        ``None``), then one per complete screening that judged it. Keys: screening_id,
+        passed (bool), failed (list), failure."""
+        with self._read() as c:
+            self._require_trial(c, trial_id)
+            rows = c.execute("SELECT v.screening_id, v.passed, v.failed_criteria, "
+                             "v.screening_failure, v.prev_passed, v.prev_failed_criteria, "
+                             "v.prev_screening_failure FROM screening_verdicts v JOIN "
+                             "screenings s ON s.id = v.screening_id WHERE v.trial_id = ? AND "
+                             "s.completed_at IS NOT NULL ORDER BY v.screening_id",
+                             (trial_id,)).fetchall()
+            now = c.execute("SELECT passed, failed_criteria, screening_failure FROM trials "
+                            "WHERE id = ?", (trial_id,)).fetchone()
+        first = rows[0][4:] if rows else now
+
+        def entry(sid, passed, failed, failure):
+            return {"screening_id": sid, "passed": passed == 1,
+                    "failed": failed.split(",") if failed else [], "failure": failure}
+
+        return [entry(None, *first)] + [entry(*r[:4]) for r in rows]
+
+    def _open_screening(self, c: sqlite3.Connection, screening_id) -> None:
+        row = c.execute("SELECT completed_at FROM screenings WHERE id = ?",
+                        (screening_id,)).fetchone()
+        if row is None:
+            raise UnknownId(f"screening {screening_id!r}: no such screening in {self.path}")
+        if row[0] is not None:
+            raise BadInput(f"screening {screening_id}: already complete (at {row[0]})")
 
     # ----------------------------------------------------------------- models
 
@@ -774,6 +1164,24 @@ def standing_decision(history: Sequence[DecisionEvent]) -> DecisionEvent | None:
 
 def _check_channel(channel: str) -> None:
     check_name("channel", channel)
+
+
+def _check_verdict(verdict: str) -> None:
+    if verdict not in VERDICTS:
+        raise BadInput(f"decision: expected approve or reject, got {verdict!r}")
+
+
+def _check_reviewer(reviewer) -> None:
+    if not isinstance(reviewer, str) or not reviewer.strip():
+        raise BadInput(f"reviewer: must be a non-empty name, got {reviewer!r}")
+
+
+def _ranges_text(ids: Sequence[int], at_most: int = 12) -> str:
+    """``1-50, 60, 70-72`` (the first ``at_most`` ranges, then how many more)."""
+    ranges = merge_ranges([(i, i) for i in ids])
+    text = ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in ranges[:at_most])
+    return text + (f", ... ({len(ranges) - at_most} more ranges)" if len(ranges) > at_most
+                   else "")
 
 
 def _one(c: sqlite3.Connection, sql: str, params: Sequence = ()) -> dict | None:

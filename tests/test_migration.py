@@ -1,10 +1,11 @@
-"""A database written by the previous lim (schema 2) opens, migrates and keeps everything."""
+"""Databases written by earlier lims (schemas 2 and 3) open, migrate and keep everything."""
 
 from __future__ import annotations
 
 import sqlite3
 
 import numpy as np
+import pytest
 import sqlite_utils
 
 from lim.data import Store
@@ -12,13 +13,13 @@ from lim.data.codec import encode_array
 from lim.data.migrations import MIGRATIONS, SCHEMA_VERSION
 
 
-def _schema_2(path):
-    """Tables as schema 2 made them, and one trial as lim 0.1 stored it."""
+def _schema_2(path, version=2):
+    """Tables as schema ``version`` (2 or 3) made them, and one trial as lim 0.1 stored it."""
     conn = sqlite3.connect(path, isolation_level=None)
     db = sqlite_utils.Database(conn)
-    for k in range(2):
+    for k in range(version):
         MIGRATIONS[k](db)
-    conn.execute("PRAGMA user_version = 2")
+    conn.execute(f"PRAGMA user_version = {version}")
     t = np.arange(101) * 0.1
     du = np.column_stack([np.sin(t), np.zeros_like(t)])
     dy = np.column_stack([np.cumsum(du[:, 0]) * 0.1, 0 * t, 0 * t])
@@ -46,7 +47,7 @@ def test_a_schema_2_database_migrates_with_its_trials_limits_and_decisions(tmp_p
     path = tmp_path / "old.db"
     dy = _schema_2(path)
     with Store.open(path) as store:
-        assert store.schema_version == SCHEMA_VERSION == 3
+        assert store.schema_version == SCHEMA_VERSION == 4
         trial = store.get_trial(1)
         np.testing.assert_array_equal(trial.result.dy, dy)
         assert trial.result.ua is None
@@ -63,3 +64,38 @@ def test_a_schema_2_database_migrates_with_its_trials_limits_and_decisions(tmp_p
         assert info.output_names == ("dx", "dy", "dpsi")  # the built-in ship's, by name
     with sqlite3.connect(path) as conn:
         assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_an_old_database_migrates_to_groups_and_screenings_keeping_its_decisions(tmp_path,
+                                                                                  version):
+    path = tmp_path / "old.db"
+    _schema_2(path, version)
+    with sqlite3.connect(path) as conn:  # a second decision and an undo, as lim 0.1 wrote
+        conn.execute("INSERT INTO decisions (trial_id, event, verdict, reviewer, at, comment) "
+                     "VALUES (1, 'decide', 'approve', 'bob', '2026-01-03T00:00:00.000Z', "
+                     "'fine after all')")
+        conn.execute("INSERT INTO decisions (trial_id, event, cancels, reviewer, at) VALUES "
+                     "(1, 'undo', 2, 'bob', '2026-01-04T00:00:00.000Z')")
+    with Store.open(path) as store:
+        assert store.schema_version == 4
+        history = store.decision_history(1)
+        assert [(e.event, e.verdict, e.reviewer, e.group_id) for e in history] == [
+            ("decide", "reject", "ann", None), ("decide", "approve", "bob", None),
+            ("undo", None, "bob", None)]
+        assert store.current_decision(1).reviewer == "ann"
+        row = store.list_trials()[0]
+        assert (row["decision"], row["screening_id"], row["changed"]) == ("reject", None,
+                                                                          False)
+        assert store.decision_groups() == [] and store.current_screening() is None
+        group = store.decide_group([1], "approve", "cy")  # the new tables work
+        assert (group.count, group.against_screening) == (1, 1)  # trial 1 failed screening
+        assert store.decision_history(1)[-1].group_id == group.id
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        for sql in ("UPDATE decisions SET verdict = 'approve'", "DELETE FROM decisions",
+                    "UPDATE decision_groups SET count = 0", "DELETE FROM decision_groups",
+                    "INSERT OR REPLACE INTO decisions (id, trial_id, event, reviewer, at) "
+                    "VALUES (1, 1, 'comment', 'x', 'now')"):
+            with pytest.raises(sqlite3.IntegrityError, match="append-only"):
+                conn.execute(sql)
