@@ -1,4 +1,9 @@
-"""``lim-core decide``: record the analyst's decision on a trial (append-only history)."""
+"""``lim-core decide``: record the analyst's decision on trials (append-only history).
+
+One id: one decision (as before). Several ids and ranges (``1-50 60 70-72``) or
+``--filter EXPR``: one group of individual decisions in one transaction, undoable as one
+with ``--group G undo``; ``--dry-run`` says how many and how many go against the screening.
+"""
 
 from __future__ import annotations
 
@@ -6,43 +11,82 @@ import getpass
 
 from lim.core.cli.common import db_path, record_id, shown
 
+VERDICTS = ("approve", "reject", "undo")
+MAX_IDS = 1_000_000
+
 
 def add_parser(sub, parents) -> None:
     p = sub.add_parser("decide", parents=[parents["json"], parents["db"]],
-                       help="approve, reject or undo the decision on a trial",
-                       description="Append a decision to a trial's history. undo takes back "
-                                   "your own standing decision (as a new event; nothing is "
-                                   "erased); another reviewer's only when you name it with "
-                                   "--event.")
-    p.add_argument("trial_id", metavar="ID", type=record_id("ID"))
-    p.add_argument("verdict", choices=("approve", "reject", "undo"))
+                       help="approve, reject or undo the decision on trials",
+                       description="Append decisions to trials' histories. One ID: one "
+                                   "decision. Several IDs and ranges (1-50 60 70-72) or "
+                                   "--filter: one group of decisions in one transaction, "
+                                   "undone together with --group G undo. undo takes back your "
+                                   "own standing decision (as a new event; nothing is erased); "
+                                   "another reviewer's only when you name it with --event.")
+    p.add_argument("targets", metavar="ID", nargs="+",
+                   help="trial ids and ranges (1-50), then the verdict: approve, reject or "
+                        "undo")
+    p.add_argument("--filter", metavar="EXPR", dest="filter_expr",
+                   help="decide every trial of the filter, e.g. "
+                        "'channel=n,passed=no,decision=pending' (keys: channel, passed, "
+                        "decision, campaign, source, ids, search, changed)")
+    p.add_argument("--group", metavar="G", type=record_id("--group"),
+                   help="with undo: take back the decision group G (its decisions that "
+                        "still stand)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print how many trials and how many against the screening; store "
+                        "nothing")
     p.add_argument("--comment", metavar="TEXT")
     p.add_argument("--reviewer", metavar="NAME", help="default: your login name")
     p.add_argument("--event", metavar="EVENT_ID", type=record_id("--event"),
-                   help="with undo: the decide event to take back (any reviewer's), refused "
-                        "unless it is still the standing decision")
+                   help="with undo of one ID: the decide event to take back (any reviewer's), "
+                        "refused unless it is still the standing decision")
     p.set_defaults(handler=run)
 
 
 def run(args, out) -> dict:
     from lim.core.errors import BadInput
-    from lim.data import Store
 
+    *ids, verdict = args.targets
+    if verdict not in VERDICTS:
+        raise BadInput(f"verdict: expected approve, reject or undo as the last argument, got "
+                       f"{verdict!r}")
     if args.reviewer is not None and not args.reviewer.strip():
         raise BadInput("--reviewer: must be a name, got an empty string")
-    if args.event is not None and args.verdict != "undo":
+    if args.event is not None and verdict != "undo":
         raise BadInput("--event: only with undo")
+    token = ids[0].strip() if len(ids) == 1 else ""
+    if (token.isascii() and token.isdigit() and args.filter_expr is None
+            and args.group is None and not args.dry_run):
+        if not 1 <= int(token) < 2**63:
+            raise BadInput(f"ID: no such id: {token!r} (ids are 1 .. 2**63 - 1)")
+        return _single(args, out, int(token), verdict)
+    if args.event is not None:
+        raise BadInput("--event: only with undo of one ID")
+    if verdict == "undo":
+        return _undo_group(args, out, ids)
+    if args.group is not None:
+        raise BadInput("--group: only with undo (lim-core decide --group G undo)")
+    return _bulk(args, out, ids, verdict)
+
+
+# --------------------------------------------------------------------- one trial
+
+def _single(args, out, trial_id: int, verdict: str) -> dict:
+    from lim.data import Store
+
     reviewer = args.reviewer or _login_name()
     undone = None
     with Store.open(db_path(args), create=False) as store:
-        if args.verdict == "undo":
-            event = store.undo(args.trial_id, reviewer, args.comment, event_id=args.event,
+        if verdict == "undo":
+            event = store.undo(trial_id, reviewer, args.comment, event_id=args.event,
                                own=args.event is None)
             undone = store.decision_event(event.cancels)
         else:
-            store.decide(args.trial_id, args.verdict, reviewer, args.comment)
-        standing = store.current_decision(args.trial_id)
-    doc = {"trial_id": args.trial_id, "decision": standing.verdict if standing else None,
+            store.decide(trial_id, verdict, reviewer, args.comment)
+        standing = store.current_decision(trial_id)
+    doc = {"trial_id": trial_id, "decision": standing.verdict if standing else None,
            "reviewer": reviewer,
            "decided_by": standing.reviewer if standing else None}
     if undone is not None:
@@ -61,6 +105,100 @@ def _line(d: dict) -> str:
         u = d["undone"]
         text += (f"; took back {u['verdict']} by {shown(u['reviewer'])} at {u['at']} "
                  f"(event {u['event_id']})")
+    return text
+
+
+# --------------------------------------------------------------------- groups
+
+def _selection(args, ids: list[str]):
+    """Explicit ids (a list), or a TrialFilter (``--filter``, with ids as its id ranges)."""
+    from lim.core.errors import BadInput
+    from lim.data.trial_filter import TrialFilter, parse_id_ranges
+
+    ranges = parse_id_ranges(ids, "ID") if ids else None
+    if args.filter_expr is not None:
+        f = TrialFilter.parse(args.filter_expr)
+        if ranges is not None:
+            if f.ids is not None:
+                raise BadInput("--filter: ids= given twice (also as ID arguments)")
+            f = f.replace(ids=ranges)
+        return f, f.describe()
+    if ranges is None:
+        raise BadInput("ID: give trial ids or ranges before the verdict, or --filter EXPR")
+    total = sum(b - a + 1 for a, b in ranges)
+    if total > MAX_IDS:
+        raise BadInput(f"ID: {total} ids given, at most {MAX_IDS:,} at once; use --filter")
+    chosen = [i for a, b in ranges for i in range(a, b + 1)]
+    return chosen, "ids " + ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in ranges)
+
+
+def _bulk(args, out, ids: list[str], verdict: str) -> dict:
+    from lim.core.errors import BadInput
+    from lim.data import Store
+
+    selection, description = _selection(args, ids)
+    reviewer = None if args.dry_run else (args.reviewer or _login_name())
+    with Store.open(db_path(args), create=False) as store:
+        try:
+            if args.dry_run:
+                p = store.group_preview(selection, verdict)
+                doc = {"dry_run": True, "verdict": verdict, "count": p.count,
+                       "against_screening": p.against_screening, "description": description}
+            else:
+                g = store.decide_group(selection, verdict, reviewer, args.comment, description)
+                doc = {"dry_run": False, "verdict": verdict, "count": g.count,
+                       "against_screening": g.against_screening, "description": description,
+                       "group": g.to_dict()}
+        except BadInput as exc:
+            text = str(exc)
+            if text.startswith("selection: "):
+                raise BadInput("--filter: " + text.removeprefix("selection: ").replace(
+                    "no trial matches", "no trial matches the filter") + "; nothing decided"
+                               ) from None
+            raise
+    out.emit(doc, lambda d: out.console.print(_group_line(d), soft_wrap=True))
+    return doc
+
+
+def _group_line(d: dict) -> str:
+    done = {"approve": "approved", "reject": "rejected"}[d["verdict"]]
+    against = f"{d['against_screening']} against the screening"
+    what = shown(d["description"])
+    if d["dry_run"]:
+        return (f"would have {done} {d['count']} trials ({against}) of {what}; nothing "
+                "stored (--dry-run)")
+    g = d["group"]
+    return (f"group {g['id']}: {done} {d['count']} trials ({against}) of {what}; undo with: "
+            f"lim-core decide --group {g['id']} undo")
+
+
+def _undo_group(args, out, ids: list[str]) -> dict:
+    from lim.core.errors import BadInput
+    from lim.data import Store
+
+    if args.group is None:
+        raise BadInput("undo: takes one ID, or --group G to take back a group of decisions")
+    if ids or args.filter_expr is not None:
+        raise BadInput("--group: undo of a group takes no IDs and no --filter")
+    if args.dry_run:
+        raise BadInput("--dry-run: not with undo")
+    reviewer = args.reviewer or _login_name()
+    with Store.open(db_path(args), create=False) as store:
+        r = store.undo_group(args.group, reviewer, args.comment)
+    doc = {"group": r.group.to_dict(), "undoes": args.group, "undone": r.undone,
+           "skipped": r.skipped, "skipped_trials": r.skipped_trials}
+    out.emit(doc, lambda d: out.console.print(_undo_line(d), soft_wrap=True))
+    return doc
+
+
+def _undo_line(d: dict) -> str:
+    text = (f"group {d['group']['id']}: took back {d['undone']} decisions of group "
+            f"{d['undoes']}")
+    if d["skipped"]:
+        shown_ids = ", ".join(map(str, d["skipped_trials"][:10]))
+        more = f", ... ({d['skipped'] - 10} more)" if d["skipped"] > 10 else ""
+        text += (f"; {d['skipped']} skipped, superseded by later decisions (trials "
+                 f"{shown_ids}{more})")
     return text
 
 

@@ -1,0 +1,161 @@
+"""Bad input to the commands of decisions at scale and re-screening (decide with ids, ranges,
+--filter and --group; trials --history/--search/--filter; rescreen): exit 2, one line naming
+the option or value, nothing stored. Runs the cases with the runner of
+``test_bad_input_corpus`` (in-process, and a sample as real processes)."""
+
+from __future__ import annotations
+
+import os
+import sqlite3
+import subprocess
+import sys
+
+import pytest
+from test_bad_input_corpus import Case, _argv, _needles
+from test_store import PLANT, PLANT_HASH, make_trial
+
+from lim.core.cli.main import main
+from lim.data import Store
+
+DB = "{db}"
+CASES: list[Case] = []
+
+
+def case(argv, needle, files=()):
+    CASES.append(Case(tuple(argv), needle, tuple((n, c if isinstance(c, bytes) else
+                                                   c.encode()) for n, c in files)))
+
+
+ANN = ["--reviewer", "ann", "--db", DB]
+
+# ------------------------------------------------------------------ decide: ids and ranges
+case(["decide", "5-3", "approve", *ANN], ("ID", "'5-3' goes down"))
+case(["decide", "1-x", "approve", *ANN], ("ID", "'1-x'"))
+case(["decide", "0-3", "approve", *ANN], ("ID", "'0-3'"))
+case(["decide", "1", "2", "-4", "approve", *ANN], "ID")
+case(["decide", "1-3", "99998-99999", "approve", *ANN], ("99998-99999", "no such trial"))
+case(["decide", "1", "7", "99999", "reject", *ANN], ("trial 99999", "nothing decided"))
+case(["decide", "1-3", "maybe", *ANN], "verdict")
+case(["decide", "1-3", "approve", "--reviewer", "", "--db", DB], "--reviewer")
+case(["decide", "1-3", "approve", "--event", "3", *ANN], "--event")
+case(["decide", "1-3", "undo", *ANN], ("undo", "--group"))
+case(["decide", "1-20000000", "approve", *ANN], ("ID", "at most"))
+case(["decide", "approve", *ANN], ("ID", "--filter"))
+# ------------------------------------------------------------------ decide: --filter
+for expr, needle in (("colour=red", "unknown key 'colour'"), ("passed=maybe", "passed='maybe'"),
+                     ("decision=later", "decision='later'"), ("", "empty filter"),
+                     ("channel=n;x", "channel='n;x'"), ("ids=5-3", "'5-3' goes down"),
+                     ("campaign=abc", "campaign='abc'"), ("channel", "KEY=VALUE"),
+                     ("search=", "search= needs a value"), ("source=lake", "source='lake'"),
+                     ("changed=maybe", "changed='maybe'")):
+    case(["decide", "--filter", expr, "approve", *ANN], ("--filter", needle))
+case(["decide", "--filter", "channel=n,decision=reject", "approve", *ANN],
+     ("--filter", "no trial matches"))
+case(["decide", "--filter", "channel=n,decision=reject", "approve", "--dry-run", "--db", DB],
+     ("--filter", "no trial matches"))
+case(["decide", "--filter", "channel=zz", "approve", *ANN], ("--filter", "no trial matches"))
+case(["decide", "1", "3", "approve", "--filter", "ids=1", *ANN], ("--filter", "twice"))
+case(["decide", "--filter", "channel=n", "undo", *ANN], ("undo", "--group"))
+# ------------------------------------------------------------------ decide: --group
+case(["decide", "--group", "99", "undo", *ANN], ("group 99", "no such decision group"))
+case(["decide", "--group", "1", "undo", "--reviewer", "bob", "--db", DB],
+     ("group 1", "not bob's"))
+case(["decide", "--group", "3", "undo", *ANN], ("group 3", "itself the undo"))
+case(["decide", "--group", "2", "undo", *ANN], ("group 2", "already undone"))
+case(["decide", "--group", "4", "undo", "--reviewer", "bob", "--db", DB],
+     ("group 4", "nothing to take back"))
+case(["decide", "--group", "1", "approve", *ANN], ("--group", "only with undo"))
+case(["decide", "--group", "1", "5", "undo", *ANN], ("--group", "no IDs"))
+case(["decide", "--group", "1", "undo", "--dry-run", *ANN], "--dry-run")
+for v in ("abc", "0", "-1", str(2**63)):
+    case(["decide", "--group", v, "undo", *ANN], "--group")
+case(["decide", "--group", "1", "undo", "--reviewer", "ann", "--db", "{dir}/missing.db"],
+     "missing.db")
+case(["decide", "1-3", "approve", "--reviewer", "ann", "--db", "{dir}/missing.db"],
+     "missing.db")
+# ------------------------------------------------------------------ trials
+for expr, needle in (("colour=x", "unknown key 'colour'"), ("ids=5-3", "'5-3' goes down"),
+                     ("passed=perhaps", "passed='perhaps'"), ("changed=2", "changed='2'")):
+    case(["trials", "--filter", expr, "--db", DB], ("--filter", needle))
+case(["trials", "--search", "", "--db", DB], "--search")
+case(["trials", "--search", "  ", "--db", DB], "--search")
+case(["trials", "--history", "--db", DB], "--history")
+case(["trials", "99999", "--history", "--db", DB], ("99999", "no such trial"))
+case(["trials", "99999", "--db", DB], ("99999", "no such trial"))
+for v in ("0", "abc", "-3"):
+    case(["trials", v, "--db", DB], "ID")
+case(["trials", "--changed", "--db", "{dir}/missing.db"], "missing.db")
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    """12 trials: 1-6 of n (even ids fail), 7-12 of delta; groups 1 (ann approves 1-3),
+    2 (ann rejects 4-5, undone by group 3), 4 (bob rejects 6, superseded by ann)."""
+    folder = tmp_path_factory.mktemp("store_corpus")
+    db = folder / "world.db"
+    with Store.open(db) as s:
+        pairs = [make_trial(k, "n", fail="max_abs_dx" if k % 2 == 0 else None)
+                 for k in range(1, 7)] + [make_trial(k, "delta") for k in range(7, 13)]
+        s.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        s.decide_group([1, 2, 3], "approve", "ann")
+        second = s.decide_group([4, 5], "reject", "ann")
+        s.undo_group(second.id, "ann")
+        s.decide_group([6], "reject", "bob")
+        s.decide(6, "approve", "ann")
+    yield {"dir": folder, "db": db, "csv": {}}
+
+
+TABLES = ("campaigns", "trials", "decisions", "decision_groups", "screenings",
+          "screening_verdicts", "models", "validations")
+
+
+def _state(world) -> tuple:
+    conn = sqlite3.connect(world["db"])
+    try:
+        counts = tuple(conn.execute(f"SELECT count(*) FROM {t}").fetchone()[0]
+                       for t in TABLES)
+        cache = conn.execute("SELECT group_concat(coalesce(decision, '-') || passed || "
+                             "coalesce(screening_id, '-'), ',') FROM trials").fetchone()[0]
+    finally:
+        conn.close()
+    files = sorted(p.name for p in world["dir"].rglob("*"))
+    return counts, cache, files
+
+
+def test_the_store_corpus_covers_the_new_options():
+    assert len(CASES) >= 50, len(CASES)
+
+
+@pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_stores_nothing(c, world, capsys):
+    argv = _argv(c, world)
+    before = _state(world)
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse usage errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert code == 2, f"exit {code}: {err}"
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and "internal error" not in err
+    for needle in _needles(c, world):
+        assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
+    assert out == ""
+    assert _state(world) == before
+
+
+SAMPLE = CASES[::7]
+
+
+@pytest.mark.parametrize("c", SAMPLE, ids=[c.id for c in SAMPLE])
+def test_in_a_real_process_too(c, world):
+    argv = _argv(c, world)
+    before = _state(world)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run([sys.executable, "-m", "lim.core.cli.main", *argv],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert all(n in proc.stderr for n in _needles(c, world)), proc.stderr
+    assert proc.stdout == "" and _state(world) == before
