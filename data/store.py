@@ -1065,6 +1065,14 @@ class Store:
 
         return [entry(None, *first)] + [entry(*r[:4]) for r in rows]
 
+    def plants_of(self, where: TrialFilter | None = None) -> list[dict]:
+        """The plants of the trials ``where`` selects: ``hash``, ``name``, ``trials``."""
+        sql, params = self._where(where)
+        with self._read() as c:
+            rows = c.execute(f"SELECT plant_hash, plant_name, count(*) FROM trials{sql} "
+                             "GROUP BY plant_hash, plant_name ORDER BY min(id)", params)
+            return [{"hash": h, "name": n, "trials": k} for h, n, k in rows.fetchall()]
+
     def _open_screening(self, c: sqlite3.Connection, screening_id) -> None:
         row = c.execute("SELECT completed_at FROM screenings WHERE id = ?",
                         (screening_id,)).fetchone()

@@ -6,9 +6,11 @@ the option or value, nothing stored. Runs the cases with the runner of
 from __future__ import annotations
 
 import os
+import shutil
 import sqlite3
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from test_bad_input_corpus import Case, _argv, _needles
@@ -85,6 +87,32 @@ case(["trials", "99999", "--db", DB], ("99999", "no such trial"))
 for v in ("0", "abc", "-3"):
     case(["trials", v, "--db", DB], "ID")
 case(["trials", "--changed", "--db", "{dir}/missing.db"], "missing.db")
+# ------------------------------------------------------------------ rescreen
+SHIP = "{dir}/ship.db"   # trials of the built-in ship (the corpus's world is a test plant)
+RESCREEN = ["rescreen", "--db", SHIP]
+for k, (text, needle) in enumerate((
+        ("[v_cmd]\ncirculation_deg = 5\n", "'v_cmd'"),           # the robot's channel
+        ("[w_cmd.dx]\nmax_abs = 1\n", "'w_cmd'"),
+        ("[n.dz]\nmax_abs = 1\n", "dz"),                          # an output it lacks
+        ("[n\n", "not valid TOML"), ("[n.dx]\nmin_abs = 8\nmax_abs = 7\n", "n.dx"),
+        ("[n.dx]\nmax_abs = 'a'\n", "n.dx.max_abs"), (b"\xff\xfe[n]", "cannot read"))):
+    case([*RESCREEN, "--criteria", f"{{dir}}/rs{k}.toml"], (f"rs{k}.toml", needle),
+         [(f"rs{k}.toml", text)])
+case([*RESCREEN, "--criteria", "{dir}/robot_criteria.toml"], "'v_cmd'")  # the robot's file
+case([*RESCREEN, "--criteria", "{dir}/none.toml"], "none.toml")
+case([*RESCREEN, "--criteria", "{dir}"], "cannot read")
+case(RESCREEN, "--criteria")
+case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--filter", "colour=x"], "--filter")
+case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--filter", "channel=n,decision=reject"],
+     ("--filter", "no trial matches", "nothing screened"))
+case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--channel", "zz"], "no trial matches")
+case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--channel", "x;y"], "--channel")
+for v in ("0", "-1", "abc"):
+    case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--batch-size", v], "--batch-size")
+case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--description", " "], "--description")
+case(["rescreen", "--criteria", "{dir}/ok.toml", "--db", "{dir}/missing.db"], "missing.db")
+case(["rescreen", "--criteria", "{dir}/ok.toml", "--db", ""], "--db")
+case(["rescreen", "--criteria", "{dir}/ok.toml", "--db", DB], "'n'")  # test-plant trials
 
 
 @pytest.fixture(scope="module")
@@ -102,6 +130,12 @@ def world(tmp_path_factory):
         s.undo_group(second.id, "ann")
         s.decide_group([6], "reject", "bob")
         s.decide(6, "approve", "ann")
+    assert main(["sweep", "--channel", "n", "--std", "0.5", "--period", "10", "--seeds", "3",
+                 "--duration", "20", "--db", str(folder / "ship.db")]) == 0
+    (folder / "ok.toml").write_text("[n.dx]\nmin_abs = 0\n")
+    from lim.core.plants import robot
+
+    shutil.copy(Path(robot.__file__).with_name("robot_criteria.toml"), folder)
     yield {"dir": folder, "db": db, "csv": {}}
 
 
@@ -110,20 +144,23 @@ TABLES = ("campaigns", "trials", "decisions", "decision_groups", "screenings",
 
 
 def _state(world) -> tuple:
-    conn = sqlite3.connect(world["db"])
-    try:
-        counts = tuple(conn.execute(f"SELECT count(*) FROM {t}").fetchone()[0]
-                       for t in TABLES)
-        cache = conn.execute("SELECT group_concat(coalesce(decision, '-') || passed || "
-                             "coalesce(screening_id, '-'), ',') FROM trials").fetchone()[0]
-    finally:
-        conn.close()
-    files = sorted(p.name for p in world["dir"].rglob("*"))
-    return counts, cache, files
+    state = []
+    for db in (world["db"], world["dir"] / "ship.db"):
+        conn = sqlite3.connect(db)
+        try:
+            state.append(tuple(conn.execute(f"SELECT count(*) FROM {t}").fetchone()[0]
+                               for t in TABLES))
+            state.append(conn.execute("SELECT group_concat(coalesce(decision, '-') || passed "
+                                      "|| coalesce(screening_id, '-'), ',') FROM trials"
+                                      ).fetchone()[0])
+        finally:
+            conn.close()
+    files = sorted(p.name for p in world["dir"].rglob("*") if not p.name.startswith("ship.db-"))
+    return tuple(state), files
 
 
 def test_the_store_corpus_covers_the_new_options():
-    assert len(CASES) >= 50, len(CASES)
+    assert len(CASES) >= 75, len(CASES)
 
 
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])

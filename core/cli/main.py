@@ -25,6 +25,7 @@ COMMANDS = (
     "sweep",
     "trials",
     "decide",
+    "rescreen",
     "import",
     "identify",
     "merge",
