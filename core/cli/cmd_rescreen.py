@@ -32,9 +32,9 @@ def add_parser(sub, parents) -> None:
 def run(args, out) -> dict:
     from lim.core.cli.progress import progress_bar
     from lim.core.errors import BadInput
-    from lim.core.rescreen import DEFAULT_BATCH, rescreen_batches, rescreen_criteria
-    from lim.core.workflow import plant_info_of
+    from lim.core.rescreen import DEFAULT_BATCH
     from lim.data import Store
+    from lim.data.rescreening import prepare_rescreen, run_rescreen
     from lim.data.trial_filter import TrialFilter
 
     where = TrialFilter.parse(args.filter_expr) if args.filter_expr is not None else \
@@ -43,43 +43,10 @@ def run(args, out) -> dict:
     if args.description is not None and not args.description.strip():
         raise BadInput("--description: must not be empty")
     with Store.open(db_path(args), create=False) as store:
-        rows = store.list_trials(where=where)
-        if not rows:
-            what = "the database holds no trials" if where.is_empty() else \
-                f"no trial matches {where.describe()!r}"
-            raise BadInput(f"--filter: {what}; nothing screened")
-        plants = store.plants_of(where)
-        if len(plants) > 1:
-            names = ", ".join(f"{p['name']} ({p['hash']}, {p['trials']} trials)" for p in plants)
-            raise BadInput(f"--filter: the trials belong to several plants ({names}); "
-                           "re-screen one plant's at a time, e.g. --filter campaign=ID")
-        plant = plants[0]
-        info = plant_info_of(store, plant["hash"], plant["name"])
-        config = rescreen_criteria(args.criteria, info)  # before anything is stored
-        channels = {r["id"]: r["channel"] for r in rows}
-        for ch in sorted(set(channels.values())):
-            config.channel(ch)
-        old = {r["id"]: r["passed"] for r in rows}
-        description = args.description or (f"{args.criteria}" + (
-            "" if where.is_empty() else f" on {where.describe()}"))
-        sid = store.begin_screening(config.document, description, config.source,
-                                    plant["hash"])
+        job = prepare_rescreen(store, args.criteria, where, args.description)  # stores nothing
         with progress_bar("rescreen") as update:
-            for batch in rescreen_batches(store.get_results, list(old), config, channels,
-                                          args.batch_size or DEFAULT_BATCH):
-                store.add_screening_verdicts(sid, list(zip(batch.trial_ids, batch.verdicts,
-                                                           strict=True)))
-                update(batch.done, batch.total)
-        done = store.complete_screening(sid)
-        now = {r["id"]: r["passed"] for r in store.list_trials(where=TrialFilter(
-            changed=True))}
-        screening = store.current_screening()
-    to_pass = sorted(t for t, p in now.items() if p and not old.get(t, p))
-    to_fail = sorted(t for t, p in now.items() if not p and old.get(t, not p))
-    doc = {"screening": {k: screening[k] for k in ("id", "at", "description", "source",
-                                                   "plant_hash", "trials", "changed")},
-           "trials": done["trials"], "changed": done["changed"],
-           "now_pass": to_pass, "now_fail": to_fail, "decisions_touched": 0}
+            doc = run_rescreen(store, job, args.batch_size or DEFAULT_BATCH, update)
+    doc.pop("cancelled")
     out.emit(doc, lambda d: out.console.print(_line(d), soft_wrap=True))
     return doc
 

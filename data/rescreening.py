@@ -1,0 +1,109 @@
+"""Re-screening stored trials into a new screening version: what ``lim-core rescreen`` and
+the TUI's re-screen key both run.
+
+:func:`prepare_rescreen` checks everything (the selection, its plant, the criteria file)
+without storing anything; :func:`run_rescreen` writes the screening batch by batch and makes
+it current in one last transaction, so an interrupted run leaves the old screening current.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from lim.core.errors import BadInput
+from lim.core.rescreen import DEFAULT_BATCH, rescreen_batches, rescreen_criteria
+from lim.core.screening import CriteriaConfig
+from lim.data.trial_filter import TrialFilter
+
+
+@dataclass(frozen=True)
+class RescreenJob:
+    """A checked re-screening, ready to run: the trials, their plant and the criteria."""
+
+    where: TrialFilter
+    config: CriteriaConfig
+    plant_hash: str | None
+    plant_name: str | None
+    channels: dict[int, str]
+    old_passed: dict[int, bool]
+    description: str
+
+    @property
+    def count(self) -> int:
+        return len(self.channels)
+
+
+def prepare_rescreen(store, criteria_path: str, where: TrialFilter | None = None,
+                     description: str | None = None, label: str = "--filter") -> RescreenJob:
+    """Check a re-screening of the trials ``where`` selects against ``criteria_path``.
+
+    Raises
+    ------
+    BadInput
+        No trial selected (the message starts with ``label``), trials of several plants,
+        a criteria file that cannot be read or names another plant's channels or outputs,
+        or a trial channel the criteria do not cover. Nothing is stored.
+    """
+    from lim.core.workflow import plant_info_of
+
+    where = where or TrialFilter()
+    if description is not None and not description.strip():
+        raise BadInput("description: must not be empty")
+    rows = store.list_trials(where=where)
+    if not rows:
+        what = ("the database holds no trials" if where.is_empty()
+                else f"no trial matches {where.describe()!r}")
+        raise BadInput(f"{label}: {what}; nothing screened")
+    plants = store.plants_of(where)
+    if len(plants) > 1:
+        names = ", ".join(f"{p['name']} ({p['hash']}, {p['trials']} trials)" for p in plants)
+        raise BadInput(f"{label}: the trials belong to several plants ({names}); re-screen "
+                       "one plant's trials at a time (select one campaign)")
+    plant = plants[0]
+    info = plant_info_of(store, plant["hash"], plant["name"])
+    config = rescreen_criteria(criteria_path, info)
+    channels = {r["id"]: r["channel"] for r in rows}
+    for ch in sorted(set(channels.values())):
+        config.channel(ch)
+    text = description or (str(criteria_path) + ("" if where.is_empty()
+                                                 else f" on {where.describe()}"))
+    return RescreenJob(where, config, plant["hash"], plant["name"], channels,
+                       {r["id"]: r["passed"] for r in rows}, text)
+
+
+def run_rescreen(store, job: RescreenJob, batch_size: int = DEFAULT_BATCH,
+                 progress: Callable[[int, int], None] | None = None,
+                 cancelled: Callable[[], bool] | None = None) -> dict:
+    """Screen ``job``'s trials again and make the new screening current.
+
+    Returns
+    -------
+    dict
+        ``screening`` (id, at, description, source, plant_hash, trials, changed),
+        ``trials``, ``changed``, ``now_pass`` and ``now_fail`` (trial ids),
+        ``decisions_touched`` (always 0), ``cancelled`` (``True``: stopped before the end,
+        the unfinished screening is not current and nothing else changed).
+    """
+    sid = store.begin_screening(job.config.document, job.description, job.config.source,
+                                job.plant_hash)
+    for batch in rescreen_batches(store.get_results, list(job.channels), job.config,
+                                  job.channels, batch_size, cancelled):
+        store.add_screening_verdicts(sid, list(zip(batch.trial_ids, batch.verdicts,
+                                                   strict=True)))
+        if progress is not None:
+            progress(batch.done, batch.total)
+    if cancelled is not None and cancelled():
+        return {"cancelled": True, "screening": {"id": sid}, "trials": 0, "changed": 0,
+                "now_pass": [], "now_fail": [], "decisions_touched": 0}
+    done = store.complete_screening(sid)
+    now = {r["id"]: r["passed"] for r in store.list_trials(where=TrialFilter(changed=True))}
+    screening = store.current_screening()
+    old = job.old_passed
+    return {"cancelled": False,
+            "screening": {k: screening[k] for k in ("id", "at", "description", "source",
+                                                    "plant_hash", "trials", "changed")},
+            "trials": done["trials"], "changed": done["changed"],
+            "now_pass": sorted(t for t, p in now.items() if p and t in old and not old[t]),
+            "now_fail": sorted(t for t, p in now.items() if not p and t in old and old[t]),
+            "decisions_touched": 0}
