@@ -23,8 +23,22 @@ UI_BUSY_TIMEOUT_S = 2.0
 """How long a decision waits for another process's write lock before it is reported as not
 recorded (reads never wait: WAL). A batch holds the lock for one batch's insert, far less."""
 
+SWEEP_GROUPS = ("sweep", "campaign")
+"""Worker groups of the screens that run sweeps (cancelled before quitting)."""
+
+QUIT_POLL_S = 0.05
+QUIT_WAIT_S = 30.0
+"""Quitting waits at most this long for a cancelled sweep's batch in flight (a batch of 64
+600-s trials takes well under a second once the simulator is compiled)."""
+
 if TYPE_CHECKING:
     from lim.data.store import Store
+
+
+def missing_folder(db_path: str | Path) -> Path | None:
+    """The folder of ``db_path`` when it does not exist (nothing can be created there)."""
+    folder = Path(db_path).expanduser().absolute().parent
+    return None if folder.is_dir() else folder
 
 
 def _home():
@@ -75,6 +89,8 @@ class LimApp(App):
         Binding("i", "goto('identify')", "Identify", id="app.identify", show=False),
         Binding("ctrl+t", "change_theme", "Theme", id="app.theme", show=False),
         Binding("q", "quit", "Quit", id="app.quit"),
+        # q is typed into a text field: there the footer shows the key that quits
+        Binding("ctrl+q", "quit('field')", "Quit", id="app.quit_from_field", priority=True),
     ]
 
     def __init__(self, db_path: str | Path, reviewer: str, *, offer_create: bool = True) -> None:
@@ -97,6 +113,11 @@ class LimApp(App):
     # -- start -----------------------------------------------------------------------------
 
     def on_mount(self) -> None:
+        folder = missing_folder(self.db_path)
+        if folder is not None:
+            self.show_error(f"{self.db_path}: the folder {folder} does not exist; create it "
+                            "first or choose another database file")
+            return
         if not self.db_path.exists():
             if self.offer_create:
                 self._offer_create()
@@ -134,15 +155,78 @@ class LimApp(App):
 
                 self.push_screen(CampaignScreen())
 
+        from lim.tui.sweeping import describe_default_campaign
+
         self.push_screen(ConfirmScreen(
-            f"{self.db_path} does not exist.\n\nCreate it and run the default campaign "
-            "(the paper's Table 1 grid on the built-in LNG carrier, screened, for you to "
-            "review)?", yes="Create", no="Quit"), answered)
+            f"{self.db_path} does not exist.\n\nCreate it and run the default campaign: "
+            f"{describe_default_campaign(self.plant_info)}, screened and stored for you to "
+            "review?", yes="Create", no="Quit"), answered)
 
     def show_error(self, message: str, check_path: str | None = None) -> None:
         from lim.tui.screens.error_screen import ErrorScreen
 
         self.push_screen(ErrorScreen(message, check_path))
+
+    # -- quitting --------------------------------------------------------------------------
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        if action == "quit":
+            # ctrl+q quits everywhere; the footer shows q, or ctrl+q where q is typed
+            in_field = self.text_field_focused()
+            return in_field if parameters == ("field",) else not in_field
+        return True
+
+    def text_field_focused(self) -> bool:
+        """Whether the focused widget takes typed letters (``q`` does not quit there)."""
+        from textual.widgets import Input, TextArea
+
+        return isinstance(self.focused, (Input, TextArea))
+
+    def running_sweeps(self) -> list:
+        """The screens whose sweep worker is still running (each has ``cancel_sweep()``)."""
+        return list(dict.fromkeys(
+            w.node for w in self.workers
+            if w.group in SWEEP_GROUPS and not w.is_finished and hasattr(w.node, "cancel_sweep")))
+
+    async def action_quit(self, where: str | None = None) -> None:
+        """Quit; while a sweep runs, ask first, then cancel it and quit once it stopped."""
+        running = self.running_sweeps()
+        if not running:
+            self.exit()
+            return
+        if self._quitting:
+            return
+        from lim.tui.screens.modals import ConfirmScreen
+
+        if isinstance(self.screen, ConfirmScreen) and self.screen.id == "confirm-quit":
+            return
+
+        def answered(ok: bool | None) -> None:
+            if ok:
+                self._cancel_sweeps_and_quit()
+
+        self.push_screen(ConfirmScreen(
+            "A sweep is running: cancel it and quit?\n\nThe batches already stored are "
+            "kept (a rerun of the same grid resumes); the batch in flight is dropped.",
+            yes="Cancel sweep and quit", no="Keep sweeping", screen_id="confirm-quit"),
+            answered)
+
+    _quitting = False
+
+    def _cancel_sweeps_and_quit(self) -> None:
+        self._quitting = True
+        for screen in self.running_sweeps():
+            screen.cancel_sweep()
+        self.notify("cancelling the sweep: quitting once the batch in flight is stopped…",
+                    timeout=10)
+        waited = [0.0]
+
+        def poll() -> None:
+            waited[0] += QUIT_POLL_S
+            if not self.running_sweeps() or waited[0] >= QUIT_WAIT_S:
+                self.exit()
+
+        self.set_interval(QUIT_POLL_S, poll)
 
     # -- navigation ------------------------------------------------------------------------
 
@@ -175,7 +259,19 @@ class LimApp(App):
         from lim.tui.screens.review_screen import ReviewScreen
 
         self.action_goto("home")
-        self.push_screen(ReviewScreen(trial_id, ids or [trial_id]))
+        self._review = ReviewScreen(trial_id, ids or [trial_id])
+        self.push_screen(self._review)
+
+    _review = None
+
+    def last_reviewed_id(self) -> int | None:
+        """The trial the review screen showed last, once, when the trials table comes back
+        into view after it (its cursor goes there); ``None`` otherwise."""
+        review, self._review = self._review, None
+        if review is None or review in self.screen_stack:  # still open
+            self._review = review
+            return None
+        return getattr(review, "trial_id", None)
 
     def action_next_pending(self) -> None:
         """Review the next trial without a decision (from the start of the database)."""
@@ -288,5 +384,7 @@ class LimApp(App):
         return self._trial_plants[key]
 
     def on_unmount(self) -> None:
+        for screen in self.running_sweeps():  # never let a sweep run on without its UI
+            screen.cancel_sweep()
         if self.store is not None:
             self.store.close()

@@ -49,6 +49,47 @@ DEFAULT_CAMPAIGN_SEEDS = 5
 (105 trials for the built-in ship's Table 1)."""
 
 
+SWEEP_START_S = 0.7
+"""Fixed cost of a sweep in the app [s] (campaign rows, first batch), measured with the
+default campaign on a 2-core machine."""
+
+SWEEP_SAMPLES_PER_S = 1.5e6
+"""Trial samples simulated, screened and stored per second in the app's worker (one process;
+1,200 400-s trials in 3.2 s on a 2-core machine; ``bench/sweep.py`` measures the
+multi-process rate)."""
+
+FIRST_COMPILE_S = 10.0
+"""The simulator's one-time compilation on a machine that never ran lim [s] (cached after)."""
+
+
+def estimate_sweep_s(grids: Sequence) -> float:
+    """About how long the app takes to simulate, screen and store ``grids`` [s]
+    (the simulator already compiled; see :data:`FIRST_COMPILE_S`)."""
+    samples = sum(len(g.specs()) * (int(round(g.duration_s / g.dt_s)) + 1) for g in grids)
+    return SWEEP_START_S + samples / SWEEP_SAMPLES_PER_S
+
+
+def about(seconds: float) -> str:
+    """``"about 1 s"``, ``"about 40 s"``, ``"about 3 min"``."""
+    if seconds < 90:
+        return f"about {max(1, round(seconds)):.0f} s"
+    if seconds < 5400:
+        return f"about {seconds / 60:.0f} min"
+    return f"about {seconds / 3600:.1f} h"
+
+
+def describe_default_campaign(plant, seeds: int = DEFAULT_CAMPAIGN_SEEDS) -> str:
+    """How many trials the default campaign of ``plant`` (a PlantInfo) runs, and about how
+    long it takes: the first-start question."""
+    grids = default_grids(plant, seeds)
+    counts = [(g.channel, len(g.specs())) for g in grids]
+    total = sum(n for _, n in counts)
+    per = ", ".join(f"{n} on channel {ch}" for ch, n in counts)
+    return (f"{total} trials ({per}; the declared grid of {plant.name}, {seeds} seeds per "
+            f"cell), {about(estimate_sweep_s(grids))} (the first run on a machine also "
+            f"compiles the simulator, {about(FIRST_COMPILE_S)} more)")
+
+
 def default_grids(plant, seeds: int = DEFAULT_CAMPAIGN_SEEDS):
     """The declared grid of every channel of ``plant`` (a PlantInfo), default durations
     (the paper's Table 1 for the built-in ship, SPEC sections 2-3)."""

@@ -51,6 +51,11 @@ class CampaignScreen(ModalScreen[dict | None]):
                 "your review.")
 
     def on_mount(self) -> None:
+        from lim.tui.sweeping import default_grids
+
+        # the count from the start: no animated bar of unknown length
+        total = sum(len(g.specs()) for g in default_grids(self.app.plant_info))
+        self.query_one(ProgressBar).update(total=total, progress=0)
         self.run_campaign()
 
     @work(thread=True, exclusive=True, group="campaign")
@@ -79,5 +84,9 @@ class CampaignScreen(ModalScreen[dict | None]):
         if self._stop.is_set():
             self.dismiss(None)
             return
+        self.cancel_sweep()
+
+    def cancel_sweep(self) -> None:
+        """Stop after the batch in flight (the app calls it before quitting)."""
         self._stop.set()
         self.query_one("#campaign-status", Static).update("stopping after this batch…")

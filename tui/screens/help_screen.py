@@ -1,10 +1,21 @@
-"""Help: every key of every screen, read from the bindings themselves (never out of date)."""
+"""Help: every key of every screen, read from the bindings themselves (never out of date).
+
+The table is generated: every module of :mod:`lim.tui.screens` and :mod:`lim.tui.widgets`
+is imported and every screen or widget class of lim.tui that declares ``BINDINGS`` gets a
+section, so a screen added later (with ids and descriptions on its bindings, as the project
+requires) appears here without an edit. A class may name its section with ``HELP_SECTION``.
+"""
 
 from __future__ import annotations
+
+import importlib
+import pkgutil
+import re
 
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import VerticalScroll
+from textual.dom import DOMNode
 from textual.screen import ModalScreen
 from textual.widgets import DataTable, Static
 
@@ -12,25 +23,83 @@ WORKFLOW = (
     "The method, screen by screen: [b]d[/] dynamics (delay, settling, admissible change "
     "periods) -> [b]s[/] design and sweep (acceptance map) -> [b]h[/] trials: review each one, "
     "approve or reject -> [b]i[/] identification from the approved trials, merge, validate, "
-    "export. [b]ctrl+p[/] searches every command; the mouse works everywhere."
+    "export. [b]Tab[/] moves between the fields of a screen, in reading order. "
+    "[b]ctrl+p[/] searches every command; the mouse works everywhere."
 )
 
+SECTION_ORDER = ("everywhere", "trials", "review", "dynamics", "sweep", "identification")
+"""The workflow's screens first; any other section follows in alphabetical order."""
 
-def _sections():
+SECTION_NAMES = {"LimApp": "everywhere", "HomeScreen": "trials",
+                 "IdentifyScreen": "identification", "ConfirmScreen": "dialog: confirm",
+                 "CommentScreen": "dialog: comment", "CampaignScreen": "dialog: campaign",
+                 "ErrorScreen": "database error", "HelpScreen": "this help"}
+
+PACKAGES = ("lim.tui.screens", "lim.tui.widgets")
+
+EXTRA_KEYS = [
+    ("everywhere", "ctrl+p", "command palette (themes, screens, actions)", ""),
+    ("everywhere", "ctrl+c", "tells how to quit (ctrl+q)", ""),
+    ("everywhere", "tab, shift+tab", "next / previous field of the screen", ""),
+]
+"""Keys Textual itself provides (no binding of lim's own)."""
+
+
+def section_name(cls: type) -> str:
+    """``HELP_SECTION``, else a known name, else the class name in words
+    (``ModelBoardScreen`` -> ``model board``)."""
+    own = cls.__dict__.get("HELP_SECTION")
+    if own:
+        return own
+    if cls.__name__ in SECTION_NAMES:
+        return SECTION_NAMES[cls.__name__]
+    name = re.sub(r"(Screen|Modal)$", "", cls.__name__) or cls.__name__
+    return re.sub(r"(?<!^)(?=[A-Z])", " ", name).lower()
+
+
+def _import_all() -> None:
+    for package in PACKAGES:
+        pkg = importlib.import_module(package)
+        for info in pkgutil.iter_modules(pkg.__path__):
+            importlib.import_module(f"{package}.{info.name}")
+
+
+def _subclasses(cls: type) -> list[type]:
+    out = []
+    for sub in cls.__subclasses__():
+        out.append(sub)
+        out.extend(_subclasses(sub))
+    return out
+
+
+def binding_classes() -> list[type]:
+    """The app and every screen or widget class of lim.tui declaring its own BINDINGS."""
     from lim.tui.app import LimApp
-    from lim.tui.screens.dynamics_screen import DynamicsScreen
-    from lim.tui.screens.home_screen import HomeScreen
-    from lim.tui.screens.identify_screen import IdentifyScreen
-    from lim.tui.screens.review_screen import ReviewScreen
-    from lim.tui.screens.sweep_screen import SweepScreen
 
-    return [("everywhere", LimApp), ("trials", HomeScreen), ("review", ReviewScreen),
-            ("dynamics", DynamicsScreen), ("sweep", SweepScreen),
-            ("identification", IdentifyScreen)]
+    _import_all()
+    classes = [c for c in dict.fromkeys(_subclasses(DOMNode))
+               if c.__module__.startswith("lim.tui.") and c.__dict__.get("BINDINGS")
+               and c is not LimApp and not c.__name__.startswith("_")]
+    return [LimApp, *classes]
+
+
+def help_rows() -> list[tuple[str, str, str, str]]:
+    """(section, keys, what it does, binding id) for every binding, in workflow order."""
+    rows: dict[str, list[tuple[str, str, str, str]]] = {}
+    for cls in binding_classes():
+        section = section_name(cls)
+        for b in cls.__dict__["BINDINGS"]:
+            if isinstance(b, Binding):
+                rows.setdefault(section, []).append(
+                    (section, _key_text(b.key), b.description, b.id or ""))
+    for row in EXTRA_KEYS:
+        rows.setdefault(row[0], []).append(row)
+    order = [s for s in SECTION_ORDER if s in rows] + sorted(set(rows) - set(SECTION_ORDER))
+    return [row for s in order for row in rows[s]]
 
 
 def _key_text(key: str) -> str:
-    return ", ".join(k.replace("question_mark", "?") for k in key.split(","))
+    return ", ".join(k.strip().replace("question_mark", "?") for k in key.split(","))
 
 
 class HelpScreen(ModalScreen[None]):
@@ -47,8 +116,6 @@ class HelpScreen(ModalScreen[None]):
     def on_mount(self) -> None:
         table = self.query_one(DataTable)
         table.add_columns("screen", "key", "does", "id")
-        for section, cls in _sections():
-            for b in cls.BINDINGS:
-                if isinstance(b, Binding):
-                    table.add_row(section, _key_text(b.key), b.description, b.id or "")
-        table.add_row("everywhere", "ctrl+p", "command palette (themes, screens, actions)", "")
+        for row in help_rows():
+            table.add_row(*row)
+        table.focus()

@@ -12,9 +12,10 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Header, Label, Select, Static
+from textual.widgets import DataTable, Header, Label, Select, Static
 
 from lim.tui.widgets.channel_counts import ChannelCounts
+from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.trial_table import TRIAL_COLUMNS, trial_row
 
 PAGE = 200
@@ -29,6 +30,10 @@ SORT_KEYS = ["id", "channel", "std", "period_s", "seed", "passed", "failed_crite
 
 HEADER_SORT = {"failed": "failed_criteria"}
 """Table column keys whose store column has another name."""
+
+SORT_LABELS = {**{HEADER_SORT.get(key, key): label for key, label, _w in TRIAL_COLUMNS},
+               "decided_at": "decision time"}
+"""The sort key as the analyst reads it: the table's column header, never the store's name."""
 
 
 class HomeScreen(Screen):
@@ -71,7 +76,7 @@ class HomeScreen(Screen):
             yield Label("", id="f-cell")
         yield DataTable(id="trials", cursor_type="row", zebra_stripes=True)
         yield Static("", id="table-status")
-        yield Footer()
+        yield LimFooter()
 
     def on_mount(self) -> None:
         table = self.query_one("#trials", DataTable)
@@ -82,8 +87,25 @@ class HomeScreen(Screen):
         table.focus()
 
     def on_screen_resume(self) -> None:
-        # back from a review: decisions may have changed; keep the cursor where it was
+        # back from a review: decisions may have changed; the cursor goes to the trial
+        # reviewed last (where the analyst left off), else stays where it was
         self.reload(keep_cursor=True)
+        reviewed = self.app.last_reviewed_id()
+        if reviewed is not None:
+            self.move_to_trial(reviewed)
+        self.query_one("#trials", DataTable).focus()
+
+    def move_to_trial(self, trial_id: int) -> bool:
+        """Put the cursor on ``trial_id``'s row, fetching pages up to it; whether it is in
+        the table (it may be filtered out)."""
+        table = self.query_one("#trials", DataTable)
+        key = str(trial_id)
+        while key not in table.rows and not self._exhausted:
+            self.fetch_page()
+        if key not in table.rows:
+            return False
+        table.move_cursor(row=table.get_row_index(key), animate=False)
+        return True
 
     # -- data ------------------------------------------------------------------------------
 
@@ -144,10 +166,11 @@ class HomeScreen(Screen):
         self._show_status()
 
     def _show_status(self) -> None:
-        arrow = "desc" if self.descending else "asc"
+        arrow = "descending" if self.descending else "ascending"
+        label = SORT_LABELS.get(self.order_by, self.order_by.replace("_", " "))
         self.query_one("#table-status", Static).update(
-            f"{self.loaded} of {self.total} trials loaded · sorted by {self.order_by} {arrow}"
-            f" · o sort · x clear filters · Enter review")
+            f"{self.loaded} of {self.total} trials · sorted by {label} {arrow}"
+            f" · Enter reviews the trial under the cursor")
         cell = []
         if self.filters["std"] is not None:
             cell.append(f"std {self.filters['std']:g}")
@@ -187,6 +210,8 @@ class HomeScreen(Screen):
         if self.filters[name] != value:
             self.filters[name] = value
             self.reload()
+        # back to the table: the next Enter opens a trial, not this filter again
+        self.query_one("#trials", DataTable).focus()
 
     def action_clear_filters(self) -> None:
         self.set_filters()

@@ -8,6 +8,7 @@ Identification reads the approved trials and runs the subspace method in a threa
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 from rich.markup import escape
 from rich.text import Text
@@ -17,10 +18,12 @@ from textual.binding import Binding
 from textual.containers import Horizontal
 from textual.message import Message
 from textual.screen import Screen
-from textual.widgets import Button, DataTable, Footer, Header, Input, Label, Select, Static
+from textual.widgets import Button, DataTable, Header, Input, Label, Select, Static
 from textual_plotext import PlotextPlot
 
 from lim.core.usertext import clean
+from lim.tui.widgets.lim_footer import LimFooter
+from lim.tui.wording import field_message
 
 
 def pole_flag(checks: dict) -> str:
@@ -42,7 +45,8 @@ class IdentifyScreen(Screen):
     BINDINGS = [
         Binding("ctrl+r", "identify", "Identify", id="identify.run"),
         Binding("ctrl+g", "merge", "Merge & validate", id="identify.merge"),
-        Binding("ctrl+e", "export", "Export", id="identify.export"),
+        # priority: a text field (the file name) would take ctrl+e as "end of line"
+        Binding("ctrl+e", "export", "Export", id="identify.export", priority=True),
     ]
 
     class Merged(Message):
@@ -80,7 +84,7 @@ class IdentifyScreen(Screen):
             yield PlotextPlot(id="sv-plot")
             yield DataTable(id="fit-table", cursor_type="row", zebra_stripes=True)
         yield Static("", id="ident-status")
-        yield Footer()
+        yield LimFooter()
 
     def on_mount(self) -> None:
         table = self.query_one("#fit-table", DataTable)
@@ -134,7 +138,7 @@ class IdentifyScreen(Screen):
         try:
             order = self._order()
         except ValueError as exc:
-            self.notify(escape(str(exc)), severity="error")
+            self.notify(escape(field_message(exc)), severity="error")
             return
         channel = self.channel
         self._status(f"identifying channel {channel}…")
@@ -152,7 +156,7 @@ class IdentifyScreen(Screen):
                 options["order"] = None if order == "auto" else order
             ident = identify_channel(self.app.store, channel, **options)
         except Exception as exc:  # reported on screen, never a traceback
-            self.post_message(self.Identified(channel, error=clean(exc)))
+            self.post_message(self.Identified(channel, error=field_message(clean(exc))))
             return
         self.post_message(self.Identified(channel, ident.model, ident.model_id))
 
@@ -237,7 +241,7 @@ class IdentifyScreen(Screen):
             model_id, model = merge_models(store, model_ids)
             report = validate_model(store, model_id)
         except Exception as exc:  # reported on screen, never a traceback
-            self.post_message(self.Merged(error=clean(exc)))
+            self.post_message(self.Merged(error=field_message(clean(exc))))
             return
         fits = [(f"held-out {ch} trials", checks["trials"], checks["from_rest"]["pooled"])
                 for ch, checks in report.holdout.items()]
@@ -265,16 +269,32 @@ class IdentifyScreen(Screen):
         if not path:
             self.notify("give a file name (.json, .mat or .npz)", severity="error")
             return
-        self.export_model(self.mimo, path)
+        if not Path(path).expanduser().is_file():
+            self.export_model(self.mimo, path)
+            return
+        from lim.tui.screens.modals import ConfirmScreen
+
+        model = self.mimo
+
+        def answered(replace: bool | None) -> None:
+            if replace:
+                self.export_model(model, path, overwrite=True)
+            else:
+                self._status(f"not exported: {escape(clean(path))} exists and was kept")
+
+        self.app.push_screen(ConfirmScreen(
+            f"{clean(path)} exists.\n\nReplace it with MIMO LIM #{self.mimo_id}?",
+            yes="Replace", no="Keep it", screen_id="confirm-overwrite"), answered)
 
     @work(thread=True, exclusive=True, group="export")
-    def export_model(self, model, path: str) -> None:
+    def export_model(self, model, path: str, overwrite: bool = False) -> None:
         try:
             from lim.core.export import export
 
-            written = export(model, path)
+            written = export(model, str(Path(path).expanduser()),
+                             overwrite=overwrite)
         except Exception as exc:  # reported on screen, never a traceback
-            self.post_message(self.Exported(error=clean(exc)))
+            self.post_message(self.Exported(error=field_message(clean(exc))))
             return
         self.post_message(self.Exported(str(written)))
 

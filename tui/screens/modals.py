@@ -17,8 +17,9 @@ class ConfirmScreen(ModalScreen[bool]):
         Binding("n,escape", "answer(False)", "No", id="confirm.no"),
     ]
 
-    def __init__(self, question: str, yes: str = "Yes", no: str = "No") -> None:
-        super().__init__()
+    def __init__(self, question: str, yes: str = "Yes", no: str = "No",
+                 screen_id: str | None = None) -> None:
+        super().__init__(id=screen_id)
         self.question = question
         self.yes, self.no = yes, no
 

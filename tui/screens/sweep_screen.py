@@ -4,6 +4,8 @@ The acceptance map is one table per channel: std down, change period across, eac
 the share of its trials that passed screening (coloured, with counts). Enter on a cell
 opens its trials in the trials table. The sweep runs in a thread worker posting progress;
 Escape cancels it after the batch in flight (stored trials are kept; a rerun resumes).
+Enter in a field moves to the next one (only ctrl+r or the Run button start a sweep); a cell
+with fewer trials than the fullest cell of the map (a cancelled sweep) is marked partial.
 """
 
 from __future__ import annotations
@@ -20,7 +22,6 @@ from textual.screen import Screen
 from textual.widgets import (
     Button,
     DataTable,
-    Footer,
     Header,
     Input,
     Label,
@@ -31,8 +32,13 @@ from textual.widgets import (
 
 from lim.core.usertext import clean
 from lim.tui.sweeping import SweepFinished, SweepProgress
+from lim.tui.widgets.lim_footer import LimFooter
+from lim.tui.wording import field_message
 
 DEFAULT_SEEDS = 10
+
+PARTIAL_MARK = "*"
+"""Appended to a map cell holding fewer trials than the fullest cell (a cancelled sweep)."""
 
 
 def parse_list(text: str, what: str, unit: str = "") -> tuple[float, ...]:
@@ -103,11 +109,24 @@ class SweepScreen(Screen):
             yield Static("ctrl+r runs the grid, Esc cancels; Enter on a cell opens its trials",
                          id="sweep-status")
         yield DataTable(id="acceptance", cursor_type="cell", zebra_stripes=False)
-        yield Footer()
+        yield Static("", id="map-legend")
+        yield LimFooter()
 
     def on_mount(self) -> None:
+        # no bar (and no animation) until a sweep runs
+        self.query_one(ProgressBar).display = False
         self.action_table1()
         self.refresh_map()
+
+    def _show_eta(self, show: bool) -> None:
+        for eta in self.query_one(ProgressBar).query("#eta"):
+            eta.display = show
+
+    @on(Input.Submitted)
+    def _next_field(self, event: Input.Submitted) -> None:
+        """Enter in a field moves to the next one; it never starts a sweep."""
+        event.stop()
+        self.focus_next()
 
     @property
     def channel(self) -> str:
@@ -150,7 +169,6 @@ class SweepScreen(Screen):
         return SweepGrid(self.channel, stds, periods, seeds,
                          info.channel(self.channel).duration_s, info.dt_s)
 
-    @on(Input.Submitted)
     @on(Button.Pressed, "#sweep-run")
     def action_run(self) -> None:
         if self.running:
@@ -161,11 +179,14 @@ class SweepScreen(Screen):
         try:
             grid = self.grid()
         except (ValueError, LimError) as exc:
-            self.notify(escape(clean(exc)), severity="error", timeout=5)
+            self.notify(escape(field_message(clean(exc))), severity="error", timeout=5)
             return
         self._stop.clear()
         self.running = True
-        self.query_one(ProgressBar).update(total=len(grid.specs()), progress=0)
+        bar = self.query_one(ProgressBar)
+        bar.display = True
+        self._show_eta(True)
+        bar.update(total=len(grid.specs()), progress=0)
         self.query_one("#sweep-status", Static).update(
             f"sweeping {grid.channel}: {len(grid.stds)} std x {len(grid.periods_s)} periods x "
             f"{grid.seeds} seeds…")
@@ -180,7 +201,12 @@ class SweepScreen(Screen):
     def action_cancel(self) -> None:
         if not self.running:
             return
+        self.cancel_sweep()
+
+    def cancel_sweep(self) -> None:
+        """Stop the sweep after the batch in flight (the app calls it before quitting)."""
         self._stop.set()
+        self._show_eta(False)  # no countdown to a finish that will not come
         self.query_one("#sweep-status", Static).update("cancelling after the batch in flight…")
 
     def on_sweep_screen_progress(self, msg: Progress) -> None:
@@ -188,9 +214,10 @@ class SweepScreen(Screen):
 
     def on_sweep_screen_finished(self, msg: Finished) -> None:
         self.running = False
+        self._show_eta(False)
         status = self.query_one("#sweep-status", Static)
         if msg.error:
-            status.update(f"[red]sweep failed: {escape(msg.error)}[/]")
+            status.update(f"[red]sweep failed: {escape(field_message(msg.error))}[/]")
         else:
             s = msg.summary
             verb = "cancelled" if s["cancelled"] else "done"
@@ -214,10 +241,10 @@ class SweepScreen(Screen):
         stds = sorted({c.std for c in cells})
         periods = sorted({c.period_s for c in cells})
         unit = self.app.plant_info.input(self.channel).unit or "-"
-        table.add_column(f"std [{unit}] \\ period", key="std")
-        for p in periods:
-            table.add_column(f"{p:g} s", key=f"{p:g}")
         by_key = {(c.std, c.period_s): c for c in cells}
+        fullest = max((c.trials for c in cells), default=0)
+        partial = 0
+        rows = []
         for i, s in enumerate(stds):
             row = [Text(f"{s:g}", style="bold")]
             for j, p in enumerate(periods):
@@ -226,9 +253,24 @@ class SweepScreen(Screen):
                     row.append(Text("·", style="dim"))
                     continue
                 self._cells[(i, j + 1)] = (s, p)
-                row.append(Text(f"{c.acceptance:4.0%} {c.accepted}/{c.trials}",
-                                style=acceptance_style(c.acceptance, c.trials)))
+                mark = PARTIAL_MARK if c.trials < fullest else ""
+                partial += bool(mark)
+                row.append(Text(f"{c.acceptance:4.0%} {c.accepted}/{c.trials}{mark}",
+                                style=acceptance_style(c.acceptance, c.trials), no_wrap=True))
+            rows.append(row)
+        # widths from the cells: an auto width kept the header's and cut the counts off
+        table.add_column(f"std [{unit}] \\ period", key="std")
+        for j, p in enumerate(periods):
+            label = f"{p:g} s"
+            width = max([len(label), *(r[j + 1].cell_len for r in rows)])
+            table.add_column(label, key=f"{p:g}", width=width)
+        for row in rows:
             table.add_row(*row)
+        self.query_one("#map-legend", Static).update(
+            "" if not cells else
+            "share of the cell's trials that passed screening, passed/trials"
+            + (f" · {PARTIAL_MARK} partial ({partial} cells): fewer trials than the fullest "
+               f"cell ({fullest}); run the grid again to complete them" if partial else ""))
         if not cells:
             self.query_one("#sweep-status", Static).update(
                 f"no {self.channel} trials yet: ctrl+r runs the grid above")
