@@ -50,6 +50,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--db: empty path, give a database file")
     db = args.db or os.environ.get("LIM_DB") or DEFAULT_DB
     reviewer = (args.reviewer or "").strip() or login_name()
+    folder = os.path.dirname(os.path.abspath(os.path.expanduser(db))) or "."
+    if not os.path.isdir(folder):  # nothing could be created there: refuse before asking
+        parser.error(f"--db: {db}: the folder {folder} does not exist")
     from lim.tui.app import LimApp
 
     app = LimApp(db_path=db, reviewer=reviewer)

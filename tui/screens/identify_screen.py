@@ -100,7 +100,7 @@ class IdentifyScreen(Screen):
         self._draw_sv(None)
 
     def on_screen_resume(self) -> None:
-        self._status()
+        self._status(getattr(self, "_last_extra", ""))  # counts again, the message kept
 
     @property
     def channel(self) -> str:
@@ -110,6 +110,7 @@ class IdentifyScreen(Screen):
         store = self.app.store
         if store is None:
             return
+        self._last_extra = extra
         counts = store.count_by_channel()
         parts = [f"{ch}: {counts.get(ch, {}).get('approved', 0)} approved"
                  for ch in self.app.plant_info.channel_names]
