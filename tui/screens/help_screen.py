@@ -21,12 +21,13 @@ def _sections():
     from lim.tui.screens.dynamics_screen import DynamicsScreen
     from lim.tui.screens.home_screen import HomeScreen
     from lim.tui.screens.identify_screen import IdentifyScreen
+    from lim.tui.screens.model_plots_screen import ModelPlotsScreen
     from lim.tui.screens.review_screen import ReviewScreen
     from lim.tui.screens.sweep_screen import SweepScreen
 
     return [("everywhere", LimApp), ("trials", HomeScreen), ("review", ReviewScreen),
             ("dynamics", DynamicsScreen), ("sweep", SweepScreen),
-            ("identification", IdentifyScreen)]
+            ("identification", IdentifyScreen), ("model plots", ModelPlotsScreen)]
 
 
 def _key_text(key: str) -> str:

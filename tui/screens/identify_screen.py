@@ -43,6 +43,7 @@ class IdentifyScreen(Screen):
         Binding("ctrl+r", "identify", "Identify", id="identify.run"),
         Binding("ctrl+g", "merge", "Merge & validate", id="identify.merge"),
         Binding("ctrl+e", "export", "Export", id="identify.export"),
+        Binding("p", "plots", "Model plots", id="identify.plots"),
     ]
 
     class Merged(Message):
@@ -215,6 +216,18 @@ class IdentifyScreen(Screen):
                 table.add_row(f"MIMO #{self.mimo_id}", str(self.mimo.order),
                               *[fit_text(fit.get(o)) for o in outputs],
                               f"{count} {label}")
+
+    def action_plots(self) -> None:
+        """Step, Bode and poles of the model just made: the merged LIM once there is one,
+        else the shown channel's model."""
+        model_id = getattr(self, "mimo_id", None) if getattr(self, "mimo", None) is not None \
+            else self.model_ids.get(self.channel)
+        if model_id is None:
+            self.notify("identify a channel first (ctrl+r)", severity="warning")
+            return
+        from lim.tui.screens.model_plots_screen import ModelPlotsScreen
+
+        self.app.push_screen(ModelPlotsScreen(model_id))
 
     # -- merge, validate, export ------------------------------------------------------------
 

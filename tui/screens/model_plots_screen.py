@@ -1,0 +1,402 @@
+"""Step, frequency and poles of one stored model (issue 10, Add 3).
+
+Three views, one key each:
+
+1. **Step**: the held step of each channel's input (its declared typical deviation, up and
+   down) of the model against the nonlinear plant, as the model checks simulate them
+   (:func:`lim.core.model_checks.held_step_response`), one plot per output the channel
+   drives, with the signed error at the check times;
+2. **Bode**: the magnitude of each input-output pair's frequency response
+   (:func:`lim.core.model_analysis.frequency_magnitude`), one plot per model input;
+3. **Poles**: the pole map with the unit circle, the integrators and any unstable pole
+   marked (:func:`lim.core.model_checks.pole_report`).
+
+An unstable model is flagged in the header line of every view. The model, its poles and its
+frequency response are read and computed in a thread worker, then the plant's held steps
+(a few hundred ms each); the screen stays responsive meanwhile.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from rich.markup import escape
+from rich.text import Text
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Grid, Horizontal, Vertical
+from textual.message import Message
+from textual.screen import Screen
+from textual.widgets import DataTable, Footer, Header, Static, TabbedContent, TabPane
+from textual_plotext import PlotextPlot
+
+from lim.core.usertext import clean
+from lim.tui.plotting import downsample, points_for_width
+from lim.tui.widgets.pole_map import PoleMap
+
+MIN_DB = -200.0
+"""A pair whose magnitude stays below this [dB] everywhere is structurally zero: not drawn."""
+
+OFF_SCALE = 3.0
+"""A model response beyond this many times the plant's peak is clipped (the plant stays
+readable) and the plot says so."""
+
+COLORS = ("cyan", "magenta", "green", "yellow", "blue", "red")
+
+
+# ------------------------------------------------------------------ what is computed
+
+@dataclass
+class StepPanel:
+    """One channel's held steps on one output: plant and model, up and down."""
+
+    channel: str
+    channel_unit: str
+    output: str
+    output_unit: str
+    responses: list = field(default_factory=list)
+    """(amplitude, t_plant_s, plant, t_model_s, model) per step."""
+    times_s: tuple = ()
+    """The check times [s]."""
+
+    def off_scale(self) -> bool:
+        """Whether the model's response leaves :data:`OFF_SCALE` times the plant's peak (a
+        growing mode): the plot is then clipped to the plant's scale."""
+        plant_peak = self.plant_peak()
+        model_peak = max(float(np.max(np.abs(r[4]))) for r in self.responses)
+        return plant_peak > 0 and model_peak > OFF_SCALE * plant_peak
+
+    def plant_peak(self) -> float:
+        return max(float(np.max(np.abs(r[2]))) for r in self.responses)
+
+    def errors(self) -> list[tuple[float, list[float | None]]]:
+        """Per amplitude, the signed error [%] of the model at each check time
+        (``100 (model - plant) / |plant|``; ``None`` where the plant is 0)."""
+        out = []
+        for amp, tp, plant, tm, model in self.responses:
+            row = []
+            for t in self.times_s:
+                pv = float(np.interp(t, tp, plant))
+                mv = float(np.interp(t, tm, model))
+                row.append(100.0 * (mv - pv) / abs(pv) if pv != 0 else None)
+            out.append((amp, row))
+        return out
+
+
+@dataclass
+class ModelView:
+    """Everything the screen shows of one model (computed off the event loop)."""
+
+    model_id: int
+    kind: str
+    model: object
+    poles: dict
+    bode: dict
+    plant_name: str | None
+
+
+def load_view(store, model_id: int) -> ModelView:
+    """Read model ``model_id`` and compute its poles and frequency response."""
+    from lim.core.model_analysis import frequency_magnitude
+    from lim.core.model_checks import pole_report
+    from lim.core.workflow import model_from_row
+
+    row = store.get_model(model_id)
+    model = model_from_row(row)
+    poles = pole_report(model.A, model.integrator_states or None)
+    bode = frequency_magnitude(model)
+    return ModelView(model_id, row["kind"], model, poles, bode,
+                     model.provenance.get("plant_name"))
+
+
+def _driven(model, channel: str) -> set[str]:
+    """Outputs a merged model's channel drives (its identification's excited outputs)."""
+    info = (model.provenance.get("channels") or {}).get(channel) or {}
+    excited = info.get("excited")
+    if excited is None:
+        return set(model.output_names)
+    return {o for o, e in zip(model.output_names, excited, strict=True) if e}
+
+
+def step_panels(store, model) -> tuple[list[StepPanel], str | None]:
+    """The held steps of the model's channels against the plant it was identified on.
+
+    Returns the panels and, when they cannot all be computed, why (the plant's code cannot
+    be loaded, a step the plant does not survive).
+    """
+    from lim.core.errors import BadInput
+    from lim.core.model_checks import held_step_response
+    from lim.core.workflow import plant_of
+
+    plant = plant_of(store, model.provenance.get("plant_hash"))
+    if plant is None:
+        return [], ("no held steps: the plant's code cannot be loaded (measured trials, an "
+                    "unknown plant reference, or parameters changed since)")
+    info = plant.info()
+    channels = [model.channel] if model.channel else list(info.channel_names)
+    panels, notes = [], []
+    for ch in channels:
+        if ch not in info.channels:
+            continue
+        cinfo = info.channels[ch]
+        outputs = [j for j, o in enumerate(model.output_names)
+                   if model.excited[j] and o not in cinfo.not_excited]
+        if model.channel is None:
+            outputs = [j for j in outputs if model.output_names[j] in _driven(model, ch)]
+        if not outputs:
+            continue
+        horizon = float(max(cinfo.step_times_s))
+        mine = {j: StepPanel(ch, info.unit_of(ch), model.output_names[j],
+                             model.output_units[j], times_s=tuple(cinfo.step_times_s))
+                for j in outputs}
+        for amp in (cinfo.step, -cinfo.step):
+            try:
+                dev, y = held_step_response(model, plant, ch, amp, horizon, info.dt_s)
+            except (BadInput, ValueError) as exc:
+                notes.append(f"step {amp:+g} of {ch} not run: {exc}")
+                continue
+            t_p = np.arange(dev.shape[0]) * info.dt_s
+            t_m = np.arange(y.shape[0]) * model.ts_s
+            for j in outputs:
+                mine[j].responses.append((amp, t_p, dev[:, j], t_m, y[:, j]))
+        panels += [p for p in mine.values() if p.responses]
+    return panels, "; ".join(notes) or None
+
+
+def stability_text(poles: dict) -> tuple[str, bool]:
+    """A line about the poles (markup) and whether the model is unstable."""
+    if poles["unstable"]:
+        return (f"UNSTABLE: {poles['unstable']} pole(s) outside the unit circle, spectral "
+                f"radius {poles['spectral_radius']:.4f}: a growing mode, not fit for an MPC",
+                True)
+    ints = poles["integrators"]
+    return (f"stable: {ints} integrator(s) at z = 1, largest other pole "
+            f"{poles['max_non_integrator']:.4f}", False)
+
+
+# ------------------------------------------------------------------ the screen
+
+class ModelPlotsScreen(Screen):
+    """Step against the plant, Bode magnitude and pole map of stored model ``model_id``."""
+
+    DEFAULT_CSS = """
+    ModelPlotsScreen #mp-info, ModelPlotsScreen #mp-flag {
+        height: 1; padding: 0 1; background: $boost; text-wrap: nowrap;
+        text-overflow: ellipsis;
+    }
+    ModelPlotsScreen #mp-flag.unstable { background: $error; color: $text; text-style: bold; }
+    ModelPlotsScreen TabbedContent { height: 1fr; }
+    ModelPlotsScreen TabPane { padding: 0; }
+    ModelPlotsScreen .mp-grid { height: 1fr; grid-size: 2; grid-gutter: 0 1; }
+    ModelPlotsScreen .mp-grid.single { grid-size: 1; }
+    ModelPlotsScreen #mp-step-errors { height: auto; max-height: 8; }
+    ModelPlotsScreen #mp-step-note, ModelPlotsScreen #mp-bode-note {
+        height: auto; max-height: 2; padding: 0 1; color: $text-muted;
+    }
+    ModelPlotsScreen #mp-poles-body { height: 1fr; }
+    ModelPlotsScreen #mp-poles { width: 1fr; }
+    ModelPlotsScreen #mp-pole-table { width: 44; max-width: 50%; }
+    """
+
+    BINDINGS = [
+        Binding("1", "view('mp-step')", "Step", id="model_plots.step"),
+        Binding("2", "view('mp-bode')", "Bode", id="model_plots.bode"),
+        Binding("3", "view('mp-pole-tab')", "Poles", id="model_plots.poles"),
+        Binding("escape", "close", "Back", id="model_plots.back"),
+    ]
+
+    class Loaded(Message):
+        def __init__(self, view: ModelView | None = None, error: str | None = None) -> None:
+            super().__init__()
+            self.view, self.error = view, error
+
+    class Steps(Message):
+        def __init__(self, panels: list, note: str | None = None,
+                     error: str | None = None) -> None:
+            super().__init__()
+            self.panels, self.note, self.error = panels, note, error
+
+    def __init__(self, model_id: int) -> None:
+        super().__init__()
+        self.model_id = int(model_id)
+        self.view: ModelView | None = None
+        self.panels: list[StepPanel] = []
+        self.unstable = False
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        yield Static(f"model #{self.model_id}: reading…", id="mp-info")
+        yield Static("", id="mp-flag")
+        with TabbedContent(id="mp-tabs"):
+            with TabPane("1 Step vs plant", id="mp-step"):
+                with Vertical():
+                    yield Grid(id="mp-step-grid", classes="mp-grid")
+                    yield Static("held steps of model and plant: simulating…",
+                                 id="mp-step-note")
+            with TabPane("2 Bode", id="mp-bode"):
+                with Vertical():
+                    yield Grid(id="mp-bode-grid", classes="mp-grid")
+                    yield Static("", id="mp-bode-note")
+            with TabPane("3 Poles", id="mp-pole-tab"):
+                with Horizontal(id="mp-poles-body"):
+                    yield PoleMap(id="mp-poles")
+                    yield DataTable(id="mp-pole-table", cursor_type="row",
+                                    zebra_stripes=True)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.title = f"Model #{self.model_id}: step, frequency, poles"
+        table = self.query_one("#mp-pole-table", DataTable)
+        table.add_columns("pole", "|z|", "class")
+        self.compute(self.model_id)
+
+    # -- work ------------------------------------------------------------------------------
+
+    @work(thread=True, exclusive=True, group="model-plots")
+    def compute(self, model_id: int) -> None:
+        store = self.app.store
+        try:
+            view = load_view(store, model_id)
+        except Exception as exc:  # shown on screen, never a traceback
+            self.post_message(self.Loaded(error=clean(exc)))
+            return
+        self.post_message(self.Loaded(view))
+        try:
+            panels, note = step_panels(store, view.model)
+        except Exception as exc:  # shown on screen, never a traceback
+            self.post_message(self.Steps([], error=clean(exc)))
+            return
+        self.post_message(self.Steps(panels, note))
+
+    # -- showing ---------------------------------------------------------------------------
+
+    def on_model_plots_screen_loaded(self, msg: Loaded) -> None:
+        info = self.query_one("#mp-info", Static)
+        if msg.error:
+            info.update(f"[red]model #{self.model_id}: {escape(msg.error)}[/]")
+            self.query_one("#mp-step-note", Static).update("")
+            self.query_one(PoleMap).show_message("no model")
+            return
+        self.view = v = msg.view
+        m = v.model
+        kind = (f"channel {m.channel}" if m.channel else "MIMO (merged)")
+        text, self.unstable = stability_text(v.poles)
+        flag = self.query_one("#mp-flag", Static)
+        flag.set_class(self.unstable, "unstable")
+        flag.update(text)
+        plant = f" · plant {v.plant_name}" if v.plant_name else ""
+        info.update(escape(clean(
+            f"model #{v.model_id} · {kind} · order {m.order} · Ts {m.ts_s:g} s · "
+            f"{', '.join(m.input_names)} → {', '.join(m.fitted_outputs)}{plant}")))
+        self._show_poles(v)
+        self._show_bode(v)
+
+    def _show_poles(self, v: ModelView) -> None:
+        p = v.poles
+        title = ("UNSTABLE" if p["unstable"] else "poles") + (
+            f" · spectral radius {p['spectral_radius']:.4f}")
+        self.query_one(PoleMap).show(p["poles"], p["classes"], title)
+        table = self.query_one("#mp-pole-table", DataTable)
+        table.clear()
+        order = np.argsort(-np.abs(p["poles"]), kind="stable")
+        for k in order:
+            z, cls = p["poles"][k], p["classes"][k]
+            sign = "+" if z.imag >= 0 else "-"
+            style = {"unstable": "bold red", "integrator": "yellow"}.get(cls, "")
+            table.add_row(f"{z.real:.4f} {sign} {abs(z.imag):.4f}j", f"{abs(z):.4f}",
+                          Text(cls, style=style))
+
+    def _show_bode(self, v: ModelView) -> None:
+        grid = self.query_one("#mp-bode-grid", Grid)
+        grid.remove_children()
+        b = v.bode
+        m = v.model
+        omega = np.log10(b["omega_rad_s"])
+        plots, quiet = [], []
+        for i, name in enumerate(b["input_names"]):
+            plot = PlotextPlot(classes="mp-bode-plot")
+            plots.append((plot, i, name))
+        grid.set_class(len(plots) == 1, "single")
+        grid.mount(*[p for p, _, _ in plots])
+        for plot, i, name in plots:
+            plt = plot.plt
+            plt.clear_figure()
+            unit = m.input_units[i] or "-"
+            plt.title(clean(f"|{name} [{unit}] → outputs| [dB] vs log10 ω [rad/s]"))
+            for j, out in enumerate(b["output_names"]):
+                db = b["magnitude_db"][j, i]
+                ok = np.isfinite(db)
+                if not m.excited[j] or not ok.any() or np.max(db[ok]) < MIN_DB:
+                    quiet.append(f"{name} → {out}")
+                    continue
+                plt.plot(omega[ok].tolist(), db[ok].tolist(), marker="braille",
+                         color=COLORS[j % len(COLORS)],
+                         label=clean(f"{out} [{m.output_units[j]}]"))
+            plt.xlim(float(omega[0]), float(omega[-1]))
+            plot.refresh()
+        nyq = float(b["omega_rad_s"][-1])
+        self.query_one("#mp-bode-note", Static).update(escape(clean(
+            f"from 1e-3 rad/s to the Nyquist frequency {nyq:.3g} rad/s (Ts {m.ts_s:g} s)"
+            + (f" · not drawn (not excited or zero): {', '.join(quiet)}" if quiet else ""))))
+
+    def on_model_plots_screen_steps(self, msg: Steps) -> None:
+        note = self.query_one("#mp-step-note", Static)
+        if msg.error:
+            note.update(f"[red]held steps failed: {escape(msg.error)}[/]")
+            return
+        self.panels = msg.panels
+        grid = self.query_one("#mp-step-grid", Grid)
+        grid.remove_children()
+        if not msg.panels:
+            note.update(escape(msg.note or "no held steps: the model drives no output its "
+                                            "channels excite"))
+            return
+        widgets = [PlotextPlot(classes="mp-step-plot") for _ in msg.panels]
+        table = DataTable(id="mp-step-errors", cursor_type="row", zebra_stripes=True)
+        grid.set_class(len(widgets) == 1, "single")
+        grid.mount(*widgets, table)
+        for plot, panel in zip(widgets, msg.panels, strict=True):
+            self._draw_step(plot, panel)
+        times = msg.panels[0].times_s
+        table.add_columns("error at", *[f"{t:g} s" for t in times])
+        for panel in msg.panels:
+            for amp, errs in panel.errors():
+                table.add_row(clean(f"{panel.channel} {amp:+g} → {panel.output}"),
+                              *["-" if e is None else f"{e:+.1f}%" for e in errs])
+        text = ("model (yellow) against the nonlinear plant (cyan), held steps from rest; "
+                "error = 100 (model - plant) / |plant| at the check times")
+        if msg.note:
+            text += f" · {msg.note}"
+        note.update(escape(clean(text)))
+
+    def _draw_step(self, plot: PlotextPlot, panel: StepPanel) -> None:
+        plt = plot.plt
+        plt.clear_figure()
+        unit = "" if panel.channel_unit in ("", "-") else f" {panel.channel_unit}"
+        amp = abs(panel.responses[0][0])
+        off_scale = panel.off_scale()
+        plt.title(clean(f"{panel.output} [{panel.output_unit}] after {panel.channel} "
+                        f"±{amp:g}{unit}" + (": model off scale" if off_scale else "")))
+        width = max(plot.size.width, 60)
+        for k, (_amp, tp, plant, tm, model) in enumerate(panel.responses):
+            ts, ys = downsample(tp, plant, points_for_width(width))
+            plt.plot(ts.tolist(), ys.tolist(), color="cyan", marker="braille",
+                     label="plant" if k == 0 else None)
+            plt.plot(tm.tolist(), model.tolist(), color="yellow", marker="braille",
+                     label="model" if k == 0 else None)
+        for t in panel.times_s:
+            plt.vline(t, "gray")
+        plt.xlim(0.0, float(max(panel.times_s)))
+        if off_scale:  # a growing model would flatten the plant to a line
+            plt.ylim(-OFF_SCALE * panel.plant_peak(), OFF_SCALE * panel.plant_peak())
+        plot.refresh()
+
+    # -- keys ------------------------------------------------------------------------------
+
+    def action_view(self, tab: str) -> None:
+        self.query_one("#mp-tabs", TabbedContent).active = tab
+
+    def action_close(self) -> None:
+        self.dismiss()
