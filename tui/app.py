@@ -51,11 +51,18 @@ def _identify():
     return IdentifyScreen()
 
 
+def _mpc():
+    from lim.tui.screens.mpc_screen import MpcScreen
+
+    return MpcScreen()
+
+
 SCREEN_TITLES = {
     "dynamics": "Dynamics",
     "sweep": "Design & sweep",
     "home": "Trials",
     "identify": "Identification",
+    "mpc": "MPC in closed loop",
 }
 
 
@@ -65,7 +72,8 @@ class LimApp(App):
     CSS_PATH = "app.tcss"
     TITLE = "lim"
     COMMANDS = App.COMMANDS | {LimCommands}
-    MODES = {"home": _home, "dynamics": _dynamics, "sweep": _sweep, "identify": _identify}
+    MODES = {"home": _home, "dynamics": _dynamics, "sweep": _sweep, "identify": _identify,
+             "mpc": _mpc}
     BINDINGS = [
         Binding("question_mark,f1", "help", "Help", id="app.help"),
         # shown in the footer of the trials screen (the hub); active everywhere
@@ -73,6 +81,8 @@ class LimApp(App):
         Binding("d", "goto('dynamics')", "Dynamics", id="app.dynamics", show=False),
         Binding("s", "goto('sweep')", "Sweep", id="app.sweep", show=False),
         Binding("i", "goto('identify')", "Identify", id="app.identify", show=False),
+        Binding("k", "goto('mpc')", "MPC", id="app.mpc", show=False),
+        Binding("R", "report", "Write report", id="app.report", show=False),
         Binding("ctrl+t", "change_theme", "Theme", id="app.theme", show=False),
         Binding("q", "quit", "Quit", id="app.quit"),
     ]
@@ -192,6 +202,15 @@ class LimApp(App):
         if next_id not in ids:
             ids = [*ids, next_id]
         self.open_review(next_id, ids)
+
+    def action_report(self) -> None:
+        """Write the campaign report (asks for the file, and before replacing one)."""
+        if self.store is None:
+            return
+        from lim.tui.screens.report_screen import ReportScreen, default_report_path
+
+        if not isinstance(self.screen, ReportScreen):
+            self.push_screen(ReportScreen(default_report_path(self.db_path)))
 
     def action_default_campaign(self) -> None:
         if self.store is None:

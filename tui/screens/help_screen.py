@@ -22,12 +22,14 @@ def _sections():
     from lim.tui.screens.home_screen import HomeScreen
     from lim.tui.screens.identify_screen import IdentifyScreen
     from lim.tui.screens.model_plots_screen import ModelPlotsScreen
+    from lim.tui.screens.mpc_screen import MpcScreen
     from lim.tui.screens.review_screen import ReviewScreen
     from lim.tui.screens.sweep_screen import SweepScreen
 
     return [("everywhere", LimApp), ("trials", HomeScreen), ("review", ReviewScreen),
             ("dynamics", DynamicsScreen), ("sweep", SweepScreen),
-            ("identification", IdentifyScreen), ("model plots", ModelPlotsScreen)]
+            ("identification", IdentifyScreen), ("model plots", ModelPlotsScreen),
+            ("MPC", MpcScreen)]
 
 
 def _key_text(key: str) -> str:

@@ -363,7 +363,7 @@ class ModelPlotsScreen(Screen):
         table.add_columns("error at", *[f"{t:g} s" for t in times])
         for panel in msg.panels:
             for amp, errs in panel.errors():
-                table.add_row(clean(f"{panel.channel} {amp:+g} → {panel.output}"),
+                table.add_row(Text(clean(f"{panel.channel} {amp:+g} → {panel.output}")),
                               *["-" if e is None else f"{e:+.1f}%" for e in errs])
         text = ("model (yellow) against the nonlinear plant (cyan), held steps from rest; "
                 "error = 100 (model - plant) / |plant| at the check times")
