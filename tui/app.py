@@ -71,12 +71,19 @@ def _models():
     return ModelBoardScreen()
 
 
+def _mpc():
+    from lim.tui.screens.mpc_screen import MpcScreen
+
+    return MpcScreen()
+
+
 SCREEN_TITLES = {
     "dynamics": "Dynamics",
     "sweep": "Design & sweep",
     "home": "Trials",
     "identify": "Identification",
     "models": "Models",
+    "mpc": "MPC in closed loop",
 }
 
 
@@ -87,7 +94,7 @@ class LimApp(App):
     TITLE = "lim"
     COMMANDS = App.COMMANDS | {LimCommands}
     MODES = {"home": _home, "dynamics": _dynamics, "sweep": _sweep, "identify": _identify,
-             "models": _models}
+             "models": _models, "mpc": _mpc}
     BINDINGS = [
         Binding("question_mark,f1", "help", "Help", id="app.help"),
         # shown in the footer of the trials screen (the hub); active everywhere
@@ -96,6 +103,8 @@ class LimApp(App):
         Binding("s", "goto('sweep')", "Sweep", id="app.sweep", show=False),
         Binding("i", "goto('identify')", "Identify", id="app.identify", show=False),
         Binding("m", "goto('models')", "Models", id="app.models", show=False),
+        Binding("k", "goto('mpc')", "MPC", id="app.mpc", show=False),
+        Binding("R", "report", "Write report", id="app.report", show=False),
         Binding("ctrl+t", "change_theme", "Theme", id="app.theme", show=False),
         Binding("q", "quit", "Quit", id="app.quit"),
         # q is typed into a text field: there the footer shows the key that quits
@@ -297,6 +306,15 @@ class LimApp(App):
         if next_id not in ids:
             ids = [*ids, next_id]
         self.open_review(next_id, ids)
+
+    def action_report(self) -> None:
+        """Write the campaign report (asks for the file, and before replacing one)."""
+        if self.store is None:
+            return
+        from lim.tui.screens.report_screen import ReportScreen, default_report_path
+
+        if not isinstance(self.screen, ReportScreen):
+            self.push_screen(ReportScreen(default_report_path(self.db_path)))
 
     def action_default_campaign(self) -> None:
         if self.store is None:
