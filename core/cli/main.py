@@ -21,6 +21,7 @@ from lim.core.usertext import clean
 COMMANDS = (
     "plant",
     "dynamics",
+    "design",
     "simulate",
     "sweep",
     "trials",
