@@ -26,6 +26,7 @@ COMMANDS = (
     "trials",
     "decide",
     "import",
+    "plan",
     "identify",
     "merge",
     "validate",
@@ -75,6 +76,7 @@ PARAM_FLAGS = {
     "band": "--band", "operating_point": "--operating-point", "parameters": "--set",
     "subspace_method": "--subspace-method", "drift": "--drift",
     "mpc_duration_s": "--mpc-duration", "examples_per_channel": "--examples",
+    "envelope_fraction": "--envelope", "campaign_id": "--campaign",
 }
 """Library errors name the parameter (``period_s: ...``); the CLI shows its flag."""
 

@@ -1,0 +1,97 @@
+"""Bad input of the real-ship path (issue 12.6): ``plan`` and ``import``'s reference speed.
+
+Every case is refused with exit 2 and one line on stderr naming the option or file, nothing
+stored, no file written: the runner of :mod:`test_bad_input_corpus` (its populated ``world``
+database and folder), on cases of its own.
+"""
+
+from __future__ import annotations
+
+import pytest
+from test_bad_input_corpus import (  # the corpus's runner, reused
+    NEW_DB,
+    Case,
+    _argv,
+    _needles,
+    _state,
+    world,  # noqa: F401 - the fixture
+)
+
+from lim.core.cli.main import main
+
+DB = "{db}"
+PENDING = "{dir}/pending.db"  # trials of every channel, none approved
+
+CASES: list[Case] = []
+
+
+def case(argv, needle):
+    CASES.append(Case(tuple(argv), needle))
+
+
+# ------------------------------------------------------------------ plan
+
+PLAN = ["plan", "--db", DB, "--channel", "n"]
+case(["plan", "--db", PENDING, "--channel", "n", "-o", "{dir}/p.csv"],
+     "no approved simulated trials")
+case(["plan", "--db", PENDING, "--channel", "delta", "-o", "{dir}/p.json"],
+     "no approved simulated trials")
+case(["plan", "--db", DB, "--channel", "n", "--campaign", "999", "-o", "{dir}/p.csv"],
+     "no approved simulated trials of campaign 999")
+case(["plan", "--db", DB, "--channel", "rudder", "-o", "{dir}/p.csv"], "rudder")
+case(["plan", "--db", DB, "--channel", "bad name!", "-o", "{dir}/p.csv"], "--channel")
+case(["plan", "--db", DB, "-o", "{dir}/p.csv"], "--channel")
+case([*PLAN, "-o", "{dir}/existing.json"], "exists; use --force")
+case([*PLAN, "-o", "{dir}/p.json", "--format", "csv"], "names a .json file")
+case([*PLAN, "-o", "{dir}/p.csv", "--format", "json"], "names a .csv file")
+case([*PLAN, "-o", "{dir}/p.txt"], "unknown format 'txt'")
+case([*PLAN, "-o", "{dir}/plan"], "-o: unknown format")
+case([*PLAN, "-o", "{dir}"], "is a directory")
+case([*PLAN, "-o", "{dir}/no-such-folder/p.csv"], "does not exist")
+case([*PLAN, "-o", "{dir}/p.csv", "--format", "xml"], "--format")
+for v in ["0", "-1", "nan", "abc", "inf"]:
+    case([*PLAN, "-o", "{dir}/p.csv", "--envelope", v], "--envelope")
+for v in ["0", "-0.1", "abc", "nan"]:
+    case([*PLAN, "-o", "{dir}/p.csv", "--dt", v], "--dt")
+case([*PLAN, "-o", "{dir}/p.csv", "--dt", "0.15"], "--dt: 0.15 s is not a whole multiple")
+case([*PLAN, "-o", "{dir}/p.csv", "--dt", "7"], "--dt: trial")
+for v in ["0", "-3", "abc"]:
+    case([*PLAN, "-o", "{dir}/p.csv", "--campaign", v], "--campaign")
+case(["plan", "--db", NEW_DB, "--channel", "n", "-o", "{dir}/p.csv"], "new.db")
+case(["plan", "--db", "", "--channel", "n", "-o", "{dir}/p.csv"], "--db")
+
+
+@pytest.fixture(scope="module")
+def realship(world):  # noqa: F811 - the corpus's fixture
+    folder = world["dir"]
+    if not (folder / "pending.db").exists():
+        for channel, std, period in (("n", "0.6", "20"), ("delta", "2", "5")):
+            assert main(["sweep", "--db", str(folder / "pending.db"), "--channel", channel,
+                         "--std", std, "--period", period, "--seeds", "2", "--duration",
+                         "60", "--json"]) == 0
+    return world
+
+
+def test_the_cases_are_many():
+    assert len(CASES) >= 25, len(CASES)
+
+
+@pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_stores_nothing(c, realship, capsys):
+    (realship["dir"] / "new.db").unlink(missing_ok=True)
+    argv = _argv(c, realship)
+    before = _state(realship)
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse usage errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert code == 2, f"exit {code}: {err}"
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and "internal error" not in err
+    for needle in _needles(c, realship):
+        assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
+    assert out == ""
+    assert _state(realship) == before  # nothing stored, no file left behind
+    assert not (realship["dir"] / "new.db").exists()
