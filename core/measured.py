@@ -118,6 +118,12 @@ MAX_SPEED_FACTOR = 10.0
 MAX_SPEED_MPS = 30.0
 """Speed over ground at most ``MAX_SPEED_FACTOR * u0`` and at most ``MAX_SPEED_MPS``."""
 
+SPEED_TOLERANCE = 0.15
+"""Default largest relative difference between the measured and the expected speed."""
+
+U0_WINDOW_S = 10.0
+"""Default window of the measured speed at the start of a trial [s]."""
+
 CHANNEL_INPUT_TOLERANCE = 1e-9
 """An input whose deviation never exceeds this is held at the operating point."""
 
@@ -138,8 +144,11 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
                       operating_point: OperatingPoint | None = None, min_samples: int = 50,
                       dt_tolerance: float = 0.01,
                       max_yaw_rate_deg_s: float = MAX_YAW_RATE_DEG_S,
-                      heading_tolerance_deg: float = HEADING_TOLERANCE_DEG
-                      ) -> list[TrialResult]:
+                      heading_tolerance_deg: float = HEADING_TOLERANCE_DEG,
+                      u0_mps: float | str | None = None,
+                      speed_tolerance: float = SPEED_TOLERANCE,
+                      u0_window_s: float = U0_WINDOW_S, run_in_s: float = 0.0,
+                      position_noise_m: float | None = None) -> list[TrialResult]:
     """Read, validate and convert measured trials.
 
     Parameters
@@ -162,6 +171,24 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     heading_tolerance_deg : float
         Largest median difference between heading and course over ground [deg]; raise it
         for noisy positions or a strong current.
+    u0_mps : float, "data" or None
+        The reference speed [m/s] (absolute files): ``None`` the operating point's (the
+        plant's, or ``operating_point``'s), exactly as for simulated trials; a number: that
+        speed, along the initial heading; ``"data"``: each trial's own mean velocity over
+        ground over its first ``u0_window_s`` (see *Reference from the data* above). With a
+        number, or ``"data"``, the measured speed must match the expected one (the number,
+        or the operating point's) within ``speed_tolerance``.
+    speed_tolerance : float
+        Largest relative difference between the measured and the expected speed (> 0).
+    u0_window_s : float
+        Length of the window the measured speed is taken over [s].
+    run_in_s : float
+        The first ``run_in_s`` of every trial are a steady run at the operating point (the
+        test plan's run-in): the measured velocity is taken over it, and it is dropped from
+        the trial (which then starts where the sequence starts). 0: none.
+    position_noise_m : float, optional
+        Std of the position fixes' noise [m] for the heading check's course window
+        (default: estimated from the track).
 
     Returns
     -------
@@ -177,6 +204,8 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     if not (math.isfinite(heading_tolerance_deg) and 0 < heading_tolerance_deg <= 180):
         raise BadInput(f"--heading-tolerance: must be within (0, 180] deg, got "
                        f"{heading_tolerance_deg!r}")
+    reference = _check_reference_options(u0_mps, speed_tolerance, u0_window_s, run_in_s,
+                                         position_noise_m, deviations)
     plant = plant or load_plant(None)
     op = operating_point or plant.operating_point
     name = str(path)
@@ -185,7 +214,9 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     header, blocks = _stream(name, path, ["t", *inputs, *outputs])
     col = {c: header.index(c) + 1 for c in ["trial", "t", *inputs, *outputs]}
     channel_col = header.index("channel") + 1 if "channel" in header else None
-    limits = _Limits(min_samples, dt_tolerance, max_yaw_rate_deg_s, heading_tolerance_deg)
+    limits = _Limits(min_samples, dt_tolerance, max_yaw_rate_deg_s, heading_tolerance_deg,
+                     reference, speed_tolerance, run_in_s or u0_window_s, run_in_s,
+                     position_noise_m)
     results = [_trial(name, b, inputs, outputs, deviations, plant, op, col, channel_col, limits)
                for b in blocks]
     if not results:
@@ -199,6 +230,36 @@ class _Limits:
     dt_tolerance: float
     max_yaw_rate: float
     heading_tolerance: float
+    reference: float | str | None = None
+    speed_tolerance: float = 0.15
+    window_s: float = 10.0
+    run_in_s: float = 0.0
+    position_noise_m: float | None = None
+
+
+def _check_reference_options(u0_mps, speed_tolerance, u0_window_s, run_in_s,
+                             position_noise_m, deviations) -> float | str | None:
+    if isinstance(u0_mps, str):
+        if u0_mps != "data":
+            raise BadInput(f"u0_mps: expected a speed [m/s] or 'data', got {u0_mps!r}")
+    elif u0_mps is not None and not (math.isfinite(u0_mps) and u0_mps > 0):
+        raise BadInput(f"u0_mps: must be a finite speed > 0 m/s, got {u0_mps!r}")
+    if not (math.isfinite(speed_tolerance) and speed_tolerance > 0):
+        raise BadInput(f"speed_tolerance: must be a finite number > 0, got "
+                       f"{speed_tolerance!r}")
+    if not (math.isfinite(u0_window_s) and u0_window_s > 0):
+        raise BadInput(f"u0_window_s: must be a finite number > 0 s, got {u0_window_s!r}")
+    if not (math.isfinite(run_in_s) and run_in_s >= 0):
+        raise BadInput(f"run_in_s: must be a finite number >= 0 s, got {run_in_s!r}")
+    if position_noise_m is not None and not (math.isfinite(position_noise_m)
+                                             and position_noise_m >= 0):
+        raise BadInput(f"position_noise_m: must be a finite number >= 0 m, got "
+                       f"{position_noise_m!r}")
+    if deviations and (u0_mps is not None or run_in_s):
+        which = "run_in_s" if run_in_s else "u0_mps"
+        raise BadInput(f"{which}: applies to absolute files only (a deviation file carries "
+                       f"its reference)")
+    return u0_mps
 
 
 def _stream(name: str, path, numeric: list[str]) -> tuple[list[str], list[_Block]]:
@@ -278,23 +339,119 @@ def _trial(name, block: _Block, inputs, outputs, deviations, plant, op, col, cha
     _check_limits(name, label, absolute_inputs, plant, inputs, lines, col)
     du = absolute_inputs - u_op
     ts = t - t[0]
+    given = limits.reference if isinstance(limits.reference, float | int) else None
+    expected_speed = float(given) if given is not None else op.speed_mps
+    u_ref, source, measured = expected_speed, "given" if given is not None else "plant", None
     if deviations:
         dev = np.column_stack([num[c] for c in outputs])
         pose0 = (0.0, 0.0, 0.0)
         x, y, psi_deg = _track_from_deviations(ts, dev, op.speed_mps)
     else:
         x, y, psi_deg = num["x"], num["y"], _unwrap_deg(num["psi"])
-    _check_positions(name, label, lines, col, outputs, x, y, ts, dt_s, op.speed_mps)
+    _check_positions(name, label, lines, col, outputs, x, y, ts, dt_s, expected_speed)
+    start = 0
     if not deviations:
-        dev = compute_deviations(ts, x, y, np.radians(psi_deg), op.speed_mps)
-        pose0 = (float(x[0]), float(y[0]), float(num["psi"][0]))
+        start = _run_in_start(name, label, ts, du, lines, col, inputs, limits)
+        if limits.reference is not None or limits.run_in_s:
+            measured = _measured_velocity(name, label, ts, x, y, psi_deg, start, lines, col,
+                                          outputs, limits)
+            _check_speed(name, label, measured, expected_speed, source, lines, col, outputs,
+                         limits)
+        if measured is not None and given is None:  # the reference from the data
+            u_ref, source = measured["speed_mps"], "data"
+            dev = _deviations_from(ts, x, y, psi_deg, start, measured)
+            pose0 = (measured["x0_m"], measured["y0_m"], measured["psi0_deg"])
+        else:
+            dev = compute_deviations(ts[start:], x[start:], y[start:],
+                                     np.radians(psi_deg[start:]), u_ref)
+            pose0 = (float(x[start]), float(y[start]), float(num["psi"][start]))
     _check_heading(where, col[outputs[2]], outputs[2], label, ts, x, y, psi_deg, dt_s,
-                   op.speed_mps, limits)
+                   u_ref, limits)
+    if start:
+        ts, du = ts[start:] - ts[start], du[start:]
+        if len(ts) < limits.min_samples:
+            raise BadInput(f"{where}:{col['t']}: trial {label!r} has {len(ts)} samples after "
+                           f"its {limits.run_in_s:g}-s run-in, at least "
+                           f"{limits.min_samples} needed")
     channel = _channel(name, label, du, plant, block, channel_col, where)
+    meta = {"file": name, "trial": label, "channel": channel, "line": block.first_line,
+            "dt_s": dt_s, "operating_point": dict(op.inputs, u=u_ref),
+            "reference": {"u0_mps": u_ref, "source": source, "run_in_s": limits.run_in_s}}
+    if measured is not None:
+        meta["reference"].update(measured_speed_mps=measured["speed_mps"],
+                                 measured_course_deg=measured["course_deg"],
+                                 window_s=measured["window_s"])
     return TrialResult(t_s=ts, du=du, dy=dev, pose0=pose0, spec=None, source="measured",
-                       meta={"file": name, "trial": label, "channel": channel,
-                             "line": block.first_line, "dt_s": dt_s,
-                             "operating_point": dict(op.inputs, u=op.speed_mps)})
+                       meta=meta)
+
+
+def _run_in_start(name, label, ts, du, lines, col, inputs, limits: _Limits) -> int:
+    """Index of the first sample after the run-in (0 without one); its inputs held."""
+    if not limits.run_in_s:
+        return 0
+    start = int(np.searchsorted(ts, limits.run_in_s - 1e-9 * max(1.0, limits.run_in_s)))
+    if start < 3 or start >= len(ts) - 1:
+        raise BadInput(f"{name}:{lines[0]}:{col['t']}: t: trial {label!r} ({ts[-1]:g} s) "
+                       f"cannot hold a run-in of {limits.run_in_s:g} s and a sequence "
+                       f"(--run-in)")
+    moved = np.flatnonzero(np.any(np.abs(du[:start]) > CHANNEL_INPUT_TOLERANCE, axis=1))
+    if moved.size:
+        k = moved[0]
+        i = int(np.flatnonzero(np.abs(du[k]) > CHANNEL_INPUT_TOLERANCE)[0])
+        raise BadInput(f"{name}:{lines[k]}:{col[inputs[i]]}: {inputs[i]}: leaves the operating "
+                       f"point at t = {ts[k]:g} s, inside the {limits.run_in_s:g}-s run-in "
+                       f"(--run-in) of trial {label!r}")
+    return start
+
+
+def _measured_velocity(name, label, ts, x, y, psi_deg, start, lines, col, outputs,
+                       limits: _Limits) -> dict:
+    """The mean velocity over ground over the run-in (or the first ``window_s``): straight
+    lines fitted to ``x``, ``y`` and the heading by least squares, evaluated at the start of
+    the sequence."""
+    m = start if start else int(np.searchsorted(ts, limits.window_s * (1 + 1e-9),
+                                                side="right"))
+    if m < 3:
+        raise BadInput(f"{name}:{lines[0]}:{col['t']}: t: trial {label!r} has {m} samples in "
+                       f"its first {limits.window_s:g} s, too few to measure its speed "
+                       f"(--u0-window)")
+    tw = ts[:m]
+    t0 = ts[start]
+    fits = [np.polyfit(tw, v[:m], 1) for v in (x, y, psi_deg)]
+    vx, vy = float(fits[0][0]), float(fits[1][0])
+    return {"vx_mps": vx, "vy_mps": vy, "speed_mps": math.hypot(vx, vy),
+            "course_deg": math.degrees(math.atan2(vy, vx)),
+            "x0_m": float(np.polyval(fits[0], t0)), "y0_m": float(np.polyval(fits[1], t0)),
+            "psi0_deg": float(np.polyval(fits[2], t0)), "t0_s": float(t0),
+            "window_s": float(tw[-1] - tw[0])}
+
+
+def _check_speed(name, label, measured, expected, source, lines, col, outputs,
+                 limits: _Limits) -> None:
+    speed = measured["speed_mps"]
+    if abs(speed - expected) > limits.speed_tolerance * expected:
+        what = ("--u0" if source == "given"
+                else "the operating point's speed (--u0 or --operating-point)")
+        raise BadInput(f"{name}:{lines[0]}:{col[outputs[0]]}: {outputs[0]}, {outputs[1]}: "
+                       f"trial {label!r} moves at {speed:.3g} m/s over ground over its first "
+                       f"{measured['window_s']:.3g} s, not {expected:.3g} m/s ({what}) within "
+                       f"--speed-tolerance {limits.speed_tolerance:g}: another operating point, "
+                       f"or positions not in metres?")
+
+
+def _deviations_from(ts, x, y, psi_deg, start, measured) -> np.ndarray:
+    """Deviations from the reference run at the measured velocity over ground, in the
+    frame of the measured initial heading, from the start of the sequence."""
+    t = ts[start:] - measured["t0_s"]
+    ex = x[start:] - measured["x0_m"] - measured["vx_mps"] * t
+    ey = y[start:] - measured["y0_m"] - measured["vy_mps"] * t
+    psi0 = math.radians(measured["psi0_deg"])
+    c, s = math.cos(psi0), math.sin(psi0)
+    out = np.empty((t.size, 3))
+    out[:, 0] = c * ex + s * ey
+    out[:, 1] = -s * ex + c * ey
+    out[:, 2] = psi_deg[start:] - measured["psi0_deg"]
+    return out
 
 
 def _check_time(name, label, t, lines, column, tol) -> float:
@@ -373,7 +530,8 @@ def _check_heading(where, column, cname, label, ts, x, y, psi_deg, dt_s, u0,
                        f"(trial {label!r})")
     # course over ground from displacements over a window long enough for the position
     # noise to average out: at least COURSE_WINDOW_S, longer for noisy fixes (GPS)
-    noise_m = _position_noise_m(x, y)
+    noise_m = (_position_noise_m(x, y) if limits.position_noise_m is None
+               else limits.position_noise_m)
     window_s = max(COURSE_WINDOW_S, 14.0 * noise_m / max(u0, 1e-3))
     w = max(1, int(round(window_s / dt_s)))
     if len(ts) <= 4 * w:

@@ -9,6 +9,8 @@ experimentation"; the method's answer is to sail only sequences that passed in s
   every plant input** (absolute, in the plant's units: the operating point plus the trial's
   command deviation; the built-in ship: ``n`` [-] and ``delta`` [deg]), held from ``t`` until
   the next sample;
+* optionally a **run-in** first (``run_in_s``): the operating point held, from which
+  ``lim-core import --run-in`` measures the reference run;
 * the **expected deviations** of every plant output (the simulated ones: the plant model in
   its simulated environment, from rest at the operating point, deviations as in
   :mod:`lim.core.deviations`), and their **envelope**: ``OUTPUT_low`` and ``OUTPUT_high`` =
@@ -100,6 +102,7 @@ class TestPlan:
     envelope_fraction: float
     dt_s: float
     trials: tuple[PlanTrial, ...]
+    run_in_s: float = 0.0
 
     @property
     def envelope_definition(self) -> str:
@@ -109,7 +112,8 @@ class TestPlan:
 
 
 def build_plan(store, channel: str, *, envelope_fraction: float = ENVELOPE_FRACTION,
-               dt_s: float | None = None, campaign_id: int | None = None) -> TestPlan:
+               dt_s: float | None = None, campaign_id: int | None = None,
+               run_in_s: float = 0.0) -> TestPlan:
     """The test plan of ``channel`` from its approved simulated trials.
 
     Parameters
@@ -124,6 +128,11 @@ def build_plan(store, channel: str, *, envelope_fraction: float = ENVELOPE_FRACT
         set point change falls on a sample; default the trials' step.
     campaign_id : int, optional
         Only the trials of this campaign.
+    run_in_s : float
+        A steady run at the operating point before each sequence [s] (a whole multiple of
+        the plan's step; 0: none): the plan's trials then start with it (set points at the
+        operating point, expected deviations 0) and the sequence starts at ``t = run_in_s``.
+        ``lim-core import --run-in`` measures the reference run over it and drops it.
 
     Raises
     ------
@@ -135,6 +144,8 @@ def build_plan(store, channel: str, *, envelope_fraction: float = ENVELOPE_FRACT
             and envelope_fraction > 0):
         raise BadInput(f"envelope_fraction: must be a finite number > 0, got "
                        f"{envelope_fraction!r}")
+    if not (isinstance(run_in_s, int | float) and math.isfinite(run_in_s) and run_in_s >= 0):
+        raise BadInput(f"run_in_s: must be a finite number >= 0 s, got {run_in_s!r}")
     if dt_s is not None and not (math.isfinite(dt_s) and dt_s > 0):
         raise BadInput(f"dt_s: must be a finite number > 0, got {dt_s!r}")
     where = f" of campaign {campaign_id}" if campaign_id is not None else ""
@@ -174,12 +185,28 @@ def build_plan(store, channel: str, *, envelope_fraction: float = ENVELOPE_FRACT
         _check_grid(setpoints, t, q, r["id"], dt_s)
         expected = np.asarray(res.dy, dtype=float)
         peak = np.max(np.abs(expected), axis=0)
+        t, setpoints, expected = t[::q], setpoints[::q], expected[::q]
+        if run_in_s:
+            k = _run_in_samples(run_in_s, dt * q)
+            step_s = dt * q
+            t = np.concatenate([np.arange(k) * step_s, t + k * step_s])
+            hold = np.array([i.operating for i in info.inputs])
+            setpoints = np.concatenate([np.tile(hold, (k, 1)), setpoints])
+            expected = np.concatenate([np.zeros((k, expected.shape[1])), expected])
         trials.append(PlanTrial(int(r["id"]), r.get("std"), r.get("period_s"), r.get("seed"),
-                                t[::q], setpoints[::q], expected[::q],
-                                float(envelope_fraction) * peak))
+                                t, setpoints, expected, float(envelope_fraction) * peak))
     assert step is not None
     return TestPlan(channel, info, first.plant_name, first.plant_hash,
-                    float(envelope_fraction), step * _decimation(step, dt_s), tuple(trials))
+                    float(envelope_fraction), step * _decimation(step, dt_s), tuple(trials),
+                    float(run_in_s))
+
+
+def _run_in_samples(run_in_s: float, step_s: float) -> int:
+    k = run_in_s / step_s
+    if abs(k - round(k)) > 1e-9 * max(1.0, k):
+        raise BadInput(f"run_in_s: {run_in_s:g} s is not a whole multiple of the plan's step "
+                       f"{step_s:g} s")
+    return int(round(k))
 
 
 def _decimation(step_s: float, dt_s: float | None) -> int:
@@ -218,7 +245,7 @@ def plan_document(plan: TestPlan) -> dict:
         "inputs": [{"name": i.name, "unit": i.unit, "operating": i.operating,
                     "lower": i.lower, "upper": i.upper} for i in ins],
         "outputs": [{"name": o.name, "unit": o.unit} for o in outs],
-        "dt_s": plan.dt_s,
+        "dt_s": plan.dt_s, "run_in_s": plan.run_in_s,
         "setpoints": "absolute, in the inputs' units; each held from its time until the next",
         "expected": "simulated deviations from the operating point's reference run "
                     "(from rest, at the operating speed along the initial heading)",
@@ -259,6 +286,10 @@ def plan_csv_text(plan: TestPlan) -> str:
     buf.write(f"# units: t [s], {units}\n")
     buf.write("# set points: absolute, each held from its t until the next row; expected: "
               "the simulated deviations\n")
+    if plan.run_in_s:
+        buf.write(f"# run-in: every trial starts with {plan.run_in_s:g} s at the operating "
+                  f"point (import with --run-in {plan.run_in_s:g}); its sequence starts at "
+                  f"t = {plan.run_in_s:g} s\n")
     buf.write(f"# envelope: {plan.envelope_definition}\n")
     w = csv.writer(buf, lineterminator="\n")
     header = ["trial", "t", *[i.name for i in ins], "channel"]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path, positive_float, record_id, shown
+from lim.core.cli.common import db_path, nonnegative_float, positive_float, record_id, shown
 
 
 def add_parser(sub, parents) -> None:
@@ -29,6 +29,10 @@ def add_parser(sub, parents) -> None:
                         "default the trials' step)")
     p.add_argument("--campaign", metavar="ID", type=record_id("--campaign"), default=None,
                    help="only the trials of this campaign")
+    p.add_argument("--run-in", metavar="S", type=nonnegative_float("--run-in"), default=0.0,
+                   help="start every trial with S seconds at the operating point, a steady "
+                        "run the import measures the reference on (lim-core import "
+                        "--run-in S); default 0")
     p.set_defaults(handler=run)
 
 
@@ -40,11 +44,11 @@ def run(args, out) -> dict:
     fmt = plan_format(output, args.format)  # before the store is opened
     with Store.open(db_path(args), create=False) as store:
         plan = build_plan(store, args.channel, envelope_fraction=args.envelope,
-                          dt_s=args.dt, campaign_id=args.campaign)
+                          dt_s=args.dt, campaign_id=args.campaign, run_in_s=args.run_in)
     path = write_plan(plan, output, fmt, overwrite=args.force)
     doc = {"path": str(path), "format": fmt, "channel": plan.channel,
            "trial_ids": [t.trial_id for t in plan.trials], "dt_s": plan.dt_s,
-           "samples": sum(t.t_s.size for t in plan.trials),
+           "samples": sum(t.t_s.size for t in plan.trials), "run_in_s": plan.run_in_s,
            "inputs": [i.name for i in plan.plant.inputs],
            "outputs": [o.name for o in plan.plant.outputs],
            "envelope": {"fraction": plan.envelope_fraction,

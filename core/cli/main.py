@@ -76,7 +76,9 @@ PARAM_FLAGS = {
     "band": "--band", "operating_point": "--operating-point", "parameters": "--set",
     "subspace_method": "--subspace-method", "drift": "--drift",
     "mpc_duration_s": "--mpc-duration", "examples_per_channel": "--examples",
-    "envelope_fraction": "--envelope", "campaign_id": "--campaign",
+    "envelope_fraction": "--envelope", "campaign_id": "--campaign", "u0_mps": "--u0",
+    "speed_tolerance": "--speed-tolerance", "u0_window_s": "--u0-window",
+    "run_in_s": "--run-in", "position_noise_m": "--position-noise",
 }
 """Library errors name the parameter (``period_s: ...``); the CLI shows its flag."""
 

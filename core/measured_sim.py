@@ -1,0 +1,170 @@
+"""Measured trials, simulated: a test plan sailed by the plant in a disturbed environment.
+
+Until the lake, the real-ship path (plan -> sail -> import -> screen -> review -> identify ->
+model checks) is tested on trials that look like measured ones: :func:`sail` runs each
+trial's set points (a test plan, :mod:`lim.core.plan`) through the plant in its environment
+(a current, wind gusts: plant parameters, e.g. ``Plant.with_parameters``), from a steady run at
+the operating point, and logs what a model ship logs: time, the set points, the position
+fixes ``x, y`` [m] with white GPS noise and the heading ``psi`` [deg] with white compass
+noise, at the logger's rate; optionally the actuator positions the plant reached
+(``INPUT_actual``). :func:`write_measured_csv` writes them in the absolute format of
+:mod:`lim.core.measured`.
+
+Everything is seeded: trial ``k`` of a call draws its noise from
+``default_rng([seed, k, NOISE_STREAM])`` and its wind from ``seed * 1000 + k``.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lim.core.errors import BadInput
+from lim.core.plant import Plant
+from lim.core.simulate import simulate_commands
+
+NOISE_STREAM = 7001
+
+
+@dataclass(frozen=True)
+class Logger:
+    """What the model ship logs, and how the trial starts.
+
+    Attributes
+    ----------
+    gps_noise_m : float
+        Std of the white noise on each position fix, per axis [m].
+    compass_noise_deg : float
+        Std of the white noise on the heading [deg].
+    sample_s : float
+        Logging step [s] (a whole multiple of the simulation step).
+    run_in_s : float
+        A steady run at the operating point before the plan's sequence starts [s] (a whole
+        multiple of ``sample_s``); ``lim-core import --run-in`` takes the reference from it.
+    heading_deg : float
+        Initial heading (the course the trial is sailed on) [deg].
+    actual : bool
+        Also log the actuator positions the plant reached (``INPUT_actual`` columns).
+    """
+
+    gps_noise_m: float = 0.5
+    compass_noise_deg: float = 0.5
+    sample_s: float = 1.0
+    run_in_s: float = 0.0
+    heading_deg: float = 0.0
+    actual: bool = False
+
+
+@dataclass(frozen=True)
+class SailedTrial:
+    """One logged trial: times from 0 [s], set points, fixes, heading, actuators."""
+
+    label: str
+    t_s: np.ndarray
+    setpoints: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    psi_deg: np.ndarray
+    actual: np.ndarray | None
+    status: str
+
+
+def _whole(ratio: float, what: str) -> int:
+    q = int(round(ratio))
+    if q < 1 or abs(ratio - q) > 1e-9 * max(1.0, ratio):
+        raise BadInput(f"{what}: must be a whole multiple, got a ratio of {ratio:g}")
+    return q
+
+
+def sail(plant: Plant, trials: Sequence[tuple[str, np.ndarray]], plan_dt_s: float,
+         logger: Logger = Logger(), seed: int = 0) -> list[SailedTrial]:
+    """Sail each trial's set points with ``plant`` (in its environment) and log them.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant with its environment (current, wind) set.
+    trials : sequence of (label, setpoints)
+        ``setpoints`` (K, n_inputs): absolute, each held for ``plan_dt_s``.
+    plan_dt_s : float
+        Step of the set points [s], a whole multiple of the plant's simulation step.
+    logger : Logger
+    seed : int
+
+    Returns
+    -------
+    list of SailedTrial
+        In the order of ``trials``; a trial whose simulation diverged has ``status``
+        ``"failed"`` (and is not logged past it: its arrays stop there).
+    """
+    dt = float(plant.info().dt_s)
+    hold = _whole(plan_dt_s / dt, "plan_dt_s (a multiple of the plant's step)")
+    every = _whole(logger.sample_s / dt, "sample_s (a multiple of the plant's step)")
+    run_in = 0 if logger.run_in_s == 0 else _whole(logger.run_in_s / logger.sample_s,
+                                                    "run_in_s (a multiple of sample_s)")
+    op = plant.operating_inputs()
+    out = []
+    for k, (label, sp) in enumerate(trials):
+        sp = np.asarray(sp, dtype=float)
+        cmd = np.repeat(sp, hold, axis=0)
+        if run_in:
+            cmd = np.concatenate([np.tile(op, (run_in * every, 1)), cmd])
+        n_steps = cmd.shape[0]
+        forces = plant.external_forces(seed * 1000 + k, n_steps, dt)
+        res = simulate_commands(plant, cmd[None], dt, pose0=(0.0, 0.0, logger.heading_deg),
+                                keep_states=True,
+                                forces=None if forces is None else forces[None])
+        states = res.states[0]
+        x, y, psi = (np.asarray(v, dtype=float) for v in plant.pose(states))
+        act = plant.actuated(states) if logger.actual else None
+        idx = np.arange(0, n_steps + 1, every)
+        last_cmd = np.concatenate([cmd, cmd[-1:]])
+        if res.status[0] != "ok":
+            alive = np.all(np.isfinite(res.deviations[0]), axis=1)
+            idx = idx[alive[idx]]
+        rng = np.random.default_rng([seed, k, NOISE_STREAM])
+        n = idx.size
+        out.append(SailedTrial(
+            label=str(label), t_s=idx * dt, setpoints=last_cmd[idx],
+            x_m=x[idx] + logger.gps_noise_m * rng.standard_normal(n),
+            y_m=y[idx] + logger.gps_noise_m * rng.standard_normal(n),
+            psi_deg=np.degrees(psi[idx]) + logger.compass_noise_deg * rng.standard_normal(n),
+            actual=None if act is None else act[idx], status=res.status[0]))
+    return out
+
+
+def measured_csv_text(sailed: Sequence[SailedTrial], input_names: Sequence[str],
+                      channel: str | None = None) -> str:
+    """The logged trials as CSV in the absolute format of :mod:`lim.core.measured`."""
+    buf = io.StringIO()
+    names = list(input_names)
+    has_actual = any(s.actual is not None for s in sailed)
+    header = ["trial", "t", *names, "x", "y", "psi"]
+    if has_actual:
+        header += [f"{n}_actual" for n in names]
+    if channel is not None:
+        header.append("channel")
+    buf.write(",".join(header) + "\n")
+    for s in sailed:
+        for i in range(s.t_s.size):
+            row = [s.label, f"{s.t_s[i]:.6g}", *(f"{v:.10g}" for v in s.setpoints[i]),
+                   f"{s.x_m[i]:.4f}", f"{s.y_m[i]:.4f}", f"{s.psi_deg[i]:.4f}"]
+            if has_actual:
+                row += [f"{v:.6g}" for v in s.actual[i]]
+            if channel is not None:
+                row.append(channel)
+            buf.write(",".join(row) + "\n")
+    return buf.getvalue()
+
+
+def write_measured_csv(path: str | Path, sailed: Sequence[SailedTrial],
+                       input_names: Sequence[str], channel: str | None = None) -> Path:
+    """Write :func:`measured_csv_text` to ``path`` (replacing it)."""
+    p = Path(path)
+    p.write_text(measured_csv_text(sailed, input_names, channel))
+    return p
+
