@@ -77,6 +77,8 @@ SHIP_NAMES = {"n", "delta", "dx", "dy", "dpsi", "dn", "ddelta"}
 ALLOWED = {
     # the signals table's column of output deviations (beside du), not the ship's dy output
     ("data/migrations.py", "dy"), ("data/records.py", "dy"),
+    # the key n (next trial) of the model-against-data screen, not the ship's input
+    ("tui/screens/model_data_screen.py", "n"),
 }
 NOT_YET_GENERIC: set[str] = set()
 """Files still allowed to name the ship (none: the MPC's tuning and scenarios are the
