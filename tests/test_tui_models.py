@@ -293,6 +293,7 @@ def test_model_against_a_held_out_trial(db):
             await pilot.pause()
             screen = app.screen
             assert isinstance(screen, ModelDataScreen)
+            assert len(app.screen_stack) == 2  # the board and this screen, pushed once
             await settle(pilot, screen)
             # the held-out trials first, then the estimation ones, marked as trained on
             assert [t for t, _ in screen.choices][:2] == held
