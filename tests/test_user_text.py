@@ -34,7 +34,9 @@ def db(tmp_path):
     return path
 
 
-def test_hostile_reviewer_names_and_comments_are_shown_literally_by_the_cli(db, capsys):
+def test_hostile_reviewer_names_and_comments_are_shown_literally_by_the_cli(db, capsys,
+                                                                         monkeypatch):
+    monkeypatch.setenv("COLUMNS", "240")  # the table has a comment column: no ellipsis
     for tid, name in enumerate(HOSTILE, start=1):
         code = main(["decide", str(tid), "approve", "--reviewer", name, "--comment", name,
                      "--db", str(db)])
