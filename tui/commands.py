@@ -8,6 +8,16 @@ from functools import partial
 from textual.command import DiscoveryHit, Hit, Hits, Provider
 
 
+def _home_action(app, action: str) -> None:
+    """Run an action of the trials screen (e.g. ``bulk_decide``), going there first."""
+    if app.store is None:
+        return
+    app.action_goto("home")
+    stack = app.get_screen_stack("home")
+    if stack:
+        getattr(stack[0], f"action_{action}")()
+
+
 class LimCommands(Provider):
     """Navigation and actions of lim-tui, searchable in the command palette."""
 
@@ -28,6 +38,13 @@ class LimCommands(Provider):
              partial(app.run_action, "help")),
             ("Run default campaign", "Table 1 grid on the built-in plant, screened",
              partial(app.run_action, "default_campaign")),
+            ("Decide all trials of the filter", "approve or reject every trial shown (B)",
+             partial(_home_action, app, "bulk_decide")),
+            ("Undo my last group of decisions", "take back the last bulk decision (U)",
+             partial(_home_action, app, "undo_group")),
+            ("Re-screen trials with a criteria file", "a new screening version of the "
+             "trials shown, decisions untouched (C)",
+             partial(_home_action, app, "rescreen")),
         ]
         channels = app.plant_info.channel_names if app.store is not None else ()
         for channel in channels:

@@ -44,6 +44,9 @@ class HomeScreen(Screen):
         Binding("d", "app.goto('dynamics')", "Dynamics", id="home.dynamics"),
         Binding("s", "app.goto('sweep')", "Sweep", id="home.sweep"),
         Binding("i", "app.goto('identify')", "Identify", id="home.identify"),
+        Binding("B", "bulk_decide", "Decide all in filter", id="home.bulk", show=False),
+        Binding("U", "undo_group", "Undo last group", id="home.undo_group", show=False),
+        Binding("C", "rescreen", "Re-screen with criteria", id="home.rescreen", show=False),
     ]
 
     def __init__(self) -> None:
@@ -213,6 +216,23 @@ class HomeScreen(Screen):
 
     def action_reload(self) -> None:
         self.reload(keep_cursor=True)
+
+    # -- decisions at scale, re-screening (lim.tui.screens.bulk_screen) ---------------------
+
+    def action_bulk_decide(self) -> None:
+        from lim.tui.screens.bulk_screen import start_bulk_decision
+
+        start_bulk_decision(self)
+
+    def action_undo_group(self) -> None:
+        from lim.tui.screens.bulk_screen import start_undo_group
+
+        start_undo_group(self)
+
+    def action_rescreen(self) -> None:
+        from lim.tui.screens.bulk_screen import start_rescreen
+
+        start_rescreen(self)
 
     # -- review ----------------------------------------------------------------------------
 
