@@ -147,7 +147,7 @@ async def _test_c(db, tmp_path):
         await pilot.press("enter")
         await pilot.pause()
         assert isinstance(app.screen, RescreenScreen)  # refused, said in the dialog
-        assert "'v_cmd'" in str(app.screen.query_one("#rescreen-error", Label).render())
+        assert "'v_cmd'" in str(app.screen.query_one("#rescreen-error").render())
         assert rows(db, "SELECT count(*) FROM screenings") == [(0,)] and backups(db) == []
         app.screen.query_one(Input).value = str(strict)
         await pilot.press("enter")

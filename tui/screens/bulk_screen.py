@@ -24,7 +24,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
-from textual.widgets import Button, Input, Label
+from textual.widgets import Button, Input, Label, Static
 
 from lim.core.usertext import clean
 
@@ -70,6 +70,13 @@ def selection_of(home):
 
 # --------------------------------------------------------------------- modals
 
+def _these(count: int, description: str, every: str = "") -> str:
+    """``all 40 trials`` or ``the 12 trials of channel=n`` (markup-safe)."""
+    if description == "all trials":
+        return f"all {count} trials"
+    return f"{every or 'the '}{count} trials of {escape(clean(description))}"
+
+
 class BulkDecisionScreen(ModalScreen[str | None]):
     """Approve or reject every trial of a selection; dismisses with the verdict or None."""
 
@@ -85,7 +92,7 @@ class BulkDecisionScreen(ModalScreen[str | None]):
 
     def compose(self) -> ComposeResult:
         a, r = self.against["approve"], self.against["reject"]
-        text = (f"Decide all {self.count} trials of {escape(clean(self.description))}?\n\n"
+        text = (f"Decide {_these(self.count, self.description, 'all ')}?\n\n"
                 f"Approve all: {a} of them against the screening (failed it).\n"
                 f"Reject all: {r} of them against the screening (passed it).\n\n"
                 "One decision per trial, recorded together; U undoes the group. A backup of "
@@ -116,13 +123,13 @@ class RescreenScreen(ModalScreen[object]):
 
     def compose(self) -> ComposeResult:
         with Vertical(classes="dialog"):
-            yield Label(f"Re-screen the {self.count} trials of "
-                        f"{escape(clean(self.description))} with a criteria file (TOML, "
+            yield Label(f"Re-screen {_these(self.count, self.description)} with a criteria "
+                        "file (TOML, "
                         "merged onto the plant's criteria). Their verdicts become a new "
                         "screening version; decisions are not touched. A backup of the "
                         "database is written first.", classes="question")
             yield Input(placeholder="criteria file, Enter to re-screen", id="criteria-path")
-            yield Label("", id="rescreen-error")
+            yield Static("", id="rescreen-error")
             with Horizontal(classes="buttons"):
                 yield Button("Re-screen (Enter)", variant="primary", id="go")
                 yield Button("Cancel (Esc)", id="cancel")
@@ -155,7 +162,7 @@ class RescreenScreen(ModalScreen[object]):
             job = prepare_rescreen(self.app.store, str(Path(path).expanduser()), where,
                                    f"{path} on {description}", label="selection")
         except LimError as exc:
-            self.query_one("#rescreen-error", Label).update(
+            self.query_one("#rescreen-error", Static).update(
                 f"[b red]{escape(clean(exc))}[/]")
             return
         self.dismiss(job)
