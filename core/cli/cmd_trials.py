@@ -56,7 +56,7 @@ def run(args, out) -> dict:
     doc = {"screening": _screening(screening),
            "trials": [{**{k: r.get(k) for k in keys}, "comment": comments.get(r["id"])}
                       for r in rows]}
-    out.emit(doc, lambda d: _render(out.console, d))
+    out.emit(doc, lambda d: _render(out.console, d, comments=args.search is not None))
     return doc
 
 
@@ -83,7 +83,9 @@ def _screening(s: dict | None) -> dict | None:
     return {k: s[k] for k in ("id", "at", "description", "source", "trials", "changed")}
 
 
-def _render(console, doc: dict) -> None:
+def _render(console, doc: dict, comments: bool = False) -> None:
+    """The table; the standing comment as a last column with ``--search`` (what it found;
+    at 80 columns a comment column would squeeze the reviewer's name)."""
     from rich.table import Table
 
     s = doc["screening"]
@@ -91,16 +93,16 @@ def _render(console, doc: dict) -> None:
                "each trial")
     table = Table(title=f"{len(doc['trials'])} trials · verdicts of {version}")
     for col in ("id", "channel", "std", "period [s]", "seed", "verdict", "failed criteria",
-                "decision", "reviewer", "comment"):
+                "decision", "reviewer", *(("comment",) if comments else ())):
         table.add_column(col)
     for t in doc["trials"]:
         verdict = "[green]pass[/]" if t["passed"] else "[red]fail[/]"
         if t["changed"] and s and t["screening_id"] == s["id"]:
             verdict += " (changed)"
-        table.add_row(str(t["id"]), shown(t["channel"]), _num(t["std"]), _num(t["period_s"]),
-                      _num(t["seed"]), verdict, shown(", ".join(t["failed"])),
-                      t["decision"] or "pending", shown(t["reviewer"] or ""),
-                      shown(t["comment"] or ""))
+        cells = [str(t["id"]), shown(t["channel"]), _num(t["std"]), _num(t["period_s"]),
+                 _num(t["seed"]), verdict, shown(", ".join(t["failed"])),
+                 t["decision"] or "pending", shown(t["reviewer"] or "")]
+        table.add_row(*cells, *((shown(t["comment"] or ""),) if comments else ()))
     console.print(table)
 
 
