@@ -18,13 +18,18 @@ MAX_IDS = 1_000_000
 def add_parser(sub, parents) -> None:
     p = sub.add_parser("decide", parents=[parents["json"], parents["db"]],
                        help="approve, reject or undo the decision on trials",
+                       usage="lim-core decide [options] ID|FIRST-LAST [...] "
+                             "{approve,reject,undo}\n"
+                             "       lim-core decide --filter EXPR [options] [ID ...] "
+                             "{approve,reject}\n"
+                             "       lim-core decide --group G undo [options]",
                        description="Append decisions to trials' histories. One ID: one "
                                    "decision. Several IDs and ranges (1-50 60 70-72) or "
                                    "--filter: one group of decisions in one transaction, "
                                    "undone together with --group G undo. undo takes back your "
                                    "own standing decision (as a new event; nothing is erased); "
                                    "another reviewer's only when you name it with --event.")
-    p.add_argument("targets", metavar="ID", nargs="+",
+    p.add_argument("targets", metavar="ID ... VERDICT", nargs="+",
                    help="trial ids and ranges (1-50), then the verdict: approve, reject or "
                         "undo")
     p.add_argument("--filter", metavar="EXPR", dest="filter_expr",
