@@ -81,3 +81,35 @@ def test_bulk_decisions_beside_single_decisions_in_other_processes(tmp_path):
         assert len(trials) == len(set(trials)) == g["count"]
     with Store.open(db) as store:
         assert store.decision_group(groups[2]["id"]).undone_by == undone["group"]["id"]
+
+
+def test_a_bulk_decision_killed_9_is_all_or_nothing(tmp_path):
+    """kill -9 of lim-core decide at random moments: each group is whole or absent."""
+    import os
+    import random
+    import signal
+    import time
+
+    db = tmp_path / "kill.db"
+    seed_db(db, 1500)
+    rng = random.Random(3)
+    for attempt in range(6):
+        proc = subprocess.Popen([*LIM_CORE, "decide", "1-1500", "reject" if attempt % 2 else
+                                 "approve", "--reviewer", "bulk", "--db", str(db)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)
+        time.sleep(rng.uniform(0.3, 2.5))
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    assert integrity(db) == "ok"
+    assert check_database(str(db)).ok
+    conn = sqlite3.connect(db)
+    try:
+        groups = conn.execute("SELECT g.id, g.count, (SELECT count(*) FROM decisions d WHERE "
+                              "d.group_id = g.id) FROM decision_groups g").fetchall()
+        loose = conn.execute("SELECT count(*) FROM decisions WHERE group_id IS NULL"
+                             ).fetchone()[0]
+    finally:
+        conn.close()
+    assert loose == 0
+    assert all(count == events == 1500 for _, count, events in groups), groups
