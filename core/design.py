@@ -830,6 +830,8 @@ class PeriodWarning:
         Those bounds [s].
     output : str or None
         The deviation that bounds the tightest of them.
+    limit : float or None
+        Its limit (its unit).
     """
 
     channel: str
@@ -839,6 +841,7 @@ class PeriodWarning:
     stds: tuple[float, ...] = ()
     bounds_s: tuple[float, ...] = ()
     output: str | None = None
+    limit: float | None = None
 
     @property
     def message(self) -> str:
@@ -848,13 +851,13 @@ class PeriodWarning:
         pairs = ", ".join(f"{b:g} s at std {s:g}" for s, b in zip(self.stds, self.bounds_s,
                                                                    strict=True))
         return (f"channel {self.channel}: period {self.period_s:g} s is above the admissible "
-                f"bound ({pairs}; a longer hold drives {self.output} past its limit)")
+                f"bound ({pairs}; a longer hold drives {self.output} past {self.limit:g})")
 
     def to_dict(self) -> dict:
         return {"channel": self.channel, "period_s": self.period_s, "kind": self.kind,
                 "delay_s": self.delay_s, "stds": list(self.stds),
                 "bounds_s": list(self.bounds_s), "output": self.output,
-                "message": self.message}
+                "limit": self.limit, "message": self.message}
 
 
 def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
@@ -902,5 +905,6 @@ def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
             tight = min(over, key=lambda b: b.bound_s)
             out.append(PeriodWarning(channel, p, "above_bound", delay,
                                      tuple(b.std for b in over),
-                                     tuple(b.bound_s for b in over), tight.output))
+                                     tuple(b.bound_s for b in over), tight.output,
+                                     tight.limit))
     return out

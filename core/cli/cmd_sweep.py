@@ -32,6 +32,9 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask distributed scheduler (needs pip install 'lim[cluster]')")
     p.add_argument("--batch-size", type=_count("--batch-size"), default=64)
+    p.add_argument("--strict", action="store_true",
+                   help="refuse (exit 2, nothing stored) a period below the channel's delay "
+                        "or above a std's admissible bound (default: warn on stderr)")
     p.set_defaults(handler=run)
 
 
@@ -64,7 +67,7 @@ def run(args, out) -> dict:
                 else args.duration)
     grid = SweepGrid(args.channel, tuple(args.std), tuple(args.period), args.seeds,
                      duration, args.dt, args.signal, args.first_seed)
-    load_criteria(args.criteria, info)
+    criteria = load_criteria(args.criteria, info)
     if args.scheduler:
         check_scheduler(args.scheduler)
     db = db_path(args)
@@ -72,6 +75,7 @@ def run(args, out) -> dict:
     check_sweep(n_trials, int(round(duration / args.dt)) + 1, len(plant.inputs), db_path=db,
                 what=f"--std x --period x --seeds {grid.seeds} at --duration {duration:g} s")
     specs = grid.specs()  # validates durations, periods and dt before the store is touched
+    warnings = _period_warnings(plant, args, criteria)
     with Store.open(db) as store:
         campaign = store.create_campaign(f"sweep {args.channel}", grid.settings(), plant.name,
                                          plant.parameter_hash())
@@ -83,9 +87,33 @@ def run(args, out) -> dict:
         rows = [r for r in store.list_trials(channel=args.channel) if r["key"] in keys]
     doc = {"campaign_id": campaign, "cells": [c.to_dict() for c in acceptance_map(rows)],
            "simulated": report.simulated, "skipped": report.skipped, "failed": report.failed,
-           "elapsed_s": report.elapsed_s}
+           "elapsed_s": report.elapsed_s, "warnings": warnings}
     out.emit(doc, lambda d: render_cells(out.console, d))
     return doc
+
+
+def _period_warnings(plant, args, criteria) -> list[dict]:
+    """Periods below the delay or above a std's admissible bound (:mod:`lim.core.design`):
+    one line each on stderr, or refused with ``--strict``. Returns them as JSON rows."""
+    import sys
+
+    from lim.core.design import period_warnings
+    from lim.core.errors import BadInput, LimError
+
+    try:
+        found = period_warnings(plant, args.channel, args.std, args.period, criteria, args.dt)
+    except LimError as exc:  # the analysis cannot run: the periods stay unchecked
+        if args.strict:
+            raise BadInput(f"--strict: the periods of channel {args.channel} cannot be "
+                           f"checked: {exc}") from None
+        print(f"lim-core sweep: warning: channel {args.channel}: periods not checked "
+              f"against the dynamics: {exc}", file=sys.stderr)
+        return [{"kind": "unchecked", "message": str(exc)}]
+    if found and args.strict:
+        raise BadInput(f"--period: {found[0].message} (refused by --strict)")
+    for w in found:
+        print(f"lim-core sweep: warning: {w.message}", file=sys.stderr)
+    return [w.to_dict() for w in found]
 
 
 def render_cells(console, doc: dict) -> None:
