@@ -822,7 +822,8 @@ class PeriodWarning:
     channel : str
     period_s : float
     kind : str
-        ``"below_delay"`` or ``"above_bound"``.
+        ``"below_delay"``, ``"above_bound"`` or ``"no_bound"`` (a std has no bound: the
+        longest period could not be checked).
     delay_s : float
     stds : tuple of float
         The stds whose bound the period exceeds (``above_bound``).
@@ -845,6 +846,11 @@ class PeriodWarning:
 
     @property
     def message(self) -> str:
+        if self.kind == "no_bound":
+            return (f"channel {self.channel}: no admissible bound at std "
+                    f"{', '.join(f'{s:g}' for s in self.stds)} (no limited deviation leaves "
+                    "its limit within the analysis run); period "
+                    f"{self.period_s:g} s is checked against the delay only")
         if self.kind == "below_delay":
             return (f"channel {self.channel}: period {self.period_s:g} s is below the delay "
                     f"{self.delay_s:g} s (the input changes before the plant responds)")
@@ -907,4 +913,8 @@ def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
                                      tuple(b.std for b in over),
                                      tuple(b.bound_s for b in over), tight.output,
                                      tight.limit))
+    unbounded = tuple(b.std for b in bounds if b.bound_s is None)
+    if unbounded and not out:
+        out.append(PeriodWarning(channel, max(float(p) for p in periods_s), "no_bound", delay,
+                                 unbounded))
     return out

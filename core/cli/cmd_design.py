@@ -65,10 +65,11 @@ def run(args, out) -> dict:
         from lim.core.design import propose_grid
         from lim.data import Store
 
+        path = db_path(args)
         # every setting checked (and the analysis run) before the database is touched
         propose_grid(plant, args.channel, args.std, args.period, criteria, args.duration,
                      args.dt)
-        with Store.open(db_path(args)) as store:
+        with Store.open(path) as store:
             campaign = store.create_campaign(
                 f"design {args.channel}", {"design": {k: v for k, v in options.items()
                                                       if k not in ("criteria",)}},

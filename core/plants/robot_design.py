@@ -50,6 +50,15 @@ limit)::
    series: 1, 2, 5, 10 s for both channels. Longer periods for contrast: 20 s (0.6 of the
    tightest bound) and 40 s (beyond it), which should be accepted less.
 
+   This is the shared rule of :mod:`lim.core.design` (the path a new plant's default grid
+   takes): ``propose_grid(robot, C, stds=STDS[C], series=PERIOD_SERIES).default_periods_s``
+   gives exactly these periods from the analysis (the series from the delay and ``ts`` to
+   half the tightest latest-switch bound, 33.4 s for ``v_cmd`` and 33.3 s for ``w_cmd``);
+   ``tests/test_design.py`` checks it. The stds are the robot's own rule (step 3): the
+   generic reference of :func:`lim.core.design.reference_std` (the speed band's half-width,
+   0.2 m/s) would drive the velocity loop past its acceleration limit, which the plant does
+   not declare.
+
 5. **Trials** of 200 s: the 60-s-ahead check needs the horizon plus its 60-s observer
    window within a trial (120 s); 200 s as the ship's turning trials.
 
@@ -71,6 +80,9 @@ STDS = {"v_cmd": (0.01, 0.02, 0.03), "w_cmd": (0.05, 0.1, 0.15)}
 
 PERIODS_S = {"v_cmd": (1.0, 2.0, 5.0, 10.0), "w_cmd": (1.0, 2.0, 5.0, 10.0)}
 """Change periods of the design grid [s] (step 4)."""
+
+PERIOD_SERIES = (1.0, 2.0, 5.0)
+"""The series the periods are taken from (step 4; :func:`lim.core.design.series_between`)."""
 
 LONG_PERIODS_S = {"v_cmd": (20.0, 40.0), "w_cmd": (20.0, 40.0)}
 """Longer periods swept for contrast [s] (step 4)."""

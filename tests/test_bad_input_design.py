@@ -1,0 +1,85 @@
+"""Bad input of ``lim-core design`` and of ``lim-core sweep --strict``: one line on stderr,
+exit 2, nothing stored (the runner helpers and the populated database of
+``tests/test_bad_input_corpus.py``)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from test_bad_input_corpus import (  # noqa: E402
+    DB,
+    NEW_DB,
+    Case,
+    _argv,
+    _needles,
+    _state,
+    world,  # noqa: F401 - the fixture
+)
+
+from lim.core.cli.main import main  # noqa: E402
+
+NO_BOUND = "[n]\ndx = { min_abs = 0.5, max_abs = 1e6, oscillates = true }\n"
+"""Channel n's dx limit far beyond any hold: no std reaches a limit within the analysis run
+(dy and dpsi keep their limits, which the port/starboard-symmetric ship never reaches)."""
+
+NO_LIMIT = "[n]\ndx = { min_abs = 0.5, max_abs = inf, oscillates = true }\n"
+
+DESIGN = ["design", "--db", NEW_DB]
+CASES = [
+    Case(("design", "--channel", "rudder"), ("--channel", "rudder")),
+    Case(("design", "--channel", "both"), "channel"),
+    Case(("design", "--channel", "n", "--seeds", "0"), "--seeds"),
+    Case(("design", "--channel", "n", "--seeds", "x"), "--seeds"),
+    Case(("design", "--channel", "n", "--std", "0"), "--std"),
+    Case(("design", "--channel", "n", "--period", "-1"), "--period"),
+    Case(("design", "--channel", "n", "--period", "nan"), "--period"),
+    Case(("design", "--channel", "n", "--order", "0"), "--order"),
+    Case(("design", "--channel", "n", "--top", "0"), "--top"),
+    Case(("design", "--channel", "n", "--first-seed", "-1"), "--first-seed"),
+    Case(("design", "--channel", "n", "--duration", "0"), "--duration"),
+    Case(("design", "--channel", "n", "--db", ""), "--db"),
+    Case((*DESIGN, "--channel", "rudder"), "rudder"),
+    Case((*DESIGN, "--channel", "n", "--criteria", "{dir}/nobound.toml"),
+         "no std reaches a limit", (("nobound.toml", NO_BOUND.encode()),)),
+    Case((*DESIGN, "--channel", "n", "--criteria", "{dir}/nolimit.toml"),
+         "max_abs", (("nolimit.toml", NO_LIMIT.encode()),)),
+    Case((*DESIGN, "--channel", "n", "--criteria", "{dir}/missing.toml"), "missing.toml"),
+    Case((*DESIGN, "--channel", "n", "--plant", "corpus_raises_factory:make"), "no licence"),
+    Case((*DESIGN, "--channel", "n", "--plant", "robot"), ("--channel", "v_cmd")),
+    Case((*DESIGN, "--channel", "n", "--operating-point", "n=50"), "n"),
+    Case(("sweep", "--db", DB, "--channel", "n", "--std", "1", "--period", "2", "--seeds",
+          "1", "--strict"), "period 2 s is below the delay"),
+    Case(("sweep", "--db", NEW_DB, "--channel", "delta", "--std", "2", "--period", "0.5,2",
+          "--seeds", "1", "--strict"), ("--period", "channel delta", "below the delay")),
+    Case(("sweep", "--db", NEW_DB, "--channel", "n", "--std", "1", "--period", "10,100",
+          "--seeds", "1", "--strict"), ("above the admissible bound", "at std 1", "dx")),
+    Case(("sweep", "--db", NEW_DB, "--channel", "n", "--std", "1", "--period", "10",
+          "--seeds", "1", "--strict", "--criteria", "{dir}/nobound.toml"),
+         ("--period", "no admissible bound"), (("nobound.toml", NO_BOUND.encode()),)),
+]
+
+
+@pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
+def test_bad_design_input_is_one_line_exit_2_and_stores_nothing(c, world, capsys):  # noqa: F811
+    (world["dir"] / "new.db").unlink(missing_ok=True)
+    argv = _argv(c, world)
+    before = _state(world)
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert code == 2, f"exit {code}: {err}"
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and "internal error" not in err
+    for needle in _needles(c, world):
+        assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
+    assert out == ""
+    assert _state(world) == before
+    assert not (world["dir"] / "new.db").exists()
