@@ -39,7 +39,8 @@ to the input signal deviations for each channel". This module is that procedure,
    (:func:`lim.core.identification.identify_channel_model`, structured, a small fixed order)
    and checked (:func:`lim.core.model_checks.check_model`: from rest, 60 s ahead, poles, held
    steps against the plant) on one common check set: the accepted trials of a second seed
-   block (``first_seed +`` :data:`CHECK_SEED_OFFSET`) over every admissible cell, so each
+   block (``first_seed +`` :data:`CHECK_SEED_OFFSET`, :data:`CHECK_SEEDS` a cell) over every
+   admissible cell, so each
    cell's model is judged on the whole admissible design, not on its own kind of trial. The
    cell's *score* is ``acceptance x fit / 100``, the fit being the worst fitted output's
    pooled from-rest fit [%] (0 when the cell gives no model: fewer than
@@ -86,6 +87,9 @@ MIN_MODEL_TRIALS = 2
 
 CHECK_TRIALS_MAX = 60
 """At most this many check trials (evenly chosen from the accepted ones), to stay cheap."""
+
+CHECK_SEEDS = 5
+"""Seeds per admissible cell of the common check set (at most ``seeds``)."""
 
 CHECK_HORIZON_S = 60.0
 """The k-step check's horizon [s] (the MPC's longest)."""
@@ -625,8 +629,9 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
     channel : str
         A channel of the plant.
     seeds : int
-        Seeds per cell (>= 1), ``first_seed .. first_seed + seeds - 1``; the check set uses as
-        many from ``first_seed + CHECK_SEED_OFFSET``.
+        Seeds per cell (>= 1), ``first_seed .. first_seed + seeds - 1``; the check set uses
+        :data:`CHECK_SEEDS` (at most ``seeds``) per cell from ``first_seed +
+        CHECK_SEED_OFFSET``.
     first_seed : int
     stds, periods_s, criteria, duration_s, dt_s, ts_s
         See :func:`propose_grid`; ``ts_s`` is also the models' sample time [s].
@@ -678,12 +683,13 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
     if progress:
         progress(1, total, f"dynamics {channel}")
 
-    def specs(offset: int) -> list:
+    def specs(offset: int, count: int) -> list:
         return [TrialSpec(channel, (InputDesign(channel, c.std, c.period_s, signal),),
                           first_seed + offset + k, grid.duration_s, dt_s)
-                for c in swept for k in range(seeds)]
+                for c in swept for k in range(count)]
 
-    est_specs, chk_specs = specs(0), specs(CHECK_SEED_OFFSET)
+    est_specs = specs(0, seeds)
+    chk_specs = specs(CHECK_SEED_OFFSET, min(seeds, CHECK_SEEDS))
     results = simulate_trials(plant, est_specs + chk_specs)
     verdicts = screen_results(results, criteria)
     n_est = len(est_specs)
