@@ -168,3 +168,106 @@ def write_measured_csv(path: str | Path, sailed: Sequence[SailedTrial],
     p.write_text(measured_csv_text(sailed, input_names, channel))
     return p
 
+
+
+# ----------------------------------------------------------------- the whole path
+
+def environment(plant: Plant, current_mps: float = 0.1, current_direction_deg: float = 30.0,
+                gusts: bool = True) -> Plant:
+    """``plant`` in a uniform current and, with ``gusts``, the wind of its ``gusts``
+    environment preset (:meth:`~lim.core.plant.Plant.environments`; the ship: 0.3 m/s from
+    60 deg, Gauss-Markov gusts of 0.1 m/s over 12 s, 9 discrete gusts an hour of up to
+    1 m/s). Its own measurement noise is left out: the logger adds GPS and compass noise to
+    the absolute signals."""
+    params: dict = {}
+    if gusts:
+        preset = plant.environments().get("gusts")
+        if preset is None:
+            raise BadInput(f"gusts: plant {plant.name!r} declares no gusts environment")
+        params.update(preset["parameters"])
+    if current_mps:
+        params.update(current_speed_mps=current_mps,
+                      current_direction_deg=current_direction_deg)
+    return plant.with_parameters(**params) if params else plant
+
+
+def measured_path(sim_store, meas_store, plant: Plant, disturbed: Plant, channel: str,
+                  folder: str | Path, *, logger: Logger = Logger(run_in_s=60.0),
+                  seed: int = 0, criteria: dict | None = None,
+                  identify_options: dict | None = None,
+                  measured_options: dict | None = None) -> dict:
+    """The real-ship path on simulated measurements, against the noise-free LIM.
+
+    1. The noise-free LIM: ``channel`` identified from the approved simulated trials of
+       ``sim_store`` (``lim-core identify``, ``identify_options``).
+    2. The test plan of those trials (:func:`lim.core.plan.build_plan`, at the logger's
+       step, with its run-in), written as CSV and read back.
+    3. Sailed by ``disturbed`` (current, gusts) and logged with GPS and compass noise
+       (:func:`sail`), written as a measured CSV in the absolute format.
+    4. Imported (:func:`lim.core.measured.read_measured_csv`, the reference from the
+       run-in), screened with the plant's criteria and ``criteria`` merged onto them, stored
+       in ``meas_store``; the trials that pass are approved (the review).
+    5. The measured LIM: identified from them (``measured_options``, e.g. ``drift``).
+    6. Both LIMs checked on the same clean held-out simulated trials (those the noise-free
+       LIM held out; their sailed versions were held out of the measured LIM too).
+
+    Returns
+    -------
+    dict
+        ``channel``, ``plan_trials``, ``imported``, ``passed``, ``approved``, ``outputs`` (the
+        fitted ones), ``noise_free`` / ``measured`` (each ``from_rest`` and ``kstep_60``:
+        pooled fit per output [%], ``worst_step_error_pct``, ``model_id``), ``gap``
+        (noise-free minus measured, points, per check and output), ``checked_on`` (trial
+        ids), ``measured_own_checks`` (the measured LIM's checks on its held-out measured
+        trials, as ``identify`` reports them).
+    """
+    from lim.core.measured import read_measured_csv
+    from lim.core.model_checks import check_model
+    from lim.core.plan import build_plan, plan_setpoints, read_plan, write_plan
+    from lim.core.screening import load_criteria, screen, with_overrides
+    from lim.core.workflow import identify_channel, load_trials, plant_of
+
+    folder = Path(folder)
+    ref = identify_channel(sim_store, channel, **(identify_options or {}))
+    plan = build_plan(sim_store, channel, dt_s=logger.sample_s, run_in_s=logger.run_in_s)
+    plan_file = write_plan(plan, folder / f"plan-{channel}.csv", overwrite=True)
+    doc = read_plan(plan_file)
+    sailed = sail(disturbed, [(lab, sp) for lab, _, sp in plan_setpoints(doc)],
+                  plan.dt_s, Logger(logger.gps_noise_m, logger.compass_noise_deg,
+                                    logger.sample_s, 0.0, logger.heading_deg, logger.actual),
+                  seed=seed)
+    sailed = [s for s in sailed if s.status == "ok"]
+    csv_file = write_measured_csv(folder / f"measured-{channel}.csv", sailed,
+                                  plant.input_names)
+    results = read_measured_csv(csv_file, plant, u0_mps="data", run_in_s=logger.run_in_s)
+    info = plant.info()
+    config = load_criteria(None, info)
+    if criteria:
+        config = with_overrides(config, criteria, info, "measured criteria")
+    verdicts = [screen(r, config) for r in results]
+    meas_store.register_plant(info, None)
+    added = meas_store.add_trials(results, verdicts, plant.name, plant.parameter_hash())
+    passed = [i for i, v in zip(added.ids, verdicts, strict=True) if v.passed]
+    approved = meas_store.approve_pending(passed, "measured_path")
+    meas = identify_channel(meas_store, channel, **(measured_options or {}))
+    held = ref.model.identification["holdout_ids"]
+    data = load_trials(sim_store, held)
+    calm = plant_of(sim_store, data.plant_hash)
+    out: dict = {"channel": channel, "plan_trials": len(plan.trials),
+                 "imported": len(results), "passed": len(passed), "approved": len(approved),
+                 "checked_on": list(held), "measured_own_checks": meas.model.checks}
+    fitted = [o for o, e in zip(info.output_names, ref.model.excited, strict=True) if e]
+    out["outputs"] = fitted
+    for name, ident in (("noise_free", ref), ("measured", meas)):
+        checks = check_model(ident.model, data.trials, data.dt_s, plant=calm)
+        steps = [v for ch in (checks.get("steps") or {}).values()
+                 for per in ch["max_abs_error_pct"].values() for v in per.values()
+                 if v is not None]
+        out[name] = {"model_id": ident.model_id, "order": ident.model.order,
+                     "from_rest": {o: checks["from_rest"]["pooled"][o] for o in fitted},
+                     "kstep_60": {o: checks["kstep"]["60"]["pooled"][o] for o in fitted},
+                     "worst_step_error_pct": max(steps) if steps else None,
+                     "unstable_poles": checks["poles"]["unstable"]}
+    out["gap"] = {k: {o: out["noise_free"][k][o] - out["measured"][k][o] for o in fitted}
+                  for k in ("from_rest", "kstep_60")}
+    return out

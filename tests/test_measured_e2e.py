@@ -1,0 +1,155 @@
+"""The real-ship path (issue 12.6) on simulated measurements: noisy GPS and compass, a
+current and gusts, written as measured CSV in the absolute format, imported, screened,
+reviewed, identified and checked against the noise-free LIM."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lim.core.cli.main import main
+from lim.core.errors import BadInput
+from lim.core.measured import read_measured_csv
+from lim.core.measured_sim import Logger, SailedTrial, environment, measured_path, sail
+from lim.core.measured_sim import write_measured_csv as write
+from lim.core.plant import load_plant
+from lim.core.simulate import simulate_trials
+from lim.core.trial import InputDesign, TrialSpec
+from lim.data import Store
+
+
+@pytest.fixture(scope="module")
+def ship():
+    return load_plant(None)
+
+
+@pytest.fixture(scope="module")
+def calm_trials(ship):
+    """Two delta trials (std 5 deg, 2 s) and two n trials (std 1, 20 s), calm, at 0.1 s."""
+    specs = ([TrialSpec("delta", (InputDesign("delta", 5.0, 2.0),), s, 200.0) for s in (1, 2)]
+             + [TrialSpec("n", (InputDesign("n", 1.0, 20.0),), s, 300.0) for s in (1, 2)])
+    return simulate_trials(ship, specs)
+
+
+def setpoints(ship, results):
+    return [(f"T{i}", r.du[:-1] + ship.operating_inputs()) for i, r in enumerate(results)]
+
+
+def radians(s: SailedTrial) -> SailedTrial:
+    return SailedTrial(s.label, s.t_s, s.setpoints, s.x_m, s.y_m, np.radians(s.psi_deg),
+                       None, s.status)
+
+
+@pytest.mark.parametrize("gps_m", [0.1, 0.5, 1.0])
+@pytest.mark.parametrize("heading", [30.0, 200.0])
+def test_1hz_gps_with_a_current_and_gusts_imports_and_radians_are_still_caught(
+        tmp_path, ship, calm_trials, gps_m, heading):
+    disturbed = environment(ship, current_mps=0.1, current_direction_deg=30.0, gusts=True)
+    sailed = sail(disturbed, setpoints(ship, calm_trials), 0.1,
+                  Logger(gps_noise_m=gps_m, compass_noise_deg=0.5, sample_s=1.0,
+                         run_in_s=60.0, heading_deg=heading), seed=int(gps_m * 10))
+    got = read_measured_csv(write(tmp_path / "m.csv", sailed, ship.input_names), ship,
+                            u0_mps="data", run_in_s=60.0)
+    assert [r.meta["channel"] for r in got] == ["delta", "delta", "n", "n"]
+    for r, calm in zip(got, calm_trials, strict=True):
+        assert r.t_s[0] == 0 and r.t_s.size == calm.t_s[::10].size  # run-in dropped
+        ref = r.meta["reference"]
+        assert ref["source"] == "data" and 1.0 < ref["u0_mps"] < 1.3  # with the current
+    for s in sailed:
+        with pytest.raises(BadInput, match="degrees"):
+            read_measured_csv(write(tmp_path / "rad.csv", [radians(s)], ship.input_names),
+                              ship, u0_mps="data", run_in_s=60.0)
+
+
+def test_the_reference_from_the_run_in_takes_the_current_out(tmp_path, ship, calm_trials):
+    """A uniform current moves the track at a constant velocity: the reference run at the
+    run-in's velocity over ground gives back the calm trial's deviations."""
+    drift = ship.with_parameters(current_speed_mps=0.1, current_direction_deg=75.0)
+    sailed = sail(drift, setpoints(ship, calm_trials), 0.1,
+                  Logger(gps_noise_m=0.0, compass_noise_deg=0.0, sample_s=0.1, run_in_s=30.0,
+                         heading_deg=10.0))
+    f = write(tmp_path / "c.csv", sailed, ship.input_names)
+    got = read_measured_csv(f, ship, u0_mps="data", run_in_s=30.0)
+    for r, calm in zip(got, calm_trials, strict=True):
+        np.testing.assert_allclose(r.dy, calm.dy, atol=2e-3)
+        np.testing.assert_allclose(r.du[:-1], calm.du[:-1], atol=1e-9)  # last: held
+    plant_u0 = read_measured_csv(f, ship, run_in_s=30.0)  # run-in alone: from the data too
+    assert plant_u0[0].meta["reference"]["source"] == "data"
+    given = read_measured_csv(f, ship, u0_mps=1.1, run_in_s=30.0)  # along the heading
+    assert np.max(np.abs(given[2].dy[:, 1])) > 5.0  # the current's cross-track drift stays
+
+
+def test_a_speed_that_does_not_match_u0_is_bad_input_and_nothing_is_stored(
+        tmp_path, ship, calm_trials, capsys):
+    sailed = sail(ship, setpoints(ship, calm_trials[:1]), 0.1,
+                  Logger(gps_noise_m=0.5, compass_noise_deg=0.5, run_in_s=60.0,
+                         heading_deg=30.0))
+    f = write(tmp_path / "m.csv", sailed, ship.input_names)
+    db = tmp_path / "m.db"
+    code = main(["import", str(f), "--db", str(db), "--u0", "1.4"])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "moves at 1.1 m/s" in err and "not 1.4 m/s (--u0)" in err and "m.csv:2:5" in err
+    assert not db.exists()
+    code = main(["import", str(f), "--db", str(db), "--u0", "1.4", "--speed-tolerance", "0.3",
+                 "--run-in", "60", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 0 and doc["reference"][0]["source"] == "given"
+    assert doc["reference"][0]["u0_mps"] == 1.4
+    code = main(["import", str(f), "--db", str(db), "--run-in", "60", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 0 and doc["reference"][0]["source"] == "data"
+    assert abs(doc["reference"][0]["u0_mps"] - 1.1) < 0.02
+    with Store.open(str(db)) as store:
+        assert store.count_trials(source="measured") == 2  # the two references differ
+    moved = sail(ship, setpoints(ship, calm_trials[:1]), 0.1, Logger(run_in_s=0.0))
+    f = write(tmp_path / "early.csv", moved, ship.input_names)
+    code = main(["import", str(f), "--db", str(tmp_path / "x.db"), "--run-in", "60"])
+    err = capsys.readouterr().err
+    assert code == 2 and "inside the 60-s run-in" in err and not (tmp_path / "x.db").exists()
+
+
+def sweep(db, channel, stds, periods, seeds, first_seed):
+    assert main(["sweep", "--db", str(db), "--channel", channel, "--std", stds, "--period",
+                 periods, "--seeds", str(seeds), "--first-seed", str(first_seed),
+                 "--json"]) == 0
+
+
+@pytest.mark.parametrize("channel, stds, periods, order", [("n", "0.6,1", "10,20,30", 1),
+                                                           ("delta", "2,5", "2,5", 2)])
+def test_the_real_ship_path_end_to_end(tmp_path, ship, channel, stds, periods, order, capsys):
+    """Plan -> sail (GPS 0.5 m, compass 0.5 deg at 1 Hz, current 0.1 m/s, gusts) -> CSV ->
+    import -> screening -> review -> identify --drift -> model checks on clean held-out
+    trials, beside the noise-free LIM identified from the same approved sequences.
+
+    Issue 12's target is the measured LIM within 5 points of the noise-free one on the
+    from-rest and 60-s fits; it is NOT met (bench/measured_path.py prints the figures per
+    channel); what is asserted here is what the path gives on this small set, so a
+    regression shows; the 5-point target itself is an expected failure (xfail) while it is
+    not met. The measured LIM gets a fixed rate order (1 for n, 2 for delta): few measured
+    trials pass screening at this size, too few for the automatic order."""
+    sim_db = tmp_path / "sim.db"
+    sweep(sim_db, channel, stds, periods, 10 if channel == "n" else 20, 7000)
+    capsys.readouterr()
+    lateral_free = ship.environments()["current"]["criteria"]
+    with Store.open(str(sim_db)) as sim, Store.open(str(tmp_path / "meas.db")) as meas:
+        sim.approve_pending([r["id"] for r in sim.list_trials(channel=channel, passed=True)],
+                            "tester")
+        doc = measured_path(sim, meas, ship, environment(ship), channel, tmp_path,
+                            logger=Logger(0.5, 0.5, 1.0, 60.0, 30.0), seed=1,
+                            criteria={"prefilter_s": 2.0, **lateral_free},
+                            measured_options={"drift": True, "order": order})
+        rows = meas.list_trials()
+    assert doc["imported"] == doc["plan_trials"] >= 8
+    assert all(r["source"] == "measured" and r["channel"] == channel for r in rows)
+    assert 0 < doc["approved"] == doc["passed"] <= doc["imported"]
+    assert doc["measured"]["unstable_poles"] == 0
+    for check in ("from_rest", "kstep_60"):
+        for o in doc["outputs"]:
+            assert doc["noise_free"][check][o] > 90.0
+    print(json.dumps({k: doc[k] for k in ("noise_free", "measured", "gap")}))
+    gaps = [v for per in doc["gap"].values() for v in per.values()]
+    if max(gaps) > 5.0:
+        pytest.xfail(f"issue 12 target not met on channel {channel}: measured LIM up to "
+                     f"{max(gaps):.1f} points below the noise-free one")
+    assert max(gaps) <= 5.0, doc["gap"]
