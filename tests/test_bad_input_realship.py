@@ -61,6 +61,27 @@ case(["plan", "--db", NEW_DB, "--channel", "n", "-o", "{dir}/p.csv"], "new.db")
 case(["plan", "--db", "", "--channel", "n", "-o", "{dir}/p.csv"], "--db")
 
 
+# ------------------------------------------------------------------ import: the reference
+
+IMPORT = ["import", "{dir}/x.csv", "--db", NEW_DB]  # x.csv: a 60-s delta trial at 1.1 m/s
+for v in ["0", "-1", "abc", "nan"]:
+    case([*IMPORT, "--u0", v], "--u0")
+for opt in ["--speed-tolerance", "--u0-window"]:
+    for v in ["0", "-0.5", "abc"]:
+        case([*IMPORT, opt, v], opt)
+for opt in ["--run-in", "--position-noise"]:
+    for v in ["-1", "abc", "inf"]:
+        case([*IMPORT, opt, v], opt)
+case([*IMPORT, "--u0", "2.0"], ("not 2 m/s (--u0)", "x.csv:2:5"))
+case([*IMPORT, "--u0", "0.8", "--speed-tolerance", "0.1"], "not 0.8 m/s (--u0)")
+case([*IMPORT, "--operating-point", "n=8", "--speed-tolerance", "0.05"],
+     "the operating point's speed")
+case([*IMPORT, "--run-in", "10"], "inside the 10-s run-in")
+case([*IMPORT, "--run-in", "100"], "cannot hold a run-in of 100 s")
+case([*IMPORT, "--u0-window", "0.3"], "too few to measure its speed")
+case([*IMPORT, "--deviations", "--run-in", "10"], "--run-in: applies to absolute files")
+
+
 @pytest.fixture(scope="module")
 def realship(world):  # noqa: F811 - the corpus's fixture
     folder = world["dir"]
