@@ -467,3 +467,23 @@ def test_sweep_screen_no_idle_bar_eta_stops_on_cancel_partial_cells_marked(db):
             assert any(c.endswith("*") for c in cells)  # the cells the cancel cut short
 
     asyncio.run(run())
+
+
+# -- snapshots: the home and sweep screens at the smallest and a common size ---------------------
+
+@pytest.fixture
+def snap_app(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the header shows the path: keep it the same every run
+    make_db("snap.db")
+    return LimApp("snap.db", reviewer="anna")
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 40)], ids=["80x24", "120x40"])
+def test_snapshot_home(snap_compare, snap_app, size):
+    assert snap_compare(snap_app, terminal_size=size)
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 40)], ids=["80x24", "120x40"])
+def test_snapshot_sweep(snap_compare, snap_app, size):
+    # the map of make_db's cells (two partial), the form focused on the channel
+    assert snap_compare(snap_app, press=["s"], terminal_size=size)
