@@ -356,13 +356,19 @@ def test_the_sort_status_uses_the_column_names(db):
     asyncio.run(run())
 
 
-def test_help_lists_every_binding_of_every_screen_including_new_ones(db):
+def test_help_lists_every_binding_of_every_screen_including_new_ones(db, monkeypatch):
+    import sys
+    import types
+
     from lim.tui.screens import help_screen
 
     class ModelBoardScreen(Screen):  # as another engineer would add one
         BINDINGS = [Binding("ctrl+b", "board", "Compare two models", id="board.compare")]
 
-    ModelBoardScreen.__module__ = "lim.tui.screens.model_board"
+    module = types.ModuleType("lim.tui.screens.model_board")
+    module.ModelBoardScreen = ModelBoardScreen
+    ModelBoardScreen.__module__ = module.__name__
+    monkeypatch.setitem(sys.modules, module.__name__, module)
     rows = help_rows()
     ids = {r[3] for r in rows}
     assert ("model board", "ctrl+b", "Compare two models", "board.compare") in rows
@@ -384,7 +390,6 @@ def test_help_lists_every_binding_of_every_screen_including_new_ones(db):
             assert app.screen.query_one(DataTable).row_count == len(help_rows())
 
     asyncio.run(run())
-    del ModelBoardScreen
 
 
 @pytest.mark.parametrize("key", ["h", "s", "i"])

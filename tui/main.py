@@ -60,5 +60,18 @@ def main(argv: list[str] | None = None) -> int:
     return app.return_code or 0
 
 
+def run() -> None:
+    """The console entry point: :func:`main`, then out at once.
+
+    Once the app has returned, the store is closed and the terminal restored; tearing the
+    interpreter down (compiled simulator, arrays) took 1.5-3.5 s more on a loaded 2-core
+    machine, with a blank terminal, so the process ends without it.
+    """
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -49,6 +49,10 @@ DEFAULT_CAMPAIGN_SEEDS = 5
 (105 trials for the built-in ship's Table 1)."""
 
 
+UI_BATCH_TRIALS = 32
+"""Trials per batch of the app's sweeps (the command line's 64 halved): a cancel, or quitting
+during a sweep, waits for at most one batch, and progress moves twice as often."""
+
 SWEEP_START_S = 0.7
 """Fixed cost of a sweep in the app [s] (campaign rows, first batch), measured with the
 default campaign on a 2-core machine."""
@@ -133,6 +137,7 @@ def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
         campaign_id = store.create_campaign(f"tui sweep {grid.channel}", grid.settings(),
                                             plant.name, plant.parameter_hash())
         report = run_sweep(specs, store, plant_ref=plant_ref, campaign_id=campaign_id,
+                           batch_size=UI_BATCH_TRIALS,
                            progress=lambda d, _t, o=offset: progress(o + d, total),
                            cancelled=cancelled)
         offset += len(specs)

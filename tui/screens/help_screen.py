@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 import re
+import sys
 
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -79,8 +80,14 @@ def binding_classes() -> list[type]:
     _import_all()
     classes = [c for c in dict.fromkeys(_subclasses(DOMNode))
                if c.__module__.startswith("lim.tui.") and c.__dict__.get("BINDINGS")
-               and c is not LimApp and not c.__name__.startswith("_")]
+               and c is not LimApp and _importable(c)]
     return [LimApp, *classes]
+
+
+def _importable(cls: type) -> bool:
+    """A public class its module exports (not a test's leftover or a private helper)."""
+    module = sys.modules.get(cls.__module__)
+    return not cls.__name__.startswith("_") and getattr(module, cls.__name__, None) is cls
 
 
 def help_rows() -> list[tuple[str, str, str, str]]:

@@ -24,8 +24,9 @@ class LimFooter(Footer):
         if not self._bindings_ready:
             return
         active = list(self.screen.active_bindings.values())
-        # stable sort: the app's own keys (help, quit) first, then the screen's in order
-        active.sort(key=lambda ab: ab.node is not self.app)
+        # stable sort: the app's own keys first, help before quit (q, or ctrl+q in a text
+        # field), then the screen's in their order
+        active.sort(key=lambda ab: (ab.node is not self.app, ab.binding.action != "help"))
         by_action: dict[str, tuple] = {}
         for _node, binding, enabled, tooltip in active:
             if binding.show and binding.key != self.app.COMMAND_PALETTE_BINDING:
