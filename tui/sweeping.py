@@ -9,6 +9,7 @@ retries in the store).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 
 from textual.message import Message
@@ -66,11 +67,26 @@ FIRST_COMPILE_S = 10.0
 """The simulator's one-time compilation on a machine that never ran lim [s] (cached after)."""
 
 
-def estimate_sweep_s(grids: Sequence) -> float:
+def machine_busy_factor() -> float:
+    """How many times slower than on an idle machine work runs now: the 1-minute load
+    average over the cores, at least 1 (1 where the platform has no load average)."""
+    try:
+        load = os.getloadavg()[0]
+    except (OSError, AttributeError):
+        return 1.0
+    return max(1.0, load / (os.cpu_count() or 1))
+
+
+def estimate_sweep_s(grids: Sequence, busy: float | None = None) -> float:
     """About how long the app takes to simulate, screen and store ``grids`` [s]
-    (the simulator already compiled; see :data:`FIRST_COMPILE_S`)."""
+    (the simulator already compiled; see :data:`FIRST_COMPILE_S`), on this machine as busy
+    as it is now (``busy``: :func:`machine_busy_factor` by default).
+
+    The default campaign (105 trials) took 1.0 s on an idle 2-core machine and 6.1 s in
+    the app with a load average of 11 on the same machine (estimate then: 5.1 s)."""
     samples = sum(len(g.specs()) * (int(round(g.duration_s / g.dt_s)) + 1) for g in grids)
-    return SWEEP_START_S + samples / SWEEP_SAMPLES_PER_S
+    factor = machine_busy_factor() if busy is None else busy
+    return (SWEEP_START_S + samples / SWEEP_SAMPLES_PER_S) * factor
 
 
 def about(seconds: float) -> str:
@@ -90,8 +106,8 @@ def describe_default_campaign(plant, seeds: int = DEFAULT_CAMPAIGN_SEEDS) -> str
     total = sum(n for _, n in counts)
     per = ", ".join(f"{n} on channel {ch}" for ch, n in counts)
     return (f"{total} trials ({per}; the declared grid of {plant.name}, {seeds} seeds per "
-            f"cell), {about(estimate_sweep_s(grids))} (the first run on a machine also "
-            f"compiles the simulator, {about(FIRST_COMPILE_S)} more)")
+            f"cell), {about(estimate_sweep_s(grids))} on this machine now (the first run "
+            f"on a machine also compiles the simulator, {about(FIRST_COMPILE_S)} more)")
 
 
 def default_grids(plant, seeds: int = DEFAULT_CAMPAIGN_SEEDS):
