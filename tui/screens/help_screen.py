@@ -15,7 +15,7 @@ import sys
 
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import VerticalScroll
+from textual.containers import Vertical
 from textual.dom import DOMNode
 from textual.screen import ModalScreen
 from textual.widgets import DataTable, Static
@@ -115,7 +115,8 @@ class HelpScreen(ModalScreen[None]):
     BINDINGS = [Binding("escape,q,question_mark,f1", "dismiss", "Close", id="help.close")]
 
     def compose(self) -> ComposeResult:
-        with VerticalScroll(classes="dialog help"):
+        # the table scrolls, the title and the workflow stay in view
+        with Vertical(classes="dialog help"):
             yield Static("lim-tui keys", classes="question")
             yield Static(WORKFLOW, classes="hint")
             yield DataTable(id="help-keys", cursor_type="row", zebra_stripes=True)
