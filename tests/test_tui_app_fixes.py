@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import asyncio
 import sqlite3
-import threading
 
 import numpy as np
 import pytest
@@ -51,11 +50,6 @@ def footer_keys(app) -> dict[str, FooterKey]:
     return {k.key_display: k for k in app.screen.query(FooterKey)}
 
 
-def sweep_threads() -> list[threading.Thread]:
-    return [t for t in threading.enumerate() if t is not threading.main_thread()
-            and t.is_alive() and "run_sweep" in t.name]
-
-
 async def start_big_sweep(app, pilot, seeds: int) -> SweepScreen:
     await pilot.press("s")
     await pilot.pause()
@@ -95,11 +89,9 @@ def test_quit_during_a_sweep_asks_cancels_keeps_batches_and_quits(db):
             assert await until(pilot, lambda: app.return_code is not None, tries=1500), \
                 "the app did not quit after the sweep was cancelled"
             # the app quits once the worker stopped, not before (no blank screen meanwhile)
-            assert not sweep_threads()
+            assert all(w.is_finished for w in sweep.workers)
 
-    asyncio.run(run())
-    for t in sweep_threads():  # before the fix the sweep ran on to its end here
-        t.join(timeout=120)
+    asyncio.run(run())  # waits for the worker threads: before the fix, the whole sweep
     stored = count(db) - 6
     assert 0 < stored < total, stored  # the finished batches are kept, the rest never ran
 
