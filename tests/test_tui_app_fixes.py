@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import asyncio
 import sqlite3
-import threading
 
 import numpy as np
 import pytest
@@ -51,11 +50,6 @@ def footer_keys(app) -> dict[str, FooterKey]:
     return {k.key_display: k for k in app.screen.query(FooterKey)}
 
 
-def sweep_threads() -> list[threading.Thread]:
-    return [t for t in threading.enumerate() if t is not threading.main_thread()
-            and t.is_alive() and "run_sweep" in t.name]
-
-
 async def start_big_sweep(app, pilot, seeds: int) -> SweepScreen:
     await pilot.press("s")
     await pilot.pause()
@@ -95,11 +89,9 @@ def test_quit_during_a_sweep_asks_cancels_keeps_batches_and_quits(db):
             assert await until(pilot, lambda: app.return_code is not None, tries=1500), \
                 "the app did not quit after the sweep was cancelled"
             # the app quits once the worker stopped, not before (no blank screen meanwhile)
-            assert not sweep_threads()
+            assert all(w.is_finished for w in sweep.workers)
 
-    asyncio.run(run())
-    for t in sweep_threads():  # before the fix the sweep ran on to its end here
-        t.join(timeout=120)
+    asyncio.run(run())  # waits for the worker threads: before the fix, the whole sweep
     stored = count(db) - 6
     assert 0 < stored < total, stored  # the finished batches are kept, the rest never ran
 
@@ -356,13 +348,19 @@ def test_the_sort_status_uses_the_column_names(db):
     asyncio.run(run())
 
 
-def test_help_lists_every_binding_of_every_screen_including_new_ones(db):
+def test_help_lists_every_binding_of_every_screen_including_new_ones(db, monkeypatch):
+    import sys
+    import types
+
     from lim.tui.screens import help_screen
 
     class ModelBoardScreen(Screen):  # as another engineer would add one
         BINDINGS = [Binding("ctrl+b", "board", "Compare two models", id="board.compare")]
 
-    ModelBoardScreen.__module__ = "lim.tui.screens.model_board"
+    module = types.ModuleType("lim.tui.screens.model_board")
+    module.ModelBoardScreen = ModelBoardScreen
+    ModelBoardScreen.__module__ = module.__name__
+    monkeypatch.setitem(sys.modules, module.__name__, module)
     rows = help_rows()
     ids = {r[3] for r in rows}
     assert ("model board", "ctrl+b", "Compare two models", "board.compare") in rows
@@ -384,7 +382,6 @@ def test_help_lists_every_binding_of_every_screen_including_new_ones(db):
             assert app.screen.query_one(DataTable).row_count == len(help_rows())
 
     asyncio.run(run())
-    del ModelBoardScreen
 
 
 @pytest.mark.parametrize("key", ["h", "s", "i"])
@@ -467,3 +464,23 @@ def test_sweep_screen_no_idle_bar_eta_stops_on_cancel_partial_cells_marked(db):
             assert any(c.endswith("*") for c in cells)  # the cells the cancel cut short
 
     asyncio.run(run())
+
+
+# -- snapshots: the home and sweep screens at the smallest and a common size ---------------------
+
+@pytest.fixture
+def snap_app(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the header shows the path: keep it the same every run
+    make_db("snap.db")
+    return LimApp("snap.db", reviewer="anna")
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 40)], ids=["80x24", "120x40"])
+def test_snapshot_home(snap_compare, snap_app, size):
+    assert snap_compare(snap_app, terminal_size=size)
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 40)], ids=["80x24", "120x40"])
+def test_snapshot_sweep(snap_compare, snap_app, size):
+    # the map of make_db's cells (two partial), the form focused on the channel
+    assert snap_compare(snap_app, press=["s"], terminal_size=size)
