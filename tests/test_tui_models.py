@@ -183,7 +183,7 @@ def test_compare_flags_an_unstable_model(db):
             await pilot.pause()
             cmp_ = app.screen
             info_text = str(cmp_.query_one("#cmp-info").render())
-            assert "UNSTABLE: 1 growing pole(s), spectral radius 1.0200" in info_text
+            assert "UNSTABLE: 1 growing pole(s), spectral radius 1.020000" in info_text
             table = cmp_.query_one("#cmp-table")
             poles = [table.get_row_at(r) for r in range(table.row_count)
                      if str(table.get_row_at(r)[0]) == "poles"][0]
@@ -396,3 +396,75 @@ def test_snapshot_board(snap_compare, snap_app, size):
 def test_snapshot_model_against_data(snap_compare, snap_app, size):
     app, _ = snap_app
     assert snap_compare(app, run_before=_to_data, terminal_size=size)
+
+
+def test_rows_beyond_the_first_screenful_follow(db, monkeypatch):
+    from lim.tui.screens import model_board_screen
+
+    monkeypatch.setattr(model_board_screen, "FIRST_ROWS", 2)
+    path, info = db
+    m = info["models"]
+
+    async def flow():
+        app = LimApp(path, reviewer="anna")
+        async with app.run_test(size=(120, 40)) as pilot:
+            board = await open_board(pilot, app)
+            assert table_ids(board) == sorted(m.values())
+            board.set_sort("rest")
+            await pilot.pause()
+            assert table_ids(board)[-1] == m["n_unstable"]
+            board.marked = [m["n"], m["delta"]]
+            await pilot.press("g")
+            await settle(pilot, board)
+            await pilot.pause()
+            new = board.summaries[-1]["id"]
+            assert len(table_ids(board)) == len(m) + 1
+            assert board.current_id() == new  # placed once its row is in
+
+    run(flow())
+
+
+def test_header_click_sorts(db):
+    path, info = db
+    m = info["models"]
+
+    async def flow():
+        app = LimApp(path, reviewer="anna")
+        async with app.run_test(size=(120, 40)) as pilot:
+            board = await open_board(pilot, app)
+            table = board.query_one("#board-table")
+            x = 0
+            for key, column in table.columns.items():
+                if key.value == "rest":
+                    break
+                x += column.get_render_width(table)
+            await pilot.click("#board-table", offset=(x + 1, 0))
+            await pilot.pause()
+            assert board.sort_key == "rest" and board.descending
+            assert table_ids(board)[0] == m["n"]
+            await pilot.click("#board-table", offset=(x + 1, 0))  # again: reversed
+            await pilot.pause()
+            assert table_ids(board)[0] == m["n_unstable"]
+
+    run(flow())
+
+
+def test_a_merge_without_checks_gets_its_poles_from_its_matrices(db):
+    from lim.core.workflow import merge_models
+
+    path, info = db
+    m = info["models"]
+    with Store.open(path, create=False) as store:  # merged, never validated
+        bare, _ = merge_models(store, {"n": m["n_unstable"], "delta": m["delta"]})
+
+    async def flow():
+        app = LimApp(path, reviewer="anna")
+        async with app.run_test(size=(120, 40)) as pilot:
+            board = await open_board(pilot, app)
+            await settle(pilot, board)
+            assert board.by_id[bare]["headline"] is None
+            assert cell(board, bare, "stability") == "UNSTABLE (1)"
+            assert cell(board, bare, "rho") == "1.020000"
+            assert cell(board, bare, "rest") == "-"
+
+    run(flow())

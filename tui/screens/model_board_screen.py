@@ -28,21 +28,20 @@ from lim.tui.widgets.model_figures import (
     model_name,
     number_cell,
     pooled,
+    radius_cell,
     stability_cell,
     weakest,
 )
 
 MARK = "●"
 
+FIRST_ROWS = 80
+"""Rows put in the table before the first frame (more than a terminal shows); the others
+follow right after it (measuring 200 rows' cells for the column widths doubles the frame)."""
+
 
 class ModelBoardScreen(Screen):
     """Every stored model with its checks: sort, mark two, compare, merge, inspect."""
-
-    DEFAULT_CSS = """
-    ModelBoardScreen #board-info { height: 1; padding: 0 1; background: $boost; }
-    ModelBoardScreen #board-table { height: 1fr; }
-    ModelBoardScreen #board-detail { height: 3; padding: 0 1; color: $text-muted; }
-    """
 
     BINDINGS = [
         Binding("space", "mark", "Mark", id="board.mark"),
@@ -75,6 +74,9 @@ class ModelBoardScreen(Screen):
         self.sort_key = "id"
         self.descending = False
         self.horizons: list[str] = []
+        self._reload_pending = False
+        self._signature: list | None = None
+        self._generation = 0
 
     # -- layout ------------------------------------------------------------------------------
 
@@ -85,10 +87,17 @@ class ModelBoardScreen(Screen):
         yield Static("", id="board-detail")
         yield Footer()
 
-    def on_mount(self) -> None:
-        self.reload()
-
     def on_screen_resume(self) -> None:
+        # Textual may post several resumes for one switch (and one on the first show):
+        # the board is read once for them
+        if not self._reload_pending:
+            self._reload_pending = True
+            # after the first frame: Textual restyles and resizes a new screen once more,
+            # which would make the table render twice
+            self.call_after_refresh(self._resumed)
+
+    def _resumed(self) -> None:
+        self._reload_pending = False
         self.reload(keep_cursor=True)
 
     def columns(self) -> list[tuple[str, str]]:
@@ -135,13 +144,23 @@ class ModelBoardScreen(Screen):
 
     # -- data --------------------------------------------------------------------------------
 
-    def reload(self, keep_cursor: bool = False) -> None:
+    def reload(self, keep_cursor: bool = False, force: bool = False,
+               cursor_id: int | None = None) -> None:
+        """Read the summaries; the table is rebuilt only when a model or a check changed.
+        The cursor stays on its model (``keep_cursor``) or goes to ``cursor_id``."""
         store = self.app.store
         if store is None:
             return
         table = self.query_one("#board-table", DataTable)
-        current = self.current_id() if keep_cursor else None
-        self.summaries = store.model_summaries()
+        current = cursor_id if cursor_id is not None else (
+            self.current_id() if keep_cursor else None)
+        summaries = store.model_summaries()
+        signature = [(s["id"], s["created_at"], [(c["label"], c["created_at"])
+                                                 for c in s["checks"]]) for s in summaries]
+        if signature == self._signature and table.columns and not force:
+            return
+        self._signature = signature
+        self.summaries = summaries
         self.by_id = {s["id"]: s for s in self.summaries}
         self.marked = [i for i in self.marked if i in self.by_id]
         horizons = horizons_of(self.summaries)
@@ -156,14 +175,33 @@ class ModelBoardScreen(Screen):
             self.check_poles(unchecked)
 
     def fill(self, cursor_id: int | None = None) -> None:
+        """Rebuild the table: the first screenful at once, the rest after that frame."""
         table = self.query_one("#board-table", DataTable)
         table.clear()
-        for s in self.ordered():
+        self._generation += 1
+        rows = self.ordered()
+        first = FIRST_ROWS
+        for s in rows[:first]:
             table.add_row(*self.row(s), key=str(s["id"]))
-        if cursor_id is not None and str(cursor_id) in table.rows:
-            table.move_cursor(row=table.get_row_index(str(cursor_id)))
+        if len(rows) > first:
+            self.call_after_refresh(self._fill_rest, self._generation, rows[first:],
+                                    cursor_id)
+        self._place_cursor(cursor_id)
         self.show_info()
         self.show_detail()
+
+    def _fill_rest(self, generation: int, rows: list[dict], cursor_id: int | None) -> None:
+        if generation != self._generation:
+            return  # the table was rebuilt since
+        table = self.query_one("#board-table", DataTable)
+        for s in rows:
+            table.add_row(*self.row(s), key=str(s["id"]))
+        self._place_cursor(cursor_id)
+
+    def _place_cursor(self, cursor_id: int | None) -> None:
+        table = self.query_one("#board-table", DataTable)
+        if cursor_id is not None and str(cursor_id) in table.rows:
+            table.move_cursor(row=table.get_row_index(str(cursor_id)))
 
     def ordered(self) -> list[dict]:
         """The summaries in the board's order; models without the figure always last."""
@@ -183,7 +221,7 @@ class ModelBoardScreen(Screen):
                 number_cell(s["trials"], "{:d}"),
                 fit_cell(weakest(pooled(head, "from_rest"))),
                 *(fit_cell(weakest(pooled(head, "kstep", h))) for h in self.horizons),
-                number_cell(s.get("spectral_radius")), stability_cell(s),
+                radius_cell(s), stability_cell(s),
                 number_cell((head or {}).get("worst_step_error_pct"), "{:.1f}")]
 
     def current_id(self) -> int | None:
@@ -294,13 +332,10 @@ class ModelBoardScreen(Screen):
         if merged_id is None:
             return
         self.marked = []
-        self.reload()
-        self.move_to(merged_id)
+        self.reload(cursor_id=merged_id)
 
     def move_to(self, model_id: int) -> None:
-        table = self.query_one("#board-table", DataTable)
-        if str(model_id) in table.rows:
-            table.move_cursor(row=table.get_row_index(str(model_id)))
+        self._place_cursor(model_id)
 
     def action_cycle_sort(self) -> None:
         keys = self.sort_keys()
@@ -327,7 +362,7 @@ class ModelBoardScreen(Screen):
                 self.set_sort(key)
 
     def action_reload(self) -> None:
-        self.reload(keep_cursor=True)
+        self.reload(keep_cursor=True, force=True)
 
     @on(DataTable.RowSelected, "#board-table")
     def action_data(self) -> None:
@@ -359,8 +394,7 @@ class ModelBoardScreen(Screen):
             self.show_info("[red]merge failed[/]")
             return
         self.marked = []
-        self.reload()
-        self.move_to(msg.model_id)
+        self.reload(cursor_id=msg.model_id)
         self.notify(escape(msg.text), timeout=6)
         self.show_info(escape(msg.text))
 

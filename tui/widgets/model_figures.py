@@ -32,13 +32,29 @@ def fit_cell(value: float | None) -> Text:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return Text("-", style="dim", justify="right")
     style = "green" if value >= 80 else ("yellow" if value >= 50 else "red")
-    return Text(f"{value:.1f}", style=style, justify="right")
+    text = f"{value:.1f}" if value > -1000 else f"{value:.0f}"  # keeps columns narrow
+    return Text(text, style=style, justify="right")
 
 
 def number_cell(value: float | None, fmt: str = "{:.4f}", style: str = "") -> Text:
     if value is None:
         return Text("-", style="dim", justify="right")
     return Text(fmt.format(value), style=style, justify="right")
+
+
+def radius_text(summary: dict) -> str:
+    """The spectral radius, with the digits that show a growing mode just above 1."""
+    value = summary.get("spectral_radius")
+    if value is None:
+        return "-"
+    return f"{value:.6f}" if summary.get("stable") is False else f"{value:.4f}"
+
+
+def radius_cell(summary: dict) -> Text:
+    if summary.get("spectral_radius") is None:
+        return Text("-", style="dim", justify="right")
+    return Text(radius_text(summary), justify="right",
+                style="bold red" if summary.get("stable") is False else "")
 
 
 def stability_cell(summary: dict) -> Text:
@@ -55,7 +71,7 @@ def unstable_banner(summary: dict) -> str:
     """Markup for a screen's model line: empty for a stable model."""
     if summary.get("stable") is False:
         return (f" [bold white on red] UNSTABLE: {summary.get('unstable')} growing pole(s), "
-                f"spectral radius {summary.get('spectral_radius'):.4f} [/]")
+                f"spectral radius {radius_text(summary)} [/]")
     if summary.get("stable") is None:
         return " [dim](poles not checked)[/]"
     return ""
