@@ -78,6 +78,27 @@ def test_mpc_runs_a_short_scenario_and_shows_metrics(tmp_path):
     asyncio.run(flow())
 
 
+def test_mpc_flags_an_unstable_model(tmp_path):
+    db = tmp_path / "u.db"
+    model_id = model_db(db, unstable=True)
+
+    async def flow():
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(120, 40)) as pilot:
+            screen = await open_mpc(app, pilot)
+            select = screen.query_one("#mpc-model", Select)
+            labels = {str(v): str(label) for label, v in select._options if v != Select.BLANK}
+            assert labels[str(model_id)].endswith("UNSTABLE")
+            assert not labels[str(model_id - 1)].endswith("UNSTABLE")
+            screen.query_one("#mpc-duration", Input).value = SHORT_S
+            await pilot.press("ctrl+r")
+            await wait_group(pilot, screen, "mpc")
+            assert screen.result.model == f"model {model_id} (UNSTABLE)"
+            assert f"with model {model_id} (UNSTABLE)" in _status(screen)
+
+    asyncio.run(flow())
+
+
 def test_mpc_run_is_cancelled_with_escape(tmp_path):
     db = tmp_path / "m.db"
     model_db(db)

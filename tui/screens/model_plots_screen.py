@@ -30,11 +30,11 @@ from textual.containers import Grid, Horizontal, Vertical
 from textual.message import Message
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, Static, TabbedContent, TabPane
-from textual_plotext import PlotextPlot
 
 from lim.core.usertext import clean
 from lim.tui.plotting import downsample, points_for_width
 from lim.tui.widgets.pole_map import PoleMap
+from lim.tui.widgets.titles import TitledPlot
 
 MIN_DB = -200.0
 """A pair whose magnitude stays below this [dB] everywhere is structurally zero: not drawn."""
@@ -165,6 +165,13 @@ def step_panels(store, model) -> tuple[list[StepPanel], str | None]:
     return panels, "; ".join(notes) or None
 
 
+def _pct(error: float | None) -> str:
+    """A signed error [%] to one decimal, never "-0.0%"."""
+    if error is None:
+        return "-"
+    return "0.0%" if abs(error) < 0.05 else f"{error:+.1f}%"
+
+
 def stability_text(poles: dict) -> tuple[str, bool]:
     """A line about the poles (markup) and whether the model is unstable."""
     if poles["unstable"]:
@@ -190,7 +197,8 @@ class ModelPlotsScreen(Screen):
     ModelPlotsScreen TabbedContent { height: 1fr; }
     ModelPlotsScreen TabPane { padding: 0; }
     ModelPlotsScreen .mp-grid { height: 1fr; grid-size: 2; grid-gutter: 0 1; }
-    ModelPlotsScreen .mp-grid.single { grid-size: 1; }
+    ModelPlotsScreen .mp-grid.single { grid-size: 1; grid-rows: 1fr 6; }
+    ModelPlotsScreen #mp-bode-grid.single { grid-rows: 1fr; }
     ModelPlotsScreen #mp-step-errors { height: auto; max-height: 8; }
     ModelPlotsScreen #mp-step-note, ModelPlotsScreen #mp-bode-note {
         height: auto; max-height: 2; padding: 0 1; color: $text-muted;
@@ -295,9 +303,9 @@ class ModelPlotsScreen(Screen):
 
     def _show_poles(self, v: ModelView) -> None:
         p = v.poles
-        title = ("UNSTABLE" if p["unstable"] else "poles") + (
-            f" · spectral radius {p['spectral_radius']:.4f}")
-        self.query_one(PoleMap).show(p["poles"], p["classes"], title)
+        self.query_one(PoleMap).show(p["poles"], p["classes"],
+                                     "UNSTABLE" if p["unstable"] else "poles",
+                                     f"spectral radius {p['spectral_radius']:.4f}")
         table = self.query_one("#mp-pole-table", DataTable)
         table.clear()
         order = np.argsort(-np.abs(p["poles"]), kind="stable")
@@ -316,7 +324,7 @@ class ModelPlotsScreen(Screen):
         omega = np.log10(b["omega_rad_s"])
         plots, quiet = [], []
         for i, name in enumerate(b["input_names"]):
-            plot = PlotextPlot(classes="mp-bode-plot")
+            plot = TitledPlot(classes="mp-bode-plot")
             plots.append((plot, i, name))
         grid.set_class(len(plots) == 1, "single")
         grid.mount(*[p for p, _, _ in plots])
@@ -324,7 +332,7 @@ class ModelPlotsScreen(Screen):
             plt = plot.plt
             plt.clear_figure()
             unit = m.input_units[i] or "-"
-            plt.title(clean(f"|{name} [{unit}] → outputs| [dB] vs log10 ω [rad/s]"))
+            plot.set_title(f"|{name} [{unit}] → outputs| [dB]", "vs log10 ω [rad/s]")
             for j, out in enumerate(b["output_names"]):
                 db = b["magnitude_db"][j, i]
                 ok = np.isfinite(db)
@@ -353,7 +361,7 @@ class ModelPlotsScreen(Screen):
             note.update(escape(msg.note or "no held steps: the model drives no output its "
                                             "channels excite"))
             return
-        widgets = [PlotextPlot(classes="mp-step-plot") for _ in msg.panels]
+        widgets = [TitledPlot(classes="mp-step-plot") for _ in msg.panels]
         table = DataTable(id="mp-step-errors", cursor_type="row", zebra_stripes=True)
         grid.set_class(len(widgets) == 1, "single")
         grid.mount(*widgets, table)
@@ -364,21 +372,25 @@ class ModelPlotsScreen(Screen):
         for panel in msg.panels:
             for amp, errs in panel.errors():
                 table.add_row(Text(clean(f"{panel.channel} {amp:+g} → {panel.output}")),
-                              *["-" if e is None else f"{e:+.1f}%" for e in errs])
+                              *[_pct(e) for e in errs])
         text = ("model (yellow) against the nonlinear plant (cyan), held steps from rest; "
                 "error = 100 (model - plant) / |plant| at the check times")
         if msg.note:
             text += f" · {msg.note}"
         note.update(escape(clean(text)))
 
-    def _draw_step(self, plot: PlotextPlot, panel: StepPanel) -> None:
+    def _draw_step(self, plot: TitledPlot, panel: StepPanel) -> None:
         plt = plot.plt
         plt.clear_figure()
         unit = "" if panel.channel_unit in ("", "-") else f" {panel.channel_unit}"
         amp = abs(panel.responses[0][0])
         off_scale = panel.off_scale()
-        plt.title(clean(f"{panel.output} [{panel.output_unit}] after {panel.channel} "
-                        f"±{amp:g}{unit}" + (": model off scale" if off_scale else "")))
+        step = f"after {panel.channel} ±{amp:g}{unit}"
+        name = f"{panel.output} [{panel.output_unit}]"
+        if off_scale:  # said first: it must survive a narrow plot
+            plot.set_title(f"{name}: model off scale", step)
+        else:
+            plot.set_title(f"{name} {step}")
         width = max(plot.size.width, 60)
         for k, (_amp, tp, plant, tm, model) in enumerate(panel.responses):
             ts, ys = downsample(tp, plant, points_for_width(width))

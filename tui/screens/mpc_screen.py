@@ -44,10 +44,10 @@ from textual.widgets import (
     TabPane,
 )
 from textual.worker import get_current_worker
-from textual_plotext import PlotextPlot
 
 from lim.core.usertext import clean
 from lim.tui.plotting import downsample, points_for_width
+from lim.tui.widgets.titles import TitledPlot
 
 IDEAL = "ideal"
 """The model choice of the plant linearised at its operating point (``lim-core mpc --models
@@ -88,11 +88,25 @@ def model_choices(store, plant) -> list[tuple[str, str]]:
     then the plant linearised when the plant offers it."""
     from lim.core.plant import Plant
 
-    out = [(f"#{r['id']} MIMO, order {r['order']}", str(r["id"]))
-           for r in reversed(store.list_models("mimo"))]
+    out = [(f"#{r['id']} MIMO, order {r['order']}" + (" UNSTABLE" if unstable(r) else ""),
+            str(r["id"])) for r in reversed(store.list_models("mimo"))]
     if type(plant).reference_model is not Plant.reference_model:
         out.append(("plant linearised (ideal)", IDEAL))
     return out
+
+
+def unstable(row: dict) -> bool:
+    """Whether a stored model has a pole outside the unit circle (from its matrix; a model
+    lim cannot read counts as not unstable here: running it says why it cannot run)."""
+    from lim.core.errors import LimError
+    from lim.core.model_checks import pole_report
+    from lim.core.workflow import model_from_row
+
+    try:
+        model = model_from_row(row)
+    except LimError:
+        return False
+    return bool(pole_report(model.A, model.integrator_states or None)["unstable"])
 
 
 def load_model(store, choice: str, default_plant):
@@ -121,7 +135,11 @@ def load_model(store, choice: str, default_plant):
         mpc_model = MpcModel.from_dict(model_to_dict(model))
     except BadInput as exc:
         raise BadInput(f"model {model_id}: {exc}") from None
-    return plant, mpc_model, f"model {model_id}"
+    from lim.core.model_checks import pole_report
+
+    flag = " (UNSTABLE)" if pole_report(model.A, model.integrator_states or None)["unstable"] \
+        else ""
+    return plant, mpc_model, f"model {model_id}{flag}"
 
 
 def input_axis(command: np.ndarray, lower: float, upper: float) -> tuple[float, float]:
@@ -151,10 +169,11 @@ class MpcScreen(Screen):
     MpcScreen #mpc-controls { margin-top: 1; }
     MpcScreen #mpc-controls Label, MpcScreen #mpc-file-row Label { padding: 0 1; }
     MpcScreen #mpc-model { width: 26; }
-    MpcScreen #mpc-scenario { width: 22; }
+    MpcScreen #mpc-scenario { width: 21; }
+    MpcScreen #mpc-run { margin-left: 2; }
     MpcScreen #mpc-duration { width: 12; }
     MpcScreen #mpc-file { width: 1fr; }
-    MpcScreen #mpc-progress { width: 30; padding-left: 1; }
+    MpcScreen #mpc-progress { width: 24; padding-left: 1; }
     MpcScreen TabbedContent { height: 1fr; }
     MpcScreen TabPane { padding: 0; }
     MpcScreen .mpc-grid { height: 1fr; grid-size: 2; grid-gutter: 0 1; }
@@ -166,10 +185,11 @@ class MpcScreen(Screen):
 
     BINDINGS = [
         Binding("ctrl+r", "run", "Run", id="mpc.run"),
-        Binding("escape", "cancel", "Cancel run", id="mpc.cancel"),
-        Binding("1", "view('mpc-tracking')", "Tracking", id="mpc.tracking"),
-        Binding("2", "view('mpc-inputs-tab')", "Inputs", id="mpc.inputs"),
-        Binding("3", "view('mpc-metrics')", "Metrics", id="mpc.metrics"),
+        Binding("escape", "cancel", "Cancel", id="mpc.cancel"),
+        # the tab labels show these keys: kept out of the footer, which must fit 80 columns
+        Binding("1", "view('mpc-tracking')", "Tracking view", id="mpc.tracking", show=False),
+        Binding("2", "view('mpc-inputs-tab')", "Inputs view", id="mpc.inputs", show=False),
+        Binding("3", "view('mpc-metrics')", "Metrics view", id="mpc.metrics", show=False),
     ]
 
     class Progress(Message):
@@ -208,26 +228,26 @@ class MpcScreen(Screen):
                          value=scenarios[0] if scenarios else Select.BLANK,
                          allow_blank=not scenarios, prompt="none declared",
                          id="mpc-scenario", compact=True)
-            yield Label("duration")
-            yield Input(placeholder="scenario's", id="mpc-duration", compact=True)
-            yield Label("s")
             yield Button("Run", id="mpc-run", variant="primary", compact=True)
         with Horizontal(id="mpc-file-row"):
-            yield Label("or file")
+            yield Label("duration")
+            yield Input(placeholder="scenario's", id="mpc-duration", compact=True)
+            yield Label("s · or file")
             yield Input(placeholder="a scenario TOML file (instead of the list)",
                         id="mpc-file", compact=True)
-            yield ProgressBar(total=100, id="mpc-progress", show_eta=False)
+            yield ProgressBar(total=100, id="mpc-progress", show_eta=False,
+                              show_percentage=False)
         with TabbedContent(id="mpc-tabs"):
             with TabPane("1 Tracking", id="mpc-tracking"):
                 with Grid(classes="mpc-grid"):
-                    yield PlotextPlot(id="mpc-track")
+                    yield TitledPlot(id="mpc-track")
                     for k in range(len(info.outputs)):
-                        yield PlotextPlot(id=f"mpc-err{k}")
+                        yield TitledPlot(id=f"mpc-err{k}")
             with TabPane("2 Inputs", id="mpc-inputs-tab"):
                 with Grid(classes="mpc-grid"):
                     for k in range(len(info.inputs)):
-                        yield PlotextPlot(id=f"mpc-in{k}")
-                    yield PlotextPlot(id="mpc-qp")
+                        yield TitledPlot(id=f"mpc-in{k}")
+                    yield TitledPlot(id="mpc-qp")
             with TabPane("3 Metrics", id="mpc-metrics"):
                 with Vertical():
                     yield Static("no run yet", id="mpc-summary")
@@ -268,10 +288,9 @@ class MpcScreen(Screen):
         self.query_one("#mpc-status", Static).update(text)
 
     def _empty_plots(self, message: str) -> None:
-        for plot in self.query(PlotextPlot):
+        for plot in self.query(TitledPlot):
             plot.plt.clear_figure()
-            plot.plt.title(message)
-            plot.refresh()
+            plot.set_title(message)
 
     # -- running ---------------------------------------------------------------------------
 
@@ -400,7 +419,7 @@ class MpcScreen(Screen):
             self.query_one("#mpc-tabs Tabs").focus()
 
     def _draw_track(self, res, sc) -> None:
-        plot = self.query_one("#mpc-track", PlotextPlot)
+        plot = self.query_one("#mpc-track", TitledPlot)
         plt = plot.plt
         plt.clear_figure()
         s = res.series
@@ -411,7 +430,7 @@ class MpcScreen(Screen):
         supply = sc.supply_position(t, self.plant.operating_point.speed_mps)
         n = points_for_width(max(plot.size.width, 60))
         idx = np.unique(np.linspace(0, t.size - 1, min(t.size, n)).astype(int))
-        plt.title(clean(f"track: across [{unit}] vs along the supply ship's track [{unit}]"))
+        plot.set_title(f"track: across vs along [{unit}]", "ship beside the supply ship")
         plt.plot(supply[idx].tolist(), np.zeros(idx.size).tolist(), color="gray",
                  marker="braille", label="supply ship's station point")
         plt.plot((supply + ref[:, 0])[idx].tolist(), ref[idx, 1].tolist(), color="yellow",
@@ -421,7 +440,7 @@ class MpcScreen(Screen):
         plot.refresh()
 
     def _draw_error(self, k: int, o, res, sc) -> None:
-        plot = self.query_one(f"#mpc-err{k}", PlotextPlot)
+        plot = self.query_one(f"#mpc-err{k}", TitledPlot)
         plt = plot.plt
         plt.clear_figure()
         s = res.series
@@ -429,8 +448,8 @@ class MpcScreen(Screen):
         err = np.asarray(s["deviations"])[:, k] - np.asarray(s["reference"])[:, k]
         ok = np.isfinite(err)
         settle = "not settled" if o.settling_s is None else f"settles {o.settling_s:.0f} s"
-        plt.title(clean(f"{o.name} error [{o.unit}]: RMS {_fmt(o.rms)}, max {_fmt(o.max_abs)}, "
-                        f"{settle}"))
+        plot.set_title(f"{o.name} error [{o.unit}]", f"RMS {_fmt(o.rms)}", settle,
+                       f"max {_fmt(o.max_abs)}")
         if ok.any():
             ts, ys = downsample(t[ok], err[ok], points_for_width(max(plot.size.width, 60)))
             plt.plot(ts.tolist(), ys.tolist(), color="cyan", marker="braille")
@@ -443,7 +462,7 @@ class MpcScreen(Screen):
         plot.refresh()
 
     def _draw_input(self, k: int, i, res) -> None:
-        plot = self.query_one(f"#mpc-in{k}", PlotextPlot)
+        plot = self.query_one(f"#mpc-in{k}", TitledPlot)
         plt = plot.plt
         plt.clear_figure()
         s = res.series
@@ -452,8 +471,8 @@ class MpcScreen(Screen):
         unit = self.app.plant_info.unit_of(i.name)
         unit = "" if unit in ("", "-") else f" [{unit}]"
         bad = i.band_violations + i.actuator_violations + i.rate_violations
-        plt.title(clean(f"{i.name}{unit}: band {i.lower:g}..{i.upper:g}, rate <= "
-                        f"{i.rate_limit_per_s:.3g}/s, {bad} violations"))
+        plot.set_title(f"{i.name}{unit}", f"{bad} violations", f"band {i.lower:g}..{i.upper:g}",
+                       f"rate <= {i.rate_limit_per_s:.3g}/s")
         if c.size:
             plt.plot(t.tolist(), c.tolist(), color="green", marker="braille")
             lo, hi = input_axis(c, i.lower, i.upper)
@@ -465,14 +484,14 @@ class MpcScreen(Screen):
         plot.refresh()
 
     def _draw_qp(self, res) -> None:
-        plot = self.query_one("#mpc-qp", PlotextPlot)
+        plot = self.query_one("#mpc-qp", TitledPlot)
         plt = plot.plt
         plt.clear_figure()
         s = res.series
         t = np.asarray(s["t_mpc_s"])
         ms = np.asarray(s["solve_ms"])
-        plt.title(f"QP solve time [ms]: median {_fmt(res.qp['median_ms'])}, p99 "
-                  f"{_fmt(res.qp['p99_ms'])}")
+        plot.set_title("QP solve time [ms]", f"median {_fmt(res.qp['median_ms'])}",
+                       f"p99 {_fmt(res.qp['p99_ms'])}")
         if ms.size:
             plt.plot(t.tolist(), ms.tolist(), color="magenta", marker="braille")
         plt.xlim(0.0, float(res.duration_s))

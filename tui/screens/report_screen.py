@@ -82,7 +82,7 @@ class ReportScreen(ModalScreen[str | None]):
             yield Input(self.default_path, id="report-path")
             yield Checkbox("run the MPC scenarios on the newest MIMO model (slower)",
                            value=True, id="report-mpc", compact=True)
-            yield ProgressBar(id="report-progress", show_eta=False)
+            yield ProgressBar(total=100, id="report-progress", show_eta=False)
             yield Static("Enter writes it; Esc closes", id="report-status")
             with Horizontal(classes="buttons"):
                 yield Button("Write (Enter)", variant="primary", id="report-write")
@@ -109,6 +109,7 @@ class ReportScreen(ModalScreen[str | None]):
             if replace:
                 self._start(target, overwrite=True)
             else:
+                self.query_one(ProgressBar).update(total=100, progress=0)
                 self._status(f"not written: {escape(clean(target))} exists and was kept; give "
                              "another file name")
 

@@ -9,7 +9,8 @@ high as wide), so the span of each axis follows the plot's size in dots.
 from __future__ import annotations
 
 import numpy as np
-from textual_plotext import PlotextPlot
+
+from lim.tui.widgets.titles import TitledPlot
 
 CIRCLE_POINTS = 181
 """Points of the drawn unit circle."""
@@ -44,18 +45,19 @@ def equal_limits(poles: np.ndarray, width_chars: int, height_chars: int,
     return (-half_w, half_w), (-half_h, half_h)
 
 
-class PoleMap(PlotextPlot):
+class PoleMap(TitledPlot):
     """Poles in the complex plane with the unit circle; redrawn at equal scales on resize."""
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
         super().__init__(id=id, classes=classes)
         self._poles: np.ndarray | None = None
         self._pole_classes: list[str] = []
-        self._title = ""
+        self._title: tuple = ()
         self._message = "poles: computing…"
 
-    def show(self, poles, classes, title: str) -> None:
-        """Draw ``poles`` (complex) of ``classes`` under ``title``."""
+    def show(self, poles, classes, *title) -> None:
+        """Draw ``poles`` (complex) of ``classes`` under ``title`` (its parts, most important
+        first: :func:`lim.tui.widgets.titles.fit_title`)."""
         self._poles = np.asarray(poles, dtype=complex).reshape(-1)
         self._pole_classes = list(classes)
         self._title = title
@@ -73,10 +75,9 @@ class PoleMap(PlotextPlot):
         plt = self.plt
         plt.clear_figure()
         if self._poles is None:
-            plt.title(self._message)
-            self.refresh()
+            self.set_title(self._message)
             return
-        plt.title(self._title)
+        self.set_title(*self._title)
         theta = np.linspace(0.0, 2 * np.pi, CIRCLE_POINTS)
         plt.plot(np.cos(theta).tolist(), np.sin(theta).tolist(), color="gray",
                  marker="braille", label="unit circle")
@@ -91,4 +92,3 @@ class PoleMap(PlotextPlot):
         (x0, x1), (y0, y1) = equal_limits(self._poles, self.size.width, self.size.height)
         plt.xlim(x0, x1)
         plt.ylim(y0, y1)
-        self.refresh()
