@@ -16,6 +16,7 @@ from tui_modeldata import UNSTABLE_POLE, model_db
 from lim.tui.app import LimApp
 from lim.tui.screens.model_plots_screen import ModelPlotsScreen
 from lim.tui.widgets.pole_map import equal_limits
+from lim.tui.widgets.titles import AXIS_COLUMNS, fit_title
 
 
 async def wait_plots(pilot, screen, timeout_s: float = 120.0):
@@ -144,6 +145,38 @@ def test_identify_screen_opens_the_plots_of_its_model(tmp_path):
             await wait_plots(pilot, app.screen)
 
     asyncio.run(flow())
+
+
+def test_model_of_an_unknown_plant_shows_no_steps_and_says_why(tmp_path):
+    from tui_modeldata import reference_model, save_mimo
+
+    from lim.data import Store
+
+    db = tmp_path / "m.db"
+    model_db(db)
+    model = reference_model()
+    model.provenance["plant_hash"] = "0000000000000000"  # a plant lim cannot load
+    with Store.open(db) as store:
+        model_id = save_mimo(store, model)
+
+    async def flow():
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(100, 30)) as pilot:
+            screen = await open_plots(app, pilot, model_id)
+            assert screen.panels == []
+            assert "the plant's code cannot be loaded" in _text(screen, "#mp-step-note")
+            assert _text(screen, "#mp-flag").startswith("stable")  # poles need no plant
+
+    asyncio.run(flow())
+
+
+def test_titles_keep_their_first_part():
+    parts = ("dx error [m]", "RMS 0.038", "settles 151 s", "max 0.086")
+    assert fit_title(parts, 80) == "dx error [m], RMS 0.038, settles 151 s, max 0.086"
+    assert fit_title(parts, 24 + AXIS_COLUMNS) == "dx error [m], RMS 0.038"
+    assert fit_title(parts, 12 + AXIS_COLUMNS) == "dx error [m]"
+    assert fit_title(parts, 8 + AXIS_COLUMNS) == "dx erro…"
+    assert fit_title(("a\x1b[31mb",), 40) == "ab"  # terminal escapes never reach the plot
 
 
 def test_pole_map_keeps_equal_scales():
