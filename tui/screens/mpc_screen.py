@@ -207,7 +207,9 @@ class MpcScreen(Screen):
     def __init__(self) -> None:
         super().__init__()
         self.result = None
+        """The last run shown (a :class:`lim.core.closed_loop.ScenarioResult`)."""
         self.scenario = None
+        self.plant = None
         self.running = False
 
     def compose(self) -> ComposeResult:
