@@ -240,3 +240,30 @@ def test_report_path_refusals(tmp_path):
             assert "the database itself" in _said(dialog) and not dialog.workers
 
     asyncio.run(flow())
+
+
+def test_report_is_cancelled_with_escape(tmp_path):
+    db = tmp_path / "m.db"
+    model_db(db)  # a merged model: the report runs the MPC scenarios, long enough to cancel
+    out = tmp_path / "r.html"
+
+    async def flow():
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.pause()
+            dialog = await _report(pilot, out)
+            for _ in range(2400):  # until it reports its first stage
+                await asyncio.sleep(0.05)
+                if "writing the report:" in _said(dialog):
+                    break
+            assert dialog.running
+            await pilot.press("escape")  # cancels, the dialog stays
+            await wait_group(pilot, dialog, "report", timeout_s=240)
+            assert isinstance(app.screen, ReportScreen)
+            assert "cancelled: no report written" in _said(dialog)
+            assert not out.exists() and list(tmp_path.glob(".r.html*")) == []
+            await pilot.press("escape")  # closes
+            await pilot.pause()
+            assert not isinstance(app.screen, ReportScreen)
+
+    asyncio.run(flow())
