@@ -95,6 +95,14 @@ def test_mpc_flags_an_unstable_model(tmp_path):
             await wait_group(pilot, screen, "mpc")
             assert screen.result.model == f"model {model_id} (UNSTABLE)"
             assert f"with model {model_id} (UNSTABLE)" in _status(screen)
+            screen.set_focus(None)
+            await pilot.press("p")  # the chosen model's step, Bode and poles
+            await pilot.pause()
+            from lim.tui.screens.model_plots_screen import ModelPlotsScreen
+
+            assert isinstance(app.screen, ModelPlotsScreen)
+            assert app.screen.model_id == model_id
+            await wait_group(pilot, app.screen, "model-plots")
 
     asyncio.run(flow())
 

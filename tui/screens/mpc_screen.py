@@ -12,6 +12,8 @@ worker, with progress; Escape cancels it. Then three views, one key each:
 3. **Metrics**: RMS, maximum and peak error and settling time per output, input use and
    hard-constraint violations, QP time (median, p99), stable or diverged.
 
+``p`` opens the model plots (step, Bode, poles) of the chosen stored model.
+
 The model and the plant are built as ``lim-core mpc`` builds them: the stored model in its
 exported form (:func:`lim.core.export.model_to_dict`, input map included) and the plant its
 trials were simulated on (:func:`lim.core.workflow.plant_of`).
@@ -186,6 +188,7 @@ class MpcScreen(Screen):
     BINDINGS = [
         Binding("ctrl+r", "run", "Run", id="mpc.run"),
         Binding("escape", "cancel", "Cancel", id="mpc.cancel"),
+        Binding("p", "plots", "Model plots", id="mpc.plots"),
         # the tab labels show these keys: kept out of the footer, which must fit 80 columns
         Binding("1", "view('mpc-tracking')", "Tracking view", id="mpc.tracking", show=False),
         Binding("2", "view('mpc-inputs-tab')", "Inputs view", id="mpc.inputs", show=False),
@@ -501,3 +504,13 @@ class MpcScreen(Screen):
 
     def action_view(self, tab: str) -> None:
         self.query_one("#mpc-tabs", TabbedContent).active = tab
+
+    def action_plots(self) -> None:
+        """Step, Bode and poles of the chosen stored model."""
+        choice = self.query_one("#mpc-model", Select).value
+        if choice is Select.BLANK or choice == IDEAL:
+            self.notify("choose a stored model to see its plots", severity="warning")
+            return
+        from lim.tui.screens.model_plots_screen import ModelPlotsScreen
+
+        self.app.push_screen(ModelPlotsScreen(int(choice)))
