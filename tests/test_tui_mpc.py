@@ -78,6 +78,35 @@ def test_mpc_runs_a_short_scenario_and_shows_metrics(tmp_path):
     asyncio.run(flow())
 
 
+def test_mpc_flags_an_unstable_model(tmp_path):
+    db = tmp_path / "u.db"
+    model_id = model_db(db, unstable=True)
+
+    async def flow():
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(120, 40)) as pilot:
+            screen = await open_mpc(app, pilot)
+            select = screen.query_one("#mpc-model", Select)
+            labels = {str(v): str(label) for label, v in select._options if v != Select.BLANK}
+            assert labels[str(model_id)].endswith("UNSTABLE")
+            assert not labels[str(model_id - 1)].endswith("UNSTABLE")
+            screen.query_one("#mpc-duration", Input).value = SHORT_S
+            await pilot.press("ctrl+r")
+            await wait_group(pilot, screen, "mpc")
+            assert screen.result.model == f"model {model_id} (UNSTABLE)"
+            assert f"with model {model_id} (UNSTABLE)" in _status(screen)
+            screen.set_focus(None)
+            await pilot.press("p")  # the chosen model's step, Bode and poles
+            await pilot.pause()
+            from lim.tui.screens.model_plots_screen import ModelPlotsScreen
+
+            assert isinstance(app.screen, ModelPlotsScreen)
+            assert app.screen.model_id == model_id
+            await wait_group(pilot, app.screen, "model-plots")
+
+    asyncio.run(flow())
+
+
 def test_mpc_run_is_cancelled_with_escape(tmp_path):
     db = tmp_path / "m.db"
     model_db(db)
@@ -217,5 +246,32 @@ def test_report_path_refusals(tmp_path):
             await pilot.pause()
             dialog = await _report(pilot, db)
             assert "the database itself" in _said(dialog) and not dialog.workers
+
+    asyncio.run(flow())
+
+
+def test_report_is_cancelled_with_escape(tmp_path):
+    db = tmp_path / "m.db"
+    model_db(db)  # a merged model: the report runs the MPC scenarios, long enough to cancel
+    out = tmp_path / "r.html"
+
+    async def flow():
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.pause()
+            dialog = await _report(pilot, out)
+            for _ in range(2400):  # until it reports its first stage
+                await asyncio.sleep(0.05)
+                if "writing the report:" in _said(dialog):
+                    break
+            assert dialog.running
+            await pilot.press("escape")  # cancels, the dialog stays
+            await wait_group(pilot, dialog, "report", timeout_s=240)
+            assert isinstance(app.screen, ReportScreen)
+            assert "cancelled: no report written" in _said(dialog)
+            assert not out.exists() and list(tmp_path.glob(".r.html*")) == []
+            await pilot.press("escape")  # closes
+            await pilot.pause()
+            assert not isinstance(app.screen, ReportScreen)
 
     asyncio.run(flow())
