@@ -64,13 +64,17 @@ async def _test_approve_reject_undo_are_written_at_once(db):
         assert rows(db, "SELECT event, verdict, comment FROM decisions WHERE trial_id = 2") == [
             ("decide", "reject", "dx drifts")]
 
-        await pilot.press("u")  # undo the last decision: trial 2 is pending again
+        assert app.screen.trial_id == 3
+        await pilot.press("u")  # u acts on the trial shown: trial 3 has no decision
+        await pilot.pause()
+        assert decision(db, 2) == ("reject", "anna")
+        await pilot.press("p", "u")  # back to trial 2: its rejection is undone
         await pilot.pause()
         assert app.screen.trial_id == 2
         assert decision(db, 2) == (None, None)
         assert [r[0] for r in rows(db, "SELECT event FROM decisions WHERE trial_id = 2 "
                                        "ORDER BY id")] == ["decide", "undo"]
-        await pilot.press("u")  # and then the approval of trial 1
+        await pilot.press("p", "u")  # and then the approval of trial 1
         await pilot.pause()
         assert decision(db, 1) == (None, None)
 
@@ -213,7 +217,7 @@ async def _test_undo_never_cancels_a_later_decision_by_someone_else(db):
         await pilot.pause()
         with Store.open(db) as other:  # bob, in another process, rejects it afterwards
             other.decide(1, "reject", "bob")
-        await pilot.press("u")  # anna's undo must not cancel bob's decision
+        await pilot.press("p", "u")  # anna's undo on trial 1 must not cancel bob's decision
         await pilot.pause()
         assert decision(db, 1) == ("reject", "bob")
 

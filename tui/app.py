@@ -170,12 +170,13 @@ class LimApp(App):
     def get_screen_stack(self, mode: str):
         return self._screen_stacks.get(mode, [])
 
-    def open_review(self, trial_id: int, ids: list[int] | None = None) -> None:
-        """Push the review of ``trial_id``; ``ids`` is the list n/p walk through."""
+    def open_review(self, trial_id: int, ids: list[int] | None = None, query=None) -> None:
+        """Push the review of ``trial_id``; n/p walk ``query`` (a
+        :class:`lim.tui.review_list.TrialQuery`: the whole filtered set), else ``ids``."""
         from lim.tui.screens.review_screen import ReviewScreen
 
         self.action_goto("home")
-        self.push_screen(ReviewScreen(trial_id, ids or [trial_id]))
+        self.push_screen(ReviewScreen(trial_id, ids or [trial_id], query=query))
 
     def action_next_pending(self) -> None:
         """Review the next trial without a decision (from the start of the database)."""
@@ -191,7 +192,7 @@ class LimApp(App):
         ids = home.loaded_ids() if home is not None else [next_id]
         if next_id not in ids:
             ids = [*ids, next_id]
-        self.open_review(next_id, ids)
+        self.open_review(next_id, ids, query=home.review_query() if home is not None else None)
 
     def action_default_campaign(self) -> None:
         if self.store is None:

@@ -216,19 +216,27 @@ class HomeScreen(Screen):
 
     # -- review ----------------------------------------------------------------------------
 
+    def review_query(self):
+        """The filtered, sorted set a review opened here walks (all of it, not the rows
+        loaded)."""
+        from lim.tui.review_list import TrialQuery
+
+        return TrialQuery.of_home(self)
+
     def loaded_ids(self) -> list[int]:
         table = self.query_one("#trials", DataTable)
         return [int(k.value) for k in table.rows]
 
     @on(DataTable.RowSelected, "#trials")
     def _selected(self, event: DataTable.RowSelected) -> None:
-        self.app.open_review(int(event.row_key.value), self.loaded_ids())
+        self.app.open_review(int(event.row_key.value), self.loaded_ids(),
+                             query=self.review_query())
 
     def action_review(self) -> None:
         table = self.query_one("#trials", DataTable)
         if table.row_count:
             key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key
-            self.app.open_review(int(key.value), self.loaded_ids())
+            self.app.open_review(int(key.value), self.loaded_ids(), query=self.review_query())
 
 
 def _same(a: float | None, b: float) -> bool:

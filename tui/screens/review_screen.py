@@ -1,18 +1,32 @@
-"""Review of one trial: the paper's scopes (input and deviations, trajectory) and verdicts.
+"""Review of one trial: the paper's scopes (inputs and deviations, track) and verdicts.
 
 The analyst approves (``a``) or rejects (``r``) every trial; each decision is written to the
 store at once and the next trial of the list is shown. A decision against the automatic
-verdict asks for a confirmation first. ``u`` undoes the last decision of this session (an
-undo event in the history, nothing is deleted).
+verdict asks for a confirmation first. ``u`` undoes the analyst's standing decision on the
+trial shown (an undo event in the history, nothing is deleted) and says what it undid.
 
-Redraw speed: a trial is read and decoded on the event loop (a few ms for 6,001 samples)
-and each signal is reduced to a min/max envelope of a few hundred points before plotting.
+The list walked by ``n``/``p``/``j`` is the whole filtered set of the trials screen
+(:class:`lim.tui.review_list.ReviewList`, paged in from the store as needed), or the result
+of a search (``/``); ``g`` goes to any trial by id.
+
+Every designed input is plotted (a combined trial drives several), each output deviation
+with its limit lines, on the data's scale (``l`` toggles the limits' scale); ``z``/``Z``
+zoom the time axis and ``[``/``]`` pan it. The side shows the criteria (which bound failed),
+the trial's decision history and the track (lateral deviation against along-track distance).
+
+Redraw speed: decoded trials are cached (the neighbours of the one shown are read ahead in a
+thread), each signal is reduced to a min/max envelope of 4 points per character column of
+its plot, and a plot whose content did not change is not rebuilt.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
 from rich.markup import escape
+from rich.text import Text
+from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
@@ -21,143 +35,543 @@ from textual.widgets import Footer, Header, Static
 from textual_plotext import PlotextPlot
 
 from lim.core.usertext import clean
-from lim.tui.plotting import draw_message, draw_signal, draw_xy, output_limits
-from lim.tui.widgets.criteria_table import CriteriaTable
+from lim.tui.plotting import (
+    SCALES,
+    draw_message,
+    draw_signal,
+    draw_track,
+    output_limits,
+    track,
+)
+from lim.tui.review_list import ReviewList, TrialQuery, pending_among, search_trials
+from lim.tui.widgets.criteria_table import CriteriaTable, bound_text
 from lim.tui.widgets.trial_table import DECISION_WORDS
+
+CACHE_SIZE = 8
+"""Decoded trials kept (the one shown, its neighbours read ahead, the last few seen)."""
+
+HISTORY_LINES = 4
+"""Decision events shown (the newest); older ones are counted."""
+
+ZOOM_MIN_S = 1.0
+"""The narrowest time window ``z`` zooms to [s]."""
+
+
+class ReviewPlot(PlotextPlot):
+    """A plot of the review: a new size redraws it (ticks and points follow its width)."""
+
+    def on_resize(self) -> None:
+        screen = self.screen
+        if isinstance(screen, ReviewScreen):
+            screen.plot_resized()
+
+
+def _when(at: str | None) -> str:
+    """``2026-12-18T17:50:12.345Z`` as ``2026-12-18 17:50`` (UTC)."""
+    return "" if not at else at[:16].replace("T", " ")
 
 
 class ReviewScreen(Screen):
-    """One trial at a time, walking through ``ids`` (the trials table as loaded)."""
+    """One trial at a time, walking through a :class:`ReviewList`."""
 
     BINDINGS = [
         Binding("a", "approve", "Approve", id="review.approve"),
         Binding("r", "reject", "Reject", id="review.reject"),
-        Binding("u", "undo", "Undo", id="review.undo"),
+        Binding("u", "undo", "Undo", id="review.undo",
+                tooltip="undo your standing decision on the trial shown"),
         Binding("n,right", "step(1)", "Next", id="review.next"),
         Binding("p,left", "step(-1)", "Prev", id="review.previous"),
         Binding("j", "next_pending", "Pending", id="review.next_pending"),
         Binding("c", "comment", "Comment", id="review.comment"),
+        Binding("g", "goto_trial", "Go to", id="review.goto"),
+        Binding("slash", "search", "Search", id="review.search"),
+        Binding("l", "toggle_scale", "Scale", id="review.scale",
+                tooltip="y scales: the data's, or the limits'"),
+        Binding("z", "zoom(0.5)", "Zoom", id="review.zoom_in"),
+        Binding("Z", "zoom(2)", "Zoom out", id="review.zoom_out", show=False),
+        Binding("left_square_bracket", "pan(-1)", "Pan left", id="review.pan_left",
+                show=False),
+        Binding("right_square_bracket", "pan(1)", "Pan right", id="review.pan_right",
+                show=False),
         Binding("escape", "close", "Back", id="review.back"),
     ]
 
-    def __init__(self, trial_id: int, ids: list[int]) -> None:
+    def __init__(self, trial_id: int, ids: list[int] | None = None,
+                 query: TrialQuery | None = None) -> None:
         super().__init__()
-        self.ids = list(ids)
-        if trial_id not in self.ids:
-            self.ids.append(trial_id)
         self.trial_id = trial_id
+        self._ids = list(ids) if ids else [trial_id]
+        self._query = query
+        self.list: ReviewList | None = None
+        self.base_list: ReviewList | None = None
+        """The filtered set the review opened on (a search replaces :attr:`list`)."""
+        self.pos: int | None = None
+        """Position of the trial shown in :attr:`list` (``None``: not in it, see ``g``)."""
         self.trial = None
+        self.history: list = []
         self.notice = ""
+        self.scale = "data"
+        self.window: tuple[float, float] | None = None
+        """The zoomed time window [s], ``None`` for the whole trial."""
+        self._cache: OrderedDict[int, object] = OrderedDict()
+        self._drawn: dict[str, tuple] = {}
+        self.spans: dict[str, float] = {}
+        """Plot id -> half height of its y scale (the plot spans -span..span)."""
+        self._layout: tuple | None = None
+        self._left_at = 0
+        self._redraw_pending = False
+        """Position the analyst left the list at (``g`` to a trial not in it)."""
+
+    @property
+    def ids(self) -> list[int]:
+        """Ids of the list paged in so far (the whole list: ``self.list.all_ids()``)."""
+        return self.list.all_ids() if self.list is not None else list(self._ids)
+
+    @ids.setter
+    def ids(self, ids: list[int]) -> None:
+        self.list = self.base_list = ReviewList(ids=list(ids))
+        self.pos = self.list.index(self.trial_id)
 
     def compose(self) -> ComposeResult:
         yield Header()
         yield Static("", id="trial-info")
+        yield Static("", id="review-status")
         with Horizontal(id="review-body"):
             with Grid(id="plots"):
-                yield PlotextPlot(id="p-input")
-                for k in range(3):  # the plant's three output deviations
-                    yield PlotextPlot(id=f"p-out{k}")
+                for k in range(self._max_inputs()):
+                    yield ReviewPlot(id=f"p-in{k}")
+                for k in range(self._max_outputs()):
+                    yield ReviewPlot(id=f"p-out{k}")
             with Vertical(id="side"):
                 yield CriteriaTable(id="criteria")
-                yield PlotextPlot(id="p-xy")
+                yield Static("", id="history")
+                yield ReviewPlot(id="p-xy")
         yield Footer()
 
+    def _max_inputs(self) -> int:
+        return max(len(self.app.plant_info.inputs), 1) if self.app.store else 1
+
+    def _max_outputs(self) -> int:
+        return max(len(self.app.plant_info.outputs), 1) if self.app.store else 3
+
     def on_mount(self) -> None:
+        store = self.app.store
+        if self._query is not None:
+            self.list = ReviewList(store, self._query)
+        else:
+            self.list = ReviewList(ids=self._ids)
+        self.base_list = self.list
+        self.pos = self.list.index(self.trial_id)
         self.show(self.trial_id)
+
+    def plot_resized(self) -> None:
+        """A plot changed size: redraw, once, after the layout settles."""
+        if self.trial is not None and not self._redraw_pending:
+            self._redraw_pending = True
+            self.call_after_refresh(self._redraw_resized)
+
+    def _redraw_resized(self) -> None:
+        self._redraw_pending = False
+        if self.trial is not None:
+            self._draw_plots()  # only the plots whose size changed are rebuilt
+
+    # -- reading (cached) --------------------------------------------------------------------
+
+    def _get(self, trial_id: int):
+        """The decoded trial ``trial_id`` (signals and verdict; cached)."""
+        tr = self._cache.get(trial_id)
+        if tr is None:
+            tr = self.app.store.get_trial(trial_id)
+            self._cache[trial_id] = tr
+            while len(self._cache) > CACHE_SIZE:
+                self._cache.popitem(last=False)
+        else:
+            self._cache.move_to_end(trial_id)
+        return tr
+
+    @work(thread=True, exclusive=True, group="review-read-ahead", exit_on_error=False)
+    def _read_ahead(self, ids: list[int]) -> None:
+        """Decode the neighbours of the trial shown before they are asked for."""
+        store = self.app.store
+        for trial_id in ids:
+            if trial_id not in self._cache and store is not None:
+                try:
+                    self._cache[trial_id] = store.get_trial(trial_id)
+                except Exception:  # shown (with its message) when the analyst gets there
+                    return
+
+    def _neighbours(self) -> list[int]:
+        if self.pos is None:
+            return []
+        out = [self.list.id_at(self.pos + 1), self.list.id_at(self.pos - 1)]
+        return [i for i in out if i is not None and i not in self._cache]
 
     # -- showing a trial -------------------------------------------------------------------
 
     def show(self, trial_id: int) -> None:
-        """Read trial ``trial_id`` and redraw everything."""
-        self.trial_id = trial_id
-        self.trial = self.app.store.get_trial(trial_id)
+        """Read trial ``trial_id`` (cache first) and redraw everything."""
+        from lim.core.errors import LimError
+
+        try:
+            trial = self._get(trial_id)
+            history = self.app.store.decision_history(trial_id)
+        except LimError as exc:
+            self.notify(f"trial {trial_id} cannot be shown: {escape(clean(exc))}",
+                        severity="error", timeout=8)
+            return
+        self.trial_id, self.trial, self.history = trial_id, trial, history
+        if self.list is not None:
+            self.pos = self.list.index(trial_id)
         self._draw_plots()
-        self.query_one(CriteriaTable).show_verdict(self.trial.verdict)
+        self.query_one(CriteriaTable).show_verdict(trial.verdict)
+        self._show_history()
         self._show_info()
+        ahead = self._neighbours()
+        if ahead:
+            self._read_ahead(ahead)
+
+    def _standing(self):
+        from lim.data.store import standing_decision
+
+        return standing_decision(self.history)
+
+    def _designed_inputs(self, plant) -> list[int]:
+        """Indices of the plant inputs this trial's design drives (all of a combined one)."""
+        names = [i.name for i in plant.inputs]
+        spec = self.trial.spec
+        if spec is not None:
+            ks = [names.index(d.input) for d in spec.designs if d.input in names]
+            if ks:
+                return ks
+        if self.trial.channel in names:
+            return [names.index(self.trial.channel)]
+        du = self.trial.result.du
+        moving = [k for k in range(du.shape[1]) if np.any(du[:, k] != 0)]
+        return moving or [0]
 
     def _draw_plots(self) -> None:
         tr = self.trial
         res = tr.result
         t = res.t_s
         plant = self.app.trial_plant(tr)
-        inputs = plant.inputs
-        p_input = self.query_one("#p-input", PlotextPlot)
-        names = [i.name for i in inputs]
-        k = names.index(tr.channel) if tr.channel in names else 0
-        inp = inputs[k] if k < len(inputs) else None
-        label = f"{inp.deviation_name} [{inp.unit or '-'}]" if inp else f"du{k}"
-        draw_signal(p_input.plt, t, res.du[:, k], clean(label), color="yellow",
-                    width=p_input.size.width)
-        p_input.refresh()
-        for col, out in enumerate(plant.outputs):
+        inputs = self._designed_inputs(plant)
+        n_in, n_out = self._max_inputs(), self._max_outputs()
+        shown_in = inputs[:n_in]
+        outputs = list(plant.outputs)[:n_out]
+        self._arrange(len(shown_in), len(outputs))
+        window = self._clamped_window(t)
+        for slot in range(n_in):
+            widget = self.query_one(f"#p-in{slot}", PlotextPlot)
+            if slot >= len(shown_in):
+                continue
+            k = shown_in[slot]
+            inp = plant.inputs[k] if k < len(plant.inputs) else None
+            label = f"{inp.deviation_name} [{inp.unit or '-'}]" if inp else f"du{k}"
+            self._plot(widget, ("in", tr.id, k), t, res.du[:, k], clean(label), (),
+                       "yellow", window)
+        for col, out in enumerate(outputs):
             widget = self.query_one(f"#p-out{col}", PlotextPlot)
             levels = output_limits(tr.verdict.criteria, out.name)
-            draw_signal(widget.plt, t, res.dy[:, col], clean(f"{out.name} [{out.unit}]"),
-                        levels=levels, width=widget.size.width)
-            widget.refresh()
+            self._plot(widget, ("out", tr.id, col), t, res.dy[:, col],
+                       clean(f"{out.name} [{out.unit}]"), tuple(levels), "cyan", window)
+        self._draw_track(plant, window)
+
+    def _arrange(self, n_inputs: int, n_outputs: int) -> None:
+        """Show one plot per designed input and output, two per row."""
+        layout = (n_inputs, n_outputs)
+        if layout == self._layout:
+            return
+        self._layout = layout
+        for slot in range(self._max_inputs()):
+            self.query_one(f"#p-in{slot}").display = slot < n_inputs
+        for slot in range(self._max_outputs()):
+            self.query_one(f"#p-out{slot}").display = slot < n_outputs
+        grid = self.query_one("#plots", Grid)
+        grid.styles.grid_size_columns = 2
+        grid.styles.grid_size_rows = max(1, -(-(n_inputs + n_outputs) // 2))
+
+    def _plot(self, widget: PlotextPlot, what: tuple, t, y, title: str, levels: tuple,
+              color: str, window) -> None:
+        """Draw a signal unless that very plot is already on ``widget``."""
+        width, height = widget.size.width or 60, widget.size.height or 12
+        key = (*what, title, levels, self.scale, window, width, height)
+        if self._drawn.get(widget.id) == key:
+            return
+        self.spans[widget.id] = draw_signal(widget.plt, t, y, title, levels=levels,
+                                            color=color, width=width, height=height,
+                                            scale=self.scale, window=window)
+        self._drawn[widget.id] = key
+        widget.refresh()
+
+    def _draw_track(self, plant, window) -> None:
         xy = self.query_one("#p-xy", PlotextPlot)
+        width, height = xy.size.width or 40, xy.size.height or 10
+        key = ("xy", self.trial.id, window, width, height)
+        if self._drawn.get("p-xy") == key:
+            return
+        res = self.trial.result
         speed = plant.speed_mps if np.isfinite(plant.speed_mps) else None
-        if speed is None:
-            draw_message(xy.plt, "trajectory", "operating speed of this plant unknown")
+        if speed is None or res.dy.shape[1] < 2:
+            draw_message(xy.plt, "track", "operating speed of this plant unknown")
         else:
             from lim.core.deviations import trajectory
 
-            x, y, x_ref, y_ref = trajectory(t, res.dy, speed, res.pose0)
-            draw_xy(xy.plt, np.asarray(x), np.asarray(y), np.asarray(x_ref), np.asarray(y_ref),
-                    width=xy.size.width)
+            part = slice(None)
+            if window is not None:
+                from lim.tui.plotting import window_slice
+
+                part = window_slice(res.t_s, window)
+            x, y, _, _ = trajectory(res.t_s, res.dy, speed, res.pose0)
+            along, lateral = track(np.asarray(x)[part], np.asarray(y)[part], res.pose0)
+            draw_track(xy.plt, along, lateral, width=width, height=height)
+        self._drawn["p-xy"] = key
         xy.refresh()
+
+    def _designs_text(self, plant) -> str:
+        tr = self.trial
+        units = {i.name: i.unit for i in plant.inputs}
+        spec = tr.spec
+        if spec is None:
+            std = "-" if tr.std is None else f"{tr.std:g}"
+            period = "-" if tr.period_s is None else f"{tr.period_s:g} s"
+            return f"std {std} · period {period}"
+        parts = []
+        for d in spec.designs:
+            unit = units.get(d.input, "")
+            unit = "" if unit in ("-", "1") else unit  # dimensionless
+            kind = "" if d.kind == "blwn" else f" {d.kind}"
+            parts.append(f"{clean(d.input)}: std {d.std:g}{(' ' + clean(unit)) if unit else ''}"
+                         f", period {d.period_s:g} s{clean(kind)}")
+        return " · ".join(parts)
 
     def _show_info(self) -> None:
         tr = self.trial
-        failed = ", ".join(tr.verdict.failed_names) or tr.verdict.failure
+        plant = self.app.trial_plant(tr)
+        failed = [f"{c.name} {bound_text(c)}" for c in tr.verdict.criteria if not c.passed]
+        failed_text = ", ".join(failed) or tr.verdict.failure or ""
         verdict = ("[green]✔ passed[/]" if tr.verdict.passed else
-                   f"[red]✘ failed[/] ({escape(clean(failed))})")
-        decision = DECISION_WORDS.get(tr.decision, tr.decision)
+                   f"[red]✘ failed[/] ({escape(clean(failed_text))})")
+        standing = self._standing()
+        decision = DECISION_WORDS.get(standing.verdict if standing else None, "pending")
         style = {"approved": "bold green", "rejected": "bold red"}.get(decision, "yellow")
-        who = f" by {escape(clean(tr.reviewer))}" if tr.reviewer else ""
-        pos = self.ids.index(self.trial_id) + 1
-        std = "-" if tr.std is None else f"{tr.std:g}"
-        period = "-" if tr.period_s is None else f"{tr.period_s:g} s"
+        who = f" by {escape(clean(standing.reviewer))}" if standing else ""
         clipped = (f" · [yellow]clipped {tr.result.clipped_fraction:.0%}[/]"
                    if tr.result.clipped_fraction > 0 else "")
-        text = (f"[b]trial {tr.id}[/] · channel {tr.channel} · std {std} · period {period} · "
-                f"seed {tr.seed} · auto {verdict} · decision [{style}]{decision}[/]{who}"
-                f"{clipped} · {pos}/{len(self.ids)}")
+        seed = "-" if tr.seed is None else str(tr.seed)
+        line1 = (f"[b]trial {tr.id}[/] · seed {seed} · channel {escape(clean(tr.channel))} · "
+                 f"{escape(self._designs_text(plant))}")
+        line2 = f"auto {verdict} · decision [{style}]{decision}[/]{who}{clipped}"
+        self.query_one("#trial-info", Static).update(f"{line1}\n{line2}")
+        self._show_status()
+
+    def _counter(self) -> str:
+        n = len(self.list) if self.list is not None else 0
+        title = self.list.title if self.list is not None else ""
+        where = f" {escape(clean(title))}" if title else ""
+        if self.pos is None:
+            return f"[yellow]not in the list[/] ({n}{where})"
+        return f"[b]{self.pos + 1}/{n}[/]{where}"
+
+    def _show_status(self) -> None:
+        parts = [self._counter()]
+        if self.scale == "limits":
+            parts.append("limits' scale")
+        if self.window is not None and self.trial is not None:
+            t = self.trial.result.t_s
+            w0, w1 = self._clamped_window(t)
+            parts.append(f"zoom {w0:g}-{w1:g} s of {float(t[-1] - t[0]):g} s")
         if self.notice:
-            text += f"\n{self.notice}"
-        self.query_one("#trial-info", Static).update(text)
+            parts.append(self.notice)
+        self.query_one("#review-status", Static).update(" · ".join(parts))
+
+    def _show_history(self) -> None:
+        events = self.history
+        widget = self.query_one("#history", Static)
+        if not events:
+            widget.update(Text("history: no decision yet", style="dim"))
+            return
+        text = Text()
+        text.append(f"history ({len(events)} event{'s' if len(events) != 1 else ''})",
+                    style="bold")
+        by_id = {e.id: e for e in events}
+        shown = events[-HISTORY_LINES:][::-1]
+        for e in shown:
+            if e.event == "decide":
+                what, style = DECISION_WORDS.get(e.verdict, e.verdict), (
+                    "green" if e.verdict == "approve" else "red")
+            elif e.event == "undo":
+                undone = by_id.get(e.cancels)
+                what = "undid " + (DECISION_WORDS.get(undone.verdict, "?") if undone else
+                                   "a decision")
+                style = "yellow"
+            else:
+                what, style = "comment", "cyan"
+            text.append(f"\n{_when(e.at)} ")
+            text.append(clean(e.reviewer), style="bold")
+            text.append(f" {what}", style=style)
+            if e.comment:
+                text.append(f": {clean(e.comment)}")
+        if len(events) > len(shown):
+            text.append(f"\n… {len(events) - len(shown)} earlier", style="dim")
+        widget.update(text)
+
+    # -- scale and zoom --------------------------------------------------------------------
+
+    def action_toggle_scale(self) -> None:
+        self.scale = SCALES[(SCALES.index(self.scale) + 1) % len(SCALES)]
+        self.notice = ("y scales: the limits' (every limit line in view)"
+                       if self.scale == "limits" else "y scales: the data's")
+        self._draw_plots()
+        self._show_status()
+
+    def _clamped_window(self, t) -> tuple[float, float] | None:
+        if self.window is None or len(t) < 2:
+            return None
+        t0, t1 = float(t[0]), float(t[-1])
+        w = min(self.window[1] - self.window[0], t1 - t0)
+        start = min(max(self.window[0], t0), t1 - w)
+        return (start, start + w)
+
+    def action_zoom(self, factor: float) -> None:
+        t = self.trial.result.t_s
+        t0, t1 = float(t[0]), float(t[-1])
+        w0, w1 = self._clamped_window(t) or (t0, t1)
+        width = min(max((w1 - w0) * factor, ZOOM_MIN_S), t1 - t0)
+        if width >= t1 - t0 - 1e-9:
+            self.window = None
+            self.notice = "zoom: the whole trial"
+        else:
+            mid = 0.5 * (w0 + w1)
+            self.window = (mid - width / 2, mid + width / 2)
+            self.window = self._clamped_window(t)
+            self.notice = "z in, Z out, [ ] pan"
+        self._draw_plots()
+        self._show_status()
+
+    def action_pan(self, direction: int) -> None:
+        t = self.trial.result.t_s
+        window = self._clamped_window(t)
+        if window is None:
+            self.notify("zoom in first (z): the whole trial is shown", timeout=2)
+            return
+        shift = 0.5 * (window[1] - window[0]) * direction
+        self.window = (window[0] + shift, window[1] + shift)
+        self.window = self._clamped_window(t)
+        if self.window == window:
+            self.app.bell()
+        self.notice = "z in, Z out, [ ] pan"
+        self._draw_plots()
+        self._show_status()
 
     # -- navigation ------------------------------------------------------------------------
 
-    def action_step(self, delta: int) -> None:
-        i = self.ids.index(self.trial_id) + delta
-        if 0 <= i < len(self.ids):
-            self.notice = ""
-            self.show(self.ids[i])
-        else:
-            self.app.bell()
-            self.notify("first trial of the list" if i < 0 else "last trial of the list",
-                        timeout=2)
+    def _go(self, trial_id: int, notice: str = "") -> None:
+        self.notice = notice
+        self.show(trial_id)
 
-    def _next_pending_id(self) -> int | None:
-        """The next pending trial: after this one in its channel, then anywhere."""
+    def action_step(self, delta: int) -> None:
+        if self.pos is None:  # off the list (g): n/p return to it where it was left
+            i = self._left_at + 1 if delta > 0 else self._left_at
+        else:
+            i = self.pos + delta
+        next_id = self.list.id_at(i)
+        if next_id is None:
+            self.app.bell()
+            n = len(self.list)
+            self.notify(f"first trial of the list (1/{n})" if i < 0 else
+                        f"last trial of the list ({n}/{n}): j goes to the next pending one",
+                        timeout=3)
+            return
+        self._go(next_id)
+
+    def _next_pending_id(self) -> tuple[int | None, bool]:
+        """The next pending trial after this one in the list; else anywhere (channel first).
+
+        Returns ``(id, in_list)``.
+        """
+        start = (self.pos if self.pos is not None else self._left_at) + 1
+        chunk = 500
+        for offset in range(start, len(self.list), chunk):
+            ids = [self.list.id_at(k) for k in range(offset, min(offset + chunk,
+                                                               len(self.list)))]
+            pending = pending_among(self.app.store, [i for i in ids if i is not None])
+            for i in ids:
+                if i in pending and i != self.trial_id:
+                    return i, True
         store, channel = self.app.store, self.trial.channel
         for kwargs in ({"after_id": self.trial_id, "channel": channel}, {"channel": channel},
                        {"after_id": self.trial_id}, {}):
             next_id = store.next_pending(**kwargs)
-            if next_id is not None:
-                return next_id
-        return None
+            if next_id is not None and next_id != self.trial_id:
+                return next_id, self.list.index(next_id) is not None
+        return None, False
 
     def action_next_pending(self) -> None:
-        next_id = self._next_pending_id()
+        next_id, in_list = self._next_pending_id()
         if next_id is None:
             self.notify("no pending trial left: every trial has a decision", timeout=3)
             return
-        if next_id not in self.ids:
-            self.ids.append(next_id)
-        self.notice = ""
-        self.show(next_id)
+        note = "" if in_list else "next pending trial: beyond this list, added at its end"
+        if not in_list:
+            self.list.add(next_id)
+        self._go(next_id, note)
+
+    def action_goto_trial(self) -> None:
+        from lim.tui.screens.modals import CommentScreen
+
+        def go(text: str | None) -> None:
+            if not text:
+                return
+            try:
+                trial_id = int(text.lstrip("#"))
+            except ValueError:
+                self.notify(f"go to: {escape(clean(text))!r} is not a trial id (a whole number)",
+                            severity="warning", timeout=4)
+                return
+            self._goto(trial_id)
+
+        self.app.push_screen(CommentScreen("Go to trial", placeholder="trial id, Enter to go"),
+                             go)
+
+    def _goto(self, trial_id: int) -> None:
+        from lim.core.errors import LimError
+
+        if self.pos is not None:
+            self._left_at = self.pos
+        try:
+            self._get(trial_id)
+        except LimError as exc:
+            self.notify(f"go to: {escape(clean(exc))}", severity="warning", timeout=5)
+            return
+        pos = self.list.index(trial_id)
+        note = "" if pos is not None else "not in this list: n/p return to it"
+        self._go(trial_id, note)
+
+    def action_search(self) -> None:
+        from lim.tui.screens.modals import CommentScreen
+
+        def found(text: str | None) -> None:
+            if text is None:
+                return
+            if not text:
+                if self.list is not self.base_list:
+                    self.list = self.base_list
+                    self.pos = self.list.index(self.trial_id)
+                    self.notice = "search cleared: back to the list"
+                    self._show_status()
+                return
+            ids = search_trials(self.app.store, text)
+            if not ids:
+                self.notify(f"search: no trial has {escape(clean(text))!r} in its comments "
+                            "or failed criteria", severity="warning", timeout=5)
+                return
+            self.list = ReviewList(ids=ids, title=f"search “{clean(text)}”")
+            self._go(ids[0], "n/p walk the matches · / then Enter on an empty field: back")
+
+        self.app.push_screen(CommentScreen(
+            "Search comments and failed criteria",
+            placeholder="text, e.g. drift or max_abs; Enter to search, empty: back to the list"),
+            found)
 
     def action_close(self) -> None:
         self.dismiss()
@@ -182,7 +596,8 @@ class ReviewScreen(Screen):
             if not self.app.decide(trial.id, verdict, comment or None):
                 return
             self.notice = (f"trial {trial.id} {DECISION_WORDS[verdict]}"
-                           + (f" ({escape(clean(comment))})" if comment else "") + " · u undoes")
+                           + (f" ({escape(clean(comment))})" if comment else "")
+                           + " · p then u undoes")
             self._advance(trial.id)
 
         def ask_comment() -> None:
@@ -193,9 +608,10 @@ class ReviewScreen(Screen):
 
         if against:
             auto = "passed" if trial.verdict.passed else "failed"
+            failed = ", ".join(f"{c.name} {bound_text(c)}" for c in trial.verdict.criteria
+                               if not c.passed) or trial.verdict.failure or ""
             question = (f"Trial {trial.id} {auto} the automatic screening"
-                        + ("" if trial.verdict.passed else
-                           f" ({', '.join(trial.verdict.failed_names) or trial.verdict.failure})")
+                        + ("" if trial.verdict.passed else f" ({clean(failed)})")
                         + f".\n{verdict.capitalize()} it anyway?")
             self.app.push_screen(ConfirmScreen(question, yes=verdict.capitalize(), no="Cancel"),
                                  lambda ok: ask_comment() if ok else None)
@@ -204,28 +620,63 @@ class ReviewScreen(Screen):
 
     def _advance(self, decided_id: int) -> None:
         """Show the next trial of the list; past its end, the next pending one."""
-        i = self.ids.index(decided_id)
-        if i + 1 < len(self.ids):
-            self.show(self.ids[i + 1])
+        i = self.list.index(decided_id)
+        nxt = self.list.id_at(i + 1) if i is not None else None
+        if nxt is not None:
+            self.show(nxt)
             return
-        next_id = self._next_pending_id()
+        next_id, in_list = self._next_pending_id()
         if next_id is None:
             self.notice += " · last trial of the list, no pending trial left"
             self.show(decided_id)
             return
-        self.ids.append(next_id)
+        if not in_list:
+            self.list.add(next_id)
         self.notice += " · end of the list: next pending trial"
         self.show(next_id)
 
     def action_undo(self) -> None:
-        undone = self.app.undo_last()
-        if undone is None:
-            self.notify("nothing to undo in this session", timeout=3)
+        """Undo the reviewer's standing decision on the trial shown; say what was undone."""
+        from lim.core.errors import BadInput, LimError
+
+        trial_id, reviewer = self.trial_id, self.app.reviewer
+        try:
+            history = self.app.store.decision_history(trial_id)
+        except LimError as exc:
+            self.notify(f"undo: {escape(clean(exc))}", severity="error", timeout=8)
             return
-        if undone not in self.ids:
-            self.ids.append(undone)
-        self.notice = f"decision on trial {undone} undone: pending again"
-        self.show(undone)
+        from lim.data.store import standing_decision
+
+        standing = standing_decision(history)
+        if standing is None:
+            self.notify(f"trial {trial_id} has no decision to undo (p goes back to the "
+                        "trial before)", timeout=4)
+            return
+        if standing.reviewer != reviewer:
+            self.notify(escape(f"not undone: the standing decision on trial {trial_id} is "
+                               f"{DECISION_WORDS[standing.verdict]} by {clean(standing.reviewer)}"
+                               f" ({_when(standing.at)} UTC), not yours"),
+                        severity="warning", timeout=8)
+            return
+        try:
+            # event_id: refused if someone decided meanwhile (never cancels their decision)
+            self.app.store.undo(trial_id, reviewer=reviewer, event_id=standing.id)
+        except BadInput as exc:
+            self.notify(f"not undone: {escape(clean(exc))}", severity="warning", timeout=8)
+            return
+        except LimError as exc:
+            self.notify(f"undo not recorded: {escape(clean(exc))}", severity="error",
+                        timeout=8)
+            return
+        self.history = self.app.store.decision_history(trial_id)
+        now = self._standing()
+        after = ("pending again" if now is None else
+                 f"now {DECISION_WORDS[now.verdict]} by {clean(now.reviewer)} (the decision "
+                 "before)")
+        noun = {"approve": "approval", "reject": "rejection"}[standing.verdict]
+        self.notice = escape(f"undid your {noun} of trial {trial_id} ({_when(standing.at)} "
+                             f"UTC): {after}")
+        self.show(trial_id)
 
     def action_comment(self) -> None:
         from lim.tui.screens.modals import CommentScreen
@@ -234,7 +685,9 @@ class ReviewScreen(Screen):
 
         def save(text: str | None) -> None:
             if text and self.app.comment(trial_id, text):
-                self.notify(f"comment saved on trial {trial_id}", timeout=2)
+                self.notice = f"comment saved on trial {trial_id}"
+                if trial_id == self.trial_id:
+                    self.show(trial_id)
 
         self.app.push_screen(CommentScreen(f"Comment on trial {trial_id}",
                                            placeholder="comment, Enter to save"), save)

@@ -1,4 +1,9 @@
-"""The criteria of one trial: measured value, limit, and pass/fail by colour and by symbol."""
+"""The criteria of one trial: measured value, limit, pass/fail, and which bound failed.
+
+Limits are shown from the criteria's numbers (``low``, ``high``), and the failed bound
+(below the lower limit, above the upper one) from :attr:`CriterionResult.failed_bound`:
+a signal too small and a signal too large must never look alike.
+"""
 
 from __future__ import annotations
 
@@ -14,6 +19,30 @@ def value_text(value: float, unit: str) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "-"
     return f"{value:.3g} {unit}".strip()
+
+
+def limit_text(c) -> str:
+    """The limit from its numbers: ``0.5..7``, ``<= 0.1``, ``>= 2`` (the stored text if
+    neither bound is set)."""
+    low = c.low if c.low is not None and math.isfinite(c.low) and c.low > 0 else None
+    high = c.high if c.high is not None and math.isfinite(c.high) else None
+    if low is not None and high is not None:
+        return f"{low:g}..{high:g}"
+    if high is not None:
+        return f"<= {high:g}"
+    if low is not None:
+        return f">= {low:g}"
+    return clean(c.limit)
+
+
+def bound_text(c) -> str:
+    """``below 0.5`` / ``above 7`` for a failed criterion (``""`` when passed or unmeasured)."""
+    bound = c.failed_bound
+    if bound == "below":
+        return f"below {c.low:g}"
+    if bound == "above":
+        return f"above {c.high:g}"
+    return "" if c.passed else "not measured"
 
 
 class CriteriaTable(DataTable):
@@ -34,7 +63,10 @@ class CriteriaTable(DataTable):
             self.add_row(Text("✘", style="bold red"), "not screened", "-",
                          Text(clean(verdict.failure), style="red"))
         for c in verdict.criteria:
-            mark = Text("✔", style="bold green") if c.passed else Text("✘", style="bold red")
+            if c.passed:
+                mark = Text("✔", style="bold green")
+            else:
+                mark = Text("✘ " + (c.failed_bound or "?"), style="bold red")
             name = Text(clean(c.name), style="" if c.passed else "red")
             self.add_row(mark, name, Text(value_text(c.value, clean(c.unit))),
-                         Text(clean(c.limit)))
+                         Text(limit_text(c)))

@@ -7,17 +7,20 @@ from rich.text import Text
 from lim.core.usertext import clean
 
 TRIAL_COLUMNS = [
-    ("id", "id", 6),
+    ("id", "id", None),
     ("channel", "channel", 7),
     ("std", "std", 5),
     ("period_s", "period s", 8),
-    ("seed", "seed", 5),
+    ("seed", "seed", None),
     ("passed", "auto", 6),
     ("failed", "failed criteria", 22),
     ("decision", "decision", 9),
     ("reviewer", "reviewer", 10),
 ]
-"""(row key, header, width) of each column; the keys are the store's trial columns."""
+"""(row key, header, width) of each column; the keys are the store's trial columns.
+
+Width ``None``: the column grows to its widest cell, so ids and seeds are never cut (seed
+1000015 is 7 digits); the other columns have fixed widths."""
 
 DECISION_STYLE = {"approved": "bold green", "rejected": "bold red", "pending": "yellow"}
 DECISION_WORDS = {"approve": "approved", "reject": "rejected", None: "pending"}
