@@ -1,15 +1,22 @@
 """Benchmark of lim-tui: next-trial redraw latency and cold start on a 10,000-trial database.
 
-Redraw: the review screen on 600-s trials (6,001 samples, simulated with the built-in plant),
-``n`` pressed 50 times through Textual's pilot; each press is timed from the key to the end
-of the repaint (the pilot waits until every message is handled, then runs the compositor).
-Targets (SPEC section 7): median <= 100 ms.
+Redraw: the review screen opened from the trials table of a 10,044-trial database of 600-s
+trials (6,001 samples, simulated with the built-in plant), ``n`` pressed ``--presses`` times;
+each press is timed from the key's action to the end of the repaint (every message it
+caused handled, then the compositor run). Targets (issue 10): p95 <= 100 ms, median <= 50 ms.
+Pilot: the same through ``pilot.press`` + ``pilot.pause`` (adds Textual's idle polling).
+Target: median <= 100 ms.
 
-Cold start: a new Python process starts lim-tui headless on a 10,000-trial database and
+Cold start: a new Python process starts lim-tui headless on the 10,000-trial database and
 reports when the first frame of the trials table is painted; timed from process launch
-(interpreter start and imports included). Target: <= 1.5 s.
+(interpreter start and imports included). Target: <= 1.0 s.
 
-    python bench/tui.py [--json] [--db10k PATH] [--presses 50]
+    python bench/tui.py [--json] [--db10k PATH] [--presses 50] [--baseline TREE] [--rounds 2]
+
+``--baseline TREE`` measures another source tree too (a checkout holding core/, data/ and
+tui/, e.g. ``git archive main | tar -x -C /tmp/base``), in the same run and interleaved
+round by round with this one, so both see the same machine load (the machine may be
+shared); the figures are printed side by side.
 
 The 10,000-trial database is built once with the sweep engine (real simulated, screened
 trials) and reused from ``--db10k`` on later runs.
@@ -20,6 +27,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -106,12 +114,39 @@ async def _redraw(db: Path, presses: int) -> tuple[list[float], list[float]]:
     return work, pilot_times
 
 
-def cold_start(db: Path, runs: int = 3) -> list[float]:
+def _env(tree: Path | None) -> dict:
+    """The environment of a child measuring ``tree`` (``None``: this checkout, installed)."""
+    env = dict(os.environ)
+    if tree is not None:
+        shim = Path(tempfile.gettempdir()) / f"lim-bench-shim-{os.getpid()}"
+        (shim / "lim").mkdir(parents=True, exist_ok=True)
+        for part in ("core", "data", "tui"):
+            link = shim / "lim" / part
+            if link.is_symlink() or link.exists():
+                link.unlink()
+            link.symlink_to(Path(tree).resolve() / part)
+        env["PYTHONPATH"] = str(shim) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def redraw_in_child(db: Path, presses: int, tree: Path | None) -> tuple[list, list]:
+    """:func:`_redraw` in a new process on ``tree``'s code."""
+    out = subprocess.run([sys.executable, __file__, "--child-redraw", str(db), "--presses",
+                          str(presses)], env=_env(tree), capture_output=True, text=True,
+                         check=False, timeout=900)
+    if out.returncode != 0:
+        raise SystemExit(f"redraw child failed on {tree or 'this checkout'}:\n{out.stderr}")
+    doc = json.loads(out.stdout.strip().splitlines()[-1])
+    return doc["work"], doc["pilot"]
+
+
+def cold_start(db: Path, runs: int = 3, tree: Path | None = None) -> list[float]:
     out = []
     for _ in range(runs):
         t0 = time.perf_counter()
         proc = subprocess.Popen([sys.executable, "-c", COLD_START_CODE, str(db)],
-                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                                env=_env(tree))
         for line in proc.stdout:
             if line.startswith("FRAME"):
                 out.append(time.perf_counter() - t0)
@@ -122,45 +157,72 @@ def cold_start(db: Path, runs: int = 3) -> list[float]:
     return out
 
 
+def _p95(values: list[float]) -> float:
+    v = sorted(values)
+    return v[min(len(v) - 1, int(round(0.95 * (len(v) - 1))))]
+
+
+def _summary(work: list[float], pilot: list[float], starts: list[float]) -> dict:
+    ms = [t * 1000 for t in work]
+    pms = [t * 1000 for t in pilot]
+    return {
+        "redraw_median_ms": round(statistics.median(ms), 1),
+        "redraw_p95_ms": round(_p95(ms), 1),
+        "pilot_press_median_ms": round(statistics.median(pms), 1),
+        "pilot_press_p95_ms": round(_p95(pms), 1),
+        "cold_start_s": round(statistics.median(starts), 3),
+        "cold_start_runs_s": [round(x, 3) for x in starts],
+        "presses": len(ms),
+    }
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON document")
     ap.add_argument("--db10k", default=str(Path(tempfile.gettempdir()) / "lim-bench-tui-10k.db"),
                     help="10,000-trial database (built once, then reused)")
     ap.add_argument("--presses", type=int, default=50)
+    ap.add_argument("--baseline", metavar="TREE", help="another source tree to measure too")
+    ap.add_argument("--rounds", type=int, default=2,
+                    help="rounds of (this, baseline) measurements, interleaved")
+    ap.add_argument("--child-redraw", metavar="DB", help=argparse.SUPPRESS)
     args = ap.parse_args()
 
-    with tempfile.TemporaryDirectory() as tmp:
-        small = Path(tmp) / "redraw.db"
-        # 2 x presses + 1 trials of 600 s (6,001 samples): every press shows a new trial
-        build_db(small, "n", (0.8, 1.0), (10, 20, 30), args.presses // 3 + 1)
-        times, pilot_times = asyncio.run(_redraw(small, args.presses))
-    total = ensure_10k(Path(args.db10k))
-    starts = cold_start(Path(args.db10k))
-    ms = sorted(t * 1000 for t in times)
-    pms = sorted(t * 1000 for t in pilot_times)
-    doc = {
-        "redraw_median_ms": round(statistics.median(ms), 1),
-        "redraw_p95_ms": round(ms[min(len(ms) - 1, int(round(0.95 * (len(ms) - 1))))], 1),
-        "cold_start_s": round(statistics.median(starts), 3),
-        "presses": len(ms),
-        "pilot_press_median_ms": round(statistics.median(pms), 1),
-        "pilot_press_p95_ms": round(pms[min(len(pms) - 1, int(round(0.95 * (len(pms) - 1))))],
-                                    1),
-        "samples_per_trial": 6001,
-        "cold_start_runs_s": [round(s, 3) for s in starts],
-        "trials_in_db": total,
-    }
+    if args.child_redraw:
+        work, pilot = asyncio.run(_redraw(Path(args.child_redraw), args.presses))
+        print(json.dumps({"work": work, "pilot": pilot}))
+        return 0
+
+    db = Path(args.db10k)
+    total = ensure_10k(db)
+    trees = {"this": None}
+    if args.baseline:
+        trees["baseline"] = Path(args.baseline)
+    got = {name: ([], [], []) for name in trees}
+    for _ in range(max(1, args.rounds)):
+        for name, tree in trees.items():
+            work, pilot = redraw_in_child(db, args.presses, tree)
+            got[name][0].extend(work)
+            got[name][1].extend(pilot)
+            got[name][2].extend(cold_start(db, 2, tree))
+    doc = {name: _summary(*got[name]) for name in trees}
+    doc["samples_per_trial"] = 6001
+    doc["trials_in_db"] = total
     if args.json:
         print(json.dumps(doc))
-    else:
-        print(f"next-trial redraw: median {doc['redraw_median_ms']} ms, p95 "
-              f"{doc['redraw_p95_ms']} ms over {len(ms)} presses (6,001-sample trials; "
-              f"target median <= 100 ms)")
-        print(f"  through pilot.press + pause (adds Textual's 20-ms idle polling): median "
-              f"{doc['pilot_press_median_ms']} ms, p95 {doc['pilot_press_p95_ms']} ms")
-        print(f"cold start to first frame on {total} trials: {doc['cold_start_s']} s "
-              f"(median of {len(starts)}: {doc['cold_start_runs_s']}; target <= 1.5 s)")
+        return 0
+    for name in trees:
+        d = doc[name]
+        label = "this checkout" if name == "this" else f"baseline {args.baseline}"
+        print(f"[{label}]")
+        print(f"  next-trial redraw: median {d['redraw_median_ms']} ms, p95 "
+              f"{d['redraw_p95_ms']} ms over {d['presses']} presses (6,001-sample trials, "
+              f"{total} trials in the database; targets median <= 50 ms, p95 <= 100 ms)")
+        print(f"  key press through the pilot (press + pause): median "
+              f"{d['pilot_press_median_ms']} ms, p95 {d['pilot_press_p95_ms']} ms "
+              f"(target median <= 100 ms)")
+        print(f"  cold start to the first frame: {d['cold_start_s']} s (median of "
+              f"{len(d['cold_start_runs_s'])}: {d['cold_start_runs_s']}; target <= 1.0 s)")
     return 0
 
 
