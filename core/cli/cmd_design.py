@@ -92,8 +92,9 @@ def _render(console, doc: dict, top: int) -> None:
     unit = doc["unit"]
     ch = shown(doc["channel"])
     console.print(f"[bold]channel {ch}[/]: delay {g['delay_s']:g} s, settling "
-                  f"{g['settling_s']:g} s; reference std {g['reference_std']:g} {shown(unit)} "
-                  f"(from the input's {g['reference_rule']}); {g['duration_s']:g}-s trials")
+                  f"{g['settling_s']:g} s; reference std {g['reference_std']:g} "
+                  f"{shown('[' + unit + ']')} (from the input's {g['reference_rule']}); "
+                  f"{g['duration_s']:g}-s trials")
     bounds = Table(title="admissible change period per std (latest switch within the limits)")
     for col in ("std", "shortest [s]", "longest [s]", "limited by", "held step leaves [s]"):
         bounds.add_column(col, justify="right")
