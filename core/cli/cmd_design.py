@@ -36,6 +36,8 @@ def add_parser(sub, parents) -> None:
                    help="simulation step (default 0.1 s)")
     p.add_argument("--order", type=whole_number("--order", 1, 20),
                    help="rate order of the cells' models (default: the channel's, else 2)")
+    p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn",
+                   help="input kind of the swept trials (default blwn)")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
     p.add_argument("--top", type=whole_number("--top", 1, 10_000), default=15,
                    help="ranked cells shown (default 15; --json lists every cell)")
@@ -54,7 +56,8 @@ def run(args, out) -> dict:
     criteria = load_criteria(args.criteria, info)
     options = dict(seeds=args.seeds, first_seed=args.first_seed, stds=args.std,
                    periods_s=args.period, criteria=criteria, duration_s=args.duration,
-                   dt_s=args.dt, order=args.order, plant_ref=args.plant)
+                   dt_s=args.dt, order=args.order, signal=args.signal,
+                   plant_ref=args.plant)
     if args.db is None:
         with progress_bar(f"design {args.channel}") as update:
             result = design_channel(plant, args.channel, progress=update, **options)
