@@ -217,9 +217,12 @@ def test_the_review_notice_stays_visible_at_80x24_when_the_header_wraps(db):
             await pilot.pause()
             review = app.screen
             assert isinstance(review, ReviewScreen) and review.trial_id == 2
-            info = review.query_one("#trial-info")
-            text = "\n".join(s.text for s in
-                             info.render_lines(info.region.reset_offset))
+            # the trial's lines, then the status line of its own (counter and feedback)
+            text = ""
+            for wid in ("#trial-info", "#review-status"):
+                w = review.query_one(wid)
+                assert w.region.height > 0 and w.region.bottom <= 24  # on screen
+                text += "\n".join(s.text for s in w.render_lines(w.region.reset_offset))
             assert "trial 2" in text and "trial 1 approved" in text, text
 
     asyncio.run(run())
