@@ -39,6 +39,7 @@ from lim.data import Store
 db, stop = sys.argv[1], sys.argv[2]
 errors, stored, block = [], 0, 0
 with Store.open(db) as store:
+    open(stop + ".sweeper.ready", "w").close()
     while not os.path.exists(stop):
         grid = SweepGrid("delta", (2.0, 5.0), (1.0, 2.0), 4, 20.0, first_seed=100 * block)
         try:
@@ -56,12 +57,15 @@ DECIDER = """
 import json, os, sys, time
 from lim.data import DatabaseLocked, Store
 db, stop, name, pause_s = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4])
+reserved = int(sys.argv[6])  # trials 1..reserved are the TUI's to review
 made, latency_ms, errors, busy, k = [], [], [], 0, 0
 if sys.argv[5] == "sqlite":  # the peer: SQLite's own busy handler (backs off to 100 ms)
     Store._begin_immediate = lambda self: self._conn.execute("BEGIN IMMEDIATE")
 with Store.open(db) as store:
+    open(stop + "." + name + ".ready", "w").close()
     while not os.path.exists(stop):
-        rows = store.list_trials(decision="pending", limit=20) or store.list_trials(limit=20)
+        rows = [r for r in store.list_trials(decision="pending", limit=20, offset=reserved)] \
+            or store.list_trials(limit=20, offset=reserved)
         if not rows:
             time.sleep(0.01)
             continue
@@ -95,6 +99,7 @@ lists = idents = busy = 0
 errors = []
 last = 0.0
 with Store.open(db) as store:
+    open(stop + ".lister.ready", "w").close()
     while not os.path.exists(stop):
         try:
             store.list_trials(limit=500)
@@ -181,6 +186,13 @@ async def _review(db: Path, seconds: float, stop: Path, watch) -> dict:
             "lock_wait_ms": lock_ms}
 
 
+RESERVED = 40
+"""Trials 1..RESERVED are stored before the soak and left to the TUI to review."""
+
+READY = ("sweeper", "script", "analyst", "lister")
+"""Processes that signal, by a file beside the stop file, that their store is open."""
+
+
 def run_soak(folder: Path, seconds: float, handler: str = "lim") -> dict:
     """Run the soak in ``folder`` for ``seconds``; returns the counts (see the module doc).
 
@@ -192,20 +204,22 @@ def run_soak(folder: Path, seconds: float, handler: str = "lim") -> dict:
     from lim.core.sweep import SweepGrid, run_sweep
     from lim.data import Store
 
-    with Store.open(db) as store:  # something to review from the first second
-        run_sweep(SweepGrid("delta", (2.0,), (1.0, 2.0), 6, 20.0, first_seed=10**6).specs(),
-                  store)
+    # the TUI's own trials to review (the scripts decide only later ones: with these shared,
+    # a tight-loop script left the TUI nothing pending on a loaded machine)
+    seeded = SweepGrid("delta", (2.0,), (1.0, 2.0), RESERVED // 2, 20.0, first_seed=10**6)
+    with Store.open(db) as store:
+        run_sweep(seeded.specs(), store)
     env = dict(os.environ)
     procs = {
         "sweeper": subprocess.Popen([sys.executable, "-c", textwrap.dedent(SWEEPER), str(db),
                                      str(stop)], stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True, env=env),
         "decider": subprocess.Popen([sys.executable, "-c", textwrap.dedent(DECIDER), str(db),
-                                     str(stop), "script", "0", handler],
+                                     str(stop), "script", "0", handler, str(RESERVED)],
                                     stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True, env=env),
         "analyst": subprocess.Popen([sys.executable, "-c", textwrap.dedent(DECIDER), str(db),
-                                     str(stop), "analyst", "0.05", handler],
+                                     str(stop), "analyst", "0.05", handler, str(RESERVED)],
                                     stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True, env=env),
         "lister": subprocess.Popen([sys.executable, "-c", textwrap.dedent(LISTER), str(db),
@@ -221,6 +235,13 @@ def run_soak(folder: Path, seconds: float, handler: str = "lim") -> dict:
 
     async def main() -> dict:
         try:
+            # the clock starts once every process has its store open (imports take seconds
+            # on a loaded machine: a 6-s soak could end before the lister had begun)
+            deadline = time.monotonic() + 120.0
+            while not all(Path(f"{stop}.{n}.ready").exists() for n in READY) \
+                    and time.monotonic() < deadline \
+                    and all(p.poll() is None for p in procs.values()):
+                await asyncio.sleep(0.05)
             return await _review(db, seconds, stop, watch)
         finally:
             stop.touch()
