@@ -96,6 +96,36 @@ def test_quit_during_a_sweep_asks_cancels_keeps_batches_and_quits(db):
     assert 0 < stored < total, stored  # the finished batches are kept, the rest never ran
 
 
+def test_quit_during_the_first_start_campaign_asks_and_stops_it(tmp_path, monkeypatch):
+    from lim.tui import sweeping
+
+    grids = sweeping.default_grids
+    monkeypatch.setattr(sweeping, "default_grids", lambda plant, seeds=400: grids(plant, seeds))
+    path = tmp_path / "new.db"
+
+    async def run():
+        from lim.tui.screens.campaign_screen import CampaignScreen
+
+        app = LimApp(path, reviewer="anna")
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.pause()
+            await pilot.press("y")  # create it and run the (here 8,400-trial) campaign
+            assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen))
+            campaign = app.screen
+            bar = campaign.query_one(ProgressBar)
+            assert bar.total == 8400  # known from the start: no animated bar
+            assert await until(pilot, lambda: bar.progress > 0, tries=3000)
+            await pilot.press("q")
+            await pilot.pause()
+            assert isinstance(app.screen, ConfirmScreen), app.screen
+            await pilot.press("y")
+            assert await until(pilot, lambda: app.return_code is not None, tries=1500)
+            assert all(w.is_finished for w in campaign.workers)
+
+    asyncio.run(run())
+    assert 0 < count(path) < 8400
+
+
 def test_q_types_into_a_text_field_where_the_footer_shows_ctrl_q(db):
     async def run():
         app = LimApp(db, reviewer="anna")

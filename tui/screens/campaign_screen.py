@@ -18,7 +18,11 @@ from lim.tui.sweeping import SweepFinished, SweepProgress
 class CampaignScreen(ModalScreen[dict | None]):
     """Runs the paper's Table 1 grid on both channels; Escape stops after the current batch."""
 
-    BINDINGS = [Binding("escape", "cancel", "Stop", id="campaign.cancel")]
+    BINDINGS = [
+        Binding("escape", "cancel", "Stop", id="campaign.cancel"),
+        # a modal screen hides the app's keys: quitting (which asks first) is offered here
+        Binding("q", "app.quit", "Quit", id="campaign.quit"),
+    ]
 
     class Progress(SweepProgress):
         pass
@@ -66,7 +70,9 @@ class CampaignScreen(ModalScreen[dict | None]):
 
     def on_campaign_screen_progress(self, msg: Progress) -> None:
         self.query_one(ProgressBar).update(total=msg.total, progress=msg.done)
-        self.query_one("#campaign-status", Static).update(f"{msg.done} of {msg.total} trials")
+        self.query_one("#campaign-status", Static).update(
+            f"{msg.done} of {msg.total} trials · Esc stops (the trials stored are kept) · "
+            "q quits")
 
     def on_campaign_screen_finished(self, msg: Finished) -> None:
         if msg.error:
