@@ -93,7 +93,7 @@ class HomeScreen(Screen):
         reviewed = self.app.last_reviewed_id()
         if reviewed is not None:
             self.move_to_trial(reviewed)
-        self.query_one("#trials", DataTable).focus()
+            self.query_one("#trials", DataTable).focus()
 
     def move_to_trial(self, trial_id: int) -> bool:
         """Put the cursor on ``trial_id``'s row, fetching pages up to it; whether it is in
