@@ -322,11 +322,11 @@ def test_tab_walks_every_screen_in_reading_order_and_focus_is_visible(db):
     widget looks different from the same widget blurred (compact fields included)."""
 
     def looks(app, widget):
+        """(character, style) of every cell of the widget as drawn."""
         region = widget.region
         strips = app.screen._compositor.render_strips()
-        return [tuple((seg.text, seg.style) for seg in
-                      strips[y].crop(region.x, region.right))
-                for y in range(region.y, region.bottom)]
+        return [(ch, seg.style) for y in range(region.y, region.bottom)
+                for seg in strips[y].crop(region.x, region.right) for ch in seg.text]
 
     async def run():
         app = LimApp(db, reviewer="anna")
@@ -352,7 +352,10 @@ def test_tab_walks_every_screen_in_reading_order_and_focus_is_visible(db):
                     focused = looks(app, widget)
                     app.set_focus(None)
                     await pilot.pause()
-                    assert looks(app, widget) != focused, (key, widget)
+                    blurred = looks(app, widget)
+                    changed = sum(a != b for a, b in zip(focused, blurred, strict=True))
+                    # more than a text cursor: at least a cell per row and 3 in all
+                    assert changed >= max(3, widget.region.height), (key, widget, changed)
 
     asyncio.run(run())
 
