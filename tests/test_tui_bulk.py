@@ -180,3 +180,40 @@ async def _test_palette(db):
         _home_action(app, "rescreen")
         await pilot.pause()
         assert isinstance(app.screen, RescreenScreen)
+
+
+def test_the_trials_screen_shows_the_screening_and_filters_changed_verdicts(db, tmp_path):
+    asyncio.run(_test_changed(db, tmp_path))
+
+
+async def _test_changed(db, tmp_path):
+    from textual.widgets import DataTable, Select
+
+    from lim.tui.screens.review_screen import ReviewScreen
+
+    strict = tmp_path / "strict.toml"
+    strict.write_text("[n.dx]\nmax_abs = 1\n")   # flips the passing trials 1, 3, 5, 7
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(120, 40)) as pilot:
+        home = await _home(app, pilot)
+        assert "screening" not in str(home.query_one("#table-status").render())
+        await pilot.press("C")
+        await pilot.pause()
+        app.screen.query_one(Input).value = str(strict)
+        await pilot.press("enter")
+        await app.workers.wait_for_complete()
+        await pilot.pause()
+        home.query_one("#f-verdict", Select).value = "changed"
+        await pilot.pause()
+        table = home.query_one("#trials", DataTable)
+        assert [int(k.value) for k in table.rows] == [1, 3, 5, 7]
+        status = str(home.query_one("#table-status").render())
+        assert "4 of 4 trials · screening 1 (4 changed)" in status, status
+        table.focus()
+        await pilot.press("enter")
+        await pilot.pause()
+        review = app.screen
+        assert isinstance(review, ReviewScreen) and review.trial_id == 1
+        await pilot.press("n", "n", "n")
+        await pilot.pause()
+        assert review.trial_id == 7  # the walk stays within the changed trials

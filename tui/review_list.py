@@ -37,6 +37,8 @@ class TrialQuery:
     std: float | None = None
     period_s: float | None = None
     order_by: str = "id"
+    changed: bool = False
+    """Only trials whose verdict the latest re-screening flipped."""
 
     @classmethod
     def of_home(cls, home) -> TrialQuery:
@@ -44,10 +46,16 @@ class TrialQuery:
         args = home.query_args()
         return cls(args["channel"], args["passed"], args["decision"], home.filters.get("std"),
                    home.filters.get("period_s"),
-                   ("-" if home.descending else "") + home.order_by)
+                   ("-" if home.descending else "") + home.order_by,
+                   changed="where" in args)
 
     def store_args(self) -> dict:
-        return {"channel": self.channel, "passed": self.passed, "decision": self.decision}
+        args = {"channel": self.channel, "passed": self.passed, "decision": self.decision}
+        if self.changed:
+            from lim.data.trial_filter import TrialFilter
+
+            args["where"] = TrialFilter(changed=True)
+        return args
 
     @property
     def cell(self) -> bool:
@@ -60,6 +68,8 @@ class TrialQuery:
             words.append(f"channel {self.channel}")
         if self.passed is not None:
             words.append("passed" if self.passed else "failed")
+        if self.changed:
+            words.append("verdict changed")
         if self.decision:
             words.append({"approve": "approved", "reject": "rejected"}.get(self.decision,
                                                                          self.decision))

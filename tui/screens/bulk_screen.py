@@ -52,7 +52,7 @@ def selection_of(home):
 
     args = home.query_args()
     where = TrialFilter(channel=args["channel"], passed=args["passed"],
-                        decision=args["decision"])
+                        decision=args["decision"], changed=True if "where" in args else None)
     text = where.describe()
     if home.cell_filter:
         ids = [r["id"] for r in (home._cell_rows() if home._cell_cache is None

@@ -21,7 +21,9 @@ from lim.tui.widgets.trial_table import TRIAL_COLUMNS, trial_row
 PAGE = 200
 """Rows fetched per query; a page of 200 takes a few ms on 10,000 trials."""
 
-VERDICT_OPTIONS = [("any verdict", None), ("passed", "passed"), ("failed", "failed")]
+VERDICT_OPTIONS = [("any verdict", None), ("passed", "passed"), ("failed", "failed"),
+                   ("verdict changed", "changed")]
+"""``changed``: trials whose pass/fail verdict the latest re-screening flipped."""
 DECISION_OPTIONS = [("any decision", None), ("pending", "pending"), ("approved", "approve"),
                     ("rejected", "reject")]
 SORT_KEYS = ["id", "channel", "std", "period_s", "seed", "passed", "failed_criteria",
@@ -116,7 +118,12 @@ class HomeScreen(Screen):
         """Filters the store applies in SQL: channel, passed, decision."""
         f = self.filters
         passed = {"passed": True, "failed": False}.get(f["verdict"])
-        return {"channel": f["channel"], "passed": passed, "decision": f["decision"]}
+        args = {"channel": f["channel"], "passed": passed, "decision": f["decision"]}
+        if f["verdict"] == "changed":
+            from lim.data.trial_filter import TrialFilter
+
+            args["where"] = TrialFilter(changed=True)
+        return args
 
     @property
     def cell_filter(self) -> bool:
@@ -142,6 +149,7 @@ class HomeScreen(Screen):
         table = self.query_one("#trials", DataTable)
         row = table.cursor_row if keep_cursor else 0
         self.query_one(ChannelCounts).update_counts(store.count_by_channel())
+        self._read_screening()
         self._cell_cache = self._cell_rows() if self.cell_filter else None
         self.total = (len(self._cell_cache) if self._cell_cache is not None
                       else store.count_trials(**self.query_args()))
@@ -172,14 +180,25 @@ class HomeScreen(Screen):
         arrow = "descending" if self.descending else "ascending"
         label = SORT_LABELS.get(self.order_by, self.order_by.replace("_", " "))
         self.query_one("#table-status", Static).update(
-            f"{self.loaded} of {self.total} trials · sorted by {label} {arrow}"
-            f" · Enter reviews the trial under the cursor")
+            f"{self.loaded} of {self.total} trials{self._screening_text()} · sorted by "
+            f"{label} {arrow} · Enter reviews the trial under the cursor")
         cell = []
         if self.filters["std"] is not None:
             cell.append(f"std {self.filters['std']:g}")
         if self.filters["period_s"] is not None:
             cell.append(f"period {self.filters['period_s']:g} s")
         self.query_one("#f-cell", Label).update(("cell: " + ", ".join(cell)) if cell else "")
+
+    _screening: str = ""
+
+    def _screening_text(self) -> str:
+        """`` · screening 2 (312 changed)`` once the trials were re-screened, else empty."""
+        return self._screening
+
+    def _read_screening(self) -> None:
+        current = self.app.store.current_screening() if self.app.store is not None else None
+        self._screening = ("" if current is None else
+                           f" · screening {current['id']} ({current['changed']} changed)")
 
     def _maybe_fetch_on_scroll(self, _old: float, _new: float) -> None:
         table = self.query_one("#trials", DataTable)
