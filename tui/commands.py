@@ -34,6 +34,10 @@ class LimCommands(Provider):
              partial(app.run_action, "goto('identify')")),
             ("Go to the model board", "every stored model with its checks: sort, compare, "
              "merge, against data", partial(app.run_action, "goto('models')")),
+            ("Go to the MPC in closed loop", "a stored LIM driving the nonlinear plant in a "
+             "scenario (k)", partial(app.run_action, "goto('mpc')")),
+            ("Write the campaign report", "one self-contained HTML file (R)",
+             partial(app.run_action, "report")),
             ("Review next pending trial", "the next trial without a decision",
              partial(app.run_action, "next_pending")),
             ("Show keys", "every key binding of every screen",
