@@ -5,17 +5,19 @@ seeds a cell), the trials that pass screening are approved, and the noise-free L
 identified from them (``lim-core identify``). Their test plan (``lim-core plan`` at 1 s with a
 60-s run-in) is sailed by the plant in a current of 0.1 m/s towards 30 deg and the ship's
 gusts preset (wind 0.3 m/s from 60 deg, Gauss-Markov gusts 0.1 m/s over 12 s, 9 discrete
-gusts an hour up to 1 m/s), logged at 1 Hz with GPS noise 0.5 m and compass noise 0.5 deg,
+gusts an hour up to 1 m/s), logged at 10 Hz (``--sample``) with GPS noise 0.5 m and
+compass noise 0.5 deg (white, per sample) and the actuators' positions,
 written as a measured CSV (absolute format), imported with the reference from the run-in,
-screened (2-s prefilter; channel n's dy/dpsi limits off, as the plant's disturbed
-environments do), the passing ones approved, identified (``--drift``), and both LIMs
+screened (``measured_criteria``: 2-s prefilter, the limits on outputs a channel does not
+excite off), the passing ones approved, identified (``--drift``, the noise-free LIM's order;
+channel n's initial states estimated, see ``X0``), and both LIMs
 checked on the same clean held-out simulated trials. Printed per channel: trials planned,
 imported, passed; from-rest and 60-s-ahead fits of both LIMs and the gap (target: within 5
 points); the worst held-step error of both.
 
 Usage: ``python bench/measured_path.py [--seeds 20] [--blocks 7000,14000,21000]
 [--channels n,delta] [--gps 0.5] [--compass 0.5] [--current 0.1] [--no-gusts]
-[--no-drift] [--actual] [--json]``
+[--no-drift] [--sample 0.1] [--no-actual] [--x0 auto] [--json]``
 """
 
 from __future__ import annotations
@@ -27,10 +29,15 @@ import tempfile
 import time
 from pathlib import Path
 
+X0 = {"n": "estimate"}
+"""Initial states of the measured LIM per channel: channel n's trials start in the wind's
+surge transient (the wind acts from the start of the run-in), so their initial states are
+estimated; channel delta's start at rest after the run-in."""
+
 
 def run_block(channel: str, seeds: int, first_seed: int, args, folder: Path) -> dict:
     from lim.core.cli.main import main
-    from lim.core.measured_sim import Logger, environment, measured_path
+    from lim.core.measured_sim import Logger, environment, measured_criteria, measured_path
     from lim.core.plant import load_plant
     from lim.data import Store
 
@@ -51,17 +58,18 @@ def run_block(channel: str, seeds: int, first_seed: int, args, folder: Path) -> 
         if main(argv) != 0:
             raise SystemExit(f"sweep failed: {argv}")
     disturbed = environment(plant, args.current, 30.0, gusts=not args.no_gusts)
-    lateral_free = plant.environments().get("current", {}).get("criteria", {})
-    criteria = {"prefilter_s": 2.0, **lateral_free}
+    criteria = measured_criteria(plant)
     t0 = time.perf_counter()
     with Store.open(str(sim_db)) as sim, Store.open(str(meas_db)) as meas:
         sim.approve_pending([r["id"] for r in sim.list_trials(channel=channel, passed=True)],
                             "bench")
         doc = measured_path(sim, meas, plant, disturbed, channel, folder,
-                            logger=Logger(args.gps, args.compass, 1.0, 60.0, 30.0,
-                                          args.actual),
+                            logger=Logger(args.gps, args.compass, args.sample, 60.0, 30.0,
+                                          not args.no_actual),
                             seed=first_seed, criteria=criteria,
-                            measured_options={"drift": not args.no_drift, "x0": args.x0})
+                            measured_options={"drift": not args.no_drift,
+                                              "x0": X0.get(channel, args.x0)
+                                              if args.x0 == "auto" else args.x0})
     doc["elapsed_s"] = time.perf_counter() - t0
     doc["first_seed"] = first_seed
     doc.pop("measured_own_checks", None)
@@ -78,8 +86,10 @@ def main() -> int:
     ap.add_argument("--current", type=float, default=0.1)
     ap.add_argument("--no-gusts", action="store_true")
     ap.add_argument("--no-drift", action="store_true")
-    ap.add_argument("--actual", action="store_true",
-                    help="log the actuator positions too (INPUT_actual columns)")
+    ap.add_argument("--sample", type=float, default=0.1,
+                    help="logging step [s] (default 0.1: 10 Hz; 1 for a 1-Hz logger)")
+    ap.add_argument("--no-actual", action="store_true",
+                    help="do not log the actuator positions (INPUT_actual columns)")
     ap.add_argument("--x0", default="auto", choices=("auto", "zero", "estimate"),
                     help="initial states of the measured trials (identify --x0)")
     ap.add_argument("--json", action="store_true")

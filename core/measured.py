@@ -22,7 +22,23 @@ INPUT     unit    one column per plant input, named and in the unit the plant de
 x, y      m       earth-frame position (x north, y east)
 psi       deg     heading from x towards y (wrapped or not)
 channel   text    optional: an input's name (that input varied alone) or ``both``
+INPUT_    unit    optional, per input: the position the actuator reached (a logged pod
+actual            angle, a measured propeller rate), in the input's unit; identification
+                  may use it instead of the set point (the ship's channel delta does)
 ========  ======  =====================================================
+
+Reference from the data (``u0_mps="data"``, the default of ``lim-core import``): the trial's
+mean velocity over ground over its first ``u0_window_s`` (default 10 s) or over its run-in
+(``run_in_s``: a steady run at the operating point, then dropped): straight lines fitted by
+least squares to ``x``, ``y`` and ``psi`` over that window give the velocity over ground
+``(vx, vy)``, the start position and the initial heading at the start of the sequence.
+Deviations are then those from a reference run at that velocity, in the frame of that
+heading: a uniform current (a constant velocity over ground) is taken out exactly, and the
+speed is the measured one rather than the plant's. Its magnitude must match the expected
+speed (``u0_mps`` when a number is given, else the operating point's) within
+``speed_tolerance`` (default 15 %). 1-Hz GPS with 0.5-m noise measures the speed to about
+0.05 m/s over 10 s and 0.004 m/s over a 60-s run-in: use a run-in when positions are
+noisy.
 
 Deviations (``deviations=True``, ``lim-core import --deviations``): ``trial``, ``t`` [s],
 ``d`` + each input's name (the built-in ship: ``dn`` [-], ``ddelta`` [deg]), the plant's output
@@ -50,7 +66,8 @@ Validation (every error is a :class:`~lim.core.errors.BadInput` naming
 * positions plausible: within :data:`MAX_POSITION_M` of the origin, and a speed over
   ground (over the course window) of at most :data:`MAX_SPEED_FACTOR` times u0, and at
   most :data:`MAX_SPEED_MPS`;
-* heading plausibility, against the track: yaw rate ``|dpsi/dt|`` at most
+* heading plausibility, against the track: yaw rate ``|dpsi/dt|`` (over
+  :data:`YAW_RATE_WINDOW_S`, 1 s, so compass noise logged at 10 Hz is not a turn) at most
   ``max_yaw_rate_deg_s`` (default 20 deg/s; a heading in a unit larger than degrees, or
   radians multiplied wrongly, moves implausibly fast), and the heading must agree with the
   course over ground ``chi`` of the track (direction of the displacement over
@@ -92,6 +109,9 @@ from lim.core.trial import TrialResult
 
 MAX_YAW_RATE_DEG_S = 20.0
 """Fastest plausible heading change of a ship [deg/s]."""
+
+YAW_RATE_WINDOW_S = 1.0
+"""The yaw rate of the plausibility check is taken over this time [s] (or one sample)."""
 
 HEADING_TOLERANCE_DEG = 30.0
 """Default largest median difference between heading and course over ground [deg]."""
@@ -185,7 +205,9 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     run_in_s : float
         The first ``run_in_s`` of every trial are a steady run at the operating point (the
         test plan's run-in): the measured velocity is taken over it, and it is dropped from
-        the trial (which then starts where the sequence starts). 0: none.
+        the trial (which then starts where the sequence starts, at rest: ``meta``
+        ``starts_at_rest``, so identification takes its initial state as zero however noisy
+        its first fixes are). 0: none.
     position_noise_m : float, optional
         Std of the position fixes' noise [m] for the heading check's course window
         (default: estimated from the track).
@@ -211,8 +233,9 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     name = str(path)
     inputs = [("d" + n) if deviations else n for n in plant.input_names]
     outputs = list(plant.info().output_names) if deviations else ["x", "y", "psi"]
-    header, blocks = _stream(name, path, ["t", *inputs, *outputs])
-    col = {c: header.index(c) + 1 for c in ["trial", "t", *inputs, *outputs]}
+    actual = [c for c in (f"{i}_actual" for i in inputs) if c in _header(name, path)]
+    header, blocks = _stream(name, path, ["t", *inputs, *outputs, *actual])
+    col = {c: header.index(c) + 1 for c in ["trial", "t", *inputs, *outputs, *actual]}
     channel_col = header.index("channel") + 1 if "channel" in header else None
     limits = _Limits(min_samples, dt_tolerance, max_yaw_rate_deg_s, heading_tolerance_deg,
                      reference, speed_tolerance, run_in_s or u0_window_s, run_in_s,
@@ -260,6 +283,18 @@ def _check_reference_options(u0_mps, speed_tolerance, u0_window_s, run_in_s,
         raise BadInput(f"{which}: applies to absolute files only (a deviation file carries "
                        f"its reference)")
     return u0_mps
+
+
+def _header(name: str, path) -> list[str]:
+    """The header row's column names (lower case), ``[]`` when there is none."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            for row in csv.reader(fh):
+                if row and "".join(row).strip() and not row[0].lstrip().startswith("#"):
+                    return [h.strip().lower() for h in row]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise BadInput(f"{name}: cannot read CSV: {exc}") from None
+    return []
 
 
 def _stream(name: str, path, numeric: list[str]) -> tuple[list[str], list[_Block]]:
@@ -338,6 +373,13 @@ def _trial(name, block: _Block, inputs, outputs, deviations, plant, op, col, cha
     absolute_inputs = values + u_op if deviations else values
     _check_limits(name, label, absolute_inputs, plant, inputs, lines, col)
     du = absolute_inputs - u_op
+    ua = None
+    if any(f"{c}_actual" in num for c in inputs):  # the actuators' positions, when logged
+        names = [f"{c}_actual" if f"{c}_actual" in num else c for c in inputs]
+        achieved = np.column_stack([num[c] for c in names])
+        achieved = achieved + u_op if deviations else achieved
+        _check_limits(name, label, achieved, plant, names, lines, col)
+        ua = achieved - u_op
     ts = t - t[0]
     given = limits.reference if isinstance(limits.reference, float | int) else None
     expected_speed = float(given) if given is not None else op.speed_mps
@@ -369,6 +411,7 @@ def _trial(name, block: _Block, inputs, outputs, deviations, plant, op, col, cha
                    u_ref, limits)
     if start:
         ts, du = ts[start:] - ts[start], du[start:]
+        ua = None if ua is None else ua[start:]
         if len(ts) < limits.min_samples:
             raise BadInput(f"{where}:{col['t']}: trial {label!r} has {len(ts)} samples after "
                            f"its {limits.run_in_s:g}-s run-in, at least "
@@ -377,12 +420,14 @@ def _trial(name, block: _Block, inputs, outputs, deviations, plant, op, col, cha
     meta = {"file": name, "trial": label, "channel": channel, "line": block.first_line,
             "dt_s": dt_s, "operating_point": dict(op.inputs, u=u_ref),
             "reference": {"u0_mps": u_ref, "source": source, "run_in_s": limits.run_in_s}}
+    if start:  # a steady run at the operating point before: the sequence starts at rest
+        meta["starts_at_rest"] = True
     if measured is not None:
         meta["reference"].update(measured_speed_mps=measured["speed_mps"],
                                  measured_course_deg=measured["course_deg"],
                                  window_s=measured["window_s"])
     return TrialResult(t_s=ts, du=du, dy=dev, pose0=pose0, spec=None, source="measured",
-                       meta=meta)
+                       meta=meta, ua=ua)
 
 
 def _run_in_start(name, label, ts, du, lines, col, inputs, limits: _Limits) -> int:
@@ -523,7 +568,9 @@ def _wrapped_gap(a_deg: np.ndarray, b_deg: np.ndarray) -> np.ndarray:
 
 def _check_heading(where, column, cname, label, ts, x, y, psi_deg, dt_s, u0,
                    limits: _Limits) -> None:
-    rate = np.abs(np.diff(psi_deg)) / dt_s
+    # over at least YAW_RATE_WINDOW_S: compass noise at a high logging rate is not a turn
+    w = max(1, int(math.ceil(YAW_RATE_WINDOW_S / dt_s - 1e-9)))
+    rate = np.abs(psi_deg[w:] - psi_deg[:-w]) / (w * dt_s)
     if rate.size and rate.max() > limits.max_yaw_rate:
         raise BadInput(f"{where}:{column}: {cname}: heading changes at {rate.max():.3g} deg/s "
                        f"(plausible at most {limits.max_yaw_rate:g} deg/s): is it in degrees? "

@@ -17,6 +17,7 @@ Everything is seeded: trial ``k`` of a call draws its noise from
 from __future__ import annotations
 
 import io
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +50,10 @@ class Logger:
         Initial heading (the course the trial is sailed on) [deg].
     actual : bool
         Also log the actuator positions the plant reached (``INPUT_actual`` columns).
+    settle_s : float
+        Time the plant sails at the operating point in its environment before the log starts
+        [s] (not logged): a wind switched on at the start would otherwise still be
+        accelerating the ship during the run-in.
     """
 
     gps_noise_m: float = 0.5
@@ -57,6 +62,7 @@ class Logger:
     run_in_s: float = 0.0
     heading_deg: float = 0.0
     actual: bool = False
+    settle_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -113,6 +119,9 @@ def sail(plant: Plant, trials: Sequence[tuple[str, np.ndarray]], plan_dt_s: floa
         cmd = np.repeat(sp, hold, axis=0)
         if run_in:
             cmd = np.concatenate([np.tile(op, (run_in * every, 1)), cmd])
+        settle = int(round(logger.settle_s / dt))
+        if settle:
+            cmd = np.concatenate([np.tile(op, (settle, 1)), cmd])
         n_steps = cmd.shape[0]
         forces = plant.external_forces(seed * 1000 + k, n_steps, dt)
         res = simulate_commands(plant, cmd[None], dt, pose0=(0.0, 0.0, logger.heading_deg),
@@ -121,7 +130,7 @@ def sail(plant: Plant, trials: Sequence[tuple[str, np.ndarray]], plan_dt_s: floa
         states = res.states[0]
         x, y, psi = (np.asarray(v, dtype=float) for v in plant.pose(states))
         act = plant.actuated(states) if logger.actual else None
-        idx = np.arange(0, n_steps + 1, every)
+        idx = np.arange(settle, n_steps + 1, every)
         last_cmd = np.concatenate([cmd, cmd[-1:]])
         if res.status[0] != "ok":
             alive = np.all(np.isfinite(res.deviations[0]), axis=1)
@@ -129,7 +138,7 @@ def sail(plant: Plant, trials: Sequence[tuple[str, np.ndarray]], plan_dt_s: floa
         rng = np.random.default_rng([seed, k, NOISE_STREAM])
         n = idx.size
         out.append(SailedTrial(
-            label=str(label), t_s=idx * dt, setpoints=last_cmd[idx],
+            label=str(label), t_s=(idx - settle) * dt, setpoints=last_cmd[idx],
             x_m=x[idx] + logger.gps_noise_m * rng.standard_normal(n),
             y_m=y[idx] + logger.gps_noise_m * rng.standard_normal(n),
             psi_deg=np.degrees(psi[idx]) + logger.compass_noise_deg * rng.standard_normal(n),
@@ -191,11 +200,25 @@ def environment(plant: Plant, current_mps: float = 0.1, current_direction_deg: f
     return plant.with_parameters(**params) if params else plant
 
 
+def measured_criteria(plant: Plant, prefilter_s: float = 2.0) -> dict:
+    """Screening changes for measured trials (a criteria document merged onto the plant's):
+    every criterion sees a ``prefilter_s`` moving average (GPS and compass noise), and the
+    limits on outputs a channel is declared not to excite are not checked (under a current,
+    wind and position noise they judge the disturbance, not the trial: the ship's channel-n
+    limits on dy and dpsi, its channel-delta limit on dx)."""
+    info = plant.info()
+    doc: dict = {"prefilter_s": float(prefilter_s)}
+    for name, ch in info.channels.items():
+        for out in ch.not_excited:
+            doc.setdefault(name, {})[out] = {"max_abs": math.inf, "oscillates": False}
+    return doc
+
+
 def measured_path(sim_store, meas_store, plant: Plant, disturbed: Plant, channel: str,
                   folder: str | Path, *, logger: Logger = Logger(run_in_s=60.0),
                   seed: int = 0, criteria: dict | None = None,
                   identify_options: dict | None = None,
-                  measured_options: dict | None = None) -> dict:
+                  measured_options: dict | None = None, same_order: bool = True) -> dict:
     """The real-ship path on simulated measurements, against the noise-free LIM.
 
     1. The noise-free LIM: ``channel`` identified from the approved simulated trials of
@@ -207,7 +230,10 @@ def measured_path(sim_store, meas_store, plant: Plant, disturbed: Plant, channel
     4. Imported (:func:`lim.core.measured.read_measured_csv`, the reference from the
        run-in), screened with the plant's criteria and ``criteria`` merged onto them, stored
        in ``meas_store``; the trials that pass are approved (the review).
-    5. The measured LIM: identified from them (``measured_options``, e.g. ``drift``).
+    5. The measured LIM: identified from them (``measured_options``, e.g. ``drift``), with
+       ``same_order`` at the order established in simulation (the noise-free LIM's; under
+       GPS and compass noise the automatic order's hold-out score cannot see channel
+       delta's second pole pair and picks one fewer).
     6. Both LIMs checked on the same clean held-out simulated trials (those the noise-free
        LIM held out; their sailed versions were held out of the measured LIM too).
 
@@ -234,7 +260,8 @@ def measured_path(sim_store, meas_store, plant: Plant, disturbed: Plant, channel
     doc = read_plan(plan_file)
     sailed = sail(disturbed, [(lab, sp) for lab, _, sp in plan_setpoints(doc)],
                   plan.dt_s, Logger(logger.gps_noise_m, logger.compass_noise_deg,
-                                    logger.sample_s, 0.0, logger.heading_deg, logger.actual),
+                                    logger.sample_s, 0.0, logger.heading_deg, logger.actual,
+                                    logger.settle_s),
                   seed=seed)
     sailed = [s for s in sailed if s.status == "ok"]
     csv_file = write_measured_csv(folder / f"measured-{channel}.csv", sailed,
@@ -249,7 +276,10 @@ def measured_path(sim_store, meas_store, plant: Plant, disturbed: Plant, channel
     added = meas_store.add_trials(results, verdicts, plant.name, plant.parameter_hash())
     passed = [i for i, v in zip(added.ids, verdicts, strict=True) if v.passed]
     approved = meas_store.approve_pending(passed, "measured_path")
-    meas = identify_channel(meas_store, channel, **(measured_options or {}))
+    options = dict(measured_options or {})
+    if same_order and options.get("order") is None:
+        options["order"] = ref.model.identification.get("order")
+    meas = identify_channel(meas_store, channel, **options)
     held = ref.model.identification["holdout_ids"]
     data = load_trials(sim_store, held)
     calm = plant_of(sim_store, data.plant_hash)

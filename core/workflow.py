@@ -101,7 +101,8 @@ def load_trials(store, trial_ids: Sequence[int]) -> TrialSet:
         dt = round(float(r.t_s[1] - r.t_s[0]), 12)
         steps.setdefault(dt, tid)
         plants.setdefault(stored.plant_hash, (tid, stored.plant_name, r.du.shape[1]))
-        rest = True if r.source == "simulated" else at_rest(r.du, r.dy, dt)
+        rest = (True if r.source == "simulated" or r.meta.get("starts_at_rest")
+                else at_rest(r.du, r.dy, dt))  # measured after a steady run-in: at rest
         trials.append(ChannelTrial(tid, r.du, r.dy, r.ua, rest))
     if len(steps) > 1:
         detail = ", ".join(f"{dt:g} s (trial {tid})" for dt, tid in steps.items())

@@ -10,7 +10,14 @@ import pytest
 from lim.core.cli.main import main
 from lim.core.errors import BadInput
 from lim.core.measured import read_measured_csv
-from lim.core.measured_sim import Logger, SailedTrial, environment, measured_path, sail
+from lim.core.measured_sim import (
+    Logger,
+    SailedTrial,
+    environment,
+    measured_criteria,
+    measured_path,
+    sail,
+)
 from lim.core.measured_sim import write_measured_csv as write
 from lim.core.plant import load_plant
 from lim.core.simulate import simulate_trials
@@ -109,47 +116,59 @@ def test_a_speed_that_does_not_match_u0_is_bad_input_and_nothing_is_stored(
     assert code == 2 and "inside the 60-s run-in" in err and not (tmp_path / "x.db").exists()
 
 
-def sweep(db, channel, stds, periods, seeds, first_seed):
-    assert main(["sweep", "--db", str(db), "--channel", channel, "--std", stds, "--period",
-                 periods, "--seeds", str(seeds), "--first-seed", str(first_seed),
-                 "--json"]) == 0
+def sweep(db, channel, seeds, first_seed):
+    info = load_plant(None).info().channel(channel)
+    assert main(["sweep", "--db", str(db), "--channel", channel,
+                 "--std", ",".join(f"{v:g}" for v in info.stds),
+                 "--period", ",".join(f"{v:g}" for v in info.periods_s),
+                 "--seeds", str(seeds), "--first-seed", str(first_seed), "--json"]) == 0
 
 
-@pytest.mark.parametrize("channel, stds, periods, order", [("n", "0.6,1", "10,20,30", 1),
-                                                           ("delta", "2,5", "2,5", 2)])
-def test_the_real_ship_path_end_to_end(tmp_path, ship, channel, stds, periods, order, capsys):
-    """Plan -> sail (GPS 0.5 m, compass 0.5 deg at 1 Hz, current 0.1 m/s, gusts) -> CSV ->
-    import -> screening -> review -> identify --drift -> model checks on clean held-out
-    trials, beside the noise-free LIM identified from the same approved sequences.
-
-    Issue 12's target is the measured LIM within 5 points of the noise-free one on the
-    from-rest and 60-s fits; it is NOT met (bench/measured_path.py prints the figures per
-    channel); what is asserted here is what the path gives on this small set, so a
-    regression shows; the 5-point target itself is an expected failure (xfail) while it is
-    not met. The measured LIM gets a fixed rate order (1 for n, 2 for delta): few measured
-    trials pass screening at this size, too few for the automatic order."""
+@pytest.mark.parametrize("channel, seeds, x0", [("n", 20, "estimate"), ("delta", 10, "auto")])
+def test_the_real_ship_path_end_to_end(tmp_path, ship, channel, seeds, x0, capsys):
+    """Plan -> sail (GPS 0.5 m and compass 0.5 deg white noise logged at 10 Hz with the
+    actuators' positions, current 0.1 m/s, gusts) -> CSV -> import (reference from a 60-s
+    run-in) -> screening (2-s prefilter, limits on outputs the channel does not excite off)
+    -> review (the passing trials approved) -> identify --drift at the order established in
+    simulation -> model checks on clean held-out trials, beside the noise-free LIM
+    identified from the same approved sequences: within 5 points on the from-rest and
+    60-s-ahead fits (issue 12's target). Channel n's initial states are estimated (its
+    trials start inside the wind's surge transient); channel delta's are zero (at rest
+    after the run-in)."""
     sim_db = tmp_path / "sim.db"
-    sweep(sim_db, channel, stds, periods, 10 if channel == "n" else 20, 7000)
+    sweep(sim_db, channel, seeds, 7000)
     capsys.readouterr()
-    lateral_free = ship.environments()["current"]["criteria"]
     with Store.open(str(sim_db)) as sim, Store.open(str(tmp_path / "meas.db")) as meas:
         sim.approve_pending([r["id"] for r in sim.list_trials(channel=channel, passed=True)],
                             "tester")
         doc = measured_path(sim, meas, ship, environment(ship), channel, tmp_path,
-                            logger=Logger(0.5, 0.5, 1.0, 60.0, 30.0), seed=1,
-                            criteria={"prefilter_s": 2.0, **lateral_free},
-                            measured_options={"drift": True, "order": order})
+                            logger=Logger(0.5, 0.5, 0.1, 60.0, 30.0, actual=True), seed=7000,
+                            criteria=measured_criteria(ship),
+                            measured_options={"drift": True, "x0": x0})
         rows = meas.list_trials()
-    assert doc["imported"] == doc["plan_trials"] >= 8
+    assert doc["imported"] == doc["plan_trials"] >= 19
     assert all(r["source"] == "measured" and r["channel"] == channel for r in rows)
-    assert 0 < doc["approved"] == doc["passed"] <= doc["imported"]
+    assert 4 < doc["approved"] == doc["passed"] <= doc["imported"]
     assert doc["measured"]["unstable_poles"] == 0
+    assert doc["measured"]["order"] == doc["noise_free"]["order"]
     for check in ("from_rest", "kstep_60"):
         for o in doc["outputs"]:
-            assert doc["noise_free"][check][o] > 90.0
-    print(json.dumps({k: doc[k] for k in ("noise_free", "measured", "gap")}))
-    gaps = [v for per in doc["gap"].values() for v in per.values()]
-    if max(gaps) > 5.0:
-        pytest.xfail(f"issue 12 target not met on channel {channel}: measured LIM up to "
-                     f"{max(gaps):.1f} points below the noise-free one")
-    assert max(gaps) <= 5.0, doc["gap"]
+            assert doc["noise_free"][check][o] > 95.0
+    assert max(v for per in doc["gap"].values() for v in per.values()) <= 5.0, doc["gap"]
+
+
+def test_logged_actuator_positions_and_10hz_compass_noise(tmp_path, ship, calm_trials):
+    """INPUT_actual columns become the achieved inputs (the pod angle the servo reached);
+    compass noise logged at 10 Hz is not taken for a turn; a run-in makes a start at rest."""
+    sailed = sail(ship, setpoints(ship, calm_trials[:1]), 0.1,
+                  Logger(gps_noise_m=0.5, compass_noise_deg=0.5, sample_s=0.1, run_in_s=30.0,
+                         heading_deg=30.0, actual=True))
+    f = write(tmp_path / "a.csv", sailed, ship.input_names)
+    assert "n_actual,delta_actual" in f.read_text().splitlines()[0]
+    (r,) = read_measured_csv(f, ship, u0_mps="data", run_in_s=30.0)
+    calm = calm_trials[0]
+    np.testing.assert_allclose(r.ua[:-1], calm.ua[:-1], atol=1e-4)  # logged at 6 digits
+    assert np.max(np.abs(r.ua[:, 1] - r.du[:, 1])) > 1.0  # the servo lags its set point
+    assert r.meta["starts_at_rest"] is True
+    (plain,) = read_measured_csv(f, ship, u0_mps="data")
+    assert plain.ua is not None and "starts_at_rest" not in plain.meta
