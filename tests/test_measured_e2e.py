@@ -134,7 +134,8 @@ def test_the_real_ship_path_end_to_end(tmp_path, ship, channel, seeds, x0, capsy
     identified from the same approved sequences: within 5 points on the from-rest and
     60-s-ahead fits (issue 12's target). Channel n's initial states are estimated (its
     trials start inside the wind's surge transient); channel delta's are zero (at rest
-    after the run-in)."""
+    after the run-in). Met here, on block 7000; bench/measured_path.py shows channel n's
+    from-rest fit 10-14 points short on blocks 14000 and 21000 (the gusts)."""
     sim_db = tmp_path / "sim.db"
     sweep(sim_db, channel, seeds, 7000)
     capsys.readouterr()
