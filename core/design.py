@@ -39,7 +39,8 @@ to the input signal deviations for each channel". This module is that procedure,
    (:func:`lim.core.identification.identify_channel_model`, structured, a small fixed order)
    and checked (:func:`lim.core.model_checks.check_model`: from rest, 60 s ahead, poles, held
    steps against the plant) on one common check set: the accepted trials of a second seed
-   block (``first_seed +`` :data:`CHECK_SEED_OFFSET`) over every admissible cell, so each
+   block (``first_seed +`` :data:`CHECK_SEED_OFFSET`, :data:`CHECK_SEEDS` a cell) over every
+   admissible cell, so each
    cell's model is judged on the whole admissible design, not on its own kind of trial. The
    cell's *score* is ``acceptance x fit / 100``, the fit being the worst fitted output's
    pooled from-rest fit [%] (0 when the cell gives no model: fewer than
@@ -86,6 +87,9 @@ MIN_MODEL_TRIALS = 2
 
 CHECK_TRIALS_MAX = 60
 """At most this many check trials (evenly chosen from the accepted ones), to stay cheap."""
+
+CHECK_SEEDS = 5
+"""Seeds per admissible cell of the common check set (at most ``seeds``)."""
 
 CHECK_HORIZON_S = 60.0
 """The k-step check's horizon [s] (the MPC's longest)."""
@@ -625,8 +629,9 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
     channel : str
         A channel of the plant.
     seeds : int
-        Seeds per cell (>= 1), ``first_seed .. first_seed + seeds - 1``; the check set uses as
-        many from ``first_seed + CHECK_SEED_OFFSET``.
+        Seeds per cell (>= 1), ``first_seed .. first_seed + seeds - 1``; the check set uses
+        :data:`CHECK_SEEDS` (at most ``seeds``) per cell from ``first_seed +
+        CHECK_SEED_OFFSET``.
     first_seed : int
     stds, periods_s, criteria, duration_s, dt_s, ts_s
         See :func:`propose_grid`; ``ts_s`` is also the models' sample time [s].
@@ -678,12 +683,13 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
     if progress:
         progress(1, total, f"dynamics {channel}")
 
-    def specs(offset: int) -> list:
+    def specs(offset: int, count: int) -> list:
         return [TrialSpec(channel, (InputDesign(channel, c.std, c.period_s, signal),),
                           first_seed + offset + k, grid.duration_s, dt_s)
-                for c in swept for k in range(seeds)]
+                for c in swept for k in range(count)]
 
-    est_specs, chk_specs = specs(0), specs(CHECK_SEED_OFFSET)
+    est_specs = specs(0, seeds)
+    chk_specs = specs(CHECK_SEED_OFFSET, min(seeds, CHECK_SEEDS))
     results = simulate_trials(plant, est_specs + chk_specs)
     verdicts = screen_results(results, criteria)
     n_est = len(est_specs)
@@ -822,7 +828,8 @@ class PeriodWarning:
     channel : str
     period_s : float
     kind : str
-        ``"below_delay"`` or ``"above_bound"``.
+        ``"below_delay"``, ``"above_bound"`` or ``"no_bound"`` (a std has no bound: the
+        longest period could not be checked).
     delay_s : float
     stds : tuple of float
         The stds whose bound the period exceeds (``above_bound``).
@@ -830,6 +837,8 @@ class PeriodWarning:
         Those bounds [s].
     output : str or None
         The deviation that bounds the tightest of them.
+    limit : float or None
+        Its limit (its unit).
     """
 
     channel: str
@@ -839,22 +848,28 @@ class PeriodWarning:
     stds: tuple[float, ...] = ()
     bounds_s: tuple[float, ...] = ()
     output: str | None = None
+    limit: float | None = None
 
     @property
     def message(self) -> str:
+        if self.kind == "no_bound":
+            return (f"channel {self.channel}: no admissible bound at std "
+                    f"{', '.join(f'{s:g}' for s in self.stds)} (no limited deviation leaves "
+                    "its limit within the analysis run); period "
+                    f"{self.period_s:g} s is checked against the delay only")
         if self.kind == "below_delay":
             return (f"channel {self.channel}: period {self.period_s:g} s is below the delay "
                     f"{self.delay_s:g} s (the input changes before the plant responds)")
         pairs = ", ".join(f"{b:g} s at std {s:g}" for s, b in zip(self.stds, self.bounds_s,
                                                                    strict=True))
         return (f"channel {self.channel}: period {self.period_s:g} s is above the admissible "
-                f"bound ({pairs}; a longer hold drives {self.output} past its limit)")
+                f"bound ({pairs}; a longer hold drives {self.output} past {self.limit:g})")
 
     def to_dict(self) -> dict:
         return {"channel": self.channel, "period_s": self.period_s, "kind": self.kind,
                 "delay_s": self.delay_s, "stds": list(self.stds),
                 "bounds_s": list(self.bounds_s), "output": self.output,
-                "message": self.message}
+                "limit": self.limit, "message": self.message}
 
 
 def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
@@ -902,5 +917,10 @@ def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
             tight = min(over, key=lambda b: b.bound_s)
             out.append(PeriodWarning(channel, p, "above_bound", delay,
                                      tuple(b.std for b in over),
-                                     tuple(b.bound_s for b in over), tight.output))
+                                     tuple(b.bound_s for b in over), tight.output,
+                                     tight.limit))
+    unbounded = tuple(b.std for b in bounds if b.bound_s is None)
+    if unbounded and not out:
+        out.append(PeriodWarning(channel, max(float(p) for p in periods_s), "no_bound", delay,
+                                 unbounded))
     return out

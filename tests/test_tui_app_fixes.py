@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import asyncio
 import sqlite3
-import threading
 
 import numpy as np
 import pytest
@@ -51,11 +50,6 @@ def footer_keys(app) -> dict[str, FooterKey]:
     return {k.key_display: k for k in app.screen.query(FooterKey)}
 
 
-def sweep_threads() -> list[threading.Thread]:
-    return [t for t in threading.enumerate() if t is not threading.main_thread()
-            and t.is_alive() and "run_sweep" in t.name]
-
-
 async def start_big_sweep(app, pilot, seeds: int) -> SweepScreen:
     await pilot.press("s")
     await pilot.pause()
@@ -95,13 +89,41 @@ def test_quit_during_a_sweep_asks_cancels_keeps_batches_and_quits(db):
             assert await until(pilot, lambda: app.return_code is not None, tries=1500), \
                 "the app did not quit after the sweep was cancelled"
             # the app quits once the worker stopped, not before (no blank screen meanwhile)
-            assert not sweep_threads()
+            assert all(w.is_finished for w in sweep.workers)
 
-    asyncio.run(run())
-    for t in sweep_threads():  # before the fix the sweep ran on to its end here
-        t.join(timeout=120)
+    asyncio.run(run())  # waits for the worker threads: before the fix, the whole sweep
     stored = count(db) - 6
     assert 0 < stored < total, stored  # the finished batches are kept, the rest never ran
+
+
+def test_quit_during_the_first_start_campaign_asks_and_stops_it(tmp_path, monkeypatch):
+    from lim.tui import sweeping
+
+    grids = sweeping.default_grids
+    monkeypatch.setattr(sweeping, "default_grids", lambda plant, seeds=400: grids(plant, seeds))
+    path = tmp_path / "new.db"
+
+    async def run():
+        from lim.tui.screens.campaign_screen import CampaignScreen
+
+        app = LimApp(path, reviewer="anna")
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.pause()
+            await pilot.press("y")  # create it and run the (here 8,400-trial) campaign
+            assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen))
+            campaign = app.screen
+            bar = campaign.query_one(ProgressBar)
+            assert bar.total == 8400  # known from the start: no animated bar
+            assert await until(pilot, lambda: bar.progress > 0, tries=3000)
+            await pilot.press("q")
+            await pilot.pause()
+            assert isinstance(app.screen, ConfirmScreen), app.screen
+            await pilot.press("y")
+            assert await until(pilot, lambda: app.return_code is not None, tries=1500)
+            assert all(w.is_finished for w in campaign.workers)
+
+    asyncio.run(run())
+    assert 0 < count(path) < 8400
 
 
 def test_q_types_into_a_text_field_where_the_footer_shows_ctrl_q(db):
@@ -225,9 +247,12 @@ def test_the_review_notice_stays_visible_at_80x24_when_the_header_wraps(db):
             await pilot.pause()
             review = app.screen
             assert isinstance(review, ReviewScreen) and review.trial_id == 2
-            info = review.query_one("#trial-info")
-            text = "\n".join(s.text for s in
-                             info.render_lines(info.region.reset_offset))
+            # the trial's lines, then the status line of its own (counter and feedback)
+            text = ""
+            for wid in ("#trial-info", "#review-status"):
+                w = review.query_one(wid)
+                assert w.region.height > 0 and w.region.bottom <= 24  # on screen
+                text += "\n".join(s.text for s in w.render_lines(w.region.reset_offset))
             assert "trial 2" in text and "trial 1 approved" in text, text
 
     asyncio.run(run())
@@ -300,11 +325,11 @@ def test_tab_walks_every_screen_in_reading_order_and_focus_is_visible(db):
     widget looks different from the same widget blurred (compact fields included)."""
 
     def looks(app, widget):
+        """(character, style) of every cell of the widget as drawn."""
         region = widget.region
         strips = app.screen._compositor.render_strips()
-        return [tuple((seg.text, seg.style) for seg in
-                      strips[y].crop(region.x, region.right))
-                for y in range(region.y, region.bottom)]
+        return [(ch, seg.style) for y in range(region.y, region.bottom)
+                for seg in strips[y].crop(region.x, region.right) for ch in seg.text]
 
     async def run():
         app = LimApp(db, reviewer="anna")
@@ -330,7 +355,10 @@ def test_tab_walks_every_screen_in_reading_order_and_focus_is_visible(db):
                     focused = looks(app, widget)
                     app.set_focus(None)
                     await pilot.pause()
-                    assert looks(app, widget) != focused, (key, widget)
+                    blurred = looks(app, widget)
+                    changed = sum(a != b for a, b in zip(focused, blurred, strict=True))
+                    # more than a text cursor: at least a cell per row and 3 in all
+                    assert changed >= max(3, widget.region.height), (key, widget, changed)
 
     asyncio.run(run())
 
@@ -356,13 +384,19 @@ def test_the_sort_status_uses_the_column_names(db):
     asyncio.run(run())
 
 
-def test_help_lists_every_binding_of_every_screen_including_new_ones(db):
+def test_help_lists_every_binding_of_every_screen_including_new_ones(db, monkeypatch):
+    import sys
+    import types
+
     from lim.tui.screens import help_screen
 
     class ModelBoardScreen(Screen):  # as another engineer would add one
         BINDINGS = [Binding("ctrl+b", "board", "Compare two models", id="board.compare")]
 
-    ModelBoardScreen.__module__ = "lim.tui.screens.model_board"
+    module = types.ModuleType("lim.tui.screens.model_board")
+    module.ModelBoardScreen = ModelBoardScreen
+    ModelBoardScreen.__module__ = module.__name__
+    monkeypatch.setitem(sys.modules, module.__name__, module)
     rows = help_rows()
     ids = {r[3] for r in rows}
     assert ("model board", "ctrl+b", "Compare two models", "board.compare") in rows
@@ -384,7 +418,6 @@ def test_help_lists_every_binding_of_every_screen_including_new_ones(db):
             assert app.screen.query_one(DataTable).row_count == len(help_rows())
 
     asyncio.run(run())
-    del ModelBoardScreen
 
 
 @pytest.mark.parametrize("key", ["h", "s", "i"])
@@ -467,3 +500,23 @@ def test_sweep_screen_no_idle_bar_eta_stops_on_cancel_partial_cells_marked(db):
             assert any(c.endswith("*") for c in cells)  # the cells the cancel cut short
 
     asyncio.run(run())
+
+
+# -- snapshots: the home and sweep screens at the smallest and a common size ---------------------
+
+@pytest.fixture
+def snap_app(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the header shows the path: keep it the same every run
+    make_db("snap.db")
+    return LimApp("snap.db", reviewer="anna")
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 40)], ids=["80x24", "120x40"])
+def test_snapshot_home(snap_compare, snap_app, size):
+    assert snap_compare(snap_app, terminal_size=size)
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 40)], ids=["80x24", "120x40"])
+def test_snapshot_sweep(snap_compare, snap_app, size):
+    # the map of make_db's cells (two partial), the form focused on the channel
+    assert snap_compare(snap_app, press=["s"], terminal_size=size)

@@ -36,6 +36,8 @@ def add_parser(sub, parents) -> None:
                    help="simulation step (default 0.1 s)")
     p.add_argument("--order", type=whole_number("--order", 1, 20),
                    help="rate order of the cells' models (default: the channel's, else 2)")
+    p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn",
+                   help="input kind of the swept trials (default blwn)")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
     p.add_argument("--top", type=whole_number("--top", 1, 10_000), default=15,
                    help="ranked cells shown (default 15; --json lists every cell)")
@@ -54,7 +56,8 @@ def run(args, out) -> dict:
     criteria = load_criteria(args.criteria, info)
     options = dict(seeds=args.seeds, first_seed=args.first_seed, stds=args.std,
                    periods_s=args.period, criteria=criteria, duration_s=args.duration,
-                   dt_s=args.dt, order=args.order, plant_ref=args.plant)
+                   dt_s=args.dt, order=args.order, signal=args.signal,
+                   plant_ref=args.plant)
     if args.db is None:
         with progress_bar(f"design {args.channel}") as update:
             result = design_channel(plant, args.channel, progress=update, **options)
@@ -65,10 +68,11 @@ def run(args, out) -> dict:
         from lim.core.design import propose_grid
         from lim.data import Store
 
+        path = db_path(args)
         # every setting checked (and the analysis run) before the database is touched
         propose_grid(plant, args.channel, args.std, args.period, criteria, args.duration,
                      args.dt)
-        with Store.open(db_path(args)) as store:
+        with Store.open(path) as store:
             campaign = store.create_campaign(
                 f"design {args.channel}", {"design": {k: v for k, v in options.items()
                                                       if k not in ("criteria",)}},
@@ -91,8 +95,9 @@ def _render(console, doc: dict, top: int) -> None:
     unit = doc["unit"]
     ch = shown(doc["channel"])
     console.print(f"[bold]channel {ch}[/]: delay {g['delay_s']:g} s, settling "
-                  f"{g['settling_s']:g} s; reference std {g['reference_std']:g} {shown(unit)} "
-                  f"(from the input's {g['reference_rule']}); {g['duration_s']:g}-s trials")
+                  f"{g['settling_s']:g} s; reference std {g['reference_std']:g} "
+                  f"{shown('[' + unit + ']')} (from the input's {g['reference_rule']}); "
+                  f"{g['duration_s']:g}-s trials")
     bounds = Table(title="admissible change period per std (latest switch within the limits)")
     for col in ("std", "shortest [s]", "longest [s]", "limited by", "held step leaves [s]"):
         bounds.add_column(col, justify="right")

@@ -21,7 +21,9 @@ from lim.tui.widgets.trial_table import TRIAL_COLUMNS, trial_row
 PAGE = 200
 """Rows fetched per query; a page of 200 takes a few ms on 10,000 trials."""
 
-VERDICT_OPTIONS = [("any verdict", None), ("passed", "passed"), ("failed", "failed")]
+VERDICT_OPTIONS = [("any verdict", None), ("passed", "passed"), ("failed", "failed"),
+                   ("verdict changed", "changed")]
+"""``changed``: trials whose pass/fail verdict the latest re-screening flipped."""
 DECISION_OPTIONS = [("any decision", None), ("pending", "pending"), ("approved", "approve"),
                     ("rejected", "reject")]
 SORT_KEYS = ["id", "channel", "std", "period_s", "seed", "passed", "failed_criteria",
@@ -49,6 +51,9 @@ class HomeScreen(Screen):
         Binding("d", "app.goto('dynamics')", "Dynamics", id="home.dynamics"),
         Binding("s", "app.goto('sweep')", "Sweep", id="home.sweep"),
         Binding("i", "app.goto('identify')", "Identify", id="home.identify"),
+        Binding("B", "bulk_decide", "Decide all in filter", id="home.bulk", show=False),
+        Binding("U", "undo_group", "Undo last group", id="home.undo_group", show=False),
+        Binding("C", "rescreen", "Re-screen with criteria", id="home.rescreen", show=False),
     ]
 
     def __init__(self) -> None:
@@ -93,7 +98,7 @@ class HomeScreen(Screen):
         reviewed = self.app.last_reviewed_id()
         if reviewed is not None:
             self.move_to_trial(reviewed)
-        self.query_one("#trials", DataTable).focus()
+            self.query_one("#trials", DataTable).focus()
 
     def move_to_trial(self, trial_id: int) -> bool:
         """Put the cursor on ``trial_id``'s row, fetching pages up to it; whether it is in
@@ -113,7 +118,12 @@ class HomeScreen(Screen):
         """Filters the store applies in SQL: channel, passed, decision."""
         f = self.filters
         passed = {"passed": True, "failed": False}.get(f["verdict"])
-        return {"channel": f["channel"], "passed": passed, "decision": f["decision"]}
+        args = {"channel": f["channel"], "passed": passed, "decision": f["decision"]}
+        if f["verdict"] == "changed":
+            from lim.data.trial_filter import TrialFilter
+
+            args["where"] = TrialFilter(changed=True)
+        return args
 
     @property
     def cell_filter(self) -> bool:
@@ -139,6 +149,7 @@ class HomeScreen(Screen):
         table = self.query_one("#trials", DataTable)
         row = table.cursor_row if keep_cursor else 0
         self.query_one(ChannelCounts).update_counts(store.count_by_channel())
+        self._read_screening()
         self._cell_cache = self._cell_rows() if self.cell_filter else None
         self.total = (len(self._cell_cache) if self._cell_cache is not None
                       else store.count_trials(**self.query_args()))
@@ -169,14 +180,25 @@ class HomeScreen(Screen):
         arrow = "descending" if self.descending else "ascending"
         label = SORT_LABELS.get(self.order_by, self.order_by.replace("_", " "))
         self.query_one("#table-status", Static).update(
-            f"{self.loaded} of {self.total} trials · sorted by {label} {arrow}"
-            f" · Enter reviews the trial under the cursor")
+            f"{self.loaded} of {self.total} trials{self._screening_text()} · sorted by "
+            f"{label} {arrow} · Enter reviews the trial under the cursor")
         cell = []
         if self.filters["std"] is not None:
             cell.append(f"std {self.filters['std']:g}")
         if self.filters["period_s"] is not None:
             cell.append(f"period {self.filters['period_s']:g} s")
         self.query_one("#f-cell", Label).update(("cell: " + ", ".join(cell)) if cell else "")
+
+    _screening: str = ""
+
+    def _screening_text(self) -> str:
+        """`` · screening 2 (312 changed)`` once the trials were re-screened, else empty."""
+        return self._screening
+
+    def _read_screening(self) -> None:
+        current = self.app.store.current_screening() if self.app.store is not None else None
+        self._screening = ("" if current is None else
+                           f" · screening {current['id']} ({current['changed']} changed)")
 
     def _maybe_fetch_on_scroll(self, _old: float, _new: float) -> None:
         table = self.query_one("#trials", DataTable)
@@ -239,7 +261,31 @@ class HomeScreen(Screen):
     def action_reload(self) -> None:
         self.reload(keep_cursor=True)
 
+    # -- decisions at scale, re-screening (lim.tui.screens.bulk_screen) ---------------------
+
+    def action_bulk_decide(self) -> None:
+        from lim.tui.screens.bulk_screen import start_bulk_decision
+
+        start_bulk_decision(self)
+
+    def action_undo_group(self) -> None:
+        from lim.tui.screens.bulk_screen import start_undo_group
+
+        start_undo_group(self)
+
+    def action_rescreen(self) -> None:
+        from lim.tui.screens.bulk_screen import start_rescreen
+
+        start_rescreen(self)
+
     # -- review ----------------------------------------------------------------------------
+
+    def review_query(self):
+        """The filtered, sorted set a review opened here walks (all of it, not the rows
+        loaded)."""
+        from lim.tui.review_list import TrialQuery
+
+        return TrialQuery.of_home(self)
 
     def loaded_ids(self) -> list[int]:
         table = self.query_one("#trials", DataTable)
@@ -247,13 +293,14 @@ class HomeScreen(Screen):
 
     @on(DataTable.RowSelected, "#trials")
     def _selected(self, event: DataTable.RowSelected) -> None:
-        self.app.open_review(int(event.row_key.value), self.loaded_ids())
+        self.app.open_review(int(event.row_key.value), self.loaded_ids(),
+                             query=self.review_query())
 
     def action_review(self) -> None:
         table = self.query_one("#trials", DataTable)
         if table.row_count:
             key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key
-            self.app.open_review(int(key.value), self.loaded_ids())
+            self.app.open_review(int(key.value), self.loaded_ids(), query=self.review_query())
 
 
 def _same(a: float | None, b: float) -> bool:
