@@ -12,6 +12,7 @@ reports when the first frame of the trials table is painted; timed from process 
 (interpreter start and imports included). Target: <= 1.0 s.
 
     python bench/tui.py [--json] [--db10k PATH] [--presses 50] [--baseline TREE] [--rounds 2]
+                        [--back-to-back]
 
 ``--baseline TREE`` measures another source tree too (a checkout holding core/, data/ and
 tui/, e.g. ``git archive main | tar -x -C /tmp/base``), in the same run and interleaved
@@ -77,13 +78,18 @@ def ensure_10k(path: Path) -> int:
     return build_db(path, "delta", (1.5, 2.0, 5.0), (1, 2, 5), 3)
 
 
-async def _redraw(db: Path, presses: int) -> tuple[list[float], list[float]]:
+async def _redraw(db: Path, presses: int, back_to_back: bool = False
+                  ) -> tuple[list[float], list[float]]:
     """Per press: (work, pilot) seconds.
 
     work: from running the ``n`` binding's action to the end of the repaint (every message
     it caused handled, then the compositor run), what the analyst waits for. pilot: the
     same through ``pilot.press`` + ``pilot.pause``, which add Textual's idle polling
     (sleeps of 20 ms until the CPU is idle), so it is an upper bound.
+
+    Between presses the app's workers finish (the review reads and draws the neighbours of
+    the trial shown ahead, in a thread: an analyst looks at a trial far longer than that);
+    ``back_to_back`` presses again at once instead.
     """
     from lim.tui.app import LimApp
 
@@ -104,6 +110,8 @@ async def _redraw(db: Path, presses: int) -> tuple[list[float], list[float]]:
             work.append(time.perf_counter() - t0)
             assert review.trial_id != before, "n did not move to the next trial"
             await pilot.pause()
+            if not back_to_back:
+                await app.workers.wait_for_complete()
         for _ in range(presses):
             before = review.trial_id
             t0 = time.perf_counter()
@@ -111,6 +119,8 @@ async def _redraw(db: Path, presses: int) -> tuple[list[float], list[float]]:
             await pilot.pause()
             pilot_times.append(time.perf_counter() - t0)
             assert review.trial_id != before, "n did not move to the next trial"
+            if not back_to_back:
+                await app.workers.wait_for_complete()
     return work, pilot_times
 
 
@@ -129,11 +139,13 @@ def _env(tree: Path | None) -> dict:
     return env
 
 
-def redraw_in_child(db: Path, presses: int, tree: Path | None) -> tuple[list, list]:
+def redraw_in_child(db: Path, presses: int, tree: Path | None, back_to_back: bool = False
+                    ) -> tuple[list, list]:
     """:func:`_redraw` in a new process on ``tree``'s code."""
     out = subprocess.run([sys.executable, __file__, "--child-redraw", str(db), "--presses",
-                          str(presses)], env=_env(tree), capture_output=True, text=True,
-                         check=False, timeout=900)
+                          str(presses), *(["--back-to-back"] if back_to_back else [])],
+                         env=_env(tree), capture_output=True, text=True, check=False,
+                         timeout=900)
     if out.returncode != 0:
         raise SystemExit(f"redraw child failed on {tree or 'this checkout'}:\n{out.stderr}")
     doc = json.loads(out.stdout.strip().splitlines()[-1])
@@ -185,11 +197,14 @@ def main() -> int:
     ap.add_argument("--baseline", metavar="TREE", help="another source tree to measure too")
     ap.add_argument("--rounds", type=int, default=2,
                     help="rounds of (this, baseline) measurements, interleaved")
+    ap.add_argument("--back-to-back", action="store_true",
+                    help="press n again at once (no time to read the next trial ahead)")
     ap.add_argument("--child-redraw", metavar="DB", help=argparse.SUPPRESS)
     args = ap.parse_args()
 
     if args.child_redraw:
-        work, pilot = asyncio.run(_redraw(Path(args.child_redraw), args.presses))
+        work, pilot = asyncio.run(_redraw(Path(args.child_redraw), args.presses,
+                                          args.back_to_back))
         print(json.dumps({"work": work, "pilot": pilot}))
         return 0
 
@@ -201,7 +216,7 @@ def main() -> int:
     got = {name: ([], [], []) for name in trees}
     for _ in range(max(1, args.rounds)):
         for name, tree in trees.items():
-            work, pilot = redraw_in_child(db, args.presses, tree)
+            work, pilot = redraw_in_child(db, args.presses, tree, args.back_to_back)
             got[name][0].extend(work)
             got[name][1].extend(pilot)
             got[name][2].extend(cold_start(db, 2, tree))

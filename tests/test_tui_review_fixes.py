@@ -393,3 +393,30 @@ def test_review_snapshot(snap_compare, snap_app, size):
 @pytest.mark.parametrize("size", [(80, 24), (120, 40)], ids=["80x24", "120x40"])
 def test_review_combined_snapshot(snap_compare, snap_app, size):
     assert snap_compare(snap_app, press=["enter", "g", "7", "enter"], terminal_size=size)
+
+
+# -- redraw speed: pictures built ahead are the pictures -----------------------------------------
+
+def test_plots_built_ahead_for_the_next_trial_are_what_it_would_draw(db):
+    run(_built_ahead(db))
+
+
+async def _built_ahead(db):
+    from textual_plotext import PlotextPlot
+
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(120, 40)) as pilot:
+        review = await _open(pilot, app, 1, [1, 2, 3])
+        await app.workers.wait_for_complete()
+        assert any(key[1][1] == 2 for key in review._prebuilt)  # trial 2's plots, ahead
+        await pilot.press("n")
+        await pilot.pause()
+        used = 0
+        for plot_id in ("p-in0", "p-out0", "p-out1", "p-out2", "p-xy"):
+            widget = review.query_one(f"#{plot_id}")
+            if widget._prebuilt is not None:
+                used += 1
+                ahead = widget.render()
+                fresh = PlotextPlot.render(widget)
+                assert ahead.plain == fresh.plain and ahead.spans == fresh.spans, plot_id
+        assert used == 5

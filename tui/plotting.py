@@ -256,7 +256,8 @@ def draw_track(plt, along_m: np.ndarray, lateral_m: np.ndarray, width: int = 100
     plt.xlim(a0, a1)
     plt.ylim(-span, span)
     label_width = _set_ticks(plt, a0, a1, -span, span, width, height)
-    stretch = f" ×{ratio:.0f} across" if ratio >= 2 else ""
+    flat = not np.any(np.abs(lateral) > 0)
+    stretch = f" ×{ratio:.0f} across" if ratio >= 2 and not flat else ""
     plt.title(fit_title([f"track: lateral vs along-track [m]{stretch}",
                          f"lateral vs along [m]{stretch}", "lateral vs along [m]",
                          "track [m]"], width, label_width))

@@ -58,7 +58,27 @@ ZOOM_MIN_S = 1.0
 
 
 class ReviewPlot(PlotextPlot):
-    """A plot of the review: a new size redraws it (ticks and points follow its width)."""
+    """A plot of the review: a new size redraws it (ticks and points follow its width).
+
+    A picture built ahead (in the read-ahead thread, for the neighbours of the trial shown)
+    is rendered as is, while the plot's size and theme are those it was built for; the
+    figure itself always holds the same data, so any other render draws the same.
+    """
+
+    _prebuilt: tuple | None = None
+
+    def use_prebuilt(self, built: tuple | None) -> None:
+        """``built`` = ((width, height), theme, Text) from :meth:`ReviewScreen._build_ahead`."""
+        self._prebuilt = built
+
+    def render(self):
+        built = self._prebuilt
+        if built is not None:
+            size, theme, text = built
+            if size == (self.size.width, self.size.height) and theme == self.app.theme:
+                return text
+            self._prebuilt = None
+        return super().render()
 
     def on_resize(self) -> None:
         screen = self.screen
@@ -114,12 +134,15 @@ class ReviewScreen(Screen):
         self.window: tuple[float, float] | None = None
         """The zoomed time window [s], ``None`` for the whole trial."""
         self._cache: OrderedDict[int, object] = OrderedDict()
+        self._prebuilt: dict[tuple, tuple] = {}
+        """(plot id, picture key) -> picture built ahead (see :class:`ReviewPlot`)."""
         self._drawn: dict[str, tuple] = {}
         self.spans: dict[str, float] = {}
         """Plot id -> half height of its y scale (the plot spans -span..span)."""
         self._layout: tuple | None = None
         self._left_at = 0
         self._redraw_pending = False
+        self._info_height = 0
         """Position the analyst left the list at (``g`` to a trial not in it)."""
 
     @property
@@ -174,6 +197,7 @@ class ReviewScreen(Screen):
         self._redraw_pending = False
         if self.trial is not None:
             self._draw_plots()  # only the plots whose size changed are rebuilt
+            self._schedule_read_ahead()  # the neighbours' pictures, at the new sizes
 
     # -- reading (cached) --------------------------------------------------------------------
 
@@ -190,21 +214,44 @@ class ReviewScreen(Screen):
         return tr
 
     @work(thread=True, exclusive=True, group="review-read-ahead", exit_on_error=False)
-    def _read_ahead(self, ids: list[int]) -> None:
-        """Decode the neighbours of the trial shown before they are asked for."""
+    def _read_ahead(self, ids: list[int], sizes: dict, scale: str, window_of, theme: str,
+                    plotext_theme: str) -> None:
+        """Decode the neighbours of the trial shown and build their plots, before they are
+        asked for (the analyst looks at a trial far longer than this takes)."""
+        from textual_plotext.plot import Plot
+
         store = self.app.store
         for trial_id in ids:
-            if trial_id not in self._cache and store is not None:
-                try:
-                    self._cache[trial_id] = store.get_trial(trial_id)
-                except Exception:  # shown (with its message) when the analyst gets there
-                    return
+            if store is None:
+                return
+            try:
+                tr = self._cache.get(trial_id) or store.get_trial(trial_id)
+                self._cache[trial_id] = tr
+                plant = self.app.trial_plant(tr)
+                _, plan = self._plan(tr, plant, sizes, scale, window_of)
+            except Exception:  # shown (with its message) when the analyst gets there
+                return
+            for wid, key, draw in plan:
+                if (wid, key) in self._prebuilt:
+                    continue
+                w, h = key[-2], key[-1]
+                plot = Plot()
+                draw(plot)
+                plot.plotsize(w, h)
+                plot._set_size(w, h)
+                plot.theme(plotext_theme)
+                self._prebuilt[(wid, key)] = ((w, h), theme, Text.from_ansi(plot.build()))
+            try:
+                while len(self._prebuilt) > 4 * 8:  # about four trials' plots
+                    self._prebuilt.pop(next(iter(self._prebuilt)), None)
+            except RuntimeError:  # the screen took one meanwhile: trimmed next time
+                pass
 
     def _neighbours(self) -> list[int]:
         if self.pos is None:
             return []
         out = [self.list.id_at(self.pos + 1), self.list.id_at(self.pos - 1)]
-        return [i for i in out if i is not None and i not in self._cache]
+        return [i for i in out if i is not None]
 
     # -- showing a trial -------------------------------------------------------------------
 
@@ -226,55 +273,116 @@ class ReviewScreen(Screen):
         self.query_one(CriteriaTable).show_verdict(trial.verdict)
         self._show_history()
         self._show_info()
+        # after the layout settles: the pictures are built for the plots' real sizes
+        self.call_after_refresh(self._schedule_read_ahead)
+
+    def _schedule_read_ahead(self) -> None:
         ahead = self._neighbours()
-        if ahead:
-            self._read_ahead(ahead)
+        if ahead and self.is_attached:
+            xy = self.query_one("#p-xy", ReviewPlot)
+            self._read_ahead(ahead, self._sizes(), self.scale, self._clamped_window,
+                             self.app.theme, xy._get_plotext_theme_name(self.app.theme))
 
     def _standing(self):
         from lim.data.store import standing_decision
 
         return standing_decision(self.history)
 
-    def _designed_inputs(self, plant) -> list[int]:
+    @staticmethod
+    def _designed_inputs(trial, plant) -> list[int]:
         """Indices of the plant inputs this trial's design drives (all of a combined one)."""
         names = [i.name for i in plant.inputs]
-        spec = self.trial.spec
+        spec = trial.spec
         if spec is not None:
             ks = [names.index(d.input) for d in spec.designs if d.input in names]
             if ks:
                 return ks
-        if self.trial.channel in names:
-            return [names.index(self.trial.channel)]
-        du = self.trial.result.du
+        if trial.channel in names:
+            return [names.index(trial.channel)]
+        du = trial.result.du
         moving = [k for k in range(du.shape[1]) if np.any(du[:, k] != 0)]
         return moving or [0]
 
-    def _draw_plots(self) -> None:
-        tr = self.trial
+    def _sizes(self) -> dict[str, tuple[int, int]]:
+        """Plot id -> (width, height) in characters (a default before the first layout)."""
+        ids = ([f"p-in{k}" for k in range(self._max_inputs())]
+               + [f"p-out{k}" for k in range(self._max_outputs())] + ["p-xy"])
+        out = {}
+        for wid in ids:
+            size = self.query_one(f"#{wid}").size
+            out[wid] = (size.width or (40 if wid == "p-xy" else 60), size.height or 12)
+        return out
+
+    def _plan(self, tr, plant, sizes: dict, scale: str, window_of) -> tuple[tuple, list]:
+        """What to draw for trial ``tr``: its layout and, per plot, (id, key, draw).
+
+        ``draw(plt)`` draws on any plotext figure (the widget's, or one in a thread that
+        builds the picture ahead); ``key`` identifies the picture (same key, same picture).
+        Pure: touches no widget, so the read-ahead thread runs it too.
+        """
         res = tr.result
         t = res.t_s
-        plant = self.app.trial_plant(tr)
-        inputs = self._designed_inputs(plant)
-        n_in, n_out = self._max_inputs(), self._max_outputs()
-        shown_in = inputs[:n_in]
-        outputs = list(plant.outputs)[:n_out]
-        self._arrange(len(shown_in), len(outputs))
-        window = self._clamped_window(t)
-        for slot in range(n_in):
-            widget = self.query_one(f"#p-in{slot}", PlotextPlot)
-            if slot >= len(shown_in):
-                continue
-            k = shown_in[slot]
+        shown_in = self._designed_inputs(tr, plant)[:self._max_inputs()]
+        outputs = list(plant.outputs)[:self._max_outputs()]
+        window = window_of(t)
+        plan = []
+        for slot, k in enumerate(shown_in):
             inp = plant.inputs[k] if k < len(plant.inputs) else None
-            label = f"{inp.deviation_name} [{inp.unit or '-'}]" if inp else f"du{k}"
-            self._plot(widget, ("in", tr.id, k), t, res.du[:, k], clean(label), (),
-                       "yellow", window)
+            label = clean(f"{inp.deviation_name} [{inp.unit or '-'}]" if inp else f"du{k}")
+            wid = f"p-in{slot}"
+            w, h = sizes[wid]
+
+            def draw(plt, y=res.du[:, k], label=label, w=w, h=h):
+                return draw_signal(plt, t, y, label, color="yellow", width=w, height=h,
+                                   scale=scale, window=window)
+
+            plan.append((wid, ("in", tr.id, k, label, scale, window, w, h), draw))
         for col, out in enumerate(outputs):
-            widget = self.query_one(f"#p-out{col}", PlotextPlot)
-            levels = output_limits(tr.verdict.criteria, out.name)
-            self._plot(widget, ("out", tr.id, col), t, res.dy[:, col],
-                       clean(f"{out.name} [{out.unit}]"), tuple(levels), "cyan", window)
-        self._draw_track(plant, window)
+            levels = tuple(output_limits(tr.verdict.criteria, out.name))
+            title = clean(f"{out.name} [{out.unit}]")
+            wid = f"p-out{col}"
+            w, h = sizes[wid]
+
+            def draw(plt, y=res.dy[:, col], title=title, levels=levels, w=w, h=h):
+                return draw_signal(plt, t, y, title, levels=levels, color="cyan", width=w,
+                                   height=h, scale=scale, window=window)
+
+            plan.append((wid, ("out", tr.id, col, title, levels, scale, window, w, h), draw))
+        w, h = sizes["p-xy"]
+        plan.append(("p-xy", ("xy", tr.id, window, w, h),
+                     lambda plt: self._track_on(plt, tr, plant, window, w, h)))
+        return (len(shown_in), len(outputs)), plan
+
+    @staticmethod
+    def _track_on(plt, tr, plant, window, width: int, height: int) -> None:
+        res = tr.result
+        speed = plant.speed_mps if np.isfinite(plant.speed_mps) else None
+        if speed is None or res.dy.shape[1] < 2:
+            draw_message(plt, "track", "operating speed of this plant unknown")
+            return
+        from lim.core.deviations import trajectory
+        from lim.tui.plotting import window_slice
+
+        part = slice(None) if window is None else window_slice(res.t_s, window)
+        x, y, _, _ = trajectory(res.t_s, res.dy, speed, res.pose0)
+        along, lateral = track(np.asarray(x)[part], np.asarray(y)[part], res.pose0)
+        draw_track(plt, along, lateral, width=width, height=height)
+
+    def _draw_plots(self) -> None:
+        tr = self.trial
+        plant = self.app.trial_plant(tr)
+        layout, plan = self._plan(tr, plant, self._sizes(), self.scale, self._clamped_window)
+        self._arrange(*layout)
+        for wid, key, draw in plan:
+            if self._drawn.get(wid) == key:
+                continue
+            widget = self.query_one(f"#{wid}", ReviewPlot)
+            span = draw(widget.plt)  # sets the figure's data (cheap); built on render
+            if span is not None:
+                self.spans[wid] = span
+            widget.use_prebuilt(self._prebuilt.pop((wid, key), None))
+            self._drawn[wid] = key
+            widget.refresh()
 
     def _arrange(self, n_inputs: int, n_outputs: int) -> None:
         """Show one plot per designed input and output, two per row."""
@@ -289,43 +397,6 @@ class ReviewScreen(Screen):
         grid = self.query_one("#plots", Grid)
         grid.styles.grid_size_columns = 2
         grid.styles.grid_size_rows = max(1, -(-(n_inputs + n_outputs) // 2))
-
-    def _plot(self, widget: PlotextPlot, what: tuple, t, y, title: str, levels: tuple,
-              color: str, window) -> None:
-        """Draw a signal unless that very plot is already on ``widget``."""
-        width, height = widget.size.width or 60, widget.size.height or 12
-        key = (*what, title, levels, self.scale, window, width, height)
-        if self._drawn.get(widget.id) == key:
-            return
-        self.spans[widget.id] = draw_signal(widget.plt, t, y, title, levels=levels,
-                                            color=color, width=width, height=height,
-                                            scale=self.scale, window=window)
-        self._drawn[widget.id] = key
-        widget.refresh()
-
-    def _draw_track(self, plant, window) -> None:
-        xy = self.query_one("#p-xy", PlotextPlot)
-        width, height = xy.size.width or 40, xy.size.height or 10
-        key = ("xy", self.trial.id, window, width, height)
-        if self._drawn.get("p-xy") == key:
-            return
-        res = self.trial.result
-        speed = plant.speed_mps if np.isfinite(plant.speed_mps) else None
-        if speed is None or res.dy.shape[1] < 2:
-            draw_message(xy.plt, "track", "operating speed of this plant unknown")
-        else:
-            from lim.core.deviations import trajectory
-
-            part = slice(None)
-            if window is not None:
-                from lim.tui.plotting import window_slice
-
-                part = window_slice(res.t_s, window)
-            x, y, _, _ = trajectory(res.t_s, res.dy, speed, res.pose0)
-            along, lateral = track(np.asarray(x)[part], np.asarray(y)[part], res.pose0)
-            draw_track(xy.plt, along, lateral, width=width, height=height)
-        self._drawn["p-xy"] = key
-        xy.refresh()
 
     def _designs_text(self, plant) -> str:
         tr = self.trial
@@ -361,8 +432,20 @@ class ReviewScreen(Screen):
         line1 = (f"[b]trial {tr.id}[/] · seed {seed} · channel {escape(clean(tr.channel))} · "
                  f"{escape(self._designs_text(plant))}")
         line2 = f"auto {verdict} · decision [{style}]{decision}[/]{who}{clipped}"
-        self.query_one("#trial-info", Static).update(f"{line1}\n{line2}")
+        info = self.query_one("#trial-info", Static)
+        text = f"{line1}\n{line2}"
+        # a new layout only when the header's height changes (it wraps at 80 columns)
+        rows = self._info_rows(text, info.size.width)
+        info.update(text, layout=rows != self._info_height)
+        self._info_height = rows
         self._show_status()
+
+    @staticmethod
+    def _info_rows(markup: str, width: int) -> int:
+        """Lines the header takes at ``width`` (its text wrapped)."""
+        room = max(1, width - 2)  # the padding
+        return sum(max(1, -(-Text.from_markup(line).cell_len // room))
+                   for line in markup.split("\n"))
 
     def _counter(self) -> str:
         n = len(self.list) if self.list is not None else 0
@@ -382,26 +465,29 @@ class ReviewScreen(Screen):
             parts.append(f"zoom {w0:g}-{w1:g} s of {float(t[-1] - t[0]):g} s")
         if self.notice:
             parts.append(self.notice)
-        self.query_one("#review-status", Static).update(" · ".join(parts))
+        # one fixed line: never a new layout
+        self.query_one("#review-status", Static).update(" · ".join(parts), layout=False)
 
     def _show_history(self) -> None:
         events = self.history
         widget = self.query_one("#history", Static)
         if not events:
-            widget.update(Text("history: no decision yet", style="dim"))
+            widget.update(Text("history: no decision yet", style="dim"), layout=False)
             return
         text = Text()
-        text.append(f"history ({len(events)} event{'s' if len(events) != 1 else ''})",
-                    style="bold")
         by_id = {e.id: e for e in events}
         shown = events[-HISTORY_LINES:][::-1]
+        newest = f", {len(shown)} newest" if len(events) > len(shown) else ""
+        text.append(f"history ({len(events)} event{'s' if len(events) != 1 else ''}{newest})",
+                    style="bold")
         for e in shown:
             if e.event == "decide":
                 what, style = DECISION_WORDS.get(e.verdict, e.verdict), (
                     "green" if e.verdict == "approve" else "red")
             elif e.event == "undo":
                 undone = by_id.get(e.cancels)
-                what = "undid " + (DECISION_WORDS.get(undone.verdict, "?") if undone else
+                what = "undid " + ({"approve": "the approval", "reject": "the rejection"}
+                                   .get(undone.verdict, "a decision") if undone else
                                    "a decision")
                 style = "yellow"
             else:
@@ -411,9 +497,7 @@ class ReviewScreen(Screen):
             text.append(f" {what}", style=style)
             if e.comment:
                 text.append(f": {clean(e.comment)}")
-        if len(events) > len(shown):
-            text.append(f"\n… {len(events) - len(shown)} earlier", style="dim")
-        widget.update(text)
+        widget.update(text, layout=False)  # a fixed height: never a new layout
 
     # -- scale and zoom --------------------------------------------------------------------
 
