@@ -78,6 +78,13 @@ def ensure_10k(path: Path) -> int:
     return build_db(path, "delta", (1.5, 2.0, 5.0), (1, 2, 5), 3)
 
 
+async def _look(pilot) -> None:
+    """The analyst looks at the trial: the read-ahead starts after 0.15 s and finishes."""
+    await pilot.pause(0.2)
+    await pilot.app.workers.wait_for_complete()
+    await pilot.pause()
+
+
 async def _redraw(db: Path, presses: int, back_to_back: bool = False
                   ) -> tuple[list[float], list[float]]:
     """Per press: (work, pilot) seconds.
@@ -87,9 +94,10 @@ async def _redraw(db: Path, presses: int, back_to_back: bool = False
     same through ``pilot.press`` + ``pilot.pause``, which add Textual's idle polling
     (sleeps of 20 ms until the CPU is idle), so it is an upper bound.
 
-    Between presses the app's workers finish (the review reads and draws the neighbours of
-    the trial shown ahead, in a thread: an analyst looks at a trial far longer than that);
-    ``back_to_back`` presses again at once instead.
+    Between presses the analyst looks at the trial (0.2 s, and the app's workers finish:
+    0.15 s after a trial is shown, the review reads and draws its neighbours ahead in a
+    thread; an analyst looks at a trial far longer than that); ``back_to_back`` presses
+    again at once instead.
     """
     from lim.tui.app import LimApp
 
@@ -111,7 +119,7 @@ async def _redraw(db: Path, presses: int, back_to_back: bool = False
             assert review.trial_id != before, "n did not move to the next trial"
             await pilot.pause()
             if not back_to_back:
-                await app.workers.wait_for_complete()
+                await _look(pilot)
         for _ in range(presses):
             before = review.trial_id
             t0 = time.perf_counter()
@@ -120,7 +128,7 @@ async def _redraw(db: Path, presses: int, back_to_back: bool = False
             pilot_times.append(time.perf_counter() - t0)
             assert review.trial_id != before, "n did not move to the next trial"
             if not back_to_back:
-                await app.workers.wait_for_complete()
+                await _look(pilot)
     return work, pilot_times
 
 

@@ -53,6 +53,9 @@ CACHE_SIZE = 8
 HISTORY_LINES = 4
 """Decision events shown (the newest); older ones are counted."""
 
+READ_AHEAD_AFTER_S = 0.15
+"""How long a trial is in view before its neighbours are read and drawn ahead [s]."""
+
 ZOOM_MIN_S = 1.0
 """The narrowest time window ``z`` zooms to [s]."""
 
@@ -143,6 +146,7 @@ class ReviewScreen(Screen):
         self._left_at = 0
         self._redraw_pending = False
         self._info_height = 0
+        self._ahead_timer = None
         """Position the analyst left the list at (``g`` to a trial not in it)."""
 
     @property
@@ -273,8 +277,11 @@ class ReviewScreen(Screen):
         self.query_one(CriteriaTable).show_verdict(trial.verdict)
         self._show_history()
         self._show_info()
-        # after the layout settles: the pictures are built for the plots' real sizes
-        self.call_after_refresh(self._schedule_read_ahead)
+        # once the analyst has the trial in view: the thread then competes with no key
+        # press for the interpreter, and the plots have their real sizes
+        if self._ahead_timer is not None:
+            self._ahead_timer.stop()
+        self._ahead_timer = self.set_timer(READ_AHEAD_AFTER_S, self._schedule_read_ahead)
 
     def _schedule_read_ahead(self) -> None:
         ahead = self._neighbours()
