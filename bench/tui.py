@@ -79,8 +79,8 @@ def ensure_10k(path: Path) -> int:
 
 
 async def _look(pilot) -> None:
-    """The analyst looks at the trial: the read-ahead starts after 0.15 s and finishes."""
-    await pilot.pause(0.2)
+    """The analyst looks at the trial: the read-ahead starts after 0.3 s and finishes."""
+    await pilot.pause(0.35)
     await pilot.app.workers.wait_for_complete()
     await pilot.pause()
 
@@ -94,8 +94,8 @@ async def _redraw(db: Path, presses: int, back_to_back: bool = False
     same through ``pilot.press`` + ``pilot.pause``, which add Textual's idle polling
     (sleeps of 20 ms until the CPU is idle), so it is an upper bound.
 
-    Between presses the analyst looks at the trial (0.2 s, and the app's workers finish:
-    0.15 s after a trial is shown, the review reads and draws its neighbours ahead in a
+    Between presses the analyst looks at the trial (0.35 s, and the app's workers finish:
+    0.3 s after a trial is shown, the review reads and draws its neighbours ahead in a
     thread; an analyst looks at a trial far longer than that); ``back_to_back`` presses
     again at once instead.
     """

@@ -407,7 +407,7 @@ async def _built_ahead(db):
     app = LimApp(db, reviewer="anna")
     async with app.run_test(size=(120, 40)) as pilot:
         review = await _open(pilot, app, 1, [1, 2, 3])
-        await pilot.pause(0.3)  # the read-ahead starts once the trial has been in view
+        await pilot.pause(0.5)  # the read-ahead starts once the trial has been in view
         await app.workers.wait_for_complete()
         assert any(key[1][1] == 2 for key in review._prebuilt)  # trial 2's plots, ahead
         await pilot.press("n")

@@ -53,7 +53,7 @@ CACHE_SIZE = 8
 HISTORY_LINES = 4
 """Decision events shown (the newest); older ones are counted."""
 
-READ_AHEAD_AFTER_S = 0.15
+READ_AHEAD_AFTER_S = 0.3
 """How long a trial is in view before its neighbours are read and drawn ahead [s]."""
 
 ZOOM_MIN_S = 1.0
