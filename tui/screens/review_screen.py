@@ -145,7 +145,6 @@ class ReviewScreen(Screen):
         self._layout: tuple | None = None
         self._left_at = 0
         self._redraw_pending = False
-        self._info_height = 0
         self._ahead_timer = None
         """Position the analyst left the list at (``g`` to a trial not in it)."""
 
@@ -439,20 +438,9 @@ class ReviewScreen(Screen):
         line1 = (f"[b]trial {tr.id}[/] · seed {seed} · channel {escape(clean(tr.channel))} · "
                  f"{escape(self._designs_text(plant))}")
         line2 = f"auto {verdict} · decision [{style}]{decision}[/]{who}{clipped}"
-        info = self.query_one("#trial-info", Static)
-        text = f"{line1}\n{line2}"
-        # a new layout only when the header's height changes (it wraps at 80 columns)
-        rows = self._info_rows(text, info.size.width)
-        info.update(text, layout=rows != self._info_height)
-        self._info_height = rows
+        # a fixed height (three lines): never a new layout, the plots keep their size
+        self.query_one("#trial-info", Static).update(f"{line1}\n{line2}", layout=False)
         self._show_status()
-
-    @staticmethod
-    def _info_rows(markup: str, width: int) -> int:
-        """Lines the header takes at ``width`` (its text wrapped)."""
-        room = max(1, width - 2)  # the padding
-        return sum(max(1, -(-Text.from_markup(line).cell_len // room))
-                   for line in markup.split("\n"))
 
     def _counter(self) -> str:
         n = len(self.list) if self.list is not None else 0
