@@ -13,10 +13,11 @@ from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
 from textual.message import Message
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Header, Label, Select, Static
+from textual.widgets import DataTable, Header, Label, Select, Static
 from textual_plotext import PlotextPlot
 
 from lim.tui.plotting import downsample
+from lim.tui.widgets.lim_footer import LimFooter
 
 
 class DynamicsScreen(Screen):
@@ -45,7 +46,7 @@ class DynamicsScreen(Screen):
                 yield PlotextPlot(id="dyn-response")
                 yield PlotextPlot(id="dyn-derivative")
             yield DataTable(id="dyn-bounds", cursor_type="row", zebra_stripes=True)
-        yield Footer()
+        yield LimFooter()
 
     def on_mount(self) -> None:
         table = self.query_one("#dyn-bounds", DataTable)

@@ -19,9 +19,10 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.message import Message
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Header, Static
+from textual.widgets import DataTable, Header, Static
 
 from lim.core.usertext import clean
+from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.model_figures import (
     fit_cell,
     horizons_of,
@@ -85,7 +86,7 @@ class ModelBoardScreen(Screen):
         yield Static("", id="board-info")
         yield DataTable(id="board-table", cursor_type="row", zebra_stripes=True)
         yield Static("", id="board-detail")
-        yield Footer()
+        yield LimFooter()
 
     def on_screen_resume(self) -> None:
         # Textual may post several resumes for one switch (and one on the first show):

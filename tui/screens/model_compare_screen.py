@@ -16,9 +16,10 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.message import Message
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Header, Static
+from textual.widgets import DataTable, Header, Static
 
 from lim.core.usertext import clean
+from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.model_figures import (
     fit_cell,
     model_name,
@@ -67,7 +68,7 @@ class ModelCompareScreen(Screen):
         yield Header()
         yield Static("", id="cmp-info")
         yield DataTable(id="cmp-table", cursor_type="row", zebra_stripes=True)
-        yield Footer()
+        yield LimFooter()
 
     def on_mount(self) -> None:
         table = self.query_one("#cmp-table", DataTable)

@@ -22,10 +22,11 @@ from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.message import Message
 from textual.screen import Screen
-from textual.widgets import Footer, Header, Label, Select, Static, TabbedContent, TabPane
+from textual.widgets import Header, Label, Select, Static, TabbedContent, TabPane
 from textual_plotext import PlotextPlot
 
 from lim.core.usertext import clean
+from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.model_figures import unstable_banner
 
 MAX_LAG = 25
@@ -114,7 +115,7 @@ class ModelDataScreen(Screen):
                 with Horizontal():
                     yield Vertical(id="md-auto", classes="md-col")
                     yield Vertical(id="md-cross", classes="md-col")
-        yield Footer()
+        yield LimFooter()
 
     def on_mount(self) -> None:
         self.load()

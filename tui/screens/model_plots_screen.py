@@ -29,10 +29,11 @@ from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
 from textual.message import Message
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Header, Static, TabbedContent, TabPane
+from textual.widgets import DataTable, Header, Static, TabbedContent, TabPane
 
 from lim.core.usertext import clean
 from lim.tui.plotting import downsample, points_for_width
+from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.pole_map import PoleMap
 from lim.tui.widgets.titles import TitledPlot
 
@@ -252,7 +253,7 @@ class ModelPlotsScreen(Screen):
                     yield PoleMap(id="mp-poles")
                     yield DataTable(id="mp-pole-table", cursor_type="row",
                                     zebra_stripes=True)
-        yield Footer()
+        yield LimFooter()
 
     def on_mount(self) -> None:
         self.title = f"Model #{self.model_id}: step, frequency, poles"

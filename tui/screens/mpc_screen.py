@@ -35,7 +35,6 @@ from textual.screen import Screen
 from textual.widgets import (
     Button,
     DataTable,
-    Footer,
     Header,
     Input,
     Label,
@@ -49,6 +48,7 @@ from textual.worker import get_current_worker
 
 from lim.core.usertext import clean
 from lim.tui.plotting import downsample, points_for_width
+from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.titles import TitledPlot
 
 IDEAL = "ideal"
@@ -259,7 +259,7 @@ class MpcScreen(Screen):
                     yield DataTable(id="mpc-outputs", cursor_type="row", zebra_stripes=True)
                     yield DataTable(id="mpc-inputs", cursor_type="row", zebra_stripes=True)
         yield Static("", id="mpc-status")
-        yield Footer()
+        yield LimFooter()
 
     def on_mount(self) -> None:
         self.title = "MPC in closed loop"

@@ -31,7 +31,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
 from textual.screen import Screen
-from textual.widgets import Footer, Header, Static
+from textual.widgets import Header, Static
 from textual_plotext import PlotextPlot
 
 from lim.core.usertext import clean
@@ -45,6 +45,7 @@ from lim.tui.plotting import (
 )
 from lim.tui.review_list import ReviewList, TrialQuery, pending_among, search_trials
 from lim.tui.widgets.criteria_table import CriteriaTable, bound_text
+from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.trial_table import DECISION_WORDS
 
 CACHE_SIZE = 8
@@ -172,7 +173,7 @@ class ReviewScreen(Screen):
                 yield CriteriaTable(id="criteria")
                 yield Static("", id="history")
                 yield ReviewPlot(id="p-xy")
-        yield Footer()
+        yield LimFooter()
 
     def _max_inputs(self) -> int:
         return max(len(self.app.plant_info.inputs), 1) if self.app.store else 1
