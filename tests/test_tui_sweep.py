@@ -71,3 +71,33 @@ def test_sweep_runs_in_a_worker_and_cancels(tmp_path):
     db = tmp_path / "sweep.db"
     make_db(db, n_trials=2)
     asyncio.run(_run_and_cancel(db))
+
+
+def test_a_period_below_the_delay_is_warned_about_and_the_sweep_still_runs(tmp_path):
+    """As ``lim-core sweep`` does: channel n's delay is about 8 s, so 2 s is warned."""
+    db = tmp_path / "w.db"
+    make_db(db, n_trials=2)
+
+    async def run():
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.pause()
+            await pilot.press("s")
+            await pilot.pause()
+            screen = app.screen
+            screen.query_one("#sweep-std").value = "1"
+            screen.query_one("#sweep-periods").value = "2, 10"
+            screen.query_one("#sweep-seeds").value = "1"
+            await pilot.press("ctrl+r")
+            for _ in range(1200):
+                await asyncio.sleep(0.05)
+                if not screen.running and "done" in str(screen.query_one("#sweep-status")
+                                                          .render()):
+                    break
+            await pilot.pause()
+            texts = [n.message for n in app._notifications]
+            assert any("period 2 s is below the delay" in t for t in texts), texts
+            assert not any("period 10 s" in t for t in texts), texts
+        return count(db, "SELECT count(*) FROM trials WHERE period_s = 2")
+
+    assert asyncio.run(run()) == 1  # warned, not refused

@@ -18,6 +18,7 @@ from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal
+from textual.message import Message
 from textual.screen import Screen
 from textual.widgets import (
     Button,
@@ -83,6 +84,14 @@ class SweepScreen(Screen):
 
     class Finished(SweepFinished):
         pass
+
+    class PeriodWarnings(Message):
+        """Periods of the sweep below the channel's delay or above a std's admissible
+        bound (the warnings of ``lim-core sweep``; the sweep still runs)."""
+
+        def __init__(self, messages: list[str]) -> None:
+            super().__init__()
+            self.messages = messages
 
     def __init__(self) -> None:
         super().__init__()
@@ -196,7 +205,26 @@ class SweepScreen(Screen):
     def run_sweep(self, grid) -> None:
         from lim.tui.sweeping import sweep_worker_body
 
+        self._check_periods(grid)
         sweep_worker_body(self, [grid], self._stop.is_set)
+
+    def _check_periods(self, grid) -> None:
+        """Post the periods the dynamics analysis finds below the delay or above a bound
+        (about 0.4 s; in the worker). An analysis that cannot run says nothing here."""
+        from lim.core.design import period_warnings
+        from lim.core.errors import LimError
+
+        try:
+            found = period_warnings(self.app.plant, grid.channel, grid.stds, grid.periods_s)
+        except (LimError, ValueError, ArithmeticError):
+            return
+        if found:
+            self.post_message(self.PeriodWarnings([w.message for w in found]))
+
+    def on_sweep_screen_period_warnings(self, msg: PeriodWarnings) -> None:
+        for text in msg.messages:
+            self.notify(escape(text), title="period outside the admissible range",
+                        severity="warning", timeout=10)
 
     def action_cancel(self) -> None:
         if not self.running:
