@@ -385,14 +385,26 @@ def snap_app(tmp_path, monkeypatch):
     return LimApp("snap.db", reviewer="anna")
 
 
+def _settled(*keys):
+    """Press ``keys``, then wait as the analyst would look (plots redrawn at their final
+    sizes after a layout change, the read-ahead done): the screen as it stays."""
+    async def run_before(pilot):
+        await pilot.press(*keys)
+        await pilot.pause(0.5)
+        await pilot.app.workers.wait_for_complete()
+        await pilot.pause()
+    return run_before
+
+
 @pytest.mark.parametrize("size", [(80, 24), (120, 40)], ids=["80x24", "120x40"])
 def test_review_snapshot(snap_compare, snap_app, size):
-    assert snap_compare(snap_app, press=["enter", "n"], terminal_size=size)
+    assert snap_compare(snap_app, run_before=_settled("enter", "n"), terminal_size=size)
 
 
 @pytest.mark.parametrize("size", [(80, 24), (120, 40)], ids=["80x24", "120x40"])
 def test_review_combined_snapshot(snap_compare, snap_app, size):
-    assert snap_compare(snap_app, press=["enter", "g", "7", "enter"], terminal_size=size)
+    assert snap_compare(snap_app, run_before=_settled("enter", "g", "7", "enter"),
+                        terminal_size=size)
 
 
 # -- redraw speed: pictures built ahead are the pictures -----------------------------------------

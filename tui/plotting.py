@@ -112,8 +112,13 @@ def nice_ticks(lo: float, hi: float, n: int = 5) -> tuple[list[float], list[str]
     if not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
         return [], []
     step = nice_step(hi - lo, n)
-    first = math.ceil(lo / step - 1e-9)
-    last = math.floor(hi / step + 1e-9)
+    for _ in range(4):  # at least 3 ticks: a smaller nice step (10 -> 5 -> 2 -> 1) if needed
+        first = math.ceil(lo / step - 1e-9)
+        last = math.floor(hi / step + 1e-9)
+        if last - first >= 2:
+            break
+        mantissa = round(step / 10.0 ** math.floor(math.log10(step) + 1e-9))
+        step *= 0.5 if mantissa in (1, 10) else (0.4 if mantissa == 5 else 0.5)
     ticks = [k * step for k in range(first, last + 1)]
     return ticks, [tick_label(v, step) for v in ticks]
 
@@ -123,6 +128,14 @@ def _set_ticks(plt, xlo: float, xhi: float, ylo: float, yhi: float, width: int,
     """Set nice ticks on both axes; returns the width of the widest y label."""
     xt, xl = nice_ticks(xlo, xhi, max(2, min(6, width // 12)))
     yt, yl = nice_ticks(ylo, yhi, max(2, min(5, height // 3)))
+    # one label per two canvas rows at most (title, frame and x labels take 4 rows): two
+    # labels on one row would leave plotext to pick one, differently from run to run
+    most = max(1, (height - 4 + 1) // 2)
+    if len(yt) > most:
+        keep = ([0, len(yt) // 2, len(yt) - 1] if most >= 3 else [len(yt) // 2])
+        if most < 3 and 0.0 in yt:
+            keep = [yt.index(0.0)]
+        yt, yl = [yt[i] for i in keep], [yl[i] for i in keep]
     if xt:
         plt.xticks(xt, xl)
     if yt:
