@@ -11,8 +11,10 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-import sqlite_utils
+if TYPE_CHECKING:  # sqlite-utils imports pandas when installed: only at a migration
+    import sqlite_utils
 
 
 def _v1_initial(db: sqlite_utils.Database) -> None:

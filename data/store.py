@@ -59,8 +59,7 @@ import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-
-import sqlite_utils
+from typing import TYPE_CHECKING
 
 from lim.core import __version__
 from lim.core.errors import BadInput, LimError
@@ -68,6 +67,9 @@ from lim.core.plant_info import PlantInfo, check_name
 from lim.core.trial import TrialResult
 from lim.core.verdict import Verdict
 from lim.data.codec import DEFAULT_CODEC
+
+if TYPE_CHECKING:
+    import sqlite_utils
 from lim.data.errors import (
     CorruptDatabase,
     DamagedRecord,
@@ -127,7 +129,7 @@ class Store:
 
     def __init__(self, conn: sqlite3.Connection, path: str, busy_timeout_s: float):
         self._conn = conn
-        self._db = sqlite_utils.Database(conn)
+        self._sqlite_utils_db = None
         self._lock = threading.RLock()
         self._jitter = random.Random()
         self.path = path
@@ -249,6 +251,16 @@ class Store:
     def db(self) -> sqlite_utils.Database:
         """The sqlite-utils view of the connection (for reads; writes go through methods)."""
         return self._db
+
+    @property
+    def _db(self) -> sqlite_utils.Database:
+        # made on first use: sqlite-utils imports pandas when it is installed (0.3 s of
+        # lim-tui's cold start), and an up-to-date database never needs it to open
+        if self._sqlite_utils_db is None:
+            import sqlite_utils
+
+            self._sqlite_utils_db = sqlite_utils.Database(self._conn)
+        return self._sqlite_utils_db
 
     @property
     def schema_version(self) -> int:
