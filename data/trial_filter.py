@@ -186,10 +186,10 @@ class TrialFilter:
             clauses.append("(" + " OR ".join(parts) + ")")
         if self.search is not None:
             pattern = "%" + _like_escaped(self.search.strip()) + "%"
-            clauses.append(f"({t}.failed_criteria LIKE ? ESCAPE '\\' OR EXISTS (SELECT 1 FROM "
-                           f"decisions d WHERE d.trial_id = {t}.id AND d.comment LIKE ? "
-                           "ESCAPE '\\'))")
-            params += [pattern, pattern]
+            clauses.append(f"({t}.failed_criteria LIKE ? ESCAPE '\\' OR {t}.screening_failure "
+                           f"LIKE ? ESCAPE '\\' OR EXISTS (SELECT 1 FROM decisions d WHERE "
+                           f"d.trial_id = {t}.id AND d.comment LIKE ? ESCAPE '\\'))")
+            params += [pattern, pattern, pattern]
         if self.changed is not None:
             latest = ("(SELECT max(id) FROM screenings WHERE completed_at IS NOT NULL)")
             hit = f"({t}.changed = 1 AND {t}.screening_id = {latest})"

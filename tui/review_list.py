@@ -176,40 +176,29 @@ def _same(a: float | None, b: float) -> bool:
 
 # -- search ----------------------------------------------------------------------------------
 
-def _like(text: str) -> str:
-    escaped = text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
-    return f"%{escaped}%"
-
-
 def search_trials(store, text: str) -> list[int]:
     """Ids of the trials whose comments or failed criteria contain ``text``, ascending.
 
     Case-insensitive for ASCII letters (SQLite's ``LIKE``); ``%`` and ``_`` match
     themselves. Every comment of the history counts (decide, undo and comment events), and
-    the failed criteria's names (e.g. ``max_abs_``) and a screening failure's text.
-
-    A stand-in for the store's own search: one SQL query through the store's read lock.
+    the failed criteria's names (e.g. ``max_abs_``) and a screening failure's text: the
+    store's search (:class:`lim.data.TrialFilter`), one SQL query.
     """
+    from lim.data.trial_filter import TrialFilter
+
     text = text.strip()
     if not text:
         return []
-    pattern = _like(text)
-    sql = ("SELECT id FROM trials WHERE (failed_criteria LIKE ? ESCAPE '\\' "
-           "OR screening_failure LIKE ? ESCAPE '\\' OR id IN "
-           "(SELECT trial_id FROM decisions WHERE comment LIKE ? ESCAPE '\\')) ORDER BY id")
-    with store._read() as c:  # noqa: SLF001 - until the store has a search of its own
-        found = [r[0] for r in c.execute(sql, (pattern, pattern, pattern)).fetchall()]
-    return found
+    return store.trial_ids(TrialFilter(search=text))
 
 
 def pending_among(store, ids: list[int]) -> set[int]:
     """Those of ``ids`` without a standing decision (read now, not from the snapshot)."""
+    from lim.data.trial_filter import TrialFilter, merge_ranges
+
     found: set[int] = set()
     ids = [int(i) for i in ids]
     for start in range(0, len(ids), 500):
-        chunk = ids[start:start + 500]
-        marks = ", ".join("?" * len(chunk))
-        with store._read() as c:  # a stand-in like search_trials
-            found.update(r[0] for r in c.execute(
-                f"SELECT id FROM trials WHERE id IN ({marks}) AND decision IS NULL", chunk))
+        ranges = merge_ranges([(i, i) for i in ids[start:start + 500]])
+        found.update(store.trial_ids(TrialFilter(ids=ranges, decision="pending")))
     return found
