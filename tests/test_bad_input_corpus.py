@@ -615,26 +615,35 @@ def test_the_corpus_is_large():
     assert len(CASES) >= 300, len(CASES)
 
 
-@pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
-def test_bad_input_is_one_line_exit_2_and_stores_nothing(c, world, capsys):
-    (world["dir"] / "new.db").unlink(missing_ok=True)  # an earlier failure's leftover
+def assert_refused(c: Case, world, capsys, state=None, new_db: bool = True) -> None:
+    """Run case ``c`` in process: exit 2, one line on stderr naming its needles, nothing on
+    stdout, no traceback, ``state(world)`` unchanged (nothing stored) and, with ``new_db``,
+    no database created at the case's new path. The other corpora reuse it."""
+    state = state or _state
+    if new_db:
+        (world["dir"] / "new.db").unlink(missing_ok=True)  # an earlier failure's leftover
     argv = _argv(c, world)
-    before = _state(world)
+    before = state(world)
     try:
         code = main(argv)
     except SystemExit as exc:  # argparse usage errors
         code = exc.code
     out, err = capsys.readouterr()
-    needles = _needles(c, world)
     lines = err.strip().splitlines()
     assert code == 2, f"exit {code}: {err}"
     assert len(lines) == 1, err
     assert "Traceback" not in err and "internal error" not in err
-    for needle in needles:
+    for needle in _needles(c, world):
         assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
     assert out == ""
-    assert _state(world) == before  # nothing stored, no file left behind
-    assert not (world["dir"] / "new.db").exists()
+    assert state(world) == before  # nothing stored, no file left behind
+    if new_db:
+        assert not (world["dir"] / "new.db").exists()
+
+
+@pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_stores_nothing(c, world, capsys):
+    assert_refused(c, world, capsys)
 
 
 SAMPLE = [c for c in CASES if any(a.startswith("corpus_") for a in c.argv)][::3] + CASES[::40]

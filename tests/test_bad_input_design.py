@@ -15,13 +15,9 @@ from test_bad_input_corpus import (  # noqa: E402
     DB,
     NEW_DB,
     Case,
-    _argv,
-    _needles,
-    _state,
+    assert_refused,
     world,  # noqa: F401 - the fixture
 )
-
-from lim.core.cli.main import main  # noqa: E402
 
 NO_BOUND = "[n]\ndx = { min_abs = 0.5, max_abs = 1e6, oscillates = true }\n"
 """Channel n's dx limit far beyond any hold: no std reaches a limit within the analysis run
@@ -66,20 +62,4 @@ CASES = [
 
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
 def test_bad_design_input_is_one_line_exit_2_and_stores_nothing(c, world, capsys):  # noqa: F811
-    (world["dir"] / "new.db").unlink(missing_ok=True)
-    argv = _argv(c, world)
-    before = _state(world)
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    lines = err.strip().splitlines()
-    assert code == 2, f"exit {code}: {err}"
-    assert len(lines) == 1, err
-    assert "Traceback" not in err and "internal error" not in err
-    for needle in _needles(c, world):
-        assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
-    assert out == ""
-    assert _state(world) == before
-    assert not (world["dir"] / "new.db").exists()
+    assert_refused(c, world, capsys)

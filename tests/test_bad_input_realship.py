@@ -11,9 +11,7 @@ import pytest
 from test_bad_input_corpus import (  # the corpus's runner, reused
     NEW_DB,
     Case,
-    _argv,
-    _needles,
-    _state,
+    assert_refused,
     world,  # noqa: F401 - the fixture
 )
 
@@ -99,20 +97,4 @@ def test_the_cases_are_many():
 
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
 def test_bad_input_is_one_line_exit_2_and_stores_nothing(c, realship, capsys):
-    (realship["dir"] / "new.db").unlink(missing_ok=True)
-    argv = _argv(c, realship)
-    before = _state(realship)
-    try:
-        code = main(argv)
-    except SystemExit as exc:  # argparse usage errors
-        code = exc.code
-    out, err = capsys.readouterr()
-    lines = err.strip().splitlines()
-    assert code == 2, f"exit {code}: {err}"
-    assert len(lines) == 1, err
-    assert "Traceback" not in err and "internal error" not in err
-    for needle in _needles(c, realship):
-        assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
-    assert out == ""
-    assert _state(realship) == before  # nothing stored, no file left behind
-    assert not (realship["dir"] / "new.db").exists()
+    assert_refused(c, realship, capsys)

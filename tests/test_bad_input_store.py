@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_bad_input_corpus import Case, _argv, _needles
+from test_bad_input_corpus import Case, _argv, _needles, assert_refused
 from test_store import PLANT, PLANT_HASH, make_trial
 
 from lim.core.cli.main import main
@@ -165,21 +165,7 @@ def test_the_store_corpus_covers_the_new_options():
 
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
 def test_bad_input_is_one_line_exit_2_and_stores_nothing(c, world, capsys):
-    argv = _argv(c, world)
-    before = _state(world)
-    try:
-        code = main(argv)
-    except SystemExit as exc:  # argparse usage errors
-        code = exc.code
-    out, err = capsys.readouterr()
-    lines = err.strip().splitlines()
-    assert code == 2, f"exit {code}: {err}"
-    assert len(lines) == 1, err
-    assert "Traceback" not in err and "internal error" not in err
-    for needle in _needles(c, world):
-        assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
-    assert out == ""
-    assert _state(world) == before
+    assert_refused(c, world, capsys, state=_state, new_db=False)
 
 
 SAMPLE = CASES[::7]
