@@ -535,11 +535,7 @@ def _steps(model, plant, channels, times_s, dt_s, warnings) -> dict:
                     else dict(info.channels))
     out = {}
     for ch, cinfo in channels.items():
-        outputs = [j for j, o in enumerate(model.output_names)
-                   if model.excited[j] and o not in cinfo.not_excited]
-        if model.channel is None:  # merged: each channel against the outputs it drives
-            outputs = [j for j in outputs
-                       if model.output_names[j] in _driven(model, ch)]
+        outputs = step_outputs(model, ch, cinfo)
         if not outputs:
             continue
         try:
@@ -551,6 +547,32 @@ def _steps(model, plant, channels, times_s, dt_s, warnings) -> dict:
         out[ch] = {"amplitude": cinfo.step, "max_abs_error_pct": res["max_abs_error_pct"],
                    "rows": res["rows"]}
     return out
+
+
+def step_outputs(model, channel: str, cinfo, merged_driven: bool = True) -> list[int]:
+    """Indices of the outputs a held step of ``channel`` is compared on.
+
+    Parameters
+    ----------
+    model : LimModel
+    channel : str
+    cinfo : lim.core.plant_info.ChannelInfo
+        The channel's declaration (its ``not_excited`` outputs are left out).
+    merged_driven : bool
+        For a merged model, keep only the outputs that channel drives (its identification's
+        excited outputs).
+
+    Returns
+    -------
+    list of int
+        Output indices the model excites, in the model's order.
+    """
+    outputs = [j for j, o in enumerate(model.output_names)
+               if model.excited[j] and o not in cinfo.not_excited]
+    if merged_driven and model.channel is None:
+        driven = _driven(model, channel)
+        outputs = [j for j in outputs if model.output_names[j] in driven]
+    return outputs
 
 
 def _driven(model, channel: str) -> set:

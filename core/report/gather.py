@@ -420,7 +420,7 @@ def _bode(model) -> dict:
 
 def _steps(model, plant, info, max_points: int) -> tuple[list[dict], str | None]:
     """Held steps (+- each channel's typical deviation) of model and plant, recomputed."""
-    from lim.core.model_checks import held_step_response
+    from lim.core.model_checks import held_step_response, step_outputs
 
     if plant is None:
         return [], ("held steps not recomputed: the plant's code cannot be loaded (measured "
@@ -431,8 +431,7 @@ def _steps(model, plant, info, max_points: int) -> tuple[list[dict], str | None]
         if ch not in info.channels:
             continue
         cinfo = info.channels[ch]
-        outputs = [j for j, o in enumerate(model.output_names)
-                   if model.excited[j] and o not in cinfo.not_excited]
+        outputs = step_outputs(model, ch, cinfo, merged_driven=False)
         if not outputs:
             continue
         responses = []

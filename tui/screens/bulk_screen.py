@@ -200,14 +200,24 @@ def start_bulk_decision(home) -> None:
     app.push_screen(BulkDecisionScreen(description, approve.count, against), answered)
 
 
-def _bulk_worker(app, home, where, description: str, verdict: str) -> None:
+def _backup_first(app, what: str):
+    """The backup written before a bulk change (in a worker thread); ``None`` when it failed,
+    said to the analyst ("backup failed, nothing WHAT")."""
     from lim.core.errors import LimError
 
     try:
-        path = app.store.backup(backup_path(app.db_path))
+        return app.store.backup(backup_path(app.db_path))
     except LimError as exc:
-        app.call_from_thread(app.notify, f"backup failed, nothing decided: "
+        app.call_from_thread(app.notify, f"backup failed, nothing {what}: "
                                          f"{escape(clean(exc))}", severity="error", timeout=10)
+        return None
+
+
+def _bulk_worker(app, home, where, description: str, verdict: str) -> None:
+    from lim.core.errors import LimError
+
+    path = _backup_first(app, "decided")
+    if path is None:
         return
     try:
         group = app.store.decide_group(where, verdict, app.reviewer, description=description)
@@ -285,11 +295,8 @@ def _rescreen_worker(app, home, job) -> None:
     from lim.data.rescreening import run_rescreen
 
     worker = get_current_worker()
-    try:
-        path = app.store.backup(backup_path(app.db_path))
-    except LimError as exc:
-        app.call_from_thread(app.notify, f"backup failed, nothing re-screened: "
-                                         f"{escape(clean(exc))}", severity="error", timeout=10)
+    path = _backup_first(app, "re-screened")
+    if path is None:
         return
     app.call_from_thread(app.notify, f"re-screening {job.count} trials; backup written to "
                                      f"{escape(str(path))}", timeout=6)

@@ -112,15 +112,6 @@ def load_view(store, model_id: int) -> ModelView:
                      model.provenance.get("plant_name"))
 
 
-def _driven(model, channel: str) -> set[str]:
-    """Outputs a merged model's channel drives (its identification's excited outputs)."""
-    info = (model.provenance.get("channels") or {}).get(channel) or {}
-    excited = info.get("excited")
-    if excited is None:
-        return set(model.output_names)
-    return {o for o, e in zip(model.output_names, excited, strict=True) if e}
-
-
 def step_panels(store, model) -> tuple[list[StepPanel], str | None]:
     """The held steps of the model's channels against the plant it was identified on.
 
@@ -128,7 +119,7 @@ def step_panels(store, model) -> tuple[list[StepPanel], str | None]:
     be loaded, a step the plant does not survive).
     """
     from lim.core.errors import BadInput
-    from lim.core.model_checks import held_step_response
+    from lim.core.model_checks import held_step_response, step_outputs
     from lim.core.workflow import plant_of
 
     plant = plant_of(store, model.provenance.get("plant_hash"))
@@ -142,10 +133,7 @@ def step_panels(store, model) -> tuple[list[StepPanel], str | None]:
         if ch not in info.channels:
             continue
         cinfo = info.channels[ch]
-        outputs = [j for j, o in enumerate(model.output_names)
-                   if model.excited[j] and o not in cinfo.not_excited]
-        if model.channel is None:
-            outputs = [j for j in outputs if model.output_names[j] in _driven(model, ch)]
+        outputs = step_outputs(model, ch, cinfo)
         if not outputs:
             continue
         horizon = float(max(cinfo.step_times_s))
