@@ -399,10 +399,7 @@ def test_snapshot_model_against_data(snap_compare, snap_app, size):
     assert snap_compare(app, run_before=_to_data, terminal_size=size)
 
 
-def test_rows_beyond_the_first_screenful_follow(db, monkeypatch):
-    from lim.tui.screens import model_board_screen
-
-    monkeypatch.setattr(model_board_screen, "FIRST_ROWS", 2)
+def test_sorted_board_merge_puts_the_cursor_on_the_new_model(db):
     path, info = db
     m = info["models"]
 

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rich.markup import escape
+from textual._context import active_app
 from textual.app import App
 from textual.binding import Binding
 
@@ -41,36 +42,64 @@ def missing_folder(db_path: str | Path) -> Path | None:
     return None if folder.is_dir() else folder
 
 
+def styled_now(factory):
+    """A mode's screen factory whose screen counts as styled with the app's current CSS.
+
+    Textual gives a new screen a CSS generation of -1, so the first switch to a mode
+    re-parses every stylesheet source and restyles every node of the app, twice (about
+    110 ms of the model board's first open). Nothing in the stylesheet changed: widgets
+    style themselves as they mount, new widget CSS is parsed lazily, and a theme change
+    still bumps the app's generation and refreshes every screen. Tested in
+    tests/test_tui_app_fixes.py (the screens' styles match a refreshed app's).
+    """
+
+    def make():
+        screen = factory()
+        app = active_app.get(None)
+        if app is not None and hasattr(screen, "_css_update_count"):
+            screen._css_update_count = app._css_update_count
+        return screen
+
+    make.__name__ = factory.__name__
+    return make
+
+
+@styled_now
 def _home():
     from lim.tui.screens.home_screen import HomeScreen
 
     return HomeScreen()
 
 
+@styled_now
 def _dynamics():
     from lim.tui.screens.dynamics_screen import DynamicsScreen
 
     return DynamicsScreen()
 
 
+@styled_now
 def _sweep():
     from lim.tui.screens.sweep_screen import SweepScreen
 
     return SweepScreen()
 
 
+@styled_now
 def _identify():
     from lim.tui.screens.identify_screen import IdentifyScreen
 
     return IdentifyScreen()
 
 
+@styled_now
 def _models():
     from lim.tui.screens.model_board_screen import ModelBoardScreen
 
     return ModelBoardScreen()
 
 
+@styled_now
 def _mpc():
     from lim.tui.screens.mpc_screen import MpcScreen
 

@@ -36,11 +36,6 @@ from lim.tui.widgets.model_figures import (
 
 MARK = "●"
 
-FIRST_ROWS = 80
-"""Rows put in the table before the first frame (more than a terminal shows); the others
-follow right after it (measuring 200 rows' cells for the column widths doubles the frame)."""
-
-
 class ModelBoardScreen(Screen):
     """Every stored model with its checks: sort, mark two, compare, merge, inspect."""
 
@@ -77,7 +72,6 @@ class ModelBoardScreen(Screen):
         self.horizons: list[str] = []
         self._reload_pending = False
         self._signature: list | None = None
-        self._generation = 0
 
     # -- layout ------------------------------------------------------------------------------
 
@@ -176,28 +170,15 @@ class ModelBoardScreen(Screen):
             self.check_poles(unchecked)
 
     def fill(self, cursor_id: int | None = None) -> None:
-        """Rebuild the table: the first screenful at once, the rest after that frame."""
+        """Rebuild the table, every row at once (rows added after the first frame would
+        make the table measure and paint twice)."""
         table = self.query_one("#board-table", DataTable)
         table.clear()
-        self._generation += 1
-        rows = self.ordered()
-        first = FIRST_ROWS
-        for s in rows[:first]:
+        for s in self.ordered():
             table.add_row(*self.row(s), key=str(s["id"]))
-        if len(rows) > first:
-            self.call_after_refresh(self._fill_rest, self._generation, rows[first:],
-                                    cursor_id)
         self._place_cursor(cursor_id)
         self.show_info()
         self.show_detail()
-
-    def _fill_rest(self, generation: int, rows: list[dict], cursor_id: int | None) -> None:
-        if generation != self._generation:
-            return  # the table was rebuilt since
-        table = self.query_one("#board-table", DataTable)
-        for s in rows:
-            table.add_row(*self.row(s), key=str(s["id"]))
-        self._place_cursor(cursor_id)
 
     def _place_cursor(self, cursor_id: int | None) -> None:
         table = self.query_one("#board-table", DataTable)
