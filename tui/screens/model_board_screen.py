@@ -12,6 +12,9 @@ step response, Bode magnitude and poles.
 
 from __future__ import annotations
 
+import threading
+from concurrent.futures import Future
+
 from rich.markup import escape
 from rich.text import Text
 from textual import on, work
@@ -72,10 +75,12 @@ class ModelBoardScreen(Screen):
         self.horizons: list[str] = []
         self._reload_pending = False
         self._signature: list | None = None
+        self._prefetch: Future | None = None
 
     # -- layout ------------------------------------------------------------------------------
 
     def compose(self) -> ComposeResult:
+        self._start_prefetch()
         yield Header()
         yield Static("", id="board-info")
         yield DataTable(id="board-table", cursor_type="row", zebra_stripes=True)
@@ -87,13 +92,23 @@ class ModelBoardScreen(Screen):
         # the board is read once for them
         if not self._reload_pending:
             self._reload_pending = True
+            self._start_prefetch()
             # after the first frame: Textual restyles and resizes a new screen once more,
             # which would make the table render twice
             self.call_after_refresh(self._resumed)
 
+    def _start_prefetch(self) -> None:
+        """Read the summaries in a thread while Textual builds and styles the screen
+        (SQLite parses the stored JSON without the GIL): the board's first frame waits for
+        whichever takes longer, not for both."""
+        store = self.app.store
+        if store is not None and self._prefetch is None:
+            self._prefetch = in_thread(store.model_summaries)
+
     def _resumed(self) -> None:
         self._reload_pending = False
-        self.reload(keep_cursor=True)
+        pending, self._prefetch = self._prefetch, None
+        self.reload(keep_cursor=True, summaries=pending)
 
     def columns(self) -> list[tuple[str, str]]:
         """(key, label) of the table's columns."""
@@ -140,8 +155,9 @@ class ModelBoardScreen(Screen):
     # -- data --------------------------------------------------------------------------------
 
     def reload(self, keep_cursor: bool = False, force: bool = False,
-               cursor_id: int | None = None) -> None:
-        """Read the summaries; the table is rebuilt only when a model or a check changed.
+               cursor_id: int | None = None, summaries: Future | None = None) -> None:
+        """Read the summaries (or take them from ``summaries``, a read started when the
+        screen was shown); the table is rebuilt only when a model or a check changed.
         The cursor stays on its model (``keep_cursor``) or goes to ``cursor_id``."""
         store = self.app.store
         if store is None:
@@ -149,7 +165,7 @@ class ModelBoardScreen(Screen):
         table = self.query_one("#board-table", DataTable)
         current = cursor_id if cursor_id is not None else (
             self.current_id() if keep_cursor else None)
-        summaries = store.model_summaries()
+        summaries = summaries.result() if summaries is not None else store.model_summaries()
         signature = [(s["id"], s["created_at"], [(c["label"], c["created_at"])
                                                  for c in s["checks"]]) for s in summaries]
         if signature == self._signature and table.columns and not force:
@@ -379,6 +395,20 @@ class ModelBoardScreen(Screen):
         self.reload(cursor_id=msg.model_id)
         self.notify(escape(msg.text), timeout=6)
         self.show_info(escape(msg.text))
+
+
+def in_thread(fn) -> Future:
+    """``fn()`` started now in a daemon thread; its result (or its error) in the future."""
+    future: Future = Future()
+
+    def run() -> None:
+        try:
+            future.set_result(fn())
+        except BaseException as exc:  # re-raised where the result is taken
+            future.set_exception(exc)
+
+    threading.Thread(target=run, name="board-prefetch", daemon=True).start()
+    return future
 
 
 def merge_ids(summaries: list[dict]) -> tuple[dict | None, str | None]:
