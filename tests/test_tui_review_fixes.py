@@ -103,8 +103,7 @@ async def _small_signals(db):
         assert "off scale" in title or "off)" in title
         # the criteria table says which bound failed
         table = review.query_one("#criteria")
-        marks = {str(table.get_row_at(i)[1]): str(table.get_row_at(i)[0])
-                 for i in range(table.row_count)}
+        marks = {row[1]: row[0] for row in table.rows}
         assert marks["max_abs_dy"] == "✘ below" and marks["max_abs_dpsi"] == "✘ above"
         assert marks["max_abs_dx"] == "✔"
         assert "max_abs_dy below 0.5" in plain(review.query_one("#trial-info"))

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import math
 
+from rich.cells import cell_len
 from rich.text import Text
-from textual.widgets import DataTable
+from textual.containers import VerticalScroll
+from textual.widgets import Static
 
 from lim.core.usertext import clean
 
@@ -45,28 +47,52 @@ def bound_text(c) -> str:
     return "" if c.passed else "not measured"
 
 
-class CriteriaTable(DataTable):
-    """One row per criterion of a :class:`lim.core.verdict.Verdict`."""
+class CriteriaTable(VerticalScroll):
+    """One line per criterion of a :class:`lim.core.verdict.Verdict`: result, name, value,
+    limit, in aligned columns under a header; scrolls when there are more than fit.
 
-    def on_mount(self) -> None:
-        self.cursor_type = "row"
-        self.zebra_stripes = True
-        # the result first: at 80 columns the limit text may be cut, never pass/fail
-        self.add_column("", key="result")
-        self.add_column("criterion", key="name")
-        self.add_column("value", key="value")
-        self.add_column("limit", key="limit")
+    Drawn as one text, not a :class:`~textual.widgets.DataTable`: a DataTable renders each
+    cell through its own padding and style pass, a third of the review's redraw from trial
+    to trial; this table has nothing to select, only to read.
+    """
+
+    HEADER = ("", "criterion", "value", "limit")
+
+    def __init__(self, *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self.rows: list[tuple[str, str, str, str]] = []
+        """The lines shown, as plain text (result, criterion, value, limit)."""
+
+    def compose(self):
+        yield Static(id=f"{self.id or 'criteria'}-body")
+
+    @property
+    def row_count(self) -> int:
+        return len(self.rows)
 
     def show_verdict(self, verdict) -> None:
-        self.clear()
+        rows: list[tuple[tuple[str, str, str, str], str]] = []
         if verdict.failure:
-            self.add_row(Text("✘", style="bold red"), "not screened", "-",
-                         Text(clean(verdict.failure), style="red"))
+            rows.append((("✘", "not screened", "-", clean(verdict.failure)), "red"))
         for c in verdict.criteria:
-            if c.passed:
-                mark = Text("✔", style="bold green")
-            else:
-                mark = Text("✘ " + (c.failed_bound or "?"), style="bold red")
-            name = Text(clean(c.name), style="" if c.passed else "red")
-            self.add_row(mark, name, Text(value_text(c.value, clean(c.unit))),
-                         Text(limit_text(c)))
+            mark = "✔" if c.passed else "✘ " + (c.failed_bound or "?")
+            rows.append(((mark, clean(c.name), value_text(c.value, clean(c.unit)),
+                          limit_text(c)), "" if c.passed else "red"))
+        self.rows = [r for r, _ in rows]
+        widths = [max([cell_len(h)] + [cell_len(r[k]) for r in self.rows])
+                  for k, h in enumerate(self.HEADER)]
+        text = Text(no_wrap=True, overflow="ellipsis")
+        text.append(" " + " " * widths[0] + " " + _line(self.HEADER[1:], widths[1:], lead=""),
+                    style="bold")
+        for cells, style in rows:
+            text.append("\n")
+            mark_style = "bold green" if cells[0] == "✔" else "bold red"
+            text.append(" " + cells[0].ljust(widths[0]) + " ", style=mark_style)
+            text.append(_line(cells[1:], widths[1:], lead=""), style=style)
+        self.query_one(Static).update(text)
+
+
+def _line(cells, widths, lead: str = " ") -> str:
+    """Cells padded to their column's width, one space either side (as a table's)."""
+    return lead + " ".join(" " + c + " " * (w - cell_len(c)) for c, w in zip(
+        cells, widths, strict=True)).rstrip()
