@@ -12,7 +12,7 @@ import math
 from rich.cells import cell_len
 from rich.text import Text
 from textual.containers import VerticalScroll
-from textual.widgets import Static
+from textual.widget import Widget
 
 from lim.core.usertext import clean
 
@@ -64,7 +64,7 @@ class CriteriaTable(VerticalScroll):
         """The lines shown, as plain text (result, criterion, value, limit)."""
 
     def compose(self):
-        yield Static(id=f"{self.id or 'criteria'}-body")
+        yield CriteriaLines(id=f"{self.id or 'criteria'}-body")
 
     @property
     def row_count(self) -> int:
@@ -89,7 +89,30 @@ class CriteriaTable(VerticalScroll):
             mark_style = "bold green" if cells[0] == "✔" else "bold red"
             text.append(" " + cells[0].ljust(widths[0]) + " ", style=mark_style)
             text.append(_line(cells[1:], widths[1:], lead=""), style=style)
-        self.query_one(Static).update(text)
+        self.query_one(CriteriaLines).show(text, len(rows) + 1)
+
+
+class CriteriaLines(Widget):
+    """The criteria's text. A new trial repaints it; the screen is laid out again only
+    when the number of lines changes (``Static.update`` re-lays the whole review out,
+    plots included, on every trial)."""
+
+    def __init__(self, *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self._text = Text()
+        self._lines = 0
+
+    def show(self, text: Text, lines: int) -> None:
+        self._text = text
+        relayout = lines != self._lines
+        self._lines = lines
+        self.refresh(layout=relayout)
+
+    def render(self) -> Text:
+        return self._text
+
+    def get_content_height(self, container, viewport, width: int) -> int:
+        return self._lines
 
 
 def _line(cells, widths, lead: str = " ") -> str:
