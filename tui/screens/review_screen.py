@@ -30,6 +30,7 @@ from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
+from textual.content import Content
 from textual.screen import Screen
 from textual.widgets import Header, Static
 from textual_plotext import PlotextPlot
@@ -72,7 +73,7 @@ class ReviewPlot(PlotextPlot):
     _prebuilt: tuple | None = None
 
     def use_prebuilt(self, built: tuple | None) -> None:
-        """``built`` = ((width, height), theme, Text) from :meth:`ReviewScreen._build_ahead`."""
+        """``built`` = ((width, height), theme, Content) from :meth:`ReviewScreen._build_ahead`."""
         self._prebuilt = built
 
     def render(self):
@@ -224,7 +225,7 @@ class ReviewScreen(Screen):
         asked for (the analyst looks at a trial far longer than this takes)."""
         from textual_plotext.plot import Plot
 
-        store = self.app.store
+        store, console = self.app.store, self.app.console
         for trial_id in ids:
             if store is None:
                 return
@@ -244,7 +245,9 @@ class ReviewScreen(Screen):
                 plot.plotsize(w, h)
                 plot._set_size(w, h)
                 plot.theme(plotext_theme)
-                self._prebuilt[(wid, key)] = ((w, h), theme, Text.from_ansi(plot.build()))
+                # converted to Textual's Content here too, not on the key press
+                picture = Content.from_rich_text(Text.from_ansi(plot.build()), console)
+                self._prebuilt[(wid, key)] = ((w, h), theme, picture)
             try:
                 while len(self._prebuilt) > 4 * 8:  # about four trials' plots
                     self._prebuilt.pop(next(iter(self._prebuilt)), None)
