@@ -413,6 +413,7 @@ def test_plots_built_ahead_for_the_next_trial_are_what_it_would_draw(db):
 
 
 async def _built_ahead(db):
+    from textual.content import Content
     from textual_plotext import PlotextPlot
 
     app = LimApp(db, reviewer="anna")
@@ -429,6 +430,8 @@ async def _built_ahead(db):
             if widget._prebuilt is not None:
                 used += 1
                 ahead = widget.render()
-                fresh = PlotextPlot.render(widget)
+                assert widget._pending_draw is not None  # the figure waits until needed
+                widget._pending_draw(widget.plt)  # what a render at another size would draw
+                fresh = Content.from_rich_text(PlotextPlot.render(widget), app.console)
                 assert ahead.plain == fresh.plain and ahead.spans == fresh.spans, plot_id
         assert used == 5

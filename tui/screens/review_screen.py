@@ -67,22 +67,29 @@ class ReviewPlot(PlotextPlot):
 
     A picture built ahead (in the read-ahead thread, for the neighbours of the trial shown)
     is rendered as is, while the plot's size and theme are those it was built for; the
-    figure itself always holds the same data, so any other render draws the same.
+    figure gets the same data (``draw``) only when another render needs it, so any other
+    render draws the same.
     """
 
     _prebuilt: tuple | None = None
+    _pending_draw = None
 
-    def use_prebuilt(self, built: tuple | None) -> None:
-        """``built`` = ((width, height), theme, Content) from :meth:`ReviewScreen._build_ahead`."""
+    def use_prebuilt(self, built: tuple | None, draw=None) -> None:
+        """``built`` = ((width, height), theme, Content) from the read-ahead, with ``draw``
+        (what sets the figure's data), or ``None`` once the figure has its data."""
         self._prebuilt = built
+        self._pending_draw = draw if built is not None else None
 
     def render(self):
         built = self._prebuilt
         if built is not None:
-            size, theme, text = built
+            size, theme, picture = built
             if size == (self.size.width, self.size.height) and theme == self.app.theme:
-                return text
+                return picture
             self._prebuilt = None
+        if self._pending_draw is not None:
+            draw, self._pending_draw = self._pending_draw, None
+            draw(self.plt)
         return super().render()
 
     def on_resize(self) -> None:
@@ -241,13 +248,13 @@ class ReviewScreen(Screen):
                     continue
                 w, h = key[-2], key[-1]
                 plot = Plot()
-                draw(plot)
+                span = draw(plot)
                 plot.plotsize(w, h)
                 plot._set_size(w, h)
                 plot.theme(plotext_theme)
                 # converted to Textual's Content here too, not on the key press
                 picture = Content.from_rich_text(Text.from_ansi(plot.build()), console)
-                self._prebuilt[(wid, key)] = ((w, h), theme, picture)
+                self._prebuilt[(wid, key)] = ((w, h), theme, picture, span)
             try:
                 while len(self._prebuilt) > 4 * 8:  # about four trials' plots
                     self._prebuilt.pop(next(iter(self._prebuilt)), None)
@@ -387,10 +394,15 @@ class ReviewScreen(Screen):
             if self._drawn.get(wid) == key:
                 continue
             widget = self.query_one(f"#{wid}", ReviewPlot)
-            span = draw(widget.plt)  # sets the figure's data (cheap); built on render
+            built = self._prebuilt.pop((wid, key), None)
+            if built is not None:  # the picture is ready: the figure's data only if needed
+                span = built[3]
+                widget.use_prebuilt(built[:3], draw)
+            else:
+                span = draw(widget.plt)  # sets the figure's data; built on render
+                widget.use_prebuilt(None)
             if span is not None:
                 self.spans[wid] = span
-            widget.use_prebuilt(self._prebuilt.pop((wid, key), None))
             self._drawn[wid] = key
             widget.refresh()
 
