@@ -520,3 +520,37 @@ def test_snapshot_home(snap_compare, snap_app, size):
 def test_snapshot_sweep(snap_compare, snap_app, size):
     # the map of make_db's cells (two partial), the form focused on the channel
     assert snap_compare(snap_app, press=["s"], terminal_size=size)
+
+
+def test_a_database_damaged_while_in_use_ends_with_one_line_not_a_traceback(db, capsys):
+    """The file turns unreadable after the app opened it: the next read that fails ends
+    lim-tui with the store's one-line message and exit code 2 (as lim-core), nothing
+    re-raised; the decision made before it is stored."""
+    from lim.data import Store
+    from lim.data.errors import CorruptDatabase
+
+    async def flow():
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(120, 40)) as pilot:
+            await pilot.pause()
+            app.store.decide(1, "approve", "anna")
+
+            def damaged(*_a, **_k):
+                raise CorruptDatabase(f"{db}: database disk image is malformed")
+
+            app.store.count_by_channel = damaged
+            app.simulate_key("x")  # clear the filters: the trials screen reads again
+            for _ in range(200):
+                if app.return_code is not None:
+                    break
+                await asyncio.sleep(0.02)
+        return app
+
+    app = asyncio.run(flow())
+    assert app.return_code == 2
+    message = " ".join(capsys.readouterr().err.split())
+    assert message.startswith("lim-tui: ") and "malformed" in message
+    assert "lim-core check --full" in message
+    assert "Traceback" not in message
+    with Store.open(db, create=False) as store:
+        assert store.get_trial(1).decision == "approve"

@@ -445,3 +445,22 @@ class LimApp(App):
             screen.cancel_sweep()
         if self.store is not None:
             self.store.close()
+
+    def _handle_exception(self, error: Exception) -> None:
+        """A store error no screen caught (the database damaged or locked while in use):
+        one line and exit code 2 (1 for a lock), as ``lim-core`` reports it, not a
+        traceback. Every decision was committed as it was made, so nothing is lost; other
+        errors are Textual's (a traceback: a bug to report)."""
+        from lim.core.errors import BadInput, LimError
+
+        cause = getattr(error, "error", error)  # a failed worker carries its error
+        if not isinstance(cause, LimError):
+            super()._handle_exception(error)
+            return
+        code = 2 if isinstance(cause, BadInput) else 1
+        text = clean(cause)
+        if str(self.db_path) not in text:
+            text = f"{self.db_path}: {text}"
+        self.exit(return_code=code,
+                  message=f"lim-tui: {text} (every decision made before this was stored; "
+                          "lim-core check --full lists what is damaged)")
