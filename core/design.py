@@ -35,7 +35,8 @@ to the input signal deviations for each channel". This module is that procedure,
      30 s, the robot's channels their declared 1, 2, 5, 10 s (``lim.core.plants.robot_design``).
 4. **Ranking** (:func:`design_channel`): every admissible cell is simulated with ``seeds``
    seeds and screened; the cell's *acceptance* (with its Wilson 95 % interval) is the share
-   accepted. A model is identified from the cell's accepted trials
+   accepted. A model is identified from the cell's accepted trials *as measured in the
+   plant's design disturbance* (below)
    (:func:`lim.core.identification.identify_channel_model`, structured, a small fixed order)
    and checked (:func:`lim.core.model_checks.check_model`: from rest, 60 s ahead, poles, held
    steps against the plant) on one common check set: the accepted trials of a second seed
@@ -46,6 +47,25 @@ to the input signal deviations for each channel". This module is that procedure,
    pooled from-rest fit [%] (0 when the cell gives no model: fewer than
    :data:`MIN_MODEL_TRIALS` accepted trials, or an identification error); cells are ranked by
    score, then acceptance.
+
+   **Why a disturbance.** The paper's stds are large enough to stand out: a small std's
+   response is small beside what else moves the ship (its signal-to-noise), so its data
+   teach a model less. On the calm simulated plant nothing but the plant's small
+   nonlinearity limits a model, and a model from std 0.3 of the ship's n fits the check set
+   as well as one from std 1 (96-97 % each, seed blocks 0, 1000, 5000): the calm fit cannot
+   tell stds apart, and the ranking falls to the acceptance, which the shape criteria decide
+   alike for every std (about 25 % at 10-20 s). So each accepted trial is simulated again
+   with the same input in the plant's *design environment*
+   (:meth:`lim.core.plant.Plant.design_environment`, one of its
+   :meth:`~lim.core.plant.Plant.environments`; the ship's wind gusts), and the cell's model
+   is identified from those outputs, then checked against the *calm* check set and plant
+   (the dynamics a LIM should have); the identification takes a constant drift per trial
+   as a nuisance there (``drift``, as ``lim-core batch`` does under a mean wind or a current),
+   so what is left is the random part, the noise. Acceptance stays the calm screening (the paper's
+   criteria on the plant as modelled). The disturbance is seeded by the trial, so the k-th
+   trial of every cell meets the same gusts (common random numbers: cells differ by their
+   input only). ``environment="calm"`` (or a plant that declares none) ranks on the calm
+   fit.
 
 Everything is seeded (trial ``k`` of a cell has seed ``first_seed + k``); the same call gives
 the same result. Nothing here prints; progress goes to a callback.
@@ -579,6 +599,9 @@ class DesignResult:
         ``first_seed + CHECK_SEED_OFFSET``.
     check_trials : int
         Trials in the common check set.
+    environment : str
+        Where the cells' models were identified from: a key of the plant's
+        :meth:`~lim.core.plant.Plant.environments`, or ``"calm"``.
     order : int
         Rate order of the cells' models.
     elapsed_s : float
@@ -595,6 +618,7 @@ class DesignResult:
     order: int
     elapsed_s: float
     stored_ids: list[int] = field(default_factory=list)
+    environment: str = "calm"
 
     @property
     def ranked(self) -> list[DesignCell]:
@@ -609,7 +633,8 @@ class DesignResult:
         return {"channel": self.grid.channel, "grid": self.grid.to_dict(),
                 "cells": [c.to_dict() for c in self.cells], "seeds": self.seeds,
                 "first_seed": self.first_seed, "check_seed_offset": CHECK_SEED_OFFSET,
-                "check_trials": self.check_trials, "order": self.order,
+                "check_trials": self.check_trials, "environment": self.environment,
+                "order": self.order,
                 "elapsed_s": self.elapsed_s, "stored_ids": list(self.stored_ids)}
 
 
@@ -618,8 +643,8 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
                    periods_s: Sequence[float] | None = None,
                    criteria: CriteriaConfig | None = None, duration_s: float | None = None,
                    dt_s: float = 0.1, ts_s: float = 1.0, order: int | None = None,
-                   signal: str = "blwn", sink=None, campaign_id: int | None = None,
-                   plant_ref: str | None = None,
+                   signal: str = "blwn", environment: str | None = None, sink=None,
+                   campaign_id: int | None = None, plant_ref: str | None = None,
                    progress: Callable[[int, int, str], None] | None = None) -> DesignResult:
     """Propose a channel's grid from its dynamics, sweep it and rank the cells.
 
@@ -639,6 +664,11 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
         Rate order of the cells' models (default: the channel's declared order, else 2).
     signal : str
         Input kind (``blwn``, ``rbs``, ``prbs``).
+    environment : str, optional
+        The disturbance the cells' models are identified in (module docstring, step 4): a
+        key of the plant's :meth:`~lim.core.plant.Plant.environments` or ``"calm"``;
+        default the plant's :meth:`~lim.core.plant.Plant.design_environment` (calm when it
+        declares none). Acceptance, the check set and the stored trials are always calm.
     sink : TrialSink, optional
         Where to store the cells' trials (:class:`lim.core.sweep.TrialSink`; the store);
         trials already stored are not stored twice. ``None``: nothing is stored.
@@ -656,8 +686,9 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
     Raises
     ------
     BadInput
-        Bad options (unknown channel, ``seeds`` < 1, ...) or a plant whose analysis gives no
-        bound. LimError: a run diverged during the analysis.
+        Bad options (unknown channel, ``seeds`` < 1, an environment the plant does not
+        declare, ...) or a plant whose analysis gives no bound. LimError: a run diverged
+        during the analysis.
     """
     from lim.core.identification import ChannelTrial, identify_channel_model
     from lim.core.screening import screen_results
@@ -676,6 +707,7 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
     if int(order) != order or order < 1:
         raise BadInput(f"order: must be a whole number >= 1, got {order!r}")
     criteria = criteria or load_criteria(None, info)
+    env_name, env_plant = design_environment(plant, environment)
     grid = propose_grid(plant, channel, stds, periods_s, criteria, duration_s, dt_s, ts_s)
     cells = [DesignCell(c.std, c.period_s, c.admissible, c.reason) for c in grid.cells]
     swept = [c for c in cells if c.admissible]
@@ -706,22 +738,31 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
         pick = np.linspace(0, len(check) - 1, CHECK_TRIALS_MAX).round().astype(int)
         check = [check[i] for i in pick]
     checker = _Checker(check, plant, info, channel, dt_s)
+    accepted = [k for k in range(n_est) if results[k].ok and verdicts[k].passed]
+    measured = {k: results[k] for k in accepted}  # trial -> its outputs as identified from
+    if env_plant is not None and accepted:  # the same inputs in the design environment
+        again = simulate_trials(env_plant, [est_specs[k] for k in accepted])
+        measured = {k: (r if r.ok else None) for k, r in zip(accepted, again, strict=True)}
     for i, cell in enumerate(swept):
         members = range(i * seeds, (i + 1) * seeds)
         cell.trials = seeds
-        ok = [k for k in members if results[k].ok and verdicts[k].passed]
-        cell.accepted = len(ok)
+        accepted_here = [k for k in members if results[k].ok and verdicts[k].passed]
+        cell.accepted = len(accepted_here)
+        ok = [k for k in accepted_here if measured[k] is not None]
         cell.wilson = wilson_interval(cell.accepted, cell.trials)
         if not check:
             cell.note = "no check trial was accepted: no model checked"
         elif len(ok) < MIN_MODEL_TRIALS:
-            cell.note = f"{len(ok)} accepted trial(s): too few for a model"
+            cell.note = (f"{len(ok)} accepted trial(s)"
+                         + (f" that ran in {env_name}" if len(ok) < cell.accepted else "")
+                         + ": too few for a model")
         else:
-            trials = [ChannelTrial(k, results[k].du, results[k].dy, results[k].ua, True)
+            trials = [ChannelTrial(k, measured[k].du, measured[k].dy, measured[k].ua, True)
                       for k in ok]
             try:
                 model = identify_channel_model(trials, info, channel, dt_s=dt_s, ts_s=ts_s,
-                                               order=int(order), holdout_every=0)
+                                               order=int(order), holdout_every=0,
+                                               drift=env_plant is not None)
                 cell.model = checker.check(model)
             except LimError as exc:
                 cell.note = f"no model: {exc}"
@@ -737,7 +778,42 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
         c.rank = r
     rest = [c for c in cells if not c.admissible]
     return DesignResult(grid, order_key + rest, seeds, int(first_seed), len(check), int(order),
-                        time.perf_counter() - t0, stored)
+                        time.perf_counter() - t0, stored, env_name)
+
+
+def design_environment(plant: Plant, name: str | None = None) -> tuple[str, Plant | None]:
+    """The environment the design identifies its cells' models in, and the plant in it.
+
+    Parameters
+    ----------
+    plant : Plant
+    name : str, optional
+        ``"calm"``, a key of the plant's :meth:`~lim.core.plant.Plant.environments`, or
+        ``None`` for the plant's :meth:`~lim.core.plant.Plant.design_environment`.
+
+    Returns
+    -------
+    name : str
+        ``"calm"`` or the environment's key.
+    plant : Plant or None
+        The plant in that environment; ``None`` for calm (the plant itself).
+
+    Raises
+    ------
+    BadInput
+        An environment the plant does not declare (the message names ``environment`` and
+        lists those it does).
+    """
+    if name is None:
+        name = plant.design_environment() or "calm"
+    if name == "calm":
+        return "calm", None
+    presets = plant.environments()
+    if name not in presets:
+        known = ", ".join(["calm", *presets])
+        raise BadInput(f"environment: plant {plant.name!r} has no environment {name!r} "
+                       f"(known: {known})")
+    return name, plant.with_parameters(**presets[name].get("parameters", {}))
 
 
 class _Checker:

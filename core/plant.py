@@ -302,6 +302,15 @@ class Plant(ABC):
         by itself); default none."""
         return {}
 
+    def design_environment(self) -> str | None:
+        """The disturbance (a key of :meth:`environments`) in which ``lim-core design``
+        identifies the models it ranks its cells by: the random disturbance a response must
+        stand out from, so that a small input std, whose response is small beside it, gives
+        a worse model (the design's signal-to-noise; :mod:`lim.core.design`). ``None``
+        (default): the calm plant, where nothing but the plant's nonlinearity limits a
+        model."""
+        return None
+
     def external_forces(self, seed: int, n_steps: int, dt_s: float) -> np.ndarray | None:
         """The environment's external forces over a trial of ``seed`` (e.g. wind), held over
         each step, shape (n_steps, n_force), or ``None`` when the plant has none (default).

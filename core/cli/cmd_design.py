@@ -19,8 +19,10 @@ def add_parser(sub, parents) -> None:
                                    "switch that keeps every limited deviation within its "
                                    "limit), sweep the admissible cells with a few seeds and "
                                    "rank them by acceptance and by the model checks of the "
-                                   "models they give. Nothing is stored unless --db is given "
-                                   "($LIM_DB is not used).")
+                                   "models they give, identified from the accepted trials "
+                                   "as measured in the plant's design disturbance (the "
+                                   "ship's wind gusts; --environment). Nothing is "
+                                   "stored unless --db is given ($LIM_DB is not used).")
     p.add_argument("--channel", required=True, help="the channel (an input of the plant)")
     p.add_argument("--seeds", type=whole_number("--seeds", 1, 10_000), default=20,
                    help="seeds per cell (default 20)")
@@ -39,6 +41,10 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn",
                    help="input kind of the swept trials (default blwn)")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
+    p.add_argument("--environment", metavar="NAME",
+                   help="disturbance the cells' models are identified in: calm or one of the "
+                        "plant's environments (default: the plant's design environment, the "
+                        "ship's gusts; acceptance and the check set stay calm)")
     p.add_argument("--top", type=whole_number("--top", 1, 10_000), default=15,
                    help="ranked cells shown (default 15; --json lists every cell)")
     p.set_defaults(handler=run)
@@ -46,7 +52,8 @@ def add_parser(sub, parents) -> None:
 
 def run(args, out) -> dict:
     from lim.core.cli.progress import progress_bar
-    from lim.core.design import design_channel
+    from lim.core.design import design_channel, design_environment
+    from lim.core.errors import BadInput
     from lim.core.plant import load_plant
     from lim.core.screening import load_criteria
 
@@ -54,10 +61,14 @@ def run(args, out) -> dict:
     info = plant.info()
     info.check_channel(args.channel, combined=False)
     criteria = load_criteria(args.criteria, info)
+    try:
+        environment, _ = design_environment(plant, args.environment)
+    except BadInput as exc:
+        raise BadInput(f"--environment: {str(exc).split(': ', 1)[1]}") from None
     options = dict(seeds=args.seeds, first_seed=args.first_seed, stds=args.std,
                    periods_s=args.period, criteria=criteria, duration_s=args.duration,
                    dt_s=args.dt, order=args.order, signal=args.signal,
-                   plant_ref=args.plant)
+                   environment=environment, plant_ref=args.plant)
     if args.db is None:
         with progress_bar(f"design {args.channel}") as update:
             result = design_channel(plant, args.channel, progress=update, **options)
@@ -118,7 +129,8 @@ def _render(console, doc: dict, top: int) -> None:
                   caption=f"acc: accepted/trials, 95 %: its Wilson interval [%]; rest, "
                           f"{_horizon(ranked)}: fits [%] of {'/'.join(outs) or '-'} from rest "
                           f"and {_horizon(ranked)} ahead on {doc['check_trials']} accepted "
-                          f"trials of other seeds; step: worst held-step error [%]")
+                          f"trials of other seeds (calm) of models identified "
+                          f"{_where(doc['environment'])}; step: worst held-step error [%]")
     for col in ("#", "std", "T (s)", "acc", "95 %", "rest", _horizon(ranked), "step",
                 "score"):
         table.add_column(col, justify="right", no_wrap=True)
@@ -147,6 +159,10 @@ def _render(console, doc: dict, top: int) -> None:
     stored = (f"stored {len(doc['stored_ids'])} trials in campaign {doc['campaign_id']}"
               if doc["stored"] else "nothing stored (give --db to keep the trials)")
     console.print(f"{stored}; {doc['elapsed_s']:.1f} s")
+
+
+def _where(environment: str) -> str:
+    return "on the calm plant" if environment == "calm" else f"in {shown(environment)}"
 
 
 def _horizon(ranked) -> str:

@@ -432,6 +432,14 @@ class LngCarrier(Plant):
                     "description": "noise, current and gusts together"},
         }
 
+    def design_environment(self) -> str | None:
+        """``"gusts"``: the wind's random force on the hull (Gauss-Markov and discrete gusts,
+        :meth:`environments`) is the disturbance a small response drowns in. Measurement
+        noise (GPS 0.02 m) is too small beside the deviations the criteria ask for (0.5 m
+        and more) to tell stds apart, and a current is a steady drift, not noise; both stay
+        out."""
+        return "gusts"
+
     def wind_model(self, seed: int):
         """The wind of a trial of ``seed`` (:class:`lim.core.environment.WindModel`) on the
         reference track (heading 0 at the operating speed)."""
