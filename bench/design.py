@@ -9,12 +9,15 @@ grid's periods, the top cells, and how well the ranking recovers Table 1:
 
 * ``period``: of the k ranked cells whose period lies in Table 1's range (n 10-30 s,
   delta 1-5 s), how many are among the top k;
-* ``box``: the same for Table 1's box (period range and std range: n 0.6-1, delta 1.5-5);
-* the best rank of a cell outside the period range.
+* ``std``: the same for Table 1's std range (n 0.6-1, delta 1.5-5);
+* ``box``: the same for Table 1's box (period range and std range);
+* the best rank of a cell outside the period range and of one outside the std range.
 
-Usage: ``python bench/design.py [--blocks 0,1000,5000] [--seeds 20] [--json]``
-(seed blocks 0 and 1000 were looked at while choosing the score and the default seeds;
-5000 was not). Target: every run under 30 s, every contrast period rejected.
+Usage: ``python bench/design.py [--blocks 0,1000,5000] [--seeds 20] [--environment NAME]
+[--json]``. Seed blocks 0 and 1000 were looked at while choosing the score and the default
+seeds, block 0 while choosing the design disturbance (the plant's gusts, drift as nuisance);
+1000 and 5000 were looked at with it before it was kept, 2000, 3000 and 7000 were not.
+Target: every run under 30 s, every contrast period rejected.
 """
 
 from __future__ import annotations
@@ -30,10 +33,13 @@ TABLE1 = {"n": ((0.6, 1.0), (10.0, 30.0)), "delta": ((1.5, 5.0), (1.0, 5.0))}
 CONTRAST = {"n": (2.0, 5.0), "delta": (0.5,)}
 
 
-def one_run(channel: str, block: int, seeds: int, periods: list[float]) -> dict:
+def one_run(channel: str, block: int, seeds: int, periods: list[float],
+            environment: str | None = None) -> dict:
     argv = [sys.executable, "-m", "lim.core.cli.main", "design", "--channel", channel,
             "--seeds", str(seeds), "--first-seed", str(block), "--json",
             "--period", ",".join(f"{p:g}" for p in periods)]
+    if environment:
+        argv += ["--environment", environment]
     with tempfile.TemporaryDirectory() as folder:
         t0 = time.perf_counter()
         proc = subprocess.run(argv, cwd=folder, capture_output=True, text=True, timeout=600)
@@ -45,9 +51,12 @@ def one_run(channel: str, block: int, seeds: int, periods: list[float]) -> dict:
     ranked = [c for c in doc["cells"] if c["rank"] is not None]
     in_p = [c for c in ranked if p0 <= c["period_s"] <= p1]
     in_box = [c for c in in_p if s0 <= c["std"] <= s1]
+    in_s = [c for c in ranked if s0 <= c["std"] <= s1]
     top_p = ranked[:len(in_p)]
     top_box = ranked[:len(in_box)]
+    top_s = ranked[:len(in_s)]
     outside = [c["rank"] for c in ranked if not p0 <= c["period_s"] <= p1]
+    outside_s = [c["rank"] for c in ranked if not s0 <= c["std"] <= s1]
     contrast = [c for c in doc["cells"] if c["period_s"] in CONTRAST[channel]]
     g = doc["grid"]
     return {"channel": channel, "block": block, "seeds": seeds, "wall_s": wall,
@@ -56,14 +65,17 @@ def one_run(channel: str, block: int, seeds: int, periods: list[float]) -> dict:
             "stds": g["stds"], "periods_s": g["periods_s"],
             "default_periods_s": g["default_periods_s"],
             "period_recovery": f"{sum(p0 <= c['period_s'] <= p1 for c in top_p)}/{len(in_p)}",
+            "std_recovery": f"{sum(s0 <= c['std'] <= s1 for c in top_s)}/{len(in_s)}",
             "box_recovery": f"{sum(c in in_box for c in top_box)}/{len(in_box)}",
             "best_rank_outside": min(outside) if outside else None,
+            "best_rank_outside_std": min(outside_s) if outside_s else None,
+            "environment": doc["environment"],
             "ranked": len(ranked),
             "contrast_rejected": all(c["rank"] is None and c["trials"] == 0 for c in contrast)
             and len(contrast) == len(CONTRAST[channel]) * len(g["stds"]),
             "top": [{"rank": c["rank"], "std": c["std"], "period_s": c["period_s"],
                      "accepted": f"{c['accepted']}/{c['trials']}", "fit_pct": c["fit_pct"],
-                     "score": c["score"]} for c in ranked[:8]]}
+                     "score": c["score"]} for c in ranked[:12]]}
 
 
 def main() -> None:
@@ -71,6 +83,8 @@ def main() -> None:
     ap.add_argument("--blocks", default="0", help="first seeds, comma separated")
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--channels", default="n,delta")
+    ap.add_argument("--environment", help="lim-core design --environment (default: the "
+                                          "plant's design environment)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     from lim.core.design import propose_grid
@@ -82,15 +96,17 @@ def main() -> None:
         proposed = list(propose_grid(plant, channel).periods_s)
         periods = sorted(set(proposed) | set(CONTRAST[channel]))
         for block in (int(b) for b in args.blocks.split(",")):
-            run = one_run(channel, block, args.seeds, periods)
+            run = one_run(channel, block, args.seeds, periods, args.environment)
             runs.append(run)
             if not args.json:
                 print(f"{channel} block {block}: {run['wall_s']:.1f} s wall "
-                      f"({run['elapsed_s']:.1f} s design), delay {run['delay_s']:g} s, "
+                      f"({run['elapsed_s']:.1f} s design, models in {run['environment']}), "
+                      f"delay {run['delay_s']:g} s, "
                       f"bounds {run['bounds']}, default periods {run['default_periods_s']}")
-                print(f"  Table 1 recovered: period {run['period_recovery']}, box "
-                      f"{run['box_recovery']}; best rank outside the periods "
-                      f"{run['best_rank_outside']} of {run['ranked']}; contrast periods "
+                print(f"  Table 1 recovered: period {run['period_recovery']}, std "
+                      f"{run['std_recovery']}, box {run['box_recovery']}; best rank outside "
+                      f"the periods {run['best_rank_outside']}, outside the stds "
+                      f"{run['best_rank_outside_std']} of {run['ranked']}; contrast periods "
                       f"{list(CONTRAST[channel])} rejected: {run['contrast_rejected']}")
                 print("  top: " + "; ".join(f"#{c['rank']} {c['std']:g} x {c['period_s']:g} s "
                                            f"{c['accepted']}" for c in run["top"]))

@@ -908,13 +908,18 @@ class PeriodWarning:
         longest period could not be checked).
     delay_s : float
     stds : tuple of float
-        The stds whose bound the period exceeds (``above_bound``).
+        The stds the period is outside the range of: every std of the sweep
+        (``below_delay``), those whose bound it exceeds (``above_bound``), those without a
+        bound (``no_bound``).
     bounds_s : tuple of float
-        Those bounds [s].
+        The bounds of ``stds`` [s] (``above_bound``).
     output : str or None
         The deviation that bounds the tightest of them.
     limit : float or None
         Its limit (its unit).
+    admissible : tuple of (float, float or None)
+        ``(std, bound_s)`` of every std of the sweep: its admissible range is
+        ``delay_s .. bound_s`` (``None``: no bound found).
     """
 
     channel: str
@@ -925,33 +930,48 @@ class PeriodWarning:
     bounds_s: tuple[float, ...] = ()
     output: str | None = None
     limit: float | None = None
+    admissible: tuple[tuple[float, float | None], ...] = ()
+
+    def _ranges(self, stds: Sequence[float] | None = None) -> str:
+        keep = [(s, b) for s, b in self.admissible if stds is None or s in stds]
+        return ", ".join(f"{self.delay_s:g}-{b:g} s at std {s:g}" if b is not None
+                         else f"from {self.delay_s:g} s at std {s:g} (no bound)"
+                         for s, b in keep)
 
     @property
     def message(self) -> str:
+        """One line: the channel, the period, the std(s) and the admissible range."""
+        stds = ", ".join(f"{s:g}" for s in self.stds)
         if self.kind == "no_bound":
-            return (f"channel {self.channel}: no admissible bound at std "
-                    f"{', '.join(f'{s:g}' for s in self.stds)} (no limited deviation leaves "
-                    "its limit within the analysis run); period "
-                    f"{self.period_s:g} s is checked against the delay only")
+            return (f"channel {self.channel}: no admissible bound at std {stds} (no limited "
+                    "deviation leaves its limit within the analysis run); period "
+                    f"{self.period_s:g} s is checked against the delay {self.delay_s:g} s "
+                    "only")
         if self.kind == "below_delay":
             return (f"channel {self.channel}: period {self.period_s:g} s is below the delay "
-                    f"{self.delay_s:g} s (the input changes before the plant responds)")
-        pairs = ", ".join(f"{b:g} s at std {s:g}" for s, b in zip(self.stds, self.bounds_s,
-                                                                   strict=True))
+                    f"{self.delay_s:g} s at std {stds} (admissible {self._ranges()}; the "
+                    "input changes before the plant responds)")
         return (f"channel {self.channel}: period {self.period_s:g} s is above the admissible "
-                f"bound ({pairs}; a longer hold drives {self.output} past {self.limit:g})")
+                f"bound at std {stds} (admissible {self._ranges(self.stds)}; a longer hold "
+                f"drives {self.output} past {self.limit:g})")
 
     def to_dict(self) -> dict:
         return {"channel": self.channel, "period_s": self.period_s, "kind": self.kind,
                 "delay_s": self.delay_s, "stds": list(self.stds),
                 "bounds_s": list(self.bounds_s), "output": self.output,
-                "limit": self.limit, "message": self.message}
+                "limit": self.limit,
+                "admissible": [{"std": s, "min_period_s": self.delay_s, "max_period_s": b}
+                               for s, b in self.admissible],
+                "message": self.message}
 
 
 def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
                     periods_s: Sequence[float], criteria: CriteriaConfig | None = None,
                     dt_s: float = 0.1) -> list[PeriodWarning]:
     """The periods of a sweep below the channel's delay or above a std's admissible bound.
+
+    The one check behind ``lim-core sweep``, ``lim-core batch`` (each channel's grid) and
+    the TUI's sweep screen.
 
     Parameters
     ----------
@@ -983,10 +1003,12 @@ def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
     delay = analyse_dynamics(plant, channel, [], criteria, dt_s=dt_s).delay_s
     bounds = switch_bounds(plant, channel, sorted({float(s) for s in stds}), criteria,
                            dt_s=dt_s)
+    admissible = tuple((b.std, b.bound_s) for b in bounds)
     out = []
     for p in sorted({float(p) for p in periods_s}):
         if p < delay - 1e-9:
-            out.append(PeriodWarning(channel, p, "below_delay", delay))
+            out.append(PeriodWarning(channel, p, "below_delay", delay,
+                                     tuple(b.std for b in bounds), admissible=admissible))
             continue
         over = [b for b in bounds if b.bound_s is not None and p > b.bound_s + 1e-9]
         if over:
@@ -994,9 +1016,9 @@ def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
             out.append(PeriodWarning(channel, p, "above_bound", delay,
                                      tuple(b.std for b in over),
                                      tuple(b.bound_s for b in over), tight.output,
-                                     tight.limit))
+                                     tight.limit, admissible))
     unbounded = tuple(b.std for b in bounds if b.bound_s is None)
     if unbounded and not out:
         out.append(PeriodWarning(channel, max(float(p) for p in periods_s), "no_bound", delay,
-                                 unbounded))
+                                 unbounded, admissible=admissible))
     return out

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path, shown, whole_number
+from lim.core.cli.common import check_periods, db_path, shown, whole_number
 
 
 def add_parser(sub, parents) -> None:
@@ -23,6 +23,10 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--force", action="store_true",
                    help="replace an existing model file (and allow one outside the config's "
                         "folder)")
+    p.add_argument("--strict", action="store_true",
+                   help="refuse (exit 2, nothing stored) a grid with a period below its "
+                        "channel's delay or above a std's admissible bound (default: warn "
+                        "on stderr, as lim-core sweep does)")
     p.set_defaults(handler=run)
 
 
@@ -44,14 +48,31 @@ def run(args, out) -> dict:
         return _family(args, out, config, db)
     # every setting, the plant and the resources fail before the database is touched
     check_batch(config, db, overwrite=args.force, plant=plant.info())
+    warnings = grid_warnings(plant, config, args.strict)
     with Store.open(db) as store, progress_bar("batch") as update:
         result = run_batch(store, config, plant_ref=args.plant,
                            require_decisions=args.require_decisions, workers=args.workers,
                            overwrite=args.force,
                            progress=lambda stage, done, total: update(done, total, stage))
     doc = _doc(result)
+    doc["warnings"] = warnings
     out.emit(doc, lambda d: _render(out.console, d))
     return doc
+
+
+def grid_warnings(plant, config, strict: bool) -> list[dict]:
+    """Each channel's grid (the config's or the plant's default) against the channel's
+    dynamics, as ``lim-core sweep`` checks its periods (:func:`lim.core.cli.common.
+    check_periods`): a warning line per period outside the admissible range, or refused with
+    ``--strict`` (the message names ``channel.C.periods_s``)."""
+    from lim.core.screening import load_criteria
+
+    criteria = load_criteria(config.criteria_file, plant.info())
+    rows = []
+    for channel, grid in config.channels.items():
+        rows += check_periods("batch", plant, channel, grid.stds, grid.periods_s, criteria,
+                              config.dt_s, strict, f"channel.{channel}.periods_s")
+    return rows
 
 
 def _doc(result) -> dict:
@@ -63,14 +84,18 @@ def _doc(result) -> dict:
 def _family(args, out, config, db) -> dict:
     from lim.core.batch import check_family, run_family
     from lim.core.cli.progress import progress_bar
+    from lim.core.plant import load_plant
     from lim.data import Store
 
-    check_family(config, db, args.plant, args.force)  # before the database is touched
+    runs = check_family(config, db, args.plant, args.force)  # before the database is touched
+    warnings = [w for _, ref, cfg in runs
+                for w in grid_warnings(load_plant(ref), cfg, args.strict)]
     with Store.open(db) as store, progress_bar("batch") as update:
         runs = run_family(store, config, plant_ref=args.plant, overwrite=args.force,
                           require_decisions=args.require_decisions, workers=args.workers,
                           progress=lambda stage, done, total: update(done, total, stage))
-    doc = {"family": [{"operating_point": point, **_doc(result)} for point, result in runs]}
+    doc = {"family": [{"operating_point": point, **_doc(result)} for point, result in runs],
+           "warnings": warnings}
 
     def render(d):
         for run in d["family"]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from lim.core.cli.common import db_path, float_list, positive_float, shown
+from lim.core.cli.common import check_periods, db_path, float_list, positive_float, shown
 
 
 def add_parser(sub, parents) -> None:
@@ -75,7 +75,8 @@ def run(args, out) -> dict:
     check_sweep(n_trials, int(round(duration / args.dt)) + 1, len(plant.inputs), db_path=db,
                 what=f"--std x --period x --seeds {grid.seeds} at --duration {duration:g} s")
     specs = grid.specs()  # validates durations, periods and dt before the store is touched
-    warnings = _period_warnings(plant, args, criteria)
+    warnings = check_periods("sweep", plant, args.channel, args.std, args.period, criteria,
+                             args.dt, args.strict, "--period")
     with Store.open(db) as store:
         campaign = store.create_campaign(f"sweep {args.channel}", grid.settings(), plant.name,
                                          plant.parameter_hash())
@@ -90,30 +91,6 @@ def run(args, out) -> dict:
            "elapsed_s": report.elapsed_s, "warnings": warnings}
     out.emit(doc, lambda d: render_cells(out.console, d))
     return doc
-
-
-def _period_warnings(plant, args, criteria) -> list[dict]:
-    """Periods below the delay or above a std's admissible bound (:mod:`lim.core.design`):
-    one line each on stderr, or refused with ``--strict``. Returns them as JSON rows."""
-    import sys
-
-    from lim.core.design import period_warnings
-    from lim.core.errors import BadInput, LimError
-
-    try:
-        found = period_warnings(plant, args.channel, args.std, args.period, criteria, args.dt)
-    except LimError as exc:  # the analysis cannot run: the periods stay unchecked
-        if args.strict:
-            raise BadInput(f"--strict: the periods of channel {args.channel} cannot be "
-                           f"checked: {exc}") from None
-        print(f"lim-core sweep: warning: channel {args.channel}: periods not checked "
-              f"against the dynamics: {exc}", file=sys.stderr)
-        return [{"kind": "unchecked", "message": str(exc)}]
-    if found and args.strict:
-        raise BadInput(f"--period: {found[0].message} (refused by --strict)")
-    for w in found:
-        print(f"lim-core sweep: warning: {w.message}", file=sys.stderr)
-    return [w.to_dict() for w in found]
 
 
 def render_cells(console, doc: dict) -> None:

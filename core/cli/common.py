@@ -284,3 +284,29 @@ def id_list(option: str) -> Callable[[str], list[int]]:
         return sorted(set(out))
     parse.__name__ = option
     return parse
+
+
+def check_periods(command: str, plant, channel: str, stds, periods_s, criteria, dt_s: float,
+                  strict: bool, key: str) -> list[dict]:
+    """The periods of a grid against the channel's dynamics (:func:`lim.core.design.
+    period_warnings`): one line on stderr per period below the delay or above a std's
+    admissible bound, or, with ``strict``, a :class:`BadInput` naming ``key`` (the option or
+    config key the periods came from) before anything is stored. Used by ``lim-core sweep``
+    and ``lim-core batch``. Returns the warnings as JSON rows."""
+    from lim.core.design import period_warnings
+    from lim.core.errors import LimError
+
+    try:
+        found = period_warnings(plant, channel, stds, periods_s, criteria, dt_s)
+    except LimError as exc:  # the analysis cannot run: the periods stay unchecked
+        if strict:
+            raise BadInput(f"--strict: the periods of channel {channel} cannot be "
+                           f"checked: {exc}") from None
+        print(f"lim-core {command}: warning: channel {channel}: periods not checked "
+              f"against the dynamics: {exc}", file=sys.stderr)
+        return [{"channel": channel, "kind": "unchecked", "message": str(exc)}]
+    if found and strict:
+        raise BadInput(f"{key}: {found[0].message} (refused by --strict)")
+    for w in found:
+        print(f"lim-core {command}: warning: {w.message}", file=sys.stderr)
+    return [w.to_dict() for w in found]
