@@ -1,5 +1,5 @@
-"""Bad input of ``lim-core design`` and of ``lim-core sweep --strict``: one line on stderr,
-exit 2, nothing stored (the runner helpers and the populated database of
+"""Bad input of ``lim-core design`` and of ``lim-core sweep --strict`` / ``batch --strict``:
+one line on stderr, exit 2, nothing stored (the runner helpers and the populated database of
 ``tests/test_bad_input_corpus.py``)."""
 
 from __future__ import annotations
@@ -57,6 +57,24 @@ CASES = [
     Case(("sweep", "--db", NEW_DB, "--channel", "n", "--std", "1", "--period", "10",
           "--seeds", "1", "--strict", "--criteria", "{dir}/nobound.toml"),
          ("--period", "no admissible bound"), (("nobound.toml", NO_BOUND.encode()),)),
+    Case(("design", "--channel", "n", "--environment", "storm"),
+         ("--environment", "storm", "gusts")),
+    # lim-core batch --strict: the same check on the config's (or the plant's) grid
+    Case(("batch", "--db", NEW_DB, "--strict", "--config", "{dir}/cfgstrict0/c.toml"),
+         ("channel.n.periods_s", "period 5 s is below the delay", "at std 1",
+          "-64.3 s at std 1", "--strict"),
+         (("cfgstrict0/c.toml", b"[channel.n]\nstds = [1.0]\nperiods_s = [5, 10]\n"),)),
+    Case(("batch", "--db", NEW_DB, "--strict", "--config", "{dir}/cfgstrict1/c.toml"),
+         ("channel.n.periods_s", "period 100 s is above the admissible bound", "at std 1",
+          "dx"),
+         (("cfgstrict1/c.toml", b"[channel.n]\nstds = [0.6, 1.0]\nperiods_s = [10, 100]\n"),)),
+    Case(("batch", "--db", NEW_DB, "--strict", "--config", "{dir}/cfgstrict2/c.toml"),
+         ("channel.delta.periods_s", "channel delta", "period 0.5 s is below the delay"),
+         (("cfgstrict2/c.toml", b"[channel.delta]\nperiods_s = [0.5, 1, 2]\n"),)),
+    Case(("batch", "--db", NEW_DB, "--strict", "--plant", "robot", "--config",
+          "{dir}/cfgstrict3/c.toml"),
+         ("channel.v_cmd.periods_s", "below the delay"),
+         (("cfgstrict3/c.toml", b"[channel.v_cmd]\nperiods_s = [0.1, 1]\n"),)),
 ]
 
 

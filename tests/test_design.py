@@ -1,7 +1,9 @@
 """Design from dynamics (lim.core.design, lim-core design, the sweep's period warnings).
 
 Seed blocks: the ranking was looked at (while choosing the score and the default seeds) on
-first_seed 0 and 1000; the ranking tests here run on first_seed 5000, which was not.
+first_seed 0 and 1000; the ranking tests here run on first_seed 5000, which was not. The
+design environment (the ship's gusts) was chosen on block 0 and looked at on 1000 and 5000;
+its test runs on block 9000.
 """
 
 from __future__ import annotations
@@ -126,6 +128,32 @@ def test_n_ranks_the_table1_periods_above_a_long_one(ship):
     assert all(not c.admissible for c in r.cells if c.period_s == 5.0)
 
 
+def test_a_small_std_ranks_below_the_papers_because_its_models_drown_in_the_gusts(ship):
+    """Channel n, std 0.3 against the paper's 1 (block 9000, not looked at while the design
+    environment was chosen). Calm, the models of both fit the check set alike (nothing but
+    the plant's small nonlinearity limits them), so only the acceptance, which is alike,
+    could rank them; identified from the same trials as measured in the ship's gusts, the
+    small std's model is far worse (its response is small beside the disturbance) and the
+    paper's std ranks first."""
+    kw = dict(seeds=12, first_seed=9000, stds=[0.3, 1.0], periods_s=[10.0, 20.0])
+    gusts = design_channel(ship, "n", **kw)
+    calm = design_channel(ship, "n", environment="calm", **kw)
+    assert gusts.environment == "gusts" and calm.environment == "calm"
+    assert gusts.to_dict()["environment"] == "gusts"
+    fits = lambda r, std: [c.fit_pct for c in r.ranked if c.std == std and c.model]  # noqa: E731
+    assert fits(calm, 0.3) and fits(calm, 1.0)
+    assert max(fits(calm, 0.3) + fits(calm, 1.0)) - min(fits(calm, 0.3) + fits(calm, 1.0)) < 3
+    assert max(fits(gusts, 0.3)) < min(fits(gusts, 1.0)) - 20
+    assert gusts.ranked[0].std == 1.0
+    # the same trials were accepted and stored either way: acceptance stays calm
+    assert [(c.std, c.period_s, c.accepted) for c in sorted(gusts.ranked, key=_key)] == \
+        [(c.std, c.period_s, c.accepted) for c in sorted(calm.ranked, key=_key)]
+
+
+def _key(c):
+    return (c.std, c.period_s)
+
+
 def test_design_is_deterministic_reports_progress_and_stores_only_into_a_sink(ship):
     calls = []
 
@@ -230,3 +258,38 @@ def test_cli_design_dry_run_and_db(tmp_path, capsys, monkeypatch):
 def test_a_design_cell_reports_its_acceptance():
     c = DesignCell(1.0, 10.0, trials=10, accepted=3)
     assert c.acceptance == 0.3 and c.to_dict()["acceptance"] == 0.3
+
+
+def test_batch_warns_about_its_grid_and_strict_refuses(tmp_path, capsys):
+    """The batch's grid gets the sweep's check: a period below the delay is one warning line
+    naming the channel, the std, the period and the admissible range; the batch still runs.
+    With --strict it is refused before the database exists."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[campaign]\nseeds = 4\n[validation]\nseeds = 2\nrefine_seeds = 0\n"
+                   "[channel.n]\nstds = [0.8, 1.0]\nperiods_s = [5, 10, 15, 20]\n"
+                   "[channel.delta]\nstds = [2.0]\nperiods_s = [1, 2, 5]\n")
+    db = tmp_path / "b.db"
+    argv = ["batch", "--config", str(cfg), "--db", str(db), "-o", str(tmp_path / "m.json"),
+            "--json"]
+    assert main([*argv, "--strict"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "channel.n.periods_s" in err[0] and "refused by --strict" in err[0]
+    assert not db.exists()
+    assert main(argv) == 0
+    out, err = capsys.readouterr()
+    lines = [x for x in err.splitlines() if "warning" in x]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("lim-core batch: warning: channel n: period 5 s is below the "
+                               "delay")
+    assert "at std 0.8, 1" in lines[0] and "-64.3 s at std 1" in lines[0]
+    (w,) = json.loads(out)["warnings"]
+    assert w["kind"] == "below_delay" and w["period_s"] == 5.0
+    assert [a["std"] for a in w["admissible"]] == [0.8, 1.0]
+
+
+def test_the_default_batch_grid_is_admissible(ship):
+    """The ship's default grids (Table 1) are within the admissible ranges: no warning."""
+    from lim.core.batch_config import load_batch_config
+    from lim.core.cli.cmd_batch import grid_warnings
+
+    assert grid_warnings(ship, load_batch_config(None, ship.info()), strict=True) == []
