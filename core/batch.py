@@ -236,12 +236,12 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
                                   "combined_trials": len(rep.combined_ids),
                                   "refined_on": len(refine_ids), "checks": rep.combined}
         cpath = export_model(store, cid, coupled_path(config.model_path), "json",
-                             overwrite=True, allow_unstable=True)
+                             overwrite=True, allow_unstable=True, via="lim-core batch")
     else:
         cpath = None
     # an unstable model is still written (the report's table marks it, the file too)
     path = export_model(store, mimo_id, config.model_path, "json", overwrite=True,
-                        allow_unstable=True)
+                        allow_unstable=True, via="lim-core batch")
     return BatchResult(acceptance_map(rows), models, report, path, approved,
                        time.perf_counter() - t0, cpath)
 

@@ -462,21 +462,48 @@ def _restrict(checks: dict, excited, names) -> dict:
 
 # ----------------------------------------------------------------- export
 
+EXPORT_VIA = "lim-core export"
+"""The program an export is recorded as by default (``via`` of :func:`export_model`)."""
+
+
+def login_name() -> str:
+    """Who is exporting, for the record: the login name, ``unknown`` where there is none."""
+    import getpass
+
+    try:
+        return getpass.getuser() or "unknown"
+    except (KeyError, OSError):  # no login name (some containers)
+        return "unknown"
+
+
 def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
-                 overwrite: bool = False, allow_unstable: bool = False) -> str:
+                 overwrite: bool = False, allow_unstable: bool = False, *,
+                 who: str | None = None, via: str = EXPORT_VIA) -> str:
     """Write a stored model (default: the newest MIMO) as json, mat or npz; returns the path.
 
     An existing file is replaced only with ``overwrite``. A model with a pole outside the
     unit circle is written only with ``allow_unstable``, and then marked in the file
-    (``checks.poles.stable`` false, ``checks.export_warning``).
+    (``checks.poles.stable`` false, ``checks.export_warning``). The file written is recorded
+    in the store (:meth:`lim.data.Store.record_export`: who, default :func:`login_name`, and
+    ``via`` the program), right after it is in place.
 
     Raises
     ------
+    BadInput
+        ``path`` is the database itself (or its journal), or :func:`lim.core.export.export`
+        refuses it.
     LimError
         An unstable model without ``allow_unstable`` (nothing is written).
     """
+    from pathlib import Path
+
     from lim.core.model_checks import pole_report
 
+    target = Path(path).expanduser()
+    db = Path(store.path)
+    if target.resolve() in {p.resolve() for p in (db, db.with_name(db.name + "-wal"),
+                                                  db.with_name(db.name + "-shm"))}:
+        raise BadInput(f"-o: {str(path)!r} is the database itself; give another file name")
     model_id, model = model_from_store(store, model_id)
     poles = pole_report(model.A, model.integrator_states or None)
     if poles["unstable"]:
@@ -492,4 +519,7 @@ def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
     validations = {v["label"]: v["fit"] for v in store.validations(model_id)}
     if validations:  # the checks of its latest validation on each trial set go with it
         model.checks = {**model.checks, "validations": validations}
-    return str(export(model, path, fmt, overwrite=overwrite))
+    written = export(model, target, fmt, overwrite=overwrite)
+    store.record_export(model_id, written, fmt or written.suffix.lstrip(".").lower(),
+                        who or login_name(), via)
+    return str(written)

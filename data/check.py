@@ -124,7 +124,8 @@ def _lim_checks(conn: sqlite3.Connection, report: CheckReport) -> None:
         "SELECT id FROM trials t WHERE NOT EXISTS (SELECT 1 FROM signals s "
         "WHERE s.trial_id = t.id) ORDER BY id")]
     # a trial stored "not screened" (screening_failure set) has no criteria by design
-    for extra in ("decision_groups", "screenings", "screening_verdicts"):  # schema 4
+    for extra in ("decision_groups", "screenings", "screening_verdicts",  # schema 4
+                  "exports"):  # schema 5
         if extra in tables:
             report.counts[extra] = conn.execute(f"SELECT count(*) FROM {extra}").fetchone()[0]
     # a re-screened trial's criteria are its screening's (screening_verdicts)

@@ -207,8 +207,23 @@ def _v4_groups_and_screenings(db: sqlite_utils.Database) -> None:
     db.execute("CREATE INDEX idx_trials_screening_changed ON trials (screening_id, changed)")
 
 
+def _v5_exports(db: sqlite_utils.Database) -> None:
+    """A record of every model written for use (append-only): ``exports`` with id, model_id,
+    path (absolute), format (json/mat/npz), who (the login or reviewer name), via (the
+    program: ``lim-core export``, ``lim-core batch``, ``lim-tui``), at (UTC ISO),
+    software_version. Nothing existing changes."""
+    db["exports"].create({
+        "id": int, "model_id": int, "path": str, "format": str, "who": str, "via": str,
+        "at": str, "software_version": str,
+    }, pk="id", foreign_keys=[("model_id", "models", "id")],
+        not_null={"model_id", "path", "format", "who", "via", "at"})
+    db["exports"].create_index(["model_id", "id"])
+    _append_only(db, "exports")
+
+
 MIGRATIONS: tuple[Callable[[sqlite_utils.Database], None], ...] = (
-    _v1_initial, _v2_no_replace, _v3_plants_and_numbers, _v4_groups_and_screenings)
+    _v1_initial, _v2_no_replace, _v3_plants_and_numbers, _v4_groups_and_screenings,
+    _v5_exports)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

@@ -39,6 +39,11 @@ Schema (version :data:`lim.data.migrations.SCHEMA_VERSION`, in ``PRAGMA user_ver
     provenance, fit (JSON), software_version, created_at.
 ``validations``
     id, model_id, label, fit (JSON), trial_ids (JSON), created_at.
+``exports``
+    id, model_id, path (absolute), format (json/mat/npz), who, via (the program that wrote
+    the file: ``lim-core export``, ``lim-core batch``, ``lim-tui``), at, software_version.
+    Append-only: the record of every model file written for use (the MPC screen's default
+    model is the most recently exported MIMO one).
 
 Connection: WAL, ``synchronous=FULL`` (a commit is fsynced: a decision survives a power
 cut, measured 0.5-3.5 ms median here, see ``bench/store.py``), foreign keys on, a busy timeout
@@ -102,6 +107,7 @@ DEFAULT_DB = "lim.db"
 VERDICTS = ("approve", "reject")
 DECISION_FILTERS = ("approve", "reject", "pending")
 MODEL_KINDS = ("simo", "mimo")
+EXPORT_FORMATS = ("json", "mat", "npz")
 ORDER_COLUMNS = ("id", "channel", "std", "period_s", "seed", "passed", "failed_criteria",
                  "decision", "reviewer", "created_at", "decided_at")
 
@@ -1167,6 +1173,55 @@ class Store:
         for r in rows:
             r["fit"], r["trial_ids"] = from_json(r["fit"]), from_json(r["trial_ids"])
         return rows
+
+    # ----------------------------------------------------------------- exports
+
+    def record_export(self, model_id: int, path: str | os.PathLike, fmt: str, who: str,
+                      via: str) -> int:
+        """Record that model ``model_id`` was written to ``path`` (kept absolute) in ``fmt``
+        by ``who`` through ``via`` (the program); returns the record's id. Append-only."""
+        if fmt not in EXPORT_FORMATS:
+            raise BadInput(f"export format: expected one of {', '.join(EXPORT_FORMATS)}, got "
+                           f"{fmt!r}")
+        if not isinstance(who, str) or not who.strip():
+            raise BadInput(f"export who: must be a non-empty name, got {who!r}")
+        if not isinstance(via, str) or not via.strip():
+            raise BadInput(f"export via: expected the program's name, got {via!r}")
+        with self._write() as c:
+            if not c.execute("SELECT 1 FROM models WHERE id = ?", (model_id,)).fetchone():
+                raise UnknownId(f"model {model_id!r}: no such model in {self.path}")
+            return c.execute(
+                "INSERT INTO exports (model_id, path, format, who, via, at, software_version) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (int(model_id), os.path.abspath(os.fspath(path)), fmt, who.strip(), via,
+                 utc_now(), __version__)).lastrowid
+
+    def exports(self, model_id: int | None = None) -> list[dict]:
+        """The export records (of ``model_id`` when given), oldest first. Keys: id,
+        model_id, path, format, who, via, at, software_version."""
+        sql, params = "SELECT * FROM exports", []
+        if model_id is not None:
+            sql, params = sql + " WHERE model_id = ?", [model_id]
+        with self._read() as c:
+            return _all(c, sql + " ORDER BY id", params)
+
+    def last_exports(self) -> dict[int, dict]:
+        """Model id -> its most recent export record, for the models exported at least
+        once."""
+        with self._read() as c:
+            rows = _all(c, "SELECT e.* FROM exports e JOIN (SELECT model_id, max(id) AS id "
+                           "FROM exports GROUP BY model_id) m ON e.id = m.id ORDER BY e.id")
+        return {r["model_id"]: r for r in rows}
+
+    def latest_export(self, kind: str | None = None) -> dict | None:
+        """The most recent export record (of a model of ``kind`` when given), or ``None``."""
+        sql, params = "SELECT e.* FROM exports e JOIN models m ON m.id = e.model_id", []
+        if kind is not None:
+            if kind not in MODEL_KINDS:
+                raise BadInput(f"model kind: expected simo or mimo, got {kind!r}")
+            sql, params = sql + " WHERE m.kind = ?", [kind]
+        with self._read() as c:
+            return _one(c, sql + " ORDER BY e.id DESC LIMIT 1", params)
 
     def model_summaries(self) -> list[dict]:
         """Every stored model with its checks' headline figures, oldest first, for a board.

@@ -110,6 +110,37 @@ def test_identify_validate_and_export_each_format(batch_db, tmp_path, capsys):
     assert mat["A"].shape == (merged["order"], merged["order"]) and mat["Ts"].item() == 1.0
 
 
+def test_every_export_is_recorded_in_the_store(batch_db, tmp_path, capsys, monkeypatch):
+    from lim.data import Store
+
+    db, _, model = batch_db
+    with Store.open(db, create=False) as store:
+        batch = store.exports()[:2]  # the fixture's batch: the refined model, then the plain
+        mimo = store.latest_model("mimo")["id"]
+        before = len(store.exports())
+        plain = batch[1]["model_id"]
+        assert store.get_model(plain)["options"]["coupled"] is False
+    assert [(r["via"], r["format"]) for r in batch] == [("lim-core batch", "json")] * 2
+    assert [r["path"] for r in batch] == [str(model.with_name("model-coupled.json")),
+                                          str(model)]
+    monkeypatch.setattr("getpass.getuser", lambda: "dora")
+    out = tmp_path / "for-the-mpc.mat"
+    run_json(capsys, "export", str(plain), "-o", str(out), "--db", str(db))
+    # refused: the file exists (no --force); the database itself as the file
+    code, _, err = run(capsys, "export", str(mimo), "-o", str(out), "--db", str(db))
+    assert code == 2 and "exists" in err
+    code, _, err = run(capsys, "export", str(mimo), "-o", str(db), "--force", "--db", str(db))
+    assert code == 2 and "is the database itself" in err and err.count("\n") == 1
+    with Store.open(db, create=False) as store:
+        records = store.exports()
+        assert len(records) == before + 1  # nothing recorded for a refused export
+        last = store.latest_export("mimo")
+        assert store.last_exports()[plain]["id"] == last["id"]
+    assert (last["model_id"], last["path"], last["format"], last["who"], last["via"]) == (
+        plain, str(out), "mat", "dora", "lim-core export")
+    assert out.stat().st_size > 0
+
+
 @pytest.mark.parametrize("argv, needle", [
     (["identify", "--channel", "n"], "no approved trials for channel n"),
     (["merge"], "no SIMO model for channel n"),

@@ -1,4 +1,4 @@
-"""Databases written by earlier lims (schemas 2 and 3) open, migrate and keep everything."""
+"""Databases written by earlier lims (schemas 2, 3 and 4) open, migrate and keep everything."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def test_a_schema_2_database_migrates_with_its_trials_limits_and_decisions(tmp_p
     path = tmp_path / "old.db"
     dy = _schema_2(path)
     with Store.open(path) as store:
-        assert store.schema_version == SCHEMA_VERSION == 4
+        assert store.schema_version == SCHEMA_VERSION == 5
         trial = store.get_trial(1)
         np.testing.assert_array_equal(trial.result.dy, dy)
         assert trial.result.ua is None
@@ -78,7 +78,7 @@ def test_an_old_database_migrates_to_groups_and_screenings_keeping_its_decisions
         conn.execute("INSERT INTO decisions (trial_id, event, cancels, reviewer, at) VALUES "
                      "(1, 'undo', 2, 'bob', '2026-01-04T00:00:00.000Z')")
     with Store.open(path) as store:
-        assert store.schema_version == 4
+        assert store.schema_version == 5
         history = store.decision_history(1)
         assert [(e.event, e.verdict, e.reviewer, e.group_id) for e in history] == [
             ("decide", "reject", "ann", None), ("decide", "approve", "bob", None),
@@ -99,3 +99,77 @@ def test_an_old_database_migrates_to_groups_and_screenings_keeping_its_decisions
                     "VALUES (1, 1, 'comment', 'x', 'now')"):
             with pytest.raises(sqlite3.IntegrityError, match="append-only"):
                 conn.execute(sql)
+
+
+def _schema_4(path):
+    """A schema-4 database as lim wrote it before the record of exports: the schema-2 trial,
+    a decision group, a finished screening, a model and its validation."""
+    _schema_2(path, 4)
+    conn = sqlite3.connect(path, isolation_level=None)
+    conn.execute("INSERT INTO decision_groups (id, at, reviewer, verdict, comment, description, "
+                 "count, against_screening) VALUES (1, '2026-01-05T00:00:00.000Z', 'cy', "
+                 "'approve', 'all good', 'ids 1', 1, 1)")
+    conn.execute("INSERT INTO decisions (trial_id, event, verdict, reviewer, at, group_id) "
+                 "VALUES (1, 'decide', 'approve', 'cy', '2026-01-05T00:00:00.000Z', 1)")
+    conn.execute("UPDATE trials SET decision = 'approve', reviewer = 'cy' WHERE id = 1")
+    conn.execute("INSERT INTO models (id, kind, channel, model_order, ts_s, payload, options, "
+                 "provenance, fit, software_version, created_at) VALUES (1, 'mimo', NULL, 2, "
+                 "1.0, '{\"A\": [[1.0]]}', '{\"coupled\": false}', '{\"plant_hash\": "
+                 "\"oldhash\"}', '{\"dx\": 97.5}', '0.1.0', '2026-01-06T00:00:00.000Z')")
+    conn.execute("INSERT INTO validations (model_id, label, fit, trial_ids, created_at) VALUES "
+                 "(1, 'holdout n', '{\"dx\": 96.0}', '[1]', '2026-01-06T00:00:01.000Z')")
+    conn.close()
+
+
+def test_a_schema_4_database_gains_the_record_of_exports_and_loses_nothing(tmp_path):
+    path = tmp_path / "v4.db"
+    _schema_4(path)
+    with sqlite3.connect(path) as conn:
+        before = {t: conn.execute(f"SELECT * FROM {t} ORDER BY 1").fetchall() for t in (
+            "trials", "signals", "criteria", "decisions", "decision_groups", "models",
+            "validations")}
+    with Store.open(path) as store:
+        assert store.schema_version == 5
+        assert store.exports() == [] and store.latest_export("mimo") is None
+        assert store.last_exports() == {}
+        assert store.get_model(1)["fit"] == {"dx": 97.5}
+        assert [v["fit"] for v in store.validations(1)] == [{"dx": 96.0}]
+        assert store.current_decision(1).reviewer == "cy"
+        assert store.decision_group(1).comment == "all good"
+        rid = store.record_export(1, tmp_path / "m.json", "json", "dora", "lim-core export")
+        record = store.latest_export("mimo")
+        assert (record["id"], record["model_id"], record["who"], record["format"]) == (
+            rid, 1, "dora", "json")
+        assert record["path"] == str(tmp_path / "m.json")
+        assert store.latest_export("simo") is None
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        after = {t: conn.execute(f"SELECT * FROM {t} ORDER BY 1").fetchall() for t in before}
+        assert after == before  # every row of schema 4, as it was
+        for sql in ("UPDATE exports SET who = 'eve'", "DELETE FROM exports",
+                    "INSERT OR REPLACE INTO exports (id, model_id, path, format, who, via, at) "
+                    "VALUES (1, 1, 'x', 'json', 'eve', 'x', 'now')"):
+            with pytest.raises(sqlite3.IntegrityError, match="append-only"):
+                conn.execute(sql)
+
+
+def test_a_crash_inside_the_exports_migration_leaves_schema_4(tmp_path, monkeypatch):
+    import lim.data.migrations as migrations
+
+    path = tmp_path / "v4.db"
+    _schema_4(path)
+
+    def broken(db):
+        migrations._v5_exports(db)
+        raise RuntimeError("power cut")
+
+    monkeypatch.setattr(migrations, "MIGRATIONS", (*MIGRATIONS[:4], broken))
+    with pytest.raises(RuntimeError, match="power cut"):
+        Store.open(path)
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("PRAGMA user_version").fetchone()[0] == 4
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master")}
+        assert "exports" not in tables
+    monkeypatch.undo()
+    with Store.open(path) as store:  # and it migrates the next time
+        assert store.schema_version == 5 and store.exports() == []

@@ -284,15 +284,15 @@ class IdentifyScreen(Screen):
             self.notify("give a file name (.json, .mat or .npz)", severity="error")
             return
         if not Path(path).expanduser().is_file():
-            self.export_model(self.mimo, path)
+            self.export_model(self.mimo_id, path)
             return
         from lim.tui.screens.modals import ConfirmScreen
 
-        model = self.mimo
+        model_id = self.mimo_id
 
         def answered(replace: bool | None) -> None:
             if replace:
-                self.export_model(model, path, overwrite=True)
+                self.export_model(model_id, path, overwrite=True)
             else:
                 self._status(f"not exported: {escape(clean(path))} exists and was kept")
 
@@ -301,12 +301,15 @@ class IdentifyScreen(Screen):
             yes="Replace", no="Keep it", screen_id="confirm-overwrite"), answered)
 
     @work(thread=True, exclusive=True, group="export")
-    def export_model(self, model, path: str, overwrite: bool = False) -> None:
+    def export_model(self, model_id: int, path: str, overwrite: bool = False) -> None:
         try:
-            from lim.core.export import export
+            from lim.core.workflow import export_model
 
-            written = export(model, str(Path(path).expanduser()),
-                             overwrite=overwrite)
+            # the stored model, as lim-core export writes it (its validations with it, a
+            # growing mode marked in the file), and the export recorded in the store
+            written = export_model(self.app.store, model_id, str(Path(path).expanduser()),
+                                   overwrite=overwrite, allow_unstable=True,
+                                   who=self.app.reviewer, via="lim-tui")
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Exported(error=field_message(clean(exc))))
             return

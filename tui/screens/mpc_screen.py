@@ -1,7 +1,8 @@
 """The MPC in closed loop (issue 11): a stored LIM drives the nonlinear plant in a scenario.
 
-Choose a model (default: the newest merged, MIMO, model of the database; or the plant
-linearised, for comparison) and one of the plant's scenarios (or a TOML file), optionally a
+Choose a model (default: the MIMO model exported last, from the store's record of exports,
+else the newest merged, MIMO, model of the database; the status line says which and why; or
+the plant linearised, for comparison) and one of the plant's scenarios (or a TOML file), optionally a
 shorter run, and run it (ctrl+r): :func:`lim.core.closed_loop.run_scenario` in a thread
 worker, with progress; Escape cancels it. Then three views, one key each:
 
@@ -95,6 +96,25 @@ def model_choices(store, plant) -> list[tuple[str, str]]:
     if type(plant).reference_model is not Plant.reference_model:
         out.append(("plant linearised (ideal)", IDEAL))
     return out
+
+
+def default_model(store, choices: list[tuple[str, str]]) -> tuple[str | None, str]:
+    """The model choice the screen starts with and why: the MIMO model exported last
+    (the store's record of exports), else the newest MIMO model, else the first choice."""
+    from pathlib import Path
+
+    values = [v for _, v in choices]
+    record = store.latest_export("mimo")
+    if record is not None and str(record["model_id"]) in values:
+        return str(record["model_id"]), (
+            f"model #{record['model_id']}: the MIMO model exported last "
+            f"({clean(record['at'])[:16].replace('T', ' ')} by {clean(record['who'])}, "
+            f"{clean(record['via'])}, to {clean(Path(record['path']).name)})")
+    stored = [v for v in values if v != IDEAL]
+    if stored:
+        return stored[0], (f"model #{stored[0]}: the newest MIMO model (no MIMO model "
+                           "exported yet)")
+    return (values[0] if values else None), ""
 
 
 def unstable(row: dict) -> bool:
@@ -221,11 +241,12 @@ class MpcScreen(Screen):
         plant = self.app.plant
         info = self.app.plant_info
         models = model_choices(self.app.store, plant)
+        self._default, self._default_why = default_model(self.app.store, models)
         scenarios = builtin_scenarios(plant)
         yield Header()
         with Horizontal(id="mpc-controls"):
             yield Label("model")
-            yield Select(models, value=models[0][1] if models else Select.BLANK,
+            yield Select(models, value=self._default if models else Select.BLANK,
                          allow_blank=not models, prompt="no model: merge first",
                          id="mpc-model", compact=True)
             yield Label("scenario")
@@ -275,19 +296,26 @@ class MpcScreen(Screen):
             self._status("no MIMO model in this database: identify both channels and merge "
                          f"(i, ctrl+r, ctrl+g), then come back (k){offered}")
         else:
-            self._status("ctrl+r runs the scenario with the model; Esc cancels a run")
+            self._status(escape(self._default_why)
+                         + " · ctrl+r runs the scenario with it; Esc cancels a run")
 
     def on_screen_resume(self) -> None:
-        """A model merged meanwhile joins the list (the choice is kept when it still exists)."""
+        """A model merged meanwhile joins the list; the choice is kept when it still exists
+        and the user chose it, else it follows the default (a model exported meanwhile)."""
         select = self.query_one("#mpc-model", Select)
         models = model_choices(self.app.store, self.app.plant)
         current = select.value
+        followed = current == self._default
+        self._default, why = default_model(self.app.store, models)
         select.set_options(models)
         values = [v for _, v in models]
-        if current in values:
+        if current in values and not followed:
             select.value = current
-        elif values:
-            select.value = values[0]
+        elif self._default is not None:
+            select.value = self._default
+            if (why != self._default_why or current != self._default) and not self.running:
+                self._status(escape(why) + " · ctrl+r runs the scenario with it")
+        self._default_why = why
 
     def _status(self, text: str) -> None:
         self.query_one("#mpc-status", Static).update(text)
