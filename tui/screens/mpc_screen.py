@@ -2,8 +2,8 @@
 
 Choose a model (default: the MIMO model exported last, from the store's record of exports,
 else the newest merged, MIMO, model of the database; the status line says which and why; or
-the plant linearised, for comparison) and one of the plant's scenarios (or a TOML file), optionally a
-shorter run, and run it (ctrl+r): :func:`lim.core.closed_loop.run_scenario` in a thread
+the plant linearised, for comparison) and one of the plant's scenarios (or a TOML file),
+optionally a shorter run, and run it (ctrl+r): :func:`lim.core.closed_loop.run_scenario` in a thread
 worker, with progress; Escape cancels it. Then three views, one key each:
 
 1. **Tracking**: the ship's track beside the supply ship's station point (lateral deviation
