@@ -175,7 +175,11 @@ async def open_identify(app, pilot) -> IdentifyScreen:
     await pilot.pause()
     ident = app.screen
     assert isinstance(ident, IdentifyScreen)
-    ident.mimo, ident.mimo_id = small_model(), 7  # as after ctrl+g
+    from lim.core.export import model_to_dict
+
+    model = small_model()  # stored, as after ctrl+g
+    ident.mimo, ident.mimo_id = model, app.store.save_model(
+        "mimo", None, model.order, model.ts_s, model_to_dict(model))
     return ident
 
 

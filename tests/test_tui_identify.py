@@ -67,6 +67,10 @@ async def _flow(db, out):
         mimo = store.latest_model("mimo")
         labels = [v["label"] for v in store.validations(mimo["id"])]
         assert sorted(labels) == ["holdout delta", "holdout n"]
+        # the export is recorded: the MPC screen starts with the model exported last
+        (record,) = store.exports()
+        assert (record["model_id"], record["path"], record["format"], record["who"],
+                record["via"]) == (mimo["id"], str(out), "json", "anna", "lim-tui")
     doc = json.loads(out.read_text())
     assert doc  # the exported model file is written and is JSON
 

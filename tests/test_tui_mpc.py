@@ -134,6 +134,44 @@ def test_mpc_run_is_cancelled_with_escape(tmp_path):
     asyncio.run(flow())
 
 
+def test_mpc_defaults_to_the_model_exported_last_and_says_why(tmp_path):
+    from lim.core.workflow import export_model
+    from lim.data import Store
+
+    db = tmp_path / "e.db"
+    newest = model_db(db, unstable=True)  # two MIMO models: the older one stable
+
+    async def flow(expect: int, why: str, then=None):
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(120, 40)) as pilot:
+            screen = await open_mpc(app, pilot)
+            assert screen.query_one("#mpc-model", Select).value == str(expect)
+            assert why in _status(screen), _status(screen)
+            if then is not None:  # exported meanwhile, from another program
+                then()
+                await pilot.press("m")
+                await pilot.pause()
+                await pilot.press("k")
+                await pilot.pause()
+                assert screen.query_one("#mpc-model", Select).value == str(newest)
+                assert f"model #{newest}: the MIMO model exported last" in _status(screen)
+
+    # no export recorded yet: the newest MIMO model, and the status says so
+    asyncio.run(flow(newest, f"model #{newest}: the newest MIMO model (no MIMO model "
+                             "exported yet)"))
+    with Store.open(db) as store:
+        export_model(store, newest - 1, str(tmp_path / "chosen.json"), who="bo", via="lim-tui")
+    asyncio.run(flow(newest - 1, f"model #{newest - 1}: the MIMO model exported last"))
+    asyncio.run(flow(newest - 1, "by bo, lim-tui, to chosen.json"))
+
+    def export_newest():
+        with Store.open(db) as store:
+            export_model(store, newest, str(tmp_path / "later.npz"), allow_unstable=True,
+                         who="cy")
+
+    asyncio.run(flow(newest - 1, "exported last", then=export_newest))
+
+
 def test_mpc_without_a_merged_model_offers_the_plant_linearised(tmp_path):
     db = tmp_path / "t.db"
     make_db(db)

@@ -320,4 +320,5 @@ class IdentifyScreen(Screen):
             self._status(f"[red]export failed: {escape(msg.error)}[/]")
             return
         self.notify(f"model written to {escape(clean(msg.path))}", timeout=5)
-        self._status(f"MIMO LIM #{self.mimo_id} exported to {escape(clean(msg.path))}")
+        self._status(f"MIMO LIM #{self.mimo_id} exported to {escape(clean(msg.path))} "
+                     "(recorded: the MPC screen, k, starts with it)")
