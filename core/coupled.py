@@ -20,7 +20,7 @@ Lemma behind the structure (:mod:`lim.core.structured`): a channel model is
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import scipy.signal as ss
@@ -45,7 +45,8 @@ def scheduled_term(model: LimModel, channel: str, by: str, b0: float) -> MapTerm
 
 def coupled_merge(models: Sequence[LimModel], trials: Sequence[ChannelTrial], dt_s: float,
                   plant: PlantInfo, operating_point: dict | None = None,
-                  provenance: dict | None = None) -> LimModel:
+                  provenance: dict | None = None,
+                  progress: Callable[[str, int, int], None] | None = None) -> LimModel:
     """The merged LIM with the plant's scheduled products, their gains fitted on ``trials``.
 
     Parameters
@@ -58,6 +59,9 @@ def coupled_merge(models: Sequence[LimModel], trials: Sequence[ChannelTrial], dt
     plant : PlantInfo
         Declares the scheduled pairs (``combined.scheduled``) and the inputs' operating
         values.
+    progress : callable(stage, done, total), optional
+        Called per trial fitted (``total``: trials times scheduled pairs); an exception it
+        raises stops the refinement.
 
     Returns
     -------
@@ -122,8 +126,14 @@ def coupled_merge(models: Sequence[LimModel], trials: Sequence[ChannelTrial], dt
         new = at + np.arange(len(rate))
         A2[np.ix_(new, new)] = Ar
         B2[new, width0 + k] = Br
+        def tick(done, k=k, channel=m.channel):
+            if progress:
+                progress(f"fit the scheduled gains of {channel}", k * len(vs) + done,
+                         len(blocks) * len(vs))
+
         gains, cost = _fit_gains(Ar, Br, J, C[np.ix_(outs, rows)],
-                                 [v[:, width0 + k] for v in vs], [r[:, outs] for r in resid])
+                                 [v[:, width0 + k] for v in vs], [r[:, outs] for r in resid],
+                                 tick)
         A2[np.ix_(rows, new)] = gains[:, :-1]
         B2[rows, width0 + k] = gains[:, -1]
         record.append({"channel": m.channel, "by": terms[width0 + k].by,
@@ -147,7 +157,7 @@ def _simulate(A, B, C, v) -> np.ndarray:
     return ss.dlsim(sys, v)[1] if v.shape[0] > 1 else np.zeros((v.shape[0], C.shape[0]))
 
 
-def _fit_gains(Ar, Br, J, Cz, ws, targets) -> tuple[np.ndarray, float]:
+def _fit_gains(Ar, Br, J, Cz, ws, targets, tick=None) -> tuple[np.ndarray, float]:
     """Least-squares ``[Cr_w, Dr_w]`` (integrators x (rate states + 1)) of the increments
     ``Cr_w x_w + Dr_w w`` that, integrated by ``J`` and read by ``Cz``, best match
     ``targets`` from rest (outputs weighted by 1 / their RMS)."""
@@ -155,7 +165,9 @@ def _fit_gains(Ar, Br, J, Cz, ws, targets) -> tuple[np.ndarray, float]:
     cols, rhs = [], []
     scale = np.sqrt(np.mean(np.concatenate(targets) ** 2, axis=0))
     scale = np.where(scale > 0, scale, 1.0)
-    for w, target in zip(ws, targets, strict=True):
+    for done, (w, target) in enumerate(zip(ws, targets, strict=True)):
+        if tick:
+            tick(done)
         xw = _simulate(Ar, Br[:, None], np.eye(nr), w[:, None])     # (T, nr)
         signals = np.column_stack([xw, w])                          # (T, nr + 1)
         block = np.empty((target.size, ni * (nr + 1)))
@@ -168,6 +180,8 @@ def _fit_gains(Ar, Br, J, Cz, ws, targets) -> tuple[np.ndarray, float]:
         cols.append(block)
         rhs.append((target / scale).reshape(-1))
     Phi, b = np.vstack(cols), np.concatenate(rhs)
+    if tick:
+        tick(len(ws))
     g, *_ = np.linalg.lstsq(Phi, b, rcond=None)
     cost = float(np.sum((b - Phi @ g) ** 2) / max(1, b.size))
     return g.reshape(ni, nr + 1), cost

@@ -10,7 +10,7 @@ the plant when its code can be loaded), and stored with those checks. Nothing he
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from lim.core import __version__
@@ -250,12 +250,16 @@ def mean_fit(fit: dict) -> float | None:
 
 def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
                  operating_point: dict | None = None,
-                 coupled_trial_ids: Sequence[int] | None = None) -> tuple[int, LimModel]:
+                 coupled_trial_ids: Sequence[int] | None = None,
+                 progress: Callable[[str, int, int], None] | None = None
+                 ) -> tuple[int, LimModel]:
     """Merge the channel models ``{channel: id}`` into the MIMO LIM and store it.
 
     With ``coupled_trial_ids`` (combined trials), the merge is refined with the plant's
     scheduled inputs (:func:`lim.core.coupled.coupled_merge`) on those trials; they are
     recorded in the model's provenance and left out of its combined checks.
+    ``progress(stage, done, total)`` is called as the refinement loads and fits its trials;
+    an exception it raises stops the merge before anything is stored.
 
     Raises
     ------
@@ -286,6 +290,8 @@ def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
         if reduce_tol is not None:
             raise BadInput("reduce_tol: the coupled refinement keeps the structure; reduce "
                            "the plain merge instead")
+        if progress:
+            progress("load the combined trials", 0, len(coupled_trial_ids))
         data = load_trials(store, list(coupled_trial_ids))
         if data.plant_hash != first.get("plant_hash"):
             raise BadInput("coupled_trials: not trials of the models' plant")
@@ -293,7 +299,8 @@ def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
             if store.get_trial(t).channel != COMBINED:
                 raise BadInput(f"coupled_trials: trial {t} is not a combined trial (every "
                                "input varies)")
-        model = coupled_merge(models, data.trials, data.dt_s, plant, op, prov)
+        model = coupled_merge(models, data.trials, data.dt_s, plant, op, prov,
+                              progress=progress)
     else:
         model = merge(models, operating_point=op, provenance=prov, reduce_tol=reduce_tol)
     model_id = store.save_model("mimo", None, model.order, model.ts_s, model_to_dict(model),
@@ -327,14 +334,26 @@ def merge_latest(store, reduce_tol: float | None = None, operating_point: dict |
                            f"lim-core identify --channel {channel} first")
         ids[channel] = row["id"]
     if coupled and coupled_trial_ids is None:
-        approved = [r["id"] for r in store.list_trials(channel=COMBINED, decision="approve")
-                    if r.get("plant_hash") == prov.get("plant_hash")]
-        if len(approved) < 2:
-            raise BadInput(f"coupled: {len(approved)} approved combined trials; the refinement "
-                           "needs some to fit and some to check")
-        coupled_trial_ids = holdout_split(approved, 2)[0]
+        coupled_trial_ids = refinement_trials(store, prov.get("plant_hash"))
     return merge_models(store, ids, reduce_tol, operating_point,
                         coupled_trial_ids if coupled else None)
+
+
+def refinement_trials(store, plant_hash: str | None) -> list[int]:
+    """The combined trials a coupled merge is refined on by default: every other approved
+    combined trial of the plant (by id; the rest stay for its checks).
+
+    Raises
+    ------
+    BadInput
+        Fewer than two approved combined trials.
+    """
+    approved = [r["id"] for r in store.list_trials(channel=COMBINED, decision="approve")
+                if r.get("plant_hash") == plant_hash]
+    if len(approved) < 2:
+        raise BadInput(f"coupled: {len(approved)} approved combined trials; the refinement "
+                       "needs some to fit and some to check")
+    return holdout_split(approved, 2)[0]
 
 
 # ----------------------------------------------------------------- validate

@@ -6,8 +6,9 @@ the headline figures are read, never the matrices, so 200 models open at once). 
 weakest output's pooled fit [%]: from rest, and k steps ahead at each stored horizon.
 Space marks a model; ``c`` compares the two marked; ``g`` merges the marked channel models
 (the identification screen's path: :func:`lim.core.workflow.merge_models`, then
-:func:`~lim.core.workflow.validate_model`); Enter shows the model against a trial; ``p`` its
-step response, Bode magnitude and poles.
+:func:`~lim.core.workflow.validate_model`), ``G`` merges them coupled (refined on combined
+trials, as ``lim-core merge --coupled``: :mod:`lim.tui.screens.coupled_merge_screen`); Enter
+shows the model against a trial; ``p`` its step response, Bode magnitude and poles.
 """
 
 from __future__ import annotations
@@ -48,6 +49,8 @@ class ModelBoardScreen(Screen):
         Binding("space", "mark", "Mark", id="board.mark"),
         Binding("c", "compare", "Compare", id="board.compare"),
         Binding("g", "merge", "Merge marked", id="board.merge"),
+        Binding("G", "merge_coupled", "Coupled merge (refined on combined trials)",
+                id="board.merge_coupled", show=False),
         Binding("enter", "data", "Against data", id="board.data", show=False),
         Binding("v", "data", "Against data", id="board.data_key"),
         Binding("p", "plots", "Step/Bode/poles", id="board.plots"),
@@ -384,6 +387,24 @@ class ModelBoardScreen(Screen):
 
     def action_merge(self) -> None:
         start_merge(self, [self.by_id[i] for i in self.marked])
+
+    def action_merge_coupled(self) -> None:
+        """The marked channel models merged and refined on combined trials, in a dialog
+        with its progress (:mod:`lim.tui.screens.coupled_merge_screen`)."""
+        ids, why = merge_ids([self.by_id[i] for i in self.marked])
+        if ids is None:
+            self.notify(escape(why), severity="warning", timeout=6)
+            return
+        from lim.tui.screens.coupled_merge_screen import CoupledMergeScreen
+
+        self.app.push_screen(CoupledMergeScreen(ids), self.coupled_merged)
+
+    def coupled_merged(self, result: dict | None) -> None:
+        if not result or result.get("cancelled"):
+            self.notify("coupled merge cancelled: nothing stored", timeout=4)
+            self.show_info("coupled merge cancelled")
+            return
+        self.on_model_board_screen_merged(self.Merged(**result))
 
     @work(thread=True, exclusive=True, group="board-merge")
     def merge(self, ids: dict) -> None:

@@ -1,0 +1,134 @@
+"""The coupled merge of the board's marked channel models (``G`` on the model board).
+
+The same refinement as ``lim-core merge --coupled`` and the batch: the merge refined with the
+plant's scheduled inputs (:func:`lim.core.workflow.merge_models` with the combined trials of
+:func:`lim.core.workflow.refinement_trials`: every other approved combined trial of the
+plant, the rest check it), stored, then validated (:func:`lim.core.workflow.validate_model`,
+which leaves the trials it was fitted on out of its combined checks). It runs in a thread
+worker with its progress in this dialog; Escape cancels it until the model is stored
+(nothing is stored then); the validation of a stored model runs to its end.
+"""
+
+from __future__ import annotations
+
+from rich.markup import escape
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Vertical
+from textual.message import Message
+from textual.screen import ModalScreen
+from textual.widgets import Label, ProgressBar
+from textual.worker import get_current_worker
+
+from lim.core.usertext import clean
+
+
+class MergeCancelled(Exception):
+    """Raised by the progress callback to stop a refinement the user cancelled."""
+
+
+def coupled_merge_and_validate(store, ids: dict, progress=None, stored=None) -> dict:
+    """The coupled merge of the channel models ``ids`` ({channel: model id}), stored and
+    validated. ``progress(stage, done, total)`` may raise to stop it before the model is
+    stored; ``stored(model_id)`` is called once it is. Returns the board's ``Merged``
+    fields (``model_id`` and ``text``, or ``error``), or ``{"cancelled": True}``."""
+    from lim.core.workflow import merge_models, refinement_trials, validate_model
+
+    try:
+        first = store.get_model(next(iter(ids.values())))
+        trials = refinement_trials(store, (first["provenance"] or {}).get("plant_hash"))
+        model_id, model = merge_models(store, ids, coupled_trial_ids=trials,
+                                       progress=progress)
+        if stored:
+            stored(model_id)
+        report = validate_model(store, model_id)
+    except MergeCancelled:
+        return {"cancelled": True}
+    except Exception as exc:  # reported on screen, never a traceback
+        return {"error": clean(exc)}
+    parts = " + ".join(f"#{i} ({clean(ch)})" for ch, i in ids.items())
+    stable = "" if report.stable else " — UNSTABLE: a growing mode"
+    return {"model_id": model_id,
+            "text": f"model #{model_id} merged coupled from {parts}: order {model.order}, "
+                    f"refined on {len(trials)} combined trials, validated on "
+                    f"{sum(c['trials'] for c in report.holdout.values())} held-out and "
+                    f"{len(report.combined_ids)} other combined trials{stable}"}
+
+
+class CoupledMergeScreen(ModalScreen[dict]):
+    """Run the coupled merge of ``ids`` with its progress; dismisses with the result
+    (:func:`coupled_merge_and_validate`'s dict)."""
+
+    BINDINGS = [Binding("escape", "cancel", "Cancel", id="coupled.cancel")]
+
+    class Progress(Message):
+        def __init__(self, stage: str, done: int, total: int) -> None:
+            super().__init__()
+            self.stage, self.done, self.total = stage, done, total
+
+    class Done(Message):
+        def __init__(self, result: dict) -> None:
+            super().__init__()
+            self.result = result
+
+    def __init__(self, ids: dict) -> None:
+        super().__init__(id="coupled-merge")
+        self.ids = dict(ids)
+        self.model_id: int | None = None
+        """The merged model once it is stored (from then on Escape no longer cancels)."""
+        self.cancelling = False
+
+    def compose(self) -> ComposeResult:
+        parts = " + ".join(f"#{i} ({clean(ch)})" for ch, i in self.ids.items())
+        with Vertical(classes="dialog"):
+            yield Label(f"Coupled merge of {escape(parts)}", classes="question")
+            yield Label("choosing the combined trials…", id="coupled-stage")
+            yield ProgressBar(total=1, id="coupled-progress", show_eta=False)
+            yield Label("Esc cancels (nothing is stored)", id="coupled-hint")
+
+    def on_mount(self) -> None:
+        self.run_merge()
+
+    @work(thread=True, exclusive=True, group="coupled-merge")
+    def run_merge(self) -> None:
+        worker = get_current_worker()
+
+        def progress(stage: str, done: int, total: int) -> None:
+            if worker.is_cancelled:
+                raise MergeCancelled
+            self.post_message(self.Progress(stage, done, total))
+
+        def stored(model_id: int) -> None:
+            self.model_id = model_id
+            self.post_message(self.Progress(f"model #{model_id} stored; validating it on "
+                                            "held-out and combined trials…", 0, 1))
+
+        self.post_message(self.Done(coupled_merge_and_validate(self.app.store, self.ids,
+                                                               progress, stored)))
+
+    def on_coupled_merge_screen_progress(self, msg: Progress) -> None:
+        if self.cancelling and self.model_id is None:
+            return
+        count = f" ({msg.done}/{msg.total})" if msg.total > 1 else ""
+        self.query_one("#coupled-stage", Label).update(escape(clean(msg.stage)) + count)
+        self.query_one(ProgressBar).update(total=max(1, msg.total), progress=msg.done)
+        if self.model_id is not None:
+            self.query_one("#coupled-hint", Label).update(
+                "the model is stored: its validation runs to the end")
+
+    def on_coupled_merge_screen_done(self, msg: Done) -> None:
+        result = dict(msg.result)
+        if self.cancelling and result.get("model_id") is not None:
+            result["text"] += " (stored before the cancel took effect)"
+        self.dismiss(result)
+
+    def action_cancel(self) -> None:
+        if self.model_id is not None:
+            self.notify(f"model #{self.model_id} is stored: its validation finishes in a "
+                        "moment", timeout=4)
+            return
+        self.cancelling = True
+        self.query_one("#coupled-stage", Label).update("cancelling…")
+        for worker in self.workers:
+            worker.cancel()
