@@ -11,7 +11,9 @@ model_data`).
   (:func:`lim.core.model_checks.mhe_gain`), with their residuals and fits.
 - :func:`residual_correlation`: the normalised autocorrelation of each output's residual and
   its cross-correlation with each model input, lags ``-L..L``, with the confidence band of
-  white, independent residuals ``z / sqrt(N)`` (99 %: ``z = 2.576``, as ``resid``).
+  white, independent residuals ``z / sqrt(N)`` (99 %: ``z = 2.576``, as ``resid``);
+  :func:`residual_analysis` applies it to the residual of the simulation or of the k-step
+  prediction.
 - :func:`frequency_magnitude`: the magnitude [dB] of each input-output pair's frequency
   response up to the Nyquist frequency (python-control).
 """
@@ -62,7 +64,8 @@ def trial_prediction(model, trial, dt_s: float, horizon_s: float = 60.0,
     -------
     dict
         ``t_s`` (K,), ``measured``, ``simulated``, ``predicted`` (K, p; the prediction NaN
-        where no window precedes it), ``residual`` (measured - simulated), ``inputs`` (K, m:
+        where no window precedes it), ``residual`` (measured - simulated),
+        ``residual_predicted`` (measured - predicted, NaN as the prediction), ``inputs`` (K, m:
         the model inputs), ``fit_simulated`` and ``fit_predicted`` (p,) [%], ``x0_estimated``
         (bool), ``horizon_s``, ``output_names``, ``input_names``, ``excited`` (p,).
 
@@ -94,9 +97,10 @@ def trial_prediction(model, trial, dt_s: float, horizon_s: float = 60.0,
     for t in range(win, len(y) - k):
         pred[t + k] = forced[t + k] + gain @ e[t - win:t + 1].reshape(-1)
     return {"t_s": np.arange(len(y)) * ts, "measured": y, "simulated": sim, "predicted": pred,
-            "residual": y - sim, "inputs": v, "fit_simulated": _fit(y, sim),
-            "fit_predicted": _fit(y, pred), "x0_estimated": x0 is not None,
-            "horizon_s": float(horizon_s), "output_names": tuple(model.output_names),
+            "residual": y - sim, "residual_predicted": y - pred, "inputs": v,
+            "fit_simulated": _fit(y, sim), "fit_predicted": _fit(y, pred),
+            "x0_estimated": x0 is not None, "horizon_s": float(horizon_s),
+            "output_names": tuple(model.output_names),
             "input_names": tuple(model.input_names), "excited": excited}
 
 
@@ -157,6 +161,59 @@ def residual_correlation(residual: np.ndarray, inputs: np.ndarray, max_lag: int 
         cross_out = np.mean(np.abs(cross) > band, axis=2)
     return {"lags": lags, "auto": auto, "cross": cross, "band": band, "confidence": confidence,
             "auto_outside": auto_out, "cross_outside": cross_out}
+
+
+RESIDUALS = ("simulated", "predicted")
+"""The residuals :func:`residual_analysis` analyses: of the simulation (from rest, or from
+the estimated initial state) or of the k-step-ahead prediction."""
+
+
+def residual_analysis(prediction: dict, residuals: str = "simulated", max_lag: int = 25,
+                      confidence: float = 0.99) -> dict:
+    """MATLAB ``resid``'s analysis (:func:`residual_correlation`) of one of the residuals
+    of :func:`trial_prediction`.
+
+    Parameters
+    ----------
+    prediction : dict
+        :func:`trial_prediction`'s result.
+    residuals : {"simulated", "predicted"}
+        ``simulated``: measured - the simulation from rest (or from the estimated initial
+        state), every sample; ``predicted``: measured - the k-step-ahead prediction, over the
+        samples the prediction covers (after the observer's window and the horizon). A
+        k-step-ahead residual of even an exact model is a sum of k steps of disturbance, so
+        its autocorrelation is expected outside the band up to lag k - 1; its
+        cross-correlation with the input is what shows a missed input dynamic.
+    max_lag : int
+        At most this many lags; fewer when the samples analysed are few (below half of them).
+
+    Returns
+    -------
+    dict
+        :func:`residual_correlation`'s keys, and ``residuals``, ``samples`` (how many were
+        analysed), ``start_s`` (the time of the first), ``horizon_s``.
+
+    Raises
+    ------
+    BadInput
+        An unknown ``residuals``, or fewer than four samples to analyse.
+    """
+    if residuals not in RESIDUALS:
+        raise BadInput(f"residuals: expected one of {', '.join(RESIDUALS)}, got "
+                       f"{residuals!r}")
+    y = np.asarray(prediction["measured"], dtype=float)
+    yhat = np.asarray(prediction[residuals], dtype=float)
+    rows = np.all(np.isfinite(yhat), axis=1)
+    e, u = (y - yhat)[rows], np.asarray(prediction["inputs"], dtype=float)[rows]
+    lags = min(int(max_lag), e.shape[0] // 2 - 1)
+    if lags < 1:
+        raise BadInput(f"residuals: {e.shape[0]} samples of the {residuals} residual, too few "
+                       "to analyse")
+    out = residual_correlation(e, u, max_lag=lags, confidence=confidence)
+    t = np.asarray(prediction["t_s"], dtype=float)[rows]
+    out.update(residuals=residuals, samples=int(e.shape[0]), start_s=float(t[0]),
+               horizon_s=prediction.get("horizon_s"))
+    return out
 
 
 def frequency_magnitude(model, n_points: int = 200, low_rad_s: float = 1e-3) -> dict:
