@@ -7,9 +7,11 @@ so. Per output: measured, simulated (from rest, or from the estimated initial st
 trial that does not start at rest) and predicted k steps ahead (moving-horizon observer of
 the model checks); the residual (measured - simulated, and measured - predicted); the
 residual's autocorrelation and its cross-correlation with each model input, with the 99 %
-band of white residuals independent of the input (:mod:`lim.core.model_analysis`). Computed
-in a thread worker; ``n`` / ``p`` walk the trials, ``k`` the horizon, ``o`` one output (on
-a terminal under 32 rows, one output at a time from the start).
+band of white residuals independent of the input (:func:`lim.core.model_analysis.
+residual_analysis`), of the residual from rest or of the k-step one (``r`` toggles; the tab
+and the plot titles say which). Computed in a thread worker; ``n`` / ``p`` walk the trials,
+``k`` the horizon, ``o`` one output (on a terminal under 32 rows, one output at a time from
+the start).
 """
 
 from __future__ import annotations
@@ -67,6 +69,8 @@ class ModelDataScreen(Screen):
         Binding("n", "step_trial(1)", "Next trial", id="data.next"),
         Binding("p", "step_trial(-1)", "Previous trial", id="data.previous"),
         Binding("k", "next_horizon", "Horizon", id="data.horizon"),
+        Binding("r", "toggle_residuals", "Residuals analysed: from rest / k steps ahead",
+                id="data.residuals", show=False),
         Binding("o", "focus_output", "One output", id="data.output"),
         Binding("t", "next_tab", "Next tab", id="data.tab"),
     ]
@@ -78,10 +82,11 @@ class ModelDataScreen(Screen):
             self.model, self.summary, self.choices, self.error = model, summary, choices, error
 
     class Computed(Message):
-        def __init__(self, trial_id: int, prediction=None, correlation=None,
+        def __init__(self, trial_id: int, prediction=None, correlations=None,
                      error: str | None = None) -> None:
             super().__init__()
-            self.trial_id, self.prediction, self.correlation = trial_id, prediction, correlation
+            self.trial_id, self.prediction = trial_id, prediction
+            self.correlations = correlations
             self.error = error
 
     def __init__(self, model_id: int, trial_id: int | None = None) -> None:
@@ -96,6 +101,11 @@ class ModelDataScreen(Screen):
         self.focus_index: int | None = None
         self.prediction = None
         self.correlation = None
+        """The residual analysis shown (of :attr:`residuals`)."""
+        self.correlations: dict = {}
+        """Residuals ("simulated", "predicted") -> their analysis, or the text of why not."""
+        self.residuals = "simulated"
+        """The residuals analysed: of the simulation (from rest) or of the prediction."""
         self.trial_id: int | None = None
 
     def compose(self) -> ComposeResult:
@@ -240,6 +250,31 @@ class ModelDataScreen(Screen):
                 self.query_one(f"#{prefix}-{k}", PlotextPlot).display = (
                     self.focus_index is None or self.focus_index == k)
 
+    def action_toggle_residuals(self) -> None:
+        """Analyse the other residuals: from rest (or the estimated x0) / k steps ahead."""
+        self.residuals = "predicted" if self.residuals == "simulated" else "simulated"
+        if self.prediction is None:
+            return
+        self._pick_correlation()
+        self.draw()
+        self.notify(f"residual analysis: the residuals {self._residual_name()} (r: the "
+                    "others)", timeout=3)
+
+    def _residual_name(self) -> str:
+        """The residuals analysed, as the tab and the titles name them."""
+        pr = self.prediction
+        if self.residuals == "predicted":
+            return f"{pr['horizon_s']:g} s ahead" if pr else "k steps ahead"
+        return "from x0 est." if pr and pr["x0_estimated"] else "from rest"
+
+    def _pick_correlation(self) -> None:
+        """The analysis of the residuals chosen (``None`` when they cannot be analysed), and
+        the tab's label naming them."""
+        corr = self.correlations.get(self.residuals)
+        self.correlation = corr if isinstance(corr, dict) else None
+        self.query_one("#md-tabs", TabbedContent).get_tab("tab-corr").label = (
+            f"residual analysis: {self._residual_name()} (r)")
+
     def action_next_tab(self) -> None:
         tabs = self.query_one("#md-tabs", TabbedContent)
         order = ["tab-fit", "tab-resid", "tab-corr"]
@@ -250,18 +285,23 @@ class ModelDataScreen(Screen):
     @work(thread=True, exclusive=True, group="model-data")
     def compute(self, trial_id: int, horizon_s: float) -> None:
         try:
-            from lim.core.model_analysis import residual_correlation, trial_prediction
+            from lim.core.errors import BadInput
+            from lim.core.model_analysis import RESIDUALS, residual_analysis, trial_prediction
             from lim.core.workflow import load_trials
 
             data = load_trials(self.app.store, [trial_id])
             pred = trial_prediction(self.model, data.trials[0], data.dt_s, horizon_s=horizon_s)
-            max_lag = min(MAX_LAG, len(pred["t_s"]) // 2 - 1)
-            corr = residual_correlation(pred["residual"], pred["inputs"], max_lag=max_lag,
-                                        confidence=CONFIDENCE)
+            corrs = {}
+            for which in RESIDUALS:  # both: r switches between them at once
+                try:
+                    corrs[which] = residual_analysis(pred, which, max_lag=MAX_LAG,
+                                                     confidence=CONFIDENCE)
+                except BadInput as exc:
+                    corrs[which] = clean(exc)
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Computed(trial_id, error=clean(exc)))
             return
-        self.post_message(self.Computed(trial_id, pred, corr))
+        self.post_message(self.Computed(trial_id, pred, corrs))
 
     def on_model_data_screen_computed(self, msg: Computed) -> None:
         if msg.trial_id != self.trial_id:
@@ -272,7 +312,8 @@ class ModelDataScreen(Screen):
             info.update(self._model_line() + f"\n[red]trial #{msg.trial_id}: "
                         f"{escape(msg.error)}[/]")
             return
-        self.prediction, self.correlation = msg.prediction, msg.correlation
+        self.prediction, self.correlations = msg.prediction, msg.correlations
+        self._pick_correlation()
         pr = msg.prediction
         fits = []
         for k, name in enumerate(pr["output_names"]):
@@ -286,7 +327,7 @@ class ModelDataScreen(Screen):
         self.draw()
 
     def draw(self) -> None:
-        pr, cr = self.prediction, self.correlation
+        pr = self.prediction
         t = pr["t_s"]
         start = "x0 est." if pr["x0_estimated"] else "from rest"
         ahead = f"{pr['horizon_s']:g} s ahead"
@@ -319,49 +360,65 @@ class ModelDataScreen(Screen):
             _yticks(plt, y - sim, (y - prd)[ok], np.zeros(1))
             plot.refresh()
 
-            band = cr["band"]
-            plot = self.query_one(f"#auto-{k}", PlotextPlot)
-            plt = plot.plt
-            plt.clear_figure()
-            auto = cr["auto"][k][1:]  # lag 0 is 1 by definition
-            lags1 = np.arange(1, auto.size + 1)
-            if np.isfinite(auto).any():
-                plt.title(f"{clean(name)} autocorr.: {100 * cr['auto_outside'][k]:.0f} % "
-                          f"outside ±{band:.2f} (99 %)")
-                plt.plot(lags1, auto, color="cyan", marker="braille")
-                plt.scatter(lags1, auto, color="cyan", marker="dot")
-                top = 1.1 * max(band, float(np.nanmax(np.abs(auto))))
-                plt.ylim(-top, top)
-                _yticks(plt, np.array([-top, top]))
-            else:
-                plt.title(f"{clean(name)} autocorr.: no residual")
-            plt.hline(band, "red")
-            plt.hline(-band, "red")
-            plt.xticks(_ticks(lags1[0], lags1[-1]))
-            plot.refresh()
+            self._draw_correlation(k, name)
 
-            plot = self.query_one(f"#cross-{k}", PlotextPlot)
-            plt = plot.plt
-            plt.clear_figure()
-            outside = ", ".join(
-                f"{clean(n)} {100 * cr['cross_outside'][i, k]:.0f} %"
-                if np.isfinite(cr["cross"][i, k]).any() else f"{clean(n)} not varied"
-                for i, n in enumerate(pr["input_names"]))
-            plt.title(f"{clean(name)} x input, outside ±{band:.2f}: {outside}")
-            colours = ["green", "magenta", "yellow", "blue"]
-            for i, n in enumerate(pr["input_names"]):
-                c = cr["cross"][i, k]
-                if np.isfinite(c).any():
-                    plt.plot(cr["lags"], c, label=clean(n), color=colours[i % len(colours)],
-                             marker="braille")
-            plt.hline(band, "red")
-            plt.hline(-band, "red")
-            top = 1.1 * max(band, float(np.nanmax(np.abs(cr["cross"][:, k])))
-                            if np.isfinite(cr["cross"][:, k]).any() else band)
+    def _draw_correlation(self, k: int, name: str) -> None:
+        """Output ``k``'s residual analysis: of the residuals chosen (r), named in the
+        titles."""
+        pr, cr = self.prediction, self.correlation
+        tag = self._residual_name()
+        auto_plot = self.query_one(f"#auto-{k}", PlotextPlot)
+        cross_plot = self.query_one(f"#cross-{k}", PlotextPlot)
+        if cr is None:  # too few samples of these residuals
+            why = self.correlations.get(self.residuals) or "not computed"
+            for plot, what in ((auto_plot, "autocorr."), (cross_plot, "x input")):
+                plot.plt.clear_figure()
+                plot.plt.title(f"{clean(name)} {what}, {tag}: {clean(why)}")
+                plot.refresh()
+            return
+        band = cr["band"]
+        plot = auto_plot
+        plt = plot.plt
+        plt.clear_figure()
+        auto = cr["auto"][k][1:]  # lag 0 is 1 by definition
+        lags1 = np.arange(1, auto.size + 1)
+        if np.isfinite(auto).any():
+            plt.title(f"{clean(name)} autocorr., {tag}: {100 * cr['auto_outside'][k]:.0f} % "
+                      f"outside ±{band:.2f} (99 %)")
+            plt.plot(lags1, auto, color="cyan", marker="braille")
+            plt.scatter(lags1, auto, color="cyan", marker="dot")
+            top = 1.1 * max(band, float(np.nanmax(np.abs(auto))))
             plt.ylim(-top, top)
             _yticks(plt, np.array([-top, top]))
-            plt.xticks(_ticks(int(cr["lags"][0]), int(cr["lags"][-1])))
-            plot.refresh()
+        else:
+            plt.title(f"{clean(name)} autocorr., {tag}: no residual")
+        plt.hline(band, "red")
+        plt.hline(-band, "red")
+        plt.xticks(_ticks(lags1[0], lags1[-1]))
+        plot.refresh()
+
+        plot = cross_plot
+        plt = plot.plt
+        plt.clear_figure()
+        outside = ", ".join(
+            f"{clean(n)} {100 * cr['cross_outside'][i, k]:.0f} %"
+            if np.isfinite(cr["cross"][i, k]).any() else f"{clean(n)} not varied"
+            for i, n in enumerate(pr["input_names"]))
+        plt.title(f"{clean(name)} x input, {tag}, outside ±{band:.2f}: {outside}")
+        colours = ["green", "magenta", "yellow", "blue"]
+        for i, n in enumerate(pr["input_names"]):
+            c = cr["cross"][i, k]
+            if np.isfinite(c).any():
+                plt.plot(cr["lags"], c, label=clean(n), color=colours[i % len(colours)],
+                         marker="braille")
+        plt.hline(band, "red")
+        plt.hline(-band, "red")
+        top = 1.1 * max(band, float(np.nanmax(np.abs(cr["cross"][:, k])))
+                        if np.isfinite(cr["cross"][:, k]).any() else band)
+        plt.ylim(-top, top)
+        _yticks(plt, np.array([-top, top]))
+        plt.xticks(_ticks(int(cr["lags"][0]), int(cr["lags"][-1])))
+        plot.refresh()
 
 
 def _ticks(low: int, high: int) -> list[int]:
