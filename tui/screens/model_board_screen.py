@@ -49,7 +49,7 @@ class ModelBoardScreen(Screen):
         Binding("space", "mark", "Mark", id="board.mark"),
         Binding("c", "compare", "Compare", id="board.compare"),
         Binding("g", "merge", "Merge marked", id="board.merge"),
-        Binding("G", "merge_coupled", "Coupled merge (refined on combined trials)",
+        Binding("G", "merge_coupled", "Merge marked, coupled",
                 id="board.merge_coupled", show=False),
         Binding("enter", "data", "Against data", id="board.data", show=False),
         Binding("v", "data", "Against data", id="board.data_key"),

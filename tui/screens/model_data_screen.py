@@ -69,7 +69,7 @@ class ModelDataScreen(Screen):
         Binding("n", "step_trial(1)", "Next trial", id="data.next"),
         Binding("p", "step_trial(-1)", "Previous trial", id="data.previous"),
         Binding("k", "next_horizon", "Horizon", id="data.horizon"),
-        Binding("r", "toggle_residuals", "Residuals analysed: from rest / k steps ahead",
+        Binding("r", "toggle_residuals", "Resid: from rest / k-step",
                 id="data.residuals", show=False),
         Binding("o", "focus_output", "One output", id="data.output"),
         Binding("t", "next_tab", "Next tab", id="data.tab"),
