@@ -11,6 +11,8 @@ worker with its progress in this dialog; Escape cancels it until the model is st
 
 from __future__ import annotations
 
+import threading
+
 from rich.markup import escape
 from textual import work
 from textual.app import ComposeResult
@@ -19,7 +21,6 @@ from textual.containers import Vertical
 from textual.message import Message
 from textual.screen import ModalScreen
 from textual.widgets import Label, ProgressBar
-from textual.worker import get_current_worker
 
 from lim.core.usertext import clean
 
@@ -78,6 +79,10 @@ class CoupledMergeScreen(ModalScreen[dict]):
         self.model_id: int | None = None
         """The merged model once it is stored (from then on Escape no longer cancels)."""
         self.cancelling = False
+        self._result: dict | None = None
+        self._cancel = threading.Event()
+        """Set by Escape; the refinement stops at its next step. (The worker itself is never
+        cancelled: it always ends with its result, so the dialog always closes.)"""
 
     def compose(self) -> ComposeResult:
         parts = " + ".join(f"#{i} ({clean(ch)})" for ch, i in self.ids.items())
@@ -92,10 +97,8 @@ class CoupledMergeScreen(ModalScreen[dict]):
 
     @work(thread=True, exclusive=True, group="coupled-merge")
     def run_merge(self) -> None:
-        worker = get_current_worker()
-
         def progress(stage: str, done: int, total: int) -> None:
-            if worker.is_cancelled:
+            if self._cancel.is_set():
                 raise MergeCancelled
             self.post_message(self.Progress(stage, done, total))
 
@@ -108,7 +111,7 @@ class CoupledMergeScreen(ModalScreen[dict]):
                                                                progress, stored)))
 
     def on_coupled_merge_screen_progress(self, msg: Progress) -> None:
-        if self.cancelling and self.model_id is None:
+        if not self.is_attached or (self.cancelling and self.model_id is None):
             return
         count = f" ({msg.done}/{msg.total})" if msg.total > 1 else ""
         self.query_one("#coupled-stage", Label).update(escape(clean(msg.stage)) + count)
@@ -121,14 +124,26 @@ class CoupledMergeScreen(ModalScreen[dict]):
         result = dict(msg.result)
         if self.cancelling and result.get("model_id") is not None:
             result["text"] += " (stored before the cancel took effect)"
-        self.dismiss(result)
+        self._result = result
+        self._close()
+
+    def on_screen_resume(self) -> None:
+        self._close()  # back from the help or another screen: close once the work is done
+
+    def _close(self) -> None:
+        """Dismiss with the result once there is one, and only while this dialog is the
+        screen shown (dismissing pops the top screen of the current mode)."""
+        if self._result is not None and self.app.screen is self:
+            result, self._result = self._result, None
+            self.dismiss(result)
 
     def action_cancel(self) -> None:
         if self.model_id is not None:
             self.notify(f"model #{self.model_id} is stored: its validation finishes in a "
                         "moment", timeout=4)
             return
+        if not self.is_attached:
+            return
         self.cancelling = True
+        self._cancel.set()
         self.query_one("#coupled-stage", Label).update("cancelling…")
-        for worker in self.workers:
-            worker.cancel()

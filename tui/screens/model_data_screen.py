@@ -400,11 +400,11 @@ class ModelDataScreen(Screen):
         plot = cross_plot
         plt = plot.plt
         plt.clear_figure()
+        # the inputs this trial varies only (a longer title than the plot is not drawn)
         outside = ", ".join(
             f"{clean(n)} {100 * cr['cross_outside'][i, k]:.0f} %"
-            if np.isfinite(cr["cross"][i, k]).any() else f"{clean(n)} not varied"
-            for i, n in enumerate(pr["input_names"]))
-        plt.title(f"{clean(name)} x input, {tag}, outside ±{band:.2f}: {outside}")
+            for i, n in enumerate(pr["input_names"]) if np.isfinite(cr["cross"][i, k]).any())
+        plt.title(f"{clean(name)} x input, outside ±{band:.2f}: {outside or 'none varied'}")
         colours = ["green", "magenta", "yellow", "blue"]
         for i, n in enumerate(pr["input_names"]):
             c = cr["cross"][i, k]
