@@ -147,6 +147,30 @@ class TrialFilter:
             parts.append(f"{key}={v}")
         return ",".join(parts) if parts else "all trials"
 
+    def in_words(self) -> str:
+        """The filter for people (``"all trials"`` when empty): ``channel n, passed the
+        screening, pending`` — the TUI's wording; :meth:`describe` is the CLI's."""
+        parts = []
+        if self.channel is not None:
+            parts.append(f"channel {self.channel}")
+        if self.passed is not None:
+            parts.append("passed the screening" if self.passed else "failed the screening")
+        if self.decision is not None:
+            parts.append({"approve": "approved", "reject": "rejected"}.get(self.decision,
+                                                                          self.decision))
+        if self.campaign_id is not None:
+            parts.append(f"campaign {self.campaign_id}")
+        if self.source is not None:
+            parts.append(f"{self.source} trials")
+        if self.ids is not None:
+            parts.append("trials " + ", ".join(f"{a}" if a == b else f"{a}-{b}"
+                                               for a, b in self.ids))
+        if self.search is not None:
+            parts.append(f"matching {self.search!r}")
+        if self.changed is not None:
+            parts.append("verdict changed" if self.changed else "verdict unchanged")
+        return ", ".join(parts) if parts else "all trials"
+
     # ------------------------------------------------------------------ SQL
 
     def to_sql(self, table: str = "trials") -> tuple[str, list]:

@@ -70,7 +70,7 @@ async def _test_b(db):
         await pilot.pause()
         assert isinstance(app.screen, BulkDecisionScreen)
         text = str(app.screen.query_one("#bulk-question", Label).render())
-        assert "Decide all 8 trials of decision=pending" in text
+        assert "Decide all 8 trials (pending)" in text
         assert "Approve all: 4 of them against the screening" in text
         assert "Reject all: 4 of them against the screening" in text
         await pilot.press("escape")  # cancelled: nothing written, no backup
@@ -81,7 +81,7 @@ async def _test_b(db):
         await pilot.pause()
         await pilot.press("B")
         await pilot.pause()
-        assert "Decide all 4 trials of passed=no" in str(
+        assert "Decide all 4 trials (failed the screening)" in str(
             app.screen.query_one("#bulk-question", Label).render())
         await pilot.press("r")
         await app.workers.wait_for_complete()
@@ -89,7 +89,7 @@ async def _test_b(db):
         assert rows(db, "SELECT trial_id, verdict, reviewer, group_id FROM decisions "
                         "ORDER BY id") == [(t, "reject", "anna", 1) for t in (2, 4, 6, 8)]
         assert rows(db, "SELECT count, against_screening, description FROM decision_groups"
-                    ) == [(4, 0, "passed=no")]
+                    ) == [(4, 0, "failed the screening")]
         (name,) = backups(db)
         backup = db.parent / name
         assert rows(backup, "SELECT count(*) FROM trials") == [(8,)]

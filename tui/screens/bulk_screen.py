@@ -53,7 +53,7 @@ def selection_of(home):
     args = home.query_args()
     where = TrialFilter(channel=args["channel"], passed=args["passed"],
                         decision=args["decision"], changed=True if "where" in args else None)
-    text = where.describe()
+    text = where.in_words()
     if home.cell_filter:
         ids = [r["id"] for r in (home._cell_rows() if home._cell_cache is None
                                  else home._cell_cache)]
@@ -71,10 +71,10 @@ def selection_of(home):
 # --------------------------------------------------------------------- modals
 
 def _these(count: int, description: str, every: str = "") -> str:
-    """``all 40 trials`` or ``the 12 trials of channel=n`` (markup-safe)."""
+    """``all 40 trials`` or ``the 12 trials (channel n, pending)`` (markup-safe)."""
     if description == "all trials":
         return f"all {count} trials"
-    return f"{every or 'the '}{count} trials of {escape(clean(description))}"
+    return f"{every or 'the '}{count} trials ({escape(clean(description))})"
 
 
 class BulkDecisionScreen(ModalScreen[str | None]):
