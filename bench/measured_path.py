@@ -6,18 +6,23 @@ identified from them (``lim-core identify``). Their test plan (``lim-core plan``
 60-s run-in) is sailed by the plant in a current of 0.1 m/s towards 30 deg and the ship's
 gusts preset (wind 0.3 m/s from 60 deg, Gauss-Markov gusts 0.1 m/s over 12 s, 9 discrete
 gusts an hour up to 1 m/s), logged at 10 Hz (``--sample``) with GPS noise 0.5 m and
-compass noise 0.5 deg (white, per sample) and the actuators' positions,
-written as a measured CSV (absolute format), imported with the reference from the run-in,
-screened (``measured_criteria``: 2-s prefilter, the limits on outputs a channel does not
-excite off), the passing ones approved, identified (``--drift``, the noise-free LIM's order;
-channel n's initial states estimated, see ``X0``), and both LIMs
-checked on the same clean held-out simulated trials. Printed per channel: trials planned,
-imported, passed; from-rest and 60-s-ahead fits of both LIMs and the gap (target: within 5
-points); the worst held-step error of both.
+compass noise 0.5 deg (white, per sample) and the actuators' positions, after the ship has
+sailed ``--settle`` (300 s, about 8 surge time constants; not logged) at the operating point
+in that environment (a real ship has been sailing in the wind before its run-in; without it
+the wind would switch on at the first logged sample and every trial would start in the
+surge transient of its onset), written as a measured CSV (absolute format), imported with
+the reference from the run-in, screened (``measured_criteria``: 2-s prefilter, the limits on
+outputs a channel does not excite off), the passing ones approved, identified at the
+noise-free LIM's order with the high-pass weighted error (``--highpass``, 60 s) and the
+per-trial drift where ``DRIFT`` says, and both LIMs checked on the same clean held-out
+simulated trials. Printed per channel: trials planned, imported, passed; from-rest and
+60-s-ahead fits of both LIMs and the gap (target: within 5 points); the worst held step error
+of both.
 
 Usage: ``python bench/measured_path.py [--seeds 20] [--blocks 7000,14000,21000]
 [--channels n,delta] [--gps 0.5] [--compass 0.5] [--current 0.1] [--no-gusts]
-[--no-drift] [--sample 0.1] [--no-actual] [--x0 auto] [--json]``
+[--settle 300] [--highpass 60] [--drift auto|on|off] [--sample 0.1] [--no-actual]
+[--x0 auto] [--json]``
 """
 
 from __future__ import annotations
@@ -29,10 +34,13 @@ import tempfile
 import time
 from pathlib import Path
 
-X0 = {"n": "estimate"}
-"""Initial states of the measured LIM per channel: channel n's trials start in the wind's
-surge transient (the wind acts from the start of the run-in), so their initial states are
-estimated; channel delta's start at rest after the run-in."""
+DRIFT = {"n": False, "delta": True}
+"""Per-trial drift of the measured LIM per channel (``--drift auto``). Channel delta: the
+ship has no autopilot, so the wind's yaw moment turns it at a rate the run-in's straight
+line does not contain: a constant turn rate per trial, a nuisance. Channel n: the run-in
+reference already holds the steady speed in the current and the wind; a free drift per trial
+would also take the mean thrust's response (the same shape once the surge lag has passed:
+the n^2 gain is then left to the gusts), so it is not estimated."""
 
 
 def run_block(channel: str, seeds: int, first_seed: int, args, folder: Path) -> dict:
@@ -65,11 +73,12 @@ def run_block(channel: str, seeds: int, first_seed: int, args, folder: Path) -> 
                             "bench")
         doc = measured_path(sim, meas, plant, disturbed, channel, folder,
                             logger=Logger(args.gps, args.compass, args.sample, 60.0, 30.0,
-                                          not args.no_actual),
+                                          not args.no_actual, args.settle),
                             seed=first_seed, criteria=criteria,
-                            measured_options={"drift": not args.no_drift,
-                                              "x0": X0.get(channel, args.x0)
-                                              if args.x0 == "auto" else args.x0})
+                            measured_options={
+                                "drift": (DRIFT.get(channel, True) if args.drift == "auto"
+                                          else args.drift == "on"),
+                                "highpass_s": args.highpass or None, "x0": args.x0})
     doc["elapsed_s"] = time.perf_counter() - t0
     doc["first_seed"] = first_seed
     doc.pop("measured_own_checks", None)
@@ -85,7 +94,13 @@ def main() -> int:
     ap.add_argument("--compass", type=float, default=0.5)
     ap.add_argument("--current", type=float, default=0.1)
     ap.add_argument("--no-gusts", action="store_true")
-    ap.add_argument("--no-drift", action="store_true")
+    ap.add_argument("--drift", default="auto", choices=("auto", "on", "off"),
+                    help="per-trial drift (auto: per channel, see DRIFT)")
+    ap.add_argument("--highpass", type=float, default=60.0,
+                    help="time constant of the high-pass weighting of the measured "
+                         "identification's error [s] (0: none)")
+    ap.add_argument("--settle", type=float, default=300.0,
+                    help="time sailed in the environment before the log starts [s]")
     ap.add_argument("--sample", type=float, default=0.1,
                     help="logging step [s] (default 0.1: 10 Hz; 1 for a 1-Hz logger)")
     ap.add_argument("--no-actual", action="store_true",

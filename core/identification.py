@@ -315,7 +315,7 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
                            noise_floor: Sequence[float] = DEFAULT_NOISE_FLOOR,
                            excitation_factor: float = 3.0, x0: str = "auto",
                            score_horizon_s: float = 60.0, max_nfev: int | None = None,
-                           drift: bool = False) -> LimModel:
+                           drift: bool = False, highpass_s: float | None = None) -> LimModel:
     """Identify a channel's model from its approved trials.
 
     Parameters
@@ -352,6 +352,11 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
         Structured method: estimate a constant drift rate per trial and output (a current or
         a mean wind moves the positions at a constant rate whatever the inputs do) as a
         nuisance, so it is not fitted into the dynamics; trials of equal length.
+    highpass_s : float, optional
+        Structured method: weight the simulation error by a first-order high-pass of this
+        time constant [s], input and output prefiltered alike
+        (:func:`lim.core.structured.highpass`): for measured trials whose integrating outputs
+        accumulate a slow disturbance (gusts, a reference speed slightly off); default none.
 
     Returns
     -------
@@ -411,12 +416,15 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
               "x0": x0, "x0_estimated_ids": [i for i, r in zip(est_ids, rest, strict=True)
                                              if not r],
               "options": {"dt_s": dt_s, "ts_s": ts_s, "order": order, "holdout_every":
-                          holdout_every, "not_excited": sorted(skip), "drift": bool(drift)}}
+                          holdout_every, "not_excited": sorted(skip), "drift": bool(drift),
+                          "highpass_s": None if highpass_s is None else float(highpass_s)}}
     if drift and method != "structured":
         raise BadInput("drift: the per-trial drift is estimated by the structured method only")
+    if highpass_s is not None and method != "structured":
+        raise BadInput("highpass_s: the prefiltered error is the structured method's only")
     if method == "structured":
         model = _structured(vs, [y[:, cols] for y in ys], plant, cols, excited, ts_s, order,
-                            rest, score_horizon_s, record, max_nfev, drift)
+                            rest, score_horizon_s, record, max_nfev, drift, highpass_s)
     else:
         model = _subspace(vs, [y[:, cols] for y in ys], p, cols, excited, ts_s, order,
                           horizon, subspace_method, order_rule, refine, rest, record, max_nfev)
@@ -444,14 +452,15 @@ def model_data(trials: Sequence[ChannelTrial], imap: InputMap, dt_s: float, ts_s
 
 
 def _structured(vs, ys, plant, cols, excited, ts_s, order, rest, score_horizon_s, record,
-                max_nfev, drift=False):
+                max_nfev, drift=False, highpass_s=None):
     from lim.core.structured import Kinematics
     from lim.core.structured import identify_channel as fit_channel
 
     names = [plant.output_names[j] for j in cols]
     kin = Kinematics.of(names, plant.coupling, ts_s)
     sm = fit_channel(vs, ys, kin, ts_s, order=order, horizon_s=score_horizon_s,
-                     max_nfev=max_nfev or 200, at_rest=rest, drift=drift)
+                     max_nfev=max_nfev or 200, at_rest=rest, drift=drift,
+                     highpass_s=highpass_s)
     p, n = len(plant.outputs), sm.A.shape[0]
     C = np.zeros((p, n))
     C[cols] = sm.C

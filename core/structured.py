@@ -43,7 +43,17 @@ Estimation steps (:func:`fit_structured`):
 2. bounded variable-projection least squares (``least_squares``, "trf", Kaufman's analytic
    Jacobian) on the simulation error from rest;
 3. optionally (``drift=True``) a constant increment per trial and output is estimated and
-   eliminated (current, mean wind).
+   eliminated (current, mean wind);
+4. optionally (``highpass_s``) the simulation error is weighted by a first-order high-pass
+   ``L(s) = T s / (T s + 1)`` (``scipy.signal.butter``, order 1, corner ``1 / (2 pi T)``):
+   the residual is ``L (y - y_model)``, both simulated from rest, so the model is fitted to
+   ``L y`` from ``L u`` (prefiltering input and output with the same filter keeps the
+   deterministic part unbiased for a linear model from rest). A prediction-error criterion
+   with a noise model ``H ~ 1 / L``: an integrating output (a position) accumulates a slow
+   disturbance (a gust's force, a reference speed off by millimetres a second) into a
+   random-walk error that dominates the plain simulation error; the high-pass weights it
+   down where the input does not excite (periods above ``2 pi T``) without a nuisance per
+   trial, so the low-frequency gains keep the information of the trials' run-in reference.
 
 Order (:func:`identify_channel`): rate orders ``nr`` in ``orders`` are estimated on an inner
 estimation set and scored by the worst-output k-step-ahead prediction fit (default 60 s,
@@ -62,7 +72,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 from scipy.optimize import least_squares
-from scipy.signal import lfilter
+from scipy.signal import butter, lfilter
 
 from lim.core import subspace
 from lim.core.errors import BadInput, LimError
@@ -429,10 +439,15 @@ class _Problem:
     constant speed of the water or a constant turn rate: current, mean wind), eliminated by
     projecting each trial's weighted data on the orthogonal complement of the integrators'
     response to constant increments (the same for all trials of one length).
+
+    With ``prefilter = (b, a)`` (a causal filter's coefficients) the data and every response
+    are filtered along time from rest before masking, so the residual is the filtered
+    simulation error (module docstring, step 4).
     """
 
     def __init__(self, us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Kinematics,
-                 weights: np.ndarray | None = None, drift: bool = False):
+                 weights: np.ndarray | None = None, drift: bool = False,
+                 prefilter: tuple[np.ndarray, np.ndarray] | None = None):
         us, ys = subspace.check_trials(us, ys)
         if ys[0].shape[1] != kin.p:
             raise BadInput(f"outputs: {ys[0].shape[1]} columns, the kinematics has {kin.p} "
@@ -455,6 +470,7 @@ class _Problem:
         # powers of the nilpotent part N = J - I: N^i for i < p
         N = kin.J - np.eye(p)
         self.npow = [np.linalg.matrix_power(N, i) for i in range(p)]
+        self.prefilter = prefilter
         self.drift = bool(drift)
         if self.drift:
             if not self.full:
@@ -464,7 +480,13 @@ class _Problem:
                 ones[o, :, o] = 1.0
             resp = self._integrate(ones).reshape(p, K * p).T  # (K p, p), weighted
             self.q_drift = np.linalg.qr(resp)[0]
-        self.yw = self._project((self.y * self.w)[self.mask])  # (rows, p)
+        self.yw = self._project(self._filter(self.y * self.w)[self.mask])  # (rows, p)
+
+    def _filter(self, x: np.ndarray) -> np.ndarray:
+        """The prefilter along time (axis 1) of x (T, K, ...), from rest; x without one."""
+        if self.prefilter is None:
+            return x
+        return lfilter(self.prefilter[0], self.prefilter[1], x, axis=1)
 
     def _project(self, x: np.ndarray) -> np.ndarray:
         """Remove each trial's drift directions from x of shape (rows, p[, c])."""
@@ -498,7 +520,7 @@ class _Problem:
                     acc = zero
                 blocks.append(acc)
             rows_out.append(np.concatenate(blocks, axis=2) * self.w[o_out])
-        phi = np.stack(rows_out, axis=2)  # (T, K, p, p q)
+        phi = self._filter(np.stack(rows_out, axis=2))  # (T, K, p, p q)
         phi = phi.reshape(-1, self.p, self.p * q) if self.full else phi[self.mask]
         return self._project(phi)
 
@@ -509,6 +531,7 @@ class _Problem:
         for i in range(self.p):
             z += sums[i] @ self.npow[i].T
         z *= self.w
+        z = self._filter(z)
         return z.reshape(-1, self.p) if self.full else z[self.mask]
 
     def solve(self, rate: RateStructure, theta: np.ndarray
@@ -579,11 +602,35 @@ def _with_initial_states(us: list[np.ndarray], at_rest: Sequence[bool] | None
     return out, moving
 
 
+def highpass(highpass_s: float, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The first-order high-pass prefilter of time constant ``highpass_s`` at sample time
+    ``ts_s``: ``scipy.signal.butter`` (order 1, corner ``1 / (2 pi highpass_s)`` Hz).
+
+    Returns
+    -------
+    (b, a) : tuple of ndarray
+        Numerator and denominator in ``q^-1`` (``scipy.signal.lfilter``).
+
+    Raises
+    ------
+    BadInput
+        ``highpass_s`` not a finite number of at least two samples.
+    """
+    if not (isinstance(highpass_s, int | float) and np.isfinite(highpass_s)
+            and highpass_s >= 2.0 * ts_s):
+        raise BadInput(f"highpass_s: must be a finite time constant of at least two samples "
+                       f"({2.0 * ts_s:g} s), got {highpass_s!r}")
+    b, a = butter(1, 1.0 / (2.0 * np.pi * float(highpass_s)), btype="highpass",
+                  fs=1.0 / float(ts_s))
+    return np.asarray(b, dtype=float), np.asarray(a, dtype=float)
+
+
 def fit_structured(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Kinematics,
                    order: int, ts_s: float = 1.0, rho: float = RHO, starts: str = "auto",
                    theta0: np.ndarray | None = None, max_nfev: int = 200,
                    weights: np.ndarray | None = None, drift: bool = False,
-                   at_rest: Sequence[bool] | None = None) -> StructuredModel:
+                   at_rest: Sequence[bool] | None = None,
+                   highpass_s: float | None = None) -> StructuredModel:
     """Estimate a structured model of a given rate order from trials that start at rest.
 
     Parameters
@@ -612,6 +659,9 @@ def fit_structured(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Kine
     at_rest : sequence of bool, optional
         Per trial: starts at rest (``x0 = 0``, the default for every trial) or not (its
         initial rate state is estimated, see the module docstring).
+    highpass_s : float, optional
+        Time constant [s] of the high-pass the simulation error is weighted by (module
+        docstring, step 4; :func:`highpass`); default none.
 
     Returns
     -------
@@ -624,7 +674,8 @@ def fit_structured(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Kine
     m = us[0].shape[1]
     real_us = us
     us, moving = _with_initial_states(list(us), at_rest)
-    prob = _Problem(us, ys, kin, weights, drift)
+    prefilter = None if highpass_s is None else highpass(highpass_s, ts_s)
+    prob = _Problem(us, ys, kin, weights, drift, prefilter)
     t0 = time.perf_counter()
     inits = []
     if theta0 is not None:
@@ -681,8 +732,8 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
                      orders: Sequence[int] = (1, 2, 3, 4, 5), horizon_s: float = 60.0,
                      window_s: float = 60.0, order_tol: float = 0.5, inner_every: int = 4,
                      rho: float = RHO, max_nfev: int = 200, scan_max_trials: int = 48,
-                     drift: bool = False, at_rest: Sequence[bool] | None = None
-                     ) -> StructuredModel:
+                     drift: bool = False, at_rest: Sequence[bool] | None = None,
+                     highpass_s: float | None = None) -> StructuredModel:
     """Identify a channel; the rate order is chosen by the inner hold-out k-step fit.
 
     Parameters
@@ -703,11 +754,13 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
     scan_max_trials : int
         The scan uses at most this many estimation trials (evenly spaced by position), to
         bound its time; the final fit uses all.
+    drift, at_rest, highpass_s
+        As :func:`fit_structured` (the scan's score is the unfiltered k-step fit).
     """
     rest = list(at_rest) if at_rest is not None else [True] * len(us)
     if order is not None:
         return fit_structured(us, ys, kin, order, ts_s, rho, max_nfev=max_nfev, drift=drift,
-                              at_rest=rest)
+                              at_rest=rest, highpass_s=highpass_s)
     if len(us) < 4:
         raise BadInput(f"order: the automatic order needs at least 4 estimation trials (two "
                        f"to fit, two to score), got {len(us)}; give an order")
@@ -725,7 +778,7 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
     for nr in orders:
         mdl = fit_structured([us[i] for i in fit_on], [ys[i] for i in fit_on], kin, nr, ts_s,
                              rho, max_nfev=max_nfev, drift=drift,
-                             at_rest=[rest[i] for i in fit_on])
+                             at_rest=[rest[i] for i in fit_on], highpass_s=highpass_s)
         kf = kstep_fit(mdl.A, mdl.B, mdl.C, mdl.D, [us[i] for i in inner],
                        [ys[i] for i in inner], horizons_s=(horizon_s,), window_s=window_s,
                        ts_s=ts_s, drift_states=drift)
@@ -739,7 +792,8 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
             break  # forward selection: this order did not improve by more than the tolerance
     t_scan = time.perf_counter() - t0
     final = fit_structured(us, ys, kin, chosen, ts_s, rho, theta0=models[chosen].theta,
-                           max_nfev=max_nfev, drift=drift, at_rest=rest)
+                           max_nfev=max_nfev, drift=drift, at_rest=rest,
+                           highpass_s=highpass_s)
     final.order_reason = (
         f"rate order {chosen}: forward selection on the worst-output {horizon_s:g}-s-ahead fit "
         f"(observer window {window_s:g} s) on an inner hold-out of {len(inner)} of "
