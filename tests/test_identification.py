@@ -154,6 +154,26 @@ def test_a_trial_that_does_not_start_at_rest_gets_its_initial_state_estimated():
         identify_channel_model(data, PLANT, "n", dt_s=DT, x0="zero")
 
 
+def test_the_high_pass_weighted_error_keeps_the_deterministic_part_exact():
+    """Input and output prefiltered alike (both from rest): on noise-free trials the
+    high-pass weighted fit finds the system itself, with the exact integrator and the
+    static speed gain, and records the option; bad values and the subspace method are
+    refused."""
+    trials = channel_trials(SURGE, n_trials=6)
+    m = identify_channel_model(trials, PLANT, "n", dt_s=DT, input_map="identity", order=1,
+                               highpass_s=60.0)
+    assert m.A[0, 0] == 1.0 and m.identification["options"]["highpass_s"] == 60.0
+    np.testing.assert_allclose(np.linalg.eigvals(m.A[1:, 1:]).real, [np.exp(-1 / 40)],
+                               atol=1e-4)
+    speed_gain = m.A[0:1, 1:] @ np.linalg.solve(np.eye(1) - m.A[1:, 1:], m.B[1:]) + m.B[0]
+    np.testing.assert_allclose(speed_gain, [[SURGE.k_speed]], rtol=1e-3)
+    with pytest.raises(BadInput, match="highpass_s: must be a finite time constant"):
+        identify_channel_model(trials, PLANT, "n", dt_s=DT, order=1, highpass_s=1.0)
+    with pytest.raises(BadInput, match="highpass_s: the prefiltered error is the structured"):
+        identify_channel_model(trials, PLANT, "n", dt_s=DT, method="subspace", order=2,
+                               highpass_s=60.0)
+
+
 def test_bad_requests_are_named():
     trials = channel_trials(SURGE, n_trials=4)
     with pytest.raises(BadInput, match="input_map: unknown map 'square-root'"):

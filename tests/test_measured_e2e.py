@@ -124,18 +124,17 @@ def sweep(db, channel, seeds, first_seed):
                  "--seeds", str(seeds), "--first-seed", str(first_seed), "--json"]) == 0
 
 
-@pytest.mark.parametrize("channel, seeds, x0", [("n", 20, "estimate"), ("delta", 10, "auto")])
-def test_the_real_ship_path_end_to_end(tmp_path, ship, channel, seeds, x0, capsys):
-    """Plan -> sail (GPS 0.5 m and compass 0.5 deg white noise logged at 10 Hz with the
-    actuators' positions, current 0.1 m/s, gusts) -> CSV -> import (reference from a 60-s
-    run-in) -> screening (2-s prefilter, limits on outputs the channel does not excite off)
-    -> review (the passing trials approved) -> identify --drift at the order established in
-    simulation -> model checks on clean held-out trials, beside the noise-free LIM
-    identified from the same approved sequences: within 5 points on the from-rest and
-    60-s-ahead fits (issue 12's target). Channel n's initial states are estimated (its
-    trials start inside the wind's surge transient); channel delta's are zero (at rest
-    after the run-in). Met here, on block 7000; bench/measured_path.py shows channel n's
-    from-rest fit 10-14 points short on blocks 14000 and 21000 (the gusts)."""
+@pytest.mark.parametrize("channel, seeds, drift", [("n", 20, False), ("delta", 10, True)])
+def test_the_real_ship_path_end_to_end(tmp_path, ship, channel, seeds, drift, capsys):
+    """Plan -> sail (after 300 s in the environment, not logged; GPS 0.5 m and compass
+    0.5 deg white noise logged at 10 Hz with the actuators' positions, current 0.1 m/s,
+    gusts) -> CSV -> import (reference from a 60-s run-in) -> screening (2-s prefilter,
+    limits on outputs the channel does not excite off) -> review (the passing trials
+    approved) -> identify --highpass 60 (channel delta also --drift) at the order
+    established in simulation -> model checks on clean held-out trials, beside the
+    noise-free LIM identified from the same approved sequences: within 5 points on the
+    from-rest and 60-s-ahead fits (issue 12's target), every trial at rest after its run-in.
+    bench/measured_path.py measures it on three seed blocks."""
     sim_db = tmp_path / "sim.db"
     sweep(sim_db, channel, seeds, 7000)
     capsys.readouterr()
@@ -143,9 +142,10 @@ def test_the_real_ship_path_end_to_end(tmp_path, ship, channel, seeds, x0, capsy
         sim.approve_pending([r["id"] for r in sim.list_trials(channel=channel, passed=True)],
                             "tester")
         doc = measured_path(sim, meas, ship, environment(ship), channel, tmp_path,
-                            logger=Logger(0.5, 0.5, 0.1, 60.0, 30.0, actual=True), seed=7000,
+                            logger=Logger(0.5, 0.5, 0.1, 60.0, 30.0, actual=True,
+                                          settle_s=300.0), seed=7000,
                             criteria=measured_criteria(ship),
-                            measured_options={"drift": True, "x0": x0})
+                            measured_options={"drift": drift, "highpass_s": 60.0})
         rows = meas.list_trials()
     assert doc["imported"] == doc["plan_trials"] >= 19
     assert all(r["source"] == "measured" and r["channel"] == channel for r in rows)

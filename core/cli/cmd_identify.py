@@ -33,6 +33,10 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--drift", action="store_true",
                    help="estimate a constant drift per trial (a current, a mean wind) as a "
                         "nuisance, not as dynamics")
+    p.add_argument("--highpass", type=positive_float("--highpass"), metavar="S",
+                   help="weight the simulation error by a first-order high-pass of time "
+                        "constant S [s] (input and output prefiltered alike): for measured "
+                        "trials whose positions accumulate gusts (e.g. 60)")
     p.add_argument("--holdout-every", type=whole_number("--holdout-every", 0, 10_000),
                    default=5, help="hold out every k-th approved trial for the checks (0: none)")
     p.add_argument("--horizon", type=whole_number("--horizon", 1, 10_000),
@@ -67,7 +71,8 @@ def run(args, out) -> dict:
                                  not_excited=not_excited, holdout_every=args.holdout_every,
                                  horizon=args.horizon or 20,
                                  subspace_method=args.subspace_method or "moesp",
-                                 refine=bool(args.refine), drift=args.drift)
+                                 refine=bool(args.refine), drift=args.drift,
+                                 highpass_s=args.highpass)
     m = ident.model
     rec = m.identification
     doc = {"model_id": ident.model_id, "channel": args.channel, "order": m.order,

@@ -76,7 +76,7 @@ PARAM_FLAGS = {
     "plant": "--plant", "config": "--config", "output": "-o", "input_map": "--input-map",
     "horizons": "--horizons", "horizons_s": "--horizons", "x0": "--x0",
     "band": "--band", "operating_point": "--operating-point", "parameters": "--set",
-    "subspace_method": "--subspace-method", "drift": "--drift",
+    "subspace_method": "--subspace-method", "drift": "--drift", "highpass_s": "--highpass",
     "mpc_duration_s": "--mpc-duration", "examples_per_channel": "--examples",
     "envelope_fraction": "--envelope", "campaign_id": "--campaign", "u0_mps": "--u0",
     "speed_tolerance": "--speed-tolerance", "u0_window_s": "--u0-window",
