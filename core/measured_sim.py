@@ -230,10 +230,12 @@ def measured_path(sim_store, meas_store, plant: Plant, disturbed: Plant, channel
     4. Imported (:func:`lim.core.measured.read_measured_csv`, the reference from the
        run-in), screened with the plant's criteria and ``criteria`` merged onto them, stored
        in ``meas_store``; the trials that pass are approved (the review).
-    5. The measured LIM: identified from them (``measured_options``, e.g. ``drift``), with
-       ``same_order`` at the order established in simulation (the noise-free LIM's; under
-       GPS and compass noise the automatic order's hold-out score cannot see channel
-       delta's second pole pair and picks one fewer).
+    5. The measured LIM: identified from them (``measured_options``, e.g. ``drift``,
+       ``highpass_s``: the high-pass weighted error of
+       :func:`lim.core.structured.fit_structured`), with ``same_order`` at the order
+       established in simulation (the noise-free LIM's; under GPS and compass noise the
+       automatic order's hold-out score cannot see channel delta's second pole pair and
+       picks one fewer).
     6. Both LIMs checked on the same clean held-out simulated trials (those the noise-free
        LIM held out; their sailed versions were held out of the measured LIM too).
 
