@@ -161,9 +161,9 @@ class TrialFilter:
         if self.campaign_id is not None:
             parts.append(f"campaign {self.campaign_id}")
         if self.source is not None:
-            parts.append(f"{self.source} trials")
+            parts.append(self.source)
         if self.ids is not None:
-            parts.append("trials " + ", ".join(f"{a}" if a == b else f"{a}-{b}"
+            parts.append("ids " + ", ".join(f"{a}" if a == b else f"{a}-{b}"
                                                for a, b in self.ids))
         if self.search is not None:
             parts.append(f"matching {self.search!r}")

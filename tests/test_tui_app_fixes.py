@@ -558,3 +558,35 @@ def test_a_database_damaged_while_in_use_ends_with_one_line_not_a_traceback(db, 
     assert "Traceback" not in message
     with Store.open(db, create=False) as store:
         assert store.get_trial(1).decision == "approve"
+
+
+def test_every_mode_looks_the_same_without_textuals_css_reparse_on_first_open(db, monkeypatch):
+    """styled_now skips Textual's full CSS re-parse when a mode is first opened: every
+    widget of every mode gets the same region and styles as with the re-parse."""
+    import types
+
+    import lim.tui.app as app_module
+
+    def looks_of(app):
+        return [(type(w).__name__, w.id, tuple(w.region), str(w.styles.background),
+                 str(w.styles.color), str(w.styles.border), w.styles.display,
+                 str(w.styles.padding)) for w in app.screen.query("*")]
+
+    async def flow():
+        app = LimApp(db, reviewer="anna")
+        seen = {}
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.pause()
+            for key in ("d", "s", "i", "m", "k", "h"):
+                await pilot.press(key)
+                await pilot.pause()
+                seen[key] = looks_of(app)
+        return seen
+
+    skipped = asyncio.run(flow())
+    monkeypatch.setattr(app_module, "active_app", types.SimpleNamespace(
+        get=lambda default=None: None))  # styled_now off: Textual re-parses as it does
+    reparsed = asyncio.run(flow())
+    for key in skipped:
+        assert skipped[key] == reparsed[key], key
+        assert len(skipped[key]) > 3, key

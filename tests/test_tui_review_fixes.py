@@ -435,3 +435,32 @@ async def _built_ahead(db):
                 fresh = Content.from_rich_text(PlotextPlot.render(widget), app.console)
                 assert ahead.plain == fresh.plain and ahead.spans == fresh.spans, plot_id
         assert used == 5
+
+
+def test_criteria_of_a_new_trial_start_at_the_top_and_the_limits_are_in_reach_at_80(db):
+    """In a short terminal not every criterion fits: scrolled to the end on one trial, the
+    next trial still opens at its first criterion (its failures are never out of view), and
+    the limit column, cut at 80 columns, is reached by scrolling sideways."""
+    async def flow():
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(80, 16)) as pilot:
+            review = await _open(pilot, app, 1, [1, 2, 7])
+            panel = review.query_one("#criteria")
+            assert panel.virtual_size.height > panel.size.height  # it scrolls
+            panel.focus()
+            await pilot.press("end")
+            await pilot.pause()
+            assert panel.scroll_y > 0
+            await pilot.press("n")
+            await pilot.pause()
+            assert review.trial_id == 2 and panel.scroll_y == 0
+            widest = max(len(" ".join(row)) for row in panel.rows)
+            assert panel.virtual_size.width >= widest
+            assert panel.virtual_size.width > panel.size.width  # cut at 80 columns
+            while panel.scroll_x < panel.max_scroll_x:
+                await pilot.press("right")
+                await pilot.pause()
+            assert review.trial_id == 2  # the arrows scrolled the panel, not the trials
+            assert panel.max_scroll_x > 0
+
+    run(flow())

@@ -447,20 +447,33 @@ class LimApp(App):
             self.store.close()
 
     def _handle_exception(self, error: Exception) -> None:
-        """A store error no screen caught (the database damaged or locked while in use):
-        one line and exit code 2 (1 for a lock), as ``lim-core`` reports it, not a
-        traceback. Every decision was committed as it was made, so nothing is lost; other
-        errors are Textual's (a traceback: a bug to report)."""
-        from lim.core.errors import BadInput, LimError
+        """A store error no screen caught (the database damaged, or locked by another
+        process, while in use): the store's one line and its exit code (2 for a damaged or
+        newer database, 1 for a lock or one damaged record), as ``lim-core`` reports it,
+        not a traceback. Every decision was committed as it was made, so nothing is lost.
+        Any other error is Textual's to report (a traceback: a bug)."""
+        from textual.worker import WorkerFailed
 
-        cause = getattr(error, "error", error)  # a failed worker carries its error
-        if not isinstance(cause, LimError):
+        from lim.core.errors import BadInput
+        from lim.data.errors import (
+            DamagedRecord,
+            DatabaseLocked,
+            MissingDatabase,
+            NewerSchema,
+            NotADatabase,
+        )
+
+        cause = error.error if isinstance(error, WorkerFailed) else error
+        if not isinstance(cause, (NotADatabase, NewerSchema, MissingDatabase, DamagedRecord,
+                                  DatabaseLocked)):
             super()._handle_exception(error)
             return
         code = 2 if isinstance(cause, BadInput) else 1
         text = clean(cause)
         if str(self.db_path) not in text:
             text = f"{self.db_path}: {text}"
-        self.exit(return_code=code,
-                  message=f"lim-tui: {text} (every decision made before this was stored; "
-                          "lim-core check --full lists what is damaged)")
+        advice = ("another process held the database too long; start lim-tui again"
+                  if isinstance(cause, DatabaseLocked) else
+                  "lim-core check --full lists what is damaged")
+        self.exit(return_code=code, message=f"lim-tui: {text} (every decision made before "
+                                            f"this was stored; {advice})")

@@ -43,11 +43,16 @@ def coupled_merge_and_validate(store, ids: dict, progress=None, stored=None) -> 
                                        progress=progress)
         if stored:
             stored(model_id)
-        report = validate_model(store, model_id)
     except MergeCancelled:
         return {"cancelled": True}
     except Exception as exc:  # reported on screen, never a traceback
         return {"error": clean(exc)}
+    try:
+        report = validate_model(store, model_id)
+    except Exception as exc:  # the model is stored: say so, with why it is unchecked
+        return {"model_id": model_id,
+                "text": f"model #{model_id} stored (coupled, order {model.order}); its "
+                        f"validation failed: {clean(exc)}"}
     parts = " + ".join(f"#{i} ({clean(ch)})" for ch, i in ids.items())
     stable = "" if report.stable else " — UNSTABLE: a growing mode"
     return {"model_id": model_id,

@@ -78,7 +78,8 @@ class ModelBoardScreen(Screen):
         self.horizons: list[str] = []
         self._reload_pending = False
         self._signature: list | None = None
-        self._prefetch: Future | None = None
+        self._prefetch: tuple[Future, int] | None = None
+        self._reloads = 0
 
     # -- layout ------------------------------------------------------------------------------
 
@@ -106,12 +107,15 @@ class ModelBoardScreen(Screen):
         whichever takes longer, not for both."""
         store = self.app.store
         if store is not None and self._prefetch is None:
-            self._prefetch = in_thread(store.model_summaries)
+            self._prefetch = (in_thread(store.model_summaries), self._reloads)
 
     def _resumed(self) -> None:
         self._reload_pending = False
         pending, self._prefetch = self._prefetch, None
-        self.reload(keep_cursor=True, summaries=pending)
+        # a read started before the board was last reloaded (a merge shown meanwhile) is
+        # older than the table: the store is read again instead
+        fresh = pending is not None and pending[1] == self._reloads
+        self.reload(keep_cursor=True, summaries=pending[0] if fresh else None)
 
     def columns(self) -> list[tuple[str, str]]:
         """(key, label) of the table's columns."""
@@ -169,6 +173,7 @@ class ModelBoardScreen(Screen):
         current = cursor_id if cursor_id is not None else (
             self.current_id() if keep_cursor else None)
         summaries = summaries.result() if summaries is not None else store.model_summaries()
+        self._reloads += 1
         signature = [(s["id"], s["created_at"], [(c["label"], c["created_at"])
                                                  for c in s["checks"]]) for s in summaries]
         if signature == self._signature and table.columns and not force:
@@ -464,13 +469,18 @@ def start_merge(screen, summaries: list[dict]) -> None:
 def merge_and_validate(store, ids: dict) -> dict:
     """The identification screen's merge: the MIMO LIM stored, then validated on the
     channels' held-out and the combined trials. Returns the ``Merged`` message's fields."""
-    try:
-        from lim.core.workflow import merge_models, validate_model
+    from lim.core.workflow import merge_models, validate_model
 
+    try:
         model_id, model = merge_models(store, ids)
-        report = validate_model(store, model_id)
     except Exception as exc:  # reported on screen, never a traceback
         return {"error": clean(exc)}
+    try:
+        report = validate_model(store, model_id)
+    except Exception as exc:  # the model is stored: say so, with why it is unchecked
+        return {"model_id": model_id,
+                "text": f"model #{model_id} stored (order {model.order}); its validation "
+                        f"failed: {clean(exc)}"}
     parts = " + ".join(f"#{i} ({ch})" for ch, i in ids.items())
     stable = "" if report.stable else " — UNSTABLE: a growing mode"
     return {"model_id": model_id,

@@ -89,27 +89,40 @@ class CriteriaTable(VerticalScroll):
             mark_style = "bold green" if cells[0] == "✔" else "bold red"
             text.append(" " + cells[0].ljust(widths[0]) + " ", style=mark_style)
             text.append(_line(cells[1:], widths[1:], lead=""), style=style)
-        self.query_one(CriteriaLines).show(text, len(rows) + 1)
+        width = max(cell_len(line) for line in text.plain.split("\n"))
+        self.query_one(CriteriaLines).show(text, len(rows) + 1, width)
+        self.scroll_home(animate=False)  # a new trial starts at its first criterion
+
+
+WIDTH_STEP = 8
+"""The text's width is rounded up to this many columns, so a trial whose values are a few
+characters wider does not re-lay the screen out."""
 
 
 class CriteriaLines(Widget):
     """The criteria's text. A new trial repaints it; the screen is laid out again only
-    when the number of lines changes (``Static.update`` re-lays the whole review out,
-    plots included, on every trial)."""
+    when the number of lines or the (rounded) width changes (``Static.update`` re-lays the
+    whole review out, plots included, on every trial). Wider than its panel (80 columns),
+    the panel scrolls it sideways (left/right)."""
 
     def __init__(self, *, id: str | None = None) -> None:
         super().__init__(id=id)
         self._text = Text()
         self._lines = 0
+        self._width = 0
 
-    def show(self, text: Text, lines: int) -> None:
+    def show(self, text: Text, lines: int, width: int) -> None:
         self._text = text
-        relayout = lines != self._lines
-        self._lines = lines
+        width = -(-width // WIDTH_STEP) * WIDTH_STEP
+        relayout = (lines, width) != (self._lines, self._width)
+        self._lines, self._width = lines, width
         self.refresh(layout=relayout)
 
     def render(self) -> Text:
         return self._text
+
+    def get_content_width(self, container, viewport) -> int:
+        return self._width
 
     def get_content_height(self, container, viewport, width: int) -> int:
         return self._lines

@@ -78,6 +78,8 @@ class LimFooter(Footer):
 
     def on_resize(self, event: Resize) -> None:
         narrow = self.app.size.width < COMPACT_BELOW
+        if narrow != self.compact:  # the palette key comes or goes: the keys are rebuilt
+            self.call_after_refresh(self._recompose_if_changed)
         self.compact = narrow
         # ^p palette is docked over the last keys when narrow (ctrl+p still works; help lists it)
         self.show_command_palette = not narrow
