@@ -16,6 +16,11 @@ Figures, each the median of ``--repeat`` runs (and the worst):
   import included); the first screenful of rows is in that frame, and
   ``board_all_rows_ms`` is when all of them are in the table (the rest follow the frame);
 - ``board_reopen_ms``: back to the trials (``h``) and ``m`` again (the board reloads);
+- ``board_work_ms`` / ``board_work_reopen_ms``: the same opens measured as ``bench/tui.py``
+  measures its redraw target, without the pilot's idle polling (``pilot.press`` sleeps in
+  20-ms steps until the process has been idle for one, 40-60 ms of any figure above): from
+  running ``m``'s action to the board painted with every row (every message it caused
+  handled, the prefetch taken, then the compositor run), in a fresh app of its own;
 - peers in the same runs: ``trials_switch_ms`` (``h``, the trials screen already built) and
   ``identify_open_ms`` (``i``, the identification screen's first open). The machine's load
   average is printed with them: wall times scale with it, so each pilot figure is also
@@ -138,6 +143,35 @@ async def _board(db: Path, models: int) -> tuple:
     return first, again, home, ident, first_all
 
 
+async def _board_work(db: Path, models: int) -> tuple:
+    """First open and reopen of the board, key action to painted (module docstring)."""
+    from lim.tui.app import LimApp
+
+    app = LimApp(db, reviewer="bench", offer_create=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        while app.screen.__class__.__name__ != "HomeScreen":
+            await pilot.pause()
+        await pilot.pause()
+
+        async def open_board() -> tuple[float, float]:
+            clock = Clock()
+            await app.run_action("goto('models')")
+            await pilot._wait_for_screen()
+            board = app.screen
+            table = board.query_one("#board-table")
+            while table.row_count < models or board._reload_pending:
+                await asyncio.sleep(0)
+            await pilot._wait_for_screen()
+            app.screen._on_timer_update()  # the compositor run: the frame painted
+            return clock.stop()
+
+        first = await open_board()
+        await pilot.press("h")
+        await pilot.pause()
+        again = await open_board()
+    return first, again
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON document")
@@ -159,6 +193,7 @@ def main() -> int:
         summaries = timed(store.model_summaries, args.repeat)
         old = timed(lambda: old_list(store), args.repeat)
     opens = [asyncio.run(_board(db, n)) for _ in range(args.repeat)]
+    works = [asyncio.run(_board_work(db, n)) for _ in range(args.repeat)]
 
     def fig(values) -> dict:
         return {"median": statistics.median(values), "max": max(values)}
@@ -169,6 +204,9 @@ def main() -> int:
                              "board_all_rows")):
         doc[f"{key}_ms"] = fig([o[k][0] for o in opens])
         doc[f"{key}_cpu_ms"] = fig([o[k][1] for o in opens])
+    for k, key in enumerate(("board_work", "board_work_reopen")):
+        doc[f"{key}_ms"] = fig([w[k][0] for w in works])
+        doc[f"{key}_cpu_ms"] = fig([w[k][1] for w in works])
     doc.update(load_average_1min=os.getloadavg()[0], cpus=os.cpu_count(), target_open_ms=300)
     if args.json:
         print(json.dumps(doc))
@@ -179,6 +217,8 @@ def main() -> int:
                            ("board_open_ms", "board open: m to painted (first)"),
                            ("board_all_rows_ms", "  ... and every row in the table"),
                            ("board_reopen_ms", "board reopen: h, m to painted"),
+                           ("board_work_ms", "board open, action to painted (no polling)"),
+                           ("board_work_reopen_ms", "  ... reopen"),
                            ("trials_switch_ms", "peer: h, back to the trials screen"),
                            ("identify_open_ms", "peer: i, identification first open")):
             cpu = doc.get(key.replace("_ms", "_cpu_ms"))
