@@ -105,6 +105,17 @@ CHECK_SEED_OFFSET = 700_000
 MIN_MODEL_TRIALS = 2
 """Accepted trials a cell needs before a model is identified from it."""
 
+MODEL_TRIALS = 5
+"""Accepted trials a cell's model is identified from (its first, in seed order): the same
+number for every cell, so the fit measures what a cell's trials teach, not how many of them
+were accepted (the acceptance counts that, once)."""
+
+DESIGN_SEEDS = 200
+"""Default seeds per cell: the acceptance's 95 % interval is about +-6 points at 20 %."""
+
+ACCEPTANCE_CHUNK = 100
+"""Trials of a cell simulated and screened at once (only verdicts are kept)."""
+
 CHECK_TRIALS_MAX = 60
 """At most this many check trials (evenly chosen from the accepted ones), to stay cheap."""
 
@@ -396,6 +407,9 @@ class DesignCell:
         1 = best; ``None`` for cells not admissible.
     note : str or None
         Why the cell has no model.
+    model_seeds : list of int
+        Seeds of the accepted trials the cell's model was identified from (its first
+        :data:`MODEL_TRIALS`, or ``model_trials``, in seed order).
     """
 
     std: float
@@ -410,6 +424,7 @@ class DesignCell:
     score: float = 0.0
     rank: int | None = None
     note: str | None = None
+    model_seeds: list[int] = field(default_factory=list)
 
     @property
     def acceptance(self) -> float:
@@ -421,7 +436,7 @@ class DesignCell:
                 "reason": self.reason, "trials": self.trials, "accepted": self.accepted,
                 "acceptance": self.acceptance, "wilson": list(self.wilson),
                 "model": self.model, "fit_pct": self.fit_pct, "score": self.score,
-                "rank": self.rank, "note": self.note}
+                "rank": self.rank, "note": self.note, "model_seeds": list(self.model_seeds)}
 
 
 @dataclass
@@ -602,6 +617,8 @@ class DesignResult:
     environment : str
         Where the cells' models were identified from: a key of the plant's
         :meth:`~lim.core.plant.Plant.environments`, or ``"calm"``.
+    model_trials : int
+        Accepted trials each cell's model was identified from (at most).
     order : int
         Rate order of the cells' models.
     elapsed_s : float
@@ -619,6 +636,7 @@ class DesignResult:
     elapsed_s: float
     stored_ids: list[int] = field(default_factory=list)
     environment: str = "calm"
+    model_trials: int = MODEL_TRIALS
 
     @property
     def ranked(self) -> list[DesignCell]:
@@ -634,11 +652,12 @@ class DesignResult:
                 "cells": [c.to_dict() for c in self.cells], "seeds": self.seeds,
                 "first_seed": self.first_seed, "check_seed_offset": CHECK_SEED_OFFSET,
                 "check_trials": self.check_trials, "environment": self.environment,
-                "order": self.order,
+                "order": self.order, "model_trials": self.model_trials,
                 "elapsed_s": self.elapsed_s, "stored_ids": list(self.stored_ids)}
 
 
-def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: int = 0,
+def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
+                   first_seed: int = 0, model_trials: int = MODEL_TRIALS,
                    stds: Sequence[float] | None = None,
                    periods_s: Sequence[float] | None = None,
                    criteria: CriteriaConfig | None = None, duration_s: float | None = None,
@@ -654,10 +673,13 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
     channel : str
         A channel of the plant.
     seeds : int
-        Seeds per cell (>= 1), ``first_seed .. first_seed + seeds - 1``; the check set uses
-        :data:`CHECK_SEEDS` (at most ``seeds``) per cell from ``first_seed +
-        CHECK_SEED_OFFSET``.
+        Seeds per cell (>= 1), ``first_seed .. first_seed + seeds - 1``, each simulated and
+        screened: the cell's acceptance. The check set uses :data:`CHECK_SEEDS` (at most
+        ``seeds``) per cell from ``first_seed + CHECK_SEED_OFFSET``.
     first_seed : int
+    model_trials : int
+        The cell's model is identified from its first ``model_trials`` accepted trials
+        (seed order; >= :data:`MIN_MODEL_TRIALS`), whatever ``seeds``.
     stds, periods_s, criteria, duration_s, dt_s, ts_s
         See :func:`propose_grid`; ``ts_s`` is also the models' sample time [s].
     order : int, optional
@@ -670,8 +692,10 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
         default the plant's :meth:`~lim.core.plant.Plant.design_environment` (calm when it
         declares none). Acceptance, the check set and the stored trials are always calm.
     sink : TrialSink, optional
-        Where to store the cells' trials (:class:`lim.core.sweep.TrialSink`; the store);
-        trials already stored are not stored twice. ``None``: nothing is stored.
+        Where to store the cells' trials (:class:`lim.core.sweep.TrialSink`; the store): each
+        cell's screened trials up to the last one its model uses (all of them when it has
+        fewer accepted); trials already stored are not stored twice. ``None``: nothing is
+        stored.
     campaign_id : int, optional
         Campaign of the stored trials.
     plant_ref : str, optional
@@ -698,6 +722,11 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
     t0 = time.perf_counter()
     if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
         raise BadInput(f"seeds: must be a whole number >= 1, got {seeds!r}")
+    if (isinstance(model_trials, bool) or int(model_trials) != model_trials
+            or model_trials < MIN_MODEL_TRIALS):
+        raise BadInput(f"model_trials: must be a whole number >= {MIN_MODEL_TRIALS}, got "
+                       f"{model_trials!r}")
+    model_trials = int(model_trials)
     if int(first_seed) != first_seed or not 0 <= first_seed < MAX_SEED - CHECK_SEED_OFFSET - seeds:
         raise BadInput(f"first_seed: must be a whole number from 0, got {first_seed!r}")
     info = plant.info()
@@ -715,50 +744,67 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
     if progress:
         progress(1, total, f"dynamics {channel}")
 
-    def specs(offset: int, count: int) -> list:
-        return [TrialSpec(channel, (InputDesign(channel, c.std, c.period_s, signal),),
-                          first_seed + offset + k, grid.duration_s, dt_s)
-                for c in swept for k in range(count)]
+    def spec(c: DesignCell, k: int) -> TrialSpec:
+        return TrialSpec(channel, (InputDesign(channel, c.std, c.period_s, signal),),
+                         first_seed + k, grid.duration_s, dt_s)
 
-    est_specs = specs(0, seeds)
-    chk_specs = specs(CHECK_SEED_OFFSET, min(seeds, CHECK_SEEDS))
-    results = simulate_trials(plant, est_specs + chk_specs)
-    verdicts = screen_results(results, criteria)
-    n_est = len(est_specs)
+    # acceptance: every cell's seeds simulated and screened in chunks (only the verdicts
+    # are kept, and the results of the trials a model or the sink needs)
+    results: dict[int, object] = {}
+    passed = np.zeros((len(swept), seeds), dtype=bool)
+    model_ks: list[list[int]] = []
+    for i, cell in enumerate(swept):
+        spec_i = [spec(cell, k) for k in range(seeds)]
+        for start in range(0, seeds, ACCEPTANCE_CHUNK):
+            part = spec_i[start:start + ACCEPTANCE_CHUNK]
+            res = simulate_trials(plant, part)
+            ver = screen_results(res, criteria)
+            for j, (r, v) in enumerate(zip(res, ver, strict=True)):
+                passed[i, start + j] = r.ok and v.passed
+            first = np.flatnonzero(passed[i, :start + len(part)])[:model_trials]
+            keep_to = (first[-1] + 1 if len(first) == model_trials
+                       else start + len(part))  # the trials up to the last model trial
+            for j in range(start, min(keep_to, start + len(part))):
+                results[i * seeds + j] = (res[j - start], ver[j - start], part[j - start])
+        model_ks.append([int(k) for k in np.flatnonzero(passed[i])[:model_trials]])
     stored: list[int] = []
     if sink is not None:
-        stored = _store(sink, info, plant, plant_ref, results[:n_est], verdicts[:n_est],
-                        est_specs, campaign_id)
+        kept = [results[key] for key in sorted(results)]
+        stored = _store(sink, info, plant, plant_ref, [r for r, _, _ in kept],
+                        [v for _, v, _ in kept], [s for _, _, s in kept], campaign_id)
+    chk_specs = [spec(c, CHECK_SEED_OFFSET + k) for c in swept
+                 for k in range(min(seeds, CHECK_SEEDS))]
+    chk_results = simulate_trials(plant, chk_specs)
+    chk_verdicts = screen_results(chk_results, criteria)
     if progress:
         progress(2, total, f"sweep {channel}")
     check = [ChannelTrial(f"check{k}", r.du, r.dy, r.ua, True)
-             for k, (r, v) in enumerate(zip(results[n_est:], verdicts[n_est:], strict=True))
+             for k, (r, v) in enumerate(zip(chk_results, chk_verdicts, strict=True))
              if r.ok and v.passed]
     if len(check) > CHECK_TRIALS_MAX:
         pick = np.linspace(0, len(check) - 1, CHECK_TRIALS_MAX).round().astype(int)
         check = [check[i] for i in pick]
     checker = _Checker(check, plant, info, channel, dt_s)
-    accepted = [k for k in range(n_est) if results[k].ok and verdicts[k].passed]
-    measured = {k: results[k] for k in accepted}  # trial -> its outputs as identified from
-    if env_plant is not None and accepted:  # the same inputs in the design environment
-        again = simulate_trials(env_plant, [est_specs[k] for k in accepted])
-        measured = {k: (r if r.ok else None) for k, r in zip(accepted, again, strict=True)}
+    used = [(i, k) for i, ks in enumerate(model_ks) for k in ks]
+    measured = {(i, k): results[i * seeds + k][0] for i, k in used}  # as identified from
+    if env_plant is not None and used:  # the same inputs in the design environment
+        again = simulate_trials(env_plant, [results[i * seeds + k][2] for i, k in used])
+        measured = {ik: (r if r.ok else None) for ik, r in zip(used, again, strict=True)}
     for i, cell in enumerate(swept):
-        members = range(i * seeds, (i + 1) * seeds)
         cell.trials = seeds
-        accepted_here = [k for k in members if results[k].ok and verdicts[k].passed]
-        cell.accepted = len(accepted_here)
-        ok = [k for k in accepted_here if measured[k] is not None]
+        cell.accepted = int(passed[i].sum())
+        ok = [k for k in model_ks[i] if measured[(i, k)] is not None]
+        cell.model_seeds = [int(first_seed) + k for k in ok]
         cell.wilson = wilson_interval(cell.accepted, cell.trials)
         if not check:
             cell.note = "no check trial was accepted: no model checked"
         elif len(ok) < MIN_MODEL_TRIALS:
             cell.note = (f"{len(ok)} accepted trial(s)"
-                         + (f" that ran in {env_name}" if len(ok) < cell.accepted else "")
+                         + (f" that ran in {env_name}" if len(ok) < len(model_ks[i]) else "")
                          + ": too few for a model")
         else:
-            trials = [ChannelTrial(k, measured[k].du, measured[k].dy, measured[k].ua, True)
-                      for k in ok]
+            trials = [ChannelTrial(k, measured[(i, k)].du, measured[(i, k)].dy,
+                                   measured[(i, k)].ua, True) for k in ok]
             try:
                 model = identify_channel_model(trials, info, channel, dt_s=dt_s, ts_s=ts_s,
                                                order=int(order), holdout_every=0,
@@ -778,7 +824,7 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = 10, first_seed: i
         c.rank = r
     rest = [c for c in cells if not c.admissible]
     return DesignResult(grid, order_key + rest, seeds, int(first_seed), len(check), int(order),
-                        time.perf_counter() - t0, stored, env_name)
+                        time.perf_counter() - t0, stored, env_name, model_trials)
 
 
 def design_environment(plant: Plant, name: str | None = None) -> tuple[str, Plant | None]:
