@@ -125,6 +125,10 @@ CHECK_SEEDS = 5
 CHECK_HORIZON_S = 60.0
 """The k-step check's horizon [s] (the MPC's longest)."""
 
+KSTEP_CELLS = 15
+"""The k-step check is run for this many of the best-ranked cells (it is shown, never ranked
+on, and costs as much as the from-rest check)."""
+
 WILSON_Z = 1.959964
 """The Wilson interval's z (95 %)."""
 
@@ -790,6 +794,7 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
     if env_plant is not None and used:  # the same inputs in the design environment
         again = simulate_trials(env_plant, [results[i * seeds + k][2] for i, k in used])
         measured = {ik: (r if r.ok else None) for ik, r in zip(used, again, strict=True)}
+    models: dict[int, object] = {}
     for i, cell in enumerate(swept):
         cell.trials = seeds
         cell.accepted = int(passed[i].sum())
@@ -810,6 +815,7 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
                                                order=int(order), holdout_every=0,
                                                drift=env_plant is not None)
                 cell.model = checker.check(model)
+                models[i] = model
             except LimError as exc:
                 cell.note = f"no model: {exc}"
             else:
@@ -822,6 +828,10 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
     order_key = sorted(swept, key=lambda c: (-c.score, -c.acceptance, c.std, c.period_s))
     for r, c in enumerate(order_key, start=1):
         c.rank = r
+    index = {id(c): i for i, c in enumerate(swept)}
+    for c in order_key[:KSTEP_CELLS]:  # the k-step fit, shown but never ranked on
+        if index[id(c)] in models:
+            c.model.update(checker.kstep(models[index[id(c)]]))
     rest = [c for c in cells if not c.admissible]
     return DesignResult(grid, order_key + rest, seeds, int(first_seed), len(check), int(order),
                         time.perf_counter() - t0, stored, env_name, model_trials)
@@ -884,31 +894,37 @@ class _Checker:
             self._data[key] = model_data(self.trials, model.input_map, self.dt_s, model.ts_s)
         return self._data[key]
 
+    @staticmethod
+    def _named(model, values):
+        return {o: (round(float(v), 4) if e and np.isfinite(v) else None)
+                for o, v, e in zip(model.output_names, np.asarray(values, dtype=float),
+                                   model.excited, strict=True)}
+
+    def kstep(self, model) -> dict:
+        """The pooled fit :data:`CHECK_HORIZON_S` ahead (``kstep``, ``kstep_horizon_s``)."""
+        from lim.core.model_checks import WINDOW_S, kstep_fit
+
+        vs, ys = self._model_data(model)
+        shortest = min(len(y) for y in ys) * model.ts_s
+        if not CHECK_HORIZON_S + WINDOW_S < shortest:
+            return {}
+        ks = kstep_fit(model.A, model.B, model.C, model.D, vs, ys, (CHECK_HORIZON_S,),
+                       WINDOW_S, model.ts_s)
+        return {"kstep": self._named(model, ks[CHECK_HORIZON_S]["pooled"]),
+                "kstep_horizon_s": CHECK_HORIZON_S}
+
     def check(self, model) -> dict:
-        from lim.core.model_checks import (
-            WINDOW_S,
-            from_rest_fit,
-            held_steps,
-            kstep_fit,
-            pole_report,
-        )
+        from lim.core.model_checks import from_rest_fit, held_steps, pole_report
 
         vs, ys = self._model_data(model)
         A, B, C, D = model.A, model.B, model.C, model.D
 
         def named(values):
-            return {o: (round(float(v), 4) if e and np.isfinite(v) else None)
-                    for o, v, e in zip(model.output_names, np.asarray(values, dtype=float),
-                                       model.excited, strict=True)}
+            return self._named(model, values)
 
         rest = from_rest_fit(A, B, C, D, vs, ys)
         doc = {"order": model.order, "from_rest": named(rest["pooled"]), "kstep": {},
                "kstep_horizon_s": None}
-        shortest = min(len(y) for y in ys) * model.ts_s
-        if CHECK_HORIZON_S + WINDOW_S < shortest:
-            ks = kstep_fit(A, B, C, D, vs, ys, (CHECK_HORIZON_S,), WINDOW_S, model.ts_s)
-            doc["kstep"] = named(ks[CHECK_HORIZON_S]["pooled"])
-            doc["kstep_horizon_s"] = CHECK_HORIZON_S
         poles = pole_report(A, model.integrator_states or None)
         doc["max_non_integrator_pole"] = poles["max_non_integrator"]
         doc["unstable_poles"] = poles["unstable"]

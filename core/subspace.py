@@ -35,6 +35,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.linalg as sla
 from numpy.lib.stride_tricks import sliding_window_view
@@ -464,12 +465,28 @@ def simulate(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, u: np.n
     u = np.asarray(u, dtype=float)
     u = u[:, None] if u.ndim == 1 else u
     n = A.shape[0]
-    x = np.zeros((u.shape[0], n))
-    x[0] = 0.0 if x0 is None else x0
-    bu = u @ B.T
-    for k in range(1, u.shape[0]):
-        x[k] = A @ x[k - 1] + bu[k - 1]
+    x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n)
+    x = _state_recursion(np.ascontiguousarray(A, dtype=float),
+                         np.ascontiguousarray(u @ B.T), x0)
     return x @ C.T + u @ D.T
+
+
+@numba.njit(cache=True, nogil=True)
+def _state_recursion(A: np.ndarray, bu: np.ndarray, x0: np.ndarray
+                     ) -> np.ndarray:  # pragma: no cover
+    """``x[0] = x0``, ``x[k] = A x[k-1] + bu[k-1]`` (compiled: the loop is per sample)."""
+    K, n = bu.shape[0], A.shape[0]
+    x = np.zeros((K, n))
+    if K == 0:
+        return x
+    x[0] = x0
+    for k in range(1, K):
+        for i in range(n):
+            acc = bu[k - 1, i]
+            for j in range(n):
+                acc += A[i, j] * x[k - 1, j]
+            x[k, i] = acc
+    return x
 
 
 def estimate_x0(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, u: np.ndarray,

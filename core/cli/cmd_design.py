@@ -8,6 +8,7 @@ campaign ``design C`` and can be reviewed and identified like a sweep's.
 from __future__ import annotations
 
 from lim.core.cli.common import float_list, positive_float, shown, whole_number
+from lim.core.design import DESIGN_SEEDS, MIN_MODEL_TRIALS, MODEL_TRIALS
 
 
 def add_parser(sub, parents) -> None:
@@ -24,8 +25,14 @@ def add_parser(sub, parents) -> None:
                                    "ship's wind gusts; --environment). Nothing is "
                                    "stored unless --db is given ($LIM_DB is not used).")
     p.add_argument("--channel", required=True, help="the channel (an input of the plant)")
-    p.add_argument("--seeds", type=whole_number("--seeds", 1, 10_000), default=20,
-                   help="seeds per cell (default 20)")
+    p.add_argument("--seeds", type=whole_number("--seeds", 1, 10_000), default=DESIGN_SEEDS,
+                   help=f"seeds per cell, each simulated and screened: the acceptance "
+                        f"(default {DESIGN_SEEDS})")
+    p.add_argument("--model-trials", type=whole_number("--model-trials", MIN_MODEL_TRIALS,
+                                                       1_000),
+                   default=MODEL_TRIALS, metavar="N",
+                   help=f"accepted trials (the first, in seed order) each cell's model is "
+                        f"identified from (default {MODEL_TRIALS})")
     p.add_argument("--first-seed", type=whole_number("--first-seed", 0, 2**62), default=0)
     p.add_argument("--std", type=float_list("--std", strict=True), metavar="LIST",
                    help="stds to use instead of the proposed ones (input unit)")
@@ -65,7 +72,8 @@ def run(args, out) -> dict:
         environment, _ = design_environment(plant, args.environment)
     except BadInput as exc:
         raise BadInput(f"--environment: {str(exc).split(': ', 1)[1]}") from None
-    options = dict(seeds=args.seeds, first_seed=args.first_seed, stds=args.std,
+    options = dict(seeds=args.seeds, first_seed=args.first_seed,
+                   model_trials=args.model_trials, stds=args.std,
                    periods_s=args.period, criteria=criteria, duration_s=args.duration,
                    dt_s=args.dt, order=args.order, signal=args.signal,
                    environment=environment, plant_ref=args.plant)
@@ -125,7 +133,7 @@ def _render(console, doc: dict, top: int) -> None:
     ranked = [c for c in cells if c["rank"] is not None]
     outs = _outputs(ranked)
     table = Table(title=f"cells ranked by acceptance x from-rest fit ({doc['seeds']} seeds a "
-                        f"cell)",
+                        f"cell, models from {doc['model_trials']} accepted trials)",
                   caption=f"acc: accepted/trials, 95 %: its Wilson interval [%]; rest, "
                           f"{_horizon(ranked)}: fits [%] of {'/'.join(outs) or '-'} from rest "
                           f"and {_horizon(ranked)} ahead on {doc['check_trials']} accepted "
