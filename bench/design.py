@@ -13,10 +13,12 @@ grid's periods, the top cells, and how well the ranking recovers Table 1:
 * ``box``: the same for Table 1's box (period range and std range);
 * the best rank of a cell outside the period range and of one outside the std range.
 
-Usage: ``python bench/design.py [--blocks 0,1000,5000] [--seeds 20] [--environment NAME]
-[--json]``. Seed blocks 0 and 1000 were looked at while choosing the score and the default
-seeds, block 0 while choosing the design disturbance (the plant's gusts, drift as nuisance);
-1000 and 5000 were looked at with it before it was kept, 2000, 3000 and 7000 were not.
+Usage: ``python bench/design.py [--blocks 0,1000,5000] [--seeds N] [--environment NAME]
+[--json]``. Seed blocks 0 and 1000 were looked at while choosing the score, block 0 while
+choosing the design disturbance (the plant's gusts, drift as nuisance) and the acceptance
+seeds and model trials (200 seeds, 5 trials); 1000 and 5000 were looked at with the gusts
+before they were kept, 2000, 3000 and 7000 not before the 200-seed ranking was kept. The
+1-minute load average before each run is printed with it.
 Target: every run under 30 s, every contrast period rejected.
 """
 
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -33,14 +36,17 @@ TABLE1 = {"n": ((0.6, 1.0), (10.0, 30.0)), "delta": ((1.5, 5.0), (1.0, 5.0))}
 CONTRAST = {"n": (2.0, 5.0), "delta": (0.5,)}
 
 
-def one_run(channel: str, block: int, seeds: int, periods: list[float],
+def one_run(channel: str, block: int, seeds: int | None, periods: list[float],
             environment: str | None = None) -> dict:
     argv = [sys.executable, "-m", "lim.core.cli.main", "design", "--channel", channel,
-            "--seeds", str(seeds), "--first-seed", str(block), "--json",
+            "--first-seed", str(block), "--json",
             "--period", ",".join(f"{p:g}" for p in periods)]
+    if seeds is not None:
+        argv += ["--seeds", str(seeds)]
     if environment:
         argv += ["--environment", environment]
     with tempfile.TemporaryDirectory() as folder:
+        load = os.getloadavg()[0]
         t0 = time.perf_counter()
         proc = subprocess.run(argv, cwd=folder, capture_output=True, text=True, timeout=600)
         wall = time.perf_counter() - t0
@@ -59,7 +65,8 @@ def one_run(channel: str, block: int, seeds: int, periods: list[float],
     outside_s = [c["rank"] for c in ranked if not s0 <= c["std"] <= s1]
     contrast = [c for c in doc["cells"] if c["period_s"] in CONTRAST[channel]]
     g = doc["grid"]
-    return {"channel": channel, "block": block, "seeds": seeds, "wall_s": wall,
+    return {"channel": channel, "block": block, "seeds": doc["seeds"], "wall_s": wall,
+            "load_1min": load, "model_trials": doc["model_trials"],
             "elapsed_s": doc["elapsed_s"], "delay_s": g["delay_s"],
             "bounds": {f"{b['std']:g}": b["bound_s"] for b in g["bounds"]},
             "stds": g["stds"], "periods_s": g["periods_s"],
@@ -81,7 +88,8 @@ def one_run(channel: str, block: int, seeds: int, periods: list[float],
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--blocks", default="0", help="first seeds, comma separated")
-    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--seeds", type=int, default=None,
+                    help="seeds per cell (default: the command's, 200)")
     ap.add_argument("--channels", default="n,delta")
     ap.add_argument("--environment", help="lim-core design --environment (default: the "
                                           "plant's design environment)")
@@ -99,7 +107,9 @@ def main() -> None:
             run = one_run(channel, block, args.seeds, periods, args.environment)
             runs.append(run)
             if not args.json:
-                print(f"{channel} block {block}: {run['wall_s']:.1f} s wall "
+                print(f"{channel} block {block}: {run['wall_s']:.1f} s wall at load "
+                      f"{run['load_1min']:.1f}, {run['seeds']} seeds a cell, models from "
+                      f"{run['model_trials']} accepted trials "
                       f"({run['elapsed_s']:.1f} s design, models in {run['environment']}), "
                       f"delay {run['delay_s']:g} s, "
                       f"bounds {run['bounds']}, default periods {run['default_periods_s']}")

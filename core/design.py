@@ -34,19 +34,27 @@ to the input signal deviations for each channel". This module is that procedure,
      (:attr:`DesignGrid.default_periods_s`); the ship's channel n gives Table 1's 10, 15, 20,
      30 s, the robot's channels their declared 1, 2, 5, 10 s (``lim.core.plants.robot_design``).
 4. **Ranking** (:func:`design_channel`): every admissible cell is simulated with ``seeds``
-   seeds and screened; the cell's *acceptance* (with its Wilson 95 % interval) is the share
-   accepted. A model is identified from the cell's accepted trials *as measured in the
-   plant's design disturbance* (below)
-   (:func:`lim.core.identification.identify_channel_model`, structured, a small fixed order)
-   and checked (:func:`lim.core.model_checks.check_model`: from rest, 60 s ahead, poles, held
-   steps against the plant) on one common check set: the accepted trials of a second seed
-   block (``first_seed +`` :data:`CHECK_SEED_OFFSET`, :data:`CHECK_SEEDS` a cell) over every
-   admissible cell, so each
-   cell's model is judged on the whole admissible design, not on its own kind of trial. The
-   cell's *score* is ``acceptance x fit / 100``, the fit being the worst fitted output's
-   pooled from-rest fit [%] (0 when the cell gives no model: fewer than
-   :data:`MIN_MODEL_TRIALS` accepted trials, or an identification error); cells are ranked by
-   score, then acceptance.
+   seeds (default :data:`DESIGN_SEEDS`) and screened; the cell's *acceptance* (with its
+   Wilson 95 % interval) is the share accepted, the share of trials an expert would keep.
+   Simulation and screening are cheap (vectorised; only the verdicts are kept), so the
+   acceptance gets many seeds: with the 20 seeds a cell of before, 5/20 had the interval
+   11-47 % and the ship's 50- and 70-s cells of n (16 and 11 % over 200 seeds) could not be
+   told from Table 1's 10-30 s (27-17 %); with 200 seeds the interval is about +-6 points.
+   A model is identified from the cell's *first* ``model_trials`` (:data:`MODEL_TRIALS`)
+   accepted trials in seed order, *as measured in the plant's design disturbance* (below)
+   (:func:`lim.core.identification.identify_channel_model`, structured, a small fixed
+   order): the same number of trials for every cell, so the model's fit says what a trial
+   of the cell teaches (its excitation of the dynamics, its signal-to-noise), and the
+   acceptance, counted once, how many trials it takes to get one. The model is checked
+   (:func:`lim.core.model_checks.check_model`: from rest, poles, held steps against the
+   plant; 60 s ahead for the :data:`KSTEP_CELLS` best cells, shown, never ranked on) on one
+   common check set: the accepted trials of a second seed block (``first_seed +``
+   :data:`CHECK_SEED_OFFSET`, :data:`CHECK_SEEDS` a cell) over every admissible cell, so
+   each cell's model is judged on the whole admissible design, not on its own kind of
+   trial. The cell's *score* is ``acceptance x fit / 100``, the fit being the worst fitted
+   output's pooled from-rest fit [%] (0 when the cell gives no model: fewer than
+   :data:`MIN_MODEL_TRIALS` accepted trials, or an identification error); cells are ranked
+   by score, then acceptance.
 
    **Why a disturbance.** The paper's stds are large enough to stand out: a small std's
    response is small beside what else moves the ship (its signal-to-noise), so its data

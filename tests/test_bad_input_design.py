@@ -31,6 +31,8 @@ CASES = [
     Case(("design", "--channel", "both"), "channel"),
     Case(("design", "--channel", "n", "--seeds", "0"), "--seeds"),
     Case(("design", "--channel", "n", "--seeds", "x"), "--seeds"),
+    Case(("design", "--channel", "n", "--model-trials", "1"), "--model-trials"),
+    Case(("design", "--channel", "n", "--model-trials", "2.5"), "--model-trials"),
     Case(("design", "--channel", "n", "--std", "0"), "--std"),
     Case(("design", "--channel", "n", "--period", "-1"), "--period"),
     Case(("design", "--channel", "n", "--period", "nan"), "--period"),

@@ -3,7 +3,9 @@
 Seed blocks: the ranking was looked at (while choosing the score and the default seeds) on
 first_seed 0 and 1000; the ranking tests here run on first_seed 5000, which was not. The
 design environment (the ship's gusts) was chosen on block 0 and looked at on 1000 and 5000;
-its test runs on block 9000.
+its test runs on block 9000. The acceptance from 200 screened seeds a cell with models from a
+cell's first 5 accepted trials was chosen on block 0 (the README's 1000, 2000, 3000, 5000,
+7000 were measured once it was kept); its test runs on block 11000, looked at by no one.
 """
 
 from __future__ import annotations
@@ -128,6 +130,25 @@ def test_n_ranks_the_table1_periods_above_a_long_one(ship):
     assert all(not c.admissible for c in r.cells if c.period_s == 5.0)
 
 
+def test_many_seeds_rank_table1_periods_above_long_admissible_ones(ship):
+    """Channel n at std 0.6 (block 11000): 70 s is within the std's latest-switch bound
+    (96.6 s) and its models check as well, but its trials hold fewer values and drift
+    towards dx's limit: accepted about 11 % against about 25 % at 10 s (200 seeds, block 0).
+    With 20 seeds a cell those overlap (5/20: 11-47 %); with 200 the Wilson intervals part,
+    and the ranking follows them. Each model comes from the same number of accepted trials,
+    the first in seed order."""
+    r = design_channel(ship, "n", seeds=200, first_seed=11000, model_trials=3, stds=[0.6],
+                       periods_s=[5.0, 10.0, 15.0, 70.0])
+    cells = {c.period_s: c for c in r.cells}
+    assert cells[5.0].rank is None and cells[5.0].trials == 0  # below the delay
+    assert r.ranked[-1].period_s == 70.0
+    assert cells[70.0].wilson[1] < cells[10.0].wilson[0]
+    assert all(c.trials == 200 and len(c.model_seeds) == 3 and c.model is not None
+               for c in r.ranked)
+    assert all(s == sorted(s) and s[0] >= 11000 for s in (c.model_seeds for c in r.ranked))
+    assert r.to_dict()["model_trials"] == 3
+
+
 def test_a_small_std_ranks_below_the_papers_because_its_models_drown_in_the_gusts(ship):
     """Channel n, std 0.3 against the paper's 1 (block 9000, not looked at while the design
     environment was chosen). Calm, the models of both fit the check set alike (nothing but
@@ -197,6 +218,8 @@ def test_design_is_deterministic_reports_progress_and_stores_only_into_a_sink(sh
 def test_bad_options(ship):
     with pytest.raises(BadInput, match="seeds"):
         design_channel(ship, "n", seeds=0)
+    with pytest.raises(BadInput, match="model_trials"):
+        design_channel(ship, "n", model_trials=1)
     with pytest.raises(BadInput, match="channel"):
         propose_grid(ship, "rudder")
     with pytest.raises(BadInput, match="periods_s"):
