@@ -127,8 +127,10 @@ ACCEPTANCE_CHUNK = 100
 CHECK_TRIALS_MAX = 60
 """At most this many check trials (evenly chosen from the accepted ones), to stay cheap."""
 
-CHECK_SEEDS = 5
-"""Seeds per admissible cell of the common check set (at most ``seeds``)."""
+CHECK_SEEDS = 20
+"""Seeds per admissible cell of the common check set (at most ``seeds``): about a quarter
+are accepted, so a grid of 3 cells still checks on some 15 trials (with 5 seeds a cell a
+3-cell grid of the ship's n checked on 1), and the ship's grids reach :data:`CHECK_TRIALS_MAX`."""
 
 CHECK_HORIZON_S = 60.0
 """The k-step check's horizon [s] (the MPC's longest)."""

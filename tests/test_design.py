@@ -137,16 +137,17 @@ def test_many_seeds_rank_table1_periods_above_long_admissible_ones(ship):
     With 20 seeds a cell those overlap (5/20: 11-47 %); with 200 the Wilson intervals part,
     and the ranking follows them. Each model comes from the same number of accepted trials,
     the first in seed order."""
-    r = design_channel(ship, "n", seeds=200, first_seed=11000, model_trials=3, stds=[0.6],
+    r = design_channel(ship, "n", seeds=200, first_seed=11000, stds=[0.6],
                        periods_s=[5.0, 10.0, 15.0, 70.0])
     cells = {c.period_s: c for c in r.cells}
     assert cells[5.0].rank is None and cells[5.0].trials == 0  # below the delay
     assert r.ranked[-1].period_s == 70.0
     assert cells[70.0].wilson[1] < cells[10.0].wilson[0]
-    assert all(c.trials == 200 and len(c.model_seeds) == 3 and c.model is not None
-               for c in r.ranked)
+    assert all(c.trials == 200 and len(c.model_seeds) == 5 and c.model is not None
+               and c.score > 0 for c in r.ranked)
+    assert r.check_trials >= 8  # the check set is more than a trial or two
     assert all(s == sorted(s) and s[0] >= 11000 for s in (c.model_seeds for c in r.ranked))
-    assert r.to_dict()["model_trials"] == 3
+    assert r.to_dict()["model_trials"] == 5
 
 
 def test_a_small_std_ranks_below_the_papers_because_its_models_drown_in_the_gusts(ship):
