@@ -16,7 +16,8 @@ grid's periods, the top cells, and how well the ranking recovers Table 1:
 Usage: ``python bench/design.py [--blocks 0,1000,5000] [--seeds N] [--environment NAME]
 [--json]``. Seed blocks 0 and 1000 were looked at while choosing the score, block 0 while
 choosing the design disturbance (the plant's gusts, drift as nuisance) and the acceptance
-seeds and model trials (200 seeds, 5 trials); 1000 and 5000 were looked at with the gusts
+seeds and model trials (200 seeds, 5 trials; 10 trials after the fits spread on 1000 and
+2000, then 4000, 6000, 8000 measured); 1000 and 5000 were looked at with the gusts
 before they were kept, 2000, 3000 and 7000 not before the 200-seed ranking was kept. The
 1-minute load average before each run is printed with it.
 Target: every run under 30 s, every contrast period rejected.

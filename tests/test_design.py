@@ -5,7 +5,8 @@ first_seed 0 and 1000; the ranking tests here run on first_seed 5000, which was 
 design environment (the ship's gusts) was chosen on block 0 and looked at on 1000 and 5000;
 its test runs on block 9000. The acceptance from 200 screened seeds a cell with models from a
 cell's first 5 accepted trials was chosen on block 0 (the README's 1000, 2000, 3000, 5000,
-7000 were measured once it was kept); its test runs on block 11000, looked at by no one.
+7000 were measured once it was kept; 10 trials were chosen after the fits' spread on 1000
+and 2000, and 4000, 6000, 8000 measured after that); its test runs on block 11000.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import pytest
 
 from lim.core.cli.main import main
 from lim.core.design import (
+    MODEL_TRIALS,
     DesignCell,
     design_channel,
     nice_floor,
@@ -143,11 +145,11 @@ def test_many_seeds_rank_table1_periods_above_long_admissible_ones(ship):
     assert cells[5.0].rank is None and cells[5.0].trials == 0  # below the delay
     assert r.ranked[-1].period_s == 70.0
     assert cells[70.0].wilson[1] < cells[10.0].wilson[0]
-    assert all(c.trials == 200 and len(c.model_seeds) == 5 and c.model is not None
+    assert all(c.trials == 200 and len(c.model_seeds) == MODEL_TRIALS and c.model is not None
                and c.score > 0 for c in r.ranked)
     assert r.check_trials >= 8  # the check set is more than a trial or two
     assert all(s == sorted(s) and s[0] >= 11000 for s in (c.model_seeds for c in r.ranked))
-    assert r.to_dict()["model_trials"] == 5
+    assert r.to_dict()["model_trials"] == MODEL_TRIALS
 
 
 def test_a_small_std_ranks_below_the_papers_because_its_models_drown_in_the_gusts(ship):
