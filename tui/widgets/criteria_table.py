@@ -91,12 +91,13 @@ class CriteriaTable(VerticalScroll):
             text.append(_line(cells[1:], widths[1:], lead=""), style=style)
         width = max(cell_len(line) for line in text.plain.split("\n"))
         self.query_one(CriteriaLines).show(text, len(rows) + 1, width)
-        self.scroll_home(animate=False)  # a new trial starts at its first criterion
+        if self.scroll_offset != (0, 0):  # a new trial starts at its first criterion
+            self.scroll_home(animate=False)
 
 
-WIDTH_STEP = 8
-"""The text's width is rounded up to this many columns, so a trial whose values are a few
-characters wider does not re-lay the screen out."""
+WIDTH_STEP = 16
+"""Wider than its panel, the text's width is rounded up to this many columns, so a trial
+whose values are a few characters wider does not re-lay the screen out."""
 
 
 class CriteriaLines(Widget):
@@ -113,7 +114,10 @@ class CriteriaLines(Widget):
 
     def show(self, text: Text, lines: int, width: int) -> None:
         self._text = text
-        width = -(-width // WIDTH_STEP) * WIDTH_STEP
+        # as wide as the panel while the text fits (a width that never changes), else the
+        # text's width in steps: the panel then scrolls sideways
+        panel = self.parent.scrollable_content_region.width if self.parent else 0
+        width = max(panel, -(-width // WIDTH_STEP) * WIDTH_STEP)
         relayout = (lines, width) != (self._lines, self._width)
         self._lines, self._width = lines, width
         self.refresh(layout=relayout)
