@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import sqlite3
@@ -107,7 +108,9 @@ class Clock:
                 1000 * (time.process_time() - self.cpu))
 
 
-async def _board(db: Path, models: int) -> tuple:
+@contextlib.asynccontextmanager
+async def _on_trials_screen(db: Path):
+    """A fresh lim-tui in the pilot (120x40) on ``db``, once its trials screen is up."""
     from lim.tui.app import LimApp
 
     app = LimApp(db, reviewer="bench", offer_create=False)
@@ -115,6 +118,11 @@ async def _board(db: Path, models: int) -> tuple:
         while app.screen.__class__.__name__ != "HomeScreen":
             await pilot.pause()
         await pilot.pause()
+        yield app, pilot
+
+
+async def _board(db: Path, models: int) -> tuple:
+    async with _on_trials_screen(db) as (app, pilot):
 
         async def press_m() -> tuple[tuple[float, float], tuple[float, float]]:
             clock = Clock()
@@ -145,13 +153,7 @@ async def _board(db: Path, models: int) -> tuple:
 
 async def _board_work(db: Path, models: int) -> tuple:
     """First open and reopen of the board, key action to painted (module docstring)."""
-    from lim.tui.app import LimApp
-
-    app = LimApp(db, reviewer="bench", offer_create=False)
-    async with app.run_test(size=(120, 40)) as pilot:
-        while app.screen.__class__.__name__ != "HomeScreen":
-            await pilot.pause()
-        await pilot.pause()
+    async with _on_trials_screen(db) as (app, pilot):
 
         async def open_board() -> tuple[float, float]:
             clock = Clock()

@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+from tui_pilot import open_board, settle
 
 from lim.core.batch import run_batch
 from lim.core.batch_config import load_batch_config
@@ -17,7 +18,6 @@ from lim.core.cli.main import main
 from lim.data import Store
 from lim.tui.app import LimApp
 from lim.tui.screens.coupled_merge_screen import CoupledMergeScreen
-from lim.tui.screens.model_board_screen import ModelBoardScreen
 
 TINY = """
 [campaign]
@@ -46,31 +46,13 @@ def db(template, tmp_path):
     return copy, ids
 
 
-async def settle(pilot, screen, timeout_s: float = 60.0) -> None:
-    for _ in range(int(timeout_s / 0.05)):
-        await pilot.pause(0.05)
-        if not [w for w in screen.workers if w.is_running]:
-            break
-    await pilot.pause()
-
-
-async def open_board(pilot, app) -> ModelBoardScreen:
-    await pilot.pause()
-    await pilot.press("m")
-    await pilot.pause()
-    board = app.screen
-    assert isinstance(board, ModelBoardScreen)
-    await settle(pilot, board)
-    return board
-
-
 def test_coupled_merge_from_the_board_is_the_clis(db, capsys):
     path, ids = db
 
     async def flow():
         app = LimApp(path, reviewer="anna")
         async with app.run_test(size=(120, 40)) as pilot:
-            board = await open_board(pilot, app)
+            board = await open_board(pilot, app, timeout_s=60.0)
             before = len(board.summaries)
             board.marked = [ids["n"]]  # one model: refused, nothing stored
             await pilot.press("G")
@@ -83,7 +65,7 @@ def test_coupled_merge_from_the_board_is_the_clis(db, capsys):
                 if app.screen is board and len(board.summaries) > before:
                     break
                 await pilot.pause(0.05)
-            await settle(pilot, board)
+            await settle(pilot, board, timeout_s=60.0)
             new = board.summaries[-1]
             assert len(board.summaries) == before + 1 and new["coupled"]
             assert board.current_id() == new["id"] and board.marked == []
@@ -128,7 +110,7 @@ def test_escape_cancels_the_coupled_merge_with_nothing_stored(db, monkeypatch):
     async def flow():
         app = LimApp(path, reviewer="anna")
         async with app.run_test(size=(80, 24)) as pilot:
-            board = await open_board(pilot, app)
+            board = await open_board(pilot, app, timeout_s=60.0)
             before = len(board.summaries)
             board.marked = [ids["n"], ids["delta"]]
             await pilot.press("G")

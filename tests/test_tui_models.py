@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from textual.screen import Screen
 from tui_model_testdata import make_model_db
+from tui_pilot import open_board, settle
 
 from lim.core.model_analysis import residual_correlation, trial_prediction
 from lim.core.workflow import load_trials, model_from_store
@@ -42,26 +43,6 @@ def db(template, tmp_path):
     copy = tmp_path / "models.db"
     copy.write_bytes(path.read_bytes())
     return copy, info
-
-
-async def settle(pilot, screen, groups=None):
-    """Wait for the screen's workers (of ``groups``) to finish, then for the redraw."""
-    for _ in range(600):
-        await pilot.pause(0.02)
-        if not [w for w in screen.workers if w.is_running
-                and (groups is None or w.group in groups)]:
-            break
-    await pilot.pause()
-
-
-async def open_board(pilot, app) -> ModelBoardScreen:
-    await pilot.pause()
-    await pilot.press("m")
-    await pilot.pause()
-    board = app.screen
-    assert isinstance(board, ModelBoardScreen)
-    await settle(pilot, board)
-    return board
 
 
 def table_ids(board) -> list[int]:

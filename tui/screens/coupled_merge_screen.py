@@ -34,7 +34,8 @@ def coupled_merge_and_validate(store, ids: dict, progress=None, stored=None) -> 
     validated. ``progress(stage, done, total)`` may raise to stop it before the model is
     stored; ``stored(model_id)`` is called once it is. Returns the board's ``Merged``
     fields (``model_id`` and ``text``, or ``error``), or ``{"cancelled": True}``."""
-    from lim.core.workflow import merge_models, refinement_trials, validate_model
+    from lim.core.workflow import merge_models, refinement_trials
+    from lim.tui.screens.model_board_screen import validated
 
     try:
         first = store.get_model(next(iter(ids.values())))
@@ -47,19 +48,10 @@ def coupled_merge_and_validate(store, ids: dict, progress=None, stored=None) -> 
         return {"cancelled": True}
     except Exception as exc:  # reported on screen, never a traceback
         return {"error": clean(exc)}
-    try:
-        report = validate_model(store, model_id)
-    except Exception as exc:  # the model is stored: say so, with why it is unchecked
-        return {"model_id": model_id,
-                "text": f"model #{model_id} stored (coupled, order {model.order}); its "
-                        f"validation failed: {clean(exc)}"}
     parts = " + ".join(f"#{i} ({clean(ch)})" for ch, i in ids.items())
-    stable = "" if report.stable else " — UNSTABLE: a growing mode"
-    return {"model_id": model_id,
-            "text": f"model #{model_id} merged coupled from {parts}: order {model.order}, "
-                    f"refined on {len(trials)} combined trials, validated on "
-                    f"{sum(c['trials'] for c in report.holdout.values())} held-out and "
-                    f"{len(report.combined_ids)} other combined trials{stable}"}
+    return validated(store, model_id, model, f"merged coupled from {parts}",
+                     refined=f", refined on {len(trials)} combined trials", kind="coupled, ",
+                     combined="other combined")
 
 
 class CoupledMergeScreen(ModalScreen[dict]):

@@ -469,24 +469,36 @@ def start_merge(screen, summaries: list[dict]) -> None:
 def merge_and_validate(store, ids: dict) -> dict:
     """The identification screen's merge: the MIMO LIM stored, then validated on the
     channels' held-out and the combined trials. Returns the ``Merged`` message's fields."""
-    from lim.core.workflow import merge_models, validate_model
+    from lim.core.workflow import merge_models
 
     try:
         model_id, model = merge_models(store, ids)
     except Exception as exc:  # reported on screen, never a traceback
         return {"error": clean(exc)}
+    parts = " + ".join(f"#{i} ({clean(ch)})" for ch, i in ids.items())
+    return validated(store, model_id, model, f"merged from {parts}")
+
+
+def validated(store, model_id: int, model, merged: str, refined: str = "",
+              kind: str = "", combined: str = "combined") -> dict:
+    """A stored merge validated (:func:`lim.core.workflow.validate_model`), as the
+    ``Merged`` message's fields: ``model #N {merged}: order O{refined}, validated on H
+    held-out and C {combined} trials``; a failed validation says the model is stored and
+    why it is unchecked (``kind``: ``"coupled, "`` or ``""``)."""
+    from lim.core.workflow import validate_model
+
     try:
         report = validate_model(store, model_id)
     except Exception as exc:  # the model is stored: say so, with why it is unchecked
         return {"model_id": model_id,
-                "text": f"model #{model_id} stored (order {model.order}); its validation "
-                        f"failed: {clean(exc)}"}
-    parts = " + ".join(f"#{i} ({ch})" for ch, i in ids.items())
+                "text": f"model #{model_id} stored ({kind}order {model.order}); its "
+                        f"validation failed: {clean(exc)}"}
     stable = "" if report.stable else " — UNSTABLE: a growing mode"
+    held_out = sum(c["trials"] for c in report.holdout.values())
     return {"model_id": model_id,
-            "text": f"model #{model_id} merged from {parts}: order {model.order}, validated "
-                    f"on {sum(c['trials'] for c in report.holdout.values())} held-out and "
-                    f"{len(report.combined_ids)} combined trials{stable}"}
+            "text": f"model #{model_id} {merged}: order {model.order}{refined}, validated "
+                    f"on {held_out} held-out and {len(report.combined_ids)} {combined} "
+                    f"trials{stable}"}
 
 
 def open_plots(app, model_id: int) -> None:
