@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 from lim.core.batch_config import BatchConfig
 from lim.core.errors import BadInput
+from lim.core.output_file import check_output
 from lim.core.plant_info import COMBINED
 from lim.core.sweep import CellSummary, SweepGrid, acceptance_map, run_sweep
 from lim.core.trial import InputDesign, TrialSpec
@@ -130,12 +131,14 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
     out = Path(config.model_path)
     if out.is_dir() or not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise BadInput(f"output.model: {config.model_path!r} is not a file in an existing folder")
-    if out.exists() and not overwrite:
-        raise BadInput(f"output.model: {config.model_path!r} exists; use --force to replace it")
-    coupled = Path(coupled_path(config.model_path))
-    if config.validation.refine_seeds and coupled.exists() and not overwrite:
-        raise BadInput(f"output.model: {str(coupled)!r} (the refined model) exists; use "
-                       "--force to replace it")
+    protected = [db_path] if db_path else []
+    check_output(out, overwrite=overwrite, protected=protected, label="output.model")
+    if config.validation.refine_seeds:
+        try:
+            check_output(coupled_path(config.model_path), overwrite=overwrite,
+                         protected=protected, label="output.model")
+        except BadInput as exc:
+            raise BadInput(f"{exc} (the refined model)") from None
     if config.config_dir is not None and not overwrite:
         inside = Path(config.config_dir).resolve()
         if inside not in out.resolve().parents:

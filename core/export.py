@@ -21,11 +21,9 @@ then ``os.replace``, so a failure never leaves a half-written model.
 
 from __future__ import annotations
 
-import io
 import json
 import os
-import tempfile
-from collections.abc import Callable
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +32,7 @@ import scipy.io
 from lim.core.errors import BadInput, LimError
 from lim.core.input_map import InputMap
 from lim.core.lim_model import LimModel
+from lim.core.output_file import check_output, write_atomic
 
 FORMAT = "lim-model"
 FORMAT_VERSION = 2
@@ -108,52 +107,6 @@ def model_from_dict(d: dict) -> LimModel:
 
 # ---------------------------------------------------------------- writing
 
-def write_atomic(path: str | os.PathLike, write: Callable[[io.BufferedWriter], None]) -> Path:
-    """Call ``write(file)`` on a temporary file beside ``path``, then ``os.replace`` it.
-
-    Raises
-    ------
-    BadInput
-        The folder does not exist or is not writable.
-    """
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise BadInput(f"-o: folder {str(folder)!r} does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    except OSError as exc:
-        raise BadInput(f"-o: cannot write in {str(folder)!r}: {exc.strerror}") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            # mkstemp makes the file private (0600); a new file gets what open() would give
-            # it under the umask, a replaced one keeps its mode
-            os.fchmod(f.fileno(), path.stat().st_mode & 0o777 if path.exists()
-                      else 0o666 & ~_umask())
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def _umask() -> int:
-    """The process's umask, read without changing it where the system allows."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except OSError:
-        pass
-    mask = os.umask(0o022)  # elsewhere: set and restore at once
-    os.umask(mask)
-    return mask
-
-
 def _arrays(model: LimModel) -> dict[str, np.ndarray]:
     out = {"A": model.A, "B": model.B, "C": model.C, "D": model.D,
            "Ts": np.array(float(model.ts_s))}
@@ -197,14 +150,17 @@ def export_npz(model: LimModel, path: str | os.PathLike) -> Path:
 
 
 def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None,
-           overwrite: bool = False) -> Path:
+           overwrite: bool = False, protected: Iterable[str | os.PathLike] = ()) -> Path:
     """Write in ``fmt`` (``json``, ``mat``, ``npz``; default from the file's suffix).
+
+    ``protected`` are the databases the caller works on (never written over, nor their
+    ``-wal``/``-shm``: :func:`lim.core.output_file.check_output`).
 
     Raises
     ------
     BadInput
-        ``path`` is a directory, exists (without ``overwrite``), or its suffix names another
-        format than ``fmt``; the format is unknown.
+        ``path`` is a directory, exists (without ``overwrite``), is a database or its
+        companion, or its suffix names another format than ``fmt``; the format is unknown.
     """
     target = Path(path)
     if target.is_dir() or not target.name:
@@ -218,8 +174,7 @@ def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None,
     if suffix in writers and suffix != fmt:
         raise BadInput(f"-o: {target.name!r} names a .{suffix} file but the format is {fmt}; "
                        f"name it .{fmt}")
-    if target.exists() and not overwrite:
-        raise BadInput(f"-o: {str(path)!r} exists; use --force to replace it")
+    check_output(path, overwrite=overwrite, protected=protected, label="-o")
     return writers[fmt](model, path)
 
 

@@ -332,20 +332,20 @@ def plan_format(path: str | Path, fmt: str | None = None) -> str:
 
 
 def write_plan(plan: TestPlan, path: str | Path, fmt: str | None = None,
-               overwrite: bool = False) -> Path:
+               overwrite: bool = False, protected=()) -> Path:
     """Write ``plan`` as CSV or JSON (format from ``fmt`` or the suffix), atomically.
 
     Raises
     ------
     BadInput
-        See :func:`plan_format`; ``path`` exists and ``overwrite`` is false; its folder is
-        missing or not writable.
+        See :func:`plan_format`; ``path`` exists and ``overwrite`` is false; ``path`` is
+        one of the ``protected`` databases, their ``-wal``/``-shm``, or an SQLite database
+        (:func:`lim.core.output_file.check_output`); its folder is missing or not writable.
     """
-    from lim.core.export import write_atomic
+    from lim.core.output_file import check_output, write_atomic
 
     chosen = plan_format(path, fmt)
-    if Path(path).exists() and not overwrite:
-        raise BadInput(f"output: {str(path)!r} exists; use --force to replace it")
+    check_output(path, overwrite=overwrite, protected=protected)
     if chosen == "csv":
         data = plan_csv_text(plan).encode()
     else:

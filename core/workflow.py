@@ -25,6 +25,7 @@ from lim.core.identification import (
 )
 from lim.core.lim_model import LimModel, merge
 from lim.core.model_checks import HORIZONS_S, check_horizons, check_model, headline
+from lim.core.output_file import check_output
 from lim.core.plant_info import COMBINED, PlantInfo
 
 
@@ -519,10 +520,7 @@ def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
     from lim.core.model_checks import pole_report
 
     target = Path(path).expanduser()
-    db = Path(store.path)
-    if target.resolve() in {p.resolve() for p in (db, db.with_name(db.name + "-wal"),
-                                                  db.with_name(db.name + "-shm"))}:
-        raise BadInput(f"-o: {str(path)!r} is the database itself; give another file name")
+    check_output(target, overwrite=overwrite, protected=[store.path], label="-o")
     model_id, model = model_from_store(store, model_id)
     poles = pole_report(model.A, model.integrator_states or None)
     if poles["unstable"]:
@@ -538,7 +536,7 @@ def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
     validations = {v["label"]: v["fit"] for v in store.validations(model_id)}
     if validations:  # the checks of its latest validation on each trial set go with it
         model.checks = {**model.checks, "validations": validations}
-    written = export(model, target, fmt, overwrite=overwrite)
+    written = export(model, target, fmt, overwrite=overwrite, protected=[store.path])
     store.record_export(model_id, written, fmt or written.suffix.lstrip(".").lower(),
                         who or login_name(), via)
     return str(written)

@@ -68,6 +68,7 @@ from typing import TYPE_CHECKING
 
 from lim.core import __version__
 from lim.core.errors import BadInput, LimError
+from lim.core.output_file import check_output, replace_synced, temporary_beside
 from lim.core.plant_info import PlantInfo, check_name
 from lim.core.trial import TrialResult
 from lim.core.verdict import Verdict
@@ -218,20 +219,13 @@ class Store:
         Raises
         ------
         BadInput
-            ``path`` exists (without ``overwrite``), is this database, or its folder is
-            missing.
+            ``path`` exists (without ``overwrite``), is this database or its ``-wal``/``-shm``,
+            a database in use, or its folder is missing
+            (:func:`lim.core.output_file.check_output`).
         """
-        target = Path(path)
-        if target.is_dir():
-            raise BadInput(f"-o: {str(target)!r} is a directory, give a file name")
-        if target.exists() and target.resolve() == Path(self.path).resolve():
-            raise BadInput(f"-o: {str(target)!r} is the database itself")
-        if target.exists() and not overwrite:
-            raise BadInput(f"-o: {str(target)!r} exists; use --force to replace it")
-        folder = target.parent if str(target.parent) else Path(".")
-        if not folder.is_dir():
-            raise BadInput(f"-o: folder {str(folder)!r} does not exist")
-        tmp = folder / f".{target.name}.{os.getpid()}.tmp"
+        target = check_output(path, overwrite=overwrite, protected=[self.path],
+                              database=True, label="-o")
+        tmp = temporary_beside(target)
         dest = sqlite3.connect(tmp)
         try:
             # one step, one read transaction: a consistent snapshot that never restarts
@@ -240,7 +234,7 @@ class Store:
                 self._conn.backup(dest)
             dest.execute("PRAGMA journal_mode = DELETE")  # one self-contained file
             dest.close()
-            os.replace(tmp, target)
+            replace_synced(tmp, target)
         except BaseException:
             dest.close()
             tmp.unlink(missing_ok=True)

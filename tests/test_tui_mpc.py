@@ -273,9 +273,10 @@ def test_report_path_refusals(tmp_path):
     make_db(db)
     assert default_report_path(db) == tmp_path / "t-report.html"
     assert refuse_path("", db) == "give a file name for the report"
-    assert "is a folder" in refuse_path(str(tmp_path), db)
+    assert "is a directory" in refuse_path(str(tmp_path), db)
     assert "does not exist" in refuse_path(str(tmp_path / "nope" / "r.html"), db)
     assert "the database itself" in refuse_path(str(db), db)
+    assert "write-ahead log" in refuse_path(f"{db}-wal", db)
     assert refuse_path(str(tmp_path / "r.html"), db) is None
 
     async def flow():

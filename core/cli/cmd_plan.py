@@ -37,15 +37,17 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
+    from lim.core.output_file import check_output
     from lim.core.plan import build_plan, plan_format, write_plan
     from lim.data import Store
 
     output = args.output or f"plan-{args.channel}.{args.format or 'csv'}"
     fmt = plan_format(output, args.format)  # before the store is opened
+    check_output(output, overwrite=args.force, protected=[db_path(args)])
     with Store.open(db_path(args), create=False) as store:
         plan = build_plan(store, args.channel, envelope_fraction=args.envelope,
                           dt_s=args.dt, campaign_id=args.campaign, run_in_s=args.run_in)
-    path = write_plan(plan, output, fmt, overwrite=args.force)
+    path = write_plan(plan, output, fmt, overwrite=args.force, protected=[db_path(args)])
     doc = {"path": str(path), "format": fmt, "channel": plan.channel,
            "trial_ids": [t.trial_id for t in plan.trials], "dt_s": plan.dt_s,
            "samples": sum(t.t_s.size for t in plan.trials), "run_in_s": plan.run_in_s,

@@ -32,17 +32,12 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
-    from pathlib import Path
-
     from lim.core.cli.progress import progress_bar
-    from lim.core.errors import BadInput
     from lim.core.report import check_output, write_report
     from lim.data import Store
 
-    target = check_output(args.output, args.force)  # before the database is opened
     db = db_path(args)
-    if target.exists() and Path(db).exists() and target.resolve() == Path(db).resolve():
-        raise BadInput(f"-o: {args.output!r} is the database itself")
+    target = check_output(args.output, args.force, [db])  # before the database is opened
     with Store.open(db, create=False) as store, progress_bar("report") as update:
         doc = write_report(store, target, overwrite=args.force, mpc=args.mpc,
                            mpc_duration_s=args.mpc_duration, all_models=args.all_models,

@@ -33,6 +33,7 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
     p.add_argument("--no-store", action="store_true", help="screen but do not store the trial")
     p.add_argument("--out", metavar="FILE.npz", help="also write the signals to this file")
+    p.add_argument("--force", action="store_true", help="replace the --out file if it exists")
     p.set_defaults(handler=run)
 
 
@@ -83,37 +84,20 @@ def summarize(result, info) -> dict:
     }
 
 
-def check_out(path: str) -> None:
-    """``--out`` must name a file in an existing folder."""
-    from pathlib import Path
-
-    from lim.core.errors import BadInput
-
-    p = Path(path)
-    if p.is_dir():
-        raise BadInput(f"--out: {path!r} is a directory, give a file name (.npz)")
-    if not (p.parent if str(p.parent) else Path(".")).is_dir():
-        raise BadInput(f"--out: folder {str(p.parent)!r} does not exist")
-
-
 def save_npz(path: str, plant, result) -> str:
-    """Write t_s, du, dy and the spec (JSON) of a trial to ``path``."""
+    """Write t_s, du, dy and the spec (JSON) of a trial to ``path``, atomically."""
     import json
 
     import numpy as np
 
-    from lim.core.errors import BadInput
+    from lim.core.output_file import write_atomic
 
-    try:
-        with open(path, "wb") as f:  # a file object: numpy keeps the exact name given
-            np.savez_compressed(f, t_s=result.t_s, du=result.du, dy=result.dy,
-                                input_names=np.array(plant.input_names),
-                                output_names=np.array(plant.info().output_names),
-                                spec=json.dumps(result.spec.to_dict()),
-                                plant=plant.name, plant_hash=plant.parameter_hash(),
-                                status=result.status, reason=result.reason or "")
-    except OSError as exc:
-        raise BadInput(f"--out: cannot write {path!r}: {exc.strerror or exc}") from None
+    write_atomic(path, lambda f: np.savez_compressed(
+        f, t_s=result.t_s, du=result.du, dy=result.dy,
+        input_names=np.array(plant.input_names),
+        output_names=np.array(plant.info().output_names),
+        spec=json.dumps(result.spec.to_dict()), plant=plant.name,
+        plant_hash=plant.parameter_hash(), status=result.status, reason=result.reason or ""))
     return path
 
 
@@ -131,6 +115,7 @@ def store_trial(args, plant, result, verdict) -> tuple[int, bool]:
 def run(args, out) -> dict:
     from lim.core.budget import check_sweep
     from lim.core.cli.common import db_path
+    from lim.core.output_file import check_output
     from lim.core.plant import load_plant
     from lim.core.screening import load_criteria, screen
     from lim.core.simulate import simulate_trials
@@ -138,8 +123,8 @@ def run(args, out) -> dict:
     plant = load_plant(args.plant)
     spec = build_spec(args, plant)
     config = load_criteria(args.criteria, plant.info())
-    if args.out:
-        check_out(args.out)  # before anything is simulated or stored
+    if args.out:  # before anything is simulated or stored
+        check_output(args.out, overwrite=args.force, protected=[db_path(args)], label="--out")
     check_sweep(1, spec.n_steps + 1, len(plant.inputs),
                 db_path=None if args.no_store else db_path(args),
                 what=f"--duration {spec.duration_s:g}")

@@ -8,32 +8,23 @@ replaced only when asked.
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-from lim.core.errors import BadInput
+from lim.core import output_file
 from lim.core.report import figures as F
 from lim.core.report.html import esc, img, num, page, pct, short, table
 
 TITLE = "lim campaign report"
 
 
-def check_output(path, overwrite: bool = False) -> Path:
+def check_output(path, overwrite: bool = False, protected=()) -> Path:
     """The report's path, refused (``output: ...``) when it is a folder, when its folder
-    does not exist, or when it exists and ``overwrite`` is false."""
-    target = Path(path)
-    if not str(path).strip():
-        raise BadInput("output: empty path, give a file name")
-    if target.is_dir():
-        raise BadInput(f"output: {str(target)!r} is a directory, give a file name")
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise BadInput(f"output: folder {str(folder)!r} does not exist")
-    if target.exists() and not overwrite:
-        raise BadInput(f"output: {str(target)!r} exists; use --force to replace it")
-    return target
+    does not exist, when it is one of the ``protected`` databases or their companions, an
+    SQLite database, or when it exists and ``overwrite`` is false
+    (:func:`lim.core.output_file.check_output`)."""
+    return output_file.check_output(path, overwrite=overwrite, protected=protected)
 
 
 def write_report(store, path, *, overwrite: bool = False,
@@ -51,15 +42,17 @@ def write_report(store, path, *, overwrite: bool = False,
     from lim.core.report.gather import gather_report
 
     t0 = time.perf_counter()
-    check_output(path, overwrite)
+    check_output(path, overwrite, [store.path])
     data = gather_report(store, progress=progress, **options)
-    doc = build_report(data, path, overwrite=overwrite, progress=progress)
+    doc = build_report(data, path, overwrite=overwrite, progress=progress,
+                       protected=[store.path])
     return {**doc, "draw_s": doc["elapsed_s"], "elapsed_s": time.perf_counter() - t0,
             "trials": data["meta"]["trials"], "mpc": bool(data["mpc"].get("ran"))}
 
 
 def build_report(data: dict, path, *, overwrite: bool = False,
-                 progress: Callable[[str, int, int], None] | None = None) -> dict:
+                 progress: Callable[[str, int, int], None] | None = None,
+                 protected=()) -> dict:
     """Write the report of ``data`` (:func:`lim.core.report.gather_report`) to ``path``.
 
     Parameters
@@ -72,6 +65,8 @@ def build_report(data: dict, path, *, overwrite: bool = False,
         Replace an existing file.
     progress : callable(stage, done, total), optional
         Called once per figure drawn.
+    protected : iterable of paths
+        The databases never to write over (the store the data came from).
 
     Returns
     -------
@@ -84,7 +79,7 @@ def build_report(data: dict, path, *, overwrite: bool = False,
         ``path`` is refused by :func:`check_output`.
     """
     t0 = time.perf_counter()
-    target = check_output(path, overwrite)
+    target = check_output(path, overwrite, protected)
     drawer = _Drawer(_count_figures(data), progress)
     sections = [("summary", "Summary", _summary(data)),
                 ("design", "Design grid and acceptance", _design(data, drawer)),
@@ -100,14 +95,7 @@ def build_report(data: dict, path, *, overwrite: bool = False,
               f'{num(meta["trials"])} trials, generated {esc(meta["generated_at"])} by lim '
               f'{esc(meta["software_version"])}.</p>')
     text = page(TITLE, sections, header)
-    folder = target.parent if str(target.parent) else Path(".")
-    tmp = folder / f".{target.name}.{os.getpid()}.tmp"
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    output_file.write_atomic(target, lambda f: f.write(text.encode("utf-8")))
     return {"path": str(target), "bytes": target.stat().st_size, "figures": drawer.done,
             "elapsed_s": time.perf_counter() - t0}
 

@@ -286,7 +286,16 @@ class IdentifyScreen(Screen):
         if not Path(path).expanduser().is_file():
             self.export_model(self.mimo_id, path)
             return
+        from lim.core.errors import BadInput
+        from lim.core.output_file import check_output
         from lim.tui.screens.modals import ConfirmScreen
+
+        try:  # never offer to replace what may not be replaced (the database, its WAL)
+            check_output(Path(path).expanduser(), overwrite=True,
+                         protected=[self.app.store.path])
+        except BadInput as exc:
+            self._status(f"[red]not exported: {escape(field_message(clean(exc)))}[/]")
+            return
 
         model_id = self.mimo_id
 

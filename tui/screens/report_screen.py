@@ -21,6 +21,8 @@ from textual.screen import ModalScreen
 from textual.widgets import Button, Checkbox, Input, Label, ProgressBar, Static
 from textual.worker import get_current_worker
 
+from lim.core.errors import BadInput
+from lim.core.output_file import check_output
 from lim.core.usertext import clean
 
 
@@ -34,16 +36,15 @@ def default_report_path(db_path: Path) -> Path:
 
 
 def refuse_path(text: str, db_path: Path) -> str | None:
-    """Why ``text`` cannot be the report's file (``None``: it can; it may exist)."""
+    """Why ``text`` cannot be the report's file (``None``: it can; it may exist, the dialog
+    asks before replacing it): the rule every output of lim follows
+    (:func:`lim.core.output_file.check_output`)."""
     if not text.strip():
         return "give a file name for the report"
-    target = Path(text).expanduser()
-    if target.is_dir():
-        return f"{clean(target)} is a folder: give a file name"
-    if not (target.parent if str(target.parent) else Path(".")).is_dir():
-        return f"folder {clean(target.parent)} does not exist"
-    if target.exists() and db_path.exists() and target.resolve() == db_path.resolve():
-        return f"{clean(target)} is the database itself"
+    try:
+        check_output(text, overwrite=True, protected=[db_path])
+    except BadInput as exc:
+        return clean(str(exc).removeprefix("output: "))
     return None
 
 
