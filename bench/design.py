@@ -96,8 +96,8 @@ def main() -> None:
                                           "plant's design environment)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    from lim.core.design import propose_grid
     from lim.core.plant import load_plant
+    from lim.core.study.design import propose_grid
 
     plant = load_plant(None)
     runs = []

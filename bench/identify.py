@@ -1,6 +1,6 @@
 """Benchmark: multi-trial identification by lim against the ``nfoursid`` package (SPEC 7).
 
-Data: the synthetic ship-like system of :mod:`lim.core.synthetic` (one input driving a
+Data: the synthetic ship-like system of :mod:`synthetic` (one input driving a
 first-order speed response integrated into ``dx``, and a first-order yaw rate integrated into
 ``dpsi`` and, through the heading, into ``dy``: three integrating outputs, minimal order 4),
 sampled at 1 s, band-limited-white-noise input (std 1, change period 10 s), white measurement
@@ -17,7 +17,7 @@ otherwise. Both get the same horizon (``num_block_rows``) and the order lim chos
 
 Fit: MATLAB ``compare`` formula per output on 5 fresh validation trials (other seeds), initial
 state estimated by least squares for both models, mean over the (three, all excited) outputs.
-Time: estimation only (lim: ``lim.core.subspace.identify``; nfoursid: constructor,
+Time: estimation only (lim: ``lim.core.ident.subspace.identify``; nfoursid: constructor,
 ``subspace_identification`` and ``system_identification``), best of ``--repeat`` runs for lim.
 
 Memory: ``tracemalloc`` peak of lim's identification at 50 and 100 trials (linear: ratio ~2).
@@ -38,12 +38,18 @@ import os
 import sys
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 
-from lim.core import subspace
-from lim.core.identification import ChannelTrial, identify_simo
-from lim.core.synthetic import ShipLikeSystem, simulate_trials
+from lim.core.ident import subspace
+from lim.core.ident.checks import from_rest_fit
+from lim.core.ident.data import ChannelTrial, model_data
+from lim.core.ident.identification import identify_channel_model
+from lim.core.plant.info import ChannelInfo, InputInfo, OutputInfo, PlantInfo
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # test-only systems
+from synthetic import ShipLikeSystem, simulate_trials  # noqa: E402
 
 TS_S = 1.0
 NOISE = np.array([0.01, 0.01, 0.01])
@@ -126,6 +132,13 @@ def case(name: str, us, ys, val_u, val_y, horizon: int, repeat: int, note: str) 
     return out
 
 
+PIPELINE_PLANT = PlantInfo(
+    "ship-like", "", (InputInfo("u", "-", "", -10.0, 10.0, 0.0),),
+    (OutputInfo("dx", "m"), OutputInfo("dy", "m"), OutputInfo("dpsi", "deg")), 1.1,
+    {"u": ChannelInfo("u", (1.0,), (10.0,), 600.0, 1.0, "dx", "dx")})
+"""The synthetic system declared as a one-input plant, for the channel pipeline."""
+
+
 def pipeline_case(horizon: int, repeat: int) -> dict:
     """100 trials of 600 s at 0.1 s: decimation, hold-out and fits included (lim only)."""
     us, ys = data(100, 6001, SEED, ts_s=0.1)
@@ -133,13 +146,17 @@ def pipeline_case(horizon: int, repeat: int) -> dict:
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
-        m = identify_simo(trials, "dn", dt_s=0.1, ts_s=TS_S, horizon=horizon)
+        m = identify_channel_model(trials, PIPELINE_PLANT, "u", dt_s=0.1, ts_s=TS_S,
+                                   method="subspace", input_map="identity", horizon=horizon)
         best = min(best, time.perf_counter() - t0)
-    fits = [v for v in m.fit.values() if v is not None]
-    return {"name": "100x6001 at 0.1 s, whole channel pipeline", "samples": 100 * 6001,
+    held = [t for t in trials if t.trial_id in set(m.identification["holdout_ids"])]
+    vs, hy = model_data(held, m.input_map, 0.1, TS_S)
+    fits = from_rest_fit(m.A, m.B, m.C, m.D, vs, hy)["pooled"]
+    return {"name": "100x6001 at 0.1 s, whole channel pipeline (subspace)", "samples": 100 * 6001,
             "trials": 100, "order": m.order, "lim_s": best, "lim_fit": float(np.mean(fits)),
             "nfoursid_s": None, "nfoursid_fit": None, "speedup": None,
-            "nfoursid_note": "not run (lim pipeline only; fit on its 20 held-out trials)"}
+            "nfoursid_note": "not run (lim pipeline only; from-rest fit on its 20 held-out "
+                             "trials)"}
 
 
 def memory_check(horizon: int) -> dict:

@@ -34,6 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the simulated sea trial
+
 DRIFT = {"n": False, "delta": True}
 """Per-trial drift of the measured LIM per channel (``--drift auto``). Channel delta: the
 ship has no autopilot, so the wind's yaw moment turns it at a rate the run-in's straight
@@ -44,8 +46,9 @@ the n^2 gain is then left to the gusts), so it is not estimated."""
 
 
 def run_block(channel: str, seeds: int, first_seed: int, args, folder: Path) -> dict:
+    from measured_sim import Logger, environment, measured_criteria, measured_path
+
     from lim.core.cli.main import main
-    from lim.core.measured_sim import Logger, environment, measured_criteria, measured_path
     from lim.core.plant import load_plant
     from lim.data import Store
 

@@ -36,10 +36,10 @@ from pathlib import Path
 
 
 def run_block(first_seed: int) -> dict:
-    from lim.core.batch import run_batch
-    from lim.core.batch_config import load_batch_config
-    from lim.core.model_checks import headline
-    from lim.core.workflow import identify_trials, model_from_store
+    from lim.core.ident.checks import headline
+    from lim.core.pipeline.batch import run_batch
+    from lim.core.pipeline.batch_config import load_batch_config
+    from lim.core.pipeline.workflow import identify_trials, model_from_store
     from lim.data import Store
 
     with tempfile.TemporaryDirectory() as folder:
@@ -78,10 +78,11 @@ def timing_100_trials() -> dict:
     states the target: automatic order (scan + final fit) and a fixed rate order."""
     import numpy as np
 
-    from lim.core.identification import ChannelTrial, identify_channel_model
+    from lim.core.base.trial import TrialSpec
+    from lim.core.ident.data import ChannelTrial
+    from lim.core.ident.identification import identify_channel_model
     from lim.core.plant import load_plant
-    from lim.core.simulate import simulate_trials
-    from lim.core.trial import TrialSpec
+    from lim.core.sim.simulate import simulate_trials
 
     plant = load_plant(None)
     info = plant.info()

@@ -9,20 +9,20 @@ with each model:
   achieved pod angle on ``delta``; ``--model FILE`` to give one), the model the targets are
   measured on;
 - ``coupled``: the batch's coupled refinement (``lim-model-coupled.json``: the pod's gain
-  scheduled by the thrust, :mod:`lim.core.coupled`);
+  scheduled by the thrust, :mod:`lim.core.ident.coupled`);
 - ``plain_dn``: a batch with ``input_map = { n = "none" }`` (the paper's plain ``dn``, delta
   as in the batch); ``plain``: both channels plain (the paper's LIM of the commands);
 - ``order_plus``: a batch with the rate orders one above the batch's choice
   (``order = { n = 2, delta = 3 }``);
 - ``approved``, ``random``, ``rejected``: the merged LIMs from the approved, as many random
-  and as many rejected trials of one sweep (:func:`lim.core.selection.selection_models`,
+  and as many rejected trials of one sweep (:func:`lim.core.pipeline.selection.selection_models`,
   block 0, calm water, every 5th approved trial held out); ``approved@all``, ...: the same
   with the trials simulated in the ship's ``all`` environment (measurement noise, a
   current, gusts: the conditions of the lake);
 - ``ideal_thrust``, ``ideal_dn``: the plant linearised at its operating point, ZOH at 1 s
   (:meth:`lim.core.plant.Plant.reference_model`).
 
-Figures: per scenario and model the metrics of :class:`lim.core.closed_loop.ScenarioResult`
+Figures: per scenario and model the metrics of :class:`lim.core.control.closed_loop.ScenarioResult`
 and the wall time of the 1,200-s run (plant simulation included); per model the QP solve time
 (OSQP update + solve, wall) median and p99 over all its steps; the issue's targets on
 ``batch``; and ``robustness``: station keeping with the ideal model's second input (the pod
@@ -55,12 +55,12 @@ from pathlib import Path
 
 import numpy as np
 
-from lim.core.batch_config import default_config
-from lim.core.closed_loop import builtin_scenarios, load_scenario, run_scenario
-from lim.core.export import model_to_dict
-from lim.core.mpc import MpcModel, MpcSettings
+from lim.core.control.closed_loop import builtin_scenarios, load_scenario, run_scenario
+from lim.core.control.mpc import MpcModel, MpcSettings
+from lim.core.ident.export import model_to_dict
+from lim.core.pipeline.batch_config import default_config
+from lim.core.pipeline.selection import SETS, selection_models
 from lim.core.plants.lng_carrier import LngCarrier
-from lim.core.selection import SETS, selection_models
 
 ENVIRONMENT = "all"
 """The disturbed environment of the second selection study (the ship's preset: measurement

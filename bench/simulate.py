@@ -1,7 +1,7 @@
 """Benchmark: batch RK4 on the default plant against a per-trial solve_ivp loop (SPEC 7).
 
 2,000 trials of 600 s at dt 0.1 s (fixed-step RK4, deviations kept), simulated through
-``lim.core.simulate.simulate_trials`` in chunks (input design, simulation and packaging of
+``lim.core.sim.simulate.simulate_trials`` in chunks (input design, simulation and packaging of
 the TrialResults all timed), then a few of the same trials with
 ``scipy.integrate.solve_ivp(max_step=0.1)`` on ``plant.derivatives``. The two paths must
 agree. JIT compilation (or loading the cached machine code) is excluded from the timed
@@ -21,10 +21,10 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from lim.core.base.signals import design_inputs
+from lim.core.base.trial import TrialSpec
 from lim.core.plants.lng_carrier import LngCarrier
-from lim.core.signals import design_inputs
-from lim.core.simulate import simulate_commands, simulate_trials
-from lim.core.trial import TrialSpec
+from lim.core.sim.simulate import simulate_commands, simulate_trials
 
 
 def make_specs(n_trials: int, duration_s: float, dt_s: float) -> list[TrialSpec]:
@@ -65,7 +65,7 @@ def solve_ivp_trial(plant, spec: TrialSpec):
     sol = solve_ivp(rhs, (0.0, spec.duration_s), plant.initial_state(), max_step=dt,
                     t_eval=t_eval)
     x, y, psi = plant.pose(sol.y.T)
-    from lim.core.deviations import deviations
+    from lim.core.base.deviations import deviations
 
     return deviations(t_eval, x, y, psi, plant.operating_point.speed_mps)
 

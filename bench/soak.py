@@ -34,7 +34,7 @@ from pathlib import Path
 
 SWEEPER = """
 import os, sys, time
-from lim.core.sweep import SweepGrid, run_sweep
+from lim.core.study.sweep import SweepGrid, run_sweep
 from lim.data import Store
 db, stop = sys.argv[1], sys.argv[2]
 errors, stored, block = [], 0, 0
@@ -93,7 +93,7 @@ print(json.dumps({"made": made, "latency_ms": latency_ms, "errors": errors, "bus
 LISTER = """
 import json, os, sys, time
 from lim.data import DatabaseLocked, Store
-from lim.core.workflow import identify_channel
+from lim.core.pipeline.workflow import identify_channel
 db, stop = sys.argv[1], sys.argv[2]
 lists = idents = busy = 0
 errors = []
@@ -201,7 +201,7 @@ def run_soak(folder: Path, seconds: float, handler: str = "lim") -> dict:
     """
     db = folder / "soak.db"
     stop = folder / "stop"
-    from lim.core.sweep import SweepGrid, run_sweep
+    from lim.core.study.sweep import SweepGrid, run_sweep
     from lim.data import Store
 
     # the TUI's own trials to review (the scripts decide only later ones: with these shared,

@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from lim.core.base.trial import TrialSpec
 from lim.core.plant import load_plant
-from lim.core.screening import load_criteria, screen
-from lim.core.simulate import simulate_trials
-from lim.core.trial import TrialSpec
+from lim.core.screening.screen import load_criteria, screen
+from lim.core.sim.simulate import simulate_trials
 from lim.data import CODECS, Store, decode_signals, encode_signals, prepare_trial
 
 

@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from lim.core.base.trial import TrialResult, TrialSpec
+from lim.core.base.verdict import CriterionResult, Verdict
 from lim.core.plant import load_plant
-from lim.core.screening import load_criteria
-from lim.core.trial import TrialResult, TrialSpec
-from lim.core.verdict import CriterionResult, Verdict
+from lim.core.screening.screen import load_criteria
 from lim.data import Store, TrialFilter, prepare_trial
 from lim.data.rescreening import prepare_rescreen, run_rescreen
 

@@ -1,6 +1,6 @@
 """Sweep end to end: simulate, screen, encode and store 600-s trials (SPEC 7: >= 500 trials/s).
 
-Runs ``lim.core.sweep.run_sweep`` into a fresh store, in this process and with 2 local worker
+Runs ``lim.core.study.sweep.run_sweep`` into a fresh store, in this process and with 2 local worker
 processes, and prints trials/s for each; ``--json`` prints one object.
 
     python bench/sweep.py [--trials 2000] [--duration 600] [--json]
@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from lim.core.sweep import SweepGrid, run_sweep
+from lim.core.study.sweep import SweepGrid, run_sweep
 from lim.data import Store
 
 

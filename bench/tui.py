@@ -57,7 +57,7 @@ LimApp(sys.argv[1], reviewer="bench").run(headless=True, size=(100, 30),
 def build_db(path: Path, channel: str, stds, periods, seeds: int) -> int:
     """Simulate, screen and store a grid into ``path`` (skipping stored trials)."""
     from lim.core.plants.lng_table1 import default_duration_s
-    from lim.core.sweep import SweepGrid, run_sweep
+    from lim.core.study.sweep import SweepGrid, run_sweep
     from lim.data import Store
 
     grid = SweepGrid(channel, tuple(stds), tuple(periods), seeds, default_duration_s(channel))

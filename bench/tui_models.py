@@ -75,8 +75,8 @@ def build_db(path: Path, models: int) -> None:
 
 
 def old_list(store) -> int:
-    from lim.core.model_checks import pole_report
-    from lim.core.workflow import model_from_row
+    from lim.core.ident.checks import pole_report
+    from lim.core.pipeline.workflow import model_from_row
 
     n = 0
     for row in store.list_models():

@@ -5,4 +5,6 @@ command line (:mod:`lim.core.cli`) and the terminal UI (:mod:`lim.tui`) are thin
 layers over it.
 """
 
-__version__ = "0.1.0"
+from lim.core.base.version import __version__
+
+__all__ = ["__version__"]

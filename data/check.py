@@ -15,7 +15,10 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lim.data.codec import EncodedSignals, decode_signals
 from lim.data.errors import MissingDatabase, NotADatabase
+from lim.data.records import DecisionEvent
+from lim.data.store import standing_decision
 
 COUNTED = ("campaigns", "trials", "signals", "criteria", "decisions", "models", "validations")
 
@@ -140,8 +143,6 @@ def _lim_checks(conn: sqlite3.Connection, report: CheckReport) -> None:
 
 
 def _decision_mismatch(conn: sqlite3.Connection) -> list[int]:
-    from lim.data.records import DecisionEvent
-    from lim.data.store import standing_decision
 
     history: dict[int, list] = {}
     for row in conn.execute("SELECT id, trial_id, event, verdict, cancels, reviewer, at, "
@@ -158,7 +159,6 @@ def _decision_mismatch(conn: sqlite3.Connection) -> list[int]:
 
 
 def _damaged_records(conn: sqlite3.Connection) -> list[dict]:
-    from lim.data.codec import EncodedSignals, decode_signals
 
     damaged = []
     for row in conn.execute("SELECT trial_id, codec, n_samples, n_inputs, dt_s, t0_s, du, "

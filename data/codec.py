@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lim.core.errors import BadInput
-from lim.core.trial import TrialResult
+from lim.core.base.errors import BadInput
+from lim.core.base.trial import TrialResult
 
 CODECS = {"f4-shuffle-zlib1": np.float32, "f8-shuffle-zlib1": np.float64}
 """Codec name -> stored dtype."""

@@ -1,13 +1,13 @@
 """Errors of the store; each message is one line naming the database file.
 
-Subclasses of :class:`lim.core.errors.BadInput` make the CLI exit 2 (a file the user
+Subclasses of :class:`lim.core.base.errors.BadInput` make the CLI exit 2 (a file the user
 pointed at is wrong: newer schema, not a database, corrupt, unknown id); a lock held too
-long by another process is a :class:`lim.core.errors.LimError` (exit 1).
+long by another process is a :class:`lim.core.base.errors.LimError` (exit 1).
 """
 
 from __future__ import annotations
 
-from lim.core.errors import BadInput, LimError
+from lim.core.base.errors import BadInput, LimError
 
 
 class NewerSchema(BadInput):

@@ -112,7 +112,7 @@ def _v3_plants_and_numbers(db: sqlite_utils.Database) -> None:
     """Plants declare themselves: their declarations are kept beside their trials.
 
     - ``plants``: hash, name, the plant reference (``default`` or ``module:factory``) and
-      its declaration (JSON of :class:`lim.core.plant_info.PlantInfo`).
+      its declaration (JSON of :class:`lim.core.plant.info.PlantInfo`).
     - ``signals.n_outputs`` (3 for every existing trial) and ``signals.ua``: the inputs as
       the actuators achieved them (NULL where not recorded).
     - ``criteria.low``, ``high``, ``quiet``, ``output``: the limits as numbers, filled for

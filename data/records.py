@@ -13,11 +13,11 @@ from datetime import UTC, datetime
 
 import numpy as np
 
-from lim.core import __version__
-from lim.core.errors import BadInput
-from lim.core.plant_info import check_name
-from lim.core.trial import TrialResult, TrialSpec
-from lim.core.verdict import CriterionResult, Verdict
+from lim.core.base.errors import BadInput
+from lim.core.base.names import check_name
+from lim.core.base.trial import TrialResult, TrialSpec
+from lim.core.base.verdict import CriterionResult, Verdict
+from lim.core.base.version import __version__
 from lim.data.codec import DEFAULT_CODEC, EncodedSignals, decode_signals, encode_signals
 
 TRIAL_COLUMNS = (

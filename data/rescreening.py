@@ -11,16 +11,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from lim.core.errors import BadInput
-from lim.core.rescreen import DEFAULT_BATCH, rescreen_batches, rescreen_criteria
-from lim.core.screening import CriteriaConfig
+from lim.core.base.errors import BadInput
+from lim.core.plant.stored import plant_info_of
+from lim.core.screening.rescreen import DEFAULT_BATCH, rescreen_batches, rescreen_criteria
+from lim.core.screening.screen import CriteriaConfig
 from lim.data.trial_filter import TrialFilter
 
 
 @dataclass(frozen=True)
 class RescreenJob:
     """A checked re-screening, ready to run: the trials, their plant and the criteria."""
-
     where: TrialFilter
     config: CriteriaConfig
     plant_hash: str | None
@@ -45,8 +45,6 @@ def prepare_rescreen(store, criteria_path: str, where: TrialFilter | None = None
         a criteria file that cannot be read or names another plant's channels or outputs,
         or a trial channel the criteria do not cover. Nothing is stored.
     """
-    from lim.core.workflow import plant_info_of
-
     where = where or TrialFilter()
     if description is not None and not description.strip():
         raise BadInput("description: must not be empty")

@@ -66,12 +66,13 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from lim.core import __version__
-from lim.core.errors import BadInput, LimError
-from lim.core.output_file import check_output, replace_synced, temporary_beside
-from lim.core.plant_info import PlantInfo, check_name
-from lim.core.trial import TrialResult
-from lim.core.verdict import Verdict
+from lim.core.base.errors import BadInput, LimError
+from lim.core.base.names import check_name
+from lim.core.base.output_file import check_output, replace_synced, temporary_beside
+from lim.core.base.trial import TrialResult
+from lim.core.base.verdict import Verdict
+from lim.core.base.version import __version__
+from lim.core.plant.info import PlantInfo
 from lim.data.codec import DEFAULT_CODEC
 
 if TYPE_CHECKING:
@@ -95,6 +96,7 @@ from lim.data.records import (
     GroupUndo,
     PreparedTrial,
     StoredTrial,
+    criterion_rows,
     from_json,
     prepare_batch,
     prepare_trial,
@@ -133,7 +135,6 @@ class Store:
     Open with :meth:`open` (or ``with Store.open(path) as store:``); the constructor is
     internal.
     """
-
     def __init__(self, conn: sqlite3.Connection, path: str, busy_timeout_s: float):
         self._conn = conn
         self._sqlite_utils_db = None
@@ -221,7 +222,7 @@ class Store:
         BadInput
             ``path`` exists (without ``overwrite``), is this database or its ``-wal``/``-shm``,
             a database in use, or its folder is missing
-            (:func:`lim.core.output_file.check_output`).
+            (:func:`lim.core.base.output_file.check_output`).
         """
         target = check_output(path, overwrite=overwrite, protected=[self.path],
                               database=True, label="-o")
@@ -416,7 +417,6 @@ class Store:
     prepare_batch = staticmethod(prepare_batch)
     """Encode a screened batch into rows for :meth:`add_prepared` (sweeps call it, in
     worker processes too: a module-level function, picklable by reference)."""
-
     def register_plant(self, info: PlantInfo, ref: str | None = None) -> None:
         """Keep a plant's declaration beside its trials (once per parameter hash).
 
@@ -987,8 +987,6 @@ class Store:
         BadInput
             The screening is complete already, or a trial is given twice.
         """
-        from lim.data.records import criterion_rows
-
         with self._write() as c:
             self._open_screening(c, screening_id)
             ids = [int(t) for t, _ in rows]

@@ -12,8 +12,8 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 
-from lim.core.errors import BadInput
-from lim.core.plant_info import check_name
+from lim.core.base.errors import BadInput
+from lim.core.base.names import check_name
 
 DECISIONS = ("approve", "reject", "pending")
 SOURCES = ("simulated", "measured")

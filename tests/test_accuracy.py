@@ -11,8 +11,8 @@ from dataclasses import replace
 
 import pytest
 
-from lim.core.batch import run_batch
-from lim.core.batch_config import load_batch_config
+from lim.core.pipeline.batch import run_batch
+from lim.core.pipeline.batch_config import load_batch_config
 from lim.data import Store
 
 BLOCKS = (7000, 14000, 21000)

@@ -1,22 +1,97 @@
-"""lim.core and lim.data are libraries: no Textual, and lim.core prints only in its CLI."""
+"""The house rules, checked on the source: lim.core and lim.data are libraries (no Textual, no
+printing), the layers import one way down, the import graph has no cycle (imports inside
+functions included), and an import inside a function says why it is there."""
+
+from __future__ import annotations
 
 import ast
 import subprocess
 import sys
+from functools import cache
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
+FOLDERS = {"core": "lim.core", "data": "lim.data", "tui": "lim.tui"}
+
+LAYERS = (
+    # bottom to top: a module may import its own layer and the layers below it, never above
+    "lim.core.base",        # errors, names, trials, verdicts, signals, deviations, files
+    "lim.core.plant",       # the plant interface, its declaration, loading and checking
+    "lim.core.sim",         # simulation of trials
+    "lim.core.screening",   # criteria, screening, re-screening
+    "lim.core.ident",       # trial sets, estimation, the LIM, its checks, export
+    "lim.core.plants",      # the built-in plants (found by name, never imported by the library)
+    "lim.core.control",     # the MPC and the closed loop
+    "lim.core.study",       # dynamics, design, sweeps, plans, measured trials
+    "lim.core.pipeline",    # the method over a store: workflow, batch, selection
+    "lim.core.report",      # the campaign report
+    "lim.core",             # the public API (lazy: imports nothing at import time)
+    "lim.data",             # the SQLite store (implements the pipeline's ports)
+    "lim.core.cli",         # lim-core: core and data composed
+    "lim.tui",              # lim-tui: everything composed
+)
+
+LAZY_MARK = "# lazy:"
+"""An import inside a function carries this comment with its reason (start-up time: what the
+import costs and who is spared it), on its line or the line above."""
+
+LAZY_BY_RULE = ("lim.core.cli.cmd_",)
+"""Modules whose function-level imports are lazy by a documented rule: each ``lim-core``
+command imports its work inside ``run`` (:mod:`lim.core.cli.main`), so ``lim-core --help`` and
+every other command load none of it."""
 
 
-def _modules(folder: str, package: str):
-    for path in sorted((ROOT / folder).rglob("*.py")):
-        rel = path.relative_to(ROOT / folder).with_suffix("")
-        parts = [p for p in rel.parts if p != "__init__"]
-        yield ".".join([package, *parts]), path
+def _modules():
+    for folder, package in FOLDERS.items():
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            rel = path.relative_to(ROOT / folder).with_suffix("")
+            parts = [p for p in rel.parts if p != "__init__"]
+            yield ".".join([package, *parts]), path
+
+
+MODULES = dict(_modules())
+
+
+def layer_of(module: str) -> int:
+    best = max((lay for lay in LAYERS if module == lay or module.startswith(lay + ".")),
+               key=len)
+    return LAYERS.index(best)
+
+
+def _resolve(name: str) -> str:
+    """The lim module an imported name lives in (``a.b.func`` -> ``a.b``)."""
+    while name not in MODULES and "." in name:
+        name = name.rsplit(".", 1)[0]
+    return name
+
+
+@cache
+def imports(module: str) -> tuple[tuple[int, str, bool], ...]:
+    """(line, imported lim module, inside a function) for every import of ``module``."""
+    path = MODULES[module]
+    tree = ast.parse(path.read_text())
+    top = {id(node) for node in tree.body}
+    top |= {id(n) for node in tree.body if isinstance(node, (ast.If, ast.Try))
+            for n in ast.walk(node)}
+    found = []
+    for node in ast.walk(tree):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [f"{node.module}.{a.name}" for a in node.names]
+        for name in names:
+            if name.startswith("lim."):
+                target = _resolve(name)
+                if target != module:
+                    found.append((node.lineno, target, id(node) not in top))
+    return tuple(found)
 
 
 def test_core_and_data_never_import_textual():
-    names = [m for f, p in (("core", "lim.core"), ("data", "lim.data")) for m, _ in _modules(f, p)]
+    names = [m for m in MODULES if not m.startswith("lim.tui")]
     code = ("import importlib, sys\n"
             f"for m in {names!r}: importlib.import_module(m)\n"
             "bad = sorted(m for m in sys.modules\n"
@@ -29,8 +104,8 @@ def test_core_and_data_never_import_textual():
 
 def test_core_library_does_not_print():
     offenders = []
-    for name, path in _modules("core", "lim.core"):
-        if name.startswith("lim.core.cli"):
+    for name, path in MODULES.items():
+        if name.startswith(("lim.core.cli", "lim.tui")):
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "print":
@@ -38,37 +113,87 @@ def test_core_library_does_not_print():
     assert not offenders, f"print() in library code: {offenders}"
 
 
-LAYERS = {
-    # importer prefix -> modules it must never import (the CLI composes core and data, the
-    # TUI composes everything; the libraries never reach up)
-    "lim.core": ("lim.data", "lim.tui", "lim.core.cli"),
-    "lim.data": ("lim.tui", "lim.core.cli"),
-    "lim.tui": ("lim.core.cli",),
-}
-
-
-def _imports(path: Path) -> list[tuple[int, str]]:
-    """Every module a file imports, at any depth (lazy imports inside functions too)."""
-    found = []
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            found += [(node.lineno, a.name) for a in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            found.append((node.lineno, node.module))
-    return found
+def test_every_module_is_in_a_layer():
+    assert all(any(m == lay or m.startswith(lay + ".") for lay in LAYERS) for m in MODULES)
 
 
 def test_the_layers_import_downwards_only():
     offenders = []
-    for folder, package in (("core", "lim.core"), ("data", "lim.data"), ("tui", "lim.tui")):
-        for name, path in _modules(folder, package):
-            if name.startswith("lim.core.cli"):
-                continue  # the lim-core application: core and data composed
-            for line, module in _imports(path):
-                for forbidden in LAYERS[package]:
-                    if module == forbidden or module.startswith(forbidden + "."):
-                        offenders.append(f"{path.relative_to(ROOT)}:{line} imports {module}")
+    for module, path in MODULES.items():
+        for line, target, _ in imports(module):
+            if layer_of(target) > layer_of(module):
+                offenders.append(f"{path.relative_to(ROOT)}:{line}: {module} "
+                                 f"({LAYERS[layer_of(module)]}) imports {target} "
+                                 f"({LAYERS[layer_of(target)]})")
+    assert not offenders, "\n".join(offenders)
+
+
+def test_the_library_never_imports_its_own_public_facade():
+    """``lim.core`` (the package) re-exports the public API lazily; the modules below it
+    import the module that defines a name, never the facade (a cycle at run time)."""
+    offenders = [f"{MODULES[m].relative_to(ROOT)}:{line}" for m in MODULES
+                 if m.startswith("lim.core.") and not m.startswith("lim.core.cli")
+                 for line, target, _ in imports(m) if target == "lim.core"]
     assert not offenders, offenders
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state and (found := visit(nxt)):
+                return found
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if node not in state and (found := visit(node)):
+            return found
+    return None
+
+
+TUI_PENDING = pytest.mark.xfail(
+    strict=True, reason="the TUI's screens still import each other and hide imports in "
+                        "functions; its services module and screen factories end that")
+PACKAGES = [pytest.param("lim.core", id="core"), pytest.param("lim.data", id="data"),
+            pytest.param("lim.tui", id="tui", marks=TUI_PENDING)]
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_the_import_graph_has_no_cycle_inside_functions_too(package):
+    inside = [m for m in MODULES if m == package or m.startswith(package + ".")]
+    graph = {m: {t for _, t, _ in imports(m) if t in inside} for m in inside}
+    cycle = _cycle(graph)  # across packages the layers forbid one
+    assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_a_cycle_is_found_where_there_is_one():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": set()}) is None
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_an_import_inside_a_function_says_why(package):
+    offenders = []
+    for module, path in MODULES.items():
+        if module.startswith(LAZY_BY_RULE) or not module.startswith(package + "."):
+            continue
+        lines = path.read_text().splitlines()
+        for line, target, inside in imports(module):
+            if not inside:
+                continue
+            here, above = lines[line - 1], lines[line - 2] if line > 1 else ""
+            if LAZY_MARK not in here and LAZY_MARK not in above:
+                offenders.append(f"{path.relative_to(ROOT)}:{line}: {target}")
+    assert not offenders, (f"{len(offenders)} imports inside functions without a "
+                           f"'{LAZY_MARK} reason' comment:\n" + "\n".join(offenders))
 
 
 SHIP_NAMES = {"n", "delta", "dx", "dy", "dpsi", "dn", "ddelta"}
@@ -80,19 +205,16 @@ ALLOWED = {
     # the key n (next trial) of the model-against-data screen, not the ship's input
     ("tui/screens/model_data_screen.py", "n"),
 }
-NOT_YET_GENERIC: set[str] = set()
-"""Files still allowed to name the ship (none: the MPC's tuning and scenarios are the
-plant's declaration)."""
 
 
 def test_no_layer_names_the_ship_outside_its_own_modules():
     """A plant declares its names: nothing outside lim.core.plants uses the built-in ship's
     input or output names as values (keys, defaults, choices)."""
     offenders = []
-    for folder in ("core", "data", "tui"):
+    for folder in FOLDERS:
         for path in sorted((ROOT / folder).rglob("*.py")):
             rel = str(path.relative_to(ROOT))
-            if rel.startswith("core/plants/") or rel in NOT_YET_GENERIC:
+            if rel.startswith("core/plants/"):
                 continue
             for node in ast.walk(ast.parse(path.read_text())):
                 if (isinstance(node, ast.Constant) and node.value in SHIP_NAMES

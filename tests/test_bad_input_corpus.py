@@ -75,7 +75,7 @@ PLANT_BASE = textwrap.dedent('''
             return s[..., 0], s[..., 1], s[..., 2]
         outputs = (Variable("dx", "m"), Variable("dy", "m"), Variable("dpsi", "deg"))
         def channel_defaults(self):
-            from lim.core.plant_info import ChannelInfo
+            from lim.core.plant.info import ChannelInfo
             return {c: ChannelInfo(c, (1.0,), (2.0,), 20.0, 1.0, "dx", "dx")
                     for c in ("n", "delta")}
 ''')
@@ -407,7 +407,7 @@ for cmd in (["trials"], ["decide", "1", "approve"], ["identify", "--channel", "n
 def _trial_rows():
     """A plausible 60-s trial of the default plant (rows of trial,t,n,delta,x,y,psi)."""
     from lim.core.plant import load_plant
-    from lim.core.simulate import simulate_commands
+    from lim.core.sim.simulate import simulate_commands
 
     plant = load_plant(None)
     k = 240

@@ -7,7 +7,7 @@ import pytest
 import scipy.io
 
 from lim.core.cli.main import main
-from lim.core.export import load_json
+from lim.core.ident.export import load_json
 
 SMALL_BATCH = """
 [campaign]
@@ -197,7 +197,7 @@ def test_batch_config_wrong_types_are_bad_input(tmp_path, capsys, text, needle):
 
 
 def test_batch_config_auto_order(tmp_path):
-    from lim.core.batch_config import load_batch_config
+    from lim.core.pipeline.batch_config import load_batch_config
 
     cfg = tmp_path / "auto.toml"
     cfg.write_text('[identification]\norder = { n = "auto", delta = 3 }\n')

@@ -21,7 +21,7 @@ USER_PLANT = textwrap.dedent('''
         outputs = (Variable("dx", "m"), Variable("dy", "m"), Variable("dpsi", "deg"))
 
         def channel_defaults(self):
-            from lim.core.plant_info import ChannelInfo
+            from lim.core.plant.info import ChannelInfo
             return {c: ChannelInfo(c, (1.0,), (2.0,), 20.0, 1.0, "dx", "dx")
                     for c in ("n", "delta")}
 

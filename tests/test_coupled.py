@@ -5,14 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from lim.core.batch import run_batch
-from lim.core.batch_config import load_batch_config
+from lim.core.base.errors import BadInput
 from lim.core.cli.main import main
-from lim.core.coupled import coupled_merge
-from lim.core.errors import BadInput
-from lim.core.model_checks import pole_report
+from lim.core.ident.checks import pole_report
+from lim.core.ident.coupled import coupled_merge
+from lim.core.pipeline.batch import run_batch
+from lim.core.pipeline.batch_config import load_batch_config
+from lim.core.pipeline.workflow import load_trials, model_from_store
 from lim.core.plant import load_plant
-from lim.core.workflow import load_trials, model_from_store
 from lim.data import Store
 
 SMALL = """

@@ -4,7 +4,8 @@
 import numpy as np
 import pytest
 
-from lim.core.criteria import (
+from lim.core.base.errors import BadInput
+from lim.core.screening.criteria import (
     OscillationTest,
     circulates,
     monotonic_share,
@@ -12,7 +13,6 @@ from lim.core.criteria import (
     sign_balance,
     zero_crossings,
 )
-from lim.core.errors import BadInput
 
 T = np.arange(6001) * 0.1  # 600 s at 0.1 s
 STRICT = OscillationTest(min_crossings=2, max_sign_balance=0.6, max_monotonic_share=0.5)

@@ -1,4 +1,4 @@
-"""Design from dynamics (lim.core.design, lim-core design, the sweep's period warnings).
+"""Design from dynamics (lim.core.study.design, lim-core design, the sweep's period warnings).
 
 Seed blocks: the ranking was looked at (while choosing the score and the default seeds) on
 first_seed 0 and 1000; the ranking tests here run on first_seed 5000, which was not. The
@@ -15,8 +15,12 @@ import json
 
 import pytest
 
+from lim.core.base.errors import BadInput
 from lim.core.cli.main import main
-from lim.core.design import (
+from lim.core.plant import load_plant
+from lim.core.plants import robot_design
+from lim.core.plants.lng_table1 import TABLE1_PERIOD_S, TABLE1_STD
+from lim.core.study.design import (
     MODEL_TRIALS,
     DesignCell,
     design_channel,
@@ -27,10 +31,6 @@ from lim.core.design import (
     switch_bounds,
     wilson_interval,
 )
-from lim.core.errors import BadInput
-from lim.core.plant import load_plant
-from lim.core.plants import robot_design
-from lim.core.plants.lng_table1 import TABLE1_PERIOD_S, TABLE1_STD
 
 TEST_BLOCK = 5000
 
@@ -315,7 +315,7 @@ def test_batch_warns_about_its_grid_and_strict_refuses(tmp_path, capsys):
 
 def test_the_default_batch_grid_is_admissible(ship):
     """The ship's default grids (Table 1) are within the admissible ranges: no warning."""
-    from lim.core.batch_config import load_batch_config
     from lim.core.cli.cmd_batch import grid_warnings
+    from lim.core.pipeline.batch_config import load_batch_config
 
     assert grid_warnings(ship, load_batch_config(None, ship.info()), strict=True) == []

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from lim.core.dynamics import analyse_dynamics
-from lim.core.errors import BadInput
+from lim.core.base.errors import BadInput
 from lim.core.plant import OperatingPoint, Plant, Variable, load_plant
-from lim.core.plant_info import ChannelInfo
+from lim.core.plant.info import ChannelInfo
+from lim.core.study.dynamics import analyse_dynamics
 
 
 class FirstOrderShip(Plant):

@@ -5,11 +5,12 @@ import json
 import numpy as np
 import pytest
 import scipy.io
+from synthetic import ShipLikeSystem
 
-from lim.core import __version__, export
-from lim.core.errors import BadInput, LimError
-from lim.core.lim_model import LimModel, discrete_form
-from lim.core.synthetic import ShipLikeSystem
+from lim.core.base.errors import BadInput, LimError
+from lim.core.base.version import __version__
+from lim.core.ident import export
+from lim.core.ident.model import LimModel, discrete_form
 
 
 def model(**changes):
@@ -140,7 +141,7 @@ def test_an_unstable_model_is_stored_but_only_exported_when_asked_and_then_marke
     import json
 
     from lim.core.cli.main import main
-    from lim.core.export import model_to_dict
+    from lim.core.ident.export import model_to_dict
     from lim.data import Store
 
     grows = LimModel(A=np.array([[1.004, 0.1], [0.0, 0.9]]), B=np.array([[0.0], [1.0]]),

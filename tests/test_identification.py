@@ -6,20 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from synthetic import ShipLikeSystem, simulate_trials
 
-from lim.core.errors import BadInput, LimError
-from lim.core.export import model_from_dict, model_to_dict
-from lim.core.identification import (
-    ChannelTrial,
-    at_rest,
-    decimate,
-    decimate_inputs,
-    decimate_outputs,
-    holdout_split,
-    identify_channel_model,
-)
-from lim.core.plant_info import ChannelInfo, InputInfo, OutputInfo, PlantInfo
-from lim.core.synthetic import ShipLikeSystem, simulate_trials
+from lim.core.base.errors import BadInput, LimError
+from lim.core.ident.data import ChannelTrial, at_rest, decimate, decimate_inputs, decimate_outputs
+from lim.core.ident.export import model_from_dict, model_to_dict
+from lim.core.ident.identification import holdout_split, identify_channel_model
+from lim.core.plant.info import ChannelInfo, InputInfo, OutputInfo, PlantInfo
 
 DT = 0.1
 U0 = 1.1

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from lim.core.errors import BadInput
-from lim.core.input_map import InputMap, MapTerm, channel_map, concat
+from lim.core.base.errors import BadInput
+from lim.core.ident.input_map import InputMap, MapTerm, channel_map, concat
 
 INPUTS = ("n", "delta")
 

@@ -3,19 +3,20 @@
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from synthetic import ShipLikeSystem, held_gaussian_input
 from test_identification import DT, PLANT, SURGE, YAW, channel_trials
 
-from lim.core.errors import BadInput, LimError
-from lim.core.identification import ChannelTrial, identify_channel_model
-from lim.core.lim_model import (
+from lim.core.base.errors import BadInput, LimError
+from lim.core.ident.checks import check_model
+from lim.core.ident.data import ChannelTrial
+from lim.core.ident.identification import identify_channel_model
+from lim.core.ident.model import (
     LimModel,
     continuous_form,
     discrete_form,
     merge,
     minimal_realisation,
 )
-from lim.core.model_checks import check_model
-from lim.core.synthetic import ShipLikeSystem, held_gaussian_input
 
 
 @pytest.fixture(scope="module")

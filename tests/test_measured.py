@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from test_dynamics import FirstOrderShip
 
-from lim.core.errors import BadInput
-from lim.core.measured import read_measured_csv
-from lim.core.simulate import simulate_commands
+from lim.core.base.errors import BadInput
+from lim.core.sim.simulate import simulate_commands
+from lim.core.study.measured import read_measured_csv
 
 DT = 0.5
 K = 400  # 200 s

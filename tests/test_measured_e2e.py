@@ -6,11 +6,7 @@ import json
 
 import numpy as np
 import pytest
-
-from lim.core.cli.main import main
-from lim.core.errors import BadInput
-from lim.core.measured import read_measured_csv
-from lim.core.measured_sim import (
+from measured_sim import (
     Logger,
     SailedTrial,
     environment,
@@ -18,10 +14,14 @@ from lim.core.measured_sim import (
     measured_path,
     sail,
 )
-from lim.core.measured_sim import write_measured_csv as write
+from measured_sim import write_measured_csv as write
+
+from lim.core.base.errors import BadInput
+from lim.core.base.trial import InputDesign, TrialSpec
+from lim.core.cli.main import main
 from lim.core.plant import load_plant
-from lim.core.simulate import simulate_trials
-from lim.core.trial import InputDesign, TrialSpec
+from lim.core.sim.simulate import simulate_trials
+from lim.core.study.measured import read_measured_csv
 from lim.data import Store
 
 

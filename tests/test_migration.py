@@ -58,7 +58,7 @@ def test_a_schema_2_database_migrates_with_its_trials_limits_and_decisions(tmp_p
         assert (c["dx_zero_crossings"].low, c["dx_zero_crossings"].high) == (1.0, float("inf"))
         assert store.current_decision(1).reviewer == "ann"
         assert store.plant_info("oldhash") is None  # no declaration was stored then
-        from lim.core.workflow import plant_info_of
+        from lim.core.plant.stored import plant_info_of
 
         info = plant_info_of(store, "oldhash", "lng_carrier_1to24")
         assert info.output_names == ("dx", "dy", "dpsi")  # the built-in ship's, by name

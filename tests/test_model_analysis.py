@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 from test_identification import DT, PLANT, SURGE, channel_trials
 
-from lim.core.errors import BadInput
-from lim.core.identification import identify_channel_model
-from lim.core.lim_model import LimModel
-from lim.core.model_analysis import (
+from lim.core.base.errors import BadInput
+from lim.core.ident.analysis import (
     frequency_magnitude,
     residual_analysis,
     residual_correlation,
     trial_prediction,
 )
+from lim.core.ident.identification import identify_channel_model
+from lim.core.ident.model import LimModel
 
 
 @pytest.fixture(scope="module")

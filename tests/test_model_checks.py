@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from test_identification import DT, PLANT, SURGE, channel_trials
 
-from lim.core.errors import BadInput
-from lim.core.identification import identify_channel_model
-from lim.core.lim_model import LimModel
-from lim.core.model_checks import check_horizons, check_model, headline, pole_report
+from lim.core.base.errors import BadInput
+from lim.core.ident.checks import check_horizons, check_model, headline, pole_report
+from lim.core.ident.identification import identify_channel_model
+from lim.core.ident.model import LimModel
 
 
 @pytest.fixture(scope="module")
@@ -58,14 +58,14 @@ def test_horizons_must_fit_the_trials():
 
 
 def test_held_steps_against_the_plant_are_reported_per_channel_and_output():
+    from lim.core.base.trial import TrialSpec
     from lim.core.plant import load_plant
-    from lim.core.simulate import simulate_trials
-    from lim.core.trial import TrialSpec
+    from lim.core.sim.simulate import simulate_trials
 
     plant = load_plant(None)
     specs = [TrialSpec.single("n", 0.8, 15.0, k, 400.0) for k in range(10)]
     results = simulate_trials(plant, specs)
-    from lim.core.identification import ChannelTrial
+    from lim.core.ident.data import ChannelTrial
 
     trials = [ChannelTrial(k, r.du, r.dy, r.ua) for k, r in enumerate(results)]
     model = identify_channel_model(trials, plant.info(), "n", dt_s=0.1)
@@ -96,7 +96,7 @@ def test_a_channel_declaration_keeps_its_held_step_times_through_json():
     import json
 
     from lim.core.plant import load_plant
-    from lim.core.plant_info import DEFAULT_STEP_TIMES_S, PlantInfo
+    from lim.core.plant.info import DEFAULT_STEP_TIMES_S, PlantInfo
 
     for name in ("lng_carrier", "robot"):
         info = load_plant(name).info()

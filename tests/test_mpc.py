@@ -6,19 +6,16 @@ import math
 import numpy as np
 import pytest
 
-from lim.core.closed_loop import (
+from lim.core.base.environment import WindModel
+from lim.core.base.errors import BadInput
+from lim.core.control.closed_loop import (
     builtin_scenarios,
     load_scenario,
     make_stepper,
     run_scenario,
     scenario_from_dict,
 )
-from lim.core.environment import WindModel
-from lim.core.errors import BadInput
-from lim.core.export import model_to_dict
-from lim.core.input_map import InputMap, MapTerm
-from lim.core.lim_model import LimModel, discrete_form
-from lim.core.mpc import (
+from lim.core.control.mpc import (
     CommandMap,
     Mpc,
     MpcModel,
@@ -26,11 +23,14 @@ from lim.core.mpc import (
     QpFailed,
     balance_states,
 )
-from lim.core.plant_info import InputInfo, OutputInfo, PlantInfo
+from lim.core.ident.export import model_to_dict
+from lim.core.ident.input_map import InputMap, MapTerm
+from lim.core.ident.model import LimModel, discrete_form
+from lim.core.plant.info import InputInfo, OutputInfo, PlantInfo
 from lim.core.plants.lng_carrier import LngCarrier
 from lim.core.plants.lng_reference_lim import reference_lim
 from lim.core.plants.robot import DiffDriveRobot
-from lim.core.simulate import simulate_commands
+from lim.core.sim.simulate import simulate_commands
 
 SHIP = LngCarrier().info()
 
@@ -295,7 +295,7 @@ def test_closed_loop_refuses_a_mismatched_model_or_a_long_horizon():
 
 
 def test_settling_and_rms_definitions_on_synthetic_errors():
-    from lim.core.closed_loop import _output_metrics
+    from lim.core.control.closed_loop import _output_metrics
 
     sc = scenario_from_dict({"scenario": {"name": "s", "duration_s": 400.0, "transient_s": 50.0},
                              "reference": {"dx": [[0.0, 0.0], [100.0, 5.0]]}}, SHIP)
@@ -316,7 +316,7 @@ def test_the_controllers_lead_on_the_next_event_belongs_to_that_event():
     """The command over [t_k, t_k + ts) aims at the reference of t_k + ts: a move in the
     last sample before an event neither unsettles the previous event nor counts as a
     tracking error, and the RMS window is everything but the transients."""
-    from lim.core.closed_loop import _output_metrics
+    from lim.core.control.closed_loop import _output_metrics
 
     sc = scenario_from_dict({"scenario": {"name": "s", "duration_s": 400.0,
                                           "transient_s": 50.0},

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 from test_store_processes import seed_db
 
-from lim.core.errors import BadInput
-from lim.core.output_file import check_output, write_atomic
+from lim.core.base.errors import BadInput
+from lim.core.base.output_file import check_output, write_atomic
 
 pytestmark = [pytest.mark.process, pytest.mark.slow]
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lim.core.cli.main import main
-from lim.core.plan import read_plan
+from lim.core.study.plan import read_plan
 from lim.data import Store
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lim.core.plants.lng_carrier import LngCarrier, LngCarrierParameters
-from lim.core.simulate import simulate_commands
+from lim.core.sim.simulate import simulate_commands
 
 DT = 0.1
 

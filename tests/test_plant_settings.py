@@ -4,11 +4,11 @@ import json
 
 import numpy as np
 
+from lim.core.base.signals import design_inputs
+from lim.core.base.trial import TrialSpec
 from lim.core.cli.main import main
 from lim.core.plant import load_plant, plant_ref
-from lim.core.signals import design_inputs
-from lim.core.trial import TrialSpec
-from lim.core.workflow import plant_of
+from lim.core.plant.stored import plant_of
 from lim.data import Store
 
 

@@ -17,11 +17,11 @@ import time
 import numpy as np
 import pytest
 
+from lim.core.base.errors import BadInput
 from lim.core.cli.main import main
-from lim.core.errors import BadInput
 from lim.core.plant import load_plant
-from lim.core.rescreen import rescreen_batches, rescreen_criteria, screen_again
-from lim.core.screening import load_criteria, screen_results
+from lim.core.screening.rescreen import rescreen_batches, rescreen_criteria, screen_again
+from lim.core.screening.screen import load_criteria, screen_results
 from lim.data import Store, TrialFilter
 from lim.data.check import check_database
 
@@ -208,8 +208,10 @@ def test_kill_9_leaves_the_old_screening_or_a_complete_new_one(tmp_path):
                 time.sleep(0.005)
         else:
             time.sleep(rng.uniform(0.3, 3.0))
-        mid_run += proc.poll() is None and attempt < 3
-        os.kill(proc.pid, signal.SIGKILL)
+        running = proc.poll() is None
+        mid_run += running and attempt < 3
+        if running:  # a random moment may fall after the run completed (then it is whole)
+            os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
         with Store.open(db) as store:
             current = store.current_screening()

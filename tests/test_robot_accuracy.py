@@ -19,9 +19,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from lim.core.batch import run_batch
-from lim.core.batch_config import load_batch_config
 from lim.core.cli.main import main
+from lim.core.pipeline.batch import run_batch
+from lim.core.pipeline.batch_config import load_batch_config
 from lim.core.plant import load_plant
 from lim.data import Store
 

@@ -7,15 +7,15 @@ import math
 import numpy as np
 import pytest
 
+from lim.core.base.errors import BadInput
 from lim.core.cli.main import main
-from lim.core.dynamics import analyse_dynamics
-from lim.core.errors import BadInput
 from lim.core.plant import load_plant
 from lim.core.plants import robot_design as design
 from lim.core.plants.lng_carrier import LngCarrier
 from lim.core.plants.robot import DiffDriveRobot, RobotParameters
-from lim.core.simulate import simulate_commands, simulate_trials
-from lim.core.sweep import SweepGrid
+from lim.core.sim.simulate import simulate_commands, simulate_trials
+from lim.core.study.dynamics import analyse_dynamics
+from lim.core.study.sweep import SweepGrid
 
 DT = 0.1
 
@@ -113,7 +113,7 @@ def test_each_wheel_saturates_and_commands_stay_within_the_limits(robot):
 
 def test_designed_speed_commands_stay_in_the_band(robot):
     spec = SweepGrid("v_cmd", (0.3,), (1.0,), 1, 50.0).specs()[0]  # std 0.3: often clipped
-    from lim.core.signals import design_inputs
+    from lim.core.base.signals import design_inputs
 
     commands, clipped = design_inputs(robot, spec)
     assert 0 < clipped < 1

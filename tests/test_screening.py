@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from lim.core.errors import BadInput
-from lim.core.screening import load_criteria, screen, screen_batch, screen_results
-from lim.core.trial import TrialResult, TrialSpec
+from lim.core.base.errors import BadInput
+from lim.core.base.trial import TrialResult, TrialSpec
+from lim.core.screening.screen import load_criteria, screen, screen_batch, screen_results
 
 T = np.arange(6001) * 0.1
 

@@ -5,11 +5,11 @@ from dataclasses import replace
 
 import pytest
 
-from lim.core.batch_config import default_config
+from lim.core.base.errors import BadInput
 from lim.core.cli.main import main
-from lim.core.errors import BadInput
+from lim.core.pipeline.batch_config import default_config
+from lim.core.pipeline.selection import selection_study
 from lim.core.plant import load_plant
-from lim.core.selection import selection_study
 
 PLANT = load_plant(None)
 # the Table 1 grid with 8 seeds a cell (the batch uses 20): enough approved trials per channel

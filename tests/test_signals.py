@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from lim.core.errors import BadInput
+from lim.core.base.errors import BadInput
+from lim.core.base.signals import band_limited_white_noise, design_inputs, prbs, rbs
+from lim.core.base.trial import InputDesign, TrialSpec
 from lim.core.plants.lng_carrier import LngCarrier
-from lim.core.signals import band_limited_white_noise, design_inputs, prbs, rbs
-from lim.core.trial import InputDesign, TrialSpec
 
 
 def rng(seed=0):

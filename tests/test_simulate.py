@@ -1,5 +1,5 @@
 """Batch simulation: compiled and generic RK4 agree with each other and with solve_ivp,
-deviations follow lim.core.deviations, trials never depend on their batch, and a
+deviations follow lim.core.base.deviations, trials never depend on their batch, and a
 diverging trial fails alone."""
 
 import dataclasses
@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from lim.core.deviations import deviations
+from lim.core.base.deviations import deviations
+from lim.core.base.signals import design_inputs
+from lim.core.base.trial import InputDesign, TrialSpec
 from lim.core.plant import OperatingPoint, Plant, Variable
 from lim.core.plants.lng_carrier import LngCarrier, LngCarrierParameters
-from lim.core.signals import design_inputs
-from lim.core.simulate import simulate_commands, simulate_trials
-from lim.core.trial import InputDesign, TrialSpec
+from lim.core.sim.simulate import simulate_commands, simulate_trials
 
 DT = 0.1
 
@@ -224,7 +224,7 @@ def test_a_calm_ship_keeps_its_parameter_hash_and_a_windy_one_gets_its_own():
 
 
 def test_gust_events_are_seeded_one_cos_bumps_on_top_of_the_gauss_markov_gust():
-    from lim.core.environment import WindModel
+    from lim.core.base.environment import WindModel
 
     base = WindModel(mean_speed_mps=0.3, gust_std_mps=0.1, seed=5)
     with_events = base.with_(event_rate_per_h=20.0, event_peak_mps=0.8, event_length_s=30.0)

@@ -8,9 +8,9 @@ import threading
 import numpy as np
 import pytest
 
-from lim.core.errors import BadInput
-from lim.core.trial import TrialResult, TrialSpec
-from lim.core.verdict import CriterionResult, Verdict
+from lim.core.base.errors import BadInput
+from lim.core.base.trial import TrialResult, TrialSpec
+from lim.core.base.verdict import CriterionResult, Verdict
 from lim.data import (
     MissingDatabase,
     NotADatabase,

@@ -8,7 +8,7 @@ import sqlite3
 import pytest
 from test_store import PLANT, PLANT_HASH, make_trial
 
-from lim.core.errors import BadInput
+from lim.core.base.errors import BadInput
 from lim.data import Store, TrialFilter, UnknownId
 from lim.data.trial_filter import parse_id_ranges
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from test_store import PLANT, PLANT_HASH, make_trial
 
-from lim.core.errors import BadInput
+from lim.core.base.errors import BadInput
 from lim.data import CorruptDatabase, DatabaseLocked, NewerSchema, NotADatabase, Store
 
 HERE = Path(__file__).resolve().parent

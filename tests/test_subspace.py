@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
+from synthetic import ShipLikeSystem, simulate_trials
 
-from lim.core import subspace
-from lim.core.errors import BadInput
-from lim.core.synthetic import ShipLikeSystem, simulate_trials
+from lim.core.base.errors import BadInput
+from lim.core.ident import subspace
 
 # One input drives speed and yaw: states [du, dx, r, dpsi, dy]. With one input only one
 # Jordan block per eigenvalue is reachable, so the minimal order is 4: eigenvalues

@@ -11,9 +11,9 @@ from lim.core.plants.lng_table1 import (
     TABLE1_PERIOD_S,
     TABLE1_STD,
 )
-from lim.core.screening import load_criteria, screen_batch
-from lim.core.simulate import simulate_trials
-from lim.core.sweep import SweepGrid
+from lim.core.screening.screen import load_criteria, screen_batch
+from lim.core.sim.simulate import simulate_trials
+from lim.core.study.sweep import SweepGrid
 
 SEEDS = 40
 

@@ -159,8 +159,9 @@ def test_q_types_into_a_text_field_where_the_footer_shows_ctrl_q(db):
 # -- 4. export -----------------------------------------------------------------------------
 
 def small_model():
-    from lim.core.lim_model import LimModel, discrete_form
-    from lim.core.synthetic import ShipLikeSystem
+    from synthetic import ShipLikeSystem
+
+    from lim.core.ident.model import LimModel, discrete_form
 
     ac, bc, c = ShipLikeSystem().continuous()
     a, b = discrete_form(ac, bc, 1.0)
@@ -175,7 +176,7 @@ async def open_identify(app, pilot) -> IdentifyScreen:
     await pilot.pause()
     ident = app.screen
     assert isinstance(ident, IdentifyScreen)
-    from lim.core.export import model_to_dict
+    from lim.core.ident.export import model_to_dict
 
     model = small_model()  # stored, as after ctrl+g
     ident.mimo, ident.mimo_id = model, app.store.save_model(

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from tui_pilot import open_board, settle
 
-from lim.core.batch import run_batch
-from lim.core.batch_config import load_batch_config
 from lim.core.cli.main import main
+from lim.core.pipeline.batch import run_batch
+from lim.core.pipeline.batch_config import load_batch_config
 from lim.data import Store
 from lim.tui.app import LimApp
 from lim.tui.screens.coupled_merge_screen import CoupledMergeScreen
@@ -97,7 +97,7 @@ def test_coupled_merge_from_the_board_is_the_clis(db, capsys):
 
 def test_escape_cancels_the_coupled_merge_with_nothing_stored(db, monkeypatch):
     path, ids = db
-    import lim.core.workflow as workflow
+    import lim.core.pipeline.workflow as workflow
 
     load = workflow.load_trials
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import asyncio
 import json
 
+from lim.core.base.trial import TrialSpec
 from lim.core.plant import load_plant
-from lim.core.screening import screen
-from lim.core.simulate import simulate_trials
-from lim.core.trial import TrialSpec
+from lim.core.screening.screen import screen
+from lim.core.sim.simulate import simulate_trials
 from lim.data import Store
 from lim.tui.app import LimApp
 from lim.tui.screens.identify_screen import IdentifyScreen

@@ -1,5 +1,5 @@
 """The model-against-data screen's residual analysis on the residual from rest or on the
-k-step one (r toggles; the tab says which), computed by lim.core.model_analysis."""
+k-step one (r toggles; the tab says which), computed by lim.core.ident.analysis."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from tui_model_testdata import make_model_db
 
-from lim.core.model_analysis import residual_analysis, trial_prediction
-from lim.core.workflow import load_trials, model_from_store
+from lim.core.ident.analysis import residual_analysis, trial_prediction
+from lim.core.pipeline.workflow import load_trials, model_from_store
 from lim.data import Store
 from lim.tui.app import LimApp
 from lim.tui.screens.model_data_screen import ModelDataScreen

@@ -15,8 +15,8 @@ from textual.screen import Screen
 from tui_model_testdata import make_model_db
 from tui_pilot import open_board, settle
 
-from lim.core.model_analysis import residual_correlation, trial_prediction
-from lim.core.workflow import load_trials, model_from_store
+from lim.core.ident.analysis import residual_correlation, trial_prediction
+from lim.core.pipeline.workflow import load_trials, model_from_store
 from lim.data import Store
 from lim.tui.app import LimApp
 from lim.tui.screens.model_board_screen import ModelBoardScreen
@@ -429,7 +429,7 @@ def test_header_click_sorts(db):
 
 
 def test_a_merge_without_checks_gets_its_poles_from_its_matrices(db):
-    from lim.core.workflow import merge_models
+    from lim.core.pipeline.workflow import merge_models
 
     path, info = db
     m = info["models"]

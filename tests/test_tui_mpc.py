@@ -135,7 +135,7 @@ def test_mpc_run_is_cancelled_with_escape(tmp_path):
 
 
 def test_mpc_defaults_to_the_model_exported_last_and_says_why(tmp_path):
-    from lim.core.workflow import export_model
+    from lim.core.pipeline.workflow import export_model
     from lim.data import Store
 
     db = tmp_path / "e.db"

@@ -14,9 +14,9 @@ from tui_testdata import PLANT_NAME, make_db, synthetic_trial, verdict
 
 pytest.importorskip("textual")
 
-from lim.core.plant_info import COMBINED  # noqa: E402
-from lim.core.trial import InputDesign, TrialResult, TrialSpec  # noqa: E402
-from lim.core.verdict import CriterionResult, Verdict  # noqa: E402
+from lim.core.base.names import COMBINED
+from lim.core.base.trial import InputDesign, TrialResult, TrialSpec  # noqa: E402
+from lim.core.base.verdict import CriterionResult, Verdict  # noqa: E402
 from lim.data import Store  # noqa: E402
 from lim.tui.app import LimApp  # noqa: E402
 from lim.tui.plotting import nice_ticks, tick_label, track  # noqa: E402

@@ -8,8 +8,8 @@ import json
 import pytest
 from tui_testdata import make_db
 
+from lim.core.base.usertext import clean
 from lim.core.cli.main import main
-from lim.core.usertext import clean
 from lim.data import Store
 
 OSC52 = "\x1b]52;c;aGVsbG8=\x07"

@@ -3,23 +3,23 @@
 Trials: channel n and delta trials whose outputs come from known first-order rate dynamics
 with exact integrators (seeded holds in, Euler at 0.1 s), so a model's fits are meaningful
 and the same on every run. Models: written by hand (no identification: nothing tuned can
-move the snapshots), checked with the real :func:`lim.core.model_checks.check_model` on
+move the snapshots), checked with the real :func:`lim.core.ident.checks.check_model` on
 their held-out trials, and stored as ``lim-core identify`` stores them; one of them has a
-growing mode. The merge goes through :func:`lim.core.workflow.merge_models` and
-:func:`~lim.core.workflow.validate_model`, as on the board.
+growing mode. The merge goes through :func:`lim.core.pipeline.workflow.merge_models` and
+:func:`~lim.core.pipeline.workflow.validate_model`, as on the board.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from lim.core.export import model_to_dict
-from lim.core.identification import ChannelTrial
-from lim.core.input_map import channel_map
-from lim.core.lim_model import LimModel
-from lim.core.model_checks import check_model, headline
-from lim.core.trial import TrialResult, TrialSpec
-from lim.core.verdict import CriterionResult, Verdict
+from lim.core.base.trial import TrialResult, TrialSpec
+from lim.core.base.verdict import CriterionResult, Verdict
+from lim.core.ident.checks import check_model, headline
+from lim.core.ident.data import ChannelTrial
+from lim.core.ident.export import model_to_dict
+from lim.core.ident.input_map import channel_map
+from lim.core.ident.model import LimModel
 from lim.data import Store
 
 PLANT_NAME = "lng_carrier_1to24"
@@ -111,7 +111,7 @@ def make_model_db(path, merge: bool = True) -> dict:
     """Trials (6 per channel) and models: #1 n (good), #2 delta (good), #3 n (poor gain),
     #4 n with a growing mode, then #5 the merge of #1 and #2 (validated) when ``merge``.
     Returns {"trials": {channel: ids}, "models": {name: id}}."""
-    from lim.core.workflow import merge_models, validate_model
+    from lim.core.pipeline.workflow import merge_models, validate_model
 
     results = [_trial("n", k) for k in range(6)] + [_trial("delta", k) for k in range(6)]
     with Store.open(path) as store:

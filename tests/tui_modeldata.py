@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from tui_testdata import make_db
 
-from lim.core.export import model_from_dict, model_to_dict
+from lim.core.ident.export import model_from_dict, model_to_dict
 from lim.core.plant import load_plant
 from lim.data import Store
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from lim.core.trial import TrialResult, TrialSpec
-from lim.core.verdict import CriterionResult, Verdict
+from lim.core.base.trial import TrialResult, TrialSpec
+from lim.core.base.verdict import CriterionResult, Verdict
 from lim.data import Store
 
 PLANT_NAME = "lng_carrier_1to24"

@@ -17,7 +17,7 @@ from textual._context import active_app
 from textual.app import App
 from textual.binding import Binding
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 from lim.tui.commands import LimCommands
 
 UI_BUSY_TIMEOUT_S = 2.0
@@ -154,7 +154,7 @@ class LimApp(App):
         self._plant_info = None
         self._trial_plants: dict = {}
         self.dynamics_cache: dict = {}
-        """channel -> lim.core.dynamics.DynamicsResult, computed once per session."""
+        """channel -> lim.core.study.dynamics.DynamicsResult, computed once per session."""
         self.sub_title = f"{clean(self.db_path)}  ·  reviewer {clean(reviewer)}"
 
     # -- start -----------------------------------------------------------------------------
@@ -176,7 +176,7 @@ class LimApp(App):
 
     def open_store(self, create: bool = False) -> bool:
         """Open the store on the main thread; on a bad database show the error screen."""
-        from lim.core.errors import LimError
+        from lim.core.base.errors import LimError
         from lim.data.errors import CorruptDatabase
         from lim.data.store import Store
 
@@ -361,7 +361,7 @@ class LimApp(App):
         Returns whether it was written; a store error (e.g. the database locked by another
         process past the busy timeout) is shown, never raised into the event loop.
         """
-        from lim.core.errors import LimError
+        from lim.core.base.errors import LimError
 
         try:
             event = self.store.decide(trial_id, verdict, reviewer=self.reviewer,
@@ -378,7 +378,7 @@ class LimApp(App):
         A decision someone else made on the trial since (another reviewer, lim-core decide)
         is never cancelled: that session decision is skipped, with a notice.
         """
-        from lim.core.errors import BadInput, LimError
+        from lim.core.base.errors import BadInput, LimError
 
         while self._session_decisions:
             trial_id, event_id = self._session_decisions.pop()
@@ -396,7 +396,7 @@ class LimApp(App):
 
     def comment(self, trial_id: int, text: str) -> bool:
         """A comment-only event on ``trial_id``; returns whether it was written."""
-        from lim.core.errors import LimError
+        from lim.core.base.errors import LimError
 
         try:
             self.store.comment(trial_id, self.reviewer, text)
@@ -433,7 +433,7 @@ class LimApp(App):
         """The declaration of a stored trial's plant (names, units, speed, limits)."""
         key = (trial.plant_hash, trial.plant_name)
         if key not in self._trial_plants:
-            from lim.core.workflow import plant_info_of
+            from lim.core.plant.stored import plant_info_of
 
             self._trial_plants[key] = plant_info_of(self.store, trial.plant_hash,
                                                     trial.plant_name,
@@ -454,7 +454,7 @@ class LimApp(App):
         Any other error is Textual's to report (a traceback: a bug)."""
         from textual.worker import WorkerFailed
 
-        from lim.core.errors import BadInput
+        from lim.core.base.errors import BadInput
         from lim.data.errors import (
             DamagedRecord,
             DatabaseLocked,

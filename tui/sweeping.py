@@ -1,7 +1,7 @@
 """Running sweeps from the UI: the body of the sweep workers (runs in a worker thread).
 
 The worker hands the app's one store (one connection per process, shared by its threads
-under the store's lock) to :func:`lim.core.sweep.run_sweep` as the trial sink, and reports
+under the store's lock) to :func:`lim.core.study.sweep.run_sweep` as the trial sink, and reports
 progress through a callback; the UI thread is never blocked for longer than one batch's
 insert and a batch process may write to the same database meanwhile (WAL, fair write
 retries in the store).
@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 
 from textual.message import Message
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 
 
 class SweepProgress(Message):
@@ -113,7 +113,7 @@ def describe_default_campaign(plant, seeds: int = DEFAULT_CAMPAIGN_SEEDS) -> str
 def default_grids(plant, seeds: int = DEFAULT_CAMPAIGN_SEEDS):
     """The declared grid of every channel of ``plant`` (a PlantInfo), default durations
     (the paper's Table 1 for the built-in ship, SPEC sections 2-3)."""
-    from lim.core.sweep import SweepGrid
+    from lim.core.study.sweep import SweepGrid
 
     return [SweepGrid(ch, plant.channels[ch].stds, plant.channels[ch].periods_s, seeds,
                       plant.channels[ch].duration_s, plant.dt_s)
@@ -128,7 +128,7 @@ def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
     ----------
     store : lim.data.store.Store
         The app's store (thread-safe; not closed here).
-    grids : sequence of lim.core.sweep.SweepGrid
+    grids : sequence of lim.core.study.sweep.SweepGrid
     progress : callable(done, total)
         Trials done (stored or skipped as already stored) over all grids.
     cancelled : callable() -> bool
@@ -142,7 +142,7 @@ def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
         ``simulated``, ``skipped``, ``failed``, ``cancelled``, ``elapsed_s``.
     """
     from lim.core.plant import load_plant
-    from lim.core.sweep import run_sweep
+    from lim.core.study.sweep import run_sweep
 
     plant = plant or load_plant(plant_ref)
     specs_per_grid = [g.specs() for g in grids]

@@ -14,7 +14,8 @@ def add_parser(sub, parents) -> None:
                                    "auto-approve the trials that pass screening (reviewer "
                                    "'auto'), identify every channel, merge, validate and "
                                    "write the model (default lim-model.json).")
-    p.add_argument("--config", metavar="FILE", help="TOML settings (see lim.core.batch_config)")
+    p.add_argument("--config", metavar="FILE",
+                   help="TOML settings (see lim.core.pipeline.batch_config)")
     p.add_argument("--require-decisions", action="store_true",
                    help="use only the analyst's decisions: approve nothing automatically")
     p.add_argument("--workers", type=whole_number("--workers", 1, 256), default=1,
@@ -33,9 +34,9 @@ def add_parser(sub, parents) -> None:
 def run(args, out) -> dict:
     from dataclasses import replace
 
-    from lim.core.batch import check_batch, run_batch
-    from lim.core.batch_config import load_batch_config
     from lim.core.cli.progress import progress_bar
+    from lim.core.pipeline.batch import check_batch, run_batch
+    from lim.core.pipeline.batch_config import load_batch_config
     from lim.core.plant import load_plant
     from lim.data import Store
 
@@ -65,7 +66,7 @@ def grid_warnings(plant, config, strict: bool) -> list[dict]:
     dynamics, as ``lim-core sweep`` checks its periods (:func:`lim.core.cli.common.
     check_periods`): a warning line per period outside the admissible range, or refused with
     ``--strict`` (the message names ``channel.C.periods_s``)."""
-    from lim.core.screening import load_criteria
+    from lim.core.screening.screen import load_criteria
 
     criteria = load_criteria(config.criteria_file, plant.info())
     rows = []
@@ -82,8 +83,8 @@ def _doc(result) -> dict:
 
 
 def _family(args, out, config, db) -> dict:
-    from lim.core.batch import check_family, run_family
     from lim.core.cli.progress import progress_bar
+    from lim.core.pipeline.batch import check_family, run_family
     from lim.core.plant import load_plant
     from lim.data import Store
 

@@ -19,7 +19,7 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
-    from lim.core.errors import LimError
+    from lim.core.base.errors import LimError
     from lim.data.check import check_database
 
     report = check_database(db_path(args), full=args.full)

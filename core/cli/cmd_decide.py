@@ -51,7 +51,7 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
-    from lim.core.errors import BadInput
+    from lim.core.base.errors import BadInput
 
     *ids, verdict = args.targets
     if verdict not in VERDICTS:
@@ -117,7 +117,7 @@ def _line(d: dict) -> str:
 
 def _selection(args, ids: list[str]):
     """Explicit ids (a list), or a TrialFilter (``--filter``, with ids as its id ranges)."""
-    from lim.core.errors import BadInput
+    from lim.core.base.errors import BadInput
     from lim.data.trial_filter import TrialFilter, parse_id_ranges
 
     ranges = parse_id_ranges(ids, "ID") if ids else None
@@ -138,7 +138,7 @@ def _selection(args, ids: list[str]):
 
 
 def _bulk(args, out, ids: list[str], verdict: str) -> dict:
-    from lim.core.errors import BadInput
+    from lim.core.base.errors import BadInput
     from lim.data import Store
 
     selection, description = _selection(args, ids)
@@ -178,7 +178,7 @@ def _group_line(d: dict) -> str:
 
 
 def _undo_group(args, out, ids: list[str]) -> dict:
-    from lim.core.errors import BadInput
+    from lim.core.base.errors import BadInput
     from lim.data import Store
 
     if args.group is None:
@@ -211,7 +211,7 @@ def _login_name() -> str:
     try:
         return getpass.getuser()
     except (KeyError, OSError):  # no login name (some containers): ask for --reviewer
-        from lim.core.errors import BadInput
+        from lim.core.base.errors import BadInput
 
         raise BadInput("--reviewer: no login name on this machine; give --reviewer NAME"
                        ) from None

@@ -8,7 +8,7 @@ campaign ``design C`` and can be reviewed and identified like a sweep's.
 from __future__ import annotations
 
 from lim.core.cli.common import float_list, positive_float, shown, whole_number
-from lim.core.design import DESIGN_SEEDS, MIN_MODEL_TRIALS, MODEL_TRIALS
+from lim.core.study.design_defaults import DESIGN_SEEDS, MIN_MODEL_TRIALS, MODEL_TRIALS
 
 
 def add_parser(sub, parents) -> None:
@@ -58,11 +58,11 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
+    from lim.core.base.errors import BadInput
     from lim.core.cli.progress import progress_bar
-    from lim.core.design import design_channel, design_environment
-    from lim.core.errors import BadInput
     from lim.core.plant import load_plant
-    from lim.core.screening import load_criteria
+    from lim.core.screening.screen import load_criteria
+    from lim.core.study.design import design_channel, design_environment
 
     plant = load_plant(args.plant)
     info = plant.info()
@@ -84,7 +84,7 @@ def run(args, out) -> dict:
         doc["stored"] = False
     else:
         from lim.core.cli.common import db_path
-        from lim.core.design import propose_grid
+        from lim.core.study.design import propose_grid
         from lim.data import Store
 
         path = db_path(args)

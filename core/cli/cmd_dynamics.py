@@ -32,8 +32,8 @@ def add_parser(sub, parents) -> None:
 
 def run(args, out) -> dict:
     from lim.core.cli.common import plant_for
-    from lim.core.dynamics import analyse_dynamics
-    from lim.core.screening import load_criteria
+    from lim.core.screening.screen import load_criteria
+    from lim.core.study.dynamics import analyse_dynamics
 
     plant = plant_for(args)
     result = analyse_dynamics(plant, args.channel, args.std,

@@ -22,7 +22,7 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
-    from lim.core.workflow import export_model
+    from lim.core.pipeline.workflow import export_model
     from lim.data import Store
 
     with Store.open(db_path(args), create=False) as store:

@@ -53,8 +53,8 @@ SUBSPACE_ONLY = {"horizon": "--horizon", "subspace_method": "--subspace-method",
 
 
 def run(args, out) -> dict:
-    from lim.core.errors import BadInput
-    from lim.core.workflow import identify_channel
+    from lim.core.base.errors import BadInput
+    from lim.core.pipeline.workflow import identify_channel
     from lim.data import Store
 
     if args.method != "subspace":

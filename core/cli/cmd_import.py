@@ -49,9 +49,9 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
-    from lim.core.measured import read_measured_csv
     from lim.core.plant import load_plant
-    from lim.core.screening import load_criteria, screen
+    from lim.core.screening.screen import load_criteria, screen
+    from lim.core.study.measured import read_measured_csv
     from lim.data import Store
 
     plant = load_plant(args.plant)

@@ -21,8 +21,8 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
-    from lim.core.errors import BadInput
-    from lim.core.workflow import merge_latest
+    from lim.core.base.errors import BadInput
+    from lim.core.pipeline.workflow import merge_latest
     from lim.data import Store
 
     if args.coupled_trials is not None and not args.coupled:

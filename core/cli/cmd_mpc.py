@@ -36,8 +36,8 @@ def _load_models(args, plant) -> list[tuple[str, dict]]:
     import json
     from pathlib import Path
 
-    from lim.core.errors import BadInput
-    from lim.core.export import model_to_dict
+    from lim.core.base.errors import BadInput
+    from lim.core.ident.export import model_to_dict
 
     refs = [r.strip() for r in args.models.split(",") if r.strip()] if args.models else \
         [args.model_id]
@@ -63,7 +63,7 @@ def _load_models(args, plant) -> list[tuple[str, dict]]:
             store_refs.append((len(out), ref))
             out.append((ref, None))
     if store_refs:
-        from lim.core.workflow import model_from_store
+        from lim.core.pipeline.workflow import model_from_store
         from lim.data import Store
 
         with Store.open(db_path(args), create=False) as store:
@@ -74,9 +74,9 @@ def _load_models(args, plant) -> list[tuple[str, dict]]:
 
 
 def run(args, out) -> dict:
-    from lim.core.closed_loop import builtin_scenarios, load_scenario, run_scenario
-    from lim.core.errors import BadInput, LimError
-    from lim.core.mpc import MpcModel
+    from lim.core.base.errors import BadInput, LimError
+    from lim.core.control.closed_loop import builtin_scenarios, load_scenario, run_scenario
+    from lim.core.control.mpc import MpcModel
     from lim.core.plant import load_plant
 
     plant = load_plant(args.plant)

@@ -37,8 +37,8 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
-    from lim.core.output_file import check_output
-    from lim.core.plan import build_plan, plan_format, write_plan
+    from lim.core.base.output_file import check_output
+    from lim.core.study.plan import build_plan, plan_format, write_plan
     from lim.data import Store
 
     output = args.output or f"plan-{args.channel}.{args.format or 'csv'}"

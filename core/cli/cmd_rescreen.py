@@ -30,9 +30,9 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
+    from lim.core.base.errors import BadInput
     from lim.core.cli.progress import progress_bar
-    from lim.core.errors import BadInput
-    from lim.core.rescreen import DEFAULT_BATCH
+    from lim.core.screening.rescreen import DEFAULT_BATCH
     from lim.data import Store
     from lim.data.rescreening import prepare_rescreen, run_rescreen
     from lim.data.trial_filter import TrialFilter

@@ -45,11 +45,11 @@ def add_parser(sub, parents) -> None:
 def run(args, out) -> dict:
     from dataclasses import replace
 
-    from lim.core.batch import check_batch
-    from lim.core.batch_config import load_batch_config
     from lim.core.cli.progress import progress_bar
+    from lim.core.pipeline.batch import check_batch
+    from lim.core.pipeline.batch_config import load_batch_config
+    from lim.core.pipeline.selection import selection_study
     from lim.core.plant import load_plant
-    from lim.core.selection import selection_study
 
     plant = load_plant(args.plant)
     config = load_batch_config(args.config, plant.info())

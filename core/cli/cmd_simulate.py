@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import argparse
 
+from lim.core.base.trial import SIGNAL_KINDS
 from lim.core.cli.common import nonnegative_float, positive_float, shown
-from lim.core.trial import SIGNAL_KINDS
 
 
 def add_parser(sub, parents) -> None:
@@ -49,8 +49,8 @@ def _seed(text: str) -> int:
 
 def build_spec(args, plant):
     """The TrialSpec of the command line (BadInput names the bad option)."""
-    from lim.core.errors import BadInput
-    from lim.core.trial import TrialSpec
+    from lim.core.base.errors import BadInput
+    from lim.core.base.trial import TrialSpec
 
     info = plant.info()
     info.check_channel(args.channel, combined=False)
@@ -90,7 +90,7 @@ def save_npz(path: str, plant, result) -> str:
 
     import numpy as np
 
-    from lim.core.output_file import write_atomic
+    from lim.core.base.output_file import write_atomic
 
     write_atomic(path, lambda f: np.savez_compressed(
         f, t_s=result.t_s, du=result.du, dy=result.dy,
@@ -113,12 +113,12 @@ def store_trial(args, plant, result, verdict) -> tuple[int, bool]:
 
 
 def run(args, out) -> dict:
-    from lim.core.budget import check_sweep
+    from lim.core.base.output_file import check_output
+    from lim.core.base.resources import check_sweep
     from lim.core.cli.common import db_path
-    from lim.core.output_file import check_output
     from lim.core.plant import load_plant
-    from lim.core.screening import load_criteria, screen
-    from lim.core.simulate import simulate_trials
+    from lim.core.screening.screen import load_criteria, screen
+    from lim.core.sim.simulate import simulate_trials
 
     plant = load_plant(args.plant)
     spec = build_spec(args, plant)

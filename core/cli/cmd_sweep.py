@@ -52,11 +52,11 @@ def _count(option: str, minimum: int = 1, maximum: int = 2**63 - 1):
 
 
 def run(args, out) -> dict:
-    from lim.core.budget import check_sweep
+    from lim.core.base.resources import check_sweep
     from lim.core.cli.progress import progress_bar
     from lim.core.plant import load_plant
-    from lim.core.screening import load_criteria
-    from lim.core.sweep import SweepGrid, acceptance_map, check_scheduler, run_sweep
+    from lim.core.screening.screen import load_criteria
+    from lim.core.study.sweep import SweepGrid, acceptance_map, check_scheduler, run_sweep
     from lim.data import Store
 
     # every setting is checked before the database or a campaign exists

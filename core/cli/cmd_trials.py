@@ -36,7 +36,7 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
-    from lim.core.errors import BadInput
+    from lim.core.base.errors import BadInput
     from lim.data import Store
 
     if args.history:
@@ -61,7 +61,7 @@ def run(args, out) -> dict:
 
 
 def _filter(args):
-    from lim.core.errors import BadInput
+    from lim.core.base.errors import BadInput
     from lim.data.trial_filter import TrialFilter
 
     f = TrialFilter.parse(args.filter_expr) if args.filter_expr is not None else TrialFilter()

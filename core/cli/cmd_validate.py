@@ -23,8 +23,8 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
-    from lim.core.errors import LimError
-    from lim.core.workflow import validate_model
+    from lim.core.base.errors import LimError
+    from lim.core.pipeline.workflow import validate_model
     from lim.data import Store
 
     with Store.open(db_path(args), create=False) as store:

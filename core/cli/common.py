@@ -16,13 +16,17 @@ from collections.abc import Callable
 
 import numpy as np
 
-from lim.core.errors import BadInput
+from lim.core.base.errors import BadInput, LimError
+from lim.core.base.usertext import clean
+from lim.core.plant import load_plant, plant_ref
+from lim.core.plant.loading import BUILT_IN, DEFAULT
 
 DEFAULT_DB = "lim.db"
 
 
 def db_path(args: argparse.Namespace) -> str:
     """``--db``, else ``$LIM_DB``, else ``./lim.db`` (:func:`lim.data.default_db_path`)."""
+    # lazy: lim.data loads sqlite-utils (0.5 s); --help and bad usage never open a database
     from lim.data.store import default_db_path
 
     given = getattr(args, "db", None)
@@ -38,8 +42,6 @@ def common_parents() -> dict[str, argparse.ArgumentParser]:
     pdb = argparse.ArgumentParser(add_help=False)
     pdb.add_argument("--db", metavar="PATH",
                      help=f"SQLite database (default: $LIM_DB or ./{DEFAULT_DB})")
-    from lim.core.plants import BUILT_IN, DEFAULT
-
     pp = argparse.ArgumentParser(add_help=False)
     pp.add_argument("--plant", metavar="NAME|MODULE:FACTORY",
                     help=f"plant to simulate: a built-in one ({', '.join(BUILT_IN)}) or "
@@ -87,8 +89,6 @@ def apply_plant_settings(args: argparse.Namespace) -> None:
     the store) rebuilds the same plant from the one string."""
     if not hasattr(args, "plant"):
         return
-    from lim.core.plant import plant_ref
-
     args.plant = plant_ref(args.plant, dict(getattr(args, "plant_set", []) or []),
                            dict(getattr(args, "band", []) or []),
                            dict(getattr(args, "operating_point", []) or []))
@@ -207,14 +207,12 @@ def plant_for(args: argparse.Namespace):
     """The plant a command works on: ``--plant``; else, when ``--db`` names a database
     holding trials of exactly one plant with a known reference, that plant; else the
     built-in plant."""
-    from lim.core.plant import load_plant
-
     if getattr(args, "plant", None):
         return load_plant(args.plant)
     if getattr(args, "db", None) is not None:
         from pathlib import Path
 
-        from lim.data import Store
+        from lim.data import Store  # lazy: sqlite-utils (0.5 s), only with --db
 
         path = db_path(args)
         if Path(path).exists():
@@ -232,8 +230,6 @@ def plant_for(args: argparse.Namespace):
 def shown(text) -> str:
     """User or stored text for a rich console: control characters removed, markup escaped."""
     from rich.markup import escape
-
-    from lim.core.usertext import clean
 
     return escape(clean(text))
 
@@ -288,13 +284,13 @@ def id_list(option: str) -> Callable[[str], list[int]]:
 
 def check_periods(command: str, plant, channel: str, stds, periods_s, criteria, dt_s: float,
                   strict: bool, key: str) -> list[dict]:
-    """The periods of a grid against the channel's dynamics (:func:`lim.core.design.
+    """The periods of a grid against the channel's dynamics (:func:`lim.core.study.design.
     period_warnings`): one line on stderr per period below the delay or above a std's
     admissible bound, or, with ``strict``, a :class:`BadInput` naming ``key`` (the option or
     config key the periods came from) before anything is stored. Used by ``lim-core sweep``
     and ``lim-core batch``. Returns the warnings as JSON rows."""
-    from lim.core.design import period_warnings
-    from lim.core.errors import LimError
+    # lazy: the design module loads the screening's numba kernels (0.4 s)
+    from lim.core.study.design import period_warnings
 
     try:
         found = period_warnings(plant, channel, stds, periods_s, criteria, dt_s)

@@ -12,10 +12,10 @@ import os
 import re
 import sys
 
-from lim.core import __version__
+from lim.core.base.errors import BadInput, LimError
+from lim.core.base.usertext import clean
+from lim.core.base.version import __version__
 from lim.core.cli.common import Output, apply_plant_settings, common_parents
-from lim.core.errors import BadInput, LimError
-from lim.core.usertext import clean
 
 # Subcommand modules, in the order of the help text. Each defines add_parser() and run().
 COMMANDS = (

@@ -1,13 +1,6 @@
-"""Built-in plants, by name (``--plant NAME``; :func:`lim.core.plant.load_plant`).
+"""Built-in plants: the LNG carrier (the default) and the differential-drive robot.
 
-The default is :class:`lim.core.plants.lng_carrier.LngCarrier`.
+They are found by name like any plant (:data:`lim.core.plant.loading.BUILT_IN`,
+:func:`lim.core.plant.load_plant`) and use only what a plant package may use: the plant
+interface and, for the carrier's linearised reference model, the LIM types.
 """
-
-BUILT_IN = {
-    "lng_carrier": "lim.core.plants.lng_carrier:LngCarrier",
-    "robot": "lim.core.plants.robot:DiffDriveRobot",
-}
-"""Name -> ``module:factory`` of each built-in plant."""
-
-DEFAULT = "lng_carrier"
-"""The plant used when none is named (and for ``--plant default``)."""

@@ -1,8 +1,8 @@
 """Compiled RK4 for the default plant: one scalar loop per trial, trials in parallel.
 
-The right-hand side is :func:`lim.core.plants.lng_carrier.lng_rhs` itself, compiled by
+The right-hand side is :func:`lim.core.plants.lng_dynamics.lng_rhs` itself, compiled by
 numba (the same expressions the numpy path evaluates). Deviations are computed inline
-with the formula of :func:`lim.core.deviations.deviations`; no allocation happens inside
+with the formula of :func:`lim.core.base.deviations.deviations`; no allocation happens inside
 the loop. ``cache=True`` keeps the machine code in ``__pycache__`` so a second process does
 not recompile. fastmath is restricted to flags that keep NaN and inf semantics, since
 divergence detection relies on them.
@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-from lim.core.plants.lng_carrier import force_rates, lng_rhs
+from lim.core.plants.lng_dynamics import force_rates, lng_rhs
 
 # no 'nnan'/'ninf': a diverging trial must still be seen as NaN or inf
 _FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}

@@ -1,9 +1,9 @@
 """Compiled RK4 steps of the default plant from an arbitrary full state, with external forces.
 
-The closed loop (:mod:`lim.core.closed_loop`) advances the plant one controller sample at a
+The closed loop (:mod:`lim.core.control.closed_loop`) advances the plant one controller sample at a
 time (e.g. 10 steps of 0.1 s), from whatever state it is in, under a command held over the
-sample and an external force series (wind, :mod:`lim.core.environment`). The right-hand side is
-:func:`lim.core.plants.lng_carrier.lng_rhs` compiled exactly as the batch kernel
+sample and an external force series (wind, :mod:`lim.core.base.environment`). The right-hand side is
+:func:`lim.core.plants.lng_dynamics.lng_rhs` compiled exactly as the batch kernel
 (:mod:`lim.core.plants._lng_kernel`) compiles it, plus :func:`force_rates`, the accelerations
 of an external force given in the earth frame and rotated into the body by the heading of the
 RK4 stage.
@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from lim.core.plants._lng_kernel import _FASTMATH, CODE_ENVELOPE, CODE_INF, CODE_NAN
-from lim.core.plants.lng_carrier import force_rates, lng_rhs
+from lim.core.plants.lng_dynamics import force_rates, lng_rhs
 
 _rhs = numba.njit(inline="always", fastmath=_FASTMATH, error_model="numpy", cache=True)(lng_rhs)
 _frc = numba.njit(inline="always", fastmath=_FASTMATH, error_model="numpy",
@@ -163,5 +163,5 @@ class LngStepper:
         self._bounds = envelope_bounds(plant.params)
 
     def step(self, state, commands, forces, dt_s, out):
-        """See :meth:`lim.core.closed_loop.GenericStepper.step`."""
+        """See :meth:`lim.core.control.closed_loop.GenericStepper.step`."""
         return step_lng(state, commands, forces, dt_s, self._p, self._bounds, out)

@@ -4,9 +4,9 @@ A documented stand-in for the private 'Dorchester Lady' model (SPEC section 3): 
 and yaw of the hull (Yasukawa & Yoshimura 2015 MMG form), two coupled azipods aft that
 vector their thrust, a lift term for the pod housings, and the actuator dynamics. Every
 value lives in :class:`LngCarrierParameters`, which names its source or marks it an
-estimate; :func:`lng_rhs` is the right-hand side, written once in scalar-friendly numpy so
-that the batch path (numpy arrays) and the compiled kernel (:mod:`lim.core.plants._lng_kernel`)
-evaluate the very same expressions.
+estimate; :func:`lim.core.plants.lng_dynamics.lng_rhs` is the right-hand side, written once in
+scalar-friendly numpy so that the batch path (numpy arrays) and the compiled kernel
+(:mod:`lim.core.plants._lng_kernel`) evaluate the very same expressions.
 
 Conventions: body axes at midship, x forward, y to starboard; earth frame x north, y east,
 heading psi from north towards east. A positive pod angle ``delta`` turns the ship to
@@ -27,9 +27,12 @@ from importlib import resources
 import numpy as np
 from scipy.optimize import brentq
 
-from lim.core.errors import BadInput
+from lim.core.base.environment import WindModel
+from lim.core.base.errors import BadInput
 from lim.core.plant import OperatingPoint, Plant, Variable
-from lim.core.plant_info import ChannelInfo, CombinedInfo
+from lim.core.plant.info import ChannelInfo, CombinedInfo
+from lim.core.plants.lng_dynamics import P_NAMES, force_rates, lng_rhs
+from lim.core.plants.lng_reference_lim import reference_lim
 from lim.core.plants.lng_table1 import (
     DEFAULT_DURATION_S,
     LONG_PERIOD_S,
@@ -52,7 +55,6 @@ class LngCarrierParameters:
     ``r' = r L/U``. "calibrated" values were tuned so that the plant meets the calibration
     targets of SPEC section 3 (tests/test_plant_calibration.py).
     """
-
     # --- hull particulars -------------------------------------------------------------------
     rho: float = _p(1000.0, "kg/m^3", "fresh water (the model sails on Lake Silm, Ilawa)")
     length_m: float = _p(11.55, "m", "Ilawa model particulars")
@@ -211,107 +213,10 @@ class LngCarrierParameters:
         return np.array([values[k] for k in P_NAMES], dtype=float)
 
 
-P_NAMES = ("m_u", "m_v", "i_r", "L", "fR0", "fXvv", "fXvr", "fXrr", "fXvvvv",
-           "fYv", "fYr", "fYvvv", "fYvvr", "fYvrr", "fYrrr",
-           "fNv", "fNr", "fNvvv", "fNvvr", "fNvrr", "fNrrr",
-           "D", "kt0", "kt1", "kt2", "one_w", "one_t", "xP", "yP", "fH", "gH", "jet", "kap",
-           "Tn", "Td", "rate", "cx", "cy")
-"""Layout of :meth:`LngCarrierParameters.vector` (dimensional, SI)."""
-
-
 WIND_PARAMETERS = ("wind_speed_mps", "wind_direction_deg", "gust_std_mps",
                    "gust_time_constant_s", "gust_events_per_h", "gust_event_peak_mps",
                    "gust_event_length_s")
 """Parameters of the optional wind (left out of the parameter hash while it is calm)."""
-
-
-def force_rates(psi, fx, fy, nz, p):
-    """Surge [m/s^2], sway [m/s^2] and yaw [rad/s^2] accelerations of external forces.
-
-    Parameters
-    ----------
-    psi : heading [rad] (scalar or array)
-    fx, fy : earth-frame force towards x (north) and y (east) [N]
-    nz : yaw moment [N m]
-    p : ndarray
-        :meth:`LngCarrierParameters.vector` (its added masses ``m_u``, ``m_v``, ``i_r``).
-    """
-    c = np.cos(psi)
-    s = np.sin(psi)
-    return (fx * c + fy * s) / p[0], (fy * c - fx * s) / p[1], nz / p[2]
-
-
-def lng_rhs(psi, u, v, r, n, dl, n_cmd, dl_cmd, p):
-    """Right-hand side of the default plant, for scalars or same-shape arrays.
-
-    Parameters
-    ----------
-    psi : heading [rad]; u, v : surge and sway speed [m/s]; r : yaw rate [rad/s]
-    n : propeller rate [rev/s]; dl : pod angle [rad]
-    n_cmd : commanded rate [rev/s]; dl_cmd : commanded angle [rad]
-    p : ndarray, shape (len(P_NAMES),)
-        :meth:`LngCarrierParameters.vector`.
-
-    Returns
-    -------
-    tuple of 8
-        Derivatives of x [m/s], y [m/s], psi [rad/s], u, v [m/s^2], r [rad/s^2],
-        n [rev/s^2], delta [rad/s]. sin/cos of the heading and of the pod angle are taken
-        once per call (once per RK4 stage).
-    """
-    (m_u, m_v, i_r, _L, fR0, fXvv, fXvr, fXrr, fXvvvv, fYv, fYr, fYvvv, fYvvr, fYvrr, fYrrr,
-     fNv, fNr, fNvvv, fNvvr, fNvrr, fNrrr, _D, kt0, kt1, kt2, one_w, one_t, xP, yP, fH, gH,
-     jet, kap, Tn, Td, rate, cx, cy) = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8],
-                                         p[9], p[10], p[11], p[12], p[13], p[14], p[15], p[16],
-                                         p[17], p[18], p[19], p[20], p[21], p[22], p[23], p[24],
-                                         p[25], p[26], p[27], p[28], p[29], p[30], p[31], p[32],
-                                         p[33], p[34], p[35], p[36], p[37])
-    cpsi = np.cos(psi)
-    spsi = np.sin(psi)
-    cd = np.cos(dl)
-    sd = np.sin(dl)
-    U = np.sqrt(u * u + v * v + 1e-12)
-    iU = 1.0 / U
-    # hull (MMG, dimensional): linear terms ~U, cubic ones ~1/U
-    vv = v * v
-    vr = v * r
-    rr = r * r
-    X = -fR0 * u * np.abs(u) + fXvv * vv + fXvr * vr + fXrr * rr + fXvvvv * vv * vv * iU * iU
-    Y = (fYv * v + fYr * r) * U + (fYvvv * vv * v + fYvvr * vv * r + fYvrr * vr * r
-                                   + fYrrr * rr * r) * iU
-    N = (fNv * v + fNr * r) * U + (fNvvv * vv * v + fNvvr * vv * r + fNvrr * vr * r
-                                   + fNrrr * rr * r) * iU
-    # pods: inflow along each pod's axis (cos dl, -sin dl), thrust from K_T(J) as a
-    # polynomial in n so that n = 0 is regular
-    vP = v + xP * r
-    ua_c = one_w * (u * cd - vP * sd)
-    da = one_w * yP * r * cd            # the port/starboard pods see u -/+ yP r
-    ua1 = ua_c - da
-    ua2 = ua_c + da
-    T1 = kt0 * n * n + kt1 * n * ua1 + kt2 * ua1 * ua1
-    T2 = kt0 * n * n + kt1 * n * ua2 + kt2 * ua2 * ua2
-    Tsum = one_t * (T1 + T2)
-    Tdif = one_t * (T2 - T1)            # starboard minus port
-    # housing lift: slipstream speed (momentum theory, share kap of the jet) times the cross
-    # flow seen by the housing; force normal to the pods, towards port for a positive angle
-    T_mean = 0.5 * (T1 + T2)
-    T_pos = 0.5 * (T_mean + np.abs(T_mean))   # max(T_mean, 0): a braking pod has no jet
-    ua_m = 0.5 * (ua1 + ua2)
-    u_jet = np.sqrt(ua_m * ua_m + jet * T_pos)
-    u_s = ua_m + kap * (u_jet - np.abs(ua_m))
-    FN = fH * u_s * (one_w * u * sd + gH * vP * cd)
-    X = X + Tsum * cd - FN * sd
-    Fy = -(Tsum * sd + FN * cd)
-    Y = Y + Fy
-    N = N + xP * Fy - yP * Tdif * cd
-    du = (X + m_v * v * r) / m_u
-    dv = (Y - m_u * u * r) / m_v
-    dr = N / i_r
-    dn = (n_cmd - n) / Tn
-    ddl = np.minimum(np.maximum((dl_cmd - dl) / Td, -rate), rate)
-    dx = u * cpsi - v * spsi + cx
-    dy = u * spsi + v * cpsi + cy
-    return dx, dy, r, du, dv, dr, dn, ddl
 
 
 STATES = (
@@ -341,7 +246,6 @@ class LngCarrier(Plant):
     params : LngCarrierParameters, optional
         Defaults to the calibrated values.
     """
-
     name = "lng_carrier_1to24"
     inputs = (Variable("n", "-", "azipod set point (propeller rev/s), both pods"),
               Variable("delta", "deg", "azipod angle, both pods; + turns to starboard"))
@@ -441,10 +345,8 @@ class LngCarrier(Plant):
         return "gusts"
 
     def wind_model(self, seed: int):
-        """The wind of a trial of ``seed`` (:class:`lim.core.environment.WindModel`) on the
+        """The wind of a trial of ``seed`` (:class:`lim.core.base.environment.WindModel`) on the
         reference track (heading 0 at the operating speed)."""
-        from lim.core.environment import WindModel
-
         p = self.params
         return WindModel(mean_speed_mps=p.wind_speed_mps, direction_deg=p.wind_direction_deg,
                          gust_std_mps=p.gust_std_mps,
@@ -552,8 +454,6 @@ class LngCarrier(Plant):
     def reference_model(self, ts_s: float = 1.0, plain: bool = False) -> dict:
         """The ship linearised at its operating point (:mod:`lim.core.plants.lng_reference_lim`):
         the thrust map on ``n``, or plain ``dn`` (``plain``)."""
-        from lim.core.plants.lng_reference_lim import reference_lim
-
         return reference_lim(self, ts_s=ts_s, input_map="identity" if plain else "thrust")
 
     def with_current(self, speed_mps: float, direction_deg: float) -> LngCarrier:
@@ -576,6 +476,7 @@ class LngCarrier(Plant):
         subclass with other dynamics)."""
         if type(self).derivatives is not LngCarrier.derivatives:
             return None
+        # lazy: numba loads (or compiles) the stepper, 0.3-0.5 s; only the closed loop needs it
         from lim.core.plants._lng_step import LngStepper
 
         return LngStepper(self)
@@ -636,6 +537,7 @@ class LngCarrier(Plant):
         return out
 
     def compiled_simulator(self):
+        # lazy: numba loads (or compiles) the ship's kernel, 0.3-0.5 s; only a simulation needs it
         from lim.core.plants._lng_kernel import simulate_lng
 
         p = self.p_vector

@@ -5,7 +5,7 @@ A reference for the MPC, independent of identification: the finite-difference Ja
 commands ``[n, delta]`` (central differences), completed by the known kinematics of the
 deviations from the reference track, ``dx' = u - u0``, ``dy' = v + u0 dpsi``,
 ``dpsi' = r``, and discretised by zero-order hold at ``ts_s``. It is returned in the exported
-JSON form (:func:`lim.core.export.model_to_dict`) with its input map, so the MPC consumes it
+JSON form (:func:`lim.core.ident.export.model_to_dict`) with its input map, so the MPC consumes it
 exactly as it consumes an identified model.
 
 With the thrust map (default) the model's first input is ``v = (n|n| - n0^2) / (2 n0)`` and
@@ -19,9 +19,10 @@ import math
 
 import numpy as np
 
-from lim.core.errors import BadInput
-from lim.core.input_map import InputMap, MapTerm
-from lim.core.lim_model import LimModel, discrete_form
+from lim.core.base.errors import BadInput
+from lim.core.ident.export import model_to_dict
+from lim.core.ident.input_map import InputMap, MapTerm
+from lim.core.ident.model import LimModel, discrete_form
 from lim.core.plant import Plant
 
 BODY_STATES = ("u", "v", "r", "n_act", "delta_act")
@@ -100,10 +101,8 @@ def reference_lim(plant: Plant, ts_s: float = 1.0, input_map: str = "thrust") ->
     Returns
     -------
     dict
-        :func:`lim.core.export.model_to_dict` of the model (its ``input_map`` included).
+        :func:`lim.core.ident.export.model_to_dict` of the model (its ``input_map`` included).
     """
-    from lim.core.export import model_to_dict
-
     if not (math.isfinite(ts_s) and ts_s > 0):
         raise BadInput(f"reference_lim: ts_s must be a finite number > 0, got {ts_s!r}")
     if input_map not in ("thrust", "identity"):

@@ -21,7 +21,7 @@ which (as ARCOS does on the Pioneer) limits the translational and the rotational
 separately. A velocity-controlled robot holds its commanded speed (integral action in the
 wheel loops), so ``u0 = v_cmd`` at the operating point.
 
-Outputs (lim's reference frame, :mod:`lim.core.deviations`): along-track ``ds`` [m],
+Outputs (lim's reference frame, :mod:`lim.core.base.deviations`): along-track ``ds`` [m],
 cross-track ``de`` [m] and heading ``dth`` [deg] deviations from the straight path at
 ``u0``. Linearised at the operating point they are the kinematics the LIM appends exactly
 (:meth:`DiffDriveRobot.coupling`): ``ds`` integrates the speed deviation, ``dth`` the turn
@@ -59,9 +59,9 @@ from importlib import resources
 
 import numpy as np
 
-from lim.core.errors import BadInput
+from lim.core.base.errors import BadInput
 from lim.core.plant import OperatingPoint, Plant, Variable
-from lim.core.plant_info import ChannelInfo, CombinedInfo
+from lim.core.plant.info import ChannelInfo, CombinedInfo
 from lim.core.plants import robot_design as design
 
 

@@ -1,7 +1,7 @@
 """The robot's design: its criteria limits, design grid, trial lengths and held-step times,
 derived from its dynamics the paper's way (SPEC section 2, step 2).
 
-Every period below comes from the dynamics analysis of :mod:`lim.core.dynamics` on the
+Every period below comes from the dynamics analysis of :mod:`lim.core.study.dynamics` on the
 robot with its criteria (``robot_criteria.toml``)::
 
     lim-core dynamics --plant robot --channel v_cmd
@@ -50,12 +50,12 @@ limit)::
    series: 1, 2, 5, 10 s for both channels. Longer periods for contrast: 20 s (0.6 of the
    tightest bound) and 40 s (beyond it), which should be accepted less.
 
-   This is the shared rule of :mod:`lim.core.design` (the path a new plant's default grid
+   This is the shared rule of :mod:`lim.core.study.design` (the path a new plant's default grid
    takes): ``propose_grid(robot, C, stds=STDS[C], series=PERIOD_SERIES).default_periods_s``
    gives exactly these periods from the analysis (the series from the delay and ``ts`` to
    half the tightest latest-switch bound, 33.4 s for ``v_cmd`` and 33.3 s for ``w_cmd``);
    ``tests/test_design.py`` checks it. The stds are the robot's own rule (step 3): the
-   generic reference of :func:`lim.core.design.reference_std` (the speed band's half-width,
+   generic reference of :func:`lim.core.study.design.reference_std` (the speed band's half-width,
    0.2 m/s) would drive the velocity loop past its acceleration limit, which the plant does
    not declare.
 
@@ -82,7 +82,7 @@ PERIODS_S = {"v_cmd": (1.0, 2.0, 5.0, 10.0), "w_cmd": (1.0, 2.0, 5.0, 10.0)}
 """Change periods of the design grid [s] (step 4)."""
 
 PERIOD_SERIES = (1.0, 2.0, 5.0)
-"""The series the periods are taken from (step 4; :func:`lim.core.design.series_between`)."""
+"""The series the periods are taken from (step 4; :func:`lim.core.study.design.series_between`)."""
 
 LONG_PERIODS_S = {"v_cmd": (20.0, 40.0), "w_cmd": (20.0, 40.0)}
 """Longer periods swept for contrast [s] (step 4)."""

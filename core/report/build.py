@@ -12,8 +12,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from lim.core import output_file
+from lim.core.base import output_file
 from lim.core.report import figures as F
+from lim.core.report.gather import gather_report
 from lim.core.report.html import esc, img, num, page, pct, short, table
 
 TITLE = "lim campaign report"
@@ -23,7 +24,7 @@ def check_output(path, overwrite: bool = False, protected=()) -> Path:
     """The report's path, refused (``output: ...``) when it is a folder, when its folder
     does not exist, when it is one of the ``protected`` databases or their companions, an
     SQLite database, or when it exists and ``overwrite`` is false
-    (:func:`lim.core.output_file.check_output`)."""
+    (:func:`lim.core.base.output_file.check_output`)."""
     return output_file.check_output(path, overwrite=overwrite, protected=protected)
 
 
@@ -39,8 +40,6 @@ def write_report(store, path, *, overwrite: bool = False,
     with ``elapsed_s`` the whole time, ``draw_s`` the drawing and writing, ``trials`` and
     ``mpc`` (whether the MPC scenarios ran).
     """
-    from lim.core.report.gather import gather_report
-
     t0 = time.perf_counter()
     check_output(path, overwrite, [store.path])
     data = gather_report(store, progress=progress, **options)
@@ -102,7 +101,6 @@ def build_report(data: dict, path, *, overwrite: bool = False,
 
 class _Drawer:
     """Draws figures, counting them for the progress callback."""
-
     def __init__(self, total: int, progress):
         self.total, self.done, self.progress = total, 0, progress
 

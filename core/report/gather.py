@@ -19,8 +19,15 @@ from datetime import UTC, datetime
 
 import numpy as np
 
-from lim.core import __version__
-from lim.core.errors import BadInput, LimError
+from lim.core.base.deviations import trajectory
+from lim.core.base.errors import BadInput, LimError
+from lim.core.base.version import __version__
+from lim.core.control.closed_loop import builtin_scenarios, load_scenario, run_scenario
+from lim.core.control.mpc import DEFAULT_HORIZON_S
+from lim.core.ident.checks import held_step_response, pole_report, step_outputs
+from lim.core.ident.export import model_to_dict
+from lim.core.pipeline.workflow import model_from_row
+from lim.core.plant.stored import plant_info_of, plant_of
 from lim.core.report.stats import cohen_kappa, confusion, wilson_interval
 
 AUTOMATIC_REVIEWERS = ("auto",)
@@ -101,7 +108,6 @@ def gather_report(store, *, mpc: bool = True, mpc_duration_s: float | None = Non
 
 
 def _check_mpc_duration(duration_s: float) -> None:
-    from lim.core.mpc import DEFAULT_HORIZON_S
 
     horizon = DEFAULT_HORIZON_S  # a plant declaring a longer one is refused per run
     if not (math.isfinite(duration_s) and duration_s > 0):
@@ -124,8 +130,6 @@ def thin(n: int, max_points: int) -> slice:
 
 def _main_plant_info(store, rows: list[dict], plants: list[dict]):
     """The declaration of the plant most trials are of (names, units, channels)."""
-    from lim.core.workflow import plant_info_of
-
     counts: dict = defaultdict(int)
     for r in rows:
         counts[r["plant_hash"]] += 1
@@ -223,8 +227,6 @@ def _preferring(rows: list[dict], decision: str, k: int) -> list[dict]:
 
 def _example(st, kind: str, info, max_points: int) -> dict:
     """One trial: its signals (thinned), trajectory, criteria and the limits drawn."""
-    from lim.core.deviations import trajectory
-
     r = st.result
     sl = thin(len(r.t_s), max_points)
     n_in = r.du.shape[1]
@@ -331,7 +333,6 @@ def _detailed_ids(model_rows: list[dict]) -> set[int]:
 
 
 def _models(store, all_models: bool, max_points: int, notes: list, step) -> list[dict]:
-    from lim.core.workflow import model_from_row, plant_info_of, plant_of
 
     rows = store.list_models()
     detailed = {r["id"] for r in rows} if all_models else _detailed_ids(rows)
@@ -398,7 +399,6 @@ def _plain_checks(checks: dict) -> dict:
 
 
 def _poles(model) -> dict:
-    from lim.core.model_checks import pole_report
 
     r = pole_report(model.A, model.integrator_states or None)
     return {"real": r["poles"].real, "imag": r["poles"].imag, "classes": r["classes"],
@@ -420,8 +420,6 @@ def _bode(model) -> dict:
 
 def _steps(model, plant, info, max_points: int) -> tuple[list[dict], str | None]:
     """Held steps (+- each channel's typical deviation) of model and plant, recomputed."""
-    from lim.core.model_checks import held_step_response, step_outputs
-
     if plant is None:
         return [], ("held steps not recomputed: the plant's code cannot be loaded (measured "
                     "trials, an unknown plant reference, or parameters changed since)")
@@ -458,9 +456,6 @@ def _steps(model, plant, info, max_points: int) -> tuple[list[dict], str | None]
 # ----------------------------------------------------------------- MPC
 
 def _mpc(store, duration_s, max_points: int, notes: list, step) -> dict:
-    from lim.core.closed_loop import builtin_scenarios, load_scenario, run_scenario
-    from lim.core.export import model_to_dict
-    from lim.core.workflow import model_from_row, plant_of
 
     row = store.latest_model("mimo")
     if row is None:

@@ -11,7 +11,7 @@ import base64
 import html
 import math
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 
 CSS = """
 body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", sans-serif; margin: 0 auto;

@@ -20,7 +20,7 @@ from collections.abc import Iterable
 import numpy as np
 from scipy.stats import binomtest
 
-from lim.core.errors import BadInput
+from lim.core.base.errors import BadInput
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95

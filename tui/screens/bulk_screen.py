@@ -26,7 +26,7 @@ from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
 from textual.widgets import Button, Input, Label, Static
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 
 
 def backup_path(db_path: str | Path, now: datetime | None = None) -> Path:
@@ -150,7 +150,7 @@ class RescreenScreen(ModalScreen[object]):
 
     def _check(self, text: str) -> None:
         """Load and check the file (fast); a bad one is said here, the dialog stays."""
-        from lim.core.errors import LimError
+        from lim.core.base.errors import LimError
         from lim.data.rescreening import prepare_rescreen
 
         home = self.app.get_screen_stack("home")[0]
@@ -175,7 +175,7 @@ class RescreenScreen(ModalScreen[object]):
 
 def start_bulk_decision(home) -> None:
     """B: the modal with the counts, then backup and the group in a worker."""
-    from lim.core.errors import LimError
+    from lim.core.base.errors import LimError
 
     app = home.app
     if not home.total:
@@ -203,7 +203,7 @@ def start_bulk_decision(home) -> None:
 def _backup_first(app, what: str):
     """The backup written before a bulk change (in a worker thread); ``None`` when it failed,
     said to the analyst ("backup failed, nothing WHAT")."""
-    from lim.core.errors import LimError
+    from lim.core.base.errors import LimError
 
     try:
         return app.store.backup(backup_path(app.db_path))
@@ -214,7 +214,7 @@ def _backup_first(app, what: str):
 
 
 def _bulk_worker(app, home, where, description: str, verdict: str) -> None:
-    from lim.core.errors import LimError
+    from lim.core.base.errors import LimError
 
     path = _backup_first(app, "decided")
     if path is None:
@@ -249,7 +249,7 @@ def start_undo_group(home) -> None:
         return
 
     def answered(yes: bool | None) -> None:
-        from lim.core.errors import LimError
+        from lim.core.base.errors import LimError
 
         if not yes:
             return
@@ -291,7 +291,7 @@ def start_rescreen(home) -> None:
 def _rescreen_worker(app, home, job) -> None:
     from textual.worker import get_current_worker
 
-    from lim.core.errors import LimError
+    from lim.core.base.errors import LimError
     from lim.data.rescreening import run_rescreen
 
     worker = get_current_worker()

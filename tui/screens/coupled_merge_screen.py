@@ -1,10 +1,11 @@
 """The coupled merge of the board's marked channel models (``G`` on the model board).
 
 The same refinement as ``lim-core merge --coupled`` and the batch: the merge refined with the
-plant's scheduled inputs (:func:`lim.core.workflow.merge_models` with the combined trials of
-:func:`lim.core.workflow.refinement_trials`: every other approved combined trial of the
-plant, the rest check it), stored, then validated (:func:`lim.core.workflow.validate_model`,
-which leaves the trials it was fitted on out of its combined checks). It runs in a thread
+plant's scheduled inputs (:func:`lim.core.pipeline.workflow.merge_models` with the combined
+trials of :func:`lim.core.pipeline.workflow.refinement_trials`: every other approved combined
+trial of the plant, the rest check it), stored, then validated
+(:func:`lim.core.pipeline.workflow.validate_model`, which leaves the trials it was fitted on out
+of its combined checks). It runs in a thread
 worker with its progress in this dialog; Escape cancels it until the model is stored
 (nothing is stored then); the validation of a stored model runs to its end.
 """
@@ -22,7 +23,7 @@ from textual.message import Message
 from textual.screen import ModalScreen
 from textual.widgets import Label, ProgressBar
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 
 
 class MergeCancelled(Exception):
@@ -34,7 +35,7 @@ def coupled_merge_and_validate(store, ids: dict, progress=None, stored=None) -> 
     validated. ``progress(stage, done, total)`` may raise to stop it before the model is
     stored; ``stored(model_id)`` is called once it is. Returns the board's ``Merged``
     fields (``model_id`` and ``text``, or ``error``), or ``{"cancelled": True}``."""
-    from lim.core.workflow import merge_models, refinement_trials
+    from lim.core.pipeline.workflow import merge_models, refinement_trials
     from lim.tui.screens.model_board_screen import validated
 
     try:

@@ -1,7 +1,7 @@
 """Dynamics: per channel, the step responses and the derivative the paper observes, the
 delay and settling estimates, and the admissible change-period bounds per std.
 
-The analysis simulates a few step runs (lim.core.dynamics.analyse_dynamics) in a thread
+The analysis simulates a few step runs (lim.core.study.dynamics.analyse_dynamics) in a thread
 worker; results are kept by the App for the session.
 """
 
@@ -79,7 +79,7 @@ class DynamicsScreen(Screen):
     @work(thread=True, exclusive=True, group="dynamics")
     def analyse(self, channel: str) -> None:
         try:
-            from lim.core.dynamics import analyse_dynamics
+            from lim.core.study.dynamics import analyse_dynamics
 
             result = analyse_dynamics(self.app.plant, channel)
         except Exception as exc:  # shown on screen, never a traceback
@@ -96,7 +96,7 @@ class DynamicsScreen(Screen):
             self.show(msg.result)
 
     def show(self, res) -> None:
-        """Draw a :class:`lim.core.dynamics.DynamicsResult`."""
+        """Draw a :class:`lim.core.study.dynamics.DynamicsResult`."""
         info = self.app.plant_info
         in_unit = info.unit_of(res.channel) or "-"
         out_unit = info.unit_of(res.observed)

@@ -14,7 +14,7 @@ from textual.message import Message
 from textual.screen import Screen
 from textual.widgets import Footer, Header, Static
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 
 
 class ErrorScreen(Screen):

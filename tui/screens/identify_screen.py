@@ -21,7 +21,7 @@ from textual.screen import Screen
 from textual.widgets import Button, DataTable, Header, Input, Label, Select, Static
 from textual_plotext import PlotextPlot
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.wording import field_message
 
@@ -149,8 +149,8 @@ class IdentifyScreen(Screen):
     @work(thread=True, exclusive=True, group="identify")
     def identify(self, channel: str, order: int | str | None) -> None:
         try:
-            from lim.core.batch_config import default_config
-            from lim.core.workflow import identify_channel
+            from lim.core.pipeline.batch_config import default_config
+            from lim.core.pipeline.workflow import identify_channel
 
             # the batch's defaults for this plant
             options = default_config(self.app.plant_info).identification.for_channel(channel)
@@ -248,7 +248,7 @@ class IdentifyScreen(Screen):
     @work(thread=True, exclusive=True, group="identify")
     def merge_and_validate(self, simos: dict, model_ids: dict) -> None:
         try:
-            from lim.core.workflow import merge_models, validate_model
+            from lim.core.pipeline.workflow import merge_models, validate_model
 
             store = self.app.store
             # the models shown on this screen, not whatever another process stored last
@@ -286,8 +286,8 @@ class IdentifyScreen(Screen):
         if not Path(path).expanduser().is_file():
             self.export_model(self.mimo_id, path)
             return
-        from lim.core.errors import BadInput
-        from lim.core.output_file import check_output
+        from lim.core.base.errors import BadInput
+        from lim.core.base.output_file import check_output
         from lim.tui.screens.modals import ConfirmScreen
 
         try:  # never offer to replace what may not be replaced (the database, its WAL)
@@ -312,7 +312,7 @@ class IdentifyScreen(Screen):
     @work(thread=True, exclusive=True, group="export")
     def export_model(self, model_id: int, path: str, overwrite: bool = False) -> None:
         try:
-            from lim.core.workflow import export_model
+            from lim.core.pipeline.workflow import export_model
 
             # the stored model, as lim-core export writes it (its validations with it, a
             # growing mode marked in the file), and the export recorded in the store

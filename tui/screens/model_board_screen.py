@@ -5,8 +5,8 @@ checks stored with it or its latest validations (``lim.data.Store.model_summarie
 the headline figures are read, never the matrices, so 200 models open at once). Fits are the
 weakest output's pooled fit [%]: from rest, and k steps ahead at each stored horizon.
 Space marks a model; ``c`` compares the two marked; ``g`` merges the marked channel models
-(the identification screen's path: :func:`lim.core.workflow.merge_models`, then
-:func:`~lim.core.workflow.validate_model`), ``G`` merges them coupled (refined on combined
+(the identification screen's path: :func:`lim.core.pipeline.workflow.merge_models`, then
+:func:`~lim.core.pipeline.workflow.validate_model`), ``G`` merges them coupled (refined on combined
 trials, as ``lim-core merge --coupled``: :mod:`lim.tui.screens.coupled_merge_screen`); Enter
 shows the model against a trial; ``p`` its step response, Bode magnitude and poles.
 """
@@ -25,7 +25,7 @@ from textual.message import Message
 from textual.screen import Screen
 from textual.widgets import DataTable, Header, Static
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.model_figures import (
     fit_cell,
@@ -279,8 +279,8 @@ class ModelBoardScreen(Screen):
     def check_poles(self, ids: list[int]) -> None:
         """Poles of models stored without checks, from their matrices (after the board is
         shown: only these few are decoded)."""
-        from lim.core.model_checks import pole_report
-        from lim.core.workflow import model_from_row
+        from lim.core.ident.checks import pole_report
+        from lim.core.pipeline.workflow import model_from_row
 
         found = {}
         for model_id in ids:
@@ -469,7 +469,7 @@ def start_merge(screen, summaries: list[dict]) -> None:
 def merge_and_validate(store, ids: dict) -> dict:
     """The identification screen's merge: the MIMO LIM stored, then validated on the
     channels' held-out and the combined trials. Returns the ``Merged`` message's fields."""
-    from lim.core.workflow import merge_models
+    from lim.core.pipeline.workflow import merge_models
 
     try:
         model_id, model = merge_models(store, ids)
@@ -481,11 +481,11 @@ def merge_and_validate(store, ids: dict) -> dict:
 
 def validated(store, model_id: int, model, merged: str, refined: str = "",
               kind: str = "", combined: str = "combined") -> dict:
-    """A stored merge validated (:func:`lim.core.workflow.validate_model`), as the
+    """A stored merge validated (:func:`lim.core.pipeline.workflow.validate_model`), as the
     ``Merged`` message's fields: ``model #N {merged}: order O{refined}, validated on H
     held-out and C {combined} trials``; a failed validation says the model is stored and
     why it is unchecked (``kind``: ``"coupled, "`` or ``""``)."""
-    from lim.core.workflow import validate_model
+    from lim.core.pipeline.workflow import validate_model
 
     try:
         report = validate_model(store, model_id)

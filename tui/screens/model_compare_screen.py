@@ -18,7 +18,7 @@ from textual.message import Message
 from textual.screen import Screen
 from textual.widgets import DataTable, Header, Static
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.model_figures import (
     fit_cell,

@@ -7,7 +7,7 @@ so. Per output: measured, simulated (from rest, or from the estimated initial st
 trial that does not start at rest) and predicted k steps ahead (moving-horizon observer of
 the model checks); the residual (measured - simulated, and measured - predicted); the
 residual's autocorrelation and its cross-correlation with each model input, with the 99 %
-band of white residuals independent of the input (:func:`lim.core.model_analysis.
+band of white residuals independent of the input (:func:`lim.core.ident.analysis.
 residual_analysis`), of the residual from rest or of the k-step one (``r`` toggles; the tab
 and the plot titles say which). Computed in a thread worker; ``n`` / ``p`` walk the trials,
 ``k`` the horizon, ``o`` one output (on a terminal under 32 rows, one output at a time from
@@ -27,7 +27,7 @@ from textual.screen import Screen
 from textual.widgets import Header, Label, Select, Static, TabbedContent, TabPane
 from textual_plotext import PlotextPlot
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.model_figures import unstable_banner
 
@@ -135,8 +135,8 @@ class ModelDataScreen(Screen):
     @work(thread=True, exclusive=True, group="model-data")
     def load(self) -> None:
         try:
-            from lim.core.model_checks import HORIZONS_S, pole_report
-            from lim.core.workflow import model_from_row
+            from lim.core.ident.checks import HORIZONS_S, pole_report
+            from lim.core.pipeline.workflow import model_from_row
 
             store = self.app.store
             row = store.get_model(self.model_id)
@@ -285,9 +285,9 @@ class ModelDataScreen(Screen):
     @work(thread=True, exclusive=True, group="model-data")
     def compute(self, trial_id: int, horizon_s: float) -> None:
         try:
-            from lim.core.errors import BadInput
-            from lim.core.model_analysis import RESIDUALS, residual_analysis, trial_prediction
-            from lim.core.workflow import load_trials
+            from lim.core.base.errors import BadInput
+            from lim.core.ident.analysis import RESIDUALS, residual_analysis, trial_prediction
+            from lim.core.pipeline.workflow import load_trials
 
             data = load_trials(self.app.store, [trial_id])
             pred = trial_prediction(self.model, data.trials[0], data.dt_s, horizon_s=horizon_s)

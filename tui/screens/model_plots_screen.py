@@ -4,12 +4,12 @@ Three views, one key each:
 
 1. **Step**: the held step of each channel's input (its declared typical deviation, up and
    down) of the model against the nonlinear plant, as the model checks simulate them
-   (:func:`lim.core.model_checks.held_step_response`), one plot per output the channel
+   (:func:`lim.core.ident.checks.held_step_response`), one plot per output the channel
    drives, with the signed error at the check times;
 2. **Bode**: the magnitude of each input-output pair's frequency response
-   (:func:`lim.core.model_analysis.frequency_magnitude`), one plot per model input;
+   (:func:`lim.core.ident.analysis.frequency_magnitude`), one plot per model input;
 3. **Poles**: the pole map with the unit circle, the integrators and any unstable pole
-   marked (:func:`lim.core.model_checks.pole_report`).
+   marked (:func:`lim.core.ident.checks.pole_report`).
 
 An unstable model is flagged in the header line of every view. The model, its poles and its
 frequency response are read and computed in a thread worker, then the plant's held steps
@@ -31,7 +31,7 @@ from textual.message import Message
 from textual.screen import Screen
 from textual.widgets import DataTable, Header, Static, TabbedContent, TabPane
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 from lim.tui.plotting import downsample, points_for_width
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.pole_map import PoleMap
@@ -100,9 +100,9 @@ class ModelView:
 
 def load_view(store, model_id: int) -> ModelView:
     """Read model ``model_id`` and compute its poles and frequency response."""
-    from lim.core.model_analysis import frequency_magnitude
-    from lim.core.model_checks import pole_report
-    from lim.core.workflow import model_from_row
+    from lim.core.ident.analysis import frequency_magnitude
+    from lim.core.ident.checks import pole_report
+    from lim.core.pipeline.workflow import model_from_row
 
     row = store.get_model(model_id)
     model = model_from_row(row)
@@ -118,9 +118,9 @@ def step_panels(store, model) -> tuple[list[StepPanel], str | None]:
     Returns the panels and, when they cannot all be computed, why (the plant's code cannot
     be loaded, a step the plant does not survive).
     """
-    from lim.core.errors import BadInput
-    from lim.core.model_checks import held_step_response, step_outputs
-    from lim.core.workflow import plant_of
+    from lim.core.base.errors import BadInput
+    from lim.core.ident.checks import held_step_response, step_outputs
+    from lim.core.plant.stored import plant_of
 
     plant = plant_of(store, model.provenance.get("plant_hash"))
     if plant is None:

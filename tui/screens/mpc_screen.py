@@ -3,7 +3,8 @@
 Choose a model (default: the MIMO model exported last, from the store's record of exports,
 else the newest merged, MIMO, model of the database; the status line says which and why; or
 the plant linearised, for comparison) and one of the plant's scenarios (or a TOML file),
-optionally a shorter run, and run it (ctrl+r): :func:`lim.core.closed_loop.run_scenario` in a thread
+optionally a shorter run, and run it (ctrl+r):
+:func:`lim.core.control.closed_loop.run_scenario` in a thread
 worker, with progress; Escape cancels it. Then three views, one key each:
 
 1. **Tracking**: the ship's track beside the supply ship's station point (lateral deviation
@@ -16,8 +17,8 @@ worker, with progress; Escape cancels it. Then three views, one key each:
 ``p`` opens the model plots (step, Bode, poles) of the chosen stored model.
 
 The model and the plant are built as ``lim-core mpc`` builds them: the stored model in its
-exported form (:func:`lim.core.export.model_to_dict`, input map included) and the plant its
-trials were simulated on (:func:`lim.core.workflow.plant_of`).
+exported form (:func:`lim.core.ident.export.model_to_dict`, input map included) and the plant its
+trials were simulated on (:func:`lim.core.pipeline.workflow.plant_of`).
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from textual.widgets import (
 )
 from textual.worker import get_current_worker
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 from lim.tui.plotting import downsample, points_for_width
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.titles import TitledPlot
@@ -120,9 +121,9 @@ def default_model(store, choices: list[tuple[str, str]]) -> tuple[str | None, st
 def unstable(row: dict) -> bool:
     """Whether a stored model has a pole outside the unit circle (from its matrix; a model
     lim cannot read counts as not unstable here: running it says why it cannot run)."""
-    from lim.core.errors import LimError
-    from lim.core.model_checks import pole_report
-    from lim.core.workflow import model_from_row
+    from lim.core.base.errors import LimError
+    from lim.core.ident.checks import pole_report
+    from lim.core.pipeline.workflow import model_from_row
 
     try:
         model = model_from_row(row)
@@ -140,10 +141,11 @@ def load_model(store, choice: str, default_plant):
         An unknown id, a model lim cannot read or use in an MPC, a plant that cannot be
         loaded.
     """
-    from lim.core.errors import BadInput
-    from lim.core.export import model_to_dict
-    from lim.core.mpc import MpcModel
-    from lim.core.workflow import model_from_store, plant_of
+    from lim.core.base.errors import BadInput
+    from lim.core.control.mpc import MpcModel
+    from lim.core.ident.export import model_to_dict
+    from lim.core.pipeline.workflow import model_from_store
+    from lim.core.plant.stored import plant_of
 
     if choice == IDEAL:
         return default_plant, MpcModel.from_dict(default_plant.reference_model()), IDEAL
@@ -157,7 +159,7 @@ def load_model(store, choice: str, default_plant):
         mpc_model = MpcModel.from_dict(model_to_dict(model))
     except BadInput as exc:
         raise BadInput(f"model {model_id}: {exc}") from None
-    from lim.core.model_checks import pole_report
+    from lim.core.ident.checks import pole_report
 
     flag = " (UNSTABLE)" if pole_report(model.A, model.integrator_states or None)["unstable"] \
         else ""
@@ -230,13 +232,13 @@ class MpcScreen(Screen):
     def __init__(self) -> None:
         super().__init__()
         self.result = None
-        """The last run shown (a :class:`lim.core.closed_loop.ScenarioResult`)."""
+        """The last run shown (a :class:`lim.core.control.closed_loop.ScenarioResult`)."""
         self.scenario = None
         self.plant = None
         self.running = False
 
     def compose(self) -> ComposeResult:
-        from lim.core.closed_loop import builtin_scenarios
+        from lim.core.control.closed_loop import builtin_scenarios
 
         plant = self.app.plant
         info = self.app.plant_info
@@ -366,7 +368,7 @@ class MpcScreen(Screen):
             self.post_message(self.Progress(done, total))
 
         try:
-            from lim.core.closed_loop import load_scenario, run_scenario
+            from lim.core.control.closed_loop import load_scenario, run_scenario
 
             plant, model, label = load_model(self.app.store, model_choice, self.app.plant)
             scenario = load_scenario(scenario_ref, plant, overrides)

@@ -21,9 +21,9 @@ from textual.screen import ModalScreen
 from textual.widgets import Button, Checkbox, Input, Label, ProgressBar, Static
 from textual.worker import get_current_worker
 
-from lim.core.errors import BadInput
-from lim.core.output_file import check_output
-from lim.core.usertext import clean
+from lim.core.base.errors import BadInput
+from lim.core.base.output_file import check_output
+from lim.core.base.usertext import clean
 
 
 class ReportCancelled(Exception):
@@ -38,7 +38,7 @@ def default_report_path(db_path: Path) -> Path:
 def refuse_path(text: str, db_path: Path) -> str | None:
     """Why ``text`` cannot be the report's file (``None``: it can; it may exist, the dialog
     asks before replacing it): the rule every output of lim follows
-    (:func:`lim.core.output_file.check_output`)."""
+    (:func:`lim.core.base.output_file.check_output`)."""
     if not text.strip():
         return "give a file name for the report"
     try:

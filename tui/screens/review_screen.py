@@ -35,7 +35,7 @@ from textual.screen import Screen
 from textual.widgets import Header, Static
 from textual_plotext import PlotextPlot
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 from lim.tui.plotting import (
     SCALES,
     draw_message,
@@ -271,7 +271,7 @@ class ReviewScreen(Screen):
 
     def show(self, trial_id: int) -> None:
         """Read trial ``trial_id`` (cache first) and redraw everything."""
-        from lim.core.errors import LimError
+        from lim.core.base.errors import LimError
 
         try:
             trial = self._get(trial_id)
@@ -377,7 +377,7 @@ class ReviewScreen(Screen):
         if speed is None or res.dy.shape[1] < 2:
             draw_message(plt, "track", "operating speed of this plant unknown")
             return
-        from lim.core.deviations import trajectory
+        from lim.core.base.deviations import trajectory
         from lim.tui.plotting import window_slice
 
         part = slice(None) if window is None else window_slice(res.t_s, window)
@@ -629,7 +629,7 @@ class ReviewScreen(Screen):
                              go)
 
     def _goto(self, trial_id: int) -> None:
-        from lim.core.errors import LimError
+        from lim.core.base.errors import LimError
 
         if self.pos is not None:
             self._left_at = self.pos
@@ -732,7 +732,7 @@ class ReviewScreen(Screen):
 
     def action_undo(self) -> None:
         """Undo the reviewer's standing decision on the trial shown; say what was undone."""
-        from lim.core.errors import BadInput, LimError
+        from lim.core.base.errors import BadInput, LimError
 
         trial_id, reviewer = self.trial_id, self.app.reviewer
         try:

@@ -31,7 +31,7 @@ from textual.widgets import (
     Static,
 )
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 from lim.tui.sweeping import SweepFinished, SweepProgress
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.wording import field_message
@@ -161,7 +161,7 @@ class SweepScreen(Screen):
 
     def grid(self):
         """The SweepGrid of the form; ValueError (or BadInput) with a message if wrong."""
-        from lim.core.sweep import SweepGrid
+        from lim.core.study.sweep import SweepGrid
 
         unit = self.app.plant_info.input(self.channel).unit
         unit = f" {unit}" if unit and unit != "-" else ""
@@ -183,7 +183,7 @@ class SweepScreen(Screen):
         if self.running:
             self.notify("a sweep is already running (Esc cancels it)", timeout=3)
             return
-        from lim.core.errors import LimError
+        from lim.core.base.errors import LimError
 
         try:
             grid = self.grid()
@@ -211,8 +211,8 @@ class SweepScreen(Screen):
     def _check_periods(self, grid) -> None:
         """Post the periods the dynamics analysis finds below the delay or above a bound
         (about 0.4 s; in the worker). An analysis that cannot run says nothing here."""
-        from lim.core.design import period_warnings
-        from lim.core.errors import LimError
+        from lim.core.base.errors import LimError
+        from lim.core.study.design import period_warnings
 
         try:
             found = period_warnings(self.app.plant, grid.channel, grid.stds, grid.periods_s)
@@ -257,7 +257,7 @@ class SweepScreen(Screen):
 
     def refresh_map(self) -> None:
         """Acceptance per (std, period) cell of the channel, from every stored trial."""
-        from lim.core.sweep import acceptance_map
+        from lim.core.study.sweep import acceptance_map
 
         store = self.app.store
         if store is None:

@@ -14,7 +14,7 @@ from rich.text import Text
 from textual.containers import VerticalScroll
 from textual.widget import Widget
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 
 
 def value_text(value: float, unit: str) -> str:
@@ -48,7 +48,7 @@ def bound_text(c) -> str:
 
 
 class CriteriaTable(VerticalScroll):
-    """One line per criterion of a :class:`lim.core.verdict.Verdict`: result, name, value,
+    """One line per criterion of a :class:`lim.core.base.verdict.Verdict`: result, name, value,
     limit, in aligned columns under a header; scrolls when there are more than fit.
 
     Drawn as one text, not a :class:`~textual.widgets.DataTable`: a DataTable renders each

@@ -10,7 +10,7 @@ import math
 
 from rich.text import Text
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 
 
 def model_name(summary: dict) -> str:

@@ -1,6 +1,6 @@
 """A pole map: the unit circle, every pole marked by its class, at equal axis scales.
 
-Poles come from :func:`lim.core.model_checks.pole_report` (complex poles and their classes
+Poles come from :func:`lim.core.ident.checks.pole_report` (complex poles and their classes
 ``integrator`` / ``stable`` / ``unstable``). The axes keep equal scales in the terminal: a
 braille dot is about as wide as it is high (a character cell is 2 x 4 dots and about twice as
 high as wide), so the span of each axis follows the plot's size in dots.

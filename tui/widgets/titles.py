@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from textual_plotext import PlotextPlot
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 
 AXIS_COLUMNS = 10
 """Columns of a plot that are not canvas: the y tick labels (up to 8, ``-25123.8``), the axis

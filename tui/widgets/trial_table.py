@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from rich.text import Text
 
-from lim.core.usertext import clean
+from lim.core.base.usertext import clean
 
 TRIAL_COLUMNS = [
     ("id", "id", None),

@@ -1,0 +1,21 @@
+"""Names of inputs, outputs and channels, and the combined channel's name."""
+
+from __future__ import annotations
+
+import re
+
+from lim.core.base.errors import BadInput
+
+COMBINED = "both"
+"""The channel whose trials vary every input at once (validation of the merged model)."""
+
+NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
+"""Input, output and channel names: identifiers (they become CLI values and TOML keys)."""
+
+
+def check_name(kind: str, name: object) -> str:
+    """``name`` if it is an identifier, else :class:`BadInput` naming ``kind``."""
+    if not isinstance(name, str) or not NAME.match(name):
+        raise BadInput(f"{kind}: expected a name of letters, digits and _ (not starting with a "
+                       f"digit), got {name!r}")
+    return name

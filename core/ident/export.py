@@ -1,0 +1,201 @@
+"""Export a :class:`~lim.core.ident.model.LimModel` for MPC: JSON, MATLAB ``.mat`` and ``.npz``.
+
+Every format holds the discrete form (``A``, ``B``, ``C``, ``D``, ``Ts`` [s]), the continuous
+form (``Ac``, ``Bc``; ``C`` and ``D`` are unchanged) when it exists, the operating point, input
+and output names and units, the input map (how the model's inputs follow from the plant's:
+what an MPC must evaluate or invert, :mod:`lim.core.ident.input_map`), the exact integrator states,
+which outputs the model fits, how it was identified, its model checks, and the provenance
+(campaign, trial ids, plant name and hash, options, software version). Files are written
+atomically: a temporary file in the target folder,
+then ``os.replace``, so a failure never leaves a half-written model.
+
+- JSON: :func:`model_to_dict` / :func:`model_from_dict`; floats are written with ``repr``, so a
+  re-import gives the matrices back bit for bit (:func:`load_json`).
+- ``.mat`` (``scipy.io.savemat``): ``A B C D Ts`` as MATLAB's ``ss(A,B,C,D,Ts)`` takes them,
+  ``Ac Bc``, cell arrays ``InputName OutputName InputUnit OutputUnit``, struct
+  ``OperatingPoint`` and the provenance as a JSON string ``Provenance``. In MATLAB:
+  ``m = load('lim-model.mat'); sys = ss(m.A, m.B, m.C, m.D, m.Ts, 'InputName', m.InputName,
+  'OutputName', m.OutputName)``.
+- ``.npz``: the same arrays and a ``meta`` JSON string (:func:`load_npz`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import scipy.io
+
+from lim.core.base.errors import BadInput, LimError
+from lim.core.base.output_file import check_output, write_atomic
+from lim.core.ident.input_map import InputMap
+from lim.core.ident.model import LimModel
+
+FORMAT = "lim-model"
+FORMAT_VERSION = 2
+"""2: input map, integrator states, excited outputs, channel, identification and checks."""
+FORMATS = ("json", "mat", "npz")
+
+
+def _continuous(model: LimModel) -> tuple[dict | None, str | None]:
+    try:
+        ac, bc = model.continuous()
+    except LimError as exc:
+        return None, str(exc)
+    return {"A": ac.tolist(), "B": bc.tolist(), "C": model.C.tolist(),
+            "D": model.D.tolist()}, None
+
+
+def model_to_dict(model: LimModel) -> dict:
+    """JSON-serialisable form of a model (discrete and continuous forms, names, provenance)."""
+    for name in ("A", "B", "C", "D"):
+        if not np.all(np.isfinite(getattr(model, name))):
+            raise LimError(f"model matrix {name} has NaN or inf: refusing to export it")
+    cont, why = _continuous(model)
+    return {
+        "format": FORMAT, "format_version": FORMAT_VERSION,
+        "ts_s": float(model.ts_s), "order": model.order,
+        "A": model.A.tolist(), "B": model.B.tolist(), "C": model.C.tolist(),
+        "D": model.D.tolist(),
+        "continuous": cont, "continuous_error": why,
+        "input_names": list(model.input_names), "input_units": list(model.input_units),
+        "output_names": list(model.output_names), "output_units": list(model.output_units),
+        "operating_point": model.operating_point, "provenance": model.provenance,
+        "input_map": None if model.input_map is None else model.input_map.to_dict(),
+        "integrator_states": list(model.integrator_states), "excited": list(model.excited),
+        "channel": model.channel, "identification": model.identification,
+        "checks": model.checks,
+    }
+
+
+def model_from_dict(d: dict) -> LimModel:
+    """Inverse of :func:`model_to_dict`.
+
+    Raises
+    ------
+    BadInput
+        Not a lim model, a newer format version, or a missing key.
+    """
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise BadInput("not a lim model (missing \"format\": \"lim-model\")")
+    if d.get("format_version", 0) > FORMAT_VERSION:
+        raise BadInput(f"lim model format version {d['format_version']} is newer than this "
+                       f"lim reads ({FORMAT_VERSION}); upgrade lim")
+    try:
+        n = int(d["order"])
+        return LimModel(
+            A=np.array(d["A"], dtype=float).reshape(n, n),
+            B=np.array(d["B"], dtype=float).reshape(n, len(d["input_names"])),
+            C=np.array(d["C"], dtype=float).reshape(len(d["output_names"]), n),
+            D=np.array(d["D"], dtype=float).reshape(len(d["output_names"]),
+                                                    len(d["input_names"])),
+            ts_s=float(d["ts_s"]), input_names=tuple(d["input_names"]),
+            input_units=tuple(d["input_units"]), output_names=tuple(d["output_names"]),
+            output_units=tuple(d["output_units"]), operating_point=dict(d["operating_point"]),
+            provenance=dict(d["provenance"]),
+            input_map=None if not d.get("input_map") else InputMap.from_dict(d["input_map"]),
+            integrator_states=tuple(d.get("integrator_states") or ()),
+            excited=tuple(d.get("excited") or ()), channel=d.get("channel"),
+            identification=dict(d.get("identification") or {}),
+            checks=dict(d.get("checks") or {}))
+    except KeyError as exc:
+        raise BadInput(f"lim model is missing the key {exc.args[0]!r}") from None
+
+
+# ---------------------------------------------------------------- writing
+
+def _arrays(model: LimModel) -> dict[str, np.ndarray]:
+    out = {"A": model.A, "B": model.B, "C": model.C, "D": model.D,
+           "Ts": np.array(float(model.ts_s))}
+    try:
+        out["Ac"], out["Bc"] = model.continuous()
+    except LimError:
+        pass
+    return out
+
+
+def export_json(model: LimModel, path: str | os.PathLike) -> Path:
+    """Write the model as JSON (exact float round trip)."""
+    text = json.dumps(model_to_dict(model), indent=1, allow_nan=False)
+    return write_atomic(path, lambda f: f.write(text.encode()))
+
+
+def export_mat(model: LimModel, path: str | os.PathLike) -> Path:
+    """Write a MATLAB ``.mat`` (v5) file with what ``ss(A, B, C, D, Ts)`` needs, and more."""
+    d = model_to_dict(model)
+
+    def cell(values):
+        return np.array(list(values), dtype=object).reshape(-1, 1)
+
+    content = dict(_arrays(model))
+    content.update(InputName=cell(model.input_names), OutputName=cell(model.output_names),
+                   InputUnit=cell(model.input_units), OutputUnit=cell(model.output_units),
+                   OperatingPoint={k: float(v) for k, v in model.operating_point.items()},
+                   Provenance=json.dumps(d["provenance"]),
+                   InputMap=json.dumps(d["input_map"]),
+                   IntegratorStates=np.array(model.integrator_states, dtype=float),
+                   Checks=json.dumps(d["checks"]),
+                   ContinuousError=d["continuous_error"] or "")
+    return write_atomic(path, lambda f: scipy.io.savemat(f, content, oned_as="column"))
+
+
+def export_npz(model: LimModel, path: str | os.PathLike) -> Path:
+    """Write an ``.npz`` with the arrays and a ``meta`` JSON string (:func:`load_npz`)."""
+    meta = json.dumps(model_to_dict(model), allow_nan=False)
+    arrays = _arrays(model)
+    return write_atomic(path, lambda f: np.savez(f, meta=np.array(meta), **arrays))
+
+
+def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None,
+           overwrite: bool = False, protected: Iterable[str | os.PathLike] = ()) -> Path:
+    """Write in ``fmt`` (``json``, ``mat``, ``npz``; default from the file's suffix).
+
+    ``protected`` are the databases the caller works on (never written over, nor their
+    ``-wal``/``-shm``: :func:`lim.core.base.output_file.check_output`).
+
+    Raises
+    ------
+    BadInput
+        ``path`` is a directory, exists (without ``overwrite``), is a database or its
+        companion, or its suffix names another format than ``fmt``; the format is unknown.
+    """
+    target = Path(path)
+    if target.is_dir() or not target.name:
+        raise BadInput(f"-o: {str(path)!r} is a directory, give a file name")
+    suffix = target.suffix.lstrip(".").lower()
+    fmt = fmt or suffix
+    writers = {"json": export_json, "mat": export_mat, "npz": export_npz}
+    if fmt not in writers:
+        raise BadInput(f"--format: unknown format {fmt!r} (expected one of "
+                       f"{', '.join(FORMATS)})")
+    if suffix in writers and suffix != fmt:
+        raise BadInput(f"-o: {target.name!r} names a .{suffix} file but the format is {fmt}; "
+                       f"name it .{fmt}")
+    check_output(path, overwrite=overwrite, protected=protected, label="-o")
+    return writers[fmt](model, path)
+
+
+# ---------------------------------------------------------------- reading
+
+def load_json(path: str | os.PathLike) -> LimModel:
+    """Read a model written by :func:`export_json`."""
+    try:
+        d = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise BadInput(f"model file {str(path)!r} does not exist") from None
+    except json.JSONDecodeError as exc:
+        raise BadInput(f"{path}: line {exc.lineno} column {exc.colno}: not valid JSON "
+                       f"({exc.msg})") from None
+    return model_from_dict(d)
+
+
+def load_npz(path: str | os.PathLike) -> LimModel:
+    """Read a model written by :func:`export_npz`."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return model_from_dict(json.loads(str(z["meta"])))
+    except FileNotFoundError:
+        raise BadInput(f"model file {str(path)!r} does not exist") from None

@@ -1,0 +1,331 @@
+"""Identification of one channel from its approved trials (SPEC sections 2 and 4).
+
+Pipeline of :func:`identify_channel_model`:
+
+1. **Input map** (:mod:`lim.core.ident.input_map`) of every trial at its simulation step: the
+   model's inputs from the plant's command deviations and, where recorded, the inputs the
+   actuators achieved (the channel's preset, e.g. the ship's set-point pair
+   ``[dn, dn^2 / (2 n0)]`` or its achieved pod angle).
+2. **Decimation** (:func:`decimate`) from the simulation step ``dt_s`` to the identification
+   sample time ``ts_s`` (an integer ratio ``q``):
+
+   - inputs are piecewise-constant holds, so each identification sample is the mean of the
+     input over its hold interval ``[k ts, (k+1) ts)`` (the zero-order-hold equivalent; exact when
+     the holds change on multiples of ``ts``, the boxcar is the anti-aliasing filter);
+   - outputs go through a zero-phase FIR low-pass (``scipy.signal.firwin``, Hamming window,
+     ``8 q + 1`` taps, cutoff 0.8 of the new Nyquist frequency, unit gain at 0 Hz), with the
+     signal extended at both ends by odd reflection, then every ``q``-th sample is kept. A
+     symmetric kernel of unit DC gain with odd-reflected ends passes a ramp unchanged, so an
+     integrating output keeps its trend up to the last sample (no detrending, no edge droop).
+
+3. **Outputs fitted**: those the plant declares the channel drives (not in
+   :attr:`~lim.core.plant.info.ChannelInfo.not_excited`), of which those whose RMS over the
+   channel's trials stays within ``excitation_factor`` times their noise floor are not excited
+   either (:func:`excited_outputs`); a not-excited output's ``C`` row is zero and its checks
+   ``None``.
+4. **Hold-out split** (:func:`holdout_split`): every ``holdout_every``-th trial by id is held
+   out for the model checks, never used to estimate.
+5. **Estimation** on the rest, by one of two methods:
+
+   - ``"structured"`` (the default for a plant whose outputs integrate): exact integrators
+     with the plant's known kinematic coupling, stable rate dynamics by parametrisation,
+     estimated on the multi-trial simulation error from rest
+     (:mod:`lim.core.ident.structured`), the order chosen by the hold-out k-step fit;
+   - ``"subspace"``: black-box multi-trial MOESP/N4SID/CVA (:mod:`lim.core.ident.subspace`), the
+     order from the singular values, initial states estimated, optional prediction-error
+     refinement; nothing makes its poles stable or its integrators exact (its pole report
+     says so).
+
+   Trials that start at rest (every simulated trial; a measured one whose first samples show
+     no motion, :func:`at_rest`) are estimated from ``x0 = 0``; others get their initial state
+     estimated (``x0="auto"``, the choice reported).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from lim.core.base.errors import BadInput, LimError
+from lim.core.ident import subspace
+from lim.core.ident.checks import check_horizons
+from lim.core.ident.data import ChannelTrial, decimation_factor, model_data
+from lim.core.ident.input_map import InputMap, channel_map
+from lim.core.ident.model import LimModel
+from lim.core.ident.structured import MAX_RATE_ORDER, Kinematics
+from lim.core.ident.structured import identify_channel as fit_channel
+from lim.core.plant.info import PlantInfo
+
+DEFAULT_NOISE_FLOOR = (1e-3, 1e-3, 1e-3)
+"""Noise floor of the three output deviations (output units) for the not-excited rule."""
+
+METHODS = ("structured", "subspace")
+X0_POLICIES = ("auto", "zero", "estimate")
+
+def check_options(duration_s: float, dt_s: float, ts_s: float = 1.0, horizon: int = 20,
+                  order: int | None = None, holdout_every: int = 5, method: str = "structured",
+                  n_outputs: int = 3, subspace_method: str = "moesp",
+                  horizons_s: Sequence[float] | None = (10.0, 30.0, 60.0),
+                  window_s: float = 60.0) -> None:
+    """Refuse identification options no data set of such trials could satisfy.
+
+    What can be known before any trial exists: ``ts_s`` a whole multiple of ``dt_s`` and
+    short enough for the trials, check horizons that fit in a trial, a valid hold-out rule
+    and method, subspace settings (``horizon``: at least one Hankel column per trial;
+    ``subspace_method``) whatever the method, and an order the method allows. Used by
+    ``lim-core batch`` before it sweeps, so a bad setting never costs a campaign.
+
+    Raises
+    ------
+    BadInput
+        Naming the option (``ts_s``, ``horizons``, ``horizon``, ``order``,
+        ``holdout_every``, ``method``).
+    """
+    if method not in METHODS:
+        raise BadInput(f"method: unknown {method!r} (expected one of {', '.join(METHODS)})")
+    q = decimation_factor(dt_s, ts_s)
+    n_samples = int(round(duration_s / dt_s)) + 1
+    if 8 * q + 1 > n_samples:
+        raise BadInput(f"ts_s: {ts_s:g} s is too long for {duration_s:g}-s trials (at most "
+                       f"{dt_s * ((n_samples - 1) // 8):g} s)")
+    if int(holdout_every) != holdout_every or holdout_every < 0 or holdout_every == 1:
+        raise BadInput(f"holdout_every: must be 0 (none) or a whole number >= 2, got "
+                       f"{holdout_every!r}")
+    # the subspace settings are checked whatever the method: a config may carry them
+    m_samples = (n_samples - 1) // q + 1
+    if int(horizon) != horizon or horizon < 2:
+        raise BadInput(f"horizon: must be a whole number >= 2, got {horizon!r}")
+    if m_samples < 2 * horizon:
+        raise BadInput(f"horizon: {horizon} needs trials of at least {2 * horizon} samples at "
+                       f"ts {ts_s:g} s; {duration_s:g}-s trials give {m_samples}")
+    if subspace_method not in subspace.METHODS:
+        raise BadInput(f"subspace_method: unknown {subspace_method!r} (expected one of "
+                       f"{', '.join(subspace.METHODS)})")
+    if horizons_s is not None:
+        check_horizons(horizons_s, ts_s, duration_s, window_s)
+    if method == "structured":
+        if order is not None and (int(order) != order or not 1 <= order <= MAX_RATE_ORDER):
+            raise BadInput(f"order: the rate order must be a whole number from 1 to "
+                           f"{MAX_RATE_ORDER}, got {order!r}")
+        return
+    nmax = subspace.max_order(horizon, n_outputs)
+    if order is not None and (int(order) != order or not 1 <= order <= nmax):
+        raise BadInput(f"order: must be a whole number from 1 to {nmax} (max order = "
+                       f"(horizon - 1) x outputs for horizon {horizon}), got {order!r}")
+
+
+# ---------------------------------------------------------------- split, excitation, fit
+
+def holdout_split(trial_ids: Sequence, holdout_every: int = 5) -> tuple[list, list]:
+    """Deterministic hold-out split by trial id (see the module docstring).
+
+    Returns
+    -------
+    estimation_ids, holdout_ids : list
+    """
+    ids = sorted(trial_ids)
+    if len(set(ids)) != len(ids):
+        raise BadInput("trial ids must be unique for the hold-out split")
+    if int(holdout_every) != holdout_every or holdout_every < 0 or holdout_every == 1:
+        raise BadInput(f"holdout_every: must be 0 (none) or a whole number >= 2, got "
+                       f"{holdout_every!r}")
+    if holdout_every == 0:
+        return ids, []
+    if len(ids) < 2:
+        raise BadInput(f"a hold-out split needs at least 2 approved trials, got {len(ids)} "
+                       "(use --holdout-every 0 to validate on the estimation trials)")
+    held = [t for i, t in enumerate(ids) if i % holdout_every == holdout_every - 1]
+    if not held:
+        held = [ids[-1]]
+    return [t for t in ids if t not in held], held
+
+
+def excited_outputs(dys: Sequence[np.ndarray], noise_floor: Sequence[float],
+                    excitation_factor: float = 3.0) -> tuple[bool, ...]:
+    """Which outputs the channel excites: RMS over all trials above ``factor * floor``.
+
+    Parameters
+    ----------
+    dys : sequence of ndarray, each shape (K_i, p)
+    noise_floor : sequence of float, length p
+        Per output, in its unit.
+    """
+    total = sum(np.sum(np.square(y), axis=0) for y in dys)
+    count = sum(y.shape[0] for y in dys)
+    rms = np.sqrt(total / count)
+    floor = np.asarray(noise_floor, dtype=float)
+    if floor.shape != rms.shape:
+        raise BadInput(f"noise floor needs {rms.size} values, got {floor.size}")
+    return tuple(bool(r > excitation_factor * f) for r, f in zip(rms, floor, strict=True))
+
+
+# ---------------------------------------------------------------- the channel
+
+def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, channel: str,
+                           *, dt_s: float = 0.1, ts_s: float = 1.0, method: str | None = None,
+                           input_map: str | InputMap | None = None, order: int | None = None,
+                           horizon: int = 20, subspace_method: str = "moesp",
+                           order_rule: str = "gap", refine: bool = False,
+                           holdout_every: int = 5, not_excited: Sequence[str] | None = None,
+                           noise_floor: Sequence[float] = DEFAULT_NOISE_FLOOR,
+                           excitation_factor: float = 3.0, x0: str = "auto",
+                           score_horizon_s: float = 60.0, max_nfev: int | None = None,
+                           drift: bool = False, highpass_s: float | None = None) -> LimModel:
+    """Identify a channel's model from its approved trials.
+
+    Parameters
+    ----------
+    trials : sequence of ChannelTrial
+        The channel's approved trials at step ``dt_s``.
+    plant : PlantInfo
+        Names, units, the channel's defaults, the kinematic coupling.
+    channel : str
+        The channel (an input of ``plant``).
+    dt_s, ts_s : float
+        Trial step and identification sample time [s]; ``ts_s`` a whole multiple of ``dt_s``.
+    method : {"structured", "subspace"}, optional
+        Default: ``structured``.
+    input_map : str or InputMap, optional
+        A preset (``identity``, ``thrust``, ``pair``, ``actuated``) or a map; default the
+        channel's declaration.
+    order : int, optional
+        Manual order (structured: of the rate dynamics; subspace: of the whole model);
+        default automatic.
+    horizon, subspace_method, order_rule, refine
+        Of the subspace method (:func:`lim.core.ident.subspace.identify`).
+    holdout_every : int
+        See :func:`holdout_split`.
+    not_excited : sequence of str, optional
+        Outputs not to fit (default: the channel's declaration); the data-driven rule
+        (``noise_floor``, ``excitation_factor``) drops the others that stay at noise level.
+    x0 : {"auto", "zero", "estimate"}
+        Initial states in estimation: from the trials' rest test (auto), zero for every trial,
+        or estimated for every trial.
+    score_horizon_s : float
+        Prediction horizon of the automatic order's score (structured) [s].
+    drift : bool
+        Structured method: estimate a constant drift rate per trial and output (a current or
+        a mean wind moves the positions at a constant rate whatever the inputs do) as a
+        nuisance, so it is not fitted into the dynamics; trials of equal length.
+    highpass_s : float, optional
+        Structured method: weight the simulation error by a first-order high-pass of this
+        time constant [s], input and output prefiltered alike
+        (:func:`lim.core.ident.structured.highpass`): for measured trials whose integrating outputs
+        accumulate a slow disturbance (gusts, a reference speed slightly off); default none.
+
+    Returns
+    -------
+    LimModel
+        All plant outputs (not-excited rows zero), ``identification`` filled.
+
+    Raises
+    ------
+    BadInput
+        No trials, bad options, a forced ``x0="zero"`` on a trial that is not at rest.
+    LimError
+        No output excited above its noise floor.
+    """
+    t_start = time.perf_counter()
+    info = plant.channel(channel)
+    method = method or "structured"
+    if method not in METHODS:
+        raise BadInput(f"method: unknown {method!r} (expected one of {', '.join(METHODS)})")
+    if x0 not in X0_POLICIES:
+        raise BadInput(f"x0: expected one of {', '.join(X0_POLICIES)}, got {x0!r}")
+    if not trials:
+        raise BadInput(f"channel: no approved trials for channel {channel}")
+    shortest_s = dt_s * (min(len(t.dy) for t in trials) - 1)
+    check_options(shortest_s, dt_s, ts_s, horizon, order, holdout_every, method,
+                  len(plant.outputs), subspace_method, horizons_s=None)
+    inp = plant.input(channel)
+    imap = input_map if isinstance(input_map, InputMap) else channel_map(
+        input_map or info.input_map, channel, inp.operating, plant.input_names, inp.unit)
+    est_ids, held_ids = holdout_split([t.trial_id for t in trials], holdout_every)
+    by_id = {t.trial_id: t for t in trials}
+    if x0 == "zero":
+        moving = [t.trial_id for t in trials if not t.at_rest]
+        if moving:
+            raise BadInput(f"x0: zero was forced, but trial {moving[0]} does not start at rest")
+    rest_flags = {t.trial_id: (False if x0 == "estimate" else t.at_rest) for t in trials}
+    vs, ys = model_data([by_id[i] for i in est_ids], imap, dt_s, ts_s)
+    p = len(plant.outputs)
+    skip = set(info.not_excited if not_excited is None else not_excited)
+    unknown = sorted(skip - set(plant.output_names))
+    if unknown:
+        raise BadInput(f"not_excited: unknown output {unknown[0]!r} "
+                       f"(outputs: {', '.join(plant.output_names)})")
+    if skip >= set(plant.output_names):
+        raise BadInput(f"not_excited: leaves no output of {', '.join(plant.output_names)} "
+                       "to fit")
+    by_data = excited_outputs(ys, noise_floor, excitation_factor)
+    excited = tuple(bool(e) and o not in skip
+                    for o, e in zip(plant.output_names, by_data, strict=True))
+    if not any(excited):
+        raise LimError(f"channel {channel} excites no output above its noise floor "
+                       f"({excitation_factor:g} x {list(noise_floor)}) that it is declared "
+                       "to drive: nothing to identify")
+    cols = [j for j in range(p) if excited[j]]
+    rest = [rest_flags[i] for i in est_ids]
+    record = {"method": method, "channel": channel, "estimation_ids": list(est_ids),
+              "holdout_ids": list(held_ids), "input_map": imap.to_dict(),
+              "x0": x0, "x0_estimated_ids": [i for i, r in zip(est_ids, rest, strict=True)
+                                             if not r],
+              "options": {"dt_s": dt_s, "ts_s": ts_s, "order": order, "holdout_every":
+                          holdout_every, "not_excited": sorted(skip), "drift": bool(drift),
+                          "highpass_s": None if highpass_s is None else float(highpass_s)}}
+    if drift and method != "structured":
+        raise BadInput("drift: the per-trial drift is estimated by the structured method only")
+    if highpass_s is not None and method != "structured":
+        raise BadInput("highpass_s: the prefiltered error is the structured method's only")
+    if method == "structured":
+        model = _structured(vs, [y[:, cols] for y in ys], plant, cols, excited, ts_s, order,
+                            rest, score_horizon_s, record, max_nfev, drift, highpass_s)
+    else:
+        model = _subspace(vs, [y[:, cols] for y in ys], p, cols, excited, ts_s, order,
+                          horizon, subspace_method, order_rule, refine, rest, record, max_nfev)
+    record["timings"]["total"] = time.perf_counter() - t_start
+    return LimModel(model[0], model[1], model[2], model[3], ts_s,
+                    output_names=plant.output_names, output_units=plant.output_units,
+                    input_map=imap, integrator_states=model[4], excited=excited,
+                    channel=channel, identification=record)
+
+
+def _structured(vs, ys, plant, cols, excited, ts_s, order, rest, score_horizon_s, record,
+                max_nfev, drift=False, highpass_s=None):
+
+    names = [plant.output_names[j] for j in cols]
+    kin = Kinematics.of(names, plant.coupling, ts_s)
+    sm = fit_channel(vs, ys, kin, ts_s, order=order, horizon_s=score_horizon_s,
+                     max_nfev=max_nfev or 200, at_rest=rest, drift=drift,
+                     highpass_s=highpass_s)
+    p, n = len(plant.outputs), sm.A.shape[0]
+    C = np.zeros((p, n))
+    C[cols] = sm.C
+    record.update(order=int(sm.rate.order), order_reason=sm.order_reason,
+                  rate_poles=[[float(z.real), float(z.imag)] for z in
+                              np.asarray(sm.info.get("rate_poles", []), dtype=complex)],
+                  order_scan=sm.info.get("order_scan"), timings=dict(sm.timings),
+                  cost=sm.cost)
+    return sm.A, sm.B, C, np.zeros((p, sm.B.shape[1])), tuple(range(kin.p))
+
+
+def _subspace(vs, ys, p, cols, excited, ts_s, order, horizon, method, order_rule, refine,
+              rest, record, max_nfev):
+    t0 = time.perf_counter()
+    res = subspace.identify(vs, ys, order=order, horizon=horizon, method=method,
+                            order_rule=order_rule)
+    t_sub = time.perf_counter() - t0
+    if refine:
+        res = subspace.refine_model(res, vs, ys, max_nfev)
+    C = np.zeros((p, res.order))
+    C[cols] = res.C
+    D = np.zeros((p, res.B.shape[1]))
+    D[cols] = res.D
+    record.update(order=int(res.order), order_reason=res.order_reason,
+                  singular_values=[float(v) for v in res.singular_values],
+                  refined=res.refined, horizon=int(res.horizon), subspace_method=method,
+                  timings={"subspace": t_sub, "refinement": time.perf_counter() - t0 - t_sub},
+                  cost=res.cost, note="initial states estimated on every trial")
+    return res.A, res.B, C, D, ()

@@ -1,0 +1,314 @@
+"""The whole pipeline headless (``lim-core batch``): sweep, approve, identify, merge, validate,
+export.
+
+1. Sweep each channel's grid (default: the plant's declared grid, the paper's Table 1 for the
+   built-in ship) and the combined validation trials (every input varies), screened and
+   stored; resumable like any sweep.
+2. Approve the trials that passed screening, recorded as decisions of reviewer ``auto``, unless
+   ``require_decisions``: then only the analyst's decisions count. A trial an analyst has
+   already decided is never touched.
+3. Identify each channel from the campaign's approved trials (hold-out split inside), merge the
+   SIMO models into the MIMO LIM, validate it on the held-out and combined trials, export JSON.
+4. When the plant declares scheduled inputs and ``validation.refine_seeds`` > 0: refine the
+   merged LIM on more combined trials (:mod:`lim.core.ident.coupled`), validate it on the same
+   combined trials as the plain merge, export it beside (``-coupled`` added to the name).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from lim.core.base.errors import BadInput
+from lim.core.base.names import COMBINED
+from lim.core.base.output_file import check_output
+from lim.core.base.resources import check_sweep
+from lim.core.base.trial import InputDesign, TrialSpec
+from lim.core.ident.data import decimation_factor
+from lim.core.ident.identification import check_options
+from lim.core.pipeline.batch_config import BatchConfig
+from lim.core.pipeline.workflow import (
+    ValidationReport,
+    export_model,
+    identify_trials,
+    merge_models,
+    operating_point_of,
+    validate_model,
+)
+from lim.core.plant import load_plant, ref_with
+from lim.core.screening.screen import load_criteria
+from lim.core.study.sweep import CellSummary, SweepGrid, acceptance_map, run_sweep
+
+AUTO_REVIEWER = "auto"
+
+VALIDATION_SEED_OFFSET = 1_000_000
+"""Combined trials draw seeds from here on, so their input sequences never repeat those of
+the channel trials the models are estimated from (same seed, same stream, per input)."""
+
+REFINE_SEED_OFFSET = 2_000_000
+"""The combined trials that refine the merged LIM (:mod:`lim.core.ident.coupled`) draw seeds from
+here on: disjoint from the channel trials and from the combined trials that validate."""
+
+REFINE = "refine"
+"""Key of the refining combined trials in :func:`campaign_specs`."""
+
+
+@dataclass
+class BatchResult:
+    """What a batch run produced (ids refer to the store)."""
+    cells: list[CellSummary]
+    models: dict
+    """Per channel: {model_id, order, fit, trials_used}; ``mimo``: {model_id, order, fit}."""
+    validation: ValidationReport
+    model_path: str
+    auto_approved: int
+    elapsed_s: float
+    coupled_path: str | None = None
+    """The refined model's file, when the batch refined the merge."""
+
+
+def campaign_specs(config: BatchConfig) -> dict[str, list[TrialSpec]]:
+    """The trials of the campaign per channel, and the combined ones."""
+    specs = {}
+    for channel, grid in config.channels.items():
+        specs[channel] = SweepGrid(channel, grid.stds, grid.periods_s, config.seeds,
+                                   grid.duration_s, config.dt_s, config.signal,
+                                   config.first_seed).specs()
+    v = config.validation
+    designs = tuple(InputDesign(inp, v.stds[inp], v.periods_s[inp], config.signal)
+                    for inp in v.stds)
+    specs[COMBINED] = [] if not designs else [
+        TrialSpec(COMBINED, designs, config.first_seed + VALIDATION_SEED_OFFSET + k,
+                  v.duration_s, config.dt_s) for k in range(v.seeds)]
+    specs[REFINE] = [] if not designs else [
+        TrialSpec(COMBINED, designs, config.first_seed + REFINE_SEED_OFFSET + k,
+                  v.duration_s, config.dt_s) for k in range(v.refine_seeds)]
+    return specs
+
+
+def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool = False,
+                plant=None) -> dict[str, list[TrialSpec]]:
+    """Every setting that can be checked before anything runs; returns the campaign's specs.
+
+    ``plant`` is the :class:`~lim.core.plant.info.PlantInfo` the campaign runs on (default:
+    the built-in plant's).
+
+    Raises
+    ------
+    BadInput
+        A grid or validation design the trials reject (period shorter than dt, duration not a
+        multiple of dt, ...), an identification sample time that is not a multiple of dt, or
+        an output file in a folder that does not exist.
+    """
+    from pathlib import Path
+
+    try:
+        specs = campaign_specs(config)
+    except BadInput as exc:
+        raise BadInput(f"batch settings: {exc}") from None
+    try:
+        decimation_factor(config.dt_s, config.identification.ts_s)
+    except BadInput as exc:
+        raise BadInput(f"identification.ts_s: {exc}") from None
+    ident = config.identification
+    for channel, grid in config.channels.items():
+        opts = ident.for_channel(channel)
+        try:
+            check_options(grid.duration_s, config.dt_s, opts["ts_s"], opts["horizon"],
+                          opts["order"], opts["holdout_every"], opts["method"],
+                          subspace_method=opts["subspace_method"],
+                          horizons_s=opts["horizons_s"])
+        except BadInput as exc:  # name the config key the option came from
+            key = str(exc).split(":", 1)[0]
+            key = f"{key}.{channel}" if key == "order" else key
+            raise BadInput(f"identification.{key} (channel {channel}): "
+                           f"{str(exc).split(': ', 1)[1]}") from None
+    try:
+        load_criteria(config.criteria_file, plant)
+    except BadInput as exc:
+        raise BadInput(f"criteria.file: {exc}") from None
+    out = Path(config.model_path)
+    if out.is_dir() or not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise BadInput(f"output.model: {config.model_path!r} is not a file in an existing folder")
+    protected = [db_path] if db_path else []
+    check_output(out, overwrite=overwrite, protected=protected, label="output.model")
+    if config.validation.refine_seeds:
+        try:
+            check_output(coupled_path(config.model_path), overwrite=overwrite,
+                         protected=protected, label="output.model")
+        except BadInput as exc:
+            raise BadInput(f"{exc} (the refined model)") from None
+    if config.config_dir is not None and not overwrite:
+        inside = Path(config.config_dir).resolve()
+        if inside not in out.resolve().parents:
+            raise BadInput(f"output.model: {config.model_path!r} leaves the folder of the "
+                           f"config file ({inside}); use --force to write there")
+    n_samples = max((int(round(chan[0].duration_s / chan[0].dt_s)) + 1
+                     for chan in specs.values() if chan), default=1)
+    n_inputs = len(plant.inputs) if plant is not None else 2
+    check_sweep(sum(len(chan) for chan in specs.values()), n_samples, n_inputs,
+                db_path=db_path, what="the batch campaign")
+    return specs
+
+
+def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
+              require_decisions: bool = False, workers: int = 1, overwrite: bool = False,
+              progress: Callable[[str, int, int], None] | None = None) -> BatchResult:
+    """Run the pipeline on ``store``; see the module docstring.
+
+    Parameters
+    ----------
+    store : lim.data.store.Store
+    config : BatchConfig
+    plant_ref : str, optional
+        ``module:factory`` of the plant (default plant when ``None``).
+    require_decisions : bool
+        Use only the analyst's decisions (no auto-approval).
+    workers : int
+        Local worker processes for the sweeps.
+    overwrite : bool
+        Replace an existing model file (and allow one outside the config file's folder).
+    progress : callable(stage, done, total), optional
+
+    Raises
+    ------
+    BadInput
+        Bad settings, or a channel without approved trials.
+    """
+    t0 = time.perf_counter()
+    plant = load_plant(plant_ref)
+    specs = check_batch(config, store.path, overwrite, plant.info())
+    phash = plant.parameter_hash()
+    campaign = store.create_campaign("batch", config.settings(), plant.name, phash)
+    ids: dict[str, list[int]] = {}
+    for channel, chan_specs in specs.items():
+        if not chan_specs:
+            ids[channel] = []
+            continue
+
+        def update(done, total, stage=f"sweep {channel}"):
+            if progress:
+                progress(stage, done, total)
+
+        run_sweep(chan_specs, store, plant_ref=plant_ref, criteria_path=config.criteria_file,
+                  campaign_id=campaign, workers=workers, progress=update)
+        keys = {s.key(phash) for s in chan_specs}
+        ids[channel] = [r["id"] for r in store.list_trials(channel=chan_specs[0].channel)
+                        if r["key"] in keys]
+    mine = {ch: set(chan_ids) for ch, chan_ids in ids.items()}
+    rows = [r for ch in specs if specs[ch]
+            for r in store.list_trials(channel=specs[ch][0].channel) if r["id"] in mine[ch]]
+    approved = 0 if require_decisions else _auto_approve(store, rows)
+    models = {}
+    for channel in config.channels:
+        chosen = [i for i in store.approved_trials(channel) if i in mine[channel]]
+        if not chosen:
+            how = "decide some with lim-tui or lim-core decide" if require_decisions else \
+                "none passed screening: widen the grid or the criteria"
+            raise BadInput(f"no approved trials for channel {channel} ({how})")
+        if progress:
+            progress(f"identify {channel}", 0, 1)
+        ident = identify_trials(store, channel, chosen, campaign_id=campaign,
+                                **config.identification.for_channel(channel))
+        m = ident.model
+        models[channel] = {"model_id": ident.model_id, "order": m.order,
+                           "fit": m.checks["from_rest"]["pooled"], "trials_used": len(chosen),
+                           "order_reason": m.identification.get("order_reason"),
+                           "checks": m.checks}
+    mimo_id, mimo = merge_models(store, {ch: models[ch]["model_id"] for ch in config.channels},
+                                 operating_point=operating_point_of(plant))
+    refine_ids = [i for i in store.approved_trials(COMBINED) if i in mine.get(REFINE, ())]
+    # the plain merge and the refined one are checked on the same combined trials
+    report = validate_model(store, mimo_id, config.identification.horizons_s,
+                            exclude_ids=refine_ids)
+    models["mimo"] = {"model_id": mimo_id, "order": mimo.order, "fit": report.fit,
+                      "combined_trials": len(report.combined_ids),
+                      "checks": report.combined, "holdout": report.holdout}
+    if refine_ids:
+        if progress:
+            progress("refine the merged LIM", 0, 1)
+        cid, coupled = merge_models(store, {ch: models[ch]["model_id"] for ch in
+                                            config.channels},
+                                    operating_point=operating_point_of(plant),
+                                    coupled_trial_ids=sorted(refine_ids))
+        rep = validate_model(store, cid, config.identification.horizons_s)
+        models["mimo_coupled"] = {"model_id": cid, "order": coupled.order, "fit": rep.fit,
+                                  "combined_trials": len(rep.combined_ids),
+                                  "refined_on": len(refine_ids), "checks": rep.combined}
+        cpath = export_model(store, cid, coupled_path(config.model_path), "json",
+                             overwrite=True, allow_unstable=True, via="lim-core batch")
+    else:
+        cpath = None
+    # an unstable model is still written (the report's table marks it, the file too)
+    path = export_model(store, mimo_id, config.model_path, "json", overwrite=True,
+                        allow_unstable=True, via="lim-core batch")
+    return BatchResult(acceptance_map(rows), models, report, path, approved,
+                       time.perf_counter() - t0, cpath)
+
+
+def family_path(model_path: str, point: dict) -> str:
+    """The model file of one operating point of a family: ``lim-model-n6.5.json``."""
+    from pathlib import Path
+
+    p = Path(model_path)
+    tag = "-".join(f"{k}{v:g}" for k, v in sorted(point.items()))
+    return str(p.with_name(f"{p.stem}-{tag}{p.suffix}"))
+
+
+def run_family(store, config: BatchConfig, *, plant_ref: str | None = None,
+               overwrite: bool = False, **options) -> list[tuple[dict, BatchResult]]:
+    """The campaign at each of ``config.operating_points`` (a family of LIMs for gain
+    scheduling): every point its own plant (reference speed from the plant there), trials,
+    models and files (:func:`family_path`); each model carries its point. Every point is
+    checked before the first one runs.
+
+    Raises
+    ------
+    BadInput
+        No operating points, a point the plant refuses (outside its limits or bands), or a
+        model file that exists without ``overwrite``.
+    """
+    runs = check_family(config, store.path, plant_ref, overwrite)
+    return [(point, run_batch(store, cfg, plant_ref=ref, overwrite=overwrite, **options))
+            for point, ref, cfg in runs]
+
+
+def check_family(config: BatchConfig, db_path: str | None, plant_ref: str | None = None,
+                 overwrite: bool = False) -> list[tuple[dict, str | None, BatchConfig]]:
+    """Every point of a family checked (:func:`check_batch` each) before anything runs:
+    ``(point, plant reference, config)`` per point."""
+    from dataclasses import replace
+
+    if not config.operating_points:
+        raise BadInput("operating_points: the config lists none")
+    runs = []
+    for point in config.operating_points:
+        ref = ref_with(plant_ref, point)
+        try:
+            plant = load_plant(ref)
+        except BadInput as exc:
+            raise BadInput(f"campaign.operating_points {point}: {exc}") from None
+        cfg = replace(config, model_path=family_path(config.model_path, point),
+                      operating_points=())
+        check_batch(cfg, db_path, overwrite, plant.info())
+        runs.append((point, ref, cfg))
+    return runs
+
+
+def coupled_path(model_path: str) -> str:
+    """Where the batch writes the refined model: beside the plain one, ``-coupled`` added."""
+    from pathlib import Path
+
+    p = Path(model_path)
+    return str(p.with_name(f"{p.stem}-coupled{p.suffix}"))
+
+
+def _auto_approve(store, rows: list[dict]) -> int:
+    """Approve passing trials with no decision yet, as reviewer ``auto``; returns how many.
+
+    The store checks "no decision yet" in the same transaction as it approves, so a decision
+    an analyst records meanwhile (lim-tui beside the batch) is never overridden.
+    """
+    passing = [r["id"] for r in rows if r["passed"]]
+    return len(store.approve_pending(passing, AUTO_REVIEWER, "batch: passed screening"))

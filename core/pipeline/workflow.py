@@ -1,0 +1,499 @@
+"""The store-backed steps of the method, shared by ``lim-core``, ``lim-core batch`` and ``lim-tui``.
+
+Each function takes an open store (anything with the methods of ``lim.data.Store``; this
+module never imports it) and does one step of the paper's algorithm on what is stored:
+identify a channel from its approved trials, merge channel models into the MIMO LIM, validate
+a model, export it. Every model is judged the way an MPC uses it
+(:func:`lim.core.ident.checks.check_model`: from rest, k steps ahead, poles, held steps against
+the plant when its code can be loaded), and stored with those checks. Nothing here prints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from lim.core.base.errors import BadInput, LimError
+from lim.core.base.names import COMBINED
+from lim.core.base.output_file import check_output
+from lim.core.base.version import __version__
+from lim.core.ident.checks import HORIZONS_S, check_horizons, check_model, headline, pole_report
+from lim.core.ident.coupled import coupled_merge
+from lim.core.ident.data import ChannelTrial, at_rest
+from lim.core.ident.export import export, model_from_dict, model_to_dict
+from lim.core.ident.identification import check_options, holdout_split, identify_channel_model
+from lim.core.ident.model import LimModel, merge
+from lim.core.plant.info import PlantInfo
+from lim.core.plant.stored import plant_info_of, plant_of
+
+
+@dataclass(frozen=True)
+class IdentifiedChannel:
+    """A channel model identified from the store, and the id it was stored under."""
+    model_id: int
+    model: LimModel
+    trial_ids: list[int]
+
+
+@dataclass(frozen=True)
+class TrialSet:
+    """Stored trials ready for identification or validation: one step, one plant."""
+    trials: list[ChannelTrial]
+    dt_s: float
+    plant_name: str | None
+    plant_hash: str | None
+    plant: PlantInfo
+
+
+def load_trials(store, trial_ids: Sequence[int]) -> TrialSet:
+    """Read trials with every input column, the achieved inputs and the rest test.
+
+    Raises
+    ------
+    BadInput
+        No trials; trials with different time steps or from different plants (they cannot
+        form one identification data set: decimation and the model would be wrong).
+    """
+    if not trial_ids:
+        raise BadInput("trials: none given")
+    trials, steps, plants = [], {}, {}
+    for tid in trial_ids:
+        stored = store.get_trial(tid)
+        r = stored.result
+        dt = round(float(r.t_s[1] - r.t_s[0]), 12)
+        steps.setdefault(dt, tid)
+        plants.setdefault(stored.plant_hash, (tid, stored.plant_name, r.du.shape[1]))
+        rest = (True if r.source == "simulated" or r.meta.get("starts_at_rest")
+                else at_rest(r.du, r.dy, dt))  # measured after a steady run-in: at rest
+        trials.append(ChannelTrial(tid, r.du, r.dy, r.ua, rest))
+    if len(steps) > 1:
+        detail = ", ".join(f"{dt:g} s (trial {tid})" for dt, tid in steps.items())
+        raise BadInput(f"trials: those with different time steps cannot be identified "
+                       f"together: {detail}")
+    if len(plants) > 1:
+        detail = ", ".join(f"{name} {h} (trial {tid})" for h, (tid, name, _) in plants.items())
+        raise BadInput(f"trials: those of different plants cannot be identified together: "
+                       f"{detail}")
+    (plant_hash, (_, plant_name, m)), = plants.items()
+    info = plant_info_of(store, plant_hash, plant_name, m)
+    return TrialSet(trials, next(iter(steps)), plant_name, plant_hash, info)
+
+
+def channel_trials(store, channel: str, trial_ids: Sequence[int] | None = None) -> TrialSet:
+    """The channel's approved trials (or ``trial_ids``) as identification takes them."""
+    ids = list(store.approved_trials(channel) if trial_ids is None else trial_ids)
+    if not ids:
+        raise BadInput(f"channel: no approved trials for channel {channel}")
+    data = load_trials(store, ids)
+    data.plant.check_channel(channel, combined=False)
+    return data
+
+
+def operating_point_of(plant) -> dict:
+    """The operating point a LIM is exported with: every input's value, and ``u_mps``.
+
+    ``plant`` is a :class:`~lim.core.plant.Plant` or a :class:`PlantInfo`.
+    """
+    info = plant if isinstance(plant, PlantInfo) else plant.info()
+    return {**{i.name: i.operating for i in info.inputs}, "u_mps": info.speed_mps}
+
+
+# ----------------------------------------------------------------- identify
+
+def identify_channel(store, channel: str, **options) -> IdentifiedChannel:
+    """Identify and store the model of ``channel`` from its approved trials.
+
+    Options are those of :func:`identify_trials`.
+    """
+    return identify_trials(store, channel, None, **options)
+
+
+def identify_trials(store, channel: str, trial_ids: Sequence[int] | None, *,
+                    campaign_id: int | None = None, horizons_s: Sequence[float] | None = None,
+                    **options) -> IdentifiedChannel:
+    """Identify a channel from ``trial_ids`` (default: its approved trials), check the model
+    on the held-out trials (every one when none is held out, labelled so) and store both.
+
+    Parameters
+    ----------
+    store : a store (``lim.data.Store``)
+    channel : str
+        A channel of the trials' plant (the input varied).
+    campaign_id : int, optional
+        Recorded in the model's provenance.
+    horizons_s : sequence of float, optional
+        The k-step horizons of the checks [s], refused unless they fit the trials; default
+        :data:`~lim.core.ident.checks.HORIZONS_S`, those that do not fit skipped with a
+        warning in the checks.
+    **options
+        Of :func:`lim.core.ident.identification.identify_channel_model`: ``method``,
+        ``input_map``, ``order``, ``ts_s``, ``horizon``, ``subspace_method``, ``refine``,
+        ``holdout_every``, ``not_excited``, ``x0``.
+
+    Raises
+    ------
+    BadInput
+        No approved trials for the channel, mixed steps or plants, bad options.
+    """
+    data = channel_trials(store, channel, trial_ids)
+    shortest_s = data.dt_s * (min(len(t.dy) for t in data.trials) - 1) if data.trials else 0.0
+    if data.trials:  # every option, the checks' horizons included, before the work
+        keys = ("ts_s", "horizon", "order", "holdout_every", "method", "subspace_method")
+        check_options(shortest_s, data.dt_s, n_outputs=len(data.plant.outputs),
+                      horizons_s=horizons_s,  # None: the defaults, checked as they apply
+                      **{k: options[k] for k in keys if options.get(k) is not None})
+    model = identify_channel_model(data.trials, data.plant, channel, dt_s=data.dt_s,
+                                   **options)
+    model.operating_point = operating_point_of(data.plant)
+    ids = [int(t.trial_id) for t in data.trials]
+    held = set(model.identification["holdout_ids"])
+    on = "holdout" if held else "estimation"
+    check_on = [t for t in data.trials if t.trial_id in held] or data.trials
+    model.checks = check_model(model, check_on, data.dt_s, plant=plant_of(store,
+                                                                          data.plant_hash),
+                               horizons_s=horizons_s or HORIZONS_S)
+    model.checks["on"] = on
+    model.provenance.update({"campaign_id": campaign_id, "trial_ids": ids,
+                             "dt_s": data.dt_s, "plant_name": data.plant_name,
+                             "plant_hash": data.plant_hash, "software_version": __version__})
+    model_id = store.save_model("simo", channel, model.order, model.ts_s, model_to_dict(model),
+                                options=model.identification.get("options"),
+                                provenance=model.provenance, fit=headline(model.checks))
+    return IdentifiedChannel(model_id, model, ids)
+
+
+# ----------------------------------------------------------------- stored models
+
+def model_from_row(row: dict) -> LimModel:
+    """A stored model (either kind) as a :class:`LimModel`; models stored by lim 0.1 (before
+    the input map and the checks) are read as plain-deviation models."""
+    payload = row["payload"]
+    if isinstance(payload, dict) and payload.get("format"):
+        return model_from_dict(payload)
+    return _legacy_channel_model(payload, row)
+
+
+def _legacy_channel_model(d: dict, row: dict) -> LimModel:
+    try:
+        return LimModel(d["A"], d["B"], d["C"], d["D"], float(d["ts_s"]),
+                        input_names=(d["input_name"],), input_units=(d.get("input_unit", ""),),
+                        output_names=tuple(d["output_names"]),
+                        output_units=tuple(d["output_units"]), excited=tuple(d["excited"]),
+                        channel=row.get("channel"), provenance=row.get("provenance") or {},
+                        identification={"method": "subspace (lim 0.1)",
+                                        "order": d.get("order"),
+                                        "order_reason": d.get("order_reason", ""),
+                                        "estimation_ids": d.get("estimation_ids", []),
+                                        "holdout_ids": d.get("holdout_ids", []),
+                                        "singular_values": d.get("singular_values", [])})
+    except (KeyError, TypeError, ValueError) as exc:
+        raise LimError(f"model {row.get('id')}: a stored model lim cannot read ({exc})"
+                       ) from None
+
+
+def model_from_store(store, model_id: int | None = None) -> tuple[int, LimModel]:
+    """The stored model ``model_id`` (default: the newest MIMO model)."""
+    if model_id is None:
+        row = store.latest_model("mimo")
+        if row is None:
+            raise BadInput("no MIMO model stored: run lim-core merge first")
+    else:
+        row = store.get_model(model_id)
+    return row["id"], model_from_row(row)
+
+
+def mean_fit(fit: dict) -> float | None:
+    """Mean of the non-null fits [%], ``None`` when nothing was fitted."""
+    values = [v for v in fit.values() if v is not None]
+    return sum(values) / len(values) if values else None
+
+
+# ----------------------------------------------------------------- merge
+
+def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
+                 operating_point: dict | None = None,
+                 coupled_trial_ids: Sequence[int] | None = None,
+                 progress: Callable[[str, int, int], None] | None = None
+                 ) -> tuple[int, LimModel]:
+    """Merge the channel models ``{channel: id}`` into the MIMO LIM and store it.
+
+    With ``coupled_trial_ids`` (combined trials), the merge is refined with the plant's
+    scheduled inputs (:func:`lim.core.ident.coupled.coupled_merge`) on those trials; they are
+    recorded in the model's provenance and left out of its combined checks.
+    ``progress(stage, done, total)`` is called as the refinement loads and fits its trials;
+    an exception it raises stops the merge before anything is stored.
+
+    Raises
+    ------
+    BadInput
+        A model is not a channel model, or the models come from different plants; for the
+        refinement: trials that are not combined ones of the same plant, or a plant without
+        scheduled inputs.
+    """
+    rows = {ch: store.get_model(i) for ch, i in model_ids.items()}
+    for ch, row in rows.items():
+        if row["kind"] != "simo" or row["channel"] != ch:
+            raise BadInput(f"model {row['id']}: not a channel model of channel {ch}")
+    hashes = {row["provenance"].get("plant_hash") for row in rows.values()}
+    if len(hashes) > 1:
+        raise BadInput(f"models {sorted(model_ids.values())} come from different plants "
+                       f"({', '.join(sorted(map(str, hashes)))}): identify every channel on "
+                       "one plant")
+    first = next(iter(rows.values()))["provenance"]
+    plant = plant_info_of(store, first.get("plant_hash"), first.get("plant_name"))
+    order = [ch for ch in plant.input_names if ch in rows]
+    models = [model_from_row(rows[ch]) for ch in order]
+    prov = {"simo_model_ids": dict(model_ids), "plant_name": first.get("plant_name"),
+            "plant_hash": first.get("plant_hash"), "campaign_id": first.get("campaign_id")}
+    op = operating_point or operating_point_of(plant)
+    if coupled_trial_ids is not None:
+
+        if reduce_tol is not None:
+            raise BadInput("reduce_tol: the coupled refinement keeps the structure; reduce "
+                           "the plain merge instead")
+        if progress:
+            progress("load the combined trials", 0, len(coupled_trial_ids))
+        data = load_trials(store, list(coupled_trial_ids))
+        if data.plant_hash != first.get("plant_hash"):
+            raise BadInput("coupled_trials: not trials of the models' plant")
+        for t in coupled_trial_ids:
+            if store.get_trial(t).channel != COMBINED:
+                raise BadInput(f"coupled_trials: trial {t} is not a combined trial (every "
+                               "input varies)")
+        model = coupled_merge(models, data.trials, data.dt_s, plant, op, prov,
+                              progress=progress)
+    else:
+        model = merge(models, operating_point=op, provenance=prov, reduce_tol=reduce_tol)
+    model_id = store.save_model("mimo", None, model.order, model.ts_s, model_to_dict(model),
+                                options={"reduce_tol": reduce_tol,
+                                         "coupled": coupled_trial_ids is not None},
+                                provenance=model.provenance)
+    return model_id, model
+
+
+def merge_latest(store, reduce_tol: float | None = None, operating_point: dict | None = None,
+                 coupled: bool = False, coupled_trial_ids: Sequence[int] | None = None
+                 ) -> tuple[int, LimModel]:
+    """Merge the newest channel model of each channel of the newest model's plant.
+
+    ``coupled``: refine it (:func:`merge_models`) on ``coupled_trial_ids``, by default on
+    every other approved combined trial of the plant (by id; the rest stay for the checks).
+    """
+    newest = store.latest_model("simo")
+    if newest is not None:
+        prov = newest["provenance"]
+    else:  # no model yet: name the first channel of the plant the trials are of
+        plants = [p for p in store.list_plants() if p["trials"]]
+        prov = {"plant_hash": plants[0]["hash"] if len(plants) == 1 else None,
+                "plant_name": plants[0]["name"] if len(plants) == 1 else None}
+    plant = plant_info_of(store, prov.get("plant_hash"), prov.get("plant_name"))
+    ids = {}
+    for channel in plant.channel_names:
+        row = store.latest_model("simo", channel)
+        if row is None or row["provenance"].get("plant_hash") != prov.get("plant_hash"):
+            raise BadInput(f"no SIMO model for channel {channel} of plant {plant.name}: run "
+                           f"lim-core identify --channel {channel} first")
+        ids[channel] = row["id"]
+    if coupled and coupled_trial_ids is None:
+        coupled_trial_ids = refinement_trials(store, prov.get("plant_hash"))
+    return merge_models(store, ids, reduce_tol, operating_point,
+                        coupled_trial_ids if coupled else None)
+
+
+def refinement_trials(store, plant_hash: str | None) -> list[int]:
+    """The combined trials a coupled merge is refined on by default: every other approved
+    combined trial of the plant (by id; the rest stay for its checks).
+
+    Raises
+    ------
+    BadInput
+        Fewer than two approved combined trials.
+    """
+    approved = [r["id"] for r in store.list_trials(channel=COMBINED, decision="approve")
+                if r.get("plant_hash") == plant_hash]
+    if len(approved) < 2:
+        raise BadInput(f"coupled: {len(approved)} approved combined trials; the refinement "
+                       "needs some to fit and some to check")
+    return holdout_split(approved, 2)[0]
+
+
+# ----------------------------------------------------------------- validate
+
+@dataclass(frozen=True)
+class ValidationReport:
+    """Model checks of a model: on each channel's held-out trials and on combined trials."""
+    model_id: int
+    holdout: dict
+    """Channel -> the checks on its approved trials held out from estimation."""
+    holdout_on: dict
+    """Channel -> ``"holdout"``, or ``"estimation"`` when nothing was held out."""
+    combined: dict | None
+    """The checks on trials where every input varies; ``None`` when there are none."""
+    combined_ids: list
+    combined_selection: str
+    """``"approved"`` or ``"passed screening"``: which combined trials were used."""
+    output_names: tuple[str, ...] = ()
+    warnings: list = field(default_factory=list)
+
+    @property
+    def fit(self) -> dict:
+        """The headline fit from rest: on combined trials when there are some, else, per
+        output, the mean over the channels that fit it."""
+        if self.combined is not None:
+            return self.combined["from_rest"]["pooled"]
+        per = [c["from_rest"]["pooled"] for c in self.holdout.values()]
+        return {k: _mean([h.get(k) for h in per]) for k in self.output_names}
+
+    @property
+    def stable(self) -> bool:
+        """No unstable pole in any of the checks."""
+        checks = [*self.holdout.values(), *([self.combined] if self.combined else [])]
+        return all(not (c.get("poles") or {}).get("unstable") for c in checks)
+
+
+def _mean(values):
+    values = [v for v in values if v is not None]
+    return sum(values) / len(values) if values else None
+
+
+def combined_trial_ids(store, plant_hash: str | None = None) -> tuple[list[int], str]:
+    """Trials where every input varies (of ``plant_hash`` when given): the approved ones,
+    else those that passed screening."""
+    def mine(rows):
+        return [r["id"] for r in rows if plant_hash is None or r.get("plant_hash") == plant_hash]
+
+    approved = mine(store.list_trials(channel=COMBINED, decision="approve"))
+    if approved:
+        return approved, "approved"
+    return mine(store.list_trials(channel=COMBINED, passed=True)), "passed screening"
+
+
+def validate_model(store, model_id: int | None = None,
+                   horizons_s: Sequence[float] | None = None,
+                   exclude_ids: Sequence[int] = ()) -> ValidationReport:
+    """Check a stored model on each channel's held-out trials and on the combined trials,
+    and store the checks (one validation row per trial set). Horizons (default
+    :data:`~lim.core.ident.checks.HORIZONS_S`) longer than a set's trials are skipped there
+    with a warning; given ones must be multiples of the model's sample time. Combined trials
+    a refined model was fitted on (provenance ``coupled_trial_ids``) and ``exclude_ids`` are
+    left out of the combined checks."""
+    model_id, model = model_from_store(store, model_id)
+    if horizons_s is not None:
+        check_horizons(horizons_s, model.ts_s, float("inf"))
+    horizons_s = horizons_s or HORIZONS_S
+    prov = model.provenance
+    plant = plant_of(store, prov.get("plant_hash"))
+    holdout, holdout_on, warnings = {}, {}, []
+    channels = prov.get("channels") or {}
+    if model.channel is not None:  # a channel model: its own record
+        channels = {model.channel: {"identification": model.identification,
+                                    "excited": list(model.excited)}}
+    for channel, info in channels.items():
+        ident = info.get("identification") or {}
+        held = ident.get("holdout_ids") or []
+        ids = held or ident.get("estimation_ids") or []
+        if not ids:
+            continue
+        data = load_trials(store, ids)
+        checks = check_model(model, data.trials, data.dt_s, plant=plant,
+                             channels=_channel_infos(data.plant, [channel]),
+                             horizons_s=horizons_s)
+        checks = _restrict(checks, info.get("excited"), model.output_names)
+        holdout[channel] = checks
+        holdout_on[channel] = "holdout" if held else "estimation"
+        warnings += checks["warnings"]
+        store.save_validation(model_id, checks, ids, label=f"{holdout_on[channel]} {channel}")
+    combined, ids, how = None, [], ""
+    info_plant = plant_info_of(store, prov.get("plant_hash"), prov.get("plant_name"))
+    if model.channel is None and len(info_plant.inputs) > 1:
+        ids, how = combined_trial_ids(store, prov.get("plant_hash"))
+        skip = set(exclude_ids) | set(prov.get("coupled_trial_ids") or ())
+        ids = [i for i in ids if i not in skip]
+        if ids:
+            data = load_trials(store, ids)
+            combined = check_model(model, data.trials, data.dt_s, plant=plant,
+                                   horizons_s=horizons_s)
+            warnings += combined["warnings"]
+            store.save_validation(model_id, combined, ids, label=f"combined ({how})")
+    return ValidationReport(model_id, holdout, holdout_on, combined, ids, how,
+                            model.output_names, sorted(set(warnings)))
+
+
+def _channel_infos(plant: PlantInfo, channels) -> dict:
+    return {c: plant.channels[c] for c in channels if c in plant.channels}
+
+
+def _restrict(checks: dict, excited, names) -> dict:
+    """A channel's checks of a merged model: the outputs that channel does not drive shown
+    as not excited (their fit says nothing about the channel)."""
+    if excited is None:
+        return checks
+    keep = dict(zip(names, excited, strict=True))
+    out = dict(checks)
+    for key in ("from_rest", "compare_x0_estimated"):
+        out[key] = {k: ({o: (v if keep.get(o) else None) for o, v in part.items()}
+                        if isinstance(part, dict) else part)
+                    for k, part in checks[key].items()}
+    out["kstep"] = {h: {k: {o: (v if keep.get(o) else None) for o, v in part.items()}
+                        for k, part in r.items()} for h, r in checks["kstep"].items()}
+    return out
+
+
+# ----------------------------------------------------------------- export
+
+EXPORT_VIA = "lim-core export"
+"""The program an export is recorded as by default (``via`` of :func:`export_model`)."""
+
+
+def login_name() -> str:
+    """Who is exporting, for the record: the login name, ``unknown`` where there is none."""
+    import getpass
+
+    try:
+        return getpass.getuser() or "unknown"
+    except (KeyError, OSError):  # no login name (some containers)
+        return "unknown"
+
+
+def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
+                 overwrite: bool = False, allow_unstable: bool = False, *,
+                 who: str | None = None, via: str = EXPORT_VIA) -> str:
+    """Write a stored model (default: the newest MIMO) as json, mat or npz; returns the path.
+
+    An existing file is replaced only with ``overwrite``. A model with a pole outside the
+    unit circle is written only with ``allow_unstable``, and then marked in the file
+    (``checks.poles.stable`` false, ``checks.export_warning``). The file written is recorded
+    in the store (:meth:`lim.data.Store.record_export`: who, default :func:`login_name`, and
+    ``via`` the program), right after it is in place.
+
+    Raises
+    ------
+    BadInput
+        ``path`` is the database itself (or its journal), or :func:`lim.core.ident.export.export`
+        refuses it.
+    LimError
+        An unstable model without ``allow_unstable`` (nothing is written).
+    """
+    from pathlib import Path
+
+    target = Path(path).expanduser()
+    check_output(target, overwrite=overwrite, protected=[store.path], label="-o")
+    model_id, model = model_from_store(store, model_id)
+    poles = pole_report(model.A, model.integrator_states or None)
+    if poles["unstable"]:
+        warning = (f"{poles['unstable']} unstable pole(s), spectral radius "
+                   f"{poles['spectral_radius']:.6g}: not fit for an MPC")
+        if not allow_unstable:
+            raise LimError(f"model {model_id}: {warning}; not exported (allow_unstable writes "
+                           "it, marked)")
+        model.checks = {**model.checks, "export_warning": warning,
+                        "poles": {**(model.checks.get("poles") or {}), "stable": False,
+                                  "unstable": poles["unstable"],
+                                  "spectral_radius": poles["spectral_radius"]}}
+    validations = {v["label"]: v["fit"] for v in store.validations(model_id)}
+    if validations:  # the checks of its latest validation on each trial set go with it
+        model.checks = {**model.checks, "validations": validations}
+    written = export(model, target, fmt, overwrite=overwrite, protected=[store.path])
+    store.record_export(model_id, written, fmt or written.suffix.lstrip(".").lower(),
+                        who or login_name(), via)
+    return str(written)

@@ -1,0 +1,30 @@
+"""Plants: the interface a plant implements (:class:`Plant`), what it declares as plain data
+(:class:`PlantInfo` and its parts), how one is found by name and checked
+(:func:`load_plant`), and the plant a store's trials came from.
+
+A plant author imports from here: ``from lim.core.plant import Plant, Variable,
+OperatingPoint, ChannelInfo, CombinedInfo``.
+"""
+
+from lim.core.plant.info import (
+    DEFAULT_STEP_TIMES_S,
+    ChannelInfo,
+    CombinedInfo,
+    InputInfo,
+    OutputInfo,
+    PlantInfo,
+)
+from lim.core.plant.interface import OperatingPoint, Plant, Variable
+from lim.core.plant.loading import (
+    built_in_plants,
+    check_plant,
+    load_plant,
+    plant_ref,
+    ref_with,
+)
+
+__all__ = [
+    "DEFAULT_STEP_TIMES_S", "ChannelInfo", "CombinedInfo", "InputInfo", "OperatingPoint",
+    "OutputInfo", "Plant", "PlantInfo", "Variable", "built_in_plants", "check_plant",
+    "load_plant", "plant_ref", "ref_with",
+]

@@ -1,0 +1,203 @@
+"""Plants found by name or ``module:factory``, rebuilt from a reference with settings, and
+checked before use."""
+
+from __future__ import annotations
+
+import importlib
+import json
+
+import numpy as np
+
+from lim.core.base.errors import BadInput
+from lim.core.plant.interface import OperatingPoint, Plant
+
+BUILT_IN = {
+    "lng_carrier": "lim.core.plants.lng_carrier:LngCarrier",
+    "robot": "lim.core.plants.robot:DiffDriveRobot",
+}
+"""Name -> ``module:factory`` of each built-in plant."""
+
+DEFAULT = "lng_carrier"
+"""The plant used when none is named (and for ``--plant default``)."""
+
+
+def built_in_plants() -> dict[str, str]:
+    """Name -> ``module:factory`` of the built-in plants (:mod:`lim.core.plants`)."""
+    return dict(BUILT_IN)
+
+
+def load_plant(ref: str | None) -> Plant:
+    """Instantiate a plant from a built-in name, ``"module:factory"``, or the default plant
+    for ``None`` (or ``"default"``).
+
+    Built-in names are those of :func:`built_in_plants`; they are checked like any plant.
+    The plant is checked (:func:`check_plant`) before it is returned. Whatever user code
+    does while it is imported, built or checked (raise, ``sys.exit``, ``KeyboardInterrupt``)
+    is bad input naming the plant.
+
+    Raises
+    ------
+    BadInput
+        An unknown name, a malformed reference, the module cannot be imported, the factory
+        is missing, fails, does not return a :class:`Plant`, or the plant is inconsistent.
+    """
+    if isinstance(ref, str) and ref.startswith("{"):
+        return _load_with_settings(ref)
+    built_in = built_in_plants()
+    if ref is None or ref == "default":
+        ref = DEFAULT
+    if isinstance(ref, str) and ref in built_in:
+        return _load_reference(built_in[ref], ref)
+    if not isinstance(ref, str) or ":" not in ref:
+        raise BadInput(f"--plant: expected a built-in plant ({', '.join(built_in)}) or "
+                       f"module:factory, got {ref!r}")
+    return _load_reference(ref, ref)
+
+
+def _load_reference(ref: str, label: str) -> Plant:
+    """The plant of ``module:factory``, checked; errors name ``label`` (what the user gave)."""
+    mod_name, _, attr = ref.partition(":")
+    try:
+        module = importlib.import_module(mod_name)
+    except BaseException as exc:  # noqa: BLE001 - any failure of user code is bad input
+        raise BadInput(f"--plant {label}: cannot import module {mod_name!r}: "
+                       f"{type(exc).__name__}: {exc}") from None
+    factory = getattr(module, attr, None)
+    if factory is None or not callable(factory):
+        raise BadInput(f"--plant {label}: module {mod_name!r} has no factory {attr!r}")
+    try:
+        plant = factory()
+    except BaseException as exc:  # noqa: BLE001
+        raise BadInput(f"--plant {label}: the factory raised {type(exc).__name__}: {exc}"
+                       ) from None
+    if not isinstance(plant, Plant):
+        raise BadInput(f"--plant {label}: returned {type(plant).__name__}, not a lim Plant")
+    return check_plant(plant, label)
+
+
+def plant_ref(base: str | None, parameters: dict | None = None, bands: dict | None = None,
+              operating_point: dict | None = None) -> str | None:
+    """A plant reference with settings: ``base`` (``module:factory`` or ``None``) when there
+    are none, else a JSON document :func:`load_plant` rebuilds the plant from (in worker
+    processes too, and from the store, for the held steps of the model checks)."""
+    settings = {k: v for k, v in (("parameters", parameters), ("bands", bands),
+                                  ("operating_point", operating_point)) if v}
+    if not settings:
+        return base
+    return json.dumps({"plant": base, **settings}, sort_keys=True)
+
+
+def ref_with(ref: str | None, operating_point: dict | None = None) -> str | None:
+    """``ref`` (plain or with settings) with its operating point updated by
+    ``operating_point``."""
+    if isinstance(ref, str) and ref.startswith("{"):
+        try:
+            doc = json.loads(ref)
+        except json.JSONDecodeError as exc:
+            raise BadInput(f"--plant: a reference with settings must be JSON ({exc.msg})"
+                           ) from None
+    else:
+        doc = {"plant": ref}
+    point = {**(doc.get("operating_point") or {}), **(operating_point or {})}
+    return plant_ref(doc.get("plant"), doc.get("parameters"), doc.get("bands"), point)
+
+
+def _load_with_settings(ref: str) -> Plant:
+    try:
+        doc = json.loads(ref)
+    except json.JSONDecodeError as exc:
+        raise BadInput(f"--plant: a reference with settings must be JSON ({exc.msg})") from None
+    unknown = sorted(set(doc) - {"plant", "parameters", "bands", "operating_point"})
+    if not isinstance(doc, dict) or unknown:
+        raise BadInput(f"--plant: unknown settings {unknown}")
+    plant = load_plant(doc.get("plant"))
+    plant = plant.with_parameters(**(doc.get("parameters") or {}))
+    bands = {k: (None if v is None else tuple(v)) for k, v in (doc.get("bands") or {}).items()}
+    plant = plant.with_bands(dict.fromkeys(bands))  # the given bands replace these ...
+    plant = plant.with_operating_point(**(doc.get("operating_point") or {}))
+    plant = plant.with_bands(bands)  # ... checked against the new operating point
+    return check_plant(plant, doc.get("plant") or "default")
+
+
+def check_plant(plant: Plant, label: str | None = None) -> Plant:
+    """Refuse a plant that declares itself inconsistently or whose dynamics misbehave.
+
+    Checked: input and state names (unique), actuator limits (shape, lower <= upper), the
+    operating point (every input, within the limits, a finite speed), parameters (JSON), the
+    initial state, and one evaluation of ``derivatives`` and ``pose`` at the operating point
+    (shapes, finite values).
+
+    Returns
+    -------
+    Plant
+        ``plant`` itself.
+
+    Raises
+    ------
+    BadInput
+        Naming the plant and what is wrong.
+    """
+    where = f"--plant {label}" if label else f"plant {getattr(plant, 'name', '?')!r}"
+    try:
+        _check_declaration(plant)
+    except _PlantProblem as exc:
+        raise BadInput(f"{where}: {exc}") from None
+    except BaseException as exc:  # noqa: BLE001 - user code misbehaving while checked
+        raise BadInput(f"{where}: {type(exc).__name__} while checking the plant: {exc}"
+                       ) from None
+    return plant
+
+
+class _PlantProblem(Exception):
+    pass
+
+
+def _check_declaration(plant: Plant) -> None:
+    names = [v.name for v in plant.inputs]
+    states = [v.name for v in plant.states]
+    if not names or len(set(names)) != len(names):
+        raise _PlantProblem(f"inputs must be named and unique, got {names}")
+    if not states or len(set(states)) != len(states):
+        raise _PlantProblem(f"states must be named and unique, got {states}")
+    m = len(names)
+    lower = np.asarray(plant.input_lower, dtype=float)
+    upper = np.asarray(plant.input_upper, dtype=float)
+    if lower.shape != (m,) or upper.shape != (m,):
+        raise _PlantProblem(f"input_lower and input_upper need shape ({m},), got "
+                            f"{lower.shape} and {upper.shape}")
+    for i, name in enumerate(names):
+        if np.isnan(lower[i]) or np.isnan(upper[i]) or lower[i] > upper[i]:
+            raise _PlantProblem(f"input {name!r}: lower limit {lower[i]:g} is above the "
+                                f"upper limit {upper[i]:g}")
+    op = plant.operating_point
+    if not isinstance(op, OperatingPoint) or set(op.inputs) != set(names):
+        raise _PlantProblem(f"operating_point must be an OperatingPoint with the inputs "
+                            f"{names}, got {op!r}")
+    for i, name in enumerate(names):
+        v = float(op.inputs[name])
+        if not (np.isfinite(v) and lower[i] <= v <= upper[i]):
+            raise _PlantProblem(f"operating point {name} = {v!r} is outside the actuator "
+                                f"limits {lower[i]:g}..{upper[i]:g}")
+    if not np.isfinite(float(op.speed_mps)):
+        raise _PlantProblem(f"operating speed must be finite, got {op.speed_mps!r}")
+    try:
+        json.dumps(plant.parameters(), allow_nan=True)
+    except (TypeError, ValueError) as exc:
+        raise _PlantProblem(f"parameters() must be JSON-serialisable: {exc}") from None
+    s0 = np.asarray(plant.initial_state(), dtype=float)
+    if s0.shape != (len(states),) or not np.all(np.isfinite(s0)):
+        raise _PlantProblem(f"initial_state() must be {len(states)} finite numbers, got "
+                            f"shape {s0.shape}")
+    d = np.asarray(plant.derivatives(s0[None], plant.operating_inputs()[None]), dtype=float)
+    if d.shape != (1, len(states)):
+        raise _PlantProblem(f"derivatives() of 1 state must have shape (1, {len(states)}), "
+                            f"got {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise _PlantProblem("derivatives() is not finite at the operating point")
+    pose = plant.pose(s0[None])
+    if len(pose) != 3 or any(np.shape(a) != (1,) for a in pose):
+        raise _PlantProblem("pose() of 1 state must return x, y, psi of shape (1,)")
+    try:
+        plant.info()  # names, outputs, bands, channel defaults and criteria consistent
+    except BadInput as exc:
+        raise _PlantProblem(str(exc).removeprefix(f"plant {plant.name!r}: ")) from None

@@ -1,0 +1,2 @@
+"""Simulation of trials on a plant: designed inputs in, output deviations out.
+"""

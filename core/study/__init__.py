@@ -1,0 +1,3 @@
+"""Studies that design and run experiments: dynamics, input design, sweeps, test
+plans for the lake and measured trials.
+"""

@@ -1,0 +1,429 @@
+"""Sweeps: a grid std x period x seeds on one channel, simulated, screened and stored in batches.
+
+A sweep is resumable: every trial has a stable key (:meth:`TrialSpec.key`), the keys already in
+the store are skipped before anything is simulated, and each batch is stored in one transaction,
+so a sweep killed at any moment loses at most the batches in flight and a rerun completes it
+without duplicates.
+
+Batches run in this process (the default plant's kernel is already parallel over trials), in
+``workers`` local processes, or on a Dask distributed cluster (``scheduler`` address). Workers
+simulate, screen and encode (with the store's own ``prepare_batch``, handed over by
+reference: this module never imports the store); only the main process writes to the store.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any, Protocol
+
+from lim.core.base.errors import BadInput, LimError
+from lim.core.base.names import COMBINED, check_name
+from lim.core.base.trial import InputDesign, TrialSpec
+from lim.core.plant import load_plant
+from lim.core.screening.screen import load_criteria, screen
+from lim.core.sim.simulate import simulate_trials
+
+
+@dataclass(frozen=True)
+class SweepGrid:
+    """The trials of a sweep on one channel.
+
+    Parameters
+    ----------
+    channel : str
+        The input varied (a channel of the plant).
+    stds : tuple of float
+        Standard deviations of the input deviation, in the input's unit.
+    periods_s : tuple of float
+        Change periods [s].
+    seeds : int
+        Seeds per cell: ``first_seed .. first_seed + seeds - 1``.
+    duration_s, dt_s : float
+        Trial duration and simulation step [s].
+    signal : str
+        Input kind, ``"blwn"``, ``"rbs"`` or ``"prbs"``.
+    first_seed : int
+    """
+    channel: str
+    stds: tuple[float, ...]
+    periods_s: tuple[float, ...]
+    seeds: int
+    duration_s: float
+    dt_s: float = 0.1
+    signal: str = "blwn"
+    first_seed: int = 0
+
+    def __post_init__(self) -> None:
+        check_name("channel", self.channel)
+        if self.channel == COMBINED:
+            raise BadInput(f"channel: a sweep varies one input, not {COMBINED!r}")
+        if self.seeds < 1:
+            raise BadInput(f"seeds: must be at least 1, got {self.seeds!r}")
+        if not self.stds:
+            raise BadInput("stds: give at least one value")
+        if not self.periods_s:
+            raise BadInput("periods_s: give at least one value")
+
+    def specs(self) -> list[TrialSpec]:
+        """Every trial of the grid, cell by cell (std, then period, then seed)."""
+        return [TrialSpec(self.channel, (InputDesign(self.channel, s, p, self.signal),),
+                          self.first_seed + k, self.duration_s, self.dt_s)
+                for s, p in itertools.product(self.stds, self.periods_s)
+                for k in range(self.seeds)]
+
+    def settings(self) -> dict:
+        """The grid as a JSON-serialisable dict (stored with the campaign)."""
+        return {"channel": self.channel, "stds": list(self.stds),
+                "periods_s": list(self.periods_s), "seeds": self.seeds,
+                "duration_s": self.duration_s, "dt_s": self.dt_s, "signal": self.signal,
+                "first_seed": self.first_seed}
+
+
+class TrialSink(Protocol):
+    """Where a sweep stores its trials (``lim.data.store.Store`` implements it).
+
+    ``prepare_batch(results, verdicts, plant_name, plant_hash)`` turns a screened batch into
+    rows :meth:`add_prepared` inserts; it must be a module-level function (sweep workers in
+    other processes receive it by reference).
+    """
+    prepare_batch: Callable[[list, list, str, str], list]
+
+    def existing_keys(self, keys: Iterable[str]) -> set[str]: ...
+
+    def add_prepared(self, prepared: Sequence[Any], campaign_id: int | None = None
+                     ) -> Any: ...
+
+    def register_plant(self, info: Any, ref: str | None = None) -> None: ...
+
+
+@dataclass
+class CellSummary:
+    """Acceptance of one (channel, std, period) cell."""
+    channel: str
+    std: float
+    period_s: float
+    trials: int = 0
+    accepted: int = 0
+
+    @property
+    def acceptance(self) -> float:
+        """Share of the cell's trials that passed screening, 0..1."""
+        return self.accepted / self.trials if self.trials else 0.0
+
+    def to_dict(self) -> dict:
+        return {"channel": self.channel, "std": self.std, "period_s": self.period_s,
+                "trials": self.trials, "accepted": self.accepted,
+                "acceptance": self.acceptance}
+
+
+@dataclass
+class SweepReport:
+    """What a sweep did: trials simulated now, skipped as already stored, and elapsed time."""
+    simulated: int = 0
+    skipped: int = 0
+    failed: int = 0
+    cancelled: bool = False
+    elapsed_s: float = 0.0
+    trial_ids: list[int] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class _Job:
+    plant_ref: str | None
+    criteria_path: str | None
+    specs: tuple[TrialSpec, ...]
+    prepare: Callable[[list, list, str, str], list] | None = None
+
+
+@lru_cache(maxsize=4)
+def _plant(ref: str | None):
+    # Loaded once per worker process: a plant's construction may compile its kernel.
+
+    return load_plant(ref)
+
+
+@lru_cache(maxsize=4)
+def _criteria(path: str | None, plant_ref: str | None):
+
+    return load_criteria(path, _plant(plant_ref).info())
+
+
+def simulate_batch(job: _Job) -> tuple[list, list, str, str]:
+    """Simulate and screen one batch: results, verdicts, plant name and plant hash."""
+    plant = _plant(job.plant_ref)
+    results = simulate_trials(plant, list(job.specs))
+    config = _criteria(job.criteria_path, job.plant_ref)
+    return results, [screen(r, config) for r in results], plant.name, plant.parameter_hash()
+
+
+def run_batch(job: _Job) -> tuple[list, int]:
+    """Simulate, screen and encode one batch; runs in a worker process.
+
+    Returns
+    -------
+    rows : list
+        What the sink's ``prepare_batch`` made of the batch (picklable rows for its
+        ``add_prepared``).
+    failed : int
+        Trials of the batch whose simulation failed.
+    """
+    results, verdicts, name, phash = simulate_batch(job)
+    return job.prepare(results, verdicts, name, phash), sum(not r.ok for r in results)
+
+
+def pending_specs(specs: Sequence[TrialSpec], sink: TrialSink, plant_hash: str
+                  ) -> tuple[list[TrialSpec], int]:
+    """The specs whose keys are not stored yet, and how many were skipped."""
+    keys = [s.key(plant_hash) for s in specs]
+    known = sink.existing_keys(keys)
+    todo = [s for s, k in zip(specs, keys, strict=True) if k not in known]
+    return todo, len(specs) - len(todo)
+
+
+def _batches(specs: Sequence[TrialSpec], size: int) -> Iterator[tuple[TrialSpec, ...]]:
+    for i in range(0, len(specs), size):
+        yield tuple(specs[i:i + size])
+
+
+def run_sweep(specs: Sequence[TrialSpec], sink: TrialSink, *, plant_ref: str | None = None,
+              criteria_path: str | None = None, campaign_id: int | None = None,
+              batch_size: int = 64, workers: int = 1, scheduler: str | None = None,
+              progress: Callable[[int, int], None] | None = None,
+              cancelled: Callable[[], bool] | None = None) -> SweepReport:
+    """Simulate, screen and store the trials of ``specs`` not stored yet.
+
+    Parameters
+    ----------
+    specs : sequence of TrialSpec
+    sink : TrialSink
+        The store; written only from this process, one transaction per batch.
+    plant_ref : str or None
+        ``"module:factory"`` of the plant, ``None`` for the default plant (a reference, not
+        an object, so that worker processes can build their own).
+    criteria_path : str or None
+        TOML criteria file, ``None`` for the paper's defaults.
+    campaign_id : int or None
+        Campaign the trials belong to.
+    batch_size : int
+        Trials per batch (and per transaction).
+    workers : int
+        Local worker processes; 1 runs batches in this process.
+    scheduler : str or None
+        Address of a Dask distributed scheduler; overrides ``workers``.
+    progress : callable(done, total), optional
+        Called after each stored batch with the trials done so far (skipped ones included).
+    cancelled : callable() -> bool, optional
+        Polled between batches; when it returns true the sweep stops after storing the
+        batches already finished.
+
+    Returns
+    -------
+    SweepReport
+    """
+    if batch_size < 1:
+        raise BadInput(f"batch_size: must be at least 1, got {batch_size!r}")
+    if workers < 1:
+        raise BadInput(f"workers: must be at least 1, got {workers!r}")
+    t0 = time.perf_counter()
+    plant = _plant(plant_ref)
+    info = plant.info()
+    for channel in {s.channel for s in specs}:
+        info.check_channel(channel)
+    _criteria(criteria_path, plant_ref)  # fail early on a bad criteria file, before any work
+    sink.register_plant(info, plant_ref or "default")
+    todo, skipped = pending_specs(specs, sink, plant.parameter_hash())
+    report = SweepReport(skipped=skipped)
+    total = len(specs)
+    done = skipped
+    if progress:
+        progress(done, total)
+    jobs = [_Job(plant_ref, criteria_path, b, sink.prepare_batch)
+            for b in _batches(todo, batch_size)]
+    for stored in _execute(jobs, sink, campaign_id, workers, scheduler, cancelled):
+        report.trial_ids.extend(stored.ids)
+        report.simulated += stored.trials
+        report.failed += stored.failed
+        done += stored.trials
+        if progress:
+            progress(done, total)
+    # The sources stop on their own once cancelled; what they stored is reported above.
+    report.cancelled = report.simulated < len(todo)
+    report.elapsed_s = time.perf_counter() - t0
+    return report
+
+
+@dataclass(frozen=True)
+class _Stored:
+    """One batch written to the store."""
+    trials: int
+    failed: int
+    ids: list[int]
+
+
+def _store(sink: TrialSink, batch: tuple[list, int], campaign_id: int | None) -> _Stored:
+    prepared, failed = batch
+    added = sink.add_prepared(prepared, campaign_id)
+    return _Stored(len(prepared), failed, list(added.ids))
+
+
+def _execute(jobs: list[_Job], sink: TrialSink, campaign_id: int | None, workers: int,
+             scheduler: str | None, cancelled: Callable[[], bool] | None) -> Iterator[_Stored]:
+    """Run the jobs in this process, a pool or on Dask; yield each batch once it is stored."""
+    if not jobs:
+        return
+    if scheduler:
+        source = _execute_dask(jobs, scheduler, cancelled)
+    elif workers > 1:
+        source = _execute_pool(jobs, workers, cancelled)
+    else:
+        yield from _execute_local(jobs, sink, campaign_id, cancelled)
+        return
+    for prepared in source:
+        yield _store(sink, prepared, campaign_id)
+
+
+def _execute_local(jobs: list[_Job], sink: TrialSink, campaign_id: int | None,
+                   cancelled: Callable[[], bool] | None) -> Iterator[_Stored]:
+    """Simulate batch k+1 while a writer thread encodes and stores batch k.
+
+    The compiled kernels release the GIL, so encoding (zlib) and SQLite writes overlap with
+    the simulation; batches are still stored in order, one transaction each.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    def write(sim) -> _Stored:
+        results = sim[0]
+        return _store(sink, (sink.prepare_batch(*sim), sum(not r.ok for r in results)),
+                      campaign_id)
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="lim-sweep-writer") as writer:
+        pending = None
+        for job in jobs:
+            if cancelled and cancelled():
+                break
+            sim = simulate_batch(job)  # overlaps the write of the batch before
+            if pending is not None:  # that batch is stored (or its error raised) first
+                yield pending.result()
+            pending = writer.submit(write, sim)
+        if pending is not None:
+            yield pending.result()
+
+
+def watch_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """Worker initializer: exit at once when the process that started us is gone.
+
+    A parent killed with SIGKILL cannot tell its pool to stop; orphaned workers would wait
+    for work forever, each holding its memory. A daemon thread polls the parent pid.
+    """
+    import os
+    import threading
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="lim-parent-watch", daemon=True).start()
+
+
+def _execute_pool(jobs: list[_Job], workers: int, cancelled: Callable[[], bool] | None
+                  ) -> Iterator[Any]:
+    import multiprocessing as mp
+    import os
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    # spawn, not fork: the parent may hold threads (numba, the TUI) and an open database.
+    ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=watch_parent,
+                             initargs=(os.getpid(),)) as pool:
+        queue = iter(jobs)
+        running = {pool.submit(run_batch, j) for j in itertools.islice(queue, 2 * workers)}
+        while running:
+            finished, running = wait(running, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                yield fut.result()
+            if cancelled and cancelled():
+                for fut in running:
+                    fut.cancel()
+                return
+            running |= {pool.submit(run_batch, j) for j in itertools.islice(queue,
+                                                                             len(finished))}
+
+
+def _execute_dask(jobs: list[_Job], scheduler: str, cancelled: Callable[[], bool] | None
+                  ) -> Iterator[Any]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError as exc:  # declared as a dependency; guard a broken install
+        raise LimError(f"scheduler: a Dask cluster needs lim's [cluster] extra "
+                       f"(pip install 'lim[cluster]'): {exc}") from None
+    try:
+        client = Client(scheduler, timeout=5)
+    except Exception as exc:
+        raise BadInput(f"scheduler: cannot connect to {scheduler!r}: {exc}") from None
+    try:
+        futures = client.map(run_batch, jobs, pure=False)
+        for fut in as_completed(futures):
+            yield fut.result()
+            if cancelled and cancelled():
+                client.cancel(futures)
+                return
+    finally:
+        client.close()
+
+
+def check_scheduler(address: str, timeout_s: float = 3.0) -> None:
+    """Refuse a Dask scheduler address nothing answers on, before any work is created.
+
+    Raises
+    ------
+    BadInput
+        The address is malformed or no connection can be made within ``timeout_s``.
+    """
+    import socket
+    from urllib.parse import urlsplit
+
+    text = address if "://" in address else f"tcp://{address}"
+    try:
+        parts = urlsplit(text)
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        parts, host, port = None, None, None
+    if parts is not None and parts.scheme == "inproc":
+        return  # a cluster inside this process (tests, notebooks): nothing to dial
+    if parts is None or parts.scheme not in ("tcp", "tls", "ws", "wss") or not host or not port:
+        raise BadInput(f"scheduler: expected HOST:PORT or tcp://HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        raise BadInput(f"scheduler: cannot connect to {address!r}: "
+                       f"{exc.strerror or exc}") from None
+
+
+def acceptance_map(rows: Iterable[dict]) -> list[CellSummary]:
+    """Acceptance per (channel, std, period) cell from trial rows.
+
+    Parameters
+    ----------
+    rows : iterable of dict
+        Trial rows with ``channel``, ``std``, ``period_s`` and ``passed`` (as listed by the
+        store); rows of measured trials without std/period are ignored.
+
+    Returns
+    -------
+    list of CellSummary, sorted by channel, std, period.
+    """
+    cells: dict[tuple, CellSummary] = {}
+    for r in rows:
+        if r.get("std") is None or r.get("period_s") is None:
+            continue
+        key = (r["channel"], float(r["std"]), float(r["period_s"]))
+        cell = cells.setdefault(key, CellSummary(*key))
+        cell.trials += 1
+        cell.accepted += bool(r.get("passed"))
+    return [cells[k] for k in sorted(cells)]
