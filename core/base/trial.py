@@ -66,6 +66,13 @@ class TrialSpec:
     operating point.
     The input of index ``k`` in the plant draws from ``numpy.random.default_rng([seed, k])``
     so a trial's inputs never depend on what else is simulated with it.
+
+    Examples
+    --------
+    >>> from lim.core import TrialSpec
+    >>> spec = TrialSpec.single("delta", std=2.0, period_s=2.0, seed=1, duration_s=200.0)
+    >>> spec.n_steps, spec.std, spec.period_s
+    (2000, 2.0, 2.0)
     """
 
     channel: str

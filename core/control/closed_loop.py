@@ -739,6 +739,19 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
         Model and plant do not match, a scenario of other outputs, the horizon is longer
         than the run, ``ts_s`` is not a multiple of ``dt_s``, a wind or current the plant
         does not model, or bad settings.
+
+    Examples
+    --------
+    The ship's linearised model in 200 s of its station-keeping scenario (current, gusts):
+
+    >>> from lim.core import load_plant, run_scenario
+    >>> from lim.core.control.closed_loop import load_scenario
+    >>> ship = load_plant(None)
+    >>> short = {"scenario": {"duration_s": 200.0, "transient_s": 50.0}}
+    >>> result = run_scenario(ship, ship.reference_model(),
+    ...                       load_scenario("station_keeping", ship, short))
+    >>> result.stable, result.failed, result.hard_violations
+    (True, False, 0)
     """
     t_wall = time.perf_counter()
     info = plant.info()

@@ -463,6 +463,25 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
         ``warnings`` (an unstable pole, an output whose check could not run, ...).
         Trials that do not start at rest are simulated from their estimated initial state
         (``from_rest_x0_estimated`` counts them).
+
+    Examples
+    --------
+    A channel model checked from rest on the trials held out from its estimation:
+
+    >>> from lim.core import (ChannelTrial, TrialSpec, check_model, identify_channel_model,
+    ...                       load_plant, simulate_trials)
+    >>> ship = load_plant(None)
+    >>> specs = [TrialSpec.single("delta", 2.0, 2.0, seed, 200.0) for seed in range(12)]
+    >>> trials = [ChannelTrial(k, r.du, r.dy, r.ua)
+    ...           for k, r in enumerate(simulate_trials(ship, specs))]
+    >>> model = identify_channel_model(trials, ship.info(), "delta")
+    >>> held = [trials[k] for k in model.identification["holdout_ids"]]
+    >>> checks = check_model(model, held, dt_s=0.1)
+    >>> pooled = checks["from_rest"]["pooled"]   # [%]; dx: not excited by the pods' angle
+    >>> pooled["dx"] is None, pooled["dy"] > 95, pooled["dpsi"] > 95
+    (True, True, True)
+    >>> checks["poles"]["integrators"], checks["poles"]["stable"]
+    (2, True)
     """
     if not trials:
         raise BadInput("trials: model checks need at least one trial")

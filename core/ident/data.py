@@ -55,6 +55,14 @@ class ChannelTrial:
         Achieved input deviations (actuator positions), when recorded.
     at_rest : bool
         Whether the trial starts at rest (``x0 = 0``).
+
+    Examples
+    --------
+    >>> from lim.core import ChannelTrial, TrialSpec, load_plant, simulate_trials
+    >>> [r] = simulate_trials(load_plant(None), [TrialSpec.single("n", 1.0, 20.0, 3, 400.0)])
+    >>> trial = ChannelTrial(r.spec.seed, r.du, r.dy, r.ua)
+    >>> trial.du.shape, trial.at_rest
+    ((4001, 2), True)
     """
 
     trial_id: int | str

@@ -161,6 +161,19 @@ def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None,
     BadInput
         ``path`` is a directory, exists (without ``overwrite``), is a database or its
         companion, or its suffix names another format than ``fmt``; the format is unknown.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from lim.core import LimModel, export
+    >>> from lim.core.ident.export import load_json
+    >>> m = LimModel(A=np.eye(1), B=np.ones((1, 1)), C=np.ones((1, 1)), D=np.zeros((1, 1)),
+    ...              ts_s=1.0, input_names=("du",), output_names=("y",))
+    >>> path = export(m, pathlib.Path(tempfile.mkdtemp()) / "lim-model.json")
+    >>> back = load_json(path)
+    >>> bool(np.array_equal(back.A, m.A)), back.ts_s
+    (True, 1.0)
     """
     target = Path(path)
     if target.is_dir() or not target.name:

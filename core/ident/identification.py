@@ -226,6 +226,24 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
         No trials, bad options, a forced ``x0="zero"`` on a trial that is not at rest.
     LimError
         No output excited above its noise floor.
+
+    Examples
+    --------
+    Channel delta of the ship from 12 trials (every 5th held out for the checks): two exact
+    integrators (dy, dpsi) and stable rate dynamics:
+
+    >>> import numpy as np
+    >>> from lim.core import (ChannelTrial, TrialSpec, identify_channel_model, load_plant,
+    ...                       simulate_trials)
+    >>> ship = load_plant(None)
+    >>> specs = [TrialSpec.single("delta", 2.0, 2.0, seed, 200.0) for seed in range(12)]
+    >>> trials = [ChannelTrial(k, r.du, r.dy, r.ua)
+    ...           for k, r in enumerate(simulate_trials(ship, specs))]
+    >>> model = identify_channel_model(trials, ship.info(), "delta")
+    >>> model.order, model.input_names, model.integrator_states
+    (4, ('ddelta',), (0, 1))
+    >>> bool(np.abs(np.linalg.eigvals(model.A)).max() <= 1.0)
+    True
     """
     t_start = time.perf_counter()
     info = plant.channel(channel)

@@ -70,6 +70,16 @@ class LimModel:
         ids, timings, the initial-state policy, the order scan or singular values.
     checks : dict
         The model checks (:func:`lim.core.ident.checks.check_model`) it was stored with.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lim.core import LimModel
+    >>> m = LimModel(A=np.eye(1), B=np.ones((1, 1)), C=np.ones((1, 1)), D=np.zeros((1, 1)),
+    ...              ts_s=1.0, input_names=("du",), output_names=("y",), channel="u",
+    ...              integrator_states=(0,))
+    >>> m.order, m.to_ss().dt
+    (1, 1.0)
     """
 
     A: np.ndarray
@@ -233,6 +243,20 @@ def merge(models: Sequence[LimModel], operating_point: dict | None = None,
         When given, remove modes uncontrollable or unobservable within this relative
         tolerance (:func:`minimal_realisation`; the integrator states are then no longer
         tracked); ``None`` keeps the block-diagonal merge.
+
+    Examples
+    --------
+    Two one-state channel models of the same output merge block-diagonally:
+
+    >>> import numpy as np
+    >>> from lim.core import LimModel, merge
+    >>> def channel(name, pole):
+    ...     return LimModel(A=pole * np.eye(1), B=np.ones((1, 1)), C=np.ones((1, 1)),
+    ...                     D=np.zeros((1, 1)), ts_s=1.0, input_names=(f"d{name}",),
+    ...                     output_names=("y",), channel=name)
+    >>> mimo = merge([channel("u1", 1.0), channel("u2", 0.5)])
+    >>> mimo.A.tolist(), mimo.C.tolist(), mimo.input_names
+    ([[1.0, 0.0], [0.0, 0.5]], [[1.0, 1.0]], ('du1', 'du2'))
     """
     if not models:
         raise BadInput("merge needs at least one channel model")

@@ -58,6 +58,17 @@ class Plant(ABC):
     each channel, its screening criteria and known kinematics) is gathered by :meth:`info`
     into a :class:`~lim.core.plant.info.PlantInfo`, which everything after the simulator
     works from.
+
+    Examples
+    --------
+    A plant is found by name (:func:`~lim.core.plant.load_plant`) and declares itself:
+
+    >>> from lim.core import Plant, load_plant
+    >>> robot = load_plant("robot")
+    >>> isinstance(robot, Plant), robot.input_names
+    (True, ('v_cmd', 'w_cmd'))
+    >>> [(v.name, v.unit) for v in robot.outputs]
+    [('ds', 'm'), ('de', 'm'), ('dth', 'deg')]
     """
 
     name: str = "plant"

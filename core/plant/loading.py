@@ -40,6 +40,15 @@ def load_plant(ref: str | None) -> Plant:
     BadInput
         An unknown name, a malformed reference, the module cannot be imported, the factory
         is missing, fails, does not return a :class:`Plant`, or the plant is inconsistent.
+
+    Examples
+    --------
+    >>> from lim.core import load_plant
+    >>> ship = load_plant("lng_carrier")
+    >>> ship.name, ship.input_names, ship.info().output_names
+    ('lng_carrier_1to24', ('n', 'delta'), ('dx', 'dy', 'dpsi'))
+    >>> round(ship.operating_point.speed_mps, 2)
+    1.1
     """
     if isinstance(ref, str) and ref.startswith("{"):
         return _load_with_settings(ref)

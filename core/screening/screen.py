@@ -149,6 +149,13 @@ def load_criteria(path: str | Path | None = None, plant: PlantInfo | None = None
         The file cannot be read or is not TOML, or a key is unknown for this plant (another
         plant's channel or output) or its value bad; the message names the file and the
         dotted key.
+
+    Examples
+    --------
+    >>> from lim.core import load_criteria, load_plant
+    >>> criteria = load_criteria(None, load_plant(None).info())
+    >>> criteria.channel("n").outputs[0].max_abs   # max |dx| of channel n [m]
+    7.0
     """
     plant = plant or _default_plant_info()
     defaults = plant.criteria or {}
@@ -475,6 +482,15 @@ def screen(result: TrialResult, config: CriteriaConfig | None = None,
     A failed trial (``result.status != "ok"``) gets a verdict with ``failure`` set to the
     reason and no criteria. ``config`` defaults to :func:`load_criteria` () (the built-in
     plant's criteria).
+
+    Examples
+    --------
+    >>> from lim.core import TrialSpec, load_criteria, load_plant, screen, simulate_trials
+    >>> ship = load_plant(None)
+    >>> [trial] = simulate_trials(ship, [TrialSpec.single("delta", 2.0, 2.0, 1, 200.0)])
+    >>> verdict = screen(trial, load_criteria(None, ship.info()))
+    >>> verdict.passed, [c.name for c in verdict.criteria][:2]
+    (True, ['circulation', 'max_abs_dx'])
     """
     config = config or load_criteria()
     if not result.ok:

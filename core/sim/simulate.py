@@ -287,6 +287,14 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
     Returns
     -------
     list of TrialResult, in the order of ``specs``
+
+    Examples
+    --------
+    >>> from lim.core import TrialSpec, load_plant, simulate_trials
+    >>> ship = load_plant(None)
+    >>> [trial] = simulate_trials(ship, [TrialSpec.single("delta", 2.0, 2.0, 1, 200.0)])
+    >>> trial.status, trial.du.shape, trial.dy.shape   # samples x (inputs, deviations)
+    ('ok', (2001, 2), (2001, 3))
     """
     if chunk_trials < 1:
         raise BadInput(f"chunk_trials: must be >= 1, got {chunk_trials!r}")

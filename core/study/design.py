@@ -715,6 +715,17 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
         Bad options (unknown channel, ``seeds`` < 1, an environment the plant does not
         declare, ...) or a plant whose analysis gives no bound. LimError: a run diverged
         during the analysis.
+
+    Examples
+    --------
+    Two cells of channel delta, 10 seeds each (the default is 200): the 2-s period accepts
+    more trials than the 30-s one, which lets the ship's heading drift too far:
+
+    >>> from lim.core import design_channel, load_plant
+    >>> r = design_channel(load_plant(None), "delta", seeds=10, stds=[2.0],
+    ...                    periods_s=[2.0, 30.0], model_trials=2)
+    >>> [(c.period_s, c.accepted, c.trials) for c in r.ranked]
+    [(2.0, 6, 10), (30.0, 1, 10)]
     """
     t0 = time.perf_counter()
     if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:

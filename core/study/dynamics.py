@@ -146,6 +146,16 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
     ------
     BadInput
         Unknown channel, bad numbers. LimError: a step run diverged.
+
+    Examples
+    --------
+    The ship's surge channel: a delay of about 8 s and the longest change period per std
+    that keeps ``dx`` within its limit:
+
+    >>> from lim.core import analyse_dynamics, load_plant
+    >>> d = analyse_dynamics(load_plant(None), "n")
+    >>> d.delay_s, [(b.std, b.min_period_s) for b in d.period_bounds][:2]
+    (8.1, [(0.6, 8.1), (0.8, 8.1)])
     """
     info = plant.info()
     setup = info.channel(channel)
