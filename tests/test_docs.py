@@ -166,3 +166,12 @@ def test_the_storage_page_lists_every_table_and_column_of_a_new_database(tmp_pat
     for table in tables:
         columns = [c[1] for c in db.execute(f"PRAGMA table_info('{table}')")]
         assert re.findall(r"`(\w+)`", rows[table]) == columns, table
+
+
+def test_the_layout_page_lists_the_public_api():
+    import lim.core
+
+    section = _section((DOCS / "layout.md").read_text(), "## From Python: the public API")
+    table = [row for row in section.splitlines() if row.startswith("| ")]
+    listed = {name for row in table for name in re.findall(r"`(\w+)`", row.split(" | ")[-1])}
+    assert listed == set(lim.core.__all__) - {"__version__"}
