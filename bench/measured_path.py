@@ -72,8 +72,8 @@ def run_block(channel: str, seeds: int, first_seed: int, args, folder: Path) -> 
     criteria = measured_criteria(plant)
     t0 = time.perf_counter()
     with Store.open(str(sim_db)) as sim, Store.open(str(meas_db)) as meas:
-        sim.approve_pending([r["id"] for r in sim.list_trials(channel=channel, passed=True)],
-                            "bench")
+        passing = [r["id"] for r in sim.trials.list(channel=channel, passed=True)]
+        sim.decisions.approve_pending(passing, "bench")
         doc = measured_path(sim, meas, plant, disturbed, channel, folder,
                             logger=Logger(args.gps, args.compass, args.sample, 60.0, 30.0,
                                           not args.no_actual, args.settle),

@@ -61,7 +61,7 @@ def run_block(first_seed: int) -> dict:
                     entry["order_reason"] = model.identification.get("order_reason")
                 out["models"][name] = entry
             # the paper's plain dn model, on the same approved trials and hold-out
-            ids = store.get_model(result.models["n"]["model_id"])["provenance"]["trial_ids"]
+            ids = store.models.get(result.models["n"]["model_id"])["provenance"]["trial_ids"]
             plain = identify_trials(store, "n", ids,
                                     **{**config.identification.for_channel("n"),
                                        "input_map": "none"})

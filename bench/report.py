@@ -49,19 +49,19 @@ def build_campaign(folder: Path, seeds: int) -> tuple[Path, float]:
     db = folder / "lim.db"
     lim_core("batch", "--config", "batch.toml", "--db", str(db), "--json", cwd=folder)
     with Store.open(db, create=False) as store:
-        rows = store.list_trials()
+        rows = store.trials.list()
         for i, r in enumerate(rows[:300]):  # alice: channel trials, mostly with the screening
             if i % 3:
                 continue
             verdict = "approve" if r["passed"] != (i % 27 == 0) else "reject"
-            store.decide(r["id"], verdict, "alice", f"looked at trial {r['id']}")
+            store.decisions.decide(r["id"], verdict, "alice", f"looked at trial {r['id']}")
         for i, r in enumerate(rows[-400:]):  # bob: stricter
             if i % 4:
                 continue
             verdict = "approve" if r["passed"] and i % 3 else "reject"
-            store.decide(r["id"], verdict, "bob")
+            store.decisions.decide(r["id"], verdict, "bob")
             if i % 40 == 0:
-                store.comment(r["id"], "bob", "drifts <b>slowly</b> & oscillates")
+                store.decisions.comment(r["id"], "bob", "drifts <b>slowly</b> & oscillates")
     return db, time.perf_counter() - t0
 
 

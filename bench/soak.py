@@ -64,20 +64,20 @@ if sys.argv[5] == "sqlite":  # the peer: SQLite's own busy handler (backs off to
 with Store.open(db) as store:
     open(stop + "." + name + ".ready", "w").close()
     while not os.path.exists(stop):
-        rows = [r for r in store.list_trials(decision="pending", limit=20, offset=reserved)] \
-            or store.list_trials(limit=20, offset=reserved)
+        rows = [r for r in store.trials.list(decision="pending", limit=20, offset=reserved)] \
+            or store.trials.list(limit=20, offset=reserved)
         if not rows:
             time.sleep(0.01)
             continue
         tid = rows[k % len(rows)]["id"]
         try:
             t0 = time.perf_counter()
-            if k % 7 == 6 and store.current_decision(tid) and \\
-                    store.current_decision(tid).reviewer == name:
-                e = store.undo(tid, name, own=True)
+            if k % 7 == 6 and store.decisions.current(tid) and \\
+                    store.decisions.current(tid).reviewer == name:
+                e = store.decisions.undo(tid, name, own=True)
             else:
-                e = store.decide(tid, "approve" if k % 3 else "reject", name,
-                                 comment=f"soak {k}")
+                e = store.decisions.decide(tid, "approve" if k % 3 else "reject", name,
+                                           comment=f"soak {k}")
             latency_ms.append((time.perf_counter() - t0) * 1e3)
             made.append(e.id)
         except DatabaseLocked:
@@ -102,10 +102,10 @@ with Store.open(db) as store:
     open(stop + ".lister.ready", "w").close()
     while not os.path.exists(stop):
         try:
-            store.list_trials(limit=500)
-            store.count_by_channel()
+            store.trials.list(limit=500)
+            store.trials.count_by_channel()
             lists += 1
-            if time.monotonic() - last > 2.0 and len(store.approved_trials("delta")) >= 6:
+            if time.monotonic() - last > 2.0 and len(store.trials.approved("delta")) >= 6:
                 last = time.monotonic()
                 identify_channel(store, "delta", order=2, horizon=5, ts_s=1.0,
                                  not_excited=["dx"])
@@ -139,7 +139,7 @@ async def _review(db: Path, seconds: float, stop: Path, watch) -> dict:
     lock_ms: list[float] = []
     async with app.run_test(size=(120, 40)) as pilot:
         await pilot.pause()
-        decide = app.store.decide
+        decide = app.store.decisions.decide
 
         def timed(*args, **kw):  # the commit itself, apart from the redraw that follows
             t0 = time.perf_counter()
@@ -148,7 +148,7 @@ async def _review(db: Path, seconds: float, stop: Path, watch) -> dict:
             finally:
                 commit_ms.append((time.perf_counter() - t0) * 1e3)
 
-        app.store.decide = timed
+        app.store.decisions.decide = timed
         begin = app.store._begin_immediate
 
         def timed_begin():

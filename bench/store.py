@@ -87,7 +87,7 @@ def build(path: Path, results, verdicts, name, phash, n: int, batch: int,
             prepared = [prepare_trial(variant(results[i % len(results)], i),
                                       verdicts[i % len(results)], name, phash) for i in idx]
             t1 = time.perf_counter()
-            store.add_prepared(prepared)
+            store.trials.add_prepared(prepared)
             insert_s += time.perf_counter() - t1
             prepared_ms.append((t1 - t0) / len(idx) * 1e3)
         store.db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
@@ -113,16 +113,16 @@ def bench_reads(path: Path) -> dict:
     store = Store.open(path)
     open_ms = (time.perf_counter() - t0) * 1e3
     with store:
-        n = store.count_trials()
+        n = store.trials.count()
         return {
             "open_ms": open_ms,
-            f"list_all_{n}_ms": timed(lambda: store.list_trials(), 10),
+            f"list_all_{n}_ms": timed(lambda: store.trials.list(), 10),
             "list_channel_pending_ms": timed(
-                lambda: store.list_trials(channel="n", decision="pending"), 10),
-            "list_page_100_ms": timed(lambda: store.list_trials(limit=100, offset=5000), 20),
-            "count_by_channel_ms": timed(store.count_by_channel, 20),
-            "get_trial_ms": timed(lambda: store.get_trial(n // 2), 50),
-            "next_pending_ms": timed(lambda: store.next_pending(after_id=n // 3), 50),
+                lambda: store.trials.list(channel="n", decision="pending"), 10),
+            "list_page_100_ms": timed(lambda: store.trials.list(limit=100, offset=5000), 20),
+            "count_by_channel_ms": timed(store.trials.count_by_channel, 20),
+            "get_trial_ms": timed(lambda: store.trials.get(n // 2), 50),
+            "next_pending_ms": timed(lambda: store.trials.next_pending(after_id=n // 3), 50),
         }
 
 
@@ -131,7 +131,7 @@ def bench_decisions(path: Path, synchronous: str, n: int = 200) -> dict:
         times = []
         for i in range(1, n + 1):
             t0 = time.perf_counter()
-            store.decide(i, "approve" if i % 4 else "reject", "bench")
+            store.decisions.decide(i, "approve" if i % 4 else "reject", "bench")
             times.append((time.perf_counter() - t0) * 1e3)
     times.sort()
     return {"synchronous": synchronous, "decisions": n, "median_ms": statistics.median(times),

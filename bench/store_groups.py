@@ -47,14 +47,15 @@ def _trial(i: int, duration_s: float) -> tuple[TrialResult, Verdict]:
 def build(path: Path, n: int, duration_s: float = 20.0) -> None:
     plant = load_plant(None)
     with Store.open(path, synchronous="NORMAL") as store:
-        store.register_plant(plant.info(), "default")
+        store.plants.register(plant.info(), "default")
         for start in range(0, n, 1000):
             prepared = [prepare_trial(*_trial(i, duration_s), plant.name,
                                       plant.parameter_hash())
                         for i in range(start, min(n, start + 1000))]
-            store.add_prepared(prepared)
+            store.trials.add_prepared(prepared)
         for i in range(1, n + 1, 20):
-            store.comment(i, "ann", f"note {i}: dy looks {'small' if i % 40 else 'noisy'}")
+            store.decisions.comment(i, "ann",
+                                    f"note {i}: dy looks {'small' if i % 40 else 'noisy'}")
 
 
 def _median_ms(fn, repeat: int = 5) -> float:
@@ -80,22 +81,22 @@ def main(argv: list[str] | None = None) -> int:
             f = TrialFilter(channel="n", passed=False, decision="pending")
             figures = {
                 "trials": args.trials, "build_s": round(build_s, 1),
-                "count_filter_ms": _median_ms(lambda: store.count_trials(where=f)),
+                "count_filter_ms": _median_ms(lambda: store.trials.count(where=f)),
                 "search_comments_ms": _median_ms(
-                    lambda: store.trial_ids(TrialFilter(search="noisy"))),
+                    lambda: store.trials.ids(TrialFilter(search="noisy"))),
                 "search_criteria_ms": _median_ms(
-                    lambda: store.count_trials(where=TrialFilter(search="abs_dx",
+                    lambda: store.trials.count(where=TrialFilter(search="abs_dx",
                                                                  channel="delta"))),
                 "list_page_search_ms": _median_ms(
-                    lambda: store.list_trials(where=TrialFilter(search="dy looks"),
+                    lambda: store.trials.list(where=TrialFilter(search="dy looks"),
                                               limit=200)),
             }
             t0 = time.perf_counter()
-            group = store.decide_group(TrialFilter(channel="n"), "approve", "ann")
+            group = store.decisions.decide_group(TrialFilter(channel="n"), "approve", "ann")
             figures["decide_group_ms"] = (time.perf_counter() - t0) * 1e3
             figures["decide_group_count"] = group.count
             t0 = time.perf_counter()
-            undo = store.undo_group(group.id, "ann")
+            undo = store.decisions.undo_group(group.id, "ann")
             figures["undo_group_ms"] = (time.perf_counter() - t0) * 1e3
             figures["undo_group_count"] = undo.undone
             crit = Path(tmp) / "c.toml"

@@ -63,7 +63,7 @@ def build_db(path: Path, channel: str, stds, periods, seeds: int) -> int:
     grid = SweepGrid(channel, tuple(stds), tuple(periods), seeds, default_duration_s(channel))
     with Store.open(path, synchronous="NORMAL") as store:
         run_sweep(grid.specs(), store, batch_size=256)
-        return store.count_trials()
+        return store.trials.count()
 
 
 def ensure_10k(path: Path) -> int:
@@ -71,8 +71,8 @@ def ensure_10k(path: Path) -> int:
 
     if path.exists():
         with Store.open(path, create=False) as store:
-            if store.count_trials() >= 10_000:
-                return store.count_trials()
+            if store.trials.count() >= 10_000:
+                return store.trials.count()
     # 3 std x 7 periods x 477 seeds on channel n (600-s trials) + 27 delta: 10,044 trials
     build_db(path, "n", (0.6, 0.8, 1.0), (10, 15, 20, 30, 45, 68, 100), 477)
     return build_db(path, "delta", (1.5, 2.0, 5.0), (1, 2, 5), 3)

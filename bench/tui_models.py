@@ -6,11 +6,12 @@ validations are copied until there are ``--models`` (200) of them. Reused from `
 
 Figures, each the median of ``--repeat`` runs (and the worst):
 
-- ``summaries_ms``: ``Store.model_summaries()``, what the board reads (JSON parts through
+- ``summaries_ms``: ``store.views.model_summaries()``, what the board reads (JSON parts through
   SQLite's ``json_extract``, no matrix decoded);
 - ``old_list_ms`` (peer): what a board built on the existing calls would read:
-  ``Store.list_models()`` (every payload decoded), each model rebuilt
-  (``workflow.model_from_row``) with its poles (``pole_report``) and ``Store.validations``;
+  ``store.models.list()`` (every payload decoded), each model rebuilt
+  (``workflow.model_from_row``) with its poles (``pole_report``) and
+  ``store.models.validations``;
 - ``board_open_ms``: in Textual's pilot (120x40, headless), from pressing ``m`` on the
   trials screen to the board painted (a fresh app each run: the board's first open, module
   import included); the first screenful of rows is in that frame, and
@@ -79,10 +80,10 @@ def old_list(store) -> int:
     from lim.core.pipeline.workflow import model_from_row
 
     n = 0
-    for row in store.list_models():
+    for row in store.models.list():
         model = model_from_row(row)
         pole_report(model.A, model.integrator_states or None)
-        store.validations(row["id"])
+        store.models.validations(row["id"])
         n += 1
     return n
 
@@ -191,8 +192,8 @@ def main() -> int:
     if not db.exists():
         build_db(db, args.models)
     with Store.open(db, create=False) as store:
-        n = len(store.model_summaries())
-        summaries = timed(store.model_summaries, args.repeat)
+        n = len(store.views.model_summaries())
+        summaries = timed(store.views.model_summaries, args.repeat)
         old = timed(lambda: old_list(store), args.repeat)
     opens = [asyncio.run(_board(db, n)) for _ in range(args.repeat)]
     works = [asyncio.run(_board_work(db, n)) for _ in range(args.repeat)]
@@ -214,8 +215,8 @@ def main() -> int:
         print(json.dumps(doc))
     else:
         print(f"{n} models, median (max) of {args.repeat} runs")
-        for key, label in (("summaries_ms", "Store.model_summaries"),
-                           ("old_list_ms", "list_models + decode + poles + validations (peer)"),
+        for key, label in (("summaries_ms", "store.views.model_summaries"),
+                           ("old_list_ms", "models.list + decode + poles + validations (peer)"),
                            ("board_open_ms", "board open: m to painted (first)"),
                            ("board_all_rows_ms", "  ... and every row in the table"),
                            ("board_reopen_ms", "board reopen: h, m to painted"),

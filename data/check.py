@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lim.data.codec import EncodedSignals, decode_signals
+from lim.data.decisions import standing_decision
 from lim.data.errors import MissingDatabase, NotADatabase
 from lim.data.records import DecisionEvent
-from lim.data.store import standing_decision
 
 COUNTED = ("campaigns", "trials", "signals", "criteria", "decisions", "models", "validations")
 

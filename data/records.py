@@ -56,7 +56,8 @@ class PreparedTrial:
 
 @dataclass(frozen=True)
 class AddResult:
-    """Outcome of :meth:`lim.data.Store.add_trials`, aligned with the input list.
+    """Outcome of ``store.trials.add`` (:meth:`lim.data.trials.Trials.add`), aligned with the
+    input list.
 
     ``ids[i]`` is the trial id of input ``i`` — the new row, or the row already stored
     under the same key when ``inserted[i]`` is false (skipped, never duplicated).
@@ -155,7 +156,7 @@ class GroupPreview:
 
 @dataclass(frozen=True)
 class GroupUndo:
-    """Outcome of :meth:`lim.data.Store.undo_group`.
+    """Outcome of :meth:`lim.data.decisions.Decisions.undo_group`.
 
     ``group`` is the new undo group; ``undone`` events were taken back, ``skipped`` were no
     longer the standing decision of their trial (a later decision superseded them) and were
@@ -252,7 +253,7 @@ def trial_key(result: TrialResult, plant_hash: str | None) -> str:
 
 def prepare_trial(result: TrialResult, verdict: Verdict | None, plant_name: str | None,
                   plant_hash: str | None, codec: str = DEFAULT_CODEC) -> PreparedTrial:
-    """Everything :meth:`Store.add_prepared` inserts for one trial; a pure function.
+    """Everything ``store.trials.add_prepared`` inserts for one trial; a pure function.
 
     A simulated trial takes channel, std, period, seed, duration and dt from its spec. A
     measured one (``spec is None``) needs ``meta["channel"]`` (a channel name of its plant)
@@ -301,7 +302,7 @@ def prepare_batch(results: list, verdicts: list, plant_name: str | None,
     """:func:`prepare_trial` of a screened batch: what a sweep's workers hand the store.
 
     A plain module-level function, so a sweep running in other processes (or on Dask)
-    receives it by reference from the store (``Store.prepare_batch``) without lim.core
+    receives it by reference from the store (``store.trials.prepare_batch``) without lim.core
     ever importing lim.data.
     """
     return [prepare_trial(r, v, plant_name, plant_hash)

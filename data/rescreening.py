@@ -48,12 +48,12 @@ def prepare_rescreen(store, criteria_path: str, where: TrialFilter | None = None
     where = where or TrialFilter()
     if description is not None and not description.strip():
         raise BadInput("description: must not be empty")
-    rows = store.list_trials(where=where)
+    rows = store.trials.list(where=where)
     if not rows:
         what = ("the database holds no trials" if where.is_empty()
                 else f"no trial matches {where.describe()!r}")
         raise BadInput(f"{label}: {what}; nothing screened")
-    plants = store.plants_of(where)
+    plants = store.trials.plants(where)
     if len(plants) > 1:
         names = ", ".join(f"{p['name']} ({p['hash']}, {p['trials']} trials)" for p in plants)
         raise BadInput(f"{label}: the trials belong to several plants ({names}); re-screen "
@@ -83,20 +83,20 @@ def run_rescreen(store, job: RescreenJob, batch_size: int = DEFAULT_BATCH,
         ``decisions_touched`` (always 0), ``cancelled`` (``True``: stopped before the end,
         the unfinished screening is not current and nothing else changed).
     """
-    sid = store.begin_screening(job.config.document, job.description, job.config.source,
-                                job.plant_hash)
-    for batch in rescreen_batches(store.get_results, list(job.channels), job.config,
+    sid = store.screenings.begin(job.config.document, job.description, job.config.source,
+                                 job.plant_hash)
+    for batch in rescreen_batches(store.trials.results, list(job.channels), job.config,
                                   job.channels, batch_size, cancelled):
-        store.add_screening_verdicts(sid, list(zip(batch.trial_ids, batch.verdicts,
-                                                   strict=True)))
+        store.screenings.add_verdicts(sid, list(zip(batch.trial_ids, batch.verdicts,
+                                                    strict=True)))
         if progress is not None:
             progress(batch.done, batch.total)
     if cancelled is not None and cancelled():
         return {"cancelled": True, "screening": {"id": sid}, "trials": 0, "changed": 0,
                 "now_pass": [], "now_fail": [], "decisions_touched": 0}
-    done = store.complete_screening(sid)
-    now = {r["id"]: r["passed"] for r in store.list_trials(where=TrialFilter(changed=True))}
-    screening = store.current_screening()
+    done = store.screenings.complete(sid)
+    now = {r["id"]: r["passed"] for r in store.trials.list(where=TrialFilter(changed=True))}
+    screening = store.screenings.current()
     old = job.old_passed
     return {"cancelled": False,
             "screening": {k: screening[k] for k in ("id", "at", "description", "source",

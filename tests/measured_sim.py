@@ -275,10 +275,10 @@ def measured_path(sim_store, meas_store, plant: Plant, disturbed: Plant, channel
     if criteria:
         config = with_overrides(config, criteria, info, "measured criteria")
     verdicts = [screen(r, config) for r in results]
-    meas_store.register_plant(info, None)
-    added = meas_store.add_trials(results, verdicts, plant.name, plant.parameter_hash())
+    meas_store.plants.register(info, None)
+    added = meas_store.trials.add(results, verdicts, plant.name, plant.parameter_hash())
     passed = [i for i, v in zip(added.ids, verdicts, strict=True) if v.passed]
-    approved = meas_store.approve_pending(passed, "measured_path")
+    approved = meas_store.decisions.approve_pending(passed, "measured_path")
     options = dict(measured_options or {})
     if same_order and options.get("order") is None:
         options["order"] = ref.model.identification.get("order")

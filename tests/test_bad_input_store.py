@@ -124,12 +124,12 @@ def world(tmp_path_factory):
     with Store.open(db) as s:
         pairs = [make_trial(k, "n", fail="max_abs_dx" if k % 2 == 0 else None)
                  for k in range(1, 7)] + [make_trial(k, "delta") for k in range(7, 13)]
-        s.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
-        s.decide_group([1, 2, 3], "approve", "ann")
-        second = s.decide_group([4, 5], "reject", "ann")
-        s.undo_group(second.id, "ann")
-        s.decide_group([6], "reject", "bob")
-        s.decide(6, "approve", "ann")
+        s.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        s.decisions.decide_group([1, 2, 3], "approve", "ann")
+        second = s.decisions.decide_group([4, 5], "reject", "ann")
+        s.decisions.undo_group(second.id, "ann")
+        s.decisions.decide_group([6], "reject", "bob")
+        s.decisions.decide(6, "approve", "ann")
     assert main(["sweep", "--channel", "n", "--std", "0.5", "--period", "10", "--seeds", "3",
                  "--duration", "20", "--db", str(folder / "ship.db")]) == 0
     (folder / "ok.toml").write_text("[n.dx]\nmin_abs = 0\n")

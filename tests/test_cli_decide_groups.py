@@ -19,7 +19,7 @@ def db(tmp_path):
     with Store.open(path) as s:
         pairs = [make_trial(k, "n", fail="max_abs_dx" if k % 2 == 0 else None)
                  for k in range(1, 11)] + [make_trial(k, "delta") for k in range(11, 21)]
-        s.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        s.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
     return str(path)
 
 
@@ -42,9 +42,9 @@ def test_ids_and_ranges_make_one_group_with_the_count_against_the_screening(db, 
     assert out.split() == ("group 1: approved 7 trials (4 against the screening) of ids 1-4, "
                            "6, 9-10; undo with: lim-core decide --group 1 undo").split()
     with Store.open(db) as s:
-        rows = {r["id"]: r["decision"] for r in s.list_trials()}
+        rows = {r["id"]: r["decision"] for r in s.trials.list()}
         assert [k for k, v in rows.items() if v == "approve"] == [1, 2, 3, 4, 6, 9, 10]
-        assert {e.group_id for t in (1, 6, 10) for e in s.decision_history(t)} == {1}
+        assert {e.group_id for t in (1, 6, 10) for e in s.decisions.history(t)} == {1}
 
 
 def test_dry_run_prints_the_counts_and_stores_nothing(db, capsys):
@@ -56,7 +56,7 @@ def test_dry_run_prints_the_counts_and_stores_nothing(db, capsys):
     assert code == 0 and "would have rejected 10 trials (5 against the screening)" in out \
         and "nothing stored" in out
     with Store.open(db) as s:
-        assert s.decision_groups() == [] and s.count_trials(decision="pending") == 20
+        assert s.decisions.groups() == [] and s.trials.count(decision="pending") == 20
 
 
 def test_a_filter_decision_and_its_undo_with_skipped_superseded_trials(db, capsys):
@@ -70,7 +70,7 @@ def test_a_filter_decision_and_its_undo_with_skipped_superseded_trials(db, capsy
     assert (undo["undone"], undo["skipped"], undo["skipped_trials"]) == (9, 1, [15])
     assert undo["group"]["verdict"] == "undo" and undo["undoes"] == g["id"]
     with Store.open(db) as s:
-        decided = {r["id"]: r["decision"] for r in s.list_trials(channel="delta")}
+        decided = {r["id"]: r["decision"] for r in s.trials.list(channel="delta")}
     assert decided == {t: ("approve" if t == 15 else None) for t in range(11, 21)}
     run(capsys, "decide", "12", "approve", "--reviewer", "ann", "--db", db)
     second = run_json(capsys, "decide", "11-13", "approve", "--reviewer", "ann", "--db", db)

@@ -115,11 +115,11 @@ def test_every_export_is_recorded_in_the_store(batch_db, tmp_path, capsys, monke
 
     db, _, model = batch_db
     with Store.open(db, create=False) as store:
-        batch = store.exports()[:2]  # the fixture's batch: the refined model, then the plain
-        mimo = store.latest_model("mimo")["id"]
-        before = len(store.exports())
+        batch = store.models.exports()[:2]  # the fixture's batch: the refined model, then the plain
+        mimo = store.models.latest("mimo")["id"]
+        before = len(store.models.exports())
         plain = batch[1]["model_id"]
-        assert store.get_model(plain)["options"]["coupled"] is False
+        assert store.models.get(plain)["options"]["coupled"] is False
     assert [(r["via"], r["format"]) for r in batch] == [("lim-core batch", "json")] * 2
     assert [r["path"] for r in batch] == [str(model.with_name("model-coupled.json")),
                                           str(model)]
@@ -132,10 +132,10 @@ def test_every_export_is_recorded_in_the_store(batch_db, tmp_path, capsys, monke
     code, _, err = run(capsys, "export", str(mimo), "-o", str(db), "--force", "--db", str(db))
     assert code == 2 and "is the database itself" in err and err.count("\n") == 1
     with Store.open(db, create=False) as store:
-        records = store.exports()
+        records = store.models.exports()
         assert len(records) == before + 1  # nothing recorded for a refused export
-        last = store.latest_export("mimo")
-        assert store.last_exports()[plain]["id"] == last["id"]
+        last = store.models.latest_export("mimo")
+        assert store.models.last_exports()[plain]["id"] == last["id"]
     assert (last["model_id"], last["path"], last["format"], last["who"], last["via"]) == (
         plain, str(out), "mat", "dora", "lim-core export")
     assert out.stat().st_size > 0

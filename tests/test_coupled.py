@@ -50,8 +50,8 @@ def test_the_refined_model_keeps_its_integrators_and_stability(batch):
         _, plain = model_from_store(store, result.models["mimo"]["model_id"])
         _, coupled = model_from_store(store, result.models["mimo_coupled"]["model_id"])
         refit = set(coupled.provenance["coupled_trial_ids"])
-        checked = {v["label"]: v for v in store.validations(result.models["mimo_coupled"]
-                                                             ["model_id"])}
+        mimo_id = result.models["mimo_coupled"]["model_id"]
+        checked = {v["label"]: v for v in store.models.validations(mimo_id)}
     term = coupled.input_map.terms[-1]
     assert (term.kind, term.input, term.by, term.source) == ("scaled", "delta", "n",
                                                             "actuated")

@@ -181,15 +181,12 @@ def _key(c):
 def test_design_is_deterministic_reports_progress_and_stores_only_into_a_sink(ship):
     calls = []
 
-    class Sink:
+    class Trials:
         prepare_batch = staticmethod(lambda results, verdicts, name, phash: list(
             zip(results, verdicts, strict=True)))
 
         def __init__(self):
             self.rows, self.keys = [], set()
-
-        def register_plant(self, info, ref=None):
-            self.plant = (info.name, ref)
 
         def existing_keys(self, keys):
             return self.keys & set(keys)
@@ -199,6 +196,14 @@ def test_design_is_deterministic_reports_progress_and_stores_only_into_a_sink(sh
             self.rows.extend(prepared)
             self.keys |= {r.spec.key(ship.parameter_hash()) for r, _ in prepared}
             return type("Added", (), {"ids": list(range(start + 1, len(self.rows) + 1))})()
+
+    class Plants:
+        def register(self, info, ref=None):
+            self.plant = (info.name, ref)
+
+    class Sink:  # a store's trials and plants (lim.core.base.ports.SweepStore)
+        def __init__(self):
+            self.trials, self.plants = Trials(), Plants()
 
     options = dict(seeds=3, first_seed=TEST_BLOCK, stds=[2.0], periods_s=[2.0, 5.0])
     a = design_channel(ship, "delta", progress=lambda *p: calls.append(p), **options)
@@ -212,7 +217,7 @@ def test_design_is_deterministic_reports_progress_and_stores_only_into_a_sink(sh
         return json.dumps(d, sort_keys=True)
 
     assert same(a) == same(b) == same(again)
-    assert len(b.stored_ids) == 6 and len(sink.rows) == 6 and again.stored_ids == []
+    assert len(b.stored_ids) == 6 and len(sink.trials.rows) == 6 and again.stored_ids == []
     assert a.stored_ids == []
     done = [c[0] for c in calls]
     assert done == sorted(done) and done[-1] == calls[-1][1]

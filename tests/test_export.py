@@ -149,7 +149,7 @@ def test_an_unstable_model_is_stored_but_only_exported_when_asked_and_then_marke
                      input_names=("du",), output_names=("y",))
     db = tmp_path / "m.db"
     with Store.open(db) as store:
-        mid = store.save_model("mimo", None, 2, 1.0, model_to_dict(grows))
+        mid = store.models.save("mimo", None, 2, 1.0, model_to_dict(grows))
     out = tmp_path / "grows.json"
     code = main(["export", str(mid), "-o", str(out), "--db", str(db)])
     err = capsys.readouterr().err

@@ -108,7 +108,7 @@ def test_a_speed_that_does_not_match_u0_is_bad_input_and_nothing_is_stored(
     assert code == 0 and doc["reference"][0]["source"] == "data"
     assert abs(doc["reference"][0]["u0_mps"] - 1.1) < 0.02
     with Store.open(str(db)) as store:
-        assert store.count_trials(source="measured") == 2  # the two references differ
+        assert store.trials.count(source="measured") == 2  # the two references differ
     moved = sail(ship, setpoints(ship, calm_trials[:1]), 0.1, Logger(run_in_s=0.0))
     f = write(tmp_path / "early.csv", moved, ship.input_names)
     code = main(["import", str(f), "--db", str(tmp_path / "x.db"), "--run-in", "60"])
@@ -139,14 +139,14 @@ def test_the_real_ship_path_end_to_end(tmp_path, ship, channel, seeds, drift, ca
     sweep(sim_db, channel, seeds, 7000)
     capsys.readouterr()
     with Store.open(str(sim_db)) as sim, Store.open(str(tmp_path / "meas.db")) as meas:
-        sim.approve_pending([r["id"] for r in sim.list_trials(channel=channel, passed=True)],
-                            "tester")
+        passing = [r["id"] for r in sim.trials.list(channel=channel, passed=True)]
+        sim.decisions.approve_pending(passing, "tester")
         doc = measured_path(sim, meas, ship, environment(ship), channel, tmp_path,
                             logger=Logger(0.5, 0.5, 0.1, 60.0, 30.0, actual=True,
                                           settle_s=300.0), seed=7000,
                             criteria=measured_criteria(ship),
                             measured_options={"drift": drift, "highpass_s": 60.0})
-        rows = meas.list_trials()
+        rows = meas.trials.list()
     assert doc["imported"] == doc["plan_trials"] >= 19
     assert all(r["source"] == "measured" and r["channel"] == channel for r in rows)
     assert 4 < doc["approved"] == doc["passed"] <= doc["imported"]

@@ -48,7 +48,7 @@ def test_a_schema_2_database_migrates_with_its_trials_limits_and_decisions(tmp_p
     dy = _schema_2(path)
     with Store.open(path) as store:
         assert store.schema_version == SCHEMA_VERSION == 5
-        trial = store.get_trial(1)
+        trial = store.trials.get(1)
         np.testing.assert_array_equal(trial.result.dy, dy)
         assert trial.result.ua is None
         c = {x.name: x for x in trial.verdict.criteria}
@@ -56,8 +56,8 @@ def test_a_schema_2_database_migrates_with_its_trials_limits_and_decisions(tmp_p
         assert c["max_abs_dx"].failed_bound == "below" and c["max_abs_dx"].output == "dx"
         assert (c["max_abs_dy"].high, c["max_abs_dy"].quiet) == (0.1, 0.1)
         assert (c["dx_zero_crossings"].low, c["dx_zero_crossings"].high) == (1.0, float("inf"))
-        assert store.current_decision(1).reviewer == "ann"
-        assert store.plant_info("oldhash") is None  # no declaration was stored then
+        assert store.decisions.current(1).reviewer == "ann"
+        assert store.plants.info("oldhash") is None  # no declaration was stored then
         from lim.core.plant.stored import plant_info_of
 
         info = plant_info_of(store, "oldhash", "lng_carrier_1to24")
@@ -79,18 +79,18 @@ def test_an_old_database_migrates_to_groups_and_screenings_keeping_its_decisions
                      "(1, 'undo', 2, 'bob', '2026-01-04T00:00:00.000Z')")
     with Store.open(path) as store:
         assert store.schema_version == 5
-        history = store.decision_history(1)
+        history = store.decisions.history(1)
         assert [(e.event, e.verdict, e.reviewer, e.group_id) for e in history] == [
             ("decide", "reject", "ann", None), ("decide", "approve", "bob", None),
             ("undo", None, "bob", None)]
-        assert store.current_decision(1).reviewer == "ann"
-        row = store.list_trials()[0]
+        assert store.decisions.current(1).reviewer == "ann"
+        row = store.trials.list()[0]
         assert (row["decision"], row["screening_id"], row["changed"]) == ("reject", None,
                                                                           False)
-        assert store.decision_groups() == [] and store.current_screening() is None
-        group = store.decide_group([1], "approve", "cy")  # the new tables work
+        assert store.decisions.groups() == [] and store.screenings.current() is None
+        group = store.decisions.decide_group([1], "approve", "cy")  # the new tables work
         assert (group.count, group.against_screening) == (1, 1)  # trial 1 failed screening
-        assert store.decision_history(1)[-1].group_id == group.id
+        assert store.decisions.history(1)[-1].group_id == group.id
     with sqlite3.connect(path) as conn:
         assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         for sql in ("UPDATE decisions SET verdict = 'approve'", "DELETE FROM decisions",
@@ -130,18 +130,18 @@ def test_a_schema_4_database_gains_the_record_of_exports_and_loses_nothing(tmp_p
             "validations")}
     with Store.open(path) as store:
         assert store.schema_version == 5
-        assert store.exports() == [] and store.latest_export("mimo") is None
-        assert store.last_exports() == {}
-        assert store.get_model(1)["fit"] == {"dx": 97.5}
-        assert [v["fit"] for v in store.validations(1)] == [{"dx": 96.0}]
-        assert store.current_decision(1).reviewer == "cy"
-        assert store.decision_group(1).comment == "all good"
-        rid = store.record_export(1, tmp_path / "m.json", "json", "dora", "lim-core export")
-        record = store.latest_export("mimo")
+        assert store.models.exports() == [] and store.models.latest_export("mimo") is None
+        assert store.models.last_exports() == {}
+        assert store.models.get(1)["fit"] == {"dx": 97.5}
+        assert [v["fit"] for v in store.models.validations(1)] == [{"dx": 96.0}]
+        assert store.decisions.current(1).reviewer == "cy"
+        assert store.decisions.group(1).comment == "all good"
+        rid = store.models.record_export(1, tmp_path / "m.json", "json", "dora", "lim-core export")
+        record = store.models.latest_export("mimo")
         assert (record["id"], record["model_id"], record["who"], record["format"]) == (
             rid, 1, "dora", "json")
         assert record["path"] == str(tmp_path / "m.json")
-        assert store.latest_export("simo") is None
+        assert store.models.latest_export("simo") is None
     with sqlite3.connect(path) as conn:
         assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         after = {t: conn.execute(f"SELECT * FROM {t} ORDER BY 1").fetchall() for t in before}
@@ -172,4 +172,4 @@ def test_a_crash_inside_the_exports_migration_leaves_schema_4(tmp_path, monkeypa
         assert "exports" not in tables
     monkeypatch.undo()
     with Store.open(path) as store:  # and it migrates the next time
-        assert store.schema_version == 5 and store.exports() == []
+        assert store.schema_version == 5 and store.models.exports() == []

@@ -32,11 +32,11 @@ db, first = sys.argv[1], int(sys.argv[2])
 seed_db(db, 40) if first == 1 else None
 store = Store.open(db)
 for tid in range(first, first + 10):
-    store.decide(tid, "approve", "holder")
+    store.decisions.decide(tid, "approve", "holder")
 print("ready", flush=True)
 sys.stdin.readline()               # the commands run meanwhile
 for tid in range(first + 10, first + 20):
-    store.decide(tid, "reject", "holder")
+    store.decisions.decide(tid, "reject", "holder")
 store.close()
 print("closed", flush=True)
 """)

@@ -27,10 +27,10 @@ def campaign(tmp_path_factory):
     assert main(["sweep", "--db", db, "--channel", "delta", "--std", "2", "--period", "5",
                  "--seeds", "2", "--duration", "60", "--json"]) == 0
     with Store.open(db) as store:
-        ids = [r["id"] for r in store.list_trials(channel="n")]
+        ids = [r["id"] for r in store.trials.list(channel="n")]
         for i in ids[:3]:
-            store.decide(i, "approve", "tester")
-        store.decide(ids[3], "reject", "tester")
+            store.decisions.decide(i, "approve", "tester")
+        store.decisions.decide(ids[3], "reject", "tester")
         approved = ids[:3]
     return folder, db, approved
 
@@ -56,7 +56,7 @@ def test_a_csv_plan_holds_the_absolute_set_points_and_the_expected_envelopes(
     assert sorted({r["trial"] for r in rows}) == sorted(f"plan-{i}" for i in approved)
     with Store.open(db) as store:
         for tid in approved:
-            res = store.get_trial(tid).result
+            res = store.trials.get(tid).result
             mine = [r for r in rows if r["trial"] == f"plan-{tid}"]
             assert len(mine) == res.t_s.size
             n = np.array([float(r["n"]) for r in mine])
@@ -86,7 +86,7 @@ def test_a_json_plan_carries_the_declaration_and_reads_back(campaign, tmp_path, 
     first = doc["trials"][0]
     assert first["std"] == 0.6 and first["period_s"] in (10.0, 20.0)
     with Store.open(db) as store:
-        res = store.get_trial(approved[0]).result
+        res = store.trials.get(approved[0]).result
     np.testing.assert_allclose(first["setpoints"]["n"], 7.0 + res.du[:, 0], atol=1e-8)
     env = first["envelope"]["dy"]
     np.testing.assert_allclose(np.subtract(env["high"], env["low"]), 2 * env["margin"],
@@ -140,8 +140,8 @@ def test_names_come_from_the_plant_declaration(tmp_path, capsys):
     assert main(["sweep", "--db", db, "--plant", "robot", "--channel", "w_cmd", "--std",
                  "0.1", "--period", "2", "--seeds", "2", "--duration", "30", "--json"]) == 0
     with Store.open(db) as store:
-        ids = [r["id"] for r in store.list_trials()]
-        store.decide(ids[0], "approve", "tester")
+        ids = [r["id"] for r in store.trials.list()]
+        store.decisions.decide(ids[0], "approve", "tester")
     capsys.readouterr()
     out = tmp_path / "robot.json"
     assert run(capsys, "plan", "--db", db, "--channel", "w_cmd", "-o", str(out))[0] == 0

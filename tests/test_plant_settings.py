@@ -41,7 +41,7 @@ def test_a_sweep_in_worker_processes_stores_the_plant_it_can_rebuild(tmp_path, c
     capsys.readouterr()
     expected = load_plant(plant_ref(None, {"noise_dx_m": 0.01}, None, {"n": 6.5}))
     with Store.open(db) as store:
-        hashes = {r["plant_hash"] for r in store.list_trials()}
+        hashes = {r["plant_hash"] for r in store.trials.list()}
         assert hashes == {expected.parameter_hash()}
         rebuilt = plant_of(store, expected.parameter_hash())  # e.g. for the held steps
         assert rebuilt is not None and rebuilt.operating_point.inputs["n"] == 6.5

@@ -50,20 +50,20 @@ def campaign(tmp_path_factory):
     assert main(["batch", "--config", str(cfg), "--db", str(db), "-o", str(tmp / "m.json"),
                  "--json"]) == 0
     with Store.open(db, create=False) as store:
-        rows = [r for r in store.list_trials() if r["channel"] != "both"]
+        rows = [r for r in store.trials.list() if r["channel"] != "both"]
         passed = [r["id"] for r in rows if r["passed"]]
         failed = [r["id"] for r in rows if not r["passed"]]
         # alice: rejects two trials that passed, approves three that failed, agrees on two
         for tid in passed[:2]:
-            store.decide(tid, "reject", "alice")
+            store.decisions.decide(tid, "reject", "alice")
         for tid in failed[:3]:
-            store.decide(tid, "approve", "alice")
-        store.decide(passed[2], "approve", "alice")
-        store.decide(failed[3], "reject", "alice", SCRIPT_COMMENT)
+            store.decisions.decide(tid, "approve", "alice")
+        store.decisions.decide(passed[2], "approve", "alice")
+        store.decisions.decide(failed[3], "reject", "alice", SCRIPT_COMMENT)
         # a decision taken back does not count
-        event = store.decide(failed[4], "approve", "alice")
-        store.undo(failed[4], "alice", event_id=event.id)
-        store.decide(failed[5], "reject", HOSTILE_REVIEWER, "fine <b>really</b>")
+        event = store.decisions.decide(failed[4], "approve", "alice")
+        store.decisions.undo(failed[4], "alice", event_id=event.id)
+        store.decisions.decide(failed[5], "reject", HOSTILE_REVIEWER, "fine <b>really</b>")
     out = tmp / "report.html"
     assert main(["report", "--db", str(db), "-o", str(out), "--mpc-duration", "120",
                  "--examples", "1", "--json"]) == 0
@@ -136,7 +136,7 @@ def test_sections_show_the_campaign_as_stored(campaign):
 
 def test_gathered_data_match_the_store(campaign):
     with Store.open(campaign["db"], create=False) as store:
-        counts = store.count_by_channel()
+        counts = store.trials.count_by_channel()
         data = gather_report(store, mpc=False, examples_per_channel=1)
     for ch in data["channels"]:
         assert sum(c["accepted"] for c in ch["cells"]) == counts[ch["name"]]["passed"]

@@ -74,9 +74,9 @@ def decisions_state(path):
 def test_screen_again_is_the_sweeps_screening(db):
     config = load_criteria(None, load_plant(None).info())
     with Store.open(db) as store:
-        ids = store.trial_ids()
-        results = store.get_results(ids)
-        stored = [store.get_trial(i).verdict for i in ids]
+        ids = store.trials.ids()
+        results = store.trials.results(ids)
+        stored = [store.trials.get(i).verdict for i in ids]
     again = screen_again(results, config)
     assert again == screen_results(results, config)
     # the stored signals are float32: the same verdicts, values equal to float32 precision
@@ -106,7 +106,7 @@ def test_rescreen_stores_a_new_version_and_never_touches_decisions(db, tmp_path,
     capsys.readouterr()
     before = decisions_state(db)
     with Store.open(db) as store:
-        old = {r["id"]: r["passed"] for r in store.list_trials()}
+        old = {r["id"]: r["passed"] for r in store.trials.list()}
     assert sum(old.values()) < 8  # most delta trials fail by default
     doc = run_json(capsys, "rescreen", "--criteria", write(tmp_path, "loose.toml", LOOSE),
                    "--channel", "delta", "--db", str(db))
@@ -116,17 +116,17 @@ def test_rescreen_stores_a_new_version_and_never_touches_decisions(db, tmp_path,
     assert doc["changed"] == len(flipped) > 0
     assert decisions_state(db) == before  # every decision event and cache untouched
     with Store.open(db) as store:
-        rows = {r["id"]: r for r in store.list_trials()}
+        rows = {r["id"]: r for r in store.trials.list()}
         assert all(rows[t]["passed"] for t in range(1, 9))
         assert all(rows[t]["screening_id"] == 1 for t in range(1, 9))
         assert all(rows[t]["screening_id"] is None for t in range(9, 13))  # not in it
-        assert store.trial_ids(TrialFilter(changed=True)) == flipped
-        assert store.trial_ids(TrialFilter(changed=False, channel="delta")) == sorted(
+        assert store.trials.ids(TrialFilter(changed=True)) == flipped
+        assert store.trials.ids(TrialFilter(changed=False, channel="delta")) == sorted(
             set(range(1, 9)) - set(flipped))
-        trial = store.get_trial(flipped[0])
+        trial = store.trials.get(flipped[0])
         assert trial.verdict.passed and trial.screening_id == 1
         assert {c.name for c in trial.verdict.criteria} >= {"max_abs_dy", "max_abs_dpsi"}
-        history = store.screening_history(flipped[0])
+        history = store.screenings.history(flipped[0])
         assert [(h["screening_id"], h["passed"]) for h in history] == [(None, False),
                                                                        (1, True)]
     listed = run_json(capsys, "trials", "--changed", "--db", str(db))
@@ -138,13 +138,13 @@ def test_rescreen_stores_a_new_version_and_never_touches_decisions(db, tmp_path,
                    "--db", str(db), "--description", "dx tighter")
     assert doc["screening"]["id"] == 2 and doc["trials"] == 12
     with Store.open(db) as store:
-        n_trials = store.list_trials(channel="n")
+        n_trials = store.trials.list(channel="n")
         assert all(not r["passed"] and "max_abs_dx" in r["failed"] for r in n_trials)
         # delta trials: the defaults again (strict.toml changes n only): back to failing
-        assert store.trial_ids(TrialFilter(changed=True, channel="delta")) == flipped
-        assert [s["description"] for s in store.screenings()] == [
+        assert store.trials.ids(TrialFilter(changed=True, channel="delta")) == flipped
+        assert [s["description"] for s in store.screenings.list()] == [
             f"{tmp_path / 'loose.toml'} on channel=delta", "dx tighter"]
-        assert len(store.screening_history(flipped[0])) == 3  # nothing overwritten
+        assert len(store.screenings.history(flipped[0])) == 3  # nothing overwritten
     assert decisions_state(db) == before
     assert check_database(str(db), full=True).ok
 
@@ -152,18 +152,18 @@ def test_rescreen_stores_a_new_version_and_never_touches_decisions(db, tmp_path,
 def test_an_unfinished_screening_is_never_current(db):
     config = load_criteria(None, load_plant(None).info())
     with Store.open(db) as store:
-        ids = store.trial_ids()
-        sid = store.begin_screening(config.document, "half", config.source)
-        verdicts = screen_again(store.get_results(ids[:5]), config)
-        store.add_screening_verdicts(sid, list(zip(ids[:5], verdicts, strict=True)))
-        assert store.current_screening() is None
-        assert all(r["screening_id"] is None for r in store.list_trials())
+        ids = store.trials.ids()
+        sid = store.screenings.begin(config.document, "half", config.source)
+        verdicts = screen_again(store.trials.results(ids[:5]), config)
+        store.screenings.add_verdicts(sid, list(zip(ids[:5], verdicts, strict=True)))
+        assert store.screenings.current() is None
+        assert all(r["screening_id"] is None for r in store.trials.list())
         with pytest.raises(BadInput, match="twice"):
-            store.add_screening_verdicts(sid, [(ids[0], verdicts[0])])
-        done = store.complete_screening(sid)
+            store.screenings.add_verdicts(sid, [(ids[0], verdicts[0])])
+        done = store.screenings.complete(sid)
         assert done == {"id": sid, "trials": 5, "changed": 0}
         with pytest.raises(BadInput, match="already complete"):
-            store.add_screening_verdicts(sid, [(ids[6], verdicts[0])])
+            store.screenings.add_verdicts(sid, [(ids[6], verdicts[0])])
     conn = sqlite3.connect(db)
     try:
         for sql in ("UPDATE screening_verdicts SET passed = 1", "DELETE FROM screenings",
@@ -198,7 +198,7 @@ def test_kill_9_leaves_the_old_screening_or_a_complete_new_one(tmp_path):
     mid_run = 0
     for attempt in range(4):
         with Store.open(db) as store:
-            before = store.current_screening()
+            before = store.screenings.current()
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                 start_new_session=True)
         if attempt < 3:  # kill once some batches of the new screening are written
@@ -214,8 +214,8 @@ def test_kill_9_leaves_the_old_screening_or_a_complete_new_one(tmp_path):
             os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
         with Store.open(db) as store:
-            current = store.current_screening()
-            rows = store.list_trials()
+            current = store.screenings.current()
+            rows = store.trials.list()
         carried = {r["screening_id"] for r in rows}
         if current == before:   # the old screening stays current, untouched
             assert carried == {None if before is None else before["id"]}
@@ -227,6 +227,6 @@ def test_kill_9_leaves_the_old_screening_or_a_complete_new_one(tmp_path):
     assert rerun.returncode == 0, rerun.stderr
     done = json.loads(rerun.stdout)
     with Store.open(db) as store:
-        assert store.current_screening()["id"] == done["screening"]["id"]
-        assert {r["screening_id"] for r in store.list_trials()} == {done["screening"]["id"]}
-        assert all(r["passed"] for r in store.list_trials())
+        assert store.screenings.current()["id"] == done["screening"]["id"]
+        assert {r["screening_id"] for r in store.trials.list()} == {done["screening"]["id"]}
+        assert all(r["passed"] for r in store.trials.list())

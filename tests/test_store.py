@@ -60,13 +60,13 @@ def store(tmp_path):
 
 def add(store, seeds, **kw):
     pairs = [make_trial(s, **kw) for s in seeds]
-    return store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+    return store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
 
 
 def test_trial_round_trip_keeps_spec_screening_pose_and_signals(store):
     result, verdict = make_trial(3)
-    tid = store.add_trials([result], [verdict], PLANT, PLANT_HASH).ids[0]
-    got = store.get_trial(tid)
+    tid = store.trials.add([result], [verdict], PLANT, PLANT_HASH).ids[0]
+    got = store.trials.get(tid)
     assert got.spec == result.spec
     assert got.key == result.spec.key(PLANT_HASH)
     assert got.result.pose0 == (10.0, -5.0, 1.5)
@@ -82,9 +82,9 @@ def test_trial_round_trip_keeps_spec_screening_pose_and_signals(store):
 def test_lossless_codec_is_bit_exact_and_irregular_time_is_kept(store):
     result, verdict = make_trial(4)
     result.t_s = result.t_s + np.linspace(0, 1e-9, result.t_s.size)  # not arange * dt
-    tid = store.add_trials([result], [verdict], PLANT, PLANT_HASH,
+    tid = store.trials.add([result], [verdict], PLANT, PLANT_HASH,
                            codec="f8-shuffle-zlib1").ids[0]
-    got = store.get_trial(tid).result
+    got = store.trials.get(tid).result
     for a, b in ((got.t_s, result.t_s), (got.du, result.du), (got.dy, result.dy)):
         assert np.array_equal(a, b)
 
@@ -107,9 +107,9 @@ def test_rerun_batch_skips_stored_keys_and_never_duplicates(store):
     again = add(store, [2, 3, 4, 4])
     assert again.inserted == [False, False, True, False]
     assert again.ids[:2] == first.ids[1:] and again.ids[2] == again.ids[3]
-    assert store.count_trials() == 4
+    assert store.trials.count() == 4
     keys = [make_trial(s)[0].spec.key(PLANT_HASH) for s in (1, 9)]
-    assert store.existing_keys(keys) == {keys[0]}
+    assert store.trials.existing_keys(keys) == {keys[0]}
 
 
 def test_a_failing_batch_stores_nothing(store):
@@ -119,80 +119,80 @@ def test_a_failing_batch_stores_nothing(store):
     bad = prepare_trial(r2, v2, PLANT, PLANT_HASH)
     bad = type(bad)(bad.key, bad.values, bad.signals, bad.criteria + bad.criteria[:1])
     with pytest.raises(sqlite3.IntegrityError):
-        store.add_prepared([good, bad])
-    assert store.count_trials() == 0
+        store.trials.add_prepared([good, bad])
+    assert store.trials.count() == 0
     assert store.db["signals"].count == 0 and store.db["criteria"].count == 0
     with pytest.raises(UnknownId, match="campaign 99"):
-        store.add_prepared([good], campaign_id=99)
-    assert store.count_trials() == 0
+        store.trials.add_prepared([good], campaign_id=99)
+    assert store.trials.count() == 0
 
 
 def test_measured_trials_are_keyed_by_content_and_listed_like_simulated(store):
     m = make_measured(1)
-    ids = store.add_trials([m, make_measured(1)], [None, None], PLANT, PLANT_HASH)
+    ids = store.trials.add([m, make_measured(1)], [None, None], PLANT, PLANT_HASH)
     assert ids.inserted == [True, False]
-    assert store.add_trials([make_measured(2)], [None], PLANT, PLANT_HASH).n_inserted == 1
-    rows = store.list_trials(channel="delta")
+    assert store.trials.add([make_measured(2)], [None], PLANT, PLANT_HASH).n_inserted == 1
+    rows = store.trials.list(channel="delta")
     assert [r["source"] for r in rows] == ["measured", "measured"]
     assert rows[0]["std"] is None and rows[0]["passed"] is False
-    got = store.get_trial(ids.ids[0])
+    got = store.trials.get(ids.ids[0])
     assert got.spec is None and got.result.meta["file"] == "sea.csv"
     assert got.verdict.failure == "not screened"
     np.testing.assert_allclose(got.result.t_s, m.t_s)
     bad = make_measured(3)
     bad.meta = {}
     with pytest.raises(BadInput, match="channel"):
-        store.add_trials([bad], [None], PLANT, PLANT_HASH)
+        store.trials.add([bad], [None], PLANT, PLANT_HASH)
 
 
 def test_listing_filters_orders_pages_and_counts(store):
     add(store, [1, 2, 3], channel="n")
     add(store, [4], channel="n", fail="max_abs_dx")
     add(store, [5, 6], channel="delta", std=5.0, period_s=30.0)
-    assert [r["id"] for r in store.list_trials(channel="n")] == [1, 2, 3, 4]
-    failed = store.list_trials(passed=False)
+    assert [r["id"] for r in store.trials.list(channel="n")] == [1, 2, 3, 4]
+    failed = store.trials.list(passed=False)
     assert [(r["id"], r["failed"]) for r in failed] == [(4, ["max_abs_dx"])]
-    assert [r["id"] for r in store.list_trials(order_by="-id", limit=2, offset=1)] == [5, 4]
-    assert [r["std"] for r in store.list_trials(order_by="-std", limit=1)] == [5.0]
-    store.decide(1, "approve", "ann")
-    store.decide(5, "reject", "bob")
-    assert [r["id"] for r in store.list_trials(decision="pending", channel="n")] == [2, 3, 4]
-    assert store.list_trials(decision="approve")[0]["reviewer"] == "ann"
-    assert store.count_by_channel() == {
+    assert [r["id"] for r in store.trials.list(order_by="-id", limit=2, offset=1)] == [5, 4]
+    assert [r["std"] for r in store.trials.list(order_by="-std", limit=1)] == [5.0]
+    store.decisions.decide(1, "approve", "ann")
+    store.decisions.decide(5, "reject", "bob")
+    assert [r["id"] for r in store.trials.list(decision="pending", channel="n")] == [2, 3, 4]
+    assert store.trials.list(decision="approve")[0]["reviewer"] == "ann"
+    assert store.trials.count_by_channel() == {
         "delta": {"trials": 2, "passed": 2, "approved": 0, "rejected": 1, "pending": 1},
         "n": {"trials": 4, "passed": 3, "approved": 1, "rejected": 0, "pending": 3}}
-    assert store.next_pending() == 2
-    assert store.next_pending(after_id=4) == 6
-    assert store.next_pending(after_id=6) is None
-    assert store.next_pending(channel="n", passed=False) == 4
-    assert store.approved_trials("n") == [1] and store.approved_trials("delta") == []
-    assert store.list_trials(channel="rudder") == []  # another plant's channel: none here
+    assert store.trials.next_pending() == 2
+    assert store.trials.next_pending(after_id=4) == 6
+    assert store.trials.next_pending(after_id=6) is None
+    assert store.trials.next_pending(channel="n", passed=False) == 4
+    assert store.trials.approved("n") == [1] and store.trials.approved("delta") == []
+    assert store.trials.list(channel="rudder") == []  # another plant's channel: none here
     for bad in ({"order_by": "key; drop"}, {"decision": "maybe"}, {"channel": "x; y"}):
         with pytest.raises(BadInput):
-            store.list_trials(**bad)
+            store.trials.list(**bad)
 
 
 def test_decisions_are_an_append_only_history_and_undo_restores_the_previous(store):
     add(store, [1])
-    store.decide(1, "reject", "ann", comment="drifts")
-    store.decide(1, "approve", "bob")
-    assert store.current_decision(1).verdict == "approve"
-    undo = store.undo(1, "bob")
-    assert undo.cancels == 2 and store.current_decision(1).verdict == "reject"
-    store.comment(1, "cy", "looks fine to me")
-    assert store.get_trial(1).decision == "reject"
-    store.undo(1, "ann")
-    assert store.current_decision(1) is None and store.get_trial(1).decision is None
+    store.decisions.decide(1, "reject", "ann", comment="drifts")
+    store.decisions.decide(1, "approve", "bob")
+    assert store.decisions.current(1).verdict == "approve"
+    undo = store.decisions.undo(1, "bob")
+    assert undo.cancels == 2 and store.decisions.current(1).verdict == "reject"
+    store.decisions.comment(1, "cy", "looks fine to me")
+    assert store.trials.get(1).decision == "reject"
+    store.decisions.undo(1, "ann")
+    assert store.decisions.current(1) is None and store.trials.get(1).decision is None
     with pytest.raises(BadInput, match="no standing decision"):
-        store.undo(1, "ann")
-    history = store.decision_history(1)
+        store.decisions.undo(1, "ann")
+    history = store.decisions.history(1)
     assert [e.event for e in history] == ["decide", "decide", "undo", "comment", "undo"]
     assert history[0].comment == "drifts" and history[0].at.endswith("Z")
     with pytest.raises(sqlite3.IntegrityError, match="append-only"):
         store.db.execute("UPDATE decisions SET verdict = 'approve'")
     with pytest.raises(sqlite3.IntegrityError, match="append-only"):
         store.db.execute("DELETE FROM decisions")
-    assert len(store.decision_history(1)) == 5
+    assert len(store.decisions.history(1)) == 5
 
 
 def test_cached_decision_agrees_with_the_history_after_random_events(store):
@@ -202,14 +202,14 @@ def test_cached_decision_agrees_with_the_history_after_random_events(store):
         tid = int(rng.integers(1, 6))
         action = rng.choice(["approve", "reject", "undo", "comment"])
         if action == "undo":
-            if store.current_decision(tid) is not None:
-                store.undo(tid, "r")
+            if store.decisions.current(tid) is not None:
+                store.decisions.undo(tid, "r")
         elif action == "comment":
-            store.comment(tid, "r", "note")
+            store.decisions.comment(tid, "r", "note")
         else:
-            store.decide(tid, str(action), "r")
-    listed = {r["id"]: r["decision"] for r in store.list_trials()}
-    derived = {t: (d.verdict if (d := store.current_decision(t)) else None) for t in listed}
+            store.decisions.decide(tid, str(action), "r")
+    listed = {r["id"]: r["decision"] for r in store.trials.list()}
+    derived = {t: (d.verdict if (d := store.decisions.current(t)) else None) for t in listed}
     assert listed == derived
     assert len(set(derived.values())) > 1
 
@@ -217,52 +217,52 @@ def test_cached_decision_agrees_with_the_history_after_random_events(store):
 def test_bad_decisions_and_unknown_ids_are_clear_errors(store):
     add(store, [1])
     with pytest.raises(BadInput, match="approve or reject"):
-        store.decide(1, "yes", "ann")
+        store.decisions.decide(1, "yes", "ann")
     with pytest.raises(BadInput, match="reviewer"):
-        store.decide(1, "approve", "")
+        store.decisions.decide(1, "approve", "")
     with pytest.raises(UnknownId, match="trial 42"):
-        store.decide(42, "approve", "ann")
+        store.decisions.decide(42, "approve", "ann")
     with pytest.raises(UnknownId, match="trial 42"):
-        store.get_trial(42)
+        store.trials.get(42)
     with pytest.raises(UnknownId, match="model 7"):
-        store.get_model(7)
-    assert store.decision_history(1) == []
+        store.models.get(7)
+    assert store.decisions.history(1) == []
 
 
 def test_models_and_validations_round_trip(store):
     payload = {"A": np.eye(2), "B": np.ones((2, 1)), "C": np.zeros((3, 2))}
-    m1 = store.save_model("simo", "n", 2, 1.0, payload, options={"method": "moesp"},
-                          provenance={"trial_ids": [1, 2], "plant_hash": PLANT_HASH},
-                          fit={"dx": 95.0, "dy": None, "dpsi": None})
-    m2 = store.save_model("simo", "n", 3, 1.0, payload)
-    store.save_model("mimo", "both", 4, 1.0, payload)
-    got = store.get_model(m1)
+    m1 = store.models.save("simo", "n", 2, 1.0, payload, options={"method": "moesp"},
+                           provenance={"trial_ids": [1, 2], "plant_hash": PLANT_HASH},
+                           fit={"dx": 95.0, "dy": None, "dpsi": None})
+    m2 = store.models.save("simo", "n", 3, 1.0, payload)
+    store.models.save("mimo", "both", 4, 1.0, payload)
+    got = store.models.get(m1)
     assert got["order"] == 2 and got["payload"]["A"] == [[1.0, 0.0], [0.0, 1.0]]
     assert got["provenance"]["trial_ids"] == [1, 2] and got["provenance"]["software_version"]
     assert got["fit"] == {"dx": 95.0, "dy": None, "dpsi": None}
-    assert store.latest_model("simo", "n")["id"] == m2
-    assert store.latest_model("simo", "delta") is None
-    assert store.latest_model("mimo")["order"] == 4
-    v = store.save_validation(m1, {"dx": 90.5}, [3, 4], label="held-out")
-    assert store.validations(m1) == [{**store.validations(m1)[0], "id": v, "model_id": m1,
-                                      "fit": {"dx": 90.5}, "trial_ids": [3, 4],
-                                      "label": "held-out"}]
+    assert store.models.latest("simo", "n")["id"] == m2
+    assert store.models.latest("simo", "delta") is None
+    assert store.models.latest("mimo")["order"] == 4
+    v = store.models.save_validation(m1, {"dx": 90.5}, [3, 4], label="held-out")
+    stored = store.models.validations(m1)
+    assert stored == [{**stored[0], "id": v, "model_id": m1, "fit": {"dx": 90.5},
+                       "trial_ids": [3, 4], "label": "held-out"}]
     with pytest.raises(UnknownId):
-        store.save_validation(99, {}, [])
+        store.models.save_validation(99, {}, [])
     with pytest.raises(BadInput, match="kind"):
-        store.save_model("arx", "n", 2, 1.0, payload)
+        store.models.save("arx", "n", 2, 1.0, payload)
 
 
 def test_campaigns_are_reused_for_the_same_sweep(store):
-    c1 = store.create_campaign("sweep-n", {"std": [1, 2], "seeds": 3}, PLANT, PLANT_HASH)
-    c2 = store.create_campaign("sweep-n", {"seeds": 3, "std": [1, 2]}, PLANT, PLANT_HASH)
-    c3 = store.create_campaign("sweep-n", {"std": [1], "seeds": 3}, PLANT, PLANT_HASH)
+    c1 = store.campaigns.create("sweep-n", {"std": [1, 2], "seeds": 3}, PLANT, PLANT_HASH)
+    c2 = store.campaigns.create("sweep-n", {"seeds": 3, "std": [1, 2]}, PLANT, PLANT_HASH)
+    c3 = store.campaigns.create("sweep-n", {"std": [1], "seeds": 3}, PLANT, PLANT_HASH)
     assert c1 == c2 != c3
     r, v = make_trial(1)
-    tid = store.add_trials([r], [v], PLANT, PLANT_HASH, campaign_id=c1).ids[0]
-    assert store.list_trials(campaign_id=c1)[0]["id"] == tid
-    assert store.get_campaign(c1)["settings"] == {"seeds": 3, "std": [1, 2]}
-    assert [c["id"] for c in store.list_campaigns()] == [c1, c3]
+    tid = store.trials.add([r], [v], PLANT, PLANT_HASH, campaign_id=c1).ids[0]
+    assert store.trials.list(campaign_id=c1)[0]["id"] == tid
+    assert store.campaigns.get(c1)["settings"] == {"seeds": 3, "std": [1, 2]}
+    assert [c["id"] for c in store.campaigns.list()] == [c1, c3]
 
 
 def test_default_path_and_environment_override(monkeypatch, tmp_path):
@@ -304,9 +304,9 @@ def test_one_store_serves_worker_threads(store):
     def review(ids):
         try:
             for i in ids:
-                store.decide(i, "approve", "thread")
-                store.list_trials(limit=5)
-                store.get_trial(i)
+                store.decisions.decide(i, "approve", "thread")
+                store.trials.list(limit=5)
+                store.trials.get(i)
         except Exception as e:  # noqa: BLE001 - reported to the main thread
             errors.append(e)
 
@@ -316,7 +316,7 @@ def test_one_store_serves_worker_threads(store):
     for t in threads:
         t.join()
     assert errors == []
-    assert store.count_by_channel()["n"]["approved"] == 20
+    assert store.trials.count_by_channel()["n"]["approved"] == 20
 
 
 def test_a_failing_migration_leaves_the_file_at_its_old_version(tmp_path, monkeypatch):
@@ -346,12 +346,12 @@ def test_listing_sorts_by_verdict_and_decision(tmp_path):
                            spec=None) for k in range(4)]
     verdicts = [Verdict((CriterionResult("c", 1.0, "<= 2", k % 2 == 0),)) for k in range(4)]
     with Store.open(tmp_path / "s.db") as store:
-        ids = store.add_trials(results, verdicts, "p", "h").ids
-        store.decide(ids[3], "reject", "anna")
-        store.decide(ids[1], "approve", "anna")
-        assert [r["passed"] for r in store.list_trials(order_by="-passed")] == [True, True,
+        ids = store.trials.add(results, verdicts, "p", "h").ids
+        store.decisions.decide(ids[3], "reject", "anna")
+        store.decisions.decide(ids[1], "approve", "anna")
+        assert [r["passed"] for r in store.trials.list(order_by="-passed")] == [True, True,
                                                                                 False, False]
-        by_decision = [r["decision"] for r in store.list_trials(order_by="-decision")]
+        by_decision = [r["decision"] for r in store.trials.list(order_by="-decision")]
         assert by_decision == ["reject", "approve", None, None]
 
 
@@ -361,13 +361,13 @@ def test_approve_pending_leaves_decided_trials_alone(tmp_path):
                            meta={"channel": "n", "key": f"p{k}"}, source="measured",
                            spec=None) for k in range(3)]
     with Store.open(tmp_path / "s.db") as store:
-        ids = store.add_trials(results, [None] * 3, "p", "h").ids
-        store.decide(ids[1], "reject", "anna")
-        assert store.approve_pending(ids, "auto", "batch") == [ids[0], ids[2]]
-        assert store.current_decision(ids[1]).reviewer == "anna"
-        assert [store.current_decision(i).verdict for i in ids] == ["approve", "reject",
-                                                                    "approve"]
-        assert store.approve_pending(ids, "auto") == []  # nothing pending any more
+        ids = store.trials.add(results, [None] * 3, "p", "h").ids
+        store.decisions.decide(ids[1], "reject", "anna")
+        assert store.decisions.approve_pending(ids, "auto", "batch") == [ids[0], ids[2]]
+        assert store.decisions.current(ids[1]).reviewer == "anna"
+        assert [store.decisions.current(i).verdict for i in ids] == ["approve", "reject",
+                                                                     "approve"]
+        assert store.decisions.approve_pending(ids, "auto") == []  # nothing pending any more
 
 
 def test_undo_of_a_superseded_decision_is_refused(tmp_path):
@@ -375,9 +375,9 @@ def test_undo_of_a_superseded_decision_is_refused(tmp_path):
     result = TrialResult(t, np.zeros((11, 2)), np.zeros((11, 3)),
                          meta={"channel": "n", "key": "u"}, source="measured", spec=None)
     with Store.open(tmp_path / "s.db") as store:
-        tid = store.add_trials([result], [None], "p", "h").ids[0]
-        mine = store.decide(tid, "approve", "anna")
-        store.decide(tid, "reject", "bob")
+        tid = store.trials.add([result], [None], "p", "h").ids[0]
+        mine = store.decisions.decide(tid, "approve", "anna")
+        store.decisions.decide(tid, "reject", "bob")
         with pytest.raises(BadInput, match="no longer the standing one"):
-            store.undo(tid, "anna", event_id=mine.id)
-        assert store.current_decision(tid).reviewer == "bob"
+            store.decisions.undo(tid, "anna", event_id=mine.id)
+        assert store.decisions.current(tid).reviewer == "bob"

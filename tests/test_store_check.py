@@ -24,9 +24,9 @@ def db(tmp_path):
     path = tmp_path / "lim.db"
     with Store.open(path) as store:
         pairs = [make_trial(s) for s in range(8)]
-        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
-        store.decide(1, "approve", "ann")
-        store.save_model("simo", "n", 2, 1.0, {"A": [[1.0]]}, provenance={"x": 1})
+        store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        store.decisions.decide(1, "approve", "ann")
+        store.models.save("simo", "n", 2, 1.0, {"A": [[1.0]]}, provenance={"x": 1})
     return path
 
 
@@ -57,7 +57,7 @@ def test_a_flipped_byte_in_a_signal_blob_names_the_trial(db, capsys):
     blob[len(blob) // 2] ^= 0xFF
     sql(db, "UPDATE signals SET dy = ? WHERE trial_id = 3", (bytes(blob),))
     with Store.open(db) as store, pytest.raises(DamagedRecord, match=r"lim\.db: trial 3:"):
-        store.get_trial(3)
+        store.trials.get(3)
     code, out, err = run(capsys, "check", "--full", "--db", str(db), "--json")
     assert code == 1 and len(err.splitlines()) == 1 and "trial 3" in err
     assert [d["id"] for d in json.loads(out)["damaged"]] == [3]
@@ -71,7 +71,7 @@ def test_damaged_model_json_missing_signals_and_a_stale_cache_are_found(db, caps
     sql(db, "DELETE FROM signals WHERE trial_id = 6")
     sql(db, "UPDATE trials SET decision = 'reject', reviewer = 'x' WHERE id = 2")
     with Store.open(db) as store, pytest.raises(DamagedRecord, match=r"model 1: its stored"):
-        store.get_model(1)
+        store.models.get(1)
     code, out, err = run(capsys, "validate", "1", "--db", str(db))
     assert code == 1 and "model 1" in err and "internal error" not in err
     code, out, _ = run(capsys, "check", "--full", "--db", str(db), "--json")
@@ -109,8 +109,8 @@ with Store.open(sys.argv[1]) as store:
     print("go", flush=True)
     while True:
         pairs = [make_trial(s) for s in range(k, k + 4)]
-        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
-        store.decide(store.list_trials(limit=1, order_by="-id")[0]["id"], "approve", "w")
+        store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        store.decisions.decide(store.trials.list(limit=1, order_by="-id")[0]["id"], "approve", "w")
         k += 4
 """
 
@@ -138,7 +138,7 @@ def test_backup_is_consistent_while_another_process_writes(db, tmp_path, capsys)
     assert sql(out_path, "SELECT count(*) FROM signals")[0][0] == n
     assert not Path(f"{out_path}-wal").exists()
     with Store.open(out_path) as copy:
-        assert copy.count_trials() == n
+        assert copy.trials.count() == n
 
 
 def test_lim_tui_offers_the_check_when_the_database_is_damaged(tmp_path):
@@ -147,7 +147,7 @@ def test_lim_tui_offers_the_check_when_the_database_is_damaged(tmp_path):
     path = tmp_path / "lim.db"
     with Store.open(path) as store:
         pairs = [make_trial(s, duration_s=300.0) for s in range(40)]
-        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
     data = bytearray(path.read_bytes())
     page = int.from_bytes(data[16:18], "big")
     data[100:page] = b"\xff" * (page - 100)  # page 1 after its header: the schema table

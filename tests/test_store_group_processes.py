@@ -28,7 +28,7 @@ def test_bulk_decisions_beside_single_decisions_in_other_processes(tmp_path):
     k = 0
     while not os.path.exists(stop) or k < 150:
         tid = 301 + k % 100 if k % 3 else 1 + (7 * k) % 300  # its own trials, and the bulk's
-        e = store.decide(tid, "reject" if k % 2 else "approve", "single")
+        e = store.decisions.decide(tid, "reject" if k % 2 else "approve", "single")
         made.append(e.id)
         if k == 0:
             print("ready", flush=True)
@@ -80,7 +80,7 @@ def test_bulk_decisions_beside_single_decisions_in_other_processes(tmp_path):
         trials = [r[1] for r in rows if r[4] == g["id"]]
         assert len(trials) == len(set(trials)) == g["count"]
     with Store.open(db) as store:
-        assert store.decision_group(groups[2]["id"]).undone_by == undone["group"]["id"]
+        assert store.decisions.group(groups[2]["id"]).undone_by == undone["group"]["id"]
 
 
 def test_a_bulk_decision_killed_9_is_all_or_nothing(tmp_path):

@@ -19,7 +19,7 @@ def store(tmp_path):
     with Store.open(tmp_path / "lim.db") as s:
         pairs = [make_trial(k, "n", fail="max_abs_dx" if k % 2 == 0 else None)
                  for k in range(1, 7)] + [make_trial(k, "delta") for k in range(7, 13)]
-        s.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        s.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
         yield s
 
 
@@ -65,50 +65,50 @@ def test_id_ranges_of_the_cli():
 
 
 def test_keyword_filters_still_work_and_combine_with_a_filter(store):
-    assert store.count_trials(channel="n") == 6
-    assert store.count_trials(channel="n", passed=False) == 3
+    assert store.trials.count(channel="n") == 6
+    assert store.trials.count(channel="n", passed=False) == 3
     f = TrialFilter(ids=((2, 8),))
-    assert [r["id"] for r in store.list_trials(where=f)] == [2, 3, 4, 5, 6, 7, 8]
-    assert [r["id"] for r in store.list_trials(channel="n", where=f)] == [2, 3, 4, 5, 6]
-    assert store.count_trials(passed=True, where=f) == 4  # 3, 5, 7, 8
-    assert store.trial_ids(TrialFilter(channel="delta", ids=((10, 99),))) == [10, 11, 12]
-    assert store.next_pending(after_id=3, where=TrialFilter(passed=False)) == 4
+    assert [r["id"] for r in store.trials.list(where=f)] == [2, 3, 4, 5, 6, 7, 8]
+    assert [r["id"] for r in store.trials.list(channel="n", where=f)] == [2, 3, 4, 5, 6]
+    assert store.trials.count(passed=True, where=f) == 4  # 3, 5, 7, 8
+    assert store.trials.ids(TrialFilter(channel="delta", ids=((10, 99),))) == [10, 11, 12]
+    assert store.trials.next_pending(after_id=3, where=TrialFilter(passed=False)) == 4
     with pytest.raises(BadInput, match="decision"):
-        store.list_trials(decision="later")
+        store.trials.list(decision="later")
 
 
 def test_search_finds_comments_of_the_history_and_failed_criterion_names_in_sql(store):
-    store.decide(7, "reject", "ann", comment="Wobbly 100% at the END")
-    store.comment(8, "bob", "check with_the rudder log")
-    store.decide(9, "approve", "ann")
-    assert store.trial_ids(TrialFilter(search="wobbly")) == [7]  # case-insensitive
-    assert store.trial_ids(TrialFilter(search="100%")) == [7]    # % is literal
-    assert store.trial_ids(TrialFilter(search="with_the")) == [8]
-    assert store.trial_ids(TrialFilter(search="wit_")) == []     # _ is literal too
-    assert store.trial_ids(TrialFilter(search="abs_dx")) == [2, 4, 6]
-    assert store.count_trials(where=TrialFilter(search="max_abs", channel="n",
+    store.decisions.decide(7, "reject", "ann", comment="Wobbly 100% at the END")
+    store.decisions.comment(8, "bob", "check with_the rudder log")
+    store.decisions.decide(9, "approve", "ann")
+    assert store.trials.ids(TrialFilter(search="wobbly")) == [7]  # case-insensitive
+    assert store.trials.ids(TrialFilter(search="100%")) == [7]    # % is literal
+    assert store.trials.ids(TrialFilter(search="with_the")) == [8]
+    assert store.trials.ids(TrialFilter(search="wit_")) == []     # _ is literal too
+    assert store.trials.ids(TrialFilter(search="abs_dx")) == [2, 4, 6]
+    assert store.trials.count(where=TrialFilter(search="max_abs", channel="n",
                                                 decision="pending")) == 3
 
 
 # ------------------------------------------------------------------ groups
 
 def test_a_group_records_one_decision_per_trial_in_one_group(store):
-    preview = store.group_preview(TrialFilter(channel="n"), "approve")
+    preview = store.decisions.group_preview(TrialFilter(channel="n"), "approve")
     assert (preview.count, preview.against_screening) == (6, 3)
-    assert store.decision_groups() == []  # a preview stores nothing
-    group = store.decide_group(TrialFilter(channel="n"), "approve", "ann", comment="bulk")
+    assert store.decisions.groups() == []  # a preview stores nothing
+    group = store.decisions.decide_group(TrialFilter(channel="n"), "approve", "ann", comment="bulk")
     assert (group.count, group.against_screening, group.verdict) == (6, 3, "approve")
     assert group.description == "channel=n"
     for tid in range(1, 7):
-        (event,) = store.decision_history(tid)
+        (event,) = store.decisions.history(tid)
         assert (event.verdict, event.reviewer, event.comment, event.group_id) == (
             "approve", "ann", "bulk", group.id)
-    assert store.count_trials(decision="approve") == 6
-    assert store.decision_groups() == [group]
-    rejected = store.decide_group([7, 8, 12], "reject", "bob")
+    assert store.trials.count(decision="approve") == 6
+    assert store.decisions.groups() == [group]
+    rejected = store.decisions.decide_group([7, 8, 12], "reject", "bob")
     assert (rejected.count, rejected.against_screening) == (3, 3)
     assert rejected.description == "ids 7-8, 12"
-    assert store.decision_group(rejected.id) == rejected
+    assert store.decisions.group(rejected.id) == rejected
 
 
 def test_a_bad_selection_stores_nothing(store):
@@ -117,70 +117,70 @@ def test_a_bad_selection_stores_nothing(store):
             (TrialFilter(channel="n", passed=True, decision="reject"), BadInput, "no trial "
              "matches 'channel=n,passed=yes,decision=reject'")):
         with pytest.raises(error, match=needle):
-            store.decide_group(selection, "approve", "ann")
+            store.decisions.decide_group(selection, "approve", "ann")
     with pytest.raises(BadInput, match="decision"):
-        store.decide_group([1], "maybe", "ann")
+        store.decisions.decide_group([1], "maybe", "ann")
     with pytest.raises(BadInput, match="reviewer"):
-        store.decide_group([1], "approve", " ")
-    assert store.decision_groups() == [] and store.count_trials(decision="pending") == 12
+        store.decisions.decide_group([1], "approve", " ")
+    assert store.decisions.groups() == [] and store.trials.count(decision="pending") == 12
     rows = store.db.execute("SELECT count(*) FROM decisions").fetchone()[0]
     assert rows == 0
 
 
 def test_undo_takes_back_what_still_stands_and_skips_what_was_superseded(store):
-    store.decide(3, "reject", "bob")          # before the group: comes back after the undo
-    group = store.decide_group(range(1, 7), "approve", "ann")
-    store.decide(5, "reject", "bob")          # supersedes the group's decision on 5
-    store.undo(6, "ann", own=True)            # already taken back by hand
-    result = store.undo_group(group.id, "ann", comment="wrong filter")
+    store.decisions.decide(3, "reject", "bob")  # before the group: comes back after the undo
+    group = store.decisions.decide_group(range(1, 7), "approve", "ann")
+    store.decisions.decide(5, "reject", "bob")  # supersedes the group's decision on 5
+    store.decisions.undo(6, "ann", own=True)    # already taken back by hand
+    result = store.decisions.undo_group(group.id, "ann", comment="wrong filter")
     assert (result.undone, result.skipped, result.skipped_trials) == (4, 2, [5, 6])
     assert result.group.verdict == "undo" and result.group.undoes == group.id
-    decisions = {r["id"]: (r["decision"], r["reviewer"]) for r in store.list_trials()}
+    decisions = {r["id"]: (r["decision"], r["reviewer"]) for r in store.trials.list()}
     assert decisions[1] == decisions[2] == decisions[4] == (None, None)
     assert decisions[3] == ("reject", "bob") and decisions[5] == ("reject", "bob")
     assert decisions[6] == (None, None)
-    undo_events = [e for e in store.decision_history(1) if e.event == "undo"]
+    undo_events = [e for e in store.decisions.history(1) if e.event == "undo"]
     assert [(e.group_id, e.comment) for e in undo_events] == [(result.group.id,
                                                               "wrong filter")]
-    assert store.decision_group(group.id).undone_by == result.group.id
+    assert store.decisions.group(group.id).undone_by == result.group.id
     with pytest.raises(BadInput, match="already undone"):
-        store.undo_group(group.id, "ann")
+        store.decisions.undo_group(group.id, "ann")
     with pytest.raises(BadInput, match="is itself the undo"):
-        store.undo_group(result.group.id, "ann")
+        store.decisions.undo_group(result.group.id, "ann")
 
 
 def test_undo_of_a_group_refuses_another_reviewer_a_missing_group_and_nothing_left(store):
-    group = store.decide_group([1, 2], "reject", "ann")
+    group = store.decisions.decide_group([1, 2], "reject", "ann")
     with pytest.raises(BadInput, match="is ann's .* not bob's"):
-        store.undo_group(group.id, "bob")
+        store.decisions.undo_group(group.id, "bob")
     with pytest.raises(UnknownId, match="group 99"):
-        store.undo_group(99, "ann")
-    store.decide(1, "approve", "bob")
-    store.decide(2, "approve", "bob")
+        store.decisions.undo_group(99, "ann")
+    store.decisions.decide(1, "approve", "bob")
+    store.decisions.decide(2, "approve", "bob")
     with pytest.raises(BadInput, match="nothing to take back, all 2"):
-        store.undo_group(group.id, "ann")
-    assert len(store.decision_groups()) == 1  # nothing stored by the refusals
+        store.decisions.undo_group(group.id, "ann")
+    assert len(store.decisions.groups()) == 1  # nothing stored by the refusals
 
 
 def test_last_group_is_the_reviewers_newest_not_undone(store):
-    assert store.last_group("ann") is None
-    first = store.decide_group([1, 2], "approve", "ann")
-    second = store.decide_group([3], "reject", "ann")
-    store.decide_group([4], "reject", "bob")
-    assert store.last_group("ann") == second
-    store.undo_group(second.id, "ann")
-    assert store.last_group("ann").id == first.id
+    assert store.decisions.last_group("ann") is None
+    first = store.decisions.decide_group([1, 2], "approve", "ann")
+    second = store.decisions.decide_group([3], "reject", "ann")
+    store.decisions.decide_group([4], "reject", "bob")
+    assert store.decisions.last_group("ann") == second
+    store.decisions.undo_group(second.id, "ann")
+    assert store.decisions.last_group("ann").id == first.id
 
 
 def test_standing_comments(store):
-    store.decide(1, "approve", "ann", comment="first look")
-    store.decide(1, "reject", "bob", comment="too small")
-    store.decide(2, "approve", "ann", comment="ok")
-    store.undo(2, "ann", own=True, comment="undo note")
-    store.comment(3, "ann", "ask the lake crew")
-    store.decide(3, "approve", "ann")
-    assert store.standing_comments([1, 2, 3, 4]) == {1: "too small", 2: None,
-                                                     3: "ask the lake crew", 4: None}
+    store.decisions.decide(1, "approve", "ann", comment="first look")
+    store.decisions.decide(1, "reject", "bob", comment="too small")
+    store.decisions.decide(2, "approve", "ann", comment="ok")
+    store.decisions.undo(2, "ann", own=True, comment="undo note")
+    store.decisions.comment(3, "ann", "ask the lake crew")
+    store.decisions.decide(3, "approve", "ann")
+    assert store.decisions.standing_comments([1, 2, 3, 4]) == {1: "too small", 2: None,
+                                                               3: "ask the lake crew", 4: None}
 
 
 def test_a_group_of_thousands_is_one_transaction(tmp_path):
@@ -188,12 +188,12 @@ def test_a_group_of_thousands_is_one_transaction(tmp_path):
 
     with Store.open(tmp_path / "big.db") as s:
         pairs = [test_store.make_trial(k, duration_s=2.0) for k in range(2500)]
-        s.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
-        group = s.decide_group(TrialFilter(channel="n"), "reject", "ann")
+        s.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        group = s.decisions.decide_group(TrialFilter(channel="n"), "reject", "ann")
         assert group.count == 2500
-        assert s.count_trials(decision="reject") == 2500
-        result = s.undo_group(group.id, "ann")
-        assert result.undone == 2500 and s.count_trials(decision="pending") == 2500
+        assert s.trials.count(decision="reject") == 2500
+        result = s.decisions.undo_group(group.id, "ann")
+        assert result.undone == 2500 and s.trials.count(decision="pending") == 2500
     with sqlite3.connect(tmp_path / "big.db") as conn:
         assert conn.execute("SELECT count(*) FROM decisions").fetchone()[0] == 5000
         assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"

@@ -1,4 +1,4 @@
-"""Store.model_summaries: every model's headline checks without decoding its matrices."""
+"""store.views.model_summaries: every model's headline checks without decoding its matrices."""
 
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ def db(tmp_path_factory):
 def test_summaries_carry_the_stored_checks(db):
     path, info = db
     with Store.open(path, create=False) as store:
-        summaries = store.model_summaries()
-        rows = {r["id"]: r for r in store.list_models()}
+        summaries = store.views.model_summaries()
+        rows = {r["id"]: r for r in store.models.list()}
         by_id = {s["id"]: s for s in summaries}
         assert [s["id"] for s in summaries] == sorted(rows)
         m = info["models"]
@@ -43,8 +43,8 @@ def test_summaries_carry_the_stored_checks(db):
 def test_a_merge_is_summarised_from_its_validations(db):
     path, info = db
     with Store.open(path, create=False) as store:
-        mimo = {s["id"]: s for s in store.model_summaries()}[info["models"]["mimo"]]
-        labels = {v["label"]: v["fit"] for v in store.validations(info["models"]["mimo"])}
+        mimo = {s["id"]: s for s in store.views.model_summaries()}[info["models"]["mimo"]]
+        labels = {v["label"]: v["fit"] for v in store.models.validations(info["models"]["mimo"])}
     assert mimo["kind"] == "mimo" and mimo["channel"] is None
     assert mimo["simo_model_ids"] == {"n": info["models"]["n"],
                                       "delta": info["models"]["delta"]}
@@ -60,8 +60,8 @@ def test_a_merge_is_summarised_from_its_validations(db):
 def test_a_model_without_checks_is_listed_as_not_checked(tmp_path):
     payload = {"format": "lim-model", "A": [[0.5]], "checks": {}}
     with Store.open(tmp_path / "bare.db") as store:
-        mid = store.save_model("mimo", None, 1, 1.0, payload)
-        (s,) = store.model_summaries()
+        mid = store.models.save("mimo", None, 1, 1.0, payload)
+        (s,) = store.views.model_summaries()
     assert s["id"] == mid and s["headline"] is None and s["checks"] == []
     assert s["stable"] is None and s["trials"] is None
     assert json.dumps(s)  # plain data (a board or --json can show it as is)

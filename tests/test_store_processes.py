@@ -34,7 +34,7 @@ def seed_db(db: Path, n: int) -> None:
 
     with Store.open(db) as store:
         pairs = [test_store.make_trial(s) for s in range(n)]
-        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], test_store.PLANT,
+        store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], test_store.PLANT,
                          test_store.PLANT_HASH)
 
 
@@ -71,10 +71,10 @@ def test_a_second_store_closed_in_a_process_never_costs_a_decision(tmp_path):
     print("ready", flush=True)
     sys.stdin.readline()             # another process lists the trials meanwhile
     for tid in range(1, 6):
-        s1.decide(tid, "approve", "holder")
+        s1.decisions.decide(tid, "approve", "holder")
     print("decided", flush=True)
     sys.stdin.readline()             # another process decides meanwhile
-    s1.decide(6, "reject", "holder")
+    s1.decisions.decide(6, "reject", "holder")
     s1.close()
     print("closed", flush=True)
     """)
@@ -101,7 +101,7 @@ def test_a_second_store_closed_in_a_process_never_costs_a_decision(tmp_path):
         [(i, "approve", "holder") for i in range(1, 6)] + [(6, "reject", "holder"),
                                                            (7, "approve", "other")])
     with Store.open(db) as store:
-        assert [r["decision"] for r in store.list_trials()][:7] == ["approve"] * 5 + [
+        assert [r["decision"] for r in store.trials.list()][:7] == ["approve"] * 5 + [
             "reject", "approve"]
 
 
@@ -122,7 +122,7 @@ def test_many_processes_deciding_reading_and_sweeping_keep_every_decision(tmp_pa
     while not os.path.exists(stop) or k < 2 * (last - first + 1):
         tid = first + k % (last - first + 1)
         verdict = "approve" if (k // (last - first + 1)) % 2 == 0 else "reject"
-        e = store.decide(tid, verdict, name)
+        e = store.decisions.decide(tid, verdict, name)
         made.append(e.id)
         k += 1
     store.close()
@@ -134,8 +134,8 @@ def test_many_processes_deciding_reading_and_sweeping_keep_every_decision(tmp_pa
     n = 0
     while not os.path.exists(stop):
         with Store.open(db) as store:
-            store.list_trials(limit=100)
-            store.count_by_channel()
+            store.trials.list(limit=100)
+            store.trials.count_by_channel()
         n += 1
     print(n)
     """)
@@ -195,8 +195,8 @@ while not os.path.exists(db):
 time.sleep(0.5)
 with Store.open(db) as store:
     while not os.path.exists(stop):
-        for r in store.list_trials(decision="pending", limit=50):
-            e = store.decide(r["id"], "approve" if r["passed"] else "reject", "script")
+        for r in store.trials.list(decision="pending", limit=50):
+            e = store.decisions.decide(r["id"], "approve" if r["passed"] else "reject", "script")
             made.append(e.id)
         time.sleep(0.02)
 print(json.dumps(made))
@@ -243,10 +243,10 @@ async def _tui_session(db, stop):
         await pilot.press("y")  # create the database and run the default campaign
         for _ in range(600):
             await pilot.pause(0.05)
-            if app.store is not None and app.store.count_trials() >= 105 and \
+            if app.store is not None and app.store.trials.count() >= 105 and \
                     len(app.screen_stack) == 1:
                 break
-        assert app.store.count_trials() >= 105
+        assert app.store.trials.count() >= 105
         listed = cli("trials", "--db", str(db), "--json", "--limit", "5")
         assert listed.returncode == 0, listed.stderr
         await pilot.press("s")
@@ -273,7 +273,7 @@ async def _tui_session(db, stop):
         assert side.returncode == 0, err
         for _ in range(200):  # the script approves as trials appear
             await pilot.pause(0.05)
-            if len(app.store.approved_trials("delta")) >= 10:
+            if len(app.store.trials.approved("delta")) >= 10:
                 break
         await pilot.press("i")
         await pilot.pause()

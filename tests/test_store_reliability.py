@@ -38,7 +38,7 @@ pause_s = float(sys.argv[2]) if len(sys.argv) > 2 else 0.0
 with Store.open(db) as store:
     for start in range(0, {N_TRIALS}, {BATCH}):
         pairs = [make_trial(s, duration_s=60.0) for s in range(start, start + {BATCH})]
-        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
         print(start, flush=True)
         time.sleep(pause_s)
 """
@@ -95,25 +95,25 @@ def test_a_decision_survives_kill_9_right_after_decide_returns(tmp_path):
     db = tmp_path / "lim.db"
     with Store.open(db) as store:
         pairs = [make_trial(s) for s in range(3)]
-        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
     code = PRELUDE + textwrap.dedent("""
     import os, signal
     store = Store.open(sys.argv[1])
-    store.decide(1, "approve", "ann", comment="good")
-    store.decide(2, "reject", "ann")
-    store.undo(2, "ann")
-    store.decide(3, "reject", "ann")
+    store.decisions.decide(1, "approve", "ann", comment="good")
+    store.decisions.decide(2, "reject", "ann")
+    store.decisions.undo(2, "ann")
+    store.decisions.decide(3, "reject", "ann")
     os.kill(os.getpid(), signal.SIGKILL)
     """)
     child = run_child(code, str(db))
     _, err = child.communicate(timeout=60)
     assert child.returncode == -signal.SIGKILL, err
     with Store.open(db) as store:
-        assert store.current_decision(1).verdict == "approve"
-        assert store.current_decision(2) is None
-        assert store.current_decision(3).verdict == "reject"
-        assert [e.event for e in store.decision_history(2)] == ["decide", "undo"]
-        assert [r["decision"] for r in store.list_trials()] == ["approve", None, "reject"]
+        assert store.decisions.current(1).verdict == "approve"
+        assert store.decisions.current(2) is None
+        assert store.decisions.current(3).verdict == "reject"
+        assert [e.event for e in store.decisions.history(2)] == ["decide", "undo"]
+        assert [r["decision"] for r in store.trials.list()] == ["approve", None, "reject"]
 
 
 def test_a_sweeping_and_a_deciding_process_work_side_by_side(tmp_path):
@@ -126,14 +126,14 @@ def test_a_sweeping_and_a_deciding_process_work_side_by_side(tmp_path):
     n = early = 0
     with Store.open(db) as store:
         while True:
-            tid = store.next_pending()
+            tid = store.trials.next_pending()
             if tid is None:
-                if os.path.exists(done) and store.next_pending() is None:
+                if os.path.exists(done) and store.trials.next_pending() is None:
                     break
                 time.sleep(0.002)
                 continue
-            store.decide(tid, "approve" if tid % 3 else "reject", "rev")
-            store.list_trials(limit=50)
+            store.decisions.decide(tid, "approve" if tid % 3 else "reject", "rev")
+            store.trials.list(limit=50)
             n += 1
             early += not os.path.exists(done)
     print(n, early)
@@ -148,7 +148,7 @@ def test_a_sweeping_and_a_deciding_process_work_side_by_side(tmp_path):
     assert decided == N_TRIALS and while_sweeping > 0
     assert assert_complete(db) == N_TRIALS
     with Store.open(db) as store:
-        counts = store.count_by_channel()["n"]
+        counts = store.trials.count_by_channel()["n"]
         assert counts["pending"] == 0
         assert counts["rejected"] == len([i for i in range(1, N_TRIALS + 1) if i % 3 == 0])
 
@@ -186,15 +186,15 @@ def test_files_that_are_not_sqlite_or_are_corrupt_get_a_clear_error(tmp_path):
     good = tmp_path / "good.db"
     with Store.open(good) as store:
         pairs = [make_trial(s) for s in range(30)]
-        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
     data = good.read_bytes()
     truncated = tmp_path / "truncated.db"
     truncated.write_bytes(data[: len(data) // 2])
     # SQLite reports the damage itself, on open or on the first read of a missing page
     with pytest.raises(CorruptDatabase, match=r"truncated\.db: the database is damaged"):
         with Store.open(truncated) as store:
-            store.list_trials()
-            [store.get_trial(r["id"]) for r in store.list_trials()]
+            store.trials.list()
+            [store.trials.get(r["id"]) for r in store.trials.list()]
     header = tmp_path / "header.db"
     header.write_bytes(b"\x00" * 16 + data[16:])
     with pytest.raises(NotADatabase, match=r"header\.db: not an SQLite database"):
@@ -204,8 +204,8 @@ def test_files_that_are_not_sqlite_or_are_corrupt_get_a_clear_error(tmp_path):
     scrambled.write_bytes(data[:page] + os.urandom(len(data) - page))
     with pytest.raises(NotADatabase, match=r"scrambled\.db"):
         with Store.open(scrambled) as store:
-            store.list_trials()
-            store.get_trial(30)
+            store.trials.list()
+            store.trials.get(30)
 
 
 def test_a_locked_database_is_a_clear_error_after_the_busy_timeout(tmp_path):
@@ -217,9 +217,9 @@ def test_a_locked_database_is_a_clear_error_after_the_busy_timeout(tmp_path):
         with Store.open(db, busy_timeout_s=0.3) as store:
             start = time.perf_counter()
             with pytest.raises(DatabaseLocked, match=r"lim\.db: database is locked"):
-                store.create_campaign("c", {}, None, None)
+                store.campaigns.create("c", {}, None, None)
             assert time.perf_counter() - start >= 0.25
-            assert store.list_trials() == []  # readers are not blocked in WAL
+            assert store.trials.list() == []  # readers are not blocked in WAL
     finally:
         holder.execute("ROLLBACK")
         holder.close()
@@ -234,9 +234,9 @@ store = Store.open(db)
 store.db.execute("PRAGMA wal_autocheckpoint = 0")   # keep every page in the WAL
 for start in range(0, n, 50):
     pairs = [make_trial(s, duration_s=600.0) for s in range(start, min(n, start + 50))]
-    store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+    store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
 for tid in range(1, n + 1, 3):
-    store.decide(tid, "approve", "ann")
+    store.decisions.decide(tid, "approve", "ann")
 print("written", flush=True)
 os.kill(os.getpid(), signal.SIGKILL)                  # the WAL stays, never checkpointed
 """
@@ -253,9 +253,9 @@ def _db_with_live_wal(folder: Path, n: int) -> Path:
 
 def _assert_all_there(db: Path, n: int) -> None:
     with Store.open(db) as store:
-        assert store.count_trials() == n
-        assert store.count_by_channel()["n"]["approved"] == len(range(1, n + 1, 3))
-        store.get_trial(n)  # the last page written is readable
+        assert store.trials.count() == n
+        assert store.trials.count_by_channel()["n"]["approved"] == len(range(1, n + 1, 3))
+        store.trials.get(n)  # the last page written is readable
     assert assert_complete(db) == n
 
 
@@ -318,7 +318,7 @@ def test_kill_9_inside_checkpoints_never_leaves_a_database_lim_refuses(tmp_path)
         _assert_all_there(db, 150)
         with Store.open(db) as store:  # and it keeps working: a rerun completes its grid
             pairs = [make_trial(s, duration_s=60.0) for s in range(150, 160)]
-            store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+            store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
         assert assert_complete(db) == 160
     print("killed before the end of the checkpoint:", sum(outcomes), "of", len(outcomes))
     assert any(outcomes), "no kill landed before the checkpoint finished"
@@ -354,9 +354,9 @@ def test_a_full_disk_loses_no_decision_and_the_database_opens_again(small_disk):
     db = small_disk / "lim.db"
     with Store.open(db) as store:
         pairs = [make_trial(s) for s in range(10)]
-        store.add_trials([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
+        store.trials.add([p[0] for p in pairs], [p[1] for p in pairs], PLANT, PLANT_HASH)
         for tid in range(1, 11):
-            store.decide(tid, "approve" if tid % 2 else "reject", "ann")
+            store.decisions.decide(tid, "approve" if tid % 2 else "reject", "ann")
     lim = [sys.executable, "-m", "lim.core.cli.main"]
     sweep = [*lim, "sweep", "--db", str(db), "--channel", "delta", "--std", "2,5",
              "--period", "1,2", "--seeds", "25", "--duration", "100", "--batch-size", "8"]
@@ -364,7 +364,7 @@ def test_a_full_disk_loses_no_decision_and_the_database_opens_again(small_disk):
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and child.poll() is None:
         with Store.open(db) as store:
-            if store.count_trials() > 20:
+            if store.trials.count() > 20:
                 break
         time.sleep(0.05)
     filler = _fill(small_disk)
@@ -378,13 +378,13 @@ def test_a_full_disk_loses_no_decision_and_the_database_opens_again(small_disk):
     filler.unlink()
     assert assert_complete_loose(db) > 10
     with Store.open(db) as store:
-        assert [e.verdict for e in store.decision_history(3)] == ["approve"] + (
+        assert [e.verdict for e in store.decisions.history(3)] == ["approve"] + (
             ["reject"] if bob else [])
-        assert store.count_by_channel()["n"]["approved"] == 5 - (1 if bob else 0)
+        assert store.trials.count_by_channel()["n"]["approved"] == 5 - (1 if bob else 0)
     rerun = subprocess.run(sweep + ["--json"], capture_output=True, text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
     with Store.open(db) as store:
-        assert store.count_trials(channel="delta") == 100
+        assert store.trials.count(channel="delta") == 100
 
 
 def assert_complete_loose(db: Path) -> int:

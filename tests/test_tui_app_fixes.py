@@ -179,7 +179,7 @@ async def open_identify(app, pilot) -> IdentifyScreen:
     from lim.core.ident.export import model_to_dict
 
     model = small_model()  # stored, as after ctrl+g
-    ident.mimo, ident.mimo_id = model, app.store.save_model(
+    ident.mimo, ident.mimo_id = model, app.store.models.save(
         "mimo", None, model.order, model.ts_s, model_to_dict(model))
     return ident
 
@@ -538,12 +538,12 @@ def test_a_database_damaged_while_in_use_ends_with_one_line_not_a_traceback(db, 
         app = LimApp(db, reviewer="anna")
         async with app.run_test(size=(120, 40)) as pilot:
             await pilot.pause()
-            app.store.decide(1, "approve", "anna")
+            app.store.decisions.decide(1, "approve", "anna")
 
             def damaged(*_a, **_k):
                 raise CorruptDatabase(f"{db}: database disk image is malformed")
 
-            app.store.count_by_channel = damaged
+            app.store.trials.count_by_channel = damaged
             app.simulate_key("x")  # clear the filters: the trials screen reads again
             for _ in range(200):
                 if app.return_code is not None:
@@ -558,7 +558,7 @@ def test_a_database_damaged_while_in_use_ends_with_one_line_not_a_traceback(db, 
     assert "lim-core check --full" in message
     assert "Traceback" not in message
     with Store.open(db, create=False) as store:
-        assert store.get_trial(1).decision == "approve"
+        assert store.trials.get(1).decision == "approve"
 
 
 def test_every_mode_looks_the_same_without_textuals_css_reparse_on_first_open(db, monkeypatch):

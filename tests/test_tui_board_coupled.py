@@ -82,8 +82,8 @@ def test_coupled_merge_from_the_board_is_the_clis(db, capsys):
     assert main(["merge", "--coupled", "--db", str(path), "--json"]) == 0
     cli_id = json.loads(capsys.readouterr().out)["model_id"]
     with Store.open(path, create=False) as store:
-        board_row, cli_row = store.get_model(board_id), store.get_model(cli_id)
-        checks = {v["label"]: v["trial_ids"] for v in store.validations(board_id)}
+        board_row, cli_row = store.models.get(board_id), store.models.get(cli_id)
+        checks = {v["label"]: v["trial_ids"] for v in store.models.validations(board_id)}
     assert board_row["options"] == cli_row["options"] == {"reduce_tol": None, "coupled": True}
     for key in ("coupled_trial_ids", "simo_model_ids", "plant_hash"):
         assert board_row["provenance"][key] == cli_row["provenance"][key], key
@@ -133,6 +133,6 @@ def test_escape_cancels_the_coupled_merge_with_nothing_stored(db, monkeypatch):
             await pilot.pause()
             assert len(board.summaries) == before
         with Store.open(path, create=False) as store:
-            assert len(store.list_models()) == before  # nothing stored
+            assert len(store.models.list()) == before  # nothing stored
 
     asyncio.run(flow())

@@ -113,7 +113,8 @@ async def _test_u(db):
         await app.workers.wait_for_complete()
         await pilot.pause()
         assert rows(db, "SELECT count(*) FROM trials WHERE decision = 'approve'") == [(8,)]
-        app.store.decide(3, "reject", "bob")  # someone decides one of them again meanwhile
+        # someone decides one of them again meanwhile
+        app.store.decisions.decide(3, "reject", "bob")
         await pilot.press("U")
         await pilot.pause()
         assert isinstance(app.screen, ConfirmScreen)
@@ -138,7 +139,7 @@ async def _test_c(db, tmp_path):
     app = LimApp(db, reviewer="anna")
     async with app.run_test(size=(120, 40)) as pilot:
         home = await _home(app, pilot)
-        app.store.decide(1, "approve", "anna")
+        app.store.decisions.decide(1, "approve", "anna")
         before = rows(db, "SELECT * FROM decisions")
         await pilot.press("C")
         await pilot.pause()

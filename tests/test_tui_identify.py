@@ -20,10 +20,10 @@ def approved_db(path):
     specs += [TrialSpec.single("delta", 2.0, 2.0, k, 200.0) for k in range(5)]
     results = simulate_trials(plant, specs)
     with Store.open(path) as store:
-        ids = store.add_trials(results, [screen(r) for r in results], plant.name,
+        ids = store.trials.add(results, [screen(r) for r in results], plant.name,
                                plant.parameter_hash()).ids
         for i in ids:
-            store.decide(i, "approve", reviewer="anna")
+            store.decisions.decide(i, "approve", reviewer="anna")
 
 
 async def wait_idle(pilot, screen, group="identify"):
@@ -62,13 +62,13 @@ async def _flow(db, out):
         table = ident.query_one("#fit-table")
         assert table.row_count == 4  # two SIMO rows, the MIMO on each channel's held-out trials
     with Store.open(db) as store:
-        kinds = [m["kind"] for m in store.list_models()]
+        kinds = [m["kind"] for m in store.models.list()]
         assert kinds == ["simo", "simo", "mimo"]
-        mimo = store.latest_model("mimo")
-        labels = [v["label"] for v in store.validations(mimo["id"])]
+        mimo = store.models.latest("mimo")
+        labels = [v["label"] for v in store.models.validations(mimo["id"])]
         assert sorted(labels) == ["holdout delta", "holdout n"]
         # the export is recorded: the MPC screen starts with the model exported last
-        (record,) = store.exports()
+        (record,) = store.models.exports()
         assert (record["model_id"], record["path"], record["format"], record["who"],
                 record["via"]) == (mimo["id"], str(out), "json", "anna", "lim-tui")
     doc = json.loads(out.read_text())

@@ -197,8 +197,8 @@ def test_merge_from_the_board(db):
             assert f"model #{new['id']} merged from" in str(
                 board.query_one("#board-info").render())
         with Store.open(path, create=False) as store:
-            labels = sorted(v["label"] for v in store.validations(new["id"]))
-            assert store.get_model(new["id"])["provenance"]["simo_model_ids"] == {
+            labels = sorted(v["label"] for v in store.models.validations(new["id"]))
+            assert store.models.get(new["id"])["provenance"]["simo_model_ids"] == {
                 "n": m["n_poor"], "delta": m["delta"]}
         assert labels == ["holdout delta", "holdout n"]  # validated as on identify
 

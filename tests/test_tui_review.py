@@ -216,7 +216,7 @@ async def _test_undo_never_cancels_a_later_decision_by_someone_else(db):
         await pilot.press("a")  # anna approves trial 1
         await pilot.pause()
         with Store.open(db) as other:  # bob, in another process, rejects it afterwards
-            other.decide(1, "reject", "bob")
+            other.decisions.decide(1, "reject", "bob")
         await pilot.press("p", "u")  # anna's undo on trial 1 must not cancel bob's decision
         await pilot.pause()
         assert decision(db, 1) == ("reject", "bob")

@@ -61,7 +61,7 @@ def db(tmp_path):
     with Store.open(path) as store:
         small = synthetic_trial("n", 1.0, 10.0, 7)
         small.dy[:, 1] *= 1.0  # 0.05 m peak: under the 0.5 m lower limit
-        store.add_trials([small, combined_trial(1000015)],
+        store.trials.add([small, combined_trial(1000015)],
                          [small_signal_verdict(), verdict(True)], PLANT_NAME, "synthetic")
     return path
 
@@ -169,7 +169,8 @@ def test_review_list_pages_in_and_keeps_a_decision_filter_stable(big_db):
         assert lst.id_at(229) == 230 and lst.id_at(230) is None
         assert lst.index(215) == 214
         pending = ReviewList(store, TrialQuery(decision="pending"))
-        store.decide(2, "approve", "anna")  # leaves the pending set: the walk must not shift
+        # leaves the pending set: the walk must not shift
+        store.decisions.decide(2, "approve", "anna")
         assert [pending.id_at(k) for k in range(3)] == [1, 2, 3] and len(pending) == 230
 
 
@@ -233,14 +234,14 @@ async def _undo_shown(db):
         await pilot.press("u")
         await pilot.pause()
         with Store.open(db) as s:
-            assert s.current_decision(1) is None
-            assert s.current_decision(3).verdict == "approve"
+            assert s.decisions.current(1) is None
+            assert s.decisions.current(3).verdict == "approve"
         status = plain(review.query_one("#review-status"))
         assert "undid your approval of trial 1" in status and "pending again" in status
         await pilot.press("u")  # nothing left on trial 1: said, nothing written
         await pilot.pause()
         with Store.open(db) as s:
-            assert [e.event for e in s.decision_history(1)] == ["decide", "undo"]
+            assert [e.event for e in s.decisions.history(1)] == ["decide", "undo"]
 
 
 # -- fix 8: the decision history ------------------------------------------------------------
@@ -251,8 +252,8 @@ def test_the_decision_history_is_shown_with_user_text_escaped(db):
 
 async def _history(db):
     with Store.open(db) as s:
-        s.decide(2, "reject", "bob", comment="[red]dx[/red] drifts")
-        s.comment(2, "carol", "look at [b]dpsi")
+        s.decisions.decide(2, "reject", "bob", comment="[red]dx[/red] drifts")
+        s.decisions.comment(2, "carol", "look at [b]dpsi")
     app = LimApp(db, reviewer="anna")
     async with app.run_test(size=(120, 40)) as pilot:
         review = await _open(pilot, app, 2)
@@ -304,7 +305,7 @@ def test_g_goes_to_a_trial_by_id_and_slash_searches_comments_and_failed_criteria
 
 async def _goto_search(db):
     with Store.open(db) as s:
-        s.comment(5, "bob", "slow DRIFT to port")
+        s.decisions.comment(5, "bob", "slow DRIFT to port")
     app = LimApp(db, reviewer="anna")
     async with app.run_test(size=(100, 30)) as pilot:
         review = await _open(pilot, app, 1, [1, 2, 3])
@@ -332,7 +333,7 @@ async def _goto_search(db):
 
 def test_search_escapes_like_wildcards(db):
     with Store.open(db) as s:
-        s.comment(4, "bob", "100% sure")
+        s.decisions.comment(4, "bob", "100% sure")
         assert search_trials(s, "100%") == [4]
         assert search_trials(s, "%") == [4]
         assert search_trials(s, "max_abs_dx") == [2, 4, 6]
@@ -377,10 +378,10 @@ def snap_app(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # the header shows the path: keep it the same every run
     make_db("snap.db")
     # a fixed time for the decision: the snapshot shows it
-    monkeypatch.setattr("lim.data.store.utc_now", lambda: "2026-01-02T03:04:05.000Z")
+    monkeypatch.setattr("lim.data.decisions.utc_now", lambda: "2026-01-02T03:04:05.000Z")
     with Store.open("snap.db") as store:
-        store.add_trials([combined_trial(1000015)], [verdict(True)], PLANT_NAME, "synthetic")
-        store.decide(2, "reject", "bob", comment="dx drifts")
+        store.trials.add([combined_trial(1000015)], [verdict(True)], PLANT_NAME, "synthetic")
+        store.decisions.decide(2, "reject", "bob", comment="dx drifts")
     return LimApp("snap.db", reviewer="anna")
 
 

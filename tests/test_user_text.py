@@ -55,7 +55,7 @@ def test_hostile_reviewer_names_and_comments_are_shown_literally_by_the_cli(db, 
 def test_hostile_reviewer_names_do_not_break_lim_tui(db):
     with Store.open(db) as store:
         for tid, name in enumerate(HOSTILE, start=1):
-            store.decide(tid, "reject", name, comment=name)
+            store.decisions.decide(tid, "reject", name, comment=name)
     asyncio.run(_tui(db))
 
 
@@ -79,4 +79,4 @@ async def _tui(db):
         await pilot.press("y")  # this trial failed screening: confirm approving it
         await pilot.pause()
     with Store.open(db) as store:
-        assert store.current_decision(len(HOSTILE)).reviewer == "[/]\x1b]52;c;eA==\x07"
+        assert store.decisions.current(len(HOSTILE)).reviewer == "[/]\x1b]52;c;eA==\x07"

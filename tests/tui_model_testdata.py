@@ -103,8 +103,8 @@ def _store_channel(store, channel, matrices, est, held, trials, steps_pct) -> in
     model.checks = checks
     model.provenance.update({"trial_ids": est + held, "dt_s": DT_S, "plant_name": PLANT_NAME,
                              "plant_hash": PLANT_HASH})
-    return store.save_model("simo", channel, model.order, 1.0, model_to_dict(model),
-                            provenance=model.provenance, fit=headline(model.checks))
+    return store.models.save("simo", channel, model.order, 1.0, model_to_dict(model),
+                             provenance=model.provenance, fit=headline(model.checks))
 
 
 def make_model_db(path, merge: bool = True) -> dict:
@@ -115,10 +115,10 @@ def make_model_db(path, merge: bool = True) -> dict:
 
     results = [_trial("n", k) for k in range(6)] + [_trial("delta", k) for k in range(6)]
     with Store.open(path) as store:
-        ids = store.add_trials(results, [_verdict(r.spec.channel) for r in results],
+        ids = store.trials.add(results, [_verdict(r.spec.channel) for r in results],
                                PLANT_NAME, PLANT_HASH).ids
         for i in ids:
-            store.decide(i, "approve", reviewer="anna")
+            store.decisions.decide(i, "approve", reviewer="anna")
         n_ids, d_ids = ids[:6], ids[6:]
         trials = {i: ChannelTrial(i, r.du, r.dy, None, True)
                   for i, r in zip(ids, results, strict=True)}

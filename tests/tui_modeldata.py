@@ -36,8 +36,8 @@ def unstable_copy(model):
 
 
 def save_mimo(store, model) -> int:
-    return store.save_model("mimo", None, model.order, model.ts_s, model_to_dict(model),
-                            provenance=model.provenance)
+    return store.models.save("mimo", None, model.order, model.ts_s, model_to_dict(model),
+                             provenance=model.provenance)
 
 
 def model_db(path, unstable: bool = False) -> int:

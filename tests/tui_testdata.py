@@ -49,4 +49,4 @@ def make_db(path, n_trials: int = 6, duration_s: float = 100.0) -> list[int]:
                                duration_s) for k in range(n_trials)]
     verdicts = [verdict(k % 2 == 0) for k in range(n_trials)]
     with Store.open(path) as store:
-        return store.add_trials(results, verdicts, PLANT_NAME, "synthetic").ids
+        return store.trials.add(results, verdicts, PLANT_NAME, "synthetic").ids

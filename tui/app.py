@@ -327,7 +327,7 @@ class LimApp(App):
             return
         home = self.screen if hasattr(self.screen, "loaded_ids") else None
         channel = home.filters.get("channel") if home is not None else None
-        next_id = self.store.next_pending(channel=channel)
+        next_id = self.store.trials.next_pending(channel=channel)
         if next_id is None:
             where = f" in channel {channel}" if channel else ""
             self.notify(f"no pending trial{where}: every trial has a decision", timeout=3)
@@ -364,8 +364,8 @@ class LimApp(App):
         from lim.core.base.errors import LimError
 
         try:
-            event = self.store.decide(trial_id, verdict, reviewer=self.reviewer,
-                                      comment=comment)
+            event = self.store.decisions.decide(trial_id, verdict, reviewer=self.reviewer,
+                                                comment=comment)
         except LimError as exc:
             self.notify(f"decision not recorded: {escape(clean(exc))}", severity="error", timeout=8)
             return False
@@ -383,7 +383,7 @@ class LimApp(App):
         while self._session_decisions:
             trial_id, event_id = self._session_decisions.pop()
             try:
-                self.store.undo(trial_id, reviewer=self.reviewer, event_id=event_id)
+                self.store.decisions.undo(trial_id, reviewer=self.reviewer, event_id=event_id)
             except BadInput as exc:  # superseded or already undone elsewhere
                 self.notify(f"not undone: {escape(clean(exc))}", severity="warning", timeout=6)
                 continue
@@ -399,7 +399,7 @@ class LimApp(App):
         from lim.core.base.errors import LimError
 
         try:
-            self.store.comment(trial_id, self.reviewer, text)
+            self.store.decisions.comment(trial_id, self.reviewer, text)
         except LimError as exc:
             self.notify(f"comment not recorded: {escape(clean(exc))}", severity="error", timeout=8)
             return False
@@ -416,7 +416,7 @@ class LimApp(App):
 
             ref = None
             if self.store is not None:
-                plants = [p for p in self.store.list_plants() if p["trials"] and p["ref"]]
+                plants = [p for p in self.store.plants.list() if p["trials"] and p["ref"]]
                 ref = plants[0]["ref"] if len(plants) == 1 else None
             self._plant = load_plant(ref)
             self.plant_ref = None if ref in (None, "default") else ref

@@ -2,8 +2,8 @@
 
 The trials screen shows a filtered, sorted set page by page (200 rows); the review must walk
 the same set to its end, not the rows loaded so far. :class:`ReviewList` is that set: its
-length comes from :meth:`lim.data.Store.count_trials` and its ids are paged in with
-:meth:`lim.data.Store.list_trials` (``limit``/``offset``) as navigation reaches them.
+length comes from ``store.trials.count`` and its ids are paged in with ``store.trials.list``
+(``limit``/``offset``, :class:`lim.data.trials.Trials`) as navigation reaches them.
 
 The list is a snapshot of the set as it was when the review opened: a decision that moves a
 trial out of a "pending" filter must not shift the trials after it (an offset page read after
@@ -26,7 +26,7 @@ PAGE = 200
 class TrialQuery:
     """A filtered, sorted set of trials, as the trials screen shows it.
 
-    ``channel``, ``passed`` and ``decision`` are :meth:`lim.data.Store.list_trials`'s
+    ``channel``, ``passed`` and ``decision`` are ``store.trials.list``'s
     filters; ``std`` and ``period_s`` select one sweep cell (compared to 1e-9 relative);
     ``order_by`` is a store column, ``-`` prefixed for descending.
     """
@@ -100,13 +100,13 @@ class ReviewList:
             self._total = -1
             self._page_all()
         else:
-            self._total = store.count_trials(**query.store_args())
+            self._total = store.trials.count(**query.store_args())
 
     # -- paging ------------------------------------------------------------------------------
 
     def _rows(self, limit: int | None, offset: int) -> list[dict]:
         q = self.query
-        return self.store.list_trials(**q.store_args(), order_by=q.order_by, limit=limit,
+        return self.store.trials.list(**q.store_args(), order_by=q.order_by, limit=limit,
                                       offset=offset)
 
     def _page_all(self) -> None:
@@ -189,7 +189,7 @@ def search_trials(store, text: str) -> list[int]:
     text = text.strip()
     if not text:
         return []
-    return store.trial_ids(TrialFilter(search=text))
+    return store.trials.ids(TrialFilter(search=text))
 
 
 def pending_among(store, ids: list[int]) -> set[int]:
@@ -200,5 +200,5 @@ def pending_among(store, ids: list[int]) -> set[int]:
     ids = [int(i) for i in ids]
     for start in range(0, len(ids), 500):
         ranges = merge_ranges([(i, i) for i in ids[start:start + 500]])
-        found.update(store.trial_ids(TrialFilter(ids=ranges, decision="pending")))
+        found.update(store.trials.ids(TrialFilter(ids=ranges, decision="pending")))
     return found

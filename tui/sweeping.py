@@ -150,8 +150,8 @@ def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
     summary = {"simulated": 0, "skipped": 0, "failed": 0, "cancelled": False, "elapsed_s": 0.0}
     offset = 0
     for grid, specs in zip(grids, specs_per_grid, strict=True):
-        campaign_id = store.create_campaign(f"tui sweep {grid.channel}", grid.settings(),
-                                            plant.name, plant.parameter_hash())
+        campaign_id = store.campaigns.create(f"tui sweep {grid.channel}", grid.settings(),
+                                             plant.name, plant.parameter_hash())
         report = run_sweep(specs, store, plant_ref=plant_ref, campaign_id=campaign_id,
                            batch_size=UI_BATCH_TRIALS,
                            progress=lambda d, _t, o=offset: progress(o + d, total),

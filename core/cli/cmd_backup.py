@@ -24,7 +24,7 @@ def run(args, out) -> dict:
     start = time.perf_counter()
     with Store.open(db_path(args), create=False) as store:
         path = store.backup(args.output, overwrite=args.force)
-        counts = {"trials": store.count_trials()}
+        counts = {"trials": store.trials.count()}
     doc = {"path": str(path), "bytes": path.stat().st_size, **counts,
            "elapsed_s": time.perf_counter() - start}
     out.emit(doc, lambda d: out.console.print(

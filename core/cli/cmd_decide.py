@@ -85,12 +85,12 @@ def _single(args, out, trial_id: int, verdict: str) -> dict:
     undone = None
     with Store.open(db_path(args), create=False) as store:
         if verdict == "undo":
-            event = store.undo(trial_id, reviewer, args.comment, event_id=args.event,
-                               own=args.event is None)
-            undone = store.decision_event(event.cancels)
+            event = store.decisions.undo(trial_id, reviewer, args.comment, event_id=args.event,
+                                         own=args.event is None)
+            undone = store.decisions.event(event.cancels)
         else:
-            store.decide(trial_id, verdict, reviewer, args.comment)
-        standing = store.current_decision(trial_id)
+            store.decisions.decide(trial_id, verdict, reviewer, args.comment)
+        standing = store.decisions.current(trial_id)
     doc = {"trial_id": trial_id, "decision": standing.verdict if standing else None,
            "reviewer": reviewer,
            "decided_by": standing.reviewer if standing else None}
@@ -146,11 +146,12 @@ def _bulk(args, out, ids: list[str], verdict: str) -> dict:
     with Store.open(db_path(args), create=False) as store:
         try:
             if args.dry_run:
-                p = store.group_preview(selection, verdict)
+                p = store.decisions.group_preview(selection, verdict)
                 doc = {"dry_run": True, "verdict": verdict, "count": p.count,
                        "against_screening": p.against_screening, "description": description}
             else:
-                g = store.decide_group(selection, verdict, reviewer, args.comment, description)
+                g = store.decisions.decide_group(selection, verdict, reviewer, args.comment,
+                                                 description)
                 doc = {"dry_run": False, "verdict": verdict, "count": g.count,
                        "against_screening": g.against_screening, "description": description,
                        "group": g.to_dict()}
@@ -189,7 +190,7 @@ def _undo_group(args, out, ids: list[str]) -> dict:
         raise BadInput("--dry-run: not with undo")
     reviewer = args.reviewer or _login_name()
     with Store.open(db_path(args), create=False) as store:
-        r = store.undo_group(args.group, reviewer, args.comment)
+        r = store.decisions.undo_group(args.group, reviewer, args.comment)
     doc = {"group": r.group.to_dict(), "undoes": args.group, "undone": r.undone,
            "skipped": r.skipped, "skipped_trials": r.skipped_trials}
     out.emit(doc, lambda d: out.console.print(_undo_line(d), soft_wrap=True))

@@ -92,7 +92,7 @@ def run(args, out) -> dict:
         propose_grid(plant, args.channel, args.std, args.period, criteria, args.duration,
                      args.dt)
         with Store.open(path) as store:
-            campaign = store.create_campaign(
+            campaign = store.campaigns.create(
                 f"design {args.channel}", {"design": {k: v for k, v in options.items()
                                                       if k not in ("criteria",)}},
                 plant.name, plant.parameter_hash())

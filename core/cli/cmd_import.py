@@ -64,8 +64,8 @@ def run(args, out) -> dict:
                                 position_noise_m=args.position_noise)
     verdicts = [screen(r, config) for r in results]
     with Store.open(db_path(args)) as store:
-        store.register_plant(plant.info(), args.plant or "default")
-        added = store.add_trials(results, verdicts, plant.name, plant.parameter_hash())
+        store.plants.register(plant.info(), args.plant or "default")
+        added = store.trials.add(results, verdicts, plant.name, plant.parameter_hash())
     doc = {"trial_ids": added.ids, "imported": added.n_inserted,
            "already_stored": added.n_skipped,
            "passed": [v.passed for v in verdicts],

@@ -45,7 +45,7 @@ def run(args, out) -> dict:
         from lim.data import Store
 
         with Store.open(db_path(args), create=False) as store:
-            doc["stored_plants"] = store.list_plants()
+            doc["stored_plants"] = store.plants.list()
     out.emit(doc, lambda d: _render(out.console, d))
     return doc
 

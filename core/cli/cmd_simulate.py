@@ -107,8 +107,8 @@ def store_trial(args, plant, result, verdict) -> tuple[int, bool]:
     from lim.data import Store
 
     with Store.open(db_path(args)) as store:
-        store.register_plant(plant.info(), args.plant or "default")
-        added = store.add_trials([result], [verdict], plant.name, plant.parameter_hash())
+        store.plants.register(plant.info(), args.plant or "default")
+        added = store.trials.add([result], [verdict], plant.name, plant.parameter_hash())
     return added.ids[0], added.inserted[0]
 
 

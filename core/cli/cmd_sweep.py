@@ -78,14 +78,14 @@ def run(args, out) -> dict:
     warnings = check_periods("sweep", plant, args.channel, args.std, args.period, criteria,
                              args.dt, args.strict, "--period")
     with Store.open(db) as store:
-        campaign = store.create_campaign(f"sweep {args.channel}", grid.settings(), plant.name,
-                                         plant.parameter_hash())
+        campaign = store.campaigns.create(f"sweep {args.channel}", grid.settings(), plant.name,
+                                          plant.parameter_hash())
         with progress_bar(f"sweep {args.channel}") as update:
             report = run_sweep(specs, store, plant_ref=args.plant, criteria_path=args.criteria,
                                campaign_id=campaign, batch_size=args.batch_size,
                                workers=args.workers, scheduler=args.scheduler, progress=update)
         keys = {s.key(plant.parameter_hash()) for s in specs}
-        rows = [r for r in store.list_trials(channel=args.channel) if r["key"] in keys]
+        rows = [r for r in store.trials.list(channel=args.channel) if r["key"] in keys]
     doc = {"campaign_id": campaign, "cells": [c.to_dict() for c in acceptance_map(rows)],
            "simulated": report.simulated, "skipped": report.skipped, "failed": report.failed,
            "elapsed_s": report.elapsed_s, "warnings": warnings}

@@ -46,11 +46,11 @@ def run(args, out) -> dict:
             return _history(store, args.trial_id, out)
     where = _filter(args)
     with Store.open(db_path(args), create=False) as store:
-        rows = store.list_trials(where=where, limit=args.limit)
-        comments = store.standing_comments(r["id"] for r in rows)
-        screening = store.current_screening()
+        rows = store.trials.list(where=where, limit=args.limit)
+        comments = store.decisions.standing_comments(r["id"] for r in rows)
+        screening = store.screenings.current()
         if args.trial_id is not None and not rows:
-            store.get_trial(args.trial_id)  # UnknownId, exit 2
+            store.trials.get(args.trial_id)  # UnknownId, exit 2
     keys = ("id", "channel", "std", "period_s", "seed", "source", "status", "passed",
             "failed", "decision", "reviewer", "screening_id", "changed")
     doc = {"screening": _screening(screening),
@@ -107,15 +107,15 @@ def _render(console, doc: dict, comments: bool = False) -> None:
 
 
 def _history(store, trial_id: int, out) -> dict:
-    events = store.decision_history(trial_id)
-    standing = store.current_decision(trial_id)
+    events = store.decisions.history(trial_id)
+    standing = store.decisions.current(trial_id)
     doc = {"trial_id": trial_id,
            "decision": standing.verdict if standing else None,
            "decided_by": standing.reviewer if standing else None,
            "history": [{"event_id": e.id, "at": e.at, "reviewer": e.reviewer,
                         "event": e.event, "verdict": e.verdict, "cancels": e.cancels,
                         "comment": e.comment, "group_id": e.group_id} for e in events],
-           "screenings": store.screening_history(trial_id)}
+           "screenings": store.screenings.history(trial_id)}
     out.emit(doc, lambda d: _render_history(out.console, d))
     return doc
 

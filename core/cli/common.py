@@ -217,7 +217,7 @@ def plant_for(args: argparse.Namespace):
         path = db_path(args)
         if Path(path).exists():
             with Store.open(path, create=False) as store:
-                plants = [p for p in store.list_plants() if p["trials"]]
+                plants = [p for p in store.plants.list() if p["trials"]]
             if len(plants) > 1:
                 names = ", ".join(f"{p['name']} ({p['hash']})" for p in plants)
                 raise BadInput(f"--plant: the database holds trials of several plants "

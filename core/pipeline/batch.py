@@ -180,7 +180,7 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
     plant = load_plant(plant_ref)
     specs = check_batch(config, store.path, overwrite, plant.info())
     phash = plant.parameter_hash()
-    campaign = store.create_campaign("batch", config.settings(), plant.name, phash)
+    campaign = store.campaigns.create("batch", config.settings(), plant.name, phash)
     ids: dict[str, list[int]] = {}
     for channel, chan_specs in specs.items():
         if not chan_specs:
@@ -194,15 +194,15 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
         run_sweep(chan_specs, store, plant_ref=plant_ref, criteria_path=config.criteria_file,
                   campaign_id=campaign, workers=workers, progress=update)
         keys = {s.key(phash) for s in chan_specs}
-        ids[channel] = [r["id"] for r in store.list_trials(channel=chan_specs[0].channel)
+        ids[channel] = [r["id"] for r in store.trials.list(channel=chan_specs[0].channel)
                         if r["key"] in keys]
     mine = {ch: set(chan_ids) for ch, chan_ids in ids.items()}
     rows = [r for ch in specs if specs[ch]
-            for r in store.list_trials(channel=specs[ch][0].channel) if r["id"] in mine[ch]]
+            for r in store.trials.list(channel=specs[ch][0].channel) if r["id"] in mine[ch]]
     approved = 0 if require_decisions else _auto_approve(store, rows)
     models = {}
     for channel in config.channels:
-        chosen = [i for i in store.approved_trials(channel) if i in mine[channel]]
+        chosen = [i for i in store.trials.approved(channel) if i in mine[channel]]
         if not chosen:
             how = "decide some with lim-tui or lim-core decide" if require_decisions else \
                 "none passed screening: widen the grid or the criteria"
@@ -218,7 +218,7 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
                            "checks": m.checks}
     mimo_id, mimo = merge_models(store, {ch: models[ch]["model_id"] for ch in config.channels},
                                  operating_point=operating_point_of(plant))
-    refine_ids = [i for i in store.approved_trials(COMBINED) if i in mine.get(REFINE, ())]
+    refine_ids = [i for i in store.trials.approved(COMBINED) if i in mine.get(REFINE, ())]
     # the plain merge and the refined one are checked on the same combined trials
     report = validate_model(store, mimo_id, config.identification.horizons_s,
                             exclude_ids=refine_ids)
@@ -311,4 +311,4 @@ def _auto_approve(store, rows: list[dict]) -> int:
     an analyst records meanwhile (lim-tui beside the batch) is never overridden.
     """
     passing = [r["id"] for r in rows if r["passed"]]
-    return len(store.approve_pending(passing, AUTO_REVIEWER, "batch: passed screening"))
+    return len(store.decisions.approve_pending(passing, AUTO_REVIEWER, "batch: passed screening"))

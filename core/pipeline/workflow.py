@@ -58,7 +58,7 @@ def load_trials(store, trial_ids: Sequence[int]) -> TrialSet:
         raise BadInput("trials: none given")
     trials, steps, plants = [], {}, {}
     for tid in trial_ids:
-        stored = store.get_trial(tid)
+        stored = store.trials.get(tid)
         r = stored.result
         dt = round(float(r.t_s[1] - r.t_s[0]), 12)
         steps.setdefault(dt, tid)
@@ -81,7 +81,7 @@ def load_trials(store, trial_ids: Sequence[int]) -> TrialSet:
 
 def channel_trials(store, channel: str, trial_ids: Sequence[int] | None = None) -> TrialSet:
     """The channel's approved trials (or ``trial_ids``) as identification takes them."""
-    ids = list(store.approved_trials(channel) if trial_ids is None else trial_ids)
+    ids = list(store.trials.approved(channel) if trial_ids is None else trial_ids)
     if not ids:
         raise BadInput(f"channel: no approved trials for channel {channel}")
     data = load_trials(store, ids)
@@ -156,9 +156,9 @@ def identify_trials(store, channel: str, trial_ids: Sequence[int] | None, *,
     model.provenance.update({"campaign_id": campaign_id, "trial_ids": ids,
                              "dt_s": data.dt_s, "plant_name": data.plant_name,
                              "plant_hash": data.plant_hash, "software_version": __version__})
-    model_id = store.save_model("simo", channel, model.order, model.ts_s, model_to_dict(model),
-                                options=model.identification.get("options"),
-                                provenance=model.provenance, fit=headline(model.checks))
+    model_id = store.models.save("simo", channel, model.order, model.ts_s, model_to_dict(model),
+                                 options=model.identification.get("options"),
+                                 provenance=model.provenance, fit=headline(model.checks))
     return IdentifiedChannel(model_id, model, ids)
 
 
@@ -194,11 +194,11 @@ def _legacy_channel_model(d: dict, row: dict) -> LimModel:
 def model_from_store(store, model_id: int | None = None) -> tuple[int, LimModel]:
     """The stored model ``model_id`` (default: the newest MIMO model)."""
     if model_id is None:
-        row = store.latest_model("mimo")
+        row = store.models.latest("mimo")
         if row is None:
             raise BadInput("no MIMO model stored: run lim-core merge first")
     else:
-        row = store.get_model(model_id)
+        row = store.models.get(model_id)
     return row["id"], model_from_row(row)
 
 
@@ -230,7 +230,7 @@ def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
         refinement: trials that are not combined ones of the same plant, or a plant without
         scheduled inputs.
     """
-    rows = {ch: store.get_model(i) for ch, i in model_ids.items()}
+    rows = {ch: store.models.get(i) for ch, i in model_ids.items()}
     for ch, row in rows.items():
         if row["kind"] != "simo" or row["channel"] != ch:
             raise BadInput(f"model {row['id']}: not a channel model of channel {ch}")
@@ -257,17 +257,17 @@ def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
         if data.plant_hash != first.get("plant_hash"):
             raise BadInput("coupled_trials: not trials of the models' plant")
         for t in coupled_trial_ids:
-            if store.get_trial(t).channel != COMBINED:
+            if store.trials.get(t).channel != COMBINED:
                 raise BadInput(f"coupled_trials: trial {t} is not a combined trial (every "
                                "input varies)")
         model = coupled_merge(models, data.trials, data.dt_s, plant, op, prov,
                               progress=progress)
     else:
         model = merge(models, operating_point=op, provenance=prov, reduce_tol=reduce_tol)
-    model_id = store.save_model("mimo", None, model.order, model.ts_s, model_to_dict(model),
-                                options={"reduce_tol": reduce_tol,
-                                         "coupled": coupled_trial_ids is not None},
-                                provenance=model.provenance)
+    model_id = store.models.save("mimo", None, model.order, model.ts_s, model_to_dict(model),
+                                 options={"reduce_tol": reduce_tol,
+                                          "coupled": coupled_trial_ids is not None},
+                                 provenance=model.provenance)
     return model_id, model
 
 
@@ -279,17 +279,17 @@ def merge_latest(store, reduce_tol: float | None = None, operating_point: dict |
     ``coupled``: refine it (:func:`merge_models`) on ``coupled_trial_ids``, by default on
     every other approved combined trial of the plant (by id; the rest stay for the checks).
     """
-    newest = store.latest_model("simo")
+    newest = store.models.latest("simo")
     if newest is not None:
         prov = newest["provenance"]
     else:  # no model yet: name the first channel of the plant the trials are of
-        plants = [p for p in store.list_plants() if p["trials"]]
+        plants = [p for p in store.plants.list() if p["trials"]]
         prov = {"plant_hash": plants[0]["hash"] if len(plants) == 1 else None,
                 "plant_name": plants[0]["name"] if len(plants) == 1 else None}
     plant = plant_info_of(store, prov.get("plant_hash"), prov.get("plant_name"))
     ids = {}
     for channel in plant.channel_names:
-        row = store.latest_model("simo", channel)
+        row = store.models.latest("simo", channel)
         if row is None or row["provenance"].get("plant_hash") != prov.get("plant_hash"):
             raise BadInput(f"no SIMO model for channel {channel} of plant {plant.name}: run "
                            f"lim-core identify --channel {channel} first")
@@ -309,7 +309,7 @@ def refinement_trials(store, plant_hash: str | None) -> list[int]:
     BadInput
         Fewer than two approved combined trials.
     """
-    approved = [r["id"] for r in store.list_trials(channel=COMBINED, decision="approve")
+    approved = [r["id"] for r in store.trials.list(channel=COMBINED, decision="approve")
                 if r.get("plant_hash") == plant_hash]
     if len(approved) < 2:
         raise BadInput(f"coupled: {len(approved)} approved combined trials; the refinement "
@@ -362,10 +362,10 @@ def combined_trial_ids(store, plant_hash: str | None = None) -> tuple[list[int],
     def mine(rows):
         return [r["id"] for r in rows if plant_hash is None or r.get("plant_hash") == plant_hash]
 
-    approved = mine(store.list_trials(channel=COMBINED, decision="approve"))
+    approved = mine(store.trials.list(channel=COMBINED, decision="approve"))
     if approved:
         return approved, "approved"
-    return mine(store.list_trials(channel=COMBINED, passed=True)), "passed screening"
+    return mine(store.trials.list(channel=COMBINED, passed=True)), "passed screening"
 
 
 def validate_model(store, model_id: int | None = None,
@@ -402,7 +402,8 @@ def validate_model(store, model_id: int | None = None,
         holdout[channel] = checks
         holdout_on[channel] = "holdout" if held else "estimation"
         warnings += checks["warnings"]
-        store.save_validation(model_id, checks, ids, label=f"{holdout_on[channel]} {channel}")
+        store.models.save_validation(model_id, checks, ids,
+                                     label=f"{holdout_on[channel]} {channel}")
     combined, ids, how = None, [], ""
     info_plant = plant_info_of(store, prov.get("plant_hash"), prov.get("plant_name"))
     if model.channel is None and len(info_plant.inputs) > 1:
@@ -414,7 +415,7 @@ def validate_model(store, model_id: int | None = None,
             combined = check_model(model, data.trials, data.dt_s, plant=plant,
                                    horizons_s=horizons_s)
             warnings += combined["warnings"]
-            store.save_validation(model_id, combined, ids, label=f"combined ({how})")
+            store.models.save_validation(model_id, combined, ids, label=f"combined ({how})")
     return ValidationReport(model_id, holdout, holdout_on, combined, ids, how,
                             model.output_names, sorted(set(warnings)))
 
@@ -463,7 +464,7 @@ def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
     An existing file is replaced only with ``overwrite``. A model with a pole outside the
     unit circle is written only with ``allow_unstable``, and then marked in the file
     (``checks.poles.stable`` false, ``checks.export_warning``). The file written is recorded
-    in the store (:meth:`lim.data.Store.record_export`: who, default :func:`login_name`, and
+    in the store (``store.models.record_export``: who, default :func:`login_name`, and
     ``via`` the program), right after it is in place.
 
     Raises
@@ -490,10 +491,10 @@ def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
                         "poles": {**(model.checks.get("poles") or {}), "stable": False,
                                   "unstable": poles["unstable"],
                                   "spectral_radius": poles["spectral_radius"]}}
-    validations = {v["label"]: v["fit"] for v in store.validations(model_id)}
+    validations = {v["label"]: v["fit"] for v in store.models.validations(model_id)}
     if validations:  # the checks of its latest validation on each trial set go with it
         model.checks = {**model.checks, "validations": validations}
     written = export(model, target, fmt, overwrite=overwrite, protected=[store.path])
-    store.record_export(model_id, written, fmt or written.suffix.lstrip(".").lower(),
-                        who or login_name(), via)
+    store.models.record_export(model_id, written, fmt or written.suffix.lstrip(".").lower(),
+                               who or login_name(), via)
     return str(written)

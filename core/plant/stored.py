@@ -15,7 +15,7 @@ def plant_info_of(store, plant_hash: str | None, plant_name: str | None = None,
     Trials stored by an older lim (or a script) may have none: trials of the built-in plant
     (by name) get its declaration, any other a generic one (inputs ``u0..``).
     """
-    info = store.plant_info(plant_hash)
+    info = store.plants.info(plant_hash)
     if info is not None:
         return info
     default = load_plant(None)
@@ -28,7 +28,7 @@ def plant_of(store, plant_hash: str | None):
     """The plant (its code) whose trials these are, for held steps; ``None`` when it cannot
     be loaded: no stored reference and not the built-in plant, or a plant whose parameters
     no longer hash the same (changed since the trials were simulated)."""
-    ref = {p["hash"]: p["ref"] for p in store.list_plants()}.get(plant_hash)
+    ref = {p["hash"]: p["ref"] for p in store.plants.list()}.get(plant_hash)
     for candidate in dict.fromkeys([ref or "default", "default"]):
         try:
             plant = load_plant(None if candidate == "default" else candidate)

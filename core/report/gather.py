@@ -83,12 +83,12 @@ def gather_report(store, *, mpc: bool = True, mpc_duration_s: float | None = Non
     if mpc_duration_s is not None:
         _check_mpc_duration(mpc_duration_s)
     step = progress or (lambda stage, done, total: None)
-    rows = store.list_trials()
+    rows = store.trials.list()
     if not rows:
         raise BadInput(f"{store.path}: no trials stored, nothing to report (run lim-core sweep "
                        "or lim-core batch first)")
     notes: list[str] = []
-    plants = store.list_plants()
+    plants = store.plants.list()
     info = _main_plant_info(store, rows, plants)
     step("trials", 0, 1)
     channels = _channels(store, rows, info, examples_per_channel, max_points)
@@ -102,7 +102,7 @@ def gather_report(store, *, mpc: bool = True, mpc_duration_s: float | None = Non
             __version__, "trials": len(rows), "plant": info.name,
             "plants": [{k: p[k] for k in ("name", "hash", "trials")} for p in plants],
             "campaigns": [{"id": c["id"], "name": c["name"], "plant_name": c["plant_name"],
-                           "created_at": c["created_at"]} for c in store.list_campaigns()]}
+                           "created_at": c["created_at"]} for c in store.campaigns.list()]}
     return {"meta": meta, "channels": channels, "reviewers": reviewers, "comments": comments,
             "models": models, "mpc": mpc_doc, "notes": notes}
 
@@ -215,7 +215,7 @@ def _examples(store, rows, info, k: int, max_points: int) -> list[dict]:
     failed = [r for r in ok if not r["passed"]]
     chosen = [("accepted", r) for r in _preferring(accepted, "approve", k)] + \
         [("rejected", r) for r in _preferring(failed, "reject", k)]
-    return [_example(store.get_trial(r["id"]), kind, info, max_points) for kind, r in chosen]
+    return [_example(store.trials.get(r["id"]), kind, info, max_points) for kind, r in chosen]
 
 
 def _preferring(rows: list[dict], decision: str, k: int) -> list[dict]:
@@ -290,7 +290,7 @@ def _reviews(store, rows, step) -> tuple[list[dict], list[dict]]:
     for done, r in enumerate(rows):
         if done % 500 == 0:
             step("reviews", done, len(rows))
-        history = store.decision_history(r["id"])
+        history = store.decisions.history(r["id"])
         if not history:
             continue
         cancelled = {e.cancels for e in history if e.event == "undo"}
@@ -334,7 +334,7 @@ def _detailed_ids(model_rows: list[dict]) -> set[int]:
 
 def _models(store, all_models: bool, max_points: int, notes: list, step) -> list[dict]:
 
-    rows = store.list_models()
+    rows = store.models.list()
     detailed = {r["id"] for r in rows} if all_models else _detailed_ids(rows)
     plants: dict = {}
     out = []
@@ -380,7 +380,7 @@ def _check_sets(store, model_id: int, model) -> list[dict]:
                               f"trials)", "checks": _plain_checks(model.checks),
                      "created_at": None})
     latest: dict = {}
-    for v in store.validations(model_id):
+    for v in store.models.validations(model_id):
         latest[v["label"]] = v
     for label, v in latest.items():
         sets.append({"label": f"validation: {label}", "checks": _plain_checks(v["fit"]),
@@ -457,7 +457,7 @@ def _steps(model, plant, info, max_points: int) -> tuple[list[dict], str | None]
 
 def _mpc(store, duration_s, max_points: int, notes: list, step) -> dict:
 
-    row = store.latest_model("mimo")
+    row = store.models.latest("mimo")
     if row is None:
         return {"ran": False, "reason": "no MIMO model stored (lim-core merge makes one)"}
     try:

@@ -99,7 +99,7 @@ def rescreen_batches(load: Callable[[Sequence[int]], Sequence[TrialResult]],
     ----------
     load : callable
         ``load(ids)`` returns the :class:`TrialResult` of each id, in order (e.g.
-        ``store.get_results``).
+        ``store.trials.results``).
     trial_ids : sequence of int
     config : CriteriaConfig
     channels : mapping of int to str, optional

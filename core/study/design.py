@@ -943,14 +943,14 @@ class _Checker:
 def _store(sink, info, plant, plant_ref, results, verdicts, specs, campaign_id) -> list[int]:
     """Store the trials whose keys the sink does not hold yet; their ids."""
     phash = plant.parameter_hash()
-    sink.register_plant(info, plant_ref or "default")
-    known = sink.existing_keys([s.key(phash) for s in specs])
+    sink.plants.register(info, plant_ref or "default")
+    known = sink.trials.existing_keys([s.key(phash) for s in specs])
     keep = [k for k, s in enumerate(specs) if s.key(phash) not in known]
     if not keep:
         return []
-    prepared = sink.prepare_batch([results[k] for k in keep], [verdicts[k] for k in keep],
-                                  plant.name, phash)
-    return list(sink.add_prepared(prepared, campaign_id).ids)
+    prepared = sink.trials.prepare_batch([results[k] for k in keep], [verdicts[k] for k in keep],
+                                         plant.name, phash)
+    return list(sink.trials.add_prepared(prepared, campaign_id).ids)
 
 
 # ---------------------------------------------------------------------- sweep warnings

@@ -149,7 +149,7 @@ def build_plan(store, channel: str, *, envelope_fraction: float = ENVELOPE_FRACT
     if dt_s is not None and not (math.isfinite(dt_s) and dt_s > 0):
         raise BadInput(f"dt_s: must be a finite number > 0, got {dt_s!r}")
     where = f" of campaign {campaign_id}" if campaign_id is not None else ""
-    rows = store.list_trials(channel=channel, decision="approve", source="simulated",
+    rows = store.trials.list(channel=channel, decision="approve", source="simulated",
                              campaign_id=campaign_id)
     rows = [r for r in rows if r["status"] == "ok"]
     if not rows:
@@ -161,8 +161,8 @@ def build_plan(store, channel: str, *, envelope_fraction: float = ENVELOPE_FRACT
         raise BadInput(f"channel: the approved trials of channel {channel}{where} come from "
                        f"{len(plants)} plants ({', '.join(sorted(map(str, plants)))}); "
                        f"choose one campaign (campaign_id)")
-    first = store.get_trial(rows[0]["id"])
-    info = store.plant_info(first.plant_hash)
+    first = store.trials.get(rows[0]["id"])
+    info = store.plants.info(first.plant_hash)
     if info is None:
 
         info = load_plant(None).info()
@@ -170,7 +170,7 @@ def build_plan(store, channel: str, *, envelope_fraction: float = ENVELOPE_FRACT
     trials = []
     step = None
     for r in rows:
-        stored = first if r["id"] == first.id else store.get_trial(r["id"])
+        stored = first if r["id"] == first.id else store.trials.get(r["id"])
         res = stored.result
         t = np.asarray(res.t_s, dtype=float)
         dt = round(float(t[1] - t[0]), 12)

@@ -7,8 +7,8 @@ without duplicates.
 
 Batches run in this process (the default plant's kernel is already parallel over trials), in
 ``workers`` local processes, or on a Dask distributed cluster (``scheduler`` address). Workers
-simulate, screen and encode (with the store's own ``prepare_batch``, handed over by
-reference: this module never imports the store); only the main process writes to the store.
+simulate, screen and encode (with the store's own ``store.trials.prepare_batch``, handed over
+by reference: this module never imports the store); only the main process writes to the store.
 """
 
 from __future__ import annotations
@@ -166,8 +166,8 @@ def run_batch(job: _Job) -> tuple[list, int]:
     Returns
     -------
     rows : list
-        What the sink's ``prepare_batch`` made of the batch (picklable rows for its
-        ``add_prepared``).
+        What the store's ``trials.prepare_batch`` made of the batch (picklable rows for its
+        ``trials.add_prepared``).
     failed : int
         Trials of the batch whose simulation failed.
     """
@@ -179,7 +179,7 @@ def pending_specs(specs: Sequence[TrialSpec], sink: TrialSink, plant_hash: str
                   ) -> tuple[list[TrialSpec], int]:
     """The specs whose keys are not stored yet, and how many were skipped."""
     keys = [s.key(plant_hash) for s in specs]
-    known = sink.existing_keys(keys)
+    known = sink.trials.existing_keys(keys)
     todo = [s for s, k in zip(specs, keys, strict=True) if k not in known]
     return todo, len(specs) - len(todo)
 
@@ -234,14 +234,14 @@ def run_sweep(specs: Sequence[TrialSpec], sink: TrialSink, *, plant_ref: str | N
     for channel in {s.channel for s in specs}:
         info.check_channel(channel)
     _criteria(criteria_path, plant_ref)  # fail early on a bad criteria file, before any work
-    sink.register_plant(info, plant_ref or "default")
+    sink.plants.register(info, plant_ref or "default")
     todo, skipped = pending_specs(specs, sink, plant.parameter_hash())
     report = SweepReport(skipped=skipped)
     total = len(specs)
     done = skipped
     if progress:
         progress(done, total)
-    jobs = [_Job(plant_ref, criteria_path, b, sink.prepare_batch)
+    jobs = [_Job(plant_ref, criteria_path, b, sink.trials.prepare_batch)
             for b in _batches(todo, batch_size)]
     for stored in _execute(jobs, sink, campaign_id, workers, scheduler, cancelled):
         report.trial_ids.extend(stored.ids)
@@ -266,7 +266,7 @@ class _Stored:
 
 def _store(sink: TrialSink, batch: tuple[list, int], campaign_id: int | None) -> _Stored:
     prepared, failed = batch
-    added = sink.add_prepared(prepared, campaign_id)
+    added = sink.trials.add_prepared(prepared, campaign_id)
     return _Stored(len(prepared), failed, list(added.ids))
 
 
@@ -297,7 +297,7 @@ def _execute_local(jobs: list[_Job], sink: TrialSink, campaign_id: int | None,
 
     def write(sim) -> _Stored:
         results = sim[0]
-        return _store(sink, (sink.prepare_batch(*sim), sum(not r.ok for r in results)),
+        return _store(sink, (sink.trials.prepare_batch(*sim), sum(not r.ok for r in results)),
                       campaign_id)
 
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="lim-sweep-writer") as writer:

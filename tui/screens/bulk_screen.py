@@ -183,8 +183,8 @@ def start_bulk_decision(home) -> None:
         return
     where, description = selection_of(home)
     try:
-        approve = app.store.group_preview(where, "approve")
-        reject = app.store.group_preview(where, "reject")
+        approve = app.store.decisions.group_preview(where, "approve")
+        reject = app.store.decisions.group_preview(where, "reject")
     except LimError as exc:
         app.notify(f"nothing to decide: {escape(clean(exc))}", severity="warning", timeout=5)
         return
@@ -220,7 +220,8 @@ def _bulk_worker(app, home, where, description: str, verdict: str) -> None:
     if path is None:
         return
     try:
-        group = app.store.decide_group(where, verdict, app.reviewer, description=description)
+        group = app.store.decisions.decide_group(where, verdict, app.reviewer,
+                                                 description=description)
     except LimError as exc:
         app.call_from_thread(app.notify, f"bulk decision not recorded: {escape(clean(exc))} "
                                          f"(backup {escape(str(path))})", severity="error",
@@ -243,7 +244,7 @@ def start_undo_group(home) -> None:
     from lim.tui.screens.modals import ConfirmScreen
 
     app = home.app
-    group = app.store.last_group(app.reviewer)
+    group = app.store.decisions.last_group(app.reviewer)
     if group is None:
         app.notify(f"no decision group of {escape(clean(app.reviewer))} to undo", timeout=4)
         return
@@ -254,7 +255,7 @@ def start_undo_group(home) -> None:
         if not yes:
             return
         try:
-            result = app.store.undo_group(group.id, app.reviewer)
+            result = app.store.decisions.undo_group(group.id, app.reviewer)
         except LimError as exc:
             app.notify(f"group {group.id} not undone: {escape(clean(exc))}",
                        severity="warning", timeout=8)
@@ -274,7 +275,7 @@ def start_rescreen(home) -> None:
     """C: the criteria-file modal, then backup and the re-screening in a worker."""
     app = home.app
     where, description = selection_of(home)
-    count = app.store.count_trials(where=where) if home.total else 0
+    count = app.store.trials.count(where=where) if home.total else 0
     if not count:
         app.notify("no trials to re-screen in this filter", severity="warning", timeout=4)
         return

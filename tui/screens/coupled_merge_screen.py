@@ -39,7 +39,7 @@ def coupled_merge_and_validate(store, ids: dict, progress=None, stored=None) -> 
     from lim.tui.screens.model_board_screen import validated
 
     try:
-        first = store.get_model(next(iter(ids.values())))
+        first = store.models.get(next(iter(ids.values())))
         trials = refinement_trials(store, (first["provenance"] or {}).get("plant_hash"))
         model_id, model = merge_models(store, ids, coupled_trial_ids=trials,
                                        progress=progress)

@@ -28,7 +28,7 @@ DECISION_OPTIONS = [("any decision", None), ("pending", "pending"), ("approved",
                     ("rejected", "reject")]
 SORT_KEYS = ["id", "channel", "std", "period_s", "seed", "passed", "failed_criteria",
              "decision", "reviewer", "decided_at"]
-"""Columns the store sorts by (lim.data.store.ORDER_COLUMNS shown in the table)."""
+"""Columns the store sorts by (lim.data.trials.ORDER_COLUMNS shown in the table)."""
 
 HEADER_SORT = {"failed": "failed_criteria"}
 """Table column keys whose store column has another name."""
@@ -71,7 +71,7 @@ class HomeScreen(Screen):
         yield Header()
         yield ChannelCounts(id="counts")
         with Horizontal(id="filters"):
-            channels = self.app.store.channels() if self.app.store else []
+            channels = self.app.store.trials.channels() if self.app.store else []
             yield Select([("all channels", None), *((c, c) for c in channels)], value=None,
                          allow_blank=False, id="f-channel", compact=True)
             yield Select(VERDICT_OPTIONS, value=None, allow_blank=False, id="f-verdict",
@@ -133,7 +133,7 @@ class HomeScreen(Screen):
         # The store filters by channel/verdict/decision only; a sweep cell (std, period) is
         # selected here from the channel's rows (10,000 rows: tens of ms, only on demand).
         f = self.filters
-        rows = self.app.store.list_trials(**self.query_args(), order_by=self._order())
+        rows = self.app.store.trials.list(**self.query_args(), order_by=self._order())
         return [r for r in rows
                 if (f["std"] is None or _same(r["std"], f["std"]))
                 and (f["period_s"] is None or _same(r["period_s"], f["period_s"]))]
@@ -148,11 +148,11 @@ class HomeScreen(Screen):
             return
         table = self.query_one("#trials", DataTable)
         row = table.cursor_row if keep_cursor else 0
-        self.query_one(ChannelCounts).update_counts(store.count_by_channel())
+        self.query_one(ChannelCounts).update_counts(store.trials.count_by_channel())
         self._read_screening()
         self._cell_cache = self._cell_rows() if self.cell_filter else None
         self.total = (len(self._cell_cache) if self._cell_cache is not None
-                      else store.count_trials(**self.query_args()))
+                      else store.trials.count(**self.query_args()))
         table.clear()
         self.loaded = 0
         self._exhausted = False
@@ -167,7 +167,7 @@ class HomeScreen(Screen):
         if self._cell_cache is not None:
             rows = self._cell_cache[self.loaded:self.loaded + PAGE]
         else:
-            rows = self.app.store.list_trials(**self.query_args(), order_by=self._order(),
+            rows = self.app.store.trials.list(**self.query_args(), order_by=self._order(),
                                               limit=PAGE, offset=self.loaded)
         table = self.query_one("#trials", DataTable)
         for r in rows:
@@ -196,7 +196,7 @@ class HomeScreen(Screen):
         return self._screening
 
     def _read_screening(self) -> None:
-        current = self.app.store.current_screening() if self.app.store is not None else None
+        current = self.app.store.screenings.current() if self.app.store is not None else None
         self._screening = ("" if current is None else
                            f" · screening {current['id']} ({current['changed']} changed)")
 

@@ -112,7 +112,7 @@ class IdentifyScreen(Screen):
         if store is None:
             return
         self._last_extra = extra
-        counts = store.count_by_channel()
+        counts = store.trials.count_by_channel()
         parts = [f"{ch}: {counts.get(ch, {}).get('approved', 0)} approved"
                  for ch in self.app.plant_info.channel_names]
         self.query_one("#ident-status", Static).update(

@@ -1,7 +1,7 @@
 """The model board: every model of the database side by side, as an MPC user judges them.
 
 One row per stored model (channel models, merges, coupled merges, from every run), with the
-checks stored with it or its latest validations (``lim.data.Store.model_summaries``: only
+checks stored with it or its latest validations (``store.views.model_summaries``: only
 the headline figures are read, never the matrices, so 200 models open at once). Fits are the
 weakest output's pooled fit [%]: from rest, and k steps ahead at each stored horizon.
 Space marks a model; ``c`` compares the two marked; ``g`` merges the marked channel models
@@ -107,7 +107,7 @@ class ModelBoardScreen(Screen):
         whichever takes longer, not for both."""
         store = self.app.store
         if store is not None and self._prefetch is None:
-            self._prefetch = (in_thread(store.model_summaries), self._reloads)
+            self._prefetch = (in_thread(store.views.model_summaries), self._reloads)
 
     def _resumed(self) -> None:
         self._reload_pending = False
@@ -172,7 +172,7 @@ class ModelBoardScreen(Screen):
         table = self.query_one("#board-table", DataTable)
         current = cursor_id if cursor_id is not None else (
             self.current_id() if keep_cursor else None)
-        summaries = summaries.result() if summaries is not None else store.model_summaries()
+        summaries = summaries.result() if summaries is not None else store.views.model_summaries()
         self._reloads += 1
         signature = [(s["id"], s["created_at"], [(c["label"], c["created_at"])
                                                  for c in s["checks"]]) for s in summaries]
@@ -285,7 +285,7 @@ class ModelBoardScreen(Screen):
         found = {}
         for model_id in ids:
             try:
-                model = model_from_row(self.app.store.get_model(model_id))
+                model = model_from_row(self.app.store.models.get(model_id))
                 found[model_id] = pole_report(model.A, model.integrator_states or None)
             except Exception:  # a damaged record stays "not checked"
                 continue

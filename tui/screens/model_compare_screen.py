@@ -42,7 +42,7 @@ def _fits_rows(label: str, a: dict, b: dict, outputs) -> list:
 
 
 class ModelCompareScreen(Screen):
-    """Two stored models' checks side by side (summaries of ``Store.model_summaries``)."""
+    """Two stored models' checks side by side (summaries of ``store.views.model_summaries``)."""
 
     BINDINGS = [
         Binding("escape", "back", "Back", id="compare.back"),

@@ -139,7 +139,7 @@ class ModelDataScreen(Screen):
             from lim.core.pipeline.workflow import model_from_row
 
             store = self.app.store
-            row = store.get_model(self.model_id)
+            row = store.models.get(self.model_id)
             model = model_from_row(row)
             poles = pole_report(model.A, model.integrator_states or None)
             summary = {"id": row["id"], "kind": row["kind"], "channel": row["channel"],
@@ -147,7 +147,7 @@ class ModelDataScreen(Screen):
                            "coupled")), "stable": not poles["unstable"],
                        "unstable": poles["unstable"],
                        "spectral_radius": poles["spectral_radius"]}
-            choices = trial_choices(model, store.validations(self.model_id))
+            choices = trial_choices(model, store.models.validations(self.model_id))
             horizons = sorted({float(h) for h in (model.checks.get("kstep") or {})}
                               or set(HORIZONS_S))
             summary["horizons"] = horizons

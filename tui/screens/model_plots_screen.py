@@ -104,7 +104,7 @@ def load_view(store, model_id: int) -> ModelView:
     from lim.core.ident.checks import pole_report
     from lim.core.pipeline.workflow import model_from_row
 
-    row = store.get_model(model_id)
+    row = store.models.get(model_id)
     model = model_from_row(row)
     poles = pole_report(model.A, model.integrator_states or None)
     bode = frequency_magnitude(model)

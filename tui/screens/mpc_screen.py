@@ -93,7 +93,7 @@ def model_choices(store, plant) -> list[tuple[str, str]]:
     from lim.core.plant import Plant
 
     out = [(f"#{r['id']} MIMO, order {r['order']}" + (" UNSTABLE" if unstable(r) else ""),
-            str(r["id"])) for r in reversed(store.list_models("mimo"))]
+            str(r["id"])) for r in reversed(store.models.list("mimo"))]
     if type(plant).reference_model is not Plant.reference_model:
         out.append(("plant linearised (ideal)", IDEAL))
     return out
@@ -105,7 +105,7 @@ def default_model(store, choices: list[tuple[str, str]]) -> tuple[str | None, st
     from pathlib import Path
 
     values = [v for _, v in choices]
-    record = store.latest_export("mimo")
+    record = store.models.latest_export("mimo")
     if record is not None and str(record["model_id"]) in values:
         return str(record["model_id"]), (
             f"model #{record['model_id']}: the MIMO model exported last "

@@ -217,7 +217,7 @@ class ReviewScreen(Screen):
         """The decoded trial ``trial_id`` (signals and verdict; cached)."""
         tr = self._cache.get(trial_id)
         if tr is None:
-            tr = self.app.store.get_trial(trial_id)
+            tr = self.app.store.trials.get(trial_id)
             self._cache[trial_id] = tr
             while len(self._cache) > CACHE_SIZE:
                 self._cache.popitem(last=False)
@@ -237,7 +237,7 @@ class ReviewScreen(Screen):
             if store is None:
                 return
             try:
-                tr = self._cache.get(trial_id) or store.get_trial(trial_id)
+                tr = self._cache.get(trial_id) or store.trials.get(trial_id)
                 self._cache[trial_id] = tr
                 plant = self.app.trial_plant(tr)
                 _, plan = self._plan(tr, plant, sizes, scale, window_of)
@@ -275,7 +275,7 @@ class ReviewScreen(Screen):
 
         try:
             trial = self._get(trial_id)
-            history = self.app.store.decision_history(trial_id)
+            history = self.app.store.decisions.history(trial_id)
         except LimError as exc:
             self.notify(f"trial {trial_id} cannot be shown: {escape(clean(exc))}",
                         severity="error", timeout=8)
@@ -301,7 +301,7 @@ class ReviewScreen(Screen):
                              self.app.theme, xy._get_plotext_theme_name(self.app.theme))
 
     def _standing(self):
-        from lim.data.store import standing_decision
+        from lim.data.decisions import standing_decision
 
         return standing_decision(self.history)
 
@@ -596,7 +596,7 @@ class ReviewScreen(Screen):
         store, channel = self.app.store, self.trial.channel
         for kwargs in ({"after_id": self.trial_id, "channel": channel}, {"channel": channel},
                        {"after_id": self.trial_id}, {}):
-            next_id = store.next_pending(**kwargs)
+            next_id = store.trials.next_pending(**kwargs)
             if next_id is not None and next_id != self.trial_id:
                 return next_id, self.list.index(next_id) is not None
         return None, False
@@ -736,11 +736,11 @@ class ReviewScreen(Screen):
 
         trial_id, reviewer = self.trial_id, self.app.reviewer
         try:
-            history = self.app.store.decision_history(trial_id)
+            history = self.app.store.decisions.history(trial_id)
         except LimError as exc:
             self.notify(f"undo: {escape(clean(exc))}", severity="error", timeout=8)
             return
-        from lim.data.store import standing_decision
+        from lim.data.decisions import standing_decision
 
         standing = standing_decision(history)
         if standing is None:
@@ -755,7 +755,7 @@ class ReviewScreen(Screen):
             return
         try:
             # event_id: refused if someone decided meanwhile (never cancels their decision)
-            self.app.store.undo(trial_id, reviewer=reviewer, event_id=standing.id)
+            self.app.store.decisions.undo(trial_id, reviewer=reviewer, event_id=standing.id)
         except BadInput as exc:
             self.notify(f"not undone: {escape(clean(exc))}", severity="warning", timeout=8)
             return
@@ -763,7 +763,7 @@ class ReviewScreen(Screen):
             self.notify(f"undo not recorded: {escape(clean(exc))}", severity="error",
                         timeout=8)
             return
-        self.history = self.app.store.decision_history(trial_id)
+        self.history = self.app.store.decisions.history(trial_id)
         now = self._standing()
         after = ("pending again" if now is None else
                  f"now {DECISION_WORDS[now.verdict]} by {clean(now.reviewer)} (the decision "

@@ -262,7 +262,7 @@ class SweepScreen(Screen):
         store = self.app.store
         if store is None:
             return
-        cells = acceptance_map(store.list_trials(channel=self.channel))
+        cells = acceptance_map(store.trials.list(channel=self.channel))
         table = self.query_one("#acceptance", DataTable)
         table.clear(columns=True)
         self._cells = {}
