@@ -254,7 +254,8 @@ class Decisions:
             events = c.execute("SELECT id, trial_id FROM decisions WHERE group_id = ? AND "
                                "event = 'decide' ORDER BY id", (g.id,)).fetchall()
             histories = _histories(c, [t for _, t in events])
-            undo, skipped = [], []
+            undo: list[tuple[int, int]] = []
+            skipped: list[tuple[int, int]] = []
             for eid, tid in events:
                 standing = standing_decision(histories[tid])
                 (undo if standing is not None and standing.id == eid else skipped).append(

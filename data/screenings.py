@@ -51,7 +51,7 @@ class Screenings:
         with self._store._write() as c:
             self._check_open(c, screening_id)
             ids = [int(t) for t, _ in rows]
-            prev = {}
+            prev: dict[int, tuple] = {}
             for start in range(0, len(ids), CHUNK):
                 chunk = ids[start:start + CHUNK]
                 prev.update((r[0], r[1:]) for r in c.execute(

@@ -118,7 +118,7 @@ class Store:
     """
     def __init__(self, conn: sqlite3.Connection, path: str, busy_timeout_s: float):
         self._conn = conn
-        self._sqlite_utils_db = None
+        self._sqlite_utils_db: sqlite_utils.Database | None = None
         self._lock = threading.RLock()
         self._jitter = random.Random()
         self.path = path

@@ -163,7 +163,8 @@ class Trials:
                 raise UnknownId(f"campaign {campaign_id!r}: no such campaign in "
                                 f"{self._store.path}")
             known = _ids_by_key(c, [p.key for p in prepared])
-            signal_rows, criteria_rows = [], []
+            signal_rows: list[tuple] = []
+            criteria_rows: list[tuple] = []
             for p in prepared:
                 if p.key in known:
                     ids.append(known[p.key])

@@ -1,4 +1,4 @@
 """The vocabulary every stage shares: errors, trials and their verdicts, input
-signals, output deviations, the environment, resource estimates, user text and
-output files. Imports nothing else of lim.
+signals, output deviations, the environment, resource estimates, user text,
+output files and the ports a store implements. Imports nothing else of lim.
 """

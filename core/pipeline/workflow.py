@@ -1,9 +1,9 @@
 """The store-backed steps of the method, shared by ``lim-core``, ``lim-core batch`` and ``lim-tui``.
 
-Each function takes an open store (anything with the methods of ``lim.data.Store``; this
-module never imports it) and does one step of the paper's algorithm on what is stored:
-identify a channel from its approved trials, merge channel models into the MIMO LIM, validate
-a model, export it. Every model is judged the way an MPC uses it
+Each function takes an open store (a :class:`lim.core.base.ports.WorkflowStore`, as
+``lim.data.Store`` is; this module never imports it) and does one step of the paper's
+algorithm on what is stored: identify a channel from its approved trials, merge channel models
+into the MIMO LIM, validate a model, export it. Every model is judged the way an MPC uses it
 (:func:`lim.core.ident.checks.check_model`: from rest, k steps ahead, poles, held steps against
 the plant when its code can be loaded), and stored with those checks. Nothing here prints.
 """
@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.names import COMBINED
 from lim.core.base.output_file import check_output
+from lim.core.base.ports import WorkflowStore
 from lim.core.base.version import __version__
 from lim.core.ident.checks import HORIZONS_S, check_horizons, check_model, headline, pole_report
 from lim.core.ident.coupled import coupled_merge
@@ -45,7 +46,7 @@ class TrialSet:
     plant: PlantInfo
 
 
-def load_trials(store, trial_ids: Sequence[int]) -> TrialSet:
+def load_trials(store: WorkflowStore, trial_ids: Sequence[int]) -> TrialSet:
     """Read trials with every input column, the achieved inputs and the rest test.
 
     Raises
@@ -79,7 +80,8 @@ def load_trials(store, trial_ids: Sequence[int]) -> TrialSet:
     return TrialSet(trials, next(iter(steps)), plant_name, plant_hash, info)
 
 
-def channel_trials(store, channel: str, trial_ids: Sequence[int] | None = None) -> TrialSet:
+def channel_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int] | None = None
+                   ) -> TrialSet:
     """The channel's approved trials (or ``trial_ids``) as identification takes them."""
     ids = list(store.trials.approved(channel) if trial_ids is None else trial_ids)
     if not ids:
@@ -100,7 +102,7 @@ def operating_point_of(plant) -> dict:
 
 # ----------------------------------------------------------------- identify
 
-def identify_channel(store, channel: str, **options) -> IdentifiedChannel:
+def identify_channel(store: WorkflowStore, channel: str, **options) -> IdentifiedChannel:
     """Identify and store the model of ``channel`` from its approved trials.
 
     Options are those of :func:`identify_trials`.
@@ -108,7 +110,7 @@ def identify_channel(store, channel: str, **options) -> IdentifiedChannel:
     return identify_trials(store, channel, None, **options)
 
 
-def identify_trials(store, channel: str, trial_ids: Sequence[int] | None, *,
+def identify_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int] | None, *,
                     campaign_id: int | None = None, horizons_s: Sequence[float] | None = None,
                     **options) -> IdentifiedChannel:
     """Identify a channel from ``trial_ids`` (default: its approved trials), check the model
@@ -116,7 +118,7 @@ def identify_trials(store, channel: str, trial_ids: Sequence[int] | None, *,
 
     Parameters
     ----------
-    store : a store (``lim.data.Store``)
+    store : WorkflowStore
     channel : str
         A channel of the trials' plant (the input varied).
     campaign_id : int, optional
@@ -191,7 +193,7 @@ def _legacy_channel_model(d: dict, row: dict) -> LimModel:
                        ) from None
 
 
-def model_from_store(store, model_id: int | None = None) -> tuple[int, LimModel]:
+def model_from_store(store: WorkflowStore, model_id: int | None = None) -> tuple[int, LimModel]:
     """The stored model ``model_id`` (default: the newest MIMO model)."""
     if model_id is None:
         row = store.models.latest("mimo")
@@ -210,7 +212,7 @@ def mean_fit(fit: dict) -> float | None:
 
 # ----------------------------------------------------------------- merge
 
-def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
+def merge_models(store: WorkflowStore, model_ids: dict, reduce_tol: float | None = None,
                  operating_point: dict | None = None,
                  coupled_trial_ids: Sequence[int] | None = None,
                  progress: Callable[[str, int, int], None] | None = None
@@ -271,9 +273,9 @@ def merge_models(store, model_ids: dict, reduce_tol: float | None = None,
     return model_id, model
 
 
-def merge_latest(store, reduce_tol: float | None = None, operating_point: dict | None = None,
-                 coupled: bool = False, coupled_trial_ids: Sequence[int] | None = None
-                 ) -> tuple[int, LimModel]:
+def merge_latest(store: WorkflowStore, reduce_tol: float | None = None,
+                 operating_point: dict | None = None, coupled: bool = False,
+                 coupled_trial_ids: Sequence[int] | None = None) -> tuple[int, LimModel]:
     """Merge the newest channel model of each channel of the newest model's plant.
 
     ``coupled``: refine it (:func:`merge_models`) on ``coupled_trial_ids``, by default on
@@ -300,7 +302,7 @@ def merge_latest(store, reduce_tol: float | None = None, operating_point: dict |
                         coupled_trial_ids if coupled else None)
 
 
-def refinement_trials(store, plant_hash: str | None) -> list[int]:
+def refinement_trials(store: WorkflowStore, plant_hash: str | None) -> list[int]:
     """The combined trials a coupled merge is refined on by default: every other approved
     combined trial of the plant (by id; the rest stay for its checks).
 
@@ -356,7 +358,8 @@ def _mean(values):
     return sum(values) / len(values) if values else None
 
 
-def combined_trial_ids(store, plant_hash: str | None = None) -> tuple[list[int], str]:
+def combined_trial_ids(store: WorkflowStore, plant_hash: str | None = None
+                       ) -> tuple[list[int], str]:
     """Trials where every input varies (of ``plant_hash`` when given): the approved ones,
     else those that passed screening."""
     def mine(rows):
@@ -368,7 +371,7 @@ def combined_trial_ids(store, plant_hash: str | None = None) -> tuple[list[int],
     return mine(store.trials.list(channel=COMBINED, passed=True)), "passed screening"
 
 
-def validate_model(store, model_id: int | None = None,
+def validate_model(store: WorkflowStore, model_id: int | None = None,
                    horizons_s: Sequence[float] | None = None,
                    exclude_ids: Sequence[int] = ()) -> ValidationReport:
     """Check a stored model on each channel's held-out trials and on the combined trials,
@@ -456,7 +459,7 @@ def login_name() -> str:
         return "unknown"
 
 
-def export_model(store, model_id: int | None, path: str, fmt: str | None = None,
+def export_model(store: WorkflowStore, model_id: int | None, path: str, fmt: str | None = None,
                  overwrite: bool = False, allow_unstable: bool = False, *,
                  who: str | None = None, via: str = EXPORT_VIA) -> str:
     """Write a stored model (default: the newest MIMO) as json, mat or npz; returns the path.

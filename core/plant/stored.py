@@ -4,11 +4,12 @@ loaded (for held steps against the plant)."""
 from __future__ import annotations
 
 from lim.core.base.errors import BadInput
+from lim.core.base.ports import PlantStore
 from lim.core.plant.info import PlantInfo
 from lim.core.plant.loading import load_plant
 
 
-def plant_info_of(store, plant_hash: str | None, plant_name: str | None = None,
+def plant_info_of(store: PlantStore, plant_hash: str | None, plant_name: str | None = None,
                   n_inputs: int = 2) -> PlantInfo:
     """The declaration the store keeps for ``plant_hash``.
 
@@ -24,7 +25,7 @@ def plant_info_of(store, plant_hash: str | None, plant_name: str | None = None,
     return PlantInfo.generic(plant_name or "unknown", n_inputs, parameter_hash=plant_hash or "")
 
 
-def plant_of(store, plant_hash: str | None):
+def plant_of(store: PlantStore, plant_hash: str | None):
     """The plant (its code) whose trials these are, for held steps; ``None`` when it cannot
     be loaded: no stored reference and not the built-in plant, or a plant whose parameters
     no longer hash the same (changed since the trials were simulated)."""

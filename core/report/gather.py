@@ -1,13 +1,13 @@
 """What a campaign report shows, read from a store as plain data (dicts, lists, arrays).
 
-:func:`gather_report` takes an open store (anything with the methods of ``lim.data.Store``;
-this module never imports it) and returns the document :func:`lim.core.report.build_report`
-renders: the design grid with the acceptance of each cell, example trials with their
-criterion limits, reviewer decisions against the screening, each stored model's checks (with
-poles, held steps against the plant recomputed when its code loads, and the frequency
-response), and MPC runs on the newest MIMO model. ``lim-core report`` and the TUI call it
-alike. Signals are thinned to at most ``max_points`` samples per series here, so the document
-stays small whatever the trials' length.
+:func:`gather_report` takes an open store (a :class:`lim.core.base.ports.ReportStore`, as
+``lim.data.Store`` is; this module never imports it) and returns the document
+:func:`lim.core.report.build_report` renders: the design grid with the acceptance of each
+cell, example trials with their criterion limits, reviewer decisions against the screening,
+each stored model's checks (with poles, held steps against the plant recomputed when its code
+loads, and the frequency response), and MPC runs on the newest MIMO model. ``lim-core report``
+and the TUI call it alike. Signals are thinned to at most ``max_points`` samples per series
+here, so the document stays small whatever the trials' length.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 
 from lim.core.base.deviations import trajectory
 from lim.core.base.errors import BadInput, LimError
+from lim.core.base.ports import ReportStore
 from lim.core.base.version import __version__
 from lim.core.control.closed_loop import builtin_scenarios, load_scenario, run_scenario
 from lim.core.control.mpc import DEFAULT_HORIZON_S
@@ -40,14 +41,14 @@ STEP_HORIZON_S = 400.0
 Progress = Callable[[str, int, int], None]
 
 
-def gather_report(store, *, mpc: bool = True, mpc_duration_s: float | None = None,
+def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float | None = None,
                   all_models: bool = False, examples_per_channel: int = 2,
                   max_points: int = 800, progress: Progress | None = None) -> dict:
     """Read everything the report shows from ``store``.
 
     Parameters
     ----------
-    store : a store (``lim.data.Store``)
+    store : ReportStore
     mpc : bool
         Run the built-in MPC scenarios on the newest MIMO model (when there is one and its
         plant loads; else the report says why not).
@@ -128,7 +129,7 @@ def thin(n: int, max_points: int) -> slice:
 
 # ----------------------------------------------------------------- plant
 
-def _main_plant_info(store, rows: list[dict], plants: list[dict]):
+def _main_plant_info(store: ReportStore, rows: list[dict], plants: list[dict]):
     """The declaration of the plant most trials are of (names, units, channels)."""
     counts: dict = defaultdict(int)
     for r in rows:
@@ -145,7 +146,7 @@ def _channel_order(names, info) -> list[str]:
     return known + sorted(set(names) - set(known))
 
 
-def _channels(store, rows, info, n_examples: int, max_points: int) -> list[dict]:
+def _channels(store: ReportStore, rows, info, n_examples: int, max_points: int) -> list[dict]:
     by_channel: dict[str, list[dict]] = defaultdict(list)
     for r in rows:
         by_channel[r["channel"]].append(r)
@@ -205,7 +206,7 @@ def _spread(items: list, k: int) -> list:
     return [items[i] for i in dict.fromkeys(idx.tolist())]
 
 
-def _examples(store, rows, info, k: int, max_points: int) -> list[dict]:
+def _examples(store: ReportStore, rows, info, k: int, max_points: int) -> list[dict]:
     """``k`` accepted trials (approved ones first) and ``k`` rejected ones (rejected by a
     reviewer first), spread over the channel's trials."""
     if k == 0:
@@ -277,7 +278,7 @@ def _limits(criteria, output: str) -> list[dict]:
 
 # ----------------------------------------------------------------- reviews
 
-def _reviews(store, rows, step) -> tuple[list[dict], list[dict]]:
+def _reviews(store: ReportStore, rows, step) -> tuple[list[dict], list[dict]]:
     """Each reviewer's own standing decisions against the screening, and the comments.
 
     A reviewer's decision on a trial is their latest decide event that no undo cancelled
@@ -294,7 +295,7 @@ def _reviews(store, rows, step) -> tuple[list[dict], list[dict]]:
         if not history:
             continue
         cancelled = {e.cancels for e in history if e.event == "undo"}
-        latest: dict[str, str] = {}
+        latest: dict[str, str | None] = {}
         for e in history:
             if e.event == "decide" and e.id not in cancelled:
                 latest[e.reviewer] = e.verdict
@@ -332,7 +333,7 @@ def _detailed_ids(model_rows: list[dict]) -> set[int]:
     return set(newest.values())
 
 
-def _models(store, all_models: bool, max_points: int, notes: list, step) -> list[dict]:
+def _models(store: ReportStore, all_models: bool, max_points: int, notes: list, step) -> list[dict]:
 
     rows = store.models.list()
     detailed = {r["id"] for r in rows} if all_models else _detailed_ids(rows)
@@ -372,7 +373,7 @@ def _models(store, all_models: bool, max_points: int, notes: list, step) -> list
     return out
 
 
-def _check_sets(store, model_id: int, model) -> list[dict]:
+def _check_sets(store: ReportStore, model_id: int, model) -> list[dict]:
     """The checks stored with the model and the latest validation on each trial set."""
     sets = []
     if model.checks.get("from_rest"):
@@ -455,7 +456,7 @@ def _steps(model, plant, info, max_points: int) -> tuple[list[dict], str | None]
 
 # ----------------------------------------------------------------- MPC
 
-def _mpc(store, duration_s, max_points: int, notes: list, step) -> dict:
+def _mpc(store: ReportStore, duration_s, max_points: int, notes: list, step) -> dict:
 
     row = store.models.latest("mimo")
     if row is None:

@@ -89,6 +89,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lim.core.base.errors import BadInput, LimError
+from lim.core.base.ports import SweepStore
 from lim.core.base.trial import MAX_SEED, InputDesign, TrialSpec
 from lim.core.ident.checks import WINDOW_S, from_rest_fit, held_steps, kstep_fit, pole_report
 from lim.core.ident.data import ChannelTrial, model_data
@@ -664,8 +665,9 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
                    periods_s: Sequence[float] | None = None,
                    criteria: CriteriaConfig | None = None, duration_s: float | None = None,
                    dt_s: float = 0.1, ts_s: float = 1.0, order: int | None = None,
-                   signal: str = "blwn", environment: str | None = None, sink=None,
-                   campaign_id: int | None = None, plant_ref: str | None = None,
+                   signal: str = "blwn", environment: str | None = None,
+                   sink: SweepStore | None = None, campaign_id: int | None = None,
+                   plant_ref: str | None = None,
                    progress: Callable[[int, int, str], None] | None = None) -> DesignResult:
     """Propose a channel's grid from its dynamics, sweep it and rank the cells.
 
@@ -693,9 +695,9 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
         key of the plant's :meth:`~lim.core.plant.Plant.environments` or ``"calm"``;
         default the plant's :meth:`~lim.core.plant.Plant.design_environment` (calm when it
         declares none). Acceptance, the check set and the stored trials are always calm.
-    sink : TrialSink, optional
-        Where to store the cells' trials (:class:`lim.core.study.sweep.TrialSink`; the store): each
-        cell's screened trials up to the last one its model uses (all of them when it has
+    sink : SweepStore, optional
+        Where to store the cells' trials (the store, :class:`lim.core.base.ports.SweepStore`):
+        each cell's screened trials up to the last one its model uses (all of them when it has
         fewer accepted); trials already stored are not stored twice. ``None``: nothing is
         stored.
     campaign_id : int, optional
@@ -940,7 +942,8 @@ class _Checker:
         return doc
 
 
-def _store(sink, info, plant, plant_ref, results, verdicts, specs, campaign_id) -> list[int]:
+def _store(sink: SweepStore, info, plant, plant_ref, results, verdicts, specs, campaign_id
+           ) -> list[int]:
     """Store the trials whose keys the sink does not hold yet; their ids."""
     phash = plant.parameter_hash()
     sink.plants.register(info, plant_ref or "default")

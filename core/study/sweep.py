@@ -7,8 +7,8 @@ without duplicates.
 
 Batches run in this process (the default plant's kernel is already parallel over trials), in
 ``workers`` local processes, or on a Dask distributed cluster (``scheduler`` address). Workers
-simulate, screen and encode (with the store's own ``store.trials.prepare_batch``, handed over
-by reference: this module never imports the store); only the main process writes to the store.
+simulate, screen and encode (with the store's ``store.trials.prepare_batch``, handed over by
+reference: this module never imports the store); only the main process writes to the store.
 """
 
 from __future__ import annotations
@@ -18,10 +18,11 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, Protocol
+from typing import Any
 
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.names import COMBINED, check_name
+from lim.core.base.ports import SweepStore
 from lim.core.base.trial import InputDesign, TrialSpec
 from lim.core.plant import load_plant
 from lim.core.screening.screen import load_criteria, screen
@@ -81,23 +82,6 @@ class SweepGrid:
                 "periods_s": list(self.periods_s), "seeds": self.seeds,
                 "duration_s": self.duration_s, "dt_s": self.dt_s, "signal": self.signal,
                 "first_seed": self.first_seed}
-
-
-class TrialSink(Protocol):
-    """Where a sweep stores its trials (``lim.data.store.Store`` implements it).
-
-    ``prepare_batch(results, verdicts, plant_name, plant_hash)`` turns a screened batch into
-    rows :meth:`add_prepared` inserts; it must be a module-level function (sweep workers in
-    other processes receive it by reference).
-    """
-    prepare_batch: Callable[[list, list, str, str], list]
-
-    def existing_keys(self, keys: Iterable[str]) -> set[str]: ...
-
-    def add_prepared(self, prepared: Sequence[Any], campaign_id: int | None = None
-                     ) -> Any: ...
-
-    def register_plant(self, info: Any, ref: str | None = None) -> None: ...
 
 
 @dataclass
@@ -175,7 +159,7 @@ def run_batch(job: _Job) -> tuple[list, int]:
     return job.prepare(results, verdicts, name, phash), sum(not r.ok for r in results)
 
 
-def pending_specs(specs: Sequence[TrialSpec], sink: TrialSink, plant_hash: str
+def pending_specs(specs: Sequence[TrialSpec], sink: SweepStore, plant_hash: str
                   ) -> tuple[list[TrialSpec], int]:
     """The specs whose keys are not stored yet, and how many were skipped."""
     keys = [s.key(plant_hash) for s in specs]
@@ -189,7 +173,7 @@ def _batches(specs: Sequence[TrialSpec], size: int) -> Iterator[tuple[TrialSpec,
         yield tuple(specs[i:i + size])
 
 
-def run_sweep(specs: Sequence[TrialSpec], sink: TrialSink, *, plant_ref: str | None = None,
+def run_sweep(specs: Sequence[TrialSpec], sink: SweepStore, *, plant_ref: str | None = None,
               criteria_path: str | None = None, campaign_id: int | None = None,
               batch_size: int = 64, workers: int = 1, scheduler: str | None = None,
               progress: Callable[[int, int], None] | None = None,
@@ -199,7 +183,7 @@ def run_sweep(specs: Sequence[TrialSpec], sink: TrialSink, *, plant_ref: str | N
     Parameters
     ----------
     specs : sequence of TrialSpec
-    sink : TrialSink
+    sink : SweepStore
         The store; written only from this process, one transaction per batch.
     plant_ref : str or None
         ``"module:factory"`` of the plant, ``None`` for the default plant (a reference, not
@@ -264,13 +248,13 @@ class _Stored:
     ids: list[int]
 
 
-def _store(sink: TrialSink, batch: tuple[list, int], campaign_id: int | None) -> _Stored:
+def _store(sink: SweepStore, batch: tuple[list, int], campaign_id: int | None) -> _Stored:
     prepared, failed = batch
     added = sink.trials.add_prepared(prepared, campaign_id)
     return _Stored(len(prepared), failed, list(added.ids))
 
 
-def _execute(jobs: list[_Job], sink: TrialSink, campaign_id: int | None, workers: int,
+def _execute(jobs: list[_Job], sink: SweepStore, campaign_id: int | None, workers: int,
              scheduler: str | None, cancelled: Callable[[], bool] | None) -> Iterator[_Stored]:
     """Run the jobs in this process, a pool or on Dask; yield each batch once it is stored."""
     if not jobs:
@@ -286,7 +270,7 @@ def _execute(jobs: list[_Job], sink: TrialSink, campaign_id: int | None, workers
         yield _store(sink, prepared, campaign_id)
 
 
-def _execute_local(jobs: list[_Job], sink: TrialSink, campaign_id: int | None,
+def _execute_local(jobs: list[_Job], sink: SweepStore, campaign_id: int | None,
                    cancelled: Callable[[], bool] | None) -> Iterator[_Stored]:
     """Simulate batch k+1 while a writer thread encodes and stores batch k.
 
