@@ -30,11 +30,6 @@ def all_rows(c: sqlite3.Connection, sql: str, params: Sequence = ()) -> list[dic
     return [dict(zip(names, r, strict=True)) for r in cur.fetchall()]
 
 
-def marks(n: int) -> str:
-    """``?, ?, ?`` for ``n`` bound parameters."""
-    return ", ".join("?" * n)
-
-
 def ranges_text(ids: Sequence[int], at_most: int = 12) -> str:
     """``1-50, 60, 70-72`` (the first ``at_most`` ranges, then how many more)."""
     ranges = merge_ranges([(i, i) for i in ids])
@@ -47,7 +42,6 @@ def require_trial(c: sqlite3.Connection, trial_id, path: str) -> None:
     """Raise :class:`UnknownId` unless trial ``trial_id`` is stored (in the file ``path``)."""
     if not c.execute("SELECT 1 FROM trials WHERE id = ?", (trial_id,)).fetchone():
         raise UnknownId(f"trial {trial_id!r}: no such trial in {path}")
-
 
 
 class Connected(Protocol):
