@@ -28,7 +28,7 @@ LAYERS = (
     "lim.core.pipeline",    # the method over a store: workflow, batch, selection
     "lim.core.report",      # the campaign report
     "lim.core",             # the public API (lazy: imports nothing at import time)
-    "lim.data",             # the SQLite store (implements the pipeline's ports)
+    "lim.data",             # the SQLite store (implements lim.core.base.ports)
     "lim.core.cli",         # lim-core: core and data composed
     "lim.tui",              # lim-tui: everything composed
 )
