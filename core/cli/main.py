@@ -14,7 +14,7 @@ import sys
 
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.usertext import clean
-from lim.core.base.version import __version__
+from lim.core.base.version import version_line
 from lim.core.cli.common import Output, apply_plant_settings, common_parents
 
 # Subcommand modules, in the order of the help text. Each defines add_parser() and run().
@@ -51,11 +51,23 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+class _Version(argparse.Action):
+    """``--version``: the version and the git commit, asked of git only when given."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="show the version and the git commit of lim, then exit")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        sys.stdout.write(version_line() + "\n")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="lim-core",
                      description="Headless lim: simulate, screen, sweep, identify and export "
                                  "Linear Incremental Models.")
-    parser.add_argument("--version", action="version", version=f"lim {__version__}")
+    parser.add_argument("--version", action=_Version)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     parents = common_parents()
