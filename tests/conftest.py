@@ -1,7 +1,250 @@
-"""Shared test set-up: no test writes ./lim.db in the directory pytest runs from."""
+"""Shared test set-up: every test's markers, the snapshots' Textual, an isolated database.
+
+The markers (registered in pyproject.toml) are given here, in one table, not in the modules:
+
+``slow``
+    left out of the fast tier, ``pytest -m "not slow"``, the loop to work in (under 90 s);
+``process``
+    spawns real processes (lim-core, lim-tui, a second store holder, worker pools);
+``tui``
+    drives lim-tui through Textual's pilot or compares its snapshots;
+``accuracy``
+    a statistical claim over seed blocks (``LIM_TEST_BLOCK`` rotates the block);
+``browser``
+    needs headless Chromium.
+
+tests/test_markers.py keeps the table honest: it lists every test module, names only tests
+that exist, and a test that spawns a process or drives the TUI carries that marker.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
 
 import pytest
 
+#: Markers of every test module: ``"*"`` for all its tests, a test function's name for it
+#: (all its parametrisations); a test gets the markers of both.
+MARKS: dict[str, dict[str, str]] = {
+    "test_accuracy.py": {"*": "accuracy slow"},
+    "test_architecture.py": {
+        "test_core_and_data_never_import_textual": "process slow",
+        "test_no_layer_names_the_ship_outside_its_own_modules": "slow",
+    },
+    "test_bad_input_corpus.py": {"test_in_a_real_process_too": "process slow"},
+    # a campaign each; test_bad_input_corpus keeps the fast tier's bad input
+    "test_bad_input_design.py": {"*": "slow"},
+    "test_bad_input_realship.py": {"*": "slow"},
+    "test_bad_input_store.py": {"test_in_a_real_process_too": "process"},
+    "test_cli_decide_groups.py": {},
+    "test_cli_models.py": {
+        # the module's campaign runs lim-core batch in the fast tier
+        "test_batch_never_overrides_an_analysts_decision": "slow",
+        "test_batch_writes_the_model_and_reports_every_key": "slow",
+    },
+    "test_cli_plant_simulate.py": {},
+    "test_cli_store_commands.py": {
+        "test_sweep_in_worker_processes_matches_in_process": "process slow",
+        "test_sweep_killed_then_rerun_completes_without_duplicates": "process slow",
+        "test_sweep_on_a_dask_cluster_stores_the_same_trials": "process slow",
+    },
+    # a batch campaign for the module; test_cli_models keeps one in the fast tier
+    "test_coupled.py": {"*": "slow"},
+    "test_criteria.py": {},
+    "test_design.py": {
+        "test_a_small_std_ranks_below_the_papers_because_its_models_drown_in_the_gusts": "slow",
+        "test_batch_warns_about_its_grid_and_strict_refuses": "slow",
+        "test_delta_ranks_the_table1_periods_first": "slow",
+        "test_many_seeds_rank_table1_periods_above_long_admissible_ones": "slow",
+        "test_n_ranks_the_table1_periods_above_a_long_one": "slow",
+        "test_the_robots_default_periods_come_from_the_shared_rule": "slow",
+    },
+    "test_dynamics.py": {},
+    "test_export.py": {},
+    "test_family.py": {"test_each_point_gets_its_campaign_and_a_model_that_carries_it": "slow"},
+    "test_identification.py": {},
+    "test_input_map.py": {},
+    "test_lim_model.py": {},
+    "test_markers.py": {},
+    "test_measured.py": {"test_import_memory_is_bounded_by_the_numbers": "slow"},
+    "test_measured_e2e.py": {"test_the_real_ship_path_end_to_end": "slow"},
+    "test_migration.py": {},
+    "test_model_analysis.py": {},
+    "test_model_checks.py": {},
+    "test_mpc.py": {
+        "test_short_closed_loop_on_the_nonlinear_plant_is_stable_and_deterministic": "slow",
+        "test_stepper_agrees_with_the_batch_kernel_and_the_generic_path": "slow",
+    },
+    "test_output_paths.py": {
+        "test_no_output_option_names_the_database_or_its_companions": "process slow",
+        "test_another_database_in_use_is_never_written_over": "process slow",
+        "test_a_backup_replaces_an_idle_database_only_with_force": "process slow",
+        "test_an_output_is_replaced_only_with_force": "process slow",
+    },
+    "test_packaging.py": {
+        "test_the_commit_is_the_checkouts_when_run_from_one": "process",
+        "test_a_copy_inside_some_other_repository_does_not_take_its_commit": "process",
+        "test_the_sdist_and_its_wheel_ship_the_license_py_typed_and_the_commit": "process slow",
+    },
+    "test_plan.py": {},
+    "test_plant_calibration.py": {},
+    "test_plant_settings.py": {
+        "test_a_sweep_in_worker_processes_stores_the_plant_it_can_rebuild": "process slow",
+    },
+    "test_report.py": {
+        "*": "slow",  # a batch campaign and its report, built once for the module
+        "test_a_real_browser_shows_every_figure_and_no_error": "browser process",
+        "test_wilson_and_kappa_known_values": "fast",
+        "test_a_database_without_trials_is_refused": "fast",
+    },
+    "test_rescreen.py": {
+        "test_kill_9_leaves_the_old_screening_or_a_complete_new_one": "process slow",
+    },
+    "test_robot_accuracy.py": {
+        "test_poles_have_exact_integrators_and_no_growing_mode": "accuracy slow",
+        "test_from_rest_and_60_s_ahead_meet_the_targets": "accuracy slow",
+        "test_held_steps_follow_the_plant": "accuracy slow",
+        "test_each_channel_fits_only_what_it_drives_with_the_kinematic_coupling": "accuracy slow",
+        "test_lim_core_batch_runs_the_robot_in_an_empty_folder": "slow",
+    },
+    "test_robot_plant.py": {},
+    "test_screening.py": {},
+    "test_selection.py": {
+        "test_each_set_has_as_many_trials_as_the_approved_set_and_is_what_it_says": "slow",
+        "test_same_blocks_same_study_bit_for_bit": "slow",
+        "test_under_a_current_the_drift_nuisance_removes_the_selection_bias": "slow",
+    },
+    "test_signals.py": {},
+    "test_simulate.py": {"test_rk4_agrees_with_solve_ivp_on_a_short_trial": "slow"},
+    "test_store.py": {},
+    "test_store_check.py": {
+        "test_backup_is_consistent_while_another_process_writes": "process slow",
+        "test_lim_tui_offers_the_check_when_the_database_is_damaged": "tui",
+    },
+    "test_store_group_processes.py": {"*": "process slow"},
+    "test_store_groups.py": {"test_a_group_of_thousands_is_one_transaction": "slow"},
+    "test_store_model_summaries.py": {},
+    "test_store_processes.py": {
+        "*": "process slow",
+        "test_lim_tui_creates_sweeps_and_identifies_while_lim_core_works_on_the_file": "tui",
+    },
+    "test_store_reliability.py": {
+        "*": "process",
+        "test_a_checkpoint_cut_after_page_1_opens_and_loses_nothing": "slow",
+        "test_a_full_disk_loses_no_decision_and_the_database_opens_again": "slow",
+        "test_a_sweeping_and_a_deciding_process_work_side_by_side": "slow",
+        "test_kill_9_during_inserts_then_rerun_completes_without_partial_or_duplicate": "slow",
+        "test_kill_9_inside_checkpoints_never_leaves_a_database_lim_refuses": "slow",
+    },
+    "test_store_soak.py": {"*": "process tui slow"},
+    "test_subspace.py": {},
+    "test_table1.py": {},
+    # the TUI: a cheap test of most modules stays in the fast tier
+    "test_tui_app_fixes.py": {
+        "*": "tui slow",
+        "test_a_database_damaged_while_in_use_ends_with_one_line_not_a_traceback": "fast",
+        "test_the_first_start_dialog_says_how_many_trials_and_how_long": "fast",
+        "test_a_missing_folder_is_refused_before_create_is_offered": "fast",
+    },
+    "test_tui_board_coupled.py": {"*": "tui slow"},
+    "test_tui_bulk.py": {
+        "*": "tui slow", "test_b_decides_the_filter_after_a_modal_with_the_counts": "fast",
+    },
+    "test_tui_identify.py": {"*": "tui slow"},
+    "test_tui_model_plots.py": {"*": "tui slow", "test_unknown_model_says_so": "fast"},
+    "test_tui_model_residuals.py": {"*": "tui slow"},
+    "test_tui_models.py": {
+        "*": "tui slow",
+        "test_a_merge_without_checks_gets_its_poles_from_its_matrices": "fast",
+    },
+    "test_tui_mpc.py": {
+        "*": "tui slow",
+        "test_report_path_refusals": "fast",
+    },
+    "test_tui_review.py": {
+        "*": "tui slow",
+        "test_home_filters_and_counts": "fast",
+    },
+    "test_tui_review_fixes.py": {
+        "*": "tui slow",
+        "test_home_table_never_cuts_ids_and_seeds": "fast",
+    },
+    "test_tui_snapshots.py": {"*": "tui slow", "test_home": "fast", "test_error_screen": "fast"},
+    "test_tui_sweep.py": {
+        "*": "tui slow",
+        "test_a_period_below_the_delay_is_warned_about_and_the_sweep_still_runs": "fast",
+    },
+    "test_user_text.py": {"test_hostile_reviewer_names_do_not_break_lim_tui": "tui slow"},
+}
+
+#: Large parametrised corpora: every Nth case runs in the fast tier, all of them in the full.
+SAMPLED: dict[tuple[str, str], int] = {
+    ("test_bad_input_corpus.py", "test_bad_input_is_one_line_exit_2_and_stores_nothing"): 8,
+    ("test_bad_input_store.py", "test_in_a_real_process_too"): 11,
+}
+
+#: ``fast`` in the table keeps one test of a slow module in the fast tier.
+FAST = "fast"
+
+
+def markers_of(module: str, function: str, case: int | None) -> set[str]:
+    """The markers of one test.
+
+    Parameters
+    ----------
+    module : str
+        The test module's file name.
+    function : str
+        The test function's name.
+    case : int or None
+        The index of its parametrisation, ``None`` for a test without one.
+
+    Returns
+    -------
+    set of str
+        The registered markers the test carries.
+    """
+    table = MARKS.get(module, {})
+    names = set(table.get("*", "").split())
+    own = set(table.get(function, "").split())
+    if FAST in own:
+        names.discard("slow")
+    names |= own - {FAST}
+    every = SAMPLED.get((module, function))
+    if every and case is not None and case % every:
+        names.add("slow")
+    return names
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects by them
+def pytest_collection_modifyitems(items):
+    for item in items:
+        indices = getattr(item, "callspec", None) and item.callspec.indices
+        case = next(iter(indices.values())) if indices and len(indices) == 1 else None
+        for name in sorted(markers_of(item.path.name, item.originalname, case)):
+            item.add_marker(name)
+
+
+# --------------------------------------------------------------- the snapshots' Textual
+
+#: The Textual release the SVGs in tests/__snapshots__ were drawn with; another one lays
+#: out a few cells differently, so there they are skipped, not failed.
+SNAPSHOT_TEXTUAL = (Path(__file__).parent / "__snapshots__" / "TEXTUAL_VERSION").read_text().strip()
+
+
+@pytest.fixture
+def snap_compare(snap_compare, request):
+    from importlib.metadata import version
+
+    running = version("textual")
+    if running != SNAPSHOT_TEXTUAL and not request.config.getoption("--snapshot-update"):
+        pytest.skip(f"snapshots drawn with Textual {SNAPSHOT_TEXTUAL}, this is {running}: "
+                    f"redraw with --snapshot-update and record it in "
+                    f"tests/__snapshots__/TEXTUAL_VERSION")
+    return snap_compare
+
+
+# --------------------------------------------------------------- an isolated database
 
 @pytest.fixture(autouse=True)
 def _isolated_default_db(tmp_path, monkeypatch):

@@ -18,8 +18,6 @@ from test_store_processes import seed_db
 from lim.core.base.errors import BadInput
 from lim.core.base.output_file import check_output, write_atomic
 
-pytestmark = [pytest.mark.process, pytest.mark.slow]
-
 HERE = Path(__file__).resolve().parent
 LIM_CORE = [sys.executable, "-m", "lim.core.cli.main"]
 
