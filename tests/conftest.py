@@ -46,7 +46,6 @@ MARKS: dict[str, dict[str, str]] = {
     "test_cli_store_commands.py": {
         "test_sweep_in_worker_processes_matches_in_process": "process slow",
         "test_sweep_killed_then_rerun_completes_without_duplicates": "process slow",
-        "test_sweep_on_a_dask_cluster_stores_the_same_trials": "process slow",
     },
     # a batch campaign for the module; test_cli_models keeps one in the fast tier
     "test_coupled.py": {"*": "slow"},

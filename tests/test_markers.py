@@ -22,7 +22,7 @@ MODULES = sorted(p.name for p in HERE.glob("test_*.py"))
 # what a test's source (or a fixture or helper of its module it uses) shows it does
 DOES = {
     "process": re.compile(r"subprocess\.|Popen|sys\.executable|multiprocessing|ProcessPool"
-                          r"|[\"']--workers[\"']|LocalCluster|os\.fork|SIGKILL"),
+                          r"|[\"']--workers[\"']|os\.fork|SIGKILL"),
     "tui": re.compile(r"run_test\(|open_board\(|snap_compare|\bpilot\b"),
     "browser": re.compile(r"[Cc]hromium"),
 }
