@@ -58,6 +58,7 @@ MARKS: dict[str, dict[str, str]] = {
         "test_n_ranks_the_table1_periods_above_a_long_one": "slow",
         "test_the_robots_default_periods_come_from_the_shared_rule": "slow",
     },
+    "test_docs.py": {},
     "test_dynamics.py": {},
     "test_export.py": {},
     "test_family.py": {"test_each_point_gets_its_campaign_and_a_model_that_carries_it": "slow"},
@@ -90,6 +91,8 @@ MARKS: dict[str, dict[str, str]] = {
     "test_plant_settings.py": {
         "test_a_sweep_in_worker_processes_stores_the_plant_it_can_rebuild": "process slow",
     },
+    "test_ports.py": {},
+    "test_public_api.py": {"test_importing_lim_core_loads_no_stage": "process"},
     "test_report.py": {
         "*": "slow",  # a batch campaign and its report, built once for the module
         "test_a_real_browser_shows_every_figure_and_no_error": "browser process",

@@ -71,7 +71,8 @@ def test_every_module_is_in_the_table_and_every_entry_is_a_module():
 @pytest.mark.parametrize("module", MODULES)
 def test_entries_name_tests_that_exist_and_registered_markers(module):
     tests = {n for n in functions(module) if n.startswith("test_")}
-    entries = MARKS[module]
+    entries = MARKS.get(module)
+    assert entries is not None, f"add {module!r} to MARKS in tests/conftest.py"
     assert set(entries) - {"*"} <= tests, "the table names tests the module does not have"
     used = {m for marks in entries.values() for m in marks.split()}
     assert used - {FAST} <= registered()
