@@ -231,7 +231,8 @@ def pytest_collection_modifyitems(items):
 
 #: The Textual release the SVGs in tests/__snapshots__ were drawn with; another one lays
 #: out a few cells differently, so there they are skipped, not failed.
-SNAPSHOT_TEXTUAL = (Path(__file__).parent / "__snapshots__" / "TEXTUAL_VERSION").read_text().strip()
+PIN = Path(__file__).parent / "__snapshots__" / ".textual-version"  # a dot: syrupy skips it
+SNAPSHOT_TEXTUAL = PIN.read_text().strip()
 
 
 @pytest.fixture
@@ -242,7 +243,7 @@ def snap_compare(snap_compare, request):
     if running != SNAPSHOT_TEXTUAL and not request.config.getoption("--snapshot-update"):
         pytest.skip(f"snapshots drawn with Textual {SNAPSHOT_TEXTUAL}, this is {running}: "
                     f"redraw with --snapshot-update and record it in "
-                    f"tests/__snapshots__/TEXTUAL_VERSION")
+                    f"tests/__snapshots__/.textual-version")
     return snap_compare
 
 

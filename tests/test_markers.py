@@ -14,7 +14,7 @@ from functools import cache
 from pathlib import Path
 
 import pytest
-from conftest import FAST, MARKS, SAMPLED, markers_of
+from conftest import FAST, MARKS, SAMPLED, SNAPSHOT_TEXTUAL, markers_of
 
 HERE = Path(__file__).resolve().parent
 MODULES = sorted(p.name for p in HERE.glob("test_*.py"))
@@ -116,3 +116,12 @@ def test_the_fast_tier_samples_a_corpus_and_keeps_a_tui_test_of_a_slow_module():
     assert markers_of("test_tui_review.py", "test_home_filters_and_counts", None) == {"tui"}
     assert markers_of("test_tui_review.py", "test_navigation_and_next_pending", None) == {
         "tui", "slow"}
+
+
+def test_the_snapshots_are_pinned_to_a_textual_the_pyproject_allows():
+    from packaging.requirements import Requirement
+    from packaging.version import Version
+
+    deps = tomllib.loads((HERE.parent / "pyproject.toml").read_text())["project"]["dependencies"]
+    textual = next(Requirement(d) for d in deps if Requirement(d).name == "textual")
+    assert Version(SNAPSHOT_TEXTUAL) in textual.specifier
