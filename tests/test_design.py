@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from blocks import block
 
 from lim.core.base.errors import BadInput
 from lim.core.cli.main import main
@@ -96,6 +97,7 @@ def test_the_robots_default_periods_come_from_the_shared_rule():
         assert robot.info().channel(ch).periods_s == g.default_periods_s
 
 
+@pytest.mark.accuracy
 def test_delta_ranks_the_table1_periods_first(ship):
     """Test block: the short periods (Table 1: 1-5 s) above the long ones (20, 50 s), and
     the period below the delay rejected without a trial.
@@ -103,71 +105,105 @@ def test_delta_ranks_the_table1_periods_first(ship):
     A strict separation (every 1-5-s cell above every 20-s one) was asserted first and
     failed on this block: with 12 seeds the 1-s cell of std 1.5 accepted 1 trial and ranked
     10th of 15, below the 20-s cell of std 1.5 (2 accepted); the README's 100-seed table
-    gives them 18 % and about 10 %. What holds is asserted: the top cells and the mean."""
-    r = design_channel(ship, "delta", seeds=12, first_seed=TEST_BLOCK, stds=[1.5, 3.0, 5.0],
-                       periods_s=[0.5, 1.0, 2.0, 5.0, 20.0, 50.0])
+    gives them 18 % and about 10 %. What holds is asserted: the top cells and the mean.
+
+    With 12 seeds that still failed on 4 of blocks 0-19000 (the mean short acceptance 2.4
+    and 2.7 times the long one; the best model's fit 81-88 %). Measured on those 20 blocks
+    at 60 seeds: the 5th short cell's score above the best long one's by 0.29 (spread across
+    blocks 0.063: 4.5 spreads); mean short minus 2.5 x mean long 0.26 (spread 0.069: 3.8;
+    3 x, asserted before, was 2.9 spreads); the best model's fit 94.4 % (spread 3.6, lowest
+    86.0: above 80, 4.0 spreads; it comes from the cell's first 10 accepted trials in the
+    gusts, which more seeds do not change)."""
+    r = design_channel(ship, "delta", seeds=60, first_seed=block(5000),
+                       stds=[1.5, 3.0, 5.0], periods_s=[0.5, 1.0, 2.0, 5.0, 20.0, 50.0])
     short = [c for c in r.ranked if c.period_s <= 5.0]
     long_ = [c for c in r.ranked if c.period_s >= 20.0]
     assert all(c.period_s <= 5.0 for c in r.top(5))
     mean = lambda cells: sum(c.acceptance for c in cells) / len(cells)  # noqa: E731
-    assert mean(short) > 3 * mean(long_)
+    assert mean(short) > 2.5 * mean(long_), (mean(short), mean(long_))
     below = [c for c in r.cells if c.period_s == 0.5]
     assert below and all(c.rank is None and c.trials == 0 and "below the delay" in c.reason
                          for c in below)
     best = r.ranked[0]
-    assert best.model is not None and best.fit_pct > 90.0 and best.score > 0
+    assert best.model is not None and best.fit_pct > 80.0 and best.score > 0
     assert best.model["unstable_poles"] == 0
 
 
-def test_n_ranks_the_table1_periods_above_a_long_one(ship):
-    r = design_channel(ship, "n", seeds=12, first_seed=TEST_BLOCK, stds=[0.6, 0.8],
-                       periods_s=[5.0, 10.0, 20.0, 30.0, 90.0])
-    table1 = [c for c in r.ranked if 10.0 <= c.period_s <= 30.0]
-    assert r.ranked[0].period_s in (10.0, 20.0, 30.0)
-    long_ = [c for c in r.cells if c.period_s == 90.0]
-    assert any(not c.admissible and "above the bound" in c.reason for c in long_)  # std 0.8
-    for c in long_:
-        if c.admissible:  # std 0.6: within its bound, accepted less than Table 1's cells
-            assert c.rank > max(t.rank for t in table1 if t.std == c.std)
-    assert all(not c.admissible for c in r.cells if c.period_s == 5.0)
+def test_n_admits_a_long_period_only_within_its_stds_bound(ship):
+    """Channel n's grid of stds 0.6 and 0.8 at 5-90 s: 5 s is below the delay at both, 90 s
+    within std 0.6's latest-switch bound (96.6 s) but above std 0.8's, rejected with the
+    reason. (This test also ranked that grid on 12 seeds a cell and failed on 4 of blocks
+    0-19000; the ranking against long admissible periods is the next test's, on 530.)"""
+    g = propose_grid(ship, "n", stds=[0.6, 0.8], periods_s=[5.0, 10.0, 20.0, 30.0, 90.0])
+    by = {(c.std, c.period_s): c for c in g.cells}
+    for std in (0.6, 0.8):
+        assert not by[(std, 5.0)].admissible and "below the delay" in by[(std, 5.0)].reason
+        assert all(by[(std, p)].admissible for p in (10.0, 20.0, 30.0))
+    assert by[(0.6, 90.0)].admissible
+    assert not by[(0.8, 90.0)].admissible and "above the bound" in by[(0.8, 90.0)].reason
 
 
+@pytest.mark.accuracy
 def test_many_seeds_rank_table1_periods_above_long_admissible_ones(ship):
-    """Channel n at std 0.6 (block 11000): 70 s is within the std's latest-switch bound
-    (96.6 s) and its models check as well, but its trials hold fewer values and drift
-    towards dx's limit: accepted about 11 % against about 25 % at 10 s (200 seeds, block 0).
-    With 20 seeds a cell those overlap (5/20: 11-47 %); with 200 the Wilson intervals part,
-    and the ranking follows them. Each model comes from the same number of accepted trials,
-    the first in seed order."""
-    r = design_channel(ship, "n", seeds=200, first_seed=11000, stds=[0.6],
-                       periods_s=[5.0, 10.0, 15.0, 70.0])
+    """Channel n at std 0.6 (block 11000): 70 and 90 s are within the std's latest-switch
+    bound (96.6 s) and their models check about as well, but their trials hold fewer values
+    and drift towards dx's limit: accepted about 10 and 7 % against about 24 % at 10 and
+    15 s (530 seeds, blocks 0-19000). With 20 seeds a cell those overlap (5/20: 11-47 %);
+    with 200 (before) the Wilson intervals of 10 and 70 s parted on 16 of those 20 blocks
+    only (their gap 3.2 +- 2.5 points across blocks). With 530 seeds, on those blocks: the
+    intervals of 70 and 90 s below those of 10 and 15 s by 6.9 points (spread 2.1: 3.2
+    spreads), their scores below by 0.089 (spread 0.025: 3.6), and the ranking follows.
+    Each model comes from the same number of accepted trials, the first in seed order.
+
+    The common check set (20 seeds of each of the 4 swept cells) held 4-19 accepted trials
+    on those blocks (mean 13, spread 3.8): the 8 or more asserted before failed on 2 of 20;
+    asserted: not empty (3.4 spreads)."""
+    first = block(11000)
+    r = design_channel(ship, "n", seeds=530, first_seed=first, stds=[0.6],
+                       periods_s=[5.0, 10.0, 15.0, 70.0, 90.0])
     cells = {c.period_s: c for c in r.cells}
     assert cells[5.0].rank is None and cells[5.0].trials == 0  # below the delay
-    assert r.ranked[-1].period_s == 70.0
-    assert cells[70.0].wilson[1] < cells[10.0].wilson[0]
-    assert all(c.trials == 200 and len(c.model_seeds) == MODEL_TRIALS and c.model is not None
+    assert {c.period_s for c in r.ranked[-2:]} == {70.0, 90.0}
+    assert max(cells[p].wilson[1] for p in (70.0, 90.0)) < \
+        min(cells[p].wilson[0] for p in (10.0, 15.0)), {p: c.wilson for p, c in cells.items()}
+    assert all(c.trials == 530 and len(c.model_seeds) == MODEL_TRIALS and c.model is not None
                and c.score > 0 for c in r.ranked)
-    assert r.check_trials >= 8  # the check set is more than a trial or two
-    assert all(s == sorted(s) and s[0] >= 11000 for s in (c.model_seeds for c in r.ranked))
+    assert r.check_trials > 0
+    assert all(s == sorted(s) and s[0] >= first for s in (c.model_seeds for c in r.ranked))
     assert r.to_dict()["model_trials"] == MODEL_TRIALS
 
 
+@pytest.mark.accuracy
 def test_a_small_std_ranks_below_the_papers_because_its_models_drown_in_the_gusts(ship):
     """Channel n, std 0.3 against the paper's 1 (block 9000, not looked at while the design
     environment was chosen). Calm, the models of both fit the check set alike (nothing but
     the plant's small nonlinearity limits them), so only the acceptance, which is alike,
     could rank them; identified from the same trials as measured in the ship's gusts, the
     small std's model is far worse (its response is small beside the disturbance) and the
-    paper's std ranks first."""
-    kw = dict(seeds=12, first_seed=9000, stds=[0.3, 1.0], periods_s=[10.0, 20.0])
+    paper's std ranks first.
+
+    60 seeds a cell, so that every cell has (nearly) its 10 model trials: with 12 it had 1-5,
+    some cells no model, and the test failed on 6 of blocks 0-19000. Measured on those 20
+    blocks at 60 seeds (the means are over a std's two cells): calm, mean fit of std 1 minus
+    std 0.3 -0.2 points (spread 0.5 across blocks; asserted: within 3, 5.8 spreads); in the
+    gusts 97 points (spread 21; asserted: more than 20, 3.7 spreads), every std-1 cell above
+    every std-0.3 cell (the smallest gap 43 points, mean 82, spread 23: 3.5 spreads), and std
+    1's best score above std 0.3's by 0.17 (spread 0.045: 3.8 spreads). The max-min of all
+    four calm fits within 3 points, asserted before, was 1.6 +- 0.7 there (2.2 spreads): not
+    asserted."""
+    kw = dict(seeds=60, first_seed=block(9000), stds=[0.3, 1.0], periods_s=[10.0, 20.0])
     gusts = design_channel(ship, "n", **kw)
     calm = design_channel(ship, "n", environment="calm", **kw)
     assert gusts.environment == "gusts" and calm.environment == "calm"
     assert gusts.to_dict()["environment"] == "gusts"
     fits = lambda r, std: [c.fit_pct for c in r.ranked if c.std == std and c.model]  # noqa: E731
-    assert fits(calm, 0.3) and fits(calm, 1.0)
-    assert max(fits(calm, 0.3) + fits(calm, 1.0)) - min(fits(calm, 0.3) + fits(calm, 1.0)) < 3
-    assert max(fits(gusts, 0.3)) < min(fits(gusts, 1.0)) - 20
+    mean = lambda xs: sum(xs) / len(xs)  # noqa: E731
+    assert len(fits(calm, 0.3)) == len(fits(calm, 1.0)) == 2
+    assert abs(mean(fits(calm, 1.0)) - mean(fits(calm, 0.3))) < 3, (fits(calm, 0.3),
+                                                                    fits(calm, 1.0))
+    assert len(fits(gusts, 0.3)) == len(fits(gusts, 1.0)) == 2
+    assert max(fits(gusts, 0.3)) < min(fits(gusts, 1.0)), (fits(gusts, 0.3), fits(gusts, 1.0))
+    assert mean(fits(gusts, 1.0)) - mean(fits(gusts, 0.3)) > 20
     assert gusts.ranked[0].std == 1.0
     # the same trials were accepted and stored either way: acceptance stays calm
     assert [(c.std, c.period_s, c.accepted) for c in sorted(gusts.ranked, key=_key)] == \
