@@ -1,4 +1,4 @@
-"""The batch defaults give an MPC-grade LIM of the robot too, on three disjoint seed blocks.
+"""The batch defaults give an MPC-grade LIM of the robot too, on a seed block it was not made on.
 
 ``lim-core batch --plant robot`` as it runs (20 seeds a grid cell, the robot's own grid and
 criteria), judged as an MPC uses the model: poles, from rest, 60 s ahead and held steps
@@ -9,7 +9,13 @@ times (within the admissible bound of the step, lim.core.plants.robot_design ste
 
 What was chosen while the robot's design was made (the heading limit, the stds, the combined
 validation design) was looked at on block 0 (first_seed 0, the batch default) only; the
-blocks here are first_seed 7000, 14000 and 21000.
+block here is first_seed 7000 (``LIM_TEST_BLOCK`` rotates it, tests/blocks.py).
+
+One block, not the three of before (7000, 14000, 21000): over 16 other blocks (0-17000
+without 7000 and 14000) every asserted quantity is 6 or more across-block spreads inside its
+target (the closest: the MIMO ds 60 s ahead, 93.9 +- 1.4 % against 85 %, 6.4 spreads; the
+MIMO ds from rest 96.3 +- 0.6 % against 90 %, 9.8; every other 13 or more), so a second and
+third block add no assurance, only 20 s.
 """
 
 import json
@@ -18,6 +24,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from blocks import blocks
 
 from lim.core.cli.main import main
 from lim.core.pipeline.batch import run_batch
@@ -25,7 +32,7 @@ from lim.core.pipeline.batch_config import load_batch_config
 from lim.core.plant import load_plant
 from lim.data import Store
 
-BLOCKS = (7000, 14000, 21000)
+BLOCKS = blocks(7000)
 
 TARGETS = {  # output -> (from rest pooled >=, 60 s ahead pooled >=)
     "v_cmd": {"ds": (90.0, 95.0)},
@@ -44,6 +51,7 @@ def batch(request, tmp_path_factory):
         return run_batch(store, config, plant_ref="robot")
 
 
+@pytest.mark.accuracy
 @pytest.mark.parametrize("model", ["v_cmd", "w_cmd", "mimo"])
 def test_poles_have_exact_integrators_and_no_growing_mode(batch, model):
     poles = batch.models[model]["checks"]["poles"]
@@ -52,6 +60,7 @@ def test_poles_have_exact_integrators_and_no_growing_mode(batch, model):
     assert poles["max_non_integrator"] <= 0.995, poles
 
 
+@pytest.mark.accuracy
 @pytest.mark.parametrize("model", ["v_cmd", "w_cmd", "mimo"])
 def test_from_rest_and_60_s_ahead_meet_the_targets(batch, model):
     checks = batch.models[model]["checks"]
@@ -60,6 +69,7 @@ def test_from_rest_and_60_s_ahead_meet_the_targets(batch, model):
         assert checks["kstep"]["60"]["pooled"][output] >= ahead, (output, checks["kstep"])
 
 
+@pytest.mark.accuracy
 @pytest.mark.parametrize("channel", ["v_cmd", "w_cmd"])
 def test_held_steps_follow_the_plant(batch, channel):
     steps = batch.models[channel]["checks"]["steps"][channel]["max_abs_error_pct"]
@@ -69,11 +79,14 @@ def test_held_steps_follow_the_plant(batch, channel):
             assert per_time[t] <= limit, (output, t, per_time)
 
 
+@pytest.mark.accuracy
 def test_each_channel_fits_only_what_it_drives_with_the_kinematic_coupling(batch):
     rest = batch.models["v_cmd"]["checks"]["from_rest"]["pooled"]
     assert rest["de"] is None and rest["dth"] is None
     assert batch.models["w_cmd"]["checks"]["from_rest"]["pooled"]["ds"] is None
-    assert batch.models["mimo"]["combined_trials"] >= 5
+    # of the 20 combined trials 7-15 passed on the 16 blocks (10.5 +- 2.4); 5, asserted
+    # before, is 2.3 spreads below that, 3 is 3.1
+    assert batch.models["mimo"]["combined_trials"] >= 3
 
 
 def test_lim_core_batch_runs_the_robot_in_an_empty_folder(tmp_path, monkeypatch, capsys):
