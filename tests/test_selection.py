@@ -1,9 +1,16 @@
-"""lim-core selection: models from approved, random and rejected trials of one sweep."""
+"""lim-core selection: models from approved, random and rejected trials of one sweep.
+
+The set tests run on block 7000 (fixed: they check how the sets are made, not a rate; at 8
+seeds a cell channel n's approved count is 19 +- 10 over blocks 0-29000, down to 1, so on
+some blocks it has no sets at all). The statistical one, the current's bias and the drift
+nuisance, runs on ``block(7000)`` (``LIM_TEST_BLOCK`` rotates it, tests/blocks.py).
+"""
 
 import json
 from dataclasses import replace
 
 import pytest
+from blocks import block
 
 from lim.core.base.errors import BadInput
 from lim.core.cli.main import main
@@ -18,7 +25,13 @@ CONFIG = replace(default_config(PLANT.info()), seeds=8)
 
 @pytest.fixture(scope="module")
 def study():
-    return selection_study(PLANT, CONFIG, [7000], ["calm", "current"], holdout_every=3,
+    return selection_study(PLANT, CONFIG, [7000], ["calm"], holdout_every=3,
+                           independent_seeds=1)
+
+
+@pytest.fixture(scope="module")
+def current():
+    return selection_study(PLANT, CONFIG, [block(7000)], ["current"], holdout_every=3,
                            independent_seeds=1)
 
 
@@ -29,8 +42,9 @@ def test_each_set_has_as_many_trials_as_the_approved_set_and_is_what_it_says(stu
         sets = doc["sets"]
         n = sets["approved"]["trials"]
         assert n == doc["approved"] - doc["holdout_trials"] and n >= 4, channel
+        rejected = doc["trials"] - doc["approved"]  # all of them when fewer than n
         assert {s: e["trials"] for s, e in sets.items()} == {"approved": n, "random": n,
-                                                             "rejected": n}
+                                                             "rejected": min(n, rejected)}
         assert sets["approved"]["approved_share"] == 1.0
         assert sets["rejected"]["approved_share"] == 0.0
         for e in sets.values():  # every model checked on both check sets, as an MPC uses it
@@ -48,18 +62,30 @@ def test_same_blocks_same_study_bit_for_bit(study):
     assert json.dumps(strip(again["runs"][0])) == json.dumps(strip(study["runs"][0]))
 
 
-def test_under_a_current_the_drift_nuisance_removes_the_selection_bias(study):
-    # the current biases every set's delta model (the approved one most: its trials are those
-    # whose inputs cancelled the drift); a constant drift per trial estimated as a nuisance
-    # brings the held steps back to the calm plant's
-    plain = study["runs"][1]["channels"]["delta"]["sets"]
+@pytest.mark.accuracy
+def test_under_a_current_the_drift_nuisance_removes_the_selection_bias(current):
+    """The current biases the sets' delta models; a constant drift per trial estimated as
+    a nuisance brings the held steps back to the calm plant's.
+
+    Measured on 16 blocks (0-17000 without 7000 and 14000), the worst held-step error on
+    the hold-out: with the drift, every set 0.7-1.6 % (mean 1.0-1.2 %, spread 0.16-0.24;
+    under 3 %: 7.5 spreads or more). Without it 1.2-64 %, spread on a log scale: the mean
+    of the three sets above 3 % by 3.5 log-spreads (lowest 6.9 %). Each set above 3 %, as
+    asserted before, is not a claim: the random set is at 1.2 and 1.7 % on blocks 3000 and
+    6000 (a random draw can cancel the drift; 1.1 log-spreads), the approved and rejected
+    ones 2.6-2.7 log-spreads, lowest 4.4 %; the approved set is not biased the most on
+    every block either."""
+    plain = current["runs"][0]["channels"]["delta"]["sets"]
     drift_config = replace(CONFIG, identification=replace(CONFIG.identification, drift=True))
-    fixed = selection_study(PLANT, drift_config, [7000], ["current"], holdout_every=3,
+    fixed = selection_study(PLANT, drift_config, [block(7000)], ["current"], holdout_every=3,
                             independent_seeds=1)["runs"][0]["channels"]["delta"]["sets"]
-    for s in ("approved", "random", "rejected"):
-        before = plain[s]["holdout"]["worst_step_error_pct"]
-        after = fixed[s]["holdout"]["worst_step_error_pct"]
-        assert after < 3.0 < before, (s, before, after)
+    before = {s: plain[s]["holdout"]["worst_step_error_pct"] for s in SETS}
+    after = {s: fixed[s]["holdout"]["worst_step_error_pct"] for s in SETS}
+    assert sum(before.values()) / len(SETS) > 3.0, before
+    assert all(v < 3.0 for v in after.values()), after
+
+
+SETS = ("approved", "random", "rejected")
 
 
 def test_an_unknown_environment_or_block_list_is_refused(capsys):
