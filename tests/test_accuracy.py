@@ -16,7 +16,8 @@ the rest of that spread being the model's. So for it, and for channel n's held s
 (3.9 +- 0.44 %, limit 5 %: 2.4 spreads), the target is asserted on the mean over the three
 blocks (3.9 and 4.3 standard errors) and each block is held to a stated tolerance
 (:data:`TOLERANCE`: 3.4 and 3.6 spreads). The smallest other margin is the MIMO dpsi from
-rest, 79.4 +- 1.6 % against 65 % (9 spreads).
+rest, 79.4 +- 1.6 % against 65 % (9 spreads). The coupled refinement's gain, asserted here
+on the defaults, is test_coupled's no longer (its small campaign's gain spread 3.5-27 points).
 """
 
 from dataclasses import replace
@@ -104,6 +105,21 @@ def test_the_targets_given_a_tolerance_are_met_on_the_mean_over_the_blocks(runs)
     step = [m["n"]["checks"]["steps"]["n"]["max_abs_error_pct"]["dx"]["200"] for m in models]
     assert sum(ahead) / len(ahead) >= TARGETS["mimo"]["dpsi"][1], ahead
     assert sum(step) / len(step) <= STEP_LIMITS["n"]["200"], step
+
+
+COUPLED_GAIN = 5.0
+"""Points the coupled refinement adds to the MIMO's dy and dpsi fits, at least."""
+
+
+def test_the_coupled_refinement_fits_dy_and_dpsi_better(batch):
+    """On the combined trials: the refinement (thrust-scheduled pod angle) adds 11.4 +- 1.0
+    points to dy and 12.6 +- 1.1 to dpsi over 16 other blocks (more than 5: 6.3 and 6.7
+    spreads), reaching 92.4 +- 0.5 and 92.0 +- 0.8 % (the README's stretch target 85 %: 9 or
+    more spreads)."""
+    plain, coupled = batch.models["mimo"]["fit"], batch.models["mimo_coupled"]["fit"]
+    for o in ("dy", "dpsi"):
+        assert coupled[o] > plain[o] + COUPLED_GAIN, (o, plain, coupled)
+        assert coupled[o] >= 85.0, (o, coupled)
 
 
 def test_outputs_a_channel_does_not_drive_are_not_fitted(batch):
