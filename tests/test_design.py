@@ -7,6 +7,10 @@ its test runs on block 9000. The acceptance from 200 screened seeds a cell with 
 cell's first 5 accepted trials was chosen on block 0 (the README's 1000, 2000, 3000, 5000,
 7000 were measured once it was kept; 10 trials were chosen after the fits' spread on 1000
 and 2000, and 4000, 6000, 8000 measured after that); its test runs on block 11000.
+
+The statistical tests (marked ``accuracy``) had their seeds and thresholds set from their
+spread over blocks 0-19000 (each docstring gives it); ``LIM_TEST_BLOCK`` moves them all to
+another block (tests/blocks.py).
 """
 
 from __future__ import annotations
