@@ -51,11 +51,11 @@ MARKS: dict[str, dict[str, str]] = {
     "test_coupled.py": {"*": "slow"},
     "test_criteria.py": {},
     "test_design.py": {
-        "test_a_small_std_ranks_below_the_papers_because_its_models_drown_in_the_gusts": "slow",
+        "test_a_small_std_ranks_below_the_papers_because_its_models_drown_in_the_gusts":
+            "accuracy slow",
         "test_batch_warns_about_its_grid_and_strict_refuses": "slow",
-        "test_delta_ranks_the_table1_periods_first": "slow",
-        "test_many_seeds_rank_table1_periods_above_long_admissible_ones": "slow",
-        "test_n_ranks_the_table1_periods_above_a_long_one": "slow",
+        "test_delta_ranks_the_table1_periods_first": "accuracy slow",
+        "test_many_seeds_rank_table1_periods_above_long_admissible_ones": "accuracy slow",
         "test_the_robots_default_periods_come_from_the_shared_rule": "slow",
     },
     "test_docs.py": {},
@@ -67,7 +67,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_lim_model.py": {},
     "test_markers.py": {},
     "test_measured.py": {"test_import_memory_is_bounded_by_the_numbers": "slow"},
-    "test_measured_e2e.py": {"test_the_real_ship_path_end_to_end": "slow"},
+    "test_measured_e2e.py": {"test_the_real_ship_path_end_to_end": "accuracy slow"},
     "test_migration.py": {},
     "test_model_analysis.py": {},
     "test_model_checks.py": {},
@@ -114,7 +114,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_selection.py": {
         "test_each_set_has_as_many_trials_as_the_approved_set_and_is_what_it_says": "slow",
         "test_same_blocks_same_study_bit_for_bit": "slow",
-        "test_under_a_current_the_drift_nuisance_removes_the_selection_bias": "slow",
+        "test_under_a_current_the_drift_nuisance_removes_the_selection_bias": "accuracy slow",
     },
     "test_signals.py": {},
     "test_simulate.py": {"test_rk4_agrees_with_solve_ivp_on_a_short_trial": "slow"},
@@ -140,7 +140,8 @@ MARKS: dict[str, dict[str, str]] = {
     },
     "test_store_soak.py": {"*": "process tui slow"},
     "test_subspace.py": {},
-    "test_table1.py": {},
+    # 360 seeds a cell for n, 80 for delta: about 10 s, the paper's table stays in the loop
+    "test_table1.py": {"*": "accuracy"},
     # the TUI: a cheap test of most modules stays in the fast tier
     "test_tui_app_fixes.py": {
         "*": "tui slow",
