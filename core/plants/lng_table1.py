@@ -24,7 +24,8 @@ DEFAULT_DURATION_S = {"n": 400.0, "delta": 200.0, "both": 200.0}
 section 3 suggests). Channel n trials are 400 s, not the suggested 600 s: dx integrates the
 speed change like a random walk, and over 600 s the Table 1 cell std 1 x 30 s accepts only
 2 % of seeds (100 seeds), below the paper's "acceptable" (>= 5 %); at 400 s every Table 1 cell
-accepts 10 % or more and the 68-s and 100-s periods accept less (README, "Table 1")."""
+accepts 15.8 % or more, pooled over 30 blocks of 100 seeds, and the 68-s and 100-s periods
+accept less (docs/table1.md, ``bench/table1.py``)."""
 
 DEFAULT_DT_S = 0.1
 """Simulation step [s] (fixed-step RK4)."""
