@@ -221,9 +221,18 @@ def _v5_exports(db: sqlite_utils.Database) -> None:
     _append_only(db, "exports")
 
 
+def _v6_commits(db: sqlite_utils.Database) -> None:
+    """``software_commit`` beside every ``software_version`` (campaigns, trials, models,
+    exports): the git commit of the lim that wrote the row, so two rows of one version can be
+    told apart. NULL (unknown) for every existing row: the commit was not recorded then."""
+    for table in ("campaigns", "trials", "models", "exports"):
+        # ADD COLUMN fires no trigger: the append-only exports stay as they are
+        db.execute(f"ALTER TABLE {table} ADD COLUMN software_commit TEXT")
+
+
 MIGRATIONS: tuple[Callable[[sqlite_utils.Database], None], ...] = (
     _v1_initial, _v2_no_replace, _v3_plants_and_numbers, _v4_groups_and_screenings,
-    _v5_exports)
+    _v5_exports, _v6_commits)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

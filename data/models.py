@@ -8,9 +8,9 @@ import builtins
 import os
 from collections.abc import Sequence
 
+from lim.core.base import version
 from lim.core.base.errors import BadInput
 from lim.core.base.names import check_name
-from lim.core.base.version import __version__
 from lim.data.errors import DamagedRecord, UnknownId
 from lim.data.records import from_json, to_json, utc_now
 from lim.data.sql import Connected, all_rows, one
@@ -33,7 +33,8 @@ class Models:
         """Store an identified model; returns its id.
 
         ``payload`` holds the matrices (numpy arrays become lists), ``provenance`` the
-        trial ids, plant hash, campaign, etc. (the software version is added).
+        trial ids, plant hash, campaign, etc. (the software version and commit are added,
+        unless given: the lim that made the model).
         """
         _check_kind(kind)
         if channel is not None:
@@ -42,18 +43,22 @@ class Models:
             raise BadInput(f"model order: expected a whole number >= 0, got {order!r}")
         if not ts_s > 0:
             raise BadInput(f"model ts_s: expected > 0, got {ts_s!r}")
-        prov = {"software_version": __version__, **(provenance or {})}
+        stamp = version.commit()
+        prov = {"software_version": version.__version__, "software_commit": stamp,
+                **(provenance or {})}
         with self._store._write() as c:
             return c.execute(
                 "INSERT INTO models (kind, channel, model_order, ts_s, payload, options, "
-                "provenance, fit, software_version, created_at) VALUES "
-                "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "provenance, fit, software_version, software_commit, created_at) VALUES "
+                "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (kind, channel, int(order), float(ts_s), to_json(payload), to_json(options),
-                 to_json(prov), to_json(fit), __version__, utc_now())).lastrowid
+                 to_json(prov), to_json(fit), version.__version__, stamp,
+                 utc_now())).lastrowid
 
     def get(self, model_id: int) -> dict:
         """Keys: id, kind, channel, order, ts_s, payload, options, provenance, fit,
-        software_version, created_at (JSON columns decoded)."""
+        software_version, created_at, software_commit (JSON columns decoded; the commit
+        ``None``: unknown)."""
         with self._store._read() as c:
             row = one(c, "SELECT * FROM models WHERE id = ?", (model_id,))
         if row is None:
@@ -118,14 +123,14 @@ class Models:
         with self._store._write() as c:
             self._require_model(c, model_id)
             return c.execute(
-                "INSERT INTO exports (model_id, path, format, who, via, at, software_version) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO exports (model_id, path, format, who, via, at, software_version, "
+                "software_commit) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                 (int(model_id), os.path.abspath(os.fspath(path)), fmt, who.strip(), via,
-                 utc_now(), __version__)).lastrowid
+                 utc_now(), version.__version__, version.commit())).lastrowid
 
     def exports(self, model_id: int | None = None) -> builtins.list[dict]:
         """The export records (of ``model_id`` when given), oldest first. Keys: id,
-        model_id, path, format, who, via, at, software_version."""
+        model_id, path, format, who, via, at, software_version, software_commit."""
         sql, params = "SELECT * FROM exports", []
         if model_id is not None:
             sql, params = sql + " WHERE model_id = ?", [model_id]

@@ -196,6 +196,9 @@ class StoredTrial:
     screening_id: int | None = None
     """The screening whose verdict :attr:`verdict` is (``None``: the one stored with the
     trial)."""
+    software_commit: str | None = None
+    """The git commit of the lim that stored the trial (``None``: unknown, stored before lim
+    kept it); :attr:`software_version` is that lim's version."""
 
     @property
     def spec(self) -> TrialSpec | None:
@@ -330,7 +333,7 @@ def stored_trial(row: dict, signals: dict, criteria: list[dict]) -> StoredTrial:
                        row["period_s"], row["seed"], row["plant_name"], row["plant_hash"],
                        row["software_version"], row["created_at"], result, verdict,
                        row["decision"], row["reviewer"], row["decided_at"],
-                       row.get("screening_id"))
+                       row.get("screening_id"), row.get("software_commit"))
 
 
 def criterion_rows(verdict: Verdict) -> list[dict]:

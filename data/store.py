@@ -18,8 +18,8 @@ Schema (version :data:`lim.data.migrations.SCHEMA_VERSION`, in ``PRAGMA user_ver
 
 ``campaigns``
     id, name, settings (JSON: a sweep's grid and options), plant_name, plant_hash,
-    software_version, created_at. (name, plant_hash, settings) is unique: rerunning a
-    sweep reuses its campaign.
+    software_version, created_at, software_commit. (name, plant_hash, settings) is unique:
+    rerunning a sweep reuses its campaign.
 ``trials``
     id, campaign_id (nullable), key (UNIQUE: ``TrialSpec.key(plant_hash)`` if simulated,
     a content hash if measured), source (simulated/measured), channel, std, period_s,
@@ -30,7 +30,7 @@ Schema (version :data:`lim.data.migrations.SCHEMA_VERSION`, in ``PRAGMA user_ver
     decision: decision (approve/reject/NULL = pending), reviewer, decided_at; and the
     *derived* current screening: screening_id (NULL: the verdict stored with the trial),
     changed (1 when that screening flipped pass/fail); passed, failed_criteria and
-    screening_failure are the current screening's.
+    screening_failure are the current screening's; software_commit.
 ``signals``
     trial_id, codec, n_samples, n_inputs, dt_s, t0_s, du, dy (blobs, see
     :mod:`lim.data.codec`), t (blob, only when the time axis is not uniform bit for bit).
@@ -50,14 +50,18 @@ Schema (version :data:`lim.data.migrations.SCHEMA_VERSION`, in ``PRAGMA user_ver
     it replaced. Append-only; a screening is current once ``completed_at`` is set.
 ``models``
     id, kind (simo/mimo), channel, model_order, ts_s, payload (JSON matrices), options,
-    provenance, fit (JSON), software_version, created_at.
+    provenance, fit (JSON), software_version, created_at, software_commit.
 ``validations``
     id, model_id, label, fit (JSON), trial_ids (JSON), created_at.
 ``exports``
     id, model_id, path (absolute), format (json/mat/npz), who, via (the program that wrote
-    the file: ``lim-core export``, ``lim-core batch``, ``lim-tui``), at, software_version.
-    Append-only: the record of every model file written for use (the MPC screen's default
-    model is the most recently exported MIMO one).
+    the file: ``lim-core export``, ``lim-core batch``, ``lim-tui``), at, software_version,
+    software_commit. Append-only: the record of every model file written for use (the MPC
+    screen's default model is the most recently exported MIMO one).
+
+``software_version`` and ``software_commit`` (:func:`lim.core.base.version.commit`) name the
+lim that wrote a row, read in the process that inserts it; the commit is NULL (unknown) in
+rows written before schema 6.
 
 Connection: WAL, ``synchronous=FULL`` (a commit is fsynced: a decision survives a power
 cut, measured 0.5-3.5 ms median here, see ``bench/store.py``), foreign keys on, a busy timeout

@@ -8,11 +8,11 @@ import sqlite3
 import zlib
 from collections.abc import Iterable, Sequence
 
+from lim.core.base import version
 from lim.core.base.errors import BadInput
 from lim.core.base.names import check_name
 from lim.core.base.trial import TrialResult
 from lim.core.base.verdict import Verdict
-from lim.core.base.version import __version__
 from lim.core.plant.info import PlantInfo
 from lim.data.codec import DEFAULT_CODEC
 from lim.data.errors import DamagedRecord, UnknownId
@@ -37,7 +37,8 @@ ORDER_COLUMNS = ("id", "channel", "std", "period_s", "seed", "passed", "failed_c
 
 _LIST_COLUMNS = ("id, key, campaign_id, source, channel, std, period_s, seed, status, "
                  "plant_hash, signal_kind, passed, failed_criteria, clipped_fraction, decision, "
-                 "reviewer, decided_at, created_at, screening_id, changed")
+                 "reviewer, decided_at, created_at, screening_id, changed, software_version, "
+                 "software_commit")
 
 
 class Campaigns:
@@ -59,8 +60,9 @@ class Campaigns:
                 return row[0]
             return c.execute(
                 "INSERT INTO campaigns (name, settings, plant_name, plant_hash, "
-                "software_version, created_at) VALUES (?, ?, ?, ?, ?, ?)",
-                (name, text, plant_name, plant_hash, __version__, utc_now())).lastrowid
+                "software_version, software_commit, created_at) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (name, text, plant_name, plant_hash, version.__version__, version.commit(),
+                 utc_now())).lastrowid
 
     def get(self, campaign_id: int) -> dict:
         """One campaign (``settings`` decoded)."""
@@ -149,14 +151,16 @@ class Trials:
 
         One transaction: every new trial gets its row, signals and criteria, or none of
         them does. A key already stored (or repeated in the batch) is skipped and its
-        existing id returned, so a rerun sweep never duplicates a trial.
+        existing id returned, so a rerun sweep never duplicates a trial. The commit is this
+        process's, read here and not by the workers that prepared the trials: one commit
+        per sweep, and git asked once.
         """
-        cols = ", ".join(("campaign_id", *TRIAL_COLUMNS, "created_at"))
-        marks = ", ".join("?" * (len(TRIAL_COLUMNS) + 2))
+        cols = ", ".join(("campaign_id", *TRIAL_COLUMNS, "software_commit", "created_at"))
+        marks = ", ".join("?" * (len(TRIAL_COLUMNS) + 3))
         insert_trial = f"INSERT INTO trials ({cols}) VALUES ({marks})"
         ids: list[int] = []
         inserted: list[bool] = []
-        now = utc_now()
+        now, stamp = utc_now(), version.commit()
         with self._store._write() as c:
             if campaign_id is not None and not c.execute(
                     "SELECT 1 FROM campaigns WHERE id = ?", (campaign_id,)).fetchone():
@@ -170,7 +174,7 @@ class Trials:
                     ids.append(known[p.key])
                     inserted.append(False)
                     continue
-                tid = c.execute(insert_trial, (campaign_id, *p.values, now)).lastrowid
+                tid = c.execute(insert_trial, (campaign_id, *p.values, stamp, now)).lastrowid
                 known[p.key] = tid
                 ids.append(tid)
                 inserted.append(True)
@@ -208,7 +212,9 @@ class Trials:
         plant_hash, signal_kind, passed (bool), failed (list of criterion names),
         clipped_fraction, decision (approve/reject/None), reviewer, decided_at, created_at,
         screening_id (the screening of the current verdict, ``None``: the verdict stored
-        with the trial), changed (bool: that screening changed the pass/fail verdict).
+        with the trial), changed (bool: that screening changed the pass/fail verdict),
+        software_version and software_commit (the lim that stored it; commit ``None``:
+        unknown).
 
         ``decision`` filters by ``"approve"``, ``"reject"`` or ``"pending"``; ``where`` is
         a :class:`~lim.data.trial_filter.TrialFilter` (the keyword filters given override

@@ -1,4 +1,4 @@
-"""Databases written by earlier lims (schemas 2, 3 and 4) open, migrate and keep everything."""
+"""Databases written by earlier lims (schemas 2 to 5) open, migrate and keep everything."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def test_a_schema_2_database_migrates_with_its_trials_limits_and_decisions(tmp_p
     path = tmp_path / "old.db"
     dy = _schema_2(path)
     with Store.open(path) as store:
-        assert store.schema_version == SCHEMA_VERSION == 5
+        assert store.schema_version == SCHEMA_VERSION == 6
         trial = store.trials.get(1)
         np.testing.assert_array_equal(trial.result.dy, dy)
         assert trial.result.ua is None
@@ -78,7 +78,7 @@ def test_an_old_database_migrates_to_groups_and_screenings_keeping_its_decisions
         conn.execute("INSERT INTO decisions (trial_id, event, cancels, reviewer, at) VALUES "
                      "(1, 'undo', 2, 'bob', '2026-01-04T00:00:00.000Z')")
     with Store.open(path) as store:
-        assert store.schema_version == 5
+        assert store.schema_version == SCHEMA_VERSION
         history = store.decisions.history(1)
         assert [(e.event, e.verdict, e.reviewer, e.group_id) for e in history] == [
             ("decide", "reject", "ann", None), ("decide", "approve", "bob", None),
@@ -121,15 +121,25 @@ def _schema_4(path):
     conn.close()
 
 
+def _rows(conn, tables, columns_of=None) -> dict:
+    """Every row of ``tables``, in the columns they have (or had in ``columns_of``)."""
+    out = {}
+    for t in tables:
+        cols = (list(columns_of[t][0]) if columns_of else
+                [c[1] for c in conn.execute(f"PRAGMA table_info('{t}')")])
+        rows = conn.execute(f"SELECT {', '.join(cols)} FROM {t} ORDER BY 1").fetchall()
+        out[t] = (tuple(cols), rows)
+    return out
+
+
 def test_a_schema_4_database_gains_the_record_of_exports_and_loses_nothing(tmp_path):
     path = tmp_path / "v4.db"
     _schema_4(path)
     with sqlite3.connect(path) as conn:
-        before = {t: conn.execute(f"SELECT * FROM {t} ORDER BY 1").fetchall() for t in (
-            "trials", "signals", "criteria", "decisions", "decision_groups", "models",
-            "validations")}
+        before = _rows(conn, ("trials", "signals", "criteria", "decisions", "decision_groups",
+                              "models", "validations"))
     with Store.open(path) as store:
-        assert store.schema_version == 5
+        assert store.schema_version == SCHEMA_VERSION
         assert store.models.exports() == [] and store.models.latest_export("mimo") is None
         assert store.models.last_exports() == {}
         assert store.models.get(1)["fit"] == {"dx": 97.5}
@@ -144,8 +154,7 @@ def test_a_schema_4_database_gains_the_record_of_exports_and_loses_nothing(tmp_p
         assert store.models.latest_export("simo") is None
     with sqlite3.connect(path) as conn:
         assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-        after = {t: conn.execute(f"SELECT * FROM {t} ORDER BY 1").fetchall() for t in before}
-        assert after == before  # every row of schema 4, as it was
+        assert _rows(conn, before, before) == before  # every row of schema 4, as it was
         for sql in ("UPDATE exports SET who = 'eve'", "DELETE FROM exports",
                     "INSERT OR REPLACE INTO exports (id, model_id, path, format, who, via, at) "
                     "VALUES (1, 1, 'x', 'json', 'eve', 'x', 'now')"):
@@ -172,4 +181,4 @@ def test_a_crash_inside_the_exports_migration_leaves_schema_4(tmp_path, monkeypa
         assert "exports" not in tables
     monkeypatch.undo()
     with Store.open(path) as store:  # and it migrates the next time
-        assert store.schema_version == 5 and store.models.exports() == []
+        assert store.schema_version == SCHEMA_VERSION and store.models.exports() == []

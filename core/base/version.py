@@ -41,7 +41,13 @@ def commit() -> str:
 
 def version_line() -> str:
     """What ``lim-core --version`` prints: the distribution, its version and its commit."""
-    return f"{DISTRIBUTION} {__version__} (commit {commit()})"
+    return software_line(__version__, commit())
+
+
+def software_line(version: str | None, commit: str | None) -> str:
+    """How a stored row's ``software_version`` and ``software_commit`` read, e.g.
+    ``lim 0.2.0 (commit 1f0e...)``; ``unknown`` for either not recorded."""
+    return f"{DISTRIBUTION} {version or 'unknown'} (commit {commit or 'unknown'})"
 
 
 def _stamped() -> str | None:

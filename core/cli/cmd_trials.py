@@ -1,8 +1,8 @@
 """``lim-core trials``: the stored trials with their screening and decision.
 
 ``trials`` lists (``--channel``, ``--passed``, ``--decision``, ``--search``, ``--filter``,
-``--changed``); ``trials ID --history`` prints one trial's decision history and its
-verdicts per screening.
+``--changed``), with the lims (version and commit) that stored them; ``trials ID --history``
+prints one trial's decision history, its verdicts per screening and the lim that stored it.
 """
 
 from __future__ import annotations
@@ -52,7 +52,8 @@ def run(args, out) -> dict:
         if args.trial_id is not None and not rows:
             store.trials.get(args.trial_id)  # UnknownId, exit 2
     keys = ("id", "channel", "std", "period_s", "seed", "source", "status", "passed",
-            "failed", "decision", "reviewer", "screening_id", "changed")
+            "failed", "decision", "reviewer", "screening_id", "changed", "software_version",
+            "software_commit")
     doc = {"screening": _screening(screening),
            "trials": [{**{k: r.get(k) for k in keys}, "comment": comments.get(r["id"])}
                       for r in rows]}
@@ -104,12 +105,30 @@ def _render(console, doc: dict, comments: bool = False) -> None:
                  t["decision"] or "pending", shown(t["reviewer"] or "")]
         table.add_row(*cells, *((shown(t["comment"] or ""),) if comments else ()))
     console.print(table)
+    for line in _stored_by(doc["trials"]):
+        console.print(line)
+
+
+def _stored_by(trials: list[dict]) -> list[str]:
+    """One line per lim (version and commit) that stored the listed trials: trials stored
+    before and after a change of lim read apart."""
+    from collections import Counter
+
+    from lim.core.base.version import software_line
+
+    counts = Counter((t["software_version"], t["software_commit"]) for t in trials)
+    return [f"stored by {shown(software_line(v, c))}: {n} trial{'s' * (n != 1)}"
+            for (v, c), n in counts.items()]
 
 
 def _history(store, trial_id: int, out) -> dict:
+    from lim.data.trial_filter import TrialFilter
+
     events = store.decisions.history(trial_id)
     standing = store.decisions.current(trial_id)
-    doc = {"trial_id": trial_id,
+    row = store.trials.list(where=TrialFilter(ids=((trial_id, trial_id),)))[0]
+    doc = {"trial_id": trial_id, "software_version": row["software_version"],
+           "software_commit": row["software_commit"],
            "decision": standing.verdict if standing else None,
            "decided_by": standing.reviewer if standing else None,
            "history": [{"event_id": e.id, "at": e.at, "reviewer": e.reviewer,
@@ -148,6 +167,10 @@ def _render_history(console, doc: dict) -> None:
             why = ", ".join(v["failed"]) or (v["failure"] or "")
             lines.append(f"  {label}: {verdict}" + (f" ({shown(why)})" if why else ""))
         console.print("verdicts:\n" + "\n".join(lines))
+    from lim.core.base.version import software_line
+
+    line = software_line(doc["software_version"], doc["software_commit"])
+    console.print(f"stored by {shown(line)}")
 
 
 def _num(v) -> str:

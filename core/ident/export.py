@@ -5,9 +5,9 @@ form (``Ac``, ``Bc``; ``C`` and ``D`` are unchanged) when it exists, the operati
 and output names and units, the input map (how the model's inputs follow from the plant's:
 what an MPC must evaluate or invert, :mod:`lim.core.ident.input_map`), the exact integrator states,
 which outputs the model fits, how it was identified, its model checks, and the provenance
-(campaign, trial ids, plant name and hash, options, software version). Files are written
-atomically: a temporary file in the target folder,
-then ``os.replace``, so a failure never leaves a half-written model.
+(campaign, trial ids, plant name and hash, options, software version and commit). Files are
+written atomically: a temporary file in the target folder, then ``os.replace``, so a failure
+never leaves a half-written model.
 
 - JSON: :func:`model_to_dict` / :func:`model_from_dict`; floats are written with ``repr``, so a
   re-import gives the matrices back bit for bit (:func:`load_json`).
@@ -95,7 +95,8 @@ def model_from_dict(d: dict) -> LimModel:
             ts_s=float(d["ts_s"]), input_names=tuple(d["input_names"]),
             input_units=tuple(d["input_units"]), output_names=tuple(d["output_names"]),
             output_units=tuple(d["output_units"]), operating_point=dict(d["operating_point"]),
-            provenance=dict(d["provenance"]),
+            # a file without the commit was written before lim kept it: unknown, not ours
+            provenance={"software_commit": None, **d["provenance"]},
             input_map=None if not d.get("input_map") else InputMap.from_dict(d["input_map"]),
             integrator_states=tuple(d.get("integrator_states") or ()),
             excited=tuple(d.get("excited") or ()), channel=d.get("channel"),

@@ -30,8 +30,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.linalg as sla
 
+from lim.core.base import version
 from lim.core.base.errors import BadInput, LimError
-from lim.core.base.version import __version__
 from lim.core.ident import subspace
 from lim.core.ident.input_map import InputMap, concat
 
@@ -53,7 +53,8 @@ class LimModel:
     operating_point : dict
         The plant's inputs at the operating point and ``u_mps``, its speed there.
     provenance : dict
-        Campaign, trial ids per channel, plant name and hash, options, ``software``.
+        Campaign, trial ids per channel, plant name and hash, options, ``software`` and
+        ``software_commit`` (the lim that made the model; ``None``: unknown).
     input_map : InputMap or None
         How the model inputs follow from the plant's input deviations; ``None``: each model
         input is the deviation of the plant input of the same name without its leading
@@ -129,7 +130,9 @@ class LimModel:
             raise BadInput(f"integrator_states: indices must be within 0..{n - 1}")
         if not np.isfinite(self.ts_s) or self.ts_s <= 0:
             raise BadInput(f"sample time must be a finite number > 0, got {self.ts_s!r}")
-        self.provenance = {"software": f"lim {__version__}", **self.provenance}
+        # the lim that made the model; a model read back keeps its own (see model_from_dict)
+        self.provenance = {"software": f"lim {version.__version__}",
+                           "software_commit": version.commit(), **self.provenance}
 
     @property
     def order(self) -> int:

@@ -13,11 +13,11 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+from lim.core.base import version
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.names import COMBINED
 from lim.core.base.output_file import check_output
 from lim.core.base.ports import WorkflowStore
-from lim.core.base.version import __version__
 from lim.core.ident.checks import HORIZONS_S, check_horizons, check_model, headline, pole_report
 from lim.core.ident.coupled import coupled_merge
 from lim.core.ident.data import ChannelTrial, at_rest
@@ -157,7 +157,8 @@ def identify_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int]
     model.checks["on"] = on
     model.provenance.update({"campaign_id": campaign_id, "trial_ids": ids,
                              "dt_s": data.dt_s, "plant_name": data.plant_name,
-                             "plant_hash": data.plant_hash, "software_version": __version__})
+                             "plant_hash": data.plant_hash,
+                             "software_version": version.__version__})
     model_id = store.models.save("simo", channel, model.order, model.ts_s, model_to_dict(model),
                                  options=model.identification.get("options"),
                                  provenance=model.provenance, fit=headline(model.checks))
@@ -181,7 +182,9 @@ def _legacy_channel_model(d: dict, row: dict) -> LimModel:
                         input_names=(d["input_name"],), input_units=(d.get("input_unit", ""),),
                         output_names=tuple(d["output_names"]),
                         output_units=tuple(d["output_units"]), excited=tuple(d["excited"]),
-                        channel=row.get("channel"), provenance=row.get("provenance") or {},
+                        channel=row.get("channel"),
+                        provenance={"software_commit": row.get("software_commit"),
+                                    **(row.get("provenance") or {})},
                         identification={"method": "subspace (lim 0.1)",
                                         "order": d.get("order"),
                                         "order_reason": d.get("order_reason", ""),

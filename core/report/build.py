@@ -13,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from lim.core.base import output_file
+from lim.core.base.version import software_line
 from lim.core.report import figures as F
 from lim.core.report.gather import gather_report
 from lim.core.report.html import esc, img, num, page, pct, short, table
@@ -91,8 +92,8 @@ def build_report(data: dict, path, *, overwrite: bool = False,
             f'<li class="warn">{esc(n)}</li>' for n in data["notes"]) + "</ul>"))
     meta = data["meta"]
     header = (f'<p class="muted">Database <code>{esc(meta["database"])}</code>, '
-              f'{num(meta["trials"])} trials, generated {esc(meta["generated_at"])} by lim '
-              f'{esc(meta["software_version"])}.</p>')
+              f'{num(meta["trials"])} trials, generated {esc(meta["generated_at"])} by '
+              f'{esc(software_line(meta["software_version"], meta["software_commit"]))}.</p>')
     text = page(TITLE, sections, header)
     output_file.write_atomic(target, lambda f: f.write(text.encode("utf-8")))
     return {"path": str(target), "bytes": target.stat().st_size, "figures": drawer.done,
@@ -131,10 +132,20 @@ def _summary(data: dict) -> str:
         out += "<h3>Plants</h3>" + table(["plant", "parameter hash", "trials"], [
             [esc(p["name"]), esc(p["hash"]), num(p["trials"])] for p in meta["plants"]], 2)
     if meta["campaigns"]:
-        out += "<h3>Campaigns</h3>" + table(["id", "name", "plant", "created"], [
-            [num(c["id"]), esc(c["name"]), esc(c["plant_name"] or ""), esc(c["created_at"])]
-            for c in meta["campaigns"]], 4)
+        out += "<h3>Campaigns</h3>" + table(["id", "name", "plant", "created", "by"], [
+            [num(c["id"]), esc(c["name"]), esc(c["plant_name"] or ""), esc(c["created_at"]),
+             _by(c)] for c in meta["campaigns"]], 5)
+    out += ("<h3>Stored by</h3><p>The lim that stored the trials: a change of lim (of its "
+            "criteria, say) between trials shows here.</p>" + table(
+                ["lim", "trials", "first trial"], [[_by(s), num(s["trials"]),
+                                                   num(s["first_trial_id"])]
+                                                  for s in meta["stored_by"]]))
     return out
+
+
+def _by(row: dict) -> str:
+    """The lim (version and commit) that wrote a stored row, escaped."""
+    return esc(software_line(row.get("software_version"), row.get("software_commit")))
 
 
 def _design(data: dict, draw: _Drawer) -> str:
@@ -278,6 +289,7 @@ def _models(data: dict, draw: _Drawer) -> str:
         what = f"channel {esc(m['channel'])}" if m["channel"] else "MIMO"
         out.append(f"<h3>Model {num(m['id'])}: {esc(m['kind'])}, {what}, order "
                    f"{num(m['order'])}</h3>")
+        out.append(f'<p class="muted">Made by {_by(m)}.</p>')
         if m.get("order_reason"):
             out.append(f'<p class="muted">Order: {esc(m["order_reason"])}</p>')
         if m.get("simo_model_ids"):

@@ -19,10 +19,10 @@ from datetime import UTC, datetime
 
 import numpy as np
 
+from lim.core.base import version
 from lim.core.base.deviations import trajectory
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.ports import ReportStore
-from lim.core.base.version import __version__
 from lim.core.control.closed_loop import builtin_scenarios, load_scenario, run_scenario
 from lim.core.control.mpc import DEFAULT_HORIZON_S
 from lim.core.ident.checks import held_step_response, pole_report, step_outputs
@@ -99,11 +99,13 @@ def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float
     models = _models(store, all_models, max_points, notes, step)
     mpc_doc = _mpc(store, mpc_duration_s, max_points, notes, step) if mpc else \
         {"ran": False, "reason": "not asked for"}
-    meta = {"database": str(store.path), "generated_at": _now(), "software_version":
-            __version__, "trials": len(rows), "plant": info.name,
+    meta = {"database": str(store.path), "generated_at": _now(),
+            "software_version": version.__version__, "software_commit": version.commit(),
+            "trials": len(rows), "stored_by": _stored_by(rows), "plant": info.name,
             "plants": [{k: p[k] for k in ("name", "hash", "trials")} for p in plants],
-            "campaigns": [{"id": c["id"], "name": c["name"], "plant_name": c["plant_name"],
-                           "created_at": c["created_at"]} for c in store.campaigns.list()]}
+            "campaigns": [{k: c.get(k) for k in ("id", "name", "plant_name", "created_at",
+                                                 "software_version", "software_commit")}
+                          for c in store.campaigns.list()]}
     return {"meta": meta, "channels": channels, "reviewers": reviewers, "comments": comments,
             "models": models, "mpc": mpc_doc, "notes": notes}
 
@@ -116,6 +118,19 @@ def _check_mpc_duration(duration_s: float) -> None:
     if duration_s <= horizon:
         raise BadInput(f"mpc_duration_s: {duration_s:g} s is not longer than the MPC's "
                        f"prediction horizon ({horizon:g} s)")
+
+
+def _stored_by(rows: list[dict]) -> list[dict]:
+    """The lims (version, commit) that stored the trials, with how many each, oldest first:
+    trials stored before and after a change of lim (of its criteria) are told apart."""
+    first: dict[tuple, int] = {}
+    counts: dict[tuple, int] = defaultdict(int)
+    for r in rows:
+        key = (r.get("software_version"), r.get("software_commit"))
+        first.setdefault(key, r["id"])
+        counts[key] += 1
+    return [{"software_version": v, "software_commit": c, "trials": counts[(v, c)],
+             "first_trial_id": first[(v, c)]} for v, c in sorted(first, key=first.get)]
 
 
 def _now() -> str:
@@ -349,6 +364,8 @@ def _models(store: ReportStore, all_models: bool, max_points: int, notes: list, 
         prov = model.provenance
         doc = {"id": row["id"], "kind": row["kind"], "channel": row["channel"],
                "order": model.order, "ts_s": model.ts_s, "created_at": row["created_at"],
+               "software_version": row.get("software_version"),
+               "software_commit": row.get("software_commit"),
                "input_names": list(model.input_names), "input_units": list(model.input_units),
                "output_names": list(model.output_names),
                "output_units": list(model.output_units), "excited": list(model.excited),
