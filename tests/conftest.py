@@ -118,6 +118,7 @@ MARKS: dict[str, dict[str, str]] = {
     },
     "test_signals.py": {},
     "test_simulate.py": {"test_rk4_agrees_with_solve_ivp_on_a_short_trial": "slow"},
+    "test_stamp.py": {},
     "test_store.py": {},
     "test_store_check.py": {
         "test_backup_is_consistent_while_another_process_writes": "process slow",

@@ -42,8 +42,13 @@ def test_sweep_stores_screens_and_resumes(tmp_path, capsys):
     assert n == 6
 
 
-def test_sweep_in_worker_processes_matches_in_process(tmp_path, capsys):
+def test_sweep_in_worker_processes_matches_in_process(tmp_path, capsys, monkeypatch):
+    from lim.core.base import version
+
     a = run_json(capsys, "sweep", *SMALL, "--db", str(tmp_path / "a.db"))
+    # the workers import lim afresh: were they to stamp the trials, they would stamp the
+    # checkout's commit, not the one this process runs as
+    monkeypatch.setattr(version, "commit", lambda: "f" * 40)
     b = run_json(capsys, "sweep", *SMALL, "--db", str(tmp_path / "b.db"), "--workers", "2",
                  "--batch-size", "2")
     assert a["cells"] == b["cells"]
@@ -51,6 +56,9 @@ def test_sweep_in_worker_processes_matches_in_process(tmp_path, capsys):
     blobs_a = sqlite3.connect(tmp_path / "a.db").execute(sig).fetchall()
     blobs_b = sqlite3.connect(tmp_path / "b.db").execute(sig).fetchall()
     assert blobs_a == blobs_b  # same seed, same trial, bit for bit, wherever it ran
+    stamped = sqlite3.connect(tmp_path / "b.db").execute(
+        "SELECT DISTINCT software_commit FROM trials").fetchall()
+    assert stamped == [("f" * 40,)]  # the parent's commit, on every trial
 
 
 def test_trials_decide_and_undo(tmp_path, capsys):

@@ -7,7 +7,9 @@ import sqlite3
 import numpy as np
 import pytest
 import sqlite_utils
+from test_store import PLANT, PLANT_HASH, make_trial
 
+from lim.core.base import version
 from lim.data import Store
 from lim.data.codec import encode_array
 from lim.data.migrations import MIGRATIONS, SCHEMA_VERSION
@@ -182,3 +184,48 @@ def test_a_crash_inside_the_exports_migration_leaves_schema_4(tmp_path, monkeypa
     monkeypatch.undo()
     with Store.open(path) as store:  # and it migrates the next time
         assert store.schema_version == SCHEMA_VERSION and store.models.exports() == []
+
+
+def _schema_5(path):
+    """A schema-5 database as lim wrote it before it kept the commit: the schema-4 rows, a
+    campaign and an export record."""
+    _schema_4(path)
+    conn = sqlite3.connect(path, isolation_level=None)
+    MIGRATIONS[4](sqlite_utils.Database(conn))
+    conn.execute("PRAGMA user_version = 5")
+    conn.execute("INSERT INTO campaigns (id, name, settings, plant_name, plant_hash, "
+                 "software_version, created_at) VALUES (1, 'sweep', '{}', 'lng_carrier_1to24', "
+                 "'oldhash', '0.1.0', '2026-01-01T00:00:00.000Z')")
+    conn.execute("INSERT INTO exports (model_id, path, format, who, via, at, software_version) "
+                 "VALUES (1, '/m.json', 'json', 'dora', 'lim-core export', "
+                 "'2026-01-07T00:00:00.000Z', '0.1.0')")
+    conn.execute("UPDATE trials SET software_version = '0.1.0' WHERE id = 1")
+    conn.close()
+
+
+def test_a_schema_5_database_gains_the_commit_unknown_for_its_rows(tmp_path, monkeypatch):
+    path = tmp_path / "v5.db"
+    _schema_5(path)
+    tables = ("campaigns", "trials", "signals", "criteria", "decisions", "decision_groups",
+              "models", "validations", "exports")
+    with sqlite3.connect(path) as conn:
+        before = _rows(conn, tables)
+    monkeypatch.setattr(version, "commit", lambda: "c" * 40)
+    with Store.open(path) as store:
+        assert store.schema_version == SCHEMA_VERSION == 6
+        old = store.trials.get(1)
+        assert (old.software_version, old.software_commit) == ("0.1.0", None)  # not made up
+        assert store.models.get(1)["software_commit"] is None
+        assert store.models.exports()[0]["software_commit"] is None
+        assert store.campaigns.get(1)["software_commit"] is None
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        assert _rows(conn, tables, before) == before  # every row of schema 5, as it was
+        for sql in ("UPDATE exports SET software_commit = 'x'", "DELETE FROM exports"):
+            with pytest.raises(sqlite3.IntegrityError, match="append-only"):
+                conn.execute(sql)
+    with Store.open(path) as store:
+        result, verdict = make_trial(5)
+        (new,) = store.trials.add([result], [verdict], PLANT, PLANT_HASH).ids
+        assert [(r["id"], r["software_commit"]) for r in store.trials.list()] == [
+            (1, None), (new, "c" * 40)]  # a trial stored before the change reads apart

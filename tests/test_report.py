@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lim.core.base import version
 from lim.core.cli.main import main
 from lim.core.report import build_report, gather_report
 from lim.core.report.stats import cohen_kappa, confusion, wilson_interval
@@ -130,6 +131,9 @@ def test_sections_show_the_campaign_as_stored(campaign):
     assert "(automatic)" in text            # the batch's auto-approval, labelled
     assert "Cohen" in text and "Wilson" in text
     assert "station_keeping" in text and "Not run" not in text
+    lim = f"lim {version.__version__} (commit {version.commit()})"
+    assert f"by {lim}.</p>" in text  # the header: the lim that made the report
+    assert "<h3>Stored by</h3>" in text and f"Made by {lim}." in text
 
 
 # ------------------------------------------------------------------ the data
@@ -160,6 +164,10 @@ def test_gathered_data_match_the_store(campaign):
     mimo = [m for m in data["models"] if m["kind"] == "mimo"][-1]
     assert mimo["detailed"] and mimo["steps"] and mimo["check_sets"]
     assert mimo["poles"]["unstable"] == 0
+    # one lim stored every trial of the campaign (this process)
+    assert [(s["software_version"], s["software_commit"], s["trials"])
+            for s in data["meta"]["stored_by"]] == [(version.__version__, version.commit(),
+                                                     sum(c["trials"] for c in counts.values()))]
 
 
 def test_the_library_api_reports_progress_and_writes_the_file(campaign, tmp_path):
