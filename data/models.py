@@ -43,7 +43,7 @@ class Models:
             raise BadInput(f"model order: expected a whole number >= 0, got {order!r}")
         if not ts_s > 0:
             raise BadInput(f"model ts_s: expected > 0, got {ts_s!r}")
-        stamp = version.commit()
+        stamp = version.commit()  # before the write: git may run, once per process
         prov = {"software_version": version.__version__, "software_commit": stamp,
                 **(provenance or {})}
         with self._store._write() as c:
@@ -120,13 +120,14 @@ class Models:
             raise BadInput(f"export who: must be a non-empty name, got {who!r}")
         if not isinstance(via, str) or not via.strip():
             raise BadInput(f"export via: expected the program's name, got {via!r}")
+        stamp = version.commit()  # before the write: git may run, once per process
         with self._store._write() as c:
             self._require_model(c, model_id)
             return c.execute(
                 "INSERT INTO exports (model_id, path, format, who, via, at, software_version, "
                 "software_commit) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                 (int(model_id), os.path.abspath(os.fspath(path)), fmt, who.strip(), via,
-                 utc_now(), version.__version__, version.commit())).lastrowid
+                 utc_now(), version.__version__, stamp)).lastrowid
 
     def exports(self, model_id: int | None = None) -> builtins.list[dict]:
         """The export records (of ``model_id`` when given), oldest first. Keys: id,

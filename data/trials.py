@@ -52,7 +52,7 @@ class Campaigns:
         """A sweep's campaign id; the same (name, settings, plant hash) returns the same id."""
         if not name:
             raise BadInput("campaign name: must not be empty")
-        text = to_json(settings)
+        text, stamp = to_json(settings), version.commit()  # before the write: git may run
         with self._store._write() as c:
             row = c.execute("SELECT id FROM campaigns WHERE name = ? AND settings = ? AND "
                             "plant_hash IS ?", (name, text, plant_hash)).fetchone()
@@ -61,7 +61,7 @@ class Campaigns:
             return c.execute(
                 "INSERT INTO campaigns (name, settings, plant_name, plant_hash, "
                 "software_version, software_commit, created_at) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                (name, text, plant_name, plant_hash, version.__version__, version.commit(),
+                (name, text, plant_name, plant_hash, version.__version__, stamp,
                  utc_now())).lastrowid
 
     def get(self, campaign_id: int) -> dict:
@@ -160,7 +160,7 @@ class Trials:
         insert_trial = f"INSERT INTO trials ({cols}) VALUES ({marks})"
         ids: list[int] = []
         inserted: list[bool] = []
-        now, stamp = utc_now(), version.commit()
+        now, stamp = utc_now(), version.commit()  # before the write: git may run
         with self._store._write() as c:
             if campaign_id is not None and not c.execute(
                     "SELECT 1 FROM campaigns WHERE id = ?", (campaign_id,)).fetchone():
