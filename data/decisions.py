@@ -10,7 +10,7 @@ from collections.abc import Iterable, Sequence
 from lim.core.base.errors import BadInput
 from lim.data.errors import UnknownId
 from lim.data.records import DecisionEvent, DecisionGroup, GroupPreview, GroupUndo, utc_now
-from lim.data.sql import CHUNK, Connected, ranges_text, require_trial
+from lim.data.sql import CHUNK, Connected, inserted_id, ranges_text, require_trial
 from lim.data.trial_filter import TrialFilter
 
 VERDICTS = ("approve", "reject")
@@ -142,10 +142,10 @@ class Decisions:
             if event == "undo":
                 cancels = _undoable(trial_id, standing, reviewer, expect, own).id
             at = utc_now()
-            eid = c.execute("INSERT INTO decisions (trial_id, event, verdict, cancels, "
+            cur = c.execute("INSERT INTO decisions (trial_id, event, verdict, cancels, "
                             "reviewer, at, comment) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                            (trial_id, event, verdict, cancels, reviewer, at, comment)
-                            ).lastrowid
+                            (trial_id, event, verdict, cancels, reviewer, at, comment))
+            eid = inserted_id(cur)
             new = DecisionEvent(eid, trial_id, event, verdict, cancels, reviewer, at, comment)
             if event != "comment":
                 current = standing_decision([*history, new])
@@ -217,11 +217,11 @@ class Decisions:
                 description = "ids " + ranges_text(ids)
             against = _against(c, ids, verdict)
             at = utc_now()
-            gid = c.execute("INSERT INTO decision_groups (at, reviewer, verdict, comment, "
+            cur = c.execute("INSERT INTO decision_groups (at, reviewer, verdict, comment, "
                             "description, count, against_screening, undoes) VALUES "
                             "(?, ?, ?, ?, ?, ?, ?, NULL)",
-                            (at, reviewer, verdict, comment, description, len(ids), against)
-                            ).lastrowid
+                            (at, reviewer, verdict, comment, description, len(ids), against))
+            gid = inserted_id(cur)
             c.executemany("INSERT INTO decisions (trial_id, event, verdict, cancels, reviewer, "
                           "at, comment, group_id) VALUES (?, 'decide', ?, NULL, ?, ?, ?, ?)",
                           [(t, verdict, reviewer, at, comment, gid) for t in ids])
@@ -265,16 +265,18 @@ class Decisions:
                                "decisions were superseded by later ones")
             at = utc_now()
             description = f"undo of group {g.id}"
-            gid = c.execute("INSERT INTO decision_groups (at, reviewer, verdict, comment, "
+            cur = c.execute("INSERT INTO decision_groups (at, reviewer, verdict, comment, "
                             "description, count, against_screening, undoes) VALUES "
                             "(?, ?, 'undo', ?, ?, ?, 0, ?)",
-                            (at, reviewer, comment, description, len(undo), g.id)).lastrowid
+                            (at, reviewer, comment, description, len(undo), g.id))
+            gid = inserted_id(cur)
             updates = []
             for eid, tid in undo:
-                new_id = c.execute("INSERT INTO decisions (trial_id, event, verdict, cancels, "
+                cursor = c.execute("INSERT INTO decisions (trial_id, event, verdict, cancels, "
                                    "reviewer, at, comment, group_id) VALUES "
                                    "(?, 'undo', NULL, ?, ?, ?, ?, ?)",
-                                   (tid, eid, reviewer, at, comment, gid)).lastrowid
+                                   (tid, eid, reviewer, at, comment, gid))
+                new_id = inserted_id(cursor)
                 new = DecisionEvent(new_id, tid, "undo", None, eid, reviewer, at, comment, gid)
                 current = standing_decision([*histories[tid], new])
                 updates.append((current and current.verdict, current and current.reviewer,

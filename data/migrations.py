@@ -19,13 +19,13 @@ if TYPE_CHECKING:  # sqlite-utils imports pandas when installed: only at a migra
 
 def _v1_initial(db: sqlite_utils.Database) -> None:
     """Campaigns, trials, signals, criteria, append-only decisions, models, validations."""
-    db["campaigns"].create({
+    db.table("campaigns").create({
         "id": int, "name": str, "settings": str, "plant_name": str, "plant_hash": str,
         "software_version": str, "created_at": str,
     }, pk="id", not_null={"name", "settings", "created_at"})
-    db["campaigns"].create_index(["name", "plant_hash", "settings"], unique=True)
+    db.table("campaigns").create_index(["name", "plant_hash", "settings"], unique=True)
 
-    db["trials"].create({
+    db.table("trials").create({
         "id": int, "campaign_id": int, "key": str, "source": str, "channel": str,
         "std": float, "period_s": float, "seed": int, "duration_s": float, "dt_s": float,
         "signal_kind": str, "design": str, "plant_name": str, "plant_hash": str,
@@ -36,47 +36,47 @@ def _v1_initial(db: sqlite_utils.Database) -> None:
         "decision": str, "reviewer": str, "decided_at": str,
     }, pk="id", foreign_keys=[("campaign_id", "campaigns", "id")],
         not_null={"key", "source", "channel", "status", "passed", "created_at"})
-    db["trials"].create_index(["key"], unique=True)
-    db["trials"].create_index(["channel", "decision", "id"])
-    db["trials"].create_index(["channel", "passed", "id"])
-    db["trials"].create_index(["decision", "id"])
-    db["trials"].create_index(["campaign_id"])
+    db.table("trials").create_index(["key"], unique=True)
+    db.table("trials").create_index(["channel", "decision", "id"])
+    db.table("trials").create_index(["channel", "passed", "id"])
+    db.table("trials").create_index(["decision", "id"])
+    db.table("trials").create_index(["campaign_id"])
 
-    db["signals"].create({
+    db.table("signals").create({
         "trial_id": int, "codec": str, "n_samples": int, "n_inputs": int, "dt_s": float,
         "t0_s": float, "du": bytes, "dy": bytes, "t": bytes,
     }, pk="trial_id", foreign_keys=[("trial_id", "trials", "id")],
         not_null={"codec", "n_samples", "n_inputs", "dt_s", "t0_s", "du", "dy"})
 
-    db["criteria"].create({
+    db.table("criteria").create({
         "trial_id": int, "position": int, "name": str, "value": float, "limit_text": str,
         "passed": int, "unit": str, "description": str,
     }, pk=("trial_id", "position"), foreign_keys=[("trial_id", "trials", "id")],
         not_null={"name", "passed"})
 
-    db["decisions"].create({
+    db.table("decisions").create({
         "id": int, "trial_id": int, "event": str, "verdict": str, "cancels": int,
         "reviewer": str, "at": str, "comment": str,
     }, pk="id", foreign_keys=[("trial_id", "trials", "id"), ("cancels", "decisions", "id")],
         not_null={"trial_id", "event", "reviewer", "at"})
-    db["decisions"].create_index(["trial_id", "id"])
+    db.table("decisions").create_index(["trial_id", "id"])
     for op in ("UPDATE", "DELETE"):
         db.execute(f"CREATE TRIGGER decisions_no_{op.lower()} BEFORE {op} ON decisions "
                    "BEGIN SELECT RAISE(ABORT, 'decisions are append-only'); END")
 
-    db["models"].create({
+    db.table("models").create({
         "id": int, "kind": str, "channel": str, "model_order": int, "ts_s": float,
         "payload": str, "options": str, "provenance": str, "fit": str,
         "software_version": str, "created_at": str,
     }, pk="id", not_null={"kind", "model_order", "ts_s", "payload", "created_at"})
-    db["models"].create_index(["kind", "channel", "id"])
+    db.table("models").create_index(["kind", "channel", "id"])
 
-    db["validations"].create({
+    db.table("validations").create({
         "id": int, "model_id": int, "label": str, "fit": str, "trial_ids": str,
         "created_at": str,
     }, pk="id", foreign_keys=[("model_id", "models", "id")],
         not_null={"model_id", "fit", "trial_ids", "created_at"})
-    db["validations"].create_index(["model_id"])
+    db.table("validations").create_index(["model_id"])
 
 
 def _v2_no_replace(db: sqlite_utils.Database) -> None:
@@ -118,7 +118,7 @@ def _v3_plants_and_numbers(db: sqlite_utils.Database) -> None:
     - ``criteria.low``, ``high``, ``quiet``, ``output``: the limits as numbers, filled for
       existing rows from the limit text lim wrote.
     """
-    db["plants"].create({"hash": str, "name": str, "ref": str, "info": str,
+    db.table("plants").create({"hash": str, "name": str, "ref": str, "info": str,
                          "created_at": str}, pk="hash", not_null={"name", "info", "created_at"})
     db.execute("ALTER TABLE signals ADD COLUMN n_outputs INTEGER NOT NULL DEFAULT 3")
     db.execute("ALTER TABLE signals ADD COLUMN ua BLOB")
@@ -165,20 +165,20 @@ def _v4_groups_and_screenings(db: sqlite_utils.Database) -> None:
       stored with the trial) and ``trials.changed`` (1 when that screening changed its
       pass/fail verdict), derived caches like ``trials.decision``.
     """
-    db["decision_groups"].create({
+    db.table("decision_groups").create({
         "id": int, "at": str, "reviewer": str, "verdict": str, "comment": str,
         "description": str, "count": int, "against_screening": int, "undoes": int,
     }, pk="id", foreign_keys=[("undoes", "decision_groups", "id")],
         not_null={"at", "reviewer", "verdict", "count", "against_screening"})
-    db["decision_groups"].create_index(["reviewer", "id"])
-    db["decision_groups"].create_index(["undoes"])
+    db.table("decision_groups").create_index(["reviewer", "id"])
+    db.table("decision_groups").create_index(["undoes"])
     _append_only(db, "decision_groups")
     # ADD COLUMN keeps the decisions table and its append-only triggers as they are
     db.execute("ALTER TABLE decisions ADD COLUMN group_id INTEGER "
                "REFERENCES decision_groups(id)")
     db.execute("CREATE INDEX idx_decisions_group_id ON decisions (group_id)")
 
-    db["screenings"].create({
+    db.table("screenings").create({
         "id": int, "at": str, "criteria": str, "description": str, "source": str,
         "plant_hash": str, "trials": int, "changed": int, "completed_at": str,
     }, pk="id", not_null={"at", "criteria"})
@@ -190,14 +190,14 @@ def _v4_groups_and_screenings(db: sqlite_utils.Database) -> None:
                "OR NEW.description IS NOT OLD.description OR NEW.source IS NOT OLD.source "
                "OR NEW.plant_hash IS NOT OLD.plant_hash "
                "BEGIN SELECT RAISE(ABORT, 'screenings are append-only'); END")
-    db["screening_verdicts"].create({
+    db.table("screening_verdicts").create({
         "screening_id": int, "trial_id": int, "passed": int, "failed_criteria": str,
         "screening_failure": str, "criteria": str, "prev_passed": int,
         "prev_failed_criteria": str, "prev_screening_failure": str,
     }, pk=("screening_id", "trial_id"),
         foreign_keys=[("screening_id", "screenings", "id"), ("trial_id", "trials", "id")],
         not_null={"passed", "criteria"})
-    db["screening_verdicts"].create_index(["trial_id", "screening_id"])
+    db.table("screening_verdicts").create_index(["trial_id", "screening_id"])
     for op in ("UPDATE", "DELETE"):
         db.execute(f"CREATE TRIGGER screening_verdicts_no_{op.lower()} BEFORE {op} ON "
                    "screening_verdicts BEGIN SELECT RAISE(ABORT, 'screening verdicts are "
@@ -212,12 +212,12 @@ def _v5_exports(db: sqlite_utils.Database) -> None:
     path (absolute), format (json/mat/npz), who (the login or reviewer name), via (the
     program: ``lim-core export``, ``lim-core batch``, ``lim-tui``), at (UTC ISO),
     software_version. Nothing existing changes."""
-    db["exports"].create({
+    db.table("exports").create({
         "id": int, "model_id": int, "path": str, "format": str, "who": str, "via": str,
         "at": str, "software_version": str,
     }, pk="id", foreign_keys=[("model_id", "models", "id")],
         not_null={"model_id", "path", "format", "who", "via", "at"})
-    db["exports"].create_index(["model_id", "id"])
+    db.table("exports").create_index(["model_id", "id"])
     _append_only(db, "exports")
 
 

@@ -13,7 +13,7 @@ from lim.core.base.errors import BadInput
 from lim.core.base.names import check_name
 from lim.data.errors import DamagedRecord, UnknownId
 from lim.data.records import from_json, to_json, utc_now
-from lim.data.sql import Connected, all_rows, one
+from lim.data.sql import Connected, all_rows, inserted_id, one
 
 MODEL_KINDS = ("simo", "mimo")
 EXPORT_FORMATS = ("json", "mat", "npz")
@@ -47,13 +47,13 @@ class Models:
         prov = {"software_version": version.__version__, "software_commit": stamp,
                 **(provenance or {})}
         with self._store._write() as c:
-            return c.execute(
+            return inserted_id(c.execute(
                 "INSERT INTO models (kind, channel, model_order, ts_s, payload, options, "
                 "provenance, fit, software_version, software_commit, created_at) VALUES "
                 "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (kind, channel, int(order), float(ts_s), to_json(payload), to_json(options),
                  to_json(prov), to_json(fit), version.__version__, stamp,
-                 utc_now())).lastrowid
+                 utc_now())))
 
     def get(self, model_id: int) -> dict:
         """Keys: id, kind, channel, order, ts_s, payload, options, provenance, fit,
@@ -92,11 +92,11 @@ class Models:
         ``trial_ids``; returns its id."""
         with self._store._write() as c:
             self._require_model(c, model_id)
-            return c.execute(
+            return inserted_id(c.execute(
                 "INSERT INTO validations (model_id, label, fit, trial_ids, created_at) "
                 "VALUES (?, ?, ?, ?, ?)", (model_id, label, to_json(fit),
                                            to_json([int(i) for i in trial_ids]),
-                                           utc_now())).lastrowid
+                                           utc_now())))
 
     def validations(self, model_id: int) -> builtins.list[dict]:
         """Validations of a model, oldest first (fit and trial_ids decoded)."""
@@ -123,11 +123,11 @@ class Models:
         stamp = version.commit()  # before the write: git may run, once per process
         with self._store._write() as c:
             self._require_model(c, model_id)
-            return c.execute(
+            return inserted_id(c.execute(
                 "INSERT INTO exports (model_id, path, format, who, via, at, software_version, "
                 "software_commit) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                 (int(model_id), os.path.abspath(os.fspath(path)), fmt, who.strip(), via,
-                 utc_now(), version.__version__, stamp)).lastrowid
+                 utc_now(), version.__version__, stamp)))
 
     def exports(self, model_id: int | None = None) -> builtins.list[dict]:
         """The export records (of ``model_id`` when given), oldest first. Keys: id,

@@ -265,6 +265,8 @@ def prepare_trial(result: TrialResult, verdict: Verdict | None, plant_name: str 
     """
     signals = encode_signals(result, codec)
     spec = result.spec
+    channel: str | None
+    kind: str | None
     if spec is not None:
         channel, std, period_s, seed = spec.channel, spec.std, spec.period_s, spec.seed
         duration_s, dt_s, kind = spec.duration_s, spec.dt_s, spec.designs[0].kind

@@ -13,7 +13,15 @@ from lim.core.base.errors import BadInput
 from lim.core.base.verdict import Verdict
 from lim.data.errors import UnknownId
 from lim.data.records import criterion_rows, from_json, to_json, utc_now
-from lim.data.sql import CHUNK, Connected, all_rows, one, ranges_text, require_trial
+from lim.data.sql import (
+    CHUNK,
+    Connected,
+    all_rows,
+    inserted_id,
+    one,
+    ranges_text,
+    require_trial,
+)
 
 
 class Screenings:
@@ -31,11 +39,11 @@ class Screenings:
         judged by; it is stored with the screening.
         """
         with self._store._write() as c:
-            return c.execute("INSERT INTO screenings (at, criteria, description, source, "
-                             "plant_hash, trials, changed, completed_at) VALUES "
-                             "(?, ?, ?, ?, ?, 0, 0, NULL)",
-                             (utc_now(), to_json(criteria), description, source, plant_hash)
-                             ).lastrowid
+            return inserted_id(c.execute(
+                "INSERT INTO screenings (at, criteria, description, source, "
+                "plant_hash, trials, changed, completed_at) VALUES "
+                "(?, ?, ?, ?, ?, 0, 0, NULL)",
+                (utc_now(), to_json(criteria), description, source, plant_hash)))
 
     def add_verdicts(self, screening_id: int, rows: Sequence[tuple[int, Verdict]]) -> int:
         """Store one batch of ``(trial_id, verdict)`` of an unfinished screening (one

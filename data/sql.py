@@ -30,6 +30,15 @@ def all_rows(c: sqlite3.Connection, sql: str, params: Sequence = ()) -> list[dic
     return [dict(zip(names, r, strict=True)) for r in cur.fetchall()]
 
 
+def inserted_id(cur: sqlite3.Cursor) -> int:
+    """The rowid of the row the ``INSERT`` just run on ``cur`` added (sqlite3 sets
+    ``lastrowid`` after every ``execute``; it is ``None`` only before one)."""
+    rowid = cur.lastrowid
+    if rowid is None:
+        raise RuntimeError("no INSERT was executed on this cursor")
+    return rowid
+
+
 def ranges_text(ids: Sequence[int], at_most: int = 12) -> str:
     """``1-50, 60, 70-72`` (the first ``at_most`` ranges, then how many more)."""
     ranges = merge_ranges([(i, i) for i in ids])

@@ -28,7 +28,7 @@ from lim.data.records import (
     to_json,
     utc_now,
 )
-from lim.data.sql import CHUNK, Connected, all_rows, one
+from lim.data.sql import CHUNK, Connected, all_rows, inserted_id, one
 from lim.data.trial_filter import TrialFilter
 
 DECISION_FILTERS = ("approve", "reject", "pending")
@@ -58,11 +58,11 @@ class Campaigns:
                             "plant_hash IS ?", (name, text, plant_hash)).fetchone()
             if row:
                 return row[0]
-            return c.execute(
+            return inserted_id(c.execute(
                 "INSERT INTO campaigns (name, settings, plant_name, plant_hash, "
                 "software_version, software_commit, created_at) VALUES (?, ?, ?, ?, ?, ?, ?)",
                 (name, text, plant_name, plant_hash, version.__version__, stamp,
-                 utc_now())).lastrowid
+                 utc_now())))
 
     def get(self, campaign_id: int) -> dict:
         """One campaign (``settings`` decoded)."""
@@ -174,7 +174,7 @@ class Trials:
                     ids.append(known[p.key])
                     inserted.append(False)
                     continue
-                tid = c.execute(insert_trial, (campaign_id, *p.values, stamp, now)).lastrowid
+                tid = inserted_id(c.execute(insert_trial, (campaign_id, *p.values, stamp, now)))
                 known[p.key] = tid
                 ids.append(tid)
                 inserted.append(True)

@@ -32,9 +32,15 @@ from lim.core.ident.model import LimModel, merge
 from lim.core.plant.info import PlantInfo
 
 
+def _input_map(model: LimModel) -> InputMap:
+    if model.input_map is None:
+        raise BadInput("coupled: every channel model needs its input map (this one has none)")
+    return model.input_map
+
+
 def scheduled_term(model: LimModel, channel: str, by: str, b0: float) -> MapTerm:
     """The product term of ``channel``'s primary input scheduled by ``by``."""
-    terms = [t for t in model.input_map.terms if t.input == channel
+    terms = [t for t in _input_map(model).terms if t.input == channel
              and t.kind in ("deviation", "thrust")]
     if not terms:
         raise BadInput(f"coupled: the model has no deviation term of {channel!r}")
@@ -87,7 +93,7 @@ def coupled_merge(models: Sequence[LimModel], trials: Sequence[ChannelTrial], dt
     by_channel = {m.channel: (m, off) for m, off in zip(
         models, np.cumsum([0] + [m.order for m in models])[:-1], strict=True)}
     A, B, C = base.A, base.B, base.C
-    terms = list(base.input_map.terms)
+    terms = list(_input_map(base).terms)
     blocks = []
     for channel, by in pairs:
         if channel not in by_channel:
@@ -99,12 +105,12 @@ def coupled_merge(models: Sequence[LimModel], trials: Sequence[ChannelTrial], dt
             raise BadInput(f"coupled: channel {channel}'s model lacks the integrator-first "
                            "structure of the structured method")
         term = scheduled_term(m, channel, by, plant.input(by).operating)
-        col = [t.name for t in m.input_map.terms].index(
-            next(t.name for t in m.input_map.terms if t.input == channel
+        col = [t.name for t in _input_map(m).terms].index(
+            next(t.name for t in _input_map(m).terms if t.input == channel
                  and t.kind in ("deviation", "thrust")))
         blocks.append((m, off, ints, rate, col))
         terms.append(term)
-    imap = InputMap(tuple(terms), base.input_map.plant_inputs)
+    imap = InputMap(tuple(terms), _input_map(base).plant_inputs)
     vs, ys = model_data(trials, imap, dt_s, base.ts_s)
     width0 = B.shape[1]
     # what the merge already explains, from rest

@@ -25,6 +25,7 @@ import json
 import os
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.io
@@ -131,7 +132,7 @@ def export_mat(model: LimModel, path: str | os.PathLike) -> Path:
     def cell(values):
         return np.array(list(values), dtype=object).reshape(-1, 1)
 
-    content = dict(_arrays(model))
+    content: dict[str, object] = dict(_arrays(model))
     content.update(InputName=cell(model.input_names), OutputName=cell(model.output_names),
                    InputUnit=cell(model.input_units), OutputUnit=cell(model.output_units),
                    OperatingPoint={k: float(v) for k, v in model.operating_point.items()},
@@ -146,7 +147,7 @@ def export_mat(model: LimModel, path: str | os.PathLike) -> Path:
 def export_npz(model: LimModel, path: str | os.PathLike) -> Path:
     """Write an ``.npz`` with the arrays and a ``meta`` JSON string (:func:`load_npz`)."""
     meta = json.dumps(model_to_dict(model), allow_nan=False)
-    arrays = _arrays(model)
+    arrays: dict[str, Any] = _arrays(model)  # Any: savez reads **kwds as allow_pickle too
     return write_atomic(path, lambda f: np.savez(f, meta=np.array(meta), **arrays))
 
 

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -286,6 +287,7 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
                        "to drive: nothing to identify")
     cols = [j for j in range(p) if excited[j]]
     rest = [rest_flags[i] for i in est_ids]
+    record: dict[str, Any]
     record = {"method": method, "channel": channel, "estimation_ids": list(est_ids),
               "holdout_ids": list(held_ids), "input_map": imap.to_dict(),
               "x0": x0, "x0_estimated_ids": [i for i, r in zip(est_ids, rest, strict=True)

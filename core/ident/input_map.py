@@ -232,6 +232,7 @@ def _term(t: MapTerm, d: np.ndarray, dby: np.ndarray | None) -> np.ndarray:
         return (u * np.abs(u) - t.u0**2) / (2.0 * t.u0)
     if t.kind == "square":
         return d * d / (2.0 * t.u0)
+    assert dby is not None  # a scaled term has its ``by`` input (MapTerm checks it)
     b = t.b0 + dby
     return (b * np.abs(b) - t.b0**2) / t.b0**2 * d
 
@@ -250,6 +251,7 @@ def channel_map(preset: str, input_name: str, u0: float, plant_inputs, unit: str
         raise BadInput(f"input_map: unknown map {preset!r} (expected one of "
                        f"{', '.join(PRESETS)}; 'none' is 'identity')")
     d = "d" + input_name
+    terms: tuple[MapTerm, ...]
     if preset == "identity":
         terms = (MapTerm(d, "deviation", input_name, u0, unit=unit),)
     elif preset == "actuated":

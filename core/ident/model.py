@@ -313,7 +313,7 @@ def _reachable_basis(A: np.ndarray, B: np.ndarray, tol: float) -> np.ndarray:
     n = A.shape[0]
     basis = np.zeros((n, 0))
     step = B
-    scale = max(np.linalg.norm(A, 2), np.linalg.norm(B, 2), 1e-300)
+    scale = max(float(np.linalg.norm(A, 2)), float(np.linalg.norm(B, 2)), 1e-300)
     while basis.shape[1] < n:
         step = step - basis @ (basis.T @ step)
         if step.size == 0:

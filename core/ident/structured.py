@@ -250,6 +250,7 @@ class RateStructure:
         while len(theta) < 2 * self.pairs:
             theta += [0.25, -0.5]
         if self.has_real:
+            assert single is not None  # set above whenever has_real
             theta.append(float(np.clip(single, self.p_min, self.rho)))
         return np.array(theta)
 
@@ -444,6 +445,10 @@ class _Problem:
     are filtered along time from rest before masking, so the residual is the filtered
     simulation error (module docstring, step 4).
     """
+
+    # the last :meth:`solve`'s gains and residual, kept for its next call and the Jacobian
+    _g: np.ndarray
+    _res: np.ndarray
 
     def __init__(self, us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Kinematics,
                  weights: np.ndarray | None = None, drift: bool = False,
@@ -691,7 +696,7 @@ def fit_structured(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Kine
             inits.append(("default", rate.default_start()))
     t_sub = time.perf_counter() - t0
     lo, hi = rate.bounds()
-    best = None
+    best: tuple[float, np.ndarray, str] | None = None
     tried = []
     t1 = time.perf_counter()
     for name, th in inits:
@@ -711,6 +716,7 @@ def fit_structured(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Kine
         if best is None or cost < best[0]:
             best = (cost, sol.x, name)
     t_ref = time.perf_counter() - t1
+    assert best is not None  # inits is never empty (the default start at the least)
     cost, theta, start = best
     gains, _ = prob.solve(rate, theta)
     if moving:  # keep the real inputs' gains; the virtual ones are the trials' x0
@@ -790,6 +796,8 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
             chosen, best = nr, max(score, best)
         else:
             break  # forward selection: this order did not improve by more than the tolerance
+    if chosen is None:
+        raise BadInput("orders: no candidate order to scan")
     t_scan = time.perf_counter() - t0
     final = fit_structured(us, ys, kin, chosen, ts_s, rho, theta0=models[chosen].theta,
                            max_nfev=max_nfev, drift=drift, at_rest=rest,

@@ -118,7 +118,8 @@ def check_trials(us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
         raise BadInput("identification needs at least one trial, got none")
     if len(us) != len(ys):
         raise BadInput(f"got {len(us)} input trials but {len(ys)} output trials")
-    out_u, out_y = [], []
+    out_u: list[np.ndarray] = []
+    out_y: list[np.ndarray] = []
     names = list(range(len(us))) if labels is None else list(labels)
     for i, u, y in zip(names, us, ys, strict=True):
         u = np.array(u, dtype=float)
@@ -231,6 +232,9 @@ def data_r_factor(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], horizon: i
             block = h if acc is None else np.vstack([acc, h])
             acc = sla.qr(block, mode="r", overwrite_a=True, check_finite=False)[0]
             acc = acc[:block.shape[1]]
+    if acc is None:
+        raise BadInput(f"horizon: too little data for horizon {horizon}: no trial has the "
+                       f"{2 * horizon} samples of one Hankel column")
     if factorisation == "qr":
         return acc
     return _cholesky_upper(acc)
@@ -257,7 +261,7 @@ def _blocks(r: np.ndarray, horizon: int, m: int, p: int) -> dict[str, np.ndarray
 
 
 def observability(r: np.ndarray, horizon: int, m: int, p: int, method: str
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Left singular vectors, singular values and the un-weighting of the chosen projection.
 
     Returns
@@ -415,7 +419,7 @@ def solve_b_x0(A: np.ndarray, C: np.ndarray, us: Sequence[np.ndarray], ys: Seque
     free = _free_response(A, C, max(lengths))
     nb = n * m + (p * m if feedthrough else 0)
     r_acc = None
-    cache = {}
+    cache: dict[int, tuple] = {}
     for K, idx in _groups(lengths).items():
         g = free[:K].reshape(K * p, n)
         q, rg = sla.qr(g, mode="economic", check_finite=False)
@@ -431,11 +435,12 @@ def solve_b_x0(A: np.ndarray, C: np.ndarray, us: Sequence[np.ndarray], ys: Seque
                            "unit circle): try a lower order")
         r_acc = sla.qr(stacked, mode="r", check_finite=False)[0][: nb + 1]
         cache[K] = (q, rg, phi, yv, idx)
+    assert r_acc is not None  # us has a trial (us[0] above), so a group
     theta = sla.lstsq(r_acc[:nb, :nb], r_acc[:nb, nb], check_finite=False)[0]
     B = theta[: n * m].reshape(m, n).T
     D = theta[n * m:].reshape(m, p).T if feedthrough else np.zeros((p, m))
     x0 = np.zeros((len(us), n))
-    residual = [None] * len(us)
+    residual: list[np.ndarray] = [np.empty(0)] * len(us)  # each trial's, filled below
     for _K, (q, rg, phi, yv, idx) in cache.items():
         err = yv - phi @ theta  # (t, Kp): output minus forced response
         coef = q.T @ err.T

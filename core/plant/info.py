@@ -303,7 +303,8 @@ class PlantInfo:
 
     def unit_of(self, name: str) -> str:
         """Unit of an input or output by name ("" when unknown)."""
-        for v in (*self.inputs, *self.outputs):
+        named: tuple[InputInfo | OutputInfo, ...] = (*self.inputs, *self.outputs)
+        for v in named:
             if v.name == name:
                 return v.unit
         return ""

@@ -13,6 +13,7 @@ import hashlib
 import json
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Self, cast
 
 import numpy as np
 
@@ -139,7 +140,9 @@ class Plant(ABC):
         inputs = tuple(
             InputInfo(v.name, v.unit, v.description, float(lower[k]), float(upper[k]),
                       float(self.operating_point.inputs[v.name]),
-                      tuple(float(b) for b in self.input_bands[v.name])
+                      # declared a (low, high) pair; PlantInfo.check judges it
+                      cast("tuple[float, float]",
+                           tuple(float(b) for b in self.input_bands[v.name]))
                       if v.name in self.input_bands else None,
                       self.input_rates.get(v.name))
             for k, v in enumerate(self.inputs))
@@ -255,7 +258,7 @@ class Plant(ABC):
             return self
         raise BadInput(f"parameters: plant {self.name!r} has no settable parameters")
 
-    def with_bands(self, bands: dict) -> Plant:
+    def with_bands(self, bands: dict) -> Self:
         """A copy whose designed commands stay in other bands: input name -> ``(low, high)``
         in input units, or ``None`` for no band (the actuator limits).
 

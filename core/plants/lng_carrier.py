@@ -41,7 +41,7 @@ from lim.core.plants.lng_table1 import (
 )
 
 
-def _p(value: float, unit: str, source: str):
+def _p(value: float | None, unit: str, source: str):
     """A parameter field with its unit and source (or 'estimate')."""
     return field(default=value, metadata={"unit": unit, "source": source})
 

@@ -12,6 +12,7 @@ import io
 import math
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
@@ -122,7 +123,7 @@ class TrialFigures:
     report's examples. Call the object with an example of :mod:`lim.core.report.gather`.
     """
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._layouts: dict[tuple[int, int], dict] = {}
 
     def __call__(self, ex: dict) -> bytes:
@@ -174,7 +175,7 @@ class TrialFigures:
         rows = n_inputs + n_outputs
         fig = _figure(10.0, 1.25 * rows + 0.8)
         gs = fig.add_gridspec(rows, 2, width_ratios=(2.3, 1.0), hspace=0.15, wspace=0.22)
-        axes = []
+        axes: list[Axes] = []
         for i in range(rows):
             axes.append(fig.add_subplot(gs[i, 0], sharex=axes[0] if axes else None))
         lines_in = [(ax.plot([], [], color="#444444", lw=0.9)[0],

@@ -85,7 +85,7 @@ def screen_again(results: Sequence[TrialResult], config: CriteriaConfig,
                              dt_s=float(t[1] - t[0]) if t.size > 1 else None)
         for j, i in enumerate(idx):
             verdicts[i] = batch.verdict(j)
-    return verdicts  # type: ignore[return-value]
+    return verdicts  # type: ignore[return-value]  # every slot filled: failed or grouped
 
 
 def rescreen_batches(load: Callable[[Sequence[int]], Sequence[TrialResult]],

@@ -521,4 +521,4 @@ def screen_results(results: list[TrialResult], config: CriteriaConfig | None = N
         batch = screen_batch(dev, channel, config, dt_s=_step(results[idx[0]]))
         for j, i in enumerate(idx):
             verdicts[i] = batch.verdict(j)
-    return verdicts
+    return verdicts  # type: ignore[return-value]  # every slot filled: failed or grouped

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -303,7 +304,9 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
     for i, spec in enumerate(specs):
         groups.setdefault((spec.n_steps, spec.dt_s), []).append(i)
     op = plant.operating_inputs()
-    pose = tuple(float(v) for v in pose0) if pose0 is not None else (0.0, 0.0, 0.0)
+    # (x0, y0, psi0): simulate_commands unpacks it as three values
+    pose = (cast("tuple[float, float, float]", tuple(float(v) for v in pose0))
+            if pose0 is not None else (0.0, 0.0, 0.0))
     for (n_steps, dt_s), members in groups.items():
         chunk = max(1, min(chunk_trials, STEPS_PER_CALL // max(n_steps, 1)))
         for start in range(0, len(members), chunk):
@@ -325,7 +328,7 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
                     t_s=out.t_s, du=designed[j][0] - op, dy=dev, pose0=pose,
                     spec=specs[i], clipped_fraction=designed[j][1], status=out.status[j],
                     reason=out.reason[j], ua=ua)
-    return results  # type: ignore[return-value]
+    return results  # type: ignore[return-value]  # every slot filled: specs are grouped
 
 
 def _trial_forces(plant: Plant, specs: Sequence[TrialSpec], n_steps: int, dt_s: float

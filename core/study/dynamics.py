@@ -198,7 +198,7 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
     unit = info.outputs[out_idx].unit + "/s"
     return DynamicsResult(channel, delay, settling, (step, -step), t, du[:2], deriv,
                           dev[:2, :, out_idx], setup.observed, unit, setup.constrained,
-                          float(limit), float(delay_band), tuple(float(f) for f in finals),
+                          float(limit), float(delay_band), (float(finals[0]), float(finals[1])),
                           bounds)
 
 

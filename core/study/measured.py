@@ -596,7 +596,7 @@ def _check_heading(where, column, cname, label, ts, x, y, psi_deg, dt_s, u0,
     scatter = max(math.degrees(math.sqrt(2.0) * noise_m / max(u0 * w * dt_s, 1e-9)),
                   _course_scatter(chi))
     given = gaps["as given"]
-    reading = min(("in radians", "with the opposite sign"), key=gaps.get)
+    reading = min(("in radians", "with the opposite sign"), key=gaps.__getitem__)
     if given - gaps[reading] > scatter + 3.0 and gaps[reading] < 0.5 * given:
         raise BadInput(f"{where}:{column}: {cname}: the heading agrees with the course over "
                        f"ground {reading} (median difference {gaps[reading]:.3g} deg) far "

@@ -120,7 +120,7 @@ class _Job:
     plant_ref: str | None
     criteria_path: str | None
     specs: tuple[TrialSpec, ...]
-    prepare: Callable[[list, list, str, str], list] | None = None
+    prepare: Callable[[list, list, str, str], list]
 
 
 @lru_cache(maxsize=4)
