@@ -92,10 +92,10 @@ def _family(args, out, config, db) -> dict:
     warnings = [w for _, ref, cfg in runs
                 for w in grid_warnings(load_plant(ref), cfg, args.strict)]
     with Store.open(db) as store, progress_bar("batch") as update:
-        runs = run_family(store, config, plant_ref=args.plant, overwrite=args.force,
-                          require_decisions=args.require_decisions, workers=args.workers,
-                          progress=lambda stage, done, total: update(done, total, stage))
-    doc = {"family": [{"operating_point": point, **_doc(result)} for point, result in runs],
+        results = run_family(store, config, plant_ref=args.plant, overwrite=args.force,
+                             require_decisions=args.require_decisions, workers=args.workers,
+                             progress=lambda stage, done, total: update(done, total, stage))
+    doc = {"family": [{"operating_point": point, **_doc(result)} for point, result in results],
            "warnings": warnings}
 
     def render(d):

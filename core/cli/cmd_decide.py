@@ -87,6 +87,7 @@ def _single(args, out, trial_id: int, verdict: str) -> dict:
         if verdict == "undo":
             event = store.decisions.undo(trial_id, reviewer, args.comment, event_id=args.event,
                                          own=args.event is None)
+            assert event.cancels is not None  # an undo cancels an event
             undone = store.decisions.event(event.cancels)
         else:
             store.decisions.decide(trial_id, verdict, reviewer, args.comment)
@@ -150,6 +151,7 @@ def _bulk(args, out, ids: list[str], verdict: str) -> dict:
                 doc = {"dry_run": True, "verdict": verdict, "count": p.count,
                        "against_screening": p.against_screening, "description": description}
             else:
+                assert reviewer is not None  # set unless a dry run
                 g = store.decisions.decide_group(selection, verdict, reviewer, args.comment,
                                                  description)
                 doc = {"dry_run": False, "verdict": verdict, "count": g.count,

@@ -29,6 +29,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +38,7 @@ from lim.core.base.names import COMBINED
 from lim.core.ident.checks import check_model, headline
 from lim.core.ident.data import ChannelTrial
 from lim.core.ident.identification import holdout_split, identify_channel_model
-from lim.core.ident.model import merge
+from lim.core.ident.model import LimModel, merge
 from lim.core.pipeline.batch import campaign_specs
 from lim.core.pipeline.batch_config import BatchConfig
 from lim.core.plant import Plant
@@ -164,8 +165,9 @@ def _one_run(plant: Plant, calm: Plant, config: BatchConfig, env: str, screening
     if screening:
         criteria = with_overrides(criteria, screening, info, f"environment {env}")
     specs = campaign_specs(config)
+    run: dict[str, Any]
     run = {"environment": env, "block": config.first_seed, "channels": {}, "mimo": {}}
-    models: dict[str, dict[str, object]] = {s: {} for s in SETS}
+    models: dict[str, dict[str, LimModel]] = {s: {} for s in SETS}
     for channel in config.channels:
         trials = _simulated(plant, specs[channel], criteria)
         independent = [t for t, _ in _simulated(plant, _independent(specs[channel],

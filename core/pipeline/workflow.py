@@ -57,7 +57,9 @@ def load_trials(store: WorkflowStore, trial_ids: Sequence[int]) -> TrialSet:
     """
     if not trial_ids:
         raise BadInput("trials: none given")
-    trials, steps, plants = [], {}, {}
+    trials: list[ChannelTrial] = []
+    steps: dict[float, int] = {}
+    plants: dict[str | None, tuple[int, str | None, int]] = {}
     for tid in trial_ids:
         stored = store.trials.get(tid)
         r = stored.result

@@ -90,10 +90,12 @@ import numpy as np
 
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.ports import SweepStore
-from lim.core.base.trial import MAX_SEED, InputDesign, TrialSpec
+from lim.core.base.trial import MAX_SEED, InputDesign, TrialResult, TrialSpec
+from lim.core.base.verdict import Verdict
 from lim.core.ident.checks import WINDOW_S, from_rest_fit, held_steps, kstep_fit, pole_report
 from lim.core.ident.data import ChannelTrial, model_data
 from lim.core.ident.identification import identify_channel_model
+from lim.core.ident.model import LimModel
 from lim.core.plant import Plant
 from lim.core.screening.screen import CriteriaConfig, load_criteria, screen_results
 from lim.core.sim.simulate import simulate_commands, simulate_trials
@@ -339,9 +341,9 @@ def switch_bounds(plant: Plant, channel: str, stds: Sequence[float],
         _check_runs(sim, channel, "switch cycle")
         for i, (j, t) in enumerate(jobs):
             ks = int(round(t / dt_s))
-            over = [_first_over(sim.deviations[2 * i + k, :2 * ks + 1], limits, dt_s)
-                    for k in (0, 1)]
-            over = [o for o in over if o is not None]
+            found = [_first_over(sim.deviations[2 * i + k, :2 * ks + 1], limits, dt_s)
+                     for k in (0, 1)]
+            over = [o for o in found if o is not None]
             lo, hi = brackets[j]
             if over:
                 if t < hi:
@@ -351,13 +353,14 @@ def switch_bounds(plant: Plant, channel: str, stds: Sequence[float],
                 brackets[j] = [t, hi]
     out = []
     for j, s in enumerate(stds):
-        if held[j] is None:
+        held_s = held[j]
+        if held_s is None:
             out.append(SwitchBound(s, None, None, None, None))
             continue
         lo, _ = brackets[j]
         o = worst[j]  # the first limit left just past the bound (or by the held step)
         out.append(SwitchBound(s, _round(lo), info.output_names[o], limits[o],
-                               _round(held[j])))
+                               _round(held_s)))
     return out
 
 
@@ -760,7 +763,7 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
 
     # acceptance: every cell's seeds simulated and screened in chunks (only the verdicts
     # are kept, and the results of the trials a model or the sink needs)
-    results: dict[int, object] = {}
+    results: dict[int, tuple[TrialResult, Verdict, TrialSpec]] = {}
     passed = np.zeros((len(swept), seeds), dtype=bool)
     model_ks: list[list[int]] = []
     for i, cell in enumerate(swept):
@@ -796,11 +799,12 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
         check = [check[i] for i in pick]
     checker = _Checker(check, plant, info, channel, dt_s)
     used = [(i, k) for i, ks in enumerate(model_ks) for k in ks]
+    measured: dict[tuple[int, int], TrialResult | None]
     measured = {(i, k): results[i * seeds + k][0] for i, k in used}  # as identified from
     if env_plant is not None and used:  # the same inputs in the design environment
         again = simulate_trials(env_plant, [results[i * seeds + k][2] for i, k in used])
         measured = {ik: (r if r.ok else None) for ik, r in zip(used, again, strict=True)}
-    models: dict[int, object] = {}
+    models: dict[int, LimModel] = {}
     for i, cell in enumerate(swept):
         cell.trials = seeds
         cell.accepted = int(passed[i].sum())
@@ -814,8 +818,8 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
                          + (f" that ran in {env_name}" if len(ok) < len(model_ks[i]) else "")
                          + ": too few for a model")
         else:
-            trials = [ChannelTrial(k, measured[(i, k)].du, measured[(i, k)].dy,
-                                   measured[(i, k)].ua, True) for k in ok]
+            runs = [(k, measured[(i, k)]) for k in ok]  # every one ran (ok)
+            trials = [ChannelTrial(k, r.du, r.dy, r.ua, True) for k, r in runs if r is not None]
             try:
                 model = identify_channel_model(trials, info, channel, dt_s=dt_s, ts_s=ts_s,
                                                order=int(order), holdout_every=0,
@@ -832,11 +836,12 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
         if progress:
             progress(3 + i, total, f"models {channel}")
     order_key = sorted(swept, key=lambda c: (-c.score, -c.acceptance, c.std, c.period_s))
-    for r, c in enumerate(order_key, start=1):
-        c.rank = r
+    for rank, c in enumerate(order_key, start=1):
+        c.rank = rank
     index = {id(c): i for i, c in enumerate(swept)}
     for c in order_key[:KSTEP_CELLS]:  # the k-step fit, shown but never ranked on
         if index[id(c)] in models:
+            assert c.model is not None  # checked when its model was made
             c.model.update(checker.kstep(models[index[id(c)]]))
     rest = [c for c in cells if not c.admissible]
     return DesignResult(grid, order_key + rest, seeds, int(first_seed), len(check), int(order),
@@ -1070,12 +1075,13 @@ def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
             out.append(PeriodWarning(channel, p, "below_delay", delay,
                                      tuple(b.std for b in bounds), admissible=admissible))
             continue
-        over = [b for b in bounds if b.bound_s is not None and p > b.bound_s + 1e-9]
+        over = [(b, b.bound_s) for b in bounds if b.bound_s is not None
+                and p > b.bound_s + 1e-9]
         if over:
-            tight = min(over, key=lambda b: b.bound_s)
+            tight = min(over, key=lambda o: o[1])[0]
             out.append(PeriodWarning(channel, p, "above_bound", delay,
-                                     tuple(b.std for b in over),
-                                     tuple(b.bound_s for b in over), tight.output,
+                                     tuple(b.std for b, _ in over),
+                                     tuple(s for _, s in over), tight.output,
                                      tight.limit, admissible))
     unbounded = tuple(b.std for b in bounds if b.bound_s is None)
     if unbounded and not out:
