@@ -75,6 +75,7 @@ import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -296,7 +297,7 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
                            f"{', '.join(sorted(known))})")
         if not isinstance(d[section], Mapping):
             raise BadInput(f"{source}: [{section}] must be a table")
-    values: dict[str, object] = {}
+    values: dict[str, Any] = {}  # of the schema's kinds
     for section, keys in schema.items():
         table = d.get(section, {})
         for key in table:
@@ -326,7 +327,8 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
             raise BadInput(f"{source}: key 'wind.{key}' must be a number, got "
                            f"{type(value).__name__} {value!r}")
     try:
-        WindModel(**{k: float(v) for k, v in wind.items()})
+        # arg-type: a float for every field, seed (an int) included to mypy; seed is no wind key
+        WindModel(**{k: float(v) for k, v in wind.items()})  # type: ignore[arg-type]
     except BadInput as exc:
         raise BadInput(f"{source}: {exc}") from None
     mpc = dict(d.get("mpc", {}))
@@ -787,7 +789,8 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     u0 = plant.operating_point.speed_mps
     n_states = len(plant.states)
     state0 = np.asarray(plant.initial_state(), dtype=float)
-    pose0 = tuple(float(np.asarray(a).reshape(-1)[0]) for a in plant.pose(state0[None]))
+    x0, y0, psi0 = (float(np.asarray(a).reshape(-1)[0]) for a in plant.pose(state0[None]))
+    pose0 = (x0, y0, psi0)
     wind = WindModel(**{**scenario.wind, "seed": scenario.seed, "ship_speed_mps": u0,
                         "heading_deg": math.degrees(pose0[2])})
     _check_environment(plant, wind, state0)
@@ -843,6 +846,7 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
         commands[k] = st.command
         plant_cmd[:] = st.command[order]
         if needs_prepare:
+            assert history is not None  # made when needs_prepare
             history[k * n_sub:(k + 1) * n_sub] = plant_cmd
             prepared = plant.prepare_commands(history[None, :(k + 1) * n_sub], dt_s)[0]
             plant_cmd[:] = prepared[k * n_sub:]
@@ -976,7 +980,9 @@ def _input_metrics(mdl: MpcModel, mpc: Mpc, cmd: np.ndarray, excess: np.ndarray,
                   "actuator_upper": float(hi_a[i]),
                   "rate_limit_per_s": float(mpc.rate_per_step[i] / ts)}
         if c.size == 0:
-            out.append(InputMetrics(name, *([float("nan")] * 7), 0, 0, 0, 0.0, **limits))
+            nan = float("nan")
+            out.append(InputMetrics(name, nan, nan, nan, nan, nan, nan, nan, 0, 0, 0, 0.0,
+                                    **limits))
             continue
         prev = np.concatenate([[c0[i]], c[:-1]])
         rate = np.abs(c - prev) / ts

@@ -61,10 +61,12 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
 
 from lim.core.base.errors import BadInput, LimError
 from lim.core.ident.export import model_from_dict
@@ -501,7 +503,7 @@ class MpcSettings:
         info = plant if isinstance(plant, PlantInfo) else plant.info()
         declared = cls.from_dict(info.mpc or {}, where=f"plant {info.name!r}: mpc_defaults",
                                  info=info)
-        filled = {name: dict(getattr(declared, name)) for name in INPUT_KEYED}
+        filled: dict[str, Any] = {name: dict(getattr(declared, name)) for name in INPUT_KEYED}
         bounds = filled["command_bounds"]
         for i in info.inputs:
             if i.name not in bounds:
@@ -558,7 +560,7 @@ class MpcSettings:
             raise BadInput(f"{where}: must be a table, got {type(d).__name__}")
         base = cls() if base is None else base
         kinds = {f.name: f for f in fields(cls)}
-        changes = {}
+        changes: dict[str, Any] = {}
         for key, value in d.items():
             if key not in kinds:
                 raise BadInput(f"{where}: unknown key {key!r} (known: "
@@ -836,7 +838,7 @@ class Mpc:
         map whose slope vanishes in the band, or soft bounds that exclude the operating point.
     """
     def __init__(self, model: MpcModel, settings: MpcSettings,
-                 actuator_limits: tuple[Sequence[float], Sequence[float]] | None = None):
+                 actuator_limits: tuple[ArrayLike, ArrayLike] | None = None):
         import osqp
 
         s = settings
@@ -1000,7 +1002,7 @@ class Mpc:
         self.observer.reset(xi0)
         self.k = 0
 
-    def _secondary_free(self) -> np.ndarray:
+    def _secondary_free(self) -> np.ndarray | float:
         """Predicted outputs (N p,) of the secondary inputs along the plan shifted by one
         sample (its last command held)."""
         if not self.model.secondary:
@@ -1040,14 +1042,14 @@ class Mpc:
         -------
         MpcStep
         """
-        y = np.asarray(y, dtype=float)
-        if y.shape != (self.model.C.shape[0],) or not np.all(np.isfinite(y)):
+        ym = np.asarray(y, dtype=float)
+        if ym.shape != (self.model.C.shape[0],) or not np.all(np.isfinite(ym)):
             raise BadInput(f"mpc step {self.k}: measurement must be {self.model.C.shape[0]} "
-                           f"finite values, got {y!r}")
+                           f"finite values, got {ym!r}")
         r = self.reference_horizon(reference)
         if not self.settings.preview:
             r = np.broadcast_to(r[0], r.shape)
-        xi = self.observer.correct(y)
+        xi = self.observer.correct(ym)
         nz, ns, nsl = self._nz, self._n_soft, self._n_slack
         N, p = self.N, self.model.C.shape[0]
         q = self._q.copy()
