@@ -168,7 +168,7 @@ class MpcModel:
     operating_point: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.A = np.atleast_2d(np.asarray(self.A, dtype=float))
         n = self.A.shape[0]
         if self.A.shape != (n, n):

@@ -889,7 +889,7 @@ class _Checker:
     poles, held steps of the channel's step against the plant at its declared times. (The
     fit with an estimated initial state, never quoted alone, is left out: it costs more than
     the rest together.)"""
-    def __init__(self, trials, plant, info, channel, dt_s):
+    def __init__(self, trials, plant, info, channel, dt_s) -> None:
         self.trials, self.plant, self.channel, self.dt_s = trials, plant, channel, dt_s
         self.setup = info.channel(channel)
         self._data: dict[str, tuple] = {}
