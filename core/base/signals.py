@@ -24,6 +24,7 @@ commands for a plant.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy.signal import max_len_seq
@@ -142,6 +143,7 @@ def prbs(n_samples: int, dt_s: float, amplitude: float, period_s: float,
     return amplitude * (2.0 * seq[idx] - 1.0)
 
 
+GENERATORS: dict[str, Callable[[int, float, float, float, np.random.Generator], np.ndarray]]
 GENERATORS = {"blwn": band_limited_white_noise, "rbs": rbs, "prbs": prbs}
 """Signal kind -> generator ``f(n_samples, dt_s, level, period_s, rng)``."""
 

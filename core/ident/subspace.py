@@ -418,7 +418,7 @@ def solve_b_x0(A: np.ndarray, C: np.ndarray, us: Sequence[np.ndarray], ys: Seque
     lengths = [u.shape[0] for u in us]
     free = _free_response(A, C, max(lengths))
     nb = n * m + (p * m if feedthrough else 0)
-    r_acc = None
+    r_acc: np.ndarray | None = None
     cache: dict[int, tuple] = {}
     for K, idx in _groups(lengths).items():
         g = free[:K].reshape(K * p, n)

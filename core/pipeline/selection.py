@@ -291,8 +291,8 @@ def summarise(runs: list[dict]) -> dict:
             if h.get("worst_step_error_pct") is not None:
                 cell.setdefault("step_error_pct", []).append(h["worst_step_error_pct"])
     for env in out.values():
-        for label in env.values():
-            for s, cell in label.items():
-                label[s] = {k: {"min": min(v), "mean": sum(v) / len(v), "max": max(v),
+        for by_set in env.values():
+            for s, cell in by_set.items():
+                by_set[s] = {k: {"min": min(v), "mean": sum(v) / len(v), "max": max(v),
                                 "blocks": len(v)} for k, v in cell.items()}
     return out
