@@ -162,3 +162,10 @@ def test_identify_with_refinement_runs_the_prediction_error_step():
     plain = subspace.identify(us, ys, horizon=4, order=4)
     refined = subspace.identify(us, ys, horizon=4, order=4, refine=True, max_nfev=30)
     assert refined.refined and not plain.refined and refined.cost <= plain.cost
+
+
+def test_r_factor_of_trials_all_too_short_for_the_horizon_is_bad_input():
+    short = [np.zeros((5, 1))] * 3  # a Hankel column needs 2 horizon = 20 samples
+    for factorisation in ("gram", "qr"):
+        with pytest.raises(BadInput, match="horizon"):
+            subspace.data_r_factor(short, short, 10, factorisation)
