@@ -178,6 +178,7 @@ MARKS: dict[str, dict[str, str]] = {
         "*": "tui slow",
         "test_a_period_below_the_delay_is_warned_about_and_the_sweep_still_runs": "fast",
     },
+    "test_typing_edges.py": {},
     "test_user_text.py": {"test_hostile_reviewer_names_do_not_break_lim_tui": "tui slow"},
 }
 
