@@ -130,7 +130,7 @@ def _stored_by(rows: list[dict]) -> list[dict]:
         first.setdefault(key, r["id"])
         counts[key] += 1
     return [{"software_version": v, "software_commit": c, "trials": counts[(v, c)],
-             "first_trial_id": first[(v, c)]} for v, c in sorted(first, key=first.get)]
+             "first_trial_id": first[(v, c)]} for v, c in sorted(first, key=first.__getitem__)]
 
 
 def _now() -> str:
