@@ -28,6 +28,12 @@ Figures, each the median of ``--repeat`` runs (and the worst):
   given in process CPU time (``*_cpu_ms``: the wall time of an idle machine, about).
 
     python bench/tui_models.py [--json] [--db PATH] [--models 200] [--repeat 5]
+                               [--baseline TREE] [--rounds 2]
+
+``--baseline TREE`` measures another source tree too (a checkout holding core/, data/ and
+tui/), each tree in a process of its own, interleaved round by round with this checkout so
+both see the same machine load (as ``bench/tui.py --baseline``); the figures are printed side
+by side.
 """
 
 from __future__ import annotations
@@ -175,15 +181,82 @@ async def _board_work(db: Path, models: int) -> tuple:
     return first, again
 
 
+LABELS = (("summaries_ms", "store.views.model_summaries"),
+          ("old_list_ms", "models.list + decode + poles + validations (peer)"),
+          ("board_open_ms", "board open: m to painted (first)"),
+          ("board_all_rows_ms", "  ... and every row in the table"),
+          ("board_reopen_ms", "board reopen: h, m to painted"),
+          ("board_work_ms", "board open, action to painted (no polling)"),
+          ("board_work_reopen_ms", "  ... reopen"),
+          ("trials_switch_ms", "peer: h, back to the trials screen"),
+          ("identify_open_ms", "peer: i, identification first open"))
+
+
+def measure(db: Path, repeat: int) -> dict:
+    """Every figure's samples [ms] on ``db``: ``{figure: [value per run]}``."""
+    from lim.data import Store
+
+    with Store.open(db, create=False) as store:
+        n = len(store.views.model_summaries())
+        runs = {"summaries_ms": timed(store.views.model_summaries, repeat),
+                "old_list_ms": timed(lambda: old_list(store), repeat)}
+    opens = [asyncio.run(_board(db, n)) for _ in range(repeat)]
+    works = [asyncio.run(_board_work(db, n)) for _ in range(repeat)]
+    for k, key in enumerate(("board_open", "board_reopen", "trials_switch", "identify_open",
+                             "board_all_rows")):
+        runs[f"{key}_ms"] = [o[k][0] for o in opens]
+        runs[f"{key}_cpu_ms"] = [o[k][1] for o in opens]
+    for k, key in enumerate(("board_work", "board_work_reopen")):
+        runs[f"{key}_ms"] = [w[k][0] for w in works]
+        runs[f"{key}_cpu_ms"] = [w[k][1] for w in works]
+    runs["models"] = n
+    return runs
+
+
+def measure_in_child(db: Path, repeat: int, tree: Path | None) -> dict:
+    """:func:`measure` in a new process on ``tree``'s code (``None``: this checkout)."""
+    import tui as tui_bench  # bench/tui.py: the environment that puts a tree first
+
+    out = subprocess.run([sys.executable, __file__, "--child", "--db", str(db), "--repeat",
+                          str(repeat)], env=tui_bench._env(tree), capture_output=True,
+                         text=True, check=False, timeout=1800)
+    if out.returncode != 0:
+        raise SystemExit(f"child failed on {tree or 'this checkout'}:\n{out.stderr}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def summary(runs: dict, repeat: int) -> dict:
+    def fig(values) -> dict:
+        return {"median": statistics.median(values), "max": max(values)}
+
+    doc = {"models": runs["models"], "repeat": repeat}
+    doc.update({key: fig(values) for key, values in runs.items() if key.endswith("_ms")})
+    return doc
+
+
+def report(doc: dict, label: str = "") -> None:
+    print(f"{label}{doc['models']} models, median (max) of {doc['repeat']} runs")
+    for key, text in LABELS:
+        cpu = doc.get(key.replace("_ms", "_cpu_ms"))
+        print(f"  {text:52s} {doc[key]['median']:8.1f} ms ({doc[key]['max']:.1f})"
+              + (f"  cpu {cpu['median']:7.1f} ms ({cpu['max']:.1f})" if cpu else ""))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON document")
     ap.add_argument("--db", type=Path, help="database to build once and reuse")
     ap.add_argument("--models", type=int, default=200)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--baseline", metavar="TREE", help="another source tree to measure too")
+    ap.add_argument("--rounds", type=int, default=2,
+                    help="with --baseline: rounds of (this, baseline), interleaved")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    from lim.data import Store
 
+    if args.child:
+        print(json.dumps(measure(args.db, args.repeat)))
+        return 0
     tmp = None
     db = args.db
     if db is None:
@@ -191,44 +264,31 @@ def main() -> int:
         db = Path(tmp.name) / "models.db"
     if not db.exists():
         build_db(db, args.models)
-    with Store.open(db, create=False) as store:
-        n = len(store.views.model_summaries())
-        summaries = timed(store.views.model_summaries, args.repeat)
-        old = timed(lambda: old_list(store), args.repeat)
-    opens = [asyncio.run(_board(db, n)) for _ in range(args.repeat)]
-    works = [asyncio.run(_board_work(db, n)) for _ in range(args.repeat)]
-
-    def fig(values) -> dict:
-        return {"median": statistics.median(values), "max": max(values)}
-
-    doc = {"models": n, "repeat": args.repeat, "summaries_ms": fig(summaries),
-           "old_list_ms": fig(old)}
-    for k, key in enumerate(("board_open", "board_reopen", "trials_switch", "identify_open",
-                             "board_all_rows")):
-        doc[f"{key}_ms"] = fig([o[k][0] for o in opens])
-        doc[f"{key}_cpu_ms"] = fig([o[k][1] for o in opens])
-    for k, key in enumerate(("board_work", "board_work_reopen")):
-        doc[f"{key}_ms"] = fig([w[k][0] for w in works])
-        doc[f"{key}_cpu_ms"] = fig([w[k][1] for w in works])
-    doc.update(load_average_1min=os.getloadavg()[0], cpus=os.cpu_count(), target_open_ms=300)
-    if args.json:
-        print(json.dumps(doc))
+    if args.baseline:
+        trees = {"this": None, "baseline": Path(args.baseline)}
+        got: dict = {name: {} for name in trees}
+        for _ in range(max(1, args.rounds)):
+            for name, tree in trees.items():
+                for key, values in measure_in_child(db, args.repeat, tree).items():
+                    if key == "models":
+                        got[name]["models"] = values
+                    else:
+                        got[name].setdefault(key, []).extend(values)
+        repeat = args.repeat * max(1, args.rounds)
+        docs = {name: summary(runs, repeat) for name, runs in got.items()}
     else:
-        print(f"{n} models, median (max) of {args.repeat} runs")
-        for key, label in (("summaries_ms", "store.views.model_summaries"),
-                           ("old_list_ms", "models.list + decode + poles + validations (peer)"),
-                           ("board_open_ms", "board open: m to painted (first)"),
-                           ("board_all_rows_ms", "  ... and every row in the table"),
-                           ("board_reopen_ms", "board reopen: h, m to painted"),
-                           ("board_work_ms", "board open, action to painted (no polling)"),
-                           ("board_work_reopen_ms", "  ... reopen"),
-                           ("trials_switch_ms", "peer: h, back to the trials screen"),
-                           ("identify_open_ms", "peer: i, identification first open")):
-            cpu = doc.get(key.replace("_ms", "_cpu_ms"))
-            print(f"  {label:52s} {doc[key]['median']:8.1f} ms ({doc[key]['max']:.1f})"
-                  + (f"  cpu {cpu['median']:7.1f} ms ({cpu['max']:.1f})" if cpu else ""))
-        print(f"  target: board open <= {doc['target_open_ms']} ms; load average "
-              f"{doc['load_average_1min']:.1f} on {doc['cpus']} CPUs")
+        docs = {"this": summary(measure(db, args.repeat), args.repeat)}
+    load = {"load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count(),
+            "target_open_ms": 300}
+    if args.json:
+        print(json.dumps({**(docs if args.baseline else docs["this"]), **load}))
+    else:
+        for name, doc in docs.items():
+            label = ("" if not args.baseline else
+                     "[this checkout] " if name == "this" else f"[baseline {args.baseline}] ")
+            report(doc, label)
+        print(f"  target: board open <= {load['target_open_ms']} ms; load average "
+              f"{load['load_average_1min']:.1f} on {load['cpus']} CPUs")
     if tmp is not None:
         tmp.cleanup()
     return 0

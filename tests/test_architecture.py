@@ -159,11 +159,8 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
     return None
 
 
-TUI_PENDING = pytest.mark.xfail(
-    strict=True, reason="the TUI's screens still import each other and hide imports in "
-                        "functions; its services module and screen factories end that")
 PACKAGES = [pytest.param("lim.core", id="core"), pytest.param("lim.data", id="data"),
-            pytest.param("lim.tui", id="tui", marks=TUI_PENDING)]
+            pytest.param("lim.tui", id="tui")]
 
 
 @pytest.mark.parametrize("package", PACKAGES)

@@ -136,6 +136,7 @@ def test_the_commands_page_lists_exactly_the_options_of_each_command(command):
 
 
 def test_the_workbench_page_lists_every_key_the_help_lists():
+    from lim.tui.app import LimApp
     from lim.tui.screens.help_screen import help_rows
 
     pretty = {"slash": "/", "left_square_bracket": "[", "right_square_bracket": "]"}
@@ -145,7 +146,7 @@ def test_the_workbench_page_lists_every_key_the_help_lists():
         cells = [c.strip() for c in row.strip().strip("|").split("|")]
         if len(cells) == 3:
             documented.add((cells[0], tuple(re.findall(r"`([^`]+)`", cells[1]))))
-    for section, keys, description, _ in help_rows():
+    for section, keys, description, _ in help_rows(LimApp):
         shown = tuple(pretty.get(k.strip(), k.strip()) for k in keys.split(","))
         assert (section, shown) in documented, f"{section}: {keys} ({description}) missing"
 

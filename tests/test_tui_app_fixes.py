@@ -12,7 +12,6 @@ import pytest
 from textual.binding import Binding
 from textual.screen import Screen
 from textual.widgets import DataTable, Input, ProgressBar, Select
-from textual.widgets._footer import FooterKey
 from tui_testdata import make_db
 
 from lim.tui.app import LimApp
@@ -22,6 +21,7 @@ from lim.tui.screens.identify_screen import IdentifyScreen
 from lim.tui.screens.modals import ConfirmScreen
 from lim.tui.screens.review_screen import ReviewScreen
 from lim.tui.screens.sweep_screen import SweepScreen
+from lim.tui.widgets.lim_footer import LimFooterKey
 
 
 @pytest.fixture
@@ -45,9 +45,9 @@ async def until(pilot, condition, tries=600, step=0.02):
     return condition()
 
 
-def footer_keys(app) -> dict[str, FooterKey]:
+def footer_keys(app) -> dict[str, LimFooterKey]:
     """The footer's keys as shown (key display -> widget)."""
-    return {k.key_display: k for k in app.screen.query(FooterKey)}
+    return {k.key_display: k for k in app.screen.query(LimFooterKey)}
 
 
 async def start_big_sweep(app, pilot, seeds: int) -> SweepScreen:
@@ -275,7 +275,7 @@ def test_enter_on_home_opens_the_trial_under_the_cursor_not_the_last_filter(db):
             await pilot.pause()
             await pilot.press("enter", "down", "down", "enter")  # choose "failed"
             await pilot.pause()
-            assert home.filters["verdict"] == "failed"
+            assert app.session.filters["verdict"] == "failed"
             await pilot.press("down", "enter")
             await pilot.pause()
             assert isinstance(app.screen, ReviewScreen), app.screen
@@ -402,10 +402,10 @@ def test_help_lists_every_binding_of_every_screen_including_new_ones(db, monkeyp
     module.ModelBoardScreen = ModelBoardScreen
     ModelBoardScreen.__module__ = module.__name__
     monkeypatch.setitem(sys.modules, module.__name__, module)
-    rows = help_rows()
+    rows = help_rows(LimApp)
     ids = {r[3] for r in rows}
     assert ("model board", "ctrl+b", "Compare two models", "board.compare") in rows
-    for cls in help_screen.binding_classes():
+    for cls in help_screen.binding_classes(LimApp):
         for b in cls.__dict__["BINDINGS"]:
             assert b.id and b.description, (cls, b)
             assert b.id in ids
@@ -420,7 +420,7 @@ def test_help_lists_every_binding_of_every_screen_including_new_ones(db, monkeyp
             await pilot.press("question_mark")
             await pilot.pause()
             assert isinstance(app.screen, HelpScreen)
-            assert app.screen.query_one(DataTable).row_count == len(help_rows())
+            assert app.screen.query_one(DataTable).row_count == len(help_rows(LimApp))
 
     asyncio.run(run())
 
@@ -562,11 +562,9 @@ def test_a_database_damaged_while_in_use_ends_with_one_line_not_a_traceback(db, 
 
 
 def test_every_mode_looks_the_same_without_textuals_css_reparse_on_first_open(db, monkeypatch):
-    """styled_now skips Textual's full CSS re-parse when a mode is first opened: every
-    widget of every mode gets the same region and styles as with the re-parse."""
-    import types
-
-    import lim.tui.app as app_module
+    """LimApp skips Textual's full CSS re-parse when a mode is first opened: every widget
+    of every mode gets the same region and styles as with the re-parse."""
+    from textual.app import App
 
     def looks_of(app):
         return [(type(w).__name__, w.id, tuple(w.region), str(w.styles.background),
@@ -585,9 +583,35 @@ def test_every_mode_looks_the_same_without_textuals_css_reparse_on_first_open(db
         return seen
 
     skipped = asyncio.run(flow())
-    monkeypatch.setattr(app_module, "active_app", types.SimpleNamespace(
-        get=lambda default=None: None))  # styled_now off: Textual re-parses as it does
+    # Textual's own mode switch: the whole app restyled on each first open
+    monkeypatch.setattr(LimApp, "switch_mode", App.switch_mode)
+    monkeypatch.setattr(LimApp, "refresh_css", App.refresh_css)
     reparsed = asyncio.run(flow())
     for key in skipped:
         assert skipped[key] == reparsed[key], key
         assert len(skipped[key]) > 3, key
+
+
+def test_a_theme_change_restyles_the_screens_of_every_mode(db):
+    """A mode's screens are restyled when shown after a theme change (the others'
+    too, when they are next shown), as Textual restyles them."""
+    async def flow():
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.pause()
+            await pilot.press("s")  # the sweep screen, styled in the first theme
+            await pilot.pause()
+            await pilot.press("h")
+            await pilot.pause()
+            before = str(app.screen.query_one("#trials").styles.background)
+            app.theme = "textual-light" if app.theme != "textual-light" else "nord"
+            await pilot.pause()
+            after = str(app.screen.query_one("#trials").styles.background)
+            await pilot.press("s")
+            await pilot.pause()
+            sweep = app.screen
+            return before, after, {str(w.styles.background) for w in sweep.query("DataTable")}
+
+    before, after, sweep_backgrounds = asyncio.run(flow())
+    assert before != after
+    assert sweep_backgrounds == {after}

@@ -138,7 +138,7 @@ async def _test_home_filters_and_counts(db):
     async with app.run_test(size=(100, 30)) as pilot:
         await pilot.pause()
         home = app.screen
-        assert home.total == 6
+        assert app.session.total == 6
         home.set_filters(verdict="failed")
         await pilot.pause()
         assert home.loaded_ids() == [2, 4, 6]
@@ -146,7 +146,7 @@ async def _test_home_filters_and_counts(db):
         await pilot.pause()
         assert home.loaded_ids() == [5, 6]
         home.set_filters()
-        home.descending = True
+        app.session.descending = True
         home.reload()
         await pilot.pause()
         assert home.loaded_ids()[0] == 6
@@ -169,7 +169,7 @@ async def _test_deciding_the_last_trial_of_a_list_moves_to_the_next_pending(db):
         assert review.trial_id == 6  # the next pending trial of the channel
         for tid in (1, 2, 3, 4):
             app.decide(tid, "reject", "done elsewhere")
-        review.ids = [6]
+        app.session.walk([6])
         await pilot.press("r", *"noisy", "enter")  # nothing pending left: stays, says so
         await pilot.pause()
         assert review.trial_id == 6
@@ -183,7 +183,8 @@ def test_the_mouse_opens_screens_and_trials(db):
 
 async def _test_the_mouse_opens_screens_and_trials(db):
     from textual.widgets import DataTable
-    from textual.widgets._footer import FooterKey
+
+    from lim.tui.widgets.lim_footer import LimFooterKey
 
     app = LimApp(db, reviewer="anna")
     async with app.run_test(size=(100, 30)) as pilot:
@@ -195,7 +196,7 @@ async def _test_the_mouse_opens_screens_and_trials(db):
         assert isinstance(app.screen, ReviewScreen)
         await pilot.press("escape")
         await pilot.pause()
-        sweep_key = next(k for k in app.screen.query(FooterKey) if k.key == "s")
+        sweep_key = next(k for k in app.screen.query(LimFooterKey) if k.key == "s")
         await pilot.click(sweep_key)
         await pilot.pause()
         assert app.screen.__class__.__name__ == "SweepScreen"

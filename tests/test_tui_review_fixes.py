@@ -20,7 +20,7 @@ from lim.core.base.verdict import CriterionResult, Verdict  # noqa: E402
 from lim.data import Store  # noqa: E402
 from lim.tui.app import LimApp  # noqa: E402
 from lim.tui.plotting import nice_ticks, tick_label, track  # noqa: E402
-from lim.tui.review_list import ReviewList, TrialQuery, search_trials  # noqa: E402
+from lim.tui.review_session import ReviewList, TrialQuery, search_trials  # noqa: E402
 from lim.tui.screens.review_screen import ReviewScreen  # noqa: E402
 
 INPUTS = ("n", "delta")  # the built-in ship's inputs (the synthetic trials' plant)
@@ -127,7 +127,7 @@ async def _whole_set(db):
     async with app.run_test(size=(100, 30)) as pilot:
         await pilot.pause()
         home = app.screen
-        assert home.loaded == 200 and home.total == 230
+        assert app.session.loaded == 200 and app.session.total == 230
         table = home.query_one("#trials")
         table.move_cursor(row=196, animate=False)  # trial 197
         await pilot.press("enter")
@@ -147,7 +147,7 @@ async def _whole_set(db):
         await pilot.pause()
         # filtered and sorted: failed trials, descending: the list is that set, all of it
         home.set_filters(verdict="failed")
-        home.descending = True
+        app.session.descending = True
         home.reload()
         await pilot.pause()
         await pilot.press("enter")

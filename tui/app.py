@@ -10,15 +10,31 @@ shared under the store's lock (a second connection in the same process is never 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from rich.markup import escape
-from textual._context import active_app
 from textual.app import App
 from textual.binding import Binding
+from textual.widgets import Input, TextArea
+from textual.worker import WorkerFailed
 
+from lim.core.base.errors import BadInput, LimError
 from lim.core.base.usertext import clean
+from lim.core.plant import load_plant
+from lim.core.plant.stored import plant_info_of
+from lim.data.errors import (
+    CorruptDatabase,
+    DamagedRecord,
+    DatabaseLocked,
+    MissingDatabase,
+    NewerSchema,
+    NotADatabase,
+)
+from lim.data.store import Store
 from lim.tui.commands import LimCommands
+from lim.tui.review_session import ReviewSession
+from lim.tui.screens.error_screen import ErrorScreen
+from lim.tui.screens.modals import ConfirmScreen
+from lim.tui.sweeping import describe_default_campaign
 
 UI_BUSY_TIMEOUT_S = 2.0
 """How long a decision waits for another process's write lock before it is reported as not
@@ -32,8 +48,8 @@ QUIT_WAIT_S = 30.0
 """Quitting waits at most this long for a cancelled sweep's batch in flight (a batch of 64
 600-s trials takes well under a second once the simulator is compiled)."""
 
-if TYPE_CHECKING:
-    from lim.data.store import Store
+FATAL_STORE_ERRORS = (NotADatabase, NewerSchema, MissingDatabase, DamagedRecord, DatabaseLocked)
+"""Store errors no screen can recover from (see :meth:`LimApp._handle_exception`)."""
 
 
 def missing_folder(db_path: str | Path) -> Path | None:
@@ -42,65 +58,45 @@ def missing_folder(db_path: str | Path) -> Path | None:
     return None if folder.is_dir() else folder
 
 
-def styled_now(factory):
-    """A mode's screen factory whose screen counts as styled with the app's current CSS.
+# The screens are imported when first shown: lim-tui starts with the trials screen only.
 
-    Textual gives a new screen a CSS generation of -1, so the first switch to a mode
-    re-parses every stylesheet source and restyles every node of the app, twice (about
-    110 ms of the model board's first open). Nothing in the stylesheet changed: widgets
-    style themselves as they mount, new widget CSS is parsed lazily, and a theme change
-    still bumps the app's generation and refreshes every screen. Tested in
-    tests/test_tui_app_fixes.py (the screens' styles match a refreshed app's).
-    """
-
-    def make():
-        screen = factory()
-        app = active_app.get(None)
-        if app is not None and hasattr(screen, "_css_update_count"):
-            screen._css_update_count = app._css_update_count
-        return screen
-
-    make.__name__ = factory.__name__
-    return make
-
-
-@styled_now
 def _home():
+    # lazy: the trials screen is the first shown; imported with the app's start, not main's
     from lim.tui.screens.home_screen import HomeScreen
 
     return HomeScreen()
 
 
-@styled_now
 def _dynamics():
+    # lazy: the dynamics screen and its plots (textual-plotext), on the first d
     from lim.tui.screens.dynamics_screen import DynamicsScreen
 
     return DynamicsScreen()
 
 
-@styled_now
 def _sweep():
+    # lazy: the sweep screen and lim.core.study (SciPy, the simulator: 1 s), on the first s
     from lim.tui.screens.sweep_screen import SweepScreen
 
     return SweepScreen()
 
 
-@styled_now
 def _identify():
+    # lazy: the identification screen and its plot (textual-plotext), on the first i
     from lim.tui.screens.identify_screen import IdentifyScreen
 
     return IdentifyScreen()
 
 
-@styled_now
 def _models():
+    # lazy: the model board and its comparison and merge dialogs, on the first m
     from lim.tui.screens.model_board_screen import ModelBoardScreen
 
     return ModelBoardScreen()
 
 
-@styled_now
 def _mpc():
+    # lazy: the MPC screen and its plots, on the first k
     from lim.tui.screens.mpc_screen import MpcScreen
 
     return MpcScreen()
@@ -146,6 +142,8 @@ class LimApp(App):
         self.reviewer = reviewer
         self.offer_create = offer_create
         self.store: Store | None = None
+        self.session: ReviewSession | None = None
+        """The trials table's set and the review's walk through it (opened with the store)."""
         self._session_decisions: list[tuple[int, int]] = []
         """(trial id, decide event id) of this session's decisions, for undo."""
         self._plant = None
@@ -155,6 +153,13 @@ class LimApp(App):
         self._trial_plants: dict = {}
         self.dynamics_cache: dict = {}
         """channel -> lim.core.study.dynamics.DynamicsResult, computed once per session."""
+        self._review = None
+        self._quitting = False
+        self._styles_changed = 0
+        """How often the stylesheet changed since the start (a theme change)."""
+        self._styled_modes: dict[str, int] = {}
+        """Mode -> :attr:`_styles_changed` when its screens were last styled."""
+        self._switching: str | None = None
         self.sub_title = f"{clean(self.db_path)}  ·  reviewer {clean(reviewer)}"
 
     # -- start -----------------------------------------------------------------------------
@@ -176,21 +181,16 @@ class LimApp(App):
 
     def open_store(self, create: bool = False) -> bool:
         """Open the store on the main thread; on a bad database show the error screen."""
-        from lim.core.base.errors import LimError
-        from lim.data.errors import CorruptDatabase
-        from lim.data.store import Store
-
         try:
             self.store = Store.open(self.db_path, create=create, busy_timeout_s=UI_BUSY_TIMEOUT_S)
         except LimError as exc:
             damaged = isinstance(exc, CorruptDatabase)
             self.show_error(str(exc), check_path=str(self.db_path) if damaged else None)
             return False
+        self.session = ReviewSession(self.store)
         return True
 
     def _offer_create(self) -> None:
-        from lim.tui.screens.modals import ConfirmScreen
-
         def answered(create: bool | None) -> None:
             if not create:
                 self.exit(return_code=1, message=f"lim-tui: {self.db_path}: no database, "
@@ -198,11 +198,7 @@ class LimApp(App):
                 return
             if self.open_store(create=True):
                 self.switch_mode("home")
-                from lim.tui.screens.campaign_screen import CampaignScreen
-
-                self.push_screen(CampaignScreen())
-
-        from lim.tui.sweeping import describe_default_campaign
+                self.action_default_campaign()
 
         self.push_screen(ConfirmScreen(
             f"{self.db_path} does not exist.\n\nCreate it and run the default campaign: "
@@ -210,9 +206,36 @@ class LimApp(App):
             "review?", yes="Create", no="Quit"), answered)
 
     def show_error(self, message: str, check_path: str | None = None) -> None:
-        from lim.tui.screens.error_screen import ErrorScreen
-
         self.push_screen(ErrorScreen(message, check_path))
+
+    # -- styles: a mode's first open ----------------------------------------------------------
+
+    def switch_mode(self, mode: str):
+        """Switch to ``mode``, restyling its screens only when the stylesheet changed since
+        they were styled.
+
+        Textual restyles the whole app (every stylesheet source parsed again, every node
+        restyled, twice) when a mode's screen is first shown, about 110 ms of the model
+        board's first open, although nothing in the stylesheet changed: a new screen styles
+        its widgets as they mount. A theme change still restyles the screens of every mode
+        (the current ones at once, the others when next shown). Tested in
+        tests/test_tui_app_fixes.py (every mode looks as with Textual's restyle).
+        """
+        styled = self._styled_modes.get(mode, self._styles_changed) == self._styles_changed
+        self._switching = "styled" if styled else "restyle"
+        try:
+            return super().switch_mode(mode)
+        finally:
+            self._switching = None
+            self._styled_modes[mode] = self._styles_changed
+
+    def refresh_css(self, animate: bool = True) -> None:
+        if self._switching == "styled":
+            return  # a screen built, or restyled, since the styles last changed
+        super().refresh_css(animate)
+        if self._switching is None:  # the stylesheet changed: the other modes restyle
+            self._styles_changed += 1
+            self._styled_modes[self.current_mode] = self._styles_changed
 
     # -- quitting --------------------------------------------------------------------------
 
@@ -225,8 +248,6 @@ class LimApp(App):
 
     def text_field_focused(self) -> bool:
         """Whether the focused widget takes typed letters (``q`` does not quit there)."""
-        from textual.widgets import Input, TextArea
-
         return isinstance(self.focused, (Input, TextArea))
 
     def running_sweeps(self) -> list:
@@ -243,8 +264,6 @@ class LimApp(App):
             return
         if self._quitting:
             return
-        from lim.tui.screens.modals import ConfirmScreen
-
         if isinstance(self.screen, ConfirmScreen) and self.screen.id == "confirm-quit":
             return
 
@@ -257,8 +276,6 @@ class LimApp(App):
             "kept (a rerun of the same grid resumes); the batch in flight is dropped.",
             yes="Cancel sweep and quit", no="Keep sweeping", screen_id="confirm-quit"),
             answered)
-
-    _quitting = False
 
     def _cancel_sweeps_and_quit(self) -> None:
         self._quitting = True
@@ -284,33 +301,38 @@ class LimApp(App):
             self.switch_mode(mode)
 
     def action_help(self) -> None:
+        # lazy: the help imports every screen to read its keys; on the first ?
         from lim.tui.screens.help_screen import HelpScreen
 
         if not isinstance(self.screen, HelpScreen):
             self.push_screen(HelpScreen())
 
+    def trials_screen(self):
+        """The trials screen (the trials mode's first screen), once it was shown."""
+        try:
+            return self.get_screen_stack("home")[0]
+        except (KeyError, IndexError):  # the trials mode not opened yet
+            return None
+
     def show_trials(self, **filters) -> None:
         """Go to the trials table with ``filters`` (channel, verdict, decision, std, period_s)."""
         self.action_goto("home")
-        home = self.get_screen_stack("home")[0] if "home" in self._screen_stacks else None
+        home = self.trials_screen()
         if home is not None:
             while len(self.screen_stack) > 1:
                 self.pop_screen()
             home.set_filters(**filters)
 
-    def get_screen_stack(self, mode: str):
-        return self._screen_stacks.get(mode, [])
-
-    def open_review(self, trial_id: int, ids: list[int] | None = None, query=None) -> None:
-        """Push the review of ``trial_id``; n/p walk ``query`` (a
-        :class:`lim.tui.review_list.TrialQuery`: the whole filtered set), else ``ids``."""
+    def open_review(self, trial_id: int, ids: list[int] | None = None) -> None:
+        """Push the review of ``trial_id``; n/p walk ``ids``, else the trials table's whole
+        filtered, sorted set (:class:`lim.tui.review_session.ReviewSession`)."""
+        # lazy: the review screen and its plots (about 45 ms), on the first trial opened
         from lim.tui.screens.review_screen import ReviewScreen
 
         self.action_goto("home")
-        self._review = ReviewScreen(trial_id, ids or [trial_id], query=query)
+        self.session.open(trial_id, ids)
+        self._review = ReviewScreen()
         self.push_screen(self._review)
-
-    _review = None
 
     def last_reviewed_id(self) -> int | None:
         """The trial the review screen showed last, once, when the trials table comes back
@@ -319,28 +341,27 @@ class LimApp(App):
         if review is None or review in self.screen_stack:  # still open
             self._review = review
             return None
-        return getattr(review, "trial_id", None)
+        return self.session.trial_id
 
     def action_next_pending(self) -> None:
         """Review the next trial without a decision (from the start of the database)."""
         if self.store is None:
             return
-        home = self.screen if hasattr(self.screen, "loaded_ids") else None
-        channel = home.filters.get("channel") if home is not None else None
+        on_table = self.screen is self.trials_screen()
+        channel = self.session.filters["channel"] if on_table else None
         next_id = self.store.trials.next_pending(channel=channel)
         if next_id is None:
             where = f" in channel {channel}" if channel else ""
             self.notify(f"no pending trial{where}: every trial has a decision", timeout=3)
             return
-        ids = home.loaded_ids() if home is not None else [next_id]
-        if next_id not in ids:
-            ids = [*ids, next_id]
-        self.open_review(next_id, ids, query=home.review_query() if home is not None else None)
+        # from the table: its whole set is walked (the trial may lie outside its filter)
+        self.open_review(next_id, None if on_table else [next_id])
 
     def action_report(self) -> None:
         """Write the campaign report (asks for the file, and before replacing one)."""
         if self.store is None:
             return
+        # lazy: the report dialog (lim.core.report loads in its worker); on the first R
         from lim.tui.screens.report_screen import ReportScreen, default_report_path
 
         if not isinstance(self.screen, ReportScreen):
@@ -349,6 +370,7 @@ class LimApp(App):
     def action_default_campaign(self) -> None:
         if self.store is None:
             return
+        # lazy: the campaign dialog and the sweep it runs (SciPy, the simulator: about 1 s)
         from lim.tui.screens.campaign_screen import CampaignScreen
 
         self.push_screen(CampaignScreen())
@@ -361,8 +383,6 @@ class LimApp(App):
         Returns whether it was written; a store error (e.g. the database locked by another
         process past the busy timeout) is shown, never raised into the event loop.
         """
-        from lim.core.base.errors import LimError
-
         try:
             event = self.store.decisions.decide(trial_id, verdict, reviewer=self.reviewer,
                                                 comment=comment)
@@ -378,8 +398,6 @@ class LimApp(App):
         A decision someone else made on the trial since (another reviewer, lim-core decide)
         is never cancelled: that session decision is skipped, with a notice.
         """
-        from lim.core.base.errors import BadInput, LimError
-
         while self._session_decisions:
             trial_id, event_id = self._session_decisions.pop()
             try:
@@ -396,8 +414,6 @@ class LimApp(App):
 
     def comment(self, trial_id: int, text: str) -> bool:
         """A comment-only event on ``trial_id``; returns whether it was written."""
-        from lim.core.base.errors import LimError
-
         try:
             self.store.decisions.comment(trial_id, self.reviewer, text)
         except LimError as exc:
@@ -412,8 +428,6 @@ class LimApp(App):
         """The plant this database works on: the one whose trials it holds (loaded by the
         reference stored with it), else the built-in plant. Loaded once."""
         if self._plant is None:
-            from lim.core.plant import load_plant
-
             ref = None
             if self.store is not None:
                 plants = [p for p in self.store.plants.list() if p["trials"] and p["ref"]]
@@ -433,8 +447,6 @@ class LimApp(App):
         """The declaration of a stored trial's plant (names, units, speed, limits)."""
         key = (trial.plant_hash, trial.plant_name)
         if key not in self._trial_plants:
-            from lim.core.plant.stored import plant_info_of
-
             self._trial_plants[key] = plant_info_of(self.store, trial.plant_hash,
                                                     trial.plant_name,
                                                     trial.result.du.shape[1])
@@ -451,21 +463,13 @@ class LimApp(App):
         process, while in use): the store's one line and its exit code (2 for a damaged or
         newer database, 1 for a lock or one damaged record), as ``lim-core`` reports it,
         not a traceback. Every decision was committed as it was made, so nothing is lost.
-        Any other error is Textual's to report (a traceback: a bug)."""
-        from textual.worker import WorkerFailed
+        Any other error is Textual's to report (a traceback: a bug).
 
-        from lim.core.base.errors import BadInput
-        from lim.data.errors import (
-            DamagedRecord,
-            DatabaseLocked,
-            MissingDatabase,
-            NewerSchema,
-            NotADatabase,
-        )
-
+        Textual's one private lim-tui overrides: Textual has no public hook for an error no
+        handler caught, and every screen reads the store (tests/test_tui_structure.py).
+        """
         cause = error.error if isinstance(error, WorkerFailed) else error
-        if not isinstance(cause, (NotADatabase, NewerSchema, MissingDatabase, DamagedRecord,
-                                  DatabaseLocked)):
+        if not isinstance(cause, FATAL_STORE_ERRORS):
             super()._handle_exception(error)
             return
         code = 2 if isinstance(cause, BadInput) else 1

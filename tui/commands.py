@@ -13,9 +13,9 @@ def _home_action(app, action: str) -> None:
     if app.store is None:
         return
     app.action_goto("home")
-    stack = app.get_screen_stack("home")
-    if stack:
-        getattr(stack[0], f"action_{action}")()
+    home = app.trials_screen()
+    if home is not None:
+        getattr(home, f"action_{action}")()
 
 
 class LimCommands(Provider):

@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     folder = os.path.dirname(os.path.abspath(os.path.expanduser(db))) or "."
     if not os.path.isdir(folder):  # nothing could be created there: refuse before asking
         parser.error(f"--db: {db}: the folder {folder} does not exist")
-    from lim.tui.app import LimApp
+    from lim.tui.app import LimApp  # lazy: Textual and the store, once the options parse
 
     app = LimApp(db_path=db, reviewer=reviewer)
     app.run()

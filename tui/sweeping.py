@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from textual.message import Message
 
 from lim.core.base.usertext import clean
+from lim.core.plant import load_plant
 
 
 class SweepProgress(Message):
@@ -36,7 +37,7 @@ class SweepFinished(Message):
 def sweep_worker_body(screen, grids: Sequence, stop: Callable[[], bool]) -> None:
     """Run ``grids`` and post ``screen.Progress`` / ``screen.Finished``; call in a worker."""
     try:
-        app = screen.app
+        app = screen.lim
         summary = run_grids(app.store, grids,
                             lambda d, t: screen.post_message(screen.Progress(d, t)), stop,
                             plant=app.plant, plant_ref=app.plant_ref)
@@ -113,6 +114,8 @@ def describe_default_campaign(plant, seeds: int = DEFAULT_CAMPAIGN_SEEDS) -> str
 def default_grids(plant, seeds: int = DEFAULT_CAMPAIGN_SEEDS):
     """The declared grid of every channel of ``plant`` (a PlantInfo), default durations
     (the paper's Table 1 for the built-in ship, SPEC sections 2-3)."""
+    # the app imports this module to start, and asks for the grids for a new database only
+    # lazy: lim.core.study loads SciPy and the simulator (about 1 s)
     from lim.core.study.sweep import SweepGrid
 
     return [SweepGrid(ch, plant.channels[ch].stds, plant.channels[ch].periods_s, seeds,
@@ -141,7 +144,7 @@ def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
     dict
         ``simulated``, ``skipped``, ``failed``, ``cancelled``, ``elapsed_s``.
     """
-    from lim.core.plant import load_plant
+    # lazy: lim.core.study loads SciPy and the simulator (about 1 s), in the sweep's worker
     from lim.core.study.sweep import run_sweep
 
     plant = plant or load_plant(plant_ref)

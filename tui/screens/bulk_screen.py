@@ -22,11 +22,15 @@ from pathlib import Path
 from rich.markup import escape
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Horizontal, Vertical
-from textual.screen import ModalScreen
+from textual.containers import Horizontal
 from textual.widgets import Button, Input, Label, Static
+from textual.worker import get_current_worker
 
+from lim.core.base.errors import LimError
 from lim.core.base.usertext import clean
+from lim.tui.screens.base import LimModal
+from lim.tui.screens.modals import ConfirmScreen
+from lim.tui.widgets.dialog import Dialog
 
 
 def backup_path(db_path: str | Path, now: datetime | None = None) -> Path:
@@ -42,32 +46,6 @@ def backup_path(db_path: str | Path, now: datetime | None = None) -> Path:
     return path
 
 
-def selection_of(home):
-    """The home screen's current filter as a TrialFilter and a description for people.
-
-    A sweep cell (std, period) is filtered on the screen, not in SQL: its trials are given
-    by id.
-    """
-    from lim.data.trial_filter import MAX_ID, TrialFilter, merge_ranges
-
-    args = home.query_args()
-    where = TrialFilter(channel=args["channel"], passed=args["passed"],
-                        decision=args["decision"], changed=True if "where" in args else None)
-    text = where.in_words()
-    if home.cell_filter:
-        ids = [r["id"] for r in (home._cell_rows() if home._cell_cache is None
-                                 else home._cell_cache)]
-        f = home.filters
-        cell = ", ".join(x for x in (f"std {f['std']:g}" if f["std"] is not None else "",
-                                     f"period {f['period_s']:g} s" if f["period_s"] is not None
-                                     else "") if x)
-        text = ("" if where.is_empty() else text + ", ") + f"cell {cell}"
-        # no trial in the cell: an id that is never stored (callers check the count first)
-        where = where.replace(ids=merge_ranges([(i, i) for i in ids]) if ids
-                              else ((MAX_ID, MAX_ID),))
-    return where, ("all trials" if text == "all trials" else text)
-
-
 # --------------------------------------------------------------------- modals
 
 def _these(count: int, description: str, every: str = "") -> str:
@@ -77,7 +55,7 @@ def _these(count: int, description: str, every: str = "") -> str:
     return f"{every or 'the '}{count} trials ({escape(clean(description))})"
 
 
-class BulkDecisionScreen(ModalScreen[str | None]):
+class BulkDecisionScreen(LimModal[str | None]):
     """Approve or reject every trial of a selection; dismisses with the verdict or None."""
 
     BINDINGS = [
@@ -97,7 +75,7 @@ class BulkDecisionScreen(ModalScreen[str | None]):
                 f"Reject all: {r} of them against the screening (passed it).\n\n"
                 "One decision per trial, recorded together; U undoes the group. A backup of "
                 "the database is written first.")
-        with Vertical(classes="dialog"):
+        with Dialog():
             yield Label(text, classes="question", id="bulk-question")
             with Horizontal(classes="buttons"):
                 yield Button(f"Approve {self.count} (a)", variant="success", id="approve")
@@ -112,7 +90,7 @@ class BulkDecisionScreen(ModalScreen[str | None]):
         self.dismiss(verdict)
 
 
-class RescreenScreen(ModalScreen[object]):
+class RescreenScreen(LimModal[object]):
     """Ask for a criteria file; dismisses with a checked RescreenJob, or None."""
 
     BINDINGS = [Binding("escape", "cancel", "Cancel", id="rescreen.cancel")]
@@ -122,7 +100,7 @@ class RescreenScreen(ModalScreen[object]):
         self.description, self.count = description, count
 
     def compose(self) -> ComposeResult:
-        with Vertical(classes="dialog"):
+        with Dialog():
             yield Label(f"Re-screen {_these(self.count, self.description)} with a criteria "
                         "file (TOML, "
                         "merged onto the plant's criteria). Their verdicts become a new "
@@ -150,16 +128,15 @@ class RescreenScreen(ModalScreen[object]):
 
     def _check(self, text: str) -> None:
         """Load and check the file (fast); a bad one is said here, the dialog stays."""
-        from lim.core.base.errors import LimError
+        # lazy: lim.data.rescreening loads lim.core's screening (about 0.2 s), on the first C
         from lim.data.rescreening import prepare_rescreen
 
-        home = self.app.get_screen_stack("home")[0]
-        where, description = selection_of(home)
+        where, description = self.lim.session.selection()
         path = text.strip()
         try:
             if not path:
                 raise LimError("give the path of a criteria file")
-            job = prepare_rescreen(self.app.store, str(Path(path).expanduser()), where,
+            job = prepare_rescreen(self.lim.store, str(Path(path).expanduser()), where,
                                    f"{path} on {description}", label="selection")
         except LimError as exc:
             self.query_one("#rescreen-error", Static).update(
@@ -175,16 +152,14 @@ class RescreenScreen(ModalScreen[object]):
 
 def start_bulk_decision(home) -> None:
     """B: the modal with the counts, then backup and the group in a worker."""
-    from lim.core.base.errors import LimError
-
-    app = home.app
-    if not home.total:
+    app, lim = home.app, home.lim
+    if not lim.session.total:
         app.notify("no trials in this filter: nothing to decide", severity="warning", timeout=4)
         return
-    where, description = selection_of(home)
+    where, description = lim.session.selection()
     try:
-        approve = app.store.decisions.group_preview(where, "approve")
-        reject = app.store.decisions.group_preview(where, "reject")
+        approve = lim.store.decisions.group_preview(where, "approve")
+        reject = lim.store.decisions.group_preview(where, "reject")
     except LimError as exc:
         app.notify(f"nothing to decide: {escape(clean(exc))}", severity="warning", timeout=5)
         return
@@ -194,33 +169,31 @@ def start_bulk_decision(home) -> None:
         if verdict is None:
             app.notify("bulk decision cancelled: nothing recorded", timeout=3)
             return
-        app.run_worker(lambda: _bulk_worker(app, home, where, description, verdict),
+        app.run_worker(lambda: _bulk_worker(home, where, description, verdict),
                        thread=True, exclusive=True, group="bulk", name="bulk decision")
 
     app.push_screen(BulkDecisionScreen(description, approve.count, against), answered)
 
 
-def _backup_first(app, what: str):
+def _backup_first(home, what: str):
     """The backup written before a bulk change (in a worker thread); ``None`` when it failed,
     said to the analyst ("backup failed, nothing WHAT")."""
-    from lim.core.base.errors import LimError
-
+    app, lim = home.app, home.lim
     try:
-        return app.store.backup(backup_path(app.db_path))
+        return lim.store.backup(backup_path(lim.db_path))
     except LimError as exc:
         app.call_from_thread(app.notify, f"backup failed, nothing {what}: "
                                          f"{escape(clean(exc))}", severity="error", timeout=10)
         return None
 
 
-def _bulk_worker(app, home, where, description: str, verdict: str) -> None:
-    from lim.core.base.errors import LimError
-
-    path = _backup_first(app, "decided")
+def _bulk_worker(home, where, description: str, verdict: str) -> None:
+    app, lim = home.app, home.lim
+    path = _backup_first(home, "decided")
     if path is None:
         return
     try:
-        group = app.store.decisions.decide_group(where, verdict, app.reviewer,
+        group = lim.store.decisions.decide_group(where, verdict, lim.reviewer,
                                                  description=description)
     except LimError as exc:
         app.call_from_thread(app.notify, f"bulk decision not recorded: {escape(clean(exc))} "
@@ -241,21 +214,17 @@ def _finished(home, message: str, severity: str = "information") -> None:
 
 def start_undo_group(home) -> None:
     """U: confirm, then undo the reviewer's last group."""
-    from lim.tui.screens.modals import ConfirmScreen
-
-    app = home.app
-    group = app.store.decisions.last_group(app.reviewer)
+    app, lim = home.app, home.lim
+    group = lim.store.decisions.last_group(lim.reviewer)
     if group is None:
-        app.notify(f"no decision group of {escape(clean(app.reviewer))} to undo", timeout=4)
+        app.notify(f"no decision group of {escape(clean(lim.reviewer))} to undo", timeout=4)
         return
 
     def answered(yes: bool | None) -> None:
-        from lim.core.base.errors import LimError
-
         if not yes:
             return
         try:
-            result = app.store.decisions.undo_group(group.id, app.reviewer)
+            result = lim.store.decisions.undo_group(group.id, lim.reviewer)
         except LimError as exc:
             app.notify(f"group {group.id} not undone: {escape(clean(exc))}",
                        severity="warning", timeout=8)
@@ -273,9 +242,9 @@ def start_undo_group(home) -> None:
 
 def start_rescreen(home) -> None:
     """C: the criteria-file modal, then backup and the re-screening in a worker."""
-    app = home.app
-    where, description = selection_of(home)
-    count = app.store.trials.count(where=where) if home.total else 0
+    app, lim = home.app, home.lim
+    where, description = lim.session.selection()
+    count = lim.store.trials.count(where=where) if lim.session.total else 0
     if not count:
         app.notify("no trials to re-screen in this filter", severity="warning", timeout=4)
         return
@@ -283,20 +252,19 @@ def start_rescreen(home) -> None:
     def answered(job) -> None:
         if job is None:
             return
-        app.run_worker(lambda: _rescreen_worker(app, home, job), thread=True, exclusive=True,
+        app.run_worker(lambda: _rescreen_worker(home, job), thread=True, exclusive=True,
                        group="rescreen", name="re-screening")
 
     app.push_screen(RescreenScreen(description, count), answered)
 
 
-def _rescreen_worker(app, home, job) -> None:
-    from textual.worker import get_current_worker
-
-    from lim.core.base.errors import LimError
+def _rescreen_worker(home, job) -> None:
+    # lazy: lim.data.rescreening loads lim.core's screening (about 0.2 s), in the worker
     from lim.data.rescreening import run_rescreen
 
+    app, lim = home.app, home.lim
     worker = get_current_worker()
-    path = _backup_first(app, "re-screened")
+    path = _backup_first(home, "re-screened")
     if path is None:
         return
     app.call_from_thread(app.notify, f"re-screening {job.count} trials; backup written to "
@@ -307,7 +275,7 @@ def _rescreen_worker(app, home, job) -> None:
                              f"re-screening: {done} of {total} trials")
 
     try:
-        doc = run_rescreen(app.store, job, progress=progress,
+        doc = run_rescreen(lim.store, job, progress=progress,
                            cancelled=lambda: worker.is_cancelled)
     except LimError as exc:
         app.call_from_thread(app.notify, f"re-screening stopped, the previous screening stays "

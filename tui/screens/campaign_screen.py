@@ -8,15 +8,27 @@ from rich.markup import escape
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Vertical
-from textual.screen import ModalScreen
 from textual.widgets import Label, ProgressBar, Static
 
-from lim.tui.sweeping import SweepFinished, SweepProgress
+from lim.tui.screens.base import LimModal
+from lim.tui.sweeping import (
+    DEFAULT_CAMPAIGN_SEEDS,
+    SweepFinished,
+    SweepProgress,
+    default_grids,
+    sweep_worker_body,
+)
+from lim.tui.widgets.dialog import Dialog
 
 
-class CampaignScreen(ModalScreen[dict | None]):
+class CampaignScreen(LimModal[dict | None]):
     """Runs the paper's Table 1 grid on both channels; Escape stops after the current batch."""
+
+    DEFAULT_CSS = """
+    CampaignScreen #campaign-progress {
+        margin-top: 1;
+    }
+    """
 
     BINDINGS = [
         Binding("escape", "cancel", "Stop", id="campaign.cancel"),
@@ -35,16 +47,14 @@ class CampaignScreen(ModalScreen[dict | None]):
         self._stop = threading.Event()
 
     def compose(self) -> ComposeResult:
-        from lim.tui.sweeping import DEFAULT_CAMPAIGN_SEEDS
-
-        with Vertical(classes="dialog"):
+        with Dialog():
             yield Label("Default campaign", classes="question")
             yield Static(self._describe(DEFAULT_CAMPAIGN_SEEDS))
             yield ProgressBar(id="campaign-progress", show_eta=False)
             yield Static("starting…", id="campaign-status", classes="hint")
 
     def _describe(self, seeds: int) -> str:
-        info = self.app.plant_info
+        info = self.lim.plant_info
         cells = "; ".join(
             f"channel {ch}: std {'/'.join(f'{v:g}' for v in info.channels[ch].stds)} "
             f"{info.input(ch).unit} x period "
@@ -55,18 +65,14 @@ class CampaignScreen(ModalScreen[dict | None]):
                 "your review.")
 
     def on_mount(self) -> None:
-        from lim.tui.sweeping import default_grids
-
         # the count from the start: no animated bar of unknown length
-        total = sum(len(g.specs()) for g in default_grids(self.app.plant_info))
+        total = sum(len(g.specs()) for g in default_grids(self.lim.plant_info))
         self.query_one(ProgressBar).update(total=total, progress=0)
         self.run_campaign()
 
     @work(thread=True, exclusive=True, group="campaign")
     def run_campaign(self) -> None:
-        from lim.tui.sweeping import default_grids, sweep_worker_body
-
-        sweep_worker_body(self, default_grids(self.app.plant_info), self._stop.is_set)
+        sweep_worker_body(self, default_grids(self.lim.plant_info), self._stop.is_set)
 
     def on_campaign_screen_progress(self, msg: Progress) -> None:
         self.query_one(ProgressBar).update(total=msg.total, progress=msg.done)

@@ -5,7 +5,7 @@ plant's scheduled inputs (:func:`lim.core.pipeline.workflow.merge_models` with t
 trials of :func:`lim.core.pipeline.workflow.refinement_trials`: every other approved combined
 trial of the plant, the rest check it), stored, then validated
 (:func:`lim.core.pipeline.workflow.validate_model`, which leaves the trials it was fitted on out
-of its combined checks). It runs in a thread
+of its combined checks): :func:`lim.tui.services.coupled_merge_and_validate`. It runs in a thread
 worker with its progress in this dialog; Escape cancels it until the model is stored
 (nothing is stored then); the validation of a stored model runs to its end.
 """
@@ -18,44 +18,16 @@ from rich.markup import escape
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Vertical
 from textual.message import Message
-from textual.screen import ModalScreen
 from textual.widgets import Label, ProgressBar
 
 from lim.core.base.usertext import clean
+from lim.tui.screens.base import LimModal
+from lim.tui.services import MergeCancelled, coupled_merge_and_validate, merge_parts
+from lim.tui.widgets.dialog import Dialog
 
 
-class MergeCancelled(Exception):
-    """Raised by the progress callback to stop a refinement the user cancelled."""
-
-
-def coupled_merge_and_validate(store, ids: dict, progress=None, stored=None) -> dict:
-    """The coupled merge of the channel models ``ids`` ({channel: model id}), stored and
-    validated. ``progress(stage, done, total)`` may raise to stop it before the model is
-    stored; ``stored(model_id)`` is called once it is. Returns the board's ``Merged``
-    fields (``model_id`` and ``text``, or ``error``), or ``{"cancelled": True}``."""
-    from lim.core.pipeline.workflow import merge_models, refinement_trials
-    from lim.tui.screens.model_board_screen import validated
-
-    try:
-        first = store.models.get(next(iter(ids.values())))
-        trials = refinement_trials(store, (first["provenance"] or {}).get("plant_hash"))
-        model_id, model = merge_models(store, ids, coupled_trial_ids=trials,
-                                       progress=progress)
-        if stored:
-            stored(model_id)
-    except MergeCancelled:
-        return {"cancelled": True}
-    except Exception as exc:  # reported on screen, never a traceback
-        return {"error": clean(exc)}
-    parts = " + ".join(f"#{i} ({clean(ch)})" for ch, i in ids.items())
-    return validated(store, model_id, model, f"merged coupled from {parts}",
-                     refined=f", refined on {len(trials)} combined trials", kind="coupled, ",
-                     combined="other combined")
-
-
-class CoupledMergeScreen(ModalScreen[dict]):
+class CoupledMergeScreen(LimModal[dict]):
     """Run the coupled merge of ``ids`` with its progress; dismisses with the result
     (:func:`coupled_merge_and_validate`'s dict)."""
 
@@ -83,9 +55,8 @@ class CoupledMergeScreen(ModalScreen[dict]):
         cancelled: it always ends with its result, so the dialog always closes.)"""
 
     def compose(self) -> ComposeResult:
-        parts = " + ".join(f"#{i} ({clean(ch)})" for ch, i in self.ids.items())
-        with Vertical(classes="dialog"):
-            yield Label(f"Coupled merge of {escape(parts)}", classes="question")
+        with Dialog():
+            yield Label(f"Coupled merge of {escape(merge_parts(self.ids))}", classes="question")
             yield Label("choosing the combined trials…", id="coupled-stage")
             yield ProgressBar(total=1, id="coupled-progress", show_eta=False)
             yield Label("Esc cancels (nothing is stored)", id="coupled-hint")
@@ -105,7 +76,7 @@ class CoupledMergeScreen(ModalScreen[dict]):
             self.post_message(self.Progress(f"model #{model_id} stored; validating it on "
                                             "held-out and combined trials…", 0, 1))
 
-        self.post_message(self.Done(coupled_merge_and_validate(self.app.store, self.ids,
+        self.post_message(self.Done(coupled_merge_and_validate(self.lim.store, self.ids,
                                                                progress, stored)))
 
     def on_coupled_merge_screen_progress(self, msg: Progress) -> None:

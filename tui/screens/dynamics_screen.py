@@ -1,8 +1,9 @@
 """Dynamics: per channel, the step responses and the derivative the paper observes, the
 delay and settling estimates, and the admissible change-period bounds per std.
 
-The analysis simulates a few step runs (lim.core.study.dynamics.analyse_dynamics) in a thread
-worker; results are kept by the App for the session.
+The analysis simulates a few step runs (lim.core.study.dynamics.analyse_dynamics, through
+:func:`lim.tui.services.analyse_dynamics`) in a thread worker; results are kept by the App
+for the session.
 """
 
 from __future__ import annotations
@@ -12,16 +13,48 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
 from textual.message import Message
-from textual.screen import Screen
 from textual.widgets import DataTable, Header, Label, Select, Static
 from textual_plotext import PlotextPlot
 
 from lim.tui.plotting import downsample
+from lim.tui.screens.base import LimScreen
+from lim.tui.services import analyse_dynamics
 from lim.tui.widgets.lim_footer import LimFooter
 
 
-class DynamicsScreen(Screen):
+class DynamicsScreen(LimScreen):
     """Step analysis of channel n or delta."""
+
+    DEFAULT_CSS = """
+    DynamicsScreen #dyn-body {
+        height: 1fr;
+    }
+
+    DynamicsScreen #dyn-plots {
+        height: 1fr;
+        grid-size: 2 1;
+        grid-gutter: 0 1;
+    }
+
+    DynamicsScreen #dyn-summary {
+        height: 1;
+        margin: 1 0 0 0;
+        padding: 0 1;
+    }
+
+    DynamicsScreen #dyn-summary Select {
+        width: 12;
+    }
+
+    DynamicsScreen #dyn-estimates {
+        width: 1fr;
+    }
+
+    DynamicsScreen #dyn-bounds {
+        height: auto;
+        max-height: 8;
+    }
+    """
 
     BINDINGS = [
         Binding("ctrl+r", "analyse(True)", "Re-run", id="dynamics.rerun"),
@@ -37,7 +70,7 @@ class DynamicsScreen(Screen):
         yield Header()
         with Horizontal(id="dyn-summary"):
             yield Label("channel ")
-            channels = self.app.plant_info.channel_names
+            channels = self.lim.plant_info.channel_names
             yield Select([(c, c) for c in channels], value=channels[0], allow_blank=False,
                          id="dyn-channel", compact=True)
             yield Static("", id="dyn-estimates")
@@ -64,11 +97,11 @@ class DynamicsScreen(Screen):
 
     def action_toggle_channel(self) -> None:
         select = self.query_one("#dyn-channel", Select)
-        channels = self.app.plant_info.channel_names
+        channels = self.lim.plant_info.channel_names
         select.value = channels[(channels.index(select.value) + 1) % len(channels)]
 
     def action_analyse(self, rerun: bool = False) -> None:
-        cache = self.app.dynamics_cache
+        cache = self.lim.dynamics_cache
         if not rerun and self.channel in cache:
             self.show(cache[self.channel])
             return
@@ -79,9 +112,7 @@ class DynamicsScreen(Screen):
     @work(thread=True, exclusive=True, group="dynamics")
     def analyse(self, channel: str) -> None:
         try:
-            from lim.core.study.dynamics import analyse_dynamics
-
-            result = analyse_dynamics(self.app.plant, channel)
+            result = analyse_dynamics(self.lim.plant, channel)
         except Exception as exc:  # shown on screen, never a traceback
             self.post_message(self.Done(channel, None, f"{type(exc).__name__}: {exc}"))
             return
@@ -91,13 +122,13 @@ class DynamicsScreen(Screen):
         if msg.error:
             self.query_one("#dyn-estimates", Static).update(f"  [red]{msg.error}[/]")
             return
-        self.app.dynamics_cache[msg.channel] = msg.result
+        self.lim.dynamics_cache[msg.channel] = msg.result
         if msg.channel == self.channel:
             self.show(msg.result)
 
     def show(self, res) -> None:
         """Draw a :class:`lim.core.study.dynamics.DynamicsResult`."""
-        info = self.app.plant_info
+        info = self.lim.plant_info
         in_unit = info.unit_of(res.channel) or "-"
         out_unit = info.unit_of(res.observed)
         self.query_one("#dyn-estimates", Static).update(

@@ -9,16 +9,23 @@ from __future__ import annotations
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Vertical
 from textual.message import Message
-from textual.screen import Screen
 from textual.widgets import Footer, Header, Static
 
 from lim.core.base.usertext import clean
+from lim.data.check import check_database
+from lim.tui.screens.base import LimScreen
+from lim.tui.widgets.dialog import Dialog
 
 
-class ErrorScreen(Screen):
+class ErrorScreen(LimScreen):
     """A database lim cannot open (corrupt, newer schema, not SQLite): say why, no traceback."""
+
+    DEFAULT_CSS = """
+    ErrorScreen #error-message {
+        color: $error;
+    }
+    """
 
     BINDINGS = [
         Binding("q,escape", "app.quit", "Quit", id="error.quit"),
@@ -37,7 +44,7 @@ class ErrorScreen(Screen):
 
     def compose(self) -> ComposeResult:
         yield Header()
-        with Vertical(classes="dialog error"):
+        with Dialog(classes="error"):
             yield Static("lim-tui cannot open this database", classes="question")
             yield Static(clean(self.message), id="error-message", markup=False)
             hint = ("Nothing was changed. Point --db at another file, or move this one "
@@ -60,8 +67,6 @@ class ErrorScreen(Screen):
 
     @work(thread=True, exclusive=True, group="check")
     def run_check(self, path: str) -> None:
-        from lim.data.check import check_database
-
         try:
             report = check_database(path, full=True)
             lines = (["the check found nothing wrong"] if report.ok else report.findings())

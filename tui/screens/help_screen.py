@@ -1,9 +1,11 @@
 """Help: every key of every screen, read from the bindings themselves (never out of date).
 
-The table is generated: every module of :mod:`lim.tui.screens` and :mod:`lim.tui.widgets`
-is imported and every screen or widget class of lim.tui that declares ``BINDINGS`` gets a
-section, so a screen added later (with ids and descriptions on its bindings, as the project
-requires) appears here without an edit. A class may name its section with ``HELP_SECTION``.
+The table is generated: the app's own keys first (the help reads them from the app it runs
+in, never importing the app's module), then every module of :mod:`lim.tui.screens` and
+:mod:`lim.tui.widgets` is imported and every screen or widget class of lim.tui that declares
+``BINDINGS`` gets a section, so a screen added later (with ids and descriptions on its
+bindings, as the project requires) appears here without an edit. A class may name its
+section with ``HELP_SECTION``.
 """
 
 from __future__ import annotations
@@ -15,10 +17,11 @@ import sys
 
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Vertical
 from textual.dom import DOMNode
-from textual.screen import ModalScreen
 from textual.widgets import DataTable, Static
+
+from lim.tui.screens.base import LimModal
+from lim.tui.widgets.dialog import Dialog
 
 WORKFLOW = (
     "The method, screen by screen: [b]d[/] dynamics (delay, settling, admissible change "
@@ -73,15 +76,14 @@ def _subclasses(cls: type) -> list[type]:
     return out
 
 
-def binding_classes() -> list[type]:
-    """The app and every screen or widget class of lim.tui declaring its own BINDINGS."""
-    from lim.tui.app import LimApp
-
+def binding_classes(app_class: type) -> list[type]:
+    """``app_class`` (lim's App) and every screen or widget class of lim.tui declaring its
+    own BINDINGS."""
     _import_all()
     classes = [c for c in dict.fromkeys(_subclasses(DOMNode))
                if c.__module__.startswith("lim.tui.") and c.__dict__.get("BINDINGS")
-               and c is not LimApp and _importable(c)]
-    return [LimApp, *classes]
+               and c is not app_class and _importable(c)]
+    return [app_class, *classes]
 
 
 def _importable(cls: type) -> bool:
@@ -90,10 +92,11 @@ def _importable(cls: type) -> bool:
     return not cls.__name__.startswith("_") and getattr(module, cls.__name__, None) is cls
 
 
-def help_rows() -> list[tuple[str, str, str, str]]:
-    """(section, keys, what it does, binding id) for every binding, in workflow order."""
+def help_rows(app_class: type) -> list[tuple[str, str, str, str]]:
+    """(section, keys, what it does, binding id) for every binding of ``app_class`` (lim's
+    App) and its screens, in workflow order."""
     rows: dict[str, list[tuple[str, str, str, str]]] = {}
-    for cls in binding_classes():
+    for cls in binding_classes(app_class):
         section = section_name(cls)
         for b in cls.__dict__["BINDINGS"]:
             if isinstance(b, Binding):
@@ -109,14 +112,25 @@ def _key_text(key: str) -> str:
     return ", ".join(k.strip().replace("question_mark", "?") for k in key.split(","))
 
 
-class HelpScreen(ModalScreen[None]):
+class HelpScreen(LimModal[None]):
     """A table of keys: where, key, what, binding id (for keymaps)."""
+
+    DEFAULT_CSS = """
+    HelpScreen Dialog {
+        width: 96;
+        height: 90%;
+    }
+
+    HelpScreen #help-keys {
+        height: 1fr;
+    }
+    """
 
     BINDINGS = [Binding("escape,q,question_mark,f1", "dismiss", "Close", id="help.close")]
 
     def compose(self) -> ComposeResult:
         # the table scrolls, the title and the workflow stay in view
-        with Vertical(classes="dialog help"):
+        with Dialog():
             yield Static("lim-tui keys", classes="question")
             yield Static(WORKFLOW, classes="hint")
             yield DataTable(id="help-keys", cursor_type="row", zebra_stripes=True)
@@ -124,6 +138,6 @@ class HelpScreen(ModalScreen[None]):
     def on_mount(self) -> None:
         table = self.query_one(DataTable)
         table.add_columns("screen", "key", "does", "id")
-        for row in help_rows():
+        for row in help_rows(type(self.app)):
             table.add_row(*row)
         table.focus()

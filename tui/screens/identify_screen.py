@@ -2,7 +2,8 @@
 to choose the order, the fit per output; then merge, validate and export the MIMO LIM.
 
 Identification reads the approved trials and runs the subspace method in a thread worker
-(its own store connection); each model is saved in the store as soon as it is identified.
+(:mod:`lim.tui.services`, on the app's store); each model is saved in the store as soon as
+it is identified.
 """
 
 from __future__ import annotations
@@ -17,11 +18,16 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal
 from textual.message import Message
-from textual.screen import Screen
 from textual.widgets import Button, DataTable, Header, Input, Label, Select, Static
 from textual_plotext import PlotextPlot
 
+from lim.core.base.errors import BadInput
+from lim.core.base.output_file import check_output
 from lim.core.base.usertext import clean
+from lim.tui.screens.base import LimScreen
+from lim.tui.screens.modals import ConfirmScreen
+from lim.tui.services import export_model as write_model
+from lim.tui.services import identify_channel, merge_with_fits
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.wording import field_message
 
@@ -39,8 +45,46 @@ def fit_text(value) -> Text:
     return Text(f"{value:.1f}", style=style)
 
 
-class IdentifyScreen(Screen):
+class IdentifyScreen(LimScreen):
     """Identify each channel, choose the order, merge, validate, export."""
+
+    DEFAULT_CSS = """
+    IdentifyScreen #ident-controls {
+        height: 1;
+        margin: 1 0;
+    }
+
+    IdentifyScreen #ident-controls Label {
+        padding: 0 1 0 1;
+    }
+
+    IdentifyScreen #ident-order {
+        width: 10;
+    }
+
+    IdentifyScreen #ident-path {
+        width: 1fr;
+    }
+
+    IdentifyScreen #ident-body {
+        height: 1fr;
+    }
+
+    IdentifyScreen #sv-plot {
+        width: 35%;
+    }
+
+    IdentifyScreen #fit-table {
+        width: 65%;
+    }
+
+    IdentifyScreen #ident-status {
+        height: auto;
+        max-height: 3;
+        padding: 0 1;
+        color: $text-muted;
+    }
+    """
 
     BINDINGS = [
         Binding("ctrl+r", "identify", "Identify", id="identify.run"),
@@ -71,7 +115,7 @@ class IdentifyScreen(Screen):
         yield Header()
         with Horizontal(id="ident-controls"):
             yield Label("channel")
-            channels = self.app.plant_info.channel_names
+            channels = self.lim.plant_info.channel_names
             yield Select([(c, c) for c in channels], value=channels[0], allow_blank=False,
                          id="ident-channel", compact=True)
             yield Label("order")
@@ -91,7 +135,7 @@ class IdentifyScreen(Screen):
         table = self.query_one("#fit-table", DataTable)
         table.add_column("model", key="model")
         table.add_column("order", key="order")
-        for name in self.app.plant_info.output_names:
+        for name in self.lim.plant_info.output_names:
             table.add_column(f"{name} [%]", key=name)
         table.add_column("on", key="on")
         self.models: dict[str, object] = {}
@@ -108,13 +152,13 @@ class IdentifyScreen(Screen):
         return self.query_one("#ident-channel", Select).value
 
     def _status(self, extra: str = "") -> None:
-        store = self.app.store
+        store = self.lim.store
         if store is None:
             return
         self._last_extra = extra
         counts = store.trials.count_by_channel()
         parts = [f"{ch}: {counts.get(ch, {}).get('approved', 0)} approved"
-                 for ch in self.app.plant_info.channel_names]
+                 for ch in self.lim.plant_info.channel_names]
         self.query_one("#ident-status", Static).update(
             " · ".join(parts) + " · ctrl+r identifies the channel (order: blank = the batch "
             "default, auto = from the singular values)"
@@ -149,14 +193,7 @@ class IdentifyScreen(Screen):
     @work(thread=True, exclusive=True, group="identify")
     def identify(self, channel: str, order: int | str | None) -> None:
         try:
-            from lim.core.pipeline.batch_config import default_config
-            from lim.core.pipeline.workflow import identify_channel
-
-            # the batch's defaults for this plant
-            options = default_config(self.app.plant_info).identification.for_channel(channel)
-            if order is not None:
-                options["order"] = None if order == "auto" else order
-            ident = identify_channel(self.app.store, channel, **options)
+            ident = identify_channel(self.lim.store, self.lim.plant_info, channel, order)
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Identified(channel, error=field_message(clean(exc))))
             return
@@ -210,7 +247,7 @@ class IdentifyScreen(Screen):
     def _fill_fits(self) -> None:
         table = self.query_one("#fit-table", DataTable)
         table.clear()
-        outputs = self.app.plant_info.output_names
+        outputs = self.lim.plant_info.output_names
         for channel, m in self.models.items():
             fit = m.checks["from_rest"]["pooled"]
             table.add_row(f"{channel} (#{self.model_ids[channel]})", str(m.order),
@@ -230,6 +267,7 @@ class IdentifyScreen(Screen):
         if model_id is None:
             self.notify("identify a channel first (ctrl+r)", severity="warning")
             return
+        # lazy: the plots screen and its tabs, on the first p (identification opens without)
         from lim.tui.screens.model_plots_screen import ModelPlotsScreen
 
         self.app.push_screen(ModelPlotsScreen(model_id))
@@ -238,7 +276,7 @@ class IdentifyScreen(Screen):
 
     @on(Button.Pressed, "#ident-merge")
     def action_merge(self) -> None:
-        missing = [ch for ch in self.app.plant_info.channel_names if ch not in self.models]
+        missing = [ch for ch in self.lim.plant_info.channel_names if ch not in self.models]
         if missing:
             self.notify(f"identify channel {' and '.join(missing)} first", severity="warning")
             return
@@ -248,20 +286,11 @@ class IdentifyScreen(Screen):
     @work(thread=True, exclusive=True, group="identify")
     def merge_and_validate(self, simos: dict, model_ids: dict) -> None:
         try:
-            from lim.core.pipeline.workflow import merge_models, validate_model
-
-            store = self.app.store
             # the models shown on this screen, not whatever another process stored last
-            model_id, model = merge_models(store, model_ids)
-            report = validate_model(store, model_id)
+            model_id, model, fits = merge_with_fits(self.lim.store, model_ids)
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Merged(error=field_message(clean(exc))))
             return
-        fits = [(f"held-out {ch} trials", checks["trials"], checks["from_rest"]["pooled"])
-                for ch, checks in report.holdout.items()]
-        if report.combined is not None:
-            fits.append((f"trials varying every input ({report.combined_selection})",
-                         len(report.combined_ids), report.combined["from_rest"]["pooled"]))
         self.post_message(self.Merged(model, model_id, fits))
 
     def on_identify_screen_merged(self, msg: Merged) -> None:
@@ -286,13 +315,9 @@ class IdentifyScreen(Screen):
         if not Path(path).expanduser().is_file():
             self.export_model(self.mimo_id, path)
             return
-        from lim.core.base.errors import BadInput
-        from lim.core.base.output_file import check_output
-        from lim.tui.screens.modals import ConfirmScreen
-
         try:  # never offer to replace what may not be replaced (the database, its WAL)
             check_output(Path(path).expanduser(), overwrite=True,
-                         protected=[self.app.store.path])
+                         protected=[self.lim.store.path])
         except BadInput as exc:
             self._status(f"[red]not exported: {escape(field_message(clean(exc)))}[/]")
             return
@@ -312,13 +337,9 @@ class IdentifyScreen(Screen):
     @work(thread=True, exclusive=True, group="export")
     def export_model(self, model_id: int, path: str, overwrite: bool = False) -> None:
         try:
-            from lim.core.pipeline.workflow import export_model
-
-            # the stored model, as lim-core export writes it (its validations with it, a
-            # growing mode marked in the file), and the export recorded in the store
-            written = export_model(self.app.store, model_id, str(Path(path).expanduser()),
-                                   overwrite=overwrite, allow_unstable=True,
-                                   who=self.app.reviewer, via="lim-tui")
+            # the stored model, as lim-core export writes it, and the export recorded
+            written = write_model(self.lim.store, model_id, path, overwrite,
+                                  self.lim.reviewer)
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Exported(error=field_message(clean(exc))))
             return

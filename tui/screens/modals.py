@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Horizontal, Vertical
-from textual.screen import ModalScreen
+from textual.containers import Horizontal
 from textual.widgets import Button, Input, Label
 
+from lim.tui.screens.base import LimModal
+from lim.tui.widgets.dialog import Dialog
 
-class ConfirmScreen(ModalScreen[bool]):
+
+class ConfirmScreen(LimModal[bool]):
     """Ask a yes/no question; dismisses with ``True`` for yes."""
 
     BINDINGS = [
@@ -24,7 +26,7 @@ class ConfirmScreen(ModalScreen[bool]):
         self.yes, self.no = yes, no
 
     def compose(self) -> ComposeResult:
-        with Vertical(classes="dialog"):
+        with Dialog():
             yield Label(self.question, classes="question")
             with Horizontal(classes="buttons"):
                 yield Button(f"{self.yes} (y)", variant="primary", id="yes")
@@ -38,7 +40,7 @@ class ConfirmScreen(ModalScreen[bool]):
         self.dismiss(value)
 
 
-class CommentScreen(ModalScreen[str | None]):
+class CommentScreen(LimModal[str | None]):
     """Ask for a free-text comment; dismisses with the text ('' allowed) or ``None``."""
 
     BINDINGS = [Binding("escape", "cancel", "Cancel", id="comment.cancel")]
@@ -49,7 +51,7 @@ class CommentScreen(ModalScreen[str | None]):
         self.placeholder = placeholder
 
     def compose(self) -> ComposeResult:
-        with Vertical(classes="dialog"):
+        with Dialog():
             yield Label(self.title_text, classes="question")
             yield Input(placeholder=self.placeholder, id="comment-input")
             with Horizontal(classes="buttons"):

@@ -8,12 +8,12 @@ Space marks a model; ``c`` compares the two marked; ``g`` merges the marked chan
 (the identification screen's path: :func:`lim.core.pipeline.workflow.merge_models`, then
 :func:`~lim.core.pipeline.workflow.validate_model`), ``G`` merges them coupled (refined on combined
 trials, as ``lim-core merge --coupled``: :mod:`lim.tui.screens.coupled_merge_screen`); Enter
-shows the model against a trial; ``p`` its step response, Bode magnitude and poles.
+shows the model against a trial; ``p`` its step response, Bode magnitude and poles. The work
+runs in thread workers (:mod:`lim.tui.services`).
 """
 
 from __future__ import annotations
 
-import threading
 from concurrent.futures import Future
 
 from rich.markup import escape
@@ -22,10 +22,12 @@ from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.message import Message
-from textual.screen import Screen
 from textual.widgets import DataTable, Header, Static
 
 from lim.core.base.usertext import clean
+from lim.tui.screens.base import LimScreen
+from lim.tui.screens.model_actions import open_plots, start_merge
+from lim.tui.services import merge_and_validate, merge_ids, poles_of, read_summaries
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.model_figures import (
     fit_cell,
@@ -40,8 +42,27 @@ from lim.tui.widgets.model_figures import (
 
 MARK = "●"
 
-class ModelBoardScreen(Screen):
+
+class ModelBoardScreen(LimScreen):
     """Every stored model with its checks: sort, mark two, compare, merge, inspect."""
+
+    DEFAULT_CSS = """
+    ModelBoardScreen #board-info {
+        height: 1;
+        padding: 0 1;
+        background: $boost;
+    }
+
+    ModelBoardScreen #board-table {
+        height: 1fr;
+    }
+
+    ModelBoardScreen #board-detail {
+        height: 3;
+        padding: 0 1;
+        color: $text-muted;
+    }
+    """
 
     BINDINGS = [
         Binding("space", "mark", "Mark", id="board.mark"),
@@ -105,9 +126,9 @@ class ModelBoardScreen(Screen):
         """Read the summaries in a thread while Textual builds and styles the screen
         (SQLite parses the stored JSON without the GIL): the board's first frame waits for
         whichever takes longer, not for both."""
-        store = self.app.store
+        store = self.lim.store
         if store is not None and self._prefetch is None:
-            self._prefetch = (in_thread(store.views.model_summaries), self._reloads)
+            self._prefetch = (read_summaries(store), self._reloads)
 
     def _resumed(self) -> None:
         self._reload_pending = False
@@ -166,7 +187,7 @@ class ModelBoardScreen(Screen):
         """Read the summaries (or take them from ``summaries``, a read started when the
         screen was shown); the table is rebuilt only when a model or a check changed.
         The cursor stays on its model (``keep_cursor``) or goes to ``cursor_id``."""
-        store = self.app.store
+        store = self.lim.store
         if store is None:
             return
         table = self.query_one("#board-table", DataTable)
@@ -279,17 +300,7 @@ class ModelBoardScreen(Screen):
     def check_poles(self, ids: list[int]) -> None:
         """Poles of models stored without checks, from their matrices (after the board is
         shown: only these few are decoded)."""
-        from lim.core.ident.checks import pole_report
-        from lim.core.pipeline.workflow import model_from_row
-
-        found = {}
-        for model_id in ids:
-            try:
-                model = model_from_row(self.app.store.models.get(model_id))
-                found[model_id] = pole_report(model.A, model.integrator_states or None)
-            except Exception:  # a damaged record stays "not checked"
-                continue
-        self.post_message(self.Loaded(found))
+        self.post_message(self.Loaded(poles_of(self.lim.store, ids)))
 
     def on_model_board_screen_loaded(self, msg: Loaded) -> None:
         for model_id, poles in msg.poles.items():
@@ -328,6 +339,7 @@ class ModelBoardScreen(Screen):
         pair = self.marked_pair()
         if pair is None:
             return
+        # lazy: the comparison screen, on the first c (the board opens without it)
         from lim.tui.screens.model_compare_screen import ModelCompareScreen
 
         self.app.push_screen(ModelCompareScreen(self.by_id[pair[0]], self.by_id[pair[1]]),
@@ -375,6 +387,7 @@ class ModelBoardScreen(Screen):
         model_id = self.current_id()
         if model_id is None:
             return
+        # lazy: the model-against-data screen and its tabs (about 80 ms), on the first v
         from lim.tui.screens.model_data_screen import ModelDataScreen
 
         self.app.push_screen(ModelDataScreen(model_id))
@@ -397,6 +410,7 @@ class ModelBoardScreen(Screen):
         if ids is None:
             self.notify(escape(why), severity="warning", timeout=6)
             return
+        # lazy: the coupled merge's dialog, on the first G (the board opens without it)
         from lim.tui.screens.coupled_merge_screen import CoupledMergeScreen
 
         self.app.push_screen(CoupledMergeScreen(ids), self.coupled_merged)
@@ -410,7 +424,7 @@ class ModelBoardScreen(Screen):
 
     @work(thread=True, exclusive=True, group="board-merge")
     def merge(self, ids: dict) -> None:
-        self.post_message(self.Merged(**merge_and_validate(self.app.store, ids)))
+        self.post_message(self.Merged(**merge_and_validate(self.lim.store, ids)))
 
     def on_model_board_screen_merged(self, msg: Merged) -> None:
         if msg.error:
@@ -422,91 +436,3 @@ class ModelBoardScreen(Screen):
         self.notify(escape(msg.text), timeout=6)
         self.show_info(escape(msg.text))
 
-
-def in_thread(fn) -> Future:
-    """``fn()`` started now in a daemon thread; its result (or its error) in the future."""
-    future: Future = Future()
-
-    def run() -> None:
-        try:
-            future.set_result(fn())
-        except BaseException as exc:  # re-raised where the result is taken
-            future.set_exception(exc)
-
-    threading.Thread(target=run, name="board-prefetch", daemon=True).start()
-    return future
-
-
-def merge_ids(summaries: list[dict]) -> tuple[dict | None, str | None]:
-    """``{channel: model id}`` of marked channel models, or why they cannot be merged."""
-    if len(summaries) < 2:
-        return None, (f"mark a channel model of each channel with space to merge them "
-                      f"({len(summaries)} marked)")
-    merged = [s for s in summaries if s["kind"] != "simo"]
-    if merged:
-        return None, (f"model {merged[0]['id']} is already a merge: mark channel models "
-                      "only")
-    ids: dict = {}
-    for s in summaries:
-        if s["channel"] in ids:
-            return None, (f"models {ids[s['channel']]} and {s['id']} are both of channel "
-                          f"{clean(s['channel'])}: mark one model per channel")
-        ids[s["channel"]] = s["id"]
-    return ids, None
-
-
-def start_merge(screen, summaries: list[dict]) -> None:
-    """Merge the channel models ``summaries`` in ``screen``'s ``merge`` worker."""
-    ids, why = merge_ids(summaries)
-    if ids is None:
-        screen.notify(escape(why), severity="warning", timeout=6)
-        return
-    text = " + ".join(f"#{i} ({clean(ch)})" for ch, i in ids.items())
-    screen.notify(f"merging {escape(text)} and validating the MIMO LIM…", timeout=4)
-    screen.merge(ids)
-
-
-def merge_and_validate(store, ids: dict) -> dict:
-    """The identification screen's merge: the MIMO LIM stored, then validated on the
-    channels' held-out and the combined trials. Returns the ``Merged`` message's fields."""
-    from lim.core.pipeline.workflow import merge_models
-
-    try:
-        model_id, model = merge_models(store, ids)
-    except Exception as exc:  # reported on screen, never a traceback
-        return {"error": clean(exc)}
-    parts = " + ".join(f"#{i} ({clean(ch)})" for ch, i in ids.items())
-    return validated(store, model_id, model, f"merged from {parts}")
-
-
-def validated(store, model_id: int, model, merged: str, refined: str = "",
-              kind: str = "", combined: str = "combined") -> dict:
-    """A stored merge validated (:func:`lim.core.pipeline.workflow.validate_model`), as the
-    ``Merged`` message's fields: ``model #N {merged}: order O{refined}, validated on H
-    held-out and C {combined} trials``; a failed validation says the model is stored and
-    why it is unchecked (``kind``: ``"coupled, "`` or ``""``)."""
-    from lim.core.pipeline.workflow import validate_model
-
-    try:
-        report = validate_model(store, model_id)
-    except Exception as exc:  # the model is stored: say so, with why it is unchecked
-        return {"model_id": model_id,
-                "text": f"model #{model_id} stored ({kind}order {model.order}); its "
-                        f"validation failed: {clean(exc)}"}
-    stable = "" if report.stable else " — UNSTABLE: a growing mode"
-    held_out = sum(c["trials"] for c in report.holdout.values())
-    return {"model_id": model_id,
-            "text": f"model #{model_id} {merged}: order {model.order}{refined}, validated "
-                    f"on {held_out} held-out and {len(report.combined_ids)} {combined} "
-                    f"trials{stable}"}
-
-
-def open_plots(app, model_id: int) -> None:
-    """Push the step/Bode/pole screen of ``model_id`` when this build has it."""
-    try:
-        from lim.tui.screens.model_plots_screen import ModelPlotsScreen
-    except ImportError:
-        app.notify("step, Bode and pole plots: not available in this build",
-                   severity="warning", timeout=5)
-        return
-    app.push_screen(ModelPlotsScreen(model_id))

@@ -15,10 +15,13 @@ from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.message import Message
-from textual.screen import Screen
+from textual.reactive import var
 from textual.widgets import DataTable, Header, Static
 
 from lim.core.base.usertext import clean
+from lim.tui.screens.base import LimScreen
+from lim.tui.screens.model_actions import open_plots, start_merge
+from lim.tui.services import merge_and_validate
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.model_figures import (
     fit_cell,
@@ -41,8 +44,20 @@ def _fits_rows(label: str, a: dict, b: dict, outputs) -> list:
     return rows
 
 
-class ModelCompareScreen(Screen):
+class ModelCompareScreen(LimScreen):
     """Two stored models' checks side by side (summaries of ``store.views.model_summaries``)."""
+
+    DEFAULT_CSS = """
+    ModelCompareScreen #cmp-info {
+        height: 2;
+        padding: 0 1;
+        background: $boost;
+    }
+
+    ModelCompareScreen #cmp-table {
+        height: 1fr;
+    }
+    """
 
     BINDINGS = [
         Binding("escape", "back", "Back", id="compare.back"),
@@ -51,6 +66,9 @@ class ModelCompareScreen(Screen):
         Binding("v", "data", "Against data", id="compare.data"),
         Binding("p", "plots", "Step/Bode/poles", id="compare.plots"),
     ]
+
+    chosen = var(0, init=False)
+    """The model ``v`` and ``p`` open (0: the first, 1: the second; ``tab`` swaps)."""
 
     class Merged(Message):
         def __init__(self, model_id: int | None = None, text: str = "",
@@ -61,7 +79,6 @@ class ModelCompareScreen(Screen):
     def __init__(self, a: dict, b: dict) -> None:
         super().__init__()
         self.a, self.b = a, b
-        self.chosen = 0
         self.merged_id: int | None = None
 
     def compose(self) -> ComposeResult:
@@ -82,7 +99,7 @@ class ModelCompareScreen(Screen):
         self.show_info()
 
     def outputs(self) -> list[str]:
-        names = list(getattr(self.app.plant_info, "output_names", ()))
+        names = list(getattr(self.lim.plant_info, "output_names", ()))
         for s in (self.a, self.b):
             head = s.get("headline") or {}
             for o in (head.get("from_rest") or {}).get("pooled") or {}:
@@ -161,31 +178,28 @@ class ModelCompareScreen(Screen):
 
     def action_swap(self) -> None:
         self.chosen = 1 - self.chosen
+
+    def watch_chosen(self) -> None:
         self.show_info()
 
     def chosen_id(self) -> int:
         return (self.a, self.b)[self.chosen]["id"]
 
     def action_data(self) -> None:
+        # lazy: the model-against-data screen and its tabs (about 80 ms), on the first v
         from lim.tui.screens.model_data_screen import ModelDataScreen
 
         self.app.push_screen(ModelDataScreen(self.chosen_id()))
 
     def action_plots(self) -> None:
-        from lim.tui.screens.model_board_screen import open_plots
-
         open_plots(self.app, self.chosen_id())
 
     def action_merge(self) -> None:
-        from lim.tui.screens.model_board_screen import start_merge
-
         start_merge(self, [self.a, self.b])
 
     @work(thread=True, exclusive=True, group="compare-merge")
     def merge(self, ids: dict) -> None:
-        from lim.tui.screens.model_board_screen import merge_and_validate
-
-        self.post_message(self.Merged(**merge_and_validate(self.app.store, ids)))
+        self.post_message(self.Merged(**merge_and_validate(self.lim.store, ids)))
 
     def on_model_compare_screen_merged(self, msg: Merged) -> None:
         if msg.error:

@@ -23,11 +23,13 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.message import Message
-from textual.screen import Screen
+from textual.reactive import var
 from textual.widgets import Header, Label, Select, Static, TabbedContent, TabPane
 from textual_plotext import PlotextPlot
 
 from lim.core.base.usertext import clean
+from lim.tui.screens.base import LimScreen
+from lim.tui.services import model_for_data, predict_trial
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.model_figures import unstable_banner
 
@@ -40,29 +42,53 @@ SMALL_HEIGHT = 32
 """Below this many terminal rows the plots show one output at a time (``o`` the next)."""
 
 
-def trial_choices(model, validations: list[dict]) -> list[tuple[int, str]]:
-    """(trial id, why it is offered) for a stored model: the trials it was checked on
-    (held out, combined), then those it was estimated or refined on, each once."""
-    seen: dict[int, str] = {}
-    ident = model.identification or {}
-    channels = (model.provenance.get("channels") or {}) if model.channel is None else {
-        model.channel: {"identification": ident}}
-    for ch, info in channels.items():
-        for tid in (info.get("identification") or {}).get("holdout_ids") or []:
-            seen.setdefault(int(tid), f"held out ({ch})")
-    for v in validations:
-        for tid in v["trial_ids"]:
-            seen.setdefault(int(tid), f"checked: {v['label']}")
-    for ch, info in channels.items():
-        for tid in (info.get("identification") or {}).get("estimation_ids") or []:
-            seen.setdefault(int(tid), f"estimation ({ch}): trained on")
-    for tid in model.provenance.get("coupled_trial_ids") or []:
-        seen.setdefault(int(tid), "refinement: trained on")
-    return list(seen.items())
-
-
-class ModelDataScreen(Screen):
+class ModelDataScreen(LimScreen):
     """The stored model ``model_id`` against a trial."""
+
+    DEFAULT_CSS = """
+    ModelDataScreen #md-controls {
+        height: 1;
+        margin: 1 0 0 0;
+    }
+
+    ModelDataScreen #md-controls Label {
+        padding: 0 1;
+    }
+
+    ModelDataScreen #md-trial {
+        width: 1fr;
+        max-width: 60;
+    }
+
+    ModelDataScreen #md-horizon {
+        width: 14;
+    }
+
+    ModelDataScreen #md-info {
+        height: 2;
+        padding: 0 1;
+        background: $boost;
+    }
+
+    ModelDataScreen TabbedContent {
+        height: 1fr;
+    }
+
+    ModelDataScreen TabPane {
+        padding: 0;
+        height: 1fr;
+    }
+
+    ModelDataScreen .md-col {
+        width: 1fr;
+        height: 1fr;
+    }
+
+    ModelDataScreen PlotextPlot {
+        height: 1fr;
+        min-height: 4;
+    }
+    """
 
     BINDINGS = [
         Binding("escape", "app.pop_screen", "Back", id="data.back"),
@@ -74,6 +100,11 @@ class ModelDataScreen(Screen):
         Binding("o", "focus_output", "One output", id="data.output"),
         Binding("t", "next_tab", "Next tab", id="data.tab"),
     ]
+
+    focus_index: var[int | None] = var(None, init=False)
+    """The one output shown (``o``), ``None`` for every output."""
+    residuals = var("simulated", init=False)
+    """The residuals analysed: of the simulation (from rest) or of the prediction (``r``)."""
 
     class Loaded(Message):
         def __init__(self, model=None, summary: dict | None = None, choices=None,
@@ -98,14 +129,11 @@ class ModelDataScreen(Screen):
         self.choices: list[tuple[int, str]] = []
         self.horizons: list[float] = []
         self.horizon_s: float | None = None
-        self.focus_index: int | None = None
         self.prediction = None
         self.correlation = None
         """The residual analysis shown (of :attr:`residuals`)."""
         self.correlations: dict = {}
         """Residuals ("simulated", "predicted") -> their analysis, or the text of why not."""
-        self.residuals = "simulated"
-        """The residuals analysed: of the simulation (from rest) or of the prediction."""
         self.trial_id: int | None = None
 
     def compose(self) -> ComposeResult:
@@ -135,22 +163,7 @@ class ModelDataScreen(Screen):
     @work(thread=True, exclusive=True, group="model-data")
     def load(self) -> None:
         try:
-            from lim.core.ident.checks import HORIZONS_S, pole_report
-            from lim.core.pipeline.workflow import model_from_row
-
-            store = self.app.store
-            row = store.models.get(self.model_id)
-            model = model_from_row(row)
-            poles = pole_report(model.A, model.integrator_states or None)
-            summary = {"id": row["id"], "kind": row["kind"], "channel": row["channel"],
-                       "order": model.order, "coupled": bool((row.get("options") or {}).get(
-                           "coupled")), "stable": not poles["unstable"],
-                       "unstable": poles["unstable"],
-                       "spectral_radius": poles["spectral_radius"]}
-            choices = trial_choices(model, store.models.validations(self.model_id))
-            horizons = sorted({float(h) for h in (model.checks.get("kstep") or {})}
-                              or set(HORIZONS_S))
-            summary["horizons"] = horizons
+            model, summary, choices = model_for_data(self.lim.store, self.model_id)
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Loaded(error=clean(exc)))
             return
@@ -167,7 +180,6 @@ class ModelDataScreen(Screen):
         self._make_plots()
         if self.app.size.height < SMALL_HEIGHT:  # one output at a time (o: the next)
             self.focus_index = next((k for k, e in enumerate(self.model.excited) if e), 0)
-            self._apply_focus()
         horizon = self.query_one("#md-horizon", Select)
         horizon.set_options([(f"{h:g} s", h) for h in self.horizons])
         horizon.value = self.horizon_s
@@ -239,12 +251,11 @@ class ModelDataScreen(Screen):
         p = len(self.model.output_names)
         self.focus_index = 0 if self.focus_index is None else (
             None if self.focus_index + 1 >= p else self.focus_index + 1)
-        self._apply_focus()
         which = ("every output" if self.focus_index is None
                  else self.model.output_names[self.focus_index])
         self.notify(f"showing {escape(clean(which))} (o: next)", timeout=2)
 
-    def _apply_focus(self) -> None:
+    def watch_focus_index(self) -> None:
         for prefix in ("fit", "res", "auto", "cross"):
             for k in range(len(self.model.output_names)):
                 self.query_one(f"#{prefix}-{k}", PlotextPlot).display = (
@@ -253,12 +264,14 @@ class ModelDataScreen(Screen):
     def action_toggle_residuals(self) -> None:
         """Analyse the other residuals: from rest (or the estimated x0) / k steps ahead."""
         self.residuals = "predicted" if self.residuals == "simulated" else "simulated"
-        if self.prediction is None:
-            return
-        self._pick_correlation()
-        self.draw()
-        self.notify(f"residual analysis: the residuals {self._residual_name()} (r: the "
-                    "others)", timeout=3)
+        if self.prediction is not None:
+            self.notify(f"residual analysis: the residuals {self._residual_name()} (r: the "
+                        "others)", timeout=3)
+
+    def watch_residuals(self) -> None:
+        if self.prediction is not None:
+            self._pick_correlation()
+            self.draw()
 
     def _residual_name(self) -> str:
         """The residuals analysed, as the tab and the titles name them."""
@@ -285,19 +298,9 @@ class ModelDataScreen(Screen):
     @work(thread=True, exclusive=True, group="model-data")
     def compute(self, trial_id: int, horizon_s: float) -> None:
         try:
-            from lim.core.base.errors import BadInput
-            from lim.core.ident.analysis import RESIDUALS, residual_analysis, trial_prediction
-            from lim.core.pipeline.workflow import load_trials
-
-            data = load_trials(self.app.store, [trial_id])
-            pred = trial_prediction(self.model, data.trials[0], data.dt_s, horizon_s=horizon_s)
-            corrs = {}
-            for which in RESIDUALS:  # both: r switches between them at once
-                try:
-                    corrs[which] = residual_analysis(pred, which, max_lag=MAX_LAG,
-                                                     confidence=CONFIDENCE)
-                except BadInput as exc:
-                    corrs[which] = clean(exc)
+            # both residuals' analyses: r switches between them at once
+            pred, corrs = predict_trial(self.lim.store, self.model, trial_id, horizon_s,
+                                        MAX_LAG, CONFIDENCE)
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Computed(trial_id, error=clean(exc)))
             return

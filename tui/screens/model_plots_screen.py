@@ -13,12 +13,11 @@ Three views, one key each:
 
 An unstable model is flagged in the header line of every view. The model, its poles and its
 frequency response are read and computed in a thread worker, then the plant's held steps
-(a few hundred ms each); the screen stays responsive meanwhile.
+(a few hundred ms each): :func:`lim.tui.services.load_view` and
+:func:`lim.tui.services.step_panels`; the screen stays responsive meanwhile.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass, field
 
 import numpy as np
 from rich.markup import escape
@@ -28,11 +27,12 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
 from textual.message import Message
-from textual.screen import Screen
 from textual.widgets import DataTable, Header, Static, TabbedContent, TabPane
 
 from lim.core.base.usertext import clean
 from lim.tui.plotting import downsample, points_for_width
+from lim.tui.screens.base import LimScreen
+from lim.tui.services import OFF_SCALE, ModelView, StepPanel, load_view, step_panels
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.pole_map import PoleMap
 from lim.tui.widgets.titles import TitledPlot
@@ -40,118 +40,7 @@ from lim.tui.widgets.titles import TitledPlot
 MIN_DB = -200.0
 """A pair whose magnitude stays below this [dB] everywhere is structurally zero: not drawn."""
 
-OFF_SCALE = 3.0
-"""A model response beyond this many times the plant's peak is clipped (the plant stays
-readable) and the plot says so."""
-
 COLORS = ("cyan", "magenta", "green", "yellow", "blue", "red")
-
-
-# ------------------------------------------------------------------ what is computed
-
-@dataclass
-class StepPanel:
-    """One channel's held steps on one output: plant and model, up and down."""
-
-    channel: str
-    channel_unit: str
-    output: str
-    output_unit: str
-    responses: list = field(default_factory=list)
-    """(amplitude, t_plant_s, plant, t_model_s, model) per step."""
-    times_s: tuple = ()
-    """The check times [s]."""
-
-    def off_scale(self) -> bool:
-        """Whether the model's response leaves :data:`OFF_SCALE` times the plant's peak (a
-        growing mode): the plot is then clipped to the plant's scale."""
-        plant_peak = self.plant_peak()
-        model_peak = max(float(np.max(np.abs(r[4]))) for r in self.responses)
-        return plant_peak > 0 and model_peak > OFF_SCALE * plant_peak
-
-    def plant_peak(self) -> float:
-        return max(float(np.max(np.abs(r[2]))) for r in self.responses)
-
-    def errors(self) -> list[tuple[float, list[float | None]]]:
-        """Per amplitude, the signed error [%] of the model at each check time
-        (``100 (model - plant) / |plant|``; ``None`` where the plant is 0)."""
-        out = []
-        for amp, tp, plant, tm, model in self.responses:
-            row = []
-            for t in self.times_s:
-                pv = float(np.interp(t, tp, plant))
-                mv = float(np.interp(t, tm, model))
-                row.append(100.0 * (mv - pv) / abs(pv) if pv != 0 else None)
-            out.append((amp, row))
-        return out
-
-
-@dataclass
-class ModelView:
-    """Everything the screen shows of one model (computed off the event loop)."""
-
-    model_id: int
-    kind: str
-    model: object
-    poles: dict
-    bode: dict
-    plant_name: str | None
-
-
-def load_view(store, model_id: int) -> ModelView:
-    """Read model ``model_id`` and compute its poles and frequency response."""
-    from lim.core.ident.analysis import frequency_magnitude
-    from lim.core.ident.checks import pole_report
-    from lim.core.pipeline.workflow import model_from_row
-
-    row = store.models.get(model_id)
-    model = model_from_row(row)
-    poles = pole_report(model.A, model.integrator_states or None)
-    bode = frequency_magnitude(model)
-    return ModelView(model_id, row["kind"], model, poles, bode,
-                     model.provenance.get("plant_name"))
-
-
-def step_panels(store, model) -> tuple[list[StepPanel], str | None]:
-    """The held steps of the model's channels against the plant it was identified on.
-
-    Returns the panels and, when they cannot all be computed, why (the plant's code cannot
-    be loaded, a step the plant does not survive).
-    """
-    from lim.core.base.errors import BadInput
-    from lim.core.ident.checks import held_step_response, step_outputs
-    from lim.core.plant.stored import plant_of
-
-    plant = plant_of(store, model.provenance.get("plant_hash"))
-    if plant is None:
-        return [], ("no held steps: the plant's code cannot be loaded (measured trials, an "
-                    "unknown plant reference, or parameters changed since)")
-    info = plant.info()
-    channels = [model.channel] if model.channel else list(info.channel_names)
-    panels, notes = [], []
-    for ch in channels:
-        if ch not in info.channels:
-            continue
-        cinfo = info.channels[ch]
-        outputs = step_outputs(model, ch, cinfo)
-        if not outputs:
-            continue
-        horizon = float(max(cinfo.step_times_s))
-        mine = {j: StepPanel(ch, info.unit_of(ch), model.output_names[j],
-                             model.output_units[j], times_s=tuple(cinfo.step_times_s))
-                for j in outputs}
-        for amp in (cinfo.step, -cinfo.step):
-            try:
-                dev, y = held_step_response(model, plant, ch, amp, horizon, info.dt_s)
-            except (BadInput, ValueError) as exc:
-                notes.append(f"step {amp:+g} of {ch} not run: {exc}")
-                continue
-            t_p = np.arange(dev.shape[0]) * info.dt_s
-            t_m = np.arange(y.shape[0]) * model.ts_s
-            for j in outputs:
-                mine[j].responses.append((amp, t_p, dev[:, j], t_m, y[:, j]))
-        panels += [p for p in mine.values() if p.responses]
-    return panels, "; ".join(notes) or None
 
 
 def _pct(error: float | None) -> str:
@@ -174,7 +63,7 @@ def stability_text(poles: dict) -> tuple[str, bool]:
 
 # ------------------------------------------------------------------ the screen
 
-class ModelPlotsScreen(Screen):
+class ModelPlotsScreen(LimScreen):
     """Step against the plant, Bode magnitude and pole map of stored model ``model_id``."""
 
     DEFAULT_CSS = """
@@ -253,7 +142,7 @@ class ModelPlotsScreen(Screen):
 
     @work(thread=True, exclusive=True, group="model-plots")
     def compute(self, model_id: int) -> None:
-        store = self.app.store
+        store = self.lim.store
         try:
             view = load_view(store, model_id)
         except Exception as exc:  # shown on screen, never a traceback

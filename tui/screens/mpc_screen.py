@@ -33,7 +33,6 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
 from textual.message import Message
-from textual.screen import Screen
 from textual.widgets import (
     Button,
     DataTable,
@@ -50,20 +49,21 @@ from textual.worker import get_current_worker
 
 from lim.core.base.usertext import clean
 from lim.tui.plotting import downsample, points_for_width
+from lim.tui.screens.base import LimScreen
+from lim.tui.services import (
+    IDEAL,
+    RunCancelled,
+    default_model,
+    model_choices,
+    run_mpc,
+    scenarios_of,
+)
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.titles import TitledPlot
-
-IDEAL = "ideal"
-"""The model choice of the plant linearised at its operating point (``lim-core mpc --models
-ideal``)."""
 
 TRANSIENT_CAP_S = 200.0
 """With a shorter run, the transient left out of the metrics is half the run, at most this
 (as ``lim-core mpc --duration``)."""
-
-
-class RunCancelled(Exception):
-    """Raised by the progress callback to stop a run the user cancelled."""
 
 
 def duration_overrides(text: str) -> dict:
@@ -87,85 +87,6 @@ def duration_overrides(text: str) -> dict:
                          "transient_s": min(TRANSIENT_CAP_S, 0.5 * duration)}}
 
 
-def model_choices(store, plant) -> list[tuple[str, str]]:
-    """(label, value) of the models an MPC can run: the stored MIMO models, newest first,
-    then the plant linearised when the plant offers it."""
-    from lim.core.plant import Plant
-
-    out = [(f"#{r['id']} MIMO, order {r['order']}" + (" UNSTABLE" if unstable(r) else ""),
-            str(r["id"])) for r in reversed(store.models.list("mimo"))]
-    if type(plant).reference_model is not Plant.reference_model:
-        out.append(("plant linearised (ideal)", IDEAL))
-    return out
-
-
-def default_model(store, choices: list[tuple[str, str]]) -> tuple[str | None, str]:
-    """The model choice the screen starts with and why: the MIMO model exported last
-    (the store's record of exports), else the newest MIMO model, else the first choice."""
-    from pathlib import Path
-
-    values = [v for _, v in choices]
-    record = store.models.latest_export("mimo")
-    if record is not None and str(record["model_id"]) in values:
-        return str(record["model_id"]), (
-            f"model #{record['model_id']}: the MIMO model exported last "
-            f"({clean(record['at'])[:16].replace('T', ' ')} by {clean(record['who'])}, "
-            f"{clean(record['via'])}, to {clean(Path(record['path']).name)})")
-    stored = [v for v in values if v != IDEAL]
-    if stored:
-        return stored[0], (f"model #{stored[0]}: the newest MIMO model (no MIMO model "
-                           "exported yet)")
-    return (values[0] if values else None), ""
-
-
-def unstable(row: dict) -> bool:
-    """Whether a stored model has a pole outside the unit circle (from its matrix; a model
-    lim cannot read counts as not unstable here: running it says why it cannot run)."""
-    from lim.core.base.errors import LimError
-    from lim.core.ident.checks import pole_report
-    from lim.core.pipeline.workflow import model_from_row
-
-    try:
-        model = model_from_row(row)
-    except LimError:
-        return False
-    return bool(pole_report(model.A, model.integrator_states or None)["unstable"])
-
-
-def load_model(store, choice: str, default_plant):
-    """``(plant, MpcModel, label)`` of a model choice (a stored id or :data:`IDEAL`).
-
-    Raises
-    ------
-    LimError
-        An unknown id, a model lim cannot read or use in an MPC, a plant that cannot be
-        loaded.
-    """
-    from lim.core.base.errors import BadInput
-    from lim.core.control.mpc import MpcModel
-    from lim.core.ident.export import model_to_dict
-    from lim.core.pipeline.workflow import model_from_store
-    from lim.core.plant.stored import plant_of
-
-    if choice == IDEAL:
-        return default_plant, MpcModel.from_dict(default_plant.reference_model()), IDEAL
-    model_id, model = model_from_store(store, int(choice))
-    plant = plant_of(store, model.provenance.get("plant_hash"))
-    if plant is None:
-        raise BadInput(f"model {model_id}: the plant it was identified on cannot be loaded "
-                       "(measured trials, an unknown plant reference, or parameters changed "
-                       "since)")
-    try:
-        mpc_model = MpcModel.from_dict(model_to_dict(model))
-    except BadInput as exc:
-        raise BadInput(f"model {model_id}: {exc}") from None
-    from lim.core.ident.checks import pole_report
-
-    flag = " (UNSTABLE)" if pole_report(model.A, model.integrator_states or None)["unstable"] \
-        else ""
-    return plant, mpc_model, f"model {model_id}{flag}"
-
-
 def input_axis(command: np.ndarray, lower: float, upper: float) -> tuple[float, float]:
     """y range of a command's plot: its data, with each limit of the band that lies within
     one data span of it (drawn as a line); a far limit (a +-35 deg band around a +-3 deg
@@ -185,7 +106,7 @@ def _fmt(value, digits: int = 3) -> str:
     return f"{value:.{digits}g}"
 
 
-class MpcScreen(Screen):
+class MpcScreen(LimScreen):
     """Run one closed-loop scenario and read its trajectory, errors, inputs and metrics."""
 
     DEFAULT_CSS = """
@@ -238,13 +159,11 @@ class MpcScreen(Screen):
         self.running = False
 
     def compose(self) -> ComposeResult:
-        from lim.core.control.closed_loop import builtin_scenarios
-
-        plant = self.app.plant
-        info = self.app.plant_info
-        models = model_choices(self.app.store, plant)
-        self._default, self._default_why = default_model(self.app.store, models)
-        scenarios = builtin_scenarios(plant)
+        plant = self.lim.plant
+        info = self.lim.plant_info
+        models = model_choices(self.lim.store, plant)
+        self._default, self._default_why = default_model(self.lim.store, models)
+        scenarios = scenarios_of(plant)
         yield Header()
         with Horizontal(id="mpc-controls"):
             yield Label("model")
@@ -305,10 +224,10 @@ class MpcScreen(Screen):
         """A model merged meanwhile joins the list; the choice is kept when it still exists
         and the user chose it, else it follows the default (a model exported meanwhile)."""
         select = self.query_one("#mpc-model", Select)
-        models = model_choices(self.app.store, self.app.plant)
+        models = model_choices(self.lim.store, self.lim.plant)
         current = select.value
         followed = current == self._default
-        self._default, why = default_model(self.app.store, models)
+        self._default, why = default_model(self.lim.store, models)
         select.set_options(models)
         values = [v for _, v in models]
         if current in values and not followed:
@@ -368,12 +287,8 @@ class MpcScreen(Screen):
             self.post_message(self.Progress(done, total))
 
         try:
-            from lim.core.control.closed_loop import load_scenario, run_scenario
-
-            plant, model, label = load_model(self.app.store, model_choice, self.app.plant)
-            scenario = load_scenario(scenario_ref, plant, overrides)
-            result = run_scenario(plant, model, scenario, keep_series=True, progress=progress,
-                                  model_label=label)
+            result, scenario, plant = run_mpc(self.lim.store, model_choice, scenario_ref,
+                                              overrides, self.lim.plant, progress)
         except RunCancelled:
             self.post_message(self.Finished(cancelled=True))
             return
@@ -503,7 +418,7 @@ class MpcScreen(Screen):
         s = res.series
         t = np.asarray(s["t_mpc_s"])
         c = np.asarray(s["commands"])[:, k]
-        unit = self.app.plant_info.unit_of(i.name)
+        unit = self.lim.plant_info.unit_of(i.name)
         unit = "" if unit in ("", "-") else f" [{unit}]"
         bad = i.band_violations + i.actuator_violations + i.rate_violations
         plot.set_title(f"{i.name}{unit}", f"{bad} violations", f"band {i.lower:g}..{i.upper:g}",
@@ -541,6 +456,7 @@ class MpcScreen(Screen):
         if choice is Select.BLANK or choice == IDEAL:
             self.notify("choose a stored model to see its plots", severity="warning")
             return
+        # lazy: the plots screen and its tabs, on the first p (the MPC screen opens without)
         from lim.tui.screens.model_plots_screen import ModelPlotsScreen
 
         self.app.push_screen(ModelPlotsScreen(int(choice)))

@@ -15,15 +15,17 @@ from rich.markup import escape
 from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Horizontal, Vertical
+from textual.containers import Horizontal
 from textual.message import Message
-from textual.screen import ModalScreen
 from textual.widgets import Button, Checkbox, Input, Label, ProgressBar, Static
 from textual.worker import get_current_worker
 
 from lim.core.base.errors import BadInput
 from lim.core.base.output_file import check_output
 from lim.core.base.usertext import clean
+from lim.tui.screens.base import LimModal
+from lim.tui.screens.modals import ConfirmScreen
+from lim.tui.widgets.dialog import Dialog
 
 
 class ReportCancelled(Exception):
@@ -48,7 +50,7 @@ def refuse_path(text: str, db_path: Path) -> str | None:
     return None
 
 
-class ReportScreen(ModalScreen[str | None]):
+class ReportScreen(LimModal[str | None]):
     """Ask for the file, confirm a replacement, write the report; dismisses with its path
     (``None`` when nothing was written)."""
 
@@ -77,7 +79,7 @@ class ReportScreen(ModalScreen[str | None]):
         self.written: str | None = None
 
     def compose(self) -> ComposeResult:
-        with Vertical(classes="dialog"):
+        with Dialog():
             yield Label("Write the campaign report: one HTML file, figures embedded, opens "
                         "offline", classes="question")
             yield Input(self.default_path, id="report-path")
@@ -96,7 +98,7 @@ class ReportScreen(ModalScreen[str | None]):
         if self.running:
             return
         text = self.query_one("#report-path", Input).value.strip()
-        why = refuse_path(text, self.app.db_path)
+        why = refuse_path(text, self.lim.db_path)
         if why:
             self._status(f"[red]{escape(why)}[/]")
             return
@@ -104,7 +106,6 @@ class ReportScreen(ModalScreen[str | None]):
         if not target.exists():
             self._start(target, overwrite=False)
             return
-        from lim.tui.screens.modals import ConfirmScreen
 
         def answered(replace: bool | None) -> None:
             if replace:
@@ -142,9 +143,10 @@ class ReportScreen(ModalScreen[str | None]):
             self.post_message(self.Progress(stage, done, total))
 
         try:
+            # lazy: lim.core.report loads the whole method (about 1.7 s), in the worker
             from lim.core.report import write_report
 
-            doc = write_report(self.app.store, target, overwrite=overwrite, mpc=mpc,
+            doc = write_report(self.lim.store, target, overwrite=overwrite, mpc=mpc,
                                progress=progress)
         except ReportCancelled:
             self.post_message(self.Written(cancelled=True))

@@ -5,37 +5,40 @@ store at once and the next trial of the list is shown. A decision against the au
 verdict asks for a confirmation first. ``u`` undoes the analyst's standing decision on the
 trial shown (an undo event in the history, nothing is deleted) and says what it undid.
 
-The list walked by ``n``/``p``/``j`` is the whole filtered set of the trials screen
-(:class:`lim.tui.review_list.ReviewList`, paged in from the store as needed), or the result
-of a search (``/``); ``g`` goes to any trial by id.
+The list walked by ``n``/``p``/``j`` is the whole filtered set of the trials screen, or the
+result of a search (``/``); ``g`` goes to any trial by id. The walk is the app's review
+session (:class:`lim.tui.review_session.ReviewSession`: the list paged in from the store as
+needed, the position, the decoded trials); this screen shows it.
 
 Every designed input is plotted (a combined trial drives several), each output deviation
 with its limit lines, on the data's scale (``l`` toggles the limits' scale); ``z``/``Z``
 zoom the time axis and ``[``/``]`` pan it. The side shows the criteria (which bound failed),
 the trial's decision history and the track (lateral deviation against along-track distance).
 
-Redraw speed: decoded trials are cached (the neighbours of the one shown are read ahead in a
-thread), each signal is reduced to a min/max envelope of 4 points per character column of
-its plot, and a plot whose content did not change is not rebuilt.
+Redraw speed: decoded trials are cached (the neighbours of the one shown are read, and their
+plots built, ahead in a thread: :mod:`lim.tui.widgets.review_plot`), each signal is reduced
+to a min/max envelope of 4 points per character column of its plot, and a plot whose content
+did not change is not rebuilt.
 """
 
 from __future__ import annotations
 
-from collections import OrderedDict
+from functools import partial
 
 import numpy as np
 from rich.markup import escape
 from rich.text import Text
-from textual import work
+from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
-from textual.content import Content
-from textual.screen import Screen
+from textual.reactive import var
 from textual.widgets import Header, Static
-from textual_plotext import PlotextPlot
 
+from lim.core.base.deviations import trajectory
+from lim.core.base.errors import BadInput, LimError
 from lim.core.base.usertext import clean
+from lim.data.decisions import standing_decision
 from lim.tui.plotting import (
     SCALES,
     draw_message,
@@ -43,14 +46,15 @@ from lim.tui.plotting import (
     draw_track,
     output_limits,
     track,
+    window_slice,
 )
-from lim.tui.review_list import ReviewList, TrialQuery, pending_among, search_trials
+from lim.tui.review_session import ReviewList, ReviewSession
+from lim.tui.screens.base import LimScreen
+from lim.tui.screens.modals import CommentScreen, ConfirmScreen
 from lim.tui.widgets.criteria_table import CriteriaTable, bound_text
 from lim.tui.widgets.lim_footer import LimFooter
+from lim.tui.widgets.review_plot import ReviewPlot, build_picture
 from lim.tui.widgets.trial_table import DECISION_WORDS
-
-CACHE_SIZE = 8
-"""Decoded trials kept (the one shown, its neighbours read ahead, the last few seen)."""
 
 HISTORY_LINES = 4
 """Decision events shown (the newest); older ones are counted."""
@@ -61,41 +65,8 @@ READ_AHEAD_AFTER_S = 0.3
 ZOOM_MIN_S = 1.0
 """The narrowest time window ``z`` zooms to [s]."""
 
-
-class ReviewPlot(PlotextPlot):
-    """A plot of the review: a new size redraws it (ticks and points follow its width).
-
-    A picture built ahead (in the read-ahead thread, for the neighbours of the trial shown)
-    is rendered as is, while the plot's size and theme are those it was built for; the
-    figure gets the same data (``draw``) only when another render needs it, so any other
-    render draws the same.
-    """
-
-    _prebuilt: tuple | None = None
-    _pending_draw = None
-
-    def use_prebuilt(self, built: tuple | None, draw=None) -> None:
-        """``built`` = ((width, height), theme, Content) from the read-ahead, with ``draw``
-        (what sets the figure's data), or ``None`` once the figure has its data."""
-        self._prebuilt = built
-        self._pending_draw = draw if built is not None else None
-
-    def render(self):
-        built = self._prebuilt
-        if built is not None:
-            size, theme, picture = built
-            if size == (self.size.width, self.size.height) and theme == self.app.theme:
-                return picture
-            self._prebuilt = None
-        if self._pending_draw is not None:
-            draw, self._pending_draw = self._pending_draw, None
-            draw(self.plt)
-        return super().render()
-
-    def on_resize(self) -> None:
-        screen = self.screen
-        if isinstance(screen, ReviewScreen):
-            screen.plot_resized()
+PREBUILT_PLOTS = 4 * 8
+"""Pictures built ahead kept (about four trials' plots)."""
 
 
 def _when(at: str | None) -> str:
@@ -103,8 +74,74 @@ def _when(at: str | None) -> str:
     return "" if not at else at[:16].replace("T", " ")
 
 
-class ReviewScreen(Screen):
-    """One trial at a time, walking through a :class:`ReviewList`."""
+def clamp_window(window: tuple[float, float] | None, t) -> tuple[float, float] | None:
+    """``window`` [s] shifted and cut to lie within the times ``t`` (``None``: the whole)."""
+    if window is None or len(t) < 2:
+        return None
+    t0, t1 = float(t[0]), float(t[-1])
+    w = min(window[1] - window[0], t1 - t0)
+    start = min(max(window[0], t0), t1 - w)
+    return (start, start + w)
+
+
+class ReviewScreen(LimScreen):
+    """One trial at a time, walking the app's review session."""
+
+    DEFAULT_CSS = """
+    ReviewScreen #trial-info {
+        /* identity and designs, verdict and decision: they wrap at 80 columns; a fixed
+           height, so the plots keep their size from trial to trial (no relayout, no redraw) */
+        height: 3;
+        padding: 0 1;
+        background: $boost;
+    }
+
+    ReviewScreen #review-status {
+        /* the counter and the last feedback: one line of its own, visible at every size */
+        height: 1;
+        padding: 0 1;
+        background: $boost;
+        color: $text;
+    }
+
+    ReviewScreen #review-body {
+        height: 1fr;
+    }
+
+    ReviewScreen #plots {
+        width: 1fr;
+        grid-size: 2 2;
+        grid-gutter: 0 1;
+    }
+
+    ReviewScreen #side {
+        width: 46;
+        max-width: 45%;
+    }
+
+    ReviewScreen #p-xy {
+        height: 1fr;
+        min-height: 6;
+    }
+
+    ReviewScreen #criteria {
+        height: auto;
+        max-height: 45%;
+        /* scrolled sideways by the keys, with no horizontal scrollbar coming and going with a
+           wider row (it would take a line from the track plot and re-lay the screen out) */
+        overflow-x: auto;
+        scrollbar-size-horizontal: 0;
+    }
+
+    ReviewScreen #history {
+        /* fixed: the newest events, one line each (long comments end in an ellipsis) */
+        height: 6;
+        padding: 0 1;
+        border-top: solid $primary-darken-2;
+        text-wrap: nowrap;
+        text-overflow: ellipsis;
+    }
+    """
 
     BINDINGS = [
         Binding("a", "approve", "Approve", id="review.approve"),
@@ -128,44 +165,40 @@ class ReviewScreen(Screen):
         Binding("escape", "close", "Back", id="review.back"),
     ]
 
-    def __init__(self, trial_id: int, ids: list[int] | None = None,
-                 query: TrialQuery | None = None) -> None:
+    scale = var("data", init=False, always_update=True)
+    """The y scales: the data's, or the limits' (every limit line in view)."""
+    window: var[tuple[float, float] | None] = var(None, init=False, always_update=True)
+    """The zoomed time window [s], ``None`` for the whole trial."""
+
+    def __init__(self) -> None:
         super().__init__()
-        self.trial_id = trial_id
-        self._ids = list(ids) if ids else [trial_id]
-        self._query = query
-        self.list: ReviewList | None = None
-        self.base_list: ReviewList | None = None
-        """The filtered set the review opened on (a search replaces :attr:`list`)."""
-        self.pos: int | None = None
-        """Position of the trial shown in :attr:`list` (``None``: not in it, see ``g``)."""
         self.trial = None
+        """The trial shown, decoded."""
         self.history: list = []
         self.notice = ""
-        self.scale = "data"
-        self.window: tuple[float, float] | None = None
-        """The zoomed time window [s], ``None`` for the whole trial."""
-        self._cache: OrderedDict[int, object] = OrderedDict()
         self._prebuilt: dict[tuple, tuple] = {}
         """(plot id, picture key) -> picture built ahead (see :class:`ReviewPlot`)."""
         self._drawn: dict[str, tuple] = {}
         self.spans: dict[str, float] = {}
         """Plot id -> half height of its y scale (the plot spans -span..span)."""
         self._layout: tuple | None = None
-        self._left_at = 0
         self._redraw_pending = False
         self._ahead_timer = None
-        """Position the analyst left the list at (``g`` to a trial not in it)."""
 
     @property
-    def ids(self) -> list[int]:
-        """Ids of the list paged in so far (the whole list: ``self.list.all_ids()``)."""
-        return self.list.all_ids() if self.list is not None else list(self._ids)
+    def session(self) -> ReviewSession:
+        """The walk this screen shows (the app's)."""
+        return self.lim.session
 
-    @ids.setter
-    def ids(self, ids: list[int]) -> None:
-        self.list = self.base_list = ReviewList(ids=list(ids))
-        self.pos = self.list.index(self.trial_id)
+    @property
+    def trial_id(self) -> int | None:
+        """The trial shown."""
+        return self.session.trial_id
+
+    @property
+    def list(self) -> ReviewList | None:
+        """The list ``n``/``p`` walk (the trials table's set, or a search's matches)."""
+        return self.session.list
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -184,21 +217,15 @@ class ReviewScreen(Screen):
         yield LimFooter()
 
     def _max_inputs(self) -> int:
-        return max(len(self.app.plant_info.inputs), 1) if self.app.store else 1
+        return max(len(self.lim.plant_info.inputs), 1) if self.lim.store else 1
 
     def _max_outputs(self) -> int:
-        return max(len(self.app.plant_info.outputs), 1) if self.app.store else 3
+        return max(len(self.lim.plant_info.outputs), 1) if self.lim.store else 3
 
     def on_mount(self) -> None:
-        store = self.app.store
-        if self._query is not None:
-            self.list = ReviewList(store, self._query)
-        else:
-            self.list = ReviewList(ids=self._ids)
-        self.base_list = self.list
-        self.pos = self.list.index(self.trial_id)
-        self.show(self.trial_id)
+        self.show(self.session.trial_id)
 
+    @on(ReviewPlot.Resized)
     def plot_resized(self) -> None:
         """A plot changed size: redraw, once, after the layout settles."""
         if self.trial is not None and not self._redraw_pending:
@@ -211,35 +238,18 @@ class ReviewScreen(Screen):
             self._draw_plots()  # only the plots whose size changed are rebuilt
             self._schedule_read_ahead()  # the neighbours' pictures, at the new sizes
 
-    # -- reading (cached) --------------------------------------------------------------------
-
-    def _get(self, trial_id: int):
-        """The decoded trial ``trial_id`` (signals and verdict; cached)."""
-        tr = self._cache.get(trial_id)
-        if tr is None:
-            tr = self.app.store.trials.get(trial_id)
-            self._cache[trial_id] = tr
-            while len(self._cache) > CACHE_SIZE:
-                self._cache.popitem(last=False)
-        else:
-            self._cache.move_to_end(trial_id)
-        return tr
+    # -- reading ahead ---------------------------------------------------------------------
 
     @work(thread=True, exclusive=True, group="review-read-ahead", exit_on_error=False)
     def _read_ahead(self, ids: list[int], sizes: dict, scale: str, window_of, theme: str,
                     plotext_theme: str) -> None:
         """Decode the neighbours of the trial shown and build their plots, before they are
         asked for (the analyst looks at a trial far longer than this takes)."""
-        from textual_plotext.plot import Plot
-
-        store, console = self.app.store, self.app.console
+        session, console = self.session, self.app.console
         for trial_id in ids:
-            if store is None:
-                return
             try:
-                tr = self._cache.get(trial_id) or store.trials.get(trial_id)
-                self._cache[trial_id] = tr
-                plant = self.app.trial_plant(tr)
+                tr = session.trials.get(trial_id)
+                plant = self.lim.trial_plant(tr)
                 _, plan = self._plan(tr, plant, sizes, scale, window_of)
             except Exception:  # shown (with its message) when the analyst gets there
                 return
@@ -247,42 +257,36 @@ class ReviewScreen(Screen):
                 if (wid, key) in self._prebuilt:
                     continue
                 w, h = key[-2], key[-1]
-                plot = Plot()
-                span = draw(plot)
-                plot.plotsize(w, h)
-                plot._set_size(w, h)
-                plot.theme(plotext_theme)
-                # converted to Textual's Content here too, not on the key press
-                picture = Content.from_rich_text(Text.from_ansi(plot.build()), console)
-                self._prebuilt[(wid, key)] = ((w, h), theme, picture, span)
+                built = build_picture(draw, w, h, plotext_theme, console)
+                if built is not None:
+                    picture, span = built
+                    self._prebuilt[(wid, key)] = ((w, h), theme, picture, span)
             try:
-                while len(self._prebuilt) > 4 * 8:  # about four trials' plots
+                while len(self._prebuilt) > PREBUILT_PLOTS:
                     self._prebuilt.pop(next(iter(self._prebuilt)), None)
             except RuntimeError:  # the screen took one meanwhile: trimmed next time
                 pass
 
-    def _neighbours(self) -> list[int]:
-        if self.pos is None:
-            return []
-        out = [self.list.id_at(self.pos + 1), self.list.id_at(self.pos - 1)]
-        return [i for i in out if i is not None]
+    def _schedule_read_ahead(self) -> None:
+        ahead = self.session.neighbours()
+        if ahead and self.is_attached:
+            xy = self.query_one("#p-xy", ReviewPlot)
+            self._read_ahead(ahead, self._sizes(), self.scale,
+                             partial(clamp_window, self.window), self.app.theme,
+                             xy.plotext_theme())
 
     # -- showing a trial -------------------------------------------------------------------
 
     def show(self, trial_id: int) -> None:
         """Read trial ``trial_id`` (cache first) and redraw everything."""
-        from lim.core.base.errors import LimError
-
         try:
-            trial = self._get(trial_id)
-            history = self.app.store.decisions.history(trial_id)
+            history = self.lim.store.decisions.history(trial_id)
+            trial = self.session.show(trial_id)
         except LimError as exc:
             self.notify(f"trial {trial_id} cannot be shown: {escape(clean(exc))}",
                         severity="error", timeout=8)
             return
-        self.trial_id, self.trial, self.history = trial_id, trial, history
-        if self.list is not None:
-            self.pos = self.list.index(trial_id)
+        self.trial, self.history = trial, history
         self._draw_plots()
         self.query_one(CriteriaTable).show_verdict(trial.verdict)
         self._show_history()
@@ -293,16 +297,7 @@ class ReviewScreen(Screen):
             self._ahead_timer.stop()
         self._ahead_timer = self.set_timer(READ_AHEAD_AFTER_S, self._schedule_read_ahead)
 
-    def _schedule_read_ahead(self) -> None:
-        ahead = self._neighbours()
-        if ahead and self.is_attached:
-            xy = self.query_one("#p-xy", ReviewPlot)
-            self._read_ahead(ahead, self._sizes(), self.scale, self._clamped_window,
-                             self.app.theme, xy._get_plotext_theme_name(self.app.theme))
-
     def _standing(self):
-        from lim.data.decisions import standing_decision
-
         return standing_decision(self.history)
 
     @staticmethod
@@ -377,9 +372,6 @@ class ReviewScreen(Screen):
         if speed is None or res.dy.shape[1] < 2:
             draw_message(plt, "track", "operating speed of this plant unknown")
             return
-        from lim.core.base.deviations import trajectory
-        from lim.tui.plotting import window_slice
-
         part = slice(None) if window is None else window_slice(res.t_s, window)
         x, y, _, _ = trajectory(res.t_s, res.dy, speed, res.pose0)
         along, lateral = track(np.asarray(x)[part], np.asarray(y)[part], res.pose0)
@@ -387,9 +379,10 @@ class ReviewScreen(Screen):
 
     def _draw_plots(self) -> None:
         tr = self.trial
-        plant = self.app.trial_plant(tr)
-        layout, plan = self._plan(tr, plant, self._sizes(), self.scale, self._clamped_window)
-        self._arrange(*layout)
+        plant = self.lim.trial_plant(tr)
+        layout, plan = self._plan(tr, plant, self._sizes(), self.scale,
+                                  partial(clamp_window, self.window))
+        self.arrange_plots(*layout)
         for wid, key, draw in plan:
             if self._drawn.get(wid) == key:
                 continue
@@ -406,7 +399,7 @@ class ReviewScreen(Screen):
             self._drawn[wid] = key
             widget.refresh()
 
-    def _arrange(self, n_inputs: int, n_outputs: int) -> None:
+    def arrange_plots(self, n_inputs: int, n_outputs: int) -> None:
         """Show one plot per designed input and output, two per row."""
         layout = (n_inputs, n_outputs)
         if layout == self._layout:
@@ -439,7 +432,7 @@ class ReviewScreen(Screen):
 
     def _show_info(self) -> None:
         tr = self.trial
-        plant = self.app.trial_plant(tr)
+        plant = self.lim.trial_plant(tr)
         failed = [f"{c.name} {bound_text(c)}" for c in tr.verdict.criteria if not c.passed]
         failed_text = ", ".join(failed) or tr.verdict.failure or ""
         verdict = ("[green]✔ passed[/]" if tr.verdict.passed else
@@ -459,12 +452,13 @@ class ReviewScreen(Screen):
         self._show_status()
 
     def _counter(self) -> str:
-        n = len(self.list) if self.list is not None else 0
-        title = self.list.title if self.list is not None else ""
+        session = self.session
+        n = len(session)
+        title = session.list.title if session.list is not None else ""
         where = f" {escape(clean(title))}" if title else ""
-        if self.pos is None:
+        if session.position is None:
             return f"[yellow]not in the list[/] ({n}{where})"
-        return f"[b]{self.pos + 1}/{n}[/]{where}"
+        return f"[b]{session.position + 1}/{n}[/]{where}"
 
     def _show_status(self) -> None:
         parts = [self._counter()]
@@ -472,7 +466,7 @@ class ReviewScreen(Screen):
             parts.append("limits' scale")
         if self.window is not None and self.trial is not None:
             t = self.trial.result.t_s
-            w0, w1 = self._clamped_window(t)
+            w0, w1 = clamp_window(self.window, t)
             parts.append(f"zoom {w0:g}-{w1:g} s of {float(t[-1] - t[0]):g} s")
         if self.notice:
             parts.append(self.notice)
@@ -513,50 +507,45 @@ class ReviewScreen(Screen):
     # -- scale and zoom --------------------------------------------------------------------
 
     def action_toggle_scale(self) -> None:
-        self.scale = SCALES[(SCALES.index(self.scale) + 1) % len(SCALES)]
+        scale = SCALES[(SCALES.index(self.scale) + 1) % len(SCALES)]
         self.notice = ("y scales: the limits' (every limit line in view)"
-                       if self.scale == "limits" else "y scales: the data's")
+                       if scale == "limits" else "y scales: the data's")
+        self.scale = scale
+
+    def watch_scale(self) -> None:
         self._draw_plots()
         self._show_status()
-
-    def _clamped_window(self, t) -> tuple[float, float] | None:
-        if self.window is None or len(t) < 2:
-            return None
-        t0, t1 = float(t[0]), float(t[-1])
-        w = min(self.window[1] - self.window[0], t1 - t0)
-        start = min(max(self.window[0], t0), t1 - w)
-        return (start, start + w)
 
     def action_zoom(self, factor: float) -> None:
         t = self.trial.result.t_s
         t0, t1 = float(t[0]), float(t[-1])
-        w0, w1 = self._clamped_window(t) or (t0, t1)
+        w0, w1 = clamp_window(self.window, t) or (t0, t1)
         width = min(max((w1 - w0) * factor, ZOOM_MIN_S), t1 - t0)
         if width >= t1 - t0 - 1e-9:
-            self.window = None
             self.notice = "zoom: the whole trial"
+            self.window = None
         else:
             mid = 0.5 * (w0 + w1)
-            self.window = (mid - width / 2, mid + width / 2)
-            self.window = self._clamped_window(t)
             self.notice = "z in, Z out, [ ] pan"
-        self._draw_plots()
-        self._show_status()
+            self.window = clamp_window((mid - width / 2, mid + width / 2), t)
 
     def action_pan(self, direction: int) -> None:
         t = self.trial.result.t_s
-        window = self._clamped_window(t)
+        window = clamp_window(self.window, t)
         if window is None:
             self.notify("zoom in first (z): the whole trial is shown", timeout=2)
             return
         shift = 0.5 * (window[1] - window[0]) * direction
-        self.window = (window[0] + shift, window[1] + shift)
-        self.window = self._clamped_window(t)
-        if self.window == window:
+        panned = clamp_window((window[0] + shift, window[1] + shift), t)
+        if panned == window:
             self.app.bell()
         self.notice = "z in, Z out, [ ] pan"
-        self._draw_plots()
-        self._show_status()
+        self.window = panned
+
+    def watch_window(self) -> None:
+        if self.trial is not None:
+            self._draw_plots()
+            self._show_status()
 
     # -- navigation ------------------------------------------------------------------------
 
@@ -565,55 +554,25 @@ class ReviewScreen(Screen):
         self.show(trial_id)
 
     def action_step(self, delta: int) -> None:
-        if self.pos is None:  # off the list (g): n/p return to it where it was left
-            i = self._left_at + 1 if delta > 0 else self._left_at
-        else:
-            i = self.pos + delta
-        next_id = self.list.id_at(i)
+        next_id = self.session.step(delta)
         if next_id is None:
             self.app.bell()
-            n = len(self.list)
-            self.notify(f"first trial of the list (1/{n})" if i < 0 else
+            n = len(self.session)
+            self.notify(f"first trial of the list (1/{n})" if delta < 0 else
                         f"last trial of the list ({n}/{n}): j goes to the next pending one",
                         timeout=3)
             return
         self._go(next_id)
 
-    def _next_pending_id(self) -> tuple[int | None, bool]:
-        """The next pending trial after this one in the list; else anywhere (channel first).
-
-        Returns ``(id, in_list)``.
-        """
-        start = (self.pos if self.pos is not None else self._left_at) + 1
-        chunk = 500
-        for offset in range(start, len(self.list), chunk):
-            ids = [self.list.id_at(k) for k in range(offset, min(offset + chunk,
-                                                               len(self.list)))]
-            pending = pending_among(self.app.store, [i for i in ids if i is not None])
-            for i in ids:
-                if i in pending and i != self.trial_id:
-                    return i, True
-        store, channel = self.app.store, self.trial.channel
-        for kwargs in ({"after_id": self.trial_id, "channel": channel}, {"channel": channel},
-                       {"after_id": self.trial_id}, {}):
-            next_id = store.trials.next_pending(**kwargs)
-            if next_id is not None and next_id != self.trial_id:
-                return next_id, self.list.index(next_id) is not None
-        return None, False
-
     def action_next_pending(self) -> None:
-        next_id, in_list = self._next_pending_id()
+        next_id, in_list = self.session.next_pending()
         if next_id is None:
             self.notify("no pending trial left: every trial has a decision", timeout=3)
             return
-        note = "" if in_list else "next pending trial: beyond this list, added at its end"
-        if not in_list:
-            self.list.add(next_id)
-        self._go(next_id, note)
+        self._go(next_id, "" if in_list else
+                 "next pending trial: beyond this list, added at its end")
 
     def action_goto_trial(self) -> None:
-        from lim.tui.screens.modals import CommentScreen
-
         def go(text: str | None) -> None:
             if not text:
                 return
@@ -629,38 +588,27 @@ class ReviewScreen(Screen):
                              go)
 
     def _goto(self, trial_id: int) -> None:
-        from lim.core.base.errors import LimError
-
-        if self.pos is not None:
-            self._left_at = self.pos
         try:
-            self._get(trial_id)
+            in_list = self.session.leave_for(trial_id)
         except LimError as exc:
             self.notify(f"go to: {escape(clean(exc))}", severity="warning", timeout=5)
             return
-        pos = self.list.index(trial_id)
-        note = "" if pos is not None else "not in this list: n/p return to it"
-        self._go(trial_id, note)
+        self._go(trial_id, "" if in_list else "not in this list: n/p return to it")
 
     def action_search(self) -> None:
-        from lim.tui.screens.modals import CommentScreen
-
         def found(text: str | None) -> None:
             if text is None:
                 return
             if not text:
-                if self.list is not self.base_list:
-                    self.list = self.base_list
-                    self.pos = self.list.index(self.trial_id)
+                if self.session.end_search():
                     self.notice = "search cleared: back to the list"
                     self._show_status()
                 return
-            ids = search_trials(self.app.store, text)
+            ids = self.session.search(text)
             if not ids:
                 self.notify(f"search: no trial has {escape(clean(text))!r} in its comments "
                             "or failed criteria", severity="warning", timeout=5)
                 return
-            self.list = ReviewList(ids=ids, title=f"search “{clean(text)}”")
             self._go(ids[0], "n/p walk the matches · / then Enter on an empty field: back")
 
         self.app.push_screen(CommentScreen(
@@ -680,15 +628,13 @@ class ReviewScreen(Screen):
         self._decide("reject")
 
     def _decide(self, verdict: str) -> None:
-        from lim.tui.screens.modals import CommentScreen, ConfirmScreen
-
         trial = self.trial
         against = (verdict == "approve") != trial.verdict.passed
 
         def write(comment: str | None) -> None:
             if comment is None:
                 return
-            if not self.app.decide(trial.id, verdict, comment or None):
+            if not self.lim.decide(trial.id, verdict, comment or None):
                 return
             self.notice = (f"trial {trial.id} {DECISION_WORDS[verdict]}"
                            + (f" ({escape(clean(comment))})" if comment else "")
@@ -715,33 +661,24 @@ class ReviewScreen(Screen):
 
     def _advance(self, decided_id: int) -> None:
         """Show the next trial of the list; past its end, the next pending one."""
-        i = self.list.index(decided_id)
-        nxt = self.list.id_at(i + 1) if i is not None else None
-        if nxt is not None:
-            self.show(nxt)
-            return
-        next_id, in_list = self._next_pending_id()
+        next_id, from_list = self.session.after_decision(decided_id)
         if next_id is None:
             self.notice += " · last trial of the list, no pending trial left"
             self.show(decided_id)
             return
-        if not in_list:
-            self.list.add(next_id)
-        self.notice += " · end of the list: next pending trial"
+        if not from_list:
+            self.notice += " · end of the list: next pending trial"
         self.show(next_id)
 
     def action_undo(self) -> None:
         """Undo the reviewer's standing decision on the trial shown; say what was undone."""
-        from lim.core.base.errors import BadInput, LimError
-
-        trial_id, reviewer = self.trial_id, self.app.reviewer
+        store = self.lim.store
+        trial_id, reviewer = self.trial_id, self.lim.reviewer
         try:
-            history = self.app.store.decisions.history(trial_id)
+            history = store.decisions.history(trial_id)
         except LimError as exc:
             self.notify(f"undo: {escape(clean(exc))}", severity="error", timeout=8)
             return
-        from lim.data.decisions import standing_decision
-
         standing = standing_decision(history)
         if standing is None:
             self.notify(f"trial {trial_id} has no decision to undo (p goes back to the "
@@ -755,7 +692,7 @@ class ReviewScreen(Screen):
             return
         try:
             # event_id: refused if someone decided meanwhile (never cancels their decision)
-            self.app.store.decisions.undo(trial_id, reviewer=reviewer, event_id=standing.id)
+            store.decisions.undo(trial_id, reviewer=reviewer, event_id=standing.id)
         except BadInput as exc:
             self.notify(f"not undone: {escape(clean(exc))}", severity="warning", timeout=8)
             return
@@ -763,7 +700,7 @@ class ReviewScreen(Screen):
             self.notify(f"undo not recorded: {escape(clean(exc))}", severity="error",
                         timeout=8)
             return
-        self.history = self.app.store.decisions.history(trial_id)
+        self.history = store.decisions.history(trial_id)
         now = self._standing()
         after = ("pending again" if now is None else
                  f"now {DECISION_WORDS[now.verdict]} by {clean(now.reviewer)} (the decision "
@@ -774,12 +711,10 @@ class ReviewScreen(Screen):
         self.show(trial_id)
 
     def action_comment(self) -> None:
-        from lim.tui.screens.modals import CommentScreen
-
         trial_id = self.trial_id
 
         def save(text: str | None) -> None:
-            if text and self.app.comment(trial_id, text):
+            if text and self.lim.comment(trial_id, text):
                 self.notice = f"comment saved on trial {trial_id}"
                 if trial_id == self.trial_id:
                     self.show(trial_id)

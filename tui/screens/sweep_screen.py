@@ -19,7 +19,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal
 from textual.message import Message
-from textual.screen import Screen
+from textual.reactive import var
 from textual.widgets import (
     Button,
     DataTable,
@@ -31,8 +31,12 @@ from textual.widgets import (
     Static,
 )
 
+from lim.core.base.errors import LimError
 from lim.core.base.usertext import clean
-from lim.tui.sweeping import SweepFinished, SweepProgress
+from lim.core.study.sweep import SweepGrid, acceptance_map
+from lim.tui.screens.base import LimScreen
+from lim.tui.services import period_warnings
+from lim.tui.sweeping import SweepFinished, SweepProgress, sweep_worker_body
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.wording import field_message
 
@@ -69,8 +73,53 @@ def acceptance_style(share: float, trials: int) -> str:
     return "red"
 
 
-class SweepScreen(Screen):
+class SweepScreen(LimScreen):
     """Input design and sweep for one channel at a time."""
+
+    DEFAULT_CSS = """
+    SweepScreen #sweep-form {
+        height: 1;
+        margin: 1 0;
+    }
+
+    SweepScreen #sweep-form Label {
+        padding: 0 1 0 1;
+    }
+
+    SweepScreen #sweep-form Input {
+        width: 1fr;
+    }
+
+    SweepScreen #sweep-form Select {
+        width: 14;
+    }
+
+    SweepScreen #sweep-seeds {
+        max-width: 10;
+    }
+
+    SweepScreen #sweep-progress-row {
+        /* the status wraps rather than being cut at 80 columns */
+        height: auto;
+        padding: 0 1;
+    }
+
+    SweepScreen #sweep-status {
+        width: 1fr;
+        height: auto;
+        padding-left: 2;
+    }
+
+    SweepScreen #acceptance {
+        height: 1fr;
+    }
+
+    SweepScreen #map-legend {
+        height: auto;
+        padding: 0 1;
+        color: $text-muted;
+    }
+    """
 
     BINDINGS = [
         Binding("ctrl+r", "run", "Run sweep", id="sweep.run"),
@@ -78,6 +127,9 @@ class SweepScreen(Screen):
         Binding("ctrl+o", "open_cell", "Open cell trials", id="sweep.open_cell"),
         Binding("ctrl+l", "table1", "Table 1 grid", id="sweep.table1", show=False),
     ]
+
+    running = var(False, init=False)
+    """Whether a sweep runs (its progress bar shown, with the time left)."""
 
     class Progress(SweepProgress):
         pass
@@ -96,14 +148,13 @@ class SweepScreen(Screen):
     def __init__(self) -> None:
         super().__init__()
         self._stop = threading.Event()
-        self.running = False
         self._cells: dict[tuple[int, int], tuple[float, float]] = {}
 
     def compose(self) -> ComposeResult:
         yield Header()
         with Horizontal(id="sweep-form"):
             yield Label("channel")
-            channels = self.app.plant_info.channel_names
+            channels = self.lim.plant_info.channel_names
             yield Select([(c, c) for c in channels], value=channels[0], allow_blank=False,
                          id="sweep-channel", compact=True)
             yield Label("std")
@@ -127,6 +178,11 @@ class SweepScreen(Screen):
         self.action_table1()
         self.refresh_map()
 
+    def watch_running(self, running: bool) -> None:
+        if running:  # the bar stays once a sweep ran: its last count
+            self.query_one(ProgressBar).display = True
+        self._show_eta(running)
+
     def _show_eta(self, show: bool) -> None:
         for eta in self.query_one(ProgressBar).query("#eta"):
             eta.display = show
@@ -144,7 +200,7 @@ class SweepScreen(Screen):
     def action_table1(self) -> None:
         """Fill the form with the channel's declared grid (the paper's Table 1 for the
         built-in ship) plus its longer periods for contrast."""
-        info = self.app.plant_info.channel(self.channel)
+        info = self.lim.plant_info.channel(self.channel)
         self.query_one("#sweep-std", Input).value = ", ".join(f"{v:g}" for v in info.stds)
         periods = info.periods_s + info.long_periods_s
         self.query_one("#sweep-periods", Input).value = ", ".join(f"{v:g}" for v in periods)
@@ -161,9 +217,7 @@ class SweepScreen(Screen):
 
     def grid(self):
         """The SweepGrid of the form; ValueError (or BadInput) with a message if wrong."""
-        from lim.core.study.sweep import SweepGrid
-
-        unit = self.app.plant_info.input(self.channel).unit
+        unit = self.lim.plant_info.input(self.channel).unit
         unit = f" {unit}" if unit and unit != "-" else ""
         stds = parse_list(self.query_one("#sweep-std", Input).value, "std", unit)
         periods = parse_list(self.query_one("#sweep-periods", Input).value, "periods", " s")
@@ -174,7 +228,7 @@ class SweepScreen(Screen):
             raise ValueError(f"seeds: not a whole number: {seeds_text!r}") from None
         if seeds < 1:
             raise ValueError(f"seeds: at least 1, got {seeds}")
-        info = self.app.plant_info
+        info = self.lim.plant_info
         return SweepGrid(self.channel, stds, periods, seeds,
                          info.channel(self.channel).duration_s, info.dt_s)
 
@@ -183,19 +237,14 @@ class SweepScreen(Screen):
         if self.running:
             self.notify("a sweep is already running (Esc cancels it)", timeout=3)
             return
-        from lim.core.base.errors import LimError
-
         try:
             grid = self.grid()
         except (ValueError, LimError) as exc:
             self.notify(escape(field_message(clean(exc))), severity="error", timeout=5)
             return
         self._stop.clear()
+        self.query_one(ProgressBar).update(total=len(grid.specs()), progress=0)
         self.running = True
-        bar = self.query_one(ProgressBar)
-        bar.display = True
-        self._show_eta(True)
-        bar.update(total=len(grid.specs()), progress=0)
         self.query_one("#sweep-status", Static).update(
             f"sweeping {grid.channel}: {len(grid.stds)} std x {len(grid.periods_s)} periods x "
             f"{grid.seeds} seeds…")
@@ -203,23 +252,15 @@ class SweepScreen(Screen):
 
     @work(thread=True, exclusive=True, group="sweep")
     def run_sweep(self, grid) -> None:
-        from lim.tui.sweeping import sweep_worker_body
-
         self._check_periods(grid)
         sweep_worker_body(self, [grid], self._stop.is_set)
 
     def _check_periods(self, grid) -> None:
         """Post the periods the dynamics analysis finds below the delay or above a bound
         (about 0.4 s; in the worker). An analysis that cannot run says nothing here."""
-        from lim.core.base.errors import LimError
-        from lim.core.study.design import period_warnings
-
-        try:
-            found = period_warnings(self.app.plant, grid.channel, grid.stds, grid.periods_s)
-        except (LimError, ValueError, ArithmeticError):
-            return
+        found = period_warnings(self.lim.plant, grid.channel, grid.stds, grid.periods_s)
         if found:
-            self.post_message(self.PeriodWarnings([w.message for w in found]))
+            self.post_message(self.PeriodWarnings(found))
 
     def on_sweep_screen_period_warnings(self, msg: PeriodWarnings) -> None:
         for text in msg.messages:
@@ -242,7 +283,6 @@ class SweepScreen(Screen):
 
     def on_sweep_screen_finished(self, msg: Finished) -> None:
         self.running = False
-        self._show_eta(False)
         status = self.query_one("#sweep-status", Static)
         if msg.error:
             status.update(f"[red]sweep failed: {escape(field_message(msg.error))}[/]")
@@ -257,9 +297,7 @@ class SweepScreen(Screen):
 
     def refresh_map(self) -> None:
         """Acceptance per (std, period) cell of the channel, from every stored trial."""
-        from lim.core.study.sweep import acceptance_map
-
-        store = self.app.store
+        store = self.lim.store
         if store is None:
             return
         cells = acceptance_map(store.trials.list(channel=self.channel))
@@ -268,7 +306,7 @@ class SweepScreen(Screen):
         self._cells = {}
         stds = sorted({c.std for c in cells})
         periods = sorted({c.period_s for c in cells})
-        unit = self.app.plant_info.input(self.channel).unit or "-"
+        unit = self.lim.plant_info.input(self.channel).unit or "-"
         by_key = {(c.std, c.period_s): c for c in cells}
         fullest = max((c.trials for c in cells), default=0)
         partial = 0
@@ -317,4 +355,4 @@ class SweepScreen(Screen):
             self.notify("choose a cell with trials", timeout=2)
             return
         std, period = cell
-        self.app.show_trials(channel=self.channel, std=std, period_s=period)
+        self.lim.show_trials(channel=self.channel, std=std, period_s=period)

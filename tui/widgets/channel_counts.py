@@ -11,6 +11,14 @@ COUNT_KEYS = ("trials", "passed", "approved", "rejected", "pending")
 class ChannelCounts(Static):
     """A one-row-per-channel summary of the database."""
 
+    DEFAULT_CSS = """
+    ChannelCounts {
+        height: auto;
+        padding: 0 1;
+        border-bottom: solid $primary-darken-2;
+    }
+    """
+
     def update_counts(self, counts: dict[str, dict[str, int]]) -> None:
         """``counts``: channel -> {trials, passed, approved, rejected, pending}."""
         table = Table(box=None, padding=(0, 2), expand=False, show_edge=False)

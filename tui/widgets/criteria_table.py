@@ -56,6 +56,17 @@ class CriteriaTable(VerticalScroll):
     to trial; this table has nothing to select, only to read.
     """
 
+    DEFAULT_CSS = """
+    CriteriaTable {
+        /* marked like the tables when focused (the bar reserved when blurred) */
+        border-left: outer $background 0%;
+    }
+
+    CriteriaTable:focus {
+        border-left: outer $accent;
+    }
+    """
+
     HEADER = ("", "criterion", "value", "limit")
 
     def __init__(self, *, id: str | None = None) -> None:
@@ -105,6 +116,16 @@ class CriteriaLines(Widget):
     when the number of lines or the (rounded) width changes (``Static.update`` re-lays the
     whole review out, plots included, on every trial). Wider than its panel (80 columns),
     the panel scrolls it sideways (left/right)."""
+
+    DEFAULT_CSS = """
+    CriteriaLines {
+        width: auto;
+        height: auto;
+        /* at 80 columns the limit is out of view (right arrow), never wrapped under the row */
+        text-wrap: nowrap;
+        text-overflow: clip;
+    }
+    """
 
     def __init__(self, *, id: str | None = None) -> None:
         super().__init__(id=id)
