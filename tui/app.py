@@ -2,9 +2,12 @@
 
 The screens follow the paper's algorithm, one mode each: dynamics -> design and sweep ->
 trials and review -> identification (merge, validate, export). The App holds the state the
-screens share (the open store, the reviewer, the trial filter); long work runs in thread
-workers that use the App's one store: one connection per process, as SQLite recommends,
-shared under the store's lock (a second connection in the same process is never needed).
+screens share (the open store, the reviewer, the review session: the trials table's set and
+the review's walk, :mod:`lim.tui.review_session`); the screens are views of it, reading it
+through ``self.lim`` (:class:`lim.tui.screens.base.LimApi`). Long work runs in thread workers
+(:mod:`lim.tui.services`) that use the App's one store: one connection per process, as
+SQLite recommends, shared under the store's lock (a second connection in the same process
+is never needed).
 """
 
 from __future__ import annotations
