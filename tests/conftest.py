@@ -173,7 +173,11 @@ MARKS: dict[str, dict[str, str]] = {
         "*": "tui slow",
         "test_home_table_never_cuts_ids_and_seeds": "fast",
     },
+    # the review session in plain Python, no app
+    "test_tui_session.py": {},
     "test_tui_snapshots.py": {"*": "tui slow", "test_home": "fast", "test_error_screen": "fast"},
+    # reads the TUI's source and classes, runs no app
+    "test_tui_structure.py": {},
     "test_tui_sweep.py": {
         "*": "tui slow",
         "test_a_period_below_the_delay_is_warned_about_and_the_sweep_still_runs": "fast",
