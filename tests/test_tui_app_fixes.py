@@ -110,7 +110,9 @@ def test_quit_during_the_first_start_campaign_asks_and_stops_it(tmp_path, monkey
         async with app.run_test(size=(100, 30)) as pilot:
             await pilot.pause()
             await pilot.press("y")  # create it and run the (here 8,400-trial) campaign
-            assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen))
+            # the stack in the message: this failed twice in whole-suite runs at load 4-7
+            assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen)), \
+                app.screen_stack
             campaign = app.screen
             bar = campaign.query_one(ProgressBar)
             assert bar.total == 8400  # known from the start: no animated bar
