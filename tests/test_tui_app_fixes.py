@@ -108,9 +108,11 @@ def test_quit_during_the_first_start_campaign_asks_and_stops_it(tmp_path, monkey
 
         app = LimApp(path, reviewer="anna")
         async with app.run_test(size=(100, 30)) as pilot:
-            await pilot.pause()
+            # on a busy machine the create dialog may come after the first pause: a "y"
+            # pressed before it reached the trials screen instead (failed twice at load 4-7)
+            assert await until(pilot, lambda: isinstance(app.screen, ConfirmScreen)), \
+                app.screen_stack
             await pilot.press("y")  # create it and run the (here 8,400-trial) campaign
-            # the stack in the message: this failed twice in whole-suite runs at load 4-7
             assert await until(pilot, lambda: isinstance(app.screen, CampaignScreen)), \
                 app.screen_stack
             campaign = app.screen
