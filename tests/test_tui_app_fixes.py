@@ -98,9 +98,14 @@ def test_quit_during_a_sweep_asks_cancels_keeps_batches_and_quits(db):
 
 def test_quit_during_the_first_start_campaign_asks_and_stops_it(tmp_path, monkeypatch):
     from lim.tui import sweeping
+    from lim.tui.screens import campaign_screen
 
     grids = sweeping.default_grids
-    monkeypatch.setattr(sweeping, "default_grids", lambda plant, seeds=400: grids(plant, seeds))
+    # patched where the campaign reads it: it imports the name, so once another test has
+    # loaded the screen, patching lim.tui.sweeping alone left the 105-trial campaign, which
+    # finished before the first look (the whole suite failed here, the test alone passed)
+    monkeypatch.setattr(campaign_screen, "default_grids",
+                        lambda plant, seeds=400: grids(plant, seeds))
     path = tmp_path / "new.db"
 
     async def run():
@@ -108,8 +113,6 @@ def test_quit_during_the_first_start_campaign_asks_and_stops_it(tmp_path, monkey
 
         app = LimApp(path, reviewer="anna")
         async with app.run_test(size=(100, 30)) as pilot:
-            # on a busy machine the create dialog may come after the first pause: a "y"
-            # pressed before it reached the trials screen instead (failed twice at load 4-7)
             assert await until(pilot, lambda: isinstance(app.screen, ConfirmScreen)), \
                 app.screen_stack
             await pilot.press("y")  # create it and run the (here 8,400-trial) campaign
