@@ -15,6 +15,7 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lim.core.base.errors import Source
 from lim.data.codec import EncodedSignals, decode_signals
 from lim.data.decisions import standing_decision
 from lim.data.errors import MissingDatabase, NotADatabase
@@ -93,7 +94,7 @@ def check_database(path: str, full: bool = False, busy_timeout_s: float = 10.0
         There is no file at ``path`` (nothing is created).
     """
     if not Path(path).exists():
-        raise MissingDatabase(f"{path}: no such database")
+        raise MissingDatabase("no such database", source=Source(str(path)))
     report = CheckReport(str(path), full)
     conn = sqlite3.connect(path, timeout=busy_timeout_s, isolation_level=None)
     try:
@@ -103,7 +104,8 @@ def check_database(path: str, full: bool = False, busy_timeout_s: float = 10.0
             report.sqlite = [r[0] for r in conn.execute(f"PRAGMA {pragma}(100)")]
         except sqlite3.DatabaseError as exc:
             if "not a database" in str(exc):  # not damaged: the wrong file
-                raise NotADatabase(f"{path}: not an SQLite database ({exc})") from None
+                raise NotADatabase(f"not an SQLite database ({exc})",
+                                   source=Source(str(path))) from None
             report.error = f"SQLite cannot read the file: {exc}"
             return report
         try:

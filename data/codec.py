@@ -125,9 +125,9 @@ def encode_signals(result: TrialResult, codec: str = DEFAULT_CODEC) -> EncodedSi
     k = t.shape[0] if t.ndim == 1 else -1
     if (k < 1 or du.ndim != 2 or dy.ndim != 2 or du.shape[0] != k or dy.shape[0] != k
             or (ua is not None and ua.shape != du.shape)):
-        raise BadInput(f"trial signals: expected t_s (K,), du (K, m), dy (K, p), ua (K, m); "
-                       f"got t_s {t.shape}, du {du.shape}, dy {dy.shape}, ua "
-                       f"{None if ua is None else ua.shape}")
+        raise BadInput(f"expected t_s (K,), du (K, m), dy (K, p), ua (K, m); got t_s "
+                       f"{t.shape}, du {du.shape}, dy {dy.shape}, ua "
+                       f"{None if ua is None else ua.shape}", param="result")
     dt = _step(result, t)
     t0 = float(t[0])
     exact = np.array_equal(t0 + np.arange(k) * dt, t)
@@ -162,7 +162,8 @@ def _step(result: TrialResult, t: np.ndarray) -> float:
     if t.size > 1:
         steps = np.diff(t)
         if not np.all(np.isfinite(steps)) or np.any(np.abs(steps - dt) > 1e-6 * abs(dt) + 1e-9):
-            raise BadInput(f"trial signals: t_s must increase with a uniform step of {dt:g} s")
+            raise BadInput(f"t_s must increase with a uniform step of {dt:g} s",
+                           param="result")
     return dt
 
 
@@ -170,5 +171,5 @@ def _dtype(codec: str):
     try:
         return CODECS[codec]
     except KeyError:
-        raise BadInput(f"signal codec: unknown {codec!r} (expected one of "
-                       f"{', '.join(CODECS)})") from None
+        raise BadInput(f"unknown {codec!r} (expected one of {', '.join(CODECS)})",
+                       param="codec", value=codec) from None

@@ -7,7 +7,7 @@ from __future__ import annotations
 import sqlite3
 from collections.abc import Iterable, Sequence
 
-from lim.core.base.errors import BadInput
+from lim.core.base.errors import BadInput, Hint
 from lim.data.errors import UnknownId
 from lim.data.records import DecisionEvent, DecisionGroup, GroupPreview, GroupUndo, utc_now
 from lim.data.sql import CHUNK, Connected, inserted_id, ranges_text, require_trial
@@ -48,7 +48,8 @@ class Decisions:
                comment: str | None = None) -> DecisionEvent:
         """Record ``approve`` or ``reject``; durable when this returns."""
         if verdict not in VERDICTS:
-            raise BadInput(f"decision: expected approve or reject, got {verdict!r}")
+            raise BadInput(f"expected approve or reject, got {verdict!r}", param="verdict",
+                           value=verdict)
         return self._append(trial_id, "decide", verdict, reviewer, comment)
 
     def undo(self, trial_id: int, reviewer: str, comment: str | None = None,
@@ -67,7 +68,7 @@ class Decisions:
     def comment(self, trial_id: int, reviewer: str, text: str) -> DecisionEvent:
         """A comment-only event: the current decision is unchanged."""
         if not text or not text.strip():
-            raise BadInput("comment: must not be empty")
+            raise BadInput("must not be empty", param="text", value=text)
         return self._append(trial_id, "comment", None, reviewer, text)
 
     def event(self, event_id: int) -> DecisionEvent:
@@ -76,8 +77,8 @@ class Decisions:
             row = c.execute(f"SELECT {_EVENT_COLUMNS} FROM decisions WHERE id = ?",
                             (event_id,)).fetchone()
         if row is None:
-            raise UnknownId(f"decision event {event_id!r}: no such event in "
-                            f"{self._store.path}")
+            raise UnknownId(f"no such decision event {event_id!r} in {self._store.path}",
+                            param="event_id", value=event_id)
         return DecisionEvent(*row)
 
     def history(self, trial_id: int) -> list[DecisionEvent]:
@@ -262,7 +263,7 @@ class Decisions:
                     (eid, tid))
             if not undo:
                 raise BadInput(f"group {g.id}: nothing to take back, all {len(events)} of its "
-                               "decisions were superseded by later ones")
+                               "decisions were superseded by later ones", value=g.id)
             at = utc_now()
             description = f"undo of group {g.id}"
             cur = c.execute("INSERT INTO decision_groups (at, reviewer, verdict, comment, "
@@ -314,8 +315,8 @@ class Decisions:
         row = c.execute(f"SELECT {_GROUP_COLUMNS} FROM decision_groups g WHERE g.id = ?",
                         (group_id,)).fetchone()
         if row is None:
-            raise UnknownId(f"group {group_id!r}: no such decision group in "
-                            f"{self._store.path}")
+            raise UnknownId(f"no such decision group {group_id!r} in {self._store.path}",
+                            param="group_id", value=group_id)
         return DecisionGroup(*row)
 
     def _selection(self, c: sqlite3.Connection, selection) -> list[int]:
@@ -325,16 +326,19 @@ class Decisions:
             ids = [r[0] for r in c.execute(f"SELECT id FROM trials{where} ORDER BY id",
                                            params)]
             if not ids:
-                raise BadInput(f"selection: no trial matches {selection.describe()!r}")
+                raise BadInput(f"no trial matches {selection.describe()!r}", param="selection",
+                               value=selection)
             return ids
         if isinstance(selection, str | bytes):
-            raise BadInput("selection: expected trial ids or a TrialFilter")
+            raise BadInput("expected trial ids or a TrialFilter", param="selection",
+                           value=selection)
         try:
             ids = sorted({int(i) for i in selection})
         except (TypeError, ValueError):
-            raise BadInput("selection: expected trial ids or a TrialFilter") from None
+            raise BadInput("expected trial ids or a TrialFilter", param="selection",
+                           value=selection) from None
         if not ids:
-            raise BadInput("selection: no trials given")
+            raise BadInput("no trials given", param="selection")
         found: set[int] = set()
         for start in range(0, len(ids), CHUNK):
             chunk = ids[start:start + CHUNK]
@@ -343,48 +347,49 @@ class Decisions:
         missing = [i for i in ids if i not in found]
         if missing:
             what = "trial" if len(missing) == 1 else "trials"
-            raise UnknownId(f"{what} {ranges_text(missing)}: no such trial in "
-                            f"{self._store.path} (nothing decided)")
+            raise UnknownId(f"no such {what} {ranges_text(missing)} in {self._store.path} "
+                            "(nothing decided)", param="selection", value=missing)
         return ids
 
 
 def _check_verdict(verdict: str) -> None:
     if verdict not in VERDICTS:
-        raise BadInput(f"decision: expected approve or reject, got {verdict!r}")
+        raise BadInput(f"expected approve or reject, got {verdict!r}", param="verdict",
+                       value=verdict)
 
 
 def _check_reviewer(reviewer) -> None:
     if not isinstance(reviewer, str) or not reviewer.strip():
-        raise BadInput(f"reviewer: must be a non-empty name, got {reviewer!r}")
+        raise BadInput(f"must be a non-empty name, got {reviewer!r}", param="reviewer",
+                       value=reviewer)
 
 
 def _undoable(trial_id, standing: DecisionEvent | None, reviewer: str, expect: int | None,
               own: bool) -> DecisionEvent:
     """The standing decision an undo takes back, unless the undo must be refused."""
     if standing is None:
-        raise BadInput(f"trial {trial_id}: no standing decision to undo")
+        raise BadInput(f"trial {trial_id}: no standing decision to undo", value=trial_id)
     if expect is not None and standing.id != expect:
-        raise BadInput(f"trial {trial_id}: the decision to undo is no longer the "
-                       f"standing one ({standing.verdict} by {standing.reviewer} "
-                       f"at {standing.at} came after it)")
+        raise BadInput(f"trial {trial_id}: the decision to undo is no longer the standing "
+                       f"one ({standing.verdict} by {standing.reviewer} at {standing.at} came "
+                       "after it)", value=expect)
     if expect is None and own and standing.reviewer != reviewer:
-        raise BadInput(f"trial {trial_id}: the standing decision is "
-                       f"{standing.verdict} by {standing.reviewer} at "
-                       f"{standing.at} (event {standing.id}), not yours; to take "
-                       f"it back name it: --event {standing.id}")
+        raise BadInput(f"trial {trial_id}: the standing decision is {standing.verdict} by "
+                       f"{standing.reviewer} at {standing.at} (event {standing.id}), not "
+                       "yours", value=trial_id, hint=Hint("event_id", "to take it back",
+                                                          standing.id))
     return standing
 
 
 def _check_group_undoable(g: DecisionGroup, reviewer: str) -> None:
     if g.verdict == "undo":
-        raise BadInput(f"group {g.id}: is itself the undo of group {g.undoes}; "
-                       "decide again instead")
+        raise BadInput(f"group {g.id}: is itself the undo of group {g.undoes}; decide again "
+                       "instead", value=g.id)
     if g.undone_by is not None:
-        raise BadInput(f"group {g.id}: already undone by group {g.undone_by}")
+        raise BadInput(f"group {g.id}: already undone by group {g.undone_by}", value=g.id)
     if g.reviewer != reviewer:
-        raise BadInput(f"group {g.id}: is {g.reviewer}'s ({g.verdict} of {g.count} "
-                       f"trials at {g.at}), not {reviewer}'s; only its reviewer can "
-                       "undo it")
+        raise BadInput(f"group {g.id}: is {g.reviewer}'s ({g.verdict} of {g.count} trials at "
+                       f"{g.at}), not {reviewer}'s; only its reviewer can undo it", value=g.id)
 
 
 def _against(c: sqlite3.Connection, ids: list[int], verdict: str) -> int:

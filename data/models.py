@@ -40,9 +40,10 @@ class Models:
         if channel is not None:
             check_name("channel", channel)
         if int(order) != order or order < 0:
-            raise BadInput(f"model order: expected a whole number >= 0, got {order!r}")
+            raise BadInput(f"expected a whole number >= 0, got {order!r}", param="order",
+                           value=order)
         if not ts_s > 0:
-            raise BadInput(f"model ts_s: expected > 0, got {ts_s!r}")
+            raise BadInput(f"expected > 0, got {ts_s!r}", param="ts_s", value=ts_s)
         stamp = version.commit()  # before the write: git may run, once per process
         prov = {"software_version": version.__version__, "software_commit": stamp,
                 **(provenance or {})}
@@ -62,7 +63,8 @@ class Models:
         with self._store._read() as c:
             row = one(c, "SELECT * FROM models WHERE id = ?", (model_id,))
         if row is None:
-            raise UnknownId(f"model {model_id!r}: no such model in {self._store.path}")
+            raise UnknownId(f"no such model {model_id!r} in {self._store.path}",
+                            param="model_id", value=model_id)
         return _model(row, self._store.path)
 
     def latest(self, kind: str, channel: str | None = None) -> dict | None:
@@ -114,12 +116,13 @@ class Models:
         """Record that model ``model_id`` was written to ``path`` (kept absolute) in ``fmt``
         by ``who`` through ``via`` (the program); returns the record's id. Append-only."""
         if fmt not in EXPORT_FORMATS:
-            raise BadInput(f"export format: expected one of {', '.join(EXPORT_FORMATS)}, got "
-                           f"{fmt!r}")
+            raise BadInput(f"expected one of {', '.join(EXPORT_FORMATS)}, got {fmt!r}",
+                           param="fmt", value=fmt)
         if not isinstance(who, str) or not who.strip():
-            raise BadInput(f"export who: must be a non-empty name, got {who!r}")
+            raise BadInput(f"must be a non-empty name, got {who!r}", param="who", value=who)
         if not isinstance(via, str) or not via.strip():
-            raise BadInput(f"export via: expected the program's name, got {via!r}")
+            raise BadInput(f"expected the program's name, got {via!r}", param="via",
+                           value=via)
         stamp = version.commit()  # before the write: git may run, once per process
         with self._store._write() as c:
             self._require_model(c, model_id)
@@ -157,12 +160,13 @@ class Models:
 
     def _require_model(self, c, model_id) -> None:
         if not c.execute("SELECT 1 FROM models WHERE id = ?", (model_id,)).fetchone():
-            raise UnknownId(f"model {model_id!r}: no such model in {self._store.path}")
+            raise UnknownId(f"no such model {model_id!r} in {self._store.path}",
+                            param="model_id", value=model_id)
 
 
 def _check_kind(kind: str) -> None:
     if kind not in MODEL_KINDS:
-        raise BadInput(f"model kind: expected simo or mimo, got {kind!r}")
+        raise BadInput(f"expected simo or mimo, got {kind!r}", param="kind", value=kind)
 
 
 def _model(row: dict, path: str = "") -> dict:
@@ -173,6 +177,5 @@ def _model(row: dict, path: str = "") -> dict:
             out[k] = from_json(out[k])
         except (ValueError, TypeError) as exc:
             raise DamagedRecord(f"{path}: model {out['id']}: its stored {k} cannot be decoded "
-                                f"({exc}); lim-core check --full lists every damaged "
-                                "record") from None
+                                f"({exc})") from None
     return out

@@ -280,12 +280,14 @@ def prepare_trial(result: TrialResult, verdict: Verdict | None, plant_name: str 
         duration_s = dt_s * (signals.n_samples - 1)
         kind, design = meta.get("signal_kind"), None
     if spec is None and not channel:
-        raise BadInput("channel: set meta['channel'] of a measured trial")
+        raise BadInput("a measured trial needs meta['channel']", param="result")
     check_name("channel", channel)
     if result.source not in ("simulated", "measured"):
-        raise BadInput(f"trial source: expected simulated or measured, got {result.source!r}")
+        raise BadInput(f"its source must be simulated or measured, got {result.source!r}",
+                       param="result", value=result.source)
     if result.status not in ("ok", "failed"):
-        raise BadInput(f"trial status: expected ok or failed, got {result.status!r}")
+        raise BadInput(f"its status must be ok or failed, got {result.status!r}",
+                       param="result", value=result.status)
     if verdict is None:
         verdict = Verdict((), failure=NOT_SCREENED)
     criteria = tuple((i, c.name, _nan_to_none(c.value), c.limit, int(bool(c.passed)),

@@ -35,29 +35,30 @@ class RescreenJob:
 
 
 def prepare_rescreen(store, criteria_path: str, where: TrialFilter | None = None,
-                     description: str | None = None, label: str = "--filter") -> RescreenJob:
+                     description: str | None = None) -> RescreenJob:
     """Check a re-screening of the trials ``where`` selects against ``criteria_path``.
 
     Raises
     ------
     BadInput
-        No trial selected (the message starts with ``label``), trials of several plants,
-        a criteria file that cannot be read or names another plant's channels or outputs,
-        or a trial channel the criteria do not cover. Nothing is stored.
+        No trial selected (``param`` ``where``), trials of several plants, a criteria file
+        that cannot be read or names another plant's channels or outputs, or a trial channel
+        the criteria do not cover. Nothing is stored.
     """
     where = where or TrialFilter()
     if description is not None and not description.strip():
-        raise BadInput("description: must not be empty")
+        raise BadInput("must not be empty", param="description", value=description)
     rows = store.trials.list(where=where)
     if not rows:
         what = ("the database holds no trials" if where.is_empty()
                 else f"no trial matches {where.describe()!r}")
-        raise BadInput(f"{label}: {what}; nothing screened")
+        raise BadInput(f"{what}; nothing screened", param="where", value=where)
     plants = store.trials.plants(where)
     if len(plants) > 1:
         names = ", ".join(f"{p['name']} ({p['hash']}, {p['trials']} trials)" for p in plants)
-        raise BadInput(f"{label}: the trials belong to several plants ({names}); re-screen "
-                       "one plant's trials at a time (select one campaign)")
+        raise BadInput(f"the trials belong to several plants ({names}); re-screen one "
+                       "plant's trials at a time (select one campaign)", param="where",
+                       value=where)
     plant = plants[0]
     info = plant_info_of(store, plant["hash"], plant["name"])
     config = rescreen_criteria(criteria_path, info)

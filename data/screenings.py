@@ -67,8 +67,8 @@ class Screenings:
                     f"id IN ({', '.join('?' * len(chunk))})", chunk))
             missing = [t for t in ids if t not in prev]
             if missing:
-                raise UnknownId(f"trials {ranges_text(missing)}: no such trial in "
-                                f"{self._store.path}")
+                raise UnknownId(f"no such trials {ranges_text(missing)} in {self._store.path}",
+                                param="rows", value=missing)
             values = [(screening_id, tid, int(v.passed), ",".join(v.failed_names), v.failure,
                        to_json(criterion_rows(v)), *prev[tid]) for tid, v in
                       zip(ids, (v for _, v in rows), strict=True)]
@@ -80,7 +80,8 @@ class Screenings:
             except sqlite3.IntegrityError as exc:
                 if "UNIQUE" not in str(exc):
                     raise
-                raise BadInput(f"screening {screening_id}: a trial was given twice") from None
+                raise BadInput(f"screening {screening_id}: a trial was given twice",
+                               param="rows") from None
         return len(values)
 
     def complete(self, screening_id: int) -> dict:
@@ -148,7 +149,7 @@ class Screenings:
         row = c.execute("SELECT completed_at FROM screenings WHERE id = ?",
                         (screening_id,)).fetchone()
         if row is None:
-            raise UnknownId(f"screening {screening_id!r}: no such screening in "
-                            f"{self._store.path}")
+            raise UnknownId(f"no such screening {screening_id!r} in {self._store.path}",
+                            param="screening_id", value=screening_id)
         if row[0] is not None:
             raise BadInput(f"screening {screening_id}: already complete (at {row[0]})")

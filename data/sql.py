@@ -50,7 +50,8 @@ def ranges_text(ids: Sequence[int], at_most: int = 12) -> str:
 def require_trial(c: sqlite3.Connection, trial_id, path: str) -> None:
     """Raise :class:`UnknownId` unless trial ``trial_id`` is stored (in the file ``path``)."""
     if not c.execute("SELECT 1 FROM trials WHERE id = ?", (trial_id,)).fetchone():
-        raise UnknownId(f"trial {trial_id!r}: no such trial in {path}")
+        raise UnknownId(f"no such trial {trial_id!r} in {path}", param="trial_id",
+                        value=trial_id)
 
 
 class Connected(Protocol):

@@ -84,7 +84,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from lim.core.base.errors import BadInput, LimError
+from lim.core.base.errors import BadInput, LimError, Source
 from lim.core.base.output_file import check_output, replace_synced, temporary_beside
 from lim.core.base.version import __version__
 from lim.data.decisions import Decisions
@@ -165,15 +165,17 @@ class Store:
         """
         path = default_db_path(path)
         if synchronous not in ("FULL", "NORMAL"):
-            raise BadInput(f"synchronous: expected FULL or NORMAL, got {synchronous!r}")
+            raise BadInput(f"expected FULL or NORMAL, got {synchronous!r}",
+                           param="synchronous", value=synchronous)
         p = Path(path)
         if p.is_dir():
-            raise NotADatabase(f"{path}: is a directory, not an SQLite database")
+            raise NotADatabase("is a directory, not an SQLite database", source=Source(path))
         if not p.exists():
             if not create:
-                raise MissingDatabase(f"{path}: no such database")
+                raise MissingDatabase("no such database", source=Source(path))
             if not p.parent.exists():
-                raise BadInput(f"{path}: directory {str(p.parent)!r} does not exist")
+                raise BadInput(f"directory {str(p.parent)!r} does not exist",
+                               source=Source(path))
         # Every check goes through this one connection: never open() the file itself, since
         # closing any descriptor of it drops this process's SQLite locks (POSIX), and never
         # judge the file's size before SQLite has replayed its WAL.
@@ -187,7 +189,8 @@ class Store:
                 _check_schema(conn, path)  # before anything is written to the file
                 mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
                 if mode.lower() != "wal":
-                    raise NotADatabase(f"{path}: cannot switch to WAL (journal_mode {mode})")
+                    raise NotADatabase(f"cannot switch to WAL (journal_mode {mode})",
+                                       source=Source(path))
                 conn.execute(f"PRAGMA synchronous = {synchronous}")
                 conn.execute("PRAGMA foreign_keys = ON")
                 # 32 MB page cache: a 10,000-trial listing is served from memory
@@ -217,7 +220,7 @@ class Store:
             (:func:`lim.core.base.output_file.check_output`).
         """
         target = check_output(path, overwrite=overwrite, protected=[self.path],
-                              database=True, label="-o")
+                              database=True)
         tmp = temporary_beside(target)
         dest = sqlite3.connect(tmp)
         try:
@@ -267,7 +270,7 @@ class Store:
         with self._write():
             version = self._conn.execute("PRAGMA user_version").fetchone()[0]
             if version > SCHEMA_VERSION:  # migrated by a newer lim since we checked
-                raise NewerSchema(_newer_message(self.path, version))
+                raise NewerSchema(_newer_message(version), source=Source(self.path))
             migrate(self._db, version)
 
     # ----------------------------------------------------------------- transactions
@@ -322,9 +325,9 @@ class Store:
 
 # --------------------------------------------------------------------- helpers
 
-def _newer_message(path: str, version: int) -> str:
-    return (f"{path}: schema version {version} is newer than this lim ({__version__}, "
-            f"schema {SCHEMA_VERSION}); upgrade lim — the file was not modified")
+def _newer_message(version: int) -> str:
+    return (f"schema version {version} is newer than this lim ({__version__}, schema "
+            f"{SCHEMA_VERSION}); upgrade lim — the file was not modified")
 
 
 @contextmanager
@@ -338,7 +341,8 @@ def _translated(path: str, busy_timeout_s: float) -> Iterator[None]:
             raise DatabaseLocked(f"{path}: database is locked by another process "
                                  f"(waited {busy_timeout_s:g} s)") from None
         if "unable to open" in text or "readonly" in text:
-            raise BadInput(f"{path}: cannot open or write the database ({text})") from None
+            raise BadInput(f"cannot open or write the database ({text})",
+                           source=Source(path)) from None
         if "syntax error" in text or text.startswith("no such"):
             raise  # a bug in lim's SQL, not the user's file: keep the traceback
         raise LimError(f"{path}: {text}") from None  # disk full, I/O error, ...
@@ -346,9 +350,8 @@ def _translated(path: str, busy_timeout_s: float) -> Iterator[None]:
         if isinstance(e, sqlite3.IntegrityError | sqlite3.ProgrammingError):
             raise
         if "not a database" in str(e):
-            raise NotADatabase(f"{path}: not an SQLite database ({e})") from None
-        raise CorruptDatabase(f"{path}: the database is damaged ({e}); see what is "
-                              f"affected with: lim-core check --full --db {path}") from None
+            raise NotADatabase(f"not an SQLite database ({e})", source=Source(path)) from None
+        raise CorruptDatabase(f"the database is damaged ({e})", source=Source(path)) from None
 
 
 def _check_schema(conn: sqlite3.Connection, path: str) -> None:
@@ -361,9 +364,10 @@ def _check_schema(conn: sqlite3.Connection, path: str) -> None:
     tables = [r[0] for r in conn.execute(
         "SELECT name FROM sqlite_master WHERE type = 'table'").fetchall()]
     if version > SCHEMA_VERSION:
-        raise NewerSchema(_newer_message(path, version))
+        raise NewerSchema(_newer_message(version), source=Source(path))
     if version < 0:
-        raise NotADatabase(f"{path}: schema version {version} is not one lim ever wrote")
+        raise NotADatabase(f"schema version {version} is not one lim ever wrote",
+                           source=Source(path))
     if version == 0 and tables:
-        raise NotADatabase(f"{path}: an SQLite database but not lim's (tables: "
-                           f"{', '.join(sorted(tables)[:5])})")
+        raise NotADatabase(f"an SQLite database but not lim's (tables: "
+                           f"{', '.join(sorted(tables)[:5])})", source=Source(path))

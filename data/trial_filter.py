@@ -65,23 +65,25 @@ class TrialFilter:
         if self.channel is not None:
             check_name("channel", self.channel)
         if self.decision is not None and self.decision not in DECISIONS:
-            raise BadInput(f"decision: expected one of {', '.join(DECISIONS)}, got "
-                           f"{self.decision!r}")
+            raise BadInput(f"expected one of {', '.join(DECISIONS)}, got {self.decision!r}",
+                           param="decision", value=self.decision)
         if self.source is not None and self.source not in SOURCES:
-            raise BadInput(f"source: expected one of {', '.join(SOURCES)}, got {self.source!r}")
+            raise BadInput(f"expected one of {', '.join(SOURCES)}, got {self.source!r}",
+                           param="source", value=self.source)
         if self.ids is not None:
             ranges = tuple((int(a), int(b)) for a, b in self.ids)
             for a, b in ranges:
                 if not 1 <= a <= b <= MAX_ID:
-                    raise BadInput(f"ids: bad range {a}-{b} (ids start at 1, ranges go up)")
+                    raise BadInput(f"bad range {a}-{b} (ids start at 1, ranges go up)",
+                                   param="ids", value=(a, b))
             object.__setattr__(self, "ids", merge_ranges(ranges))
         if self.search is not None and not self.search.strip():
-            raise BadInput("search: must not be empty")
+            raise BadInput("must not be empty", param="search", value=self.search)
 
     # ------------------------------------------------------------------ building
 
     @classmethod
-    def parse(cls, text: str, option: str = "--filter") -> TrialFilter:
+    def parse(cls, text: str) -> TrialFilter:
         """Read ``KEY=VALUE,KEY=VALUE`` (keys: :data:`KEYS`).
 
         A comma not followed by ``KEY=`` belongs to the value, so ``search=a,b`` searches
@@ -90,11 +92,11 @@ class TrialFilter:
         Raises
         ------
         BadInput
-            One line naming ``option`` and the bad key or value.
+            ``param`` ``filter`` (the expression), the message naming the bad key or value.
         """
         if text is None or not text.strip():
-            raise BadInput(f"{option}: empty filter; give KEY=VALUE pairs, e.g. "
-                           "channel=n,passed=no,decision=pending")
+            raise _bad_filter("empty filter; give KEY=VALUE pairs, e.g. "
+                              "channel=n,passed=no,decision=pending", text)
         pairs: list[str] = []
         for piece in text.split(","):
             if _KEY_START.match(piece) or not pairs:
@@ -106,20 +108,20 @@ class TrialFilter:
             key, sep, value = pair.partition("=")
             key, value = key.strip().lower(), value.strip()
             if not sep or not key:
-                raise BadInput(f"{option}: expected KEY=VALUE, got {pair.strip()!r} (keys: "
-                               f"{', '.join(KEYS)})")
+                raise _bad_filter(f"expected KEY=VALUE, got {pair.strip()!r} (keys: "
+                                  f"{', '.join(KEYS)})", text)
             if key not in KEYS:
-                raise BadInput(f"{option}: unknown key {key!r} (keys: {', '.join(KEYS)})")
+                raise _bad_filter(f"unknown key {key!r} (keys: {', '.join(KEYS)})", text)
             name = "campaign_id" if key == "campaign" else key
             if name in values:
-                raise BadInput(f"{option}: key {key!r} given twice")
+                raise _bad_filter(f"key {key!r} given twice", text)
             if not value:
-                raise BadInput(f"{option}: {key}= needs a value")
-            values[name] = _value(option, key, value)
+                raise _bad_filter(f"{key}= needs a value", text)
+            values[name] = _value(text, key, value)
         try:
             return cls(**values)
-        except BadInput as exc:
-            raise BadInput(f"{option}: {exc}") from None
+        except BadInput as exc:  # a field's error: the key within the expression
+            raise _bad_filter(f"{exc.param}: {exc.message}", text) from None
 
     def replace(self, **changes) -> TrialFilter:
         """A copy with ``changes`` (fields set to ``None`` become "any")."""
@@ -198,7 +200,8 @@ class TrialFilter:
             params.append(self.source)
         if self.ids is not None:
             if len(self.ids) > MAX_RANGES:
-                raise BadInput(f"ids: {len(self.ids)} separate ranges, at most {MAX_RANGES}")
+                raise BadInput(f"{len(self.ids)} separate ranges, at most {MAX_RANGES}",
+                               param="ids")
             parts = []
             for a, b in self.ids:
                 if a == b:
@@ -234,14 +237,14 @@ def merge_ranges(ranges: Sequence[tuple[int, int]]) -> tuple[tuple[int, int], ..
     return tuple((a, b) for a, b in out)
 
 
-def parse_id_ranges(tokens: Sequence[str], option: str = "ID") -> tuple[tuple[int, int], ...]:
+def parse_id_ranges(tokens: Sequence[str]) -> tuple[tuple[int, int], ...]:
     """Ids and inclusive ranges: ``["1-50", "60", "70-72"]`` (commas also separate).
 
     Raises
     ------
     BadInput
-        Naming ``option`` and the token: not a number, below 1, a range going down
-        (``5-3``), or nothing given.
+        ``param`` ``tokens``, the message naming the token: not a number, below 1, a range
+        going down (``5-3``), or nothing given.
     """
     ranges: list[tuple[int, int]] = []
     for token in tokens:
@@ -253,50 +256,58 @@ def parse_id_ranges(tokens: Sequence[str], option: str = "ID") -> tuple[tuple[in
                 a = int(lo)
                 b = int(hi) if sep else a
             except ValueError:
-                raise BadInput(f"{option}: not an id or a range: {item!r}") from None
+                raise BadInput(f"not an id or a range: {item!r}", param="tokens",
+                               value=item) from None
             if a < 1 or b > MAX_ID or a > MAX_ID:
-                raise BadInput(f"{option}: no such id: {item!r} (ids are 1 .. 2**63 - 1)")
+                raise BadInput(f"no such id: {item!r} (ids are 1 .. 2**63 - 1)",
+                               param="tokens", value=item)
             if b < a:
-                raise BadInput(f"{option}: range {item!r} goes down; write {b}-{a}")
+                raise BadInput(f"range {item!r} goes down; write {b}-{a}", param="tokens",
+                               value=item)
             ranges.append((a, b))
     if not ranges:
-        raise BadInput(f"{option}: no ids given")
+        raise BadInput("no ids given", param="tokens")
     return merge_ranges(ranges)
 
 
-def _value(option: str, key: str, value: str):
+def _bad_filter(message: str, text: str | None) -> BadInput:
+    """A fault of the filter expression ``text`` (``param`` ``filter``)."""
+    return BadInput(message, param="filter", value=text)
+
+
+def _value(text: str, key: str, value: str):
     if key in ("passed", "changed"):
         try:
             return _YES[value.lower()]
         except KeyError:
-            raise BadInput(f"{option}: {key}={value!r}: expected yes or no") from None
+            raise _bad_filter(f"{key}={value!r}: expected yes or no", text) from None
     if key == "decision":
         if value not in DECISIONS:
-            raise BadInput(f"{option}: decision={value!r}: expected one of "
-                           f"{', '.join(DECISIONS)}")
+            raise _bad_filter(f"decision={value!r}: expected one of {', '.join(DECISIONS)}",
+                              text)
         return value
     if key == "source":
         if value not in SOURCES:
-            raise BadInput(f"{option}: source={value!r}: expected one of {', '.join(SOURCES)}")
+            raise _bad_filter(f"source={value!r}: expected one of {', '.join(SOURCES)}", text)
         return value
     if key == "campaign":
         try:
             v = int(value)
         except ValueError:
-            raise BadInput(f"{option}: campaign={value!r}: expected a campaign id") from None
+            raise _bad_filter(f"campaign={value!r}: expected a campaign id", text) from None
         if not 1 <= v <= MAX_ID:
-            raise BadInput(f"{option}: campaign={value!r}: expected a campaign id")
+            raise _bad_filter(f"campaign={value!r}: expected a campaign id", text)
         return v
     if key == "ids":
         try:
-            return parse_id_ranges(re.split(r"[;\s]+", value), option=f"{option}: ids")
+            return parse_id_ranges(re.split(r"[;\s]+", value))
         except BadInput as exc:
-            raise BadInput(str(exc)) from None
+            raise _bad_filter(f"ids: {exc.message}", text) from None
     if key == "channel":
         try:
             check_name("channel", value)
         except BadInput as exc:
-            raise BadInput(f"{option}: channel={value!r}: {exc}") from None
+            raise _bad_filter(f"channel={value!r}: {exc.message}", text) from None
         return value
     return value  # search
 

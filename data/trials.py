@@ -51,7 +51,7 @@ class Campaigns:
                plant_hash: str | None) -> int:
         """A sweep's campaign id; the same (name, settings, plant hash) returns the same id."""
         if not name:
-            raise BadInput("campaign name: must not be empty")
+            raise BadInput("must not be empty", param="name", value=name)
         text, stamp = to_json(settings), version.commit()  # before the write: git may run
         with self._store._write() as c:
             row = c.execute("SELECT id FROM campaigns WHERE name = ? AND settings = ? AND "
@@ -69,8 +69,8 @@ class Campaigns:
         with self._store._read() as c:
             row = one(c, "SELECT * FROM campaigns WHERE id = ?", (campaign_id,))
         if row is None:
-            raise UnknownId(f"campaign {campaign_id!r}: no such campaign in "
-                            f"{self._store.path}")
+            raise UnknownId(f"no such campaign {campaign_id!r} in {self._store.path}",
+                            param="campaign_id", value=campaign_id)
         row["settings"] = from_json(row["settings"])
         return row
 
@@ -140,7 +140,8 @@ class Trials:
         :meth:`add_prepared` for the insert and the returned :class:`AddResult`.
         """
         if len(results) != len(verdicts):
-            raise BadInput(f"add_trials: {len(results)} results but {len(verdicts)} verdicts")
+            raise BadInput(f"{len(results)} results but {len(verdicts)} verdicts",
+                           param="verdicts")
         prepared = [prepare_trial(r, v, plant_name, plant_hash, codec)
                     for r, v in zip(results, verdicts, strict=True)]
         return self.add_prepared(prepared, campaign_id)
@@ -164,8 +165,8 @@ class Trials:
         with self._store._write() as c:
             if campaign_id is not None and not c.execute(
                     "SELECT 1 FROM campaigns WHERE id = ?", (campaign_id,)).fetchone():
-                raise UnknownId(f"campaign {campaign_id!r}: no such campaign in "
-                                f"{self._store.path}")
+                raise UnknownId(f"no such campaign {campaign_id!r} in {self._store.path}",
+                                param="campaign_id", value=campaign_id)
             known = _ids_by_key(c, [p.key for p in prepared])
             signal_rows: list[tuple] = []
             criteria_rows: list[tuple] = []
@@ -224,8 +225,8 @@ class Trials:
         sql_where, params = where_sql(where, channel, passed, decision, campaign_id, source)
         column = order_by.removeprefix("-")
         if column not in ORDER_COLUMNS:
-            raise BadInput(f"order_by: expected one of {', '.join(ORDER_COLUMNS)} "
-                           f"(optionally prefixed by -), got {order_by!r}")
+            raise BadInput(f"expected one of {', '.join(ORDER_COLUMNS)} (optionally prefixed "
+                           f"by -), got {order_by!r}", param="order_by", value=order_by)
         direction = "DESC" if order_by.startswith("-") else "ASC"
         sql = f"SELECT {_LIST_COLUMNS} FROM trials{sql_where} ORDER BY {column} {direction}"
         if column != "id":
@@ -277,7 +278,8 @@ class Trials:
         with self._store._read() as c:
             row = one(c, "SELECT * FROM trials WHERE id = ?", (trial_id,))
             if row is None:
-                raise UnknownId(f"trial {trial_id!r}: no such trial in {path}")
+                raise UnknownId(f"no such trial {trial_id!r} in {path}", param="trial_id",
+                                value=trial_id)
             signals = one(c, "SELECT * FROM signals WHERE trial_id = ?", (trial_id,))
             if row.get("screening_id") is None:
                 criteria = all_rows(c, "SELECT * FROM criteria WHERE trial_id = ? ORDER BY "
@@ -288,14 +290,13 @@ class Trials:
                                  (row["screening_id"], trial_id)).fetchone()
                 criteria = from_json(text[0]) if text else []
         if signals is None:  # impossible by construction: rows are inserted together
-            raise DamagedRecord(f"{path}: trial {trial_id} has no signals; lim-core "
-                                f"check lists every damaged record")
+            raise DamagedRecord(f"{path}: trial {trial_id} has no signals")
         try:
             return stored_trial(row, signals, criteria)
         except (zlib.error, ValueError, KeyError, TypeError) as exc:  # a flipped byte
             raise DamagedRecord(f"{path}: trial {trial_id}: its stored record cannot be "
-                                f"decoded ({exc}); the rest of the database is intact, lim-core "
-                                f"check --full lists every damaged record") from None
+                                f"decoded ({exc}); the rest of the database is intact"
+                                ) from None
 
     def results(self, trial_ids: Iterable[int]) -> builtins.list[TrialResult]:
         """The decoded :class:`TrialResult` of each id, in order (e.g. for identification)."""
@@ -339,10 +340,10 @@ def where_sql(where: TrialFilter | None = None, channel=None, passed=None, decis
               campaign_id=None, source=None) -> tuple[str, list]:
     """The SQL of ``where`` with the keyword filters of the older API set over it."""
     if decision is not None and decision not in DECISION_FILTERS:
-        raise BadInput(f"decision: expected one of {', '.join(DECISION_FILTERS)}, "
-                       f"got {decision!r}")
+        raise BadInput(f"expected one of {', '.join(DECISION_FILTERS)}, got {decision!r}",
+                       param="decision", value=decision)
     if where is not None and not isinstance(where, TrialFilter):
-        raise BadInput(f"where: expected a TrialFilter, got {type(where).__name__}")
+        raise BadInput(f"expected a TrialFilter, got {type(where).__name__}", param="where")
     chosen = (where or TrialFilter()).merged(
         channel=channel, passed=None if passed is None else bool(passed),
         decision=decision, campaign_id=None if campaign_id is None else int(campaign_id),

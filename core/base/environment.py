@@ -103,20 +103,24 @@ class WindModel:
             value = getattr(self, f.name)
             if f.name == "seed":
                 if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                    raise BadInput(f"wind.seed: must be an integer >= 0, got {value!r}")
+                    raise BadInput(f"must be an integer >= 0, got {value!r}", param="wind.seed",
+                                   value=value)
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value):
-                raise BadInput(f"wind.{f.name}: must be a finite number, got {value!r}")
+                raise BadInput(f"must be a finite number, got {value!r}", param=f"wind.{f.name}",
+                               value=value)
         for name in ("mean_speed_mps", "gust_std_mps", "air_density", "frontal_area_m2",
                      "lateral_area_m2", "length_m", "event_rate_per_h", "event_peak_mps"):
             if getattr(self, name) < 0:
-                raise BadInput(f"wind.{name}: must be >= 0, got {getattr(self, name)!r}")
+                raise BadInput(f"must be >= 0, got {getattr(self, name)!r}", param=f"wind.{name}",
+                               value=getattr(self, name))
         if self.event_length_s <= 0:
-            raise BadInput(f"wind.event_length_s: must be > 0, got {self.event_length_s!r}")
+            raise BadInput(f"must be > 0, got {self.event_length_s!r}",
+                           param="wind.event_length_s", value=self.event_length_s)
         if self.gust_time_constant_s <= 0:
-            raise BadInput(f"wind.gust_time_constant_s: must be > 0, got "
-                           f"{self.gust_time_constant_s!r}")
+            raise BadInput(f"must be > 0, got {self.gust_time_constant_s!r}",
+                           param="wind.gust_time_constant_s", value=self.gust_time_constant_s)
 
     @property
     def active(self) -> bool:
@@ -125,7 +129,8 @@ class WindModel:
     def speed(self, n_steps: int, dt_s: float) -> np.ndarray:
         """True wind speed [m/s] over ``n_steps`` steps of ``dt_s``, shape (n_steps,)."""
         if n_steps < 0 or not (math.isfinite(dt_s) and dt_s > 0):
-            raise BadInput(f"wind: need n_steps >= 0 and dt_s > 0, got {n_steps}, {dt_s}")
+            raise BadInput(f"need n_steps >= 0 and dt_s > 0, got {n_steps}, {dt_s}",
+                           param="n_steps" if n_steps < 0 else "dt_s")
         g = np.zeros(n_steps)
         if self.gust_std_mps > 0 and n_steps:
             rng = np.random.default_rng([self.seed, WIND_STREAM])
@@ -191,7 +196,8 @@ def measurement_noise(std: np.ndarray, n_samples: int, seed: int) -> np.ndarray:
     """White measurement noise (n_samples, len(std)) of the given std, seeded."""
     std = np.asarray(std, dtype=float)
     if np.any(std < 0) or not np.all(np.isfinite(std)):
-        raise BadInput(f"noise: std must be finite and >= 0, got {std.tolist()}")
+        raise BadInput(f"must be finite and >= 0, got {std.tolist()}", param="std",
+                       value=std.tolist())
     if not std.any():
         return np.zeros((n_samples, std.size))
     rng = np.random.default_rng([seed, NOISE_STREAM])

@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import BinaryIO
 
-from lim.core.base.errors import BadInput
+from lim.core.base.errors import BadInput, Hint
 
 SQLITE_COMPANIONS = ("-wal", "-shm", "-journal")
 """Suffixes of the files SQLite keeps beside a database (write-ahead log, shared memory index,
@@ -36,7 +36,7 @@ _SQLITE_HEADER = b"SQLite format 3\x00"
 
 def check_output(path: str | os.PathLike, *, overwrite: bool = False,
                  protected: Iterable[str | os.PathLike] = (), database: bool = False,
-                 label: str = "output") -> Path:
+                 param: str = "path") -> Path:
     """The target of an output, refused before any work when writing it would do harm.
 
     Parameters
@@ -44,15 +44,16 @@ def check_output(path: str | os.PathLike, *, overwrite: bool = False,
     path : str or path-like
         The file to write.
     overwrite : bool
-        Replace an existing file (the CLI's ``--force``).
+        Replace an existing file.
     protected : iterable of paths
         The databases the calling process works on: neither they nor their companions
         (``-wal``, ``-shm``, ``-journal``) may be the target, whether they exist yet or not.
     database : bool
         The output is itself an SQLite database (a backup): it may replace an SQLite file
         that no process has open, with ``overwrite``.
-    label : str
-        How the message names the output (``output``, ``-o``, ``--out``).
+    param : str
+        The caller's name of the output (its argument or config key), the errors'
+        ``param``.
 
     Returns
     -------
@@ -75,29 +76,33 @@ def check_output(path: str | os.PathLike, *, overwrite: bool = False,
     >>> check_output(folder / "lim.db-wal", protected=[folder / "lim.db"])
     Traceback (most recent call last):
     ...
-    lim.core.base.errors.BadInput: output: ...lim.db-wal' is the write-ahead log of the database ...
+    lim.core.base.errors.BadInput: path: ...lim.db-wal' is the write-ahead log of the database ...
     """
     if not str(path).strip():
-        raise BadInput(f"{label}: empty path, give a file name")
+        raise BadInput("empty path, give a file name", param=param, value=str(path))
     target = Path(path).expanduser()
     if target.is_dir() or not target.name:
-        raise BadInput(f"{label}: {str(path)!r} is a directory, give a file name")
+        raise BadInput(f"{str(path)!r} is a directory, give a file name", param=param,
+                       value=str(path))
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
-        raise BadInput(f"{label}: folder {str(folder)!r} does not exist")
-    _refuse_protected(target, protected, label)
-    _refuse_companion(target, label)
+        raise BadInput(f"folder {str(folder)!r} does not exist", param=param,
+                       value=str(path))
+    _refuse_protected(target, protected, param)
+    _refuse_companion(target, param)
     if target.exists() and _is_sqlite(target):
         if not database:
-            raise BadInput(f"{label}: {str(path)!r} is an SQLite database; lim never writes "
-                           "another file over a database (give another name)")
+            raise BadInput(f"{str(path)!r} is an SQLite database; lim never writes another "
+                           "file over a database (give another name)", param=param,
+                           value=str(path))
         busy = [c for c in _companions(target) if c.exists()]
         if busy:
-            raise BadInput(f"{label}: {str(path)!r} is an SQLite database in use "
-                           f"({busy[0].name} beside it); lim never replaces a database a "
-                           "process may hold open")
+            raise BadInput(f"{str(path)!r} is an SQLite database in use ({busy[0].name} "
+                           "beside it); lim never replaces a database a process may hold "
+                           "open", param=param, value=str(path))
     if (target.exists() or target.is_symlink()) and not overwrite:
-        raise BadInput(f"{label}: {str(path)!r} exists; use --force to replace it")
+        raise BadInput(f"{str(path)!r} exists", param=param, value=str(path),
+                       hint=Hint("overwrite", "to replace it"))
     return target
 
 
@@ -123,11 +128,13 @@ def write_atomic(path: str | os.PathLike, write: Callable[[BinaryIO], object]) -
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
-        raise BadInput(f"output: folder {str(folder)!r} does not exist")
+        raise BadInput(f"folder {str(folder)!r} does not exist", param="path",
+                       value=str(path))
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:
-        raise BadInput(f"output: cannot write in {str(folder)!r}: {exc.strerror}") from None
+        raise BadInput(f"cannot write in {str(folder)!r}: {exc.strerror}", param="path",
+                       value=str(path)) from None
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -152,7 +159,8 @@ def temporary_beside(path: str | os.PathLike) -> Path:
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:
-        raise BadInput(f"output: cannot write in {str(folder)!r}: {exc.strerror}") from None
+        raise BadInput(f"cannot write in {str(folder)!r}: {exc.strerror}", param="path",
+                       value=str(path)) from None
     os.close(fd)
     return Path(tmp)
 
@@ -186,28 +194,30 @@ def _same_file(a: Path, b: Path) -> bool:
     return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
 
 
-def _refuse_protected(target: Path, protected: Iterable[str | os.PathLike], label: str) -> None:
+def _refuse_protected(target: Path, protected: Iterable[str | os.PathLike], param: str) -> None:
     for db in (Path(p).expanduser() for p in protected):
         if _same_file(target, db):
-            raise BadInput(f"{label}: {str(target)!r} is the database itself; give another "
-                           "file name")
+            raise BadInput(f"{str(target)!r} is the database itself; give another file name",
+                           param=param, value=str(target))
         for companion, suffix in zip(_companions(db), SQLITE_COMPANIONS, strict=True):
             if _same_file(target, companion):
-                raise BadInput(f"{label}: {str(target)!r} is the {_ROLE[suffix]} of the "
-                               f"database {str(db)!r}; give another file name")
+                raise BadInput(f"{str(target)!r} is the {_ROLE[suffix]} of the database "
+                               f"{str(db)!r}; give another file name", param=param,
+                               value=str(target))
 
 
 _ROLE = {"-wal": "write-ahead log", "-shm": "shared-memory index", "-journal": "journal"}
 
 
-def _refuse_companion(target: Path, label: str) -> None:
+def _refuse_companion(target: Path, param: str) -> None:
     """A name SQLite owns: the companion of an existing database beside it."""
     for suffix in SQLITE_COMPANIONS:
         if target.name.endswith(suffix) and len(target.name) > len(suffix):
             db = target.with_name(target.name[: -len(suffix)])
             if db.is_file():
-                raise BadInput(f"{label}: {str(target)!r} is the {_ROLE[suffix]} of the "
-                               f"database {str(db)!r}; give another file name")
+                raise BadInput(f"{str(target)!r} is the {_ROLE[suffix]} of the database "
+                               f"{str(db)!r}; give another file name", param=param,
+                               value=str(target))
 
 
 def _is_sqlite(path: Path) -> bool:

@@ -81,8 +81,8 @@ def estimate_sweep(n_trials: int, n_samples: int, n_inputs: int, n_outputs: int 
 
 
 def check_sweep(n_trials: int, n_samples: int, n_inputs: int, n_outputs: int = 3,
-                db_path: str | os.PathLike | None = None, what: str = "the sweep"
-                ) -> SweepEstimate:
+                db_path: str | os.PathLike | None = None, what: str = "the sweep",
+                param: str | None = None) -> SweepEstimate:
     """Refuse a sweep that does not fit in memory, or on the disk of ``db_path``.
 
     Parameters
@@ -94,7 +94,9 @@ def check_sweep(n_trials: int, n_samples: int, n_inputs: int, n_outputs: int = 3
         The database the trials go to (its folder's free space is checked); ``None``:
         nothing is stored.
     what : str
-        Named in the message, e.g. ``"--seeds 10000000"``.
+        Starts the message: what is too large, e.g. ``"60 s"``.
+    param : str, optional
+        The input to blame (the errors' ``param``), e.g. ``"duration_s"``.
 
     Raises
     ------
@@ -105,11 +107,12 @@ def check_sweep(n_trials: int, n_samples: int, n_inputs: int, n_outputs: int = 3
     have = available_memory_bytes()
     if est.memory_bytes > MEMORY_SHARE * have:
         raise BadInput(f"{what}: {est.describe()}; this machine has {_size(have)} of memory "
-                       f"available: use fewer seeds, cells or a shorter duration")
+                       f"available: use fewer seeds, cells or a shorter duration", param=param)
     if db_path is not None:
         folder = Path(db_path).resolve().parent
         if folder.is_dir():
             free = shutil.disk_usage(folder).free
             if est.storage_bytes > free:
-                raise BadInput(f"{what}: {est.describe()}; {folder} has {_size(free)} free")
+                raise BadInput(f"{what}: {est.describe()}; {folder} has {_size(free)} free",
+                               param=param)
     return est

@@ -41,14 +41,15 @@ def _hold_index(n_samples: int, dt_s: float, period_s: float) -> np.ndarray:
 
 def _check(n_samples: int, dt_s: float, level: float, period_s: float, what: str) -> None:
     if int(n_samples) != n_samples or n_samples < 0:
-        raise BadInput(f"n_samples: must be a whole number >= 0, got {n_samples!r}")
+        raise BadInput(f"must be a whole number >= 0, got {n_samples!r}", param="n_samples",
+                       value=n_samples)
     if not (math.isfinite(dt_s) and dt_s > 0):
-        raise BadInput(f"dt_s: must be a finite number > 0, got {dt_s!r}")
+        raise BadInput(f"must be a finite number > 0, got {dt_s!r}", param="dt_s", value=dt_s)
     if not (math.isfinite(level) and level >= 0):
-        raise BadInput(f"std: {what} must be a finite number >= 0, got {level!r}")
+        raise BadInput(f"must be a finite number >= 0, got {level!r}", param=what, value=level)
     if not (math.isfinite(period_s) and period_s >= dt_s * (1 - 1e-9)):
-        raise BadInput(f"period_s: {period_s!r} s must be finite and not shorter than "
-                       f"the step {dt_s!r} s")
+        raise BadInput(f"{period_s!r} s must be finite and not shorter than the step "
+                       f"{dt_s!r} s", param="period_s", value=period_s)
 
 
 def band_limited_white_noise(n_samples: int, dt_s: float, std: float, period_s: float,
@@ -135,7 +136,7 @@ def prbs(n_samples: int, dt_s: float, amplitude: float, period_s: float,
     if nbits is None:
         nbits = max(2, math.ceil(math.log2(n_clock + 1)))
     if not 2 <= nbits <= 32:
-        raise BadInput(f"nbits: must be within 2..32, got {nbits!r}")
+        raise BadInput(f"must be within 2..32, got {nbits!r}", param="nbits", value=nbits)
     state = rng.integers(0, 2, size=nbits)
     if not state.any():
         state[0] = 1  # the all-zero register never leaves zero

@@ -49,12 +49,14 @@ class InputDesign:
     def __post_init__(self) -> None:
         check_name("input", self.input)
         if self.kind not in SIGNAL_KINDS:
-            raise BadInput(f"signal: unknown kind {self.kind!r} (expected one of "
-                           f"{', '.join(SIGNAL_KINDS)})")
+            raise BadInput(f"unknown signal kind {self.kind!r} (expected one of "
+                           f"{', '.join(SIGNAL_KINDS)})", param="kind", value=self.kind)
         if not np.isfinite(self.std) or self.std < 0:
-            raise BadInput(f"std: must be a finite number >= 0, got {self.std!r}")
+            raise BadInput(f"must be a finite number >= 0, got {self.std!r}", param="std",
+                           value=self.std)
         if not np.isfinite(self.period_s) or self.period_s <= 0:
-            raise BadInput(f"period_s: must be a finite number > 0, got {self.period_s!r}")
+            raise BadInput(f"must be a finite number > 0, got {self.period_s!r}",
+                           param="period_s", value=self.period_s)
 
 
 @dataclass(frozen=True)
@@ -84,35 +86,40 @@ class TrialSpec:
     def __post_init__(self) -> None:
         check_name("channel", self.channel)
         if not self.designs:
-            raise BadInput("designs: a trial needs at least one input design")
+            raise BadInput("a trial needs at least one input design", param="designs")
         inputs = [d.input for d in self.designs]
         if len(set(inputs)) != len(inputs):
-            raise BadInput(f"designs: one design per input, got {inputs}")
+            raise BadInput(f"one design per input, got {inputs}", param="designs",
+                           value=inputs)
         if self.channel != COMBINED and inputs != [self.channel]:
-            raise BadInput(f"channel: trial of channel {self.channel!r} varies {inputs} (a "
-                           f"channel varies its own input alone; {COMBINED!r} varies several)")
+            raise BadInput(f"trial of channel {self.channel!r} varies {inputs} (a channel "
+                           f"varies its own input alone; {COMBINED!r} varies several)",
+                           param="channel", value=self.channel)
         if not np.isfinite(self.dt_s) or self.dt_s <= 0:
-            raise BadInput(f"dt_s: must be a finite number > 0, got {self.dt_s!r}")
+            raise BadInput(f"must be a finite number > 0, got {self.dt_s!r}", param="dt_s",
+                           value=self.dt_s)
         if not np.isfinite(self.duration_s) or self.duration_s <= 0:
-            raise BadInput(f"duration_s: must be a finite number > 0, got {self.duration_s!r}")
+            raise BadInput(f"must be a finite number > 0, got {self.duration_s!r}",
+                           param="duration_s", value=self.duration_s)
         steps = self.duration_s / self.dt_s
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
-            raise BadInput(f"duration_s: {self.duration_s!r} s is not a multiple of the "
-                           f"step {self.dt_s!r} s")
+            raise BadInput(f"{self.duration_s!r} s is not a multiple of the step "
+                           f"{self.dt_s!r} s", param="duration_s", value=self.duration_s)
         for d in self.designs:
             if d.period_s < self.dt_s * (1 - 1e-9):
-                raise BadInput(f"period_s: {d.period_s!r} s is shorter than the step "
-                               f"{self.dt_s!r} s")
+                raise BadInput(f"{d.period_s!r} s is shorter than the step {self.dt_s!r} s",
+                               param="period_s", value=d.period_s)
         if int(self.seed) != self.seed or not 0 <= self.seed < MAX_SEED:
-            raise BadInput(f"seed: must be a whole number from 0 to 2**63 - 1 (SQLite's "
-                           f"integer range), got {self.seed!r}")
+            raise BadInput(f"must be a whole number from 0 to 2**63 - 1 (SQLite's integer "
+                           f"range), got {self.seed!r}", param="seed", value=self.seed)
 
     @classmethod
     def single(cls, channel: str, std: float, period_s: float, seed: int,
                duration_s: float, dt_s: float = 0.1, kind: str = "blwn") -> TrialSpec:
         """A one-input trial: the channel is the name of the input it varies."""
         if channel == COMBINED:
-            raise BadInput(f"channel: {COMBINED!r} varies several inputs; give their designs")
+            raise BadInput(f"{COMBINED!r} varies several inputs; give their designs",
+                           param="channel", value=channel)
         return cls(channel, (InputDesign(channel, float(std), float(period_s), kind),),
                    int(seed), float(duration_s), float(dt_s))
 

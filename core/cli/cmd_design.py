@@ -58,7 +58,6 @@ def add_parser(sub, parents) -> None:
 
 
 def run(args, out) -> dict:
-    from lim.core.base.errors import BadInput
     from lim.core.cli.progress import progress_bar
     from lim.core.plant import load_plant
     from lim.core.screening.screen import load_criteria
@@ -68,10 +67,7 @@ def run(args, out) -> dict:
     info = plant.info()
     info.check_channel(args.channel, combined=False)
     criteria = load_criteria(args.criteria, info)
-    try:
-        environment, _ = design_environment(plant, args.environment)
-    except BadInput as exc:
-        raise BadInput(f"--environment: {str(exc).split(': ', 1)[1]}") from None
+    environment, _ = design_environment(plant, args.environment)
     options = dict(seeds=args.seeds, first_seed=args.first_seed,
                    model_trials=args.model_trials, stds=args.std,
                    periods_s=args.period, criteria=criteria, duration_s=args.duration,

@@ -80,7 +80,7 @@ from typing import Any
 import numpy as np
 
 from lim.core.base.environment import WindModel, measurement_noise
-from lim.core.base.errors import BadInput
+from lim.core.base.errors import BadInput, Source
 from lim.core.control.mpc import Mpc, MpcModel, MpcSettings
 from lim.core.plant import Plant
 from lim.core.plant.info import PlantInfo
@@ -235,19 +235,22 @@ def _type_ok(kind: str, value) -> bool:
     return False
 
 
-def _steps(value, where: str) -> tuple[tuple[float, float], ...]:
+def _steps(value, where: str, at: Source) -> tuple[tuple[float, float], ...]:
+    """The ``[t_s, value]`` steps of the key ``where`` of the scenario file ``at``."""
     if not isinstance(value, list) or not value:
-        raise BadInput(f"{where}: must be a list of [t_s, value] pairs, got {value!r}")
+        raise BadInput(f"must be a list of [t_s, value] pairs, got {value!r}", param=where,
+                       value=value, source=at)
     out = []
     for i, pair in enumerate(value):
         if (not isinstance(pair, list) or len(pair) != 2
                 or not all(_type_ok(_NUMBER, x) for x in pair)):
-            raise BadInput(f"{where}[{i}]: must be a pair of numbers [t_s, value], "
-                           f"got {pair!r}")
+            raise BadInput(f"must be a pair of numbers [t_s, value], got {pair!r}",
+                           param=f"{where}[{i}]", value=pair, source=at)
         out.append((float(pair[0]), float(pair[1])))
     times = [p[0] for p in out]
     if times[0] < 0 or any(b <= a for a, b in zip(times, times[1:], strict=False)):
-        raise BadInput(f"{where}: times must be >= 0 and strictly increasing, got {times}")
+        raise BadInput(f"times must be >= 0 and strictly increasing, got {times}",
+                       param=where, value=times, source=at)
     return tuple(out)
 
 
@@ -255,15 +258,17 @@ def _info(plant: Plant | PlantInfo) -> PlantInfo:
     return plant if isinstance(plant, PlantInfo) else plant.info()
 
 
-def _unknown_key(source: str, section: str, key: str, info: PlantInfo) -> BadInput:
+def _unknown_key(at: Source, section: str, key: str, info: PlantInfo) -> BadInput:
+    param = f"{section}.{key}"
     if section in ("noise", "reference"):
-        return BadInput(f"{source}: unknown key '{section}.{key}': plant {info.name!r} has no "
-                        f"output {key!r} (outputs: {', '.join(info.output_names)})")
+        return BadInput(f"unknown key: plant {info.name!r} has no output {key!r} (outputs: "
+                        f"{', '.join(info.output_names)})", param=param, source=at)
     if section == "scenario" and key.startswith("settle_tolerance_"):
-        return BadInput(f"{source}: unknown key 'scenario.{key}': no output of plant "
-                        f"{info.name!r} is in {key.removeprefix('settle_tolerance_')!r} "
-                        f"(units: {', '.join(dict.fromkeys(info.output_units))})")
-    return BadInput(f"{source}: unknown key '{section}.{key}'")
+        return BadInput(f"unknown key: no output of plant {info.name!r} is in "
+                        f"{key.removeprefix('settle_tolerance_')!r} (units: "
+                        f"{', '.join(dict.fromkeys(info.output_units))})", param=param,
+                        source=at)
+    return BadInput("unknown key", param=param, source=at)
 
 
 def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
@@ -277,82 +282,84 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
         Its output names key ``[noise]`` and ``[reference]``, its output units the
         settling tolerances, its names the ``[mpc]`` tables.
     source : str
-        Named in the errors.
+        The file (or label) the tables came from: the errors' ``source``.
 
     Raises
     ------
     BadInput
-        ``"SOURCE: key 'section.key' ..."``: a missing required key, a wrong-typed value, an
-        unknown section or key (an output the plant lacks among them), or an impossible
-        value (duration <= 0, transient >= duration, negative std).
+        ``param`` the key (``scenario.duration_s``): a missing required key, a wrong-typed
+        value, an unknown section or key (an output the plant lacks among them), or an
+        impossible value (duration <= 0, transient >= duration, negative std).
     """
     info = _info(plant)
+    at = Source(source)
     if not isinstance(d, Mapping):
-        raise BadInput(f"{source}: a scenario must be a table")
+        raise BadInput("a scenario must be a table", source=at)
     schema = _schema(info)
     known = set(schema) | {"wind", "mpc"}
     for section in d:
         if section not in known:
-            raise BadInput(f"{source}: unknown section [{section}] (known: "
-                           f"{', '.join(sorted(known))})")
+            raise BadInput(f"unknown section [{section}] (known: {', '.join(sorted(known))})",
+                           param=section, source=at)
         if not isinstance(d[section], Mapping):
-            raise BadInput(f"{source}: [{section}] must be a table")
+            raise BadInput(f"[{section}] must be a table", param=section, source=at)
     values: dict[str, Any] = {}  # of the schema's kinds
     for section, keys in schema.items():
         table = d.get(section, {})
         for key in table:
             if key not in keys:
-                raise _unknown_key(source, section, key, info)
+                raise _unknown_key(at, section, key, info)
         for key, (kind, default) in keys.items():
-            where = f"{source}: key '{section}.{key}'"
+            where = f"{section}.{key}"
             if key not in table:
                 if default is _REQUIRED:
-                    raise BadInput(f"{where} is missing")
-                values[f"{section}.{key}"] = default
+                    raise BadInput("is missing", param=where, source=at)
+                values[where] = default
                 continue
             value = table[key]
             if kind == "steps":
-                values[f"{section}.{key}"] = _steps(value, where)
+                values[where] = _steps(value, where, at)
             elif not _type_ok(kind, value):
-                raise BadInput(f"{where} must be {'an' if kind == 'integer' else 'a'} {kind}, "
-                               f"got {type(value).__name__} {value!r}")
+                raise BadInput(f"must be {'an' if kind == 'integer' else 'a'} {kind}, got "
+                               f"{type(value).__name__} {value!r}", param=where, value=value,
+                               source=at)
             else:
-                values[f"{section}.{key}"] = float(value) if kind == _NUMBER else value
+                values[where] = float(value) if kind == _NUMBER else value
     wind = dict(d.get("wind", {}))
     for key, value in wind.items():
         if key not in _WIND_KEYS:
-            raise BadInput(f"{source}: unknown key 'wind.{key}' (known: "
-                           f"{', '.join(sorted(_WIND_KEYS))})")
+            raise BadInput(f"unknown key (known: {', '.join(sorted(_WIND_KEYS))})",
+                           param=f"wind.{key}", source=at)
         if not _type_ok(_NUMBER, value):
-            raise BadInput(f"{source}: key 'wind.{key}' must be a number, got "
-                           f"{type(value).__name__} {value!r}")
+            raise BadInput(f"must be a number, got {type(value).__name__} {value!r}",
+                           param=f"wind.{key}", value=value, source=at)
     try:
         # arg-type: a float for every field, seed (an int) included to mypy; seed is no wind key
         WindModel(**{k: float(v) for k, v in wind.items()})  # type: ignore[arg-type]
-    except BadInput as exc:
-        raise BadInput(f"{source}: {exc}") from None
+    except BadInput as exc:  # its param is the [wind] key already
+        raise exc.replace(source=at) from None
     mpc = dict(d.get("mpc", {}))
-    MpcSettings.for_plant(info, mpc, where=f"{source}: mpc")
+    MpcSettings.for_plant(info, mpc, where="mpc", source=at)
     duration, transient = values["scenario.duration_s"], values["scenario.transient_s"]
     if duration <= 0:
-        raise BadInput(f"{source}: key 'scenario.duration_s' must be > 0, got {duration}")
+        raise BadInput(f"must be > 0, got {duration}", param="scenario.duration_s",
+                       value=duration, source=at)
     if not 0 <= transient < duration:
-        raise BadInput(f"{source}: key 'scenario.transient_s' must be in [0, duration_s), "
-                       f"got {transient}")
+        raise BadInput(f"must be in [0, duration_s), got {transient}",
+                       param="scenario.transient_s", value=transient, source=at)
     noise = tuple(values[f"noise.{k}"] for k in info.output_names)
     if any(x < 0 for x in noise):
-        raise BadInput(f"{source}: [noise] std values must be >= 0, got {list(noise)}")
+        raise BadInput(f"[noise] std values must be >= 0, got {list(noise)}", param="noise",
+                       value=list(noise), source=at)
     tolerances = {u: values[f"scenario.settle_tolerance_{u}"]
                   for u in dict.fromkeys(info.output_units)}
-    for key in (*(f"settle_tolerance_{u}" for u in tolerances), "settle_hold_s"):
-        if values[f"scenario.{key}"] <= 0:
-            raise BadInput(f"{source}: key 'scenario.{key}' must be > 0")
-    if values["scenario.seed"] < 0:
-        raise BadInput(f"{source}: key 'scenario.seed' must be >= 0")
-    if values["current.speed_mps"] < 0:
-        raise BadInput(f"{source}: key 'current.speed_mps' must be >= 0")
-    if values["supply.speed_change_ramp_s"] < 0:
-        raise BadInput(f"{source}: key 'supply.speed_change_ramp_s' must be >= 0")
+    for key in (*(f"scenario.settle_tolerance_{u}" for u in tolerances),
+                "scenario.settle_hold_s", "scenario.seed", "current.speed_mps",
+                "supply.speed_change_ramp_s"):
+        positive = "settle" in key
+        if values[key] < 0 or (positive and values[key] == 0):
+            raise BadInput(f"must be {'>' if positive else '>='} 0, got {values[key]}",
+                           param=key, value=values[key], source=at)
     return Scenario(
         name=values["scenario.name"], description=values["scenario.description"],
         duration_s=duration, transient_s=transient, outputs=info.output_names,
@@ -407,12 +414,12 @@ def load_scenario(path, plant: Plant | PlantInfo, overrides: Mapping | None = No
         d = tomllib.loads(path.read_text(encoding="utf-8"))
     except (FileNotFoundError, IsADirectoryError):
         known = ", ".join(declared) or "none"
-        raise BadInput(f"scenario file {label!r} does not exist (plant {plant.name!r} "
-                       f"declares the scenarios: {known})") from None
+        raise BadInput(f"no such scenario file (plant {plant.name!r} declares the scenarios: "
+                       f"{known})", source=Source(label)) from None
     except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"{label}: not valid TOML ({exc})") from None
+        raise BadInput(f"not valid TOML ({exc})", source=Source(label)) from None
     except UnicodeDecodeError as exc:
-        raise BadInput(f"{label}: not UTF-8 text ({exc.reason})") from None
+        raise BadInput(f"not UTF-8 text ({exc.reason})", source=Source(label)) from None
     source = path.name if label in declared else str(path)
     return scenario_from_dict(_merge(d, overrides or {}), plant, source=source)
 
@@ -462,7 +469,8 @@ class GenericStepper:
         h = dt_s
         has_force = forces is not None and np.any(forces)
         if has_force and fr is None:
-            raise BadInput(f"wind: plant {self.plant.name!r} cannot take external forces")
+            raise BadInput(f"plant {self.plant.name!r} cannot take external forces",
+                           param="forces")
         with np.errstate(all="ignore"):
             for k in range(commands.shape[0]):
                 c = commands[k][None]
@@ -501,12 +509,14 @@ def make_stepper(plant: Plant, method: str = "auto"):
         ``compiled`` refuses a plant without one.
     """
     if method not in ("auto", "compiled", "generic"):
-        raise BadInput(f"method: expected auto, compiled or generic, got {method!r}")
+        raise BadInput(f"expected auto, compiled or generic, got {method!r}", param="method",
+                       value=method)
     compiled = plant.compiled_stepper() if method != "generic" else None
     if compiled is not None:
         return compiled
     if method == "compiled":
-        raise BadInput(f"method: plant {plant.name!r} has no compiled stepper")
+        raise BadInput(f"plant {plant.name!r} has no compiled stepper", param="method",
+                       value=method)
     return GenericStepper(plant, _force_rates(plant))
 
 
@@ -668,12 +678,12 @@ class ScenarioResult:
 def _check_match(model: MpcModel, info: PlantInfo) -> list[int]:
     """Plant input order -> the model's command index; refuses a model of other signals."""
     if tuple(model.output_names) != info.output_names:
-        raise BadInput(f"model: its outputs {list(model.output_names)} do not match plant "
-                       f"{info.name!r}'s outputs {list(info.output_names)}")
+        raise BadInput(f"its outputs {list(model.output_names)} do not match plant "
+                       f"{info.name!r}'s outputs {list(info.output_names)}", param="model")
     names = info.input_names
     if sorted(model.plant_inputs) != sorted(names):
-        raise BadInput(f"model: its inputs drive {list(model.plant_inputs)}, plant "
-                       f"{info.name!r} has inputs {list(names)}")
+        raise BadInput(f"its inputs drive {list(model.plant_inputs)}, plant {info.name!r} has "
+                       f"inputs {list(names)}", param="model")
     return [model.plant_inputs.index(n) for n in names]
 
 
@@ -760,26 +770,26 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     mdl = model if isinstance(model, MpcModel) else MpcModel.from_dict(model)
     order = _check_match(mdl, info)
     if tuple(scenario.outputs) != info.output_names:
-        raise BadInput(f"scenario {scenario.name!r}: written for the outputs "
-                       f"{list(scenario.outputs)}, plant {info.name!r} has "
-                       f"{list(info.output_names)}")
+        raise BadInput(f"{scenario.name!r} is written for the outputs {list(scenario.outputs)}, "
+                       f"plant {info.name!r} has {list(info.output_names)}", param="scenario",
+                       value=scenario.name)
     base = settings if settings is not None else MpcSettings.for_plant(info)
     merged = base
     if scenario.mpc:
-        merged = MpcSettings.from_dict(scenario.mpc, where=f"{scenario.source}: mpc",
-                                       base=base, info=info)
+        merged = MpcSettings.from_dict(scenario.mpc, where="mpc", base=base, info=info,
+                                       source=Source(scenario.source))
     dt_s = info.dt_s if dt_s is None else dt_s
     if not (math.isfinite(dt_s) and dt_s > 0):
-        raise BadInput(f"dt_s: must be a finite number > 0, got {dt_s!r}")
+        raise BadInput(f"must be a finite number > 0, got {dt_s!r}", param="dt_s", value=dt_s)
     ts = mdl.ts_s
     n_sub = int(round(ts / dt_s))
     if n_sub < 1 or abs(n_sub * dt_s - ts) > 1e-9 * ts:
-        raise BadInput(f"model sample time {ts} s is not a whole multiple of the plant step "
-                       f"{dt_s} s")
+        raise BadInput(f"its sample time {ts} s is not a whole multiple of the plant step "
+                       f"{dt_s} s", param="model")
     K = int(round(scenario.duration_s / ts))
     if merged.horizon_s > scenario.duration_s:
-        raise BadInput(f"mpc.horizon_s {merged.horizon_s} s is longer than the run "
-                       f"({scenario.duration_s} s)")
+        raise BadInput(f"{merged.horizon_s} s is longer than the run ({scenario.duration_s} s)",
+                       param="mpc.horizon_s", value=merged.horizon_s)
     lim_dev = np.array([_divergence(merged, o) for o in info.output_names])
     plant = plant.with_current(scenario.current_speed_mps, scenario.current_direction_deg)
     lo_a = np.array([plant.input_lower[plant.input_index(n)] for n in mdl.plant_inputs])
@@ -907,9 +917,10 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
 def _divergence(settings: MpcSettings, output: str) -> float:
     limit = settings.divergence_limits.get(output)
     if limit is None:
-        raise BadInput(f"mpc.divergence_limits: no value for {output!r}")
+        raise BadInput(f"no value for {output!r}", param="mpc.divergence_limits")
     if not limit > 0:
-        raise BadInput(f"mpc.divergence_limits.{output}: must be > 0, got {limit!r}")
+        raise BadInput(f"must be > 0, got {limit!r}", param=f"mpc.divergence_limits.{output}",
+                       value=limit)
     return float(limit)
 
 

@@ -68,7 +68,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
-from lim.core.base.errors import BadInput, LimError
+from lim.core.base.errors import BadInput, LimError, Source
 from lim.core.ident.export import model_from_dict
 from lim.core.ident.input_map import InputMap
 from lim.core.ident.model import LimModel
@@ -84,12 +84,15 @@ PRIMARY_KINDS = ("deviation", "thrust")
 """Map terms the QP can decide and invert: one per command (monotonic in it)."""
 
 
-def _number(value, where: str) -> float:
+def _number(value, where: str, source: Source | None = None) -> float:
+    """``value`` of the setting ``where`` (its key) as a finite float."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise BadInput(f"{where}: must be a number, got {type(value).__name__} {value!r}")
+        raise BadInput(f"must be a number, got {type(value).__name__} {value!r}", param=where,
+                       value=value, source=source)
     value = float(value)
     if not math.isfinite(value):
-        raise BadInput(f"{where}: must be finite, got {value!r}")
+        raise BadInput(f"must be finite, got {value!r}", param=where, value=value,
+                       source=source)
     return value
 
 
@@ -172,21 +175,22 @@ class MpcModel:
         self.A = np.atleast_2d(np.asarray(self.A, dtype=float))
         n = self.A.shape[0]
         if self.A.shape != (n, n):
-            raise BadInput(f"model: A must be square, got shape {self.A.shape}")
+            raise BadInput(f"A must be square, got shape {self.A.shape}", param="model")
         self.B = np.asarray(self.B, dtype=float).reshape(n, -1)
         self.C = np.asarray(self.C, dtype=float).reshape(-1, n)
         for name in ("A", "B", "C"):
             if not np.all(np.isfinite(getattr(self, name))):
-                raise BadInput(f"model: matrix {name} has NaN or inf")
+                raise BadInput(f"matrix {name} has NaN or inf", param="model")
         if not (math.isfinite(self.ts_s) and self.ts_s > 0):
-            raise BadInput(f"model: ts_s must be a finite number > 0, got {self.ts_s!r}")
+            raise BadInput(f"ts_s must be a finite number > 0, got {self.ts_s!r}",
+                           param="model")
         self.output_names = tuple(self.output_names)
         if len(self.output_names) != self.C.shape[0]:
-            raise BadInput(f"model: {len(self.output_names)} output_names for "
-                           f"{self.C.shape[0]} outputs")
+            raise BadInput(f"{len(self.output_names)} output_names for {self.C.shape[0]} "
+                           "outputs", param="model")
         if self.input_map.width != self.B.shape[1]:
-            raise BadInput(f"model: the input map gives {self.input_map.width} inputs, B has "
-                           f"{self.B.shape[1]} columns")
+            raise BadInput(f"the input map gives {self.input_map.width} inputs, B has "
+                           f"{self.B.shape[1]} columns", param="model")
         primary: dict[str, int] = {}
         for j, t in enumerate(self.input_map.terms):
             if t.kind in PRIMARY_KINDS and t.input not in primary:
@@ -194,8 +198,8 @@ class MpcModel:
         driven = {t.input for t in self.input_map.terms}
         lacking = sorted(driven - set(primary))
         if lacking:
-            raise BadInput(f"model: input map has no deviation or thrust term of "
-                           f"{lacking[0]!r}; the MPC decides a command through such a term")
+            raise BadInput(f"input map has no deviation or thrust term of {lacking[0]!r}; the "
+                           "MPC decides a command through such a term", param="model")
         order = [u for u in self.input_map.plant_inputs if u in primary]
         self.plant_inputs = tuple(order)
         self.primary = tuple(primary[u] for u in order)
@@ -252,8 +256,8 @@ class MpcModel:
         """From a :class:`~lim.core.ident.model.LimModel` (a map-less model: identity maps of
         its inputs' names without the leading ``d``)."""
         if np.any(lim.D != 0.0):
-            raise BadInput("model: D is not zero; the MPC needs a strictly proper LIM "
-                           "(dy[k] = C x[k])")
+            raise BadInput("D is not zero; the MPC needs a strictly proper LIM "
+                           "(dy[k] = C x[k])", param="model")
         imap = lim.input_map
         if imap is None:
             names = [n[1:] if n.startswith("d") and len(n) > 1 else n for n in lim.input_names]
@@ -282,11 +286,15 @@ class MpcModel:
         try:
             d = json.loads(Path(path).read_text())
         except FileNotFoundError:
-            raise BadInput(f"model file {str(path)!r} does not exist") from None
+            raise BadInput("the model file does not exist", source=Source(str(path))
+                           ) from None
         except json.JSONDecodeError as exc:
-            raise BadInput(f"{path}: line {exc.lineno} column {exc.colno}: not valid JSON "
-                           f"({exc.msg})") from None
-        return cls.from_dict(d)
+            raise BadInput(f"not valid JSON ({exc.msg})",
+                           source=Source(str(path), exc.lineno, exc.colno)) from None
+        try:
+            return cls.from_dict(d)
+        except BadInput as exc:
+            raise exc.replace(source=Source(str(path))) from None
 
     def balanced(self) -> MpcModel:
         """The same model in diagonally rescaled state coordinates (:func:`balance_states`).
@@ -342,12 +350,14 @@ def balance_states(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_sweeps: int 
 
 # ====================================================================== settings
 
-def _pairs(value, where: str) -> tuple[float, float]:
+def _pairs(value, where: str, source: Source | None = None) -> tuple[float, float]:
     if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise BadInput(f"{where}: must be a pair [low, high], got {value!r}")
-    lo, hi = _number(value[0], f"{where}[0]"), _number(value[1], f"{where}[1]")
+        raise BadInput(f"must be a pair [low, high], got {value!r}", param=where, value=value,
+                       source=source)
+    lo = _number(value[0], f"{where}[0]", source)
+    hi = _number(value[1], f"{where}[1]", source)
     if lo > hi:
-        raise BadInput(f"{where}: low {lo} above high {hi}")
+        raise BadInput(f"low {lo} above high {hi}", param=where, value=value, source=source)
     return lo, hi
 
 
@@ -476,7 +486,7 @@ class MpcSettings:
 
     @classmethod
     def for_plant(cls, plant, overrides: Mapping | None = None,
-                  where: str = "mpc") -> MpcSettings:
+                  where: str = "mpc", source: Source | None = None) -> MpcSettings:
         """The settings of a plant: its declared tuning, generic fallbacks for the rest,
         then ``overrides`` (e.g. a scenario's ``[mpc]`` table), names checked.
 
@@ -492,7 +502,9 @@ class MpcSettings:
         overrides : mapping, optional
             Changes in the form of :meth:`from_dict` (tables merge key by key).
         where : str
-            Prefix of the error messages of ``overrides``.
+            The key of ``overrides``, the prefix of its errors' ``param``.
+        source : Source, optional
+            The file ``overrides`` came from, their errors' ``source``.
 
         Raises
         ------
@@ -501,17 +513,17 @@ class MpcSettings:
             without a finite band or actuator limits and no declared command bounds.
         """
         info = plant if isinstance(plant, PlantInfo) else plant.info()
-        declared = cls.from_dict(info.mpc or {}, where=f"plant {info.name!r}: mpc_defaults",
-                                 info=info)
+        declared = cls.from_dict(info.mpc or {}, where="mpc_defaults", info=info,
+                                 source=Source(f"plant {info.name!r}"))
         filled: dict[str, Any] = {name: dict(getattr(declared, name)) for name in INPUT_KEYED}
         bounds = filled["command_bounds"]
         for i in info.inputs:
             if i.name not in bounds:
                 band = i.band or (i.lower, i.upper)
                 if not all(math.isfinite(b) for b in band):
-                    raise BadInput(f"mpc.command_bounds.{i.name}: plant {info.name!r} "
-                                   "declares no finite band or actuator limits; give the "
-                                   "command bounds")
+                    raise BadInput(f"plant {info.name!r} declares no finite band or actuator "
+                                   "limits; give the command bounds",
+                                   param=f"{where}.command_bounds.{i.name}")
                 bounds[i.name] = (float(band[0]), float(band[1]))
         for i in info.inputs:
             span = bounds[i.name][1] - bounds[i.name][0]
@@ -529,12 +541,12 @@ class MpcSettings:
             filled[name] = d
         base = replace(declared, **filled)
         if overrides:
-            base = cls.from_dict(overrides, where=where, base=base, info=info)
+            base = cls.from_dict(overrides, where=where, base=base, info=info, source=source)
         return base
 
     @classmethod
     def from_dict(cls, d: Mapping, where: str = "mpc", base: MpcSettings | None = None,
-                  info=None) -> MpcSettings:
+                  info=None, source: Source | None = None) -> MpcSettings:
         """``base`` (default ``MpcSettings()``) overridden by ``d`` (e.g. a scenario's
         ``[mpc]`` table).
 
@@ -544,43 +556,48 @@ class MpcSettings:
         ----------
         d : mapping
         where : str
-            Prefix of the error messages (``where.key``).
+            The key of ``d``: errors' ``param`` is ``where.key``.
         base : MpcSettings, optional
         info : PlantInfo, optional
             When given, the keys of the per-signal tables must be its input or output
             names.
+        source : Source, optional
+            The file ``d`` came from, the errors' ``source``.
 
         Raises
         ------
         BadInput
-            An unknown key, a name the plant lacks, or a wrong-typed value, named
+            An unknown key, a name the plant lacks, or a wrong-typed value, ``param``
             ``where.key``.
         """
         if not isinstance(d, Mapping):
-            raise BadInput(f"{where}: must be a table, got {type(d).__name__}")
+            raise BadInput(f"must be a table, got {type(d).__name__}", param=where,
+                           source=source)
         base = cls() if base is None else base
         kinds = {f.name: f for f in fields(cls)}
         changes: dict[str, Any] = {}
         for key, value in d.items():
             if key not in kinds:
-                raise BadInput(f"{where}: unknown key {key!r} (known: "
-                               f"{', '.join(sorted(kinds))})")
+                raise BadInput(f"unknown key {key!r} (known: {', '.join(sorted(kinds))})",
+                               param=where, value=key, source=source)
             current = getattr(base, key)
             w = f"{where}.{key}"
             if isinstance(current, dict):
                 if not isinstance(value, Mapping):
-                    raise BadInput(f"{w}: must be a table, got {type(value).__name__}")
+                    raise BadInput(f"must be a table, got {type(value).__name__}", param=w,
+                                   value=value, source=source)
                 if info is not None:
                     names = info.input_names if key in INPUT_KEYED else info.output_names
                     kind = "input" if key in INPUT_KEYED else "output"
                     for k in value:
                         if k not in names:
-                            raise BadInput(f"{w}: plant {info.name!r} has no {kind} {k!r} "
-                                           f"({kind}s: {', '.join(names)})")
+                            raise BadInput(f"plant {info.name!r} has no {kind} {k!r} "
+                                           f"({kind}s: {', '.join(names)})", param=w,
+                                           value=k, source=source)
                 merged = dict(current)
                 for k, x in value.items():
-                    merged[k] = _pairs(x, f"{w}.{k}") if key in PAIRED else _number(
-                        x, f"{w}.{k}")
+                    merged[k] = _pairs(x, f"{w}.{k}", source) if key in PAIRED else _number(
+                        x, f"{w}.{k}", source)
                 changes[key] = merged
             elif key == "move_blocks":
                 if value is None:
@@ -589,22 +606,26 @@ class MpcSettings:
                 if (not isinstance(value, (list, tuple)) or not value
                         or any(isinstance(b, bool) or not isinstance(b, int) or b < 1
                                for b in value)):
-                    raise BadInput(f"{w}: must be a list of integers >= 1, got {value!r}")
+                    raise BadInput(f"must be a list of integers >= 1, got {value!r}", param=w,
+                                   value=value, source=source)
                 changes[key] = tuple(value)
             elif isinstance(current, bool):
                 if not isinstance(value, bool):
-                    raise BadInput(f"{w}: must be true or false, got {value!r}")
+                    raise BadInput(f"must be true or false, got {value!r}", param=w,
+                                   value=value, source=source)
                 changes[key] = value
             elif isinstance(current, str):
                 if not isinstance(value, str):
-                    raise BadInput(f"{w}: must be a string, got {value!r}")
+                    raise BadInput(f"must be a string, got {value!r}", param=w, value=value,
+                                   source=source)
                 changes[key] = value
             elif isinstance(current, int):
                 if isinstance(value, bool) or not isinstance(value, int):
-                    raise BadInput(f"{w}: must be an integer, got {value!r}")
+                    raise BadInput(f"must be an integer, got {value!r}", param=w, value=value,
+                                   source=source)
                 changes[key] = value
             else:
-                changes[key] = _number(value, w)
+                changes[key] = _number(value, w, source)
         return replace(base, **changes)
 
 
@@ -631,8 +652,8 @@ def resolve_disturbance_model(model: MpcModel, kind: str) -> str:
     """``auto`` -> ``integrator`` when ``A`` has an exact integrator (an eigenvalue within
     1e-6 of 1, as the kinematics of a LIM are meant to be), else ``output_ramp``."""
     if kind not in DISTURBANCE_MODELS:
-        raise BadInput(f"mpc.disturbance_model: expected one of "
-                       f"{', '.join(DISTURBANCE_MODELS)}, got {kind!r}")
+        raise BadInput(f"expected one of {', '.join(DISTURBANCE_MODELS)}, got {kind!r}",
+                       param="mpc.disturbance_model", value=kind)
     if kind != "auto":
         return kind
     eig = np.linalg.eigvals(model.A)
@@ -693,9 +714,9 @@ class KalmanObserver:
         d_std = _vector(settings.disturbance_std, model.output_names, "mpc.disturbance_std")
         w_std = _vector(settings.process_std, model.plant_inputs, "mpc.process_std")
         if np.any(r_std <= 0):
-            raise BadInput("mpc.measurement_std: every value must be > 0")
+            raise BadInput("every value must be > 0", param="mpc.measurement_std")
         if np.any(d_std < 0) or np.any(w_std < 0) or settings.process_eps < 0:
-            raise BadInput("mpc: observer noise std values must be >= 0")
+            raise BadInput("observer noise std values must be >= 0", param="mpc")
         Q = np.zeros((n + nd, n + nd))
         Bp = model.B_primary
         Q[:n, :n] = Bp @ np.diag(w_std**2) @ Bp.T + settings.process_eps * np.eye(n)
@@ -749,16 +770,16 @@ def _check_detectable(A: np.ndarray, C: np.ndarray, kind: str) -> None:
         pbh = np.vstack([A - lam * np.eye(n), C])
         s = np.linalg.svd(pbh, compute_uv=False)
         if s[-1] <= 1e-9 * max(1.0, s[0]):
-            raise BadInput(f"mpc.disturbance_model {kind!r}: the augmented model is not "
-                           f"detectable (mode {complex(lam):.6g}); use 'integrator' on a "
-                           f"LIM with exact integrators")
+            raise BadInput(f"{kind!r}: the augmented model is not detectable (mode "
+                           f"{complex(lam):.6g}); use 'integrator' on a LIM with exact "
+                           "integrators", param="mpc.disturbance_model", value=kind)
 
 
 def _vector(d: Mapping, names: Sequence[str], where: str) -> np.ndarray:
     out = []
     for name in names:
         if name not in d:
-            raise BadInput(f"{where}: no value for {name!r}")
+            raise BadInput(f"no value for {name!r}", param=where)
         out.append(_number(d[name], f"{where}.{name}"))
     return np.array(out)
 
@@ -850,37 +871,38 @@ class Mpc:
         ts = model.ts_s
         N = int(round(s.horizon_s / ts))
         if N < 1:
-            raise BadInput(f"mpc.horizon_s: {s.horizon_s!r} s is shorter than one sample "
-                           f"({ts} s)")
+            raise BadInput(f"{s.horizon_s!r} s is shorter than one sample ({ts} s)",
+                           param="mpc.horizon_s", value=s.horizon_s)
         blocks = s.move_blocks or default_blocks(N)
         if sum(blocks) != N:
-            raise BadInput(f"mpc.move_blocks: lengths sum to {sum(blocks)} samples, the "
-                           f"horizon is {N} samples ({s.horizon_s} s at {ts} s)")
+            raise BadInput(f"lengths sum to {sum(blocks)} samples, the horizon is {N} samples "
+                           f"({s.horizon_s} s at {ts} s)", param="mpc.move_blocks",
+                           value=blocks)
         self.N, self.blocks = N, tuple(blocks)
         nb = len(blocks)
         # --- command constraints ------------------------------------------------------------
         lo_c, hi_c = np.empty(m), np.empty(m)
         for i, name in enumerate(model.plant_inputs):
             if name not in s.command_bounds:
-                raise BadInput(f"mpc.command_bounds: no band for input {name!r}")
+                raise BadInput(f"no band for input {name!r}", param="mpc.command_bounds")
             lo_c[i], hi_c[i] = _pairs(s.command_bounds[name], f"mpc.command_bounds.{name}")
         if actuator_limits is not None:
             alo = np.asarray(actuator_limits[0], float)
             ahi = np.asarray(actuator_limits[1], float)
             for i, name in enumerate(model.plant_inputs):
                 if lo_c[i] > ahi[i] or hi_c[i] < alo[i]:
-                    raise BadInput(f"mpc.command_bounds.{name}: band [{lo_c[i]}, {hi_c[i]}] "
-                                   f"outside the actuator limits [{alo[i]}, {ahi[i]}]")
+                    raise BadInput(f"band [{lo_c[i]}, {hi_c[i]}] outside the actuator limits "
+                                   f"[{alo[i]}, {ahi[i]}]", param=f"mpc.command_bounds.{name}")
             lo_c, hi_c = np.maximum(lo_c, alo), np.minimum(hi_c, ahi)
         c0 = model.operating_commands
         for i, name in enumerate(model.plant_inputs):
             if not lo_c[i] <= c0[i] <= hi_c[i]:
-                raise BadInput(f"mpc.command_bounds.{name}: band [{lo_c[i]}, {hi_c[i]}] "
-                               f"excludes the operating point {c0[i]}")
+                raise BadInput(f"band [{lo_c[i]}, {hi_c[i]}] excludes the operating point "
+                               f"{c0[i]}", param=f"mpc.command_bounds.{name}")
         rate = _vector(s.rate_limits_per_s, model.plant_inputs, "mpc.rate_limits_per_s")
         if np.any(rate <= 0):
             bad = model.plant_inputs[int(np.argmin(rate))]
-            raise BadInput(f"mpc.rate_limits_per_s.{bad}: must be > 0")
+            raise BadInput("must be > 0", param=f"mpc.rate_limits_per_s.{bad}")
         self.command_lower, self.command_upper = lo_c, hi_c
         self.rate_per_step = rate * ts                     # command units per sample
         v_lo = np.array([float(mp.forward(lo_c[i])) for i, mp in enumerate(model.maps)])
@@ -888,24 +910,28 @@ class Mpc:
         slope = np.array([mp.min_slope(lo_c[i], hi_c[i]) for i, mp in enumerate(model.maps)])
         if np.any(slope <= 0):
             bad = model.plant_inputs[int(np.argmin(slope))]
-            raise BadInput(f"mpc.command_bounds.{bad}: the input map's slope vanishes in the "
-                           f"band; keep the band on one side of 0")
+            raise BadInput("the input map's slope vanishes in the band; keep the band on one "
+                           "side of 0", param=f"mpc.command_bounds.{bad}")
         self.v_lower, self.v_upper = v_lo, v_hi
         self.v_rate = self.rate_per_step * slope           # conservative, model units
         # --- weights ------------------------------------------------------------------------
         y_scale = _vector(s.output_scale, model.output_names, "mpc.output_scale")
         dv_scale = _vector(s.move_scale, model.plant_inputs, "mpc.move_scale")
         if np.any(y_scale <= 0) or np.any(dv_scale <= 0):
-            raise BadInput("mpc.output_scale and mpc.move_scale: every value must be > 0")
+            raise BadInput("every value must be > 0", param="mpc.output_scale"
+                           if np.any(y_scale <= 0) else "mpc.move_scale")
         y_lo, y_hi = np.empty(p), np.empty(p)
         for i, name in enumerate(model.output_names):
             if name not in s.output_bounds:
-                raise BadInput(f"mpc.output_bounds: no bounds for output {name!r}")
+                raise BadInput(f"no bounds for output {name!r}", param="mpc.output_bounds")
             y_lo[i], y_hi[i] = _pairs(s.output_bounds[name], f"mpc.output_bounds.{name}")
             if not y_lo[i] <= 0.0 <= y_hi[i]:
-                raise BadInput(f"mpc.output_bounds.{name}: [{y_lo[i]}, {y_hi[i]}] excludes 0")
+                raise BadInput(f"[{y_lo[i]}, {y_hi[i]}] excludes 0",
+                               param=f"mpc.output_bounds.{name}")
         if s.slack_quadratic <= 0 or s.slack_linear < 0:
-            raise BadInput("mpc.slack_quadratic must be > 0 and mpc.slack_linear >= 0")
+            raise BadInput("must be > 0, and mpc.slack_linear >= 0",
+                           param="mpc.slack_quadratic" if s.slack_quadratic <= 0
+                           else "mpc.slack_linear")
         self.y_lower, self.y_upper, self.y_scale = y_lo, y_hi, y_scale
         # --- observer -----------------------------------------------------------------------
         self.observer = KalmanObserver(model, s)
@@ -994,7 +1020,7 @@ class Mpc:
         m = len(self.model.plant_inputs)
         c = self.model.operating_commands if command is None else np.asarray(command, float)
         if c.shape != (m,):
-            raise BadInput(f"reset: command must have shape ({m},)")
+            raise BadInput(f"must have shape ({m},)", param="command")
         self.last_command = c.copy()
         self.last_v = self.model.to_v(c)
         # the commands planned over the horizon (N, m): at first the last one, held
@@ -1017,10 +1043,11 @@ class Mpc:
         p = self.model.C.shape[0]
         if r.ndim == 1:
             if r.shape != (p,):
-                raise BadInput(f"reference: expected {p} values, got {r.shape}")
+                raise BadInput(f"expected {p} values, got {r.shape}", param="reference")
             return np.broadcast_to(r, (self.N, p))
         if r.ndim != 2 or r.shape[1] != p or r.shape[0] < self.N:
-            raise BadInput(f"reference: expected shape (>= {self.N}, {p}), got {r.shape}")
+            raise BadInput(f"expected shape (>= {self.N}, {p}), got {r.shape}",
+                           param="reference")
         return r[:self.N]
 
     def step(self, y: Sequence[float], reference: np.ndarray,
@@ -1044,8 +1071,8 @@ class Mpc:
         """
         ym = np.asarray(y, dtype=float)
         if ym.shape != (self.model.C.shape[0],) or not np.all(np.isfinite(ym)):
-            raise BadInput(f"mpc step {self.k}: measurement must be {self.model.C.shape[0]} "
-                           f"finite values, got {ym!r}")
+            raise BadInput(f"step {self.k}: must be {self.model.C.shape[0]} finite values, got "
+                           f"{ym!r}", param="y")
         r = self.reference_horizon(reference)
         if not self.settings.preview:
             r = np.broadcast_to(r[0], r.shape)

@@ -78,13 +78,16 @@ def trial_prediction(model, trial, dt_s: float, horizon_s: float = 60.0,
     ts = model.ts_s
     k, win = int(round(horizon_s / ts)), int(round(window_s / ts))
     if k < 1 or abs(k * ts - horizon_s) > 1e-9 * horizon_s:
-        raise BadInput(f"horizon_s: {horizon_s!r} s must be a positive multiple of {ts:g} s")
+        raise BadInput(f"{horizon_s!r} s must be a positive multiple of {ts:g} s",
+                       param="horizon_s", value=horizon_s)
     if win < 1 or abs(win * ts - window_s) > 1e-9 * window_s:
-        raise BadInput(f"window_s: {window_s!r} s must be a positive multiple of {ts:g} s")
+        raise BadInput(f"{window_s!r} s must be a positive multiple of {ts:g} s",
+                       param="window_s", value=window_s)
     (v,), (y,) = model_data([trial], _map_of(model), dt_s, ts)
     if len(y) <= win + k:
-        raise BadInput(f"horizon_s: {horizon_s:g} s plus the {window_s:g}-s window do not fit "
-                       f"in trial {trial.trial_id} ({(len(y) - 1) * ts:g} s)")
+        raise BadInput(f"{horizon_s:g} s plus the {window_s:g}-s window do not fit in trial "
+                       f"{trial.trial_id} ({(len(y) - 1) * ts:g} s)", param="horizon_s",
+                       value=horizon_s)
     A, B, C, D = model.A, model.B, model.C, model.D
     x0 = None if getattr(trial, "at_rest", True) else subspace.estimate_x0(A, B, C, D, v, y)
     sim = subspace.simulate(A, B, C, D, v, x0)
@@ -130,13 +133,14 @@ def residual_correlation(residual: np.ndarray, inputs: np.ndarray, max_lag: int 
     u = np.asarray(inputs, dtype=float)
     if e.ndim != 2 or u.ndim != 2 or e.shape[0] != u.shape[0]:
         raise BadInput(f"residual and inputs must be (K, p) and (K, m), got {e.shape}, "
-                       f"{u.shape}")
+                       f"{u.shape}", param="residual")
     K = e.shape[0]
     if int(max_lag) != max_lag or not 1 <= max_lag < K // 2:
-        raise BadInput(f"max_lag: must be a whole number from 1 to {K // 2 - 1}, got "
-                       f"{max_lag!r}")
+        raise BadInput(f"must be a whole number from 1 to {K // 2 - 1}, got {max_lag!r}",
+                       param="max_lag", value=max_lag)
     if not 0 < confidence < 1:
-        raise BadInput(f"confidence: must be within (0, 1), got {confidence!r}")
+        raise BadInput(f"must be within (0, 1), got {confidence!r}", param="confidence",
+                       value=confidence)
     e = e - e.mean(axis=0)
     u = u - u.mean(axis=0)
     se = np.sqrt(np.sum(e * e, axis=0))
@@ -199,16 +203,16 @@ def residual_analysis(prediction: dict, residuals: str = "simulated", max_lag: i
         An unknown ``residuals``, or fewer than four samples to analyse.
     """
     if residuals not in RESIDUALS:
-        raise BadInput(f"residuals: expected one of {', '.join(RESIDUALS)}, got "
-                       f"{residuals!r}")
+        raise BadInput(f"expected one of {', '.join(RESIDUALS)}, got {residuals!r}",
+                       param="residuals", value=residuals)
     y = np.asarray(prediction["measured"], dtype=float)
     yhat = np.asarray(prediction[residuals], dtype=float)
     rows = np.all(np.isfinite(yhat), axis=1)
     e, u = (y - yhat)[rows], np.asarray(prediction["inputs"], dtype=float)[rows]
     lags = min(int(max_lag), e.shape[0] // 2 - 1)
     if lags < 1:
-        raise BadInput(f"residuals: {e.shape[0]} samples of the {residuals} residual, too few "
-                       "to analyse")
+        raise BadInput(f"{e.shape[0]} samples of the {residuals} residual, too few to "
+                       "analyse", param="residuals", value=residuals)
     out = residual_correlation(e, u, max_lag=lags, confidence=confidence)
     t = np.asarray(prediction["t_s"], dtype=float)[rows]
     out.update(residuals=residuals, samples=int(e.shape[0]), start_s=float(t[0]),
@@ -226,10 +230,12 @@ def frequency_magnitude(model, n_points: int = 200, low_rad_s: float = 1e-3) -> 
         ``omega_rad_s`` (F,), ``magnitude_db`` (p, m, F), ``output_names``, ``input_names``.
     """
     if int(n_points) != n_points or n_points < 2:
-        raise BadInput(f"n_points: must be a whole number >= 2, got {n_points!r}")
+        raise BadInput(f"must be a whole number >= 2, got {n_points!r}", param="n_points",
+                       value=n_points)
     nyquist = np.pi / model.ts_s
     if not 0 < low_rad_s < nyquist:
-        raise BadInput(f"low_rad_s: must be within (0, {nyquist:g}), got {low_rad_s!r}")
+        raise BadInput(f"must be within (0, {nyquist:g}), got {low_rad_s!r}",
+                       param="low_rad_s", value=low_rad_s)
     omega = np.geomspace(low_rad_s, nyquist, int(n_points))
     mag = np.asarray(model.to_ss().frequency_response(omega).magnitude, dtype=float)
     mag = mag.reshape(model.C.shape[0], model.B.shape[1], omega.size)

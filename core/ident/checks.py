@@ -60,7 +60,7 @@ def _check_model(A, B, C, D):
     A = np.atleast_2d(np.asarray(A, dtype=float))
     n = A.shape[0]
     if A.shape != (n, n):
-        raise BadInput(f"A: must be square, got shape {A.shape}")
+        raise BadInput(f"must be square, got shape {A.shape}", param="A")
     B = np.asarray(B, dtype=float).reshape(n, -1)
     C = np.asarray(C, dtype=float).reshape(-1, n)
     D = np.asarray(D, dtype=float).reshape(C.shape[0], B.shape[1])
@@ -71,7 +71,7 @@ def _check_data(us, ys, m, p):
     us, ys = subspace.check_trials(us, ys)
     if us[0].shape[1] != m or ys[0].shape[1] != p:
         raise BadInput(f"data have {us[0].shape[1]} inputs and {ys[0].shape[1]} outputs, "
-                       f"the model {m} and {p}")
+                       f"the model {m} and {p}", param="us")
     return us, ys
 
 
@@ -182,15 +182,17 @@ def kstep_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
     p = C.shape[0]
     win = int(round(window_s / ts_s))
     if win < 1 or abs(win * ts_s - window_s) > 1e-9 * window_s:
-        raise BadInput(f"--window: {window_s!r} s must be a positive multiple of ts {ts_s} s")
+        raise BadInput(f"{window_s!r} s must be a positive multiple of ts {ts_s} s",
+                       param="window_s", value=window_s)
     ks = {}
     for h in horizons_s:
         k = int(round(h / ts_s))
         if k < 1 or abs(k * ts_s - h) > 1e-9 * h:
-            raise BadInput(f"--horizons: {h!r} s must be a positive multiple of ts {ts_s} s")
+            raise BadInput(f"{h!r} s must be a positive multiple of ts {ts_s} s",
+                           param="horizons_s", value=h)
         if any(len(u) <= win + k for u in us):
-            raise BadInput(f"--horizons: {h:g} s plus the {window_s:g}-s window is not shorter "
-                           f"than a trial ({min(len(u) for u in us)} samples)")
+            raise BadInput(f"{h:g} s plus the {window_s:g}-s window is not shorter than a trial "
+                           f"({min(len(u) for u in us)} samples)", param="horizons_s", value=h)
         ks[h] = k
     if weights is None:
         weights = 1.0 / pooled_centred_rms(ys)
@@ -248,7 +250,8 @@ def pole_report(A, integrator_states: Sequence[int] | None = None,
     if integrator_states is not None:
         ints = np.asarray(sorted(set(int(i) for i in integrator_states)), dtype=int)
         if ints.size and (ints.min() < 0 or ints.max() >= n):
-            raise BadInput(f"integrator_states: indices must be within 0..{n - 1}")
+            raise BadInput(f"indices must be within 0..{n - 1}", param="integrator_states",
+                           value=list(integrator_states))
         rest = np.setdiff1d(np.arange(n), ints)
         Aii = A[np.ix_(ints, ints)]
         if (np.all(A[np.ix_(ints, rest)] * 0 == 0) and np.all(A[np.ix_(rest, ints)] == 0)
@@ -291,7 +294,8 @@ def plant_step(plant, channel: str, amplitude: float, duration_s: float = 400.0,
     cmd[0, :, k] += amplitude
     out = simulate_commands(plant, cmd, dt_s)
     if out.status[0] != "ok":
-        raise BadInput(f"plant: the step of {amplitude:g} on {channel} failed: {out.reason[0]}")
+        raise BadInput(f"the step of {amplitude:g} on {channel} failed: {out.reason[0]}",
+                       param="plant")
     act = None if out.actuated is None else out.actuated[0] - plant.operating_inputs()
     return out.deviations[0], act
 
@@ -411,20 +415,21 @@ STEP_TIMES_S = DEFAULT_STEP_TIMES_S
 def check_horizons(horizons_s: Sequence[float], ts_s: float, shortest_trial_s: float,
                    window_s: float = WINDOW_S) -> tuple[float, ...]:
     """Horizons as given, refused unless positive multiples of ``ts_s`` that, with the
-    observer window, fit within the shortest trial (the message names ``horizons``)."""
+    observer window, fit within the shortest trial (``param`` ``horizons_s``)."""
     out = []
     for h in horizons_s:
         h = float(h)
         k = int(round(h / ts_s)) if np.isfinite(h) else 0
         if k < 1 or abs(k * ts_s - h) > 1e-9 * max(h, 1.0):
-            raise BadInput(f"horizons: {h!r} s must be a positive multiple of the sample "
-                           f"time {ts_s:g} s")
+            raise BadInput(f"{h!r} s must be a positive multiple of the sample time "
+                           f"{ts_s:g} s", param="horizons_s", value=h)
         if h + window_s >= shortest_trial_s:
-            raise BadInput(f"horizons: {h:g} s plus the {window_s:g}-s observer window exceeds "
-                           f"the shortest trial ({shortest_trial_s:g} s)")
+            raise BadInput(f"{h:g} s plus the {window_s:g}-s observer window exceeds the "
+                           f"shortest trial ({shortest_trial_s:g} s)", param="horizons_s",
+                           value=h)
         out.append(h)
     if not out:
-        raise BadInput("horizons: give at least one")
+        raise BadInput("give at least one", param="horizons_s")
     return tuple(out)
 
 
@@ -484,7 +489,7 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     (2, True)
     """
     if not trials:
-        raise BadInput("trials: model checks need at least one trial")
+        raise BadInput("model checks need at least one trial", param="trials")
     imap = model.input_map
     if imap is None:
 

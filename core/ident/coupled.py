@@ -43,7 +43,8 @@ def scheduled_term(model: LimModel, channel: str, by: str, b0: float) -> MapTerm
     terms = [t for t in _input_map(model).terms if t.input == channel
              and t.kind in ("deviation", "thrust")]
     if not terms:
-        raise BadInput(f"coupled: the model has no deviation term of {channel!r}")
+        raise BadInput(f"the model has no deviation term of {channel!r} to couple",
+                       param="model")
     t = terms[0]
     return MapTerm(f"s{by}_{t.name}", "scaled", channel, t.u0, t.source, by=by, b0=float(b0),
                    unit=t.unit)
@@ -84,11 +85,14 @@ def coupled_merge(models: Sequence[LimModel], trials: Sequence[ChannelTrial], dt
     """
     pairs = tuple(plant.combined.scheduled) if plant.combined else ()
     if not pairs:
-        raise BadInput(f"coupled: plant {plant.name!r} declares no scheduled inputs")
+        raise BadInput(f"plant {plant.name!r} declares no scheduled inputs to couple",
+                       param="plant", value=plant.name)
     if not trials:
-        raise BadInput("coupled: no combined estimation trials")
+        raise BadInput("no combined estimation trials for the coupled refinement",
+                       param="trials")
     if not all(t.at_rest for t in trials):
-        raise BadInput("coupled: every combined estimation trial must start at rest")
+        raise BadInput("every combined estimation trial of the coupled refinement must start "
+                       "at rest", param="trials")
     base = merge(models, operating_point, provenance)
     by_channel = {m.channel: (m, off) for m, off in zip(
         models, np.cumsum([0] + [m.order for m in models])[:-1], strict=True)}
@@ -97,13 +101,14 @@ def coupled_merge(models: Sequence[LimModel], trials: Sequence[ChannelTrial], dt
     blocks = []
     for channel, by in pairs:
         if channel not in by_channel:
-            raise BadInput(f"coupled: no channel model of {channel!r}")
+            raise BadInput(f"no channel model of {channel!r} to couple", param="models")
         m, off = by_channel[channel]
         ints = list(m.integrator_states)
         rate = [i for i in range(m.order) if i not in ints]
         if not ints or ints != list(range(len(ints))) or np.any(m.A[np.ix_(rate, ints)]):
-            raise BadInput(f"coupled: channel {channel}'s model lacks the integrator-first "
-                           "structure of the structured method")
+            raise BadInput(f"channel {channel}'s model lacks the integrator-first structure of "
+                           "the structured method (the coupled refinement needs it)",
+                           param="models")
         term = scheduled_term(m, channel, by, plant.input(by).operating)
         col = [t.name for t in _input_map(m).terms].index(
             next(t.name for t in _input_map(m).terms if t.input == channel

@@ -95,13 +95,13 @@ def at_rest(du: np.ndarray, dy: np.ndarray, dt_s: float,
 def decimation_factor(dt_s: float, ts_s: float) -> int:
     """``q = ts_s / dt_s`` as a whole number; raises :class:`BadInput` otherwise."""
     if not np.isfinite(dt_s) or dt_s <= 0:
-        raise BadInput(f"dt: must be a finite number > 0, got {dt_s!r}")
+        raise BadInput(f"must be a finite number > 0, got {dt_s!r}", param="dt_s", value=dt_s)
     if not np.isfinite(ts_s) or ts_s <= 0:
-        raise BadInput(f"ts_s: must be a finite number > 0, got {ts_s!r}")
+        raise BadInput(f"must be a finite number > 0, got {ts_s!r}", param="ts_s", value=ts_s)
     q = ts_s / dt_s
     if abs(q - round(q)) > 1e-9 * max(1.0, q) or round(q) < 1:
-        raise BadInput(f"ts_s: {ts_s!r} s is not a whole multiple of the trial step "
-                       f"{dt_s!r} s")
+        raise BadInput(f"{ts_s!r} s is not a whole multiple of the trial step {dt_s!r} s",
+                       param="ts_s", value=ts_s)
     return int(round(q))
 
 
@@ -130,7 +130,7 @@ def decimate_outputs(y: np.ndarray, q: int) -> np.ndarray:
     pad = h.size // 2
     if y.shape[0] <= pad:
         raise BadInput(f"trial of {y.shape[0]} samples is shorter than the anti-aliasing "
-                       f"filter ({pad + 1} samples for decimation by {q})")
+                       f"filter ({pad + 1} samples for decimation by {q})", param="y")
     left = 2.0 * y[:1] - y[pad:0:-1]
     right = 2.0 * y[-1:] - y[-2:-pad - 2:-1]
     ext = np.concatenate([left, y, right])
@@ -173,8 +173,8 @@ def decimate(du: np.ndarray, dy: np.ndarray, dt_s: float, ts_s: float
     """
     q = decimation_factor(dt_s, ts_s)
     if 8 * q + 1 > len(dy):  # the anti-alias filter needs more samples than the trial has
-        raise BadInput(f"ts_s: {ts_s:g} s is too long for a {dt_s * (len(dy) - 1):g}-s trial "
-                       f"(at most {dt_s * ((len(dy) - 1) // 8):g} s)")
+        raise BadInput(f"{ts_s:g} s is too long for a {dt_s * (len(dy) - 1):g}-s trial (at "
+                       f"most {dt_s * ((len(dy) - 1) // 8):g} s)", param="ts_s", value=ts_s)
     return decimate_inputs(du, q), decimate_outputs(dy, q)
 
 
@@ -187,7 +187,8 @@ def model_data(trials: Sequence[ChannelTrial], imap: InputMap, dt_s: float, ts_s
         v = imap.model_inputs(t.du, t.ua)
         bad = np.argwhere(~np.isfinite(v))
         if bad.size or not np.all(np.isfinite(t.dy)):
-            raise BadInput(f"trial {t.trial_id}: NaN/inf in its inputs or outputs")
+            raise BadInput(f"trial {t.trial_id}: NaN/inf in its inputs or outputs",
+                           param="trials")
         vd, yd = decimate(v, t.dy, dt_s, ts_s)
         vs.append(vd)
         ys.append(yd)

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import scipy.io
 
-from lim.core.base.errors import BadInput, LimError
+from lim.core.base.errors import BadInput, LimError, Source
 from lim.core.base.output_file import check_output, write_atomic
 from lim.core.ident.input_map import InputMap
 from lim.core.ident.model import LimModel
@@ -179,17 +179,18 @@ def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None,
     """
     target = Path(path)
     if target.is_dir() or not target.name:
-        raise BadInput(f"-o: {str(path)!r} is a directory, give a file name")
+        raise BadInput(f"{str(path)!r} is a directory, give a file name", param="path",
+                       value=str(path))
     suffix = target.suffix.lstrip(".").lower()
-    fmt = fmt or suffix
+    given, fmt = fmt, fmt or suffix
     writers = {"json": export_json, "mat": export_mat, "npz": export_npz}
     if fmt not in writers:
-        raise BadInput(f"--format: unknown format {fmt!r} (expected one of "
-                       f"{', '.join(FORMATS)})")
+        raise BadInput(f"unknown format {fmt!r} (expected one of {', '.join(FORMATS)})",
+                       param="fmt" if given else "path", value=fmt)
     if suffix in writers and suffix != fmt:
-        raise BadInput(f"-o: {target.name!r} names a .{suffix} file but the format is {fmt}; "
-                       f"name it .{fmt}")
-    check_output(path, overwrite=overwrite, protected=protected, label="-o")
+        raise BadInput(f"{target.name!r} names a .{suffix} file but the format is {fmt}; "
+                       f"name it .{fmt}", param="path", value=str(path))
+    check_output(path, overwrite=overwrite, protected=protected)
     return writers[fmt](model, path)
 
 
@@ -200,17 +201,26 @@ def load_json(path: str | os.PathLike) -> LimModel:
     try:
         d = json.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise BadInput(f"model file {str(path)!r} does not exist") from None
+        raise BadInput("the model file does not exist", source=Source(str(path))) from None
     except json.JSONDecodeError as exc:
-        raise BadInput(f"{path}: line {exc.lineno} column {exc.colno}: not valid JSON "
-                       f"({exc.msg})") from None
-    return model_from_dict(d)
+        raise BadInput(f"not valid JSON ({exc.msg})",
+                       source=Source(str(path), exc.lineno, exc.colno)) from None
+    return _from_file(d, path)
+
+
+def _from_file(d, path) -> LimModel:
+    """:func:`model_from_dict` of a file's document, its errors naming the file."""
+    try:
+        return model_from_dict(d)
+    except BadInput as exc:
+        raise exc.replace(source=Source(str(path))) from None
 
 
 def load_npz(path: str | os.PathLike) -> LimModel:
     """Read a model written by :func:`export_npz`."""
     try:
         with np.load(path, allow_pickle=False) as z:
-            return model_from_dict(json.loads(str(z["meta"])))
+            meta = json.loads(str(z["meta"]))
     except FileNotFoundError:
-        raise BadInput(f"model file {str(path)!r} does not exist") from None
+        raise BadInput("the model file does not exist", source=Source(str(path))) from None
+    return _from_file(meta, path)

@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from lim.core.base.errors import BadInput, LimError
+from lim.core.base.errors import BadInput, Hint, LimError
 from lim.core.ident import subspace
 from lim.core.ident.checks import check_horizons
 from lim.core.ident.data import ChannelTrial, decimation_factor, model_data
@@ -81,40 +81,49 @@ def check_options(duration_s: float, dt_s: float, ts_s: float = 1.0, horizon: in
     Raises
     ------
     BadInput
-        Naming the option (``ts_s``, ``horizons``, ``horizon``, ``order``,
-        ``holdout_every``, ``method``).
+        ``param`` the option (``ts_s``, ``horizons_s``, ``horizon``, ``order``,
+        ``holdout_every``, ``method``, ``subspace_method``).
     """
     if method not in METHODS:
-        raise BadInput(f"method: unknown {method!r} (expected one of {', '.join(METHODS)})")
+        raise BadInput(f"unknown {method!r} (expected one of {', '.join(METHODS)})",
+                       param="method", value=method)
     q = decimation_factor(dt_s, ts_s)
     n_samples = int(round(duration_s / dt_s)) + 1
     if 8 * q + 1 > n_samples:
-        raise BadInput(f"ts_s: {ts_s:g} s is too long for {duration_s:g}-s trials (at most "
-                       f"{dt_s * ((n_samples - 1) // 8):g} s)")
-    if int(holdout_every) != holdout_every or holdout_every < 0 or holdout_every == 1:
-        raise BadInput(f"holdout_every: must be 0 (none) or a whole number >= 2, got "
-                       f"{holdout_every!r}")
+        raise BadInput(f"{ts_s:g} s is too long for {duration_s:g}-s trials (at most "
+                       f"{dt_s * ((n_samples - 1) // 8):g} s)", param="ts_s", value=ts_s)
+    _check_holdout_every(holdout_every)
     # the subspace settings are checked whatever the method: a config may carry them
     m_samples = (n_samples - 1) // q + 1
     if int(horizon) != horizon or horizon < 2:
-        raise BadInput(f"horizon: must be a whole number >= 2, got {horizon!r}")
+        raise BadInput(f"must be a whole number >= 2, got {horizon!r}", param="horizon",
+                       value=horizon)
     if m_samples < 2 * horizon:
-        raise BadInput(f"horizon: {horizon} needs trials of at least {2 * horizon} samples at "
-                       f"ts {ts_s:g} s; {duration_s:g}-s trials give {m_samples}")
+        raise BadInput(f"{horizon} needs trials of at least {2 * horizon} samples at ts "
+                       f"{ts_s:g} s; {duration_s:g}-s trials give {m_samples}",
+                       param="horizon", value=horizon)
     if subspace_method not in subspace.METHODS:
-        raise BadInput(f"subspace_method: unknown {subspace_method!r} (expected one of "
-                       f"{', '.join(subspace.METHODS)})")
+        raise BadInput(f"unknown {subspace_method!r} (expected one of "
+                       f"{', '.join(subspace.METHODS)})", param="subspace_method",
+                       value=subspace_method)
     if horizons_s is not None:
         check_horizons(horizons_s, ts_s, duration_s, window_s)
     if method == "structured":
         if order is not None and (int(order) != order or not 1 <= order <= MAX_RATE_ORDER):
-            raise BadInput(f"order: the rate order must be a whole number from 1 to "
-                           f"{MAX_RATE_ORDER}, got {order!r}")
+            raise BadInput(f"the rate order must be a whole number from 1 to "
+                           f"{MAX_RATE_ORDER}, got {order!r}", param="order", value=order)
         return
     nmax = subspace.max_order(horizon, n_outputs)
     if order is not None and (int(order) != order or not 1 <= order <= nmax):
-        raise BadInput(f"order: must be a whole number from 1 to {nmax} (max order = "
-                       f"(horizon - 1) x outputs for horizon {horizon}), got {order!r}")
+        raise BadInput(f"must be a whole number from 1 to {nmax} (max order = (horizon - 1) "
+                       f"x outputs for horizon {horizon}), got {order!r}", param="order",
+                       value=order)
+
+
+def _check_holdout_every(holdout_every) -> None:
+    if int(holdout_every) != holdout_every or holdout_every < 0 or holdout_every == 1:
+        raise BadInput(f"must be 0 (none) or a whole number >= 2, got {holdout_every!r}",
+                       param="holdout_every", value=holdout_every)
 
 
 # ---------------------------------------------------------------- split, excitation, fit
@@ -128,15 +137,14 @@ def holdout_split(trial_ids: Sequence, holdout_every: int = 5) -> tuple[list, li
     """
     ids = sorted(trial_ids)
     if len(set(ids)) != len(ids):
-        raise BadInput("trial ids must be unique for the hold-out split")
-    if int(holdout_every) != holdout_every or holdout_every < 0 or holdout_every == 1:
-        raise BadInput(f"holdout_every: must be 0 (none) or a whole number >= 2, got "
-                       f"{holdout_every!r}")
+        raise BadInput("must be unique for the hold-out split", param="trial_ids")
+    _check_holdout_every(holdout_every)
     if holdout_every == 0:
         return ids, []
     if len(ids) < 2:
-        raise BadInput(f"a hold-out split needs at least 2 approved trials, got {len(ids)} "
-                       "(use --holdout-every 0 to validate on the estimation trials)")
+        raise BadInput(f"a hold-out split needs at least 2 approved trials, got {len(ids)}",
+                       param="holdout_every", value=holdout_every,
+                       hint=Hint("holdout_every", "to validate on the estimation trials", 0))
     held = [t for i, t in enumerate(ids) if i % holdout_every == holdout_every - 1]
     if not held:
         held = [ids[-1]]
@@ -158,7 +166,7 @@ def excited_outputs(dys: Sequence[np.ndarray], noise_floor: Sequence[float],
     rms = np.sqrt(total / count)
     floor = np.asarray(noise_floor, dtype=float)
     if floor.shape != rms.shape:
-        raise BadInput(f"noise floor needs {rms.size} values, got {floor.size}")
+        raise BadInput(f"needs {rms.size} values, got {floor.size}", param="noise_floor")
     return tuple(bool(r > excitation_factor * f) for r, f in zip(rms, floor, strict=True))
 
 
@@ -250,11 +258,14 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
     info = plant.channel(channel)
     method = method or "structured"
     if method not in METHODS:
-        raise BadInput(f"method: unknown {method!r} (expected one of {', '.join(METHODS)})")
+        raise BadInput(f"unknown {method!r} (expected one of {', '.join(METHODS)})",
+                       param="method", value=method)
     if x0 not in X0_POLICIES:
-        raise BadInput(f"x0: expected one of {', '.join(X0_POLICIES)}, got {x0!r}")
+        raise BadInput(f"expected one of {', '.join(X0_POLICIES)}, got {x0!r}", param="x0",
+                       value=x0)
     if not trials:
-        raise BadInput(f"channel: no approved trials for channel {channel}")
+        raise BadInput(f"no approved trials for channel {channel}", param="channel",
+                       value=channel)
     shortest_s = dt_s * (min(len(t.dy) for t in trials) - 1)
     check_options(shortest_s, dt_s, ts_s, horizon, order, holdout_every, method,
                   len(plant.outputs), subspace_method, horizons_s=None)
@@ -266,18 +277,20 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
     if x0 == "zero":
         moving = [t.trial_id for t in trials if not t.at_rest]
         if moving:
-            raise BadInput(f"x0: zero was forced, but trial {moving[0]} does not start at rest")
+            raise BadInput(f"zero was forced, but trial {moving[0]} does not start at rest",
+                           param="x0", value=x0)
     rest_flags = {t.trial_id: (False if x0 == "estimate" else t.at_rest) for t in trials}
     vs, ys = model_data([by_id[i] for i in est_ids], imap, dt_s, ts_s)
     p = len(plant.outputs)
     skip = set(info.not_excited if not_excited is None else not_excited)
     unknown = sorted(skip - set(plant.output_names))
     if unknown:
-        raise BadInput(f"not_excited: unknown output {unknown[0]!r} "
-                       f"(outputs: {', '.join(plant.output_names)})")
+        raise BadInput(f"unknown output {unknown[0]!r} (outputs: "
+                       f"{', '.join(plant.output_names)})", param="not_excited",
+                       value=unknown[0])
     if skip >= set(plant.output_names):
-        raise BadInput(f"not_excited: leaves no output of {', '.join(plant.output_names)} "
-                       "to fit")
+        raise BadInput(f"leaves no output of {', '.join(plant.output_names)} to fit",
+                       param="not_excited", value=sorted(skip))
     by_data = excited_outputs(ys, noise_floor, excitation_factor)
     excited = tuple(bool(e) and o not in skip
                     for o, e in zip(plant.output_names, by_data, strict=True))
@@ -296,9 +309,11 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
                           holdout_every, "not_excited": sorted(skip), "drift": bool(drift),
                           "highpass_s": None if highpass_s is None else float(highpass_s)}}
     if drift and method != "structured":
-        raise BadInput("drift: the per-trial drift is estimated by the structured method only")
+        raise BadInput("the per-trial drift is estimated by the structured method only",
+                       param="drift", value=drift)
     if highpass_s is not None and method != "structured":
-        raise BadInput("highpass_s: the prefiltered error is the structured method's only")
+        raise BadInput("the prefiltered error is the structured method's only",
+                       param="highpass_s", value=highpass_s)
     if method == "structured":
         model = _structured(vs, [y[:, cols] for y in ys], plant, cols, excited, ts_s, order,
                             rest, score_horizon_s, record, max_nfev, drift, highpass_s)

@@ -75,19 +75,19 @@ class MapTerm:
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise BadInput(f"input_map: unknown kind {self.kind!r} (expected one of "
-                           f"{', '.join(KINDS)})")
+            raise BadInput(f"unknown kind {self.kind!r} (expected one of {', '.join(KINDS)})",
+                           param="input_map", value=self.kind)
         if self.source not in SOURCES:
-            raise BadInput(f"input_map: unknown source {self.source!r} (expected one of "
-                           f"{', '.join(SOURCES)})")
+            raise BadInput(f"unknown source {self.source!r} (expected one of "
+                           f"{', '.join(SOURCES)})", param="input_map", value=self.source)
         if not np.isfinite(self.u0):
-            raise BadInput(f"input_map: {self.name}: operating value must be finite")
+            raise BadInput(f"{self.name}: operating value must be finite", param="input_map")
         if self.kind in ("thrust", "square") and self.u0 == 0:
-            raise BadInput(f"input_map: {self.name}: a {self.kind} map needs a nonzero "
-                           f"operating value of {self.input}")
+            raise BadInput(f"{self.name}: a {self.kind} map needs a nonzero "
+                           f"operating value of {self.input}", param="input_map")
         if self.kind == "scaled" and (self.by is None or self.b0 == 0):
-            raise BadInput(f"input_map: {self.name}: a scaled term needs 'by' with a nonzero "
-                           "operating value")
+            raise BadInput(f"{self.name}: a scaled term needs 'by' with a nonzero "
+                           "operating value", param="input_map")
 
     @property
     def formula(self) -> str:
@@ -117,12 +117,14 @@ class InputMap:
     def __post_init__(self) -> None:
         names = [t.name for t in self.terms]
         if not names or len(set(names)) != len(names):
-            raise BadInput(f"input_map: model inputs must be named and unique, got {names}")
+            raise BadInput(f"model inputs must be named and unique, got {names}",
+                           param="input_map")
         for t in self.terms:
             for inp in (t.input, t.by):
                 if inp is not None and inp not in self.plant_inputs:
-                    raise BadInput(f"input_map: {t.name}: no plant input {inp!r} (inputs: "
-                                   f"{', '.join(self.plant_inputs)})")
+                    raise BadInput(f"{t.name}: no plant input {inp!r} (inputs: "
+                                   f"{', '.join(self.plant_inputs)})", param="input_map",
+                                   value=inp)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -164,8 +166,9 @@ class InputMap:
         du = np.asarray(du, dtype=float)
         du = du[:, None] if du.ndim == 1 else du
         if du.shape[1] != len(self.plant_inputs):
-            raise BadInput(f"input_map: {du.shape[1]} input columns, the map takes "
-                           f"{len(self.plant_inputs)} ({', '.join(self.plant_inputs)})")
+            raise BadInput(f"{du.shape[1]} input columns, the map takes "
+                           f"{len(self.plant_inputs)} ({', '.join(self.plant_inputs)})",
+                           param="du")
         act = du if ua is None else np.asarray(ua, dtype=float)
         cols = []
         for t in self.terms:
@@ -213,7 +216,7 @@ class InputMap:
                           for t in d["terms"])
             return cls(terms, tuple(d["plant_inputs"]))
         except (KeyError, TypeError) as exc:
-            raise BadInput(f"input_map: malformed ({exc})") from None
+            raise BadInput(f"malformed ({exc})", param="input_map") from None
 
     @classmethod
     def identity(cls, plant_inputs, operating, units=None) -> InputMap:
@@ -248,8 +251,8 @@ def channel_map(preset: str, input_name: str, u0: float, plant_inputs, unit: str
     """
     preset = "identity" if preset == "none" else preset  # the paper's plain LIM
     if preset not in PRESETS:
-        raise BadInput(f"input_map: unknown map {preset!r} (expected one of "
-                       f"{', '.join(PRESETS)}; 'none' is 'identity')")
+        raise BadInput(f"unknown map {preset!r} (expected one of {', '.join(PRESETS)}; 'none' "
+                       "is 'identity')", param="input_map", value=preset)
     d = "d" + input_name
     terms: tuple[MapTerm, ...]
     if preset == "identity":

@@ -108,7 +108,7 @@ class LimModel:
         self.C = np.asarray(self.C, dtype=float).reshape(-1, n)
         self.D = np.asarray(self.D, dtype=float).reshape(self.C.shape[0], self.B.shape[1])
         if self.A.shape != (n, n):
-            raise BadInput(f"A must be square, got shape {self.A.shape}")
+            raise BadInput(f"must be square, got shape {self.A.shape}", param="A")
         m, p = self.B.shape[1], self.C.shape[0]
         if self.input_map is not None and not self.input_names:
             self.input_names, self.input_units = self.input_map.names, self.input_map.units
@@ -121,15 +121,20 @@ class LimModel:
         self.integrator_states = tuple(int(i) for i in self.integrator_states)
         if len(self.input_names) != m or len(self.output_names) != p:
             raise BadInput(f"{len(self.input_names)} input names and {len(self.output_names)} "
-                           f"output names for a model with {m} inputs and {p} outputs")
+                           f"output names for a model with {m} inputs and {p} outputs",
+                           param="input_names" if len(self.input_names) != m
+                           else "output_names")
         if len(self.excited) != p:
-            raise BadInput(f"excited: {len(self.excited)} flags for {p} outputs")
+            raise BadInput(f"{len(self.excited)} flags for {p} outputs", param="excited")
         if self.input_map is not None and self.input_map.width != m:
-            raise BadInput(f"input_map: gives {self.input_map.width} inputs, the model has {m}")
+            raise BadInput(f"gives {self.input_map.width} inputs, the model has {m}",
+                           param="input_map")
         if any(not 0 <= i < n for i in self.integrator_states):
-            raise BadInput(f"integrator_states: indices must be within 0..{n - 1}")
+            raise BadInput(f"indices must be within 0..{n - 1}", param="integrator_states",
+                           value=self.integrator_states)
         if not np.isfinite(self.ts_s) or self.ts_s <= 0:
-            raise BadInput(f"sample time must be a finite number > 0, got {self.ts_s!r}")
+            raise BadInput(f"the sample time must be a finite number > 0, got {self.ts_s!r}",
+                           param="ts_s", value=self.ts_s)
         # the lim that made the model; a model read back keeps its own (see model_from_dict)
         self.provenance = {"software": f"lim {version.__version__}",
                            "software_commit": version.commit(), **self.provenance}
@@ -177,7 +182,7 @@ def _as_columns(a: np.ndarray, width: int, name: str) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     a = a[:, None] if a.ndim == 1 else a
     if a.ndim != 2 or a.shape[1] != width:
-        raise BadInput(f"{name}: expected shape (K, {width}), got {a.shape}")
+        raise BadInput(f"expected shape (K, {width}), got {a.shape}", param=name)
     return a
 
 
@@ -262,20 +267,22 @@ def merge(models: Sequence[LimModel], operating_point: dict | None = None,
     ([[1.0, 0.0], [0.0, 0.5]], [[1.0, 1.0]], ('du1', 'du2'))
     """
     if not models:
-        raise BadInput("merge needs at least one channel model")
+        raise BadInput("merge needs at least one channel model", param="models")
     ts = models[0].ts_s
     for s in models:
         if not np.isclose(s.ts_s, ts, rtol=1e-12):
-            raise BadInput(f"cannot merge models of sample times {ts} s and {s.ts_s} s")
+            raise BadInput(f"cannot merge models of sample times {ts} s and {s.ts_s} s",
+                           param="models")
         if tuple(s.output_names) != tuple(models[0].output_names):
             raise BadInput(f"cannot merge models with outputs {models[0].output_names} and "
-                           f"{s.output_names}")
+                           f"{s.output_names}", param="models")
     channels = [s.channel or s.input_names[0] for s in models]
     if len(set(channels)) != len(channels):
-        raise BadInput(f"merge needs one model per channel, got channels {channels}")
+        raise BadInput(f"merge needs one model per channel, got channels {channels}",
+                       param="models")
     names = [n for s in models for n in s.input_names]
     if len(set(names)) != len(names):
-        raise BadInput(f"merge: the models' inputs repeat: {names}")
+        raise BadInput(f"the models' inputs repeat: {names}", param="models")
     p = models[0].C.shape[0]
     import control  # lazy: python-control loads matplotlib.pyplot, 1.5 s of import
 
@@ -338,7 +345,8 @@ def minimal_realisation(A: np.ndarray, B: np.ndarray, C: np.ndarray, tol: float 
         modes that are exactly uncontrollable or unobservable).
     """
     if not np.isfinite(tol) or tol <= 0:
-        raise BadInput(f"reduce_tol: must be a finite number > 0, got {tol!r}")
+        raise BadInput(f"must be a finite number > 0, got {tol!r}", param="reduce_tol",
+                       value=tol)
     v = _reachable_basis(A, B, tol)
     A, B, C = v.T @ A @ v, v.T @ B, C @ v
     w = _reachable_basis(A.T, C.T, tol)

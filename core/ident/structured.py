@@ -106,10 +106,11 @@ class Kinematics:
         p = J.shape[0]
         if J.shape != (p, p) or not np.allclose(np.diag(J), 1.0, rtol=0, atol=0) \
                 or np.any(np.tril(J, -1) != 0):
-            raise BadInput(f"kinematics: J must be unit upper triangular, got {J.tolist()}")
+            raise BadInput(f"J must be unit upper triangular, got {J.tolist()}",
+                           param="kinematics")
         if len(self.output_names) != p:
-            raise BadInput(f"kinematics: {p} integrators but {len(self.output_names)} output "
-                           "names")
+            raise BadInput(f"{p} integrators but {len(self.output_names)} output names",
+                           param="kinematics")
         object.__setattr__(self, "J", J)
 
     @property
@@ -133,15 +134,16 @@ class Kinematics:
             triangular: list the outputs so that each target comes before its source).
         """
         if not (np.isfinite(ts_s) and ts_s > 0):
-            raise BadInput(f"ts_s: must be a finite number > 0, got {ts_s!r}")
+            raise BadInput(f"must be a finite number > 0, got {ts_s!r}", param="ts_s",
+                           value=ts_s)
         outputs = tuple(outputs)
         N = np.zeros((len(outputs), len(outputs)))
         for src, dst, gain in coupling:
             if src in outputs and dst in outputs:
                 N[outputs.index(dst), outputs.index(src)] += float(gain)
         if np.any(np.tril(N) != 0):
-            raise BadInput(f"kinematics: coupling {list(coupling)} runs against the output "
-                           f"order {list(outputs)}")
+            raise BadInput(f"coupling {list(coupling)} runs against the output order "
+                           f"{list(outputs)}", param="coupling", value=list(coupling))
         return cls(sla.expm(N * ts_s), outputs)
 
     def increments(self, y: np.ndarray) -> np.ndarray:
@@ -175,12 +177,15 @@ class RateStructure:
 
     def __post_init__(self) -> None:
         if int(self.order) != self.order or not 1 <= self.order <= MAX_RATE_ORDER:
-            raise BadInput(f"order: the rate order must be a whole number from 1 to "
-                           f"{MAX_RATE_ORDER}, got {self.order!r}")
+            raise BadInput(f"the rate order must be a whole number from 1 to "
+                           f"{MAX_RATE_ORDER}, got {self.order!r}", param="order",
+                           value=self.order)
         if not 0 < self.rho < 1:
-            raise BadInput(f"rho: must be within (0, 1), got {self.rho!r}")
+            raise BadInput(f"must be within (0, 1), got {self.rho!r}", param="rho",
+                           value=self.rho)
         if not -self.rho <= self.p_min < self.rho:
-            raise BadInput(f"p_min: must be within [-rho, rho), got {self.p_min!r}")
+            raise BadInput(f"must be within [-rho, rho), got {self.p_min!r}", param="p_min",
+                           value=self.p_min)
 
     @property
     def pairs(self) -> int:
@@ -219,7 +224,7 @@ class RateStructure:
         """
         poles = np.asarray(poles, dtype=complex)
         if poles.size != self.order:
-            raise BadInput(f"{poles.size} poles for order {self.order}")
+            raise BadInput(f"{poles.size} poles for order {self.order}", param="poles")
         lim = 0.999 * self.rho
         mod = np.abs(poles)
         poles = np.where(mod > lim, poles / np.maximum(mod, 1e-300) * lim, poles)
@@ -455,8 +460,8 @@ class _Problem:
                  prefilter: tuple[np.ndarray, np.ndarray] | None = None):
         us, ys = subspace.check_trials(us, ys)
         if ys[0].shape[1] != kin.p:
-            raise BadInput(f"outputs: {ys[0].shape[1]} columns, the kinematics has {kin.p} "
-                           "integrators")
+            raise BadInput(f"{ys[0].shape[1]} columns, the kinematics has {kin.p} integrators",
+                           param="ys")
         lengths = np.array([u.shape[0] for u in us])
         K = int(lengths.max())
         T, m, p = len(us), us[0].shape[1], kin.p
@@ -479,7 +484,7 @@ class _Problem:
         self.drift = bool(drift)
         if self.drift:
             if not self.full:
-                raise BadInput("drift: per-trial drift needs trials of equal length")
+                raise BadInput("per-trial drift needs trials of equal length", param="drift")
             ones = np.zeros((p, K, p))
             for o in range(p):
                 ones[o, :, o] = 1.0
@@ -593,7 +598,7 @@ def _with_initial_states(us: list[np.ndarray], at_rest: Sequence[bool] | None
     if at_rest is None or all(at_rest):
         return us, []
     if len(at_rest) != len(us):
-        raise BadInput(f"at_rest: {len(at_rest)} flags for {len(us)} trials")
+        raise BadInput(f"{len(at_rest)} flags for {len(us)} trials", param="at_rest")
     moving = [i for i, r in enumerate(at_rest) if not r]
     out = []
     for i, u in enumerate(us):
@@ -623,8 +628,9 @@ def highpass(highpass_s: float, ts_s: float) -> tuple[np.ndarray, np.ndarray]:
     """
     if not (isinstance(highpass_s, int | float) and np.isfinite(highpass_s)
             and highpass_s >= 2.0 * ts_s):
-        raise BadInput(f"highpass_s: must be a finite time constant of at least two samples "
-                       f"({2.0 * ts_s:g} s), got {highpass_s!r}")
+        raise BadInput(f"must be a finite time constant of at least two samples "
+                       f"({2.0 * ts_s:g} s), got {highpass_s!r}", param="highpass_s",
+                       value=highpass_s)
     b, a = butter(1, 1.0 / (2.0 * np.pi * float(highpass_s)), btype="highpass",
                   fs=1.0 / float(ts_s))
     return np.asarray(b, dtype=float), np.asarray(a, dtype=float)
@@ -673,7 +679,8 @@ def fit_structured(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Kine
     StructuredModel
     """
     if starts not in ("auto", "both", "subspace", "default"):
-        raise BadInput(f"starts: expected auto, both, subspace or default, got {starts!r}")
+        raise BadInput(f"expected auto, both, subspace or default, got {starts!r}",
+                       param="starts", value=starts)
     rate = RateStructure(order, rho)
     us, ys = subspace.check_trials(us, ys)
     m = us[0].shape[1]
@@ -768,8 +775,8 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
         return fit_structured(us, ys, kin, order, ts_s, rho, max_nfev=max_nfev, drift=drift,
                               at_rest=rest, highpass_s=highpass_s)
     if len(us) < 4:
-        raise BadInput(f"order: the automatic order needs at least 4 estimation trials (two "
-                       f"to fit, two to score), got {len(us)}; give an order")
+        raise BadInput(f"the automatic order needs at least 4 estimation trials (two to fit, "
+                       f"two to score), got {len(us)}; give an order", param="order")
     t0 = time.perf_counter()
     pool = list(range(len(us)))
     if len(pool) > scan_max_trials:

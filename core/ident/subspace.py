@@ -115,9 +115,9 @@ def check_trials(us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
         or a NaN/inf value (trial, sample and column named).
     """
     if len(us) == 0:
-        raise BadInput("identification needs at least one trial, got none")
+        raise BadInput("identification needs at least one trial, got none", param="us")
     if len(us) != len(ys):
-        raise BadInput(f"got {len(us)} input trials but {len(ys)} output trials")
+        raise BadInput(f"got {len(us)} input trials but {len(ys)} output trials", param="ys")
     out_u: list[np.ndarray] = []
     out_y: list[np.ndarray] = []
     names = list(range(len(us))) if labels is None else list(labels)
@@ -128,19 +128,21 @@ def check_trials(us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
         y = y[:, None] if y.ndim == 1 else y
         if u.ndim != 2 or y.ndim != 2:
             raise BadInput(f"trial {i}: inputs and outputs must be 1-D or 2-D "
-                           "(samples x signals)")
+                           "(samples x signals)", param="us")
         if u.shape[0] != y.shape[0]:
             raise BadInput(f"trial {i}: {u.shape[0]} input samples but {y.shape[0]} output "
-                           "samples")
+                           "samples", param="ys")
         if out_u and (u.shape[1] != out_u[0].shape[1] or y.shape[1] != out_y[0].shape[1]):
             raise BadInput(f"trial {i}: {u.shape[1]} inputs and {y.shape[1]} outputs, trial "
-                           f"{names[0]} has {out_u[0].shape[1]} and {out_y[0].shape[1]}")
+                           f"{names[0]} has {out_u[0].shape[1]} and {out_y[0].shape[1]}",
+                           param="us")
         for name, a in (("input", u), ("output", y)):
             bad = np.argwhere(~np.isfinite(a))
             if bad.size:
                 k, j = bad[0]
                 raise BadInput(f"trial {i}: {name} column {j} sample {k} is {a[k, j]!r} "
-                               "(NaN/inf in identification data)")
+                               "(NaN/inf in identification data)",
+                               param="us" if name == "input" else "ys")
         out_u.append(u)
         out_y.append(y)
     return out_u, out_y
@@ -164,24 +166,26 @@ def hankel_columns(lengths: Sequence[int], horizon: int) -> int:
 def _check_design(lengths: Sequence[int], m: int, p: int, horizon: int,
                   order: int | None) -> None:
     if int(horizon) != horizon or horizon < 2:
-        raise BadInput(f"--horizon: must be a whole number >= 2, got {horizon!r}")
+        raise BadInput(f"must be a whole number >= 2, got {horizon!r}", param="horizon",
+                       value=horizon)
     rows = 2 * horizon * (m + p)
     cols = hankel_columns(lengths, horizon)
     if cols < rows:
         longest = max(lengths)
         raise BadInput(
-            f"horizon: too little data for horizon {horizon}: the trials give {cols} Hankel "
-            f"columns "
+            f"too little data for horizon {horizon}: the trials give {cols} Hankel columns "
             f"(each trial of K samples gives K - {2 * horizon - 1}; longest trial {longest} "
             f"samples), at least {rows} = 2*horizon*(inputs+outputs) are needed; use more or "
-            "longer trials or a smaller horizon")
+            "longer trials or a smaller horizon", param="horizon", value=horizon)
     nmax = max_order(horizon, p)
     if order is not None:
         if int(order) != order or order < 1:
-            raise BadInput(f"--order: must be a whole number >= 1, got {order!r}")
+            raise BadInput(f"must be a whole number >= 1, got {order!r}", param="order",
+                           value=order)
         if order > nmax:
-            raise BadInput(f"--order: {order} is above the maximum {nmax} for horizon {horizon} "
-                           f"and {p} outputs (max order = (horizon-1)*outputs); raise --horizon")
+            raise BadInput(f"{order} is above the maximum {nmax} for horizon {horizon} and "
+                           f"{p} outputs (max order = (horizon-1)*outputs); raise the horizon",
+                           param="order", value=order)
 
 
 # ---------------------------------------------------------------- the factorisation
@@ -219,8 +223,9 @@ def data_r_factor(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], horizon: i
         ``R^T`` is the LQ factor ``L`` of the stacked data ``[Uf; Up; Yp; Yf]``.
     """
     if factorisation not in FACTORISATIONS:
-        raise BadInput(f"factorisation: unknown {factorisation!r} (expected one of "
-                       f"{', '.join(FACTORISATIONS)})")
+        raise BadInput(f"unknown {factorisation!r} (expected one of "
+                       f"{', '.join(FACTORISATIONS)})", param="factorisation",
+                       value=factorisation)
     acc = None
     for u, y in zip(us, ys, strict=True):
         if u.shape[0] < 2 * horizon:
@@ -272,8 +277,8 @@ def observability(r: np.ndarray, horizon: int, m: int, p: int, method: str
         ``Gamma = w1_inv @ U[:, :n] * sqrt(sv[:n])``; ``None`` means identity.
     """
     if method not in METHODS:
-        raise BadInput(f"--method: unknown method {method!r} (expected one of "
-                       f"{', '.join(METHODS)})")
+        raise BadInput(f"unknown method {method!r} (expected one of {', '.join(METHODS)})",
+                       param="method", value=method)
     bl = _blocks(r, horizon, m, p)
     w1_inv = None
     if method == "moesp":
@@ -314,8 +319,8 @@ def select_order(sv: np.ndarray, nmax: int, rule: str = "gap", snr: float = 20.0
     """
     sv = np.asarray(sv, dtype=float)
     if rule not in ORDER_RULES:
-        raise BadInput(f"--order-rule: unknown rule {rule!r} (expected one of "
-                       f"{', '.join(ORDER_RULES)})")
+        raise BadInput(f"unknown rule {rule!r} (expected one of {', '.join(ORDER_RULES)})",
+                       param="order_rule", value=rule)
     nmax = max(1, min(nmax, sv.size - 1))
     if sv[0] <= 0:
         raise LimError("all singular values are zero: the data carry no input-output "

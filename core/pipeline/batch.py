@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 
-from lim.core.base.errors import BadInput
+from lim.core.base.errors import BadInput, Hint
 from lim.core.base.names import COMBINED
 from lim.core.base.output_file import check_output
 from lim.core.base.resources import check_sweep
@@ -69,22 +70,62 @@ class BatchResult:
 
 
 def campaign_specs(config: BatchConfig) -> dict[str, list[TrialSpec]]:
-    """The trials of the campaign per channel, and the combined ones."""
+    """The trials of the campaign per channel, and the combined ones.
+
+    Raises
+    ------
+    BadInput
+        A design the trials reject, ``param`` the config key of the value
+        (``channel.n.periods_s``, ``validation.delta.period_s``, ``campaign.dt_s``).
+    """
     specs = {}
     for channel, grid in config.channels.items():
-        specs[channel] = SweepGrid(channel, grid.stds, grid.periods_s, config.seeds,
-                                   grid.duration_s, config.dt_s, config.signal,
-                                   config.first_seed).specs()
+        with _config_keys(f"channel.{channel}", _GRID_KEYS):
+            specs[channel] = SweepGrid(channel, grid.stds, grid.periods_s, config.seeds,
+                                       grid.duration_s, config.dt_s, config.signal,
+                                       config.first_seed).specs()
     v = config.validation
-    designs = tuple(InputDesign(inp, v.stds[inp], v.periods_s[inp], config.signal)
-                    for inp in v.stds)
-    specs[COMBINED] = [] if not designs else [
-        TrialSpec(COMBINED, designs, config.first_seed + VALIDATION_SEED_OFFSET + k,
-                  v.duration_s, config.dt_s) for k in range(v.seeds)]
-    specs[REFINE] = [] if not designs else [
-        TrialSpec(COMBINED, designs, config.first_seed + REFINE_SEED_OFFSET + k,
-                  v.duration_s, config.dt_s) for k in range(v.refine_seeds)]
+    designs = []
+    for inp in v.stds:
+        with _config_keys(f"validation.{inp}", _DESIGN_KEYS):
+            designs.append(InputDesign(inp, v.stds[inp], v.periods_s[inp], config.signal))
+    with _config_keys("validation", _VALIDATION_KEYS, v.periods_s):
+        specs[COMBINED] = [] if not designs else [
+            TrialSpec(COMBINED, tuple(designs), config.first_seed + VALIDATION_SEED_OFFSET + k,
+                      v.duration_s, config.dt_s) for k in range(v.seeds)]
+        specs[REFINE] = [] if not designs else [
+            TrialSpec(COMBINED, tuple(designs), config.first_seed + REFINE_SEED_OFFSET + k,
+                      v.duration_s, config.dt_s) for k in range(v.refine_seeds)]
     return specs
+
+
+_CAMPAIGN_KEYS = {"seeds": "seeds", "seed": "first_seed", "first_seed": "first_seed",
+                  "dt_s": "dt_s", "kind": "signal"}
+"""Parameter of a sweep grid or trial -> key of the config's [campaign] table."""
+_GRID_KEYS = {"stds": "stds", "std": "stds", "periods_s": "periods_s",
+              "period_s": "periods_s", "duration_s": "duration_s"}
+_DESIGN_KEYS = {"std": "std", "period_s": "period_s"}
+_VALIDATION_KEYS = {"duration_s": "duration_s"}
+
+
+@contextmanager
+def _config_keys(section: str, keys: dict, periods: dict | None = None):
+    """Errors of the trials a config section designs, with ``param`` the config key the
+    value came from (``periods``: input -> period, to name the validation input whose period
+    a trial refuses)."""
+    try:
+        yield
+    except BadInput as exc:
+        if exc.param in keys:
+            key = f"{section}.{keys[exc.param]}"
+        elif exc.param == "period_s" and periods:
+            key = next((f"{section}.{i}.period_s" for i, p in periods.items()
+                        if p == exc.value), section)
+        elif exc.param in _CAMPAIGN_KEYS:
+            key = f"campaign.{_CAMPAIGN_KEYS[exc.param]}"
+        else:
+            key = section
+        raise exc.replace(param=key) from None
 
 
 def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool = False,
@@ -103,14 +144,11 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
     """
     from pathlib import Path
 
-    try:
-        specs = campaign_specs(config)
-    except BadInput as exc:
-        raise BadInput(f"batch settings: {exc}") from None
+    specs = campaign_specs(config)
     try:
         decimation_factor(config.dt_s, config.identification.ts_s)
     except BadInput as exc:
-        raise BadInput(f"identification.ts_s: {exc}") from None
+        raise exc.replace(param="identification.ts_s") from None
     ident = config.identification
     for channel, grid in config.channels.items():
         opts = ident.for_channel(channel)
@@ -119,31 +157,32 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
                           opts["order"], opts["holdout_every"], opts["method"],
                           subspace_method=opts["subspace_method"],
                           horizons_s=opts["horizons_s"])
-        except BadInput as exc:  # name the config key the option came from
-            key = str(exc).split(":", 1)[0]
-            key = f"{key}.{channel}" if key == "order" else key
-            raise BadInput(f"identification.{key} (channel {channel}): "
-                           f"{str(exc).split(': ', 1)[1]}") from None
+        except BadInput as exc:  # the config key the option came from
+            key = f"order.{channel}" if exc.param == "order" else exc.param
+            raise exc.replace(param=f"identification.{key}",
+                              message=f"{exc.message} (channel {channel})") from None
     try:
         load_criteria(config.criteria_file, plant)
-    except BadInput as exc:
-        raise BadInput(f"criteria.file: {exc}") from None
+    except BadInput as exc:  # one naming the criteria file itself stays as it is
+        raise (exc if exc.source else exc.replace(param="criteria.file")) from None
     out = Path(config.model_path)
     if out.is_dir() or not (out.parent if str(out.parent) else Path(".")).is_dir():
-        raise BadInput(f"output.model: {config.model_path!r} is not a file in an existing folder")
+        raise BadInput(f"{config.model_path!r} is not a file in an existing folder",
+                       param="output.model", value=config.model_path)
     protected = [db_path] if db_path else []
-    check_output(out, overwrite=overwrite, protected=protected, label="output.model")
+    check_output(out, overwrite=overwrite, protected=protected, param="output.model")
     if config.validation.refine_seeds:
         try:
             check_output(coupled_path(config.model_path), overwrite=overwrite,
-                         protected=protected, label="output.model")
+                         protected=protected, param="output.model")
         except BadInput as exc:
-            raise BadInput(f"{exc} (the refined model)") from None
+            raise exc.replace(message=f"{exc.message} (the refined model)") from None
     if config.config_dir is not None and not overwrite:
         inside = Path(config.config_dir).resolve()
         if inside not in out.resolve().parents:
-            raise BadInput(f"output.model: {config.model_path!r} leaves the folder of the "
-                           f"config file ({inside}); use --force to write there")
+            raise BadInput(f"{config.model_path!r} leaves the folder of the config file "
+                           f"({inside})", param="output.model", value=config.model_path,
+                           hint=Hint("overwrite", "to write there"))
     n_samples = max((int(round(chan[0].duration_s / chan[0].dt_s)) + 1
                      for chan in specs.values() if chan), default=1)
     n_inputs = len(plant.inputs) if plant is not None else 2
@@ -281,14 +320,15 @@ def check_family(config: BatchConfig, db_path: str | None, plant_ref: str | None
     from dataclasses import replace
 
     if not config.operating_points:
-        raise BadInput("operating_points: the config lists none")
+        raise BadInput("the config lists none", param="campaign.operating_points")
     runs = []
     for point in config.operating_points:
         ref = ref_with(plant_ref, point)
         try:
             plant = load_plant(ref)
         except BadInput as exc:
-            raise BadInput(f"campaign.operating_points {point}: {exc}") from None
+            raise exc.replace(param="campaign.operating_points",
+                              message=f"{point}: {exc.message}") from None
         cfg = replace(config, model_path=family_path(config.model_path, point),
                       operating_points=())
         check_batch(cfg, db_path, overwrite, plant.info())

@@ -57,7 +57,7 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from lim.core.base.errors import BadInput
+from lim.core.base.errors import BadInput, Source
 from lim.core.ident.input_map import PRESETS
 from lim.core.plant import load_plant
 from lim.core.plant.info import PlantInfo
@@ -144,7 +144,8 @@ def default_config(plant: PlantInfo) -> BatchConfig:
                                plant.channels[c].duration_s) for c in plant.channel_names}
     if not channels:
         raise BadInput(f"plant {plant.name!r} declares no channel defaults: give the grid "
-                       f"in a config file, or derive one with lim-core design")
+                       f"in a config file, or derive one with lim-core design", param="plant",
+                       value=plant.name)
     comb = plant.combined
     validation = ValidationDesign(
         comb.seeds if comb else 0, comb.duration_s if comb else 200.0,
@@ -165,7 +166,7 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
     ------
     BadInput
         The file is missing or not TOML, or a key is unknown (for this plant) or has a bad
-        value (the message names the file and the key).
+        value (``source`` the file, ``param`` the key).
     """
     if plant is None:
 
@@ -177,15 +178,15 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
     try:
         doc = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise BadInput(f"config: {name}: no such file") from None
+        raise BadInput("no such file", source=Source(name)) from None
     except IsADirectoryError:
-        raise BadInput(f"config: {name}: is a directory, give a TOML file") from None
+        raise BadInput("is a directory, give a TOML file", source=Source(name)) from None
     except UnicodeDecodeError as exc:
-        raise BadInput(f"config: {name}: not UTF-8 text (byte {exc.start})") from None
+        raise BadInput(f"not UTF-8 text (byte {exc.start})", source=Source(name)) from None
     except OSError as exc:
-        raise BadInput(f"config: {name}: cannot read it: {exc.strerror or exc}") from None
+        raise BadInput(f"cannot read it: {exc.strerror or exc}", source=Source(name)) from None
     except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"config: {name}: not valid TOML: {exc}") from None
+        raise BadInput(f"not valid TOML: {exc}", source=Source(name)) from None
     channels_known = set(plant.channel_names)
     inputs = set(plant.input_names)
     sections = {"campaign": {"seeds", "first_seed", "signal", "dt_s", "operating_points"},
@@ -200,7 +201,8 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
     for section, keys in sections.items():
         if section in doc:
             if not isinstance(doc[section], dict):
-                raise BadInput(f"{name}: [{section}] must be a table")
+                raise BadInput("must be a table", param=section, value=doc[section],
+                               source=Source(name))
             _known(doc[section], keys, name, section + ".")
     camp = doc.get("campaign", {})
     config = replace(config,
@@ -223,7 +225,8 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
                                      plant, name)
     crit = doc.get("criteria", {}).get("file")
     if crit is not None and (not isinstance(crit, str) or not crit):
-        raise BadInput(f"{name}: criteria.file must be a file name, got {crit!r}")
+        raise BadInput(f"must be a file name, got {crit!r}", param="criteria.file",
+                       value=crit, source=Source(name))
     if crit is not None:
         crit_path = Path(crit)
         if not crit_path.is_absolute():  # relative to the config file, as a user expects
@@ -231,7 +234,8 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
         crit = str(crit_path)
     model = doc.get("output", {}).get("model", config.model_path)
     if not isinstance(model, str) or not model:
-        raise BadInput(f"{name}: output.model must be a file name")
+        raise BadInput(f"must be a file name, got {model!r}", param="output.model",
+                       value=model, source=Source(name))
     if not Path(model).is_absolute():  # relative to the config file, as criteria.file is
         model = str(Path(path).parent / model)
     return replace(config, channels=channels, validation=validation, criteria_file=crit,
@@ -265,8 +269,8 @@ def _identification(ident: dict, i: IdentificationOptions, plant: PlantInfo, fil
     not_excited = _per_channel(ident, "not_excited", i.not_excited, channels, file)
     horizons = ident.get("horizons_s", list(i.horizons_s))
     if not isinstance(horizons, list) or not horizons:
-        raise BadInput(f"{file}: identification.horizons_s must be a non-empty list of "
-                       f"numbers, got {horizons!r}")
+        raise BadInput(f"must be a non-empty list of numbers, got {horizons!r}",
+                       param="identification.horizons_s", value=horizons, source=Source(file))
     return IdentificationOptions(
         method=_choice(ident, "method", i.method, ("structured", "subspace"), file,
                        "identification"),
@@ -291,86 +295,97 @@ def _per_channel(table: dict, key: str, default: dict, channels: set, file: str)
     """A per-channel table ``{channel = ...}``; keys given replace the defaults."""
     value = table.get(key, {})
     if not isinstance(value, dict) or set(value) - channels:
-        raise BadInput(f"{file}: identification.{key} must be a table with keys among "
-                       f"{', '.join(sorted(channels))}, got {value!r}")
+        raise BadInput(f"must be a table with keys among {', '.join(sorted(channels))}, got "
+                       f"{value!r}", param=f"identification.{key}", value=value,
+                       source=Source(file))
     return {**default, **value}
 
 
 def _outputs(value, plant: PlantInfo, file: str, key: str) -> tuple[str, ...]:
     names = plant.output_names
     if not isinstance(value, list | tuple) or not all(v in names for v in value):
-        raise BadInput(f"{file}: {key} must be a list of outputs among "
-                       f"{', '.join(names)}, got {value!r}")
+        raise BadInput(f"must be a list of outputs among {', '.join(names)}, got {value!r}",
+                       param=key, value=value, source=Source(file))
     return tuple(value)
 
 
 def _known(table, allowed: set, file: str, prefix: str) -> None:
     if not isinstance(table, dict):
-        where = prefix.rstrip(".") or "the file"
-        raise BadInput(f"{file}: {where} must be a table, got {table!r}")
+        raise BadInput(f"must be a table, got {table!r}", param=prefix.rstrip(".") or None,
+                       value=table, source=Source(file))
     unknown = sorted(set(table) - allowed)
     if unknown:
-        raise BadInput(f"{file}: unknown key {prefix}{unknown[0]} (expected one of "
-                       f"{', '.join(sorted(prefix + a for a in allowed))})")
+        raise BadInput(f"unknown key (expected one of "
+                       f"{', '.join(sorted(prefix + a for a in allowed))})",
+                       param=f"{prefix}{unknown[0]}", source=Source(file))
 
 
 def _number(table, key, default, file, section):
     v = table.get(key, default)
     if isinstance(v, bool) or not isinstance(v, int | float):
-        raise BadInput(f"{file}: {section}.{key} must be a number, got {v!r}")
+        raise BadInput(f"must be a number, got {v!r}", param=f"{section}.{key}", value=v,
+                       source=Source(file))
     return v
 
 
 def _pos(table, key, default, file, section) -> float:
     v = float(_number(table, key, default, file, section))
     if not v > 0 or v == float("inf"):
-        raise BadInput(f"{file}: {section}.{key} must be a finite number > 0, got {v!r}")
+        raise BadInput(f"must be a finite number > 0, got {v!r}", param=f"{section}.{key}",
+                       value=v, source=Source(file))
     return v
 
 
 def _int(table, key, default, file, section, minimum) -> int:
     v = table.get(key, default)
     if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
-        raise BadInput(f"{file}: {section}.{key} must be a whole number >= {minimum}, got {v!r}")
+        raise BadInput(f"must be a whole number >= {minimum}, got {v!r}",
+                       param=f"{section}.{key}", value=v, source=Source(file))
     return v
 
 
 def _points(camp: dict, plant: PlantInfo, file: str) -> tuple[dict, ...]:
     """``campaign.operating_points``: a list of tables ``{input = value}``."""
     value = camp.get("operating_points", [])
-    where = f"{file}: campaign.operating_points"
+    key, at = "campaign.operating_points", Source(file)
     if not isinstance(value, list) or not all(isinstance(p, dict) and p for p in value):
-        raise BadInput(f"{where} must be a list of tables like {{ n = 6.5 }}, got {value!r}")
+        raise BadInput(f"must be a list of tables like {{ n = 6.5 }}, got {value!r}",
+                       param=key, value=value, source=at)
     out = []
     for k, point in enumerate(value):
         for inp, v in point.items():
             if inp not in plant.input_names:
-                raise BadInput(f"{where}[{k}]: the plant has no input {inp!r} (inputs: "
-                               f"{', '.join(plant.input_names)})")
+                raise BadInput(f"the plant has no input {inp!r} (inputs: "
+                               f"{', '.join(plant.input_names)})", param=f"{key}[{k}]",
+                               value=inp, source=at)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise BadInput(f"{where}[{k}].{inp} must be a number, got {v!r}")
+                raise BadInput(f"must be a number, got {v!r}", param=f"{key}[{k}].{inp}",
+                               value=v, source=at)
         out.append({inp: float(v) for inp, v in point.items()})
     if len({tuple(sorted(p.items())) for p in out}) != len(out):
-        raise BadInput(f"{where}: a point is repeated")
+        raise BadInput("a point is repeated", param=key, value=value, source=at)
     return tuple(out)
 
 
 def _bool(table, key, default, file, section) -> bool:
     v = table.get(key, default)
     if not isinstance(v, bool):
-        raise BadInput(f"{file}: {section}.{key} must be true or false, got {v!r}")
+        raise BadInput(f"must be true or false, got {v!r}", param=f"{section}.{key}",
+                       value=v, source=Source(file))
     return v
 
 
 def _choice(table, key, default, choices, file, section) -> str:
     v = table.get(key, default)
     if v not in choices:
-        raise BadInput(f"{file}: {section}.{key} must be one of {', '.join(choices)}, got {v!r}")
+        raise BadInput(f"must be one of {', '.join(choices)}, got {v!r}",
+                       param=f"{section}.{key}", value=v, source=Source(file))
     return v
 
 
 def _list(table, key, default, file, section) -> tuple[float, ...]:
     v = table.get(key, list(default))
     if not isinstance(v, list) or not v:
-        raise BadInput(f"{file}: {section}.{key} must be a non-empty list of numbers")
+        raise BadInput(f"must be a non-empty list of numbers, got {v!r}",
+                       param=f"{section}.{key}", value=v, source=Source(file))
     return tuple(_pos({key: x}, key, None, file, section) for x in v)

@@ -68,8 +68,8 @@ def environment_plant(plant: Plant, name: str) -> tuple[Plant, dict]:
     presets = plant.environments()
     if name not in presets:
         known = ", ".join(["calm", *presets])
-        raise BadInput(f"environments: plant {plant.name!r} has no environment {name!r} "
-                       f"(known: {known})")
+        raise BadInput(f"plant {plant.name!r} has no environment {name!r} (known: {known})",
+                       param="environments", value=name)
     preset = presets[name]
     return plant.with_parameters(**preset.get("parameters", {})), dict(
         preset.get("criteria", {}))
@@ -108,9 +108,10 @@ def selection_study(plant: Plant, config: BatchConfig, blocks: Sequence[int],
         of the from-rest and 60-s fits and the step error.
     """
     if int(holdout_every) != holdout_every or holdout_every < 2:
-        raise BadInput(f"holdout_every: must be a whole number >= 2, got {holdout_every!r}")
+        raise BadInput(f"must be a whole number >= 2, got {holdout_every!r}",
+                       param="holdout_every", value=holdout_every)
     if not blocks:
-        raise BadInput("blocks: give at least one first seed")
+        raise BadInput("give at least one first seed", param="blocks")
     runs = []
     plants = [environment_plant(plant, env) for env in environments]  # bad names fail first
     total = len(environments) * len(blocks)
@@ -145,7 +146,8 @@ def selection_models(plant: Plant, config: BatchConfig, block: int = 0,
         entry (trials and checks per set), as in :func:`selection_study`.
     """
     if int(holdout_every) != holdout_every or holdout_every < 2:
-        raise BadInput(f"holdout_every: must be a whole number >= 2, got {holdout_every!r}")
+        raise BadInput(f"must be a whole number >= 2, got {holdout_every!r}",
+                       param="holdout_every", value=holdout_every)
     env_plant, screening = environment_plant(plant, environment)
     run, models = _one_run(env_plant, plant, replace(config, first_seed=int(block)),
                            environment, screening, holdout_every, 0)

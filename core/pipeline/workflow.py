@@ -56,7 +56,7 @@ def load_trials(store: WorkflowStore, trial_ids: Sequence[int]) -> TrialSet:
         form one identification data set: decimation and the model would be wrong).
     """
     if not trial_ids:
-        raise BadInput("trials: none given")
+        raise BadInput("none given", param="trial_ids")
     trials: list[ChannelTrial] = []
     steps: dict[float, int] = {}
     plants: dict[str | None, tuple[int, str | None, int]] = {}
@@ -71,12 +71,12 @@ def load_trials(store: WorkflowStore, trial_ids: Sequence[int]) -> TrialSet:
         trials.append(ChannelTrial(tid, r.du, r.dy, r.ua, rest))
     if len(steps) > 1:
         detail = ", ".join(f"{dt:g} s (trial {tid})" for dt, tid in steps.items())
-        raise BadInput(f"trials: those with different time steps cannot be identified "
-                       f"together: {detail}")
+        raise BadInput(f"trials with different time steps cannot be identified together: "
+                       f"{detail}", param="trial_ids")
     if len(plants) > 1:
         detail = ", ".join(f"{name} {h} (trial {tid})" for h, (tid, name, _) in plants.items())
-        raise BadInput(f"trials: those of different plants cannot be identified together: "
-                       f"{detail}")
+        raise BadInput(f"trials of different plants cannot be identified together: {detail}",
+                       param="trial_ids")
     (plant_hash, (_, plant_name, m)), = plants.items()
     info = plant_info_of(store, plant_hash, plant_name, m)
     return TrialSet(trials, next(iter(steps)), plant_name, plant_hash, info)
@@ -87,7 +87,8 @@ def channel_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int] 
     """The channel's approved trials (or ``trial_ids``) as identification takes them."""
     ids = list(store.trials.approved(channel) if trial_ids is None else trial_ids)
     if not ids:
-        raise BadInput(f"channel: no approved trials for channel {channel}")
+        raise BadInput(f"no approved trials for channel {channel}", param="channel",
+                       value=channel)
     data = load_trials(store, ids)
     data.plant.check_channel(channel, combined=False)
     return data
@@ -240,12 +241,13 @@ def merge_models(store: WorkflowStore, model_ids: dict, reduce_tol: float | None
     rows = {ch: store.models.get(i) for ch, i in model_ids.items()}
     for ch, row in rows.items():
         if row["kind"] != "simo" or row["channel"] != ch:
-            raise BadInput(f"model {row['id']}: not a channel model of channel {ch}")
+            raise BadInput(f"model {row['id']}: not a channel model of channel {ch}",
+                           param="model_ids", value=row["id"])
     hashes = {row["provenance"].get("plant_hash") for row in rows.values()}
     if len(hashes) > 1:
         raise BadInput(f"models {sorted(model_ids.values())} come from different plants "
                        f"({', '.join(sorted(map(str, hashes)))}): identify every channel on "
-                       "one plant")
+                       "one plant", param="model_ids")
     first = next(iter(rows.values()))["provenance"]
     plant = plant_info_of(store, first.get("plant_hash"), first.get("plant_name"))
     order = [ch for ch in plant.input_names if ch in rows]
@@ -256,17 +258,17 @@ def merge_models(store: WorkflowStore, model_ids: dict, reduce_tol: float | None
     if coupled_trial_ids is not None:
 
         if reduce_tol is not None:
-            raise BadInput("reduce_tol: the coupled refinement keeps the structure; reduce "
-                           "the plain merge instead")
+            raise BadInput("the coupled refinement keeps the structure; reduce the plain "
+                           "merge instead", param="reduce_tol", value=reduce_tol)
         if progress:
             progress("load the combined trials", 0, len(coupled_trial_ids))
         data = load_trials(store, list(coupled_trial_ids))
         if data.plant_hash != first.get("plant_hash"):
-            raise BadInput("coupled_trials: not trials of the models' plant")
+            raise BadInput("not trials of the models' plant", param="coupled_trial_ids")
         for t in coupled_trial_ids:
             if store.trials.get(t).channel != COMBINED:
-                raise BadInput(f"coupled_trials: trial {t} is not a combined trial (every "
-                               "input varies)")
+                raise BadInput(f"trial {t} is not a combined trial (every input varies)",
+                               param="coupled_trial_ids", value=t)
         model = coupled_merge(models, data.trials, data.dt_s, plant, op, prov,
                               progress=progress)
     else:
@@ -298,8 +300,8 @@ def merge_latest(store: WorkflowStore, reduce_tol: float | None = None,
     for channel in plant.channel_names:
         row = store.models.latest("simo", channel)
         if row is None or row["provenance"].get("plant_hash") != prov.get("plant_hash"):
-            raise BadInput(f"no SIMO model for channel {channel} of plant {plant.name}: run "
-                           f"lim-core identify --channel {channel} first")
+            raise BadInput(f"no SIMO model for channel {channel} of plant {plant.name}: "
+                           "identify the channel first (lim-core identify)")
         ids[channel] = row["id"]
     if coupled and coupled_trial_ids is None:
         coupled_trial_ids = refinement_trials(store, prov.get("plant_hash"))
@@ -319,8 +321,8 @@ def refinement_trials(store: WorkflowStore, plant_hash: str | None) -> list[int]
     approved = [r["id"] for r in store.trials.list(channel=COMBINED, decision="approve")
                 if r.get("plant_hash") == plant_hash]
     if len(approved) < 2:
-        raise BadInput(f"coupled: {len(approved)} approved combined trials; the refinement "
-                       "needs some to fit and some to check")
+        raise BadInput(f"{len(approved)} approved combined trials; the coupled refinement "
+                       "needs some to fit and some to check", param="coupled")
     return holdout_split(approved, 2)[0]
 
 
@@ -486,7 +488,7 @@ def export_model(store: WorkflowStore, model_id: int | None, path: str, fmt: str
     from pathlib import Path
 
     target = Path(path).expanduser()
-    check_output(target, overwrite=overwrite, protected=[store.path], label="-o")
+    check_output(target, overwrite=overwrite, protected=[store.path])
     model_id, model = model_from_store(store, model_id)
     poles = pole_report(model.A, model.integrator_states or None)
     if poles["unstable"]:

@@ -196,50 +196,53 @@ class PlantInfo:
         try:  # the MPC tuning in its JSON form (pairs as lists), as the store keeps it
             object.__setattr__(self, "mpc", json.loads(json.dumps(dict(self.mpc or {}))))
         except (TypeError, ValueError) as exc:
-            raise BadInput(f"plant {self.name!r}: mpc_defaults must be JSON data ({exc})"
-                           ) from None
+            raise self._bad(f"mpc_defaults must be JSON data ({exc})") from None
         for kind, values in (("input", names), ("output", outs)):
             for v in values:
-                check_name(f"plant {self.name!r}: {kind} name", v)
+                try:
+                    check_name(f"{kind}s", v, f"{kind} name: ")
+                except BadInput as exc:
+                    raise self._bad(exc.message) from None
             if len(set(values)) != len(values):
-                raise BadInput(f"plant {self.name!r}: {kind} names must be unique, got {values}")
+                raise self._bad(f"{kind} names must be unique, got {values}")
         if len(outs) != 3:
-            raise BadInput(f"plant {self.name!r}: declares {len(outs)} outputs; an astatic "
-                           "plant has three (along-track, cross-track and heading deviation)")
+            raise self._bad(f"declares {len(outs)} outputs; an astatic plant has three "
+                            "(along-track, cross-track and heading deviation)")
         if set(names) & set(outs) or COMBINED in names:
-            raise BadInput(f"plant {self.name!r}: input names {names} must differ from the "
-                           f"output names {outs} and from {COMBINED!r}")
+            raise self._bad(f"input names {names} must differ from the output names {outs} "
+                            f"and from {COMBINED!r}")
         for i in self.inputs:
             if not i.lower <= i.upper:  # NaN limits fail too
-                raise BadInput(f"plant {self.name!r}: input {i.name!r}: lower limit "
-                               f"{i.lower:g} is above the upper limit {i.upper:g}")
+                raise self._bad(f"input {i.name!r}: lower limit {i.lower:g} is above the "
+                                f"upper limit {i.upper:g}")
             if i.band is not None and not (i.lower <= i.band[0] < i.band[1] <= i.upper):
-                raise BadInput(f"plant {self.name!r}: input {i.name!r}: band {i.band[0]:g} .. "
-                               f"{i.band[1]:g} is not within the actuator limits "
-                               f"{i.lower:g} .. {i.upper:g}")
+                raise self._bad(f"input {i.name!r}: band {i.band[0]:g} .. {i.band[1]:g} is "
+                                f"not within the actuator limits {i.lower:g} .. {i.upper:g}")
             if not i.lower <= i.operating <= i.upper:
-                raise BadInput(f"plant {self.name!r}: operating point {i.name} = "
-                               f"{i.operating:g} is outside the actuator limits "
-                               f"{i.lower:g} .. {i.upper:g}")
+                raise self._bad(f"operating point {i.name} = {i.operating:g} is outside the "
+                                f"actuator limits {i.lower:g} .. {i.upper:g}")
         for ch, info in self.channels.items():
             if ch not in names or info.input != ch:
-                raise BadInput(f"plant {self.name!r}: channel {ch!r} must be named after "
-                               f"one of its inputs {names}")
+                raise self._bad(f"channel {ch!r} must be named after one of its inputs "
+                                f"{names}")
             for o in (info.observed, info.constrained, *info.not_excited):
                 if o not in outs:
-                    raise BadInput(f"plant {self.name!r}: channel {ch!r} names output {o!r}, "
-                                   f"not one of {outs}")
+                    raise self._bad(f"channel {ch!r} names output {o!r}, not one of {outs}")
             if not info.step_times_s or not all(math.isfinite(t) and t > 0
                                                 for t in info.step_times_s):
-                raise BadInput(f"plant {self.name!r}: channel {ch!r}: step_times_s must be "
-                               f"finite times > 0, got {list(info.step_times_s)}")
+                raise self._bad(f"channel {ch!r}: step_times_s must be finite times > 0, got "
+                                f"{list(info.step_times_s)}")
             if info.input_map not in ("identity", "thrust", "pair", "actuated"):
-                raise BadInput(f"plant {self.name!r}: channel {ch!r}: unknown input map "
-                               f"{info.input_map!r}")
+                raise self._bad(f"channel {ch!r}: unknown input map {info.input_map!r}")
         for src, dst, _ in self.coupling:
             if src not in outs or dst not in outs:
-                raise BadInput(f"plant {self.name!r}: coupling {src!r} -> {dst!r} names an "
-                               f"unknown output (outputs {outs})")
+                raise self._bad(f"coupling {src!r} -> {dst!r} names an unknown output "
+                                f"(outputs {outs})")
+
+    def _bad(self, problem: str) -> BadInput:
+        """A fault of the declaration itself: the plant (``value``: its name) is the bad
+        input."""
+        return BadInput(problem, param="plant", value=self.name)
 
     # -- names --------------------------------------------------------------------------
 
@@ -275,7 +278,7 @@ class PlantInfo:
             if i.name == name:
                 return i
         raise BadInput(f"plant {self.name!r} has no input {name!r} (inputs: "
-                       f"{', '.join(self.input_names)})")
+                       f"{', '.join(self.input_names)})", value=name)
 
     def input_index(self, name: str) -> int:
         return self.input_names.index(self.input(name).name)
@@ -283,22 +286,22 @@ class PlantInfo:
     def output_index(self, name: str) -> int:
         if name not in self.output_names:
             raise BadInput(f"plant {self.name!r} has no output {name!r} (outputs: "
-                           f"{', '.join(self.output_names)})")
+                           f"{', '.join(self.output_names)})", value=name)
         return self.output_names.index(name)
 
     def channel(self, name: str) -> ChannelInfo:
         """The channel's defaults; :class:`BadInput` naming the known channels."""
         if name not in self.channels:
-            raise BadInput(f"channel: plant {self.name!r} has no channel {name!r} (channels: "
-                           f"{', '.join(self.channel_names)})")
+            raise BadInput(f"plant {self.name!r} has no channel {name!r} (channels: "
+                           f"{', '.join(self.channel_names)})", param="channel", value=name)
         return self.channels[name]
 
     def check_channel(self, name: str, combined: bool = True) -> str:
         """``name`` if it is one of the plant's channels (or :data:`COMBINED`)."""
         allowed = self.all_channels if combined else self.channel_names
         if name not in allowed:
-            raise BadInput(f"channel: expected one of {', '.join(allowed)} for plant "
-                           f"{self.name!r}, got {name!r}")
+            raise BadInput(f"expected one of {', '.join(allowed)} for plant {self.name!r}, got "
+                           f"{name!r}", param="channel", value=name)
         return name
 
     def unit_of(self, name: str) -> str:

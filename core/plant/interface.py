@@ -130,8 +130,7 @@ class Plant(ABC):
         BadInput
             The plant offers none (default).
         """
-        raise BadInput(f"models: plant {self.name!r} has no linearised reference model "
-                       "('ideal')")
+        raise BadInput(f"plant {self.name!r} has no linearised reference model ('ideal')")
 
     def info(self) -> PlantInfo:
         """The plant's declaration (built each call: cheap, no simulation)."""
@@ -161,7 +160,7 @@ class Plant(ABC):
             return self.input_names.index(name)
         except ValueError:
             raise BadInput(f"plant {self.name!r} has no input {name!r} "
-                           f"(inputs: {', '.join(self.input_names)})") from None
+                           f"(inputs: {', '.join(self.input_names)})", value=name) from None
 
     def operating_inputs(self) -> np.ndarray:
         """Input values at the operating point, shape (n_inputs,)."""
@@ -256,7 +255,8 @@ class Plant(ABC):
         """
         if not changes:
             return self
-        raise BadInput(f"parameters: plant {self.name!r} has no settable parameters")
+        raise BadInput(f"plant {self.name!r} has no settable parameters", param="parameters",
+                       value=changes)
 
     def with_bands(self, bands: dict) -> Self:
         """A copy whose designed commands stay in other bands: input name -> ``(low, high)``
@@ -266,13 +266,13 @@ class Plant(ABC):
         ------
         BadInput
             An unknown input, ``low >= high``, a band outside the actuator limits or one
-            that excludes the operating point (the message names ``band``).
+            that excludes the operating point (``param`` ``bands``).
         """
         merged = dict(self.input_bands)
         for name, band in bands.items():
             if name not in self.input_names:
-                raise BadInput(f"band: plant {self.name!r} has no input {name!r} (inputs: "
-                               f"{', '.join(self.input_names)})")
+                raise BadInput(f"plant {self.name!r} has no input {name!r} (inputs: "
+                               f"{', '.join(self.input_names)})", param="bands", value=name)
             k = self.input_index(name)
             if band is None:
                 merged.pop(name, None)
@@ -280,16 +280,17 @@ class Plant(ABC):
             lo, hi = (float(b) for b in band)
             lower, upper = float(self.input_lower[k]), float(self.input_upper[k])
             if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-                raise BadInput(f"band: {name} [{lo:g}, {hi:g}] must have low < high")
+                raise BadInput(f"{name} [{lo:g}, {hi:g}] must have low < high", param="bands",
+                               value=band)
             if lo < lower or hi > upper:
-                raise BadInput(f"band: {name} [{lo:g}, {hi:g}] leaves the actuator limits "
-                               f"[{lower:g}, {upper:g}]")
+                raise BadInput(f"{name} [{lo:g}, {hi:g}] leaves the actuator limits "
+                               f"[{lower:g}, {upper:g}]", param="bands", value=band)
             merged[name] = (lo, hi)
         op = self.operating_point.inputs
         for name, (lo, hi) in merged.items():
             if not lo <= op[name] <= hi:
-                raise BadInput(f"band: {name} [{lo:g}, {hi:g}] excludes the operating point "
-                               f"{op[name]:g}")
+                raise BadInput(f"{name} [{lo:g}, {hi:g}] excludes the operating point "
+                               f"{op[name]:g}", param="bands", value=(lo, hi))
         new = copy.copy(self)
         new.input_bands = merged
         return new
@@ -302,11 +303,12 @@ class Plant(ABC):
         ------
         BadInput
             The plant cannot move its operating point (default), an unknown input, or a value
-            outside the actuator limits (the message names ``operating_point``).
+            outside the actuator limits (``param`` ``operating_point``).
         """
         if not inputs:
             return self
-        raise BadInput(f"operating_point: plant {self.name!r} cannot move its operating point")
+        raise BadInput(f"plant {self.name!r} cannot move its operating point",
+                       param="operating_point", value=inputs)
 
     def environments(self) -> dict[str, dict]:
         """Named disturbance presets for studies (``lim-core selection``): each
@@ -334,8 +336,8 @@ class Plant(ABC):
         """State derivatives (N, n_states) the external ``forces`` (N, n_force) add at
         ``state`` (N, n_states); needed only by plants whose :meth:`external_forces` gives
         some."""
-        raise BadInput(f"forces: plant {self.name!r} does not model external forces "
-                       "(no force_derivatives)")
+        raise BadInput(f"plant {self.name!r} does not model external forces (no "
+                       "force_derivatives)", param="forces")
 
     def with_current(self, speed_mps: float, direction_deg: float) -> Plant:
         """A copy in a uniform current of ``speed_mps`` [m/s] going towards
@@ -345,11 +347,12 @@ class Plant(ABC):
         ------
         BadInput
             A nonzero current on a plant that does not model one (default), or a negative
-            or non-finite value (the message names ``current``).
+            or non-finite value (``param`` ``current``).
         """
         if speed_mps == 0.0:
             return self
-        raise BadInput(f"current: plant {self.name!r} does not model a current")
+        raise BadInput(f"plant {self.name!r} does not model a current", param="current",
+                       value=speed_mps)
 
     def compiled_stepper(self):
         """An optional compiled stepper for the closed loop, or ``None`` (default: the

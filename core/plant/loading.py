@@ -58,8 +58,8 @@ def load_plant(ref: str | None) -> Plant:
     if isinstance(ref, str) and ref in built_in:
         return _load_reference(built_in[ref], ref)
     if not isinstance(ref, str) or ":" not in ref:
-        raise BadInput(f"--plant: expected a built-in plant ({', '.join(built_in)}) or "
-                       f"module:factory, got {ref!r}")
+        raise BadInput(f"expected a built-in plant ({', '.join(built_in)}) or module:factory, "
+                       f"got {ref!r}", param="plant", value=ref)
     return _load_reference(ref, ref)
 
 
@@ -69,18 +69,17 @@ def _load_reference(ref: str, label: str) -> Plant:
     try:
         module = importlib.import_module(mod_name)
     except BaseException as exc:  # noqa: BLE001 - any failure of user code is bad input
-        raise BadInput(f"--plant {label}: cannot import module {mod_name!r}: "
-                       f"{type(exc).__name__}: {exc}") from None
+        raise _bad_plant(label, f"cannot import module {mod_name!r}: {type(exc).__name__}: "
+                                f"{exc}") from None
     factory = getattr(module, attr, None)
     if factory is None or not callable(factory):
-        raise BadInput(f"--plant {label}: module {mod_name!r} has no factory {attr!r}")
+        raise _bad_plant(label, f"module {mod_name!r} has no factory {attr!r}")
     try:
         plant = factory()
     except BaseException as exc:  # noqa: BLE001
-        raise BadInput(f"--plant {label}: the factory raised {type(exc).__name__}: {exc}"
-                       ) from None
+        raise _bad_plant(label, f"the factory raised {type(exc).__name__}: {exc}") from None
     if not isinstance(plant, Plant):
-        raise BadInput(f"--plant {label}: returned {type(plant).__name__}, not a lim Plant")
+        raise _bad_plant(label, f"returned {type(plant).__name__}, not a lim Plant")
     return check_plant(plant, label)
 
 
@@ -103,8 +102,8 @@ def ref_with(ref: str | None, operating_point: dict | None = None) -> str | None
         try:
             doc = json.loads(ref)
         except json.JSONDecodeError as exc:
-            raise BadInput(f"--plant: a reference with settings must be JSON ({exc.msg})"
-                           ) from None
+            raise BadInput(f"a reference with settings must be JSON ({exc.msg})",
+                           param="plant", value=ref) from None
     else:
         doc = {"plant": ref}
     point = {**(doc.get("operating_point") or {}), **(operating_point or {})}
@@ -115,10 +114,11 @@ def _load_with_settings(ref: str) -> Plant:
     try:
         doc = json.loads(ref)
     except json.JSONDecodeError as exc:
-        raise BadInput(f"--plant: a reference with settings must be JSON ({exc.msg})") from None
+        raise BadInput(f"a reference with settings must be JSON ({exc.msg})", param="plant",
+                       value=ref) from None
     unknown = sorted(set(doc) - {"plant", "parameters", "bands", "operating_point"})
     if not isinstance(doc, dict) or unknown:
-        raise BadInput(f"--plant: unknown settings {unknown}")
+        raise BadInput(f"unknown settings {unknown}", param="plant", value=ref)
     plant = load_plant(doc.get("plant"))
     plant = plant.with_parameters(**(doc.get("parameters") or {}))
     bands = {k: (None if v is None else tuple(v)) for k, v in (doc.get("bands") or {}).items()}
@@ -144,17 +144,22 @@ def check_plant(plant: Plant, label: str | None = None) -> Plant:
     Raises
     ------
     BadInput
-        Naming the plant and what is wrong.
+        ``param`` ``plant``, the message starting with ``label`` (else the plant's name).
     """
-    where = f"--plant {label}" if label else f"plant {getattr(plant, 'name', '?')!r}"
+    label = label or repr(getattr(plant, "name", "?"))
     try:
         _check_declaration(plant)
     except _PlantProblem as exc:
-        raise BadInput(f"{where}: {exc}") from None
+        raise _bad_plant(label, str(exc)) from None
     except BaseException as exc:  # noqa: BLE001 - user code misbehaving while checked
-        raise BadInput(f"{where}: {type(exc).__name__} while checking the plant: {exc}"
-                       ) from None
+        raise _bad_plant(label, f"{type(exc).__name__} while checking the plant: {exc}"
+                         ) from None
     return plant
+
+
+def _bad_plant(label: str, problem: str) -> BadInput:
+    """The plant the user named (``label``, what they gave) is wrong."""
+    return BadInput(f"{label}: {problem}", param="plant", value=label)
 
 
 class _PlantProblem(Exception):
@@ -208,5 +213,5 @@ def _check_declaration(plant: Plant) -> None:
         raise _PlantProblem("pose() of 1 state must return x, y, psi of shape (1,)")
     try:
         plant.info()  # names, outputs, bands, channel defaults and criteria consistent
-    except BadInput as exc:
-        raise _PlantProblem(str(exc).removeprefix(f"plant {plant.name!r}: ")) from None
+    except BadInput as exc:  # the plant's own declaration, or a part of it naming its field
+        raise _PlantProblem(exc.message if exc.param == "plant" else str(exc)) from None

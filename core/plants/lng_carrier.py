@@ -268,7 +268,8 @@ class LngCarrier(Plant):
         self.input_lower = np.array([p.n_min, -p.delta_limit_deg])
         self.input_upper = np.array([p.n_max, p.delta_limit_deg])
         if not p.n_min <= p.n0 <= p.n_max:
-            raise BadInput(f"LngCarrierParameters: n0 {p.n0!r} outside [{p.n_min}, {p.n_max}]")
+            raise BadInput(f"n0 {p.n0!r} outside [{p.n_min}, {p.n_max}]", param="parameters",
+                           value=p.n0)
         u0 = self.steady_speed(p.n0)
         self.operating_point = OperatingPoint({"n": p.n0, "delta": p.delta0_deg}, u0)
 
@@ -284,10 +285,12 @@ class LngCarrier(Plant):
         known = {f.name: f for f in fields(LngCarrierParameters)}
         for name, value in changes.items():
             if name not in known:
-                raise BadInput(f"parameters: the ship has no parameter {name!r}")
+                raise BadInput(f"the ship has no parameter {name!r}", param="parameters",
+                               value=name)
             if isinstance(value, bool) or not isinstance(value, int | float) \
                     or not math.isfinite(value):
-                raise BadInput(f"parameters: {name} must be a finite number, got {value!r}")
+                raise BadInput(f"{name} must be a finite number, got {value!r}",
+                               param="parameters", value=value)
         new = type(self)(replace(self.params, **{k: float(v) for k, v in changes.items()}))
         new.input_bands = dict(self.input_bands)
         return new
@@ -298,13 +301,14 @@ class LngCarrier(Plant):
         names = {"n": "n0", "delta": "delta0_deg"}
         for name, value in inputs.items():
             if name not in names:
-                raise BadInput(f"operating_point: the ship has no input {name!r} (inputs: n, "
-                               "delta)")
+                raise BadInput(f"the ship has no input {name!r} (inputs: n, delta)",
+                               param="operating_point", value=name)
             k = self.input_index(name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not (
                     self.input_lower[k] <= value <= self.input_upper[k]):
-                raise BadInput(f"operating_point: {name} = {value!r} is outside the actuator "
-                               f"limits [{self.input_lower[k]:g}, {self.input_upper[k]:g}]")
+                raise BadInput(f"{name} = {value!r} is outside the actuator limits "
+                               f"[{self.input_lower[k]:g}, {self.input_upper[k]:g}]",
+                               param="operating_point", value=value)
         new = self.with_parameters(**{names[k]: v for k, v in inputs.items()})
         new.input_bands = dict(self.input_bands)
         return new.with_bands({})
@@ -459,8 +463,8 @@ class LngCarrier(Plant):
     def with_current(self, speed_mps: float, direction_deg: float) -> LngCarrier:
         """The ship in a uniform current (``current_speed_mps``, ``current_direction_deg``)."""
         if not (math.isfinite(speed_mps) and speed_mps >= 0 and math.isfinite(direction_deg)):
-            raise BadInput(f"current: speed must be >= 0 and finite, got {speed_mps!r}, "
-                           f"{direction_deg!r}")
+            raise BadInput(f"speed must be >= 0 and finite, got {speed_mps!r}, "
+                           f"{direction_deg!r}", param="current", value=speed_mps)
         return self.with_parameters(current_speed_mps=float(speed_mps),
                                     current_direction_deg=float(direction_deg))
 
@@ -555,7 +559,8 @@ class LngCarrier(Plant):
             d = lng_rhs(0.0, u, 0.0, 0.0, n, 0.0, n, 0.0, self.p_vector)
             return d[3]
         if surge(1e-3) <= 0:
-            raise BadInput(f"n = {n!r}: no forward steady speed (thrust below resistance)")
+            raise BadInput(f"n = {n!r}: no forward steady speed (thrust below resistance)",
+                           param="operating_point", value=n)
         return float(brentq(surge, 1e-3, 5.0, xtol=1e-12))
 
     def steady_speeds(self) -> dict[str, float]:

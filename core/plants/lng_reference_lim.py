@@ -52,10 +52,11 @@ def linearise(plant: Plant, rel_step: float = 1e-6) -> tuple[np.ndarray, np.ndar
     names = [v.name for v in plant.states]
     missing = [s for s in ("x", "y", "psi", *BODY_STATES) if s not in names]
     if missing or tuple(plant.input_names) != ("n", "delta"):
-        raise BadInput(f"linearise: plant {plant.name!r} lacks the states or inputs of a "
-                       f"ship (missing states {missing}, inputs {plant.input_names})")
+        raise BadInput(f"{plant.name!r} lacks the states or inputs of a ship (missing states "
+                       f"{missing}, inputs {plant.input_names})", param="plant",
+                       value=plant.name)
     if not (math.isfinite(rel_step) and rel_step > 0):
-        raise BadInput(f"linearise: rel_step must be > 0, got {rel_step!r}")
+        raise BadInput(f"must be > 0, got {rel_step!r}", param="rel_step", value=rel_step)
     s0 = np.asarray(plant.initial_state(), dtype=float)
     c0 = plant.operating_inputs()
     body = [names.index(s) for s in BODY_STATES]
@@ -104,10 +105,10 @@ def reference_lim(plant: Plant, ts_s: float = 1.0, input_map: str = "thrust") ->
         :func:`lim.core.ident.export.model_to_dict` of the model (its ``input_map`` included).
     """
     if not (math.isfinite(ts_s) and ts_s > 0):
-        raise BadInput(f"reference_lim: ts_s must be a finite number > 0, got {ts_s!r}")
+        raise BadInput(f"must be a finite number > 0, got {ts_s!r}", param="ts_s", value=ts_s)
     if input_map not in ("thrust", "identity"):
-        raise BadInput(f"reference_lim: input_map must be thrust or identity, got "
-                       f"{input_map!r}")
+        raise BadInput(f"must be thrust or identity, got {input_map!r}", param="input_map",
+                       value=input_map)
     Ac, Bc = linearise(plant)
     A, B = discrete_form(Ac, Bc, ts_s)
     C = np.zeros((3, 8))

@@ -141,16 +141,16 @@ class DiffDriveRobot(Plant):
                      "max_speed_mps", "max_turn_rate_deg_s"):
             value = getattr(p, name)
             if not (math.isfinite(value) and value > 0):
-                raise BadInput(f"RobotParameters: {name} must be a finite number > 0, "
-                               f"got {value!r}")
+                raise BadInput(f"{name} must be a finite number > 0, got {value!r}",
+                               param="parameters", value=value)
         if not (math.isfinite(p.command_delay_s) and p.command_delay_s >= 0):
-            raise BadInput(f"RobotParameters: command_delay_s must be >= 0, got "
-                           f"{p.command_delay_s!r}")
+            raise BadInput(f"command_delay_s must be >= 0, got {p.command_delay_s!r}",
+                           param="parameters", value=p.command_delay_s)
         self.input_lower = np.array([-p.max_speed_mps, -p.max_turn_rate_deg_s])
         self.input_upper = np.array([p.max_speed_mps, p.max_turn_rate_deg_s])
         if not -p.max_speed_mps <= p.v0_mps <= p.max_speed_mps:
-            raise BadInput(f"RobotParameters: v0_mps {p.v0_mps!r} outside "
-                           f"+-{p.max_speed_mps}")
+            raise BadInput(f"v0_mps {p.v0_mps!r} outside +-{p.max_speed_mps}",
+                           param="parameters", value=p.v0_mps)
         self.operating_point = OperatingPoint({"v_cmd": p.v0_mps, "w_cmd": p.w0_deg_s},
                                               self.steady_speed(p.v0_mps))
         self.input_bands = {"v_cmd": design.speed_band(p.v0_mps)}

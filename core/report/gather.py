@@ -21,7 +21,7 @@ import numpy as np
 
 from lim.core.base import version
 from lim.core.base.deviations import trajectory
-from lim.core.base.errors import BadInput, LimError
+from lim.core.base.errors import BadInput, LimError, Source
 from lim.core.base.ports import ReportStore
 from lim.core.control.closed_loop import builtin_scenarios, load_scenario, run_scenario
 from lim.core.control.mpc import DEFAULT_HORIZON_S
@@ -77,17 +77,18 @@ def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float
         ``mpc_duration_s`` not positive or shorter than the MPC's prediction horizon.
     """
     if not 0 <= examples_per_channel <= 10:
-        raise BadInput(f"examples_per_channel: must be from 0 to 10, got "
-                       f"{examples_per_channel!r}")
+        raise BadInput(f"must be from 0 to 10, got {examples_per_channel!r}",
+                       param="examples_per_channel", value=examples_per_channel)
     if max_points < 50:
-        raise BadInput(f"max_points: must be at least 50, got {max_points!r}")
+        raise BadInput(f"must be at least 50, got {max_points!r}", param="max_points",
+                       value=max_points)
     if mpc_duration_s is not None:
         _check_mpc_duration(mpc_duration_s)
     step = progress or (lambda stage, done, total: None)
     rows = store.trials.list()
     if not rows:
-        raise BadInput(f"{store.path}: no trials stored, nothing to report (run lim-core sweep "
-                       "or lim-core batch first)")
+        raise BadInput("no trials stored, nothing to report (run lim-core sweep or lim-core "
+                       "batch first)", source=Source(str(store.path)))
     notes: list[str] = []
     plants = store.plants.list()
     info = _main_plant_info(store, rows, plants)
@@ -114,10 +115,11 @@ def _check_mpc_duration(duration_s: float) -> None:
 
     horizon = DEFAULT_HORIZON_S  # a plant declaring a longer one is refused per run
     if not (math.isfinite(duration_s) and duration_s > 0):
-        raise BadInput(f"mpc_duration_s: must be a finite number > 0, got {duration_s!r}")
+        raise BadInput(f"must be a finite number > 0, got {duration_s!r}",
+                       param="mpc_duration_s", value=duration_s)
     if duration_s <= horizon:
-        raise BadInput(f"mpc_duration_s: {duration_s:g} s is not longer than the MPC's "
-                       f"prediction horizon ({horizon:g} s)")
+        raise BadInput(f"{duration_s:g} s is not longer than the MPC's prediction horizon "
+                       f"({horizon:g} s)", param="mpc_duration_s", value=duration_s)
 
 
 def _stored_by(rows: list[dict]) -> list[dict]:

@@ -39,8 +39,8 @@ def wilson_interval(successes: int, trials: int, confidence: float = 0.95
     (low, high) : tuple of float, within [0, 1]
     """
     if trials < 1 or not 0 <= successes <= trials:
-        raise BadInput(f"trials: need 0 <= successes <= trials and trials >= 1, got "
-                       f"{successes} of {trials}")
+        raise BadInput(f"need 0 <= successes <= trials and trials >= 1, got {successes} of "
+                       f"{trials}", param="trials", value=trials)
     ci = binomtest(int(successes), int(trials)).proportion_ci(confidence, method="wilson")
     return float(ci.low), float(ci.high)
 
@@ -61,7 +61,8 @@ def confusion(pairs: Iterable[tuple[bool, str]]) -> np.ndarray:
     m = np.zeros((2, 2), dtype=int)
     for passed, verdict in pairs:
         if verdict not in ("approve", "reject"):
-            raise BadInput(f"verdict: expected approve or reject, got {verdict!r}")
+            raise BadInput(f"expected approve or reject, got {verdict!r}", param="pairs",
+                           value=verdict)
         m[0 if passed else 1, 0 if verdict == "approve" else 1] += 1
     return m
 

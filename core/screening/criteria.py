@@ -54,7 +54,7 @@ def _as_2d(x: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
     """Signals (..., K) as a contiguous float (M, K) array, and the leading shape."""
     a = np.asarray(x, dtype=float)
     if a.ndim == 0 or a.shape[-1] < 2:
-        raise BadInput(f"a signal needs at least 2 samples, got shape {a.shape}")
+        raise BadInput(f"a signal needs at least 2 samples, got shape {a.shape}", param="x")
     lead = a.shape[:-1]
     return np.ascontiguousarray(a.reshape(-1, a.shape[-1])), lead
 
@@ -100,7 +100,8 @@ def zero_crossings(x: np.ndarray, hysteresis_fraction: float = 0.1) -> np.ndarra
         Number of side flips (float, a whole number).
     """
     if not 0 <= hysteresis_fraction < 1:
-        raise BadInput(f"hysteresis_fraction must be in [0, 1), got {hysteresis_fraction!r}")
+        raise BadInput(f"must be in [0, 1), got {hysteresis_fraction!r}",
+                       param="hysteresis_fraction", value=hysteresis_fraction)
     a, lead = _as_2d(x)
     return _crossings_kernel(a, hysteresis_fraction * _peak_kernel(a)).reshape(lead)
 
@@ -185,7 +186,8 @@ def monotonic_share(x: np.ndarray, dead_band_fraction: float = 0.05) -> np.ndarr
         In (0, 1]; 1 means the whole trial is one monotonic leg.
     """
     if not 0 <= dead_band_fraction < 1:
-        raise BadInput(f"dead_band_fraction must be in [0, 1), got {dead_band_fraction!r}")
+        raise BadInput(f"must be in [0, 1), got {dead_band_fraction!r}",
+                       param="dead_band_fraction", value=dead_band_fraction)
     a, lead = _as_2d(x)
     return _longest_leg_kernel(a, dead_band_fraction * _peak_kernel(a)).reshape(lead)
 
@@ -215,9 +217,11 @@ def shape_measures(x: np.ndarray, hysteresis_fraction: float = 0.1,
     batch screening.
     """
     if not 0 <= hysteresis_fraction < 1:
-        raise BadInput(f"hysteresis_fraction must be in [0, 1), got {hysteresis_fraction!r}")
+        raise BadInput(f"must be in [0, 1), got {hysteresis_fraction!r}",
+                       param="hysteresis_fraction", value=hysteresis_fraction)
     if not 0 <= dead_band_fraction < 1:
-        raise BadInput(f"dead_band_fraction must be in [0, 1), got {dead_band_fraction!r}")
+        raise BadInput(f"must be in [0, 1), got {dead_band_fraction!r}",
+                       param="dead_band_fraction", value=dead_band_fraction)
     a, lead = _as_2d(x)
     peak = _peak_kernel(a)
     return {"peak": peak.reshape(lead),
@@ -261,7 +265,7 @@ class OscillationTest:
         for name, ok in checks.items():
             value = getattr(self, name)
             if not (np.isfinite(value) and ok):
-                raise BadInput(f"oscillation {name}: out of range, got {value!r}")
+                raise BadInput(f"out of range, got {value!r}", param=name, value=value)
 
     def measure(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """The three measures of signals (..., K): ``crossings``, ``balance``, ``monotonic``."""

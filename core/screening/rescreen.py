@@ -43,10 +43,10 @@ def rescreen_criteria(path: str | Path, plant: PlantInfo) -> CriteriaConfig:
     ------
     BadInput
         The file cannot be read, is not TOML, or names a channel or output ``plant`` does not
-        have (a criteria file of another plant); the message names the file and the key.
+        have (a criteria file of another plant): ``source`` the file, ``param`` the key.
     """
     if path is None or not str(path).strip():
-        raise BadInput("--criteria: give a criteria file")
+        raise BadInput("give a criteria file", param="path", value=path)
     return load_criteria(path, plant)
 
 
@@ -68,7 +68,7 @@ def screen_again(results: Sequence[TrialResult], config: CriteriaConfig,
         has no criteria in ``config`` raises :class:`BadInput`.
     """
     if channels is not None and len(channels) != len(results):
-        raise BadInput(f"channels: {len(channels)} given for {len(results)} trials")
+        raise BadInput(f"{len(channels)} given for {len(results)} trials", param="channels")
     verdicts: list[Verdict | None] = [None] * len(results)
     groups: dict[tuple[str, int], list[int]] = {}
     for i, r in enumerate(results):
@@ -113,7 +113,8 @@ def rescreen_batches(load: Callable[[Sequence[int]], Sequence[TrialResult]],
     RescreenBatch
     """
     if int(batch_size) != batch_size or batch_size < 1:
-        raise BadInput(f"batch_size: expected a whole number >= 1, got {batch_size!r}")
+        raise BadInput(f"expected a whole number >= 1, got {batch_size!r}", param="batch_size",
+                       value=batch_size)
     ids = [int(i) for i in trial_ids]
     for start in range(0, len(ids), int(batch_size)):
         if cancelled is not None and cancelled():

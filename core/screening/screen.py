@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lim.core.base.errors import BadInput
+from lim.core.base.errors import BadInput, Source
 from lim.core.base.trial import TrialResult
 from lim.core.base.verdict import CriterionResult, Verdict
 from lim.core.plant import load_plant
@@ -89,7 +89,8 @@ class ChannelCriteria:
         for oc in self.outputs:
             if oc.output == name:
                 return oc
-        raise BadInput(f"criteria: channel {self.channel!r} has no output {name!r}")
+        raise BadInput(f"channel {self.channel!r} has no criteria of an output {name!r}",
+                       value=name)
 
 
 @dataclass(frozen=True)
@@ -116,8 +117,8 @@ class CriteriaConfig:
         try:
             return self.channels[name]
         except KeyError:
-            raise BadInput(f"channel: no screening criteria for channel {name!r} (known: "
-                           f"{', '.join(self.channels)})") from None
+            raise BadInput(f"no screening criteria for channel {name!r} (known: "
+                           f"{', '.join(self.channels)})", param="channel", value=name) from None
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (``inf`` kept as a float), e.g. to store with a campaign."""
@@ -147,7 +148,7 @@ def load_criteria(path: str | Path | None = None, plant: PlantInfo | None = None
     ------
     BadInput
         The file cannot be read or is not TOML, or a key is unknown for this plant (another
-        plant's channel or output) or its value bad; the message names the file and the
+        plant's channel or output) or its value bad: ``source`` the file, ``param`` the
         dotted key.
 
     Examples
@@ -166,11 +167,11 @@ def load_criteria(path: str | Path | None = None, plant: PlantInfo | None = None
     try:
         text = Path(path).read_text("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"{name}: cannot read criteria file: {exc}") from None
+        raise BadInput(f"cannot read criteria file: {exc}", source=Source(name)) from None
     try:
         user = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"{name}: not valid TOML: {exc}") from None
+        raise BadInput(f"not valid TOML: {exc}", source=Source(name)) from None
     _check_keys(user, name, plant)
     return criteria_from_dict(_merge(defaults, user), plant, name,
                               source=f"{label} + {name}")
@@ -178,7 +179,8 @@ def load_criteria(path: str | Path | None = None, plant: PlantInfo | None = None
 
 def criteria_from_dict(doc: dict, plant: PlantInfo | None = None, file: str = "<criteria>",
                        source: str | None = None) -> CriteriaConfig:
-    """Build a :class:`CriteriaConfig` for ``plant`` from a complete TOML document (dict)."""
+    """Build a :class:`CriteriaConfig` for ``plant`` from a complete TOML document (dict);
+    ``file`` names the document in errors (their ``source``)."""
     plant = plant or _default_plant_info()
     _check_keys(doc, file, plant)
     base = _oscillation(doc.get("oscillation", {}), OscillationTest(), file, "oscillation")
@@ -230,18 +232,20 @@ def _check_keys(doc: dict, file: str, plant: PlantInfo) -> None:
 
 def _expect_keys(table, allowed: tuple[str, ...], file: str, prefix: str) -> None:
     if not isinstance(table, dict):
-        raise BadInput(f"{file}: key {prefix.rstrip('.')}: expected a table, got {table!r}")
+        raise BadInput(f"expected a table, got {table!r}", param=prefix.rstrip(".") or None,
+                       value=table, source=Source(file))
     for key in table:
         if key not in allowed:
-            raise BadInput(f"{file}: unknown key {prefix}{key!r} (expected one of "
-                           f"{', '.join(allowed)})")
+            raise BadInput(f"unknown key (expected one of {', '.join(allowed)})",
+                           param=f"{prefix}{key}", source=Source(file))
 
 
 def _number(value, file: str, key: str, allow_inf: bool = False) -> float:
     ok = isinstance(value, int | float) and not isinstance(value, bool)
     if not ok or math.isnan(value) or value < 0 or (math.isinf(value) and not allow_inf):
         bound = "a number >= 0 (inf allowed)" if allow_inf else "a finite number >= 0"
-        raise BadInput(f"{file}: key {key}: must be {bound}, got {value!r}")
+        raise BadInput(f"must be {bound}, got {value!r}", param=key, value=value,
+                       source=Source(file))
     return float(value)
 
 
@@ -249,8 +253,8 @@ def _oscillation(table: dict, base: OscillationTest, file: str, key: str) -> Osc
     values = {k: _number(v, file, f"{key}.{k}") for k, v in table.items()}
     try:
         return replace(base, **values)
-    except BadInput as exc:
-        raise BadInput(f"{file}: key {key}: {exc}") from None
+    except BadInput as exc:  # a field of OscillationTest: the key within the table
+        raise exc.replace(param=f"{key}.{exc.param}", source=Source(file)) from None
 
 
 def _output(table: dict, output: str, unit: str, osc: OscillationTest, file: str, key: str
@@ -258,10 +262,12 @@ def _output(table: dict, output: str, unit: str, osc: OscillationTest, file: str
     min_abs = _number(table.get("min_abs", 0.0), file, f"{key}.min_abs")
     max_abs = _number(table.get("max_abs", math.inf), file, f"{key}.max_abs", allow_inf=True)
     if min_abs > max_abs:
-        raise BadInput(f"{file}: key {key}: min_abs {min_abs:g} is above max_abs {max_abs:g}")
+        raise BadInput(f"min_abs {min_abs:g} is above max_abs {max_abs:g}", param=key,
+                       value=(min_abs, max_abs), source=Source(file))
     flag = table.get("oscillates", False)
     if not isinstance(flag, bool):
-        raise BadInput(f"{file}: key {key}.oscillates: must be true or false, got {flag!r}")
+        raise BadInput(f"must be true or false, got {flag!r}", param=f"{key}.oscillates",
+                       value=flag, source=Source(file))
     quiet = table.get("quiet_abs")
     quiet = None if quiet is None else _number(quiet, file, f"{key}.quiet_abs")
     osc = _oscillation(table.get("oscillation", {}), osc, file, f"{key}.oscillation")
@@ -394,7 +400,8 @@ def prefiltered(dev: np.ndarray, window_s: float, dt_s: float | None) -> np.ndar
     if window_s <= 0:
         return dev
     if dt_s is None or not dt_s > 0:
-        raise BadInput("prefilter_s: screening with a prefilter needs the trials' time step")
+        raise BadInput("screening with a prefilter needs the trials' time step", param="dt_s",
+                       value=dt_s)
     size = int(round(window_s / dt_s))
     if size < 2:
         return dev
@@ -427,11 +434,11 @@ def screen_batch(dev: np.ndarray, channel: str, config: CriteriaConfig,
     """
     dev = np.asarray(dev, dtype=float)
     if dev.ndim != 3 or dev.shape[2] != 3 or dev.shape[1] < 2:
-        raise BadInput(f"deviations must have shape (N, K>=2, 3), got {dev.shape}")
+        raise BadInput(f"must have shape (N, K>=2, 3), got {dev.shape}", param="dev")
     n = dev.shape[0]
     fails = list(failures) if failures is not None else [None] * n
     if len(fails) != n:
-        raise BadInput(f"failures has {len(fails)} entries for {n} trials")
+        raise BadInput(f"{len(fails)} entries for {n} trials", param="failures")
     finite = np.all(np.isfinite(dev), axis=(1, 2))
     fails = [f if f is not None or finite[i] else "non-finite deviations"
              for i, f in enumerate(fails)]
@@ -471,7 +478,8 @@ def trial_channel(result: TrialResult) -> str:
         return result.spec.channel
     channel = result.meta.get("channel")
     if not isinstance(channel, str) or not channel:
-        raise BadInput(f"trial {result.meta.get('trial', '?')!r}: no channel given")
+        raise BadInput(f"trial {result.meta.get('trial', '?')!r}: no channel given",
+                       param="result")
     return channel
 
 

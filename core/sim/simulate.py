@@ -80,11 +80,12 @@ class SimOutput:
     def state(self, plant: Plant, name: str) -> np.ndarray:
         """History of one state by name, shape (N, K+1); needs ``keep_states=True``."""
         if self.states is None:
-            raise BadInput("state history not kept: simulate with keep_states=True")
+            raise BadInput("state history not kept: simulate with keep_states=True",
+                           param="keep_states")
         names = [v.name for v in plant.states]
         if name not in names:
             raise BadInput(f"plant {plant.name!r} has no state {name!r} "
-                           f"(states: {', '.join(names)})")
+                           f"(states: {', '.join(names)})", param="name", value=name)
         return self.states[..., names.index(name)]
 
 
@@ -101,7 +102,7 @@ def _with_pose(plant: Plant, s0: np.ndarray, x0: float, y0: float, psi0: float) 
     names = [v.name for v in plant.states]
     for key, value in (("x", x0), ("y", y0), ("psi", psi0)):
         if key not in names:
-            raise BadInput(f"pose0: plant {plant.name!r} has no state {key!r}")
+            raise BadInput(f"plant {plant.name!r} has no state {key!r}", param="pose0")
         s0[names.index(key)] = value
     return s0
 
@@ -109,11 +110,12 @@ def _with_pose(plant: Plant, s0: np.ndarray, x0: float, y0: float, psi0: float) 
 def _check_commands(plant: Plant, commands: np.ndarray, dt_s: float) -> np.ndarray:
     cmd = np.asarray(commands, dtype=float)
     if cmd.ndim != 3 or cmd.shape[2] != len(plant.inputs):
-        raise BadInput(f"commands: expected shape (N, K, {len(plant.inputs)}), got {cmd.shape}")
+        raise BadInput(f"expected shape (N, K, {len(plant.inputs)}), got {cmd.shape}",
+                       param="commands")
     if not (np.isfinite(dt_s) and dt_s > 0):
-        raise BadInput(f"dt_s: must be a finite number > 0, got {dt_s!r}")
+        raise BadInput(f"must be a finite number > 0, got {dt_s!r}", param="dt_s", value=dt_s)
     if not np.isfinite(cmd).all():
-        raise BadInput("commands: contain NaN or inf")
+        raise BadInput("contain NaN or inf", param="commands")
     lo, hi = plant.input_lower, plant.input_upper
     if (cmd < lo).any() or (cmd > hi).any():
         cmd = np.minimum(np.maximum(cmd, lo), hi)
@@ -150,17 +152,19 @@ def simulate_commands(plant: Plant, commands: np.ndarray, dt_s: float, pose0=Non
     if forces is not None:
         forces = np.asarray(forces, dtype=float)
         if forces.ndim != 3 or forces.shape[:2] != cmd.shape[:2]:
-            raise BadInput(f"forces: expected shape ({cmd.shape[0]}, {cmd.shape[1]}, ...), "
-                           f"got {forces.shape}")
+            raise BadInput(f"expected shape ({cmd.shape[0]}, {cmd.shape[1]}, ...), got "
+                           f"{forces.shape}", param="forces")
     s0 = _initial_state(plant, pose0)
     u0 = plant.operating_point.speed_mps
     n_steps = cmd.shape[1]
     t_s = np.arange(n_steps + 1) * dt_s
     runner = plant.compiled_simulator() if method in ("auto", "compiled") else None
     if method == "compiled" and runner is None:
-        raise BadInput(f"method: plant {plant.name!r} has no compiled simulator")
+        raise BadInput(f"plant {plant.name!r} has no compiled simulator", param="method",
+                       value=method)
     if method not in ("auto", "compiled", "generic"):
-        raise BadInput(f"method: expected auto, compiled or generic, got {method!r}")
+        raise BadInput(f"expected auto, compiled or generic, got {method!r}", param="method",
+                       value=method)
     if runner is not None:
         dev, code, fail_step, fail_state, states, act = runner(cmd, dt_s, s0, u0, keep_states,
                                                                forces)
@@ -236,8 +240,8 @@ def rk4_generic(plant: Plant, commands: np.ndarray, dt_s: float, state0: np.ndar
     except BadInput:
         raise
     except Exception as exc:  # a user plant's bug, named as such
-        raise BadInput(f"plant {plant.name!r} raised {type(exc).__name__} while simulated: "
-                       f"{exc}") from None
+        raise BadInput(f"{plant.name!r} raised {type(exc).__name__} while simulated: {exc}",
+                       param="plant", value=plant.name) from None
     return states, fail_step, why
 
 
@@ -298,7 +302,8 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
     ('ok', (2001, 2), (2001, 3))
     """
     if chunk_trials < 1:
-        raise BadInput(f"chunk_trials: must be >= 1, got {chunk_trials!r}")
+        raise BadInput(f"must be >= 1, got {chunk_trials!r}", param="chunk_trials",
+                       value=chunk_trials)
     results: list[TrialResult | None] = [None] * len(specs)
     groups: dict[tuple[int, float], list[int]] = {}
     for i, spec in enumerate(specs):

@@ -295,8 +295,8 @@ def switch_bounds(plant: Plant, channel: str, stds: Sequence[float],
     criteria = criteria or load_criteria(None, info)
     limits = _limits(plant, channel, criteria)
     if not limits:
-        raise BadInput(f"criteria: channel {channel} limits no deviation (no max_abs); "
-                       "nothing bounds how long an input may be held")
+        raise BadInput(f"channel {channel} limits no deviation (no max_abs); nothing bounds "
+                       "how long an input may be held", param="criteria")
     run_s = float(setup.dynamics_duration_s if run_s is None else run_s)
     inp = plant.input_index(channel)
     op = plant.operating_inputs()
@@ -490,7 +490,7 @@ class DesignGrid:
         for b in self.bounds:
             if b.std == std:
                 return b
-        raise BadInput(f"std: {std:g} is not in the design grid")
+        raise BadInput(f"{std:g} is not in the design grid", param="std", value=std)
 
     def to_dict(self) -> dict:
         return {"channel": self.channel, "delay_s": self.delay_s,
@@ -550,13 +550,15 @@ def propose_grid(plant: Plant, channel: str, stds: Sequence[float] | None = None
     duration_s = float(setup.duration_s if duration_s is None else duration_s)
     for name, v in (("duration_s", duration_s), ("dt_s", dt_s), ("ts_s", ts_s)):
         if not (math.isfinite(v) and v > 0):
-            raise BadInput(f"{name}: must be a finite number > 0, got {v!r}")
+            raise BadInput(f"must be a finite number > 0, got {v!r}", param=name, value=v)
     if not 0 < default_share <= 1:
-        raise BadInput(f"default_share: must be in (0, 1], got {default_share!r}")
+        raise BadInput(f"must be in (0, 1], got {default_share!r}", param="default_share",
+                       value=default_share)
     for name, values in (("stds", stds), ("periods_s", periods_s)):
         if values is not None and (not values or not all(math.isfinite(v) and v > 0
                                                          for v in values)):
-            raise BadInput(f"{name}: give finite values > 0, got {list(values)}")
+            raise BadInput(f"give finite values > 0, got {list(values)}", param=name,
+                           value=list(values))
     dyn = analyse_dynamics(plant, channel, [], criteria, dt_s=dt_s)
     delay = dyn.delay_s
     ref, rule = reference_std(plant, channel, delay, series)
@@ -734,20 +736,23 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
     """
     t0 = time.perf_counter()
     if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
-        raise BadInput(f"seeds: must be a whole number >= 1, got {seeds!r}")
+        raise BadInput(f"must be a whole number >= 1, got {seeds!r}", param="seeds",
+                       value=seeds)
     if (isinstance(model_trials, bool) or int(model_trials) != model_trials
             or model_trials < MIN_MODEL_TRIALS):
-        raise BadInput(f"model_trials: must be a whole number >= {MIN_MODEL_TRIALS}, got "
-                       f"{model_trials!r}")
+        raise BadInput(f"must be a whole number >= {MIN_MODEL_TRIALS}, got {model_trials!r}",
+                       param="model_trials", value=model_trials)
     model_trials = int(model_trials)
     if int(first_seed) != first_seed or not 0 <= first_seed < MAX_SEED - CHECK_SEED_OFFSET - seeds:
-        raise BadInput(f"first_seed: must be a whole number from 0, got {first_seed!r}")
+        raise BadInput(f"must be a whole number from 0, got {first_seed!r}",
+                       param="first_seed", value=first_seed)
     info = plant.info()
     info.check_channel(channel, combined=False)
     if order is None:
         order = info.channel(channel).order or 2
     if int(order) != order or order < 1:
-        raise BadInput(f"order: must be a whole number >= 1, got {order!r}")
+        raise BadInput(f"must be a whole number >= 1, got {order!r}", param="order",
+                       value=order)
     criteria = criteria or load_criteria(None, info)
     env_name, env_plant = design_environment(plant, environment)
     grid = propose_grid(plant, channel, stds, periods_s, criteria, duration_s, dt_s, ts_s)
@@ -878,8 +883,8 @@ def design_environment(plant: Plant, name: str | None = None) -> tuple[str, Plan
     presets = plant.environments()
     if name not in presets:
         known = ", ".join(["calm", *presets])
-        raise BadInput(f"environment: plant {plant.name!r} has no environment {name!r} "
-                       f"(known: {known})")
+        raise BadInput(f"plant {plant.name!r} has no environment {name!r} (known: {known})",
+                       param="environment", value=name)
     return name, plant.with_parameters(**presets[name].get("parameters", {}))
 
 

@@ -168,12 +168,12 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
     con_idx = info.output_index(setup.constrained)
     limit = criteria.channel(channel).outputs[con_idx].max_abs
     if not math.isfinite(limit):
-        raise BadInput(f"criteria: {channel}.{setup.constrained}.max_abs is not set; the "
-                       f"longest change period needs it")
+        raise BadInput("not set; the longest change period needs it",
+                       param=f"{channel}.{setup.constrained}.max_abs", value=limit)
     sizes = [step, -step] + [s * sign for s in stds for sign in (1.0, -1.0)]
     k_steps = int(round(duration_s / dt_s))
-    check_sweep(len(sizes), k_steps + 1, len(plant.inputs),
-                what=f"duration_s: {duration_s:g} s")
+    check_sweep(len(sizes), k_steps + 1, len(plant.inputs), what=f"{duration_s:g} s",
+                param="duration_s")
     inp = plant.input_index(channel)
     cmd = np.tile(plant.operating_inputs(), (len(sizes), k_steps, 1))
     cmd[:, :, inp] += np.asarray(sizes)[:, None]
@@ -205,14 +205,16 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
 def _check(step, duration_s, dt_s, delay_band, stds) -> None:
     for name, v in (("step", step), ("duration_s", duration_s), ("dt_s", dt_s)):
         if not (math.isfinite(v) and v > 0):
-            raise BadInput(f"{name}: must be a finite number > 0, got {v!r}")
+            raise BadInput(f"must be a finite number > 0, got {v!r}", param=name, value=v)
     if not 0 < delay_band < 1:
-        raise BadInput(f"delay_band: must be in (0, 1), got {delay_band!r}")
+        raise BadInput(f"must be in (0, 1), got {delay_band!r}", param="delay_band",
+                       value=delay_band)
     if duration_s < 20 * dt_s:
-        raise BadInput(f"duration_s: {duration_s:g} s is too short for the step {dt_s:g} s")
+        raise BadInput(f"{duration_s:g} s is too short for the step {dt_s:g} s",
+                       param="duration_s", value=duration_s)
     for s in stds:
         if not (math.isfinite(s) and s > 0):
-            raise BadInput(f"std: values must be finite and > 0, got {s!r}")
+            raise BadInput(f"values must be finite and > 0, got {s!r}", param="stds", value=s)
 
 
 def _final(deriv: np.ndarray) -> np.ndarray:

@@ -102,7 +102,7 @@ from pathlib import Path
 import numpy as np
 
 from lim.core.base.deviations import deviations as compute_deviations
-from lim.core.base.errors import BadInput
+from lim.core.base.errors import BadInput, Hint, Source
 from lim.core.base.names import COMBINED
 from lim.core.base.trial import TrialResult
 from lim.core.plant import OperatingPoint, Plant, load_plant
@@ -221,11 +221,11 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     Raises
     ------
     BadInput
-        Anything wrong in the file, as ``FILE:LINE:COLUMN: message``.
+        Anything wrong in the file: ``source`` ``FILE:LINE:COLUMN``, ``param`` the column.
     """
     if not (math.isfinite(heading_tolerance_deg) and 0 < heading_tolerance_deg <= 180):
-        raise BadInput(f"--heading-tolerance: must be within (0, 180] deg, got "
-                       f"{heading_tolerance_deg!r}")
+        raise BadInput(f"must be within (0, 180] deg, got {heading_tolerance_deg!r}",
+                       param="heading_tolerance_deg", value=heading_tolerance_deg)
     reference = _check_reference_options(u0_mps, speed_tolerance, u0_window_s, run_in_s,
                                          position_noise_m, deviations)
     plant = plant or load_plant(None)
@@ -243,8 +243,14 @@ def read_measured_csv(path: str | Path, plant: Plant | None = None, deviations: 
     results = [_trial(name, b, inputs, outputs, deviations, plant, op, col, channel_col, limits)
                for b in blocks]
     if not results:
-        raise BadInput(f"{name}: no data rows")
+        raise _bad("no data rows", name)
     return results
+
+
+def _bad(message: str, file: str, line: int | None = None, column: int | None = None,
+         param: str | None = None, hint: Hint | None = None) -> BadInput:
+    """A fault at ``file:line:column`` of the CSV file, ``param`` its column's name."""
+    return BadInput(message, param=param, source=Source(file, line, column), hint=hint)
 
 
 @dataclass(frozen=True)
@@ -264,24 +270,28 @@ def _check_reference_options(u0_mps, speed_tolerance, u0_window_s, run_in_s,
                              position_noise_m, deviations) -> float | str | None:
     if isinstance(u0_mps, str):
         if u0_mps != "data":
-            raise BadInput(f"u0_mps: expected a speed [m/s] or 'data', got {u0_mps!r}")
+            raise BadInput(f"expected a speed [m/s] or 'data', got {u0_mps!r}",
+                           param="u0_mps", value=u0_mps)
     elif u0_mps is not None and not (math.isfinite(u0_mps) and u0_mps > 0):
-        raise BadInput(f"u0_mps: must be a finite speed > 0 m/s, got {u0_mps!r}")
+        raise BadInput(f"must be a finite speed > 0 m/s, got {u0_mps!r}", param="u0_mps",
+                       value=u0_mps)
     if not (math.isfinite(speed_tolerance) and speed_tolerance > 0):
-        raise BadInput(f"speed_tolerance: must be a finite number > 0, got "
-                       f"{speed_tolerance!r}")
+        raise BadInput(f"must be a finite number > 0, got {speed_tolerance!r}",
+                       param="speed_tolerance", value=speed_tolerance)
     if not (math.isfinite(u0_window_s) and u0_window_s > 0):
-        raise BadInput(f"u0_window_s: must be a finite number > 0 s, got {u0_window_s!r}")
+        raise BadInput(f"must be a finite number > 0 s, got {u0_window_s!r}",
+                       param="u0_window_s", value=u0_window_s)
     if not (math.isfinite(run_in_s) and run_in_s >= 0):
-        raise BadInput(f"run_in_s: must be a finite number >= 0 s, got {run_in_s!r}")
+        raise BadInput(f"must be a finite number >= 0 s, got {run_in_s!r}", param="run_in_s",
+                       value=run_in_s)
     if position_noise_m is not None and not (math.isfinite(position_noise_m)
                                              and position_noise_m >= 0):
-        raise BadInput(f"position_noise_m: must be a finite number >= 0 m, got "
-                       f"{position_noise_m!r}")
+        raise BadInput(f"must be a finite number >= 0 m, got {position_noise_m!r}",
+                       param="position_noise_m", value=position_noise_m)
     if deviations and (u0_mps is not None or run_in_s):
         which = "run_in_s" if run_in_s else "u0_mps"
-        raise BadInput(f"{which}: applies to absolute files only (a deviation file carries "
-                       f"its reference)")
+        raise BadInput("applies to absolute files only (a deviation file carries its "
+                       "reference)", param=which, value=run_in_s or u0_mps)
     return u0_mps
 
 
@@ -293,7 +303,7 @@ def _header(name: str, path) -> list[str]:
                 if row and "".join(row).strip() and not row[0].lstrip().startswith("#"):
                     return [h.strip().lower() for h in row]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise BadInput(f"{name}: cannot read CSV: {exc}") from None
+        raise _bad(f"cannot read CSV: {exc}", name) from None
     return []
 
 
@@ -315,15 +325,14 @@ def _stream(name: str, path, numeric: list[str]) -> tuple[list[str], list[_Block
                     continue
                 line = reader.line_num
                 if len(row) != len(header):
-                    raise BadInput(f"{name}:{line}: {len(row)} fields, the header has "
-                                   f"{len(header)}")
+                    raise _bad(f"{len(row)} fields, the header has {len(header)}", name, line)
                 label = row[index["trial"]].strip()
                 if not blocks or label != blocks[-1].label:
                     if label == "":
-                        raise BadInput(f"{name}:{line}:{index['trial'] + 1}: empty trial label")
+                        raise _bad("empty trial label", name, line, index["trial"] + 1)
                     if label in seen:
-                        raise BadInput(f"{name}:{line}:{index['trial'] + 1}: rows of trial "
-                                       f"{label!r} are not contiguous")
+                        raise _bad(f"rows of trial {label!r} are not contiguous", name, line,
+                                   index["trial"] + 1)
                     seen.add(label)
                     blocks.append(_Block(label, line, {c: array("d") for c in numeric}))
                 block = blocks[-1]
@@ -333,16 +342,16 @@ def _stream(name: str, path, numeric: list[str]) -> tuple[list[str], list[_Block
                 if chan_i is not None:
                     block.channels.setdefault(row[chan_i].strip(), line)
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise BadInput(f"{name}: cannot read CSV: {exc}") from None
+        raise _bad(f"cannot read CSV: {exc}", name) from None
     if header is None:
-        raise BadInput(f"{name}: empty file, expected a header row")
+        raise _bad("empty file, expected a header row", name)
     return header, blocks
 
 
 def _required(name: str, header: list[str], required: list[str]) -> dict[str, int]:
     for c in required:
         if c not in header:
-            raise BadInput(f"{name}:1: missing column {c!r} (header: {', '.join(header)})")
+            raise _bad(f"missing column {c!r} (header: {', '.join(header)})", name, 1)
     return {c: header.index(c) for c in required}
 
 
@@ -352,8 +361,7 @@ def _number(name: str, line: int, index: int, column: str, text: str) -> float:
     except ValueError:
         v = math.nan
     if not math.isfinite(v):
-        raise BadInput(f"{name}:{line}:{index + 1}: {column}: not a finite number: "
-                       f"{text.strip()!r}")
+        raise _bad(f"not a finite number: {text.strip()!r}", name, line, index + 1, column)
     return v
 
 
@@ -363,10 +371,10 @@ def _trial(name, block: _Block, inputs, outputs, deviations, plant, op, col, cha
     lines = np.frombuffer(block.lines, dtype=np.int64)
     label = block.label
     t = num["t"]
-    where = f"{name}:{block.first_line}"
+    first = block.first_line
     if len(t) < limits.min_samples:
-        raise BadInput(f"{where}:{col['t']}: trial {label!r} has {len(t)} samples, at least "
-                       f"{limits.min_samples} needed")
+        raise _bad(f"trial {label!r} has {len(t)} samples, at least {limits.min_samples} "
+                   "needed", name, first, col["t"])
     dt_s = _check_time(name, label, t, lines, col["t"], limits.dt_tolerance)
     u_op = np.array([op.inputs[n] for n in plant.input_names], float)
     values = np.column_stack([num[c] for c in inputs])
@@ -407,16 +415,16 @@ def _trial(name, block: _Block, inputs, outputs, deviations, plant, op, col, cha
             dev = compute_deviations(ts[start:], x[start:], y[start:],
                                      np.radians(psi_deg[start:]), u_ref)
             pose0 = (float(x[start]), float(y[start]), float(num["psi"][start]))
-    _check_heading(where, col[outputs[2]], outputs[2], label, ts, x, y, psi_deg, dt_s,
-                   u_ref, limits)
+    _check_heading(Source(name, first, col[outputs[2]]), outputs[2], label, ts, x, y,
+                   psi_deg, dt_s, u_ref, limits)
     if start:
         ts, du = ts[start:] - ts[start], du[start:]
         ua = None if ua is None else ua[start:]
         if len(ts) < limits.min_samples:
-            raise BadInput(f"{where}:{col['t']}: trial {label!r} has {len(ts)} samples after "
-                           f"its {limits.run_in_s:g}-s run-in, at least "
-                           f"{limits.min_samples} needed")
-    channel = _channel(name, label, du, plant, block, channel_col, where)
+            raise _bad(f"trial {label!r} has {len(ts)} samples after its "
+                       f"{limits.run_in_s:g}-s run-in, at least {limits.min_samples} needed",
+                       name, first, col["t"])
+    channel = _channel(name, label, du, plant, block, channel_col)
     meta = {"file": name, "trial": label, "channel": channel, "line": block.first_line,
             "dt_s": dt_s, "operating_point": dict(op.inputs, u=u_ref),
             "reference": {"u0_mps": u_ref, "source": source, "run_in_s": limits.run_in_s}}
@@ -436,16 +444,16 @@ def _run_in_start(name, label, ts, du, lines, col, inputs, limits: _Limits) -> i
         return 0
     start = int(np.searchsorted(ts, limits.run_in_s - 1e-9 * max(1.0, limits.run_in_s)))
     if start < 3 or start >= len(ts) - 1:
-        raise BadInput(f"{name}:{lines[0]}:{col['t']}: t: trial {label!r} ({ts[-1]:g} s) "
-                       f"cannot hold a run-in of {limits.run_in_s:g} s and a sequence "
-                       f"(--run-in)")
+        raise _bad(f"trial {label!r} ({ts[-1]:g} s) cannot hold a run-in of "
+                   f"{limits.run_in_s:g} s and a sequence", name, lines[0], col["t"], "t",
+                   Hint("run_in_s", "to shorten the run-in", None))
     moved = np.flatnonzero(np.any(np.abs(du[:start]) > CHANNEL_INPUT_TOLERANCE, axis=1))
     if moved.size:
         k = moved[0]
         i = int(np.flatnonzero(np.abs(du[k]) > CHANNEL_INPUT_TOLERANCE)[0])
-        raise BadInput(f"{name}:{lines[k]}:{col[inputs[i]]}: {inputs[i]}: leaves the operating "
-                       f"point at t = {ts[k]:g} s, inside the {limits.run_in_s:g}-s run-in "
-                       f"(--run-in) of trial {label!r}")
+        raise _bad(f"leaves the operating point at t = {ts[k]:g} s, inside the "
+                   f"{limits.run_in_s:g}-s run-in of trial {label!r}", name, lines[k],
+                   col[inputs[i]], inputs[i], Hint("run_in_s", "to shorten the run-in", None))
     return start
 
 
@@ -457,9 +465,9 @@ def _measured_velocity(name, label, ts, x, y, psi_deg, start, lines, col, output
     m = start if start else int(np.searchsorted(ts, limits.window_s * (1 + 1e-9),
                                                 side="right"))
     if m < 3:
-        raise BadInput(f"{name}:{lines[0]}:{col['t']}: t: trial {label!r} has {m} samples in "
-                       f"its first {limits.window_s:g} s, too few to measure its speed "
-                       f"(--u0-window)")
+        raise _bad(f"trial {label!r} has {m} samples in its first {limits.window_s:g} s, too "
+                   "few to measure its speed", name, lines[0], col["t"], "t",
+                   Hint("u0_window_s", "to measure it over a longer window", None))
     tw = ts[:m]
     t0 = ts[start]
     fits = [np.polyfit(tw, v[:m], 1) for v in (x, y, psi_deg)]
@@ -475,13 +483,14 @@ def _check_speed(name, label, measured, expected, source, lines, col, outputs,
                  limits: _Limits) -> None:
     speed = measured["speed_mps"]
     if abs(speed - expected) > limits.speed_tolerance * expected:
-        what = ("--u0" if source == "given"
-                else "the operating point's speed (--u0 or --operating-point)")
-        raise BadInput(f"{name}:{lines[0]}:{col[outputs[0]]}: {outputs[0]}, {outputs[1]}: "
-                       f"trial {label!r} moves at {speed:.3g} m/s over ground over its first "
-                       f"{measured['window_s']:.3g} s, not {expected:.3g} m/s ({what}) within "
-                       f"--speed-tolerance {limits.speed_tolerance:g}: another operating point, "
-                       f"or positions not in metres?")
+        what = "the reference speed given" if source == "given" else \
+            "the operating point's speed"
+        raise _bad(f"{outputs[0]}, {outputs[1]}: trial {label!r} moves at {speed:.3g} m/s "
+                   f"over ground over its first {measured['window_s']:.3g} s, not "
+                   f"{expected:.3g} m/s ({what}) within the speed tolerance "
+                   f"{limits.speed_tolerance:g}: another operating point, or positions not in "
+                   "metres?", name, lines[0], col[outputs[0]],
+                   hint=Hint("u0_mps", "to give the reference speed", None))
 
 
 def _deviations_from(ts, x, y, psi_deg, start, measured) -> np.ndarray:
@@ -504,18 +513,18 @@ def _check_time(name, label, t, lines, column, tol) -> float:
     bad = np.flatnonzero(steps <= 0)
     if bad.size:
         k = bad[0] + 1
-        raise BadInput(f"{name}:{lines[k]}:{column}: t: time does not increase in trial "
-                       f"{label!r} ({t[k - 1]:g} then {t[k]:g})")
+        raise _bad(f"time does not increase in trial {label!r} ({t[k - 1]:g} then {t[k]:g})",
+                   name, lines[k], column, "t")
     dt = float(np.median(steps))
     off = np.flatnonzero(np.abs(steps - dt) > tol * dt)
     if off.size:
         k = off[0] + 1
-        raise BadInput(f"{name}:{lines[k]}:{column}: t: step {steps[k - 1]:g} s differs from "
-                       f"the trial's step {dt:g} s by more than {tol:.0%} (trial {label!r})")
+        raise _bad(f"step {steps[k - 1]:g} s differs from the trial's step {dt:g} s by more "
+                   f"than {tol:.0%} (trial {label!r})", name, lines[k], column, "t")
     if dt > MAX_STEP_S:
-        raise BadInput(f"{name}:{lines[1]}:{column}: t: a step of {dt:g} s is implausible for "
-                       f"a manoeuvring trial (at most {MAX_STEP_S:g} s): is t in seconds? "
-                       f"(trial {label!r})")
+        raise _bad(f"a step of {dt:g} s is implausible for a manoeuvring trial (at most "
+                   f"{MAX_STEP_S:g} s): is t in seconds? (trial {label!r})", name, lines[1],
+                   column, "t")
     return dt
 
 
@@ -527,9 +536,9 @@ def _check_limits(name, label, absolute, plant, inputs, lines, col) -> None:
         if bad.size:
             k = bad[0]
             unit = plant.inputs[i].unit
-            raise BadInput(f"{name}:{lines[k]}:{col[c]}: {c}: value {absolute[k, i]:g} is "
-                           f"outside the actuator range {lo:g}..{hi:g} {unit} of plant "
-                           f"{plant.name!r} (wrong unit?) in trial {label!r}")
+            raise _bad(f"value {absolute[k, i]:g} is outside the actuator range {lo:g}..{hi:g} "
+                       f"{unit} of plant {plant.name!r} (wrong unit?) in trial {label!r}",
+                       name, lines[k], col[c], c)
 
 
 def _check_positions(name, label, lines, col, outputs, x, y, ts, dt_s, u0) -> None:
@@ -537,9 +546,9 @@ def _check_positions(name, label, lines, col, outputs, x, y, ts, dt_s, u0) -> No
         far = np.flatnonzero(np.abs(v) > MAX_POSITION_M)
         if far.size:
             k = far[0]
-            raise BadInput(f"{name}:{lines[k]}:{col[c]}: {c}: {v[k]:g} m is not a position "
-                           f"of a trial (more than {MAX_POSITION_M:g} m from the origin; "
-                           f"trial {label!r})")
+            raise _bad(f"{v[k]:g} m is not a position of a trial (more than "
+                       f"{MAX_POSITION_M:g} m from the origin; trial {label!r})", name,
+                       lines[k], col[c], c)
     w = max(1, int(round(COURSE_WINDOW_S / dt_s)))
     if len(ts) <= w:
         return
@@ -548,9 +557,9 @@ def _check_positions(name, label, lines, col, outputs, x, y, ts, dt_s, u0) -> No
     fast = np.flatnonzero(speed > limit)
     if fast.size:
         k = fast[0] + w
-        raise BadInput(f"{name}:{lines[k]}:{col[outputs[0]]}: {outputs[0]}, {outputs[1]}: the "
-                       f"track moves at {speed[fast[0]]:.3g} m/s (plausible at most "
-                       f"{limit:.3g} m/s): are the positions in metres? (trial {label!r})")
+        raise _bad(f"{outputs[0]}, {outputs[1]}: the track moves at {speed[fast[0]]:.3g} m/s "
+                   f"(plausible at most {limit:.3g} m/s): are the positions in metres? (trial "
+                   f"{label!r})", name, lines[k], col[outputs[0]])
 
 
 def _unwrap_deg(psi_deg: np.ndarray) -> np.ndarray:
@@ -566,15 +575,16 @@ def _wrapped_gap(a_deg: np.ndarray, b_deg: np.ndarray) -> np.ndarray:
     return np.abs((a_deg - b_deg + 180.0) % 360.0 - 180.0)
 
 
-def _check_heading(where, column, cname, label, ts, x, y, psi_deg, dt_s, u0,
+def _check_heading(at: Source, cname, label, ts, x, y, psi_deg, dt_s, u0,
                    limits: _Limits) -> None:
+    """The heading column ``cname`` (its first cell ``at``) in degrees, from x towards y."""
     # over at least YAW_RATE_WINDOW_S: compass noise at a high logging rate is not a turn
     w = max(1, int(math.ceil(YAW_RATE_WINDOW_S / dt_s - 1e-9)))
     rate = np.abs(psi_deg[w:] - psi_deg[:-w]) / (w * dt_s)
     if rate.size and rate.max() > limits.max_yaw_rate:
-        raise BadInput(f"{where}:{column}: {cname}: heading changes at {rate.max():.3g} deg/s "
-                       f"(plausible at most {limits.max_yaw_rate:g} deg/s): is it in degrees? "
-                       f"(trial {label!r})")
+        raise BadInput(f"heading changes at {rate.max():.3g} deg/s (plausible at most "
+                       f"{limits.max_yaw_rate:g} deg/s): is it in degrees? (trial {label!r})",
+                       param=cname, source=at)
     # course over ground from displacements over a window long enough for the position
     # noise to average out: at least COURSE_WINDOW_S, longer for noisy fixes (GPS)
     noise_m = (_position_noise_m(x, y) if limits.position_noise_m is None
@@ -598,22 +608,22 @@ def _check_heading(where, column, cname, label, ts, x, y, psi_deg, dt_s, u0,
     given = gaps["as given"]
     reading = min(("in radians", "with the opposite sign"), key=gaps.__getitem__)
     if given - gaps[reading] > scatter + 3.0 and gaps[reading] < 0.5 * given:
-        raise BadInput(f"{where}:{column}: {cname}: the heading agrees with the course over "
-                       f"ground {reading} (median difference {gaps[reading]:.3g} deg) far "
-                       f"better than as given ({given:.3g} deg): is it in degrees, from x "
-                       f"towards y? (trial {label!r})")
+        raise BadInput(f"the heading agrees with the course over ground {reading} (median "
+                       f"difference {gaps[reading]:.3g} deg) far better than as given "
+                       f"({given:.3g} deg): is it in degrees, from x towards y? (trial "
+                       f"{label!r})", param=cname, source=at)
     if given > limits.heading_tolerance:
-        raise BadInput(f"{where}:{column}: {cname}: heading differs from the course over "
-                       f"ground by {given:.3g} deg (median; plausible at most "
-                       f"{limits.heading_tolerance:g}, --heading-tolerance raises it): is it "
-                       f"in degrees? (trial {label!r})")
+        raise BadInput(f"heading differs from the course over ground by {given:.3g} deg "
+                       f"(median; plausible at most {limits.heading_tolerance:g}): is it in "
+                       f"degrees? (trial {label!r})", param=cname, source=at,
+                       hint=Hint("heading_tolerance_deg", "to allow more", None))
     course_turn = float(np.subtract(*np.percentile(chi, [95, 5])))
     heading_turn = float(np.subtract(*np.percentile(psi, [95, 5])))
     if course_turn > MIN_TURN_DEG + 4.0 * scatter and not (
             course_turn / TURN_RATIO <= heading_turn <= course_turn * TURN_RATIO):
-        raise BadInput(f"{where}:{column}: {cname}: heading turns by {heading_turn:.3g} deg "
-                       f"while the track turns by {course_turn:.3g} deg: is it in degrees? "
-                       f"(trial {label!r})")
+        raise BadInput(f"heading turns by {heading_turn:.3g} deg while the track turns by "
+                       f"{course_turn:.3g} deg: is it in degrees? (trial {label!r})",
+                       param=cname, source=at)
 
 
 def _position_noise_m(x: np.ndarray, y: np.ndarray) -> float:
@@ -639,25 +649,25 @@ def _course_scatter(chi_deg: np.ndarray, window: int = 9) -> float:
     return float(np.median(np.abs(chi_deg - smooth)))
 
 
-def _channel(name, label, du, plant, block: _Block, channel_col, where) -> str:
+def _channel(name, label, du, plant, block: _Block, channel_col) -> str:
     varies = [bool(np.max(np.abs(du[:, i])) > CHANNEL_INPUT_TOLERANCE)
               for i in range(du.shape[1])]
     names = plant.input_names
     if channel_col is not None:
         if len(block.channels) != 1:
-            raise BadInput(f"{where}:{channel_col}: channel: trial {label!r} has several "
-                           f"channels {sorted(block.channels)}")
+            raise _bad(f"trial {label!r} has several channels {sorted(block.channels)}", name,
+                       block.first_line, channel_col, "channel")
         channel, line = next(iter(block.channels.items()))
         known = plant.info().all_channels
         if channel not in known:
-            raise BadInput(f"{name}:{line}:{channel_col}: channel: unknown channel "
-                           f"{channel!r} (expected one of {', '.join(known)})")
+            raise _bad(f"unknown channel {channel!r} (expected one of {', '.join(known)})",
+                       name, line, channel_col, "channel")
         if channel in names:
             others = [n for n, v in zip(names, varies, strict=True) if v and n != channel]
             if others:
-                raise BadInput(f"{name}:{line}:{channel_col}: channel: trial {label!r} says "
-                               f"{channel!r} but input {others[0]!r} leaves the operating "
-                               f"point too (a channel varies one input)")
+                raise _bad(f"trial {label!r} says {channel!r} but input {others[0]!r} leaves "
+                           "the operating point too (a channel varies one input)", name, line,
+                           channel_col, "channel")
         return channel
     if sum(varies) >= 2:
         return COMBINED
@@ -665,7 +675,7 @@ def _channel(name, label, du, plant, block: _Block, channel_col, where) -> str:
         varied = names[varies.index(True)]
         if varied in plant.info().channel_names:
             return varied
-        raise BadInput(f"{where}: trial {label!r}: input {varied!r} is not a channel; give "
-                       f"a channel column")
-    raise BadInput(f"{where}: trial {label!r}: no input leaves the operating point, the "
-                   f"channel cannot be inferred; give a channel column")
+        raise _bad(f"trial {label!r}: input {varied!r} is not a channel; give a channel "
+                   "column", name, block.first_line)
+    raise _bad(f"trial {label!r}: no input leaves the operating point, the channel cannot be "
+               "inferred; give a channel column", name, block.first_line)

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lim.core.base.errors import BadInput
+from lim.core.base.errors import BadInput, Source
 from lim.core.base.output_file import check_output, write_atomic
 from lim.core.plant import load_plant
 from lim.core.plant.info import PlantInfo
@@ -142,25 +142,26 @@ def build_plan(store, channel: str, *, envelope_fraction: float = ENVELOPE_FRACT
     """
     if not (isinstance(envelope_fraction, int | float) and math.isfinite(envelope_fraction)
             and envelope_fraction > 0):
-        raise BadInput(f"envelope_fraction: must be a finite number > 0, got "
-                       f"{envelope_fraction!r}")
+        raise BadInput(f"must be a finite number > 0, got {envelope_fraction!r}",
+                       param="envelope_fraction", value=envelope_fraction)
     if not (isinstance(run_in_s, int | float) and math.isfinite(run_in_s) and run_in_s >= 0):
-        raise BadInput(f"run_in_s: must be a finite number >= 0 s, got {run_in_s!r}")
+        raise BadInput(f"must be a finite number >= 0 s, got {run_in_s!r}", param="run_in_s",
+                       value=run_in_s)
     if dt_s is not None and not (math.isfinite(dt_s) and dt_s > 0):
-        raise BadInput(f"dt_s: must be a finite number > 0, got {dt_s!r}")
+        raise BadInput(f"must be a finite number > 0, got {dt_s!r}", param="dt_s", value=dt_s)
     where = f" of campaign {campaign_id}" if campaign_id is not None else ""
     rows = store.trials.list(channel=channel, decision="approve", source="simulated",
                              campaign_id=campaign_id)
     rows = [r for r in rows if r["status"] == "ok"]
     if not rows:
-        raise BadInput(f"channel: channel {channel} has no approved simulated trials{where} "
-                       f"in {store.path} (approve some: lim-core decide ID approve); nothing "
-                       f"written")
+        raise BadInput(f"channel {channel} has no approved simulated trials{where} in "
+                       f"{store.path} (approve some: lim-core decide ID approve); nothing "
+                       f"written", param="channel", value=channel)
     plants = {r["plant_hash"] for r in rows}
     if len(plants) > 1:
-        raise BadInput(f"channel: the approved trials of channel {channel}{where} come from "
+        raise BadInput(f"the approved trials of channel {channel}{where} come from "
                        f"{len(plants)} plants ({', '.join(sorted(map(str, plants)))}); "
-                       f"choose one campaign (campaign_id)")
+                       f"choose one campaign (campaign_id)", param="channel", value=channel)
     first = store.trials.get(rows[0]["id"])
     info = store.plants.info(first.plant_hash)
     if info is None:
@@ -176,8 +177,9 @@ def build_plan(store, channel: str, *, envelope_fraction: float = ENVELOPE_FRACT
         dt = round(float(t[1] - t[0]), 12)
         step = dt if step is None else step
         if dt != step:
-            raise BadInput(f"channel: approved trials of channel {channel} have different "
-                           f"steps ({step:g} s, {dt:g} s in trial {r['id']})")
+            raise BadInput(f"approved trials of channel {channel} have different steps "
+                           f"({step:g} s, {dt:g} s in trial {r['id']})", param="channel",
+                           value=channel)
         q = _decimation(dt, dt_s)
         du = np.asarray(res.du, dtype=float)
         setpoints = du + np.array([i.operating for i in info.inputs])
@@ -203,8 +205,8 @@ def build_plan(store, channel: str, *, envelope_fraction: float = ENVELOPE_FRACT
 def _run_in_samples(run_in_s: float, step_s: float) -> int:
     k = run_in_s / step_s
     if abs(k - round(k)) > 1e-9 * max(1.0, k):
-        raise BadInput(f"run_in_s: {run_in_s:g} s is not a whole multiple of the plan's step "
-                       f"{step_s:g} s")
+        raise BadInput(f"{run_in_s:g} s is not a whole multiple of the plan's step "
+                       f"{step_s:g} s", param="run_in_s", value=run_in_s)
     return int(round(k))
 
 
@@ -213,8 +215,8 @@ def _decimation(step_s: float, dt_s: float | None) -> int:
         return 1
     q = dt_s / step_s
     if abs(q - round(q)) > 1e-9 * max(1.0, q) or round(q) < 1:
-        raise BadInput(f"dt_s: {dt_s:g} s is not a whole multiple of the trials' step "
-                       f"{step_s:g} s")
+        raise BadInput(f"{dt_s:g} s is not a whole multiple of the trials' step {step_s:g} s",
+                       param="dt_s", value=dt_s)
     return int(round(q))
 
 
@@ -226,9 +228,9 @@ def _check_grid(setpoints: np.ndarray, t: np.ndarray, q: int, trial_id: int,
     changes = np.flatnonzero(np.any(np.diff(setpoints, axis=0) != 0, axis=1)) + 1
     off = changes[changes % q != 0]
     if off.size:
-        raise BadInput(f"dt_s: trial {trial_id} changes its set points at t = "
-                       f"{t[off[0]]:g} s, between samples {dt_s:g} s apart; use a smaller "
-                       f"step")
+        raise BadInput(f"trial {trial_id} changes its set points at t = {t[off[0]]:g} s, "
+                       f"between samples {dt_s:g} s apart; use a smaller step", param="dt_s",
+                       value=dt_s)
 
 
 # ----------------------------------------------------------------- writing
@@ -316,17 +318,17 @@ def plan_format(path: str | Path, fmt: str | None = None) -> str:
     """
     target = Path(path)
     if target.is_dir() or not target.name:
-        raise BadInput(f"output: {str(path)!r} is a directory, give a file name")
+        raise BadInput(f"{str(path)!r} is a directory, give a file name", param="path",
+                       value=str(path))
     suffix = target.suffix.lstrip(".").lower()
     chosen = fmt or suffix
     if chosen not in FORMATS:
-        raise BadInput(f"{'format' if fmt else 'output'}: unknown format "
-                       f"{chosen or '(no suffix)'!r} for "
-                       f"{target.name!r} (expected one of {', '.join(FORMATS)}: name the file "
-                       f".csv or .json)")
+        raise BadInput(f"unknown format {chosen or '(no suffix)'!r} for {target.name!r} "
+                       f"(expected one of {', '.join(FORMATS)}: name the file .csv or .json)",
+                       param="fmt" if fmt else "path", value=fmt or str(path))
     if suffix in FORMATS and suffix != chosen:
-        raise BadInput(f"output: {target.name!r} names a .{suffix} file but the format is "
-                       f"{chosen}; name it .{chosen}")
+        raise BadInput(f"{target.name!r} names a .{suffix} file but the format is {chosen}; "
+                       f"name it .{chosen}", param="path", value=str(path))
     return chosen
 
 
@@ -366,15 +368,15 @@ def read_plan(path: str | Path) -> dict:
     try:
         text = p.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"{p}: cannot read the plan: {exc}") from None
+        raise BadInput(f"cannot read the plan: {exc}", source=Source(str(p))) from None
     if p.suffix.lower() == ".json":
         try:
             doc = json.loads(text)
         except json.JSONDecodeError as exc:
-            raise BadInput(f"{p}:{exc.lineno}:{exc.colno}: not valid JSON ({exc.msg})"
-                           ) from None
+            raise BadInput(f"not valid JSON ({exc.msg})",
+                           source=Source(str(p), exc.lineno, exc.colno)) from None
         if not isinstance(doc, dict) or doc.get("format") != PLAN_FORMAT:
-            raise BadInput(f"{p}: not a {PLAN_FORMAT} file")
+            raise BadInput(f"not a {PLAN_FORMAT} file", source=Source(str(p)))
         return doc
     return _read_csv_plan(p, text)
 
@@ -382,11 +384,12 @@ def read_plan(path: str | Path) -> dict:
 def _read_csv_plan(p: Path, text: str) -> dict:
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
     if not lines:
-        raise BadInput(f"{p}: empty plan")
+        raise BadInput("empty plan", source=Source(str(p)))
     rows = list(csv.reader(lines))
     header = rows[0]
     if header[:2] != ["trial", "t"] or "channel" not in header:
-        raise BadInput(f"{p}:1: not a {PLAN_FORMAT} CSV (header {', '.join(header)})")
+        raise BadInput(f"not a {PLAN_FORMAT} CSV (header {', '.join(header)})",
+                       source=Source(str(p), 1))
     ci = header.index("channel")
     inputs = header[2:ci]
     outputs = header[ci + 1::3]

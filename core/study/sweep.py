@@ -61,13 +61,15 @@ class SweepGrid:
     def __post_init__(self) -> None:
         check_name("channel", self.channel)
         if self.channel == COMBINED:
-            raise BadInput(f"channel: a sweep varies one input, not {COMBINED!r}")
+            raise BadInput(f"a sweep varies one input, not {COMBINED!r}", param="channel",
+                           value=self.channel)
         if self.seeds < 1:
-            raise BadInput(f"seeds: must be at least 1, got {self.seeds!r}")
+            raise BadInput(f"must be at least 1, got {self.seeds!r}", param="seeds",
+                           value=self.seeds)
         if not self.stds:
-            raise BadInput("stds: give at least one value")
+            raise BadInput("give at least one value", param="stds")
         if not self.periods_s:
-            raise BadInput("periods_s: give at least one value")
+            raise BadInput("give at least one value", param="periods_s")
 
     def specs(self) -> list[TrialSpec]:
         """Every trial of the grid, cell by cell (std, then period, then seed)."""
@@ -209,9 +211,10 @@ def run_sweep(specs: Sequence[TrialSpec], sink: SweepStore, *, plant_ref: str | 
     SweepReport
     """
     if batch_size < 1:
-        raise BadInput(f"batch_size: must be at least 1, got {batch_size!r}")
+        raise BadInput(f"must be at least 1, got {batch_size!r}", param="batch_size",
+                       value=batch_size)
     if workers < 1:
-        raise BadInput(f"workers: must be at least 1, got {workers!r}")
+        raise BadInput(f"must be at least 1, got {workers!r}", param="workers", value=workers)
     t0 = time.perf_counter()
     plant = _plant(plant_ref)
     info = plant.info()
@@ -349,7 +352,8 @@ def _execute_dask(jobs: list[_Job], scheduler: str, cancelled: Callable[[], bool
     try:
         client = Client(scheduler, timeout=5)
     except Exception as exc:
-        raise BadInput(f"scheduler: cannot connect to {scheduler!r}: {exc}") from None
+        raise BadInput(f"cannot connect to {scheduler!r}: {exc}", param="scheduler",
+                       value=scheduler) from None
     try:
         futures = client.map(run_batch, jobs, pure=False)
         for fut in as_completed(futures):
@@ -381,12 +385,13 @@ def check_scheduler(address: str, timeout_s: float = 3.0) -> None:
     if parts is not None and parts.scheme == "inproc":
         return  # a cluster inside this process (tests, notebooks): nothing to dial
     if parts is None or parts.scheme not in ("tcp", "tls", "ws", "wss") or not host or not port:
-        raise BadInput(f"scheduler: expected HOST:PORT or tcp://HOST:PORT, got {address!r}")
+        raise BadInput(f"expected HOST:PORT or tcp://HOST:PORT, got {address!r}",
+                       param="scheduler", value=address)
     try:
         socket.create_connection((host, port), timeout=timeout_s).close()
     except OSError as exc:
-        raise BadInput(f"scheduler: cannot connect to {address!r}: "
-                       f"{exc.strerror or exc}") from None
+        raise BadInput(f"cannot connect to {address!r}: {exc.strerror or exc}",
+                       param="scheduler", value=address) from None
 
 
 def acceptance_map(rows: Iterable[dict]) -> list[CellSummary]:
