@@ -5,6 +5,7 @@ functions included), and an import inside a function says why it is there."""
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from functools import cache
@@ -218,3 +219,68 @@ def test_no_layer_names_the_ship_outside_its_own_modules():
                         and (rel, node.value) not in ALLOWED):
                     offenders.append(f"{rel}:{node.lineno}: {node.value!r}")
     assert not offenders, offenders
+
+
+FLAG = re.compile(r"(?<![\w-])(--[a-z][\w-]*|-o)(?![\w-])")
+"""A command-line flag in a text (``--period``, ``-o``)."""
+
+
+def error_classes() -> set[str]:
+    """The names of lim's error classes: LimError and every subclass the library defines."""
+    import lim.core.base.errors
+    import lim.core.control.mpc  # noqa: F401 - defines QpFailed
+    import lim.data.errors  # noqa: F401 - the store's errors
+
+    classes, todo = set(), [lim.core.base.errors.LimError]
+    while todo:
+        cls = todo.pop()
+        classes.add(cls.__name__)
+        todo += cls.__subclasses__()
+    return classes
+
+
+def flags_in_errors(source: str, classes: set[str]) -> list[tuple[int, str]]:
+    """(line, text) of every string literal naming a flag in an error of ``source``: in a
+    ``raise`` statement, or in a call of an error class anywhere (a helper that builds the
+    error it returns), f-string parts included."""
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        called = node.func.attr if isinstance(node, ast.Call) and isinstance(
+            node.func, ast.Attribute) else getattr(getattr(node, "func", None), "id", None)
+        if isinstance(node, ast.Raise) or called in classes:
+            found |= {(sub.lineno, sub.value) for sub in ast.walk(node)
+                      if isinstance(sub, ast.Constant) and isinstance(sub.value, str)
+                      and FLAG.search(sub.value)}
+    return sorted(found)
+
+
+def test_no_library_error_names_a_command_line_flag():
+    """lim.core (outside its CLI) and lim.data say which input is wrong in an error's
+    attributes: no message of theirs names a flag of lim-core (the CLI renders one)."""
+    classes = error_classes()
+    offenders = [f"{path.relative_to(ROOT)}:{line}: {text!r}"
+                 for module, path in MODULES.items()
+                 if module.startswith(("lim.core.", "lim.data"))
+                 and not module.startswith("lim.core.cli")
+                 for line, text in flags_in_errors(path.read_text(), classes)]
+    assert not offenders, "\n".join(offenders)
+
+
+def test_a_flag_in_an_error_is_found_wherever_it_is():
+    classes = error_classes()
+    planted = '''
+def check(period_s, path):
+    if period_s <= 0:
+        raise BadInput(f"--period: must be > 0, got {period_s}")
+    if path.exists():
+        raise BadInput(f"{path!r} exists; use --force to replace it") from None
+    return UnknownId("model 3: no such model (lim-core export 3 -o m.json)")
+
+
+def fine(period_s):
+    label = "--period"  # not an error: the CLI's own text may name flags
+    raise BadInput("must be > 0", param="period_s", value=period_s)
+'''
+    assert [text for _, text in flags_in_errors(planted, classes)] == [
+        "--period: must be > 0, got ", " exists; use --force to replace it",
+        "model 3: no such model (lim-core export 3 -o m.json)"]

@@ -23,39 +23,36 @@ PENDING = "{dir}/pending.db"  # trials of every channel, none approved
 CASES: list[Case] = []
 
 
-def case(argv, needle):
-    CASES.append(Case(tuple(argv), needle))
+def case(argv, names):
+    CASES.append(Case(tuple(argv), names))
 
 
 # ------------------------------------------------------------------ plan
 
 PLAN = ["plan", "--db", DB, "--channel", "n"]
-case(["plan", "--db", PENDING, "--channel", "n", "-o", "{dir}/p.csv"],
-     "no approved simulated trials")
-case(["plan", "--db", PENDING, "--channel", "delta", "-o", "{dir}/p.json"],
-     "no approved simulated trials")
+# no approved simulated trials (of campaign 999)
+case(["plan", "--db", PENDING, "--channel", "n", "-o", "{dir}/p.csv"], "--channel")
+case(["plan", "--db", PENDING, "--channel", "delta", "-o", "{dir}/p.json"], "--channel")
 case(["plan", "--db", DB, "--channel", "n", "--campaign", "999", "-o", "{dir}/p.csv"],
-     "no approved simulated trials of campaign 999")
-case(["plan", "--db", DB, "--channel", "rudder", "-o", "{dir}/p.csv"], "rudder")
+     "--channel")
+case(["plan", "--db", DB, "--channel", "rudder", "-o", "{dir}/p.csv"], "--channel")
 case(["plan", "--db", DB, "--channel", "bad name!", "-o", "{dir}/p.csv"], "--channel")
-case(["plan", "--db", DB, "-o", "{dir}/p.csv"], "--channel")
-case([*PLAN, "-o", "{dir}/existing.json"], "exists; use --force")
-case([*PLAN, "-o", "{dir}/p.json", "--format", "csv"], "names a .json file")
-case([*PLAN, "-o", "{dir}/p.csv", "--format", "json"], "names a .csv file")
-case([*PLAN, "-o", "{dir}/p.txt"], "unknown format 'txt'")
-case([*PLAN, "-o", "{dir}/plan"], "-o: unknown format")
-case([*PLAN, "-o", "{dir}"], "is a directory")
-case([*PLAN, "-o", "{dir}/no-such-folder/p.csv"], "does not exist")
+case(["plan", "--db", DB, "-o", "{dir}/p.csv"], None)  # argparse: --channel is required
+# the output: exists, its suffix against --format, no format, a folder, no folder
+for target in ("existing.json", "p.txt", "plan", "", "no-such-folder/p.csv"):
+    case([*PLAN, "-o", f"{{dir}}/{target}".rstrip("/")], "-o")
+case([*PLAN, "-o", "{dir}/p.json", "--format", "csv"], "-o")
+case([*PLAN, "-o", "{dir}/p.csv", "--format", "json"], "-o")
 case([*PLAN, "-o", "{dir}/p.csv", "--format", "xml"], "--format")
 for v in ["0", "-1", "nan", "abc", "inf"]:
     case([*PLAN, "-o", "{dir}/p.csv", "--envelope", v], "--envelope")
 for v in ["0", "-0.1", "abc", "nan"]:
     case([*PLAN, "-o", "{dir}/p.csv", "--dt", v], "--dt")
-case([*PLAN, "-o", "{dir}/p.csv", "--dt", "0.15"], "--dt: 0.15 s is not a whole multiple")
-case([*PLAN, "-o", "{dir}/p.csv", "--dt", "7"], "--dt: trial")
+case([*PLAN, "-o", "{dir}/p.csv", "--dt", "0.15"], "--dt")  # not a multiple of the step
+case([*PLAN, "-o", "{dir}/p.csv", "--dt", "7"], "--dt")     # set points between samples
 for v in ["0", "-3", "abc"]:
     case([*PLAN, "-o", "{dir}/p.csv", "--campaign", v], "--campaign")
-case(["plan", "--db", NEW_DB, "--channel", "n", "-o", "{dir}/p.csv"], "new.db")
+case(["plan", "--db", NEW_DB, "--channel", "n", "-o", "{dir}/p.csv"], NEW_DB)
 case(["plan", "--db", "", "--channel", "n", "-o", "{dir}/p.csv"], "--db")
 
 
@@ -70,14 +67,14 @@ for opt in ["--speed-tolerance", "--u0-window"]:
 for opt in ["--run-in", "--position-noise"]:
     for v in ["-1", "abc", "inf"]:
         case([*IMPORT, opt, v], opt)
-case([*IMPORT, "--u0", "2.0"], ("not 2 m/s (--u0)", "x.csv:2:5"))
-case([*IMPORT, "--u0", "0.8", "--speed-tolerance", "0.1"], "not 0.8 m/s (--u0)")
-case([*IMPORT, "--operating-point", "n=8", "--speed-tolerance", "0.05"],
-     "the operating point's speed")
-case([*IMPORT, "--run-in", "10"], "inside the 10-s run-in")
-case([*IMPORT, "--run-in", "100"], "cannot hold a run-in of 100 s")
-case([*IMPORT, "--u0-window", "0.3"], "too few to measure its speed")
-case([*IMPORT, "--deviations", "--run-in", "10"], "--run-in: applies to absolute files")
+# the track's speed is not the reference speed (given, or the operating point's)
+case([*IMPORT, "--u0", "2.0"], "{dir}/x.csv:2:5")
+case([*IMPORT, "--u0", "0.8", "--speed-tolerance", "0.1"], "{dir}/x.csv:2:5")
+case([*IMPORT, "--operating-point", "n=8", "--speed-tolerance", "0.05"], "{dir}/x.csv:2:5")
+case([*IMPORT, "--run-in", "10"], "{dir}/x.csv:3:4: delta")  # moves inside the run-in
+case([*IMPORT, "--run-in", "100"], "{dir}/x.csv:2:2: t")     # longer than the trial
+case([*IMPORT, "--u0-window", "0.3"], "{dir}/x.csv:2:2: t")  # too few samples in it
+case([*IMPORT, "--deviations", "--run-in", "10"], "--run-in")
 
 
 @pytest.fixture(scope="module")

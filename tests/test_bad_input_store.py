@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_bad_input_corpus import Case, _argv, _needles, assert_refused
+from test_bad_input_corpus import Case, _argv, assert_names, assert_refused, in_file
 from test_store import PLANT, PLANT_HASH, make_trial
 
 from lim.core.cli.main import main
@@ -23,96 +23,90 @@ DB = "{db}"
 CASES: list[Case] = []
 
 
-def case(argv, needle, files=()):
-    CASES.append(Case(tuple(argv), needle, tuple((n, c if isinstance(c, bytes) else
-                                                   c.encode()) for n, c in files)))
+def case(argv, names, files=()):
+    CASES.append(Case(tuple(argv), names, tuple((n, c if isinstance(c, bytes) else
+                                                  c.encode()) for n, c in files)))
 
 
 ANN = ["--reviewer", "ann", "--db", DB]
 
 # ------------------------------------------------------------------ decide: ids and ranges
-case(["decide", "5-3", "approve", *ANN], ("ID", "'5-3' goes down"))
-case(["decide", "1-x", "approve", *ANN], ("ID", "'1-x'"))
-case(["decide", "0-3", "approve", *ANN], ("ID", "'0-3'"))
-case(["decide", "1", "2", "-4", "approve", *ANN], "ID")
-case(["decide", "1-3", "99998-99999", "approve", *ANN], ("99998-99999", "no such trial"))
-case(["decide", "1", "7", "99999", "reject", *ANN], ("trial 99999", "nothing decided"))
-case(["decide", "1-3", "maybe", *ANN], "verdict")
+for ids in (["5-3"], ["1-x"], ["0-3"], ["1", "2", "-4"], ["1-3", "99998-99999"],
+            ["1-20000000"], []):  # bad, unknown, too many, none
+    case(["decide", *ids, "approve", *ANN], "ID")
+case(["decide", "1", "7", "99999", "reject", *ANN], "ID")
+case(["decide", "1-3", "maybe", *ANN], "VERDICT")
 case(["decide", "1-3", "approve", "--reviewer", "", "--db", DB], "--reviewer")
 case(["decide", "1-3", "approve", "--event", "3", *ANN], "--event")
-case(["decide", "1-3", "undo", *ANN], ("undo", "--group"))
-case(["decide", "1-20000000", "approve", *ANN], ("ID", "at most"))
-case(["decide", "approve", *ANN], ("ID", "--filter"))
+case(["decide", "1-3", "undo", *ANN], "ID")  # undo takes one ID, or --group
 # ------------------------------------------------------------------ decide: --filter
-for expr, needle in (("colour=red", "unknown key 'colour'"), ("passed=maybe", "passed='maybe'"),
-                     ("decision=later", "decision='later'"), ("", "empty filter"),
-                     ("channel=n;x", "channel='n;x'"), ("ids=5-3", "'5-3' goes down"),
-                     ("campaign=abc", "campaign='abc'"), ("channel", "KEY=VALUE"),
-                     ("search=", "search= needs a value"), ("source=lake", "source='lake'"),
-                     ("changed=maybe", "changed='maybe'")):
-    case(["decide", "--filter", expr, "approve", *ANN], ("--filter", needle))
-case(["decide", "--filter", "channel=n,decision=reject", "approve", *ANN],
-     ("--filter", "no trial matches"))
+for expr in ("colour=red", "passed=maybe", "decision=later", "", "channel=n;x", "ids=5-3",
+             "campaign=abc", "channel", "search=", "source=lake", "changed=maybe"):
+    case(["decide", "--filter", expr, "approve", *ANN], "--filter")
+# no trial matches the filter
+case(["decide", "--filter", "channel=n,decision=reject", "approve", *ANN], "--filter")
 case(["decide", "--filter", "channel=n,decision=reject", "approve", "--dry-run", "--db", DB],
-     ("--filter", "no trial matches"))
-case(["decide", "--filter", "channel=zz", "approve", *ANN], ("--filter", "no trial matches"))
-case(["decide", "1", "3", "approve", "--filter", "ids=1", *ANN], ("--filter", "twice"))
-case(["decide", "--filter", "channel=n", "undo", *ANN], ("undo", "--group"))
+     "--filter")
+case(["decide", "--filter", "channel=zz", "approve", *ANN], "--filter")
+case(["decide", "1", "3", "approve", "--filter", "ids=1", *ANN], "--filter")  # ids twice
+case(["decide", "--filter", "channel=n", "undo", *ANN], "ID")
 # ------------------------------------------------------------------ decide: --group
-case(["decide", "--group", "99", "undo", *ANN], ("group 99", "no such decision group"))
-case(["decide", "--group", "1", "undo", "--reviewer", "bob", "--db", DB],
-     ("group 1", "not bob's"))
-case(["decide", "--group", "3", "undo", *ANN], ("group 3", "itself the undo"))
-case(["decide", "--group", "2", "undo", *ANN], ("group 2", "already undone"))
-case(["decide", "--group", "4", "undo", "--reviewer", "bob", "--db", DB],
-     ("group 4", "nothing to take back"))
-case(["decide", "--group", "1", "approve", *ANN], ("--group", "only with undo"))
-case(["decide", "--group", "1", "5", "undo", *ANN], ("--group", "no IDs"))
+case(["decide", "--group", "99", "undo", *ANN], "--group")  # no such group
+# the message names the group: another's, an undo itself, undone already, all superseded
+case(["decide", "--group", "1", "undo", "--reviewer", "bob", "--db", DB], None)
+case(["decide", "--group", "3", "undo", *ANN], None)
+case(["decide", "--group", "2", "undo", *ANN], None)
+case(["decide", "--group", "4", "undo", "--reviewer", "bob", "--db", DB], None)
+case(["decide", "--group", "1", "approve", *ANN], "--group")    # only with undo
+case(["decide", "--group", "1", "5", "undo", *ANN], "--group")  # no IDs with it
 case(["decide", "--group", "1", "undo", "--dry-run", *ANN], "--dry-run")
 for v in ("abc", "0", "-1", str(2**63)):
     case(["decide", "--group", v, "undo", *ANN], "--group")
 case(["decide", "--group", "1", "undo", "--reviewer", "ann", "--db", "{dir}/missing.db"],
-     "missing.db")
+     "{dir}/missing.db")
 case(["decide", "1-3", "approve", "--reviewer", "ann", "--db", "{dir}/missing.db"],
-     "missing.db")
+     "{dir}/missing.db")
 # ------------------------------------------------------------------ trials
-for expr, needle in (("colour=x", "unknown key 'colour'"), ("ids=5-3", "'5-3' goes down"),
-                     ("passed=perhaps", "passed='perhaps'"), ("changed=2", "changed='2'")):
-    case(["trials", "--filter", expr, "--db", DB], ("--filter", needle))
+for expr in ("colour=x", "ids=5-3", "passed=perhaps", "changed=2"):
+    case(["trials", "--filter", expr, "--db", DB], "--filter")
 case(["trials", "--search", "", "--db", DB], "--search")
 case(["trials", "--search", "  ", "--db", DB], "--search")
 case(["trials", "--history", "--db", DB], "--history")
-case(["trials", "99999", "--history", "--db", DB], ("99999", "no such trial"))
-case(["trials", "99999", "--db", DB], ("99999", "no such trial"))
+case(["trials", "99999", "--history", "--db", DB], "ID")
+case(["trials", "99999", "--db", DB], "ID")
 for v in ("0", "abc", "-3"):
     case(["trials", v, "--db", DB], "ID")
-case(["trials", "--changed", "--db", "{dir}/missing.db"], "missing.db")
+case(["trials", "--changed", "--db", "{dir}/missing.db"], "{dir}/missing.db")
 # ------------------------------------------------------------------ rescreen
 SHIP = "{dir}/ship.db"   # trials of the built-in ship (the corpus's world is a test plant)
 RESCREEN = ["rescreen", "--db", SHIP]
-for k, (text, needle) in enumerate((
-        ("[v_cmd]\ncirculation_deg = 5\n", "'v_cmd'"),           # the robot's channel
-        ("[w_cmd.dx]\nmax_abs = 1\n", "'w_cmd'"),
-        ("[n.dz]\nmax_abs = 1\n", "dz"),                          # an output it lacks
-        ("[n\n", "not valid TOML"), ("[n.dx]\nmin_abs = 8\nmax_abs = 7\n", "n.dx"),
-        ("[n.dx]\nmax_abs = 'a'\n", "n.dx.max_abs"), (b"\xff\xfe[n]", "cannot read"))):
-    case([*RESCREEN, "--criteria", f"{{dir}}/rs{k}.toml"], (f"rs{k}.toml", needle),
-         [(f"rs{k}.toml", text)])
-case([*RESCREEN, "--criteria", "{dir}/robot_criteria.toml"], "'v_cmd'")  # the robot's file
-case([*RESCREEN, "--criteria", "{dir}/none.toml"], "none.toml")
-case([*RESCREEN, "--criteria", "{dir}"], "cannot read")
-case(RESCREEN, "--criteria")
+for k, (text, key) in enumerate((  # a criteria file and the key of it at fault
+        ("[v_cmd]\ncirculation_deg = 5\n", "v_cmd"),           # the robot's channel
+        ("[w_cmd.dx]\nmax_abs = 1\n", "w_cmd"),
+        ("[n.dz]\nmax_abs = 1\n", "n.dz"),                      # an output it lacks
+        ("[n\n", None), ("[n.dx]\nmin_abs = 8\nmax_abs = 7\n", "n.dx"),
+        ("[n.dx]\nmax_abs = 'a'\n", "n.dx.max_abs"), (b"\xff\xfe[n]", None))):
+    case([*RESCREEN, "--criteria", f"{{dir}}/rs{k}.toml"],
+         in_file(f"{{dir}}/rs{k}.toml", key), [(f"rs{k}.toml", text)])
+case([*RESCREEN, "--criteria", "{dir}/robot_criteria.toml"],   # the robot's file
+     "{dir}/robot_criteria.toml: v_cmd")
+case([*RESCREEN, "--criteria", "{dir}/none.toml"], "{dir}/none.toml")
+case([*RESCREEN, "--criteria", "{dir}"], "{dir}")
+case(RESCREEN, None)  # argparse: --criteria is required
 case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--filter", "colour=x"], "--filter")
+# no trial matches (the filter, or the filter with --channel)
 case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--filter", "channel=n,decision=reject"],
-     ("--filter", "no trial matches", "nothing screened"))
-case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--channel", "zz"], "no trial matches")
+     "--filter")
+case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--channel", "zz"], "--filter")
 case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--channel", "x;y"], "--channel")
 for v in ("0", "-1", "abc"):
     case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--batch-size", v], "--batch-size")
 case([*RESCREEN, "--criteria", "{dir}/ok.toml", "--description", " "], "--description")
-case(["rescreen", "--criteria", "{dir}/ok.toml", "--db", "{dir}/missing.db"], "missing.db")
+case(["rescreen", "--criteria", "{dir}/ok.toml", "--db", "{dir}/missing.db"],
+     "{dir}/missing.db")
 case(["rescreen", "--criteria", "{dir}/ok.toml", "--db", ""], "--db")
-case(["rescreen", "--criteria", "{dir}/ok.toml", "--db", DB], "'n'")  # test-plant trials
+case(["rescreen", "--criteria", "{dir}/ok.toml", "--db", DB],  # test-plant trials
+     "{dir}/ok.toml: n")
 
 
 @pytest.fixture(scope="module")
@@ -179,6 +173,7 @@ def test_in_a_real_process_too(c, world):
     proc = subprocess.run([sys.executable, "-m", "lim.core.cli.main", *argv],
                           capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 2, proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1
-    assert all(n in proc.stderr for n in _needles(c, world)), proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert_names(c, world, lines[0])
     assert proc.stdout == "" and _state(world) == before

@@ -1,43 +1,50 @@
-"""Library messages in the analyst's words: field names, never command-line flags.
+"""Library errors in the analyst's words: the name of the field a value came from.
 
-lim.core reports bad input for the command line (``-o: 'm.json' exists; use --force to
-replace it``); the screens show the same message with the name of the field the value came
-from (``file: 'm.json' exists``).
+A :class:`~lim.core.base.errors.BadInput` says which input is wrong in its attributes
+(``param``, ``source``); the screens show its message after the name of their field that
+gives the same value (``file: 'm.json' is a directory, give a file name``), never a flag,
+and leave out its hint (advice naming another input: the screens ask instead).
 """
 
 from __future__ import annotations
 
-import re
+from lim.core.base.errors import BadInput
+from lim.core.base.usertext import clean
 
-FLAG_FIELDS = {
-    "-o": "file",
-    "--output": "file",
-    "--format": "file type",
-    "--order": "order",
-    "--order-rule": "order rule",
-    "--seeds": "seeds",
-    "--std": "std",
-    "--periods": "periods",
-    "--channel": "channel",
+FIELDS = {
+    "path": "file",
+    "fmt": "file type",
+    "order": "order",
+    "order_rule": "order rule",
+    "seeds": "seeds",
+    "std": "std",
+    "stds": "std",
+    "period_s": "periods",
+    "periods_s": "periods",
+    "channel": "channel",
+    "where": "selection",
 }
-"""Command-line option -> the field of the screens that gives the same value."""
-
-_CLI_ADVICE = re.compile(r";?\s*(use|pass|or use|add) --[a-z][a-z-]*[^;.)]*", re.IGNORECASE)
-_FLAG = re.compile(r"(?<![\w-])(--[a-z][a-z-]*|-o)(?![\w-])")
+"""The library's parameter -> the field of the screens that gives the same value."""
 
 
-def field_message(message: object, fields: dict[str, str] | None = None) -> str:
-    """``message`` with every command-line flag named by its field (advice such as
-    "use --force to replace it" dropped: the screens ask instead).
+def field_message(error: object, fields: dict[str, str] | None = None) -> str:
+    """``error`` as the screens show it, cleaned for the terminal.
+
+    An error of bad input reads ``FIELD: MESSAGE`` when a field gives its ``param``,
+    ``FILE:LINE:COLUMN: [KEY: ]MESSAGE`` when it concerns a file's contents, else its
+    message alone; any other error or text reads as it is.
 
     Parameters
     ----------
-    message : object
-        A library error or its text.
+    error : object
+        An exception (usually a :class:`~lim.core.base.errors.BadInput`) or its text.
     fields : dict, optional
-        Extra or overriding flag -> field names for one screen.
+        Extra or overriding param -> field names for one screen.
     """
-    names = {**FLAG_FIELDS, **(fields or {})}
-    text = _CLI_ADVICE.sub("", str(message))
-    return _FLAG.sub(lambda m: names.get(m.group(1), m.group(1).lstrip("-").replace("-", " ")),
-                     text)
+    if not isinstance(error, BadInput):
+        return clean(error)
+    if error.source is not None:
+        return clean(": ".join(str(p) for p in (error.source, error.param, error.message)
+                               if p))
+    field = {**FIELDS, **(fields or {})}.get(error.param or "")
+    return clean(f"{field}: {error.message}" if field else error.message)

@@ -18,7 +18,7 @@ def add_parser(sub, parents) -> None:
                    help="TOML settings (see lim.core.pipeline.batch_config)")
     p.add_argument("--require-decisions", action="store_true",
                    help="use only the analyst's decisions: approve nothing automatically")
-    p.add_argument("--workers", type=whole_number("--workers", 1, 256), default=1,
+    p.add_argument("--workers", type=whole_number(1, 256), default=1,
                    help="local worker processes for sweeps")
     p.add_argument("-o", "--output", metavar="FILE", help="model file (overrides the config)")
     p.add_argument("--force", action="store_true",

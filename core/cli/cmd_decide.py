@@ -36,7 +36,7 @@ def add_parser(sub, parents) -> None:
                    help="decide every trial of the filter, e.g. "
                         "'channel=n,passed=no,decision=pending' (keys: channel, passed, "
                         "decision, campaign, source, ids, search, changed)")
-    p.add_argument("--group", metavar="G", type=record_id("--group"),
+    p.add_argument("--group", metavar="G", type=record_id,
                    help="with undo: take back the decision group G (its decisions that "
                         "still stand)")
     p.add_argument("--dry-run", action="store_true",
@@ -44,7 +44,7 @@ def add_parser(sub, parents) -> None:
                         "nothing")
     p.add_argument("--comment", metavar="TEXT")
     p.add_argument("--reviewer", metavar="NAME", help="default: your login name")
-    p.add_argument("--event", metavar="EVENT_ID", type=record_id("--event"),
+    p.add_argument("--event", metavar="EVENT_ID", type=record_id,
                    help="with undo of one ID: the decide event to take back (any reviewer's), "
                         "refused unless it is still the standing decision")
     p.set_defaults(handler=run)
@@ -55,24 +55,27 @@ def run(args, out) -> dict:
 
     *ids, verdict = args.targets
     if verdict not in VERDICTS:
-        raise BadInput(f"verdict: expected approve, reject or undo as the last argument, got "
-                       f"{verdict!r}")
+        raise BadInput(f"expected approve, reject or undo as the last argument, got "
+                       f"{verdict!r}", param="verdict", value=verdict)
     if args.reviewer is not None and not args.reviewer.strip():
-        raise BadInput("--reviewer: must be a name, got an empty string")
+        raise BadInput("must be a name, got an empty string", param="reviewer",
+                       value=args.reviewer)
     if args.event is not None and verdict != "undo":
-        raise BadInput("--event: only with undo")
+        raise BadInput("only with undo", param="event_id", value=args.event)
     token = ids[0].strip() if len(ids) == 1 else ""
     if (token.isascii() and token.isdigit() and args.filter_expr is None
             and args.group is None and not args.dry_run):
         if not 1 <= int(token) < 2**63:
-            raise BadInput(f"ID: no such id: {token!r} (ids are 1 .. 2**63 - 1)")
+            raise BadInput(f"no such id: {token!r} (ids are 1 .. 2**63 - 1)", param="trial_id",
+                           value=token)
         return _single(args, out, int(token), verdict)
     if args.event is not None:
-        raise BadInput("--event: only with undo of one ID")
+        raise BadInput("only with undo of one ID", param="event_id", value=args.event)
     if verdict == "undo":
         return _undo_group(args, out, ids)
     if args.group is not None:
-        raise BadInput("--group: only with undo (lim-core decide --group G undo)")
+        raise BadInput("only with undo (lim-core decide --group G undo)", param="group_id",
+                       value=args.group)
     return _bulk(args, out, ids, verdict)
 
 
@@ -121,19 +124,22 @@ def _selection(args, ids: list[str]):
     from lim.core.base.errors import BadInput
     from lim.data.trial_filter import TrialFilter, parse_id_ranges
 
-    ranges = parse_id_ranges(ids, "ID") if ids else None
+    ranges = parse_id_ranges(ids) if ids else None
     if args.filter_expr is not None:
         f = TrialFilter.parse(args.filter_expr)
         if ranges is not None:
             if f.ids is not None:
-                raise BadInput("--filter: ids= given twice (also as ID arguments)")
+                raise BadInput("ids= given twice (also as ID arguments)", param="filter",
+                               value=args.filter_expr)
             f = f.replace(ids=ranges)
         return f, f.describe()
     if ranges is None:
-        raise BadInput("ID: give trial ids or ranges before the verdict, or --filter EXPR")
+        raise BadInput("give trial ids or ranges before the verdict, or --filter EXPR",
+                       param="tokens")
     total = sum(b - a + 1 for a, b in ranges)
     if total > MAX_IDS:
-        raise BadInput(f"ID: {total} ids given, at most {MAX_IDS:,} at once; use --filter")
+        raise BadInput(f"{total} ids given, at most {MAX_IDS:,} at once; use --filter",
+                       param="tokens", value=total)
     chosen = [i for a, b in ranges for i in range(a, b + 1)]
     return chosen, "ids " + ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in ranges)
 
@@ -141,6 +147,7 @@ def _selection(args, ids: list[str]):
 def _bulk(args, out, ids: list[str], verdict: str) -> dict:
     from lim.core.base.errors import BadInput
     from lim.data import Store
+    from lim.data.trial_filter import TrialFilter
 
     selection, description = _selection(args, ids)
     reviewer = None if args.dry_run else (args.reviewer or _login_name())
@@ -157,12 +164,10 @@ def _bulk(args, out, ids: list[str], verdict: str) -> dict:
                 doc = {"dry_run": False, "verdict": verdict, "count": g.count,
                        "against_screening": g.against_screening, "description": description,
                        "group": g.to_dict()}
-        except BadInput as exc:
-            text = str(exc)
-            if text.startswith("selection: "):
-                raise BadInput("--filter: " + text.removeprefix("selection: ").replace(
-                    "no trial matches", "no trial matches the filter") + "; nothing decided"
-                               ) from None
+        except BadInput as exc:  # the only refusal of a filter's selection: it is empty
+            if exc.param == "selection" and isinstance(selection, TrialFilter):
+                raise BadInput(f"no trial matches the filter {description!r}; nothing "
+                               "decided", param="filter", value=args.filter_expr) from None
             raise
     out.emit(doc, lambda d: out.console.print(_group_line(d), soft_wrap=True))
     return doc
@@ -185,11 +190,13 @@ def _undo_group(args, out, ids: list[str]) -> dict:
     from lim.data import Store
 
     if args.group is None:
-        raise BadInput("undo: takes one ID, or --group G to take back a group of decisions")
+        raise BadInput("undo takes one ID, or --group G to take back a group of decisions",
+                       param="tokens")
     if ids or args.filter_expr is not None:
-        raise BadInput("--group: undo of a group takes no IDs and no --filter")
+        raise BadInput("undo of a group takes no IDs and no --filter", param="group_id",
+                       value=args.group)
     if args.dry_run:
-        raise BadInput("--dry-run: not with undo")
+        raise BadInput("not with undo", param="dry_run")
     reviewer = args.reviewer or _login_name()
     with Store.open(db_path(args), create=False) as store:
         r = store.decisions.undo_group(args.group, reviewer, args.comment)
@@ -216,5 +223,5 @@ def _login_name() -> str:
     except (KeyError, OSError):  # no login name (some containers): ask for --reviewer
         from lim.core.base.errors import BadInput
 
-        raise BadInput("--reviewer: no login name on this machine; give --reviewer NAME"
-                       ) from None
+        raise BadInput("no login name on this machine; give --reviewer NAME",
+                       param="reviewer") from None

@@ -25,25 +25,24 @@ def add_parser(sub, parents) -> None:
                                    "ship's wind gusts; --environment). Nothing is "
                                    "stored unless --db is given ($LIM_DB is not used).")
     p.add_argument("--channel", required=True, help="the channel (an input of the plant)")
-    p.add_argument("--seeds", type=whole_number("--seeds", 1, 10_000), default=DESIGN_SEEDS,
+    p.add_argument("--seeds", type=whole_number(1, 10_000), default=DESIGN_SEEDS,
                    help=f"seeds per cell, each simulated and screened: the acceptance "
                         f"(default {DESIGN_SEEDS})")
-    p.add_argument("--model-trials", type=whole_number("--model-trials", MIN_MODEL_TRIALS,
-                                                       1_000),
+    p.add_argument("--model-trials", type=whole_number(MIN_MODEL_TRIALS, 1_000),
                    default=MODEL_TRIALS, metavar="N",
                    help=f"accepted trials (the first, in seed order) each cell's model is "
                         f"identified from (default {MODEL_TRIALS})")
-    p.add_argument("--first-seed", type=whole_number("--first-seed", 0, 2**62), default=0)
-    p.add_argument("--std", type=float_list("--std", strict=True), metavar="LIST",
+    p.add_argument("--first-seed", type=whole_number(0, 2**62), default=0)
+    p.add_argument("--std", type=float_list(strict=True), metavar="LIST",
                    help="stds to use instead of the proposed ones (input unit)")
-    p.add_argument("--period", type=float_list("--period", strict=True), metavar="LIST",
+    p.add_argument("--period", type=float_list(strict=True), metavar="LIST",
                    help="periods [s] to consider instead of the proposed ones; those below "
                         "the delay or above a std's bound are listed as rejected")
-    p.add_argument("--duration", type=positive_float("--duration"), metavar="SECONDS",
+    p.add_argument("--duration", type=positive_float, metavar="SECONDS",
                    help="trial length (default: the channel's)")
-    p.add_argument("--dt", type=positive_float("--dt"), default=0.1, metavar="SECONDS",
+    p.add_argument("--dt", type=positive_float, default=0.1, metavar="SECONDS",
                    help="simulation step (default 0.1 s)")
-    p.add_argument("--order", type=whole_number("--order", 1, 20),
+    p.add_argument("--order", type=whole_number(1, 20),
                    help="rate order of the cells' models (default: the channel's, else 2)")
     p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn",
                    help="input kind of the swept trials (default blwn)")
@@ -52,7 +51,7 @@ def add_parser(sub, parents) -> None:
                    help="disturbance the cells' models are identified in: calm or one of the "
                         "plant's environments (default: the plant's design environment, the "
                         "ship's gusts; acceptance and the check set stay calm)")
-    p.add_argument("--top", type=whole_number("--top", 1, 10_000), default=15,
+    p.add_argument("--top", type=whole_number(1, 10_000), default=15,
                    help="ranked cells shown (default 15; --json lists every cell)")
     p.set_defaults(handler=run)
 

@@ -16,13 +16,13 @@ def add_parser(sub, parents) -> None:
                                    "than a held step keeps the constrained deviation within "
                                    "its limit. With --db and no --plant: the database's plant.")
     p.add_argument("--channel", required=True, help="the channel (an input of the plant)")
-    p.add_argument("--std", type=float_list("--std", strict=True), metavar="LIST",
+    p.add_argument("--std", type=float_list(strict=True), metavar="LIST",
                    help="stds to bound, comma-separated (default: the channel's grid)")
-    p.add_argument("--step", type=positive_float("--step"),
+    p.add_argument("--step", type=positive_float,
                    help="typical deviation to step by (default: the channel's)")
-    p.add_argument("--duration", type=positive_float("--duration"), metavar="SECONDS",
+    p.add_argument("--duration", type=positive_float, metavar="SECONDS",
                    help="length of each step run (default: the channel's)")
-    p.add_argument("--dt", type=positive_float("--dt"), default=0.1, metavar="SECONDS",
+    p.add_argument("--dt", type=positive_float, default=0.1, metavar="SECONDS",
                    help="simulation step (default 0.1 s)")
     p.add_argument("--criteria", metavar="FILE",
                    help="screening criteria TOML giving the deviation limits (default: "

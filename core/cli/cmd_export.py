@@ -10,7 +10,7 @@ def add_parser(sub, parents) -> None:
                        help="write a model as json, mat or npz",
                        description="Discrete (A, B, C, D, Ts) and continuous forms, operating "
                                    "point, names, units and provenance.")
-    p.add_argument("model_id", metavar="MODEL_ID", type=record_id("MODEL_ID"))
+    p.add_argument("model_id", metavar="MODEL_ID", type=record_id)
     p.add_argument("--format", choices=("json", "mat", "npz"),
                    help="default: from the file's suffix")
     p.add_argument("-o", "--output", metavar="FILE", required=True)

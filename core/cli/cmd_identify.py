@@ -16,14 +16,14 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--channel", required=True, help="the channel (an input of the plant)")
     p.add_argument("--method", choices=("structured", "subspace"), default="structured",
                    help="structured (default) or black-box subspace")
-    p.add_argument("--order", type=whole_number("--order", 1, 10_000),
+    p.add_argument("--order", type=whole_number(1, 10_000),
                    help="model order (structured: of the rate dynamics); default automatic")
     p.add_argument("--input-map", metavar="MAP",
                    help="none or identity (the paper's plain model), thrust, pair or "
                         "actuated (default: the channel's)")
-    p.add_argument("--ts", type=positive_float("--ts"), default=1.0,
+    p.add_argument("--ts", type=positive_float, default=1.0,
                    help="identification sample time [s] (default 1)")
-    p.add_argument("--horizons", type=float_list("--horizons", 0.0, strict=True),
+    p.add_argument("--horizons", type=float_list(0.0, strict=True),
                    metavar="LIST",
                    help="k-step horizons of the checks [s] (default 10,30,60)")
     p.add_argument("--x0", choices=("auto", "zero", "estimate"), default="auto",
@@ -33,13 +33,13 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--drift", action="store_true",
                    help="estimate a constant drift per trial (a current, a mean wind) as a "
                         "nuisance, not as dynamics")
-    p.add_argument("--highpass", type=positive_float("--highpass"), metavar="S",
+    p.add_argument("--highpass", type=positive_float, metavar="S",
                    help="weight the simulation error by a first-order high-pass of time "
                         "constant S [s] (input and output prefiltered alike): for measured "
                         "trials whose positions accumulate gusts (e.g. 60)")
-    p.add_argument("--holdout-every", type=whole_number("--holdout-every", 0, 10_000),
+    p.add_argument("--holdout-every", type=whole_number(0, 10_000),
                    default=5, help="hold out every k-th approved trial for the checks (0: none)")
-    p.add_argument("--horizon", type=whole_number("--horizon", 1, 10_000),
+    p.add_argument("--horizon", type=whole_number(1, 10_000),
                    help="subspace: block rows of the Hankel matrices (default 20)")
     p.add_argument("--subspace-method", choices=("moesp", "n4sid", "cva"),
                    help="subspace: the algorithm (default moesp)")
@@ -48,8 +48,8 @@ def add_parser(sub, parents) -> None:
     p.set_defaults(handler=run)
 
 
-SUBSPACE_ONLY = {"horizon": "--horizon", "subspace_method": "--subspace-method",
-                 "refine": "--refine"}
+SUBSPACE_ONLY = ("horizon", "subspace_method", "refine")
+"""Options of the subspace method alone (named as the library's parameters)."""
 
 
 def run(args, out) -> dict:
@@ -58,9 +58,10 @@ def run(args, out) -> dict:
     from lim.data import Store
 
     if args.method != "subspace":
-        for attr, flag in SUBSPACE_ONLY.items():
+        for attr in SUBSPACE_ONLY:
             if getattr(args, attr) is not None:
-                raise BadInput(f"{flag}: applies to --method subspace only")
+                raise BadInput("applies to --method subspace only", param=attr,
+                               value=getattr(args, attr))
 
     not_excited = (None if args.not_excited is None
                    else [s for s in args.not_excited.split(",") if s])

@@ -23,25 +23,25 @@ def add_parser(sub, parents) -> None:
                    help="the file holds deviations instead of absolute signals")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
     p.add_argument("--heading-tolerance", metavar="DEG", default=30.0,
-                   type=positive_float("--heading-tolerance"),
+                   type=positive_float,
                    help="largest median difference between heading and course over ground "
                         "(default 30 deg; raise it for noisy positions or a strong current)")
-    p.add_argument("--u0", metavar="M/S", type=positive_float("--u0"), default=None,
+    p.add_argument("--u0", metavar="M/S", type=positive_float, default=None,
                    help="reference speed [m/s] along the initial heading (default: each "
                         "trial's measured mean velocity over ground at its start)")
     p.add_argument("--speed-tolerance", metavar="FRACTION", default=0.15,
-                   type=positive_float("--speed-tolerance"),
+                   type=positive_float,
                    help="largest relative difference between the measured speed and --u0 "
                         "(or the operating point's speed); default 0.15")
-    p.add_argument("--u0-window", metavar="S", default=10.0, type=positive_float("--u0-window"),
+    p.add_argument("--u0-window", metavar="S", default=10.0, type=positive_float,
                    help="the measured speed is the mean over the first S seconds (straight "
                         "lines fitted to x and y; default 10)")
-    p.add_argument("--run-in", metavar="S", default=0.0, type=nonnegative_float("--run-in"),
+    p.add_argument("--run-in", metavar="S", default=0.0, type=nonnegative_float,
                    help="the first S seconds of every trial are a steady run at the operating "
                         "point (lim-core plan --run-in): the reference is measured over it, "
                         "then it is dropped (default 0: none)")
     p.add_argument("--position-noise", metavar="M", default=None,
-                   type=nonnegative_float("--position-noise"),
+                   type=nonnegative_float,
                    help="std of the position fixes' noise [m] for the heading check's course "
                         "window (default: estimated from the track's second differences; "
                         "1-Hz GPS with 1 m gives a 13-s window)")

@@ -10,12 +10,12 @@ def add_parser(sub, parents) -> None:
                        help="merge the latest SIMO models into the MIMO LIM",
                        description="Block-diagonal A and B, stacked C, from the newest SIMO "
                                    "model of each channel.")
-    p.add_argument("--reduce", type=positive_float("--reduce"), metavar="TOL",
+    p.add_argument("--reduce", type=positive_float, metavar="TOL",
                    help="remove uncontrollable/unobservable modes within this tolerance")
     p.add_argument("--coupled", action="store_true",
                    help="refine the merge with the plant's scheduled inputs on combined "
                         "trials (default: every other approved one; the rest check it)")
-    p.add_argument("--coupled-trials", type=id_list("--coupled-trials"), metavar="IDS",
+    p.add_argument("--coupled-trials", type=id_list, metavar="IDS",
                    help="the combined trials to refine on (ids and ranges, e.g. 3,7-12)")
     p.set_defaults(handler=run)
 
@@ -26,7 +26,8 @@ def run(args, out) -> dict:
     from lim.data import Store
 
     if args.coupled_trials is not None and not args.coupled:
-        raise BadInput("--coupled-trials: applies with --coupled")
+        raise BadInput("applies with --coupled", param="coupled_trial_ids",
+                       value=args.coupled_trials)
     with Store.open(db_path(args), create=False) as store:
         model_id, model = merge_latest(store, reduce_tol=args.reduce, coupled=args.coupled,
                                        coupled_trial_ids=args.coupled_trials)

@@ -50,16 +50,18 @@ def _load_models(args, plant) -> list[tuple[str, dict]]:
             try:
                 out.append((ref, json.loads(Path(ref).read_text())))
             except (FileNotFoundError, IsADirectoryError):
-                raise BadInput(f"--models: model file {ref!r} does not exist") from None
+                raise BadInput(f"model file {ref!r} does not exist", param="models",
+                               value=ref) from None
             except json.JSONDecodeError as exc:
-                raise BadInput(f"--models: {ref}: line {exc.lineno} column {exc.colno}: not "
-                               f"valid JSON ({exc.msg})") from None
+                raise BadInput(f"{ref}: line {exc.lineno} column {exc.colno}: not valid JSON "
+                               f"({exc.msg})", param="models", value=ref) from None
             except UnicodeDecodeError as exc:
-                raise BadInput(f"--models: {ref}: not UTF-8 text ({exc.reason})") from None
+                raise BadInput(f"{ref}: not UTF-8 text ({exc.reason})", param="models",
+                               value=ref) from None
         else:
             if ref is not None and not ref.isdigit():
-                raise BadInput(f"--models: {ref!r} is not a model id, a .json file, 'ideal' "
-                               f"or 'ideal-dn'")
+                raise BadInput(f"{ref!r} is not a model id, a .json file, 'ideal' or "
+                               "'ideal-dn'", param="models", value=ref)
             store_refs.append((len(out), ref))
             out.append((ref, None))
     if store_refs:
@@ -83,27 +85,30 @@ def run(args, out) -> dict:
     over = {}
     if args.duration is not None:
         if not args.duration > 0:
-            raise BadInput(f"--duration: must be > 0, got {args.duration!r}")
+            raise BadInput(f"must be > 0, got {args.duration!r}", param="duration_s",
+                           value=args.duration)
         over = {"scenario": {"duration_s": args.duration,
                              "transient_s": min(200.0, 0.5 * args.duration)}}
     names = args.scenario or builtin_scenarios(plant)
     if not names:
-        raise BadInput(f"--scenario: plant {plant.name!r} declares no closed-loop scenarios; "
-                       "give a TOML file")
+        raise BadInput(f"plant {plant.name!r} declares no closed-loop scenarios; give a TOML "
+                       "file", param="scenario")
     scenarios = [load_scenario(s, plant, over) for s in names]
     models = []
     for label, doc in _load_models(args, plant):
         try:
             models.append((label, MpcModel.from_dict(doc)))
-        except BadInput as exc:
-            raise BadInput(f"--models: {label}: {exc}") from None
+        except BadInput as exc:  # the model named: its label, and the key when the error has one
+            raise exc.replace(param=exc.param or "models",
+                              message=f"{label}: {exc.message}") from None
     runs = []
     for label, model in models:
         for sc in scenarios:
             try:
                 runs.append(run_scenario(plant, model, sc, model_label=label).to_dict())
             except BadInput as exc:
-                raise BadInput(f"{label}, scenario {sc.name}: {exc}") from None
+                raise exc.replace(message=f"{label}, scenario {sc.name}: {exc.message}"
+                                  ) from None
     bad = [r for r in runs if not r["stable"] or r["failed"]]
     doc = {"plant": plant.name, "runs": runs,
            "diverged": [f"{r['model']}: {r['scenario']}" for r in runs if not r["stable"]],

@@ -21,15 +21,15 @@ def add_parser(sub, parents) -> None:
                    help="plan.csv or plan.json (default: plan-CHANNEL.csv)")
     p.add_argument("--format", choices=("csv", "json"), help="default: from the suffix")
     p.add_argument("--force", action="store_true", help="replace FILE if it exists")
-    p.add_argument("--envelope", metavar="FRACTION", type=positive_float("--envelope"),
+    p.add_argument("--envelope", metavar="FRACTION", type=positive_float,
                    default=0.25, help="envelope half-width as a share of each trial's peak "
                                       "|expected deviation| (default 0.25)")
-    p.add_argument("--dt", metavar="S", type=positive_float("--dt"), default=None,
+    p.add_argument("--dt", metavar="S", type=positive_float, default=None,
                    help="sample step of the plan [s] (a whole multiple of the trials' step; "
                         "default the trials' step)")
-    p.add_argument("--campaign", metavar="ID", type=record_id("--campaign"), default=None,
+    p.add_argument("--campaign", metavar="ID", type=record_id, default=None,
                    help="only the trials of this campaign")
-    p.add_argument("--run-in", metavar="S", type=nonnegative_float("--run-in"), default=0.0,
+    p.add_argument("--run-in", metavar="S", type=nonnegative_float, default=0.0,
                    help="start every trial with S seconds at the operating point, a steady "
                         "run the import measures the reference on (lim-core import "
                         "--run-in S); default 0")

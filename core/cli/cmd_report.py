@@ -21,12 +21,12 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--mpc", action="store_true", default=True,
                    help="run the MPC scenarios on the newest MIMO model (the default)")
     p.add_argument("--no-mpc", dest="mpc", action="store_false", help="leave the MPC runs out")
-    p.add_argument("--mpc-duration", metavar="S", type=positive_float("--mpc-duration"),
+    p.add_argument("--mpc-duration", metavar="S", type=positive_float,
                    help="length of each MPC run [s] (default: the scenario's, 1,200 s)")
     p.add_argument("--all-models", action="store_true",
                    help="figures for every stored model (default: the newest of each channel "
                         "and the newest MIMO model)")
-    p.add_argument("--examples", type=whole_number("--examples", 0, 10), default=2,
+    p.add_argument("--examples", type=whole_number(0, 10), default=2,
                    help="accepted and rejected example trials per channel, each (default 2)")
     p.set_defaults(handler=run)
 

@@ -23,7 +23,7 @@ def add_parser(sub, parents) -> None:
                    help="only these trials, e.g. 'campaign=2,decision=pending'")
     p.add_argument("--description", metavar="TEXT",
                    help="what this screening is for (default: the file and the filter)")
-    p.add_argument("--batch-size", type=whole_number("--batch-size", 1, 100_000),
+    p.add_argument("--batch-size", type=whole_number(1, 100_000),
                    default=None, metavar="N", help="trials screened and written at a time "
                                                     "(default 200)")
     p.set_defaults(handler=run)
@@ -41,7 +41,7 @@ def run(args, out) -> dict:
         TrialFilter()
     where = where.merged(channel=args.channel)
     if args.description is not None and not args.description.strip():
-        raise BadInput("--description: must not be empty")
+        raise BadInput("must not be empty", param="description", value=args.description)
     with Store.open(db_path(args), create=False) as store:
         job = prepare_rescreen(store, args.criteria, where, args.description)  # stores nothing
         with progress_bar("rescreen") as update:

@@ -11,9 +11,9 @@ def _int_list(text: str) -> list[int]:
     try:
         values = [int(s) for s in text.split(",") if s.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--blocks: not whole numbers: {text!r}") from None
+        raise argparse.ArgumentTypeError(f"not whole numbers: {text!r}") from None
     if not values or any(v < 0 for v in values):
-        raise argparse.ArgumentTypeError(f"--blocks: give first seeds >= 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"give first seeds >= 0, got {text!r}")
     return values
 
 
@@ -33,8 +33,8 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--env", default="calm", metavar="LIST",
                    help="environments, comma separated: calm and the plant's presets "
                         "(the ship: noise, current, gusts, all); default calm")
-    p.add_argument("--holdout-every", type=whole_number("--holdout-every", 2, 1000), default=5)
-    p.add_argument("--independent-seeds", type=whole_number("--independent-seeds", 0, 1000),
+    p.add_argument("--holdout-every", type=whole_number(2, 1000), default=5)
+    p.add_argument("--independent-seeds", type=whole_number(0, 1000),
                    default=5, help="seeds per cell of the independent check sweep (default 5)")
     p.add_argument("--drift", action="store_true",
                    help="identify with a constant drift per trial as a nuisance (as "

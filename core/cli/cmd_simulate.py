@@ -21,14 +21,14 @@ def add_parser(sub, parents) -> None:
                                    "(plant, design, seed) is stored once.")
     p.add_argument("--channel", required=True,
                    help="the input varied (a channel of the plant, e.g. n or delta)")
-    p.add_argument("--std", required=True, type=nonnegative_float("--std"),
+    p.add_argument("--std", required=True, type=nonnegative_float,
                    help="std of the input deviation (blwn) or its amplitude (rbs/prbs)")
-    p.add_argument("--period", required=True, type=positive_float("--period"),
+    p.add_argument("--period", required=True, type=positive_float,
                    help="change period [s]")
     p.add_argument("--seed", required=True, type=_seed, help="seed of the input sequence")
-    p.add_argument("--duration", type=positive_float("--duration"),
+    p.add_argument("--duration", type=positive_float,
                    help="trial length [s] (default: the channel's, see lim-core plant)")
-    p.add_argument("--dt", type=positive_float("--dt"), default=0.1, help="step [s] (0.1)")
+    p.add_argument("--dt", type=positive_float, default=0.1, help="step [s] (0.1)")
     p.add_argument("--signal", default="blwn", help=f"one of {', '.join(SIGNAL_KINDS)}")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
     p.add_argument("--no-store", action="store_true", help="screen but do not store the trial")
@@ -41,9 +41,9 @@ def _seed(text: str) -> int:
     try:
         v = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--seed: not a whole number: {text!r}") from None
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
     if v < 0:
-        raise argparse.ArgumentTypeError(f"--seed: must be >= 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
     return v
 
 
@@ -55,8 +55,8 @@ def build_spec(args, plant):
     info = plant.info()
     info.check_channel(args.channel, combined=False)
     if args.signal not in SIGNAL_KINDS:
-        raise BadInput(f"--signal: expected one of {', '.join(SIGNAL_KINDS)}, "
-                       f"got {args.signal!r}")
+        raise BadInput(f"expected one of {', '.join(SIGNAL_KINDS)}, got {args.signal!r}",
+                       param="kind", value=args.signal)
     duration = (args.duration if args.duration is not None
                 else info.channel(args.channel).duration_s)
     return TrialSpec.single(args.channel, args.std, args.period, args.seed, duration, args.dt,
@@ -124,10 +124,10 @@ def run(args, out) -> dict:
     spec = build_spec(args, plant)
     config = load_criteria(args.criteria, plant.info())
     if args.out:  # before anything is simulated or stored
-        check_output(args.out, overwrite=args.force, protected=[db_path(args)], label="--out")
+        check_output(args.out, overwrite=args.force, protected=[db_path(args)], param="out")
     check_sweep(1, spec.n_steps + 1, len(plant.inputs),
                 db_path=None if args.no_store else db_path(args),
-                what=f"--duration {spec.duration_s:g}")
+                what=f"{spec.duration_s:g} s", param="duration_s")
     result = simulate_trials(plant, [spec])[0]
     verdict = screen(result, config)
     trial_id, new = (None, False) if args.no_store else store_trial(args, plant, result, verdict)

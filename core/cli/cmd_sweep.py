@@ -15,38 +15,39 @@ def add_parser(sub, parents) -> None:
                                    "skipped, so rerunning a sweep completes it.")
     p.add_argument("--channel", required=True,
                    help="the input varied (a channel of the plant, e.g. n or delta)")
-    p.add_argument("--std", required=True, type=float_list("--std", 0.0, strict=True),
+    p.add_argument("--std", required=True, type=float_list(0.0, strict=True),
                    help="standard deviations, comma separated, in the input's unit")
-    p.add_argument("--period", required=True, type=float_list("--period", 0.0, strict=True),
+    p.add_argument("--period", required=True, type=float_list(0.0, strict=True),
                    help="change periods [s], comma separated")
-    p.add_argument("--seeds", required=True, type=_count("--seeds"), help="seeds per cell")
-    p.add_argument("--first-seed", type=_count("--first-seed", 0), default=0)
-    p.add_argument("--duration", type=positive_float("--duration"),
+    p.add_argument("--seeds", required=True, type=_count(), help="seeds per cell")
+    p.add_argument("--first-seed", type=_count(0), default=0)
+    p.add_argument("--duration", type=positive_float,
                    help="trial duration [s] (default: the channel's, see lim-core plant)")
-    p.add_argument("--dt", type=positive_float("--dt"), default=0.1,
+    p.add_argument("--dt", type=positive_float, default=0.1,
                    help="simulation step [s] (default 0.1)")
     p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
-    p.add_argument("--workers", type=_count("--workers", 1, 256), default=1,
+    p.add_argument("--workers", type=_count(1, 256), default=1,
                    help="local worker processes (default 1: this process)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask distributed scheduler (needs pip install 'lim[cluster]')")
-    p.add_argument("--batch-size", type=_count("--batch-size"), default=64)
+    p.add_argument("--batch-size", type=_count(), default=64)
     p.add_argument("--strict", action="store_true",
                    help="refuse (exit 2, nothing stored) a period below the channel's delay "
                         "or above a std's admissible bound (default: warn on stderr)")
     p.set_defaults(handler=run)
 
 
-def _count(option: str, minimum: int = 1, maximum: int = 2**63 - 1):
+def _count(minimum: int = 1, maximum: int = 2**63 - 1):
+    """argparse type: a whole number within ``minimum .. maximum`` (argparse names the
+    option in the message)."""
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{option}: not a whole number: {text!r}") from None
+            raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
         if not minimum <= v <= maximum:
-            raise argparse.ArgumentTypeError(f"{option}: must be from {minimum} to {maximum}, "
-                                             f"got {v}")
+            raise argparse.ArgumentTypeError(f"must be from {minimum} to {maximum}, got {v}")
         return v
     return parse
 
@@ -76,7 +77,7 @@ def run(args, out) -> dict:
                 what=f"--std x --period x --seeds {grid.seeds} at --duration {duration:g} s")
     specs = grid.specs()  # validates durations, periods and dt before the store is touched
     warnings = check_periods("sweep", plant, args.channel, args.std, args.period, criteria,
-                             args.dt, args.strict, "--period")
+                             args.dt, args.strict, "periods_s")
     with Store.open(db) as store:
         campaign = store.campaigns.create(f"sweep {args.channel}", grid.settings(), plant.name,
                                           plant.parameter_hash())

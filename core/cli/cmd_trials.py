@@ -16,7 +16,7 @@ def add_parser(sub, parents) -> None:
                        description="List stored trials: design, automatic verdict (of the "
                                    "current screening), decision and its comment. With ID "
                                    "--history: that trial's decision history.")
-    p.add_argument("trial_id", metavar="ID", nargs="?", type=record_id("ID"),
+    p.add_argument("trial_id", metavar="ID", nargs="?", type=record_id,
                    help="only this trial (with --history: its history)")
     p.add_argument("--history", action="store_true",
                    help="with ID: who decided what, when, with which comment and group, and "
@@ -31,7 +31,7 @@ def add_parser(sub, parents) -> None:
                         "decision, campaign, source, ids, search, changed)")
     p.add_argument("--changed", action="store_true",
                    help="only trials whose verdict changed in the latest screening")
-    p.add_argument("--limit", type=whole_number("--limit", 0), help="at most this many rows")
+    p.add_argument("--limit", type=whole_number(0), help="at most this many rows")
     p.set_defaults(handler=run)
 
 
@@ -41,7 +41,7 @@ def run(args, out) -> dict:
 
     if args.history:
         if args.trial_id is None:
-            raise BadInput("--history: give the trial: lim-core trials ID --history")
+            raise BadInput("give the trial: lim-core trials ID --history", param="history")
         with Store.open(db_path(args), create=False) as store:
             return _history(store, args.trial_id, out)
     where = _filter(args)
@@ -68,7 +68,7 @@ def _filter(args):
     f = TrialFilter.parse(args.filter_expr) if args.filter_expr is not None else TrialFilter()
     if args.search is not None:
         if not args.search.strip():
-            raise BadInput("--search: must not be empty")
+            raise BadInput("must not be empty", param="search", value=args.search)
         f = f.replace(search=args.search)
     if args.changed:
         f = f.replace(changed=True)

@@ -31,7 +31,7 @@ def db_path(args: argparse.Namespace) -> str:
 
     given = getattr(args, "db", None)
     if given is not None and not given.strip():
-        raise BadInput("--db: empty path, give a database file")
+        raise BadInput("empty path, give a database file", param="db", value=given)
     return default_db_path(given)
 
 
@@ -46,41 +46,37 @@ def common_parents() -> dict[str, argparse.ArgumentParser]:
     pp.add_argument("--plant", metavar="NAME|MODULE:FACTORY",
                     help=f"plant to simulate: a built-in one ({', '.join(BUILT_IN)}) or "
                          f"module:factory (default: {DEFAULT})")
-    pp.add_argument("--operating-point", action="append", type=_setting("--operating-point"),
+    pp.add_argument("--operating-point", action="append", type=_setting,
                     metavar="INPUT=VALUE", default=[],
                     help="move the plant's operating point (e.g. n=6.5); repeatable")
     pp.add_argument("--band", action="append", type=_band, metavar="INPUT=LOW:HIGH",
                     default=[], help="band the designed commands of INPUT stay in (off: the "
                                      "actuator limits); repeatable")
-    pp.add_argument("--set", action="append", type=_setting("--set"), metavar="NAME=VALUE",
+    pp.add_argument("--set", action="append", type=_setting, metavar="NAME=VALUE",
                     default=[], dest="plant_set",
                     help="a plant parameter (names: lim-core plant --json), e.g. "
                          "wind_speed_mps=0.3; repeatable")
     return {"json": pj, "db": pdb, "plant": pp}
 
 
-def _setting(option: str) -> Callable[[str], tuple[str, float]]:
-    def parse(text: str) -> tuple[str, float]:
-        name, sep, value = text.partition("=")
-        if not sep or not name.strip():
-            raise argparse.ArgumentTypeError(f"{option}: expected NAME=VALUE, got {text!r}")
-        return name.strip(), _float(option, value)
-    parse.__name__ = option
-    return parse
+def _setting(text: str) -> tuple[str, float]:
+    """argparse type of ``--set`` and ``--operating-point``: ``NAME=VALUE``."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    return name.strip(), _float(value)
 
 
 def _band(text: str) -> tuple[str, tuple[float, float] | None]:
     name, sep, value = text.partition("=")
     if not sep or not name.strip():
-        raise argparse.ArgumentTypeError(f"--band: expected INPUT=LOW:HIGH or INPUT=off, got "
-                                         f"{text!r}")
+        raise argparse.ArgumentTypeError(f"expected INPUT=LOW:HIGH or INPUT=off, got {text!r}")
     if value.strip().lower() == "off":
         return name.strip(), None
     lo, sep, hi = value.partition(":")
     if not sep:
-        raise argparse.ArgumentTypeError(f"--band: expected LOW:HIGH after {name}=, got "
-                                         f"{value!r}")
-    return name.strip(), (_float("--band", lo), _float("--band", hi))
+        raise argparse.ArgumentTypeError(f"expected LOW:HIGH after {name}=, got {value!r}")
+    return name.strip(), (_float(lo), _float(hi))
 
 
 def apply_plant_settings(args: argparse.Namespace) -> None:
@@ -94,65 +90,61 @@ def apply_plant_settings(args: argparse.Namespace) -> None:
                            dict(getattr(args, "operating_point", []) or []))
 
 
-def record_id(option: str) -> Callable[[str], int]:
+# The argument types below raise argparse.ArgumentTypeError with the message alone:
+# argparse knows the option and lim-core's parser names it (main._Parser).
+
+def record_id(text: str) -> int:
     """argparse type: a stored trial or model id (a whole number from 1 to 2**63 - 1)."""
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-        if not 1 <= v < 2**63:
-            raise argparse.ArgumentTypeError(f"no such id: {text!r} (ids are 1 .. 2**63 - 1)")
-        return v
-    parse.__name__ = option  # argparse names the argument in its message
-    return parse
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not 1 <= v < 2**63:
+        raise argparse.ArgumentTypeError(f"no such id: {text!r} (ids are 1 .. 2**63 - 1)")
+    return v
 
 
-def positive_float(option: str) -> Callable[[str], float]:
-    """argparse type: a finite float > 0, the error naming ``option``."""
-    def parse(text: str) -> float:
-        v = _float(option, text)
-        if v <= 0:
-            raise argparse.ArgumentTypeError(f"{option}: must be > 0, got {text!r}")
-        return v
-    return parse
+def positive_float(text: str) -> float:
+    """argparse type: a finite float > 0."""
+    v = _float(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return v
 
 
-def nonnegative_float(option: str) -> Callable[[str], float]:
-    def parse(text: str) -> float:
-        v = _float(option, text)
-        if v < 0:
-            raise argparse.ArgumentTypeError(f"{option}: must be >= 0, got {text!r}")
-        return v
-    return parse
+def nonnegative_float(text: str) -> float:
+    """argparse type: a finite float >= 0."""
+    v = _float(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return v
 
 
-def float_list(option: str, minimum: float = 0.0, strict: bool = False
-               ) -> Callable[[str], list[float]]:
+def float_list(minimum: float = 0.0, strict: bool = False) -> Callable[[str], list[float]]:
     """argparse type: comma-separated floats, e.g. ``0.6,0.8,1``."""
     def parse(text: str) -> list[float]:
         items = [s for s in text.replace(";", ",").split(",") if s.strip()]
         if not items:
-            raise argparse.ArgumentTypeError(f"{option}: empty list {text!r}")
+            raise argparse.ArgumentTypeError(f"empty list {text!r}")
         out = []
         for s in items:
-            v = _float(option, s)
+            v = _float(s)
             if v < minimum or (strict and v == minimum):
                 rel = ">" if strict else ">="
-                raise argparse.ArgumentTypeError(f"{option}: values must be {rel} {minimum:g}, "
-                                                 f"got {s.strip()!r}")
+                raise argparse.ArgumentTypeError(f"values must be {rel} {minimum:g}, got "
+                                                 f"{s.strip()!r}")
             out.append(v)
         return out
     return parse
 
 
-def _float(option: str, text: str) -> float:
+def _float(text: str) -> float:
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{option}: not a number: {text!r}") from None
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"{option}: must be finite, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
     return v
 
 
@@ -220,8 +212,8 @@ def plant_for(args: argparse.Namespace):
                 plants = [p for p in store.plants.list() if p["trials"]]
             if len(plants) > 1:
                 names = ", ".join(f"{p['name']} ({p['hash']})" for p in plants)
-                raise BadInput(f"--plant: the database holds trials of several plants "
-                               f"({names}); name the one with --plant")
+                raise BadInput(f"the database holds trials of several plants ({names}); name "
+                               "the one with --plant", param="plant")
             if plants and plants[0]["ref"]:
                 return load_plant(plants[0]["ref"])
     return load_plant(None)
@@ -234,19 +226,17 @@ def shown(text) -> str:
     return escape(clean(text))
 
 
-def whole_number(option: str, minimum: int = 1, maximum: int = 2**63 - 1
-                 ) -> Callable[[str], int]:
+def whole_number(minimum: int = 1, maximum: int = 2**63 - 1) -> Callable[[str], int]:
     """argparse type: a whole number within ``minimum .. maximum`` (SQLite integers)."""
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{option}: not a whole number: {text!r}") from None
+            raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
         if not minimum <= v <= maximum:
-            raise argparse.ArgumentTypeError(f"{option}: must be from {minimum} to {maximum}, "
-                                             f"got {text!r}")
+            raise argparse.ArgumentTypeError(f"must be from {minimum} to {maximum}, got "
+                                             f"{text!r}")
         return v
-    parse.__name__ = option
     return parse
 
 
@@ -256,39 +246,35 @@ def require(condition: bool, message: str) -> None:
         raise BadInput(message)
 
 
-def id_list(option: str) -> Callable[[str], list[int]]:
+def id_list(text: str) -> list[int]:
     """argparse type: record ids and ranges, e.g. ``3,7-12`` (ranges inclusive)."""
-    def parse(text: str) -> list[int]:
-        out: list[int] = []
-        for item in (s.strip() for s in text.split(",")):
-            if not item:
-                continue
-            lo, sep, hi = item.partition("-")
-            try:
-                a, b = int(lo), int(hi) if sep else int(lo)
-            except ValueError:
-                raise argparse.ArgumentTypeError(f"{option}: not an id or a range: "
-                                                 f"{item!r}") from None
-            if a < 1 or b < a or b > 2**63 - 1:
-                raise argparse.ArgumentTypeError(f"{option}: bad id or range {item!r} (ids "
-                                                 "start at 1, ranges go up)")
-            if b - a > 10_000_000:
-                raise argparse.ArgumentTypeError(f"{option}: range {item!r} is too long")
-            out.extend(range(a, b + 1))
-        if not out:
-            raise argparse.ArgumentTypeError(f"{option}: empty list {text!r}")
-        return sorted(set(out))
-    parse.__name__ = option
-    return parse
+    out: list[int] = []
+    for item in (s.strip() for s in text.split(",")):
+        if not item:
+            continue
+        lo, sep, hi = item.partition("-")
+        try:
+            a, b = int(lo), int(hi) if sep else int(lo)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an id or a range: {item!r}") from None
+        if a < 1 or b < a or b > 2**63 - 1:
+            raise argparse.ArgumentTypeError(f"bad id or range {item!r} (ids start at 1, "
+                                             "ranges go up)")
+        if b - a > 10_000_000:
+            raise argparse.ArgumentTypeError(f"range {item!r} is too long")
+        out.extend(range(a, b + 1))
+    if not out:
+        raise argparse.ArgumentTypeError(f"empty list {text!r}")
+    return sorted(set(out))
 
 
 def check_periods(command: str, plant, channel: str, stds, periods_s, criteria, dt_s: float,
                   strict: bool, key: str) -> list[dict]:
     """The periods of a grid against the channel's dynamics (:func:`lim.core.study.design.
     period_warnings`): one line on stderr per period below the delay or above a std's
-    admissible bound, or, with ``strict``, a :class:`BadInput` naming ``key`` (the option or
-    config key the periods came from) before anything is stored. Used by ``lim-core sweep``
-    and ``lim-core batch``. Returns the warnings as JSON rows."""
+    admissible bound, or, with ``strict``, a :class:`BadInput` of ``param`` ``key`` (the
+    parameter or config key the periods came from) before anything is stored. Used by
+    ``lim-core sweep`` and ``lim-core batch``. Returns the warnings as JSON rows."""
     # lazy: the design module loads the screening's numba kernels (0.4 s)
     from lim.core.study.design import period_warnings
 
@@ -296,13 +282,14 @@ def check_periods(command: str, plant, channel: str, stds, periods_s, criteria, 
         found = period_warnings(plant, channel, stds, periods_s, criteria, dt_s)
     except LimError as exc:  # the analysis cannot run: the periods stay unchecked
         if strict:
-            raise BadInput(f"--strict: the periods of channel {channel} cannot be "
-                           f"checked: {exc}") from None
+            raise BadInput(f"the periods of channel {channel} cannot be checked: {exc}",
+                           param="strict") from None
         print(f"lim-core {command}: warning: channel {channel}: periods not checked "
               f"against the dynamics: {exc}", file=sys.stderr)
         return [{"channel": channel, "kind": "unchecked", "message": str(exc)}]
     if found and strict:
-        raise BadInput(f"{key}: {found[0].message} (refused by --strict)")
+        raise BadInput(f"{found[0].message} (refused by --strict)", param=key,
+                       value=list(periods_s))
     for w in found:
         print(f"lim-core {command}: warning: {w.message}", file=sys.stderr)
     return [w.to_dict() for w in found]

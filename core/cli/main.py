@@ -9,12 +9,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
-import re
 import sys
 
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.usertext import clean
 from lim.core.base.version import version_line
+from lim.core.cli import flags
 from lim.core.cli.common import Output, apply_plant_settings, common_parents
 
 # Subcommand modules, in the order of the help text. Each defines add_parser() and run().
@@ -43,11 +43,20 @@ COMMANDS = (
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that reports a usage error as one line and exit code 2."""
+    """argparse that reports a usage error as one line and exit code 2, naming the option
+    from the error's attributes (the argument types give the message alone)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, exit_on_error=False, **kwargs)
+
+    def parse_known_args(self, args=None, namespace=None):
+        try:
+            return super().parse_known_args(args, namespace)
+        except argparse.ArgumentError as exc:
+            name = exc.argument_name
+            self.error(f"{name}: {exc.message}" if name else exc.message)
 
     def error(self, message: str):  # noqa: D401 - argparse API
-        # our argument types name their option; argparse prefixes it again
-        message = re.sub(r"^argument (\S+): \1: ", r"\1: ", message)
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
@@ -77,37 +86,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-PARAM_FLAGS = {
-    "channel": "--channel", "std": "--std", "stds": "--std", "period_s": "--period",
-    "periods_s": "--period", "seed": "--seed", "seeds": "--seeds", "first_seed": "--first-seed",
-    "duration_s": "--duration", "dt_s": "--dt", "signal": "--signal", "order": "--order",
-    "horizon": "--horizon", "method": "--method", "order_rule": "--order-rule", "ts_s": "--ts",
-    "holdout_every": "--holdout-every", "not_excited": "--not-excited", "workers": "--workers",
-    "batch_size": "--batch-size", "scheduler": "--scheduler", "reduce_tol": "--reduce",
-    "format": "--format", "heading_tolerance_deg": "--heading-tolerance", "step": "--step",
-    "plant": "--plant", "config": "--config", "output": "-o", "input_map": "--input-map",
-    "horizons": "--horizons", "horizons_s": "--horizons", "x0": "--x0",
-    "band": "--band", "operating_point": "--operating-point", "parameters": "--set",
-    "subspace_method": "--subspace-method", "drift": "--drift", "highpass_s": "--highpass",
-    "mpc_duration_s": "--mpc-duration", "examples_per_channel": "--examples",
-    "envelope_fraction": "--envelope", "campaign_id": "--campaign", "u0_mps": "--u0",
-    "speed_tolerance": "--speed-tolerance", "u0_window_s": "--u0-window",
-    "run_in_s": "--run-in", "position_noise_m": "--position-noise",
-}
-"""Library errors name the parameter (``period_s: ...``); the CLI shows its flag."""
-
-
-_PARAM = re.compile(r"(^|: )(\w+)(?=:)")
-
-
-def flag_message(text: str) -> str:
-    """A library error as the CLI user reads it: a parameter name that starts the message
-    or one of its ``context: ...`` parts shows as its flag (``period_s: ...`` ->
-    ``--period: ...``)."""
-    return _PARAM.sub(lambda m: m.group(1) + PARAM_FLAGS.get(m.group(2), m.group(2))
-                      if m.group(2) in PARAM_FLAGS else m.group(0), text)
-
-
 class Terminated(KeyboardInterrupt):
     """SIGTERM, handled as Ctrl-C is: the work in flight is stopped and cleaned up."""
 
@@ -124,12 +102,10 @@ def main(argv: list[str] | None = None) -> int:
     previous = _install_sigterm()
     try:
         args.handler(args, out)
-    except BadInput as exc:
-        print(f"lim-core {args.command}: error: {flag_message(clean(exc))}", file=sys.stderr)
-        return 2
-    except LimError as exc:
-        print(f"lim-core {args.command}: error: {flag_message(clean(exc))}", file=sys.stderr)
-        return 1
+    except LimError as exc:  # BadInput: exit 2
+        print(f"lim-core {args.command}: error: {clean(flags.message(args.command, exc))}",
+              file=sys.stderr)
+        return 2 if isinstance(exc, BadInput) else 1
     except Terminated:
         print(f"lim-core {args.command}: terminated", file=sys.stderr)
         return 143

@@ -349,7 +349,7 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
                        param="scenario.transient_s", value=transient, source=at)
     noise = tuple(values[f"noise.{k}"] for k in info.output_names)
     if any(x < 0 for x in noise):
-        raise BadInput(f"[noise] std values must be >= 0, got {list(noise)}", param="noise",
+        raise BadInput(f"std values must be >= 0, got {list(noise)}", param="noise",
                        value=list(noise), source=at)
     tolerances = {u: values[f"scenario.settle_tolerance_{u}"]
                   for u in dict.fromkeys(info.output_units)}

@@ -351,7 +351,7 @@ def _stream(name: str, path, numeric: list[str]) -> tuple[list[str], list[_Block
 def _required(name: str, header: list[str], required: list[str]) -> dict[str, int]:
     for c in required:
         if c not in header:
-            raise _bad(f"missing column {c!r} (header: {', '.join(header)})", name, 1)
+            raise _bad(f"missing column (header: {', '.join(header)})", name, 1, param=c)
     return {c: header.index(c) for c in required}
 
 

@@ -31,6 +31,7 @@ from lim.core.base.usertext import clean
 from lim.tui.screens.base import LimModal
 from lim.tui.screens.modals import ConfirmScreen
 from lim.tui.widgets.dialog import Dialog
+from lim.tui.wording import field_message
 
 
 def backup_path(db_path: str | Path, now: datetime | None = None) -> Path:
@@ -137,10 +138,10 @@ class RescreenScreen(LimModal[object]):
             if not path:
                 raise LimError("give the path of a criteria file")
             job = prepare_rescreen(self.lim.store, str(Path(path).expanduser()), where,
-                                   f"{path} on {description}", label="selection")
+                                   f"{path} on {description}")
         except LimError as exc:
             self.query_one("#rescreen-error", Static).update(
-                f"[b red]{escape(clean(exc))}[/]")
+                f"[b red]{escape(field_message(exc))}[/]")
             return
         self.dismiss(job)
 

@@ -195,7 +195,7 @@ class IdentifyScreen(LimScreen):
         try:
             ident = identify_channel(self.lim.store, self.lim.plant_info, channel, order)
         except Exception as exc:  # reported on screen, never a traceback
-            self.post_message(self.Identified(channel, error=field_message(clean(exc))))
+            self.post_message(self.Identified(channel, error=field_message(exc)))
             return
         self.post_message(self.Identified(channel, ident.model, ident.model_id))
 
@@ -289,7 +289,7 @@ class IdentifyScreen(LimScreen):
             # the models shown on this screen, not whatever another process stored last
             model_id, model, fits = merge_with_fits(self.lim.store, model_ids)
         except Exception as exc:  # reported on screen, never a traceback
-            self.post_message(self.Merged(error=field_message(clean(exc))))
+            self.post_message(self.Merged(error=field_message(exc)))
             return
         self.post_message(self.Merged(model, model_id, fits))
 
@@ -319,7 +319,7 @@ class IdentifyScreen(LimScreen):
             check_output(Path(path).expanduser(), overwrite=True,
                          protected=[self.lim.store.path])
         except BadInput as exc:
-            self._status(f"[red]not exported: {escape(field_message(clean(exc)))}[/]")
+            self._status(f"[red]not exported: {escape(field_message(exc))}[/]")
             return
 
         model_id = self.mimo_id
@@ -341,7 +341,7 @@ class IdentifyScreen(LimScreen):
             written = write_model(self.lim.store, model_id, path, overwrite,
                                   self.lim.reviewer)
         except Exception as exc:  # reported on screen, never a traceback
-            self.post_message(self.Exported(error=field_message(clean(exc))))
+            self.post_message(self.Exported(error=field_message(exc)))
             return
         self.post_message(self.Exported(str(written)))
 

@@ -46,7 +46,7 @@ def refuse_path(text: str, db_path: Path) -> str | None:
     try:
         check_output(text, overwrite=True, protected=[db_path])
     except BadInput as exc:
-        return clean(str(exc).removeprefix("output: "))
+        return clean(exc.message)
     return None
 
 

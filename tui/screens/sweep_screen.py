@@ -32,7 +32,6 @@ from textual.widgets import (
 )
 
 from lim.core.base.errors import LimError
-from lim.core.base.usertext import clean
 from lim.core.study.sweep import SweepGrid, acceptance_map
 from lim.tui.screens.base import LimScreen
 from lim.tui.services import period_warnings
@@ -240,7 +239,7 @@ class SweepScreen(LimScreen):
         try:
             grid = self.grid()
         except (ValueError, LimError) as exc:
-            self.notify(escape(field_message(clean(exc))), severity="error", timeout=5)
+            self.notify(escape(field_message(exc)), severity="error", timeout=5)
             return
         self._stop.clear()
         self.query_one(ProgressBar).update(total=len(grid.specs()), progress=0)
