@@ -219,7 +219,7 @@ def test_model_commands_reject_impossible_values(batch_db, capsys, argv, needle)
 @pytest.mark.parametrize("setup, argv, needle", [
     ("", ["-o", "/nonexistent-folder/m.json"], "output.model"),
     ("[identification]\nts_s = 0.35\n", [], "identification.ts_s"),
-    ("[channel.n]\nperiods_s = [0.05]\n", [], "--period"),
+    ("[channel.n]\nperiods_s = [0.05]\n", [], "channel.n.periods_s"),  # the key, not a flag
     (b"\xff\xfe", [], "not UTF-8"),
 ])
 def test_batch_settings_fail_before_the_database_is_touched(tmp_path, capsys, setup, argv,

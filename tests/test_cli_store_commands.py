@@ -102,7 +102,7 @@ def test_trials_decide_and_undo(tmp_path, capsys):
     (["sweep", "--channel", "n", "--std", "1", "--period", "0.01", "--seeds", "1"], "--period"),
     (["sweep", "--channel", "n", "--std", "1", "--period", "2", "--seeds", "0"], "--seeds"),
     (["decide", "99", "approve"], "99"),
-    (["decide", "1", "maybe"], "verdict"),
+    (["decide", "1", "maybe"], "VERDICT"),
     (["trials", "--db", "/nonexistent/dir/x.db"], "x.db"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, needle):

@@ -74,7 +74,7 @@ def test_hold_not_reached_is_none_and_bad_input_is_named():
     assert r.period_bounds[0].max_period_s is None
     with pytest.raises(BadInput, match="channel: plant .* has no channel .both."):
         analyse_dynamics(FirstOrderShip(), "both")
-    with pytest.raises(BadInput, match="std: values must be finite"):
+    with pytest.raises(BadInput, match="stds: values must be finite"):
         analyse_dynamics(FirstOrderShip(), "n", stds=[-1.0])
 
 

@@ -7,7 +7,7 @@ import pytest
 import scipy.io
 from synthetic import ShipLikeSystem
 
-from lim.core.base.errors import BadInput, LimError
+from lim.core.base.errors import BadInput, LimError, Source
 from lim.core.base.version import __version__
 from lim.core.ident import export
 from lim.core.ident.model import LimModel, discrete_form
@@ -92,8 +92,9 @@ def test_failed_export_leaves_no_file_and_keeps_the_old_one(tmp_path):
 def test_an_existing_file_is_replaced_only_when_asked(tmp_path):
     target = tmp_path / "analyst.json"
     target.write_text("the analyst's own export")
-    with pytest.raises(BadInput, match="exists; use --force"):
+    with pytest.raises(BadInput, match="exists") as exc:
         export.export(model(), target)
+    assert (exc.value.param, exc.value.hint.param) == ("path", "overwrite")  # -o, --force
     assert target.read_text() == "the analyst's own export"
     export.export(model(), target, overwrite=True)
     assert export.load_json(target).order == model().order
@@ -132,8 +133,9 @@ def test_bad_requests(tmp_path):
     with pytest.raises(BadInput, match="newer"):
         export.load_json(tmp_path / "y.json")
     (tmp_path / "z.json").write_text("{\n  broken")
-    with pytest.raises(BadInput, match="line 2"):
+    with pytest.raises(BadInput, match="not valid JSON") as exc:
         export.load_json(tmp_path / "z.json")
+    assert exc.value.source == Source(str(tmp_path / "z.json"), 2, 3)
 
 
 def test_an_unstable_model_is_stored_but_only_exported_when_asked_and_then_marked(tmp_path,

@@ -40,7 +40,8 @@ def test_a_point_the_plant_refuses_stops_the_family_before_anything_is_stored(tm
     db = tmp_path / "f.db"
     assert main(["batch", "--config", str(cfg), "--db", str(db)]) == 2
     err = capsys.readouterr().err
-    assert "operating_points {'n': 9.0}" in err and "excludes the operating point 9" in err
+    assert "campaign.operating_points: {'n': 9.0}" in err
+    assert "excludes the operating point 9" in err
     assert len(err.strip().splitlines()) == 1 and not db.exists()
     cfg.write_text(FAMILY.replace("{ n = 6.5 }", "{ q = 1 }"))
     assert main(["batch", "--config", str(cfg), "--db", str(db)]) == 2

@@ -79,7 +79,7 @@ def error_of(path, plant, **kw):
 def test_missing_column_nan_and_time_going_backwards_name_file_line_column(tmp_path, plant,
                                                                           trials):
     f = write(tmp_path / "m.csv", {"a": trials["turns"]}, header="trial,t,n,delta,x,y,heading")
-    assert error_of(f, plant).startswith(f"{f}:1: missing column 'psi'")
+    assert error_of(f, plant).startswith(f"{f}:1: psi: missing column")
     f = write(tmp_path / "m.csv", {"a": trials["turns"]})
     text = f.read_text().splitlines()
     text[10] = text[10].replace(text[10].split(",")[5], "nan")

@@ -97,7 +97,9 @@ def test_a_speed_that_does_not_match_u0_is_bad_input_and_nothing_is_stored(
     code = main(["import", str(f), "--db", str(db), "--u0", "1.4"])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1
-    assert "moves at 1.1 m/s" in err and "not 1.4 m/s (--u0)" in err and "m.csv:2:5" in err
+    assert "moves at 1.1 m/s" in err and "not 1.4 m/s (the reference speed given)" in err
+    assert "m.csv:2:5: x, y:" in err and err.rstrip().endswith("use --u0 to give the reference "
+                                                               "speed")
     assert not db.exists()
     code = main(["import", str(f), "--db", str(db), "--u0", "1.4", "--speed-tolerance", "0.3",
                  "--run-in", "60", "--json"])

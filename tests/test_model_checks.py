@@ -53,8 +53,9 @@ def test_horizons_must_fit_the_trials():
     assert check_horizons([10, 30], 1.0, 300.0) == (10.0, 30.0)
     for bad, msg in (([0], "positive multiple"), ([2.5], "positive multiple"),
                      ([250], "exceeds the shortest trial"), ([], "at least one")):
-        with pytest.raises(BadInput, match=f"horizons: .*{msg}|horizons: {msg}"):
+        with pytest.raises(BadInput, match=msg) as exc:
             check_horizons(bad, 1.0, 300.0)
+        assert exc.value.param == "horizons_s"
 
 
 def test_held_steps_against_the_plant_are_reported_per_channel_and_output():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lim.core.base.environment import WindModel
-from lim.core.base.errors import BadInput
+from lim.core.base.errors import BadInput, Source
 from lim.core.control.closed_loop import (
     builtin_scenarios,
     load_scenario,
@@ -218,18 +218,20 @@ def test_builtin_scenarios_load():
 def test_scenario_errors_name_the_file_and_key(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text('[scenario]\nname = "x"\nduration_s = 100.0\n')
-    with pytest.raises(BadInput, match=r"bad.toml: key 'scenario.transient_s' is missing"):
-        load_scenario(path, SHIP)
-    path.write_text('[scenario]\nname = "x"\nduration_s = "long"\ntransient_s = 1.0\n')
-    with pytest.raises(BadInput, match=r"key 'scenario.duration_s' must be a number"):
-        load_scenario(path, SHIP)
-    path.write_text('[scenario]\nname = "x"\nduration_s = 10.0\ntransient_s = 1.0\n'
-                    '[wind]\nmean_speed = 1.0\n')
-    with pytest.raises(BadInput, match=r"unknown key 'wind.mean_speed'"):
-        load_scenario(path, SHIP)
-    with pytest.raises(BadInput, match="reference.dx"):
+    for text, key, message in (
+            ('duration_s = 100.0\n', "scenario.transient_s", "missing"),
+            ('duration_s = "long"\ntransient_s = 1.0\n', "scenario.duration_s",
+             "must be a number"),
+            ('duration_s = 10.0\ntransient_s = 1.0\n[wind]\nmean_speed = 1.0\n',
+             "wind.mean_speed", "unknown key")):
+        path.write_text(f'[scenario]\nname = "x"\n{text}')
+        with pytest.raises(BadInput, match=message) as exc:
+            load_scenario(path, SHIP)
+        assert (exc.value.source, exc.value.param) == (Source(str(path)), key)
+    with pytest.raises(BadInput, match="strictly increasing") as exc:
         scenario_from_dict({"scenario": {"name": "x", "duration_s": 10.0, "transient_s": 1.0},
                             "reference": {"dx": [[5.0, 1.0], [2.0, 0.0]]}}, SHIP)
+    assert exc.value.param == "reference.dx"
 
 
 # ----------------------------------------------------------------- the nonlinear plant
@@ -396,7 +398,7 @@ def test_a_scenario_is_validated_against_the_plants_outputs():
                                            else 0.1}}
         with pytest.raises(BadInput) as err:
             scenario_from_dict(bad, robot, "follow.toml")
-        assert str(err.value) == (f"follow.toml: unknown key '{section}.{key}': plant "
+        assert str(err.value) == (f"follow.toml: {section}.{key}: unknown key: plant "
                                   f"'diff_drive_robot' has no output {key!r} (outputs: ds, "
                                   "de, dth)")
     with pytest.raises(BadInput, match=r"follow.toml: mpc.output_bounds: plant "

@@ -93,10 +93,12 @@ def test_screen_again_is_the_sweeps_screening(db):
 
 def test_a_criteria_file_of_another_plant_is_refused(tmp_path):
     ship = load_plant(None).info()
-    for text, needle in (("[v_cmd]\ncirculation_deg = 5\n", "'v_cmd'"),
-                         ("[n.dz]\nmax_abs = 1\n", "dz")):
-        with pytest.raises(BadInput, match=needle):
+    for text, key in (("[v_cmd]\ncirculation_deg = 5\n", "v_cmd"),
+                      ("[n.dz]\nmax_abs = 1\n", "n.dz")):
+        with pytest.raises(BadInput, match="unknown key") as exc:
             rescreen_criteria(write(tmp_path, "other.toml", text), ship)
+        assert (exc.value.source.file, exc.value.param) == (
+            str(tmp_path / "other.toml"), key)
 
 
 def test_rescreen_stores_a_new_version_and_never_touches_decisions(db, tmp_path, capsys):

@@ -80,21 +80,21 @@ def test_user_toml_merges_onto_defaults(tmp_path):
 
 
 @pytest.mark.parametrize("text, key", [
-    ("[n]\ndx = { maxabs = 1 }\n", "n.dx.'maxabs'"),
+    ("[n]\ndx = { maxabs = 1 }\n", "n.dx.maxabs"),
     ("[n.dx]\nmax_abs = -1\n", "n.dx.max_abs"),
     ("[n.dx]\nmax_abs = nan\n", "n.dx.max_abs"),
-    ("[oscillation]\nmax_sign_balance = 2\n", "max_sign_balance"),
+    ("[oscillation]\nmax_sign_balance = 2\n", "oscillation.max_sign_balance"),
     ("[n.dx]\noscillates = 1\n", "n.dx.oscillates"),
-    ("[bogus]\n", "'bogus'"),
+    ("[bogus]\n", "bogus"),
     ("[n.dx]\nmin_abs = 8\n", "n.dx"),
-    ("not toml = = \n", "not valid TOML"),
+    ("not toml = = \n", None),  # not valid TOML: the file as a whole
 ])
 def test_bad_criteria_files_name_file_and_key(tmp_path, text, key):
     f = tmp_path / "bad.toml"
     f.write_text(text)
     with pytest.raises(BadInput) as exc:
         load_criteria(f)
-    assert str(f) in str(exc.value) and key in str(exc.value)
+    assert (exc.value.source.file, exc.value.param) == (str(f), key)
 
 
 def test_failed_trials_get_a_failure_verdict():

@@ -52,8 +52,8 @@ def test_a_comma_that_does_not_start_a_key_belongs_to_the_value():
 def test_a_bad_filter_is_one_line_naming_the_key_or_value(text, needle):
     with pytest.raises(BadInput) as exc:
         TrialFilter.parse(text)
-    message = str(exc.value)
-    assert message.startswith("--filter: ") and needle in message and "\n" not in message
+    assert (exc.value.param, exc.value.value) == ("filter", text)  # lim-core: --filter
+    assert needle in exc.value.message and "\n" not in str(exc.value)
 
 
 def test_id_ranges_of_the_cli():
@@ -118,10 +118,12 @@ def test_a_bad_selection_stores_nothing(store):
              "matches 'channel=n,passed=yes,decision=reject'")):
         with pytest.raises(error, match=needle):
             store.decisions.decide_group(selection, "approve", "ann")
-    with pytest.raises(BadInput, match="decision"):
+    with pytest.raises(BadInput) as exc:
         store.decisions.decide_group([1], "maybe", "ann")
-    with pytest.raises(BadInput, match="reviewer"):
+    assert (exc.value.param, exc.value.value) == ("verdict", "maybe")
+    with pytest.raises(BadInput) as exc:
         store.decisions.decide_group([1], "approve", " ")
+    assert exc.value.param == "reviewer"
     assert store.decisions.groups() == [] and store.trials.count(decision="pending") == 12
     rows = store.db.execute("SELECT count(*) FROM decisions").fetchone()[0]
     assert rows == 0

@@ -148,7 +148,8 @@ async def _test_c(db, tmp_path):
         await pilot.press("enter")
         await pilot.pause()
         assert isinstance(app.screen, RescreenScreen)  # refused, said in the dialog
-        assert "'v_cmd'" in str(app.screen.query_one("#rescreen-error").render())
+        shown = str(app.screen.query_one("#rescreen-error").render())
+        assert "robot.toml: v_cmd: unknown key" in shown  # the file and the key at fault
         assert rows(db, "SELECT count(*) FROM screenings") == [(0,)] and backups(db) == []
         app.screen.query_one(Input).value = str(strict)
         await pilot.press("enter")

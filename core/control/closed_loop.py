@@ -313,7 +313,7 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
             where = f"{section}.{key}"
             if key not in table:
                 if default is _REQUIRED:
-                    raise BadInput("is missing", param=where, source=at)
+                    raise BadInput("missing", param=where, source=at)
                 values[where] = default
                 continue
             value = table[key]
