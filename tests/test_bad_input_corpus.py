@@ -132,8 +132,8 @@ PLANT_REFS = [f"corpus_{name}:make" for name in PLANTS] + [
 
 # ------------------------------------------------------------------ criteria files
 
-CRITERIA = [  # a criteria file and the key of it at fault (None: the file as a whole)
-    ("[n\n", None), ("[z]\n", "z"), ("[n]\nfoo = 1\n", "n.foo"),
+CRITERIA = [  # a criteria file and the key (or :LINE:COLUMN) at fault (None: the whole file)
+    ("[n\n", ":1:3"), ("[z]\n", "z"), ("[n]\nfoo = 1\n", "n.foo"),
     ("[n.dx]\nmin_abs = -1\n", "n.dx.min_abs"), ("[n.dx]\nmin_abs = 'a'\n", "n.dx.min_abs"),
     ("[n.dx]\nmax_abs = nan\n", "n.dx.max_abs"), ("[n.dx]\nmin_abs = 8\nmax_abs = 7\n",
                                                    "n.dx"),
@@ -151,8 +151,11 @@ CRITERIA = [  # a criteria file and the key of it at fault (None: the file as a 
 
 
 def in_file(path: str, key: str | None) -> str:
-    """What an error at ``key`` of the file ``path`` names (the file alone for None)."""
-    return path if key is None else f"{path}: {key}"
+    """What an error at ``key`` (or at the position ``:LINE:COLUMN``) of the file ``path``
+    names (the file alone for None)."""
+    if key is None or key.startswith(":"):
+        return path + (key or "")
+    return f"{path}: {key}"
 
 
 def criteria_cases(prefix, suffix, limit=None):
@@ -337,7 +340,7 @@ CONFIGS = [  # a config and what its error names: a key in the file, a key check
     ("[output]\nmodel = '/nonexistent/m.json'\n", "output.model"),
     ("[output]\nmodel = '../outside.json'\n", "output.model"),  # leaves the folder
     ("[unknown]\n", "@: unknown"), ("campaign = 5\n", "@: campaign"),
-    ("[campaign\n", "@"),
+    ("[campaign\n", "@:1:10"),  # a syntax error: its position
 ]
 """``@``: the config file itself (``{dir}/cfgK/c.toml``)."""
 for k, (text, names) in enumerate(CONFIGS):
@@ -533,7 +536,7 @@ def _mpc_cases():
             ('[scenario]\nname = "x"\nduration_s = 100.0\n', "@: scenario.transient_s"),
             ('[scenario]\nname = "x"\nduration_s = "long"\ntransient_s = 1.0\n',
              "@: scenario.duration_s"),
-            ("[scenario\n", "@"),
+            ("[scenario\n", "@:1:10"),
             (base + "[reference]\ndz = [[0.0, 1.0]]\n", "@: reference.dz"),
             (base + "[reference]\ndx = 5\n", "@: reference.dx"),
             (base + "[noise]\ndz = 0.1\n", "@: noise.dz"),

@@ -5,10 +5,11 @@ screens by their field)."""
 from __future__ import annotations
 
 import pickle
+import tomllib
 
 import pytest
 
-from lim.core.base.errors import BadInput, Hint, LimError, Source
+from lim.core.base.errors import BadInput, Hint, LimError, Source, not_toml
 from lim.core.cli import flags
 from lim.tui.wording import field_message
 
@@ -45,6 +46,30 @@ def test_an_error_keeps_its_attributes_across_processes():
     back = pickle.loads(pickle.dumps(exc))
     assert (str(back), back.param, back.value, back.source, back.hint) == (
         str(exc), "seeds", 0, Source("c.toml", 2), Hint("seeds", "to run one", 1))
+
+
+
+def toml_error(text: str) -> tomllib.TOMLDecodeError:
+    try:
+        tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        return exc
+    raise AssertionError(f"{text!r} parsed")
+
+
+def test_a_toml_syntax_error_is_at_its_line_and_column():
+    exc = not_toml(toml_error("[n.dx]\nmax_abs = = 1\n"), "c.toml")
+    assert (exc.source, exc.param) == (Source("c.toml", 2, 11), None)
+    assert str(exc) == "c.toml:2:11: not valid TOML: Invalid value"
+    # at the end of the document there is no position: the file alone
+    assert not_toml(toml_error('x = "'), "c.toml").source == Source("c.toml")
+
+
+def test_a_toml_error_that_carries_its_position_is_read_from_it():
+    """Python 3.14's tomllib gives msg, lineno and colno as attributes."""
+    exc = toml_error("[n\n")
+    exc.msg, exc.lineno, exc.colno = "Expected ']'", 1, 3
+    assert str(not_toml(exc, "c.toml")) == "c.toml:1:3: not valid TOML: Expected ']'"
 
 
 @pytest.mark.parametrize("exc, line", [

@@ -9,6 +9,8 @@ Any other ``LimError`` is a failure of the work (exit 1).
 
 from __future__ import annotations
 
+import re
+import tomllib
 from dataclasses import dataclass
 
 
@@ -102,3 +104,17 @@ class BadInput(ValueError, LimError):
         config key a wrapped setting came from: ``exc.replace(param="campaign.seeds")``."""
         attrs = {k: getattr(self, k) for k in ("message", "param", "value", "source", "hint")}
         return type(self)(**{**attrs, **changes})
+
+
+# tomllib before Python 3.14 gives a syntax error's position only at the end of its text
+_TOML_AT = re.compile(r"(.*) \(at line (\d+), column (\d+)\)", re.S)
+
+
+def not_toml(exc: tomllib.TOMLDecodeError, file: str) -> BadInput:
+    """A TOML syntax error of ``file`` as bad input at its line and column (when the
+    error has one: not at the end of the document)."""
+    msg, line, column = (getattr(exc, k, None) for k in ("msg", "lineno", "colno"))
+    if msg is None:
+        at = _TOML_AT.fullmatch(str(exc))
+        msg, line, column = (at[1], int(at[2]), int(at[3])) if at else (str(exc), None, None)
+    return BadInput(f"not valid TOML: {msg}", source=Source(file, line, column))

@@ -80,7 +80,7 @@ from typing import Any
 import numpy as np
 
 from lim.core.base.environment import WindModel, measurement_noise
-from lim.core.base.errors import BadInput, Source
+from lim.core.base.errors import BadInput, Source, not_toml
 from lim.core.control.mpc import Mpc, MpcModel, MpcSettings
 from lim.core.plant import Plant
 from lim.core.plant.info import PlantInfo
@@ -417,7 +417,7 @@ def load_scenario(path, plant: Plant | PlantInfo, overrides: Mapping | None = No
         raise BadInput(f"no such scenario file (plant {plant.name!r} declares the scenarios: "
                        f"{known})", source=Source(label)) from None
     except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"not valid TOML ({exc})", source=Source(label)) from None
+        raise not_toml(exc, label) from None
     except UnicodeDecodeError as exc:
         raise BadInput(f"not UTF-8 text ({exc.reason})", source=Source(label)) from None
     source = path.name if label in declared else str(path)

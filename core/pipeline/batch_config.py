@@ -57,7 +57,7 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from lim.core.base.errors import BadInput, Source
+from lim.core.base.errors import BadInput, Source, not_toml
 from lim.core.ident.input_map import PRESETS
 from lim.core.plant import load_plant
 from lim.core.plant.info import PlantInfo
@@ -186,7 +186,7 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
     except OSError as exc:
         raise BadInput(f"cannot read it: {exc.strerror or exc}", source=Source(name)) from None
     except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"not valid TOML: {exc}", source=Source(name)) from None
+        raise not_toml(exc, name) from None
     channels_known = set(plant.channel_names)
     inputs = set(plant.input_names)
     sections = {"campaign": {"seeds", "first_seed", "signal", "dt_s", "operating_points"},

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lim.core.base.errors import BadInput, Source
+from lim.core.base.errors import BadInput, Source, not_toml
 from lim.core.base.trial import TrialResult
 from lim.core.base.verdict import CriterionResult, Verdict
 from lim.core.plant import load_plant
@@ -171,7 +171,7 @@ def load_criteria(path: str | Path | None = None, plant: PlantInfo | None = None
     try:
         user = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"not valid TOML: {exc}", source=Source(name)) from None
+        raise not_toml(exc, name) from None
     _check_keys(user, name, plant)
     return criteria_from_dict(_merge(defaults, user), plant, name,
                               source=f"{label} + {name}")
