@@ -60,6 +60,7 @@ MARKS: dict[str, dict[str, str]] = {
     },
     "test_docs.py": {},
     "test_dynamics.py": {},
+    "test_errors.py": {},
     "test_export.py": {},
     "test_family.py": {"test_each_point_gets_its_campaign_and_a_model_that_carries_it": "slow"},
     "test_identification.py": {},
