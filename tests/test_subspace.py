@@ -167,5 +167,6 @@ def test_identify_with_refinement_runs_the_prediction_error_step():
 def test_r_factor_of_trials_all_too_short_for_the_horizon_is_bad_input():
     short = [np.zeros((5, 1))] * 3  # a Hankel column needs 2 horizon = 20 samples
     for factorisation in ("gram", "qr"):
-        with pytest.raises(BadInput, match="horizon"):
+        with pytest.raises(BadInput, match="too little data") as exc:
             subspace.data_r_factor(short, short, 10, factorisation)
+        assert (exc.value.param, exc.value.value) == ("horizon", 10)

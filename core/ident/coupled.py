@@ -34,7 +34,8 @@ from lim.core.plant.info import PlantInfo
 
 def _input_map(model: LimModel) -> InputMap:
     if model.input_map is None:
-        raise BadInput("coupled: every channel model needs its input map (this one has none)")
+        raise BadInput("every channel model needs its input map (this one has none)",
+                       param="model")
     return model.input_map
 
 

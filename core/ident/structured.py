@@ -804,7 +804,7 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
         else:
             break  # forward selection: this order did not improve by more than the tolerance
     if chosen is None:
-        raise BadInput("orders: no candidate order to scan")
+        raise BadInput("no candidate order to scan", param="orders", value=tuple(orders))
     t_scan = time.perf_counter() - t0
     final = fit_structured(us, ys, kin, chosen, ts_s, rho, theta0=models[chosen].theta,
                            max_nfev=max_nfev, drift=drift, at_rest=rest,

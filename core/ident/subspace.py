@@ -238,8 +238,8 @@ def data_r_factor(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], horizon: i
             acc = sla.qr(block, mode="r", overwrite_a=True, check_finite=False)[0]
             acc = acc[:block.shape[1]]
     if acc is None:
-        raise BadInput(f"horizon: too little data for horizon {horizon}: no trial has the "
-                       f"{2 * horizon} samples of one Hankel column")
+        raise BadInput(f"too little data for horizon {horizon}: no trial has the {2 * horizon} "
+                       "samples of one Hankel column", param="horizon", value=horizon)
     if factorisation == "qr":
         return acc
     return _cholesky_upper(acc)
