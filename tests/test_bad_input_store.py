@@ -84,7 +84,7 @@ for k, (text, key) in enumerate((  # a criteria file and the key of it at fault
         ("[v_cmd]\ncirculation_deg = 5\n", "v_cmd"),           # the robot's channel
         ("[w_cmd.dx]\nmax_abs = 1\n", "w_cmd"),
         ("[n.dz]\nmax_abs = 1\n", "n.dz"),                      # an output it lacks
-        ("[n\n", None), ("[n.dx]\nmin_abs = 8\nmax_abs = 7\n", "n.dx"),
+        ("[n\n", ":1:3"), ("[n.dx]\nmin_abs = 8\nmax_abs = 7\n", "n.dx"),
         ("[n.dx]\nmax_abs = 'a'\n", "n.dx.max_abs"), (b"\xff\xfe[n]", None))):
     case([*RESCREEN, "--criteria", f"{{dir}}/rs{k}.toml"],
          in_file(f"{{dir}}/rs{k}.toml", key), [(f"rs{k}.toml", text)])
