@@ -420,8 +420,13 @@ async def _built_ahead(db):
     app = LimApp(db, reviewer="anna")
     async with app.run_test(size=(120, 40)) as pilot:
         review = await _open(pilot, app, 1, [1, 2, 3])
-        await pilot.pause(0.5)  # the read-ahead starts once the trial has been in view
-        await app.workers.wait_for_complete()
+        # the read-ahead starts once the trial has been in view, after a timer: on a loaded
+        # machine (load 7 in CI) half a second was not always enough, so wait for it, bounded
+        for _ in range(600):
+            await app.workers.wait_for_complete()
+            if any(key[1][1] == 2 for key in review._prebuilt):
+                break
+            await asyncio.sleep(0.02)
         assert any(key[1][1] == 2 for key in review._prebuilt)  # trial 2's plots, ahead
         await pilot.press("n")
         await pilot.pause()
