@@ -36,6 +36,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_bad_input_design.py": {"*": "slow"},
     "test_bad_input_realship.py": {"*": "slow"},
     "test_bad_input_store.py": {"test_in_a_real_process_too": "process"},
+    "test_bounded_reads.py": {"test_in_a_real_process_a_bad_file_ends_at_once": "process slow"},
     "test_cli_decide_groups.py": {},
     "test_cli_models.py": {
         # the module's campaign runs lim-core batch in the fast tier

@@ -10,7 +10,7 @@ import sys
 import pytest
 
 import lim.core
-from lim.core.base import output_file
+from lim.core.base import input_file, output_file
 
 PUBLIC = [n for n in lim.core.__all__ if n != "__version__"]
 
@@ -50,4 +50,9 @@ def test_each_entry_point_has_examples_that_run(name):
 
 def test_the_output_file_examples_run():
     failed, tried = doctest.testmod(output_file, optionflags=doctest.ELLIPSIS)
+    assert tried > 0 and failed == 0
+
+
+def test_the_bounded_input_examples_run():
+    failed, tried = doctest.testmod(input_file, optionflags=doctest.ELLIPSIS)
     assert tried > 0 and failed == 0

@@ -6,6 +6,7 @@ ones) or TOML files; the tables are keyed by the plant's output and input names.
 
 from __future__ import annotations
 
+from lim.core.base.input_file import MODEL_LIMIT_BYTES, read_bounded_text
 from lim.core.cli.common import db_path
 
 IDEAL = {"ideal": False, "ideal-dn": True}
@@ -34,7 +35,6 @@ def add_parser(sub, parents) -> None:
 
 def _load_models(args, plant) -> list[tuple[str, dict]]:
     import json
-    from pathlib import Path
 
     from lim.core.base.errors import BadInput
     from lim.core.ident.export import model_to_dict
@@ -48,7 +48,7 @@ def _load_models(args, plant) -> list[tuple[str, dict]]:
             out.append((ref, plant.reference_model(plain=IDEAL[ref])))
         elif ref is not None and ref.endswith(".json"):
             try:
-                out.append((ref, json.loads(Path(ref).read_text())))
+                out.append((ref, json.loads(read_bounded_text(ref, MODEL_LIMIT_BYTES))))
             except (FileNotFoundError, IsADirectoryError):
                 raise BadInput(f"model file {ref!r} does not exist", param="models",
                                value=ref) from None

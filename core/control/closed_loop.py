@@ -81,6 +81,7 @@ import numpy as np
 
 from lim.core.base.environment import WindModel, measurement_noise
 from lim.core.base.errors import BadInput, Source, not_toml
+from lim.core.base.input_file import read_bounded_text
 from lim.core.control.mpc import Mpc, MpcModel, MpcSettings
 from lim.core.plant import Plant
 from lim.core.plant.info import PlantInfo
@@ -411,7 +412,10 @@ def load_scenario(path, plant: Plant | PlantInfo, overrides: Mapping | None = No
     elif isinstance(path, str):
         path = Path(path)
     try:
-        d = tomllib.loads(path.read_text(encoding="utf-8"))
+        # a plant's packaged scenario is a resources traversable, read as such
+        text = (read_bounded_text(path) if isinstance(path, Path)
+                else path.read_text(encoding="utf-8"))
+        d = tomllib.loads(text)
     except (FileNotFoundError, IsADirectoryError):
         known = ", ".join(declared) or "none"
         raise BadInput(f"no such scenario file (plant {plant.name!r} declares the scenarios: "

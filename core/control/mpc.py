@@ -69,6 +69,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
 from lim.core.base.errors import BadInput, LimError, Source
+from lim.core.base.input_file import MODEL_LIMIT_BYTES, read_bounded_text
 from lim.core.ident.export import model_from_dict
 from lim.core.ident.input_map import InputMap
 from lim.core.ident.model import LimModel
@@ -284,7 +285,7 @@ class MpcModel:
     def load(cls, path: str | Path) -> MpcModel:
         """Read an exported JSON model (see :meth:`from_dict`)."""
         try:
-            d = json.loads(Path(path).read_text())
+            d = json.loads(read_bounded_text(path, MODEL_LIMIT_BYTES))
         except FileNotFoundError:
             raise BadInput("the model file does not exist", source=Source(str(path))
                            ) from None

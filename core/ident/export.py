@@ -31,6 +31,7 @@ import numpy as np
 import scipy.io
 
 from lim.core.base.errors import BadInput, LimError, Source
+from lim.core.base.input_file import MODEL_LIMIT_BYTES, read_bounded_text
 from lim.core.base.output_file import check_output, write_atomic
 from lim.core.ident.input_map import InputMap
 from lim.core.ident.model import LimModel
@@ -199,7 +200,7 @@ def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None,
 def load_json(path: str | os.PathLike) -> LimModel:
     """Read a model written by :func:`export_json`."""
     try:
-        d = json.loads(Path(path).read_text())
+        d = json.loads(read_bounded_text(path, MODEL_LIMIT_BYTES))
     except FileNotFoundError:
         raise BadInput("the model file does not exist", source=Source(str(path))) from None
     except json.JSONDecodeError as exc:

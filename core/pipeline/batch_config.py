@@ -58,6 +58,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from lim.core.base.errors import BadInput, Source, not_toml
+from lim.core.base.input_file import read_bounded_text
 from lim.core.ident.input_map import PRESETS
 from lim.core.plant import load_plant
 from lim.core.plant.info import PlantInfo
@@ -176,7 +177,7 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
         return config
     name = str(path)
     try:
-        doc = tomllib.loads(Path(path).read_text())
+        doc = tomllib.loads(read_bounded_text(path))
     except FileNotFoundError:
         raise BadInput("no such file", source=Source(name)) from None
     except IsADirectoryError:

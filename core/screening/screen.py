@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from lim.core.base.errors import BadInput, Source, not_toml
+from lim.core.base.input_file import read_bounded_text
 from lim.core.base.trial import TrialResult
 from lim.core.base.verdict import CriterionResult, Verdict
 from lim.core.plant import load_plant
@@ -165,7 +166,7 @@ def load_criteria(path: str | Path | None = None, plant: PlantInfo | None = None
         return criteria_from_dict(defaults, plant, label)
     name = str(path)
     try:
-        text = Path(path).read_text("utf-8")
+        text = read_bounded_text(path)
     except (OSError, UnicodeDecodeError) as exc:
         raise BadInput(f"cannot read criteria file: {exc}", source=Source(name)) from None
     try:

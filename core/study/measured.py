@@ -103,7 +103,9 @@ import numpy as np
 
 from lim.core.base.deviations import deviations as compute_deviations
 from lim.core.base.errors import BadInput, Hint, Source
+from lim.core.base.input_file import bounded_lines
 from lim.core.base.names import COMBINED
+from lim.core.base.resources import MEMORY_SHARE, available_memory_bytes
 from lim.core.base.trial import TrialResult
 from lim.core.plant import OperatingPoint, Plant, load_plant
 
@@ -295,13 +297,18 @@ def _check_reference_options(u0_mps, speed_tolerance, u0_window_s, run_in_s,
     return u0_mps
 
 
+def _csv_limit_bytes() -> int:
+    """Largest CSV this machine can read now [bytes]: its numbers take at most 4 times the
+    bytes of their text (8 bytes a value, at least 2 characters a value in the file)."""
+    return int(available_memory_bytes() * MEMORY_SHARE / 4)
+
+
 def _header(name: str, path) -> list[str]:
     """The header row's column names (lower case), ``[]`` when there is none."""
     try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            for row in csv.reader(fh):
-                if row and "".join(row).strip() and not row[0].lstrip().startswith("#"):
-                    return [h.strip().lower() for h in row]
+        for row in csv.reader(bounded_lines(path, _csv_limit_bytes())):
+            if row and "".join(row).strip() and not row[0].lstrip().startswith("#"):
+                return [h.strip().lower() for h in row]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise _bad(f"cannot read CSV: {exc}", name) from None
     return []
@@ -313,34 +320,33 @@ def _stream(name: str, path, numeric: list[str]) -> tuple[list[str], list[_Block
     seen: set[str] = set()
     header: list[str] | None = None
     try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            reader = csv.reader(fh)
-            for row in reader:
-                if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
-                    continue
-                if header is None:
-                    header = [h.strip().lower() for h in row]
-                    index = _required(name, header, ["trial", *numeric])
-                    chan_i = header.index("channel") if "channel" in header else None
-                    continue
-                line = reader.line_num
-                if len(row) != len(header):
-                    raise _bad(f"{len(row)} fields, the header has {len(header)}", name, line)
-                label = row[index["trial"]].strip()
-                if not blocks or label != blocks[-1].label:
-                    if label == "":
-                        raise _bad("empty trial label", name, line, index["trial"] + 1)
-                    if label in seen:
-                        raise _bad(f"rows of trial {label!r} are not contiguous", name, line,
-                                   index["trial"] + 1)
-                    seen.add(label)
-                    blocks.append(_Block(label, line, {c: array("d") for c in numeric}))
-                block = blocks[-1]
-                for c in numeric:
-                    block.columns[c].append(_number(name, line, index[c], c, row[index[c]]))
-                block.lines.append(line)
-                if chan_i is not None:
-                    block.channels.setdefault(row[chan_i].strip(), line)
+        reader = csv.reader(bounded_lines(path, _csv_limit_bytes()))
+        for row in reader:
+            if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
+                continue
+            if header is None:
+                header = [h.strip().lower() for h in row]
+                index = _required(name, header, ["trial", *numeric])
+                chan_i = header.index("channel") if "channel" in header else None
+                continue
+            line = reader.line_num
+            if len(row) != len(header):
+                raise _bad(f"{len(row)} fields, the header has {len(header)}", name, line)
+            label = row[index["trial"]].strip()
+            if not blocks or label != blocks[-1].label:
+                if label == "":
+                    raise _bad("empty trial label", name, line, index["trial"] + 1)
+                if label in seen:
+                    raise _bad(f"rows of trial {label!r} are not contiguous", name, line,
+                               index["trial"] + 1)
+                seen.add(label)
+                blocks.append(_Block(label, line, {c: array("d") for c in numeric}))
+            block = blocks[-1]
+            for c in numeric:
+                block.columns[c].append(_number(name, line, index[c], c, row[index[c]]))
+            block.lines.append(line)
+            if chan_i is not None:
+                block.channels.setdefault(row[chan_i].strip(), line)
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise _bad(f"cannot read CSV: {exc}", name) from None
     if header is None:
