@@ -104,6 +104,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_rescreen.py": {
         "test_kill_9_leaves_the_old_screening_or_a_complete_new_one": "process slow",
     },
+    "test_runaway_sizes.py": {},  # refused from the numbers (4 s, most of it the plant)
     "test_robot_accuracy.py": {
         "test_poles_have_exact_integrators_and_no_growing_mode": "accuracy slow",
         "test_from_rest_and_60_s_ahead_meet_the_targets": "accuracy slow",

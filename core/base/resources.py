@@ -80,6 +80,21 @@ def estimate_sweep(n_trials: int, n_samples: int, n_inputs: int, n_outputs: int 
     return SweepEstimate(int(n_trials), int(memory), int(storage))
 
 
+def check_memory(n_bytes: float, what: str, advice: str, param: str | None = None) -> None:
+    """Refuse work estimated at ``n_bytes`` of memory above :data:`MEMORY_SHARE` of what is
+    available now; the message starts with ``what`` and ends with ``advice``.
+
+    Raises
+    ------
+    BadInput
+        With the estimate and what the machine has.
+    """
+    have = available_memory_bytes()
+    if n_bytes > MEMORY_SHARE * have:
+        raise BadInput(f"{what} needs about {_size(n_bytes)} of memory; this machine has "
+                       f"{_size(have)} available: {advice}", param=param)
+
+
 def check_sweep(n_trials: int, n_samples: int, n_inputs: int, n_outputs: int = 3,
                 db_path: str | os.PathLike | None = None, what: str = "the sweep",
                 param: str | None = None) -> SweepEstimate:

@@ -82,6 +82,7 @@ import numpy as np
 from lim.core.base.environment import WindModel, measurement_noise
 from lim.core.base.errors import BadInput, Source, not_toml
 from lim.core.base.input_file import read_bounded_text
+from lim.core.base.resources import check_memory
 from lim.core.control.mpc import Mpc, MpcModel, MpcSettings
 from lim.core.plant import Plant
 from lim.core.plant.info import PlantInfo
@@ -791,6 +792,11 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
         raise BadInput(f"its sample time {ts} s is not a whole multiple of the plant step "
                        f"{dt_s} s", param="model")
     K = int(round(scenario.duration_s / ts))
+    # the run's arrays (states, forces, noise: about n_states + 3 floats a plant step)
+    # before any is allocated: a duration of 1e9 s would need hundreds of GB
+    check_memory(8.0 * (K * n_sub + 1) * (len(plant.states) + 3 + len(mdl.plant_inputs)),
+                 f"a run of {scenario.duration_s:g} s", "give a shorter duration",
+                 param="scenario.duration_s")
     if merged.horizon_s > scenario.duration_s:
         raise BadInput(f"{merged.horizon_s} s is longer than the run ({scenario.duration_s} s)",
                        param="mpc.horizon_s", value=merged.horizon_s)

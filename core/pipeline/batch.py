@@ -144,6 +144,7 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
     """
     from pathlib import Path
 
+    _check_campaign_size(config, db_path, plant)
     specs = campaign_specs(config)
     try:
         decimation_factor(config.dt_s, config.identification.ts_s)
@@ -183,12 +184,26 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
             raise BadInput(f"{config.model_path!r} leaves the folder of the config file "
                            f"({inside})", param="output.model", value=config.model_path,
                            hint=Hint("overwrite", "to write there"))
-    n_samples = max((int(round(chan[0].duration_s / chan[0].dt_s)) + 1
-                     for chan in specs.values() if chan), default=1)
-    n_inputs = len(plant.inputs) if plant is not None else 2
-    check_sweep(sum(len(chan) for chan in specs.values()), n_samples, n_inputs,
-                db_path=db_path, what="the batch campaign")
     return specs
+
+
+def _check_campaign_size(config: BatchConfig, db_path: str | None, plant) -> None:
+    """Refuse a campaign the machine cannot hold, from the config's numbers alone: before
+    its trial specs exist (``campaign.seeds = 1e9`` would build them for minutes)."""
+    try:
+        dt_s = float(config.dt_s)
+        grids = config.channels.values()
+        n_trials = sum(len(g.stds) * len(g.periods_s) for g in grids) * int(config.seeds)
+        v = config.validation
+        if v.stds:
+            n_trials += int(v.seeds) + int(v.refine_seeds)
+        longest_s = max([g.duration_s for g in grids] + ([v.duration_s] if v.stds else []),
+                        default=0.0)
+        n_samples = int(round(longest_s / dt_s)) + 1
+    except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+        return  # a malformed number: campaign_specs names its key
+    n_inputs = len(plant.inputs) if plant is not None else 2
+    check_sweep(n_trials, n_samples, n_inputs, db_path=db_path, what="the batch campaign")
 
 
 def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,

@@ -90,6 +90,7 @@ import numpy as np
 
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.ports import SweepStore
+from lim.core.base.resources import check_sweep
 from lim.core.base.trial import MAX_SEED, InputDesign, TrialResult, TrialSpec
 from lim.core.base.verdict import Verdict
 from lim.core.ident.checks import WINDOW_S, from_rest_fit, held_steps, kstep_fit, pole_report
@@ -758,6 +759,9 @@ def design_channel(plant: Plant, channel: str, *, seeds: int = DESIGN_SEEDS,
     grid = propose_grid(plant, channel, stds, periods_s, criteria, duration_s, dt_s, ts_s)
     cells = [DesignCell(c.std, c.period_s, c.admissible, c.reason) for c in grid.cells]
     swept = [c for c in cells if c.admissible]
+    # before the first chunk is allocated: a duration of 1e9 s would need terabytes
+    check_sweep(len(swept) * seeds, int(round(grid.duration_s / dt_s)) + 1, len(plant.inputs),
+                what=f"{grid.duration_s:g} s", param="duration_s")
     total = 2 + len(swept)
     if progress:
         progress(1, total, f"dynamics {channel}")
