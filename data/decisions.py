@@ -114,6 +114,7 @@ class Decisions:
         check and the approvals happen under the same write lock.
         """
         _check_reviewer(reviewer)
+        _check_length(comment, MAX_COMMENT_CHARS, "comment")
         ids = [int(i) for i in trial_ids]
         done: list[int] = []
         with self._store._write() as c:
@@ -135,6 +136,7 @@ class Decisions:
     def _append(self, trial_id, event, verdict, reviewer, comment, expect=None, own=False
                 ) -> DecisionEvent:
         _check_reviewer(reviewer)
+        _check_length(comment, MAX_COMMENT_CHARS, "text" if event == "comment" else "comment")
         with self._store._write() as c:
             require_trial(c, trial_id, self._store.path)
             history = _history(c, trial_id)
@@ -209,6 +211,7 @@ class Decisions:
         """
         _check_verdict(verdict)
         _check_reviewer(reviewer)
+        _check_length(comment, MAX_COMMENT_CHARS, "comment")
         if description is None:
             description = (selection.describe() if isinstance(selection, TrialFilter)
                            else None)
@@ -249,6 +252,7 @@ class Decisions:
             no event left to take back (nothing stored).
         """
         _check_reviewer(reviewer)
+        _check_length(comment, MAX_COMMENT_CHARS, "comment")
         with self._store._write() as c:
             g = self._group(c, group_id)
             _check_group_undoable(g, reviewer)
@@ -358,10 +362,26 @@ def _check_verdict(verdict: str) -> None:
                        value=verdict)
 
 
+MAX_REVIEWER_CHARS = 100
+"""Longest reviewer name stored [characters]."""
+
+MAX_COMMENT_CHARS = 10_000
+"""Longest comment stored [characters]: a page of text; every screen and table shows it."""
+
+
 def _check_reviewer(reviewer) -> None:
     if not isinstance(reviewer, str) or not reviewer.strip():
         raise BadInput(f"must be a non-empty name, got {reviewer!r}", param="reviewer",
                        value=reviewer)
+    _check_length(reviewer, MAX_REVIEWER_CHARS, "reviewer")
+
+
+def _check_length(text: str | None, limit: int, param: str) -> None:
+    """Refuse text longer than ``limit`` before anything is stored (the value in the error
+    is its start: the whole of a 100 kB text would be carried into every message)."""
+    if text is not None and len(text) > limit:
+        raise BadInput(f"is {len(text):,} characters, at most {limit:,} are stored",
+                       param=param, value=text[:40] + "...")
 
 
 def _undoable(trial_id, standing: DecisionEvent | None, reviewer: str, expect: int | None,

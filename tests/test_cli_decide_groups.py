@@ -121,6 +121,27 @@ def test_trials_history_says_who_when_what_comment_and_group(db, capsys):
     assert doc["history"][0]["at"] in out
 
 
+def test_stored_text_is_shown_as_written_never_as_emoji_or_markup(db, capsys):
+    run(capsys, "decide", "5", "reject", "--reviewer", "[$error]", "--comment",
+        ":thumbs_up: [bold]ok[/bold]", "--db", db)
+    code, out, _ = run(capsys, "trials", "5", "--history", "--db", db)
+    assert code == 0 and ":thumbs_up:" in out and "\N{THUMBS UP SIGN}" not in out
+    assert "[$error]" in out and "[bold]ok[/bold]" in out
+
+
+def test_a_comment_or_name_too_long_is_refused_before_it_is_stored(db, capsys):
+    code, _, err = run(capsys, "decide", "5", "reject", "--reviewer", "ann", "--comment",
+                       "x" * 100_000, "--db", db)
+    assert code == 2 and "--comment: is 100,000 characters, at most 10,000" in err
+    code, _, err = run(capsys, "decide", "5", "reject", "--reviewer", "a" * 101, "--db", db)
+    assert code == 2 and "--reviewer: is 101 characters, at most 100" in err
+    code, _, err = run(capsys, "decide", "1-3", "approve", "--reviewer", "ann", "--comment",
+                       "y" * 10_001, "--db", db)
+    assert code == 2 and "--comment" in err
+    assert run_json(capsys, "trials", "5", "--history", "--db", db)["history"] == []
+    assert run_json(capsys, "trials", "1", "--history", "--db", db)["history"] == []
+
+
 def test_trials_search_and_filter(db, capsys):
     run(capsys, "decide", "13", "reject", "--reviewer", "ann", "--comment", "Rudder stuck",
         "--db", db)

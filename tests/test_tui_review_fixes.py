@@ -407,6 +407,20 @@ def test_review_combined_snapshot(snap_compare, snap_app, size):
                         terminal_size=size)
 
 
+def test_a_reviewer_name_that_looks_like_markup_shows_as_written(db):
+    run(_markup_name(db))
+
+
+async def _markup_name(db):
+    with Store.open(db) as store:
+        store.decisions.decide(1, "approve", "[$error]")
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(120, 40)) as pilot:
+        review = await _open(pilot, app, 1)
+        header = str(review.query_one("#trial-info").render())
+        assert "approved by [$error]" in header, header
+
+
 # -- redraw speed: pictures built ahead are the pictures -----------------------------------------
 
 def test_plots_built_ahead_for_the_next_trial_are_what_it_would_draw(db):

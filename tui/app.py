@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rich.markup import escape
 from textual.app import App
 from textual.binding import Binding
 from textual.widgets import Input, TextArea
@@ -34,6 +33,7 @@ from lim.data.errors import (
 )
 from lim.data.store import Store
 from lim.tui.commands import LimCommands
+from lim.tui.markup import escape
 from lim.tui.review_session import ReviewSession
 from lim.tui.screens.error_screen import ErrorScreen
 from lim.tui.screens.modals import ConfirmScreen

@@ -176,7 +176,7 @@ class Output:
         if self._console is None:
             from rich.console import Console
 
-            self._console = Console()
+            self._console = Console(emoji=False)  # stored text shown as written
         return self._console
 
     @property
@@ -184,7 +184,7 @@ class Output:
         """A rich console on stderr, for progress bars (never pollutes --json stdout)."""
         from rich.console import Console
 
-        return Console(stderr=True)
+        return Console(stderr=True, emoji=False)
 
     def emit(self, doc: dict, render: Callable[[dict], None] | None = None) -> None:
         """Print ``doc`` as JSON with ``--json``, else through ``render`` (or as JSON)."""

@@ -47,6 +47,7 @@ FLAGS: dict[str, dict[str, str]] = {
                "history": "--history", "campaign_id": "--campaign"},
     "decide": {**_FILTER, "tokens": "ID", "selection": "ID", "trial_id": "ID",
                "verdict": "VERDICT", "reviewer": "--reviewer", "text": "--comment",
+               "comment": "--comment",
                "event_id": "--event", "group_id": "--group", "dry_run": "--dry-run"},
     "rescreen": {**_FILTER, "path": "--criteria", "description": "--description",
                  "batch_size": "--batch-size"},

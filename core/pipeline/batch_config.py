@@ -307,6 +307,9 @@ def _outputs(value, plant: PlantInfo, file: str, key: str) -> tuple[str, ...]:
     if not isinstance(value, list | tuple) or not all(v in names for v in value):
         raise BadInput(f"must be a list of outputs among {', '.join(names)}, got {value!r}",
                        param=key, value=value, source=Source(file))
+    if set(value) >= set(names):  # refused here, before the campaign stores any trial
+        raise BadInput(f"leaves no output of {', '.join(names)} to fit", param=key,
+                       value=value, source=Source(file))
     return tuple(value)
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from pathlib import Path
 
-from rich.markup import escape
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal
@@ -28,6 +27,7 @@ from textual.worker import get_current_worker
 
 from lim.core.base.errors import LimError
 from lim.core.base.usertext import clean
+from lim.tui.markup import escape
 from lim.tui.screens.base import LimModal
 from lim.tui.screens.modals import ConfirmScreen
 from lim.tui.widgets.dialog import Dialog

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import threading
 
-from rich.markup import escape
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.widgets import Label, ProgressBar, Static
 
+from lim.tui.markup import escape
 from lim.tui.screens.base import LimModal
 from lim.tui.sweeping import (
     DEFAULT_CAMPAIGN_SEEDS,

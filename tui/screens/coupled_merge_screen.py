@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import threading
 
-from rich.markup import escape
 from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -22,6 +21,7 @@ from textual.message import Message
 from textual.widgets import Label, ProgressBar
 
 from lim.core.base.usertext import clean
+from lim.tui.markup import escape
 from lim.tui.screens.base import LimModal
 from lim.tui.services import MergeCancelled, coupled_merge_and_validate, merge_parts
 from lim.tui.widgets.dialog import Dialog

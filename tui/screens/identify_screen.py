@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from rich.markup import escape
 from rich.text import Text
 from textual import on, work
 from textual.app import ComposeResult
@@ -24,6 +23,7 @@ from textual_plotext import PlotextPlot
 from lim.core.base.errors import BadInput
 from lim.core.base.output_file import check_output
 from lim.core.base.usertext import clean
+from lim.tui.markup import escape
 from lim.tui.screens.base import LimScreen
 from lim.tui.screens.modals import ConfirmScreen
 from lim.tui.services import export_model as write_model

@@ -3,8 +3,7 @@ model's plots."""
 
 from __future__ import annotations
 
-from rich.markup import escape
-
+from lim.tui.markup import escape
 from lim.tui.services import merge_ids, merge_parts
 
 

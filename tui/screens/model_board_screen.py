@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from concurrent.futures import Future
 
-from rich.markup import escape
 from rich.text import Text
 from textual import on, work
 from textual.app import ComposeResult
@@ -25,6 +24,7 @@ from textual.message import Message
 from textual.widgets import DataTable, Header, Static
 
 from lim.core.base.usertext import clean
+from lim.tui.markup import escape
 from lim.tui.screens.base import LimScreen
 from lim.tui.screens.model_actions import open_plots, start_merge
 from lim.tui.services import merge_and_validate, merge_ids, poles_of, read_summaries

@@ -9,7 +9,6 @@ the model chosen with ``tab``.
 
 from __future__ import annotations
 
-from rich.markup import escape
 from rich.text import Text
 from textual import work
 from textual.app import ComposeResult
@@ -19,6 +18,7 @@ from textual.reactive import var
 from textual.widgets import DataTable, Header, Static
 
 from lim.core.base.usertext import clean
+from lim.tui.markup import escape
 from lim.tui.screens.base import LimScreen
 from lim.tui.screens.model_actions import open_plots, start_merge
 from lim.tui.services import merge_and_validate

@@ -17,7 +17,6 @@ the start).
 from __future__ import annotations
 
 import numpy as np
-from rich.markup import escape
 from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -28,6 +27,7 @@ from textual.widgets import Header, Label, Select, Static, TabbedContent, TabPan
 from textual_plotext import PlotextPlot
 
 from lim.core.base.usertext import clean
+from lim.tui.markup import escape
 from lim.tui.screens.base import LimScreen
 from lim.tui.services import model_for_data, predict_trial
 from lim.tui.widgets.lim_footer import LimFooter

@@ -20,7 +20,6 @@ frequency response are read and computed in a thread worker, then the plant's he
 from __future__ import annotations
 
 import numpy as np
-from rich.markup import escape
 from rich.text import Text
 from textual import work
 from textual.app import ComposeResult
@@ -30,6 +29,7 @@ from textual.message import Message
 from textual.widgets import DataTable, Header, Static, TabbedContent, TabPane
 
 from lim.core.base.usertext import clean
+from lim.tui.markup import escape
 from lim.tui.plotting import downsample, points_for_width
 from lim.tui.screens.base import LimScreen
 from lim.tui.services import OFF_SCALE, ModelView, StepPanel, load_view, step_panels

@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from rich.markup import escape
 from rich.text import Text
 from textual import on, work
 from textual.app import ComposeResult
@@ -48,6 +47,7 @@ from textual.widgets import (
 from textual.worker import get_current_worker
 
 from lim.core.base.usertext import clean
+from lim.tui.markup import escape
 from lim.tui.plotting import downsample, points_for_width
 from lim.tui.screens.base import LimScreen
 from lim.tui.services import (

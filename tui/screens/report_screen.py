@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rich.markup import escape
 from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
@@ -23,6 +22,7 @@ from textual.worker import get_current_worker
 from lim.core.base.errors import BadInput
 from lim.core.base.output_file import check_output
 from lim.core.base.usertext import clean
+from lim.tui.markup import escape
 from lim.tui.screens.base import LimModal
 from lim.tui.screens.modals import ConfirmScreen
 from lim.tui.widgets.dialog import Dialog

@@ -26,7 +26,6 @@ from __future__ import annotations
 from functools import partial
 
 import numpy as np
-from rich.markup import escape
 from rich.text import Text
 from textual import on, work
 from textual.app import ComposeResult
@@ -39,6 +38,7 @@ from lim.core.base.deviations import trajectory
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.usertext import clean
 from lim.data.decisions import standing_decision
+from lim.tui.markup import escape
 from lim.tui.plotting import (
     SCALES,
     draw_message,

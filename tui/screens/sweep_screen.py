@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import threading
 
-from rich.markup import escape
 from rich.text import Text
 from textual import on, work
 from textual.app import ComposeResult
@@ -33,6 +32,7 @@ from textual.widgets import (
 
 from lim.core.base.errors import LimError
 from lim.core.study.sweep import SweepGrid, acceptance_map
+from lim.tui.markup import escape
 from lim.tui.screens.base import LimScreen
 from lim.tui.services import period_warnings
 from lim.tui.sweeping import SweepFinished, SweepProgress, sweep_worker_body
