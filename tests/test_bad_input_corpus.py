@@ -335,6 +335,9 @@ CONFIGS = [  # a config and what its error names: a key in the file, a key check
      "@: identification.not_excited.delta"),
     ("[identification]\nnot_excited = { delta = 5 }\n",
      "@: identification.not_excited.delta"),
+    # every output left out: refused when read, not after the campaign has stored its trials
+    ("[identification]\nnot_excited = { delta = ['dx', 'dy', 'dpsi'] }\n",
+     "@: identification.not_excited.delta"),
     ("[output]\nmodel = 5\n", "@: output.model"), ("[output]\nmodel = ''\n",
                                                     "@: output.model"),
     ("[output]\nmodel = '/nonexistent/m.json'\n", "output.model"),
