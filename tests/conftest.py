@@ -100,6 +100,8 @@ MARKS: dict[str, dict[str, str]] = {
         "test_wilson_and_kappa_known_values": "fast",
         "test_a_database_without_trials_is_refused": "fast",
     },
+    # three sweeps (worker processes, a Dask cluster of processes) of one campaign
+    "test_reproducible_models.py": {"*": "process slow"},
     "test_rescreen.py": {
         "test_kill_9_leaves_the_old_screening_or_a_complete_new_one": "process slow",
     },

@@ -75,16 +75,36 @@ def test_sample_time_must_be_a_multiple_of_the_step():
         decimate(np.zeros((50, 1)), np.zeros((50, 3)), 0.1, 0.25)
 
 
-def test_holdout_split_is_deterministic_by_trial_id():
-    est, held = holdout_split([9, 3, 12, 1, 7, 4, 10, 2, 8, 5, 11, 6], holdout_every=5)
-    assert held == [5, 10]
-    assert est == [1, 2, 3, 4, 6, 7, 8, 9, 11, 12]
-    assert holdout_split([4, 2, 3], 5) == ([2, 3], [4])
+def test_holdout_split_follows_the_content_keys_never_the_ids_or_their_order():
+    keys = [f"key{k:02d}" for k in range(12)]
+    est, held = holdout_split(list(range(12)), 5, keys=keys)
+    assert len(held) == 2 and sorted(est + held) == list(range(12))  # one in five
+    # the same trials stored under other ids, in another order: the same trials held out
+    ids = [100 + 7 * k for k in range(12)][::-1]
+    est2, held2 = holdout_split(ids, 5, keys=keys[::-1])
+    by_key = dict(zip(ids, keys[::-1], strict=True))
+    assert [by_key[i] for i in held2] == [keys[i] for i in held]
+    assert [by_key[i] for i in est2] == [keys[i] for i in est]  # both in key order
+    assert holdout_split([4, 2, 3], 5)[1] != [] and len(holdout_split([4, 2, 3], 5)[1]) == 1
     assert holdout_split([4, 2], 0) == ([2, 4], [])
     with pytest.raises(BadInput, match="at least 2 approved trials"):
         holdout_split([1], 5)
     with pytest.raises(BadInput, match="unique"):
         holdout_split([1, 1, 2], 5)
+    with pytest.raises(BadInput, match="unique"):
+        holdout_split([1, 2], 5, keys=["a", "a"])
+
+
+def test_a_channel_model_is_a_function_of_its_trials_not_of_their_ids_or_order():
+    trials = channel_trials(SURGE, noise=np.array([0.002, 1e-4, 1e-4]))
+    renamed = [ChannelTrial(1000 - k, t.du, t.dy, t.ua, t.at_rest)
+               for k, t in enumerate(trials)][::-1]
+    a = identify_channel_model(trials, PLANT, "n", dt_s=DT, input_map="identity")
+    b = identify_channel_model(renamed, PLANT, "n", dt_s=DT, input_map="identity")
+    for name in ("A", "B", "C", "D"):
+        assert np.array_equal(getattr(a, name), getattr(b, name))  # bit for bit
+    assert a.identification["holdout_keys"] == b.identification["holdout_keys"]
+    assert a.identification["holdout_rule"] == "content-key-v1"
 
 
 def test_structured_surge_channel_has_an_exact_integrator_and_the_true_lag():
@@ -98,7 +118,7 @@ def test_structured_surge_channel_has_an_exact_integrator_and_the_true_lag():
     rec = m.identification
     assert rec["method"] == "structured" and rec["order"] == 1
     assert "forward selection" in rec["order_reason"]
-    assert rec["holdout_ids"] == [5, 10] and len(rec["estimation_ids"]) == 8
+    assert len(rec["holdout_ids"]) == 2 and len(rec["estimation_ids"]) == 8  # one in five
     assert m.input_names == ("dn",)
 
 

@@ -29,6 +29,11 @@ class StoredTrialRecord(Protocol):
     def id(self) -> int: ...
 
     @property
+    def key(self) -> str:
+        """The content key (plant hash, design, seed): what identification orders by."""
+        ...
+
+    @property
     def channel(self) -> str: ...
 
     @property

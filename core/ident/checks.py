@@ -36,7 +36,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from lim.core.base.errors import BadInput
 from lim.core.ident import subspace
-from lim.core.ident.data import decimate_inputs, decimation_factor, model_data
+from lim.core.ident.data import content_order, decimate_inputs, decimation_factor, model_data
 from lim.core.ident.input_map import InputMap
 from lim.core.plant.info import DEFAULT_STEP_TIMES_S
 from lim.core.sim.simulate import simulate_commands
@@ -463,7 +463,8 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     Returns
     -------
     dict
-        ``trials``, ``trial_ids``, ``from_rest`` / ``kstep`` [horizon] / ``compare_x0_estimated``
+        ``trials``, ``trial_ids`` and ``trial_keys`` (in content-key order, the order they
+        are checked in), ``from_rest`` / ``kstep`` [horizon] / ``compare_x0_estimated``
         each ``{"pooled": {output: %}, "worst": {output: %}}``, ``poles``, ``steps``,
         ``warnings`` (an unstable pole, an output whose check could not run, ...).
         Trials that do not start at rest are simulated from their estimated initial state
@@ -490,6 +491,7 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     """
     if not trials:
         raise BadInput("model checks need at least one trial", param="trials")
+    trials = content_order(trials)  # pooled sums: the same whatever order they were stored
     imap = model.input_map
     if imap is None:
 
@@ -508,6 +510,7 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
         acc.add(y, subspace.simulate(A, B, C, D, v, x0))
     rest = acc.result()
     doc = {"trials": len(trials), "trial_ids": [t.trial_id for t in trials],
+           "trial_keys": [t.key for t in trials],
            "from_rest": {"pooled": _named(rest["pooled"], model),
                          "worst": _named(rest["worst"], model)},
            "from_rest_x0_estimated": moving}

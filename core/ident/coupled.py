@@ -26,7 +26,7 @@ import numpy as np
 import scipy.signal as ss
 
 from lim.core.base.errors import BadInput
-from lim.core.ident.data import ChannelTrial, model_data
+from lim.core.ident.data import ChannelTrial, content_order, model_data
 from lim.core.ident.input_map import InputMap, MapTerm
 from lim.core.ident.model import LimModel, merge
 from lim.core.plant.info import PlantInfo
@@ -91,6 +91,7 @@ def coupled_merge(models: Sequence[LimModel], trials: Sequence[ChannelTrial], dt
     if not trials:
         raise BadInput("no combined estimation trials for the coupled refinement",
                        param="trials")
+    trials = content_order(trials)  # the fit's sums never depend on the storage order
     if not all(t.at_rest for t in trials):
         raise BadInput("every combined estimation trial of the coupled refinement must start "
                        "at rest", param="trials")
@@ -153,10 +154,12 @@ def coupled_merge(models: Sequence[LimModel], trials: Sequence[ChannelTrial], dt
                        "rate_states": len(rate)})
         at += len(rate)
     ident = {"coupled": {"pairs": record, "trial_ids": [t.trial_id for t in trials],
+                         "trial_keys": [t.key for t in trials],
                          "method": "linear least squares of the scheduled copy's gains on the "
                                    "from-rest simulation error of combined trials"}}
     prov = dict(base.provenance)
     prov["coupled_trial_ids"] = [t.trial_id for t in trials]
+    prov["coupled_trial_keys"] = [t.key for t in trials]
     return LimModel(A=A2, B=B2, C=C2, D=np.zeros((C2.shape[0], B2.shape[1])), ts_s=base.ts_s,
                     output_names=base.output_names, output_units=base.output_units,
                     operating_point=base.operating_point, provenance=prov, input_map=imap,

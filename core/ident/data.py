@@ -19,6 +19,7 @@ model check take.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -45,7 +46,8 @@ class ChannelTrial:
     Attributes
     ----------
     trial_id : int or str
-        Store id; sorts the hold-out split.
+        Store id: names the trial in records and messages, and decides nothing (storage
+        order is the order trials finished in, not a property of the trials).
     du : ndarray, shape (K, n_plant_inputs)
         Command deviations of every plant input (the channel's input varies, the others
         are held at the operating point).
@@ -55,14 +57,19 @@ class ChannelTrial:
         Achieved input deviations (actuator positions), when recorded.
     at_rest : bool
         Whether the trial starts at rest (``x0 = 0``).
+    key : str
+        The trial's content key, what the hold-out split and the order of the trials in
+        every fit and check derive from: the store's key (a hash of the plant's hash, the
+        design and the seed, :meth:`lim.core.base.trial.TrialSpec.key`), or, when none is
+        given, a hash of the signals (:func:`signal_key`).
 
     Examples
     --------
     >>> from lim.core import ChannelTrial, TrialSpec, load_plant, simulate_trials
     >>> [r] = simulate_trials(load_plant(None), [TrialSpec.single("n", 1.0, 20.0, 3, 400.0)])
     >>> trial = ChannelTrial(r.spec.seed, r.du, r.dy, r.ua)
-    >>> trial.du.shape, trial.at_rest
-    ((4001, 2), True)
+    >>> trial.du.shape, trial.at_rest, len(trial.key)
+    ((4001, 2), True, 32)
     """
 
     trial_id: int | str
@@ -70,6 +77,43 @@ class ChannelTrial:
     dy: np.ndarray
     ua: np.ndarray | None = None
     at_rest: bool = True
+    key: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.key:  # frozen: the derived key is set once, here
+            object.__setattr__(self, "key", signal_key(self.du, self.dy, self.ua))
+
+
+def signal_key(du: np.ndarray, dy: np.ndarray, ua: np.ndarray | None = None) -> str:
+    """Content key of a trial given by its signals alone: SHA-256 of their shapes and
+    float64 bytes (32 hex digits, as a stored trial's key). Two trials with the same
+    signals get the same key, whatever they are called."""
+    h = hashlib.sha256(b"lim-signals-v1")
+    for x in (du, dy, ua):
+        if x is None:
+            h.update(b"none")
+            continue
+        a = np.ascontiguousarray(x, dtype=np.float64)
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()[:32]
+
+
+def content_order(trials: Sequence[ChannelTrial]) -> list[ChannelTrial]:
+    """``trials`` sorted by their content key: the order every fit and check takes them
+    in, so floating-point sums over trials are the same whichever order they were stored.
+
+    Raises
+    ------
+    BadInput
+        Two trials with the same key (the same trial twice).
+    """
+    ordered = sorted(trials, key=lambda t: t.key)
+    for a, b in zip(ordered, ordered[1:], strict=False):
+        if a.key == b.key:
+            raise BadInput(f"trials {a.trial_id} and {b.trial_id} are the same trial "
+                           f"(content key {a.key})", param="trials", value=b.trial_id)
+    return ordered
 
 
 def at_rest(du: np.ndarray, dy: np.ndarray, dt_s: float,

@@ -32,6 +32,7 @@ import scipy.io
 
 from lim.core.base.errors import BadInput, LimError, Source
 from lim.core.base.output_file import check_output, write_atomic
+from lim.core.ident.identification import LEGACY_HOLDOUT_RULE
 from lim.core.ident.input_map import InputMap
 from lim.core.ident.model import LimModel
 
@@ -97,14 +98,36 @@ def model_from_dict(d: dict) -> LimModel:
             input_units=tuple(d["input_units"]), output_names=tuple(d["output_names"]),
             output_units=tuple(d["output_units"]), operating_point=dict(d["operating_point"]),
             # a file without the commit was written before lim kept it: unknown, not ours
-            provenance={"software_commit": None, **d["provenance"]},
+            provenance=_channels_with_rule({"software_commit": None, **d["provenance"]}),
             input_map=None if not d.get("input_map") else InputMap.from_dict(d["input_map"]),
             integrator_states=tuple(d.get("integrator_states") or ()),
             excited=tuple(d.get("excited") or ()), channel=d.get("channel"),
-            identification=dict(d.get("identification") or {}),
+            identification=with_holdout_rule(d.get("identification")),
             checks=dict(d.get("checks") or {}))
     except KeyError as exc:
         raise BadInput(f"lim model is missing the key {exc.args[0]!r}") from None
+
+
+def with_holdout_rule(identification: dict | None) -> dict:
+    """A channel's identification record with the hold-out rule it was split by: one
+    recorded without it was split by store id
+    (:data:`~lim.core.ident.identification.LEGACY_HOLDOUT_RULE`), so its provenance says so
+    and is never read as the content-key rule's."""
+    out = dict(identification or {})
+    if ("holdout_ids" in out or "estimation_ids" in out) and "holdout_rule" not in out:
+        out["holdout_rule"] = LEGACY_HOLDOUT_RULE
+    return out
+
+
+def _channels_with_rule(provenance: dict) -> dict:
+    """A merged model's provenance, each channel's record with its hold-out rule."""
+    channels = provenance.get("channels")
+    if not isinstance(channels, dict):
+        return provenance
+    return {**provenance, "channels": {
+        ch: ({**c, "identification": with_holdout_rule(c.get("identification"))}
+             if isinstance(c, dict) and isinstance(c.get("identification"), dict) else c)
+        for ch, c in channels.items()}}
 
 
 # ---------------------------------------------------------------- writing

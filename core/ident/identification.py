@@ -23,8 +23,12 @@ Pipeline of :func:`identify_channel_model`:
    channel's trials stays within ``excitation_factor`` times their noise floor are not excited
    either (:func:`excited_outputs`); a not-excited output's ``C`` row is zero and its checks
    ``None``.
-4. **Hold-out split** (:func:`holdout_split`): every ``holdout_every``-th trial by id is held
-   out for the model checks, never used to estimate.
+4. **Hold-out split** (:func:`holdout_split`, rule :data:`HOLDOUT_RULE`): the trials ranked
+   by a hash of their content key (:attr:`~lim.core.ident.data.ChannelTrial.key`), every
+   ``holdout_every``-th of that ranking held out for the model checks, never used to
+   estimate. Every fit and check takes its trials in content-key order
+   (:func:`~lim.core.ident.data.content_order`): the model is a function of its trials,
+   never of their store ids or of the order they were stored in.
 5. **Estimation** on the rest, by one of two methods:
 
    - ``"structured"`` (the default for a plant whose outputs integrate): exact integrators
@@ -43,6 +47,7 @@ Pipeline of :func:`identify_channel_model`:
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -52,7 +57,7 @@ import numpy as np
 from lim.core.base.errors import BadInput, Hint, LimError
 from lim.core.ident import subspace
 from lim.core.ident.checks import check_horizons
-from lim.core.ident.data import ChannelTrial, decimation_factor, model_data
+from lim.core.ident.data import ChannelTrial, content_order, decimation_factor, model_data
 from lim.core.ident.input_map import InputMap, channel_map
 from lim.core.ident.model import LimModel
 from lim.core.ident.structured import MAX_RATE_ORDER, Kinematics
@@ -61,6 +66,14 @@ from lim.core.plant.info import PlantInfo
 
 DEFAULT_NOISE_FLOOR = (1e-3, 1e-3, 1e-3)
 """Noise floor of the three output deviations (output units) for the not-excited rule."""
+
+HOLDOUT_RULE = "content-key-v1"
+"""The hold-out and trial-order rule models are identified under, recorded with each model
+(``identification.holdout_rule``): :func:`holdout_split` on the trials' content keys."""
+
+LEGACY_HOLDOUT_RULE = "id-order-v0"
+"""The rule of a model recorded without ``holdout_rule`` (lim 0.2.0 and before): every
+``holdout_every``-th trial by store id held out, trials fitted in id order."""
 
 METHODS = ("structured", "subspace")
 X0_POLICIES = ("auto", "zero", "estimate")
@@ -128,27 +141,67 @@ def _check_holdout_every(holdout_every) -> None:
 
 # ---------------------------------------------------------------- split, excitation, fit
 
-def holdout_split(trial_ids: Sequence, holdout_every: int = 5) -> tuple[list, list]:
-    """Deterministic hold-out split by trial id (see the module docstring).
+def holdout_rank(key: str) -> str:
+    """Where a trial of content key ``key`` ranks in the hold-out split: SHA-256 of the rule
+    and the key (a user's labels as keys, ``run-01``, ``run-02``, ..., rank at random too)."""
+    return hashlib.sha256(f"{HOLDOUT_RULE}:{key}".encode()).hexdigest()
+
+
+def holdout_split(trial_ids: Sequence, holdout_every: int = 5,
+                  keys: Sequence[str] | None = None) -> tuple[list, list]:
+    """The hold-out split of :data:`HOLDOUT_RULE`: by content key, never by id or order.
+
+    The trials are ranked by :func:`holdout_rank` of their keys and every
+    ``holdout_every``-th of the ranking is held out (the last one when that leaves none).
+    So the split is a function of the set of keys alone: the same trials give the same split
+    whatever ids the store gave them and whatever order they finished in, as a sweep on
+    worker processes or a Dask cluster stores them. Ranking, rather than holding out each
+    trial whose hash alone falls in one slot of ``holdout_every``, keeps the held-out count
+    at exactly one in ``holdout_every`` (a per-trial draw holds out from none to half of a
+    dozen trials); the price is that a trial added to the set shifts the slots of those
+    ranked after it, and only those.
+
+    Parameters
+    ----------
+    trial_ids : sequence
+        Unique names of the trials (store ids), returned in the split.
+    holdout_every : int
+        0: hold out none; else a whole number >= 2.
+    keys : sequence of str, optional
+        The trials' content keys, in the order of ``trial_ids``; default ``str`` of each
+        id (for trials whose ids are their content, as in a test).
 
     Returns
     -------
     estimation_ids, holdout_ids : list
+        Each in the order of the keys (the order the fits take).
+
+    Examples
+    --------
+    >>> est, held = holdout_split([7, 3, 9], 2, keys=["c", "a", "b"])
+    >>> est, held
+    ([9, 7], [3])
+    >>> holdout_split([9, 3, 7], 2, keys=["b", "a", "c"]) == (est, held)
+    True
     """
-    ids = sorted(trial_ids)
-    if len(set(ids)) != len(ids):
+    ids = list(trial_ids)
+    keys = [str(i) for i in ids] if keys is None else [str(k) for k in keys]
+    if len(keys) != len(ids):
+        raise BadInput(f"{len(keys)} keys for {len(ids)} trials", param="keys")
+    if len(set(ids)) != len(ids) or len(set(keys)) != len(keys):
         raise BadInput("must be unique for the hold-out split", param="trial_ids")
     _check_holdout_every(holdout_every)
+    by_key = [i for _, i in sorted(zip(keys, ids, strict=True), key=lambda p: p[0])]
     if holdout_every == 0:
-        return ids, []
+        return by_key, []
     if len(ids) < 2:
         raise BadInput(f"a hold-out split needs at least 2 approved trials, got {len(ids)}",
                        param="holdout_every", value=holdout_every,
                        hint=Hint("holdout_every", "to validate on the estimation trials", 0))
-    held = [t for i, t in enumerate(ids) if i % holdout_every == holdout_every - 1]
-    if not held:
-        held = [ids[-1]]
-    return [t for t in ids if t not in held], held
+    key_of = dict(zip(ids, keys, strict=True))
+    ranked = sorted(ids, key=lambda i: holdout_rank(key_of[i]))
+    held = set(ranked[holdout_every - 1::holdout_every] or ranked[-1:])
+    return [i for i in by_key if i not in held], [i for i in by_key if i in held]
 
 
 def excited_outputs(dys: Sequence[np.ndarray], noise_floor: Sequence[float],
@@ -238,7 +291,7 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
 
     Examples
     --------
-    Channel delta of the ship from 12 trials (every 5th held out for the checks): two exact
+    Channel delta of the ship from 12 trials (2 held out for the checks): two exact
     integrators (dy, dpsi) and stable rate dynamics:
 
     >>> import numpy as np
@@ -272,7 +325,9 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
     inp = plant.input(channel)
     imap = input_map if isinstance(input_map, InputMap) else channel_map(
         input_map or info.input_map, channel, inp.operating, plant.input_names, inp.unit)
-    est_ids, held_ids = holdout_split([t.trial_id for t in trials], holdout_every)
+    trials = content_order(trials)
+    est_ids, held_ids = holdout_split([t.trial_id for t in trials], holdout_every,
+                                      keys=[t.key for t in trials])
     by_id = {t.trial_id: t for t in trials}
     if x0 == "zero":
         moving = [t.trial_id for t in trials if not t.at_rest]
@@ -301,8 +356,10 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
     cols = [j for j in range(p) if excited[j]]
     rest = [rest_flags[i] for i in est_ids]
     record: dict[str, Any]
-    record = {"method": method, "channel": channel, "estimation_ids": list(est_ids),
-              "holdout_ids": list(held_ids), "input_map": imap.to_dict(),
+    record = {"method": method, "channel": channel, "holdout_rule": HOLDOUT_RULE,
+              "estimation_ids": list(est_ids), "holdout_ids": list(held_ids),
+              "estimation_keys": [by_id[i].key for i in est_ids],
+              "holdout_keys": [by_id[i].key for i in held_ids], "input_map": imap.to_dict(),
               "x0": x0, "x0_estimated_ids": [i for i, r in zip(est_ids, rest, strict=True)
                                              if not r],
               "options": {"dt_s": dt_s, "ts_s": ts_s, "order": order, "holdout_every":

@@ -2,8 +2,9 @@
 
 The method's claim is that screening (and the expert's review) selects the trials a LIM should
 be identified from. :func:`selection_study` measures it: per seed block and environment it runs
-the campaign's sweep (the plant's grid, as ``lim-core batch``), screens it, holds out every
-``holdout_every``-th approved trial of each channel, and identifies the channel from
+the campaign's sweep (the plant's grid, as ``lim-core batch``), screens it, holds out one in
+``holdout_every`` approved trials of each channel (by content key), and identifies the
+channel from
 
 - ``approved``: the remaining approved trials (N of them),
 - ``random``: N trials drawn from the whole sweep but the held-out ones (approved or not),
@@ -213,6 +214,9 @@ def _simulated(plant: Plant, specs, criteria) -> list[tuple[ChannelTrial, bool]]
 
 
 def _channel(plant, info, config, channel, trials, independent, holdout_every):
+    # content-key order: the split and the random draws below follow the trials, not the
+    # order they were simulated in
+    trials = sorted(trials, key=lambda pair: pair[0].key)
     approved = [t for t, ok in trials if ok]
     rejected = [t for t, ok in trials if not ok]
     doc = {"trials": len(trials), "approved": len(approved), "sets": {}}
@@ -221,7 +225,8 @@ def _channel(plant, info, config, channel, trials, independent, holdout_every):
                        "model")
         return doc, {}
     approved_ids = {t.trial_id for t in approved}
-    est_ids, held_ids = holdout_split(sorted(approved_ids), holdout_every)
+    est_ids, held_ids = holdout_split([t.trial_id for t in approved], holdout_every,
+                                      keys=[t.key for t in approved])
     held = [t for t in approved if t.trial_id in set(held_ids)]
     pool = [t for t, _ in trials if t.trial_id not in set(held_ids)]
     n = len(est_ids)

@@ -20,9 +20,14 @@ from lim.core.base.output_file import check_output
 from lim.core.base.ports import WorkflowStore
 from lim.core.ident.checks import HORIZONS_S, check_horizons, check_model, headline, pole_report
 from lim.core.ident.coupled import coupled_merge
-from lim.core.ident.data import ChannelTrial, at_rest
+from lim.core.ident.data import ChannelTrial, at_rest, content_order
 from lim.core.ident.export import export, model_from_dict, model_to_dict
-from lim.core.ident.identification import check_options, holdout_split, identify_channel_model
+from lim.core.ident.identification import (
+    LEGACY_HOLDOUT_RULE,
+    check_options,
+    holdout_split,
+    identify_channel_model,
+)
 from lim.core.ident.model import LimModel, merge
 from lim.core.plant.info import PlantInfo
 from lim.core.plant.stored import plant_info_of, plant_of
@@ -47,7 +52,9 @@ class TrialSet:
 
 
 def load_trials(store: WorkflowStore, trial_ids: Sequence[int]) -> TrialSet:
-    """Read trials with every input column, the achieved inputs and the rest test.
+    """Read trials with every input column, the achieved inputs and the rest test, each
+    with its stored content key, in content-key order (never in the order of the ids: a
+    sweep on several processes stores trials in the order they finish).
 
     Raises
     ------
@@ -68,7 +75,7 @@ def load_trials(store: WorkflowStore, trial_ids: Sequence[int]) -> TrialSet:
         plants.setdefault(stored.plant_hash, (tid, stored.plant_name, r.du.shape[1]))
         rest = (True if r.source == "simulated" or r.meta.get("starts_at_rest")
                 else at_rest(r.du, r.dy, dt))  # measured after a steady run-in: at rest
-        trials.append(ChannelTrial(tid, r.du, r.dy, r.ua, rest))
+        trials.append(ChannelTrial(tid, r.du, r.dy, r.ua, rest, key=stored.key))
     if len(steps) > 1:
         detail = ", ".join(f"{dt:g} s (trial {tid})" for dt, tid in steps.items())
         raise BadInput(f"trials with different time steps cannot be identified together: "
@@ -79,7 +86,7 @@ def load_trials(store: WorkflowStore, trial_ids: Sequence[int]) -> TrialSet:
                        param="trial_ids")
     (plant_hash, (_, plant_name, m)), = plants.items()
     info = plant_info_of(store, plant_hash, plant_name, m)
-    return TrialSet(trials, next(iter(steps)), plant_name, plant_hash, info)
+    return TrialSet(content_order(trials), next(iter(steps)), plant_name, plant_hash, info)
 
 
 def channel_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int] | None = None
@@ -159,6 +166,7 @@ def identify_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int]
                                horizons_s=horizons_s or HORIZONS_S)
     model.checks["on"] = on
     model.provenance.update({"campaign_id": campaign_id, "trial_ids": ids,
+                             "trial_keys": [t.key for t in data.trials],
                              "dt_s": data.dt_s, "plant_name": data.plant_name,
                              "plant_hash": data.plant_hash,
                              "software_version": version.__version__})
@@ -189,6 +197,7 @@ def _legacy_channel_model(d: dict, row: dict) -> LimModel:
                         provenance={"software_commit": row.get("software_commit"),
                                     **(row.get("provenance") or {})},
                         identification={"method": "subspace (lim 0.1)",
+                                        "holdout_rule": LEGACY_HOLDOUT_RULE,
                                         "order": d.get("order"),
                                         "order_reason": d.get("order_reason", ""),
                                         "estimation_ids": d.get("estimation_ids", []),
@@ -286,7 +295,8 @@ def merge_latest(store: WorkflowStore, reduce_tol: float | None = None,
     """Merge the newest channel model of each channel of the newest model's plant.
 
     ``coupled``: refine it (:func:`merge_models`) on ``coupled_trial_ids``, by default on
-    every other approved combined trial of the plant (by id; the rest stay for the checks).
+    half the approved combined trials of the plant (:func:`refinement_trials`; the rest stay
+    for the checks).
     """
     newest = store.models.latest("simo")
     if newest is not None:
@@ -310,20 +320,22 @@ def merge_latest(store: WorkflowStore, reduce_tol: float | None = None,
 
 
 def refinement_trials(store: WorkflowStore, plant_hash: str | None) -> list[int]:
-    """The combined trials a coupled merge is refined on by default: every other approved
-    combined trial of the plant (by id; the rest stay for its checks).
+    """The combined trials a coupled merge is refined on by default: the estimation half of
+    the plant's approved combined trials in a hold-out split by content key
+    (:func:`~lim.core.ident.identification.holdout_split`, one in two held out for its
+    checks), never chosen by id.
 
     Raises
     ------
     BadInput
         Fewer than two approved combined trials.
     """
-    approved = [r["id"] for r in store.trials.list(channel=COMBINED, decision="approve")
-                if r.get("plant_hash") == plant_hash]
-    if len(approved) < 2:
-        raise BadInput(f"{len(approved)} approved combined trials; the coupled refinement "
+    rows = [r for r in store.trials.list(channel=COMBINED, decision="approve")
+            if r.get("plant_hash") == plant_hash]
+    if len(rows) < 2:
+        raise BadInput(f"{len(rows)} approved combined trials; the coupled refinement "
                        "needs some to fit and some to check", param="coupled")
-    return holdout_split(approved, 2)[0]
+    return holdout_split([r["id"] for r in rows], 2, keys=[r["key"] for r in rows])[0]
 
 
 # ----------------------------------------------------------------- validate
