@@ -1,6 +1,7 @@
 """Model export: exact JSON round trip, .mat for MATLAB's ss, .npz, atomic writes."""
 
 import json
+from datetime import datetime
 
 import numpy as np
 import pytest
@@ -160,3 +161,47 @@ def test_an_unstable_model_is_stored_but_only_exported_when_asked_and_then_marke
     doc = json.loads(out.read_text())
     assert doc["checks"]["poles"]["stable"] is False and "unstable" in doc["checks"][
         "export_warning"]
+
+
+def test_every_file_describes_itself_and_round_trips_through_scipy_and_python_control(
+        tmp_path):
+    import control
+
+    m = model(integrator_states=(0,), channel=None)
+    mat_path = export.export(m, tmp_path / "m.mat")
+    mat = scipy.io.loadmat(mat_path)
+    text = [str(mat[k].item()) for k in ("Format", "Discretisation", "SoftwareVersion")]
+    assert text == ["lim-model", "zoh", __version__]
+    assert mat["FormatVersion"].item() == export.FORMAT_VERSION == 3
+    assert datetime.fromisoformat(str(mat["CreatedAt"].item())).tzinfo is not None
+    states = [x.item() for x in mat["StateName"].ravel()]
+    assert len(states) == m.order and len(set(states)) == m.order
+    sys = control.ss(mat["A"], mat["B"], mat["C"], mat["D"], mat["Ts"].item(),
+                     inputs=[x.item() for x in mat["InputName"].ravel()],
+                     outputs=[x.item() for x in mat["OutputName"].ravel()], states=states)
+    assert sys.input_labels == ["dn", "ddelta"] and sys.output_labels == ["dx", "dy", "dpsi"]
+    assert sys.state_labels == export.state_names(m) and sys.dt == m.ts_s
+    for k in ("A", "B", "C", "D"):
+        assert np.array_equal(getattr(sys, k), getattr(m, k))
+    back = export.load_mat(mat_path)  # the whole model, bit for bit
+    assert all(np.array_equal(getattr(back, k), getattr(m, k)) for k in ("A", "B", "C", "D"))
+    assert back.provenance == m.provenance and back.integrator_states == (0,)
+    for suffix in ("json", "npz"):
+        path = export.export(m, tmp_path / f"m.{suffix}")
+        doc = (json.loads(path.read_text()) if suffix == "json"
+               else json.loads(str(np.load(path)["meta"])))
+        assert doc["discretisation"] == "zoh" and doc["state_names"] == states
+        assert doc["exported"]["format_version"] == 3
+        assert doc["exported"]["software_version"] == __version__
+    # two exports of one model differ in their creation time alone
+    again = json.loads(export.export(m, tmp_path / "again.json").read_text())
+    first = json.loads((tmp_path / "m.json").read_text())
+    for d in (again, first):
+        d["exported"].pop("created_at")
+    assert again == first
+
+
+def test_a_mat_without_the_model_document_is_refused(tmp_path):
+    scipy.io.savemat(tmp_path / "old.mat", {"A": np.eye(2)})
+    with pytest.raises(BadInput, match="without the lim model document"):
+        export.load_mat(tmp_path / "old.mat")

@@ -36,12 +36,16 @@ def identified(db, tmp_path):
     return model, json.loads(path.read_text()), scipy.io.loadmat(tmp_path / f"{db.stem}.mat")
 
 
+STORAGE_ONLY = ("model_id", "trial_id", "timings", "created_at", "decided_at")
+"""What may differ between two stores of the same trials (besides every ``*_ids``): store
+ids, how long the work took, when the file was written and when a trial was approved."""
+
+
 def storage_free(doc):
-    """``doc`` without what names trials by store id and how long the work took: the only
-    parts of a model that may differ between two stores of the same trials."""
+    """``doc`` without the :data:`STORAGE_ONLY` parts: the model proper, to compare."""
     if isinstance(doc, dict):
         return {k: storage_free(v) for k, v in doc.items()
-                if not (k.endswith("_ids") or k in ("model_id", "timings"))}
+                if not (k.endswith("_ids") or k in STORAGE_ONLY)}
     if isinstance(doc, list):
         return [storage_free(v) for v in doc]
     return doc
@@ -72,6 +76,10 @@ def test_the_same_campaign_local_on_workers_and_on_dask_gives_the_same_model(tmp
     (m0, doc0, mat0), rest = runs[0], runs[1:]
     assert m0.identification["holdout_rule"] == "content-key-v1"
     assert len(m0.identification["holdout_keys"]) == SEEDS // 5
+    behind = doc0["provenance"]["trials"]  # the trials and decisions behind the file
+    assert sorted(t["key"] for t in behind) == keys
+    assert {(t["decision"], t["reviewer"]) for t in behind} == {("approve", "anna")}
+    assert [t["role"] for t in behind].count("holdout") == SEEDS // 5
     for model, doc, mat in rest:
         for name in ("A", "B", "C", "D"):
             assert np.array_equal(getattr(model, name), getattr(m0, name))  # bit for bit

@@ -1,21 +1,24 @@
 """Export a :class:`~lim.core.ident.model.LimModel` for MPC: JSON, MATLAB ``.mat`` and ``.npz``.
 
-Every format holds the discrete form (``A``, ``B``, ``C``, ``D``, ``Ts`` [s]), the continuous
-form (``Ac``, ``Bc``; ``C`` and ``D`` are unchanged) when it exists, the operating point, input
-and output names and units, the input map (how the model's inputs follow from the plant's:
+Every format holds the discrete form (``A``, ``B``, ``C``, ``D``, ``Ts`` [s]) and its
+discretisation (:data:`DISCRETISATION`), the continuous form (``Ac``, ``Bc``; ``C`` and ``D``
+are unchanged) when it exists, the operating point, state (:func:`state_names`), input and
+output names and units, the input map (how the model's inputs follow from the plant's:
 what an MPC must evaluate or invert, :mod:`lim.core.ident.input_map`), the exact integrator states,
 which outputs the model fits, how it was identified, its model checks, and the provenance
-(campaign, trial ids, plant name and hash, options, software version and commit). Files are
-written atomically: a temporary file in the target folder, then ``os.replace``, so a failure
-never leaves a half-written model.
+(campaign, trial ids and keys, plant name and hash, options, software version and commit),
+and the file's header ``exported`` (:func:`exported_header`: format version, creation time,
+the exporting lim's version and commit). Files are written atomically: a temporary file in
+the target folder, then ``os.replace``, so a failure never leaves a half-written model.
 
 - JSON: :func:`model_to_dict` / :func:`model_from_dict`; floats are written with ``repr``, so a
   re-import gives the matrices back bit for bit (:func:`load_json`).
 - ``.mat`` (``scipy.io.savemat``): ``A B C D Ts`` as MATLAB's ``ss(A,B,C,D,Ts)`` takes them,
-  ``Ac Bc``, cell arrays ``InputName OutputName InputUnit OutputUnit``, struct
-  ``OperatingPoint`` and the provenance as a JSON string ``Provenance``. In MATLAB:
-  ``m = load('lim-model.mat'); sys = ss(m.A, m.B, m.C, m.D, m.Ts, 'InputName', m.InputName,
-  'OutputName', m.OutputName)``.
+  ``Ac Bc``, cell arrays ``StateName InputName OutputName InputUnit OutputUnit``, the header's
+  fields (``Format``, ``FormatVersion``, ``CreatedAt``, ...), struct ``OperatingPoint``, the
+  provenance as a JSON string ``Provenance`` and the whole document as ``Model``
+  (:func:`load_mat`). In MATLAB: ``m = load('lim-model.mat'); sys = ss(m.A, m.B, m.C, m.D,
+  m.Ts, 'StateName', m.StateName, 'InputName', m.InputName, 'OutputName', m.OutputName)``.
 - ``.npz``: the same arrays and a ``meta`` JSON string (:func:`load_npz`).
 """
 
@@ -24,12 +27,14 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import scipy.io
 
+from lim.core.base import version
 from lim.core.base.errors import BadInput, LimError, Source
 from lim.core.base.output_file import check_output, write_atomic
 from lim.core.ident.identification import LEGACY_HOLDOUT_RULE
@@ -37,9 +42,73 @@ from lim.core.ident.input_map import InputMap
 from lim.core.ident.model import LimModel
 
 FORMAT = "lim-model"
-FORMAT_VERSION = 2
-"""2: input map, integrator states, excited outputs, channel, identification and checks."""
+FORMAT_VERSION = 3
+"""2: input map, integrator states, excited outputs, channel, identification and checks;
+3: state names, the discretisation method, and in a file the ``exported`` header (creation
+time, the exporting lim's version and commit); the ``.mat`` carries the format, its version
+and the whole document (``Model``)."""
 FORMATS = ("json", "mat", "npz")
+
+DISCRETISATION = "zoh"
+"""How the discrete model relates to continuous time: inputs held constant over each sample
+(zero-order hold), as the trials' inputs are and as an MPC applies its moves; the continuous
+form ``Ac, Bc`` is the exact inverse of that discretisation."""
+
+
+def state_names(model: LimModel) -> list[str]:
+    """A name per state: ``CHANNEL.int_OUTPUT`` for an exact integrator (the output it feeds
+    most), ``CHANNEL.xK`` for the K-th other state of the channel's block (a merged model's
+    blocks in merge order; states beyond them, e.g. a coupled copy, ``xK`` alone).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lim.core import LimModel
+    >>> m = LimModel(A=np.eye(2), B=np.ones((2, 1)), C=np.eye(2), D=np.zeros((2, 1)),
+    ...              ts_s=1.0, output_names=("dy", "dpsi"), channel="delta",
+    ...              integrator_states=(0,))
+    >>> state_names(m)
+    ['delta.int_dy', 'delta.x0']
+    """
+    owners = _state_channels(model)
+    ints = set(model.integrator_states)
+    names: list[str] = []
+    counts: dict[str | None, int] = {}
+    for k in range(model.order):
+        owner = owners[k]
+        prefix = f"{owner}." if owner else ""
+        column = np.abs(model.C[:, k])
+        if k in ints and column.any():
+            names.append(f"{prefix}int_{model.output_names[int(column.argmax())]}")
+        else:
+            counts[owner] = counts.get(owner, -1) + 1
+            names.append(f"{prefix}x{counts[owner]}")
+    return [n if names.count(n) == 1 else f"{n}_{k}" for k, n in enumerate(names)]
+
+
+def _state_channels(model: LimModel) -> list[str | None]:
+    if model.channel is not None:
+        return [model.channel] * model.order
+    owners: list[str | None] = []
+    channels = model.provenance.get("channels")
+    if isinstance(channels, dict) and model.provenance.get("reduce_tol") is None:
+        for ch, info in channels.items():
+            order = info.get("order") if isinstance(info, dict) else None
+            if not isinstance(order, int):
+                return [None] * model.order
+            owners += [str(ch)] * order
+    if len(owners) > model.order:
+        return [None] * model.order
+    return owners + [None] * (model.order - len(owners))
+
+
+def exported_header() -> dict:
+    """What a file says about its writing: the format and its version, the creation time
+    (UTC, ISO 8601) and the exporting lim's version and commit (the model's own are in its
+    provenance). The one part of a file that differs between two exports of one model."""
+    return {"format": FORMAT, "format_version": FORMAT_VERSION,
+            "created_at": datetime.now(UTC).isoformat(timespec="seconds"),
+            "software_version": version.__version__, "software_commit": version.commit()}
 
 
 def _continuous(model: LimModel) -> tuple[dict | None, str | None]:
@@ -63,6 +132,7 @@ def model_to_dict(model: LimModel) -> dict:
         "A": model.A.tolist(), "B": model.B.tolist(), "C": model.C.tolist(),
         "D": model.D.tolist(),
         "continuous": cont, "continuous_error": why,
+        "discretisation": DISCRETISATION, "state_names": state_names(model),
         "input_names": list(model.input_names), "input_units": list(model.input_units),
         "output_names": list(model.output_names), "output_units": list(model.output_units),
         "operating_point": model.operating_point, "provenance": model.provenance,
@@ -142,15 +212,26 @@ def _arrays(model: LimModel) -> dict[str, np.ndarray]:
     return out
 
 
+def file_document(model: LimModel) -> dict:
+    """What every file holds: :func:`model_to_dict` and the ``exported`` header
+    (:func:`exported_header`)."""
+    return {**model_to_dict(model), "exported": exported_header()}
+
+
 def export_json(model: LimModel, path: str | os.PathLike) -> Path:
     """Write the model as JSON (exact float round trip)."""
-    text = json.dumps(model_to_dict(model), indent=1, allow_nan=False)
+    text = json.dumps(file_document(model), indent=1, allow_nan=False)
     return write_atomic(path, lambda f: f.write(text.encode()))
 
 
 def export_mat(model: LimModel, path: str | os.PathLike) -> Path:
-    """Write a MATLAB ``.mat`` (v5) file with what ``ss(A, B, C, D, Ts)`` needs, and more."""
-    d = model_to_dict(model)
+    """Write a MATLAB ``.mat`` (v5) file with what ``ss(A, B, C, D, Ts)`` needs, and more:
+    the names (``StateName`` too), units, ``Discretisation``, ``Format`` and
+    ``FormatVersion``, ``CreatedAt``, the exporting lim's ``SoftwareVersion`` and
+    ``SoftwareCommit``, the provenance (trials and decisions), identification and checks as
+    JSON strings, and the whole document as ``Model`` (what :func:`load_mat` reads)."""
+    d = file_document(model)
+    head = d["exported"]
 
     def cell(values):
         return np.array(list(values), dtype=object).reshape(-1, 1)
@@ -158,18 +239,24 @@ def export_mat(model: LimModel, path: str | os.PathLike) -> Path:
     content: dict[str, object] = dict(_arrays(model))
     content.update(InputName=cell(model.input_names), OutputName=cell(model.output_names),
                    InputUnit=cell(model.input_units), OutputUnit=cell(model.output_units),
+                   StateName=cell(d["state_names"]), Discretisation=DISCRETISATION,
+                   Format=FORMAT, FormatVersion=float(FORMAT_VERSION),
+                   CreatedAt=head["created_at"], SoftwareVersion=head["software_version"],
+                   SoftwareCommit=head["software_commit"],
                    OperatingPoint={k: float(v) for k, v in model.operating_point.items()},
                    Provenance=json.dumps(d["provenance"]),
+                   Identification=json.dumps(d["identification"]),
                    InputMap=json.dumps(d["input_map"]),
                    IntegratorStates=np.array(model.integrator_states, dtype=float),
                    Checks=json.dumps(d["checks"]),
-                   ContinuousError=d["continuous_error"] or "")
+                   ContinuousError=d["continuous_error"] or "",
+                   Model=json.dumps(d, allow_nan=False))
     return write_atomic(path, lambda f: scipy.io.savemat(f, content, oned_as="column"))
 
 
 def export_npz(model: LimModel, path: str | os.PathLike) -> Path:
     """Write an ``.npz`` with the arrays and a ``meta`` JSON string (:func:`load_npz`)."""
-    meta = json.dumps(model_to_dict(model), allow_nan=False)
+    meta = json.dumps(file_document(model), allow_nan=False)
     arrays: dict[str, Any] = _arrays(model)  # Any: savez reads **kwds as allow_pickle too
     return write_atomic(path, lambda f: np.savez(f, meta=np.array(meta), **arrays))
 
@@ -237,6 +324,20 @@ def _from_file(d, path) -> LimModel:
         return model_from_dict(d)
     except BadInput as exc:
         raise exc.replace(source=Source(str(path))) from None
+
+
+def load_mat(path: str | os.PathLike) -> LimModel:
+    """Read a model written by :func:`export_mat` (its ``Model`` document: bit for bit)."""
+    try:
+        content = scipy.io.loadmat(path)
+    except FileNotFoundError:
+        raise BadInput("the model file does not exist", source=Source(str(path))) from None
+    except (ValueError, OSError) as exc:  # scipy's word for a file that is no .mat
+        raise BadInput(f"not a MATLAB .mat file ({exc})", source=Source(str(path))) from None
+    if "Model" not in content:
+        raise BadInput("a .mat without the lim model document (written by lim before "
+                       "format version 3, or not by lim)", source=Source(str(path)))
+    return _from_file(json.loads(str(content["Model"].item())), path)
 
 
 def load_npz(path: str | os.PathLike) -> LimModel:

@@ -478,6 +478,30 @@ def login_name() -> str:
         return "unknown"
 
 
+def trials_behind(store: WorkflowStore, model: LimModel) -> list[dict]:
+    """The trials a model was made and checked from, with the decision that let each in:
+    ``trial_id``, ``key``, ``channel``, ``role`` (``estimation``, ``holdout`` or
+    ``coupled``), ``decision``, ``reviewer``, ``decided_at`` (the standing decision now),
+    in content-key order per channel and role."""
+    records = [(model.channel, model.identification)] if model.channel is not None else [
+        (ch, (info or {}).get("identification") or {})
+        for ch, info in (model.provenance.get("channels") or {}).items()]
+    wanted = [(ch, role, tid) for ch, ident in records
+              for role in ("estimation", "holdout") for tid in ident.get(f"{role}_ids") or []]
+    wanted += [(COMBINED, "coupled", tid) for tid in model.provenance.get("coupled_trial_ids")
+               or []]
+    if not wanted:
+        return []
+    rows = {r["id"]: r for r in store.trials.list()}
+    out = []
+    for channel, role, tid in wanted:
+        row = rows.get(tid) or {}
+        out.append({"trial_id": tid, "key": row.get("key"), "channel": channel, "role": role,
+                    "decision": row.get("decision"), "reviewer": row.get("reviewer"),
+                    "decided_at": row.get("decided_at")})
+    return out
+
+
 def export_model(store: WorkflowStore, model_id: int | None, path: str, fmt: str | None = None,
                  overwrite: bool = False, allow_unstable: bool = False, *,
                  who: str | None = None, via: str = EXPORT_VIA) -> str:
@@ -485,9 +509,10 @@ def export_model(store: WorkflowStore, model_id: int | None, path: str, fmt: str
 
     An existing file is replaced only with ``overwrite``. A model with a pole outside the
     unit circle is written only with ``allow_unstable``, and then marked in the file
-    (``checks.poles.stable`` false, ``checks.export_warning``). The file written is recorded
-    in the store (``store.models.record_export``: who, default :func:`login_name`, and
-    ``via`` the program), right after it is in place.
+    (``checks.poles.stable`` false, ``checks.export_warning``). The file's provenance lists
+    the trials behind the model and their decisions (:func:`trials_behind`). The file
+    written is recorded in the store (``store.models.record_export``: who, default
+    :func:`login_name`, and ``via`` the program), right after it is in place.
 
     Raises
     ------
@@ -513,6 +538,7 @@ def export_model(store: WorkflowStore, model_id: int | None, path: str, fmt: str
                         "poles": {**(model.checks.get("poles") or {}), "stable": False,
                                   "unstable": poles["unstable"],
                                   "spectral_radius": poles["spectral_radius"]}}
+    model.provenance = {**model.provenance, "trials": trials_behind(store, model)}
     validations = {v["label"]: v["fit"] for v in store.models.validations(model_id)}
     if validations:  # the checks of its latest validation on each trial set go with it
         model.checks = {**model.checks, "validations": validations}
