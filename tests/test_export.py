@@ -205,3 +205,14 @@ def test_a_mat_without_the_model_document_is_refused(tmp_path):
     scipy.io.savemat(tmp_path / "old.mat", {"A": np.eye(2)})
     with pytest.raises(BadInput, match="without the lim model document"):
         export.load_mat(tmp_path / "old.mat")
+
+
+def test_a_model_stored_without_its_hold_out_rule_reads_as_split_by_id():
+    d = export.model_to_dict(model(channel="n"))
+    d["identification"] = {"method": "structured", "holdout_ids": [5, 10]}
+    d["provenance"]["channels"] = {"n": {"order": 4, "identification": {"holdout_ids": [5]}}}
+    back = export.model_from_dict(d)
+    assert back.identification["holdout_rule"] == "id-order-v0"
+    assert back.provenance["channels"]["n"]["identification"]["holdout_rule"] == "id-order-v0"
+    d["identification"]["holdout_rule"] = "content-key-v1"
+    assert export.model_from_dict(d).identification["holdout_rule"] == "content-key-v1"
