@@ -61,7 +61,8 @@ class ChannelTrial:
         The trial's content key, what the hold-out split and the order of the trials in
         every fit and check derive from: the store's key (a hash of the plant's hash, the
         design and the seed, :meth:`lim.core.base.trial.TrialSpec.key`), or, when none is
-        given, a hash of the signals (:func:`signal_key`).
+        given, a hash of the signals (:func:`signal_key`; ``dataclasses.replace`` keeps the
+        key it is given: pass ``key=""`` with new signals to derive it again).
 
     Examples
     --------
