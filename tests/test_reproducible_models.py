@@ -10,7 +10,7 @@ import pytest
 import scipy.io
 
 from lim.core.cli.main import main
-from lim.core.pipeline.workflow import export_model, identify_channel
+from lim.core.pipeline.workflow import export_model, identify_channel, validate_model
 from lim.data import Store
 
 CELL = ["--channel", "delta", "--std", "2", "--period", "2", "--duration", "60"]
@@ -24,12 +24,14 @@ def sweep(capsys, db, *argv):
 
 
 def identified(db, tmp_path):
-    """Approve every trial, identify the channel, export it: (model, JSON doc, .mat)."""
+    """Approve every trial, identify the channel, validate and export it: (model, JSON
+    document, .mat contents)."""
     with Store.open(db) as store:
         for tid in [r["id"] for r in store.trials.list()]:
             store.decisions.decide(tid, "approve", reviewer="anna")
         model = identify_channel(store, "delta", order=2).model
         model_id = store.models.latest("simo")["id"]
+        validate_model(store, model_id)  # stored, so the export carries its fits too
         path = tmp_path / f"{db.stem}.json"
         export_model(store, model_id, str(path))
         export_model(store, model_id, str(tmp_path / f"{db.stem}.mat"))
@@ -87,3 +89,4 @@ def test_the_same_campaign_local_on_workers_and_on_dask_gives_the_same_model(tmp
         assert model.identification["holdout_keys"] == m0.identification["holdout_keys"]
         assert storage_free(model.checks) == storage_free(m0.checks)
         assert json.dumps(storage_free(doc)) == json.dumps(storage_free(doc0))
+    assert "validations" in doc0["checks"]  # the validation's fits went into the files
