@@ -6,7 +6,8 @@ tuned number of the method, the order rule's 0.5-point tolerance, was set on blo
 auto-approval, every 5th approved trial held out) and prints every check of each model:
 
 - channel models n and delta (structured: exact integrators, stable rate dynamics; n through
-  the pair map, delta through the achieved pod angle), checked on their held-out trials;
+  the pair map, delta through the pod angle command and the servo's identified lag),
+  checked on their held-out trials;
 - beside them, the paper's plain model of channel n (``--input-map none``: linear in dn), on
   the same trials;
 - the MIMO model (block-diagonal merge) and the coupled refinement, both on the same combined
@@ -21,7 +22,17 @@ order scan); plus one channel from 100 trials (600 samples at 1 s) with the auto
 with a fixed order (the issue's "100 trials under 1 s with refinement"); and the batch's wall
 time (target: under a minute).
 
-Usage: ``python bench/model_checks.py [--json] [--blocks 7000,14000,21000]``
+Command-fed checks of channel delta (the MPC sends commands; ``docs/actuator.md``): the
+batch's delta model (``servo``: the pod angle command through the servo's identified lag)
+beside the achieved-angle variant (``actuated``) fed the same commands, from rest and 60 s
+ahead, on fresh trials of the block (seeds from first_seed + 500, screened by the plant's
+criteria, 4 per design): the Table 1 designs (in-grid) and off-grid designs within the
+admissible range (std 1.5-5 deg, periods 1-5 s; BLWN, RBS and PRBS), each design's share of
+servo samples on the 15 deg/s rate limit beside; and held steps of the pod angle of +-5 deg
+(100, 200, 400 s).
+
+Usage: ``python bench/model_checks.py [--json] [--blocks 7000,14000,21000] [--skip-timing]``
+(the servo map was tuned on block 3000: ``--blocks 3000``)
 """
 
 from __future__ import annotations
@@ -60,6 +71,13 @@ def run_block(first_seed: int) -> dict:
                     entry["timings_s"] = model.identification.get("timings", {})
                     entry["order_reason"] = model.identification.get("order_reason")
                 out["models"][name] = entry
+            delta_ids = store.models.get(result.models["delta"]["model_id"]
+                                         )["provenance"]["trial_ids"]
+            achieved = identify_trials(store, "delta", delta_ids,
+                                       **{**config.identification.for_channel("delta"),
+                                          "input_map": "actuated"}).model
+            _, servo = model_from_store(store, result.models["delta"]["model_id"])
+            out["command_fed"] = command_fed_checks(servo, achieved, first_seed)
             # the paper's plain dn model, on the same approved trials and hold-out
             ids = store.models.get(result.models["n"]["model_id"])["provenance"]["trial_ids"]
             plain = identify_trials(store, "n", ids,
@@ -70,6 +88,104 @@ def run_block(first_seed: int) -> dict:
                                            "inputs": list(plain.model.input_names),
                                            "headline": headline(plain.model.checks),
                                            "checks": plain.model.checks}
+    return out
+
+
+IN_GRID = tuple(("blwn", s, p) for s in (1.5, 2.0, 5.0) for p in (1.0, 2.0, 5.0))
+"""Table 1's delta designs (kind, std or amplitude [deg], period [s])."""
+OFF_GRID = (("blwn", 2.5, 1.5), ("blwn", 3.0, 3.0), ("blwn", 3.5, 4.0), ("blwn", 4.5, 2.5),
+            ("rbs", 2.0, 2.0), ("rbs", 3.0, 3.0), ("prbs", 2.5, 1.0), ("prbs", 3.5, 4.0))
+"""Designs off Table 1's grid, within its admissible range."""
+CHECK_SEED_OFFSET = 500
+"""Command-fed check trials draw seeds from first_seed + this (the batch uses fewer)."""
+PER_DESIGN = 4
+STEP_DEG = 5.0
+RATE_DEG_S = 15.0
+"""The ship's servo rate limit [deg/s] (its parameters)."""
+
+
+def in_servo_range(kind: str, amplitude: float, period_s: float) -> bool:
+    """Designs where the servo's rate limit leaves the command-driven model exact enough
+    (docs/actuator.md): BLWN std <= 2.5 deg at periods 1-5 s, <= 3.5 deg at 3 s and longer;
+    RBS/PRBS amplitude <= 3.5 deg (jumps <= 7 deg, below rate x lag = 7.5 deg)."""
+    if kind == "blwn":
+        return amplitude <= 2.5 or (amplitude <= 3.5 and period_s >= 3.0)
+    return amplitude <= 3.5
+
+
+def _fed_commands(model):
+    """The model with every input map term read as the command (what an MPC feeds it)."""
+    imap = model.input_map
+    return replace(model, input_map=replace(imap, terms=tuple(
+        replace(t, source="command") for t in imap.terms)))
+
+
+def _design_trials(plant, criteria, design, first_seed):
+    from lim.core.base.trial import TrialSpec
+    from lim.core.ident.data import ChannelTrial
+    from lim.core.screening.screen import screen
+    from lim.core.sim.simulate import simulate_trials
+
+    kind, amp, period = design
+    specs = [TrialSpec.single("delta", amp, period, first_seed + k, 200.0, kind=kind)
+             for k in range(PER_DESIGN)]
+    return [ChannelTrial(r.spec.seed, r.du, r.dy, r.ua) for r in simulate_trials(plant, specs)
+            if r.ok and screen(r, criteria).passed]
+
+
+def _fits(model, trials) -> dict:
+    from lim.core.ident.checks import from_rest_fit, kstep_fit
+    from lim.core.ident.data import model_data
+
+    vs, ys = model_data(trials, model.input_map, 0.1, model.ts_s)
+    rest = from_rest_fit(model.A, model.B, model.C, model.D, vs, ys)
+    ahead = kstep_fit(model.A, model.B, model.C, model.D, vs, ys, (60.0,), 60.0, model.ts_s)
+    names = model.output_names
+    return {"from_rest": {o: float(v) for o, v, e in zip(names, rest["pooled"], model.excited,
+                                                       strict=True) if e},
+            "worst_from_rest": {o: float(v) for o, v, e in zip(names, rest["worst"],
+                                                             model.excited, strict=True) if e},
+            "kstep_60": {o: float(v) for o, v, e in zip(names, ahead[60.0]["pooled"],
+                                                      model.excited, strict=True) if e}}
+
+
+def command_fed_checks(servo, achieved, first_seed: int) -> dict:
+    """Both delta models fed commands on fresh in-grid and off-grid trials, and held steps."""
+    from lim.core.ident.actuator import rate_limited_share
+    from lim.core.ident.checks import held_steps
+    from lim.core.plant import load_plant
+    from lim.core.screening.screen import load_criteria
+
+    plant = load_plant(None)
+    criteria = load_criteria(None, plant.info())
+    models = {"servo": servo, "achieved_fed_commands": _fed_commands(achieved)}
+    k = plant.input_index("delta")
+    out: dict = {"designs": [], "groups": {}}
+    groups: dict = {"in_grid": [], "in_grid_in_range": [], "off_grid": [],
+                    "off_grid_in_range": []}
+    seed = first_seed + CHECK_SEED_OFFSET
+    for group, designs in (("in_grid", IN_GRID), ("off_grid", OFF_GRID)):
+        for design in designs:
+            trials = _design_trials(plant, criteria, design, seed)
+            seed += PER_DESIGN
+            if not trials:
+                continue
+            on_limit = rate_limited_share([t.ua[:, k] for t in trials], 0.1, RATE_DEG_S)
+            groups[group].extend(trials)
+            if in_servo_range(*design):
+                groups[f"{group}_in_range"].extend(trials)
+            out["designs"].append({"group": group, "kind": design[0], "amplitude": design[1],
+                                   "period_s": design[2], "trials": len(trials),
+                                   "in_range": in_servo_range(*design),
+                                   "on_rate_limit": on_limit,
+                                   **{n: _fits(m, trials) for n, m in models.items()}})
+    for group, trials in groups.items():
+        out["groups"][group] = {"trials": len(trials),
+                                **{n: _fits(m, trials) for n, m in models.items()}}
+    outputs = [j for j, o in enumerate(servo.output_names) if o in ("dy", "dpsi")]
+    out["held_steps_5deg"] = {n: held_steps(m, plant, "delta", (STEP_DEG, -STEP_DEG), outputs
+                                            )["max_abs_error_pct"] for n, m in models.items()}
+    out["actuator"] = servo.identification.get("actuator")
     return out
 
 
@@ -119,19 +235,66 @@ def render(doc: dict) -> None:
                   f"{h['kstep_horizon_s']:.0f} s ahead: {f(h['kstep'])}  |  max pole "
                   f"{h['max_non_integrator_pole']:.4f}, unstable {h['unstable_poles']}  |  "
                   f"step err {h['worst_step_error_pct'] or 0:.1f} %")
-    for ch, row in doc["timing_100_trials"].items():
+        cf = block.get("command_fed")
+        if cf:
+            _render_command_fed(cf)
+    if len(doc["blocks"]) > 1:
+        _render_spread(doc["blocks"])
+    for ch, row in (doc.get("timing_100_trials") or {}).items():
         print(f"100 trials of channel {ch}: automatic order {row['auto_order_s']:.2f} s "
               f"(rate order {row['auto_order_rate_order']}), fixed order "
               f"{row['fixed_order_s']:.2f} s")
+
+
+def _f(d: dict) -> str:
+    return " ".join(f"{o} {v:5.1f}" for o, v in d.items())
+
+
+def _render_command_fed(cf: dict) -> None:
+    act = cf["actuator"] or {}
+    print(f"  delta fed commands (servo lag {act.get('time_constant_s', float('nan')):.3f} s, "
+          f"rate limit {act.get('rate_limit_per_s') or 0:.1f} deg/s); from rest | 60 s ahead")
+    for d in cf["designs"]:
+        s, a = d["servo"], d["achieved_fed_commands"]
+        print(f"    {d['group']:8s} {d['kind']:4s} {d['amplitude']:3.1f} deg {d['period_s']:3.1f} s"
+              f" ({d['trials']}, {100 * d['on_rate_limit']:4.1f} % on the rate limit"
+              f"{'' if d['in_range'] else ', out of range'}): servo "
+              f"{_f(s['from_rest'])} | {_f(s['kstep_60'])};  achieved {_f(a['from_rest'])}")
+    for g, v in cf["groups"].items():
+        print(f"    {g:17s} pooled ({v['trials']} trials): servo {_f(v['servo']['from_rest'])} "
+              f"| {_f(v['servo']['kstep_60'])};  achieved "
+              f"{_f(v['achieved_fed_commands']['from_rest'])}")
+    for n, per in cf["held_steps_5deg"].items():
+        print(f"    held steps +-5 deg, {n}: " + "; ".join(
+            f"{o} " + " ".join(f"{t} s {v:.2f} %" for t, v in ts.items())
+            for o, ts in per.items()))
+
+
+def _render_spread(blocks: list) -> None:
+    import numpy as np
+
+    print("command-fed spread over the blocks (mean +- std, min), servo model:")
+    for g in ("in_grid", "in_grid_in_range", "off_grid", "off_grid_in_range"):
+        for o in ("dy", "dpsi"):
+            v = np.array([b["command_fed"]["groups"][g]["servo"]["from_rest"][o]
+                          for b in blocks if "command_fed" in b])
+            print(f"  {g:17s} {o:4s} from rest {v.mean():5.1f} +- {v.std():.1f} "
+                  f"(min {v.min():.1f})")
+    steps = [max(ts["200"] for ts in b["command_fed"]["held_steps_5deg"]["servo"].values())
+             for b in blocks if "command_fed" in b]
+    print(f"  held step +-5 deg at 200 s: worst {max(steps):.2f} %")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--blocks", default="7000,14000,21000")
+    ap.add_argument("--skip-timing", action="store_true",
+                    help="leave out the 100-trial identification timing")
     args = ap.parse_args(argv)
     blocks = [int(b) for b in args.blocks.split(",") if b.strip()]
-    doc = {"blocks": [run_block(b) for b in blocks], "timing_100_trials": timing_100_trials()}
+    doc = {"blocks": [run_block(b) for b in blocks],
+           "timing_100_trials": None if args.skip_timing else timing_100_trials()}
     if args.json:
         json.dump(doc, sys.stdout, default=float)
         print()

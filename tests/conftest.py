@@ -27,6 +27,9 @@ import pytest
 #: (all its parametrisations); a test gets the markers of both.
 MARKS: dict[str, dict[str, str]] = {
     "test_accuracy.py": {"*": "accuracy slow"},
+    "test_actuator.py": {
+        "test_command_driven_model_beats_the_achieved_angle_one_fed_commands": "accuracy slow",
+    },
     "test_architecture.py": {
         "test_core_and_data_never_import_textual": "process slow",
         "test_no_layer_names_the_ship_outside_its_own_modules": "slow",

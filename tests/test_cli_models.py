@@ -55,10 +55,12 @@ def test_batch_writes_the_model_and_reports_every_key(batch_db, tmp_path, capsys
     assert set(mimo["fit"]) == {"dx", "dy", "dpsi"}
     assert doc["models"]["n"]["fit"]["dy"] is None  # not excited in channel n: null, not noise
     lim = load_json(model)
-    # the channels' maps, concatenated: n as a pair (dn and its square), delta as actuated
+    # the channels' maps, concatenated: n as a pair (dn and its square), delta as the
+    # command through the servo's lag, the merged model's last state
     assert lim.input_map.plant_inputs == ("n", "delta")
     assert lim.input_names == ("dn", "dn2", "ddelta")
-    assert [t.source for t in lim.input_map.terms] == ["command", "command", "actuated"]
+    assert [t.source for t in lim.input_map.terms] == ["command", "command", "command"]
+    assert lim.provenance["actuator_states"] == {"delta": mimo["order"] - 1}
     assert lim.B.shape == (mimo["order"], 3) and lim.C.shape == (3, mimo["order"])
     assert lim.output_names == ("dx", "dy", "dpsi")
     assert len(lim.integrator_states) == 3 and mimo["checks"]["poles"]["stable"]
@@ -86,8 +88,8 @@ def test_identify_validate_and_export_each_format(batch_db, tmp_path, capsys):
     db, _, _ = batch_db
     ident = run_json(capsys, "identify", "--channel", "delta", "--order", "3",
                      "--not-excited", "dx", "--db", str(db))
-    # rate order 3 plus the exact integrators of the two fitted outputs
-    assert ident["rate_order"] == 3 and ident["order"] == 3 + 2
+    # rate order 3 plus the exact integrators of the two fitted outputs and the servo's lag
+    assert ident["rate_order"] == 3 and ident["order"] == 3 + 2 + 1
     assert ident["fit"]["dx"] is None and ident["fit"]["dy"] > 90
     simo = run_json(capsys, "validate", str(ident["model_id"]), "--db", str(db))
     held = simo["checks"]["holdout"]

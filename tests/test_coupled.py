@@ -58,8 +58,9 @@ def test_the_refined_model_keeps_its_integrators_and_stability(batch):
         checked = {v["label"]: v for v in store.models.validations(mimo_id)}
     term = coupled.input_map.terms[-1]
     assert (term.kind, term.input, term.by, term.source) == ("scaled", "delta", "n",
-                                                            "actuated")
-    assert coupled.order == plain.order + 2 and coupled.input_map.width == plain.input_map.width + 1
+                                                            "command")
+    # the copy of channel delta's rate dynamics: its two rate states and the servo's lag
+    assert coupled.order == plain.order + 3 and coupled.input_map.width == plain.input_map.width + 1
     assert coupled.integrator_states == plain.integrator_states
     poles = pole_report(coupled.A, coupled.integrator_states)
     assert poles["unstable"] == 0 and poles["integrators"] == 3

@@ -133,6 +133,14 @@ the median block of three, because one block in about thirty (140000 at these se
 20 points behind from rest."""
 
 
+NOISE_FREE_FLOOR = {"n": 94.0, "delta": 65.0}
+"""The noise-free LIM's lowest fit [%] per channel. Channel delta's model is command-driven
+(the ``servo`` map) and checked fed the commands, on held-out trials of Table 1 whose std-5 cells
+drive the servo into its rate limit, which no linear model follows (docs/actuator.md): from
+rest dy 71.7-92.6 %, dpsi 83.3-88.1 %, 60 s ahead 82.2-95.7 % on blocks 7000, 14000 and 21000
+(the achieved-angle model it replaced, fed the angles, fitted above 94 %)."""
+
+
 def one_block(tmp_path, ship, channel, seeds, drift, first_seed) -> dict:
     """The real-ship path on one seed block; the block's structural claims asserted, the
     largest gap (noise-free minus measured, over both checks and the outputs) returned."""
@@ -157,7 +165,8 @@ def one_block(tmp_path, ship, channel, seeds, drift, first_seed) -> dict:
     assert doc["measured"]["order"] == doc["noise_free"]["order"], where
     for check in ("from_rest", "kstep_60"):
         for o in doc["outputs"]:
-            assert doc["noise_free"][check][o] > 94.0, (where, check, o, doc["noise_free"])
+            assert doc["noise_free"][check][o] > NOISE_FREE_FLOOR[channel], (
+                where, check, o, doc["noise_free"])
     return max(v for per in doc["gap"].values() for v in per.values())
 
 

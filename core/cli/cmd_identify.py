@@ -19,8 +19,9 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--order", type=whole_number(1, 10_000),
                    help="model order (structured: of the rate dynamics); default automatic")
     p.add_argument("--input-map", metavar="MAP",
-                   help="none or identity (the paper's plain model), thrust, pair or "
-                        "actuated (default: the channel's)")
+                   help="none or identity (the paper's plain model), thrust, pair, servo "
+                        "(the command, actuator lag identified) or actuated (the achieved "
+                        "position, not for an MPC) (default: the channel's)")
     p.add_argument("--ts", type=positive_float, default=1.0,
                    help="identification sample time [s] (default 1)")
     p.add_argument("--horizons", type=float_list(0.0, strict=True),

@@ -4,11 +4,12 @@ The model is the exported LIM (:mod:`lim.core.ident.export`): ``x[k+1] = A x[k] 
 ``dy[k] = C x[k]`` at the sample time ``ts_s``, where ``v`` are the model's inputs as its
 :class:`~lim.core.ident.input_map.InputMap` defines them from the plant's commands ``u`` (default
 plant: ``n`` [-] and ``delta`` [deg]): the plain deviation ``u - u0`` (the paper's LIM), the
-thrust map ``(n|n| - n0^2) / (2 n0)``, the ``pair`` (deviation and square) or the achieved
-actuator position (read as the command). The QP decides, per command, its primary model input
-(:class:`MpcModel`), inverted exactly to the command; the other terms of the map are evaluated
-along the previous plan and enter the prediction as known inputs. A model without a map (lim
-0.1) uses identity maps of its input names.
+thrust map ``(n|n| - n0^2) / (2 n0)`` or the ``pair`` (deviation and square), each of the
+command (a model fed the achieved actuator position is refused: :class:`MpcModel`). The QP
+decides, per command, its primary model input (:class:`MpcModel`), inverted exactly to the
+command; the other terms of the map are evaluated along the previous plan and enter the
+prediction as known inputs. A model without a map (lim 0.1) uses identity maps of its input
+names.
 
 The controller (:class:`Mpc`), at every sample ``k``:
 
@@ -147,8 +148,8 @@ class MpcModel:
     ``thrust`` term of that plant input: invertible, so the command follows exactly); every
     other term of the map (the ``square`` of a ``pair``, a ``scaled`` term) is a *secondary*
     input, evaluated along the controller's previous plan and entering the prediction as a
-    known input. An ``actuated`` term is read as the command: the MPC keeps the command
-    within the actuator's rate, where the actuator follows it.
+    known input. A map with an ``actuated`` term (the model fed the position its actuator
+    reached) is refused: the MPC sends commands (:mod:`lim.core.ident.actuator`).
 
     Attributes
     ----------
@@ -191,6 +192,12 @@ class MpcModel:
         if self.input_map.width != self.B.shape[1]:
             raise BadInput(f"the input map gives {self.input_map.width} inputs, B has "
                            f"{self.B.shape[1]} columns", param="model")
+        if self.input_map.uses_actuated:
+            achieved = [t.name for t in self.input_map.terms if t.source == "actuated"]
+            raise BadInput(f"input {achieved[0]} is the position the actuator reached, not "
+                           "the command the MPC sends: fed commands, the model leads the "
+                           "plant by the actuator's lag; identify it command-driven (the "
+                           "'servo' input map)", param="model", value=achieved[0])
         primary: dict[str, int] = {}
         for j, t in enumerate(self.input_map.terms):
             if t.kind in PRIMARY_KINDS and t.input not in primary:

@@ -12,6 +12,12 @@ Fit formula (MATLAB ``compare``): ``100 (1 - ||y - yhat|| / ||y - mean(y)||)`` p
 *Pooled*: errors of all trials stacked, and each trial's data centred on its own mean stacked.
 *Worst*: the lowest per-trial fit.
 
+The checks feed the model what its input map reads: the commands, for a command-driven model
+(the ``servo`` map, :mod:`lim.core.ident.actuator`, and every map without an ``actuated``
+term); the ``actuated`` variant is fed the achieved positions, labelled
+(``"inputs": "achieved"``), and its from-rest fit fed the commands instead (what an MPC
+would feed it) is shown beside, with a warning.
+
 Checks, in the order they are shown:
 
 1. :func:`from_rest_fit` -- simulation from ``x0 = 0`` (every simulated trial starts at rest);
@@ -29,6 +35,7 @@ Checks, in the order they are shown:
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -304,8 +311,9 @@ def held_step_response(model, plant, channel: str, amplitude: float, horizon_s: 
                        dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
     """One held step of an input from rest: the plant's deviations and the model's outputs.
 
-    The model is driven through its input map by the plant's achieved inputs (when the plant
-    records them), decimated as identification data are.
+    The model is driven through its input map, decimated as identification data are: by the
+    step's command (a command-driven model) or by the plant's achieved inputs when the map
+    reads them (the ``actuated`` variant).
 
     Parameters
     ----------
@@ -497,7 +505,7 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
                                  [0.0] * len(model.input_names))
     vs, ys = model_data(trials, imap, dt_s, model.ts_s)
     A, B, C, D = model.A, model.B, model.C, model.D
-    warnings = []
+    warnings: list[str] = []
     acc = _FitAccumulator(C.shape[0])
     moving = 0
     for t, v, y in zip(trials, vs, ys, strict=True):
@@ -510,7 +518,9 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     doc = {"trials": len(trials), "trial_ids": [t.trial_id for t in trials],
            "from_rest": {"pooled": _named(rest["pooled"], model),
                          "worst": _named(rest["worst"], model)},
-           "from_rest_x0_estimated": moving}
+           "from_rest_x0_estimated": moving, "inputs": imap.inputs_are}
+    if imap.uses_actuated:
+        doc["from_rest_fed_commands"] = _fed_commands(model, imap, trials, dt_s, warnings)
     shortest = min(len(y) for y in ys) * model.ts_s
     try:
         hs = check_horizons(horizons_s, model.ts_s, shortest, window_s)
@@ -541,6 +551,19 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     doc["steps"] = _steps(model, plant, channels, step_times_s, dt_s, warnings)
     doc["warnings"] = warnings
     return doc
+
+
+def _fed_commands(model, imap: InputMap, trials, dt_s, warnings) -> dict:
+    """From-rest fit of a model fed the achieved input when the commands stand in for it,
+    as an MPC would feed it; a warning says so."""
+    commanded = replace(imap, terms=tuple(replace(t, source="command") for t in imap.terms))
+    vs, ys = model_data(trials, commanded, dt_s, model.ts_s)
+    fit = from_rest_fit(model.A, model.B, model.C, model.D, vs, ys)
+    pooled = _named(fit["pooled"], model)
+    shown = ", ".join(f"{o} {v:.1f} %" for o, v in pooled.items() if v is not None)
+    warnings.append(f"the model is fed the achieved actuator positions ('actuated'): an MPC "
+                    f"sends commands, and fed them it fits from rest {shown}")
+    return {"pooled": pooled, "worst": _named(fit["worst"], model)}
 
 
 def _steps(model, plant, channels, times_s, dt_s, warnings) -> dict:

@@ -51,6 +51,7 @@ import numpy as np
 
 from lim.core.base.errors import BadInput, Hint, LimError
 from lim.core.ident import subspace
+from lim.core.ident.actuator import ActuatorLag, fit_lag, with_actuator
 from lim.core.ident.checks import check_horizons
 from lim.core.ident.data import ChannelTrial, decimation_factor, model_data
 from lim.core.ident.input_map import InputMap, channel_map
@@ -197,8 +198,10 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
     method : {"structured", "subspace"}, optional
         Default: ``structured``.
     input_map : str or InputMap, optional
-        A preset (``identity``, ``thrust``, ``pair``, ``actuated``) or a map; default the
-        channel's declaration.
+        A preset (``identity``, ``thrust``, ``pair``, ``servo``, ``actuated``) or a map;
+        default the channel's declaration. ``servo``: the ship part is estimated from the
+        achieved input, the actuator's lag identified and prepended as the model's last
+        state (:mod:`lim.core.ident.actuator`), so the model's input is the command.
     order : int, optional
         Manual order (structured: of the rate dynamics; subspace: of the whole model);
         default automatic.
@@ -239,7 +242,9 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
     Examples
     --------
     Channel delta of the ship from 12 trials (every 5th held out for the checks): two exact
-    integrators (dy, dpsi) and stable rate dynamics:
+    integrators (dy, dpsi), stable rate dynamics and, last, the pods' servo (the ``servo``
+    map: the model's input is the angle command, the servo's lag identified from the angle
+    it reached):
 
     >>> import numpy as np
     >>> from lim.core import (ChannelTrial, TrialSpec, identify_channel_model, load_plant,
@@ -250,7 +255,10 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
     ...           for k, r in enumerate(simulate_trials(ship, specs))]
     >>> model = identify_channel_model(trials, ship.info(), "delta")
     >>> model.order, model.input_names, model.integrator_states
-    (4, ('ddelta',), (0, 1))
+    (5, ('ddelta',), (0, 1))
+    >>> servo = model.identification["actuator"]
+    >>> servo["state"], round(servo["time_constant_s"], 3), model.input_map.inputs_are
+    (4, 0.5, 'commands')
     >>> bool(np.abs(np.linalg.eigvals(model.A)).max() <= 1.0)
     True
     """
@@ -270,8 +278,15 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
     check_options(shortest_s, dt_s, ts_s, horizon, order, holdout_every, method,
                   len(plant.outputs), subspace_method, horizons_s=None)
     inp = plant.input(channel)
-    imap = input_map if isinstance(input_map, InputMap) else channel_map(
-        input_map or info.input_map, channel, inp.operating, plant.input_names, inp.unit)
+    preset = None
+    if isinstance(input_map, InputMap):
+        imap = input_map
+    else:
+        preset = input_map or info.input_map
+        imap = channel_map(preset, channel, inp.operating, plant.input_names, inp.unit)
+    lag = None
+    if preset == "servo":
+        lag, trials = servo_trials(trials, plant, channel, dt_s)
     est_ids, held_ids = holdout_split([t.trial_id for t in trials], holdout_every)
     by_id = {t.trial_id: t for t in trials}
     if x0 == "zero":
@@ -321,10 +336,50 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
         model = _subspace(vs, [y[:, cols] for y in ys], p, cols, excited, ts_s, order,
                           horizon, subspace_method, order_rule, refine, rest, record, max_nfev)
     record["timings"]["total"] = time.perf_counter() - t_start
-    return LimModel(model[0], model[1], model[2], model[3], ts_s,
-                    output_names=plant.output_names, output_units=plant.output_units,
-                    input_map=imap, integrator_states=model[4], excited=excited,
-                    channel=channel, identification=record)
+    lim = LimModel(model[0], model[1], model[2], model[3], ts_s,
+                   output_names=plant.output_names, output_units=plant.output_units,
+                   input_map=imap, integrator_states=model[4], excited=excited,
+                   channel=channel, identification=record)
+    return lim if lag is None else with_actuator(lim, lag, dt_s)
+
+
+def servo_trials(trials: Sequence[ChannelTrial], plant: PlantInfo, channel: str, dt_s: float
+                 ) -> tuple[ActuatorLag, list[ChannelTrial]]:
+    """The channel's actuator lag and the trials its ship part is estimated from.
+
+    The lag is fitted on the trials that record the achieved input
+    (:func:`lim.core.ident.actuator.fit_lag`), else the plant's declared time constant
+    stands in; a trial without a recorded achieved input gets the lag's response to its
+    command in its place.
+
+    Raises
+    ------
+    BadInput
+        No trial records the achieved input and the plant declares no time constant
+        (``param`` ``input_map``).
+    """
+    k = plant.input_names.index(channel)
+    recorded = [t for t in trials if t.ua is not None]
+    declared = plant.channel(channel).actuator_time_constant_s
+    if recorded:
+        lag = fit_lag([t.du[:, k] for t in recorded], [t.ua[:, k] for t in recorded
+                                                       if t.ua is not None], dt_s, channel)
+    elif declared is not None:
+        lag = ActuatorLag(channel, float(declared), "declared")
+    else:
+        raise BadInput(f"{channel}: no trial records the achieved input and the plant "
+                       "declares no actuator time constant, so the actuator's lag is unknown",
+                       param="input_map", value="servo",
+                       hint=Hint("input_map", "to identify from the commands as they are",
+                                 "identity"))
+    out = []
+    for t in trials:
+        if t.ua is None:
+            ua = np.zeros_like(np.asarray(t.du, dtype=float))
+            ua[:, k] = lag.respond(t.du[:, k], dt_s)
+            t = ChannelTrial(t.trial_id, t.du, t.dy, ua, t.at_rest)
+        out.append(t)
+    return lag, out
 
 
 def _structured(vs, ys, plant, cols, excited, ts_s, order, rest, score_horizon_s, record,

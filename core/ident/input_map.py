@@ -18,14 +18,18 @@ scaled        ``(b|b| - b0^2) / b0^2 * (u - u0)``              ``u`` scheduled b
 
 Channel presets (a plant's :attr:`~lim.core.plant.info.ChannelInfo.input_map`):
 ``"identity"`` (one ``deviation``), ``"thrust"``, ``"pair"`` (``deviation`` + ``square``: the
-linear and the quadratic part, each with its own gains) and ``"actuated"`` (``deviation`` of
-the achieved input). Evaluated on the trial's samples at the simulation step, before
-decimation (:meth:`InputMap.model_inputs`).
+linear and the quadratic part, each with its own gains), ``"servo"`` (the command, with the
+actuator's lag identified and prepended as a state of the model,
+:mod:`lim.core.ident.actuator`: the ship part is estimated from the achieved input, so the
+channel's map is ``actuated`` during estimation and ``deviation`` of the command after) and
+``"actuated"`` (``deviation`` of the achieved input: the variant fed the angle the actuator
+reached, labelled so in :meth:`InputMap.to_dict` as ``"inputs": "achieved"``). Evaluated on
+the trial's samples at the simulation step, before decimation (:meth:`InputMap.model_inputs`).
 
 An MPC decides the plant's command deviations ``du`` and evaluates the map along its
-predicted inputs, or linearises it around the previous solution
-(:meth:`InputMap.jacobian`); the ``actuated`` source is the command itself there, since an
-MPC that respects the actuator's rate limit keeps it in its linear range.
+predicted inputs, or linearises it around the previous solution (:meth:`InputMap.jacobian`).
+It refuses a map with an ``actuated`` term (:attr:`InputMap.uses_actuated`): fed its
+commands, such a model leads the plant by the actuator's lag.
 """
 
 from __future__ import annotations
@@ -38,7 +42,10 @@ from lim.core.base.errors import BadInput
 
 KINDS = ("deviation", "thrust", "square", "scaled")
 SOURCES = ("command", "actuated")
-PRESETS = ("identity", "thrust", "pair", "actuated")
+PRESETS = ("identity", "thrust", "pair", "servo", "actuated")
+ACHIEVED = "achieved"
+"""The label of a map with an ``actuated`` term (:meth:`InputMap.to_dict`)."""
+COMMANDS = "commands"
 
 
 @dataclass(frozen=True)
@@ -205,8 +212,13 @@ class InputMap:
 
     # -- JSON ---------------------------------------------------------------------------
 
+    @property
+    def inputs_are(self) -> str:
+        """``"achieved"`` when a term reads the actuators' positions, else ``"commands"``."""
+        return ACHIEVED if self.uses_actuated else COMMANDS
+
     def to_dict(self) -> dict:
-        return {"plant_inputs": list(self.plant_inputs),
+        return {"plant_inputs": list(self.plant_inputs), "inputs": self.inputs_are,
                 "terms": [{**asdict(t), "formula": t.formula} for t in self.terms]}
 
     @classmethod
@@ -242,7 +254,8 @@ def _term(t: MapTerm, d: np.ndarray, dby: np.ndarray | None) -> np.ndarray:
 
 def channel_map(preset: str, input_name: str, u0: float, plant_inputs, unit: str = ""
                 ) -> InputMap:
-    """The map of a channel's own input by a preset (module docstring).
+    """The map of a channel's own input by a preset (module docstring; ``servo`` gives the
+    ``actuated`` map its ship part is estimated with).
 
     Raises
     ------
@@ -257,7 +270,7 @@ def channel_map(preset: str, input_name: str, u0: float, plant_inputs, unit: str
     terms: tuple[MapTerm, ...]
     if preset == "identity":
         terms = (MapTerm(d, "deviation", input_name, u0, unit=unit),)
-    elif preset == "actuated":
+    elif preset in ("actuated", "servo"):  # servo: estimated on the achieved input
         terms = (MapTerm(d, "deviation", input_name, u0, "actuated", unit=unit),)
     elif preset == "thrust":
         terms = (MapTerm("v" + input_name, "thrust", input_name, u0, unit=unit),)

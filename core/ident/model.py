@@ -12,9 +12,10 @@ python-control through :meth:`LimModel.to_ss`, the MPC's own form in :mod:`lim.c
 ``control.append`` (block-diagonal ``A``, ``B`` and ``C``) followed in series by the static
 gain ``[I I ...]`` that adds the channels' outputs, so ``C = [C_1 C_2 ...]`` (a channel's
 rows of outputs it does not excite are zero). The input maps are concatenated and the
-integrator states keep their place. The optional reduction (:func:`minimal_realisation`)
-removes modes that are uncontrollable or unobservable within a tolerance (``control.minreal``
-needs slycot, which lim does not depend on).
+integrator states keep their place, as do the actuator states of command-driven channels
+(``provenance["actuator_states"]``, :mod:`lim.core.ident.actuator`). The optional reduction
+(:func:`minimal_realisation`) removes modes that are uncontrollable or unobservable within a
+tolerance (``control.minreal`` needs slycot, which lim does not depend on).
 
 :func:`continuous_form` is the paper's equations (1)-(2): ``[[Ac, Bc], [0, 0]] =
 logm([[A, B], [0, I]]) / ts`` (the exact inverse of the zero-order-hold discretisation; the
@@ -33,6 +34,7 @@ import scipy.linalg as sla
 from lim.core.base import version
 from lim.core.base.errors import BadInput, LimError
 from lim.core.ident import subspace
+from lim.core.ident.actuator import actuator_states
 from lim.core.ident.input_map import InputMap, concat
 
 if TYPE_CHECKING:
@@ -295,9 +297,11 @@ def merge(models: Sequence[LimModel], operating_point: dict | None = None,
     offsets = np.cumsum([0] + [s.order for s in models])
     integrators = tuple(int(o + i) for s, o in zip(models, offsets, strict=False)
                         for i in s.integrator_states)
+    actuators = {inp: int(o + i) for s, o in zip(models, offsets, strict=False)
+                 for inp, i in actuator_states(s).items()}
     if reduce_tol is not None:
         A, B, C = minimal_realisation(A, B, C, reduce_tol)
-        integrators = ()
+        integrators, actuators = (), {}
     maps = [s.input_map for s in models]
     input_map = concat(maps) if all(m is not None for m in maps) else None
     prov = dict(provenance or {})
@@ -306,6 +310,7 @@ def merge(models: Sequence[LimModel], operating_point: dict | None = None,
                              "model_inputs": list(s.input_names)}
                         for ch, s in zip(channels, models, strict=True)}
     prov["reduce_tol"] = reduce_tol
+    prov["actuator_states"] = actuators
     excited = tuple(any(s.excited[j] for s in models) for j in range(p))
     return LimModel(A=A, B=B, C=C, D=D, ts_s=ts, input_names=tuple(names),
                     input_units=tuple(u for s in models for u in s.input_units),

@@ -38,7 +38,7 @@ with the file and the key. For the built-in ship::
     horizons_s = [10, 30, 60]   # k-step horizons of the model checks
     x0 = "auto"                 # auto (from the rest test), zero or estimate
     order = { n = "auto" }                # per channel; "auto": chosen by the 60-s fit
-    input_map = { n = "pair", delta = "actuated" }  # identity, thrust, pair, actuated
+    input_map = { n = "pair", delta = "servo" }  # identity, thrust, pair, servo, actuated
     not_excited = { delta = ["dx"] }      # outputs not fitted in a channel
     drift = false               # a constant drift per trial (current, mean wind) as nuisance
     # subspace method only:

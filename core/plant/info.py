@@ -99,7 +99,7 @@ class ChannelInfo:
         Outputs this channel does not drive to first order (reported as not excited).
     input_map : str
         The preset of the LIM's inputs (:mod:`lim.core.ident.input_map`): ``"identity"``,
-        ``"thrust"``, ``"pair"`` or ``"actuated"``.
+        ``"thrust"``, ``"pair"``, ``"servo"`` or ``"actuated"``.
     order : int or None
         Default model order (``None``: chosen from the data).
     refine : bool
@@ -108,6 +108,9 @@ class ChannelInfo:
         Times [s] at which the held-step check compares model and plant
         (:func:`lim.core.ident.checks.held_steps`): while a held step of ``step`` keeps the
         plant near its reference (default 100, 200, 400 s).
+    actuator_time_constant_s : float or None
+        The declared lag [s] of the input's actuator, for the ``servo`` map when no trial
+        records the achieved input (:mod:`lim.core.ident.actuator`); ``None``: not declared.
     """
 
     input: str
@@ -124,6 +127,7 @@ class ChannelInfo:
     order: int | None = None
     refine: bool = False
     step_times_s: tuple[float, ...] = DEFAULT_STEP_TIMES_S
+    actuator_time_constant_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -232,7 +236,7 @@ class PlantInfo:
                                                 for t in info.step_times_s):
                 raise self._bad(f"channel {ch!r}: step_times_s must be finite times > 0, got "
                                 f"{list(info.step_times_s)}")
-            if info.input_map not in ("identity", "thrust", "pair", "actuated"):
+            if info.input_map not in ("identity", "thrust", "pair", "servo", "actuated"):
                 raise self._bad(f"channel {ch!r}: unknown input map {info.input_map!r}")
         for src, dst, _ in self.coupling:
             if src not in outs or dst not in outs:

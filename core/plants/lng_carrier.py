@@ -382,9 +382,11 @@ class LngCarrier(Plant):
         are the pair [dn, dn^2 / (2 n0)] (the linear and the quadratic part of the thrust,
         each with its own gains); on this port/starboard-symmetric ship n drives neither dy
         nor dpsi. Channel delta: the yaw rate d(dpsi)/dt is observed and dpsi bounds the hold;
-        the LIM's input is the pod angle the servo reached (the std-5-deg cells drive it
-        against its 15 deg/s rate limit); dx (the speed lost in turns) is even in delta:
-        not excited to first order.
+        the LIM's input is the pod angle command, through the servo's lag identified from the
+        angle it reached (``servo``: the ship part estimated from that angle; the declared
+        0.5 s when trials do not record it); the std-5-deg cells drive the servo against its
+        15 deg/s rate limit, which no linear model follows (docs/actuator.md); dx (the speed
+        lost in turns) is even in delta: not excited to first order.
         """
         return {
             "n": ChannelInfo("n", TABLE1_STD["n"], TABLE1_PERIOD_S["n"],
@@ -396,7 +398,8 @@ class LngCarrier(Plant):
                                  DEFAULT_DURATION_S["delta"], step=2.0, observed="dpsi",
                                  constrained="dpsi", dynamics_duration_s=300.0,
                                  long_periods_s=LONG_PERIOD_S["delta"], not_excited=("dx",),
-                                 input_map="actuated"),
+                                 input_map="servo",
+                                 actuator_time_constant_s=self.params.delta_time_constant_s),
         }
 
     def combined_defaults(self) -> CombinedInfo:
