@@ -30,6 +30,7 @@ nav:
   - Table 1: table1.md
   - Design from dynamics: design.md
   - Identification: identification.md
+  - The actuator: actuator.md
   - Does selection help?: selection.md
   - The real-ship path: real-ship.md
   - The MPC in closed loop: mpc.md

@@ -32,7 +32,8 @@ servo samples on the 15 deg/s rate limit beside; and held steps of the pod angle
 (100, 200, 400 s).
 
 Usage: ``python bench/model_checks.py [--json] [--blocks 7000,14000,21000] [--skip-timing]``
-(the servo map was tuned on block 3000: ``--blocks 3000``)
+(the servo map was tuned on block 3000: ``--blocks 3000``); ``--rate-limit-ablation`` alone:
+a servo model fed commands on large designs with and without the servo's rate limit.
 """
 
 from __future__ import annotations
@@ -189,6 +190,37 @@ def command_fed_checks(servo, achieved, first_seed: int) -> dict:
     return out
 
 
+ABLATION_DESIGNS = (("blwn", 3.0, 1.0), ("blwn", 5.0, 1.0), ("blwn", 5.0, 2.0),
+                    ("blwn", 5.0, 5.0), ("blwn", 7.0, 2.0))
+
+
+def rate_limit_ablation(first_seed: int = 3000) -> dict:
+    """Is the command-fed loss the rate limit's? A servo model from 12 trials of std 2 deg x
+    2 s, fed commands on large designs of the ship as it is and with the rate limit lifted
+    (1000 deg/s); trials not screened (the question is the model's, not the selection's)."""
+    from lim.core.base.trial import TrialSpec
+    from lim.core.ident.data import ChannelTrial
+    from lim.core.ident.identification import identify_channel_model
+    from lim.core.plant import load_plant
+    from lim.core.sim.simulate import simulate_trials
+
+    ship = load_plant(None)
+    plants = {"rate 15 deg/s": ship, "rate 1000 deg/s": ship.with_parameters(
+        delta_rate_deg_s=1000.0)}
+
+    def trials(plant, kind, amp, period, seeds):
+        specs = [TrialSpec.single("delta", amp, period, s, 200.0, kind=kind) for s in seeds]
+        return [ChannelTrial(r.spec.seed, r.du, r.dy, r.ua)
+                for r in simulate_trials(plant, specs) if r.ok]
+
+    est = trials(ship, "blwn", 2.0, 2.0, range(first_seed, first_seed + 12))
+    model = identify_channel_model(est, ship.info(), "delta", holdout_every=0)
+    seeds = range(first_seed + 600, first_seed + 604)
+    return {"designs": [{"kind": d[0], "amplitude": d[1], "period_s": d[2],
+                         **{name: _fits(model, trials(p, *d, seeds))["from_rest"]
+                            for name, p in plants.items()}} for d in ABLATION_DESIGNS]}
+
+
 def timing_100_trials() -> dict:
     """One channel from 100 trials of 600 samples at 1 s (60,000 samples), as the issue
     states the target: automatic order (scan + final fit) and a fixed rate order."""
@@ -291,7 +323,19 @@ def main(argv=None) -> int:
     ap.add_argument("--blocks", default="7000,14000,21000")
     ap.add_argument("--skip-timing", action="store_true",
                     help="leave out the 100-trial identification timing")
+    ap.add_argument("--rate-limit-ablation", action="store_true",
+                    help="only: a servo model fed commands with and without the rate limit")
     args = ap.parse_args(argv)
+    if args.rate_limit_ablation:
+        doc = rate_limit_ablation()
+        if args.json:
+            json.dump(doc, sys.stdout, default=float)
+            print()
+        else:
+            for d in doc["designs"]:
+                print(f"{d['kind']} {d['amplitude']:g} deg x {d['period_s']:g} s: " + "; ".join(
+                    f"{k} {_f(v)}" for k, v in d.items() if isinstance(v, dict)))
+        return 0
     blocks = [int(b) for b in args.blocks.split(",") if b.strip()]
     doc = {"blocks": [run_block(b) for b in blocks],
            "timing_100_trials": None if args.skip_timing else timing_100_trials()}
