@@ -7,10 +7,11 @@ gain grows with input ``by``'s thrust ratio ``s = (b|b| - b0^2) / b0^2`` (the sh
 steer by vectoring their thrust, so the yaw and sway response to the pod angle goes with
 ``n^2``). The refinement adds, per pair, the model input ``w = s * (u - u0)`` (a ``scaled``
 term of :mod:`lim.core.ident.input_map`, from the same source as the channel's own term, e.g. the
-achieved pod angle) driving a copy of the channel's rate dynamics (same poles: the stability
-margin carries over) into the channel's integrators. Only the copy's gains are estimated,
-by linear least squares on the simulation error from rest of the combined estimation trials,
-the merged model's own response subtracted; every other matrix is kept as identified.
+pod angle command) driving a copy of the channel's rate dynamics (same poles: the stability
+margin carries over; a command-driven channel's copy includes its actuator's lag) into the
+channel's integrators. Only the copy's gains are estimated, by linear least squares on the
+simulation error from rest of the combined estimation trials, the merged model's own response
+subtracted; every other matrix is kept as identified.
 
 Lemma behind the structure (:mod:`lim.core.ident.structured`): a channel model is
 ``[[J, Cr], [0, Ar]]`` with the integrators ``J`` first; the copy adds states ``x_w`` with

@@ -5,7 +5,9 @@ Pipeline of :func:`identify_channel_model`:
 1. **Input map** (:mod:`lim.core.ident.input_map`) of every trial at its simulation step: the
    model's inputs from the plant's command deviations and, where recorded, the inputs the
    actuators achieved (the channel's preset, e.g. the ship's set-point pair
-   ``[dn, dn^2 / (2 n0)]`` or its achieved pod angle).
+   ``[dn, dn^2 / (2 n0)]`` or, for ``servo``, the pod angle the servo reached: the ship part
+   is estimated from it and the servo's lag prepended after step 5, so the model's input is
+   the command, :mod:`lim.core.ident.actuator`).
 2. **Decimation** (:func:`decimate`) from the simulation step ``dt_s`` to the identification
    sample time ``ts_s`` (an integer ratio ``q``):
 
