@@ -54,6 +54,9 @@ def test_fit_lag_recovers_the_time_constant_and_sees_no_limit_in_small_steps():
     with pytest.raises(BadInput) as exc:
         fit_lag([command], [np.zeros_like(command)], 0.1, "delta")
     assert exc.value.param == "input_map"
+    angle[5] = np.nan
+    with pytest.raises(BadInput, match="NaN"):
+        fit_lag([command], [angle], 0.1, "delta")
 
 
 def test_the_ship_servo_is_identified_with_its_rate_limit_from_its_trials():

@@ -143,6 +143,9 @@ def fit_lag(commands: Sequence[np.ndarray], achieved: Sequence[np.ndarray], dt_s
         gaps.append(c[:-1] - a[:-1])
     step = np.concatenate(steps) if steps else np.zeros(0)
     gap = np.concatenate(gaps) if gaps else np.zeros(0)
+    if not (np.all(np.isfinite(step)) and np.all(np.isfinite(gap))):
+        raise BadInput(f"{input_name}: NaN/inf in its command or achieved values",
+                       param="trials")
     fastest = float(np.max(np.abs(step))) if step.size else 0.0
     if fastest == 0.0:
         raise BadInput(f"{input_name} never moves in the trials: no actuator lag to estimate",
