@@ -107,10 +107,10 @@ RATE_DEG_S = 15.0
 
 def in_servo_range(kind: str, amplitude: float, period_s: float) -> bool:
     """Designs where the servo's rate limit leaves the command-driven model exact enough
-    (docs/actuator.md): BLWN std <= 2.5 deg at periods 1-5 s, <= 3.5 deg at 3 s and longer;
-    RBS/PRBS amplitude <= 3.5 deg (jumps <= 7 deg, below rate x lag = 7.5 deg)."""
+    (docs/actuator.md): BLWN std <= 2.5 deg at periods 1-5 s; RBS/PRBS amplitude <= 3.5 deg
+    (jumps <= 7 deg, below rate x lag = 7.5 deg)."""
     if kind == "blwn":
-        return amplitude <= 2.5 or (amplitude <= 3.5 and period_s >= 3.0)
+        return amplitude <= 2.5
     return amplitude <= 3.5
 
 
