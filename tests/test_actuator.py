@@ -129,6 +129,8 @@ def test_without_recorded_angles_the_declared_lag_stands_in_and_else_it_is_refus
     model = identify_channel_model(trials, ship.info(), "delta", holdout_every=0, order=2)
     act = model.identification["actuator"]
     assert act["source"] == "declared" and act["time_constant_s"] == 0.5
+    again = identify_channel_model(trials, ship.info(), "delta", holdout_every=0, order=2)
+    assert np.array_equal(again.A, model.A) and np.array_equal(again.B, model.B)  # bit for bit
     info = ship.info()
     bare = replace(info, channels={**info.channels, "delta": replace(
         info.channels["delta"], actuator_time_constant_s=None)})
