@@ -42,6 +42,11 @@ MARKS: dict[str, dict[str, str]] = {
         "test_batch_never_overrides_an_analysts_decision": "slow",
         "test_batch_writes_the_model_and_reports_every_key": "slow",
     },
+    "test_cli_pipes.py": {  # every command, in real processes, on a batch campaign
+        "test_a_closed_pipe_exits_141_and_says_nothing": "process slow",
+        "test_help_and_version_into_a_closed_pipe_too": "process slow",
+        "test_head_c_1_reads_one_byte_and_lim_core_stays_quiet": "process slow",
+    },
     "test_cli_plant_simulate.py": {},
     "test_cli_store_commands.py": {
         "test_sweep_in_worker_processes_matches_in_process": "process slow",

@@ -174,9 +174,7 @@ class Output:
     def console(self):
         """A rich console on stdout (created on first use)."""
         if self._console is None:
-            from rich.console import Console
-
-            self._console = Console()
+            self._console = _stdout_console()
         return self._console
 
     @property
@@ -193,6 +191,19 @@ class Output:
             sys.stdout.write("\n")
         else:
             render(doc)
+
+
+def _stdout_console():
+    """A rich console on stdout that lets a closed pipe (``| head``) reach ``lim-core``'s
+    main, which exits quietly with 141; rich's own handling exits 1."""
+    from rich.console import Console
+
+    class PipedConsole(Console):
+        def on_broken_pipe(self) -> None:
+            self.quiet = True
+            raise BrokenPipeError
+
+    return PipedConsole()
 
 
 def plant_for(args: argparse.Namespace):

@@ -1,7 +1,9 @@
 """Entry point of ``lim-core``: parse, dispatch, and map errors to exit codes.
 
-Exit codes (SPEC section 6): 0 ok, 2 bad usage or input, 1 any other failure. Errors are
-one line on stderr, never a traceback (set ``LIM_DEBUG=1`` to see one).
+Exit codes (SPEC section 6): 0 ok, 2 bad usage or input, 1
+any other failure, 141 when the reader of stdout went away (``lim-core trials | head``: quiet,
+as a tool killed by SIGPIPE), 130 on Ctrl-C, 143 on SIGTERM. Errors are one line on stderr,
+never a traceback (set ``LIM_DEBUG=1`` to see one).
 """
 
 from __future__ import annotations
@@ -94,14 +96,28 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
+#: The exit status when stdout's reader closed it early: a shell's for SIGPIPE (128 + 13).
+EXIT_PIPE_CLOSED = 141
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit:  # --help, --version, a usage error: flushed while a closed pipe is ours
+        if not _flush_stdout():
+            return EXIT_PIPE_CLOSED
+        raise
     apply_plant_settings(args)
     out = Output(getattr(args, "json", False))
     previous = _install_sigterm()
     try:
         args.handler(args, out)
+        if not _flush_stdout():
+            return EXIT_PIPE_CLOSED
+    except BrokenPipeError:
+        _discard_stdout()
+        return EXIT_PIPE_CLOSED
     except LimError as exc:  # BadInput: exit 2
         print(f"lim-core {args.command}: error: {clean(flags.message(args.command, exc))}",
               file=sys.stderr)
@@ -121,6 +137,28 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _restore_sigterm(previous)
     return 0
+
+
+def _flush_stdout() -> bool:
+    """Flush stdout here rather than at exit, where a closed pipe would print a traceback;
+    False (and stdout discarded) when its reader went away."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _discard_stdout()
+        return False
+    return True
+
+
+def _discard_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's flush at exit finds no closed pipe
+    and prints nothing (the reader went away on purpose: ``| head``)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no descriptor (a test's capture)
+        pass
 
 
 def _install_sigterm():

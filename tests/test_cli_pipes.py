@@ -1,0 +1,148 @@
+"""``lim-core`` as a Unix tool: its output piped into a reader that stops early (``| head``).
+
+Every command's stdout is a pipe whose reader has gone: the command exits 141 (a shell's
+status for SIGPIPE, docs/cli.md) and prints nothing on stderr, never ``internal error:
+BrokenPipeError``. Real processes, on a small database built once for the module.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from measured_sim import Logger, sail, write_measured_csv
+
+from lim.core.cli.main import EXIT_PIPE_CLOSED, main
+from lim.core.plant import load_plant
+
+SMALL_BATCH = """
+[campaign]
+seeds = 6
+[validation]
+seeds = 3
+"""
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    """A small batch campaign (trials, channel models, their merge), a criteria file and a
+    measured CSV of one trial."""
+    folder = tmp_path_factory.mktemp("pipes")
+    (folder / "small.toml").write_text(SMALL_BATCH)
+    db = folder / "p.db"
+    assert main(["batch", "--config", str(folder / "small.toml"), "--db", str(db),
+                 "-o", str(folder / "model.json"), "--json"]) == 0
+    (folder / "criteria.toml").write_text("[n.dx]\nmin_abs = 0\n")
+    ship = load_plant(None)
+    setpoints = np.tile(ship.operating_inputs(), (1000, 1))
+    setpoints[300:600, 0] += 0.5
+    sailed = sail(ship, [("T1", setpoints)], 0.1, Logger(sample_s=1.0, run_in_s=10.0))
+    write_measured_csv(folder / "m.csv", sailed, ship.input_names, channel="n")
+    newest = sqlite3.connect(db).execute("SELECT max(id) FROM models").fetchone()[0]
+    return {"dir": folder, "db": str(db), "model": str(newest)}
+
+
+def commands(w) -> dict[str, list[str]]:
+    """Each command with small arguments that make it print (``--json`` added by the test)."""
+    d, db, model = w["dir"], ["--db", w["db"]], w["model"]
+    short = ["--duration", "20"]
+    return {
+        "plant": ["plant"],
+        "dynamics": ["dynamics", "--channel", "n", "--std", "0.6"],
+        "design": ["design", "--channel", "n", "--seeds", "2", "--std", "0.6",
+                   "--period", "20", "--model-trials", "2"],
+        "simulate": ["simulate", "--channel", "n", "--std", "0.6", "--period", "10",
+                     "--seed", "1", *short, "--no-store"],
+        "sweep": ["sweep", "--channel", "n", "--std", "0.6", "--period", "20", "--seeds", "2",
+                  *short, *db],
+        "trials": ["trials", *db],
+        "decide": ["decide", "--filter", "channel=n", "approve", "--dry-run", *db],
+        "rescreen": ["rescreen", "--criteria", str(d / "criteria.toml"), "--channel", "n", *db],
+        "import": ["import", str(d / "m.csv"), "--run-in", "10", "--db",
+                   str(d / "measured.db")],
+        "plan": ["plan", "--channel", "n", "-o", str(d / "plan.csv"), "--force", *db],
+        "identify": ["identify", "--channel", "n", *db],
+        "merge": ["merge", *db],
+        "validate": ["validate", model, *db],
+        "export": ["export", model, "-o", str(d / "m.json"), "--force", *db],
+        "batch": ["batch", "--config", str(d / "small.toml"), "-o", str(d / "again.json"),
+                  "--force", *db],
+        "mpc": ["mpc", model, "--duration", "70", *db],  # the scenarios' horizon is 60 s
+        "selection": ["selection", "--config", str(d / "small.toml"), "--blocks", "1",
+                      "--env", "calm"],
+        "report": ["report", "-o", str(d / "r.html"), "--force", "--no-mpc", *db],
+        "check": ["check", *db],
+        "backup": ["backup", "-o", str(d / "b.db"), "--force", *db],
+    }
+
+
+def test_every_command_is_in_the_table(tmp_path):
+    from lim.core.cli.main import COMMANDS
+
+    assert set(commands({"dir": tmp_path, "db": "x", "model": "1"})) == set(COMMANDS)
+
+
+def lim_core(argv: list[str], stdout) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    return subprocess.run([sys.executable, "-m", "lim.core.cli.main", *argv], stdout=stdout,
+                          stderr=subprocess.PIPE, text=True, env=env, timeout=600)
+
+
+def into_a_closed_pipe(argv: list[str]) -> subprocess.CompletedProcess:
+    """Run with stdout a pipe whose reader closed before the command wrote: what ``| head``
+    does to a command that writes after head has its bytes, without the race."""
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        return lim_core(argv, w)
+    finally:
+        os.close(w)
+
+
+@pytest.mark.parametrize("name", sorted(commands({"dir": Path(), "db": "", "model": ""})))
+def test_a_closed_pipe_exits_141_and_says_nothing(world, name):
+    for argv in (commands(world)[name] + ["--json"], commands(world)[name]):
+        proc = into_a_closed_pipe(argv)
+        assert (proc.returncode, proc.stderr) == (EXIT_PIPE_CLOSED, ""), argv
+
+
+def test_help_and_version_into_a_closed_pipe_too():
+    """argparse's own output ignores a closed pipe (exit 0), ours is 141: both quiet."""
+    for argv in (["--help"], ["--version"], ["trials", "--help"]):
+        proc = into_a_closed_pipe(argv)
+        assert proc.returncode in (0, EXIT_PIPE_CLOSED) and proc.stderr == "", argv
+
+
+def test_head_c_1_reads_one_byte_and_lim_core_stays_quiet(world):
+    """The real thing: ``lim-core trials --json | head -c 1`` (0 when lim-core wrote it all
+    before head left, else 141)."""
+    r, w = os.pipe()
+    head = subprocess.Popen(["head", "-c", "1"], stdin=r, stdout=subprocess.PIPE)
+    os.close(r)
+    try:
+        proc = lim_core(["trials", "--db", world["db"], "--json"], w)
+    finally:
+        os.close(w)
+    assert head.communicate(timeout=60)[0] == b"{"
+    assert proc.returncode in (0, EXIT_PIPE_CLOSED) and proc.stderr == ""
+
+
+class ClosedPipe(io.StringIO):
+    def write(self, text):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self):
+        raise BrokenPipeError(32, "Broken pipe")
+
+
+def test_in_process_a_closed_stdout_is_141_with_nothing_on_stderr(monkeypatch, capsys):
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
+    assert main(["plant", "--json"]) == EXIT_PIPE_CLOSED
+    assert main(["plant"]) == EXIT_PIPE_CLOSED
+    assert capsys.readouterr().err == ""
