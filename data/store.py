@@ -147,7 +147,8 @@ class Store:
         path : str or path-like, optional
             Database file; ``None`` resolves through :func:`default_db_path`.
         create : bool
-            Create the file when missing; else raise :class:`MissingDatabase`.
+            Create the file when missing (or write the schema into an empty one); else raise
+            :class:`MissingDatabase` for either, and leave the file as it is.
         busy_timeout_s : float
             How long to wait for another process's write lock [s].
         synchronous : str
@@ -187,6 +188,11 @@ class Store:
             with _translated(path, busy_timeout_s):
                 conn.execute(f"PRAGMA busy_timeout = {int(busy_timeout_s * 1000)}")
                 _check_schema(conn, path)  # before anything is written to the file
+                if not create and _is_empty(conn):
+                    # a zero-length file (or one SQLite holds no page of): lim never wrote
+                    # it, and a command that only reads must not write its schema into it
+                    raise MissingDatabase("no lim database here (an empty file)",
+                                          source=Source(path))
                 mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
                 if mode.lower() != "wal":
                     raise NotADatabase(f"cannot switch to WAL (journal_mode {mode})",
@@ -352,6 +358,12 @@ def _translated(path: str, busy_timeout_s: float) -> Iterator[None]:
         if "not a database" in str(e):
             raise NotADatabase(f"not an SQLite database ({e})", source=Source(path)) from None
         raise CorruptDatabase(f"the database is damaged ({e})", source=Source(path)) from None
+
+
+def _is_empty(conn: sqlite3.Connection) -> bool:
+    """Whether the database has no schema at all (asked of SQLite, after its WAL replay)."""
+    version = conn.execute("PRAGMA user_version").fetchone()[0]
+    return version == 0 and conn.execute("SELECT count(*) FROM sqlite_master").fetchone()[0] == 0
 
 
 def _check_schema(conn: sqlite3.Connection, path: str) -> None:

@@ -47,6 +47,9 @@ MARKS: dict[str, dict[str, str]] = {
         "test_help_and_version_into_a_closed_pipe_too": "process slow",
         "test_head_c_1_reads_one_byte_and_lim_core_stays_quiet": "process slow",
     },
+    "test_cli_exit_codes.py": {  # in process; the commands that simulate first are slow
+        "test_a_newer_or_damaged_database_is_exit_2_and_kept_as_it_was": "slow",
+    },
     "test_cli_plant_simulate.py": {},
     "test_cli_store_commands.py": {
         "test_sweep_in_worker_processes_matches_in_process": "process slow",

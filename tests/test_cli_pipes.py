@@ -34,18 +34,24 @@ def world(tmp_path_factory):
     """A small batch campaign (trials, channel models, their merge), a criteria file and a
     measured CSV of one trial."""
     folder = tmp_path_factory.mktemp("pipes")
-    (folder / "small.toml").write_text(SMALL_BATCH)
+    write_inputs(folder)
     db = folder / "p.db"
     assert main(["batch", "--config", str(folder / "small.toml"), "--db", str(db),
                  "-o", str(folder / "model.json"), "--json"]) == 0
+    newest = sqlite3.connect(db).execute("SELECT max(id) FROM models").fetchone()[0]
+    return {"dir": folder, "db": str(db), "model": str(newest)}
+
+
+def write_inputs(folder: Path) -> None:
+    """The files the commands of :func:`commands` read: a batch config, criteria and a
+    measured CSV of one trial (a step of n, logged at 1 Hz)."""
+    (folder / "small.toml").write_text(SMALL_BATCH)
     (folder / "criteria.toml").write_text("[n.dx]\nmin_abs = 0\n")
     ship = load_plant(None)
     setpoints = np.tile(ship.operating_inputs(), (1000, 1))
     setpoints[300:600, 0] += 0.5
     sailed = sail(ship, [("T1", setpoints)], 0.1, Logger(sample_s=1.0, run_in_s=10.0))
     write_measured_csv(folder / "m.csv", sailed, ship.input_names, channel="n")
-    newest = sqlite3.connect(db).execute("SELECT max(id) FROM models").fetchone()[0]
-    return {"dir": folder, "db": str(db), "model": str(newest)}
 
 
 def commands(w) -> dict[str, list[str]]:
@@ -64,8 +70,7 @@ def commands(w) -> dict[str, list[str]]:
         "trials": ["trials", *db],
         "decide": ["decide", "--filter", "channel=n", "approve", "--dry-run", *db],
         "rescreen": ["rescreen", "--criteria", str(d / "criteria.toml"), "--channel", "n", *db],
-        "import": ["import", str(d / "m.csv"), "--run-in", "10", "--db",
-                   str(d / "measured.db")],
+        "import": ["import", str(d / "m.csv"), "--run-in", "10", *db],
         "plan": ["plan", "--channel", "n", "-o", str(d / "plan.csv"), "--force", *db],
         "identify": ["identify", "--channel", "n", *db],
         "merge": ["merge", *db],

@@ -213,20 +213,20 @@ def plant_for(args: argparse.Namespace):
     if getattr(args, "plant", None):
         return load_plant(args.plant)
     if getattr(args, "db", None) is not None:
-        from pathlib import Path
+        from lim.data import MissingDatabase, Store  # lazy: sqlite-utils (0.5 s), with --db
 
-        from lim.data import Store  # lazy: sqlite-utils (0.5 s), only with --db
-
-        path = db_path(args)
-        if Path(path).exists():
-            with Store.open(path, create=False) as store:
+        plants = []
+        try:
+            with Store.open(db_path(args), create=False) as store:
                 plants = [p for p in store.plants.list() if p["trials"]]
-            if len(plants) > 1:
-                names = ", ".join(f"{p['name']} ({p['hash']})" for p in plants)
-                raise BadInput(f"the database holds trials of several plants ({names}); name "
-                               "the one with --plant", param="plant")
-            if plants and plants[0]["ref"]:
-                return load_plant(plants[0]["ref"])
+        except MissingDatabase:  # none yet, or an empty file: the built-in plant
+            pass
+        if len(plants) > 1:
+            names = ", ".join(f"{p['name']} ({p['hash']})" for p in plants)
+            raise BadInput(f"the database holds trials of several plants ({names}); name "
+                           "the one with --plant", param="plant")
+        if plants and plants[0]["ref"]:
+            return load_plant(plants[0]["ref"])
     return load_plant(None)
 
 

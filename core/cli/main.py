@@ -1,9 +1,8 @@
 """Entry point of ``lim-core``: parse, dispatch, and map errors to exit codes.
 
-Exit codes (SPEC section 6): 0 ok, 2 bad usage or input, 1
-any other failure, 141 when the reader of stdout went away (``lim-core trials | head``: quiet,
-as a tool killed by SIGPIPE), 130 on Ctrl-C, 143 on SIGTERM. Errors are one line on stderr,
-never a traceback (set ``LIM_DEBUG=1`` to see one).
+Exit codes (SPEC section 6): :data:`EXIT_CODES`, printed by every command's ``--help`` and
+written the same in the README and docs/cli.md (a test keeps the three alike). Errors are one
+line on stderr, never a traceback (set ``LIM_DEBUG=1`` to see one).
 """
 
 from __future__ import annotations
@@ -44,6 +43,29 @@ COMMANDS = (
 )
 
 
+#: Every exit status of ``lim-core``, what it means. A database is input like any file:
+#: one lim cannot use as a whole (``--db`` missing or empty for a command that works on it,
+#: not SQLite, another program's, damaged, from a newer lim) is refused with 2 before any work;
+#: a damaged record met during the work (the rest of the database is usable) is a failure, 1.
+EXIT_CODES: dict[int, str] = {
+    0: "ok",
+    1: "the work failed: a damaged record (lim-core check --full lists them), a locked "
+       "database, a model with a growing mode where a stable one is required, a diverged "
+       "closed loop; check: damage found",
+    2: "bad usage or input, refused with one line on stderr and nothing stored: an option, an "
+       "input file, or a database lim cannot use (missing or empty for a command that works "
+       "on stored trials or models, not lim's, damaged as a whole, from a newer lim)",
+    130: "interrupted (Ctrl-C)",
+    141: "stdout's reader stopped early (| head): quiet, as a tool killed by SIGPIPE",
+    143: "terminated (SIGTERM)",
+}
+
+
+def exit_codes_help() -> str:
+    """The exit codes as the epilog of every ``--help``."""
+    return "exit codes: " + "; ".join(f"{code} {text}" for code, text in EXIT_CODES.items())
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage error as one line and exit code 2, naming the option
     from the error's attributes (the argument types give the message alone)."""
@@ -77,7 +99,8 @@ class _Version(argparse.Action):
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="lim-core",
                      description="Headless lim: simulate, screen, sweep, identify and export "
-                                 "Linear Incremental Models.")
+                                 "Linear Incremental Models.",
+                     epilog=exit_codes_help())
     parser.add_argument("--version", action=_Version)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -85,6 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMANDS:
         module = importlib.import_module(f"lim.core.cli.cmd_{name}")
         module.add_parser(sub, parents)
+        sub.choices[name].epilog = exit_codes_help()
     return parser
 
 
