@@ -51,6 +51,8 @@ MARKS: dict[str, dict[str, str]] = {
         "test_a_newer_or_damaged_database_is_exit_2_and_kept_as_it_was": "slow",
     },
     "test_cli_plant_simulate.py": {},
+    # Dask's import and an in-process scheduler, a sweep's and the MPC's set-up: 1-6 s each
+    "test_cli_refusals.py": {"*": "slow"},
     "test_cli_store_commands.py": {
         "test_sweep_in_worker_processes_matches_in_process": "process slow",
         "test_sweep_killed_then_rerun_completes_without_duplicates": "process slow",

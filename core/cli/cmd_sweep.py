@@ -31,6 +31,9 @@ def add_parser(sub, parents) -> None:
                    help="local worker processes (default 1: this process)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask distributed scheduler (needs pip install 'lim[cluster]')")
+    p.add_argument("--worker-timeout", metavar="S", type=positive_float, default=None,
+                   help="with --scheduler: how long to wait for a live Dask worker before "
+                        "giving up, nothing stored (default 30 s)")
     p.add_argument("--batch-size", type=_count(), default=64)
     p.add_argument("--strict", action="store_true",
                    help="refuse (exit 2, nothing stored) a period below the channel's delay "
@@ -57,7 +60,13 @@ def run(args, out) -> dict:
     from lim.core.cli.progress import progress_bar
     from lim.core.plant import load_plant
     from lim.core.screening.screen import load_criteria
-    from lim.core.study.sweep import SweepGrid, acceptance_map, check_scheduler, run_sweep
+    from lim.core.study.sweep import (
+        DASK_WORKER_TIMEOUT_S,
+        SweepGrid,
+        acceptance_map,
+        check_scheduler,
+        run_sweep,
+    )
     from lim.data import Store
 
     # every setting is checked before the database or a campaign exists
@@ -69,8 +78,7 @@ def run(args, out) -> dict:
     grid = SweepGrid(args.channel, tuple(args.std), tuple(args.period), args.seeds,
                      duration, args.dt, args.signal, args.first_seed)
     criteria = load_criteria(args.criteria, info)
-    if args.scheduler:
-        check_scheduler(args.scheduler)
+    worker_timeout_s = args.worker_timeout or DASK_WORKER_TIMEOUT_S
     db = db_path(args)
     n_trials = len(grid.stds) * len(grid.periods_s) * grid.seeds
     check_sweep(n_trials, int(round(duration / args.dt)) + 1, len(plant.inputs), db_path=db,
@@ -78,13 +86,16 @@ def run(args, out) -> dict:
     specs = grid.specs()  # validates durations, periods and dt before the store is touched
     warnings = check_periods("sweep", plant, args.channel, args.std, args.period, criteria,
                              args.dt, args.strict, "periods_s")
+    if args.scheduler:  # last, as it waits for a worker: the address, and a live worker
+        check_scheduler(args.scheduler, worker_timeout_s=worker_timeout_s)
     with Store.open(db) as store:
         campaign = store.campaigns.create(f"sweep {args.channel}", grid.settings(), plant.name,
                                           plant.parameter_hash())
         with progress_bar(f"sweep {args.channel}") as update:
             report = run_sweep(specs, store, plant_ref=args.plant, criteria_path=args.criteria,
                                campaign_id=campaign, batch_size=args.batch_size,
-                               workers=args.workers, scheduler=args.scheduler, progress=update)
+                               workers=args.workers, scheduler=args.scheduler,
+                               worker_timeout_s=worker_timeout_s, progress=update)
         keys = {s.key(plant.parameter_hash()) for s in specs}
         rows = [r for r in store.trials.list(channel=args.channel) if r["key"] in keys]
     doc = {"campaign_id": campaign, "cells": [c.to_dict() for c in acceptance_map(rows)],

@@ -28,7 +28,8 @@ COMMON = {**PLANT_FLAGS, "db": "--db", "overwrite": "--force", "channel": "--cha
 
 _GRID = {"std": "--std", "stds": "--std", "period_s": "--period", "periods_s": "--period",
          "seeds": "--seeds", "first_seed": "--first-seed", "kind": "--signal"}
-_SWEEP = {"workers": "--workers", "batch_size": "--batch-size", "scheduler": "--scheduler"}
+_SWEEP = {"workers": "--workers", "batch_size": "--batch-size", "scheduler": "--scheduler",
+          "worker_timeout_s": "--worker-timeout"}
 _IDENT = {"method": "--method", "order": "--order", "ts_s": "--ts", "horizon": "--horizon",
           "subspace_method": "--subspace-method", "order_rule": "--order-rule",
           "holdout_every": "--holdout-every", "not_excited": "--not-excited",

@@ -413,7 +413,8 @@ class MpcSettings:
     move_scale : dict
         Block move (in model-input units, ``v``) that costs 1.
     command_bounds : dict
-        Hard command band ``(low, high)``, intersected with the plant's actuator limits.
+        Hard command band ``(low, high)``, within the plant's actuator limits (a band beyond
+        them is refused).
     rate_limits_per_s : dict
         Hard command rate limits [command unit/s].
     output_bounds : dict
@@ -890,10 +891,12 @@ class Mpc:
             alo = np.asarray(actuator_limits[0], float)
             ahi = np.asarray(actuator_limits[1], float)
             for i, name in enumerate(model.plant_inputs):
-                if lo_c[i] > ahi[i] or hi_c[i] < alo[i]:
-                    raise BadInput(f"band [{lo_c[i]}, {hi_c[i]}] outside the actuator limits "
-                                   f"[{alo[i]}, {ahi[i]}]", param=f"mpc.command_bounds.{name}")
-            lo_c, hi_c = np.maximum(lo_c, alo), np.minimum(hi_c, ahi)
+                # refused, not cut to the limits: the MPC would not command what was asked
+                if lo_c[i] < alo[i] or hi_c[i] > ahi[i]:
+                    raise BadInput(f"band [{lo_c[i]:g}, {hi_c[i]:g}] leaves the actuator "
+                                   f"limits [{alo[i]:g}, {ahi[i]:g}]",
+                                   param=f"mpc.command_bounds.{name}",
+                                   value=(float(lo_c[i]), float(hi_c[i])))
         c0 = model.operating_commands
         for i, name in enumerate(model.plant_inputs):
             if not lo_c[i] <= c0[i] <= hi_c[i]:

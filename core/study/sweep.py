@@ -28,6 +28,9 @@ from lim.core.plant import load_plant
 from lim.core.screening.screen import load_criteria, screen
 from lim.core.sim.simulate import simulate_trials
 
+#: How long a sweep on a Dask cluster waits for a live worker by default [s].
+DASK_WORKER_TIMEOUT_S = 30.0
+
 
 @dataclass(frozen=True)
 class SweepGrid:
@@ -178,6 +181,7 @@ def _batches(specs: Sequence[TrialSpec], size: int) -> Iterator[tuple[TrialSpec,
 def run_sweep(specs: Sequence[TrialSpec], sink: SweepStore, *, plant_ref: str | None = None,
               criteria_path: str | None = None, campaign_id: int | None = None,
               batch_size: int = 64, workers: int = 1, scheduler: str | None = None,
+              worker_timeout_s: float = DASK_WORKER_TIMEOUT_S,
               progress: Callable[[int, int], None] | None = None,
               cancelled: Callable[[], bool] | None = None) -> SweepReport:
     """Simulate, screen and store the trials of ``specs`` not stored yet.
@@ -200,6 +204,9 @@ def run_sweep(specs: Sequence[TrialSpec], sink: SweepStore, *, plant_ref: str | 
         Local worker processes; 1 runs batches in this process.
     scheduler : str or None
         Address of a Dask distributed scheduler; overrides ``workers``.
+    worker_timeout_s : float
+        With ``scheduler``: how long to wait for a live Dask worker before giving up [s]
+        (:class:`LimError` naming the scheduler, before any batch is sent).
     progress : callable(done, total), optional
         Called after each stored batch with the trials done so far (skipped ones included).
     cancelled : callable() -> bool, optional
@@ -215,6 +222,7 @@ def run_sweep(specs: Sequence[TrialSpec], sink: SweepStore, *, plant_ref: str | 
                        value=batch_size)
     if workers < 1:
         raise BadInput(f"must be at least 1, got {workers!r}", param="workers", value=workers)
+    _check_timeout(worker_timeout_s)
     t0 = time.perf_counter()
     plant = _plant(plant_ref)
     info = plant.info()
@@ -230,7 +238,8 @@ def run_sweep(specs: Sequence[TrialSpec], sink: SweepStore, *, plant_ref: str | 
         progress(done, total)
     jobs = [_Job(plant_ref, criteria_path, b, sink.trials.prepare_batch)
             for b in _batches(todo, batch_size)]
-    for stored in _execute(jobs, sink, campaign_id, workers, scheduler, cancelled):
+    run = _Run(workers, scheduler, worker_timeout_s, cancelled)
+    for stored in _execute(jobs, sink, campaign_id, run):
         report.trial_ids.extend(stored.ids)
         report.simulated += stored.trials
         report.failed += stored.failed
@@ -257,17 +266,26 @@ def _store(sink: SweepStore, batch: tuple[list, int], campaign_id: int | None) -
     return _Stored(len(prepared), failed, list(added.ids))
 
 
-def _execute(jobs: list[_Job], sink: SweepStore, campaign_id: int | None, workers: int,
-             scheduler: str | None, cancelled: Callable[[], bool] | None) -> Iterator[_Stored]:
+@dataclass(frozen=True)
+class _Run:
+    """Where the batches run: this process, ``workers`` processes or a Dask scheduler."""
+    workers: int
+    scheduler: str | None
+    worker_timeout_s: float
+    cancelled: Callable[[], bool] | None
+
+
+def _execute(jobs: list[_Job], sink: SweepStore, campaign_id: int | None, run: _Run
+             ) -> Iterator[_Stored]:
     """Run the jobs in this process, a pool or on Dask; yield each batch once it is stored."""
     if not jobs:
         return
-    if scheduler:
-        source = _execute_dask(jobs, scheduler, cancelled)
-    elif workers > 1:
-        source = _execute_pool(jobs, workers, cancelled)
+    if run.scheduler:
+        source = _execute_dask(jobs, run.scheduler, run.worker_timeout_s, run.cancelled)
+    elif run.workers > 1:
+        source = _execute_pool(jobs, run.workers, run.cancelled)
     else:
-        yield from _execute_local(jobs, sink, campaign_id, cancelled)
+        yield from _execute_local(jobs, sink, campaign_id, run.cancelled)
         return
     for prepared in source:
         yield _store(sink, prepared, campaign_id)
@@ -342,19 +360,12 @@ def _execute_pool(jobs: list[_Job], workers: int, cancelled: Callable[[], bool] 
                                                                              len(finished))}
 
 
-def _execute_dask(jobs: list[_Job], scheduler: str, cancelled: Callable[[], bool] | None
-                  ) -> Iterator[Any]:
+def _execute_dask(jobs: list[_Job], scheduler: str, worker_timeout_s: float,
+                  cancelled: Callable[[], bool] | None) -> Iterator[Any]:
+    as_completed = _distributed().as_completed
+    client = _client(scheduler)
     try:
-        from distributed import Client, as_completed
-    except ImportError as exc:  # declared as a dependency; guard a broken install
-        raise LimError(f"scheduler: a Dask cluster needs lim's [cluster] extra "
-                       f"(pip install 'lim[cluster]'): {exc}") from None
-    try:
-        client = Client(scheduler, timeout=5)
-    except Exception as exc:
-        raise BadInput(f"cannot connect to {scheduler!r}: {exc}", param="scheduler",
-                       value=scheduler) from None
-    try:
+        _wait_for_a_worker(client, scheduler, worker_timeout_s)
         futures = client.map(run_batch, jobs, pure=False)
         for fut in as_completed(futures):
             yield fut.result()
@@ -365,14 +376,80 @@ def _execute_dask(jobs: list[_Job], scheduler: str, cancelled: Callable[[], bool
         client.close()
 
 
-def check_scheduler(address: str, timeout_s: float = 3.0) -> None:
+def _distributed():
+    """The ``distributed`` package (lazy: Dask costs a second of import, and only a sweep on
+    a cluster needs it)."""
+    try:
+        import distributed
+    except ImportError as exc:  # declared as a dependency; guard a broken install
+        raise LimError(f"scheduler: a Dask cluster needs lim's [cluster] extra "
+                       f"(pip install 'lim[cluster]'): {exc}") from None
+    return distributed
+
+
+def _client(scheduler: str):
+    try:
+        return _distributed().Client(scheduler, timeout=5)
+    except LimError:
+        raise
+    except Exception as exc:
+        raise BadInput(f"cannot connect to {scheduler!r}: {exc}", param="scheduler",
+                       value=scheduler) from None
+
+
+def _wait_for_a_worker(client, scheduler: str, timeout_s: float) -> None:
+    try:
+        client.wait_for_workers(1, timeout=timeout_s)
+    except TimeoutError:  # dask.distributed.TimeoutError is the builtin one
+        raise LimError(f"scheduler {scheduler}: no live Dask worker within {timeout_s:g} s; "
+                       "nothing sent, nothing stored") from None
+
+
+def _check_timeout(timeout_s: float) -> None:
+    if not (isinstance(timeout_s, int | float) and timeout_s > 0 and timeout_s < float("inf")):
+        raise BadInput(f"must be a finite number of seconds > 0, got {timeout_s!r}",
+                       param="worker_timeout_s", value=timeout_s)
+
+
+def check_scheduler(address: str, timeout_s: float = 3.0,
+                    worker_timeout_s: float | None = None) -> None:
     """Refuse a Dask scheduler address nothing answers on, before any work is created.
+
+    Parameters
+    ----------
+    address : str
+        ``HOST:PORT``, ``tcp://HOST:PORT`` (or ``tls``, ``ws``, ``wss``), or the
+        ``inproc://`` address of a scheduler running in this process.
+    timeout_s : float
+        How long to try to connect [s].
+    worker_timeout_s : float or None
+        Also wait this long for a live worker [s]; None: the address alone is checked.
 
     Raises
     ------
     BadInput
         The address is malformed or no connection can be made within ``timeout_s``.
+    LimError
+        The scheduler answers but no worker joined it within ``worker_timeout_s``.
+
+    Examples
+    --------
+    >>> check_scheduler("inproc://x")
+    Traceback (most recent call last):
+    ...
+    lim.core.base.errors.BadInput: scheduler: no Dask scheduler runs in this process at 'inproc://x'
     """
+    _check_address(address, timeout_s)
+    if worker_timeout_s is not None:
+        _check_timeout(worker_timeout_s)
+        client = _client(address)
+        try:
+            _wait_for_a_worker(client, address, worker_timeout_s)
+        finally:
+            client.close()
+
+
+def _check_address(address: str, timeout_s: float) -> None:
     import socket
     from urllib.parse import urlsplit
 
@@ -383,7 +460,8 @@ def check_scheduler(address: str, timeout_s: float = 3.0) -> None:
     except ValueError:
         parts, host, port = None, None, None
     if parts is not None and parts.scheme == "inproc":
-        return  # a cluster inside this process (tests, notebooks): nothing to dial
+        _check_inproc(address)  # a cluster inside this process (tests, notebooks)
+        return
     if parts is None or parts.scheme not in ("tcp", "tls", "ws", "wss") or not host or not port:
         raise BadInput(f"expected HOST:PORT or tcp://HOST:PORT, got {address!r}",
                        param="scheduler", value=address)
@@ -392,6 +470,19 @@ def check_scheduler(address: str, timeout_s: float = 3.0) -> None:
     except OSError as exc:
         raise BadInput(f"cannot connect to {address!r}: {exc.strerror or exc}",
                        param="scheduler", value=address) from None
+
+
+def _check_inproc(address: str) -> None:
+    """An ``inproc://IP/PID/N`` address names a scheduler of this very process: refuse one
+    no scheduler here listens on (another process's, a typo) before Dask fails to unpack it."""
+    inproc = _distributed().comm.inproc
+    try:
+        listening = inproc.global_manager.get_listener_for(address.split("://", 1)[1])
+    except ValueError:  # not IP/PID/N, or another process's
+        listening = None
+    if listening is None:
+        raise BadInput(f"no Dask scheduler runs in this process at {address!r}",
+                       param="scheduler", value=address)
 
 
 def acceptance_map(rows: Iterable[dict]) -> list[CellSummary]:
