@@ -51,6 +51,10 @@ MARKS: dict[str, dict[str, str]] = {
         "test_a_newer_or_damaged_database_is_exit_2_and_kept_as_it_was": "slow",
     },
     "test_cli_plant_simulate.py": {},
+    "test_cli_unix.py": {  # python -m lim.core starts Python twice; bash runs the completion
+        "test_python_m_lim_core_is_lim_core": "process",
+        "test_bash_completes_commands_options_channels_and_plants": "process slow",
+    },
     # Dask's import and an in-process scheduler, a sweep's and the MPC's set-up: 1-6 s each
     "test_cli_refusals.py": {"*": "slow"},
     "test_cli_store_commands.py": {

@@ -55,7 +55,14 @@ def _modules():
 MODULES = dict(_modules())
 
 
+ENTRY_POINTS = {"lim.core.__main__": "lim.core.cli"}
+"""Modules that sit in a package but run a front end (``python -m lim.core`` is ``lim-core``):
+they belong to the front end's layer."""
+
+
 def layer_of(module: str) -> int:
+    if module in ENTRY_POINTS:
+        return LAYERS.index(ENTRY_POINTS[module])
     best = max((lay for lay in LAYERS if module == lay or module.startswith(lay + ".")),
                key=len)
     return LAYERS.index(best)

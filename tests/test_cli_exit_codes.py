@@ -20,7 +20,7 @@ from lim.core.cli.main import COMMANDS, EXIT_CODES, build_parser, main
 from lim.data import Store
 
 ROOT = Path(__file__).resolve().parents[1]
-WITH_DB = [c for c in COMMANDS if c != "selection"]  # selection uses no database
+WITH_DB = [c for c in COMMANDS if c not in ("selection", "completion")]  # no database
 #: The commands that work on stored trials or models: a missing or empty --db is refused.
 NEEDS_STORED = ["trials", "decide", "rescreen", "plan", "identify", "merge", "validate",
                 "export", "mpc", "plant", "report", "backup"]

@@ -84,6 +84,7 @@ def commands(w) -> dict[str, list[str]]:
         "report": ["report", "-o", str(d / "r.html"), "--force", "--no-mpc", *db],
         "check": ["check", *db],
         "backup": ["backup", "-o", str(d / "b.db"), "--force", *db],
+        "completion": ["completion", "bash"],
     }
 
 

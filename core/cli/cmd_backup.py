@@ -11,7 +11,8 @@ def add_parser(sub, parents) -> None:
                        description="Copy the whole database as of one instant with SQLite's "
                                    "online backup API, while the TUI, sweeps and other "
                                    "processes keep working on it.")
-    p.add_argument("-o", "--output", metavar="FILE", required=True)
+    p.add_argument("-o", "--output", metavar="FILE", required=True,
+                   help="the copy")
     p.add_argument("--force", action="store_true", help="replace FILE if it exists")
     p.set_defaults(handler=run)
 

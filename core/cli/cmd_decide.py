@@ -42,7 +42,7 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--dry-run", action="store_true",
                    help="print how many trials and how many against the screening; store "
                         "nothing")
-    p.add_argument("--comment", metavar="TEXT")
+    p.add_argument("--comment", metavar="TEXT", help="a comment stored with each decision")
     p.add_argument("--reviewer", metavar="NAME", help="default: your login name")
     p.add_argument("--event", metavar="EVENT_ID", type=record_id,
                    help="with undo of one ID: the decide event to take back (any reviewer's), "

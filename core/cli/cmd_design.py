@@ -32,7 +32,8 @@ def add_parser(sub, parents) -> None:
                    default=MODEL_TRIALS, metavar="N",
                    help=f"accepted trials (the first, in seed order) each cell's model is "
                         f"identified from (default {MODEL_TRIALS})")
-    p.add_argument("--first-seed", type=whole_number(0, 2**62), default=0)
+    p.add_argument("--first-seed", type=whole_number(0, 2**62), default=0,
+                   help="first seed of every cell's seeds (default 0)")
     p.add_argument("--std", type=float_list(strict=True), metavar="LIST",
                    help="stds to use instead of the proposed ones (input unit)")
     p.add_argument("--period", type=float_list(strict=True), metavar="LIST",

@@ -10,10 +10,11 @@ def add_parser(sub, parents) -> None:
                        help="write a model as json, mat or npz",
                        description="Discrete (A, B, C, D, Ts) and continuous forms, operating "
                                    "point, names, units and provenance.")
-    p.add_argument("model_id", metavar="MODEL_ID", type=record_id)
+    p.add_argument("model_id", metavar="MODEL_ID", type=record_id, help="the stored model")
     p.add_argument("--format", choices=("json", "mat", "npz"),
                    help="default: from the file's suffix")
-    p.add_argument("-o", "--output", metavar="FILE", required=True)
+    p.add_argument("-o", "--output", metavar="FILE", required=True,
+                   help="the model file; its suffix gives the format unless --format does")
     p.add_argument("--force", action="store_true", help="replace FILE if it exists")
     p.add_argument("--allow-unstable", action="store_true",
                    help="write a model with a growing mode anyway (marked in the file); "

@@ -18,7 +18,8 @@ def add_parser(sub, parents) -> None:
                                    "--u0-window seconds (or its --run-in), or --u0 along the "
                                    "initial heading; the measured speed must match --u0 (or "
                                    "the operating point's speed) within --speed-tolerance.")
-    p.add_argument("file", metavar="FILE")
+    p.add_argument("file", metavar="FILE", help="the measured trials' CSV file (columns: "
+                   "docs/storage.md, measured trials)")
     p.add_argument("--deviations", action="store_true",
                    help="the file holds deviations instead of absolute signals")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")

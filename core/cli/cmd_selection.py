@@ -33,7 +33,8 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--env", default="calm", metavar="LIST",
                    help="environments, comma separated: calm and the plant's presets "
                         "(the ship: noise, current, gusts, all); default calm")
-    p.add_argument("--holdout-every", type=whole_number(2, 1000), default=5)
+    p.add_argument("--holdout-every", type=whole_number(2, 1000), default=5,
+                   help="hold out every k-th approved trial for the checks (default 5)")
     p.add_argument("--independent-seeds", type=whole_number(0, 1000),
                    default=5, help="seeds per cell of the independent check sweep (default 5)")
     p.add_argument("--drift", action="store_true",

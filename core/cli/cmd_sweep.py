@@ -20,12 +20,14 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--period", required=True, type=float_list(0.0, strict=True),
                    help="change periods [s], comma separated")
     p.add_argument("--seeds", required=True, type=_count(), help="seeds per cell")
-    p.add_argument("--first-seed", type=_count(0), default=0)
+    p.add_argument("--first-seed", type=_count(0), default=0,
+                   help="first seed of every cell's seeds (default 0)")
     p.add_argument("--duration", type=positive_float,
                    help="trial duration [s] (default: the channel's, see lim-core plant)")
     p.add_argument("--dt", type=positive_float, default=0.1,
                    help="simulation step [s] (default 0.1)")
-    p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn")
+    p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn",
+                   help="input kind of the swept trials (default blwn)")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
     p.add_argument("--workers", type=_count(1, 256), default=1,
                    help="local worker processes (default 1: this process)")
@@ -34,7 +36,8 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--worker-timeout", metavar="S", type=positive_float, default=None,
                    help="with --scheduler: how long to wait for a live Dask worker before "
                         "giving up, nothing stored (default 30 s)")
-    p.add_argument("--batch-size", type=_count(), default=64)
+    p.add_argument("--batch-size", type=_count(), default=64,
+                   help="trials simulated and stored per transaction (default 64)")
     p.add_argument("--strict", action="store_true",
                    help="refuse (exit 2, nothing stored) a period below the channel's delay "
                         "or above a std's admissible bound (default: warn on stderr)")

@@ -23,7 +23,8 @@ def add_parser(sub, parents) -> None:
                         "the trial's verdict in each screening")
     p.add_argument("--channel", help="only this channel (an input's name, or both)")
     p.add_argument("--passed", choices=("yes", "no"), help="filter by the automatic verdict")
-    p.add_argument("--decision", choices=("approve", "reject", "pending"))
+    p.add_argument("--decision", choices=("approve", "reject", "pending"),
+                   help="only trials with this decision (pending: none yet)")
     p.add_argument("--search", metavar="TEXT",
                    help="trials whose comments or failed criterion names contain TEXT")
     p.add_argument("--filter", metavar="EXPR", dest="filter_expr",

@@ -13,7 +13,8 @@ def add_parser(sub, parents) -> None:
                                    "initial state estimated) on each channel's held-out "
                                    "approved trials and on combined trials (every input "
                                    "varies). Default model: the newest MIMO model.")
-    p.add_argument("model_id", metavar="MODEL_ID", type=record_id, nargs="?")
+    p.add_argument("model_id", metavar="MODEL_ID", type=record_id, nargs="?",
+                   help="the stored model (default: the newest MIMO model)")
     p.add_argument("--horizons", type=float_list(0.0, strict=True),
                    metavar="LIST",
                    help="k-step horizons [s] (default 10,30,60)")

@@ -40,6 +40,7 @@ COMMANDS = (
     "report",
     "check",
     "backup",
+    "completion",
 )
 
 
@@ -102,13 +103,15 @@ def build_parser() -> argparse.ArgumentParser:
                                  "Linear Incremental Models.",
                      epilog=exit_codes_help())
     parser.add_argument("--version", action=_Version)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser,
+                                help="one of these (lim-core COMMAND --help for its options)")
     sub.required = True
     parents = common_parents()
     for name in COMMANDS:
         module = importlib.import_module(f"lim.core.cli.cmd_{name}")
         module.add_parser(sub, parents)
         sub.choices[name].epilog = exit_codes_help()
+    sub.choices["completion"].set_defaults(root_parser=parser)  # it writes the whole tree
     return parser
 
 
