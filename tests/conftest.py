@@ -51,6 +51,12 @@ MARKS: dict[str, dict[str, str]] = {
         "test_a_newer_or_damaged_database_is_exit_2_and_kept_as_it_was": "slow",
     },
     "test_cli_plant_simulate.py": {},
+    # a batch campaign for the module; each long command in process and in real ones
+    "test_cli_progress.py": {
+        "*": "slow",
+        "test_silent_when_stderr_is_piped": "process",
+        "test_a_bar_on_stderr_when_it_is_a_terminal": "process",
+    },
     "test_cli_unix.py": {  # python -m lim.core starts Python twice; bash runs the completion
         "test_python_m_lim_core_is_lim_core": "process",
         "test_bash_completes_commands_options_channels_and_plants": "process slow",

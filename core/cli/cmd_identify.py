@@ -54,6 +54,7 @@ SUBSPACE_ONLY = ("horizon", "subspace_method", "refine")
 
 def run(args, out) -> dict:
     from lim.core.base.errors import BadInput
+    from lim.core.cli.progress import progress_bar, stage_progress
     from lim.core.pipeline.workflow import identify_channel
     from lim.data import Store
 
@@ -65,7 +66,8 @@ def run(args, out) -> dict:
 
     not_excited = (None if args.not_excited is None
                    else [s for s in args.not_excited.split(",") if s])
-    with Store.open(db_path(args), create=False) as store:
+    with Store.open(db_path(args), create=False) as store, \
+            progress_bar(f"identify {args.channel}") as update:
         ident = identify_channel(store, args.channel, method=args.method, order=args.order,
                                  input_map=args.input_map, ts_s=args.ts,
                                  horizons_s=args.horizons, x0=args.x0,
@@ -73,7 +75,7 @@ def run(args, out) -> dict:
                                  horizon=args.horizon or 20,
                                  subspace_method=args.subspace_method or "moesp",
                                  refine=bool(args.refine), drift=args.drift,
-                                 highpass_s=args.highpass)
+                                 highpass_s=args.highpass, progress=stage_progress(update))
     m = ident.model
     rec = m.identification
     doc = {"model_id": ident.model_id, "channel": args.channel, "order": m.order,

@@ -22,15 +22,17 @@ def add_parser(sub, parents) -> None:
 
 def run(args, out) -> dict:
     from lim.core.base.errors import BadInput
+    from lim.core.cli.progress import progress_bar, stage_progress
     from lim.core.pipeline.workflow import merge_latest
     from lim.data import Store
 
     if args.coupled_trials is not None and not args.coupled:
         raise BadInput("applies with --coupled", param="coupled_trial_ids",
                        value=args.coupled_trials)
-    with Store.open(db_path(args), create=False) as store:
+    with Store.open(db_path(args), create=False) as store, progress_bar("merge") as update:
         model_id, model = merge_latest(store, reduce_tol=args.reduce, coupled=args.coupled,
-                                       coupled_trial_ids=args.coupled_trials)
+                                       coupled_trial_ids=args.coupled_trials,
+                                       progress=stage_progress(update))
     doc = {"model_id": model_id, "order": model.order, "inputs": list(model.input_names),
            "simo_model_ids": model.provenance.get("simo_model_ids"),
            "coupled_trial_ids": model.provenance.get("coupled_trial_ids")}

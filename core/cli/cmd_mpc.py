@@ -77,6 +77,7 @@ def _load_models(args, plant) -> list[tuple[str, dict]]:
 
 def run(args, out) -> dict:
     from lim.core.base.errors import BadInput, LimError
+    from lim.core.cli.progress import progress_bar
     from lim.core.control.closed_loop import builtin_scenarios, load_scenario, run_scenario
     from lim.core.control.mpc import MpcModel
     from lim.core.plant import load_plant
@@ -101,14 +102,16 @@ def run(args, out) -> dict:
         except BadInput as exc:  # the model named: its label, and the key when the error has one
             raise exc.replace(param=exc.param or "models",
                               message=f"{label}: {exc.message}") from None
-    runs = []
-    for label, model in models:
-        for sc in scenarios:
-            try:
-                runs.append(run_scenario(plant, model, sc, model_label=label).to_dict())
-            except BadInput as exc:
-                raise exc.replace(message=f"{label}, scenario {sc.name}: {exc.message}"
-                                  ) from None
+    runs: list[dict] = []
+    with progress_bar("mpc") as update:
+        for label, model in models:
+            for sc in scenarios:
+                update(len(runs), len(models) * len(scenarios), f"mpc: {label}, {sc.name}")
+                try:
+                    runs.append(run_scenario(plant, model, sc, model_label=label).to_dict())
+                except BadInput as exc:
+                    raise exc.replace(message=f"{label}, scenario {sc.name}: {exc.message}"
+                                      ) from None
     bad = [r for r in runs if not r["stable"] or r["failed"]]
     doc = {"plant": plant.name, "runs": runs,
            "diverged": [f"{r['model']}: {r['scenario']}" for r in runs if not r["stable"]],

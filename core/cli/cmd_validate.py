@@ -25,11 +25,13 @@ def add_parser(sub, parents) -> None:
 
 def run(args, out) -> dict:
     from lim.core.base.errors import LimError
+    from lim.core.cli.progress import progress_bar, stage_progress
     from lim.core.pipeline.workflow import validate_model
     from lim.data import Store
 
-    with Store.open(db_path(args), create=False) as store:
-        report = validate_model(store, args.model_id, args.horizons)
+    with Store.open(db_path(args), create=False) as store, progress_bar("validate") as update:
+        report = validate_model(store, args.model_id, args.horizons,
+                                progress=stage_progress(update))
     doc = {"model_id": report.model_id, "fit": report.fit, "stable": report.stable,
            "checks": {"holdout": report.holdout, "combined": report.combined},
            "holdout_on": report.holdout_on, "combined_trials": len(report.combined_ids),

@@ -36,3 +36,8 @@ def progress_bar(description: str) -> Iterator[Callable[..., None]]:
                        description=stage if stage else description)
 
         yield update
+
+
+def stage_progress(update: Callable[..., None]) -> Callable[[str, int, int], None]:
+    """The library's ``progress(stage, done, total)`` drawn by a bar's ``update``."""
+    return lambda stage, done, total: update(done, total, stage)

@@ -44,7 +44,7 @@ Pipeline of :func:`identify_channel_model`:
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -181,7 +181,9 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
                            noise_floor: Sequence[float] = DEFAULT_NOISE_FLOOR,
                            excitation_factor: float = 3.0, x0: str = "auto",
                            score_horizon_s: float = 60.0, max_nfev: int | None = None,
-                           drift: bool = False, highpass_s: float | None = None) -> LimModel:
+                           drift: bool = False, highpass_s: float | None = None,
+                           progress: Callable[[str, int, int], None] | None = None
+                           ) -> LimModel:
     """Identify a channel's model from its approved trials.
 
     Parameters
@@ -223,6 +225,8 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
         time constant [s], input and output prefiltered alike
         (:func:`lim.core.ident.structured.highpass`): for measured trials whose integrating outputs
         accumulate a slow disturbance (gusts, a reference speed slightly off); default none.
+    progress : callable(stage, done, total), optional
+        Structured method: called before each order of the scan and before the final fit.
 
     Returns
     -------
@@ -316,7 +320,8 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
                        param="highpass_s", value=highpass_s)
     if method == "structured":
         model = _structured(vs, [y[:, cols] for y in ys], plant, cols, excited, ts_s, order,
-                            rest, score_horizon_s, record, max_nfev, drift, highpass_s)
+                            rest, score_horizon_s, record, max_nfev, drift, highpass_s,
+                            progress=progress)
     else:
         model = _subspace(vs, [y[:, cols] for y in ys], p, cols, excited, ts_s, order,
                           horizon, subspace_method, order_rule, refine, rest, record, max_nfev)
@@ -328,13 +333,13 @@ def identify_channel_model(trials: Sequence[ChannelTrial], plant: PlantInfo, cha
 
 
 def _structured(vs, ys, plant, cols, excited, ts_s, order, rest, score_horizon_s, record,
-                max_nfev, drift=False, highpass_s=None):
+                max_nfev, drift=False, highpass_s=None, progress=None):
 
     names = [plant.output_names[j] for j in cols]
     kin = Kinematics.of(names, plant.coupling, ts_s)
     sm = fit_channel(vs, ys, kin, ts_s, order=order, horizon_s=score_horizon_s,
                      max_nfev=max_nfev or 200, at_rest=rest, drift=drift,
-                     highpass_s=highpass_s)
+                     highpass_s=highpass_s, progress=progress)
     p, n = len(plant.outputs), sm.A.shape[0]
     C = np.zeros((p, n))
     C[cols] = sm.C

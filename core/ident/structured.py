@@ -66,7 +66,7 @@ is re-estimated on all estimation trials (warm start). The reason string lists t
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -746,7 +746,9 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
                      window_s: float = 60.0, order_tol: float = 0.5, inner_every: int = 4,
                      rho: float = RHO, max_nfev: int = 200, scan_max_trials: int = 48,
                      drift: bool = False, at_rest: Sequence[bool] | None = None,
-                     highpass_s: float | None = None) -> StructuredModel:
+                     highpass_s: float | None = None,
+                     progress: Callable[[str, int, int], None] | None = None
+                     ) -> StructuredModel:
     """Identify a channel; the rate order is chosen by the inner hold-out k-step fit.
 
     Parameters
@@ -769,6 +771,9 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
         bound its time; the final fit uses all.
     drift, at_rest, highpass_s
         As :func:`fit_structured` (the scan's score is the unfiltered k-step fit).
+    progress : callable(stage, done, total), optional
+        Called before each order of the scan is fitted and before the final fit (total: the
+        candidate orders and the final fit; the scan may stop early).
     """
     rest = list(at_rest) if at_rest is not None else [True] * len(us)
     if order is not None:
@@ -788,7 +793,9 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
     scan = []
     models = {}
     chosen, best = None, -np.inf
-    for nr in orders:
+    for k, nr in enumerate(orders):
+        if progress:
+            progress(f"scan rate order {nr}", k, len(orders) + 1)
         mdl = fit_structured([us[i] for i in fit_on], [ys[i] for i in fit_on], kin, nr, ts_s,
                              rho, max_nfev=max_nfev, drift=drift,
                              at_rest=[rest[i] for i in fit_on], highpass_s=highpass_s)
@@ -806,6 +813,8 @@ def identify_channel(us: Sequence[np.ndarray], ys: Sequence[np.ndarray], kin: Ki
     if chosen is None:
         raise BadInput("no candidate order to scan", param="orders", value=tuple(orders))
     t_scan = time.perf_counter() - t0
+    if progress:
+        progress(f"fit rate order {chosen} on every trial", len(orders), len(orders) + 1)
     final = fit_structured(us, ys, kin, chosen, ts_s, rho, theta0=models[chosen].theta,
                            max_nfev=max_nfev, drift=drift, at_rest=rest,
                            highpass_s=highpass_s)

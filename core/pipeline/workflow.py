@@ -133,7 +133,8 @@ def identify_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int]
     **options
         Of :func:`lim.core.ident.identification.identify_channel_model`: ``method``,
         ``input_map``, ``order``, ``ts_s``, ``horizon``, ``subspace_method``, ``refine``,
-        ``holdout_every``, ``not_excited``, ``x0``.
+        ``holdout_every``, ``not_excited``, ``x0``, ``progress`` (each order scanned; the
+        checks are reported as the last stage).
 
     Raises
     ------
@@ -154,6 +155,8 @@ def identify_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int]
     held = set(model.identification["holdout_ids"])
     on = "holdout" if held else "estimation"
     check_on = [t for t in data.trials if t.trial_id in held] or data.trials
+    if options.get("progress"):
+        options["progress"](f"check the model on {len(check_on)} trials", 1, 1)
     model.checks = check_model(model, check_on, data.dt_s, plant=plant_of(store,
                                                                           data.plant_hash),
                                horizons_s=horizons_s or HORIZONS_S)
@@ -282,11 +285,14 @@ def merge_models(store: WorkflowStore, model_ids: dict, reduce_tol: float | None
 
 def merge_latest(store: WorkflowStore, reduce_tol: float | None = None,
                  operating_point: dict | None = None, coupled: bool = False,
-                 coupled_trial_ids: Sequence[int] | None = None) -> tuple[int, LimModel]:
+                 coupled_trial_ids: Sequence[int] | None = None,
+                 progress: Callable[[str, int, int], None] | None = None
+                 ) -> tuple[int, LimModel]:
     """Merge the newest channel model of each channel of the newest model's plant.
 
     ``coupled``: refine it (:func:`merge_models`) on ``coupled_trial_ids``, by default on
-    every other approved combined trial of the plant (by id; the rest stay for the checks).
+    every other approved combined trial of the plant (by id; the rest stay for the checks);
+    ``progress`` as :func:`merge_models`.
     """
     newest = store.models.latest("simo")
     if newest is not None:
@@ -306,7 +312,7 @@ def merge_latest(store: WorkflowStore, reduce_tol: float | None = None,
     if coupled and coupled_trial_ids is None:
         coupled_trial_ids = refinement_trials(store, prov.get("plant_hash"))
     return merge_models(store, ids, reduce_tol, operating_point,
-                        coupled_trial_ids if coupled else None)
+                        coupled_trial_ids if coupled else None, progress=progress)
 
 
 def refinement_trials(store: WorkflowStore, plant_hash: str | None) -> list[int]:
@@ -380,13 +386,16 @@ def combined_trial_ids(store: WorkflowStore, plant_hash: str | None = None
 
 def validate_model(store: WorkflowStore, model_id: int | None = None,
                    horizons_s: Sequence[float] | None = None,
-                   exclude_ids: Sequence[int] = ()) -> ValidationReport:
+                   exclude_ids: Sequence[int] = (),
+                   progress: Callable[[str, int, int], None] | None = None
+                   ) -> ValidationReport:
     """Check a stored model on each channel's held-out trials and on the combined trials,
     and store the checks (one validation row per trial set). Horizons (default
     :data:`~lim.core.ident.checks.HORIZONS_S`) longer than a set's trials are skipped there
     with a warning; given ones must be multiples of the model's sample time. Combined trials
     a refined model was fitted on (provenance ``coupled_trial_ids``) and ``exclude_ids`` are
-    left out of the combined checks."""
+    left out of the combined checks. ``progress(stage, done, total)`` is called before each
+    trial set is checked."""
     model_id, model = model_from_store(store, model_id)
     if horizons_s is not None:
         check_horizons(horizons_s, model.ts_s, float("inf"))
@@ -398,12 +407,15 @@ def validate_model(store: WorkflowStore, model_id: int | None = None,
     if model.channel is not None:  # a channel model: its own record
         channels = {model.channel: {"identification": model.identification,
                                     "excited": list(model.excited)}}
-    for channel, info in channels.items():
+    total = len(channels) + 1  # each channel's trials, then the combined ones
+    for k, (channel, info) in enumerate(channels.items()):
         ident = info.get("identification") or {}
         held = ident.get("holdout_ids") or []
         ids = held or ident.get("estimation_ids") or []
         if not ids:
             continue
+        if progress:
+            progress(f"check channel {channel}", k, total)
         data = load_trials(store, ids)
         checks = check_model(model, data.trials, data.dt_s, plant=plant,
                              channels=_channel_infos(data.plant, [channel]),
@@ -421,6 +433,8 @@ def validate_model(store: WorkflowStore, model_id: int | None = None,
         skip = set(exclude_ids) | set(prov.get("coupled_trial_ids") or ())
         ids = [i for i in ids if i not in skip]
         if ids:
+            if progress:
+                progress(f"check {len(ids)} combined trials", total - 1, total)
             data = load_trials(store, ids)
             combined = check_model(model, data.trials, data.dt_s, plant=plant,
                                    horizons_s=horizons_s)
