@@ -43,6 +43,41 @@ def test_every_package_is_installed():
     assert found - listed == set(), f"add to [tool.setuptools] packages: {sorted(found - listed)}"
 
 
+PIP_INSTALL = re.compile(r"""pip install (?:-\S+ )*["']?([^\s"'`\[)]+)""")
+"""What a ``pip install`` line installs: a path (``.``, ``".[test]"``) or a distribution."""
+
+
+def pip_install_targets() -> dict[str, set[str]]:
+    """Every ``pip install`` target of the README, the reference pages, the CLI's help texts
+    and the library's messages (where a user reads one), by where it is."""
+    import argparse
+
+    from lim.core.cli.main import build_parser
+
+    texts = {str(f.relative_to(ROOT)): f.read_text()
+             for f in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
+                       *sorted(f for d in PREFIX for f in (ROOT / d).rglob("*.py"))]}
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    texts |= {f"lim-core {name} --help": " ".join(  # the texts themselves, not wrapped
+        [p.description or "", p.epilog or "", *(a.help or "" for a in p._actions)])
+        for name, p in sub.choices.items()}
+    return {where: set(PIP_INSTALL.findall(" ".join(text.split())))
+            for where, text in texts.items()}
+
+
+def test_every_pip_install_names_the_distribution_or_a_path():
+    name = PYPROJECT["project"]["name"]
+    assert name == version.DISTRIBUTION == "ship-lim"  # "lim" is another project's
+    found = pip_install_targets()
+    wrong = {(where, t) for where, targets in found.items() for t in targets
+             if not t.startswith(".") and t != name}
+    assert wrong == set()
+    named = {where for where, targets in found.items() if name in targets}
+    assert {"lim-core sweep --help", "core/study/sweep.py", "docs/cli.md"} <= named
+    assert f"`{name}`" in (ROOT / "README.md").read_text()  # its paths install the checkout
+
+
 def test_the_version_has_one_source():
     assert "version" not in PYPROJECT["project"]
     assert PYPROJECT["project"]["dynamic"] == ["version"]
@@ -115,14 +150,14 @@ def test_the_sdist_and_its_wheel_ship_the_license_py_typed_and_the_commit(tmp_pa
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     (sdist,) = (tmp_path / "dist").glob("*.tar.gz")
     with tarfile.open(sdist) as tar:
-        base = f"lim-{version.__version__}/"
+        base = f"ship_lim-{version.__version__}/"
         assert tar.extractfile(base + "core/base/_commit.txt").read().decode().strip() == head
         assert base + "LICENSE" in tar.getnames()
     (wheel,) = (tmp_path / "dist").glob("*.whl")
     with zipfile.ZipFile(wheel) as z:
         names = set(z.namelist())
         assert z.read("lim/core/base/_commit.txt").decode().strip() == head
-        meta = z.read(f"lim-{version.__version__}.dist-info/METADATA").decode()
+        meta = z.read(f"ship_lim-{version.__version__}.dist-info/METADATA").decode()
     assert {"lim/core/py.typed", "lim/data/py.typed", "lim/tui/py.typed",
-            f"lim-{version.__version__}.dist-info/licenses/LICENSE"} <= names
+            f"ship_lim-{version.__version__}.dist-info/licenses/LICENSE"} <= names
     assert f"\nVersion: {version.__version__}\n" in meta

@@ -12,8 +12,12 @@ import re
 import subprocess
 from pathlib import Path
 
-#: The distribution's name on the package index (the version code reads it, nothing else).
-DISTRIBUTION = "lim"
+#: The distribution's name on the package index (``pip install ship-lim``; ``lim`` there is
+#: another project's). The import names and the commands stay lim's.
+DISTRIBUTION = "ship-lim"
+
+#: The program's name, as ``lim-core --version`` and every stored row's software line say it.
+PRODUCT = "lim"
 
 __version__ = "0.2.0"
 
@@ -40,14 +44,14 @@ def commit() -> str:
 
 
 def version_line() -> str:
-    """What ``lim-core --version`` prints: the distribution, its version and its commit."""
+    """What ``lim-core --version`` prints: lim, its version and its commit."""
     return software_line(__version__, commit())
 
 
 def software_line(version: str | None, commit: str | None) -> str:
     """How a stored row's ``software_version`` and ``software_commit`` read, e.g.
     ``lim 0.2.0 (commit 1f0e...)``; ``unknown`` for either not recorded."""
-    return f"{DISTRIBUTION} {version or 'unknown'} (commit {commit or 'unknown'})"
+    return f"{PRODUCT} {version or 'unknown'} (commit {commit or 'unknown'})"
 
 
 def _stamped() -> str | None:

@@ -32,7 +32,7 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--workers", type=_count(1, 256), default=1,
                    help="local worker processes (default 1: this process)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="Dask distributed scheduler (needs pip install 'lim[cluster]')")
+                   help="Dask distributed scheduler (needs pip install 'ship-lim[cluster]')")
     p.add_argument("--worker-timeout", metavar="S", type=positive_float, default=None,
                    help="with --scheduler: how long to wait for a live Dask worker before "
                         "giving up, nothing stored (default 30 s)")

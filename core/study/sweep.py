@@ -383,7 +383,7 @@ def _distributed():
         import distributed
     except ImportError as exc:  # declared as a dependency; guard a broken install
         raise LimError(f"scheduler: a Dask cluster needs lim's [cluster] extra "
-                       f"(pip install 'lim[cluster]'): {exc}") from None
+                       f"(pip install 'ship-lim[cluster]'): {exc}") from None
     return distributed
 
 
