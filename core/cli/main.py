@@ -52,7 +52,7 @@ EXIT_CODES: dict[int, str] = {
     0: "ok",
     1: "the work failed: a damaged record (lim-core check --full lists them), a locked "
        "database, a model with a growing mode where a stable one is required, a diverged "
-       "closed loop; check: damage found",
+       "closed loop, a Dask scheduler without a live worker; check: damage found",
     2: "bad usage or input, refused with one line on stderr and nothing stored: an option, an "
        "input file, or a database lim cannot use (missing or empty for a command that works "
        "on stored trials or models, not lim's, damaged as a whole, from a newer lim)",
@@ -135,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
         if not _flush_stdout():
             return EXIT_PIPE_CLOSED
         raise
+    except BrokenPipeError:  # --version's line met the closed pipe as it was written
+        _discard_stdout()
+        return EXIT_PIPE_CLOSED
     apply_plant_settings(args)
     out = Output(getattr(args, "json", False))
     previous = _install_sigterm()
