@@ -46,7 +46,27 @@ MARKS: dict[str, dict[str, str]] = {
         "test_batch_never_overrides_an_analysts_decision": "slow",
         "test_batch_writes_the_model_and_reports_every_key": "slow",
     },
+    "test_cli_pipes.py": {  # every command, in real processes, on a batch campaign
+        "test_a_closed_pipe_exits_141_and_says_nothing": "process slow",
+        "test_help_and_version_into_a_closed_pipe_too": "process slow",
+        "test_head_c_1_reads_one_byte_and_lim_core_stays_quiet": "process slow",
+    },
+    "test_cli_exit_codes.py": {  # in process; the commands that simulate first are slow
+        "test_a_newer_or_damaged_database_is_exit_2_and_kept_as_it_was": "slow",
+    },
     "test_cli_plant_simulate.py": {},
+    # a batch campaign for the module; each long command in process and in real ones
+    "test_cli_progress.py": {
+        "*": "slow",
+        "test_silent_when_stderr_is_piped": "process",
+        "test_a_bar_on_stderr_when_it_is_a_terminal": "process",
+    },
+    "test_cli_unix.py": {  # python -m lim.core starts Python twice; bash runs the completion
+        "test_python_m_lim_core_is_lim_core": "process",
+        "test_bash_completes_commands_options_channels_and_plants": "process slow",
+    },
+    # Dask's import and an in-process scheduler, a sweep's and the MPC's set-up: 1-6 s each
+    "test_cli_refusals.py": {"*": "slow"},
     "test_cli_store_commands.py": {
         "test_sweep_in_worker_processes_matches_in_process": "process slow",
         "test_sweep_killed_then_rerun_completes_without_duplicates": "process slow",

@@ -174,9 +174,7 @@ class Output:
     def console(self):
         """A rich console on stdout (created on first use)."""
         if self._console is None:
-            from rich.console import Console
-
-            self._console = Console(emoji=False)  # stored text shown as written
+            self._console = _stdout_console()
         return self._console
 
     @property
@@ -195,6 +193,19 @@ class Output:
             render(doc)
 
 
+def _stdout_console():
+    """A rich console on stdout that lets a closed pipe (``| head``) reach ``lim-core``'s
+    main, which exits quietly with 141; rich's own handling exits 1."""
+    from rich.console import Console
+
+    class PipedConsole(Console):
+        def on_broken_pipe(self) -> None:
+            self.quiet = True
+            raise BrokenPipeError
+
+    return PipedConsole(emoji=False)  # stored text shown as written
+
+
 def plant_for(args: argparse.Namespace):
     """The plant a command works on: ``--plant``; else, when ``--db`` names a database
     holding trials of exactly one plant with a known reference, that plant; else the
@@ -202,20 +213,20 @@ def plant_for(args: argparse.Namespace):
     if getattr(args, "plant", None):
         return load_plant(args.plant)
     if getattr(args, "db", None) is not None:
-        from pathlib import Path
+        from lim.data import MissingDatabase, Store  # lazy: sqlite-utils (0.5 s), with --db
 
-        from lim.data import Store  # lazy: sqlite-utils (0.5 s), only with --db
-
-        path = db_path(args)
-        if Path(path).exists():
-            with Store.open(path, create=False) as store:
+        plants = []
+        try:
+            with Store.open(db_path(args), create=False) as store:
                 plants = [p for p in store.plants.list() if p["trials"]]
-            if len(plants) > 1:
-                names = ", ".join(f"{p['name']} ({p['hash']})" for p in plants)
-                raise BadInput(f"the database holds trials of several plants ({names}); name "
-                               "the one with --plant", param="plant")
-            if plants and plants[0]["ref"]:
-                return load_plant(plants[0]["ref"])
+        except MissingDatabase:  # none yet, or an empty file: the built-in plant
+            pass
+        if len(plants) > 1:
+            names = ", ".join(f"{p['name']} ({p['hash']})" for p in plants)
+            raise BadInput(f"the database holds trials of several plants ({names}); name "
+                           "the one with --plant", param="plant")
+        if plants and plants[0]["ref"]:
+            return load_plant(plants[0]["ref"])
     return load_plant(None)
 
 

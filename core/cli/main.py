@@ -1,7 +1,8 @@
 """Entry point of ``lim-core``: parse, dispatch, and map errors to exit codes.
 
-Exit codes (SPEC section 6): 0 ok, 2 bad usage or input, 1 any other failure. Errors are
-one line on stderr, never a traceback (set ``LIM_DEBUG=1`` to see one).
+Exit codes (SPEC section 6): :data:`EXIT_CODES`, printed by every command's ``--help`` and
+written the same in the README and docs/cli.md (a test keeps the three alike). Errors are one
+line on stderr, never a traceback (set ``LIM_DEBUG=1`` to see one).
 """
 
 from __future__ import annotations
@@ -39,7 +40,31 @@ COMMANDS = (
     "report",
     "check",
     "backup",
+    "completion",
 )
+
+
+#: Every exit status of ``lim-core``, what it means. A database is input like any file:
+#: one lim cannot use as a whole (``--db`` missing or empty for a command that works on it,
+#: not SQLite, another program's, damaged, from a newer lim) is refused with 2 before any work;
+#: a damaged record met during the work (the rest of the database is usable) is a failure, 1.
+EXIT_CODES: dict[int, str] = {
+    0: "ok",
+    1: "the work failed: a damaged record (lim-core check --full lists them), a locked "
+       "database, a model with a growing mode where a stable one is required, a diverged "
+       "closed loop, a Dask scheduler without a live worker; check: damage found",
+    2: "bad usage or input, refused with one line on stderr and nothing stored: an option, an "
+       "input file, or a database lim cannot use (missing or empty for a command that works "
+       "on stored trials or models, not lim's, damaged as a whole, from a newer lim)",
+    130: "interrupted (Ctrl-C)",
+    141: "stdout's reader stopped early (| head): quiet, as a tool killed by SIGPIPE",
+    143: "terminated (SIGTERM)",
+}
+
+
+def exit_codes_help() -> str:
+    """The exit codes as the epilog of every ``--help``."""
+    return "exit codes: " + "; ".join(f"{code} {text}" for code, text in EXIT_CODES.items())
 
 
 class _Parser(argparse.ArgumentParser):
@@ -75,14 +100,18 @@ class _Version(argparse.Action):
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="lim-core",
                      description="Headless lim: simulate, screen, sweep, identify and export "
-                                 "Linear Incremental Models.")
+                                 "Linear Incremental Models.",
+                     epilog=exit_codes_help())
     parser.add_argument("--version", action=_Version)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser,
+                                help="one of these (lim-core COMMAND --help for its options)")
     sub.required = True
     parents = common_parents()
     for name in COMMANDS:
         module = importlib.import_module(f"lim.core.cli.cmd_{name}")
         module.add_parser(sub, parents)
+        sub.choices[name].epilog = exit_codes_help()
+    sub.choices["completion"].set_defaults(root_parser=parser)  # it writes the whole tree
     return parser
 
 
@@ -94,14 +123,31 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
+#: The exit status when stdout's reader closed it early: a shell's for SIGPIPE (128 + 13).
+EXIT_PIPE_CLOSED = 141
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit:  # --help, --version, a usage error: flushed while a closed pipe is ours
+        if not _flush_stdout():
+            return EXIT_PIPE_CLOSED
+        raise
+    except BrokenPipeError:  # --version's line met the closed pipe as it was written
+        _discard_stdout()
+        return EXIT_PIPE_CLOSED
     apply_plant_settings(args)
     out = Output(getattr(args, "json", False))
     previous = _install_sigterm()
     try:
         args.handler(args, out)
+        if not _flush_stdout():
+            return EXIT_PIPE_CLOSED
+    except BrokenPipeError:
+        _discard_stdout()
+        return EXIT_PIPE_CLOSED
     except LimError as exc:  # BadInput: exit 2
         print(f"lim-core {args.command}: error: {clean(flags.message(args.command, exc))}",
               file=sys.stderr)
@@ -121,6 +167,28 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _restore_sigterm(previous)
     return 0
+
+
+def _flush_stdout() -> bool:
+    """Flush stdout here rather than at exit, where a closed pipe would print a traceback;
+    False (and stdout discarded) when its reader went away."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _discard_stdout()
+        return False
+    return True
+
+
+def _discard_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's flush at exit finds no closed pipe
+    and prints nothing (the reader went away on purpose: ``| head``)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no descriptor (a test's capture)
+        pass
 
 
 def _install_sigterm():
