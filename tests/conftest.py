@@ -30,6 +30,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_actuator.py": {
         "test_command_driven_model_beats_the_achieved_angle_one_fed_commands": "accuracy slow",
     },
+    "test_admissible_inputs.py": {},  # in process, refused before simulating
     "test_architecture.py": {
         "test_core_and_data_never_import_textual": "process slow",
         "test_no_layer_names_the_ship_outside_its_own_modules": "slow",

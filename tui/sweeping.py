@@ -16,6 +16,7 @@ from textual.message import Message
 
 from lim.core.base.usertext import clean
 from lim.core.plant import load_plant
+from lim.core.sim.simulate import check_designs
 
 
 class SweepProgress(Message):
@@ -149,6 +150,8 @@ def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
 
     plant = plant or load_plant(plant_ref)
     specs_per_grid = [g.specs() for g in grids]
+    for specs in specs_per_grid:  # before any campaign is stored
+        check_designs(plant.info(), specs)
     total = sum(len(s) for s in specs_per_grid)
     summary = {"simulated": 0, "skipped": 0, "failed": 0, "cancelled": False, "elapsed_s": 0.0}
     offset = 0

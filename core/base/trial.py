@@ -24,6 +24,10 @@ MAX_SEED = 2**63
 
 
 
+MAX_PERIOD_S = 1e6
+"""Longest change period a trial may have [s] (11.6 days: beyond any trial a ship sails; a
+period longer than its trial holds one value throughout, which short test trials use)."""
+
 @dataclass(frozen=True)
 class InputDesign:
     """The designed sequence on one input.
@@ -109,6 +113,10 @@ class TrialSpec:
             if d.period_s < self.dt_s * (1 - 1e-9):
                 raise BadInput(f"{d.period_s!r} s is shorter than the step {self.dt_s!r} s",
                                param="period_s", value=d.period_s)
+            if d.period_s > MAX_PERIOD_S:
+                raise BadInput(f"{d.period_s:g} s is not a period of a trial: give one in "
+                               f"[{self.dt_s:g}, {MAX_PERIOD_S:g}] s", param="period_s",
+                               value=d.period_s)
         if int(self.seed) != self.seed or not 0 <= self.seed < MAX_SEED:
             raise BadInput(f"must be a whole number from 0 to 2**63 - 1 (SQLite's integer "
                            f"range), got {self.seed!r}", param="seed", value=self.seed)

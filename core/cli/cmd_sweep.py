@@ -63,6 +63,7 @@ def run(args, out) -> dict:
     from lim.core.cli.progress import progress_bar
     from lim.core.plant import load_plant
     from lim.core.screening.screen import load_criteria
+    from lim.core.sim.simulate import check_designs
     from lim.core.study.sweep import (
         DASK_WORKER_TIMEOUT_S,
         SweepGrid,
@@ -87,6 +88,7 @@ def run(args, out) -> dict:
     check_sweep(n_trials, int(round(duration / args.dt)) + 1, len(plant.inputs), db_path=db,
                 what=f"--std x --period x --seeds {grid.seeds} at --duration {duration:g} s")
     specs = grid.specs()  # validates durations, periods and dt before the store is touched
+    check_designs(info, specs)  # and the stds against the actuator ranges
     warnings = check_periods("sweep", plant, args.channel, args.std, args.period, criteria,
                              args.dt, args.strict, "periods_s")
     if args.scheduler:  # last, as it waits for a worker: the address, and a live worker

@@ -123,9 +123,11 @@ def nonnegative_float(text: str) -> float:
 def float_list(minimum: float = 0.0, strict: bool = False) -> Callable[[str], list[float]]:
     """argparse type: comma-separated floats, e.g. ``0.6,0.8,1``."""
     def parse(text: str) -> list[float]:
-        items = [s for s in text.replace(";", ",").split(",") if s.strip()]
-        if not items:
+        items = text.replace(";", ",").split(",")
+        if not text.strip():
             raise argparse.ArgumentTypeError(f"empty list {text!r}")
+        if any(not s.strip() for s in items):  # '1,,2': a value left out, not a shorter list
+            raise argparse.ArgumentTypeError(f"an empty value in the list {text!r}")
         out = []
         for s in items:
             v = _float(s)

@@ -39,6 +39,7 @@ from lim.core.pipeline.workflow import (
 )
 from lim.core.plant import load_plant, ref_with
 from lim.core.screening.screen import load_criteria
+from lim.core.sim.simulate import check_designs
 from lim.core.study.sweep import CellSummary, SweepGrid, acceptance_map, run_sweep
 
 AUTO_REVIEWER = "auto"
@@ -146,6 +147,14 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
 
     _check_campaign_size(config, db_path, plant)
     specs = campaign_specs(config)
+    if plant is not None:
+        for channel, chan_specs in specs.items():
+            try:
+                check_designs(plant, chan_specs)
+            except BadInput as exc:  # the config key the std came from
+                key = (f"channel.{channel}.stds" if channel in config.channels
+                       else "validation")
+                raise exc.replace(param=key) from None
     try:
         decimation_factor(config.dt_s, config.identification.ts_s)
     except BadInput as exc:

@@ -213,6 +213,46 @@ class LngCarrierParameters:
         return np.array([values[k] for k in P_NAMES], dtype=float)
 
 
+_HULL = ("R0", "X_vv", "X_vr", "X_rr", "X_vvvv", "Y_v", "Y_r", "N_v", "N_r", "Y_vvv", "Y_vvr",
+         "Y_vrr", "Y_rrr", "N_vvv", "N_vvr", "N_vrr", "N_rrr")
+ADMISSIBLE: dict[str, tuple[float, float, bool]] = {
+    # name: (low, high, low excluded). Wide on purpose: they refuse what is not a ship (a
+    # negative length, a wind of 1e308 m/s), not what is unusual (a servo of 1,000 deg/s)
+    "rho": (1.0, 1e4, False), "length_m": (0.0, 1e3, True), "beam_m": (0.0, 1e3, True),
+    "draught_m": (0.0, 1e3, True), "block_coefficient": (0.1, 1.0, False),
+    "yaw_gyration_ratio": (0.0, 1.0, True), "surge_added_mass_coeff": (0.0, 100.0, False),
+    "sway_added_mass_nd": (0.0, 100.0, False), "yaw_added_inertia_nd": (0.0, 100.0, False),
+    **{name: (-100.0, 100.0, False) for name in _HULL},
+    "yaw_damping_factor": (0.0, 100.0, True), "pod_diameter_m": (0.0, 100.0, True),
+    "kt0": (-10.0, 10.0, False), "kt1": (-10.0, 10.0, False), "kt2": (-10.0, 10.0, False),
+    "wake_fraction": (0.0, 0.95, False), "thrust_deduction": (0.0, 0.95, False),
+    "pod_x_ratio": (-1.0, 1.0, False), "pod_y_m": (0.0, 100.0, False),
+    "housing_lift_area_m2": (0.0, 100.0, False), "housing_flow_straightening": (0.0, 1.0, False),
+    "slipstream_factor": (0.0, 1.0, False), "n_time_constant_s": (0.0, 600.0, True),
+    "n_dead_time_s": (0.0, 60.0, False), "delta_time_constant_s": (0.0, 60.0, True),
+    "delta_rate_deg_s": (0.0, 1e6, True), "delta_limit_deg": (0.0, 180.0, True),
+    "n_min": (0.0, 100.0, False), "n_max": (0.0, 100.0, True), "n0": (0.0, 100.0, False),
+    "delta0_deg": (-180.0, 180.0, False), "u_min_mps": (0.0, 100.0, True),
+    "u_max_mps": (0.0, 100.0, True), "v_max_mps": (0.0, 100.0, True),
+    "r_max_rad_s": (0.0, 10.0, True), "current_speed_mps": (0.0, 10.0, False),
+    "current_direction_deg": (-360.0, 360.0, False), "noise_dx_m": (0.0, 10.0, False),
+    "noise_dy_m": (0.0, 10.0, False), "noise_dpsi_deg": (0.0, 90.0, False),
+    "wind_speed_mps": (0.0, 50.0, False), "wind_direction_deg": (-360.0, 360.0, False),
+    "gust_std_mps": (0.0, 50.0, False), "gust_time_constant_s": (0.0, 3600.0, True),
+    "gust_events_per_h": (0.0, 3600.0, False), "gust_event_peak_mps": (0.0, 50.0, False),
+    "gust_event_length_s": (0.0, 3600.0, True),
+}
+"""Admissible range of each parameter of :class:`LngCarrierParameters` (its unit)."""
+
+
+def _check_parameter(name: str, value: float, unit: str) -> None:
+    low, high, open_low = ADMISSIBLE[name]
+    if (value <= low if open_low else value < low) or value > high:
+        unit_text = "" if unit == "-" else f" {unit}"
+        raise BadInput(f"{name} must be in {'(' if open_low else '['}{low:g}, {high:g}]"
+                       f"{unit_text}, got {value!r}", param="parameters", value=value)
+
+
 WIND_PARAMETERS = ("wind_speed_mps", "wind_direction_deg", "gust_std_mps",
                    "gust_time_constant_s", "gust_events_per_h", "gust_event_peak_mps",
                    "gust_event_length_s")
@@ -291,7 +331,14 @@ class LngCarrier(Plant):
                     or not math.isfinite(value):
                 raise BadInput(f"{name} must be a finite number, got {value!r}",
                                param="parameters", value=value)
-        new = type(self)(replace(self.params, **{k: float(v) for k, v in changes.items()}))
+            _check_parameter(name, float(value), known[name].metadata["unit"])
+        params = replace(self.params, **{k: float(v) for k, v in changes.items()})
+        for low, high in (("n_min", "n_max"), ("u_min_mps", "u_max_mps")):
+            if getattr(params, low) >= getattr(params, high):
+                raise BadInput(f"{low} must be below {high}, got {getattr(params, low)!r} >= "
+                               f"{getattr(params, high)!r}", param="parameters",
+                               value=getattr(params, low))
+        new = type(self)(params)
         new.input_bands = dict(self.input_bands)
         return new
 

@@ -24,7 +24,7 @@ from lim.core.base.deviations import deviations
 from lim.core.base.errors import BadInput
 from lim.core.base.signals import design_inputs
 from lim.core.base.trial import TrialResult, TrialSpec
-from lim.core.plant import Plant
+from lim.core.plant import Plant, PlantInfo
 
 CHUNK_TRIALS = 256
 """Trials simulated together by :func:`simulate_trials` (bounds memory)."""
@@ -273,6 +273,34 @@ def _rk4_loop(plant, commands, h, s, states, alive, fail_step, why, forces=None)
             states[:, k + 1] = s
 
 
+def check_designs(plant: Plant | PlantInfo, specs: Sequence[TrialSpec]) -> None:
+    """Refuse a design whose std is wider than its input's actuator range.
+
+    Designed set points are cut to the actuator limits (or the design band), so a std
+    beyond the whole range designs nothing but a square wave between the limits, and a std
+    of 1e308 overflows. Checked before a sweep stores its campaign and again here.
+
+    Raises
+    ------
+    BadInput
+        ``param`` ``std``, naming the admissible range.
+    """
+    if isinstance(plant, PlantInfo):
+        limits = {i.name: (i.lower, i.upper, i.unit) for i in plant.inputs}
+    else:
+        limits = {v.name: (float(plant.input_lower[k]), float(plant.input_upper[k]), v.unit)
+                  for k, v in enumerate(plant.inputs)}
+    for d in dict.fromkeys(d for spec in specs for d in spec.designs):  # first bad one first
+        if d.input not in limits:
+            continue  # TrialSpec and the plant's own checks name an unknown input
+        lower, upper, unit = limits[d.input]
+        unit = "" if unit in ("", "-") else f" {unit}"
+        if d.std > upper - lower:
+            raise BadInput(f"{d.std:g}{unit} is wider than the actuator range of {d.input}: "
+                           f"give a std in [0, {upper - lower:g}]{unit} (limits {lower:g} .. "
+                           f"{upper:g})", param="std", value=d.std)
+
+
 def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
                     chunk_trials: int = CHUNK_TRIALS, method: str = "auto"
                     ) -> list[TrialResult]:
@@ -304,6 +332,7 @@ def simulate_trials(plant: Plant, specs: Sequence[TrialSpec], pose0=None,
     if chunk_trials < 1:
         raise BadInput(f"must be >= 1, got {chunk_trials!r}", param="chunk_trials",
                        value=chunk_trials)
+    check_designs(plant, specs)
     results: list[TrialResult | None] = [None] * len(specs)
     groups: dict[tuple[int, float], list[int]] = {}
     for i, spec in enumerate(specs):
