@@ -152,9 +152,8 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
             try:
                 check_designs(plant, chan_specs)
             except BadInput as exc:  # the config key the std came from
-                key = (f"channel.{channel}.stds" if channel in config.channels
-                       else "validation")
-                raise exc.replace(param=key) from None
+                raise exc.replace(param=f"channel.{channel}.stds" if channel in config.channels
+                                  else "validation") from None
     try:
         decimation_factor(config.dt_s, config.identification.ts_s)
     except BadInput as exc:
