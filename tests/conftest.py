@@ -75,6 +75,8 @@ MARKS: dict[str, dict[str, str]] = {
     "test_mpc.py": {
         "test_short_closed_loop_on_the_nonlinear_plant_is_stable_and_deterministic": "slow",
         "test_stepper_agrees_with_the_batch_kernel_and_the_generic_path": "slow",
+        "test_the_offset_statement_names_the_weighted_outputs_and_the_mean_errors": "slow",
+        "test_the_mpc_table_fits_80_columns_when_piped": "process slow",
     },
     "test_output_paths.py": {
         "test_no_output_option_names_the_database_or_its_companions": "process slow",

@@ -492,3 +492,73 @@ def test_a_failed_qp_in_the_loop_marks_the_run_failed_with_its_step(capsys, tmp_
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert f"QP not solved at step {first['step']}" in err and "maximum iterations" in err
+
+
+# ----------------------------------------------------------------- honest metrics
+
+def test_settling_is_given_only_after_a_step_and_says_why_not_otherwise():
+    from lim.core.control.closed_loop import _output_metrics
+
+    calm = scenario_from_dict({"scenario": {"name": "s", "duration_s": 400.0,
+                                            "transient_s": 50.0}}, SHIP)
+    t = np.arange(4001) * 0.1
+    ref = calm.reference_at(t)
+    dev = ref + np.where(t > 300, 0.3, 0.0)[:, None]  # wanders within its band: no step
+    out = _output_metrics(calm, t, dev, ref, 0.1)
+    assert calm.step_events() == {}
+    assert all(o.settling_s is None and o.settling_note.startswith("no step") for o in out)
+    stepped = scenario_from_dict({"scenario": {"name": "s", "duration_s": 400.0,
+                                               "transient_s": 50.0},
+                                  "reference": {"dy": [[0.0, 0.0], [100.0, 2.0]]}}, SHIP)
+    ref = stepped.reference_at(t)
+    dev = ref.copy()
+    dev[:, 1] -= np.where((t >= 100) & (t < 120), 2.0 * (120 - t) / 20, 0.0)
+    dev[:, 2] += np.where(t >= 390, 1.0, 0.0)   # leaves its band before the end
+    out = {o.name: o for o in _output_metrics(stepped, t, dev, ref, 0.1)}
+    assert stepped.step_events() == {100.0: "dy reference"}
+    assert out["dy"].settling_s == pytest.approx(15.0) and out["dy"].settling_note is None
+    assert out["dpsi"].settling_s is None and "not settled after the step at 100 s" in \
+        out["dpsi"].settling_note
+    assert out["dx"].mean == pytest.approx(0.0) and out["dpsi"].mean > 0
+
+
+def test_the_offset_statement_names_the_weighted_outputs_and_the_mean_errors():
+    plant = LngCarrier()
+    sc = load_scenario("station_keeping", plant, {"scenario": {"duration_s": 200.0,
+                                                               "transient_s": 50.0}})
+    res = run_scenario(plant, reference_lim(plant), sc)
+    off = res.offset
+    assert off["inputs"] == 2 and off["weighted"] == ["dx", "dy", "dpsi"] and not off["square"]
+    assert off["mean_error"] == {o.name: o.mean for o in res.outputs}
+    assert "at most 2 can be held at zero mean error" in off["note"]
+    assert f"dpsi {res.output('dpsi').mean:+.3g} deg" in off["note"]
+    assert set(res.qp_excess) == {"n", "delta"} and res.hard_violations == 0
+    assert res.qp_excess == {i.name: i.max_qp_excess for i in res.inputs}
+
+
+def test_the_mpc_table_fits_80_columns_when_piped(tmp_path):
+    """Piped at COLUMNS=80: no line wider, no value cut to an ellipsis, 'ideal' and
+    'ideal-dn' told apart, a long file label abbreviated with a legend, and --json the
+    values at full precision."""
+    import os
+    import subprocess
+    import sys
+
+    model = tmp_path / "a-model-file-with-a-long-name.json"
+    model.write_text(json.dumps(reference_lim(LngCarrier())))
+    argv = [sys.executable, "-m", "lim.core.cli.main", "mpc", "--models",
+            f"ideal,ideal-dn,{model}", "--scenario", "repositioning", "--duration", "150"]
+    env = {**os.environ, "COLUMNS": "80"}
+    text = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=600,
+                          check=True).stdout
+    doc = json.loads(subprocess.run(argv + ["--json"], capture_output=True, text=True,
+                                    env=env, timeout=600, check=True).stdout)
+    lines = text.splitlines()
+    assert max(len(line) for line in lines) <= 80 and "…" not in text
+    header = next(line.split() for line in lines if line.split()[:1] == ["metric"])
+    assert header[1:] == ["ideal", "ideal-dn", "M3"]
+    assert f"M3: {model}" in "".join(lines).replace("M3:", "M3: ", 1).replace("  ", " ")
+    assert "ideal-dn: the plant linearised" in text
+    rms = next(line.split() for line in lines if line.strip().startswith("RMS dx"))
+    full = [r["outputs"][0]["rms"] for r in doc["runs"]]
+    assert rms[3:] == [f"{v:.3g}" for v in full] and all(len(repr(v)) > 8 for v in full)

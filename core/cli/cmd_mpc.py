@@ -111,6 +111,7 @@ def run(args, out) -> dict:
                                   ) from None
     bad = [r for r in runs if not r["stable"] or r["failed"]]
     doc = {"plant": plant.name, "runs": runs,
+           "input_units": {i.name: i.unit for i in plant.inputs},
            "diverged": [f"{r['model']}: {r['scenario']}" for r in runs if not r["stable"]],
            "failed": [f"{r['model']}: {r['scenario']}" for r in runs if r["failed"]]}
     out.emit(doc, lambda d: _render(out.console, d))
@@ -127,26 +128,105 @@ def _why(run: dict) -> str:
     return f"{run['model']}: {run['scenario']} ({run['reason'] or qp or 'failed'})"
 
 
+MODEL_NOTES = {"ideal": "the plant linearised, with its input map",
+               "ideal-dn": "the plant linearised, plain input deviations"}
+LONG_LABEL = 12
+"""Model labels longer than this are shown as M1, M2, ... with the full label in the legend."""
+
+
 def _render(console, doc: dict) -> None:
+    """One table per scenario (metrics by model), each split by models to fit the console
+    (80 columns when piped), numbers to 3 significant digits (``--json`` has them all), and
+    a legend for the abbreviations and what each metric means."""
+    from rich import box
     from rich.markup import escape
+    from rich.measure import Measurement
     from rich.table import Table
 
-    table = Table(title=f"MPC in closed loop ({doc['plant']})")
-    first = doc["runs"][0] if doc["runs"] else {"outputs": []}
-    outs = [(o["name"], o["unit"]) for o in first["outputs"]]
-    for col in ("model", "scenario", "stable", *(f"RMS {n} [{u}]" for n, u in outs),
-                *(f"settle {n} [s]" for n, _ in outs), "violations", "QP p50/p99 [ms]"):
-        table.add_column(escape(col))
+    runs = doc["runs"]
+    if not runs:
+        return
+    labels = list(dict.fromkeys(r["model"] for r in runs))
+    short = {m: m if len(m) <= LONG_LABEL else f"M{k + 1}" for k, m in enumerate(labels)}
+    by = {(r["scenario"], r["model"]): r for r in runs}
+    for scenario in dict.fromkeys(r["scenario"] for r in runs):
+        rows = _metric_rows([by.get((scenario, m)) for m in labels], doc)
+        chunks = [labels]
+        for size in range(len(labels), 0, -1):
+            chunks = [labels[i:i + size] for i in range(0, len(labels), size)]
+            tables = [_table(Table, box, escape, scenario, c, short, rows, labels)
+                      for c in chunks]
+            if all(Measurement.get(console, console.options, t).maximum <= console.width
+                   for t in tables):
+                break
+        for t in tables:
+            console.print(t)
+    console.print(escape(_legend(doc, labels, short)), soft_wrap=False)
 
-    def f(v, nd=3):
-        return "-" if v is None else f"{v:.{nd}f}"
 
-    for r in doc["runs"]:
-        o = {x["name"]: x for x in r["outputs"]}
-        table.add_row(escape(r["model"]), r["scenario"],
-                      "yes" if r["stable"] and not r["failed"] else "NO",
-                      *(f(o[n]["rms"]) for n, _ in outs),
-                      *(f(o[n]["settling_s"], 1) for n, _ in outs),
-                      str(r["hard_violations"]),
-                      f"{f(r['qp']['median_ms'], 2)}/{f(r['qp']['p99_ms'], 2)}")
-    console.print(table)
+def _table(Table, box, escape, scenario: str, models: list[str], short: dict,
+           rows: list[tuple[str, list[str]]], labels: list[str]):
+    table = Table(title=escape(f"{scenario}"), box=box.SIMPLE_HEAD, title_justify="left")
+    table.add_column("metric", no_wrap=True)
+    for m in models:
+        table.add_column(escape(short[m]), justify="right", no_wrap=True)
+    for name, values in rows:
+        table.add_row(escape(name), *(escape(values[labels.index(m)]) for m in models))
+    return table
+
+
+def _metric_rows(runs: list, doc: dict) -> list[tuple[str, list[str]]]:
+    """(metric, value per model) for one scenario; ``-`` where a model has no run."""
+    first = next(r for r in runs if r is not None)
+    units = doc.get("input_units", {})
+
+    def row(name, get):
+        return name, [get(r) if r is not None else "-" for r in runs]
+
+    out = [row("stable", lambda r: "yes" if r["stable"] and not r["failed"] else "NO")]
+    for k, o in enumerate(first["outputs"]):
+        out.append(row(f"RMS {o['name']} [{o['unit']}]", lambda r, k=k: _g(r["outputs"][k]["rms"])))
+    for k, o in enumerate(first["outputs"]):
+        out.append(row(f"mean {o['name']} [{o['unit']}]",
+                       lambda r, k=k: _g(r["outputs"][k]["mean"], "+")))
+    for k, o in enumerate(first["outputs"]):
+        out.append(row(f"settle {o['name']} [s]", lambda r, k=k: _settle(r["outputs"][k])))
+    for i in first["inputs"]:
+        n = i["name"]
+        out.append(row(f"QP excess {n} [{units.get(n, '')}]".replace(" []", ""),
+                       lambda r, n=n: _g(r.get("qp_excess", {}).get(n), digits=2)))
+    out.append(row("QP p50/p99 [ms]", lambda r: f"{_g(r['qp']['median_ms'], digits=2)}/"
+                                                f"{_g(r['qp']['p99_ms'], digits=2)}"))
+    if any(r is not None and r["hard_violations"] for r in runs):
+        out.append(row("hard violations", lambda r: str(r["hard_violations"])))
+    return out
+
+
+def _g(v, sign: str = "", digits: int = 3) -> str:
+    """3 significant digits (``0.0123``, ``4.7e-05``), ``-`` for none."""
+    if v is None:
+        return "-"
+    return "0" if v == 0 else f"{v:{sign}.{digits}g}"
+
+
+def _settle(o: dict) -> str:
+    if o["settling_s"] is not None:
+        return f"{o['settling_s']:.0f}"
+    return "no step" if (o.get("settling_note") or "").startswith("no step") else "unsettled"
+
+
+def _legend(doc: dict, labels: list[str], short: dict) -> str:
+    lines = [f"{short[m]}: {m}" if short[m] != m else f"{m}: {MODEL_NOTES[m]}"
+             for m in labels if short[m] != m or m in MODEL_NOTES]
+    lines += ["RMS, mean: tracking error after each event's transient (mean: the offset).",
+              "settle: to within the band after a step; 'no step': the scenario has none; "
+              "'unsettled': not within the band long enough after one.",
+              "QP excess: the QP's move beyond the hard command limits before projection "
+              "(applied commands are projected: no hard violation by construction)."]
+    offset = next((r["offset"] for r in doc["runs"] if r.get("offset")), None)
+    if offset and not offset["square"]:
+        lines.append(f"offset: {offset['inputs']} inputs for {len(offset['weighted'])} "
+                     f"weighted outputs ({', '.join(offset['weighted'])}): at most "
+                     f"{offset['inputs']} held at zero mean error under a steady "
+                     "disturbance; the weights trade the rest.")
+    return "\n".join(lines)

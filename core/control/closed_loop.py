@@ -55,13 +55,16 @@ validated against the plant's outputs. For the ship:
 Metrics (:class:`ScenarioResult`): RMS and maximum tracking error per output over the
 evaluation window (the run minus ``transient_s`` after each event: the start, every reference
 change, the reference point's speed change; in calm water without noise the loop sits on the
-reference there and these are ~0), the peak error over the whole run, settling time of
-every output after each event (from the event until the error stays within the tolerance up
-to the next event; ``None``: not settled), input use, hard-constraint violations of the
-applied commands (band, actuator limits, rate), the QP's excess over the exact command
-constraints before projection, QP solve times, stability (the plant stayed in its envelope
-and the deviations within the divergence limits for the whole run) and failed QPs with their
-step and OSQP status.
+reference there and these are ~0), the mean error there (the steady offset: with fewer
+inputs than weighted outputs not every output can be held at zero, ``offset`` says so), the
+peak error over the whole run, settling time of every output after each step event (a
+reference change or the reference point's speed change: from the step until the error stays
+within the tolerance up to the next event; ``None`` with a note: no step in the scenario, or
+not settled), input use, the QP's excess over the exact command constraints before
+projection (the constraint figure: the applied command is projected, so the hard-constraint
+violations counted on it are 0 by construction, a check), QP solve times, stability (the
+plant stayed in its envelope and the deviations within the divergence limits for the whole
+run) and failed QPs with their step and OSQP status.
 
 :func:`run_scenario` is what a user interface calls (from a worker thread: it holds no global
 state): one scenario, an optional ``progress`` callback, the time series kept on request.
@@ -72,6 +75,7 @@ from __future__ import annotations
 import math
 import time
 import tomllib
+from collections import defaultdict
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -215,6 +219,22 @@ class Scenario:
         if self.supply_speed_change_mps != 0.0:
             ev.add(float(self.supply_speed_change_at_s))
         return sorted(e for e in ev if e < self.duration_s)
+
+    def step_events(self) -> dict[float, str]:
+        """The events that are steps, time [s] -> what steps there: a change of an output's
+        reference (a start off the reference included) or of the reference point's speed.
+        Only these define a settling time; the start of a run on its reference does not
+        (there is nothing to settle from, only disturbances to hold against)."""
+        steps: dict[float, list[str]] = defaultdict(list)
+        for output in self.outputs:
+            prev = 0.0
+            for t, v in self.reference.get(output, ((0.0, 0.0),)):
+                if v != prev:
+                    steps[float(t)].append(f"{output} reference")
+                prev = v
+        if self.supply_speed_change_mps != 0.0:
+            steps[float(self.supply_speed_change_at_s)].append("speed")
+        return {t: ", ".join(w) for t, w in sorted(steps.items()) if t < self.duration_s}
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -534,11 +554,16 @@ class OutputMetrics:
     peak_abs : float or None
         Maximum |error| over the whole run, transients included.
     settling_s : float or None
-        Longest settling time over the events (None: not settled after some event).
+        Longest settling time over the step events (:meth:`Scenario.step_events`); None
+        when there is no step or it did not settle after one, ``settling_note`` says which.
     settling_per_event : list of dict
-        ``{"t_s", "settling_s"}`` per event.
+        ``{"t_s", "settling_s", "step"}`` per event (``step``: what steps there, or None).
     tolerance : float
         The settling band used (output unit).
+    mean : float or None
+        Mean error over the evaluation window: the steady offset (output unit).
+    settling_note : str or None
+        Why ``settling_s`` is None.
     """
 
     name: str
@@ -549,6 +574,8 @@ class OutputMetrics:
     settling_s: float | None
     settling_per_event: list
     tolerance: float = DEFAULT_SETTLE_TOLERANCE
+    mean: float | None = None
+    settling_note: str | None = None
 
 
 @dataclass
@@ -620,7 +647,16 @@ class ScenarioResult:
     outputs : list of OutputMetrics
     inputs : list of InputMetrics
     hard_violations : int
-        Sum of the inputs' violations.
+        Sum of the inputs' violations of the applied commands: 0 by construction, the
+        command being projected on the constraints before use (a check, not a figure).
+    qp_excess : dict
+        Input name -> the QP's largest excess over the exact command constraints before
+        projection [command unit]: the figure that tells how well the QP kept them.
+    offset : dict
+        What steady offset the loop can reach: ``inputs``, ``weighted`` (the outputs with
+        a tracking weight, ``output_scale`` finite), ``output_scale``, ``square`` (as many
+        inputs as weighted outputs), ``mean_error`` (output -> mean error over the
+        evaluation window) and ``note`` (the statement in words).
     qp : dict
         ``median_ms``, ``p99_ms``, ``max_ms`` (update + solve, wall), ``iterations_median``,
         ``iterations_max``, ``steps``, ``variables``, ``constraints``.
@@ -657,6 +693,8 @@ class ScenarioResult:
     disturbance_final: list
     wall_s: float
     series: dict | None = None
+    qp_excess: dict = field(default_factory=dict)
+    offset: dict = field(default_factory=dict)
 
     def to_dict(self, series: bool = False) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "series"}
@@ -911,7 +949,34 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
         outputs=outputs, inputs=inputs, hard_violations=int(hard), qp=qp,
         qp_failures=failures, qp_failure_count=n_fail, slack_max=slack_max,
         disturbance_final=mpc.observer.disturbance.tolist(),
-        wall_s=time.perf_counter() - t_wall, series=series)
+        wall_s=time.perf_counter() - t_wall, series=series,
+        qp_excess={i.name: i.max_qp_excess for i in inputs},
+        offset=_offset(outputs, merged, len(mdl.plant_inputs)))
+
+
+def _offset(outputs: list[OutputMetrics], settings: MpcSettings, n_inputs: int) -> dict:
+    """The offset a loop of ``n_inputs`` commands can reach on its weighted outputs, with
+    the mean errors measured: with fewer inputs than weighted outputs a steady disturbance
+    (current, wind) cannot be held off all of them, and the weights decide the trade."""
+    scale = {o.name: float(settings.output_scale[o.name]) for o in outputs}
+    weighted = [o.name for o in outputs if math.isfinite(scale[o.name])]
+    mean = {o.name: o.mean for o in outputs}
+    measured = ", ".join(f"{o.name} {_signed(o.mean)} {o.unit}".rstrip() for o in outputs)
+    if n_inputs >= len(weighted):
+        note = (f"{n_inputs} inputs for {len(weighted)} weighted outputs: the disturbance "
+                "model can hold each at zero mean error")
+    else:
+        note = (f"{n_inputs} inputs for {len(weighted)} weighted outputs "
+                f"({', '.join(weighted)}): at most {n_inputs} can be held at zero mean error "
+                "under a steady disturbance; the weights (output_scale "
+                + ", ".join(f"{n} {scale[n]:g}" for n in weighted) + ") trade the rest")
+    return {"inputs": n_inputs, "weighted": weighted, "output_scale": scale,
+            "square": n_inputs >= len(weighted), "mean_error": mean,
+            "note": f"{note}; measured mean errors after the transients: {measured}"}
+
+
+def _signed(v: float | None) -> str:
+    return "-" if v is None else f"{v:+.3g}"
 
 
 def _divergence(settings: MpcSettings, output: str) -> float:
@@ -939,6 +1004,7 @@ def _output_metrics(sc: Scenario, t: np.ndarray, dev: np.ndarray, ref: np.ndarra
     """
     err = dev - ref
     events = sc.events()
+    steps = sc.step_events()
     mask = np.ones(t.size, dtype=bool)
     for e in events:
         mask &= ~((t >= e - lead_s) & (t < e + sc.transient_s))
@@ -947,20 +1013,19 @@ def _output_metrics(sc: Scenario, t: np.ndarray, dev: np.ndarray, ref: np.ndarra
         e_i = err[:, i]
         sel = e_i[mask & np.isfinite(e_i)]
         rms = float(np.sqrt(np.mean(sel**2))) if sel.size else None
+        mean = float(np.mean(sel)) if sel.size else None
         mx = float(np.max(np.abs(sel))) if sel.size else None
         fin = np.abs(e_i[np.isfinite(e_i)])
         peak = float(fin.max()) if fin.size else None
         tol = sc.tolerance(unit)
         per = []
-        worst: float | None = 0.0
         for j, e in enumerate(events):
             end = events[j + 1] - lead_s if j + 1 < len(events) else sc.duration_s
             win = (t >= e) & (t < end) if j + 1 < len(events) else (t >= e)
             idx = np.flatnonzero(win)
             if idx.size == 0 or not np.isfinite(e_i[idx]).all() or t[idx[-1]] + dt_s < end \
                     - 1e-9:
-                per.append({"t_s": e, "settling_s": None})
-                worst = None
+                per.append({"t_s": e, "settling_s": None, "step": steps.get(e)})
                 continue
             outside = np.flatnonzero(np.abs(e_i[idx]) > tol)
             if outside.size == 0:
@@ -970,13 +1035,25 @@ def _output_metrics(sc: Scenario, t: np.ndarray, dev: np.ndarray, ref: np.ndarra
                 if end - (e + settle) < min(sc.settle_hold_s, end - e) - 1e-9 or \
                         outside[-1] == idx.size - 1:
                     settle = None                  # not within tolerance long enough
-            per.append({"t_s": e, "settling_s": settle})
-            if settle is None:
-                worst = None
-            elif worst is not None:
-                worst = max(worst, settle)
-        out.append(OutputMetrics(name, unit, rms, mx, peak, worst, per, tol))
+            per.append({"t_s": e, "settling_s": settle, "step": steps.get(e)})
+        worst, note = _settling(per, tol, unit, sc.settle_hold_s)
+        out.append(OutputMetrics(name, unit, rms, mx, peak, worst, per, tol, mean, note))
     return out
+
+
+def _settling(per_event: list[dict], tol: float, unit: str, hold_s: float
+              ) -> tuple[float | None, str | None]:
+    """The longest settling time over the step events, or None and why."""
+    stepped = [p for p in per_event if p["step"]]
+    if not stepped:
+        return None, ("no step in the scenario: the run starts on the reference and holds "
+                      "it (see the RMS and peak errors)")
+    unsettled = [p for p in stepped if p["settling_s"] is None]
+    if unsettled:
+        at = ", ".join(f"{p['t_s']:g} s" for p in unsettled)
+        return None, (f"not settled after the step at {at}: not within ±{tol:g} {unit} "
+                      f"for {hold_s:g} s before the next event or the end").replace("  ", " ")
+    return max(p["settling_s"] for p in stepped), None
 
 
 def _input_metrics(mdl: MpcModel, mpc: Mpc, cmd: np.ndarray, excess: np.ndarray,

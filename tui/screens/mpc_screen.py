@@ -206,9 +206,9 @@ class MpcScreen(LimScreen):
     def on_mount(self) -> None:
         self.title = "MPC in closed loop"
         self.query_one("#mpc-outputs", DataTable).add_columns(
-            "output", "RMS", "max", "peak", "settling [s]", "band")
+            "output", "RMS", "mean", "max", "peak", "settling [s]", "band")
         self.query_one("#mpc-inputs", DataTable).add_columns(
-            "input", "min", "max", "RMS dev.", "max rate /s", "at bound", "violations")
+            "input", "min", "max", "RMS dev.", "max rate /s", "at bound", "QP excess")
         self._empty_plots("run a scenario (ctrl+r)")
         choice = self.query_one("#mpc-model", Select).value
         if choice is Select.BLANK or choice == IDEAL:
@@ -335,8 +335,10 @@ class MpcScreen(LimScreen):
         qp = res.qp
         summary.update(escape(clean(
             f"{res.model} · {res.scenario}: {verdict} · {res.simulated_s:g} of "
-            f"{res.duration_s:g} s simulated · hard-constraint violations "
-            f"{res.hard_violations} · QP median {_fmt(qp['median_ms'])} ms, p99 "
+            f"{res.duration_s:g} s simulated · QP excess over the hard limits "
+            + ", ".join(f"{n} {v:.2g}" for n, v in res.qp_excess.items())
+            + f" (applied commands projected: {res.hard_violations} outside) · QP median "
+            f"{_fmt(qp['median_ms'])} ms, p99 "
             f"{_fmt(qp['p99_ms'])} ms over {qp['steps']} steps"
             + (f" ({res.qp_failure_count} not solved)" if res.qp_failure_count else "")
             + f" · wall {res.wall_s:.1f} s"
@@ -344,8 +346,9 @@ class MpcScreen(LimScreen):
         outs = self.query_one("#mpc-outputs", DataTable)
         outs.clear()
         for o in res.outputs:
-            settle = "not settled" if o.settling_s is None else f"{o.settling_s:.1f}"
-            outs.add_row(Text(clean(f"{o.name} [{o.unit}]")), _fmt(o.rms), _fmt(o.max_abs),
+            settle = _settle_text(o) if o.settling_s is None else f"{o.settling_s:.1f}"
+            outs.add_row(Text(clean(f"{o.name} [{o.unit}]")), _fmt(o.rms), _fmt(o.mean),
+                         _fmt(o.max_abs),
                          _fmt(o.peak_abs), settle, f"±{o.tolerance:g}")
         ins = self.query_one("#mpc-inputs", DataTable)
         ins.clear()
@@ -353,7 +356,8 @@ class MpcScreen(LimScreen):
             bad = i.band_violations + i.actuator_violations + i.rate_violations
             ins.add_row(Text(clean(i.name)), _fmt(i.min, 4), _fmt(i.max, 4), _fmt(i.rms_deviation),
                         _fmt(i.max_abs_rate), f"{100 * i.share_at_bound:.0f} %",
-                        Text(str(bad), style="bold red" if bad else "green"))
+                        Text(f"{i.max_qp_excess:.2g}" + (f" ({bad} applied!)" if bad else ""),
+                             style="bold red" if bad else "green"))
         self._draw_track(res, sc)
         for k, o in enumerate(res.outputs):
             self._draw_error(k, o, res, sc)
@@ -397,7 +401,7 @@ class MpcScreen(LimScreen):
         t = np.asarray(s["t_s"])
         err = np.asarray(s["deviations"])[:, k] - np.asarray(s["reference"])[:, k]
         ok = np.isfinite(err)
-        settle = "not settled" if o.settling_s is None else f"settles {o.settling_s:.0f} s"
+        settle = _settle_text(o) if o.settling_s is None else f"settles {o.settling_s:.0f} s"
         plot.set_title(f"{o.name} error [{o.unit}]", f"RMS {_fmt(o.rms)}", settle,
                        f"max {_fmt(o.max_abs)}")
         if ok.any():
@@ -460,3 +464,8 @@ class MpcScreen(LimScreen):
         from lim.tui.screens.model_plots_screen import ModelPlotsScreen
 
         self.app.push_screen(ModelPlotsScreen(int(choice)))
+
+
+def _settle_text(o) -> str:
+    """Why an output has no settling time: no step in the scenario, or not settled."""
+    return "no step" if (o.settling_note or "").startswith("no step") else "not settled"
