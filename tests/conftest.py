@@ -99,6 +99,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_report.py": {
         "*": "slow",  # a batch campaign and its report, built once for the module
         "test_a_real_browser_shows_every_figure_and_no_error": "browser process",
+        "test_the_pdf_is_printed_from_the_same_html_with_every_figure": "browser process",
         "test_wilson_and_kappa_known_values": "fast",
         "test_a_database_without_trials_is_refused": "fast",
     },

@@ -289,3 +289,143 @@ def test_a_real_browser_shows_every_figure_and_no_error(campaign, tmp_path):
     broken.write_text(text.replace("base64,", "base64,AAAA", 1), encoding="utf-8")
     result = _render(browser, broken, tmp_path / "profile2")
     assert result["shown"] == n_images - 1 and len(result["bad"]) == 1 and result["errors"]
+
+
+# ----------------------------------------------------------------- figures on paper
+
+UNIT_LABEL = re.compile(r"^(\S+)(?: error)? \[(.*)\]$")
+
+
+def _every_figure(data):
+    """(what, Figure) for every figure the report draws of ``data``."""
+    from lim.core.report import figures as F
+
+    trial = F.TrialFigures()
+    for c in data["channels"]:
+        if (fig := F.acceptance_map_figure(c)) is not None:
+            yield f"acceptance {c['name']}", fig
+        for ex in c["examples"]:
+            yield f"trial {ex['trial_id']}", trial.figure(ex)
+    for m in data["models"]:
+        if m["detailed"]:
+            yield f"poles {m['id']}", F.pole_map_figure(m["poles"])
+            if (fig := F.held_steps_figure(m["steps"])) is not None:
+                yield f"held steps {m['id']}", fig
+            yield f"bode {m['id']}", F.bode_magnitude_figure(
+                m["bode"], m["input_names"], m["output_names"], m["excited"])
+    for r in data["mpc"]["runs"]:
+        yield f"mpc {r['scenario']}", F.mpc_run_figure(r)
+
+
+def test_every_figure_prints_legibly_with_the_plants_units(campaign):
+    """150 dpi, no text under 9 pt, nothing drawn outside the figure (a label or title cut
+    off), and every axis naming an output or input carries that signal's declared unit."""
+    from matplotlib.text import Text
+
+    from lim.core.plant import load_plant
+    from lim.core.report import figures as F
+
+    with Store.open(campaign["db"], create=False) as store:
+        data = gather_report(store, mpc_duration_s=120.0, examples_per_channel=1)
+    info = load_plant(None).info()
+    units = dict(zip(info.output_names, info.output_units, strict=True))
+    units.update({n: info.unit_of(n) for n in info.input_names})
+    units.update({f"d{n}": info.unit_of(n) for n in info.input_names})
+    seen = set()
+    labelled = 0
+    for what, fig in _every_figure(data):
+        seen.add(what.split()[0])
+        assert fig.dpi == F.DPI == 150 and fig.get_figwidth() <= F.MAX_WIDTH_IN
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        page = fig.bbox.padded(1.0)  # a pixel of rounding
+        drawn = fig.get_tightbbox(renderer).transformed(fig.dpi_scale_trans)
+        assert page.x0 <= drawn.x0 and drawn.x1 <= page.x1 and page.y0 <= drawn.y0 \
+            and drawn.y1 <= page.y1, f"{what}: something drawn outside the figure"
+        placed = set(fig.texts).union(*(_placed_texts(ax) for ax in fig.axes))
+        for t in fig.findobj(Text):
+            if not (t.get_visible() and t.get_text().strip()):
+                continue
+            assert t.get_fontsize() >= 9.0, f"{what}: {t.get_text()!r} at {t.get_fontsize()} pt"
+            if t not in placed:
+                continue  # tick labels: matplotlib's tight box above holds those it draws
+            box = t.get_window_extent(renderer)
+            assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0 \
+                and box.y1 <= page.y1, f"{what}: {t.get_text()!r} cut at the edge"
+        for ax in fig.axes:
+            for label in (ax.get_xlabel(), ax.get_ylabel()):
+                m = UNIT_LABEL.match(label)
+                if m and m.group(1) in units:
+                    labelled += 1
+                    allowed = {units[m.group(1)]} | ({"dB"} if what.startswith("bode") else set())
+                    assert m.group(2) in allowed, f"{what}: {label!r}"
+    assert seen == {"acceptance", "trial", "poles", "held", "bode", "mpc"}
+    assert labelled > 30
+
+
+def _placed_texts(ax) -> set:
+    """The texts an axes places itself: labels, titles, its texts and its legend's."""
+    texts = {ax.xaxis.label, ax.yaxis.label, ax.title, ax._left_title, ax._right_title,
+             *ax.texts}
+    if ax.get_legend():
+        texts |= set(ax.get_legend().get_texts())
+    return texts
+
+
+def test_each_model_lists_its_trials_and_warns_when_an_approval_is_gone(campaign):
+    """Alice rejected two trials the batch had approved and its models were estimated on:
+    each model names its trials with their standing decisions, and warns of exactly those."""
+    from lim.core.pipeline.workflow import model_from_row
+    from lim.core.report.html import esc
+
+    with Store.open(campaign["db"], create=False) as store:
+        data = gather_report(store, mpc=False, examples_per_channel=0)
+        rows = {r["id"]: r for r in store.trials.list()}
+        provenance = {r["id"]: model_from_row(r).provenance for r in store.models.list()}
+    page = campaign["html"].read_text(encoding="utf-8")
+    warned = 0
+    for m in data["models"]:
+        used = {t["id"]: t for ts in m["trials"].values() for t in ts}
+        assert set(provenance[m["id"]].get("trial_ids") or []) <= set(used)
+        assert set(m["checked_ids"]) <= set(used) and m["trials"]["estimation"]
+        for tid, t in used.items():
+            assert (t["decision"], t["reviewer"]) == (rows[tid]["decision"],
+                                                      rows[tid]["reviewer"])
+        gone = sorted(tid for tid, t in used.items() if t["decision"] != "approve")
+        named = sorted(int(re.match(r"trial (\d+)", w).group(1)) for w in m["trial_warnings"])
+        assert named == gone
+        for w in m["trial_warnings"]:
+            assert "rejected by alice" in w and esc(w) in page
+            warned += 1
+    assert warned >= 2
+    assert page.count("Estimated on ") == len(data["models"])
+
+
+def test_figures_are_shown_at_their_printed_size(campaign):
+    """A figure drawn at 150 dpi is shown 96 CSS pixels per inch, so its 9-pt text stays
+    9 pt on screen and on paper, and no wider than a printed page."""
+    tags = [a for t, a in _tags(campaign["html"].read_text(encoding="utf-8")) if t == "img"]
+    assert tags
+    for a in tags:
+        png = base64.b64decode(a["src"].split(",", 1)[1])
+        width_px, height_px = struct.unpack(">II", png[16:24])
+        assert int(a["width"]) == round(width_px * 96 / 150) <= 7 * 96
+        assert int(a["height"]) == round(height_px * 96 / 150)
+
+
+@pytest.mark.skipif(_chromium() is None, reason="no Chromium binary (apt-get install "
+                                                 "chromium; .ci/run installs it)")
+def test_the_pdf_is_printed_from_the_same_html_with_every_figure(campaign, tmp_path):
+    from lim.core.report.pdf import print_pdf
+
+    text = campaign["html"].read_text(encoding="utf-8")
+    assert "@media print" in text
+    doc = print_pdf(campaign["html"], tmp_path / "r.pdf")
+    pdf = (tmp_path / "r.pdf").read_bytes()
+    assert doc["bytes"] == len(pdf) and pdf.startswith(b"%PDF-")
+    pages = len(re.findall(rb"/Type\s*/Page(?![a-z])", pdf))
+    images = len(re.findall(rb"/Subtype\s*/Image", pdf))
+    n_figures = len([t for t, _ in _tags(text) if t == "img"])
+    assert pages >= 1 + len(re.findall(r"<h2>", text)) - 1  # each section from a new page
+    assert images == n_figures > 0
+    assert sorted(os.listdir(tmp_path)) == ["r.pdf"]

@@ -18,6 +18,8 @@ def add_parser(sub, parents) -> None:
     p.add_argument("-o", "--output", metavar="FILE", default="report.html",
                    help="the HTML file (default report.html)")
     p.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    p.add_argument("--pdf", metavar="PDF", help="also print the report to this PDF file "
+                                               "(A4, by a headless Chromium on the PATH)")
     p.add_argument("--mpc", action="store_true", default=True,
                    help="run the MPC scenarios on the newest MIMO model (the default)")
     p.add_argument("--no-mpc", dest="mpc", action="store_false", help="leave the MPC runs out")
@@ -38,12 +40,22 @@ def run(args, out) -> dict:
 
     db = db_path(args)
     target = check_output(args.output, args.force, [db])  # before the database is opened
+    if args.pdf:
+        from lim.core.base.output_file import check_output as check_file
+
+        check_file(args.pdf, overwrite=args.force, protected=[db], param="pdf_path")
     with Store.open(db, create=False) as store, progress_bar("report") as update:
         doc = write_report(store, target, overwrite=args.force, mpc=args.mpc,
                            mpc_duration_s=args.mpc_duration, all_models=args.all_models,
                            examples_per_channel=args.examples,
                            progress=lambda stage, done, total: update(done, total, stage))
+    if args.pdf:
+        from lim.core.report.pdf import print_pdf
+
+        doc["pdf"] = print_pdf(target, args.pdf, overwrite=args.force, protected=[db])
     out.emit(doc, lambda d: out.console.print(
         f"report written to {shown(d['path'])}: {d['bytes'] / 1e6:.2f} MB, {d['figures']} "
-        f"figures, {d['trials']} trials{'' if d['mpc'] else ', no MPC runs'}"))
+        f"figures, {d['trials']} trials{'' if d['mpc'] else ', no MPC runs'}"
+        + (f"; PDF {shown(d['pdf']['path'])}: {d['pdf']['bytes'] / 1e6:.2f} MB"
+           if d.get("pdf") else "")))
     return doc

@@ -67,7 +67,8 @@ FLAGS: dict[str, dict[str, str]] = {
             "duration_s": "--duration"},
     "selection": {"holdout_every": "--holdout-every", "blocks": "--blocks",
                   "environments": "--env", "independent_seeds": "--independent-seeds"},
-    "report": {"examples_per_channel": "--examples", "mpc_duration_s": "--mpc-duration"},
+    "report": {"examples_per_channel": "--examples", "mpc_duration_s": "--mpc-duration",
+               "pdf_path": "--pdf"},
     "check": {},
     "backup": {},
 }

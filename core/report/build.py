@@ -16,9 +16,20 @@ from lim.core.base import output_file
 from lim.core.base.version import software_line
 from lim.core.report import figures as F
 from lim.core.report.gather import gather_report
-from lim.core.report.html import esc, img, num, page, pct, short, table
+from lim.core.report.html import esc, num, page, pct, short, table
+from lim.core.report.html import img as _img
 
 TITLE = "lim campaign report"
+
+
+def keep(html: str) -> str:
+    """A heading and its figure, kept on one printed page."""
+    return f'<div class="keep">{html}</div>'
+
+
+def img(png: bytes | None, alt: str) -> str:
+    """An embedded figure of :mod:`lim.core.report.figures`, at its size in inches."""
+    return _img(png, alt, F.DPI)
 
 
 def check_output(path, overwrite: bool = False, protected=()) -> Path:
@@ -189,10 +200,10 @@ def _examples(data: dict, draw: _Drawer) -> str:
                 f"{short(ex['seed'])}")
             decision = esc(ex["decision"] or "pending") + (
                 f" by {esc(ex['reviewer'])}" if ex["reviewer"] else "")
-            out.append(f"<h4>{esc(ex['kind'])}: trial {num(ex['trial_id'])}{design} "
-                       f"(decision: {decision})</h4>")
-            out.append(img(draw("examples", trial_figure, ex),
-                           f"trial {ex['trial_id']} signals"))
+            out.append(keep(f"<h4>{esc(ex['kind'])}: trial {num(ex['trial_id'])}{design} "
+                            f"(decision: {decision})</h4>"
+                            + img(draw("examples", trial_figure, ex),
+                                  f"trial {ex['trial_id']} signals")))
             rows = [[f"<code>{esc(k['name'])}</code>", num(k["value"], 3) + (
                 f" {esc(k['unit'])}" if k["unit"] else ""), esc(k["limit"]),
                 '<span class="pass">pass</span>' if k["passed"]
@@ -290,6 +301,7 @@ def _models(data: dict, draw: _Drawer) -> str:
         out.append(f"<h3>Model {num(m['id'])}: {esc(m['kind'])}, {what}, order "
                    f"{num(m['order'])}</h3>")
         out.append(f'<p class="muted">Made by {_by(m)}.</p>')
+        out.append(_model_trials(m))
         if m.get("order_reason"):
             out.append(f'<p class="muted">Order: {esc(m["order_reason"])}</p>')
         if m.get("simo_model_ids"):
@@ -307,17 +319,51 @@ def _models(data: dict, draw: _Drawer) -> str:
             out.append('<p class="muted">Figures only for the newest models (lim-core report '
                        '--all-models draws every one).</p>')
             continue
-        out.append("<h4>Poles</h4>" + img(draw("models", F.pole_map, m["poles"]),
-                                          f"poles of model {m['id']}"))
-        out.append("<h4>Held steps, model against the plant</h4>")
+        out.append(keep("<h4>Poles</h4>" + img(draw("models", F.pole_map, m["poles"]),
+                                               f"poles of model {m['id']}")))
         png = draw("models", F.held_steps, m.get("steps") or [])
-        out.append(img(png, f"held steps of model {m['id']}") if png else "")
+        out.append(keep("<h4>Held steps, model against the plant</h4>"
+                        + img(png, f"held steps of model {m['id']}")))
         if m.get("steps_note"):
             out.append(f'<p class="warn">{esc(m["steps_note"])}</p>')
-        out.append("<h4>Frequency response (magnitude)</h4>" + img(
+        out.append(keep("<h4>Frequency response (magnitude)</h4>" + img(
             draw("models", F.bode_magnitude, m["bode"], m["input_names"], m["output_names"],
-                 m["excited"]), f"frequency response of model {m['id']}"))
+                 m["excited"]), f"frequency response of model {m['id']}")))
     return "".join(out)
+
+
+def _model_trials(m: dict) -> str:
+    """The trials a model was estimated and checked on, who approved them, and a warning
+    for each whose approval no longer stands."""
+    trials = m.get("trials") or {}
+    out = []
+    for role, what in (("estimation", "Estimated on"), ("check", "Checked on")):
+        ts = trials.get(role) or []
+        if not ts:
+            continue
+        by: dict[str, int] = {}
+        for t in ts:
+            key = (f"approved by {t['reviewer']}" if t["decision"] == "approve"
+                   else {"reject": "rejected", None: "pending"}.get(t["decision"],
+                                                                   str(t["decision"])))
+            by[key] = by.get(key, 0) + 1
+        who = "; ".join(f"{esc(k)}: {num(v)}" for k, v in by.items())
+        out.append(f"<p>{what} {num(len(ts))} trials ({who}): "
+                   f"{esc(id_ranges([t['id'] for t in ts]))}.</p>")
+    for w in m.get("trial_warnings") or []:
+        out.append(f'<p class="warn">Warning: {esc(w)}; the model still rests on it.</p>')
+    return "".join(out)
+
+
+def id_ranges(ids) -> str:
+    """Trial ids as ranges: ``1-4, 7, 9-10``."""
+    out: list[tuple[int, int]] = []
+    for i in sorted(set(ids)):
+        if out and out[-1][1] == i - 1:
+            out[-1] = (out[-1][0], i)
+        else:
+            out.append((i, i))
+    return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in out)
 
 
 def _mpc(data: dict, draw: _Drawer) -> str:
@@ -326,28 +372,78 @@ def _mpc(data: dict, draw: _Drawer) -> str:
         return f'<p class="muted">Not run: {esc(doc.get("reason", "not asked for"))}.</p>'
     runs = doc["runs"]
     out = [f"<p>The built-in scenarios with the MPC on model {num(doc['model_id'])} driving "
-           "the nonlinear plant. Errors after each event's transient; settling to within the "
-           "scenario's band.</p>"]
-    names = [o["name"] for o in runs[0]["outputs"]]
-    units = [esc(o["unit"]) for o in runs[0]["outputs"]]
-    header = ["scenario", "stable", "tracked"] + \
-        [f"RMS {esc(n)} [{u}]" for n, u in zip(names, units, strict=True)] + \
-        [f"settle {esc(n)} [s]" for n in names] + ["hard violations", "QP p50 / p99 [ms]",
-                                                     "wall [s]"]
-    rows = []
+           "the nonlinear plant. RMS and mean error after each event's transient (the mean "
+           "is the steady offset); settling to within the scenario's band after a step.</p>",
+           _mpc_tracking(runs), _mpc_settling(runs), _mpc_notes(runs)]
     for r in runs:
-        o = {x["name"]: x for x in r["outputs"]}
-        ok = '<span class="pass">yes</span>'
-        bad = '<span class="fail">NO</span>'
-        rows.append([esc(r["scenario"]), ok if r["stable"] else bad,
-                     ok if r["tracked"] else bad]
-                    + [num(o[n]["rms"], 3) for n in names]
-                    + [num(o[n]["settling_s"], 1) for n in names]
-                    + [num(r["hard_violations"]), f"{num(r['qp']['median_ms'], 2)} / "
-                       f"{num(r['qp']['p99_ms'], 2)}", num(r["wall_s"], 2)])
-    out.append(table(header, rows))
-    for r in runs:
-        out.append(f"<h3>{esc(r['scenario'])}</h3><p>{esc(r['description'])}"
-                   f"{'' if not r['reason'] else ' — ' + esc(r['reason'])}</p>")
-        out.append(img(draw("mpc", F.mpc_run, r), f"MPC run {r['scenario']}"))
+        out.append(keep(f"<h3>{esc(r['scenario'])}</h3><p>{esc(r['description'])}"
+                        f"{'' if not r['reason'] else ' — ' + esc(r['reason'])}</p>"
+                        + img(draw("mpc", F.mpc_run, r), f"MPC run {r['scenario']}")))
     return "".join(out)
+
+
+def _mpc_tracking(runs: list[dict]) -> str:
+    outs = runs[0]["outputs"]
+    ok, bad = '<span class="pass">yes</span>', '<span class="fail">NO</span>'
+    header = ["scenario", "stable", "tracked"] + \
+        [f"RMS {esc(o['name'])} [{esc(o['unit'])}]" for o in outs] + \
+        [f"mean {esc(o['name'])} [{esc(o['unit'])}]" for o in outs]
+    rows = [[esc(r["scenario"]), ok if r["stable"] else bad, ok if r["tracked"] else bad]
+            + [num(o["rms"], 3) for o in r["outputs"]]
+            + [_signed(o["mean"]) for o in r["outputs"]] for r in runs]
+    return "<h4>Tracking error</h4>" + table(header, rows)
+
+
+def _mpc_settling(runs: list[dict]) -> str:
+    outs = runs[0]["outputs"]
+    inputs = [(i["name"], i["unit"]) for i in runs[0]["limits"]]
+    header = ["scenario"] + [f"settle {esc(o['name'])} [s]" for o in outs] + \
+        [f"QP excess {esc(n)} [{esc(u)}]" for n, u in inputs] + ["QP p50 / p99 [ms]",
+                                                                 "wall [s]"]
+    rows = [[esc(r["scenario"])] + [_settle(o) for o in r["outputs"]]
+            + [_sci(r.get("qp_excess", {}).get(n)) for n, _ in inputs]
+            + [f"{num(r['qp']['median_ms'], 2)} / {num(r['qp']['p99_ms'], 2)}",
+               num(r["wall_s"], 2)] for r in runs]
+    return "<h4>Settling and the constraints</h4>" + table(header, rows)
+
+
+def _settle(o: dict) -> str:
+    if o["settling_s"] is not None:
+        return num(o["settling_s"], 1)
+    note = o.get("settling_note") or ""
+    short_note = "no step" if note.startswith("no step") else "not settled"
+    return f'<span class="muted" title="{esc(note)}">{short_note}</span>'
+
+
+def _mpc_notes(runs: list[dict]) -> str:
+    """The offset a non-square loop can reach, the settling notes, the hard check."""
+    out = ['<ul class="legend">']
+    offset = runs[0].get("offset") or {}
+    if offset:
+        words = offset["note"].split("; measured")[0]
+        out.append(f"<li>Offset: {esc(words)}; the mean errors above are the measured "
+                   "offsets.</li>")
+    notes = dict.fromkeys(o["settling_note"] for r in runs for o in r["outputs"]
+                          if o.get("settling_note") and o["settling_note"].startswith("no"))
+    for n in notes:
+        out.append(f"<li>'no step': {esc(n)}.</li>")
+    for r in runs:
+        for o in r["outputs"]:
+            if o.get("settling_note") and not o["settling_note"].startswith("no step"):
+                out.append(f"<li>{esc(r['scenario'])}, {esc(o['name'])}: "
+                           f"{esc(o['settling_note'])}.</li>")
+    hard = sum(r["hard_violations"] for r in runs)
+    out.append(f'<li{" class=fail" if hard else ""}>QP excess: how far the QP\'s move lay '
+               "outside the hard command limits (band, rate) before it was projected on "
+               "them. The applied commands are projected, so they break no hard limit by "
+               f"construction: {num(hard)} samples outside in all runs (a check).</li>")
+    return "".join(out) + "</ul>"
+
+
+def _signed(v) -> str:
+    return "-" if v is None else f"{v:+.3g}"
+
+
+def _sci(v) -> str:
+    """A small figure with its magnitude: ``4.7e-05``, ``0``."""
+    return "-" if v is None else "0" if v == 0 else f"{v:.2g}"

@@ -1,9 +1,14 @@
 """The report's figures, drawn with matplotlib and returned as PNG bytes.
 
+Each ``NAME_figure`` function returns the :class:`~matplotlib.figure.Figure` (what a test
+inspects: its texts, their sizes and extents), its namesake ``NAME`` the PNG at :data:`DPI`.
+Text is at least :data:`TEXT_PT`, figures at most :data:`MAX_WIDTH_IN` wide (a printed page)
+and laid out by matplotlib's constrained layout, which keeps labels and titles inside.
+
 Figures are :class:`matplotlib.figure.Figure` objects rendered by the Agg canvas directly
 (``FigureCanvasAgg``): headless, no display and no pyplot, so no global figure state and
 no backend to select; a TUI worker thread can build a report while the app runs. Each
-function takes the plain data of :mod:`lim.core.report.gather` and returns ``bytes``.
+function takes the plain data of :mod:`lim.core.report.gather`.
 """
 
 from __future__ import annotations
@@ -19,7 +24,15 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 from matplotlib.ticker import MaxNLocator, NullLocator
 
-DPI = 72
+DPI = 150
+"""Pixels per inch of the PNGs: print resolution (the page shows them at their size in inches,
+:func:`lim.core.report.html.img`)."""
+TEXT_PT = 9.0
+"""The smallest text of any figure [pt], at the figure's own size."""
+TITLE_PT = 10.0
+MAX_WIDTH_IN = 7.0
+"""Widest figure [in]: fits an A4 or Letter page with its margins, so printed at 100 % its
+text keeps its size."""
 ACCEPTED = "#2a9d3f"
 REJECTED = "#c62828"
 PLANT = "#1f4e9c"
@@ -41,18 +54,25 @@ def _label(name: str, unit: str) -> str:
     return _text(f"{name} [{unit}]" if unit else name)
 
 
-def _png(fig: Figure) -> bytes:
-    FigureCanvasAgg(fig)
+def png(fig: Figure | None) -> bytes | None:
+    """The figure as PNG bytes at :data:`DPI` (``None`` for no figure)."""
+    if fig is None:
+        return None
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
     return buf.getvalue()
 
 
 def _figure(width_in: float, height_in: float) -> Figure:
-    return Figure(figsize=(width_in, height_in), dpi=DPI)
+    """A figure at most :data:`MAX_WIDTH_IN` wide, laid out by matplotlib's constrained
+    layout so that no label, tick or title is cut at its edges."""
+    fig = Figure(figsize=(min(width_in, MAX_WIDTH_IN), height_in), dpi=DPI,
+                 layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
 
 
-def _sparse_ticks(ax, size: int = 7) -> None:
+def _sparse_ticks(ax, size: float = 9.0) -> None:
     """Few ticks: drawing tick objects is most of a figure's time, and small panels need
     no more than four or five."""
     ax.yaxis.set_major_locator(MaxNLocator(4))
@@ -62,7 +82,7 @@ def _sparse_ticks(ax, size: int = 7) -> None:
 
 # ----------------------------------------------------------------- acceptance map
 
-def acceptance_map(channel: dict) -> bytes | None:
+def acceptance_map_figure(channel: dict) -> Figure | None:
     """Heat map of the share of trials that passed screening per (std, period) cell, each
     annotated with the share, its Wilson 95 % interval and the counts; ``None`` when the
     channel has no designed cells."""
@@ -72,7 +92,7 @@ def acceptance_map(channel: dict) -> bytes | None:
     stds = sorted({c["std"] for c in cells})
     periods = sorted({c["period_s"] for c in cells})
     share = np.full((len(stds), len(periods)), np.nan)
-    fig = _figure(1.6 + 1.25 * len(periods), 1.2 + 0.62 * len(stds))
+    fig = _figure(max(4.0, 1.4 + 1.15 * len(periods)), 1.3 + 0.7 * len(stds))
     ax = fig.add_subplot()
     for c in cells:
         share[stds.index(c["std"]), periods.index(c["period_s"])] = c["share"]
@@ -82,15 +102,15 @@ def acceptance_map(channel: dict) -> bytes | None:
         i, j = stds.index(c["std"]), periods.index(c["period_s"])
         ax.text(j, i, f"{100 * c['share']:.0f} % ({c['accepted']}/{c['trials']})\n"
                       f"[{100 * c['ci_low']:.0f}, {100 * c['ci_high']:.0f}] %",
-                ha="center", va="center", fontsize=8)
+                ha="center", va="center", fontsize=TEXT_PT)
     ax.set_xticks(range(len(periods)), [f"{p:g}" for p in periods])
     ax.set_yticks(range(len(stds)), [f"{s:g}" for s in stds])
     ax.set_xlabel("change period [s]")
     ax.set_ylabel(_label("std", channel["std_unit"]))
-    ax.set_title(_text(f"channel {channel['name']}: passed screening, Wilson 95 % interval"),
-                 fontsize=9)
-    fig.subplots_adjust(left=0.12, right=0.98, bottom=0.16, top=0.88)
-    return _png(fig)
+    ax.set_title(_text(f"channel {channel['name']}: passed screening\n"
+                       "(share, trials passed/run, Wilson 95 % interval)"),
+                 fontsize=TITLE_PT)
+    return fig
 
 
 # ----------------------------------------------------------------- example trials
@@ -126,7 +146,11 @@ class TrialFigures:
     def __init__(self) -> None:
         self._layouts: dict[tuple[int, int], dict] = {}
 
-    def __call__(self, ex: dict) -> bytes:
+    def __call__(self, ex: dict) -> bytes | None:
+        return png(self.figure(ex))
+
+    def figure(self, ex: dict) -> Figure:
+        """The layout's figure redrawn with ``ex`` (valid until the next call)."""
         key = (len(ex["inputs"]), len(ex["outputs"]))
         if key not in self._layouts:
             self._layouts[key] = self._layout(*key)
@@ -142,7 +166,7 @@ class TrialFigures:
             has = inp.get("achieved") is not None
             ach.set_visible(has)
             ach.set_data(t, inp["achieved"] if has else np.zeros_like(t))
-            ax.set_ylabel(_label(inp["name"], inp["unit"]), fontsize=8)
+            ax.set_ylabel(_label(inp["name"], inp["unit"]), fontsize=TEXT_PT)
         for ax, line, out in zip(lay["output_axes"], lay["output_lines"], ex["outputs"],
                                  strict=True):
             values = np.asarray(out["values"], dtype=float)
@@ -153,11 +177,13 @@ class TrialFigures:
             if off:
                 lay["extras"].append(ax.text(
                     0.99, 0.95, "off scale: ±" + ", ±".join(off),
-                    transform=ax.transAxes, ha="right", va="top", fontsize=7, color=QUIET))
-            ax.set_ylabel(_label(out["name"], out["unit"]), fontsize=8)
-        verdict = "passed" if ex["passed"] else "failed: " + ", ".join(ex["failed"][:4]) + (
-            " ..." if len(ex["failed"]) > 4 else "")
-        lay["axes"][0].set_title(_text(f"trial {ex['trial_id']} ({verdict})"), fontsize=9,
+                    transform=ax.transAxes, ha="right", va="top", fontsize=TEXT_PT, color=QUIET))
+            ax.set_ylabel(_label(out["name"], out["unit"]), fontsize=TEXT_PT)
+        # two names fit above the signals at 10 pt; the criteria table lists them all
+        more = len(ex["failed"]) - 2
+        verdict = "passed" if ex["passed"] else "failed: " + ", ".join(ex["failed"][:2]) + (
+            f" and {more} more" if more > 0 else "")
+        lay["axes"][0].set_title(_text(f"trial {ex['trial_id']} ({verdict})"), fontsize=TITLE_PT,
                                  loc="left")
         tr = ex["trajectory"]
         ref, ship = lay["track_lines"]
@@ -168,13 +194,13 @@ class TrialFigures:
         for ax in (*lay["axes"], lay["track_axes"]):
             ax.relim()
             ax.autoscale_view()
-        return _png(lay["fig"])
+        return lay["fig"]
 
     @staticmethod
     def _layout(n_inputs: int, n_outputs: int) -> dict:
         rows = n_inputs + n_outputs
-        fig = _figure(10.0, 1.25 * rows + 0.8)
-        gs = fig.add_gridspec(rows, 2, width_ratios=(2.3, 1.0), hspace=0.15, wspace=0.22)
+        fig = _figure(7.0, 1.1 * rows + 0.9)
+        gs = fig.add_gridspec(rows, 2, width_ratios=(2.3, 1.0))
         axes: list[Axes] = []
         for i in range(rows):
             axes.append(fig.add_subplot(gs[i, 0], sharex=axes[0] if axes else None))
@@ -189,16 +215,16 @@ class TrialFigures:
             ax.tick_params(labelbottom=False)
         for ax in axes:
             _sparse_ticks(ax)
-        axes[-1].set_xlabel("time [s]", fontsize=8)
+        axes[-1].set_xlabel("time [s]", fontsize=TEXT_PT)
         track = fig.add_subplot(gs[:, 1])
         ref = track.plot([], [], color="#999999", lw=1.0, ls="--", label="reference")[0]
         ship = track.plot([], [], lw=1.2, label="ship")[0]
-        track.set_xlabel("y (east) [m]", fontsize=8)
-        track.set_ylabel("x (north) [m]", fontsize=8)
-        _sparse_ticks(track, 7)
-        track.set_title("trajectory", fontsize=9)
-        legend = track.legend(fontsize=7, loc="lower left")
-        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=0.95)
+        track.set_xlabel("y (east) [m]", fontsize=TEXT_PT)
+        track.set_ylabel("x (north) [m]", fontsize=TEXT_PT)
+        _sparse_ticks(track)
+        track.xaxis.set_major_locator(MaxNLocator(3))  # a narrow panel: 3 ticks stay apart
+        track.set_title("trajectory", fontsize=TITLE_PT)
+        legend = track.legend(fontsize=TEXT_PT, loc="lower left")
         return {"fig": fig, "axes": axes, "input_axes": axes[:n_inputs],
                 "output_axes": axes[n_inputs:], "input_lines": lines_in,
                 "output_lines": lines_out, "track_axes": track, "track_lines": (ref, ship),
@@ -211,9 +237,9 @@ _POLE_STYLE = {"integrator": ("x", PLANT), "stable": ("o", ACCEPTED),
                "unstable": ("s", REJECTED)}
 
 
-def pole_map(poles: dict) -> bytes:
+def pole_map_figure(poles: dict) -> Figure:
     """The poles in the z-plane with the unit circle, and a close-up around z = 1."""
-    fig = _figure(8.0, 3.8)
+    fig = _figure(7.0, 3.4)
     re, im = np.asarray(poles["real"]), np.asarray(poles["imag"])
     classes = poles["classes"]
     for k, ax in enumerate((fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2))):
@@ -230,29 +256,29 @@ def pole_map(poles: dict) -> bytes:
             ax.set_xlim(-1.15, 1.15)
             ax.set_ylim(-1.15, 1.15)
             ax.set_aspect("equal")
-            ax.set_title("poles and the unit circle", fontsize=9)
-            ax.legend(fontsize=7, loc="lower left")
+            ax.set_title("poles and the unit circle", fontsize=TITLE_PT)
+            ax.legend(fontsize=TEXT_PT, loc="lower left")
         else:
             lo = min(float(re.min()) if re.size else 0.9, 0.9)
             half = max(1.02 - lo, float(np.max(np.abs(im))) if im.size else 0.0, 0.02) * 1.1
             ax.set_xlim(1.0 - half, 1.0 + 0.25 * half)
             ax.set_ylim(-0.6 * half, 0.6 * half)
             ax.set_title(f"near z = 1 (spectral radius {poles['spectral_radius']:.4f})",
-                         fontsize=9)
-        ax.set_xlabel("Re z", fontsize=8)
-        ax.set_ylabel("Im z", fontsize=8)
-        ax.tick_params(labelsize=7)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.13, top=0.9, wspace=0.3)
-    return _png(fig)
+                         fontsize=TITLE_PT)
+        ax.xaxis.set_major_locator(MaxNLocator(5))  # 9-pt labels of 0.975 and the like apart
+        ax.set_xlabel("Re z", fontsize=TEXT_PT)
+        ax.set_ylabel("Im z", fontsize=TEXT_PT)
+        ax.tick_params(labelsize=TEXT_PT)
+    return fig
 
 
-def held_steps(steps: list[dict]) -> bytes | None:
+def held_steps_figure(steps: list[dict]) -> Figure | None:
     """Held steps (+- the typical deviation) of each channel: plant solid, model dashed,
     per output the channel drives."""
     if not steps:
         return None
     cols = max(len(s["outputs"]) for s in steps)
-    fig = _figure(3.3 * cols + 0.5, 2.3 * len(steps) + 0.4)
+    fig = _figure(2.4 * cols + 0.4, 2.2 * len(steps) + 0.3)
     for i, s in enumerate(steps):
         for j, (o, unit) in enumerate(zip(s["outputs"], s["output_units"], strict=True)):
             ax = fig.add_subplot(len(steps), cols, i * cols + j + 1)
@@ -263,22 +289,22 @@ def held_steps(steps: list[dict]) -> bytes | None:
                 ax.plot(r["t_model_s"], r["model"][:, j], color=MODEL, lw=1.1, ls="--",
                         label=f"model {sign}")
             amp = abs(s["responses"][0]["amplitude"])
-            unit = "" if s["unit"] in ("", "-") else f" {s['unit']}"
-            ax.set_title(_text(f"step of {s['channel']} ±{amp:g}{unit}: {o}"), fontsize=8)
-            ax.set_ylabel(_label(o, unit), fontsize=8)
-            ax.set_xlabel("time [s]", fontsize=8)
-            _sparse_ticks(ax, 7)
+            step_unit = "" if s["unit"] in ("", "-") else f" {s['unit']}"
+            ax.set_title(_text(f"step of {s['channel']} ±{amp:g}{step_unit}: {o}"),
+                         fontsize=TEXT_PT)
+            ax.set_ylabel(_label(o, unit), fontsize=TEXT_PT)
+            ax.set_xlabel("time [s]", fontsize=TEXT_PT)
+            _sparse_ticks(ax)
             if i == 0 and j == 0:
-                ax.legend(fontsize=7, loc="best")
-    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.12, top=0.9, wspace=0.35, hspace=0.6)
-    return _png(fig)
+                ax.legend(fontsize=TEXT_PT, loc="best")
+    return fig
 
 
-def bode_magnitude(bode: dict, input_names, output_names, excited) -> bytes:
+def bode_magnitude_figure(bode: dict, input_names, output_names, excited) -> Figure:
     """Magnitude of the frequency response per input-output pair [dB] against frequency
     [rad/s] up to the Nyquist frequency."""
     p, m = len(output_names), len(input_names)
-    fig = _figure(2.6 * m + 0.6, 1.8 * p + 0.6)
+    fig = _figure(2.5 * m + 0.9, 1.6 * p + 0.6)
     w = bode["omega_rad_s"]
     db = np.asarray(bode["magnitude_db"])
     for i in range(p):
@@ -290,21 +316,20 @@ def bode_magnitude(bode: dict, input_names, output_names, excited) -> bytes:
                 ax.xaxis.set_minor_locator(NullLocator())
                 ax.yaxis.set_major_locator(MaxNLocator(4))
                 ax.grid(True, lw=0.3, color="#dddddd")
-                ax.tick_params(labelsize=6)
+                ax.tick_params(labelsize=TEXT_PT)
             else:  # no path from this input to this output
                 ax.set_xticks([])
                 ax.set_yticks([])
                 ax.text(0.5, 0.5, "not excited" if not excited[i] else "no response",
-                        transform=ax.transAxes, ha="center", va="center", fontsize=8,
+                        transform=ax.transAxes, ha="center", va="center", fontsize=TEXT_PT,
                         color=QUIET)
             if i == 0:
-                ax.set_title(_text(f"from {input_names[j]}"), fontsize=8)
+                ax.set_title(_text(f"from {input_names[j]}"), fontsize=TEXT_PT)
             if j == 0:
-                ax.set_ylabel(_text(f"{output_names[i]} [dB]"), fontsize=8)
+                ax.set_ylabel(_text(f"{output_names[i]} [dB]"), fontsize=TEXT_PT)
             if i == p - 1:
-                ax.set_xlabel("frequency [rad/s]", fontsize=7)
-    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.12, top=0.9, wspace=0.35, hspace=0.45)
-    return _png(fig)
+                ax.set_xlabel("frequency [rad/s]", fontsize=TEXT_PT)
+    return fig
 
 
 # ----------------------------------------------------------------- MPC
@@ -317,7 +342,7 @@ def _at_least(ax, which: str, half: float) -> None:
     ax.set_ylim(*lim) if which == "y" else ax.set_xlim(*lim)
 
 
-def mpc_run(run: dict) -> bytes:
+def mpc_run_figure(run: dict) -> Figure:
     """One closed-loop run: the ship's and the supply ship's tracks, the ship seen from the
     station point, tracking errors with the settling band, the commands with their limits,
     and the QP solve times."""
@@ -325,30 +350,32 @@ def mpc_run(run: dict) -> bytes:
     outs = run["outputs"]
     lims = run["limits"]
     rows = max(len(outs), len(lims) + 1) + 1
-    fig = _figure(10.0, 1.45 * rows + 0.6)
-    gs = fig.add_gridspec(rows, 2, hspace=0.55, wspace=0.25)
+    fig = _figure(7.0, 1.3 * rows + 0.6)
+    gs = fig.add_gridspec(rows, 2)
     t = s["t_s"]
     dev, ref = np.asarray(s["deviations"]), np.asarray(s["reference"])
     ax = fig.add_subplot(gs[0, 0])
     ax.plot(s["supply_x_m"], np.zeros_like(s["supply_x_m"]), color="#999999", lw=1.0,
             ls="--", label="supply ship's station point")
     ax.plot(s["ship_x_m"], s["ship_y_m"], color=PLANT, lw=1.0, label="ship")
-    ax.set_xlabel("along the supply ship's track [m]", fontsize=7)
-    ax.set_ylabel("across [m]", fontsize=7)
-    ax.set_title("tracks (not to scale)", fontsize=8)
+    ax.set_xlabel(_text(f"along the supply ship's track [{outs[0]['unit']}]"),
+                  fontsize=TEXT_PT)
+    ax.set_ylabel(_text(f"across [{outs[1]['unit'] if len(outs) > 1 else ''}]"),
+                  fontsize=TEXT_PT)
+    ax.set_title("tracks (not to scale)", fontsize=TEXT_PT)
     _at_least(ax, "y", 0.5)
-    ax.legend(fontsize=6, loc="best")
+    ax.legend(fontsize=TEXT_PT, loc="best")
     ax = fig.add_subplot(gs[0, 1])
     ax.plot(dev[:, 1], dev[:, 0], color=PLANT, lw=0.9, label="ship")
     ax.scatter(ref[:, 1], ref[:, 0], color=MODEL, marker="+", s=40, label="reference",
                zorder=3)
     ax.set_xlabel(_label(outs[1]["name"], outs[1]["unit"]) if len(outs) > 1 else "",
-                  fontsize=7)
-    ax.set_ylabel(_label(outs[0]["name"], outs[0]["unit"]), fontsize=7)
-    ax.set_title("seen from the station point", fontsize=8)
+                  fontsize=TEXT_PT)
+    ax.set_ylabel(_label(outs[0]["name"], outs[0]["unit"]), fontsize=TEXT_PT)
+    ax.set_title("seen from the station point", fontsize=TEXT_PT)
     _at_least(ax, "x", 0.5)
     _at_least(ax, "y", 0.5)
-    ax.legend(fontsize=6, loc="best")
+    ax.legend(fontsize=TEXT_PT, loc="best")
     shade = [(e, min(e + run["transient_s"], run["duration_s"])) for e in run["events_s"]]
     for i, o in enumerate(outs):
         ax = fig.add_subplot(gs[1 + i, 0])
@@ -359,10 +386,10 @@ def mpc_run(run: dict) -> bytes:
         ax.axhline(tol, color=LIMIT, ls=":", lw=0.8)
         ax.axhline(-tol, color=LIMIT, ls=":", lw=0.8)
         ax.plot(t, err, color=PLANT, lw=0.9)
-        ax.set_ylabel(_text(f"{o['name']} error [{o['unit']}]"), fontsize=7)
-        _sparse_ticks(ax, 6)
+        ax.set_ylabel(_text(f"{o['name']} error [{o['unit']}]"), fontsize=TEXT_PT)
+        _sparse_ticks(ax)
         if i == len(outs) - 1:
-            ax.set_xlabel("time [s] (grey: transients left out of RMS)", fontsize=7)
+            ax.set_xlabel("time [s] (grey: transients left out of RMS)", fontsize=TEXT_PT)
     tm = s["t_mpc_s"]
     cmd = np.asarray(s["commands"])
     for k, lim in enumerate(lims):
@@ -373,12 +400,36 @@ def mpc_run(run: dict) -> bytes:
         for v in (lim["actuator_lower"], lim["actuator_upper"]):
             if v not in (lim["lower"], lim["upper"]) and math.isfinite(v):
                 ax.axhline(v, color=QUIET, ls=":", lw=0.8)
-        ax.set_ylabel(_label(lim["name"], lim["unit"]), fontsize=7)
-        _sparse_ticks(ax, 6)
+        ax.set_ylabel(_label(lim["name"], lim["unit"]), fontsize=TEXT_PT)
+        _sparse_ticks(ax)
     ax = fig.add_subplot(gs[1 + len(lims), 1])
     ax.plot(tm, s["solve_ms"], color="#555555", lw=0.6)
-    ax.set_ylabel("QP [ms]", fontsize=7)
-    ax.set_xlabel("time [s]", fontsize=7)
-    _sparse_ticks(ax, 6)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=0.95)
-    return _png(fig)
+    ax.set_ylabel("QP [ms]", fontsize=TEXT_PT)
+    ax.set_xlabel("time [s]", fontsize=TEXT_PT)
+    _sparse_ticks(ax)
+    return fig
+
+
+def acceptance_map(channel: dict) -> bytes | None:
+    """:func:`acceptance_map_figure` as PNG."""
+    return png(acceptance_map_figure(channel))
+
+
+def pole_map(poles: dict) -> bytes | None:
+    """:func:`pole_map_figure` as PNG."""
+    return png(pole_map_figure(poles))
+
+
+def held_steps(steps: list[dict]) -> bytes | None:
+    """:func:`held_steps_figure` as PNG."""
+    return png(held_steps_figure(steps))
+
+
+def bode_magnitude(bode: dict, input_names, output_names, excited) -> bytes | None:
+    """:func:`bode_magnitude_figure` as PNG."""
+    return png(bode_magnitude_figure(bode, input_names, output_names, excited))
+
+
+def mpc_run(run: dict) -> bytes | None:
+    """:func:`mpc_run_figure` as PNG."""
+    return png(mpc_run_figure(run))

@@ -98,6 +98,7 @@ def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float
     reviewers, comments = _reviews(store, rows, step)
     step("models", 0, 1)
     models = _models(store, all_models, max_points, notes, step)
+    _add_model_trials(store, models, {r["id"]: r for r in rows})
     mpc_doc = _mpc(store, mpc_duration_s, max_points, notes, step) if mpc else \
         {"ran": False, "reason": "not asked for"}
     meta = {"database": str(store.path), "generated_at": _now(),
@@ -377,6 +378,8 @@ def _models(store: ReportStore, all_models: bool, max_points: int, notes: list, 
                "plant_name": prov.get("plant_name"),
                "simo_model_ids": prov.get("simo_model_ids"),
                "check_sets": _check_sets(store, row["id"], model),
+               "estimation_ids": _estimation_ids(model),
+               "checked_ids": [int(i) for i in model.checks.get("trial_ids") or []],
                "poles": _poles(model), "detailed": row["id"] in detailed}
         if doc["detailed"]:
             doc["bode"] = _bode(model)
@@ -392,9 +395,65 @@ def _models(store: ReportStore, all_models: bool, max_points: int, notes: list, 
     return out
 
 
+def _estimation_ids(model) -> list[int]:
+    """The trials the model was estimated on: its channel's trials but the held-out ones,
+    and the combined trials a coupled refinement used."""
+    held = set(model.identification.get("holdout_ids") or [])
+    ids = [int(i) for i in model.provenance.get("trial_ids") or [] if i not in held]
+    coupled = (model.identification.get("coupled") or {}).get("trial_ids") or []
+    return sorted(set(ids) | {int(i) for i in coupled})
+
+
+def _add_model_trials(store: ReportStore, models: list[dict], trials: dict) -> None:
+    """Each model's ``trials``: the trials it was estimated and checked on (a merged model:
+    its channel models'), who approved them, and ``trial_warnings`` for those whose
+    approval no longer stands (rejected or undone since)."""
+    by_id = {m["id"]: m for m in models}
+    for m in models:
+        est = set(m["estimation_ids"])
+        checked = set(m["checked_ids"])
+        for child in (m.get("simo_model_ids") or {}).values():
+            sub = by_id.get(int(child)) if str(child).isdigit() else None
+            if sub is not None:
+                est |= set(sub["estimation_ids"])
+                checked |= set(sub["checked_ids"])
+        for s in m["check_sets"]:
+            checked |= set(s.get("trial_ids") or [])
+        roles = [("estimation", sorted(est)), ("check", sorted(checked - est))]
+        m["trials"] = {role: [_trial_decision(trials.get(i), i) for i in ids]
+                       for role, ids in roles}
+        m["trial_warnings"] = [_approval_gone(store, t, role, m["created_at"])
+                               for role, ts in m["trials"].items() for t in ts
+                               if t["decision"] != "approve"]
+
+
+def _trial_decision(row: dict | None, trial_id: int) -> dict:
+    if row is None:
+        return {"id": trial_id, "decision": "deleted", "reviewer": None, "decided_at": None}
+    return {"id": trial_id, "decision": row["decision"], "reviewer": row.get("reviewer"),
+            "decided_at": row.get("decided_at")}
+
+
+def _approval_gone(store: ReportStore, trial: dict, role: str, model_at: str) -> str:
+    """Why a trial the model used stands without an approval: its latest decision event."""
+    used = "estimated on" if role == "estimation" else "checked on"
+    if trial["decision"] == "deleted":
+        return f"trial {trial['id']} ({used}) is no longer in the store"
+    history = [e for e in store.decisions.history(trial["id"]) if e.event != "comment"]
+    last = history[-1] if history else None
+    when = "" if last is None else (
+        f" by {last.reviewer} at {last.at}" + (" (after the model was made)"
+                                             if model_at and last.at > model_at else ""))
+    if trial["decision"] == "reject":
+        return f"trial {trial['id']} ({used}): rejected{when}"
+    if last is not None and last.event == "undo":
+        return f"trial {trial['id']} ({used}): its approval undone{when}, now pending"
+    return f"trial {trial['id']} ({used}): pending, never approved"
+
+
 def _check_sets(store: ReportStore, model_id: int, model) -> list[dict]:
     """The checks stored with the model and the latest validation on each trial set."""
-    sets = []
+    sets: list[dict] = []
     if model.checks.get("from_rest"):
         sets.append({"label": f"at identification ({model.checks.get('on', 'held-out')} "
                               f"trials)", "checks": _plain_checks(model.checks),
@@ -404,7 +463,8 @@ def _check_sets(store: ReportStore, model_id: int, model) -> list[dict]:
         latest[v["label"]] = v
     for label, v in latest.items():
         sets.append({"label": f"validation: {label}", "checks": _plain_checks(v["fit"]),
-                     "created_at": v["created_at"]})
+                     "created_at": v["created_at"],
+                     "trial_ids": [int(i) for i in v.get("trial_ids") or []]})
     return sets
 
 
@@ -529,12 +589,14 @@ def _mpc_run(res, scenario, plant, max_points: int) -> dict:
         "transient_s": scenario.transient_s, "events_s": scenario.events(),
         "tolerance": dict(scenario.settle_tolerance),
         "outputs": [{"name": o.name, "unit": o.unit, "rms": o.rms, "max_abs": o.max_abs,
-                     "peak_abs": o.peak_abs, "settling_s": o.settling_s} for o in res.outputs],
+                     "peak_abs": o.peak_abs, "settling_s": o.settling_s, "mean": o.mean,
+                     "settling_note": o.settling_note} for o in res.outputs],
         "inputs": [{"name": i.name, "min": i.min, "max": i.max,
                     "rms_deviation": i.rms_deviation, "max_abs_rate": i.max_abs_rate,
                     "violations": i.band_violations + i.actuator_violations
                     + i.rate_violations} for i in res.inputs],
-        "hard_violations": res.hard_violations, "qp": res.qp,
+        "hard_violations": res.hard_violations, "qp": res.qp, "qp_excess": res.qp_excess,
+        "offset": res.offset,
         "qp_failure_count": res.qp_failure_count, "wall_s": res.wall_s,
         "limits": limits,
         "series": {"t_s": t[sl], "deviations": dev[sl], "reference": np.asarray(

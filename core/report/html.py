@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import struct
 
 from lim.core.base.usertext import clean
 
@@ -26,6 +27,19 @@ th { background: #f3f3f3; } td.l, th.l { text-align: left; }
 img { max-width: 100%; height: auto; display: block; margin: 0.4em 0; }
 nav ol { columns: 2; } code { background: #f4f4f4; padding: 0 3px; }
 table.cm td, table.cm th { min-width: 4.5em; }
+.legend { font-size: 13px; color: #444; margin-top: -0.4em; }
+@media print {
+  @page { size: A4; margin: 14mm 12mm; }
+  body { font-size: 10pt; max-width: none; padding: 0; }
+  nav, details > summary { display: none; }
+  details > * { display: block; }
+  h2 { break-before: page; } section:first-of-type h2 { break-before: auto; }
+  h2, h3, h4 { break-after: avoid; }
+  img, table, tr, .warn, .keep { break-inside: avoid; }
+  img { max-width: 100%; }
+  table { font-size: 8.5pt; } th, td { padding: 1px 4px; }
+  a { color: inherit; text-decoration: none; }
+}
 """
 
 
@@ -54,11 +68,19 @@ def pct(v, nd: int = 1) -> str:
     return num(None if v is None else 100.0 * v, nd, " %")
 
 
-def img(png: bytes | None, alt: str) -> str:
+CSS_PX_PER_IN = 96
+
+
+def img(png: bytes | None, alt: str, dpi: float) -> str:
+    """An embedded PNG drawn at ``dpi``, shown at its size in inches (CSS pixels of 1/96 in,
+    on screen and on paper), so its text keeps the size it was drawn at."""
     if png is None:
         return ""
+    width_px, height_px = struct.unpack(">II", png[16:24])  # the IHDR chunk
+    w, h = (round(v * CSS_PX_PER_IN / dpi) for v in (width_px, height_px))
     data = base64.b64encode(png).decode("ascii")
-    return f'<img src="data:image/png;base64,{data}" alt="{esc(alt)}">'
+    return (f'<img src="data:image/png;base64,{data}" width="{w}" height="{h}" '
+            f'alt="{esc(alt)}">')
 
 
 def table(header: list[str], rows: list[list[str]], left: int = 1, cls: str = "") -> str:
