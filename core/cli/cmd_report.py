@@ -40,10 +40,16 @@ def run(args, out) -> dict:
 
     db = db_path(args)
     target = check_output(args.output, args.force, [db])  # before the database is opened
-    if args.pdf:
+    if args.pdf:  # both refusals before any work
+        from lim.core.base.errors import LimError
         from lim.core.base.output_file import check_output as check_file
+        from lim.core.report.pdf import BROWSERS, find_browser
 
         check_file(args.pdf, overwrite=args.force, protected=[db], param="pdf_path")
+        if find_browser() is None:
+            raise LimError("no Chromium to print the PDF with (looked for "
+                           + ", ".join(BROWSERS) + " on the PATH); leave the PDF out or "
+                           "print the HTML from a browser")
     with Store.open(db, create=False) as store, progress_bar("report") as update:
         doc = write_report(store, target, overwrite=args.force, mpc=args.mpc,
                            mpc_duration_s=args.mpc_duration, all_models=args.all_models,

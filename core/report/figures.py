@@ -102,7 +102,8 @@ def acceptance_map_figure(channel: dict) -> Figure | None:
         i, j = stds.index(c["std"]), periods.index(c["period_s"])
         ax.text(j, i, f"{100 * c['share']:.0f} % ({c['accepted']}/{c['trials']})\n"
                       f"[{100 * c['ci_low']:.0f}, {100 * c['ci_high']:.0f}] %",
-                ha="center", va="center", fontsize=TEXT_PT)
+                ha="center", va="center", fontsize=TEXT_PT,
+                color="white" if not 0.15 <= c["share"] <= 0.9 else "black")  # dark ends
     ax.set_xticks(range(len(periods)), [f"{p:g}" for p in periods])
     ax.set_yticks(range(len(stds)), [f"{s:g}" for s in stds])
     ax.set_xlabel("change period [s]")
