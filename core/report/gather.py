@@ -68,7 +68,11 @@ def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float
     -------
     dict
         ``meta``, ``channels`` (each with ``cells`` and ``examples``), ``reviewers``,
-        ``comments``, ``models``, ``mpc``, ``notes``; see :func:`lim.core.report.build_report`.
+        ``comments``, ``models`` (each with its ``trials``, ``{"estimation": [...], "check":
+        [...]}`` of ``{"id", "decision", "reviewer", "decided_at"}``, and ``trial_warnings``
+        for those whose approval no longer stands), ``mpc`` (each run with the mean errors,
+        ``settling_note``, ``qp_excess`` and ``offset``), ``notes``; see
+        :func:`lim.core.report.build_report`.
 
     Raises
     ------
