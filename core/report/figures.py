@@ -22,7 +22,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
-from matplotlib.ticker import MaxNLocator, NullLocator
+from matplotlib.ticker import FuncFormatter, MaxNLocator, NullLocator
 
 DPI = 150
 """Pixels per inch of the PNGs: print resolution (the page shows them at their size in inches,
@@ -134,6 +134,16 @@ def _draw_limits(ax, values: np.ndarray, limits: list[dict]) -> tuple[list, list
     return drawn, off
 
 
+TICK_ROOM = 6
+"""Characters of tick label a trial figure's layout leaves room for (``-0.06``, ``-1500``)."""
+
+
+def _widest(axis) -> int:
+    """Characters of the widest tick label ``axis`` shows now."""
+    labels = axis.get_major_formatter().format_ticks(axis.get_majorticklocs())
+    return max((len(t) for t in labels), default=0)
+
+
 class TrialFigures:
     """The example-trial figure: inputs and output deviations over time with the criterion
     limits (+- lines), and the trajectory against its reference (the paper's Figures 12-20
@@ -178,7 +188,8 @@ class TrialFigures:
             if off:
                 lay["extras"].append(ax.text(
                     0.99, 0.95, "off scale: ±" + ", ±".join(off),
-                    transform=ax.transAxes, ha="right", va="top", fontsize=TEXT_PT, color=QUIET))
+                    transform=ax.transAxes, ha="right", va="top", fontsize=TEXT_PT, color=QUIET,
+                    bbox={"facecolor": "white", "alpha": 0.8, "linewidth": 0}))  # over a line
             ax.set_ylabel(_label(out["name"], out["unit"]), fontsize=TEXT_PT)
         # two names fit above the signals at 10 pt; the criteria table lists them all
         more = len(ex["failed"]) - 2
@@ -195,7 +206,36 @@ class TrialFigures:
         for ax in (*lay["axes"], lay["track_axes"]):
             ax.relim()
             ax.autoscale_view()
+        self._lay_out(lay)
         return lay["fig"]
+
+    @staticmethod
+    def _lay_out(lay: dict) -> None:
+        """Lay the figure out (constrained layout) with room for tick labels of at least
+        :data:`TICK_ROOM` characters, and keep that layout for the next trials while their
+        axis labels are the same and their tick labels fit: the layout is most of a trial
+        figure's drawing time."""
+        fig = lay["fig"]
+        need = [(ax.get_xlabel(), ax.get_ylabel(), _widest(ax.xaxis), _widest(ax.yaxis))
+                for ax in fig.axes]
+        laid = lay.get("room")
+        if laid is not None and all(a[:2] == b[:2] and a[2] <= b[2] and a[3] <= b[3]
+                                    for a, b in zip(need, laid, strict=True)):
+            return
+        room = [(x, y, max(wx, TICK_ROOM), max(wy, TICK_ROOM)) for x, y, wx, wy in need]
+        kept = [(ax.xaxis.get_major_formatter(), ax.yaxis.get_major_formatter())
+                for ax in fig.axes]
+        for ax, (_, _, wx, wy) in zip(fig.axes, room, strict=True):  # stand-ins that wide
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, pos, w=wx: "0" * w))
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, pos, w=wy: "0" * w))
+        fig.set_layout_engine("constrained")
+        fig.draw_without_rendering()
+        fig.set_layout_engine("none")  # the axes stay where the layout put them
+        for ax, (fx, fy) in zip(fig.axes, kept, strict=True):
+            ax.xaxis.set_major_formatter(fx)
+            ax.yaxis.set_major_formatter(fy)
+        lay["room"] = room
+
 
     @staticmethod
     def _layout(n_inputs: int, n_outputs: int) -> dict:
