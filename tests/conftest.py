@@ -100,6 +100,8 @@ MARKS: dict[str, dict[str, str]] = {
     "test_mpc.py": {
         "test_short_closed_loop_on_the_nonlinear_plant_is_stable_and_deterministic": "slow",
         "test_stepper_agrees_with_the_batch_kernel_and_the_generic_path": "slow",
+        "test_the_offset_statement_names_the_weighted_outputs_and_the_mean_errors": "slow",
+        "test_the_mpc_table_fits_80_columns_when_piped": "process slow",
     },
     "test_output_paths.py": {
         "test_no_output_option_names_the_database_or_its_companions": "process slow",
@@ -122,6 +124,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_report.py": {
         "*": "slow",  # a batch campaign and its report, built once for the module
         "test_a_real_browser_shows_every_figure_and_no_error": "browser process",
+        "test_the_pdf_is_printed_from_the_same_html_with_every_figure": "browser process",
         "test_wilson_and_kappa_known_values": "fast",
         "test_a_database_without_trials_is_refused": "fast",
     },
