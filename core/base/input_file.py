@@ -20,9 +20,10 @@ import stat
 from collections.abc import Iterator
 
 from lim.core.base.errors import BadInput, Source
+from lim.core.base.resources import MEMORY_SHARE, available_memory_bytes
 
 TEXT_LIMIT_BYTES = 16_000_000
-"""Largest criteria, config, scenario or plan file [bytes]: each is a few kilobytes."""
+"""Largest criteria, config or scenario file [bytes]: each is a few kilobytes."""
 
 MODEL_LIMIT_BYTES = 256_000_000
 """Largest model file [bytes]: a MIMO model with its checks is a few hundred kilobytes."""
@@ -33,6 +34,13 @@ LINE_LIMIT_CHARS = 1_000_000
 _KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
           (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a pipe (FIFO)"),
           (stat.S_ISSOCK, "a socket"))
+
+
+def data_limit_bytes() -> int:
+    """Largest data file (a measured CSV, a test plan) this machine can read now [bytes]:
+    its numbers take at most 4 times the bytes of their text (8 bytes a value, at least 2
+    characters a value in the file)."""
+    return int(available_memory_bytes() * MEMORY_SHARE / 4)
 
 
 def _size(n: float) -> str:

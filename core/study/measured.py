@@ -103,9 +103,8 @@ import numpy as np
 
 from lim.core.base.deviations import deviations as compute_deviations
 from lim.core.base.errors import BadInput, Hint, Source
-from lim.core.base.input_file import bounded_lines
+from lim.core.base.input_file import bounded_lines, data_limit_bytes
 from lim.core.base.names import COMBINED
-from lim.core.base.resources import MEMORY_SHARE, available_memory_bytes
 from lim.core.base.trial import TrialResult
 from lim.core.plant import OperatingPoint, Plant, load_plant
 
@@ -297,16 +296,10 @@ def _check_reference_options(u0_mps, speed_tolerance, u0_window_s, run_in_s,
     return u0_mps
 
 
-def _csv_limit_bytes() -> int:
-    """Largest CSV this machine can read now [bytes]: its numbers take at most 4 times the
-    bytes of their text (8 bytes a value, at least 2 characters a value in the file)."""
-    return int(available_memory_bytes() * MEMORY_SHARE / 4)
-
-
 def _header(name: str, path) -> list[str]:
     """The header row's column names (lower case), ``[]`` when there is none."""
     try:
-        for row in csv.reader(bounded_lines(path, _csv_limit_bytes())):
+        for row in csv.reader(bounded_lines(path, data_limit_bytes())):
             if row and "".join(row).strip() and not row[0].lstrip().startswith("#"):
                 return [h.strip().lower() for h in row]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
@@ -320,7 +313,7 @@ def _stream(name: str, path, numeric: list[str]) -> tuple[list[str], list[_Block
     seen: set[str] = set()
     header: list[str] | None = None
     try:
-        reader = csv.reader(bounded_lines(path, _csv_limit_bytes()))
+        reader = csv.reader(bounded_lines(path, data_limit_bytes()))
         for row in reader:
             if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
                 continue

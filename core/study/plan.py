@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from lim.core.base.errors import BadInput, Source
-from lim.core.base.input_file import read_bounded_text
+from lim.core.base.input_file import data_limit_bytes, read_bounded_text
 from lim.core.base.output_file import check_output, write_atomic
 from lim.core.plant import load_plant
 from lim.core.plant.info import PlantInfo
@@ -367,7 +367,7 @@ def read_plan(path: str | Path) -> dict:
     """
     p = Path(path)
     try:
-        text = read_bounded_text(p, encoding="utf-8-sig")
+        text = read_bounded_text(p, data_limit_bytes(), encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise BadInput(f"cannot read the plan: {exc}", source=Source(str(p))) from None
     if p.suffix.lower() == ".json":
