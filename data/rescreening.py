@@ -2,13 +2,15 @@
 the TUI's re-screen key both run.
 
 :func:`prepare_rescreen` checks everything (the selection, its plant, the criteria file)
-without storing anything; :func:`run_rescreen` writes the screening batch by batch and makes
-it current in one last transaction, so an interrupted run leaves the old screening current.
+without storing anything; :func:`run_rescreen` screens batch by batch, staging the verdicts
+outside the database, and stores the screening and makes it current in one last transaction:
+a run that fails (a damaged trial met half-way), is cancelled or killed stores nothing.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import suppress
 from dataclasses import dataclass
 
 from lim.core.base.errors import BadInput
@@ -82,20 +84,26 @@ def run_rescreen(store, job: RescreenJob, batch_size: int = DEFAULT_BATCH,
         ``screening`` (id, at, description, source, plant_hash, trials, changed),
         ``trials``, ``changed``, ``now_pass`` and ``now_fail`` (trial ids),
         ``decisions_touched`` (always 0), ``cancelled`` (``True``: stopped before the end,
-        the unfinished screening is not current and nothing else changed).
+        nothing stored, ``screening`` ``None``).
     """
-    sid = store.screenings.begin(job.config.document, job.description, job.config.source,
-                                 job.plant_hash)
-    for batch in rescreen_batches(store.trials.results, list(job.channels), job.config,
-                                  job.channels, batch_size, cancelled):
-        store.screenings.add_verdicts(sid, list(zip(batch.trial_ids, batch.verdicts,
-                                                    strict=True)))
-        if progress is not None:
-            progress(batch.done, batch.total)
-    if cancelled is not None and cancelled():
-        return {"cancelled": True, "screening": {"id": sid}, "trials": 0, "changed": 0,
-                "now_pass": [], "now_fail": [], "decisions_touched": 0}
-    done = store.screenings.complete(sid)
+    pending = store.screenings.begin(job.config.document, job.description,
+                                     job.config.source, job.plant_hash)
+    try:
+        for batch in rescreen_batches(store.trials.results, list(job.channels), job.config,
+                                      job.channels, batch_size, cancelled):
+            store.screenings.add_verdicts(pending, list(zip(batch.trial_ids, batch.verdicts,
+                                                            strict=True)))
+            if progress is not None:
+                progress(batch.done, batch.total)
+        if cancelled is not None and cancelled():
+            store.screenings.discard(pending)
+            return {"cancelled": True, "screening": None, "trials": 0, "changed": 0,
+                    "now_pass": [], "now_fail": [], "decisions_touched": 0}
+        done = store.screenings.complete(pending)
+    except BaseException:  # a damaged trial, Ctrl-C: the staged verdicts go, none was stored
+        with suppress(Exception):  # the failure in flight is the one to report
+            store.screenings.discard(pending)
+        raise
     now = {r["id"]: r["passed"] for r in store.trials.list(where=TrialFilter(changed=True))}
     screening = store.screenings.current()
     old = job.old_passed

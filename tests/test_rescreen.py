@@ -24,6 +24,8 @@ from lim.core.screening.rescreen import rescreen_batches, rescreen_criteria, scr
 from lim.core.screening.screen import load_criteria, screen_results
 from lim.data import Store, TrialFilter
 from lim.data.check import check_database
+from lim.data.errors import DamagedRecord
+from lim.data.rescreening import prepare_rescreen, run_rescreen
 
 # dy and dpsi of the small delta trials fail their lower bounds by default; these pass them
 LOOSE = ("[delta.dy]\nmin_abs = 0\nmax_abs = 1000\n[delta.dpsi]\nmin_abs = 0\nmax_abs = 1000\n"
@@ -155,17 +157,18 @@ def test_an_unfinished_screening_is_never_current(db):
     config = load_criteria(None, load_plant(None).info())
     with Store.open(db) as store:
         ids = store.trials.ids()
-        sid = store.screenings.begin(config.document, "half", config.source)
+        pending = store.screenings.begin(config.document, "half", config.source)
         verdicts = screen_again(store.trials.results(ids[:5]), config)
-        store.screenings.add_verdicts(sid, list(zip(ids[:5], verdicts, strict=True)))
+        store.screenings.add_verdicts(pending, list(zip(ids[:5], verdicts, strict=True)))
         assert store.screenings.current() is None
         assert all(r["screening_id"] is None for r in store.trials.list())
+        assert _stored_rows(db) == (0, 0)  # staged outside the file: another reader sees none
         with pytest.raises(BadInput, match="twice"):
-            store.screenings.add_verdicts(sid, [(ids[0], verdicts[0])])
-        done = store.screenings.complete(sid)
-        assert done == {"id": sid, "trials": 5, "changed": 0}
+            store.screenings.add_verdicts(pending, [(ids[0], verdicts[0])])
+        done = store.screenings.complete(pending)
+        assert done == {"id": 1, "trials": 5, "changed": 0} and _stored_rows(db) == (1, 5)
         with pytest.raises(BadInput, match="already complete"):
-            store.screenings.add_verdicts(sid, [(ids[6], verdicts[0])])
+            store.screenings.add_verdicts(pending, [(ids[6], verdicts[0])])
     conn = sqlite3.connect(db)
     try:
         for sql in ("UPDATE screening_verdicts SET passed = 1", "DELETE FROM screenings",
@@ -177,17 +180,55 @@ def test_an_unfinished_screening_is_never_current(db):
         conn.close()
 
 
-def _verdict_rows(path) -> int:
+def _stored_rows(path) -> tuple[int, int]:
+    """(screenings, screening verdicts) in the file, as another process sees them."""
     conn = sqlite3.connect(path, timeout=10)
     try:
-        return conn.execute("SELECT count(*) FROM screening_verdicts v JOIN screenings s ON "
-                            "s.id = v.screening_id WHERE s.completed_at IS NULL").fetchone()[0]
+        return (conn.execute("SELECT count(*) FROM screenings").fetchone()[0],
+                conn.execute("SELECT count(*) FROM screening_verdicts").fetchone()[0])
+    finally:
+        conn.close()
+
+
+def test_a_damaged_trial_met_half_way_stores_nothing(db, tmp_path, capsys):
+    """A trial in the middle of the selection whose signals are damaged: rescreen fails with
+    1 naming it, after screening the batches before it, and the file holds no new
+    screening, no verdict and the trials' verdicts as they were; the TUI's library call too."""
+    with Store.open(db) as store:
+        ids = store.trials.ids()
+    middle = ids[len(ids) // 2]
+    conn = sqlite3.connect(db)
+    blob = bytearray(conn.execute("SELECT dy FROM signals WHERE trial_id = ?",
+                                  (middle,)).fetchone()[0])
+    blob[len(blob) // 2] ^= 0xFF
+    conn.execute("UPDATE signals SET dy = ? WHERE trial_id = ?", (bytes(blob), middle))
+    conn.commit()
+    conn.close()
+    before = _stored_rows(db), trial_verdicts(db)
+    loose = write(tmp_path, "loose.toml", LOOSE)
+    code = main(["rescreen", "--criteria", loose, "--batch-size", "2", "--db", str(db)])
+    err = capsys.readouterr().err
+    assert code == 1 and f"trial {middle}" in err and len(err.splitlines()) == 1, err
+    assert (_stored_rows(db), trial_verdicts(db)) == before
+    with Store.open(db) as store:
+        job = prepare_rescreen(store, loose)
+        with pytest.raises(DamagedRecord):
+            run_rescreen(store, job, batch_size=2)
+        assert store.screenings.current() is None
+    assert (_stored_rows(db), trial_verdicts(db)) == before
+
+
+def trial_verdicts(path) -> list[tuple]:
+    conn = sqlite3.connect(path, timeout=10)
+    try:
+        return conn.execute("SELECT id, passed, failed_criteria, screening_id, changed FROM "
+                            "trials ORDER BY id").fetchall()
     finally:
         conn.close()
 
 
 def test_kill_9_leaves_the_old_screening_or_a_complete_new_one(tmp_path):
-    """Real processes: rescreen (batches of 3) killed while its batches are being written,
+    """Real processes: rescreen (batches of 3) killed while its batches are being screened,
     and at random moments; every time the old screening stays current or the new one is
     complete; then a rerun completes."""
     db = tmp_path / "k.db"
@@ -198,18 +239,19 @@ def test_kill_9_leaves_the_old_screening_or_a_complete_new_one(tmp_path):
             "--batch-size", "3", "--db", str(db)]
     rng = random.Random(7)
     mid_run = 0
+    # the batches are staged outside the file, so kill at moments spread over a whole run
+    shutil.copy(db, tmp_path / "timed.db")
+    started = time.monotonic()
+    subprocess.run([*argv[:-1], str(tmp_path / "timed.db")], check=True, timeout=120,
+                   capture_output=True)
+    whole_s = time.monotonic() - started
     for attempt in range(4):
         with Store.open(db) as store:
             before = store.screenings.current()
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                 start_new_session=True)
-        if attempt < 3:  # kill once some batches of the new screening are written
-            deadline = time.monotonic() + 60
-            while _verdict_rows(db) < 3 * (attempt + 1) and proc.poll() is None:
-                assert time.monotonic() < deadline
-                time.sleep(0.005)
-        else:
-            time.sleep(rng.uniform(0.3, 3.0))
+        time.sleep(whole_s * ((0.5, 0.7, 0.85)[attempt] if attempt < 3
+                              else rng.uniform(0.3, 1.2)))
         running = proc.poll() is None
         mid_run += running and attempt < 3
         if running:  # a random moment may fall after the run completed (then it is whole)
@@ -224,7 +266,7 @@ def test_kill_9_leaves_the_old_screening_or_a_complete_new_one(tmp_path):
         else:                   # or the new one, complete: every trial carries it
             assert carried == {current["id"]} and current["trials"] == len(rows) == 80
         assert check_database(str(db)).ok
-    assert mid_run >= 2  # the kills did land inside the batches
+    assert mid_run >= 2  # the kills did land inside the runs
     rerun = subprocess.run([*argv, "--json"], capture_output=True, text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
     done = json.loads(rerun.stdout)

@@ -14,8 +14,9 @@ def add_parser(sub, parents) -> None:
                                    "defaults, and store the verdicts as a new screening. The "
                                    "old verdicts are kept; each trial's current verdict is "
                                    "its latest screening's; decisions are never touched. The "
-                                   "screening becomes current only once every batch is "
-                                   "written (an interrupted run leaves the old one current).")
+                                   "screening is stored, and becomes current, only once every "
+                                   "trial is screened: a run stopped by a damaged trial, "
+                                   "interrupted or killed stores nothing.")
     p.add_argument("--criteria", metavar="FILE", required=True,
                    help="criteria TOML (only the keys it gives change)")
     p.add_argument("--channel", help="only trials of this channel")
@@ -24,7 +25,7 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--description", metavar="TEXT",
                    help="what this screening is for (default: the file and the filter)")
     p.add_argument("--batch-size", type=whole_number(1, 100_000),
-                   default=None, metavar="N", help="trials screened and written at a time "
+                   default=None, metavar="N", help="trials decoded and screened at a time "
                                                     "(default 200)")
     p.set_defaults(handler=run)
 

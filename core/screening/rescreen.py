@@ -3,7 +3,7 @@
 The trials' signals are screened again with the screening code the sweep uses
 (:func:`lim.core.screening.screen.screen_batch`), in batches, so that a caller writing each batch
 (the store, through ``lim-core rescreen``) holds no long transaction and can make the new
-screening current only once every batch is written. This module never imports lim.data:
+screening current only once every batch is screened. This module never imports lim.data:
 the caller hands it a loader of :class:`~lim.core.base.trial.TrialResult` by trial id.
 """
 
