@@ -51,6 +51,9 @@ MARKS: dict[str, dict[str, str]] = {
         "test_a_closed_pipe_exits_141_and_says_nothing": "process slow",
         "test_help_and_version_into_a_closed_pipe_too": "process slow",
         "test_head_c_1_reads_one_byte_and_lim_core_stays_quiet": "process slow",
+        "test_a_full_disk_on_stdout_is_74_naming_what_was_stored": "process slow",
+        "test_stored_work_whose_report_cannot_be_written_is_stored_once_and_said":
+            "process slow",
     },
     "test_cli_exit_codes.py": {  # in process; the commands that simulate first are slow
         "test_a_newer_or_damaged_database_is_exit_2_and_kept_as_it_was": "slow",

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from measured_sim import Logger, sail, write_measured_csv
 
-from lim.core.cli.main import EXIT_PIPE_CLOSED, main
+from lim.core.cli.main import EXIT_NOT_WRITTEN, EXIT_PIPE_CLOSED, main
 from lim.core.plant import load_plant
 
 SMALL_BATCH = """
@@ -152,3 +152,75 @@ def test_in_process_a_closed_stdout_is_141_with_nothing_on_stderr(monkeypatch, c
     assert main(["plant", "--json"]) == EXIT_PIPE_CLOSED
     assert main(["plant"]) == EXIT_PIPE_CLOSED
     assert capsys.readouterr().err == ""
+
+
+# ------------------------------------------------------------- stdout on a full disk
+
+FULL = "/dev/full"  # every write fails with ENOSPC
+NOT_WRITTEN = "but its report could not be written: No space left on device"
+#: The commands of :func:`commands` that store something (a record or a file) as run there.
+STORING = {"sweep", "rescreen", "import", "plan", "identify", "merge", "validate", "export",
+           "batch", "report", "backup"}
+
+
+def into_a_full_disk(argv: list[str]) -> subprocess.CompletedProcess:
+    with open(FULL, "w") as full:
+        return lim_core(argv, full)
+
+
+@pytest.mark.skipif(not os.path.exists(FULL), reason="no /dev/full")
+@pytest.mark.parametrize("name", sorted(commands({"dir": Path(), "db": "", "model": ""})))
+def test_a_full_disk_on_stdout_is_74_naming_what_was_stored(world, name):
+    """Never ``internal error``: 74 and one line, ``stored ...`` by a command that stored."""
+    for argv in (commands(world)[name] + ["--json"], commands(world)[name]):
+        proc = into_a_full_disk(argv)
+        lines = proc.stderr.splitlines()
+        assert proc.returncode == EXIT_NOT_WRITTEN and len(lines) == 1, (argv, proc.stderr)
+        if name in STORING:
+            assert lines[0].startswith(f"lim-core {name}: stored "), lines
+            assert lines[0].endswith(NOT_WRITTEN), lines
+        else:
+            assert lines[0] == (f"lim-core {name}: error: its report could not be written: "
+                                "No space left on device"), lines
+
+
+def _count(db: Path, sql: str) -> int:
+    conn = sqlite3.connect(db, timeout=10)
+    try:
+        return conn.execute(sql).fetchone()[0]
+    finally:
+        conn.close()
+
+
+@pytest.mark.skipif(not os.path.exists(FULL), reason="no /dev/full")
+def test_stored_work_whose_report_cannot_be_written_is_stored_once_and_said(tmp_path):
+    """sweep, decide and import with stdout on a full disk: each stores its work exactly
+    once (never rolled back, never twice), exits 74 and says what it stored in one line;
+    stdout closed (``>&-``) is the same."""
+    write_inputs(tmp_path)
+    db = tmp_path / "f.db"
+    sweep = into_a_full_disk(["sweep", "--channel", "n", "--std", "0.6", "--period", "20",
+                              "--seeds", "2", "--duration", "20", "--db", str(db)])
+    assert sweep.returncode == EXIT_NOT_WRITTEN, sweep.stderr
+    assert sweep.stderr == (f"lim-core sweep: stored campaign 1: 2 trials simulated (0 stored "
+                            f"already), {NOT_WRITTEN}\n")
+    assert _count(db, "SELECT count(*) FROM trials WHERE campaign_id = 1") == 2
+    decide = into_a_full_disk(["decide", "2", "approve", "--reviewer", "ann", "--db", str(db)])
+    assert (decide.returncode, decide.stderr) == (EXIT_NOT_WRITTEN, (
+        f"lim-core decide: stored decision 1 on trial 2, {NOT_WRITTEN}\n"))
+    assert _count(db, "SELECT count(*) FROM decisions") == 1
+    assert _count(db, "SELECT count(*) FROM decisions WHERE trial_id = 2 AND reviewer = 'ann' "
+                      "AND verdict = 'approve'") == 1
+    imported = into_a_full_disk(["import", str(tmp_path / "m.csv"), "--run-in", "10",
+                                 "--db", str(db), "--json"])
+    assert (imported.returncode, imported.stderr) == (EXIT_NOT_WRITTEN, (
+        f"lim-core import: stored 1 trials imported (0 stored already), {NOT_WRITTEN}\n"))
+    assert _count(db, "SELECT count(*) FROM trials") == 3
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    closed = subprocess.run(f'"{sys.executable}" -m lim.core.cli.main decide 1 reject '
+                            f'--reviewer ann --db "{db}" >&-', shell=True, env=env,
+                            stderr=subprocess.PIPE, text=True, timeout=120)
+    assert (closed.returncode, closed.stderr) == (EXIT_NOT_WRITTEN, (
+        "lim-core decide: stored decision 2 on trial 1, but its report could not be "
+        "written: stdout is closed\n"))
+    assert _count(db, "SELECT count(*) FROM decisions") == 2

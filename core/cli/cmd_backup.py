@@ -28,7 +28,8 @@ def run(args, out) -> dict:
         counts = {"trials": store.trials.count()}
     doc = {"path": str(path), "bytes": path.stat().st_size, **counts,
            "elapsed_s": time.perf_counter() - start}
-    out.emit(doc, lambda d: out.console.print(
+    out.emit(doc, stored=f"a backup of {doc['trials']} trials in {path}",
+             render=lambda d: out.console.print(
         f"backup written to {shown(d['path'])}: {d['bytes'] / 1e6:.1f} MB, {d['trials']} "
         f"trials, {d['elapsed_s']:.2f} s"))
     return doc

@@ -57,7 +57,7 @@ def run(args, out) -> dict:
                            progress=lambda stage, done, total: update(done, total, stage))
     doc = _doc(result)
     doc["warnings"] = warnings
-    out.emit(doc, lambda d: _render(out.console, d))
+    out.emit(doc, lambda d: _render(out.console, d), stored=_stored([doc]))
     return doc
 
 
@@ -74,6 +74,14 @@ def grid_warnings(plant, config, strict: bool) -> list[dict]:
         rows += check_periods("batch", plant, channel, grid.stds, grid.periods_s, criteria,
                               config.dt_s, strict, f"channel.{channel}.periods_s")
     return rows
+
+
+def _stored(docs: list[dict]) -> str:
+    """What batch runs stored: their models and the files written."""
+    ids = [m["model_id"] for d in docs for m in d["models"].values()
+           if isinstance(m, dict) and m.get("model_id") is not None]
+    files = [p for d in docs for p in (d["model_path"], d["coupled_path"]) if p]
+    return f"models {', '.join(map(str, ids))} and {', '.join(files)}"
 
 
 def _doc(result) -> dict:
@@ -103,7 +111,7 @@ def _family(args, out, config, db) -> dict:
             out.console.print(f"operating point {run['operating_point']}")
             _render(out.console, run)
 
-    out.emit(doc, render)
+    out.emit(doc, render, stored=_stored(doc["family"]))
     return doc
 
 

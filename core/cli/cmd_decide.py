@@ -93,7 +93,7 @@ def _single(args, out, trial_id: int, verdict: str) -> dict:
             assert event.cancels is not None  # an undo cancels an event
             undone = store.decisions.event(event.cancels)
         else:
-            store.decisions.decide(trial_id, verdict, reviewer, args.comment)
+            event = store.decisions.decide(trial_id, verdict, reviewer, args.comment)
         standing = store.decisions.current(trial_id)
     doc = {"trial_id": trial_id, "decision": standing.verdict if standing else None,
            "reviewer": reviewer,
@@ -101,7 +101,9 @@ def _single(args, out, trial_id: int, verdict: str) -> dict:
     if undone is not None:
         doc["undone"] = {"event_id": undone.id, "verdict": undone.verdict,
                          "reviewer": undone.reviewer, "at": undone.at}
-    out.emit(doc, lambda d: out.console.print(_line(d)))
+    stored = (f"undo {event.id} of decision {event.cancels} on trial {trial_id}"
+              if undone is not None else f"decision {event.id} on trial {trial_id}")
+    out.emit(doc, lambda d: out.console.print(_line(d)), stored=stored)
     return doc
 
 
@@ -169,7 +171,9 @@ def _bulk(args, out, ids: list[str], verdict: str) -> dict:
                 raise BadInput(f"no trial matches the filter {description!r}; nothing "
                                "decided", param="filter", value=args.filter_expr) from None
             raise
-    out.emit(doc, lambda d: out.console.print(_group_line(d), soft_wrap=True))
+    stored = None if args.dry_run else (f"decision group {doc['group']['id']} "
+                                        f"({doc['count']} decisions)")
+    out.emit(doc, lambda d: out.console.print(_group_line(d), soft_wrap=True), stored=stored)
     return doc
 
 
@@ -202,7 +206,9 @@ def _undo_group(args, out, ids: list[str]) -> dict:
         r = store.decisions.undo_group(args.group, reviewer, args.comment)
     doc = {"group": r.group.to_dict(), "undoes": args.group, "undone": r.undone,
            "skipped": r.skipped, "skipped_trials": r.skipped_trials}
-    out.emit(doc, lambda d: out.console.print(_undo_line(d), soft_wrap=True))
+    out.emit(doc, lambda d: out.console.print(_undo_line(d), soft_wrap=True),
+             stored=f"decision group {r.group.id}, taking back {r.undone} decisions of group "
+                    f"{args.group}")
     return doc
 
 

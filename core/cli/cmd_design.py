@@ -99,7 +99,9 @@ def run(args, out) -> dict:
         doc["stored"] = True
         doc["campaign_id"] = campaign
     doc["unit"] = info.input(args.channel).unit
-    out.emit(doc, lambda d: _render(out.console, d, args.top))
+    stored = (f"{len(doc['stored_ids'])} trials in campaign {doc['campaign_id']}"
+              if doc["stored"] else None)
+    out.emit(doc, lambda d: _render(out.console, d, args.top), stored=stored)
     return doc
 
 

@@ -30,6 +30,7 @@ def run(args, out) -> dict:
         path = export_model(store, args.model_id, args.output, args.format,
                             overwrite=args.force, allow_unstable=args.allow_unstable)
     doc = {"path": path, "model_id": args.model_id}
-    out.emit(doc, lambda d: out.console.print(f"model {d['model_id']} written to "
+    out.emit(doc, stored=f"model {args.model_id} exported to {path}",
+             render=lambda d: out.console.print(f"model {d['model_id']} written to "
                                               f"{shown(d['path'])}"))
     return doc

@@ -90,7 +90,7 @@ def run(args, out) -> dict:
            "timings_s": rec.get("timings", {}), "warnings": m.checks["warnings"]}
     if "singular_values" in rec:
         doc["singular_values"] = rec["singular_values"]
-    out.emit(doc, lambda d: _render(out.console, d))
+    out.emit(doc, lambda d: _render(out.console, d), stored=f"model {ident.model_id}")
     return doc
 
 

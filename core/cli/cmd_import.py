@@ -71,7 +71,9 @@ def run(args, out) -> dict:
            "already_stored": added.n_skipped,
            "passed": [v.passed for v in verdicts],
            "reference": [r.meta.get("reference") for r in results]}
-    out.emit(doc, lambda d: out.console.print(
+    out.emit(doc, stored=f"{added.n_inserted} trials imported ({added.n_skipped} stored "
+                         "already)",
+             render=lambda d: out.console.print(
         f"{shown(args.file)}: {d['imported']} trials imported "
         f"({d['already_stored']} already stored), "
         f"ids {', '.join(map(str, d['trial_ids']))}; "

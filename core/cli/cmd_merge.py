@@ -36,7 +36,7 @@ def run(args, out) -> dict:
     doc = {"model_id": model_id, "order": model.order, "inputs": list(model.input_names),
            "simo_model_ids": model.provenance.get("simo_model_ids"),
            "coupled_trial_ids": model.provenance.get("coupled_trial_ids")}
-    out.emit(doc, lambda d: out.console.print(
+    out.emit(doc, stored=f"model {model_id}", render=lambda d: out.console.print(
         f"MIMO model {d['model_id']}: order {d['order']}, inputs {', '.join(d['inputs'])}, "
         f"from SIMO models {d['simo_model_ids']}"
         + (f"; refined on {len(d['coupled_trial_ids'])} combined trials"

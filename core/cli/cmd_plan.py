@@ -55,7 +55,7 @@ def run(args, out) -> dict:
            "outputs": [o.name for o in plan.plant.outputs],
            "envelope": {"fraction": plan.envelope_fraction,
                         "definition": plan.envelope_definition}}
-    out.emit(doc, lambda d: out.console.print(
+    out.emit(doc, stored=f"the plan in {path}", render=lambda d: out.console.print(
         f"test plan of channel {shown(d['channel'])}: {len(d['trial_ids'])} approved "
         f"simulated trials, {d['samples']} samples at {d['dt_s']:g} s, written to "
         f"{shown(d['path'])} ({d['format']})"))

@@ -59,9 +59,14 @@ def run(args, out) -> dict:
         from lim.core.report.pdf import print_pdf
 
         doc["pdf"] = print_pdf(target, args.pdf, overwrite=args.force, protected=[db])
-    out.emit(doc, lambda d: out.console.print(
-        f"report written to {shown(d['path'])}: {d['bytes'] / 1e6:.2f} MB, {d['figures']} "
-        f"figures, {d['trials']} trials{'' if d['mpc'] else ', no MPC runs'}"
-        + (f"; PDF {shown(d['pdf']['path'])}: {d['pdf']['bytes'] / 1e6:.2f} MB"
-           if d.get("pdf") else "")))
+    pdf = f" and its PDF in {doc['pdf']['path']}" if doc.get("pdf") else ""
+    out.emit(doc, lambda d: out.console.print(_line(d)),
+             stored=f"the report in {doc['path']}{pdf}")
     return doc
+
+
+def _line(d: dict) -> str:
+    return (f"report written to {shown(d['path'])}: {d['bytes'] / 1e6:.2f} MB, {d['figures']} "
+            f"figures, {d['trials']} trials{'' if d['mpc'] else ', no MPC runs'}"
+            + (f"; PDF {shown(d['pdf']['path'])}: {d['pdf']['bytes'] / 1e6:.2f} MB"
+               if d.get("pdf") else ""))

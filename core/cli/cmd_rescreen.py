@@ -48,7 +48,8 @@ def run(args, out) -> dict:
         with progress_bar("rescreen") as update:
             doc = run_rescreen(store, job, args.batch_size or DEFAULT_BATCH, update)
     doc.pop("cancelled")
-    out.emit(doc, lambda d: out.console.print(_line(d), soft_wrap=True))
+    out.emit(doc, lambda d: out.console.print(_line(d), soft_wrap=True),
+             stored=f"screening {doc['screening']['id']} ({doc['trials']} trials)")
     return doc
 
 

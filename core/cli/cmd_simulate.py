@@ -142,8 +142,16 @@ def run(args, out) -> dict:
            **summarize(result, plant.info())}
     if args.out:
         doc["out"] = save_npz(args.out, plant, result)
-    out.emit(doc, lambda d: _render(out.console, d))
+    out.emit(doc, lambda d: _render(out.console, d), stored=_stored(doc))
     return doc
+
+
+def _stored(doc: dict) -> str | None:
+    """What a simulation stored: its new trial, its signals' file (None: nothing)."""
+    parts = [f"trial {doc['trial_id']}"] if doc["stored"] else []
+    if doc.get("out"):
+        parts.append(f"the signals in {doc['out']}")
+    return " and ".join(parts) or None
 
 
 def _render(console, doc: dict) -> None:

@@ -106,7 +106,9 @@ def run(args, out) -> dict:
     doc = {"campaign_id": campaign, "cells": [c.to_dict() for c in acceptance_map(rows)],
            "simulated": report.simulated, "skipped": report.skipped, "failed": report.failed,
            "elapsed_s": report.elapsed_s, "warnings": warnings}
-    out.emit(doc, lambda d: render_cells(out.console, d))
+    out.emit(doc, lambda d: render_cells(out.console, d),
+             stored=f"campaign {campaign}: {report.simulated} trials simulated "
+                    f"({report.skipped} stored already)")
     return doc
 
 

@@ -36,7 +36,8 @@ def run(args, out) -> dict:
            "checks": {"holdout": report.holdout, "combined": report.combined},
            "holdout_on": report.holdout_on, "combined_trials": len(report.combined_ids),
            "combined_selection": report.combined_selection, "warnings": report.warnings}
-    out.emit(doc, lambda d: _render(out.console, d))
+    out.emit(doc, lambda d: _render(out.console, d),
+             stored=f"the validation of model {report.model_id}")
     if args.require_stable and not report.stable:
         raise LimError(f"model {report.model_id} has an unstable pole (stored and marked; "
                        "not fit for an MPC)")

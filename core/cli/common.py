@@ -165,12 +165,24 @@ def jsonable(obj):
     return obj
 
 
+class ReportNotWritten(Exception):
+    """stdout could not take a command's report (a full disk, an I/O error, stdout closed),
+    after the command stored what ``stored`` says (``None``: nothing); ``lim-core`` exits
+    with :data:`lim.core.cli.main.EXIT_NOT_WRITTEN`."""
+
+    def __init__(self, stored: str | None, reason: str):
+        super().__init__(reason)
+        self.stored = stored
+        self.reason = reason
+
+
 class Output:
     """Where a subcommand's result goes: one JSON document, or rich text for humans."""
 
     def __init__(self, as_json: bool):
         self.as_json = as_json
         self._console = None
+        self.stored: str | None = None
 
     @property
     def console(self):
@@ -186,13 +198,36 @@ class Output:
 
         return Console(stderr=True, emoji=False)
 
-    def emit(self, doc: dict, render: Callable[[dict], None] | None = None) -> None:
-        """Print ``doc`` as JSON with ``--json``, else through ``render`` (or as JSON)."""
-        if self.as_json or render is None:
-            sys.stdout.write(json.dumps(jsonable(doc), indent=None if self.as_json else 2))
-            sys.stdout.write("\n")
-        else:
-            render(doc)
+    def emit(self, doc: dict, render: Callable[[dict], None] | None = None,
+             stored: str | None = None) -> None:
+        """Print ``doc`` as JSON with ``--json``, else through ``render`` (or as JSON), and
+        flush it. A command emits once, after its work is committed: ``stored`` says what
+        it stored (``"decision 12 on trial 5"``), for the line :class:`ReportNotWritten`
+        gives when stdout fails; a closed pipe stays a :class:`BrokenPipeError` (141)."""
+        self.stored = stored
+        if sys.stdout is None:  # started with stdout closed (>&-)
+            raise ReportNotWritten(stored, "stdout is closed")
+        try:
+            if self.as_json or render is None:
+                sys.stdout.write(json.dumps(jsonable(doc), indent=None if self.as_json else 2))
+                sys.stdout.write("\n")
+            else:
+                render(doc)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise ReportNotWritten(stored, exc.strerror or str(exc)) from exc
+        self.flush()
+
+    def flush(self) -> None:
+        """Flush stdout; :class:`ReportNotWritten` naming what was stored when it fails."""
+        try:
+            if sys.stdout is not None:
+                sys.stdout.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise ReportNotWritten(self.stored, exc.strerror or str(exc)) from exc
 
 
 def _stdout_console():

@@ -16,7 +16,7 @@ from lim.core.base.errors import BadInput, LimError
 from lim.core.base.usertext import clean
 from lim.core.base.version import version_line
 from lim.core.cli import flags
-from lim.core.cli.common import Output, apply_plant_settings, common_parents
+from lim.core.cli.common import Output, ReportNotWritten, apply_plant_settings, common_parents
 
 # Subcommand modules, in the order of the help text. Each defines add_parser() and run().
 COMMANDS = (
@@ -56,6 +56,9 @@ EXIT_CODES: dict[int, str] = {
     2: "bad usage or input, refused with one line on stderr and nothing stored: an option, an "
        "input file, or a database lim cannot use (missing or empty for a command that works "
        "on stored trials or models, not lim's, damaged as a whole, from a newer lim)",
+    74: "the work is done but its report could not be written to stdout (a full disk, an "
+        "I/O error, stdout closed): one line on stderr says what was stored, kept as it is "
+        "(EX_IOERR of sysexits.h)",
     130: "interrupted (Ctrl-C)",
     141: "stdout's reader stopped early (| head): quiet, as a tool killed by SIGPIPE",
     143: "terminated (SIGTERM)",
@@ -126,14 +129,32 @@ def _on_sigterm(signum, frame):
 #: The exit status when stdout's reader closed it early: a shell's for SIGPIPE (128 + 13).
 EXIT_PIPE_CLOSED = 141
 
+#: The exit status when the work is done but stdout could not take its report: EX_IOERR of
+#: sysexits.h, so that a script tells it from a failure (1) or a refusal (2), which store
+#: nothing, and knows not to run the command again.
+EXIT_NOT_WRITTEN = 74
+
+
+def _not_written_line(command: str, exc: ReportNotWritten) -> str:
+    if exc.stored is None:
+        return f"lim-core {command}: error: its report could not be written: {exc.reason}"
+    return (f"lim-core {command}: stored {clean(exc.stored)}, but its report could not be "
+            f"written: {exc.reason}")
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit:  # --help, --version, a usage error: flushed while a closed pipe is ours
-        if not _flush_stdout():
-            return EXIT_PIPE_CLOSED
+        try:
+            if not _flush_stdout():
+                return EXIT_PIPE_CLOSED
+        except ReportNotWritten as exc:  # the help to a full disk
+            _discard_stdout()
+            print(f"lim-core: error: the help could not be written: {exc.reason}",
+                  file=sys.stderr)
+            return EXIT_NOT_WRITTEN
         raise
     except BrokenPipeError:  # --version's line met the closed pipe as it was written
         _discard_stdout()
@@ -143,11 +164,14 @@ def main(argv: list[str] | None = None) -> int:
     previous = _install_sigterm()
     try:
         args.handler(args, out)
-        if not _flush_stdout():
-            return EXIT_PIPE_CLOSED
+        out.flush()
     except BrokenPipeError:
         _discard_stdout()
         return EXIT_PIPE_CLOSED
+    except ReportNotWritten as exc:
+        _discard_stdout()  # else the flush at exit fails again, with a traceback
+        print(_not_written_line(args.command, exc), file=sys.stderr)
+        return EXIT_NOT_WRITTEN
     except LimError as exc:  # BadInput: exit 2
         print(f"lim-core {args.command}: error: {clean(flags.message(args.command, exc))}",
               file=sys.stderr)
@@ -173,10 +197,13 @@ def _flush_stdout() -> bool:
     """Flush stdout here rather than at exit, where a closed pipe would print a traceback;
     False (and stdout discarded) when its reader went away."""
     try:
-        sys.stdout.flush()
+        if sys.stdout is not None:
+            sys.stdout.flush()
     except BrokenPipeError:
         _discard_stdout()
         return False
+    except OSError as exc:
+        raise ReportNotWritten(None, exc.strerror or str(exc)) from exc
     return True
 
 
