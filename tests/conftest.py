@@ -54,6 +54,7 @@ MARKS: dict[str, dict[str, str]] = {
         "test_a_full_disk_on_stdout_is_74_naming_what_was_stored": "process slow",
         "test_stored_work_whose_report_cannot_be_written_is_stored_once_and_said":
             "process slow",
+        "test_in_process_a_full_stdout_after_a_decision_is_74_and_names_it": "slow",
     },
     "test_cli_exit_codes.py": {  # in process; the commands that simulate first are slow
         "test_a_newer_or_damaged_database_is_exit_2_and_kept_as_it_was": "slow",

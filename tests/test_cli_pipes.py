@@ -214,7 +214,7 @@ def test_stored_work_whose_report_cannot_be_written_is_stored_once_and_said(tmp_
     imported = into_a_full_disk(["import", str(tmp_path / "m.csv"), "--run-in", "10",
                                  "--db", str(db), "--json"])
     assert (imported.returncode, imported.stderr) == (EXIT_NOT_WRITTEN, (
-        f"lim-core import: stored 1 trials imported (0 stored already), {NOT_WRITTEN}\n"))
+        f"lim-core import: stored 1 trial imported (0 stored already), {NOT_WRITTEN}\n"))
     assert _count(db, "SELECT count(*) FROM trials") == 3
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     closed = subprocess.run(f'"{sys.executable}" -m lim.core.cli.main decide 1 reject '
@@ -224,3 +224,29 @@ def test_stored_work_whose_report_cannot_be_written_is_stored_once_and_said(tmp_
         "lim-core decide: stored decision 2 on trial 1, but its report could not be "
         "written: stdout is closed\n"))
     assert _count(db, "SELECT count(*) FROM decisions") == 2
+
+
+class FullDisk(io.StringIO):
+    def write(self, text):
+        raise OSError(28, "No space left on device")
+
+    def flush(self):
+        raise OSError(28, "No space left on device")
+
+
+def test_in_process_a_full_stdout_after_a_decision_is_74_and_names_it(monkeypatch, capsys,
+                                                                       tmp_path):
+    db = str(tmp_path / "d.db")
+    assert main(["simulate", "--channel", "n", "--std", "0.6", "--period", "10", "--seed", "1",
+                 "--duration", "20", "--db", db, "--json"]) == 0
+    capsys.readouterr()
+    monkeypatch.setattr(sys, "stdout", FullDisk())
+    assert main(["decide", "1-1", "reject", "--reviewer", "ann", "--db", db]) == \
+        EXIT_NOT_WRITTEN
+    assert capsys.readouterr().err == (
+        "lim-core decide: stored decision group 1 (1 decision), but its report could not be "
+        "written: No space left on device\n")
+    assert main(["plant", "--json"]) == EXIT_NOT_WRITTEN  # stores nothing: says so
+    assert capsys.readouterr().err == (
+        "lim-core plant: error: its report could not be written: No space left on device\n")
+    assert _count(Path(db), "SELECT count(*) FROM decisions") == 1

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import getpass
 
-from lim.core.cli.common import db_path, record_id, shown
+from lim.core.cli.common import counted, db_path, record_id, shown
 
 VERDICTS = ("approve", "reject", "undo")
 MAX_IDS = 1_000_000
@@ -172,7 +172,7 @@ def _bulk(args, out, ids: list[str], verdict: str) -> dict:
                                "decided", param="filter", value=args.filter_expr) from None
             raise
     stored = None if args.dry_run else (f"decision group {doc['group']['id']} "
-                                        f"({doc['count']} decisions)")
+                                        f"({counted(doc['count'], 'decision')})")
     out.emit(doc, lambda d: out.console.print(_group_line(d), soft_wrap=True), stored=stored)
     return doc
 
@@ -206,9 +206,9 @@ def _undo_group(args, out, ids: list[str]) -> dict:
         r = store.decisions.undo_group(args.group, reviewer, args.comment)
     doc = {"group": r.group.to_dict(), "undoes": args.group, "undone": r.undone,
            "skipped": r.skipped, "skipped_trials": r.skipped_trials}
-    out.emit(doc, lambda d: out.console.print(_undo_line(d), soft_wrap=True),
-             stored=f"decision group {r.group.id}, taking back {r.undone} decisions of group "
-                    f"{args.group}")
+    stored = (f"decision group {r.group.id}, taking back "
+              f"{counted(r.undone, 'decision')} of group {args.group}")
+    out.emit(doc, lambda d: out.console.print(_undo_line(d), soft_wrap=True), stored=stored)
     return doc
 
 

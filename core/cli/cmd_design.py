@@ -7,7 +7,7 @@ campaign ``design C`` and can be reviewed and identified like a sweep's.
 
 from __future__ import annotations
 
-from lim.core.cli.common import float_list, positive_float, shown, whole_number
+from lim.core.cli.common import counted, float_list, positive_float, shown, whole_number
 from lim.core.study.design_defaults import DESIGN_SEEDS, MIN_MODEL_TRIALS, MODEL_TRIALS
 
 
@@ -99,7 +99,7 @@ def run(args, out) -> dict:
         doc["stored"] = True
         doc["campaign_id"] = campaign
     doc["unit"] = info.input(args.channel).unit
-    stored = (f"{len(doc['stored_ids'])} trials in campaign {doc['campaign_id']}"
+    stored = (f"{counted(len(doc['stored_ids']), 'trial')} in campaign {doc['campaign_id']}"
               if doc["stored"] else None)
     out.emit(doc, lambda d: _render(out.console, d, args.top), stored=stored)
     return doc

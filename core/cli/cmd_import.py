@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path, nonnegative_float, positive_float, shown
+from lim.core.cli.common import counted, db_path, nonnegative_float, positive_float, shown
 
 
 def add_parser(sub, parents) -> None:
@@ -71,8 +71,8 @@ def run(args, out) -> dict:
            "already_stored": added.n_skipped,
            "passed": [v.passed for v in verdicts],
            "reference": [r.meta.get("reference") for r in results]}
-    out.emit(doc, stored=f"{added.n_inserted} trials imported ({added.n_skipped} stored "
-                         "already)",
+    out.emit(doc, stored=f"{counted(added.n_inserted, 'trial')} imported ({added.n_skipped} "
+                         "stored already)",
              render=lambda d: out.console.print(
         f"{shown(args.file)}: {d['imported']} trials imported "
         f"({d['already_stored']} already stored), "

@@ -3,7 +3,7 @@ screening version (old verdicts kept, analyst decisions untouched)."""
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path, shown, whole_number
+from lim.core.cli.common import counted, db_path, shown, whole_number
 
 
 def add_parser(sub, parents) -> None:
@@ -49,7 +49,7 @@ def run(args, out) -> dict:
             doc = run_rescreen(store, job, args.batch_size or DEFAULT_BATCH, update)
     doc.pop("cancelled")
     out.emit(doc, lambda d: out.console.print(_line(d), soft_wrap=True),
-             stored=f"screening {doc['screening']['id']} ({doc['trials']} trials)")
+             stored=f"screening {doc['screening']['id']} ({counted(doc['trials'], 'trial')})")
     return doc
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from lim.core.cli.common import check_periods, db_path, float_list, positive_float, shown
+from lim.core.cli.common import check_periods, counted, db_path, float_list, positive_float, shown
 
 
 def add_parser(sub, parents) -> None:
@@ -107,7 +107,7 @@ def run(args, out) -> dict:
            "simulated": report.simulated, "skipped": report.skipped, "failed": report.failed,
            "elapsed_s": report.elapsed_s, "warnings": warnings}
     out.emit(doc, lambda d: render_cells(out.console, d),
-             stored=f"campaign {campaign}: {report.simulated} trials simulated "
+             stored=f"campaign {campaign}: {counted(report.simulated, 'trial')} simulated "
                     f"({report.skipped} stored already)")
     return doc
 

@@ -165,6 +165,11 @@ def jsonable(obj):
     return obj
 
 
+def counted(n: int, noun: str) -> str:
+    """``1 trial``, ``2 trials``: a count with its noun (plural by an ``s``)."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 class ReportNotWritten(Exception):
     """stdout could not take a command's report (a full disk, an I/O error, stdout closed),
     after the command stored what ``stored`` says (``None``: nothing); ``lim-core`` exits
