@@ -564,6 +564,38 @@ def _mpc_cases():
 _mpc_cases()
 
 
+# ------------------------------------------------------------------ devices, sizes, numbers
+
+# a device given as a file: refused before it is read (it never ends)
+DEVICE = "/dev/zero"
+for argv in (SIM, SWEEP, DYN, ["import", "{dir}/x.csv", "--db", NEW_DB],
+             ["rescreen", "--db", DB]):
+    case([*argv, "--criteria", DEVICE], DEVICE)
+case(["batch", "--db", NEW_DB, "--config", DEVICE], DEVICE)
+case(["import", DEVICE, "--db", NEW_DB], DEVICE)
+case(["mpc", "--models", "ideal", "--db", NEW_DB, "--scenario", DEVICE], DEVICE)
+case(["mpc", "--models", DEVICE, "--db", NEW_DB], "--models")
+# absurd numbers: refused naming the admissible range, before anything is stored
+for argv, opt, value in ((SIM, "--std", "1e308"), (SWEEP, "--std", "1e308"),
+                         (SIM, "--period", "1e308"), (SWEEP, "--period", "1e308"),
+                         (SWEEP, "--set", "wind_speed_mps=-5"),
+                         (SWEEP, "--set", "wind_speed_mps=1e308"),
+                         (SIM, "--set", "u_max_mps=-1"), (["plant"], "--set", "wind_speed_mps=-5")):
+    case(with_option(argv, opt, value), opt)
+# 100 kB of text where a line is stored: refused, nothing decided
+LONG = "x" * 100_000
+for opt in ("--comment", "--reviewer"):
+    case(["decide", "1", "approve", "--reviewer", "x", "--db", DB, opt, LONG], opt)
+case(["decide", "1-2", "approve", "--reviewer", "x", "--db", DB, "--comment", LONG], "--comment")
+# a zero-length file as --db of a command that reads stored work: refused, left empty
+for cmd in (["trials"], ["decide", "1", "approve", "--reviewer", "x"], ["plant"],
+            ["rescreen", "--criteria", "{dir}/crit0.toml"], ["identify", "--channel", "n"],
+            ["merge"], ["validate"], ["export", "1", "-o", "{dir}/m.json"], ["mpc"],
+            ["plan", "--channel", "n", "-o", "{dir}/plan.csv"],
+            ["report", "-o", "{dir}/r.html"], ["backup", "-o", "{dir}/b.db"]):
+    case([*cmd, "--db", "{dir}/empty.db"], "{dir}/empty.db")
+
+
 # ------------------------------------------------------------------ the run
 
 
@@ -581,6 +613,7 @@ def world(tmp_path_factory):
                                "AND id = 2").fetchone()[0]
     assert pending == 1
     (folder / "notes.db").write_text("trial,t\n1,2\n")
+    (folder / "empty.db").write_bytes(b"")  # zero-length: a reading command must not write it
     newer = sqlite3.connect(folder / "newer.db")
     newer.execute("PRAGMA user_version = 999")
     newer.execute("CREATE TABLE x (a)")
@@ -613,7 +646,8 @@ def _state(world) -> tuple:
     files = sorted(str(p.relative_to(world["dir"])) for p in world["dir"].rglob("*")
                    if "__pycache__" not in p.parts and not p.name.startswith("cfg")
                    and not p.parent.name.startswith("cfg"))
-    return counts, files
+    empty = world["dir"] / "empty.db"
+    return counts, files, empty.stat().st_size if empty.exists() else None
 
 
 def _argv(c: Case, world) -> list[str]:
