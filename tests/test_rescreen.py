@@ -163,6 +163,12 @@ def test_an_unfinished_screening_is_never_current(db):
         assert store.screenings.current() is None
         assert all(r["screening_id"] is None for r in store.trials.list())
         assert _stored_rows(db) == (0, 0)  # staged outside the file: another reader sees none
+        other = sqlite3.connect(db, timeout=0, isolation_level=None)
+        try:  # and staging holds no write lock: another process writes meanwhile
+            other.execute("BEGIN IMMEDIATE")
+            other.execute("ROLLBACK")
+        finally:
+            other.close()
         with pytest.raises(BadInput, match="twice"):
             store.screenings.add_verdicts(pending, [(ids[0], verdicts[0])])
         done = store.screenings.complete(pending)
@@ -218,6 +224,15 @@ def test_a_damaged_trial_met_half_way_stores_nothing(db, tmp_path, capsys):
     assert (_stored_rows(db), trial_verdicts(db)) == before
 
 
+def _count_unfinished(path) -> int:
+    conn = sqlite3.connect(path, timeout=10)
+    try:
+        return conn.execute("SELECT count(*) FROM screenings WHERE completed_at IS "
+                            "NULL").fetchone()[0]
+    finally:
+        conn.close()
+
+
 def trial_verdicts(path) -> list[tuple]:
     conn = sqlite3.connect(path, timeout=10)
     try:
@@ -266,6 +281,7 @@ def test_kill_9_leaves_the_old_screening_or_a_complete_new_one(tmp_path):
         else:                   # or the new one, complete: every trial carries it
             assert carried == {current["id"]} and current["trials"] == len(rows) == 80
         assert check_database(str(db)).ok
+        assert _count_unfinished(db) == 0  # a killed run leaves no row behind
     assert mid_run >= 2  # the kills did land inside the runs
     rerun = subprocess.run([*argv, "--json"], capture_output=True, text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
