@@ -250,3 +250,12 @@ def test_in_process_a_full_stdout_after_a_decision_is_74_and_names_it(monkeypatc
     assert capsys.readouterr().err == (
         "lim-core plant: error: its report could not be written: No space left on device\n")
     assert _count(Path(db), "SELECT count(*) FROM decisions") == 1
+    conn = sqlite3.connect(db)  # a damaged trial: check's finding outranks its lost report
+    blob = bytearray(conn.execute("SELECT dy FROM signals WHERE trial_id = 1").fetchone()[0])
+    blob[len(blob) // 2] ^= 0xFF
+    conn.execute("UPDATE signals SET dy = ? WHERE trial_id = 1", (bytes(blob),))
+    conn.commit()
+    conn.close()
+    assert main(["check", "--full", "--db", db]) == 1
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "damaged" in err and "trial 1" in err, err

@@ -28,7 +28,7 @@ def run(args, out) -> dict:
         counts = {"trials": store.trials.count()}
     doc = {"path": str(path), "bytes": path.stat().st_size, **counts,
            "elapsed_s": time.perf_counter() - start}
-    out.emit(doc, stored=f"a backup of {counted(doc['trials'], 'trial')} in {path}",
+    out.emit(doc, stored=f"a backup of {counted(counts['trials'], 'trial')} in {path}",
              render=lambda d: out.console.print(
         f"backup written to {shown(d['path'])}: {d['bytes'] / 1e6:.1f} MB, {d['trials']} "
         f"trials, {d['elapsed_s']:.2f} s"))

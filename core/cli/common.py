@@ -188,6 +188,7 @@ class Output:
         self.as_json = as_json
         self._console = None
         self.stored: str | None = None
+        self.not_written: ReportNotWritten | None = None
 
     @property
     def console(self):
@@ -207,25 +208,34 @@ class Output:
              stored: str | None = None) -> None:
         """Print ``doc`` as JSON with ``--json``, else through ``render`` (or as JSON), and
         flush it. A command emits once, after its work is committed: ``stored`` says what
-        it stored (``"decision 12 on trial 5"``), for the line :class:`ReportNotWritten`
-        gives when stdout fails; a closed pipe stays a :class:`BrokenPipeError` (141)."""
+        it stored (``"decision 12 on trial 5"``). When stdout fails the failure is kept in
+        :attr:`not_written` (not raised: a failure the command reports after its report,
+        such as ``check``'s damage, is the one its exit code gives); a closed pipe stays a
+        :class:`BrokenPipeError` (141)."""
         self.stored = stored
-        if sys.stdout is None:  # started with stdout closed (>&-)
-            raise ReportNotWritten(stored, "stdout is closed")
         try:
-            if self.as_json or render is None:
-                sys.stdout.write(json.dumps(jsonable(doc), indent=None if self.as_json else 2))
-                sys.stdout.write("\n")
-            else:
-                render(doc)
-        except BrokenPipeError:
-            raise
-        except OSError as exc:
-            raise ReportNotWritten(stored, exc.strerror or str(exc)) from exc
-        self.flush()
+            if sys.stdout is None:  # started with stdout closed (>&-)
+                raise ReportNotWritten(stored, "stdout is closed")
+            try:
+                if self.as_json or render is None:
+                    sys.stdout.write(json.dumps(jsonable(doc),
+                                                indent=None if self.as_json else 2))
+                    sys.stdout.write("\n")
+                else:
+                    render(doc)
+            except BrokenPipeError:
+                raise
+            except OSError as exc:
+                raise ReportNotWritten(stored, exc.strerror or str(exc)) from exc
+            self.flush()
+        except ReportNotWritten as exc:
+            self.not_written = exc
 
     def flush(self) -> None:
-        """Flush stdout; :class:`ReportNotWritten` naming what was stored when it fails."""
+        """Flush stdout; :class:`ReportNotWritten` naming what was stored when it fails (or
+        failed in :meth:`emit`)."""
+        if self.not_written is not None:
+            raise self.not_written
         try:
             if sys.stdout is not None:
                 sys.stdout.flush()

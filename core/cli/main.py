@@ -189,6 +189,8 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 1
     finally:
+        if out.not_written is not None:  # its unwritten bytes: not again at exit
+            _discard_stdout()
         _restore_sigterm(previous)
     return 0
 
