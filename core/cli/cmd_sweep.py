@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from lim.core.cli.common import check_periods, db_path, float_list, positive_float, shown
+from lim.core.cli.common import check_periods, counted, db_path, float_list, positive_float, shown
 
 
 def add_parser(sub, parents) -> None:
@@ -106,7 +106,9 @@ def run(args, out) -> dict:
     doc = {"campaign_id": campaign, "cells": [c.to_dict() for c in acceptance_map(rows)],
            "simulated": report.simulated, "skipped": report.skipped, "failed": report.failed,
            "elapsed_s": report.elapsed_s, "warnings": warnings}
-    out.emit(doc, lambda d: render_cells(out.console, d))
+    out.emit(doc, lambda d: render_cells(out.console, d),
+             stored=f"campaign {campaign}: {counted(report.simulated, 'trial')} simulated "
+                    f"({report.skipped} stored already)")
     return doc
 
 
