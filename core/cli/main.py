@@ -17,6 +17,7 @@ from lim.core.base.usertext import clean
 from lim.core.base.version import version_line
 from lim.core.cli import flags
 from lim.core.cli.common import Output, apply_plant_settings, common_parents
+from lim.core.plant import plant_failure
 
 # Subcommand modules, in the order of the help text. Each defines add_parser() and run().
 COMMANDS = (
@@ -142,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Output(getattr(args, "json", False))
     previous = _install_sigterm()
     try:
-        args.handler(args, out)
+        _run(args, out)
         if not _flush_stdout():
             return EXIT_PIPE_CLOSED
     except BrokenPipeError:
@@ -167,6 +168,18 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _restore_sigterm(previous)
     return 0
+
+
+def _run(args, out) -> None:
+    """The command; what a user plant's own code raised or exited with is bad input naming
+    the plant (exit 2), not lim's internal error or the plant's exit status."""
+    try:
+        args.handler(args, out)
+    except (Exception, SystemExit) as exc:
+        failure = plant_failure(exc, getattr(args, "plant", None))
+        if failure is None:
+            raise
+        raise failure from None
 
 
 def _flush_stdout() -> bool:

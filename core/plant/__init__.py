@@ -19,6 +19,7 @@ from lim.core.plant.loading import (
     built_in_plants,
     check_plant,
     load_plant,
+    plant_failure,
     plant_ref,
     ref_with,
 )
@@ -26,5 +27,5 @@ from lim.core.plant.loading import (
 __all__ = [
     "DEFAULT_STEP_TIMES_S", "ChannelInfo", "CombinedInfo", "InputInfo", "OperatingPoint",
     "OutputInfo", "Plant", "PlantInfo", "Variable", "built_in_plants", "check_plant",
-    "load_plant", "plant_ref", "ref_with",
+    "load_plant", "plant_failure", "plant_ref", "ref_with",
 ]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import sys
 
 import numpy as np
 
@@ -77,7 +78,7 @@ def _load_reference(ref: str, label: str) -> Plant:
     try:
         plant = factory()
     except BaseException as exc:  # noqa: BLE001
-        raise _bad_plant(label, f"the factory raised {type(exc).__name__}: {exc}") from None
+        raise _bad_plant(label, f"the factory {what_it_did(exc)}") from None
     if not isinstance(plant, Plant):
         raise _bad_plant(label, f"returned {type(plant).__name__}, not a lim Plant")
     return check_plant(plant, label)
@@ -152,9 +153,51 @@ def check_plant(plant: Plant, label: str | None = None) -> Plant:
     except _PlantProblem as exc:
         raise _bad_plant(label, str(exc)) from None
     except BaseException as exc:  # noqa: BLE001 - user code misbehaving while checked
-        raise _bad_plant(label, f"{type(exc).__name__} while checking the plant: {exc}"
-                         ) from None
+        raise _bad_plant(label, f"{what_it_did(exc)} while checked") from None
     return plant
+
+
+def what_it_did(exc: BaseException) -> str:
+    """A user plant's failure in a few words: ``called sys.exit(7)``, ``raised E: text``."""
+    if isinstance(exc, SystemExit):
+        return f"called sys.exit({exc.code!r})"
+    return f"raised {type(exc).__name__}: {exc}"
+
+
+def plant_failure(exc: BaseException, ref: str | None) -> BadInput | None:
+    """``exc`` as bad input naming the plant of ``ref`` when the user plant's own code raised
+    it (or called ``sys.exit``): a frame of the plant's module is on its traceback. None for
+    anything else: lim's errors, a built-in plant, Ctrl-C, a bug elsewhere.
+
+    Examples
+    --------
+    >>> plant_failure(SystemExit(7), None) is None
+    True
+    """
+    label = _user_reference(ref)
+    if label is None or isinstance(exc, BadInput | KeyboardInterrupt):
+        return None
+    module = sys.modules.get(label.partition(":")[0])
+    path = getattr(module, "__file__", None)
+    tb = exc.__traceback__
+    while path is not None and tb is not None:
+        if tb.tb_frame.f_code.co_filename == path:
+            return _bad_plant(label, what_it_did(exc))
+        tb = tb.tb_next
+    return None
+
+
+def _user_reference(ref: str | None) -> str | None:
+    """The ``module:factory`` the user gave in ``ref`` (plain or with settings), None for a
+    built-in plant."""
+    if isinstance(ref, str) and ref.startswith("{"):
+        try:
+            ref = json.loads(ref).get("plant")
+        except (json.JSONDecodeError, AttributeError):
+            return None
+    if not isinstance(ref, str) or ":" not in ref or ref in BUILT_IN.values():
+        return None
+    return ref
 
 
 def _bad_plant(label: str, problem: str) -> BadInput:

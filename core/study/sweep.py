@@ -14,6 +14,7 @@ reference: this module never imports the store); only the main process writes to
 from __future__ import annotations
 
 import itertools
+import signal
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ from lim.core.base.errors import BadInput, LimError
 from lim.core.base.names import COMBINED, check_name
 from lim.core.base.ports import SweepStore
 from lim.core.base.trial import InputDesign, TrialSpec
-from lim.core.plant import load_plant
+from lim.core.plant import load_plant, plant_failure
 from lim.core.screening.screen import load_criteria, screen
 from lim.core.sim.simulate import simulate_trials
 
@@ -336,28 +337,144 @@ def watch_parent(parent_pid: int, poll_s: float = 0.5) -> None:
     threading.Thread(target=watch, name="lim-parent-watch", daemon=True).start()
 
 
+def _worker_init(parent_pid: int) -> None:
+    """A worker's set-up: a process group of its own, deaf to Ctrl-C, watching its parent.
+
+    Ctrl-C reaches the terminal's whole foreground group; the parent alone handles it and
+    kills its workers by their groups (:func:`_kill_workers`), so a worker never prints an
+    interrupted traceback. SIGINT was blocked when the worker was started
+    (:func:`_start_worker`): a Ctrl-C during its start-up is discarded here.
+    """
+    import os
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    try:
+        os.setpgid(0, 0)
+    except OSError:  # already a group leader (cannot happen for a spawned child)
+        pass
+    watch_parent(parent_pid)
+
+
+def _worker_main(conn, parent_pid: int) -> None:
+    """A worker process: run the jobs read from ``conn``, answer each with
+    ``(True, result)`` or ``(False, exception)``, until the parent closes its end."""
+    _worker_init(parent_pid)
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            answer = (True, run_batch(job))
+        except BaseException as exc:  # noqa: BLE001 - every failure goes to the parent
+            answer = (False, plant_failure(exc, job.plant_ref) or exc)
+        try:
+            conn.send(answer)
+        except Exception as exc:  # noqa: BLE001 - an exception that does not pickle
+            conn.send((False, LimError(f"{type(answer[1]).__name__}: {answer[1]}; {exc}")))
+
+
+@dataclass
+class _Worker:
+    process: Any
+    conn: Any
+    jobs: list = field(default_factory=list)  # sent, not answered yet, in order
+
+
+def _start_worker(ctx, parent_pid: int) -> _Worker:
+    """Spawn one worker with SIGINT blocked: the child inherits the mask across fork and
+    exec, so a Ctrl-C during its start-up waits for its set-up, which ignores it."""
+    parent_end, child_end = ctx.Pipe()
+    process = ctx.Process(target=_worker_main, args=(child_end, parent_pid),
+                          name="lim-sweep-worker", daemon=True)
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        process.start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+    child_end.close()  # the worker's end lives in the worker: its death is our EOF
+    return _Worker(process, parent_end)
+
+
+def _kill_workers(workers: list[_Worker]) -> None:
+    """SIGKILL each worker's process group (the worker and whatever it started), then reap."""
+    import os
+
+    for w in workers:
+        pid = w.process.pid
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except OSError:  # not yet its own group leader, or gone
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+    for w in workers:
+        w.process.join(timeout=2.0)
+        w.conn.close()
+
+
 def _execute_pool(jobs: list[_Job], workers: int, cancelled: Callable[[], bool] | None
                   ) -> Iterator[Any]:
+    """Run the jobs in ``workers`` spawned processes, two batches queued per worker.
+
+    A small pool of its own rather than concurrent.futures': stopped early (Ctrl-C, SIGTERM,
+    an error, the consumer gone) it kills its workers at once instead of waiting for the
+    batches in flight, and no thread of it is left blocked on a half-written answer. What
+    was stored stays consistent: each stored batch is one transaction. Spawn, not fork: the
+    parent may hold threads (numba, the TUI) and an open database.
+    """
     import multiprocessing as mp
     import os
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    # spawn, not fork: the parent may hold threads (numba, the TUI) and an open database.
     ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=watch_parent,
-                             initargs=(os.getpid(),)) as pool:
-        queue = iter(jobs)
-        running = {pool.submit(run_batch, j) for j in itertools.islice(queue, 2 * workers)}
-        while running:
-            finished, running = wait(running, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                yield fut.result()
-            if cancelled and cancelled():
-                for fut in running:
-                    fut.cancel()
-                return
-            running |= {pool.submit(run_batch, j) for j in itertools.islice(queue,
-                                                                             len(finished))}
+    queue = iter(jobs)
+    pool: list[_Worker] = []
+    try:
+        pool.extend(_start_worker(ctx, os.getpid()) for _ in range(min(workers, len(jobs))))
+        for w in pool:
+            _feed(w, queue, 2)
+        while any(w.jobs for w in pool):
+            for w in _ready(pool):
+                yield _answer(w)
+                if cancelled and cancelled():
+                    return
+                _feed(w, queue, 1)
+        for w in pool:
+            w.conn.close()  # EOF: the worker returns
+            w.process.join(timeout=5.0)
+    finally:
+        _kill_workers([w for w in pool if w.process.exitcode is None])
+
+
+def _feed(worker: _Worker, queue: Iterator[_Job], n: int) -> None:
+    for job in itertools.islice(queue, n):
+        worker.conn.send(job)
+        worker.jobs.append(job)
+
+
+def _ready(pool: list[_Worker]) -> list[_Worker]:
+    """The busy workers with an answer to read (or dead: their EOF is an answer too)."""
+    from multiprocessing.connection import wait
+
+    busy = {w.conn: w for w in pool if w.jobs}
+    return [busy[c] for c in wait(list(busy))]
+
+
+def _answer(worker: _Worker) -> Any:
+    """The result of the worker's oldest job; its error raised; a dead worker a LimError."""
+    try:
+        ok, value = worker.conn.recv()
+    except (EOFError, OSError):
+        worker.process.join(timeout=2.0)
+        raise LimError(f"a sweep worker process died (exit code {worker.process.exitcode}) "
+                       f"running a batch of {len(worker.jobs[0].specs)} trials; the batches "
+                       "stored before are kept") from None
+    worker.jobs.pop(0)
+    if not ok:
+        raise value
+    return value
 
 
 def _execute_dask(jobs: list[_Job], scheduler: str, worker_timeout_s: float,
