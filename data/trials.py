@@ -64,6 +64,14 @@ class Campaigns:
                 (name, text, plant_name, plant_hash, version.__version__, stamp,
                  utc_now())))
 
+    def discard_empty(self, campaign_id: int) -> bool:
+        """Delete the campaign if no trial belongs to it (a sweep that failed before storing
+        any); whether it was deleted."""
+        with self._store._write() as c:
+            gone = c.execute("DELETE FROM campaigns WHERE id = ? AND NOT EXISTS (SELECT 1 "
+                             "FROM trials WHERE campaign_id = ?)", (campaign_id, campaign_id))
+            return gone.rowcount > 0
+
     def get(self, campaign_id: int) -> dict:
         """One campaign (``settings`` decoded)."""
         with self._store._read() as c:

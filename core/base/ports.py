@@ -105,6 +105,11 @@ class AddedTrials(Protocol):
 class CampaignRecords(Protocol):
     """``store.campaigns``."""
 
+    def create(self, name: str, settings: dict, plant_name: str | None,
+               plant_hash: str | None) -> int: ...
+
+    def discard_empty(self, campaign_id: int) -> bool: ...
+
     def list(self) -> builtins.list[dict]: ...
 
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from contextlib import contextmanager
+
 from lim.core.cli.common import check_periods, db_path, shown, whole_number
 
 
@@ -38,7 +41,6 @@ def run(args, out) -> dict:
     from lim.core.pipeline.batch import check_batch, run_batch
     from lim.core.pipeline.batch_config import load_batch_config
     from lim.core.plant import load_plant
-    from lim.data import Store
 
     plant = load_plant(args.plant)
     config = load_batch_config(args.config, plant.info())
@@ -50,7 +52,7 @@ def run(args, out) -> dict:
     # every setting, the plant and the resources fail before the database is touched
     check_batch(config, db, overwrite=args.force, plant=plant.info())
     warnings = grid_warnings(plant, config, args.strict)
-    with Store.open(db) as store, progress_bar("batch") as update:
+    with _store_kept_if_used(db) as store, progress_bar("batch") as update:
         result = run_batch(store, config, plant_ref=args.plant,
                            require_decisions=args.require_decisions, workers=args.workers,
                            overwrite=args.force,
@@ -76,6 +78,32 @@ def grid_warnings(plant, config, strict: bool) -> list[dict]:
     return rows
 
 
+@contextmanager
+def _store_kept_if_used(db: str):
+    """The store at ``db``. A batch that fails (or is interrupted) before it stored anything
+    leaves no new database behind: the file is deleted when this process created it and it
+    holds no campaign, after the store is closed (no connection of ours is open on it)."""
+    from lim.data import Store
+
+    created = not os.path.exists(db)
+    unused = False
+    try:
+        with Store.open(db) as store:
+            try:
+                yield store
+            except BaseException:
+                unused = created and not store.campaigns.list()
+                raise
+    except BaseException:
+        if unused:
+            for suffix in ("", "-wal", "-shm", "-journal"):
+                try:
+                    os.unlink(db + suffix)
+                except FileNotFoundError:
+                    pass
+        raise
+
+
 def _doc(result) -> dict:
     return {"cells": [c.to_dict() for c in result.cells], "models": result.models,
             "model_path": result.model_path, "coupled_path": result.coupled_path,
@@ -86,12 +114,11 @@ def _family(args, out, config, db) -> dict:
     from lim.core.cli.progress import progress_bar
     from lim.core.pipeline.batch import check_family, run_family
     from lim.core.plant import load_plant
-    from lim.data import Store
 
     runs = check_family(config, db, args.plant, args.force)  # before the database is touched
     warnings = [w for _, ref, cfg in runs
                 for w in grid_warnings(load_plant(ref), cfg, args.strict)]
-    with Store.open(db) as store, progress_bar("batch") as update:
+    with _store_kept_if_used(db) as store, progress_bar("batch") as update:
         results = run_family(store, config, plant_ref=args.plant, overwrite=args.force,
                              require_decisions=args.require_decisions, workers=args.workers,
                              progress=lambda stage, done, total: update(done, total, stage))

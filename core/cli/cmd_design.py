@@ -81,17 +81,17 @@ def run(args, out) -> dict:
     else:
         from lim.core.cli.common import db_path
         from lim.core.study.design import propose_grid
+        from lim.core.study.sweep import new_campaign
         from lim.data import Store
 
         path = db_path(args)
         # every setting checked (and the analysis run) before the database is touched
         propose_grid(plant, args.channel, args.std, args.period, criteria, args.duration,
                      args.dt)
-        with Store.open(path) as store:
-            campaign = store.campaigns.create(
-                f"design {args.channel}", {"design": {k: v for k, v in options.items()
-                                                      if k not in ("criteria",)}},
-                plant.name, plant.parameter_hash())
+        settings = {"design": {k: v for k, v in options.items() if k not in ("criteria",)}}
+        with Store.open(path) as store, new_campaign(store, f"design {args.channel}", settings,
+                                                     plant.name, plant.parameter_hash()
+                                                     ) as campaign:
             with progress_bar(f"design {args.channel}") as update:
                 result = design_channel(plant, args.channel, sink=store,
                                         campaign_id=campaign, progress=update, **options)

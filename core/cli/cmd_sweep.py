@@ -69,6 +69,7 @@ def run(args, out) -> dict:
         SweepGrid,
         acceptance_map,
         check_scheduler,
+        new_campaign,
         run_sweep,
     )
     from lim.data import Store
@@ -93,9 +94,9 @@ def run(args, out) -> dict:
                              args.dt, args.strict, "periods_s")
     if args.scheduler:  # last, as it waits for a worker: the address, and a live worker
         check_scheduler(args.scheduler, worker_timeout_s=worker_timeout_s)
-    with Store.open(db) as store:
-        campaign = store.campaigns.create(f"sweep {args.channel}", grid.settings(), plant.name,
-                                          plant.parameter_hash())
+    with Store.open(db) as store, new_campaign(store, f"sweep {args.channel}",
+                                               grid.settings(), plant.name,
+                                               plant.parameter_hash()) as campaign:
         with progress_bar(f"sweep {args.channel}") as update:
             report = run_sweep(specs, store, plant_ref=args.plant, criteria_path=args.criteria,
                                campaign_id=campaign, batch_size=args.batch_size,

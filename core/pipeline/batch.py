@@ -40,7 +40,13 @@ from lim.core.pipeline.workflow import (
 from lim.core.plant import load_plant, ref_with
 from lim.core.screening.screen import load_criteria
 from lim.core.sim.simulate import check_designs
-from lim.core.study.sweep import CellSummary, SweepGrid, acceptance_map, run_sweep
+from lim.core.study.sweep import (
+    CellSummary,
+    SweepGrid,
+    acceptance_map,
+    new_campaign,
+    run_sweep,
+)
 
 AUTO_REVIEWER = "auto"
 
@@ -214,6 +220,28 @@ def _check_campaign_size(config: BatchConfig, db_path: str | None, plant) -> Non
     check_sweep(n_trials, n_samples, n_inputs, db_path=db_path, what="the batch campaign")
 
 
+def _sweep_channels(store, config: BatchConfig, specs: dict, plant_ref: str | None, phash: str,
+                    campaign: int, workers: int,
+                    progress: Callable[[str, int, int], None] | None) -> dict[str, list[int]]:
+    """Sweep each channel's trials into the campaign; the ids of each channel's trials."""
+    ids: dict[str, list[int]] = {}
+    for channel, chan_specs in specs.items():
+        if not chan_specs:
+            ids[channel] = []
+            continue
+
+        def update(done, total, stage=f"sweep {channel}"):
+            if progress:
+                progress(stage, done, total)
+
+        run_sweep(chan_specs, store, plant_ref=plant_ref, criteria_path=config.criteria_file,
+                  campaign_id=campaign, workers=workers, progress=update)
+        keys = {s.key(phash) for s in chan_specs}
+        ids[channel] = [r["id"] for r in store.trials.list(channel=chan_specs[0].channel)
+                        if r["key"] in keys]
+    return ids
+
+
 def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
               require_decisions: bool = False, workers: int = 1, overwrite: bool = False,
               progress: Callable[[str, int, int], None] | None = None) -> BatchResult:
@@ -242,22 +270,9 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
     plant = load_plant(plant_ref)
     specs = check_batch(config, store.path, overwrite, plant.info())
     phash = plant.parameter_hash()
-    campaign = store.campaigns.create("batch", config.settings(), plant.name, phash)
-    ids: dict[str, list[int]] = {}
-    for channel, chan_specs in specs.items():
-        if not chan_specs:
-            ids[channel] = []
-            continue
-
-        def update(done, total, stage=f"sweep {channel}"):
-            if progress:
-                progress(stage, done, total)
-
-        run_sweep(chan_specs, store, plant_ref=plant_ref, criteria_path=config.criteria_file,
-                  campaign_id=campaign, workers=workers, progress=update)
-        keys = {s.key(phash) for s in chan_specs}
-        ids[channel] = [r["id"] for r in store.trials.list(channel=chan_specs[0].channel)
-                        if r["key"] in keys]
+    with new_campaign(store, "batch", config.settings(), plant.name, phash) as campaign:
+        ids = _sweep_channels(store, config, specs, plant_ref, phash, campaign, workers,
+                              progress)
     mine = {ch: set(chan_ids) for ch, chan_ids in ids.items()}
     rows = [r for ch in specs if specs[ch]
             for r in store.trials.list(channel=specs[ch][0].channel) if r["id"] in mine[ch]]

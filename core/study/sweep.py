@@ -17,6 +17,7 @@ import itertools
 import signal
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -163,6 +164,22 @@ def run_batch(job: _Job) -> tuple[list, int]:
     """
     results, verdicts, name, phash = simulate_batch(job)
     return job.prepare(results, verdicts, name, phash), sum(not r.ok for r in results)
+
+
+@contextmanager
+def new_campaign(sink, name: str, settings: dict, plant_name: str | None,
+                 plant_hash: str | None) -> Iterator[int]:
+    """The campaign's id for the block; a campaign this call created is deleted again when
+    the block fails (or is interrupted) before any trial of it was stored, so that a plant
+    failing at once leaves no empty campaign behind. A campaign that existed is kept."""
+    known = {c["id"] for c in sink.campaigns.list()}
+    campaign = sink.campaigns.create(name, settings, plant_name, plant_hash)
+    try:
+        yield campaign
+    except BaseException:
+        if campaign not in known:
+            sink.campaigns.discard_empty(campaign)
+        raise
 
 
 def pending_specs(specs: Sequence[TrialSpec], sink: SweepStore, plant_hash: str
@@ -365,6 +382,7 @@ def _worker_main(conn, parent_pid: int) -> None:
             job = conn.recv()
         except (EOFError, OSError):
             return
+        answer: tuple[bool, Any]
         try:
             answer = (True, run_batch(job))
         except BaseException as exc:  # noqa: BLE001 - every failure goes to the parent
