@@ -90,6 +90,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_family.py": {"test_each_point_gets_its_campaign_and_a_model_that_carries_it": "slow"},
     "test_identification.py": {},
     "test_input_map.py": {},
+    "test_interrupts.py": {"*": "process slow"},  # lim-core sweep --workers 2, signalled
     "test_lim_model.py": {},
     "test_markers.py": {},
     "test_measured.py": {"test_import_memory_is_bounded_by_the_numbers": "slow"},
@@ -116,6 +117,10 @@ MARKS: dict[str, dict[str, str]] = {
     },
     "test_plan.py": {},
     "test_plant_calibration.py": {},
+    "test_plant_failures.py": {  # in process a few tenths of a second each
+        "test_in_worker_processes_too": "process slow",
+        "test_a_failed_batch_leaves_no_database_it_created": "process slow",
+    },
     "test_plant_settings.py": {
         "test_a_sweep_in_worker_processes_stores_the_plant_it_can_rebuild": "process slow",
     },
