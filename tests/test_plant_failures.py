@@ -29,6 +29,9 @@ PLANTS = {
     "exit_moved": f"class Q(P):\n    def derivatives(self, s, c):\n        if {MOVED}:\n"
                   "            import sys\n            sys.exit(7)\n"
                   "        return super().derivatives(s, c)\ndef make():\n    return Q()\n",
+    "zde_moved": f"class Q(P):\n    def derivatives(self, s, c):\n        if {MOVED}:\n"
+                 "            raise ZeroDivisionError('x')\n"
+                 "        return super().derivatives(s, c)\ndef make():\n    return Q()\n",
 }
 SWEEP = ["sweep", "--channel", "delta", "--std", "2", "--period", "2", "--seeds", "2",
          "--duration", "20"]
@@ -60,6 +63,7 @@ def _campaigns(db) -> int:
     ("zde_info", "raised ZeroDivisionError: division by zero while checked"),
     ("exit_hash", "called sys.exit(7) while checked"),
     ("exit_moved", "called sys.exit(7)"),
+    ("zde_moved", "raised ZeroDivisionError: x"),
 ])
 def test_in_process_exit_2_names_the_plant_and_stores_no_campaign(name, did, plants, tmp_path,
                                                                   capsys):

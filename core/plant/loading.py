@@ -175,6 +175,8 @@ def plant_failure(exc: BaseException, ref: str | None) -> BadInput | None:
     True
     """
     label = _user_reference(ref)
+    if isinstance(exc, BadInput) and exc.param == "plant" and exc.__cause__ is not None:
+        return plant_failure(exc.__cause__, ref)  # the plant's error, as simulated
     if label is None or isinstance(exc, BadInput | KeyboardInterrupt):
         return None
     module = sys.modules.get(label.partition(":")[0])

@@ -240,8 +240,9 @@ def rk4_generic(plant: Plant, commands: np.ndarray, dt_s: float, state0: np.ndar
     except BadInput:
         raise
     except Exception as exc:  # a user plant's bug, named as such
+        # chained: the CLI names the plant's reference from the plant's own frames
         raise BadInput(f"{plant.name!r} raised {type(exc).__name__} while simulated: {exc}",
-                       param="plant", value=plant.name) from None
+                       param="plant", value=plant.name) from exc
     return states, fail_step, why
 
 
