@@ -4,6 +4,8 @@ live worker (after the stated timeout)."""
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from lim.core.base.errors import LimError
@@ -82,3 +84,33 @@ def test_run_sweep_waits_for_a_worker_before_sending_or_storing(tmp_path, no_wor
         with pytest.raises(LimError, match=r"no live Dask worker within 0\.5 s"):
             run_sweep(specs, store, scheduler=no_workers, worker_timeout_s=0.5)
         assert store.trials.list() == []
+
+
+def test_a_sweep_whose_workers_all_die_mid_sweep_fails_after_the_timeout(tmp_path):
+    from lim.core.base.trial import TrialSpec
+    from lim.core.study.sweep import run_sweep
+    from lim.data import Store
+
+    distributed = pytest.importorskip("distributed")
+    specs = [TrialSpec.single("n", std=0.6, period_s=20.0, seed=k, duration_s=20.0)
+             for k in range(12)]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            Store.open(tmp_path / "r.db") as store:
+        killed = []
+
+        def kill_after_the_first_batch(done, total):
+            if done and not killed:
+                killed.append(done)
+                cluster.scale(0)  # every worker gone, the scheduler still there
+
+        t0 = time.monotonic()
+        with pytest.raises(LimError) as exc:
+            run_sweep(specs, store, scheduler=cluster.scheduler_address, batch_size=2,
+                      worker_timeout_s=1.0, progress=kill_after_the_first_batch)
+        stored = len(store.trials.list())
+    assert time.monotonic() - t0 < 30
+    assert 2 <= stored < 12
+    assert str(exc.value) == (f"scheduler {cluster.scheduler_address}: no live Dask worker "
+                              f"for 1 s mid-sweep; {stored} trials stored (a rerun completes "
+                              "the sweep)")

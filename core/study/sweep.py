@@ -497,18 +497,57 @@ def _answer(worker: _Worker) -> Any:
 
 def _execute_dask(jobs: list[_Job], scheduler: str, worker_timeout_s: float,
                   cancelled: Callable[[], bool] | None) -> Iterator[Any]:
-    as_completed = _distributed().as_completed
+    """Run the jobs on a Dask cluster; fail (:class:`LimError` naming the scheduler and what
+    was stored) once no live worker has been there for ``worker_timeout_s``, at the start
+    or mid-sweep: the scheduler would hold the batches for a worker forever."""
+    dist = _distributed()
     client = _client(scheduler)
     try:
         _wait_for_a_worker(client, scheduler, worker_timeout_s)
         futures = client.map(run_batch, jobs, pure=False)
-        for fut in as_completed(futures):
-            yield fut.result()
+        sizes = {f.key: len(j.specs) for f, j in zip(futures, jobs, strict=True)}
+        pending, stored, alone_since = set(futures), 0, None
+        while pending:
+            try:
+                done, pending = dist.wait(pending, timeout=_DASK_POLL_S,
+                                          return_when="FIRST_COMPLETED")
+            except TimeoutError:  # nothing finished: are there still workers?
+                alone_since = _check_workers(client, scheduler, worker_timeout_s, alone_since,
+                                             stored)
+                continue
+            alone_since = None
+            for fut in done:
+                try:
+                    value = fut.result(timeout=_DASK_POLL_S)
+                except TimeoutError:  # its result was lost with its worker: computed again
+                    pending.add(fut)
+                    continue
+                yield value
+                stored += sizes[fut.key]
             if cancelled and cancelled():
-                client.cancel(futures)
+                client.cancel(list(pending))
                 return
     finally:
         client.close()
+
+
+#: How often a sweep on Dask looks for live workers while no batch finishes [s].
+_DASK_POLL_S = 0.5
+
+
+def _check_workers(client, scheduler: str, timeout_s: float, alone_since: float | None,
+                   stored: int) -> float | None:
+    """When the cluster has had no worker since ``alone_since`` for ``timeout_s``, raise;
+    else the time it has been without one (None: it has workers)."""
+    if client.nthreads():
+        return None
+    now = time.monotonic()
+    if alone_since is None:
+        return now
+    if now - alone_since >= timeout_s:
+        raise LimError(f"scheduler {scheduler}: no live Dask worker for {timeout_s:g} s "
+                       f"mid-sweep; {stored} trials stored (a rerun completes the sweep)")
+    return alone_since
 
 
 def _distributed():
