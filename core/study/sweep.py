@@ -14,8 +14,10 @@ reference: this module never imports the store); only the main process writes to
 from __future__ import annotations
 
 import itertools
+import signal
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -24,7 +26,7 @@ from lim.core.base.errors import BadInput, LimError
 from lim.core.base.names import COMBINED, check_name
 from lim.core.base.ports import SweepStore
 from lim.core.base.trial import InputDesign, TrialSpec
-from lim.core.plant import load_plant
+from lim.core.plant import load_plant, plant_failure
 from lim.core.screening.screen import load_criteria, screen
 from lim.core.sim.simulate import simulate_trials
 
@@ -162,6 +164,22 @@ def run_batch(job: _Job) -> tuple[list, int]:
     """
     results, verdicts, name, phash = simulate_batch(job)
     return job.prepare(results, verdicts, name, phash), sum(not r.ok for r in results)
+
+
+@contextmanager
+def new_campaign(sink, name: str, settings: dict, plant_name: str | None,
+                 plant_hash: str | None) -> Iterator[int]:
+    """The campaign's id for the block; a campaign this call created is deleted again when
+    the block fails (or is interrupted) before any trial of it was stored, so that a plant
+    failing at once leaves no empty campaign behind. A campaign that existed is kept."""
+    known = {c["id"] for c in sink.campaigns.list()}
+    campaign = sink.campaigns.create(name, settings, plant_name, plant_hash)
+    try:
+        yield campaign
+    except BaseException:
+        if campaign not in known:
+            sink.campaigns.discard_empty(campaign)
+        raise
 
 
 def pending_specs(specs: Sequence[TrialSpec], sink: SweepStore, plant_hash: str
@@ -336,44 +354,200 @@ def watch_parent(parent_pid: int, poll_s: float = 0.5) -> None:
     threading.Thread(target=watch, name="lim-parent-watch", daemon=True).start()
 
 
+def _worker_init(parent_pid: int) -> None:
+    """A worker's set-up: a process group of its own, deaf to Ctrl-C, watching its parent.
+
+    Ctrl-C reaches the terminal's whole foreground group; the parent alone handles it and
+    kills its workers by their groups (:func:`_kill_workers`), so a worker never prints an
+    interrupted traceback. SIGINT was blocked when the worker was started
+    (:func:`_start_worker`): a Ctrl-C during its start-up is discarded here.
+    """
+    import os
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    try:
+        os.setpgid(0, 0)
+    except OSError:  # already a group leader (cannot happen for a spawned child)
+        pass
+    watch_parent(parent_pid)
+
+
+def _worker_main(conn, parent_pid: int) -> None:
+    """A worker process: run the jobs read from ``conn``, answer each with
+    ``(True, result)`` or ``(False, exception)``, until the parent closes its end."""
+    _worker_init(parent_pid)
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        answer: tuple[bool, Any]
+        try:
+            answer = (True, run_batch(job))
+        except BaseException as exc:  # noqa: BLE001 - every failure goes to the parent
+            answer = (False, plant_failure(exc, job.plant_ref) or exc)
+        try:
+            conn.send(answer)
+        except Exception as exc:  # noqa: BLE001 - an exception that does not pickle
+            conn.send((False, LimError(f"{type(answer[1]).__name__}: {answer[1]}; {exc}")))
+
+
+@dataclass
+class _Worker:
+    process: Any
+    conn: Any
+    jobs: list = field(default_factory=list)  # sent, not answered yet, in order
+
+
+def _start_worker(ctx, parent_pid: int) -> _Worker:
+    """Spawn one worker with SIGINT blocked: the child inherits the mask across fork and
+    exec, so a Ctrl-C during its start-up waits for its set-up, which ignores it."""
+    parent_end, child_end = ctx.Pipe()
+    process = ctx.Process(target=_worker_main, args=(child_end, parent_pid),
+                          name="lim-sweep-worker", daemon=True)
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        process.start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+    child_end.close()  # the worker's end lives in the worker: its death is our EOF
+    return _Worker(process, parent_end)
+
+
+def _kill_workers(workers: list[_Worker]) -> None:
+    """SIGKILL each worker's process group (the worker and whatever it started), then reap."""
+    import os
+
+    for w in workers:
+        pid = w.process.pid
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except OSError:  # not yet its own group leader, or gone
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+    for w in workers:
+        w.process.join(timeout=2.0)
+        w.conn.close()
+
+
 def _execute_pool(jobs: list[_Job], workers: int, cancelled: Callable[[], bool] | None
                   ) -> Iterator[Any]:
+    """Run the jobs in ``workers`` spawned processes, two batches queued per worker.
+
+    A small pool of its own rather than concurrent.futures': stopped early (Ctrl-C, SIGTERM,
+    an error, the consumer gone) it kills its workers at once instead of waiting for the
+    batches in flight, and no thread of it is left blocked on a half-written answer. What
+    was stored stays consistent: each stored batch is one transaction. Spawn, not fork: the
+    parent may hold threads (numba, the TUI) and an open database.
+    """
     import multiprocessing as mp
     import os
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    # spawn, not fork: the parent may hold threads (numba, the TUI) and an open database.
     ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=watch_parent,
-                             initargs=(os.getpid(),)) as pool:
-        queue = iter(jobs)
-        running = {pool.submit(run_batch, j) for j in itertools.islice(queue, 2 * workers)}
-        while running:
-            finished, running = wait(running, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                yield fut.result()
-            if cancelled and cancelled():
-                for fut in running:
-                    fut.cancel()
-                return
-            running |= {pool.submit(run_batch, j) for j in itertools.islice(queue,
-                                                                             len(finished))}
+    queue = iter(jobs)
+    pool: list[_Worker] = []
+    try:
+        pool.extend(_start_worker(ctx, os.getpid()) for _ in range(min(workers, len(jobs))))
+        for w in pool:
+            _feed(w, queue, 2)
+        while any(w.jobs for w in pool):
+            for w in _ready(pool):
+                yield _answer(w)
+                if cancelled and cancelled():
+                    return
+                _feed(w, queue, 1)
+        for w in pool:
+            w.conn.close()  # EOF: the worker returns
+            w.process.join(timeout=5.0)
+    finally:
+        _kill_workers([w for w in pool if w.process.exitcode is None])
+
+
+def _feed(worker: _Worker, queue: Iterator[_Job], n: int) -> None:
+    for job in itertools.islice(queue, n):
+        worker.conn.send(job)
+        worker.jobs.append(job)
+
+
+def _ready(pool: list[_Worker]) -> list[_Worker]:
+    """The busy workers with an answer to read (or dead: their EOF is an answer too)."""
+    from multiprocessing.connection import wait
+
+    busy = {w.conn: w for w in pool if w.jobs}
+    return [busy[c] for c in wait(list(busy))]
+
+
+def _answer(worker: _Worker) -> Any:
+    """The result of the worker's oldest job; its error raised; a dead worker a LimError."""
+    try:
+        ok, value = worker.conn.recv()
+    except (EOFError, OSError):
+        worker.process.join(timeout=2.0)
+        raise LimError(f"a sweep worker process died (exit code {worker.process.exitcode}) "
+                       f"running a batch of {len(worker.jobs[0].specs)} trials; the batches "
+                       "stored before are kept") from None
+    worker.jobs.pop(0)
+    if not ok:
+        raise value
+    return value
 
 
 def _execute_dask(jobs: list[_Job], scheduler: str, worker_timeout_s: float,
                   cancelled: Callable[[], bool] | None) -> Iterator[Any]:
-    as_completed = _distributed().as_completed
+    """Run the jobs on a Dask cluster; fail (:class:`LimError` naming the scheduler and what
+    was stored) once no live worker has been there for ``worker_timeout_s``, at the start
+    or mid-sweep: the scheduler would hold the batches for a worker forever."""
+    dist = _distributed()
     client = _client(scheduler)
     try:
         _wait_for_a_worker(client, scheduler, worker_timeout_s)
         futures = client.map(run_batch, jobs, pure=False)
-        for fut in as_completed(futures):
-            yield fut.result()
+        sizes = {f.key: len(j.specs) for f, j in zip(futures, jobs, strict=True)}
+        pending, stored, alone_since = set(futures), 0, None
+        while pending:
+            try:
+                done, pending = dist.wait(pending, timeout=_DASK_POLL_S,
+                                          return_when="FIRST_COMPLETED")
+            except TimeoutError:  # nothing finished: are there still workers?
+                alone_since = _check_workers(client, scheduler, worker_timeout_s, alone_since,
+                                             stored)
+                continue
+            alone_since = None
+            for fut in done:
+                try:
+                    value = fut.result(timeout=_DASK_POLL_S)
+                except TimeoutError:  # its result was lost with its worker: computed again
+                    pending.add(fut)
+                    continue
+                yield value
+                stored += sizes[fut.key]
             if cancelled and cancelled():
-                client.cancel(futures)
+                client.cancel(list(pending))
                 return
     finally:
         client.close()
+
+
+#: How often a sweep on Dask looks for live workers while no batch finishes [s].
+_DASK_POLL_S = 0.5
+
+
+def _check_workers(client, scheduler: str, timeout_s: float, alone_since: float | None,
+                   stored: int) -> float | None:
+    """When the cluster has had no worker since ``alone_since`` for ``timeout_s``, raise;
+    else the time it has been without one (None: it has workers)."""
+    if client.nthreads():
+        return None
+    now = time.monotonic()
+    if alone_since is None:
+        return now
+    if now - alone_since >= timeout_s:
+        raise LimError(f"scheduler {scheduler}: no live Dask worker for {timeout_s:g} s "
+                       f"mid-sweep; {stored} trials stored (a rerun completes the sweep)")
+    return alone_since
 
 
 def _distributed():
