@@ -39,7 +39,8 @@ def add_parser(sub, parents) -> None:
                         "constant S [s] (input and output prefiltered alike): for measured "
                         "trials whose positions accumulate gusts (e.g. 60)")
     p.add_argument("--holdout-every", type=whole_number(0, 10_000),
-                   default=5, help="hold out every k-th approved trial for the checks (0: none)")
+                   default=5, help="hold out one in k approved trials for the checks, chosen by "
+                                   "content key (0: none)")
     p.add_argument("--horizon", type=whole_number(1, 10_000),
                    help="subspace: block rows of the Hankel matrices (default 20)")
     p.add_argument("--subspace-method", choices=("moesp", "n4sid", "cva"),

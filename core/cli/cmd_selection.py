@@ -21,8 +21,8 @@ def add_parser(sub, parents) -> None:
     p = sub.add_parser("selection", parents=[parents["json"], parents["plant"]],
                        help="compare models from approved, random and rejected trials",
                        description="Per seed block and environment: run the campaign's sweep, "
-                                   "screen it, hold out every 5th approved trial, identify "
-                                   "each channel from the approved trials, from as many "
+                                   "screen it, hold out one in 5 approved trials (by content key), "
+                                   "identify each channel from the approved trials, from as many "
                                    "random ones and from as many rejected ones, and print "
                                    "the model checks of each (held-out approved trials, an "
                                    "independent unscreened sweep, the merged model on the "
@@ -34,7 +34,7 @@ def add_parser(sub, parents) -> None:
                    help="environments, comma separated: calm and the plant's presets "
                         "(the ship: noise, current, gusts, all); default calm")
     p.add_argument("--holdout-every", type=whole_number(2, 1000), default=5,
-                   help="hold out every k-th approved trial for the checks (default 5)")
+                   help="hold out one in k approved trials, by content key (default 5)")
     p.add_argument("--independent-seeds", type=whole_number(0, 1000),
                    default=5, help="seeds per cell of the independent check sweep (default 5)")
     p.add_argument("--drift", action="store_true",
