@@ -138,11 +138,12 @@ def gather_models(plant, wanted: list[str], model_file: str | None) -> tuple[dic
         t0 = time.perf_counter()
         sel = selection_models(plant, default_config(plant.info()), block=0, environment=env)
         run = sel.pop("run")
+        (fits,) = run["methods"].values()  # the config's method only
         for s in SETS:
             label = s + suffix
             if label in wanted and s in sel:
                 models[label] = model_to_dict(sel[s])
-                ch = {c: d["sets"].get(s, {}) for c, d in run["channels"].items()}
+                ch = {c: d["sets"].get(s, {}) for c, d in fits["channels"].items()}
                 info[label] = {"source": f"selection set {s!r} (block 0, {env})",
                                "trials": {c: e.get("trials") for c, e in ch.items()},
                                "approved_share": {c: e.get("approved_share")

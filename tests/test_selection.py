@@ -26,7 +26,7 @@ CONFIG = replace(default_config(PLANT.info()), seeds=8)
 @pytest.fixture(scope="module")
 def study():
     return selection_study(PLANT, CONFIG, [7000], ["calm"], holdout_every=3,
-                           independent_seeds=1)
+                           independent_seeds=1, methods=["structured", "subspace"])
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ def test_each_set_has_as_many_trials_as_the_approved_set_and_is_what_it_says(stu
     calm = study["runs"][0]
     assert calm["environment"] == "calm" and calm["block"] == 7000
     for channel, doc in calm["channels"].items():
-        sets = doc["sets"]
+        sets = calm["methods"]["structured"]["channels"][channel]["sets"]
         n = sets["approved"]["trials"]
         assert n == doc["approved"] - doc["holdout_trials"] and n >= 4, channel
         rejected = doc["trials"] - doc["approved"]  # all of them when fewer than n
@@ -50,14 +50,37 @@ def test_each_set_has_as_many_trials_as_the_approved_set_and_is_what_it_says(stu
         for e in sets.values():  # every model checked on both check sets, as an MPC uses it
             for where in ("holdout", "independent"):
                 assert {"from_rest", "kstep", "worst_step_error_pct"} <= set(e[where])
-    assert set(calm["mimo"]) == {"approved", "random", "rejected"}
-    summary = study["summary"]["calm"]
+    assert set(calm["methods"]["structured"]["mimo"]) == {"approved", "random", "rejected"}
+    summary = study["summary"]["calm"]["structured"]
     assert {"n holdout", "delta independent", "mimo combined"} <= set(summary)
+
+
+def test_each_method_is_fitted_on_the_same_sets_and_reported_side_by_side(study):
+    calm = study["runs"][0]
+    assert study["methods"] == ["structured", "subspace"]
+    by_method = {m: calm["methods"][m]["channels"] for m in study["methods"]}
+    for channel in calm["channels"]:
+        counts = {m: {s: (e["trials"], e["approved_share"])
+                      for s, e in fits[channel]["sets"].items()}
+                  for m, fits in by_method.items()}
+        assert counts["structured"] == counts["subspace"], channel
+        for m, fits in by_method.items():  # each method's models checked, held steps too
+            entry = fits[channel]["sets"]["approved"]
+            assert entry["holdout"]["worst_step_error_pct"] is not None, (m, channel)
+    assert set(study["summary"]["calm"]) == {"structured", "subspace"}
+
+
+def test_an_unknown_method_is_refused_naming_it(capsys):
+    with pytest.raises(BadInput, match=r"unknown identification method 'arx'"):
+        selection_study(PLANT, CONFIG, [7000], ["calm"], methods=["structured", "arx"])
+    code = main(["selection", "--methods", "armax", "--blocks", "7000"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--methods" in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_same_blocks_same_study_bit_for_bit(study):
     again = selection_study(PLANT, CONFIG, [7000], ["calm"], holdout_every=3,
-                            independent_seeds=1)
+                            independent_seeds=1, methods=["structured", "subspace"])
     strip = lambda r: {k: v for k, v in r.items() if k != "elapsed_s"}  # noqa: E731
     assert json.dumps(strip(again["runs"][0])) == json.dumps(strip(study["runs"][0]))
 
@@ -75,10 +98,11 @@ def test_under_a_current_the_drift_nuisance_removes_the_selection_bias(current):
     6000 (a random draw can cancel the drift; 1.1 log-spreads), the approved and rejected
     ones 2.6-2.7 log-spreads, lowest 4.4 %; the approved set is not biased the most on
     every block either."""
-    plain = current["runs"][0]["channels"]["delta"]["sets"]
+    plain = current["runs"][0]["methods"]["structured"]["channels"]["delta"]["sets"]
     drift_config = replace(CONFIG, identification=replace(CONFIG.identification, drift=True))
     fixed = selection_study(PLANT, drift_config, [block(7000)], ["current"], holdout_every=3,
-                            independent_seeds=1)["runs"][0]["channels"]["delta"]["sets"]
+                            independent_seeds=1)["runs"][0]["methods"]["structured"]
+    fixed = fixed["channels"]["delta"]["sets"]
     before = {s: plain[s]["holdout"]["worst_step_error_pct"] for s in SETS}
     after = {s: fixed[s]["holdout"]["worst_step_error_pct"] for s in SETS}
     assert sum(before.values()) / len(SETS) > 3.0, before

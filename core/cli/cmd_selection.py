@@ -17,6 +17,13 @@ def _int_list(text: str) -> list[int]:
     return values
 
 
+def _name_list(text: str) -> list[str]:
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"give at least one name, got {text!r}")
+    return names
+
+
 def add_parser(sub, parents) -> None:
     p = sub.add_parser("selection", parents=[parents["json"], parents["plant"]],
                        help="compare models from approved, random and rejected trials",
@@ -26,7 +33,8 @@ def add_parser(sub, parents) -> None:
                                    "random ones and from as many rejected ones, and print "
                                    "the model checks of each (held-out approved trials, an "
                                    "independent unscreened sweep, the merged model on the "
-                                   "combined trials). Nothing is stored.")
+                                   "combined trials), per identification method. Nothing is "
+                                   "stored.")
     p.add_argument("--config", metavar="FILE", help="batch TOML settings (grid, seeds, ...)")
     p.add_argument("--blocks", type=_int_list, default=[7000, 14000, 21000], metavar="LIST",
                    help="first seeds of the seed blocks (default 7000,14000,21000)")
@@ -37,6 +45,10 @@ def add_parser(sub, parents) -> None:
                    help="hold out one in k approved trials, by content key (default 5)")
     p.add_argument("--independent-seeds", type=whole_number(0, 1000),
                    default=5, help="seeds per cell of the independent check sweep (default 5)")
+    p.add_argument("--methods", type=_name_list, default=["structured", "subspace"],
+                   metavar="LIST",
+                   help="identification methods, side by side on the same sets: structured, "
+                        "subspace (default both)")
     p.add_argument("--drift", action="store_true",
                    help="identify with a constant drift per trial as a nuisance (as "
                         "lim-core identify --drift)")
@@ -61,7 +73,8 @@ def run(args, out) -> dict:
     with progress_bar("selection") as update:
         doc = selection_study(plant, config, args.blocks, envs, args.holdout_every,
                               args.independent_seeds,
-                              progress=lambda done, total, label: update(done, total, label))
+                              progress=lambda done, total, label: update(done, total, label),
+                              methods=args.methods)
     doc["blocks"], doc["environments"] = args.blocks, envs
     out.emit(doc, lambda d: _render(out.console, d))
     return doc
@@ -71,22 +84,25 @@ def _render(console, doc: dict) -> None:
     from rich.table import Table
 
     several = len(doc["blocks"]) > 1
-    for env, per_check in doc["summary"].items():
+    for env, per_method in doc["summary"].items():
+        per_check = {(m, label): sets for m, checks in per_method.items()
+                     for label, sets in checks.items()}
         outputs = sorted({k.split()[1] for sets in per_check.values()
                           for cell in sets.values() for k in cell if " " in k})
         table = Table(title=f"selection, {env}: fit from rest / 60 s ahead [%], held-step "
                             f"error [%]" + (f"; mean ± half range over {len(doc['blocks'])}"
                                             " blocks" if several else ""))
+        table.add_column("method")
         table.add_column("checked on")
         table.add_column("set")
         for o in outputs:
             table.add_column(o, justify="right")
         table.add_column("step", justify="right")
-        for label, sets in per_check.items():
+        for (method, label), sets in sorted(per_check.items(), key=lambda kv: kv[0][1]):
             for s, cell in sets.items():
                 row = [" / ".join(_spread(cell.get(f"{k} {o}"), several)
                                   for k in ("from_rest", "kstep")) for o in outputs]
-                table.add_row(label, s, *[r if r != "- / -" else "-" for r in row],
+                table.add_row(method, label, s, *[r if r != "- / -" else "-" for r in row],
                               _spread(cell.get("step_error_pct"), several))
         console.print(table)
 

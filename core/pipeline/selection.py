@@ -10,7 +10,9 @@ channel from
 - ``random``: N trials drawn from the whole sweep but the held-out ones (approved or not),
 - ``rejected``: N trials drawn from the rejected ones (all of them when fewer),
 
-with the same options. Each model is judged by the MPC-grade checks
+with the same options, once per identification method given (``structured``, the
+default, and ``subspace``, the black-box estimation the paper used: selection may matter to
+one and not to the other). Each model is judged by the MPC-grade checks
 (:func:`lim.core.ident.checks.check_model`): on the held-out approved trials, on an independent
 unscreened sweep (every cell, ``independent_seeds`` new seeds, failed trials left out) and, after
 merging the three sets' channel models, on the combined trials that passed screening; held
@@ -48,6 +50,9 @@ from lim.core.sim.simulate import simulate_trials
 
 SETS = ("approved", "random", "rejected")
 
+METHODS = ("structured", "subspace")
+"""Identification methods the study can compare (:func:`identify_channel_model`)."""
+
 INDEPENDENT_SEED_OFFSET = 500_000
 """Seeds of the independent sweep start here (never those of the campaign or combined)."""
 
@@ -79,7 +84,8 @@ def environment_plant(plant: Plant, name: str) -> tuple[Plant, dict]:
 def selection_study(plant: Plant, config: BatchConfig, blocks: Sequence[int],
                     environments: Sequence[str] = ("calm",), holdout_every: int = 5,
                     independent_seeds: int = 5,
-                    progress: Callable[[int, int, str], None] | None = None) -> dict:
+                    progress: Callable[[int, int, str], None] | None = None,
+                    methods: Sequence[str] | None = None) -> dict:
     """Identify each channel from approved, random and rejected trials and check the models.
 
     Parameters
@@ -98,16 +104,21 @@ def selection_study(plant: Plant, config: BatchConfig, blocks: Sequence[int],
         Seeds per cell of the independent, unscreened check sweep (0: none).
     progress : callable, optional
         ``progress(done, total, label)`` after each block and environment.
+    methods : sequence of str, optional
+        Identification methods (``structured``, ``subspace``), each run on the same sets;
+        default the config's. A manual order in the config applies to its own method only.
 
     Returns
     -------
     dict
-        ``runs``: one entry per block and environment with ``channels`` (per channel and
-        set: trials, acceptance, the checks' headline on each check set, the mean of each
-        model input over the set) and ``mimo`` (per set, on the passed combined trials);
-        ``summary``: per environment, channel (and ``mimo``) and set, the spread over blocks
-        of the from-rest and 60-s fits and the step error.
+        ``runs``: one entry per block and environment with ``channels`` (per channel: trials,
+        approved, hold-out and independent counts) and ``methods`` (per method: ``channels``,
+        per channel and set: trials, acceptance, the checks' headline on each check set, the
+        mean of each model input over the set; ``mimo``, per set, on the passed combined
+        trials); ``summary``: per environment, method, check set and trial set, the spread
+        over blocks of the from-rest and 60-s fits and the step error.
     """
+    methods = _methods(methods, config)
     if int(holdout_every) != holdout_every or holdout_every < 2:
         raise BadInput(f"must be a whole number >= 2, got {holdout_every!r}",
                        param="holdout_every", value=holdout_every)
@@ -120,19 +131,33 @@ def selection_study(plant: Plant, config: BatchConfig, blocks: Sequence[int],
         for block in blocks:
             t0 = time.perf_counter()
             run, _ = _one_run(env_plant, plant, replace(config, first_seed=int(block)), env,
-                              screening, holdout_every, independent_seeds)
+                              screening, holdout_every, independent_seeds, methods)
             run["elapsed_s"] = time.perf_counter() - t0
             runs.append(run)
             if progress is not None:
                 progress(len(runs), total, f"{env}, block {block}")
     return {"runs": runs, "summary": summarise(runs), "sets": list(SETS),
-            "holdout_every": holdout_every, "independent_seeds": independent_seeds}
+            "methods": list(methods), "holdout_every": holdout_every,
+            "independent_seeds": independent_seeds}
+
+
+def _methods(methods: Sequence[str] | None, config: BatchConfig) -> tuple[str, ...]:
+    """The methods asked for, checked before anything runs (default the config's)."""
+    if methods is None:
+        return (config.identification.method,)
+    chosen = tuple(dict.fromkeys(methods))
+    if not chosen or any(m not in METHODS for m in chosen):
+        bad = next((m for m in chosen if m not in METHODS), "")
+        raise BadInput(f"unknown identification method {bad!r} (known: {', '.join(METHODS)})",
+                       param="methods", value=bad)
+    return chosen
 
 
 # ----------------------------------------------------------------- one block, one environment
 
 def selection_models(plant: Plant, config: BatchConfig, block: int = 0,
-                     environment: str = "calm", holdout_every: int = 5) -> dict:
+                     environment: str = "calm", holdout_every: int = 5,
+                     method: str | None = None) -> dict:
     """The merged MIMO LIMs of one block's sets, e.g. to compare them in the MPC's loop.
 
     The sets of :func:`selection_study` (same sweep, hold-out and random draws); each set's
@@ -149,9 +174,11 @@ def selection_models(plant: Plant, config: BatchConfig, block: int = 0,
     if int(holdout_every) != holdout_every or holdout_every < 2:
         raise BadInput(f"must be a whole number >= 2, got {holdout_every!r}",
                        param="holdout_every", value=holdout_every)
+    (chosen,) = _methods(None if method is None else [method], config)
     env_plant, screening = environment_plant(plant, environment)
-    run, models = _one_run(env_plant, plant, replace(config, first_seed=int(block)),
-                           environment, screening, holdout_every, 0)
+    run, fitted = _one_run(env_plant, plant, replace(config, first_seed=int(block)),
+                           environment, screening, holdout_every, 0, (chosen,))
+    models = fitted[chosen]
     out: dict = {s: merge([models[s][c] for c in config.channels]) for s in SETS
                  if len(models[s]) == len(config.channels)}
     out["run"] = run
@@ -159,35 +186,43 @@ def selection_models(plant: Plant, config: BatchConfig, block: int = 0,
 
 
 def _one_run(plant: Plant, calm: Plant, config: BatchConfig, env: str, screening: dict,
-             holdout_every: int, independent_seeds: int) -> tuple[dict, dict]:
+             holdout_every: int, independent_seeds: int,
+             methods: Sequence[str]) -> tuple[dict, dict]:
     """One block in one environment; held steps are against the ``calm`` plant (the
     dynamics the LIM is meant to have, without the disturbance). Returns the run's entry
-    and the channel models per set."""
+    and the channel models per method and set."""
     info = plant.info()
     criteria = load_criteria(config.criteria_file, info)
     if screening:
         criteria = with_overrides(criteria, screening, info, f"environment {env}")
     specs = campaign_specs(config)
-    run: dict[str, Any]
-    run = {"environment": env, "block": config.first_seed, "channels": {}, "mimo": {}}
-    models: dict[str, dict[str, LimModel]] = {s: {} for s in SETS}
+    run: dict[str, Any] = {"environment": env, "block": config.first_seed, "channels": {},
+                           "methods": {m: {"channels": {}, "mimo": {}} for m in methods}}
+    models: dict = {m: {s: {} for s in SETS} for m in methods}
     for channel in config.channels:
         trials = _simulated(plant, specs[channel], criteria)
         independent = [t for t, _ in _simulated(plant, _independent(specs[channel],
                                                                     independent_seeds),
                                                 criteria)]
-        run["channels"][channel], fitted = _channel(calm, info, config, channel, trials,
-                                                    independent, holdout_every)
-        for s, m in fitted.items():
-            models[s][channel] = m
+        doc, chosen, held = _sets(config, channel, trials, holdout_every)
+        doc["independent_trials"] = len(independent)
+        run["channels"][channel] = doc
+        for m in methods:
+            entries, fitted = _fit_sets(calm, info, config, channel, m, chosen, held,
+                                        independent)
+            run["methods"][m]["channels"][channel] = {"sets": entries}
+            for s, model in fitted.items():
+                models[m][s][channel] = model
     combined = [t for t, ok in _simulated(plant, specs.get(COMBINED, []), criteria) if ok]
-    for s in SETS:
-        if len(models[s]) != len(config.channels) or not combined:
-            continue
-        mimo = merge([models[s][c] for c in config.channels])
-        checks = check_model(mimo, combined, config.dt_s, plant=calm,
-                             horizons_s=config.identification.horizons_s)
-        run["mimo"][s] = {"trials": len(combined), "checks": headline(checks)}
+    for m in methods:
+        for s in SETS:
+            if len(models[m][s]) != len(config.channels) or not combined:
+                continue
+            mimo = merge([models[m][s][c] for c in config.channels])
+            checks = check_model(mimo, combined, config.dt_s, plant=calm,
+                                 horizons_s=config.identification.horizons_s)
+            run["methods"][m]["mimo"][s] = {"trials": len(combined),
+                                            "checks": headline(checks)}
     return run, models
 
 
@@ -213,18 +248,20 @@ def _simulated(plant: Plant, specs, criteria) -> list[tuple[ChannelTrial, bool]]
     return out
 
 
-def _channel(plant, info, config, channel, trials, independent, holdout_every):
+def _sets(config: BatchConfig, channel: str, trials, holdout_every: int):
+    """The channel's trial sets (the same for every method): the count entry, the members
+    of each set and the held-out approved trials."""
     # content-key order: the split and the random draws below follow the trials, not the
     # order they were simulated in
     trials = sorted(trials, key=lambda pair: pair[0].key)
     approved = [t for t, ok in trials if ok]
     rejected = [t for t, ok in trials if not ok]
-    doc = {"trials": len(trials), "approved": len(approved), "sets": {}}
+    doc: dict[str, Any] = {"trials": len(trials), "approved": len(approved)}
     if len(approved) < 2 * holdout_every:
         doc["note"] = (f"{len(approved)} approved trials: too few for a hold-out split and a "
                        "model")
-        return doc, {}
-    approved_ids = {t.trial_id for t in approved}
+        doc["holdout_trials"] = 0
+        return doc, {}, []
     est_ids, held_ids = holdout_split([t.trial_id for t in approved], holdout_every,
                                       keys=[t.key for t in approved])
     held = [t for t in approved if t.trial_id in set(held_ids)]
@@ -237,25 +274,37 @@ def _channel(plant, info, config, channel, trials, independent, holdout_every):
               "rejected": ([rejected[i] for i in sorted(rng.choice(len(rejected), n,
                                                                    replace=False))]
                            if len(rejected) > n else list(rejected))}
+    doc["holdout_trials"] = len(held)
+    return doc, chosen, held
+
+
+def _fit_sets(plant, info, config, channel, method, chosen, held, independent):
+    """Each set's model of ``channel`` by ``method``, checked on the held-out approved and
+    the independent trials: (entries per set, models per set)."""
+    approved_ids = {t.trial_id for t in chosen.get("approved", [])} | {t.trial_id
+                                                                        for t in held}
     options = config.identification.for_channel(channel)
-    fitted = {}
+    # a manual order is the config's method's (structured: rate dynamics; subspace: whole)
+    order = options["order"] if method == options["method"] else None
+    entries, fitted = {}, {}
     for s, members in chosen.items():
-        entry = {"trials": len(members),
-                 "approved_share": sum(1 for t in members if t.trial_id in approved_ids)
-                 / max(1, len(members))}
+        entry: dict[str, Any] = {"trials": len(members),
+                                 "approved_share": sum(1 for t in members
+                                                       if t.trial_id in approved_ids)
+                                 / max(1, len(members))}
+        entries[s] = entry
         if len(members) < 4:
             entry["note"] = f"{len(members)} trials: too few to identify"
-            doc["sets"][s] = entry
             continue
         try:
             model = identify_channel_model(
                 members, info, channel, dt_s=config.dt_s, ts_s=options["ts_s"],
-                method=options["method"], input_map=options["input_map"],
-                order=options["order"], holdout_every=0, not_excited=options["not_excited"],
-                x0=options["x0"], drift=options["drift"])
+                method=method, input_map=options["input_map"], order=order,
+                horizon=options["horizon"], subspace_method=options["subspace_method"],
+                holdout_every=0, not_excited=options["not_excited"], x0=options["x0"],
+                drift=options["drift"])
         except LimError as exc:
             entry["note"] = str(exc)
-            doc["sets"][s] = entry
             continue
         entry["order"] = model.order
         entry["input_means"] = _input_means(model, members)
@@ -264,10 +313,8 @@ def _channel(plant, info, config, channel, trials, independent, holdout_every):
                 checks = check_model(model, check_on, config.dt_s, plant=plant,
                                      horizons_s=options["horizons_s"])
                 entry[label] = headline(checks)
-        doc["sets"][s] = entry
         fitted[s] = model
-    doc["holdout_trials"], doc["independent_trials"] = len(held), len(independent)
-    return doc, fitted
+    return entries, fitted
 
 
 def _input_means(model, members) -> dict:
@@ -279,27 +326,32 @@ def _input_means(model, members) -> dict:
 # ----------------------------------------------------------------- the spread over blocks
 
 def summarise(runs: list[dict]) -> dict:
-    """Per environment, check set (``CHANNEL holdout``, ``CHANNEL independent``, ``mimo
-    combined``) and trial set: min, mean and max over the blocks of the from-rest and
+    """Per environment, method, check set (``CHANNEL holdout``, ``CHANNEL independent``,
+    ``mimo combined``) and trial set: min, mean and max over the blocks of the from-rest and
     longest-horizon fits (per output) and of the worst held-step error."""
     out: dict = {}
     for run in runs:
-        env = out.setdefault(run["environment"], {})
-        rows = [(f"{c} {where}", s, e[where]) for c, d in run["channels"].items()
-                for s, e in d.get("sets", {}).items()
-                for where in ("holdout", "independent") if where in e]
-        rows += [("mimo combined", s, e["checks"]) for s, e in run["mimo"].items()]
-        for label, s, h in rows:
-            cell = env.setdefault(label, {}).setdefault(s, {})
-            for key, values in (("from_rest", h["from_rest"]), ("kstep", h["kstep"])):
-                for o, v in values.items():
-                    if v is not None:
-                        cell.setdefault(f"{key} {o}", []).append(v)
-            if h.get("worst_step_error_pct") is not None:
-                cell.setdefault("step_error_pct", []).append(h["worst_step_error_pct"])
+        for method, fits in run["methods"].items():
+            by_check = out.setdefault(run["environment"], {}).setdefault(method, {})
+            for label, s, h in _headlines(fits):
+                cell = by_check.setdefault(label, {}).setdefault(s, {})
+                for key in ("from_rest", "kstep"):
+                    for o, v in h[key].items():
+                        if v is not None:
+                            cell.setdefault(f"{key} {o}", []).append(v)
+                if h.get("worst_step_error_pct") is not None:
+                    cell.setdefault("step_error_pct", []).append(h["worst_step_error_pct"])
     for env in out.values():
-        for by_set in env.values():
-            for s, cell in by_set.items():
-                by_set[s] = {k: {"min": min(v), "mean": sum(v) / len(v), "max": max(v),
-                                "blocks": len(v)} for k, v in cell.items()}
+        for by_check in env.values():
+            for by_set in by_check.values():
+                for s, cell in by_set.items():
+                    by_set[s] = {k: {"min": min(v), "mean": sum(v) / len(v), "max": max(v),
+                                     "blocks": len(v)} for k, v in cell.items()}
     return out
+
+
+def _headlines(fits: dict) -> list[tuple[str, str, dict]]:
+    """(check set, trial set, headline) of one method's fits in one run."""
+    rows = [(f"{c} {where}", s, e[where]) for c, d in fits["channels"].items()
+            for s, e in d["sets"].items() for where in ("holdout", "independent") if where in e]
+    return rows + [("mimo combined", s, e["checks"]) for s, e in fits["mimo"].items()]
