@@ -123,3 +123,17 @@ def test_an_unknown_environment_or_block_list_is_refused(capsys):
             code = exc.code
         err = capsys.readouterr().err
         assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_the_cli_prints_a_table_per_method(study):
+    import io
+
+    from rich.console import Console
+
+    from lim.core.cli.cmd_selection import _render
+
+    console = Console(file=io.StringIO(), width=100)
+    _render(console, {**study, "blocks": [7000]})
+    text = console.file.getvalue()
+    assert "selection, calm, structured" in text and "selection, calm, subspace" in text
+    assert text.count("│ n holdout ") == 2 * len(study["sets"]), text  # three sets each

@@ -81,30 +81,32 @@ def run(args, out) -> dict:
 
 
 def _render(console, doc: dict) -> None:
-    from rich.table import Table
-
     several = len(doc["blocks"]) > 1
     for env, per_method in doc["summary"].items():
-        per_check = {(m, label): sets for m, checks in per_method.items()
-                     for label, sets in checks.items()}
-        outputs = sorted({k.split()[1] for sets in per_check.values()
-                          for cell in sets.values() for k in cell if " " in k})
-        table = Table(title=f"selection, {env}: fit from rest / 60 s ahead [%], held-step "
-                            f"error [%]" + (f"; mean ± half range over {len(doc['blocks'])}"
-                                            " blocks" if several else ""))
-        table.add_column("method")
-        table.add_column("checked on")
-        table.add_column("set")
-        for o in outputs:
-            table.add_column(o, justify="right")
-        table.add_column("step", justify="right")
-        for (method, label), sets in sorted(per_check.items(), key=lambda kv: kv[0][1]):
-            for s, cell in sets.items():
-                row = [" / ".join(_spread(cell.get(f"{k} {o}"), several)
-                                  for k in ("from_rest", "kstep")) for o in outputs]
-                table.add_row(method, label, s, *[r if r != "- / -" else "-" for r in row],
-                              _spread(cell.get("step_error_pct"), several))
-        console.print(table)
+        for method, per_check in per_method.items():
+            console.print(_table(f"selection, {env}, {method}", per_check, several,
+                                 len(doc["blocks"])))
+
+
+def _table(title: str, per_check: dict, several: bool, blocks: int):
+    from rich.table import Table
+
+    outputs = sorted({k.split()[1] for sets in per_check.values()
+                      for cell in sets.values() for k in cell if " " in k})
+    table = Table(title=f"{title}: fit from rest / 60 s ahead [%], held-step error [%]"
+                        + (f"; mean ± half range over {blocks} blocks" if several else ""))
+    table.add_column("checked on")
+    table.add_column("set")
+    for o in outputs:
+        table.add_column(o, justify="right")
+    table.add_column("step", justify="right")
+    for label, sets in per_check.items():
+        for s, cell in sets.items():
+            row = [" / ".join(_spread(cell.get(f"{k} {o}"), several)
+                              for k in ("from_rest", "kstep")) for o in outputs]
+            table.add_row(label, s, *[r if r != "- / -" else "-" for r in row],
+                          _spread(cell.get("step_error_pct"), several))
+    return table
 
 
 def _spread(v, several: bool) -> str:

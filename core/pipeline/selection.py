@@ -198,7 +198,8 @@ def _one_run(plant: Plant, calm: Plant, config: BatchConfig, env: str, screening
     specs = campaign_specs(config)
     run: dict[str, Any] = {"environment": env, "block": config.first_seed, "channels": {},
                            "methods": {m: {"channels": {}, "mimo": {}} for m in methods}}
-    models: dict = {m: {s: {} for s in SETS} for m in methods}
+    models: dict[str, dict[str, dict[str, LimModel]]] = {m: {s: {} for s in SETS}
+                                                          for m in methods}
     for channel in config.channels:
         trials = _simulated(plant, specs[channel], criteria)
         independent = [t for t, _ in _simulated(plant, _independent(specs[channel],
