@@ -155,6 +155,8 @@ MARKS: dict[str, dict[str, str]] = {
     "test_selection.py": {
         "test_each_set_has_as_many_trials_as_the_approved_set_and_is_what_it_says": "slow",
         "test_same_blocks_same_study_bit_for_bit": "slow",
+        "test_each_method_is_fitted_on_the_same_sets_and_reported_side_by_side": "slow",
+        "test_the_cli_prints_a_table_per_method": "slow",
         "test_under_a_current_the_drift_nuisance_removes_the_selection_bias": "accuracy slow",
     },
     "test_signals.py": {},
