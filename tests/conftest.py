@@ -215,6 +215,12 @@ MARKS: dict[str, dict[str, str]] = {
         "test_home_table_never_cuts_ids_and_seeds": "fast",
     },
     # the review session in plain Python, no app
+    # lim-tui --serve in a real Chromium: a server, a lim-tui per tab, 15-25 s; tui so that
+    # the lowest-versions run tests textual-serve's and Playwright's floors too
+    "test_tui_serve.py": {
+        "test_a_trial_reviewed_in_chromium_is_stored_and_the_plots_are_drawn":
+            "browser process slow tui",
+    },
     "test_tui_session.py": {},
     "test_tui_snapshots.py": {"*": "tui slow", "test_home": "fast", "test_error_screen": "fast"},
     # reads the TUI's source and classes, runs no app
