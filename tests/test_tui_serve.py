@@ -161,3 +161,33 @@ def _review_in(browser, port: int, db: Path, tmp_path: Path) -> None:
     pixels = plot_pixels(shot)
     assert pixels["background_share_pct"] < 99, pixels  # not a blank page
     assert all(pixels[name] > 100 for name in ("input", "dx", "dy", "dpsi")), pixels
+
+
+class _Recorded:
+    """A stand-in for textual-serve's Server: records what it was given, serves nothing."""
+
+    given: dict = {}
+
+    def __init__(self, command, host, port, title, public_url):
+        _Recorded.given = dict(command=command, host=host, port=port, public_url=public_url)
+
+    def serve(self):
+        pass
+
+
+@pytest.mark.parametrize(("host", "warned"), [("127.0.0.1", False), ("0.0.0.0", True),
+                                              ("192.168.1.20", True)])
+def test_serving_beyond_loopback_warns_in_one_line(host, warned, monkeypatch, capsys,
+                                                   tmp_path):
+    textual_serve = pytest.importorskip("textual_serve.server")
+    from lim.tui.main import main
+
+    monkeypatch.setattr(textual_serve, "Server", _Recorded)
+    assert main(["--serve", "--host", host, "--port", "8123", "--db",
+                 str(tmp_path / "x.db"), "--reviewer", "ann"]) == 0
+    err = capsys.readouterr().err
+    assert _Recorded.given["host"] == host and _Recorded.given["port"] == 8123
+    if warned:
+        assert err.count("\n") == 1 and "no authentication" in err and "'ann'" in err
+    else:
+        assert err == ""
