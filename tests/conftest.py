@@ -195,6 +195,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_tui_bulk.py": {
         "*": "tui slow", "test_b_decides_the_filter_after_a_modal_with_the_counts": "fast",
     },
+    "test_tui_fair_compare.py": {"*": "tui slow", "test_set_names": "fast"},
     "test_tui_identify.py": {"*": "tui slow"},
     "test_tui_model_plots.py": {"*": "tui slow", "test_unknown_model_says_so": "fast"},
     "test_tui_model_residuals.py": {"*": "tui slow"},

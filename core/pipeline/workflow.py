@@ -455,6 +455,35 @@ def validate_model(store: WorkflowStore, model_id: int | None = None,
                             model.output_names, sorted(set(warnings)))
 
 
+def validate_on(store: WorkflowStore, model_id: int, trial_ids: Sequence[int], label: str,
+                channel: str | None = None,
+                horizons_s: Sequence[float] | None = None) -> dict:
+    """Check a stored model on a given trial set and store it as a validation ``label``: the
+    set another model was checked on, so that two models compared are scored on the same
+    trials (the comparison's fair figures).
+
+    ``channel``: the set's channel (its held-out or estimation trials), whose held steps are
+    compared and whose undriven outputs read as not excited, as :func:`validate_model` does;
+    ``None`` for combined trials. Returns the checks stored."""
+    model_id, model = model_from_store(store, model_id)
+    horizons_s = horizons_s or HORIZONS_S
+    prov = model.provenance
+    data = load_trials(store, trial_ids)
+    channels = _channel_infos(data.plant, [channel]) if channel else None
+    if model.channel is not None:  # a channel model: held steps of its own channel only
+        channels = _channel_infos(data.plant, [model.channel])
+    checks = check_model(model, data.trials, data.dt_s,
+                         plant=plant_of(store, prov.get("plant_hash")), channels=channels,
+                         horizons_s=horizons_s)
+    if model.channel is not None:
+        checks = _restrict(checks, list(model.excited), model.output_names)
+    elif channel is not None:
+        excited = ((prov.get("channels") or {}).get(channel) or {}).get("excited")
+        checks = _restrict(checks, excited, model.output_names)
+    store.models.save_validation(model_id, checks, list(trial_ids), label=label)
+    return checks
+
+
 def _channel_infos(plant: PlantInfo, channels) -> dict:
     return {c: plant.channels[c] for c in channels if c in plant.channels}
 

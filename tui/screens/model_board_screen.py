@@ -3,7 +3,9 @@
 One row per stored model (channel models, merges, coupled merges, from every run), with the
 checks stored with it or its latest validations (``store.views.model_summaries``: only
 the headline figures are read, never the matrices, so 200 models open at once). Fits are the
-weakest output's pooled fit [%]: from rest, and k steps ahead at each stored horizon.
+weakest output's pooled fit [%]: from rest, and k steps ahead at each stored horizon, on the
+check set the row names (which trials, how many: :mod:`lim.tui.check_sets`); rows on
+different sets are said to be, and ``c`` scores two models on one.
 Space marks a model; ``c`` compares the two marked; ``g`` merges the marked channel models
 (the identification screen's path: :func:`lim.core.pipeline.workflow.merge_models`, then
 :func:`~lim.core.pipeline.workflow.validate_model`), ``G`` merges them coupled (refined on combined
@@ -24,6 +26,7 @@ from textual.message import Message
 from textual.widgets import DataTable, Header, Static
 
 from lim.core.base.usertext import clean
+from lim.tui.check_sets import describe, headline_name, headline_set
 from lim.tui.markup import escape
 from lim.tui.screens.base import LimScreen
 from lim.tui.screens.model_actions import open_plots, start_merge
@@ -142,7 +145,7 @@ class ModelBoardScreen(LimScreen):
         """(key, label) of the table's columns."""
         return [("mark", " "), ("id", "id"), ("model", "model"), ("order", "order"),
                 ("trials", "trials"), ("rest", "rest"),
-                *((f"k{h}", f"{h} s") for h in self.horizons),
+                *((f"k{h}", f"{h} s") for h in self.horizons), ("checkset", "on · trials"),
                 ("rho", "ρ"), ("stability", "poles"), ("step", "step %")]
 
     def sort_value(self, s: dict, key: str):
@@ -248,8 +251,21 @@ class ModelBoardScreen(LimScreen):
                 number_cell(s["trials"], "{:d}"),
                 fit_cell(weakest(pooled(head, "from_rest"))),
                 *(fit_cell(weakest(pooled(head, "kstep", h))) for h in self.horizons),
+                self.check_set_cell(s),
                 radius_cell(s), stability_cell(s),
                 number_cell((head or {}).get("worst_step_error_pct"), "{:.1f}")]
+
+    def check_set_cell(self, s: dict) -> Text:
+        """The set the row's figures are on, and its size (``held-out n · 12``)."""
+        return Text(headline_name(s), style="" if s.get("headline") else "dim")
+
+    def check_set_note(self) -> str:
+        """The info line's word on fairness: the rows' figures are on how many sets."""
+        names = {headline_name(s).split(" · ")[0] for s in self.summaries if s.get("headline")}
+        if len(names) < 2:
+            return ""
+        return (f" · [yellow]figures on {len(names)} different check sets[/]: "
+                "c scores two marked models on one")
 
     def current_id(self) -> int | None:
         table = self.query_one("#board-table", DataTable)
@@ -266,7 +282,8 @@ class ModelBoardScreen(LimScreen):
         text = (f"{n} model{'s' if n != 1 else ''}"
                 + (f" · [bold red]{unstable} unstable[/]" if unstable else "")
                 + f" · sorted by {self.column_label(self.sort_key)} ({order}) · marked: "
-                + marked + " · fits [%]: weakest output, pooled")
+                + marked + " · fits [%]: weakest output, pooled, on the row's check set"
+                + self.check_set_note())
         if not n:
             text = "no models yet: identify a channel (i, or lim-core identify)"
         self.query_one("#board-info", Static).update(text + (f" · {extra}" if extra else ""))
@@ -289,8 +306,9 @@ class ModelBoardScreen(LimScreen):
             rest = pooled(head, "from_rest")
             fits = ", ".join(f"{escape(clean(o))} {v:.1f}" for o, v in rest.items()
                              if v is not None)
-            lines.append(f"checked on {escape(clean(head['label']))} ({head['trials']} "
-                         f"trials): from rest {fits or '-'}")
+            label, n_trials = headline_set(s) or ("", None)
+            lines.append(f"checked on {escape(describe(label, n_trials))}: from rest "
+                         f"{fits or '-'}")
         if s.get("max_non_integrator") is not None:
             lines[-1] += (f" · largest non-integrator pole {s['max_non_integrator']:.4f}, "
                           f"{s['integrators']} integrator(s)")

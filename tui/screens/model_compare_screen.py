@@ -1,8 +1,11 @@
-"""Two models side by side: what they are, their poles, and every stored check per output.
+"""Two models side by side: what they are, their poles, and their checks per output, both
+scored on the same check set.
 
-Opened from the model board with two models marked. Each model's checks are its headline set
-(a channel model's own checks, a merge's check on combined trials or its held-out sets); the
-better figure of each row is bold. ``g`` merges the two when they are channel models of two
+Opened from the model board with two models marked. Both models' figures are on one check set
+(:mod:`lim.tui.check_sets`): one both were checked on, else the first model's, computed for the
+second in a worker and stored as a validation; ``s`` moves to the next set either model has.
+The set is named above the figures (which trials, how many); the better figure of each row is
+bold. ``g`` merges the two when they are channel models of two
 channels (the board's merge path); ``p`` / ``v`` open the plots / the model against data of
 the model chosen with ``tab``.
 """
@@ -17,7 +20,9 @@ from textual.message import Message
 from textual.reactive import var
 from textual.widgets import DataTable, Header, Static
 
+from lim.core.base.errors import LimError
 from lim.core.base.usertext import clean
+from lim.tui.check_sets import describe, score_both, sets_of, union
 from lim.tui.markup import escape
 from lim.tui.screens.base import LimScreen
 from lim.tui.screens.model_actions import open_plots, start_merge
@@ -65,6 +70,7 @@ class ModelCompareScreen(LimScreen):
         Binding("tab", "swap", "Other model", id="compare.swap", show=False),
         Binding("v", "data", "Against data", id="compare.data"),
         Binding("p", "plots", "Step/Bode/poles", id="compare.plots"),
+        Binding("s", "next_set", "Next check set", id="compare.next_set"),
     ]
 
     chosen = var(0, init=False)
@@ -76,10 +82,24 @@ class ModelCompareScreen(LimScreen):
             super().__init__()
             self.model_id, self.text, self.error = model_id, text, error
 
+    class Scored(Message):
+        """Both models' figures on one check set (``parts``), or why there are none."""
+
+        def __init__(self, sets: list[dict], index: int, parts: tuple | None,
+                     error: str | None = None) -> None:
+            super().__init__()
+            self.sets, self.index, self.parts, self.error = sets, index, parts, error
+
     def __init__(self, a: dict, b: dict) -> None:
         super().__init__()
         self.a, self.b = a, b
         self.merged_id: int | None = None
+        self.sets: list[dict] = []
+        """Every check set of either model (:func:`lim.tui.check_sets.union`)."""
+        self.set_index = 0
+        self.parts: tuple[dict, dict] | None = None
+        """Both models' figures on ``sets[set_index]``; ``None`` until scored."""
+        self.scoring = True
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -92,11 +112,62 @@ class ModelCompareScreen(LimScreen):
         table.add_column("figure", key="figure")
         table.add_column(f"#{self.a['id']} {model_name(self.a)}", key="a")
         table.add_column(f"#{self.b['id']} {model_name(self.b)}", key="b")
+        self.fill()
+        self.score(None)
+
+    def fill(self) -> None:
+        table = self.query_one("#cmp-table", DataTable)
+        table.clear()
         for label, *cells in self.rows():
             for c in cells:
                 c.justify = "left"
             table.add_row(Text(label), *cells)
         self.show_info()
+
+    # -- one check set for both ------------------------------------------------------------
+
+    def check_set(self) -> dict | None:
+        """The set both models' figures are on (``None``: not scored yet, or none)."""
+        return self.sets[self.set_index] if self.parts is not None else None
+
+    def check_set_text(self) -> str:
+        chosen = self.check_set()
+        if chosen is not None:
+            return describe(chosen["label"], len(chosen["ids"]))
+        return "scoring both on one check set..." if self.scoring else "no common check set"
+
+    @work(thread=True, exclusive=True, group="compare-score")
+    def score(self, index: int | None) -> None:
+        """Both models on one set (the first of :func:`~lim.tui.check_sets.union`, or
+        ``index``), computed where a model lacks it."""
+        store = self.lim.store
+        try:
+            sets = self.sets or union(sets_of(store, self.a), sets_of(store, self.b))
+            if not sets:
+                self.post_message(self.Scored([], 0, None, "neither model has a stored "
+                                              "check set: lim-core validate checks them"))
+                return
+            index = 0 if index is None else index % len(sets)
+            parts = score_both(store, (self.a, self.b), sets[index])
+            self.post_message(self.Scored(sets, index, parts))
+        except LimError as exc:
+            self.post_message(self.Scored(self.sets, self.set_index, None, str(exc)))
+
+    def on_model_compare_screen_scored(self, msg: Scored) -> None:
+        self.scoring = False
+        self.sets, self.set_index, self.parts = msg.sets, msg.index, msg.parts
+        if msg.error:
+            self.notify(f"no common check set: {escape(msg.error)}", severity="warning",
+                        timeout=8)
+        self.fill()
+
+    def action_next_set(self) -> None:
+        if len(self.sets) < 2:
+            self.notify("no other check set: both models have only this one", timeout=4)
+            return
+        self.scoring, self.parts = True, None
+        self.fill()
+        self.score(self.set_index + 1)
 
     def outputs(self) -> list[str]:
         names = list(getattr(self.lim.plant_info, "output_names", ()))
@@ -109,7 +180,7 @@ class ModelCompareScreen(LimScreen):
 
     def rows(self) -> list:
         a, b = self.a, self.b
-        ha, hb = a.get("headline") or {}, b.get("headline") or {}
+        ha, hb = self.parts or ({}, {})
         outputs = self.outputs()
 
         def both(f, style=""):
@@ -122,10 +193,7 @@ class ModelCompareScreen(LimScreen):
                 ("Ts [s]", *both(lambda s: f"{s['ts_s']:g}")),
                 ("identified from [trials]", *both(lambda s: str(s["trials"] or "-"))),
                 ("created", *both(lambda s: clean(s.get("created_at") or "")[:19])),
-                ("checked on", *both(lambda s: clean((s.get("headline") or {}).get(
-                    "label", "not checked")))),
-                ("checked on [trials]", *both(lambda s: str((s.get("headline") or {}).get(
-                    "trials") or "-"))),
+                ("check set (both)", *both(lambda s: self.check_set_text(), "bold")),
                 ("poles", stability_cell(a), stability_cell(b)),
                 ("spectral radius", radius_cell(a), radius_cell(b)),
                 ("largest non-integrator pole", number_cell(a.get("max_non_integrator")),
@@ -159,8 +227,8 @@ class ModelCompareScreen(LimScreen):
                                part(hb, "kstep", "worst", horizon=h), outputs)
         rows += _fits_rows("compare (x0 estimated)", part(ha, "compare_x0_estimated"),
                            part(hb, "compare_x0_estimated"), outputs)
-        rows.append(("warnings", *both(lambda s: str(len((s.get("headline") or {}).get(
-            "warnings") or [])))))
+        rows.append(("warnings", Text(str(len(ha.get("warnings") or []))),
+                     Text(str(len(hb.get("warnings") or [])))))
         return rows
 
     def show_info(self, extra: str = "") -> None:
@@ -169,7 +237,8 @@ class ModelCompareScreen(LimScreen):
             pick = "[b]▶[/] " if k == self.chosen else "  "
             lines.append(f"{pick}#{s['id']} {escape(model_name(s))}, order {s['order']}"
                          + unstable_banner(s))
-        info = " · ".join(lines) + " · better figure in bold; tab picks the model for v / p"
+        info = (" · ".join(lines) + f" · on {escape(self.check_set_text())}"
+                + " · better figure in bold; s next check set, tab picks the model for v / p")
         self.query_one("#cmp-info", Static).update(info + (f"\n{extra}" if extra else ""))
 
     def action_back(self) -> None:
