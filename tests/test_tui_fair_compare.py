@@ -127,3 +127,21 @@ def test_a_set_one_model_lacks_is_computed_and_stored(db):
     assert validations(path, m["n_poor"])["holdout delta"]["ids"] == sorted(
         info["trials"]["delta"][4:])
     assert validations(path, m["delta"])["holdout n"]["ids"] == sorted(info["trials"]["n"][4:])
+
+
+def test_a_set_holding_trials_a_model_was_fitted_on_is_not_offered(db):
+    from lim.data import Store
+    from lim.tui.check_sets import fair_sets, sets_of, union
+
+    path, info = db
+    m, n_trials = info["models"], info["trials"]["n"]
+    with Store.open(path) as store:
+        # the merge checked on two of the n model's estimation trials
+        store.models.save_validation(m["mimo"], {"from_rest": {"pooled": {"dx": 99.0}}},
+                                     n_trials[:2], label="combined (test)")
+        rows = {s["id"]: s for s in store.views.model_summaries()}
+        pair = (rows[m["n"]], rows[m["mimo"]])
+        offered = [s["label"] for s in union(sets_of(store, pair[0]), sets_of(store, pair[1]))]
+        fair = [s["label"] for s in fair_sets(store, pair)]
+    assert "combined (test)" in offered and "combined (test)" not in fair
+    assert fair[0] == "holdout n"

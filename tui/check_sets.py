@@ -83,13 +83,42 @@ def sets_of(store, summary: dict) -> list[dict]:
     return out
 
 
+def _stored(store, summary: dict):
+    # lazy: the stored model's reader (identification, SciPy), in the worker thread
+    from lim.core.pipeline.workflow import model_from_store
+
+    return model_from_store(store, summary["id"])[1]
+
+
 def _own_set(store, summary: dict) -> tuple[str, list[int]]:
     """A channel model's own checks as a set: its held-out trials (or its estimation ones,
     where it held none out), read from the stored model."""
-    ident = (store.models.get(summary["id"])["payload"] or {}).get("identification") or {}
+    ident = _stored(store, summary).identification or {}
     held = ident.get("holdout_ids") or []
     on = "holdout" if held else "estimation"
     return f"{on} {summary.get('channel')}", list(held or ident.get("estimation_ids") or [])
+
+
+def trained_on(store, summary: dict) -> set[int]:
+    """The trials a model was fitted on: a channel model's estimation trials, a merge's
+    channel models' and the combined trials a coupled merge was refined on. A set holding
+    any of them is no fair check of that model."""
+    model = _stored(store, summary)
+    prov = model.provenance or {}
+    idents = [model.identification or {}] + [
+        (info or {}).get("identification") or {}
+        for info in (prov.get("channels") or {}).values()]
+    return ({i for ident in idents for i in ident.get("estimation_ids") or []}
+            | set(prov.get("coupled_trial_ids") or []))
+
+
+def fair_sets(store, summaries: tuple[dict, dict]) -> list[dict]:
+    """The sets two models can be compared on (:func:`union`), less those holding trials
+    either was fitted on."""
+    a, b = summaries
+    fitted = trained_on(store, a) | trained_on(store, b)
+    return [s for s in union(sets_of(store, a), sets_of(store, b))
+            if not fitted.intersection(s["ids"])]
 
 
 def _key(s: dict) -> tuple:

@@ -4,10 +4,10 @@ scored on the same check set.
 Opened from the model board with two models marked. Both models' figures are on one check set
 (:mod:`lim.tui.check_sets`): one both were checked on, else the first model's, computed for the
 second in a worker and stored as a validation; ``s`` moves to the next set either model has.
-The set is named above the figures (which trials, how many); the better figure of each row is
-bold. ``g`` merges the two when they are channel models of two
-channels (the board's merge path); ``p`` / ``v`` open the plots / the model against data of
-the model chosen with ``tab``.
+A set holding trials either model was fitted on is never offered. The set is named above the
+figures (which trials, how many); the better figure of each row is bold. ``g`` merges the
+two when they are channel models of two channels (the board's merge path); ``p`` / ``v``
+open the plots / the model against data of the model chosen with ``tab``.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from textual.widgets import DataTable, Header, Static
 
 from lim.core.base.errors import LimError
 from lim.core.base.usertext import clean
-from lim.tui.check_sets import describe, score_both, sets_of, union
+from lim.tui.check_sets import describe, fair_sets, score_both
 from lim.tui.markup import escape
 from lim.tui.screens.base import LimScreen
 from lim.tui.screens.model_actions import open_plots, start_merge
@@ -142,10 +142,11 @@ class ModelCompareScreen(LimScreen):
         ``index``), computed where a model lacks it."""
         store = self.lim.store
         try:
-            sets = self.sets or union(sets_of(store, self.a), sets_of(store, self.b))
+            sets = self.sets or fair_sets(store, (self.a, self.b))
             if not sets:
-                self.post_message(self.Scored([], 0, None, "neither model has a stored "
-                                              "check set: lim-core validate checks them"))
+                self.post_message(self.Scored([], 0, None, "no stored check set of either "
+                                              "model is free of trials the other was "
+                                              "fitted on: lim-core validate checks them"))
                 return
             index = 0 if index is None else index % len(sets)
             parts = score_both(store, (self.a, self.b), sets[index])
