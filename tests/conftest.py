@@ -197,6 +197,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_tui_bulk.py": {
         "*": "tui slow", "test_b_decides_the_filter_after_a_modal_with_the_counts": "fast",
     },
+    "test_tui_fair_compare.py": {"*": "tui slow", "test_set_names": "fast"},
     "test_tui_identify.py": {"*": "tui slow"},
     "test_tui_model_plots.py": {"*": "tui slow", "test_unknown_model_says_so": "fast"},
     "test_tui_model_residuals.py": {"*": "tui slow"},
@@ -217,6 +218,12 @@ MARKS: dict[str, dict[str, str]] = {
         "test_home_table_never_cuts_ids_and_seeds": "fast",
     },
     # the review session in plain Python, no app
+    # lim-tui --serve in a real Chromium: a server, a lim-tui per tab, 15-25 s; tui so that
+    # the lowest-versions run tests textual-serve's and Playwright's floors too
+    "test_tui_serve.py": {
+        "test_a_trial_reviewed_in_chromium_is_stored_and_the_plots_are_drawn":
+            "browser process slow tui",
+    },
     "test_tui_session.py": {},
     "test_tui_snapshots.py": {"*": "tui slow", "test_home": "fast", "test_error_screen": "fast"},
     # reads the TUI's source and classes, runs no app
