@@ -89,6 +89,11 @@ MARKS: dict[str, dict[str, str]] = {
     },
     "test_docs.py": {},
     "test_dynamics.py": {},
+    # closed-loop runs of 60-120 s with one or two MPCs: 1-4 s each
+    "test_envelope.py": {
+        "test_the_single_lim_is_flagged_off_its_point_and_the_family_is_not": "slow",
+        "test_mpc_runs_a_family_file_and_warns_of_the_off_point_single": "slow",
+    },
     "test_errors.py": {},
     "test_export.py": {},
     "test_family.py": {"test_each_point_gets_its_campaign_and_a_model_that_carries_it": "slow"},

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from contextlib import contextmanager
 
-from lim.core.cli.common import check_periods, db_path, shown, whole_number
+from lim.core.cli.common import check_periods, db_path, float_list, shown, whole_number
 
 
 def add_parser(sub, parents) -> None:
@@ -31,7 +31,25 @@ def add_parser(sub, parents) -> None:
                    help="refuse (exit 2, nothing stored) a grid with a period below its "
                         "channel's delay or above a std's admissible bound (default: warn "
                         "on stderr, as lim-core sweep does)")
+    p.add_argument("--operating-points", metavar="INPUT=V1,V2,...", type=operating_points,
+                   help="a family of LIMs: the campaign at each value of one input (e.g. "
+                        "n=6,6.5,7,7.5,8), one model file per point and lim-family.json "
+                        "with all of them and their scheduling speed (overrides the "
+                        "config's campaign.operating_points)")
     p.set_defaults(handler=run)
+
+
+def operating_points(text: str) -> tuple[dict, ...]:
+    """argparse type of ``--operating-points``: ``INPUT=V1,V2,...`` -> one point per value."""
+    import argparse
+
+    name, sep, values = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected INPUT=V1,V2,..., got {text!r}")
+    points = float_list(minimum=-float("inf"))(values)
+    if len(set(points)) != len(points):
+        raise argparse.ArgumentTypeError(f"a value given twice in {values!r}")
+    return tuple({name.strip(): v} for v in points)
 
 
 def run(args, out) -> dict:
@@ -46,6 +64,8 @@ def run(args, out) -> dict:
     config = load_batch_config(args.config, plant.info())
     if args.output:  # a path typed on the command line: relative to here, anywhere
         config = replace(config, model_path=args.output, config_dir=None)
+    if args.operating_points:
+        config = replace(config, operating_points=args.operating_points)
     db = db_path(args)
     if config.operating_points:
         return _family(args, out, config, db)
@@ -119,26 +139,35 @@ def _doc(result) -> dict:
 
 
 def _family(args, out, config, db) -> dict:
+    from lim.core.base.errors import BadInput
     from lim.core.cli.progress import progress_bar
-    from lim.core.pipeline.batch import check_family, run_family
+    from lim.core.pipeline.batch import check_family, family_file, run_family
     from lim.core.plant import load_plant
 
-    runs = check_family(config, db, args.plant, args.force)  # before the database is touched
+    try:  # before the database is touched
+        runs = check_family(config, db, args.plant, args.force)
+    except BadInput as exc:  # a point typed on the command line: the flag named
+        if args.operating_points and exc.param == "campaign.operating_points":
+            raise exc.replace(param="operating_points") from None
+        raise
     warnings = [w for _, ref, cfg in runs
                 for w in grid_warnings(load_plant(ref), cfg, args.strict)]
     with _store_kept_if_used(db) as store, progress_bar("batch") as update:
         results = run_family(store, config, plant_ref=args.plant, overwrite=args.force,
                              require_decisions=args.require_decisions, workers=args.workers,
                              progress=lambda stage, done, total: update(done, total, stage))
-    doc = {"family": [{"operating_point": point, **_doc(result)} for point, result in results],
+    runs_doc = [{"operating_point": point, **_doc(result)} for point, result in results]
+    doc = {"family": runs_doc, "family_path": family_file(config.model_path),
            "warnings": warnings}
 
     def render(d):
         for run in d["family"]:
             out.console.print(f"operating point {run['operating_point']}")
             _render(out.console, run)
+        out.console.print(f"family of {len(d['family'])} LIMs, scheduled by speed: "
+                          f"{shown(d['family_path'])}")
 
-    out.emit(doc, render, stored=_stored(doc["family"]))
+    out.emit(doc, render, stored=_stored(runs_doc) + f" and {doc['family_path']}")
     return doc
 
 

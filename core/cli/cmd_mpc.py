@@ -6,6 +6,8 @@ ones) or TOML files; the tables are keyed by the plant's output and input names.
 
 from __future__ import annotations
 
+import sys
+
 from lim.core.base.input_file import MODEL_LIMIT_BYTES, read_bounded_text
 from lim.core.cli.common import db_path
 
@@ -23,9 +25,13 @@ def add_parser(sub, parents) -> None:
     p.add_argument("model_id", metavar="MODEL_ID", nargs="?",
                    help="stored model id (default: the newest MIMO model)")
     p.add_argument("--models", metavar="LIST",
-                   help="comma-separated models: stored ids, exported JSON files, or "
-                        "'ideal' / 'ideal-dn' (the plant linearised: its own input map / "
-                        "plain input deviations)")
+                   help="comma-separated models: stored ids, exported JSON files (a "
+                        "family file, lim-family.json, is scheduled by the measured "
+                        "speed), or 'ideal' / 'ideal-dn' (the plant linearised: its own "
+                        "input map / plain input deviations)")
+    p.add_argument("--schedule", choices=("nearest", "blend"), default="nearest",
+                   help="a family's scheduling: the member nearest the measured speed "
+                        "(default), or the two around it blended (docs/mpc.md)")
     p.add_argument("--scenario", metavar="NAME_OR_FILE", action="append",
                    help="one of the plant's scenarios or a TOML file (repeatable; default: "
                         "all of the plant's)")
@@ -79,7 +85,7 @@ def run(args, out) -> dict:
     from lim.core.base.errors import BadInput, LimError
     from lim.core.cli.progress import progress_bar
     from lim.core.control.closed_loop import builtin_scenarios, load_scenario, run_scenario
-    from lim.core.control.mpc import MpcModel
+    from lim.core.control.schedule import model_schedule
     from lim.core.plant import load_plant
 
     plant = load_plant(args.plant)
@@ -98,7 +104,7 @@ def run(args, out) -> dict:
     models = []
     for label, doc in _load_models(args, plant):
         try:
-            models.append((label, MpcModel.from_dict(doc)))
+            models.append((label, model_schedule(doc, args.schedule)))
         except BadInput as exc:  # the model named: its label, and the key when the error has one
             raise exc.replace(param=exc.param or "models",
                               message=f"{label}: {exc.message}") from None
@@ -118,10 +124,25 @@ def run(args, out) -> dict:
            "diverged": [f"{r['model']}: {r['scenario']}" for r in runs if not r["stable"]],
            "failed": [f"{r['model']}: {r['scenario']}" for r in runs if r["failed"]]}
     out.emit(doc, lambda d: _render(out.console, d))
+    for line in off_point_warnings(runs):
+        print(f"lim-core mpc: warning: {line}", file=sys.stderr)
     if bad:
         raise LimError(f"{len(bad)} of {len(runs)} runs diverged or had a failed QP: "
                        + "; ".join(_why(r) for r in bad))
     return doc
+
+
+def off_point_warnings(runs: list[dict]) -> list[str]:
+    """One line per run whose model was used away from its operating point."""
+    out = []
+    for r in runs:
+        sch = r.get("schedule") or {}
+        if sch.get("off_point"):
+            out.append(f"{r['model']}, {r['scenario']}: used off its operating point for "
+                       f"{sch['off_point_s']:g} s (measured speed up to "
+                       f"{sch['max_gap_mps']:.3f} m/s from the model's; beyond "
+                       f"{sch['tolerance_mps']:.3f} m/s the model is off its point)")
+    return out
 
 
 def _why(run: dict) -> str:

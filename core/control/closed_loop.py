@@ -42,6 +42,8 @@ validated against the plant's outputs. For the ship:
     [current]                         # uniform current, going towards (earth frame)
     speed_mps = 0.0
     direction_deg = 0.0
+    [operating_point]                 # optional: the plant trimmed at another point
+    n = 6.0                           # (input -> value; default the plant's own)
     [wind]                            # any field of lim.core.base.environment.WindModel
     mean_speed_mps = 0.0
     [noise]                           # measurement noise std per output (its unit)
@@ -87,7 +89,8 @@ from lim.core.base.environment import WindModel, measurement_noise
 from lim.core.base.errors import BadInput, Source, not_toml
 from lim.core.base.input_file import read_bounded_text
 from lim.core.base.resources import check_memory
-from lim.core.control.mpc import Mpc, MpcModel, MpcSettings
+from lim.core.control.mpc import MpcModel, MpcSettings
+from lim.core.control.schedule import ModelSchedule, ScheduledMpc, model_schedule
 from lim.core.plant import Plant
 from lim.core.plant.info import PlantInfo
 
@@ -151,6 +154,8 @@ class Scenario:
         Output name -> tuple of (t_s, value) steps, increasing in time.
     mpc : dict
         MpcSettings overrides.
+    operating_point : dict
+        Input name -> value the plant is trimmed at for the run (empty: its own point).
     source : str
         The file it came from (or ``"<dict>"``).
     """
@@ -175,6 +180,7 @@ class Scenario:
     reference: dict = field(default_factory=dict)
     mpc: dict = field(default_factory=dict)
     source: str = "<dict>"
+    operating_point: dict = field(default_factory=dict)
 
     def tolerance(self, unit: str) -> float:
         """Settling band of an output of ``unit``."""
@@ -318,7 +324,7 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
     if not isinstance(d, Mapping):
         raise BadInput("a scenario must be a table", source=at)
     schema = _schema(info)
-    known = set(schema) | {"wind", "mpc"}
+    known = set(schema) | {"wind", "mpc", "operating_point"}
     for section in d:
         if section not in known:
             raise BadInput(f"unknown section [{section}] (known: {', '.join(sorted(known))})",
@@ -362,6 +368,7 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
         raise exc.replace(source=at) from None
     mpc = dict(d.get("mpc", {}))
     MpcSettings.for_plant(info, mpc, where="mpc", source=at)
+    point = _operating_point(d.get("operating_point", {}), info, at)
     duration, transient = values["scenario.duration_s"], values["scenario.transient_s"]
     if duration <= 0:
         raise BadInput(f"must be > 0, got {duration}", param="scenario.duration_s",
@@ -396,7 +403,20 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
         current_direction_deg=values["current.direction_deg"],
         wind={k: float(v) for k, v in wind.items()}, noise_std=noise,
         reference={k: values[f"reference.{k}"] for k in info.output_names}, mpc=mpc,
-        source=source)
+        source=source, operating_point=point)
+
+
+def _operating_point(table: Mapping, info: PlantInfo, at: Source) -> dict:
+    """The ``[operating_point]`` table: input names of the plant, numbers (the plant judges
+    the values when the run moves it there)."""
+    for key, value in table.items():
+        if key not in info.input_names:
+            raise BadInput(f"no input {key!r} (inputs: {', '.join(info.input_names)})",
+                           param=f"operating_point.{key}", source=at)
+        if not _type_ok(_NUMBER, value):
+            raise BadInput(f"must be a number, got {type(value).__name__} {value!r}",
+                           param=f"operating_point.{key}", value=value, source=at)
+    return {k: float(v) for k, v in table.items()}
 
 
 def _merge(base: Mapping, over: Mapping) -> dict:
@@ -657,6 +677,11 @@ class ScenarioResult:
     qp_excess : dict
         Input name -> the QP's largest excess over the exact command constraints before
         projection [command unit]: the figure that tells how well the QP kept them.
+    schedule : dict
+        The models' schedule and the off-point flag
+        (:meth:`lim.core.control.schedule.ScheduledMpc.record`): ``points``, ``how``,
+        ``used_s``, ``switches``, ``max_gap_mps`` (the measured speed's largest distance
+        from the operating speed of the model in use), ``off_point_s`` and ``off_point``.
     offset : dict
         What steady offset the loop can reach: ``inputs``, ``weighted`` (the outputs with
         a tracking weight, ``output_scale`` finite), ``output_scale``, ``square`` (as many
@@ -700,6 +725,7 @@ class ScenarioResult:
     series: dict | None = None
     qp_excess: dict = field(default_factory=dict)
     offset: dict = field(default_factory=dict)
+    schedule: dict = field(default_factory=dict)
 
     def to_dict(self, series: bool = False) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "series"}
@@ -749,11 +775,12 @@ def _check_environment(plant: Plant, wind: WindModel, state0: np.ndarray) -> Non
         plant.force_derivatives(state0[None], np.zeros((1, 3)))
 
 
-def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
-                 settings: MpcSettings | None = None, dt_s: float | None = None,
+def run_scenario(plant: Plant, model: MpcModel | ModelSchedule | Mapping,
+                 scenario: Scenario, settings: MpcSettings | None = None, dt_s: float | None = None,
                  method: str = "auto", keep_series: bool = False,
                  stop_on_qp_failure: bool = False, model_label: str | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> ScenarioResult:
+                 progress: Callable[[int, int], None] | None = None,
+                 schedule: str = "nearest") -> ScenarioResult:
     """Run one scenario: the MPC on ``model`` driving the nonlinear ``plant``.
 
     Parameters
@@ -761,9 +788,11 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     plant : Plant
         The nonlinear plant (its current is replaced by the scenario's,
         :meth:`~lim.core.plant.Plant.with_current`).
-    model : MpcModel or mapping
+    model : MpcModel, ModelSchedule or mapping
         The LIM, or its exported JSON form (with the optional ``"input_map"``), of the
-        plant's inputs and outputs.
+        plant's inputs and outputs; or a family of LIMs (a
+        :class:`~lim.core.control.schedule.ModelSchedule` or a family file's JSON form),
+        scheduled by the measured speed (:mod:`lim.core.control.schedule`).
     scenario : Scenario
         Validated against this plant (:func:`load_scenario`).
     settings : MpcSettings, optional
@@ -783,6 +812,8 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     progress : callable, optional
         ``progress(samples_done, samples_total)`` about every 1 % of the run and at the end
         (from the calling thread; it may raise to stop the run, e.g. when a user cancels).
+    schedule : {"nearest", "blend"}
+        How a family's members share the command (:mod:`lim.core.control.schedule`).
 
     Returns
     -------
@@ -809,9 +840,12 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     (True, False, 0)
     """
     t_wall = time.perf_counter()
+    plant = plant.with_operating_point(**scenario.operating_point)
     info = plant.info()
-    mdl = model if isinstance(model, MpcModel) else MpcModel.from_dict(model)
-    order = _check_match(mdl, info)
+    models = model_schedule(model, schedule)
+    mdl = models.members[models.nearest(plant.operating_point.speed_mps)]
+    for member in models.members:
+        order = _check_match(member, info)
     if tuple(scenario.outputs) != info.output_names:
         raise BadInput(f"{scenario.name!r} is written for the outputs {list(scenario.outputs)}, "
                        f"plant {info.name!r} has {list(info.output_names)}", param="scenario",
@@ -842,7 +876,8 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     plant = plant.with_current(scenario.current_speed_mps, scenario.current_direction_deg)
     lo_a = np.array([plant.input_lower[plant.input_index(n)] for n in mdl.plant_inputs])
     hi_a = np.array([plant.input_upper[plant.input_index(n)] for n in mdl.plant_inputs])
-    mpc = Mpc(mdl, merged, actuator_limits=(lo_a, hi_a))
+    mpc = ScheduledMpc(models, merged, actuator_limits=(lo_a, hi_a),
+                       start_speed_mps=plant.operating_point.speed_mps)
     stepper = make_stepper(plant, method)
     u0 = plant.operating_point.speed_mps
     n_states = len(plant.states)
@@ -874,7 +909,7 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     plant_cmd = np.empty((n_sub, m))
     needs_prepare = plant.prepares_commands
     history = np.empty((n_steps, m)) if needs_prepare else None
-    mpc.reset()
+    mpc.reset([plant.operating_point.inputs[n] for n in mdl.plant_inputs])  # the trim
     done = 0
     every = max(1, K // 100)
     for k in range(K):
@@ -887,6 +922,8 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
             reason = (f"diverged at t = {k * ts:.6g} s: deviations "
                       f"{np.round(y, 3).tolist()} beyond {lim_dev.tolist()}")
             break
+        if k:
+            mpc.measure_speed(_along_speed(plant, states[(k - 1) * n_sub], s, psi0, ts), ts)
         ref = ref_all[k + 1:k + 1 + N]
         st = mpc.step(y + noise[k], ref, raise_on_failure=False)
         solve_s[k] = st.solve_time_s
@@ -961,7 +998,17 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
         disturbance_final=mpc.observer.disturbance.tolist(),
         wall_s=time.perf_counter() - t_wall, series=series,
         qp_excess={i.name: i.max_qp_excess for i in inputs},
-        offset=_offset(outputs, merged, len(mdl.plant_inputs)))
+        offset=_offset(outputs, merged, len(mdl.plant_inputs)), schedule=mpc.record(ts))
+
+
+def _along_speed(plant: Plant, before: np.ndarray, now: np.ndarray, heading_rad: float,
+                 ts_s: float) -> float:
+    """The speed over ground along the track [m/s] between two states ``ts_s`` apart (what
+    the schedule measures: a log's speed, here from the plant's positions)."""
+    x, y, _ = (np.asarray(a, dtype=float).reshape(-1) for a in plant.pose(np.stack([before,
+                                                                                    now])))
+    return float((math.cos(heading_rad) * (x[1] - x[0])
+                  + math.sin(heading_rad) * (y[1] - y[0])) / ts_s)
 
 
 def _offset(outputs: list[OutputMetrics], settings: MpcSettings, n_inputs: int) -> dict:
@@ -1066,10 +1113,11 @@ def _settling(per_event: list[dict], tol: float, unit: str, hold_s: float
     return max(p["settling_s"] for p in stepped), None
 
 
-def _input_metrics(mdl: MpcModel, mpc: Mpc, cmd: np.ndarray, excess: np.ndarray,
-                   ts: float, lo_a: np.ndarray, hi_a: np.ndarray) -> list[InputMetrics]:
+def _input_metrics(mdl: MpcModel, mpc: ScheduledMpc, cmd: np.ndarray,
+                   excess: np.ndarray, ts: float, lo_a: np.ndarray, hi_a: np.ndarray
+                   ) -> list[InputMetrics]:
     out = []
-    c0 = mdl.operating_commands
+    c0 = mpc.start_command  # the trim the run started from
     tol = 1e-9
     for i, name in enumerate(mdl.plant_inputs):
         c = cmd[:, i]

@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -349,3 +350,184 @@ def load_npz(path: str | os.PathLike) -> LimModel:
     except FileNotFoundError:
         raise BadInput("the model file does not exist", source=Source(str(path))) from None
     return _from_file(meta, path)
+
+
+# ---------------------------------------------------------------- a family of LIMs
+
+FAMILY_FORMAT = "lim-family"
+FAMILY_FORMAT_VERSION = 1
+SCHEDULE_VARIABLES = ("u_mps",)
+"""What a family is scheduled by: the steady speed of each member's operating point [m/s]
+(every LIM's ``operating_point`` carries it; the MPC measures it in the loop)."""
+
+
+@dataclass(frozen=True)
+class LimFamily:
+    """LIMs identified at several operating points and the variable that schedules them.
+
+    Attributes
+    ----------
+    members : tuple of LimModel
+        One per point, in increasing order of the scheduling variable.
+    variable : str
+        The scheduling variable, a key of every member's ``operating_point`` (``u_mps``).
+    points : tuple of float
+        Its value at each member's operating point (strictly increasing).
+    """
+    members: tuple[LimModel, ...]
+    variable: str = "u_mps"
+    points: tuple[float, ...] = ()
+
+    @classmethod
+    def of(cls, members: Iterable[LimModel], variable: str = "u_mps") -> LimFamily:
+        """The family of ``members`` sorted by ``variable`` (read from their operating
+        points).
+
+        Raises
+        ------
+        BadInput
+            A member without the variable in its operating point, two members at one point,
+            or no member.
+        """
+        docs = [model_to_dict(m) for m in members]
+        points = [d["operating_point"].get(variable) for d in docs]
+        if any(not isinstance(p, (int, float)) for p in points):
+            raise BadInput(f"every member's operating point must give {variable!r}",
+                           param="members", value=points)
+        order = sorted(range(len(points)), key=lambda k: points[k])
+        return family_from_dict({"format": FAMILY_FORMAT,
+                                 "format_version": FAMILY_FORMAT_VERSION,
+                                 "members": [docs[k] for k in order],
+                                 "schedule": {"variable": variable,
+                                              "points": [points[k] for k in order]}})
+
+
+def family_to_dict(family: LimFamily) -> dict:
+    """JSON-serialisable form: ``schedule`` (``variable``, ``points``, each member's
+    ``operating_points``) and ``members`` (each :func:`model_to_dict`)."""
+    return {"format": FAMILY_FORMAT, "format_version": FAMILY_FORMAT_VERSION,
+            "schedule": {"variable": family.variable, "points": list(family.points),
+                         "operating_points": [dict(m.operating_point)
+                                              for m in family.members]},
+            "members": [model_to_dict(m) for m in family.members]}
+
+
+def is_family(d) -> bool:
+    """Whether a decoded JSON document is a family file (else a single model's)."""
+    return isinstance(d, dict) and d.get("format") == FAMILY_FORMAT
+
+
+def family_from_dict(d: dict) -> LimFamily:
+    """Inverse of :func:`family_to_dict`.
+
+    Raises
+    ------
+    BadInput
+        ``param`` the field at fault: not a family, a newer version, no members, an unknown
+        scheduling variable, points that are not numbers, not as many as the members, not
+        strictly increasing, or not the members' own operating points; a member that is not
+        a lim model (``members[k]``), or members of other inputs, outputs or sample times.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lim.core import LimModel
+    >>> def at(u):
+    ...     return LimModel(A=np.eye(1), B=np.ones((1, 1)), C=np.ones((1, 1)),
+    ...                     D=np.zeros((1, 1)), ts_s=1.0, input_names=("du",),
+    ...                     output_names=("y",), operating_point={"u_mps": u})
+    >>> family = LimFamily.of([at(1.2), at(1.0)])
+    >>> family.points
+    (1.0, 1.2)
+    >>> family_from_dict({**family_to_dict(family), "members": []})
+    Traceback (most recent call last):
+    ...
+    lim.core.base.errors.BadInput: members: a family needs at least one member
+    """
+    if not is_family(d):
+        raise BadInput(f"not a lim family (missing \"format\": \"{FAMILY_FORMAT}\")",
+                       param="format")
+    if d.get("format_version", 0) > FAMILY_FORMAT_VERSION:
+        raise BadInput(f"lim family format version {d['format_version']} is newer than this "
+                       f"lim reads ({FAMILY_FORMAT_VERSION}); upgrade lim",
+                       param="format_version")
+    members = d.get("members")
+    if not isinstance(members, list) or not members:
+        raise BadInput("a family needs at least one member", param="members")
+    schedule = d.get("schedule")
+    if not isinstance(schedule, dict):
+        raise BadInput("missing: a table of variable and points", param="schedule")
+    variable = schedule.get("variable")
+    if variable not in SCHEDULE_VARIABLES:
+        raise BadInput(f"unknown scheduling variable {variable!r} (known: "
+                       f"{', '.join(SCHEDULE_VARIABLES)})", param="schedule.variable",
+                       value=variable)
+    points = _schedule_points(schedule.get("points"), len(members))
+    models = []
+    for k, doc in enumerate(members):
+        try:
+            models.append(model_from_dict(doc))
+        except BadInput as exc:
+            raise exc.replace(param=f"members[{k}]") from None
+    _check_members(models, variable, points)
+    return LimFamily(tuple(models), variable, points)
+
+
+def _schedule_points(points, n_members: int) -> tuple[float, ...]:
+    if not isinstance(points, list) or not all(
+            isinstance(p, (int, float)) and not isinstance(p, bool) and np.isfinite(p)
+            for p in points):
+        raise BadInput("must be a list of finite numbers", param="schedule.points",
+                       value=points)
+    if len(points) != n_members:
+        raise BadInput(f"{len(points)} points for {n_members} members",
+                       param="schedule.points", value=points)
+    if any(b <= a for a, b in zip(points, points[1:], strict=False)):
+        raise BadInput("must be strictly increasing", param="schedule.points", value=points)
+    return tuple(float(p) for p in points)
+
+
+def _check_members(models: list[LimModel], variable: str, points: tuple[float, ...]) -> None:
+    first = models[0]
+    for k, (m, p) in enumerate(zip(models, points, strict=True)):
+        own = m.operating_point.get(variable)
+        if not isinstance(own, (int, float)) or abs(float(own) - p) > 1e-9 * max(1.0, abs(p)):
+            raise BadInput(f"member {k} is at {variable} = {own!r}, the schedule says {p!r}",
+                           param="schedule.points", value=list(points))
+        if (m.input_names, m.output_names, m.ts_s) != (first.input_names, first.output_names,
+                                                        first.ts_s):
+            raise BadInput(f"member {k} has inputs {list(m.input_names)}, outputs "
+                           f"{list(m.output_names)} at {m.ts_s} s; member 0 "
+                           f"{list(first.input_names)}, {list(first.output_names)} at "
+                           f"{first.ts_s} s", param=f"members[{k}]")
+
+
+def export_family(family: LimFamily, path: str | os.PathLike, overwrite: bool = False,
+                  protected: Iterable[str | os.PathLike] = ()) -> Path:
+    """Write a family as one JSON file (``lim-family.json``; the ``exported`` header beside
+    ``schedule`` and ``members``), atomically.
+
+    Raises
+    ------
+    BadInput
+        As :func:`export`: a directory, an existing file without ``overwrite``, a database.
+    """
+    check_output(path, overwrite=overwrite, protected=protected)
+    text = json.dumps({**family_to_dict(family), "exported": exported_header()}, indent=1,
+                      allow_nan=False)
+    return write_atomic(path, lambda f: f.write(text.encode()))
+
+
+def load_family(path: str | os.PathLike) -> LimFamily:
+    """Read a family written by :func:`export_family` (errors name the file and the field)."""
+    try:
+        d = json.loads(read_bounded_text(path, MODEL_LIMIT_BYTES))
+    except FileNotFoundError:
+        raise BadInput("the family file does not exist", source=Source(str(path))) from None
+    except json.JSONDecodeError as exc:
+        raise BadInput(f"not valid JSON ({exc.msg})",
+                       source=Source(str(path), exc.lineno, exc.colno)) from None
+    try:
+        return family_from_dict(d)
+    except BadInput as exc:
+        raise exc.replace(source=Source(str(path))) from None

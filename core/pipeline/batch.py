@@ -347,8 +347,32 @@ def run_family(store, config: BatchConfig, *, plant_ref: str | None = None,
         model file that exists without ``overwrite``.
     """
     runs = check_family(config, store.path, plant_ref, overwrite)
-    return [(point, run_batch(store, cfg, plant_ref=ref, overwrite=overwrite, **options))
-            for point, ref, cfg in runs]
+    results = [(point, run_batch(store, cfg, plant_ref=ref, overwrite=overwrite, **options))
+               for point, ref, cfg in runs]
+    export_family_file([r.model_path for _, r in results], family_file(config.model_path),
+                       protected=[store.path])
+    return results
+
+
+def family_file(model_path: str) -> str:
+    """The file holding every member of a family and its schedule, beside the members:
+    ``lim-model.json`` -> ``lim-family.json`` (another name: ``NAME-family.json``)."""
+    from pathlib import Path
+
+    p = Path(model_path)
+    stem = p.stem.replace("model", "family") if "model" in p.stem else f"{p.stem}-family"
+    return str(p.with_name(f"{stem}{p.suffix}"))
+
+
+def export_family_file(member_paths: list[str], path: str, protected=()) -> str:
+    """The family of the members' model files (each point's main file) written as one file
+    scheduled by the steady speed of each member's operating point
+    (:class:`lim.core.ident.export.LimFamily`)."""
+    # lazy: the export module (scipy.io) only for a family's batch, as the other exports
+    from lim.core.ident.export import LimFamily, export_family, load_json
+
+    family = LimFamily.of([load_json(p) for p in member_paths], variable="u_mps")
+    return str(export_family(family, path, overwrite=True, protected=protected))
 
 
 def check_family(config: BatchConfig, db_path: str | None, plant_ref: str | None = None,
@@ -359,6 +383,12 @@ def check_family(config: BatchConfig, db_path: str | None, plant_ref: str | None
 
     if not config.operating_points:
         raise BadInput("the config lists none", param="campaign.operating_points")
+    family = family_file(config.model_path)
+    try:
+        check_output(family, overwrite=overwrite,
+                     protected=[db_path] if db_path is not None else (), param="output.model")
+    except BadInput as exc:
+        raise exc.replace(message=f"{exc.message} (the family file)") from None
     runs = []
     for point in config.operating_points:
         ref = ref_with(plant_ref, point)

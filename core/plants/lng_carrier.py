@@ -274,7 +274,7 @@ STATES = (
 CRITERIA_FILE = "lng_carrier_criteria.toml"
 """A. Miller's screening criteria (SPEC section 2), shipped beside this module."""
 
-SCENARIOS = ("station_keeping", "repositioning", "approach", "speed_change")
+SCENARIOS = ("station_keeping", "repositioning", "approach", "speed_change", "replenishment")
 """The ship's underway-replenishment scenarios (``lng_scenarios/NAME.toml``), in run order."""
 
 
@@ -501,7 +501,7 @@ class LngCarrier(Plant):
     def scenarios(self) -> dict:
         """Underway replenishment beside a supply ship (``lng_scenarios/*.toml``): station
         keeping in a current and gusts, a longitudinal re-positioning, a lateral approach
-        and a speed change of the supply ship."""
+        a speed change of the supply ship and a replenishment across the speed band."""
         folder = resources.files("lim.core.plants").joinpath("lng_scenarios")
         return {name: folder.joinpath(f"{name}.toml") for name in SCENARIOS}
 
