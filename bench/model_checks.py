@@ -31,6 +31,10 @@ admissible range (std 1.5-5 deg, periods 1-5 s; BLWN, RBS and PRBS), each design
 servo samples on the 15 deg/s rate limit beside; and held steps of the pod angle of +-5 deg
 (100, 200, 400 s).
 
+Operating points (``--operating-points`` alone): per block a family of LIMs at n = 6, 6.5, 7,
+7.5, 8 (``lim-core batch --band n=5:9 --operating-points ...``) and, on each point's combined
+trials, the n0 = 7 LIM beside the point's own LIM, from rest and 60 s ahead.
+
 Usage: ``python bench/model_checks.py [--json] [--blocks 7000,14000,21000] [--skip-timing]``
 (the servo map was tuned on block 3000: ``--blocks 3000``); ``--rate-limit-ablation`` alone:
 a servo model fed commands on large designs with and without the servo's rate limit.
@@ -254,6 +258,71 @@ def timing_100_trials() -> dict:
     return out
 
 
+ENVELOPE_POINTS = (6.0, 6.5, 7.0, 7.5, 8.0)
+"""The family's grid of n [rev/s] (the paper's band 6..8); the home point is the plant's."""
+ENVELOPE_BAND = {"n": (5.0, 9.0)}
+"""The design band of n widened for the family: the band n 6..8 clips half of each input at
+its ends (at n = 8 none of Table 1's 240 channel-n trials passes screening)."""
+
+
+def operating_point_checks(first_seed: int, points=ENVELOPE_POINTS,
+                           families: str | None = None) -> dict:
+    """The n0 = 7 LIM against the local LIM at each other point of the family (``lim-core
+    batch --band n=5:9 --operating-points n=6,...,8`` of the block): both checked on the
+    point's combined trials (deviations from the point's trim; the local model's refinement
+    trials left out), from rest and 60 s ahead. ``families``: a folder of ``BLOCK/lim.db`` and
+    its model files (``bench/envelope.py --families``) reused, or written when missing."""
+    from lim.core.ident.checks import check_model, headline
+    from lim.core.ident.export import load_json
+    from lim.core.pipeline.batch import family_file, family_path, run_family
+    from lim.core.pipeline.batch_config import load_batch_config
+    from lim.core.pipeline.workflow import combined_trial_ids, load_trials
+    from lim.core.plant import load_plant, plant_ref, ref_with
+    from lim.data import Store
+
+    ref = plant_ref(None, bands=ENVELOPE_BAND)
+    home_n = load_plant(ref).operating_point.inputs["n"]
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(families) / str(first_seed) if families else Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        config = replace(load_batch_config(None, load_plant(ref).info()),
+                         first_seed=first_seed, model_path=str(folder / "lim-model.json"),
+                         operating_points=tuple({"n": p} for p in points))
+        t0 = time.perf_counter()
+        with Store.open(folder / "lim.db") as store:
+            if not Path(family_file(config.model_path)).exists():
+                run_family(store, config, plant_ref=ref, overwrite=True)
+            wall = time.perf_counter() - t0
+            files = {n: family_path(config.model_path, {"n": n}) for n in points}
+            home = load_json(files[home_n])
+            rows = {}
+            for n, path in files.items():
+                local = load_json(path)
+                plant = load_plant(ref_with(ref, {"n": n}))
+                ids, _ = combined_trial_ids(store, plant.parameter_hash())
+                skip = set(local.provenance.get("coupled_trial_ids") or ())
+                data = load_trials(store, [i for i in ids if i not in skip])
+                rows[f"{n:g}"] = {"trials": len(data.trials), **{
+                    label: headline(check_model(model, data.trials, data.dt_s,
+                                                horizons_s=(60.0,)))
+                    for label, model in (("home", home), ("local", local))}}
+    return {"first_seed": first_seed, "home_n": home_n, "family_wall_s": wall,
+            "points": rows}
+
+
+def render_operating_points(blocks: list) -> None:
+    for b in blocks:
+        print(f"block first_seed {b['first_seed']}: family of {len(b['points'])} points in "
+              f"{b['family_wall_s']:.0f} s; n0 = {b['home_n']:g} model | local model, "
+              "from rest / 60 s ahead")
+        for n, row in b["points"].items():
+            h, loc = row["home"], row["local"]
+            print(f"  n0 = {n:>3s} ({row['trials']:2d} combined trials): " + "  ".join(
+                f"{o} {h['from_rest'][o]:5.1f}/{h['kstep'][o]:5.1f} | "
+                f"{loc['from_rest'][o]:5.1f}/{loc['kstep'][o]:5.1f}"
+                for o in h["from_rest"]))
+
+
 def render(doc: dict) -> None:
     for block in doc["blocks"]:
         print(f"block first_seed {block['first_seed']}: batch {block['batch_wall_s']:.1f} s")
@@ -325,7 +394,22 @@ def main(argv=None) -> int:
                     help="leave out the 100-trial identification timing")
     ap.add_argument("--rate-limit-ablation", action="store_true",
                     help="only: a servo model fed commands with and without the rate limit")
+    ap.add_argument("--operating-points", action="store_true",
+                    help="only: the n0 = 7 LIM against the local LIM at n = 6, 6.5, 7.5, 8 "
+                         "(a family per block)")
+    ap.add_argument("--families", metavar="DIR",
+                    help="with --operating-points: reuse DIR/BLOCK (bench/envelope.py "
+                         "--families), written when missing")
     args = ap.parse_args(argv)
+    if args.operating_points:
+        doc = {"operating_points": [operating_point_checks(int(b), families=args.families)
+                                    for b in args.blocks.split(",") if b.strip()]}
+        if args.json:
+            json.dump(doc, sys.stdout, default=float)
+            print()
+        else:
+            render_operating_points(doc["operating_points"])
+        return 0
     if args.rate_limit_ablation:
         doc = rate_limit_ablation()
         if args.json:
