@@ -36,7 +36,8 @@ class Views:
         ``source`` "validation"; each with ``label``, ``trials``, ``trial_ids`` (none for
         "model"), ``from_rest`` / ``compare_x0_estimated`` {"pooled", "worst"} {output: %},
         ``kstep`` {horizon s: {"pooled", "worst"}}, ``worst_step_error_pct``,
-        ``warnings``), ``headline`` (the set a board shows: a channel model's own checks;
+        ``warnings``), ``operating_point`` (input -> value and ``u_mps``, the steady speed
+        there), ``headline`` (the set a board shows: a channel model's own checks;
         a merge's check on combined trials, else its held-out sets averaged per output;
         ``None`` when unchecked) and the poles: ``spectral_radius``,
         ``max_non_integrator``, ``integrators``, ``unstable`` (count) and ``stable``
@@ -48,7 +49,8 @@ class Views:
                 "json_extract(options, '$.coupled'), "
                 "json_extract(payload, '$.provenance.plant_name', '$.provenance.plant_hash', "
                 "'$.identification.method', '$.provenance.simo_model_ids', "
-                "'$.provenance.trial_ids', '$.provenance.coupled_trial_ids', '$.checks.on'), "
+                "'$.provenance.trial_ids', '$.provenance.coupled_trial_ids', '$.checks.on', "
+                "'$.operating_point'), "
                 + _extract("payload", "checks.") + " FROM models ORDER BY id").fetchall()
             vrows = c.execute(
                 "SELECT model_id, label, created_at, trial_ids, " + _extract("fit", "")
@@ -133,8 +135,8 @@ def _summary(row: tuple, validated: list[dict], by_id: dict[int, dict]) -> dict:
     """One model's summary from its row; ``by_id`` holds the summaries of older models (a
     merge counts its channel models' trials)."""
     mid, kind, channel, order, ts_s, created_at, coupled, meta, parts, worst = row
-    plant_name, plant_hash, method, simo_ids, trial_ids, coupled_ids, on = (
-        json.loads(meta) if meta else [None] * 7)
+    plant_name, plant_hash, method, simo_ids, trial_ids, coupled_ids, on, point = (
+        json.loads(meta) if meta else [None] * 8)
     sets = []
     values = json.loads(parts) if parts else None
     if values and values[0]:  # checks stored with the model
@@ -152,6 +154,7 @@ def _summary(row: tuple, validated: list[dict], by_id: dict[int, dict]) -> dict:
         "created_at": created_at, "coupled": bool(coupled), "plant_name": plant_name,
         "plant_hash": plant_hash, "method": method, "simo_model_ids": simo_ids,
         "trials": trials, "checks": sets, "headline": _headline(kind, sets, validated),
+        "operating_point": point or {},
         "spectral_radius": poles and poles["spectral_radius"],
         "max_non_integrator": poles and poles["max_non_integrator"],
         "integrators": poles and poles["integrators"],

@@ -130,3 +130,18 @@ def test_a_schedule_refuses_an_unknown_way(family_doc):
     with pytest.raises(BadInput) as err:
         ModelSchedule(model_schedule(family_doc).members, (1.0, 1.1), how="spline")
     assert err.value.param == "schedule"
+
+
+def test_the_board_marks_a_model_of_another_point_bold_when_off_it():
+    from lim.tui.widgets.model_figures import off_point_mark
+
+    plant = {"n": 7.0, "delta": 0.0}
+    far = off_point_mark({"operating_point": {"n": 6.5, "delta": 0.0, "u_mps": 1.0213}},
+                         plant, 1.0998, 0.05)
+    near = off_point_mark({"operating_point": {"n": 7.2, "delta": 0.0, "u_mps": 1.1312}},
+                          plant, 1.0998, 0.05)
+    own = off_point_mark({"operating_point": {"n": 7.0, "delta": 0.0, "u_mps": 1.0998}},
+                         plant, 1.0998, 0.05)
+    assert (far.plain, str(far.style)) == (" @n 6.5", "bold yellow")
+    assert (near.plain, str(near.style)) == (" @n 7.2", "yellow")
+    assert own.plain == "" and off_point_mark({}, plant, 1.0998, 0.05).plain == ""

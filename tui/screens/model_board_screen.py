@@ -34,6 +34,7 @@ from lim.tui.widgets.model_figures import (
     horizons_of,
     model_name,
     number_cell,
+    off_point_mark,
     pooled,
     radius_cell,
     stability_cell,
@@ -244,12 +245,22 @@ class ModelBoardScreen(LimScreen):
         ident = Text(f"{s['id']}{' !' if unstable else ''}", justify="right",
                      style="bold red" if unstable else "")
         return [Text(MARK if s["id"] in self.marked else "", style="bold cyan"), ident,
-                Text(model_name(s)), Text(str(s["order"]), justify="right"),
+                Text(model_name(s)) + self.point_mark(s), Text(str(s["order"]), justify="right"),
                 number_cell(s["trials"], "{:d}"),
                 fit_cell(weakest(pooled(head, "from_rest"))),
                 *(fit_cell(weakest(pooled(head, "kstep", h))) for h in self.horizons),
                 radius_cell(s), stability_cell(s),
                 number_cell((head or {}).get("worst_step_error_pct"), "{:.1f}")]
+
+    def point_mark(self, s: dict) -> Text:
+        """The model's operating point when it is not the plant's (bold: off its point for
+        this plant, :data:`lim.core.control.schedule.OFF_POINT_SHARE`)."""
+        # lazy: the MPC's modules (scipy.sparse) stay out of lim-tui's start-up
+        from lim.core.control.schedule import OFF_POINT_SHARE
+
+        info = self.lim.plant_info
+        return off_point_mark(s, {i.name: i.operating for i in info.inputs}, info.speed_mps,
+                              OFF_POINT_SHARE)
 
     def current_id(self) -> int | None:
         table = self.query_one("#board-table", DataTable)

@@ -20,6 +20,24 @@ def model_name(summary: dict) -> str:
     return "MIMO coupled" if summary.get("coupled") else "MIMO"
 
 
+def off_point_mark(summary: dict, plant_inputs: dict, plant_speed_mps: float,
+                   share: float) -> Text:
+    """A mark for a model identified at another operating point than the plant's: ``" @n 6.5"``
+    (the inputs that differ), bold when its speed differs from the plant's by more than
+    ``share`` of it (used there, the model is off its point); empty for a model of the
+    plant's own point or one that does not say."""
+    point = summary.get("operating_point") or {}
+    moved = {k: v for k, v in point.items() if k in plant_inputs
+             and isinstance(v, int | float) and abs(v - plant_inputs[k]) > 1e-9}
+    if not moved:
+        return Text("")
+    speed = point.get("u_mps")
+    off = isinstance(speed, int | float) and abs(speed - plant_speed_mps) > share * abs(
+        plant_speed_mps)
+    label = " ".join(f"{clean(k)} {v:g}" for k, v in moved.items())
+    return Text(f" @{label}", style="bold yellow" if off else "yellow")
+
+
 def weakest(fits: dict | None) -> float | None:
     """The lowest fit [%] over the outputs that have one (not-excited outputs are ``None``)."""
     values = [v for v in (fits or {}).values()
