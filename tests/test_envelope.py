@@ -109,6 +109,17 @@ def test_a_bad_operating_points_flag_exits_2_naming_it(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--operating-points" in err and "excludes the operating point 9" in err
     assert len(err.strip().splitlines()) == 1 and not db.exists()
+    assert main(["batch", "--plant", "robot", "--operating-points", "--db", str(db)]) == 2
+    err = capsys.readouterr().err
+    assert "--operating-points: plant 'diff_drive_robot' declares no operating points" in err
+    assert not db.exists()
+
+
+def test_the_ships_declared_grid_is_inside_its_band():
+    info = load_plant(None).info()
+    assert info.operating_points == ({"n": 6.5}, {"n": 7.0}, {"n": 7.5})
+    lo, hi = info.input("n").band
+    assert all(lo < p["n"] < hi for p in info.operating_points)
 
 
 def test_mpc_runs_a_family_file_and_warns_of_the_off_point_single(family_doc, tmp_path,

@@ -32,11 +32,17 @@ def add_parser(sub, parents) -> None:
                         "channel's delay or above a std's admissible bound (default: warn "
                         "on stderr, as lim-core sweep does)")
     p.add_argument("--operating-points", metavar="INPUT=V1,V2,...", type=operating_points,
+                   nargs="?", const=PLANT_GRID,
                    help="a family of LIMs: the campaign at each value of one input (e.g. "
-                        "n=6,6.5,7,7.5,8), one model file per point and lim-family.json "
-                        "with all of them and their scheduling speed (overrides the "
-                        "config's campaign.operating_points)")
+                        "n=6,6.5,7,7.5,8; no value: the plant's declared grid), one model "
+                        "file per point and lim-family.json with all of them and their "
+                        "scheduling speed (overrides the config's campaign.operating_points)")
     p.set_defaults(handler=run)
+
+
+PLANT_GRID = object()
+"""``--operating-points`` without a value: the plant's declared grid (not a string: argparse
+would parse a string constant with the option's type)."""
 
 
 def operating_points(text: str) -> tuple[dict, ...]:
@@ -64,7 +70,14 @@ def run(args, out) -> dict:
     config = load_batch_config(args.config, plant.info())
     if args.output:  # a path typed on the command line: relative to here, anywhere
         config = replace(config, model_path=args.output, config_dir=None)
-    if args.operating_points:
+    if args.operating_points is PLANT_GRID:
+        if not plant.info().operating_points:
+            from lim.core.base.errors import BadInput
+
+            raise BadInput(f"plant {plant.name!r} declares no operating points: give them "
+                           "as INPUT=V1,V2,...", param="operating_points")
+        config = replace(config, operating_points=plant.info().operating_points)
+    elif args.operating_points:
         config = replace(config, operating_points=args.operating_points)
     db = db_path(args)
     if config.operating_points:
@@ -147,7 +160,7 @@ def _family(args, out, config, db) -> dict:
     try:  # before the database is touched
         runs = check_family(config, db, args.plant, args.force)
     except BadInput as exc:  # a point typed on the command line: the flag named
-        if args.operating_points and exc.param == "campaign.operating_points":
+        if args.operating_points is not None and exc.param == "campaign.operating_points":
             raise exc.replace(param="operating_points") from None
         raise
     warnings = [w for _, ref, cfg in runs

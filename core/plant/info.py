@@ -179,6 +179,10 @@ class PlantInfo:
     mpc : dict
         The plant's MPC tuning (:meth:`lim.core.plant.Plant.mpc_defaults`; completed by
         :meth:`lim.core.control.mpc.MpcSettings.for_plant`).
+    operating_points : tuple of dict
+        A default grid of operating points for a family of LIMs (input name -> value each;
+        :meth:`lim.core.plant.Plant.operating_grid`, ``lim-core batch --operating-points``
+        without a value); empty: none.
     """
 
     name: str
@@ -193,6 +197,7 @@ class PlantInfo:
     dt_s: float = 0.1
     description: str = ""
     mpc: dict = field(default_factory=dict)
+    operating_points: tuple[dict, ...] = ()
 
     def __post_init__(self) -> None:
         names = [i.name for i in self.inputs]
@@ -238,6 +243,10 @@ class PlantInfo:
                                 f"{list(info.step_times_s)}")
             if info.input_map not in ("identity", "thrust", "pair", "servo", "actuated"):
                 raise self._bad(f"channel {ch!r}: unknown input map {info.input_map!r}")
+        for point in self.operating_points:
+            if not point or set(point) - set(names):
+                raise self._bad(f"operating point {point} must set some of the inputs "
+                                f"{names}")
         for src, dst, _ in self.coupling:
             if src not in outs or dst not in outs:
                 raise self._bad(f"coupling {src!r} -> {dst!r} names an unknown output "
@@ -338,6 +347,7 @@ class PlantInfo:
             comb["scheduled"] = tuple(tuple(x) for x in comb.get("scheduled", ()))
             d["combined"] = CombinedInfo(**comb)
         d["coupling"] = tuple(tuple(c) for c in d.get("coupling", ()))
+        d["operating_points"] = tuple(dict(p) for p in d.get("operating_points", ()))
         return cls(**d)
 
     @classmethod

@@ -106,6 +106,11 @@ class Plant(ABC):
         """Known linearised kinematics between outputs, see :class:`PlantInfo`."""
         return ()
 
+    def operating_grid(self) -> tuple[dict, ...]:
+        """The operating points of a default family of LIMs (input name -> value each;
+        ``()``: none), see :class:`~lim.core.plant.info.PlantInfo` ``operating_points``."""
+        return ()
+
     def mpc_defaults(self) -> dict:
         """The plant's MPC tuning: :class:`~lim.core.control.mpc.MpcSettings` fields as a dict, the
         per-signal ones keyed by the plant's input or output names (``{}``: none; what is
@@ -149,7 +154,8 @@ class Plant(ABC):
         return PlantInfo(self.name, self.parameter_hash(), inputs, outputs,
                          float(self.operating_point.speed_mps), self.channel_defaults(),
                          self.combined_defaults(), self.default_criteria(), self.coupling(),
-                         description=self.description, mpc=self.mpc_defaults())
+                         description=self.description, mpc=self.mpc_defaults(),
+                         operating_points=self.operating_grid())
 
     @property
     def input_names(self) -> tuple[str, ...]:

@@ -498,6 +498,13 @@ class LngCarrier(Plant):
             "divergence_limits": {"dx": 50.0, "dy": 50.0, "dpsi": 45.0},
         }
 
+    def operating_grid(self) -> tuple[dict, ...]:
+        """n = 6.5, 7 and 7.5 rev/s: the points of the paper's band 6..8 whose campaign the
+        band passes whole. At 6 and 8 the band clips half of each input of channel n and no
+        trial passes screening; widen it for them (``--band n=5:9 --operating-points
+        n=6,6.5,7,7.5,8``)."""
+        return ({"n": 6.5}, {"n": 7.0}, {"n": 7.5})
+
     def scenarios(self) -> dict:
         """Underway replenishment beside a supply ship (``lng_scenarios/*.toml``): station
         keeping in a current and gusts, a longitudinal re-positioning, a lateral approach
