@@ -19,7 +19,8 @@ def add_parser(sub, parents) -> None:
     p = sub.add_parser("mpc", parents=[parents["json"], parents["db"], parents["plant"]],
                        help="run an MPC on a LIM in closed loop with the plant",
                        description="Run the plant's closed-loop scenarios (the ship's: "
-                                   "station keeping, re-positioning, approach, speed change) "
+                                   "station keeping, re-positioning, approach, speed change, "
+                                   "replenishment across the speed band) "
                                    "with an MPC on each model, driving the nonlinear plant; "
                                    "exit 1 when a run diverges or a QP fails.")
     p.add_argument("model_id", metavar="MODEL_ID", nargs="?",
@@ -221,9 +222,21 @@ def _metric_rows(runs: list, doc: dict) -> list[tuple[str, list[str]]]:
                        lambda r, n=n: _g(r.get("qp_excess", {}).get(n), digits=2)))
     out.append(row("QP p50/p99 [ms]", lambda r: f"{_g(r['qp']['median_ms'], digits=2)}/"
                                                 f"{_g(r['qp']['p99_ms'], digits=2)}"))
+    if any(r is not None and (r.get("schedule", {}).get("off_point")
+                              or r.get("schedule", {}).get("members", 1) > 1)
+           for r in runs):  # the off-point flag (and a family's members used)
+        out.append(row("off its point [s]", lambda r: _off_point(r.get("schedule", {}))))
     if any(r is not None and r["hard_violations"] for r in runs):
         out.append(row("hard violations", lambda r: str(r["hard_violations"])))
     return out
+
+
+def _off_point(schedule: dict) -> str:
+    """Seconds off the point, and for a family how many of its members commanded."""
+    off = "-" if schedule.get("off_point_s") is None else f"{schedule['off_point_s']:.0f}"
+    used = sum(1 for s in schedule.get("used_s", ()) if s > 0)
+    members = schedule.get("members", 1)
+    return off if members == 1 else f"{off} ({used}/{members} used)"
 
 
 def _g(v, sign: str = "", digits: int = 3) -> str:
