@@ -156,6 +156,7 @@ class ScheduledMpc:
         self.speed_mps = self.start_speed_mps
         self.switches = 0
         self.gaps: list[float] = []
+        self.tolerances: list[float] = []
         self.used = [0] * len(self.mpcs)
 
     def measure_speed(self, speed_mps: float, ts_s: float) -> float:
@@ -200,24 +201,28 @@ class ScheduledMpc:
         point = self.schedule.points[self.schedule.nearest(self.speed_mps)
                                      if len(chosen) > 1 else lead]
         self.gaps.append(float("nan") if point is None else self.speed_mps - point)
+        self.tolerances.append(float("nan") if point is None else OFF_POINT_SHARE * abs(point))
         return st
 
     def record(self, ts_s: float) -> dict:
         """The run's schedule: the points, how, the time each member commanded [s], the
         switches and the off-point flag (the largest gap between the measured speed and the
         operating speed of the member in use, the time it exceeded :data:`OFF_POINT_SHARE`
-        of that speed)."""
+        of that speed; ``tolerance_mps`` that share of the speed of the member in use where
+        the gap was largest)."""
         sch = self.schedule
-        gaps = np.array(self.gaps, dtype=float)
-        known = gaps[np.isfinite(gaps)]
-        points = [p for p in sch.points if p is not None]
-        tol = OFF_POINT_SHARE * (min(abs(p) for p in points) if points else float("nan"))
-        largest = float(np.max(np.abs(known))) if known.size else None
-        off_s = float(np.count_nonzero(np.abs(known) > tol) * ts_s) if known.size else None
+        gaps = np.abs(np.array(self.gaps, dtype=float))
+        tols = np.array(self.tolerances, dtype=float)
+        known = np.isfinite(gaps)
+        largest = tol = off_s = None
+        if np.any(known):
+            at = int(np.argmax(np.where(known, gaps, -1.0)))
+            largest, tol = float(gaps[at]), float(tols[at])
+            off_s = float(np.count_nonzero(known & (gaps > tols)) * ts_s)
         return {"variable": "u_mps", "points": list(sch.points), "how": sch.how,
                 "members": len(sch.members), "used_s": [n * ts_s for n in self.used],
-                "switches": self.switches, "max_gap_mps": largest,
-                "tolerance_mps": None if not points else tol, "off_point_s": off_s,
+                "switches": self.switches, "max_gap_mps": largest, "tolerance_mps": tol,
+                "tolerance_share": OFF_POINT_SHARE, "off_point_s": off_s,
                 "off_point": bool(off_s), "final_speed_mps": self.speed_mps}
 
 
