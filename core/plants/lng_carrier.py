@@ -274,7 +274,7 @@ STATES = (
 CRITERIA_FILE = "lng_carrier_criteria.toml"
 """A. Miller's screening criteria (SPEC section 2), shipped beside this module."""
 
-SCENARIOS = ("station_keeping", "repositioning", "approach", "speed_change")
+SCENARIOS = ("station_keeping", "repositioning", "approach", "speed_change", "replenishment")
 """The ship's underway-replenishment scenarios (``lng_scenarios/NAME.toml``), in run order."""
 
 
@@ -498,10 +498,17 @@ class LngCarrier(Plant):
             "divergence_limits": {"dx": 50.0, "dy": 50.0, "dpsi": 45.0},
         }
 
+    def operating_grid(self) -> tuple[dict, ...]:
+        """n = 6.5, 7 and 7.5 rev/s: the points of the paper's band 6..8 whose campaign the
+        band passes whole. At 6 and 8 the band clips half of each input of channel n and no
+        trial passes screening; widen it for them (``--band n=5:9 --operating-points
+        n=6,6.5,7,7.5,8``)."""
+        return ({"n": 6.5}, {"n": 7.0}, {"n": 7.5})
+
     def scenarios(self) -> dict:
         """Underway replenishment beside a supply ship (``lng_scenarios/*.toml``): station
         keeping in a current and gusts, a longitudinal re-positioning, a lateral approach
-        and a speed change of the supply ship."""
+        a speed change of the supply ship and a replenishment across the speed band."""
         folder = resources.files("lim.core.plants").joinpath("lng_scenarios")
         return {name: folder.joinpath(f"{name}.toml") for name in SCENARIOS}
 
