@@ -10,8 +10,12 @@ auto-approval, every 5th approved trial held out) and prints every check of each
   checked on their held-out trials;
 - beside them, the paper's plain model of channel n (``--input-map none``: linear in dn), on
   the same trials;
-- the MIMO model (block-diagonal merge) and the coupled refinement, both on the same combined
-  trials.
+- the MIMO model (block-diagonal merge) and the coupled refinement, both on the same 40
+  combined validation trials, and which one the batch wrote as its main file (and why);
+- combined held steps of both MIMO models against the plant (every input at once: dn +-0.25
+  and +-0.5 with ddelta +-2.5 and +-5 deg, the four sign combinations of each, at 200 and
+  400 s; error in % of the output's largest plant deviation over the steps of one size),
+  and the worst combined trial beside each pooled fit.
 
 Checks: fit from rest (pooled, worst trial), k steps ahead at 10, 30, 60 s (moving-horizon
 observer over the preceding 60 s), poles (spectral radius, largest non-integrator, integrators,
@@ -47,7 +51,7 @@ from dataclasses import replace
 from pathlib import Path
 
 
-def run_block(first_seed: int) -> dict:
+def run_block(first_seed: int, command_fed: bool = True) -> dict:
     from lim.core.ident.checks import headline
     from lim.core.pipeline.batch import run_batch
     from lim.core.pipeline.batch_config import load_batch_config
@@ -61,7 +65,8 @@ def run_block(first_seed: int) -> dict:
         with Store.open(Path(folder) / "lim.db") as store:
             result = run_batch(store, config)
             wall = time.perf_counter() - t0
-            out = {"first_seed": first_seed, "batch_wall_s": wall, "models": {}}
+            out = {"first_seed": first_seed, "batch_wall_s": wall, "models": {},
+                   "main": result.main}
             for name, m in result.models.items():
                 checks = m["checks"]
                 _, model = model_from_store(store, m["model_id"])
@@ -72,13 +77,14 @@ def run_block(first_seed: int) -> dict:
                     entry["timings_s"] = model.identification.get("timings", {})
                     entry["order_reason"] = model.identification.get("order_reason")
                 out["models"][name] = entry
-            delta_ids = store.models.get(result.models["delta"]["model_id"]
-                                         )["provenance"]["trial_ids"]
-            achieved = identify_trials(store, "delta", delta_ids,
-                                       **{**config.identification.for_channel("delta"),
-                                          "input_map": "actuated"}).model
-            _, servo = model_from_store(store, result.models["delta"]["model_id"])
-            out["command_fed"] = command_fed_checks(servo, achieved, first_seed)
+            if command_fed:
+                delta_ids = store.models.get(result.models["delta"]["model_id"]
+                                             )["provenance"]["trial_ids"]
+                achieved = identify_trials(store, "delta", delta_ids,
+                                           **{**config.identification.for_channel("delta"),
+                                              "input_map": "actuated"}).model
+                _, servo = model_from_store(store, result.models["delta"]["model_id"])
+                out["command_fed"] = command_fed_checks(servo, achieved, first_seed)
             # the paper's plain dn model, on the same approved trials and hold-out
             ids = store.models.get(result.models["n"]["model_id"])["provenance"]["trial_ids"]
             plain = identify_trials(store, "n", ids,
@@ -267,11 +273,14 @@ def render(doc: dict) -> None:
                   f"{h['kstep_horizon_s']:.0f} s ahead: {f(h['kstep'])}  |  max pole "
                   f"{h['max_non_integrator_pole']:.4f}, unstable {h['unstable_poles']}  |  "
                   f"step err {h['worst_step_error_pct'] or 0:.1f} %")
+        _render_combined(block)
         cf = block.get("command_fed")
         if cf:
             _render_command_fed(cf)
     if len(doc["blocks"]) > 1:
-        _render_spread(doc["blocks"])
+        if all("command_fed" in b for b in doc["blocks"]):
+            _render_spread(doc["blocks"])
+        _render_combined_spread(doc["blocks"])
     for ch, row in (doc.get("timing_100_trials") or {}).items():
         print(f"100 trials of channel {ch}: automatic order {row['auto_order_s']:.2f} s "
               f"(rate order {row['auto_order_rate_order']}), fixed order "
@@ -302,6 +311,45 @@ def _render_command_fed(cf: dict) -> None:
             for o, ts in per.items()))
 
 
+def _render_combined(block: dict) -> None:
+    main = block.get("main") or {}
+    print(f"  main file: {main.get('model')} ({main.get('reason')})")
+    for name in ("mimo", "mimo_coupled"):
+        m = block["models"].get(name)
+        if not m:
+            continue
+        c = m["checks"]
+        both = (c.get("combined_steps") or {}).get("max_abs_error_pct") or {}
+        worst, ids = c["from_rest"]["worst"], c["from_rest"].get("worst_trial") or {}
+        print(f"    {name:12s} {c['trials']} combined trials, from rest pooled "
+              f"{_f(c['from_rest']['pooled'])}; worst trial " + " ".join(
+                  f"{o} {v:.1f} (#{ids.get(o)})" for o, v in worst.items() if v is not None))
+        print(f"    {'':12s} combined held steps |error|: " + "; ".join(
+            f"{o} " + " ".join(f"{t} s {v:.1f} %" for t, v in per.items())
+            for o, per in both.items()))
+
+
+def _render_combined_spread(blocks: list) -> None:
+    import numpy as np
+
+    print("combined held steps over the blocks (worst |error| %, mean / max), and fits:")
+    for name in ("mimo", "mimo_coupled"):
+        for o in ("dx", "dy", "dpsi"):
+            for t in ("200", "400"):
+                v = np.array([b["models"][name]["checks"]["combined_steps"]
+                              ["max_abs_error_pct"][o][t] for b in blocks
+                              if name in b["models"]])
+                if v.size:
+                    print(f"  {name:12s} {o:4s} {t} s: {v.mean():5.1f} / {v.max():5.1f}")
+        fits = np.array([[b["models"][name]["checks"]["from_rest"]["pooled"][o]
+                          for o in ("dx", "dy", "dpsi")] for b in blocks if name in b["models"]])
+        if fits.size:
+            print(f"  {name:12s} from rest dx dy dpsi: "
+                  + " ".join(f"{fits[:, j].min():.1f}-{fits[:, j].max():.1f}" for j in range(3)))
+    print("  main file per block: " + ", ".join(f"{b['first_seed']} {b['main']['model']}"
+                                                for b in blocks))
+
+
 def _render_spread(blocks: list) -> None:
     import numpy as np
 
@@ -323,6 +371,8 @@ def main(argv=None) -> int:
     ap.add_argument("--blocks", default="7000,14000,21000")
     ap.add_argument("--skip-timing", action="store_true",
                     help="leave out the 100-trial identification timing")
+    ap.add_argument("--skip-command-fed", action="store_true",
+                    help="leave out the command-fed checks of channel delta")
     ap.add_argument("--rate-limit-ablation", action="store_true",
                     help="only: a servo model fed commands with and without the rate limit")
     args = ap.parse_args(argv)
@@ -337,7 +387,7 @@ def main(argv=None) -> int:
                     f"{k} {_f(v)}" for k, v in d.items() if isinstance(v, dict)))
         return 0
     blocks = [int(b) for b in args.blocks.split(",") if b.strip()]
-    doc = {"blocks": [run_block(b) for b in blocks],
+    doc = {"blocks": [run_block(b, not args.skip_command_fed) for b in blocks],
            "timing_100_trials": None if args.skip_timing else timing_100_trials()}
     if args.json:
         json.dump(doc, sys.stdout, default=float)

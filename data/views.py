@@ -40,7 +40,9 @@ class Views:
         a merge's check on combined trials, else its held-out sets averaged per output;
         ``None`` when unchecked) and the poles: ``spectral_radius``,
         ``max_non_integrator``, ``integrators``, ``unstable`` (count) and ``stable``
-        (``None`` when no stored check covers the poles).
+        (``None`` when no stored check covers the poles); ``combined_trials`` (a merge: the
+        combined trials of its latest combined check, 0 when validated without one, ``None``
+        unvalidated or a channel model).
         """
         with self._store._read() as c:
             rows = c.execute(
@@ -156,4 +158,13 @@ def _summary(row: tuple, validated: list[dict], by_id: dict[int, dict]) -> dict:
         "max_non_integrator": poles and poles["max_non_integrator"],
         "integrators": poles and poles["integrators"],
         "unstable": poles and poles["unstable"],
-        "stable": None if poles is None else not poles["unstable"]}
+        "stable": None if poles is None else not poles["unstable"],
+        "combined_trials": _combined_trials(kind, validated)}
+
+
+def _combined_trials(kind: str, validated: list[dict]) -> int | None:
+    """A merge's combined trials in its latest combined check (0: validated on none)."""
+    if kind == "simo" or not validated:
+        return None
+    combined = [s for s in validated if s["label"].startswith("combined")]
+    return (combined[-1]["trials"] or 0) if combined else 0

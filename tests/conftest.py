@@ -183,6 +183,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_store_soak.py": {"*": "process tui slow"},
     "test_subspace.py": {},
     # 360 seeds a cell for n, 80 for delta: about 10 s, the paper's table stays in the loop
+    "test_sweep_combined.py": {},
     "test_table1.py": {"*": "accuracy"},
     # the TUI: a cheap test of most modules stays in the fast tier
     "test_tui_app_fixes.py": {

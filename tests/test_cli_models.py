@@ -117,14 +117,17 @@ def test_every_export_is_recorded_in_the_store(batch_db, tmp_path, capsys, monke
 
     db, _, model = batch_db
     with Store.open(db, create=False) as store:
-        batch = store.models.exports()[:2]  # the fixture's batch: the refined model, then the plain
+        # the fixture's batch: the refined model, the plain merge, then the main file (the
+        # better validated of the two)
+        batch = store.models.exports()[:3]
         mimo = store.models.latest("mimo")["id"]
         before = len(store.models.exports())
         plain = batch[1]["model_id"]
         assert store.models.get(plain)["options"]["coupled"] is False
-    assert [(r["via"], r["format"]) for r in batch] == [("lim-core batch", "json")] * 2
+    assert [(r["via"], r["format"]) for r in batch] == [("lim-core batch", "json")] * 3
     assert [r["path"] for r in batch] == [str(model.with_name("model-coupled.json")),
-                                          str(model)]
+                                          str(model.with_name("model-plain.json")), str(model)]
+    assert batch[2]["model_id"] in (batch[0]["model_id"], plain)
     monkeypatch.setattr("getpass.getuser", lambda: "dora")
     out = tmp_path / "for-the-mpc.mat"
     run_json(capsys, "export", str(plain), "-o", str(out), "--db", str(db))

@@ -104,3 +104,60 @@ def test_a_plant_without_scheduled_inputs_is_refused(batch):
     with pytest.raises(BadInput, match="no combined estimation trials"):
         coupled_merge(models, [], 0.1, info)
     assert np.all(np.isfinite(models[0].A))
+
+
+def test_the_main_file_is_the_better_validated_mimo_model_and_both_are_written(batch):
+    from lim.core.ident.export import load_json
+    from lim.core.pipeline.batch import main_choice
+
+    folder, result = batch
+    plain, coupled = result.models["mimo"], result.models["mimo_coupled"]
+    main = result.main
+    assert main == main_choice(plain, coupled)
+    chosen = main["model"]
+    # the rule: the mean from-rest fit over the outputs on the combined validation trials
+    mean = {k: sum(m["fit"].values()) / 3 for k, m in (("mimo", plain),
+                                                        ("mimo_coupled", coupled))}
+    assert chosen == ("mimo_coupled" if mean["mimo_coupled"] > mean["mimo"] else "mimo")
+    assert f"{mean[chosen]:.1f} %" in main["reason"]
+    written = load_json(folder / "lim-model.json")
+    assert written.input_names == load_json(folder / ("lim-model-coupled.json"
+                                                      if chosen == "mimo_coupled" else
+                                                      "lim-model-plain.json")).input_names
+    assert load_json(folder / "lim-model-plain.json").input_names[-1] == "ddelta"
+    assert load_json(folder / "lim-model-coupled.json").input_names[-1] == "sn_ddelta"
+    assert result.plain_path.endswith("lim-model-plain.json")
+
+
+def test_combined_held_steps_and_worst_trials_are_in_the_mimo_checks(batch):
+    folder, result = batch
+    for name in ("mimo", "mimo_coupled"):
+        checks = result.models[name]["checks"]
+        both = checks["combined_steps"]
+        assert len(both["steps"]) == 8 and {"n": -0.5, "delta": 5.0} in both["steps"]
+        assert set(both["max_abs_error_pct"]) == {"dx", "dy", "dpsi"}
+        assert set(both["max_abs_error_pct"]["dy"]) == {"200", "400"}
+        worst = checks["from_rest"]["worst_trial"]
+        assert set(worst.values()) <= set(checks["trial_ids"])
+        assert all(checks["from_rest"]["worst"][o] <= checks["from_rest"]["pooled"][o]
+                   for o in worst)
+    # the scheduled pod angle is what the combined steps show: dpsi's error at least halved
+    plain = result.models["mimo"]["checks"]["combined_steps"]["max_abs_error_pct"]
+    coupled = result.models["mimo_coupled"]["checks"]["combined_steps"]["max_abs_error_pct"]
+    assert coupled["dpsi"]["400"] < 0.5 * plain["dpsi"]["400"], (plain, coupled)
+
+
+def test_a_merge_validated_on_no_combined_trial_says_so_in_batch_merge_and_validate(
+        tmp_path, capsys):
+    cfg = tmp_path / "none.toml"
+    cfg.write_text("[campaign]\nseeds = 4\n[validation]\nseeds = 0\nrefine_seeds = 0\n")
+    db = str(tmp_path / "none.db")
+    needle = "validated on 0 combined trials"
+    assert main(["batch", "--config", str(cfg), "--db", db, "--json"]) == 0
+    cap = capsys.readouterr()
+    assert needle in cap.err and "lim-core batch: warning" in cap.err
+    assert any(w.get("kind") == "no_combined_trials" for w in json.loads(cap.out)["warnings"])
+    for argv in (["merge"], ["validate"]):
+        assert main([*argv, "--db", db]) == 0
+        err = capsys.readouterr().err
+        assert f"lim-core {argv[0]}: warning: " in err and needle in err, err

@@ -26,7 +26,8 @@ def test_a_batch_of_a_billion_seeds_is_refused_before_its_trials_are_listed(tmp_
     (tmp_path / "c.toml").write_text("[campaign]\nseeds = 1000000000\n")
     err = _refused(["batch", "--db", str(tmp_path / "new.db"), "-o", str(tmp_path / "m.json"),
                     "--config", str(tmp_path / "c.toml")], capsys, tmp_path)
-    assert "the batch campaign" in err and "21,000,000,060 trials" in err
+    # 21 cells x 1e9 seeds, the 60 combined trials that validate and the 40 that refine
+    assert "the batch campaign" in err and "21,000,000,100 trials" in err
     assert not (tmp_path / "new.db").exists()
 
 

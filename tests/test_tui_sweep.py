@@ -101,3 +101,43 @@ def test_a_period_below_the_delay_is_warned_about_and_the_sweep_still_runs(tmp_p
         return count(db, "SELECT count(*) FROM trials WHERE period_s = 2")
 
     assert asyncio.run(run()) == 1  # warned, not refused
+
+
+def test_combined_trials_from_the_design_and_sweep_screen(tmp_path):
+    """Channel both: the plant's combined design in the form, trials stored as channel both
+    and screened by the plant's combined criteria (as lim-core sweep --channel both)."""
+    db = tmp_path / "both.db"
+    make_db(db, n_trials=2)
+
+    async def run():
+        app = LimApp(db, reviewer="anna")
+        async with app.run_test(size=(120, 30)) as pilot:
+            await pilot.pause()
+            await pilot.press("s")
+            await pilot.pause()
+            screen = app.screen
+            screen.query_one("#sweep-channel").value = "both"
+            await pilot.pause()
+            assert screen.query_one("#sweep-std").value == "n=0.8, delta=2"
+            assert screen.query_one("#sweep-periods").value == "n=20, delta=2"
+            screen.query_one("#sweep-seeds").value = "2"
+            await pilot.press("ctrl+r")
+            for _ in range(1200):
+                await asyncio.sleep(0.05)
+                if not screen.running and "done" in str(screen.query_one("#sweep-status")
+                                                          .render()):
+                    break
+            await pilot.pause()
+            status = str(screen.query_one("#sweep-status").render())
+            assert "done" in status, status
+            assert screen.query_one("#acceptance").row_count == 1
+            screen.query_one("#sweep-std").value = "n=0.8"
+            await pilot.press("ctrl+r")
+            await pilot.pause()
+            texts = [n.message for n in app._notifications]
+            assert any("delta missing" in t for t in texts), texts
+
+    asyncio.run(run())
+    assert count(db, "SELECT count(*) FROM trials WHERE channel = 'both'") == 2
+    assert count(db, "SELECT count(*) FROM trials WHERE channel = 'both' AND seed >= 1000000") \
+        == 2

@@ -21,11 +21,13 @@ def render_checks(console, checks: dict, title: str) -> None:
         t.add_column(f"{shown(o)} [%]", justify="right")
 
     def row(label, part):
+        ids = part.get("worst_trial") or {}
         t.add_row(label, *(f"{_pct(part['pooled'].get(o))} / {_pct(part['worst'].get(o))}"
+                           + (f" (#{ids[o]})" if ids.get(o) is not None else "")
                            if part['pooled'].get(o) is not None else "not excited"
                            for o in outputs))
 
-    row("from rest (pooled / worst)", checks["from_rest"])
+    row("from rest (pooled / worst, trial)", checks["from_rest"])
     for h, part in checks.get("kstep", {}).items():
         row(f"{h} s ahead", part)
     row("compare, x0 estimated", checks["compare_x0_estimated"])
@@ -39,5 +41,11 @@ def render_checks(console, checks: dict, title: str) -> None:
         errs = "; ".join(f"{shown(o)} " + ", ".join(f"{t_}s {_pct(v)} %" for t_, v in per.items())
                          for o, per in st["max_abs_error_pct"].items())
         console.print(f"held steps of {shown(ch)} +-{st['amplitude']:g} vs the plant: {errs}")
+    both = checks.get("combined_steps") or {}
+    if both.get("max_abs_error_pct"):
+        errs = "; ".join(f"{shown(o)} " + ", ".join(f"{t_}s {_pct(v)} %" for t_, v in per.items())
+                         for o, per in both["max_abs_error_pct"].items())
+        console.print(f"combined held steps ({len(both['steps'])}, every input at once) vs "
+                      f"the plant: {errs}")
     for w in checks.get("warnings", []):
         console.print(f"[yellow]warning:[/] {shown(w)}")

@@ -5,7 +5,13 @@ from __future__ import annotations
 import os
 from contextlib import contextmanager
 
-from lim.core.cli.common import check_periods, db_path, shown, whole_number
+from lim.core.cli.common import (
+    check_periods,
+    db_path,
+    no_combined_warning,
+    shown,
+    whole_number,
+)
 
 
 def add_parser(sub, parents) -> None:
@@ -58,7 +64,8 @@ def run(args, out) -> dict:
                            overwrite=args.force,
                            progress=lambda stage, done, total: update(done, total, stage))
     doc = _doc(result)
-    doc["warnings"] = warnings
+    doc["warnings"] = warnings + no_combined_warning("batch",
+                                                     result.models["mimo"]["combined_trials"])
     out.emit(doc, lambda d: _render(out.console, d), stored=_stored([doc]))
     return doc
 
@@ -82,7 +89,8 @@ def _stored(docs: list[dict]) -> str:
     """What batch runs stored: their models and the files written."""
     ids = [m["model_id"] for d in docs for m in d["models"].values()
            if isinstance(m, dict) and m.get("model_id") is not None]
-    files = [p for d in docs for p in (d["model_path"], d["coupled_path"]) if p]
+    files = [p for d in docs for p in (d["model_path"], d["coupled_path"],
+                                       d.get("plain_path")) if p]
     return f"models {', '.join(map(str, ids))} and {', '.join(files)}"
 
 
@@ -115,6 +123,7 @@ def _store_kept_if_used(db: str):
 def _doc(result) -> dict:
     return {"cells": [c.to_dict() for c in result.cells], "models": result.models,
             "model_path": result.model_path, "coupled_path": result.coupled_path,
+            "plain_path": result.plain_path, "main": result.main,
             "auto_approved": result.auto_approved, "elapsed_s": result.elapsed_s}
 
 
@@ -151,7 +160,7 @@ def _render(console, doc: dict) -> None:
     outputs = list(doc["models"]["mimo"]["fit"])
     table = Table(title="models: checks on held-out approved trials (MIMO: combined trials)")
     for col in ("model", "id", "order", "trials", *(f"{o} rest / 60 s" for o in outputs),
-                "max pole", "step err"):
+                "worst trial (rest)", "max pole", "step err", "both err"):
         table.add_column(col, justify="right" if col != "model" else "left")
     for name, m in doc["models"].items():
         c = m.get("checks") or {}
@@ -161,20 +170,36 @@ def _render(console, doc: dict) -> None:
         steps = [v for st in (c.get("steps") or {}).values()
                  for per in st["max_abs_error_pct"].values() for v in per.values()
                  if v is not None]
+        both = [v for per in ((c.get("combined_steps") or {}).get("max_abs_error_pct")
+                              or {}).values() for v in per.values() if v is not None]
         table.add_row({"mimo_coupled": "coupled"}.get(name, name), str(m["model_id"]),
                       str(m["order"]),
                       str(m.get("trials_used", m.get("combined_trials", ""))),
                       *(f"{_fit(rest.get(o))} / {_fit(ahead.get(o))}" for o in outputs),
+                      worst_trial(c.get("from_rest") or {}),
                       "-" if not poles else
                       (f"{poles['max_non_integrator']:.4f}" + (" UNSTABLE" if poles["unstable"]
                                                               else "")),
-                      f"{max(steps):.1f} %" if steps else "-")
+                      f"{max(steps):.1f} %" if steps else "-",
+                      f"{max(both):.1f} %" if both else "-")
     console.print(table)
     coupled = doc["models"].get("mimo_coupled")
     extra = (f" (refined on {coupled['refined_on']} combined trials: "
              f"{shown(doc['coupled_path'])})" if coupled else "")
-    console.print(f"model written to {shown(doc['model_path'])}{extra}; "
+    main = doc.get("main") or {}
+    which = ("the coupled refinement" if main.get("model") == "mimo_coupled"
+             else "the plain merge")
+    plain = f", plain merge {shown(doc['plain_path'])}" if doc.get("plain_path") else ""
+    console.print(f"model written to {shown(doc['model_path'])}: {which} "
+                  f"({shown(main.get('reason', ''))}){extra}{plain}; "
                   f"{doc['auto_approved']} trials auto-approved; {doc['elapsed_s']:.1f} s")
+
+
+def worst_trial(part: dict) -> str:
+    """The worst trial of a pooled fit, per output: ``dy 71.2 (#12)``."""
+    worst, ids = part.get("worst") or {}, part.get("worst_trial") or {}
+    return " ".join(f"{shown(o)} {v:.1f} (#{ids.get(o)})" for o, v in worst.items()
+                    if v is not None) or "-"
 
 
 def _fit(v) -> str:

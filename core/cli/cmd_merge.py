@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path, id_list, positive_float
+from lim.core.cli.common import db_path, id_list, no_combined_warning, positive_float
 
 
 def add_parser(sub, parents) -> None:
@@ -23,7 +23,7 @@ def add_parser(sub, parents) -> None:
 def run(args, out) -> dict:
     from lim.core.base.errors import BadInput
     from lim.core.cli.progress import progress_bar, stage_progress
-    from lim.core.pipeline.workflow import merge_latest
+    from lim.core.pipeline.workflow import combined_trial_ids, merge_latest
     from lim.data import Store
 
     if args.coupled_trials is not None and not args.coupled:
@@ -33,9 +33,13 @@ def run(args, out) -> dict:
         model_id, model = merge_latest(store, reduce_tol=args.reduce, coupled=args.coupled,
                                        coupled_trial_ids=args.coupled_trials,
                                        progress=stage_progress(update))
+        fitted_on = set(model.provenance.get("coupled_trial_ids") or ())
+        left = [i for i in combined_trial_ids(store, model.provenance.get("plant_hash"))[0]
+                if i not in fitted_on]
     doc = {"model_id": model_id, "order": model.order, "inputs": list(model.input_names),
            "simo_model_ids": model.provenance.get("simo_model_ids"),
-           "coupled_trial_ids": model.provenance.get("coupled_trial_ids")}
+           "coupled_trial_ids": model.provenance.get("coupled_trial_ids"),
+           "combined_trials": len(left), "warnings": no_combined_warning("merge", len(left))}
     out.emit(doc, stored=f"model {model_id}", render=lambda d: out.console.print(
         f"MIMO model {d['model_id']}: order {d['order']}, inputs {', '.join(d['inputs'])}, "
         f"from SIMO models {d['simo_model_ids']}"

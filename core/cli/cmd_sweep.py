@@ -1,4 +1,6 @@
-"""``lim-core sweep``: a grid std x period x seeds on one channel, stored and screened."""
+"""``lim-core sweep``: a grid std x period x seeds on one channel, stored and screened; or,
+with ``--channel both``, combined trials (every input at once, each its own design:
+``--std n=0.8,delta=2 --period n=20,delta=2``), the batch's validation trials."""
 
 from __future__ import annotations
 
@@ -14,11 +16,14 @@ def add_parser(sub, parents) -> None:
                                    "period x seeds on one channel. Trials already stored are "
                                    "skipped, so rerunning a sweep completes it.")
     p.add_argument("--channel", required=True,
-                   help="the input varied (a channel of the plant, e.g. n or delta)")
-    p.add_argument("--std", required=True, type=float_list(0.0, strict=True),
-                   help="standard deviations, comma separated, in the input's unit")
-    p.add_argument("--period", required=True, type=float_list(0.0, strict=True),
-                   help="change periods [s], comma separated")
+                   help="the input varied (a channel of the plant, e.g. n or delta), or both: "
+                        "every input at once (combined trials)")
+    p.add_argument("--std", required=True, type=_values(),
+                   help="standard deviations, comma separated, in the input's unit; with "
+                        "--channel both one per input: n=0.8,delta=2")
+    p.add_argument("--period", required=True, type=_values(),
+                   help="change periods [s], comma separated; with --channel both one per "
+                        "input: n=20,delta=2")
     p.add_argument("--seeds", required=True, type=_count(), help="seeds per cell")
     p.add_argument("--first-seed", type=_count(0), default=0,
                    help="first seed of every cell's seeds (default 0)")
@@ -58,7 +63,58 @@ def _count(minimum: int = 1, maximum: int = 2**63 - 1):
     return parse
 
 
+def _values():
+    """argparse type: comma-separated floats > 0 (``0.6,0.8``), or one per input
+    (``n=0.8,delta=2``: a dict)."""
+    plain = float_list(0.0, strict=True)
+
+    def parse(text: str):
+        if "=" not in text:
+            return plain(text)
+        out = {}
+        for item in text.replace(";", ",").split(","):
+            name, sep, value = item.partition("=")
+            if not sep or not name.strip():
+                raise argparse.ArgumentTypeError(f"expected input=value, got {item.strip()!r}")
+            if name.strip() in out:
+                raise argparse.ArgumentTypeError(f"{name.strip()!r} given twice")
+            out[name.strip()] = plain(value)[0]
+        return out
+    return parse
+
+
+def _combined_grid(args, info):
+    """The combined trials of ``--channel both``: one std and period per input, every
+    input (``param`` ``stds`` / ``periods_s`` names what is missing)."""
+    from lim.core.base.errors import BadInput
+    from lim.core.study.sweep import CombinedGrid
+
+    names = list(info.input_names)
+    comb = info.combined
+    for given, param, declared in ((args.std, "stds", comb.stds if comb else {}),
+                                   (args.period, "periods_s", comb.periods_s if comb else {})):
+        if not isinstance(given, dict):
+            example = ",".join(f"{n}={declared.get(n, 1.0):g}" for n in names)
+            raise BadInput(f"combined trials take one value per input, e.g. {example} (the "
+                           "plant's combined design)", param=param, value=given)
+        unknown = [k for k in given if k not in names]
+        if unknown:
+            raise BadInput(f"no input {unknown[0]!r} (inputs: {', '.join(names)})",
+                           param=param, value=unknown[0])
+        missing = [k for k in names if k not in given]
+        if missing:
+            raise BadInput(f"give every input's value; {', '.join(missing)} missing",
+                           param=param, value=given)
+    duration = args.duration
+    if duration is None:
+        duration = info.combined.duration_s if info.combined else 200.0
+    return CombinedGrid({n: args.std[n] for n in names}, {n: args.period[n] for n in names},
+                        args.seeds, duration, args.dt, args.signal, args.first_seed)
+
+
 def run(args, out) -> dict:
+    from lim.core.base.errors import BadInput
+    from lim.core.base.names import COMBINED
     from lim.core.base.resources import check_sweep
     from lim.core.cli.progress import progress_bar
     from lim.core.plant import load_plant
@@ -77,21 +133,35 @@ def run(args, out) -> dict:
     # every setting is checked before the database or a campaign exists
     plant = load_plant(args.plant)
     info = plant.info()
-    info.check_channel(args.channel, combined=False)
-    duration = (info.channel(args.channel).duration_s if args.duration is None
-                else args.duration)
-    grid = SweepGrid(args.channel, tuple(args.std), tuple(args.period), args.seeds,
-                     duration, args.dt, args.signal, args.first_seed)
+    info.check_channel(args.channel, combined=True)
+    combined = args.channel == COMBINED
+    if combined:
+        grid = _combined_grid(args, info)
+        duration = grid.duration_s
+    else:
+        for given, param in ((args.std, "stds"), (args.period, "periods_s")):
+            if isinstance(given, dict):
+                raise BadInput(f"input=value lists are for --channel {COMBINED} only; give "
+                               "values for the channel's input", param=param)
+        duration = (info.channel(args.channel).duration_s if args.duration is None
+                    else args.duration)
+        grid = SweepGrid(args.channel, tuple(args.std), tuple(args.period), args.seeds,
+                         duration, args.dt, args.signal, args.first_seed)
     criteria = load_criteria(args.criteria, info)
     worker_timeout_s = args.worker_timeout or DASK_WORKER_TIMEOUT_S
     db = db_path(args)
-    n_trials = len(grid.stds) * len(grid.periods_s) * grid.seeds
+    n_trials = grid.seeds if combined else len(grid.stds) * len(grid.periods_s) * grid.seeds
     check_sweep(n_trials, int(round(duration / args.dt)) + 1, len(plant.inputs), db_path=db,
                 what=f"--std x --period x --seeds {grid.seeds} at --duration {duration:g} s")
     specs = grid.specs()  # validates durations, periods and dt before the store is touched
     check_designs(info, specs)  # and the stds against the actuator ranges
-    warnings = check_periods("sweep", plant, args.channel, args.std, args.period, criteria,
-                             args.dt, args.strict, "periods_s")
+    # each input's period against its own channel's dynamics, as a channel sweep's
+    per_input = ([(i, [grid.stds[i]], [grid.periods_s[i]]) for i in grid.stds
+                  if i in info.channels] if combined else [(args.channel, args.std,
+                                                            args.period)])
+    warnings = [w for ch, stds, periods in per_input
+                for w in check_periods("sweep", plant, ch, stds, periods, criteria, args.dt,
+                                       args.strict, "periods_s")]
     if args.scheduler:  # last, as it waits for a worker: the address, and a live worker
         check_scheduler(args.scheduler, worker_timeout_s=worker_timeout_s)
     with Store.open(db) as store, new_campaign(store, f"sweep {args.channel}",

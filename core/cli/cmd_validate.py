@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import db_path, float_list, record_id
+from lim.core.cli.common import db_path, float_list, no_combined_warning, record_id
 
 
 def add_parser(sub, parents) -> None:
@@ -32,10 +32,13 @@ def run(args, out) -> dict:
     with Store.open(db_path(args), create=False) as store, progress_bar("validate") as update:
         report = validate_model(store, args.model_id, args.horizons,
                                 progress=stage_progress(update))
+        merged = store.models.get(report.model_id)["kind"] != "simo"
     doc = {"model_id": report.model_id, "fit": report.fit, "stable": report.stable,
            "checks": {"holdout": report.holdout, "combined": report.combined},
            "holdout_on": report.holdout_on, "combined_trials": len(report.combined_ids),
-           "combined_selection": report.combined_selection, "warnings": report.warnings}
+           "combined_selection": report.combined_selection,
+           "warnings": report.warnings + ([w["message"] for w in no_combined_warning(
+               "validate", len(report.combined_ids))] if merged else [])}
     out.emit(doc, lambda d: _render(out.console, d),
              stored=f"the validation of model {report.model_id}")
     if args.require_stable and not report.stable:

@@ -356,3 +356,16 @@ def check_periods(command: str, plant, channel: str, stds, periods_s, criteria, 
     for w in found:
         print(f"lim-core {command}: warning: {w.message}", file=sys.stderr)
     return [w.to_dict() for w in found]
+
+
+def no_combined_warning(command: str, combined_trials: int) -> list[dict]:
+    """One line on stderr when a MIMO model is validated on no combined trial: its figures
+    are then the channels' own, blind to the coupling of the inputs. Returns the warning as
+    JSON rows (none when there were combined trials)."""
+    if combined_trials:
+        return []
+    message = ("the MIMO model is validated on 0 combined trials: its fits are the "
+               "channels' own, blind to the inputs' coupling (make some with lim-core sweep "
+               "--channel both)")
+    print(f"lim-core {command}: warning: {message}", file=sys.stderr)
+    return [{"kind": "no_combined_trials", "message": message}]

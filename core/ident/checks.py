@@ -10,7 +10,8 @@ document: what ``identify``, ``validate``, ``batch``, the TUI and the export sho
 
 Fit formula (MATLAB ``compare``): ``100 (1 - ||y - yhat|| / ||y - mean(y)||)`` per output.
 *Pooled*: errors of all trials stacked, and each trial's data centred on its own mean stacked.
-*Worst*: the lowest per-trial fit.
+*Worst*: the lowest per-trial fit, and which trial it is (``worst_trial``: output -> trial id,
+shown beside every pooled figure: a pooled fit can hide one trial far below it).
 
 The checks feed the model what its input map reads: the commands, for a command-driven model
 (the ``servo`` map, :mod:`lim.core.ident.actuator`, and every map without an ``actuated``
@@ -29,7 +30,11 @@ Checks, in the order they are shown:
    +- ; the ship: n +-1, delta +-2 deg) of model and plant at the channel's declared times
    (default 100, 200, 400 s), gain error in percent of the plant's deviation, on the outputs
    the channel drives;
-5. :func:`compare_fit` -- MATLAB ``compare`` with ``x0`` estimated per trial, labelled as such.
+5. :func:`compare_fit` -- MATLAB ``compare`` with ``x0`` estimated per trial, labelled as such;
+6. :func:`combined_held_steps` (a merged model) -- held steps of every input at once (the
+   ship: dn +-0.25 and +-0.5 with ddelta +-2.5 and +-5 deg, the four sign combinations of
+   each size) against the plant at 200 and 400 s, per output: what the single steps cannot
+   show (the pods' yaw moment growing with the thrust, the speed lost in a turn).
 """
 
 from __future__ import annotations
@@ -106,7 +111,18 @@ class _FitAccumulator:
         if per.size:  # per output, the lowest trial fit (NaN for an output never varying)
             seen = ~np.all(np.isnan(per), axis=0)
             worst[seen] = np.nanmin(per[:, seen], axis=0)
-        return {"pooled": pooled, "worst": worst, "per_trial": per}
+        return {"pooled": pooled, "worst": worst, "per_trial": per,
+                "worst_index": worst_index(per)}
+
+
+def worst_index(per_trial: np.ndarray) -> list[int | None]:
+    """Per output, the row of the lowest per-trial fit (``None`` for an output that never
+    varies); ``per_trial`` (T, p)."""
+    out: list[int | None] = []
+    for j in range(per_trial.shape[1] if per_trial.ndim == 2 else 0):
+        col = per_trial[:, j]
+        out.append(None if np.all(np.isnan(col)) else int(np.nanargmin(col)))
+    return out
 
 
 # ---------------------------------------------------------------- 1. from rest
@@ -282,7 +298,7 @@ def pole_report(A, integrator_states: Sequence[int] | None = None,
 
 # ---------------------------------------------------------------- 4. held steps
 
-def plant_step(plant, channel: str, amplitude: float, duration_s: float = 400.0,
+def plant_step(plant, channel, amplitude: float | None, duration_s: float = 400.0,
                dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray | None]:
     """Deviations (K, 3) of the plant after a held step of one input, from rest, and the
     achieved input deviations (K, n_inputs) when the plant records them.
@@ -290,24 +306,31 @@ def plant_step(plant, channel: str, amplitude: float, duration_s: float = 400.0,
     Parameters
     ----------
     plant : lim.core.plant.Plant
-    channel : str
-        The input stepped.
+    channel : str or dict
+        The input stepped, or input name -> step for several inputs at once (``amplitude``
+        then ``None``).
     amplitude : float
         Step from the operating point (input unit).
     """
-    k = plant.input_index(channel)
+    step = _step_dict(channel, amplitude)
     steps = int(round(duration_s / dt_s))
     cmd = np.tile(plant.operating_inputs(), (1, steps, 1)).astype(float)
-    cmd[0, :, k] += amplitude
+    for name, amp in step.items():
+        cmd[0, :, plant.input_index(name)] += amp
     out = simulate_commands(plant, cmd, dt_s)
     if out.status[0] != "ok":
-        raise BadInput(f"the step of {amplitude:g} on {channel} failed: {out.reason[0]}",
-                       param="plant")
+        shown = ", ".join(f"{a:g} on {n}" for n, a in step.items())
+        raise BadInput(f"the step of {shown} failed: {out.reason[0]}", param="plant")
     act = None if out.actuated is None else out.actuated[0] - plant.operating_inputs()
     return out.deviations[0], act
 
 
-def held_step_response(model, plant, channel: str, amplitude: float, horizon_s: float,
+def _step_dict(channel, amplitude) -> dict[str, float]:
+    """A step as input name -> amplitude (one input, or several given as a dict)."""
+    return dict(channel) if isinstance(channel, dict) else {channel: float(amplitude)}
+
+
+def held_step_response(model, plant, channel, amplitude: float | None, horizon_s: float,
                        dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
     """One held step of an input from rest: the plant's deviations and the model's outputs.
 
@@ -319,9 +342,9 @@ def held_step_response(model, plant, channel: str, amplitude: float, horizon_s: 
     ----------
     model : LimModel
     plant : lim.core.plant.Plant
-    channel : str
-        The input stepped.
-    amplitude : float
+    channel : str or dict
+        The input stepped, or input name -> step for several inputs (``amplitude`` ``None``).
+    amplitude : float or None
         Step from the operating point (input unit).
     horizon_s : float
         Length of the comparison [s] (a multiple of the model's ``ts_s``).
@@ -337,11 +360,11 @@ def held_step_response(model, plant, channel: str, amplitude: float, horizon_s: 
     """
     q = decimation_factor(dt_s, model.ts_s)
     k_model = int(round(horizon_s / model.ts_s)) + 1
-    k_in = plant.input_index(channel)
     dev, act = plant_step(plant, channel, amplitude, horizon_s + model.ts_s, dt_s)
     n_fine = (k_model - 1) * q + 1
     du = np.zeros((n_fine, len(plant.inputs)))
-    du[:, k_in] = amplitude
+    for name, amp in _step_dict(channel, amplitude).items():
+        du[:, plant.input_index(name)] = amp
     ua = None if act is None else act[:n_fine]
     v = decimate_inputs(model.model_inputs(du, ua), q)[:k_model]
     return dev, model.simulate(v)
@@ -391,6 +414,103 @@ def held_steps(model, plant, channel: str, amplitudes: Sequence[float],
                                                    default=None) for t in times_s}
              for o in outputs}
     return {"rows": rows, "max_abs_error_pct": worst}
+
+
+COMBINED_STEP_TIMES_S = (200.0, 400.0)
+"""Times of the combined held-step comparison [s]."""
+
+
+def combined_step_set(info) -> list[dict[str, float]]:
+    """The combined held steps of a plant: for each declared size, every sign combination of
+    the inputs' steps together (``info.combined.step_sizes``; default each channel's typical
+    step and half of it). The ship: dn 0.25 and 0.5 with ddelta 2.5 and 5 deg, 8 steps.
+
+    Parameters
+    ----------
+    info : lim.core.plant.info.PlantInfo
+
+    Returns
+    -------
+    list of dict
+        Input name -> step from the operating point (input unit), one dict per step.
+    """
+    import itertools
+
+    names = [i.name for i in info.inputs]
+    declared = dict(info.combined.step_sizes) if info.combined else {}
+    sizes = {n: tuple(declared.get(n) or (
+        (0.5 * info.channels[n].step, info.channels[n].step) if n in info.channels else ()))
+        for n in names}
+    if any(not v for v in sizes.values()) or len({len(v) for v in sizes.values()}) != 1:
+        return []
+    steps = []
+    for k in range(len(next(iter(sizes.values())))):
+        for signs in itertools.product((1.0, -1.0), repeat=len(names)):
+            steps.append({n: sg * sizes[n][k] for n, sg in zip(names, signs, strict=True)})
+    return steps
+
+
+def combined_held_steps(model, plant, steps: Sequence[dict[str, float]],
+                        outputs: Sequence[int] | None = None,
+                        times_s: Sequence[float] = COMBINED_STEP_TIMES_S,
+                        dt_s: float = 0.1) -> dict:
+    """Held steps of several inputs at once: model (through its input map, decimated as the
+    data are) against the plant, error in percent of the plant's deviation.
+
+    Parameters
+    ----------
+    model : LimModel
+        A merged model (every plant input).
+    plant : lim.core.plant.Plant
+    steps : sequence of dict
+        Input name -> step from the operating point (input unit); inputs left out are held.
+    outputs : sequence of int, optional
+        Output columns compared (default: those the model fits).
+    times_s : sequence of float
+        Times of comparison [s] (multiples of the model's ``ts_s``).
+
+    Returns
+    -------
+    dict
+        ``rows``: per (step, output, time) ``step`` (input -> amplitude), ``plant``,
+        ``model``, ``error_pct = 100 (model - plant) / max |plant|`` (the largest plant
+        deviation of that output and time over the steps of the same sizes: a sign
+        combination where two effects cancel leaves the plant near 0); ``max_abs_error_pct``:
+        output -> {time: worst over the steps}; ``steps``: the steps.
+    """
+    outputs = [j for j, e in enumerate(model.excited) if e] if outputs is None else outputs
+    horizon = max(times_s)
+    rows = []
+    for step in steps:
+        dev, y = held_step_response(model, plant, step, None, horizon, dt_s)
+        for o in outputs:
+            for t in times_s:
+                rows.append({"step": dict(step), "output": model.output_names[o],
+                             "time_s": t, "plant": float(dev[int(round(t / dt_s)), o]),
+                             "model": float(y[int(round(t / model.ts_s)), o])})
+    # effects that cancel (the speed a turn costs against the thrust added) leave the plant
+    # near 0 in one sign combination: errors are in % of the output's largest deviation over
+    # the steps of the same size, not of that one step's
+    scale: dict = {}
+    for r in rows:
+        key = (_size(r["step"]), r["output"], r["time_s"])
+        scale[key] = max(scale.get(key, 0.0), abs(r["plant"]))
+    for r in rows:
+        s = scale[(_size(r["step"]), r["output"], r["time_s"])]
+        r["error_pct"] = 100.0 * (r["model"] - r["plant"]) / s if s > 0 else None
+    return {"rows": rows, "steps": [dict(s) for s in steps],
+            "max_abs_error_pct": _worst_rows(rows, [model.output_names[o] for o in outputs],
+                                             times_s)}
+
+
+def _size(step: dict) -> tuple:
+    return tuple(sorted((k, abs(v)) for k, v in step.items()))
+
+
+def _worst_rows(rows: list[dict], outputs: Sequence[str], times_s: Sequence[float]) -> dict:
+    return {o: {f"{t:g}": max((abs(r["error_pct"]) for r in rows if r["output"] == o
+                               and r["time_s"] == t and r["error_pct"] is not None),
+                              default=None) for t in times_s} for o in outputs}
 
 
 # ---------------------------------------------------------------- 5. compare (x0 estimated)
@@ -449,6 +569,15 @@ def _named(values, model, keep=None) -> dict:
                                strict=True)}
 
 
+def _fit_doc(result: dict, model, trials: Sequence) -> dict:
+    """A fit's pooled and worst figures per output, and the worst trial's id beside."""
+    keep = model.excited
+    ids = {o: (trials[i].trial_id if i is not None and e else None)
+           for o, i, e in zip(model.output_names, result["worst_index"], keep, strict=True)}
+    return {"pooled": _named(result["pooled"], model), "worst": _named(result["worst"], model),
+            "worst_trial": ids}
+
+
 def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
                 horizons_s: Sequence[float] = HORIZONS_S, window_s: float = WINDOW_S,
                 step_times_s: Sequence[float] | None = None) -> dict:
@@ -473,7 +602,9 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     dict
         ``trials``, ``trial_ids`` and ``trial_keys`` (in content-key order, the order they
         are checked in), ``from_rest`` / ``kstep`` [horizon] / ``compare_x0_estimated``
-        each ``{"pooled": {output: %}, "worst": {output: %}}``, ``poles``, ``steps``,
+        each ``{"pooled": {output: %}, "worst": {output: %}, "worst_trial": {output: trial
+        id}}``, ``poles``, ``steps``, ``combined_steps`` (a merged model of a plant with
+        several inputs),
         ``warnings`` (an unstable pole, an output whose check could not run, ...).
         Trials that do not start at rest are simulated from their estimated initial state
         (``from_rest_x0_estimated`` counts them).
@@ -519,8 +650,7 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     rest = acc.result()
     doc = {"trials": len(trials), "trial_ids": [t.trial_id for t in trials],
            "trial_keys": [t.key for t in trials],
-           "from_rest": {"pooled": _named(rest["pooled"], model),
-                         "worst": _named(rest["worst"], model)},
+           "from_rest": _fit_doc(rest, model, trials),
            "from_rest_x0_estimated": moving, "inputs": imap.inputs_are}
     if imap.uses_actuated:
         doc["from_rest_fed_commands"] = _fed_commands(model, imap, trials, dt_s, warnings)
@@ -528,16 +658,14 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     try:
         hs = check_horizons(horizons_s, model.ts_s, shortest, window_s)
         ks = kstep_fit(A, B, C, D, vs, ys, hs, window_s, model.ts_s)
-        doc["kstep"] = {f"{h:g}": {"pooled": _named(r["pooled"], model),
-                                   "worst": _named(r["worst"], model)} for h, r in ks.items()}
+        doc["kstep"] = {f"{h:g}": _fit_doc(r, model, trials) for h, r in ks.items()}
         doc["kstep_observer"] = (f"moving-horizon least squares over the preceding "
                                  f"{window_s:g} s (no process noise)")
     except BadInput as exc:
         doc["kstep"] = {}
         warnings.append(f"k-step checks not run: {exc}")
     cmp_ = compare_fit(A, B, C, D, vs, ys)
-    doc["compare_x0_estimated"] = {"pooled": _named(cmp_["pooled"], model),
-                                   "worst": _named(cmp_["worst"], model),
+    doc["compare_x0_estimated"] = {**_fit_doc(cmp_, model, trials),
                                    "label": "MATLAB compare, initial state estimated per "
                                             "trial (never quoted alone)"}
     poles = pole_report(A, model.integrator_states or None)
@@ -552,6 +680,9 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
         warnings.append(f"{poles['unstable']} unstable pole(s): spectral radius "
                         f"{poles['spectral_radius']:.4f} (a growing mode, not an integrator)")
     doc["steps"] = _steps(model, plant, channels, step_times_s, dt_s, warnings)
+    if model.channel is None and channels is None and plant is not None \
+            and len(plant.inputs) > 1:  # a merged model on every channel: combined steps too
+        doc["combined_steps"] = _combined_steps(model, plant, dt_s, warnings)
     doc["warnings"] = warnings
     return doc
 
@@ -592,6 +723,20 @@ def _steps(model, plant, channels, times_s, dt_s, warnings) -> dict:
         out[ch] = {"amplitude": cinfo.step, "max_abs_error_pct": res["max_abs_error_pct"],
                    "rows": res["rows"]}
     return out
+
+
+def _combined_steps(model, plant, dt_s, warnings) -> dict:
+    """The plant's combined held steps (:func:`combined_step_set`) of a merged model."""
+    steps = combined_step_set(plant.info())
+    if not steps:
+        return {}
+    try:
+        res = combined_held_steps(model, plant, steps, dt_s=dt_s)
+    except BadInput as exc:
+        warnings.append(f"combined held steps not run: {exc}")
+        return {}
+    return {"steps": res["steps"], "max_abs_error_pct": res["max_abs_error_pct"],
+            "rows": res["rows"]}
 
 
 def step_outputs(model, channel: str, cinfo, merged_driven: bool = True) -> list[int]:
@@ -637,7 +782,11 @@ def headline(checks: dict) -> dict:
     steps = [v for ch in (checks.get("steps") or {}).values()
              for per in ch["max_abs_error_pct"].values() for v in per.values()
              if v is not None and np.isfinite(v)]
+    combined = [v for per in ((checks.get("combined_steps") or {}).get("max_abs_error_pct")
+                              or {}).values() for v in per.values()
+                if v is not None and np.isfinite(v)]
     return {"from_rest": checks.get("from_rest", {}).get("pooled", {}),
+            "worst_combined_step_error_pct": max(combined) if combined else None,
             "kstep_horizon_s": None if longest is None else float(longest),
             "kstep": ks[longest]["pooled"] if longest else {},
             "max_non_integrator_pole": (checks.get("poles") or {}).get("max_non_integrator"),

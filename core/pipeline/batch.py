@@ -11,7 +11,13 @@ export.
    SIMO models into the MIMO LIM, validate it on the held-out and combined trials, export JSON.
 4. When the plant declares scheduled inputs and ``validation.refine_seeds`` > 0: refine the
    merged LIM on more combined trials (:mod:`lim.core.ident.coupled`), validate it on the same
-   combined trials as the plain merge, export it beside (``-coupled`` added to the name).
+   combined trials as the plain merge (the validation ones: neither model was fitted on
+   them), export it beside (``-coupled`` added to the name), and the plain merge too
+   (``-plain``).
+5. The main file (``output.model``) is the best-validated MIMO model (:func:`main_choice`):
+   the refined one when its mean from-rest fit over the outputs on the combined validation
+   trials is higher than the plain merge's, the plain merge otherwise (ties, no refinement, or
+   no combined validation trial to decide on).
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ from lim.core.plant import load_plant, ref_with
 from lim.core.screening.screen import load_criteria
 from lim.core.sim.simulate import check_designs
 from lim.core.study.sweep import (
+    COMBINED_SEED_OFFSET,
     CellSummary,
     SweepGrid,
     acceptance_map,
@@ -50,9 +57,10 @@ from lim.core.study.sweep import (
 
 AUTO_REVIEWER = "auto"
 
-VALIDATION_SEED_OFFSET = 1_000_000
+VALIDATION_SEED_OFFSET = COMBINED_SEED_OFFSET
 """Combined trials draw seeds from here on, so their input sequences never repeat those of
-the channel trials the models are estimated from (same seed, same stream, per input)."""
+the channel trials the models are estimated from (same seed, same stream, per input); the
+same as ``lim-core sweep --channel both``'s (:class:`~lim.core.study.sweep.CombinedGrid`)."""
 
 REFINE_SEED_OFFSET = 2_000_000
 """The combined trials that refine the merged LIM (:mod:`lim.core.ident.coupled`) draw seeds from
@@ -74,6 +82,62 @@ class BatchResult:
     elapsed_s: float
     coupled_path: str | None = None
     """The refined model's file, when the batch refined the merge."""
+    main: dict | None = None
+    """Which MIMO model the main file holds and why (:func:`main_choice`)."""
+    plain_path: str | None = None
+    """The plain merge's own file, when the batch refined the merge."""
+
+
+def mean_fit(fit: dict | None) -> float | None:
+    """Mean over the outputs of a from-rest pooled fit (output -> %, ``None`` not fitted)."""
+    values = [v for v in (fit or {}).values() if v is not None]
+    return sum(values) / len(values) if values else None
+
+
+def main_choice(plain: dict, coupled: dict | None) -> dict:
+    """Which MIMO model is the batch's main file.
+
+    The rule: the coupled refinement when its mean from-rest fit over the outputs on the
+    combined validation trials (neither model was fitted on them) is strictly higher than the
+    plain merge's; the plain merge otherwise (a tie, no refinement, or no combined validation
+    trial).
+
+    Parameters
+    ----------
+    plain, coupled : dict
+        The batch's ``models["mimo"]`` and ``models["mimo_coupled"]`` entries (``fit``:
+        output -> %, ``combined_trials``).
+
+    Returns
+    -------
+    dict
+        ``model`` (``"mimo"`` or ``"mimo_coupled"``), ``reason``, ``mean_fit`` (model -> %).
+
+    Examples
+    --------
+    >>> main_choice({"fit": {"dx": 90.0, "dy": 70.0}, "combined_trials": 40},
+    ...             {"fit": {"dx": 90.0, "dy": 88.0}, "combined_trials": 40})["model"]
+    'mimo_coupled'
+    >>> main_choice({"fit": {"dx": 90.0}, "combined_trials": 0}, None)["reason"]
+    'no coupled refinement'
+    """
+    score = {"mimo": mean_fit(plain.get("fit"))}
+    if coupled is None:
+        return {"model": "mimo", "reason": "no coupled refinement", "mean_fit": score}
+    score["mimo_coupled"] = mean_fit(coupled.get("fit"))
+    n = plain.get("combined_trials") or 0
+    if not n or score["mimo"] is None or score["mimo_coupled"] is None:
+        return {"model": "mimo", "reason": "no combined validation trial to compare them on",
+                "mean_fit": score}
+    if score["mimo_coupled"] > score["mimo"]:
+        return {"model": "mimo_coupled", "mean_fit": score,
+                "reason": f"mean fit from rest {score['mimo_coupled']:.1f} % against "
+                          f"{score['mimo']:.1f} % (plain merge) on {n} combined validation "
+                          "trials"}
+    return {"model": "mimo", "mean_fit": score,
+            "reason": f"mean fit from rest {score['mimo']:.1f} % against "
+                      f"{score['mimo_coupled']:.1f} % (coupled) on {n} combined validation "
+                      "trials (ties go to the plain merge)"}
 
 
 def campaign_specs(config: BatchConfig) -> dict[str, list[TrialSpec]]:
@@ -187,11 +251,13 @@ def check_batch(config: BatchConfig, db_path: str | None = None, overwrite: bool
     protected = [db_path] if db_path else []
     check_output(out, overwrite=overwrite, protected=protected, param="output.model")
     if config.validation.refine_seeds:
-        try:
-            check_output(coupled_path(config.model_path), overwrite=overwrite,
-                         protected=protected, param="output.model")
-        except BadInput as exc:
-            raise exc.replace(message=f"{exc.message} (the refined model)") from None
+        for path, what in ((coupled_path(config.model_path), "the refined model"),
+                           (plain_path(config.model_path), "the plain merge")):
+            try:
+                check_output(path, overwrite=overwrite, protected=protected,
+                             param="output.model")
+            except BadInput as exc:
+                raise exc.replace(message=f"{exc.message} ({what})") from None
     if config.config_dir is not None and not overwrite:
         inside = Path(config.config_dir).resolve()
         if inside not in out.resolve().parents:
@@ -313,15 +379,19 @@ def run_batch(store, config: BatchConfig, *, plant_ref: str | None = None,
         models["mimo_coupled"] = {"model_id": cid, "order": coupled.order, "fit": rep.fit,
                                   "combined_trials": len(rep.combined_ids),
                                   "refined_on": len(refine_ids), "checks": rep.combined}
-        cpath = export_model(store, cid, coupled_path(config.model_path), "json",
-                             overwrite=True, allow_unstable=True, via="lim-core batch")
-    else:
-        cpath = None
+    main = main_choice(models["mimo"], models.get("mimo_coupled"))
     # an unstable model is still written (the report's table marks it, the file too)
-    path = export_model(store, mimo_id, config.model_path, "json", overwrite=True,
-                        allow_unstable=True, via="lim-core batch")
+    cpath = ppath = None
+    if "mimo_coupled" in models:
+        cpath = export_model(store, models["mimo_coupled"]["model_id"],
+                             coupled_path(config.model_path), "json", overwrite=True,
+                             allow_unstable=True, via="lim-core batch")
+        ppath = export_model(store, mimo_id, plain_path(config.model_path), "json",
+                             overwrite=True, allow_unstable=True, via="lim-core batch")
+    path = export_model(store, models[main["model"]]["model_id"], config.model_path, "json",
+                        overwrite=True, allow_unstable=True, via="lim-core batch")
     return BatchResult(acceptance_map(rows), models, report, path, approved,
-                       time.perf_counter() - t0, cpath)
+                       time.perf_counter() - t0, cpath, main, ppath)
 
 
 def family_path(model_path: str, point: dict) -> str:
@@ -380,6 +450,14 @@ def coupled_path(model_path: str) -> str:
 
     p = Path(model_path)
     return str(p.with_name(f"{p.stem}-coupled{p.suffix}"))
+
+
+def plain_path(model_path: str) -> str:
+    """Where the batch writes the plain merge when it refined it: ``-plain`` added."""
+    from pathlib import Path
+
+    p = Path(model_path)
+    return str(p.with_name(f"{p.stem}-plain{p.suffix}"))
 
 
 def _auto_approve(store, rows: list[dict]) -> int:

@@ -21,7 +21,8 @@ with the file and the key. For the built-in ship::
     duration_s = 400
 
     [validation]          # combined trials: every input varies at once
-    seeds = 20            # seeds from 1,000,000 on: inputs never repeat the channel trials
+    seeds = 60            # seeds from 1,000,000 on: inputs never repeat the channel trials;
+                          # the ship's default (at least 40 pass screening)
     duration_s = 200
     n = { std = 0.8, period_s = 20 }      # one table per input
     delta = { std = 2.0, period_s = 2 }

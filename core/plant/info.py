@@ -140,14 +140,19 @@ class CombinedInfo:
     no channel trial can show (the other inputs are held); the coupled refinement
     (:mod:`lim.core.ident.coupled`) adds that product as a model input. ``refine_seeds``: combined
     trials the batch simulates for it (0: no refinement).
+
+    ``step_sizes``: input -> sizes of
+    the combined held steps (:func:`lim.core.ident.checks.combined_step_set`; default each
+    channel's step and half of it).
     """
 
     stds: dict[str, float]
     periods_s: dict[str, float]
     duration_s: float = 200.0
-    seeds: int = 20
+    seeds: int = 40
     scheduled: tuple[tuple[str, str], ...] = ()
     refine_seeds: int = 0
+    step_sizes: dict[str, tuple[float, ...]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -336,6 +341,7 @@ class PlantInfo:
         if d.get("combined") is not None:
             comb = dict(d["combined"])
             comb["scheduled"] = tuple(tuple(x) for x in comb.get("scheduled", ()))
+            comb["step_sizes"] = {k: tuple(v) for k, v in comb.get("step_sizes", {}).items()}
             d["combined"] = CombinedInfo(**comb)
         d["coupling"] = tuple(tuple(c) for c in d.get("coupling", ()))
         return cls(**d)

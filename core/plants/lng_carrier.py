@@ -451,14 +451,17 @@ class LngCarrier(Plant):
 
     def combined_defaults(self) -> CombinedInfo:
         """Combined trials: both inputs vary, at Table 1 designs (n 0.8 x 20 s, delta 2 deg
-        x 2 s), 200 s; 20 validate the merged LIM, 40 more refine it. The pods steer by
+        x 2 s), 200 s; 60 validate the merged LIM (28-37 of 40 passed screening on four
+        blocks: 60 keep at least 40; 14-20 gave fits that moved by 10 points with the
+        block), 40 more refine it. The pods steer by
         vectoring their thrust and by the lift of their housings in the slipstream, so the
         sway and yaw response to the pod angle grows with the thrust, ~ n^2: delta is
         scheduled by n (invisible to channel delta, which holds n, and by port/starboard
         symmetry to any linear term from dn into dy and dpsi)."""
         return CombinedInfo({"n": 0.8, "delta": 2.0}, {"n": 20.0, "delta": 2.0},
-                            DEFAULT_DURATION_S["both"], 20, scheduled=(("delta", "n"),),
-                            refine_seeds=40)
+                            DEFAULT_DURATION_S["both"], 60, scheduled=(("delta", "n"),),
+                            refine_seeds=40,
+                            step_sizes={"n": (0.25, 0.5), "delta": (2.5, 5.0)})
 
     def default_criteria(self) -> dict:
         return tomllib.loads(resources.files("lim.core.plants").joinpath(CRITERIA_FILE)

@@ -264,8 +264,10 @@ def _fit_table(model: dict, checks: dict) -> str:
     rows = []
     for o in names:
         fr = checks.get("from_rest") or {}
+        worst_id = (fr.get("worst_trial") or {}).get(o)
         row = [esc(o), num((fr.get("pooled") or {}).get(o), 1, " %"),
-               num((fr.get("worst") or {}).get(o), 1, " %")]
+               num((fr.get("worst") or {}).get(o), 1, " %")
+               + (f" (trial {num(worst_id)})" if isinstance(worst_id, int) else "")]
         row += [num((ks[h].get("pooled") or {}).get(o), 1, " %") for h in horizons]
         row.append(num(((checks.get("compare_x0_estimated") or {}).get("pooled") or {}).get(o),
                        1, " %"))

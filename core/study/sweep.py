@@ -91,6 +91,72 @@ class SweepGrid:
                 "first_seed": self.first_seed}
 
 
+COMBINED_SEED_OFFSET = 1_000_000
+"""Combined trials draw seeds from ``first_seed`` + this on, so their input sequences never
+repeat those of the channel trials (same seed, same stream, per input); the batch's
+validation trials and ``lim-core sweep --channel both`` alike."""
+
+
+@dataclass(frozen=True)
+class CombinedGrid:
+    """Combined trials (channel :data:`~lim.core.base.names.COMBINED`): every input varies at
+    once, each by its own design, as the batch's validation trials.
+
+    Parameters
+    ----------
+    stds, periods_s : dict
+        Input name -> standard deviation (the input's unit) and change period [s]; every
+        input of the plant.
+    seeds : int
+        Trials: seeds ``COMBINED_SEED_OFFSET + first_seed ..`` (the batch's combined
+        validation trials for the same ``first_seed``).
+    duration_s, dt_s, signal, first_seed
+        As :class:`SweepGrid`.
+
+    Examples
+    --------
+    >>> grid = CombinedGrid({"n": 0.8, "delta": 2.0}, {"n": 20.0, "delta": 2.0}, 3, 200.0)
+    >>> [s.seed for s in grid.specs()], grid.specs()[0].channel
+    ([1000000, 1000001, 1000002], 'both')
+    """
+    stds: dict
+    periods_s: dict
+    seeds: int
+    duration_s: float
+    dt_s: float = 0.1
+    signal: str = "blwn"
+    first_seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.seeds < 1:
+            raise BadInput(f"must be at least 1, got {self.seeds!r}", param="seeds",
+                           value=self.seeds)
+        if not self.stds:
+            raise BadInput("give every input's value", param="stds")
+        if set(self.stds) != set(self.periods_s):
+            raise BadInput(f"give a period for every input with a std ({', '.join(self.stds)})"
+                           f", got {', '.join(self.periods_s) or 'none'}", param="periods_s")
+
+    @property
+    def channel(self) -> str:
+        """:data:`~lim.core.base.names.COMBINED`, the channel of every trial."""
+        return COMBINED
+
+    def specs(self) -> list[TrialSpec]:
+        """The combined trials, seed by seed."""
+        designs = tuple(InputDesign(i, float(self.stds[i]), float(self.periods_s[i]),
+                                    self.signal) for i in self.stds)
+        return [TrialSpec(COMBINED, designs, COMBINED_SEED_OFFSET + self.first_seed + k,
+                          self.duration_s, self.dt_s) for k in range(self.seeds)]
+
+    def settings(self) -> dict:
+        """The grid as a JSON-serialisable dict (stored with the campaign)."""
+        return {"channel": COMBINED, "stds": dict(self.stds),
+                "periods_s": dict(self.periods_s), "seeds": self.seeds,
+                "duration_s": self.duration_s, "dt_s": self.dt_s, "signal": self.signal,
+                "first_seed": self.first_seed}
+
+
 @dataclass
 class CellSummary:
     """Acceptance of one (channel, std, period) cell."""

@@ -43,6 +43,46 @@ from lim.tui.widgets.model_figures import (
 MARK = "●"
 
 
+def worst_trial(headline: dict | None) -> tuple[float, object] | None:
+    """The lowest per-trial from-rest fit over the outputs and that trial's id (``None``
+    unknown: a check stored before lim recorded it, or an averaged held-out set)."""
+    part = (headline or {}).get("from_rest") or {}
+    worst, ids = part.get("worst") or {}, part.get("worst_trial") or {}
+    known = [(v, ids.get(o)) for o, v in worst.items() if v is not None]
+    return min(known, key=lambda p: p[0]) if known else None
+
+
+def worst_cell(headline: dict | None) -> Text:
+    """The worst trial beside the pooled fit: ``-62.0 #17`` (``-`` unknown)."""
+    found = worst_trial(headline)
+    if found is None:
+        return Text("-", style="dim", justify="right")
+    cell = fit_cell(found[0])
+    if found[1] is not None:
+        cell.append(f" #{found[1]}", style="dim")
+    return cell
+
+
+def worst_of(headline: dict | None) -> str:
+    """`` · worst trial #17 -62.0 %`` for the detail line ("" unknown)."""
+    found = worst_trial(headline)
+    if found is None:
+        return ""
+    which = f" #{found[1]}" if found[1] is not None else ""
+    return f" · worst trial{which} {found[0]:.1f} %"
+
+
+def combined_cell(summary: dict) -> Text:
+    """A merge's combined validation trials; ``0 !`` marked when it was validated on none
+    (its fits are the channels' own); blank for a channel model."""
+    n = summary.get("combined_trials")
+    if n is None:
+        return Text("", justify="right")
+    if n == 0:
+        return Text("0 !", style="bold yellow", justify="right")
+    return Text(str(n), justify="right")
+
+
 class ModelBoardScreen(LimScreen):
     """Every stored model with its checks: sort, mark two, compare, merge, inspect."""
 
@@ -141,9 +181,10 @@ class ModelBoardScreen(LimScreen):
     def columns(self) -> list[tuple[str, str]]:
         """(key, label) of the table's columns."""
         return [("mark", " "), ("id", "id"), ("model", "model"), ("order", "order"),
-                ("trials", "trials"), ("rest", "rest"),
+                ("trials", "trials"), ("rest", "rest"), ("worst", "worst trial"),
                 *((f"k{h}", f"{h} s") for h in self.horizons),
-                ("rho", "ρ"), ("stability", "poles"), ("step", "step %")]
+                ("rho", "ρ"), ("stability", "poles"), ("step", "step %"),
+                ("combined", "both")]
 
     def sort_value(self, s: dict, key: str):
         head = s.get("headline")
@@ -246,10 +287,11 @@ class ModelBoardScreen(LimScreen):
         return [Text(MARK if s["id"] in self.marked else "", style="bold cyan"), ident,
                 Text(model_name(s)), Text(str(s["order"]), justify="right"),
                 number_cell(s["trials"], "{:d}"),
-                fit_cell(weakest(pooled(head, "from_rest"))),
+                fit_cell(weakest(pooled(head, "from_rest"))), worst_cell(head),
                 *(fit_cell(weakest(pooled(head, "kstep", h))) for h in self.horizons),
                 radius_cell(s), stability_cell(s),
-                number_cell((head or {}).get("worst_step_error_pct"), "{:.1f}")]
+                number_cell((head or {}).get("worst_step_error_pct"), "{:.1f}"),
+                combined_cell(s)]
 
     def current_id(self) -> int | None:
         table = self.query_one("#board-table", DataTable)
@@ -290,7 +332,10 @@ class ModelBoardScreen(LimScreen):
             fits = ", ".join(f"{escape(clean(o))} {v:.1f}" for o, v in rest.items()
                              if v is not None)
             lines.append(f"checked on {escape(clean(head['label']))} ({head['trials']} "
-                         f"trials): from rest {fits or '-'}")
+                         f"trials): from rest {fits or '-'}{worst_of(head)}")
+            if s.get("combined_trials") == 0:
+                lines.append("[yellow]validated on 0 combined trials[/]: the fits are the "
+                             "channels' own, blind to the inputs' coupling")
         if s.get("max_non_integrator") is not None:
             lines[-1] += (f" · largest non-integrator pole {s['max_non_integrator']:.4f}, "
                           f"{s['integrators']} integrator(s)")

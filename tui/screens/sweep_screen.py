@@ -6,6 +6,8 @@ opens its trials in the trials table. The sweep runs in a thread worker posting 
 Escape cancels it after the batch in flight (stored trials are kept; a rerun resumes).
 Enter in a field moves to the next one (only ctrl+r or the Run button start a sweep); a cell
 with fewer trials than the fullest cell of the map (a cancelled sweep) is marked partial.
+Channel ``both`` (a plant with several inputs) makes combined trials, every input at once,
+one std and period per input (``n=0.8, delta=2``), as ``lim-core sweep --channel both``.
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ from textual.widgets import (
 )
 
 from lim.core.base.errors import LimError
-from lim.core.study.sweep import SweepGrid, acceptance_map
+from lim.core.base.names import COMBINED
+from lim.core.study.sweep import CombinedGrid, SweepGrid, acceptance_map
 from lim.tui.markup import escape
 from lim.tui.screens.base import LimScreen
 from lim.tui.services import period_warnings
@@ -60,6 +63,22 @@ def parse_list(text: str, what: str, unit: str = "") -> tuple[float, ...]:
             raise ValueError(f"{what}: values must be > 0{unit}, got {s!r}")
         out.append(v)
     return tuple(dict.fromkeys(out))
+
+
+def parse_per_input(text: str, what: str, inputs) -> dict[str, float]:
+    """``"n=0.8, delta=2"`` -> {"n": 0.8, "delta": 2.0}, every one of ``inputs``; raises
+    ValueError naming ``what`` and the value."""
+    out: dict[str, float] = {}
+    for item in (s.strip() for s in text.replace(";", ",").split(",") if s.strip()):
+        name, sep, value = (part.strip() for part in item.partition("="))
+        if not sep or name not in inputs:
+            raise ValueError(f"{what}: give input=value for each of {', '.join(inputs)}, "
+                             f"got {item!r}")
+        out[name] = parse_list(value, f"{what} of {name}")[0]
+    missing = [i for i in inputs if i not in out]
+    if missing:
+        raise ValueError(f"{what}: {', '.join(missing)} missing")
+    return out
 
 
 def acceptance_style(share: float, trials: int) -> str:
@@ -153,7 +172,7 @@ class SweepScreen(LimScreen):
         yield Header()
         with Horizontal(id="sweep-form"):
             yield Label("channel")
-            channels = self.lim.plant_info.channel_names
+            channels = self.lim.plant_info.all_channels
             yield Select([(c, c) for c in channels], value=channels[0], allow_blank=False,
                          id="sweep-channel", compact=True)
             yield Label("std")
@@ -198,7 +217,15 @@ class SweepScreen(LimScreen):
 
     def action_table1(self) -> None:
         """Fill the form with the channel's declared grid (the paper's Table 1 for the
-        built-in ship) plus its longer periods for contrast."""
+        built-in ship) plus its longer periods for contrast; for combined trials the plant's
+        combined design."""
+        if self.channel == COMBINED:
+            comb = self.lim.plant_info.combined
+            for field, values in (("#sweep-std", comb.stds if comb else {}),
+                                  ("#sweep-periods", comb.periods_s if comb else {})):
+                self.query_one(field, Input).value = ", ".join(f"{k}={v:g}"
+                                                               for k, v in values.items())
+            return
         info = self.lim.plant_info.channel(self.channel)
         self.query_one("#sweep-std", Input).value = ", ".join(f"{v:g}" for v in info.stds)
         periods = info.periods_s + info.long_periods_s
@@ -215,11 +242,19 @@ class SweepScreen(LimScreen):
     # -- the grid --------------------------------------------------------------------------
 
     def grid(self):
-        """The SweepGrid of the form; ValueError (or BadInput) with a message if wrong."""
+        """The SweepGrid of the form (a CombinedGrid for channel both); ValueError (or
+        BadInput) with a message if wrong."""
+        if self.channel == COMBINED:
+            return self._combined_grid()
         unit = self.lim.plant_info.input(self.channel).unit
         unit = f" {unit}" if unit and unit != "-" else ""
         stds = parse_list(self.query_one("#sweep-std", Input).value, "std", unit)
         periods = parse_list(self.query_one("#sweep-periods", Input).value, "periods", " s")
+        info = self.lim.plant_info
+        return SweepGrid(self.channel, stds, periods, self._seeds(),
+                         info.channel(self.channel).duration_s, info.dt_s)
+
+    def _seeds(self) -> int:
         seeds_text = self.query_one("#sweep-seeds", Input).value.strip()
         try:
             seeds = int(seeds_text)
@@ -227,9 +262,17 @@ class SweepScreen(LimScreen):
             raise ValueError(f"seeds: not a whole number: {seeds_text!r}") from None
         if seeds < 1:
             raise ValueError(f"seeds: at least 1, got {seeds}")
+        return seeds
+
+    def _combined_grid(self) -> CombinedGrid:
+        """Combined trials: one std and period per input, the plant's combined length."""
         info = self.lim.plant_info
-        return SweepGrid(self.channel, stds, periods, seeds,
-                         info.channel(self.channel).duration_s, info.dt_s)
+        names = info.input_names
+        stds = parse_per_input(self.query_one("#sweep-std", Input).value, "std", names)
+        periods = parse_per_input(self.query_one("#sweep-periods", Input).value, "periods",
+                                  names)
+        duration = info.combined.duration_s if info.combined else 200.0
+        return CombinedGrid(stds, periods, self._seeds(), duration, info.dt_s)
 
     @on(Button.Pressed, "#sweep-run")
     def action_run(self) -> None:
@@ -245,8 +288,9 @@ class SweepScreen(LimScreen):
         self.query_one(ProgressBar).update(total=len(grid.specs()), progress=0)
         self.running = True
         self.query_one("#sweep-status", Static).update(
-            f"sweeping {grid.channel}: {len(grid.stds)} std x {len(grid.periods_s)} periods x "
-            f"{grid.seeds} seeds…")
+            f"sweeping {COMBINED}: {grid.seeds} combined trials…" if self.channel == COMBINED
+            else f"sweeping {grid.channel}: {len(grid.stds)} std x {len(grid.periods_s)} "
+                 f"periods x {grid.seeds} seeds…")
         self.run_sweep(grid)
 
     @work(thread=True, exclusive=True, group="sweep")
@@ -257,7 +301,12 @@ class SweepScreen(LimScreen):
     def _check_periods(self, grid) -> None:
         """Post the periods the dynamics analysis finds below the delay or above a bound
         (about 0.4 s; in the worker). An analysis that cannot run says nothing here."""
-        found = period_warnings(self.lim.plant, grid.channel, grid.stds, grid.periods_s)
+        if isinstance(grid, CombinedGrid):  # each input against its own channel
+            found = [w for i in grid.stds if i in self.lim.plant_info.channels
+                     for w in period_warnings(self.lim.plant, i, [grid.stds[i]],
+                                              [grid.periods_s[i]])]
+        else:
+            found = period_warnings(self.lim.plant, grid.channel, grid.stds, grid.periods_s)
         if found:
             self.post_message(self.PeriodWarnings(found))
 
@@ -305,7 +354,8 @@ class SweepScreen(LimScreen):
         self._cells = {}
         stds = sorted({c.std for c in cells})
         periods = sorted({c.period_s for c in cells})
-        unit = self.lim.plant_info.input(self.channel).unit or "-"
+        unit = ("" if self.channel == COMBINED
+                else self.lim.plant_info.input(self.channel).unit) or "-"
         by_key = {(c.std, c.period_s): c for c in cells}
         fullest = max((c.trials for c in cells), default=0)
         partial = 0
