@@ -101,7 +101,10 @@ MARKS: dict[str, dict[str, str]] = {
     "test_measured_e2e.py": {"test_the_real_ship_path_end_to_end": "accuracy slow"},
     "test_migration.py": {},
     "test_model_analysis.py": {},
-    "test_model_checks.py": {},
+    "test_model_checks.py": {
+        # 8 held steps of 400 s of the plant
+        "test_combined_held_steps_move_every_input_at_once_against_the_plant": "slow",
+    },
     "test_mpc.py": {
         "test_short_closed_loop_on_the_nonlinear_plant_is_stable_and_deterministic": "slow",
         "test_stepper_agrees_with_the_batch_kernel_and_the_generic_path": "slow",

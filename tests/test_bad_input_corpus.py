@@ -206,8 +206,10 @@ case(with_option(SIM, "--db", ""), "--db")
 SWEEP = ["sweep", "--channel", "delta", "--std", "2", "--period", "2", "--seeds", "2",
          "--duration", "20", "--db", NEW_DB]
 for opt, values in {
-    "--channel": ["x", "both", ""],
-    "--std": ["-1", "0", "abc", "", "1,,x", "nan", "inf", "1;-2"],
+    # both: combined trials, refused for lists that are not one value per input
+    "--channel": ["x", ("both", "--std"), ""],
+    "--std": ["-1", "0", "abc", "", "1,,x", "nan", "inf", "1;-2", "delta=2,delta=3",
+              "n=1,x"],
     "--period": ["0", "-1", "abc", "nan", "0.01"],
     "--seeds": ["0", "-1", "abc", "1.5", "", ("100000000000", None)],
     "--first-seed": ["-1", "abc", str(2**63)],

@@ -111,3 +111,31 @@ def test_a_channel_declaration_keeps_its_held_step_times_through_json():
     doc["channels"]["n"]["step_times_s"] = [0.0]
     with pytest.raises(BadInput, match="step_times_s"):
         PlantInfo.from_dict(doc)
+
+
+def test_combined_held_steps_move_every_input_at_once_against_the_plant():
+    """The plant's linearisation stepped in both inputs: 8 steps (two sizes, four sign
+    combinations), per output at 200 and 400 s; what no single step shows, the pods' yaw
+    moment growing with the thrust (dy 20 % off at 400 s) and the turn's geometry in dx."""
+    from lim.core.ident.checks import combined_held_steps, combined_step_set
+    from lim.core.ident.export import model_from_dict
+    from lim.core.plant import load_plant
+    from lim.core.plants.lng_reference_lim import reference_lim
+
+    plant = load_plant(None)
+    steps = combined_step_set(plant.info())
+    assert len(steps) == 8 and {"n": 0.5, "delta": -5.0} in steps
+    assert {"n": -0.25, "delta": 2.5} in steps
+    model = model_from_dict(reference_lim(plant))
+    res = combined_held_steps(model, plant, steps)
+    assert len(res["rows"]) == 8 * 3 * 2
+    worst = res["max_abs_error_pct"]
+    assert set(worst) == {"dx", "dy", "dpsi"} and set(worst["dy"]) == {"200", "400"}
+    assert 10.0 < worst["dy"]["400"] < 40.0 and worst["dpsi"]["400"] < 15.0
+    assert worst["dx"]["400"] > 50.0  # u0 (1 - cos dpsi): no LIM term carries it
+    # errors are in % of the output's largest plant deviation over the steps of one size
+    big = [r for r in res["rows"] if r["output"] == "dx" and r["time_s"] == 400.0
+           and abs(r["step"]["n"]) == 0.5]
+    scale = max(abs(r["plant"]) for r in big)
+    assert all(abs(r["error_pct"] - 100 * (r["model"] - r["plant"]) / scale) < 1e-9
+               for r in big)

@@ -55,6 +55,29 @@ def test_a_merge_is_summarised_from_its_validations(db):
     assert head["dx"] == labels["holdout n"]["from_rest"]["pooled"]["dx"]
     assert head["dpsi"] == labels["holdout delta"]["from_rest"]["pooled"]["dpsi"]
     assert mimo["stable"] is True
+    # validated on no combined trial: the board marks it
+    from lim.tui.screens.model_board_screen import combined_cell
+
+    assert mimo["combined_trials"] == 0 and str(combined_cell(mimo)) == "0 !"
+    channel = {s["id"]: s for s in store_summaries(path)}[info["models"]["n"]]
+    assert channel["combined_trials"] is None and str(combined_cell(channel)) == ""
+
+
+def store_summaries(path):
+    with Store.open(path, create=False) as store:
+        return store.views.model_summaries()
+
+
+def test_the_board_shows_the_worst_trial_beside_the_pooled_fit():
+    from lim.tui.screens.model_board_screen import worst_cell, worst_of
+
+    head = {"from_rest": {"pooled": {"dx": 96.0, "dy": 81.0},
+                          "worst": {"dx": 90.0, "dy": -62.0},
+                          "worst_trial": {"dx": 4, "dy": 17}}}
+    assert str(worst_cell(head)) == "-62.0 #17"
+    assert worst_of(head) == " · worst trial #17 -62.0 %"
+    old = {"from_rest": {"pooled": {"dx": 96.0}, "worst": {"dx": 90.0}}}  # before the ids
+    assert str(worst_cell(old)) == "90.0" and str(worst_cell(None)) == "-"
 
 
 def test_a_model_without_checks_is_listed_as_not_checked(tmp_path):
