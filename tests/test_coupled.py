@@ -45,7 +45,8 @@ def test_the_batch_refines_the_merge_and_checks_both_on_the_same_combined_trials
     # on blocks 0-17000, below 5 on 3 of the 18, and on 2 the campaign had too few n trials
     for o in ("dy", "dpsi"):
         assert coupled["fit"][o] != plain["fit"][o], (o, plain["fit"], coupled["fit"])
-    assert abs(coupled["fit"]["dx"] - plain["fit"]["dx"]) < 1e-6
+    # channel n untouched: dx moves only by the turn's along-track loss of the better heading
+    assert abs(coupled["fit"]["dx"] - plain["fit"]["dx"]) < 0.5
 
 
 def test_the_refined_model_keeps_its_integrators_and_stability(batch):
@@ -145,6 +146,14 @@ def test_combined_held_steps_and_worst_trials_are_in_the_mimo_checks(batch):
     plain = result.models["mimo"]["checks"]["combined_steps"]["max_abs_error_pct"]
     coupled = result.models["mimo_coupled"]["checks"]["combined_steps"]["max_abs_error_pct"]
     assert coupled["dpsi"]["400"] < 0.5 * plain["dpsi"]["400"], (plain, coupled)
+    # both merges carry the turn's along-track loss; the coupled one's better heading gives
+    # the better dx (without the loss both were about 100 % off at 400 s)
+    assert coupled["dx"]["400"] < plain["dx"]["400"] < 50.0, (plain, coupled)
+    with Store.open(folder / "lim.db") as store:
+        for name in ("mimo", "mimo_coupled"):
+            _, model = model_from_store(store, result.models[name]["model_id"])
+            assert (model.turn_geometry["heading"], model.turn_geometry["along"]) == (
+                "dpsi", "dx")
 
 
 def test_a_merge_validated_on_no_combined_trial_says_so_in_batch_merge_and_validate(

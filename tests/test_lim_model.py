@@ -129,3 +129,25 @@ def test_lim_model_checks_shapes():
                  ts_s=1.0)
     with pytest.raises(BadInput, match=r"expected shape \(K, 2\)"):
         m.simulate(np.zeros((5, 3)))
+
+
+def test_a_merged_model_adds_the_turns_along_track_loss_and_keeps_it_in_its_file():
+    """dx loses u0 (1 - cos dpsi) per second of a turn: added to the linear part's output
+    after its simulation, written to and read from the model file."""
+    from lim.core.ident.export import model_from_dict, model_to_dict
+
+    # dx and dpsi integrators: dx driven by u, dpsi by w
+    lin = LimModel(A=np.eye(2), B=np.eye(2), C=np.eye(2), D=np.zeros((2, 2)), ts_s=1.0,
+                   input_names=("du", "dw"), output_names=("dx", "dpsi"))
+    geo = {"heading": "dpsi", "along": "dx", "speed_mps": 2.0, "heading_unit": "deg"}
+    turn = LimModel(**{**lin.__dict__, "turn_geometry": geo})
+    v = np.zeros((4, 2))
+    v[0, 1] = 60.0  # the heading steps to 60 deg after the first sample and stays there
+    plain, bent = lin.simulate(v), turn.simulate(v)
+    assert np.array_equal(plain[:, 1], bent[:, 1])  # the heading is the linear part's
+    # 0 until the heading has turned, then 2 m/s x 1 s x (1 - cos 60 deg) = 1 m a sample
+    assert np.allclose(plain[:, 0] - bent[:, 0], [0.0, 0.0, 1.0, 2.0])
+    back = model_from_dict(model_to_dict(turn))
+    assert back.turn_geometry == geo and np.allclose(back.simulate(v), bent)
+    assert "turn_geometry" not in model_to_dict(lin) and model_from_dict(
+        model_to_dict(lin)).turn_geometry is None

@@ -38,9 +38,10 @@ def identified(db, tmp_path):
     return model, json.loads(path.read_text()), scipy.io.loadmat(tmp_path / f"{db.stem}.mat")
 
 
-STORAGE_ONLY = ("model_id", "trial_id", "timings", "created_at", "decided_at")
+STORAGE_ONLY = ("model_id", "trial_id", "worst_trial", "timings", "created_at", "decided_at")
 """What may differ between two stores of the same trials (besides every ``*_ids``): store
-ids, how long the work took, when the file was written and when a trial was approved."""
+ids (the worst trial of a fit by id; by content key, ``worst_trial_key``, it is the same),
+how long the work took, when the file was written and when a trial was approved."""
 
 
 def storage_free(doc):

@@ -172,7 +172,7 @@ def mhe_gain(A, C, window: int, k: int, weights: np.ndarray, rcond: float = 1e-1
 def kstep_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
               horizons_s: Sequence[float] = (10.0, 30.0, 60.0), window_s: float = 60.0,
               ts_s: float = 1.0, weights: np.ndarray | None = None,
-              drift_states: bool = False) -> dict:
+              drift_states: bool = False, output_map=None) -> dict:
     """k-step-ahead prediction fit, state from a moving-horizon observer.
 
     At each time ``t`` (from ``window`` on) the state is estimated from the outputs and inputs
@@ -194,6 +194,10 @@ def kstep_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
         the first ``p`` states (the integrators of a structured model: a constant current or
         turn-rate offset), estimated by the observer as an offset-free MPC does. The states of
         the model must start with its ``p`` integrators, ``C = [I 0]``.
+    output_map : callable, optional
+        Applied to the simulated outputs from rest (K, p) before the observer sees their
+        errors: a merged model's turn loss
+        (:meth:`lim.core.ident.model.LimModel.with_turn_loss`).
 
     Returns
     -------
@@ -231,6 +235,7 @@ def kstep_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
     accs = {h: _FitAccumulator(p) for h in ks}
     for u, y in zip(us, ys, strict=True):
         yf = subspace.simulate(A, B, C, D, u)
+        yf = yf if output_map is None else output_map(yf)
         e = y - yf
         windows = sliding_window_view(e, win + 1, axis=0)  # (K - win, p, win + 1)
         flat = windows.transpose(0, 2, 1).reshape(windows.shape[0], -1)  # sample-major
@@ -515,7 +520,8 @@ def _worst_rows(rows: list[dict], outputs: Sequence[str], times_s: Sequence[floa
 
 # ---------------------------------------------------------------- 5. compare (x0 estimated)
 
-def compare_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray]) -> dict:
+def compare_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
+                output_map=None) -> dict:
     """MATLAB ``compare`` fit with the initial state of each trial ESTIMATED (least squares).
 
     Shown only beside :func:`from_rest_fit`: a free initial state of slow modes can absorb
@@ -526,7 +532,8 @@ def compare_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray]) 
     acc = _FitAccumulator(C.shape[0])
     for u, y in zip(us, ys, strict=True):
         x0 = subspace.estimate_x0(A, B, C, D, u, y)
-        acc.add(y, subspace.simulate(A, B, C, D, u, x0))
+        yhat = subspace.simulate(A, B, C, D, u, x0)
+        acc.add(y, yhat if output_map is None else output_map(yhat))
     return acc.result()
 
 
@@ -570,12 +577,16 @@ def _named(values, model, keep=None) -> dict:
 
 
 def _fit_doc(result: dict, model, trials: Sequence) -> dict:
-    """A fit's pooled and worst figures per output, and the worst trial's id beside."""
-    keep = model.excited
-    ids = {o: (trials[i].trial_id if i is not None and e else None)
-           for o, i, e in zip(model.output_names, result["worst_index"], keep, strict=True)}
+    """A fit's pooled and worst figures per output, and the worst trial beside: its store
+    id (``worst_trial``, what a user looks up) and its content key (``worst_trial_key``, the
+    same in every store of the same trials)."""
+    rows = [i if i is not None and e else None
+            for i, e in zip(result["worst_index"], model.excited, strict=True)]
     return {"pooled": _named(result["pooled"], model), "worst": _named(result["worst"], model),
-            "worst_trial": ids}
+            "worst_trial": {o: None if i is None else trials[i].trial_id
+                            for o, i in zip(model.output_names, rows, strict=True)},
+            "worst_trial_key": {o: None if i is None else trials[i].key
+                                for o, i in zip(model.output_names, rows, strict=True)}}
 
 
 def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
@@ -641,12 +652,15 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     warnings: list[str] = []
     acc = _FitAccumulator(C.shape[0])
     moving = 0
+    # a merged model's turn loss, added to its linear part's outputs in every fit
+    turn = model.with_turn_loss if getattr(model, "turn_geometry", None) else None
     for t, v, y in zip(trials, vs, ys, strict=True):
         x0 = None
         if not getattr(t, "at_rest", True):
             x0 = subspace.estimate_x0(A, B, C, D, v, y)
             moving += 1
-        acc.add(y, subspace.simulate(A, B, C, D, v, x0))
+        yhat = subspace.simulate(A, B, C, D, v, x0)
+        acc.add(y, yhat if turn is None else turn(yhat))
     rest = acc.result()
     doc = {"trials": len(trials), "trial_ids": [t.trial_id for t in trials],
            "trial_keys": [t.key for t in trials],
@@ -657,14 +671,14 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     shortest = min(len(y) for y in ys) * model.ts_s
     try:
         hs = check_horizons(horizons_s, model.ts_s, shortest, window_s)
-        ks = kstep_fit(A, B, C, D, vs, ys, hs, window_s, model.ts_s)
+        ks = kstep_fit(A, B, C, D, vs, ys, hs, window_s, model.ts_s, output_map=turn)
         doc["kstep"] = {f"{h:g}": _fit_doc(r, model, trials) for h, r in ks.items()}
         doc["kstep_observer"] = (f"moving-horizon least squares over the preceding "
                                  f"{window_s:g} s (no process noise)")
     except BadInput as exc:
         doc["kstep"] = {}
         warnings.append(f"k-step checks not run: {exc}")
-    cmp_ = compare_fit(A, B, C, D, vs, ys)
+    cmp_ = compare_fit(A, B, C, D, vs, ys, output_map=turn)
     doc["compare_x0_estimated"] = {**_fit_doc(cmp_, model, trials),
                                    "label": "MATLAB compare, initial state estimated per "
                                             "trial (never quoted alone)"}

@@ -141,6 +141,8 @@ def model_to_dict(model: LimModel) -> dict:
         "integrator_states": list(model.integrator_states), "excited": list(model.excited),
         "channel": model.channel, "identification": model.identification,
         "checks": model.checks,
+        # the along-track loss of a turn, added to the linear part's output (a merged model)
+        **({"turn_geometry": model.turn_geometry} if model.turn_geometry else {}),
     }
 
 
@@ -174,7 +176,8 @@ def model_from_dict(d: dict) -> LimModel:
             integrator_states=tuple(d.get("integrator_states") or ()),
             excited=tuple(d.get("excited") or ()), channel=d.get("channel"),
             identification=with_holdout_rule(d.get("identification")),
-            checks=dict(d.get("checks") or {}))
+            checks=dict(d.get("checks") or {}),
+            turn_geometry=d.get("turn_geometry") or None)
     except KeyError as exc:
         raise BadInput(f"lim model is missing the key {exc.args[0]!r}") from None
 

@@ -73,6 +73,10 @@ class LimModel:
         ids, timings, the initial-state policy, the order scan or singular values.
     checks : dict
         The model checks (:func:`lim.core.ident.checks.check_model`) it was stored with.
+    turn_geometry : dict or None
+        A merged model's along-track loss of a turn (:func:`turn_loss`): ``heading`` and
+        ``along`` (output names), ``speed_mps`` (the operating speed ``u0``) and
+        ``heading_unit`` ("deg" or "rad"); ``None``: none.
 
     Examples
     --------
@@ -102,6 +106,7 @@ class LimModel:
     channel: str | None = None
     identification: dict = field(default_factory=dict)
     checks: dict = field(default_factory=dict)
+    turn_geometry: dict | None = None
 
     def __post_init__(self) -> None:
         self.A = np.atleast_2d(np.asarray(self.A, dtype=float))
@@ -169,15 +174,66 @@ class LimModel:
         return self.input_map.model_inputs(du, ua)
 
     def simulate(self, v: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
-        """Outputs for model inputs ``v`` (K, m) at ``ts_s``, initial state ``x0`` (n,)."""
+        """Outputs for model inputs ``v`` (K, m) at ``ts_s``, initial state ``x0`` (n,),
+        the turn's along-track loss included (:meth:`with_turn_loss`)."""
         v = _as_columns(v, self.B.shape[1], "du")
-        return subspace.simulate(self.A, self.B, self.C, self.D, v, x0)
+        return self.with_turn_loss(subspace.simulate(self.A, self.B, self.C, self.D, v, x0))
+
+    def with_turn_loss(self, y: np.ndarray) -> np.ndarray:
+        """Outputs ``y`` (K, p) of the linear part with the along-track loss of the turn
+        added (:func:`turn_loss` of the heading column; ``y`` itself without
+        ``turn_geometry``)."""
+        g = self.turn_geometry
+        if not g:
+            return y
+        names = list(self.output_names)
+        out = np.array(y, dtype=float, copy=True)
+        out[:, names.index(g["along"])] -= turn_loss(out[:, names.index(g["heading"])],
+                                                     g["speed_mps"], self.ts_s,
+                                                     g.get("heading_unit", "deg"))
+        return out
 
     def estimate_x0(self, v: np.ndarray, dy: np.ndarray) -> np.ndarray:
         """Least-squares initial state (n,) for one record ``v`` (K, m), ``dy`` (K, p)."""
         v = _as_columns(v, self.B.shape[1], "du")
         dy = _as_columns(dy, self.C.shape[0], "outputs")
         return subspace.estimate_x0(self.A, self.B, self.C, self.D, v, dy)
+
+
+def turn_loss(heading: np.ndarray, speed_mps: float, ts_s: float,
+              heading_unit: str = "deg") -> np.ndarray:
+    """The along-track distance a heading deviation costs [m], sample by sample from 0.
+
+    Sailing at ``u0`` with the heading ``dpsi`` off the track, the along-track deviation
+    grows by ``u cos(dpsi) - u0``: a held turn loses ``u0 (1 - cos dpsi)`` per second, which
+    grows like ``t^3`` for a held pod angle (the heading like ``t``) and which no linear term
+    carries. It depends on the heading alone, and the heading not on the along-track
+    deviation, so it is added to a linear model's along-track output after its simulation
+    (an MPC evaluates it along its previous plan, as it does a map's secondary inputs).
+
+    Parameters
+    ----------
+    heading : ndarray, shape (K,)
+        Heading deviation at the model's samples (``heading_unit``).
+    speed_mps, ts_s : float
+        Operating speed [m/s] and sample time [s].
+
+    Returns
+    -------
+    ndarray, shape (K,)
+        ``u0 ts sum_{j<k} (1 - cos dpsi_j)``, 0 at the first sample.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> turn_loss(np.array([0.0, 60.0, 60.0]), 2.0, 1.0).round(6).tolist()
+    [0.0, 0.0, 1.0]
+    """
+    psi = np.asarray(heading, dtype=float)
+    psi = np.radians(psi) if heading_unit == "deg" else psi
+    loss = np.zeros(psi.shape[0])
+    loss[1:] = np.cumsum(1.0 - np.cos(psi[:-1])) * speed_mps * ts_s
+    return loss
 
 
 def _as_columns(a: np.ndarray, width: int, name: str) -> np.ndarray:

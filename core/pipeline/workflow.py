@@ -11,7 +11,7 @@ the plant when its code can be loaded), and stored with those checks. Nothing he
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from lim.core.base import version
 from lim.core.base.errors import BadInput, LimError
@@ -285,11 +285,25 @@ def merge_models(store: WorkflowStore, model_ids: dict, reduce_tol: float | None
                               progress=progress)
     else:
         model = merge(models, operating_point=op, provenance=prov, reduce_tol=reduce_tol)
+    model = with_turn_geometry(model, plant)
     model_id = store.models.save("mimo", None, model.order, model.ts_s, model_to_dict(model),
                                  options={"reduce_tol": reduce_tol,
                                           "coupled": coupled_trial_ids is not None},
                                  provenance=model.provenance)
     return model_id, model
+
+
+def with_turn_geometry(model: LimModel, plant: PlantInfo) -> LimModel:
+    """A merged model with the along-track loss of a turn its plant declares
+    (``combined.turn_geometry``, :func:`lim.core.ident.model.turn_loss`)."""
+    declared = plant.combined.turn_geometry if plant.combined else ()
+    if not declared or any(o not in model.output_names for o in declared):
+        return model
+    heading, along = declared
+    return replace(model, turn_geometry={
+        "heading": heading, "along": along, "speed_mps": float(plant.speed_mps),
+        "heading_unit": "rad" if plant.unit_of(heading) == "rad" else "deg",
+        "formula": f"{along} -= u0 * ts * sum(1 - cos({heading}))"})
 
 
 def merge_latest(store: WorkflowStore, reduce_tol: float | None = None,

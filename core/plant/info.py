@@ -141,7 +141,10 @@ class CombinedInfo:
     (:mod:`lim.core.ident.coupled`) adds that product as a model input. ``refine_seeds``: combined
     trials the batch simulates for it (0: no refinement).
 
-    ``step_sizes``: input -> sizes of
+    ``turn_geometry``: ``(heading, along)`` output names when the along-track deviation
+    loses ``u0 (1 - cos heading)`` in a turn (kinematics, at the plant's ``speed_mps``; added
+    to every merged model, :func:`lim.core.ident.model.turn_loss`). ``step_sizes``: input ->
+    sizes of
     the combined held steps (:func:`lim.core.ident.checks.combined_step_set`; default each
     channel's step and half of it).
     """
@@ -153,6 +156,7 @@ class CombinedInfo:
     scheduled: tuple[tuple[str, str], ...] = ()
     refine_seeds: int = 0
     step_sizes: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    turn_geometry: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -342,6 +346,7 @@ class PlantInfo:
             comb = dict(d["combined"])
             comb["scheduled"] = tuple(tuple(x) for x in comb.get("scheduled", ()))
             comb["step_sizes"] = {k: tuple(v) for k, v in comb.get("step_sizes", {}).items()}
+            comb["turn_geometry"] = tuple(comb.get("turn_geometry", ()))
             d["combined"] = CombinedInfo(**comb)
         d["coupling"] = tuple(tuple(c) for c in d.get("coupling", ()))
         return cls(**d)

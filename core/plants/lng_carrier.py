@@ -457,11 +457,14 @@ class LngCarrier(Plant):
         vectoring their thrust and by the lift of their housings in the slipstream, so the
         sway and yaw response to the pod angle grows with the thrust, ~ n^2: delta is
         scheduled by n (invisible to channel delta, which holds n, and by port/starboard
-        symmetry to any linear term from dn into dy and dpsi)."""
+        symmetry to any linear term from dn into dy and dpsi). Along the track a turn costs
+        u0 (1 - cos dpsi) per second, the kinematics no linear term carries: every merged
+        model adds it to dx."""
         return CombinedInfo({"n": 0.8, "delta": 2.0}, {"n": 20.0, "delta": 2.0},
                             DEFAULT_DURATION_S["both"], 60, scheduled=(("delta", "n"),),
                             refine_seeds=40,
-                            step_sizes={"n": (0.25, 0.5), "delta": (2.5, 5.0)})
+                            step_sizes={"n": (0.25, 0.5), "delta": (2.5, 5.0)},
+                            turn_geometry=("dpsi", "dx"))
 
     def default_criteria(self) -> dict:
         return tomllib.loads(resources.files("lim.core.plants").joinpath(CRITERIA_FILE)

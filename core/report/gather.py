@@ -477,11 +477,11 @@ def _plain_checks(checks: dict) -> dict:
     keep = ("trials", "from_rest", "kstep", "compare_x0_estimated", "warnings",
             "from_rest_x0_estimated")
     out = {k: checks.get(k) for k in keep if k in checks}
-    out["step_errors"] = {ch: s.get("max_abs_error_pct")
-                          for ch, s in (checks.get("steps") or {}).items()}
+    steps = {ch: s.get("max_abs_error_pct") for ch, s in (checks.get("steps") or {}).items()}
     both = (checks.get("combined_steps") or {}).get("max_abs_error_pct")
     if both:  # a merged model's held steps of every input at once
-        out["step_errors"]["every input at once"] = both
+        steps["every input at once"] = both
+    out["step_errors"] = steps
     return out
 
 
