@@ -35,7 +35,9 @@ admissible range (std 1.5-5 deg, periods 1-5 s; BLWN, RBS and PRBS), each design
 servo samples on the 15 deg/s rate limit beside; and held steps of the pod angle of +-5 deg
 (100, 200, 400 s).
 
-Usage: ``python bench/model_checks.py [--json] [--blocks 7000,14000,21000] [--skip-timing]``
+Usage: ``python bench/model_checks.py [--json] [--blocks 7000,14000,21000] [--skip-timing]
+[--skip-command-fed]`` (the MIMO and combined-step figures alone: ``--skip-timing
+--skip-command-fed``)
 (the servo map was tuned on block 3000: ``--blocks 3000``); ``--rate-limit-ablation`` alone:
 a servo model fed commands on large designs with and without the servo's rate limit.
 """
