@@ -106,7 +106,10 @@ MARKS: dict[str, dict[str, str]] = {
     "test_measured_e2e.py": {"test_the_real_ship_path_end_to_end": "accuracy slow"},
     "test_migration.py": {},
     "test_model_analysis.py": {},
-    "test_model_checks.py": {},
+    "test_model_checks.py": {
+        # 8 held steps of 400 s of the plant
+        "test_combined_held_steps_move_every_input_at_once_against_the_plant": "slow",
+    },
     "test_mpc.py": {
         "test_short_closed_loop_on_the_nonlinear_plant_is_stable_and_deterministic": "slow",
         "test_stepper_agrees_with_the_batch_kernel_and_the_generic_path": "slow",
@@ -190,6 +193,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_store_soak.py": {"*": "process tui slow"},
     "test_subspace.py": {},
     # 360 seeds a cell for n, 80 for delta: about 10 s, the paper's table stays in the loop
+    "test_sweep_combined.py": {},
     "test_table1.py": {"*": "accuracy"},
     # the TUI: a cheap test of most modules stays in the fast tier
     "test_tui_app_fixes.py": {

@@ -140,14 +140,23 @@ class CombinedInfo:
     no channel trial can show (the other inputs are held); the coupled refinement
     (:mod:`lim.core.ident.coupled`) adds that product as a model input. ``refine_seeds``: combined
     trials the batch simulates for it (0: no refinement).
+
+    ``turn_geometry``: ``(heading, along)`` output names when the along-track deviation
+    loses ``u0 (1 - cos heading)`` in a turn (kinematics, at the plant's ``speed_mps``; added
+    to every merged model, :func:`lim.core.ident.model.turn_loss`). ``step_sizes``: input ->
+    sizes of
+    the combined held steps (:func:`lim.core.ident.checks.combined_step_set`; default each
+    channel's step and half of it).
     """
 
     stds: dict[str, float]
     periods_s: dict[str, float]
     duration_s: float = 200.0
-    seeds: int = 20
+    seeds: int = 40
     scheduled: tuple[tuple[str, str], ...] = ()
     refine_seeds: int = 0
+    step_sizes: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    turn_geometry: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -345,6 +354,8 @@ class PlantInfo:
         if d.get("combined") is not None:
             comb = dict(d["combined"])
             comb["scheduled"] = tuple(tuple(x) for x in comb.get("scheduled", ()))
+            comb["step_sizes"] = {k: tuple(v) for k, v in comb.get("step_sizes", {}).items()}
+            comb["turn_geometry"] = tuple(comb.get("turn_geometry", ()))
             d["combined"] = CombinedInfo(**comb)
         d["coupling"] = tuple(tuple(c) for c in d.get("coupling", ()))
         d["operating_points"] = tuple(dict(p) for p in d.get("operating_points", ()))
