@@ -8,6 +8,8 @@ import sqlite3
 from collections.abc import Iterable, Sequence
 
 from lim.core.base.errors import BadInput, Hint
+from lim.core.screening.agreement import ReviewedTrial
+from lim.data import four_eyes
 from lim.data.errors import UnknownId
 from lim.data.records import DecisionEvent, DecisionGroup, GroupPreview, GroupUndo, utc_now
 from lim.data.sql import CHUNK, Connected, inserted_id, ranges_text, require_trial
@@ -15,7 +17,8 @@ from lim.data.trial_filter import TrialFilter
 
 VERDICTS = ("approve", "reject")
 
-_EVENT_COLUMNS = "id, trial_id, event, verdict, cancels, reviewer, at, comment, group_id"
+_EVENT_COLUMNS = ("id, trial_id, event, verdict, cancels, reviewer, at, comment, group_id, "
+                  "role")
 _GROUP_COLUMNS = ("g.id, g.at, g.reviewer, g.verdict, g.comment, g.description, g.count, "
                   "g.against_screening, g.undoes, (SELECT min(u.id) FROM decision_groups u "
                   "WHERE u.undoes = g.id) AS undone_by")
@@ -45,12 +48,19 @@ class Decisions:
     # ----------------------------------------------------------------- one trial
 
     def decide(self, trial_id: int, verdict: str, reviewer: str,
-               comment: str | None = None) -> DecisionEvent:
-        """Record ``approve`` or ``reject``; durable when this returns."""
+               comment: str | None = None, role: str | None = None) -> DecisionEvent:
+        """Record ``approve`` or ``reject``; durable when this returns.
+
+        In a four-eyes campaign (:meth:`require_reviewers`) the decision takes a ``role``
+        (:func:`lim.data.four_eyes.role_for`): by default ``first``, or ``second`` when
+        another reviewer made the first; ``second`` asks to be the independent second
+        reviewer (refused to the first one), ``resolution`` (a third reviewer) and
+        ``joint`` settle a disputed trial. A role is refused where one reviewer is required.
+        """
         if verdict not in VERDICTS:
             raise BadInput(f"expected approve or reject, got {verdict!r}", param="verdict",
                            value=verdict)
-        return self._append(trial_id, "decide", verdict, reviewer, comment)
+        return self._append(trial_id, "decide", verdict, reviewer, comment, role=role)
 
     def undo(self, trial_id: int, reviewer: str, comment: str | None = None,
              event_id: int | None = None, own: bool = False) -> DecisionEvent:
@@ -125,38 +135,118 @@ class Decisions:
                 pending = [r[0] for r in c.execute(
                     f"SELECT id FROM trials WHERE id IN ({marks}) AND decision IS NULL "
                     "ORDER BY id", chunk)]
+                required = four_eyes.required_of(c, pending)
                 c.executemany("INSERT INTO decisions (trial_id, event, verdict, cancels, "
-                              "reviewer, at, comment) VALUES (?, 'decide', 'approve', NULL, "
-                              "?, ?, ?)", [(t, reviewer, at, comment) for t in pending])
+                              "reviewer, at, comment, role) VALUES (?, 'decide', 'approve', "
+                              "NULL, ?, ?, ?, ?)",
+                              [(t, reviewer, at, comment,
+                                four_eyes.AUTO if required[t] > 1 else None) for t in pending])
                 c.executemany("UPDATE trials SET decision = 'approve', reviewer = ?, "
                               "decided_at = ? WHERE id = ?", [(reviewer, at, t) for t in pending])
+                _refresh_reviews(c, pending, required)
                 done.extend(pending)
         return done
 
-    def _append(self, trial_id, event, verdict, reviewer, comment, expect=None, own=False
-                ) -> DecisionEvent:
+    def _append(self, trial_id, event, verdict, reviewer, comment, expect=None, own=False,
+                role=None) -> DecisionEvent:
         _check_reviewer(reviewer)
         _check_length(comment, MAX_COMMENT_CHARS, "text" if event == "comment" else "comment")
         with self._store._write() as c:
             require_trial(c, trial_id, self._store.path)
             history = _history(c, trial_id)
+            required = four_eyes.required_of(c, [trial_id])
+            state = four_eyes.review_state(history) if required[trial_id] > 1 else None
             standing = standing_decision(history)
             cancels = None
             if event == "undo":
+                if state is not None and expect is None and own:  # one's own slot
+                    standing = _own_standing(history, reviewer) or standing
                 cancels = _undoable(trial_id, standing, reviewer, expect, own).id
+            elif event == "decide":
+                role = four_eyes.role_for(trial_id, state, reviewer, role)
             at = utc_now()
             cur = c.execute("INSERT INTO decisions (trial_id, event, verdict, cancels, "
-                            "reviewer, at, comment) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                            (trial_id, event, verdict, cancels, reviewer, at, comment))
+                            "reviewer, at, comment, role) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                            (trial_id, event, verdict, cancels, reviewer, at, comment, role))
             eid = inserted_id(cur)
-            new = DecisionEvent(eid, trial_id, event, verdict, cancels, reviewer, at, comment)
+            new = DecisionEvent(eid, trial_id, event, verdict, cancels, reviewer, at, comment,
+                                role=role)
             if event != "comment":
+                _refresh_reviews(c, [trial_id], required, {trial_id: [*history, new]})
                 current = standing_decision([*history, new])
                 c.execute("UPDATE trials SET decision = ?, reviewer = ?, decided_at = ? "
                           "WHERE id = ?", (current and current.verdict,
                                            current and current.reviewer,
                                            current and current.at, trial_id))
         return new
+
+    # ----------------------------------------------------------------- four eyes
+
+    def require_reviewers(self, count: int, campaign_id: int | None = None) -> list[int]:
+        """Require ``count`` (1 or 2) independent reviewers per trial of a campaign (every
+        campaign when ``campaign_id`` is None); returns the campaign ids changed.
+
+        The review cache of their trials is rewritten in the same transaction; decisions
+        made before count as first decisions (their reviewers'), none is changed.
+
+        Raises
+        ------
+        BadInput
+            ``count`` not 1 or 2, or no campaign stored.
+        UnknownId
+            No such campaign.
+        """
+        if count not in (1, 2) or isinstance(count, bool):
+            raise BadInput(f"expected 1 or 2 reviewers per trial, got {count!r}",
+                           param="reviewers_required", value=count)
+        with self._store._write() as c:
+            ids = [r[0] for r in c.execute("SELECT id FROM campaigns ORDER BY id")]
+            if campaign_id is not None:
+                if int(campaign_id) not in ids:
+                    raise UnknownId(f"no such campaign {campaign_id!r} in {self._store.path}",
+                                    param="campaign_id", value=campaign_id)
+                ids = [int(campaign_id)]
+            if not ids:
+                raise BadInput(f"no campaign in {self._store.path}: its trials were stored "
+                               "without one", param="campaign_id")
+            marks = ", ".join("?" * len(ids))
+            c.execute(f"UPDATE campaigns SET reviewers_required = ? WHERE id IN ({marks})",
+                      [count, *ids])
+            trials = [r[0] for r in c.execute(
+                f"SELECT id FROM trials WHERE campaign_id IN ({marks}) ORDER BY id", ids)]
+            required = {t: count for t in trials}
+            if count == 1:
+                four_eyes.refresh(c, {t: [] for t in trials}, required)
+            else:
+                _refresh_reviews(c, trials, required)
+        return ids
+
+    def review(self, trial_id: int) -> four_eyes.ReviewState | None:
+        """The trial's four-eyes review (``None``: its campaign requires one reviewer)."""
+        with self._store._read() as c:
+            require_trial(c, trial_id, self._store.path)
+            if four_eyes.required_of(c, [trial_id])[trial_id] < 2:
+                return None
+            return four_eyes.review_state(_history(c, trial_id))
+
+    def reviewed_trials(self, campaign_id: int | None = None) -> list[ReviewedTrial]:
+        """Every trial of a four-eyes campaign (of ``campaign_id`` when given) as its two
+        reviewers left it, by id, for :func:`lim.core.screening.agreement.agreement`."""
+        sql = ("SELECT t.id, t.channel, t.passed, t.failed_criteria FROM trials t JOIN "
+               "campaigns c ON c.id = t.campaign_id WHERE c.reviewers_required > 1")
+        params: list = []
+        if campaign_id is not None:
+            sql, params = sql + " AND c.id = ?", [int(campaign_id)]
+        with self._store._read() as c:
+            rows = c.execute(sql + " ORDER BY t.id", params).fetchall()
+            histories = _histories(c, [r[0] for r in rows])
+        out = []
+        for tid, channel, passed, failed in rows:
+            state = four_eyes.review_state(histories[tid])
+            out.append(ReviewedTrial(
+                tid, channel, passed == 1, tuple(failed.split(",")) if failed else (),
+                _slot(state.first), _slot(state.second), state.status, state.verdict))
+        return out
 
     # ----------------------------------------------------------------- groups
 
@@ -178,7 +268,8 @@ class Decisions:
 
     def decide_group(self, selection: Iterable[int] | TrialFilter, verdict: str,
                      reviewer: str, comment: str | None = None,
-                     description: str | None = None) -> DecisionGroup:
+                     description: str | None = None, role: str | None = None
+                     ) -> DecisionGroup:
         """Record ``verdict`` on every selected trial in ONE transaction, as one group.
 
         Each trial gets its own decide event (its history reads as if decided one by one);
@@ -195,6 +286,9 @@ class Decisions:
             Stored on every event of the group.
         description : str, optional
             What the selection was; default the filter's CLI form or the id ranges.
+        role : str, optional
+            As :meth:`decide`, for every trial of a four-eyes campaign (each takes its own
+            role; one refusal refuses the group).
 
         Returns
         -------
@@ -220,6 +314,7 @@ class Decisions:
             if description is None:
                 description = "ids " + ranges_text(ids)
             against = _against(c, ids, verdict)
+            roles = _group_roles(c, ids, reviewer, role)
             at = utc_now()
             cur = c.execute("INSERT INTO decision_groups (at, reviewer, verdict, comment, "
                             "description, count, against_screening, undoes) VALUES "
@@ -227,10 +322,13 @@ class Decisions:
                             (at, reviewer, verdict, comment, description, len(ids), against))
             gid = inserted_id(cur)
             c.executemany("INSERT INTO decisions (trial_id, event, verdict, cancels, reviewer, "
-                          "at, comment, group_id) VALUES (?, 'decide', ?, NULL, ?, ?, ?, ?)",
-                          [(t, verdict, reviewer, at, comment, gid) for t in ids])
+                          "at, comment, group_id, role) VALUES (?, 'decide', ?, NULL, ?, ?, ?, "
+                          "?, ?)", [(t, verdict, reviewer, at, comment, gid, roles.get(t))
+                                    for t in ids])
             c.executemany("UPDATE trials SET decision = ?, reviewer = ?, decided_at = ? "
                           "WHERE id = ?", [(verdict, reviewer, at, t) for t in ids])
+            if roles:
+                _refresh_reviews(c, list(roles), {t: 2 for t in roles})
             return DecisionGroup(gid, at, reviewer, verdict, comment, description, len(ids),
                                  against)
 
@@ -288,6 +386,7 @@ class Decisions:
                                 current and current.at, tid))
             c.executemany("UPDATE trials SET decision = ?, reviewer = ?, decided_at = ? "
                           "WHERE id = ?", updates)
+            _refresh_reviews(c, [t for _, t in undo])
             group = DecisionGroup(gid, at, reviewer, "undo", comment, description, len(undo),
                                   0, g.id)
         return GroupUndo(group, len(undo), len(skipped), sorted(t for _, t in skipped))
@@ -354,6 +453,44 @@ class Decisions:
             raise UnknownId(f"no such {what} {ranges_text(missing)} in {self._store.path} "
                             "(nothing decided)", param="selection", value=missing)
         return ids
+
+
+def _slot(event: DecisionEvent | None) -> tuple[str, str] | None:
+    return None if event is None or event.verdict is None else (event.reviewer, event.verdict)
+
+
+def _group_roles(c: sqlite3.Connection, ids: list[int], reviewer: str, asked: str | None
+                 ) -> dict[int, str | None]:
+    """The role of each trial of a group that belongs to a four-eyes campaign (the others:
+    none, and ``asked`` refused on them as on one trial)."""
+    required = four_eyes.required_of(c, ids)
+    four = [t for t in ids if required[t] > 1]
+    if asked is not None and len(four) < len(ids):
+        four_eyes.role_for(next(t for t in ids if required[t] < 2), None, reviewer, asked)
+    histories = _histories(c, four)
+    return {t: four_eyes.role_for(t, four_eyes.review_state(histories[t]), reviewer, asked)
+            for t in four}
+
+
+def _refresh_reviews(c: sqlite3.Connection, trial_ids: list[int],
+                     required: dict[int, int] | None = None,
+                     histories: dict[int, list[DecisionEvent]] | None = None) -> None:
+    """Rewrite the review cache of those of ``trial_ids`` in a four-eyes campaign."""
+    required = required if required is not None else four_eyes.required_of(c, trial_ids)
+    four = [t for t in trial_ids if required.get(t, 1) > 1]
+    if four:
+        known = histories or {}
+        missing = [t for t in four if t not in known]
+        full = {**known, **_histories(c, missing)} if missing else known
+        four_eyes.refresh(c, {t: full[t] for t in four}, required)
+
+
+def _own_standing(history: Sequence[DecisionEvent], reviewer: str) -> DecisionEvent | None:
+    """``reviewer``'s latest decide event still standing (four-eyes: their own slot)."""
+    cancelled = {e.cancels for e in history if e.event == "undo"}
+    mine = [e for e in history if e.event == "decide" and e.reviewer == reviewer
+            and e.id not in cancelled]
+    return mine[-1] if mine else None
 
 
 def _check_verdict(verdict: str) -> None:

@@ -230,9 +230,31 @@ def _v6_commits(db: sqlite_utils.Database) -> None:
         db.execute(f"ALTER TABLE {table} ADD COLUMN software_commit TEXT")
 
 
+def _v7_four_eyes(db: sqlite_utils.Database) -> None:
+    """Four-eyes review: a campaign may require two independent reviewers per trial.
+
+    - ``campaigns.reviewers_required`` (1 or 2; 1 for every existing campaign).
+    - ``decisions.role``: the place a decide event takes in a four-eyes review (``first``,
+      ``second``, ``resolution`` by a third reviewer, ``joint``, or ``auto`` for the batch's
+      approval, which counts as no reviewer); NULL for every existing event and for every
+      decision in a campaign of one reviewer.
+    - ``trials.review`` and ``trials.review_verdict``: derived from the history like
+      ``trials.decision`` (NULL in a campaign of one reviewer; else ``pending``,
+      ``awaiting``, ``agreed``, ``disputed`` or ``resolved``, and the verdict agreed or
+      resolved on).
+    Existing decisions are untouched (ADD COLUMN fires no trigger).
+    """
+    db.execute("ALTER TABLE campaigns ADD COLUMN reviewers_required INTEGER NOT NULL "
+               "DEFAULT 1")
+    db.execute("ALTER TABLE decisions ADD COLUMN role TEXT")
+    db.execute("ALTER TABLE trials ADD COLUMN review TEXT")
+    db.execute("ALTER TABLE trials ADD COLUMN review_verdict TEXT")
+    db.execute("CREATE INDEX idx_trials_review ON trials (review, id)")
+
+
 MIGRATIONS: tuple[Callable[[sqlite_utils.Database], None], ...] = (
     _v1_initial, _v2_no_replace, _v3_plants_and_numbers, _v4_groups_and_screenings,
-    _v5_exports, _v6_commits)
+    _v5_exports, _v6_commits, _v7_four_eyes)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

@@ -101,6 +101,10 @@ class DecisionEvent:
     comment: str | None
     group_id: int | None = None
     """The :class:`DecisionGroup` the event was recorded in (``None``: a single decision)."""
+    role: str | None = None
+    """The decision's place in a four-eyes review (``first``, ``second``, ``resolution``,
+    ``joint``, ``auto``: the batch's approval, no reviewer); ``None`` in a campaign of one
+    reviewer."""
 
 
 @dataclass(frozen=True)

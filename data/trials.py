@@ -32,6 +32,10 @@ from lim.data.sql import CHUNK, Connected, all_rows, inserted_id, one
 from lim.data.trial_filter import TrialFilter
 
 DECISION_FILTERS = ("approve", "reject", "pending")
+APPROVED_SQL = ("(CASE WHEN review IS NULL THEN decision = 'approve' ELSE "
+                "review IN ('agreed', 'resolved') AND review_verdict = 'approve' END)")
+"""The trials identification uses: approved, and in a four-eyes campaign approved by two
+reviewers or on resolution (``trials.review`` is NULL in a campaign of one reviewer)."""
 ORDER_COLUMNS = ("id", "channel", "std", "period_s", "seed", "passed", "failed_criteria",
                  "decision", "reviewer", "created_at", "decided_at")
 
@@ -327,11 +331,15 @@ class Trials:
             return [r[0] for r in c.execute("SELECT DISTINCT channel FROM trials ORDER BY "
                                             "channel")]
 
-    def approved(self, channel: str) -> builtins.list[int]:
-        """Ids of the trials of ``channel`` whose current decision is approve, ascending."""
+    def approved(self, channel: str, any_decision: bool = False) -> builtins.list[int]:
+        """Ids of the trials of ``channel`` identification uses, ascending: those whose
+        current decision is approve; in a four-eyes campaign those whose two reviewers
+        agreed on approve or whose dispute was resolved as approve (``any_decision``: the
+        current decision alone, whoever made it)."""
         check_name("channel", channel)
+        rule = "decision = 'approve'" if any_decision else APPROVED_SQL
         with self._store._read() as c:
-            rows = c.execute("SELECT id FROM trials WHERE channel = ? AND decision = 'approve' "
+            rows = c.execute(f"SELECT id FROM trials WHERE channel = ? AND {rule} "
                              "ORDER BY id", (channel,)).fetchall()
         return [r[0] for r in rows]
 

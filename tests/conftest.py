@@ -99,6 +99,10 @@ MARKS: dict[str, dict[str, str]] = {
     "test_markers.py": {},
     "test_measured.py": {"test_import_memory_is_bounded_by_the_numbers": "slow"},
     "test_measured_e2e.py": {"test_the_real_ship_path_end_to_end": "accuracy slow"},
+    "test_four_eyes.py": {  # in process, ten trials
+        "test_the_cli_decides_as_second_and_reports_the_agreement": "slow",  # 21 commands
+    },
+    "test_four_eyes_processes.py": {"*": "process slow"},
     "test_migration.py": {},
     "test_model_analysis.py": {},
     "test_model_checks.py": {},

@@ -49,7 +49,7 @@ def test_a_schema_2_database_migrates_with_its_trials_limits_and_decisions(tmp_p
     path = tmp_path / "old.db"
     dy = _schema_2(path)
     with Store.open(path) as store:
-        assert store.schema_version == SCHEMA_VERSION == 6
+        assert store.schema_version == SCHEMA_VERSION == 7
         trial = store.trials.get(1)
         np.testing.assert_array_equal(trial.result.dy, dy)
         assert trial.result.ua is None
@@ -212,7 +212,7 @@ def test_a_schema_5_database_gains_the_commit_unknown_for_its_rows(tmp_path, mon
         before = _rows(conn, tables)
     monkeypatch.setattr(version, "commit", lambda: "c" * 40)
     with Store.open(path) as store:
-        assert store.schema_version == SCHEMA_VERSION == 6
+        assert store.schema_version == SCHEMA_VERSION == 7
         old = store.trials.get(1)
         assert (old.software_version, old.software_commit) == ("0.1.0", None)  # not made up
         assert store.models.get(1)["software_commit"] is None

@@ -44,6 +44,16 @@ def add_parser(sub, parents) -> None:
                         "nothing")
     p.add_argument("--comment", metavar="TEXT", help="a comment stored with each decision")
     p.add_argument("--reviewer", metavar="NAME", help="default: your login name")
+    roles = p.add_mutually_exclusive_group()
+    roles.add_argument("--as-second", dest="role", action="store_const", const="second",
+                       help="four-eyes campaign: decide as the independent second reviewer "
+                            "(refused to the trial's first reviewer); the same as --role "
+                            "second")
+    roles.add_argument("--role", choices=("second", "resolution", "joint"),
+                       help="four-eyes campaign: second (as --as-second), resolution (a third "
+                            "reviewer settles a disputed trial) or joint (the reviewers "
+                            "settle it together); default: first, or second when another "
+                            "reviewer made the first")
     p.add_argument("--event", metavar="EVENT_ID", type=record_id,
                    help="with undo of one ID: the decide event to take back (any reviewer's), "
                         "refused unless it is still the standing decision")
@@ -62,6 +72,9 @@ def run(args, out) -> dict:
                        value=args.reviewer)
     if args.event is not None and verdict != "undo":
         raise BadInput("only with undo", param="event_id", value=args.event)
+    if args.role is not None and verdict == "undo":
+        raise BadInput("a role is for approve or reject, not undo", param="role",
+                       value=args.role)
     token = ids[0].strip() if len(ids) == 1 else ""
     if (token.isascii() and token.isdigit() and args.filter_expr is None
             and args.group is None and not args.dry_run):
@@ -93,11 +106,16 @@ def _single(args, out, trial_id: int, verdict: str) -> dict:
             assert event.cancels is not None  # an undo cancels an event
             undone = store.decisions.event(event.cancels)
         else:
-            event = store.decisions.decide(trial_id, verdict, reviewer, args.comment)
+            event = store.decisions.decide(trial_id, verdict, reviewer, args.comment,
+                                           role=args.role)
         standing = store.decisions.current(trial_id)
+        review = store.decisions.review(trial_id)
     doc = {"trial_id": trial_id, "decision": standing.verdict if standing else None,
            "reviewer": reviewer,
            "decided_by": standing.reviewer if standing else None}
+    if review is not None:  # a four-eyes campaign: the review as it stands now
+        doc["review"] = {"status": review.status, "verdict": review.verdict,
+                         "role": event.role}
     if undone is not None:
         doc["undone"] = {"event_id": undone.id, "verdict": undone.verdict,
                          "reviewer": undone.reviewer, "at": undone.at}
@@ -112,6 +130,11 @@ def _line(d: dict) -> str:
     if d["decision"]:
         now += f" (by {shown(d['decided_by'])})"
     text = f"trial {d['trial_id']}: {now}"
+    if "review" in d:
+        r = d["review"]
+        role = f"your decision is the {r['role']}; " if r["role"] else ""
+        settled = f" on {r['verdict']}" if r["verdict"] else ""
+        text += f"; four eyes: {role}{r['status']}{settled}"
     if "undone" in d:
         u = d["undone"]
         text += (f"; took back {u['verdict']} by {shown(u['reviewer'])} at {u['at']} "
@@ -162,7 +185,7 @@ def _bulk(args, out, ids: list[str], verdict: str) -> dict:
             else:
                 assert reviewer is not None  # set unless a dry run
                 g = store.decisions.decide_group(selection, verdict, reviewer, args.comment,
-                                                 description)
+                                                 description, role=args.role)
                 doc = {"dry_run": False, "verdict": verdict, "count": g.count,
                        "against_screening": g.against_screening, "description": description,
                        "group": g.to_dict()}

@@ -47,6 +47,9 @@ def add_parser(sub, parents) -> None:
                    help="subspace: the algorithm (default moesp)")
     p.add_argument("--refine", action="store_true", default=None,
                    help="subspace: prediction-error refinement")
+    p.add_argument("--any-decision", action="store_true",
+                   help="four-eyes campaigns: use every trial whose current decision is "
+                        "approve (default: only those both reviewers agreed on, or resolved)")
     p.set_defaults(handler=run)
 
 
@@ -77,7 +80,8 @@ def run(args, out) -> dict:
                                  horizon=args.horizon or 20,
                                  subspace_method=args.subspace_method or "moesp",
                                  refine=bool(args.refine), drift=args.drift,
-                                 highpass_s=args.highpass, progress=stage_progress(update))
+                                 highpass_s=args.highpass, progress=stage_progress(update),
+                                 any_decision=args.any_decision)
     m = ident.model
     rec = m.identification
     doc = {"model_id": ident.model_id, "channel": args.channel, "order": m.order,

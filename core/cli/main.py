@@ -28,6 +28,7 @@ COMMANDS = (
     "sweep",
     "trials",
     "decide",
+    "agreement",
     "rescreen",
     "import",
     "plan",

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from lim.core.base import version
-from lim.core.base.errors import BadInput, LimError
+from lim.core.base.errors import BadInput, Hint, LimError
 from lim.core.base.names import COMBINED
 from lim.core.base.output_file import check_output
 from lim.core.base.ports import WorkflowStore
@@ -89,10 +89,21 @@ def load_trials(store: WorkflowStore, trial_ids: Sequence[int]) -> TrialSet:
     return TrialSet(content_order(trials), next(iter(steps)), plant_name, plant_hash, info)
 
 
-def channel_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int] | None = None
-                   ) -> TrialSet:
-    """The channel's approved trials (or ``trial_ids``) as identification takes them."""
-    ids = list(store.trials.approved(channel) if trial_ids is None else trial_ids)
+def channel_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int] | None = None,
+                   any_decision: bool = False) -> TrialSet:
+    """The channel's approved trials (or ``trial_ids``) as identification takes them.
+
+    Approved: in a four-eyes campaign, agreed on or resolved as approve by its reviewers;
+    ``any_decision`` takes every trial whose current decision is approve.
+    """
+    ids = list(store.trials.approved(channel, any_decision) if trial_ids is None
+               else trial_ids)
+    if not ids and trial_ids is None and not any_decision:
+        single = len(store.trials.approved(channel, any_decision=True))
+        if single:  # four eyes: approved, but not by two reviewers
+            raise BadInput(f"no trials of channel {channel} approved by two reviewers or on "
+                           f"resolution ({single} approved by one)", param="channel",
+                           value=channel, hint=Hint("any_decision", "to use them"))
     if not ids:
         raise BadInput(f"no approved trials for channel {channel}", param="channel",
                        value=channel)
@@ -122,7 +133,7 @@ def identify_channel(store: WorkflowStore, channel: str, **options) -> Identifie
 
 def identify_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int] | None, *,
                     campaign_id: int | None = None, horizons_s: Sequence[float] | None = None,
-                    **options) -> IdentifiedChannel:
+                    any_decision: bool = False, **options) -> IdentifiedChannel:
     """Identify a channel from ``trial_ids`` (default: its approved trials), check the model
     on the held-out trials (every one when none is held out, labelled so) and store both.
 
@@ -137,6 +148,10 @@ def identify_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int]
         The k-step horizons of the checks [s], refused unless they fit the trials; default
         :data:`~lim.core.ident.checks.HORIZONS_S`, those that do not fit skipped with a
         warning in the checks.
+    any_decision : bool
+        Without ``trial_ids``: every trial whose current decision is approve, also in a
+        four-eyes campaign where its two reviewers have not agreed (default: agreed or
+        resolved ones only there).
     **options
         Of :func:`lim.core.ident.identification.identify_channel_model`: ``method``,
         ``input_map``, ``order``, ``ts_s``, ``horizon``, ``subspace_method``, ``refine``,
@@ -148,7 +163,7 @@ def identify_trials(store: WorkflowStore, channel: str, trial_ids: Sequence[int]
     BadInput
         No approved trials for the channel, mixed steps or plants, bad options.
     """
-    data = channel_trials(store, channel, trial_ids)
+    data = channel_trials(store, channel, trial_ids, any_decision)
     shortest_s = data.dt_s * (min(len(t.dy) for t in data.trials) - 1) if data.trials else 0.0
     if data.trials:  # every option, the checks' horizons included, before the work
         keys = ("ts_s", "horizon", "order", "holdout_every", "method", "subspace_method")
@@ -335,8 +350,9 @@ def refinement_trials(store: WorkflowStore, plant_hash: str | None) -> list[int]
     BadInput
         Fewer than two approved combined trials.
     """
+    agreed = set(store.trials.approved(COMBINED))  # four eyes: agreed or resolved only
     rows = [r for r in store.trials.list(channel=COMBINED, decision="approve")
-            if r.get("plant_hash") == plant_hash]
+            if r.get("plant_hash") == plant_hash and r["id"] in agreed]
     if len(rows) < 2:
         raise BadInput(f"{len(rows)} approved combined trials; the coupled refinement "
                        "needs some to fit and some to check", param="coupled")
@@ -389,7 +405,9 @@ def combined_trial_ids(store: WorkflowStore, plant_hash: str | None = None
     def mine(rows):
         return [r["id"] for r in rows if plant_hash is None or r.get("plant_hash") == plant_hash]
 
-    approved = mine(store.trials.list(channel=COMBINED, decision="approve"))
+    agreed = set(store.trials.approved(COMBINED))  # four eyes: agreed or resolved only
+    approved = [i for i in mine(store.trials.list(channel=COMBINED, decision="approve"))
+                if i in agreed]
     if approved:
         return approved, "approved"
     return mine(store.trials.list(channel=COMBINED, passed=True)), "passed screening"
