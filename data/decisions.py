@@ -229,6 +229,18 @@ class Decisions:
                 return None
             return four_eyes.review_state(_history(c, trial_id))
 
+    def history_for(self, trial_id: int, reviewer: str) -> tuple[list[DecisionEvent], int]:
+        """The trial's history as ``reviewer`` may see it and the count of events hidden
+        (:func:`lim.data.four_eyes.visible_history`: a second reviewer does not see the
+        first one's decision until deciding; the whole history in a campaign of one
+        reviewer)."""
+        with self._store._read() as c:
+            require_trial(c, trial_id, self._store.path)
+            history = _history(c, trial_id)
+            if four_eyes.required_of(c, [trial_id])[trial_id] < 2:
+                return history, 0
+        return four_eyes.visible_history(history, reviewer)
+
     def reviewed_trials(self, campaign_id: int | None = None) -> list[ReviewedTrial]:
         """Every trial of a four-eyes campaign (of ``campaign_id`` when given) as its two
         reviewers left it, by id, for :func:`lim.core.screening.agreement.agreement`."""

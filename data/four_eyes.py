@@ -153,3 +153,17 @@ def refresh(c: sqlite3.Connection, histories: dict[int, list[DecisionEvent]],
             state = review_state(history)
             rows.append((state.status, state.verdict, tid))
     c.executemany("UPDATE trials SET review = ?, review_verdict = ? WHERE id = ?", rows)
+
+
+def visible_history(history: Sequence[DecisionEvent], reviewer: str
+                    ) -> tuple[list[DecisionEvent], int]:
+    """The history of a four-eyes trial as ``reviewer`` may see it, and how many events are
+    hidden: while the trial awaits its second decision and ``reviewer`` holds neither slot,
+    every event of another reviewer (their decision, undo, comment) is left out, so the
+    second decision is made blind; once ``reviewer`` has decided, or the trial has two
+    decisions (a third reviewer resolving it sees both), everything is shown."""
+    state = review_state(history)
+    if state.status != "awaiting" or state.holds(reviewer) is not None:
+        return list(history), 0
+    mine = [e for e in history if e.reviewer == reviewer]
+    return mine, len(history) - len(mine)

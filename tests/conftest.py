@@ -210,6 +210,7 @@ MARKS: dict[str, dict[str, str]] = {
         "*": "tui slow",
         "test_report_path_refusals": "fast",
     },
+    "test_tui_four_eyes.py": {"*": "tui slow"},
     "test_tui_review.py": {
         "*": "tui slow",
         "test_home_filters_and_counts": "fast",

@@ -77,7 +77,7 @@ def test_kappa_per_channel_and_criterion_as_worked_by_hand(reviewed):
 
 def test_kappa_is_undefined_when_both_gave_one_verdict_throughout():
     assert cohen_kappa([("approve", "approve")] * 3)["kappa"] is None
-    assert cohen_kappa([])["n"] == 0
+    assert cohen_kappa([])["pairs"] == 0
 
 
 def test_the_store_keeps_both_decisions_and_refuses_a_third_plain_one(reviewed):

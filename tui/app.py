@@ -133,6 +133,7 @@ class LimApp(App):
         Binding("m", "goto('models')", "Models", id="app.models", show=False),
         Binding("k", "goto('mpc')", "MPC", id="app.mpc", show=False),
         Binding("R", "report", "Write report", id="app.report", show=False),
+        Binding("A", "agreement", "Four-eyes agreement", id="app.agreement", show=False),
         Binding("ctrl+t", "change_theme", "Theme", id="app.theme", show=False),
         Binding("q", "quit", "Quit", id="app.quit"),
         # q is typed into a text field: there the footer shows the key that quits
@@ -369,6 +370,16 @@ class LimApp(App):
 
         if not isinstance(self.screen, ReportScreen):
             self.push_screen(ReportScreen(default_report_path(self.db_path)))
+
+    def action_agreement(self) -> None:
+        """The four-eyes agreement and the disagreement queue."""
+        if self.store is None:
+            return
+        # lazy: the agreement screen, on the first A
+        from lim.tui.screens.agreement_screen import AgreementScreen
+
+        if not isinstance(self.screen, AgreementScreen):
+            self.push_screen(AgreementScreen())
 
     def action_default_campaign(self) -> None:
         if self.store is None:

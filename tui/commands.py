@@ -40,6 +40,8 @@ class LimCommands(Provider):
              partial(app.run_action, "report")),
             ("Review next pending trial", "the next trial without a decision",
              partial(app.run_action, "next_pending")),
+            ("Four-eyes agreement", "two reviewers' kappa per channel and criterion, the "
+             "disagreement queue (A)", partial(app.run_action, "agreement")),
             ("Show keys", "every key binding of every screen",
              partial(app.run_action, "help")),
             ("Run default campaign", "Table 1 grid on the built-in plant, screened",

@@ -48,10 +48,10 @@ def run(args, out) -> dict:
 
 def kappa_text(k: dict) -> str:
     """``0.52 (80 % of 10 agree)``, ``n/a`` when kappa is undefined."""
-    if not k["n"]:
+    if not k["pairs"]:
         return "no pairs"
     kappa = "n/a" if k["kappa"] is None else f"{k['kappa']:.2f}"
-    return f"{kappa} ({100 * k['observed']:.0f} % of {k['n']} agree)"
+    return f"{kappa} ({100 * k['observed']:.0f} % of {k['pairs']} agree)"
 
 
 def _render(console, d: dict) -> None:
@@ -71,7 +71,7 @@ def _render(console, d: dict) -> None:
         for name, k in part.items():
             (aa, ar), (ra, rr) = k["table"]
             kappa = "n/a" if k["kappa"] is None else f"{k['kappa']:.2f}"
-            table.add_row(shown(name), str(k["n"]), kappa, f"{100 * k['observed']:.0f}",
+            table.add_row(shown(name), str(k["pairs"]), kappa, f"{100 * k['observed']:.0f}",
                           str(aa), str(ar), str(ra), str(rr))
         console.print(table)
     _render_screening(console, d["against_screening"])

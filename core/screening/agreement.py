@@ -41,10 +41,11 @@ class ReviewedTrial:
 def cohen_kappa(pairs: Iterable[tuple[str, str]]) -> dict:
     """Cohen's kappa of two raters' approve/reject verdicts.
 
-    Returns ``n``, the 2x2 ``table`` (rows: the first rater's approve, reject; columns: the
-    second's), ``observed`` agreement p_o, ``expected`` agreement by chance p_e (from each
-    rater's own proportions) and ``kappa`` = (p_o - p_e) / (1 - p_e); ``kappa`` is ``None``
-    when undefined (no pairs, or both raters gave one and the same verdict throughout).
+    Returns ``pairs`` (how many), the 2x2 ``table`` (rows: the first rater's approve,
+    reject; columns: the second's), ``observed`` agreement p_o, ``expected`` agreement by
+    chance p_e (from each rater's own proportions) and ``kappa`` = (p_o - p_e) / (1 - p_e);
+    ``kappa`` is ``None`` when undefined (no pairs, or both raters gave one and the same
+    verdict throughout).
 
     Examples
     --------
@@ -58,13 +59,13 @@ def cohen_kappa(pairs: Iterable[tuple[str, str]]) -> dict:
         table[_index(a)][_index(b)] += 1
     n = sum(map(sum, table))
     if n == 0:
-        return {"n": 0, "table": table, "observed": None, "expected": None, "kappa": None}
+        return {"pairs": 0, "table": table, "observed": None, "expected": None, "kappa": None}
     observed = (table[0][0] + table[1][1]) / n
     first_approve = (table[0][0] + table[0][1]) / n
     second_approve = (table[0][0] + table[1][0]) / n
     expected = first_approve * second_approve + (1 - first_approve) * (1 - second_approve)
     kappa = None if expected >= 1.0 else (observed - expected) / (1.0 - expected)
-    return {"n": n, "table": table, "observed": observed, "expected": expected,
+    return {"pairs": n, "table": table, "observed": observed, "expected": expected,
             "kappa": kappa}
 
 
@@ -98,9 +99,9 @@ def agreement(trials: Sequence[ReviewedTrial], top: int = 10) -> dict:
 
     Examples
     --------
-    >>> t = [ReviewedTrial(1, "n", True, (), ("ann", "approve"), ("bob", "approve"), "agreed",
+    >>> t = [ReviewedTrial(1, "u1", True, (), ("ann", "approve"), ("bob", "approve"), "agreed",
     ...                    "approve"),
-    ...      ReviewedTrial(2, "n", False, ("max_abs_dx",), ("ann", "approve"),
+    ...      ReviewedTrial(2, "u1", False, ("max_abs_dx",), ("ann", "approve"),
     ...                    ("bob", "reject"), "disputed")]
     >>> a = agreement(t)
     >>> a["pairs"], a["queue"], a["overall"]["observed"], a["disagree_most"][0]["criterion"]

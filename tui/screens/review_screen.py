@@ -175,6 +175,8 @@ class ReviewScreen(LimScreen):
         self.trial = None
         """The trial shown, decoded."""
         self.history: list = []
+        self.hidden = 0
+        """Events of the history hidden from the reviewer (four eyes, before deciding)."""
         self.notice = ""
         self._prebuilt: dict[tuple, tuple] = {}
         """(plot id, picture key) -> picture built ahead (see :class:`ReviewPlot`)."""
@@ -280,7 +282,9 @@ class ReviewScreen(LimScreen):
     def show(self, trial_id: int) -> None:
         """Read trial ``trial_id`` (cache first) and redraw everything."""
         try:
-            history = self.lim.store.decisions.history(trial_id)
+            # four eyes: a second reviewer sees no other reviewer's decision until deciding
+            history, self.hidden = self.lim.store.decisions.history_for(trial_id,
+                                                                        self.lim.reviewer)
             trial = self.session.show(trial_id)
         except LimError as exc:
             self.notify(f"trial {trial_id} cannot be shown: {escape(clean(exc))}",
@@ -447,6 +451,9 @@ class ReviewScreen(LimScreen):
         line1 = (f"[b]trial {tr.id}[/] · seed {seed} · channel {escape(clean(tr.channel))} · "
                  f"{escape(self._designs_text(plant))}")
         line2 = f"auto {verdict} · decision [{style}]{decision}[/]{who}{clipped}"
+        if self.hidden:
+            line2 += (" · [yellow]four eyes: another reviewer's decision hidden until you "
+                      "decide[/]")
         # a fixed height (three lines): never a new layout, the plots keep their size
         self.query_one("#trial-info", Static).update(f"{line1}\n{line2}", layout=False)
         self._show_status()
@@ -477,7 +484,9 @@ class ReviewScreen(LimScreen):
         events = self.history
         widget = self.query_one("#history", Static)
         if not events:
-            widget.update(Text("history: no decision yet", style="dim"), layout=False)
+            empty = (f"history: {self.hidden} event(s) of another reviewer hidden until you "
+                     "decide (four eyes)" if self.hidden else "history: no decision yet")
+            widget.update(Text(empty, style="dim"), layout=False)
             return
         text = Text()
         by_id = {e.id: e for e in events}
