@@ -70,13 +70,15 @@ def review_state(history: Sequence[DecisionEvent]) -> ReviewState:
 
 def role_for(trial_id: int, state: ReviewState | None, reviewer: str,
              asked: str | None) -> str | None:
-    """The role a decision by ``reviewer`` takes (``state`` None: one reviewer required).
+    """The role a decision by ``reviewer`` takes (``state`` None: one reviewer required):
+    ``first`` or ``second`` by default (whichever slot is free, or the reviewer's own), a
+    ``resolution`` when a third reviewer decides a disputed trial.
 
     Raises
     ------
     BadInput
         A role asked for where one reviewer is required; a second decision by the first
-        reviewer; a third reviewer's plain decision on a trial both slots hold; a
+        reviewer; a third reviewer's decision on a trial its two reviewers agree on; a
         resolution of a trial that is not disputed, or by one of its two reviewers.
     """
     if asked is not None and asked not in (*ROLES, AUTO):
@@ -93,6 +95,9 @@ def role_for(trial_id: int, state: ReviewState | None, reviewer: str,
     mine = state.holds(reviewer)
     if asked in RESOLVING:
         return _resolving(trial_id, state, reviewer, asked, mine)
+    if (asked is None and mine is None and state.status in ("disputed", "resolved")
+            and state.second is not None):
+        return "resolution"  # a third reviewer on a disputed trial settles it
     if asked == "second" or (asked is None and mine is None and state.first is not None):
         return _second(trial_id, state, reviewer, mine)
     if asked == "first" and mine != "first" and (mine or state.first) is not None:
@@ -107,9 +112,8 @@ def _second(trial_id: int, state: ReviewState, reviewer: str, mine: str | None) 
                        "another reviewer's", param="role", value="second")
     if state.second is not None and mine != "second":
         raise BadInput(f"trial {trial_id}: already decided by two reviewers "
-                       f"({_who(state)}); a third reviewer resolves a disputed trial",
-                       param="role", value="second",
-                       hint=Hint("role", "to resolve it", "resolution"))
+                       f"({_who(state)}), who agree; only a disputed trial is resolved",
+                       param="role", value="second")
     return "second"
 
 

@@ -101,6 +101,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_measured_e2e.py": {"test_the_real_ship_path_end_to_end": "accuracy slow"},
     "test_four_eyes.py": {  # in process, ten trials
         "test_the_cli_decides_as_second_and_reports_the_agreement": "slow",  # 21 commands
+        "test_the_report_has_the_agreement_table_only_with_second_decisions": "slow",  # 7 s
     },
     "test_four_eyes_processes.py": {"*": "process slow"},
     "test_migration.py": {},

@@ -85,15 +85,15 @@ def test_the_store_keeps_both_decisions_and_refuses_a_third_plain_one(reviewed):
     assert (review.status, review.first.reviewer, review.second.reviewer) == (
         "disputed", "ann", "bob")
     with pytest.raises(BadInput, match="already decided by two reviewers") as exc:
-        reviewed.decisions.decide(4, "approve", "cy")
-    assert exc.value.param == "role" and exc.value.hint.value == "resolution"
+        reviewed.decisions.decide(1, "reject", "cy")  # agreed: nothing to resolve
+    assert exc.value.param == "role"
     with pytest.raises(BadInput, match="first decision"):
         reviewed.decisions.decide(4, "approve", "ann", role="second")
     with pytest.raises(BadInput, match="one of its two reviewers"):
         reviewed.decisions.decide(4, "approve", "bob", role="resolution")
     with pytest.raises(BadInput, match="not disputed"):
         reviewed.decisions.decide(1, "reject", "cy", role="resolution")
-    e = reviewed.decisions.decide(4, "reject", "cy", role="resolution")
+    e = reviewed.decisions.decide(4, "reject", "cy")  # a third on a disputed trial
     j = reviewed.decisions.decide(6, "approve", "ann+bob", role="joint")
     assert (e.role, j.role) == ("resolution", "joint")
     states = {t: reviewed.decisions.review(t) for t in (4, 6, 8)}
@@ -211,3 +211,17 @@ def test_the_agreement_examples_run_as_written():
     import lim.core.screening.agreement as module
 
     assert doctest.testmod(module).failed == 0
+
+
+def test_the_report_has_the_agreement_table_only_with_second_decisions(reviewed, tmp_path):
+    from lim.core.report import build_report, gather_report
+
+    html = (tmp_path / "r.html")
+    build_report(gather_report(reviewed, mpc=False), html)
+    section = html.read_text().split('id="four-eyes"')[1].split("</section>")[0]
+    assert "<td class=l>all trials</td><td>10</td><td>0.348</td><td>70.0 %</td>" in section
+    assert "<td class=l>max_abs_dx</td><td>3</td><td>-0.500</td>" in section
+    assert "Disagreement queue: 3 disputed trials (4, 6, 8)" in section
+    with _seed(tmp_path / "one.db") as store:
+        store.decisions.decide(1, "approve", "ann")
+        assert gather_report(store, mpc=False)["four_eyes"] is None

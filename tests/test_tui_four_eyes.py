@@ -95,3 +95,9 @@ async def _agreement(db):
         review = app.screen
         assert isinstance(review, ReviewScreen) and review.trial_id == 3
         assert review.hidden == 0 and "bob" in _text(app, "#history")  # the third sees both
+        await pilot.press("a")  # cy's decision on the disputed trial is its resolution
+        await pilot.pause()
+        with Store.open(db) as store:
+            state = store.decisions.review(3)
+            assert (state.status, state.verdict, state.resolution.reviewer) == (
+                "resolved", "approve", "cy")

@@ -156,6 +156,11 @@ class DecisionRecords(Protocol):
         """Every event of the trial, oldest first."""
         ...
 
+    def reviewed_trials(self, campaign_id: int | None = None) -> Sequence[Any]:
+        """The trials of four-eyes campaigns as their two reviewers left them
+        (:class:`lim.core.screening.agreement.ReviewedTrial`)."""
+        ...
+
 
 class ModelRecords(Protocol):
     """``store.models``: models, their validations and exports."""

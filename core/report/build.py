@@ -96,6 +96,8 @@ def build_report(data: dict, path, *, overwrite: bool = False,
                 ("design", "Design grid and acceptance", _design(data, drawer)),
                 ("examples", "Example trials", _examples(data, drawer)),
                 ("reviews", "Reviewers and screening", _reviews(data)),
+                *([("four-eyes", "Four-eyes review", _four_eyes(data["four_eyes"]))]
+                  if data.get("four_eyes") else []),
                 ("models", "Models and their checks", _models(data, drawer)),
                 ("mpc", "MPC in closed loop", _mpc(data, drawer))]
     if data.get("notes"):
@@ -252,6 +254,38 @@ def _reviews(data: dict) -> str:
             [num(c["trial_id"]), esc(c["reviewer"]), esc(c["at"]),
              esc(c["event"] + (f" {c['verdict']}" if c["verdict"] else "")),
              esc(c["text"])] for c in shown], 0))
+    return "".join(out)
+
+
+def _four_eyes(d: dict) -> str:
+    """The two reviewers' agreement: kappa overall, per channel and per failing criterion,
+    the cells of most disagreement and the queue."""
+    status = ", ".join(f"{num(v)} {esc(k)}" for k, v in d["status"].items())
+    out = [f"<p>{num(d['trials'])} trials need two independent reviewers ({status}); "
+           f"{num(d['pairs'])} have both decisions. Cohen's kappa of the two reviewers' "
+           "verdicts (agreement beyond chance), per channel and per criterion the trials "
+           "failed (<code>(passed)</code>: none); <code>lim-core agreement</code> prints "
+           "the same.</p>"]
+    for title, part in (("overall", {"all trials": d["overall"]}),
+                        ("channel", d["by_channel"]), ("failing criterion", d["by_criterion"])):
+        rows = []
+        for name, k in part.items():
+            (aa, ar), (ra, rr) = k["table"]
+            kappa = "undefined" if k["kappa"] is None else num(k["kappa"], 3)
+            rows.append([esc(name), num(k["pairs"]), kappa, pct(k["observed"]), num(aa),
+                         num(ar), num(ra), num(rr)])
+        out.append(table([title, "pairs", "Cohen's kappa", "agreement", "both approve",
+                          "first only approves", "second only approves", "both reject"],
+                         rows, 1))
+    if d["disagree_most"]:
+        out.append("<h3>Where they disagree most</h3>")
+        out.append(table(["channel", "criterion", "disagreements", "pairs"], [
+            [esc(c["channel"]), esc(c["criterion"]), num(c["disagreements"]),
+             num(c["pairs"])] for c in d["disagree_most"]], 2))
+    queue = d["queue"]
+    out.append(f"<p>Disagreement queue: {num(len(queue))} disputed trials"
+               + (f" ({esc(id_ranges(queue))}), for a third reviewer or a joint decision."
+                  if queue else ".") + "</p>")
     return "".join(out)
 
 

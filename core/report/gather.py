@@ -30,6 +30,7 @@ from lim.core.ident.export import model_to_dict
 from lim.core.pipeline.workflow import model_from_row
 from lim.core.plant.stored import plant_info_of, plant_of
 from lim.core.report.stats import cohen_kappa, confusion, wilson_interval
+from lim.core.screening.agreement import agreement
 
 AUTOMATIC_REVIEWERS = ("auto",)
 """Reviewer names lim itself records decisions under (``lim-core batch``'s auto-approval)."""
@@ -68,7 +69,8 @@ def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float
     -------
     dict
         ``meta``, ``channels`` (each with ``cells`` and ``examples``), ``reviewers``,
-        ``comments``, ``models`` (each with its ``trials``, ``{"estimation": [...], "check":
+        ``comments``, ``four_eyes`` (the agreement of a four-eyes review, ``None`` without
+        second decisions), ``models`` (each with its ``trials``, ``{"estimation": [...], "check":
         [...]}`` of ``{"id", "decision", "reviewer", "decided_at"}``, and ``trial_warnings``
         for those whose approval no longer stands), ``mpc`` (each run with the mean errors,
         ``settling_note``, ``qp_excess`` and ``offset``), ``notes``; see
@@ -100,6 +102,7 @@ def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float
     channels = _channels(store, rows, info, examples_per_channel, max_points)
     step("reviews", 0, len(rows))
     reviewers, comments = _reviews(store, rows, step)
+    four_eyes = _four_eyes(store)
     step("models", 0, 1)
     models = _models(store, all_models, max_points, notes, step)
     _add_model_trials(store, models, {r["id"]: r for r in rows})
@@ -113,7 +116,7 @@ def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float
                                                  "software_version", "software_commit")}
                           for c in store.campaigns.list()]}
     return {"meta": meta, "channels": channels, "reviewers": reviewers, "comments": comments,
-            "models": models, "mpc": mpc_doc, "notes": notes}
+            "four_eyes": four_eyes, "models": models, "mpc": mpc_doc, "notes": notes}
 
 
 def _check_mpc_duration(duration_s: float) -> None:
@@ -335,6 +338,15 @@ def _reviews(store: ReportStore, rows, step) -> tuple[list[dict], list[dict]]:
                                     False, combined=True))
     comments.sort(key=lambda c: c["at"], reverse=True)
     return reviewers, comments
+
+
+def _four_eyes(store: ReportStore) -> dict | None:
+    """The two reviewers' agreement (:func:`lim.core.screening.agreement.agreement`) when a
+    four-eyes campaign has second decisions; ``None`` otherwise (no section)."""
+    reviewed = store.decisions.reviewed_trials()
+    if not any(t.second is not None for t in reviewed):
+        return None
+    return agreement(reviewed)
 
 
 def _agreement(name: str, pairs, automatic: bool, combined: bool = False) -> dict:

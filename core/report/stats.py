@@ -21,6 +21,7 @@ import numpy as np
 from scipy.stats import binomtest
 
 from lim.core.base.errors import BadInput
+from lim.core.screening.agreement import kappa_of
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95
@@ -70,12 +71,4 @@ def confusion(pairs: Iterable[tuple[bool, str]]) -> np.ndarray:
 def cohen_kappa(matrix: np.ndarray) -> float | None:
     """Cohen's kappa of a 2 x 2 agreement matrix (module docstring); ``None`` when
     undefined (no pairs, or chance agreement 1)."""
-    m = np.asarray(matrix, dtype=float)
-    n = m.sum()
-    if n == 0:
-        return None
-    p_o = np.trace(m) / n
-    p_e = float(np.sum(m.sum(axis=1) * m.sum(axis=0))) / n**2
-    if p_e >= 1.0 - 1e-12:
-        return None
-    return float((p_o - p_e) / (1.0 - p_e))
+    return kappa_of(np.asarray(matrix, dtype=float).tolist())  # one kappa in lim

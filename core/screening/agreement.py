@@ -60,13 +60,31 @@ def cohen_kappa(pairs: Iterable[tuple[str, str]]) -> dict:
     n = sum(map(sum, table))
     if n == 0:
         return {"pairs": 0, "table": table, "observed": None, "expected": None, "kappa": None}
-    observed = (table[0][0] + table[1][1]) / n
-    first_approve = (table[0][0] + table[0][1]) / n
-    second_approve = (table[0][0] + table[1][0]) / n
-    expected = first_approve * second_approve + (1 - first_approve) * (1 - second_approve)
-    kappa = None if expected >= 1.0 else (observed - expected) / (1.0 - expected)
+    observed, expected = chance_agreement(table)
     return {"pairs": n, "table": table, "observed": observed, "expected": expected,
-            "kappa": kappa}
+            "kappa": kappa_of(table)}
+
+
+def chance_agreement(table: Sequence[Sequence[float]]) -> tuple[float, float]:
+    """(p_o, p_e) of a non-empty 2 x 2 table: the share on its diagonal, and the agreement
+    by chance from its row and column sums."""
+    n = sum(map(sum, table))
+    observed = (table[0][0] + table[1][1]) / n
+    rows = [table[0][0] + table[0][1], table[1][0] + table[1][1]]
+    cols = [table[0][0] + table[1][0], table[0][1] + table[1][1]]
+    return observed, (rows[0] * cols[0] + rows[1] * cols[1]) / n**2
+
+
+def kappa_of(table: Sequence[Sequence[float]]) -> float | None:
+    """Cohen's kappa (p_o - p_e) / (1 - p_e) of a 2 x 2 table of counts; ``None`` when
+    undefined (no pairs, or chance agreement 1). The report's kappa of a reviewer against
+    the screening is this too (:func:`lim.core.report.stats.cohen_kappa`)."""
+    if sum(map(sum, table)) == 0:
+        return None
+    observed, expected = chance_agreement(table)
+    if expected >= 1.0 - 1e-12:
+        return None
+    return float((observed - expected) / (1.0 - expected))
 
 
 def _index(verdict: str) -> int:
