@@ -63,7 +63,8 @@ def _render(console, d: dict) -> None:
         console.print("no four-eyes campaign (lim-core agreement --require 2 makes one)")
         return
     console.print(f"Cohen's kappa overall: {kappa_text(d['overall'])}")
-    for title, part in (("channel", d["by_channel"]), ("failing criterion", d["by_criterion"])):
+    parts = (("channel", d["by_channel"]), ("failing criterion", d["by_criterion"]))
+    for title, part in parts if d["pairs"] else ():
         table = Table(title=f"agreement per {title}")
         for col in (title, "pairs", "kappa", "agree %", "both approve", "first only",
                     "second only", "both reject"):
@@ -74,7 +75,8 @@ def _render(console, d: dict) -> None:
             table.add_row(shown(name), str(k["pairs"]), kappa, f"{100 * k['observed']:.0f}",
                           str(aa), str(ar), str(ra), str(rr))
         console.print(table)
-    _render_screening(console, d["against_screening"])
+    if d["against_screening"]:
+        _render_screening(console, d["against_screening"])
     if d["disagree_most"]:
         most = "; ".join(f"{shown(c['channel'])} / {shown(c['criterion'])}: "
                          f"{c['disagreements']} of {c['pairs']}" for c in d["disagree_most"])

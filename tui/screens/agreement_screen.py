@@ -31,6 +31,16 @@ def kappa_cell(k: dict) -> str:
     return "n/a" if k["kappa"] is None else f"{k['kappa']:.2f}"
 
 
+def fill(table: DataTable, header: list[str], rows: list[list], keys=None) -> None:
+    """Replace the table's columns and rows; each column as wide as its widest cell."""
+    table.clear(columns=True)
+    cells = [[str(v) for v in row] for row in rows]
+    for i, name in enumerate(header):
+        table.add_column(name, width=max([len(name), *(len(r[i]) for r in cells)]))
+    for k, row in enumerate(cells):
+        table.add_row(*row, key=None if keys is None else str(keys[k]))
+
+
 class AgreementScreen(LimScreen):
     """The agreement of the four-eyes campaigns of the database and their queue."""
 
@@ -103,36 +113,36 @@ class AgreementScreen(LimScreen):
         self._fill_queue(d)
         for wid, part, title in (("#by-channel", d["by_channel"], "channel"),
                                  ("#by-criterion", d["by_criterion"], "failing criterion")):
-            table = self.query_one(wid, DataTable)
-            table.clear(columns=True)
-            table.add_columns(title, "pairs", "kappa", "agree %", "both approve",
-                              "first only", "second only", "both reject")
+            rows = []
             for name, k in part.items():
                 (aa, ar), (ra, rr) = k["table"]
-                table.add_row(clean(name), k["pairs"], kappa_cell(k),
-                              f"{100 * k['observed']:.0f}" if k["pairs"] else "-", aa, ar, ra, rr)
-        table = self.query_one("#against-screening", DataTable)
-        table.clear(columns=True)
-        table.add_columns("reviewer", "approve passed", "approve failed", "reject passed",
-                          "reject failed")
-        for reviewer, c in d["against_screening"].items():
-            table.add_row(clean(reviewer), c["approve_passed"], c["approve_failed"],
-                          c["reject_passed"], c["reject_failed"])
+                rows.append([clean(name), k["pairs"], kappa_cell(k),
+                             f"{100 * k['observed']:.0f}" if k["pairs"] else "-", aa, ar, ra,
+                             rr])
+            fill(self.query_one(wid, DataTable), [title, "pairs", "kappa", "agree %",
+                                                  "both approve", "first only",
+                                                  "second only", "both reject"], rows)
+        fill(self.query_one("#against-screening", DataTable),
+             ["reviewer", "approve passed", "approve failed", "reject passed",
+              "reject failed"],
+             [[clean(r), c["approve_passed"], c["approve_failed"], c["reject_passed"],
+               c["reject_failed"]] for r, c in d["against_screening"].items()])
 
     def _fill_queue(self, d: dict) -> None:
-        table = self.query_one("#queue", DataTable)
-        table.clear(columns=True)
-        table.add_columns("disputed trial", "channel", "screening", "first", "second")
         store = self.lim.store
         assert store is not None
         queue = set(d["queue"])
+        rows, keys = [], []
         for t in store.decisions.reviewed_trials():
             if t.trial_id not in queue or t.first is None or t.second is None:
                 continue
             screening = "passed" if t.passed else "failed " + ", ".join(t.failed)
-            table.add_row(t.trial_id, clean(t.channel), clean(screening),
-                          clean(f"{t.first[0]}: {t.first[1]}"),
-                          clean(f"{t.second[0]}: {t.second[1]}"), key=str(t.trial_id))
+            rows.append([t.trial_id, clean(t.channel), clean(screening),
+                         clean(f"{t.first[0]}: {t.first[1]}"),
+                         clean(f"{t.second[0]}: {t.second[1]}")])
+            keys.append(t.trial_id)
+        fill(self.query_one("#queue", DataTable),
+             ["disputed trial", "channel", "screening", "first", "second"], rows, keys)
 
     def action_reload(self) -> None:
         self.reload()
