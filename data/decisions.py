@@ -159,8 +159,8 @@ class Decisions:
             standing = standing_decision(history)
             cancels = None
             if event == "undo":
-                if state is not None and expect is None and own:  # one's own slot
-                    standing = _own_standing(history, reviewer) or standing
+                if state is not None:  # four eyes: the named event, else one's own slot
+                    standing = four_eyes.undo_target(history, reviewer, expect) or standing
                 cancels = _undoable(trial_id, standing, reviewer, expect, own).id
             elif event == "decide":
                 role = four_eyes.role_for(trial_id, state, reviewer, role)
@@ -495,14 +495,6 @@ def _refresh_reviews(c: sqlite3.Connection, trial_ids: list[int],
         missing = [t for t in four if t not in known]
         full = {**known, **_histories(c, missing)} if missing else known
         four_eyes.refresh(c, {t: full[t] for t in four}, required)
-
-
-def _own_standing(history: Sequence[DecisionEvent], reviewer: str) -> DecisionEvent | None:
-    """``reviewer``'s latest decide event still standing (four-eyes: their own slot)."""
-    cancelled = {e.cancels for e in history if e.event == "undo"}
-    mine = [e for e in history if e.event == "decide" and e.reviewer == reviewer
-            and e.id not in cancelled]
-    return mine[-1] if mine else None
 
 
 def _check_verdict(verdict: str) -> None:

@@ -171,3 +171,16 @@ def visible_history(history: Sequence[DecisionEvent], reviewer: str
         return list(history), 0
     mine = [e for e in history if e.reviewer == reviewer]
     return mine, len(history) - len(mine)
+
+
+def undo_target(history: Sequence[DecisionEvent], reviewer: str, event_id: int | None
+                ) -> DecisionEvent | None:
+    """The decision an undo takes back in a four-eyes trial: the decide event ``event_id``
+    while it stands, else ``reviewer``'s own latest standing decision (the trial's latest
+    may be the other reviewer's); ``None``: none."""
+    cancelled = {e.cancels for e in history if e.event == "undo"}
+    standing = [e for e in history if e.event == "decide" and e.id not in cancelled]
+    if event_id is not None:
+        return next((e for e in standing if e.id == event_id), None)
+    mine = [e for e in standing if e.reviewer == reviewer]
+    return mine[-1] if mine else None

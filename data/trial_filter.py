@@ -17,7 +17,10 @@ from lim.core.base.names import check_name
 
 DECISIONS = ("approve", "reject", "pending")
 SOURCES = ("simulated", "measured")
-KEYS = ("channel", "passed", "decision", "campaign", "source", "ids", "search", "changed")
+REVIEWS = ("pending", "awaiting", "agreed", "disputed", "resolved")
+"""Four-eyes review statuses (:data:`lim.core.screening.agreement.STATUSES`)."""
+KEYS = ("channel", "passed", "decision", "campaign", "source", "ids", "search", "changed",
+        "review")
 """Keys of the CLI form, in the order :meth:`TrialFilter.describe` shows them."""
 
 MAX_ID = 2**63 - 1
@@ -50,6 +53,9 @@ class TrialFilter:
     changed : bool, optional
         ``True``: the trial's verdict changed in the latest screening; ``False``: it did
         not (or the trial was not in it).
+    review : str, optional
+        A four-eyes review status (:data:`REVIEWS`); only trials of four-eyes campaigns
+        have one (``review=disputed``: the disagreement queue).
     """
 
     channel: str | None = None
@@ -60,6 +66,7 @@ class TrialFilter:
     ids: tuple[tuple[int, int], ...] | None = None
     search: str | None = None
     changed: bool | None = None
+    review: str | None = None
 
     def __post_init__(self) -> None:
         if self.channel is not None:
@@ -67,6 +74,9 @@ class TrialFilter:
         if self.decision is not None and self.decision not in DECISIONS:
             raise BadInput(f"expected one of {', '.join(DECISIONS)}, got {self.decision!r}",
                            param="decision", value=self.decision)
+        if self.review is not None and self.review not in REVIEWS:
+            raise BadInput(f"expected one of {', '.join(REVIEWS)}, got {self.review!r}",
+                           param="review", value=self.review)
         if self.source is not None and self.source not in SOURCES:
             raise BadInput(f"expected one of {', '.join(SOURCES)}, got {self.source!r}",
                            param="source", value=self.source)
@@ -171,6 +181,8 @@ class TrialFilter:
             parts.append(f"matching {self.search!r}")
         if self.changed is not None:
             parts.append("verdict changed" if self.changed else "verdict unchanged")
+        if self.review is not None:
+            parts.append(f"four eyes {self.review}")
         return ", ".join(parts) if parts else "all trials"
 
     # ------------------------------------------------------------------ SQL
@@ -217,6 +229,9 @@ class TrialFilter:
                            f"LIKE ? ESCAPE '\\' OR EXISTS (SELECT 1 FROM decisions d WHERE "
                            f"d.trial_id = {t}.id AND d.comment LIKE ? ESCAPE '\\'))")
             params += [pattern, pattern, pattern]
+        if self.review is not None:
+            clauses.append(f"{t}.review = ?")
+            params.append(self.review)
         if self.changed is not None:
             latest = ("(SELECT max(id) FROM screenings WHERE completed_at IS NOT NULL)")
             hit = f"({t}.changed = 1 AND {t}.screening_id = {latest})"
@@ -285,6 +300,10 @@ def _value(text: str, key: str, value: str):
         if value not in DECISIONS:
             raise _bad_filter(f"decision={value!r}: expected one of {', '.join(DECISIONS)}",
                               text)
+        return value
+    if key == "review":
+        if value not in REVIEWS:
+            raise _bad_filter(f"review={value!r}: expected one of {', '.join(REVIEWS)}", text)
         return value
     if key == "source":
         if value not in SOURCES:

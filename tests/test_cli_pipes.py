@@ -69,6 +69,7 @@ def commands(w) -> dict[str, list[str]]:
                   *short, *db],
         "trials": ["trials", *db],
         "decide": ["decide", "--filter", "channel=n", "approve", "--dry-run", *db],
+        "agreement": ["agreement", *db],
         "rescreen": ["rescreen", "--criteria", str(d / "criteria.toml"), "--channel", "n", *db],
         "import": ["import", str(d / "m.csv"), "--run-in", "10", *db],
         "plan": ["plan", "--channel", "n", "-o", str(d / "plan.csv"), "--force", *db],

@@ -225,3 +225,24 @@ def test_the_report_has_the_agreement_table_only_with_second_decisions(reviewed,
     with _seed(tmp_path / "one.db") as store:
         store.decisions.decide(1, "approve", "ann")
         assert gather_report(store, mpc=False)["four_eyes"] is None
+
+
+def test_the_filter_finds_the_disagreement_queue(reviewed):
+    from lim.data.trial_filter import TrialFilter
+
+    queue = TrialFilter.parse("review=disputed")
+    assert reviewed.trials.ids(queue) == [4, 6, 8] and queue.describe() == "review=disputed"
+    assert reviewed.trials.ids(TrialFilter.parse("review=agreed,channel=delta")) == [7, 9, 10]
+    group = reviewed.decisions.decide_group(queue, "reject", "cy")  # a third: resolutions
+    assert group.count == 3 and reviewed.trials.ids(queue) == []
+    assert {e.role for t in (4, 6, 8) for e in reviewed.decisions.history(t)[-1:]} == {
+        "resolution"}
+    with pytest.raises(BadInput, match="review='split'"):
+        TrialFilter.parse("review=split")
+
+
+def test_an_undo_by_event_takes_back_the_first_reviewers_decision_under_the_second(reviewed):
+    first = reviewed.decisions.history(2)[0]
+    undo = reviewed.decisions.undo(2, "ann", event_id=first.id)  # bob's came later
+    assert undo.cancels == first.id and reviewed.decisions.review(2).status == "awaiting"
+    assert reviewed.decisions.current(2).reviewer == "bob"

@@ -65,6 +65,12 @@ async def _blind(db):
         assert screen.trial_id == 1 and screen.hidden == 0
         assert re.search(r"\bann\b", _text(app, "#history"))
         assert "hidden" not in _text(app, "#trial-info")
+        await pilot.press("u")  # bob's own decision, though ann's is the older one
+        await pilot.pause()
+        with Store.open(db) as store:
+            review = store.decisions.review(1)
+            assert (review.status, review.first.reviewer, review.second) == ("awaiting",
+                                                                            "ann", None)
 
 
 def test_the_agreement_screen_shows_the_kappa_and_reviews_the_queue(db):

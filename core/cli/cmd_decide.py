@@ -35,7 +35,7 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--filter", metavar="EXPR", dest="filter_expr",
                    help="decide every trial of the filter, e.g. "
                         "'channel=n,passed=no,decision=pending' (keys: channel, passed, "
-                        "decision, campaign, source, ids, search, changed)")
+                        "decision, campaign, source, ids, search, changed, review)")
     p.add_argument("--group", metavar="G", type=record_id,
                    help="with undo: take back the decision group G (its decisions that "
                         "still stand)")

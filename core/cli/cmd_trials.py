@@ -29,7 +29,7 @@ def add_parser(sub, parents) -> None:
                    help="trials whose comments or failed criterion names contain TEXT")
     p.add_argument("--filter", metavar="EXPR", dest="filter_expr",
                    help="e.g. 'channel=n,passed=no,decision=pending' (keys: channel, passed, "
-                        "decision, campaign, source, ids, search, changed)")
+                        "decision, campaign, source, ids, search, changed, review)")
     p.add_argument("--changed", action="store_true",
                    help="only trials whose verdict changed in the latest screening")
     p.add_argument("--limit", type=whole_number(0), help="at most this many rows")

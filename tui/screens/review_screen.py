@@ -38,6 +38,7 @@ from lim.core.base.deviations import trajectory
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.usertext import clean
 from lim.data.decisions import standing_decision
+from lim.data.four_eyes import undo_target
 from lim.tui.markup import escape
 from lim.tui.plotting import (
     SCALES,
@@ -689,6 +690,8 @@ class ReviewScreen(LimScreen):
             self.notify(f"undo: {escape(clean(exc))}", severity="error", timeout=8)
             return
         standing = standing_decision(history)
+        if store.decisions.review(trial_id) is not None:  # four eyes: one's own decision
+            standing = undo_target(history, reviewer, None) or standing
         if standing is None:
             self.notify(f"trial {trial_id} has no decision to undo (p goes back to the "
                         "trial before)", timeout=4)
