@@ -19,6 +19,7 @@ from lim.core.base.errors import Source
 from lim.data.codec import EncodedSignals, decode_signals
 from lim.data.decisions import standing_decision
 from lim.data.errors import MissingDatabase, NotADatabase
+from lim.data.four_eyes import review_state
 from lim.data.records import DecisionEvent
 
 COUNTED = ("campaigns", "trials", "signals", "criteria", "decisions", "models", "validations")
@@ -57,7 +58,7 @@ class CheckReport:
         out += [f"SQLite: {m}" for m in self.sqlite if m != "ok"]
         for what, ids in (("have no signals", self.missing_signals),
                           ("have no screening", self.missing_screening),
-                          ("have a cached decision that differs from their history",
+                          ("have a cached decision or review that differs from their history",
                            self.decision_mismatch)):
             if ids:
                 out.append(f"{len(ids)} trials {what}: {_ids(ids)}")
@@ -146,16 +147,24 @@ def _lim_checks(conn: sqlite3.Connection, report: CheckReport) -> None:
 
 def _decision_mismatch(conn: sqlite3.Connection) -> list[int]:
 
+    four = "role" in {r[1] for r in conn.execute("PRAGMA table_info('decisions')")}
+    role = ", NULL, role" if four else ""  # schema 7: the four-eyes role and review cache
     history: dict[int, list] = {}
     for row in conn.execute("SELECT id, trial_id, event, verdict, cancels, reviewer, at, "
-                            "comment FROM decisions ORDER BY id"):
+                            f"comment{role} FROM decisions ORDER BY id"):
         history.setdefault(row[1], []).append(DecisionEvent(*row))
+    review = (", t.review, t.review_verdict, coalesce(c.reviewers_required, 1)" if four
+              else ", NULL, NULL, 1")
     bad = []
-    for tid, decision, reviewer in conn.execute("SELECT id, decision, reviewer FROM trials "
-                                                "ORDER BY id"):
-        standing = standing_decision(history.get(tid, []))
+    for tid, decision, reviewer, status, verdict, required in conn.execute(
+            f"SELECT t.id, t.decision, t.reviewer{review} FROM trials t LEFT JOIN campaigns c "
+            "ON c.id = t.campaign_id ORDER BY t.id"):
+        events = history.get(tid, [])
+        standing = standing_decision(events)
         expected = (standing.verdict, standing.reviewer) if standing else (None, None)
-        if (decision, reviewer) != expected:
+        state = review_state(events) if required > 1 else None
+        cached = (state.status, state.verdict) if state else (None, None)
+        if (decision, reviewer) != expected or (status, verdict) != cached:
             bad.append(tid)
     return bad
 

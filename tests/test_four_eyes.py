@@ -246,3 +246,14 @@ def test_an_undo_by_event_takes_back_the_first_reviewers_decision_under_the_seco
     undo = reviewed.decisions.undo(2, "ann", event_id=first.id)  # bob's came later
     assert undo.cancels == first.id and reviewed.decisions.review(2).status == "awaiting"
     assert reviewed.decisions.current(2).reviewer == "bob"
+
+
+def test_check_finds_a_review_cache_that_differs_from_the_history(reviewed):
+    from lim.data.check import check_database
+
+    assert check_database(reviewed.path).ok
+    with sqlite3.connect(reviewed.path) as conn:
+        conn.execute("UPDATE trials SET review = 'agreed', review_verdict = 'approve' "
+                     "WHERE id = 4")
+    report = check_database(reviewed.path)
+    assert report.decision_mismatch == [4] and not report.ok
