@@ -81,6 +81,7 @@ class AgreementScreen(LimScreen):
     def on_mount(self) -> None:
         self.title = "Four-eyes agreement"
         self.reload()
+        self.query_one("#queue", DataTable).focus()  # enter reviews the queue
 
     def reload(self) -> None:
         store = self.lim.store
