@@ -138,7 +138,7 @@ class TrialRecords(Protocol):
     def list(self, channel: str | None = None, passed: bool | None = None,
              decision: str | None = None) -> builtins.list[dict]: ...
 
-    def approved(self, channel: str) -> builtins.list[int]: ...
+    def approved(self, channel: str, any_decision: bool = False) -> builtins.list[int]: ...
 
     def existing_keys(self, keys: Iterable[str]) -> set[str]: ...
 
@@ -154,6 +154,11 @@ class DecisionRecords(Protocol):
 
     def history(self, trial_id: int) -> Sequence[DecisionEventRecord]:
         """Every event of the trial, oldest first."""
+        ...
+
+    def reviewed_trials(self, campaign_id: int | None = None) -> Sequence[Any]:
+        """The trials of four-eyes campaigns as their two reviewers left them
+        (:class:`lim.core.screening.agreement.ReviewedTrial`)."""
         ...
 
 
