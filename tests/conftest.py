@@ -151,6 +151,11 @@ MARKS: dict[str, dict[str, str]] = {
         "test_lim_core_batch_runs_the_robot_in_an_empty_folder": "slow",
     },
     "test_robot_plant.py": {},
+    "test_plant_authoring.py": {  # the battery on the docs' small plant is in the fast tier
+        "test_the_built_in_plants_pass": "slow",  # 5 s (robot) and 25 s (the ship's numpy path)
+        "test_an_installed_plant_package_is_found_by_name_from_another_directory":
+            "process slow",
+    },
     "test_screening.py": {},
     "test_selection.py": {
         "test_each_set_has_as_many_trials_as_the_approved_set_and_is_what_it_says": "slow",

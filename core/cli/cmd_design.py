@@ -7,7 +7,7 @@ campaign ``design C`` and can be reviewed and identified like a sweep's.
 
 from __future__ import annotations
 
-from lim.core.cli.common import counted, float_list, positive_float, shown, whole_number
+from lim.core.cli.common import counted, float_list, positive_float, shown, step_for, whole_number
 from lim.core.study.design_defaults import DESIGN_SEEDS, MIN_MODEL_TRIALS, MODEL_TRIALS
 
 
@@ -41,8 +41,8 @@ def add_parser(sub, parents) -> None:
                         "the delay or above a std's bound are listed as rejected")
     p.add_argument("--duration", type=positive_float, metavar="SECONDS",
                    help="trial length (default: the channel's)")
-    p.add_argument("--dt", type=positive_float, default=0.1, metavar="SECONDS",
-                   help="simulation step (default 0.1 s)")
+    p.add_argument("--dt", type=positive_float, default=None, metavar="SECONDS",
+                   help="simulation step (default: the plant's dt_s)")
     p.add_argument("--order", type=whole_number(1, 20),
                    help="rate order of the cells' models (default: the channel's, else 2)")
     p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn",
@@ -64,6 +64,7 @@ def run(args, out) -> dict:
     from lim.core.study.design import design_channel, design_environment
 
     plant = load_plant(args.plant)
+    args.dt = step_for(args, plant)  # --dt, else the plant's own step
     info = plant.info()
     info.check_channel(args.channel, combined=False)
     criteria = load_criteria(args.criteria, info)

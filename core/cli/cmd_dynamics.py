@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from lim.core.cli.common import float_list, positive_float
+from lim.core.cli.common import float_list, positive_float, shown, step_for
 
 
 def add_parser(sub, parents) -> None:
@@ -22,8 +22,8 @@ def add_parser(sub, parents) -> None:
                    help="typical deviation to step by (default: the channel's)")
     p.add_argument("--duration", type=positive_float, metavar="SECONDS",
                    help="length of each step run (default: the channel's)")
-    p.add_argument("--dt", type=positive_float, default=0.1, metavar="SECONDS",
-                   help="simulation step (default 0.1 s)")
+    p.add_argument("--dt", type=positive_float, default=None, metavar="SECONDS",
+                   help="simulation step (default: the plant's dt_s)")
     p.add_argument("--criteria", metavar="FILE",
                    help="screening criteria TOML giving the deviation limits (default: "
                         "the paper's)")
@@ -36,6 +36,7 @@ def run(args, out) -> dict:
     from lim.core.study.dynamics import analyse_dynamics
 
     plant = plant_for(args)
+    args.dt = step_for(args, plant)  # --dt, else the plant's own step
     result = analyse_dynamics(plant, args.channel, args.std,
                               load_criteria(args.criteria, plant.info()), args.step,
                               args.duration, args.dt)
@@ -54,10 +55,13 @@ def _render(console, doc: dict) -> None:
                   f"final value), settling {doc['settling_s']:.1f} s (95 %), final "
                   f"derivative {doc['final_derivative'][0]:+.4g} / "
                   f"{doc['final_derivative'][1]:+.4g} {unit}")
-    t = Table(title=f"change period, {doc['constrained']} limit {doc['limit']:g}")
+    limit = "none" if doc["limit"] is None else f"{doc['limit']:g}"
+    t = Table(title=f"change period, {doc['constrained']} limit {limit}")
     for col in ("std", "min period [s]", "max period [s]"):
         t.add_column(col, justify="right")
     for b in doc["period_bounds"]:
         longest = "not reached" if b["max_period_s"] is None else f"{b['max_period_s']:.1f}"
         t.add_row(f"{b['std']:g}", f"{b['min_period_s']:.1f}", longest)
     console.print(t)
+    for note in doc["notes"]:
+        console.print(f"[yellow]note:[/] {shown(note)}")

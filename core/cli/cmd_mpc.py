@@ -7,7 +7,7 @@ ones) or TOML files; the tables are keyed by the plant's output and input names.
 from __future__ import annotations
 
 from lim.core.base.input_file import MODEL_LIMIT_BYTES, read_bounded_text
-from lim.core.cli.common import db_path
+from lim.core.cli.common import db_path, plant_for
 
 IDEAL = {"ideal": False, "ideal-dn": True}
 """``--models`` names of the plant linearised (value: plain input deviations)."""
@@ -80,9 +80,8 @@ def run(args, out) -> dict:
     from lim.core.cli.progress import progress_bar
     from lim.core.control.closed_loop import builtin_scenarios, load_scenario, run_scenario
     from lim.core.control.mpc import MpcModel
-    from lim.core.plant import load_plant
 
-    plant = load_plant(args.plant)
+    plant = plant_for(args)  # --plant, else the database's plant, as dynamics and identify
     over = {}
     if args.duration is not None:
         if not args.duration > 0:

@@ -1,4 +1,5 @@
-"""``lim-core plant``: describe the plant (inputs, outputs, operating point, limits, defaults)."""
+"""``lim-core plant``: describe the plant (inputs, outputs, operating point, limits, defaults),
+list the installed plants (``--list``) or run the conformance battery on one (``--check``)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,14 @@ def add_parser(sub, parents) -> None:
                                    "point, actuator limits and bands, steady speeds, the "
                                    "defaults of each channel, parameters. With --db, also the "
                                    "plants whose trials the database holds.")
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--list", action="store_true",
+                      help="list the plants found by name: the built-in ones and those "
+                           "installed packages declare (entry-point group lim.plants)")
+    what.add_argument("--check", action="store_true",
+                      help="run the conformance battery on the plant (steady operating "
+                           "point, drift, stability, heading unit and wrapping, bands, step "
+                           "size, determinism, batches); exit 2 naming each failure")
     p.set_defaults(handler=run)
 
 
@@ -39,7 +48,11 @@ def describe(plant) -> dict:
 def run(args, out) -> dict:
     from lim.core.cli.common import db_path, plant_for
 
+    if args.list:
+        return _list(out)
     plant = plant_for(args)
+    if args.check:
+        return _check(plant, out)
     doc = describe(plant)
     if args.db is not None:
         from lim.data import Store
@@ -103,3 +116,44 @@ def _render(console, doc: dict) -> None:
     for row in doc.get("stored_plants", []):
         console.print(f"stored: {shown(row['name'])} {row['hash']} ({row['trials']} trials, "
                       f"ref {shown(row['ref'] or '?')})")
+
+
+def _list(out) -> dict:
+    from lim.core.plant import built_in_plants, installed_plants
+
+    built_in = built_in_plants()
+    doc = {"plants": [{"name": name, "reference": ref, "built_in": name in built_in}
+                      for name, ref in installed_plants().items()]}
+    out.emit(doc, lambda d: [out.console.print(
+        f"{shown(p['name'])}  {shown(p['reference'])}"
+        + ("  (built in)" if p["built_in"] else "")) for p in d["plants"]])
+    return doc
+
+
+def _check(plant, out) -> dict:
+    from lim.core.base.errors import BadInput
+    from lim.core.plant import check_plant
+
+    report = check_plant(plant, raise_on_failure=False)
+    doc = report.to_dict()
+    out.emit(doc, lambda d: _render_check(out.console, d))
+    if not report.passed:
+        first = report.failures[0]
+        failed = ", ".join(r.check for r in report.failures)
+        raise BadInput(f"{plant.name!r} fails {len(report.failures)} of "
+                       f"{len(report.results)} conformance checks ({failed}); {first.check}: "
+                       f"{first.detail}" + (f" ({first.fix})" if first.fix else ""),
+                       param="plant", value=plant.name)
+    return doc
+
+
+def _render_check(console, doc: dict) -> None:
+    from rich.table import Table
+
+    t = Table(title=f"conformance of {shown(doc['plant'])}")
+    for col in ("check", "result", "measured or wrong", "what to change"):
+        t.add_column(col)
+    for r in doc["results"]:
+        t.add_row(shown(r["check"]), "pass" if r["passed"] else "[red]FAIL[/]",
+                  shown(r["detail"]), shown(r["fix"]))
+    console.print(t)

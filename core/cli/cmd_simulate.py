@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 
 from lim.core.base.trial import SIGNAL_KINDS
-from lim.core.cli.common import nonnegative_float, positive_float, shown
+from lim.core.cli.common import nonnegative_float, positive_float, shown, step_for
 
 
 def add_parser(sub, parents) -> None:
@@ -28,7 +28,8 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--seed", required=True, type=_seed, help="seed of the input sequence")
     p.add_argument("--duration", type=positive_float,
                    help="trial length [s] (default: the channel's, see lim-core plant)")
-    p.add_argument("--dt", type=positive_float, default=0.1, help="step [s] (0.1)")
+    p.add_argument("--dt", type=positive_float, default=None,
+                   help="step [s] (default: the plant's dt_s)")
     p.add_argument("--signal", default="blwn", help=f"one of {', '.join(SIGNAL_KINDS)}")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
     p.add_argument("--no-store", action="store_true", help="screen but do not store the trial")
@@ -121,6 +122,7 @@ def run(args, out) -> dict:
     from lim.core.sim.simulate import simulate_trials
 
     plant = load_plant(args.plant)
+    args.dt = step_for(args, plant)  # --dt, else the plant's own step
     spec = build_spec(args, plant)
     config = load_criteria(args.criteria, plant.info())
     if args.out:  # before anything is simulated or stored

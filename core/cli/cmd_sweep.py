@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import argparse
 
-from lim.core.cli.common import check_periods, counted, db_path, float_list, positive_float, shown
+from lim.core.cli.common import (
+    check_periods,
+    counted,
+    db_path,
+    float_list,
+    positive_float,
+    shown,
+    step_for,
+)
 
 
 def add_parser(sub, parents) -> None:
@@ -24,8 +32,8 @@ def add_parser(sub, parents) -> None:
                    help="first seed of every cell's seeds (default 0)")
     p.add_argument("--duration", type=positive_float,
                    help="trial duration [s] (default: the channel's, see lim-core plant)")
-    p.add_argument("--dt", type=positive_float, default=0.1,
-                   help="simulation step [s] (default 0.1)")
+    p.add_argument("--dt", type=positive_float, default=None,
+                   help="simulation step [s] (default: the plant's dt_s)")
     p.add_argument("--signal", choices=("blwn", "rbs", "prbs"), default="blwn",
                    help="input kind of the swept trials (default blwn)")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
@@ -76,6 +84,7 @@ def run(args, out) -> dict:
 
     # every setting is checked before the database or a campaign exists
     plant = load_plant(args.plant)
+    args.dt = step_for(args, plant)  # --dt, else the plant's own step
     info = plant.info()
     info.check_channel(args.channel, combined=False)
     duration = (info.channel(args.channel).duration_s if args.duration is None

@@ -44,8 +44,10 @@ def common_parents() -> dict[str, argparse.ArgumentParser]:
                      help=f"SQLite database (default: $LIM_DB or ./{DEFAULT_DB})")
     pp = argparse.ArgumentParser(add_help=False)
     pp.add_argument("--plant", metavar="NAME|MODULE:FACTORY",
-                    help=f"plant to simulate: a built-in one ({', '.join(BUILT_IN)}) or "
-                         f"module:factory (default: {DEFAULT})")
+                    help=f"plant to simulate: a built-in one ({', '.join(BUILT_IN)}), one an "
+                         "installed package declares (lim-core plant --list) or "
+                         f"module:factory, found from the current directory too (default: "
+                         f"{DEFAULT})")
     pp.add_argument("--operating-point", action="append", type=_setting,
                     metavar="INPUT=VALUE", default=[],
                     help="move the plant's operating point (e.g. n=6.5); repeatable")
@@ -280,6 +282,12 @@ def plant_for(args: argparse.Namespace):
         if plants and plants[0]["ref"]:
             return load_plant(plants[0]["ref"])
     return load_plant(None)
+
+
+def step_for(args: argparse.Namespace, plant) -> float:
+    """The simulation step [s]: ``--dt``, else the one the plant declares (``dt_s``)."""
+    given = getattr(args, "dt", None)
+    return float(given) if given is not None else float(plant.info().dt_s)
 
 
 def shown(text) -> str:

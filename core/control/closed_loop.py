@@ -731,16 +731,35 @@ def _check_match(model: MpcModel, info: PlantInfo) -> list[int]:
 
 
 def _pose_deviations(plant: Plant, states: np.ndarray, supply_m: np.ndarray,
-                     pose0: tuple[float, float, float]) -> np.ndarray:
+                     pose0: tuple[float, float, float], previous_deg: float = 0.0
+                     ) -> np.ndarray:
     """Deviations (K, 3) of states (K, n_states) from the reference point's track (along
     ``pose0``'s heading, ``supply_m`` ahead of ``pose0``): along, across [position unit] and
-    the heading [deg]."""
+    the heading [deg], unwrapped as the trials' (:func:`lim.core.base.deviations.deviations`)
+    starting from ``previous_deg``, the heading deviation before the first state."""
     x, y, psi = (np.asarray(a, dtype=float) for a in plant.pose(states))
     x0, y0, psi0 = pose0
     c, s = math.cos(psi0), math.sin(psi0)
     ex, ey = x - x0, y - y0
     return np.column_stack([c * ex + s * ey - supply_m, -s * ex + c * ey,
-                            np.degrees(psi - psi0)])
+                            unwrapped_heading_deg(psi, psi0, previous_deg)])
+
+
+def unwrapped_heading_deg(psi_rad: np.ndarray, psi0_rad: float,
+                          previous_deg: float = 0.0) -> np.ndarray:
+    """Heading deviations [deg] of headings ``psi_rad`` (K,) from ``psi0_rad``, each within
+    half a turn of the one before (the first of ``previous_deg``): a plant whose pose wraps
+    its heading (into ``[0, 2 pi)`` or ``(-pi, pi]``) gives what an unwrapped one gives.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> unwrapped_heading_deg(np.array([0.1, 2 * np.pi - 0.1]), 0.0).round(3).tolist()
+    [5.73, -5.73]
+    """
+    first = np.radians(previous_deg) + psi0_rad
+    path = np.unwrap(np.concatenate([[first], np.asarray(psi_rad, dtype=float).ravel()]))
+    return np.degrees(path[1:] - psi0_rad)
 
 
 def _check_environment(plant: Plant, wind: WindModel, state0: np.ndarray) -> None:
@@ -875,13 +894,15 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     needs_prepare = plant.prepares_commands
     history = np.empty((n_steps, m)) if needs_prepare else None
     mpc.reset()
+    heading_deg = 0.0  # the last sample's heading deviation: each unwrapped from the one before
     done = 0
     every = max(1, K // 100)
     for k in range(K):
         if progress is not None and k % every == 0:
             progress(k, K)
         s = states[k * n_sub]
-        y = _pose_deviations(plant, s[None], s_supply[k:k + 1], pose0)[0]
+        y = _pose_deviations(plant, s[None], s_supply[k:k + 1], pose0, heading_deg)[0]
+        heading_deg = float(y[2])
         if np.any(np.abs(y) > lim_dev):
             stable = False
             reason = (f"diverged at t = {k * ts:.6g} s: deviations "

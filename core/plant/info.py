@@ -209,6 +209,8 @@ class PlantInfo:
                     raise self._bad(exc.message) from None
             if len(set(values)) != len(values):
                 raise self._bad(f"{kind} names must be unique, got {values}")
+        if not (math.isfinite(self.dt_s) and self.dt_s > 0):
+            raise self._bad(f"dt_s must be a finite step > 0 [s], got {self.dt_s!r}")
         if len(outs) != 3:
             raise self._bad(f"declares {len(outs)} outputs; an astatic plant has three "
                             "(along-track, cross-track and heading deviation)")

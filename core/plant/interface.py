@@ -86,12 +86,21 @@ class Plant(ABC):
     """Input name -> band designed commands stay in (default: the actuator limits)."""
     input_rates: dict[str, float] = {}
     """Input name -> largest command rate [unit/s] (for the MPC)."""
+    dt_s: float = 0.1
+    """Simulation step [s] every command, the closed loop and the report use unless given
+    another (``--dt``): the largest step at which the fixed-step RK4 is still accurate for
+    this plant (:func:`lim.core.plant.check_plant` compares it with half of it)."""
     description: str = ""
+    derived_channels: dict = {}
+    """Input name -> the :class:`~lim.core.plant.info.ChannelInfo` derived for a channel
+    :meth:`channel_defaults` leaves out (set by :func:`~lim.core.plant.load_plant`,
+    :mod:`lim.core.plant.derived`); the declared defaults win."""
 
     def channel_defaults(self) -> dict:
         """Input name -> :class:`~lim.core.plant.info.ChannelInfo`: the defaults of each
-        channel (design grid, trial length, dynamics set-up). Empty: no defaults
-        (``lim-core design`` derives a grid from the dynamics)."""
+        channel (design grid, trial length, dynamics set-up). An input left out gets
+        defaults derived from step runs of the plant when it is loaded
+        (:mod:`lim.core.plant.derived`)."""
         return {}
 
     def combined_defaults(self):
@@ -146,10 +155,13 @@ class Plant(ABC):
                       self.input_rates.get(v.name))
             for k, v in enumerate(self.inputs))
         outputs = tuple(OutputInfo(v.name, v.unit, v.description) for v in self.outputs)
+        channels = {**self.derived_channels, **self.channel_defaults()}
+        channels = {n: channels[n] for n in self.input_names if n in channels}
         return PlantInfo(self.name, self.parameter_hash(), inputs, outputs,
-                         float(self.operating_point.speed_mps), self.channel_defaults(),
+                         float(self.operating_point.speed_mps), channels,
                          self.combined_defaults(), self.default_criteria(), self.coupling(),
-                         description=self.description, mpc=self.mpc_defaults())
+                         dt_s=float(self.dt_s), description=self.description,
+                         mpc=self.mpc_defaults())
 
     @property
     def input_names(self) -> tuple[str, ...]:

@@ -1,15 +1,18 @@
-"""Plants found by name or ``module:factory``, rebuilt from a reference with settings, and
-checked before use."""
+"""Plants found by name (built in, or installed under the entry-point group ``lim.plants``) or
+``module:factory``, rebuilt from a reference with settings, and checked before use."""
 
 from __future__ import annotations
 
 import importlib
 import json
+import os
 import sys
+from importlib import metadata
 
 import numpy as np
 
 from lim.core.base.errors import BadInput
+from lim.core.plant.derived import with_derived_channels
 from lim.core.plant.interface import OperatingPoint, Plant
 
 BUILT_IN = {
@@ -22,19 +25,42 @@ DEFAULT = "lng_carrier"
 """The plant used when none is named (and for ``--plant default``)."""
 
 
+ENTRY_POINT_GROUP = "lim.plants"
+"""The entry-point group an installed plant package declares its plants in (name ->
+``module:factory``, ``[project.entry-points."lim.plants"]`` in its ``pyproject.toml``)."""
+
+
 def built_in_plants() -> dict[str, str]:
     """Name -> ``module:factory`` of the built-in plants (:mod:`lim.core.plants`)."""
     return dict(BUILT_IN)
+
+
+def installed_plants() -> dict[str, str]:
+    """Name -> ``module:factory`` of every plant found by name: the built-in ones, then those
+    installed packages declare in the entry-point group :data:`ENTRY_POINT_GROUP` (a
+    built-in name is never replaced).
+
+    Examples
+    --------
+    >>> sorted(set(built_in_plants()) & set(installed_plants()))
+    ['lng_carrier', 'robot']
+    """
+    found = dict(BUILT_IN)
+    for ep in sorted(metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        found.setdefault(ep.name, ep.value.replace(" ", ""))
+    return found
 
 
 def load_plant(ref: str | None) -> Plant:
     """Instantiate a plant from a built-in name, ``"module:factory"``, or the default plant
     for ``None`` (or ``"default"``).
 
-    Built-in names are those of :func:`built_in_plants`; they are checked like any plant.
-    The plant is checked (:func:`check_plant`) before it is returned. Whatever user code
-    does while it is imported, built or checked (raise, ``sys.exit``, ``KeyboardInterrupt``)
-    is bad input naming the plant.
+    Names are those of :func:`installed_plants` (built in, or declared by an installed
+    package under the entry-point group ``lim.plants``); they are checked like any plant. A
+    ``module:factory`` whose module is not importable is looked for in the current directory
+    too. The plant's declaration is checked (:func:`check_declaration`) before it is
+    returned. Whatever user code does while it is imported, built or checked (raise,
+    ``sys.exit``, ``KeyboardInterrupt``) is bad input naming the plant.
 
     Raises
     ------
@@ -53,22 +79,41 @@ def load_plant(ref: str | None) -> Plant:
     """
     if isinstance(ref, str) and ref.startswith("{"):
         return _load_with_settings(ref)
-    built_in = built_in_plants()
     if ref is None or ref == "default":
         ref = DEFAULT
-    if isinstance(ref, str) and ref in built_in:
-        return _load_reference(built_in[ref], ref)
-    if not isinstance(ref, str) or ":" not in ref:
-        raise BadInput(f"expected a built-in plant ({', '.join(built_in)}) or module:factory, "
-                       f"got {ref!r}", param="plant", value=ref)
-    return _load_reference(ref, ref)
+    if isinstance(ref, str) and ref in BUILT_IN:
+        return _load_reference(BUILT_IN[ref], ref)
+    if isinstance(ref, str) and ":" in ref:
+        return _load_reference(ref, ref)
+    named = installed_plants()
+    if isinstance(ref, str) and ref in named:
+        return _load_reference(named[ref], ref)
+    others = [n for n in named if n not in BUILT_IN]
+    installed = f", an installed one ({', '.join(others)})" if others else ""
+    raise BadInput(f"expected a built-in plant ({', '.join(BUILT_IN)}){installed} or "
+                   f"module:factory, got {ref!r}", param="plant", value=ref)
+
+
+def _import_plant_module(mod_name: str):
+    """The plant's module; one not importable from the path is looked for in the current
+    directory (where a user runs lim beside their plant's file), which then stays on the
+    path so that worker processes and later imports find the same module."""
+    try:
+        return importlib.import_module(mod_name)
+    except ModuleNotFoundError as exc:
+        here = os.getcwd()
+        missing_top = exc.name == mod_name.partition(".")[0]
+        if not missing_top or here in sys.path or "" in sys.path:
+            raise
+        sys.path.append(here)
+        return importlib.import_module(mod_name)
 
 
 def _load_reference(ref: str, label: str) -> Plant:
     """The plant of ``module:factory``, checked; errors name ``label`` (what the user gave)."""
     mod_name, _, attr = ref.partition(":")
     try:
-        module = importlib.import_module(mod_name)
+        module = _import_plant_module(mod_name)
     except BaseException as exc:  # noqa: BLE001 - any failure of user code is bad input
         raise _bad_plant(label, f"cannot import module {mod_name!r}: {type(exc).__name__}: "
                                 f"{exc}") from None
@@ -81,7 +126,19 @@ def _load_reference(ref: str, label: str) -> Plant:
         raise _bad_plant(label, f"the factory {what_it_did(exc)}") from None
     if not isinstance(plant, Plant):
         raise _bad_plant(label, f"returned {type(plant).__name__}, not a lim Plant")
-    return check_plant(plant, label)
+    return _derived(check_declaration(plant, label), label)
+
+
+def _derived(plant: Plant, label: str) -> Plant:
+    """``plant`` with the channel defaults it does not declare derived; its code failing
+    while stepped is bad input naming it."""
+    try:
+        return with_derived_channels(plant)
+    except BadInput as exc:
+        raise _bad_plant(label, f"deriving its channel defaults: {exc}") from None
+    except BaseException as exc:  # noqa: BLE001 - user code misbehaving while stepped
+        raise _bad_plant(label, f"{what_it_did(exc)} while its channels were derived") \
+            from None
 
 
 def plant_ref(base: str | None, parameters: dict | None = None, bands: dict | None = None,
@@ -126,16 +183,18 @@ def _load_with_settings(ref: str) -> Plant:
     plant = plant.with_bands(dict.fromkeys(bands))  # the given bands replace these ...
     plant = plant.with_operating_point(**(doc.get("operating_point") or {}))
     plant = plant.with_bands(bands)  # ... checked against the new operating point
-    return check_plant(plant, doc.get("plant") or "default")
+    label = doc.get("plant") or "default"
+    return _derived(check_declaration(plant, label), label)
 
 
-def check_plant(plant: Plant, label: str | None = None) -> Plant:
+def check_declaration(plant: Plant, label: str | None = None) -> Plant:
     """Refuse a plant that declares itself inconsistently or whose dynamics misbehave.
 
     Checked: input and state names (unique), actuator limits (shape, lower <= upper), the
     operating point (every input, within the limits, a finite speed), parameters (JSON), the
     initial state, and one evaluation of ``derivatives`` and ``pose`` at the operating point
-    (shapes, finite values).
+    (shapes, finite values). Cheap: every load runs it; the whole conformance battery
+    (dynamics, units, bands, determinism) is :func:`lim.core.plant.check_plant`.
 
     Returns
     -------
@@ -197,6 +256,8 @@ def _user_reference(ref: str | None) -> str | None:
             ref = json.loads(ref).get("plant")
         except (json.JSONDecodeError, AttributeError):
             return None
+    if isinstance(ref, str) and ":" not in ref and ref not in BUILT_IN:
+        ref = installed_plants().get(ref, ref)  # a plant installed by name
     if not isinstance(ref, str) or ":" not in ref or ref in BUILT_IN.values():
         return None
     return ref

@@ -291,8 +291,9 @@ class DiffDriveRobot(Plant):
         return float(v)
 
     def steady_speeds(self) -> dict[str, float]:
-        """Steady speed [m/s] at the ends and the middle of the speed band."""
-        lo, hi = self.input_bands["v_cmd"]
+        """Steady speed [m/s] at the ends and the middle of the speed band (the actuator
+        limits when the band is off)."""
+        lo, hi = self.info().input("v_cmd").design_band
         return {f"{v:g}": self.steady_speed(v) for v in (lo, self.params.v0_mps, hi)}
 
     def describe(self) -> dict:

@@ -83,6 +83,10 @@ class DynamicsResult:
     final_derivative : tuple of float
         Per step, ``derivative_unit``.
     period_bounds : list of PeriodBound
+    notes : list of str
+        What the analysis could not settle, in words: no limit of the constrained
+        deviation (no longest period), a derivative that does not settle within the run
+        (the plant unstable, or the run too short), a std with no admissible period.
     """
     channel: str
     delay_s: float
@@ -99,6 +103,7 @@ class DynamicsResult:
     band: float
     final_derivative: tuple[float, float]
     period_bounds: list[PeriodBound] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         """The JSON document of ``lim-core dynamics`` (without the time series)."""
@@ -106,9 +111,10 @@ class DynamicsResult:
             "channel": self.channel, "delay_s": self.delay_s, "settling_s": self.settling_s,
             "steps": list(self.steps), "observed": self.observed,
             "derivative_unit": self.derivative_unit, "constrained": self.constrained,
-            "limit": self.limit, "band": self.band,
+            "limit": self.limit if math.isfinite(self.limit) else None, "band": self.band,
             "final_derivative": list(self.final_derivative),
             "period_bounds": [vars(b) for b in self.period_bounds],
+            "notes": list(self.notes),
         }
 
 
@@ -154,8 +160,8 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
 
     >>> from lim.core import analyse_dynamics, load_plant
     >>> d = analyse_dynamics(load_plant(None), "n")
-    >>> d.delay_s, [(b.std, b.min_period_s) for b in d.period_bounds][:2]
-    (8.1, [(0.6, 8.1), (0.8, 8.1)])
+    >>> d.delay_s, [(b.std, b.min_period_s) for b in d.period_bounds][:2], d.notes
+    (8.1, [(0.6, 8.1), (0.8, 8.1)], [])
     """
     info = plant.info()
     setup = info.channel(channel)
@@ -167,9 +173,6 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
     out_idx = info.output_index(setup.observed)
     con_idx = info.output_index(setup.constrained)
     limit = criteria.channel(channel).outputs[con_idx].max_abs
-    if not math.isfinite(limit):
-        raise BadInput("not set; the longest change period needs it",
-                       param=f"{channel}.{setup.constrained}.max_abs", value=limit)
     sizes = [step, -step] + [s * sign for s in stds for sign in (1.0, -1.0)]
     k_steps = int(round(duration_s / dt_s))
     check_sweep(len(sizes), k_steps + 1, len(plant.inputs), what=f"{duration_s:g} s",
@@ -199,7 +202,28 @@ def analyse_dynamics(plant: Plant, channel: str, stds: list[float] | None = None
     return DynamicsResult(channel, delay, settling, (step, -step), t, du[:2], deriv,
                           dev[:2, :, out_idx], setup.observed, unit, setup.constrained,
                           float(limit), float(delay_band), (float(finals[0]), float(finals[1])),
-                          bounds)
+                          bounds, _notes(setup.constrained, limit, settling, duration_s,
+                                         bounds))
+
+
+def _notes(constrained: str, limit: float, settling_s: float, duration_s: float,
+           bounds: list[PeriodBound]) -> list[str]:
+    """What the analysis leaves open, in words (:attr:`DynamicsResult.notes`)."""
+    notes = []
+    if not math.isfinite(limit):
+        notes.append(f"no limit of {constrained} in the criteria: the longest change period "
+                     "is not bounded (give the limit to bound it)")
+    if settling_s >= 0.9 * duration_s:
+        notes.append(f"the derivative has not settled after {settling_s:g} of {duration_s:g} s:"
+                     " the plant may be unstable (check_plant names the state that diverges)"
+                     " or the run too short")
+    empty = [b.std for b in bounds if b.max_period_s is not None
+             and b.max_period_s < b.min_period_s]
+    if empty:
+        notes.append(f"no admissible change period for std {', '.join(f'{s:g}' for s in empty)}"
+                     f": {constrained} leaves its limit before the response shows (the "
+                     "plant unstable, or a std too large)")
+    return notes
 
 
 def _check(step, duration_s, dt_s, delay_band, stds) -> None:

@@ -1,0 +1,203 @@
+"""A plant author's path: the conformance battery (``check_plant``, ``lim-core plant --check``)
+passes on the built-in plants and on the docs' example plant, and fails with what to change
+on each fault a plant author made (docs/plants.md); plants installed as packages are found by
+name; the closed loop unwraps a wrapped heading."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from plant_from_docs import Skiff
+
+from lim.core.base.errors import BadInput
+from lim.core.cli.main import main
+from lim.core.control.closed_loop import unwrapped_heading_deg
+from lim.core.plant import OperatingPoint, check_plant, installed_plants, load_plant
+
+SKIFF = "plant_from_docs:Skiff"
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "plants.md"
+
+
+def failed(plant, drift_s: float = 120.0) -> dict[str, str]:
+    """Check name -> detail and fix of each failure."""
+    report = check_plant(plant, raise_on_failure=False, drift_s=drift_s)
+    return {r.check: f"{r.detail}; {r.fix}" for r in report.failures}
+
+
+def test_the_docs_example_plant_passes_and_is_the_page_s_code():
+    assert check_plant(Skiff()).passed
+    page = DOCS.read_text("utf-8")
+    code = (Path(__file__).parent / "plant_from_docs.py").read_text("utf-8")
+    body = code[code.index("import math"):]
+    assert body.strip() in page, "docs/plants.md shows tests/plant_from_docs.py as it is"
+
+
+@pytest.mark.parametrize("name", ["robot", "lng_carrier"])
+def test_the_built_in_plants_pass(name):
+    report = check_plant(load_plant(name))
+    assert report.passed, report.summary()
+
+
+class InRadians(Skiff):
+    outputs = (*Skiff.outputs[:2], Skiff.outputs[2].__class__("heading", "rad"))
+
+
+class HalfTurnWrap(Skiff):
+    def pose(self, state):
+        return state[..., 0], state[..., 1], np.mod(state[..., 2], math.pi)
+
+
+class Unsteady(Skiff):
+    """The speed declared (and started from) 2 % above the steady one."""
+
+    def __init__(self):
+        super().__init__()
+        self.operating_point = OperatingPoint(dict(self.operating_point.inputs),
+                                              1.02 * self.operating_point.speed_mps)
+
+
+class SpeedOff(Unsteady):
+    """Started at the steady speed, but its declared ``u0`` 2 % above it."""
+
+    def initial_state(self):
+        s = super().initial_state()
+        s[3] = self.steady_speed(self.operating_point.inputs["throttle"])
+        return s
+
+
+class Unstable(Skiff):
+    yaw_time_constant_s = -4.0
+
+
+class NoBand(Skiff):
+    input_lower = np.array([0.0, -math.inf])
+    input_upper = np.array([100.0, math.inf])
+    input_bands = {"throttle": (40.0, 60.0)}
+
+
+class BandReader(Skiff):
+    def steady_speeds(self):
+        lo, hi = self.input_bands["throttle"]
+        return {f"{lo:g}": self.steady_speed(lo), f"{hi:g}": self.steady_speed(hi)}
+
+
+@pytest.mark.parametrize("plant, check, says", [
+    (InRadians(), "heading_unit", "declare Variable('heading', 'deg'"),
+    (HalfTurnWrap(), "heading_continuity", "not by whole turns"),
+    (Unsteady(), "steady", "state 'u' changes at -0.0101 per s"),
+    (SpeedOff(), "steady", "set OperatingPoint(speed_mps=2)"),
+    (Unstable(), "stable", "mostly in state 'r'"),
+    (NoBand(), "bands", "declare input_bands['rudder']"),
+    (BandReader(), "bands", "raised KeyError: 'throttle'"),
+], ids=["radians", "half-turn-wrap", "unsteady", "speed-off", "unstable", "no-band",
+        "band-off-crash"])
+def test_each_fault_fails_its_check_saying_what_to_change(plant, check, says):
+    found = failed(plant)
+    assert check in found, found
+    assert says in found[check]
+
+
+def test_a_speed_2_percent_off_fails_as_drift_too():
+    found = failed(SpeedOff(), drift_s=600.0)
+    assert "drift" in found and "along drifts to" in found["drift"]
+
+
+def test_check_plant_raises_naming_every_failure_for_a_plant_s_own_tests():
+    with pytest.raises(BadInput) as exc:
+        check_plant(InRadians(), drift_s=60.0)
+    assert exc.value.param == "plant" and "heading_unit" in exc.value.message
+
+
+def test_lim_core_plant_check_passes_and_fails_with_exit_2(capsys, monkeypatch):
+    assert main(["plant", "--plant", SKIFF, "--check", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["passed"] and {r["check"] for r in doc["results"]} >= {"drift", "bands"}
+    monkeypatch.setattr(Skiff, "outputs", InRadians.outputs)
+    assert main(["plant", "--plant", SKIFF, "--check"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "heading_unit" in err[0] and "'deg'" in err[0]
+
+
+def test_band_off_is_accepted_by_the_robot(capsys):
+    assert main(["plant", "--plant", "robot", "--band", "v_cmd=off", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["steady_speed"]
+
+
+def test_plant_list_shows_the_installed_plants(capsys):
+    assert main(["plant", "--list", "--json"]) == 0
+    names = {p["name"] for p in json.loads(capsys.readouterr().out)["plants"]}
+    assert {"robot", "lng_carrier"} <= names <= set(installed_plants())
+
+
+def test_the_declared_step_is_every_command_s_default(capsys):
+    assert main(["simulate", "--plant", SKIFF, "--channel", "rudder", "--std", "2",
+                 "--period", "5", "--seed", "1", "--duration", "20", "--no-store",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["dt_s"] == 0.5
+
+
+def test_a_wrapped_heading_is_unwrapped_in_the_closed_loop():
+    psi = np.mod(np.radians([0.0, -1.0, -2.0, 358.0 - 360.0 * 2]), 2 * math.pi)
+    assert unwrapped_heading_deg(psi, 0.0).round(6).tolist() == [0.0, -1.0, -2.0, -2.0]
+
+
+def test_an_unimportable_module_is_an_error_naming_the_import_failure(tmp_path, monkeypatch):
+    (tmp_path / "broken_plant.py").write_text("import no_such_dependency_xyz\n")
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(BadInput) as exc:
+        load_plant("broken_plant:Plant")
+    assert "No module named 'no_such_dependency_xyz'" in str(exc.value)
+
+
+def test_module_factory_is_found_in_the_current_directory(tmp_path, monkeypatch):
+    (tmp_path / "here_plant.py").write_text("from plant_from_docs import Skiff as Here\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    assert load_plant("here_plant:Here").name == "skiff"
+
+
+def _plant_package(root: Path) -> Path:
+    """A plant package as pip installs it: the module and its dist-info with the entry
+    point (what ``pip install`` of a pyproject with ``[project.entry-points."lim.plants"]``
+    leaves in site-packages)."""
+    site = root / "site"
+    (site / "my_skiff").mkdir(parents=True)
+    code = (Path(__file__).parent / "plant_from_docs.py").read_text("utf-8")
+    (site / "my_skiff" / "__init__.py").write_text(code)
+    info = site / "my_skiff_plant-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my-skiff-plant\n"
+                                   "Version: 0.1\n")
+    (info / "entry_points.txt").write_text('[lim.plants]\nmy_skiff = "my_skiff:Skiff"\n'
+                                           .replace('"', ""))
+    return site
+
+
+def test_an_installed_plant_package_is_found_by_name_from_another_directory(tmp_path):
+    site = _plant_package(tmp_path)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    env = dict(os.environ, PYTHONPATH=str(site))
+    script = textwrap.dedent("""
+        import sys
+        from lim.core.cli.main import main
+        sys.exit(main(sys.argv[1:]))
+    """)
+    listed = subprocess.run([sys.executable, "-c", script, "plant", "--list", "--json"],
+                            cwd=elsewhere, env=env, capture_output=True, text=True,
+                            timeout=120)
+    assert listed.returncode == 0, listed.stderr
+    assert "my_skiff" in {p["name"] for p in json.loads(listed.stdout)["plants"]}
+    shown = subprocess.run([sys.executable, "-c", script, "plant", "--plant", "my_skiff",
+                            "--json"], cwd=elsewhere, env=env, capture_output=True,
+                           text=True, timeout=120)
+    assert shown.returncode == 0, shown.stderr
+    assert json.loads(shown.stdout)["name"] == "skiff"
