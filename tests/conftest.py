@@ -155,6 +155,8 @@ MARKS: dict[str, dict[str, str]] = {
         "test_the_built_in_plants_pass": "slow",  # 5 s (robot) and 25 s (the ship's numpy path)
         "test_an_installed_plant_package_is_found_by_name_from_another_directory":
             "process slow",
+        "test_a_plant_without_channel_defaults_goes_through_batch_and_the_mpc": "slow",
+        "test_the_robot_runs_stable_with_the_generic_tuning": "slow",
     },
     "test_screening.py": {},
     "test_selection.py": {

@@ -201,3 +201,55 @@ def test_an_installed_plant_package_is_found_by_name_from_another_directory(tmp_
                            text=True, timeout=120)
     assert shown.returncode == 0, shown.stderr
     assert json.loads(shown.stdout)["name"] == "skiff"
+
+
+def test_a_stored_plant_that_cannot_be_imported_now_is_an_error_naming_why(tmp_path,
+                                                                          monkeypatch):
+    from lim.core.plant.stored import plant_of
+    from lim.data import Store
+
+    (tmp_path / "gone_plant.py").write_text("from plant_from_docs import Skiff as Gone\n")
+    monkeypatch.chdir(tmp_path)
+    db = str(tmp_path / "t.db")
+    assert main(["simulate", "--plant", "gone_plant:Gone", "--channel", "rudder", "--std",
+                 "2", "--period", "5", "--seed", "1", "--duration", "20", "--db", db,
+                 "--json"]) == 0
+    (tmp_path / "gone_plant.py").unlink()
+    monkeypatch.delitem(sys.modules, "gone_plant")
+    with Store.open(db) as store:
+        (row,) = store.plants.list()
+        with pytest.raises(BadInput, match="cannot import module 'gone_plant'"):
+            plant_of(store, row["hash"])
+
+
+def test_a_plant_without_channel_defaults_goes_through_batch_and_the_mpc(tmp_path,
+                                                                         monkeypatch, capsys):
+    """The skiff declares no channel defaults, criteria, MPC tuning or scenarios: batch runs
+    on the derived channels, and the MPC (the database's plant, the generic tuning, the
+    default scenarios) holds and steps it stably."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["batch", "--plant", SKIFF, "--json"]) == 0
+    capsys.readouterr()
+    assert main(["mpc", "--json"]) == 0  # no --plant: the database's
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["plant"] == "skiff"
+    runs = {r["scenario"]: r for r in doc["runs"]}
+    assert set(runs) == {"hold", "steps"}
+    assert all(r["stable"] and not r["failed"] for r in runs.values()), runs
+
+
+def test_the_robot_runs_stable_with_the_generic_tuning(tmp_path, monkeypatch):
+    """The robot's declared MPC tuning left out: the generic fallbacks hold its scenario."""
+    import dataclasses
+
+    from lim.core import run_scenario
+    from lim.core.control.closed_loop import load_scenario
+    from lim.core.control.mpc import MpcSettings
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["batch", "--plant", "robot"]) == 0
+    robot = load_plant("robot")
+    generic = MpcSettings.for_plant(dataclasses.replace(robot.info(), mpc={}))
+    model = json.loads((tmp_path / "lim-model.json").read_text())
+    result = run_scenario(robot, model, load_scenario("station_keeping", robot), generic)
+    assert result.stable and not result.failed, result.reason

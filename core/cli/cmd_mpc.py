@@ -75,13 +75,23 @@ def _load_models(args, plant) -> list[tuple[str, dict]]:
     return out
 
 
+def _with_database(args):
+    """``args`` naming the database when none is given but the default one exists: without
+    ``--plant`` the MPC runs on the plant of the trials the models came from."""
+    import os
+
+    if not args.plant and args.db is None and os.path.isfile(db_path(args)):
+        args.db = str(db_path(args))
+    return args
+
+
 def run(args, out) -> dict:
     from lim.core.base.errors import BadInput, LimError
     from lim.core.cli.progress import progress_bar
     from lim.core.control.closed_loop import builtin_scenarios, load_scenario, run_scenario
     from lim.core.control.mpc import MpcModel
 
-    plant = plant_for(args)  # --plant, else the database's plant, as dynamics and identify
+    plant = plant_for(_with_database(args))  # --plant, else the database's plant
     over = {}
     if args.duration is not None:
         if not args.duration > 0:

@@ -428,6 +428,10 @@ def load_scenario(path, plant: Plant | PlantInfo, overrides: Mapping | None = No
     """
     declared = plant.scenarios() if isinstance(plant, Plant) else {}
     label = str(path)
+    if isinstance(plant, Plant) and not declared and label in DEFAULT_SCENARIOS:
+        return scenario_from_dict(_merge(default_scenarios(plant.info())[label],
+                                         overrides or {}), plant,
+                                  source=f"default scenario {label}")
     if isinstance(path, str) and path in declared:
         path = declared[label]
     elif isinstance(path, str):
@@ -451,8 +455,35 @@ def load_scenario(path, plant: Plant | PlantInfo, overrides: Mapping | None = No
 
 def builtin_scenarios(plant: Plant) -> list[str]:
     """Names of the scenarios ``plant`` declares (:meth:`~lim.core.plant.Plant.scenarios`),
-    in run order."""
-    return list(plant.scenarios())
+    in run order; for a plant that declares none, :data:`DEFAULT_SCENARIOS`."""
+    return list(plant.scenarios()) or list(DEFAULT_SCENARIOS)
+
+
+DEFAULT_SCENARIOS = ("hold", "steps")
+"""The scenarios of a plant that declares none (:func:`default_scenarios`)."""
+
+
+def default_scenarios(info: PlantInfo) -> dict[str, dict]:
+    """Scenario tables for a plant that declares none: ``hold`` keeps the reference point
+    for 400 s under measurement noise; ``steps`` steps the along-track deviation, then the
+    cross-track one, each by a tenth of its soft bound (the MPC settings' ``output_bounds``
+    for the plant), and back. Sizes in the outputs' own units."""
+    settings = MpcSettings.for_plant(info)
+    along, across, heading = info.output_names
+    size = {o: 0.1 * max(abs(b) for b in settings.output_bounds[o]) for o in (along, across)}
+    noise = {o: float(settings.measurement_std[o]) for o in info.output_names}
+    hold = {"scenario": {"name": "hold", "duration_s": 400.0, "transient_s": 60.0, "seed": 1,
+                         "description": "hold the reference point under measurement noise"},
+            "noise": noise,
+            "reference": {o: [[0.0, 0.0]] for o in info.output_names}}
+    steps = {"scenario": {"name": "steps", "duration_s": 600.0, "transient_s": 60.0,
+                          "seed": 2, "description": f"step {along} by {size[along]:g}, then "
+                                                    f"{across} by {size[across]:g}, and back"},
+             "noise": noise,
+             "reference": {along: [[0.0, 0.0], [60.0, size[along]], [200.0, 0.0]],
+                           across: [[0.0, 0.0], [300.0, size[across]], [450.0, 0.0]],
+                           heading: [[0.0, 0.0]]}}
+    return {"hold": hold, "steps": steps}
 
 
 # ====================================================================== plant stepping

@@ -26,15 +26,25 @@ def plant_info_of(store: PlantStore, plant_hash: str | None, plant_name: str | N
 
 
 def plant_of(store: PlantStore, plant_hash: str | None):
-    """The plant (its code) whose trials these are, for held steps; ``None`` when it cannot
-    be loaded: no stored reference and not the built-in plant, or a plant whose parameters
-    no longer hash the same (changed since the trials were simulated)."""
+    """The plant (its code) whose trials these are, for held steps; ``None`` when there is
+    none to load: no stored reference and not the built-in plant, or a plant whose
+    parameters no longer hash the same (changed since the trials were simulated).
+
+    Raises
+    ------
+    BadInput
+        The stored reference names a plant that cannot be loaded now (its module not
+        importable from here, its factory failing), naming the cause: a user who forgot
+        the plant's package or ``PYTHONPATH`` is told so, not that the trials were measured.
+    """
     ref = {p["hash"]: p["ref"] for p in store.plants.list()}.get(plant_hash)
-    for candidate in dict.fromkeys([ref or "default", "default"]):
-        try:
-            plant = load_plant(None if candidate == "default" else candidate)
-        except BadInput:
-            continue
+    if ref is not None and ref not in ("default", None):
+        plant = load_plant(ref)  # its failure, as it is, is the answer
         if plant_hash is None or plant.parameter_hash() == plant_hash:
             return plant
-    return None
+        return None
+    try:
+        plant = load_plant(None)
+    except BadInput:
+        return None
+    return plant if plant_hash is None or plant.parameter_hash() == plant_hash else None

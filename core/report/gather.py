@@ -36,7 +36,8 @@ AUTOMATIC_REVIEWERS = ("auto",)
 
 BODE_POINTS = 200
 STEP_HORIZON_S = 400.0
-"""Length of the recomputed held steps [s] (the checks compare at 100, 200, 400 s)."""
+"""Length of the recomputed held steps [s] of a channel declaring no step times (else its
+longest: the held-step check compares there)."""
 
 Progress = Callable[[str, int, int], None]
 
@@ -517,9 +518,10 @@ def _steps(model, plant, info, max_points: int) -> tuple[list[dict], str | None]
         if not outputs:
             continue
         responses = []
+        hold_s = max(cinfo.step_times_s, default=STEP_HORIZON_S)  # the channel's own check
         for amp in (cinfo.step, -cinfo.step):
             try:
-                dev, y = held_step_response(model, plant, ch, amp, STEP_HORIZON_S, info.dt_s)
+                dev, y = held_step_response(model, plant, ch, amp, hold_s, info.dt_s)
             except (BadInput, ValueError) as exc:
                 notes.append(f"held step {amp:+g} of {ch} not run: {exc}")
                 continue
