@@ -253,3 +253,25 @@ def test_the_robot_runs_stable_with_the_generic_tuning(tmp_path, monkeypatch):
     model = json.loads((tmp_path / "lim-model.json").read_text())
     result = run_scenario(robot, model, load_scenario("station_keeping", robot), generic)
     assert result.stable and not result.failed, result.reason
+
+
+def test_the_generic_tuning_waits_for_a_slow_plant_and_leaves_a_declared_one_alone():
+    """Without declared tuning the horizon covers twice the model's slowest settling: the
+    ship's linearised model settles in about 90 s (surge), so about 180 s, not the fixed
+    60 s that let a 175-m ship diverge; scales follow the criteria's limits. A plant that
+    declares its tuning keeps it."""
+    import dataclasses
+
+    from lim.core.control.closed_loop import slowest_settling_s, tuned_for_model
+    from lim.core.control.mpc import MpcModel
+
+    ship = load_plant(None)
+    model = MpcModel.from_dict(ship.reference_model())
+    settle = slowest_settling_s(model)
+    assert 60.0 < settle < 150.0
+    untuned = dataclasses.replace(ship.info(), mpc={})
+    generic = tuned_for_model(untuned, model)
+    assert generic.horizon_s == pytest.approx(2 * settle, abs=model.ts_s)
+    assert generic.output_scale["dx"] == pytest.approx(0.1 * 7.0)  # dx limit 7 m in channel n
+    declared = tuned_for_model(ship.info(), model)
+    assert declared.horizon_s == 60.0 and declared.output_scale["dx"] == 0.5

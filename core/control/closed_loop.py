@@ -77,7 +77,7 @@ import time
 import tomllib
 from collections import defaultdict
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -87,7 +87,7 @@ from lim.core.base.environment import WindModel, measurement_noise
 from lim.core.base.errors import BadInput, Source, not_toml
 from lim.core.base.input_file import read_bounded_text
 from lim.core.base.resources import check_memory
-from lim.core.control.mpc import Mpc, MpcModel, MpcSettings
+from lim.core.control.mpc import DEFAULT_HORIZON_S, Mpc, MpcModel, MpcSettings
 from lim.core.plant import Plant
 from lim.core.plant.info import PlantInfo
 
@@ -793,6 +793,102 @@ def unwrapped_heading_deg(psi_rad: np.ndarray, psi0_rad: float,
     return np.degrees(path[1:] - psi0_rad)
 
 
+SETTLE_BAND = 0.1
+"""A response has settled within this share of its final rate: a fit's slow mode of a few
+per cent of the gain (the skiff's surge model drifts 5 % over 600 s) is not the plant's
+settling."""
+
+MAX_GENERIC_HORIZON_S = 600.0
+"""The longest horizon [s] the generic tuning derives from a model's settling."""
+
+
+def slowest_settling_s(model: MpcModel, longest_s: float = MAX_GENERIC_HORIZON_S) -> float:
+    """The settling time [s] of the model's slowest response: per model input, a unit step
+    held for ``longest_s``; per output it drives, the time after which the output's rate
+    stays within 5 % of its final value (the outputs of a LIM integrate: their rates settle).
+    The largest over the pairs whose final rate is at least 1 % of that input's largest,
+    so a slow mode of small gain left by the fit does not count; ``longest_s`` when one
+    never settles.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lim.core.control.mpc import MpcModel
+    >>> from lim.core.ident.input_map import InputMap
+    >>> lag = MpcModel(A=np.array([[1.0, 1.0], [0.0, 0.9]]), B=np.array([[0.0], [0.1]]),
+    ...                C=np.eye(2)[:1], ts_s=1.0, input_map=InputMap.identity(("u",), (0.0,)),
+    ...                output_names=("y",))
+    >>> slowest_settling_s(lag)  # the rate of y follows 0.9^k: within 10 % after 22 samples
+    22.0
+    """
+    a, b, c = (np.asarray(m, dtype=float) for m in (model.A, model.B, model.C))
+    k_steps = max(2, int(round(longest_s / model.ts_s)))
+    worst = 0.0
+    for j in range(b.shape[1]):
+        x = np.zeros(a.shape[0])
+        y = np.empty((k_steps + 1, c.shape[0]))
+        y[0] = c @ x
+        for k in range(k_steps):
+            x = a @ x + b[:, j]
+            y[k + 1] = c @ x
+        for order in (1, 2):  # an output integrating once (its rate settles) or twice
+            worst = max(worst, _settled_after(np.diff(y, n=order, axis=0)) * model.ts_s)
+    return float(min(worst, longest_s))
+
+
+def _settled_after(rate: np.ndarray) -> int:
+    """Samples after which each column of ``rate`` (K, p) stays within :data:`SETTLE_BAND`
+    of its final value, the largest over the columns that settle (their last tenth within 2 %)
+    with a final value at least 1 % of the largest."""
+    final = rate[-1]
+    big = np.abs(final) >= 0.01 * max(float(np.max(np.abs(final))), 1e-300)
+    tail = rate[-max(2, rate.shape[0] // 10):]
+    worst = 0
+    for o in np.flatnonzero(big & (np.abs(final) > 0)):
+        band = SETTLE_BAND * abs(final[o])
+        if np.any(np.abs(tail[:, o] - final[o]) > 0.02 * abs(final[o])):
+            continue  # still moving over the last tenth: it integrates once more
+        off = np.flatnonzero(np.abs(rate[:, o] - final[o]) > band)
+        worst = max(worst, int(off[-1]) + 1 if off.size else 0)
+    return worst
+
+
+def tuned_for_model(info: PlantInfo, model: MpcModel,
+                    max_horizon_s: float = MAX_GENERIC_HORIZON_S) -> MpcSettings:
+    """The plant's MPC settings (:meth:`MpcSettings.for_plant`); for a plant that declares no
+    tuning at all, derived from the model and the plant rather than fixed: the horizon covers twice
+    the model's slowest settling (:func:`slowest_settling_s`; at least the generic 60 s, at
+    most :data:`MAX_GENERIC_HORIZON_S`), so a slow ship is not steered on a horizon shorter
+    than its own response; the tracking scale of each output is a tenth of its screening
+    limit where the criteria set one (:func:`_criteria_limits`: the deviation the method
+    already calls large)."""
+    base = MpcSettings.for_plant(info)
+    if info.mpc:  # the plant's own tuning, completed by the fallbacks, as it was tuned
+        return base
+    horizon = min(max(base.horizon_s, 2.0 * slowest_settling_s(model)), max_horizon_s,
+                  MAX_GENERIC_HORIZON_S)
+    horizon = max(model.ts_s, model.ts_s * math.floor(horizon / model.ts_s + 1e-9))
+    scale = dict(base.output_scale)
+    for name, limit in _criteria_limits(info).items():
+        scale[name] = 0.1 * limit
+    return replace(base, horizon_s=float(horizon), output_scale=scale)
+
+
+def _criteria_limits(info: PlantInfo) -> dict[str, float]:
+    """Output name -> its largest finite ``max_abs`` over the criteria's channels (the limit
+    where a channel drives it; the others are quiet limits of what it must not drive)."""
+    out: dict[str, float] = {}
+    for table in (info.criteria or {}).values():
+        if not isinstance(table, Mapping):
+            continue
+        for name, limits in table.items():
+            value = limits.get("max_abs") if isinstance(limits, Mapping) else None
+            if (name in info.output_names and isinstance(value, int | float)
+                    and math.isfinite(value) and value > 0):
+                out[name] = max(out.get(name, 0.0), float(value))
+    return out
+
+
 def _check_environment(plant: Plant, wind: WindModel, state0: np.ndarray) -> None:
     """Refuse a wind on a plant that does not model external forces, before the run."""
     if wind.active:
@@ -866,7 +962,8 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
         raise BadInput(f"{scenario.name!r} is written for the outputs {list(scenario.outputs)}, "
                        f"plant {info.name!r} has {list(info.output_names)}", param="scenario",
                        value=scenario.name)
-    base = settings if settings is not None else MpcSettings.for_plant(info)
+    base = settings if settings is not None else tuned_for_model(
+        info, mdl, max_horizon_s=max(DEFAULT_HORIZON_S, 0.5 * scenario.duration_s))
     merged = base
     if scenario.mpc:
         merged = MpcSettings.from_dict(scenario.mpc, where="mpc", base=base, info=info,
