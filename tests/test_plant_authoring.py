@@ -273,5 +273,6 @@ def test_the_generic_tuning_waits_for_a_slow_plant_and_leaves_a_declared_one_alo
     generic = tuned_for_model(untuned, model)
     assert generic.horizon_s == pytest.approx(2 * settle, abs=model.ts_s)
     assert generic.output_scale["dx"] == pytest.approx(0.1 * 7.0)  # dx limit 7 m in channel n
+    assert generic.divergence_limits["dx"] == pytest.approx(70.0)
     declared = tuned_for_model(ship.info(), model)
     assert declared.horizon_s == 60.0 and declared.output_scale["dx"] == 0.5

@@ -9,9 +9,9 @@ def add_parser(sub, parents) -> None:
     p = sub.add_parser("dynamics", parents=[parents["json"], parents["db"], parents["plant"]],
                        help="step analysis of a channel: delay, settling, change periods",
                        description="Step the channel's input from the operating point by its "
-                                   "typical deviation (the plant's declaration; the ship: n "
-                                   "+-1, delta +-2 deg), observe the derivative of the most "
-                                   "sensitive deviation, and give the admissible change "
+                                   "typical deviation (the plant's declaration, else a "
+                                   "quarter of its band's room), observe the derivative of "
+                                   "the most sensitive deviation, and give the admissible change "
                                    "period per std: not shorter than the delay, not longer "
                                    "than a held step keeps the constrained deviation within "
                                    "its limit. With --db and no --plant: the database's plant.")

@@ -14,13 +14,15 @@ from lim.core.cli.common import nonnegative_float, positive_float, shown, step_f
 def add_parser(sub, parents) -> None:
     p = sub.add_parser("simulate", parents=[parents["json"], parents["db"], parents["plant"]],
                        help="simulate, screen and store one trial",
-                       description="Simulate one trial on channel n or delta, screen it "
-                                   "against the criteria, store it, and print its summary: "
-                                   "verdict per criterion, max |.| and final value of dx, dy, "
-                                   "dpsi, and whether the input was clipped. The same trial "
-                                   "(plant, design, seed) is stored once.")
+                       description="Simulate one trial on a channel of the plant (one input "
+                                   "varied), screen it against the criteria, store it, and "
+                                   "print its summary: verdict per criterion, max |.| and "
+                                   "final value of each of the plant's output deviations, and "
+                                   "whether the input was clipped. The same trial (plant, "
+                                   "design, seed) is stored once.")
     p.add_argument("--channel", required=True,
-                   help="the input varied (a channel of the plant, e.g. n or delta)")
+                   help="the input varied (a channel of the plant: lim-core plant lists "
+                        "them)")
     p.add_argument("--std", required=True, type=nonnegative_float,
                    help="std of the input deviation (blwn) or its amplitude (rbs/prbs)")
     p.add_argument("--period", required=True, type=positive_float,

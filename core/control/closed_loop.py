@@ -861,17 +861,19 @@ def tuned_for_model(info: PlantInfo, model: MpcModel,
     most :data:`MAX_GENERIC_HORIZON_S`), so a slow ship is not steered on a horizon shorter
     than its own response; the tracking scale of each output is a tenth of its screening
     limit where the criteria set one (:func:`_criteria_limits`: the deviation the method
-    already calls large)."""
+    already calls large), and a run diverges no sooner than ten times that limit."""
     base = MpcSettings.for_plant(info)
     if info.mpc:  # the plant's own tuning, completed by the fallbacks, as it was tuned
         return base
     horizon = min(max(base.horizon_s, 2.0 * slowest_settling_s(model)), max_horizon_s,
                   MAX_GENERIC_HORIZON_S)
     horizon = max(model.ts_s, model.ts_s * math.floor(horizon / model.ts_s + 1e-9))
-    scale = dict(base.output_scale)
+    scale, diverged = dict(base.output_scale), dict(base.divergence_limits)
     for name, limit in _criteria_limits(info).items():
         scale[name] = 0.1 * limit
-    return replace(base, horizon_s=float(horizon), output_scale=scale)
+        diverged[name] = max(diverged[name], 10.0 * limit)  # far beyond any accepted trial
+    return replace(base, horizon_s=float(horizon), output_scale=scale,
+                   divergence_limits=diverged)
 
 
 def _criteria_limits(info: PlantInfo) -> dict[str, float]:
