@@ -120,10 +120,22 @@ def test_lim_core_plant_check_passes_and_fails_with_exit_2(capsys, monkeypatch):
     assert main(["plant", "--plant", SKIFF, "--check", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["passed"] and {r["check"] for r in doc["results"]} >= {"drift", "bands"}
+    monkeypatch.setattr(Skiff, "yaw_time_constant_s", -4.0)
+    assert main(["plant", "--plant", SKIFF, "--check", "--json"]) == 2
+    out, err = capsys.readouterr()
+    bad = next(r for r in json.loads(out)["results"] if not r["passed"])
+    assert bad["check"] == "stable" and "mostly in state 'r'" in bad["detail"] and bad["fix"]
+    err = err.strip().splitlines()  # the first failure, the others by name
+    assert len(err) == 1 and "conformance checks (stable, " in err[0] and "'r'" in err[0]
+
+
+def test_a_heading_declared_in_radians_is_refused_wherever_the_plant_is_loaded(capsys,
+                                                                               monkeypatch):
     monkeypatch.setattr(Skiff, "outputs", InRadians.outputs)
-    assert main(["plant", "--plant", SKIFF, "--check"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "heading_unit" in err[0] and "'deg'" in err[0]
+    assert main(["simulate", "--plant", SKIFF, "--channel", "rudder", "--std", "2",
+                 "--period", "5", "--seed", "1", "--no-store"]) == 2
+    err = capsys.readouterr().err
+    assert "declared in 'rad', but lim computes it in degrees" in err and "'deg'" in err
 
 
 def test_band_off_is_accepted_by_the_robot(capsys):

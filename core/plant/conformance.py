@@ -43,7 +43,7 @@ import numpy as np
 from lim.core.base.errors import BadInput
 from lim.core.plant.derived import deviations_of, simulate_rk4
 from lim.core.plant.interface import Plant
-from lim.core.plant.loading import check_declaration, what_it_did
+from lim.core.plant.loading import check_declaration, heading_unit_problem, what_it_did
 
 DRIFT_S = 600.0
 """Length [s] of the run at the operating point that must not drift."""
@@ -54,8 +54,6 @@ STEP_RUN_S = 100.0
 STEP_TOLERANCE = 0.01
 """Largest difference between the deviations at ``dt_s`` and at ``dt_s / 2``, as a fraction
 of their range."""
-
-HEADING_UNITS = ("deg", "degree", "degrees", "\N{DEGREE SIGN}")
 
 
 @dataclass(frozen=True)
@@ -126,7 +124,7 @@ def check_plant(plant: Plant, raise_on_failure: bool = True,
     """
     label = repr(getattr(plant, "name", "?"))
     try:
-        check_declaration(plant)
+        check_declaration(plant, heading_unit=False)  # reported as a check of its own
     except BadInput as exc:
         results: tuple[CheckResult, ...] = (CheckResult("declaration", False, exc.message,
                                                         "fix the declaration first"),)
@@ -282,15 +280,12 @@ def _slowest(eig: np.ndarray) -> float:
 
 
 def _check_heading_unit(plant: Plant, drift_s: float) -> CheckResult:
-    out = plant.info().outputs[2]
-    if out.unit.strip().lower() in HEADING_UNITS:
-        return CheckResult("heading_unit", True, f"{out.name} in deg")
-    return CheckResult("heading_unit", False,
-                       f"the heading deviation {out.name!r} is declared in {out.unit!r}, but "
-                       "lim computes it in degrees from pose()'s psi in radians (every "
-                       "figure, model and limit would mix the two)",
-                       f"declare Variable({out.name!r}, 'deg', ...) and give limits, bands "
-                       "and criteria of it in degrees")
+    problem = heading_unit_problem(plant)
+    if problem is None:
+        return CheckResult("heading_unit", True, f"{plant.outputs[2].name} in deg")
+    what, _, fix = problem.rpartition(": ")
+    return CheckResult("heading_unit", False, what,
+                       f"{fix} and give limits, bands and criteria of it in degrees")
 
 
 def _check_heading_continuity(plant: Plant, drift_s: float) -> CheckResult:

@@ -187,13 +187,29 @@ def _load_with_settings(ref: str) -> Plant:
     return _derived(check_declaration(plant, label), label)
 
 
-def check_declaration(plant: Plant, label: str | None = None) -> Plant:
+HEADING_UNITS = ("deg", "degree", "degrees", "\N{DEGREE SIGN}")
+"""The units a heading deviation may be declared in: lim computes it in degrees."""
+
+
+def heading_unit_problem(plant: Plant) -> str | None:
+    """What is wrong with the unit of the plant's heading deviation, or ``None``."""
+    out = plant.outputs[2] if len(plant.outputs) == 3 else None
+    if out is None or out.unit.strip().lower() in HEADING_UNITS:
+        return None
+    return (f"the heading deviation {out.name!r} is declared in {out.unit!r}, but lim "
+            "computes it in degrees from pose()'s psi in radians (every figure, model and "
+            f"limit would mix the two): declare Variable({out.name!r}, 'deg', ...)")
+
+
+def check_declaration(plant: Plant, label: str | None = None,
+                      heading_unit: bool = True) -> Plant:
     """Refuse a plant that declares itself inconsistently or whose dynamics misbehave.
 
     Checked: input and state names (unique), actuator limits (shape, lower <= upper), the
     operating point (every input, within the limits, a finite speed), parameters (JSON), the
     initial state, and one evaluation of ``derivatives`` and ``pose`` at the operating point
-    (shapes, finite values). Cheap: every load runs it; the whole conformance battery
+    (shapes, finite values), and (``heading_unit``) the heading deviation declared in
+    degrees, the unit lim computes it in. Cheap: every load runs it; the whole conformance battery
     (dynamics, units, bands, determinism) is :func:`lim.core.plant.check_plant`.
 
     Returns
@@ -209,6 +225,9 @@ def check_declaration(plant: Plant, label: str | None = None) -> Plant:
     label = label or repr(getattr(plant, "name", "?"))
     try:
         _check_declaration(plant)
+        problem = heading_unit_problem(plant) if heading_unit else None
+        if problem:
+            raise _PlantProblem(problem)
     except _PlantProblem as exc:
         raise _bad_plant(label, str(exc)) from None
     except BaseException as exc:  # noqa: BLE001 - user code misbehaving while checked
