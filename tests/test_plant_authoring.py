@@ -288,3 +288,15 @@ def test_the_generic_tuning_waits_for_a_slow_plant_and_leaves_a_declared_one_alo
     assert generic.divergence_limits["dx"] == pytest.approx(70.0)
     declared = tuned_for_model(ship.info(), model)
     assert declared.horizon_s == 60.0 and declared.output_scale["dx"] == 0.5
+
+
+def test_dynamics_says_when_the_plant_does_not_settle_and_needs_no_criteria(monkeypatch):
+    from lim.core.study.dynamics import analyse_dynamics
+
+    steady = analyse_dynamics(load_plant(SKIFF), "rudder", dt_s=0.5)
+    assert steady.notes == ["no limit of heading in the criteria: the longest change period "
+                            "is not bounded (give the limit to bound it)"]
+    assert all(b.max_period_s is None for b in steady.period_bounds)
+    monkeypatch.setattr(Skiff, "yaw_time_constant_s", -40.0)
+    unstable = analyse_dynamics(load_plant(SKIFF), "rudder", dt_s=0.5, duration_s=60.0)
+    assert any("may be unstable" in n for n in unstable.notes), unstable.notes
