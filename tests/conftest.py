@@ -152,7 +152,7 @@ MARKS: dict[str, dict[str, str]] = {
     },
     "test_robot_plant.py": {},
     "test_plant_authoring.py": {  # the battery on the docs' small plant is in the fast tier
-        "test_the_built_in_plants_pass": "slow",  # 5 s (robot) and 25 s (the ship's numpy path)
+        "test_the_built_in_plants_pass": "slow",  # 3-5 s (robot), 16-27 s (the ship's numpy path)
         "test_an_installed_plant_package_is_found_by_name_from_another_directory":
             "process slow",
         "test_a_plant_without_channel_defaults_goes_through_batch_and_the_mpc": "slow",

@@ -149,6 +149,16 @@ def test_plant_list_shows_the_installed_plants(capsys):
     assert {"robot", "lng_carrier"} <= names <= set(installed_plants())
 
 
+def test_lim_core_plant_shows_the_derived_channels(capsys):
+    assert main(["plant", "--plant", SKIFF, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["derived_channels"] == ["throttle", "rudder"]
+    assert doc["channels"]["rudder"]["observed"] == "heading"
+    assert doc["channels"]["throttle"]["not_excited"] == ["across", "heading"]
+    assert main(["plant", "--plant", "robot", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["derived_channels"] == []
+
+
 def test_the_declared_step_is_every_command_s_default(capsys):
     assert main(["simulate", "--plant", SKIFF, "--channel", "rudder", "--std", "2",
                  "--period", "5", "--seed", "1", "--duration", "20", "--no-store",

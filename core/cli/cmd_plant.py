@@ -41,6 +41,7 @@ def describe(plant) -> dict:
     steady = getattr(plant, "steady_speeds", None)
     doc["steady_speed"] = steady() if steady else {}
     doc["channels"] = {c: vars(ch) for c, ch in info.channels.items()}
+    doc["derived_channels"] = [c for c in info.channels if c in plant.derived_channels]
     doc.setdefault("parameters", plant.parameters())
     return doc
 
@@ -96,7 +97,9 @@ def _render(console, doc: dict) -> None:
         console.print(f"yaw (Nomoto, linearised): K = {n['K_per_s']:.4f} 1/s (K' = "
                       f"{n['K_nd']:.3f}), T1 = {n['T1_s']:.1f} s, T2 = {n['T2_s']:.2f} s, "
                       f"T3 = {n['T3_s']:.1f} s, T = {n['T_s']:.1f} s")
-    c = Table(title="channels (defaults)")
+    derived = doc.get("derived_channels") or []
+    c = Table(title="channels (defaults" + (f"; derived from step runs: {', '.join(derived)})"
+                                             if derived else ")"))
     for col in ("channel", "stds", "periods [s]", "duration [s]", "observed", "input map"):
         c.add_column(col)
     for name, ch in doc["channels"].items():
