@@ -198,6 +198,9 @@ class TrialFigures:
         lay["axes"][0].set_title(_text(f"trial {ex['trial_id']} ({verdict})"), fontsize=TITLE_PT,
                                  loc="left")
         tr = ex["trajectory"]
+        unit = ex["outputs"][0]["unit"] if ex["outputs"] else ""  # the plant's position unit
+        lay["track_axes"].set_xlabel(_label("y (east)", unit), fontsize=TEXT_PT)
+        lay["track_axes"].set_ylabel(_label("x (north)", unit), fontsize=TEXT_PT)
         ref, ship = lay["track_lines"]
         ref.set_data(tr["y_ref_m"], tr["x_ref_m"])
         ship.set_data(tr["y_m"], tr["x_m"])
@@ -259,9 +262,7 @@ class TrialFigures:
         axes[-1].set_xlabel("time [s]", fontsize=TEXT_PT)
         track = fig.add_subplot(gs[:, 1])
         ref = track.plot([], [], color="#999999", lw=1.0, ls="--", label="reference")[0]
-        ship = track.plot([], [], lw=1.2, label="ship")[0]
-        track.set_xlabel("y (east) [m]", fontsize=TEXT_PT)
-        track.set_ylabel("x (north) [m]", fontsize=TEXT_PT)
+        ship = track.plot([], [], lw=1.2, label="plant")[0]
         _sparse_ticks(track)
         track.xaxis.set_major_locator(MaxNLocator(3))  # a narrow panel: 3 ticks stay apart
         track.set_title("trajectory", fontsize=TITLE_PT)
@@ -384,9 +385,10 @@ def _at_least(ax, which: str, half: float) -> None:
 
 
 def mpc_run_figure(run: dict) -> Figure:
-    """One closed-loop run: the ship's and the supply ship's tracks, the ship seen from the
-    station point, tracking errors with the settling band, the commands with their limits,
-    and the QP solve times."""
+    """One closed-loop run: the plant's track and the reference point's (in the ship's
+    UNREP scenarios the supply ship's), the plant seen from the station point, tracking
+    errors with the settling band, the commands with their limits, and the QP solve
+    times."""
     s = run["series"]
     outs = run["outputs"]
     lims = run["limits"]
@@ -397,9 +399,9 @@ def mpc_run_figure(run: dict) -> Figure:
     dev, ref = np.asarray(s["deviations"]), np.asarray(s["reference"])
     ax = fig.add_subplot(gs[0, 0])
     ax.plot(s["supply_x_m"], np.zeros_like(s["supply_x_m"]), color="#999999", lw=1.0,
-            ls="--", label="supply ship's station point")
-    ax.plot(s["ship_x_m"], s["ship_y_m"], color=PLANT, lw=1.0, label="ship")
-    ax.set_xlabel(_text(f"along the supply ship's track [{outs[0]['unit']}]"),
+            ls="--", label="station point (the reference)")
+    ax.plot(s["ship_x_m"], s["ship_y_m"], color=PLANT, lw=1.0, label="plant")
+    ax.set_xlabel(_text(f"along the reference's track [{outs[0]['unit']}]"),
                   fontsize=TEXT_PT)
     ax.set_ylabel(_text(f"across [{outs[1]['unit'] if len(outs) > 1 else ''}]"),
                   fontsize=TEXT_PT)
@@ -407,7 +409,7 @@ def mpc_run_figure(run: dict) -> Figure:
     _at_least(ax, "y", 0.5)
     ax.legend(fontsize=TEXT_PT, loc="best")
     ax = fig.add_subplot(gs[0, 1])
-    ax.plot(dev[:, 1], dev[:, 0], color=PLANT, lw=0.9, label="ship")
+    ax.plot(dev[:, 1], dev[:, 0], color=PLANT, lw=0.9, label="plant")
     ax.scatter(ref[:, 1], ref[:, 0], color=MODEL, marker="+", s=40, label="reference",
                zorder=3)
     ax.set_xlabel(_label(outs[1]["name"], outs[1]["unit"]) if len(outs) > 1 else "",
