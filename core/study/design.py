@@ -1074,6 +1074,9 @@ def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
     """
     info = plant.info()
     criteria = criteria or load_criteria(None, info)
+    if not _limits(plant, channel, criteria):  # nothing bounds a period: not checkable
+        raise BadInput(f"channel {channel} limits no deviation (no max_abs); nothing bounds "
+                       "how long an input may be held", param="criteria")
     delay = analyse_dynamics(plant, channel, [], criteria, dt_s=dt_s).delay_s
     bounds = switch_bounds(plant, channel, sorted({float(s) for s in stds}), criteria,
                            dt_s=dt_s)
