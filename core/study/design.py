@@ -560,6 +560,13 @@ def propose_grid(plant: Plant, channel: str, stds: Sequence[float] | None = None
                                                          for v in values)):
             raise BadInput(f"give finite values > 0, got {list(values)}", param=name,
                            value=list(values))
+    con_idx = info.output_index(setup.constrained)
+    if not math.isfinite(criteria.channel(channel).outputs[con_idx].max_abs):
+        # the grid's longest period is the hold this limit allows (the dynamics alone
+        # reports it unbounded)
+        raise BadInput("not set; the longest change period needs it",
+                       param=f"{channel}.{setup.constrained}.max_abs",
+                       value=criteria.channel(channel).outputs[con_idx].max_abs)
     dyn = analyse_dynamics(plant, channel, [], criteria, dt_s=dt_s)
     delay = dyn.delay_s
     ref, rule = reference_std(plant, channel, delay, series)
