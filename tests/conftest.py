@@ -164,6 +164,13 @@ MARKS: dict[str, dict[str, str]] = {
         "test_lim_core_batch_runs_the_robot_in_an_empty_folder": "slow",
     },
     "test_robot_plant.py": {},
+    "test_plant_authoring.py": {  # the battery on the docs' small plant is in the fast tier
+        "test_the_built_in_plants_pass": "slow",  # 3-5 s (robot), 16-27 s (the ship's numpy path)
+        "test_an_installed_plant_package_is_found_by_name_from_another_directory":
+            "process slow",
+        "test_a_plant_without_channel_defaults_goes_through_batch_and_the_mpc": "slow",
+        "test_the_robot_runs_stable_with_the_generic_tuning": "slow",
+    },
     "test_screening.py": {},
     "test_selection.py": {
         "test_each_set_has_as_many_trials_as_the_approved_set_and_is_what_it_says": "slow",

@@ -79,7 +79,7 @@ import time
 import tomllib
 from collections import defaultdict
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -89,7 +89,7 @@ from lim.core.base.environment import WindModel, measurement_noise
 from lim.core.base.errors import BadInput, Source, not_toml
 from lim.core.base.input_file import read_bounded_text
 from lim.core.base.resources import check_memory
-from lim.core.control.mpc import MpcModel, MpcSettings
+from lim.core.control.mpc import DEFAULT_HORIZON_S, MpcModel, MpcSettings
 from lim.core.control.schedule import ModelSchedule, ScheduledMpc, model_schedule
 from lim.core.plant import Plant
 from lim.core.plant.info import PlantInfo
@@ -448,6 +448,10 @@ def load_scenario(path, plant: Plant | PlantInfo, overrides: Mapping | None = No
     """
     declared = plant.scenarios() if isinstance(plant, Plant) else {}
     label = str(path)
+    if isinstance(plant, Plant) and not declared and label in DEFAULT_SCENARIOS:
+        return scenario_from_dict(_merge(default_scenarios(plant.info())[label],
+                                         overrides or {}), plant,
+                                  source=f"default scenario {label}")
     if isinstance(path, str) and path in declared:
         path = declared[label]
     elif isinstance(path, str):
@@ -471,8 +475,35 @@ def load_scenario(path, plant: Plant | PlantInfo, overrides: Mapping | None = No
 
 def builtin_scenarios(plant: Plant) -> list[str]:
     """Names of the scenarios ``plant`` declares (:meth:`~lim.core.plant.Plant.scenarios`),
-    in run order."""
-    return list(plant.scenarios())
+    in run order; for a plant that declares none, :data:`DEFAULT_SCENARIOS`."""
+    return list(plant.scenarios()) or list(DEFAULT_SCENARIOS)
+
+
+DEFAULT_SCENARIOS = ("hold", "steps")
+"""The scenarios of a plant that declares none (:func:`default_scenarios`)."""
+
+
+def default_scenarios(info: PlantInfo) -> dict[str, dict]:
+    """Scenario tables for a plant that declares none: ``hold`` keeps the reference point
+    for 400 s under measurement noise; ``steps`` steps the along-track deviation, then the
+    cross-track one, each by a tenth of its soft bound (the MPC settings' ``output_bounds``
+    for the plant), and back. Sizes in the outputs' own units."""
+    settings = MpcSettings.for_plant(info)
+    along, across, heading = info.output_names
+    size = {o: 0.1 * max(abs(b) for b in settings.output_bounds[o]) for o in (along, across)}
+    noise = {o: float(settings.measurement_std[o]) for o in info.output_names}
+    hold = {"scenario": {"name": "hold", "duration_s": 400.0, "transient_s": 60.0, "seed": 1,
+                         "description": "hold the reference point under measurement noise"},
+            "noise": noise,
+            "reference": {o: [[0.0, 0.0]] for o in info.output_names}}
+    steps = {"scenario": {"name": "steps", "duration_s": 600.0, "transient_s": 60.0,
+                          "seed": 2, "description": f"step {along} by {size[along]:g}, then "
+                                                    f"{across} by {size[across]:g}, and back"},
+             "noise": noise,
+             "reference": {along: [[0.0, 0.0], [60.0, size[along]], [200.0, 0.0]],
+                           across: [[0.0, 0.0], [300.0, size[across]], [450.0, 0.0]],
+                           heading: [[0.0, 0.0]]}}
+    return {"hold": hold, "steps": steps}
 
 
 # ====================================================================== plant stepping
@@ -757,16 +788,133 @@ def _check_match(model: MpcModel, info: PlantInfo) -> list[int]:
 
 
 def _pose_deviations(plant: Plant, states: np.ndarray, supply_m: np.ndarray,
-                     pose0: tuple[float, float, float]) -> np.ndarray:
+                     pose0: tuple[float, float, float], previous_deg: float = 0.0
+                     ) -> np.ndarray:
     """Deviations (K, 3) of states (K, n_states) from the reference point's track (along
     ``pose0``'s heading, ``supply_m`` ahead of ``pose0``): along, across [position unit] and
-    the heading [deg]."""
+    the heading [deg], unwrapped as the trials' (:func:`lim.core.base.deviations.deviations`)
+    starting from ``previous_deg``, the heading deviation before the first state."""
     x, y, psi = (np.asarray(a, dtype=float) for a in plant.pose(states))
     x0, y0, psi0 = pose0
     c, s = math.cos(psi0), math.sin(psi0)
     ex, ey = x - x0, y - y0
     return np.column_stack([c * ex + s * ey - supply_m, -s * ex + c * ey,
-                            np.degrees(psi - psi0)])
+                            unwrapped_heading_deg(psi, psi0, previous_deg)])
+
+
+def unwrapped_heading_deg(psi_rad: np.ndarray, psi0_rad: float,
+                          previous_deg: float = 0.0) -> np.ndarray:
+    """Heading deviations [deg] of headings ``psi_rad`` (K,) from ``psi0_rad``, each within
+    half a turn of the one before (the first of ``previous_deg``): a plant whose pose wraps
+    its heading (into ``[0, 2 pi)`` or ``(-pi, pi]``) gives what an unwrapped one gives.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> unwrapped_heading_deg(np.array([0.1, 2 * np.pi - 0.1]), 0.0).round(3).tolist()
+    [5.73, -5.73]
+    """
+    first = np.radians(previous_deg) + psi0_rad
+    path = np.unwrap(np.concatenate([[first], np.asarray(psi_rad, dtype=float).ravel()]))
+    return np.degrees(path[1:] - psi0_rad)
+
+
+SETTLE_BAND = 0.1
+"""A response has settled within this share of its final rate: a fit's slow mode of a few
+per cent of the gain (the skiff's surge model drifts 5 % over 600 s) is not the plant's
+settling."""
+
+MAX_GENERIC_HORIZON_S = 600.0
+"""The longest horizon [s] the generic tuning derives from a model's settling."""
+
+
+def slowest_settling_s(model: MpcModel, longest_s: float = MAX_GENERIC_HORIZON_S) -> float:
+    """The settling time [s] of the model's slowest response: per model input, a unit step
+    held for ``longest_s``; per output it drives, the time after which the output's rate
+    stays within 5 % of its final value (the outputs of a LIM integrate: their rates settle).
+    The largest over the pairs whose final rate is at least 1 % of that input's largest,
+    so a slow mode of small gain left by the fit does not count; ``longest_s`` when one
+    never settles.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lim.core.control.mpc import MpcModel
+    >>> from lim.core.ident.input_map import InputMap
+    >>> lag = MpcModel(A=np.array([[1.0, 1.0], [0.0, 0.9]]), B=np.array([[0.0], [0.1]]),
+    ...                C=np.eye(2)[:1], ts_s=1.0, input_map=InputMap.identity(("u",), (0.0,)),
+    ...                output_names=("y",))
+    >>> slowest_settling_s(lag)  # the rate of y follows 0.9^k: within 10 % after 22 samples
+    22.0
+    """
+    a, b, c = (np.asarray(m, dtype=float) for m in (model.A, model.B, model.C))
+    k_steps = max(2, int(round(longest_s / model.ts_s)))
+    worst = 0.0
+    for j in range(b.shape[1]):
+        x = np.zeros(a.shape[0])
+        y = np.empty((k_steps + 1, c.shape[0]))
+        y[0] = c @ x
+        for k in range(k_steps):
+            x = a @ x + b[:, j]
+            y[k + 1] = c @ x
+        for order in (1, 2):  # an output integrating once (its rate settles) or twice
+            worst = max(worst, _settled_after(np.diff(y, n=order, axis=0)) * model.ts_s)
+    return float(min(worst, longest_s))
+
+
+def _settled_after(rate: np.ndarray) -> int:
+    """Samples after which each column of ``rate`` (K, p) stays within :data:`SETTLE_BAND`
+    of its final value, the largest over the columns that settle (their last tenth within 2 %)
+    with a final value at least 1 % of the largest."""
+    final = rate[-1]
+    big = np.abs(final) >= 0.01 * max(float(np.max(np.abs(final))), 1e-300)
+    tail = rate[-max(2, rate.shape[0] // 10):]
+    worst = 0
+    for o in np.flatnonzero(big & (np.abs(final) > 0)):
+        band = SETTLE_BAND * abs(final[o])
+        if np.any(np.abs(tail[:, o] - final[o]) > 0.02 * abs(final[o])):
+            continue  # still moving over the last tenth: it integrates once more
+        off = np.flatnonzero(np.abs(rate[:, o] - final[o]) > band)
+        worst = max(worst, int(off[-1]) + 1 if off.size else 0)
+    return worst
+
+
+def tuned_for_model(info: PlantInfo, model: MpcModel,
+                    max_horizon_s: float = MAX_GENERIC_HORIZON_S) -> MpcSettings:
+    """The plant's MPC settings (:meth:`MpcSettings.for_plant`); for a plant that declares no
+    tuning at all, derived from the model and the plant rather than fixed: the horizon covers twice
+    the model's slowest settling (:func:`slowest_settling_s`; at least the generic 60 s, at
+    most :data:`MAX_GENERIC_HORIZON_S`), so a slow ship is not steered on a horizon shorter
+    than its own response; the tracking scale of each output is a tenth of its screening
+    limit where the criteria set one (:func:`_criteria_limits`: the deviation the method
+    already calls large), and a run diverges no sooner than ten times that limit."""
+    base = MpcSettings.for_plant(info)
+    if info.mpc:  # the plant's own tuning, completed by the fallbacks, as it was tuned
+        return base
+    horizon = min(max(base.horizon_s, 2.0 * slowest_settling_s(model)), max_horizon_s,
+                  MAX_GENERIC_HORIZON_S)
+    horizon = max(model.ts_s, model.ts_s * math.floor(horizon / model.ts_s + 1e-9))
+    scale, diverged = dict(base.output_scale), dict(base.divergence_limits)
+    for name, limit in _criteria_limits(info).items():
+        scale[name] = 0.1 * limit
+        diverged[name] = max(diverged[name], 10.0 * limit)  # far beyond any accepted trial
+    return replace(base, horizon_s=float(horizon), output_scale=scale,
+                   divergence_limits=diverged)
+
+
+def _criteria_limits(info: PlantInfo) -> dict[str, float]:
+    """Output name -> its largest finite ``max_abs`` over the criteria's channels (the limit
+    where a channel drives it; the others are quiet limits of what it must not drive)."""
+    out: dict[str, float] = {}
+    for table in (info.criteria or {}).values():
+        if not isinstance(table, Mapping):
+            continue
+        for name, limits in table.items():
+            value = limits.get("max_abs") if isinstance(limits, Mapping) else None
+            if (name in info.output_names and isinstance(value, int | float)
+                    and math.isfinite(value) and value > 0):
+                out[name] = max(out.get(name, 0.0), float(value))
+    return out
 
 
 def _check_environment(plant: Plant, wind: WindModel, state0: np.ndarray) -> None:
@@ -850,7 +998,8 @@ def run_scenario(plant: Plant, model: MpcModel | ModelSchedule | Mapping,
         raise BadInput(f"{scenario.name!r} is written for the outputs {list(scenario.outputs)}, "
                        f"plant {info.name!r} has {list(info.output_names)}", param="scenario",
                        value=scenario.name)
-    base = settings if settings is not None else MpcSettings.for_plant(info)
+    base = settings if settings is not None else tuned_for_model(
+        info, mdl, max_horizon_s=max(DEFAULT_HORIZON_S, 0.5 * scenario.duration_s))
     merged = base
     if scenario.mpc:
         merged = MpcSettings.from_dict(scenario.mpc, where="mpc", base=base, info=info,
@@ -910,13 +1059,15 @@ def run_scenario(plant: Plant, model: MpcModel | ModelSchedule | Mapping,
     needs_prepare = plant.prepares_commands
     history = np.empty((n_steps, m)) if needs_prepare else None
     mpc.reset([plant.operating_point.inputs[n] for n in mdl.plant_inputs])  # the trim
+    heading_deg = 0.0  # the last sample's heading deviation: each unwrapped from the one before
     done = 0
     every = max(1, K // 100)
     for k in range(K):
         if progress is not None and k % every == 0:
             progress(k, K)
         s = states[k * n_sub]
-        y = _pose_deviations(plant, s[None], s_supply[k:k + 1], pose0)[0]
+        y = _pose_deviations(plant, s[None], s_supply[k:k + 1], pose0, heading_deg)[0]
+        heading_deg = float(y[2])
         if np.any(np.abs(y) > lim_dev):
             stable = False
             reason = (f"diverged at t = {k * ts:.6g} s: deviations "
