@@ -54,7 +54,15 @@ def test_batch_writes_the_model_and_reports_every_key(batch_db, tmp_path, capsys
     assert mimo["order"] == doc["models"]["n"]["order"] + doc["models"]["delta"]["order"]
     assert set(mimo["fit"]) == {"dx", "dy", "dpsi"}
     assert doc["models"]["n"]["fit"]["dy"] is None  # not excited in channel n: null, not noise
-    lim = load_json(model)
+    # the main file is the model the batch names as the better validated one, the other
+    # written beside it
+    chosen = doc["main"]["model"]
+    main_file = load_json(tmp_path / "again.json")
+    assert main_file.order == doc["models"][chosen]["order"]
+    lim = load_json(tmp_path / "again-plain.json") if chosen == "mimo_coupled" else main_file
+    if chosen == "mimo_coupled":  # the refinement adds the scheduled term of n on delta
+        assert main_file.input_names[:3] == ("dn", "dn2", "ddelta")
+        assert len(main_file.input_names) == 4
     # the channels' maps, concatenated: n as a pair (dn and its square), delta as the
     # command through the servo's lag, the merged model's last state
     assert lim.input_map.plant_inputs == ("n", "delta")
