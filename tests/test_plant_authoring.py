@@ -5,12 +5,15 @@ name; the closed loop unwraps a wrapped heading."""
 
 from __future__ import annotations
 
+import base64
+import hashlib
 import json
 import math
 import os
 import subprocess
 import sys
 import textwrap
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -186,20 +189,41 @@ def test_module_factory_is_found_in_the_current_directory(tmp_path, monkeypatch)
     assert load_plant("here_plant:Here").name == "skiff"
 
 
-def _plant_package(root: Path) -> Path:
-    """A plant package as pip installs it: the module and its dist-info with the entry
-    point (what ``pip install`` of a pyproject with ``[project.entry-points."lim.plants"]``
-    leaves in site-packages)."""
-    site = root / "site"
-    (site / "my_skiff").mkdir(parents=True)
+def _plant_wheel(root: Path) -> Path:
+    """A plant package's wheel, as ``pip wheel`` of a pyproject with
+    ``[project.entry-points."lim.plants"] my_skiff = "my_skiff:Skiff"`` makes it (written
+    here: the test environment has no build backend that works offline)."""
     code = (Path(__file__).parent / "plant_from_docs.py").read_text("utf-8")
-    (site / "my_skiff" / "__init__.py").write_text(code)
-    info = site / "my_skiff_plant-0.1.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my-skiff-plant\n"
-                                   "Version: 0.1\n")
-    (info / "entry_points.txt").write_text('[lim.plants]\nmy_skiff = "my_skiff:Skiff"\n'
-                                           .replace('"', ""))
+    info = "my_skiff_plant-0.1.dist-info"
+    files = {"my_skiff/__init__.py": code,
+             f"{info}/METADATA": "Metadata-Version: 2.1\nName: my-skiff-plant\nVersion: 0.1\n",
+             f"{info}/WHEEL": "Wheel-Version: 1.0\nGenerator: lim-tests\n"
+                              "Root-Is-Purelib: true\nTag: py3-none-any\n",
+             f"{info}/entry_points.txt": "[lim.plants]\nmy_skiff = my_skiff:Skiff\n"}
+    wheel = root / "my_skiff_plant-0.1-py3-none-any.whl"
+    record = [f"{name},sha256={_digest(text)},{len(text.encode())}"
+              for name, text in files.items()] + [f"{info}/RECORD,,"]
+    with zipfile.ZipFile(wheel, "w") as z:
+        for name, text in files.items():
+            z.writestr(name, text)
+        z.writestr(f"{info}/RECORD", "\n".join(record) + "\n")
+    return wheel
+
+
+def _digest(text: str) -> str:
+    raw = hashlib.sha256(text.encode()).digest()
+    return base64.urlsafe_b64encode(raw).rstrip(b"=").decode()
+
+
+def _plant_package(root: Path) -> Path:
+    """The plant package installed by pip (into a folder of its own, put on the path)."""
+    pytest.importorskip("pip")
+    site = root / "site"
+    done = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index",
+                           "--target", str(site), str(_plant_wheel(root))],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert (site / "my_skiff_plant-0.1.dist-info" / "entry_points.txt").is_file()
     return site
 
 
