@@ -24,14 +24,15 @@ def add_parser(sub, parents) -> None:
                                    "period x seeds on one channel. Trials already stored are "
                                    "skipped, so rerunning a sweep completes it.")
     p.add_argument("--channel", required=True,
-                   help="the input varied (a channel of the plant, e.g. n or delta), or both: "
-                        "every input at once (combined trials)")
+                   help="the input varied (a channel of the plant: lim-core plant lists "
+                        "them), or both: every input at once (combined trials)")
     p.add_argument("--std", required=True, type=_values(),
                    help="standard deviations, comma separated, in the input's unit; with "
-                        "--channel both one per input: n=0.8,delta=2")
+                        "--channel both one per input, INPUT=VALUE (the built-in ship: "
+                        "n=0.8,delta=2)")
     p.add_argument("--period", required=True, type=_values(),
                    help="change periods [s], comma separated; with --channel both one per "
-                        "input: n=20,delta=2")
+                        "input, INPUT=VALUE (the built-in ship: n=20,delta=2)")
     p.add_argument("--seeds", required=True, type=_count(), help="seeds per cell")
     p.add_argument("--first-seed", type=_count(0), default=0,
                    help="first seed of every cell's seeds (default 0)")
