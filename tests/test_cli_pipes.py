@@ -79,7 +79,11 @@ def commands(w) -> dict[str, list[str]]:
         "export": ["export", model, "-o", str(d / "m.json"), "--force", *db],
         "batch": ["batch", "--config", str(d / "small.toml"), "-o", str(d / "again.json"),
                   "--force", *db],
-        "mpc": ["mpc", model, "--duration", "70", *db],  # the scenarios' horizon is 60 s
+        # the scenarios' horizon is 60 s; two where the model stays at its operating point
+        # (station keeping against a current and the replenishment's speed change take it
+        # off, which lim-core mpc warns about on stderr)
+        "mpc": ["mpc", model, "--duration", "70", "--scenario", "approach", "--scenario",
+                "speed_change", *db],
         "selection": ["selection", "--config", str(d / "small.toml"), "--blocks", "1",
                       "--env", "calm"],
         "report": ["report", "-o", str(d / "r.html"), "--force", "--no-mpc", *db],

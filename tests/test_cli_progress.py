@@ -41,7 +41,9 @@ def long_commands(c) -> dict[str, list[str]]:
     return {"identify": ["identify", "--channel", "n", *db],
             "validate": ["validate", c["model"], *db],
             "merge": ["merge", "--coupled", *db],
-            "mpc": ["mpc", c["model"], "--duration", "70", *db],
+            # two scenarios at the model's operating point (off it, mpc warns on stderr)
+            "mpc": ["mpc", c["model"], "--duration", "70", "--scenario", "approach",
+                    "--scenario", "speed_change", *db],
             "report": ["report", "-o", str(c["dir"] / "r.html"), "--force", "--no-mpc", *db]}
 
 
