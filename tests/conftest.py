@@ -195,6 +195,11 @@ MARKS: dict[str, dict[str, str]] = {
     "test_tui_bulk.py": {
         "*": "tui slow", "test_b_decides_the_filter_after_a_modal_with_the_counts": "fast",
     },
+    # issue 19: a pilot test per defect; the live screens with a real second process
+    "test_tui_day.py": {
+        "*": "tui slow",
+        "test_live_screens_show_another_process_s_decisions": "process tui slow",
+    },
     "test_tui_identify.py": {"*": "tui slow"},
     "test_tui_model_plots.py": {"*": "tui slow", "test_unknown_model_says_so": "fast"},
     "test_tui_model_residuals.py": {"*": "tui slow"},

@@ -134,7 +134,10 @@ def test_after_a_decision_the_next_trial_of_the_list_then_the_next_pending(store
     assert session.after_decision(4) == (5, True)
     session.show(5)
     store.decisions.decide(5, "approve", "anna")
-    assert session.after_decision(5) == (6, False)  # the end of the list: pending trial 6
+    # the end of the list: its first pending trial (the list wraps), then beyond it
+    assert session.after_decision(5) == (4, False) and session.wrapped
+    store.decisions.decide(4, "approve", "anna")
+    assert session.after_decision(5) == (6, False) and not session.wrapped
 
 
 def test_a_search_replaces_the_list_until_it_is_ended(store):

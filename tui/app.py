@@ -351,6 +351,8 @@ class LimApp(App):
         if self.store is None:
             return
         on_table = self.screen is self.trials_screen()
+        if on_table and self._next_pending_in_table():
+            return
         channel = self.session.filters["channel"] if on_table else None
         next_id = self.store.trials.next_pending(channel=channel)
         if next_id is None:
@@ -359,6 +361,19 @@ class LimApp(App):
             return
         # from the table: its whole set is walked (the trial may lie outside its filter)
         self.open_review(next_id, None if on_table else [next_id])
+
+    def _next_pending_in_table(self) -> bool:
+        """``j`` on the trials table: review the first pending trial at or after the cursor
+        in the table's order (filtered and sorted), wrapping to its start; whether one was
+        found."""
+        next_id, wrapped = self.session.first_pending_in_table(self.screen.cursor_trial_id())
+        if next_id is None:
+            return False
+        self.open_review(next_id)
+        if wrapped:
+            self.notify("no pending trial after the cursor: from the start of the list",
+                        timeout=4)
+        return True
 
     def action_report(self) -> None:
         """Write the campaign report (asks for the file, and before replacing one)."""

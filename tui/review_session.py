@@ -209,6 +209,21 @@ def search_trials(store, text: str) -> list[int]:
     return store.trials.ids(TrialFilter(search=text))
 
 
+def pending_in_order(store, rows: ReviewList, start: int,
+                     skip: int | None = None) -> tuple[int | None, bool]:
+    """The first trial of ``rows`` without a decision from position ``start`` to the
+    end, then from the start (``skip`` never counts). Returns ``(id, wrapped)``."""
+    n = len(rows)
+    for lo, hi, wrapped in ((start, n, False), (0, min(start, n), True)):
+        for offset in range(lo, hi, PENDING_CHUNK):
+            ids = [rows.id_at(k) for k in range(offset, min(offset + PENDING_CHUNK, hi))]
+            pending = pending_among(store, [i for i in ids if i is not None])
+            for i in ids:
+                if i in pending and i != skip:
+                    return i, wrapped
+    return None, False
+
+
 def pending_among(store, ids: list[int]) -> set[int]:
     """Those of ``ids`` without a standing decision (read now, not from the snapshot)."""
     found: set[int] = set()
@@ -294,6 +309,8 @@ class ReviewSession:
         self.left_at = 0
         """Position the analyst left the list at (``g`` to a trial not in it)."""
         self.trials = TrialCache(store)
+        self.wrapped = False
+        """Whether the last :meth:`next_pending` wrapped to the start of the list."""
 
     # -- the table's set -------------------------------------------------------------------
 
@@ -470,17 +487,15 @@ class ReviewSession:
         return [i for i in out if i is not None]
 
     def next_pending(self) -> tuple[int | None, bool]:
-        """The next trial without a decision: after the one shown in the list, else anywhere
-        (its channel first). Returns ``(id, in_list)``; a trial found outside the list is
-        appended to it (``n``/``p`` walk on from there)."""
-        start = (self.position if self.position is not None else self.left_at) + 1
-        for offset in range(start, len(self.list), PENDING_CHUNK):
-            ids = [self.list.id_at(k)
-                   for k in range(offset, min(offset + PENDING_CHUNK, len(self.list)))]
-            pending = pending_among(self.store, [i for i in ids if i is not None])
-            for i in ids:
-                if i in pending and i != self.trial_id:
-                    return i, True
+        """The next trial without a decision, in the list's order (as the table is filtered
+        and sorted): after the one shown, then from the list's start (:attr:`wrapped` says
+        so), else anywhere (its channel first). Returns ``(id, in_list)``; a trial found
+        outside the list is appended to it (``n``/``p`` walk on from there)."""
+        here = self.position if self.position is not None else self.left_at
+        found, self.wrapped = pending_in_order(self.store, self.list, here + 1,
+                                               skip=self.trial_id)
+        if found is not None:
+            return found, True
         channel = self.trials.get(self.trial_id).channel
         for kwargs in ({"after_id": self.trial_id, "channel": channel}, {"channel": channel},
                        {"after_id": self.trial_id}, {}):
@@ -491,6 +506,14 @@ class ReviewSession:
                     self.list.add(next_id)
                 return next_id, in_list
         return None, False
+
+    def first_pending_in_table(self, from_id: int | None) -> tuple[int | None, bool]:
+        """``j`` on the trials table: the first trial without a decision at or after
+        ``from_id`` (the cursor's) in the table's filtered, sorted set, wrapping to its
+        start. Returns ``(id, wrapped)``; ``(None, False)`` when the set has none."""
+        rows = ReviewList(self.store, self.query())
+        start = rows.index(from_id) if from_id is not None else None
+        return pending_in_order(self.store, rows, start or 0)
 
     def after_decision(self, decided_id: int) -> tuple[int | None, bool]:
         """What follows a decision on ``decided_id``: the next trial of the list, else the

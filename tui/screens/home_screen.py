@@ -257,6 +257,13 @@ class HomeScreen(LimScreen):
     def _selected(self, event: DataTable.RowSelected) -> None:
         self.lim.open_review(int(event.row_key.value))
 
+    def cursor_trial_id(self) -> int | None:
+        """The trial under the table's cursor (``None``: the table is empty)."""
+        table = self.query_one("#trials", DataTable)
+        if not table.row_count:
+            return None
+        return int(table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value)
+
     def action_review(self) -> None:
         table = self.query_one("#trials", DataTable)
         if table.row_count:

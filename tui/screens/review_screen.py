@@ -74,6 +74,13 @@ def _when(at: str | None) -> str:
     return "" if not at else at[:16].replace("T", " ")
 
 
+def _pending_note(in_list: bool, wrapped: bool) -> str:
+    """What ``j`` did, in words (``""``: the next pending trial after the one shown)."""
+    if not in_list:
+        return "next pending trial: beyond this list, added at its end"
+    return "none pending after it: back to the list's first pending trial" if wrapped else ""
+
+
 def clamp_window(window: tuple[float, float] | None, t) -> tuple[float, float] | None:
     """``window`` [s] shifted and cut to lie within the times ``t`` (``None``: the whole)."""
     if window is None or len(t) < 2:
@@ -569,8 +576,7 @@ class ReviewScreen(LimScreen):
         if next_id is None:
             self.notify("no pending trial left: every trial has a decision", timeout=3)
             return
-        self._go(next_id, "" if in_list else
-                 "next pending trial: beyond this list, added at its end")
+        self._go(next_id, _pending_note(in_list, self.session.wrapped))
 
     def action_goto_trial(self) -> None:
         def go(text: str | None) -> None:
@@ -667,7 +673,8 @@ class ReviewScreen(LimScreen):
             self.show(decided_id)
             return
         if not from_list:
-            self.notice += " · end of the list: next pending trial"
+            self.notice += (" · end of the list: back to its first pending trial"
+                            if self.session.wrapped else " · end of the list: next pending trial")
         self.show(next_id)
 
     def action_undo(self) -> None:
