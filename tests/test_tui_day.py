@@ -63,3 +63,37 @@ async def _j_follows_the_sort(db):
         await pilot.pause()
         assert review.trial_id == 40
         assert "first pending" in plain(review.query_one("#review-status"))
+
+
+# -- N4: the history can be read: every event, whole comments, focused and scrolled -------
+
+LONG = ("the heading drifts to port after the second hold, look at dpsi around 300 s and "
+        "compare with trial 12")
+
+
+def test_n4_the_history_shows_every_event_in_full_and_scrolls(db40):
+    with Store.open(db40) as other:
+        for k in range(8):
+            other.decisions.comment(1, "bob", f"note {k}: {LONG}")
+        other.decisions.decide(1, "reject", "carol", comment="drift beyond the model")
+    run(_history_reads(db40))
+
+
+async def _history_reads(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(200, 60)) as pilot:
+        await pilot.pause()
+        await pilot.press("enter")
+        await pilot.pause()
+        review = app.screen
+        text = plain(review.query_one("#history"))
+        assert "history (9 events, newest first)" in text
+        assert all(f"note {k}: {LONG}" in text.replace("\n", " ") for k in range(8))
+        panel = review.query_one("#history-panel")
+        assert panel.size.width > 60  # grows with the terminal (was 46 at every size)
+        await pilot.press("H")
+        await pilot.pause()
+        assert panel.has_focus and panel.max_scroll_y > 0
+        await pilot.press("pagedown")
+        await pilot.pause()
+        assert panel.scroll_y > 0

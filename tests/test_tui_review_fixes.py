@@ -258,7 +258,7 @@ async def _history(db):
     async with app.run_test(size=(120, 40)) as pilot:
         review = await _open(pilot, app, 2)
         text = plain(review.query_one("#history"))
-        assert "history (2 events)" in text
+        assert "history (2 events, newest first)" in text
         assert "bob rejected: [red]dx[/red] drifts" in text  # stored text shown as typed
         assert "carol comment: look at [b]dpsi" in text
         assert re.search(r"\d{4}-\d\d-\d\d \d\d:\d\d bob", text)

@@ -30,7 +30,7 @@ from rich.text import Text
 from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Grid, Horizontal, Vertical
+from textual.containers import Grid, Horizontal, Vertical, VerticalScroll
 from textual.reactive import var
 from textual.widgets import Header, Static
 
@@ -55,9 +55,6 @@ from lim.tui.widgets.criteria_table import CriteriaTable, bound_text
 from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.review_plot import ReviewPlot, build_picture
 from lim.tui.widgets.trial_table import DECISION_WORDS
-
-HISTORY_LINES = 4
-"""Decision events shown (the newest); older ones are counted."""
 
 READ_AHEAD_AFTER_S = 0.3
 """How long a trial is in view before its neighbours are read and drawn ahead [s]."""
@@ -122,7 +119,9 @@ class ReviewScreen(LimScreen):
     }
 
     ReviewScreen #side {
-        width: 46;
+        /* grows with the terminal (46 columns at every size cut the history's comments) */
+        width: 34%;
+        min-width: 36;
         max-width: 45%;
     }
 
@@ -140,13 +139,25 @@ class ReviewScreen(LimScreen):
         scrollbar-size-horizontal: 0;
     }
 
-    ReviewScreen #history {
-        /* fixed: the newest events, one line each (long comments end in an ellipsis) */
-        height: 6;
-        padding: 0 1;
+    ReviewScreen #history-panel {
+        /* every event, newest first, comments wrapped in full; H (or Tab) focuses it and the
+           arrows scroll it. Its share of the side is fixed, so a longer history never
+           re-lays the plots out */
+        height: 1fr;
+        min-height: 4;
         border-top: solid $primary-darken-2;
-        text-wrap: nowrap;
-        text-overflow: ellipsis;
+        border-left: outer $background 0%;
+        scrollbar-size-vertical: 1;
+    }
+
+    ReviewScreen #history-panel:focus {
+        border-left: outer $accent;
+    }
+
+    ReviewScreen #history {
+        width: 1fr;
+        height: auto;
+        padding: 0 1 0 0;
     }
     """
 
@@ -169,6 +180,8 @@ class ReviewScreen(LimScreen):
                 show=False),
         Binding("right_square_bracket", "pan(1)", "Pan right", id="review.pan_right",
                 show=False),
+        Binding("H", "focus_history", "History", id="review.history", show=False,
+                tooltip="focus the decision history (arrows scroll it; H again leaves it)"),
         Binding("escape", "close", "Back", id="review.back"),
     ]
 
@@ -219,7 +232,8 @@ class ReviewScreen(LimScreen):
                     yield ReviewPlot(id=f"p-out{k}")
             with Vertical(id="side"):
                 yield CriteriaTable(id="criteria")
-                yield Static("", id="history")
+                with VerticalScroll(id="history-panel"):
+                    yield Static("", id="history")
                 yield ReviewPlot(id="p-xy")
         yield LimFooter()
 
@@ -484,15 +498,13 @@ class ReviewScreen(LimScreen):
         events = self.history
         widget = self.query_one("#history", Static)
         if not events:
-            widget.update(Text("history: no decision yet", style="dim"), layout=False)
+            widget.update(Text("history: no decision yet", style="dim"))
             return
         text = Text()
         by_id = {e.id: e for e in events}
-        shown = events[-HISTORY_LINES:][::-1]
-        newest = f", {len(shown)} newest" if len(events) > len(shown) else ""
-        text.append(f"history ({len(events)} event{'s' if len(events) != 1 else ''}{newest})",
-                    style="bold")
-        for e in shown:
+        text.append(f"history ({len(events)} event{'s' if len(events) != 1 else ''}, "
+                    "newest first)", style="bold")
+        for e in events[::-1]:
             if e.event == "decide":
                 what, style = DECISION_WORDS.get(e.verdict, e.verdict), (
                     "green" if e.verdict == "approve" else "red")
@@ -509,7 +521,17 @@ class ReviewScreen(LimScreen):
             text.append(f" {what}", style=style)
             if e.comment:
                 text.append(f": {clean(e.comment)}")
-        widget.update(text, layout=False)  # a fixed height: never a new layout
+        # laid out again (the text wraps to its panel and scrolls in it); the panel's own
+        # height is fixed, so the plots keep their size
+        widget.update(text)
+        self.query_one("#history-panel").scroll_home(animate=False)
+
+    def action_focus_history(self) -> None:
+        panel = self.query_one("#history-panel")
+        if panel.has_focus:
+            self.set_focus(None)
+        else:
+            panel.focus()
 
     # -- scale and zoom --------------------------------------------------------------------
 
