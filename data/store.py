@@ -243,6 +243,43 @@ class Store:
             raise
         return target
 
+    # ----------------------------------------------------------------- change notification
+
+    def data_version(self) -> int:
+        """A number that changes when another connection (another process, or another
+        store on the same file) commits to the database; this store's own commits leave it
+        as it is (SQLite's ``PRAGMA data_version``: microseconds, no read of the data).
+
+        Examples
+        --------
+        >>> import tempfile, os
+        >>> path = os.path.join(tempfile.mkdtemp(), "v.db")
+        >>> with Store.open(path) as a, Store.open(path) as b:
+        ...     before = a.data_version()
+        ...     _ = b.trials.channels()  # a read changes nothing
+        ...     unchanged = a.data_version() == before
+        ...     _ = b.campaigns.create("other", {}, None, None)  # another connection commits
+        ...     (unchanged, a.data_version() != before)
+        (True, True)
+        """
+        with self._read() as c:
+            return c.execute("PRAGMA data_version").fetchone()[0]
+
+    def last_decision_event(self) -> int:
+        """The id of the newest decision event (0: none yet)."""
+        with self._read() as c:
+            return c.execute("SELECT coalesce(max(id), 0) FROM decisions").fetchone()[0]
+
+    def decision_events_after(self, event_id: int, limit: int = 50) -> tuple[list, int]:
+        """The decision events newer than ``event_id``, oldest first, at most ``limit`` of
+        them (:class:`lim.data.records.DecisionEvent`), and how many there are in all."""
+        with self._read() as c:
+            total = c.execute("SELECT count(*) FROM decisions WHERE id > ?",
+                              (int(event_id),)).fetchone()[0]
+            ids = [r[0] for r in c.execute("SELECT id FROM decisions WHERE id > ? ORDER BY id "
+                                           "LIMIT ?", (int(event_id), int(limit)))]
+        return [self.decisions.event(i) for i in ids], total
+
     def __enter__(self) -> Store:
         return self
 

@@ -5,9 +5,11 @@ decisions appear without a key press)."""
 from __future__ import annotations
 
 import asyncio
+import subprocess
+import sys
 
 import pytest
-from tui_testdata import make_db
+from tui_testdata import PLANT_NAME, make_db, synthetic_trial, verdict
 
 pytest.importorskip("textual")
 
@@ -97,3 +99,104 @@ async def _history_reads(db):
         await pilot.press("pagedown")
         await pilot.pause()
         assert panel.scroll_y > 0
+
+
+# -- N5, N8 and the live screens: another process's decisions, without a key press ---------
+
+def _decide_elsewhere(db, *targets: str, reviewer: str = "bob", comment: str = "seen"):
+    """``lim-core decide`` in a real second process."""
+    out = subprocess.run([sys.executable, "-m", "lim.core", "decide", "--db", str(db),
+                          *targets, "--reviewer", reviewer, "--comment", comment],
+                         capture_output=True, text=True, timeout=60, check=False)
+    assert out.returncode == 0, out.stderr
+
+
+async def _until(pilot, condition, timeout_s: float = 10.0) -> bool:
+    for _ in range(int(timeout_s / 0.05)):
+        if condition():
+            return True
+        await pilot.pause(0.05)
+    return condition()
+
+
+def test_live_screens_show_another_process_s_decisions(db40):
+    run(_live(db40))
+
+
+async def _live(db):
+    app = LimApp(db, reviewer="anna")
+    app.live_poll_s = 0.2
+    notices: list[str] = []
+    async with app.run_test(size=(120, 40)) as pilot:
+        app.notify = lambda message, **kw: notices.append(str(message))
+        await pilot.pause()
+        home = app.screen
+        counts = home.query_one("#counts")
+        assert counts.counts["n"]["pending"] == 40
+        _decide_elsewhere(db, "3", "5", "7", "reject")
+        # counts, rows and the notice, with no key pressed
+        assert await _until(pilot, lambda: any("3 decisions by another reviewer" in n
+                                               for n in notices))
+        assert "trial 7 rejected by bob" in notices[-1]
+        assert counts.counts["n"]["pending"] == 37
+        row = home.query_one("#trials").get_row("3")
+        assert "rejected" in str(row[7]) and "bob" in str(row[8])
+        # N5: a channel stored by another process appears among the filter's options
+        with Store.open(db) as other:
+            other.trials.add([synthetic_trial("delta", 2.0, 5.0, 99, duration_s=20.0)],
+                             [verdict(True)], PLANT_NAME, "synthetic")
+        select = home.query_one("#f-channel")
+        assert await _until(pilot, lambda: "delta" in [v for _l, v in select._options])
+        # the trial shown in the review updates too
+        await pilot.press("enter")  # trial 1
+        await pilot.pause()
+        review = app.screen
+        _decide_elsewhere(db, "1", "approve", reviewer="carol")
+        assert await _until(pilot, lambda: "approved by carol"
+                            in plain(review.query_one("#trial-info")))
+        assert "carol approved" in plain(review.query_one("#history"))
+
+
+def test_a_decision_on_a_trial_decided_meanwhile_asks_first(db40):
+    run(_meanwhile(db40))
+
+
+async def _meanwhile(db):
+    app = LimApp(db, reviewer="anna")
+    app.live_poll_s = 3600  # no live refresh: the decision must find out by itself
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        await pilot.press("enter")  # trial 1 (passed screening)
+        await pilot.pause()
+        with Store.open(db) as other:
+            other.decisions.decide(1, "reject", "bob", comment="drifts")
+        await pilot.press("a")
+        await pilot.pause()
+        assert app.screen.id == "confirm-meanwhile"
+        assert "bob has rejected it" in str(app.screen.question)
+        await pilot.press("n")  # kept: bob's rejection stands
+        await pilot.pause()
+        with Store.open(db) as other:
+            assert other.decisions.current(1).reviewer == "bob"
+        await pilot.press("a", "y")
+        await pilot.pause()
+        with Store.open(db) as other:
+            assert other.decisions.current(1).reviewer == "anna"
+
+
+# -- N6: a file name with markup is shown as typed in a question ---------------------------
+
+def test_n6_a_file_name_with_markup_is_shown_as_typed_in_the_replace_question(db40):
+    run(_markup_name(db40))
+
+
+async def _markup_name(db):
+    from lim.tui.screens.modals import ConfirmScreen
+
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        app.push_screen(ConfirmScreen("[b]report[/b].html exists.\n\nReplace it?"))
+        await pilot.pause()
+        label = app.screen.query_one(".question")
+        assert "[b]report[/b].html exists." in str(label.render())

@@ -51,8 +51,30 @@ QUIT_WAIT_S = 30.0
 """Quitting waits at most this long for a cancelled sweep's batch in flight (a batch of 64
 600-s trials takes well under a second once the simulator is compiled)."""
 
+LIVE_POLL_S = 1.0
+"""How often the app asks the store whether another process changed the database [s]
+(``PRAGMA data_version``: microseconds; the screens are read again only when it moved)."""
+
+NAMED_CHANGES = 3
+"""Decisions by other reviewers named in the notice (the rest are counted)."""
+
 FATAL_STORE_ERRORS = (NotADatabase, NewerSchema, MissingDatabase, DamagedRecord, DatabaseLocked)
 """Store errors no screen can recover from (see :meth:`LimApp._handle_exception`)."""
+
+
+def describe_others(events: list, unread: int = 0) -> str:
+    """``3 decisions by another reviewer since you opened this: trial 12 rejected by bob,
+    ...`` (``unread``: more events not read one by one)."""
+    n = len(events) + unread
+    named = []
+    for e in events[-NAMED_CHANGES:][::-1]:
+        what = {"approve": "approved", "reject": "rejected"}.get(e.verdict, "undone")
+        named.append(f"trial {e.trial_id} {what} by {clean(e.reviewer)}")
+    more = f" and {n - len(named)} more" if n > len(named) else ""
+    reviewers = {e.reviewer for e in events}
+    who = "another reviewer" if len(reviewers) == 1 else "other reviewers"
+    return (f"{n} decision{'s' if n != 1 else ''} by {who} since you opened this: "
+            + ", ".join(named) + more)
 
 
 def missing_folder(db_path: str | Path) -> Path | None:
@@ -191,7 +213,54 @@ class LimApp(App):
             self.show_error(str(exc), check_path=str(self.db_path) if damaged else None)
             return False
         self.session = ReviewSession(self.store)
+        self._watch_store()
         return True
+
+    # -- live screens: another process's changes ---------------------------------------------
+
+    live_poll_s = LIVE_POLL_S
+    """The store's poll interval [s] (tests set it)."""
+
+    def _watch_store(self) -> None:
+        self._data_version = self.store.data_version()
+        self._seen_event = self.store.last_decision_event()
+        self._others: list = []
+        """Decision events by other reviewers since the screen shown was opened."""
+        self._others_screen = None
+        self.set_interval(self.live_poll_s, self._poll_store)
+
+    def _poll_store(self) -> None:
+        """Another connection committed: read what changed in a thread, then redraw."""
+        try:
+            version = self.store.data_version()
+        except LimError:  # closed or locked: the next poll tries again
+            return
+        if version == self._data_version:
+            return
+        self._data_version = version
+        self.run_worker(self._read_changes, thread=True, group="live", exclusive=True,
+                        exit_on_error=False)
+
+    def _read_changes(self) -> None:
+        events, total = self.store.decision_events_after(self._seen_event)
+        seen = (events[-1].id if total <= len(events) and events
+                else self.store.last_decision_event())
+        self.call_from_thread(self._store_changed, events, total, seen)
+
+    def _store_changed(self, events: list, total: int, seen: int) -> None:
+        self._seen_event = max(self._seen_event, seen)
+        screen = self.screen
+        if hasattr(screen, "store_changed"):
+            screen.store_changed()
+        others = [e for e in events if e.reviewer != self.reviewer and e.event != "comment"]
+        if not others:
+            return
+        if self._others_screen is not screen:
+            self._others, self._others_screen = [], screen
+        self._others.extend(others)
+        self.notify(escape(describe_others(self._others, total - len(events))),
+                    title="changed by another process", timeout=8)
+
 
     def _offer_create(self) -> None:
         def answered(create: bool | None) -> None:

@@ -237,7 +237,7 @@ def start_undo_group(home) -> None:
 
     app.push_screen(ConfirmScreen(
         f"Undo group {group.id}: {group.verdict} of {group.count} trials "
-        f"({escape(clean(group.description or ''))}) at {group.at}?\n\nDecisions made on "
+        f"({clean(group.description or '')}) at {group.at}?\n\nDecisions made on "
         "these trials since are kept.", yes="Undo", no="Keep"), answered)
 
 

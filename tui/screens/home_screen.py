@@ -98,6 +98,7 @@ class HomeScreen(LimScreen):
         with Horizontal(id="filters"):
             store = self.lim.store
             channels = store.trials.channels() if store else []
+            self._channels = channels
             yield Select([("all channels", None), *((c, c) for c in channels)], value=None,
                          allow_blank=False, id="f-channel", compact=True)
             yield Select(VERDICT_OPTIONS, value=None, allow_blank=False, id="f-verdict",
@@ -148,6 +149,7 @@ class HomeScreen(LimScreen):
         table = self.query_one("#trials", DataTable)
         row = table.cursor_row if keep_cursor else 0
         self.query_one(ChannelCounts).update_counts(store.trials.count_by_channel())
+        self._update_channel_options()
         self._read_screening()
         self.session.restart()
         table.clear()
@@ -156,6 +158,27 @@ class HomeScreen(LimScreen):
         if keep_cursor and table.row_count:
             table.move_cursor(row=min(row, table.row_count - 1), animate=False)
         self._show_status()
+
+    def store_changed(self) -> None:
+        """Another process changed the database: counts, filter options and rows again."""
+        self.reload(keep_cursor=True)
+
+    def _update_channel_options(self) -> None:
+        """The channel filter offers the channels stored now (``both`` appears once a
+        combined trial is stored, without a restart)."""
+        channels = self.lim.store.trials.channels()
+        chosen = self.session.filters["channel"]
+        if chosen is not None and chosen not in channels:  # kept while it is the filter
+            channels.append(chosen)
+        if channels == self._channels:
+            return
+        self._channels = channels
+        select = self.query_one("#f-channel", Select)
+        with self.prevent(Select.Changed):
+            select.set_options([("all channels", None), *((c, c) for c in channels)])
+            select.value = chosen
+
+    _channels: list | None = None
 
     def fetch_page(self) -> None:
         """Append the session's next page of rows to the table."""

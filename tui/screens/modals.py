@@ -12,7 +12,7 @@ from lim.tui.widgets.dialog import Dialog
 
 
 class ConfirmScreen(LimModal[bool]):
-    """Ask a yes/no question; dismisses with ``True`` for yes."""
+    """Ask a yes/no question (plain text, no markup); dismisses with ``True`` for yes."""
 
     BINDINGS = [
         Binding("y", "answer(True)", "Yes", id="confirm.yes"),
@@ -27,7 +27,9 @@ class ConfirmScreen(LimModal[bool]):
 
     def compose(self) -> ComposeResult:
         with Dialog():
-            yield Label(self.question, classes="question")
+            # plain text: a file name or a comment in the question is shown as typed, never
+            # read as markup (a name like "[b]x.html" was rendered bold)
+            yield Label(self.question, classes="question", markup=False)
             with Horizontal(classes="buttons"):
                 yield Button(f"{self.yes} (y)", variant="primary", id="yes")
                 yield Button(f"{self.no} (n)", id="no")

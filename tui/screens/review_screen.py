@@ -195,6 +195,9 @@ class ReviewScreen(LimScreen):
         self.trial = None
         """The trial shown, decoded."""
         self.history: list = []
+        self.opened_event = 0
+        """The trial's newest event when it was opened (a decision asks first when another
+        reviewer's came after it)."""
         self.notice = ""
         self._prebuilt: dict[tuple, tuple] = {}
         """(plot id, picture key) -> picture built ahead (see :class:`ReviewPlot`)."""
@@ -298,8 +301,10 @@ class ReviewScreen(LimScreen):
 
     # -- showing a trial -------------------------------------------------------------------
 
-    def show(self, trial_id: int) -> None:
-        """Read trial ``trial_id`` (cache first) and redraw everything."""
+    def show(self, trial_id: int, live: bool = False) -> None:
+        """Read trial ``trial_id`` (cache first) and redraw everything; ``live``: the same
+        trial again because another process changed the database (what the analyst saw
+        when the trial was opened stays the reference for "decided meanwhile")."""
         try:
             history = self.lim.store.decisions.history(trial_id)
             trial = self.session.show(trial_id)
@@ -307,6 +312,8 @@ class ReviewScreen(LimScreen):
             self.notify(f"trial {trial_id} cannot be shown: {escape(clean(exc))}",
                         severity="error", timeout=8)
             return
+        if not live:
+            self.opened_event = history[-1].id if history else 0
         self.trial, self.history = trial, history
         self._draw_plots()
         self.query_one(CriteriaTable).show_verdict(trial.verdict)
@@ -317,6 +324,12 @@ class ReviewScreen(LimScreen):
         if self._ahead_timer is not None:
             self._ahead_timer.stop()
         self._ahead_timer = self.set_timer(READ_AHEAD_AFTER_S, self._schedule_read_ahead)
+
+    def store_changed(self) -> None:
+        """Another process changed the database: the trial shown again (its decision and
+        history); the plots are redrawn only if they changed."""
+        if self.trial is not None:
+            self.show(self.trial.id, live=True)
 
     def _standing(self):
         return standing_decision(self.history)
@@ -672,10 +685,17 @@ class ReviewScreen(LimScreen):
         def ask_comment() -> None:
             if verdict == "reject":
                 self.app.push_screen(CommentScreen(f"Reject trial {trial.id}: why?"), write)
+            elif against:  # the reason an approval overrides the screening is recorded
+                self.app.push_screen(CommentScreen(
+                    f"Approve trial {trial.id} against the screening: why?",
+                    placeholder="reason (optional), Enter to approve"), write)
             else:
                 write("")
 
-        if against:
+        def ask_against() -> None:
+            if not against:
+                ask_comment()
+                return
             auto = "passed" if trial.verdict.passed else "failed"
             failed = ", ".join(f"{c.name} {bound_text(c)}" for c in trial.verdict.criteria
                                if not c.passed) or trial.verdict.failure or ""
@@ -684,8 +704,31 @@ class ReviewScreen(LimScreen):
                         + f".\n{verdict.capitalize()} it anyway?")
             self.app.push_screen(ConfirmScreen(question, yes=verdict.capitalize(), no="Cancel"),
                                  lambda ok: ask_comment() if ok else None)
-        else:
-            ask_comment()
+
+        meanwhile = self._decided_meanwhile(trial.id)
+        if meanwhile is None:
+            ask_against()
+            return
+        self.app.push_screen(ConfirmScreen(
+            meanwhile + f"\n{verdict.capitalize()} it anyway?", yes=verdict.capitalize(),
+            no="Cancel", screen_id="confirm-meanwhile"),
+            lambda ok: ask_against() if ok else None)
+
+    def _decided_meanwhile(self, trial_id: int) -> str | None:
+        """What another reviewer decided on ``trial_id`` since it was opened, in words
+        (``None``: nothing)."""
+        try:
+            history = self.lim.store.decisions.history(trial_id)
+        except LimError:
+            return None  # the decision itself reports the store's error
+        later = [e for e in history if e.id > self.opened_event and e.event != "comment"
+                 and e.reviewer != self.lim.reviewer]
+        if not later:
+            return None
+        e = later[-1]
+        what = DECISION_WORDS.get(e.verdict, e.verdict) if e.event == "decide" else "undone"
+        return (f"Since you opened trial {trial_id}, {clean(e.reviewer)} has {what} it "
+                f"({_when(e.at)} UTC).")
 
     def _advance(self, decided_id: int) -> None:
         """Show the next trial of the list; past its end, the next pending one."""

@@ -21,6 +21,8 @@ class ChannelCounts(Static):
 
     def update_counts(self, counts: dict[str, dict[str, int]]) -> None:
         """``counts``: channel -> {trials, passed, approved, rejected, pending}."""
+        self.counts = counts
+        """The counts shown."""
         table = Table(box=None, padding=(0, 2), expand=False, show_edge=False)
         table.add_column("channel", style="bold")
         for key in COUNT_KEYS:
