@@ -200,3 +200,38 @@ async def _markup_name(db):
         await pilot.pause()
         label = app.screen.query_one(".question")
         assert "[b]report[/b].html exists." in str(label.render())
+
+
+# -- N7: a MIMO model's fit on an output the trial's channel does not excite ---------------
+
+def test_n7_a_mimo_model_on_a_rudder_trial_marks_dx_not_excited(tmp_path):
+    from tui_model_testdata import make_model_db
+
+    path = tmp_path / "models.db"
+    info = make_model_db(path)
+    run(_mimo_on_a_channel_trial(path, info))
+
+
+async def _mimo_on_a_channel_trial(path, info):
+    from tui_pilot import settle
+
+    from lim.tui.screens.model_data_screen import ModelDataScreen
+
+    app = LimApp(path, reviewer="anna")
+    delta = set(info["trials"]["delta"])
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        app.push_screen(ModelDataScreen(info["models"]["mimo"]))
+        await pilot.pause()
+        screen = app.screen
+        await settle(pilot, screen)
+        for _ in range(len(screen.choices)):
+            if screen.trial_id in delta:
+                break
+            await pilot.press("n")
+            await settle(pilot, screen)
+        assert screen.trial_id in delta
+        names = list(screen.prediction["output_names"])
+        assert not screen.prediction["excited"][names.index("dx")]
+        text = str(screen.query_one("#md-info").render())
+        assert "fit [%]" in text and " dx " not in text  # no fit claimed for dx

@@ -36,6 +36,7 @@ from lim.core.base.errors import BadInput, LimError
 from lim.core.base.usertext import clean
 from lim.core.plant import Plant
 from lim.core.plant.stored import plant_of
+from lim.data.trial_filter import TrialFilter
 
 # -- threads -----------------------------------------------------------------------------------
 
@@ -256,17 +257,33 @@ def model_for_data(store, model_id: int) -> tuple[object, dict, list[tuple[int, 
     return model, summary, choices
 
 
+def quiet_on_trial(store, trial_id: int, output_names, plant_info=None) -> np.ndarray:
+    """Per output, whether trial ``trial_id``'s channel leaves it unexcited (its plant's
+    ``not_excited``): a MIMO model's fit on such an output of a channel trial (dx on a
+    rudder trial: -68.7 %) says nothing about the model. All ``False`` for a combined trial
+    or a plant that declares nothing; ``plant_info``: the declaration when the store holds
+    none for the trial's plant."""
+    row = store.trials.list(where=TrialFilter(ids=((trial_id, trial_id),)))
+    info = (store.plants.info(row[0]["plant_hash"]) if row else None) or plant_info
+    channel = info.channels.get(row[0]["channel"]) if info is not None else None
+    quiet = set(channel.not_excited) if channel is not None else set()
+    return np.array([name in quiet for name in output_names], dtype=bool)
+
+
 def predict_trial(store, model, trial_id: int, horizon_s: float, max_lag: int,
-                  confidence: float) -> tuple[dict, dict]:
+                  confidence: float, plant_info=None) -> tuple[dict, dict]:
     """``model`` on trial ``trial_id``: the prediction (measured, simulated, predicted
     ``horizon_s`` ahead, fits) and the residual analysis of both residuals (from rest or x0,
-    and k steps ahead; the text of why not where too few samples)."""
+    and k steps ahead; the text of why not where too few samples). An output the trial's
+    channel does not excite is marked so (:func:`quiet_on_trial`)."""
     # lazy: lim.core.ident.analysis and the workflow load SciPy (about 1 s), in the worker
     from lim.core.ident.analysis import RESIDUALS, residual_analysis, trial_prediction
     from lim.core.pipeline.workflow import load_trials  # lazy: see above
 
     data = load_trials(store, [trial_id])
     pred = trial_prediction(model, data.trials[0], data.dt_s, horizon_s=horizon_s)
+    pred["excited"] = pred["excited"] & ~quiet_on_trial(store, trial_id, pred["output_names"],
+                                                        plant_info)
     corrs: dict = {}
     for which in RESIDUALS:  # both: the screen switches between them at once
         try:

@@ -300,7 +300,7 @@ class ModelDataScreen(LimScreen):
         try:
             # both residuals' analyses: r switches between them at once
             pred, corrs = predict_trial(self.lim.store, self.model, trial_id, horizon_s,
-                                        MAX_LAG, CONFIDENCE)
+                                        MAX_LAG, CONFIDENCE, self.lim.plant_info)
         except Exception as exc:  # reported on screen, never a traceback
             self.post_message(self.Computed(trial_id, error=clean(exc)))
             return
