@@ -235,3 +235,28 @@ async def _mimo_on_a_channel_trial(path, info):
         assert not screen.prediction["excited"][names.index("dx")]
         text = str(screen.query_one("#md-info").render())
         assert "fit [%]" in text and " dx " not in text  # no fit claimed for dx
+
+
+# -- N10: at 80x24 a combined trial's plots keep rows to read -------------------------------
+
+def test_n10_a_combined_trial_s_plots_at_80x24_are_not_two_rows_high(tmp_path):
+    from test_tui_review_fixes import combined_trial
+
+    path = tmp_path / "combined.db"
+    make_db(path, n_trials=2)
+    with Store.open(path) as store:
+        store.trials.add([combined_trial(1000015)], [verdict(True)], PLANT_NAME, "synthetic")
+    run(_combined_at_80x24(path))
+
+
+async def _combined_at_80x24(path):
+    app = LimApp(path, reviewer="anna")
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.pause()
+        app.open_review(3, [3])
+        await pilot.pause()
+        await pilot.pause()
+        review = app.screen
+        heights = [review.query_one(f"#{w}").size.height
+                   for w in ("p-in0", "p-in1", "p-out0", "p-out1", "p-out2")]
+        assert min(heights) >= 8, heights  # frame, axis and labels leave 5 rows of data

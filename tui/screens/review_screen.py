@@ -56,6 +56,12 @@ from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.review_plot import ReviewPlot, build_picture
 from lim.tui.widgets.trial_table import DECISION_WORDS
 
+MIN_PLOT_ROWS = 7
+"""Rows a review plot gets at least before the plots go three to a row."""
+
+FIXED_ROWS = 6
+"""The review's rows outside its plots: header, trial info (3), status, footer."""
+
 READ_AHEAD_AFTER_S = 0.3
 """How long a trial is in view before its neighbours are read and drawn ahead [s]."""
 
@@ -433,9 +439,19 @@ class ReviewScreen(LimScreen):
             self._drawn[wid] = key
             widget.refresh()
 
+    def _plot_columns(self, n_plots: int) -> int:
+        """Two plots per row; three when two would leave each fewer than
+        :data:`MIN_PLOT_ROWS` rows (a combined trial's five plots at 80x24 were 2 rows of
+        data high)."""
+        body = (self.size.height or self.app.size.height) - FIXED_ROWS
+        if n_plots > 4 and body // -(-n_plots // 2) < MIN_PLOT_ROWS:
+            return 3
+        return 2
+
     def arrange_plots(self, n_inputs: int, n_outputs: int) -> None:
-        """Show one plot per designed input and output, two per row."""
-        layout = (n_inputs, n_outputs)
+        """Show one plot per designed input and output, two (or three) per row."""
+        columns = self._plot_columns(n_inputs + n_outputs)
+        layout = (n_inputs, n_outputs, columns)
         if layout == self._layout:
             return
         self._layout = layout
@@ -444,8 +460,8 @@ class ReviewScreen(LimScreen):
         for slot in range(self._max_outputs()):
             self.query_one(f"#p-out{slot}").display = slot < n_outputs
         grid = self.query_one("#plots", Grid)
-        grid.styles.grid_size_columns = 2
-        grid.styles.grid_size_rows = max(1, -(-(n_inputs + n_outputs) // 2))
+        grid.styles.grid_size_columns = columns
+        grid.styles.grid_size_rows = max(1, -(-(n_inputs + n_outputs) // columns))
 
     def _designs_text(self, plant) -> str:
         tr = self.trial
