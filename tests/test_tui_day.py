@@ -260,3 +260,33 @@ async def _combined_at_80x24(path):
         heights = [review.query_one(f"#{w}").size.height
                    for w in ("p-in0", "p-in1", "p-out0", "p-out1", "p-out2")]
         assert min(heights) >= 8, heights  # frame, axis and labels leave 5 rows of data
+
+
+# -- N9: a failing trial's limits are never cut ---------------------------------------------
+
+@pytest.mark.parametrize("size", [(80, 24), (100, 30)])
+def test_n9_a_failing_trial_s_criteria_show_every_limit_whole(tmp_path, size):
+    from test_tui_review_fixes import small_signal_verdict
+
+    path = tmp_path / "failing.db"
+    make_db(path, n_trials=1)
+    with Store.open(path) as store:
+        store.trials.add([synthetic_trial("n", 1.0, 10.0, 7, duration_s=20.0)],
+                         [small_signal_verdict()], PLANT_NAME, "synthetic")
+    run(_limits_whole(path, size))
+
+
+async def _limits_whole(path, size):
+    app = LimApp(path, reviewer="anna")
+    async with app.run_test(size=size) as pilot:
+        await pilot.pause()
+        app.open_review(2, [2])
+        await pilot.pause()
+        await pilot.pause()
+        table = app.screen.query_one("#criteria")
+        panel = table.scrollable_content_region.width
+        lines = table.query_one("CriteriaLines").render().plain.split("\n")
+        for line, row in zip(lines[1:], table.rows, strict=True):
+            assert line.rstrip().endswith(row[3]) and len(line.rstrip()) <= panel, line
+        names = [line.split()[2 if "✘" in line else 1] for line in lines[1:]]
+        assert len(set(names)) == len(names)  # cut names still tell the criteria apart

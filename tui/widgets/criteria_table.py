@@ -81,7 +81,14 @@ class CriteriaTable(VerticalScroll):
     def row_count(self) -> int:
         return len(self.rows)
 
+    _verdict = None
+
+    def on_resize(self) -> None:
+        if self._verdict is not None:  # the names are cut to the new width
+            self.show_verdict(self._verdict)
+
     def show_verdict(self, verdict) -> None:
+        self._verdict = verdict
         rows: list[tuple[tuple[str, str, str, str], str]] = []
         if verdict.failure:
             rows.append((("✘", "not screened", "-", clean(verdict.failure)), "red"))
@@ -92,8 +99,15 @@ class CriteriaTable(VerticalScroll):
         self.rows = [r for r, _ in rows]
         widths = [max([cell_len(h)] + [cell_len(r[k]) for r in self.rows])
                   for k, h in enumerate(self.HEADER)]
+        # wider than the panel: the names give way (cut with an ellipsis), never the value
+        # and limit at the right, the point of a failing trial's row
+        excess = _text_width(widths) - self.scrollable_content_region.width
+        if excess > 0 and self.scrollable_content_region.width:
+            widths[1] = max(MIN_NAME, widths[1] - excess)
+            rows = [((c[0], _cut(c[1], widths[1]), c[2], c[3]), style) for c, style in rows]
         text = Text(no_wrap=True, overflow="ellipsis")
-        text.append(" " + " " * widths[0] + " " + _line(self.HEADER[1:], widths[1:], lead=""),
+        header = [_cut(h, w) for h, w in zip(self.HEADER[1:], widths[1:], strict=True)]
+        text.append(" " + " " * widths[0] + " " + _line(header, widths[1:], lead=""),
                     style="bold")
         for cells, style in rows:
             text.append("\n")
@@ -151,6 +165,24 @@ class CriteriaLines(Widget):
 
     def get_content_height(self, container, viewport, width: int) -> int:
         return self._lines
+
+
+MIN_NAME = 6
+"""Columns a criterion's name keeps at least when the panel is narrow."""
+
+
+def _text_width(widths: list[int]) -> int:
+    """Width of a row of cells of these column widths (as :func:`_line` lays them out)."""
+    return 2 + widths[0] + sum(widths[1:]) + 2 * len(widths[1:]) - 1
+
+
+def _cut(text: str, width: int) -> str:
+    """``text`` cut in the middle to ``width`` (``max…s_dx``: the names' ends tell
+    ``max_abs_dx`` from ``max_abs_dy``)."""
+    if cell_len(text) <= width:
+        return text
+    head = (width - 1) // 2
+    return text[:head] + "…" + text[len(text) - (width - 1 - head):]
 
 
 def _line(cells, widths, lead: str = " ") -> str:
