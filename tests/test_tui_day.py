@@ -290,3 +290,23 @@ async def _limits_whole(path, size):
             assert line.rstrip().endswith(row[3]) and len(line.rstrip()) <= panel, line
         names = [line.split()[2 if "✘" in line else 1] for line in lines[1:]]
         assert len(set(names)) == len(names)  # cut names still tell the criteria apart
+
+
+# -- N11: a status message keeps its actionable end ----------------------------------------
+
+def test_n11_the_review_status_keeps_what_to_do_next_at_120_columns(db40):
+    run(_status_end(db40))
+
+
+async def _status_end(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        await pilot.press("enter", "n")  # trial 2 failed screening
+        await pilot.pause()
+        await pilot.press("r", *("dx drifts " * 10), "enter")
+        await pilot.pause()
+        status = app.screen.query_one("#review-status")
+        text = plain(status)
+        assert text.rstrip().endswith("p then u undoes") and len(text) <= status.size.width
+        assert text.startswith("3/40")

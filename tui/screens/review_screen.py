@@ -84,6 +84,16 @@ def _pending_note(in_list: bool, wrapped: bool) -> str:
     return "none pending after it: back to the list's first pending trial" if wrapped else ""
 
 
+def fit_line(line: Text, width: int, keep: int) -> Text:
+    """``line`` in ``width`` cells: its first ``keep`` cells (at most half the width) and
+    its end, the middle replaced by an ellipsis."""
+    if line.cell_len <= width or width < 8:
+        return line
+    keep = min(keep, width // 2)
+    tail = width - keep - 1
+    return line[:keep] + Text("…") + line[len(line) - tail:]
+
+
 def clamp_window(window: tuple[float, float] | None, t) -> tuple[float, float] | None:
     """``window`` [s] shifted and cut to lie within the times ``t`` (``None``: the whole)."""
     if window is None or len(t) < 2:
@@ -518,10 +528,13 @@ class ReviewScreen(LimScreen):
             t = self.trial.result.t_s
             w0, w1 = clamp_window(self.window, t)
             parts.append(f"zoom {w0:g}-{w1:g} s of {float(t[-1] - t[0]):g} s")
-        if self.notice:
-            parts.append(self.notice)
-        # one fixed line: never a new layout
-        self.query_one("#review-status", Static).update(" · ".join(parts), layout=False)
+        head = Text.from_markup(" · ".join(parts))
+        line = head + Text.from_markup(" · " + self.notice) if self.notice else head
+        status = self.query_one("#review-status", Static)
+        width = status.content_region.width or self.app.size.width - 2
+        # one fixed line: never a new layout; too long, the middle of the notice goes (a
+        # comment echoed), never its end, which says what to do next ("p then u undoes")
+        status.update(fit_line(line, width, len(head) + 2), layout=False)
 
     def _show_history(self) -> None:
         events = self.history
