@@ -15,6 +15,7 @@ pytest.importorskip("textual")
 
 from lim.data import Store  # noqa: E402
 from lim.tui.app import LimApp  # noqa: E402
+from lim.tui.screens.modals import CommentScreen  # noqa: E402
 from lim.tui.screens.review_screen import ReviewScreen  # noqa: E402
 
 
@@ -310,3 +311,28 @@ async def _status_end(db):
         text = plain(status)
         assert text.rstrip().endswith("p then u undoes") and len(text) <= status.size.width
         assert text.startswith("3/40")
+
+
+# -- N12: Home and End in tables ----------------------------------------------------------
+
+def test_n12_home_and_end_go_to_the_first_and_last_row_of_the_whole_table(tmp_path):
+    path = tmp_path / "big.db"
+    make_db(path, n_trials=230, duration_s=5.0)  # more than the first page of 200 rows
+    run(_home_end(path))
+
+
+async def _home_end(path):
+    app = LimApp(path, reviewer="anna")
+    async with app.run_test(size=(100, 30)) as pilot:
+        await pilot.pause()
+        home = app.screen
+        await pilot.press("end")
+        await pilot.pause()
+        assert home.cursor_trial_id() == 230
+        await pilot.press("home")
+        await pilot.pause()
+        assert home.cursor_trial_id() == 1
+        app.push_screen(CommentScreen("Go to trial"))  # a text field keeps Home and End
+        await pilot.pause()
+        await pilot.press(*"123", "home", "9")
+        assert app.screen.query_one("Input").value == "9123"

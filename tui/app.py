@@ -16,7 +16,8 @@ from pathlib import Path
 
 from textual.app import App
 from textual.binding import Binding
-from textual.widgets import Input, TextArea
+from textual.actions import SkipAction
+from textual.widgets import DataTable, Input, TextArea
 from textual.worker import WorkerFailed
 
 from lim.core.base.errors import BadInput, LimError
@@ -159,6 +160,12 @@ class LimApp(App):
         Binding("q", "quit", "Quit", id="app.quit"),
         # q is typed into a text field: there the footer shows the key that quits
         Binding("ctrl+q", "quit('field')", "Quit", id="app.quit_from_field", priority=True),
+        # a row table's Home/End go to its first/last row (Textual's scroll it sideways);
+        # elsewhere (a text field) the key goes on to the focused widget
+        Binding("home", "table_edge(0)", "First row", id="app.first_row", show=False,
+                priority=True),
+        Binding("end", "table_edge(-1)", "Last row", id="app.last_row", show=False,
+                priority=True),
     ]
 
     def __init__(self, db_path: str | Path, reviewer: str, *, offer_create: bool = True) -> None:
@@ -317,6 +324,18 @@ class LimApp(App):
             in_field = self.text_field_focused()
             return in_field if parameters == ("field",) else not in_field
         return True
+
+    def action_table_edge(self, which: int) -> None:
+        """Home/End on a table of rows: its first or last row (the screen's
+        ``table_edge(table, which)`` when it pages rows in, as the trials table does)."""
+        table = self.focused
+        if not isinstance(table, DataTable) or table.cursor_type != "row" or not table.row_count:
+            raise SkipAction()
+        edge = getattr(self.screen, "table_edge", None)
+        if edge is not None:
+            edge(table, which)
+            return
+        table.move_cursor(row=0 if which == 0 else table.row_count - 1, animate=False)
 
     def text_field_focused(self) -> bool:
         """Whether the focused widget takes typed letters (``q`` does not quit there)."""

@@ -280,6 +280,13 @@ class HomeScreen(LimScreen):
     def _selected(self, event: DataTable.RowSelected) -> None:
         self.lim.open_review(int(event.row_key.value))
 
+    def table_edge(self, table: DataTable, which: int) -> None:
+        """Home/End: the first row, or the last of the whole set (every page read in)."""
+        if which != 0:
+            while not self.session.exhausted:
+                self.fetch_page()
+        table.move_cursor(row=0 if which == 0 else table.row_count - 1, animate=False)
+
     def cursor_trial_id(self) -> int | None:
         """The trial under the table's cursor (``None``: the table is empty)."""
         table = self.query_one("#trials", DataTable)
