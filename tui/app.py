@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from textual.actions import SkipAction
 from textual.app import App
 from textual.binding import Binding
-from textual.actions import SkipAction
 from textual.widgets import DataTable, Input, TextArea
 from textual.worker import WorkerFailed
 
