@@ -336,3 +336,20 @@ async def _home_end(path):
         await pilot.pause()
         await pilot.press(*"123", "home", "9")
         assert app.screen.query_one("Input").value == "9123"
+
+
+# -- N13: a resumed sweep's progress counts only the trials still to simulate --------------
+
+def test_n13_sweep_progress_starts_at_zero_when_trials_are_already_stored(tmp_path):
+    from lim.core.study.sweep import SweepGrid
+    from lim.tui.sweeping import run_grids
+
+    path = tmp_path / "sweep.db"
+    half = SweepGrid("n", (0.6,), (20.0,), 2, 60.0)
+    whole = SweepGrid("n", (0.6,), (20.0,), 4, 60.0)  # the same 2 seeds, and 2 more
+    calls: list[tuple[int, int]] = []
+    with Store.open(path) as store:
+        run_grids(store, [half], lambda d, t: None, lambda: False)
+        summary = run_grids(store, [whole], lambda d, t: calls.append((d, t)), lambda: False)
+    assert summary["skipped"] == 2 and summary["simulated"] == 2
+    assert calls[0] == (0, 2) and calls[-1] == (2, 2)  # was (2, 4) at the start: 50 %

@@ -134,7 +134,8 @@ def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
         The app's store (thread-safe; not closed here).
     grids : sequence of lim.core.study.sweep.SweepGrid
     progress : callable(done, total)
-        Trials done (stored or skipped as already stored) over all grids.
+        Trials simulated (or failed) over those the grids still need: trials already
+        stored count in neither, so a resumed sweep starts at 0 % (it started at 58 %).
     cancelled : callable() -> bool
         Polled between batches.
     plant : lim.core.plant.Plant, optional
@@ -146,23 +147,27 @@ def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
         ``simulated``, ``skipped``, ``failed``, ``cancelled``, ``elapsed_s``.
     """
     # lazy: lim.core.study loads SciPy and the simulator (about 1 s), in the sweep's worker
-    from lim.core.study.sweep import run_sweep
+    from lim.core.study.sweep import pending_specs, run_sweep
 
     plant = plant or load_plant(plant_ref)
     specs_per_grid = [g.specs() for g in grids]
     for specs in specs_per_grid:  # before any campaign is stored
         check_designs(plant.info(), specs)
-    total = sum(len(s) for s in specs_per_grid)
+    stored = [pending_specs(specs, store, plant.parameter_hash())[1]
+              for specs in specs_per_grid]
+    total = sum(len(s) for s in specs_per_grid) - sum(stored)
     summary = {"simulated": 0, "skipped": 0, "failed": 0, "cancelled": False, "elapsed_s": 0.0}
     offset = 0
-    for grid, specs in zip(grids, specs_per_grid, strict=True):
+    for grid, specs, skip in zip(grids, specs_per_grid, stored, strict=True):
         campaign_id = store.campaigns.create(f"tui sweep {grid.channel}", grid.settings(),
                                              plant.name, plant.parameter_hash())
+        # run_sweep counts the trials it skipped as done: they are taken off again
         report = run_sweep(specs, store, plant_ref=plant_ref, campaign_id=campaign_id,
                            batch_size=UI_BATCH_TRIALS,
-                           progress=lambda d, _t, o=offset: progress(o + d, total),
+                           progress=lambda d, _t, o=offset, k=skip: progress(
+                               min(total, o + max(0, d - k)), total),
                            cancelled=cancelled)
-        offset += len(specs)
+        offset += len(specs) - skip
         summary["simulated"] += report.simulated
         summary["skipped"] += report.skipped
         summary["failed"] += report.failed
