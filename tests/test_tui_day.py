@@ -353,3 +353,21 @@ def test_n13_sweep_progress_starts_at_zero_when_trials_are_already_stored(tmp_pa
         summary = run_grids(store, [whole], lambda d, t: calls.append((d, t)), lambda: False)
     assert summary["skipped"] == 2 and summary["simulated"] == 2
     assert calls[0] == (0, 2) and calls[-1] == (2, 2)  # was (2, 4) at the start: 50 %
+
+
+# -- N15: the help shows keys as typed ------------------------------------------------------
+
+def test_n15_the_help_shows_keys_as_typed_not_textual_s_names(db40):
+    run(_help_keys(db40))
+
+
+async def _help_keys(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        await pilot.press("question_mark")
+        await pilot.pause()
+        table = app.screen.query_one("#help-keys")
+        keys = {str(table.get_row_at(r)[1]) for r in range(table.row_count)}
+        assert "[" in keys and "]" in keys and "/" in keys
+        assert not [k for k in keys if "_bracket" in k or "slash" in k or "question" in k]

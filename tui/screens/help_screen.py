@@ -18,6 +18,7 @@ import sys
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.dom import DOMNode
+from textual.keys import format_key
 from textual.widgets import DataTable, Static
 
 from lim.tui.screens.base import LimModal
@@ -109,7 +110,10 @@ def help_rows(app_class: type) -> list[tuple[str, str, str, str]]:
 
 
 def _key_text(key: str) -> str:
-    return ", ".join(k.strip().replace("question_mark", "?") for k in key.split(","))
+    """The keys as typed (``[``, ``/``, ``?``), never Textual's names for them
+    (``left_square_bracket``); Enter spelled out."""
+    shown = (format_key(k.strip()) for k in key.split(","))
+    return ", ".join("enter" if k == "⏎" else k for k in shown)
 
 
 class HelpScreen(LimModal[None]):
