@@ -84,10 +84,13 @@ async def _test_b(db):
         assert "Decide all 4 trials (failed the screening)" in str(
             app.screen.query_one("#bulk-question", Label).render())
         await pilot.press("r")
+        await pilot.pause()  # the reason, stored with each decision
+        await pilot.press(*"too noisy", "enter")
         await app.workers.wait_for_complete()
         await pilot.pause()
-        assert rows(db, "SELECT trial_id, verdict, reviewer, group_id FROM decisions "
-                        "ORDER BY id") == [(t, "reject", "anna", 1) for t in (2, 4, 6, 8)]
+        assert rows(db, "SELECT trial_id, verdict, reviewer, group_id, comment FROM "
+                        "decisions ORDER BY id") == [(t, "reject", "anna", 1, "too noisy")
+                                                     for t in (2, 4, 6, 8)]
         assert rows(db, "SELECT count, against_screening, description FROM decision_groups"
                     ) == [(4, 0, "failed the screening")]
         (name,) = backups(db)
@@ -110,6 +113,8 @@ async def _test_u(db):
         await pilot.pause()
         assert isinstance(app.screen, HomeScreen)
         await pilot.press("B", "a")
+        await pilot.pause()
+        await pilot.press("enter")  # no reason given
         await app.workers.wait_for_complete()
         await pilot.pause()
         assert rows(db, "SELECT count(*) FROM trials WHERE decision = 'approve'") == [(8,)]

@@ -371,3 +371,24 @@ async def _help_keys(db):
         keys = {str(table.get_row_at(r)[1]) for r in range(table.row_count)}
         assert "[" in keys and "]" in keys and "/" in keys
         assert not [k for k in keys if "_bracket" in k or "slash" in k or "question" in k]
+
+
+# -- reasons: approving against the screening asks why (bulk: tests/test_tui_bulk.py) -------
+
+def test_approving_against_the_screening_records_the_reason(db40):
+    run(_approve_against(db40))
+
+
+async def _approve_against(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        await pilot.press("enter", "n")  # trial 2 failed screening
+        await pilot.pause()
+        await pilot.press("a", "y")  # approve anyway: then why
+        await pilot.pause()
+        await pilot.press(*"dx limit too strict", "enter")
+        await pilot.pause()
+        with Store.open(db) as other:
+            standing = other.decisions.current(2)
+        assert (standing.verdict, standing.comment) == ("approve", "dx limit too strict")

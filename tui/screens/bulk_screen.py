@@ -29,7 +29,7 @@ from lim.core.base.errors import LimError
 from lim.core.base.usertext import clean
 from lim.tui.markup import escape
 from lim.tui.screens.base import LimModal
-from lim.tui.screens.modals import ConfirmScreen
+from lim.tui.screens.modals import CommentScreen, ConfirmScreen
 from lim.tui.widgets.dialog import Dialog
 from lim.tui.wording import field_message
 
@@ -170,7 +170,17 @@ def start_bulk_decision(home) -> None:
         if verdict is None:
             app.notify("bulk decision cancelled: nothing recorded", timeout=3)
             return
-        app.run_worker(lambda: _bulk_worker(home, where, description, verdict),
+        word = {"approve": "Approve", "reject": "Reject"}[verdict]
+        app.push_screen(CommentScreen(
+            f"{word} {approve.count} trials: why? (stored with each decision)",
+            placeholder="reason (optional), Enter to decide, Esc to cancel"),
+            lambda reason: reasoned(verdict, reason))
+
+    def reasoned(verdict: str, reason: str | None) -> None:
+        if reason is None:
+            app.notify("bulk decision cancelled: nothing recorded", timeout=3)
+            return
+        app.run_worker(lambda: _bulk_worker(home, where, description, verdict, reason or None),
                        thread=True, exclusive=True, group="bulk", name="bulk decision")
 
     app.push_screen(BulkDecisionScreen(description, approve.count, against), answered)
@@ -188,13 +198,14 @@ def _backup_first(home, what: str):
         return None
 
 
-def _bulk_worker(home, where, description: str, verdict: str) -> None:
+def _bulk_worker(home, where, description: str, verdict: str,
+                 reason: str | None = None) -> None:
     app, lim = home.app, home.lim
     path = _backup_first(home, "decided")
     if path is None:
         return
     try:
-        group = lim.store.decisions.decide_group(where, verdict, lim.reviewer,
+        group = lim.store.decisions.decide_group(where, verdict, lim.reviewer, reason,
                                                  description=description)
     except LimError as exc:
         app.call_from_thread(app.notify, f"bulk decision not recorded: {escape(clean(exc))} "
