@@ -392,3 +392,29 @@ async def _approve_against(db):
         with Store.open(db) as other:
             standing = other.decisions.current(2)
         assert (standing.verdict, standing.comment) == ("approve", "dx limit too strict")
+
+
+# -- Esc leaves a text field ------------------------------------------------------------------
+
+def test_escape_leaves_a_screen_s_text_field_and_stays_a_dialog_s_cancel(db40):
+    run(_escape_field(db40))
+
+
+async def _escape_field(db):
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(120, 40)) as pilot:
+        await pilot.pause()
+        await pilot.press("s")  # the sweep screen: its fields
+        await pilot.pause()
+        await pilot.pause()
+        field = app.screen.query_one("#sweep-seeds")
+        field.focus()
+        await pilot.pause()
+        await pilot.press("escape")
+        await pilot.pause()
+        assert not field.has_focus and not app.text_field_focused()
+        app.push_screen(CommentScreen("Comment"))
+        await pilot.pause()
+        await pilot.press("x", "escape")  # in a dialog Esc cancels it
+        await pilot.pause()
+        assert not isinstance(app.screen, CommentScreen)

@@ -17,6 +17,7 @@ from pathlib import Path
 from textual.actions import SkipAction
 from textual.app import App
 from textual.binding import Binding
+from textual.screen import ModalScreen
 from textual.widgets import DataTable, Input, TextArea
 from textual.worker import WorkerFailed
 
@@ -166,6 +167,10 @@ class LimApp(App):
                 priority=True),
         Binding("end", "table_edge(-1)", "Last row", id="app.last_row", show=False,
                 priority=True),
+        # Esc leaves a screen's text field (its letters are the screen's keys again); in a
+        # dialog Esc stays the dialog's cancel
+        Binding("escape", "leave_field", "Leave the field", id="app.leave_field",
+                show=False, priority=True),
     ]
 
     def __init__(self, db_path: str | Path, reviewer: str, *, offer_create: bool = True) -> None:
@@ -336,6 +341,11 @@ class LimApp(App):
             edge(table, which)
             return
         table.move_cursor(row=0 if which == 0 else table.row_count - 1, animate=False)
+
+    def action_leave_field(self) -> None:
+        if not self.text_field_focused() or isinstance(self.screen, ModalScreen):
+            raise SkipAction()
+        self.screen.set_focus(None)
 
     def text_field_focused(self) -> bool:
         """Whether the focused widget takes typed letters (``q`` does not quit there)."""
