@@ -418,3 +418,20 @@ async def _escape_field(db):
         await pilot.press("x", "escape")  # in a dialog Esc cancels it
         await pilot.pause()
         assert not isinstance(app.screen, CommentScreen)
+
+
+# -- N3 (the hint): the coupled merge without combined trials says where they come from ------
+
+def test_n3_the_coupled_merge_without_combined_trials_says_where_they_come_from(tmp_path):
+    from tui_model_testdata import make_model_db
+
+    from lim.tui.services import coupled_merge_and_validate
+
+    path = tmp_path / "models.db"
+    info = make_model_db(path, merge=False)
+    with Store.open(path) as store:
+        result = coupled_merge_and_validate(store, {"n": info["models"]["n"],
+                                                    "delta": info["models"]["delta"]})
+    assert "0 approved combined trials" in result["error"]
+    assert "sweep of both channels" in result["error"] and "channel filter: both" in (
+        result["error"])

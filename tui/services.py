@@ -122,6 +122,13 @@ def merge_and_validate(store, ids: dict) -> dict:
     return validated(store, model_id, model, f"merged from {merge_parts(ids)}")
 
 
+COMBINED_HINT = (" — combined trials (channel both) come from a sweep of both channels "
+                 "together: the design-and-sweep screen (s) or lim-core sweep --channel "
+                 "both; approve them in the trials table (channel filter: both), then merge "
+                 "again")
+"""Said when the coupled merge finds too few approved combined trials: where they come from."""
+
+
 def coupled_merge_and_validate(store, ids: dict, progress=None, stored=None) -> dict:
     """The coupled merge of the channel models ``ids`` ({channel: model id}), stored and
     validated: the same refinement as ``lim-core merge --coupled`` and the batch (every other
@@ -141,6 +148,9 @@ def coupled_merge_and_validate(store, ids: dict, progress=None, stored=None) -> 
             stored(model_id)
     except MergeCancelled:
         return {"cancelled": True}
+    except BadInput as exc:
+        hint = COMBINED_HINT if exc.param == "coupled" else ""
+        return {"error": clean(exc) + hint}
     except Exception as exc:  # reported on screen, never a traceback
         return {"error": clean(exc)}
     return validated(store, model_id, model, f"merged coupled from {merge_parts(ids)}",
