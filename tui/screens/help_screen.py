@@ -110,10 +110,14 @@ def help_rows(app_class: type) -> list[tuple[str, str, str, str]]:
 
 
 def _key_text(key: str) -> str:
-    """The keys as typed (``[``, ``/``, ``?``), never Textual's names for them
-    (``left_square_bracket``); Enter spelled out."""
-    shown = (format_key(k.strip()) for k in key.split(","))
-    return ", ".join("enter" if k == "⏎" else k for k in shown)
+    """The keys as typed (``[``, ``/``, ``?``), never Textual's names for the characters
+    (``left_square_bracket``); named keys (``enter``, ``right``, ``ctrl+q``) by name."""
+    return ", ".join(_one_key(k.strip()) for k in key.split(","))
+
+
+def _one_key(key: str) -> str:
+    typed = format_key(key)
+    return typed if len(typed) == 1 and typed.isascii() and typed.isprintable() else key
 
 
 class HelpScreen(LimModal[None]):
