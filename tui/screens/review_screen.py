@@ -211,6 +211,8 @@ class ReviewScreen(LimScreen):
         self.trial = None
         """The trial shown, decoded."""
         self.history: list = []
+        self._history_empty = False
+        """Whether the history shown is the one-line "no decision yet"."""
         self.opened_event = 0
         """The trial's newest event when it was opened (a decision asks first when another
         reviewer's came after it)."""
@@ -540,8 +542,12 @@ class ReviewScreen(LimScreen):
         events = self.history
         widget = self.query_one("#history", Static)
         if not events:
-            widget.update(Text("history: no decision yet", style="dim"))
+            # one line, as the last pending trial's: no new layout (most trials of a review)
+            widget.update(Text("history: no decision yet", style="dim"),
+                          layout=not self._history_empty)
+            self._history_empty = True
             return
+        self._history_empty = False
         text = Text()
         by_id = {e.id: e for e in events}
         text.append(f"history ({len(events)} event{'s' if len(events) != 1 else ''}, "
