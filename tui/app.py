@@ -167,10 +167,10 @@ class LimApp(App):
                 priority=True),
         Binding("end", "table_edge(-1)", "Last row", id="app.last_row", show=False,
                 priority=True),
-        # Esc leaves a screen's text field (its letters are the screen's keys again); in a
-        # dialog Esc stays the dialog's cancel
+        # Esc leaves a screen's text field (its letters are the screen's keys again) where
+        # the screen gives Esc no other use; a dialog's Esc stays its cancel
         Binding("escape", "leave_field", "Leave the field", id="app.leave_field",
-                show=False, priority=True),
+                show=False),
     ]
 
     def __init__(self, db_path: str | Path, reviewer: str, *, offer_create: bool = True) -> None:
@@ -343,9 +343,16 @@ class LimApp(App):
         table.move_cursor(row=0 if which == 0 else table.row_count - 1, animate=False)
 
     def action_leave_field(self) -> None:
-        if not self.text_field_focused() or isinstance(self.screen, ModalScreen):
+        if not self.leave_field():
             raise SkipAction()
+
+    def leave_field(self) -> bool:
+        """Take the focus out of a screen's text field (not a dialog's); whether it did.
+        A screen whose Esc cancels a run calls it when no run is going."""
+        if not self.text_field_focused() or isinstance(self.screen, ModalScreen):
+            return False
         self.screen.set_focus(None)
+        return True
 
     def text_field_focused(self) -> bool:
         """Whether the focused widget takes typed letters (``q`` does not quit there)."""

@@ -59,6 +59,8 @@ class LimApi(Protocol):
 
     def last_reviewed_id(self) -> int | None: ...
 
+    def leave_field(self) -> bool: ...
+
 
 class LimScreen(Screen[ResultT]):
     """A screen of lim-tui."""

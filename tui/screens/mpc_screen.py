@@ -299,6 +299,7 @@ class MpcScreen(LimScreen):
 
     def action_cancel(self) -> None:
         if not self.running:
+            self.lim.leave_field()  # nothing to cancel: Esc leaves the field
             return
         for w in self.workers:
             if w.group == "mpc" and w.is_running:

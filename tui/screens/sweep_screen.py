@@ -268,6 +268,7 @@ class SweepScreen(LimScreen):
 
     def action_cancel(self) -> None:
         if not self.running:
+            self.lim.leave_field()  # nothing to cancel: Esc leaves the field
             return
         self.cancel_sweep()
 
