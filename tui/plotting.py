@@ -136,11 +136,17 @@ def _set_ticks(plt, xlo: float, xhi: float, ylo: float, yhi: float, width: int,
         if most < 3 and 0.0 in yt:
             keep = [yt.index(0.0)]
         yt, yl = [yt[i] for i in keep], [yl[i] for i in keep]
+    label_width = max((len(v) for v in yl), default=4)
+    # likewise on the x axis: labels closer than their own width (a narrow plot, e.g. three
+    # to a row) would overlap and plotext would pick which to draw; the ends stay
+    canvas = width - label_width - 2
+    if len(xt) > 2 and canvas / (len(xt) - 1) <= max(len(v) for v in xl) + 1:
+        xt, xl = [xt[0], xt[-1]], [xl[0], xl[-1]]
     if xt:
         plt.xticks(xt, xl)
     if yt:
         plt.yticks(yt, yl)
-    return max((len(v) for v in yl), default=4)
+    return label_width
 
 
 def fit_title(options, width: int, label_width: int = 4) -> str:
