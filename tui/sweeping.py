@@ -16,7 +16,6 @@ from textual.message import Message
 
 from lim.core.base.usertext import clean
 from lim.core.plant import load_plant
-from lim.core.sim.simulate import check_designs
 
 
 class SweepProgress(Message):
@@ -148,6 +147,10 @@ def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
     """
     # lazy: lim.core.study loads SciPy and the simulator (about 1 s), in the sweep's worker
     from lim.core.study.sweep import pending_specs, run_sweep
+    # the simulator module loads scipy.signal: 0.9 s of lim-tui's cold start, which imports
+    # this module for the first-start dialog; only the sweep's worker needs it
+    # lazy: scipy.signal, in the sweep's worker
+    from lim.core.sim.simulate import check_designs
 
     plant = plant or load_plant(plant_ref)
     specs_per_grid = [g.specs() for g in grids]
