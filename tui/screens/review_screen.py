@@ -572,7 +572,9 @@ class ReviewScreen(LimScreen):
         # laid out again (the text wraps to its panel and scrolls in it); the panel's own
         # height is fixed, so the plots keep their size
         widget.update(text)
-        self.query_one("#history-panel").scroll_home(animate=False)
+        panel = self.query_one("#history-panel")
+        if panel.scroll_y:  # a new trial's history starts at its newest event
+            panel.scroll_home(animate=False)
 
     def action_focus_history(self) -> None:
         panel = self.query_one("#history-panel")
