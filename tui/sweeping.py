@@ -145,12 +145,11 @@ def run_grids(store, grids: Sequence, progress: Callable[[int, int], None],
     dict
         ``simulated``, ``skipped``, ``failed``, ``cancelled``, ``elapsed_s``.
     """
+    # lazy: scipy.signal, 0.9 s of lim-tui's cold start (lim.tui.app imports this module)
+    from lim.core.sim.simulate import check_designs
+
     # lazy: lim.core.study loads SciPy and the simulator (about 1 s), in the sweep's worker
     from lim.core.study.sweep import pending_specs, run_sweep
-    # the simulator module loads scipy.signal: 0.9 s of lim-tui's cold start, which imports
-    # this module for the first-start dialog; only the sweep's worker needs it
-    # lazy: scipy.signal, in the sweep's worker
-    from lim.core.sim.simulate import check_designs
 
     plant = plant or load_plant(plant_ref)
     specs_per_grid = [g.specs() for g in grids]
