@@ -435,3 +435,27 @@ def test_n3_the_coupled_merge_without_combined_trials_says_where_they_come_from(
     assert "0 approved combined trials" in result["error"]
     assert "sweep of both channels" in result["error"] and "channel filter: both" in (
         result["error"])
+
+
+def test_n12_home_and_end_on_the_model_board_move_its_cursor(tmp_path):
+    from tui_model_testdata import make_model_db
+
+    path = tmp_path / "models.db"
+    make_model_db(path)
+    run(_board_home_end(path))
+
+
+async def _board_home_end(path):
+    from tui_pilot import open_board
+
+    app = LimApp(path, reviewer="anna")
+    async with app.run_test(size=(120, 40)) as pilot:
+        board = await open_board(pilot, app)
+        table = board.query_one("#board-table")
+        table.focus()
+        await pilot.press("end")
+        await pilot.pause()
+        assert table.cursor_row == table.row_count - 1 > 0
+        await pilot.press("home")
+        await pilot.pause()
+        assert table.cursor_row == 0
