@@ -78,5 +78,7 @@ async def _tui(db):
         await pilot.pause()
         await pilot.press("y")  # this trial failed screening: confirm approving it
         await pilot.pause()
+        await pilot.press("enter")  # then why (no reason given)
+        await pilot.pause()
     with Store.open(db) as store:
         assert store.decisions.current(len(HOSTILE)).reviewer == "[/]\x1b]52;c;eA==\x07"
