@@ -10,8 +10,12 @@ auto-approval, every 5th approved trial held out) and prints every check of each
   checked on their held-out trials;
 - beside them, the paper's plain model of channel n (``--input-map none``: linear in dn), on
   the same trials;
-- the MIMO model (block-diagonal merge) and the coupled refinement, both on the same combined
-  trials.
+- the MIMO model (block-diagonal merge) and the coupled refinement, both on the same 40
+  combined validation trials, and which one the batch wrote as its main file (and why);
+- combined held steps of both MIMO models against the plant (every input at once: dn +-0.25
+  and +-0.5 with ddelta +-2.5 and +-5 deg, the four sign combinations of each, at 200 and
+  400 s; error in % of the output's largest plant deviation over the steps of one size),
+  and the worst combined trial beside each pooled fit.
 
 Checks: fit from rest (pooled, worst trial), k steps ahead at 10, 30, 60 s (moving-horizon
 observer over the preceding 60 s), poles (spectral radius, largest non-integrator, integrators,
@@ -31,9 +35,15 @@ admissible range (std 1.5-5 deg, periods 1-5 s; BLWN, RBS and PRBS), each design
 servo samples on the 15 deg/s rate limit beside; and held steps of the pod angle of +-5 deg
 (100, 200, 400 s).
 
-Usage: ``python bench/model_checks.py [--json] [--blocks 7000,14000,21000] [--skip-timing]``
-(the servo map was tuned on block 3000: ``--blocks 3000``); ``--rate-limit-ablation`` alone:
-a servo model fed commands on large designs with and without the servo's rate limit.
+Operating points (``--operating-points`` alone): per block a family of LIMs at n = 6, 6.5, 7,
+7.5, 8 (``lim-core batch --band n=5:9 --operating-points ...``) and, on each point's combined
+trials, the n0 = 7 LIM beside the point's own LIM, from rest and 60 s ahead.
+
+Usage: ``python bench/model_checks.py [--json] [--blocks 7000,14000,21000] [--skip-timing]
+[--skip-command-fed]`` (the MIMO and combined-step figures alone: ``--skip-timing
+--skip-command-fed``; the servo map was tuned on block 3000: ``--blocks 3000``);
+``--rate-limit-ablation`` alone: a servo model fed commands on large designs with and
+without the servo's rate limit.
 """
 
 from __future__ import annotations
@@ -47,7 +57,7 @@ from dataclasses import replace
 from pathlib import Path
 
 
-def run_block(first_seed: int) -> dict:
+def run_block(first_seed: int, command_fed: bool = True) -> dict:
     from lim.core.ident.checks import headline
     from lim.core.pipeline.batch import run_batch
     from lim.core.pipeline.batch_config import load_batch_config
@@ -61,7 +71,8 @@ def run_block(first_seed: int) -> dict:
         with Store.open(Path(folder) / "lim.db") as store:
             result = run_batch(store, config)
             wall = time.perf_counter() - t0
-            out = {"first_seed": first_seed, "batch_wall_s": wall, "models": {}}
+            out = {"first_seed": first_seed, "batch_wall_s": wall, "models": {},
+                   "main": result.main}
             for name, m in result.models.items():
                 checks = m["checks"]
                 _, model = model_from_store(store, m["model_id"])
@@ -72,13 +83,14 @@ def run_block(first_seed: int) -> dict:
                     entry["timings_s"] = model.identification.get("timings", {})
                     entry["order_reason"] = model.identification.get("order_reason")
                 out["models"][name] = entry
-            delta_ids = store.models.get(result.models["delta"]["model_id"]
-                                         )["provenance"]["trial_ids"]
-            achieved = identify_trials(store, "delta", delta_ids,
-                                       **{**config.identification.for_channel("delta"),
-                                          "input_map": "actuated"}).model
-            _, servo = model_from_store(store, result.models["delta"]["model_id"])
-            out["command_fed"] = command_fed_checks(servo, achieved, first_seed)
+            if command_fed:
+                delta_ids = store.models.get(result.models["delta"]["model_id"]
+                                             )["provenance"]["trial_ids"]
+                achieved = identify_trials(store, "delta", delta_ids,
+                                           **{**config.identification.for_channel("delta"),
+                                              "input_map": "actuated"}).model
+                _, servo = model_from_store(store, result.models["delta"]["model_id"])
+                out["command_fed"] = command_fed_checks(servo, achieved, first_seed)
             # the paper's plain dn model, on the same approved trials and hold-out
             ids = store.models.get(result.models["n"]["model_id"])["provenance"]["trial_ids"]
             plain = identify_trials(store, "n", ids,
@@ -254,6 +266,71 @@ def timing_100_trials() -> dict:
     return out
 
 
+ENVELOPE_POINTS = (6.0, 6.5, 7.0, 7.5, 8.0)
+"""The family's grid of n [rev/s] (the paper's band 6..8); the home point is the plant's."""
+ENVELOPE_BAND = {"n": (5.0, 9.0)}
+"""The design band of n widened for the family: the band n 6..8 clips half of each input at
+its ends (at n = 8 none of Table 1's 240 channel-n trials passes screening)."""
+
+
+def operating_point_checks(first_seed: int, points=ENVELOPE_POINTS,
+                           families: str | None = None) -> dict:
+    """The n0 = 7 LIM against the local LIM at each other point of the family (``lim-core
+    batch --band n=5:9 --operating-points n=6,...,8`` of the block): both checked on the
+    point's combined trials (deviations from the point's trim; the local model's refinement
+    trials left out), from rest and 60 s ahead. ``families``: a folder of ``BLOCK/lim.db`` and
+    its model files (``bench/envelope.py --families``) reused, or written when missing."""
+    from lim.core.ident.checks import check_model, headline
+    from lim.core.ident.export import load_json
+    from lim.core.pipeline.batch import family_file, family_path, run_family
+    from lim.core.pipeline.batch_config import load_batch_config
+    from lim.core.pipeline.workflow import combined_trial_ids, load_trials
+    from lim.core.plant import load_plant, plant_ref, ref_with
+    from lim.data import Store
+
+    ref = plant_ref(None, bands=ENVELOPE_BAND)
+    home_n = load_plant(ref).operating_point.inputs["n"]
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(families) / str(first_seed) if families else Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        config = replace(load_batch_config(None, load_plant(ref).info()),
+                         first_seed=first_seed, model_path=str(folder / "lim-model.json"),
+                         operating_points=tuple({"n": p} for p in points))
+        t0 = time.perf_counter()
+        with Store.open(folder / "lim.db") as store:
+            if not Path(family_file(config.model_path)).exists():
+                run_family(store, config, plant_ref=ref, overwrite=True)
+            wall = time.perf_counter() - t0
+            files = {n: family_path(config.model_path, {"n": n}) for n in points}
+            home = load_json(files[home_n])
+            rows = {}
+            for n, path in files.items():
+                local = load_json(path)
+                plant = load_plant(ref_with(ref, {"n": n}))
+                ids, _ = combined_trial_ids(store, plant.parameter_hash())
+                skip = set(local.provenance.get("coupled_trial_ids") or ())
+                data = load_trials(store, [i for i in ids if i not in skip])
+                rows[f"{n:g}"] = {"trials": len(data.trials), **{
+                    label: headline(check_model(model, data.trials, data.dt_s,
+                                                horizons_s=(60.0,)))
+                    for label, model in (("home", home), ("local", local))}}
+    return {"first_seed": first_seed, "home_n": home_n, "family_wall_s": wall,
+            "points": rows}
+
+
+def render_operating_points(blocks: list) -> None:
+    for b in blocks:
+        print(f"block first_seed {b['first_seed']}: family of {len(b['points'])} points in "
+              f"{b['family_wall_s']:.0f} s; n0 = {b['home_n']:g} model | local model, "
+              "from rest / 60 s ahead")
+        for n, row in b["points"].items():
+            h, loc = row["home"], row["local"]
+            print(f"  n0 = {n:>3s} ({row['trials']:2d} combined trials): " + "  ".join(
+                f"{o} {h['from_rest'][o]:5.1f}/{h['kstep'][o]:5.1f} | "
+                f"{loc['from_rest'][o]:5.1f}/{loc['kstep'][o]:5.1f}"
+                for o in h["from_rest"]))
+
+
 def render(doc: dict) -> None:
     for block in doc["blocks"]:
         print(f"block first_seed {block['first_seed']}: batch {block['batch_wall_s']:.1f} s")
@@ -267,11 +344,14 @@ def render(doc: dict) -> None:
                   f"{h['kstep_horizon_s']:.0f} s ahead: {f(h['kstep'])}  |  max pole "
                   f"{h['max_non_integrator_pole']:.4f}, unstable {h['unstable_poles']}  |  "
                   f"step err {h['worst_step_error_pct'] or 0:.1f} %")
+        _render_combined(block)
         cf = block.get("command_fed")
         if cf:
             _render_command_fed(cf)
     if len(doc["blocks"]) > 1:
-        _render_spread(doc["blocks"])
+        if all("command_fed" in b for b in doc["blocks"]):
+            _render_spread(doc["blocks"])
+        _render_combined_spread(doc["blocks"])
     for ch, row in (doc.get("timing_100_trials") or {}).items():
         print(f"100 trials of channel {ch}: automatic order {row['auto_order_s']:.2f} s "
               f"(rate order {row['auto_order_rate_order']}), fixed order "
@@ -302,6 +382,45 @@ def _render_command_fed(cf: dict) -> None:
             for o, ts in per.items()))
 
 
+def _render_combined(block: dict) -> None:
+    main = block.get("main") or {}
+    print(f"  main file: {main.get('model')} ({main.get('reason')})")
+    for name in ("mimo", "mimo_coupled"):
+        m = block["models"].get(name)
+        if not m:
+            continue
+        c = m["checks"]
+        both = (c.get("combined_steps") or {}).get("max_abs_error_pct") or {}
+        worst, ids = c["from_rest"]["worst"], c["from_rest"].get("worst_trial") or {}
+        print(f"    {name:12s} {c['trials']} combined trials, from rest pooled "
+              f"{_f(c['from_rest']['pooled'])}; worst trial " + " ".join(
+                  f"{o} {v:.1f} (#{ids.get(o)})" for o, v in worst.items() if v is not None))
+        print(f"    {'':12s} combined held steps |error|: " + "; ".join(
+            f"{o} " + " ".join(f"{t} s {v:.1f} %" for t, v in per.items())
+            for o, per in both.items()))
+
+
+def _render_combined_spread(blocks: list) -> None:
+    import numpy as np
+
+    print("combined held steps over the blocks (worst |error| %, mean / max), and fits:")
+    for name in ("mimo", "mimo_coupled"):
+        for o in ("dx", "dy", "dpsi"):
+            for t in ("200", "400"):
+                v = np.array([b["models"][name]["checks"]["combined_steps"]
+                              ["max_abs_error_pct"][o][t] for b in blocks
+                              if name in b["models"]])
+                if v.size:
+                    print(f"  {name:12s} {o:4s} {t} s: {v.mean():5.1f} / {v.max():5.1f}")
+        fits = np.array([[b["models"][name]["checks"]["from_rest"]["pooled"][o]
+                          for o in ("dx", "dy", "dpsi")] for b in blocks if name in b["models"]])
+        if fits.size:
+            print(f"  {name:12s} from rest dx dy dpsi: "
+                  + " ".join(f"{fits[:, j].min():.1f}-{fits[:, j].max():.1f}" for j in range(3)))
+    print("  main file per block: " + ", ".join(f"{b['first_seed']} {b['main']['model']}"
+                                                for b in blocks))
+
+
 def _render_spread(blocks: list) -> None:
     import numpy as np
 
@@ -323,9 +442,26 @@ def main(argv=None) -> int:
     ap.add_argument("--blocks", default="7000,14000,21000")
     ap.add_argument("--skip-timing", action="store_true",
                     help="leave out the 100-trial identification timing")
+    ap.add_argument("--skip-command-fed", action="store_true",
+                    help="leave out the command-fed checks of channel delta")
     ap.add_argument("--rate-limit-ablation", action="store_true",
                     help="only: a servo model fed commands with and without the rate limit")
+    ap.add_argument("--operating-points", action="store_true",
+                    help="only: the n0 = 7 LIM against the local LIM at n = 6, 6.5, 7.5, 8 "
+                         "(a family per block)")
+    ap.add_argument("--families", metavar="DIR",
+                    help="with --operating-points: reuse DIR/BLOCK (bench/envelope.py "
+                         "--families), written when missing")
     args = ap.parse_args(argv)
+    if args.operating_points:
+        doc = {"operating_points": [operating_point_checks(int(b), families=args.families)
+                                    for b in args.blocks.split(",") if b.strip()]}
+        if args.json:
+            json.dump(doc, sys.stdout, default=float)
+            print()
+        else:
+            render_operating_points(doc["operating_points"])
+        return 0
     if args.rate_limit_ablation:
         doc = rate_limit_ablation()
         if args.json:
@@ -337,7 +473,7 @@ def main(argv=None) -> int:
                     f"{k} {_f(v)}" for k, v in d.items() if isinstance(v, dict)))
         return 0
     blocks = [int(b) for b in args.blocks.split(",") if b.strip()]
-    doc = {"blocks": [run_block(b) for b in blocks],
+    doc = {"blocks": [run_block(b, not args.skip_command_fed) for b in blocks],
            "timing_100_trials": None if args.skip_timing else timing_100_trials()}
     if args.json:
         json.dump(doc, sys.stdout, default=float)

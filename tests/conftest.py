@@ -89,6 +89,11 @@ MARKS: dict[str, dict[str, str]] = {
     },
     "test_docs.py": {},
     "test_dynamics.py": {},
+    # closed-loop runs of 60-120 s with one or two MPCs: 1-4 s each
+    "test_envelope.py": {
+        "test_the_single_lim_is_flagged_off_its_point_and_the_family_is_not": "slow",
+        "test_mpc_runs_a_family_file_and_warns_of_the_off_point_single": "slow",
+    },
     "test_errors.py": {},
     "test_export.py": {},
     "test_family.py": {"test_each_point_gets_its_campaign_and_a_model_that_carries_it": "slow"},
@@ -99,9 +104,17 @@ MARKS: dict[str, dict[str, str]] = {
     "test_markers.py": {},
     "test_measured.py": {"test_import_memory_is_bounded_by_the_numbers": "slow"},
     "test_measured_e2e.py": {"test_the_real_ship_path_end_to_end": "accuracy slow"},
+    "test_four_eyes.py": {  # in process, ten trials
+        "test_the_cli_decides_as_second_and_reports_the_agreement": "slow",  # 21 commands
+        "test_the_report_has_the_agreement_table_only_with_second_decisions": "slow",  # 7 s
+    },
+    "test_four_eyes_processes.py": {"*": "process slow"},
     "test_migration.py": {},
     "test_model_analysis.py": {},
-    "test_model_checks.py": {},
+    "test_model_checks.py": {
+        # 8 held steps of 400 s of the plant
+        "test_combined_held_steps_move_every_input_at_once_against_the_plant": "slow",
+    },
     "test_mpc.py": {
         "test_short_closed_loop_on_the_nonlinear_plant_is_stable_and_deterministic": "slow",
         "test_stepper_agrees_with_the_batch_kernel_and_the_generic_path": "slow",
@@ -151,10 +164,19 @@ MARKS: dict[str, dict[str, str]] = {
         "test_lim_core_batch_runs_the_robot_in_an_empty_folder": "slow",
     },
     "test_robot_plant.py": {},
+    "test_plant_authoring.py": {  # the battery on the docs' small plant is in the fast tier
+        "test_the_built_in_plants_pass": "slow",  # 3-5 s (robot), 16-27 s (the ship's numpy path)
+        "test_an_installed_plant_package_is_found_by_name_from_another_directory":
+            "process slow",
+        "test_a_plant_without_channel_defaults_goes_through_batch_and_the_mpc": "slow",
+        "test_the_robot_runs_stable_with_the_generic_tuning": "slow",
+    },
     "test_screening.py": {},
     "test_selection.py": {
         "test_each_set_has_as_many_trials_as_the_approved_set_and_is_what_it_says": "slow",
         "test_same_blocks_same_study_bit_for_bit": "slow",
+        "test_each_method_is_fitted_on_the_same_sets_and_reported_side_by_side": "slow",
+        "test_the_cli_prints_a_table_per_method": "slow",
         "test_under_a_current_the_drift_nuisance_removes_the_selection_bias": "accuracy slow",
     },
     "test_signals.py": {},
@@ -183,6 +205,7 @@ MARKS: dict[str, dict[str, str]] = {
     "test_store_soak.py": {"*": "process tui slow"},
     "test_subspace.py": {},
     # 360 seeds a cell for n, 80 for delta: about 10 s, the paper's table stays in the loop
+    "test_sweep_combined.py": {},
     "test_table1.py": {"*": "accuracy"},
     # the TUI: a cheap test of most modules stays in the fast tier
     "test_tui_app_fixes.py": {
@@ -200,6 +223,7 @@ MARKS: dict[str, dict[str, str]] = {
         "*": "tui slow",
         "test_live_screens_show_another_process_s_decisions": "process tui slow",
     },
+    "test_tui_fair_compare.py": {"*": "tui slow", "test_set_names": "fast"},
     "test_tui_identify.py": {"*": "tui slow"},
     "test_tui_model_plots.py": {"*": "tui slow", "test_unknown_model_says_so": "fast"},
     "test_tui_model_residuals.py": {"*": "tui slow"},
@@ -211,6 +235,7 @@ MARKS: dict[str, dict[str, str]] = {
         "*": "tui slow",
         "test_report_path_refusals": "fast",
     },
+    "test_tui_four_eyes.py": {"*": "tui slow"},
     "test_tui_review.py": {
         "*": "tui slow",
         "test_home_filters_and_counts": "fast",
@@ -220,6 +245,12 @@ MARKS: dict[str, dict[str, str]] = {
         "test_home_table_never_cuts_ids_and_seeds": "fast",
     },
     # the review session in plain Python, no app
+    # lim-tui --serve in a real Chromium: a server, a lim-tui per tab, 15-25 s; tui so that
+    # the lowest-versions run tests textual-serve's and Playwright's floors too
+    "test_tui_serve.py": {
+        "test_a_trial_reviewed_in_chromium_is_stored_and_the_plots_are_drawn":
+            "browser process slow tui",
+    },
     "test_tui_session.py": {},
     "test_tui_snapshots.py": {"*": "tui slow", "test_home": "fast", "test_error_screen": "fast"},
     # reads the TUI's source and classes, runs no app

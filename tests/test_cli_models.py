@@ -54,7 +54,15 @@ def test_batch_writes_the_model_and_reports_every_key(batch_db, tmp_path, capsys
     assert mimo["order"] == doc["models"]["n"]["order"] + doc["models"]["delta"]["order"]
     assert set(mimo["fit"]) == {"dx", "dy", "dpsi"}
     assert doc["models"]["n"]["fit"]["dy"] is None  # not excited in channel n: null, not noise
-    lim = load_json(model)
+    # the main file is the model the batch names as the better validated one, the other
+    # written beside it
+    chosen = doc["main"]["model"]
+    main_file = load_json(tmp_path / "again.json")
+    assert main_file.order == doc["models"][chosen]["order"]
+    lim = load_json(tmp_path / "again-plain.json") if chosen == "mimo_coupled" else main_file
+    if chosen == "mimo_coupled":  # the refinement adds the scheduled term of n on delta
+        assert main_file.input_names[:3] == ("dn", "dn2", "ddelta")
+        assert len(main_file.input_names) == 4
     # the channels' maps, concatenated: n as a pair (dn and its square), delta as the
     # command through the servo's lag, the merged model's last state
     assert lim.input_map.plant_inputs == ("n", "delta")
@@ -117,14 +125,17 @@ def test_every_export_is_recorded_in_the_store(batch_db, tmp_path, capsys, monke
 
     db, _, model = batch_db
     with Store.open(db, create=False) as store:
-        batch = store.models.exports()[:2]  # the fixture's batch: the refined model, then the plain
+        # the fixture's batch: the refined model, the plain merge, then the main file (the
+        # better validated of the two)
+        batch = store.models.exports()[:3]
         mimo = store.models.latest("mimo")["id"]
         before = len(store.models.exports())
         plain = batch[1]["model_id"]
         assert store.models.get(plain)["options"]["coupled"] is False
-    assert [(r["via"], r["format"]) for r in batch] == [("lim-core batch", "json")] * 2
+    assert [(r["via"], r["format"]) for r in batch] == [("lim-core batch", "json")] * 3
     assert [r["path"] for r in batch] == [str(model.with_name("model-coupled.json")),
-                                          str(model)]
+                                          str(model.with_name("model-plain.json")), str(model)]
+    assert batch[2]["model_id"] in (batch[0]["model_id"], plain)
     monkeypatch.setattr("getpass.getuser", lambda: "dora")
     out = tmp_path / "for-the-mpc.mat"
     run_json(capsys, "export", str(plain), "-o", str(out), "--db", str(db))

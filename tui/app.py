@@ -64,13 +64,15 @@ FATAL_STORE_ERRORS = (NotADatabase, NewerSchema, MissingDatabase, DamagedRecord,
 """Store errors no screen can recover from (see :meth:`LimApp._handle_exception`)."""
 
 
-def describe_others(events: list, unread: int = 0) -> str:
+def describe_others(events: list, unread: int = 0, hidden: frozenset = frozenset()) -> str:
     """``3 decisions by another reviewer since you opened this: trial 12 rejected by bob,
-    ...`` (``unread``: more events not read one by one)."""
+    ...`` (``unread``: more events not read one by one; ``hidden``: ids of events the
+    analyst may not see yet, four eyes, named without their verdict)."""
     n = len(events) + unread
     named = []
     for e in events[-NAMED_CHANGES:][::-1]:
-        what = {"approve": "approved", "reject": "rejected"}.get(e.verdict, "undone")
+        what = ("decided (hidden until you decide: four eyes)" if e.id in hidden else
+                {"approve": "approved", "reject": "rejected"}.get(e.verdict, "undone"))
         named.append(f"trial {e.trial_id} {what} by {clean(e.reviewer)}")
     more = f" and {n - len(named)} more" if n > len(named) else ""
     reviewers = {e.reviewer for e in events}
@@ -157,6 +159,7 @@ class LimApp(App):
         Binding("m", "goto('models')", "Models", id="app.models", show=False),
         Binding("k", "goto('mpc')", "MPC", id="app.mpc", show=False),
         Binding("R", "report", "Write report", id="app.report", show=False),
+        Binding("A", "agreement", "Four-eyes agreement", id="app.agreement", show=False),
         Binding("ctrl+t", "change_theme", "Theme", id="app.theme", show=False),
         Binding("q", "quit", "Quit", id="app.quit"),
         # q is typed into a text field: there the footer shows the key that quits
@@ -239,6 +242,8 @@ class LimApp(App):
         self._others: list = []
         """Decision events by other reviewers since the screen shown was opened."""
         self._others_screen = None
+        self._hidden: frozenset = frozenset()
+        """Of those, the ids hidden from the analyst until deciding (four eyes)."""
         self.set_interval(self.live_poll_s, self._poll_store)
 
     def _poll_store(self) -> None:
@@ -257,9 +262,25 @@ class LimApp(App):
         events, total = self.store.decision_events_after(self._seen_event)
         seen = (events[-1].id if total <= len(events) and events
                 else self.store.last_decision_event())
-        self.call_from_thread(self._store_changed, events, total, seen)
+        self.call_from_thread(self._store_changed, events, total, seen,
+                              self._hidden_events(events))
 
-    def _store_changed(self, events: list, total: int, seen: int) -> None:
+    def _hidden_events(self, events: list) -> frozenset:
+        """Ids of ``events`` the reviewer may not see yet (a second reviewer's view of a
+        four-eyes trial before deciding it)."""
+        hidden: set[int] = set()
+        for trial_id in {e.trial_id for e in events if e.reviewer != self.reviewer}:
+            try:
+                visible, n_hidden = self.store.decisions.history_for(trial_id, self.reviewer)
+            except LimError:
+                continue
+            if n_hidden:
+                shown = {v.id for v in visible}
+                hidden |= {e.id for e in events if e.trial_id == trial_id and e.id not in shown}
+        return frozenset(hidden)
+
+    def _store_changed(self, events: list, total: int, seen: int,
+                       hidden: frozenset = frozenset()) -> None:
         self._seen_event = max(self._seen_event, seen)
         screen = self.screen
         if hasattr(screen, "store_changed"):
@@ -268,9 +289,10 @@ class LimApp(App):
         if not others:
             return
         if self._others_screen is not screen:
-            self._others, self._others_screen = [], screen
+            self._others, self._others_screen, self._hidden = [], screen, frozenset()
         self._others.extend(others)
-        self.notify(escape(describe_others(self._others, total - len(events))),
+        self._hidden = self._hidden | hidden
+        self.notify(escape(describe_others(self._others, total - len(events), self._hidden)),
                     title="changed by another process", timeout=8)
 
 
@@ -489,6 +511,16 @@ class LimApp(App):
 
         if not isinstance(self.screen, ReportScreen):
             self.push_screen(ReportScreen(default_report_path(self.db_path)))
+
+    def action_agreement(self) -> None:
+        """The four-eyes agreement and the disagreement queue."""
+        if self.store is None:
+            return
+        # lazy: the agreement screen, on the first A
+        from lim.tui.screens.agreement_screen import AgreementScreen
+
+        if not isinstance(self.screen, AgreementScreen):
+            self.push_screen(AgreementScreen())
 
     def action_default_campaign(self) -> None:
         if self.store is None:

@@ -8,19 +8,21 @@ from __future__ import annotations
 import argparse
 
 from lim.core.base.trial import SIGNAL_KINDS
-from lim.core.cli.common import nonnegative_float, positive_float, shown
+from lim.core.cli.common import nonnegative_float, positive_float, shown, step_for
 
 
 def add_parser(sub, parents) -> None:
     p = sub.add_parser("simulate", parents=[parents["json"], parents["db"], parents["plant"]],
                        help="simulate, screen and store one trial",
-                       description="Simulate one trial on channel n or delta, screen it "
-                                   "against the criteria, store it, and print its summary: "
-                                   "verdict per criterion, max |.| and final value of dx, dy, "
-                                   "dpsi, and whether the input was clipped. The same trial "
-                                   "(plant, design, seed) is stored once.")
+                       description="Simulate one trial on a channel of the plant (one input "
+                                   "varied), screen it against the criteria, store it, and "
+                                   "print its summary: verdict per criterion, max |.| and "
+                                   "final value of each of the plant's output deviations, and "
+                                   "whether the input was clipped. The same trial (plant, "
+                                   "design, seed) is stored once.")
     p.add_argument("--channel", required=True,
-                   help="the input varied (a channel of the plant, e.g. n or delta)")
+                   help="the input varied (a channel of the plant: lim-core plant lists "
+                        "them)")
     p.add_argument("--std", required=True, type=nonnegative_float,
                    help="std of the input deviation (blwn) or its amplitude (rbs/prbs)")
     p.add_argument("--period", required=True, type=positive_float,
@@ -28,7 +30,8 @@ def add_parser(sub, parents) -> None:
     p.add_argument("--seed", required=True, type=_seed, help="seed of the input sequence")
     p.add_argument("--duration", type=positive_float,
                    help="trial length [s] (default: the channel's, see lim-core plant)")
-    p.add_argument("--dt", type=positive_float, default=0.1, help="step [s] (0.1)")
+    p.add_argument("--dt", type=positive_float, default=None,
+                   help="step [s] (default: the plant's dt_s)")
     p.add_argument("--signal", default="blwn", help=f"one of {', '.join(SIGNAL_KINDS)}")
     p.add_argument("--criteria", metavar="FILE", help="screening criteria TOML")
     p.add_argument("--no-store", action="store_true", help="screen but do not store the trial")
@@ -121,6 +124,7 @@ def run(args, out) -> dict:
     from lim.core.sim.simulate import simulate_trials
 
     plant = load_plant(args.plant)
+    args.dt = step_for(args, plant)  # --dt, else the plant's own step
     spec = build_spec(args, plant)
     config = load_criteria(args.criteria, plant.info())
     if args.out:  # before anything is simulated or stored

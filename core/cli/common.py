@@ -44,8 +44,10 @@ def common_parents() -> dict[str, argparse.ArgumentParser]:
                      help=f"SQLite database (default: $LIM_DB or ./{DEFAULT_DB})")
     pp = argparse.ArgumentParser(add_help=False)
     pp.add_argument("--plant", metavar="NAME|MODULE:FACTORY",
-                    help=f"plant to simulate: a built-in one ({', '.join(BUILT_IN)}) or "
-                         f"module:factory (default: {DEFAULT})")
+                    help=f"plant to simulate: a built-in one ({', '.join(BUILT_IN)}), one an "
+                         "installed package declares (lim-core plant --list) or "
+                         f"module:factory, found from the current directory too (default: "
+                         f"{DEFAULT})")
     pp.add_argument("--operating-point", action="append", type=_setting,
                     metavar="INPUT=VALUE", default=[],
                     help="move the plant's operating point (e.g. n=6.5); repeatable")
@@ -282,6 +284,12 @@ def plant_for(args: argparse.Namespace):
     return load_plant(None)
 
 
+def step_for(args: argparse.Namespace, plant) -> float:
+    """The simulation step [s]: ``--dt``, else the one the plant declares (``dt_s``)."""
+    given = getattr(args, "dt", None)
+    return float(given) if given is not None else float(plant.info().dt_s)
+
+
 def shown(text) -> str:
     """User or stored text for a rich console: control characters removed, markup escaped."""
     from rich.markup import escape
@@ -356,3 +364,16 @@ def check_periods(command: str, plant, channel: str, stds, periods_s, criteria, 
     for w in found:
         print(f"lim-core {command}: warning: {w.message}", file=sys.stderr)
     return [w.to_dict() for w in found]
+
+
+def no_combined_warning(command: str, combined_trials: int) -> list[dict]:
+    """One line on stderr when a MIMO model is validated on no combined trial: its figures
+    are then the channels' own, blind to the coupling of the inputs. Returns the warning as
+    JSON rows (none when there were combined trials)."""
+    if combined_trials:
+        return []
+    message = ("the MIMO model is validated on 0 combined trials: its fits are the "
+               "channels' own, blind to the inputs' coupling (make some with lim-core sweep "
+               "--channel both)")
+    print(f"lim-core {command}: warning: {message}", file=sys.stderr)
+    return [{"kind": "no_combined_trials", "message": message}]

@@ -42,6 +42,8 @@ validated against the plant's outputs. For the ship:
     [current]                         # uniform current, going towards (earth frame)
     speed_mps = 0.0
     direction_deg = 0.0
+    [operating_point]                 # optional: the plant trimmed at another point
+    n = 6.0                           # (input -> value; default the plant's own)
     [wind]                            # any field of lim.core.base.environment.WindModel
     mean_speed_mps = 0.0
     [noise]                           # measurement noise std per output (its unit)
@@ -77,7 +79,7 @@ import time
 import tomllib
 from collections import defaultdict
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -87,7 +89,8 @@ from lim.core.base.environment import WindModel, measurement_noise
 from lim.core.base.errors import BadInput, Source, not_toml
 from lim.core.base.input_file import read_bounded_text
 from lim.core.base.resources import check_memory
-from lim.core.control.mpc import Mpc, MpcModel, MpcSettings
+from lim.core.control.mpc import DEFAULT_HORIZON_S, MpcModel, MpcSettings
+from lim.core.control.schedule import ModelSchedule, ScheduledMpc, model_schedule
 from lim.core.plant import Plant
 from lim.core.plant.info import PlantInfo
 
@@ -151,6 +154,8 @@ class Scenario:
         Output name -> tuple of (t_s, value) steps, increasing in time.
     mpc : dict
         MpcSettings overrides.
+    operating_point : dict
+        Input name -> value the plant is trimmed at for the run (empty: its own point).
     source : str
         The file it came from (or ``"<dict>"``).
     """
@@ -175,6 +180,7 @@ class Scenario:
     reference: dict = field(default_factory=dict)
     mpc: dict = field(default_factory=dict)
     source: str = "<dict>"
+    operating_point: dict = field(default_factory=dict)
 
     def tolerance(self, unit: str) -> float:
         """Settling band of an output of ``unit``."""
@@ -318,7 +324,7 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
     if not isinstance(d, Mapping):
         raise BadInput("a scenario must be a table", source=at)
     schema = _schema(info)
-    known = set(schema) | {"wind", "mpc"}
+    known = set(schema) | {"wind", "mpc", "operating_point"}
     for section in d:
         if section not in known:
             raise BadInput(f"unknown section [{section}] (known: {', '.join(sorted(known))})",
@@ -362,6 +368,7 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
         raise exc.replace(source=at) from None
     mpc = dict(d.get("mpc", {}))
     MpcSettings.for_plant(info, mpc, where="mpc", source=at)
+    point = _operating_point(d.get("operating_point", {}), info, at)
     duration, transient = values["scenario.duration_s"], values["scenario.transient_s"]
     if duration <= 0:
         raise BadInput(f"must be > 0, got {duration}", param="scenario.duration_s",
@@ -396,7 +403,20 @@ def scenario_from_dict(d: Mapping, plant: Plant | PlantInfo,
         current_direction_deg=values["current.direction_deg"],
         wind={k: float(v) for k, v in wind.items()}, noise_std=noise,
         reference={k: values[f"reference.{k}"] for k in info.output_names}, mpc=mpc,
-        source=source)
+        source=source, operating_point=point)
+
+
+def _operating_point(table: Mapping, info: PlantInfo, at: Source) -> dict:
+    """The ``[operating_point]`` table: input names of the plant, numbers (the plant judges
+    the values when the run moves it there)."""
+    for key, value in table.items():
+        if key not in info.input_names:
+            raise BadInput(f"no input {key!r} (inputs: {', '.join(info.input_names)})",
+                           param=f"operating_point.{key}", source=at)
+        if not _type_ok(_NUMBER, value):
+            raise BadInput(f"must be a number, got {type(value).__name__} {value!r}",
+                           param=f"operating_point.{key}", value=value, source=at)
+    return {k: float(v) for k, v in table.items()}
 
 
 def _merge(base: Mapping, over: Mapping) -> dict:
@@ -428,6 +448,10 @@ def load_scenario(path, plant: Plant | PlantInfo, overrides: Mapping | None = No
     """
     declared = plant.scenarios() if isinstance(plant, Plant) else {}
     label = str(path)
+    if isinstance(plant, Plant) and not declared and label in DEFAULT_SCENARIOS:
+        return scenario_from_dict(_merge(default_scenarios(plant.info())[label],
+                                         overrides or {}), plant,
+                                  source=f"default scenario {label}")
     if isinstance(path, str) and path in declared:
         path = declared[label]
     elif isinstance(path, str):
@@ -451,8 +475,35 @@ def load_scenario(path, plant: Plant | PlantInfo, overrides: Mapping | None = No
 
 def builtin_scenarios(plant: Plant) -> list[str]:
     """Names of the scenarios ``plant`` declares (:meth:`~lim.core.plant.Plant.scenarios`),
-    in run order."""
-    return list(plant.scenarios())
+    in run order; for a plant that declares none, :data:`DEFAULT_SCENARIOS`."""
+    return list(plant.scenarios()) or list(DEFAULT_SCENARIOS)
+
+
+DEFAULT_SCENARIOS = ("hold", "steps")
+"""The scenarios of a plant that declares none (:func:`default_scenarios`)."""
+
+
+def default_scenarios(info: PlantInfo) -> dict[str, dict]:
+    """Scenario tables for a plant that declares none: ``hold`` keeps the reference point
+    for 400 s under measurement noise; ``steps`` steps the along-track deviation, then the
+    cross-track one, each by a tenth of its soft bound (the MPC settings' ``output_bounds``
+    for the plant), and back. Sizes in the outputs' own units."""
+    settings = MpcSettings.for_plant(info)
+    along, across, heading = info.output_names
+    size = {o: 0.1 * max(abs(b) for b in settings.output_bounds[o]) for o in (along, across)}
+    noise = {o: float(settings.measurement_std[o]) for o in info.output_names}
+    hold = {"scenario": {"name": "hold", "duration_s": 400.0, "transient_s": 60.0, "seed": 1,
+                         "description": "hold the reference point under measurement noise"},
+            "noise": noise,
+            "reference": {o: [[0.0, 0.0]] for o in info.output_names}}
+    steps = {"scenario": {"name": "steps", "duration_s": 600.0, "transient_s": 60.0,
+                          "seed": 2, "description": f"step {along} by {size[along]:g}, then "
+                                                    f"{across} by {size[across]:g}, and back"},
+             "noise": noise,
+             "reference": {along: [[0.0, 0.0], [60.0, size[along]], [200.0, 0.0]],
+                           across: [[0.0, 0.0], [300.0, size[across]], [450.0, 0.0]],
+                           heading: [[0.0, 0.0]]}}
+    return {"hold": hold, "steps": steps}
 
 
 # ====================================================================== plant stepping
@@ -657,6 +708,11 @@ class ScenarioResult:
     qp_excess : dict
         Input name -> the QP's largest excess over the exact command constraints before
         projection [command unit]: the figure that tells how well the QP kept them.
+    schedule : dict
+        The models' schedule and the off-point flag
+        (:meth:`lim.core.control.schedule.ScheduledMpc.record`): ``points``, ``how``,
+        ``used_s``, ``switches``, ``max_gap_mps`` (the measured speed's largest distance
+        from the operating speed of the model in use), ``off_point_s`` and ``off_point``.
     offset : dict
         What steady offset the loop can reach: ``inputs``, ``weighted`` (the outputs with
         a tracking weight, ``output_scale`` finite), ``output_scale``, ``square`` (as many
@@ -700,6 +756,7 @@ class ScenarioResult:
     series: dict | None = None
     qp_excess: dict = field(default_factory=dict)
     offset: dict = field(default_factory=dict)
+    schedule: dict = field(default_factory=dict)
 
     def to_dict(self, series: bool = False) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "series"}
@@ -731,16 +788,133 @@ def _check_match(model: MpcModel, info: PlantInfo) -> list[int]:
 
 
 def _pose_deviations(plant: Plant, states: np.ndarray, supply_m: np.ndarray,
-                     pose0: tuple[float, float, float]) -> np.ndarray:
+                     pose0: tuple[float, float, float], previous_deg: float = 0.0
+                     ) -> np.ndarray:
     """Deviations (K, 3) of states (K, n_states) from the reference point's track (along
     ``pose0``'s heading, ``supply_m`` ahead of ``pose0``): along, across [position unit] and
-    the heading [deg]."""
+    the heading [deg], unwrapped as the trials' (:func:`lim.core.base.deviations.deviations`)
+    starting from ``previous_deg``, the heading deviation before the first state."""
     x, y, psi = (np.asarray(a, dtype=float) for a in plant.pose(states))
     x0, y0, psi0 = pose0
     c, s = math.cos(psi0), math.sin(psi0)
     ex, ey = x - x0, y - y0
     return np.column_stack([c * ex + s * ey - supply_m, -s * ex + c * ey,
-                            np.degrees(psi - psi0)])
+                            unwrapped_heading_deg(psi, psi0, previous_deg)])
+
+
+def unwrapped_heading_deg(psi_rad: np.ndarray, psi0_rad: float,
+                          previous_deg: float = 0.0) -> np.ndarray:
+    """Heading deviations [deg] of headings ``psi_rad`` (K,) from ``psi0_rad``, each within
+    half a turn of the one before (the first of ``previous_deg``): a plant whose pose wraps
+    its heading (into ``[0, 2 pi)`` or ``(-pi, pi]``) gives what an unwrapped one gives.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> unwrapped_heading_deg(np.array([0.1, 2 * np.pi - 0.1]), 0.0).round(3).tolist()
+    [5.73, -5.73]
+    """
+    first = np.radians(previous_deg) + psi0_rad
+    path = np.unwrap(np.concatenate([[first], np.asarray(psi_rad, dtype=float).ravel()]))
+    return np.degrees(path[1:] - psi0_rad)
+
+
+SETTLE_BAND = 0.1
+"""A response has settled within this share of its final rate: a fit's slow mode of a few
+per cent of the gain (the skiff's surge model drifts 5 % over 600 s) is not the plant's
+settling."""
+
+MAX_GENERIC_HORIZON_S = 600.0
+"""The longest horizon [s] the generic tuning derives from a model's settling."""
+
+
+def slowest_settling_s(model: MpcModel, longest_s: float = MAX_GENERIC_HORIZON_S) -> float:
+    """The settling time [s] of the model's slowest response: per model input, a unit step
+    held for ``longest_s``; per output it drives, the time after which the output's rate
+    stays within 5 % of its final value (the outputs of a LIM integrate: their rates settle).
+    The largest over the pairs whose final rate is at least 1 % of that input's largest,
+    so a slow mode of small gain left by the fit does not count; ``longest_s`` when one
+    never settles.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from lim.core.control.mpc import MpcModel
+    >>> from lim.core.ident.input_map import InputMap
+    >>> lag = MpcModel(A=np.array([[1.0, 1.0], [0.0, 0.9]]), B=np.array([[0.0], [0.1]]),
+    ...                C=np.eye(2)[:1], ts_s=1.0, input_map=InputMap.identity(("u",), (0.0,)),
+    ...                output_names=("y",))
+    >>> slowest_settling_s(lag)  # the rate of y follows 0.9^k: within 10 % after 22 samples
+    22.0
+    """
+    a, b, c = (np.asarray(m, dtype=float) for m in (model.A, model.B, model.C))
+    k_steps = max(2, int(round(longest_s / model.ts_s)))
+    worst = 0.0
+    for j in range(b.shape[1]):
+        x = np.zeros(a.shape[0])
+        y = np.empty((k_steps + 1, c.shape[0]))
+        y[0] = c @ x
+        for k in range(k_steps):
+            x = a @ x + b[:, j]
+            y[k + 1] = c @ x
+        for order in (1, 2):  # an output integrating once (its rate settles) or twice
+            worst = max(worst, _settled_after(np.diff(y, n=order, axis=0)) * model.ts_s)
+    return float(min(worst, longest_s))
+
+
+def _settled_after(rate: np.ndarray) -> int:
+    """Samples after which each column of ``rate`` (K, p) stays within :data:`SETTLE_BAND`
+    of its final value, the largest over the columns that settle (their last tenth within 2 %)
+    with a final value at least 1 % of the largest."""
+    final = rate[-1]
+    big = np.abs(final) >= 0.01 * max(float(np.max(np.abs(final))), 1e-300)
+    tail = rate[-max(2, rate.shape[0] // 10):]
+    worst = 0
+    for o in np.flatnonzero(big & (np.abs(final) > 0)):
+        band = SETTLE_BAND * abs(final[o])
+        if np.any(np.abs(tail[:, o] - final[o]) > 0.02 * abs(final[o])):
+            continue  # still moving over the last tenth: it integrates once more
+        off = np.flatnonzero(np.abs(rate[:, o] - final[o]) > band)
+        worst = max(worst, int(off[-1]) + 1 if off.size else 0)
+    return worst
+
+
+def tuned_for_model(info: PlantInfo, model: MpcModel,
+                    max_horizon_s: float = MAX_GENERIC_HORIZON_S) -> MpcSettings:
+    """The plant's MPC settings (:meth:`MpcSettings.for_plant`); for a plant that declares no
+    tuning at all, derived from the model and the plant rather than fixed: the horizon covers twice
+    the model's slowest settling (:func:`slowest_settling_s`; at least the generic 60 s, at
+    most :data:`MAX_GENERIC_HORIZON_S`), so a slow ship is not steered on a horizon shorter
+    than its own response; the tracking scale of each output is a tenth of its screening
+    limit where the criteria set one (:func:`_criteria_limits`: the deviation the method
+    already calls large), and a run diverges no sooner than ten times that limit."""
+    base = MpcSettings.for_plant(info)
+    if info.mpc:  # the plant's own tuning, completed by the fallbacks, as it was tuned
+        return base
+    horizon = min(max(base.horizon_s, 2.0 * slowest_settling_s(model)), max_horizon_s,
+                  MAX_GENERIC_HORIZON_S)
+    horizon = max(model.ts_s, model.ts_s * math.floor(horizon / model.ts_s + 1e-9))
+    scale, diverged = dict(base.output_scale), dict(base.divergence_limits)
+    for name, limit in _criteria_limits(info).items():
+        scale[name] = 0.1 * limit
+        diverged[name] = max(diverged[name], 10.0 * limit)  # far beyond any accepted trial
+    return replace(base, horizon_s=float(horizon), output_scale=scale,
+                   divergence_limits=diverged)
+
+
+def _criteria_limits(info: PlantInfo) -> dict[str, float]:
+    """Output name -> its largest finite ``max_abs`` over the criteria's channels (the limit
+    where a channel drives it; the others are quiet limits of what it must not drive)."""
+    out: dict[str, float] = {}
+    for table in (info.criteria or {}).values():
+        if not isinstance(table, Mapping):
+            continue
+        for name, limits in table.items():
+            value = limits.get("max_abs") if isinstance(limits, Mapping) else None
+            if (name in info.output_names and isinstance(value, int | float)
+                    and math.isfinite(value) and value > 0):
+                out[name] = max(out.get(name, 0.0), float(value))
+    return out
 
 
 def _check_environment(plant: Plant, wind: WindModel, state0: np.ndarray) -> None:
@@ -749,11 +923,12 @@ def _check_environment(plant: Plant, wind: WindModel, state0: np.ndarray) -> Non
         plant.force_derivatives(state0[None], np.zeros((1, 3)))
 
 
-def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
-                 settings: MpcSettings | None = None, dt_s: float | None = None,
+def run_scenario(plant: Plant, model: MpcModel | ModelSchedule | Mapping,
+                 scenario: Scenario, settings: MpcSettings | None = None, dt_s: float | None = None,
                  method: str = "auto", keep_series: bool = False,
                  stop_on_qp_failure: bool = False, model_label: str | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> ScenarioResult:
+                 progress: Callable[[int, int], None] | None = None,
+                 schedule: str = "nearest") -> ScenarioResult:
     """Run one scenario: the MPC on ``model`` driving the nonlinear ``plant``.
 
     Parameters
@@ -761,9 +936,11 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     plant : Plant
         The nonlinear plant (its current is replaced by the scenario's,
         :meth:`~lim.core.plant.Plant.with_current`).
-    model : MpcModel or mapping
+    model : MpcModel, ModelSchedule or mapping
         The LIM, or its exported JSON form (with the optional ``"input_map"``), of the
-        plant's inputs and outputs.
+        plant's inputs and outputs; or a family of LIMs (a
+        :class:`~lim.core.control.schedule.ModelSchedule` or a family file's JSON form),
+        scheduled by the measured speed (:mod:`lim.core.control.schedule`).
     scenario : Scenario
         Validated against this plant (:func:`load_scenario`).
     settings : MpcSettings, optional
@@ -783,6 +960,8 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     progress : callable, optional
         ``progress(samples_done, samples_total)`` about every 1 % of the run and at the end
         (from the calling thread; it may raise to stop the run, e.g. when a user cancels).
+    schedule : {"nearest", "blend"}
+        How a family's members share the command (:mod:`lim.core.control.schedule`).
 
     Returns
     -------
@@ -809,14 +988,18 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     (True, False, 0)
     """
     t_wall = time.perf_counter()
+    plant = plant.with_operating_point(**scenario.operating_point)
     info = plant.info()
-    mdl = model if isinstance(model, MpcModel) else MpcModel.from_dict(model)
-    order = _check_match(mdl, info)
+    models = model_schedule(model, schedule)
+    mdl = models.members[models.nearest(plant.operating_point.speed_mps)]
+    for member in models.members:
+        order = _check_match(member, info)
     if tuple(scenario.outputs) != info.output_names:
         raise BadInput(f"{scenario.name!r} is written for the outputs {list(scenario.outputs)}, "
                        f"plant {info.name!r} has {list(info.output_names)}", param="scenario",
                        value=scenario.name)
-    base = settings if settings is not None else MpcSettings.for_plant(info)
+    base = settings if settings is not None else tuned_for_model(
+        info, mdl, max_horizon_s=max(DEFAULT_HORIZON_S, 0.5 * scenario.duration_s))
     merged = base
     if scenario.mpc:
         merged = MpcSettings.from_dict(scenario.mpc, where="mpc", base=base, info=info,
@@ -842,7 +1025,8 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     plant = plant.with_current(scenario.current_speed_mps, scenario.current_direction_deg)
     lo_a = np.array([plant.input_lower[plant.input_index(n)] for n in mdl.plant_inputs])
     hi_a = np.array([plant.input_upper[plant.input_index(n)] for n in mdl.plant_inputs])
-    mpc = Mpc(mdl, merged, actuator_limits=(lo_a, hi_a))
+    mpc = ScheduledMpc(models, merged, actuator_limits=(lo_a, hi_a),
+                       start_speed_mps=plant.operating_point.speed_mps)
     stepper = make_stepper(plant, method)
     u0 = plant.operating_point.speed_mps
     n_states = len(plant.states)
@@ -874,19 +1058,23 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
     plant_cmd = np.empty((n_sub, m))
     needs_prepare = plant.prepares_commands
     history = np.empty((n_steps, m)) if needs_prepare else None
-    mpc.reset()
+    mpc.reset([plant.operating_point.inputs[n] for n in mdl.plant_inputs])  # the trim
+    heading_deg = 0.0  # the last sample's heading deviation: each unwrapped from the one before
     done = 0
     every = max(1, K // 100)
     for k in range(K):
         if progress is not None and k % every == 0:
             progress(k, K)
         s = states[k * n_sub]
-        y = _pose_deviations(plant, s[None], s_supply[k:k + 1], pose0)[0]
+        y = _pose_deviations(plant, s[None], s_supply[k:k + 1], pose0, heading_deg)[0]
+        heading_deg = float(y[2])
         if np.any(np.abs(y) > lim_dev):
             stable = False
             reason = (f"diverged at t = {k * ts:.6g} s: deviations "
                       f"{np.round(y, 3).tolist()} beyond {lim_dev.tolist()}")
             break
+        if k:
+            mpc.measure_speed(_along_speed(plant, states[(k - 1) * n_sub], s, psi0, ts), ts)
         ref = ref_all[k + 1:k + 1 + N]
         st = mpc.step(y + noise[k], ref, raise_on_failure=False)
         solve_s[k] = st.solve_time_s
@@ -961,7 +1149,17 @@ def run_scenario(plant: Plant, model: MpcModel | Mapping, scenario: Scenario,
         disturbance_final=mpc.observer.disturbance.tolist(),
         wall_s=time.perf_counter() - t_wall, series=series,
         qp_excess={i.name: i.max_qp_excess for i in inputs},
-        offset=_offset(outputs, merged, len(mdl.plant_inputs)))
+        offset=_offset(outputs, merged, len(mdl.plant_inputs)), schedule=mpc.record(ts))
+
+
+def _along_speed(plant: Plant, before: np.ndarray, now: np.ndarray, heading_rad: float,
+                 ts_s: float) -> float:
+    """The speed over ground along the track [m/s] between two states ``ts_s`` apart (what
+    the schedule measures: a log's speed, here from the plant's positions)."""
+    x, y, _ = (np.asarray(a, dtype=float).reshape(-1) for a in plant.pose(np.stack([before,
+                                                                                    now])))
+    return float((math.cos(heading_rad) * (x[1] - x[0])
+                  + math.sin(heading_rad) * (y[1] - y[0])) / ts_s)
 
 
 def _offset(outputs: list[OutputMetrics], settings: MpcSettings, n_inputs: int) -> dict:
@@ -1066,10 +1264,11 @@ def _settling(per_event: list[dict], tol: float, unit: str, hold_s: float
     return max(p["settling_s"] for p in stepped), None
 
 
-def _input_metrics(mdl: MpcModel, mpc: Mpc, cmd: np.ndarray, excess: np.ndarray,
-                   ts: float, lo_a: np.ndarray, hi_a: np.ndarray) -> list[InputMetrics]:
+def _input_metrics(mdl: MpcModel, mpc: ScheduledMpc, cmd: np.ndarray,
+                   excess: np.ndarray, ts: float, lo_a: np.ndarray, hi_a: np.ndarray
+                   ) -> list[InputMetrics]:
     out = []
-    c0 = mdl.operating_commands
+    c0 = mpc.start_command  # the trim the run started from
     tol = 1e-9
     for i, name in enumerate(mdl.plant_inputs):
         c = cmd[:, i]

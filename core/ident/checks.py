@@ -10,7 +10,8 @@ document: what ``identify``, ``validate``, ``batch``, the TUI and the export sho
 
 Fit formula (MATLAB ``compare``): ``100 (1 - ||y - yhat|| / ||y - mean(y)||)`` per output.
 *Pooled*: errors of all trials stacked, and each trial's data centred on its own mean stacked.
-*Worst*: the lowest per-trial fit.
+*Worst*: the lowest per-trial fit, and which trial it is (``worst_trial``: output -> trial id,
+shown beside every pooled figure: a pooled fit can hide one trial far below it).
 
 The checks feed the model what its input map reads: the commands, for a command-driven model
 (the ``servo`` map, :mod:`lim.core.ident.actuator`, and every map without an ``actuated``
@@ -29,7 +30,11 @@ Checks, in the order they are shown:
    +- ; the ship: n +-1, delta +-2 deg) of model and plant at the channel's declared times
    (default 100, 200, 400 s), gain error in percent of the plant's deviation, on the outputs
    the channel drives;
-5. :func:`compare_fit` -- MATLAB ``compare`` with ``x0`` estimated per trial, labelled as such.
+5. :func:`compare_fit` -- MATLAB ``compare`` with ``x0`` estimated per trial, labelled as such;
+6. :func:`combined_held_steps` (a merged model) -- held steps of every input at once (the
+   ship: dn +-0.25 and +-0.5 with ddelta +-2.5 and +-5 deg, the four sign combinations of
+   each size) against the plant at 200 and 400 s, per output: what the single steps cannot
+   show (the pods' yaw moment growing with the thrust, the speed lost in a turn).
 """
 
 from __future__ import annotations
@@ -106,7 +111,18 @@ class _FitAccumulator:
         if per.size:  # per output, the lowest trial fit (NaN for an output never varying)
             seen = ~np.all(np.isnan(per), axis=0)
             worst[seen] = np.nanmin(per[:, seen], axis=0)
-        return {"pooled": pooled, "worst": worst, "per_trial": per}
+        return {"pooled": pooled, "worst": worst, "per_trial": per,
+                "worst_index": worst_index(per)}
+
+
+def worst_index(per_trial: np.ndarray) -> list[int | None]:
+    """Per output, the row of the lowest per-trial fit (``None`` for an output that never
+    varies); ``per_trial`` (T, p)."""
+    out: list[int | None] = []
+    for j in range(per_trial.shape[1] if per_trial.ndim == 2 else 0):
+        col = per_trial[:, j]
+        out.append(None if np.all(np.isnan(col)) else int(np.nanargmin(col)))
+    return out
 
 
 # ---------------------------------------------------------------- 1. from rest
@@ -156,7 +172,7 @@ def mhe_gain(A, C, window: int, k: int, weights: np.ndarray, rcond: float = 1e-1
 def kstep_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
               horizons_s: Sequence[float] = (10.0, 30.0, 60.0), window_s: float = 60.0,
               ts_s: float = 1.0, weights: np.ndarray | None = None,
-              drift_states: bool = False) -> dict:
+              drift_states: bool = False, output_map=None) -> dict:
     """k-step-ahead prediction fit, state from a moving-horizon observer.
 
     At each time ``t`` (from ``window`` on) the state is estimated from the outputs and inputs
@@ -178,6 +194,10 @@ def kstep_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
         the first ``p`` states (the integrators of a structured model: a constant current or
         turn-rate offset), estimated by the observer as an offset-free MPC does. The states of
         the model must start with its ``p`` integrators, ``C = [I 0]``.
+    output_map : callable, optional
+        Applied to the simulated outputs from rest (K, p) before the observer sees their
+        errors: a merged model's turn loss
+        (:meth:`lim.core.ident.model.LimModel.with_turn_loss`).
 
     Returns
     -------
@@ -215,6 +235,7 @@ def kstep_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
     accs = {h: _FitAccumulator(p) for h in ks}
     for u, y in zip(us, ys, strict=True):
         yf = subspace.simulate(A, B, C, D, u)
+        yf = yf if output_map is None else output_map(yf)
         e = y - yf
         windows = sliding_window_view(e, win + 1, axis=0)  # (K - win, p, win + 1)
         flat = windows.transpose(0, 2, 1).reshape(windows.shape[0], -1)  # sample-major
@@ -282,7 +303,7 @@ def pole_report(A, integrator_states: Sequence[int] | None = None,
 
 # ---------------------------------------------------------------- 4. held steps
 
-def plant_step(plant, channel: str, amplitude: float, duration_s: float = 400.0,
+def plant_step(plant, channel, amplitude: float | None, duration_s: float = 400.0,
                dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray | None]:
     """Deviations (K, 3) of the plant after a held step of one input, from rest, and the
     achieved input deviations (K, n_inputs) when the plant records them.
@@ -290,24 +311,31 @@ def plant_step(plant, channel: str, amplitude: float, duration_s: float = 400.0,
     Parameters
     ----------
     plant : lim.core.plant.Plant
-    channel : str
-        The input stepped.
+    channel : str or dict
+        The input stepped, or input name -> step for several inputs at once (``amplitude``
+        then ``None``).
     amplitude : float
         Step from the operating point (input unit).
     """
-    k = plant.input_index(channel)
+    step = _step_dict(channel, amplitude)
     steps = int(round(duration_s / dt_s))
     cmd = np.tile(plant.operating_inputs(), (1, steps, 1)).astype(float)
-    cmd[0, :, k] += amplitude
+    for name, amp in step.items():
+        cmd[0, :, plant.input_index(name)] += amp
     out = simulate_commands(plant, cmd, dt_s)
     if out.status[0] != "ok":
-        raise BadInput(f"the step of {amplitude:g} on {channel} failed: {out.reason[0]}",
-                       param="plant")
+        shown = ", ".join(f"{a:g} on {n}" for n, a in step.items())
+        raise BadInput(f"the step of {shown} failed: {out.reason[0]}", param="plant")
     act = None if out.actuated is None else out.actuated[0] - plant.operating_inputs()
     return out.deviations[0], act
 
 
-def held_step_response(model, plant, channel: str, amplitude: float, horizon_s: float,
+def _step_dict(channel, amplitude) -> dict[str, float]:
+    """A step as input name -> amplitude (one input, or several given as a dict)."""
+    return dict(channel) if isinstance(channel, dict) else {channel: float(amplitude)}
+
+
+def held_step_response(model, plant, channel, amplitude: float | None, horizon_s: float,
                        dt_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
     """One held step of an input from rest: the plant's deviations and the model's outputs.
 
@@ -319,9 +347,9 @@ def held_step_response(model, plant, channel: str, amplitude: float, horizon_s: 
     ----------
     model : LimModel
     plant : lim.core.plant.Plant
-    channel : str
-        The input stepped.
-    amplitude : float
+    channel : str or dict
+        The input stepped, or input name -> step for several inputs (``amplitude`` ``None``).
+    amplitude : float or None
         Step from the operating point (input unit).
     horizon_s : float
         Length of the comparison [s] (a multiple of the model's ``ts_s``).
@@ -337,11 +365,11 @@ def held_step_response(model, plant, channel: str, amplitude: float, horizon_s: 
     """
     q = decimation_factor(dt_s, model.ts_s)
     k_model = int(round(horizon_s / model.ts_s)) + 1
-    k_in = plant.input_index(channel)
     dev, act = plant_step(plant, channel, amplitude, horizon_s + model.ts_s, dt_s)
     n_fine = (k_model - 1) * q + 1
     du = np.zeros((n_fine, len(plant.inputs)))
-    du[:, k_in] = amplitude
+    for name, amp in _step_dict(channel, amplitude).items():
+        du[:, plant.input_index(name)] = amp
     ua = None if act is None else act[:n_fine]
     v = decimate_inputs(model.model_inputs(du, ua), q)[:k_model]
     return dev, model.simulate(v)
@@ -393,9 +421,107 @@ def held_steps(model, plant, channel: str, amplitudes: Sequence[float],
     return {"rows": rows, "max_abs_error_pct": worst}
 
 
+COMBINED_STEP_TIMES_S = (200.0, 400.0)
+"""Times of the combined held-step comparison [s]."""
+
+
+def combined_step_set(info) -> list[dict[str, float]]:
+    """The combined held steps of a plant: for each declared size, every sign combination of
+    the inputs' steps together (``info.combined.step_sizes``; default each channel's typical
+    step and half of it). The ship: dn 0.25 and 0.5 with ddelta 2.5 and 5 deg, 8 steps.
+
+    Parameters
+    ----------
+    info : lim.core.plant.info.PlantInfo
+
+    Returns
+    -------
+    list of dict
+        Input name -> step from the operating point (input unit), one dict per step.
+    """
+    import itertools
+
+    names = [i.name for i in info.inputs]
+    declared = dict(info.combined.step_sizes) if info.combined else {}
+    sizes = {n: tuple(declared.get(n) or (
+        (0.5 * info.channels[n].step, info.channels[n].step) if n in info.channels else ()))
+        for n in names}
+    if any(not v for v in sizes.values()) or len({len(v) for v in sizes.values()}) != 1:
+        return []
+    steps = []
+    for k in range(len(next(iter(sizes.values())))):
+        for signs in itertools.product((1.0, -1.0), repeat=len(names)):
+            steps.append({n: sg * sizes[n][k] for n, sg in zip(names, signs, strict=True)})
+    return steps
+
+
+def combined_held_steps(model, plant, steps: Sequence[dict[str, float]],
+                        outputs: Sequence[int] | None = None,
+                        times_s: Sequence[float] = COMBINED_STEP_TIMES_S,
+                        dt_s: float = 0.1) -> dict:
+    """Held steps of several inputs at once: model (through its input map, decimated as the
+    data are) against the plant, error in percent of the plant's deviation.
+
+    Parameters
+    ----------
+    model : LimModel
+        A merged model (every plant input).
+    plant : lim.core.plant.Plant
+    steps : sequence of dict
+        Input name -> step from the operating point (input unit); inputs left out are held.
+    outputs : sequence of int, optional
+        Output columns compared (default: those the model fits).
+    times_s : sequence of float
+        Times of comparison [s] (multiples of the model's ``ts_s``).
+
+    Returns
+    -------
+    dict
+        ``rows``: per (step, output, time) ``step`` (input -> amplitude), ``plant``,
+        ``model``, ``error_pct = 100 (model - plant) / max |plant|`` (the largest plant
+        deviation of that output and time over the steps of the same sizes: a sign
+        combination where two effects cancel leaves the plant near 0); ``max_abs_error_pct``:
+        output -> {time: worst over the steps}; ``steps``: the steps.
+    """
+    outputs = [j for j, e in enumerate(model.excited) if e] if outputs is None else outputs
+    horizon = max(times_s)
+    rows = []
+    for step in steps:
+        dev, y = held_step_response(model, plant, step, None, horizon, dt_s)
+        for o in outputs:
+            for t in times_s:
+                rows.append({"step": dict(step), "output": model.output_names[o],
+                             "time_s": t, "plant": float(dev[int(round(t / dt_s)), o]),
+                             "model": float(y[int(round(t / model.ts_s)), o])})
+    # effects that cancel (the speed a turn costs against the thrust added) leave the plant
+    # near 0 in one sign combination: errors are in % of the output's largest deviation over
+    # the steps of the same size, not of that one step's
+    scale: dict = {}
+    for r in rows:
+        key = (_size(r["step"]), r["output"], r["time_s"])
+        scale[key] = max(scale.get(key, 0.0), abs(r["plant"]))
+    for r in rows:
+        s = scale[(_size(r["step"]), r["output"], r["time_s"])]
+        r["error_pct"] = 100.0 * (r["model"] - r["plant"]) / s if s > 0 else None
+    return {"rows": rows, "steps": [dict(s) for s in steps],
+            "max_abs_error_pct": _worst_rows(rows, [model.output_names[o] for o in outputs],
+                                             times_s)}
+
+
+def _size(step: dict) -> tuple:
+    return tuple(sorted((k, abs(v)) for k, v in step.items()))
+
+
+def _worst_rows(rows: list[dict], outputs: Sequence[str], times_s: Sequence[float]) -> dict:
+    return {o: {f"{t:g}": max((abs(r["error_pct"]) for r in rows if r["output"] == o
+                               and r["time_s"] == t and r["error_pct"] is not None),
+                              default=None) for t in times_s} for o in outputs}
+
+
 # ---------------------------------------------------------------- 5. compare (x0 estimated)
 
-def compare_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray]) -> dict:
+def compare_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray],
+                output_map=None) -> dict:
     """MATLAB ``compare`` fit with the initial state of each trial ESTIMATED (least squares).
 
     Shown only beside :func:`from_rest_fit`: a free initial state of slow modes can absorb
@@ -406,7 +532,8 @@ def compare_fit(A, B, C, D, us: Sequence[np.ndarray], ys: Sequence[np.ndarray]) 
     acc = _FitAccumulator(C.shape[0])
     for u, y in zip(us, ys, strict=True):
         x0 = subspace.estimate_x0(A, B, C, D, u, y)
-        acc.add(y, subspace.simulate(A, B, C, D, u, x0))
+        yhat = subspace.simulate(A, B, C, D, u, x0)
+        acc.add(y, yhat if output_map is None else output_map(yhat))
     return acc.result()
 
 
@@ -449,6 +576,19 @@ def _named(values, model, keep=None) -> dict:
                                strict=True)}
 
 
+def _fit_doc(result: dict, model, trials: Sequence) -> dict:
+    """A fit's pooled and worst figures per output, and the worst trial beside: its store
+    id (``worst_trial``, what a user looks up) and its content key (``worst_trial_key``, the
+    same in every store of the same trials)."""
+    rows = [i if i is not None and e else None
+            for i, e in zip(result["worst_index"], model.excited, strict=True)]
+    return {"pooled": _named(result["pooled"], model), "worst": _named(result["worst"], model),
+            "worst_trial": {o: None if i is None else trials[i].trial_id
+                            for o, i in zip(model.output_names, rows, strict=True)},
+            "worst_trial_key": {o: None if i is None else trials[i].key
+                                for o, i in zip(model.output_names, rows, strict=True)}}
+
+
 def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
                 horizons_s: Sequence[float] = HORIZONS_S, window_s: float = WINDOW_S,
                 step_times_s: Sequence[float] | None = None) -> dict:
@@ -473,7 +613,9 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     dict
         ``trials``, ``trial_ids`` and ``trial_keys`` (in content-key order, the order they
         are checked in), ``from_rest`` / ``kstep`` [horizon] / ``compare_x0_estimated``
-        each ``{"pooled": {output: %}, "worst": {output: %}}``, ``poles``, ``steps``,
+        each ``{"pooled": {output: %}, "worst": {output: %}, "worst_trial": {output: trial
+        id}}``, ``poles``, ``steps``, ``combined_steps`` (a merged model of a plant with
+        several inputs),
         ``warnings`` (an unstable pole, an output whose check could not run, ...).
         Trials that do not start at rest are simulated from their estimated initial state
         (``from_rest_x0_estimated`` counts them).
@@ -510,34 +652,34 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
     warnings: list[str] = []
     acc = _FitAccumulator(C.shape[0])
     moving = 0
+    # a merged model's turn loss, added to its linear part's outputs in every fit
+    turn = model.with_turn_loss if getattr(model, "turn_geometry", None) else None
     for t, v, y in zip(trials, vs, ys, strict=True):
         x0 = None
         if not getattr(t, "at_rest", True):
             x0 = subspace.estimate_x0(A, B, C, D, v, y)
             moving += 1
-        acc.add(y, subspace.simulate(A, B, C, D, v, x0))
+        yhat = subspace.simulate(A, B, C, D, v, x0)
+        acc.add(y, yhat if turn is None else turn(yhat))
     rest = acc.result()
     doc = {"trials": len(trials), "trial_ids": [t.trial_id for t in trials],
            "trial_keys": [t.key for t in trials],
-           "from_rest": {"pooled": _named(rest["pooled"], model),
-                         "worst": _named(rest["worst"], model)},
+           "from_rest": _fit_doc(rest, model, trials),
            "from_rest_x0_estimated": moving, "inputs": imap.inputs_are}
     if imap.uses_actuated:
         doc["from_rest_fed_commands"] = _fed_commands(model, imap, trials, dt_s, warnings)
     shortest = min(len(y) for y in ys) * model.ts_s
     try:
         hs = check_horizons(horizons_s, model.ts_s, shortest, window_s)
-        ks = kstep_fit(A, B, C, D, vs, ys, hs, window_s, model.ts_s)
-        doc["kstep"] = {f"{h:g}": {"pooled": _named(r["pooled"], model),
-                                   "worst": _named(r["worst"], model)} for h, r in ks.items()}
+        ks = kstep_fit(A, B, C, D, vs, ys, hs, window_s, model.ts_s, output_map=turn)
+        doc["kstep"] = {f"{h:g}": _fit_doc(r, model, trials) for h, r in ks.items()}
         doc["kstep_observer"] = (f"moving-horizon least squares over the preceding "
                                  f"{window_s:g} s (no process noise)")
     except BadInput as exc:
         doc["kstep"] = {}
         warnings.append(f"k-step checks not run: {exc}")
-    cmp_ = compare_fit(A, B, C, D, vs, ys)
-    doc["compare_x0_estimated"] = {"pooled": _named(cmp_["pooled"], model),
-                                   "worst": _named(cmp_["worst"], model),
+    cmp_ = compare_fit(A, B, C, D, vs, ys, output_map=turn)
+    doc["compare_x0_estimated"] = {**_fit_doc(cmp_, model, trials),
                                    "label": "MATLAB compare, initial state estimated per "
                                             "trial (never quoted alone)"}
     poles = pole_report(A, model.integrator_states or None)
@@ -552,6 +694,9 @@ def check_model(model, trials: Sequence, dt_s: float, plant=None, channels=None,
         warnings.append(f"{poles['unstable']} unstable pole(s): spectral radius "
                         f"{poles['spectral_radius']:.4f} (a growing mode, not an integrator)")
     doc["steps"] = _steps(model, plant, channels, step_times_s, dt_s, warnings)
+    if model.channel is None and channels is None and plant is not None \
+            and len(plant.inputs) > 1:  # a merged model on every channel: combined steps too
+        doc["combined_steps"] = _combined_steps(model, plant, dt_s, warnings)
     doc["warnings"] = warnings
     return doc
 
@@ -592,6 +737,20 @@ def _steps(model, plant, channels, times_s, dt_s, warnings) -> dict:
         out[ch] = {"amplitude": cinfo.step, "max_abs_error_pct": res["max_abs_error_pct"],
                    "rows": res["rows"]}
     return out
+
+
+def _combined_steps(model, plant, dt_s, warnings) -> dict:
+    """The plant's combined held steps (:func:`combined_step_set`) of a merged model."""
+    steps = combined_step_set(plant.info())
+    if not steps:
+        return {}
+    try:
+        res = combined_held_steps(model, plant, steps, dt_s=dt_s)
+    except BadInput as exc:
+        warnings.append(f"combined held steps not run: {exc}")
+        return {}
+    return {"steps": res["steps"], "max_abs_error_pct": res["max_abs_error_pct"],
+            "rows": res["rows"]}
 
 
 def step_outputs(model, channel: str, cinfo, merged_driven: bool = True) -> list[int]:
@@ -637,7 +796,11 @@ def headline(checks: dict) -> dict:
     steps = [v for ch in (checks.get("steps") or {}).values()
              for per in ch["max_abs_error_pct"].values() for v in per.values()
              if v is not None and np.isfinite(v)]
+    combined = [v for per in ((checks.get("combined_steps") or {}).get("max_abs_error_pct")
+                              or {}).values() for v in per.values()
+                if v is not None and np.isfinite(v)]
     return {"from_rest": checks.get("from_rest", {}).get("pooled", {}),
+            "worst_combined_step_error_pct": max(combined) if combined else None,
             "kstep_horizon_s": None if longest is None else float(longest),
             "kstep": ks[longest]["pooled"] if longest else {},
             "max_non_integrator_pole": (checks.get("poles") or {}).get("max_non_integrator"),

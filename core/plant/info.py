@@ -140,14 +140,23 @@ class CombinedInfo:
     no channel trial can show (the other inputs are held); the coupled refinement
     (:mod:`lim.core.ident.coupled`) adds that product as a model input. ``refine_seeds``: combined
     trials the batch simulates for it (0: no refinement).
+
+    ``turn_geometry``: ``(heading, along)`` output names when the along-track deviation
+    loses ``u0 (1 - cos heading)`` in a turn (kinematics, at the plant's ``speed_mps``; added
+    to every merged model, :func:`lim.core.ident.model.turn_loss`). ``step_sizes``: input ->
+    sizes of
+    the combined held steps (:func:`lim.core.ident.checks.combined_step_set`; default each
+    channel's step and half of it).
     """
 
     stds: dict[str, float]
     periods_s: dict[str, float]
     duration_s: float = 200.0
-    seeds: int = 20
+    seeds: int = 40
     scheduled: tuple[tuple[str, str], ...] = ()
     refine_seeds: int = 0
+    step_sizes: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    turn_geometry: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -179,6 +188,10 @@ class PlantInfo:
     mpc : dict
         The plant's MPC tuning (:meth:`lim.core.plant.Plant.mpc_defaults`; completed by
         :meth:`lim.core.control.mpc.MpcSettings.for_plant`).
+    operating_points : tuple of dict
+        A default grid of operating points for a family of LIMs (input name -> value each;
+        :meth:`lim.core.plant.Plant.operating_grid`, ``lim-core batch --operating-points``
+        without a value); empty: none.
     """
 
     name: str
@@ -193,6 +206,7 @@ class PlantInfo:
     dt_s: float = 0.1
     description: str = ""
     mpc: dict = field(default_factory=dict)
+    operating_points: tuple[dict, ...] = ()
 
     def __post_init__(self) -> None:
         names = [i.name for i in self.inputs]
@@ -209,6 +223,8 @@ class PlantInfo:
                     raise self._bad(exc.message) from None
             if len(set(values)) != len(values):
                 raise self._bad(f"{kind} names must be unique, got {values}")
+        if not (math.isfinite(self.dt_s) and self.dt_s > 0):
+            raise self._bad(f"dt_s must be a finite step > 0 [s], got {self.dt_s!r}")
         if len(outs) != 3:
             raise self._bad(f"declares {len(outs)} outputs; an astatic plant has three "
                             "(along-track, cross-track and heading deviation)")
@@ -238,6 +254,10 @@ class PlantInfo:
                                 f"{list(info.step_times_s)}")
             if info.input_map not in ("identity", "thrust", "pair", "servo", "actuated"):
                 raise self._bad(f"channel {ch!r}: unknown input map {info.input_map!r}")
+        for point in self.operating_points:
+            if not point or set(point) - set(names):
+                raise self._bad(f"operating point {point} must set some of the inputs "
+                                f"{names}")
         for src, dst, _ in self.coupling:
             if src not in outs or dst not in outs:
                 raise self._bad(f"coupling {src!r} -> {dst!r} names an unknown output "
@@ -336,8 +356,11 @@ class PlantInfo:
         if d.get("combined") is not None:
             comb = dict(d["combined"])
             comb["scheduled"] = tuple(tuple(x) for x in comb.get("scheduled", ()))
+            comb["step_sizes"] = {k: tuple(v) for k, v in comb.get("step_sizes", {}).items()}
+            comb["turn_geometry"] = tuple(comb.get("turn_geometry", ()))
             d["combined"] = CombinedInfo(**comb)
         d["coupling"] = tuple(tuple(c) for c in d.get("coupling", ()))
+        d["operating_points"] = tuple(dict(p) for p in d.get("operating_points", ()))
         return cls(**d)
 
     @classmethod

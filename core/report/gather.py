@@ -30,13 +30,15 @@ from lim.core.ident.export import model_to_dict
 from lim.core.pipeline.workflow import model_from_row
 from lim.core.plant.stored import plant_info_of, plant_of
 from lim.core.report.stats import cohen_kappa, confusion, wilson_interval
+from lim.core.screening.agreement import agreement
 
 AUTOMATIC_REVIEWERS = ("auto",)
 """Reviewer names lim itself records decisions under (``lim-core batch``'s auto-approval)."""
 
 BODE_POINTS = 200
 STEP_HORIZON_S = 400.0
-"""Length of the recomputed held steps [s] (the checks compare at 100, 200, 400 s)."""
+"""Length of the recomputed held steps [s] of a channel declaring no step times (else its
+longest: the held-step check compares there)."""
 
 Progress = Callable[[str, int, int], None]
 
@@ -68,7 +70,8 @@ def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float
     -------
     dict
         ``meta``, ``channels`` (each with ``cells`` and ``examples``), ``reviewers``,
-        ``comments``, ``models`` (each with its ``trials``, ``{"estimation": [...], "check":
+        ``comments``, ``four_eyes`` (the agreement of a four-eyes review, ``None`` without
+        second decisions), ``models`` (each with its ``trials``, ``{"estimation": [...], "check":
         [...]}`` of ``{"id", "decision", "reviewer", "decided_at"}``, and ``trial_warnings``
         for those whose approval no longer stands), ``mpc`` (each run with the mean errors,
         ``settling_note``, ``qp_excess`` and ``offset``), ``notes``; see
@@ -100,6 +103,7 @@ def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float
     channels = _channels(store, rows, info, examples_per_channel, max_points)
     step("reviews", 0, len(rows))
     reviewers, comments = _reviews(store, rows, step)
+    four_eyes = _four_eyes(store)
     step("models", 0, 1)
     models = _models(store, all_models, max_points, notes, step)
     _add_model_trials(store, models, {r["id"]: r for r in rows})
@@ -113,7 +117,7 @@ def gather_report(store: ReportStore, *, mpc: bool = True, mpc_duration_s: float
                                                  "software_version", "software_commit")}
                           for c in store.campaigns.list()]}
     return {"meta": meta, "channels": channels, "reviewers": reviewers, "comments": comments,
-            "models": models, "mpc": mpc_doc, "notes": notes}
+            "four_eyes": four_eyes, "models": models, "mpc": mpc_doc, "notes": notes}
 
 
 def _check_mpc_duration(duration_s: float) -> None:
@@ -337,6 +341,15 @@ def _reviews(store: ReportStore, rows, step) -> tuple[list[dict], list[dict]]:
     return reviewers, comments
 
 
+def _four_eyes(store: ReportStore) -> dict | None:
+    """The two reviewers' agreement (:func:`lim.core.screening.agreement.agreement`) when a
+    four-eyes campaign has second decisions; ``None`` otherwise (no section)."""
+    reviewed = store.decisions.reviewed_trials()
+    if not any(t.second is not None for t in reviewed):
+        return None
+    return agreement(reviewed)
+
+
 def _agreement(name: str, pairs, automatic: bool, combined: bool = False) -> dict:
     m = confusion(pairs)
     n = int(m.sum())
@@ -477,8 +490,11 @@ def _plain_checks(checks: dict) -> dict:
     keep = ("trials", "from_rest", "kstep", "compare_x0_estimated", "warnings",
             "from_rest_x0_estimated")
     out = {k: checks.get(k) for k in keep if k in checks}
-    out["step_errors"] = {ch: s.get("max_abs_error_pct")
-                          for ch, s in (checks.get("steps") or {}).items()}
+    steps = {ch: s.get("max_abs_error_pct") for ch, s in (checks.get("steps") or {}).items()}
+    both = (checks.get("combined_steps") or {}).get("max_abs_error_pct")
+    if both:  # a merged model's held steps of every input at once
+        steps["every input at once"] = both
+    out["step_errors"] = steps
     return out
 
 
@@ -517,9 +533,10 @@ def _steps(model, plant, info, max_points: int) -> tuple[list[dict], str | None]
         if not outputs:
             continue
         responses = []
+        hold_s = max(cinfo.step_times_s, default=STEP_HORIZON_S)  # the channel's own check
         for amp in (cinfo.step, -cinfo.step):
             try:
-                dev, y = held_step_response(model, plant, ch, amp, STEP_HORIZON_S, info.dt_s)
+                dev, y = held_step_response(model, plant, ch, amp, hold_s, info.dt_s)
             except (BadInput, ValueError) as exc:
                 notes.append(f"held step {amp:+g} of {ch} not run: {exc}")
                 continue

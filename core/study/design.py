@@ -560,6 +560,13 @@ def propose_grid(plant: Plant, channel: str, stds: Sequence[float] | None = None
                                                          for v in values)):
             raise BadInput(f"give finite values > 0, got {list(values)}", param=name,
                            value=list(values))
+    con_idx = info.output_index(setup.constrained)
+    if not math.isfinite(criteria.channel(channel).outputs[con_idx].max_abs):
+        # the grid's longest period is the hold this limit allows (the dynamics alone
+        # reports it unbounded)
+        raise BadInput("not set; the longest change period needs it",
+                       param=f"{channel}.{setup.constrained}.max_abs",
+                       value=criteria.channel(channel).outputs[con_idx].max_abs)
     dyn = analyse_dynamics(plant, channel, [], criteria, dt_s=dt_s)
     delay = dyn.delay_s
     ref, rule = reference_std(plant, channel, delay, series)
@@ -1074,6 +1081,9 @@ def period_warnings(plant: Plant, channel: str, stds: Sequence[float],
     """
     info = plant.info()
     criteria = criteria or load_criteria(None, info)
+    if not _limits(plant, channel, criteria):  # nothing bounds a period: not checkable
+        raise BadInput(f"channel {channel} limits no deviation (no max_abs); nothing bounds "
+                       "how long an input may be held", param="criteria")
     delay = analyse_dynamics(plant, channel, [], criteria, dt_s=dt_s).delay_s
     bounds = switch_bounds(plant, channel, sorted({float(s) for s in stds}), criteria,
                            dt_s=dt_s)

@@ -3,7 +3,9 @@
 One row per stored model (channel models, merges, coupled merges, from every run), with the
 checks stored with it or its latest validations (``store.views.model_summaries``: only
 the headline figures are read, never the matrices, so 200 models open at once). Fits are the
-weakest output's pooled fit [%]: from rest, and k steps ahead at each stored horizon.
+weakest output's pooled fit [%]: from rest, and k steps ahead at each stored horizon, on the
+check set the row names (which trials, how many: :mod:`lim.tui.check_sets`); rows on
+different sets are said to be, and ``c`` scores two models on one.
 Space marks a model; ``c`` compares the two marked; ``g`` merges the marked channel models
 (the identification screen's path: :func:`lim.core.pipeline.workflow.merge_models`, then
 :func:`~lim.core.pipeline.workflow.validate_model`), ``G`` merges them coupled (refined on combined
@@ -24,6 +26,7 @@ from textual.message import Message
 from textual.widgets import DataTable, Header, Static
 
 from lim.core.base.usertext import clean
+from lim.tui.check_sets import describe, headline_name, headline_set
 from lim.tui.markup import escape
 from lim.tui.screens.base import LimScreen
 from lim.tui.screens.model_actions import open_plots, start_merge
@@ -34,6 +37,7 @@ from lim.tui.widgets.model_figures import (
     horizons_of,
     model_name,
     number_cell,
+    off_point_mark,
     pooled,
     radius_cell,
     stability_cell,
@@ -41,6 +45,46 @@ from lim.tui.widgets.model_figures import (
 )
 
 MARK = "●"
+
+
+def worst_trial(headline: dict | None) -> tuple[float, object] | None:
+    """The lowest per-trial from-rest fit over the outputs and that trial's id (``None``
+    unknown: a check stored before lim recorded it, or an averaged held-out set)."""
+    part = (headline or {}).get("from_rest") or {}
+    worst, ids = part.get("worst") or {}, part.get("worst_trial") or {}
+    known = [(v, ids.get(o)) for o, v in worst.items() if v is not None]
+    return min(known, key=lambda p: p[0]) if known else None
+
+
+def worst_cell(headline: dict | None) -> Text:
+    """The worst trial beside the pooled fit: ``-62.0 #17`` (``-`` unknown)."""
+    found = worst_trial(headline)
+    if found is None:
+        return Text("-", style="dim", justify="right")
+    cell = fit_cell(found[0])
+    if found[1] is not None:
+        cell.append(f" #{found[1]}", style="dim")
+    return cell
+
+
+def worst_of(headline: dict | None) -> str:
+    """`` · worst trial #17 -62.0 %`` for the detail line ("" unknown)."""
+    found = worst_trial(headline)
+    if found is None:
+        return ""
+    which = f" #{found[1]}" if found[1] is not None else ""
+    return f" · worst trial{which} {found[0]:.1f} %"
+
+
+def combined_cell(summary: dict) -> Text:
+    """A merge's combined validation trials; ``0 !`` marked when it was validated on none
+    (its fits are the channels' own); blank for a channel model."""
+    n = summary.get("combined_trials")
+    if n is None:
+        return Text("", justify="right")
+    if n == 0:
+        return Text("0 !", style="bold yellow", justify="right")
+    return Text(str(n), justify="right")
 
 
 class ModelBoardScreen(LimScreen):
@@ -141,9 +185,10 @@ class ModelBoardScreen(LimScreen):
     def columns(self) -> list[tuple[str, str]]:
         """(key, label) of the table's columns."""
         return [("mark", " "), ("id", "id"), ("model", "model"), ("order", "order"),
-                ("trials", "trials"), ("rest", "rest"),
-                *((f"k{h}", f"{h} s") for h in self.horizons),
-                ("rho", "ρ"), ("stability", "poles"), ("step", "step %")]
+                ("trials", "trials"), ("rest", "rest"), ("worst", "worst trial"),
+                *((f"k{h}", f"{h} s") for h in self.horizons), ("checkset", "on · trials"),
+                ("rho", "ρ"), ("stability", "poles"), ("step", "step %"),
+                ("combined", "both")]
 
     def sort_value(self, s: dict, key: str):
         head = s.get("headline")
@@ -244,12 +289,36 @@ class ModelBoardScreen(LimScreen):
         ident = Text(f"{s['id']}{' !' if unstable else ''}", justify="right",
                      style="bold red" if unstable else "")
         return [Text(MARK if s["id"] in self.marked else "", style="bold cyan"), ident,
-                Text(model_name(s)), Text(str(s["order"]), justify="right"),
+                Text(model_name(s)) + self.point_mark(s), Text(str(s["order"]), justify="right"),
                 number_cell(s["trials"], "{:d}"),
-                fit_cell(weakest(pooled(head, "from_rest"))),
+                fit_cell(weakest(pooled(head, "from_rest"))), worst_cell(head),
                 *(fit_cell(weakest(pooled(head, "kstep", h))) for h in self.horizons),
+                self.check_set_cell(s),
                 radius_cell(s), stability_cell(s),
-                number_cell((head or {}).get("worst_step_error_pct"), "{:.1f}")]
+                number_cell((head or {}).get("worst_step_error_pct"), "{:.1f}"),
+                combined_cell(s)]
+
+    def check_set_cell(self, s: dict) -> Text:
+        """The set the row's figures are on, and its size (``held-out n · 12``)."""
+        return Text(headline_name(s), style="" if s.get("headline") else "dim")
+
+    def check_set_note(self) -> str:
+        """The info line's word on fairness: the rows' figures are on how many sets."""
+        names = {headline_name(s).split(" · ")[0] for s in self.summaries if s.get("headline")}
+        if len(names) < 2:
+            return ""
+        return (f" · [yellow]figures on {len(names)} different check sets[/]: "
+                "c scores two marked models on one")
+
+    def point_mark(self, s: dict) -> Text:
+        """The model's operating point when it is not the plant's (bold: off its point for
+        this plant, :data:`lim.core.control.schedule.OFF_POINT_SHARE`)."""
+        # lazy: the MPC's modules (scipy.sparse) stay out of lim-tui's start-up
+        from lim.core.control.schedule import OFF_POINT_SHARE
+
+        info = self.lim.plant_info
+        return off_point_mark(s, {i.name: i.operating for i in info.inputs}, info.speed_mps,
+                              OFF_POINT_SHARE)
 
     def current_id(self) -> int | None:
         table = self.query_one("#board-table", DataTable)
@@ -266,7 +335,8 @@ class ModelBoardScreen(LimScreen):
         text = (f"{n} model{'s' if n != 1 else ''}"
                 + (f" · [bold red]{unstable} unstable[/]" if unstable else "")
                 + f" · sorted by {self.column_label(self.sort_key)} ({order}) · marked: "
-                + marked + " · fits [%]: weakest output, pooled")
+                + marked + " · fits [%]: weakest output, pooled, on the row's check set"
+                + self.check_set_note())
         if not n:
             text = "no models yet: identify a channel (i, or lim-core identify)"
         self.query_one("#board-info", Static).update(text + (f" · {extra}" if extra else ""))
@@ -289,8 +359,12 @@ class ModelBoardScreen(LimScreen):
             rest = pooled(head, "from_rest")
             fits = ", ".join(f"{escape(clean(o))} {v:.1f}" for o, v in rest.items()
                              if v is not None)
-            lines.append(f"checked on {escape(clean(head['label']))} ({head['trials']} "
-                         f"trials): from rest {fits or '-'}")
+            label, n_trials = headline_set(s) or ("", None)
+            lines.append(f"checked on {escape(describe(label, n_trials))}: from rest "
+                         f"{fits or '-'}{worst_of(head)}")
+            if s.get("combined_trials") == 0:
+                lines.append("[yellow]validated on 0 combined trials[/]: the fits are the "
+                             "channels' own, blind to the inputs' coupling")
         if s.get("max_non_integrator") is not None:
             lines[-1] += (f" · largest non-integrator pole {s['max_non_integrator']:.4f}, "
                           f"{s['integrators']} integrator(s)")

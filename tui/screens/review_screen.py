@@ -38,6 +38,7 @@ from lim.core.base.deviations import trajectory
 from lim.core.base.errors import BadInput, LimError
 from lim.core.base.usertext import clean
 from lim.data.decisions import standing_decision
+from lim.data.four_eyes import undo_target
 from lim.tui.markup import escape
 from lim.tui.plotting import (
     SCALES,
@@ -216,6 +217,8 @@ class ReviewScreen(LimScreen):
         self.opened_event = 0
         """The trial's newest event when it was opened (a decision asks first when another
         reviewer's came after it)."""
+        self.hidden = 0
+        """Events of the history hidden from the reviewer (four eyes, before deciding)."""
         self.notice = ""
         self._prebuilt: dict[tuple, tuple] = {}
         """(plot id, picture key) -> picture built ahead (see :class:`ReviewPlot`)."""
@@ -324,7 +327,9 @@ class ReviewScreen(LimScreen):
         trial again because another process changed the database (what the analyst saw
         when the trial was opened stays the reference for "decided meanwhile")."""
         try:
-            history = self.lim.store.decisions.history(trial_id)
+            # four eyes: a second reviewer sees no other reviewer's decision until deciding
+            history, self.hidden = self.lim.store.decisions.history_for(trial_id,
+                                                                        self.lim.reviewer)
             trial = self.session.show(trial_id)
         except LimError as exc:
             self.notify(f"trial {trial_id} cannot be shown: {escape(clean(exc))}",
@@ -509,6 +514,9 @@ class ReviewScreen(LimScreen):
         line1 = (f"[b]trial {tr.id}[/] · seed {seed} · channel {escape(clean(tr.channel))} · "
                  f"{escape(self._designs_text(plant))}")
         line2 = f"auto {verdict} · decision [{style}]{decision}[/]{who}{clipped}"
+        if self.hidden:
+            line2 += (" · [yellow]four eyes: another reviewer's decision hidden until you "
+                      "decide[/]")
         # a fixed height (three lines): never a new layout, the plots keep their size
         self.query_one("#trial-info", Static).update(f"{line1}\n{line2}", layout=False)
         self._show_status()
@@ -543,8 +551,9 @@ class ReviewScreen(LimScreen):
         widget = self.query_one("#history", Static)
         if not events:
             # one line, as the last pending trial's: no new layout (most trials of a review)
-            widget.update(Text("history: no decision yet", style="dim"),
-                          layout=not self._history_empty)
+            empty = (f"history: {self.hidden} event(s) of another reviewer hidden until you "
+                     "decide (four eyes)" if self.hidden else "history: no decision yet")
+            widget.update(Text(empty, style="dim"), layout=not self._history_empty)
             self._history_empty = True
             return
         self._history_empty = False
@@ -755,7 +764,9 @@ class ReviewScreen(LimScreen):
         """What another reviewer decided on ``trial_id`` since it was opened, in words
         (``None``: nothing)."""
         try:
-            history = self.lim.store.decisions.history(trial_id)
+            # four eyes: what the analyst may see (a first reviewer's decision is no news
+            # to tell a second one before deciding)
+            history, _ = self.lim.store.decisions.history_for(trial_id, self.lim.reviewer)
         except LimError:
             return None  # the decision itself reports the store's error
         later = [e for e in history if e.id > self.opened_event and e.event != "comment"
@@ -789,6 +800,8 @@ class ReviewScreen(LimScreen):
             self.notify(f"undo: {escape(clean(exc))}", severity="error", timeout=8)
             return
         standing = standing_decision(history)
+        if store.decisions.review(trial_id) is not None:  # four eyes: one's own decision
+            standing = undo_target(history, reviewer, None) or standing
         if standing is None:
             self.notify(f"trial {trial_id} has no decision to undo (p goes back to the "
                         "trial before)", timeout=4)
