@@ -107,3 +107,29 @@ async def _agreement(db):
             state = store.decisions.review(3)
             assert (state.status, state.verdict, state.resolution.reviewer) == (
                 "resolved", "approve", "cy")
+
+
+def test_live_news_of_the_first_reviewer_does_not_tell_the_second_the_verdict(db):
+    asyncio.run(_live_blind(db))
+
+
+async def _live_blind(db):
+    app = LimApp(db, reviewer="bob")
+    app.live_poll_s = 0.2
+    notices: list[str] = []
+    async with app.run_test(size=(120, 36)) as pilot:
+        app.notify = lambda message, **kw: notices.append(str(message))
+        await pilot.pause()
+        app.open_review(2)
+        await pilot.pause()
+        with Store.open(db) as other:  # ann, on her own connection, decides the trial shown
+            other.decisions.decide(2, "reject", "ann", comment="ann rejects")
+        for _ in range(40):
+            await pilot.pause(0.1)
+            if notices:
+                break
+        assert notices and "trial 2" in notices[-1], notices
+        assert not re.search(r"reject|approv", notices[-1]), notices[-1]
+        screen = app.screen
+        assert screen.trial_id == 2 and screen.hidden == 1
+        assert screen._decided_meanwhile(2) is None  # no "ann has rejected it" either

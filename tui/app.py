@@ -14,9 +14,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from textual.actions import SkipAction
 from textual.app import App
 from textual.binding import Binding
-from textual.widgets import Input, TextArea
+from textual.screen import ModalScreen
+from textual.widgets import DataTable, Input, TextArea
 from textual.worker import WorkerFailed
 
 from lim.core.base.errors import BadInput, LimError
@@ -51,8 +53,32 @@ QUIT_WAIT_S = 30.0
 """Quitting waits at most this long for a cancelled sweep's batch in flight (a batch of 64
 600-s trials takes well under a second once the simulator is compiled)."""
 
+LIVE_POLL_S = 1.0
+"""How often the app asks the store whether another process changed the database [s]
+(``PRAGMA data_version``: microseconds; the screens are read again only when it moved)."""
+
+NAMED_CHANGES = 3
+"""Decisions by other reviewers named in the notice (the rest are counted)."""
+
 FATAL_STORE_ERRORS = (NotADatabase, NewerSchema, MissingDatabase, DamagedRecord, DatabaseLocked)
 """Store errors no screen can recover from (see :meth:`LimApp._handle_exception`)."""
+
+
+def describe_others(events: list, unread: int = 0, hidden: frozenset = frozenset()) -> str:
+    """``3 decisions by another reviewer since you opened this: trial 12 rejected by bob,
+    ...`` (``unread``: more events not read one by one; ``hidden``: ids of events the
+    analyst may not see yet, four eyes, named without their verdict)."""
+    n = len(events) + unread
+    named = []
+    for e in events[-NAMED_CHANGES:][::-1]:
+        what = ("decided (hidden until you decide: four eyes)" if e.id in hidden else
+                {"approve": "approved", "reject": "rejected"}.get(e.verdict, "undone"))
+        named.append(f"trial {e.trial_id} {what} by {clean(e.reviewer)}")
+    more = f" and {n - len(named)} more" if n > len(named) else ""
+    reviewers = {e.reviewer for e in events}
+    who = "another reviewer" if len(reviewers) == 1 else "other reviewers"
+    return (f"{n} decision{'s' if n != 1 else ''} by {who} since you opened this: "
+            + ", ".join(named) + more)
 
 
 def missing_folder(db_path: str | Path) -> Path | None:
@@ -138,6 +164,16 @@ class LimApp(App):
         Binding("q", "quit", "Quit", id="app.quit"),
         # q is typed into a text field: there the footer shows the key that quits
         Binding("ctrl+q", "quit('field')", "Quit", id="app.quit_from_field", priority=True),
+        # a row table's Home/End go to its first/last row (Textual's scroll it sideways);
+        # elsewhere (a text field) the key goes on to the focused widget
+        Binding("home", "table_edge(0)", "First row", id="app.first_row", show=False,
+                priority=True),
+        Binding("end", "table_edge(-1)", "Last row", id="app.last_row", show=False,
+                priority=True),
+        # Esc leaves a screen's text field (its letters are the screen's keys again) where
+        # the screen gives Esc no other use; a dialog's Esc stays its cancel
+        Binding("escape", "leave_field", "Leave the field", id="app.leave_field",
+                show=False),
     ]
 
     def __init__(self, db_path: str | Path, reviewer: str, *, offer_create: bool = True) -> None:
@@ -192,7 +228,73 @@ class LimApp(App):
             self.show_error(str(exc), check_path=str(self.db_path) if damaged else None)
             return False
         self.session = ReviewSession(self.store)
+        self._watch_store()
         return True
+
+    # -- live screens: another process's changes ---------------------------------------------
+
+    live_poll_s = LIVE_POLL_S
+    """The store's poll interval [s] (tests set it)."""
+
+    def _watch_store(self) -> None:
+        self._data_version = self.store.data_version()
+        self._seen_event = self.store.last_decision_event()
+        self._others: list = []
+        """Decision events by other reviewers since the screen shown was opened."""
+        self._others_screen = None
+        self._hidden: frozenset = frozenset()
+        """Of those, the ids hidden from the analyst until deciding (four eyes)."""
+        self.set_interval(self.live_poll_s, self._poll_store)
+
+    def _poll_store(self) -> None:
+        """Another connection committed: read what changed in a thread, then redraw."""
+        try:
+            version = self.store.data_version()
+        except LimError:  # closed or locked: the next poll tries again
+            return
+        if version == self._data_version:
+            return
+        self._data_version = version
+        self.run_worker(self._read_changes, thread=True, group="live", exclusive=True,
+                        exit_on_error=False)
+
+    def _read_changes(self) -> None:
+        events, total = self.store.decision_events_after(self._seen_event)
+        seen = (events[-1].id if total <= len(events) and events
+                else self.store.last_decision_event())
+        self.call_from_thread(self._store_changed, events, total, seen,
+                              self._hidden_events(events))
+
+    def _hidden_events(self, events: list) -> frozenset:
+        """Ids of ``events`` the reviewer may not see yet (a second reviewer's view of a
+        four-eyes trial before deciding it)."""
+        hidden: set[int] = set()
+        for trial_id in {e.trial_id for e in events if e.reviewer != self.reviewer}:
+            try:
+                visible, n_hidden = self.store.decisions.history_for(trial_id, self.reviewer)
+            except LimError:
+                continue
+            if n_hidden:
+                shown = {v.id for v in visible}
+                hidden |= {e.id for e in events if e.trial_id == trial_id and e.id not in shown}
+        return frozenset(hidden)
+
+    def _store_changed(self, events: list, total: int, seen: int,
+                       hidden: frozenset = frozenset()) -> None:
+        self._seen_event = max(self._seen_event, seen)
+        screen = self.screen
+        if hasattr(screen, "store_changed"):
+            screen.store_changed()
+        others = [e for e in events if e.reviewer != self.reviewer and e.event != "comment"]
+        if not others:
+            return
+        if self._others_screen is not screen:
+            self._others, self._others_screen, self._hidden = [], screen, frozenset()
+        self._others.extend(others)
+        self._hidden = self._hidden | hidden
+        self.notify(escape(describe_others(self._others, total - len(events), self._hidden)),
+                    title="changed by another process", timeout=8)
+
 
     def _offer_create(self) -> None:
         def answered(create: bool | None) -> None:
@@ -248,6 +350,30 @@ class LimApp(App):
             # ctrl+q quits everywhere; the footer shows q, or ctrl+q where q is typed
             in_field = self.text_field_focused()
             return in_field if parameters == ("field",) else not in_field
+        return True
+
+    def action_table_edge(self, which: int) -> None:
+        """Home/End on a table of rows: its first or last row (the screen's
+        ``table_edge(table, which)`` when it pages rows in, as the trials table does)."""
+        table = self.focused
+        if not isinstance(table, DataTable) or table.cursor_type != "row" or not table.row_count:
+            raise SkipAction()
+        edge = getattr(self.screen, "table_edge", None)
+        if edge is not None:
+            edge(table, which)
+            return
+        table.move_cursor(row=0 if which == 0 else table.row_count - 1, animate=False)
+
+    def action_leave_field(self) -> None:
+        if not self.leave_field():
+            raise SkipAction()
+
+    def leave_field(self) -> bool:
+        """Take the focus out of a screen's text field (not a dialog's); whether it did.
+        A screen whose Esc cancels a run calls it when no run is going."""
+        if not self.text_field_focused() or isinstance(self.screen, ModalScreen):
+            return False
+        self.screen.set_focus(None)
         return True
 
     def text_field_focused(self) -> bool:
@@ -352,6 +478,8 @@ class LimApp(App):
         if self.store is None:
             return
         on_table = self.screen is self.trials_screen()
+        if on_table and self._next_pending_in_table():
+            return
         channel = self.session.filters["channel"] if on_table else None
         next_id = self.store.trials.next_pending(channel=channel)
         if next_id is None:
@@ -360,6 +488,19 @@ class LimApp(App):
             return
         # from the table: its whole set is walked (the trial may lie outside its filter)
         self.open_review(next_id, None if on_table else [next_id])
+
+    def _next_pending_in_table(self) -> bool:
+        """``j`` on the trials table: review the first pending trial at or after the cursor
+        in the table's order (filtered and sorted), wrapping to its start; whether one was
+        found."""
+        next_id, wrapped = self.session.first_pending_in_table(self.screen.cursor_trial_id())
+        if next_id is None:
+            return False
+        self.open_review(next_id)
+        if wrapped:
+            self.notify("no pending trial after the cursor: from the start of the list",
+                        timeout=4)
+        return True
 
     def action_report(self) -> None:
         """Write the campaign report (asks for the file, and before replacing one)."""

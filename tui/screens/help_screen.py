@@ -18,6 +18,7 @@ import sys
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.dom import DOMNode
+from textual.keys import format_key
 from textual.widgets import DataTable, Static
 
 from lim.tui.screens.base import LimModal
@@ -109,7 +110,14 @@ def help_rows(app_class: type) -> list[tuple[str, str, str, str]]:
 
 
 def _key_text(key: str) -> str:
-    return ", ".join(k.strip().replace("question_mark", "?") for k in key.split(","))
+    """The keys as typed (``[``, ``/``, ``?``), never Textual's names for the characters
+    (``left_square_bracket``); named keys (``enter``, ``right``, ``ctrl+q``) by name."""
+    return ", ".join(_one_key(k.strip()) for k in key.split(","))
+
+
+def _one_key(key: str) -> str:
+    typed = format_key(key)
+    return typed if len(typed) == 1 and typed.isascii() and typed.isprintable() else key
 
 
 class HelpScreen(LimModal[None]):

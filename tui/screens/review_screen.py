@@ -30,7 +30,7 @@ from rich.text import Text
 from textual import on, work
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Grid, Horizontal, Vertical
+from textual.containers import Grid, Horizontal, Vertical, VerticalScroll
 from textual.reactive import var
 from textual.widgets import Header, Static
 
@@ -57,8 +57,11 @@ from lim.tui.widgets.lim_footer import LimFooter
 from lim.tui.widgets.review_plot import ReviewPlot, build_picture
 from lim.tui.widgets.trial_table import DECISION_WORDS
 
-HISTORY_LINES = 4
-"""Decision events shown (the newest); older ones are counted."""
+MIN_PLOT_ROWS = 7
+"""Rows a review plot gets at least before the plots go three to a row."""
+
+FIXED_ROWS = 6
+"""The review's rows outside its plots: header, trial info (3), status, footer."""
 
 READ_AHEAD_AFTER_S = 0.3
 """How long a trial is in view before its neighbours are read and drawn ahead [s]."""
@@ -73,6 +76,23 @@ PREBUILT_PLOTS = 4 * 8
 def _when(at: str | None) -> str:
     """``2026-12-18T17:50:12.345Z`` as ``2026-12-18 17:50`` (UTC)."""
     return "" if not at else at[:16].replace("T", " ")
+
+
+def _pending_note(in_list: bool, wrapped: bool) -> str:
+    """What ``j`` did, in words (``""``: the next pending trial after the one shown)."""
+    if not in_list:
+        return "next pending trial: beyond this list, added at its end"
+    return "none pending after it: back to the list's first pending trial" if wrapped else ""
+
+
+def fit_line(line: Text, width: int, keep: int) -> Text:
+    """``line`` in ``width`` cells: its first ``keep`` cells (at most half the width) and
+    its end, the middle replaced by an ellipsis."""
+    if line.cell_len <= width or width < 8:
+        return line
+    keep = min(keep, width // 2)
+    tail = width - keep - 1
+    return line[:keep] + Text("…") + line[len(line) - tail:]
 
 
 def clamp_window(window: tuple[float, float] | None, t) -> tuple[float, float] | None:
@@ -116,7 +136,9 @@ class ReviewScreen(LimScreen):
     }
 
     ReviewScreen #side {
-        width: 46;
+        /* grows with the terminal (46 columns at every size cut the history's comments) */
+        width: 34%;
+        min-width: 36;
         max-width: 45%;
     }
 
@@ -134,13 +156,25 @@ class ReviewScreen(LimScreen):
         scrollbar-size-horizontal: 0;
     }
 
-    ReviewScreen #history {
-        /* fixed: the newest events, one line each (long comments end in an ellipsis) */
-        height: 6;
-        padding: 0 1;
+    ReviewScreen #history-panel {
+        /* every event, newest first, comments wrapped in full; H (or Tab) focuses it and the
+           arrows scroll it. Its share of the side is fixed, so a longer history never
+           re-lays the plots out */
+        height: 1fr;
+        min-height: 4;
         border-top: solid $primary-darken-2;
-        text-wrap: nowrap;
-        text-overflow: ellipsis;
+        border-left: outer $background 0%;
+        scrollbar-size-vertical: 1;
+    }
+
+    ReviewScreen #history-panel:focus {
+        border-left: outer $accent;
+    }
+
+    ReviewScreen #history {
+        width: 1fr;
+        height: auto;
+        padding: 0 1 0 0;
     }
     """
 
@@ -163,6 +197,8 @@ class ReviewScreen(LimScreen):
                 show=False),
         Binding("right_square_bracket", "pan(1)", "Pan right", id="review.pan_right",
                 show=False),
+        Binding("H", "focus_history", "History", id="review.history", show=False,
+                tooltip="focus the decision history (arrows scroll it; H again leaves it)"),
         Binding("escape", "close", "Back", id="review.back"),
     ]
 
@@ -176,6 +212,11 @@ class ReviewScreen(LimScreen):
         self.trial = None
         """The trial shown, decoded."""
         self.history: list = []
+        self._history_empty = False
+        """Whether the history shown is the one-line "no decision yet"."""
+        self.opened_event = 0
+        """The trial's newest event when it was opened (a decision asks first when another
+        reviewer's came after it)."""
         self.hidden = 0
         """Events of the history hidden from the reviewer (four eyes, before deciding)."""
         self.notice = ""
@@ -215,7 +256,8 @@ class ReviewScreen(LimScreen):
                     yield ReviewPlot(id=f"p-out{k}")
             with Vertical(id="side"):
                 yield CriteriaTable(id="criteria")
-                yield Static("", id="history")
+                with VerticalScroll(id="history-panel"):
+                    yield Static("", id="history")
                 yield ReviewPlot(id="p-xy")
         yield LimFooter()
 
@@ -280,8 +322,10 @@ class ReviewScreen(LimScreen):
 
     # -- showing a trial -------------------------------------------------------------------
 
-    def show(self, trial_id: int) -> None:
-        """Read trial ``trial_id`` (cache first) and redraw everything."""
+    def show(self, trial_id: int, live: bool = False) -> None:
+        """Read trial ``trial_id`` (cache first) and redraw everything; ``live``: the same
+        trial again because another process changed the database (what the analyst saw
+        when the trial was opened stays the reference for "decided meanwhile")."""
         try:
             # four eyes: a second reviewer sees no other reviewer's decision until deciding
             history, self.hidden = self.lim.store.decisions.history_for(trial_id,
@@ -291,6 +335,8 @@ class ReviewScreen(LimScreen):
             self.notify(f"trial {trial_id} cannot be shown: {escape(clean(exc))}",
                         severity="error", timeout=8)
             return
+        if not live:
+            self.opened_event = history[-1].id if history else 0
         self.trial, self.history = trial, history
         self._draw_plots()
         self.query_one(CriteriaTable).show_verdict(trial.verdict)
@@ -301,6 +347,12 @@ class ReviewScreen(LimScreen):
         if self._ahead_timer is not None:
             self._ahead_timer.stop()
         self._ahead_timer = self.set_timer(READ_AHEAD_AFTER_S, self._schedule_read_ahead)
+
+    def store_changed(self) -> None:
+        """Another process changed the database: the trial shown again (its decision and
+        history); the plots are redrawn only if they changed."""
+        if self.trial is not None:
+            self.show(self.trial.id, live=True)
 
     def _standing(self):
         return standing_decision(self.history)
@@ -404,9 +456,19 @@ class ReviewScreen(LimScreen):
             self._drawn[wid] = key
             widget.refresh()
 
+    def _plot_columns(self, n_plots: int) -> int:
+        """Two plots per row; three when two would leave each fewer than
+        :data:`MIN_PLOT_ROWS` rows (a combined trial's five plots at 80x24 were 2 rows of
+        data high)."""
+        body = (self.size.height or self.app.size.height) - FIXED_ROWS
+        if n_plots > 4 and body // -(-n_plots // 2) < MIN_PLOT_ROWS:
+            return 3
+        return 2
+
     def arrange_plots(self, n_inputs: int, n_outputs: int) -> None:
-        """Show one plot per designed input and output, two per row."""
-        layout = (n_inputs, n_outputs)
+        """Show one plot per designed input and output, two (or three) per row."""
+        columns = self._plot_columns(n_inputs + n_outputs)
+        layout = (n_inputs, n_outputs, columns)
         if layout == self._layout:
             return
         self._layout = layout
@@ -415,8 +477,8 @@ class ReviewScreen(LimScreen):
         for slot in range(self._max_outputs()):
             self.query_one(f"#p-out{slot}").display = slot < n_outputs
         grid = self.query_one("#plots", Grid)
-        grid.styles.grid_size_columns = 2
-        grid.styles.grid_size_rows = max(1, -(-(n_inputs + n_outputs) // 2))
+        grid.styles.grid_size_columns = columns
+        grid.styles.grid_size_rows = max(1, -(-(n_inputs + n_outputs) // columns))
 
     def _designs_text(self, plant) -> str:
         tr = self.trial
@@ -476,26 +538,30 @@ class ReviewScreen(LimScreen):
             t = self.trial.result.t_s
             w0, w1 = clamp_window(self.window, t)
             parts.append(f"zoom {w0:g}-{w1:g} s of {float(t[-1] - t[0]):g} s")
-        if self.notice:
-            parts.append(self.notice)
-        # one fixed line: never a new layout
-        self.query_one("#review-status", Static).update(" · ".join(parts), layout=False)
+        head = Text.from_markup(" · ".join(parts))
+        line = head + Text.from_markup(" · " + self.notice) if self.notice else head
+        status = self.query_one("#review-status", Static)
+        width = status.content_region.width or self.app.size.width - 2
+        # one fixed line: never a new layout; too long, the middle of the notice goes (a
+        # comment echoed), never its end, which says what to do next ("p then u undoes")
+        status.update(fit_line(line, width, len(head) + 2), layout=False)
 
     def _show_history(self) -> None:
         events = self.history
         widget = self.query_one("#history", Static)
         if not events:
+            # one line, as the last pending trial's: no new layout (most trials of a review)
             empty = (f"history: {self.hidden} event(s) of another reviewer hidden until you "
                      "decide (four eyes)" if self.hidden else "history: no decision yet")
-            widget.update(Text(empty, style="dim"), layout=False)
+            widget.update(Text(empty, style="dim"), layout=not self._history_empty)
+            self._history_empty = True
             return
+        self._history_empty = False
         text = Text()
         by_id = {e.id: e for e in events}
-        shown = events[-HISTORY_LINES:][::-1]
-        newest = f", {len(shown)} newest" if len(events) > len(shown) else ""
-        text.append(f"history ({len(events)} event{'s' if len(events) != 1 else ''}{newest})",
-                    style="bold")
-        for e in shown:
+        text.append(f"history ({len(events)} event{'s' if len(events) != 1 else ''}, "
+                    "newest first)", style="bold")
+        for e in events[::-1]:
             if e.event == "decide":
                 what, style = DECISION_WORDS.get(e.verdict, e.verdict), (
                     "green" if e.verdict == "approve" else "red")
@@ -512,7 +578,19 @@ class ReviewScreen(LimScreen):
             text.append(f" {what}", style=style)
             if e.comment:
                 text.append(f": {clean(e.comment)}")
-        widget.update(text, layout=False)  # a fixed height: never a new layout
+        # laid out again (the text wraps to its panel and scrolls in it); the panel's own
+        # height is fixed, so the plots keep their size
+        widget.update(text)
+        panel = self.query_one("#history-panel")
+        if panel.scroll_y:  # a new trial's history starts at its newest event
+            panel.scroll_home(animate=False)
+
+    def action_focus_history(self) -> None:
+        panel = self.query_one("#history-panel")
+        if panel.has_focus:
+            self.set_focus(None)
+        else:
+            panel.focus()
 
     # -- scale and zoom --------------------------------------------------------------------
 
@@ -579,8 +657,7 @@ class ReviewScreen(LimScreen):
         if next_id is None:
             self.notify("no pending trial left: every trial has a decision", timeout=3)
             return
-        self._go(next_id, "" if in_list else
-                 "next pending trial: beyond this list, added at its end")
+        self._go(next_id, _pending_note(in_list, self.session.wrapped))
 
     def action_goto_trial(self) -> None:
         def go(text: str | None) -> None:
@@ -654,10 +731,17 @@ class ReviewScreen(LimScreen):
         def ask_comment() -> None:
             if verdict == "reject":
                 self.app.push_screen(CommentScreen(f"Reject trial {trial.id}: why?"), write)
+            elif against:  # the reason an approval overrides the screening is recorded
+                self.app.push_screen(CommentScreen(
+                    f"Approve trial {trial.id} against the screening: why?",
+                    placeholder="reason (optional), Enter to approve"), write)
             else:
                 write("")
 
-        if against:
+        def ask_against() -> None:
+            if not against:
+                ask_comment()
+                return
             auto = "passed" if trial.verdict.passed else "failed"
             failed = ", ".join(f"{c.name} {bound_text(c)}" for c in trial.verdict.criteria
                                if not c.passed) or trial.verdict.failure or ""
@@ -666,8 +750,33 @@ class ReviewScreen(LimScreen):
                         + f".\n{verdict.capitalize()} it anyway?")
             self.app.push_screen(ConfirmScreen(question, yes=verdict.capitalize(), no="Cancel"),
                                  lambda ok: ask_comment() if ok else None)
-        else:
-            ask_comment()
+
+        meanwhile = self._decided_meanwhile(trial.id)
+        if meanwhile is None:
+            ask_against()
+            return
+        self.app.push_screen(ConfirmScreen(
+            meanwhile + f"\n{verdict.capitalize()} it anyway?", yes=verdict.capitalize(),
+            no="Cancel", screen_id="confirm-meanwhile"),
+            lambda ok: ask_against() if ok else None)
+
+    def _decided_meanwhile(self, trial_id: int) -> str | None:
+        """What another reviewer decided on ``trial_id`` since it was opened, in words
+        (``None``: nothing)."""
+        try:
+            # four eyes: what the analyst may see (a first reviewer's decision is no news
+            # to tell a second one before deciding)
+            history, _ = self.lim.store.decisions.history_for(trial_id, self.lim.reviewer)
+        except LimError:
+            return None  # the decision itself reports the store's error
+        later = [e for e in history if e.id > self.opened_event and e.event != "comment"
+                 and e.reviewer != self.lim.reviewer]
+        if not later:
+            return None
+        e = later[-1]
+        what = DECISION_WORDS.get(e.verdict, e.verdict) if e.event == "decide" else "undone"
+        return (f"Since you opened trial {trial_id}, {clean(e.reviewer)} has {what} it "
+                f"({_when(e.at)} UTC).")
 
     def _advance(self, decided_id: int) -> None:
         """Show the next trial of the list; past its end, the next pending one."""
@@ -677,7 +786,8 @@ class ReviewScreen(LimScreen):
             self.show(decided_id)
             return
         if not from_list:
-            self.notice += " · end of the list: next pending trial"
+            self.notice += (" · end of the list: back to its first pending trial"
+                            if self.session.wrapped else " · end of the list: next pending trial")
         self.show(next_id)
 
     def action_undo(self) -> None:
