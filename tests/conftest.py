@@ -170,6 +170,7 @@ MARKS: dict[str, dict[str, str]] = {
             "process slow",
         "test_a_plant_without_channel_defaults_goes_through_batch_and_the_mpc": "slow",
         "test_the_robot_runs_stable_with_the_generic_tuning": "slow",
+        "test_a_derived_channel_with_criteria_limits_gets_the_design_s_grid_in_batch": "slow",
     },
     "test_screening.py": {},
     "test_selection.py": {

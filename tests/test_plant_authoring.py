@@ -251,7 +251,15 @@ def test_a_plant_without_channel_defaults_goes_through_batch_and_the_mpc(tmp_pat
     default scenarios) holds and steps it stably."""
     monkeypatch.chdir(tmp_path)
     assert main(["batch", "--plant", SKIFF, "--json"]) == 0
-    capsys.readouterr()
+    out, err = capsys.readouterr()
+    # no criteria limit, so no switch bound: the design cannot run, the derived grid stays
+    derived = load_plant(SKIFF).derived_channels
+    grids = json.loads(out)["grids"]
+    for channel in ("throttle", "rudder"):
+        assert grids[channel]["source"] == "derived"
+        assert grids[channel]["periods_s"] == list(derived[channel].periods_s)
+        assert (f"lim-core batch: note: channel {channel}: the design cannot propose a grid"
+                in err)
     assert main(["mpc", "--json"]) == 0  # no --plant: the database's
     doc = json.loads(capsys.readouterr().out)
     assert doc["plant"] == "skiff"
@@ -310,3 +318,52 @@ def test_dynamics_says_when_the_plant_does_not_settle_and_needs_no_criteria(monk
     monkeypatch.setattr(Skiff, "yaw_time_constant_s", -40.0)
     unstable = analyse_dynamics(load_plant(SKIFF), "rudder", dt_s=0.5, duration_s=60.0)
     assert any("may be unstable" in n for n in unstable.notes), unstable.notes
+
+
+GUARDS = {"throttle": {"along": {"max_abs": 5.0}}, "rudder": {"heading": {"max_abs": 10.0}}}
+"""Criteria limits for the skiff: 5 m along the track, 10 deg of heading."""
+
+
+def test_a_derived_channel_with_criteria_limits_gets_the_design_s_grid_in_batch(
+        tmp_path, monkeypatch, capsys):
+    """The skiff given criteria but still no channel defaults: batch runs the design's grid
+    proposal first (its stds and default periods) and sweeps exactly that grid."""
+    from lim.core.study.design import propose_grid
+
+    monkeypatch.setattr(Skiff, "default_criteria", lambda self: GUARDS)
+    monkeypatch.chdir(tmp_path)
+    Path("b.toml").write_text("[campaign]\nseeds = 1\n")
+    assert main(["batch", "--plant", SKIFF, "--config", "b.toml", "--json"]) == 0
+    out, err = capsys.readouterr()
+    doc = json.loads(out)
+    assert "note:" not in err
+    plant = load_plant(SKIFF)
+    for channel in ("throttle", "rudder"):
+        proposal = propose_grid(plant, channel, dt_s=plant.dt_s)
+        cells = {(c["std"], c["period_s"]) for c in doc["cells"] if c["channel"] == channel}
+        assert cells == {(s, p) for s in proposal.stds for p in proposal.default_periods_s}
+        assert doc["grids"][channel]["source"] == "design"
+        assert doc["grids"][channel]["periods_s"] != list(
+            plant.derived_channels[channel].periods_s)
+
+
+def test_a_config_file_s_grid_wins_over_the_design(tmp_path, monkeypatch):
+    """A channel whose grid the config file gives keeps it (``declared``); the other
+    derived channel gets the design's; a declared channel is never redesigned."""
+    from lim.core.pipeline.batch_config import load_batch_config
+    from lim.core.pipeline.grid_source import design_first
+
+    monkeypatch.setattr(Skiff, "default_criteria", lambda self: GUARDS)
+    path = tmp_path / "b.toml"
+    path.write_text("[channel.rudder]\nstds = [2.0]\n")
+    plant = load_plant(SKIFF)
+    config, sources = design_first(plant, load_batch_config(path, plant.info()))
+    assert {c: s.source for c, s in sources.items()} == {"throttle": "design",
+                                                         "rudder": "declared"}
+    assert config.channels["rudder"].stds == (2.0,)
+    assert config.channels["rudder"].periods_s == plant.derived_channels["rudder"].periods_s
+    assert config.settings()["grid_sources"] == {"throttle": "design"}
+    robot = load_plant("robot")
+    kept, robot_sources = design_first(robot, load_batch_config(None, robot.info()))
+    assert kept.channels == load_batch_config(None, robot.info()).channels
+    assert {s.source for s in robot_sources.values()} == {"declared"}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from contextlib import contextmanager
 
 from lim.core.cli.common import (
@@ -89,6 +90,7 @@ def run(args, out) -> dict:
     db = db_path(args)
     if config.operating_points:
         return _family(args, out, config, db)
+    config, sources = designed_grids(plant, config)
     # every setting, the plant and the resources fail before the database is touched
     check_batch(config, db, overwrite=args.force, plant=plant.info())
     warnings = grid_warnings(plant, config, args.strict)
@@ -98,10 +100,32 @@ def run(args, out) -> dict:
                            overwrite=args.force,
                            progress=lambda stage, done, total: update(done, total, stage))
     doc = _doc(result)
+    doc["grids"] = grids_doc(config, sources)
     doc["warnings"] = warnings + no_combined_warning("batch",
                                                      result.models["mimo"]["combined_trials"])
     out.emit(doc, lambda d: _render(out.console, d), stored=_stored([doc]))
     return doc
+
+
+def designed_grids(plant, config):
+    """The config with the design's grid for each derived channel
+    (:func:`lim.core.pipeline.grid_source.design_first`), and the sources; one line on
+    stderr per channel whose design could not run (its derived grid kept)."""
+    from lim.core.pipeline.grid_source import design_first
+
+    config, sources = design_first(plant, config)
+    for s in sources.values():
+        if s.note:
+            print(f"lim-core batch: note: {s.note}", file=sys.stderr)
+    return config, sources
+
+
+def grids_doc(config, sources) -> dict:
+    """Per channel: where its grid came from (``declared``, ``design``, ``derived``), the
+    grid swept and the note when the design could not run."""
+    return {ch: {"source": sources[ch].source, "stds": list(g.stds),
+                 "periods_s": list(g.periods_s), "duration_s": g.duration_s,
+                 "note": sources[ch].note} for ch, g in config.channels.items()}
 
 
 def grid_warnings(plant, config, strict: bool) -> list[dict]:
@@ -233,6 +257,10 @@ def _render(console, doc: dict) -> None:
     which = ("the coupled refinement" if main.get("model") == "mimo_coupled"
              else "the plain merge")
     plain = f", plain merge {shown(doc['plain_path'])}" if doc.get("plain_path") else ""
+    for channel, g in (doc.get("grids") or {}).items():
+        console.print(f"grid of {shown(channel)} ({g['source']}): stds "
+                      f"{', '.join(f'{v:g}' for v in g['stds'])}, periods "
+                      f"{', '.join(f'{v:g}' for v in g['periods_s'])} s")
     console.print(f"model written to {shown(doc['model_path'])}: {which} "
                   f"({shown(main.get('reason', ''))}){extra}{plain}; "
                   f"{doc['auto_approved']} trials auto-approved; {doc['elapsed_s']:.1f} s")

@@ -129,14 +129,24 @@ class BatchConfig:
     operating_points: tuple[dict, ...] = ()
     """A family of LIMs for gain scheduling: the campaign runs once per operating point
     (input name -> value), each model with its point; empty: the plant's own point."""
+    file_grids: frozenset = frozenset()
+    """Channels whose grid the config file gives (stds or periods): never replaced by the
+    design (:func:`lim.core.pipeline.grid_source.design_first`)."""
+    grid_sources: dict = field(default_factory=dict)
+    """Channel -> ``design`` or ``derived`` for the grids not declared (set by
+    :func:`lim.core.pipeline.grid_source.design_first`); empty: every grid declared."""
+
     def settings(self) -> dict:
         """JSON-serialisable form, stored with the campaign for provenance."""
-        return {"channels": {c: vars(g) | {"stds": list(g.stds), "periods_s": list(g.periods_s)}
-                             for c, g in self.channels.items()},
-                "seeds": self.seeds, "first_seed": self.first_seed, "signal": self.signal,
-                "dt_s": self.dt_s, "validation": vars(self.validation),
-                "criteria_file": self.criteria_file,
-                "identification": vars(self.identification)}
+        doc = {"channels": {c: vars(g) | {"stds": list(g.stds), "periods_s": list(g.periods_s)}
+                            for c, g in self.channels.items()},
+               "seeds": self.seeds, "first_seed": self.first_seed, "signal": self.signal,
+               "dt_s": self.dt_s, "validation": vars(self.validation),
+               "criteria_file": self.criteria_file,
+               "identification": vars(self.identification)}
+        if self.grid_sources:  # only then: a declared plant's campaign settings stay as before
+            doc["grid_sources"] = dict(self.grid_sources)
+        return doc
 
 
 def default_config(plant: PlantInfo) -> BatchConfig:
@@ -215,6 +225,8 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
                      dt_s=_pos(camp, "dt_s", config.dt_s, name, "campaign"),
                      operating_points=_points(camp, plant, name))
     channels = dict(config.channels)
+    file_grids = frozenset(ch for ch, table in doc.get("channel", {}).items()
+                           if isinstance(table, dict) and {"stds", "periods_s"} & set(table))
     for ch, table in doc.get("channel", {}).items():
         _known(table, {"stds", "periods_s", "duration_s"}, name, f"channel.{ch}.")
         base = channels[ch]
@@ -242,7 +254,7 @@ def load_batch_config(path: str | Path | None, plant: PlantInfo | None = None) -
         model = str(Path(path).parent / model)
     return replace(config, channels=channels, validation=validation, criteria_file=crit,
                    identification=identification, model_path=model,
-                   config_dir=str(Path(path).parent))
+                   config_dir=str(Path(path).parent), file_grids=file_grids)
 
 
 def _validation(val: dict, v: ValidationDesign, plant: PlantInfo, file: str
