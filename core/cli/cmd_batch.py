@@ -21,7 +21,8 @@ def add_parser(sub, parents) -> None:
                        help="the whole pipeline: sweep, approve, identify, merge, validate, "
                             "export",
                        description="Run the plant's campaign (its declared grids: the "
-                                   "ship's is the paper's Table 1; or --config FILE), "
+                                   "ship's is the paper's Table 1; the design's proposal "
+                                   "for a channel it does not declare; or --config FILE), "
                                    "auto-approve the trials that pass screening (reviewer "
                                    "'auto'), identify every channel, merge, validate and "
                                    "write the model (default lim-model.json).")
