@@ -42,7 +42,7 @@ ORDER_COLUMNS = ("id", "channel", "std", "period_s", "seed", "passed", "failed_c
 _LIST_COLUMNS = ("id, key, campaign_id, source, channel, std, period_s, seed, status, "
                  "plant_hash, signal_kind, passed, failed_criteria, clipped_fraction, decision, "
                  "reviewer, decided_at, created_at, screening_id, changed, software_version, "
-                 "software_commit")
+                 "software_commit, review")
 
 
 class Campaigns:

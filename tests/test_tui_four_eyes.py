@@ -133,3 +133,34 @@ async def _live_blind(db):
         screen = app.screen
         assert screen.trial_id == 2 and screen.hidden == 1
         assert screen._decided_meanwhile(2) is None  # no "ann has rejected it" either
+
+
+def test_the_second_reviewer_s_table_and_j_treat_the_first_decision_as_not_made(db):
+    asyncio.run(_table_blind(db))
+
+
+async def _table_blind(db):
+    app = LimApp(db, reviewer="bob")
+    async with app.run_test(size=(120, 36)) as pilot:
+        await pilot.pause()
+        table = app.screen.query_one(DataTable)
+        cells = {int(table.get_row_at(k)[0]): table.get_row_at(k) for k in range(table.row_count)}
+        row = [str(c) for c in cells[1]]  # ann approved trial 1: bob sees neither
+        assert "hidden" in row and "approved" not in row and "ann" not in row, row
+        app.open_review(2)
+        await pilot.pause()
+        await pilot.press("j")  # trial 3 awaits bob's decision (ann's is the only one)
+        await pilot.pause()
+        assert app.screen.trial_id == 3
+    ann = LimApp(db, reviewer="ann")  # for ann, trial 3 is decided: j goes on to 4
+    async with ann.run_test(size=(120, 36)) as pilot:
+        await pilot.pause()
+        row = [str(c) for c in {int(r[0]): r for r in map(
+            ann.screen.query_one(DataTable).get_row_at,
+            range(ann.screen.query_one(DataTable).row_count))}[1]]
+        assert "approved" in row and "ann" in row, row
+        ann.open_review(2)
+        await pilot.pause()
+        await pilot.press("j")
+        await pilot.pause()
+        assert ann.screen.trial_id == 4

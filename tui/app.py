@@ -227,7 +227,7 @@ class LimApp(App):
             damaged = isinstance(exc, CorruptDatabase)
             self.show_error(str(exc), check_path=str(self.db_path) if damaged else None)
             return False
-        self.session = ReviewSession(self.store)
+        self.session = ReviewSession(self.store, self.reviewer)
         self._watch_store()
         return True
 

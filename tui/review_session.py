@@ -209,28 +209,34 @@ def search_trials(store, text: str) -> list[int]:
     return store.trials.ids(TrialFilter(search=text))
 
 
-def pending_in_order(store, rows: ReviewList, start: int,
-                     skip: int | None = None) -> tuple[int | None, bool]:
-    """The first trial of ``rows`` without a decision from position ``start`` to the
-    end, then from the start (``skip`` never counts). Returns ``(id, wrapped)``."""
+def pending_in_order(store, rows: ReviewList, start: int, skip: int | None = None,
+                     reviewer: str | None = None) -> tuple[int | None, bool]:
+    """The first trial of ``rows`` without a decision (of ``reviewer``'s to make:
+    :func:`pending_among`) from position ``start`` to the end, then from the start
+    (``skip`` never counts). Returns ``(id, wrapped)``."""
     n = len(rows)
     for lo, hi, wrapped in ((start, n, False), (0, min(start, n), True)):
         for offset in range(lo, hi, PENDING_CHUNK):
             ids = [rows.id_at(k) for k in range(offset, min(offset + PENDING_CHUNK, hi))]
-            pending = pending_among(store, [i for i in ids if i is not None])
+            pending = pending_among(store, [i for i in ids if i is not None], reviewer)
             for i in ids:
                 if i in pending and i != skip:
                     return i, wrapped
     return None, False
 
 
-def pending_among(store, ids: list[int]) -> set[int]:
-    """Those of ``ids`` without a standing decision (read now, not from the snapshot)."""
+def pending_among(store, ids: list[int], reviewer: str | None = None) -> set[int]:
+    """Those of ``ids`` without a standing decision (read now, not from the snapshot); with
+    ``reviewer``, also the four-eyes trials awaiting a second decision that ``reviewer``
+    has not made (the one standing decision is another reviewer's)."""
     found: set[int] = set()
     ids = [int(i) for i in ids]
     for start in range(0, len(ids), PENDING_CHUNK):
         ranges = merge_ranges([(i, i) for i in ids[start:start + PENDING_CHUNK]])
         found.update(store.trials.ids(TrialFilter(ids=ranges, decision="pending")))
+        if reviewer is not None:
+            awaiting = store.trials.list(where=TrialFilter(ids=ranges, review="awaiting"))
+            found.update(r["id"] for r in awaiting if r.get("reviewer") != reviewer)
     return found
 
 
@@ -286,8 +292,11 @@ class ReviewSession:
     :attr:`trials`, the decoded trials' cache.
     """
 
-    def __init__(self, store) -> None:
+    def __init__(self, store, reviewer: str | None = None) -> None:
         self.store = store
+        self.reviewer = reviewer
+        """The analyst: in a four-eyes campaign a trial another reviewer decided once is
+        still pending for them (``j``)."""
         self.filters: dict = dict.fromkeys(FILTERS)
         self.order_by = "id"
         self.descending = False
@@ -493,7 +502,7 @@ class ReviewSession:
         outside the list is appended to it (``n``/``p`` walk on from there)."""
         here = self.position if self.position is not None else self.left_at
         found, self.wrapped = pending_in_order(self.store, self.list, here + 1,
-                                               skip=self.trial_id)
+                                               skip=self.trial_id, reviewer=self.reviewer)
         if found is not None:
             return found, True
         channel = self.trials.get(self.trial_id).channel
@@ -513,7 +522,7 @@ class ReviewSession:
         start. Returns ``(id, wrapped)``; ``(None, False)`` when the set has none."""
         rows = ReviewList(self.store, self.query())
         start = rows.index(from_id) if from_id is not None else None
-        return pending_in_order(self.store, rows, start or 0)
+        return pending_in_order(self.store, rows, start or 0, reviewer=self.reviewer)
 
     def after_decision(self, decided_id: int) -> tuple[int | None, bool]:
         """What follows a decision on ``decided_id``: the next trial of the list, else the

@@ -184,7 +184,7 @@ class HomeScreen(LimScreen):
         """Append the session's next page of rows to the table."""
         table = self.query_one("#trials", DataTable)
         for r in self.session.next_page():
-            table.add_row(*trial_row(r), key=str(r["id"]))
+            table.add_row(*trial_row(r, self.lim.reviewer), key=str(r["id"]))
         self._show_status()
 
     def _show_status(self) -> None:

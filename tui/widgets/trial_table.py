@@ -22,8 +22,13 @@ TRIAL_COLUMNS = [
 Width ``None``: the column grows to its widest cell, so ids and seeds are never cut (seed
 1000015 is 7 digits); the other columns have fixed widths."""
 
-DECISION_STYLE = {"approved": "bold green", "rejected": "bold red", "pending": "yellow"}
-DECISION_WORDS = {"approve": "approved", "reject": "rejected", None: "pending"}
+HIDDEN = "hidden"
+"""A four-eyes trial's first decision as a second reviewer sees it before deciding."""
+
+DECISION_STYLE = {"approved": "bold green", "rejected": "bold red", "pending": "yellow",
+                  HIDDEN: "dim"}
+DECISION_WORDS = {"approve": "approved", "reject": "rejected", None: "pending",
+                  HIDDEN: HIDDEN}
 """The store's decision values (approve/reject/None) as the analyst reads them."""
 
 
@@ -43,8 +48,11 @@ def failed_text(names) -> str:
     return ", ".join(names or ())
 
 
-def trial_row(r: dict) -> tuple:
-    """The cells of one trial row of the store."""
+def trial_row(r: dict, reviewer: str | None = None) -> tuple:
+    """The cells of one trial row of the store; a four-eyes trial awaiting ``reviewer``'s
+    second decision shows neither the first decision nor who made it."""
+    if reviewer is not None and r.get("review") == "awaiting" and r.get("reviewer") != reviewer:
+        r = {**r, "decision": HIDDEN, "reviewer": None}
     decision = DECISION_WORDS.get(r.get("decision"), str(r.get("decision")))
     return (
         str(r["id"]),
