@@ -6,8 +6,8 @@ With two reviewers required, each trial has two slots, ``first`` and ``second``,
 two distinct reviewers (each reviewer's latest standing decision in their slot). The trial
 is *agreed* when both verdicts are the same, *disputed* when they differ, *resolved* once a
 third reviewer's decision (``resolution``) or a ``joint`` one stands, *awaiting* with one
-decision and *pending* with none. The batch's automatic approval (role ``auto``) counts as
-no reviewer.
+decision and *pending* with none. The batch's automatic approval (role ``auto``, or reviewer
+``auto`` in a decision made before the campaign required two) counts as no reviewer.
 """
 
 from __future__ import annotations
@@ -50,7 +50,8 @@ class ReviewState:
 def review_state(history: Sequence[DecisionEvent]) -> ReviewState:
     """The review status of a trial from its whole history (oldest first)."""
     cancelled = {e.cancels for e in history if e.event == "undo"}
-    standing = [e for e in history if e.event == "decide" and e.id not in cancelled]
+    standing = [e for e in history if e.event == "decide" and e.id not in cancelled
+                and not _automatic(e)]
 
     def latest(roles) -> DecisionEvent | None:
         found = [e for e in standing if e.role in roles]
@@ -66,6 +67,12 @@ def review_state(history: Sequence[DecisionEvent]) -> ReviewState:
                            first.verdict if agreed else None, first, second, None)
     status = "pending" if first is None and second is None else "awaiting"
     return ReviewState(status, None, first, second, None)
+
+
+def _automatic(event: DecisionEvent) -> bool:
+    """The batch's approval of a passing trial: no reviewer's decision (reviewer ``auto``
+    with no role: recorded before the campaign required two reviewers)."""
+    return event.role == AUTO or (event.role is None and event.reviewer == AUTO)
 
 
 def role_for(trial_id: int, state: ReviewState | None, reviewer: str,
@@ -179,7 +186,8 @@ def undo_target(history: Sequence[DecisionEvent], reviewer: str, event_id: int |
     while it stands, else ``reviewer``'s own latest standing decision (the trial's latest
     may be the other reviewer's); ``None``: none."""
     cancelled = {e.cancels for e in history if e.event == "undo"}
-    standing = [e for e in history if e.event == "decide" and e.id not in cancelled]
+    standing = [e for e in history if e.event == "decide" and e.id not in cancelled
+                and not _automatic(e)]
     if event_id is not None:
         return next((e for e in standing if e.id == event_id), None)
     mine = [e for e in standing if e.reviewer == reviewer]

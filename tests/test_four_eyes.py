@@ -137,6 +137,19 @@ def test_the_batch_approval_is_no_reviewer_and_an_undo_takes_back_ones_own_slot(
                                                                          "bob")
 
 
+def test_a_batch_approval_made_before_two_reviewers_were_required_is_no_reviewer(tmp_path):
+    """The batch approves passing trials, then the campaign is switched to four eyes: its
+    approvals (reviewer auto, no role) do not fill a slot."""
+    with _seed(tmp_path / "b.db", four_eyes=False) as store:
+        assert store.decisions.approve_pending([1, 3], "auto") == [1, 3]
+        store.decisions.require_reviewers(2)
+        assert store.decisions.review(1).status == "pending"
+        store.decisions.decide(1, "approve", "ann")
+        review = store.decisions.review(1)
+        assert (review.status, review.first.reviewer) == ("awaiting", "ann")
+        assert store.trials.approved("n") == []  # ann alone is one reviewer of two
+
+
 def test_one_reviewer_campaigns_refuse_a_role_and_keep_the_old_rule(tmp_path):
     with _seed(tmp_path / "d.db", four_eyes=False) as store:
         store.decisions.decide(1, "approve", "ann")

@@ -227,14 +227,16 @@ def pending_in_order(store, rows: ReviewList, start: int, skip: int | None = Non
 
 def pending_among(store, ids: list[int], reviewer: str | None = None) -> set[int]:
     """Those of ``ids`` without a standing decision (read now, not from the snapshot); with
-    ``reviewer``, also the four-eyes trials awaiting a second decision that ``reviewer``
-    has not made (the one standing decision is another reviewer's)."""
+    ``reviewer``, also the four-eyes trials no reviewer decided (the batch's approval is no
+    reviewer's) and those awaiting a second decision that ``reviewer`` has not made (the one
+    standing decision is another reviewer's)."""
     found: set[int] = set()
     ids = [int(i) for i in ids]
     for start in range(0, len(ids), PENDING_CHUNK):
         ranges = merge_ranges([(i, i) for i in ids[start:start + PENDING_CHUNK]])
         found.update(store.trials.ids(TrialFilter(ids=ranges, decision="pending")))
-        if reviewer is not None:
+        if reviewer is not None:  # four eyes: no reviewer yet (the batch's approval is none)
+            found.update(store.trials.ids(TrialFilter(ids=ranges, review="pending")))
             awaiting = store.trials.list(where=TrialFilter(ids=ranges, review="awaiting"))
             found.update(r["id"] for r in awaiting if r.get("reviewer") != reviewer)
     return found
