@@ -459,3 +459,38 @@ async def _board_home_end(path):
         await pilot.press("home")
         await pilot.pause()
         assert table.cursor_row == 0
+
+
+# -- N14: the footer after a filter menu closes -------------------------------------------
+
+def test_n14_the_footer_shows_the_screen_s_keys_again_once_a_filter_menu_closes(db40):
+    """Not reproduced in tmux or the pilot at 80 and 120 columns (Textual 8): held here as
+    it must stay, the menu's keys while it is open, the trials screen's once closed."""
+    run(_footer_after_menu(db40))
+
+
+async def _footer_after_menu(db):
+    from textual.widgets import Select
+
+    from lim.tui.widgets.lim_footer import LimFooterKey
+
+    app = LimApp(db, reviewer="anna")
+    async with app.run_test(size=(120, 30)) as pilot:
+        await pilot.pause()
+
+        def keys() -> set[str]:
+            return {k.description for k in app.screen.query(LimFooterKey)}
+
+        assert "Next pending" in keys()
+        for close in ("escape", "enter"):
+            app.screen.query_one("#f-decision", Select).focus()
+            await pilot.pause()
+            await pilot.press("enter")  # opens the menu
+            await pilot.pause()
+            assert app.screen.query_one("#f-decision", Select).expanded
+            assert "Next pending" not in keys()
+            await pilot.press(close)
+            await pilot.pause()
+            await pilot.pause()
+            assert not app.screen.query_one("#f-decision", Select).expanded
+            assert "Next pending" in keys(), (close, sorted(keys()))
