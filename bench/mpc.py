@@ -2,14 +2,17 @@
 
 Runs every scenario the plant declares (the ship's UNREP scenarios, ``core/plants/
 lng_scenarios``: station keeping with a current and gusts, longitudinal re-positioning,
-lateral approach, speed change of the supply ship; 1,200 s each, measurement noise in all)
+lateral approach, speed change of the supply ship, the replenishment's speed change across
+the band; 1,200 s each, measurement noise in all)
 with each model:
 
-- ``batch``: the model ``lim-core batch`` exports (defaults: the pair map on ``n``, the
-  achieved pod angle on ``delta``; ``--model FILE`` to give one), the model the targets are
-  measured on;
+- ``batch``: the plain merge ``lim-core batch`` exports (defaults: the pair map on ``n``, the
+  pod angle command through the servo's identified lag on ``delta``; ``lim-model-plain.json``
+  when the coupled refinement is the main file; ``--model FILE`` to give one), the model the
+  targets are measured on;
 - ``coupled``: the batch's coupled refinement (``lim-model-coupled.json``: the pod's gain
-  scheduled by the thrust, :mod:`lim.core.ident.coupled`);
+  scheduled by the thrust, :mod:`lim.core.ident.coupled`; the batch's main file when it
+  validates better on the combined trials, as on every block measured);
 - ``plain_dn``: a batch with ``input_map = { n = "none" }`` (the paper's plain ``dn``, delta
   as in the batch); ``plain``: both channels plain (the paper's LIM of the commands);
 - ``order_plus``: a batch with the rate orders one above the batch's choice
@@ -94,11 +97,15 @@ def batch_models(config: str | None, tmp: Path, label: str) -> tuple[dict, dict 
     if proc.returncode != 0:
         raise SystemExit(f"lim-core batch ({label}) failed: {proc.stderr.strip()}")
     out = json.loads(proc.stdout)
-    model = json.loads((folder / "lim-model.json").read_text())
+    # the main file is the better validated of the two; the plain merge is then beside it
+    plain_file = folder / "lim-model-plain.json"
+    model = json.loads((plain_file if plain_file.exists() else
+                        folder / "lim-model.json").read_text())
     coupled_file = folder / "lim-model-coupled.json"
     coupled = json.loads(coupled_file.read_text()) if coupled_file.exists() else None
     mimo = out["models"]["mimo"]
-    info = {"source": f"lim-core batch ({label})", "order": mimo["order"],
+    info = {"source": f"lim-core batch ({label}), the plain merge",
+            "main_file": (out.get("main") or {}).get("model", "mimo"), "order": mimo["order"],
             "channel_orders": {k: v["order"] for k, v in out["models"].items()
                                if k not in ("mimo", "mimo_coupled")},
             "elapsed_s": round(time.perf_counter() - t0, 2)}
@@ -151,7 +158,7 @@ def gather_models(plant, wanted: list[str], model_file: str | None) -> tuple[dic
                                "channel_orders": {c: e.get("order") for c, e in ch.items()},
                                "holdout_from_rest": {c: e.get("holdout", {}).get("from_rest")
                                                      for c, e in ch.items()},
-                               "mimo_checks_from_rest": run["mimo"].get(s, {}).get(
+                               "mimo_checks_from_rest": fits["mimo"].get(s, {}).get(
                                    "checks", {}).get("from_rest"),
                                "elapsed_s": round(time.perf_counter() - t0, 2)}
             elif label in wanted:
