@@ -313,14 +313,19 @@ def export(model: LimModel, path: str | os.PathLike, fmt: str | None = None,
 
 def load_json(path: str | os.PathLike) -> LimModel:
     """Read a model written by :func:`export_json`."""
+    return _from_file(_read_json(path, "model"), path)
+
+
+def _read_json(path: str | os.PathLike, what: str):
+    """The JSON document of a model or family file (bounded read); a missing file or bad
+    JSON is a :class:`BadInput` naming the file (and the line and column)."""
     try:
-        d = json.loads(read_bounded_text(path, MODEL_LIMIT_BYTES))
+        return json.loads(read_bounded_text(path, MODEL_LIMIT_BYTES))
     except FileNotFoundError:
-        raise BadInput("the model file does not exist", source=Source(str(path))) from None
+        raise BadInput(f"the {what} file does not exist", source=Source(str(path))) from None
     except json.JSONDecodeError as exc:
         raise BadInput(f"not valid JSON ({exc.msg})",
                        source=Source(str(path), exc.lineno, exc.colno)) from None
-    return _from_file(d, path)
 
 
 def _from_file(d, path) -> LimModel:
@@ -523,13 +528,7 @@ def export_family(family: LimFamily, path: str | os.PathLike, overwrite: bool = 
 
 def load_family(path: str | os.PathLike) -> LimFamily:
     """Read a family written by :func:`export_family` (errors name the file and the field)."""
-    try:
-        d = json.loads(read_bounded_text(path, MODEL_LIMIT_BYTES))
-    except FileNotFoundError:
-        raise BadInput("the family file does not exist", source=Source(str(path))) from None
-    except json.JSONDecodeError as exc:
-        raise BadInput(f"not valid JSON ({exc.msg})",
-                       source=Source(str(path), exc.lineno, exc.colno)) from None
+    d = _read_json(path, "family")
     try:
         return family_from_dict(d)
     except BadInput as exc:
